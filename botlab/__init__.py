@@ -1,0 +1,1 @@
+"""BotLab ground station: shared command line, LCM bus adapter and channel table."""

@@ -1,0 +1,131 @@
+"""The LCM adapter every node uses: typed subscriptions that count what they drop.
+
+A message that does not decode (wrong fingerprint, truncated bytes) or whose handler raises is
+dropped and counted per channel; the node goes on. Rates are measured over a sliding window.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import lcm
+
+from botlab.channels import DEFAULT_LCM_URL
+
+log = logging.getLogger(__name__)
+
+RATE_WINDOW_S = 2.0
+
+
+class LcmMessage(Protocol):
+    """What lcm-gen's Python classes offer."""
+
+    def encode(self) -> bytes: ...
+
+
+@dataclass
+class ChannelStats:
+    """Counters of one subscribed channel."""
+
+    received: int = 0
+    decode_errors: int = 0
+    handler_errors: int = 0
+    arrivals: deque[float] = field(default_factory=lambda: deque(maxlen=2000))
+
+    @property
+    def dropped(self) -> int:
+        return self.decode_errors + self.handler_errors
+
+    def rate_hz(self, now: float | None = None) -> float:
+        """Messages per second over the last RATE_WINDOW_S of wall time (decays when quiet)."""
+        now = time.monotonic() if now is None else now
+        recent = [t for t in self.arrivals if now - t <= RATE_WINDOW_S]
+        if len(recent) < 2:
+            return 0.0
+        return (len(recent) - 1) / max(now - recent[0], 1e-6)
+
+
+class Bus:
+    """A thin, counting wrapper around one `lcm.LCM` handle."""
+
+    def __init__(self, url: str = DEFAULT_LCM_URL) -> None:
+        self.url = url
+        try:
+            self._lc = lcm.LCM(url)
+        except RuntimeError as exc:
+            raise RuntimeError(f"could not open LCM at {url}: {exc}") from exc
+        self.stats: dict[str, ChannelStats] = {}
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._publish_lock = threading.Lock()
+
+    def subscribe(self, channel: str, msg_type: Any, handler: Callable[[Any], None]) -> None:
+        """Call `handler(decoded)` for every good message on `channel`."""
+        stats = self.stats.setdefault(channel, ChannelStats())
+
+        def on_message(_channel: str, data: bytes) -> None:
+            stats.received += 1
+            stats.arrivals.append(time.monotonic())
+            try:
+                msg = msg_type.decode(data)
+            except Exception as exc:
+                stats.decode_errors += 1
+                log.debug("dropped malformed %s message: %s", channel, exc)
+                return
+            try:
+                handler(msg)
+            except Exception:
+                stats.handler_errors += 1
+                log.exception("handler for %s failed; message dropped", channel)
+
+        self._lc.subscribe(channel, on_message)
+
+    def subscribe_raw(self, channel: str, handler: Callable[[str, bytes], None]) -> None:
+        """Call `handler(channel, bytes)` for every message; `channel` may be a regex."""
+        self._lc.subscribe(channel, handler)
+
+    def publish(self, channel: str, msg: LcmMessage) -> None:
+        with self._publish_lock:
+            self._lc.publish(channel, msg.encode())
+
+    def publish_bytes(self, channel: str, data: bytes) -> None:
+        with self._publish_lock:
+            self._lc.publish(channel, data)
+
+    def handle(self, timeout_s: float) -> bool:
+        """Dispatch at most one message; True if one was handled."""
+        return bool(self._lc.handle_timeout(max(0, int(timeout_s * 1000))) > 0)
+
+    def handle_pending(self, timeout_s: float = 0.0) -> int:
+        """Dispatch every message already waiting (the first wait up to timeout_s)."""
+        handled = 0
+        while self.handle(timeout_s if handled == 0 else 0.0):
+            handled += 1
+        return handled
+
+    def start(self) -> None:
+        """Dispatch messages on a background thread until `stop()`."""
+        if self._thread is not None:
+            return
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._spin, name=f"lcm:{self.url}", daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            self.handle(0.05)
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+
+    def dropped_total(self) -> int:
+        return sum(s.dropped for s in self.stats.values())

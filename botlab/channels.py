@@ -1,0 +1,87 @@
+"""Every LCM channel the project uses, with its type, nominal rate and direction.
+
+This table is the source of the README's channel table (a test keeps the two equal).
+MBot channels keep the MBot's names and wire-identical types; BotLab's own channels carry
+what the MBot lacks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
+
+
+@dataclass(frozen=True)
+class Channel:
+    """One row of the channel table."""
+
+    name: str
+    type_name: str
+    rate: str
+    direction: str
+
+
+MBOT_ENCODERS = "MBOT_ENCODERS"
+MBOT_IMU = "MBOT_IMU"
+MBOT_ODOMETRY = "MBOT_ODOMETRY"
+MBOT_ODOMETRY_RESET = "MBOT_ODOMETRY_RESET"
+MBOT_VEL_CMD = "MBOT_VEL_CMD"
+MBOT_VEL = "MBOT_VEL"
+MBOT_MOTOR_VEL_CMD = "MBOT_MOTOR_VEL_CMD"
+MBOT_MOTOR_VEL = "MBOT_MOTOR_VEL"
+MBOT_MOTOR_PWM = "MBOT_MOTOR_PWM"
+MBOT_TIMESYNC = "MBOT_TIMESYNC"
+LIDAR = "LIDAR"
+TRUE_POSE = "TRUE_POSE"
+SLAM_POSE = "SLAM_POSE"
+SLAM_MAP = "SLAM_MAP"
+SLAM_STATUS = "SLAM_STATUS"
+SLAM_PARTICLES = "SLAM_PARTICLES"
+MBOT_SYSTEM_RESET = "MBOT_SYSTEM_RESET"
+CONTROLLER_PATH = "CONTROLLER_PATH"
+PATH_REQUEST = "PATH_REQUEST"
+EXPLORATION_STATUS = "EXPLORATION_STATUS"
+WHEEL_TELEMETRY = "WHEEL_TELEMETRY"
+PID_GAINS = "PID_GAINS"
+PID_GAINS_SET = "PID_GAINS_SET"
+MOTION_CMD = "MOTION_CMD"
+MOTION_STATUS = "MOTION_STATUS"
+ODOMETRY_STATUS = "ODOMETRY_STATUS"
+ODOMETRY_CONFIG = "ODOMETRY_CONFIG"
+
+CHANNELS: tuple[Channel, ...] = (
+    Channel(MBOT_ENCODERS, "mbot_encoders_t", "50 Hz", "bot →"),
+    Channel(MBOT_IMU, "mbot_imu_t", "50 Hz", "bot →"),
+    Channel(MBOT_ODOMETRY, "pose2D_t", "50 Hz", "bot →"),
+    Channel(MBOT_VEL, "twist2D_t", "50 Hz", "bot →"),
+    Channel(MBOT_MOTOR_VEL, "mbot_motor_vel_t", "50 Hz", "bot →"),
+    Channel(MBOT_MOTOR_PWM, "mbot_motor_pwm_t", "50 Hz", "bot →"),
+    Channel(MBOT_TIMESYNC, "timestamp_t", "1 Hz", "bot → (fake bot only; never the server)"),
+    Channel(LIDAR, "lidar_t", "8 Hz", "bot →"),
+    Channel(TRUE_POSE, "pose2D_t", "50 Hz", "sim →"),
+    Channel(WHEEL_TELEMETRY, "wheel_telemetry_t", "50 Hz", "bot →"),
+    Channel(PID_GAINS, "pid_gains_t", "1 Hz and on change", "bot →"),
+    Channel(MOTION_STATUS, "motion_status_t", "10 Hz", "bot →"),
+    Channel(ODOMETRY_STATUS, "odometry_status_t", "10 Hz", "bot →"),
+    Channel(MBOT_VEL_CMD, "twist2D_t", "as sent", "→ bot"),
+    Channel(MBOT_MOTOR_VEL_CMD, "mbot_motor_vel_t", "as sent", "→ bot"),
+    Channel(MBOT_ODOMETRY_RESET, "pose2D_t", "as sent", "→ bot"),
+    Channel(PID_GAINS_SET, "pid_gains_t", "as sent", "→ bot"),
+    Channel(MOTION_CMD, "motion_cmd_t", "as sent", "→ bot"),
+    Channel(ODOMETRY_CONFIG, "odometry_config_t", "as sent", "→ bot"),
+    Channel(SLAM_POSE, "pose2D_t", "scan rate", "SLAM →"),
+    Channel(SLAM_MAP, "occupancy_grid_t", "1 Hz", "SLAM →"),
+    Channel(SLAM_STATUS, "slam_status_t", "1 Hz", "SLAM →"),
+    Channel(MBOT_SYSTEM_RESET, "mbot_slam_reset_t", "as sent", "→ SLAM"),
+    Channel(PATH_REQUEST, "planner_request_t", "as sent", "→ planner"),
+    Channel(CONTROLLER_PATH, "path2D_t", "on replan", "planner → guidance"),
+    Channel(EXPLORATION_STATUS, "exploration_status_t", "1 Hz", "explorer →"),
+)
+
+
+def channel_table_markdown() -> str:
+    """The channel table as the README shows it."""
+    lines = ["| channel | type | rate | direction |", "|---|---|---|---|"]
+    lines += [f"| `{c.name}` | `{c.type_name}` | {c.rate} | {c.direction} |" for c in CHANNELS]
+    return "\n".join(lines)

@@ -1,0 +1,38 @@
+"""Shared fixtures: an LCM bus of the test's own (own port, ttl=0), artifacts folder."""
+
+from __future__ import annotations
+
+import os
+import random
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+ARTIFACTS = Path(__file__).resolve().parents[1] / "artifacts"
+
+
+def free_lcm_url() -> str:
+    """A multicast URL on a port no other test uses; ttl=0 keeps it on this machine."""
+    port = random.Random(os.getpid() * 7919 + random.randrange(1 << 30)).randrange(20000, 60000)
+    return f"udpm://239.255.76.67:{port}?ttl=0"
+
+
+@pytest.fixture
+def lcm_url() -> str:
+    return free_lcm_url()
+
+
+@pytest.fixture
+def lcm_bus(lcm_url: str) -> Iterator[object]:
+    from botlab.bus import Bus
+
+    bus = Bus(lcm_url)
+    yield bus
+    bus.stop()
+
+
+@pytest.fixture
+def artifacts_dir() -> Path:
+    ARTIFACTS.mkdir(exist_ok=True)
+    return ARTIFACTS
