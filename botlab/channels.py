@@ -49,6 +49,9 @@ MOTION_CMD = "MOTION_CMD"
 MOTION_STATUS = "MOTION_STATUS"
 ODOMETRY_STATUS = "ODOMETRY_STATUS"
 ODOMETRY_CONFIG = "ODOMETRY_CONFIG"
+PLANNER_STATUS = "PLANNER_STATUS"
+GUIDANCE_STATUS = "GUIDANCE_STATUS"
+EXPLORATION_CMD = "EXPLORATION_CMD"
 
 CHANNELS: tuple[Channel, ...] = (
     Channel(MBOT_ENCODERS, "mbot_encoders_t", "50 Hz", "bot →"),
@@ -76,6 +79,9 @@ CHANNELS: tuple[Channel, ...] = (
     Channel(MBOT_SYSTEM_RESET, "mbot_slam_reset_t", "as sent", "→ SLAM"),
     Channel(PATH_REQUEST, "planner_request_t", "as sent", "→ planner"),
     Channel(CONTROLLER_PATH, "path2D_t", "on replan", "planner → guidance"),
+    Channel(PLANNER_STATUS, "planner_status_t", "per plan", "planner →"),
+    Channel(GUIDANCE_STATUS, "guidance_status_t", "10 Hz", "guidance →"),
+    Channel(EXPLORATION_CMD, "exploration_cmd_t", "as sent", "→ explorer"),
     Channel(EXPLORATION_STATUS, "exploration_status_t", "1 Hz", "explorer →"),
 )
 

@@ -26,3 +26,6 @@ from .slam_status_t import slam_status_t as slam_status_t
 from .timestamp_t import timestamp_t as timestamp_t
 from .twist2D_t import twist2D_t as twist2D_t
 from .wheel_telemetry_t import wheel_telemetry_t as wheel_telemetry_t
+from .exploration_cmd_t import exploration_cmd_t as exploration_cmd_t
+from .guidance_status_t import guidance_status_t as guidance_status_t
+from .planner_status_t import planner_status_t as planner_status_t
