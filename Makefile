@@ -41,6 +41,7 @@ bench: venv
 	for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
 lcmgen: venv
+	rm -f lcmtypes/*_t.py lcmtypes/__init__.py
 	$(BIN)/lcm-gen -p --ppath . lcmtypes/defs/*.lcm
 
 clean:

@@ -4,7 +4,9 @@ DO NOT MODIFY BY HAND!!!!
 lcm-gen 1.5.3
 """
 
+from .exploration_cmd_t import exploration_cmd_t as exploration_cmd_t
 from .exploration_status_t import exploration_status_t as exploration_status_t
+from .guidance_status_t import guidance_status_t as guidance_status_t
 from .lidar_t import lidar_t as lidar_t
 from .mbot_encoders_t import mbot_encoders_t as mbot_encoders_t
 from .mbot_imu_t import mbot_imu_t as mbot_imu_t
@@ -21,11 +23,9 @@ from .particles_t import particles_t as particles_t
 from .path2D_t import path2D_t as path2D_t
 from .pid_gains_t import pid_gains_t as pid_gains_t
 from .planner_request_t import planner_request_t as planner_request_t
+from .planner_status_t import planner_status_t as planner_status_t
 from .pose2D_t import pose2D_t as pose2D_t
 from .slam_status_t import slam_status_t as slam_status_t
 from .timestamp_t import timestamp_t as timestamp_t
 from .twist2D_t import twist2D_t as twist2D_t
 from .wheel_telemetry_t import wheel_telemetry_t as wheel_telemetry_t
-from .exploration_cmd_t import exploration_cmd_t as exploration_cmd_t
-from .guidance_status_t import guidance_status_t as guidance_status_t
-from .planner_status_t import planner_status_t as planner_status_t
