@@ -1,0 +1,103 @@
+"""Settings of the path tracker (`server.guidance.follow`), with units and defaults."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True, kw_only=True)
+class GuidanceConfig:
+    """Limits, gains and thresholds of the path follower. SI units unless a name says otherwise.
+
+    Attributes:
+        max_speed_m_s: Forward speed limit, m/s.
+        min_speed_m_s: Slowest forward speed while driving (beats the motors' deadband), m/s.
+        max_reverse_speed_m_s: Reverse speed used when backing off in a recovery, m/s.
+        max_angular_speed_rad_s: Turn rate limit, rad/s.
+        min_angular_speed_rad_s: Slowest turn rate while turning in place, rad/s.
+        max_accel_m_s2: Forward acceleration and braking limit of the command, m/s².
+        max_angular_accel_rad_s2: Angular acceleration limit of the command, rad/s².
+        lookahead_min_m: Pure-pursuit lookahead at standstill, m.
+        lookahead_time_s: Lookahead grows by speed × this, s.
+        lookahead_max_m: Largest lookahead, m.
+        turn_in_place_angle_rad: A heading error to the lookahead point above this turns in place;
+            path vertices that turn more than this are corners the robot stops at, rad.
+        turn_exit_angle_rad: Turning in place ends when the heading error falls below this, rad.
+        turn_gain_per_s: Turn rate per radian of heading error when turning in place, 1/s.
+        corner_reach_m: A corner vertex counts as passed within this distance, m.
+        corner_speed_m_s: Speed at which the robot arrives at a corner it turns at, m/s.
+        approach_gain_per_s: Near the goal the speed is at most this × distance to the goal, 1/s.
+        goal_tolerance_m: Position tolerance at the goal (the seed's 5 cm), m.
+        goal_heading_tolerance_rad: Heading tolerance at the goal (the seed's 1°), rad.
+        goal_leave_factor: While aligning the heading, drifting farther than this × the position
+            tolerance from the goal resumes driving (hysteresis).
+        stale_pose_timeout_s: A pose older than this (on the clock passed to `step`) is not driven
+            on: the robot stops and waits, s.
+        max_dt_s: Longest step used for the acceleration limits (after a pause), s.
+        stray_distance_m: Farther than this from the path asks for a replan, m.
+        replan_min_interval_s: Shortest time between two replan requests, s.
+        stuck_time_s: No progress for this long while driving means stuck, s.
+        stuck_distance_m: Moving at least this far counts as progress, m.
+        stuck_angle_rad: Turning at least this much counts as progress, rad.
+        backoff_distance_m: A recovery first drives backwards this far, m.
+        backoff_timeout_s: ... or for at most this long, s.
+        recovery_rotate_timeout_s: Then it turns towards the path for at most this long, s.
+        max_recoveries: After this many recoveries for one goal the goal fails.
+        search_window: Path segments searched ahead of the current one for the closest point.
+    """
+
+    max_speed_m_s: float = 0.3
+    min_speed_m_s: float = 0.03
+    max_reverse_speed_m_s: float = 0.1
+    max_angular_speed_rad_s: float = 2.0
+    min_angular_speed_rad_s: float = 0.15
+    max_accel_m_s2: float = 0.6
+    max_angular_accel_rad_s2: float = 6.0
+    lookahead_min_m: float = 0.12
+    lookahead_time_s: float = 0.6
+    lookahead_max_m: float = 0.35
+    turn_in_place_angle_rad: float = math.radians(45.0)
+    turn_exit_angle_rad: float = math.radians(10.0)
+    turn_gain_per_s: float = 2.5
+    corner_reach_m: float = 0.05
+    corner_speed_m_s: float = 0.06
+    approach_gain_per_s: float = 1.5
+    goal_tolerance_m: float = 0.05
+    goal_heading_tolerance_rad: float = math.radians(1.0)
+    goal_leave_factor: float = 2.0
+    stale_pose_timeout_s: float = 0.5
+    max_dt_s: float = 0.2
+    stray_distance_m: float = 0.25
+    replan_min_interval_s: float = 2.0
+    stuck_time_s: float = 4.0
+    stuck_distance_m: float = 0.05
+    stuck_angle_rad: float = 0.3
+    backoff_distance_m: float = 0.1
+    backoff_timeout_s: float = 2.0
+    recovery_rotate_timeout_s: float = 4.0
+    max_recoveries: int = 5
+    search_window: int = 3
+
+    def __post_init__(self) -> None:
+        positive = (
+            "max_speed_m_s",
+            "max_angular_speed_rad_s",
+            "max_accel_m_s2",
+            "max_angular_accel_rad_s2",
+            "lookahead_min_m",
+            "goal_tolerance_m",
+            "goal_heading_tolerance_rad",
+            "stale_pose_timeout_s",
+            "max_dt_s",
+            "stuck_time_s",
+        )
+        for name in positive:
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"GuidanceConfig.{name} must be > 0, got {getattr(self, name)}")
+        if not 0.0 <= self.min_speed_m_s <= self.max_speed_m_s:
+            raise ValueError("GuidanceConfig.min_speed_m_s must be in [0, max_speed_m_s]")
+        if not 0.0 < self.turn_exit_angle_rad < self.turn_in_place_angle_rad < math.pi:
+            raise ValueError("need 0 < turn_exit_angle_rad < turn_in_place_angle_rad < pi")
+        if self.lookahead_max_m < self.lookahead_min_m:
+            raise ValueError("GuidanceConfig.lookahead_max_m must be >= lookahead_min_m")

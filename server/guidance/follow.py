@@ -1,0 +1,553 @@
+"""Path following: pure pursuit with speed and acceleration limits, turning in place at corners.
+
+The tracker drives a differential robot along a polyline of `Pose2D` waypoints (the last one
+carries the goal heading; NaN means "any heading"). It steers at a lookahead point on the path
+(pure pursuit, R. C. Coulter, "Implementation of the Pure Pursuit Path Tracking Algorithm",
+CMU-RI-TR-92-01, 1992), except that the lookahead never passes a sharp corner: the robot brakes
+to the corner, turns in place and goes on. At the goal it stops within the position tolerance and
+turns to the goal heading.
+
+It never drives on a stale pose (it stops and waits), asks for a replan when the robot strays
+from the path, and when it makes no progress it recovers: back off, turn towards the path, ask
+for a replan.
+
+Everything is pure: `step(state, inputs, cfg, now_s) -> (state, output)`; time is passed in.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+from botlab.types import Pose2D, Twist2D, wrap_angle
+from server.guidance.config import GuidanceConfig
+
+
+class Mode(enum.IntEnum):
+    """Tracker modes. 0-6 equal the `guidance_status_t` constants; ALIGNING reports as TURNING."""
+
+    IDLE = 0
+    FOLLOWING = 1
+    TURNING = 2
+    REACHED = 3
+    WAITING_POSE = 4
+    RECOVERING = 5
+    FAILED = 6
+    ALIGNING = 7
+
+    @property
+    def status_code(self) -> int:
+        """The `guidance_status_t.state` value of this mode."""
+        return int(Mode.TURNING) if self is Mode.ALIGNING else int(self)
+
+
+ACTIVE_MODES = frozenset(
+    {Mode.FOLLOWING, Mode.TURNING, Mode.ALIGNING, Mode.WAITING_POSE, Mode.RECOVERING}
+)
+"""Modes in which the tracker commands the motors (and must keep sending commands)."""
+
+EventKind = Literal["reached", "replan", "stuck", "failed"]
+
+
+@dataclass(frozen=True)
+class GuidanceEvent:
+    """Something the node acts on: `replan` → PATH_REQUEST for the same goal.
+
+    Attributes:
+        kind: reached (goal reached), replan (a new path is wanted), stuck (a recovery began),
+            failed (the goal was given up).
+        reason: Human-readable cause.
+    """
+
+    kind: EventKind
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class GuidanceInputs:
+    """What the tracker sees at one step.
+
+    Attributes:
+        pose: The latest pose estimate (map frame), its `t` the time it is valid at, s; None if
+            there is none yet.
+        new_path: A path received since the last step, or None. An empty tuple means stop.
+    """
+
+    pose: Pose2D | None
+    new_path: tuple[Pose2D, ...] | None = None
+
+
+@dataclass(frozen=True)
+class GuidanceOutput:
+    """The command of one step and what happened.
+
+    Attributes:
+        cmd: Body velocity to send (vx m/s, wz rad/s, t = now).
+        events: Events raised at this step.
+    """
+
+    cmd: Twist2D
+    events: tuple[GuidanceEvent, ...] = ()
+
+
+@dataclass(frozen=True)
+class Recovery:
+    """An unsticking manoeuvre in progress.
+
+    Attributes:
+        phase: backoff (reverse straight) then rotate (turn towards the path).
+        start: Pose at the start of the phase.
+        start_s: Time the phase began, s.
+    """
+
+    phase: Literal["backoff", "rotate"]
+    start: Pose2D
+    start_s: float
+
+
+@dataclass(frozen=True)
+class GuidanceState:
+    """Everything the tracker remembers between steps.
+
+    Attributes:
+        mode: Current mode.
+        path: The path being followed (duplicates removed).
+        segment: Index i of the current segment path[i] → path[i+1].
+        last_cmd: The previous command (for the acceleration limits).
+        last_step_s: Time of the previous step, s; None before the first.
+        resume_mode: Mode to go back to when a fresh pose arrives (after WAITING_POSE).
+        progress_pose: Pose at the last sign of progress (stuck detection).
+        progress_s: Time of the last sign of progress, s.
+        recovery: The recovery in progress, if any.
+        replan_requests: Replans asked for the current goal.
+        recoveries: Recoveries made for the current goal.
+        last_replan_s: Time of the last replan request, s.
+        cross_track_m: Distance from the path at the last step, m.
+        distance_to_goal_m: Straight-line distance to the goal at the last step, m.
+        message: Human-readable state.
+    """
+
+    mode: Mode = Mode.IDLE
+    path: tuple[Pose2D, ...] = ()
+    segment: int = 0
+    last_cmd: Twist2D = field(default_factory=Twist2D)
+    last_step_s: float | None = None
+    resume_mode: Mode = Mode.FOLLOWING
+    progress_pose: Pose2D | None = None
+    progress_s: float = 0.0
+    recovery: Recovery | None = None
+    replan_requests: int = 0
+    recoveries: int = 0
+    last_replan_s: float = -math.inf
+    cross_track_m: float = 0.0
+    distance_to_goal_m: float = 0.0
+    message: str = "idle"
+
+    @property
+    def goal(self) -> Pose2D | None:
+        """The final pose of the path, or None without a path."""
+        return self.path[-1] if self.path else None
+
+
+@dataclass(frozen=True)
+class _Track:
+    """Where the robot is relative to the path at one step."""
+
+    segment: int
+    cross_track_m: float
+    lookahead: tuple[float, float]
+    stop_distance_m: float
+    stop_is_goal: bool
+    goal_distance_m: float
+
+
+def step(
+    state: GuidanceState, inputs: GuidanceInputs, cfg: GuidanceConfig, now_s: float
+) -> tuple[GuidanceState, GuidanceOutput]:
+    """Advance the tracker by one tick.
+
+    Args:
+        state: The state after the previous step (start with `GuidanceState()`).
+        inputs: Latest pose and any new path.
+        cfg: Limits and thresholds.
+        now_s: Current time on the same clock as the pose stamps, s.
+
+    Returns:
+        The new state and the command (with events) to send now.
+    """
+    events: list[GuidanceEvent] = []
+    if inputs.new_path is not None:
+        state = accept_path(state, inputs.new_path, inputs.pose, now_s)
+    dt_s = _dt(state, cfg, now_s)
+    state = replace(state, last_step_s=now_s)
+    if state.mode not in ACTIVE_MODES:
+        return _emit(replace(state, last_cmd=Twist2D(t=now_s)), Twist2D(t=now_s), events)
+    pose = inputs.pose
+    if pose is None or now_s - pose.t > cfg.stale_pose_timeout_s:
+        return _wait_for_pose(state, now_s, events, pose)
+    if state.mode is Mode.WAITING_POSE:
+        state = replace(state, mode=state.resume_mode, progress_pose=pose, progress_s=now_s)
+    if len(state.path) == 1:
+        state = replace(state, path=(replace(pose, t=state.path[0].t), state.path[0]))
+    track = _locate(state, pose, cfg)
+    state = replace(
+        state,
+        segment=track.segment,
+        cross_track_m=track.cross_track_m,
+        distance_to_goal_m=track.goal_distance_m,
+    )
+    if state.mode is Mode.RECOVERING:
+        state, desired = _recover(state, pose, track, cfg, now_s, events)
+    else:
+        state = _check_stray(state, cfg, now_s, events)
+        state = _check_stuck(state, pose, cfg, now_s, events)
+        if state.mode is Mode.RECOVERING:
+            desired = Twist2D(-cfg.max_reverse_speed_m_s, 0.0, now_s)
+        elif state.mode is Mode.FAILED:
+            desired = Twist2D(t=now_s)
+        else:
+            state, desired = _drive(state, pose, track, cfg, now_s, events)
+    if state.mode not in ACTIVE_MODES:
+        return _emit(replace(state, last_cmd=Twist2D(t=now_s)), Twist2D(t=now_s), events)
+    cmd = _limit(desired, state.last_cmd, cfg, dt_s, now_s)
+    return _emit(replace(state, last_cmd=cmd), cmd, events)
+
+
+def accept_path(
+    state: GuidanceState, path: tuple[Pose2D, ...], pose: Pose2D | None, now_s: float
+) -> GuidanceState:
+    """Start following `path` (empty: stop). A path to the same goal keeps the goal's counters.
+
+    Args:
+        state: Current state.
+        path: New waypoints, first near the robot, last the goal.
+        pose: Current pose, used as the start of a one-waypoint path.
+        now_s: Current time, s.
+    """
+    cleaned = _dedupe(path)
+    if not cleaned:
+        return replace(state, mode=Mode.IDLE, path=(), segment=0, recovery=None, message="stopped")
+    same_goal = state.goal is not None and _same_goal(state.goal, cleaned[-1])
+    if len(cleaned) == 1 and pose is not None:
+        cleaned = (replace(pose, t=cleaned[0].t), cleaned[0])
+    keep_recovery = same_goal and state.mode is Mode.RECOVERING
+    mode = Mode.RECOVERING if keep_recovery else Mode.FOLLOWING
+    if state.mode is Mode.WAITING_POSE:
+        return replace(
+            state,
+            path=cleaned,
+            segment=0,
+            resume_mode=mode,
+            replan_requests=state.replan_requests if same_goal else 0,
+            recoveries=state.recoveries if same_goal else 0,
+            message="new path; waiting for a pose",
+        )
+    return replace(
+        state,
+        mode=mode,
+        path=cleaned,
+        segment=0,
+        recovery=state.recovery if keep_recovery else None,
+        progress_pose=pose,
+        progress_s=now_s,
+        replan_requests=state.replan_requests if same_goal else 0,
+        recoveries=state.recoveries if same_goal else 0,
+        message="following",
+    )
+
+
+def _emit(
+    state: GuidanceState, cmd: Twist2D, events: list[GuidanceEvent]
+) -> tuple[GuidanceState, GuidanceOutput]:
+    return state, GuidanceOutput(cmd, tuple(events))
+
+
+def _dt(state: GuidanceState, cfg: GuidanceConfig, now_s: float) -> float:
+    if state.last_step_s is None:
+        return 0.05
+    return min(max(now_s - state.last_step_s, 0.0), cfg.max_dt_s)
+
+
+def _same_goal(a: Pose2D, b: Pose2D) -> bool:
+    return math.hypot(a.x - b.x, a.y - b.y) < 0.02
+
+
+def _dedupe(path: tuple[Pose2D, ...]) -> tuple[Pose2D, ...]:
+    out: list[Pose2D] = []
+    for p in path:
+        if not (math.isfinite(p.x) and math.isfinite(p.y)):
+            continue
+        if out and math.hypot(p.x - out[-1].x, p.y - out[-1].y) < 1e-6:
+            out[-1] = p
+        else:
+            out.append(p)
+    return tuple(out)
+
+
+def _wait_for_pose(
+    state: GuidanceState, now_s: float, events: list[GuidanceEvent], pose: Pose2D | None
+) -> tuple[GuidanceState, GuidanceOutput]:
+    resume = state.resume_mode if state.mode is Mode.WAITING_POSE else state.mode
+    if resume in (Mode.TURNING, Mode.ALIGNING):
+        resume = Mode.FOLLOWING
+    age = "no pose yet" if pose is None else f"pose {now_s - pose.t:.2f} s old"
+    stopped = Twist2D(t=now_s)
+    new = replace(
+        state,
+        mode=Mode.WAITING_POSE,
+        resume_mode=resume,
+        last_cmd=stopped,
+        progress_s=now_s,
+        message=f"waiting for a fresh pose ({age})",
+    )
+    return _emit(new, stopped, events)
+
+
+def _segment_distance(
+    p: tuple[float, float], a: Pose2D, b: Pose2D
+) -> tuple[float, float, tuple[float, float]]:
+    """Distance from p to segment ab, the projection parameter t in [0, 1] and the closest point."""
+    dx, dy = b.x - a.x, b.y - a.y
+    length2 = dx * dx + dy * dy
+    t = 0.0 if length2 == 0.0 else ((p[0] - a.x) * dx + (p[1] - a.y) * dy) / length2
+    tc = min(max(t, 0.0), 1.0)
+    q = (a.x + tc * dx, a.y + tc * dy)
+    return math.hypot(p[0] - q[0], p[1] - q[1]), t, q
+
+
+def is_sharp(path: tuple[Pose2D, ...], k: int, cfg: GuidanceConfig) -> bool:
+    """True if interior vertex k turns more than the turn-in-place angle."""
+    if k <= 0 or k >= len(path) - 1:
+        return False
+    a, b, c = path[k - 1], path[k], path[k + 1]
+    turn = wrap_angle(math.atan2(c.y - b.y, c.x - b.x) - math.atan2(b.y - a.y, b.x - a.x))
+    return abs(turn) > cfg.turn_in_place_angle_rad
+
+
+def _advance_segment(state: GuidanceState, p: tuple[float, float], cfg: GuidanceConfig) -> int:
+    path, i = state.path, min(state.segment, len(state.path) - 2)
+    while i < len(path) - 2:
+        dist, t, _ = _segment_distance(p, path[i], path[i + 1])
+        end = path[i + 1]
+        if is_sharp(path, i + 1, cfg):
+            passed = t >= 1.0 or math.hypot(p[0] - end.x, p[1] - end.y) < cfg.corner_reach_m
+        else:
+            next_dist = _segment_distance(p, path[i + 1], path[i + 2])[0]
+            passed = t >= 1.0 or next_dist < dist
+        if not passed:
+            break
+        i += 1
+    return i
+
+
+def _locate(state: GuidanceState, pose: Pose2D, cfg: GuidanceConfig) -> _Track:
+    path = state.path
+    p = (pose.x, pose.y)
+    i = _advance_segment(state, p, cfg)
+    cross, _, q = _segment_distance(p, path[i], path[i + 1])
+    for j in range(i + 1, min(i + cfg.search_window, len(path) - 1)):
+        cross = min(cross, _segment_distance(p, path[j], path[j + 1])[0])
+    speed = abs(state.last_cmd.vx)
+    lookahead_m = min(cfg.lookahead_min_m + cfg.lookahead_time_s * speed, cfg.lookahead_max_m)
+    look, walked, stop_m, stop_is_goal = q, 0.0, 0.0, True
+    found = False
+    pos = q
+    for k in range(i + 1, len(path)):
+        end = (path[k].x, path[k].y)
+        seg = math.hypot(end[0] - pos[0], end[1] - pos[1])
+        if not found and walked + seg >= lookahead_m:
+            f = (lookahead_m - walked) / seg if seg > 0 else 0.0
+            look = (pos[0] + f * (end[0] - pos[0]), pos[1] + f * (end[1] - pos[1]))
+            found = True
+        walked += seg
+        pos = end
+        if is_sharp(path, k, cfg) or k == len(path) - 1:
+            if not found:
+                look = end
+            stop_m, stop_is_goal = walked, k == len(path) - 1
+            break
+    goal = path[-1]
+    return _Track(
+        segment=i,
+        cross_track_m=cross,
+        lookahead=look,
+        stop_distance_m=stop_m,
+        stop_is_goal=stop_is_goal,
+        goal_distance_m=math.hypot(goal.x - pose.x, goal.y - pose.y),
+    )
+
+
+def _request_replan(
+    state: GuidanceState,
+    reason: str,
+    cfg: GuidanceConfig,
+    now_s: float,
+    events: list[GuidanceEvent],
+    force: bool = False,
+) -> GuidanceState:
+    if not force and now_s - state.last_replan_s < cfg.replan_min_interval_s:
+        return state
+    events.append(GuidanceEvent("replan", reason))
+    return replace(state, replan_requests=state.replan_requests + 1, last_replan_s=now_s)
+
+
+def _check_stray(
+    state: GuidanceState, cfg: GuidanceConfig, now_s: float, events: list[GuidanceEvent]
+) -> GuidanceState:
+    if state.cross_track_m <= cfg.stray_distance_m:
+        return state
+    reason = f"strayed {state.cross_track_m:.2f} m from the path"
+    return _request_replan(state, reason, cfg, now_s, events)
+
+
+def _check_stuck(
+    state: GuidanceState,
+    pose: Pose2D,
+    cfg: GuidanceConfig,
+    now_s: float,
+    events: list[GuidanceEvent],
+) -> GuidanceState:
+    ref = state.progress_pose
+    if ref is None or _moved(ref, pose, cfg):
+        return replace(state, progress_pose=pose, progress_s=now_s)
+    if now_s - state.progress_s < cfg.stuck_time_s:
+        return state
+    if state.recoveries >= cfg.max_recoveries:
+        events.append(GuidanceEvent("failed", f"stuck after {state.recoveries} recoveries"))
+        return replace(state, mode=Mode.FAILED, recovery=None, message="failed: stuck")
+    events.append(GuidanceEvent("stuck", f"no progress for {now_s - state.progress_s:.1f} s"))
+    return replace(
+        state,
+        mode=Mode.RECOVERING,
+        recovery=Recovery("backoff", pose, now_s),
+        recoveries=state.recoveries + 1,
+        message="recovering: backing off",
+    )
+
+
+def _moved(ref: Pose2D, pose: Pose2D, cfg: GuidanceConfig) -> bool:
+    far = math.hypot(pose.x - ref.x, pose.y - ref.y) >= cfg.stuck_distance_m
+    return far or abs(wrap_angle(pose.theta - ref.theta)) >= cfg.stuck_angle_rad
+
+
+def _heading_to(pose: Pose2D, point: tuple[float, float]) -> float:
+    return wrap_angle(math.atan2(point[1] - pose.y, point[0] - pose.x) - pose.theta)
+
+
+def _turn_rate(error_rad: float, cfg: GuidanceConfig) -> float:
+    rate = min(cfg.turn_gain_per_s * abs(error_rad), cfg.max_angular_speed_rad_s)
+    return math.copysign(max(rate, cfg.min_angular_speed_rad_s), error_rad)
+
+
+def _recover(
+    state: GuidanceState,
+    pose: Pose2D,
+    track: _Track,
+    cfg: GuidanceConfig,
+    now_s: float,
+    events: list[GuidanceEvent],
+) -> tuple[GuidanceState, Twist2D]:
+    rec = state.recovery or Recovery("backoff", pose, now_s)
+    if rec.phase == "backoff":
+        backed = math.hypot(pose.x - rec.start.x, pose.y - rec.start.y)
+        if backed < cfg.backoff_distance_m and now_s - rec.start_s < cfg.backoff_timeout_s:
+            return replace(state, recovery=rec), Twist2D(-cfg.max_reverse_speed_m_s, 0.0, now_s)
+        rec = Recovery("rotate", pose, now_s)
+        state = replace(state, recovery=rec, message="recovering: turning to the path")
+    error = _heading_to(pose, track.lookahead)
+    if abs(error) > cfg.turn_exit_angle_rad and now_s - rec.start_s < cfg.recovery_rotate_timeout_s:
+        return state, Twist2D(0.0, _turn_rate(error, cfg), now_s)
+    state = _request_replan(state, "recovered from being stuck", cfg, now_s, events, force=True)
+    state = replace(
+        state,
+        mode=Mode.FOLLOWING,
+        recovery=None,
+        progress_pose=pose,
+        progress_s=now_s,
+        message="following",
+    )
+    return state, Twist2D(t=now_s)
+
+
+def _drive(
+    state: GuidanceState,
+    pose: Pose2D,
+    track: _Track,
+    cfg: GuidanceConfig,
+    now_s: float,
+    events: list[GuidanceEvent],
+) -> tuple[GuidanceState, Twist2D]:
+    goal = state.path[-1]
+    if _at_goal(state, pose, track, cfg):
+        return _align(state, pose, goal, cfg, now_s, events)
+    error = _heading_to(pose, track.lookahead)
+    turning = state.mode is Mode.TURNING
+    limit = cfg.turn_exit_angle_rad if turning else cfg.turn_in_place_angle_rad
+    if abs(error) > limit:
+        new = replace(state, mode=Mode.TURNING, message="turning in place")
+        return new, Twist2D(0.0, _turn_rate(error, cfg), now_s)
+    state = replace(state, mode=Mode.FOLLOWING, message="following")
+    return state, _pursue(pose, track, error, cfg, now_s)
+
+
+def _at_goal(state: GuidanceState, pose: Pose2D, track: _Track, cfg: GuidanceConfig) -> bool:
+    """Within tolerance, and (to stop near the centre) no more than a quarter of it to go."""
+    if track.segment != len(state.path) - 2:
+        return False
+    if state.mode is Mode.ALIGNING:
+        return track.goal_distance_m <= cfg.goal_leave_factor * cfg.goal_tolerance_m
+    if track.goal_distance_m > cfg.goal_tolerance_m:
+        return False
+    a, b = state.path[-2], state.path[-1]
+    length = max(math.hypot(b.x - a.x, b.y - a.y), 1e-9)
+    to_go_m = ((b.x - pose.x) * (b.x - a.x) + (b.y - pose.y) * (b.y - a.y)) / length
+    return to_go_m <= 0.25 * cfg.goal_tolerance_m
+
+
+def _pursue(
+    pose: Pose2D, track: _Track, error: float, cfg: GuidanceConfig, now_s: float
+) -> Twist2D:
+    look_m = max(math.hypot(track.lookahead[0] - pose.x, track.lookahead[1] - pose.y), 1e-3)
+    curvature = 2.0 * math.sin(error) / look_m
+    brake = 0.8 * cfg.max_accel_m_s2
+    if track.stop_is_goal:
+        end_speed, to_stop_m = 0.0, track.stop_distance_m
+    else:  # the corner counts as reached corner_reach_m before its vertex
+        end_speed = cfg.corner_speed_m_s
+        to_stop_m = max(track.stop_distance_m - cfg.corner_reach_m, 0.0)
+    speed = min(cfg.max_speed_m_s, math.sqrt(end_speed**2 + 2.0 * brake * to_stop_m))
+    speed = min(speed, end_speed + cfg.approach_gain_per_s * to_stop_m)
+    if abs(curvature) > 1e-9:
+        speed = min(speed, cfg.max_angular_speed_rad_s / abs(curvature))
+    speed = max(speed, cfg.min_speed_m_s)
+    return Twist2D(speed, speed * curvature, now_s)
+
+
+def _align(
+    state: GuidanceState,
+    pose: Pose2D,
+    goal: Pose2D,
+    cfg: GuidanceConfig,
+    now_s: float,
+    events: list[GuidanceEvent],
+) -> tuple[GuidanceState, Twist2D]:
+    error = 0.0 if not math.isfinite(goal.theta) else wrap_angle(goal.theta - pose.theta)
+    if abs(error) <= cfg.goal_heading_tolerance_rad:
+        events.append(GuidanceEvent("reached", f"goal reached ({state.distance_to_goal_m:.3f} m)"))
+        return replace(state, mode=Mode.REACHED, message="goal reached"), Twist2D(t=now_s)
+    new = replace(state, mode=Mode.ALIGNING, message="turning to the goal heading")
+    return new, Twist2D(0.0, _turn_rate(error, cfg), now_s)
+
+
+def _limit(
+    desired: Twist2D, last: Twist2D, cfg: GuidanceConfig, dt_s: float, now_s: float
+) -> Twist2D:
+    """Clamp the command to the speed limits and the step to the acceleration limits."""
+    vx = min(max(desired.vx, -cfg.max_reverse_speed_m_s), cfg.max_speed_m_s)
+    wz = min(max(desired.wz, -cfg.max_angular_speed_rad_s), cfg.max_angular_speed_rad_s)
+    dv, dw = cfg.max_accel_m_s2 * dt_s, cfg.max_angular_accel_rad_s2 * dt_s
+    vx = min(max(vx, last.vx - dv), last.vx + dv)
+    wz = min(max(wz, last.wz - dw), last.wz + dw)
+    return Twist2D(vx, wz, now_s)

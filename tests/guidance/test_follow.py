@@ -1,0 +1,300 @@
+"""The pure path tracker, closed-loop with a simulated unicycle (motor lag), on a stepped clock."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import pytest
+
+from botlab.types import Pose2D, Twist2D, wrap_angle
+from server.guidance.config import GuidanceConfig
+from server.guidance.follow import (
+    GuidanceEvent,
+    GuidanceInputs,
+    GuidanceState,
+    Mode,
+    step,
+)
+
+DT_S = 0.05
+CFG = GuidanceConfig()
+
+
+@dataclass
+class Unicycle:
+    """A differential robot: body speeds follow the command with a first-order lag."""
+
+    pose: Pose2D
+    tau_s: float = 0.08
+    vx: float = 0.0
+    wz: float = 0.0
+
+    def advance(self, cmd: Twist2D, dt_s: float) -> None:
+        k = dt_s / (self.tau_s + dt_s)
+        self.vx += k * (cmd.vx - self.vx)
+        self.wz += k * (cmd.wz - self.wz)
+        p = self.pose
+        theta = p.theta + self.wz * dt_s
+        mid = p.theta + 0.5 * self.wz * dt_s
+        self.pose = Pose2D(
+            p.x + self.vx * math.cos(mid) * dt_s,
+            p.y + self.vx * math.sin(mid) * dt_s,
+            wrap_angle(theta),
+            p.t + dt_s,
+        )
+
+
+@dataclass
+class Run:
+    poses: list[Pose2D] = field(default_factory=list)
+    cmds: list[Twist2D] = field(default_factory=list)
+    modes: list[Mode] = field(default_factory=list)
+    events: list[GuidanceEvent] = field(default_factory=list)
+    state: GuidanceState = field(default_factory=GuidanceState)
+
+
+def drive(path: list[Pose2D], start: Pose2D, cfg: GuidanceConfig = CFG, max_s: float = 60.0) -> Run:
+    bot = Unicycle(start)
+    run = Run()
+    new_path: tuple[Pose2D, ...] | None = tuple(path)
+    t = 0.0
+    while t < max_s:
+        run.state, out = step(run.state, GuidanceInputs(bot.pose, new_path), cfg, t)
+        new_path = None
+        run.poses.append(bot.pose)
+        run.cmds.append(out.cmd)
+        run.modes.append(run.state.mode)
+        run.events.extend(out.events)
+        if run.state.mode is Mode.REACHED:
+            break
+        bot.advance(out.cmd, DT_S)
+        t += DT_S
+    return run
+
+
+def assert_limits(run: Run, cfg: GuidanceConfig = CFG) -> None:
+    eps = 1e-9
+    prev = Twist2D()
+    for cmd in run.cmds:
+        assert -cfg.max_reverse_speed_m_s - eps <= cmd.vx <= cfg.max_speed_m_s + eps
+        assert abs(cmd.wz) <= cfg.max_angular_speed_rad_s + eps
+        if cmd.vx != 0.0 or prev.vx != 0.0:
+            assert abs(cmd.vx - prev.vx) <= cfg.max_accel_m_s2 * DT_S + 1e-6 or cmd.vx == 0.0
+        prev = cmd
+
+
+def final_errors(run: Run, goal: Pose2D) -> tuple[float, float]:
+    last = run.poses[-1]
+    return math.hypot(last.x - goal.x, last.y - goal.y), abs(wrap_angle(last.theta - goal.theta))
+
+
+def test_straight_path_reaches_goal_within_tolerance() -> None:
+    goal = Pose2D(2.0, 0.0, 0.0)
+    run = drive([Pose2D(0.0, 0.0), goal], Pose2D(0.0, 0.0, 0.0))
+    assert run.state.mode is Mode.REACHED
+    assert [e.kind for e in run.events] == ["reached"]
+    dist, heading = final_errors(run, goal)
+    assert dist <= CFG.goal_tolerance_m
+    assert heading <= CFG.goal_heading_tolerance_rad
+    assert max(c.vx for c in run.cmds) == pytest.approx(CFG.max_speed_m_s, rel=0.01)
+    assert_limits(run)
+
+
+def test_l_path_turns_in_place_at_the_corner_and_aligns_at_goal() -> None:
+    corner, goal = Pose2D(1.0, 0.0), Pose2D(1.0, 1.0, math.pi / 2)
+    run = drive([Pose2D(0.0, 0.0), corner, goal], Pose2D(0.0, 0.0, 0.0))
+    assert run.state.mode is Mode.REACHED
+    dist, heading = final_errors(run, goal)
+    assert dist <= CFG.goal_tolerance_m
+    assert heading <= CFG.goal_heading_tolerance_rad
+    turning = [
+        (p, c) for p, c, m in zip(run.poses, run.cmds, run.modes, strict=True) if m is Mode.TURNING
+    ]
+    assert turning, "the 90° corner should be taken by turning in place"
+    for pose, cmd in turning:
+        assert math.hypot(pose.x - corner.x, pose.y - corner.y) < 0.1
+        assert abs(cmd.vx) <= CFG.corner_speed_m_s + 1e-9
+    # never far from the two legs of the L
+    for p in run.poses:
+        assert min(abs(p.y) if p.x <= 1.0 else 9.0, abs(p.x - 1.0)) < 0.06
+    assert_limits(run)
+
+
+def test_smooth_gentle_curve_does_not_stop() -> None:
+    path = [Pose2D(0.1 * i, 0.2 * math.sin(0.1 * i)) for i in range(31)]
+    run = drive(path, Pose2D(0.0, 0.0, math.atan2(0.02, 0.1)))
+    assert run.state.mode is Mode.REACHED
+    assert Mode.TURNING not in run.modes[:-5]
+    cruise = [c.vx for c in run.cmds[20:-40]]
+    assert min(cruise) > 0.5 * CFG.max_speed_m_s
+    assert_limits(run)
+
+
+def test_goal_behind_turns_in_place_first() -> None:
+    goal = Pose2D(-1.0, 0.0, math.pi)
+    run = drive([Pose2D(0.0, 0.0), goal], Pose2D(0.0, 0.0, 0.0))
+    assert run.modes[0] is Mode.TURNING
+    first_follow = run.modes.index(Mode.FOLLOWING)
+    for cmd in run.cmds[:first_follow]:
+        assert cmd.vx == 0.0
+    assert final_errors(run, goal)[0] <= CFG.goal_tolerance_m
+
+
+def test_nan_goal_heading_means_any_heading() -> None:
+    goal = Pose2D(1.0, 0.0, math.nan)
+    run = drive([Pose2D(0.0, 0.0), goal], Pose2D(0.0, 0.0, 0.0))
+    assert run.state.mode is Mode.REACHED
+    assert Mode.ALIGNING not in run.modes
+
+
+def test_single_waypoint_path_starts_from_the_robot() -> None:
+    goal = Pose2D(0.5, 0.5, 0.0)
+    run = drive([goal], Pose2D(0.0, 0.0, 0.0))
+    assert run.state.mode is Mode.REACHED
+    assert final_errors(run, goal)[0] <= CFG.goal_tolerance_m
+
+
+def test_stale_pose_stops_and_waits_then_resumes() -> None:
+    path = (Pose2D(0.0, 0.0), Pose2D(2.0, 0.0))
+    state = GuidanceState()
+    pose = Pose2D(0.5, 0.0, 0.0, t=10.0)
+    state, out = step(state, GuidanceInputs(pose, path), CFG, 10.0)
+    state, out = step(state, GuidanceInputs(pose), CFG, 10.05)
+    assert out.cmd.vx > 0.0
+    state, out = step(state, GuidanceInputs(pose), CFG, 10.0 + CFG.stale_pose_timeout_s + 0.1)
+    assert state.mode is Mode.WAITING_POSE
+    assert (out.cmd.vx, out.cmd.wz) == (0.0, 0.0)
+    fresh = replace(pose, t=11.0)
+    state, out = step(state, GuidanceInputs(fresh), CFG, 11.0)
+    assert state.mode is Mode.FOLLOWING
+    assert out.cmd.vx > 0.0
+
+
+def test_no_pose_at_all_waits() -> None:
+    path = (Pose2D(0.0, 0.0), Pose2D(1.0, 0.0))
+    state, out = step(GuidanceState(), GuidanceInputs(None, path), CFG, 0.0)
+    assert state.mode is Mode.WAITING_POSE
+    assert out.cmd == Twist2D(t=0.0)
+
+
+def test_empty_path_stops_at_once() -> None:
+    new: tuple[Pose2D, ...] | None = (Pose2D(0.0, 0.0), Pose2D(2.0, 0.0))
+    state = GuidanceState()
+    t = 0.0
+    for _ in range(30):
+        state, out = step(state, GuidanceInputs(Pose2D(0.0, 0.0, 0.0, t), new), CFG, t)
+        new = None
+        t += DT_S
+    state, out = step(state, GuidanceInputs(Pose2D(0.0, 0.0, 0.0, t)), CFG, t)
+    assert out.cmd.vx > 0.2
+    state, out = step(state, GuidanceInputs(Pose2D(0.0, 0.0, 0.0, t), ()), CFG, t + DT_S)
+    assert state.mode is Mode.IDLE
+    assert (out.cmd.vx, out.cmd.wz) == (0.0, 0.0)
+
+
+def test_straying_asks_for_a_replan_at_most_every_interval() -> None:
+    path = (Pose2D(0.0, 0.0), Pose2D(3.0, 0.0))
+    state = GuidanceState()
+    replans = 0
+    t = 0.0
+    new: tuple[Pose2D, ...] | None = path
+    while t < 3.0:
+        off = Pose2D(0.2 * t, 0.6, 0.0, t)  # far off the path, but moving (not stuck)
+        state, out = step(state, GuidanceInputs(off, new), CFG, t)
+        new = None
+        replans += sum(e.kind == "replan" for e in out.events)
+        t += DT_S
+    expected = math.floor(3.0 / CFG.replan_min_interval_s) + 1
+    assert replans == expected
+    assert state.replan_requests == expected
+    assert state.cross_track_m == pytest.approx(0.6)
+
+
+def test_on_the_path_no_replan() -> None:
+    run = drive([Pose2D(0.0, 0.0), Pose2D(1.5, 0.0)], Pose2D(0.0, 0.0, 0.0))
+    assert all(e.kind != "replan" for e in run.events)
+
+
+def test_stuck_robot_backs_off_rotates_and_asks_for_a_replan() -> None:
+    path = (Pose2D(0.0, 0.0), Pose2D(2.0, 0.0), Pose2D(2.0, 1.0))
+    wall_x = 0.8
+    bot = Unicycle(Pose2D(0.0, 0.0, 0.0))
+    state = GuidanceState()
+    new: tuple[Pose2D, ...] | None = path
+    kinds: list[str] = []
+    modes: list[Mode] = []
+    cmds: list[Twist2D] = []
+    t = 0.0
+    while t < 30.0 and "replan" not in kinds:
+        state, out = step(state, GuidanceInputs(bot.pose, new), CFG, t)
+        new = None
+        kinds += [e.kind for e in out.events]
+        modes.append(state.mode)
+        cmds.append(out.cmd)
+        bot.advance(out.cmd, DT_S)
+        if bot.pose.x > wall_x:  # a wall the map does not know: the robot cannot pass it
+            bot.pose = replace(bot.pose, x=wall_x)
+            bot.vx = 0.0
+        t += DT_S
+    assert kinds[:2] == ["stuck", "replan"]
+    assert state.recoveries == 1
+    assert state.mode is Mode.FOLLOWING
+    recovering = [c for c, m in zip(cmds, modes, strict=True) if m is Mode.RECOVERING]
+    assert any(c.vx < 0.0 for c in recovering), "a recovery backs off first"
+    assert bot.pose.x < wall_x - 0.5 * CFG.backoff_distance_m
+
+
+def test_too_many_recoveries_fail_the_goal() -> None:
+    cfg = replace(CFG, max_recoveries=2)
+    path = (Pose2D(0.0, 0.0), Pose2D(2.0, 0.0))
+    state = GuidanceState()
+    new: tuple[Pose2D, ...] | None = path
+    kinds: list[str] = []
+    t = 0.0
+    pinned = Pose2D(0.0, 0.0, 0.0)  # wheels spin, nothing moves
+    while t < 60.0 and state.mode is not Mode.FAILED:
+        state, out = step(state, GuidanceInputs(replace(pinned, t=t), new), cfg, t)
+        new = None
+        kinds += [e.kind for e in out.events]
+        t += DT_S
+    assert state.mode is Mode.FAILED
+    assert kinds.count("stuck") == 2
+    assert kinds[-1] == "failed"
+    state, out = step(state, GuidanceInputs(replace(pinned, t=t)), cfg, t)
+    assert out.cmd == Twist2D(t=t)
+
+
+def test_new_path_to_same_goal_keeps_counters_new_goal_resets() -> None:
+    path = (Pose2D(0.0, 0.0), Pose2D(3.0, 0.0))
+    pose = Pose2D(0.0, 0.8, 0.0, 0.0)
+    state, _ = step(GuidanceState(), GuidanceInputs(pose, path), CFG, 0.0)
+    assert state.replan_requests == 1
+    state, _ = step(state, GuidanceInputs(replace(pose, t=0.1), path), CFG, 0.1)
+    assert state.replan_requests == 1
+    other = (Pose2D(0.0, 0.8), Pose2D(0.0, 3.0))
+    state, _ = step(state, GuidanceInputs(replace(pose, t=0.2), other), CFG, 0.2)
+    assert state.replan_requests == 0
+
+
+def test_mode_status_codes_match_guidance_status_t() -> None:
+    from lcmtypes import guidance_status_t
+
+    for name in ("IDLE", "FOLLOWING", "TURNING", "REACHED", "WAITING_POSE", "RECOVERING", "FAILED"):
+        assert Mode[name].status_code == getattr(guidance_status_t, name)
+    assert Mode.ALIGNING.status_code == guidance_status_t.TURNING
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [
+        {"max_speed_m_s": 0.0},
+        {"min_speed_m_s": 1.0},
+        {"turn_exit_angle_rad": 1.0},
+        {"lookahead_max_m": 0.01},
+        {"stale_pose_timeout_s": -1.0},
+    ],
+)
+def test_bad_config_is_refused(changes: dict[str, float]) -> None:
+    with pytest.raises(ValueError, match=r"GuidanceConfig|turn_exit"):
+        GuidanceConfig(**changes)  # type: ignore[arg-type]
