@@ -68,7 +68,7 @@ class GuidanceConfig:
     goal_leave_factor: float = 2.0
     stale_pose_timeout_s: float = 0.5
     max_dt_s: float = 0.2
-    stray_distance_m: float = 0.25
+    stray_distance_m: float = 0.15
     replan_min_interval_s: float = 2.0
     stuck_time_s: float = 4.0
     stuck_distance_m: float = 0.05

@@ -1,0 +1,72 @@
+"""Pose between SLAM fixes: the last SLAM pose carried forward by wheel odometry.
+
+SLAM poses come at the scan rate (about 8 Hz) and a little late; odometry comes at 25-50 Hz.
+The tracker steers on `map_T_odom ⊕ odom_now`, where `map_T_odom = slam ⊕ odom_at_slam⁻¹` is
+refreshed at every SLAM pose, with `odom_at_slam` interpolated in a short odometry history.
+The result keeps the SLAM fix's time stamp, so its age still says how old the last fix is.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass
+
+from botlab.types import Pose2D, wrap_angle
+
+
+@dataclass(frozen=True)
+class OdometryHistory:
+    """Recent odometry poses, oldest first (odometry frame, their `t` in s).
+
+    Attributes:
+        poses: The poses, sorted by time.
+        span_s: How much history to keep, s.
+    """
+
+    poses: tuple[Pose2D, ...] = ()
+    span_s: float = 2.0
+
+    def add(self, pose: Pose2D) -> OdometryHistory:
+        """This history with `pose` appended (out-of-order poses are dropped)."""
+        if self.poses and pose.t <= self.poses[-1].t:
+            return self
+        kept = [p for p in self.poses if pose.t - p.t <= self.span_s]
+        return OdometryHistory((*kept, pose), self.span_s)
+
+    def at(self, t_s: float) -> Pose2D | None:
+        """Odometry pose at time t_s, interpolated; None if t_s is outside the history."""
+        poses = self.poses
+        if not poses or t_s < poses[0].t - 1e-6 or t_s > poses[-1].t + 0.1:
+            return None
+        if t_s >= poses[-1].t:
+            return poses[-1]
+        k = bisect.bisect_left([p.t for p in poses], t_s)
+        if k == 0:
+            return poses[0]
+        a, b = poses[k - 1], poses[k]
+        f = (t_s - a.t) / (b.t - a.t)
+        return Pose2D(
+            a.x + f * (b.x - a.x),
+            a.y + f * (b.y - a.y),
+            wrap_angle(a.theta + f * wrap_angle(b.theta - a.theta)),
+            t_s,
+        )
+
+
+def map_from_odom(slam: Pose2D, odom_at_slam: Pose2D) -> Pose2D:
+    """The transform map_T_odom = slam ⊕ odom⁻¹ (both at the same instant)."""
+    return slam.compose(odom_at_slam.inverse())
+
+
+def fused_pose(slam: Pose2D, correction: Pose2D | None, odom_now: Pose2D | None) -> Pose2D:
+    """The robot's map pose now: correction ⊕ odom_now, or the SLAM pose without odometry.
+
+    The result carries the SLAM pose's time stamp (the age of the absolute fix).
+    """
+    if correction is None or odom_now is None or odom_now.t < slam.t:
+        return slam
+    p = correction.compose(odom_now)
+    if not (math.isfinite(p.x) and math.isfinite(p.y) and math.isfinite(p.theta)):
+        return slam
+    return Pose2D(p.x, p.y, p.theta, slam.t)

@@ -1,0 +1,279 @@
+"""`botlab node guidance`: follow CONTROLLER_PATH with the SLAM pose, publish MBOT_VEL_CMD.
+
+Subscribes CONTROLLER_PATH (path2D_t; empty = stop), SLAM_POSE (pose2D_t) and MBOT_ODOMETRY
+(pose2D_t, to carry the pose forward between SLAM fixes); publishes MBOT_VEL_CMD (twist2D_t)
+at `--rate-hz` while following (and a few zero twists when it stops, then nothing, so teleop is
+not overridden), GUIDANCE_STATUS (guidance_status_t) at `--status-hz`, and PATH_REQUEST
+(planner_request_t, same goal) when the tracker wants a replan.
+
+Time: the node runs on the bot's clock, not on the wall clock. "Now" is the newest utime seen on
+MBOT_ODOMETRY or SLAM_POSE, advanced by the wall time since it arrived (at 1×, so a clock that
+stops (a dead sim or bot) still makes the pose stale after the timeout). The tracker steps every
+1/rate_hz of that clock, so under `botlab sim --speed K` the node ticks K× faster in wall time
+and the control loop sees the same 20 Hz in sim time, whatever K is; pose staleness is judged
+in sim seconds too.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import signal
+import threading
+import time
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from botlab.bus import Bus
+from botlab.channels import (
+    CONTROLLER_PATH,
+    DEFAULT_LCM_URL,
+    GUIDANCE_STATUS,
+    MBOT_ODOMETRY,
+    MBOT_VEL_CMD,
+    PATH_REQUEST,
+    SLAM_POSE,
+)
+from botlab.codec import path_from_lcm, pose_from_lcm, pose_to_lcm, s_to_us, twist_to_lcm
+from botlab.types import Pose2D, Twist2D
+from lcmtypes import guidance_status_t, path2D_t, planner_request_t, pose2D_t
+from server.guidance.config import GuidanceConfig
+from server.guidance.follow import (
+    ACTIVE_MODES,
+    GuidanceInputs,
+    GuidanceOutput,
+    GuidanceState,
+    step,
+)
+from server.guidance.localize import OdometryHistory, fused_pose, map_from_odom
+
+log = logging.getLogger(__name__)
+
+STOP_REPEATS = 5
+"""Zero twists sent after the tracker stops commanding (in case one is lost)."""
+
+
+@dataclass
+class BotClock:
+    """The bot's clock as seen through message stamps, advanced by wall time between them."""
+
+    last_s: float | None = None
+    wall_at_last_s: float = 0.0
+
+    def observe(self, t_s: float, wall_s: float) -> None:
+        # Snap to the newest stamp even if the extrapolation ran ahead (a sim slower than real
+        # time), so poses do not look stale just because the machine is busy.
+        if self.last_s is None or t_s >= self.last_s:
+            self.last_s, self.wall_at_last_s = t_s, wall_s
+
+    def now(self, wall_s: float) -> float | None:
+        if self.last_s is None:
+            return None
+        return self.last_s + max(wall_s - self.wall_at_last_s, 0.0)
+
+
+@dataclass
+class NodeCounters:
+    """What the node did (for tests and the status message)."""
+
+    ticks: int = 0
+    commands: int = 0
+    statuses: int = 0
+    path_requests: int = 0
+    paths: int = 0
+
+
+@dataclass
+class GuidanceNode:
+    """The adapter: decode, step the pure tracker, encode, publish."""
+
+    bus: Bus
+    cfg: GuidanceConfig = field(default_factory=GuidanceConfig)
+    rate_hz: float = 20.0
+    status_hz: float = 10.0
+    use_odometry: bool = True
+    state: GuidanceState = field(default_factory=GuidanceState)
+    counters: NodeCounters = field(default_factory=NodeCounters)
+    clock: BotClock = field(default_factory=BotClock)
+    _lock: threading.Lock = field(default_factory=threading.Lock)
+    _slam: Pose2D | None = None
+    _correction: Pose2D | None = None
+    _odom: OdometryHistory = field(default_factory=OdometryHistory)
+    _new_path: tuple[Pose2D, ...] | None = None
+    _last_tick_s: float = -math.inf
+    _last_status_s: float = -math.inf
+    _stops_left: int = 0
+
+    def __post_init__(self) -> None:
+        self.bus.subscribe(CONTROLLER_PATH, path2D_t, self.on_path)
+        self.bus.subscribe(SLAM_POSE, pose2D_t, self.on_slam_pose)
+        if self.use_odometry:
+            self.bus.subscribe(MBOT_ODOMETRY, pose2D_t, self.on_odometry)
+
+    # --- handlers (called from Bus.handle) ---
+    def on_path(self, msg: path2D_t) -> None:
+        with self._lock:
+            self._new_path = tuple(path_from_lcm(msg))
+            self.counters.paths += 1
+        self.tick(time.monotonic(), force=True)
+
+    def on_slam_pose(self, msg: pose2D_t) -> None:
+        pose = pose_from_lcm(msg)
+        if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.theta)):
+            raise ValueError("SLAM_POSE with a non-finite value")
+        with self._lock:
+            self._slam = pose
+            odom = self._odom.at(pose.t)
+            self._correction = None if odom is None else map_from_odom(pose, odom)
+            self.clock.observe(pose.t, time.monotonic())
+
+    def on_odometry(self, msg: pose2D_t) -> None:
+        pose = pose_from_lcm(msg)
+        if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.theta)):
+            raise ValueError("MBOT_ODOMETRY with a non-finite value")
+        with self._lock:
+            self._odom = self._odom.add(pose)
+            self.clock.observe(pose.t, time.monotonic())
+
+    # --- the loop ---
+    def current_pose(self) -> Pose2D | None:
+        """The SLAM pose carried forward by odometry (stamped with the SLAM fix's time)."""
+        if self._slam is None:
+            return None
+        odom_now = self._odom.poses[-1] if self._odom.poses else None
+        return fused_pose(self._slam, self._correction, odom_now)
+
+    def tick(self, wall_s: float, force: bool = False) -> GuidanceOutput | None:
+        """Step the tracker if a control period of bot time has passed (or `force`)."""
+        with self._lock:
+            now_s = self.clock.now(wall_s)
+            if now_s is None:  # no stamp seen yet: only a new path (to wait on, or stop) steps
+                if not force:
+                    return None
+                now_s = max(self._last_tick_s, 0.0)
+            if not force and now_s - self._last_tick_s < 1.0 / self.rate_hz - 1e-6:
+                return None
+            self._last_tick_s = now_s
+            inputs = GuidanceInputs(self.current_pose(), self._new_path)
+            self._new_path = None
+            was_active = self.state.mode in ACTIVE_MODES
+            self.state, out = step(self.state, inputs, self.cfg, now_s)
+            self.counters.ticks += 1
+            if self.state.mode in ACTIVE_MODES:
+                self._stops_left = STOP_REPEATS
+            elif was_active or force:
+                self._stops_left = max(self._stops_left, STOP_REPEATS)
+            self._publish(out, now_s)
+            return out
+
+    def _publish(self, out: GuidanceOutput, now_s: float) -> None:
+        active = self.state.mode in ACTIVE_MODES
+        if active or self._stops_left > 0:
+            cmd = out.cmd if active else Twist2D(t=now_s)
+            self.bus.publish(MBOT_VEL_CMD, twist_to_lcm(replace(cmd, t=now_s)))
+            self.counters.commands += 1
+            if not active:
+                self._stops_left -= 1
+        for event in out.events:
+            log.info("guidance %s: %s", event.kind, event.reason)
+            if event.kind == "replan" and self.state.goal is not None:
+                self._request_path(self.state.goal, now_s)
+        if out.events or now_s - self._last_status_s >= 1.0 / self.status_hz:
+            self._last_status_s = now_s
+            self.bus.publish(GUIDANCE_STATUS, self.status_message(now_s))
+            self.counters.statuses += 1
+
+    def _request_path(self, goal: Pose2D, now_s: float) -> None:
+        msg = planner_request_t()
+        msg.utime = s_to_us(now_s)
+        msg.goal = pose_to_lcm(replace(goal, t=now_s))
+        msg.require_plan = True
+        self.bus.publish(PATH_REQUEST, msg)
+        self.counters.path_requests += 1
+
+    def status_message(self, now_s: float) -> guidance_status_t:
+        st = self.state
+        msg = guidance_status_t()
+        msg.utime = s_to_us(now_s)
+        msg.state = st.mode.status_code
+        goal = st.goal if st.goal is not None else Pose2D(math.nan, math.nan, math.nan)
+        msg.goal = pose_to_lcm(replace(goal, t=now_s))
+        msg.distance_to_goal_m = st.distance_to_goal_m if st.goal is not None else math.nan
+        msg.cross_track_m = st.cross_track_m
+        msg.replan_requests = st.replan_requests
+        msg.recoveries = st.recoveries
+        msg.message = st.message
+        return msg
+
+    def spin(self, stop: threading.Event) -> None:
+        """Handle messages and tick until `stop` is set."""
+        period_s = 1.0 / (4.0 * self.rate_hz)
+        while not stop.is_set():
+            self.bus.handle(period_s)
+            self.tick(time.monotonic())
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    d = GuidanceConfig()
+    parser.add_argument("--lcm-url", default=DEFAULT_LCM_URL, help="LCM URL (default %(default)s)")
+    parser.add_argument("--rate-hz", type=float, default=20.0, help="control rate, bot-clock Hz")
+    parser.add_argument("--status-hz", type=float, default=10.0, help="GUIDANCE_STATUS rate, Hz")
+    parser.add_argument("--max-speed", type=float, default=d.max_speed_m_s, help="m/s")
+    parser.add_argument(
+        "--max-angular-speed", type=float, default=d.max_angular_speed_rad_s, help="rad/s"
+    )
+    parser.add_argument("--max-accel", type=float, default=d.max_accel_m_s2, help="m/s²")
+    parser.add_argument("--goal-tolerance", type=float, default=d.goal_tolerance_m, help="m")
+    parser.add_argument(
+        "--goal-heading-tolerance-deg",
+        type=float,
+        default=math.degrees(d.goal_heading_tolerance_rad),
+        help="degrees",
+    )
+    parser.add_argument(
+        "--stale-pose-timeout", type=float, default=d.stale_pose_timeout_s, help="bot-clock s"
+    )
+    parser.add_argument(
+        "--no-odometry",
+        action="store_true",
+        help="steer on SLAM_POSE alone (do not carry it forward with MBOT_ODOMETRY)",
+    )
+
+
+def config_from_args(args: argparse.Namespace) -> GuidanceConfig:
+    """The tracker settings the command line asks for."""
+    return GuidanceConfig(
+        max_speed_m_s=args.max_speed,
+        max_angular_speed_rad_s=args.max_angular_speed,
+        max_accel_m_s2=args.max_accel,
+        goal_tolerance_m=args.goal_tolerance,
+        goal_heading_tolerance_rad=math.radians(args.goal_heading_tolerance_deg),
+        stale_pose_timeout_s=args.stale_pose_timeout,
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        cfg = config_from_args(args)
+    except ValueError as exc:
+        log.error("bad guidance settings: %s", exc)
+        return 2
+    node = GuidanceNode(
+        Bus(args.lcm_url),
+        cfg,
+        rate_hz=args.rate_hz,
+        status_hz=args.status_hz,
+        use_odometry=not args.no_odometry,
+    )
+    stop = threading.Event()
+
+    def _stop(*_: Any) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGINT, _stop)
+    log.info("guidance node on %s", args.lcm_url)
+    node.spin(stop)
+    node.bus.publish(MBOT_VEL_CMD, twist_to_lcm(Twist2D()))
+    return 0

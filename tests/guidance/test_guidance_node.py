@@ -1,0 +1,181 @@
+"""The guidance node over real LCM (own URL, ttl=0): pose + path in, MBOT_VEL_CMD out.
+
+The test pumps the node's bus and calls `tick` itself, so nothing depends on thread timing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from collections.abc import Iterator
+
+import pytest
+
+from botlab.bus import Bus
+from botlab.channels import (
+    CONTROLLER_PATH,
+    GUIDANCE_STATUS,
+    MBOT_ODOMETRY,
+    MBOT_VEL_CMD,
+    PATH_REQUEST,
+    SLAM_POSE,
+)
+from botlab.codec import path_to_lcm, pose_to_lcm
+from botlab.types import Pose2D
+from lcmtypes import guidance_status_t, planner_request_t, twist2D_t
+from server.guidance import node as guidance_node
+from server.guidance.follow import Mode
+from server.guidance.node import GuidanceNode
+
+
+class Harness:
+    """A guidance node, a publisher standing in for SLAM / bot / planner, and a listener."""
+
+    def __init__(self, url: str) -> None:
+        self.node = GuidanceNode(Bus(url))
+        self.tx = Bus(url)
+        self.rx = Bus(url)
+        self.cmds: list[twist2D_t] = []
+        self.statuses: list[guidance_status_t] = []
+        self.requests: list[planner_request_t] = []
+        self.rx.subscribe(MBOT_VEL_CMD, twist2D_t, self.cmds.append)
+        self.rx.subscribe(GUIDANCE_STATUS, guidance_status_t, self.statuses.append)
+        self.rx.subscribe(PATH_REQUEST, planner_request_t, self.requests.append)
+        self.t_s = 100.0
+
+    def pump(self, channel: str, count: int) -> None:
+        """Let the node handle `count` more messages on `channel` (waiting up to 2 s)."""
+        stats = self.node.bus.stats[channel]
+        want = stats.received + count
+        deadline = time.monotonic() + 2.0
+        while stats.received < want and time.monotonic() < deadline:
+            self.node.bus.handle(0.05)
+        assert stats.received >= want, f"node did not receive {channel}"
+
+    def listen(self) -> None:
+        self.rx.handle_pending(0.1)
+
+    def send_pose(self, pose: Pose2D, slam: bool = True) -> None:
+        """Odometry (identity frame) and, if `slam`, a SLAM pose, both stamped now."""
+        stamped = Pose2D(pose.x, pose.y, pose.theta, self.t_s)
+        self.tx.publish(MBOT_ODOMETRY, pose_to_lcm(stamped))
+        self.pump(MBOT_ODOMETRY, 1)
+        if slam:
+            self.tx.publish(SLAM_POSE, pose_to_lcm(stamped))
+            self.pump(SLAM_POSE, 1)
+
+    def send_path(self, path: list[Pose2D]) -> None:
+        self.tx.publish(CONTROLLER_PATH, path_to_lcm(path, self.t_s))
+        self.pump(CONTROLLER_PATH, 1)
+
+    def advance(self, dt_s: float = 0.05, pose: Pose2D | None = None, slam: bool = True) -> None:
+        self.t_s += dt_s
+        self.send_pose(pose or Pose2D(), slam)
+        self.node.tick(time.monotonic())
+
+
+@pytest.fixture
+def harness(lcm_url: str) -> Iterator[Harness]:
+    h = Harness(lcm_url)
+    yield h
+    for bus in (h.node.bus, h.tx, h.rx):
+        bus.stop()
+
+
+def test_path_and_pose_in_velocity_command_out(harness: Harness) -> None:
+    harness.send_pose(Pose2D())
+    harness.send_path([Pose2D(0.0, 0.0), Pose2D(2.0, 0.0, 0.0)])
+    for _ in range(10):
+        harness.advance()
+    harness.listen()
+    assert harness.cmds, "no MBOT_VEL_CMD"
+    assert harness.cmds[-1].vx > 0.1
+    # stamped on the bot's clock (plus the little wall time since the last stamp)
+    assert harness.cmds[-1].utime == pytest.approx(harness.t_s * 1e6, abs=50_000)
+    status = harness.statuses[-1]
+    assert status.state == guidance_status_t.FOLLOWING
+    assert (status.goal.x, status.goal.y) == (2.0, 0.0)
+    assert status.distance_to_goal_m == pytest.approx(2.0)
+
+
+def test_empty_path_sends_zero_twist_then_goes_quiet(harness: Harness) -> None:
+    harness.send_pose(Pose2D())
+    harness.send_path([Pose2D(0.0, 0.0), Pose2D(2.0, 0.0, 0.0)])
+    for _ in range(5):
+        harness.advance()
+    harness.send_path([])
+    harness.listen()
+    assert harness.node.state.mode is Mode.IDLE
+    assert (harness.cmds[-1].vx, harness.cmds[-1].wz) == (0.0, 0.0)
+    for _ in range(guidance_node.STOP_REPEATS + 5):
+        harness.advance()
+    harness.listen()
+    zeros = [c for c in harness.cmds if c.vx == 0.0 and c.wz == 0.0]
+    assert len(zeros) == guidance_node.STOP_REPEATS, "a few zero twists, then quiet"
+
+
+def test_stale_slam_pose_stops_the_robot(harness: Harness) -> None:
+    harness.send_pose(Pose2D())
+    harness.send_path([Pose2D(0.0, 0.0), Pose2D(2.0, 0.0, 0.0)])
+    for _ in range(5):
+        harness.advance()
+    # SLAM goes quiet while the bot's clock (odometry) runs on
+    for _ in range(round(harness.node.cfg.stale_pose_timeout_s / 0.05) + 3):
+        harness.advance(slam=False)
+    harness.listen()
+    assert harness.node.state.mode is Mode.WAITING_POSE
+    assert (harness.cmds[-1].vx, harness.cmds[-1].wz) == (0.0, 0.0)
+    assert harness.statuses[-1].state == guidance_status_t.WAITING_POSE
+    harness.advance()
+    assert harness.node.state.mode is Mode.FOLLOWING
+
+
+def test_straying_sends_a_path_request_for_the_same_goal(harness: Harness) -> None:
+    harness.send_pose(Pose2D(0.0, 0.5, 0.0))
+    harness.send_path([Pose2D(0.0, 0.0), Pose2D(2.0, 0.0, 0.3)])
+    harness.advance(pose=Pose2D(0.0, 0.5, 0.0))
+    harness.listen()
+    assert len(harness.requests) == 1
+    goal = harness.requests[0].goal
+    assert (goal.x, goal.y) == (2.0, 0.0)
+    assert goal.theta == pytest.approx(0.3)
+    assert harness.requests[0].require_plan
+    assert harness.statuses[-1].replan_requests == 1
+
+
+def test_odometry_carries_the_pose_between_slam_fixes(harness: Harness) -> None:
+    harness.send_pose(Pose2D(1.0, 1.0, math.pi / 2))
+    harness.t_s += 0.1
+    # the wheels say the robot went 0.2 m forward since the SLAM fix
+    harness.send_pose(Pose2D(1.0, 1.2, math.pi / 2), slam=False)
+    pose = harness.node.current_pose()
+    assert pose is not None
+    assert (pose.x, pose.y) == pytest.approx((1.0, 1.2), abs=1e-6)
+    assert pose.t == pytest.approx(harness.t_s - 0.1)
+
+
+def test_malformed_bytes_are_dropped_and_counted(harness: Harness) -> None:
+    harness.send_pose(Pose2D())
+    for channel in (CONTROLLER_PATH, SLAM_POSE):
+        harness.tx.publish_bytes(channel, b"\x00\x01garbage")
+        harness.pump(channel, 1)
+        assert harness.node.bus.stats[channel].decode_errors == 1
+    bad = pose_to_lcm(Pose2D(math.nan, 0.0, 0.0, harness.t_s))
+    harness.tx.publish(SLAM_POSE, bad)
+    harness.pump(SLAM_POSE, 1)
+    assert harness.node.bus.stats[SLAM_POSE].handler_errors == 1
+    harness.send_path([Pose2D(0.0, 0.0), Pose2D(1.0, 0.0)])
+    harness.advance()
+    assert harness.node.state.mode is Mode.FOLLOWING
+
+
+def test_command_line_settings() -> None:
+    parser = argparse.ArgumentParser()
+    guidance_node.configure(parser)
+    args = parser.parse_args(["--max-speed", "0.2", "--goal-heading-tolerance-deg", "2"])
+    cfg = guidance_node.config_from_args(args)
+    assert cfg.max_speed_m_s == 0.2
+    assert cfg.goal_heading_tolerance_rad == pytest.approx(math.radians(2.0))
+    bad = parser.parse_args(["--max-speed", "-1"])
+    assert guidance_node.run(bad) == 2
