@@ -1,0 +1,429 @@
+"""The 3D view: a viser server showing what the ground station knows, in the map frame.
+
+The map is a textured plane on the floor (z = 0, the occupancy grid as an image), the robot a
+small cylinder with axes at its best pose (SLAM, else odometry), the current scan a point cloud
+at LIDAR height, the planned path and the trajectories line segments, the goal a marker. A click
+on the floor sets a goal through `set_goal`, the same action `POST /api/goal` uses.
+
+Usage (from the app lifespan)::
+
+    viz = Viz3D(state, set_goal, host=settings.host, port=settings.viser_port)
+    viz.start()          # viser in its own thread, plus a refresh thread at `rate_hz`
+    ...
+    viz.stop()
+
+The viser client connects to `viz.url`; the dashboard links to it (`GET /api/state`
+should report it as `viz3d_url`).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from botlab.types import LidarScan, Pose2D
+from server.state import GroundState
+
+log = logging.getLogger(__name__)
+
+GoalSetter = Callable[[float, float, "float | None"], object]
+"""`set_goal(x_m, y_m, theta_rad_or_None)`; raises (ValueError, HTTPException, ...) to refuse."""
+
+LIDAR_HEIGHT_M = 0.1
+"""Height of the scan point cloud above the floor (the MaeBot's RPLIDAR), m."""
+ROBOT_RADIUS_M = 0.05
+ROBOT_HEIGHT_M = 0.08
+
+_UNKNOWN_RGB = np.array([96, 102, 112], dtype=np.float64)
+_FREE_RGB = np.array([226, 230, 236], dtype=np.float64)
+_OCCUPIED_RGB = np.array([18, 20, 26], dtype=np.float64)
+_SOURCE_RGB: dict[str, tuple[int, int, int]] = {
+    "slam": (56, 189, 248),
+    "odometry": (245, 158, 11),
+    "truth": (34, 197, 94),
+}
+_SCAN_RGB = (244, 63, 94)
+_PATH_RGB = (167, 139, 250)
+_GOAL_RGB = (250, 204, 21)
+
+
+@dataclass(frozen=True)
+class Viz3DConfig:
+    """Options of the 3D view.
+
+    Attributes:
+        host: Address viser binds (loopback unless told otherwise).
+        port: viser HTTP + websocket port (0: any free port; see `Viz3D.port`).
+        rate_hz: Scene refresh rate, Hz (poses, scan, path; the map only when it changed).
+        trajectory_max_segments: Segments drawn per trajectory (older points are thinned).
+    """
+
+    host: str = "127.0.0.1"
+    port: int = 8080
+    rate_hz: float = 5.0
+    trajectory_max_segments: int = 2000
+
+
+# -- pure helpers (numpy in, numpy out) ---------------------------------------------------------
+
+
+def grid_image(cells: npt.NDArray[np.int8]) -> npt.NDArray[np.uint8]:
+    """RGB image of an occupancy grid.
+
+    Args:
+        cells: (H, W) int8 log-odds, row 0 = lowest y (-127 free ... +127 occupied, 0 unknown).
+
+    Returns:
+        (H, W, 3) uint8, row 0 = lowest y: viser draws an image's row 0 at the plane's -y
+        edge, so the grid needs no flip.
+    """
+    v = np.asarray(cells, dtype=np.float64)[..., None] / 127.0
+    free = np.clip(-v, 0.0, 1.0)
+    occ = np.clip(v, 0.0, 1.0)
+    rgb = (
+        _UNKNOWN_RGB
+        + np.sqrt(free) * (_FREE_RGB - _UNKNOWN_RGB)
+        + occ * (_OCCUPIED_RGB - _UNKNOWN_RGB)
+    )
+    return np.clip(np.rint(rgb), 0, 255).astype(np.uint8)
+
+
+def floor_hit(
+    ray_origin: tuple[float, float, float],
+    ray_direction: tuple[float, float, float],
+    floor_z_m: float = 0.0,
+) -> tuple[float, float] | None:
+    """Where a click ray meets the floor plane z = `floor_z_m`.
+
+    Returns:
+        (x, y) in metres, or None if the ray is parallel to the floor, points away from it
+        or carries non-finite numbers.
+    """
+    o = np.asarray(ray_origin, dtype=np.float64)
+    d = np.asarray(ray_direction, dtype=np.float64)
+    if o.shape != (3,) or d.shape != (3,) or not (np.isfinite(o).all() and np.isfinite(d).all()):
+        return None
+    if abs(d[2]) < 1e-9:
+        return None
+    s = (floor_z_m - o[2]) / d[2]
+    if s <= 0:
+        return None
+    p = o + s * d
+    return float(p[0]), float(p[1])
+
+
+def scan_points(
+    scan: LidarScan, pose: Pose2D, z_m: float = LIDAR_HEIGHT_M
+) -> npt.NDArray[np.float32]:
+    """The scan's returns in the map frame.
+
+    Args:
+        scan: Ranges (m, 0 or non-finite = no return) and beam angles (rad, robot frame).
+        pose: Pose the scan was taken at (map frame).
+        z_m: Height of the points, m.
+
+    Returns:
+        (N, 3) float32, one row per valid return.
+    """
+    r = np.asarray(scan.ranges_m, dtype=np.float64)
+    th = np.asarray(scan.thetas_rad, dtype=np.float64)
+    ok = np.isfinite(r) & np.isfinite(th) & (r > 0)
+    a = th[ok] + pose.theta
+    out = np.empty((int(ok.sum()), 3), dtype=np.float32)
+    out[:, 0] = pose.x + r[ok] * np.cos(a)
+    out[:, 1] = pose.y + r[ok] * np.sin(a)
+    out[:, 2] = z_m
+    return out
+
+
+def polyline_segments(
+    xy: npt.NDArray[np.float64], z_m: float, max_segments: int | None = None
+) -> npt.NDArray[np.float32]:
+    """Line segments joining consecutive points.
+
+    Args:
+        xy: (N, 2) points, m.
+        z_m: Height of the segments, m.
+        max_segments: Thin the points (keeping the last) so at most this many segments remain.
+
+    Returns:
+        (max(N-1, 0), 2, 3) float32 start/end points, as `add_line_segments` wants.
+    """
+    pts = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    if max_segments is not None and len(pts) > max_segments + 1:
+        idx = np.unique(np.linspace(0, len(pts) - 1, max_segments + 1).round().astype(int))
+        pts = pts[idx]
+    if len(pts) < 2:
+        return np.zeros((0, 2, 3), dtype=np.float32)
+    seg = np.empty((len(pts) - 1, 2, 3), dtype=np.float32)
+    seg[:, 0, :2] = pts[:-1]
+    seg[:, 1, :2] = pts[1:]
+    seg[:, :, 2] = z_m
+    return seg
+
+
+def yaw_wxyz(theta_rad: float) -> tuple[float, float, float, float]:
+    """Quaternion (w, x, y, z) of a rotation by `theta_rad` about +z."""
+    return (math.cos(theta_rad / 2), 0.0, 0.0, math.sin(theta_rad / 2))
+
+
+# -- the viser adapter ---------------------------------------------------------------------------
+
+
+class Viz3D:
+    """The viser server and the thread that keeps its scene in step with `GroundState`."""
+
+    def __init__(
+        self,
+        state: GroundState,
+        set_goal: GoalSetter,
+        config: Viz3DConfig | None = None,
+        **options: Any,
+    ) -> None:
+        """Build the view (nothing runs until `start`).
+
+        Args:
+            state: The ground state to show (read only).
+            set_goal: The action behind `POST /api/goal`, called on a floor click.
+            config: Options; keyword `options` (host, port, rate_hz, ...) override its fields.
+        """
+        base = config or Viz3DConfig()
+        self.config = Viz3DConfig(**{**base.__dict__, **options})
+        self.state = state
+        self.set_goal = set_goal
+        self._server: Any = None
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._wake = threading.Event()
+        self._map_version = -1
+        self._scan_t: float | None = None
+        self._path_key: tuple[Any, ...] | None = None
+        self._goal_key: Pose2D | bool | None = False
+        self._traj_len: dict[str, int] = {}
+        self._robot: Any = None
+        self.clicks = 0
+        self.refreshes = 0
+
+    @classmethod
+    def from_settings(cls, settings: Any, state: GroundState, set_goal: GoalSetter) -> Viz3D:
+        """The view as `server.config.Settings` asks: `host`, `viser_port`."""
+        return cls(state, set_goal, host=settings.host, port=settings.viser_port)
+
+    @property
+    def port(self) -> int:
+        """The port viser bound (differs from the configured one for port 0 or a busy port)."""
+        if self._server is None:
+            return self.config.port
+        return int(self._server.get_port())
+
+    @property
+    def url(self) -> str:
+        host = self.config.host
+        shown = f"[{host}]" if ":" in host else host
+        return f"http://{shown}:{self.port}"
+
+    def start(self) -> None:
+        """Start viser (its own thread) and the refresh thread."""
+        import viser
+
+        self._server = viser.ViserServer(
+            host=self.config.host, port=self.config.port, verbose=False
+        )
+        self._server.gui.configure_theme(dark_mode=True, show_share_button=False)
+        self._build_scene()
+        self._server.scene.on_click()(self._on_click)
+        self._server.on_client_connect(self._on_connect)
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="viz3d", daemon=True)
+        self._thread.start()
+        self.state.add_listener(self._on_state)
+        log.info("3D view at %s", self.url)
+
+    def stop(self) -> None:
+        """Stop the refresh thread and viser; safe to call twice."""
+        self.state.remove_listener(self._on_state)
+        self._stop.set()
+        self._wake.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5)
+            self._thread = None
+        if self._server is not None:
+            self._server.stop()
+            self._server = None
+
+    # -- internals ---------------------------------------------------------------------------
+
+    def _on_state(self, kind: str) -> None:
+        if kind in ("map", "path", "goal"):
+            self._wake.set()
+
+    def _run(self) -> None:
+        period_s = 1.0 / self.config.rate_hz
+        while not self._stop.is_set():
+            try:
+                self.refresh()
+            except Exception:  # a bad frame must not end the view
+                log.exception("3D view refresh failed")
+            self._wake.wait(period_s)
+            self._wake.clear()
+
+    def _build_scene(self) -> None:
+        scene = self._server.scene
+        scene.set_up_direction("+z")
+        scene.add_grid(
+            "/grid", width=20.0, height=20.0, cell_size=0.5, plane="xy", position=(0.0, 0.0, -0.002)
+        )
+        self._robot = scene.add_frame("/robot", axes_length=0.12, axes_radius=0.006, visible=False)
+        scene.add_cylinder(
+            "/robot/body",
+            radius=ROBOT_RADIUS_M,
+            height=ROBOT_HEIGHT_M,
+            color=_SOURCE_RGB["slam"],
+            wxyz=(math.cos(math.pi / 4), math.sin(math.pi / 4), 0.0, 0.0),
+            position=(0.0, 0.0, ROBOT_HEIGHT_M / 2),
+        )
+
+    def _on_connect(self, client: Any) -> None:
+        """Point a new client's camera down at the map, from behind-left, 45 degrees up."""
+        layer = self.state.map_layer()
+        cx, cy, span = 0.0, 0.0, 4.0
+        if layer is not None:
+            h, w = layer.cells.shape
+            span = max(w, h) * layer.cell_size_m
+            cx = layer.origin_x_m + w * layer.cell_size_m / 2
+            cy = layer.origin_y_m + h * layer.cell_size_m / 2
+        client.camera.up_direction = (0.0, 0.0, 1.0)
+        client.camera.position = (cx, cy - 0.8 * span, 0.9 * span)
+        client.camera.look_at = (cx, cy, 0.0)
+
+    def _on_click(self, event: Any) -> None:
+        hit = floor_hit(tuple(event.ray_origin), tuple(event.ray_direction))
+        if hit is None:
+            return
+        self.clicks += 1
+        x, y = hit
+        try:
+            self.set_goal(x, y, None)
+        except Exception as err:  # the goal action refuses with a reason; show it
+            detail = getattr(err, "detail", None) or str(err)
+            log.info("3D view goal (%.2f, %.2f) refused: %s", x, y, detail)
+            _notify(event, "Goal refused", str(detail))
+            return
+        _notify(event, "Goal set", f"x {x:.2f} m, y {y:.2f} m")
+        self._wake.set()
+
+    def refresh(self) -> None:
+        """Push what changed since the last call to the scene (called by the refresh thread)."""
+        if self._server is None:
+            return
+        self.refreshes += 1
+        scene = self._server.scene
+        self._refresh_map(scene)
+        self._refresh_robot()
+        self._refresh_scan(scene)
+        self._refresh_path(scene)
+        self._refresh_goal(scene)
+        self._refresh_trajectories(scene)
+
+    def _refresh_map(self, scene: Any) -> None:
+        layer = self.state.map_layer()
+        if layer is None or layer.version == self._map_version:
+            return
+        self._map_version = layer.version
+        h, w = layer.cells.shape
+        width_m, height_m = w * layer.cell_size_m, h * layer.cell_size_m
+        scene.add_image(
+            "/map",
+            grid_image(layer.cells),
+            width_m,
+            height_m,
+            format="png",
+            position=(layer.origin_x_m + width_m / 2, layer.origin_y_m + height_m / 2, 0.0),
+            cast_shadow=False,
+            receive_shadow=False,
+        )
+
+    def _refresh_robot(self) -> None:
+        best = self.state.best_pose()
+        if best is None or self._robot is None:
+            return
+        _, pose = best
+        self._robot.position = (pose.x, pose.y, 0.0)
+        self._robot.wxyz = yaw_wxyz(pose.theta)
+        self._robot.visible = True
+
+    def _refresh_scan(self, scene: Any) -> None:
+        latest = self.state.latest_scan()
+        if latest is None:
+            return
+        scan, pose = latest
+        if scan.t == self._scan_t:
+            return
+        self._scan_t = scan.t
+        if pose is None:
+            best = self.state.best_pose()
+            if best is None:
+                return
+            pose = best[1]
+        pts = scan_points(scan, pose)
+        scene.add_point_cloud("/scan", pts, _SCAN_RGB, point_size=0.025, point_shape="circle")
+
+    def _refresh_path(self, scene: Any) -> None:
+        path = self.state.current_path()
+        key = tuple((p.x, p.y) for p in path)
+        if key == self._path_key:
+            return
+        self._path_key = key
+        seg = polyline_segments(np.array(key, dtype=np.float64).reshape(-1, 2), 0.02)
+        if len(seg) == 0:
+            scene.add_line_segments(
+                "/path", np.zeros((1, 2, 3), np.float32), _PATH_RGB, visible=False
+            )
+            return
+        scene.add_line_segments("/path", seg, _PATH_RGB, thickness=0.02)
+
+    def _refresh_goal(self, scene: Any) -> None:
+        goal = self.state.current_goal()
+        if goal == self._goal_key:
+            return
+        self._goal_key = goal
+        if goal is None:
+            scene.add_frame("/goal", visible=False)
+            return
+        scene.add_frame(
+            "/goal",
+            axes_length=0.15,
+            axes_radius=0.008,
+            origin_radius=0.03,
+            origin_color=_GOAL_RGB,
+            position=(goal.x, goal.y, 0.0),
+            wxyz=yaw_wxyz(goal.theta if math.isfinite(goal.theta) else 0.0),
+        )
+
+    def _refresh_trajectories(self, scene: Any) -> None:
+        for source, rgb in _SOURCE_RGB.items():
+            points = self.state.trajectory(source)  # type: ignore[arg-type]
+            if len(points) == self._traj_len.get(source):
+                continue
+            self._traj_len[source] = len(points)
+            xy = np.array([(p[1], p[2]) for p in points], dtype=np.float64).reshape(-1, 2)
+            seg = polyline_segments(xy, 0.01, self.config.trajectory_max_segments)
+            if len(seg):
+                scene.add_line_segments(f"/trajectory/{source}", seg, rgb, thickness=0.012)
+
+
+def _notify(event: Any, title: str, body: str) -> None:
+    client = getattr(event, "client", None)
+    if client is None:
+        return
+    try:
+        client.add_notification(title, body, auto_close_seconds=3.0)
+    except Exception:  # notifications are cosmetic
+        log.debug("notification failed", exc_info=True)

@@ -1,0 +1,190 @@
+"""The 3D view: its pure helpers, and a real viser server driven by a client speaking viser's
+wire protocol (msgpack messages over a websocket, subprotocol `viser-v<version>`)."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import threading
+import time
+import urllib.request
+from typing import Any
+
+import msgspec
+import numpy as np
+import pytest
+import viser
+import websockets
+import zstandard
+
+from botlab.types import LidarScan, OccupancyGrid, Pose2D
+from server.state import GroundState
+from server.viz3d import Viz3D, floor_hit, grid_image, polyline_segments, scan_points, yaw_wxyz
+
+
+def test_grid_image_shades_free_unknown_occupied_and_keeps_row_order() -> None:
+    cells = np.array([[-127, 0, 127], [127, 127, 127]], dtype=np.int8)
+    img = grid_image(cells)
+    assert img.shape == (2, 3, 3) and img.dtype == np.uint8
+    free, unknown, occupied = (int(img[0, i].sum()) for i in range(3))
+    assert free > unknown > occupied
+    # row 0 (lowest y) stays row 0: viser draws image row 0 at the plane's -y edge
+    assert (img[1] == img[0, 2]).all()
+
+
+def test_floor_hit_intersects_z0_and_refuses_rays_that_miss() -> None:
+    assert floor_hit((1.0, 2.0, 5.0), (0.0, 0.0, -1.0)) == pytest.approx((1.0, 2.0))
+    x, y = floor_hit((0.0, 0.0, 2.0), (1.0, 1.0, -1.0))  # type: ignore[misc]
+    assert (x, y) == pytest.approx((2.0, 2.0))
+    assert floor_hit((0.0, 0.0, 2.0), (0.0, 0.0, 1.0)) is None  # looking up
+    assert floor_hit((0.0, 0.0, 2.0), (1.0, 0.0, 0.0)) is None  # parallel
+    assert floor_hit((math.nan, 0.0, 2.0), (0.0, 0.0, -1.0)) is None
+
+
+def test_scan_points_are_in_the_map_frame_and_skip_missing_returns() -> None:
+    scan = LidarScan(
+        t=1.0,
+        ranges_m=np.array([1.0, 0.0, math.nan, 2.0]),
+        thetas_rad=np.array([0.0, 1.0, 2.0, math.pi / 2]),
+        times_s=np.zeros(4),
+        intensities=np.zeros(4),
+    )
+    pose = Pose2D(1.0, 2.0, math.pi / 2, 1.0)
+    pts = scan_points(scan, pose, z_m=0.1)
+    assert pts.shape == (2, 3)
+    assert pts[0] == pytest.approx([1.0, 3.0, 0.1], abs=1e-6)  # 1 m ahead = +y
+    assert pts[1] == pytest.approx([-1.0, 2.0, 0.1], abs=1e-6)  # 2 m to the left = -x
+
+
+def test_polyline_segments_join_points_and_thin_long_traces() -> None:
+    xy = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
+    seg = polyline_segments(xy, 0.5)
+    assert seg.shape == (2, 2, 3)
+    assert seg[1, 0] == pytest.approx([1.0, 0.0, 0.5])
+    assert seg[1, 1] == pytest.approx([1.0, 1.0, 0.5])
+    assert polyline_segments(xy[:1], 0.0).shape == (0, 2, 3)
+    long = np.stack([np.arange(1000.0), np.zeros(1000)], axis=1)
+    thin = polyline_segments(long, 0.0, max_segments=50)
+    assert len(thin) <= 50
+    assert thin[0, 0, 0] == 0.0 and thin[-1, 1, 0] == 999.0  # ends kept
+
+
+def test_yaw_wxyz_rotates_about_z() -> None:
+    w, x, y, z = yaw_wxyz(math.pi / 2)
+    assert (x, y) == (0.0, 0.0)
+    assert w == pytest.approx(math.sqrt(0.5)) and z == pytest.approx(math.sqrt(0.5))
+
+
+# -- a real viser server ------------------------------------------------------------------------
+
+
+def _decode_window(raw: bytes) -> list[dict[str, Any]]:
+    """One server -> client websocket message: [u64 size][u64 zsize][zstd msgpack][binary]."""
+    size = int.from_bytes(raw[0:8], "little")
+    zsize = int.from_bytes(raw[8:16], "little")
+    inner = zstandard.ZstdDecompressor().decompress(raw[16 : 16 + zsize], max_output_size=size)
+    messages: list[dict[str, Any]] = msgspec.msgpack.decode(inner)["messages"]
+    return messages
+
+
+CAMERA = {
+    # viser counts a client as connected (and dispatches its clicks) after its first camera
+    "type": "ViewerCameraMessage",
+    "wxyz": [1.0, 0.0, 0.0, 0.0],
+    "position": [0.0, 0.0, 5.0],
+    "fov": 1.0,
+    "near": 0.01,
+    "far": 100.0,
+    "image_height": 600,
+    "image_width": 800,
+    "look_at": [0.0, 0.0, 0.0],
+    "up_direction": [0.0, 0.0, 1.0],
+}
+
+
+async def _click(url: str, ray_origin: tuple[float, float, float], seconds: float) -> list[str]:
+    """Connect as a viser client, collect scene messages, send one floor click."""
+    seen: list[str] = []
+    ws_url = url.replace("http://", "ws://")
+    async with websockets.connect(ws_url, subprotocols=[f"viser-v{viser.__version__}"]) as ws:
+        await ws.send(msgspec.msgpack.encode(CAMERA))
+        await asyncio.sleep(0.3)
+        deadline = time.monotonic() + seconds
+        clicked = False
+        while time.monotonic() < deadline:
+            try:
+                raw = await asyncio.wait_for(ws.recv(), timeout=0.2)
+            except TimeoutError:
+                raw = None
+            if isinstance(raw, bytes):
+                seen += [f"{m['type']}:{m.get('name', '')}" for m in _decode_window(raw)]
+            if not clicked and any(s.startswith("ImageMessage:/map") for s in seen):
+                click = {
+                    "type": "ScenePointerMessage",
+                    "event_type": "click",
+                    "ray_origin": list(ray_origin),
+                    "ray_direction": [0.0, 0.0, -1.0],
+                    "screen_pos": [[0.5, 0.5]],
+                    "modifier": None,
+                }
+                await ws.send(msgspec.msgpack.encode(click))
+                clicked = True
+    return seen
+
+
+def _grid_state() -> GroundState:
+    state = GroundState()
+    cells = np.zeros((80, 100), dtype=np.int8)
+    cells[:, :5] = 127
+    grid = OccupancyGrid(cells, -1.0, -1.0, 0.05, 0.0)
+    with state.lock:
+        state.set_map(grid)
+        state.set_pose("odometry", Pose2D(0.5, 0.5, 0.3, 0.0))
+        state.notify("map")
+    return state
+
+
+def test_viser_view_serves_its_client_publishes_the_map_and_a_floor_click_sets_a_goal() -> None:
+    state = _grid_state()
+    goals: list[tuple[float, float, float | None]] = []
+    got = threading.Event()
+
+    def set_goal(x: float, y: float, theta: float | None) -> None:
+        goals.append((x, y, theta))
+        got.set()
+
+    viz = Viz3D(state, set_goal, port=0, rate_hz=20.0)
+    viz.start()
+    try:
+        with urllib.request.urlopen(viz.url, timeout=10) as resp:
+            body = resp.read().decode()
+        assert resp.status == 200 and "<html" in body.lower()
+        seen = asyncio.run(_click(viz.url, (1.25, 0.75, 4.0), seconds=4.0))
+        assert got.wait(5.0), f"no goal; scene messages seen: {sorted(set(seen))[:20]}"
+        assert goals[0] == (pytest.approx(1.25), pytest.approx(0.75), None)
+        assert "FrameMessage:/robot" in seen
+    finally:
+        viz.stop()
+
+
+def test_a_refused_goal_does_not_break_the_view() -> None:
+    state = _grid_state()
+    calls: list[float] = []
+
+    def refuse(x: float, y: float, theta: float | None) -> None:
+        calls.append(x)
+        raise ValueError("goal outside the map")
+
+    viz = Viz3D(state, refuse, port=0, rate_hz=20.0)
+    viz.start()
+    try:
+        asyncio.run(_click(viz.url, (50.0, 50.0, 4.0), seconds=2.0))
+        deadline = time.monotonic() + 3
+        while not calls and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert calls == [50.0]
+        refreshes = viz.refreshes
+        time.sleep(0.3)
+        assert viz.refreshes > refreshes  # the refresh thread lives on
+    finally:
+        viz.stop()

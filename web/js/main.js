@@ -1,0 +1,135 @@
+// Dashboard entry point: one websocket, one store, the panels wired to it.
+
+import { del, get, post, toast } from "./api.js";
+import { MapFrames } from "./mapgrid.js";
+import { MapView } from "./mapview.js";
+import { PidPanel } from "./pid.js";
+import { PolarPlot } from "./polar.js";
+import { Store } from "./state.js";
+import { showConnection, showNodes, showPose, showRates, showStatus } from "./status.js";
+import { Teleop } from "./teleop.js";
+import { Link, wsUrl } from "./ws.js";
+
+const $ = (id) => document.getElementById(id);
+const store = new Store();
+const frames = new MapFrames();
+const link = new Link(wsUrl());
+
+async function setGoal(x, y, theta) {
+  const body = { x, y };
+  if (theta !== null && theta !== undefined) body.theta = theta;
+  try {
+    await post("/api/goal", body);
+    store.goal = { x, y, theta: theta ?? null }; // the server's `goal` frame confirms it
+    mapView.invalidate();
+    toast(`goal ${x.toFixed(2)}, ${y.toFixed(2)}${theta !== null && theta !== undefined ? `, ${((theta * 180) / Math.PI).toFixed(0)}°` : ""}`);
+  } catch (err) {
+    toast(`goal refused: ${err.detail || err.message}`, true);
+  }
+}
+
+function setPose(x, y, theta) {
+  if (!link.send({ type: "set_pose", x, y, theta })) { toast("not connected", true); return; }
+  toast(`pose estimate ${x.toFixed(2)}, ${y.toFixed(2)}, ${((theta * 180) / Math.PI).toFixed(0)}°`);
+  selectMode("goal");
+}
+
+const mapView = new MapView($("map"), store, frames, {
+  setGoal,
+  setPose,
+  onCursor: (p) => {
+    const v = p ? frames.map.valueAt(p[0], p[1]) : null;
+    $("map-cursor").textContent = p ? `${p[0].toFixed(2)}, ${p[1].toFixed(2)} m${v === null ? "" : ` · ${v}`}` : "";
+  },
+  onFollowChange: (on) => $("btn-follow").classList.toggle("active", on),
+});
+const polar = new PolarPlot($("polar"));
+const pid = new PidPanel(document.querySelector(".panel-pid"));
+new Teleop(document.querySelector(".panel-teleop"), {
+  velocity: (vx, wz) => link.send({ type: "velocity", vx, wz }) || post("/api/velocity", { vx, wz }).catch(() => {}),
+  stop: () => link.send({ type: "stop" }) || post("/api/stop").catch(() => {}),
+});
+
+function selectMode(mode) {
+  mapView.mode = mode;
+  $("mode-goal").classList.toggle("active", mode === "goal");
+  $("mode-pose").classList.toggle("active", mode === "pose");
+  $("map-hint").innerHTML = mode === "pose"
+    ? "<b>drag</b> from the robot's position toward its heading to set the pose estimate · <b>right/middle-drag</b> or <b>shift-drag</b> pan · <b>Esc</b> cancel"
+    : "<b>click</b> goal · <b>drag</b> goal + heading · <b>right/middle-drag</b> or <b>shift-drag</b> pan · <b>wheel</b> zoom · <b>F</b> fit";
+}
+
+// toolbar
+$("mode-goal").addEventListener("click", () => selectMode("goal"));
+$("mode-pose").addEventListener("click", () => selectMode("pose"));
+$("btn-fit").addEventListener("click", () => mapView.fit());
+$("btn-follow").addEventListener("click", () => {
+  mapView.follow = !mapView.follow;
+  $("btn-follow").classList.toggle("active", mapView.follow);
+  mapView.invalidate();
+});
+$("btn-cancel-goal").addEventListener("click", async () => {
+  try { await del("/api/goal"); store.goal = null; mapView.invalidate(); } catch (err) { toast(`clear goal: ${err.detail || err.message}`, true); }
+});
+document.querySelectorAll("#layers input").forEach((cb) => {
+  mapView.layers[cb.dataset.layer] = cb.checked;
+  cb.addEventListener("change", () => { mapView.layers[cb.dataset.layer] = cb.checked; mapView.invalidate(); });
+});
+window.addEventListener("keydown", (ev) => {
+  if (ev.target && ev.target.tagName === "INPUT" && ev.target.type !== "range" && ev.target.type !== "checkbox") return;
+  if (ev.code === "KeyF") mapView.fit();
+  if (ev.code === "Escape") { mapView.gesture = null; selectMode("goal"); mapView.invalidate(); }
+});
+
+// websocket
+link.on("_connecting", ({ attempt }) => showConnection(attempt ? "reconnecting" : "connecting", attempt ? ` (${attempt})` : ""));
+link.on("_open", () => { showConnection("connected"); store.clearTraces(); });
+link.on("_close", () => showConnection("reconnecting"));
+link.on("_binary", (buf) => frames.push(buf));
+frames.onUpdate = () => { $("map-empty").classList.add("hidden"); mapView.invalidate(); };
+
+link.on("hello", (m) => { document.body.dataset.wsVersion = m.version; });
+link.on("pose", (m) => {
+  store.setPose(m);
+  mapView.invalidate();
+});
+link.on("trajectory", (m) => { store.setTrajectory(m.source, m.points || []); mapView.invalidate(); });
+link.on("scan", (m) => {
+  store.scan = m;
+  store.scanCount += 1;
+  polar.update(m);
+  const n = m.ranges.filter((r) => r > 0).length;
+  $("lidar-info").textContent = `${n}/${m.ranges.length} returns · t ${m.t.toFixed(2)} s`;
+  mapView.invalidate();
+});
+link.on("path", (m) => { store.path = m.poses || []; mapView.invalidate(); });
+link.on("goal", (m) => { store.goal = m.goal; mapView.invalidate(); });
+link.on("wheels", (m) => pid.addSamples(m.samples || []));
+link.on("pid", (m) => { store.pid = m.gains; pid.setGains(m.gains); });
+link.on("motion", (m) => { store.motion = m; pid.showMotion(m); });
+link.on("nodes", (m) => { store.nodes = m.nodes; showNodes(m.nodes); });
+link.on("rates", (m) => { store.rates = m; showRates(m); });
+link.on("status", (m) => { store.status = m; showStatus(m); });
+link.on("error", (m) => toast(`server: ${m.message}`, true));
+
+// the pose readout at a few Hz (poses arrive at up to 30 Hz per source)
+setInterval(() => {
+  const [src, p] = store.bestPose();
+  showPose(src, p);
+  const silent = link.connected && link.lastMessageAt ? (performance.now() - link.lastMessageAt) / 1000 : 0;
+  if (silent > 3) $("ws-dropped").textContent = `no data for ${silent.toFixed(0)} s`;
+  $("clock").textContent = new Date().toISOString().slice(11, 19) + " UTC";
+}, 200);
+
+// where the 3D view lives, as the server reports it
+get("/api/state").then((s) => {
+  const url = s && (s.viz3d_url || (s.viz3d && s.viz3d.url));
+  if (url) $("viz3d-link").href = url;
+  else $("viz3d-link").href = `http://${location.hostname}:8080`;
+}).catch(() => { $("viz3d-link").href = `http://${location.hostname}:8080`; });
+pid.reload(false);
+
+link.connect();
+
+// for the browser tests and the curious: window.botlab
+window.botlab = { store, frames, mapView, polar, pid, link };

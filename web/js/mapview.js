@@ -1,0 +1,328 @@
+// The map panel: occupancy grid, C-space overlay, poses, traces, scan, path and goal on a canvas,
+// with pan (right/middle drag or shift-drag), zoom (wheel), click = goal, drag = goal + heading,
+// and a "Set pose" mode (drag = pose estimate).
+
+const COLORS = {
+  slam: "#38bdf8", odometry: "#f59e0b", truth: "#22c55e",
+  scan: "#f43f5e", path: "#a78bfa", goal: "#facc15", grid: "rgba(120,140,170,0.10)",
+};
+const DRAG_MIN_PX = 6; // below this a press-release is a click, not a drag
+const ROBOT_RADIUS_M = 0.06; // drawn size of the MaeBot (80 mm track, a little larger body)
+
+export class MapView {
+  constructor(canvas, store, frames, actions) {
+    this.canvas = canvas;
+    this.ctx = canvas.getContext("2d");
+    this.store = store;
+    this.frames = frames;
+    this.actions = actions; // {setGoal(x, y, theta|null), setPose(x, y, theta)}
+    this.view = { cx: 0, cy: 0, scale: 80 }; // world centre (m) and px per m (CSS px)
+    this.layers = { slam: true, odometry: true, truth: true, traces: true, scan: true, path: true, cspace: false, gridlines: true };
+    this.mode = "goal";
+    this.follow = false;
+    this.fitted = false;
+    this.gesture = null; // {kind: 'pan'|'aim', ...}
+    this.cursor = null; // world point under the pointer
+    this.dirty = true;
+    this.drawCount = 0;
+    this.bindEvents();
+    new ResizeObserver(() => this.resize()).observe(canvas);
+    this.resize();
+    const loop = () => { if (this.dirty) this.draw(); requestAnimationFrame(loop); };
+    requestAnimationFrame(loop);
+  }
+
+  invalidate() { this.dirty = true; }
+
+  resize() {
+    const dpr = window.devicePixelRatio || 1;
+    const w = Math.max(1, Math.round(this.canvas.clientWidth * dpr));
+    const h = Math.max(1, Math.round(this.canvas.clientHeight * dpr));
+    if (this.canvas.width !== w || this.canvas.height !== h) {
+      this.canvas.width = w;
+      this.canvas.height = h;
+    }
+    this.dirty = true;
+  }
+
+  // CSS-pixel coordinates inside the canvas <-> world metres.
+  toWorld(px, py) {
+    const w = this.canvas.clientWidth, h = this.canvas.clientHeight;
+    return [this.view.cx + (px - w / 2) / this.view.scale, this.view.cy - (py - h / 2) / this.view.scale];
+  }
+
+  toScreen(x, y) {
+    const w = this.canvas.clientWidth, h = this.canvas.clientHeight;
+    return [w / 2 + (x - this.view.cx) * this.view.scale, h / 2 - (y - this.view.cy) * this.view.scale];
+  }
+
+  fit() {
+    const m = this.frames.map.meta;
+    if (!m) return;
+    const wM = m.width * m.cell_size, hM = m.height * m.cell_size;
+    this.view.cx = m.origin_x + wM / 2;
+    this.view.cy = m.origin_y + hM / 2;
+    const sx = this.canvas.clientWidth / wM, sy = this.canvas.clientHeight / hM;
+    this.view.scale = Math.max(5, Math.min(sx, sy) * 0.95);
+    this.fitted = true;
+    this.dirty = true;
+  }
+
+  eventPoint(ev) {
+    const r = this.canvas.getBoundingClientRect();
+    return [ev.clientX - r.left, ev.clientY - r.top];
+  }
+
+  bindEvents() {
+    const c = this.canvas;
+    c.addEventListener("contextmenu", (ev) => ev.preventDefault());
+    c.addEventListener("pointerdown", (ev) => {
+      c.focus();
+      const [px, py] = this.eventPoint(ev);
+      const pan = ev.button === 1 || ev.button === 2 || (ev.button === 0 && ev.shiftKey);
+      if (!pan && ev.button !== 0) return;
+      c.setPointerCapture(ev.pointerId);
+      if (pan) {
+        this.gesture = { kind: "pan", px, py, cx: this.view.cx, cy: this.view.cy };
+        c.classList.add("panning");
+      } else {
+        const [x, y] = this.toWorld(px, py);
+        this.gesture = { kind: "aim", px, py, x, y, theta: null, mode: this.mode };
+      }
+      ev.preventDefault();
+    });
+    c.addEventListener("pointermove", (ev) => {
+      const [px, py] = this.eventPoint(ev);
+      this.cursor = this.toWorld(px, py);
+      const g = this.gesture;
+      if (g && g.kind === "pan") {
+        this.view.cx = g.cx - (px - g.px) / this.view.scale;
+        this.view.cy = g.cy + (py - g.py) / this.view.scale;
+        this.follow = false;
+        this.actions.onFollowChange?.(false);
+      } else if (g && g.kind === "aim") {
+        if (Math.hypot(px - g.px, py - g.py) >= DRAG_MIN_PX) {
+          const [x, y] = this.toWorld(px, py);
+          g.theta = Math.atan2(y - g.y, x - g.x);
+        }
+      }
+      this.actions.onCursor?.(this.cursor);
+      this.dirty = true;
+    });
+    const finish = (ev) => {
+      const g = this.gesture;
+      this.gesture = null;
+      c.classList.remove("panning");
+      if (!g) return;
+      if (ev.type === "pointercancel") { this.dirty = true; return; }
+      if (g.kind === "aim") {
+        if (g.mode === "pose") this.actions.setPose(g.x, g.y, g.theta ?? this.currentTheta());
+        else this.actions.setGoal(g.x, g.y, g.theta);
+      }
+      this.dirty = true;
+    };
+    c.addEventListener("pointerup", finish);
+    c.addEventListener("pointercancel", finish);
+    c.addEventListener("pointerleave", () => { this.cursor = null; this.actions.onCursor?.(null); });
+    c.addEventListener("wheel", (ev) => {
+      ev.preventDefault();
+      const [px, py] = this.eventPoint(ev);
+      const [wx, wy] = this.toWorld(px, py);
+      const k = Math.exp(-ev.deltaY * (ev.deltaMode === 1 ? 0.05 : 0.0015));
+      this.view.scale = Math.min(2000, Math.max(3, this.view.scale * k));
+      // keep the point under the cursor fixed
+      const [nx, ny] = this.toWorld(px, py);
+      this.view.cx += wx - nx;
+      this.view.cy += wy - ny;
+      this.dirty = true;
+    }, { passive: false });
+  }
+
+  currentTheta() {
+    const [, p] = this.store.bestPose();
+    return p ? p.theta : 0;
+  }
+
+  draw() {
+    this.dirty = false;
+    this.drawCount += 1;
+    const ctx = this.ctx;
+    const dpr = this.canvas.width / Math.max(1, this.canvas.clientWidth);
+    const w = this.canvas.clientWidth, h = this.canvas.clientHeight;
+    if (!this.fitted && this.frames.map.meta) this.fit();
+    if (this.follow) {
+      const [, p] = this.store.bestPose();
+      if (p) { this.view.cx = p.x; this.view.cy = p.y; }
+    }
+    ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+    ctx.fillStyle = "#0d1118";
+    ctx.fillRect(0, 0, w, h);
+
+    // World transform: metres, y up.
+    const s = this.view.scale;
+    ctx.setTransform(dpr * s, 0, 0, -dpr * s, dpr * (w / 2 - this.view.cx * s), dpr * (h / 2 + this.view.cy * s));
+    ctx.imageSmoothingEnabled = false;
+    this.drawGrid(this.frames.map);
+    if (this.layers.cspace) this.drawGrid(this.frames.cspace);
+    ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+
+    if (this.layers.gridlines) this.drawGridlines(w, h);
+    if (this.layers.traces) for (const src of ["truth", "odometry", "slam"]) if (this.layers[src]) this.drawTrace(src);
+    if (this.layers.path) this.drawPath();
+    if (this.layers.scan) this.drawScan();
+    this.drawGoal(this.store.goal, COLORS.goal);
+    for (const src of ["truth", "odometry", "slam"]) if (this.layers[src] && this.store.poses[src]) this.drawRobot(this.store.poses[src], COLORS[src]);
+    this.drawGesture();
+    this.drawScaleBar(w, h);
+  }
+
+  drawGrid(layer) {
+    const m = layer.meta;
+    if (!m) return;
+    this.ctx.drawImage(layer.canvas, m.origin_x, m.origin_y, m.width * m.cell_size, m.height * m.cell_size);
+  }
+
+  drawGridlines(w, h) {
+    const ctx = this.ctx;
+    const step = niceStep(80 / this.view.scale);
+    const [x0, y1] = this.toWorld(0, 0), [x1, y0] = this.toWorld(w, h);
+    ctx.strokeStyle = COLORS.grid;
+    ctx.lineWidth = 1;
+    ctx.beginPath();
+    for (let x = Math.ceil(x0 / step) * step; x <= x1; x += step) {
+      const [sx] = this.toScreen(x, 0);
+      ctx.moveTo(Math.round(sx) + 0.5, 0); ctx.lineTo(Math.round(sx) + 0.5, h);
+    }
+    for (let y = Math.ceil(y0 / step) * step; y <= y1; y += step) {
+      const [, sy] = this.toScreen(0, y);
+      ctx.moveTo(0, Math.round(sy) + 0.5); ctx.lineTo(w, Math.round(sy) + 0.5);
+    }
+    ctx.stroke();
+    // map-frame axes at the origin
+    const [ox, oy] = this.toScreen(0, 0);
+    ctx.lineWidth = 2;
+    ctx.strokeStyle = "rgba(239,68,68,0.8)"; ctx.beginPath(); ctx.moveTo(ox, oy); ctx.lineTo(ox + 24, oy); ctx.stroke();
+    ctx.strokeStyle = "rgba(34,197,94,0.8)"; ctx.beginPath(); ctx.moveTo(ox, oy); ctx.lineTo(ox, oy - 24); ctx.stroke();
+  }
+
+  drawTrace(src) {
+    const pts = this.store.traces[src];
+    if (pts.length < 2) return;
+    const ctx = this.ctx;
+    ctx.strokeStyle = COLORS[src];
+    ctx.globalAlpha = 0.7;
+    ctx.lineWidth = 1.5;
+    ctx.beginPath();
+    let [sx, sy] = this.toScreen(pts[0][0], pts[0][1]);
+    ctx.moveTo(sx, sy);
+    for (let i = 1; i < pts.length; i++) {
+      [sx, sy] = this.toScreen(pts[i][0], pts[i][1]);
+      ctx.lineTo(sx, sy);
+    }
+    const p = this.store.poses[src];
+    if (p) { [sx, sy] = this.toScreen(p.x, p.y); ctx.lineTo(sx, sy); }
+    ctx.stroke();
+    ctx.globalAlpha = 1;
+  }
+
+  drawPath() {
+    const path = this.store.path;
+    if (!path || path.length < 1) return;
+    const ctx = this.ctx;
+    ctx.strokeStyle = COLORS.path;
+    ctx.fillStyle = COLORS.path;
+    ctx.lineWidth = 2.5;
+    ctx.setLineDash([8, 5]);
+    ctx.beginPath();
+    path.forEach((p, i) => {
+      const [sx, sy] = this.toScreen(p[0], p[1]);
+      if (i === 0) ctx.moveTo(sx, sy); else ctx.lineTo(sx, sy);
+    });
+    ctx.stroke();
+    ctx.setLineDash([]);
+    for (const p of path) {
+      const [sx, sy] = this.toScreen(p[0], p[1]);
+      ctx.beginPath(); ctx.arc(sx, sy, 2.5, 0, 2 * Math.PI); ctx.fill();
+    }
+  }
+
+  drawScan() {
+    const scan = this.store.scan;
+    if (!scan || !scan.pose) return;
+    const ctx = this.ctx;
+    const { x, y, theta } = scan.pose;
+    const c = Math.cos(theta), s = Math.sin(theta);
+    const size = Math.max(1.5, Math.min(4, this.view.scale * 0.02));
+    ctx.fillStyle = COLORS.scan;
+    for (let i = 0; i < scan.ranges.length; i++) {
+      const r = scan.ranges[i];
+      if (!(r > 0)) continue;
+      const bx = r * Math.cos(scan.thetas[i]), by = r * Math.sin(scan.thetas[i]);
+      const [sx, sy] = this.toScreen(x + c * bx - s * by, y + s * bx + c * by);
+      ctx.fillRect(sx - size / 2, sy - size / 2, size, size);
+    }
+  }
+
+  drawRobot(p, color) {
+    const ctx = this.ctx;
+    const [sx, sy] = this.toScreen(p.x, p.y);
+    const r = Math.max(7, ROBOT_RADIUS_M * this.view.scale);
+    ctx.save();
+    ctx.translate(sx, sy);
+    ctx.rotate(-p.theta);
+    ctx.fillStyle = color + "33";
+    ctx.strokeStyle = color;
+    ctx.lineWidth = 2;
+    ctx.beginPath(); ctx.arc(0, 0, r, 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
+    ctx.fillStyle = color;
+    ctx.beginPath(); ctx.moveTo(r * 1.5, 0); ctx.lineTo(r * 0.3, -r * 0.55); ctx.lineTo(r * 0.3, r * 0.55); ctx.closePath(); ctx.fill();
+    ctx.restore();
+  }
+
+  drawGoal(goal, color, dashed = false) {
+    if (!goal) return;
+    const ctx = this.ctx;
+    const [sx, sy] = this.toScreen(goal.x, goal.y);
+    ctx.strokeStyle = color;
+    ctx.fillStyle = color;
+    ctx.lineWidth = 2;
+    if (dashed) ctx.setLineDash([4, 3]);
+    ctx.beginPath(); ctx.arc(sx, sy, 9, 0, 2 * Math.PI); ctx.stroke();
+    ctx.beginPath(); ctx.arc(sx, sy, 3, 0, 2 * Math.PI); ctx.fill();
+    if (goal.theta !== null && goal.theta !== undefined && Number.isFinite(goal.theta)) {
+      const ex = sx + 26 * Math.cos(goal.theta), ey = sy - 26 * Math.sin(goal.theta);
+      ctx.beginPath(); ctx.moveTo(sx, sy); ctx.lineTo(ex, ey); ctx.stroke();
+      const a = Math.atan2(ey - sy, ex - sx);
+      ctx.beginPath();
+      ctx.moveTo(ex, ey);
+      ctx.lineTo(ex - 8 * Math.cos(a - 0.45), ey - 8 * Math.sin(a - 0.45));
+      ctx.lineTo(ex - 8 * Math.cos(a + 0.45), ey - 8 * Math.sin(a + 0.45));
+      ctx.closePath(); ctx.fill();
+    }
+    ctx.setLineDash([]);
+  }
+
+  drawGesture() {
+    const g = this.gesture;
+    if (!g || g.kind !== "aim") return;
+    if (g.mode === "pose") this.drawRobot({ x: g.x, y: g.y, theta: g.theta ?? this.currentTheta() }, "#e879f9");
+    else this.drawGoal({ x: g.x, y: g.y, theta: g.theta }, COLORS.goal, true);
+  }
+
+  drawScaleBar(w, h) {
+    const ctx = this.ctx;
+    const len = niceStep(120 / this.view.scale);
+    const px = len * this.view.scale;
+    const x1 = w - 16, x0 = x1 - px, y = h - 18;
+    ctx.strokeStyle = "#d8e0ec"; ctx.lineWidth = 2;
+    ctx.beginPath(); ctx.moveTo(x0, y - 4); ctx.lineTo(x0, y); ctx.lineTo(x1, y); ctx.lineTo(x1, y - 4); ctx.stroke();
+    ctx.fillStyle = "#d8e0ec"; ctx.font = "12px system-ui, sans-serif"; ctx.textAlign = "center";
+    ctx.fillText(len >= 1 ? `${len} m` : `${Math.round(len * 100)} cm`, (x0 + x1) / 2, y - 6);
+  }
+}
+
+function niceStep(raw) {
+  const p = 10 ** Math.floor(Math.log10(raw));
+  for (const m of [1, 2, 5, 10]) if (m * p >= raw) return m * p;
+  return 10 * p;
+}

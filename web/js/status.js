@@ -1,0 +1,100 @@
+// Top bar and status bar: connection, pose readout, mission / SLAM state, channel rates, nodes.
+
+import { post, toast } from "./api.js";
+
+// Channels shown first in the status bar, in this order; any others follow.
+const MAIN_CHANNELS = ["LIDAR", "MBOT_ODOMETRY", "SLAM_POSE", "SLAM_MAP", "TRUE_POSE", "WHEEL_TELEMETRY", "CONTROLLER_PATH"];
+const $ = (id) => document.getElementById(id);
+
+export function showConnection(state, detail = "") {
+  const el = $("conn");
+  el.dataset.state = state;
+  el.className = state === "connected" ? "pill pill-ok" : "pill pill-bad";
+  el.textContent = state === "connected" ? "connected" : state === "reconnecting" ? `reconnecting${detail}` : "connecting…";
+}
+
+const fmt = (v, n = 2) => (Number.isFinite(v) ? v.toFixed(n) : "—");
+
+export function showPose(src, p) {
+  $("pose-x").textContent = p ? `${fmt(p.x)} m` : "—";
+  $("pose-y").textContent = p ? `${fmt(p.y)} m` : "—";
+  $("pose-th").textContent = p ? `${fmt((p.theta * 180) / Math.PI, 1)}°` : "—";
+  $("pose-src").textContent = src ? `(${src})` : "";
+}
+
+export function showStatus(status) {
+  if (!status) return;
+  const m = status.mission;
+  let mission = "idle";
+  if (m) {
+    const prog = m.progress !== undefined && m.progress !== null ? ` ${typeof m.progress === "number" && m.progress <= 1 ? Math.round(m.progress * 100) + " %" : JSON.stringify(m.progress)}` : "";
+    mission = `${m.id !== undefined ? `#${m.id} ` : ""}${m.state}${prog}`;
+  } else if (status.exploration) {
+    mission = `explore ${status.exploration.state}`;
+  }
+  $("mission").textContent = mission;
+  $("slam-mode").textContent = status.slam && status.slam.mode !== undefined ? String(status.slam.mode) : "—";
+}
+
+export function showRates(rates, silentFor) {
+  const box = $("rates");
+  const ch = rates.channels || {};
+  const names = [...MAIN_CHANNELS.filter((n) => n in ch), ...Object.keys(ch).filter((n) => !MAIN_CHANNELS.includes(n)).sort()];
+  box.replaceChildren(...names.map((n) => {
+    const el = document.createElement("span");
+    el.className = ch[n] > 0 ? "rate" : "rate stale";
+    const bad = rates.dropped && rates.dropped[n] ? ` ⚠${rates.dropped[n]}` : "";
+    el.innerHTML = `<span class="ch"></span> `;
+    el.firstChild.textContent = n;
+    el.append(`${fmt(ch[n], 1)} Hz${bad}`);
+    el.dataset.channel = n;
+    return el;
+  }));
+  $("ws-dropped").textContent = `ws dropped ${rates.ws_dropped ?? 0}${silentFor ? ` · silent ${silentFor}` : ""}`;
+}
+
+function uptime(s) {
+  if (!Number.isFinite(s)) return "—";
+  if (s < 60) return `${Math.round(s)} s`;
+  if (s < 3600) return `${Math.floor(s / 60)} min`;
+  return `${(s / 3600).toFixed(1)} h`;
+}
+
+export function showNodes(nodes) {
+  const body = $("nodes-body");
+  if (!nodes || nodes.length === 0) {
+    body.innerHTML = '<tr><td colspan="6" class="dim">no nodes reported</td></tr>';
+    return;
+  }
+  body.replaceChildren(...nodes.map((n) => {
+    const tr = document.createElement("tr");
+    tr.dataset.node = n.name;
+    const cells = [n.name, null, n.pid ?? "—", n.restarts ?? 0, uptime(n.uptime_s)];
+    for (const c of cells) {
+      const td = document.createElement("td");
+      if (c === null) {
+        const b = document.createElement("span");
+        b.className = `badge ${n.state}`;
+        b.textContent = n.state + (n.last_exit_code !== null && n.last_exit_code !== undefined && n.state !== "running" ? ` (${n.last_exit_code})` : "");
+        td.appendChild(b);
+      } else td.textContent = String(c);
+      tr.appendChild(td);
+    }
+    const acts = document.createElement("td");
+    acts.className = "acts";
+    for (const a of ["start", "stop", "restart"]) {
+      const b = document.createElement("button");
+      b.className = "btn btn-small";
+      b.textContent = a === "start" ? "▶" : a === "stop" ? "■" : "↻";
+      b.title = `${a} ${n.name}`;
+      b.dataset.action = a;
+      b.addEventListener("click", async () => {
+        try { await post(`/api/nodes/${encodeURIComponent(n.name)}/${a}`); toast(`${a} ${n.name}`); }
+        catch (err) { toast(`${a} ${n.name}: ${err.detail || err.message}`, true); }
+      });
+      acts.appendChild(b);
+    }
+    tr.appendChild(acts);
+    return tr;
+  }));
+}
