@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from botlab.types import LidarScan, OccupancyGrid, Pose2D, Twist2D
-from lcmtypes import lidar_t, occupancy_grid_t, path2D_t, pose2D_t, twist2D_t
+from botlab.types import LidarScan, OccupancyGrid, PlanCode, PlannerStatus, Pose2D, Twist2D
+from lcmtypes import lidar_t, occupancy_grid_t, path2D_t, planner_status_t, pose2D_t, twist2D_t
 
 US_PER_S = 1_000_000
 
@@ -102,3 +102,29 @@ def path_to_lcm(poses: list[Pose2D], t_s: float) -> path2D_t:
 
 def path_from_lcm(msg: path2D_t) -> list[Pose2D]:
     return [pose_from_lcm(p) for p in msg.path]
+
+
+def planner_status_to_lcm(status: PlannerStatus) -> planner_status_t:
+    msg = planner_status_t()
+    msg.utime = s_to_us(status.t)
+    msg.result = int(status.result)
+    msg.goal = pose_to_lcm(status.goal)
+    msg.num_waypoints = status.num_waypoints
+    msg.path_length_m = status.path_length_m
+    msg.plan_time_ms = status.plan_time_ms
+    msg.replans = status.replans
+    msg.message = status.message
+    return msg
+
+
+def planner_status_from_lcm(msg: planner_status_t) -> PlannerStatus:
+    return PlannerStatus(
+        result=PlanCode(int(msg.result)),
+        goal=pose_from_lcm(msg.goal),
+        num_waypoints=int(msg.num_waypoints),
+        path_length_m=float(msg.path_length_m),
+        plan_time_ms=float(msg.plan_time_ms),
+        replans=int(msg.replans),
+        message=str(msg.message),
+        t=us_to_s(msg.utime),
+    )

@@ -61,3 +61,17 @@ def test_pose_algebra() -> None:
     assert math.isclose(again.y, b.y, abs_tol=1e-12)
     assert math.isclose(wrap_angle(again.theta - b.theta), 0.0, abs_tol=1e-12)
     assert wrap_angle(math.pi) == math.pi and wrap_angle(-math.pi) == math.pi
+
+
+def test_planner_status_round_trip() -> None:
+    from botlab.types import PlanCode, PlannerStatus
+    from lcmtypes import planner_status_t
+
+    status = PlannerStatus(PlanCode.GOAL_ADJUSTED, Pose2D(1.5, -2.0, 0.5, 3.0), 7, 4.25, 1.5, 2,
+                           "goal moved", 3.0)  # fmt: skip
+    back = codec.planner_status_from_lcm(
+        planner_status_t.decode(codec.planner_status_to_lcm(status).encode())
+    )
+    assert back == status
+    assert int(PlanCode.NO_MAP) == planner_status_t.NO_MAP
+    assert int(PlanCode.GOAL_OUTSIDE_MAP) == planner_status_t.GOAL_OUTSIDE_MAP
