@@ -1,0 +1,141 @@
+"""SLAM parameters: one frozen dataclass with BreezySLAM-compatible defaults.
+
+Parameters that BreezySLAM exposes keep its names and units (`hole_width_mm`, `sigma_theta_deg`)
+so that its published settings can be typed in unchanged; everything else is in metres, radians
+and seconds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Literal
+
+SlamMode = Literal["mapping_only", "action_only", "localization_only", "full_slam"]
+
+
+@dataclass(frozen=True)
+class SlamConfig:
+    """Map, search and sensor parameters of `CoreSlam`.
+
+    Attributes:
+        map_size_pixels: Side of the square map, cells (BreezySLAM default 800).
+        map_size_meters: Side of the square map, m (BreezySLAM default 32 → 40 mm cells).
+        map_center_x_m: World x of the map centre, m (the start pose of a log is the origin).
+        map_center_y_m: World y of the map centre, m.
+        map_quality: Blending weight of a new scan into the map, of 255 (BreezySLAM default 50).
+        hole_width_mm: Width of the obstacle profile drawn around each hit, mm (default 600).
+        sigma_xy_mm: Std of the x and y mutations of the search, mm (default 100).
+        sigma_theta_deg: Std of the heading mutation of the search, degrees (default 20).
+        max_search_iter: The search stops after this many rejected mutations (default 1000).
+        halve_sigma_after: Consecutive rejections after which both sigmas are halved; None means
+            max_search_iter // 10 (so a search ends with sigmas of a few per cent).
+        seed: Seed of the search's random generator; the same seed gives the same run.
+        laser_offset_x_m: Forward offset of the lidar from the robot centre, m.
+        min_range_m: Shorter ranges are dropped (no return or the robot itself), m.
+        max_range_m: Longer ranges are dropped, m.
+        no_return_range_m: If set, a beam with range 0 (no return) is traced as free space out
+            to this distance (BreezySLAM's "no detection" distance); if None it is dropped.
+        no_return_quality_factor: The blending weight of a traced no-return ray is map_quality
+            times this (a missing return is weaker evidence of free space than a hit).
+        scan_period_s: Duration of one sweep, s; used to spread the motion over a sweep when a
+            scan carries no per-beam times.
+        deskew: Correct each beam for the robot's motion between its time and the scan time.
+        max_odometry_jump_m: An odometry step longer than this between two scans is treated as a
+            jump (odometry reset or a robot picked up) and ignored, m.
+        max_odometry_jump_rad: Same for the heading step, rad.
+        poor_match_ratio: A match is poor when fewer than this fraction of the scan's hits land
+            on cells the map believes occupied; a poor match does not update the map.
+        min_hits: Scans with fewer usable hits are not matched (pose from odometry only).
+    """
+
+    map_size_pixels: int = 800
+    map_size_meters: float = 32.0
+    map_center_x_m: float = 0.0
+    map_center_y_m: float = 0.0
+    map_quality: int = 50
+    hole_width_mm: float = 600.0
+    sigma_xy_mm: float = 100.0
+    sigma_theta_deg: float = 20.0
+    max_search_iter: int = 1000
+    halve_sigma_after: int | None = None
+    seed: int = 0
+    laser_offset_x_m: float = 0.0
+    min_range_m: float = 0.05
+    max_range_m: float = 30.0
+    no_return_range_m: float | None = None
+    no_return_quality_factor: float = 0.25
+    scan_period_s: float = 0.1
+    deskew: bool = True
+    max_odometry_jump_m: float = 0.5
+    max_odometry_jump_rad: float = 0.8
+    poor_match_ratio: float = 0.2
+    min_hits: int = 10
+
+    def __post_init__(self) -> None:
+        if self.map_size_pixels < 2 or self.map_size_meters <= 0:
+            raise ValueError("map_size_pixels must be >= 2 and map_size_meters > 0")
+        if not 0 < self.map_quality <= 255:
+            raise ValueError("map_quality must be in 1..255")
+        if self.hole_width_mm <= 0 or self.sigma_xy_mm < 0 or self.sigma_theta_deg < 0:
+            raise ValueError("hole_width_mm must be > 0 and the sigmas >= 0")
+        if self.max_search_iter < 0:
+            raise ValueError("max_search_iter must be >= 0")
+
+    @property
+    def cell_size_m(self) -> float:
+        """Side of one map cell, m."""
+        return self.map_size_meters / self.map_size_pixels
+
+    @property
+    def halve_after(self) -> int:
+        """Consecutive rejections before the sigmas are halved."""
+        if self.halve_sigma_after is not None:
+            return max(1, self.halve_sigma_after)
+        return max(1, self.max_search_iter // 10)
+
+    def with_overrides(self, overrides: dict[str, str]) -> SlamConfig:
+        """A copy with fields set from strings (`{"hole_width_mm": "100"}`), typed by field.
+
+        Raises:
+            ValueError: for an unknown field or a value of the wrong type.
+        """
+        fields = {f.name: f for f in dataclasses.fields(self)}
+        values: dict[str, object] = {}
+        for name, text in overrides.items():
+            if name not in fields:
+                raise ValueError(f"unknown SLAM parameter {name!r}; known: {sorted(fields)}")
+            values[name] = _parse_value(getattr(self, name), name, text)
+        return dataclasses.replace(self, **values)  # type: ignore[arg-type]
+
+
+def _parse_value(current: object, name: str, text: str) -> object:
+    if text.lower() in ("none", "null") and name in ("no_return_range_m", "halve_sigma_after"):
+        return None
+    if isinstance(current, bool):
+        if text.lower() not in ("1", "0", "true", "false", "yes", "no"):
+            raise ValueError(f"{name} takes true/false, not {text!r}")
+        return text.lower() in ("1", "true", "yes")
+    if isinstance(current, int) or name == "halve_sigma_after":
+        return int(text)
+    return float(text)
+
+
+BREEZYSLAM_DAT = SlamConfig(laser_offset_x_m=0.145, min_range_m=0.02, scan_period_s=0.1)
+"""Settings for BreezySLAM's example logs (exp1.dat, exp2.dat): its map and search defaults and
+the MinesLaser offset. BreezySLAM traces a 0 reading as free space to 4 m; on exp2 (55 % zeros)
+that erases walls and the map drifts, so zeros are dropped here. `no_return_range_m=4.0`
+restores BreezySLAM's behaviour."""
+
+MAEBOT_NODE = SlamConfig(
+    map_size_pixels=800,
+    map_size_meters=16.0,
+    hole_width_mm=100.0,
+    sigma_xy_mm=50.0,
+    sigma_theta_deg=5.0,
+    min_range_m=0.12,
+    max_range_m=6.0,
+    scan_period_s=0.125,
+)
+"""Defaults of the live node for the MaeBot in a maze: RPLIDAR A1 (360 beams, 6 m, ~8 Hz),
+2 cm cells, a hole width for thin maze walls."""

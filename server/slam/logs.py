@@ -1,0 +1,295 @@
+"""Log readers: BreezySLAM `.dat`, CARMEN text logs and LCM logs, all as one record stream.
+
+Every reader gives `LogRecord`s (a scan, the wheel-odometry pose at the scan time, and the true
+pose if the log has one) and a suggested `SlamConfig` for the sensor that made the log.
+The LCM reader imports `lcm` only when called, so this module stays free of it.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Iterator
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from botlab.types import LidarScan, Pose2D
+from server.slam.config import BREEZYSLAM_DAT, SlamConfig
+from server.slam.timeline import PoseTimeline
+
+LogKind = Literal["dat", "carmen", "lcm"]
+
+# BreezySLAM .dat layout and its MinesRover / URG-04LX model (see the datasets README).
+DAT_TOKENS = 707
+DAT_FIRST_RANGE = 24
+DAT_BEAMS = 682
+DAT_FOV_DEG = 240.0
+DAT_MARGIN_BEAMS = 70
+DAT_TICKS_PER_REV = 2000
+DAT_WHEEL_RADIUS_M = 0.077
+DAT_TRACK_M = 0.330
+DAT_STEP_S = 0.1 / 1024
+"""Time between two URG-04LX beams: 1024 steps per turn at 10 Hz."""
+
+CARMEN_MAX_RANGE_M = 50.0
+
+
+@dataclass(frozen=True)
+class LogRecord:
+    """One scan of a log with what was known at its time.
+
+    Attributes:
+        scan: The scan (ranges m, thetas rad, per-beam times s).
+        odom: Wheel-odometry pose at scan.t (odometry frame), or None if the log has none.
+        truth: True pose at scan.t if the log has ground truth, else None.
+    """
+
+    scan: LidarScan
+    odom: Pose2D | None
+    truth: Pose2D | None = None
+
+
+@dataclass(frozen=True)
+class SlamLog:
+    """A log read into memory.
+
+    Attributes:
+        kind: Which format it came from.
+        records: Scans in time order.
+        config: SLAM parameters suited to its sensor (BreezySLAM defaults for the map and search).
+        truth: Every true pose in the log (empty if it has none).
+    """
+
+    kind: LogKind
+    records: list[LogRecord]
+    config: SlamConfig
+    truth: list[Pose2D]
+
+    def __iter__(self) -> Iterator[LogRecord]:
+        return iter(self.records)
+
+    def __len__(self) -> int:
+        return len(self.records)
+
+
+class LogFormatError(ValueError):
+    """A log that cannot be read, with the line that failed."""
+
+
+def detect_kind(path: Path) -> LogKind:
+    """Guess the format from the suffix, then from the content."""
+    suffix = path.suffix.lower()
+    if suffix == ".dat":
+        return "dat"
+    if suffix in (".lcm", ".lcmlog") or path.name.startswith("lcmlog"):
+        return "lcm"
+    if suffix in (".log", ".clf", ".carmen", ".txt"):
+        return "carmen"
+    with path.open("rb") as handle:
+        head = handle.read(4)
+    return "lcm" if head == b"\xed\xa1\xda\x01" else "carmen"
+
+
+def read_log(path: str | Path, kind: LogKind | None = None) -> SlamLog:
+    """Read a log of any supported format.
+
+    Raises:
+        LogFormatError: when the content does not match the format.
+        FileNotFoundError: when the file is missing.
+    """
+    path = Path(path)
+    kind = kind or detect_kind(path)
+    if kind == "dat":
+        return read_dat(path)
+    if kind == "carmen":
+        return read_carmen(path)
+    return read_lcm_log(path)
+
+
+# --- BreezySLAM .dat -------------------------------------------------------------------------
+
+
+def dat_beam_angles() -> np.ndarray:
+    """(682,) beam angles of the MinesLaser, rad: -120° + k·240°/681."""
+    return np.radians(-DAT_FOV_DEG / 2 + np.arange(DAT_BEAMS) * DAT_FOV_DEG / (DAT_BEAMS - 1))
+
+
+def read_dat(path: Path) -> SlamLog:
+    """Read a BreezySLAM example log: one scan per line, odometry from cumulative wheel ticks.
+
+    The 70 beams at each end of the fan are left out (BreezySLAM's detection margin); a 0 range
+    (no return) is kept, and the returned config traces it as free space to 4 m.
+    """
+    angles = dat_beam_angles()
+    keep = slice(DAT_MARGIN_BEAMS, DAT_BEAMS - DAT_MARGIN_BEAMS)
+    offsets_s = (np.arange(DAT_BEAMS) - (DAT_BEAMS - 1)) * DAT_STEP_S
+    records: list[LogRecord] = []
+    odom = _DiffDrive(DAT_TICKS_PER_REV, DAT_WHEEL_RADIUS_M, DAT_TRACK_M)
+    with path.open() as handle:
+        for number, line in enumerate(handle, start=1):
+            tokens = line.split()
+            if not tokens:
+                continue
+            if len(tokens) < DAT_FIRST_RANGE + DAT_BEAMS:
+                raise LogFormatError(
+                    f"{path}:{number}: {len(tokens)} tokens, expected {DAT_TOKENS}"
+                )
+            try:
+                t_s = int(tokens[0]) / 1e6
+                pose = odom.step(int(tokens[2]), int(tokens[3]), t_s)
+                ranges = np.array(tokens[DAT_FIRST_RANGE : DAT_FIRST_RANGE + DAT_BEAMS], float)
+            except ValueError as exc:
+                raise LogFormatError(f"{path}:{number}: {exc}") from exc
+            scan = LidarScan(
+                t=t_s,
+                ranges_m=ranges[keep] / 1000.0,
+                thetas_rad=angles[keep],
+                times_s=np.asarray(t_s + offsets_s[keep], dtype=np.float64),
+            )
+            records.append(LogRecord(scan, pose))
+    return SlamLog("dat", records, BREEZYSLAM_DAT, [])
+
+
+class _DiffDrive:
+    """Differential-drive odometry from cumulative wheel ticks (midpoint integration)."""
+
+    def __init__(self, ticks_per_rev: int, wheel_radius_m: float, track_m: float) -> None:
+        self.m_per_tick = 2 * math.pi * wheel_radius_m / ticks_per_rev
+        self.track_m = track_m
+        self.last: tuple[int, int] | None = None
+        self.x = self.y = self.theta = 0.0
+
+    def step(self, left: int, right: int, t_s: float) -> Pose2D:
+        if self.last is not None:
+            d_left = (left - self.last[0]) * self.m_per_tick
+            d_right = (right - self.last[1]) * self.m_per_tick
+            distance = (d_left + d_right) / 2
+            d_theta = (d_right - d_left) / self.track_m
+            mid = self.theta + d_theta / 2
+            self.x += distance * math.cos(mid)
+            self.y += distance * math.sin(mid)
+            self.theta = math.remainder(self.theta + d_theta, math.tau)
+        self.last = (left, right)
+        return Pose2D(self.x, self.y, self.theta, t_s)
+
+
+# --- CARMEN ----------------------------------------------------------------------------------
+
+
+def carmen_fan(count: int) -> np.ndarray:
+    """Beam angles of a FLASER message: a 180° fan centred ahead (1°, 0.5° … steps)."""
+    if count <= 1:
+        return np.zeros(count)
+    step = math.pi / (count - 1) if (count - 1) % 180 == 0 else math.pi / count
+    return -math.pi / 2 + np.arange(count) * step
+
+
+def _carmen_laser(tokens: list[str]) -> tuple[LidarScan, Pose2D, Pose2D]:
+    """A FLASER or ROBOTLASER1 line → (scan, laser pose, robot odometry pose)."""
+    t_s = float(tokens[-3])
+    if tokens[0] == "ROBOTLASER1":
+        start, _fov, resolution, max_range = (float(v) for v in tokens[2:6])
+        count = int(tokens[8])
+        ranges = np.array(tokens[9 : 9 + count], float)
+        rest = 9 + count
+        rest += 1 + int(tokens[rest])  # remissions
+        values = [float(v) for v in tokens[rest : rest + 6]]
+        thetas = start + np.arange(count) * resolution
+        ranges = np.where(ranges >= max_range, 0.0, ranges)
+    else:
+        count = int(tokens[1])
+        ranges = np.array(tokens[2 : 2 + count], float)
+        values = [float(v) for v in tokens[2 + count : 8 + count]]
+        thetas = carmen_fan(count)
+    if len(values) < 6 or ranges.shape[0] != count:
+        raise ValueError("truncated laser message")
+    laser = Pose2D(values[0], values[1], values[2], t_s)
+    robot = Pose2D(values[3], values[4], values[5], t_s)
+    scan = LidarScan(t_s, ranges, np.asarray(thetas, np.float64), np.full(count, t_s))
+    return scan, laser, robot
+
+
+def read_carmen(path: Path) -> SlamLog:
+    """Read a CARMEN log (FLASER, ROBOTLASER1 and ODOM lines; other lines are skipped).
+
+    Odometry at a scan comes from the ODOM lines when the log has them, else from the laser
+    message's own robot pose. The lidar's forward offset is the median of laser pose relative
+    to robot pose.
+    """
+    scans: list[tuple[LidarScan, Pose2D]] = []
+    offsets: list[float] = []
+    odometry = PoseTimeline(max_gap_s=2.0, max_extrapolation_s=0.5)
+    with path.open() as handle:
+        for number, line in enumerate(handle, start=1):
+            tokens = line.split()
+            if not tokens or tokens[0] not in ("FLASER", "ROBOTLASER1", "ODOM"):
+                continue
+            try:
+                if tokens[0] == "ODOM":
+                    x, y, theta = (float(v) for v in tokens[1:4])
+                    odometry.append(Pose2D(x, y, theta, float(tokens[-3])))
+                    continue
+                scan, laser, robot = _carmen_laser(tokens)
+            except (ValueError, IndexError) as exc:
+                raise LogFormatError(f"{path}:{number}: bad {tokens[0]} line: {exc}") from exc
+            scans.append((scan, robot))
+            offsets.append(laser.relative_to(robot).x)
+    records = []
+    for scan, robot in sorted(scans, key=lambda pair: pair[0].t):
+        odom = odometry.at(scan.t) if len(odometry) else robot
+        records.append(LogRecord(scan, odom or robot))
+    offset = float(np.clip(np.median(offsets), 0.0, 1.0)) if offsets else 0.0
+    config = replace(
+        SlamConfig(),
+        laser_offset_x_m=offset,
+        max_range_m=CARMEN_MAX_RANGE_M,
+        scan_period_s=0.2,
+        deskew=False,
+    )
+    return SlamLog("carmen", records, config, [])
+
+
+# --- LCM logs (lcm-logger) -------------------------------------------------------------------
+
+
+def read_lcm_log(
+    path: Path,
+    *,
+    lidar_channel: str = "LIDAR",
+    odometry_channel: str = "MBOT_ODOMETRY",
+    truth_channel: str = "TRUE_POSE",
+) -> SlamLog:
+    """Read an `lcm-logger` log of the bot: LIDAR scans, MBOT_ODOMETRY and TRUE_POSE.
+
+    Odometry and truth are interpolated to each scan's time. Events that do not decode are
+    skipped.
+    """
+    import lcm
+
+    from botlab.codec import pose_from_lcm, scan_from_lcm
+    from lcmtypes import lidar_t, pose2D_t
+    from server.slam.config import MAEBOT_NODE
+
+    scans: list[LidarScan] = []
+    odometry = PoseTimeline(max_gap_s=1.0, max_extrapolation_s=0.2)
+    truth = PoseTimeline(max_gap_s=1.0, max_extrapolation_s=0.2)
+    log = lcm.EventLog(str(path), "r")
+    try:
+        for event in log:
+            try:
+                if event.channel == lidar_channel:
+                    scans.append(scan_from_lcm(lidar_t.decode(event.data)))
+                elif event.channel == odometry_channel:
+                    odometry.append(pose_from_lcm(pose2D_t.decode(event.data)))
+                elif event.channel == truth_channel:
+                    truth.append(pose_from_lcm(pose2D_t.decode(event.data)))
+            except (ValueError, struct.error):
+                continue
+    finally:
+        log.close()
+    scans.sort(key=lambda s: s.t)
+    records = [LogRecord(s, odometry.at(s.t), truth.at(s.t)) for s in scans]
+    return SlamLog("lcm", records, MAEBOT_NODE, truth.poses())

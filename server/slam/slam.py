@@ -1,0 +1,283 @@
+"""`CoreSlam`: CoreSLAM / tinySLAM with RMHC search, in four modes.
+
+Per scan: predict the pose from wheel odometry, de-skew the beams, search the pose whose hits
+best fit the map (RMHC), then blend the scan into the map at that pose. Modes:
+`full_slam` (search + map update), `mapping_only` (pose from odometry, map updated),
+`localization_only` (search on a fixed, usually loaded map), `action_only` (odometry only).
+
+Bad input never raises: repeated or out-of-order scans, scans with too few usable beams and
+odometry jumps are counted in `SlamStats` and SLAM goes on.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from botlab.types import LidarScan, OccupancyGrid, Pose2D, wrap_angle
+from server.slam.config import SlamConfig, SlamMode
+from server.slam.grid import OCCUPIED_BELIEF, CoreMap, map_update, occupied_fraction
+from server.slam.rmhc import new_rng_state, rmhc_search
+from server.slam.scan import BodyTwist, PreparedScan, prepare_scan, twist_between
+
+POOR_MATCHES_BEFORE_FORCED_UPDATE = 5
+"""After this many poor matches in a row the map is updated anyway (new ground, not a jump)."""
+RETRY_SIGMA_FACTOR = 3.0
+"""A poor match is searched again from the prediction with sigmas this much wider."""
+
+
+@dataclass
+class SlamStats:
+    """Counters of what `CoreSlam.update` saw.
+
+    Attributes:
+        scans: Scans given to `update`.
+        processed: Scans that changed the pose estimate.
+        stale: Scans dropped because their time was not after the last one.
+        sparse: Scans with fewer than `min_hits` usable hits (pose from odometry only).
+        dropped_beams: Beams dropped (NaN, out of range, untraced no-return).
+        odometry_jumps: Odometry steps too long to be real motion (ignored).
+        poor_matches: Matches with too few hits on believed obstacles.
+        evaluated_poses: Poses scored by the search in all.
+    """
+
+    scans: int = 0
+    processed: int = 0
+    stale: int = 0
+    sparse: int = 0
+    dropped_beams: int = 0
+    odometry_jumps: int = 0
+    poor_matches: int = 0
+    evaluated_poses: int = 0
+    last_match_ratio: float = field(default=0.0)
+
+
+class CoreSlam:
+    """CoreSLAM with random-mutation hill climbing.
+
+    Args:
+        config: Map, search and sensor parameters.
+        mode: What `update` does (see the module docstring).
+        initial_pose: Start pose in the map frame; None takes the first odometry pose.
+    """
+
+    def __init__(
+        self,
+        config: SlamConfig | None = None,
+        *,
+        mode: SlamMode = "full_slam",
+        initial_pose: Pose2D | None = None,
+    ) -> None:
+        self.config = config or SlamConfig()
+        self.mode: SlamMode = mode
+        self._rng = new_rng_state(self.config.seed)
+        self.map = self._blank_map()
+        self.stats = SlamStats()
+        self._initial_pose = initial_pose
+        self.pose: Pose2D = initial_pose or Pose2D()
+        self._started = False
+        self._last_t = -math.inf
+        self._last_odom: Pose2D | None = None
+        self._poor_in_a_row = 0
+        self._map_empty = True
+
+    def _blank_map(self) -> CoreMap:
+        c = self.config
+        return CoreMap.blank(
+            c.map_size_pixels, c.map_size_meters, c.map_center_x_m, c.map_center_y_m
+        )
+
+    def reset(
+        self,
+        *,
+        mode: SlamMode | None = None,
+        grid: OccupancyGrid | None = None,
+        pose: Pose2D | None = None,
+    ) -> None:
+        """Start again: a blank map (or `grid`), a new mode, the pose kept unless given.
+
+        Args:
+            mode: The new mode; None keeps the current one.
+            grid: A map to localize on (e.g. loaded from a file); None starts blank.
+            pose: The pose to restart from; None keeps the current estimate.
+        """
+        if mode is not None:
+            self.mode = mode
+        self.map = CoreMap.from_occupancy_grid(grid) if grid is not None else self._blank_map()
+        self._map_empty = grid is None
+        if pose is not None:
+            self.pose = pose
+        self._poor_in_a_row = 0
+
+    def load_grid(self, grid: OccupancyGrid) -> None:
+        """Replace the map by `grid` (MBot int8 convention), keeping mode and pose."""
+        self.reset(grid=grid)
+
+    def occupancy_grid(self, t_s: float | None = None) -> OccupancyGrid:
+        """The map in the MBot int8 log-odds convention (-127 free … +127 occupied, 0 unknown)."""
+        return self.map.to_occupancy_grid(self.pose.t if t_s is None else t_s)
+
+    def map_bytes(self) -> bytes:
+        """The map as BreezySLAM's 8-bit bytes (0 obstacle … 255 free), row 0 first."""
+        return self.map.to_bytes()
+
+    def update(
+        self, scan: LidarScan, odom_pose: Pose2D | None = None, twist: BodyTwist | None = None
+    ) -> Pose2D:
+        """Process one scan and return the pose estimate at `scan.t`.
+
+        Args:
+            scan: The scan (ranges m, thetas rad, per-beam times s).
+            odom_pose: Wheel-odometry pose at `scan.t` (any fixed frame); None means no motion.
+            twist: Body twist during the sweep for de-skewing; None derives it from odometry.
+
+        Returns:
+            The pose of the robot at `scan.t` in the map frame.
+        """
+        self.stats.scans += 1
+        if not math.isfinite(scan.t) or scan.t <= self._last_t:
+            self.stats.stale += 1
+            return self.pose
+        if odom_pose is not None and not _finite_pose(odom_pose):
+            odom_pose = None
+        predicted, motion = self._predict(scan.t, odom_pose)
+        if twist is None:
+            twist = motion
+        prepared = prepare_scan(scan, self.config, twist)
+        self.stats.dropped_beams += prepared.dropped
+        self._last_t = scan.t
+        pose = self._estimate(predicted, prepared)
+        self.pose = Pose2D(pose.x, pose.y, pose.theta, scan.t)
+        self.stats.processed += 1
+        return self.pose
+
+    def _predict(self, t_s: float, odom: Pose2D | None) -> tuple[Pose2D, BodyTwist | None]:
+        """Pose predicted by odometry, and the body twist since the last scan."""
+        if not self._started:
+            self._started = True
+            if self._initial_pose is None and odom is not None:
+                self.pose = Pose2D(odom.x, odom.y, odom.theta, t_s)
+            self._last_odom = odom
+            return Pose2D(self.pose.x, self.pose.y, self.pose.theta, t_s), None
+        last, self._last_odom = self._last_odom, odom if odom is not None else self._last_odom
+        if odom is None or last is None:
+            return self.pose, None
+        delta = odom.relative_to(last)
+        if (
+            math.hypot(delta.x, delta.y) > self.config.max_odometry_jump_m
+            or abs(delta.theta) > self.config.max_odometry_jump_rad
+        ):
+            self.stats.odometry_jumps += 1
+            return self.pose, None
+        return self.pose.compose(delta), twist_between(last, odom)
+
+    def _estimate(self, predicted: Pose2D, prepared: PreparedScan) -> Pose2D:
+        """Search (if the mode says so) and update the map (if the mode says so)."""
+        if self.mode == "action_only":
+            return predicted
+        if prepared.hit_count < self.config.min_hits:
+            self.stats.sparse += 1
+            return predicted
+        searching = self.mode in ("full_slam", "localization_only") and not self._map_empty
+        pose, good = self._search(predicted, prepared) if searching else (predicted, True)
+        if self.mode in ("full_slam", "mapping_only") and (
+            good or self._poor_in_a_row >= POOR_MATCHES_BEFORE_FORCED_UPDATE
+        ):
+            self._integrate(pose, prepared)
+        return pose
+
+    def _search(self, predicted: Pose2D, prepared: PreparedScan) -> tuple[Pose2D, bool]:
+        """RMHC from the prediction; a poor result is searched again with wider sigmas."""
+        c = self.config
+        hits_x, hits_y = self._hits_px(prepared)
+        pose, score = self._rmhc(predicted, hits_x, hits_y, 1.0)
+        ratio = self._match_ratio(pose, hits_x, hits_y)
+        if ratio < c.poor_match_ratio:
+            retry, retry_score = self._rmhc(predicted, hits_x, hits_y, RETRY_SIGMA_FACTOR)
+            if retry_score < score:
+                pose = retry
+                ratio = self._match_ratio(pose, hits_x, hits_y)
+        self.stats.last_match_ratio = ratio
+        good = ratio >= c.poor_match_ratio
+        if good:
+            self._poor_in_a_row = 0
+        else:
+            self.stats.poor_matches += 1
+            self._poor_in_a_row += 1
+        return pose, good
+
+    def _hits_px(self, prepared: PreparedScan) -> tuple[np.ndarray, np.ndarray]:
+        inv = 1.0 / self.map.cell_size_m
+        mask = prepared.is_hit
+        return (
+            np.ascontiguousarray(prepared.end_x[mask] * inv),
+            np.ascontiguousarray(prepared.end_y[mask] * inv),
+        )
+
+    def _rmhc(
+        self, start: Pose2D, hits_x: np.ndarray, hits_y: np.ndarray, widen: float
+    ) -> tuple[Pose2D, int]:
+        c, m = self.config, self.map
+        inv = 1.0 / m.cell_size_m
+        x_px, y_px, theta, score, evaluated = rmhc_search(
+            m.values,
+            hits_x,
+            hits_y,
+            (start.x - m.origin_x_m) * inv,
+            (start.y - m.origin_y_m) * inv,
+            start.theta,
+            widen * c.sigma_xy_mm / 1000.0 * inv,
+            widen * math.radians(c.sigma_theta_deg),
+            int(widen * c.max_search_iter),
+            c.halve_after,
+            self._rng,
+        )
+        self.stats.evaluated_poses += evaluated
+        pose = Pose2D(
+            m.origin_x_m + x_px * m.cell_size_m,
+            m.origin_y_m + y_px * m.cell_size_m,
+            wrap_angle(theta),
+            start.t,
+        )
+        return pose, int(score)
+
+    def _match_ratio(self, pose: Pose2D, hits_x: np.ndarray, hits_y: np.ndarray) -> float:
+        m = self.map
+        inv = 1.0 / m.cell_size_m
+        return float(
+            occupied_fraction(
+                m.values,
+                hits_x,
+                hits_y,
+                (pose.x - m.origin_x_m) * inv,
+                (pose.y - m.origin_y_m) * inv,
+                pose.theta,
+                OCCUPIED_BELIEF,
+            )
+        )
+
+    def _integrate(self, pose: Pose2D, prepared: PreparedScan) -> None:
+        """Blend the scan into the map at `pose`."""
+        m, c = self.map, self.config
+        cos_t, sin_t = math.cos(pose.theta), math.sin(pose.theta)
+        inv = 1.0 / m.cell_size_m
+        base_x = (pose.x - m.origin_x_m) * inv
+        base_y = (pose.y - m.origin_y_m) * inv
+
+        def to_px(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            return base_x + (cos_t * x - sin_t * y) * inv, base_y + (sin_t * x + cos_t * y) * inv
+
+        ox, oy = to_px(prepared.origin_x, prepared.origin_y)
+        ex, ey = to_px(prepared.end_x, prepared.end_y)
+        hole_half_px = max(0.5, c.hole_width_mm / 2000.0 * inv)
+        free_quality = int(c.map_quality * c.no_return_quality_factor)
+        map_update(
+            m.values, ox, oy, ex, ey, prepared.is_hit, hole_half_px, c.map_quality, free_quality
+        )
+        self._map_empty = False
+
+
+def _finite_pose(pose: Pose2D) -> bool:
+    return bool(np.isfinite([pose.x, pose.y, pose.theta]).all())
