@@ -1,0 +1,194 @@
+"""Request (…Create) and response (…Public) bodies of the REST API. Metres, radians, seconds."""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Gain = Annotated[float, Field(allow_inf_nan=False, ge=0.0, le=1e4)]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class PosePublic(BaseModel):
+    x: float
+    y: float
+    theta: float
+    t: float
+
+
+class GoalCreate(Strict):
+    """A goal in the map frame."""
+
+    x: Finite = Field(description="m")
+    y: Finite = Field(description="m")
+    theta: Finite | None = Field(
+        default=None, description="rad, CCW; omitted: the heading from the robot to the goal"
+    )
+
+
+class GoalPublic(BaseModel):
+    goal: dict[str, float] | None
+
+
+class PoseCreate(Strict):
+    """A pose estimate (map frame)."""
+
+    x: Finite = Field(description="m")
+    y: Finite = Field(description="m")
+    theta: Finite = Field(description="rad, CCW")
+    reset_slam: bool = Field(
+        default=True,
+        description="also restart SLAM from this pose (MBOT_SYSTEM_RESET, retain_pose=false)",
+    )
+
+
+class WaypointCreate(Strict):
+    x: Finite = Field(description="m")
+    y: Finite = Field(description="m")
+    theta: Finite | None = Field(default=None, description="rad; omitted: any heading")
+
+
+class MissionCreate(Strict):
+    """A mission: drive through `waypoints` in order, or explore (frontiers) until done."""
+
+    kind: Literal["waypoints", "explore"] = "waypoints"
+    waypoints: list[WaypointCreate] = Field(default_factory=list, max_length=1000)
+    return_home: bool = Field(default=False, description="explore: drive back to the start")
+
+    @model_validator(mode="after")
+    def _waypoints_for_kind(self) -> MissionCreate:
+        if self.kind == "waypoints" and not self.waypoints:
+            raise ValueError("a waypoints mission needs at least one waypoint")
+        if self.kind == "explore" and self.waypoints:
+            raise ValueError("an explore mission takes no waypoints")
+        return self
+
+
+class WaypointPublic(BaseModel):
+    index: int
+    x: float
+    y: float
+    theta: float | None
+    reached: bool | None
+    started_s: float | None
+    finished_s: float | None
+    time_s: float | None
+    distance_m: float
+    collisions: int | None
+    recoveries: int
+    message: str
+
+
+class MissionPublic(BaseModel):
+    id: str
+    kind: Literal["waypoints", "explore"]
+    state: Literal["pending", "active", "succeeded", "failed", "cancelled"]
+    progress: float = Field(description="0 ... 1")
+    created_s: float
+    started_s: float | None
+    finished_s: float | None
+    current: int | None
+    message: str
+    return_home: bool
+    exploration_state: int | None
+    waypoints: list[WaypointPublic]
+
+
+class MotionCreate(Strict):
+    """Drive `forward_m` (signed) or turn `turn_rad` (signed, CCW positive): give exactly one."""
+
+    forward_m: Annotated[float, Field(allow_inf_nan=False, ge=-20, le=20)] | None = None
+    turn_rad: (
+        Annotated[float, Field(allow_inf_nan=False, ge=-4 * math.pi, le=4 * math.pi)] | None
+    ) = None
+    speed: Annotated[float, Field(allow_inf_nan=False, ge=0, le=5)] = Field(
+        default=0.0, description="m/s (forward) or rad/s (turn); 0 = the bot's default"
+    )
+    tolerance: Annotated[float, Field(allow_inf_nan=False, ge=0, le=1)] = Field(
+        default=0.0, description="m or rad; 0 = the bot's default (0.05 m, 1 deg)"
+    )
+
+    @model_validator(mode="after")
+    def _exactly_one(self) -> MotionCreate:
+        if (self.forward_m is None) == (self.turn_rad is None):
+            raise ValueError("give exactly one of forward_m and turn_rad")
+        return self
+
+
+class MotionPublic(BaseModel):
+    id: int
+    status: dict[str, Any] | None = Field(description="the last MOTION_STATUS")
+
+
+class VelocityCreate(Strict):
+    vx: Finite = Field(description="m/s forward")
+    wz: Finite = Field(default=0.0, description="rad/s CCW")
+
+
+class WheelGainsModel(Strict):
+    kp: Gain = Field(description="duty per (m/s)")
+    ki: Gain = Field(description="duty per m")
+    kd: Gain = Field(description="duty per (m/s^2)")
+    trim: Gain = Field(description="feed-forward duty per (m/s) of setpoint")
+    integral_limit: Gain = Field(description="duty")
+
+
+class PidCreate(Strict):
+    left: WheelGainsModel
+    right: WheelGainsModel
+
+
+class PidPublic(BaseModel):
+    gains: PidCreate | None = Field(description="as last reported on PID_GAINS; null: none yet")
+
+
+class CalibrationCreate(Strict):
+    """Odometry calibration (0 keeps the bot's current value)."""
+
+    c_left: Annotated[float, Field(allow_inf_nan=False, ge=0, le=2)] = 0.0
+    c_right: Annotated[float, Field(allow_inf_nan=False, ge=0, le=2)] = 0.0
+    track_m: Annotated[float, Field(allow_inf_nan=False, ge=0, le=2)] = 0.0
+    gyrodometry_enabled: bool = True
+    gyro_threshold_rad: Annotated[float, Field(allow_inf_nan=False, ge=0, le=1)] = 0.0
+
+
+class CalibrationPublic(BaseModel):
+    status: dict[str, Any] | None = Field(description="the last ODOMETRY_STATUS; null: none yet")
+
+
+class MapPublic(BaseModel):
+    """Metadata of the current SLAM map."""
+
+    width: int
+    height: int
+    cell_size_m: float
+    origin_x_m: float
+    origin_y_m: float
+    t: float
+    version: int
+    known_fraction: float = Field(description="share of cells that are not unknown")
+
+
+class NodePublic(BaseModel):
+    name: str
+    state: Literal["stopped", "starting", "running", "crashed", "restarting"]
+    pid: int | None
+    restarts: int
+    uptime_s: float
+    last_exit_code: int | None
+
+
+class NodeDetail(NodePublic):
+    argv: list[str]
+    log: list[str] = Field(description="last lines of stdout/stderr")
+
+
+class Accepted(BaseModel):
+    ok: bool = True
+    detail: str = ""

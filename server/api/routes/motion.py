@@ -1,0 +1,27 @@
+"""`POST /api/motion`: "forward d" / "turn θ" (MOTION_CMD); `GET` the last MOTION_STATUS."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+
+from server.api.deps import CommandsDep, StateDep
+from server.api.models import MotionCreate, MotionPublic
+
+router = APIRouter(prefix="/motion", tags=["drive"])
+
+
+@router.post("", response_model=MotionPublic, status_code=202)
+def post_motion(body: MotionCreate, commands: CommandsDep, state: StateDep) -> MotionPublic:
+    motion_id = commands.motion(
+        forward_m=body.forward_m,
+        turn_rad=body.turn_rad,
+        speed=body.speed,
+        tolerance=body.tolerance,
+    )
+    return MotionPublic(id=motion_id, status=state.motion)
+
+
+@router.get("", response_model=MotionPublic)
+def get_motion(state: StateDep) -> MotionPublic:
+    motion = state.motion
+    return MotionPublic(id=int(motion["id"]) if motion else 0, status=motion)

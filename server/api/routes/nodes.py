@@ -1,0 +1,49 @@
+"""`GET /api/nodes`, `GET /api/nodes/{name}` (with log tail), `POST /api/nodes/{name}/{action}`."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from fastapi import APIRouter, HTTPException
+
+from server.api.deps import SupervisorDep
+from server.api.models import NodeDetail, NodePublic
+from server.supervisor import Node, Supervisor
+
+router = APIRouter(prefix="/nodes", tags=["nodes"])
+
+
+def _node(supervisor: Supervisor, name: str) -> Node:
+    try:
+        return supervisor.get(name)
+    except KeyError:
+        known = ", ".join(supervisor.nodes) or "none"
+        raise HTTPException(404, f"no node {name!r} (known: {known})") from None
+
+
+def _detail(node: Node, lines: int) -> NodeDetail:
+    return NodeDetail(**node.public(), argv=node.argv, log=list(node.log)[-lines:])
+
+
+@router.get("", response_model=list[NodePublic])
+def list_nodes(supervisor: SupervisorDep) -> list[NodePublic]:
+    return [NodePublic(**n) for n in supervisor.public()]
+
+
+@router.get("/{name}", response_model=NodeDetail)
+def get_node(name: str, supervisor: SupervisorDep, lines: int = 200) -> NodeDetail:
+    return _detail(_node(supervisor, name), max(0, lines))
+
+
+@router.post("/{name}/{action}", response_model=NodeDetail)
+async def node_action(
+    name: str, action: Literal["start", "stop", "restart"], supervisor: SupervisorDep
+) -> NodeDetail:
+    _node(supervisor, name)
+    if action == "start":
+        node = await supervisor.start(name)
+    elif action == "stop":
+        node = await supervisor.stop(name)
+    else:
+        node = await supervisor.restart(name)
+    return _detail(node, 50)

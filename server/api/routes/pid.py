@@ -1,0 +1,32 @@
+"""`GET /api/pid` (gains as the bot reports them), `POST /api/pid` (PID_GAINS_SET)."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+
+from server.api.deps import CommandsDep, StateDep
+from server.api.models import Accepted, PidCreate, PidPublic, WheelGainsModel
+from server.state import PidGains, WheelGains
+
+router = APIRouter(prefix="/pid", tags=["pid"])
+
+
+@router.get("", response_model=PidPublic)
+def get_pid(state: StateDep) -> PidPublic:
+    gains = state.pid
+    if gains is None:
+        return PidPublic(gains=None)
+    return PidPublic(
+        gains=PidCreate(
+            left=WheelGainsModel(**vars(gains.left)), right=WheelGainsModel(**vars(gains.right))
+        )
+    )
+
+
+@router.post("", response_model=Accepted, status_code=202)
+def post_pid(body: PidCreate, commands: CommandsDep) -> Accepted:
+    """Send new gains; the bot answers on PID_GAINS (then `GET` shows them)."""
+    commands.set_pid(
+        PidGains(WheelGains(**body.left.model_dump()), WheelGains(**body.right.model_dump()))
+    )
+    return Accepted(detail="sent on PID_GAINS_SET")

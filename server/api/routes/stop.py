@@ -1,0 +1,16 @@
+"""`POST /api/stop`: zero velocity, STOP motion, cancel the goal and every mission."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+
+from server.api.deps import CommandsDep
+from server.api.models import Accepted
+
+router = APIRouter(prefix="/stop", tags=["drive"])
+
+
+@router.post("", response_model=Accepted)
+def post_stop(commands: CommandsDep) -> Accepted:
+    commands.stop()
+    return Accepted(detail="stopped")

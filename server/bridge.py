@@ -1,0 +1,461 @@
+"""LCM → state → websocket fan-out. Each message is decoded once (by `Bus`), stored, broadcast.
+
+Immediate frames (scan, map, path, goal, pid, motion) go out from the LCM thread as they arrive.
+Throttled ones go out from `run_ticker` on the event loop: `pose` per source at most
+`ws_pose_rate_hz`, `wheels` batches at `ws_wheels_rate_hz`, `status` at most
+`ws_status_rate_hz` and only on change, `rates` every `ws_rates_period_s`.
+Malformed LCM bytes and failing handlers are dropped and counted by `Bus` (`bus.stats`).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from scipy import ndimage
+
+from botlab import channels as ch
+from botlab.bus import Bus
+from botlab.codec import (
+    grid_from_lcm,
+    path_from_lcm,
+    pose_from_lcm,
+    scan_from_lcm,
+    twist_from_lcm,
+    us_to_s,
+)
+from botlab.types import OccupancyGrid, Pose2D
+from lcmtypes import (
+    exploration_status_t,
+    guidance_status_t,
+    lidar_t,
+    mbot_encoders_t,
+    mbot_imu_t,
+    motion_status_t,
+    occupancy_grid_t,
+    odometry_status_t,
+    path2D_t,
+    pid_gains_t,
+    planner_status_t,
+    pose2D_t,
+    slam_status_t,
+    twist2D_t,
+    wheel_telemetry_t,
+)
+from server.config import Settings
+from server.frames import (
+    PoseSource,
+    goal_frame,
+    json_frame,
+    path_frame,
+    pose_dict,
+    pose_frame,
+    scan_frame,
+    wheels_frame,
+)
+from server.hub import Hub
+from server.missions import ExplorationEvent, GuidanceEvent, MissionRunner, PlannerEvent
+from server.outbox import Outbox
+from server.state import GroundState, PidGains, WheelGains
+
+log = logging.getLogger(__name__)
+
+POSE_CHANNELS: dict[str, PoseSource] = {
+    ch.MBOT_ODOMETRY: "odometry",
+    ch.SLAM_POSE: "slam",
+    ch.TRUE_POSE: "truth",
+}
+GUIDANCE_STATES: tuple[str, ...] = (
+    "idle",
+    "following",
+    "turning",
+    "reached",
+    "waiting_pose",
+    "recovering",
+    "failed",
+)
+PLANNER_RESULTS = ("idle", "planned", "no_path", "goal_outside_map", "goal_adjusted", "no_map")
+MOTION_KINDS = ("stop", "forward", "turn")
+MOTION_STATES = ("idle", "active", "done", "aborted")
+EXPLORE_STATES = ("initializing", "exploring_map", "returning_home", "completed", "failed")
+EXPLORE_STATUS = ("in_progress", "complete", "failed")
+SLAM_MODES = ("mapping_only", "action_only", "localization_only", "full_slam")
+
+
+def _f32(value: float) -> float:
+    """A float32 from LCM, rounded to the digits it really has."""
+    return float(f"{float(value):.7g}")
+
+
+def _name(names: tuple[str, ...], value: int) -> str:
+    return names[value] if 0 <= value < len(names) else f"unknown({value})"
+
+
+def cspace_cells(
+    grid: OccupancyGrid, occupied_logodds: int, radius_m: float, keepaway_m: float
+) -> npt.NDArray[np.uint8]:
+    """C-space overlay of a grid: 1 within `radius_m` of an occupied cell, 2 in the band beyond."""
+    occupied = grid.cells > occupied_logodds
+    out = np.zeros(grid.cells.shape, dtype=np.uint8)
+    if not occupied.any():
+        return out
+    dist_m = ndimage.distance_transform_edt(~occupied) * grid.cell_size_m
+    out[dist_m <= radius_m + keepaway_m] = 2
+    out[dist_m <= radius_m] = 1
+    return out
+
+
+class Bridge:
+    """Subscribes the bus, keeps `state`, feeds `hub` and the mission runner.
+
+    Args:
+        bus: The server's LCM bus (started and stopped by the app).
+        state: Where the current picture is kept.
+        hub: The websocket fan-out.
+        missions: Fed with planner / guidance / exploration status and odometry.
+        settings: Rates and C-space parameters.
+        on_mission_commands: Called with the commands a mission event produced.
+    """
+
+    def __init__(
+        self,
+        bus: Bus,
+        state: GroundState,
+        hub: Hub,
+        missions: MissionRunner,
+        settings: Settings,
+        on_mission_commands: Callable[[list[Any]], None] | None = None,
+    ) -> None:
+        self.bus, self.state, self.hub, self.missions = bus, state, hub, missions
+        self.settings = settings
+        self.on_mission_commands = on_mission_commands
+        self._pose_dirty: set[PoseSource] = set()
+        self._wheels_pending: list[tuple[float, ...]] = []
+        self._status_dirty = True
+        self._last_status = ""
+
+    def subscribe(self) -> None:
+        """Subscribe every channel the ground station shows."""
+        sub = self.bus.subscribe
+        for channel in POSE_CHANNELS:
+            sub(channel, pose2D_t, self._pose_handler(channel))
+        sub(ch.LIDAR, lidar_t, self._on_lidar)
+        sub(ch.SLAM_MAP, occupancy_grid_t, self._on_map)
+        sub(ch.CONTROLLER_PATH, path2D_t, self._on_path)
+        sub(ch.MBOT_VEL, twist2D_t, self._on_velocity)
+        sub(ch.WHEEL_TELEMETRY, wheel_telemetry_t, self._on_wheels)
+        sub(ch.PID_GAINS, pid_gains_t, self._on_pid)
+        sub(ch.MOTION_STATUS, motion_status_t, self._on_motion)
+        sub(ch.ODOMETRY_STATUS, odometry_status_t, self._on_odometry_status)
+        sub(ch.SLAM_STATUS, slam_status_t, self._on_slam_status)
+        sub(ch.PLANNER_STATUS, planner_status_t, self._on_planner_status)
+        sub(ch.GUIDANCE_STATUS, guidance_status_t, self._on_guidance_status)
+        sub(ch.EXPLORATION_STATUS, exploration_status_t, self._on_exploration_status)
+        # Counted for the rates display only; raw encoder ticks are never interpreted.
+        sub(ch.MBOT_ENCODERS, mbot_encoders_t, lambda _msg: None)
+        sub(ch.MBOT_IMU, mbot_imu_t, lambda _msg: None)
+
+    # -- handlers (LCM thread) ---------------------------------------------------------------
+
+    def _pose_handler(self, channel: str) -> Callable[[Any], None]:
+        source = POSE_CHANNELS[channel]
+
+        def handle(msg: Any) -> None:
+            pose = pose_from_lcm(msg)
+            if not all(np.isfinite([pose.x, pose.y, pose.theta])):
+                raise ValueError(f"non-finite pose on {channel}")
+            with self.state.lock:
+                self.state.set_pose(source, pose)
+                self._pose_dirty.add(source)
+                self.state.notify("pose")
+            if source == "odometry":
+                self.missions.on_pose(pose)
+
+        return handle
+
+    def _on_lidar(self, msg: Any) -> None:
+        scan = scan_from_lcm(msg)
+        with self.state.lock:
+            best = self.state.best_pose()
+            pose = best[1] if best is not None else None
+            self.state.scan, self.state.scan_pose = scan, pose
+            self.hub.broadcast(scan_frame(scan, pose), "scan", sticky=True)
+            self.state.notify("scan")
+
+    def _on_map(self, msg: Any) -> None:
+        grid = grid_from_lcm(msg)
+        s = self.settings
+        cspace = cspace_cells(
+            grid, s.map_occupied_logodds, s.cspace_robot_radius_m, s.cspace_keepaway_m
+        )
+        with self.state.lock:
+            previous = self.state.map.version if self.state.map is not None else 0
+            layer = self.state.set_map(grid)
+            if layer.version != previous:
+                self.hub.broadcast_map(layer, "map")
+                self.state.notify("map")
+            previous_c = self.state.cspace.version if self.state.cspace is not None else 0
+            clayer = self.state.set_cspace(cspace, grid)
+            if clayer.version != previous_c:
+                self.hub.broadcast_map(clayer, "cspace")
+                self.state.notify("cspace")
+
+    def _on_path(self, msg: Any) -> None:
+        poses = path_from_lcm(msg)
+        t = us_to_s(msg.utime)
+        with self.state.lock:
+            self.state.path, self.state.path_t = poses, t
+            self.hub.broadcast(path_frame(t, poses), "path", sticky=True)
+            self.state.notify("path")
+
+    def _on_velocity(self, msg: Any) -> None:
+        with self.state.lock:
+            self.state.velocity = twist_from_lcm(msg)
+            self.state.notify("velocity")
+
+    def _on_wheels(self, msg: Any) -> None:
+        sample = (
+            us_to_s(msg.utime),
+            float(msg.setpoint_m_s[0]),
+            float(msg.setpoint_m_s[1]),
+            float(msg.measured_m_s[0]),
+            float(msg.measured_m_s[1]),
+            float(msg.command[0]),
+            float(msg.command[1]),
+        )
+        with self.state.lock:
+            self.state.wheels.append(sample)
+            self._wheels_pending.append(sample)
+            self.state.notify("wheels")
+
+    def _on_pid(self, msg: Any) -> None:
+        wheels = [
+            WheelGains(
+                _f32(msg.kp[i]),
+                _f32(msg.ki[i]),
+                _f32(msg.kd[i]),
+                _f32(msg.trim[i]),
+                _f32(msg.integral_limit[i]),
+            )
+            for i in (0, 1)
+        ]
+        gains = PidGains(wheels[0], wheels[1], us_to_s(msg.utime))
+        with self.state.lock:
+            changed = self.state.pid is None or (self.state.pid.left, self.state.pid.right) != (
+                gains.left,
+                gains.right,
+            )
+            self.state.pid = gains
+            if changed:
+                self.hub.broadcast(pid_frame(gains), "pid", sticky=True)
+                self.state.notify("pid")
+
+    def _on_motion(self, msg: Any) -> None:
+        motion = {
+            "id": int(msg.id),
+            "kind": _name(MOTION_KINDS, int(msg.kind)),
+            "state": _name(MOTION_STATES, int(msg.state)),
+            "progress": round(float(msg.progress), 4),
+            "remaining": round(float(msg.remaining), 4),
+        }
+        with self.state.lock:
+            changed = motion != self.state.motion
+            self.state.motion = motion
+            if changed:
+                self.hub.broadcast(json_frame("motion", **motion), "motion", sticky=True)
+                self.state.notify("motion")
+
+    def _on_odometry_status(self, msg: Any) -> None:
+        status = {
+            "gyrodometry_enabled": bool(msg.gyrodometry_enabled),
+            "gyro_used": bool(msg.gyro_used),
+            "gyro_switch_count": int(msg.gyro_switch_count),
+            "gyro_bias_rad_s": float(msg.gyro_bias_rad_s),
+            "bias_calibrated": bool(msg.bias_calibrated),
+            "c_left": float(msg.c_left),
+            "c_right": float(msg.c_right),
+            "track_m": float(msg.track_m),
+            "gyro_threshold_rad": float(msg.gyro_threshold_rad),
+        }
+        self._set_status("odometry_status", status)
+
+    def _on_slam_status(self, msg: Any) -> None:
+        mode = int(msg.slam_mode)
+        status = {"mode": _name(SLAM_MODES, mode), "mode_id": mode, "map_path": msg.map_path}
+        self._set_status("slam_status", status)
+
+    def _on_planner_status(self, msg: Any) -> None:
+        goal = pose_from_lcm(msg.goal)
+        status = {
+            "result": _name(PLANNER_RESULTS, int(msg.result)),
+            "goal": pose_dict(goal),
+            "num_waypoints": int(msg.num_waypoints),
+            "path_length_m": round(float(msg.path_length_m), 4),
+            "plan_time_ms": round(float(msg.plan_time_ms), 3),
+            "replans": int(msg.replans),
+            "message": msg.message,
+        }
+        self._set_status("planner_status", status)
+        event = PlannerEvent(int(msg.result), goal, msg.message)
+        self._mission_commands(self.missions.on_planner(event, time.time()))
+
+    def _on_guidance_status(self, msg: Any) -> None:
+        goal = pose_from_lcm(msg.goal)
+        status = {
+            "state": _name(GUIDANCE_STATES, int(msg.state)),
+            "goal": pose_dict(goal),
+            "distance_to_goal_m": round(float(msg.distance_to_goal_m), 4),
+            "cross_track_m": round(float(msg.cross_track_m), 4),
+            "replan_requests": int(msg.replan_requests),
+            "recoveries": int(msg.recoveries),
+            "message": msg.message,
+        }
+        self._set_status("guidance_status", status)
+        event = GuidanceEvent(int(msg.state), goal, int(msg.recoveries), msg.message)
+        self._mission_commands(self.missions.on_guidance(event, time.time()))
+
+    def _on_exploration_status(self, msg: Any) -> None:
+        status = {
+            "state": _name(EXPLORE_STATES, int(msg.state)),
+            "status": _name(EXPLORE_STATUS, int(msg.status)),
+        }
+        self._set_status("exploration_status", status)
+        event = ExplorationEvent(int(msg.state), int(msg.status))
+        self._mission_commands(self.missions.on_exploration(event, time.time()))
+
+    def _set_status(self, attr: str, value: dict[str, Any]) -> None:
+        with self.state.lock:
+            if getattr(self.state, attr) != value:
+                setattr(self.state, attr, value)
+                self._status_dirty = True
+                self.state.notify("status")
+
+    def _mission_commands(self, commands: list[Any]) -> None:
+        self.mark_status_dirty()
+        if commands and self.on_mission_commands is not None:
+            self.on_mission_commands(commands)
+
+    # -- changes made by the server itself ---------------------------------------------------
+
+    def set_goal(self, goal: Pose2D | None) -> None:
+        """Record and broadcast the goal the user set (None: cleared)."""
+        with self.state.lock:
+            self.state.goal = goal
+            self.hub.broadcast(goal_frame(goal), "goal", sticky=True)
+            self.state.notify("goal")
+
+    def mark_status_dirty(self) -> None:
+        with self.state.lock:
+            self._status_dirty = True
+
+    def broadcast_nodes(self, nodes: list[dict[str, Any]]) -> None:
+        """Called by the supervisor on every node state change."""
+        self.hub.broadcast(json_frame("nodes", nodes=nodes), "nodes", sticky=True)
+
+    # -- throttled frames (event loop) -------------------------------------------------------
+
+    def status_body(self) -> dict[str, Any]:
+        """The `status` frame's fields."""
+        mission = self.missions.latest()
+        with self.state.lock:
+            return {
+                "mission": mission.to_dict() if mission is not None else None,
+                "exploration": self.state.exploration_status,
+                "slam": self.state.slam_status,
+                "odometry": self.state.odometry_status,
+                "planner": self.state.planner_status,
+                "guidance": self.state.guidance_status,
+            }
+
+    def rates(self) -> tuple[dict[str, float], dict[str, int]]:
+        """Per-channel receive rate (Hz) and dropped (malformed or failed) message counts."""
+        now = time.monotonic()
+        stats = dict(self.bus.stats)
+        rates = {name: round(s.rate_hz(now), 2) for name, s in stats.items()}
+        dropped = {name: s.dropped for name, s in stats.items()}
+        return rates, dropped
+
+    def flush_poses(self) -> None:
+        with self.state.lock:
+            dirty, self._pose_dirty = self._pose_dirty, set()
+            for source in dirty:
+                pose = self.state.poses[source]
+                self.hub.broadcast(pose_frame(source, pose), f"pose:{source}", sticky=True)
+
+    def flush_wheels(self) -> None:
+        with self.state.lock:
+            pending, self._wheels_pending = self._wheels_pending, []
+            if pending:
+                self.hub.broadcast(wheels_frame(pending))
+
+    def flush_status(self) -> None:
+        with self.state.lock:
+            if not self._status_dirty:
+                return
+            self._status_dirty = False
+        frame = json_frame("status", **self.status_body())
+        if frame != self._last_status:
+            self._last_status = frame
+            self.hub.broadcast(frame, "status", sticky=True)
+
+    def flush_rates(self) -> None:
+        rates, dropped = self.rates()
+
+        def build(outbox: Outbox) -> str:
+            return json_frame("rates", channels=rates, dropped=dropped, ws_dropped=outbox.dropped)
+
+        self.hub.broadcast_each(build, "rates")
+
+    async def run_ticker(self, mission_tick: Callable[[], None] | None = None) -> None:
+        """Send the throttled frames forever (cancel the task to stop)."""
+        s = self.settings
+        periods = {
+            "pose": 1.0 / s.ws_pose_rate_hz,
+            "wheels": 1.0 / s.ws_wheels_rate_hz,
+            "status": 1.0 / s.ws_status_rate_hz,
+            "rates": s.ws_rates_period_s,
+        }
+        actions: dict[str, Callable[[], None]] = {
+            "pose": self.flush_poses,
+            "wheels": self.flush_wheels,
+            "status": self.flush_status,
+            "rates": self.flush_rates,
+        }
+        due = dict.fromkeys(periods, 0.0)
+        step = min(periods.values())
+        while True:
+            now = time.monotonic()
+            for kind, period in periods.items():
+                if now >= due[kind]:
+                    due[kind] = now + period
+                    try:
+                        actions[kind]()
+                    except Exception:
+                        log.exception("sending %s frames failed", kind)
+            if mission_tick is not None and now >= due.get("mission", 0.0):
+                due["mission"] = now + 1.0
+                mission_tick()
+            await asyncio.sleep(step)
+
+
+def pid_frame(gains: PidGains) -> str:
+    """`pid` frame of both wheels' gains."""
+    return json_frame("pid", gains=pid_dict(gains))
+
+
+def pid_dict(gains: PidGains) -> dict[str, dict[str, float]]:
+    def wheel(w: WheelGains) -> dict[str, float]:
+        return {
+            "kp": w.kp,
+            "ki": w.ki,
+            "kd": w.kd,
+            "trim": w.trim,
+            "integral_limit": w.integral_limit,
+        }
+
+    return {"left": wheel(gains.left), "right": wheel(gains.right)}

@@ -1,0 +1,47 @@
+"""`botlab demo`: the fake bot (`botlab sim`, supervised as node `bot`) + the ground station.
+
+Prints the dashboard URL and the 3D view URL, then serves until Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from server.cli_serve import configure as configure_serve
+from server.cli_serve import serve, settings_from_args
+from server.config import NodeSpec, Settings
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    configure_serve(parser)
+    parser.add_argument("--world", default="maze", help="world name or map YAML (default maze)")
+    parser.add_argument("--speed", type=float, default=1.0, help="sim speed factor (default 1)")
+    parser.add_argument("--seed", type=int, default=0, help="sim random seed (default 0)")
+
+
+def bot_node(args: argparse.Namespace, lcm_url: str) -> NodeSpec:
+    """The fake bot as a supervised process on the server's bus."""
+    command = [sys.executable, "-m", "botlab.cli", "sim", "--world", str(args.world)]
+    command += ["--speed", str(args.speed), "--seed", str(args.seed), "--lcm-url", lcm_url]
+    return NodeSpec(name="bot", command=command)
+
+
+def demo_settings(args: argparse.Namespace) -> Settings:
+    base = settings_from_args(args)
+    nodes = [bot_node(args, base.lcm_url), *base.nodes]
+    return settings_from_args(args, nodes=nodes, supervise_nodes=True)
+
+
+def run(args: argparse.Namespace) -> int:
+    settings = demo_settings(args)
+    host = "127.0.0.1" if settings.host in ("0.0.0.0", "::") else settings.host
+    sys.stdout.write(
+        f"BotLab demo: fake bot in world {args.world!r} on {settings.lcm_url}\n"
+        f"  dashboard: http://{host}:{settings.port}/\n"
+        f"  3D view:   http://{host}:{settings.viser_port}/\n"
+        f"  REST docs: http://{host}:{settings.port}/docs\n"
+        "Ctrl-C stops everything.\n"
+    )
+    sys.stdout.flush()
+    return serve(settings)

@@ -1,0 +1,68 @@
+"""`botlab serve`: the ground station (dashboard, REST, websocket, node supervisor) on uvicorn."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from server.config import NodeSpec, Settings
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--host", default=None, help="bind address (default 127.0.0.1)")
+    parser.add_argument("--port", type=int, default=None, help="HTTP port (default 8000)")
+    parser.add_argument("--lcm-url", default=None, help="LCM URL of the bot's bus")
+    parser.add_argument("--viser-port", type=int, default=None, help="3D view port (8080)")
+    parser.add_argument("--no-viser", action="store_true", help="do not start the 3D view")
+    parser.add_argument(
+        "--no-nodes", action="store_true", help="do not start SLAM / planner / guidance nodes"
+    )
+    parser.add_argument(
+        "--nodes",
+        default=None,
+        help="comma-separated nodes to supervise (default slam,planner,guidance,explorer)",
+    )
+    parser.add_argument("--web-dir", default=None, help="folder served at / (default web/)")
+
+
+def settings_from_args(args: argparse.Namespace, **extra: Any) -> Settings:
+    """`Settings` from the environment, overridden by the options that were given."""
+    overrides: dict[str, Any] = {}
+    for option, field in (
+        ("host", "host"),
+        ("port", "port"),
+        ("lcm_url", "lcm_url"),
+        ("viser_port", "viser_port"),
+        ("web_dir", "web_dir"),
+    ):
+        value = getattr(args, option, None)
+        if value is not None:
+            overrides[field] = value
+    if getattr(args, "no_viser", False):
+        overrides["viser_enabled"] = False
+    if getattr(args, "nodes", None):
+        overrides["nodes"] = [NodeSpec(name=n.strip()) for n in args.nodes.split(",") if n.strip()]
+    if getattr(args, "no_nodes", False):
+        overrides["nodes"] = []
+    overrides.update(extra)
+    return Settings(**overrides)
+
+
+def serve(settings: Settings) -> int:
+    import uvicorn
+
+    from server.app import create_app
+
+    uvicorn.run(
+        create_app(settings),
+        host=settings.host,
+        port=settings.port,
+        log_level="info",
+        ws_ping_interval=20.0,
+        ws_ping_timeout=20.0,
+    )
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    return serve(settings_from_args(args))

@@ -1,0 +1,183 @@
+"""Ground-station settings: one `BaseSettings` (environment prefix `BOTLAB_`), passed down.
+
+Nothing here is instantiated at import time. `create_app(settings)` receives a `Settings`;
+routes get it through the `get_settings` dependency (overridable in tests). Every field has a
+default, a unit in its name or docstring, and a validator where a value would be unsafe.
+
+Algorithm sections (SLAM, planning, guidance) are frozen dataclasses in their own packages
+(`server/slam/config.py`, ...); the nodes read those, the server only supervises the nodes.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import logging
+import sys
+from pathlib import Path
+from typing import Annotated
+
+from pydantic import BaseModel, Field, field_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from botlab.channels import DEFAULT_LCM_URL
+
+log = logging.getLogger(__name__)
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_NODE_NAMES: tuple[str, ...] = ("slam", "planner", "guidance", "explorer")
+
+
+class NodeSpec(BaseModel):
+    """One supervised worker process.
+
+    Attributes:
+        name: Name shown in the UI and used in `/api/nodes/{name}`.
+        command: Full argv. Empty means `python -m botlab.cli node NAME --lcm-url URL ARGS...`.
+        args: Extra arguments appended to the default command.
+        autostart: Start it with the server.
+    """
+
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_\-]+$", max_length=40)]
+    command: list[str] = Field(default_factory=list)
+    args: list[str] = Field(default_factory=list)
+    autostart: bool = True
+
+    def argv(self, lcm_url: str) -> list[str]:
+        """The argv to start this node with."""
+        if self.command:
+            return [*self.command, *self.args]
+        return [
+            sys.executable,
+            "-m",
+            "botlab.cli",
+            "node",
+            self.name,
+            "--lcm-url",
+            lcm_url,
+            *self.args,
+        ]
+
+
+def default_nodes() -> list[NodeSpec]:
+    """SLAM, planner, guidance and explorer, each `botlab node NAME` on the server's bus."""
+    return [NodeSpec(name=name) for name in DEFAULT_NODE_NAMES]
+
+
+class Settings(BaseSettings):
+    """Everything `botlab serve` can be told; env vars `BOTLAB_<FIELD>` override defaults."""
+
+    model_config = SettingsConfigDict(env_prefix="BOTLAB_", frozen=True, extra="forbid")
+
+    host: str = "127.0.0.1"
+    """Address uvicorn binds. Loopback by default; anything else is logged as a warning."""
+    port: Annotated[int, Field(ge=1, le=65535)] = 8000
+    """HTTP / websocket port."""
+    viser_port: Annotated[int, Field(ge=1, le=65535)] = 8080
+    """Port of the viser 3D view (server/viz3d.py)."""
+    viser_enabled: bool = True
+    """Start the 3D view with the server when `server/viz3d.py` exists."""
+    lcm_url: str = DEFAULT_LCM_URL
+    """LCM provider URL of the bot's bus."""
+    web_dir: Path = REPO_ROOT / "web"
+    """Folder served at `/` (the dashboard)."""
+
+    supervise_nodes: bool = True
+    """Start and supervise the worker nodes (`--no-nodes` turns it off)."""
+    nodes: list[NodeSpec] = Field(default_factory=default_nodes)
+    """Worker processes to supervise."""
+    restart_on_crash: bool = True
+    """Restart a node whose process exits while it should be running."""
+    restart_backoff_initial_s: Annotated[float, Field(gt=0, le=60)] = 0.5
+    """Delay before the first restart after a crash, s; doubles per crash."""
+    restart_backoff_max_s: Annotated[float, Field(gt=0, le=600)] = 10.0
+    """Largest restart delay, s."""
+    restart_stable_s: Annotated[float, Field(gt=0)] = 10.0
+    """A node running this long has its backoff reset, s."""
+    startup_grace_s: Annotated[float, Field(ge=0, le=30)] = 0.5
+    """A started process counts as running after this long alive, s."""
+    stop_timeout_s: Annotated[float, Field(gt=0, le=60)] = 3.0
+    """Wait after SIGTERM before SIGKILL, s."""
+    log_tail_lines: Annotated[int, Field(ge=10, le=100_000)] = 400
+    """Lines of stdout/stderr kept per node."""
+
+    ws_pose_rate_hz: Annotated[float, Field(gt=0, le=200)] = 30.0
+    """Largest rate of `pose` frames per source, Hz."""
+    ws_status_rate_hz: Annotated[float, Field(gt=0, le=50)] = 5.0
+    """Largest rate of `status` frames, Hz."""
+    ws_wheels_rate_hz: Annotated[float, Field(gt=0, le=50)] = 10.0
+    """Rate of `wheels` batches, Hz."""
+    ws_rates_period_s: Annotated[float, Field(gt=0, le=60)] = 1.0
+    """Period of `rates` frames, s."""
+    ws_outbox_max_frames: Annotated[int, Field(ge=16, le=100_000)] = 512
+    """Frames a client's outbox holds before its oldest queued frames are dropped."""
+
+    trajectory_max_points: Annotated[int, Field(ge=10, le=10_000_000)] = 20_000
+    """Trajectory points kept per source (oldest dropped)."""
+    trajectory_min_step_m: Annotated[float, Field(ge=0)] = 0.02
+    """A trajectory point is kept when the pose moved this far, m ..."""
+    trajectory_min_turn_rad: Annotated[float, Field(ge=0)] = 0.05
+    """... or turned this much, rad ..."""
+    trajectory_max_gap_s: Annotated[float, Field(gt=0)] = 1.0
+    """... or this much time passed, s."""
+    wheel_buffer_samples: Annotated[int, Field(ge=10, le=1_000_000)] = 3000
+    """Wheel telemetry samples kept (60 s at 50 Hz)."""
+
+    map_occupied_logodds: Annotated[int, Field(ge=-127, le=127)] = 10
+    """Cells above this log-odds are occupied in map.pgm / C-space."""
+    map_free_logodds: Annotated[int, Field(ge=-127, le=127)] = -10
+    """Cells below this log-odds are free in map.pgm."""
+    cspace_robot_radius_m: Annotated[float, Field(gt=0, le=2)] = 0.1
+    """C-space overlay: cells this close to an obstacle are obstacle, m."""
+    cspace_keepaway_m: Annotated[float, Field(ge=0, le=2)] = 0.1
+    """C-space overlay: a further band this wide is keep-away, m."""
+
+    max_vx_m_s: Annotated[float, Field(gt=0, le=5)] = 1.0
+    """Largest teleop forward speed accepted, m/s."""
+    max_wz_rad_s: Annotated[float, Field(gt=0, le=20)] = 6.0
+    """Largest teleop turn rate accepted, rad/s."""
+
+    mission_waypoint_timeout_s: Annotated[float, Field(gt=0)] = 300.0
+    """A mission waypoint not reached in this long fails, s."""
+    mission_goal_match_m: Annotated[float, Field(gt=0)] = 0.1
+    """A guidance goal this close to the planned goal is the same goal, m."""
+
+    @field_validator("host")
+    @classmethod
+    def _check_host(cls, value: str) -> str:
+        try:
+            addr = ipaddress.ip_address(value)
+        except ValueError:
+            if value != "localhost":
+                log.warning("host %r is not an IP address; binding it as given", value)
+            return value
+        if not addr.is_loopback:
+            log.warning(
+                "binding %s: the ground station (robot control, no authentication) is reachable "
+                "from other machines",
+                value,
+            )
+        return value
+
+    @field_validator("lcm_url")
+    @classmethod
+    def _check_lcm_url(cls, value: str) -> str:
+        if not value.startswith(("udpm://", "memq://", "file://")):
+            raise ValueError(f"lcm_url {value!r} must start with udpm://, memq:// or file://")
+        return value
+
+    @field_validator("nodes")
+    @classmethod
+    def _unique_names(cls, value: list[NodeSpec]) -> list[NodeSpec]:
+        names = [n.name for n in value]
+        if len(names) != len(set(names)):
+            raise ValueError(f"node names must be unique: {names}")
+        return value
+
+    def supervised_nodes(self) -> list[NodeSpec]:
+        """The nodes the supervisor manages (none with `supervise_nodes` off)."""
+        return list(self.nodes) if self.supervise_nodes else []
+
+
+def get_settings() -> Settings:
+    """FastAPI dependency placeholder; `create_app` overrides it with the app's settings."""
+    return Settings()

@@ -1,0 +1,264 @@
+"""Node supervision after procman's sheriff: start, stop, restart, watch, restart on crash.
+
+Each node is a child process (its own session, so signals reach its children too) whose
+stdout and stderr go to a bounded log tail. States:
+
+    stopped --start--> starting --alive startup_grace_s--> running
+    running/starting --exits while wanted--> crashed --backoff--> restarting --> starting
+    any --stop--> stopped   (SIGTERM, then SIGKILL after stop_timeout_s)
+
+The backoff doubles from `restart_backoff_initial_s` up to `restart_backoff_max_s` and is
+reset after a run of `restart_stable_s`. Everything runs on the app's event loop.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import os
+import signal
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from server.config import NodeSpec, Settings
+
+log = logging.getLogger(__name__)
+
+NodeState = Literal["stopped", "starting", "running", "crashed", "restarting"]
+
+
+@dataclass
+class SupervisorPolicy:
+    """Restart and stop timing (s); see `server.config.Settings` for the meanings."""
+
+    restart_on_crash: bool = True
+    backoff_initial_s: float = 0.5
+    backoff_max_s: float = 10.0
+    stable_s: float = 10.0
+    startup_grace_s: float = 0.5
+    stop_timeout_s: float = 3.0
+    log_tail_lines: int = 400
+
+    @classmethod
+    def from_settings(cls, s: Settings) -> SupervisorPolicy:
+        return cls(
+            s.restart_on_crash,
+            s.restart_backoff_initial_s,
+            s.restart_backoff_max_s,
+            s.restart_stable_s,
+            s.startup_grace_s,
+            s.stop_timeout_s,
+            s.log_tail_lines,
+        )
+
+
+@dataclass
+class Node:
+    """One supervised process and its bookkeeping."""
+
+    name: str
+    argv: list[str]
+    state: NodeState = "stopped"
+    wanted: bool = False
+    restarts: int = 0
+    last_exit_code: int | None = None
+    started_mono: float | None = None
+    backoff_s: float = 0.0
+    log: deque[str] = field(default_factory=lambda: deque(maxlen=400))
+    proc: asyncio.subprocess.Process | None = None
+    task: asyncio.Task[None] | None = None
+
+    @property
+    def pid(self) -> int | None:
+        return self.proc.pid if self.proc is not None and self.proc.returncode is None else None
+
+    def uptime_s(self) -> float:
+        if self.started_mono is None or self.state not in ("starting", "running"):
+            return 0.0
+        return time.monotonic() - self.started_mono
+
+    def public(self) -> dict[str, Any]:
+        """The node as the `nodes` frame and `GET /api/nodes` show it."""
+        return {
+            "name": self.name,
+            "state": self.state,
+            "pid": self.pid,
+            "restarts": self.restarts,
+            "uptime_s": round(self.uptime_s(), 1),
+            "last_exit_code": self.last_exit_code,
+        }
+
+
+class Supervisor:
+    """Keeps a set of named processes in their wanted state.
+
+    Args:
+        specs: The nodes (not started until `start_all` / `start`).
+        lcm_url: Passed to nodes that use the default `botlab node` command.
+        policy: Restart and stop timing.
+        on_change: Called with `public()` of all nodes after every state change.
+    """
+
+    def __init__(
+        self,
+        specs: list[NodeSpec],
+        lcm_url: str,
+        policy: SupervisorPolicy | None = None,
+        on_change: Callable[[list[dict[str, Any]]], None] | None = None,
+    ) -> None:
+        self.policy = policy or SupervisorPolicy()
+        self.on_change = on_change
+        self.nodes: dict[str, Node] = {}
+        self._autostart: list[str] = []
+        for spec in specs:
+            node = Node(spec.name, spec.argv(lcm_url))
+            node.log = deque(maxlen=self.policy.log_tail_lines)
+            self.nodes[spec.name] = node
+            if spec.autostart:
+                self._autostart.append(spec.name)
+
+    def public(self) -> list[dict[str, Any]]:
+        return [n.public() for n in self.nodes.values()]
+
+    def get(self, name: str) -> Node:
+        """The node called `name` (KeyError when unknown)."""
+        return self.nodes[name]
+
+    def _changed(self, node: Node, state: NodeState) -> None:
+        if node.state != state:
+            log.info("node %s: %s -> %s", node.name, node.state, state)
+        node.state = state
+        if self.on_change is not None:
+            try:
+                self.on_change(self.public())
+            except Exception:
+                log.exception("node change callback failed")
+
+    async def start_all(self) -> None:
+        for name in self._autostart:
+            await self.start(name)
+
+    async def start(self, name: str) -> Node:
+        """Start a node (no-op when it is already wanted and alive)."""
+        node = self.get(name)
+        node.wanted = True
+        if node.task is None or node.task.done():
+            node.backoff_s = 0.0
+            node.task = asyncio.create_task(self._keep(node), name=f"node:{name}")
+        return node
+
+    async def stop(self, name: str) -> Node:
+        """Stop a node: SIGTERM to its process group, SIGKILL after `stop_timeout_s`."""
+        node = self.get(name)
+        node.wanted = False
+        task = node.task
+        node.task = None
+        if task is not None:
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
+        await self._terminate(node)
+        self._changed(node, "stopped")
+        return node
+
+    async def restart(self, name: str) -> Node:
+        await self.stop(name)
+        node = await self.start(name)
+        return node
+
+    async def stop_all(self) -> None:
+        await asyncio.gather(*(self.stop(name) for name in self.nodes))
+
+    async def _keep(self, node: Node) -> None:
+        """Run the node's process, and again after each crash while it is wanted."""
+        first = True
+        while node.wanted:
+            if not first:
+                self._changed(node, "restarting")
+                node.restarts += 1
+            first = False
+            code = await self._run_once(node)
+            node.last_exit_code = code
+            ran_s = time.monotonic() - (node.started_mono or time.monotonic())
+            if not node.wanted:
+                break
+            self._changed(node, "crashed")
+            node.log.append(f"[supervisor] exited with code {code} after {ran_s:.1f} s")
+            if not self.policy.restart_on_crash:
+                node.wanted = False
+                break
+            if ran_s >= self.policy.stable_s:
+                node.backoff_s = 0.0
+            node.backoff_s = (
+                self.policy.backoff_initial_s
+                if node.backoff_s == 0.0
+                else min(node.backoff_s * 2, self.policy.backoff_max_s)
+            )
+            await asyncio.sleep(node.backoff_s)
+
+    async def _run_once(self, node: Node) -> int | None:
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        try:
+            node.proc = await asyncio.create_subprocess_exec(
+                *node.argv,
+                stdin=asyncio.subprocess.DEVNULL,
+                stdout=asyncio.subprocess.PIPE,
+                stderr=asyncio.subprocess.STDOUT,
+                env=env,
+                start_new_session=True,
+            )
+        except OSError as exc:
+            node.log.append(f"[supervisor] could not start {node.argv[0]}: {exc}")
+            node.started_mono = time.monotonic()
+            return None
+        node.started_mono = time.monotonic()
+        node.log.append(f"[supervisor] started pid {node.proc.pid}: {' '.join(node.argv)}")
+        self._changed(node, "starting")
+        reader = asyncio.create_task(self._read(node, node.proc))
+        try:
+            try:
+                await asyncio.wait_for(node.proc.wait(), self.policy.startup_grace_s)
+            except TimeoutError:
+                self._changed(node, "running")
+                await node.proc.wait()
+            await reader
+        except asyncio.CancelledError:
+            reader.cancel()
+            raise
+        return node.proc.returncode
+
+    @staticmethod
+    async def _read(node: Node, proc: asyncio.subprocess.Process) -> None:
+        assert proc.stdout is not None
+        while True:
+            line = await proc.stdout.readline()
+            if not line:
+                return
+            node.log.append(line.decode(errors="replace").rstrip("\n"))
+
+    async def _terminate(self, node: Node) -> None:
+        proc = node.proc
+        if proc is None or proc.returncode is not None:
+            return
+        self._signal(proc, signal.SIGTERM)
+        try:
+            await asyncio.wait_for(proc.wait(), self.policy.stop_timeout_s)
+        except TimeoutError:
+            node.log.append("[supervisor] no exit after SIGTERM; SIGKILL")
+            self._signal(proc, signal.SIGKILL)
+            await proc.wait()
+        node.last_exit_code = proc.returncode
+        node.log.append(f"[supervisor] stopped (exit code {proc.returncode})")
+
+    @staticmethod
+    def _signal(proc: asyncio.subprocess.Process, sig: signal.Signals) -> None:
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            pass
+        except PermissionError:
+            proc.send_signal(sig)
