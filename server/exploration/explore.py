@@ -1,0 +1,380 @@
+"""The exploration mission: drive to frontiers until none is reachable, then return home.
+
+A pure state machine in the MBot's exploration states (INITIALIZING, EXPLORING_MAP,
+RETURNING_HOME, COMPLETED_EXPLORATION, FAILED_EXPLORATION): `step(state, inputs, cfg, now_s)`
+returns the new state and what to do (a goal to request from the planner, or stop). It picks a
+frontier (`server.exploration.frontier`), keeps it while its cluster exists (a goal is usually
+dropped before it is reached: the frontier vanishes as the robot gets close and sees it), and
+gives up on goals the planner cannot reach, the tracker fails on, or that take too long.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field, replace
+
+from botlab.types import OccupancyGrid, Pose2D
+from server.exploration.frontier import Frontier, FrontierConfig, find_frontiers
+from server.planning.config import PlannerConfig
+
+
+class Phase(enum.IntEnum):
+    """Exploration states; 0-4 equal `exploration_status_t.STATE_*`. IDLE is never published."""
+
+    INITIALIZING = 0
+    EXPLORING_MAP = 1
+    RETURNING_HOME = 2
+    COMPLETED_EXPLORATION = 3
+    FAILED_EXPLORATION = 4
+    IDLE = -1
+
+
+class Status(enum.IntEnum):
+    """`exploration_status_t.STATUS_*`."""
+
+    IN_PROGRESS = 0
+    COMPLETE = 1
+    FAILED = 2
+
+
+# planner_status_t.result and guidance_status_t.state values (kept here: this module is pure)
+PLANNER_PLANNED, PLANNER_NO_PATH, PLANNER_OUTSIDE, PLANNER_ADJUSTED, PLANNER_NO_MAP = 1, 2, 3, 4, 5
+GUIDANCE_REACHED, GUIDANCE_FAILED = 3, 6
+
+
+@dataclass(frozen=True, kw_only=True)
+class ExplorerConfig:
+    """Settings of the exploration mission.
+
+    Attributes:
+        frontier: Frontier detection settings.
+        planner: Planner settings (thresholds and inflation must match the planner node's).
+        reselect_interval_s: Frontiers are recomputed at most this often, s.
+        keep_radius_m: The current goal is kept while a frontier goal lies this close to it, m.
+        switch_margin_m: ... unless another frontier is cheaper by more than this, m.
+        goal_timeout_s: A frontier goal not done within this time is given up, s.
+        planner_timeout_s: A request the planner does not answer within this is sent again, s.
+        init_timeout_s: Without a map and a pose this long after START, exploration fails, s.
+        reach_tolerance_m: A REACHED status counts for our goal if its goal is this close, m.
+        max_home_attempts: Tries to plan home before giving up.
+    """
+
+    frontier: FrontierConfig = field(default_factory=FrontierConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    reselect_interval_s: float = 1.0
+    keep_radius_m: float = 0.4
+    switch_margin_m: float = 1.0
+    goal_timeout_s: float = 60.0
+    planner_timeout_s: float = 5.0
+    init_timeout_s: float = 30.0
+    reach_tolerance_m: float = 0.15
+    max_home_attempts: int = 5
+
+
+@dataclass(frozen=True)
+class PlannerFeedback:
+    """A PLANNER_STATUS: result code and the goal planned to (x, y), m."""
+
+    result: int
+    goal_xy_m: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class GuidanceFeedback:
+    """A GUIDANCE_STATUS: state code and the goal followed (x, y), m."""
+
+    state: int
+    goal_xy_m: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class ExplorerCommand:
+    """An EXPLORATION_CMD: start (True) or stop, and whether to return home at the end."""
+
+    start: bool
+    return_home: bool = True
+
+
+@dataclass(frozen=True)
+class ExplorerInputs:
+    """What the explorer sees at one step.
+
+    Attributes:
+        pose: Latest robot pose (map frame), or None.
+        grid: Latest SLAM map, or None.
+        grid_is_new: True if `grid` arrived since the last step.
+        command: An EXPLORATION_CMD received since the last step.
+        planner: PLANNER_STATUS messages received since the last step, oldest first.
+        guidance: The latest GUIDANCE_STATUS, if one arrived since the last step.
+    """
+
+    pose: Pose2D | None
+    grid: OccupancyGrid | None
+    grid_is_new: bool = False
+    command: ExplorerCommand | None = None
+    planner: tuple[PlannerFeedback, ...] = ()
+    guidance: GuidanceFeedback | None = None
+
+
+@dataclass(frozen=True)
+class ExplorerOutput:
+    """What to do now.
+
+    Attributes:
+        request: A goal to send as PATH_REQUEST, or None.
+        stop: True to stop the robot (an empty CONTROLLER_PATH).
+        note: Human-readable reason for a change, or "".
+    """
+
+    request: Pose2D | None = None
+    stop: bool = False
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class ExplorerState:
+    """Everything the explorer remembers.
+
+    Attributes:
+        phase: Current state.
+        return_home: Drive home when the map is complete.
+        home: Pose at START (map frame).
+        goal: The goal requested last (map frame), or None.
+        goal_since_s: When it was requested, s.
+        awaiting_plan: True until the planner answers the request.
+        excluded: Goals given up or reached without clearing their frontier, m.
+        started_s: Time of START, s.
+        last_select_s: Time frontiers were last computed, s.
+        home_attempts: Tries to plan home so far.
+        goals_sent: Frontier goals requested so far.
+        frontiers_left: Reachable frontiers at the last computation.
+        message: Human-readable state.
+    """
+
+    phase: Phase = Phase.IDLE
+    return_home: bool = True
+    home: Pose2D | None = None
+    goal: Pose2D | None = None
+    goal_since_s: float = 0.0
+    awaiting_plan: bool = False
+    excluded: tuple[tuple[float, float], ...] = ()
+    started_s: float = 0.0
+    last_select_s: float = -math.inf
+    home_attempts: int = 0
+    goals_sent: int = 0
+    frontiers_left: int = 0
+    message: str = "idle"
+
+    @property
+    def status(self) -> Status:
+        if self.phase is Phase.COMPLETED_EXPLORATION:
+            return Status.COMPLETE
+        if self.phase is Phase.FAILED_EXPLORATION:
+            return Status.FAILED
+        return Status.IN_PROGRESS
+
+
+def step(
+    state: ExplorerState, inputs: ExplorerInputs, cfg: ExplorerConfig, now_s: float
+) -> tuple[ExplorerState, ExplorerOutput]:
+    """Advance the mission by one step.
+
+    Args:
+        state: The state after the previous step (start with `ExplorerState()`).
+        inputs: Latest pose and map, and the feedback since the last step.
+        cfg: Settings.
+        now_s: Current time (the bot's clock), s.
+    """
+    if inputs.command is not None:
+        state, out = _command(state, inputs.command, now_s)
+        if out.stop:
+            return state, out
+    if state.phase is Phase.INITIALIZING:
+        return _initialize(state, inputs, cfg, now_s)
+    if state.phase is Phase.EXPLORING_MAP:
+        return _explore(state, inputs, cfg, now_s)
+    if state.phase is Phase.RETURNING_HOME:
+        return _return_home(state, inputs, cfg, now_s)
+    return state, ExplorerOutput()
+
+
+def _command(
+    state: ExplorerState, cmd: ExplorerCommand, now_s: float
+) -> tuple[ExplorerState, ExplorerOutput]:
+    if not cmd.start:
+        return ExplorerState(message="stopped"), ExplorerOutput(stop=True, note="stopped")
+    fresh = ExplorerState(
+        phase=Phase.INITIALIZING,
+        return_home=cmd.return_home,
+        started_s=now_s,
+        message="waiting for a map and a pose",
+    )
+    return fresh, ExplorerOutput(note="started")
+
+
+def _initialize(
+    state: ExplorerState, inputs: ExplorerInputs, cfg: ExplorerConfig, now_s: float
+) -> tuple[ExplorerState, ExplorerOutput]:
+    if inputs.pose is None or inputs.grid is None:
+        if now_s - state.started_s > cfg.init_timeout_s:
+            failed = replace(state, phase=Phase.FAILED_EXPLORATION, message="no map or pose")
+            return failed, ExplorerOutput(stop=True, note="no map or pose")
+        return state, ExplorerOutput()
+    state = replace(state, phase=Phase.EXPLORING_MAP, home=inputs.pose, message="exploring")
+    return _select(state, inputs.grid, inputs.pose, cfg, now_s, force=True)
+
+
+def _near(a: tuple[float, float], b: tuple[float, float], radius_m: float) -> bool:
+    return math.hypot(a[0] - b[0], a[1] - b[1]) <= radius_m
+
+
+def _goal_feedback(
+    state: ExplorerState, inputs: ExplorerInputs, cfg: ExplorerConfig
+) -> tuple[ExplorerState, str]:
+    """Apply planner and guidance feedback about the current goal: '', 'done' or 'failed'."""
+    goal = state.goal
+    if goal is None:
+        return state, ""
+    match_m = cfg.planner.goal_search_radius_m + cfg.reach_tolerance_m
+    for fb in inputs.planner:
+        if not state.awaiting_plan:
+            break
+        if not _near(fb.goal_xy_m, (goal.x, goal.y), match_m):
+            continue  # about another goal (an earlier request, or a replan for it)
+        if fb.result in (PLANNER_PLANNED, PLANNER_ADJUSTED):
+            state = replace(
+                state, awaiting_plan=False, goal=replace(goal, x=fb.goal_xy_m[0], y=fb.goal_xy_m[1])
+            )
+        elif fb.result in (PLANNER_NO_PATH, PLANNER_OUTSIDE):
+            return state, "failed"
+    g = inputs.guidance
+    goal = state.goal
+    if (
+        g is not None
+        and goal is not None
+        and _near(g.goal_xy_m, (goal.x, goal.y), cfg.reach_tolerance_m)
+    ):
+        if g.state == GUIDANCE_REACHED:
+            return state, "done"
+        if g.state == GUIDANCE_FAILED:
+            return state, "failed"
+    return state, ""
+
+
+def _explore(
+    state: ExplorerState, inputs: ExplorerInputs, cfg: ExplorerConfig, now_s: float
+) -> tuple[ExplorerState, ExplorerOutput]:
+    state, outcome = _goal_feedback(state, inputs, cfg)
+    force = False
+    if outcome and state.goal is not None:
+        state = _drop_goal(state, outcome)
+        force = True
+    elif state.goal is not None and now_s - state.goal_since_s > cfg.goal_timeout_s:
+        state = _drop_goal(state, "timed out")
+        force = True
+    if inputs.grid is None or inputs.pose is None:
+        return state, ExplorerOutput()
+    due = inputs.grid_is_new and now_s - state.last_select_s >= cfg.reselect_interval_s
+    if force or due or state.goal is None:
+        return _select(state, inputs.grid, inputs.pose, cfg, now_s, force=force)
+    if state.awaiting_plan and now_s - state.goal_since_s > cfg.planner_timeout_s:
+        assert state.goal is not None
+        return replace(state, goal_since_s=now_s), ExplorerOutput(request=state.goal)
+    return state, ExplorerOutput()
+
+
+def _drop_goal(state: ExplorerState, why: str) -> ExplorerState:
+    assert state.goal is not None
+    excluded = (*state.excluded, (state.goal.x, state.goal.y))
+    return replace(state, goal=None, awaiting_plan=False, excluded=excluded, message=f"goal {why}")
+
+
+def _select(
+    state: ExplorerState,
+    grid: OccupancyGrid,
+    pose: Pose2D,
+    cfg: ExplorerConfig,
+    now_s: float,
+    *,
+    force: bool,
+) -> tuple[ExplorerState, ExplorerOutput]:
+    frontiers = find_frontiers(
+        grid, (pose.x, pose.y), cfg.planner, cfg.frontier, exclude_xy_m=state.excluded
+    )
+    state = replace(state, last_select_s=now_s, frontiers_left=len(frontiers))
+    if not frontiers:
+        return _finish_exploring(state, pose, now_s)
+    best = frontiers[0]
+    current = state.goal
+    if current is not None and not force:
+        kept = [
+            f for f in frontiers if _near(f.goal_xy_m, (current.x, current.y), cfg.keep_radius_m)
+        ]
+        if kept and kept[0].cost <= best.cost + cfg.switch_margin_m:
+            return state, ExplorerOutput()
+    return _request_frontier(state, best, pose, now_s)
+
+
+def _request_frontier(
+    state: ExplorerState, frontier: Frontier, pose: Pose2D, now_s: float
+) -> tuple[ExplorerState, ExplorerOutput]:
+    gx, gy = frontier.goal_xy_m
+    heading = math.atan2(gy - pose.y, gx - pose.x)
+    goal = Pose2D(gx, gy, heading, now_s)
+    new = replace(
+        state,
+        goal=goal,
+        goal_since_s=now_s,
+        awaiting_plan=True,
+        goals_sent=state.goals_sent + 1,
+        message=f"to a frontier of {frontier.size_cells} cells, {frontier.distance_m:.1f} m away",
+    )
+    return new, ExplorerOutput(request=goal, note=new.message)
+
+
+def _finish_exploring(
+    state: ExplorerState, pose: Pose2D, now_s: float
+) -> tuple[ExplorerState, ExplorerOutput]:
+    if not state.return_home or state.home is None:
+        done = replace(state, phase=Phase.COMPLETED_EXPLORATION, goal=None, message="map complete")
+        return done, ExplorerOutput(stop=True, note="map complete")
+    home = replace(state.home, t=now_s)
+    new = replace(
+        state,
+        phase=Phase.RETURNING_HOME,
+        goal=home,
+        goal_since_s=now_s,
+        awaiting_plan=True,
+        home_attempts=1,
+        message="map complete; returning home",
+    )
+    return new, ExplorerOutput(request=home, note=new.message)
+
+
+def _return_home(
+    state: ExplorerState, inputs: ExplorerInputs, cfg: ExplorerConfig, now_s: float
+) -> tuple[ExplorerState, ExplorerOutput]:
+    state, outcome = _goal_feedback(state, inputs, cfg)
+    if outcome == "done":
+        done = replace(
+            state, phase=Phase.COMPLETED_EXPLORATION, message="home; exploration complete"
+        )
+        return done, ExplorerOutput(note=done.message)
+    timed_out = now_s - state.goal_since_s > (
+        cfg.planner_timeout_s if state.awaiting_plan else cfg.goal_timeout_s
+    )
+    if outcome == "failed" or timed_out:
+        if state.home_attempts >= cfg.max_home_attempts or state.home is None:
+            failed = replace(state, phase=Phase.FAILED_EXPLORATION, message="cannot get home")
+            return failed, ExplorerOutput(stop=True, note=failed.message)
+        home = replace(state.home, t=now_s)
+        new = replace(
+            state,
+            goal=home,
+            goal_since_s=now_s,
+            awaiting_plan=True,
+            home_attempts=state.home_attempts + 1,
+        )
+        return new, ExplorerOutput(request=home, note="retrying the way home")
+    return state, ExplorerOutput()

@@ -1,0 +1,137 @@
+"""The exploration state machine on hand-made maps, with planner and tracker feedback."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from botlab.types import OccupancyGrid, Pose2D
+from lcmtypes import exploration_status_t
+from server.exploration.explore import (
+    GUIDANCE_FAILED,
+    GUIDANCE_REACHED,
+    PLANNER_NO_PATH,
+    PLANNER_PLANNED,
+    ExplorerCommand,
+    ExplorerConfig,
+    ExplorerInputs,
+    ExplorerState,
+    GuidanceFeedback,
+    Phase,
+    PlannerFeedback,
+    Status,
+    step,
+)
+
+FREE, UNKNOWN, WALL = -127, 0, 127
+CFG = ExplorerConfig()
+HOME = Pose2D(0.5, 0.5, 0.3, 0.0)
+
+
+def grid_with(unknown_cols: slice | None) -> OccupancyGrid:
+    cells = np.full((40, 80), FREE, dtype=np.int8)
+    cells[0, :] = cells[-1, :] = cells[:, 0] = cells[:, -1] = WALL
+    if unknown_cols is not None:
+        cells[1:-1, unknown_cols] = UNKNOWN
+    return OccupancyGrid(cells, 0.0, 0.0, 0.05)
+
+
+def started(grid: OccupancyGrid) -> tuple[ExplorerState, Pose2D]:
+    state, out = step(
+        ExplorerState(), ExplorerInputs(None, None, command=ExplorerCommand(True)), CFG, 0.0
+    )
+    assert state.phase is Phase.INITIALIZING
+    assert out.request is None
+    state, out = step(state, ExplorerInputs(HOME, grid, grid_is_new=True), CFG, 1.0)
+    assert state.phase is Phase.EXPLORING_MAP
+    assert out.request is not None
+    return state, out.request
+
+
+def test_phase_codes_match_exploration_status_t() -> None:
+    for name in ("INITIALIZING", "EXPLORING_MAP", "RETURNING_HOME", "COMPLETED_EXPLORATION"):
+        assert Phase[name] == getattr(exploration_status_t, "STATE_" + name)
+    assert Phase.FAILED_EXPLORATION == exploration_status_t.STATE_FAILED_EXPLORATION
+    for name in ("IN_PROGRESS", "COMPLETE", "FAILED"):
+        assert Status[name] == getattr(exploration_status_t, "STATUS_" + name)
+
+
+def test_explores_then_returns_home_then_completes() -> None:
+    state, goal = started(grid_with(slice(50, 79)))
+    assert 2.3 < goal.x < 2.6  # the free column next to the unknown part
+    assert state.home == HOME
+    # the map fills in: no frontier left → home
+    done = grid_with(None)
+    state, out = step(state, ExplorerInputs(Pose2D(2.4, 1.0), done, grid_is_new=True), CFG, 5.0)
+    assert state.phase is Phase.RETURNING_HOME
+    assert out.request is not None
+    assert (out.request.x, out.request.y, out.request.theta) == (HOME.x, HOME.y, HOME.theta)
+    home_fb = GuidanceFeedback(GUIDANCE_REACHED, (HOME.x, HOME.y))
+    state, out = step(state, ExplorerInputs(HOME, done, guidance=home_fb), CFG, 20.0)
+    assert state.phase is Phase.COMPLETED_EXPLORATION
+    assert state.status is Status.COMPLETE
+
+
+def test_without_return_home_completes_where_it_is() -> None:
+    cmd = ExplorerCommand(True, return_home=False)
+    state, _ = step(ExplorerState(), ExplorerInputs(None, None, command=cmd), CFG, 0.0)
+    state, out = step(state, ExplorerInputs(HOME, grid_with(None), grid_is_new=True), CFG, 1.0)
+    assert state.phase is Phase.COMPLETED_EXPLORATION
+    assert out.stop
+
+
+def test_unplannable_goal_is_excluded_and_another_chosen() -> None:
+    grid = grid_with(slice(50, 79))
+    grid.cells[1:-1, 2:4] = UNKNOWN  # a second frontier, behind the robot
+    state, first = step(*started_args(grid))
+    assert first.request is not None
+    fb = PlannerFeedback(PLANNER_NO_PATH, (first.request.x, first.request.y))
+    state, out = step(state, ExplorerInputs(HOME, grid, planner=(fb,)), CFG, 2.0)
+    assert (first.request.x, first.request.y) in state.excluded
+    assert out.request is not None
+    assert abs(out.request.x - first.request.x) > 1.0
+
+
+def started_args(
+    grid: OccupancyGrid,
+) -> tuple[ExplorerState, ExplorerInputs, ExplorerConfig, float]:
+    state, _ = step(
+        ExplorerState(), ExplorerInputs(None, None, command=ExplorerCommand(True)), CFG, 0.0
+    )
+    return state, ExplorerInputs(HOME, grid, grid_is_new=True), CFG, 1.0
+
+
+def test_goal_kept_while_its_frontier_exists() -> None:
+    grid = grid_with(slice(50, 79))
+    state, goal = started(grid)
+    planned = PlannerFeedback(PLANNER_PLANNED, (goal.x, goal.y))
+    state, out = step(
+        state, ExplorerInputs(HOME, grid, grid_is_new=True, planner=(planned,)), CFG, 3.0
+    )
+    assert out.request is None
+    assert not state.awaiting_plan
+    assert state.goals_sent == 1
+
+
+def test_tracker_failure_drops_the_goal() -> None:
+    grid = grid_with(slice(50, 79))
+    state, goal = started(grid)
+    fb = GuidanceFeedback(GUIDANCE_FAILED, (goal.x, goal.y))
+    state, _ = step(state, ExplorerInputs(HOME, grid, guidance=fb), CFG, 3.0)
+    assert (goal.x, goal.y) in state.excluded
+
+
+def test_no_map_times_out_to_failed() -> None:
+    state, _ = step(
+        ExplorerState(), ExplorerInputs(None, None, command=ExplorerCommand(True)), CFG, 0.0
+    )
+    state, out = step(state, ExplorerInputs(None, None), CFG, CFG.init_timeout_s + 1.0)
+    assert state.phase is Phase.FAILED_EXPLORATION
+    assert state.status is Status.FAILED
+    assert out.stop
+
+
+def test_stop_command_stops() -> None:
+    state, _ = started(grid_with(slice(50, 79)))
+    state, out = step(state, ExplorerInputs(HOME, None, command=ExplorerCommand(False)), CFG, 4.0)
+    assert state.phase is Phase.IDLE
+    assert out.stop
