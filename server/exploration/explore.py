@@ -14,8 +14,9 @@ import enum
 import math
 from dataclasses import dataclass, field, replace
 
-from botlab.types import OccupancyGrid, Pose2D
+from botlab.types import OccupancyGrid, PlanCode, Pose2D
 from server.exploration.frontier import Frontier, FrontierConfig, find_frontiers
+from server.guidance.follow import Mode
 from server.planning.config import PlannerConfig
 
 
@@ -38,9 +39,9 @@ class Status(enum.IntEnum):
     FAILED = 2
 
 
-# planner_status_t.result and guidance_status_t.state values (kept here: this module is pure)
-PLANNER_PLANNED, PLANNER_NO_PATH, PLANNER_OUTSIDE, PLANNER_ADJUSTED, PLANNER_NO_MAP = 1, 2, 3, 4, 5
-GUIDANCE_REACHED, GUIDANCE_FAILED = 3, 6
+PLANNER_PLANNED, PLANNER_NO_PATH = int(PlanCode.PLANNED), int(PlanCode.NO_PATH)
+PLANNER_OUTSIDE, PLANNER_ADJUSTED = int(PlanCode.GOAL_OUTSIDE_MAP), int(PlanCode.GOAL_ADJUSTED)
+GUIDANCE_REACHED, GUIDANCE_FAILED = int(Mode.REACHED), int(Mode.FAILED)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -1,0 +1,69 @@
+"""The explorer node over real LCM (own URL, ttl=0)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from botlab.bus import Bus
+from botlab.channels import (
+    CONTROLLER_PATH,
+    EXPLORATION_CMD,
+    EXPLORATION_STATUS,
+    PATH_REQUEST,
+    SLAM_MAP,
+    SLAM_POSE,
+)
+from botlab.codec import grid_to_lcm, pose_to_lcm
+from botlab.types import OccupancyGrid, Pose2D
+from lcmtypes import exploration_cmd_t, exploration_status_t, path2D_t, planner_request_t
+from server.exploration.node import ExplorerNode
+
+
+def pump(bus: Bus, channel: str, count: int) -> None:
+    stats = bus.stats[channel]
+    want = stats.received + count
+    deadline = time.monotonic() + 2.0
+    while stats.received < want and time.monotonic() < deadline:
+        bus.handle(0.05)
+    assert stats.received >= want, f"nothing on {channel}"
+
+
+def test_start_map_pose_gives_frontier_request_and_status(lcm_url: str) -> None:
+    node = ExplorerNode(Bus(lcm_url))
+    tx, rx = Bus(lcm_url), Bus(lcm_url)
+    requests: list[planner_request_t] = []
+    statuses: list[exploration_status_t] = []
+    paths: list[path2D_t] = []
+    rx.subscribe(PATH_REQUEST, planner_request_t, requests.append)
+    rx.subscribe(EXPLORATION_STATUS, exploration_status_t, statuses.append)
+    rx.subscribe(CONTROLLER_PATH, path2D_t, paths.append)
+    try:
+        cells = np.full((40, 80), -127, dtype=np.int8)
+        cells[0, :] = cells[-1, :] = cells[:, 0] = cells[:, -1] = 127
+        cells[1:-1, 50:79] = 0
+        tx.publish(SLAM_POSE, pose_to_lcm(Pose2D(0.5, 0.5, 0.0, 10.0)))
+        tx.publish(SLAM_MAP, grid_to_lcm(OccupancyGrid(cells, 0.0, 0.0, 0.05, 10.0)))
+        pump(node.bus, SLAM_MAP, 1)
+        tx.publish_bytes(EXPLORATION_CMD, b"junk")
+        pump(node.bus, EXPLORATION_CMD, 1)
+        assert node.bus.stats[EXPLORATION_CMD].decode_errors == 1
+        cmd = exploration_cmd_t()
+        cmd.command, cmd.return_home = exploration_cmd_t.START, True
+        tx.publish(EXPLORATION_CMD, cmd)
+        pump(node.bus, EXPLORATION_CMD, 1)
+        node.tick(time.monotonic(), force=True)
+        rx.handle_pending(0.2)
+        assert requests, "no PATH_REQUEST for a frontier"
+        assert 2.3 < requests[-1].goal.x < 2.6
+        assert statuses[-1].state == exploration_status_t.STATE_EXPLORING_MAP
+        assert statuses[-1].status == exploration_status_t.STATUS_IN_PROGRESS
+        cmd.command = exploration_cmd_t.STOP
+        tx.publish(EXPLORATION_CMD, cmd)
+        pump(node.bus, EXPLORATION_CMD, 1)
+        rx.handle_pending(0.2)
+        assert paths and paths[-1].path_length == 0, "STOP sends an empty path"
+    finally:
+        for bus in (node.bus, tx, rx):
+            bus.stop()
