@@ -5,12 +5,9 @@ small cylinder with axes at its best pose (SLAM, else odometry), the current sca
 at LIDAR height, the planned path and the trajectories line segments, the goal a marker. A click
 on the floor sets a goal through `set_goal`, the same action `POST /api/goal` uses.
 
-Usage (from the app lifespan)::
-
-    viz = Viz3D(state, set_goal, host=settings.host, port=settings.viser_port)
-    viz.start()          # viser in its own thread, plus a refresh thread at `rate_hz`
-    ...
-    viz.stop()
+Usage: the app lifespan calls `start(settings, state, commands)` (below), which builds
+`Viz3D(state, commands.set_goal, host=settings.host, port=settings.viser_port)` and starts it
+(viser in its own thread, plus a refresh thread at `rate_hz`); at shutdown it calls `.stop()`.
 
 The viser client connects to `viz.url`; the dashboard links to it (`GET /api/state`
 should report it as `viz3d_url`).
@@ -427,3 +424,20 @@ def _notify(event: Any, title: str, body: str) -> None:
         client.add_notification(title, body, auto_close_seconds=3.0)
     except Exception:  # notifications are cosmetic
         log.debug("notification failed", exc_info=True)
+
+
+def start(settings: Any, state: GroundState, commands: Any) -> Viz3D:
+    """The app lifespan's hook: the 3D view on `settings.viser_port`, goals via `commands`.
+
+    Args:
+        settings: `server.config.Settings` (`host`, `viser_port`).
+        state: The app's `GroundState`.
+        commands: The app's `server.commands.Commands`; a floor click calls
+            `commands.set_goal(x, y, None)`, as `POST /api/goal` does.
+
+    Returns:
+        The running view; the lifespan calls its `stop()` at shutdown.
+    """
+    viz = Viz3D.from_settings(settings, state, commands.set_goal)
+    viz.start()
+    return viz

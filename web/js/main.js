@@ -30,6 +30,7 @@ async function setGoal(x, y, theta) {
 
 function setPose(x, y, theta) {
   if (!link.send({ type: "set_pose", x, y, theta })) { toast("not connected", true); return; }
+  store.clearTraces(); // the server starts the trajectories over too
   toast(`pose estimate ${x.toFixed(2)}, ${y.toFixed(2)}, ${((theta * 180) / Math.PI).toFixed(0)}°`);
   selectMode("goal");
 }

@@ -314,6 +314,8 @@ export class MapView {
     const len = niceStep(120 / this.view.scale);
     const px = len * this.view.scale;
     const x1 = w - 16, x0 = x1 - px, y = h - 18;
+    ctx.fillStyle = "rgba(11,15,21,0.72)";
+    ctx.fillRect(x0 - 8, y - 22, px + 16, 28);
     ctx.strokeStyle = "#d8e0ec"; ctx.lineWidth = 2;
     ctx.beginPath(); ctx.moveTo(x0, y - 4); ctx.lineTo(x0, y); ctx.lineTo(x1, y); ctx.lineTo(x1, y - 4); ctx.stroke();
     ctx.fillStyle = "#d8e0ec"; ctx.font = "12px system-ui, sans-serif"; ctx.textAlign = "center";

@@ -22,9 +22,9 @@ function makeChart(el) {
     ],
     series: [
       { label: "t", value: (u, v) => (v == null ? "—" : `${v.toFixed(2)} s`) },
-      { label: "setpoint", scale: "v", stroke: "#facc15", width: 1.5, value: (u, v) => (v == null ? "—" : v.toFixed(3)) },
-      { label: "measured", scale: "v", stroke: "#38bdf8", width: 1.5, value: (u, v) => (v == null ? "—" : v.toFixed(3)) },
-      { label: "duty", scale: "d", stroke: "rgba(244,63,94,0.9)", width: 1, value: (u, v) => (v == null ? "—" : v.toFixed(2)) },
+      { label: "setpoint", points: { show: false }, scale: "v", stroke: "#facc15", width: 1.5, value: (u, v) => (v == null ? "—" : v.toFixed(3)) },
+      { label: "measured", points: { show: false }, scale: "v", stroke: "#38bdf8", width: 1.5, value: (u, v) => (v == null ? "—" : v.toFixed(3)) },
+      { label: "duty", points: { show: false }, scale: "d", stroke: "rgba(244,63,94,0.9)", width: 1, value: (u, v) => (v == null ? "—" : v.toFixed(2)) },
     ],
     legend: { live: true },
     cursor: { drag: { x: false, y: false } },

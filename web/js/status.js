@@ -36,21 +36,36 @@ export function showStatus(status) {
   $("slam-mode").textContent = status.slam && status.slam.mode !== undefined ? String(status.slam.mode) : "—";
 }
 
-export function showRates(rates, silentFor) {
+export function showRates(rates) {
   const box = $("rates");
   const ch = rates.channels || {};
-  const names = [...MAIN_CHANNELS.filter((n) => n in ch), ...Object.keys(ch).filter((n) => !MAIN_CHANNELS.includes(n)).sort()];
-  box.replaceChildren(...names.map((n) => {
+  const live = (n) => ch[n] > 0;
+  // the main channels always, the others only while they carry traffic
+  const names = [
+    ...MAIN_CHANNELS.filter((n) => n in ch),
+    ...Object.keys(ch).filter((n) => !MAIN_CHANNELS.includes(n) && live(n)).sort(),
+  ];
+  const silent = Object.keys(ch).filter((n) => !names.includes(n)).sort();
+  const items = names.map((n) => {
     const el = document.createElement("span");
-    el.className = ch[n] > 0 ? "rate" : "rate stale";
-    const bad = rates.dropped && rates.dropped[n] ? ` ⚠${rates.dropped[n]}` : "";
-    el.innerHTML = `<span class="ch"></span> `;
-    el.firstChild.textContent = n;
-    el.append(`${fmt(ch[n], 1)} Hz${bad}`);
+    el.className = live(n) ? "rate" : "rate stale";
     el.dataset.channel = n;
+    const name = document.createElement("span");
+    name.className = "ch";
+    name.textContent = n;
+    const bad = rates.dropped && rates.dropped[n] ? ` ⚠${rates.dropped[n]} bad` : "";
+    el.append(name, ` ${fmt(ch[n], 1)} Hz${bad}`);
     return el;
-  }));
-  $("ws-dropped").textContent = `ws dropped ${rates.ws_dropped ?? 0}${silentFor ? ` · silent ${silentFor}` : ""}`;
+  });
+  if (silent.length) {
+    const el = document.createElement("span");
+    el.className = "rate dim";
+    el.title = silent.join("\n");
+    el.textContent = `+${silent.length} silent`;
+    items.push(el);
+  }
+  box.replaceChildren(...items);
+  $("ws-dropped").textContent = `ws dropped ${rates.ws_dropped ?? 0}`;
 }
 
 function uptime(s) {

@@ -1,0 +1,193 @@
+"""A running ground station for the browser tests: the fake bot (`botlab sim`) and the server
+(`botlab serve --no-nodes`) as real processes on the test's own LCM URL and free ports, plus a
+SLAM_MAP publisher standing in for the SLAM node (the world map, at 1 Hz)."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+import urllib.request
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parents[2]
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking"]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+        return port
+
+
+def botlab_cmd(*args: str) -> list[str]:
+    return [sys.executable, "-m", "botlab.cli", *args]
+
+
+def http_json(url: str, method: str = "GET", body: Any = None, timeout: float = 5.0) -> Any:
+    data = None if body is None else json.dumps(body).encode()
+    req = urllib.request.Request(url, data=data, method=method)
+    if data is not None:
+        req.add_header("Content-Type", "application/json")
+    with urllib.request.urlopen(req, timeout=timeout) as resp:
+        return json.loads(resp.read().decode() or "null")
+
+
+def wait_for(predicate: Any, timeout_s: float, what: str, period_s: float = 0.1) -> Any:
+    """Poll `predicate()` until it returns something truthy; fail with `what` on timeout."""
+    deadline = time.monotonic() + timeout_s
+    last_err: Exception | None = None
+    while time.monotonic() < deadline:
+        try:
+            value = predicate()
+            if value:
+                return value
+        except Exception as err:  # not up yet
+            last_err = err
+        time.sleep(period_s)
+    raise AssertionError(f"timed out waiting for {what} (last error: {last_err!r})")
+
+
+@dataclass
+class Proc:
+    name: str
+    popen: subprocess.Popen[bytes]
+    log: Path
+
+    def tail(self, n: int = 40) -> str:
+        try:
+            return "\n".join(self.log.read_text(errors="replace").splitlines()[-n:])
+        except OSError:
+            return ""
+
+    def stop(self) -> None:
+        if self.popen.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(self.popen.pid, signal.SIGTERM)
+            try:
+                self.popen.wait(timeout=8)
+            except subprocess.TimeoutExpired:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(self.popen.pid, signal.SIGKILL)
+                self.popen.wait(timeout=5)
+
+
+def start_proc(name: str, cmd: list[str], log_dir: Path) -> Proc:
+    log = log_dir / f"{name}.log"
+    fh = log.open("wb")
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    popen = subprocess.Popen(
+        cmd, cwd=REPO, stdout=fh, stderr=subprocess.STDOUT, env=env, start_new_session=True
+    )
+    fh.close()
+    return Proc(name, popen, log)
+
+
+class MapPublisher:
+    """Publishes the sim world as SLAM_MAP at `rate_hz` (what a running SLAM node would send)."""
+
+    def __init__(self, lcm_url: str, world: str = "maze", rate_hz: float = 1.0) -> None:
+        from bot.world import load_world
+        from botlab.bus import Bus
+
+        self.world = load_world(world)
+        self.bus = Bus(lcm_url)
+        self.period_s = 1.0 / rate_hz
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="map-publisher", daemon=True)
+
+    def start(self) -> MapPublisher:
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        from botlab.channels import SLAM_MAP
+        from botlab.codec import grid_to_lcm
+
+        while not self._stop.is_set():
+            self.bus.publish(SLAM_MAP, grid_to_lcm(self.world.to_occupancy_grid(time.time())))
+            self._stop.wait(self.period_s)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5)
+        self.bus.stop()
+
+
+@dataclass
+class Stack:
+    lcm_url: str
+    base_url: str
+    viser_url: str
+    procs: list[Proc] = field(default_factory=list)
+    map_publisher: MapPublisher | None = None
+
+    def api(self, path: str, method: str = "GET", body: Any = None) -> Any:
+        return http_json(self.base_url + path, method, body)
+
+    def logs(self) -> str:
+        return "\n".join(f"--- {p.name} (rc {p.popen.poll()})\n{p.tail()}" for p in self.procs)
+
+    def check_alive(self) -> None:
+        for p in self.procs:
+            if p.popen.poll() is not None:
+                raise AssertionError(f"{p.name} exited early\n{self.logs()}")
+
+
+@contextlib.contextmanager
+def ground_station(
+    lcm_url: str, log_dir: Path, *, seed: int = 7, world: str = "maze", viser: bool = True
+) -> Iterator[Stack]:
+    """Fake bot + server (+ the map publisher) running; everything stopped on exit."""
+    port, viser_port = free_port(), free_port()
+    stack = Stack(lcm_url, f"http://127.0.0.1:{port}", f"http://127.0.0.1:{viser_port}")
+    try:
+        stack.procs.append(
+            start_proc(
+                "sim",
+                botlab_cmd(
+                    "sim",
+                    "--world",
+                    world,
+                    "--speed",
+                    "1",
+                    "--seed",
+                    str(seed),
+                    "--lcm-url",
+                    lcm_url,
+                ),
+                log_dir,
+            )
+        )
+        serve = ["serve", "--no-nodes", "--port", str(port), "--lcm-url", lcm_url]
+        serve += ["--viser-port", str(viser_port)] if viser else ["--no-viser"]
+        stack.procs.append(start_proc("server", botlab_cmd(*serve), log_dir))
+        stack.map_publisher = MapPublisher(lcm_url, world).start()
+
+        def up() -> bool:
+            stack.check_alive()
+            state = stack.api("/api/state")
+            return bool(state.get("map")) and bool(state.get("pose"))
+
+        wait_for(up, 40.0, f"server with a map and a pose\n{stack.logs()}", period_s=0.25)
+        yield stack
+    finally:
+        if stack.map_publisher is not None:
+            stack.map_publisher.stop()
+        for p in reversed(stack.procs):
+            p.stop()
+
+
+def launch_browser(playwright: Any) -> Any:
+    return playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)

@@ -1,0 +1,231 @@
+"""The dashboard in real headless Chromium against the real server and the fake bot.
+
+Each test starts `botlab sim` and `botlab serve --no-nodes` on its own LCM URL and free ports,
+publishes the world map as SLAM_MAP (standing in for the SLAM node), opens `/` and drives the
+page as a user would. Screenshots go to the artifacts folder.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from gs_stack import Stack, ground_station, launch_browser, wait_for
+
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
+
+# JS: a hash of a canvas' pixels and how many differ from the panel background (#0d1118)
+CANVAS_STATS = """(id) => {
+  const c = document.getElementById(id);
+  const d = c.getContext("2d").getImageData(0, 0, c.width, c.height).data;
+  let h = 2166136261, drawn = 0;
+  for (let i = 0; i < d.length; i += 4) {
+    h = Math.imul(h ^ (d[i] | (d[i + 1] << 8) | (d[i + 2] << 16)), 16777619) >>> 0;
+    if (Math.abs(d[i] - 13) + Math.abs(d[i + 1] - 17) + Math.abs(d[i + 2] - 24) > 30) drawn++;
+  }
+  return {hash: h, drawn: drawn / (d.length / 4)};
+}"""
+
+
+@pytest.fixture
+def stack(lcm_url: str, artifacts_dir: Path) -> Iterator[Stack]:
+    with ground_station(lcm_url, artifacts_dir, viser=False) as s:
+        yield s
+
+
+@pytest.fixture
+def page(stack: Stack) -> Iterator[Any]:
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        browser = launch_browser(pw)
+        try:
+            pg = browser.new_page(viewport={"width": 1440, "height": 960})
+            errors: list[str] = []
+            pg.on("pageerror", lambda e: errors.append(str(e)))
+            pg.goto(stack.base_url + "/")
+            pg.wait_for_function("document.getElementById('conn').dataset.state === 'connected'")
+            pg.wait_for_function("window.botlab && botlab.frames.map.meta !== null", timeout=20000)
+            pg.wait_for_function("botlab.store.scanCount > 2", timeout=20000)
+            pg.errors = errors  # type: ignore[attr-defined]
+            yield pg
+            assert errors == [], f"page errors: {errors}"
+        finally:
+            browser.close()
+
+
+def map_point_to_page(page: Any, x: float, y: float) -> tuple[float, float]:
+    """Page coordinates (CSS px) of a map-frame point in the map canvas."""
+    sx, sy = page.evaluate(f"botlab.mapView.toScreen({x}, {y})")
+    box = page.locator("#map").bounding_box()
+    return box["x"] + sx, box["y"] + sy
+
+
+def free_point_near_robot(stack: Stack, distance_m: float = 0.3) -> tuple[float, float]:
+    """A free point of the world `distance_m` from the robot, with free cells around it."""
+    assert stack.map_publisher is not None
+    world = stack.map_publisher.world
+    pose = stack.api("/api/state")["pose"]
+    for k in range(16):
+        a = k * math.tau / 16
+        x, y = pose["x"] + distance_m * math.cos(a), pose["y"] + distance_m * math.sin(a)
+        around = [(x + dx, y + dy) for dx in (-0.08, 0, 0.08) for dy in (-0.08, 0, 0.08)]
+        if not any(world.is_occupied_xy(px, py) for px, py in around):
+            return x, y
+    raise AssertionError(f"no free point {distance_m} m around {pose}")
+
+
+def test_dashboard_loads_and_draws_the_live_map_and_scan(
+    stack: Stack, page: Any, artifacts_dir: Path
+) -> None:
+    # the decoded map is the one on the bus: same size, same cells
+    assert stack.map_publisher is not None
+    grid = stack.map_publisher.world.to_occupancy_grid()
+    meta = page.evaluate("botlab.frames.map.meta")
+    assert (meta["width"], meta["height"]) == (grid.width, grid.height)
+    cell_sum = page.evaluate("botlab.frames.map.cells.reduce((a, b) => a + b, 0)")
+    assert cell_sum == int(grid.cells.astype(int).sum())
+
+    before = {c: page.evaluate(CANVAS_STATS, c) for c in ("map", "polar")}
+    assert before["map"]["drawn"] > 0.2, before  # the maze fills much of the panel
+    assert before["polar"]["drawn"] > 0.02, before  # rings plus the returns
+    page.wait_for_timeout(1500)
+    after = {c: page.evaluate(CANVAS_STATS, c) for c in ("map", "polar")}
+    # a new scan (range noise, dropouts) redraws both
+    assert after["map"]["hash"] != before["map"]["hash"]
+    assert after["polar"]["hash"] != before["polar"]["hash"]
+
+    # the status bar and the readouts are live
+    page.wait_for_function("document.querySelector('#rates [data-channel=LIDAR]') !== null")
+    lidar = page.locator("#rates [data-channel=LIDAR]").inner_text()
+    assert "Hz" in lidar and not lidar.strip().endswith(" 0.0 Hz"), lidar
+    assert page.locator("#pose-x").inner_text().endswith(" m")
+    assert page.evaluate("botlab.pid.samples") > 0  # wheel telemetry reached the PID plots
+    page.screenshot(path=str(artifacts_dir / "dashboard.png"), full_page=True)
+
+
+def test_click_on_the_map_sets_a_goal_and_drag_sets_its_heading(
+    stack: Stack, page: Any, artifacts_dir: Path
+) -> None:
+    x, y = free_point_near_robot(stack)
+    px, py = map_point_to_page(page, x, y)
+    page.mouse.click(px, py)
+    goal = wait_for(lambda: stack.api("/api/goal")["goal"], 5.0, "the goal")
+    scale = page.evaluate("botlab.mapView.view.scale")  # px per m
+    tol_m = 2.0 / scale + 1e-3
+    assert goal["x"] == pytest.approx(x, abs=tol_m) and goal["y"] == pytest.approx(y, abs=tol_m)
+    page.wait_for_function("botlab.store.goal !== null")
+
+    # drag toward page-up = map +y: heading +90 degrees
+    page.mouse.move(px, py)
+    page.mouse.down()
+    for k in range(1, 6):
+        page.mouse.move(px, py - 12 * k)
+    page.mouse.up()
+
+    def turned() -> Any:
+        g = stack.api("/api/goal")["goal"]
+        return g if g and abs(g["theta"] - math.pi / 2) < 0.05 else None
+
+    goal = wait_for(turned, 5.0, "a goal with heading +90°")
+    assert goal["x"] == pytest.approx(x, abs=tol_m)
+    page.screenshot(path=str(artifacts_dir / "dashboard-goal.png"))
+
+    # shift-drag pans the view and sets no goal
+    view_before = page.evaluate("[botlab.mapView.view.cx, botlab.mapView.view.cy]")
+    page.keyboard.down("Shift")
+    page.mouse.move(px, py)
+    page.mouse.down()
+    page.mouse.move(px + 80, py + 30, steps=5)
+    page.mouse.up()
+    page.keyboard.up("Shift")
+    view_after = page.evaluate("[botlab.mapView.view.cx, botlab.mapView.view.cy]")
+    assert view_after[0] == pytest.approx(view_before[0] - 80 / scale, abs=1e-6)
+    assert stack.api("/api/goal")["goal"]["theta"] == pytest.approx(goal["theta"])
+
+
+def test_a_key_press_publishes_a_velocity_command_and_release_stops(
+    stack: Stack, page: Any
+) -> None:
+    from botlab.bus import Bus
+    from botlab.channels import MBOT_VEL_CMD
+    from lcmtypes import twist2D_t
+
+    seen: list[tuple[float, float]] = []
+    lock = threading.Lock()
+
+    def on_cmd(msg: Any) -> None:
+        with lock:
+            seen.append((msg.vx, msg.wz))
+
+    bus = Bus(stack.lcm_url)
+    bus.subscribe(MBOT_VEL_CMD, twist2D_t, on_cmd)
+    bus.start()
+    try:
+        speed = float(page.locator("#speed").input_value())
+        page.keyboard.down("w")
+        wait_for(lambda: any(vx > 0 for vx, _ in seen), 5.0, "a forward command on MBOT_VEL_CMD")
+        page.wait_for_timeout(300)
+        page.keyboard.up("w")
+        time.sleep(0.5)
+        with lock:
+            forward = [c for c in seen if c[0] > 0]
+            last = seen[-1]
+        assert forward[0][0] == pytest.approx(speed, rel=1e-3) and forward[0][1] == 0.0
+        assert len(forward) >= 3  # held keys repeat at 10 Hz (the bot's watchdog is 0.5 s)
+        assert last == (0.0, 0.0)  # key release stops
+
+        page.keyboard.down("ArrowLeft")
+        wait_for(lambda: seen[-1][1] > 0, 5.0, "a left turn command")
+        page.keyboard.press("Space")  # STOP
+        page.keyboard.up("ArrowLeft")
+        time.sleep(0.3)
+        assert seen[-1] == (0.0, 0.0)
+    finally:
+        bus.stop()
+
+
+def test_set_pose_mode_drag_publishes_an_odometry_reset(stack: Stack, page: Any) -> None:
+    from botlab.bus import Bus
+    from botlab.channels import MBOT_ODOMETRY_RESET
+    from lcmtypes import pose2D_t
+
+    resets: list[tuple[float, float, float]] = []
+    bus = Bus(stack.lcm_url)
+    bus.subscribe(MBOT_ODOMETRY_RESET, pose2D_t, lambda m: resets.append((m.x, m.y, m.theta)))
+    bus.start()
+    try:
+        x, y = free_point_near_robot(stack, 0.2)
+        px, py = map_point_to_page(page, x, y)
+        page.click("#mode-pose")
+        page.mouse.move(px, py)
+        page.mouse.down()
+        page.mouse.move(px - 60, py, steps=5)  # page-left = map -x: heading 180 degrees
+        page.mouse.up()
+        wait_for(lambda: resets, 5.0, "MBOT_ODOMETRY_RESET")
+        scale = page.evaluate("botlab.mapView.view.scale")
+        rx, ry, rth = resets[0]
+        assert rx == pytest.approx(x, abs=2 / scale + 1e-3)
+        assert ry == pytest.approx(y, abs=2 / scale + 1e-3)
+        assert abs(math.remainder(rth - math.pi, math.tau)) < 0.05
+        # back in goal mode afterwards
+        assert "active" in (page.locator("#mode-goal").get_attribute("class") or "")
+    finally:
+        bus.stop()
+
+
+def test_the_dashboard_reconnects_when_the_socket_drops(stack: Stack, page: Any) -> None:
+    page.evaluate("botlab.link.ws.close()")
+    page.wait_for_function("document.getElementById('conn').dataset.state !== 'connected'")
+    page.wait_for_function(
+        "document.getElementById('conn').dataset.state === 'connected'", timeout=10000
+    )
+    scans = page.evaluate("botlab.store.scanCount")
+    page.wait_for_function(f"botlab.store.scanCount > {scans + 2}", timeout=10000)
+    # the late joiner's full map arrived again
+    page.wait_for_function("botlab.frames.frames >= 2")
