@@ -1,0 +1,457 @@
+"""8-connected grid A* on a `CSpace`, with true step costs and a keep-away cost near walls.
+
+Hart, Nilsson & Raphael, "A Formal Basis for the Heuristic Determination of Minimum Cost Paths"
+(1968). A step costs its length (1 straight, sqrt(2) diagonal, in cells) times
+``1 + penalty[entered cell]``; diagonal steps may not cut a blocked corner. The heuristics
+(octile, Euclidean, Chebyshev) are all admissible and consistent for these costs, so the path is
+optimal (ties are broken towards the goal by a relative 1e-9 weight on h, which cannot change the
+cost by more than that fraction).
+
+Before any search: a start inside an obstacle moves to the nearest free cell (the seed's BFS fix);
+a goal that is blocked or not connected to the start moves to the nearest connected free cell
+within `goal_search_radius_m`; if there is none the answer is `NoPathFound` at once, from the
+C-space's connected components. The inner loop is compiled with numba (binary heap in arrays).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+import numpy.typing as npt
+
+from server.planning.config import Heuristic, PlannerConfig
+from server.planning.cspace import BoolArray, CSpace, F32Array
+from server.planning.frames import Cell, cells_to_world, in_bounds, world_to_grid
+
+I64Array = npt.NDArray[np.int64]
+
+HEURISTICS: dict[Heuristic, int] = {"octile": 0, "euclidean": 1, "chebyshev": 2}
+_SQRT2 = math.sqrt(2.0)
+_TIE_BREAK = 1e-9
+
+
+class PlanningError(Exception):
+    """Base of the planner's typed failures (like Nav2's planner_exceptions)."""
+
+
+class StartOutsideMap(PlanningError):  # noqa: N818 (Nav2's names)
+    """The start lies outside the map."""
+
+
+class GoalOutsideMap(PlanningError):  # noqa: N818 (Nav2's names)
+    """The goal lies outside the map."""
+
+
+class StartOccupied(PlanningError):  # noqa: N818 (Nav2's names)
+    """The start is inside an obstacle with no free cell within the search radius."""
+
+
+class GoalOccupied(PlanningError):  # noqa: N818 (Nav2's names)
+    """The goal is inside an obstacle with no reachable free cell within the search radius."""
+
+
+class NoPathFound(PlanningError):  # noqa: N818 (Nav2's names)
+    """Start and goal are not connected in the C-space."""
+
+
+@dataclass(frozen=True, eq=False)
+class PlanResult:
+    """A planned path.
+
+    Attributes:
+        cells: (N, 2) int64 (row, col) of the full 8-connected cell path, start to goal.
+        waypoint_cells: (M, 2) int64 cells kept after line-of-sight simplification (all of
+            `cells` when simplification is off).
+        waypoints_xy_m: (M, 2) world (x, y), m: the exact start and goal points (unless adjusted)
+            with the cell centres of the waypoints in between.
+        length_m: Length of the waypoint polyline, m.
+        cost: A* cost of `cells`, in cells (length plus keep-away cost).
+        start_cell: Cell the search started from (after any start fix).
+        goal_cell: Cell the search ended at (after any goal adjustment).
+        start_adjusted: True if the start was inside an obstacle and moved.
+        goal_adjusted: True if the goal was blocked or unreachable and moved.
+        expansions: Cells expanded by the search.
+        occupied_threshold: Log-odds threshold of the C-space planned on.
+    """
+
+    cells: I64Array
+    waypoint_cells: I64Array
+    waypoints_xy_m: npt.NDArray[np.float64]
+    length_m: float
+    cost: float
+    start_cell: Cell
+    goal_cell: Cell
+    start_adjusted: bool
+    goal_adjusted: bool
+    expansions: int
+    occupied_threshold: int
+
+
+@numba.njit(cache=True)
+def _heuristic(kind: int, dr: float, dc: float) -> float:
+    dr = abs(dr)
+    dc = abs(dc)
+    if kind == 0:
+        return dr + dc + (1.4142135623730951 - 2.0) * min(dr, dc)
+    if kind == 1:
+        return math.sqrt(dr * dr + dc * dc)
+    return max(dr, dc)
+
+
+@numba.njit(cache=True)
+def _search(
+    blocked: BoolArray,
+    penalty: F32Array,
+    start: int,
+    goal: int,
+    kind: int,
+    tie: float,
+) -> tuple[I64Array, float, int]:
+    """A* over flat cell indices; returns (path of flat indices, cost, expansions)."""
+    h, w = blocked.shape
+    n = h * w
+    g = np.full(n, np.inf)
+    parent = np.full(n, -1, dtype=np.int32)
+    closed = np.zeros(n, dtype=np.bool_)
+    gr, gc = goal // w, goal % w
+    cap = 1 << 16
+    hkey = np.empty(cap, dtype=np.float64)
+    hval = np.empty(cap, dtype=np.int32)
+    size = 0
+    dr8 = np.array([-1, 1, 0, 0, -1, -1, 1, 1])
+    dc8 = np.array([0, 0, -1, 1, -1, 1, -1, 1])
+    step8 = np.array([1.0, 1.0, 1.0, 1.0, 1.4142135623730951, 1.4142135623730951,
+                      1.4142135623730951, 1.4142135623730951])  # fmt: skip
+    free4 = np.zeros(4, dtype=np.bool_)
+    g[start] = 0.0
+    hkey[0] = _heuristic(kind, start // w - gr, start % w - gc) * (1.0 + tie)
+    hval[0] = start
+    size = 1
+    expansions = 0
+    while size > 0:
+        u = hval[0]
+        # pop: move the last item to the root and sift it down
+        size -= 1
+        if size > 0:
+            kk = hkey[size]
+            vv = hval[size]
+            i = 0
+            while True:
+                child = 2 * i + 1
+                if child >= size:
+                    break
+                if child + 1 < size and hkey[child + 1] < hkey[child]:
+                    child += 1
+                if hkey[child] < kk:
+                    hkey[i] = hkey[child]
+                    hval[i] = hval[child]
+                    i = child
+                else:
+                    break
+            hkey[i] = kk
+            hval[i] = vv
+        if closed[u]:
+            continue
+        closed[u] = True
+        expansions += 1
+        if u == goal:
+            break
+        ur = u // w
+        uc = u - ur * w
+        gu = g[u]
+        for k in range(8):
+            vr = ur + dr8[k]
+            vc = uc + dc8[k]
+            if k < 4:
+                ok = 0 <= vr < h and 0 <= vc < w and not blocked[vr, vc]
+                free4[k] = ok
+                if not ok:
+                    continue
+            else:
+                # no corner cutting: both side cells must be free
+                if not (free4[0 if dr8[k] < 0 else 1] and free4[2 if dc8[k] < 0 else 3]):
+                    continue
+                if blocked[vr, vc]:
+                    continue
+            v = vr * w + vc
+            if closed[v]:
+                continue
+            gv = gu + step8[k] * (1.0 + penalty[vr, vc])
+            if gv < g[v]:
+                g[v] = gv
+                parent[v] = u
+                key = gv + _heuristic(kind, vr - gr, vc - gc) * (1.0 + tie)
+                if size == cap:
+                    cap *= 2
+                    nk = np.empty(cap, dtype=np.float64)
+                    nv = np.empty(cap, dtype=np.int32)
+                    nk[:size] = hkey[:size]
+                    nv[:size] = hval[:size]
+                    hkey = nk
+                    hval = nv
+                # push: sift up
+                i = size
+                size += 1
+                while i > 0:
+                    p = (i - 1) >> 1
+                    if hkey[p] > key:
+                        hkey[i] = hkey[p]
+                        hval[i] = hval[p]
+                        i = p
+                    else:
+                        break
+                hkey[i] = key
+                hval[i] = v
+    if not closed[goal]:
+        return np.empty(0, dtype=np.int64), np.inf, expansions
+    count = 1
+    x = goal
+    while x != start:
+        x = parent[x]
+        count += 1
+    path = np.empty(count, dtype=np.int64)
+    x = goal
+    for i in range(count - 1, -1, -1):
+        path[i] = x
+        x = parent[x]
+    return path, g[goal], expansions
+
+
+@numba.njit(cache=True)
+def _line_ok(
+    blocked: BoolArray, penalty: F32Array, limit: float, r0: int, c0: int, r1: int, c1: int
+) -> bool:
+    """Supercover line check: no blocked cell and no penalty above `limit` on the segment."""
+    nr = abs(r1 - r0)
+    nc = abs(c1 - c0)
+    sr = 1 if r1 > r0 else -1
+    sc = 1 if c1 > c0 else -1
+    r = r0
+    c = c0
+    ir = 0
+    ic = 0
+    if blocked[r, c] or penalty[r, c] > limit:
+        return False
+    while ir < nr or ic < nc:
+        decision = (1 + 2 * ic) * nr - (1 + 2 * ir) * nc
+        if decision == 0:
+            # through a corner: both side cells count as touched (for collision only; the
+            # keep-away limit applies to the cells the segment runs through)
+            if blocked[r + sr, c] or blocked[r, c + sc]:
+                return False
+            r += sr
+            c += sc
+            ir += 1
+            ic += 1
+        elif decision < 0:
+            c += sc
+            ic += 1
+        else:
+            r += sr
+            ir += 1
+        if blocked[r, c] or penalty[r, c] > limit:
+            return False
+    return True
+
+
+@numba.njit(cache=True)
+def _simplify(blocked: BoolArray, penalty: F32Array, rows: I64Array, cols: I64Array) -> I64Array:
+    """Greedy line-of-sight shortcuts; returns the indices of the kept path points."""
+    n = rows.shape[0]
+    keep = np.empty(n, dtype=np.int64)
+    m = 0
+    keep[m] = 0
+    m += 1
+    anchor = 0
+    while anchor < n - 1:
+        limit = penalty[rows[anchor], cols[anchor]]
+        best = anchor + 1
+        j = anchor + 1
+        while j < n:
+            limit = max(limit, penalty[rows[j], cols[j]])
+            if _line_ok(
+                blocked, penalty, limit + 1e-6, rows[anchor], cols[anchor], rows[j], cols[j]
+            ):
+                best = j
+                j += 1
+            else:
+                break
+        keep[m] = best
+        m += 1
+        anchor = best
+    return keep[:m]
+
+
+def line_of_sight(space: CSpace, a: Cell, b: Cell, *, max_penalty: float = np.inf) -> bool:
+    """True if the straight segment between two cell centres touches no blocked cell.
+
+    Uses a supercover traversal (every cell the segment passes through, both side cells where it
+    crosses a corner exactly).
+
+    Args:
+        space: The C-space.
+        a: (row, col) of one end.
+        b: (row, col) of the other end.
+        max_penalty: Also fail on cells whose keep-away penalty exceeds this.
+    """
+    if not (in_bounds(space, *a) and in_bounds(space, *b)):
+        return False
+    return bool(_line_ok(space.blocked, space.penalty, float(max_penalty), a[0], a[1], b[0], b[1]))
+
+
+def path_is_clear(space: CSpace, cells: I64Array) -> bool:
+    """True if every segment of a cell polyline has line of sight in `space` (and is on it)."""
+    pts = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+    if len(pts) == 0:
+        return True
+    for i in range(len(pts)):
+        if not in_bounds(space, int(pts[i, 0]), int(pts[i, 1])):
+            return False
+    if len(pts) == 1:
+        return not bool(space.blocked[pts[0, 0], pts[0, 1]])
+    return all(
+        line_of_sight(space, (int(p[0]), int(p[1])), (int(q[0]), int(q[1])))
+        for p, q in itertools.pairwise(pts)
+    )
+
+
+def nearest_free_cell(
+    space: CSpace, cell: Cell, radius_cells: float, *, label: int | None = None
+) -> Cell | None:
+    """The free cell nearest (Euclidean) to `cell` within `radius_cells`, or None.
+
+    Args:
+        space: The C-space.
+        cell: (row, col) to search around; it may lie outside the grid.
+        radius_cells: Search radius, cells.
+        label: If given, only cells of this connected component count.
+    """
+    k = math.floor(radius_cells)
+    r0, c0 = cell
+    lo_r, hi_r = max(r0 - k, 0), min(r0 + k + 1, space.height)
+    lo_c, hi_c = max(c0 - k, 0), min(c0 + k + 1, space.width)
+    if lo_r >= hi_r or lo_c >= hi_c:
+        return None
+    rr, cc = np.mgrid[lo_r:hi_r, lo_c:hi_c]
+    ok = ~space.blocked[lo_r:hi_r, lo_c:hi_c]
+    if label is not None:
+        ok &= space.labels[lo_r:hi_r, lo_c:hi_c] == label
+    sq = (rr - r0) ** 2 + (cc - c0) ** 2
+    ok &= sq <= radius_cells**2 + 1e-9
+    if not ok.any():
+        return None
+    sq = np.where(ok, sq, np.iinfo(np.int64).max)
+    i = int(np.argmin(sq))
+    return int(rr.flat[i]), int(cc.flat[i])
+
+
+def _fix_start(space: CSpace, cell: Cell, cfg: PlannerConfig) -> tuple[Cell, bool]:
+    if not space.blocked[cell]:
+        return cell, False
+    fixed = nearest_free_cell(space, cell, cfg.start_search_radius_m / space.cell_size_m)
+    if fixed is None:
+        raise StartOccupied(
+            f"start cell {cell} is inside an obstacle with no free cell within "
+            f"{cfg.start_search_radius_m:.2f} m"
+        )
+    return fixed, True
+
+
+def _fix_goal(space: CSpace, cell: Cell, label: int, cfg: PlannerConfig) -> tuple[Cell, bool]:
+    if not space.blocked[cell] and space.labels[cell] == label:
+        return cell, False
+    fixed = nearest_free_cell(
+        space, cell, cfg.goal_search_radius_m / space.cell_size_m, label=label
+    )
+    if fixed is not None:
+        return fixed, True
+    if space.blocked[cell]:
+        raise GoalOccupied(
+            f"goal cell {cell} is inside an obstacle with no reachable free cell within "
+            f"{cfg.goal_search_radius_m:.2f} m"
+        )
+    raise NoPathFound(f"goal cell {cell} is not connected to start (separate free regions)")
+
+
+def plan(
+    space: CSpace,
+    start_xy_m: tuple[float, float],
+    goal_xy_m: tuple[float, float],
+    cfg: PlannerConfig,
+) -> PlanResult:
+    """Plan a path between two world points on a C-space.
+
+    Args:
+        space: The C-space (`compute_cspace`).
+        start_xy_m: Start (x, y), m, map frame.
+        goal_xy_m: Goal (x, y), m, map frame.
+        cfg: Planner settings (heuristic, simplification, search radii).
+
+    Returns:
+        The path.
+
+    Raises:
+        StartOutsideMap, GoalOutsideMap, StartOccupied, GoalOccupied, NoPathFound.
+    """
+    if not all(math.isfinite(v) for v in (*start_xy_m, *goal_xy_m)):
+        raise ValueError("start and goal must be finite")
+    start_cell = world_to_grid(space, *start_xy_m)
+    goal_cell = world_to_grid(space, *goal_xy_m)
+    if not in_bounds(space, *start_cell):
+        raise StartOutsideMap(f"start {start_xy_m} m is outside the map")
+    if not in_bounds(space, *goal_cell):
+        x1 = space.origin_x_m + space.width * space.cell_size_m
+        y1 = space.origin_y_m + space.height * space.cell_size_m
+        raise GoalOutsideMap(
+            f"goal ({goal_xy_m[0]:.2f}, {goal_xy_m[1]:.2f}) m is outside the map "
+            f"(x {space.origin_x_m:.2f}..{x1:.2f} m, y {space.origin_y_m:.2f}..{y1:.2f} m)"
+        )
+    start, start_adjusted = _fix_start(space, start_cell, cfg)
+    goal, goal_adjusted = _fix_goal(space, goal_cell, int(space.labels[start]), cfg)
+    w = space.width
+    flat, cost, expansions = _search(
+        space.blocked,
+        space.penalty,
+        start[0] * w + start[1],
+        goal[0] * w + goal[1],
+        HEURISTICS[cfg.heuristic],
+        _TIE_BREAK,
+    )
+    if len(flat) == 0:  # cannot happen when labels are right; kept as a guard
+        raise NoPathFound(f"no path from {start} to {goal}")
+    cells = np.stack([flat // w, flat % w], axis=1)
+    if cfg.simplify and len(cells) > 2:
+        keep = _simplify(
+            space.blocked, space.penalty, np.ascontiguousarray(cells[:, 0]), cells[:, 1].copy()
+        )
+        waypoint_cells = cells[keep]
+    else:
+        waypoint_cells = cells
+    xy = cells_to_world(space, waypoint_cells)
+    if not start_adjusted:
+        xy[0] = start_xy_m
+    if not goal_adjusted:
+        xy[-1] = goal_xy_m
+    if len(xy) == 1:
+        xy = np.vstack([xy, xy])
+        waypoint_cells = np.vstack([waypoint_cells, waypoint_cells])
+        if not goal_adjusted:
+            xy[-1] = goal_xy_m
+    length = float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
+    return PlanResult(
+        cells=cells,
+        waypoint_cells=waypoint_cells,
+        waypoints_xy_m=xy,
+        length_m=length,
+        cost=float(cost),
+        start_cell=start,
+        goal_cell=goal,
+        start_adjusted=start_adjusted,
+        goal_adjusted=goal_adjusted,
+        expansions=int(expansions),
+        occupied_threshold=space.occupied_threshold,
+    )

@@ -1,0 +1,76 @@
+"""Planner settings: one frozen dataclass, every field with its unit and reason."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+Heuristic = Literal["octile", "euclidean", "chebyshev"]
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Settings of the C-space and the grid planner.
+
+    Attributes:
+        occupied_threshold: Cells whose int8 log-odds is strictly greater than this are walls.
+            The seed thresholded BreezySLAM's 0-255 map (127 unknown, 0 occupied) at 120, i.e.
+            "a little more occupied than unknown"; on the MBot log-odds map (-127 free, 0
+            unknown, +127 occupied) that is about +10.
+        free_threshold: Cells whose log-odds is strictly below this are known free; cells in
+            ``[free_threshold, occupied_threshold]`` are unknown.
+        robot_radius_m: The MaeBot's radius, m (its body is about 0.11 m across).
+        inflation_radius_m: Walls are grown by a disc of this radius, m: cells whose centre lies
+            within this distance of a wall cell's centre are C-space obstacles. A little more than
+            the robot radius for SLAM and tracking error; the sim maze's 0.4-0.5 m corridors keep a
+            0.2-0.3 m free lane at 0.09 m.
+        unknown_as_free: True (optimistic, the default): unknown cells are traversable and the
+            path is replanned as the map fills in. False: unknown cells are blocked (not grown).
+        clearance_distance_m: Keep-away zone: cells closer than this to a wall (centre to wall
+            centre, m) cost extra to enter, so paths run down the middle of corridors. Set it
+            at or below `inflation_radius_m` to switch the keep-away cost off.
+        clearance_weight: Extra cost of a step into a cell at the inflation boundary, as a
+            multiple of the step's length; it falls quadratically to 0 at
+            `clearance_distance_m`. 0 gives the plain shortest path.
+        heuristic: A* heuristic. All three are admissible for the true 1 / sqrt(2) step costs,
+            so all give optimal paths; octile is the tightest (fewest expansions).
+        simplify: Replace the cell path by line-of-sight shortcuts (few waypoints). A shortcut
+            never enters a cell with a larger keep-away cost than the cells it replaces.
+        dynamic_thresholding: When no path exists at `occupied_threshold`, retry with each
+            threshold of `dynamic_thresholds` in turn (the seed's idea: faint walls, e.g. a
+            few stray LIDAR hits, stop blocking). Off by default.
+        dynamic_thresholds: Relaxed occupied thresholds tried in order, log-odds.
+        goal_search_radius_m: A goal inside a C-space obstacle moves to the nearest reachable
+            free cell within this distance, m; farther than that it is an error.
+        start_search_radius_m: A start inside a C-space obstacle (the robot grazed a wall, or
+            the map moved) moves to the nearest free cell within this distance, m (the seed's
+            BFS fix).
+    """
+
+    occupied_threshold: int = 10
+    free_threshold: int = 0
+    robot_radius_m: float = 0.055
+    inflation_radius_m: float = 0.09
+    unknown_as_free: bool = True
+    clearance_distance_m: float = 0.2
+    clearance_weight: float = 2.0
+    heuristic: Heuristic = "octile"
+    simplify: bool = True
+    dynamic_thresholding: bool = False
+    dynamic_thresholds: tuple[int, ...] = field(default=(40, 80, 120))
+    goal_search_radius_m: float = 0.5
+    start_search_radius_m: float = 0.3
+
+    def __post_init__(self) -> None:
+        if not -128 <= self.occupied_threshold <= 127:
+            raise ValueError("occupied_threshold must be an int8 log-odds value")
+        if self.free_threshold > self.occupied_threshold + 1:
+            raise ValueError("free_threshold must not exceed occupied_threshold + 1")
+        if self.inflation_radius_m < 0 or self.robot_radius_m < 0:
+            raise ValueError("radii must be >= 0 m")
+        if self.clearance_weight < 0:
+            raise ValueError("clearance_weight must be >= 0")
+        if self.heuristic not in ("octile", "euclidean", "chebyshev"):
+            raise ValueError(f"unknown heuristic {self.heuristic!r}")
+        if self.goal_search_radius_m < 0 or self.start_search_radius_m < 0:
+            raise ValueError("search radii must be >= 0 m")

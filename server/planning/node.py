@@ -1,0 +1,147 @@
+"""`botlab node planner`: C-space + A* on the SLAM map, answering PATH_REQUEST.
+
+Subscribes SLAM_MAP (occupancy_grid_t), SLAM_POSE (pose2D_t), MBOT_ODOMETRY (pose2D_t, the
+fallback pose when SLAM_POSE is silent for `--pose-timeout-s`) and PATH_REQUEST
+(planner_request_t; a non-finite goal cancels). Publishes CONTROLLER_PATH (path2D_t: the robot's
+pose, waypoints, the goal with its heading; empty = stop) and PLANNER_STATUS (planner_status_t)
+after every plan, replan or failure. The rules live in `server.planning.session`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import threading
+import time
+from dataclasses import dataclass, field, replace
+from types import FrameType
+
+from botlab.bus import Bus
+from botlab.channels import (
+    CONTROLLER_PATH,
+    DEFAULT_LCM_URL,
+    MBOT_ODOMETRY,
+    PATH_REQUEST,
+    PLANNER_STATUS,
+    SLAM_MAP,
+    SLAM_POSE,
+)
+from botlab.codec import (
+    grid_from_lcm,
+    path_to_lcm,
+    planner_status_to_lcm,
+    pose_from_lcm,
+)
+from lcmtypes import occupancy_grid_t, planner_request_t, pose2D_t
+from server.planning.config import PlannerConfig
+from server.planning.session import PlannerOutput, PlannerSession
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class PlannerNode:
+    """Binds a `PlannerSession` to a bus: decode, step, encode, publish."""
+
+    bus: Bus
+    session: PlannerSession = field(default_factory=PlannerSession)
+    use_odometry: bool = True
+    published_paths: int = 0
+    published_statuses: int = 0
+    _lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def __post_init__(self) -> None:
+        self.bus.subscribe(SLAM_MAP, occupancy_grid_t, self.on_map)
+        self.bus.subscribe(SLAM_POSE, pose2D_t, self.on_slam_pose)
+        if self.use_odometry:
+            self.bus.subscribe(MBOT_ODOMETRY, pose2D_t, self.on_odometry)
+        self.bus.subscribe(PATH_REQUEST, planner_request_t, self.on_request)
+
+    def on_map(self, msg: occupancy_grid_t) -> None:
+        grid = grid_from_lcm(msg)
+        with self._lock:
+            t0 = time.perf_counter()
+            out = self.session.on_map(grid, time.monotonic())
+            self._publish(out, t0)
+
+    def on_slam_pose(self, msg: pose2D_t) -> None:
+        pose = pose_from_lcm(msg)
+        with self._lock:
+            self.session.on_slam_pose(pose, time.monotonic())
+
+    def on_odometry(self, msg: pose2D_t) -> None:
+        pose = pose_from_lcm(msg)
+        with self._lock:
+            self.session.on_odometry(pose, time.monotonic())
+
+    def on_request(self, msg: planner_request_t) -> None:
+        goal = pose_from_lcm(msg.goal)
+        with self._lock:
+            t0 = time.perf_counter()
+            out = self.session.on_request(goal, time.monotonic())
+            self._publish(out, t0)
+
+    def _publish(self, out: PlannerOutput | None, t0: float) -> None:
+        if out is None:
+            return
+        plan_ms = (time.perf_counter() - t0) * 1e3
+        status = replace(out.status, plan_time_ms=plan_ms)
+        self.bus.publish(CONTROLLER_PATH, path_to_lcm(out.path, status.t))
+        self.bus.publish(PLANNER_STATUS, planner_status_to_lcm(status))
+        self.published_paths += 1
+        self.published_statuses += 1
+        log.info("planner %s: %s (%.1f ms)", status.result.name, status.message, plan_ms)
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Options of `botlab node planner`."""
+    d = PlannerConfig()
+    parser.add_argument("--lcm-url", default=DEFAULT_LCM_URL, help="LCM bus URL")
+    parser.add_argument("--planner", default="astar", help="planner name (astar)")
+    parser.add_argument(
+        "--inflation-radius-m", type=float, default=d.inflation_radius_m, help="wall growth, m"
+    )
+    parser.add_argument(
+        "--occupied-threshold", type=int, default=d.occupied_threshold, help="log-odds > this"
+    )
+    parser.add_argument(
+        "--clearance-weight", type=float, default=d.clearance_weight, help="keep-away weight"
+    )
+    parser.add_argument(
+        "--unknown-blocked", action="store_true", help="treat unknown cells as obstacles"
+    )
+    parser.add_argument(
+        "--dynamic-thresholding", action="store_true", help="relax walls when no path"
+    )
+    parser.add_argument(
+        "--pose-timeout-s", type=float, default=3.0, help="SLAM pose age before odometry, s"
+    )
+    parser.add_argument("--no-odometry", action="store_true", help="never fall back to odometry")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the planner node until SIGINT/SIGTERM."""
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
+    cfg = PlannerConfig(
+        inflation_radius_m=args.inflation_radius_m,
+        occupied_threshold=args.occupied_threshold,
+        clearance_weight=args.clearance_weight,
+        unknown_as_free=not args.unknown_blocked,
+        dynamic_thresholding=args.dynamic_thresholding,
+    )
+    session = PlannerSession(cfg=cfg, planner=args.planner, pose_timeout_s=args.pose_timeout_s)
+    bus = Bus(args.lcm_url)
+    PlannerNode(bus, session, use_odometry=not args.no_odometry)
+    stop = threading.Event()
+
+    def on_signal(_sig: int, _frame: FrameType | None) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    log.info("planner node on %s (%s)", args.lcm_url, cfg)
+    while not stop.is_set():
+        bus.handle(0.1)
+    log.info("planner node stopped; dropped %d messages", bus.dropped_total())
+    return 0

@@ -1,0 +1,226 @@
+"""The planner node's logic, without LCM: maps, poses and goal requests in; paths and statuses out.
+
+`PlannerSession` is what `server.planning.node` drives. Time is passed in (`now_s`, a monotonic
+clock of the caller's); plan times are measured by the caller.
+
+Behaviour:
+
+* A request with a new goal plans from the current pose (replans reset to 0); a request with the
+  same goal (guidance asks again when it strays or is stuck) replans and counts a replan.
+* A request with a non-finite goal cancels: an empty path (stop) and status IDLE.
+* Each new map recomputes the C-space; if the remaining path (from the segment nearest the robot)
+  is no longer clear, the planner replans from the current pose. A goal that had no path is
+  retried on every new map (the map fills in).
+* The current pose is the SLAM pose; if none arrived within `pose_timeout_s`, the odometry pose
+  (MBOT_ODOMETRY) stands in, which is only right while the map frame equals the odometry frame
+  (before SLAM corrects anything); the status message says so.
+* A failed plan publishes an empty path (stop) with the reason.
+* Outputs are stamped with the latest bot time seen (pose or map stamps), not `now_s`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from botlab.types import OccupancyGrid, PlanCode, PlannerStatus, Pose2D
+from server.planning.astar import (
+    GoalOccupied,
+    GoalOutsideMap,
+    NoPathFound,
+    PlanResult,
+    StartOccupied,
+    StartOutsideMap,
+    path_is_clear,
+)
+from server.planning.config import PlannerConfig
+from server.planning.cspace import CSpace, compute_cspace
+from server.planning.frames import world_to_cells
+from server.planning.planner import plan_on_map
+
+
+@dataclass(frozen=True)
+class PlannerOutput:
+    """What to publish: a CONTROLLER_PATH (empty = stop) and a PLANNER_STATUS."""
+
+    path: list[Pose2D]
+    status: PlannerStatus
+
+
+@dataclass
+class PlannerSession:
+    """The planner node's state and rules (see the module docstring).
+
+    Attributes:
+        cfg: Planner settings.
+        planner: Planner name.
+        pose_timeout_s: A SLAM pose older than this gives way to odometry, s.
+        same_goal_tol_m: Requests whose goals are this close (and headings within
+            `same_goal_tol_rad`) are the same goal, m.
+        same_goal_tol_rad: See `same_goal_tol_m`, rad.
+    """
+
+    cfg: PlannerConfig = field(default_factory=PlannerConfig)
+    planner: str = "astar"
+    pose_timeout_s: float = 3.0
+    same_goal_tol_m: float = 0.01
+    same_goal_tol_rad: float = 0.01
+    grid: OccupancyGrid | None = None
+    space: CSpace | None = None
+    goal: Pose2D | None = None
+    result: PlanResult | None = None
+    path: list[Pose2D] = field(default_factory=list)
+    replans: int = 0
+    plans: int = 0
+    _slam_pose: tuple[Pose2D, float] | None = None
+    _odom_pose: tuple[Pose2D, float] | None = None
+
+    # --- inputs ---
+    def on_slam_pose(self, pose: Pose2D, now_s: float) -> None:
+        """Record the SLAM pose (map frame) received at `now_s`."""
+        self._slam_pose = (pose, now_s)
+
+    def on_odometry(self, pose: Pose2D, now_s: float) -> None:
+        """Record the odometry pose received at `now_s` (fallback when SLAM is silent)."""
+        self._odom_pose = (pose, now_s)
+
+    def on_map(self, grid: OccupancyGrid, now_s: float) -> PlannerOutput | None:
+        """A new SLAM map: new C-space; replan if the path is blocked or the goal was pending."""
+        self.grid = grid
+        self.space = compute_cspace(grid, self.cfg)
+        if self.goal is None:
+            return None
+        if self.result is None or not self._remaining_path_clear(now_s):
+            reason = "path blocked in the new map" if self.result is not None else "map updated"
+            return self._plan(now_s, replan=self.plans > 0, reason=reason)
+        return None
+
+    def on_request(self, goal: Pose2D, now_s: float) -> PlannerOutput:
+        """A PATH_REQUEST: plan to `goal` (same goal: replan; non-finite goal: cancel)."""
+        if not all(math.isfinite(v) for v in (goal.x, goal.y)):
+            self.goal, self.result, self.path = None, None, []
+            self.replans = self.plans = 0
+            status = PlannerStatus(PlanCode.IDLE, goal, message="goal cancelled", t=self.stamp_s())
+            return PlannerOutput([], status)
+        if not math.isfinite(goal.theta):
+            goal = Pose2D(goal.x, goal.y, 0.0, goal.t)
+        same = self.goal is not None and self._same_goal(self.goal, goal)
+        if not same:
+            self.goal, self.replans, self.plans = goal, 0, 0
+        return self._plan(now_s, replan=same, reason="requested again" if same else "new goal")
+
+    # --- queries ---
+    def current_pose(self, now_s: float) -> tuple[Pose2D, str] | None:
+        """The pose to plan from and where it came from ("slam" or "odometry"), or None."""
+        if self._slam_pose is not None and now_s - self._slam_pose[1] <= self.pose_timeout_s:
+            return self._slam_pose[0], "slam"
+        if self._odom_pose is not None and now_s - self._odom_pose[1] <= self.pose_timeout_s:
+            return self._odom_pose[0], "odometry"
+        if self._slam_pose is not None:
+            return self._slam_pose[0], "slam (stale)"
+        return None
+
+    # --- internals ---
+    def _same_goal(self, a: Pose2D, b: Pose2D) -> bool:
+        dtheta = abs(math.remainder(a.theta - b.theta, math.tau))
+        close = math.hypot(a.x - b.x, a.y - b.y) <= self.same_goal_tol_m
+        return close and dtheta <= self.same_goal_tol_rad
+
+    def _remaining_path_clear(self, now_s: float) -> bool:
+        if self.space is None or len(self.path) < 2:
+            return True
+        xy = np.array([(p.x, p.y) for p in self.path])
+        pose = self.current_pose(now_s)
+        k = 0
+        if pose is not None:
+            k = _nearest_segment(xy, (pose[0].x, pose[0].y))
+        return path_is_clear(self.space, world_to_cells(self.space, xy[k:]))
+
+    def stamp_s(self) -> float:
+        """The latest bot-clock time seen on a pose or map, s (0 before any)."""
+        stamps = [0.0]
+        stamps += [p[0].t for p in (self._slam_pose, self._odom_pose) if p is not None]
+        if self.grid is not None:
+            stamps.append(self.grid.t)
+        return max(stamps)
+
+    def _fail(self, code: PlanCode, goal: Pose2D, message: str, now_s: float) -> PlannerOutput:
+        self.result, self.path = None, []
+        status = PlannerStatus(code, goal, replans=self.replans, message=message, t=self.stamp_s())
+        return PlannerOutput([], status)
+
+    def _plan(self, now_s: float, *, replan: bool, reason: str) -> PlannerOutput:
+        goal = self.goal
+        assert goal is not None
+        if replan:
+            self.replans += 1
+        self.plans += 1
+        if self.grid is None or self.space is None:
+            return self._fail(
+                PlanCode.NO_MAP, goal, "no SLAM map yet; will plan on the first", now_s
+            )
+        found = self.current_pose(now_s)
+        if found is None:
+            return self._fail(PlanCode.NO_PATH, goal, "no robot pose yet", now_s)
+        pose, source = found
+        try:
+            result, _ = plan_on_map(
+                self.grid,
+                (pose.x, pose.y),
+                (goal.x, goal.y),
+                self.cfg,
+                space=self.space,
+                planner=self.planner,
+            )
+        except GoalOutsideMap as exc:
+            return self._fail(PlanCode.GOAL_OUTSIDE_MAP, goal, str(exc), now_s)
+        except StartOutsideMap as exc:
+            return self._fail(PlanCode.NO_PATH, goal, f"robot is off the map: {exc}", now_s)
+        except (StartOccupied, GoalOccupied, NoPathFound) as exc:
+            return self._fail(PlanCode.NO_PATH, goal, str(exc), now_s)
+        self.result = result
+        self.path = _poses(result, pose, goal, self.stamp_s())
+        final = self.path[-1]
+        code = PlanCode.GOAL_ADJUSTED if result.goal_adjusted else PlanCode.PLANNED
+        notes = [reason, f"pose from {source}"]
+        if result.goal_adjusted:
+            notes.append(f"goal moved to the nearest free cell ({final.x:.2f}, {final.y:.2f}) m")
+        if result.start_adjusted:
+            notes.append("start moved out of an obstacle")
+        if result.occupied_threshold != self.cfg.occupied_threshold:
+            notes.append(f"walls relaxed to log-odds > {result.occupied_threshold}")
+        status = PlannerStatus(
+            code,
+            final,
+            num_waypoints=len(self.path),
+            path_length_m=result.length_m,
+            replans=self.replans,
+            message="; ".join(notes),
+            t=self.stamp_s(),
+        )
+        return PlannerOutput(list(self.path), status)
+
+
+def _nearest_segment(xy: np.ndarray, p: tuple[float, float]) -> int:
+    """Index of the start of the polyline segment nearest to point p."""
+    a, b = xy[:-1], xy[1:]
+    ab = b - a
+    denom = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)
+    s = np.clip(np.einsum("ij,ij->i", np.asarray(p) - a, ab) / denom, 0.0, 1.0)
+    closest = a + ab * s[:, None]
+    return int(np.argmin(np.hypot(*(closest - np.asarray(p)).T)))
+
+
+def _poses(result: PlanResult, pose: Pose2D, goal: Pose2D, now_s: float) -> list[Pose2D]:
+    """Waypoints as poses: the first carries the robot's heading, the last the goal's, the rest
+    the heading of the segment that reaches them."""
+    xy = result.waypoints_xy_m
+    out = [Pose2D(float(xy[0, 0]), float(xy[0, 1]), pose.theta, now_s)]
+    for i in range(1, len(xy)):
+        heading = math.atan2(xy[i, 1] - xy[i - 1, 1], xy[i, 0] - xy[i - 1, 0])
+        out.append(Pose2D(float(xy[i, 0]), float(xy[i, 1]), heading, now_s))
+    last = out[-1]
+    out[-1] = Pose2D(last.x, last.y, goal.theta, now_s)
+    return out
