@@ -131,6 +131,10 @@ class Hub:
                 self._render_cache.popitem(last=False)
         return data
 
+    def client_stats(self) -> list[dict[str, int]]:
+        """Per connected client: frames sent, dropped (replaced or overflowed), pending."""
+        return [{"sent": c.sent, "dropped": c.dropped, "pending": len(c)} for c in self.clients]
+
     def ws_dropped_total(self) -> int:
         """Frames replaced or dropped in all outboxes, current and gone clients."""
         with self._lock:

@@ -365,7 +365,7 @@ class MissionRunner:
         assert mission.current is not None
         wp = mission.waypoints[mission.current]
         wp.reached, wp.finished_s = True, now
-        wp.time_s = now - (wp.started_s or now)
+        wp.time_s = now - (now if wp.started_s is None else wp.started_s)
         if mission.current + 1 < len(mission.waypoints):
             return self._begin_waypoint(mission, mission.current + 1, now)
         self._finish(mission, "succeeded", now, "all waypoints reached")
@@ -375,7 +375,7 @@ class MissionRunner:
         assert mission.current is not None
         wp = mission.waypoints[mission.current]
         wp.reached, wp.finished_s, wp.message = False, now, reason
-        wp.time_s = now - (wp.started_s or now)
+        wp.time_s = now - (now if wp.started_s is None else wp.started_s)
         self._finish(mission, "failed", now, f"waypoint {mission.current}: {reason}")
         return [CancelPath(), *self._start_next(now)]
 

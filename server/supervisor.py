@@ -148,7 +148,9 @@ class Supervisor:
         node.wanted = True
         if node.task is None or node.task.done():
             node.backoff_s = 0.0
+            node.started_mono = None
             node.task = asyncio.create_task(self._keep(node), name=f"node:{name}")
+            self._changed(node, "starting")
         return node
 
     async def stop(self, name: str) -> Node:

@@ -50,7 +50,11 @@ def get_state(runtime: RuntimeDep) -> dict[str, Any]:
     body["rates"] = rates
     body["dropped"] = dropped
     body["dropped_total"] = sum(dropped.values())
-    body["ws"] = {"clients": len(runtime.hub.clients), "dropped": runtime.hub.ws_dropped_total()}
+    body["ws"] = {
+        "clients": len(runtime.hub.clients),
+        "dropped": runtime.hub.ws_dropped_total(),
+        "per_client": runtime.hub.client_stats(),
+    }
     body["lcm_url"] = runtime.settings.lcm_url
     viz = runtime.viz3d
     body["viz3d_url"] = getattr(viz, "url", None) if viz is not None else None

@@ -1,0 +1,40 @@
+"""Server fixtures: settings on the test's own LCM URL, a lifespan TestClient, LCM recorders."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import pytest
+from fastapi.testclient import TestClient
+from server_helpers import Recorder
+
+from botlab.bus import Bus
+from server.app import create_app
+from server.config import Settings
+
+
+@pytest.fixture
+def settings(lcm_url: str) -> Settings:
+    """No nodes, no 3D view, the test's own bus."""
+    return Settings(lcm_url=lcm_url, nodes=[], viser_enabled=False)
+
+
+@pytest.fixture
+def client(settings: Settings) -> Iterator[TestClient]:
+    with TestClient(create_app(settings)) as test_client:
+        yield test_client
+
+
+@pytest.fixture
+def recorder(lcm_url: str) -> Iterator[Recorder]:
+    bus = Bus(lcm_url)
+    rec = Recorder(bus)
+    bus.start()
+    yield rec
+    bus.stop()
+
+
+@pytest.fixture
+def publisher(lcm_url: str) -> Bus:
+    """A bus to play the bot and the nodes."""
+    return Bus(lcm_url)

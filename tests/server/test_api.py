@@ -1,0 +1,347 @@
+"""REST API against a lifespan app on the test's own LCM bus: each endpoint, each bad input.
+
+Published commands are checked by subscribing a second bus on the same URL; the bot's and the
+nodes' messages are played by a publisher bus.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+
+import numpy as np
+import pytest
+import yaml
+from fastapi.testclient import TestClient
+from PIL import Image
+from server_helpers import Recorder, wait_for
+
+from botlab.bus import Bus
+from botlab.codec import grid_to_lcm, pose_to_lcm
+from botlab.types import OccupancyGrid, Pose2D
+from lcmtypes import (
+    exploration_cmd_t,
+    exploration_status_t,
+    guidance_status_t,
+    mbot_slam_reset_t,
+    motion_cmd_t,
+    odometry_config_t,
+    odometry_status_t,
+    path2D_t,
+    pid_gains_t,
+    planner_request_t,
+    planner_status_t,
+    pose2D_t,
+    timestamp_t,
+    twist2D_t,
+)
+
+
+def publish_map(bus: Bus, client: TestClient, width: int = 80, height: int = 60) -> None:
+    """A 4 m x 3 m map with origin (-1, -0.5): x in [-1, 3), y in [-0.5, 2.5)."""
+    cells = np.full((height, width), -100, dtype=np.int8)
+    cells[0, :] = 120  # a wall along the lowest row
+    cells[:10, :10] = 0  # an unknown corner
+    bus.publish("SLAM_MAP", grid_to_lcm(OccupancyGrid(cells, -1.0, -0.5, 0.05, 3.0)))
+    wait_for(lambda: client.get("/api/map").status_code == 200)
+
+
+def test_state_reports_poses_rates_and_malformed_counts(client: TestClient, publisher: Bus) -> None:
+    publisher.publish("MBOT_ODOMETRY", pose_to_lcm(Pose2D(1.0, 2.0, 0.5, 10.0)))
+    publisher.publish_bytes("LIDAR", b"\x01\x02 not a lidar_t")
+    publisher.publish("TRUE_POSE", twist2D_t())  # wrong type on a pose channel
+
+    def ready() -> dict | None:
+        body = client.get("/api/state").json()
+        return body if body["dropped_total"] >= 2 and body["pose"] else None
+
+    body = wait_for(ready)
+    assert body["pose"]["source"] == "odometry"
+    assert body["pose"]["x"] == pytest.approx(1.0) and body["pose"]["theta"] == pytest.approx(0.5)
+    assert body["dropped"]["LIDAR"] == 1 and body["dropped"]["TRUE_POSE"] == 1
+    assert "MBOT_ODOMETRY" in body["rates"] and body["nodes"] == []
+    assert body["mission"] is None
+
+
+def test_trajectory_json_and_tum(client: TestClient, publisher: Bus) -> None:
+    for i in range(5):
+        publisher.publish("SLAM_POSE", pose_to_lcm(Pose2D(0.1 * i, 0.0, math.pi / 2, float(i))))
+    points = wait_for(
+        lambda: len(p := client.get("/api/trajectory?source=slam").json()["points"]) == 5 and p
+    )
+    assert points[4] == pytest.approx([4.0, 0.4, 0.0, math.pi / 2], abs=1e-6)
+    assert client.get("/api/trajectory").json()["source"] == "slam"
+    tum = client.get("/api/trajectory?source=slam&format=tum").text.splitlines()
+    assert tum[0].startswith("#") and len(tum) == 6
+    t, x, _y, z, _qx, _qy, qz, qw = map(float, tum[5].split())
+    assert (t, x, z) == pytest.approx((4.0, 0.4, 0.0))
+    assert (qz, qw) == pytest.approx((math.sin(math.pi / 4), math.cos(math.pi / 4)))
+    assert client.get("/api/trajectory?source=truth").json()["points"] == []
+    assert client.get("/api/trajectory?source=gps").status_code == 422
+    assert client.get("/api/trajectory?format=csv").status_code == 422
+
+
+def test_map_endpoints_404_before_a_map_then_png_pgm_yaml(
+    client: TestClient, publisher: Bus
+) -> None:
+    for path in ("/api/map", "/api/map.png", "/api/map.pgm", "/api/map.yaml"):
+        response = client.get(path)
+        assert response.status_code == 404 and "SLAM_MAP" in response.json()["detail"]
+    publish_map(publisher, client)
+    meta = client.get("/api/map").json()
+    assert (meta["width"], meta["height"], meta["cell_size_m"]) == (80, 60, 0.05)
+    assert meta["origin_x_m"] == -1.0 and meta["known_fraction"] == pytest.approx(1 - 100 / 4800)
+
+    png = Image.open(io.BytesIO(client.get("/api/map.png").content))
+    assert png.size == (80, 60) and png.mode == "L"
+
+    pgm = client.get("/api/map.pgm").content
+    assert pgm.startswith(b"P5\n80 60\n255\n")
+    pixels = np.frombuffer(pgm[len(b"P5\n80 60\n255\n") :], dtype=np.uint8).reshape(60, 80)
+    assert (pixels[-1, 10:] == 0).all()  # the wall at the lowest y is the image's bottom row
+    assert pixels[-5, 5] == 205 and pixels[0, 40] == 254  # unknown corner, free space
+
+    meta_yaml = yaml.safe_load(client.get("/api/map.yaml").text)
+    assert meta_yaml["image"] == "map.pgm" and meta_yaml["resolution"] == 0.05
+    assert meta_yaml["origin"] == [-1.0, -0.5, 0.0]
+    assert meta_yaml["occupied_thresh"] > meta_yaml["free_thresh"] and meta_yaml["negate"] == 0
+
+
+def test_goal_publishes_a_path_request_and_refuses_goals_outside_the_map(
+    client: TestClient, publisher: Bus, recorder: Recorder
+) -> None:
+    requests = recorder.listen("PATH_REQUEST", planner_request_t)
+    publish_map(publisher, client)
+    response = client.post("/api/goal", json={"x": 1.5, "y": 1.0, "theta": 0.3})
+    assert response.status_code == 202
+    (request,) = recorder.wait("PATH_REQUEST")
+    assert (request.goal.x, request.goal.y) == pytest.approx((1.5, 1.0))
+    assert request.goal.theta == pytest.approx(0.3) and request.require_plan
+    assert client.get("/api/goal").json()["goal"]["x"] == 1.5
+
+    outside = client.post("/api/goal", json={"x": 7.0, "y": 1.0})
+    assert outside.status_code == 422
+    assert "outside the map" in outside.json()["detail"]
+    assert "-1.000 ... 3.000" in outside.json()["detail"]
+    for bad in ({"x": 1.0}, {"x": "a", "y": 0}, {"x": 1, "y": 1, "extra": 2}):
+        assert client.post("/api/goal", json=bad).status_code == 422
+    assert (
+        client.post(
+            "/api/goal", content=b"{nope", headers={"content-type": "application/json"}
+        ).status_code
+        == 422
+    )
+    assert len(requests) == 1
+
+
+def test_goal_without_theta_faces_the_goal_and_delete_stops(
+    client: TestClient, publisher: Bus, recorder: Recorder
+) -> None:
+    recorder.listen("PATH_REQUEST", planner_request_t)
+    recorder.listen("CONTROLLER_PATH", path2D_t)
+    recorder.listen("MBOT_VEL_CMD", twist2D_t)
+    publisher.publish("MBOT_ODOMETRY", pose_to_lcm(Pose2D(0.0, 0.0, 0.0, 1.0)))
+    wait_for(lambda: client.get("/api/state").json()["pose"])
+    assert client.post("/api/goal", json={"x": 0.0, "y": 2.0}).status_code == 202
+    (request,) = recorder.wait("PATH_REQUEST")
+    assert request.goal.theta == pytest.approx(math.pi / 2)
+    assert client.delete("/api/goal").json() == {"goal": None}
+    (path,) = recorder.wait("CONTROLLER_PATH")
+    assert path.path_length == 0
+    (vel,) = recorder.wait("MBOT_VEL_CMD")
+    assert (vel.vx, vel.wz) == (0.0, 0.0)
+
+
+def _status(result_or_state: int, goal: Pose2D, kind: type) -> object:
+    msg = kind()
+    if kind is planner_status_t:
+        msg.result = result_or_state
+    else:
+        msg.state = result_or_state
+    msg.goal = pose_to_lcm(goal)
+    return msg
+
+
+def test_waypoint_mission_runs_through_planner_and_guidance(
+    client: TestClient, publisher: Bus, recorder: Recorder
+) -> None:
+    recorder.listen("PATH_REQUEST", planner_request_t)
+    body = {"waypoints": [{"x": 1.0, "y": 0.0}, {"x": 1.0, "y": 1.0, "theta": 1.0}]}
+    created = client.post("/api/missions", json=body)
+    assert created.status_code == 201
+    mission_id = created.json()["id"]
+    assert created.json()["state"] == "active"
+    recorder.wait("PATH_REQUEST")
+    for goal in (Pose2D(1.0, 0.0), Pose2D(1.0, 1.0, 1.0)):
+        publisher.publish("PLANNER_STATUS", _status(1, goal, planner_status_t))
+        publisher.publish("GUIDANCE_STATUS", _status(1, goal, guidance_status_t))
+        publisher.publish("GUIDANCE_STATUS", _status(3, goal, guidance_status_t))
+        wait_for(
+            lambda g=goal: (
+                client.get(f"/api/missions/{mission_id}").json()["current"] != 0 or g.y == 1.0
+            )
+        )
+    done = wait_for(
+        lambda: (
+            (m := client.get(f"/api/missions/{mission_id}").json())["state"] == "succeeded" and m
+        )
+    )
+    assert done["progress"] == 1.0 and all(w["reached"] for w in done["waypoints"])
+    requests = recorder.wait("PATH_REQUEST", 2)
+    assert (requests[1].goal.x, requests[1].goal.y, requests[1].goal.theta) == pytest.approx(
+        (1.0, 1.0, 1.0)
+    )
+    assert [m["id"] for m in client.get("/api/missions").json()] == [mission_id]
+
+
+def test_mission_bad_input_unknown_ids_and_cancel(
+    client: TestClient, publisher: Bus, recorder: Recorder
+) -> None:
+    paths = recorder.listen("CONTROLLER_PATH", path2D_t)
+    assert client.post("/api/missions", json={"waypoints": []}).status_code == 422
+    assert client.post("/api/missions", json={"waypoints": [{"x": 1}]}).status_code == 422
+    assert client.post("/api/missions", json={"kind": "dance"}).status_code == 422
+    publish_map(publisher, client)
+    outside = client.post(
+        "/api/missions", json={"waypoints": [{"x": 0, "y": 0}, {"x": 50, "y": 0}]}
+    )
+    assert outside.status_code == 422 and "waypoint 1" in outside.json()["detail"]
+    assert client.get("/api/missions/m999").status_code == 404
+    assert client.delete("/api/missions/m999").status_code == 404
+    mission_id = client.post("/api/missions", json={"waypoints": [{"x": 0, "y": 0}]}).json()["id"]
+    cancelled = client.delete(f"/api/missions/{mission_id}").json()
+    assert cancelled["state"] == "cancelled"
+    recorder.wait("CONTROLLER_PATH")
+    assert paths[-1].path_length == 0
+
+
+def test_explore_mission_sends_start_and_tracks_exploration_status(
+    client: TestClient, publisher: Bus, recorder: Recorder
+) -> None:
+    recorder.listen("EXPLORATION_CMD", exploration_cmd_t)
+    created = client.post("/api/missions", json={"kind": "explore", "return_home": True}).json()
+    (cmd,) = recorder.wait("EXPLORATION_CMD")
+    assert cmd.command == exploration_cmd_t.START and cmd.return_home
+    for state, status in ((1, 0), (3, 1)):
+        msg = exploration_status_t()
+        msg.state, msg.status = state, status
+        publisher.publish("EXPLORATION_STATUS", msg)
+        wait_for(lambda s=state: client.get("/api/state").json()["exploration"] is not None and s)
+    done = wait_for(
+        lambda: (
+            (m := client.get(f"/api/missions/{created['id']}").json())["state"] == "succeeded" and m
+        )
+    )
+    assert done["kind"] == "explore"
+    assert (
+        client.post(
+            "/api/missions", json={"kind": "explore", "waypoints": [{"x": 1, "y": 1}]}
+        ).status_code
+        == 422
+    )
+
+
+def test_motion_velocity_and_stop(client: TestClient, recorder: Recorder) -> None:
+    motions = recorder.listen("MOTION_CMD", motion_cmd_t)
+    velocities = recorder.listen("MBOT_VEL_CMD", twist2D_t)
+    forward = client.post("/api/motion", json={"forward_m": 1.0, "speed": 0.2})
+    assert forward.status_code == 202
+    turn = client.post("/api/motion", json={"turn_rad": -math.pi / 2}).json()
+    assert turn["id"] == forward.json()["id"] + 1
+    msgs = recorder.wait("MOTION_CMD", 2)
+    assert (msgs[0].kind, msgs[0].distance_m, msgs[0].speed) == pytest.approx((1, 1.0, 0.2))
+    assert (msgs[1].kind, msgs[1].angle_rad) == pytest.approx((2, -math.pi / 2))
+    for bad in (
+        {"forward_m": 1, "turn_rad": 1},
+        {},
+        {"forward_m": 1e9},
+        {"turn_rad": 1, "speed": -1},
+    ):
+        assert client.post("/api/motion", json=bad).status_code == 422
+
+    assert client.post("/api/velocity", json={"vx": 0.3, "wz": -0.5}).status_code == 202
+    (vel,) = recorder.wait("MBOT_VEL_CMD")
+    assert (vel.vx, vel.wz) == pytest.approx((0.3, -0.5)) and vel.vy == 0.0
+    too_fast = client.post("/api/velocity", json={"vx": 50.0})
+    assert too_fast.status_code == 422 and "limits" in too_fast.json()["detail"]
+    assert client.post("/api/velocity", json={"wz": 1}).status_code == 422
+
+    assert client.post("/api/stop").status_code == 200
+    wait_for(lambda: len(motions) == 3 and len(velocities) >= 2)
+    assert motions[-1].kind == motion_cmd_t.STOP
+    assert all((v.vx, v.wz) == (0.0, 0.0) for v in velocities[1:])
+
+
+def test_pid_get_post_and_bad_gains(client: TestClient, publisher: Bus, recorder: Recorder) -> None:
+    recorder.listen("PID_GAINS_SET", pid_gains_t)
+    assert client.get("/api/pid").json() == {"gains": None}
+    wheel = {"kp": 1.5, "ki": 0.25, "kd": 0.0, "trim": 0.9, "integral_limit": 0.5}
+    assert (
+        client.post("/api/pid", json={"left": wheel, "right": {**wheel, "kp": 2.0}}).status_code
+        == 202
+    )
+    (sent,) = recorder.wait("PID_GAINS_SET")
+    assert list(sent.kp) == [1.5, 2.0] and list(sent.trim) == pytest.approx([0.9, 0.9])
+    publisher.publish("PID_GAINS", sent)  # the bot reports what it now uses
+    gains = wait_for(lambda: client.get("/api/pid").json()["gains"])
+    assert gains["right"]["kp"] == 2.0 and gains["left"]["trim"] == pytest.approx(0.9)
+    assert (
+        client.post("/api/pid", json={"left": {**wheel, "kp": -1}, "right": wheel}).status_code
+        == 422
+    )
+    assert client.post("/api/pid", json={"left": wheel}).status_code == 422
+
+
+def test_calibration_sends_odometry_config_and_shows_status(
+    client: TestClient, publisher: Bus, recorder: Recorder
+) -> None:
+    recorder.listen("ODOMETRY_CONFIG", odometry_config_t)
+    assert client.get("/api/calibration").json() == {"status": None}
+    body = {"c_left": 1.02, "c_right": 0.98, "track_m": 0.081, "gyrodometry_enabled": False}
+    assert client.post("/api/calibration", json=body).status_code == 202
+    (cfg,) = recorder.wait("ODOMETRY_CONFIG")
+    assert (cfg.c_left, cfg.c_right, cfg.track_m) == pytest.approx((1.02, 0.98, 0.081))
+    assert not cfg.gyrodometry_enabled
+    assert client.post("/api/calibration", json={"c_left": -1}).status_code == 422
+    status = odometry_status_t()
+    status.c_left, status.track_m, status.bias_calibrated = 1.02, 0.081, True
+    publisher.publish("ODOMETRY_STATUS", status)
+    shown = wait_for(lambda: client.get("/api/calibration").json()["status"])
+    assert shown["c_left"] == pytest.approx(1.02) and shown["bias_calibrated"] is True
+
+
+def test_set_pose_resets_odometry_and_slam(client: TestClient, recorder: Recorder) -> None:
+    recorder.listen("MBOT_ODOMETRY_RESET", pose2D_t)
+    recorder.listen("MBOT_SYSTEM_RESET", mbot_slam_reset_t)
+    assert client.post("/api/pose", json={"x": 1.0, "y": -0.5, "theta": 3.0}).status_code == 202
+    (reset,) = recorder.wait("MBOT_ODOMETRY_RESET")
+    assert (reset.x, reset.y, reset.theta) == pytest.approx((1.0, -0.5, 3.0))
+    (slam,) = recorder.wait("MBOT_SYSTEM_RESET")
+    assert slam.slam_mode == mbot_slam_reset_t.FULL_SLAM and not slam.retain_pose
+    assert client.post("/api/pose", json={"x": 1.0, "y": 0}).status_code == 422
+
+
+def test_nodes_unknown_and_bad_action(client: TestClient) -> None:
+    assert client.get("/api/nodes").json() == []
+    missing = client.post("/api/nodes/slam/start")
+    assert missing.status_code == 404 and "slam" in missing.json()["detail"]
+    assert client.get("/api/nodes/slam").status_code == 404
+
+
+def test_the_server_never_publishes_timesync(client: TestClient, recorder: Recorder) -> None:
+    sync = recorder.listen("MBOT_TIMESYNC", timestamp_t)
+    moves = recorder.listen("MOTION_CMD", motion_cmd_t)
+    client.post("/api/stop")
+    client.post("/api/velocity", json={"vx": 0.1})
+    client.post("/api/pose", json={"x": 0, "y": 0, "theta": 0})
+    recorder.wait("MOTION_CMD")
+    assert moves and sync == []
+
+
+def test_openapi_and_dashboard_are_served(client: TestClient) -> None:
+    paths = client.get("/openapi.json").json()["paths"]
+    for path in ("/api/state", "/api/goal", "/api/missions/{mission_id}", "/api/map.pgm"):
+        assert path in paths
+    assert client.get("/docs").status_code == 200
+    index = client.get("/")
+    assert index.status_code == 200 and "<html" in index.text.lower()

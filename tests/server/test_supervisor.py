@@ -1,0 +1,148 @@
+"""Node supervision with stand-in long-running commands: start, crash and restart, stop, REST."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import signal
+import sys
+from collections.abc import Iterator
+
+import pytest
+from fastapi.testclient import TestClient
+from server_helpers import wait_for
+
+from server.app import create_app
+from server.config import NodeSpec, Settings
+from server.supervisor import Supervisor, SupervisorPolicy
+
+SLEEPER = [sys.executable, "-c", "import time; print('up', flush=True); time.sleep(600)"]
+STUBBORN = [
+    sys.executable,
+    "-c",
+    "import signal, time; signal.signal(signal.SIGTERM, signal.SIG_IGN); "
+    "print('up', flush=True); time.sleep(600)",
+]
+FAST_POLICY = SupervisorPolicy(
+    backoff_initial_s=0.05, backoff_max_s=0.2, startup_grace_s=0.1, stop_timeout_s=0.5
+)
+
+
+async def until(predicate: object, timeout_s: float = 10.0) -> None:
+    deadline = asyncio.get_running_loop().time() + timeout_s
+    while not predicate():  # type: ignore[operator]
+        if asyncio.get_running_loop().time() > deadline:
+            raise AssertionError("condition not met")
+        await asyncio.sleep(0.02)
+
+
+def test_a_killed_node_comes_back_and_stop_is_final() -> None:
+    async def scenario() -> None:
+        changes: list[str] = []
+        sup = Supervisor(
+            [NodeSpec(name="worker", command=SLEEPER)],
+            "udpm://239.255.76.67:1?ttl=0",
+            FAST_POLICY,
+            on_change=lambda nodes: changes.append(nodes[0]["state"]),
+        )
+        await sup.start_all()
+        node = sup.get("worker")
+        await until(lambda: node.state == "running")
+        first_pid = node.pid
+        assert first_pid is not None
+        os.kill(first_pid, signal.SIGKILL)
+        await until(lambda: node.state == "running" and node.pid not in (None, first_pid))
+        assert node.restarts == 1 and node.last_exit_code == -signal.SIGKILL
+        assert "crashed" in changes and "restarting" in changes
+        await until(lambda: "up" in node.log)
+        await sup.stop("worker")
+        assert node.state == "stopped" and node.pid is None
+        await asyncio.sleep(0.3)  # no restart after a deliberate stop
+        assert node.state == "stopped" and node.restarts == 1
+
+    asyncio.run(scenario())
+
+
+def test_sigterm_then_sigkill_for_a_node_that_ignores_sigterm() -> None:
+    async def scenario() -> None:
+        sup = Supervisor([NodeSpec(name="stubborn", command=STUBBORN)], "udpm://x", FAST_POLICY)
+        await sup.start("stubborn")
+        node = sup.get("stubborn")
+        await until(lambda: "up" in node.log)
+        await sup.stop("stubborn")
+        assert node.last_exit_code == -signal.SIGKILL
+        assert any("SIGKILL" in line for line in node.log)
+
+    asyncio.run(scenario())
+
+
+def test_a_node_that_cannot_start_backs_off_and_keeps_trying() -> None:
+    async def scenario() -> None:
+        failing = [sys.executable, "-c", "raise SystemExit(3)"]
+        sup = Supervisor([NodeSpec(name="bad", command=failing)], "udpm://x", FAST_POLICY)
+        await sup.start("bad")
+        node = sup.get("bad")
+        await until(lambda: node.restarts >= 3)
+        assert node.last_exit_code == 3 and node.backoff_s == pytest.approx(0.2)
+        await sup.stop_all()
+        assert node.state == "stopped"
+
+    asyncio.run(scenario())
+
+
+def test_default_node_command_runs_botlab_node_on_the_servers_bus() -> None:
+    argv = NodeSpec(name="slam", args=["--rate", "2"]).argv("udpm://239.255.76.67:7668?ttl=0")
+    assert argv[1:] == [
+        "-m",
+        "botlab.cli",
+        "node",
+        "slam",
+        "--lcm-url",
+        "udpm://239.255.76.67:7668?ttl=0",
+        "--rate",
+        "2",
+    ]
+
+
+@pytest.fixture
+def node_client(lcm_url: str) -> Iterator[TestClient]:
+    settings = Settings(
+        lcm_url=lcm_url,
+        viser_enabled=False,
+        nodes=[NodeSpec(name="worker", command=SLEEPER)],
+        restart_backoff_initial_s=0.05,
+        startup_grace_s=0.1,
+        stop_timeout_s=1.0,
+    )
+    with TestClient(create_app(settings)) as client:
+        yield client
+
+
+def test_rest_shows_and_controls_nodes_and_ws_reports_them(node_client: TestClient) -> None:
+    client = node_client
+    node = wait_for(lambda: (n := client.get("/api/nodes").json()[0])["state"] == "running" and n)
+    assert node["name"] == "worker" and node["pid"] > 0
+    os.kill(node["pid"], signal.SIGKILL)
+    back = wait_for(
+        lambda: (
+            (n := client.get("/api/nodes/worker").json())["state"] == "running"
+            and n["pid"] != node["pid"]
+            and n
+        )
+    )
+    assert back["restarts"] == 1 and any("exited" in line for line in back["log"])
+    stopped = client.post("/api/nodes/worker/stop").json()
+    assert stopped["state"] == "stopped" and stopped["pid"] is None
+    with client.websocket_connect("/ws") as ws:
+        for _ in range(20):
+            frame = ws.receive_json()
+            if frame["type"] == "nodes":
+                assert frame["nodes"][0]["state"] == "stopped"
+                break
+        else:
+            raise AssertionError("no nodes frame")
+    assert client.post("/api/nodes/worker/start").json()["state"] in ("starting", "running")
+    restarted = client.post("/api/nodes/worker/restart").json()
+    assert restarted["state"] in ("starting", "running")
+    assert client.post("/api/nodes/worker/explode").status_code == 422
+    assert client.get("/api/state").json()["nodes"][0]["name"] == "worker"

@@ -1,0 +1,236 @@
+"""The /ws websocket: hello and state for late joiners, map frames, messages, slow clients."""
+
+from __future__ import annotations
+
+import asyncio
+import base64
+import json
+import os
+import socket
+import threading
+import time
+import urllib.request
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+import pytest
+import uvicorn
+import websockets
+from fastapi.testclient import TestClient
+from server_helpers import Recorder, wait_for
+
+from botlab.bus import Bus
+from botlab.codec import grid_to_lcm, path_to_lcm, pose_to_lcm, scan_to_lcm
+from botlab.types import LidarScan, OccupancyGrid, Pose2D
+from lcmtypes import planner_request_t, twist2D_t
+from server.app import create_app
+from server.config import Settings
+from server.frames import parse_map_frame
+
+
+def grid(cells: np.ndarray, t: float) -> OccupancyGrid:
+    return OccupancyGrid(cells, -2.0, -1.0, 0.05, t)
+
+
+def scan(t: float, n: int = 360) -> LidarScan:
+    thetas = np.linspace(0.01, 2 * np.pi, n)
+    return LidarScan(t, np.full(n, 1.5), thetas, np.zeros(n), np.zeros(n))
+
+
+def receive_until(ws: Any, predicate: Any, limit: int = 200) -> list[Any]:
+    """Frames (text parsed, binary as (header, cells)) up to the first that satisfies predicate."""
+    seen = []
+    for _ in range(limit):
+        message = ws.receive()
+        if message.get("text") is not None:
+            frame: Any = json.loads(message["text"])
+        else:
+            frame = parse_map_frame(message["bytes"])
+        seen.append(frame)
+        if predicate(frame):
+            return seen
+    raise AssertionError(f"not received in {limit} frames: {seen[-5:]}")
+
+
+def is_map(frame: Any, full: bool | None = None) -> bool:
+    return (
+        isinstance(frame, tuple)
+        and frame[0]["type"] == "map"
+        and (full is None or frame[0]["full"] is full)
+    )
+
+
+def test_late_joiner_gets_hello_then_the_whole_state(client: TestClient, publisher: Bus) -> None:
+    cells = np.zeros((40, 50), dtype=np.int8)
+    cells[5:8, 10:30] = 110
+    publisher.publish("SLAM_MAP", grid_to_lcm(grid(cells, 1.0)))
+    for i in range(3):
+        publisher.publish("MBOT_ODOMETRY", pose_to_lcm(Pose2D(0.1 * i, 0, 0, float(i))))
+    publisher.publish("LIDAR", scan_to_lcm(scan(2.0)))
+    publisher.publish("CONTROLLER_PATH", path_to_lcm([Pose2D(0, 0), Pose2D(1, 1, 0.5)], 2.0))
+    wait_for(
+        lambda: (
+            (s := client.get("/api/state").json())["map"]
+            and s["path_length"] == 2
+            and len(client.get("/api/trajectory?source=odometry").json()["points"]) == 3
+        )
+    )
+    time.sleep(0.2)  # one more pose tick
+
+    with client.websocket_connect("/ws") as ws:
+        first = json.loads(ws.receive_text())
+        assert first["type"] == "hello" and first["version"] == 1
+        assert "LIDAR" in first["channels"]
+        frames = receive_until(ws, lambda f: is_map(f, full=True))
+        types = [f["type"] if isinstance(f, dict) else f[0]["type"] for f in frames]
+        assert {"trajectory", "pose", "scan", "path", "nodes", "status"} <= set(types)
+        trajectory = next(f for f in frames if isinstance(f, dict) and f["type"] == "trajectory")
+        assert trajectory["source"] == "odometry" and len(trajectory["points"]) == 3
+        path = next(f for f in frames if isinstance(f, dict) and f["type"] == "path")
+        assert path["poses"][1] == pytest.approx([1.0, 1.0, 0.5])
+        header, data = frames[-1]
+        assert (header["width"], header["height"], header["w"], header["h"]) == (50, 40, 50, 40)
+        assert header["tag"] == 1 and header["origin_x"] == -2.0 and header["encoding"] == "zlib"
+        np.testing.assert_array_equal(np.frombuffer(data, np.int8).reshape(40, 50), cells)
+
+        # afterwards only the changed rectangle travels
+        cells2 = cells.copy()
+        cells2[20, 40] = -90
+        cells2[22, 41] = 50
+        publisher.publish("SLAM_MAP", grid_to_lcm(grid(cells2, 2.0)))
+        header, data = receive_until(ws, lambda f: is_map(f, full=False))[-1]
+        assert (header["x0"], header["y0"], header["w"], header["h"]) == (40, 20, 2, 3)
+        np.testing.assert_array_equal(
+            np.frombuffer(data, np.int8).reshape(3, 2), cells2[20:23, 40:42]
+        )
+        # a new size sends a full frame again
+        publisher.publish("SLAM_MAP", grid_to_lcm(grid(np.zeros((10, 10), np.int8), 3.0)))
+        header, _ = receive_until(ws, lambda f: is_map(f))[-1]
+        assert header["full"] and header["width"] == 10
+
+
+def test_client_messages_and_bad_json(client: TestClient, recorder: Recorder) -> None:
+    recorder.listen("PATH_REQUEST", planner_request_t)
+    recorder.listen("MBOT_VEL_CMD", twist2D_t)
+    with client.websocket_connect("/ws") as ws:
+        ws.send_text("{not json")
+        error = receive_until(ws, lambda f: isinstance(f, dict) and f["type"] == "error")[-1]
+        assert "bad JSON" in error["message"]
+        ws.send_text(json.dumps({"type": "teleport"}))
+        error = receive_until(ws, lambda f: isinstance(f, dict) and f["type"] == "error")[-1]
+        assert "unknown message type" in error["message"]
+        ws.send_text(json.dumps({"type": "velocity", "vx": "fast"}))
+        error = receive_until(ws, lambda f: isinstance(f, dict) and f["type"] == "error")[-1]
+        assert "vx" in error["message"]
+        ws.send_bytes(b"\x00binary")
+        receive_until(ws, lambda f: isinstance(f, dict) and f["type"] == "error")
+        ws.send_text(json.dumps({"type": "ping", "id": 7}))
+        pong = receive_until(ws, lambda f: isinstance(f, dict) and f["type"] == "pong")[-1]
+        assert pong["id"] == 7
+        # the connection still works: a goal and a teleop command reach LCM
+        ws.send_text(json.dumps({"type": "goal", "x": 0.5, "y": -0.5, "theta": 1.0}))
+        goal = receive_until(ws, lambda f: isinstance(f, dict) and f["type"] == "goal")[-1]
+        assert goal["goal"] == {"x": 0.5, "y": -0.5, "theta": 1.0}
+        (request,) = recorder.wait("PATH_REQUEST")
+        assert (request.goal.x, request.goal.theta) == pytest.approx((0.5, 1.0))
+        ws.send_text(json.dumps({"type": "velocity", "vx": 0.2, "wz": 0.1}))
+        (vel,) = recorder.wait("MBOT_VEL_CMD")
+        assert (vel.vx, vel.wz) == pytest.approx((0.2, 0.1))
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port: int = sock.getsockname()[1]
+        return port
+
+
+@pytest.fixture
+def live_server(settings: Settings) -> Iterator[str]:
+    """A real uvicorn on 127.0.0.1 and a free port; yields its ws URL."""
+    port = free_port()
+    config = uvicorn.Config(
+        create_app(settings.model_copy(update={"port": port})),
+        host="127.0.0.1",
+        port=port,
+        log_level="warning",
+        ws_ping_interval=None,
+    )
+    server = uvicorn.Server(config)
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    wait_for(lambda: server.started, 10.0)
+    yield f"ws://127.0.0.1:{port}/ws"
+    server.should_exit = True
+    thread.join(10.0)
+
+
+def never_reading_client(port: int) -> socket.socket:
+    """A websocket client that completes the handshake and then never reads again."""
+    raw = socket.socket()
+    raw.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # before connect: a small window
+    raw.connect(("127.0.0.1", port))
+    key = base64.b64encode(os.urandom(16)).decode()
+    raw.sendall(
+        (
+            f"GET /ws HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n"
+            f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n"
+        ).encode()
+    )
+    answer = raw.recv(1024)  # the 101 (and maybe the start of hello); nothing more, ever
+    assert answer.startswith(b"HTTP/1.1 101"), answer
+    return raw
+
+
+async def _slow_and_fast(url: str, publisher: Bus, n_scans: int) -> dict[str, Any]:
+    port = int(url.rsplit(":", 1)[1].split("/")[0])
+    raw = never_reading_client(port)
+    fast = await websockets.connect(url, max_size=None, ping_interval=None)
+    last_t = float(n_scans)
+    received: list[float] = []
+
+    async def read_fast() -> None:
+        while True:
+            message = await fast.recv()
+            if isinstance(message, str) and message.startswith('{"type":"scan"'):
+                received.append(json.loads(message)["t"])
+                if received[-1] == last_t:
+                    return
+
+    reader = asyncio.create_task(read_fast())
+    for i in range(1, n_scans + 1):
+        publisher.publish("LIDAR", scan_to_lcm(scan(float(i), n=3000)))
+        await asyncio.sleep(0.002)
+    await asyncio.wait_for(reader, 20.0)
+    during = await asyncio.to_thread(server_state, port)
+    await fast.close()
+    raw.close()  # vanishes without a closing handshake
+    return {"received": received, "during": during, "port": port}
+
+
+def server_state(port: int) -> dict[str, Any]:
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}/api/state", timeout=5) as response:
+        body: dict[str, Any] = json.loads(response.read())
+        return body
+
+
+@pytest.mark.slow
+def test_a_client_that_never_reads_does_not_stall_the_others(
+    live_server: str, publisher: Bus
+) -> None:
+    n_scans = 400
+    result = asyncio.run(_slow_and_fast(live_server, publisher, n_scans))
+    received = result["received"]
+    assert received[-1] == n_scans  # the reading client saw the very last scan
+    assert len(received) > n_scans // 4  # and kept receiving along the way
+    assert received == sorted(received)
+    during = result["during"]
+    assert during["ws"]["clients"] == 2
+    # the client that never reads is stuck with a few pending frames, its stale scans replaced
+    # by newer ones and counted, while the other one got (nearly) everything
+    slow = max(during["ws"]["per_client"], key=lambda c: c["dropped"])
+    assert slow["dropped"] > n_scans // 4 and slow["pending"] >= 1
+    assert during["rates"]["LIDAR"] > 0 and during["dropped_total"] == 0
+    # the vanished clients are cleaned up and the server still answers
+    wait_for(lambda: server_state(result["port"])["ws"]["clients"] == 0, 10.0)
