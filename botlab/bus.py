@@ -99,8 +99,16 @@ class Bus:
             self._lc.publish(channel, data)
 
     def handle(self, timeout_s: float) -> bool:
-        """Dispatch at most one message; True if one was handled."""
-        return bool(self._lc.handle_timeout(max(0, int(timeout_s * 1000))) > 0)
+        """Dispatch at most one message; True if one was handled.
+
+        A wait interrupted by a signal (lcm returns -1, e.g. SIGTERM during shutdown) counts as
+        "nothing handled", so a node's loop can notice its stop flag instead of crashing.
+        """
+        try:
+            return bool(self._lc.handle_timeout(max(0, int(timeout_s * 1000))) > 0)
+        except OSError as exc:
+            log.debug("LCM wait interrupted: %s", exc)
+            return False
 
     def handle_pending(self, timeout_s: float = 0.0) -> int:
         """Dispatch every message already waiting (the first wait up to timeout_s)."""
