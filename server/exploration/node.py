@@ -179,7 +179,10 @@ class ExplorerNode:
 
     def spin(self, stop: threading.Event) -> None:
         while not stop.is_set():
-            self.bus.handle(0.05)
+            try:
+                self.bus.handle(0.05)
+            except OSError:  # the wait was interrupted (a signal); the loop checks `stop`
+                continue
             self.tick(time.monotonic())
 
 
@@ -202,3 +205,15 @@ def run(args: argparse.Namespace) -> int:
     log.info("explorer node on %s", args.lcm_url)
     node.spin(stop)
     return 0
+
+
+def main() -> int:
+    """`python -m` entry (the same as `botlab node ...`)."""
+    parser = argparse.ArgumentParser(description=__doc__)
+    configure(parser)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    return run(parser.parse_args())
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -210,7 +210,10 @@ class GuidanceNode:
         """Handle messages and tick until `stop` is set."""
         period_s = 1.0 / (4.0 * self.rate_hz)
         while not stop.is_set():
-            self.bus.handle(period_s)
+            try:
+                self.bus.handle(period_s)
+            except OSError:  # the wait was interrupted (a signal); the loop checks `stop`
+                continue
             self.tick(time.monotonic())
 
 
@@ -277,3 +280,15 @@ def run(args: argparse.Namespace) -> int:
     node.spin(stop)
     node.bus.publish(MBOT_VEL_CMD, twist_to_lcm(Twist2D()))
     return 0
+
+
+def main() -> int:
+    """`python -m` entry (the same as `botlab node ...`)."""
+    parser = argparse.ArgumentParser(description=__doc__)
+    configure(parser)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    return run(parser.parse_args())
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
