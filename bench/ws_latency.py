@@ -32,8 +32,6 @@ import numpy as np
 import psutil
 import websockets
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
 from botlab.bus import Bus
 from botlab.codec import grid_to_lcm, pose_to_lcm, s_to_us, scan_to_lcm
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
