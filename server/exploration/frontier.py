@@ -19,7 +19,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy import ndimage
 
-from botlab.types import OccupancyGrid
+from botlab.types import OccupancyGrid, Pose2D
 from server.planning.config import PlannerConfig
 from server.planning.cspace import CSpace, compute_cspace
 from server.planning.frames import (
@@ -262,7 +262,12 @@ def _excluded(
 
 
 def known_free_fraction(
-    grid: OccupancyGrid, world_free: BoolArray, world_frame: OccupancyGrid, planner: PlannerConfig
+    grid: OccupancyGrid,
+    world_free: BoolArray,
+    world_frame: OccupancyGrid,
+    planner: PlannerConfig,
+    *,
+    map_from_world: Pose2D | None = None,
 ) -> float:
     """Share of the world's free cells that the map knows as free (exploration coverage).
 
@@ -273,11 +278,18 @@ def known_free_fraction(
         world_free: (H, W) bool, the true free cells.
         world_frame: Any grid placed like `world_free` (origin and cell size).
         planner: Thresholds (known free = log-odds below `free_threshold`).
+        map_from_world: The world frame in the map frame (SLAM maps start at the robot's start
+            pose); None if the two frames are the same.
     """
     rows, cols = np.nonzero(world_free)
     if rows.size == 0:
         return 1.0
     xy = cells_to_world(world_frame, np.stack([rows, cols], axis=1).astype(np.int64))
+    if map_from_world is not None:
+        c, s = math.cos(map_from_world.theta), math.sin(map_from_world.theta)
+        x, y = xy[:, 0].copy(), xy[:, 1].copy()
+        xy[:, 0] = map_from_world.x + c * x - s * y
+        xy[:, 1] = map_from_world.y + s * x + c * y
     rc = world_to_cells(grid, xy)
     gr, gc = rc[:, 0], rc[:, 1]
     inside = (gr >= 0) & (gr < grid.height) & (gc >= 0) & (gc < grid.width)

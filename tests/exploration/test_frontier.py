@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
-from botlab.types import OccupancyGrid
+from botlab.types import OccupancyGrid, Pose2D
 from server.exploration.frontier import (
     FrontierConfig,
     find_frontiers,
@@ -132,3 +134,13 @@ def test_coverage_counts_known_free_world_cells() -> None:
     assert known_free_fraction(slam, world_free, frame, PLANNER) == pytest.approx(0.5)
     shifted = OccupancyGrid(cells, 10.0, 10.0, 0.025)  # off the map: nothing known
     assert known_free_fraction(shifted, world_free, frame, PLANNER) == 0.0
+    # the world's origin lies at map (10, 10): shifted back, all as before
+    back = Pose2D(10.0, 10.0, 0.0)
+    assert known_free_fraction(shifted, world_free, frame, PLANNER, map_from_world=back) == 0.5
+    # a map frame turned 90° from the world: world (x, y) is map (-y, x); the known half
+    # (world x < 0.25 m) is map y < 0.25 m
+    turned_cells = np.zeros((20, 20), dtype=np.int8)
+    turned_cells[4:10, 4:16] = FREE
+    turned = OccupancyGrid(turned_cells, -0.5, 0.0, 0.025)
+    quarter = Pose2D(0.0, 0.0, math.pi / 2)
+    assert known_free_fraction(turned, world_free, frame, PLANNER, map_from_world=quarter) == 0.5
