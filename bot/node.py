@@ -288,7 +288,7 @@ class SimNode:
         self.published += 1
 
     def publish_output(self, out: SimOutput) -> None:
-        """Publish what one `advance` produced, plus the periodic status channels."""
+        """Publish what one `advance` produced (status channels every status_period_s)."""
         status_every = max(1, round(self.config.status_period_s * self._control_rate_hz()))
         for i, enc in enumerate(out.encoders):
             tel = out.telemetry[i]
@@ -306,12 +306,15 @@ class SimNode:
             self._ticks += 1
         for scan in out.scans:
             self._publish(ch.LIDAR, scan_to_lcm(scan))
+
+    def publish_periodic(self) -> None:
+        """PID_GAINS (on change and every gains_period_s) and MBOT_TIMESYNC, when due."""
         t = self.bot.t
-        if self._gains_changed or t >= self._next_gains_t:
+        if self._gains_changed or t >= self._next_gains_t - 1e-6:
             self._publish(ch.PID_GAINS, gains_to_lcm(self.bot.gains, t))
             self._gains_changed = False
             self._next_gains_t = t + self.config.gains_period_s
-        if t >= self._next_timesync_t:
+        if t >= self._next_timesync_t - 1e-6:
             stamp = timestamp_t()
             stamp.utime = s_to_us(t)
             self._publish(ch.MBOT_TIMESYNC, stamp)
@@ -323,6 +326,7 @@ class SimNode:
     def step(self) -> SimOutput:
         """Handle waiting commands, advance one chunk, publish."""
         self.bus.handle_pending()
+        self.publish_periodic()
         out = self.bot.advance(self.config.chunk_s)
         self.publish_output(out)
         return out

@@ -95,6 +95,7 @@ class Odometry:
         self._still_sum = 0.0
         self._still_n_s = 0.0
         self._bias_before = 0.0
+        self._blend = False
 
     def reset(self, pose: Pose2D) -> None:
         """Put the estimate at `pose` (bias estimate kept)."""
@@ -130,18 +131,17 @@ class Odometry:
 
     def _track_bias(self, still: bool, gyro_z_rad_s: float, dt_s: float) -> None:
         if not still or dt_s <= 0:
-            if self._still_n_s > 0:
-                self._bias_before = self.gyro_bias_rad_s
             self._still_s = self._still_sum = self._still_n_s = 0.0
             return
         self._still_s += dt_s
         if self._still_s <= self.config.still_time_s:
             return
+        if self._still_n_s == 0.0:
+            self._blend = self.bias_calibrated
+            self._bias_before = self.gyro_bias_rad_s
         self._still_sum += gyro_z_rad_s * dt_s
         self._still_n_s += dt_s
-        weight = min(1.0, self._still_n_s / self.config.bias_window_s)
-        if not self.bias_calibrated:
-            weight = 1.0
+        weight = min(1.0, self._still_n_s / self.config.bias_window_s) if self._blend else 1.0
         mean = self._still_sum / self._still_n_s
         self.gyro_bias_rad_s = (1.0 - weight) * self._bias_before + weight * mean
         self.bias_calibrated = True

@@ -27,6 +27,9 @@ from scipy import ndimage
 from bot.world import World
 from botlab.types import Pose2D, wrap_angle
 
+CONTACT_RELEASE_M = 0.01
+"""A contact ends once the footprint is this far clear of the wall (so one push counts once), m."""
+
 
 @dataclass(frozen=True)
 class PlantConfig:
@@ -165,7 +168,7 @@ class DiffDrivePlant:
             mean = 0.5 * (self.ground_m_s[0] + self.ground_m_s[1])
             self.ground_m_s = [g - mean for g in self.ground_m_s]
             v = 0.0
-        elif new_clear >= radius:
+        elif new_clear >= radius + CONTACT_RELEASE_M:
             self.in_contact = False
         self._theta_unwrapped = th + dth
         self.pose = Pose2D(nx, ny, wrap_angle(th + dth), t_s)
