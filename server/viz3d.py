@@ -275,7 +275,15 @@ class Viz3D:
         scene = self._server.scene
         scene.set_up_direction("+z")
         scene.add_grid(
-            "/grid", width=20.0, height=20.0, cell_size=0.5, plane="xy", position=(0.0, 0.0, -0.002)
+            "/grid",
+            width=20.0,
+            height=20.0,
+            cell_size=0.25,
+            section_size=1.0,
+            cell_color=(48, 54, 64),
+            section_color=(80, 90, 104),
+            plane="xy",
+            position=(0.0, 0.0, -0.002),
         )
         self._robot = scene.add_frame("/robot", axes_length=0.12, axes_radius=0.006, visible=False)
         scene.add_cylinder(

@@ -191,3 +191,76 @@ def ground_station(
 
 def launch_browser(playwright: Any) -> Any:
     return playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+
+
+# -- a minimal viser client (its wire protocol: msgpack over a websocket) -----------------------
+
+VISER_CAMERA = {
+    # viser counts a client as connected, and dispatches its clicks, after its first camera
+    "type": "ViewerCameraMessage",
+    "wxyz": [1.0, 0.0, 0.0, 0.0],
+    "position": [0.0, 0.0, 5.0],
+    "fov": 1.0,
+    "near": 0.01,
+    "far": 100.0,
+    "image_height": 600,
+    "image_width": 800,
+    "look_at": [0.0, 0.0, 0.0],
+    "up_direction": [0.0, 0.0, 1.0],
+}
+
+
+def viser_messages(raw: bytes) -> list[dict[str, Any]]:
+    """Decode one server -> client frame: [u64 size][u64 zsize][zstd msgpack][binary buffers]."""
+    import msgspec
+    import zstandard
+
+    size = int.from_bytes(raw[0:8], "little")
+    zsize = int.from_bytes(raw[8:16], "little")
+    inner = zstandard.ZstdDecompressor().decompress(raw[16 : 16 + zsize], max_output_size=size)
+    messages: list[dict[str, Any]] = msgspec.msgpack.decode(inner)["messages"]
+    return messages
+
+
+async def viser_floor_click(
+    url: str, x: float, y: float, *, wait_for_node: str = "/map", timeout_s: float = 10.0
+) -> list[str]:
+    """Join a viser server as a client, wait for a scene node, click the floor at (x, y).
+
+    Returns:
+        `"Type:name"` of every scene message seen.
+    """
+    import asyncio
+
+    import msgspec
+    import viser
+    import websockets
+
+    seen: list[str] = []
+    ws_url = url.replace("http://", "ws://")
+    async with websockets.connect(ws_url, subprotocols=[f"viser-v{viser.__version__}"]) as ws:
+        await ws.send(msgspec.msgpack.encode(VISER_CAMERA))
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            try:
+                raw = await asyncio.wait_for(ws.recv(), timeout=0.2)
+            except TimeoutError:
+                continue
+            if isinstance(raw, bytes):
+                seen += [f"{m['type']}:{m.get('name', '')}" for m in viser_messages(raw)]
+            if any(s.endswith(":" + wait_for_node) for s in seen):
+                break
+        else:
+            raise AssertionError(f"no {wait_for_node} in the 3D scene: {sorted(set(seen))}")
+        await asyncio.sleep(0.3)  # let viser register the client's camera first
+        click = {
+            "type": "ScenePointerMessage",
+            "event_type": "click",
+            "ray_origin": [x - 1.0, y - 1.0, 2.0],  # from above, slanted
+            "ray_direction": [0.5, 0.5, -1.0],
+            "screen_pos": [[0.5, 0.5]],
+            "modifier": None,
+        }
+        await ws.send(msgspec.msgpack.encode(click))
+        await asyncio.sleep(0.5)
+    return seen

@@ -229,3 +229,31 @@ def test_the_dashboard_reconnects_when_the_socket_drops(stack: Stack, page: Any)
     page.wait_for_function(f"botlab.store.scanCount > {scans + 2}", timeout=10000)
     # the late joiner's full map arrived again
     page.wait_for_function("botlab.frames.frames >= 2")
+
+
+def test_step_test_button_drives_the_bot_and_the_pid_plots_show_the_step(
+    stack: Stack, page: Any, artifacts_dir: Path
+) -> None:
+    from botlab.bus import Bus
+    from botlab.channels import MOTION_CMD
+    from lcmtypes import motion_cmd_t
+
+    cmds: list[Any] = []
+    bus = Bus(stack.lcm_url)
+    bus.subscribe(MOTION_CMD, motion_cmd_t, cmds.append)
+    bus.start()
+    try:
+        page.click("text=Forward 1 m")
+        wait_for(lambda: cmds, 5.0, "MOTION_CMD")
+        assert cmds[0].kind == motion_cmd_t.FORWARD
+        assert cmds[0].distance_m == pytest.approx(1.0)
+        assert cmds[0].speed == pytest.approx(float(page.locator("#step-speed").input_value()))
+        # the wheel setpoints step up, the measured speeds follow, both plotted
+        page.wait_for_function("Math.max(...botlab.pid.data.sp[0]) > 0.1", timeout=10000)
+        page.wait_for_function("Math.max(...botlab.pid.data.meas[1]) > 0.1", timeout=10000)
+        # the motion's progress reaches the panel
+        page.wait_for_function("botlab.store.motion && botlab.store.motion.kind", timeout=10000)
+        page.wait_for_timeout(1500)
+        page.screenshot(path=str(artifacts_dir / "dashboard-step.png"), full_page=True)
+    finally:
+        bus.stop()

@@ -95,12 +95,17 @@ link.on("pose", (m) => {
   mapView.invalidate();
 });
 link.on("trajectory", (m) => { store.setTrajectory(m.source, m.points || []); mapView.invalidate(); });
+const scanTimes = [];
 link.on("scan", (m) => {
   store.scan = m;
   store.scanCount += 1;
   polar.update(m);
   const n = m.ranges.filter((r) => r > 0).length;
-  $("lidar-info").textContent = `${n}/${m.ranges.length} returns · t ${m.t.toFixed(2)} s`;
+  const now = performance.now();
+  scanTimes.push(now);
+  while (scanTimes.length > 1 && now - scanTimes[0] > 3000) scanTimes.shift();
+  const hz = scanTimes.length > 1 ? ((scanTimes.length - 1) * 1000) / (now - scanTimes[0]) : 0;
+  $("lidar-info").textContent = `${n}/${m.ranges.length} returns · ${hz.toFixed(1)} Hz`;
   mapView.invalidate();
 });
 link.on("path", (m) => { store.path = m.poses || []; mapView.invalidate(); });

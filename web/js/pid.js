@@ -14,9 +14,14 @@ function makeChart(el) {
     width: Math.max(200, el.clientWidth - 8),
     height: 180,
     pxAlign: 0,
-    scales: { x: { time: false }, v: { auto: true }, d: { range: [-1, 1] } },
+    // x: seconds relative to the newest sample; v: never narrower than +-0.05 m/s around 0
+    scales: {
+      x: { time: false },
+      v: { range: (u, lo, hi) => { const a = Math.min(lo ?? 0, -0.05), b = Math.max(hi ?? 0, 0.05), p = 0.08 * (b - a); return [a - p, b + p]; } },
+      d: { range: [-1, 1] },
+    },
     axes: [
-      { stroke: "#7d8aa0", grid: { stroke: "rgba(120,140,170,0.12)" }, ticks: { stroke: "#263044" }, values: (u, v) => v.map((x) => `${+x.toFixed(1)} s`) },
+      { stroke: "#7d8aa0", grid: { stroke: "rgba(120,140,170,0.12)" }, ticks: { stroke: "#263044" }, values: (u, v) => v.map((x) => `${+x.toFixed(1)} s`), label: "t − now" },
       { scale: "v", stroke: "#7d8aa0", grid: { stroke: "rgba(120,140,170,0.12)" }, ticks: { stroke: "#263044" }, label: "m/s", size: 50 },
       { scale: "d", side: 1, stroke: "#7d8aa0", grid: { show: false }, label: "duty", size: 44 },
     ],
@@ -143,6 +148,8 @@ export class PidPanel {
 
   redraw() {
     const d = this.data;
-    for (const i of [0, 1]) this.charts[i].setData([d.t, d.sp[i], d.meas[i], d.cmd[i]]);
+    const tEnd = d.t.length ? d.t[d.t.length - 1] : 0;
+    const x = d.t.map((t) => t - tEnd);
+    for (const i of [0, 1]) this.charts[i].setData([x, d.sp[i], d.meas[i], d.cmd[i]]);
   }
 }

@@ -1,0 +1,48 @@
+"""The 3D view of a running ground station (fake bot + server): it serves viser's client, shows
+the map, and a click on its floor sets the goal the server reports (a viser-protocol client)."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import urllib.request
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from gs_stack import Stack, ground_station, viser_floor_click, wait_for
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture
+def stack(lcm_url: str, artifacts_dir: Path) -> Iterator[Stack]:
+    with ground_station(lcm_url, artifacts_dir, viser=True) as s:
+        yield s
+
+
+def test_the_3d_view_answers_and_a_floor_click_sets_the_goal(stack: Stack) -> None:
+    with urllib.request.urlopen(stack.viser_url + "/", timeout=10) as resp:
+        page = resp.read().decode()
+    assert resp.status == 200 and "<html" in page.lower()
+    assert stack.api("/api/state").get("viz3d_url", stack.viser_url).rstrip("/") == stack.viser_url
+
+    assert stack.map_publisher is not None
+    world = stack.map_publisher.world
+    x, y = 0.6, 0.225  # in the maze's first corridor, east of the start
+    assert not world.is_occupied_xy(x, y)
+    seen = asyncio.run(viser_floor_click(stack.viser_url, x, y))
+    assert "FrameMessage:/robot" in seen and "ImageMessage:/map" in seen
+
+    goal = wait_for(lambda: stack.api("/api/goal")["goal"], 5.0, "the goal from the 3D view")
+    assert goal["x"] == pytest.approx(x, abs=1e-3) and goal["y"] == pytest.approx(y, abs=1e-3)
+    # no heading given: the server points it from the robot toward the goal
+    assert math.isfinite(goal["theta"])
+
+
+def test_a_click_off_the_map_in_the_3d_view_sets_no_goal(stack: Stack) -> None:
+    asyncio.run(viser_floor_click(stack.viser_url, 50.0, 50.0))
+    assert stack.api("/api/goal")["goal"] is None
+    # the view lives on: a good click after the refused one still works
+    asyncio.run(viser_floor_click(stack.viser_url, 0.6, 0.225))
+    wait_for(lambda: stack.api("/api/goal")["goal"], 5.0, "the goal after a refused one")
