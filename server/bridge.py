@@ -50,6 +50,7 @@ from lcmtypes import (
 from server.config import Settings
 from server.frames import (
     PoseSource,
+    finite,
     goal_frame,
     json_frame,
     path_frame,
@@ -263,6 +264,7 @@ class Bridge:
             "progress": round(float(msg.progress), 4),
             "remaining": round(float(msg.remaining), 4),
         }
+        motion = finite(motion)
         with self.state.lock:
             changed = motion != self.state.motion
             self.state.motion = motion
@@ -329,6 +331,7 @@ class Bridge:
         self._mission_commands(self.missions.on_exploration(event, time.time()))
 
     def _set_status(self, attr: str, value: dict[str, Any]) -> None:
+        value = finite(value)  # NaN from a node is "unknown": null in JSON
         with self.state.lock:
             if getattr(self.state, attr) != value:
                 setattr(self.state, attr, value)
@@ -363,7 +366,7 @@ class Bridge:
         """The `status` frame's fields."""
         mission = self.missions.latest()
         with self.state.lock:
-            return {
+            body = {
                 "mission": mission.to_dict() if mission is not None else None,
                 "exploration": self.state.exploration_status,
                 "slam": self.state.slam_status,
@@ -371,6 +374,8 @@ class Bridge:
                 "planner": self.state.planner_status,
                 "guidance": self.state.guidance_status,
             }
+        cleaned: dict[str, Any] = finite(body)
+        return cleaned
 
     def rates(self) -> tuple[dict[str, float], dict[str, int]]:
         """Per-channel receive rate (Hz) and dropped (malformed or failed) message counts."""

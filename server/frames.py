@@ -7,6 +7,7 @@ header, zlib-compressed cells of the carried rectangle (row 0 = lowest y).
 from __future__ import annotations
 
 import json
+import math
 import struct
 import zlib
 from dataclasses import dataclass
@@ -99,9 +100,20 @@ def wheels_frame(samples: list[tuple[float, ...]]) -> str:
     return dumps({"type": "wheels", "samples": rows})
 
 
-def json_frame(kind: str, **fields: Any) -> str:
-    """Any other text frame: `{"type": kind, **fields}`."""
-    return dumps({"type": kind, **fields})
+def finite(value: Any) -> Any:
+    """`value` with every non-finite float (NaN, inf) replaced by None, recursively."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [finite(v) for v in value]
+    return value
+
+
+def json_frame(frame_type: str, /, **fields: Any) -> str:
+    """Any other text frame: `{"type": frame_type, **fields}`, NaN / inf sent as null."""
+    return dumps({"type": frame_type, **finite(fields)})
 
 
 def map_frame(

@@ -25,6 +25,7 @@ from lcmtypes import (
     guidance_status_t,
     mbot_slam_reset_t,
     motion_cmd_t,
+    motion_status_t,
     odometry_config_t,
     odometry_status_t,
     path2D_t,
@@ -345,3 +346,27 @@ def test_openapi_and_dashboard_are_served(client: TestClient) -> None:
     assert client.get("/docs").status_code == 200
     index = client.get("/")
     assert index.status_code == 200 and "<html" in index.text.lower()
+
+
+def test_nan_from_a_node_is_null_not_an_error(client: TestClient, publisher: Bus) -> None:
+    status = guidance_status_t()
+    status.state = 1
+    status.distance_to_goal_m = float("nan")
+    publisher.publish("GUIDANCE_STATUS", status)
+    motion = motion_status_t()
+    motion.kind, motion.state, motion.remaining = 1, 1, float("inf")
+    publisher.publish("MOTION_STATUS", motion)
+    body = wait_for(
+        lambda: (s := client.get("/api/state").json())["guidance"] and s["motion"] and s
+    )
+    assert body["guidance"]["distance_to_goal_m"] is None
+    assert body["motion"]["kind"] == "forward" and body["motion"]["remaining"] is None
+    assert body["dropped_total"] == 0
+    with client.websocket_connect("/ws") as ws:
+        kinds = set()
+        for _ in range(20):
+            frame = ws.receive_json()
+            kinds.add(frame["type"])
+            if {"motion", "status"} <= kinds:
+                break
+        assert {"motion", "status"} <= kinds

@@ -7,7 +7,7 @@ from typing import Any
 from fastapi import APIRouter
 
 from server.api.deps import RuntimeDep
-from server.frames import POSE_SOURCES
+from server.frames import POSE_SOURCES, finite
 
 router = APIRouter(prefix="/state", tags=["state"])
 
@@ -58,4 +58,5 @@ def get_state(runtime: RuntimeDep) -> dict[str, Any]:
     body["lcm_url"] = runtime.settings.lcm_url
     viz = runtime.viz3d
     body["viz3d_url"] = getattr(viz, "url", None) if viz is not None else None
-    return body
+    cleaned: dict[str, Any] = finite(body)
+    return cleaned
