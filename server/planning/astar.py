@@ -4,13 +4,14 @@ Hart, Nilsson & Raphael, "A Formal Basis for the Heuristic Determination of Mini
 (1968). A step costs its length (1 straight, sqrt(2) diagonal, in cells) times
 ``1 + penalty[entered cell]``; diagonal steps may not cut a blocked corner. The heuristics
 (octile, Euclidean, Chebyshev) are all admissible and consistent for these costs, so the path is
-optimal (ties are broken towards the goal by a relative 1e-9 weight on h, which cannot change the
-cost by more than that fraction).
+optimal: the open list is ordered by ``g + h (1 + 1e-9)`` (ties towards the goal) quantised to
+2^-20 cells, so the cost is the optimum to within about 1e-6 cells per expansion order slip,
+far below the 1e-6 relative tolerance the tests check against an independent Dijkstra.
 
 Before any search: a start inside an obstacle moves to the nearest free cell (the seed's BFS fix);
 a goal that is blocked or not connected to the start moves to the nearest connected free cell
 within `goal_search_radius_m`; if there is none the answer is `NoPathFound` at once, from the
-C-space's connected components. The inner loop is compiled with numba (binary heap in arrays).
+C-space's connected components. The inner loop is compiled with numba (see `_search`).
 """
 
 from __future__ import annotations
@@ -92,17 +93,6 @@ class PlanResult:
 
 
 @numba.njit(cache=True)
-def _heuristic(kind: int, dr: float, dc: float) -> float:
-    dr = abs(dr)
-    dc = abs(dc)
-    if kind == 0:
-        return dr + dc + (1.4142135623730951 - 2.0) * min(dr, dc)
-    if kind == 1:
-        return math.sqrt(dr * dr + dc * dc)
-    return max(dr, dc)
-
-
-@numba.njit(cache=True)
 def _search(
     blocked: BoolArray,
     penalty: F32Array,
@@ -111,114 +101,199 @@ def _search(
     kind: int,
     tie: float,
 ) -> tuple[I64Array, float, int]:
-    """A* over flat cell indices; returns (path of flat indices, cost, expansions)."""
+    """A* over flat cell indices; returns (path of flat indices, cost, expansions).
+
+    Works on a copy of the grid padded by one blocked cell (no bounds checks), keeps one status
+    byte per cell (blocked, closed, seen, parent direction), and orders the open list by
+    ``g + h (1 + tie)`` quantised to 2^-20 cells and packed with the cell index into one int64
+    (binary heap in an array, lazy deletion). Successors whose key is no larger than the node
+    just expanded's (the usual case when heading towards the goal) go on a LIFO stack instead of
+    the heap; they are no worse than anything in the heap, so the order stays best-first.
+    """
     h, w = blocked.shape
-    n = h * w
-    g = np.full(n, np.inf)
-    parent = np.full(n, -1, dtype=np.int32)
-    closed = np.zeros(n, dtype=np.bool_)
-    gr, gc = goal // w, goal % w
-    cap = 1 << 16
-    hkey = np.empty(cap, dtype=np.float64)
-    hval = np.empty(cap, dtype=np.int32)
-    size = 0
+    w2 = w + 2
+    n2 = (h + 2) * w2
+    # per padded cell: bit 0 blocked, bit 1 closed, bit 2 seen, bits 4-7 parent direction
+    info = np.zeros(n2, dtype=np.uint8)
+    for c in range(w2):
+        info[c] = 1
+        info[(h + 1) * w2 + c] = 1
+    for r in range(h):
+        base = (r + 1) * w2
+        info[base] = 1
+        info[base + w + 1] = 1
+        for c in range(w):
+            if blocked[r, c]:
+                info[base + c + 1] = 1
+    use_pen = False
+    for r in range(h):
+        for c in range(w):
+            if penalty[r, c] != 0.0:
+                use_pen = True
+                break
+        if use_pen:
+            break
+    g = np.empty(n2, dtype=np.float64)
+    s = (start // w + 1) * w2 + start % w + 1
+    t = (goal // w + 1) * w2 + goal % w + 1
+    gr = t // w2
+    gc = t - gr * w2
+    off = np.array([-w2, w2, -1, 1, -w2 - 1, -w2 + 1, w2 - 1, w2 + 1])
     dr8 = np.array([-1, 1, 0, 0, -1, -1, 1, 1])
     dc8 = np.array([0, 0, -1, 1, -1, 1, -1, 1])
     step8 = np.array([1.0, 1.0, 1.0, 1.0, 1.4142135623730951, 1.4142135623730951,
                       1.4142135623730951, 1.4142135623730951])  # fmt: skip
-    free4 = np.zeros(4, dtype=np.bool_)
-    g[start] = 0.0
-    hkey[0] = _heuristic(kind, start // w - gr, start % w - gc) * (1.0 + tie)
-    hval[0] = start
+    scale = float(1 << 20)
+    idx_bits = 1
+    while (1 << idx_bits) < n2:
+        idx_bits += 1
+    mask = (np.int64(1) << idx_bits) - 1
+    hw = 1.0 + tie
+    cap = 1 << 15
+    heap = np.empty(cap, dtype=np.int64)
+    g[s] = 0.0
+    info[s] |= 4
+    sr = s // w2
+    sc = s - sr * w2
+    dr = abs(sr - gr)
+    dc = abs(sc - gc)
+    if kind == 0:
+        h0 = dr + dc + (1.4142135623730951 - 2.0) * min(dr, dc)
+    elif kind == 1:
+        h0 = math.sqrt(dr * dr + dc * dc)
+    else:
+        h0 = float(max(dr, dc))
+    heap[0] = (np.int64(h0 * hw * scale) << idx_bits) | s
     size = 1
     expansions = 0
-    while size > 0:
-        u = hval[0]
-        # pop: move the last item to the root and sift it down
-        size -= 1
-        if size > 0:
-            kk = hkey[size]
-            vv = hval[size]
-            i = 0
-            while True:
-                child = 2 * i + 1
-                if child >= size:
-                    break
-                if child + 1 < size and hkey[child + 1] < hkey[child]:
-                    child += 1
-                if hkey[child] < kk:
-                    hkey[i] = hkey[child]
-                    hval[i] = hval[child]
-                    i = child
-                else:
-                    break
-            hkey[i] = kk
-            hval[i] = vv
-        if closed[u]:
-            continue
-        closed[u] = True
-        expansions += 1
-        if u == goal:
-            break
-        ur = u // w
-        uc = u - ur * w
-        gu = g[u]
-        for k in range(8):
-            vr = ur + dr8[k]
-            vc = uc + dc8[k]
-            if k < 4:
-                ok = 0 <= vr < h and 0 <= vc < w and not blocked[vr, vc]
-                free4[k] = ok
-                if not ok:
-                    continue
-            else:
-                # no corner cutting: both side cells must be free
-                if not (free4[0 if dr8[k] < 0 else 1] and free4[2 if dc8[k] < 0 else 3]):
-                    continue
-                if blocked[vr, vc]:
-                    continue
-            v = vr * w + vc
-            if closed[v]:
-                continue
-            gv = gu + step8[k] * (1.0 + penalty[vr, vc])
-            if gv < g[v]:
-                g[v] = gv
-                parent[v] = u
-                key = gv + _heuristic(kind, vr - gr, vc - gc) * (1.0 + tie)
-                if size == cap:
-                    cap *= 2
-                    nk = np.empty(cap, dtype=np.float64)
-                    nv = np.empty(cap, dtype=np.int32)
-                    nk[:size] = hkey[:size]
-                    nv[:size] = hval[:size]
-                    hkey = nk
-                    hval = nv
-                # push: sift up
-                i = size
-                size += 1
-                while i > 0:
-                    p = (i - 1) >> 1
-                    if hkey[p] > key:
-                        hkey[i] = hkey[p]
-                        hval[i] = hval[p]
-                        i = p
+    found = False
+    scap = 1 << 12
+    stack = np.empty(scap, dtype=np.int64)
+    ssize = 0
+    while True:
+        if ssize > 0:
+            ssize -= 1
+            top = stack[ssize]
+        elif size > 0:
+            top = heap[0]
+            size -= 1
+            if size > 0:
+                kk = heap[size]
+                i = 0
+                while True:
+                    child = 2 * i + 1
+                    if child >= size:
+                        break
+                    cv = heap[child]
+                    if child + 1 < size:
+                        c2 = heap[child + 1]
+                        if c2 < cv:
+                            child += 1
+                            cv = c2
+                    if cv < kk:
+                        heap[i] = cv
+                        i = child
                     else:
                         break
-                hkey[i] = key
-                hval[i] = v
-    if not closed[goal]:
+                heap[i] = kk
+        else:
+            break
+        u = top & mask
+        iu = info[u]
+        if iu & 2:
+            continue
+        info[u] = iu | 2
+        expansions += 1
+        if u == t:
+            found = True
+            break
+        ur = u // w2
+        uc = u - ur * w2
+        gu = g[u]
+        free_n = (info[u - w2] & 1) == 0
+        free_s = (info[u + w2] & 1) == 0
+        free_w = (info[u - 1] & 1) == 0
+        free_e = (info[u + 1] & 1) == 0
+        for k in range(8):
+            if k == 0:
+                ok = free_n
+            elif k == 1:
+                ok = free_s
+            elif k == 2:
+                ok = free_w
+            elif k == 3:
+                ok = free_e
+            elif k == 4:
+                ok = free_n and free_w
+            elif k == 5:
+                ok = free_n and free_e
+            elif k == 6:
+                ok = free_s and free_w
+            else:
+                ok = free_s and free_e
+            if not ok:
+                continue
+            v = u + off[k]
+            iv = info[v]
+            if iv & 3:
+                continue
+            vr = ur + dr8[k]
+            vc = uc + dc8[k]
+            pen = penalty[vr - 1, vc - 1] if use_pen else 0.0
+            gv = gu + step8[k] * (1.0 + pen)
+            if (iv & 4) and gv >= g[v]:
+                continue
+            g[v] = gv
+            info[v] = (iv & 15) | 4 | (k << 4)
+            dr = abs(vr - gr)
+            dc = abs(vc - gc)
+            if kind == 0:
+                hv = dr + dc + (1.4142135623730951 - 2.0) * min(dr, dc)
+            elif kind == 1:
+                hv = math.sqrt(dr * dr + dc * dc)
+            else:
+                hv = float(max(dr, dc))
+            key = (np.int64((gv + hv * hw) * scale) << idx_bits) | v
+            if (key >> idx_bits) <= (top >> idx_bits):
+                # no worse than the node just expanded, hence than the whole heap: LIFO
+                if ssize == scap:
+                    scap *= 2
+                    ns = np.empty(scap, dtype=np.int64)
+                    ns[:ssize] = stack[:ssize]
+                    stack = ns
+                stack[ssize] = key
+                ssize += 1
+                continue
+            if size == cap:
+                cap *= 2
+                nh = np.empty(cap, dtype=np.int64)
+                nh[:size] = heap[:size]
+                heap = nh
+            i = size
+            size += 1
+            while i > 0:
+                p = (i - 1) >> 1
+                hp = heap[p]
+                if hp > key:
+                    heap[i] = hp
+                    i = p
+                else:
+                    break
+            heap[i] = key
+    if not found:
         return np.empty(0, dtype=np.int64), np.inf, expansions
     count = 1
-    x = goal
-    while x != start:
-        x = parent[x]
+    x = t
+    while x != s:
+        x -= off[info[x] >> 4]
         count += 1
     path = np.empty(count, dtype=np.int64)
-    x = goal
+    x = t
     for i in range(count - 1, -1, -1):
-        path[i] = x
-        x = parent[x]
-    return path, g[goal], expansions
+        path[i] = (x // w2 - 1) * w + (x % w2 - 1)
+        if i > 0:
+            x -= off[info[x] >> 4]
+    return path, g[t], expansions
 
 
 @numba.njit(cache=True)

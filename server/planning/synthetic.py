@@ -14,14 +14,18 @@ WALL = np.int8(127)
 FREE = np.int8(-127)
 
 
-def maze_cells(rooms: int, corridor_cells: int, wall_cells: int, seed: int) -> npt.NDArray[np.int8]:
-    """A perfect maze (randomised depth-first search) drawn on a log-odds grid.
+def maze_cells(
+    rooms: int, corridor_cells: int, wall_cells: int, seed: int, loops: float = 0.0
+) -> npt.NDArray[np.int8]:
+    """A maze (randomised depth-first search) drawn on a log-odds grid.
 
     Args:
         rooms: Maze rooms per side.
         corridor_cells: Corridor width, cells.
         wall_cells: Wall thickness, cells.
         seed: Random seed.
+        loops: Fraction of the walls left between neighbouring rooms that are opened as well
+            (0: a perfect maze, one way between any two rooms; more: loops, shorter crossings).
 
     Returns:
         (N, N) int8 with ``N = rooms * (corridor_cells + wall_cells) + wall_cells``; room
@@ -60,6 +64,13 @@ def maze_cells(rooms: int, corridor_cells: int, wall_cells: int, seed: int) -> n
         else:
             cells[r0 : r0 + corridor_cells, c0 : c0 + pitch + corridor_cells] = FREE
         stack.append((ni, nj))
+    for i in range(rooms):
+        for j in range(rooms):
+            r0, c0 = wall_cells + i * pitch, wall_cells + j * pitch
+            if i + 1 < rooms and cells[r0 + corridor_cells, c0] == WALL and rng.random() < loops:
+                cells[r0 : r0 + pitch + corridor_cells, c0 : c0 + corridor_cells] = FREE
+            if j + 1 < rooms and cells[r0, c0 + corridor_cells] == WALL and rng.random() < loops:
+                cells[r0 : r0 + corridor_cells, c0 : c0 + pitch + corridor_cells] = FREE
     return cells
 
 

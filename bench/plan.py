@@ -1,0 +1,178 @@
+"""Planner speed on 800 x 800 grids: C-space, optimal octile A* between far corners, no-path answer.
+
+Baselines measured in the same run: the seed's C-space (convolve2d with a circular filter) and a
+plain-Python heapq A* with the same costs on the same C-space.
+
+Run: `.venv/bin/python bench/plan.py` (on a quiet machine: the figures are wall-clock medians).
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import statistics
+import time
+from collections.abc import Callable
+from dataclasses import replace
+
+import numpy as np
+
+from botlab.types import OccupancyGrid
+from server.planning.astar import NoPathFound, plan
+from server.planning.config import PlannerConfig
+from server.planning.cspace import CSpace, compute_cspace, inflate_convolve, wall_mask
+from server.planning.frames import grid_to_world
+from server.planning.synthetic import as_grid, cluttered_cells, maze_cells
+
+SIZE = 800
+CELL_M = 0.02  # 16 m x 16 m; maze corridors 0.44 m, walls 0.06 m
+CFG = PlannerConfig(inflation_radius_m=0.09, clearance_weight=0.0)
+CFG_KEEP_AWAY = PlannerConfig(inflation_radius_m=0.09)
+
+
+def median_ms(fn: Callable[[], object], repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - t0) * 1e3)
+    return statistics.median(times)
+
+
+def maze_grid(loops: float = 0.15) -> OccupancyGrid:
+    return as_grid(maze_cells(32, 22, 3, seed=7, loops=loops)[:SIZE, :SIZE], CELL_M)
+
+
+def cluttered_grid() -> OccupancyGrid:
+    return as_grid(cluttered_cells(SIZE, 400, 30, seed=7), CELL_M)
+
+
+def slam_like(grid: OccupancyGrid, seed: int = 3) -> OccupancyGrid:
+    """Noisy log-odds: uneven wall and free evidence, speckle, an unknown band at the edge."""
+    rng = np.random.default_rng(seed)
+    walls = grid.cells > 0
+    cells = np.where(walls, rng.integers(5, 128, walls.shape), rng.integers(-127, -5, walls.shape))
+    cells[rng.random(walls.shape) < 0.002] = 60
+    cells[:, -120:] = 0
+    return replace(grid, cells=cells.astype(np.int8))
+
+
+def python_astar(space: CSpace, start: tuple[int, int], goal: tuple[int, int]) -> float:
+    """Textbook heapq A* (octile, same costs and corner rule); returns the cost or inf."""
+    blocked, h, w = space.blocked, space.height, space.width
+    gr, gc = goal
+    diag = math.sqrt(2.0)
+
+    def heur(r: int, c: int) -> float:
+        dr, dc = abs(r - gr), abs(c - gc)
+        return dr + dc + (diag - 2.0) * min(dr, dc)
+
+    g = {start: 0.0}
+    closed: set[tuple[int, int]] = set()
+    heap = [(heur(*start), start)]
+    while heap:
+        _, u = heapq.heappop(heap)
+        if u in closed:
+            continue
+        if u == goal:
+            return g[u]
+        closed.add(u)
+        r, c = u
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                vr, vc = r + dr, c + dc
+                if (dr == dc == 0) or not (0 <= vr < h and 0 <= vc < w) or blocked[vr, vc]:
+                    continue
+                if dr and dc and (blocked[r + dr, c] or blocked[r, c + dc]):
+                    continue
+                ng = g[u] + (diag if dr and dc else 1.0)
+                if ng < g.get((vr, vc), math.inf):
+                    g[(vr, vc)] = ng
+                    heapq.heappush(heap, (ng + heur(vr, vc), (vr, vc)))
+    return math.inf
+
+
+def corners(space: CSpace) -> tuple[tuple[int, int], tuple[int, int]]:
+    """Free cells of the largest component nearest two opposite corners."""
+    biggest = int(np.argmax(np.bincount(space.labels.ravel())[1:]) + 1)
+    cells = np.argwhere(space.labels == biggest)
+    a, b = cells[np.argmin(cells.sum(axis=1))], cells[np.argmax(cells.sum(axis=1))]
+    return (int(a[0]), int(a[1])), (int(b[0]), int(b[1]))
+
+
+def bench_grid(name: str, grid: OccupancyGrid) -> None:
+    space = compute_cspace(grid, CFG)
+    start, goal = corners(space)
+    s_xy, g_xy = grid_to_world(space, *start), grid_to_world(space, *goal)
+    result = plan(space, s_xy, g_xy, CFG)
+    ours = median_ms(lambda: plan(space, s_xy, g_xy, CFG), 21)
+    t0 = time.perf_counter()
+    ref_cost = python_astar(space, start, goal)
+    py_ms = (time.perf_counter() - t0) * 1e3
+    keep = compute_cspace(grid, CFG_KEEP_AWAY)
+    keep_ms = median_ms(lambda: plan(keep, s_xy, g_xy, CFG_KEEP_AWAY), 11)
+    print(f"\n[{name}] {SIZE}x{SIZE}, {int((~space.blocked).sum())} free cells, {start} -> {goal}")
+    print(
+        f"  A* octile, optimal:  median {ours:7.2f} ms  ({result.expansions} expansions, "
+        f"cost {result.cost:.3f}, {len(result.waypoint_cells)} waypoints, "
+        f"{result.length_m:.2f} m)"
+    )
+    print(
+        f"  plain-Python A*:            {py_ms:7.1f} ms  (cost {ref_cost:.3f})"
+        f"  ratio {py_ms / ours:6.0f}x"
+    )
+    print(f"  A* with keep-away cost: median {keep_ms:7.2f} ms")
+
+    # no path: wall off the goal's room; the answer must come before any search
+    closed = grid.cells.copy()
+    r, c = goal
+    closed[max(r - 30, 0) : r + 30, max(c - 30, 0) : c + 30] = 127
+    closed[max(r - 28, 0) : r + 28, max(c - 28, 0) : c + 28] = -127
+    walled = compute_cspace(replace(grid, cells=closed), CFG)
+
+    def no_path() -> None:
+        try:
+            plan(walled, s_xy, g_xy, CFG)
+        except NoPathFound:
+            return
+        raise AssertionError("expected no path")
+
+    none_ms = median_ms(no_path, 21)
+    t0 = time.perf_counter()
+    assert math.isinf(python_astar(walled, start, goal))
+    py_none_ms = (time.perf_counter() - t0) * 1e3
+    print(
+        f"  no-path answer:      median {none_ms:7.3f} ms   plain-Python A* {py_none_ms:7.1f} ms"
+        f"  ratio {py_none_ms / none_ms:6.0f}x"
+    )
+
+
+def bench_cspace() -> None:
+    grid = slam_like(maze_grid())
+    compute_cspace(grid, CFG_KEEP_AWAY)
+    ours = median_ms(lambda: compute_cspace(grid, CFG_KEEP_AWAY), 21)
+    radius_cells = CFG.inflation_radius_m / CELL_M
+    walls = wall_mask(grid.cells, CFG.occupied_threshold)
+    seed = median_ms(lambda: inflate_convolve(walls, radius_cells), 5)
+    print(f"\n[C-space] SLAM-like {SIZE}x{SIZE} log-odds map, radius {CFG.inflation_radius_m} m")
+    print(
+        f"  compute_cspace (EDT mask + keep-away + components): median {ours:6.2f} ms\n"
+        f"  seed convolve2d mask only:                          median {seed:6.2f} ms"
+        f"  ratio {seed / ours:5.1f}x"
+    )
+
+
+def main() -> None:
+    t0 = time.perf_counter()
+    warm = compute_cspace(maze_grid(), CFG)
+    plan(warm, grid_to_world(warm, 10, 10), grid_to_world(warm, 11, 11), CFG)
+    print(f"numba warm-up (compile or cache load): {(time.perf_counter() - t0) * 1e3:.0f} ms")
+    bench_cspace()
+    bench_grid("maze, 15 % of walls opened (loops)", maze_grid())
+    bench_grid("perfect maze (worst case: the path visits most of the maze)", maze_grid(0.0))
+    bench_grid("cluttered", cluttered_grid())
+    print("\ntargets: A* <= 10 ms, no-path <= 3 ms, C-space <= 20 ms")
+
+
+if __name__ == "__main__":
+    main()
