@@ -9,10 +9,13 @@ Per update, with forward wheel distances from the encoder counts:
 (The half-step heading makes the seed's x += ΔD·cos θ exact for constant-curvature steps.)
 
 Gyro bias (what the seed's team missed): once both wheels have shown no count for
-`still_time_s`, every further still sample is averaged into the bias estimate (running mean of
-the current still period, blended into the previous estimate with weight growing to 1 over
-`bias_window_s`), and the estimate is removed from the gyro. Counts are raw and mirror-mounted:
-`right_forward_sign = −1` turns the right count into forward distance.
+`still_time_s`, the gyro samples of that still period are averaged. The first still period sets
+the estimate; later ones blend their running mean into the previous estimate with a weight that
+grows to 1 over `bias_window_s` of stillness (so the slow drift is tracked). The estimate is
+removed from the gyro before gyrodometry compares it with the wheels.
+
+Counts are raw and mirror-mounted: `right_forward_sign = −1` turns the right count into forward
+distance.
 """
 
 from __future__ import annotations

@@ -214,6 +214,8 @@ class FakeBot:
     # -- stepping ---------------------------------------------------------------------------
     def advance(self, dt_s: float) -> SimOutput:
         """Run the sim for dt_s of sim time (rounded to whole physics steps, without drift)."""
+        if not dt_s >= 0.0:
+            raise ValueError(f"advance needs dt_s >= 0, got {dt_s}")
         out = SimOutput()
         self._target_steps += dt_s / self._dt
         while self._step < round(self._target_steps):

@@ -234,3 +234,28 @@ def test_gains_round_trip_and_bad_gains_are_refused() -> None:
     msg.kp = [math.inf, 1.0]
     with pytest.raises(ValueError, match="non-finite"):
         gains_from_lcm(msg, PidGains())
+
+
+def test_cli_refuses_an_unknown_world(lcm_url: str) -> None:
+    import argparse
+
+    from bot import cli
+
+    parser = argparse.ArgumentParser()
+    cli.configure(parser)
+    args = parser.parse_args(["--world", "no-such-world", "--lcm-url", lcm_url])
+    assert cli.run(args) == 2
+
+
+def test_sim_runs_in_process_on_a_thread(lcm_url: str) -> None:
+    from bot.node import start_sim_thread
+
+    node, thread, stop = start_sim_thread(
+        SimNodeConfig(world="empty", speed=0.0, lcm_url=lcm_url, duration_s=2.0)
+    )
+    thread.join(timeout=60)
+    stop.set()
+    assert not thread.is_alive()
+    assert node.bot.t == pytest.approx(SIM_EPOCH_S + 2.0)
+    assert node.published > 8 * 100  # 2 s of 50 Hz channels
+    node.bus.stop()

@@ -167,3 +167,8 @@ def test_odometry_frame_starts_at_origin_and_resets(square: World) -> None:
 def test_lidar_can_be_switched_off(square: World) -> None:
     bot = FakeBot(square, seed=0, config=SimConfig(lidar_enabled=False))
     assert bot.advance(1.0).scans == []
+
+
+def test_advance_refuses_negative_time(square: World) -> None:
+    with pytest.raises(ValueError, match="dt_s"):
+        FakeBot(square).advance(-1.0)
