@@ -147,9 +147,18 @@ class Stack:
 
 @contextlib.contextmanager
 def ground_station(
-    lcm_url: str, log_dir: Path, *, seed: int = 7, world: str = "maze", viser: bool = True
+    lcm_url: str,
+    log_dir: Path,
+    *,
+    seed: int = 7,
+    world: str = "maze",
+    viser: bool = True,
+    nodes: str | None = None,
 ) -> Iterator[Stack]:
-    """Fake bot + server (+ the map publisher) running; everything stopped on exit."""
+    """Fake bot + server (+ the map publisher) running; everything stopped on exit.
+
+    `nodes`: comma-separated worker nodes for the server to supervise (default: none).
+    """
     port, viser_port = free_port(), free_port()
     stack = Stack(lcm_url, f"http://127.0.0.1:{port}", f"http://127.0.0.1:{viser_port}")
     try:
@@ -170,7 +179,8 @@ def ground_station(
                 log_dir,
             )
         )
-        serve = ["serve", "--no-nodes", "--port", str(port), "--lcm-url", lcm_url]
+        serve = ["serve", "--port", str(port), "--lcm-url", lcm_url]
+        serve += ["--nodes", nodes] if nodes else ["--no-nodes"]
         serve += ["--viser-port", str(viser_port)] if viser else ["--no-viser"]
         stack.procs.append(start_proc("server", botlab_cmd(*serve), log_dir))
         stack.map_publisher = MapPublisher(lcm_url, world).start()

@@ -257,3 +257,28 @@ def test_step_test_button_drives_the_bot_and_the_pid_plots_show_the_step(
         page.screenshot(path=str(artifacts_dir / "dashboard-step.png"), full_page=True)
     finally:
         bus.stop()
+
+
+def test_node_buttons_stop_and_start_a_supervised_node(lcm_url: str, artifacts_dir: Path) -> None:
+    from playwright.sync_api import sync_playwright
+
+    with (
+        ground_station(lcm_url, artifacts_dir, viser=False, nodes="explorer") as st,
+        sync_playwright() as pw,
+    ):
+        browser = launch_browser(pw)
+        try:
+            pg = browser.new_page(viewport={"width": 1440, "height": 960})
+            pg.goto(st.base_url + "/")
+            row = pg.locator("#nodes-body tr[data-node=explorer]")
+            row.locator(".badge.running").wait_for(timeout=20000)
+            row.locator("button[data-action=stop]").click()
+            row = pg.locator("#nodes-body tr[data-node=explorer]")
+            row.locator(".badge:not(.running)").wait_for(timeout=10000)
+            nodes = {n["name"]: n for n in st.api("/api/nodes")}
+            assert nodes["explorer"]["state"] != "running"
+            pg.locator("#nodes-body tr[data-node=explorer] button[data-action=start]").click()
+            pg.locator("#nodes-body tr[data-node=explorer] .badge.running").wait_for(timeout=20000)
+            pg.screenshot(path=str(artifacts_dir / "dashboard-nodes.png"))
+        finally:
+            browser.close()

@@ -6,7 +6,7 @@ import { MapView } from "./mapview.js";
 import { PidPanel } from "./pid.js";
 import { PolarPlot } from "./polar.js";
 import { Store } from "./state.js";
-import { showConnection, showNodes, showPose, showRates, showStatus } from "./status.js";
+import { showConnection, showNodes, showPose, showRates, showStatus, tickUptimes } from "./status.js";
 import { Teleop } from "./teleop.js";
 import { Link, wsUrl } from "./ws.js";
 
@@ -63,7 +63,7 @@ function selectMode(mode) {
 // toolbar
 $("mode-goal").addEventListener("click", () => selectMode("goal"));
 $("mode-pose").addEventListener("click", () => selectMode("pose"));
-$("btn-fit").addEventListener("click", () => mapView.fit());
+$("btn-fit").addEventListener("click", () => { mapView.autoFit = true; mapView.fit(); });
 $("btn-follow").addEventListener("click", () => {
   mapView.follow = !mapView.follow;
   $("btn-follow").classList.toggle("active", mapView.follow);
@@ -78,7 +78,7 @@ document.querySelectorAll("#layers input").forEach((cb) => {
 });
 window.addEventListener("keydown", (ev) => {
   if (ev.target && ev.target.tagName === "INPUT" && ev.target.type !== "range" && ev.target.type !== "checkbox") return;
-  if (ev.code === "KeyF") mapView.fit();
+  if (ev.code === "KeyF") { mapView.autoFit = true; mapView.fit(); }
   if (ev.code === "Escape") { mapView.gesture = null; selectMode("goal"); mapView.invalidate(); }
 });
 
@@ -87,7 +87,10 @@ link.on("_connecting", ({ attempt }) => showConnection(attempt ? "reconnecting" 
 link.on("_open", () => { showConnection("connected"); store.clearTraces(); });
 link.on("_close", () => showConnection("reconnecting"));
 link.on("_binary", (buf) => frames.push(buf));
-frames.onUpdate = () => { $("map-empty").classList.add("hidden"); mapView.invalidate(); };
+frames.onUpdate = (kind) => {
+  $("map-empty").classList.add("hidden");
+  if (kind === "map") mapView.onMapUpdate(); else mapView.invalidate();
+};
 
 link.on("hello", (m) => { document.body.dataset.wsVersion = m.version; });
 link.on("pose", (m) => {
@@ -113,7 +116,7 @@ link.on("goal", (m) => { store.goal = m.goal; mapView.invalidate(); });
 link.on("wheels", (m) => pid.addSamples(m.samples || []));
 link.on("pid", (m) => { store.pid = m.gains; pid.setGains(m.gains); });
 link.on("motion", (m) => { store.motion = m; pid.showMotion(m); });
-link.on("nodes", (m) => { store.nodes = m.nodes; showNodes(m.nodes); });
+link.on("nodes", (m) => { store.nodes = m.nodes; store.nodesAt = performance.now(); showNodes(m.nodes); });
 link.on("rates", (m) => { store.rates = m; showRates(m); });
 link.on("status", (m) => { store.status = m; showStatus(m); });
 link.on("error", (m) => toast(`server: ${m.message}`, true));
@@ -125,6 +128,7 @@ setInterval(() => {
   const silent = link.connected && link.lastMessageAt ? (performance.now() - link.lastMessageAt) / 1000 : 0;
   if (silent > 3) $("ws-dropped").textContent = `no data for ${silent.toFixed(0)} s`;
   $("clock").textContent = new Date().toISOString().slice(11, 19) + " UTC";
+  if (store.nodes.length) tickUptimes((performance.now() - store.nodesAt) / 1000);
 }, 200);
 
 // where the 3D view lives, as the server reports it

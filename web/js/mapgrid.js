@@ -62,6 +62,7 @@ export class GridLayer {
     this.ctx = this.canvas.getContext("2d");
     this.cells = null; // raw values (Int8Array for the map, Uint8Array for the C-space)
     this.version = 0;
+    this.known = null; // bounding box of cells ever non-zero: {c0, r0, c1, r1} (inclusive)
   }
 
   apply(header, raw) {
@@ -74,6 +75,7 @@ export class GridLayer {
       this.canvas.width = width;
       this.canvas.height = height;
       this.cells = this.kind === KIND_MAP ? new Int8Array(width * height) : new Uint8Array(width * height);
+      this.known = null;
     }
     this.meta = {
       width, height, origin_x: header.origin_x, origin_y: header.origin_y,
@@ -87,6 +89,7 @@ export class GridLayer {
     const img = this.ctx.createImageData(w, h);
     const px = new Uint32Array(img.data.buffer);
     const src = this.kind === KIND_MAP ? new Int8Array(raw.buffer, raw.byteOffset, w * h) : raw;
+    let kc0 = Infinity, kr0 = Infinity, kc1 = -1, kr1 = -1;
     for (let r = 0; r < h; r++) {
       const rowOff = r * w;
       const cellOff = (y0 + r) * width + x0;
@@ -94,7 +97,18 @@ export class GridLayer {
         const v = src[rowOff + c];
         this.cells[cellOff + c] = v;
         px[rowOff + c] = lut[this.kind === KIND_MAP ? v + 128 : v];
+        if (v !== 0) {
+          if (c < kc0) kc0 = c;
+          if (c > kc1) kc1 = c;
+          if (r < kr0) kr0 = r;
+          kr1 = r;
+        }
       }
+    }
+    if (kc1 >= 0) {
+      const k = this.known;
+      const box = { c0: x0 + kc0, r0: y0 + kr0, c1: x0 + kc1, r1: y0 + kr1 };
+      this.known = k ? { c0: Math.min(k.c0, box.c0), r0: Math.min(k.r0, box.r0), c1: Math.max(k.c1, box.c1), r1: Math.max(k.r1, box.r1) } : box;
     }
     // Image row r of the canvas holds grid row r (row 0 = lowest y); the view flips y when drawing.
     this.ctx.putImageData(img, x0, y0);

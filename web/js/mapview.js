@@ -21,6 +21,7 @@ export class MapView {
     this.mode = "goal";
     this.follow = false;
     this.fitted = false;
+    this.autoFit = true;
     this.gesture = null; // {kind: 'pan'|'aim', ...}
     this.cursor = null; // world point under the pointer
     this.dirty = true;
@@ -56,15 +57,26 @@ export class MapView {
     return [w / 2 + (x - this.view.cx) * this.view.scale, h / 2 - (y - this.view.cy) * this.view.scale];
   }
 
+  // Fit the known part of the map (cells ever non-zero), or the whole grid if none is known.
   fit() {
-    const m = this.frames.map.meta;
+    const layer = this.frames.map, m = layer.meta;
     if (!m) return;
-    const wM = m.width * m.cell_size, hM = m.height * m.cell_size;
-    this.view.cx = m.origin_x + wM / 2;
-    this.view.cy = m.origin_y + hM / 2;
+    const k = layer.known || { c0: 0, r0: 0, c1: m.width - 1, r1: m.height - 1 };
+    const margin = 4; // cells
+    const x0 = m.origin_x + (k.c0 - margin) * m.cell_size, x1 = m.origin_x + (k.c1 + 1 + margin) * m.cell_size;
+    const y0 = m.origin_y + (k.r0 - margin) * m.cell_size, y1 = m.origin_y + (k.r1 + 1 + margin) * m.cell_size;
+    const wM = Math.max(1, x1 - x0), hM = Math.max(1, y1 - y0);
+    this.view.cx = (x0 + x1) / 2;
+    this.view.cy = (y0 + y1) / 2;
     const sx = this.canvas.clientWidth / wM, sy = this.canvas.clientHeight / hM;
-    this.view.scale = Math.max(5, Math.min(sx, sy) * 0.95);
+    this.view.scale = Math.min(400, Math.max(5, Math.min(sx, sy) * 0.95));
     this.fitted = true;
+    this.dirty = true;
+  }
+
+  // The view follows the growing map until the user pans or zooms (F or Fit re-enables it).
+  onMapUpdate() {
+    if (this.autoFit) this.fit();
     this.dirty = true;
   }
 
@@ -96,6 +108,7 @@ export class MapView {
       this.cursor = this.toWorld(px, py);
       const g = this.gesture;
       if (g && g.kind === "pan") {
+        this.autoFit = false;
         this.view.cx = g.cx - (px - g.px) / this.view.scale;
         this.view.cy = g.cy + (py - g.py) / this.view.scale;
         this.follow = false;
@@ -126,6 +139,7 @@ export class MapView {
     c.addEventListener("pointerleave", () => { this.cursor = null; this.actions.onCursor?.(null); });
     c.addEventListener("wheel", (ev) => {
       ev.preventDefault();
+      this.autoFit = false;
       const [px, py] = this.eventPoint(ev);
       const [wx, wy] = this.toWorld(px, py);
       const k = Math.exp(-ev.deltaY * (ev.deltaMode === 1 ? 0.05 : 0.0015));

@@ -16,7 +16,7 @@ function makeChart(el) {
     pxAlign: 0,
     // x: seconds relative to the newest sample; v: never narrower than +-0.05 m/s around 0
     scales: {
-      x: { time: false },
+      x: { time: false, range: [-WINDOW_S, 0] },
       v: { range: (u, lo, hi) => { const a = Math.min(lo ?? 0, -0.05), b = Math.max(hi ?? 0, 0.05), p = 0.08 * (b - a); return [a - p, b + p]; } },
       d: { range: [-1, 1] },
     },

@@ -75,6 +75,14 @@ function uptime(s) {
   return `${(s / 3600).toFixed(1)} h`;
 }
 
+// `nodes` frames come on change only, so running nodes' uptimes are advanced here, in place
+// (rebuilding the rows would swallow clicks on their buttons).
+export function tickUptimes(age_s) {
+  document.querySelectorAll("#nodes-body td.up[data-running='1']").forEach((td) => {
+    td.textContent = uptime(Number(td.dataset.base) + age_s);
+  });
+}
+
 export function showNodes(nodes) {
   const body = $("nodes-body");
   if (!nodes || nodes.length === 0) {
@@ -95,6 +103,10 @@ export function showNodes(nodes) {
       } else td.textContent = String(c);
       tr.appendChild(td);
     }
+    const upCell = tr.lastChild;
+    upCell.className = "up";
+    upCell.dataset.base = String(n.uptime_s ?? 0);
+    upCell.dataset.running = n.state === "running" && Number.isFinite(n.uptime_s) ? "1" : "0";
     const acts = document.createElement("td");
     acts.className = "acts";
     for (const a of ["start", "stop", "restart"]) {
