@@ -15,9 +15,11 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import ctypes
 import logging
 import os
 import signal
+import sys
 import time
 from collections import deque
 from collections.abc import Callable
@@ -27,6 +29,8 @@ from typing import Any, Literal
 from server.config import NodeSpec, Settings
 
 log = logging.getLogger(__name__)
+
+PR_SET_PDEATHSIG = 1
 
 NodeState = Literal["stopped", "starting", "running", "crashed", "restarting"]
 
@@ -91,6 +95,16 @@ class Node:
             "uptime_s": round(self.uptime_s(), 1),
             "last_exit_code": self.last_exit_code,
         }
+
+
+def _die_with_parent() -> None:
+    """In the child, before exec: SIGTERM when the server dies, even by SIGKILL (Linux)."""
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+        except (OSError, AttributeError):
+            pass
 
 
 class Supervisor:
@@ -212,6 +226,7 @@ class Supervisor:
                 stderr=asyncio.subprocess.STDOUT,
                 env=env,
                 start_new_session=True,
+                preexec_fn=_die_with_parent,
             )
         except OSError as exc:
             node.log.append(f"[supervisor] could not start {node.argv[0]}: {exc}")

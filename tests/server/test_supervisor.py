@@ -5,9 +5,11 @@ from __future__ import annotations
 import asyncio
 import os
 import signal
+import subprocess
 import sys
 from collections.abc import Iterator
 
+import psutil
 import pytest
 from fastapi.testclient import TestClient
 from server_helpers import wait_for
@@ -146,3 +148,37 @@ def test_rest_shows_and_controls_nodes_and_ws_reports_them(node_client: TestClie
     assert restarted["state"] in ("starting", "running")
     assert client.post("/api/nodes/worker/explode").status_code == 422
     assert client.get("/api/state").json()["nodes"][0]["name"] == "worker"
+
+
+PARENT = """
+import asyncio, sys
+from server.config import NodeSpec
+from server.supervisor import Supervisor, SupervisorPolicy
+async def main():
+    cmd = [sys.executable, "-c", "import time; time.sleep(600)"]
+    sup = Supervisor([NodeSpec(name="n", command=cmd)], "udpm://x", SupervisorPolicy())
+    await sup.start("n")
+    while sup.get("n").pid is None:
+        await asyncio.sleep(0.01)
+    print(sup.get("n").pid, flush=True)
+    await asyncio.sleep(600)
+asyncio.run(main())
+"""
+
+
+def test_nodes_die_with_a_server_killed_by_sigkill() -> None:
+    parent = subprocess.Popen([sys.executable, "-c", PARENT], stdout=subprocess.PIPE, text=True)
+    try:
+        assert parent.stdout is not None
+        node_pid = int(parent.stdout.readline())
+        assert psutil.pid_exists(node_pid)
+        parent.kill()
+        parent.wait(10)
+        wait_for(
+            lambda: (
+                not psutil.pid_exists(node_pid)
+                or psutil.Process(node_pid).status() == psutil.STATUS_ZOMBIE
+            )
+        )
+    finally:
+        parent.kill()
