@@ -14,9 +14,9 @@ class PlannerConfig:
 
     Attributes:
         occupied_threshold: Cells whose int8 log-odds is strictly greater than this are walls.
-            The seed thresholded BreezySLAM's 0-255 map (127 unknown, 0 occupied) at 120, i.e.
-            "a little more occupied than unknown"; on the MBot log-odds map (-127 free, 0
-            unknown, +127 occupied) that is about +10.
+            The seed thresholded BreezySLAM's 0-255 map (about 128 unknown, 0 occupied) at 120,
+            i.e. "a little more occupied than unknown"; our SLAM's export
+            ``(32768 - v) * 127 / 32768`` puts that at log-odds +7.9, hence 8.
         free_threshold: Cells whose log-odds is strictly below this are known free; cells in
             ``[free_threshold, occupied_threshold]`` are unknown.
         robot_radius_m: The MaeBot's radius, m (its body is about 0.11 m across).
@@ -47,7 +47,7 @@ class PlannerConfig:
             BFS fix).
     """
 
-    occupied_threshold: int = 10
+    occupied_threshold: int = 8
     free_threshold: int = 0
     robot_radius_m: float = 0.055
     inflation_radius_m: float = 0.09

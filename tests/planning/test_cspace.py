@@ -46,7 +46,7 @@ def grid_of(cells: np.ndarray, cell_size_m: float = 0.05) -> OccupancyGrid:
 def test_threshold_and_inflation_in_metres() -> None:
     cells = np.full((41, 41), -100, dtype=np.int8)
     cells[20, 20] = 50
-    cells[5, 5] = 5  # faint evidence, below the default threshold of 10
+    cells[5, 5] = 5  # faint evidence, below the default threshold of 8
     space = compute_cspace(grid_of(cells), PlannerConfig(inflation_radius_m=0.1))
     assert space.blocked[20, 20] and space.blocked[20, 22] and space.blocked[22, 20]
     assert not space.blocked[20, 23] and not space.blocked[22, 22]  # sqrt(8) * 0.05 > 0.1
