@@ -28,6 +28,7 @@ U8 = npt.NDArray[np.uint8]
 
 
 def save_world(
+    out_dir: Path,
     name: str,
     pixels_lowest_y_first: U8,
     resolution_m: float,
@@ -36,7 +37,7 @@ def save_world(
     comment: str,
 ) -> None:
     """Write `<name>.pgm` and `<name>.yaml` (the array's row 0 is the lowest y)."""
-    Image.fromarray(np.flipud(pixels_lowest_y_first), mode="L").save(HERE / f"{name}.pgm")
+    Image.fromarray(np.flipud(pixels_lowest_y_first), mode="L").save(out_dir / f"{name}.pgm")
     meta = {
         "image": f"{name}.pgm",
         "resolution": resolution_m,
@@ -48,10 +49,12 @@ def save_world(
         "start_pose": [round(v, 4) for v in start_pose],
     }
     text = f"# {comment}\n# start_pose [x m, y m, theta rad] is BotLab's; ROS ignores it.\n"
-    (HERE / f"{name}.yaml").write_text(text + yaml.safe_dump(meta, sort_keys=False))
+    (out_dir / f"{name}.yaml").write_text(text + yaml.safe_dump(meta, sort_keys=False))
 
 
-def make_maze(cells: int = 10, pitch: int = 20, wall: int = 2, margin: int = 4) -> None:
+def make_maze(
+    out_dir: Path, cells: int = 10, pitch: int = 20, wall: int = 2, margin: int = 4
+) -> None:
     """A loopy depth-first maze of `cells` × `cells` (pitch and wall in pixels at 0.025 m)."""
     res = 0.025
     rng = np.random.default_rng(550)
@@ -106,6 +109,7 @@ def make_maze(cells: int = 10, pitch: int = 20, wall: int = 2, margin: int = 4) 
     half = (pitch - wall) * res / 2
     theta = 0.0 if not east[0, 0] else math.pi / 2
     save_world(
+        out_dir,
         "maze",
         px,
         res,
@@ -121,7 +125,7 @@ def _disk(px: U8, res: float, cx: float, cy: float, radius: float, value: int) -
     px[inside] = value
 
 
-def make_yard(side_m: float = 8.0, n_trees: int = 22) -> None:
+def make_yard(out_dir: Path, side_m: float = 8.0, n_trees: int = 22) -> None:
     """A fenced field with tree trunks of several sizes, at least 0.5 m apart."""
     res = 0.025
     fence = 2
@@ -145,6 +149,7 @@ def make_yard(side_m: float = 8.0, n_trees: int = 22) -> None:
     for x, y, radius in trees:
         _disk(px, res, x + offset, y + offset, radius, OCCUPIED)
     save_world(
+        out_dir,
         "yard",
         px,
         res,
@@ -154,7 +159,7 @@ def make_yard(side_m: float = 8.0, n_trees: int = 22) -> None:
     )
 
 
-def make_square(side_m: float = 3.0) -> None:
+def make_square(out_dir: Path, side_m: float = 3.0) -> None:
     """A walled room with 1 m of floor around the calibration square."""
     res = 0.025
     wall = 2
@@ -163,6 +168,7 @@ def make_square(side_m: float = 3.0) -> None:
     px[:wall, :] = px[-wall:, :] = px[:, :wall] = px[:, -wall:] = OCCUPIED
     offset = wall * res
     save_world(
+        out_dir,
         "square",
         px,
         res,
@@ -172,12 +178,13 @@ def make_square(side_m: float = 3.0) -> None:
     )
 
 
-def make_empty(side_m: float = 14.0) -> None:
+def make_empty(out_dir: Path, side_m: float = 14.0) -> None:
     """Open floor, nothing within LIDAR range of the start (the map edge is 7 m away)."""
     res = 0.05
     n_side = round(side_m / res)
     px = np.full((n_side, n_side), FREE, dtype=np.uint8)
     save_world(
+        out_dir,
         "empty",
         px,
         res,
@@ -187,11 +194,12 @@ def make_empty(side_m: float = 14.0) -> None:
     )
 
 
-def main() -> None:
-    make_maze()
-    make_yard()
-    make_square()
-    make_empty()
+def main(out_dir: Path = HERE) -> None:
+    """Write every shipped world into `out_dir`."""
+    make_maze(out_dir)
+    make_yard(out_dir)
+    make_square(out_dir)
+    make_empty(out_dir)
 
 
 if __name__ == "__main__":

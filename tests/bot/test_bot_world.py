@@ -200,3 +200,19 @@ def test_empty_is_empty_within_lidar_range() -> None:
     row, col = world.cell_of(world.start.x, world.start.y)
     assert clearance[row, col] > 6.0
     assert not world.occupied.any()
+
+
+def test_shipped_worlds_are_what_make_worlds_makes(tmp_path: Path) -> None:
+    import importlib.util
+
+    from bot.world import WORLDS_DIR
+
+    spec = importlib.util.spec_from_file_location("make_worlds", WORLDS_DIR / "make_worlds.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    module.main(tmp_path)
+    for name in WORLD_NAMES:
+        for suffix in ("yaml", "pgm"):
+            made = (tmp_path / f"{name}.{suffix}").read_bytes()
+            assert made == (WORLDS_DIR / f"{name}.{suffix}").read_bytes(), f"{name}.{suffix} stale"
