@@ -135,6 +135,12 @@ class Commands:
     def create_mission(
         self, kind: MissionKind, waypoints: list[Pose2D], *, return_home: bool = False
     ) -> Mission:
+        """A mission; a waypoints mission with `return_home` ends where the robot is now."""
+        if kind == "waypoints" and return_home and waypoints:
+            best = self.state.best_pose()
+            if best is None:
+                raise CommandError("return_home needs a pose: nothing on SLAM_POSE or odometry")
+            waypoints = [*waypoints, Pose2D(best[1].x, best[1].y, best[1].theta)]
         for i, wp in enumerate(waypoints):
             _check_finite(x=wp.x, y=wp.y)
             try:

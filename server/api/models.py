@@ -59,7 +59,10 @@ class MissionCreate(Strict):
 
     kind: Literal["waypoints", "explore"] = "waypoints"
     waypoints: list[WaypointCreate] = Field(default_factory=list, max_length=1000)
-    return_home: bool = Field(default=False, description="explore: drive back to the start")
+    return_home: bool = Field(
+        default=False,
+        description="drive back to where the robot was when the mission was created, at the end",
+    )
 
     @model_validator(mode="after")
     def _waypoints_for_kind(self) -> MissionCreate:
@@ -145,7 +148,13 @@ class PidCreate(Strict):
 
 
 class PidPublic(BaseModel):
-    gains: PidCreate | None = Field(description="as last reported on PID_GAINS; null: none yet")
+    """Gains per wheel: `GET` shows what the bot last reported on PID_GAINS (null: nothing
+    yet, e.g. a bot without BotLab's on-board control); `POST` echoes what was sent."""
+
+    left: WheelGainsModel | None
+    right: WheelGainsModel | None
+    reported: bool = Field(description="true: reported by the bot; false: only sent")
+    t: float | None = Field(default=None, description="s, bot clock of the report")
 
 
 class CalibrationCreate(Strict):

@@ -275,7 +275,12 @@ def test_motion_velocity_and_stop(client: TestClient, recorder: Recorder) -> Non
 
 def test_pid_get_post_and_bad_gains(client: TestClient, publisher: Bus, recorder: Recorder) -> None:
     recorder.listen("PID_GAINS_SET", pid_gains_t)
-    assert client.get("/api/pid").json() == {"gains": None}
+    assert client.get("/api/pid").json() == {
+        "left": None,
+        "right": None,
+        "reported": False,
+        "t": None,
+    }
     wheel = {"kp": 1.5, "ki": 0.25, "kd": 0.0, "trim": 0.9, "integral_limit": 0.5}
     assert (
         client.post("/api/pid", json={"left": wheel, "right": {**wheel, "kp": 2.0}}).status_code
@@ -284,7 +289,7 @@ def test_pid_get_post_and_bad_gains(client: TestClient, publisher: Bus, recorder
     (sent,) = recorder.wait("PID_GAINS_SET")
     assert list(sent.kp) == [1.5, 2.0] and list(sent.trim) == pytest.approx([0.9, 0.9])
     publisher.publish("PID_GAINS", sent)  # the bot reports what it now uses
-    gains = wait_for(lambda: client.get("/api/pid").json()["gains"])
+    gains = wait_for(lambda: (g := client.get("/api/pid").json())["reported"] and g)
     assert gains["right"]["kp"] == 2.0 and gains["left"]["trim"] == pytest.approx(0.9)
     assert (
         client.post("/api/pid", json={"left": {**wheel, "kp": -1}, "right": wheel}).status_code
@@ -370,3 +375,17 @@ def test_nan_from_a_node_is_null_not_an_error(client: TestClient, publisher: Bus
             if {"motion", "status"} <= kinds:
                 break
         assert {"motion", "status"} <= kinds
+
+
+def test_return_home_appends_the_start_pose(
+    client: TestClient, publisher: Bus, recorder: Recorder
+) -> None:
+    body = {"waypoints": [{"x": 1.0, "y": 0.0}], "return_home": True}
+    refused = client.post("/api/missions", json=body)
+    assert refused.status_code == 422 and "needs a pose" in refused.json()["detail"]
+    publisher.publish("MBOT_ODOMETRY", pose_to_lcm(Pose2D(0.25, -0.5, 1.0, 1.0)))
+    wait_for(lambda: client.get("/api/state").json()["pose"])
+    mission = client.post("/api/missions", json=body).json()
+    last = mission["waypoints"][-1]
+    assert len(mission["waypoints"]) == 2
+    assert (last["x"], last["y"], last["theta"]) == pytest.approx((0.25, -0.5, 1.0))

@@ -5,7 +5,7 @@ from __future__ import annotations
 from fastapi import APIRouter
 
 from server.api.deps import CommandsDep, StateDep
-from server.api.models import Accepted, PidCreate, PidPublic, WheelGainsModel
+from server.api.models import PidCreate, PidPublic, WheelGainsModel
 from server.state import PidGains, WheelGains
 
 router = APIRouter(prefix="/pid", tags=["pid"])
@@ -15,18 +15,19 @@ router = APIRouter(prefix="/pid", tags=["pid"])
 def get_pid(state: StateDep) -> PidPublic:
     gains = state.pid
     if gains is None:
-        return PidPublic(gains=None)
+        return PidPublic(left=None, right=None, reported=False)
     return PidPublic(
-        gains=PidCreate(
-            left=WheelGainsModel(**vars(gains.left)), right=WheelGainsModel(**vars(gains.right))
-        )
+        left=WheelGainsModel(**vars(gains.left)),
+        right=WheelGainsModel(**vars(gains.right)),
+        reported=True,
+        t=gains.t,
     )
 
 
-@router.post("", response_model=Accepted, status_code=202)
-def post_pid(body: PidCreate, commands: CommandsDep) -> Accepted:
-    """Send new gains; the bot answers on PID_GAINS (then `GET` shows them)."""
+@router.post("", response_model=PidPublic, status_code=202)
+def post_pid(body: PidCreate, commands: CommandsDep) -> PidPublic:
+    """Send new gains on PID_GAINS_SET; the bot answers on PID_GAINS (then `GET` shows them)."""
     commands.set_pid(
         PidGains(WheelGains(**body.left.model_dump()), WheelGains(**body.right.model_dump()))
     )
-    return Accepted(detail="sent on PID_GAINS_SET")
+    return PidPublic(left=body.left, right=body.right, reported=False)
