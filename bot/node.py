@@ -226,6 +226,7 @@ class SimNode:
         self.world = load_world(config.world)
         sim_cfg = replace(config.sim, start_time_s=SIM_EPOCH_S)
         self.bot = FakeBot(self.world, seed=config.seed, config=sim_cfg)
+        self.bot.lidar.warm_up()  # so the first scan does not make the clock stutter
         self._wheel_radius_m = 0.5 * sim_cfg.onboard.odometry.wheel_diameter_m
         self._ticks = 0
         self._next_gains_t = self.bot.t

@@ -82,6 +82,12 @@ class LidarModel:
         self._thetas: FloatArray = theta[self._order].astype(np.float64)
         self._beam_phase = (np.arange(config.beams) + 0.5) / config.beams
 
+    def warm_up(self) -> None:
+        """Compile (or load from cache) the ray caster now rather than at the first scan."""
+        w = self.world
+        one = np.zeros(1)
+        cast_rays(self._solid, w.origin_x_m, w.origin_y_m, w.resolution_m, one, one, one, 1.0)
+
     def observe(self, t_s: float, x_m: float, y_m: float, theta_unwrapped_rad: float) -> bool:
         """Record the true pose at t_s; True when a revolution has ended (call `scan()`)."""
         self._hist_t.append(t_s)
