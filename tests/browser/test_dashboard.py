@@ -282,3 +282,29 @@ def test_node_buttons_stop_and_start_a_supervised_node(lcm_url: str, artifacts_d
             pg.screenshot(path=str(artifacts_dir / "dashboard-nodes.png"))
         finally:
             browser.close()
+
+
+def test_waypoints_mode_sends_a_mission_with_the_clicked_waypoints(
+    stack: Stack, page: Any, artifacts_dir: Path
+) -> None:
+    a = free_point_near_robot(stack, 0.3)
+    b = free_point_near_robot(stack, 0.15)
+    page.click("#mode-waypoints")
+    for x, y in (a, b):
+        page.mouse.click(*map_point_to_page(page, x, y))
+    assert page.locator("#wp-count").inner_text() == "2 waypoints"
+    page.screenshot(path=str(artifacts_dir / "dashboard-waypoints.png"))
+    page.click("#wp-run")
+    missions = wait_for(lambda: stack.api("/api/missions"), 5.0, "a mission")
+    m = missions[-1]
+    assert m["kind"] == "waypoints" and len(m["waypoints"]) == 2
+    tol_m = 2.0 / page.evaluate("botlab.mapView.view.scale") + 1e-3
+    for wp, (x, y) in zip(m["waypoints"], (a, b), strict=True):
+        assert wp["x"] == pytest.approx(x, abs=tol_m) and wp["y"] == pytest.approx(y, abs=tol_m)
+    # the status shows the mission, and it can be cancelled from the map toolbar
+    page.wait_for_function("document.getElementById('mission').textContent.startsWith('waypoints')")
+    page.click("#btn-cancel-mission")
+    done = wait_for(
+        lambda: stack.api(f"/api/missions/{m['id']}")["state"] == "cancelled", 5.0, "cancelled"
+    )
+    assert done

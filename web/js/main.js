@@ -35,9 +35,36 @@ function setPose(x, y, theta) {
   selectMode("goal");
 }
 
+function addWaypoint(x, y, theta) {
+  store.draft.push({ x, y, theta: theta ?? null });
+  showDraft();
+}
+
+function showDraft() {
+  const n = store.draft.length;
+  $("wp-count").textContent = `${n} waypoint${n === 1 ? "" : "s"}`;
+  $("wp-run").disabled = n === 0;
+  mapView.invalidate();
+}
+
+async function runWaypoints() {
+  if (!store.draft.length) return;
+  const waypoints = store.draft.map((w) => (w.theta === null ? { x: w.x, y: w.y } : w));
+  try {
+    const m = await post("/api/missions", { kind: "waypoints", waypoints, return_home: $("wp-home").checked });
+    toast(`mission ${m.id}: ${waypoints.length} waypoints`);
+    store.draft = [];
+    showDraft();
+    selectMode("goal");
+  } catch (err) {
+    toast(`mission refused: ${err.detail || err.message}`, true);
+  }
+}
+
 const mapView = new MapView($("map"), store, frames, {
   setGoal,
   setPose,
+  addWaypoint,
   onCursor: (p) => {
     const v = p ? frames.map.valueAt(p[0], p[1]) : null;
     $("map-cursor").textContent = p ? `${p[0].toFixed(2)}, ${p[1].toFixed(2)} m${v === null ? "" : ` · ${v}`}` : "";
@@ -51,18 +78,36 @@ new Teleop(document.querySelector(".panel-teleop"), {
   stop: () => link.send({ type: "stop" }) || post("/api/stop").catch(() => {}),
 });
 
+const HINTS = {
+  goal: "<b>click</b> goal · <b>drag</b> goal + heading · <b>right/middle-drag</b> or <b>shift-drag</b> pan · <b>wheel</b> zoom · <b>F</b> fit",
+  waypoints: "<b>click</b> add a waypoint · <b>drag</b> with heading · <b>Run</b> sends the mission · <b>right/middle-drag</b> or <b>shift-drag</b> pan · <b>Esc</b> done",
+  pose: "<b>drag</b> from the robot's position toward its heading to set the pose estimate · <b>right/middle-drag</b> or <b>shift-drag</b> pan · <b>Esc</b> cancel",
+};
+
 function selectMode(mode) {
   mapView.mode = mode;
-  $("mode-goal").classList.toggle("active", mode === "goal");
-  $("mode-pose").classList.toggle("active", mode === "pose");
-  $("map-hint").innerHTML = mode === "pose"
-    ? "<b>drag</b> from the robot's position toward its heading to set the pose estimate · <b>right/middle-drag</b> or <b>shift-drag</b> pan · <b>Esc</b> cancel"
-    : "<b>click</b> goal · <b>drag</b> goal + heading · <b>right/middle-drag</b> or <b>shift-drag</b> pan · <b>wheel</b> zoom · <b>F</b> fit";
+  for (const m of ["goal", "waypoints", "pose"]) $(`mode-${m}`).classList.toggle("active", mode === m);
+  $("wp-bar").classList.toggle("hidden", mode !== "waypoints" && store.draft.length === 0);
+  $("map-hint").innerHTML = HINTS[mode];
 }
 
 // toolbar
 $("mode-goal").addEventListener("click", () => selectMode("goal"));
 $("mode-pose").addEventListener("click", () => selectMode("pose"));
+$("mode-waypoints").addEventListener("click", () => { selectMode("waypoints"); showDraft(); });
+$("wp-run").addEventListener("click", runWaypoints);
+$("wp-undo").addEventListener("click", () => { store.draft.pop(); showDraft(); });
+$("wp-clear").addEventListener("click", () => { store.draft = []; showDraft(); selectMode(mapView.mode); });
+$("btn-explore").addEventListener("click", async () => {
+  try { const m = await post("/api/missions", { kind: "explore" }); toast(`exploring (mission ${m.id})`); }
+  catch (err) { toast(`explore refused: ${err.detail || err.message}`, true); }
+});
+$("btn-cancel-mission").addEventListener("click", async () => {
+  const m = store.status && store.status.mission;
+  if (!m) return;
+  try { await del(`/api/missions/${encodeURIComponent(m.id)}`); toast(`mission ${m.id} cancelled`); }
+  catch (err) { toast(`cancel: ${err.detail || err.message}`, true); }
+});
 $("btn-fit").addEventListener("click", () => { mapView.autoFit = true; mapView.fit(); });
 $("btn-follow").addEventListener("click", () => {
   mapView.follow = !mapView.follow;
@@ -118,7 +163,13 @@ link.on("pid", (m) => { store.pid = m.gains; pid.setGains(m.gains); });
 link.on("motion", (m) => { store.motion = m; pid.showMotion(m); });
 link.on("nodes", (m) => { store.nodes = m.nodes; store.nodesAt = performance.now(); showNodes(m.nodes); });
 link.on("rates", (m) => { store.rates = m; showRates(m); });
-link.on("status", (m) => { store.status = m; showStatus(m); });
+link.on("status", (m) => {
+  store.status = m;
+  showStatus(m);
+  const active = m.mission && (m.mission.state === "active" || m.mission.state === "pending");
+  $("btn-cancel-mission").classList.toggle("hidden", !active);
+  mapView.invalidate();
+});
 link.on("error", (m) => toast(`server: ${m.message}`, true));
 
 // the pose readout at a few Hz (poses arrive at up to 30 Hz per source)

@@ -130,6 +130,7 @@ export class MapView {
       if (ev.type === "pointercancel") { this.dirty = true; return; }
       if (g.kind === "aim") {
         if (g.mode === "pose") this.actions.setPose(g.x, g.y, g.theta ?? this.currentTheta());
+        else if (g.mode === "waypoints") this.actions.addWaypoint(g.x, g.y, g.theta);
         else this.actions.setGoal(g.x, g.y, g.theta);
       }
       this.dirty = true;
@@ -184,6 +185,7 @@ export class MapView {
     if (this.layers.traces) for (const src of ["truth", "odometry", "slam"]) if (this.layers[src]) this.drawTrace(src);
     if (this.layers.path) this.drawPath();
     if (this.layers.scan) this.drawScan();
+    this.drawWaypoints();
     this.drawGoal(this.store.goal, COLORS.goal);
     for (const src of ["truth", "odometry", "slam"]) if (this.layers[src] && this.store.poses[src]) this.drawRobot(this.store.poses[src], COLORS[src]);
     this.drawGesture();
@@ -316,10 +318,50 @@ export class MapView {
     ctx.setLineDash([]);
   }
 
+  // The running mission's waypoints (reached ones filled) and the draft being placed.
+  drawWaypoints() {
+    const m = this.store.status && this.store.status.mission;
+    const live = m && m.kind === "waypoints" && (m.state === "active" || m.state === "pending") ? m.waypoints || [] : [];
+    this.drawWaypointList(live.map((w) => ({ ...w, done: w.reached === true })), "#2dd4bf");
+    this.drawWaypointList(this.store.draft, "#e879f9", true);
+  }
+
+  drawWaypointList(list, color, dashed = false) {
+    if (!list.length) return;
+    const ctx = this.ctx;
+    ctx.strokeStyle = color;
+    ctx.lineWidth = 1.5;
+    ctx.setLineDash(dashed ? [5, 4] : []);
+    ctx.beginPath();
+    list.forEach((w, i) => {
+      const [sx, sy] = this.toScreen(w.x, w.y);
+      if (i === 0) ctx.moveTo(sx, sy); else ctx.lineTo(sx, sy);
+    });
+    ctx.stroke();
+    ctx.setLineDash([]);
+    ctx.font = "bold 11px system-ui, sans-serif";
+    ctx.textAlign = "center";
+    ctx.textBaseline = "middle";
+    list.forEach((w, i) => {
+      const [sx, sy] = this.toScreen(w.x, w.y);
+      ctx.fillStyle = w.done ? color : "#0d1118";
+      ctx.strokeStyle = color;
+      ctx.beginPath(); ctx.arc(sx, sy, 9, 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
+      if (w.theta !== null && w.theta !== undefined && Number.isFinite(w.theta)) {
+        ctx.beginPath(); ctx.moveTo(sx + 9 * Math.cos(w.theta), sy - 9 * Math.sin(w.theta));
+        ctx.lineTo(sx + 20 * Math.cos(w.theta), sy - 20 * Math.sin(w.theta)); ctx.stroke();
+      }
+      ctx.fillStyle = w.done ? "#0d1118" : color;
+      ctx.fillText(String(i + 1), sx, sy + 0.5);
+    });
+    ctx.textBaseline = "alphabetic";
+  }
+
   drawGesture() {
     const g = this.gesture;
     if (!g || g.kind !== "aim") return;
     if (g.mode === "pose") this.drawRobot({ x: g.x, y: g.y, theta: g.theta ?? this.currentTheta() }, "#e879f9");
+    else if (g.mode === "waypoints") this.drawGoal({ x: g.x, y: g.y, theta: g.theta }, "#e879f9", true);
     else this.drawGoal({ x: g.x, y: g.y, theta: g.theta }, COLORS.goal, true);
   }
 

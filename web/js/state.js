@@ -17,6 +17,7 @@ export class Store {
     this.motion = null;
     this.pid = null;
     this.scanCount = 0;
+    this.draft = []; // waypoints being placed: [{x, y, theta|null}]
   }
 
   // The pose the robot is believed at: SLAM when running, else odometry, else truth.

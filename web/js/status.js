@@ -27,13 +27,17 @@ export function showStatus(status) {
   const m = status.mission;
   let mission = "idle";
   if (m) {
-    const prog = m.progress !== undefined && m.progress !== null ? ` ${typeof m.progress === "number" && m.progress <= 1 ? Math.round(m.progress * 100) + " %" : JSON.stringify(m.progress)}` : "";
-    mission = `${m.id !== undefined ? `#${m.id} ` : ""}${m.state}${prog}`;
+    const pct = typeof m.progress === "number" ? ` ${Math.round(m.progress * 100)} %` : "";
+    const wp = m.kind === "waypoints" && m.current !== null && m.current !== undefined && m.waypoints
+      ? ` · wp ${m.current + 1}/${m.waypoints.length}` : "";
+    mission = `${m.kind ?? "mission"} ${m.state}${pct}${wp}`;
+    $("mission").title = m.message || "";
   } else if (status.exploration) {
-    mission = `explore ${status.exploration.state}`;
+    mission = `explore ${status.exploration.state ?? ""}`;
   }
   $("mission").textContent = mission;
-  $("slam-mode").textContent = status.slam && status.slam.mode !== undefined ? String(status.slam.mode) : "—";
+  const slam = status.slam;
+  $("slam-mode").textContent = slam && slam.mode !== undefined && slam.mode !== null ? String(slam.mode) : "—";
 }
 
 export function showRates(rates) {
