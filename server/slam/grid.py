@@ -64,11 +64,23 @@ class CoreMap:
             y_m - self.origin_y_m
         ) / self.cell_size_m
 
-    def to_occupancy_grid(self, t_s: float = 0.0) -> OccupancyGrid:
-        """The map in the MBot int8 log-odds convention: -127 free, +127 occupied, 0 unknown."""
-        scaled = (float(UNKNOWN) - self.values.astype(np.float32)) * (127.0 / UNKNOWN)
+    def to_occupancy_grid(self, t_s: float = 0.0, factor: int = 1) -> OccupancyGrid:
+        """The map in the MBot int8 log-odds convention: -127 free, +127 occupied, 0 unknown.
+
+        Args:
+            t_s: Time stamp, s.
+            factor: Cells merged per side (2: half the resolution); a merged cell takes the
+                most obstacle-like of its cells, so thin walls survive.
+        """
+        values = self.values
+        if factor > 1:
+            h, w = (values.shape[0] // factor) * factor, (values.shape[1] // factor) * factor
+            blocks = values[:h, :w].reshape(h // factor, factor, w // factor, factor)
+            values = blocks.min(axis=(1, 3))
+        scaled = (float(UNKNOWN) - values.astype(np.float32)) * (127.0 / UNKNOWN)
         cells = np.clip(np.rint(scaled), -127, 127).astype(np.int8)
-        return OccupancyGrid(cells, self.origin_x_m, self.origin_y_m, self.cell_size_m, t_s)
+        size = self.cell_size_m * max(1, factor)
+        return OccupancyGrid(cells, self.origin_x_m, self.origin_y_m, size, t_s)
 
     @classmethod
     def from_occupancy_grid(cls, grid: OccupancyGrid) -> CoreMap:
@@ -80,6 +92,62 @@ class CoreMap:
     def to_bytes(self) -> bytes:
         """BreezySLAM's 8-bit view, row-major from row 0: 0 obstacle … 255 free, ~127 unknown."""
         return (self.values >> 8).astype(np.uint8).tobytes()
+
+
+@numba.njit(cache=True, nogil=True)
+def _trace_ray(
+    values: MapArray,
+    x0: float,
+    y0: float,
+    end_x: float,
+    end_y: float,
+    is_hit: bool,
+    hole_half_px: float,
+    weight: int,
+    profile: bool,
+) -> int:
+    """Blend one ray into the map: its free part (profile=False) or its hit profile (True)."""
+    height, width = values.shape
+    dx = end_x - x0
+    dy = end_y - y0
+    hit_dist = np.sqrt(dx * dx + dy * dy)
+    if hit_dist < 1e-9:
+        return 0
+    total = hit_dist + hole_half_px if is_hit else hit_dist
+    scale = total / hit_dist
+    steps = int(max(abs(dx * scale), abs(dy * scale))) + 1
+    step_x = dx * scale / steps
+    step_y = dy * scale / steps
+    unit_x = dx / hit_dist
+    unit_y = dy / hit_dist
+    ramp_start = hit_dist - hole_half_px if is_hit else np.inf
+    keep = 256 - weight
+    updates = 0
+    last_ix = -1
+    last_iy = -1
+    for k in range(steps + 1):
+        ix = int(np.floor(x0 + k * step_x))
+        iy = int(np.floor(y0 + k * step_y))
+        if (ix == last_ix and iy == last_iy) or ix < 0 or iy < 0 or ix >= width or iy >= height:
+            continue
+        last_ix = ix
+        last_iy = iy
+        # Distance of the cell's centre along the ray (not of the sample point), so the
+        # profile is not shifted by where the ray happens to enter each cell.
+        d = (ix + 0.5 - x0) * unit_x + (iy + 0.5 - y0) * unit_y
+        if d < ramp_start:
+            if profile:
+                continue
+            target = float(FREE)
+        elif not profile:
+            break
+        elif d <= hit_dist:
+            target = FREE + (OBSTACLE - FREE) * min((d - ramp_start) / hole_half_px, 1.0)
+        else:
+            target = OBSTACLE + (FREE - OBSTACLE) * min((d - hit_dist) / hole_half_px, 1.0)
+        values[iy, ix] = (keep * int(values[iy, ix]) + weight * int(target)) >> 8
+        updates += 1
+    return updates
 
 
 @numba.njit(cache=True, nogil=True)
@@ -113,44 +181,27 @@ def map_update(
     Returns:
         The number of cell updates.
     """
-    height, width = values.shape
     updates = 0
-    for i in range(origin_x_px.shape[0]):
-        weight = quality if is_hit[i] else free_quality
-        if weight <= 0:
-            continue
-        keep = 256 - weight
-        x0 = origin_x_px[i]
-        y0 = origin_y_px[i]
-        dx = end_x_px[i] - x0
-        dy = end_y_px[i] - y0
-        hit_dist = np.sqrt(dx * dx + dy * dy)
-        if hit_dist < 1e-9:
-            continue
-        total = hit_dist + hole_half_px if is_hit[i] else hit_dist
-        scale = total / hit_dist
-        steps = int(max(abs(dx * scale), abs(dy * scale))) + 1
-        step_x = dx * scale / steps
-        step_y = dy * scale / steps
-        step_d = total / steps
-        ramp_start = hit_dist - hole_half_px
-        for k in range(steps + 1):
-            ix = int(np.floor(x0 + k * step_x))
-            iy = int(np.floor(y0 + k * step_y))
-            if ix < 0 or iy < 0 or ix >= width or iy >= height:
+    # Two passes: every ray's free part first, then every hit's profile, so that the free part
+    # of one beam never erodes the obstacle profile of another from the same scan (at grazing
+    # incidence that erosion shifts each wall's minimum away from the robot and biases the pose).
+    for phase in range(2):
+        for i in range(origin_x_px.shape[0]):
+            if phase == 1 and not is_hit[i]:
                 continue
-            d = k * step_d
-            if not is_hit[i] or d < ramp_start:
-                target = float(FREE)
-            elif d <= hit_dist:
-                frac = (d - ramp_start) / hole_half_px
-                target = FREE + (OBSTACLE - FREE) * min(frac, 1.0)
-            else:
-                frac = (d - hit_dist) / hole_half_px
-                target = OBSTACLE + (FREE - OBSTACLE) * min(frac, 1.0)
-            old = int(values[iy, ix])
-            values[iy, ix] = (keep * old + weight * int(target)) >> 8
-            updates += 1
+            weight = quality if is_hit[i] else free_quality
+            if weight > 0:
+                updates += _trace_ray(
+                    values,
+                    origin_x_px[i],
+                    origin_y_px[i],
+                    end_x_px[i],
+                    end_y_px[i],
+                    is_hit[i],
+                    hole_half_px,
+                    weight,
+                    phase == 1,
+                )
     return updates
 
 
@@ -188,6 +239,39 @@ def scan_score(
         else:
             total += values[iy, ix]
     return total
+
+
+@numba.njit(cache=True, nogil=True)
+def scan_score_bilinear(
+    values: MapArray,
+    hit_x_px: npt.NDArray[np.float64],
+    hit_y_px: npt.NDArray[np.float64],
+    x_px: float,
+    y_px: float,
+    theta_rad: float,
+) -> int:
+    """`scan_score` with the map interpolated bilinearly between cell centres.
+
+    Smooth in the pose, so the search is not limited to whole cells (4 reads per hit).
+    """
+    height, width = values.shape
+    c = np.cos(theta_rad)
+    s = np.sin(theta_rad)
+    total = 0.0
+    for i in range(hit_x_px.shape[0]):
+        fx = x_px + c * hit_x_px[i] - s * hit_y_px[i] - 0.5
+        fy = y_px + s * hit_x_px[i] + c * hit_y_px[i] - 0.5
+        ix = int(np.floor(fx))
+        iy = int(np.floor(fy))
+        if ix < 0 or iy < 0 or ix >= width - 1 or iy >= height - 1:
+            total += FREE
+            continue
+        ax = fx - ix
+        ay = fy - iy
+        low = (1.0 - ax) * values[iy, ix] + ax * values[iy, ix + 1]
+        high = (1.0 - ax) * values[iy + 1, ix] + ax * values[iy + 1, ix + 1]
+        total += (1.0 - ay) * low + ay * high
+    return int(total * 16.0)
 
 
 @numba.njit(cache=True, nogil=True)

@@ -14,7 +14,7 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
-from server.slam.grid import MapArray, scan_score
+from server.slam.grid import MapArray, scan_score, scan_score_bilinear
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _MIX1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -62,6 +62,7 @@ def rmhc_search(
     max_iter: int,
     halve_after: int,
     state: npt.NDArray[np.uint64],
+    bilinear: bool,
 ) -> tuple[float, float, float, int, int]:
     """Search the pose whose hits best fit the map.
 
@@ -74,6 +75,7 @@ def rmhc_search(
         max_iter: Rejections after which the search stops.
         halve_after: Consecutive rejections after which the sigmas are halved.
         state: (1,) uint64 generator state, advanced in place.
+        bilinear: Score with the map interpolated between cells (else the cell under each hit).
 
     Returns:
         (x_px, y_px, theta_rad, best score, number of poses scored).
@@ -81,7 +83,10 @@ def rmhc_search(
     best_x = start_x_px
     best_y = start_y_px
     best_t = start_theta_rad
-    best = scan_score(values, hit_x_px, hit_y_px, best_x, best_y, best_t)
+    if bilinear:
+        best = scan_score_bilinear(values, hit_x_px, hit_y_px, best_x, best_y, best_t)
+    else:
+        best = scan_score(values, hit_x_px, hit_y_px, best_x, best_y, best_t)
     sxy = sigma_xy_px
     sth = sigma_theta_rad
     rejected = 0
@@ -93,7 +98,10 @@ def rmhc_search(
         cx = best_x + sxy * n0
         cy = best_y + sxy * n1
         ct = best_t + sth * n2
-        score = scan_score(values, hit_x_px, hit_y_px, cx, cy, ct)
+        if bilinear:
+            score = scan_score_bilinear(values, hit_x_px, hit_y_px, cx, cy, ct)
+        else:
+            score = scan_score(values, hit_x_px, hit_y_px, cx, cy, ct)
         evaluated += 1
         if score < best:
             best = score

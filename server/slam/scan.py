@@ -16,6 +16,7 @@ import numpy.typing as npt
 
 from botlab.types import LidarScan, Pose2D
 from server.slam.config import SlamConfig
+from server.slam.timeline import PoseTimeline
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -84,6 +85,26 @@ def twist_between(previous: Pose2D, current: Pose2D) -> BodyTwist:
         return BodyTwist()
     ux, uy, w = se2_log(current.relative_to(previous))
     return BodyTwist(ux / dt, uy / dt, w / dt)
+
+
+def sweep_twist(
+    odometry: PoseTimeline, scan: LidarScan, fallback_period_s: float
+) -> BodyTwist | None:
+    """The body twist over the scan's own sweep, from odometry (None if odometry lacks it).
+
+    The sweep runs from the earliest beam time (or `fallback_period_s` before `scan.t` when the
+    scan has no usable times) to `scan.t`.
+    """
+    times = np.asarray(scan.times_s, dtype=np.float64)
+    start = scan.t - fallback_period_s
+    if times.size and np.all(np.isfinite(times)):
+        earliest = float(times.min())
+        if 0.01 < scan.t - earliest <= 2.0 * fallback_period_s:
+            start = earliest
+    begin, end = odometry.at(start), odometry.at(scan.t)
+    if begin is None or end is None:
+        return None
+    return twist_between(begin, end)
 
 
 def _beam_times(scan: LidarScan, config: SlamConfig) -> FloatArray:

@@ -12,7 +12,7 @@ odometry jumps are counted in `SlamStats` and SLAM goes on.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -24,6 +24,8 @@ from server.slam.scan import BodyTwist, PreparedScan, prepare_scan, twist_betwee
 
 POOR_MATCHES_BEFORE_FORCED_UPDATE = 5
 """After this many poor matches in a row the map is updated anyway (new ground, not a jump)."""
+CLOCK_RESTART_S = 10.0
+"""A scan this much older than the last one means the sender's clock restarted (not stale)."""
 RETRY_SIGMA_FACTOR = 3.0
 """A poor match is searched again from the prediction with sigmas this much wider."""
 
@@ -41,6 +43,8 @@ class SlamStats:
         odometry_jumps: Odometry steps too long to be real motion (ignored).
         poor_matches: Matches with too few hits on believed obstacles.
         evaluated_poses: Poses scored by the search in all.
+        clock_restarts: Times the scan clock jumped far back (a restarted bot or log).
+        last_match_ratio: Fraction of the last matched scan's hits on believed obstacles.
     """
 
     scans: int = 0
@@ -51,7 +55,8 @@ class SlamStats:
     odometry_jumps: int = 0
     poor_matches: int = 0
     evaluated_poses: int = 0
-    last_match_ratio: float = field(default=0.0)
+    clock_restarts: int = 0
+    last_match_ratio: float = 0.0
 
 
 class CoreSlam:
@@ -95,29 +100,43 @@ class CoreSlam:
         mode: SlamMode | None = None,
         grid: OccupancyGrid | None = None,
         pose: Pose2D | None = None,
+        retain_pose: bool = True,
     ) -> None:
-        """Start again: a blank map (or `grid`), a new mode, the pose kept unless given.
+        """Start again: a blank map (or `grid`), a new mode, the pose kept unless told.
 
         Args:
             mode: The new mode; None keeps the current one.
             grid: A map to localize on (e.g. loaded from a file); None starts blank.
-            pose: The pose to restart from; None keeps the current estimate.
+            pose: The pose to restart from; None keeps the current estimate (or, without
+                `retain_pose`, the initial pose / the next odometry pose).
+            retain_pose: Keep the current pose estimate.
         """
         if mode is not None:
             self.mode = mode
         self.map = CoreMap.from_occupancy_grid(grid) if grid is not None else self._blank_map()
         self._map_empty = grid is None
+        self._poor_in_a_row = 0
+        self._last_t = -math.inf
+        self._last_odom = None
         if pose is not None:
             self.pose = pose
-        self._poor_in_a_row = 0
+            self._started = True
+        elif not retain_pose:
+            self.pose = self._initial_pose or Pose2D()
+            self._started = False
 
     def load_grid(self, grid: OccupancyGrid) -> None:
         """Replace the map by `grid` (MBot int8 convention), keeping mode and pose."""
         self.reset(grid=grid)
 
-    def occupancy_grid(self, t_s: float | None = None) -> OccupancyGrid:
-        """The map in the MBot int8 log-odds convention (-127 free … +127 occupied, 0 unknown)."""
-        return self.map.to_occupancy_grid(self.pose.t if t_s is None else t_s)
+    def occupancy_grid(self, t_s: float | None = None, factor: int = 1) -> OccupancyGrid:
+        """The map in the MBot int8 log-odds convention (-127 free … +127 occupied, 0 unknown).
+
+        Args:
+            t_s: Time stamp, s (default: the last scan's).
+            factor: Cells merged per side for a coarser copy (see `CoreMap.to_occupancy_grid`).
+        """
+        return self.map.to_occupancy_grid(self.pose.t if t_s is None else t_s, factor)
 
     def map_bytes(self) -> bytes:
         """The map as BreezySLAM's 8-bit bytes (0 obstacle … 255 free), row 0 first."""
@@ -137,7 +156,14 @@ class CoreSlam:
             The pose of the robot at `scan.t` in the map frame.
         """
         self.stats.scans += 1
-        if not math.isfinite(scan.t) or scan.t <= self._last_t:
+        if not math.isfinite(scan.t):
+            self.stats.stale += 1
+            return self.pose
+        if scan.t < self._last_t - CLOCK_RESTART_S:
+            self.stats.clock_restarts += 1
+            self._last_t = -math.inf
+            self._last_odom = None
+        if scan.t <= self._last_t:
             self.stats.stale += 1
             return self.pose
         if odom_pose is not None and not _finite_pose(odom_pose):
@@ -233,6 +259,7 @@ class CoreSlam:
             int(widen * c.max_search_iter),
             c.halve_after,
             self._rng,
+            c.bilinear_score,
         )
         self.stats.evaluated_poses += evaluated
         pose = Pose2D(

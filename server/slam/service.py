@@ -1,0 +1,179 @@
+"""The real-time side of the SLAM node, pure: newest scan only, odometry at scan time, map rate.
+
+The LCM node feeds messages in (`on_scan`, `on_odometry`, `on_reset`) and calls `step(now_s)`
+in its loop; `step` processes at most the newest waiting scan and returns what to publish.
+Older waiting scans are dropped and counted, so the node never builds a backlog. Wall time
+(`now_s`) is passed in; it only paces the map publication and the wait for odometry.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from botlab.types import LidarScan, OccupancyGrid, Pose2D
+from server.slam.config import MAEBOT_NODE, SlamConfig, SlamMode
+from server.slam.scan import sweep_twist
+from server.slam.slam import CoreSlam
+from server.slam.timeline import PoseTimeline
+
+MODE_BY_CODE: dict[int, SlamMode] = {
+    0: "mapping_only",
+    1: "action_only",
+    2: "localization_only",
+    3: "full_slam",
+}
+"""mbot_slam_reset_t.slam_mode codes."""
+CODE_BY_MODE: dict[SlamMode, int] = {mode: code for code, mode in MODE_BY_CODE.items()}
+
+
+@dataclass(frozen=True)
+class ServiceConfig:
+    """Pacing of the node.
+
+    Attributes:
+        map_period_s: Wall time between two map publications, s (≥ 1 Hz by default).
+        status_period_s: Wall time between two status publications, s.
+        odometry_wait_s: How long a scan may wait for odometry that reaches its time, s.
+        empty_scan_beams: Scans with fewer beams than this are dropped as empty.
+        map_publish_cell_m: Cell size of the published map, m: SLAM's cells are merged to get
+            as close to it as a whole factor allows (the MBot publishes 2.5 cm cells).
+    """
+
+    map_period_s: float = 1.0
+    status_period_s: float = 1.0
+    odometry_wait_s: float = 0.05
+    empty_scan_beams: int = 1
+    map_publish_cell_m: float = 0.025
+
+
+@dataclass
+class ServiceCounters:
+    """What the node dropped, beyond `SlamStats`.
+
+    Attributes:
+        scans_in: Scans received.
+        stale_dropped: Waiting scans replaced by a newer one before they were processed.
+        empty_dropped: Scans with no beams.
+        odometry_in: Odometry poses received.
+        odometry_rejected: Odometry poses out of order, repeated or not finite.
+        resets: Resets applied.
+        reset_errors: Resets refused (unknown mode, unreadable map).
+    """
+
+    scans_in: int = 0
+    stale_dropped: int = 0
+    empty_dropped: int = 0
+    odometry_in: int = 0
+    odometry_rejected: int = 0
+    resets: int = 0
+    reset_errors: int = 0
+
+
+@dataclass
+class StepOutput:
+    """What to publish after one `step`."""
+
+    pose: Pose2D | None = None
+    grid: OccupancyGrid | None = None
+    status: tuple[SlamMode, str] | None = None
+
+
+@dataclass
+class SlamService:
+    """SLAM with the node's real-time policy.
+
+    Args:
+        config: SLAM parameters.
+        service: Pacing.
+        mode: Start mode.
+        initial_pose: SLAM's start pose (None: the first odometry pose).
+    """
+
+    config: SlamConfig = MAEBOT_NODE
+    service: ServiceConfig = field(default_factory=ServiceConfig)
+    mode: SlamMode = "full_slam"
+    initial_pose: Pose2D | None = None
+
+    def __post_init__(self) -> None:
+        self.slam = CoreSlam(self.config, mode=self.mode, initial_pose=self.initial_pose)
+        self.odometry = PoseTimeline(max_gap_s=0.5, max_extrapolation_s=0.05, max_length=1000)
+        self.counters = ServiceCounters()
+        self.map_path = ""
+        self._pending: LidarScan | None = None
+        self._pending_since = 0.0
+        self._last_map_s = -1e18
+        self._last_status_s = -1e18
+        self._force_map = True
+
+    def on_scan(self, scan: LidarScan, now_s: float) -> None:
+        """A scan arrived; it replaces (and counts) any scan still waiting."""
+        self.counters.scans_in += 1
+        if len(scan) < self.service.empty_scan_beams:
+            self.counters.empty_dropped += 1
+            return
+        if self._pending is not None:
+            self.counters.stale_dropped += 1
+        self._pending = scan
+        self._pending_since = now_s
+
+    def on_odometry(self, pose: Pose2D) -> None:
+        """An odometry pose arrived (out-of-order or non-finite ones are counted and dropped)."""
+        self.counters.odometry_in += 1
+        last = self.odometry.last
+        if last is not None and pose.t < last.t - 10.0:
+            self.odometry.clear()  # the bot's clock restarted
+        if not self.odometry.append(pose):
+            self.counters.odometry_rejected += 1
+
+    def on_reset(
+        self, mode_code: int, grid: OccupancyGrid | None, map_path: str, retain_pose: bool
+    ) -> bool:
+        """Switch mode and reset the map (to `grid` for localization); False if refused."""
+        mode = MODE_BY_CODE.get(mode_code)
+        if mode is None or (mode == "localization_only" and grid is None):
+            self.counters.reset_errors += 1
+            return False
+        self.slam.reset(mode=mode, grid=grid, retain_pose=retain_pose)
+        self.map_path = map_path if grid is not None else ""
+        self._pending = None
+        self._force_map = True
+        self._last_status_s = -1e18
+        self.counters.resets += 1
+        return True
+
+    def step(self, now_s: float) -> StepOutput:
+        """Process the newest waiting scan if its odometry is in, and pace map and status."""
+        out = StepOutput()
+        scan = self._pending
+        if scan is not None and self._odometry_ready(scan, now_s):
+            self._pending = None
+            odom = self.odometry.at(scan.t)
+            twist = sweep_twist(self.odometry, scan, self.config.scan_period_s) if odom else None
+            out.pose = self.slam.update(scan, odom, twist)
+        due = now_s - self._last_map_s >= self.service.map_period_s
+        if self._force_map or (due and self.slam.stats.processed):
+            out.grid = self.slam.occupancy_grid(factor=self.publish_factor)
+            self._last_map_s = now_s
+            self._force_map = False
+        if now_s - self._last_status_s >= self.service.status_period_s:
+            out.status = (self.slam.mode, self.map_path)
+            self._last_status_s = now_s
+        return out
+
+    @property
+    def publish_factor(self) -> int:
+        """Cells merged per side in the published map."""
+        cell = self.slam.map.cell_size_m
+        return max(1, round(self.service.map_publish_cell_m / cell))
+
+    def _odometry_ready(self, scan: LidarScan, now_s: float) -> bool:
+        last = self.odometry.last
+        if last is None or last.t >= scan.t:
+            return True
+        return now_s - self._pending_since >= self.service.odometry_wait_s
+
+    def counters_dict(self) -> dict[str, int | float]:
+        """All counters (service and SLAM) for logs and status."""
+        merged: dict[str, int | float] = dict(vars(self.counters))
+        merged.update({f"slam_{k}": v for k, v in vars(self.slam.stats).items()})
+        return merged
