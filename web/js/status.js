@@ -4,6 +4,9 @@ import { post, toast } from "./api.js";
 
 // Channels shown first in the status bar, in this order; any others follow.
 const MAIN_CHANNELS = ["LIDAR", "MBOT_ODOMETRY", "SLAM_POSE", "SLAM_MAP", "TRUE_POSE", "WHEEL_TELEMETRY", "CONTROLLER_PATH"];
+// Channels that should always carry traffic when the bot is up (red at 0 Hz); the others are
+// sent on change (a path, a status) and are only dimmed.
+const PERIODIC = new Set(["LIDAR", "MBOT_ODOMETRY", "WHEEL_TELEMETRY", "MBOT_ENCODERS", "MBOT_IMU"]);
 const $ = (id) => document.getElementById(id);
 
 export function showConnection(state, detail = "") {
@@ -52,7 +55,7 @@ export function showRates(rates) {
   const silent = Object.keys(ch).filter((n) => !names.includes(n)).sort();
   const items = names.map((n) => {
     const el = document.createElement("span");
-    el.className = live(n) ? "rate" : "rate stale";
+    el.className = live(n) ? "rate" : PERIODIC.has(n) ? "rate stale" : "rate idle";
     el.dataset.channel = n;
     const name = document.createElement("span");
     name.className = "ch";
