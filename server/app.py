@@ -118,6 +118,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         runtime = build_runtime(settings)
         app.state.runtime = runtime
         runtime.bridge.subscribe()
+        runtime.bridge.start()
         runtime.bus.start()
         runtime.bridge.broadcast_nodes(runtime.supervisor.public())
         ticker = asyncio.create_task(runtime.bridge.run_ticker(runtime.commands.mission_tick))
@@ -140,6 +141,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             with contextlib.suppress(asyncio.CancelledError):
                 await ticker
             runtime.bus.stop()
+            runtime.bridge.stop()
             for outbox in runtime.hub.clients:
                 runtime.hub.disconnect(outbox)
 

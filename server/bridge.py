@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -22,7 +24,6 @@ from scipy import ndimage
 from botlab import channels as ch
 from botlab.bus import Bus
 from botlab.codec import (
-    grid_from_lcm,
     path_from_lcm,
     pose_from_lcm,
     scan_from_lcm,
@@ -37,7 +38,6 @@ from lcmtypes import (
     mbot_encoders_t,
     mbot_imu_t,
     motion_status_t,
-    occupancy_grid_t,
     odometry_status_t,
     path2D_t,
     pid_gains_t,
@@ -48,6 +48,7 @@ from lcmtypes import (
     wheel_telemetry_t,
 )
 from server.config import Settings
+from server.fastcodec import GridDecoder
 from server.frames import (
     PoseSource,
     finite,
@@ -97,18 +98,92 @@ def _name(names: tuple[str, ...], value: int) -> str:
     return names[value] if 0 <= value < len(names) else f"unknown({value})"
 
 
-def cspace_cells(
-    grid: OccupancyGrid, occupied_logodds: int, radius_m: float, keepaway_m: float
-) -> npt.NDArray[np.uint8]:
-    """C-space overlay of a grid: 1 within `radius_m` of an occupied cell, 2 in the band beyond."""
-    occupied = grid.cells > occupied_logodds
+@dataclass(frozen=True)
+class CSpaceParams:
+    """C-space overlay parameters: wall threshold (log-odds), radii (m)."""
+
+    occupied_logodds: int
+    radius_m: float
+    clearance_m: float
+
+    @classmethod
+    def from_settings(cls, s: Settings) -> CSpaceParams:
+        """The settings' values, or the planner's defaults where they are None."""
+        try:
+            from server.planning.config import PlannerConfig
+
+            cfg = PlannerConfig()
+            defaults = (cfg.occupied_threshold, cfg.inflation_radius_m, cfg.clearance_distance_m)
+        except ImportError:  # the planner package is optional for the server
+            defaults = (s.map_occupied_logodds, 0.1, 0.2)
+        return cls(
+            defaults[0] if s.cspace_occupied_logodds is None else s.cspace_occupied_logodds,
+            defaults[1] if s.cspace_robot_radius_m is None else s.cspace_robot_radius_m,
+            defaults[2] if s.cspace_clearance_m is None else s.cspace_clearance_m,
+        )
+
+
+def _squared_distance_cells(walls: npt.NDArray[np.bool_]) -> npt.NDArray[np.float64]:
+    try:
+        from server.planning.cspace import squared_distance_cells
+    except ImportError:
+        dist = ndimage.distance_transform_edt(~walls)
+        return np.asarray(dist, dtype=np.float64) ** 2
+    return squared_distance_cells(walls)
+
+
+def cspace_cells(grid: OccupancyGrid, params: CSpaceParams) -> npt.NDArray[np.uint8]:
+    """C-space overlay of a grid: 1 within `radius_m` of a wall, 2 closer than `clearance_m`."""
+    walls = np.asarray(grid.cells > params.occupied_logodds)
     out = np.zeros(grid.cells.shape, dtype=np.uint8)
-    if not occupied.any():
+    if not walls.any():
         return out
-    dist_m = ndimage.distance_transform_edt(~occupied) * grid.cell_size_m
-    out[dist_m <= radius_m + keepaway_m] = 2
-    out[dist_m <= radius_m] = 1
+    sq = _squared_distance_cells(walls)
+    cell2 = grid.cell_size_m**2
+    out[sq * cell2 < params.clearance_m**2] = 2
+    out[sq * cell2 <= params.radius_m**2 + 1e-12] = 1
     return out
+
+
+class CSpaceWorker:
+    """Computes the C-space overlay off the LCM thread; only the newest map waits its turn."""
+
+    def __init__(self, compute: Callable[[OccupancyGrid], None]) -> None:
+        self._compute = compute
+        self._pending: OccupancyGrid | None = None
+        self._lock = threading.Lock()
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def submit(self, grid: OccupancyGrid) -> None:
+        with self._lock:
+            self._pending = grid
+        self._wake.set()
+
+    def start(self) -> None:
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="cspace", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._wake.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+            self._thread = None
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self._wake.wait()
+            self._wake.clear()
+            with self._lock:
+                grid, self._pending = self._pending, None
+            if grid is not None and not self._stop.is_set():
+                try:
+                    self._compute(grid)
+                except Exception:
+                    log.exception("C-space overlay failed")
 
 
 class Bridge:
@@ -139,6 +214,15 @@ class Bridge:
         self._wheels_pending: list[tuple[float, ...]] = []
         self._status_dirty = True
         self._last_status = ""
+        self.cspace_params = CSpaceParams.from_settings(settings)
+        self.cspace_worker = CSpaceWorker(self._update_cspace)
+
+    def start(self) -> None:
+        """Start the C-space worker (the bus thread is the app's)."""
+        self.cspace_worker.start()
+
+    def stop(self) -> None:
+        self.cspace_worker.stop()
 
     def subscribe(self) -> None:
         """Subscribe every channel the ground station shows."""
@@ -146,7 +230,7 @@ class Bridge:
         for channel in POSE_CHANNELS:
             sub(channel, pose2D_t, self._pose_handler(channel))
         sub(ch.LIDAR, lidar_t, self._on_lidar)
-        sub(ch.SLAM_MAP, occupancy_grid_t, self._on_map)
+        sub(ch.SLAM_MAP, GridDecoder, self._on_map)
         sub(ch.CONTROLLER_PATH, path2D_t, self._on_path)
         sub(ch.MBOT_VEL, twist2D_t, self._on_velocity)
         sub(ch.WHEEL_TELEMETRY, wheel_telemetry_t, self._on_wheels)
@@ -188,22 +272,22 @@ class Bridge:
             self.hub.broadcast(scan_frame(scan, pose), "scan", sticky=True)
             self.state.notify("scan")
 
-    def _on_map(self, msg: Any) -> None:
-        grid = grid_from_lcm(msg)
-        s = self.settings
-        cspace = cspace_cells(
-            grid, s.map_occupied_logodds, s.cspace_robot_radius_m, s.cspace_keepaway_m
-        )
+    def _on_map(self, grid: OccupancyGrid) -> None:
         with self.state.lock:
             previous = self.state.map.version if self.state.map is not None else 0
             layer = self.state.set_map(grid)
             if layer.version != previous:
                 self.hub.broadcast_map(layer, "map")
                 self.state.notify("map")
-            previous_c = self.state.cspace.version if self.state.cspace is not None else 0
-            clayer = self.state.set_cspace(cspace, grid)
-            if clayer.version != previous_c:
-                self.hub.broadcast_map(clayer, "cspace")
+                self.cspace_worker.submit(grid)
+
+    def _update_cspace(self, grid: OccupancyGrid) -> None:
+        cells = cspace_cells(grid, self.cspace_params)
+        with self.state.lock:
+            previous = self.state.cspace.version if self.state.cspace is not None else 0
+            layer = self.state.set_cspace(cells, grid)
+            if layer.version != previous:
+                self.hub.broadcast_map(layer, "cspace")
                 self.state.notify("cspace")
 
     def _on_path(self, msg: Any) -> None:

@@ -126,10 +126,14 @@ class Settings(BaseSettings):
     """Cells above this log-odds are occupied in map.pgm / C-space."""
     map_free_logodds: Annotated[int, Field(ge=-127, le=127)] = -10
     """Cells below this log-odds are free in map.pgm."""
-    cspace_robot_radius_m: Annotated[float, Field(gt=0, le=2)] = 0.1
-    """C-space overlay: cells this close to an obstacle are obstacle, m."""
-    cspace_keepaway_m: Annotated[float, Field(ge=0, le=2)] = 0.1
-    """C-space overlay: a further band this wide is keep-away, m."""
+    cspace_robot_radius_m: Annotated[float, Field(gt=0, le=2)] | None = None
+    """C-space overlay: cells this close to a wall are obstacle (1), m; None: the planner's
+    `inflation_radius_m` (server/planning/config.py), so the overlay shows what it plans on."""
+    cspace_clearance_m: Annotated[float, Field(ge=0, le=4)] | None = None
+    """C-space overlay: cells closer than this to a wall (and not obstacle) are keep-away (2),
+    m; None: the planner's `clearance_distance_m`."""
+    cspace_occupied_logodds: Annotated[int, Field(ge=-127, le=127)] | None = None
+    """C-space overlay: wall cells have log-odds above this; None: the planner's threshold."""
 
     max_vx_m_s: Annotated[float, Field(gt=0, le=5)] = 1.0
     """Largest teleop forward speed accepted, m/s."""

@@ -234,3 +234,26 @@ def test_a_client_that_never_reads_does_not_stall_the_others(
     assert during["rates"]["LIDAR"] > 0 and during["dropped_total"] == 0
     # the vanished clients are cleaned up and the server still answers
     wait_for(lambda: server_state(result["port"])["ws"]["clients"] == 0, 10.0)
+
+
+def test_cspace_overlay_grows_the_walls(client: TestClient, publisher: Bus) -> None:
+    cells = np.full((60, 60), -100, dtype=np.int8)
+    cells[30, 30] = 127  # one wall cell in the middle, 5 cm cells
+    publisher.publish("SLAM_MAP", grid_to_lcm(grid(cells, 1.0)))
+    wait_for(lambda: client.get("/api/map").status_code == 200)
+    with client.websocket_connect("/ws") as ws:
+        frames = receive_until(
+            ws, lambda f: isinstance(f, tuple) and f[0]["type"] == "cspace", limit=400
+        )
+    header, data = frames[-1]
+    assert header["tag"] == 2 and header["full"] and (header["width"], header["height"]) == (60, 60)
+    overlay = np.frombuffer(data, np.uint8).reshape(60, 60)
+    settings = client.app.state.runtime.bridge.cspace_params  # type: ignore[attr-defined]
+    radius_cells = settings.radius_m / 0.05
+    clearance_cells = settings.clearance_m / 0.05
+    rows, cols = np.mgrid[0:60, 0:60]
+    dist = np.hypot(rows - 30, cols - 30)
+    assert (overlay[dist <= radius_cells - 1e-6] == 1).all()
+    assert (overlay[(dist > radius_cells + 1e-6) & (dist < clearance_cells - 1e-6)] == 2).all()
+    assert (overlay[dist > clearance_cells + 1e-6] == 0).all()
+    assert overlay[0, 0] == 0 and overlay[30, 30] == 1
