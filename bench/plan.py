@@ -106,6 +106,9 @@ def bench_grid(name: str, grid: OccupancyGrid) -> None:
     s_xy, g_xy = grid_to_world(space, *start), grid_to_world(space, *goal)
     result = plan(space, s_xy, g_xy, CFG)
     ours = median_ms(lambda: plan(space, s_xy, g_xy, CFG), 21)
+    cfg_astar = replace(CFG, jump_points=False)
+    astar_result = plan(space, s_xy, g_xy, cfg_astar)
+    astar_ms = median_ms(lambda: plan(space, s_xy, g_xy, cfg_astar), 11)
     t0 = time.perf_counter()
     ref_cost = python_astar(space, start, goal)
     py_ms = (time.perf_counter() - t0) * 1e3
@@ -113,15 +116,19 @@ def bench_grid(name: str, grid: OccupancyGrid) -> None:
     keep_ms = median_ms(lambda: plan(keep, s_xy, g_xy, CFG_KEEP_AWAY), 11)
     print(f"\n[{name}] {SIZE}x{SIZE}, {int((~space.blocked).sum())} free cells, {start} -> {goal}")
     print(
-        f"  A* octile, optimal:  median {ours:7.2f} ms  ({result.expansions} expansions, "
-        f"cost {result.cost:.3f}, {len(result.waypoint_cells)} waypoints, "
-        f"{result.length_m:.2f} m)"
+        f"  optimal octile path (jump point search): median {ours:7.2f} ms  "
+        f"({result.expansions} jump points, cost {result.cost:.3f}, "
+        f"{len(result.waypoint_cells)} waypoints, {result.length_m:.2f} m)"
     )
     print(
-        f"  plain-Python A*:            {py_ms:7.1f} ms  (cost {ref_cost:.3f})"
-        f"  ratio {py_ms / ours:6.0f}x"
+        f"  same, plain A* (jump_points=False):      median {astar_ms:7.2f} ms  "
+        f"({astar_result.expansions} expansions, cost {astar_result.cost:.3f})"
     )
-    print(f"  A* with keep-away cost: median {keep_ms:7.2f} ms")
+    print(
+        f"  baseline plain-Python heapq A*:                 {py_ms:7.1f} ms  "
+        f"(cost {ref_cost:.3f})  ratio {py_ms / ours:.0f}x (plain A*: {py_ms / astar_ms:.0f}x)"
+    )
+    print(f"  A* with the default keep-away cost:      median {keep_ms:7.2f} ms")
 
     # no path: wall off the goal's room; the answer must come before any search
     closed = grid.cells.copy()
@@ -142,8 +149,8 @@ def bench_grid(name: str, grid: OccupancyGrid) -> None:
     assert math.isinf(python_astar(walled, start, goal))
     py_none_ms = (time.perf_counter() - t0) * 1e3
     print(
-        f"  no-path answer:      median {none_ms:7.3f} ms   plain-Python A* {py_none_ms:7.1f} ms"
-        f"  ratio {py_none_ms / none_ms:6.0f}x"
+        f"  no-path answer (components):             median {none_ms:7.3f} ms  "
+        f"plain-Python A* {py_none_ms:7.1f} ms  ratio {py_none_ms / none_ms:.0f}x"
     )
 
 

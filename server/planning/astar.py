@@ -11,7 +11,8 @@ far below the 1e-6 relative tolerance the tests check against an independent Dij
 Before any search: a start inside an obstacle moves to the nearest free cell (the seed's BFS fix);
 a goal that is blocked or not connected to the start moves to the nearest connected free cell
 within `goal_search_radius_m`; if there is none the answer is `NoPathFound` at once, from the
-C-space's connected components. The inner loop is compiled with numba (see `_search`).
+C-space's connected components. The inner loop is compiled with numba (see `_search`); without a
+keep-away cost the search is jump point search (`server.planning.jps`), same optimal costs.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
+from server.planning import jps
 from server.planning.config import Heuristic, PlannerConfig
 from server.planning.cspace import BoolArray, CSpace, F32Array
 from server.planning.frames import Cell, cells_to_world, in_bounds, world_to_grid
@@ -75,7 +77,7 @@ class PlanResult:
         goal_cell: Cell the search ended at (after any goal adjustment).
         start_adjusted: True if the start was inside an obstacle and moved.
         goal_adjusted: True if the goal was blocked or unreachable and moved.
-        expansions: Cells expanded by the search.
+        expansions: Cells expanded by the search (jump points, for jump point search).
         occupied_threshold: Log-odds threshold of the C-space planned on.
     """
 
@@ -488,14 +490,19 @@ def plan(
     start, start_adjusted = _fix_start(space, start_cell, cfg)
     goal, goal_adjusted = _fix_goal(space, goal_cell, int(space.labels[start]), cfg)
     w = space.width
-    flat, cost, expansions = _search(
-        space.blocked,
-        space.penalty,
-        start[0] * w + start[1],
-        goal[0] * w + goal[1],
-        HEURISTICS[cfg.heuristic],
-        _TIE_BREAK,
-    )
+    if cfg.jump_points and space.max_penalty == 0.0:
+        flat, cost, expansions = jps.search(
+            space.blocked, start[0] * w + start[1], goal[0] * w + goal[1], _TIE_BREAK
+        )
+    else:
+        flat, cost, expansions = _search(
+            space.blocked,
+            space.penalty,
+            start[0] * w + start[1],
+            goal[0] * w + goal[1],
+            HEURISTICS[cfg.heuristic],
+            _TIE_BREAK,
+        )
     if len(flat) == 0:  # cannot happen when labels are right; kept as a guard
         raise NoPathFound(f"no path from {start} to {goal}")
     cells = np.stack([flat // w, flat % w], axis=1)

@@ -34,6 +34,9 @@ class PlannerConfig:
             `clearance_distance_m`. 0 gives the plain shortest path.
         heuristic: A* heuristic. All three are admissible for the true 1 / sqrt(2) step costs,
             so all give optimal paths; octile is the tightest (fewest expansions).
+        jump_points: Search with jump point search (`server.planning.jps`) when the C-space has no
+            keep-away cost (clearance_weight 0): the same optimal paths, an order of magnitude
+            fewer heap operations. With a keep-away cost, plain A* runs.
         simplify: Replace the cell path by line-of-sight shortcuts (few waypoints). A shortcut
             never enters a cell with a larger keep-away cost than the cells it replaces.
         dynamic_thresholding: When no path exists at `occupied_threshold`, retry with each
@@ -55,6 +58,7 @@ class PlannerConfig:
     clearance_distance_m: float = 0.2
     clearance_weight: float = 2.0
     heuristic: Heuristic = "octile"
+    jump_points: bool = True
     simplify: bool = True
     dynamic_thresholding: bool = False
     dynamic_thresholds: tuple[int, ...] = field(default=(40, 80, 120))

@@ -52,6 +52,7 @@ class CSpace:
         origin_y_m: World y of cell (0, 0)'s corner, m.
         cell_size_m: Cell side, m.
         occupied_threshold: The log-odds threshold these walls were drawn at.
+        max_penalty: Largest keep-away penalty (0: uniform step costs).
     """
 
     blocked: BoolArray
@@ -63,6 +64,7 @@ class CSpace:
     origin_y_m: float
     cell_size_m: float
     occupied_threshold: int
+    max_penalty: float = 0.0
 
     @property
     def width(self) -> int:
@@ -252,4 +254,5 @@ def compute_cspace(
         origin_y_m=float(grid.origin_y_m),
         cell_size_m=float(grid.cell_size_m),
         occupied_threshold=int(threshold),
+        max_penalty=float(penalty.max(initial=0.0)),
     )

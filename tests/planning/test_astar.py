@@ -78,11 +78,16 @@ def check_cell_path(space: CSpace, cells: np.ndarray) -> float:
 
 
 @pytest.mark.parametrize("seed", range(12))
-@pytest.mark.parametrize("heuristic", ["octile", "euclidean", "chebyshev"])
-def test_optimal_against_dijkstra(seed: int, heuristic: str) -> None:
+@pytest.mark.parametrize(
+    ("heuristic", "jump_points"),
+    [("octile", True), ("octile", False), ("euclidean", False), ("chebyshev", False)],
+)
+def test_optimal_against_dijkstra(seed: int, heuristic: str, jump_points: bool) -> None:
+    """Even seeds have no keep-away cost (jump point search unless switched off), odd ones do."""
     grid = random_grid(seed)
     weight = 0.0 if seed % 2 == 0 else 2.5
     cfg = PlannerConfig(
+        jump_points=jump_points,
         inflation_radius_m=0.05,
         clearance_distance_m=0.2,
         clearance_weight=weight,
@@ -98,7 +103,7 @@ def test_optimal_against_dijkstra(seed: int, heuristic: str) -> None:
     costs = reference_costs(space, start)
     reachable = np.argwhere(np.isfinite(costs))
     unreachable = np.argwhere(np.isinf(costs) & ~space.blocked)
-    for goal in reachable[rng.integers(len(reachable), size=4)]:
+    for goal in reachable[rng.integers(len(reachable), size=6)]:
         result = plan(space, grid_to_world(space, *start), grid_to_world(space, *goal), cfg)
         assert result.cost == pytest.approx(costs[tuple(goal)], rel=1e-6, abs=1e-9)
         assert check_cell_path(space, result.cells) == pytest.approx(result.cost, rel=1e-9)
@@ -169,6 +174,7 @@ def test_unreachable_goal_answered_from_components_without_search(
         raise AssertionError("searched although the components say no path")
 
     monkeypatch.setattr(astar, "_search", no_search)
+    monkeypatch.setattr(astar.jps, "search", no_search)
     with pytest.raises(NoPathFound, match="not connected"):
         plan(space, grid_to_world(space, 10, 10), grid_to_world(space, 30, 70), CFG)
 
