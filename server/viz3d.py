@@ -203,7 +203,7 @@ class Viz3D:
         self._scan_t: float | None = None
         self._path_key: tuple[Any, ...] | None = None
         self._goal_key: Pose2D | bool | None = False
-        self._traj_len: dict[str, int] = {}
+        self._traj_key: dict[str, tuple[int, Any]] = {}
         self._robot: Any = None
         self.clicks = 0
         self.refreshes = 0
@@ -335,7 +335,8 @@ class Viz3D:
         self._refresh_scan(scene)
         self._refresh_path(scene)
         self._refresh_goal(scene)
-        self._refresh_trajectories(scene)
+        if self.refreshes % max(1, round(self.config.rate_hz)) == 1 or self.config.rate_hz < 1:
+            self._refresh_trajectories(scene)  # about 1 Hz: traces grow slowly
 
     def _refresh_map(self, scene: Any) -> None:
         layer = self.state.map_layer()
@@ -415,11 +416,17 @@ class Viz3D:
     def _refresh_trajectories(self, scene: Any) -> None:
         for source, rgb in _SOURCE_RGB.items():
             points = self.state.trajectory(source)  # type: ignore[arg-type]
-            if len(points) == self._traj_len.get(source):
+            key = (len(points), points[-1] if points else None)  # a full deque keeps its length
+            if key == self._traj_key.get(source):
                 continue
-            self._traj_len[source] = len(points)
+            self._traj_key[source] = key
+            # thin before converting: a full trajectory holds 20 000 points per source
+            n_max = self.config.trajectory_max_segments + 1
+            if len(points) > n_max:
+                idx = np.linspace(0, len(points) - 1, n_max).round().astype(int)
+                points = [points[i] for i in idx]
             xy = np.array([(p[1], p[2]) for p in points], dtype=np.float64).reshape(-1, 2)
-            seg = polyline_segments(xy, 0.01, self.config.trajectory_max_segments)
+            seg = polyline_segments(xy, 0.01)
             if len(seg):
                 scene.add_line_segments(f"/trajectory/{source}", seg, rgb, thickness=0.012)
 

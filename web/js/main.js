@@ -127,6 +127,12 @@ window.addEventListener("keydown", (ev) => {
   if (ev.code === "Escape") { mapView.gesture = null; selectMode("goal"); mapView.invalidate(); }
 });
 
+// A clicked button gives the focus back, so that the space bar means STOP, not "press it again".
+document.addEventListener("click", (ev) => {
+  const b = ev.target instanceof Element ? ev.target.closest("button") : null;
+  if (b) b.blur();
+});
+
 // websocket
 link.on("_connecting", ({ attempt }) => showConnection(attempt ? "reconnecting" : "connecting", attempt ? ` (${attempt})` : ""));
 link.on("_open", () => { showConnection("connected"); store.clearTraces(); });
