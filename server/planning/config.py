@@ -31,7 +31,9 @@ class PlannerConfig:
             at or below `inflation_radius_m` to switch the keep-away cost off.
         clearance_weight: Extra cost of a step into a cell at the inflation boundary, as a
             multiple of the step's length; it falls quadratically to 0 at
-            `clearance_distance_m`. 0 gives the plain shortest path.
+            `clearance_distance_m`. 0 gives the plain shortest path. On the sim maze (0.45 m
+            corridors) 1.0 makes the crossing about 9 % longer and keeps the path's centre at
+            least 0.15 m from wall centres (0.10 m at 0).
         heuristic: A* heuristic. All three are admissible for the true 1 / sqrt(2) step costs,
             so all give optimal paths; octile is the tightest (fewest expansions).
         jump_points: Search with jump point search (`server.planning.jps`) when the C-space has no
@@ -56,7 +58,7 @@ class PlannerConfig:
     inflation_radius_m: float = 0.09
     unknown_as_free: bool = True
     clearance_distance_m: float = 0.2
-    clearance_weight: float = 2.0
+    clearance_weight: float = 1.0
     heuristic: Heuristic = "octile"
     jump_points: bool = True
     simplify: bool = True
