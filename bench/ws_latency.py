@@ -1,8 +1,9 @@
 """Websocket latency: a LIDAR message on LCM to its `scan` frame at websocket clients.
 
 Starts `botlab serve` (no nodes, no 3D view) as a subprocess on its own LCM URL and a free port,
-plays a bot on LCM (LIDAR 8 Hz with 360 beams, a 400 x 400 SLAM_MAP at 1 Hz with a few changed
-cells, odometry / truth / wheel telemetry at 50 Hz, SLAM pose at 8 Hz), and measures, with 1 and
+plays a bot on LCM (LIDAR 8 Hz with 360 beams, an 800 x 800 SLAM_MAP at 1 Hz of which a
+240 x 240 patch changes each time, odometry / truth / wheel telemetry at 50 Hz, SLAM pose 8 Hz)
+and measures, with 1 and
 then 10 clients:
   - latency from the LIDAR `utime` (stamped with the wall clock just before publishing) to the
     arrival of its `scan` frame at each client: p50 / p95 / p99;
@@ -54,10 +55,11 @@ def percentiles(values: list[float]) -> tuple[float, float, float]:
 class FakeBot:
     """Publishes the bench load on LCM from a thread."""
 
-    def __init__(self, url: str) -> None:
+    def __init__(self, url: str, map_cells: int) -> None:
         self.bus = Bus(url)
         self.stop = threading.Event()
-        self.cells = np.full((400, 400), -60, dtype=np.int8)
+        self.n = map_cells
+        self.cells = np.zeros((map_cells, map_cells), dtype=np.int8)
         self.cells[::40, :] = 120
         self.rng = random.Random(0)
 
@@ -164,6 +166,7 @@ def main() -> int:
     )
     parser.add_argument("--seconds", type=float, default=10.0, help="measurement window per run")
     parser.add_argument("--clients", type=int, nargs="+", default=[1, 10])
+    parser.add_argument("--map-cells", type=int, default=800, help="map side, cells (800: 20 m)")
     args = parser.parse_args()
 
     port = free_port()
@@ -189,7 +192,7 @@ def main() -> int:
         cwd=Path(__file__).resolve().parents[1],
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
-    bot = FakeBot(lcm_url)
+    bot = FakeBot(lcm_url, args.map_cells)
     base = Baseline(lcm_url)
     try:
         deadline = time.monotonic() + 30

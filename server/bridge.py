@@ -14,12 +14,9 @@ import logging
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
-from scipy import ndimage
 
 from botlab import channels as ch
 from botlab.bus import Bus
@@ -63,6 +60,7 @@ from server.frames import (
 from server.hub import Hub
 from server.missions import ExplorationEvent, GuidanceEvent, MissionRunner, PlannerEvent
 from server.outbox import Outbox
+from server.overlay import CSpaceOverlay, CSpaceParams
 from server.state import GroundState, PidGains, WheelGains
 
 log = logging.getLogger(__name__)
@@ -96,53 +94,6 @@ def _f32(value: float) -> float:
 
 def _name(names: tuple[str, ...], value: int) -> str:
     return names[value] if 0 <= value < len(names) else f"unknown({value})"
-
-
-@dataclass(frozen=True)
-class CSpaceParams:
-    """C-space overlay parameters: wall threshold (log-odds), radii (m)."""
-
-    occupied_logodds: int
-    radius_m: float
-    clearance_m: float
-
-    @classmethod
-    def from_settings(cls, s: Settings) -> CSpaceParams:
-        """The settings' values, or the planner's defaults where they are None."""
-        try:
-            from server.planning.config import PlannerConfig
-
-            cfg = PlannerConfig()
-            defaults = (cfg.occupied_threshold, cfg.inflation_radius_m, cfg.clearance_distance_m)
-        except ImportError:  # the planner package is optional for the server
-            defaults = (s.map_occupied_logodds, 0.1, 0.2)
-        return cls(
-            defaults[0] if s.cspace_occupied_logodds is None else s.cspace_occupied_logodds,
-            defaults[1] if s.cspace_robot_radius_m is None else s.cspace_robot_radius_m,
-            defaults[2] if s.cspace_clearance_m is None else s.cspace_clearance_m,
-        )
-
-
-def _squared_distance_cells(walls: npt.NDArray[np.bool_]) -> npt.NDArray[np.float64]:
-    try:
-        from server.planning.cspace import squared_distance_cells
-    except ImportError:
-        dist = ndimage.distance_transform_edt(~walls)
-        return np.asarray(dist, dtype=np.float64) ** 2
-    return squared_distance_cells(walls)
-
-
-def cspace_cells(grid: OccupancyGrid, params: CSpaceParams) -> npt.NDArray[np.uint8]:
-    """C-space overlay of a grid: 1 within `radius_m` of a wall, 2 closer than `clearance_m`."""
-    walls = np.asarray(grid.cells > params.occupied_logodds)
-    out = np.zeros(grid.cells.shape, dtype=np.uint8)
-    if not walls.any():
-        return out
-    sq = _squared_distance_cells(walls)
-    cell2 = grid.cell_size_m**2
-    out[sq * cell2 < params.clearance_m**2] = 2
-    out[sq * cell2 <= params.radius_m**2 + 1e-12] = 1
-    return out
 
 
 class CSpaceWorker:
@@ -215,6 +166,7 @@ class Bridge:
         self._status_dirty = True
         self._last_status = ""
         self.cspace_params = CSpaceParams.from_settings(settings)
+        self.cspace_overlay = CSpaceOverlay(self.cspace_params)
         self.cspace_worker = CSpaceWorker(self._update_cspace)
 
     def start(self) -> None:
@@ -282,7 +234,7 @@ class Bridge:
                 self.cspace_worker.submit(grid)
 
     def _update_cspace(self, grid: OccupancyGrid) -> None:
-        cells = cspace_cells(grid, self.cspace_params)
+        cells = self.cspace_overlay.update(grid)
         with self.state.lock:
             previous = self.state.cspace.version if self.state.cspace is not None else 0
             layer = self.state.set_cspace(cells, grid)

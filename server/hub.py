@@ -9,6 +9,7 @@ clients in step share one compression. Safe to call from any thread.
 
 from __future__ import annotations
 
+import threading
 import time
 from collections import OrderedDict
 from collections.abc import Callable
@@ -41,6 +42,7 @@ class Hub:
         self._sticky: OrderedDict[str, str] = OrderedDict()
         self._render_cache: OrderedDict[tuple[str, int, Rect | None], bytes] = OrderedDict()
         self.dropped_by_gone_clients = 0
+        self._render_lock = threading.Lock()
 
     @property
     def clients(self) -> list[Outbox]:
@@ -100,36 +102,38 @@ class Hub:
             outbox.put(build(outbox), key)
 
     def render(self, update: MapUpdate) -> bytes | None:
-        """The bytes of a pending map update from the current grid (None: no such layer)."""
-        with self._lock:
-            layer = self.state.map if update.layer == "map" else self.state.cspace
-            if layer is None:
-                return None
+        """The bytes of a pending map update from the current grid (None: no such layer).
+
+        Thread-safe and meant to run off the event loop (compression takes milliseconds);
+        concurrent calls for the same update compress once.
+        """
+        with self._render_lock:
+            with self._lock:
+                layer = self.state.map if update.layer == "map" else self.state.cspace
+                if layer is None:
+                    return None
+                rect = None if update.full else update.rect
+                key = (update.layer, layer.version, rect)
+                cached = self._render_cache.get(key)
+                if cached is not None:
+                    return cached
             height, width = layer.cells.shape
-            rect = update.rect
-            if update.full or rect is None:
-                rect = None
-            key = (update.layer, layer.version, rect)
-            cached = self._render_cache.get(key)
-            if cached is not None:
-                return cached
-        full_rect = Rect(0, 0, int(width), int(height))
-        data = map_frame(
-            MAP_TAG if update.layer == "map" else CSPACE_TAG,
-            update.layer,
-            layer.cells,
-            full=rect is None,
-            rect=full_rect if rect is None else rect,
-            t=layer.t,
-            origin_x_m=layer.origin_x_m,
-            origin_y_m=layer.origin_y_m,
-            cell_size_m=layer.cell_size_m,
-        )
-        with self._lock:
-            self._render_cache[key] = data
-            while len(self._render_cache) > RENDER_CACHE_SIZE:
-                self._render_cache.popitem(last=False)
-        return data
+            data = map_frame(
+                MAP_TAG if update.layer == "map" else CSPACE_TAG,
+                update.layer,
+                layer.cells,
+                full=rect is None,
+                rect=Rect(0, 0, int(width), int(height)) if rect is None else rect,
+                t=layer.t,
+                origin_x_m=layer.origin_x_m,
+                origin_y_m=layer.origin_y_m,
+                cell_size_m=layer.cell_size_m,
+            )
+            with self._lock:
+                self._render_cache[key] = data
+                while len(self._render_cache) > RENDER_CACHE_SIZE:
+                    self._render_cache.popitem(last=False)
+            return data
 
     def client_stats(self) -> list[dict[str, int]]:
         """Per connected client: frames sent, dropped (replaced or overflowed), pending."""

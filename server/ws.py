@@ -81,7 +81,7 @@ async def send_loop(websocket: WebSocket, outbox: Outbox, wake: asyncio.Event, h
             wake.clear()
             continue
         if isinstance(frame, MapUpdate):
-            data = hub.render(frame)
+            data = await asyncio.to_thread(hub.render, frame)
             if data is not None:
                 await websocket.send_bytes(data)
         elif isinstance(frame, bytes):

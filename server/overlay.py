@@ -1,0 +1,106 @@
+"""The C-space overlay the dashboard draws over the map: walls grown by the robot's radius.
+
+`cspace_cells(grid, params)`: 1 within `radius_m` of a wall cell, 2 closer than `clearance_m`,
+0 elsewhere (uint8, the grid's shape). `CSpaceOverlay.update(grid)` gives the same result but
+recomputes only the window the map changed in (grown by the clearance): a SLAM map changes near
+the robot, so an update costs a fraction of a full distance transform.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from scipy import ndimage
+
+from botlab.types import OccupancyGrid
+from server.state import changed_rect
+
+
+@dataclass(frozen=True)
+class CSpaceParams:
+    """C-space overlay parameters: wall threshold (log-odds), radii (m)."""
+
+    occupied_logodds: int
+    radius_m: float
+    clearance_m: float
+
+    @classmethod
+    def from_settings(cls, s: Any) -> CSpaceParams:
+        """The settings' values, or the planner's defaults where they are None."""
+        try:
+            from server.planning.config import PlannerConfig
+
+            cfg = PlannerConfig()
+            defaults = (cfg.occupied_threshold, cfg.inflation_radius_m, cfg.clearance_distance_m)
+        except ImportError:  # the planner package is optional for the server
+            defaults = (s.map_occupied_logodds, 0.1, 0.2)
+        return cls(
+            defaults[0] if s.cspace_occupied_logodds is None else s.cspace_occupied_logodds,
+            defaults[1] if s.cspace_robot_radius_m is None else s.cspace_robot_radius_m,
+            defaults[2] if s.cspace_clearance_m is None else s.cspace_clearance_m,
+        )
+
+
+def _squared_distance_cells(walls: npt.NDArray[np.bool_]) -> npt.NDArray[np.float64]:
+    try:
+        from server.planning.cspace import squared_distance_cells
+    except ImportError:
+        dist = ndimage.distance_transform_edt(~walls)
+        return np.asarray(dist, dtype=np.float64) ** 2
+    return squared_distance_cells(walls)
+
+
+def cspace_cells(grid: OccupancyGrid, params: CSpaceParams) -> npt.NDArray[np.uint8]:
+    """C-space overlay of a grid: 1 within `radius_m` of a wall, 2 closer than `clearance_m`."""
+    walls = np.asarray(grid.cells > params.occupied_logodds)
+    out = np.zeros(grid.cells.shape, dtype=np.uint8)
+    if not walls.any():
+        return out
+    sq = _squared_distance_cells(walls)
+    cell2 = grid.cell_size_m**2
+    out[sq * cell2 < params.clearance_m**2] = 2
+    out[sq * cell2 <= params.radius_m**2 + 1e-12] = 1
+    return out
+
+
+class CSpaceOverlay:
+    """Incremental `cspace_cells`: keeps the last grid and overlay (not thread-safe: one user)."""
+
+    def __init__(self, params: CSpaceParams) -> None:
+        self.params = params
+        self._cells: npt.NDArray[np.int8] | None = None
+        self._frame: tuple[float, float, float] | None = None
+        self._overlay: npt.NDArray[np.uint8] | None = None
+
+    def update(self, grid: OccupancyGrid) -> npt.NDArray[np.uint8]:
+        """The overlay of `grid` (a new array; the previous one is not modified)."""
+        frame = (grid.origin_x_m, grid.origin_y_m, grid.cell_size_m)
+        cells = np.asarray(grid.cells, dtype=np.int8)
+        old = self._cells
+        if old is None or self._overlay is None or old.shape != cells.shape or self._frame != frame:
+            overlay = cspace_cells(grid, self.params)
+        else:
+            rect = changed_rect(old, cells)
+            if rect is None:
+                return self._overlay
+            overlay = self._overlay.copy()
+            margin = (
+                math.ceil(max(self.params.radius_m, self.params.clearance_m) / grid.cell_size_m) + 1
+            )
+            h, w = cells.shape
+            # cells of the window can only be affected by walls within `margin` of it
+            r0, r1 = max(0, rect.y0 - margin), min(h, rect.y0 + rect.h + margin)
+            c0, c1 = max(0, rect.x0 - margin), min(w, rect.x0 + rect.w + margin)
+            R0, R1 = max(0, r0 - margin), min(h, r1 + margin)
+            C0, C1 = max(0, c0 - margin), min(w, c1 + margin)
+            sub = OccupancyGrid(cells[R0:R1, C0:C1], 0.0, 0.0, grid.cell_size_m)
+            part = cspace_cells(sub, self.params)
+            overlay[r0:r1, c0:c1] = part[r0 - R0 : r1 - R0, c0 - C0 : c1 - C0]
+        self._cells = cells.copy()
+        self._frame = frame
+        self._overlay = overlay
+        return overlay

@@ -1,0 +1,37 @@
+"""The C-space overlay: rings around a wall, and incremental updates equal to full ones."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from botlab.types import OccupancyGrid
+from server.overlay import CSpaceOverlay, CSpaceParams, cspace_cells
+
+PARAMS = CSpaceParams(occupied_logodds=10, radius_m=0.1, clearance_m=0.2)
+
+
+def test_rings_around_one_wall_cell() -> None:
+    cells = np.full((21, 21), -50, dtype=np.int8)
+    cells[10, 10] = 100
+    overlay = cspace_cells(OccupancyGrid(cells, 0, 0, 0.05), PARAMS)
+    rows, cols = np.mgrid[0:21, 0:21]
+    dist_m = np.hypot(rows - 10, cols - 10) * 0.05
+    np.testing.assert_array_equal(overlay == 1, dist_m <= 0.1 + 1e-9)
+    np.testing.assert_array_equal(overlay == 2, (dist_m > 0.1 + 1e-9) & (dist_m < 0.2 - 1e-9))
+    empty = cspace_cells(OccupancyGrid(np.zeros((5, 5), np.int8), 0, 0, 0.05), PARAMS)
+    assert not empty.any()
+
+
+def test_incremental_updates_equal_full_recomputation() -> None:
+    rng = np.random.default_rng(3)
+    cells = np.where(rng.random((120, 150)) < 0.02, 100, -40).astype(np.int8)
+    inc = CSpaceOverlay(PARAMS)
+    for step in range(25):
+        r, c = rng.integers(0, 120), rng.integers(0, 150)
+        h, w = rng.integers(1, 30, size=2)
+        patch = cells[r : r + h, c : c + w]
+        patch[...] = np.where(rng.random(patch.shape) < 0.3, 100, -40)
+        grid = OccupancyGrid(cells.copy(), -1.0, -1.0, 0.05, float(step))
+        np.testing.assert_array_equal(inc.update(grid), cspace_cells(grid, PARAMS))
+    moved = OccupancyGrid(cells.copy(), 0.0, -1.0, 0.05)  # a new origin: full recomputation
+    np.testing.assert_array_equal(inc.update(moved), cspace_cells(moved, PARAMS))
