@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import heapq
 import math
+import os
 import statistics
 import time
 from collections.abc import Callable
@@ -44,7 +45,7 @@ def maze_grid(loops: float = 0.15) -> OccupancyGrid:
 
 
 def cluttered_grid() -> OccupancyGrid:
-    return as_grid(cluttered_cells(SIZE, 400, 30, seed=7), CELL_M)
+    return as_grid(cluttered_cells(SIZE, 350, 25, seed=7), CELL_M)
 
 
 def slam_like(grid: OccupancyGrid, seed: int = 3) -> OccupancyGrid:
@@ -170,6 +171,8 @@ def bench_cspace() -> None:
 
 
 def main() -> None:
+    load = os.getloadavg()[0]
+    print(f"load average {load:.1f} on {os.cpu_count()} CPUs (wall-clock medians suffer above 1)")
     t0 = time.perf_counter()
     warm = compute_cspace(maze_grid(), CFG)
     plan(warm, grid_to_world(warm, 10, 10), grid_to_world(warm, 11, 11), CFG)
