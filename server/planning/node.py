@@ -5,6 +5,7 @@ fallback pose when SLAM_POSE is silent for `--pose-timeout-s`) and PATH_REQUEST
 (planner_request_t; a non-finite goal cancels). Publishes CONTROLLER_PATH (path2D_t: the robot's
 pose, waypoints, the goal with its heading; empty = stop) and PLANNER_STATUS (planner_status_t)
 after every plan, replan or failure. The rules live in `server.planning.session`.
+planner_request_t.require_plan is not consulted: every request is answered with a plan.
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ import threading
 import time
 from dataclasses import dataclass, field, replace
 from types import FrameType
+
+import numpy as np
 
 from botlab.bus import Bus
 from botlab.channels import (
@@ -33,8 +36,10 @@ from botlab.codec import (
     planner_status_to_lcm,
     pose_from_lcm,
 )
+from botlab.types import OccupancyGrid
 from lcmtypes import occupancy_grid_t, planner_request_t, pose2D_t
 from server.planning.config import PlannerConfig
+from server.planning.planner import plan_on_map
 from server.planning.session import PlannerOutput, PlannerSession
 
 log = logging.getLogger(__name__)
@@ -120,6 +125,23 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-odometry", action="store_true", help="never fall back to odometry")
 
 
+def warm_up(cfg: PlannerConfig) -> list[float]:
+    """Load (or compile) the numba kernels on a tiny map, so the first real plan is fast.
+
+    Returns:
+        The lengths, m, of the two trial paths (jump point search, then A* with keep-away).
+    """
+    cells = np.full((12, 12), -127, dtype=np.int8)
+    cells[6, 0:9] = 127
+    grid = OccupancyGrid(cells, 0.0, 0.0, 0.05)
+    lengths = []
+    for weight in (0.0, 1.0):
+        trial = replace(cfg, clearance_weight=weight, inflation_radius_m=0.05)
+        result, _ = plan_on_map(grid, (0.1, 0.1), (0.1, 0.5), trial)
+        lengths.append(result.length_m)
+    return lengths
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the planner node until SIGINT/SIGTERM."""
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
@@ -131,6 +153,7 @@ def run(args: argparse.Namespace) -> int:
         dynamic_thresholding=args.dynamic_thresholding,
     )
     session = PlannerSession(cfg=cfg, planner=args.planner, pose_timeout_s=args.pose_timeout_s)
+    warm_up(cfg)
     bus = Bus(args.lcm_url)
     PlannerNode(bus, session, use_odometry=not args.no_odometry)
     stop = threading.Event()

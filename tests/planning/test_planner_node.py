@@ -16,6 +16,7 @@ from botlab.codec import grid_to_lcm, path_from_lcm, planner_status_from_lcm, po
 from botlab.types import OccupancyGrid, PlanCode, PlannerStatus, Pose2D
 from lcmtypes import path2D_t, planner_request_t, planner_status_t
 from server.planning import node as planner_node
+from server.planning.config import PlannerConfig
 from server.planning.node import PlannerNode
 
 
@@ -121,3 +122,9 @@ def test_cli_options() -> None:
     planner_node.configure(parser)
     args = parser.parse_args(["--lcm-url", "udpm://239.255.76.67:7667?ttl=0", "--unknown-blocked"])
     assert args.unknown_blocked and args.planner == "astar"
+
+
+def test_warm_up_plans_around_the_wall() -> None:
+    lengths = planner_node.warm_up(PlannerConfig())
+    assert len(lengths) == 2
+    assert all(length > 0.5 for length in lengths)  # around the wall, not through (0.4 m)
