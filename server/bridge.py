@@ -34,13 +34,17 @@ from lcmtypes import (
     lidar_t,
     mbot_encoders_t,
     mbot_imu_t,
+    mbot_motor_pwm_t,
+    mbot_motor_vel_t,
     motion_status_t,
     odometry_status_t,
     path2D_t,
     pid_gains_t,
+    planner_request_t,
     planner_status_t,
     pose2D_t,
     slam_status_t,
+    timestamp_t,
     twist2D_t,
     wheel_telemetry_t,
 )
@@ -90,6 +94,10 @@ SLAM_MODES = ("mapping_only", "action_only", "localization_only", "full_slam")
 def _f32(value: float) -> float:
     """A float32 from LCM, rounded to the digits it really has."""
     return float(f"{float(value):.7g}")
+
+
+def _ignore(_msg: Any) -> None:
+    """A handler for channels that are only counted."""
 
 
 def _name(names: tuple[str, ...], value: int) -> str:
@@ -193,9 +201,17 @@ class Bridge:
         sub(ch.PLANNER_STATUS, planner_status_t, self._on_planner_status)
         sub(ch.GUIDANCE_STATUS, guidance_status_t, self._on_guidance_status)
         sub(ch.EXPLORATION_STATUS, exploration_status_t, self._on_exploration_status)
-        # Counted for the rates display only; raw encoder ticks are never interpreted.
-        sub(ch.MBOT_ENCODERS, mbot_encoders_t, lambda _msg: None)
-        sub(ch.MBOT_IMU, mbot_imu_t, lambda _msg: None)
+        sub(ch.PATH_REQUEST, planner_request_t, self._on_path_request)
+        # Counted for the rates display only; raw encoder ticks are never interpreted, and
+        # MBOT_TIMESYNC is only listened to (publishing it would reset the bot's clock).
+        for channel, msg_type in (
+            (ch.MBOT_ENCODERS, mbot_encoders_t),
+            (ch.MBOT_IMU, mbot_imu_t),
+            (ch.MBOT_MOTOR_VEL, mbot_motor_vel_t),
+            (ch.MBOT_MOTOR_PWM, mbot_motor_pwm_t),
+            (ch.MBOT_TIMESYNC, timestamp_t),
+        ):
+            sub(channel, msg_type, _ignore)
 
     # -- handlers (LCM thread) ---------------------------------------------------------------
 
@@ -249,6 +265,20 @@ class Bridge:
             self.state.path, self.state.path_t = poses, t
             self.hub.broadcast(path_frame(t, poses), "path", sticky=True)
             self.state.notify("path")
+
+    def _on_path_request(self, msg: Any) -> None:
+        """A goal sent by anyone (this server, the explorer, another ground station)."""
+        goal = pose_from_lcm(msg.goal)
+        if not all(np.isfinite([goal.x, goal.y, goal.theta])):
+            raise ValueError("non-finite goal on PATH_REQUEST")
+        with self.state.lock:
+            old = self.state.goal
+            same = old is not None and all(
+                abs(a - b) < 1e-4
+                for a, b in ((old.x, goal.x), (old.y, goal.y), (old.theta, goal.theta))
+            )
+            if not same:  # our own requests come back as float32: the same goal
+                self.set_goal(goal)
 
     def _on_velocity(self, msg: Any) -> None:
         with self.state.lock:

@@ -389,3 +389,11 @@ def test_return_home_appends_the_start_pose(
     last = mission["waypoints"][-1]
     assert len(mission["waypoints"]) == 2
     assert (last["x"], last["y"], last["theta"]) == pytest.approx((0.25, -0.5, 1.0))
+
+
+def test_a_goal_sent_by_another_node_is_shown(client: TestClient, publisher: Bus) -> None:
+    request = planner_request_t()
+    request.goal = pose_to_lcm(Pose2D(2.0, -1.0, 0.5))
+    publisher.publish("PATH_REQUEST", request)  # e.g. the explorer's frontier goal
+    goal = wait_for(lambda: client.get("/api/goal").json()["goal"])
+    assert (goal["x"], goal["y"], goal["theta"]) == pytest.approx((2.0, -1.0, 0.5))
