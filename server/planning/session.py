@@ -129,14 +129,19 @@ class PlannerSession:
         return close and dtheta <= self.same_goal_tol_rad
 
     def _remaining_path_clear(self, now_s: float) -> bool:
-        if self.space is None or len(self.path) < 2:
+        if self.space is None or self.grid is None or len(self.path) < 2:
             return True
+        space = self.space
+        if self.result is not None and self.result.occupied_threshold != space.occupied_threshold:
+            # planned through relaxed walls (dynamic thresholding): check at that threshold
+            threshold = self.result.occupied_threshold
+            space = compute_cspace(self.grid, self.cfg, occupied_threshold=threshold)
         xy = np.array([(p.x, p.y) for p in self.path])
         pose = self.current_pose(now_s)
         k = 0
         if pose is not None:
             k = _nearest_segment(xy, (pose[0].x, pose[0].y))
-        return path_is_clear(self.space, world_to_cells(self.space, xy[k:]))
+        return path_is_clear(space, world_to_cells(space, xy[k:]))
 
     def stamp_s(self) -> float:
         """The latest bot-clock time seen on a pose or map, s (0 before any)."""

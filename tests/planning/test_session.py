@@ -136,3 +136,18 @@ def test_odometry_stands_in_when_slam_pose_is_stale() -> None:
     assert "odometry" in out.status.message
     s.on_slam_pose(Pose2D(0.7, 1.0), now_s=10.5)
     assert s.current_pose(now_s=11.0) == (Pose2D(0.7, 1.0), "slam")
+
+
+def test_relaxed_plan_is_checked_at_its_own_threshold() -> None:
+    s = PlannerSession(cfg=PlannerConfig(inflation_radius_m=0.08, dynamic_thresholding=True))
+    faint = room_grid()
+    faint.cells[:, 40] = 30  # a doubtful wall across the whole room
+    s.on_map(faint, now_s=0.0)
+    s.on_slam_pose(Pose2D(0.5, 1.0), now_s=0.0)
+    out = s.on_request(GOAL, now_s=0.0)
+    assert out.status.result == PlanCode.PLANNED and "relaxed" in out.status.message
+    assert s.on_map(faint, now_s=1.0) is None  # same map: no replan loop
+    solid = room_grid()
+    solid.cells[:, 40] = 127
+    again = s.on_map(solid, now_s=2.0)
+    assert again is not None and again.status.result == PlanCode.NO_PATH
