@@ -56,6 +56,7 @@ from server.exploration.explore import (
     step,
 )
 from server.guidance.node import BotClock
+from server.planning.config import PlannerConfig
 
 log = logging.getLogger(__name__)
 
@@ -191,10 +192,32 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--status-hz", type=float, default=1.0, help="EXPLORATION_STATUS rate, bot-clock Hz"
     )
+    d = PlannerConfig()
+    parser.add_argument(
+        "--inflation-radius-m",
+        type=float,
+        default=d.inflation_radius_m,
+        help="wall growth, m (use the planner node's value)",
+    )
+    parser.add_argument(
+        "--occupied-threshold",
+        type=int,
+        default=d.occupied_threshold,
+        help="log-odds > this is a wall (use the planner node's value)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
-    node = ExplorerNode(Bus(args.lcm_url), status_hz=args.status_hz)
+    try:
+        planner = PlannerConfig(
+            inflation_radius_m=args.inflation_radius_m,
+            occupied_threshold=args.occupied_threshold,
+        )
+    except ValueError as exc:
+        log.error("bad explorer settings: %s", exc)
+        return 2
+    cfg = ExplorerConfig(planner=planner)
+    node = ExplorerNode(Bus(args.lcm_url), cfg, status_hz=args.status_hz)
     stop = threading.Event()
 
     def _stop(*_: Any) -> None:

@@ -23,6 +23,8 @@ class GuidanceConfig:
         lookahead_max_m: Largest lookahead, m.
         turn_in_place_angle_rad: A heading error to the lookahead point above this turns in place;
             path vertices that turn more than this are corners the robot stops at, rad.
+        bend_angle_rad: The lookahead point stops at path vertices that turn more than this (the
+            robot does not cut the inside of the bend) and the robot slows for them, rad.
         turn_exit_angle_rad: Turning in place ends when the heading error falls below this, rad.
         turn_gain_per_s: Turn rate per radian of heading error when turning in place, 1/s.
         corner_reach_m: A corner vertex counts as passed within this distance, m.
@@ -59,6 +61,7 @@ class GuidanceConfig:
     lookahead_max_m: float = 0.35
     turn_in_place_angle_rad: float = math.radians(45.0)
     turn_exit_angle_rad: float = math.radians(10.0)
+    bend_angle_rad: float = math.radians(10.0)
     turn_gain_per_s: float = 2.5
     corner_reach_m: float = 0.05
     corner_speed_m_s: float = 0.06

@@ -158,8 +158,7 @@ class _Track:
     segment: int
     cross_track_m: float
     lookahead: tuple[float, float]
-    stop_distance_m: float
-    stop_is_goal: bool
+    speed_cap_m_s: float
     goal_distance_m: float
 
 
@@ -342,7 +341,21 @@ def _advance_segment(state: GuidanceState, p: tuple[float, float], cfg: Guidance
     return i
 
 
+def turn_angle(path: tuple[Pose2D, ...], k: int) -> float:
+    """Absolute heading change at interior vertex k (0 at the ends), rad."""
+    if k <= 0 or k >= len(path) - 1:
+        return 0.0
+    a, b, c = path[k - 1], path[k], path[k + 1]
+    return abs(wrap_angle(math.atan2(c.y - b.y, c.x - b.x) - math.atan2(b.y - a.y, b.x - a.x)))
+
+
 def _locate(state: GuidanceState, pose: Pose2D, cfg: GuidanceConfig) -> _Track:
+    """Closest segment, cross-track error, lookahead point and speed cap at this pose.
+
+    The lookahead point never passes a bend (so the robot does not cut the inside of a corner,
+    where the walls are) nor a sharp corner (where it stops and turns in place). The speed cap
+    brakes for the goal, sharp corners and bends ahead (slower the sharper the bend).
+    """
     path = state.path
     p = (pose.x, pose.y)
     i = _advance_segment(state, p, cfg)
@@ -351,30 +364,45 @@ def _locate(state: GuidanceState, pose: Pose2D, cfg: GuidanceConfig) -> _Track:
         cross = min(cross, _segment_distance(p, path[j], path[j + 1])[0])
     speed = abs(state.last_cmd.vx)
     lookahead_m = min(cfg.lookahead_min_m + cfg.lookahead_time_s * speed, cfg.lookahead_max_m)
-    look, walked, stop_m, stop_is_goal = q, 0.0, 0.0, True
-    found = False
-    pos = q
+    brake = 0.8 * cfg.max_accel_m_s2
+    horizon_m = cfg.max_speed_m_s**2 / (2.0 * brake) + lookahead_m
+    look: tuple[float, float] | None = None
+    cap, walked, pos = cfg.max_speed_m_s, 0.0, q
     for k in range(i + 1, len(path)):
         end = (path[k].x, path[k].y)
         seg = math.hypot(end[0] - pos[0], end[1] - pos[1])
-        if not found and walked + seg >= lookahead_m:
+        if look is None and walked + seg >= lookahead_m:
             f = (lookahead_m - walked) / seg if seg > 0 else 0.0
             look = (pos[0] + f * (end[0] - pos[0]), pos[1] + f * (end[1] - pos[1]))
-            found = True
         walked += seg
         pos = end
-        if is_sharp(path, k, cfg) or k == len(path) - 1:
-            if not found:
-                look = end
-            stop_m, stop_is_goal = walked, k == len(path) - 1
-            break
+        turn = turn_angle(path, k)
+        if k == len(path) - 1:
+            cap = min(cap, math.sqrt(2.0 * brake * walked), cfg.approach_gain_per_s * walked)
+        elif turn > cfg.turn_in_place_angle_rad:
+            d = max(walked - cfg.corner_reach_m, 0.0)
+            v_end = cfg.corner_speed_m_s
+            cap = min(
+                cap, math.sqrt(v_end**2 + 2.0 * brake * d), v_end + cfg.approach_gain_per_s * d
+            )
+        elif turn > cfg.bend_angle_rad:
+            look = end if look is None else look
+            share = 1.0 - turn / cfg.turn_in_place_angle_rad
+            v_end = max(cfg.corner_speed_m_s, cfg.max_speed_m_s * share)
+            cap = min(cap, math.sqrt(v_end**2 + 2.0 * brake * walked))
+            continue
+        else:
+            if walked > horizon_m and look is not None:
+                break
+            continue
+        look = end if look is None else look
+        break
     goal = path[-1]
     return _Track(
         segment=i,
         cross_track_m=cross,
-        lookahead=look,
-        stop_distance_m=stop_m,
-        stop_is_goal=stop_is_goal,
+        lookahead=look if look is not None else (path[-1].x, path[-1].y),
+        speed_cap_m_s=cap,
         goal_distance_m=math.hypot(goal.x - pose.x, goal.y - pose.y),
     )
 
@@ -511,14 +539,7 @@ def _pursue(
 ) -> Twist2D:
     look_m = max(math.hypot(track.lookahead[0] - pose.x, track.lookahead[1] - pose.y), 1e-3)
     curvature = 2.0 * math.sin(error) / look_m
-    brake = 0.8 * cfg.max_accel_m_s2
-    if track.stop_is_goal:
-        end_speed, to_stop_m = 0.0, track.stop_distance_m
-    else:  # the corner counts as reached corner_reach_m before its vertex
-        end_speed = cfg.corner_speed_m_s
-        to_stop_m = max(track.stop_distance_m - cfg.corner_reach_m, 0.0)
-    speed = min(cfg.max_speed_m_s, math.sqrt(end_speed**2 + 2.0 * brake * to_stop_m))
-    speed = min(speed, end_speed + cfg.approach_gain_per_s * to_stop_m)
+    speed = track.speed_cap_m_s
     if abs(curvature) > 1e-9:
         speed = min(speed, cfg.max_angular_speed_rad_s / abs(curvature))
     speed = max(speed, cfg.min_speed_m_s)

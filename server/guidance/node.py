@@ -7,8 +7,8 @@ not overridden), GUIDANCE_STATUS (guidance_status_t) at `--status-hz`, and PATH_
 (planner_request_t, same goal) when the tracker wants a replan.
 
 Time: the node runs on the bot's clock, not on the wall clock. "Now" is the newest utime seen on
-MBOT_ODOMETRY or SLAM_POSE, advanced by the wall time since it arrived (at 1×, so a clock that
-stops (a dead sim or bot) still makes the pose stale after the timeout). The tracker steps every
+MBOT_ODOMETRY or SLAM_POSE; when no stamp has come for 0.1 s of wall time, it runs on at wall
+rate (1×), so a clock that stops (a dead sim or bot) still makes the pose stale. The tracker steps every
 1/rate_hz of that clock, so under `botlab sim --speed K` the node ticks K× faster in wall time
 and the control loop sees the same 20 Hz in sim time, whatever K is; pose staleness is judged
 in sim seconds too.
@@ -56,10 +56,15 @@ STOP_REPEATS = 5
 
 @dataclass
 class BotClock:
-    """The bot's clock as seen through message stamps, advanced by wall time between them."""
+    """The bot's clock as seen through message stamps.
+
+    It reads the newest stamp while stamps keep coming; when none has arrived for `hold_s` of
+    wall time (a dead bot or sim), it runs on at wall rate from there, so poses go stale.
+    """
 
     last_s: float | None = None
     wall_at_last_s: float = 0.0
+    hold_s: float = 0.1
 
     def observe(self, t_s: float, wall_s: float) -> None:
         # Snap to the newest stamp even if the extrapolation ran ahead (a sim slower than real
@@ -70,7 +75,7 @@ class BotClock:
     def now(self, wall_s: float) -> float | None:
         if self.last_s is None:
             return None
-        return self.last_s + max(wall_s - self.wall_at_last_s, 0.0)
+        return self.last_s + max(wall_s - self.wall_at_last_s - self.hold_s, 0.0)
 
 
 @dataclass
