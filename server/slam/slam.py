@@ -26,6 +26,8 @@ POOR_MATCHES_BEFORE_FORCED_UPDATE = 5
 """After this many poor matches in a row the map is updated anyway (new ground, not a jump)."""
 CLOCK_RESTART_S = 10.0
 """A scan this much older than the last one means the sender's clock restarted (not stale)."""
+RELATIVE_POOR_MATCH = 0.5
+"""A match whose hit ratio falls below this fraction of the recent average is poor."""
 RETRY_SIGMA_FACTOR = 3.0
 """A poor match is searched again from the prediction with sigmas this much wider."""
 
@@ -86,6 +88,7 @@ class CoreSlam:
         self._last_t = -math.inf
         self._last_odom: Pose2D | None = None
         self._poor_in_a_row = 0
+        self._ratio_average: float | None = None
         self._map_empty = True
 
     def _blank_map(self) -> CoreMap:
@@ -116,6 +119,7 @@ class CoreSlam:
         self.map = CoreMap.from_occupancy_grid(grid) if grid is not None else self._blank_map()
         self._map_empty = grid is None
         self._poor_in_a_row = 0
+        self._ratio_average = None
         self._last_t = -math.inf
         self._last_odom = None
         if pose is not None:
@@ -215,18 +219,26 @@ class CoreSlam:
         return pose
 
     def _search(self, predicted: Pose2D, prepared: PreparedScan) -> tuple[Pose2D, bool]:
-        """RMHC from the prediction; a poor result is searched again with wider sigmas."""
+        """RMHC from the prediction; a poor result is searched again with wider sigmas.
+
+        A match is poor when its hit ratio is below `poor_match_ratio`, or below half the
+        recent average (a sudden drop: the robot was moved, or the scan is corrupt).
+        """
         c = self.config
         hits_x, hits_y = self._hits_px(prepared)
         pose, score = self._rmhc(predicted, hits_x, hits_y, 1.0)
         ratio = self._match_ratio(pose, hits_x, hits_y)
-        if ratio < c.poor_match_ratio:
+        threshold = max(c.poor_match_ratio, RELATIVE_POOR_MATCH * (self._ratio_average or 0.0))
+        if ratio < threshold:
             retry, retry_score = self._rmhc(predicted, hits_x, hits_y, RETRY_SIGMA_FACTOR)
             if retry_score < score:
                 pose = retry
                 ratio = self._match_ratio(pose, hits_x, hits_y)
         self.stats.last_match_ratio = ratio
-        good = ratio >= c.poor_match_ratio
+        good = ratio >= threshold
+        if good or self._poor_in_a_row >= POOR_MATCHES_BEFORE_FORCED_UPDATE:
+            average = self._ratio_average
+            self._ratio_average = ratio if average is None else 0.9 * average + 0.1 * ratio
         if good:
             self._poor_in_a_row = 0
         else:
