@@ -69,6 +69,9 @@ def handle_client_message(
             return json_frame("error", message=f"unknown message type {kind!r}")
     except CommandError as exc:
         return json_frame("error", message=f"{kind}: {exc}")
+    except Exception as exc:  # a failure inside the server: tell the client, keep the socket
+        log.exception("websocket message %r failed", kind)
+        return json_frame("error", message=f"{kind}: server error: {exc}")
     return None
 
 

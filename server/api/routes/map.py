@@ -65,7 +65,7 @@ def get_map(state: StateDep) -> MapPublic:
 @router.get("/map.png", response_class=Response, responses={200: {"content": {"image/png": {}}}})
 def get_map_png(state: StateDep) -> Response:
     buf = io.BytesIO()
-    Image.fromarray(png_pixels(_grid(state)), mode="L").save(buf, format="PNG")
+    Image.fromarray(png_pixels(_grid(state))).save(buf, format="PNG")
     return Response(buf.getvalue(), media_type="image/png")
 
 
