@@ -102,6 +102,8 @@ class MapPublisher:
         from botlab.bus import Bus
 
         self.world = load_world(world)
+        self.grid = self.world.to_occupancy_grid()
+        """What is published; a test may replace it (the next publication carries it)."""
         self.bus = Bus(lcm_url)
         self.period_s = 1.0 / rate_hz
         self._stop = threading.Event()
@@ -116,7 +118,7 @@ class MapPublisher:
         from botlab.codec import grid_to_lcm
 
         while not self._stop.is_set():
-            self.bus.publish(SLAM_MAP, grid_to_lcm(self.world.to_occupancy_grid(time.time())))
+            self.bus.publish(SLAM_MAP, grid_to_lcm(self.grid))
             self._stop.wait(self.period_s)
 
     def stop(self) -> None:

@@ -17,6 +17,8 @@ from typing import Any
 import pytest
 from gs_stack import Stack, ground_station, launch_browser, wait_for
 
+from botlab.types import OccupancyGrid
+
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 # JS: a hash of a canvas' pixels and how many differ from the panel background (#0d1118)
@@ -85,11 +87,25 @@ def test_dashboard_loads_and_draws_the_live_map_and_scan(
 ) -> None:
     # the decoded map is the one on the bus: same size, same cells
     assert stack.map_publisher is not None
-    grid = stack.map_publisher.world.to_occupancy_grid()
+    grid = stack.map_publisher.grid
     meta = page.evaluate("botlab.frames.map.meta")
     assert (meta["width"], meta["height"]) == (grid.width, grid.height)
     cell_sum = page.evaluate("botlab.frames.map.cells.reduce((a, b) => a + b, 0)")
     assert cell_sum == int(grid.cells.astype(int).sum())
+
+    # a changed block arrives as a partial frame (only the changed rectangle) and is applied
+    cells = grid.cells.copy()
+    cells[20:30, 40:55] = 99
+    stack.map_publisher.grid = OccupancyGrid(
+        cells, grid.origin_x_m, grid.origin_y_m, grid.cell_size_m, grid.t + 1.0
+    )
+    frames_before = page.evaluate("botlab.frames.frames")
+    page.wait_for_function(
+        f"botlab.frames.map.cells.reduce((a, b) => a + b, 0) === {int(cells.astype(int).sum())}",
+        timeout=10000,
+    )
+    assert page.evaluate("botlab.frames.map.cells[25 * botlab.frames.map.meta.width + 45]") == 99
+    assert page.evaluate("botlab.frames.frames") > frames_before
 
     before = {c: page.evaluate(CANVAS_STATS, c) for c in ("map", "polar")}
     assert before["map"]["drawn"] > 0.2, before  # the maze fills much of the panel

@@ -188,3 +188,38 @@ def test_a_refused_goal_does_not_break_the_view() -> None:
         assert viz.refreshes > refreshes  # the refresh thread lives on
     finally:
         viz.stop()
+
+
+def test_refresh_pushes_map_scan_and_traces_and_follows_a_full_trajectory() -> None:
+    from unittest import mock
+
+    state = GroundState(trajectory_max_points=50, trajectory_min_step_m=0.0)
+    with state.lock:
+        state.set_map(OccupancyGrid(np.zeros((10, 20), np.int8), -1.0, -2.0, 0.1, 0.0))
+        for i in range(60):  # more than the deque holds: its length stops changing
+            state.set_pose("odometry", Pose2D(0.1 * i, 0.0, 0.0, float(i)))
+        th = np.array([0.0, math.pi / 2])
+        state.scan = LidarScan(1.0, np.array([1.0, 2.0]), th, np.zeros(2), np.zeros(2))
+        state.scan_pose = Pose2D(0.0, 0.0, 0.0, 1.0)
+    viz = Viz3D(state, lambda *_: None, port=0, rate_hz=5.0)
+    viz._server = mock.MagicMock()
+    viz._robot = mock.MagicMock()
+    scene = viz._server.scene
+
+    viz.refresh()
+    image = scene.add_image.call_args
+    assert image.args[0] == "/map" and image.args[1].shape == (10, 20, 3)
+    assert image.args[2:4] == (pytest.approx(2.0), pytest.approx(1.0))  # width, height m
+    assert image.kwargs["position"] == (pytest.approx(0.0), pytest.approx(-1.5), 0.0)
+    cloud = scene.add_point_cloud.call_args.args[1]
+    assert cloud[:, :2] == pytest.approx(np.array([[1.0, 0.0], [0.0, 2.0]]), abs=1e-6)
+    trace = {c.args[0]: c.args[1] for c in scene.add_line_segments.call_args_list}
+    assert trace["/trajectory/odometry"][-1, 1, 0] == pytest.approx(5.9)
+
+    with state.lock:
+        state.set_pose("odometry", Pose2D(7.0, 0.0, 0.0, 61.0))
+    for _ in range(5):  # the traces are redrawn about once a second
+        viz.refresh()
+    trace = {c.args[0]: c.args[1] for c in scene.add_line_segments.call_args_list}
+    assert trace["/trajectory/odometry"][-1, 1, 0] == pytest.approx(7.0)
+    assert scene.add_image.call_count == 1  # the unchanged map is not sent again
