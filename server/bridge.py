@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from botlab import channels as ch
-from botlab.bus import Bus
+from botlab.bus import RATE_WINDOW_S, Bus
 from botlab.codec import (
     path_from_lcm,
     pose_from_lcm,
@@ -94,6 +94,18 @@ SLAM_MODES = ("mapping_only", "action_only", "localization_only", "full_slam")
 def _f32(value: float) -> float:
     """A float32 from LCM, rounded to the digits it really has."""
     return float(f"{float(value):.7g}")
+
+
+def _rate_hz(arrivals: tuple[float, ...], now: float) -> float:
+    """Messages per second over the last RATE_WINDOW_S (as `ChannelStats.rate_hz`).
+
+    Takes a snapshot of the arrival times: `tuple(deque)` copies atomically under the GIL,
+    whereas iterating the live deque while the LCM thread appends to it can raise.
+    """
+    recent = [t for t in arrivals if now - t <= RATE_WINDOW_S]
+    if len(recent) < 2:
+        return 0.0
+    return (len(recent) - 1) / max(now - recent[0], 1e-6)
 
 
 def _ignore(_msg: Any) -> None:
@@ -447,7 +459,7 @@ class Bridge:
         """Per-channel receive rate (Hz) and dropped (malformed or failed) message counts."""
         now = time.monotonic()
         stats = dict(self.bus.stats)
-        rates = {name: round(s.rate_hz(now), 2) for name, s in stats.items()}
+        rates = {name: round(_rate_hz(tuple(s.arrivals), now), 2) for name, s in stats.items()}
         dropped = {name: s.dropped for name, s in stats.items()}
         return rates, dropped
 
