@@ -47,13 +47,18 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class PlannerNode:
-    """Binds a `PlannerSession` to a bus: decode, step, encode, publish."""
+    """Binds a `PlannerSession` to a bus: decode, step, encode, publish.
+
+    PLANNER_STATUS.plan_time_ms is the search alone; the C-space of each map is timed apart
+    (`cspace_ms`, logged).
+    """
 
     bus: Bus
     session: PlannerSession = field(default_factory=PlannerSession)
     use_odometry: bool = True
     published_paths: int = 0
     published_statuses: int = 0
+    cspace_ms: float = 0.0
     _lock: threading.Lock = field(default_factory=threading.Lock)
 
     def __post_init__(self) -> None:
@@ -67,8 +72,11 @@ class PlannerNode:
         grid = grid_from_lcm(msg)
         with self._lock:
             t0 = time.perf_counter()
-            out = self.session.on_map(grid, time.monotonic())
-            self._publish(out, t0)
+            self.session.set_map(grid)
+            t1 = time.perf_counter()
+            self.cspace_ms = (t1 - t0) * 1e3
+            out = self.session.check_path(time.monotonic())
+            self._publish(out, t1)
 
     def on_slam_pose(self, msg: pose2D_t) -> None:
         pose = pose_from_lcm(msg)
@@ -96,7 +104,13 @@ class PlannerNode:
         self.bus.publish(PLANNER_STATUS, planner_status_to_lcm(status))
         self.published_paths += 1
         self.published_statuses += 1
-        log.info("planner %s: %s (%.1f ms)", status.result.name, status.message, plan_ms)
+        log.info(
+            "planner %s: %s (plan %.1f ms, last C-space %.1f ms)",
+            status.result.name,
+            status.message,
+            plan_ms,
+            self.cspace_ms,
+        )
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

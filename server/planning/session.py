@@ -88,8 +88,16 @@ class PlannerSession:
 
     def on_map(self, grid: OccupancyGrid, now_s: float) -> PlannerOutput | None:
         """A new SLAM map: new C-space; replan if the path is blocked or the goal was pending."""
+        self.set_map(grid)
+        return self.check_path(now_s)
+
+    def set_map(self, grid: OccupancyGrid) -> None:
+        """Take a new SLAM map and compute its C-space (the first half of `on_map`)."""
         self.grid = grid
         self.space = compute_cspace(grid, self.cfg)
+
+    def check_path(self, now_s: float) -> PlannerOutput | None:
+        """Replan if the current path is blocked in the current map or the goal is pending."""
         if self.goal is None:
             return None
         if self.result is None or not self._remaining_path_clear(now_s):
