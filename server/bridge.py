@@ -445,7 +445,7 @@ class Bridge:
         mission = self.missions.latest()
         with self.state.lock:
             body = {
-                "mission": mission.to_dict() if mission is not None else None,
+                "mission": self.missions.describe(mission),
                 "exploration": self.state.exploration_status,
                 "slam": self.state.slam_status,
                 "odometry": self.state.odometry_status,

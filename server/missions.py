@@ -226,6 +226,18 @@ class MissionRunner:
         with self._lock:
             return self.missions[mission_id]
 
+    def all(self) -> list[Mission]:
+        """Every kept mission, oldest first."""
+        with self._lock:
+            return list(self.missions.values())
+
+    def describe(self, mission: Mission | None) -> dict[str, Any] | None:
+        """`mission.to_dict()` taken consistently (events may be updating it meanwhile)."""
+        if mission is None:
+            return None
+        with self._lock:
+            return mission.to_dict()
+
     def active(self) -> Mission | None:
         with self._lock:
             return None if self._active is None else self.missions[self._active]

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from typing import Any
 
 from fastapi import APIRouter, HTTPException
 
@@ -11,12 +10,14 @@ from botlab.types import Pose2D
 from server.api.deps import RuntimeDep
 from server.api.models import MissionCreate, MissionPublic
 from server.commands import CommandError
+from server.missions import Mission
+from server.runtime import Runtime
 
 router = APIRouter(prefix="/missions", tags=["missions"])
 
 
-def _public(mission_dict: dict[str, Any]) -> MissionPublic:
-    return MissionPublic.model_validate(mission_dict)
+def _public(runtime: Runtime, mission: Mission) -> MissionPublic:
+    return MissionPublic.model_validate(runtime.missions.describe(mission))
 
 
 @router.post("", response_model=MissionPublic, status_code=201)
@@ -29,20 +30,18 @@ def create_mission(body: MissionCreate, runtime: RuntimeDep) -> MissionPublic:
         )
     except CommandError as exc:
         raise HTTPException(422, str(exc)) from None
-    return _public(mission.to_dict())
+    return _public(runtime, mission)
 
 
 @router.get("", response_model=list[MissionPublic])
 def list_missions(runtime: RuntimeDep) -> list[MissionPublic]:
-    with runtime.state.lock:
-        missions = list(runtime.missions.missions.values())
-        return [_public(m.to_dict()) for m in missions]
+    return [_public(runtime, m) for m in runtime.missions.all()]
 
 
 @router.get("/{mission_id}", response_model=MissionPublic)
 def get_mission(mission_id: str, runtime: RuntimeDep) -> MissionPublic:
     try:
-        return _public(runtime.missions.get(mission_id).to_dict())
+        return _public(runtime, runtime.missions.get(mission_id))
     except KeyError:
         raise HTTPException(404, f"no mission {mission_id!r}") from None
 
@@ -50,6 +49,6 @@ def get_mission(mission_id: str, runtime: RuntimeDep) -> MissionPublic:
 @router.delete("/{mission_id}", response_model=MissionPublic)
 def cancel_mission(mission_id: str, runtime: RuntimeDep) -> MissionPublic:
     try:
-        return _public(runtime.commands.cancel_mission(mission_id).to_dict())
+        return _public(runtime, runtime.commands.cancel_mission(mission_id))
     except KeyError:
         raise HTTPException(404, f"no mission {mission_id!r}") from None
