@@ -2,6 +2,7 @@
 // left (y) to the left. Redrawn once per scan.
 
 const MAX_RANGE_M = 6; // RPLIDAR A1 range
+const SHRINK_AFTER_SCANS = 16; // a smaller range must hold this long before the plot zooms in
 
 export class PolarPlot {
   constructor(canvas) {
@@ -9,6 +10,11 @@ export class PolarPlot {
     this.ctx = canvas.getContext("2d");
     this.scan = null;
     this.drawCount = 0;
+    this.auto = true; // click toggles auto range / the sensor's full 6 m
+    this.rangeM = MAX_RANGE_M;
+    this.smaller = 0;
+    canvas.addEventListener("click", () => { this.auto = !this.auto; this.rangeM = MAX_RANGE_M; this.draw(); });
+    canvas.title = "click: auto range / full 6 m";
     new ResizeObserver(() => this.resize()).observe(canvas);
     this.resize();
   }
@@ -22,7 +28,21 @@ export class PolarPlot {
 
   update(scan) {
     this.scan = scan;
+    if (this.auto) this.autoRange(scan.ranges);
     requestAnimationFrame(() => this.draw());
+  }
+
+  // Whole metres holding 95 % of the returns; grows at once, shrinks only after a while.
+  autoRange(ranges) {
+    const valid = ranges.filter((r) => r > 0).sort((a, b) => a - b);
+    if (!valid.length) return;
+    const p95 = valid[Math.min(valid.length - 1, Math.floor(valid.length * 0.95))];
+    const target = Math.min(MAX_RANGE_M, Math.max(1, Math.ceil(p95 * 1.1)));
+    if (target > this.rangeM) { this.rangeM = target; this.smaller = 0; }
+    else if (target < this.rangeM) {
+      this.smaller += 1;
+      if (this.smaller >= SHRINK_AFTER_SCANS) { this.rangeM = target; this.smaller = 0; }
+    } else this.smaller = 0;
   }
 
   draw() {
@@ -34,21 +54,23 @@ export class PolarPlot {
     ctx.fillStyle = "#0d1118";
     ctx.fillRect(0, 0, w, h);
     const cx = w / 2, cy = h / 2;
-    const k = (Math.min(w, h) / 2 - 14) / MAX_RANGE_M; // px per m
+    const R = this.rangeM;
+    const k = (Math.min(w, h) / 2 - 14) / R; // px per m
 
     // rings every metre, spokes every 30 degrees
     ctx.strokeStyle = "rgba(120,140,170,0.22)";
     ctx.fillStyle = "rgba(160,175,200,0.7)";
     ctx.font = "10px system-ui, sans-serif";
     ctx.lineWidth = 1;
-    for (let r = 1; r <= MAX_RANGE_M; r++) {
+    const ring = R <= 2 ? 0.5 : 1;
+    for (let r = ring; r <= R + 1e-9; r += ring) {
       ctx.beginPath(); ctx.arc(cx, cy, r * k, 0, 2 * Math.PI); ctx.stroke();
       ctx.fillText(`${r} m`, cx + 3, cy - r * k + 11);
     }
     for (let a = 0; a < 360; a += 30) {
       const t = (a * Math.PI) / 180;
       ctx.beginPath(); ctx.moveTo(cx, cy);
-      ctx.lineTo(cx - Math.sin(t) * MAX_RANGE_M * k, cy - Math.cos(t) * MAX_RANGE_M * k);
+      ctx.lineTo(cx - Math.sin(t) * R * k, cy - Math.cos(t) * R * k);
       ctx.stroke();
     }
     ctx.fillStyle = "rgba(160,175,200,0.9)";
@@ -56,6 +78,8 @@ export class PolarPlot {
     ctx.fillText("0°", cx, 10);
     ctx.fillText("+90°", 18, cy - 4);
     ctx.fillText("−90°", w - 18, cy - 4);
+    ctx.textAlign = "right";
+    ctx.fillText(this.auto ? `auto ${R} m` : `${R} m`, w - 6, h - 6);
     ctx.textAlign = "left";
 
     const scan = this.scan;
@@ -66,7 +90,8 @@ export class PolarPlot {
       for (let i = 0; i < scan.ranges.length; i++) {
         const r = scan.ranges[i];
         if (!(r > 0)) continue;
-        const x = cx - Math.sin(scan.thetas[i]) * r * k, y = cy - Math.cos(scan.thetas[i]) * r * k;
+        const rr = Math.min(r, R);
+        const x = cx - Math.sin(scan.thetas[i]) * rr * k, y = cy - Math.cos(scan.thetas[i]) * rr * k;
         if (!started) { ctx.moveTo(x, y); started = true; } else ctx.lineTo(x, y);
       }
       ctx.closePath();
@@ -75,6 +100,7 @@ export class PolarPlot {
       for (let i = 0; i < scan.ranges.length; i++) {
         const r = scan.ranges[i];
         if (!(r > 0)) continue;
+        if (r > R) continue;
         const x = cx - Math.sin(scan.thetas[i]) * r * k, y = cy - Math.cos(scan.thetas[i]) * r * k;
         ctx.fillStyle = `hsl(${Math.round(350 - 300 * Math.min(1, r / MAX_RANGE_M))}, 90%, 60%)`;
         ctx.fillRect(x - 1.5, y - 1.5, 3, 3);
