@@ -513,16 +513,13 @@ def plan(
         waypoint_cells = cells[keep]
     else:
         waypoint_cells = cells
+    if len(waypoint_cells) == 1:  # start and goal in one cell: still a start and an end point
+        waypoint_cells = np.vstack([waypoint_cells, waypoint_cells])
     xy = cells_to_world(space, waypoint_cells)
     if not start_adjusted:
         xy[0] = start_xy_m
     if not goal_adjusted:
         xy[-1] = goal_xy_m
-    if len(xy) == 1:
-        xy = np.vstack([xy, xy])
-        waypoint_cells = np.vstack([waypoint_cells, waypoint_cells])
-        if not goal_adjusted:
-            xy[-1] = goal_xy_m
     length = float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
     return PlanResult(
         cells=cells,

@@ -257,3 +257,11 @@ def test_maze_far_corners_paths_are_valid() -> None:
     result = plan(space, grid_to_world(space, 4, 4), grid_to_world(space, n - 5, n - 5), cfg)
     check_cell_path(space, result.cells)
     assert path_is_clear(space, result.waypoint_cells)
+
+
+def test_start_and_goal_in_one_cell() -> None:
+    space = compute_cspace(corridor_grid(), CFG)
+    result = plan(space, (1.01, 1.01), (1.04, 1.03), CFG)
+    assert len(result.cells) == 1
+    assert np.allclose(result.waypoints_xy_m, [(1.01, 1.01), (1.04, 1.03)])
+    assert result.length_m == pytest.approx(math.hypot(0.03, 0.02))
