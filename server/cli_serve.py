@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import logging
 from typing import Any
 
 from server.config import NodeSpec, Settings
@@ -49,15 +50,17 @@ def settings_from_args(args: argparse.Namespace, **extra: Any) -> Settings:
 
 
 def serve(settings: Settings) -> int:
+    """Run the app on uvicorn until interrupted (logs at the `botlab --log-level` level)."""
     import uvicorn
 
     from server.app import create_app
 
+    level = logging.getLevelName(logging.getLogger().getEffectiveLevel()).lower()
     uvicorn.run(
         create_app(settings),
         host=settings.host,
         port=settings.port,
-        log_level="info",
+        log_level=level if level in ("debug", "info", "warning", "error", "critical") else "info",
         ws_ping_interval=20.0,
         ws_ping_timeout=20.0,
     )
