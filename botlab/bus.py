@@ -51,13 +51,27 @@ class ChannelStats:
         return (len(recent) - 1) / max(now - recent[0], 1e-6)
 
 
+RECV_BUF_BYTES = 4 * 1024 * 1024
+"""Socket receive buffer asked for on udpm URLs. Every LCM socket receives every channel, and
+the kernel's default (about 200 kB) is smaller than one 800 x 800 SLAM_MAP: without this, a
+busy node loses the small messages (paths, statuses) that arrive during a map burst. The kernel
+caps it at net.core.rmem_max."""
+
+
+def with_receive_buffer(url: str) -> str:
+    """`url` with `recv_buf_size` set, for udpm URLs that do not set it."""
+    if not url.startswith("udpm://") or "recv_buf_size" in url:
+        return url
+    return f"{url}{'&' if '?' in url else '?'}recv_buf_size={RECV_BUF_BYTES}"
+
+
 class Bus:
     """A thin, counting wrapper around one `lcm.LCM` handle."""
 
     def __init__(self, url: str = DEFAULT_LCM_URL) -> None:
         self.url = url
         try:
-            self._lc = lcm.LCM(url)
+            self._lc = lcm.LCM(with_receive_buffer(url))
         except RuntimeError as exc:
             raise RuntimeError(f"could not open LCM at {url}: {exc}") from exc
         self.stats: dict[str, ChannelStats] = {}

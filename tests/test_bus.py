@@ -53,3 +53,17 @@ def test_readme_channel_table_is_true() -> None:
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     assert channel_table_markdown() in readme
     assert len({c.name for c in CHANNELS}) == len(CHANNELS)
+
+
+def test_udpm_urls_get_a_large_receive_buffer() -> None:
+    from botlab.bus import RECV_BUF_BYTES, with_receive_buffer
+
+    assert with_receive_buffer("udpm://239.255.76.67:7667?ttl=0") == (
+        f"udpm://239.255.76.67:7667?ttl=0&recv_buf_size={RECV_BUF_BYTES}"
+    )
+    assert with_receive_buffer("udpm://239.255.76.67:7667") == (
+        f"udpm://239.255.76.67:7667?recv_buf_size={RECV_BUF_BYTES}"
+    )
+    kept = "udpm://239.255.76.67:7667?ttl=0&recv_buf_size=1000"
+    assert with_receive_buffer(kept) == kept
+    assert with_receive_buffer("memq://") == "memq://"
