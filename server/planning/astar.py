@@ -447,8 +447,9 @@ def _fix_goal(space: CSpace, cell: Cell, label: int, cfg: PlannerConfig) -> tupl
     if fixed is not None:
         return fixed, True
     if space.blocked[cell]:
+        what = "unknown space" if space.unknown[cell] else "an obstacle"
         raise GoalOccupied(
-            f"goal cell {cell} is inside an obstacle with no reachable free cell within "
+            f"goal cell {cell} is inside {what} with no reachable free cell within "
             f"{cfg.goal_search_radius_m:.2f} m"
         )
     raise NoPathFound(f"goal cell {cell} is not connected to start (separate free regions)")
@@ -478,8 +479,6 @@ def plan(
         raise ValueError("start and goal must be finite")
     start_cell = world_to_grid(space, *start_xy_m)
     goal_cell = world_to_grid(space, *goal_xy_m)
-    if not in_bounds(space, *start_cell):
-        raise StartOutsideMap(f"start {start_xy_m} m is outside the map")
     if not in_bounds(space, *goal_cell):
         x1 = space.origin_x_m + space.width * space.cell_size_m
         y1 = space.origin_y_m + space.height * space.cell_size_m
@@ -487,6 +486,8 @@ def plan(
             f"goal ({goal_xy_m[0]:.2f}, {goal_xy_m[1]:.2f}) m is outside the map "
             f"(x {space.origin_x_m:.2f}..{x1:.2f} m, y {space.origin_y_m:.2f}..{y1:.2f} m)"
         )
+    if not in_bounds(space, *start_cell):
+        raise StartOutsideMap(f"start {start_xy_m} m is outside the map")
     start, start_adjusted = _fix_start(space, start_cell, cfg)
     goal, goal_adjusted = _fix_goal(space, goal_cell, int(space.labels[start]), cfg)
     w = space.width

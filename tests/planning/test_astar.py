@@ -265,3 +265,15 @@ def test_start_and_goal_in_one_cell() -> None:
     assert len(result.cells) == 1
     assert np.allclose(result.waypoints_xy_m, [(1.01, 1.01), (1.04, 1.03)])
     assert result.length_m == pytest.approx(math.hypot(0.03, 0.02))
+
+
+def test_unknown_blocked_goal_in_unknown_space_is_named() -> None:
+    grid = corridor_grid()
+    grid.cells[:, 50:79] = 0  # unexplored east of the door
+    cautious = PlannerConfig(inflation_radius_m=0.05, unknown_as_free=False)
+    space = compute_cspace(grid, cautious)
+    with pytest.raises(GoalOccupied, match="unknown space"):
+        plan(space, (0.5, 0.5), (3.5, 1.0), cautious)
+    optimistic = PlannerConfig(inflation_radius_m=0.05)
+    result = plan(compute_cspace(grid, optimistic), (0.5, 0.5), (3.5, 1.0), optimistic)
+    assert not result.goal_adjusted
