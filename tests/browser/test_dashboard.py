@@ -324,3 +324,36 @@ def test_waypoints_mode_sends_a_mission_with_the_clicked_waypoints(
         lambda: stack.api(f"/api/missions/{m['id']}")["state"] == "cancelled", 5.0, "cancelled"
     )
     assert done
+
+
+def test_gain_editing_sends_the_new_gains_to_the_bot(stack: Stack, page: Any) -> None:
+    from botlab.bus import Bus
+    from botlab.channels import PID_GAINS_SET
+    from lcmtypes import pid_gains_t
+
+    sent: list[Any] = []
+    bus = Bus(stack.lcm_url)
+    bus.subscribe(PID_GAINS_SET, pid_gains_t, sent.append)
+    bus.start()
+    try:
+        # the form shows the gains the bot reports
+        page.wait_for_function("document.querySelector('[name=\"right.kp\"]').value !== ''")
+        right_kp = float(page.locator('[name="right.kp"]').input_value())
+        page.fill('[name="left.kp"]', "1.25")
+        page.fill('[name="right.trim"]', "1.7")
+        page.click("#gains button[type=submit]")
+        wait_for(lambda: sent, 5.0, "PID_GAINS_SET")
+        assert sent[0].kp[0] == pytest.approx(1.25) and sent[0].kp[1] == pytest.approx(right_kp)
+        assert sent[0].trim[1] == pytest.approx(1.7)
+
+        # the bot takes them and reports them back (PID_GAINS), the form keeps showing them
+        def reported() -> Any:
+            gains = stack.api("/api/pid")
+            g = gains.get("gains", gains) if isinstance(gains, dict) else None
+            return g and g["left"]["kp"] == pytest.approx(1.25)
+
+        wait_for(reported, 5.0, "the bot to report kp 1.25")
+        page.wait_for_timeout(1500)
+        assert float(page.locator('[name="left.kp"]').input_value()) == pytest.approx(1.25)
+    finally:
+        bus.stop()

@@ -86,7 +86,8 @@ export class PidPanel {
   }
 
   setGains(gains, force = false) {
-    if (!gains || (this.formTouched && !force)) return;
+    if (gains && gains.gains !== undefined) gains = gains.gains; // {gains: {...}} or {left, right}
+    if (!gains || !gains.left || (this.formTouched && !force)) return;
     for (const w of WHEELS) for (const f of FIELDS) {
       const input = this.form.elements[`${w}.${f}`];
       const v = gains[w] ? gains[w][f] : undefined;
