@@ -1,17 +1,18 @@
 """`botlab node guidance`: follow CONTROLLER_PATH with the SLAM pose, publish MBOT_VEL_CMD.
 
-Subscribes CONTROLLER_PATH (path2D_t; empty = stop), SLAM_POSE (pose2D_t) and MBOT_ODOMETRY
-(pose2D_t, to carry the pose forward between SLAM fixes); publishes MBOT_VEL_CMD (twist2D_t)
-at `--rate-hz` while following (and a few zero twists when it stops, then nothing, so teleop is
-not overridden), GUIDANCE_STATUS (guidance_status_t) at `--status-hz`, and PATH_REQUEST
-(planner_request_t, same goal) when the tracker wants a replan.
+Subscribes CONTROLLER_PATH (path2D_t; empty = stop), SLAM_POSE (pose2D_t), MBOT_ODOMETRY
+(pose2D_t, to carry the pose forward between SLAM fixes) and PLANNER_STATUS (a path it
+announces that does not arrive within a second is asked for again). Publishes MBOT_VEL_CMD
+(twist2D_t) at `--rate-hz` while following (and a few zero twists when it stops, then nothing,
+so teleop is not overridden), GUIDANCE_STATUS (guidance_status_t) at `--status-hz`, and
+PATH_REQUEST (planner_request_t, same goal) when the tracker wants a replan.
 
-Time: the node runs on the bot's clock, not on the wall clock. "Now" is the newest utime seen on
-MBOT_ODOMETRY or SLAM_POSE; when no stamp has come for 0.1 s of wall time, it runs on at wall
-rate (1×), so a clock that stops (a dead sim or bot) still makes the pose stale. The tracker steps every
-1/rate_hz of that clock, so under `botlab sim --speed K` the node ticks K× faster in wall time
-and the control loop sees the same 20 Hz in sim time, whatever K is; pose staleness is judged
-in sim seconds too.
+Time: the node runs on the bot's clock, not on the wall clock. "Now" is the newest utime seen
+on MBOT_ODOMETRY or SLAM_POSE; when no stamp has come for 0.1 s of wall time, it runs on at
+wall rate (1×), so a clock that stops (a dead sim or bot) still makes the pose stale. The
+tracker steps every 1/rate_hz of that clock, so under `botlab sim --speed K` the node ticks
+K× faster in wall time and the control loop sees the same 20 Hz in sim time, whatever K is;
+pose staleness is judged in sim seconds too.
 """
 
 from __future__ import annotations
@@ -33,11 +34,19 @@ from botlab.channels import (
     MBOT_ODOMETRY,
     MBOT_VEL_CMD,
     PATH_REQUEST,
+    PLANNER_STATUS,
     SLAM_POSE,
 )
-from botlab.codec import path_from_lcm, pose_from_lcm, pose_to_lcm, s_to_us, twist_to_lcm
+from botlab.codec import (
+    path_from_lcm,
+    pose_from_lcm,
+    pose_to_lcm,
+    s_to_us,
+    twist_to_lcm,
+    us_to_s,
+)
 from botlab.types import Pose2D, Twist2D
-from lcmtypes import guidance_status_t, path2D_t, planner_request_t, pose2D_t
+from lcmtypes import guidance_status_t, path2D_t, planner_request_t, planner_status_t, pose2D_t
 from server.guidance.config import GuidanceConfig
 from server.guidance.follow import (
     ACTIVE_MODES,
@@ -52,6 +61,10 @@ log = logging.getLogger(__name__)
 
 STOP_REPEATS = 5
 """Zero twists sent after the tracker stops commanding (in case one is lost)."""
+LOST_PATH_S = 1.0
+"""A path announced in PLANNER_STATUS but not received within this (bot clock, s) is asked
+for again (same goal: the planner replans and publishes it again)."""
+LOST_PATH_RETRIES = 3
 
 
 @dataclass
@@ -109,9 +122,13 @@ class GuidanceNode:
     _last_tick_s: float = -math.inf
     _last_status_s: float = -math.inf
     _stops_left: int = 0
+    _announced: tuple[Pose2D, float] | None = None
+    """A goal the planner said it published a path to, and when (bot clock, s)."""
+    _path_retries: int = 0
 
     def __post_init__(self) -> None:
         self.bus.subscribe(CONTROLLER_PATH, path2D_t, self.on_path)
+        self.bus.subscribe(PLANNER_STATUS, planner_status_t, self.on_planner_status)
         self.bus.subscribe(SLAM_POSE, pose2D_t, self.on_slam_pose)
         if self.use_odometry:
             self.bus.subscribe(MBOT_ODOMETRY, pose2D_t, self.on_odometry)
@@ -122,6 +139,33 @@ class GuidanceNode:
             self._new_path = tuple(path_from_lcm(msg))
             self.counters.paths += 1
         self.tick(time.monotonic(), force=True)
+
+    def on_planner_status(self, msg: planner_status_t) -> None:
+        planned = msg.result in (planner_status_t.PLANNED, planner_status_t.GOAL_ADJUSTED)
+        with self._lock:
+            if planned and msg.num_waypoints > 0:
+                self._announced = (pose_from_lcm(msg.goal), us_to_s(msg.utime))
+
+    def _check_lost_path(self, now_s: float) -> None:
+        """A path the planner announced but that never arrived (a lost packet): ask again."""
+        if self._announced is None:
+            return
+        goal, t_s = self._announced
+        current = self.state.goal
+        if current is not None and math.hypot(current.x - goal.x, current.y - goal.y) < 0.02:
+            self._announced, self._path_retries = None, 0
+            return
+        if now_s - t_s < LOST_PATH_S:
+            return
+        if self._path_retries >= LOST_PATH_RETRIES:
+            self._announced, self._path_retries = None, 0
+            return
+        log.warning(
+            "planner announced a path to (%.2f, %.2f) that never came: asking again", goal.x, goal.y
+        )
+        self._path_retries += 1
+        self._announced = (goal, now_s)
+        self._request_path(goal, now_s)
 
     def on_slam_pose(self, msg: pose2D_t) -> None:
         pose = pose_from_lcm(msg)
@@ -170,6 +214,7 @@ class GuidanceNode:
             elif was_active or force:
                 self._stops_left = max(self._stops_left, STOP_REPEATS)
             self._publish(out, now_s)
+            self._check_lost_path(now_s)
             return out
 
     def _publish(self, out: GuidanceOutput, now_s: float) -> None:

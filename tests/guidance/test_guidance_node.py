@@ -179,3 +179,29 @@ def test_command_line_settings() -> None:
     assert cfg.goal_heading_tolerance_rad == pytest.approx(math.radians(2.0))
     bad = parser.parse_args(["--max-speed", "-1"])
     assert guidance_node.run(bad) == 2
+
+
+def test_announced_path_that_never_arrives_is_asked_for_again(harness: Harness) -> None:
+    from botlab.channels import PLANNER_STATUS
+    from lcmtypes import planner_status_t
+
+    harness.send_pose(Pose2D())
+    status = planner_status_t()
+    status.utime = round(harness.t_s * 1e6)
+    status.result = planner_status_t.PLANNED
+    status.goal = pose_to_lcm(Pose2D(3.0, 1.0, 0.5, harness.t_s))
+    status.num_waypoints = 4
+    status.message = ""
+    harness.tx.publish(PLANNER_STATUS, status)  # ... but its CONTROLLER_PATH is lost
+    harness.pump(PLANNER_STATUS, 1)
+    for _ in range(round(guidance_node.LOST_PATH_S / 0.05) + 2):
+        harness.advance()
+    harness.listen()
+    assert len(harness.requests) == 1
+    assert (harness.requests[0].goal.x, harness.requests[0].goal.y) == (3.0, 1.0)
+    # once the path arrives, no more requests
+    harness.send_path([Pose2D(0.0, 0.0), Pose2D(3.0, 1.0, 0.5)])
+    for _ in range(round(3 * guidance_node.LOST_PATH_S / 0.05)):
+        harness.advance()
+    harness.listen()
+    assert len(harness.requests) == 1
