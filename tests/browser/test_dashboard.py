@@ -236,6 +236,8 @@ def test_set_pose_mode_drag_publishes_an_odometry_reset(stack: Stack, page: Any)
 
 
 def test_the_dashboard_reconnects_when_the_socket_drops(stack: Stack, page: Any) -> None:
+    full_before = page.evaluate("botlab.frames.fullFrames")
+    assert full_before >= 1
     page.evaluate("botlab.link.ws.close()")
     page.wait_for_function("document.getElementById('conn').dataset.state !== 'connected'")
     page.wait_for_function(
@@ -243,8 +245,8 @@ def test_the_dashboard_reconnects_when_the_socket_drops(stack: Stack, page: Any)
     )
     scans = page.evaluate("botlab.store.scanCount")
     page.wait_for_function(f"botlab.store.scanCount > {scans + 2}", timeout=10000)
-    # the late joiner's full map arrived again
-    page.wait_for_function("botlab.frames.frames >= 2")
+    # as a late joiner it gets the whole map again
+    page.wait_for_function(f"botlab.frames.fullFrames > {full_before}", timeout=10000)
 
 
 def test_step_test_button_drives_the_bot_and_the_pid_plots_show_the_step(

@@ -132,6 +132,7 @@ export class MapFrames {
     this.cspace = new GridLayer(KIND_CSPACE);
     this.queue = Promise.resolve();
     this.frames = 0;
+    this.fullFrames = 0; // whole-grid frames (on connect, on a new grid size or origin)
     this.errors = 0;
     this.onUpdate = () => {};
   }
@@ -145,6 +146,7 @@ export class MapFrames {
         const layer = kind === KIND_CSPACE || header.type === "cspace" ? this.cspace : this.map;
         if (layer.apply(header, raw)) {
           this.frames += 1;
+          if (header.full) this.fullFrames += 1;
           this.onUpdate(layer === this.map ? "map" : "cspace");
         }
       } catch (err) {
