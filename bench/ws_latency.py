@@ -91,13 +91,12 @@ class FakeBot:
                 msg = scan_to_lcm(LidarScan(0.0, ranges, thetas, np.zeros(n), np.zeros(n)))
                 msg.utime = s_to_us(time.time())  # the send time, read by the clients
                 self.bus.publish("LIDAR", msg)
-            if tick % 50 == 0:  # 1 Hz
-                for _ in range(30):
-                    r, c = self.rng.randrange(400), self.rng.randrange(400)
-                    self.cells[r, c] = self.rng.choice((-100, 100))
-                self.bus.publish(
-                    "SLAM_MAP", grid_to_lcm(OccupancyGrid(self.cells, -5, -5, 0.025, t))
-                )
+            if tick % 50 == 0:  # 1 Hz: a scan's worth of cells (3 m around a point) changes
+                r0, c0 = self.rng.randrange(self.n), self.rng.randrange(self.n)
+                patch = self.cells[max(0, r0 - 120) : r0 + 120, max(0, c0 - 120) : c0 + 120]
+                patch[...] = np.clip(patch.astype(np.int16) - 5, -127, 127).astype(np.int8)
+                grid = OccupancyGrid(self.cells, -10, -10, 0.025, t)
+                self.bus.publish("SLAM_MAP", grid_to_lcm(grid))
 
 
 class Baseline:
@@ -211,7 +210,8 @@ def main() -> int:
         ws_url = f"ws://127.0.0.1:{port}/ws"
         print(f"server pid {proc.pid} on {ws_url}, LCM {lcm_url}; {args.seconds:g} s per run")
         print(
-            "load: LIDAR 8.3 Hz (360 beams), SLAM_MAP 1 Hz (400x400), odometry/truth/wheels 50 Hz"
+            f"load: LIDAR 8.3 Hz (360 beams), SLAM_MAP 1 Hz ({args.map_cells}^2 cells, a 240^2"
+            " patch changing), odometry / truth / wheel telemetry 50 Hz"
         )
         print()
         print(
