@@ -52,6 +52,20 @@ def configure(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="CSV of measured runs of a real bot: direction,true_x_m,true_y_m[,odo_x,odo_y]",
     )
+    parser.add_argument(
+        "--bot-url",
+        default=None,
+        metavar="LCM_URL",
+        help="drive the squares on the bot at this LCM URL (real bot: you type the measured ends)",
+    )
+    parser.add_argument(
+        "--truth-from-lcm",
+        action="store_true",
+        help="with --bot-url: take the true ends from TRUE_POSE (botlab sim), ask nothing",
+    )
+    parser.add_argument(
+        "--apply", action="store_true", help="with --bot-url: send the factors to that bot"
+    )
     parser.add_argument("--c-left", type=float, default=1.0, help="c_L in force (--measurements)")
     parser.add_argument("--c-right", type=float, default=1.0, help="c_R in force (--measurements)")
     parser.add_argument("--track", type=float, default=0.080, help="track in force, m")
@@ -71,12 +85,18 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     try:
-        result = _from_measurements(args) if args.measurements else _on_fake_bot(args)
-    except (CalibrationError, OSError) as exc:
+        if args.measurements:
+            result = _from_measurements(args)
+        elif args.bot_url:
+            result = _over_bus(args)
+        else:
+            result = _on_fake_bot(args)
+    except (CalibrationError, OSError, RuntimeError) as exc:
         log.error("calibration failed: %s", exc)
         return 2
-    if args.apply_to_url:
-        return _apply(args.apply_to_url, result, args.confirm_timeout)
+    url = args.bot_url if args.apply and args.bot_url else args.apply_to_url
+    if url:
+        return _apply(url, result, args.confirm_timeout)
     return 0
 
 
@@ -126,6 +146,35 @@ def _from_measurements(args: argparse.Namespace) -> CalibrationResult:
         runs, side_m=args.side, c_left=args.c_left, c_right=args.c_right, track_m=args.track
     )
     _write(f"UMBmark from {args.measurements}: {len(runs)} runs, L = {args.side:.3f} m\n")
+    _write(_errors_line("measured", result.errors))
+    _write(_factors_text(result, result))
+    return result
+
+
+def _over_bus(args: argparse.Namespace) -> CalibrationResult:
+    from bot.calibration_bus import BusSquareDriver, measure_over_bus
+    from botlab.bus import Bus
+
+    bus = Bus(args.bot_url)
+    try:
+        driver = BusSquareDriver(bus)
+        force = driver.settings()
+        _write(
+            f"UMBmark on the bot at {args.bot_url}: {args.runs} runs each way, "
+            f"L = {args.side:.3f} m; in force c_L {force.c_left:g}, c_R {force.c_right:g}, "
+            f"track {force.track_m:g} m\n"
+        )
+        ask = None if args.truth_from_lcm else input
+        runs = measure_over_bus(driver, runs=args.runs, side_m=args.side, ask=ask)
+    finally:
+        bus.stop()
+    result = calibrate(
+        runs,
+        side_m=args.side,
+        c_left=force.c_left,
+        c_right=force.c_right,
+        track_m=force.track_m,
+    )
     _write(_errors_line("measured", result.errors))
     _write(_factors_text(result, result))
     return result

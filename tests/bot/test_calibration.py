@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -25,11 +26,13 @@ from bot.calibration_run import (
     run_umbmark,
     square_starts,
 )
+from bot.node import SimNode
 from bot.sim import FakeBot
 from bot.sim.fakebot import SimConfig
 from bot.sim.physics import PlantConfig
 from bot.sim.tour import drive_tour, plan_tour
 from bot.world import load_world
+from botlab.bus import Bus
 from botlab.cli import main
 from botlab.types import Pose2D
 from server.eval.metrics import ate
@@ -340,3 +343,75 @@ def test_cli_apply_without_a_bot_fails_clearly(tmp_path: Path, lcm_url: str) -> 
     csv.write_text("cw,-0.06,-0.06\nccw,0.02,-0.02\n")
     argv = ["calibrate", "--measurements", str(csv), "--apply-to-url", lcm_url]
     assert main([*argv, "--confirm-timeout", "0.5"]) == 1
+
+
+# -- over LCM: the bot drives the squares on its own bus ---------------------------------------
+
+
+@pytest.fixture
+def bot_on_lcm(lcm_url: str) -> Iterator[SimNode]:
+    from bot.node import SimNodeConfig, start_sim_thread
+
+    sim = SimConfig(lidar_enabled=False)
+    node, thread, stop = start_sim_thread(
+        SimNodeConfig(world="empty", speed=20.0, lcm_url=lcm_url, duration_s=900.0, sim=sim)
+    )
+    yield node
+    stop.set()
+    thread.join(timeout=10)
+    node.bus.stop()
+
+
+def test_cli_drives_a_bot_over_lcm_and_applies(bot_on_lcm: SimNode, lcm_url: str) -> None:
+    argv = ["calibrate", "--bot-url", lcm_url, "--truth-from-lcm", "--runs", "1", "--apply"]
+    assert main(argv) == 0
+    cfg = bot_on_lcm.bot.onboard.odometry.config
+    c_l, c_r, track = sim_truth(bot_on_lcm.bot.config.plant)
+    assert cfg.c_left / cfg.c_right == pytest.approx(c_l / c_r, abs=5e-4)
+    assert cfg.track_m == pytest.approx(track, rel=1e-2)
+    assert cfg.gyrodometry  # restored after the wheels-only runs
+    assert bot_on_lcm.bot.collisions == 0
+
+
+def test_real_bot_procedure_asks_for_placement_and_measurements(
+    bot_on_lcm: SimNode, lcm_url: str
+) -> None:
+    from bot.calibration_bus import BusSquareDriver, measure_over_bus, relative_xy
+
+    bot = bot_on_lcm.bot
+    prompts: list[str] = []
+    start: list[Pose2D] = []
+
+    def user(prompt: str) -> str:
+        """Marks where the robot stands, then measures with a 'tape' (the sim's truth)."""
+        prompts.append(prompt)
+        if "start mark" in prompt:
+            start.append(bot.true_pose)
+            return ""
+        if "again" not in prompt:
+            return "about a metre"  # refused, asked again
+        x, y = relative_xy(start[-1], bot.true_pose)
+        return f"{x:.4f}, {y:.4f}"
+
+    bus = Bus(lcm_url)
+    try:
+        runs = measure_over_bus(BusSquareDriver(bus), runs=1, side_m=1.0, ask=user)
+    finally:
+        bus.stop()
+    assert [r.direction for r in runs] == ["cw", "ccw"]
+    assert sum("start mark" in p for p in prompts) == 2
+    assert sum("again" in p for p in prompts) == 2
+    result = calibrate(runs)
+    c_l, c_r, track = sim_truth(bot.config.plant)
+    assert result.c_left / result.c_right == pytest.approx(c_l / c_r, abs=5e-4)
+    assert result.track_m == pytest.approx(track, rel=1e-2)
+
+
+@pytest.mark.parametrize("text", ["", "1", "1 2 3", "x 1", "nan 1", "1 inf"])
+def test_measured_position_must_be_two_finite_numbers(text: str) -> None:
+    from bot.calibration_bus import parse_xy
+
+    with pytest.raises(CalibrationError):
+        parse_xy(text)
+    assert parse_xy(" -0.061, 0.0478 ") == (-0.061, 0.0478)
+    assert parse_xy("0.1 0.2") == (0.1, 0.2)
