@@ -4,12 +4,13 @@ Hart, Nilsson & Raphael, "A Formal Basis for the Heuristic Determination of Mini
 (1968). A step costs its length (1 straight, sqrt(2) diagonal, in cells) times
 ``1 + penalty[entered cell]``; diagonal steps may not cut a blocked corner. The heuristics
 (octile, Euclidean, Chebyshev) are all admissible and consistent for these costs, so the path is
-optimal: the open list is ordered by ``g + h (1 + 1e-9)`` (ties towards the goal) quantised to
-2^-20 cells, so the cost is the optimum to within about 1e-6 cells per expansion order slip,
-far below the 1e-6 relative tolerance the tests check against an independent Dijkstra.
+optimal. The open list is ordered by ``g + h (1 + 1e-9)`` (ties towards the goal) quantised to
+2^-20 cells; keys that close may pop in either order, which could add at most about 1e-6 cells
+per step of the path (the tests find the costs equal to an independent Dijkstra's to 1e-6
+relative; the bench's costs equal the plain-Python A*'s to the printed 1e-3).
 
-Before any search: a start inside an obstacle moves to the nearest free cell (the seed's BFS fix);
-a goal that is blocked or not connected to the start moves to the nearest connected free cell
+Before any search: a start inside an obstacle moves to the nearest free cell (the seed's BFS fix,
+done as a nearest-cell search in a window); a goal that is blocked or not connected to the start moves to the nearest connected free cell
 within `goal_search_radius_m`; if there is none the answer is `NoPathFound` at once, from the
 C-space's connected components. The inner loop is compiled with numba (see `_search`); without a
 keep-away cost the search is jump point search (`server.planning.jps`), same optimal costs.
