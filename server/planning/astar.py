@@ -9,11 +9,12 @@ optimal. The open list is ordered by ``g + h (1 + 1e-9)`` (ties towards the goal
 per step of the path (the tests find the costs equal to an independent Dijkstra's to 1e-6
 relative; the bench's costs equal the plain-Python A*'s to the printed 1e-3).
 
-Before any search: a start inside an obstacle moves to the nearest free cell (the seed's BFS fix,
-done as a nearest-cell search in a window); a goal that is blocked or not connected to the start moves to the nearest connected free cell
-within `goal_search_radius_m`; if there is none the answer is `NoPathFound` at once, from the
-C-space's connected components. The inner loop is compiled with numba (see `_search`); without a
-keep-away cost the search is jump point search (`server.planning.jps`), same optimal costs.
+Before any search: a start inside an obstacle moves to the nearest free cell (the seed's BFS
+fix, done as a nearest-cell search in a window); a goal that is blocked or not connected to the
+start moves to the nearest connected free cell within `goal_search_radius_m`; if there is none
+the answer is `NoPathFound` at once, from the C-space's connected components. The inner loop is
+compiled with numba (see `_search`); without a keep-away cost the search is jump point search
+(`server.planning.jps`), same optimal costs.
 """
 
 from __future__ import annotations
