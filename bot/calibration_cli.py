@@ -2,15 +2,20 @@
 
     botlab calibrate                                  # fake bot, square world, 5 runs each way
     botlab calibrate --runs 5 --passes 2 --seed 3 --apply-to-url udpm://239.255.76.67:7667?ttl=0
+    botlab calibrate --bot-url udpm://239.255.76.67:7667?ttl=0 --apply      # a bot on LCM
     botlab calibrate --measurements runs.csv --c-left 1 --c-right 1 --track 0.080
 
-On the fake bot the squares are driven in process with the bot's own motion commands and the
-true end positions come from ground truth; the report shows E_max,syst before and after. With
-`--measurements` (a real bot) the end positions are the ones measured on the floor: one line per
-run, `direction,true_x_m,true_y_m[,odometry_x_m,odometry_y_m]` (direction cw or ccw; positions in
-the start frame, x forward, y left; `#` starts a comment), and `--c-left/--c-right/--track` give
-the factors the bot used. `--apply-to-url` publishes the new factors on ODOMETRY_CONFIG and waits
-until ODOMETRY_STATUS shows them in force (gyrodometry is left enabled).
+Without `--bot-url`/`--measurements` the squares are driven on an in-process fake bot with its
+own motion commands, the true ends come from ground truth, and the report shows E_max,syst before
+and after. `--bot-url` drives the squares on a running bot over LCM (MOTION_CMD, MBOT_ODOMETRY;
+the factors in force are read from ODOMETRY_STATUS): before each run you put the robot on its
+start mark and press Enter, after it you type the measured end "x y" (m, start frame); with
+`--truth-from-lcm` (`botlab sim`) the ends come from TRUE_POSE and nothing is asked. With
+`--measurements` the runs come from a file: one line per run,
+`direction,true_x_m,true_y_m[,odometry_x_m,odometry_y_m]` (direction cw or ccw; `#` starts a
+comment), and `--c-left/--c-right/--track` give the factors the bot used. `--apply-to-url` (or
+`--apply` with `--bot-url`) publishes the new factors on ODOMETRY_CONFIG and waits until
+ODOMETRY_STATUS shows them in force (gyrodometry is left enabled).
 """
 
 from __future__ import annotations
