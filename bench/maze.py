@@ -1,0 +1,508 @@
+"""Autonomy benchmark: time to cross the maze with SLAM + planner + guidance, vs the oracle.
+
+Each run starts the whole stack as separate processes on a private LCM URL (ttl=0):
+`botlab sim --world W --speed K`, `botlab node slam`, `botlab node planner`,
+`botlab node guidance` (and `botlab node explorer` for exploration). The robot knows no map.
+A PATH_REQUEST sends it across the world; the run ends when GUIDANCE_STATUS says REACHED
+(or FAILED, or the sim-time budget runs out). Measured from ground truth (TRUE_POSE): the final
+position and heading error, the sim time taken, collisions (the sim's own count, from its log),
+the closest approach to a wall, replans and recoveries.
+
+The oracle is the shortest path in the TRUE map (the planner's A* on the world's occupancy grid,
+the same C-space inflation, no keep-away cost), driven at the speed limit: length / max speed.
+The ratio run time / oracle time is the figure of merit (target ≤ 1.5).
+
+Usage: `python bench/maze.py [--runs 3] [--speed 4] [--world maze] [--explore]`.
+The functions here are also what `tests/autonomy/` runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import re
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from bot.sim.physics import PlantConfig, clearance_map
+from bot.world import World, load_world
+from botlab.bus import Bus
+from botlab.channels import (
+    EXPLORATION_CMD,
+    EXPLORATION_STATUS,
+    GUIDANCE_STATUS,
+    PATH_REQUEST,
+    PLANNER_STATUS,
+    SLAM_MAP,
+    SLAM_POSE,
+    TRUE_POSE,
+)
+from botlab.codec import grid_from_lcm, pose_from_lcm, pose_to_lcm, s_to_us
+from botlab.types import OccupancyGrid, Pose2D, wrap_angle
+from lcmtypes import (
+    exploration_cmd_t,
+    exploration_status_t,
+    guidance_status_t,
+    occupancy_grid_t,
+    planner_request_t,
+    planner_status_t,
+    pose2D_t,
+)
+from server.exploration.frontier import known_free_fraction
+from server.guidance.config import GuidanceConfig
+from server.planning import astar
+from server.planning.config import PlannerConfig
+from server.planning.cspace import compute_cspace
+from server.planning.frames import world_to_cells
+
+ROOT = Path(__file__).resolve().parents[1]
+INFLATION_M = 0.12
+"""C-space inflation of the runs, m: the planner's 0.09 m default leaves the robot's edge
+3.5 cm from a wall on the C-space boundary, and the optimistic plans through unknown space
+often run there."""
+NODE_ARGS: dict[str, list[str]] = {
+    "planner": ["--inflation-radius-m", str(INFLATION_M)],
+    "explorer": ["--inflation-radius-m", str(INFLATION_M)],
+}
+PLANNED_CODES = (planner_status_t.PLANNED, planner_status_t.GOAL_ADJUSTED)
+
+GOALS: dict[str, Pose2D] = {
+    # across the maze: from the start cell (bottom left) to the top-right cell
+    "maze": Pose2D(4.725, 4.725, math.pi / 2),
+    # across the yard, among the trees: to the far corner
+    "yard": Pose2D(6.9, 6.9, 0.0),
+}
+
+
+def free_url() -> str:
+    """A private LCM URL (ttl=0) on a random port."""
+    port = np.random.default_rng(os.getpid() + time.monotonic_ns()).integers(20000, 60000)
+    return f"udpm://239.255.76.67:{int(port)}?ttl=0"
+
+
+def oracle(world: World, goal: Pose2D, max_speed_m_s: float) -> tuple[float, float]:
+    """Shortest path length in the true map (m) and its time at the speed limit (s)."""
+    cfg = PlannerConfig(clearance_weight=0.0, inflation_radius_m=INFLATION_M)
+    space = compute_cspace(world.to_occupancy_grid(), cfg)
+    result = astar.plan(space, (world.start.x, world.start.y), (goal.x, goal.y), cfg)
+    return result.length_m, result.length_m / max_speed_m_s
+
+
+@dataclass
+class Observer:
+    """Listens to the stack's outputs during a run."""
+
+    bus: Bus
+    truth: list[Pose2D] = field(default_factory=list)
+    slam: Pose2D | None = None
+    slam_count: int = 0
+    grid: OccupancyGrid | None = None
+    map_count: int = 0
+    guidance: guidance_status_t | None = None
+    planner: list[planner_status_t] = field(default_factory=list)
+    exploration: exploration_status_t | None = None
+    max_replans: int = 0
+    max_recoveries: int = 0
+    pairs: list[tuple[Pose2D, Pose2D]] = field(default_factory=list)
+    """(SLAM pose, latest true pose) at each SLAM pose."""
+
+    def __post_init__(self) -> None:
+        self.bus.subscribe(TRUE_POSE, pose2D_t, self._on_truth)
+        self.bus.subscribe(SLAM_POSE, pose2D_t, self._on_slam)
+        self.bus.subscribe(SLAM_MAP, occupancy_grid_t, self._on_map)
+        self.bus.subscribe(GUIDANCE_STATUS, guidance_status_t, self._on_guidance)
+        self.bus.subscribe(PLANNER_STATUS, planner_status_t, self.planner.append)
+        self.bus.subscribe(EXPLORATION_STATUS, exploration_status_t, self._on_exploration)
+
+    def _on_truth(self, msg: pose2D_t) -> None:
+        self.truth.append(pose_from_lcm(msg))
+
+    def _on_slam(self, msg: pose2D_t) -> None:
+        self.slam = pose_from_lcm(msg)
+        self.slam_count += 1
+        if self.truth:
+            self.pairs.append((self.slam, self.truth[-1]))
+
+    def _on_map(self, msg: occupancy_grid_t) -> None:
+        self.grid = grid_from_lcm(msg)
+        self.map_count += 1
+
+    def _on_guidance(self, msg: guidance_status_t) -> None:
+        self.guidance = msg
+        self.max_replans = max(self.max_replans, int(msg.replan_requests))
+        self.max_recoveries = max(self.max_recoveries, int(msg.recoveries))
+
+    def _on_exploration(self, msg: exploration_status_t) -> None:
+        self.exploration = msg
+
+    def pump(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.bus.handle(0.02)
+
+    @property
+    def sim_now_s(self) -> float:
+        return self.truth[-1].t if self.truth else 0.0
+
+
+@dataclass
+class RunResult:
+    """One run's figures (all from ground truth unless said otherwise)."""
+
+    world: str
+    outcome: str
+    error_m: float = math.nan
+    heading_error_deg: float = math.nan
+    sim_time_s: float = math.nan
+    first_plan_s: float = math.nan
+    driven_m: float = math.nan
+    wall_time_s: float = math.nan
+    collisions: int = -1
+    min_clearance_m: float = math.nan
+    replans: int = 0
+    recoveries: int = 0
+    planner_replans: int = 0
+    coverage: float = math.nan
+    home_error_m: float = math.nan
+    slam_error_max_m: float = math.nan
+    slam_error_end_m: float = math.nan
+    logs: Path | None = None
+    contacts: list[Pose2D] = field(default_factory=list)
+
+    def line(self) -> str:
+        parts = [
+            f"{self.world}: {self.outcome}",
+            f"error {self.error_m * 100:.1f} cm, heading {self.heading_error_deg:.1f}°",
+            f"{self.sim_time_s:.1f} s sim from the first plan (+{self.first_plan_s:.1f} s to it;"
+            f" {self.wall_time_s:.0f} s wall)",
+            f"driven {self.driven_m:.2f} m",
+            f"collisions {self.collisions}, min clearance {self.min_clearance_m * 100:.1f} cm",
+            f"replans {self.replans} (planner {self.planner_replans}), "
+            f"recoveries {self.recoveries}",
+            f"SLAM error max {self.slam_error_max_m * 100:.1f} cm / end "
+            f"{self.slam_error_end_m * 100:.1f} cm",
+        ]
+        if math.isfinite(self.coverage):
+            parts.append(f"coverage {self.coverage * 100:.1f} %")
+        if math.isfinite(self.home_error_m):
+            parts.append(f"home error {self.home_error_m * 100:.1f} cm")
+        return ", ".join(parts)
+
+
+class Stack:
+    """The processes of one run (sim and nodes), their logs in `log_dir`."""
+
+    def __init__(
+        self,
+        world: str,
+        speed: float,
+        seed: int,
+        url: str,
+        log_dir: Path,
+        nodes: tuple[str, ...],
+        extra: dict[str, list[str]] | None = None,
+    ) -> None:
+        self.log_dir = log_dir
+        self.procs: dict[str, subprocess.Popen[bytes]] = {}
+        py = [sys.executable, "-m", "botlab.cli"]
+        argv = {"sim": [*py, "sim", "--world", world, "--speed", str(speed), "--seed", str(seed)]}
+        for name in nodes:
+            argv[name] = [*py, "node", name]
+        for name, more in (extra or {}).items():
+            if name in argv:
+                argv[name] = [*argv[name], *more]
+        for name, args in argv.items():
+            log = open(log_dir / f"{name}.log", "wb")  # noqa: SIM115 - closed with the process
+            self.procs[name] = subprocess.Popen(
+                [*args, "--lcm-url", url], stdout=log, stderr=subprocess.STDOUT, cwd=ROOT
+            )
+
+    def dead(self) -> list[str]:
+        return [n for n, p in self.procs.items() if p.poll() is not None]
+
+    def stop(self) -> None:
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + 10.0
+        for p in self.procs.values():
+            try:
+                p.wait(timeout=max(deadline - time.monotonic(), 0.1))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+    def sim_collisions(self) -> int:
+        """The sim's collision count, from its last progress line (-1 if none)."""
+        found = re.findall(r"(\d+) collisions", (self.log_dir / "sim.log").read_text("utf-8"))
+        return int(found[-1]) if found else -1
+
+
+def _wait_ready(obs: Observer, stack: Stack, timeout_s: float) -> str | None:
+    """Wait until SLAM publishes poses and a map; an error message if it does not."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        obs.pump(0.2)
+        if stack.dead():
+            return f"process died: {stack.dead()}"
+        if obs.slam_count >= 3 and obs.map_count >= 1 and obs.truth:
+            return None
+    return "SLAM did not start (no SLAM_POSE / SLAM_MAP)"
+
+
+def _map_from_world(obs: Observer) -> Pose2D:
+    """The world frame in the SLAM map frame, from the robot standing still at its start."""
+    assert obs.slam is not None and obs.truth
+    return obs.slam.compose(obs.truth[-1].inverse())
+
+
+def _edge_clearance(world: World, truth: list[Pose2D]) -> npt.NDArray[np.float64]:
+    """Distance from the robot's edge to the nearest wall at each true pose, m (cell-centre
+    accuracy: ±half a cell)."""
+    clear = clearance_map(world)
+    xy = np.array([(p.x, p.y) for p in truth]).reshape(-1, 2)
+    rc = world_to_cells(world.to_occupancy_grid(), xy)
+    rows = np.clip(rc[:, 0], 0, world.height - 1)
+    cols = np.clip(rc[:, 1], 0, world.width - 1)
+    edge: npt.NDArray[np.float64] = clear[rows, cols] - PlantConfig().footprint_radius_m
+    return edge
+
+
+def _clearance(world: World, truth: list[Pose2D]) -> float:
+    """Smallest distance from the robot's edge to a wall along the true trajectory, m."""
+    return float(_edge_clearance(world, truth).min()) if truth else math.nan
+
+
+def _driven(truth: list[Pose2D]) -> float:
+    """Length of the true trajectory, m."""
+    xy = np.array([(p.x, p.y) for p in truth]).reshape(-1, 2)
+    return float(np.hypot(*np.diff(xy, axis=0).T).sum()) if len(xy) > 1 else 0.0
+
+
+def contacts(world: World, truth: list[Pose2D], within_m: float = 0.015) -> list[Pose2D]:
+    """True poses where the robot first came within `within_m` of a wall (one per approach)."""
+    if not truth:
+        return []
+    close = _edge_clearance(world, truth) < within_m
+    starts = np.flatnonzero(close & ~np.concatenate([[False], close[:-1]]))
+    return [truth[int(i)] for i in starts]
+
+
+def _slam_errors(obs: Observer, m_w: Pose2D) -> tuple[float, float]:
+    """Largest and last distance between the SLAM pose (in the world frame) and the true pose
+    at the same utime, m."""
+    if not obs.pairs or not obs.truth:
+        return math.nan, math.nan
+    w_m = m_w.inverse()
+    times = np.array([p.t for p in obs.truth])
+    errors = []
+    for slam, _ in obs.pairs:
+        k = int(np.clip(np.searchsorted(times, slam.t), 0, len(times) - 1))
+        truth = obs.truth[k]
+        if abs(truth.t - slam.t) > 0.05:
+            continue
+        p = w_m.compose(slam)
+        errors.append(math.hypot(p.x - truth.x, p.y - truth.y))
+    return (max(errors), errors[-1]) if errors else (math.nan, math.nan)
+
+
+def _request(obs: Observer, goal_map: Pose2D) -> None:
+    msg = planner_request_t()
+    msg.utime = s_to_us(obs.sim_now_s)
+    msg.goal = pose_to_lcm(replace(goal_map, t=obs.sim_now_s))
+    msg.require_plan = True
+    obs.bus.publish(PATH_REQUEST, msg)
+
+
+def drive_to_goal(
+    world_name: str = "maze",
+    *,
+    goal: Pose2D | None = None,
+    speed: float = 3.0,
+    seed: int = 0,
+    budget_sim_s: float = 240.0,
+    log_dir: Path | None = None,
+    url: str | None = None,
+) -> RunResult:
+    """One run: the stack drives the robot to `goal` (world frame) in an unknown world."""
+    world = load_world(world_name)
+    goal = goal or GOALS[world_name]
+    log_dir = log_dir or Path(tempfile.mkdtemp(prefix=f"botlab-{world_name}-"))
+    url = url or free_url()
+    bus = Bus(url)
+    obs = Observer(bus)
+    wall0 = time.monotonic()
+    nodes = ("slam", "planner", "guidance")
+    stack = Stack(world_name, speed, seed, url, log_dir, nodes, NODE_ARGS)
+    result = RunResult(world_name, "not started", logs=log_dir)
+    try:
+        error = _wait_ready(obs, stack, 90.0)
+        if error:
+            result.outcome = error
+            return result
+        obs.pump(1.0)
+        m_w = _map_from_world(obs)
+        goal_map = m_w.compose(goal)
+        t0 = obs.sim_now_s
+        _request(obs, goal_map)
+        result.outcome = "timed out"
+        last_request = time.monotonic()
+        while obs.sim_now_s - t0 < budget_sim_s and time.monotonic() - wall0 < budget_sim_s * 3:
+            obs.pump(0.1)
+            if stack.dead():
+                result.outcome = f"process died: {stack.dead()}"
+                break
+            g = obs.guidance
+            if g is None or math.isnan(g.goal.x):
+                if not obs.planner and time.monotonic() - last_request > 3.0:
+                    _request(obs, goal_map)  # the planner may have started late
+                    last_request = time.monotonic()
+                continue
+            near = math.hypot(g.goal.x - goal_map.x, g.goal.y - goal_map.y) < 0.3
+            if near and g.state == guidance_status_t.REACHED:
+                result.outcome = "reached"
+                break
+            if near and g.state == guidance_status_t.FAILED:
+                result.outcome = f"guidance failed: {g.message}"
+                break
+        end = obs.truth[-1]
+        # timed from the first plan: the planner's first call compiles its numba kernels
+        planned = [s.utime / 1e6 for s in obs.planner if s.result in PLANNED_CODES]
+        result.first_plan_s = planned[0] - t0 if planned else math.nan
+        result.sim_time_s = end.t - (planned[0] if planned else t0)
+        result.error_m = math.hypot(end.x - goal.x, end.y - goal.y)
+        result.heading_error_deg = abs(math.degrees(wrap_angle(end.theta - goal.theta)))
+        result.replans = obs.max_replans
+        result.recoveries = obs.max_recoveries
+        result.planner_replans = max((int(s.replans) for s in obs.planner), default=0)
+        result.min_clearance_m = _clearance(world, obs.truth)
+        result.contacts = contacts(world, obs.truth)
+        result.driven_m = _driven(obs.truth)
+        result.slam_error_max_m, result.slam_error_end_m = _slam_errors(obs, m_w)
+    finally:
+        stack.stop()
+        bus.stop()
+        result.wall_time_s = time.monotonic() - wall0
+        result.collisions = stack.sim_collisions()
+    return result
+
+
+def explore(
+    world_name: str = "maze",
+    *,
+    speed: float = 3.0,
+    seed: int = 0,
+    budget_sim_s: float = 600.0,
+    log_dir: Path | None = None,
+    url: str | None = None,
+) -> RunResult:
+    """One exploration run: START, until COMPLETED/FAILED; coverage of the true free area."""
+    world = load_world(world_name)
+    log_dir = log_dir or Path(tempfile.mkdtemp(prefix=f"botlab-explore-{world_name}-"))
+    url = url or free_url()
+    bus = Bus(url)
+    obs = Observer(bus)
+    wall0 = time.monotonic()
+    nodes = ("slam", "planner", "guidance", "explorer")
+    stack = Stack(world_name, speed, seed, url, log_dir, nodes, NODE_ARGS)
+    result = RunResult(world_name, "not started", logs=log_dir)
+    try:
+        error = _wait_ready(obs, stack, 90.0)
+        if error:
+            result.outcome = error
+            return result
+        obs.pump(1.0)
+        m_w = _map_from_world(obs)
+        home = obs.truth[-1]
+        t0 = obs.sim_now_s
+        cmd = exploration_cmd_t()
+        cmd.utime = s_to_us(t0)
+        cmd.command, cmd.return_home = exploration_cmd_t.START, True
+        bus.publish(EXPLORATION_CMD, cmd)
+        result.outcome = "timed out"
+        while obs.sim_now_s - t0 < budget_sim_s and time.monotonic() - wall0 < budget_sim_s * 3:
+            obs.pump(0.2)
+            if stack.dead():
+                result.outcome = f"process died: {stack.dead()}"
+                break
+            e = obs.exploration
+            if e is not None and e.state == exploration_status_t.STATE_COMPLETED_EXPLORATION:
+                result.outcome = "completed"
+                break
+            if e is not None and e.state == exploration_status_t.STATE_FAILED_EXPLORATION:
+                result.outcome = "failed"
+                break
+        obs.pump(1.5)  # the last map
+        end = obs.truth[-1]
+        result.sim_time_s = end.t - t0
+        result.home_error_m = math.hypot(end.x - home.x, end.y - home.y)
+        result.replans = obs.max_replans
+        result.recoveries = obs.max_recoveries
+        result.min_clearance_m = _clearance(world, obs.truth)
+        result.contacts = contacts(world, obs.truth)
+        result.driven_m = _driven(obs.truth)
+        result.slam_error_max_m, result.slam_error_end_m = _slam_errors(obs, m_w)
+        if obs.grid is not None:
+            world_free = ~world.occupied & ~world.unknown
+            planner_cfg = PlannerConfig(inflation_radius_m=INFLATION_M)
+            frame = world.to_occupancy_grid()
+            result.coverage = known_free_fraction(
+                obs.grid, world_free, frame, planner_cfg, map_from_world=m_w
+            )
+    finally:
+        stack.stop()
+        bus.stop()
+        result.wall_time_s = time.monotonic() - wall0
+        result.collisions = stack.sim_collisions()
+    return result
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--world", default="maze", choices=sorted(GOALS))
+    parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--speed", type=float, default=3.0, help="sim speed-up (2 cores: 2-4)")
+    parser.add_argument("--explore", action="store_true", help="also one exploration run")
+    args = parser.parse_args()
+    max_speed = GuidanceConfig().max_speed_m_s
+    world = load_world(args.world)
+    length_m, oracle_s = oracle(world, GOALS[args.world], max_speed)
+    print(
+        f"oracle: {length_m:.2f} m shortest path in the true map at {max_speed} m/s "
+        f"= {oracle_s:.1f} s"
+    )
+    results = []
+    for i in range(args.runs):
+        r = drive_to_goal(args.world, speed=args.speed, seed=i)
+        results.append(r)
+        print(f"run {i}: {r.line()}  [logs {r.logs}]", flush=True)
+    reached = [r for r in results if r.outcome == "reached"]
+    if reached:
+        med = statistics.median(r.sim_time_s for r in reached)
+        print(
+            f"median time {med:.1f} s vs oracle {oracle_s:.1f} s: ratio {med / oracle_s:.2f} "
+            f"(target ≤ 1.5); reached {len(reached)}/{len(results)}; median error "
+            f"{statistics.median(r.error_m for r in reached) * 100:.1f} cm; collisions "
+            f"{sum(max(r.collisions, 0) for r in results)}; median replans "
+            f"{statistics.median(r.replans for r in results):.0f}"
+        )
+    else:
+        print("no run reached the goal")
+    if args.explore:
+        e = explore(args.world, speed=args.speed)
+        print(f"exploration: {e.line()}  [logs {e.logs}]")
+    return 0 if reached else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
