@@ -32,12 +32,19 @@ CFG_KEEP_AWAY = PlannerConfig(inflation_radius_m=0.09)
 
 
 def median_ms(fn: Callable[[], object], repeats: int) -> float:
-    times = []
+    """Median wall-clock time, ms."""
+    return medians_ms(fn, repeats)[0]
+
+
+def medians_ms(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
+    """Median wall-clock and median thread-CPU time, ms (CPU time suffers less from a busy box)."""
+    wall, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         fn()
-        times.append((time.perf_counter() - t0) * 1e3)
-    return statistics.median(times)
+        wall.append((time.perf_counter() - t0) * 1e3)
+        cpu.append((time.thread_time() - c0) * 1e3)
+    return statistics.median(wall), statistics.median(cpu)
 
 
 def maze_grid(loops: float = 0.15) -> OccupancyGrid:
@@ -106,30 +113,33 @@ def bench_grid(name: str, grid: OccupancyGrid) -> None:
     start, goal = corners(space)
     s_xy, g_xy = grid_to_world(space, *start), grid_to_world(space, *goal)
     result = plan(space, s_xy, g_xy, CFG)
-    ours = median_ms(lambda: plan(space, s_xy, g_xy, CFG), 21)
+    ours, ours_cpu = medians_ms(lambda: plan(space, s_xy, g_xy, CFG), 21)
     cfg_astar = replace(CFG, jump_points=False)
     astar_result = plan(space, s_xy, g_xy, cfg_astar)
-    astar_ms = median_ms(lambda: plan(space, s_xy, g_xy, cfg_astar), 11)
+    astar_ms, astar_cpu = medians_ms(lambda: plan(space, s_xy, g_xy, cfg_astar), 11)
     t0 = time.perf_counter()
     ref_cost = python_astar(space, start, goal)
     py_ms = (time.perf_counter() - t0) * 1e3
     keep = compute_cspace(grid, CFG_KEEP_AWAY)
-    keep_ms = median_ms(lambda: plan(keep, s_xy, g_xy, CFG_KEEP_AWAY), 11)
+    keep_ms, keep_cpu = medians_ms(lambda: plan(keep, s_xy, g_xy, CFG_KEEP_AWAY), 11)
     print(f"\n[{name}] {SIZE}x{SIZE}, {int((~space.blocked).sum())} free cells, {start} -> {goal}")
     print(
-        f"  optimal octile path (jump point search): median {ours:7.2f} ms  "
+        f"  optimal octile path (jump point search): median {ours:7.2f} ms (CPU {ours_cpu:.2f})  "
         f"({result.expansions} jump points, cost {result.cost:.3f}, "
         f"{len(result.waypoint_cells)} waypoints, {result.length_m:.2f} m)"
     )
     print(
-        f"  same, plain A* (jump_points=False):      median {astar_ms:7.2f} ms  "
+        f"  same, plain A* (jump_points=False):      median {astar_ms:7.2f} ms "
+        f"(CPU {astar_cpu:.2f})  "
         f"({astar_result.expansions} expansions, cost {astar_result.cost:.3f})"
     )
     print(
         f"  baseline plain-Python heapq A*:                 {py_ms:7.1f} ms  "
         f"(cost {ref_cost:.3f})  ratio {py_ms / ours:.0f}x (plain A*: {py_ms / astar_ms:.0f}x)"
     )
-    print(f"  A* with the default keep-away cost:      median {keep_ms:7.2f} ms")
+    print(
+        f"  A* with the default keep-away cost:      median {keep_ms:7.2f} ms (CPU {keep_cpu:.2f})"
+    )
 
     # no path: wall off the goal's room; the answer must come before any search
     closed = grid.cells.copy()
@@ -158,13 +168,14 @@ def bench_grid(name: str, grid: OccupancyGrid) -> None:
 def bench_cspace() -> None:
     grid = slam_like(maze_grid())
     compute_cspace(grid, CFG_KEEP_AWAY)
-    ours = median_ms(lambda: compute_cspace(grid, CFG_KEEP_AWAY), 21)
+    ours, ours_cpu = medians_ms(lambda: compute_cspace(grid, CFG_KEEP_AWAY), 21)
     radius_cells = CFG.inflation_radius_m / CELL_M
     walls = wall_mask(grid.cells, CFG.occupied_threshold)
     seed = median_ms(lambda: inflate_convolve(walls, radius_cells), 5)
     print(f"\n[C-space] SLAM-like {SIZE}x{SIZE} log-odds map, radius {CFG.inflation_radius_m} m")
     print(
-        f"  compute_cspace (EDT mask + keep-away + components): median {ours:6.2f} ms\n"
+        f"  compute_cspace (EDT mask + keep-away + components): median {ours:6.2f} ms"
+        f" (CPU {ours_cpu:.2f})\n"
         f"  seed convolve2d mask only:                          median {seed:6.2f} ms"
         f"  ratio {seed / ours:5.1f}x"
     )
