@@ -41,6 +41,12 @@ export function showStatus(status) {
   $("mission").textContent = mission;
   const slam = status.slam;
   $("slam-mode").textContent = slam && slam.mode !== undefined && slam.mode !== null ? String(slam.mode) : "—";
+  const plan = status.planner;
+  $("plan").textContent = plan ? `${plan.result}${Number.isFinite(plan.path_length_m) && plan.path_length_m > 0 ? ` ${plan.path_length_m.toFixed(2)} m` : ""}` : "—";
+  $("plan").title = plan ? `${plan.message || ""} (${plan.num_waypoints} waypoints, ${plan.plan_time_ms} ms, ${plan.replans} replans)` : "";
+  const g = status.guidance;
+  $("guidance").textContent = g ? `${g.state}${Number.isFinite(g.distance_to_goal_m) ? ` ${g.distance_to_goal_m.toFixed(2)} m` : ""}` : "—";
+  $("guidance").title = g ? `${g.message || ""} (cross-track ${g.cross_track_m} m, ${g.recoveries} recoveries)` : "";
 }
 
 export function showRates(rates) {
