@@ -35,7 +35,8 @@ class GuidanceConfig:
         goal_leave_factor: While aligning the heading, drifting farther than this × the position
             tolerance from the goal resumes driving (hysteresis).
         stale_pose_timeout_s: A pose older than this (on the clock passed to `step`) is not driven
-            on: the robot stops and waits, s.
+            on: the robot stops and waits, s. (The node carries the last SLAM fix forward with
+            odometry, so a few missed scans do not stop the robot; a silent SLAM does.)
         max_dt_s: Longest step used for the acceleration limits (after a pause), s.
         stray_distance_m: Farther than this from the path asks for a replan, m.
         replan_min_interval_s: Shortest time between two replan requests, s.
@@ -52,7 +53,7 @@ class GuidanceConfig:
     max_speed_m_s: float = 0.3
     min_speed_m_s: float = 0.03
     max_reverse_speed_m_s: float = 0.1
-    max_angular_speed_rad_s: float = 2.0
+    max_angular_speed_rad_s: float = 1.2
     min_angular_speed_rad_s: float = 0.15
     max_accel_m_s2: float = 0.6
     max_angular_accel_rad_s2: float = 6.0
@@ -69,7 +70,7 @@ class GuidanceConfig:
     goal_tolerance_m: float = 0.05
     goal_heading_tolerance_rad: float = math.radians(1.0)
     goal_leave_factor: float = 2.0
-    stale_pose_timeout_s: float = 0.5
+    stale_pose_timeout_s: float = 1.0
     max_dt_s: float = 0.2
     stray_distance_m: float = 0.15
     replan_min_interval_s: float = 2.0

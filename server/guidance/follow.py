@@ -387,7 +387,7 @@ def _locate(state: GuidanceState, pose: Pose2D, cfg: GuidanceConfig) -> _Track:
             )
         elif turn > cfg.bend_angle_rad:
             look = end if look is None else look
-            share = 1.0 - turn / cfg.turn_in_place_angle_rad
+            share = 1.0 - (turn / cfg.turn_in_place_angle_rad) ** 2
             v_end = max(cfg.corner_speed_m_s, cfg.max_speed_m_s * share)
             cap = min(cap, math.sqrt(v_end**2 + 2.0 * brake * walked))
             continue

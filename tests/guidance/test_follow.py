@@ -165,8 +165,8 @@ def test_stale_pose_stops_and_waits_then_resumes() -> None:
     state, out = step(state, GuidanceInputs(pose), CFG, 10.0 + CFG.stale_pose_timeout_s + 0.1)
     assert state.mode is Mode.WAITING_POSE
     assert (out.cmd.vx, out.cmd.wz) == (0.0, 0.0)
-    fresh = replace(pose, t=11.0)
-    state, out = step(state, GuidanceInputs(fresh), CFG, 11.0)
+    t = 10.0 + CFG.stale_pose_timeout_s + 0.2
+    state, out = step(state, GuidanceInputs(replace(pose, t=t)), CFG, t)
     assert state.mode is Mode.FOLLOWING
     assert out.cmd.vx > 0.0
 
