@@ -1,7 +1,7 @@
 """`botlab node planner`: C-space + A* on the SLAM map, answering PATH_REQUEST.
 
-Subscribes SLAM_MAP (occupancy_grid_t), SLAM_POSE (pose2D_t), MBOT_ODOMETRY (pose2D_t, the
-fallback pose when SLAM_POSE is silent for `--pose-timeout-s`) and PATH_REQUEST
+Subscribes SLAM_MAP (occupancy_grid_t), SLAM_POSE (pose2D_t), MBOT_ODOMETRY (pose2D_t: carries
+the last SLAM pose forward when SLAM_POSE is silent for `--pose-timeout-s`) and PATH_REQUEST
 (planner_request_t; a non-finite goal cancels). Publishes CONTROLLER_PATH (path2D_t: the robot's
 pose, waypoints, the goal with its heading; empty = stop) and PLANNER_STATUS (planner_status_t)
 after every plan, replan or failure. The rules live in `server.planning.session`.

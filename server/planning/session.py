@@ -11,9 +11,9 @@ Behaviour:
 * Each new map recomputes the C-space; if the remaining path (from the segment nearest the robot)
   is no longer clear, the planner replans from the current pose. A goal that had no path is
   retried on every new map (the map fills in).
-* The current pose is the SLAM pose; if none arrived within `pose_timeout_s`, the odometry pose
-  (MBOT_ODOMETRY) stands in, which is only right while the map frame equals the odometry frame
-  (before SLAM corrects anything); the status message says so.
+* The current pose is the SLAM pose; if none arrived within `pose_timeout_s`, the last SLAM pose
+  carried forward by the odometry (MBOT_ODOMETRY) moved since; before any SLAM pose, odometry
+  itself (the map frame is the odometry frame until SLAM corrects it). The status says which.
 * A failed plan publishes an empty path (stop) with the reason.
 * Outputs are stamped with the latest bot time seen (pose or map stamps), not `now_s`.
 """
@@ -76,11 +76,13 @@ class PlannerSession:
     plans: int = 0
     _slam_pose: tuple[Pose2D, float] | None = None
     _odom_pose: tuple[Pose2D, float] | None = None
+    _odom_at_slam: Pose2D | None = None
 
     # --- inputs ---
     def on_slam_pose(self, pose: Pose2D, now_s: float) -> None:
         """Record the SLAM pose (map frame) received at `now_s`."""
         self._slam_pose = (pose, now_s)
+        self._odom_at_slam = None if self._odom_pose is None else self._odom_pose[0]
 
     def on_odometry(self, pose: Pose2D, now_s: float) -> None:
         """Record the odometry pose received at `now_s` (fallback when SLAM is silent)."""
@@ -121,13 +123,24 @@ class PlannerSession:
 
     # --- queries ---
     def current_pose(self, now_s: float) -> tuple[Pose2D, str] | None:
-        """The pose to plan from and where it came from ("slam" or "odometry"), or None."""
-        if self._slam_pose is not None and now_s - self._slam_pose[1] <= self.pose_timeout_s:
-            return self._slam_pose[0], "slam"
-        if self._odom_pose is not None and now_s - self._odom_pose[1] <= self.pose_timeout_s:
-            return self._odom_pose[0], "odometry"
-        if self._slam_pose is not None:
-            return self._slam_pose[0], "slam (stale)"
+        """The pose to plan from and where it came from, or None.
+
+        A fresh SLAM pose ("slam"); else the last SLAM pose carried forward by the odometry
+        moved since ("slam + odometry"); else, before any SLAM pose, odometry itself
+        ("odometry": the map frame is the odometry frame until SLAM corrects it); else a stale
+        SLAM pose ("slam (stale)").
+        """
+        slam, odom = self._slam_pose, self._odom_pose
+        if slam is not None and now_s - slam[1] <= self.pose_timeout_s:
+            return slam[0], "slam"
+        if odom is not None and now_s - odom[1] <= self.pose_timeout_s:
+            if slam is None:
+                return odom[0], "odometry"
+            if self._odom_at_slam is not None:
+                moved = odom[0].relative_to(self._odom_at_slam)
+                return slam[0].compose(moved), "slam + odometry"
+        if slam is not None:
+            return slam[0], "slam (stale)"
         return None
 
     # --- internals ---

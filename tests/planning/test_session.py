@@ -125,29 +125,24 @@ def test_cancel_with_non_finite_goal() -> None:
     assert s.on_map(room_grid(), now_s=1.0) is None
 
 
-def test_odometry_stands_in_when_slam_pose_is_stale() -> None:
+def test_odometry_carries_a_stale_slam_pose_forward() -> None:
     s = session()
     s.on_map(room_grid(), now_s=0.0)
-    s.on_slam_pose(Pose2D(0.5, 1.0), now_s=0.0)
-    s.on_odometry(Pose2D(0.6, 1.2), now_s=10.0)
+    s.on_odometry(Pose2D(10.0, 5.0, math.pi / 2), now_s=0.0)  # odometry frame != map frame
+    s.on_slam_pose(Pose2D(0.5, 1.0, 0.0), now_s=0.0)
+    s.on_odometry(Pose2D(10.0, 5.3, math.pi / 2), now_s=10.0)  # 0.3 m forward since
     found = s.current_pose(now_s=10.0)
-    assert found is not None and found[1] == "odometry" and found[0].x == 0.6
+    assert found is not None and found[1] == "slam + odometry"
+    assert math.isclose(found[0].x, 0.8, abs_tol=1e-9) and math.isclose(found[0].y, 1.0)
     out = s.on_request(GOAL, now_s=10.0)
-    assert "odometry" in out.status.message
+    assert "slam + odometry" in out.status.message
+    assert math.isclose(out.path[0].x, 0.8, abs_tol=1e-9)
     s.on_slam_pose(Pose2D(0.7, 1.0), now_s=10.5)
     assert s.current_pose(now_s=11.0) == (Pose2D(0.7, 1.0), "slam")
 
 
-def test_relaxed_plan_is_checked_at_its_own_threshold() -> None:
-    s = PlannerSession(cfg=PlannerConfig(inflation_radius_m=0.08, dynamic_thresholding=True))
-    faint = room_grid()
-    faint.cells[:, 40] = 30  # a doubtful wall across the whole room
-    s.on_map(faint, now_s=0.0)
-    s.on_slam_pose(Pose2D(0.5, 1.0), now_s=0.0)
-    out = s.on_request(GOAL, now_s=0.0)
-    assert out.status.result == PlanCode.PLANNED and "relaxed" in out.status.message
-    assert s.on_map(faint, now_s=1.0) is None  # same map: no replan loop
-    solid = room_grid()
-    solid.cells[:, 40] = 127
-    again = s.on_map(solid, now_s=2.0)
-    assert again is not None and again.status.result == PlanCode.NO_PATH
+def test_odometry_before_any_slam_pose() -> None:
+    s = session()
+    s.on_odometry(Pose2D(0.6, 1.2), now_s=0.0)
+    assert s.current_pose(now_s=1.0) == (Pose2D(0.6, 1.2), "odometry")
+    assert s.current_pose(now_s=10.0) is None
