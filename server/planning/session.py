@@ -80,12 +80,14 @@ class PlannerSession:
 
     # --- inputs ---
     def on_slam_pose(self, pose: Pose2D, now_s: float) -> None:
-        """Record the SLAM pose (map frame) received at `now_s`."""
+        """Record the SLAM pose (map frame) received at `now_s` (ValueError if not finite)."""
+        _require_finite(pose, "SLAM pose")
         self._slam_pose = (pose, now_s)
         self._odom_at_slam = None if self._odom_pose is None else self._odom_pose[0]
 
     def on_odometry(self, pose: Pose2D, now_s: float) -> None:
-        """Record the odometry pose received at `now_s` (fallback when SLAM is silent)."""
+        """Record the odometry pose received at `now_s` (ValueError if not finite)."""
+        _require_finite(pose, "odometry pose")
         self._odom_pose = (pose, now_s)
 
     def on_map(self, grid: OccupancyGrid, now_s: float) -> PlannerOutput | None:
@@ -227,6 +229,11 @@ class PlannerSession:
             t=self.stamp_s(),
         )
         return PlannerOutput(list(self.path), status)
+
+
+def _require_finite(pose: Pose2D, what: str) -> None:
+    if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.theta)):
+        raise ValueError(f"{what} with a non-finite value: {pose}")
 
 
 def _nearest_segment(xy: np.ndarray, p: tuple[float, float]) -> int:

@@ -128,3 +128,9 @@ def test_warm_up_plans_around_the_wall() -> None:
     lengths = planner_node.warm_up(PlannerConfig())
     assert len(lengths) == 2
     assert all(length > 0.5 for length in lengths)  # around the wall, not through (0.4 m)
+
+
+def test_nan_pose_dropped_and_counted(harness: Harness) -> None:
+    harness.tx.publish(SLAM_POSE, pose_to_lcm(Pose2D(math.nan, 1.0, 0.0, 2.0)))
+    harness.pump(SLAM_POSE)
+    assert harness.node.bus.stats[SLAM_POSE].handler_errors == 1

@@ -6,6 +6,7 @@ import itertools
 import math
 
 import numpy as np
+import pytest
 
 from botlab.types import OccupancyGrid, PlanCode, Pose2D
 from server.planning.config import PlannerConfig
@@ -146,3 +147,13 @@ def test_odometry_before_any_slam_pose() -> None:
     s.on_odometry(Pose2D(0.6, 1.2), now_s=0.0)
     assert s.current_pose(now_s=1.0) == (Pose2D(0.6, 1.2), "odometry")
     assert s.current_pose(now_s=10.0) is None
+
+
+def test_non_finite_poses_are_refused() -> None:
+    s = session()
+    s.on_slam_pose(Pose2D(0.5, 1.0), now_s=0.0)
+    with pytest.raises(ValueError, match="non-finite"):
+        s.on_slam_pose(Pose2D(math.nan, 1.0), now_s=0.1)
+    with pytest.raises(ValueError, match="non-finite"):
+        s.on_odometry(Pose2D(0.0, math.inf), now_s=0.1)
+    assert s.current_pose(now_s=0.2) == (Pose2D(0.5, 1.0), "slam")
