@@ -35,6 +35,10 @@ GoalSetter = Callable[[float, float, "float | None"], object]
 
 LIDAR_HEIGHT_M = 0.1
 """Height of the scan point cloud above the floor (the MaeBot's RPLIDAR), m."""
+WALL_HEIGHT_M = 0.15
+"""Occupied cells are drawn as walls this high (a stack of points), m."""
+WALL_LOGODDS = 30
+"""Cells above this log-odds are walls in the 3D view."""
 ROBOT_RADIUS_M = 0.05
 ROBOT_HEIGHT_M = 0.08
 
@@ -47,6 +51,7 @@ _SOURCE_RGB: dict[str, tuple[int, int, int]] = {
     "truth": (34, 197, 94),
 }
 _SCAN_RGB = (244, 63, 94)
+_WALL_RGB = (70, 82, 104)
 _PATH_RGB = (167, 139, 250)
 _GOAL_RGB = (250, 204, 21)
 
@@ -166,6 +171,32 @@ def polyline_segments(
     return seg
 
 
+def wall_points(
+    cells: npt.NDArray[np.int8],
+    origin_x_m: float,
+    origin_y_m: float,
+    cell_size_m: float,
+    *,
+    threshold: int = WALL_LOGODDS,
+    height_m: float = WALL_HEIGHT_M,
+) -> npt.NDArray[np.float32]:
+    """Occupied cells as stacks of points (cell centres, one layer per cell size up to `height_m`).
+
+    Returns:
+        (N * layers, 3) float32 in the map frame.
+    """
+    rows, cols = np.nonzero(np.asarray(cells) > threshold)
+    layers = max(1, round(height_m / cell_size_m))
+    xy = np.stack(
+        [origin_x_m + (cols + 0.5) * cell_size_m, origin_y_m + (rows + 0.5) * cell_size_m], axis=1
+    )
+    out = np.empty((len(xy) * layers, 3), dtype=np.float32)
+    for k in range(layers):
+        out[k * len(xy) : (k + 1) * len(xy), :2] = xy
+        out[k * len(xy) : (k + 1) * len(xy), 2] = (k + 0.5) * height_m / layers
+    return out
+
+
 def yaw_wxyz(theta_rad: float) -> tuple[float, float, float, float]:
     """Quaternion (w, x, y, z) of a rotation by `theta_rad` about +z."""
     return (math.cos(theta_rad / 2), 0.0, 0.0, math.sin(theta_rad / 2))
@@ -276,9 +307,9 @@ class Viz3D:
         scene.set_up_direction("+z")
         scene.add_grid(
             "/grid",
-            width=20.0,
-            height=20.0,
-            cell_size=0.25,
+            width=12.0,
+            height=12.0,
+            cell_size=0.5,
             section_size=1.0,
             cell_color=(48, 54, 64),
             section_color=(80, 90, 104),
@@ -354,6 +385,15 @@ class Viz3D:
             position=(layer.origin_x_m + width_m / 2, layer.origin_y_m + height_m / 2, 0.0),
             cast_shadow=False,
             receive_shadow=False,
+        )
+        walls = wall_points(layer.cells, layer.origin_x_m, layer.origin_y_m, layer.cell_size_m)
+        scene.add_point_cloud(
+            "/walls",
+            walls,
+            _WALL_RGB,
+            point_size=layer.cell_size_m * 1.1,
+            point_shape="square",
+            point_shading="flat",
         )
 
     def _refresh_robot(self) -> None:

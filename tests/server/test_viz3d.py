@@ -19,7 +19,15 @@ import zstandard
 
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
 from server.state import GroundState
-from server.viz3d import Viz3D, floor_hit, grid_image, polyline_segments, scan_points, yaw_wxyz
+from server.viz3d import (
+    Viz3D,
+    floor_hit,
+    grid_image,
+    polyline_segments,
+    scan_points,
+    wall_points,
+    yaw_wxyz,
+)
 
 
 def test_grid_image_shades_free_unknown_occupied_and_keeps_row_order() -> None:
@@ -67,6 +75,17 @@ def test_polyline_segments_join_points_and_thin_long_traces() -> None:
     thin = polyline_segments(long, 0.0, max_segments=50)
     assert len(thin) <= 50
     assert thin[0, 0, 0] == 0.0 and thin[-1, 1, 0] == 999.0  # ends kept
+
+
+def test_wall_points_stack_occupied_cell_centres_up_to_the_wall_height() -> None:
+    cells = np.zeros((3, 4), dtype=np.int8)
+    cells[2, 1] = 127  # row 2 = third from the bottom, column 1
+    cells[0, 0] = 10  # below the wall threshold
+    pts = wall_points(cells, -1.0, 2.0, 0.05, threshold=30, height_m=0.15)
+    assert pts.shape == (3, 3)  # one cell, three layers of 5 cm
+    assert pts[:, 0] == pytest.approx(-1.0 + 1.5 * 0.05)
+    assert pts[:, 1] == pytest.approx(2.0 + 2.5 * 0.05)
+    assert sorted(pts[:, 2]) == pytest.approx([0.025, 0.075, 0.125])
 
 
 def test_yaw_wxyz_rotates_about_z() -> None:
