@@ -124,6 +124,14 @@ def test_dashboard_loads_and_draws_the_live_map_and_scan(
     assert page.evaluate("botlab.pid.samples") > 0  # wheel telemetry reached the PID plots
     page.screenshot(path=str(artifacts_dir / "dashboard.png"), full_page=True)
 
+    # every export link downloads something
+    page.click(".menu summary")
+    links = page.eval_on_selector_all(".menu-list a", "els => els.map(e => e.href)")
+    assert len(links) == 5
+    for href in links:
+        resp = page.request.get(href)
+        assert resp.status == 200 and len(resp.body()) > 0, href
+
 
 def test_click_on_the_map_sets_a_goal_and_drag_sets_its_heading(
     stack: Stack, page: Any, artifacts_dir: Path

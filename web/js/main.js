@@ -127,6 +127,13 @@ window.addEventListener("keydown", (ev) => {
   if (ev.code === "Escape") { mapView.gesture = null; selectMode("goal"); mapView.invalidate(); }
 });
 
+// The export menu closes after a choice or a click elsewhere.
+document.addEventListener("click", (ev) => {
+  document.querySelectorAll("details.menu[open]").forEach((d) => {
+    if (!(ev.target instanceof Node) || !d.contains(ev.target) || ev.target.closest("a")) d.open = false;
+  });
+});
+
 // A clicked button gives the focus back, so that the space bar means STOP, not "press it again".
 document.addEventListener("click", (ev) => {
   const b = ev.target instanceof Element ? ev.target.closest("button") : null;
