@@ -224,6 +224,10 @@ class Viz3D:
         """
         base = config or Viz3DConfig()
         self.config = Viz3DConfig(**{**base.__dict__, **options})
+        if not self.config.rate_hz > 0 or self.config.trajectory_max_segments < 1:
+            raise ValueError(
+                f"3D view: rate_hz must be > 0 and trajectory_max_segments >= 1: {self.config}"
+            )
         self.state = state
         self.set_goal = set_goal
         self._server: Any = None
@@ -253,6 +257,7 @@ class Viz3D:
 
     @property
     def url(self) -> str:
+        """`http://HOST:PORT` of the viser client (what the dashboard links to)."""
         host = self.config.host
         shown = f"[{host}]" if ":" in host else host
         return f"http://{shown}:{self.port}"
@@ -327,7 +332,7 @@ class Viz3D:
         )
 
     def _on_connect(self, client: Any) -> None:
-        """Point a new client's camera down at the map, from behind-left, 45 degrees up."""
+        """Point a new client's camera at the map's centre, from the south (-y), about 48° up."""
         layer = self.state.map_layer()
         cx, cy, span = 0.0, 0.0, 4.0
         if layer is not None:

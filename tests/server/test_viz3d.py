@@ -242,3 +242,8 @@ def test_refresh_pushes_map_scan_and_traces_and_follows_a_full_trajectory() -> N
     trace = {c.args[0]: c.args[1] for c in scene.add_line_segments.call_args_list}
     assert trace["/trajectory/odometry"][-1, 1, 0] == pytest.approx(7.0)
     assert scene.add_image.call_count == 1  # the unchanged map is not sent again
+
+
+def test_a_bad_refresh_rate_is_refused_with_a_clear_error() -> None:
+    with pytest.raises(ValueError, match="rate_hz"):
+        Viz3D(GroundState(), lambda *_: None, rate_hz=0.0)
