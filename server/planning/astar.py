@@ -31,6 +31,7 @@ from server.planning import jps
 from server.planning.config import Heuristic, PlannerConfig
 from server.planning.cspace import BoolArray, CSpace, F32Array
 from server.planning.frames import Cell, cells_to_world, in_bounds, world_to_grid
+from server.planning.jps import key_scale
 
 I64Array = npt.NDArray[np.int64]
 
@@ -104,6 +105,7 @@ def _search(
     goal: int,
     kind: int,
     tie: float,
+    max_penalty: float,
 ) -> tuple[I64Array, float, int]:
     """A* over flat cell indices; returns (path of flat indices, cost, expansions).
 
@@ -129,14 +131,7 @@ def _search(
         for c in range(w):
             if blocked[r, c]:
                 info[base + c + 1] = 1
-    use_pen = False
-    for r in range(h):
-        for c in range(w):
-            if penalty[r, c] != 0.0:
-                use_pen = True
-                break
-        if use_pen:
-            break
+    use_pen = max_penalty > 0.0
     g = np.empty(n2, dtype=np.float64)
     s = (start // w + 1) * w2 + start % w + 1
     t = (goal // w + 1) * w2 + goal % w + 1
@@ -147,10 +142,10 @@ def _search(
     dc8 = np.array([0, 0, -1, 1, -1, 1, -1, 1])
     step8 = np.array([1.0, 1.0, 1.0, 1.0, 1.4142135623730951, 1.4142135623730951,
                       1.4142135623730951, 1.4142135623730951])  # fmt: skip
-    scale = float(1 << 20)
     idx_bits = 1
     while (1 << idx_bits) < n2:
         idx_bits += 1
+    scale = key_scale(n2, idx_bits, max_penalty)
     mask = (np.int64(1) << idx_bits) - 1
     hw = 1.0 + tie
     cap = 1 << 15
@@ -505,6 +500,7 @@ def plan(
             goal[0] * w + goal[1],
             HEURISTICS[cfg.heuristic],
             _TIE_BREAK,
+            space.max_penalty,
         )
     if len(flat) == 0:  # cannot happen when labels are right; kept as a guard
         raise NoPathFound(f"no path from {start} to {goal}")

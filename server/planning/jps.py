@@ -22,6 +22,20 @@ _SQRT2 = 1.4142135623730951
 
 
 @numba.njit(cache=True)
+def key_scale(n_cells: int, idx_bits: int, max_penalty: float) -> float:
+    """Fixed-point scale of f in the packed heap keys: 2^-20 cells, coarser only if a path cost
+    bound (every cell, diagonal steps at the largest penalty) would overflow the int64 key."""
+    bound = 2.0 * n_cells * (1.0 + max_penalty) + 2.0
+    f_bits = 1
+    while float(1 << f_bits) < bound and f_bits < 62:
+        f_bits += 1
+    frac_bits = min(20, 62 - idx_bits - f_bits)
+    if frac_bits < 0:
+        raise ValueError("grid too large or keep-away penalty too high for the heap keys")
+    return float(1 << frac_bits)
+
+
+@numba.njit(cache=True)
 def _padded_info(blocked: BoolArray) -> tuple[np.ndarray, int]:
     """Status bytes of the grid padded by one blocked cell: bit 0 blocked."""
     h, w = blocked.shape
@@ -103,10 +117,10 @@ def _jps(blocked: BoolArray, start: int, goal: int, tie: float) -> tuple[np.ndar
     parent = np.empty(n2, dtype=np.int32)
     s = (start // w + 1) * w2 + start % w + 1
     t = (goal // w + 1) * w2 + goal % w + 1
-    scale = float(1 << 20)
     idx_bits = 1
     while (1 << idx_bits) < n2:
         idx_bits += 1
+    scale = key_scale(n2, idx_bits, 0.0)
     mask = (np.int64(1) << idx_bits) - 1
     hw = 1.0 + tie
     cap = 1 << 12

@@ -277,3 +277,12 @@ def test_unknown_blocked_goal_in_unknown_space_is_named() -> None:
     optimistic = PlannerConfig(inflation_radius_m=0.05)
     result = plan(compute_cspace(grid, optimistic), (0.5, 0.5), (3.5, 1.0), optimistic)
     assert not result.goal_adjusted
+
+
+def test_heap_key_scale_coarsens_only_when_needed() -> None:
+    from server.planning.jps import key_scale
+
+    assert key_scale(802 * 802, 20, 1.0) == 2.0**20
+    assert key_scale(802 * 802, 20, 1e6) < 2.0**20
+    with pytest.raises(ValueError, match="too large"):
+        key_scale(1 << 40, 41, 1e6)
