@@ -180,11 +180,9 @@ class PlannerSession:
         return PlannerOutput([], status)
 
     def _plan(self, now_s: float, *, replan: bool, reason: str) -> PlannerOutput:
+        """Plan to the goal; `replans` counts searches after the first (waits do not count)."""
         goal = self.goal
         assert goal is not None
-        if replan:
-            self.replans += 1
-        self.plans += 1
         if self.grid is None or self.space is None:
             return self._fail(
                 PlanCode.NO_MAP, goal, "no SLAM map yet; will plan on the first", now_s
@@ -193,6 +191,9 @@ class PlannerSession:
         if found is None:
             return self._fail(PlanCode.NO_PATH, goal, "no robot pose yet", now_s)
         pose, source = found
+        if replan and self.plans > 0:
+            self.replans += 1
+        self.plans += 1
         try:
             result, _ = plan_on_map(
                 self.grid,

@@ -53,6 +53,7 @@ def test_no_map_then_plans_on_first_map() -> None:
     assert out.status.result == PlanCode.NO_MAP and out.path == []
     later = s.on_map(room_grid(), now_s=0.5)
     assert later is not None and later.status.result == PlanCode.PLANNED
+    assert later.status.replans == 0  # waiting for the map was not a plan
 
 
 def test_goal_outside_map() -> None:
