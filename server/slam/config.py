@@ -32,6 +32,15 @@ class SlamConfig:
             max_search_iter // 10 (so a search ends with sigmas of a few per cent).
         bilinear_score: Score poses on the map interpolated between cell centres (sub-cell
             precision, about 2x slower); False scores the cell under each hit as CoreSLAM does.
+        odometry_prior: Weight of a Gaussian prior around the odometry prediction in the
+            search score, map value units (of 65535) per hit at one sigma; 0 (CoreSLAM) has no
+            prior. It keeps the pose from drifting where the scan does not constrain it (along
+            a corridor, where hits on mapped walls score better than hits on unmapped ones).
+        prior_sigma_xy_m: Std of the prior on position, m.
+        prior_sigma_theta_rad: Std of the prior on heading, rad.
+        max_correction_m: The search never moves the pose farther than this from the odometry
+            prediction, m (a bound against runaway matches; widened 3x on a retry).
+        max_correction_rad: Same for the heading, rad.
         seed: Seed of the search's random generator; the same seed gives the same run.
         laser_offset_x_m: Forward offset of the lidar from the robot centre, m.
         min_range_m: Shorter ranges are dropped (no return or the robot itself), m.
@@ -43,11 +52,16 @@ class SlamConfig:
         scan_period_s: Duration of one sweep, s; used to spread the motion over a sweep when a
             scan carries no per-beam times.
         deskew: Correct each beam for the robot's motion between its time and the scan time.
-        max_odometry_jump_m: An odometry step longer than this between two scans is treated as a
-            jump (odometry reset or a robot picked up) and ignored, m.
-        max_odometry_jump_rad: Same for the heading step, rad.
+        max_odometry_jump_m: An odometry step between two scans longer than this plus
+            max_speed_m_s times their time apart is a jump (an odometry reset) and is ignored, m.
+        max_odometry_jump_rad: Same for the heading step (with max_turn_rate_rad_s), rad.
+        max_speed_m_s: Fastest real motion, m/s (scales the jump test with the time between
+            scans, which grows when scans are dropped).
+        max_turn_rate_rad_s: Fastest real turn, rad/s.
         poor_match_ratio: A match is poor when fewer than this fraction of the scan's hits land
             on cells the map believes occupied; a poor match does not update the map.
+        first_scan_weight: The first scan on a blank map is blended this many times, so the
+            next scans are matched against a well-formed map (1: as CoreSLAM).
         min_hits: Scans with fewer usable hits are not matched (pose from odometry only).
     """
 
@@ -62,6 +76,11 @@ class SlamConfig:
     max_search_iter: int = 1000
     halve_sigma_after: int | None = None
     bilinear_score: bool = False
+    odometry_prior: float = 0.0
+    prior_sigma_xy_m: float = 0.02
+    prior_sigma_theta_rad: float = 0.02
+    max_correction_m: float = 1.0
+    max_correction_rad: float = 1.0
     seed: int = 0
     laser_offset_x_m: float = 0.0
     min_range_m: float = 0.05
@@ -70,10 +89,13 @@ class SlamConfig:
     no_return_quality_factor: float = 0.25
     scan_period_s: float = 0.1
     deskew: bool = True
-    max_odometry_jump_m: float = 0.5
-    max_odometry_jump_rad: float = 0.8
+    max_odometry_jump_m: float = 0.3
+    max_odometry_jump_rad: float = 0.5
+    max_speed_m_s: float = 1.5
+    max_turn_rate_rad_s: float = 8.0
     poor_match_ratio: float = 0.2
     min_hits: int = 10
+    first_scan_weight: int = 1
 
     def __post_init__(self) -> None:
         if self.map_size_pixels < 2 or self.map_size_meters <= 0:
@@ -137,6 +159,8 @@ MAEBOT_NODE = SlamConfig(
     sigma_xy_mm=50.0,
     sigma_theta_deg=5.0,
     bilinear_score=True,
+    max_correction_m=0.15,
+    max_correction_rad=0.3,
     min_range_m=0.12,
     max_range_m=6.0,
     scan_period_s=0.125,

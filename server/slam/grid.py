@@ -213,7 +213,7 @@ def scan_score(
     x_px: float,
     y_px: float,
     theta_rad: float,
-) -> int:
+) -> float:
     """Sum of the map values under the hits for a pose (lower is a better fit).
 
     Args:
@@ -228,7 +228,7 @@ def scan_score(
     height, width = values.shape
     c = np.cos(theta_rad)
     s = np.sin(theta_rad)
-    total = 0
+    total = 0.0
     for i in range(hit_x_px.shape[0]):
         px = x_px + c * hit_x_px[i] - s * hit_y_px[i]
         py = y_px + s * hit_x_px[i] + c * hit_y_px[i]
@@ -249,7 +249,7 @@ def scan_score_bilinear(
     x_px: float,
     y_px: float,
     theta_rad: float,
-) -> int:
+) -> float:
     """`scan_score` with the map interpolated bilinearly between cell centres.
 
     Smooth in the pose, so the search is not limited to whole cells (4 reads per hit).
@@ -271,7 +271,7 @@ def scan_score_bilinear(
         low = (1.0 - ax) * values[iy, ix] + ax * values[iy, ix + 1]
         high = (1.0 - ax) * values[iy + 1, ix] + ax * values[iy + 1, ix + 1]
         total += (1.0 - ay) * low + ay * high
-    return int(total * 16.0)
+    return total
 
 
 @numba.njit(cache=True, nogil=True)

@@ -39,12 +39,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--map", default=None, help="map YAML (ROS map_server) to localize on (localization_only)"
     )
     parser.add_argument(
-        "--initial-pose",
+        "--odom-origin",
         nargs=3,
         type=float,
         default=None,
         metavar=("X_M", "Y_M", "THETA_RAD"),
-        help="SLAM start pose (default: the first odometry pose)",
+        help="map-frame pose of the odometry origin, e.g. the fake bot world's start pose "
+        "(default: the map frame is the odometry frame)",
     )
     parser.add_argument(
         "--param", action="append", default=[], metavar="NAME=VALUE", help="SlamConfig field"
@@ -105,11 +106,11 @@ class SlamNode:
 def build_service(args: argparse.Namespace) -> SlamService:
     """The service from the command line (raises ValueError for bad parameters)."""
     config = MAEBOT_NODE.with_overrides(parse_params(args.param))
-    initial = Pose2D(*args.initial_pose) if args.initial_pose else None
+    origin = Pose2D(*args.odom_origin) if args.odom_origin else None
     mode: SlamMode = args.mode
     if mode == "localization_only" and not args.map:
         raise ValueError("--mode localization_only needs --map")
-    service = SlamService(config, mode=mode, initial_pose=initial)
+    service = SlamService(config, mode=mode, odom_origin=origin)
     if args.map:
         service.slam.reset(grid=read_map(args.map))
         service.map_path = args.map

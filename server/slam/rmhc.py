@@ -63,7 +63,12 @@ def rmhc_search(
     halve_after: int,
     state: npt.NDArray[np.uint64],
     bilinear: bool,
-) -> tuple[float, float, float, int, int]:
+    prior_per_hit: float,
+    prior_inv_sigma_xy_px: float,
+    prior_inv_sigma_theta: float,
+    max_shift_px: float,
+    max_turn_rad: float,
+) -> tuple[float, float, float, float, int]:
     """Search the pose whose hits best fit the map.
 
     Args:
@@ -76,10 +81,17 @@ def rmhc_search(
         halve_after: Consecutive rejections after which the sigmas are halved.
         state: (1,) uint64 generator state, advanced in place.
         bilinear: Score with the map interpolated between cells (else the cell under each hit).
+        prior_per_hit: Weight of the odometry prior, map value units per hit at one sigma.
+        prior_inv_sigma_xy_px: 1 / std of the prior on position, 1/pixels.
+        prior_inv_sigma_theta: 1 / std of the prior on heading, 1/rad.
+        max_shift_px: Mutations farther than this from the start are rejected, pixels.
+        max_turn_rad: Mutations turned more than this from the start are rejected, rad.
 
     Returns:
-        (x_px, y_px, theta_rad, best score, number of poses scored).
+        (x_px, y_px, theta_rad, best score, number of poses scored). The score is the map sum
+        plus the prior n_hits · prior_per_hit · ((Δxy/σxy)² + (Δθ/σθ)²) / 2 around the start.
     """
+    prior = prior_per_hit * hit_x_px.shape[0] * 0.5
     best_x = start_x_px
     best_y = start_y_px
     best_t = start_theta_rad
@@ -87,6 +99,8 @@ def rmhc_search(
         best = scan_score_bilinear(values, hit_x_px, hit_y_px, best_x, best_y, best_t)
     else:
         best = scan_score(values, hit_x_px, hit_y_px, best_x, best_y, best_t)
+    inv_xy2 = prior_inv_sigma_xy_px * prior_inv_sigma_xy_px
+    inv_th2 = prior_inv_sigma_theta * prior_inv_sigma_theta
     sxy = sigma_xy_px
     sth = sigma_theta_rad
     rejected = 0
@@ -98,10 +112,23 @@ def rmhc_search(
         cx = best_x + sxy * n0
         cy = best_y + sxy * n1
         ct = best_t + sth * n2
+        ex = cx - start_x_px
+        ey = cy - start_y_px
+        et = ct - start_theta_rad
+        if ex * ex + ey * ey > max_shift_px * max_shift_px or abs(et) > max_turn_rad:
+            rejected += 1
+            in_a_row += 1
+            if in_a_row >= halve_after:
+                sxy *= 0.5
+                sth *= 0.5
+                in_a_row = 0
+            continue
         if bilinear:
             score = scan_score_bilinear(values, hit_x_px, hit_y_px, cx, cy, ct)
         else:
             score = scan_score(values, hit_x_px, hit_y_px, cx, cy, ct)
+        if prior > 0.0:
+            score += prior * ((ex * ex + ey * ey) * inv_xy2 + et * et * inv_th2)
         evaluated += 1
         if score < best:
             best = score

@@ -33,7 +33,8 @@ class ServiceConfig:
     Attributes:
         map_period_s: Wall time between two map publications, s (≥ 1 Hz by default).
         status_period_s: Wall time between two status publications, s.
-        odometry_wait_s: How long a scan may wait for odometry that reaches its time, s.
+        odometry_wait_s: How long a scan may wait for odometry that reaches its time, s; a scan
+            still without odometry then is dropped and counted (unless no odometry ever came).
         empty_scan_beams: Scans with fewer beams than this are dropped as empty.
         map_publish_cell_m: Cell size of the published map, m: SLAM's cells are merged to get
             as close to it as a whole factor allows (the MBot publishes 2.5 cm cells).
@@ -41,7 +42,7 @@ class ServiceConfig:
 
     map_period_s: float = 1.0
     status_period_s: float = 1.0
-    odometry_wait_s: float = 0.05
+    odometry_wait_s: float = 0.25
     empty_scan_beams: int = 1
     map_publish_cell_m: float = 0.025
 
@@ -56,6 +57,7 @@ class ServiceCounters:
         empty_dropped: Scans with no beams.
         odometry_in: Odometry poses received.
         odometry_rejected: Odometry poses out of order, repeated or not finite.
+        without_odometry: Scans dropped because odometry did not cover their time.
         resets: Resets applied.
         reset_errors: Resets refused (unknown mode, unreadable map).
     """
@@ -65,6 +67,7 @@ class ServiceCounters:
     empty_dropped: int = 0
     odometry_in: int = 0
     odometry_rejected: int = 0
+    without_odometry: int = 0
     resets: int = 0
     reset_errors: int = 0
 
@@ -86,16 +89,23 @@ class SlamService:
         config: SLAM parameters.
         service: Pacing.
         mode: Start mode.
-        initial_pose: SLAM's start pose (None: the first odometry pose).
+        initial_pose: SLAM's pose at its first scan (None: from the first odometry pose).
+        odom_origin: Map-frame pose of the odometry origin (None: identity).
     """
 
     config: SlamConfig = MAEBOT_NODE
     service: ServiceConfig = field(default_factory=ServiceConfig)
     mode: SlamMode = "full_slam"
     initial_pose: Pose2D | None = None
+    odom_origin: Pose2D | None = None
 
     def __post_init__(self) -> None:
-        self.slam = CoreSlam(self.config, mode=self.mode, initial_pose=self.initial_pose)
+        self.slam = CoreSlam(
+            self.config,
+            mode=self.mode,
+            initial_pose=self.initial_pose,
+            odom_origin=self.odom_origin,
+        )
         self.odometry = PoseTimeline(max_gap_s=0.5, max_extrapolation_s=0.05, max_length=1000)
         self.counters = ServiceCounters()
         self.map_path = ""
@@ -148,8 +158,13 @@ class SlamService:
         if scan is not None and self._odometry_ready(scan, now_s):
             self._pending = None
             odom = self.odometry.at(scan.t)
-            twist = sweep_twist(self.odometry, scan, self.config.scan_period_s) if odom else None
-            out.pose = self.slam.update(scan, odom, twist)
+            if odom is None and len(self.odometry):
+                self.counters.without_odometry += 1
+            else:
+                twist = (
+                    sweep_twist(self.odometry, scan, self.config.scan_period_s) if odom else None
+                )
+                out.pose = self.slam.update(scan, odom, twist)
         due = now_s - self._last_map_s >= self.service.map_period_s
         if self._force_map or (due and self.slam.stats.processed):
             out.grid = self.slam.occupancy_grid(factor=self.publish_factor)

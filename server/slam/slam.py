@@ -67,7 +67,10 @@ class CoreSlam:
     Args:
         config: Map, search and sensor parameters.
         mode: What `update` does (see the module docstring).
-        initial_pose: Start pose in the map frame; None takes the first odometry pose.
+        initial_pose: Pose at the first scan in the map frame; None takes the first odometry
+            pose, mapped by `odom_origin`.
+        odom_origin: Map-frame pose of the odometry frame's origin (for the fake bot: the
+            world's start pose); None is the identity (the map frame is the odometry frame).
     """
 
     def __init__(
@@ -76,8 +79,10 @@ class CoreSlam:
         *,
         mode: SlamMode = "full_slam",
         initial_pose: Pose2D | None = None,
+        odom_origin: Pose2D | None = None,
     ) -> None:
         self.config = config or SlamConfig()
+        self.odom_origin = odom_origin or Pose2D()
         self.mode: SlamMode = mode
         self._rng = new_rng_state(self.config.seed)
         self.map = self._blank_map()
@@ -188,16 +193,21 @@ class CoreSlam:
         if not self._started:
             self._started = True
             if self._initial_pose is None and odom is not None:
-                self.pose = Pose2D(odom.x, odom.y, odom.theta, t_s)
+                start = self.odom_origin.compose(odom)
+                self.pose = Pose2D(start.x, start.y, start.theta, t_s)
             self._last_odom = odom
             return Pose2D(self.pose.x, self.pose.y, self.pose.theta, t_s), None
-        last, self._last_odom = self._last_odom, odom if odom is not None else self._last_odom
+        # The pose estimate stays paired with the odometry it was predicted from: a scan
+        # without odometry breaks the pairing (no motion is predicted across it, none twice).
+        last, self._last_odom = self._last_odom, odom
         if odom is None or last is None:
             return self.pose, None
         delta = odom.relative_to(last)
+        c = self.config
+        dt = max(0.0, t_s - last.t)
         if (
-            math.hypot(delta.x, delta.y) > self.config.max_odometry_jump_m
-            or abs(delta.theta) > self.config.max_odometry_jump_rad
+            math.hypot(delta.x, delta.y) > c.max_odometry_jump_m + c.max_speed_m_s * dt
+            or abs(delta.theta) > c.max_odometry_jump_rad + c.max_turn_rate_rad_s * dt
         ):
             self.stats.odometry_jumps += 1
             return self.pose, None
@@ -215,7 +225,9 @@ class CoreSlam:
         if self.mode in ("full_slam", "mapping_only") and (
             good or self._poor_in_a_row >= POOR_MATCHES_BEFORE_FORCED_UPDATE
         ):
-            self._integrate(pose, prepared)
+            first = self._map_empty
+            for _ in range(self.config.first_scan_weight if first else 1):
+                self._integrate(pose, prepared)
         return pose
 
     def _search(self, predicted: Pose2D, prepared: PreparedScan) -> tuple[Pose2D, bool]:
@@ -256,7 +268,7 @@ class CoreSlam:
 
     def _rmhc(
         self, start: Pose2D, hits_x: np.ndarray, hits_y: np.ndarray, widen: float
-    ) -> tuple[Pose2D, int]:
+    ) -> tuple[Pose2D, float]:
         c, m = self.config, self.map
         inv = 1.0 / m.cell_size_m
         x_px, y_px, theta, score, evaluated = rmhc_search(
@@ -272,6 +284,11 @@ class CoreSlam:
             c.halve_after,
             self._rng,
             c.bilinear_score,
+            c.odometry_prior,
+            m.cell_size_m / c.prior_sigma_xy_m,
+            1.0 / c.prior_sigma_theta_rad,
+            widen * c.max_correction_m * inv,
+            widen * c.max_correction_rad,
         )
         self.stats.evaluated_poses += evaluated
         pose = Pose2D(
@@ -280,7 +297,7 @@ class CoreSlam:
             wrap_angle(theta),
             start.t,
         )
-        return pose, int(score)
+        return pose, float(score)
 
     def _match_ratio(self, pose: Pose2D, hits_x: np.ndarray, hits_y: np.ndarray) -> float:
         m = self.map

@@ -44,7 +44,7 @@ def spin_until(node: slam_node.SlamNode, peer: Bus, done: object, timeout_s: flo
 
 
 def test_node_publishes_pose_map_and_status_and_counts_malformed(lcm_url: str) -> None:
-    node = make_node(lcm_url, "--initial-pose", "0", "0", "0")
+    node = make_node(lcm_url, "--odom-origin", "0", "0", "0")
     peer = Bus(lcm_url)
     poses: list[Pose2D] = []
     grids: list[OccupancyGrid] = []
