@@ -453,6 +453,14 @@ def explore(
         result.driven_m = _driven(obs.truth)
         result.slam_error_max_m, result.slam_error_end_m = _slam_errors(obs, m_w)
         if obs.grid is not None:
+            g = obs.grid
+            np.savez_compressed(
+                log_dir / "slam_map.npz",
+                cells=g.cells,
+                origin=(g.origin_x_m, g.origin_y_m),
+                cell_size_m=g.cell_size_m,
+                map_from_world=(m_w.x, m_w.y, m_w.theta),
+            )
             world_free = ~world.occupied & ~world.unknown
             planner_cfg = PlannerConfig(inflation_radius_m=INFLATION_M)
             frame = world.to_occupancy_grid()

@@ -41,7 +41,11 @@ class FrontierConfig:
     """Settings of frontier detection.
 
     Attributes:
-        min_cells: Clusters with fewer frontier cells are ignored (noise, corners).
+        min_cells: Clusters with fewer frontier cells are ignored (noise, corners). Only cells
+            where the robot can stand (outside the C-space margin) count: unknown specks along
+            walls (holes in a wall's trace, its far side) are not places to explore.
+        min_unknown_cells: Unknown regions (8-connected) smaller than this are holes between
+            LIDAR rays in seen space, not unexplored space: they make no frontier.
         size_weight: Each metre of frontier length is worth this many metres less travel.
         goal_search_radius_m: When no cell of a cluster is reachable (it lies in the wall
             margin), the nearest reachable cell within this distance of it is the goal, m.
@@ -55,6 +59,7 @@ class FrontierConfig:
     """
 
     min_cells: int = 6
+    min_unknown_cells: int = 40
     size_weight: float = 0.3
     goal_search_radius_m: float = 0.3
     start_search_radius_m: float = 0.3
@@ -81,14 +86,23 @@ class Frontier:
     cost: float
 
 
-def frontier_mask(grid: OccupancyGrid, planner: PlannerConfig) -> BoolArray:
+def frontier_mask(
+    grid: OccupancyGrid, planner: PlannerConfig, *, min_unknown_cells: int = 1
+) -> BoolArray:
     """(H, W) bool: known-free cells with an unknown 8-neighbour (same thresholds as the planner).
 
-    Cells beyond the grid's edge do not count as unknown.
+    Unknown regions of fewer than `min_unknown_cells` cells are ignored. Cells beyond the
+    grid's edge do not count as unknown.
     """
     cells = np.asarray(grid.cells, dtype=np.int8)
     free = cells < planner.free_threshold
     unknown = (cells >= planner.free_threshold) & (cells <= planner.occupied_threshold)
+    if min_unknown_cells > 1:
+        labels, _ = ndimage.label(unknown, structure=_EIGHT)
+        sizes = np.bincount(labels.ravel())
+        big = sizes >= min_unknown_cells
+        big[0] = False
+        unknown = big[labels]
     near_unknown = ndimage.binary_dilation(unknown, structure=_EIGHT)
     return np.asarray(free & near_unknown)
 
@@ -182,7 +196,8 @@ def find_frontiers(
     steps = reachable_steps(space, known_free, robot_xy_m, cfg.start_search_radius_m)
     if steps is None:
         return []
-    labels, count = ndimage.label(frontier_mask(grid, planner), structure=_EIGHT)
+    mask = frontier_mask(grid, planner, min_unknown_cells=cfg.min_unknown_cells)
+    labels, count = ndimage.label(mask & ~space.blocked, structure=_EIGHT)
     if count == 0:
         return []
     reachable = steps >= 0

@@ -55,19 +55,34 @@ def test_half_known_room_has_one_frontier_on_the_boundary() -> None:
     frontiers = find_frontiers(grid, xy(20, 5), PLANNER, CFG)
     assert len(frontiers) == 1
     f = frontiers[0]
-    assert f.size_cells == 38
+    standable = mask & ~compute_cspace(grid, PLANNER).blocked
+    assert f.size_cells == int(standable.sum()) >= 34  # 38 less the ends in the wall margin
     gx, gy = f.goal_xy_m
     assert gx == pytest.approx(xy(0, 24)[0])
     assert 0.5 < gy < 1.5
     assert f.distance_m == pytest.approx(19 * CELL_M, abs=2 * CELL_M)
 
 
-def test_small_clusters_are_ignored() -> None:
+def test_holes_between_rays_are_not_frontiers() -> None:
     cells = room()
-    cells[20, 20] = UNKNOWN  # a single unknown cell: 8 frontier cells around it
+    cells[20:22, 20:22] = UNKNOWN  # a speck no ray hit, in seen space
     grid = make_grid(cells)
-    assert len(find_frontiers(grid, xy(5, 5), PLANNER, FrontierConfig(min_cells=9))) == 0
-    assert len(find_frontiers(grid, xy(5, 5), PLANNER, FrontierConfig(min_cells=8))) == 1
+    assert frontier_mask(grid, PLANNER).any()
+    assert frontier_mask(grid, PLANNER, min_unknown_cells=CFG.min_unknown_cells).sum() == 0
+    assert find_frontiers(grid, xy(5, 5), PLANNER, CFG) == []
+
+
+def test_narrow_openings_are_ignored() -> None:
+    cells = room(60, 40)
+    cells[:, 30] = WALL
+    cells[1:-1, 31:-1] = UNKNOWN  # unexplored half, seen through a doorway
+    cells[18:25, 30] = FREE  # 7 cells wide: its middle 3 are outside the wall margin
+    grid = make_grid(cells)
+    standable = frontier_mask(grid, PLANNER) & ~compute_cspace(grid, PLANNER).blocked
+    n = int(standable.sum())
+    assert 0 < n < 8
+    assert len(find_frontiers(grid, xy(20, 10), PLANNER, FrontierConfig(min_cells=n + 1))) == 0
+    assert len(find_frontiers(grid, xy(20, 10), PLANNER, FrontierConfig(min_cells=n))) == 1
 
 
 def test_frontier_behind_a_wall_is_unreachable() -> None:
@@ -94,20 +109,16 @@ def test_nearer_frontier_ranks_first_and_exclusion_skips() -> None:
     assert [f.goal_xy_m for f in skipped] == [frontiers[1].goal_xy_m]
 
 
-def test_frontier_in_the_wall_margin_gets_a_goal_next_to_it() -> None:
+def test_unknown_specks_along_walls_make_no_frontier() -> None:
     cells = room(60, 40)
     cells[1:3, 20:30] = UNKNOWN  # unknown strip hugging the bottom wall: all in the margin
     grid = make_grid(cells)
     planner = PlannerConfig(inflation_radius_m=0.2)
     space = compute_cspace(grid, planner)
     mask = frontier_mask(grid, planner)
+    assert mask.any()
     assert space.blocked[mask].all()
-    frontiers = find_frontiers(grid, xy(20, 25), planner, CFG, space=space)
-    assert len(frontiers) == 1
-    gx, gy = frontiers[0].goal_xy_m
-    row = int(gy / CELL_M)
-    assert not space.blocked[row, int(gx / CELL_M)]
-    assert row <= 3 + int(CFG.goal_search_radius_m / CELL_M)
+    assert find_frontiers(grid, xy(20, 25), planner, CFG, space=space) == []
 
 
 def test_bfs_does_not_cut_corners() -> None:
