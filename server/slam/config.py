@@ -41,6 +41,9 @@ class SlamConfig:
         max_correction_m: The search never moves the pose farther than this from the odometry
             prediction, m (a bound against runaway matches; widened 3x on a retry).
         max_correction_rad: Same for the heading, rad.
+        relocalize_radius_m: After repeated poor matches, short searches start from a grid of
+            poses within this distance of the prediction and every 30° of heading (a robot
+            picked up and put down elsewhere); 0 disables it, m.
         seed: Seed of the search's random generator; the same seed gives the same run.
         laser_offset_x_m: Forward offset of the lidar from the robot centre, m.
         min_range_m: Shorter ranges are dropped (no return or the robot itself), m.
@@ -81,6 +84,7 @@ class SlamConfig:
     prior_sigma_theta_rad: float = 0.02
     max_correction_m: float = 1.0
     max_correction_rad: float = 1.0
+    relocalize_radius_m: float = 0.0
     seed: int = 0
     laser_offset_x_m: float = 0.0
     min_range_m: float = 0.05
@@ -161,6 +165,7 @@ MAEBOT_NODE = SlamConfig(
     bilinear_score=True,
     max_correction_m=0.15,
     max_correction_rad=0.3,
+    relocalize_radius_m=0.6,
     min_range_m=0.12,
     max_range_m=6.0,
     scan_period_s=0.125,

@@ -29,7 +29,11 @@ CLOCK_RESTART_S = 10.0
 RELATIVE_POOR_MATCH = 0.5
 """A match whose hit ratio falls below this fraction of the recent average is poor."""
 RETRY_SIGMA_FACTOR = 3.0
-"""A poor match is searched again from the prediction with sigmas this much wider."""
+"""A poor match is searched again with sigmas, iterations and bounds this much wider."""
+RELOCALIZE_AFTER = 2
+"""After this many poor matches in a row, search a grid of starts (the robot was moved)."""
+RELOCALIZE_HEADING_STEP_DEG = 30.0
+RELOCALIZE_ITERATIONS = 100
 
 
 @dataclass
@@ -46,6 +50,7 @@ class SlamStats:
         poor_matches: Matches with too few hits on believed obstacles.
         evaluated_poses: Poses scored by the search in all.
         clock_restarts: Times the scan clock jumped far back (a restarted bot or log).
+        relocalizations: Grid searches after repeated poor matches.
         last_match_ratio: Fraction of the last matched scan's hits on believed obstacles.
     """
 
@@ -58,6 +63,7 @@ class SlamStats:
     poor_matches: int = 0
     evaluated_poses: int = 0
     clock_restarts: int = 0
+    relocalizations: int = 0
     last_match_ratio: float = 0.0
 
 
@@ -244,8 +250,14 @@ class CoreSlam:
         if ratio < threshold:
             retry, retry_score = self._rmhc(predicted, hits_x, hits_y, RETRY_SIGMA_FACTOR)
             if retry_score < score:
-                pose = retry
+                pose, score = retry, retry_score
                 ratio = self._match_ratio(pose, hits_x, hits_y)
+        relocalize = c.relocalize_radius_m > 0 and self._poor_in_a_row + 1 >= RELOCALIZE_AFTER
+        if ratio < threshold and relocalize:
+            found, _ = self._relocalize(predicted, hits_x, hits_y)
+            found_ratio = self._match_ratio(found, hits_x, hits_y)
+            if found_ratio > ratio:
+                pose, ratio = found, found_ratio
         self.stats.last_match_ratio = ratio
         good = ratio >= threshold
         if good or self._poor_in_a_row >= POOR_MATCHES_BEFORE_FORCED_UPDATE:
@@ -269,6 +281,31 @@ class CoreSlam:
     def _rmhc(
         self, start: Pose2D, hits_x: np.ndarray, hits_y: np.ndarray, widen: float
     ) -> tuple[Pose2D, float]:
+        """The configured search, its sigmas, iterations and bounds scaled by `widen`."""
+        c = self.config
+        return self._rmhc_with(
+            start,
+            hits_x,
+            hits_y,
+            sigma_xy_m=widen * c.sigma_xy_mm / 1000.0,
+            sigma_theta_rad=widen * math.radians(c.sigma_theta_deg),
+            max_iter=int(widen * c.max_search_iter),
+            max_shift_m=widen * c.max_correction_m,
+            max_turn_rad=widen * c.max_correction_rad,
+        )
+
+    def _rmhc_with(
+        self,
+        start: Pose2D,
+        hits_x: np.ndarray,
+        hits_y: np.ndarray,
+        *,
+        sigma_xy_m: float,
+        sigma_theta_rad: float,
+        max_iter: int,
+        max_shift_m: float,
+        max_turn_rad: float,
+    ) -> tuple[Pose2D, float]:
         c, m = self.config, self.map
         inv = 1.0 / m.cell_size_m
         x_px, y_px, theta, score, evaluated = rmhc_search(
@@ -278,17 +315,17 @@ class CoreSlam:
             (start.x - m.origin_x_m) * inv,
             (start.y - m.origin_y_m) * inv,
             start.theta,
-            widen * c.sigma_xy_mm / 1000.0 * inv,
-            widen * math.radians(c.sigma_theta_deg),
-            int(widen * c.max_search_iter),
-            c.halve_after,
+            sigma_xy_m * inv,
+            sigma_theta_rad,
+            max_iter,
+            max(1, min(c.halve_after, max_iter // 3)),
             self._rng,
             c.bilinear_score,
             c.odometry_prior,
             m.cell_size_m / c.prior_sigma_xy_m,
             1.0 / c.prior_sigma_theta_rad,
-            widen * c.max_correction_m * inv,
-            widen * c.max_correction_rad,
+            max_shift_m * inv,
+            max_turn_rad,
         )
         self.stats.evaluated_poses += evaluated
         pose = Pose2D(
@@ -298,6 +335,45 @@ class CoreSlam:
             start.t,
         )
         return pose, float(score)
+
+    def _relocalize(
+        self, predicted: Pose2D, hits_x: np.ndarray, hits_y: np.ndarray
+    ) -> tuple[Pose2D, float]:
+        """Short searches from a grid of starts around the prediction; the best, refined.
+
+        Candidates are ranked by their share of hits on believed obstacles, not by score: the
+        score favours hits on unmapped cells over hits on free ones, so a wrong pose that puts
+        hits outside the map can score better than the right one.
+        """
+        radius = self.config.relocalize_radius_m
+        step = radius / 2.0
+        turn = math.radians(RELOCALIZE_HEADING_STEP_DEG)
+        best: tuple[Pose2D, float] | None = None
+        best_ratio = -1.0
+        offsets = np.arange(-radius, radius + 1e-9, step)
+        headings = np.arange(-math.pi, math.pi - 1e-9, turn)
+        for dx in offsets:
+            for dy in offsets:
+                for dth in headings:
+                    start = Pose2D(
+                        predicted.x + dx, predicted.y + dy, predicted.theta + dth, predicted.t
+                    )
+                    found = self._rmhc_with(
+                        start,
+                        hits_x,
+                        hits_y,
+                        sigma_xy_m=step / 2,
+                        sigma_theta_rad=turn / 2,
+                        max_iter=RELOCALIZE_ITERATIONS,
+                        max_shift_m=step,
+                        max_turn_rad=turn,
+                    )
+                    ratio = self._match_ratio(found[0], hits_x, hits_y)
+                    if ratio > best_ratio:
+                        best, best_ratio = found, ratio
+        assert best is not None
+        self.stats.relocalizations += 1
+        return self._rmhc(best[0], hits_x, hits_y, 1.0)
 
     def _match_ratio(self, pose: Pose2D, hits_x: np.ndarray, hits_y: np.ndarray) -> float:
         m = self.map

@@ -120,17 +120,18 @@ def test_an_odometry_jump_is_ignored_and_counted() -> None:
     assert math.hypot(pose.x, pose.y) < 0.02
 
 
-def test_a_lifted_robot_is_found_again_or_counted_and_slam_goes_on() -> None:
+def test_a_lifted_robot_is_found_again_and_counted() -> None:
     slam = CoreSlam(CONFIG, initial_pose=Pose2D())
     for k in range(5):
         slam.update(static_scan(0.0, 0.0, 0.0, 1.0 + k), Pose2D(t=1.0 + k))
-    # Carried 0.15 m and turned 10° without the wheels noticing.
-    t = 10.0
-    for k in range(5):
-        pose = slam.update(static_scan(0.15, 0.0, math.radians(10), t + k), Pose2D(t=t + k))
-    found = math.hypot(pose.x - 0.15, pose.y) < 0.03 and abs(pose.theta - math.radians(10)) < 0.03
-    assert found or slam.stats.poor_matches > 0
-    assert slam.stats.processed == 10
+    # Carried 0.66 m and turned 100° without the wheels noticing.
+    true = Pose2D(0.55, -0.4, math.radians(100))
+    for k in range(4):
+        pose = slam.update(static_scan(true.x, true.y, true.theta, 10.0 + k), Pose2D(t=10.0 + k))
+    assert slam.stats.poor_matches >= 1 and slam.stats.relocalizations >= 1
+    assert math.hypot(pose.x - true.x, pose.y - true.y) < 0.03
+    assert abs(pose.theta - true.theta) < 0.03
+    assert slam.stats.processed == 9
 
 
 def test_a_clock_restart_is_not_mistaken_for_stale_scans() -> None:
