@@ -51,6 +51,7 @@ from lcmtypes import (
 from server.config import Settings
 from server.fastcodec import GridDecoder
 from server.frames import (
+    POSE_SOURCES,
     PoseSource,
     finite,
     goal_frame,
@@ -59,6 +60,7 @@ from server.frames import (
     pose_dict,
     pose_frame,
     scan_frame,
+    trajectory_frame,
     wheels_frame,
 )
 from server.hub import Hub
@@ -429,6 +431,13 @@ class Bridge:
             self.state.goal = goal
             self.hub.broadcast(goal_frame(goal), "goal", sticky=True)
             self.state.notify("goal")
+
+    def reset_trajectories(self) -> None:
+        """Forget the trajectories, and tell the clients (an empty `trajectory` per source)."""
+        with self.state.lock:
+            self.state.clear_trajectories()
+            for source in POSE_SOURCES:
+                self.hub.broadcast(trajectory_frame(source, []))
 
     def mark_status_dirty(self) -> None:
         with self.state.lock:

@@ -271,4 +271,4 @@ class Commands:
             msg.slam_map_location = str(slam.get("map_path", ""))
             msg.retain_pose = False
             self.bus.publish(ch.MBOT_SYSTEM_RESET, msg)
-            self.state.clear_trajectories()
+            self.bridge.reset_trajectories()

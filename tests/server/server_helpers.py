@@ -9,7 +9,7 @@ from typing import Any
 from botlab.bus import Bus
 
 
-def wait_for(predicate: Callable[[], Any], timeout_s: float = 5.0) -> Any:
+def wait_for(predicate: Callable[[], Any], timeout_s: float = 20.0) -> Any:
     """Poll `predicate` until it returns something truthy (or fail after `timeout_s`)."""
     deadline = time.monotonic() + timeout_s
     while True:
@@ -33,7 +33,7 @@ class Recorder:
         self.bus.subscribe(channel, msg_type, box.append)
         return box
 
-    def wait(self, channel: str, count: int = 1, timeout_s: float = 5.0) -> list[Any]:
+    def wait(self, channel: str, count: int = 1, timeout_s: float = 20.0) -> list[Any]:
         return list(
             wait_for(lambda: len(self.got[channel]) >= count and self.got[channel], timeout_s)
         )

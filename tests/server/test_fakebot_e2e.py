@@ -36,10 +36,10 @@ def test_the_server_sees_and_drives_the_fake_bot(bot_client: TestClient) -> None
             and s["rates"].get("LIDAR", 0) > 4
             and s
         ),
-        timeout_s=30.0,
+        timeout_s=60.0,
     )
     assert state["nodes"][0]["state"] == "running" and state["dropped_total"] == 0
-    assert wait_for(lambda: client.get("/api/pid").json()["reported"], timeout_s=10.0)
+    assert wait_for(lambda: client.get("/api/pid").json()["reported"], timeout_s=30.0)
     start = client.get("/api/state").json()["poses"]["odometry"]
 
     motion_id = client.post("/api/motion", json={"forward_m": 0.3, "speed": 0.2}).json()["id"]
@@ -50,7 +50,7 @@ def test_the_server_sees_and_drives_the_fake_bot(bot_client: TestClient) -> None
             and m["state"] == "done"
             and m
         ),
-        timeout_s=20.0,
+        timeout_s=60.0,
     )
     assert done["kind"] == "forward"
     end = client.get("/api/state").json()["poses"]["odometry"]

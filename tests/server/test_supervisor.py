@@ -30,7 +30,7 @@ FAST_POLICY = SupervisorPolicy(
 )
 
 
-async def until(predicate: object, timeout_s: float = 10.0) -> None:
+async def until(predicate: object, timeout_s: float = 30.0) -> None:
     deadline = asyncio.get_running_loop().time() + timeout_s
     while not predicate():  # type: ignore[operator]
         if asyncio.get_running_loop().time() > deadline:

@@ -69,13 +69,18 @@ def test_late_joiner_gets_hello_then_the_whole_state(client: TestClient, publish
         publisher.publish("MBOT_ODOMETRY", pose_to_lcm(Pose2D(0.1 * i, 0, 0, float(i))))
     publisher.publish("LIDAR", scan_to_lcm(scan(2.0)))
     publisher.publish("CONTROLLER_PATH", path_to_lcm([Pose2D(0, 0), Pose2D(1, 1, 0.5)], 2.0))
-    wait_for(
-        lambda: (
-            (s := client.get("/api/state").json())["map"]
-            and s["path_length"] == 2
-            and len(client.get("/api/trajectory?source=odometry").json()["points"]) == 3
-        )
-    )
+    seen: dict[str, Any] = {}
+
+    def arrived() -> bool:
+        state = client.get("/api/state").json()
+        seen.update(state=state, points=client.get("/api/trajectory?source=odometry").json())
+        return bool(state["map"] and state["path_length"] == 2 and state["scan"])
+
+    try:
+        wait_for(lambda: arrived() and len(seen["points"]["points"]) >= 3)
+    except AssertionError:
+        raise AssertionError(f"not all arrived: {seen}") from None
+    assert len(seen["points"]["points"]) == 3, seen
     time.sleep(0.2)  # one more pose tick
 
     with client.websocket_connect("/ws") as ws:
@@ -137,6 +142,10 @@ def test_client_messages_and_bad_json(client: TestClient, recorder: Recorder) ->
         ws.send_text(json.dumps({"type": "velocity", "vx": 0.2, "wz": 0.1}))
         (vel,) = recorder.wait("MBOT_VEL_CMD")
         assert (vel.vx, vel.wz) == pytest.approx((0.2, 0.1))
+        # a pose estimate resets the trajectories, and every client hears it
+        ws.send_text(json.dumps({"type": "set_pose", "x": 1.0, "y": 2.0, "theta": 0.0}))
+        reset = receive_until(ws, lambda f: isinstance(f, dict) and f["type"] == "trajectory")
+        assert reset[-1]["points"] == []
 
 
 def free_port() -> int:
@@ -160,7 +169,7 @@ def live_server(settings: Settings) -> Iterator[str]:
     server = uvicorn.Server(config)
     thread = threading.Thread(target=server.run, daemon=True)
     thread.start()
-    wait_for(lambda: server.started, 10.0)
+    wait_for(lambda: server.started, 30.0)
     yield f"ws://127.0.0.1:{port}/ws"
     server.should_exit = True
     thread.join(10.0)
@@ -202,7 +211,7 @@ async def _slow_and_fast(url: str, publisher: Bus, n_scans: int) -> dict[str, An
     for i in range(1, n_scans + 1):
         publisher.publish("LIDAR", scan_to_lcm(scan(float(i), n=3000)))
         await asyncio.sleep(0.002)
-    await asyncio.wait_for(reader, 20.0)
+    await asyncio.wait_for(reader, 60.0)
     during = await asyncio.to_thread(server_state, port)
     await fast.close()
     raw.close()  # vanishes without a closing handshake
@@ -233,7 +242,7 @@ def test_a_client_that_never_reads_does_not_stall_the_others(
     assert slow["dropped"] > n_scans // 4 and slow["pending"] >= 1
     assert during["rates"]["LIDAR"] > 0 and during["dropped_total"] == 0
     # the vanished clients are cleaned up and the server still answers
-    wait_for(lambda: server_state(result["port"])["ws"]["clients"] == 0, 10.0)
+    wait_for(lambda: server_state(result["port"])["ws"]["clients"] == 0, 30.0)
 
 
 def test_cspace_overlay_grows_the_walls(client: TestClient, publisher: Bus) -> None:

@@ -44,6 +44,7 @@ def get_state(runtime: RuntimeDep) -> dict[str, Any]:
                 "version": layer.version,
             },
             "motion": state.motion,
+            "scan": None if state.scan is None else {"t": state.scan.t, "beams": len(state.scan)},
         }
     body.update(bridge.status_body())
     body["nodes"] = runtime.supervisor.public()
