@@ -194,7 +194,7 @@ def test_a_key_press_publishes_a_velocity_command_and_release_stops(
         speed = float(page.locator("#speed").input_value())
         page.keyboard.down("w")
         wait_for(lambda: any(vx > 0 for vx, _ in seen), 5.0, "a forward command on MBOT_VEL_CMD")
-        page.wait_for_timeout(300)
+        page.wait_for_timeout(600)
         page.keyboard.up("w")
         time.sleep(0.5)
         with lock:
