@@ -19,8 +19,8 @@ async function setGoal(x, y, theta) {
   const body = { x, y };
   if (theta !== null && theta !== undefined) body.theta = theta;
   try {
-    await post("/api/goal", body);
-    store.goal = { x, y, theta: theta ?? null }; // the server's `goal` frame confirms it
+    const r = await post("/api/goal", body);
+    store.goal = (r && r.goal) || { x, y, theta: theta ?? null }; // a `goal` frame follows
     mapView.invalidate();
     toast(`goal ${x.toFixed(2)}, ${y.toFixed(2)}${theta !== null && theta !== undefined ? `, ${((theta * 180) / Math.PI).toFixed(0)}°` : ""}`);
   } catch (err) {
