@@ -8,8 +8,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from server.cli_serve import check_lcm, serve, settings_from_args
 from server.cli_serve import configure as configure_serve
-from server.cli_serve import serve, settings_from_args
 from server.config import NodeSpec, Settings
 
 
@@ -35,6 +35,10 @@ def demo_settings(args: argparse.Namespace) -> Settings:
 
 def run(args: argparse.Namespace) -> int:
     settings = demo_settings(args)
+    problem = check_lcm(settings.lcm_url)
+    if problem is not None:
+        sys.stderr.write(f"botlab demo: {problem}\n")
+        return 2
     host = "127.0.0.1" if settings.host in ("0.0.0.0", "::") else settings.host
     sys.stdout.write(
         f"BotLab demo: fake bot in world {args.world!r} on {settings.lcm_url}\n"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import sys
 from typing import Any
 
 from server.config import NodeSpec, Settings
@@ -67,5 +68,25 @@ def serve(settings: Settings) -> int:
     return 0
 
 
+def check_lcm(url: str) -> str | None:
+    """None if an LCM handle opens on `url`, else a message saying what to do."""
+    from botlab.bus import Bus
+
+    try:
+        Bus(url)
+    except RuntimeError as exc:
+        return (
+            f"{exc}\nIs the address a multicast group (224.0.0.0/4) with a route to it? On one "
+            "machine: "
+            "sudo ip route add 224.0.0.0/4 dev lo (see docs/server.md, Troubleshooting)"
+        )
+    return None
+
+
 def run(args: argparse.Namespace) -> int:
-    return serve(settings_from_args(args))
+    settings = settings_from_args(args)
+    problem = check_lcm(settings.lcm_url)
+    if problem is not None:
+        sys.stderr.write(f"botlab serve: {problem}\n")
+        return 2
+    return serve(settings)
