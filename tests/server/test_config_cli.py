@@ -13,8 +13,8 @@ from pydantic import ValidationError
 
 from server.cli_demo import configure as configure_demo
 from server.cli_demo import demo_settings
+from server.cli_serve import check_lcm, settings_from_args
 from server.cli_serve import configure as configure_serve
-from server.cli_serve import settings_from_args
 from server.config import NodeSpec, Settings
 
 
@@ -92,3 +92,9 @@ def test_the_servers_pure_parts_load_no_lcm_or_web_stack() -> None:
     )
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
     assert json.loads(out.stdout) == []
+
+
+def test_an_lcm_url_that_cannot_open_is_explained(lcm_url: str) -> None:
+    assert check_lcm(lcm_url) is None
+    problem = check_lcm("udpm://10.0.0.1:7667?ttl=0")  # not a multicast group
+    assert problem is not None and "multicast" in problem
