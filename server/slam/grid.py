@@ -30,6 +30,11 @@ OCCUPIED_BELIEF = int(0.9 * UNKNOWN)
 
 MapArray = npt.NDArray[np.uint16]
 
+_LOG_ODDS: npt.NDArray[np.int8] = np.clip(
+    np.rint((UNKNOWN - np.arange(FREE + 1, dtype=np.float64)) * (127.0 / UNKNOWN)), -127, 127
+).astype(np.int8)
+"""Map value → MBot int8 log-odds (-127 free … +127 occupied, 0 unknown), a lookup table."""
+
 
 @dataclass
 class CoreMap:
@@ -75,10 +80,11 @@ class CoreMap:
         values = self.values
         if factor > 1:
             h, w = (values.shape[0] // factor) * factor, (values.shape[1] // factor) * factor
-            blocks = values[:h, :w].reshape(h // factor, factor, w // factor, factor)
-            values = blocks.min(axis=(1, 3))
-        scaled = (float(UNKNOWN) - values.astype(np.float32)) * (127.0 / UNKNOWN)
-        cells = np.clip(np.rint(scaled), -127, 127).astype(np.int8)
+            values = values[:h:factor, :w:factor].copy()
+            for dy in range(factor):
+                for dx in range(factor):
+                    np.minimum(values, self.values[dy:h:factor, dx:w:factor], out=values)
+        cells = _LOG_ODDS[values]
         size = self.cell_size_m * max(1, factor)
         return OccupancyGrid(cells, self.origin_x_m, self.origin_y_m, size, t_s)
 
