@@ -69,6 +69,32 @@ def python_baseline(log: SlamLog) -> float:
             setattr(module, name, fn)
 
 
+def node_config_rate(duration_s: float = 30.0) -> tuple[float, int]:
+    """scans/s of the node's config (1.25 cm cells, bilinear) on fake-bot maze scans."""
+    from bot.sim import FakeBot
+    from bot.world import load_world
+    from server.eval.route import RouteFollower, plan_route
+    from server.slam.config import MAEBOT_NODE
+    from server.slam.timeline import PoseTimeline
+
+    world = load_world("maze")
+    bot = FakeBot(world, seed=1)
+    follower = RouteFollower(plan_route(world, world.start, length_m=10.0, seed=1))
+    odometry = PoseTimeline(max_gap_s=0.5)
+    records = []
+    while bot.t < duration_s:
+        bot.command_velocity(*follower.command(bot.true_pose))
+        out = bot.advance(0.02)
+        for pose in out.odometry:
+            odometry.append(pose)
+        records += [(scan, odometry.at(scan.t)) for scan in out.scans]
+    core = slam.CoreSlam(MAEBOT_NODE)
+    start = time.perf_counter()
+    for scan, odom in records:
+        core.update(scan, odom)
+    return len(records) / (time.perf_counter() - start), len(records)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--runs", type=int, default=5)
@@ -101,6 +127,11 @@ def main() -> int:
     python_rate = python_baseline(log)
     print(f"in-run baseline, same kernels as plain Python: {python_rate:.2f} scans/s", end=" ")
     print(f"(first {PYTHON_BASELINE_SCANS} scans)")
+    node_rate, node_scans = node_config_rate()
+    print(
+        f"node config (1600 px / 20 m, bilinear) on {node_scans} fake-bot maze scans: "
+        f"{node_rate:.0f} scans/s (the fake bot at --speed 4 sends 32 scans/s)"
+    )
     print(f"reference: C BreezySLAM on this machine ~{C_BREEZYSLAM_SCANS_PER_S:.0f} scans/s")
     print(f"ratio vs C BreezySLAM: {median / C_BREEZYSLAM_SCANS_PER_S:.2f}x")
     print(f"ratio vs plain Python: {median / python_rate:.0f}x")
