@@ -213,6 +213,9 @@ class Viz3D:
         state: GroundState,
         set_goal: GoalSetter,
         config: Viz3DConfig | None = None,
+        *,
+        stop: Callable[[], object] | None = None,
+        cancel_goal: Callable[[], object] | None = None,
         **options: Any,
     ) -> None:
         """Build the view (nothing runs until `start`).
@@ -221,6 +224,8 @@ class Viz3D:
             state: The ground state to show (read only).
             set_goal: The action behind `POST /api/goal`, called on a floor click.
             config: Options; keyword `options` (host, port, rate_hz, ...) override its fields.
+            stop: The action behind `POST /api/stop` (a STOP button in the view's panel).
+            cancel_goal: The action behind `DELETE /api/goal` (a "Clear goal" button).
         """
         base = config or Viz3DConfig()
         self.config = Viz3DConfig(**{**base.__dict__, **options})
@@ -230,6 +235,11 @@ class Viz3D:
             )
         self.state = state
         self.set_goal = set_goal
+        self.stop_action = stop
+        self.cancel_goal = cancel_goal
+        self.show = {"scan": True, "walls": True, "trajectory": True, "path": True}
+        """Layer visibility, switched from the view's panel."""
+        self._pose_text: Any = None
         self._server: Any = None
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
@@ -244,9 +254,11 @@ class Viz3D:
         self.refreshes = 0
 
     @classmethod
-    def from_settings(cls, settings: Any, state: GroundState, set_goal: GoalSetter) -> Viz3D:
+    def from_settings(
+        cls, settings: Any, state: GroundState, set_goal: GoalSetter, **actions: Any
+    ) -> Viz3D:
         """The view as `server.config.Settings` asks: `host`, `viser_port`."""
-        return cls(state, set_goal, host=settings.host, port=settings.viser_port)
+        return cls(state, set_goal, host=settings.host, port=settings.viser_port, **actions)
 
     @property
     def port(self) -> int:
@@ -271,6 +283,7 @@ class Viz3D:
         )
         self._server.gui.configure_theme(dark_mode=True, show_share_button=False)
         self._build_scene()
+        self._build_panel()
         self._server.scene.on_click()(self._on_click)
         self._server.on_client_connect(self._on_connect)
         self._stop.clear()
@@ -330,6 +343,46 @@ class Viz3D:
             wxyz=(math.cos(math.pi / 4), math.sin(math.pi / 4), 0.0, 0.0),
             position=(0.0, 0.0, ROBOT_HEIGHT_M / 2),
         )
+
+    def _build_panel(self) -> None:
+        gui = self._server.gui
+        gui.add_markdown("**BotLab 3D view** · click the floor to send the robot there")
+        self._pose_text = gui.add_text("Pose", "—", disabled=True)
+        if self.stop_action is not None:
+            stop_button = gui.add_button("STOP", color="red")
+            stop_button.on_click(lambda _event: self._call(self.stop_action))
+        if self.cancel_goal is not None:
+            clear = gui.add_button("Clear goal")
+            clear.on_click(lambda _event: self._call(self.cancel_goal))
+        with gui.add_folder("Layers"):
+            for name in self.show:
+                box = gui.add_checkbox(name.capitalize(), True)
+                box.on_update(self._layer_toggle(name, box))
+
+    def _layer_toggle(self, name: str, box: Any) -> Callable[[Any], None]:
+        def toggle(_event: Any) -> None:
+            self.show[name] = bool(box.value)
+            self._force_redraw()
+
+        return toggle
+
+    def _force_redraw(self) -> None:
+        """Send every layer again on the next refresh (its visibility may have changed)."""
+        self._map_version = -1
+        self._scan_t = None
+        self._path_key = None
+        self._traj_key.clear()
+        self.refreshes = 0  # the next refresh redraws the traces too
+        self._wake.set()
+
+    @staticmethod
+    def _call(action: Callable[[], object] | None) -> None:
+        if action is None:
+            return
+        try:
+            action()
+        except Exception:  # a refused action must not break the view
+            log.exception("3D view action failed")
 
     def _on_connect(self, client: Any) -> None:
         """Point a new client's camera at the map's centre, from the south (-y), about 48° up."""
@@ -399,13 +452,20 @@ class Viz3D:
             point_size=layer.cell_size_m * 1.1,
             point_shape="square",
             point_shading="flat",
+            visible=self.show["walls"],
         )
 
     def _refresh_robot(self) -> None:
         best = self.state.best_pose()
         if best is None or self._robot is None:
             return
-        _, pose = best
+        source, pose = best
+        if self._pose_text is not None:
+            text = (
+                f"x {pose.x:.2f} m  y {pose.y:.2f} m  θ {math.degrees(pose.theta):.0f}° ({source})"
+            )
+            if self._pose_text.value != text:
+                self._pose_text.value = text
         self._robot.position = (pose.x, pose.y, 0.0)
         self._robot.wxyz = yaw_wxyz(pose.theta)
         self._robot.visible = True
@@ -424,7 +484,14 @@ class Viz3D:
                 return
             pose = best[1]
         pts = scan_points(scan, pose)
-        scene.add_point_cloud("/scan", pts, _SCAN_RGB, point_size=0.025, point_shape="circle")
+        scene.add_point_cloud(
+            "/scan",
+            pts,
+            _SCAN_RGB,
+            point_size=0.025,
+            point_shape="circle",
+            visible=self.show["scan"],
+        )
 
     def _refresh_path(self, scene: Any) -> None:
         path = self.state.current_path()
@@ -438,7 +505,7 @@ class Viz3D:
                 "/path", np.zeros((1, 2, 3), np.float32), _PATH_RGB, visible=False
             )
             return
-        scene.add_line_segments("/path", seg, _PATH_RGB, thickness=0.02)
+        scene.add_line_segments("/path", seg, _PATH_RGB, thickness=0.02, visible=self.show["path"])
 
     def _refresh_goal(self, scene: Any) -> None:
         goal = self.state.current_goal()
@@ -473,7 +540,13 @@ class Viz3D:
             xy = np.array([(p[1], p[2]) for p in points], dtype=np.float64).reshape(-1, 2)
             seg = polyline_segments(xy, 0.01)
             if len(seg):
-                scene.add_line_segments(f"/trajectory/{source}", seg, rgb, thickness=0.012)
+                scene.add_line_segments(
+                    f"/trajectory/{source}",
+                    seg,
+                    rgb,
+                    thickness=0.012,
+                    visible=self.show["trajectory"],
+                )
 
 
 def _notify(event: Any, title: str, body: str) -> None:
@@ -498,6 +571,8 @@ def start(settings: Any, state: GroundState, commands: Any) -> Viz3D:
     Returns:
         The running view; the lifespan calls its `stop()` at shutdown.
     """
-    viz = Viz3D.from_settings(settings, state, commands.set_goal)
+    viz = Viz3D.from_settings(
+        settings, state, commands.set_goal, stop=commands.stop, cancel_goal=commands.cancel_goal
+    )
     viz.start()
     return viz

@@ -247,3 +247,50 @@ def test_refresh_pushes_map_scan_and_traces_and_follows_a_full_trajectory() -> N
 def test_a_bad_refresh_rate_is_refused_with_a_clear_error() -> None:
     with pytest.raises(ValueError, match="rate_hz"):
         Viz3D(GroundState(), lambda *_: None, rate_hz=0.0)
+
+
+async def _press(url: str, label: str, seconds: float = 4.0) -> bool:
+    """Join as a viser client, find the GUI button `label` and press it; False if not found."""
+    ws_url = url.replace("http://", "ws://")
+    async with websockets.connect(ws_url, subprotocols=[f"viser-v{viser.__version__}"]) as ws:
+        await ws.send(msgspec.msgpack.encode(CAMERA))
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            try:
+                raw = await asyncio.wait_for(ws.recv(), timeout=0.2)
+            except TimeoutError:
+                continue
+            if not isinstance(raw, bytes):
+                continue
+            for m in _decode_window(raw):
+                if m["type"] == "GuiButtonMessage" and m["props"]["label"] == label:
+                    press = {
+                        "type": "GuiUpdateMessage",
+                        "uuid": m["uuid"],
+                        "updates": {"value": True},
+                    }
+                    await ws.send(msgspec.msgpack.encode(press))
+                    await asyncio.sleep(0.5)
+                    return True
+    return False
+
+
+def test_the_panel_stop_and_clear_goal_buttons_call_their_actions() -> None:
+    calls: list[str] = []
+    viz = Viz3D(
+        _grid_state(),
+        lambda *_: None,
+        port=0,
+        stop=lambda: calls.append("stop"),
+        cancel_goal=lambda: calls.append("cancel_goal"),
+    )
+    viz.start()
+    try:
+        assert asyncio.run(_press(viz.url, "STOP"))
+        assert asyncio.run(_press(viz.url, "Clear goal"))
+        deadline = time.monotonic() + 3
+        while len(calls) < 2 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert calls == ["stop", "cancel_goal"]
+    finally:
+        viz.stop()
