@@ -98,6 +98,7 @@ def run(args: argparse.Namespace) -> int:
     summary = {
         "log": str(args.log),
         "scans": len(log),
+        "undecodable_messages": log.dropped,
         "seconds": round(elapsed, 3),
         "scans_per_s": round(len(log) / max(elapsed, 1e-9), 1),
         "stats": vars(slam.stats),

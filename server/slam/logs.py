@@ -61,12 +61,14 @@ class SlamLog:
         records: Scans in time order.
         config: SLAM parameters suited to its sensor (BreezySLAM defaults for the map and search).
         truth: Every true pose in the log (empty if it has none).
+        dropped: Messages that did not decode (LCM logs), skipped.
     """
 
     kind: LogKind
     records: list[LogRecord]
     config: SlamConfig
     truth: list[Pose2D]
+    dropped: int = 0
 
     def __iter__(self) -> Iterator[LogRecord]:
         return iter(self.records)
@@ -265,7 +267,7 @@ def read_lcm_log(
     """Read an `lcm-logger` log of the bot: LIDAR scans, MBOT_ODOMETRY and TRUE_POSE.
 
     Odometry and truth are interpolated to each scan's time. Events that do not decode are
-    skipped.
+    skipped and counted in `SlamLog.dropped`.
     """
     import lcm
 
@@ -277,6 +279,7 @@ def read_lcm_log(
     odometry = PoseTimeline(max_gap_s=1.0, max_extrapolation_s=0.2)
     truth = PoseTimeline(max_gap_s=1.0, max_extrapolation_s=0.2)
     log = lcm.EventLog(str(path), "r")
+    dropped = 0
     try:
         for event in log:
             try:
@@ -287,9 +290,9 @@ def read_lcm_log(
                 elif event.channel == truth_channel:
                     truth.append(pose_from_lcm(pose2D_t.decode(event.data)))
             except (ValueError, struct.error):
-                continue
+                dropped += 1
     finally:
         log.close()
     scans.sort(key=lambda s: s.t)
     records = [LogRecord(s, odometry.at(s.t), truth.at(s.t)) for s in scans]
-    return SlamLog("lcm", records, MAEBOT_NODE, truth.poses())
+    return SlamLog("lcm", records, MAEBOT_NODE, truth.poses(), dropped)

@@ -120,4 +120,4 @@ def test_lcm_reader_interpolates_odometry_and_truth_and_skips_garbage(tmp_path: 
     assert first.odom is not None and first.odom.x == pytest.approx(0.25, abs=1e-6)
     assert first.truth is not None and first.truth.x == pytest.approx(0.45, abs=1e-6)
     assert first.scan.ranges_m[1] == pytest.approx(2.0)
-    assert len(read.truth) == 11
+    assert len(read.truth) == 11 and read.dropped == 1
