@@ -173,6 +173,9 @@ class RunResult:
     recoveries: int = 0
     planner_replans: int = 0
     coverage: float = math.nan
+    """Share of the true free cells the SLAM map has seen (free or drawn as wall)."""
+    coverage_free: float = math.nan
+    """Share of the true free cells the SLAM map knows as free."""
     home_error_m: float = math.nan
     slam_error_max_m: float = math.nan
     slam_error_end_m: float = math.nan
@@ -193,7 +196,10 @@ class RunResult:
             f"{self.slam_error_end_m * 100:.1f} cm",
         ]
         if math.isfinite(self.coverage):
-            parts.append(f"coverage {self.coverage * 100:.1f} %")
+            parts.append(
+                f"coverage {self.coverage * 100:.1f} % seen, {self.coverage_free * 100:.1f} % "
+                "known free"
+            )
         if math.isfinite(self.home_error_m):
             parts.append(f"home error {self.home_error_m * 100:.1f} cm")
         return ", ".join(parts)
@@ -465,6 +471,9 @@ def explore(
             planner_cfg = PlannerConfig(inflation_radius_m=INFLATION_M)
             frame = world.to_occupancy_grid()
             result.coverage = known_free_fraction(
+                obs.grid, world_free, frame, planner_cfg, map_from_world=m_w, observed=True
+            )
+            result.coverage_free = known_free_fraction(
                 obs.grid, world_free, frame, planner_cfg, map_from_world=m_w
             )
     finally:

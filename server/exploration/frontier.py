@@ -283,8 +283,13 @@ def known_free_fraction(
     planner: PlannerConfig,
     *,
     map_from_world: Pose2D | None = None,
+    observed: bool = False,
 ) -> float:
     """Share of the world's free cells that the map knows as free (exploration coverage).
+
+    With `observed`, a cell counts if the map is not unknown there (free or wall): SLAM draws
+    walls a little thicker than they are, so the strict figure misses a thin shell along every
+    wall that the robot did see.
 
     Each world free cell's centre is looked up in `grid` (cells off the map count as unknown).
 
@@ -310,5 +315,8 @@ def known_free_fraction(
     inside = (gr >= 0) & (gr < grid.height) & (gc >= 0) & (gc < grid.width)
     known = np.zeros(rows.size, dtype=bool)
     values = np.asarray(grid.cells)[gr[inside], gc[inside]]
-    known[inside] = values < planner.free_threshold
+    if observed:
+        known[inside] = (values < planner.free_threshold) | (values > planner.occupied_threshold)
+    else:
+        known[inside] = values < planner.free_threshold
     return float(known.mean())

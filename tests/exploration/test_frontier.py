@@ -143,6 +143,11 @@ def test_coverage_counts_known_free_world_cells() -> None:
     cells[4:16, 4:10] = FREE  # the left half of the free square
     slam = OccupancyGrid(cells, 0.0, 0.0, 0.025)
     assert known_free_fraction(slam, world_free, frame, PLANNER) == pytest.approx(0.5)
+    walled = slam.cells.copy()
+    walled[4:16, 10:16] = WALL  # seen, but drawn as wall
+    thick = OccupancyGrid(walled, 0.0, 0.0, 0.025)
+    assert known_free_fraction(thick, world_free, frame, PLANNER) == pytest.approx(0.5)
+    assert known_free_fraction(thick, world_free, frame, PLANNER, observed=True) == 1.0
     shifted = OccupancyGrid(cells, 10.0, 10.0, 0.025)  # off the map: nothing known
     assert known_free_fraction(shifted, world_free, frame, PLANNER) == 0.0
     # the world's origin lies at map (10, 10): shifted back, all as before
