@@ -46,3 +46,25 @@ def test_a_click_off_the_map_in_the_3d_view_sets_no_goal(stack: Stack) -> None:
     # the view lives on: a good click after the refused one still works
     asyncio.run(viser_floor_click(stack.viser_url, 0.6, 0.225))
     wait_for(lambda: stack.api("/api/goal")["goal"], 5.0, "the goal after a refused one")
+
+
+@pytest.mark.browser
+def test_the_3d_view_renders_in_chromium(stack: Stack, artifacts_dir: Path) -> None:
+    from gs_stack import launch_browser
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        browser = launch_browser(pw)
+        try:
+            page = browser.new_page(viewport={"width": 1280, "height": 800})
+            errors: list[str] = []
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            page.goto(stack.viser_url + "/")
+            page.get_by_text("Connected").first.wait_for(timeout=30000)
+            page.get_by_text("click the floor").first.wait_for(timeout=10000)
+            assert page.locator("canvas").count() >= 1
+            page.wait_for_timeout(3000)  # software WebGL: let the map texture arrive and draw
+            page.screenshot(path=str(artifacts_dir / "viz3d.png"))
+            assert errors == [], errors
+        finally:
+            browser.close()
