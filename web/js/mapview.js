@@ -22,7 +22,8 @@ export class MapView {
     this.follow = false;
     this.fitted = false;
     this.autoFit = true;
-    this.gesture = null; // {kind: 'pan'|'aim', ...}
+    this.gesture = null; // {kind: 'pan'|'aim'|'pinch', ...}
+    this.touches = new Map(); // pointerId -> [px, py] of touch pointers down
     this.cursor = null; // world point under the pointer
     this.dirty = true;
     this.drawCount = 0;
@@ -91,6 +92,15 @@ export class MapView {
     c.addEventListener("pointerdown", (ev) => {
       c.focus();
       const [px, py] = this.eventPoint(ev);
+      if (ev.pointerType === "touch") {
+        this.touches.set(ev.pointerId, [px, py]);
+        if (this.touches.size === 2) { // a second finger: pinch-zoom and pan, no goal
+          c.setPointerCapture(ev.pointerId);
+          this.startPinch();
+          ev.preventDefault();
+          return;
+        }
+      }
       const pan = ev.button === 1 || ev.button === 2 || (ev.button === 0 && ev.shiftKey);
       if (!pan && ev.button !== 0) return;
       c.setPointerCapture(ev.pointerId);
@@ -105,9 +115,12 @@ export class MapView {
     });
     c.addEventListener("pointermove", (ev) => {
       const [px, py] = this.eventPoint(ev);
+      if (this.touches.has(ev.pointerId)) this.touches.set(ev.pointerId, [px, py]);
       this.cursor = this.toWorld(px, py);
       const g = this.gesture;
-      if (g && g.kind === "pan") {
+      if (g && g.kind === "pinch") {
+        this.movePinch(g);
+      } else if (g && g.kind === "pan") {
         this.autoFit = false;
         this.view.cx = g.cx - (px - g.px) / this.view.scale;
         this.view.cy = g.cy + (py - g.py) / this.view.scale;
@@ -123,7 +136,9 @@ export class MapView {
       this.dirty = true;
     });
     const finish = (ev) => {
+      this.touches.delete(ev.pointerId);
       const g = this.gesture;
+      if (g && g.kind === "pinch" && this.touches.size > 0) return; // until the last finger lifts
       this.gesture = null;
       c.classList.remove("panning");
       if (!g) return;
@@ -151,6 +166,32 @@ export class MapView {
       this.view.cy += wy - ny;
       this.dirty = true;
     }, { passive: false });
+  }
+
+  startPinch() {
+    const [a, b] = [...this.touches.values()];
+    const mid = [(a[0] + b[0]) / 2, (a[1] + b[1]) / 2];
+    this.gesture = {
+      kind: "pinch",
+      d0: Math.max(1, Math.hypot(a[0] - b[0], a[1] - b[1])),
+      world: this.toWorld(mid[0], mid[1]),
+      scale0: this.view.scale,
+    };
+    this.autoFit = false;
+    this.follow = false;
+    this.actions.onFollowChange?.(false);
+  }
+
+  // Two fingers: the distance sets the zoom, the world point under their midpoint stays there.
+  movePinch(g) {
+    if (this.touches.size < 2) return;
+    const [a, b] = [...this.touches.values()];
+    const mid = [(a[0] + b[0]) / 2, (a[1] + b[1]) / 2];
+    const d = Math.max(1, Math.hypot(a[0] - b[0], a[1] - b[1]));
+    this.view.scale = Math.min(2000, Math.max(3, (g.scale0 * d) / g.d0));
+    const [wx, wy] = this.toWorld(mid[0], mid[1]);
+    this.view.cx += g.world[0] - wx;
+    this.view.cy += g.world[1] - wy;
   }
 
   currentTheta() {
