@@ -14,6 +14,7 @@ export function showConnection(state, detail = "") {
   el.dataset.state = state;
   el.className = state === "connected" ? "pill pill-ok" : "pill pill-bad";
   el.textContent = state === "connected" ? "connected" : state === "reconnecting" ? `reconnecting${detail}` : "connecting…";
+  document.body.classList.toggle("offline", state !== "connected");
 }
 
 const fmt = (v, n = 2) => (Number.isFinite(v) ? v.toFixed(n) : "—");
