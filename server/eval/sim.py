@@ -54,6 +54,7 @@ def run_sim(
     follower: FollowerConfig | None = None,
     progress: Callable[[float], None] | None = None,
     sweep: bool = True,
+    settle_s: float = 0.5,
 ) -> SimRun:
     """Drive the fake bot for `duration_s` of sim time with SLAM running on its scans.
 
@@ -65,6 +66,8 @@ def run_sim(
         follower: Follower parameters.
         progress: Called with the sim time done, s, every simulated second.
         sweep: De-skew with the odometry twist over each sweep (else the twist between scans).
+        settle_s: The bot stands still this long first, so SLAM's first scans are taken at the
+            known start pose (SLAM starts from the start pose, as a real run would), s.
     """
     bot = FakeBot(world, seed=seed)
     start = world.start
@@ -77,7 +80,8 @@ def run_sim(
     t_end = bot.t + duration_s
     next_report = bot.t + 1.0
     while bot.t < t_end - 1e-9:
-        bot.command_velocity(*driver.command(bot.true_pose))
+        moving = bot.t - (t_end - duration_s) >= settle_s
+        bot.command_velocity(*(driver.command(bot.true_pose) if moving else (0.0, 0.0)))
         out = bot.advance(CONTROL_DT_S)
         for pose in out.odometry:
             odometry.append(pose)
