@@ -63,7 +63,7 @@ class GuidanceConfig:
     turn_in_place_angle_rad: float = math.radians(45.0)
     turn_exit_angle_rad: float = math.radians(10.0)
     bend_angle_rad: float = math.radians(10.0)
-    turn_gain_per_s: float = 2.5
+    turn_gain_per_s: float = 4.0
     corner_reach_m: float = 0.05
     corner_speed_m_s: float = 0.06
     approach_gain_per_s: float = 1.5
