@@ -124,6 +124,21 @@ def test_dashboard_loads_and_draws_the_live_map_and_scan(
     assert page.evaluate("botlab.pid.samples") > 0  # wheel telemetry reached the PID plots
     page.screenshot(path=str(artifacts_dir / "dashboard.png"), full_page=True)
 
+    # the C-space overlay tints the inflated walls red
+    reddish = """() => {
+      const c = document.getElementById("map");
+      const d = c.getContext("2d").getImageData(0, 0, c.width, c.height).data;
+      let n = 0;
+      for (let i = 0; i < d.length; i += 4) if (d[i] > d[i + 1] + 40 && d[i] > d[i + 2] + 20) n++;
+      return n;
+    }"""
+    page.wait_for_function("botlab.frames.cspace.meta !== null", timeout=15000)
+    red_before = page.evaluate(reddish)
+    page.click("[data-layer=cspace]")
+    page.wait_for_timeout(300)
+    assert page.evaluate(reddish) > red_before + 2000
+    page.click("[data-layer=cspace]")
+
     # every export link downloads something
     page.click(".menu summary")
     links = page.eval_on_selector_all(".menu-list a", "els => els.map(e => e.href)")
