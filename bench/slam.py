@@ -13,18 +13,16 @@ from __future__ import annotations
 import argparse
 import resource
 import statistics
-import sys
 import time
 import tracemalloc
 import warnings
 from dataclasses import replace
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from server.slam import grid, rmhc, slam
+from server.slam.logs import SlamLog, read_dat
 
-from server.slam import grid, rmhc, slam  # noqa: E402
-from server.slam.logs import SlamLog, read_dat  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 DEFAULT_LOG = ROOT.parent / "shared" / "datasets" / "breezyslam" / "exp2.dat"
 C_BREEZYSLAM_SCANS_PER_S = 200.0
