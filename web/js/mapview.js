@@ -28,9 +28,12 @@ export class MapView {
     this.dirty = true;
     this.drawCount = 0;
     this.bindEvents();
-    new ResizeObserver(() => this.resize()).observe(canvas);
+    new ResizeObserver(() => requestAnimationFrame(() => this.resize())).observe(canvas);
     this.resize();
-    const loop = () => { if (this.dirty) this.draw(); requestAnimationFrame(loop); };
+    const loop = () => {
+      requestAnimationFrame(loop); // first: one bad frame must not stop the drawing
+      if (this.dirty) this.draw();
+    };
     requestAnimationFrame(loop);
   }
 

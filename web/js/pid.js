@@ -46,14 +46,20 @@ export class PidPanel {
     this.samples = 0;
     this.form = root.querySelector("#gains");
     this.formTouched = false;
-    new ResizeObserver(() => this.resize()).observe(root.querySelector(".charts"));
+    // Resizing a chart inside the observer's callback would change what it observes (a
+    // "ResizeObserver loop" error): resize on the next frame, and only when the width changed.
+    this.widths = [0, 0];
+    new ResizeObserver(() => requestAnimationFrame(() => this.resize())).observe(root.querySelector(".charts"));
     this.bind();
   }
 
   resize() {
     for (const [i, id] of ["#chart-left", "#chart-right"].entries()) {
-      const el = this.root.querySelector(id);
-      this.charts[i].setSize({ width: Math.max(200, el.clientWidth - 8), height: 180 });
+      const width = Math.max(200, this.root.querySelector(id).clientWidth - 8);
+      if (width !== this.widths[i]) {
+        this.widths[i] = width;
+        this.charts[i].setSize({ width, height: 180 });
+      }
     }
   }
 

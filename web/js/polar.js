@@ -15,7 +15,7 @@ export class PolarPlot {
     this.smaller = 0;
     canvas.addEventListener("click", () => { this.auto = !this.auto; this.rangeM = MAX_RANGE_M; this.draw(); });
     canvas.title = "click: auto range / full 6 m";
-    new ResizeObserver(() => this.resize()).observe(canvas);
+    new ResizeObserver(() => requestAnimationFrame(() => this.resize())).observe(canvas);
     this.resize();
   }
 
