@@ -150,7 +150,11 @@ frames.onUpdate = (kind) => {
   if (kind === "map") mapView.onMapUpdate(); else mapView.invalidate();
 };
 
-link.on("hello", (m) => { document.body.dataset.wsVersion = m.version; });
+const PROTOCOL_VERSION = 1; // docs/ws-protocol.md
+link.on("hello", (m) => {
+  document.body.dataset.wsVersion = m.version;
+  if (m.version !== PROTOCOL_VERSION) toast(`server speaks /ws protocol ${m.version}, this page ${PROTOCOL_VERSION}: reload`, true);
+});
 link.on("pose", (m) => {
   store.setPose(m);
   mapView.invalidate();
