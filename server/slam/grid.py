@@ -234,17 +234,16 @@ def scan_score(
     height, width = values.shape
     c = np.cos(theta_rad)
     s = np.sin(theta_rad)
-    total = 0.0
+    total = 0
     for i in range(hit_x_px.shape[0]):
         px = x_px + c * hit_x_px[i] - s * hit_y_px[i]
         py = y_px + s * hit_x_px[i] + c * hit_y_px[i]
-        ix = int(np.floor(px))
-        iy = int(np.floor(py))
-        if ix < 0 or iy < 0 or ix >= width or iy >= height:
-            total += FREE
+        # Truncation equals floor here: negative coordinates are off the map anyway.
+        if 0.0 <= px < width and 0.0 <= py < height:
+            total += values[int(py), int(px)]
         else:
-            total += values[iy, ix]
-    return total
+            total += FREE
+    return float(total)
 
 
 @numba.njit(cache=True, nogil=True)
