@@ -93,3 +93,11 @@ def test_reset_message_switches_to_localization_on_a_map_file(lcm_url: str, tmp_
     assert node.service.counters.reset_errors == 1
     node.bus.stop()
     peer.stop()
+
+
+def test_node_command_runs_and_refuses_bad_settings(lcm_url: str) -> None:
+    from botlab.cli import main
+
+    assert main(["node", "slam", "--lcm-url", lcm_url, "--duration", "0.5"]) == 0
+    assert main(["node", "slam", "--lcm-url", lcm_url, "--mode", "localization_only"]) == 2
+    assert main(["node", "slam", "--lcm-url", lcm_url, "--param", "map_quality=0"]) == 2
