@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -30,6 +31,12 @@ def pump(bus: Bus, channel: str, count: int) -> None:
     assert stats.received >= want, f"nothing on {channel}"
 
 
+def wait_for(bus: Bus, done: Callable[[], bool]) -> None:
+    deadline = time.monotonic() + 2.0
+    while not done() and time.monotonic() < deadline:
+        bus.handle(0.05)
+
+
 def test_start_map_pose_gives_frontier_request_and_status(lcm_url: str) -> None:
     node = ExplorerNode(Bus(lcm_url))
     tx, rx = Bus(lcm_url), Bus(lcm_url)
@@ -54,7 +61,7 @@ def test_start_map_pose_gives_frontier_request_and_status(lcm_url: str) -> None:
         tx.publish(EXPLORATION_CMD, cmd)
         pump(node.bus, EXPLORATION_CMD, 1)
         node.tick(time.monotonic(), force=True)
-        rx.handle_pending(0.2)
+        wait_for(rx, lambda: bool(requests and statuses))
         assert requests, "no PATH_REQUEST for a frontier"
         assert 2.3 < requests[-1].goal.x < 2.6
         assert statuses[-1].state == exploration_status_t.STATE_EXPLORING_MAP
@@ -62,7 +69,7 @@ def test_start_map_pose_gives_frontier_request_and_status(lcm_url: str) -> None:
         cmd.command = exploration_cmd_t.STOP
         tx.publish(EXPLORATION_CMD, cmd)
         pump(node.bus, EXPLORATION_CMD, 1)
-        rx.handle_pending(0.2)
+        wait_for(rx, lambda: bool(paths))
         assert paths and paths[-1].path_length == 0, "STOP sends an empty path"
     finally:
         for bus in (node.bus, tx, rx):

@@ -54,7 +54,9 @@ class Harness:
         assert stats.received >= want, f"node did not receive {channel}"
 
     def listen(self) -> None:
-        self.rx.handle_pending(0.1)
+        """Take in what the node sent, until the bus is quiet for 0.2 s."""
+        while self.rx.handle(0.2):
+            pass
 
     def send_pose(self, pose: Pose2D, slam: bool = True) -> None:
         """Odometry (identity frame) and, if `slam`, a SLAM pose, both stamped now."""
