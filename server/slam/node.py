@@ -130,18 +130,21 @@ def run(args: argparse.Namespace) -> int:
     def on_signal(_signum: int, _frame: FrameType | None) -> None:
         stop.set()
 
-    signal.signal(signal.SIGTERM, on_signal)
-    signal.signal(signal.SIGINT, on_signal)
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGTERM, signal.SIGINT)}
     log.info("SLAM node on %s, mode %s", args.lcm_url, service.slam.mode)
     started = last_log = time.monotonic()
-    while not stop.is_set():
-        node.spin_once(0.01)
-        now = time.monotonic()
-        if now - last_log >= COUNTER_LOG_PERIOD_S:
-            log.info(
-                "SLAM counters: %s, bus dropped %d", service.counters_dict(), bus.dropped_total()
-            )
-            last_log = now
-        if args.duration and now - started >= args.duration:
-            break
+    try:
+        while not stop.is_set():
+            node.spin_once(0.01)
+            now = time.monotonic()
+            if now - last_log >= COUNTER_LOG_PERIOD_S:
+                counters = service.counters_dict()
+                log.info("SLAM counters: %s, bus dropped %d", counters, bus.dropped_total())
+                last_log = now
+            if args.duration and now - started >= args.duration:
+                break
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        bus.stop()
     return 0
