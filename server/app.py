@@ -80,7 +80,11 @@ def build_runtime(settings: Settings) -> Runtime:
     bus = Bus(settings.lcm_url)
     ground = GroundState.from_settings(settings)
     hub = Hub(ground, settings.ws_outbox_max_frames)
-    runner = MissionRunner(settings.mission_waypoint_timeout_s, settings.mission_goal_match_m)
+    runner = MissionRunner(
+        settings.mission_waypoint_timeout_s,
+        settings.mission_goal_match_m,
+        settings.mission_plan_retry_s,
+    )
     bridge = Bridge(bus, ground, hub, runner, settings)
     commands = Commands(bus, ground, bridge, runner)
     bridge.on_mission_commands = commands.execute

@@ -144,6 +144,8 @@ class Settings(BaseSettings):
     """A mission waypoint not reached in this long fails, s."""
     mission_goal_match_m: Annotated[float, Field(gt=0)] = 0.1
     """A guidance goal this close to the planned goal is the same goal, m."""
+    mission_plan_retry_s: Annotated[float, Field(gt=0)] = 2.0
+    """A mission's path request no planner answered is sent again after this long, s."""
 
     @field_validator("host")
     @classmethod

@@ -5,8 +5,10 @@ in seconds), commands out (`RequestPath`, `CancelPath`, `StartExploration`, `Sto
 The server's adapter (`server.commands.Commands`) turns those into LCM messages.
 
 Waypoint mission: waypoint i is sent as a PATH_REQUEST. The planner answers on PLANNER_STATUS
-(PLANNED / GOAL_ADJUSTED give the goal it planned to; NO_PATH / GOAL_OUTSIDE_MAP / NO_MAP fail
-the mission). The waypoint is reached when GUIDANCE_STATUS says REACHED (3) for that goal (the
+(PLANNED / GOAL_ADJUSTED give the goal it planned to; NO_PATH / GOAL_OUTSIDE_MAP fail the
+mission; NO_MAP waits, as the planner plans on its first map; a request no planner answered
+is sent again every `plan_retry_s`, as a planner that was still starting missed it).
+The waypoint is reached when GUIDANCE_STATUS says REACHED (3) for that goal (the
 planned one, or the waypoint itself, within `goal_match_m`); guidance FAILED (6) for it fails the
 mission; so does a waypoint timeout. Then waypoint i+1, until the last: succeeded.
 Explore mission: EXPLORATION_CMD START, done when EXPLORATION_STATUS reports completion
@@ -30,7 +32,7 @@ MissionState = Literal["pending", "active", "succeeded", "failed", "cancelled"]
 # planner_status_t.result, guidance_status_t.state, exploration_status_t constants
 PLANNER_PLANNED, PLANNER_NO_PATH, PLANNER_OUTSIDE, PLANNER_ADJUSTED, PLANNER_NO_MAP = 1, 2, 3, 4, 5
 PLANNER_FAILURES = {PLANNER_NO_PATH: "no path", PLANNER_OUTSIDE: "goal outside the map"}
-PLANNER_FAILURES[PLANNER_NO_MAP] = "planner has no map"
+# NO_MAP is not a failure: the planner keeps the request and plans on its first map.
 GUIDANCE_REACHED, GUIDANCE_FAILED = 3, 6
 GUIDANCE_ACTIVE = {1, 2, 4, 5}
 EXPLORE_INITIALIZING, EXPLORE_MAPPING, EXPLORE_RETURNING = 0, 1, 2
@@ -146,8 +148,10 @@ class _Tracking:
     """Per-waypoint matching state."""
 
     target: Pose2D
+    requested_s: float
     planned: Pose2D | None = None
     awaiting_plan: bool = True
+    answered: bool = False
     last_pose: Pose2D | None = None
     collisions_at_start: int | None = None
 
@@ -159,11 +163,13 @@ class MissionRunner:
     Args:
         waypoint_timeout_s: A waypoint not reached within this long fails its mission, s.
         goal_match_m: Two goals closer than this are the same goal, m.
+        plan_retry_s: A path request with no planner answer is sent again after this long, s.
         max_kept: Finished missions kept for `get`.
     """
 
     waypoint_timeout_s: float = 300.0
     goal_match_m: float = 0.1
+    plan_retry_s: float = 2.0
     max_kept: int = 100
     missions: dict[str, Mission] = field(default_factory=dict)
     _queue: list[str] = field(default_factory=list)
@@ -259,6 +265,7 @@ class MissionRunner:
             ours = track.awaiting_plan or self._matches(event.goal, track)
             if not ours:
                 return []
+            track.answered = True
             if event.result in (PLANNER_PLANNED, PLANNER_ADJUSTED):
                 track.planned = event.goal
                 track.awaiting_plan = False
@@ -266,6 +273,8 @@ class MissionRunner:
             if event.result in PLANNER_FAILURES:
                 reason = event.message or PLANNER_FAILURES[event.result]
                 return self._fail_waypoint(mission, now, f"planner: {reason}")
+            if event.result == PLANNER_NO_MAP and mission.current is not None:
+                mission.waypoints[mission.current].message = event.message or "waiting for a map"
             return []
 
     def on_guidance(self, event: GuidanceEvent, now: float) -> list[Command]:
@@ -333,6 +342,9 @@ class MissionRunner:
                 return self._fail_waypoint(
                     mission, now, f"waypoint not reached in {self.waypoint_timeout_s:g} s"
                 )
+            if not track.answered and now - track.requested_s >= self.plan_retry_s:
+                track.requested_s = now
+                return [RequestPath(track.target)]
             return []
 
     # -- internals ---------------------------------------------------------------------------
@@ -368,7 +380,7 @@ class MissionRunner:
         wp = mission.waypoints[index]
         wp.started_s = now
         target = Pose2D(wp.x, wp.y, math.nan if wp.theta is None else wp.theta, now)
-        self._track = _Tracking(target, collisions_at_start=self._collisions)
+        self._track = _Tracking(target, now, collisions_at_start=self._collisions)
         if self._collisions is not None:
             wp.collisions = 0
         return [RequestPath(target)]

@@ -64,6 +64,16 @@ def test_planner_no_path_fails_the_mission_and_starts_the_next() -> None:
     assert second.state == "active"
 
 
+def test_planner_no_map_waits_for_the_map() -> None:
+    runner = MissionRunner()
+    mission, _ = runner.create("waypoints", [wp(1, 0)], now=0.0)
+    assert runner.on_planner(PlannerEvent(5, Pose2D(1, 0), "no map yet"), now=0.5) == []
+    assert mission.state == "active" and mission.waypoints[0].message == "no map yet"
+    runner.on_planner(PlannerEvent(PLANNED, Pose2D(1, 0)), now=2.0)
+    runner.on_guidance(GuidanceEvent(REACHED, Pose2D(1, 0)), now=5.0)
+    assert mission.state == "succeeded"
+
+
 def test_guidance_failed_for_our_goal_fails_but_for_another_goal_does_not() -> None:
     runner = MissionRunner()
     mission, _ = runner.create("waypoints", [wp(2, 0)], now=0.0)
@@ -77,9 +87,21 @@ def test_guidance_failed_for_our_goal_fails_but_for_another_goal_does_not() -> N
 def test_a_waypoint_times_out() -> None:
     runner = MissionRunner(waypoint_timeout_s=10.0)
     mission, _ = runner.create("waypoints", [wp(2, 0)], now=0.0)
+    runner.on_planner(PlannerEvent(PLANNED, Pose2D(2, 0)), now=0.5)
     assert runner.tick(now=9.0) == []
     assert isinstance(runner.tick(now=11.0)[0], CancelPath)
     assert mission.state == "failed" and "10 s" in mission.message
+
+
+def test_an_unanswered_request_is_sent_again_until_the_planner_answers() -> None:
+    runner = MissionRunner(plan_retry_s=2.0)
+    runner.create("waypoints", [wp(1, 0)], now=0.0)
+    assert runner.tick(now=1.0) == []
+    (again,) = runner.tick(now=2.5)
+    assert isinstance(again, RequestPath) and (again.goal.x, again.goal.y) == (1, 0)
+    assert runner.tick(now=3.0) == []  # not before another plan_retry_s
+    runner.on_planner(PlannerEvent(PLANNED, Pose2D(1, 0)), now=3.5)
+    assert runner.tick(now=10.0) == []
 
 
 def test_cancel_active_and_pending() -> None:
