@@ -176,6 +176,7 @@ class MissionRunner:
     _active: str | None = None
     _track: _Tracking | None = None
     _seen_exploring: bool = False
+    _explore_sent_s: float = 0.0
     _collisions: int | None = None
     _ids: itertools.count[int] = field(default_factory=lambda: itertools.count(1))
     _lock: threading.RLock = field(default_factory=threading.RLock)
@@ -332,8 +333,14 @@ class MissionRunner:
             mission.waypoints[mission.current].collisions = total - track.collisions_at_start
 
     def tick(self, now: float) -> list[Command]:
-        """Fail a waypoint that took longer than `waypoint_timeout_s`."""
+        """Fail a waypoint that took too long; repeat requests nobody answered."""
         with self._lock:
+            active = self.active()
+            if active is not None and active.kind == "explore":
+                if not self._seen_exploring and now - self._explore_sent_s >= self.plan_retry_s:
+                    self._explore_sent_s = now
+                    return [StartExploration(active.return_home)]
+                return []
             mission, track = self._current_waypoint()
             if mission is None or track is None or mission.current is None:
                 return []
@@ -372,6 +379,7 @@ class MissionRunner:
         mission.started_s = now
         if mission.kind == "explore":
             self._seen_exploring = False
+            self._explore_sent_s = now
             return [StartExploration(mission.return_home)]
         return self._begin_waypoint(mission, 0, now)
 

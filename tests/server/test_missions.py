@@ -129,6 +129,15 @@ def test_explore_mission_needs_exploring_before_it_accepts_completion() -> None:
     assert mission.state == "succeeded"
 
 
+def test_explore_start_is_repeated_until_the_explorer_reports() -> None:
+    runner = MissionRunner(plan_retry_s=2.0)
+    runner.create("explore", [], now=0.0)
+    assert runner.tick(now=1.0) == []
+    assert runner.tick(now=2.0) == [StartExploration(return_home=False)]
+    runner.on_exploration(ExplorationEvent(1, 0), now=2.5)
+    assert runner.tick(now=10.0) == []
+
+
 def test_cancel_explore_sends_stop() -> None:
     runner = MissionRunner()
     mission, _ = runner.create("explore", [], now=0.0)
