@@ -132,9 +132,9 @@ def test_rest_shows_and_controls_nodes_and_ws_reports_them(node_client: TestClie
             and n
         )
     )
-    assert back["restarts"] == 1 and any("exited" in line for line in back["log"])
+    assert back["restarts"] == 1 and any("exited" in line for line in back["log"]), back
     stopped = client.post("/api/nodes/worker/stop").json()
-    assert stopped["state"] == "stopped" and stopped["pid"] is None
+    assert stopped["state"] == "stopped" and stopped["pid"] is None, stopped
     with client.websocket_connect("/ws") as ws:
         for _ in range(20):
             frame = ws.receive_json()
@@ -143,9 +143,10 @@ def test_rest_shows_and_controls_nodes_and_ws_reports_them(node_client: TestClie
                 break
         else:
             raise AssertionError("no nodes frame")
-    assert client.post("/api/nodes/worker/start").json()["state"] in ("starting", "running")
+    started = client.post("/api/nodes/worker/start").json()
+    assert started["state"] in ("starting", "running"), started
     restarted = client.post("/api/nodes/worker/restart").json()
-    assert restarted["state"] in ("starting", "running")
+    assert restarted["state"] in ("starting", "running"), restarted
     assert client.post("/api/nodes/worker/explode").status_code == 422
     assert client.get("/api/state").json()["nodes"][0]["name"] == "worker"
 
