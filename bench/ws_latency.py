@@ -138,7 +138,7 @@ async def measure(
     tasks = [
         asyncio.create_task(client(url, per_client[i], events[i], end)) for i in range(n_clients)
     ]
-    await asyncio.gather(*(e.wait() for e in events))
+    await asyncio.wait_for(asyncio.gather(*(e.wait() for e in events)), 30.0)
     await asyncio.sleep(warmup_s)
     for lat in per_client:
         lat.clear()
