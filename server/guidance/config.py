@@ -53,9 +53,9 @@ class GuidanceConfig:
     max_speed_m_s: float = 0.3
     min_speed_m_s: float = 0.03
     max_reverse_speed_m_s: float = 0.1
-    max_angular_speed_rad_s: float = 1.2
+    max_angular_speed_rad_s: float = 1.8
     min_angular_speed_rad_s: float = 0.15
-    max_accel_m_s2: float = 0.6
+    max_accel_m_s2: float = 0.8
     max_angular_accel_rad_s2: float = 6.0
     lookahead_min_m: float = 0.12
     lookahead_time_s: float = 0.6
@@ -66,7 +66,7 @@ class GuidanceConfig:
     turn_gain_per_s: float = 4.0
     corner_reach_m: float = 0.05
     corner_speed_m_s: float = 0.06
-    approach_gain_per_s: float = 1.5
+    approach_gain_per_s: float = 3.0
     goal_tolerance_m: float = 0.05
     goal_heading_tolerance_rad: float = math.radians(1.0)
     goal_leave_factor: float = 2.0

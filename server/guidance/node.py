@@ -288,6 +288,18 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--stale-pose-timeout", type=float, default=d.stale_pose_timeout_s, help="bot-clock s"
     )
     parser.add_argument(
+        "--turn-in-place-deg",
+        type=float,
+        default=math.degrees(d.turn_in_place_angle_rad),
+        help="path corners sharper than this are taken by stopping and turning in place, degrees",
+    )
+    parser.add_argument(
+        "--bend-deg",
+        type=float,
+        default=math.degrees(d.bend_angle_rad),
+        help="the lookahead stops at (and the robot slows for) bends sharper than this, degrees",
+    )
+    parser.add_argument(
         "--no-odometry",
         action="store_true",
         help="steer on SLAM_POSE alone (do not carry it forward with MBOT_ODOMETRY)",
@@ -303,6 +315,8 @@ def config_from_args(args: argparse.Namespace) -> GuidanceConfig:
         goal_tolerance_m=args.goal_tolerance,
         goal_heading_tolerance_rad=math.radians(args.goal_heading_tolerance_deg),
         stale_pose_timeout_s=args.stale_pose_timeout,
+        turn_in_place_angle_rad=math.radians(args.turn_in_place_deg),
+        bend_angle_rad=math.radians(args.bend_deg),
     )
 
 
