@@ -22,6 +22,7 @@ import json
 import os
 import random
 import socket
+import struct
 import subprocess
 import sys
 import threading
@@ -34,9 +35,9 @@ import psutil
 import websockets
 
 from botlab.bus import Bus
-from botlab.codec import grid_to_lcm, pose_to_lcm, s_to_us, scan_to_lcm
-from botlab.types import LidarScan, OccupancyGrid, Pose2D
-from lcmtypes import lidar_t, wheel_telemetry_t
+from botlab.codec import pose_to_lcm, s_to_us, scan_to_lcm
+from botlab.types import LidarScan, Pose2D
+from lcmtypes import lidar_t, occupancy_grid_t, wheel_telemetry_t
 
 
 def free_port() -> int:
@@ -50,6 +51,14 @@ def percentiles(values: list[float]) -> tuple[float, float, float]:
         return (float("nan"),) * 3  # type: ignore[return-value]
     p50, p95, p99 = np.percentile(np.asarray(values) * 1000.0, [50, 95, 99])
     return float(p50), float(p95), float(p99)
+
+
+def grid_bytes(cells: np.ndarray, ox: float, oy: float, cell: float, t: float) -> bytes:
+    """occupancy_grid_t bytes built with numpy (lcm-gen's encoder takes ~100 ms of this
+    process's GIL for 800 x 800 cells, which would delay the clients measured here)."""
+    h, w = cells.shape
+    head = struct.pack(">qfffiii", s_to_us(t), ox, oy, cell, w, h, h * w)
+    return occupancy_grid_t._get_packed_fingerprint() + head + cells.astype(np.int8).tobytes()
 
 
 class FakeBot:
@@ -95,8 +104,7 @@ class FakeBot:
                 r0, c0 = self.rng.randrange(self.n), self.rng.randrange(self.n)
                 patch = self.cells[max(0, r0 - 120) : r0 + 120, max(0, c0 - 120) : c0 + 120]
                 patch[...] = np.clip(patch.astype(np.int16) - 5, -127, 127).astype(np.int8)
-                grid = OccupancyGrid(self.cells, -10, -10, 0.025, t)
-                self.bus.publish("SLAM_MAP", grid_to_lcm(grid))
+                self.bus.publish_bytes("SLAM_MAP", grid_bytes(self.cells, -10.0, -10.0, 0.025, t))
 
 
 class Baseline:
