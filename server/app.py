@@ -88,6 +88,7 @@ def build_runtime(settings: Settings) -> Runtime:
     bridge = Bridge(bus, ground, hub, runner, settings)
     commands = Commands(bus, ground, bridge, runner)
     bridge.on_mission_commands = commands.execute
+    bridge.on_planner_answer = commands.planner_answered
     supervisor = Supervisor(
         settings.supervised_nodes(),
         settings.lcm_url,

@@ -183,6 +183,7 @@ class Bridge:
         self.bus, self.state, self.hub, self.missions = bus, state, hub, missions
         self.settings = settings
         self.on_mission_commands = on_mission_commands
+        self.on_planner_answer: Callable[[int, Pose2D], None] | None = None
         self._pose_dirty: set[PoseSource] = set()
         self._wheels_pending: list[tuple[float, ...]] = []
         self._status_dirty = True
@@ -384,6 +385,8 @@ class Bridge:
         }
         self._set_status("planner_status", status)
         event = PlannerEvent(int(msg.result), goal, msg.message)
+        if self.on_planner_answer is not None:
+            self.on_planner_answer(int(msg.result), goal)
         self._mission_commands(self.missions.on_planner(event, time.time()))
 
     def _on_guidance_status(self, msg: Any) -> None:

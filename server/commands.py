@@ -42,6 +42,14 @@ from server.state import GroundState, PidGains
 log = logging.getLogger(__name__)
 
 
+GOAL_RETRY_S = 2.0
+"""A manual goal no planner answered is sent again after this long, s (a starting planner)."""
+GOAL_MAX_SENDS = 5
+"""... at most this many times in all."""
+GOAL_ANSWER_RADIUS_M = 0.6
+"""A planner answer for a goal this close is the answer to ours (it may move a blocked goal)."""
+
+
 class CommandError(ValueError):
     """A request that cannot be carried out as asked (the API answers 4xx with the message)."""
 
@@ -79,6 +87,8 @@ class Commands:
     ) -> None:
         self.bus, self.state, self.bridge, self.missions = bus, state, bridge, missions
         self._motion_ids = itertools.count(1)
+        # A manual goal no planner has answered yet: (goal, last sent s, times sent).
+        self._unanswered: tuple[Pose2D, float, int] | None = None
 
     # -- goals and missions ------------------------------------------------------------------
 
@@ -124,10 +134,21 @@ class Commands:
         if self.missions.active() is not None:
             log.info("a manual goal cancels the running mission")
             self.execute(self.missions.cancel_all(time.time()), set_goal=False)
-        return self._request_path(Pose2D(x, y, math.nan if theta is None else theta))
+        goal = self._request_path(Pose2D(x, y, math.nan if theta is None else theta))
+        self._unanswered = (goal, time.time(), 1)
+        return goal
+
+    def planner_answered(self, result: int, goal: Pose2D) -> None:
+        """PLANNER_STATUS arrived (the bridge calls this): a manual goal it answers is done."""
+        pending = self._unanswered
+        if pending is None or result == 0:  # IDLE answers no request
+            return
+        if math.hypot(goal.x - pending[0].x, goal.y - pending[0].y) <= GOAL_ANSWER_RADIUS_M:
+            self._unanswered = None
 
     def cancel_goal(self) -> None:
         """Stop following: an empty CONTROLLER_PATH (stop, for guidance) and a zero velocity."""
+        self._unanswered = None
         self.bus.publish(ch.CONTROLLER_PATH, path_to_lcm([], time.time()))
         self.velocity(0.0, 0.0)
         self.bridge.set_goal(None)
@@ -136,6 +157,7 @@ class Commands:
         self, kind: MissionKind, waypoints: list[Pose2D], *, return_home: bool = False
     ) -> Mission:
         """A mission; a waypoints mission with `return_home` ends where the robot is now."""
+        self._unanswered = None
         if kind == "waypoints" and return_home and waypoints:
             best = self.state.best_pose()
             if best is None:
@@ -183,7 +205,18 @@ class Commands:
         self.bridge.mark_status_dirty()
 
     def mission_tick(self) -> None:
-        self.execute(self.missions.tick(time.time()))
+        """Called about once a second: mission timeouts and re-sent requests."""
+        now = time.time()
+        self.execute(self.missions.tick(now))
+        pending = self._unanswered
+        if pending is not None and self.missions.active() is None:
+            goal, sent_s, count = pending
+            if count >= GOAL_MAX_SENDS:
+                log.warning("no planner answered the goal (%.2f, %.2f)", goal.x, goal.y)
+                self._unanswered = None
+            elif now - sent_s >= GOAL_RETRY_S:
+                self._request_path(goal)
+                self._unanswered = (goal, now, count + 1)
 
     # -- driving -----------------------------------------------------------------------------
 

@@ -397,3 +397,22 @@ def test_a_goal_sent_by_another_node_is_shown(client: TestClient, publisher: Bus
     publisher.publish("PATH_REQUEST", request)  # e.g. the explorer's frontier goal
     goal = wait_for(lambda: client.get("/api/goal").json()["goal"])
     assert (goal["x"], goal["y"], goal["theta"]) == pytest.approx((2.0, -1.0, 0.5))
+
+
+def test_a_goal_no_planner_answered_is_sent_again(
+    client: TestClient, publisher: Bus, recorder: Recorder
+) -> None:
+    requests = recorder.listen("PATH_REQUEST", planner_request_t)
+    commands = client.app.state.runtime.commands  # type: ignore[attr-defined]
+    assert client.post("/api/goal", json={"x": 0.5, "y": 0.5}).status_code == 202
+    recorder.wait("PATH_REQUEST")
+    goal, _sent, count = commands._unanswered
+    commands._unanswered = (goal, 0.0, count)  # as if sent long ago, with no answer since
+    commands.mission_tick()
+    recorder.wait("PATH_REQUEST", 2)
+    # the planner answers: no more re-sends
+    publisher.publish("PLANNER_STATUS", _status(1, Pose2D(0.52, 0.5), planner_status_t))
+    wait_for(lambda: commands._unanswered is None)
+    commands.mission_tick()
+    assert commands._unanswered is None
+    assert all((r.goal.x, r.goal.y) == pytest.approx((0.5, 0.5)) for r in requests)
