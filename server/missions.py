@@ -7,7 +7,8 @@ The server's adapter (`server.commands.Commands`) turns those into LCM messages.
 Waypoint mission: waypoint i is sent as a PATH_REQUEST. The planner answers on PLANNER_STATUS
 (PLANNED / GOAL_ADJUSTED give the goal it planned to; NO_PATH / GOAL_OUTSIDE_MAP fail the
 mission; NO_MAP waits, as the planner plans on its first map; a request no planner answered
-is sent again every `plan_retry_s`, as a planner that was still starting missed it).
+is sent again every `plan_retry_s`, up to `max_sends` times, as a planner that was still
+starting missed it).
 The waypoint is reached when GUIDANCE_STATUS says REACHED (3) for that goal (the
 planned one, or the waypoint itself, within `goal_match_m`); guidance FAILED (6) for it fails the
 mission; so does a waypoint timeout. Then waypoint i+1, until the last: succeeded.
@@ -152,6 +153,7 @@ class _Tracking:
     planned: Pose2D | None = None
     awaiting_plan: bool = True
     answered: bool = False
+    sends: int = 1
     last_pose: Pose2D | None = None
     collisions_at_start: int | None = None
 
@@ -164,12 +166,15 @@ class MissionRunner:
         waypoint_timeout_s: A waypoint not reached within this long fails its mission, s.
         goal_match_m: Two goals closer than this are the same goal, m.
         plan_retry_s: A path request with no planner answer is sent again after this long, s.
+        max_sends: ... at most this many times in all (a planner that never reports
+            PLANNER_STATUS, like the MBot's own, is not asked forever).
         max_kept: Finished missions kept for `get`.
     """
 
     waypoint_timeout_s: float = 300.0
     goal_match_m: float = 0.1
     plan_retry_s: float = 2.0
+    max_sends: int = 5
     max_kept: int = 100
     missions: dict[str, Mission] = field(default_factory=dict)
     _queue: list[str] = field(default_factory=list)
@@ -349,8 +354,10 @@ class MissionRunner:
                 return self._fail_waypoint(
                     mission, now, f"waypoint not reached in {self.waypoint_timeout_s:g} s"
                 )
-            if not track.answered and now - track.requested_s >= self.plan_retry_s:
+            due = now - track.requested_s >= self.plan_retry_s
+            if not track.answered and due and track.sends < self.max_sends:
                 track.requested_s = now
+                track.sends += 1
                 return [RequestPath(track.target)]
             return []
 

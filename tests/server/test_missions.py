@@ -104,6 +104,13 @@ def test_an_unanswered_request_is_sent_again_until_the_planner_answers() -> None
     assert runner.tick(now=10.0) == []
 
 
+def test_requests_stop_after_max_sends_for_a_silent_planner() -> None:
+    runner = MissionRunner(plan_retry_s=1.0, max_sends=3)
+    runner.create("waypoints", [wp(1, 0)], now=0.0)
+    sent = sum(len(runner.tick(now=float(t))) for t in range(1, 20))
+    assert sent == 2  # 3 in all with the first
+
+
 def test_cancel_active_and_pending() -> None:
     runner = MissionRunner()
     first, _ = runner.create("waypoints", [wp(1, 0)], now=0.0)
