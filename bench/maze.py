@@ -19,6 +19,7 @@ The functions here are also what `tests/autonomy/` runs.
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 import os
 import re
@@ -92,10 +93,22 @@ def free_url() -> str:
 
 def oracle(world: World, goal: Pose2D, max_speed_m_s: float) -> tuple[float, float]:
     """Shortest path length in the true map (m) and its time at the speed limit (s)."""
+    length_m, _ = oracle_path(world, goal)
+    return length_m, length_m / max_speed_m_s
+
+
+def oracle_path(world: World, goal: Pose2D) -> tuple[float, float]:
+    """Shortest path in the true map: its length (m) and the sum of its turns (rad), counting
+    the turn from the start heading onto it and onto the goal heading at its end."""
     cfg = PlannerConfig(clearance_weight=0.0, inflation_radius_m=INFLATION_M)
     space = compute_cspace(world.to_occupancy_grid(), cfg)
     result = astar.plan(space, (world.start.x, world.start.y), (goal.x, goal.y), cfg)
-    return result.length_m, result.length_m / max_speed_m_s
+    xy = result.waypoints_xy_m
+    headings = [world.start.theta]
+    headings += [math.atan2(b[1] - a[1], b[0] - a[0]) for a, b in itertools.pairwise(xy)]
+    headings.append(goal.theta)
+    turns = sum(abs(wrap_angle(b - a)) for a, b in itertools.pairwise(headings))
+    return result.length_m, turns
 
 
 @dataclass
@@ -494,6 +507,12 @@ def main() -> int:
     max_speed = GuidanceConfig().max_speed_m_s
     world = load_world(args.world)
     length_m, oracle_s = oracle(world, GOALS[args.world], max_speed)
+    _, turns_rad = oracle_path(world, GOALS[args.world])
+    turn_s = turns_rad / GuidanceConfig().max_angular_speed_rad_s
+    print(
+        f"oracle with its turns in place at {GuidanceConfig().max_angular_speed_rad_s} rad/s "
+        f"({math.degrees(turns_rad):.0f}° in all): {oracle_s + turn_s:.1f} s"
+    )
     print(
         f"oracle: {length_m:.2f} m shortest path in the true map at {max_speed} m/s "
         f"= {oracle_s:.1f} s"
@@ -508,7 +527,10 @@ def main() -> int:
         med = statistics.median(r.sim_time_s for r in reached)
         print(
             f"median time {med:.1f} s vs oracle {oracle_s:.1f} s: ratio {med / oracle_s:.2f} "
-            f"(target ≤ 1.5); reached {len(reached)}/{len(results)}; median error "
+            f"(target ≤ 1.5); {med / (oracle_s + turn_s):.2f} vs the oracle with turns; "
+            f"median distance driven {statistics.median(r.driven_m for r in reached):.2f} m "
+            f"({statistics.median(r.driven_m for r in reached) / length_m:.2f}× the shortest); "
+            f"reached {len(reached)}/{len(results)}; median error "
             f"{statistics.median(r.error_m for r in reached) * 100:.1f} cm; collisions "
             f"{sum(max(r.collisions, 0) for r in results)}; median replans "
             f"{statistics.median(r.replans for r in results):.0f}"
