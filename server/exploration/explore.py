@@ -55,6 +55,8 @@ class ExplorerConfig:
         keep_radius_m: The current goal is kept while a frontier goal lies this close to it, m.
         switch_margin_m: ... unless another frontier is cheaper by more than this, m.
         goal_timeout_s: A frontier goal not done within this time is given up, s.
+        home_timeout_s: The way home (which can cross the whole map) is asked for again after
+            this long, s.
         planner_timeout_s: A request the planner does not answer within this is sent again, s.
         init_timeout_s: Without a map and a pose this long after START, exploration fails, s.
         reach_tolerance_m: A REACHED status counts for our goal if its goal is this close, m.
@@ -67,6 +69,7 @@ class ExplorerConfig:
     keep_radius_m: float = 0.4
     switch_margin_m: float = 1.0
     goal_timeout_s: float = 60.0
+    home_timeout_s: float = 240.0
     planner_timeout_s: float = 5.0
     init_timeout_s: float = 30.0
     reach_tolerance_m: float = 0.15
@@ -363,7 +366,7 @@ def _return_home(
         )
         return done, ExplorerOutput(note=done.message)
     timed_out = now_s - state.goal_since_s > (
-        cfg.planner_timeout_s if state.awaiting_plan else cfg.goal_timeout_s
+        cfg.planner_timeout_s if state.awaiting_plan else cfg.home_timeout_s
     )
     if outcome == "failed" or timed_out:
         if state.home_attempts >= cfg.max_home_attempts or state.home is None:
