@@ -21,8 +21,10 @@ class GuidanceConfig:
         lookahead_min_m: Pure-pursuit lookahead at standstill, m.
         lookahead_time_s: Lookahead grows by speed × this, s.
         lookahead_max_m: Largest lookahead, m.
-        turn_in_place_angle_rad: A heading error to the lookahead point above this turns in place;
-            path vertices that turn more than this are corners the robot stops at, rad.
+        turn_in_place_angle_rad: Path vertices that turn more than this are corners the robot
+            brakes for and stops at, rad.
+        heading_error_turn_rad: A heading error to the lookahead point above this turns in
+            place (at a corner, or when a new path starts off to the side), rad.
         bend_angle_rad: The lookahead point stops at path vertices that turn more than this (the
             robot does not cut the inside of the bend) and the robot slows for them, rad.
         turn_exit_angle_rad: Turning in place ends when the heading error falls below this, rad.
@@ -61,6 +63,7 @@ class GuidanceConfig:
     lookahead_time_s: float = 0.6
     lookahead_max_m: float = 0.35
     turn_in_place_angle_rad: float = math.radians(45.0)
+    heading_error_turn_rad: float = math.radians(60.0)
     turn_exit_angle_rad: float = math.radians(10.0)
     bend_angle_rad: float = math.radians(10.0)
     turn_gain_per_s: float = 4.0
@@ -103,5 +106,7 @@ class GuidanceConfig:
             raise ValueError("GuidanceConfig.min_speed_m_s must be in [0, max_speed_m_s]")
         if not 0.0 < self.turn_exit_angle_rad < self.turn_in_place_angle_rad < math.pi:
             raise ValueError("need 0 < turn_exit_angle_rad < turn_in_place_angle_rad < pi")
+        if not self.turn_exit_angle_rad < self.heading_error_turn_rad < math.pi:
+            raise ValueError("need turn_exit_angle_rad < heading_error_turn_rad < pi")
         if self.lookahead_max_m < self.lookahead_min_m:
             raise ValueError("GuidanceConfig.lookahead_max_m must be >= lookahead_min_m")

@@ -512,7 +512,7 @@ def _drive(
         return _align(state, pose, goal, cfg, now_s, events)
     error = _heading_to(pose, track.lookahead)
     turning = state.mode is Mode.TURNING
-    limit = cfg.turn_exit_angle_rad if turning else cfg.turn_in_place_angle_rad
+    limit = cfg.turn_exit_angle_rad if turning else cfg.heading_error_turn_rad
     if abs(error) > limit:
         new = replace(state, mode=Mode.TURNING, message="turning in place")
         return new, Twist2D(0.0, _turn_rate(error, cfg), now_s)
