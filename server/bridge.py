@@ -48,6 +48,7 @@ from lcmtypes import (
     twist2D_t,
     wheel_telemetry_t,
 )
+from server.alignment import TruthAlignment
 from server.config import Settings
 from server.fastcodec import GridDecoder
 from server.frames import (
@@ -191,6 +192,7 @@ class Bridge:
         self.cspace_params = CSpaceParams.from_settings(settings)
         self.cspace_overlay = CSpaceOverlay(self.cspace_params)
         self.cspace_worker = CSpaceWorker(self._update_cspace)
+        self.truth_alignment = TruthAlignment()
 
     def start(self) -> None:
         """Start the C-space worker (the bus thread is the app's)."""
@@ -238,6 +240,11 @@ class Bridge:
             if not all(np.isfinite([pose.x, pose.y, pose.theta])):
                 raise ValueError(f"non-finite pose on {channel}")
             with self.state.lock:
+                if source == "truth":
+                    pose = self.truth_alignment.on_truth(pose)
+                elif self.truth_alignment.on_reference(pose, source):
+                    self.state.clear_trajectory("truth")
+                    self.hub.broadcast(trajectory_frame("truth", []))
                 self.state.set_pose(source, pose)
                 self._pose_dirty.add(source)
                 self.state.notify("pose")
@@ -439,6 +446,7 @@ class Bridge:
         """Forget the trajectories, and tell the clients (an empty `trajectory` per source)."""
         with self.state.lock:
             self.state.clear_trajectories()
+            self.truth_alignment.reset()
             for source in POSE_SOURCES:
                 self.hub.broadcast(trajectory_frame(source, []))
 

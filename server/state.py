@@ -191,6 +191,11 @@ class GroundState:
         self.cspace = _next_layer(self.cspace, cells, grid)
         return self.cspace
 
+    def clear_trajectory(self, source: PoseSource) -> None:
+        """Forget one source's trajectory (its frame changed)."""
+        with self.lock:
+            self.trajectories[source].points.clear()
+
     def clear_trajectories(self) -> None:
         with self.lock:
             for trajectory in self.trajectories.values():
