@@ -45,7 +45,9 @@ class ChannelStats:
     def rate_hz(self, now: float | None = None) -> float:
         """Messages per second over the last RATE_WINDOW_S of wall time (decays when quiet)."""
         now = time.monotonic() if now is None else now
-        recent = [t for t in self.arrivals if now - t <= RATE_WINDOW_S]
+        # tuple() copies atomically under the GIL; iterating the live deque while the LCM
+        # thread appends to it can raise.
+        recent = [t for t in tuple(self.arrivals) if now - t <= RATE_WINDOW_S]
         if len(recent) < 2:
             return 0.0
         return (len(recent) - 1) / max(now - recent[0], 1e-6)
