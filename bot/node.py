@@ -54,6 +54,7 @@ from lcmtypes import (
     odometry_status_t,
     pid_gains_t,
     pose2D_t,
+    sim_status_t,
     timestamp_t,
     twist2D_t,
     wheel_telemetry_t,
@@ -319,7 +320,17 @@ class SimNode:
             stamp = timestamp_t()
             stamp.utime = s_to_us(t)
             self._publish(ch.MBOT_TIMESYNC, stamp)
+            self._publish(ch.SIM_STATUS, self._sim_status(t))
             self._next_timesync_t += self.config.timesync_period_s
+
+    def _sim_status(self, t: float) -> sim_status_t:
+        msg = sim_status_t()
+        msg.utime = s_to_us(t)
+        msg.world = self.config.world
+        msg.start = pose_to_lcm(self.world.start)
+        msg.collisions = self.bot.collisions
+        msg.speed_factor = self.config.speed
+        return msg
 
     def _control_rate_hz(self) -> float:
         return self.bot.config.onboard.control_rate_hz

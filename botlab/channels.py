@@ -52,6 +52,7 @@ ODOMETRY_CONFIG = "ODOMETRY_CONFIG"
 PLANNER_STATUS = "PLANNER_STATUS"
 GUIDANCE_STATUS = "GUIDANCE_STATUS"
 EXPLORATION_CMD = "EXPLORATION_CMD"
+SIM_STATUS = "SIM_STATUS"
 
 CHANNELS: tuple[Channel, ...] = (
     Channel(MBOT_ENCODERS, "mbot_encoders_t", "50 Hz", "bot →"),
@@ -63,6 +64,7 @@ CHANNELS: tuple[Channel, ...] = (
     Channel(MBOT_TIMESYNC, "timestamp_t", "1 Hz", "bot → (fake bot only; never the server)"),
     Channel(LIDAR, "lidar_t", "8 Hz", "bot →"),
     Channel(TRUE_POSE, "pose2D_t", "50 Hz", "sim →"),
+    Channel(SIM_STATUS, "sim_status_t", "1 Hz", "sim →"),
     Channel(WHEEL_TELEMETRY, "wheel_telemetry_t", "50 Hz", "bot →"),
     Channel(PID_GAINS, "pid_gains_t", "1 Hz and on change", "bot →"),
     Channel(MOTION_STATUS, "motion_status_t", "10 Hz", "bot →"),

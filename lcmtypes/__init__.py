@@ -25,6 +25,7 @@ from .pid_gains_t import pid_gains_t as pid_gains_t
 from .planner_request_t import planner_request_t as planner_request_t
 from .planner_status_t import planner_status_t as planner_status_t
 from .pose2D_t import pose2D_t as pose2D_t
+from .sim_status_t import sim_status_t as sim_status_t
 from .slam_status_t import slam_status_t as slam_status_t
 from .timestamp_t import timestamp_t as timestamp_t
 from .twist2D_t import twist2D_t as twist2D_t

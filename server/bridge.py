@@ -43,6 +43,7 @@ from lcmtypes import (
     planner_request_t,
     planner_status_t,
     pose2D_t,
+    sim_status_t,
     slam_status_t,
     timestamp_t,
     twist2D_t,
@@ -219,6 +220,7 @@ class Bridge:
         sub(ch.GUIDANCE_STATUS, guidance_status_t, self._on_guidance_status)
         sub(ch.EXPLORATION_STATUS, exploration_status_t, self._on_exploration_status)
         sub(ch.PATH_REQUEST, planner_request_t, self._on_path_request)
+        sub(ch.SIM_STATUS, sim_status_t, self._on_sim_status)
         # Counted for the rates display only; raw encoder ticks are never interpreted, and
         # MBOT_TIMESYNC is only listened to (publishing it would reset the bot's clock).
         for channel, msg_type in (
@@ -420,6 +422,16 @@ class Bridge:
         event = ExplorationEvent(int(msg.state), int(msg.status))
         self._mission_commands(self.missions.on_exploration(event, time.time()))
 
+    def _on_sim_status(self, msg: Any) -> None:
+        status = {
+            "world": msg.world,
+            "start": pose_dict(pose_from_lcm(msg.start)),
+            "collisions": int(msg.collisions),
+            "speed_factor": round(float(msg.speed_factor), 3),
+        }
+        self._set_status("sim_status", status)
+        self.missions.on_collisions(int(msg.collisions))
+
     def _set_status(self, attr: str, value: dict[str, Any]) -> None:
         value = finite(value)  # NaN from a node is "unknown": null in JSON
         with self.state.lock:
@@ -471,6 +483,7 @@ class Bridge:
                 "odometry": self.state.odometry_status,
                 "planner": self.state.planner_status,
                 "guidance": self.state.guidance_status,
+                "sim": self.state.sim_status,
             }
         cleaned: dict[str, Any] = finite(body)
         return cleaned

@@ -134,6 +134,7 @@ class GroundState:
     slam_status: dict[str, Any] | None = None
     planner_status: dict[str, Any] | None = None
     guidance_status: dict[str, Any] | None = None
+    sim_status: dict[str, Any] | None = None
     exploration_status: dict[str, Any] | None = None
     started_wall_s: float = field(default_factory=time.time)
     _listeners: list[Callable[[str], None]] = field(default_factory=list)

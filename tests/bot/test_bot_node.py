@@ -35,6 +35,7 @@ from lcmtypes import (
     odometry_config_t,
     pid_gains_t,
     pose2D_t,
+    sim_status_t,
     timestamp_t,
     twist2D_t,
 )
@@ -53,6 +54,7 @@ PUBLISHED = (
     ch.MOTION_STATUS,
     ch.ODOMETRY_STATUS,
     ch.MBOT_TIMESYNC,
+    ch.SIM_STATUS,
 )
 
 
@@ -123,6 +125,9 @@ def test_messages_cross_real_lcm_between_processes(
     assert all(s.num_ranges == 360 for s in scans)
     sync = [timestamp_t.decode(d).utime for d in raw[ch.MBOT_TIMESYNC]]
     assert len(sync) >= 2 and np.all(np.diff(sync) == 1_000_000)
+    status = sim_status_t.decode(raw[ch.SIM_STATUS][-1])
+    assert status.world == "square" and status.collisions == 0
+    assert (status.start.x, status.start.y) == pytest.approx((1.0, 1.0))
     bus.stop()
 
 

@@ -12,7 +12,7 @@ from botlab import channels as ch
 from botlab.bus import Bus
 from botlab.codec import pose_to_lcm
 from botlab.types import Pose2D
-from lcmtypes import pose2D_t
+from lcmtypes import pose2D_t, sim_status_t
 from server.alignment import TruthAlignment
 
 START = Pose2D(0.225, 0.225, 0.3)
@@ -73,3 +73,17 @@ def test_the_server_reports_truth_in_the_map_frame(client: TestClient, publisher
     assert truth["x"] == pytest.approx(0.5, abs=1e-4)
     assert truth["y"] == pytest.approx(0.0, abs=1e-4)
     assert truth["theta"] == pytest.approx(0.0, abs=1e-4)
+
+
+def test_sim_status_reaches_the_state(client: TestClient, publisher: Bus) -> None:
+    msg = sim_status_t()
+    msg.world, msg.collisions, msg.speed_factor = "maze", 3, 2.0
+    msg.start = pose_to_lcm(START)
+    sim: dict[str, object] = {}
+    for _ in range(100):
+        publisher.publish(ch.SIM_STATUS, msg)
+        sim = client.get("/api/state").json().get("sim") or {}
+        if sim:
+            break
+        time.sleep(0.02)
+    assert sim["world"] == "maze" and sim["collisions"] == 3
