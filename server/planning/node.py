@@ -12,11 +12,9 @@ from __future__ import annotations
 
 import argparse
 import logging
-import signal
 import threading
 import time
 from dataclasses import dataclass, field, replace
-from types import FrameType
 
 import numpy as np
 
@@ -36,6 +34,7 @@ from botlab.codec import (
     planner_status_to_lcm,
     pose_from_lcm,
 )
+from botlab.nodes import stop_on_signals
 from botlab.types import OccupancyGrid
 from lcmtypes import occupancy_grid_t, planner_request_t, pose2D_t
 from server.planning.config import PlannerConfig
@@ -170,15 +169,9 @@ def run(args: argparse.Namespace) -> int:
     warm_up(cfg)
     bus = Bus(args.lcm_url)
     PlannerNode(bus, session, use_odometry=not args.no_odometry)
-    stop = threading.Event()
-
-    def on_signal(_sig: int, _frame: FrameType | None) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
     log.info("planner node on %s (%s)", args.lcm_url, cfg)
-    while not stop.is_set():
-        bus.handle(0.1)
+    with stop_on_signals() as stop:
+        while not stop.is_set():
+            bus.handle(0.1)
     log.info("planner node stopped; dropped %d messages", bus.dropped_total())
     return 0

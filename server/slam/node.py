@@ -10,14 +10,12 @@ from __future__ import annotations
 
 import argparse
 import logging
-import signal
-import threading
 import time
-from types import FrameType
 
 from botlab import channels
 from botlab.bus import Bus
 from botlab.codec import grid_to_lcm, pose_from_lcm, pose_to_lcm, s_to_us, scan_from_lcm
+from botlab.nodes import stop_on_signals
 from botlab.types import OccupancyGrid, Pose2D
 from lcmtypes import lidar_t, mbot_slam_reset_t, pose2D_t, slam_status_t
 from server.slam.cli import parse_params
@@ -125,26 +123,19 @@ def run(args: argparse.Namespace) -> int:
         return 2
     bus = Bus(args.lcm_url)
     node = SlamNode(bus, service)
-    stop = threading.Event()
-
-    def on_signal(_signum: int, _frame: FrameType | None) -> None:
-        stop.set()
-
-    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGTERM, signal.SIGINT)}
     log.info("SLAM node on %s, mode %s", args.lcm_url, service.slam.mode)
     started = last_log = time.monotonic()
     try:
-        while not stop.is_set():
-            node.spin_once(0.01)
-            now = time.monotonic()
-            if now - last_log >= COUNTER_LOG_PERIOD_S:
-                counters = service.counters_dict()
-                log.info("SLAM counters: %s, bus dropped %d", counters, bus.dropped_total())
-                last_log = now
-            if args.duration and now - started >= args.duration:
-                break
+        with stop_on_signals() as stop:
+            while not stop.is_set():
+                node.spin_once(0.01)
+                now = time.monotonic()
+                if now - last_log >= COUNTER_LOG_PERIOD_S:
+                    counters = service.counters_dict()
+                    log.info("SLAM counters: %s, bus dropped %d", counters, bus.dropped_total())
+                    last_log = now
+                if args.duration and now - started >= args.duration:
+                    break
     finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
         bus.stop()
     return 0
