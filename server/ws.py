@@ -105,6 +105,8 @@ async def websocket_endpoint(websocket: WebSocket) -> None:
             loop.call_soon_threadsafe(wake.set)
 
     outbox = runtime.hub.connect(notify)
+    # the sticky `nodes` frame is from the last state change: its uptimes are stale
+    outbox.put(json_frame("nodes", nodes=runtime.supervisor.public()), "nodes")
     sender = asyncio.create_task(send_loop(websocket, outbox, wake, runtime.hub))
     s = runtime.settings
     try:

@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 
 import psutil
@@ -183,3 +184,17 @@ def test_nodes_die_with_a_server_killed_by_sigkill() -> None:
         )
     finally:
         parent.kill()
+
+
+def test_a_late_joiner_gets_current_uptimes(node_client: TestClient) -> None:
+    wait_for(lambda: node_client.get("/api/nodes").json()[0]["state"] == "running")
+    time.sleep(1.5)  # the node's last state change is now 1.5 s old
+    with node_client.websocket_connect("/ws") as ws:
+        uptimes = []
+        for _ in range(30):
+            frame = ws.receive_json()
+            if frame["type"] == "nodes":
+                uptimes.append(frame["nodes"][0]["uptime_s"])
+            if len(uptimes) == 2:
+                break
+    assert uptimes and uptimes[-1] >= 1.5, uptimes
