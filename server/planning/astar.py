@@ -31,7 +31,16 @@ from server.planning import jps
 from server.planning.config import Heuristic, PlannerConfig
 from server.planning.cspace import BoolArray, CSpace, F32Array
 from server.planning.frames import Cell, cells_to_world, in_bounds, world_to_grid
-from server.planning.jps import key_scale
+from server.planning.jps import (
+    doubled,
+    heap_pop,
+    heap_push,
+    index_bits,
+    key_scale,
+    pad_index,
+    padded_info,
+    unpad_index,
+)
 
 I64Array = npt.NDArray[np.int64]
 
@@ -116,25 +125,14 @@ def _search(
     just expanded's (the usual case when heading towards the goal) go on a LIFO stack instead of
     the heap; they are no worse than anything in the heap, so the order stays best-first.
     """
-    h, w = blocked.shape
-    w2 = w + 2
-    n2 = (h + 2) * w2
+    w = blocked.shape[1]
     # per padded cell: bit 0 blocked, bit 1 closed, bit 2 seen, bits 4-7 parent direction
-    info = np.zeros(n2, dtype=np.uint8)
-    for c in range(w2):
-        info[c] = 1
-        info[(h + 1) * w2 + c] = 1
-    for r in range(h):
-        base = (r + 1) * w2
-        info[base] = 1
-        info[base + w + 1] = 1
-        for c in range(w):
-            if blocked[r, c]:
-                info[base + c + 1] = 1
+    info, w2 = padded_info(blocked)
+    n2 = info.shape[0]
     use_pen = max_penalty > 0.0
     g = np.empty(n2, dtype=np.float64)
-    s = (start // w + 1) * w2 + start % w + 1
-    t = (goal // w + 1) * w2 + goal % w + 1
+    s = pad_index(start, w, w2)
+    t = pad_index(goal, w, w2)
     gr = t // w2
     gc = t - gr * w2
     off = np.array([-w2, w2, -1, 1, -w2 - 1, -w2 + 1, w2 - 1, w2 + 1])
@@ -142,14 +140,11 @@ def _search(
     dc8 = np.array([0, 0, -1, 1, -1, 1, -1, 1])
     step8 = np.array([1.0, 1.0, 1.0, 1.0, 1.4142135623730951, 1.4142135623730951,
                       1.4142135623730951, 1.4142135623730951])  # fmt: skip
-    idx_bits = 1
-    while (1 << idx_bits) < n2:
-        idx_bits += 1
+    idx_bits = index_bits(n2)
     scale = key_scale(n2, idx_bits, max_penalty)
     mask = (np.int64(1) << idx_bits) - 1
     hw = 1.0 + tie
-    cap = 1 << 15
-    heap = np.empty(cap, dtype=np.int64)
+    heap = np.empty(1 << 15, dtype=np.int64)
     g[s] = 0.0
     info[s] |= 4
     sr = s // w2
@@ -166,35 +161,15 @@ def _search(
     size = 1
     expansions = 0
     found = False
-    scap = 1 << 12
-    stack = np.empty(scap, dtype=np.int64)
+    stack = np.empty(1 << 12, dtype=np.int64)
     ssize = 0
     while True:
         if ssize > 0:
             ssize -= 1
             top = stack[ssize]
         elif size > 0:
-            top = heap[0]
+            top = heap_pop(heap, size)
             size -= 1
-            if size > 0:
-                kk = heap[size]
-                i = 0
-                while True:
-                    child = 2 * i + 1
-                    if child >= size:
-                        break
-                    cv = heap[child]
-                    if child + 1 < size:
-                        c2 = heap[child + 1]
-                        if c2 < cv:
-                            child += 1
-                            cv = c2
-                    if cv < kk:
-                        heap[i] = cv
-                        i = child
-                    else:
-                        break
-                heap[i] = kk
         else:
             break
         u = top & mask
@@ -255,30 +230,15 @@ def _search(
             key = (np.int64((gv + hv * hw) * scale) << idx_bits) | v
             if (key >> idx_bits) <= (top >> idx_bits):
                 # no worse than the node just expanded, hence than the whole heap: LIFO
-                if ssize == scap:
-                    scap *= 2
-                    ns = np.empty(scap, dtype=np.int64)
-                    ns[:ssize] = stack[:ssize]
-                    stack = ns
+                if ssize == stack.shape[0]:
+                    stack = doubled(stack)
                 stack[ssize] = key
                 ssize += 1
                 continue
-            if size == cap:
-                cap *= 2
-                nh = np.empty(cap, dtype=np.int64)
-                nh[:size] = heap[:size]
-                heap = nh
-            i = size
+            if size == heap.shape[0]:
+                heap = doubled(heap)
+            heap_push(heap, size, key)
             size += 1
-            while i > 0:
-                p = (i - 1) >> 1
-                hp = heap[p]
-                if hp > key:
-                    heap[i] = hp
-                    i = p
-                else:
-                    break
-            heap[i] = key
     if not found:
         return np.empty(0, dtype=np.int64), np.inf, expansions
     count = 1
@@ -289,7 +249,7 @@ def _search(
     path = np.empty(count, dtype=np.int64)
     x = t
     for i in range(count - 1, -1, -1):
-        path[i] = (x // w2 - 1) * w + (x % w2 - 1)
+        path[i] = unpad_index(x, w, w2)
         if i > 0:
             x -= off[info[x] >> 4]
     return path, g[t], expansions

@@ -6,6 +6,9 @@ variant where diagonal steps may not cut corners (both side cells free), as in P
 their turning points ("jump points") enter the open list. It needs uniform step costs (1 and
 sqrt(2)), so `server.planning.astar.plan` uses it only when the keep-away cost is off; the path
 is then as optimal as A*'s (the tests compare both with an independent Dijkstra).
+
+The grid padding and the open list (int64 keys packing f and the cell in a binary heap) are
+shared with the A* in `server.planning.astar`.
 """
 
 from __future__ import annotations
@@ -36,8 +39,20 @@ def key_scale(n_cells: int, idx_bits: int, max_penalty: float) -> float:
 
 
 @numba.njit(cache=True)
-def _padded_info(blocked: BoolArray) -> tuple[np.ndarray, int]:
-    """Status bytes of the grid padded by one blocked cell: bit 0 blocked."""
+def index_bits(n: int) -> int:
+    """Bits that hold any index below n (at least 1): the low part of a packed heap key."""
+    bits = 1
+    while (1 << bits) < n:
+        bits += 1
+    return bits
+
+
+@numba.njit(cache=True)
+def padded_info(blocked: BoolArray) -> tuple[np.ndarray, int]:
+    """Status bytes of the grid padded by one blocked cell (bit 0 blocked) and the padded width.
+
+    Cell (r, c) is at flat index ``(r + 1) * w2 + c + 1``, so a search needs no bounds checks.
+    """
     h, w = blocked.shape
     w2 = w + 2
     info = np.ones((h + 2) * w2, dtype=np.uint8)
@@ -46,6 +61,75 @@ def _padded_info(blocked: BoolArray) -> tuple[np.ndarray, int]:
         for c in range(w):
             info[base + c] = 1 if blocked[r, c] else 0
     return info, w2
+
+
+@numba.njit(cache=True)
+def pad_index(cell: int, w: int, w2: int) -> int:
+    """Flat index row * w + col of the grid to the padded grid's (width w2 = w + 2)."""
+    return (cell // w + 1) * w2 + cell % w + 1
+
+
+@numba.njit(cache=True)
+def unpad_index(x: int, w: int, w2: int) -> int:
+    """Flat index of the padded grid (width w2) back to the grid's (width w)."""
+    return (x // w2 - 1) * w + (x % w2 - 1)
+
+
+@numba.njit(cache=True)
+def heap_pop(heap: npt.NDArray[np.int64], size: int) -> int:
+    """Remove and return the smallest key of the binary min-heap ``heap[:size]`` (size > 0).
+
+    The heap is then ``heap[:size - 1]``.
+    """
+    top: int = heap[0]
+    size -= 1
+    if size > 0:
+        last = heap[size]
+        i = 0
+        while True:
+            child = 2 * i + 1
+            if child >= size:
+                break
+            cv = heap[child]
+            if child + 1 < size:
+                c2 = heap[child + 1]
+                if c2 < cv:
+                    child += 1
+                    cv = c2
+            if cv < last:
+                heap[i] = cv
+                i = child
+            else:
+                break
+        heap[i] = last
+    return top
+
+
+@numba.njit(cache=True)
+def doubled(keys: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+    """A copy of a full key array (heap or stack) with twice the room."""
+    grown = np.empty(2 * keys.shape[0], dtype=np.int64)
+    grown[: keys.shape[0]] = keys
+    return grown
+
+
+@numba.njit(cache=True)
+def heap_push(heap: npt.NDArray[np.int64], size: int, key: int) -> None:
+    """Add key to the binary min-heap ``heap[:size]``, which must have room (see `doubled`).
+
+    The heap is then ``heap[:size + 1]``. (Growing is left to the caller: a function that
+    returns the array costs reference counting on every push, about 40 % of plain A*.)
+    """
+    i = size
+    while i > 0:
+        parent = (i - 1) >> 1
+        hp = heap[parent]
+        if hp > key:
+            heap[i] = hp
+            i = parent
+        else:
+            break
+    heap[i] = key
 
 
 @numba.njit(cache=True)
@@ -111,20 +195,17 @@ def search(
 def _jps(blocked: BoolArray, start: int, goal: int, tie: float) -> tuple[np.ndarray, float, int]:
     """JPS over flat cell indices; returns (full cell path of flat indices, cost, expansions)."""
     w = blocked.shape[1]
-    info, w2 = _padded_info(blocked)
+    info, w2 = padded_info(blocked)
     n2 = info.shape[0]
     g = np.empty(n2, dtype=np.float64)
     parent = np.empty(n2, dtype=np.int32)
-    s = (start // w + 1) * w2 + start % w + 1
-    t = (goal // w + 1) * w2 + goal % w + 1
-    idx_bits = 1
-    while (1 << idx_bits) < n2:
-        idx_bits += 1
+    s = pad_index(start, w, w2)
+    t = pad_index(goal, w, w2)
+    idx_bits = index_bits(n2)
     scale = key_scale(n2, idx_bits, 0.0)
-    mask = (np.int64(1) << idx_bits) - 1
+    mask = (1 << idx_bits) - 1
     hw = 1.0 + tie
-    cap = 1 << 12
-    heap = np.empty(cap, dtype=np.int64)
+    heap = np.empty(1 << 12, dtype=np.int64)
     succ = np.empty(8, dtype=np.int64)
     g[s] = 0.0
     parent[s] = s
@@ -134,27 +215,8 @@ def _jps(blocked: BoolArray, start: int, goal: int, tie: float) -> tuple[np.ndar
     expansions = 0
     found = False
     while size > 0:
-        u = heap[0] & mask
+        u = heap_pop(heap, size) & mask
         size -= 1
-        if size > 0:
-            kk = heap[size]
-            i = 0
-            while True:
-                child = 2 * i + 1
-                if child >= size:
-                    break
-                cv = heap[child]
-                if child + 1 < size:
-                    c2 = heap[child + 1]
-                    if c2 < cv:
-                        child += 1
-                        cv = c2
-                if cv < kk:
-                    heap[i] = cv
-                    i = child
-                else:
-                    break
-            heap[i] = kk
         if info[u] & 2:
             continue
         info[u] |= 2
@@ -228,22 +290,10 @@ def _jps(blocked: BoolArray, start: int, goal: int, tie: float) -> tuple[np.ndar
             parent[v] = u
             info[v] |= 4
             key = (np.int64((gv + _octile(v, t, w2) * hw) * scale) << idx_bits) | v
-            if size == cap:
-                cap *= 2
-                nh = np.empty(cap, dtype=np.int64)
-                nh[:size] = heap[:size]
-                heap = nh
-            i = size
+            if size == heap.shape[0]:
+                heap = doubled(heap)
+            heap_push(heap, size, key)
             size += 1
-            while i > 0:
-                pp = (i - 1) >> 1
-                hp = heap[pp]
-                if hp > key:
-                    heap[i] = hp
-                    i = pp
-                else:
-                    break
-            heap[i] = key
     if not found:
         return np.empty(0, dtype=np.int64), math.inf, expansions
     # expand the jump points into the full cell path
@@ -257,7 +307,7 @@ def _jps(blocked: BoolArray, start: int, goal: int, tie: float) -> tuple[np.ndar
     i = count - 1
     x = t
     while True:
-        path[i] = (x // w2 - 1) * w + (x % w2 - 1)
+        path[i] = unpad_index(x, w, w2)
         if x == s:
             break
         p = parent[x]
@@ -269,7 +319,7 @@ def _jps(blocked: BoolArray, start: int, goal: int, tie: float) -> tuple[np.ndar
         y = x - step
         while y != p:
             i -= 1
-            path[i] = (y // w2 - 1) * w + (y % w2 - 1)
+            path[i] = unpad_index(y, w, w2)
             y -= step
         i -= 1
         x = p
