@@ -367,6 +367,10 @@ def _locate(state: GuidanceState, pose: Pose2D, cfg: GuidanceConfig) -> _Track:
     brake = 0.8 * cfg.max_accel_m_s2
     horizon_m = cfg.max_speed_m_s**2 / (2.0 * brake) + lookahead_m
     look: tuple[float, float] | None = None
+    # `near`: the point lookahead_min_m ahead through bends; it replaces a bend vertex as the
+    # aim when that vertex is closer than this (pure pursuit's curvature blows up near its aim)
+    near: tuple[float, float] | None = None
+    at_bend = False
     cap, walked, pos = cfg.max_speed_m_s, 0.0, q
     for k in range(i + 1, len(path)):
         end = (path[k].x, path[k].y)
@@ -374,6 +378,9 @@ def _locate(state: GuidanceState, pose: Pose2D, cfg: GuidanceConfig) -> _Track:
         if look is None and walked + seg >= lookahead_m:
             f = (lookahead_m - walked) / seg if seg > 0 else 0.0
             look = (pos[0] + f * (end[0] - pos[0]), pos[1] + f * (end[1] - pos[1]))
+        if near is None and walked + seg >= cfg.lookahead_min_m:
+            f = (cfg.lookahead_min_m - walked) / seg if seg > 0 else 0.0
+            near = (pos[0] + f * (end[0] - pos[0]), pos[1] + f * (end[1] - pos[1]))
         walked += seg
         pos = end
         turn = turn_angle(path, k)
@@ -386,7 +393,8 @@ def _locate(state: GuidanceState, pose: Pose2D, cfg: GuidanceConfig) -> _Track:
                 cap, math.sqrt(v_end**2 + 2.0 * brake * d), v_end + cfg.approach_gain_per_s * d
             )
         elif turn > cfg.bend_angle_rad:
-            look = end if look is None else look
+            if look is None:
+                look, at_bend = end, True
             share = 1.0 - (turn / cfg.turn_in_place_angle_rad) ** 2
             v_end = max(cfg.corner_speed_m_s, cfg.max_speed_m_s * share)
             cap = min(cap, math.sqrt(v_end**2 + 2.0 * brake * walked))
@@ -396,7 +404,11 @@ def _locate(state: GuidanceState, pose: Pose2D, cfg: GuidanceConfig) -> _Track:
                 break
             continue
         look = end if look is None else look
+        near = end if near is None else near
         break
+    close = look is not None and math.hypot(look[0] - p[0], look[1] - p[1]) < cfg.lookahead_min_m
+    if at_bend and close and near is not None:
+        look = near
     goal = path[-1]
     return _Track(
         segment=i,
