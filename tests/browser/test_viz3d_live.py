@@ -10,7 +10,8 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from gs_stack import Stack, ground_station, viser_floor_click, wait_for
+from gs_stack import Stack, ground_station, wait_for
+from viser_client import viser_floor_click
 
 pytestmark = pytest.mark.slow
 

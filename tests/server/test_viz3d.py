@@ -8,14 +8,11 @@ import math
 import threading
 import time
 import urllib.request
-from typing import Any
 
 import msgspec
 import numpy as np
 import pytest
-import viser
-import websockets
-import zstandard
+from viser_client import floor_click_message, viser_client, viser_messages
 
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
 from server.state import GroundState
@@ -97,36 +94,10 @@ def test_yaw_wxyz_rotates_about_z() -> None:
 # -- a real viser server ------------------------------------------------------------------------
 
 
-def _decode_window(raw: bytes) -> list[dict[str, Any]]:
-    """One server -> client websocket message: [u64 size][u64 zsize][zstd msgpack][binary]."""
-    size = int.from_bytes(raw[0:8], "little")
-    zsize = int.from_bytes(raw[8:16], "little")
-    inner = zstandard.ZstdDecompressor().decompress(raw[16 : 16 + zsize], max_output_size=size)
-    messages: list[dict[str, Any]] = msgspec.msgpack.decode(inner)["messages"]
-    return messages
-
-
-CAMERA = {
-    # viser counts a client as connected (and dispatches its clicks) after its first camera
-    "type": "ViewerCameraMessage",
-    "wxyz": [1.0, 0.0, 0.0, 0.0],
-    "position": [0.0, 0.0, 5.0],
-    "fov": 1.0,
-    "near": 0.01,
-    "far": 100.0,
-    "image_height": 600,
-    "image_width": 800,
-    "look_at": [0.0, 0.0, 0.0],
-    "up_direction": [0.0, 0.0, 1.0],
-}
-
-
 async def _click(url: str, ray_origin: tuple[float, float, float], seconds: float) -> list[str]:
     """Connect as a viser client, collect scene messages, send one floor click."""
     seen: list[str] = []
-    ws_url = url.replace("http://", "ws://")
-    async with websockets.connect(ws_url, subprotocols=[f"viser-v{viser.__version__}"]) as ws:
-        await ws.send(msgspec.msgpack.encode(CAMERA))
+    async with viser_client(url) as ws:
         await asyncio.sleep(0.3)
         deadline = time.monotonic() + seconds
         clicked = False
@@ -136,16 +107,9 @@ async def _click(url: str, ray_origin: tuple[float, float, float], seconds: floa
             except TimeoutError:
                 raw = None
             if isinstance(raw, bytes):
-                seen += [f"{m['type']}:{m.get('name', '')}" for m in _decode_window(raw)]
+                seen += [f"{m['type']}:{m.get('name', '')}" for m in viser_messages(raw)]
             if not clicked and any(s.startswith("ImageMessage:/map") for s in seen):
-                click = {
-                    "type": "ScenePointerMessage",
-                    "event_type": "click",
-                    "ray_origin": list(ray_origin),
-                    "ray_direction": [0.0, 0.0, -1.0],
-                    "screen_pos": [[0.5, 0.5]],
-                    "modifier": None,
-                }
+                click = floor_click_message(ray_origin, (0.0, 0.0, -1.0))
                 await ws.send(msgspec.msgpack.encode(click))
                 clicked = True
     return seen
@@ -251,9 +215,7 @@ def test_a_bad_refresh_rate_is_refused_with_a_clear_error() -> None:
 
 async def _press(url: str, label: str, seconds: float = 4.0) -> bool:
     """Join as a viser client, find the GUI button `label` and press it; False if not found."""
-    ws_url = url.replace("http://", "ws://")
-    async with websockets.connect(ws_url, subprotocols=[f"viser-v{viser.__version__}"]) as ws:
-        await ws.send(msgspec.msgpack.encode(CAMERA))
+    async with viser_client(url) as ws:
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
             try:
@@ -262,7 +224,7 @@ async def _press(url: str, label: str, seconds: float = 4.0) -> bool:
                 continue
             if not isinstance(raw, bytes):
                 continue
-            for m in _decode_window(raw):
+            for m in viser_messages(raw):
                 if m["type"] == "GuiButtonMessage" and m["props"]["label"] == label:
                     press = {
                         "type": "GuiUpdateMessage",
