@@ -48,6 +48,7 @@ def python_baseline(log: SlamLog) -> float:
         (grid, "scan_score_bilinear"),
         (rmhc, "scan_score"),
         (rmhc, "scan_score_bilinear"),
+        (rmhc, "_score"),
         (rmhc, "_uniform"),
         (rmhc, "_normal_pair"),
         (grid, "map_update"),

@@ -50,6 +50,22 @@ def _normal_pair(state: npt.NDArray[np.uint64]) -> tuple[float, float]:
 
 
 @numba.njit(cache=True, nogil=True)
+def _score(
+    values: MapArray,
+    hit_x_px: npt.NDArray[np.float64],
+    hit_y_px: npt.NDArray[np.float64],
+    x_px: float,
+    y_px: float,
+    theta_rad: float,
+    bilinear: bool,
+) -> float:
+    """`scan_score_bilinear` or `scan_score` of one pose."""
+    if bilinear:
+        return scan_score_bilinear(values, hit_x_px, hit_y_px, x_px, y_px, theta_rad)
+    return scan_score(values, hit_x_px, hit_y_px, x_px, y_px, theta_rad)
+
+
+@numba.njit(cache=True, nogil=True)
 def rmhc_search(
     values: MapArray,
     hit_x_px: npt.NDArray[np.float64],
@@ -95,10 +111,7 @@ def rmhc_search(
     best_x = start_x_px
     best_y = start_y_px
     best_t = start_theta_rad
-    if bilinear:
-        best = scan_score_bilinear(values, hit_x_px, hit_y_px, best_x, best_y, best_t)
-    else:
-        best = scan_score(values, hit_x_px, hit_y_px, best_x, best_y, best_t)
+    best = _score(values, hit_x_px, hit_y_px, best_x, best_y, best_t, bilinear)
     inv_xy2 = prior_inv_sigma_xy_px * prior_inv_sigma_xy_px
     inv_th2 = prior_inv_sigma_theta * prior_inv_sigma_theta
     sxy = sigma_xy_px
@@ -115,26 +128,20 @@ def rmhc_search(
         ex = cx - start_x_px
         ey = cy - start_y_px
         et = ct - start_theta_rad
-        if ex * ex + ey * ey > max_shift_px * max_shift_px or abs(et) > max_turn_rad:
-            rejected += 1
-            in_a_row += 1
-            if in_a_row >= halve_after:
-                sxy *= 0.5
-                sth *= 0.5
-                in_a_row = 0
-            continue
-        if bilinear:
-            score = scan_score_bilinear(values, hit_x_px, hit_y_px, cx, cy, ct)
-        else:
-            score = scan_score(values, hit_x_px, hit_y_px, cx, cy, ct)
-        if prior > 0.0:
-            score += prior * ((ex * ex + ey * ey) * inv_xy2 + et * et * inv_th2)
-        evaluated += 1
-        if score < best:
-            best = score
-            best_x = cx
-            best_y = cy
-            best_t = ct
+        accepted = False
+        # "not outside" rather than "inside": a NaN mutation is scored (and then loses)
+        if not (ex * ex + ey * ey > max_shift_px * max_shift_px or abs(et) > max_turn_rad):
+            score = _score(values, hit_x_px, hit_y_px, cx, cy, ct, bilinear)
+            if prior > 0.0:
+                score += prior * ((ex * ex + ey * ey) * inv_xy2 + et * et * inv_th2)
+            evaluated += 1
+            if score < best:
+                best = score
+                best_x = cx
+                best_y = cy
+                best_t = ct
+                accepted = True
+        if accepted:
             in_a_row = 0
         else:
             rejected += 1
