@@ -107,6 +107,19 @@ class PlanResult:
 
 
 @numba.njit(cache=True)
+def _heuristic(dr: int, dc: int, kind: int) -> float:
+    """Distance estimate in cells for row and column offsets dr, dc >= 0.
+
+    Kinds as in `HEURISTICS`: 0 octile, 1 Euclidean, 2 Chebyshev.
+    """
+    if kind == 0:
+        return dr + dc + (1.4142135623730951 - 2.0) * min(dr, dc)
+    if kind == 1:
+        return math.sqrt(dr * dr + dc * dc)
+    return float(max(dr, dc))
+
+
+@numba.njit(cache=True)
 def _search(
     blocked: BoolArray,
     penalty: F32Array,
@@ -149,14 +162,7 @@ def _search(
     info[s] |= 4
     sr = s // w2
     sc = s - sr * w2
-    dr = abs(sr - gr)
-    dc = abs(sc - gc)
-    if kind == 0:
-        h0 = dr + dc + (1.4142135623730951 - 2.0) * min(dr, dc)
-    elif kind == 1:
-        h0 = math.sqrt(dr * dr + dc * dc)
-    else:
-        h0 = float(max(dr, dc))
+    h0 = _heuristic(abs(sr - gr), abs(sc - gc), kind)
     heap[0] = (np.int64(h0 * hw * scale) << idx_bits) | s
     size = 1
     expansions = 0
@@ -219,14 +225,7 @@ def _search(
                 continue
             g[v] = gv
             info[v] = (iv & 15) | 4 | (k << 4)
-            dr = abs(vr - gr)
-            dc = abs(vc - gc)
-            if kind == 0:
-                hv = dr + dc + (1.4142135623730951 - 2.0) * min(dr, dc)
-            elif kind == 1:
-                hv = math.sqrt(dr * dr + dc * dc)
-            else:
-                hv = float(max(dr, dc))
+            hv = _heuristic(abs(vr - gr), abs(vc - gc), kind)
             key = (np.int64((gv + hv * hw) * scale) << idx_bits) | v
             if (key >> idx_bits) <= (top >> idx_bits):
                 # no worse than the node just expanded, hence than the whole heap: LIFO
