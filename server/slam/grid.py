@@ -61,13 +61,10 @@ class CoreMap:
         half = size_m / 2.0
         return cls(values, center_x_m - half, center_y_m - half, size_m / size_pixels)
 
-    def to_pixels(
-        self, x_m: npt.NDArray[np.float64], y_m: npt.NDArray[np.float64]
-    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
-        """World metres to (fractional) pixel coordinates."""
-        return (x_m - self.origin_x_m) / self.cell_size_m, (
-            y_m - self.origin_y_m
-        ) / self.cell_size_m
+    def to_pixels(self, x_m: float, y_m: float) -> tuple[float, float]:
+        """A world point (m) in fractional map pixels (cell (0, 0) spans [0, 1)²)."""
+        inv = 1.0 / self.cell_size_m
+        return (x_m - self.origin_x_m) * inv, (y_m - self.origin_y_m) * inv
 
     def to_occupancy_grid(self, t_s: float = 0.0, factor: int = 1) -> OccupancyGrid:
         """The map in the MBot int8 log-odds convention: -127 free, +127 occupied, 0 unknown.

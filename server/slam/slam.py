@@ -312,8 +312,7 @@ class CoreSlam:
             m.values,
             hits_x,
             hits_y,
-            (start.x - m.origin_x_m) * inv,
-            (start.y - m.origin_y_m) * inv,
+            *m.to_pixels(start.x, start.y),
             start.theta,
             sigma_xy_m * inv,
             sigma_theta_rad,
@@ -377,14 +376,12 @@ class CoreSlam:
 
     def _match_ratio(self, pose: Pose2D, hits_x: np.ndarray, hits_y: np.ndarray) -> float:
         m = self.map
-        inv = 1.0 / m.cell_size_m
         return float(
             occupied_fraction(
                 m.values,
                 hits_x,
                 hits_y,
-                (pose.x - m.origin_x_m) * inv,
-                (pose.y - m.origin_y_m) * inv,
+                *m.to_pixels(pose.x, pose.y),
                 pose.theta,
                 OCCUPIED_BELIEF,
             )
@@ -395,8 +392,7 @@ class CoreSlam:
         m, c = self.map, self.config
         cos_t, sin_t = math.cos(pose.theta), math.sin(pose.theta)
         inv = 1.0 / m.cell_size_m
-        base_x = (pose.x - m.origin_x_m) * inv
-        base_y = (pose.y - m.origin_y_m) * inv
+        base_x, base_y = m.to_pixels(pose.x, pose.y)
 
         def to_px(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             return base_x + (cos_t * x - sin_t * y) * inv, base_y + (sin_t * x + cos_t * y) * inv
