@@ -298,3 +298,17 @@ def test_mode_status_codes_match_guidance_status_t() -> None:
 def test_bad_config_is_refused(changes: dict[str, float]) -> None:
     with pytest.raises(ValueError, match=r"GuidanceConfig|turn_exit"):
         GuidanceConfig(**changes)  # type: ignore[arg-type]
+
+
+def test_chamfered_corner_is_driven_through_close_to_the_path() -> None:
+    # what the planner makes of a 90° maze corner: two 45° bends around a short diagonal
+    path = [Pose2D(0.0, 0.0), Pose2D(1.0, 0.0), Pose2D(1.15, 0.15), Pose2D(1.15, 1.0, math.pi / 2)]
+    run = drive(path, Pose2D(0.0, 0.0, 0.0))
+    assert run.state.mode is Mode.REACHED
+    assert Mode.TURNING not in run.modes, "45° bends are driven, not turned in place"
+    moving = [c.vx for p, c in zip(run.poses, run.cmds, strict=True) if p.x > 0.9 and p.y < 0.3]
+    assert min(moving) >= CFG.corner_speed_m_s - 1e-9, "no crawl at the bends"
+    for p in run.poses:  # close to the polyline: inside the first leg, the diagonal or the last
+        legs = (abs(p.y), abs(p.y - (p.x - 1.0)) / math.sqrt(2.0), abs(p.x - 1.15))
+        assert min(legs) < 0.04  # well inside the C-space margin (inflation less radius)
+    assert_limits(run)
