@@ -8,8 +8,6 @@ generator whose state the caller owns, so a run is the same for the same seed.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numba
 import numpy as np
 import numpy.typing as npt
@@ -151,21 +149,3 @@ def rmhc_search(
                 sth *= 0.5
                 in_a_row = 0
     return best_x, best_y, best_t, best, evaluated
-
-
-@dataclass(frozen=True)
-class SearchResult:
-    """Outcome of one RMHC search.
-
-    Attributes:
-        x_px, y_px: Best position, map pixels.
-        theta_rad: Best heading, rad.
-        score: Its scan-to-map score (lower is better).
-        evaluated: Number of poses scored.
-    """
-
-    x_px: float
-    y_px: float
-    theta_rad: float
-    score: int
-    evaluated: int
