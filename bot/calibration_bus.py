@@ -78,10 +78,14 @@ class BusSquareDriver:
 
     # -- what the bot reports --------------------------------------------------------------
     def _on_odometry(self, msg: Any) -> None:
-        self._odometry = Pose2D(float(msg.x), float(msg.y), float(msg.theta))
+        from botlab.codec import pose_from_lcm
+
+        self._odometry = pose_from_lcm(msg)
 
     def _on_truth(self, msg: Any) -> None:
-        self._truth = Pose2D(float(msg.x), float(msg.y), float(msg.theta))
+        from botlab.codec import pose_from_lcm
+
+        self._truth = pose_from_lcm(msg)
 
     def _on_status(self, msg: Any) -> None:
         with self._lock:
@@ -182,7 +186,7 @@ class BusSquareDriver:
 
 def relative_xy(origin: Pose2D, pose: Pose2D) -> tuple[float, float]:
     """(x, y) of `pose` in the frame of `origin`, m."""
-    rel = origin.inverse().compose(pose)
+    rel = pose.relative_to(origin)
     return rel.x, rel.y
 
 
