@@ -3,24 +3,23 @@
 from __future__ import annotations
 
 import math
-import sys
 from collections.abc import Iterator
 
 import pytest
 from fastapi.testclient import TestClient
 from server_helpers import wait_for
 
+from bot.node import sim_command
 from server.app import create_app
 from server.config import NodeSpec, Settings
 
 
 @pytest.fixture
 def bot_client(lcm_url: str) -> Iterator[TestClient]:
-    sim = [sys.executable, "-m", "botlab.cli", "sim", "--world", "square", "--seed", "1"]
     settings = Settings(
         lcm_url=lcm_url,
         viser_enabled=False,
-        nodes=[NodeSpec(name="bot", command=[*sim, "--lcm-url", lcm_url])],
+        nodes=[NodeSpec(name="bot", command=sim_command(world="square", seed=1, lcm_url=lcm_url))],
     )
     with TestClient(create_app(settings)) as client:
         yield client
