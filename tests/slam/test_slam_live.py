@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import argparse
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 
+from bot.node import sim_command
 from bot.world import load_world
 from botlab import channels
 from botlab.bus import Bus
@@ -28,9 +28,11 @@ WALL_S = 15.0
 def test_node_keeps_up_with_the_fake_bot_at_speed_4(lcm_url: str) -> None:
     world = load_world("maze")
     start = world.start
-    command = [sys.executable, "-m", "botlab.cli", "sim", "--world", "maze", "--speed", "4"]
+    command = sim_command(
+        world="maze", speed=4.0, seed=1, lcm_url=lcm_url, extra_args=["--duration", "120"]
+    )
     sim = subprocess.Popen(
-        [*command, "--seed", "1", "--lcm-url", lcm_url, "--duration", "120"],
+        command,
         cwd=ROOT,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
