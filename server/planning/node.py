@@ -55,8 +55,8 @@ class PlannerNode:
     bus: Bus
     session: PlannerSession = field(default_factory=PlannerSession)
     use_odometry: bool = True
-    published_paths: int = 0
-    published_statuses: int = 0
+    answers: int = 0
+    """Answers published, each one CONTROLLER_PATH and one PLANNER_STATUS."""
     cspace_ms: float = 0.0
     _lock: threading.Lock = field(default_factory=threading.Lock)
 
@@ -101,8 +101,7 @@ class PlannerNode:
         status = replace(out.status, plan_time_ms=plan_ms)
         self.bus.publish(CONTROLLER_PATH, path_to_lcm(out.path, status.t))
         self.bus.publish(PLANNER_STATUS, planner_status_to_lcm(status))
-        self.published_paths += 1
-        self.published_statuses += 1
+        self.answers += 1
         log.info(
             "planner %s: %s (plan %.1f ms, last C-space %.1f ms)",
             status.result.name,
