@@ -50,6 +50,9 @@ ACTIVE_MODES = frozenset(
 
 EventKind = Literal["reached", "replan", "stuck", "failed"]
 
+_ANGLE_EPS = 1e-6
+"""Grid paths turn by exact multiples of 45°: round-off must not make some of them corners."""
+
 
 @dataclass(frozen=True)
 class GuidanceEvent:
@@ -322,7 +325,7 @@ def is_sharp(path: tuple[Pose2D, ...], k: int, cfg: GuidanceConfig) -> bool:
         return False
     a, b, c = path[k - 1], path[k], path[k + 1]
     turn = wrap_angle(math.atan2(c.y - b.y, c.x - b.x) - math.atan2(b.y - a.y, b.x - a.x))
-    return abs(turn) > cfg.turn_in_place_angle_rad
+    return abs(turn) > cfg.turn_in_place_angle_rad + _ANGLE_EPS
 
 
 def _advance_segment(state: GuidanceState, p: tuple[float, float], cfg: GuidanceConfig) -> int:
@@ -386,7 +389,7 @@ def _locate(state: GuidanceState, pose: Pose2D, cfg: GuidanceConfig) -> _Track:
         turn = turn_angle(path, k)
         if k == len(path) - 1:
             cap = min(cap, math.sqrt(2.0 * brake * walked), cfg.approach_gain_per_s * walked)
-        elif turn > cfg.turn_in_place_angle_rad:
+        elif turn > cfg.turn_in_place_angle_rad + _ANGLE_EPS:
             d = max(walked - cfg.corner_reach_m, 0.0)
             v_end = cfg.corner_speed_m_s
             cap = min(
