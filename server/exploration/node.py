@@ -14,11 +14,9 @@ from __future__ import annotations
 
 import argparse
 import logging
-import signal
 import threading
 import time
 from dataclasses import dataclass, field, replace
-from typing import Any
 
 from botlab.bus import Bus
 from botlab.channels import (
@@ -34,6 +32,7 @@ from botlab.channels import (
     SLAM_POSE,
 )
 from botlab.codec import grid_from_lcm, path_to_lcm, pose_from_lcm, pose_to_lcm, s_to_us
+from botlab.nodes import stop_on_signals
 from botlab.types import OccupancyGrid, Pose2D
 from lcmtypes import (
     exploration_cmd_t,
@@ -218,15 +217,9 @@ def run(args: argparse.Namespace) -> int:
         return 2
     cfg = ExplorerConfig(planner=planner)
     node = ExplorerNode(Bus(args.lcm_url), cfg, status_hz=args.status_hz)
-    stop = threading.Event()
-
-    def _stop(*_: Any) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGTERM, _stop)
-    signal.signal(signal.SIGINT, _stop)
     log.info("explorer node on %s", args.lcm_url)
-    node.spin(stop)
+    with stop_on_signals() as stop:
+        node.spin(stop)
     return 0
 
 

@@ -20,11 +20,9 @@ from __future__ import annotations
 import argparse
 import logging
 import math
-import signal
 import threading
 import time
 from dataclasses import dataclass, field, replace
-from typing import Any
 
 from botlab.bus import Bus
 from botlab.channels import (
@@ -45,6 +43,7 @@ from botlab.codec import (
     twist_to_lcm,
     us_to_s,
 )
+from botlab.nodes import stop_on_signals
 from botlab.types import Pose2D, Twist2D
 from lcmtypes import guidance_status_t, path2D_t, planner_request_t, planner_status_t, pose2D_t
 from server.guidance.config import GuidanceConfig
@@ -333,15 +332,9 @@ def run(args: argparse.Namespace) -> int:
         status_hz=args.status_hz,
         use_odometry=not args.no_odometry,
     )
-    stop = threading.Event()
-
-    def _stop(*_: Any) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGTERM, _stop)
-    signal.signal(signal.SIGINT, _stop)
     log.info("guidance node on %s", args.lcm_url)
-    node.spin(stop)
+    with stop_on_signals() as stop:
+        node.spin(stop)
     node.bus.publish(MBOT_VEL_CMD, twist_to_lcm(Twist2D()))
     return 0
 
