@@ -21,9 +21,10 @@ class PlannerConfig:
             ``[free_threshold, occupied_threshold]`` are unknown.
         robot_radius_m: The MaeBot's radius, m (its body is about 0.11 m across).
         inflation_radius_m: Walls are grown by a disc of this radius, m: cells whose centre lies
-            within this distance of a wall cell's centre are C-space obstacles. A little more than
-            the robot radius for SLAM and tracking error; the sim maze's 0.4-0.5 m corridors keep a
-            0.2-0.3 m free lane at 0.09 m.
+            within this distance of a wall cell's centre are C-space obstacles. The robot radius
+            (0.055 m) plus 6.5 cm for SLAM and tracking error (at 0.09 m, 3.5 cm: the
+            autonomy runs touched walls where optimistic plans through unknown space ran along
+            the C-space boundary); the sim maze's 0.45 m corridors keep a 0.2 m free lane.
         unknown_as_free: True (optimistic, the default): unknown cells are traversable and the
             path is replanned as the map fills in. False: unknown cells are blocked (not grown).
         clearance_distance_m: Keep-away zone: cells closer than this to a wall (centre to wall
@@ -55,7 +56,7 @@ class PlannerConfig:
     occupied_threshold: int = 8
     free_threshold: int = 0
     robot_radius_m: float = 0.055
-    inflation_radius_m: float = 0.09
+    inflation_radius_m: float = 0.12
     unknown_as_free: bool = True
     clearance_distance_m: float = 0.2
     clearance_weight: float = 1.0
