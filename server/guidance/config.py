@@ -16,7 +16,11 @@ class GuidanceConfig:
         max_reverse_speed_m_s: Reverse speed used when backing off in a recovery, m/s.
         max_angular_speed_rad_s: Turn rate limit, rad/s.
         min_angular_speed_rad_s: Slowest turn rate while turning in place, rad/s.
-        max_accel_m_s2: Forward acceleration and braking limit of the command, m/s².
+        max_accel_m_s2: Forward acceleration limit of the command (and the rate the braking
+            profiles plan with), m/s².
+        max_brake_m_s2: How fast the command may slow down, m/s²: faster than it speeds up, so
+            a new path that leaves at an angle (a goal switch, a replan around a wall the map
+            just showed) is not met by sliding on along the old heading.
         max_angular_accel_rad_s2: Angular acceleration limit of the command, rad/s².
         lookahead_min_m: Pure-pursuit lookahead at standstill, m.
         lookahead_time_s: Lookahead grows by speed × this, s.
@@ -27,6 +31,13 @@ class GuidanceConfig:
             place (at a corner, or when a new path starts off to the side), rad.
         bend_angle_rad: The lookahead point stops at path vertices that turn more than this (the
             robot does not cut the inside of the bend) and the robot slows for them, rad.
+        new_path_turn_rad: A new path whose lookahead point lies more than this off the heading
+            is joined by stopping and turning in place (a lower bar than
+            `heading_error_turn_rad`): arcing onto it at speed runs wide of it, and a new path
+            often turns away from a wall the map has just shown, rad.
+        slow_heading_error_rad: Above this heading error to the lookahead point the speed
+            falls linearly, to `corner_speed_m_s` at `heading_error_turn_rad`: pure pursuit's
+            arc onto a path that leaves at an angle runs wide at speed, rad.
         turn_exit_angle_rad: Turning in place ends when the heading error falls below this, rad.
         turn_gain_per_s: Turn rate per radian of heading error when turning in place, 1/s.
         corner_reach_m: A corner vertex counts as passed within this distance, m.
@@ -58,12 +69,15 @@ class GuidanceConfig:
     max_angular_speed_rad_s: float = 1.8
     min_angular_speed_rad_s: float = 0.15
     max_accel_m_s2: float = 0.8
+    max_brake_m_s2: float = 2.0
     max_angular_accel_rad_s2: float = 6.0
     lookahead_min_m: float = 0.12
     lookahead_time_s: float = 0.6
     lookahead_max_m: float = 0.35
     turn_in_place_angle_rad: float = math.radians(45.0)
     heading_error_turn_rad: float = math.radians(60.0)
+    new_path_turn_rad: float = math.radians(25.0)
+    slow_heading_error_rad: float = math.radians(15.0)
     turn_exit_angle_rad: float = math.radians(10.0)
     bend_angle_rad: float = math.radians(10.0)
     turn_gain_per_s: float = 4.0
@@ -91,6 +105,7 @@ class GuidanceConfig:
             "max_speed_m_s",
             "max_angular_speed_rad_s",
             "max_accel_m_s2",
+            "max_brake_m_s2",
             "max_angular_accel_rad_s2",
             "lookahead_min_m",
             "goal_tolerance_m",
@@ -108,5 +123,11 @@ class GuidanceConfig:
             raise ValueError("need 0 < turn_exit_angle_rad < turn_in_place_angle_rad < pi")
         if not self.turn_exit_angle_rad < self.heading_error_turn_rad < math.pi:
             raise ValueError("need turn_exit_angle_rad < heading_error_turn_rad < pi")
+        if not self.turn_exit_angle_rad <= self.new_path_turn_rad <= self.heading_error_turn_rad:
+            raise ValueError(
+                "need turn_exit_angle_rad <= new_path_turn_rad <= heading_error_turn_rad"
+            )
+        if not 0.0 <= self.slow_heading_error_rad < self.heading_error_turn_rad:
+            raise ValueError("need 0 <= slow_heading_error_rad < heading_error_turn_rad")
         if self.lookahead_max_m < self.lookahead_min_m:
             raise ValueError("GuidanceConfig.lookahead_max_m must be >= lookahead_min_m")

@@ -129,6 +129,8 @@ class GuidanceState:
         last_replan_s: Time of the last replan request, s.
         cross_track_m: Distance from the path at the last step, m.
         distance_to_goal_m: Straight-line distance to the goal at the last step, m.
+        joining: A new path has just come and the robot has not yet set off along it (it turns in
+            place onto it above `new_path_turn_rad`).
         message: Human-readable state.
     """
 
@@ -146,6 +148,7 @@ class GuidanceState:
     last_replan_s: float = -math.inf
     cross_track_m: float = 0.0
     distance_to_goal_m: float = 0.0
+    joining: bool = False
     message: str = "idle"
 
     @property
@@ -241,6 +244,7 @@ def accept_path(
             state,
             path=cleaned,
             segment=0,
+            joining=True,
             resume_mode=mode,
             replan_requests=state.replan_requests if same_goal else 0,
             recoveries=state.recoveries if same_goal else 0,
@@ -251,6 +255,7 @@ def accept_path(
         mode=mode,
         path=cleaned,
         segment=0,
+        joining=True,
         recovery=state.recovery if keep_recovery else None,
         progress_pose=pose,
         progress_s=now_s,
@@ -527,11 +532,12 @@ def _drive(
         return _align(state, pose, goal, cfg, now_s, events)
     error = _heading_to(pose, track.lookahead)
     turning = state.mode is Mode.TURNING
-    limit = cfg.turn_exit_angle_rad if turning else cfg.heading_error_turn_rad
+    limit = cfg.new_path_turn_rad if state.joining else cfg.heading_error_turn_rad
+    limit = cfg.turn_exit_angle_rad if turning else limit
     if abs(error) > limit:
-        new = replace(state, mode=Mode.TURNING, message="turning in place")
+        new = replace(state, mode=Mode.TURNING, joining=False, message="turning in place")
         return new, Twist2D(0.0, _turn_rate(error, cfg), now_s)
-    state = replace(state, mode=Mode.FOLLOWING, message="following")
+    state = replace(state, mode=Mode.FOLLOWING, joining=False, message="following")
     return state, _pursue(pose, track, error, cfg, now_s)
 
 
@@ -554,11 +560,21 @@ def _pursue(
 ) -> Twist2D:
     look_m = max(math.hypot(track.lookahead[0] - pose.x, track.lookahead[1] - pose.y), 1e-3)
     curvature = 2.0 * math.sin(error) / look_m
-    speed = track.speed_cap_m_s
+    speed = min(track.speed_cap_m_s, _heading_speed_cap(error, cfg))
     if abs(curvature) > 1e-9:
         speed = min(speed, cfg.max_angular_speed_rad_s / abs(curvature))
     speed = max(speed, cfg.min_speed_m_s)
     return Twist2D(speed, speed * curvature, now_s)
+
+
+def _heading_speed_cap(error_rad: float, cfg: GuidanceConfig) -> float:
+    """Speed limit for a heading error to the lookahead point, m/s: full up to
+    `slow_heading_error_rad`, falling linearly to the corner speed at the turn-in-place error."""
+    excess = abs(error_rad) - cfg.slow_heading_error_rad
+    if excess <= 0.0:
+        return cfg.max_speed_m_s
+    share = max(1.0 - excess / (cfg.heading_error_turn_rad - cfg.slow_heading_error_rad), 0.0)
+    return max(cfg.max_speed_m_s * share, cfg.corner_speed_m_s)
 
 
 def _align(
@@ -580,10 +596,15 @@ def _align(
 def _limit(
     desired: Twist2D, last: Twist2D, cfg: GuidanceConfig, dt_s: float, now_s: float
 ) -> Twist2D:
-    """Clamp the command to the speed limits and the step to the acceleration limits."""
+    """Clamp the command to the speed limits and the step to the acceleration (speeding up) and
+    braking (slowing down) limits."""
     vx = min(max(desired.vx, -cfg.max_reverse_speed_m_s), cfg.max_speed_m_s)
     wz = min(max(desired.wz, -cfg.max_angular_speed_rad_s), cfg.max_angular_speed_rad_s)
     dv, dw = cfg.max_accel_m_s2 * dt_s, cfg.max_angular_accel_rad_s2 * dt_s
-    vx = min(max(vx, last.vx - dv), last.vx + dv)
+    brake = max(cfg.max_brake_m_s2, cfg.max_accel_m_s2) * dt_s
+    # slowing towards zero may use the braking limit; speeding up (either way) the acceleration
+    lo = max(last.vx - brake, min(0.0, last.vx - dv)) if last.vx > 0.0 else last.vx - dv
+    hi = min(last.vx + brake, max(0.0, last.vx + dv)) if last.vx < 0.0 else last.vx + dv
+    vx = min(max(vx, lo), hi)
     wz = min(max(wz, last.wz - dw), last.wz + dw)
     return Twist2D(vx, wz, now_s)

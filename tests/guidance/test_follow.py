@@ -80,7 +80,9 @@ def assert_limits(run: Run, cfg: GuidanceConfig = CFG) -> None:
         assert -cfg.max_reverse_speed_m_s - eps <= cmd.vx <= cfg.max_speed_m_s + eps
         assert abs(cmd.wz) <= cfg.max_angular_speed_rad_s + eps
         if cmd.vx != 0.0 or prev.vx != 0.0:
-            assert abs(cmd.vx - prev.vx) <= cfg.max_accel_m_s2 * DT_S + 1e-6 or cmd.vx == 0.0
+            slowing = abs(cmd.vx) < abs(prev.vx) and cmd.vx * prev.vx >= 0.0
+            rate = max(cfg.max_brake_m_s2, cfg.max_accel_m_s2) if slowing else cfg.max_accel_m_s2
+            assert abs(cmd.vx - prev.vx) <= rate * DT_S + 1e-6 or cmd.vx == 0.0
         prev = cmd
 
 
@@ -293,10 +295,13 @@ def test_mode_status_codes_match_guidance_status_t() -> None:
         {"turn_exit_angle_rad": 1.0},
         {"lookahead_max_m": 0.01},
         {"stale_pose_timeout_s": -1.0},
+        {"max_brake_m_s2": 0.0},
+        {"new_path_turn_rad": 2.0},
+        {"slow_heading_error_rad": 2.0},
     ],
 )
 def test_bad_config_is_refused(changes: dict[str, float]) -> None:
-    with pytest.raises(ValueError, match=r"GuidanceConfig|turn_exit"):
+    with pytest.raises(ValueError, match=r"GuidanceConfig|turn_exit|heading_error_turn"):
         GuidanceConfig(**changes)  # type: ignore[arg-type]
 
 
@@ -312,3 +317,46 @@ def test_chamfered_corner_is_driven_through_close_to_the_path() -> None:
         legs = (abs(p.y), abs(p.y - (p.x - 1.0)) / math.sqrt(2.0), abs(p.x - 1.15))
         assert min(legs) < 0.04  # well inside the C-space margin (inflation less radius)
     assert_limits(run)
+
+
+def _switch_paths(angle_rad: float) -> tuple[float, Run]:
+    """Drive +x at full speed, then get a new path from the robot's pose leaving at
+    `angle_rad`: how far the robot runs wide of the new path (on the far side of its turn), m."""
+    bot = Unicycle(Pose2D(0.0, 0.0, 0.0))
+    run = Run()
+    new: tuple[Pose2D, ...] | None = (Pose2D(0.0, 0.0), Pose2D(5.0, 0.0))
+    start, wide, t = Pose2D(0.0, 0.0), 0.0, 0.0
+    for i in range(200):
+        if i == 40:  # 2 s: at full speed
+            start = bot.pose
+            end = Pose2D(start.x + 2.0 * math.cos(angle_rad), start.y + 2.0 * math.sin(angle_rad))
+            new = (start, end)
+        run.state, out = step(run.state, GuidanceInputs(bot.pose, new), CFG, t)
+        new = None
+        run.cmds.append(out.cmd)
+        run.modes.append(run.state.mode)
+        bot.advance(out.cmd, DT_S)
+        t += DT_S
+        if i >= 40:
+            dx, dy = bot.pose.x - start.x, bot.pose.y - start.y
+            wide = max(wide, dx * math.sin(angle_rad) - dy * math.cos(angle_rad))
+    return wide, run
+
+
+@pytest.mark.parametrize("angle_deg", [30.0, 50.0, 90.0, 135.0])
+def test_a_new_path_at_an_angle_is_joined_without_running_wide(angle_deg: float) -> None:
+    # a goal switch or a replan around a wall the map has just shown: the new path leaves the
+    # robot's heading at an angle; the robot must not slide on along its old heading (pure
+    # pursuit's arc at full speed ran 11 cm wide at 50°), well inside the C-space margin
+    wide, run = _switch_paths(math.radians(angle_deg))
+    assert run.cmds[39].vx == pytest.approx(CFG.max_speed_m_s)
+    assert wide < 0.045
+    assert Mode.TURNING in run.modes[40:]
+    assert_limits(run)
+
+
+def test_a_new_path_nearly_straight_ahead_is_driven_on_without_stopping() -> None:
+    wide, run = _switch_paths(math.radians(10.0))
+    assert Mode.TURNING not in run.modes
+    assert min(c.vx for c in run.cmds[40:60]) > 0.5 * CFG.max_speed_m_s
+    assert wide < 0.03
