@@ -127,16 +127,12 @@ class BusSquareDriver:
             CalibrationError: when the bot aborts it or does not finish in time.
         """
         from botlab import channels as ch
-        from lcmtypes import motion_cmd_t, motion_status_t
+        from botlab.codec import motion_cmd_to_lcm
+        from lcmtypes import motion_status_t
 
         self._next_id += 1
         cmd_id = self._next_id
-        msg = motion_cmd_t()
-        msg.id, msg.kind, msg.speed = cmd_id, kind, speed
-        if kind == motion_cmd_t.FORWARD:
-            msg.distance_m = amount
-        else:
-            msg.angle_rad = amount
+        msg = motion_cmd_to_lcm(cmd_id, kind, amount, speed=speed)
         # Resent only until the bot shows the id: a resend would restart the motion.
         self._send_until(ch.MOTION_CMD, msg, lambda: cmd_id in self._status, f"motion {cmd_id}")
         deadline = time.monotonic() + self.timeout_s

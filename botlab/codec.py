@@ -5,7 +5,15 @@ from __future__ import annotations
 import numpy as np
 
 from botlab.types import LidarScan, OccupancyGrid, PlanCode, PlannerStatus, Pose2D, Twist2D
-from lcmtypes import lidar_t, occupancy_grid_t, path2D_t, planner_status_t, pose2D_t, twist2D_t
+from lcmtypes import (
+    lidar_t,
+    motion_cmd_t,
+    occupancy_grid_t,
+    path2D_t,
+    planner_status_t,
+    pose2D_t,
+    twist2D_t,
+)
 
 US_PER_S = 1_000_000
 
@@ -128,3 +136,22 @@ def planner_status_from_lcm(msg: planner_status_t) -> PlannerStatus:
         message=str(msg.message),
         t=us_to_s(msg.utime),
     )
+
+
+def motion_cmd_to_lcm(
+    command_id: int,
+    kind: int,
+    amount: float = 0.0,
+    *,
+    speed: float = 0.0,
+    tolerance: float = 0.0,
+    t_s: float = 0.0,
+) -> motion_cmd_t:
+    """A MOTION_CMD: `amount` is metres for FORWARD, radians for TURN, unused for STOP."""
+    msg = motion_cmd_t()
+    msg.utime = s_to_us(t_s)
+    msg.id, msg.kind = command_id, kind
+    msg.distance_m = float(amount) if kind == motion_cmd_t.FORWARD else 0.0
+    msg.angle_rad = float(amount) if kind == motion_cmd_t.TURN else 0.0
+    msg.speed, msg.tolerance = abs(float(speed)), abs(float(tolerance))
+    return msg

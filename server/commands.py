@@ -16,7 +16,7 @@ from typing import Any
 
 from botlab import channels as ch
 from botlab.bus import Bus
-from botlab.codec import path_to_lcm, pose_to_lcm, s_to_us, twist_to_lcm
+from botlab.codec import motion_cmd_to_lcm, path_to_lcm, pose_to_lcm, s_to_us, twist_to_lcm
 from botlab.types import Pose2D, Twist2D
 from lcmtypes import (
     exploration_cmd_t,
@@ -237,25 +237,24 @@ class Commands:
         if (forward_m is None) == (turn_rad is None):
             raise CommandError("give exactly one of forward_m and turn_rad")
         _check_finite(forward_m=forward_m, turn_rad=turn_rad, speed=speed, tolerance=tolerance)
-        msg = motion_cmd_t()
-        msg.utime = _now_us()
-        msg.id = next(self._motion_ids)
-        msg.kind = motion_cmd_t.FORWARD if forward_m is not None else motion_cmd_t.TURN
-        msg.distance_m = float(forward_m or 0.0)
-        msg.angle_rad = float(turn_rad or 0.0)
-        msg.speed = abs(float(speed))
-        msg.tolerance = abs(float(tolerance))
+        kind = motion_cmd_t.FORWARD if forward_m is not None else motion_cmd_t.TURN
+        amount = forward_m if forward_m is not None else turn_rad
+        msg = motion_cmd_to_lcm(
+            next(self._motion_ids),
+            kind,
+            float(amount or 0.0),
+            speed=speed,
+            tolerance=tolerance,
+            t_s=time.time(),
+        )
         self.bus.publish(ch.MOTION_CMD, msg)
         return int(msg.id)
 
     def stop(self) -> None:
         """Everything stops: zero velocity, STOP motion, goal and missions cancelled."""
         self.velocity(0.0, 0.0)
-        msg = motion_cmd_t()
-        msg.utime = _now_us()
-        msg.id = next(self._motion_ids)
-        msg.kind = motion_cmd_t.STOP
-        self.bus.publish(ch.MOTION_CMD, msg)
+        stop = motion_cmd_to_lcm(next(self._motion_ids), motion_cmd_t.STOP, t_s=time.time())
+        self.bus.publish(ch.MOTION_CMD, stop)
         self.execute(self.missions.cancel_all(time.time()))
         self.cancel_goal()
 

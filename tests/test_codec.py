@@ -5,12 +5,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
 from botlab import codec
 from botlab.types import LidarScan, OccupancyGrid, Pose2D, Twist2D, wrap_angle
-from lcmtypes import lidar_t, occupancy_grid_t, pose2D_t
+from lcmtypes import lidar_t, motion_cmd_t, occupancy_grid_t, pose2D_t
 
 finite = st.floats(-1e3, 1e3, width=32)
 
@@ -75,3 +76,16 @@ def test_planner_status_round_trip() -> None:
     assert back == status
     assert int(PlanCode.NO_MAP) == planner_status_t.NO_MAP
     assert int(PlanCode.GOAL_OUTSIDE_MAP) == planner_status_t.GOAL_OUTSIDE_MAP
+
+
+def test_motion_cmd_carries_the_amount_in_its_kinds_field() -> None:
+    fwd = motion_cmd_t.decode(
+        codec.motion_cmd_to_lcm(7, motion_cmd_t.FORWARD, -0.5, speed=-0.2, t_s=2.0).encode()
+    )
+    assert (fwd.id, fwd.distance_m, fwd.angle_rad, fwd.utime) == (7, -0.5, 0.0, 2_000_000)
+    assert fwd.speed == pytest.approx(0.2)
+    turn = codec.motion_cmd_to_lcm(8, motion_cmd_t.TURN, 1.5, tolerance=-0.01)
+    assert (turn.distance_m, turn.angle_rad) == (0.0, 1.5)
+    assert turn.tolerance == pytest.approx(0.01)
+    stop = codec.motion_cmd_to_lcm(9, motion_cmd_t.STOP, 3.0)
+    assert (stop.kind, stop.distance_m, stop.angle_rad) == (motion_cmd_t.STOP, 0.0, 0.0)
