@@ -213,10 +213,6 @@ class GroundState:
                     return source, pose  # type: ignore[return-value]
             return None
 
-    def latest_pose(self, source: PoseSource) -> Pose2D | None:
-        with self.lock:
-            return self.poses.get(source)
-
     def trajectory(self, source: PoseSource) -> list[TrajectoryPoint]:
         """A copy of the kept points `(t, x, y, theta)` of one source."""
         with self.lock:
@@ -225,10 +221,6 @@ class GroundState:
     def map_layer(self) -> MapLayerState | None:
         with self.lock:
             return self.map
-
-    def cspace_layer(self) -> MapLayerState | None:
-        with self.lock:
-            return self.cspace
 
     def occupancy_grid(self) -> OccupancyGrid | None:
         """The current SLAM map as a `botlab.types.OccupancyGrid`."""
@@ -250,10 +242,6 @@ class GroundState:
     def current_goal(self) -> Pose2D | None:
         with self.lock:
             return self.goal
-
-    def wheel_samples(self) -> list[WheelSample]:
-        with self.lock:
-            return list(self.wheels)
 
 
 def _next_layer(

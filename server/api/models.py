@@ -15,13 +15,6 @@ class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
-class PosePublic(BaseModel):
-    x: float
-    y: float
-    theta: float
-    t: float
-
-
 class GoalCreate(Strict):
     """A goal in the map frame."""
 
