@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint typecheck pytest chromium venv bench lcmgen clean
+.PHONY: demo test lint typecheck pytest chromium venv bench generate clean
 
 venv: $(STAMP)
 
@@ -40,9 +40,11 @@ test: lint typecheck pytest
 bench: venv
 	for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
-lcmgen: venv
+# Everything generated from lcmtypes/defs/*.lcm (tests fail while any of it is stale).
+generate: venv
 	rm -f lcmtypes/*_t.py lcmtypes/__init__.py
 	$(BIN)/lcm-gen -p --ppath . lcmtypes/defs/*.lcm
+	$(BIN)/python -m botlab.gen_codes
 
 clean:
 	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache artifacts

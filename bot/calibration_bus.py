@@ -128,11 +128,13 @@ class BusSquareDriver:
         """
         from botlab import channels as ch
         from botlab.codec import motion_cmd_to_lcm
+        from botlab.codes import MotionKind
+        from botlab.messages import MotionCommand
         from lcmtypes import motion_status_t
 
         self._next_id += 1
         cmd_id = self._next_id
-        msg = motion_cmd_to_lcm(cmd_id, kind, amount, speed=speed)
+        msg = motion_cmd_to_lcm(MotionCommand.of(MotionKind(kind), amount, speed=speed, id=cmd_id))
         # Resent only until the bot shows the id: a resend would restart the motion.
         self._send_until(ch.MOTION_CMD, msg, lambda: cmd_id in self._status, f"motion {cmd_id}")
         deadline = time.monotonic() + self.timeout_s

@@ -26,8 +26,8 @@ from bot.calibration import (
     calibrate,
     umbmark_errors,
 )
-from bot.records import MotionState
 from bot.sim.fakebot import FakeBot
+from botlab.codes import MotionState
 from botlab.types import Pose2D
 
 

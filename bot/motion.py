@@ -15,7 +15,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from bot.records import MotionKind, MotionState, MotionStatus
+from botlab.codes import MotionKind, MotionState
+from botlab.messages import MotionCommand, MotionStatus
 from botlab.types import Pose2D, wrap_angle
 
 DEFAULT_DISTANCE_TOLERANCE_M = 0.05
@@ -75,25 +76,6 @@ class MotionConfig:
     rest_speed_m_s: float = 0.01
     rest_rate_rad_s: float = 0.05
     timeout_s: float = 60.0
-
-
-@dataclass(frozen=True)
-class MotionCommand:
-    """A motion command (MOTION_CMD).
-
-    Attributes:
-        kind: STOP, FORWARD or TURN.
-        amount: Signed distance (m) for FORWARD, signed angle (rad, CCW) for TURN.
-        speed: Cruise speed, m/s or rad/s (magnitude; 0 = default).
-        tolerance: Completion tolerance, m or rad (0 = default 5 cm / 1°).
-        id: Echoed in the status.
-    """
-
-    kind: MotionKind
-    amount: float = 0.0
-    speed: float = 0.0
-    tolerance: float = 0.0
-    id: int = 0
 
 
 def _toward(current: float, target: float, max_step: float) -> float:

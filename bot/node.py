@@ -27,38 +27,23 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
-from bot.motion import MotionCommand
-from bot.pid import PidGains, WheelGains
-from bot.records import (
-    EncoderReading,
-    ImuReading,
-    MotionKind,
-    MotionStatus,
-    OdometryStatus,
-    WheelTelemetry,
-)
 from bot.sim.fakebot import FakeBot, SimConfig, SimOutput
 from bot.world import load_world
 from botlab import channels as ch
+from botlab import codec
 from botlab.bus import Bus
-from botlab.codec import pose_from_lcm, pose_to_lcm, s_to_us, scan_to_lcm, twist_to_lcm
-from botlab.types import Pose2D
-from lcmtypes import (
-    mbot_encoders_t,
-    mbot_imu_t,
-    mbot_motor_pwm_t,
-    mbot_motor_vel_t,
-    motion_cmd_t,
-    motion_status_t,
-    odometry_config_t,
-    odometry_status_t,
-    pid_gains_t,
-    pose2D_t,
-    sim_status_t,
-    timestamp_t,
-    twist2D_t,
-    wheel_telemetry_t,
+from botlab.messages import (
+    BotTime,
+    MotionCommand,
+    MotorPwm,
+    MotorVelocities,
+    OdometryCalibration,
+    PidGains,
+    SimStatus,
+    WheelGains,
+    WheelTelemetry,
 )
+from botlab.types import Pose2D, Twist2D
 
 log = logging.getLogger(__name__)
 
@@ -111,111 +96,32 @@ def _finite(*values: float) -> None:
         raise ValueError(f"non-finite value in command: {values}")
 
 
-# -- message builders (one per type) ----------------------------------------------------------
-def encoders_to_lcm(enc: EncoderReading) -> mbot_encoders_t:
-    msg = mbot_encoders_t()
-    msg.utime = s_to_us(enc.t)
-    msg.ticks = [enc.ticks_left, enc.ticks_right, 0]
-    msg.delta_ticks = [enc.delta_left, enc.delta_right, 0]
-    msg.delta_time = s_to_us(enc.dt_s)
-    return msg
-
-
-def imu_to_lcm(imu: ImuReading) -> mbot_imu_t:
-    msg = mbot_imu_t()
-    msg.utime = s_to_us(imu.t)
-    msg.gyro = [0.0, 0.0, imu.gyro_z_rad_s]
-    msg.accel = list(imu.accel_m_s2)
-    msg.mag = [0.0, 0.0, 0.0]
-    msg.angles_rpy = [0.0, 0.0, imu.yaw_rad]
-    half = 0.5 * imu.yaw_rad
-    msg.angles_quat = [math.cos(half), 0.0, 0.0, math.sin(half)]
-    msg.temp = imu.temp_c
-    return msg
-
-
-def motor_vel_to_lcm(tel: WheelTelemetry, wheel_radius_m: float) -> mbot_motor_vel_t:
+def motor_velocities(tel: WheelTelemetry, wheel_radius_m: float) -> MotorVelocities:
     """Measured wheel speeds, rad/s, MBot signs (forward: left +, right −)."""
-    msg = mbot_motor_vel_t()
-    msg.utime = s_to_us(tel.t)
     left, right = tel.measured_m_s
-    msg.velocity = [left / wheel_radius_m, -right / wheel_radius_m, 0.0]
-    return msg
+    return MotorVelocities(tel.t, left / wheel_radius_m, -right / wheel_radius_m)
 
 
-def motor_pwm_to_lcm(tel: WheelTelemetry) -> mbot_motor_pwm_t:
+def motor_pwm(tel: WheelTelemetry) -> MotorPwm:
     """Applied duties, MBot raw signs (forward: left +, right −)."""
-    msg = mbot_motor_pwm_t()
-    msg.utime = s_to_us(tel.t)
-    msg.pwm = [tel.duty[0], -tel.duty[1], 0.0]
-    return msg
+    return MotorPwm(tel.t, tel.duty[0], -tel.duty[1])
 
 
-def telemetry_to_lcm(tel: WheelTelemetry) -> wheel_telemetry_t:
-    msg = wheel_telemetry_t()
-    msg.utime = s_to_us(tel.t)
-    msg.setpoint_m_s = list(tel.setpoint_m_s)
-    msg.measured_m_s = list(tel.measured_m_s)
-    msg.command = list(tel.duty)
-    msg.integrator = list(tel.integrator)
-    return msg
-
-
-def gains_to_lcm(gains: PidGains, t_s: float) -> pid_gains_t:
-    msg = pid_gains_t()
-    msg.utime = s_to_us(t_s)
-    wheels = (gains.left, gains.right)
-    msg.kp = [w.kp for w in wheels]
-    msg.ki = [w.ki for w in wheels]
-    msg.kd = [w.kd for w in wheels]
-    msg.trim = [w.trim for w in wheels]
-    msg.integral_limit = [w.integral_limit for w in wheels]
-    return msg
-
-
-def gains_from_lcm(msg: pid_gains_t, current: PidGains) -> PidGains:
-    """Gains from PID_GAINS_SET (per-wheel fields other than the five kept from `current`)."""
+def checked_gains(gains: PidGains) -> PidGains:
+    """Gains from PID_GAINS_SET as the firmware takes them (finite; |integral_limit|)."""
     wheels = []
-    for i, old in enumerate((current.left, current.right)):
-        kp, ki, kd = float(msg.kp[i]), float(msg.ki[i]), float(msg.kd[i])
-        trim, limit = float(msg.trim[i]), float(msg.integral_limit[i])
-        _finite(kp, ki, kd, trim, limit)
-        wheels.append(WheelGains(kp, ki, kd, trim, abs(limit), old.stop_speed_m_s))
-    return PidGains(wheels[0], wheels[1])
+    for w in (gains.left, gains.right):
+        _finite(w.kp, w.ki, w.kd, w.trim, w.integral_limit)
+        wheels.append(WheelGains(w.kp, w.ki, w.kd, w.trim, abs(w.integral_limit)))
+    return PidGains(wheels[0], wheels[1], gains.t)
 
 
-def motion_status_to_lcm(status: MotionStatus) -> motion_status_t:
-    msg = motion_status_t()
-    msg.utime = s_to_us(status.t)
-    msg.id = status.id
-    msg.kind = int(status.kind)
-    msg.state = int(status.state)
-    msg.progress = status.progress
-    msg.remaining = status.remaining
-    return msg
-
-
-def odometry_status_to_lcm(status: OdometryStatus) -> odometry_status_t:
-    msg = odometry_status_t()
-    msg.utime = s_to_us(status.t)
-    msg.gyrodometry_enabled = status.gyrodometry_enabled
-    msg.gyro_used = status.gyro_used
-    msg.gyro_switch_count = status.gyro_switch_count
-    msg.gyro_bias_rad_s = status.gyro_bias_rad_s
-    msg.bias_calibrated = status.bias_calibrated
-    msg.c_left = status.c_left
-    msg.c_right = status.c_right
-    msg.track_m = status.track_m
-    msg.gyro_threshold_rad = status.gyro_threshold_rad
-    return msg
-
-
-def motion_from_lcm(msg: motion_cmd_t) -> MotionCommand:
-    kind = MotionKind(int(msg.kind))  # ValueError (dropped, counted) for an unknown kind
-    amount = float(msg.distance_m) if kind == MotionKind.FORWARD else float(msg.angle_rad)
-    speed, tolerance = abs(float(msg.speed)), abs(float(msg.tolerance))
-    _finite(amount, speed, tolerance)
-    return MotionCommand(kind, amount, speed, tolerance, int(msg.id))
+def checked_motion(cmd: MotionCommand) -> MotionCommand:
+    """A MOTION_CMD as the firmware takes it: finite, speed and tolerance as magnitudes."""
+    _finite(cmd.distance_m, cmd.angle_rad, cmd.speed, cmd.tolerance)
+    return MotionCommand.of(
+        cmd.kind, cmd.amount, speed=abs(cmd.speed), tolerance=abs(cmd.tolerance), id=cmd.id
+    )
 
 
 class SimNode:
@@ -239,44 +145,42 @@ class SimNode:
     # -- inputs -------------------------------------------------------------------------------
     def _subscribe(self) -> None:
         sub = self.bus.subscribe
-        sub(ch.MBOT_VEL_CMD, twist2D_t, self._on_vel_cmd)
-        sub(ch.MBOT_MOTOR_VEL_CMD, mbot_motor_vel_t, self._on_motor_vel_cmd)
-        sub(ch.MBOT_ODOMETRY_RESET, pose2D_t, self._on_odometry_reset)
-        sub(ch.PID_GAINS_SET, pid_gains_t, self._on_gains)
-        sub(ch.MOTION_CMD, motion_cmd_t, self._on_motion)
-        sub(ch.ODOMETRY_CONFIG, odometry_config_t, self._on_odometry_config)
+        sub(ch.MBOT_VEL_CMD, codec.TWIST, self._on_vel_cmd)
+        sub(ch.MBOT_MOTOR_VEL_CMD, codec.MOTOR_VELOCITIES, self._on_motor_vel_cmd)
+        sub(ch.MBOT_ODOMETRY_RESET, codec.POSE, self._on_odometry_reset)
+        sub(ch.PID_GAINS_SET, codec.PID_GAINS, self._on_gains)
+        sub(ch.MOTION_CMD, codec.MOTION_CMD, self._on_motion)
+        sub(ch.ODOMETRY_CONFIG, codec.ODOMETRY_CALIBRATION, self._on_odometry_config)
 
-    def _on_vel_cmd(self, msg: twist2D_t) -> None:
-        _finite(msg.vx, msg.wz)
-        self.bot.command_velocity(float(msg.vx), float(msg.wz))
+    def _on_vel_cmd(self, twist: Twist2D) -> None:
+        _finite(twist.vx, twist.wz)
+        self.bot.command_velocity(twist.vx, twist.wz)
 
-    def _on_motor_vel_cmd(self, msg: mbot_motor_vel_t) -> None:
-        left_rad_s, right_rad_s = float(msg.velocity[0]), float(msg.velocity[1])
-        _finite(left_rad_s, right_rad_s)
+    def _on_motor_vel_cmd(self, cmd: MotorVelocities) -> None:
+        _finite(cmd.left_rad_s, cmd.right_rad_s)
         r = self._wheel_radius_m
-        self.bot.command_wheel_speeds(left_rad_s * r, -right_rad_s * r)
+        self.bot.command_wheel_speeds(cmd.left_rad_s * r, -cmd.right_rad_s * r)
 
-    def _on_odometry_reset(self, msg: pose2D_t) -> None:
-        pose = pose_from_lcm(msg)
+    def _on_odometry_reset(self, pose: Pose2D) -> None:
         _finite(pose.x, pose.y, pose.theta)
         self.bot.reset_odometry(Pose2D(pose.x, pose.y, pose.theta, self.bot.t))
 
-    def _on_gains(self, msg: pid_gains_t) -> None:
-        self.bot.set_gains(gains_from_lcm(msg, self.bot.gains))
+    def _on_gains(self, gains: PidGains) -> None:
+        self.bot.set_gains(checked_gains(gains))
         self._gains_changed = True
 
-    def _on_motion(self, msg: motion_cmd_t) -> None:
-        cmd = motion_from_lcm(msg)
+    def _on_motion(self, cmd: MotionCommand) -> None:
+        cmd = checked_motion(cmd)
         self.bot.command_motion(
             cmd.kind, cmd.amount, cmd.speed, tolerance=cmd.tolerance, command_id=cmd.id
         )
 
-    def _on_odometry_config(self, msg: odometry_config_t) -> None:
-        values = (msg.c_left, msg.c_right, msg.track_m, msg.gyro_threshold_rad)
+    def _on_odometry_config(self, cal: OdometryCalibration) -> None:
+        values = (cal.c_left, cal.c_right, cal.track_m, cal.gyro_threshold_rad)
         _finite(*values)
         if any(v < 0 for v in values):
             raise ValueError(f"negative odometry setting: {values}")
-        changes: dict[str, float | bool] = {"gyrodometry": bool(msg.gyrodometry_enabled)}
+        changes: dict[str, float | bool] = {"gyrodometry": cal.gyrodometry_enabled}
         for name, value in zip(
             ("c_left", "c_right", "track_m", "gyro_threshold_rad"), values, strict=True
         ):
@@ -285,8 +189,8 @@ class SimNode:
         self.bot.configure_odometry(**changes)
 
     # -- outputs ------------------------------------------------------------------------------
-    def _publish(self, channel: str, msg: object) -> None:
-        self.bus.publish(channel, msg)  # type: ignore[arg-type]
+    def _publish(self, channel: str, value: object) -> None:
+        self.bus.publish_bytes(channel, codec.channel_codec(channel).encode(value))
         self.published += 1
 
     def publish_output(self, out: SimOutput) -> None:
@@ -294,43 +198,38 @@ class SimNode:
         status_every = max(1, round(self.config.status_period_s * self._control_rate_hz()))
         for i, enc in enumerate(out.encoders):
             tel = out.telemetry[i]
-            self._publish(ch.MBOT_ENCODERS, encoders_to_lcm(enc))
-            self._publish(ch.MBOT_IMU, imu_to_lcm(out.imu[i]))
-            self._publish(ch.MBOT_ODOMETRY, pose_to_lcm(out.odometry[i]))
-            self._publish(ch.MBOT_VEL, twist_to_lcm(out.velocity[i]))
-            self._publish(ch.MBOT_MOTOR_VEL, motor_vel_to_lcm(tel, self._wheel_radius_m))
-            self._publish(ch.MBOT_MOTOR_PWM, motor_pwm_to_lcm(tel))
-            self._publish(ch.WHEEL_TELEMETRY, telemetry_to_lcm(tel))
-            self._publish(ch.TRUE_POSE, pose_to_lcm(out.truth[i]))
+            self._publish(ch.MBOT_ENCODERS, enc)
+            self._publish(ch.MBOT_IMU, out.imu[i])
+            self._publish(ch.MBOT_ODOMETRY, out.odometry[i])
+            self._publish(ch.MBOT_VEL, out.velocity[i])
+            self._publish(ch.MBOT_MOTOR_VEL, motor_velocities(tel, self._wheel_radius_m))
+            self._publish(ch.MBOT_MOTOR_PWM, motor_pwm(tel))
+            self._publish(ch.WHEEL_TELEMETRY, tel)
+            self._publish(ch.TRUE_POSE, out.truth[i])
             if self._ticks % status_every == 0:
-                self._publish(ch.MOTION_STATUS, motion_status_to_lcm(self.bot.motion_status))
-                self._publish(ch.ODOMETRY_STATUS, odometry_status_to_lcm(self.bot.odometry_status))
+                self._publish(ch.MOTION_STATUS, self.bot.motion_status)
+                self._publish(ch.ODOMETRY_STATUS, self.bot.odometry_status)
             self._ticks += 1
         for scan in out.scans:
-            self._publish(ch.LIDAR, scan_to_lcm(scan))
+            self._publish(ch.LIDAR, scan)
 
     def publish_periodic(self) -> None:
         """PID_GAINS (on change and every gains_period_s) and MBOT_TIMESYNC, when due."""
         t = self.bot.t
         if self._gains_changed or t >= self._next_gains_t - 1e-6:
-            self._publish(ch.PID_GAINS, gains_to_lcm(self.bot.gains, t))
+            gains = self.bot.gains
+            self._publish(ch.PID_GAINS, PidGains(gains.left, gains.right, t))
             self._gains_changed = False
             self._next_gains_t = t + self.config.gains_period_s
         if t >= self._next_timesync_t - 1e-6:
-            stamp = timestamp_t()
-            stamp.utime = s_to_us(t)
-            self._publish(ch.MBOT_TIMESYNC, stamp)
+            self._publish(ch.MBOT_TIMESYNC, BotTime(t))
             self._publish(ch.SIM_STATUS, self._sim_status(t))
             self._next_timesync_t += self.config.timesync_period_s
 
-    def _sim_status(self, t: float) -> sim_status_t:
-        msg = sim_status_t()
-        msg.utime = s_to_us(t)
-        msg.world = self.config.world
-        msg.start = pose_to_lcm(self.world.start)
-        msg.collisions = self.bot.collisions
-        msg.speed_factor = self.config.speed
-        return msg
+    def _sim_status(self, t: float) -> SimStatus:
+        return SimStatus(
+            t, self.config.world, self.world.start, self.bot.collisions, self.config.speed
+        )
 
     def _control_rate_hz(self) -> float:
         return self.bot.config.onboard.control_rate_hz

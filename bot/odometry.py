@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-from bot.records import EncoderReading, OdometryStatus
+from botlab.messages import EncoderReading, OdometryStatus
 from botlab.types import Pose2D, wrap_angle
 
 

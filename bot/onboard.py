@@ -15,10 +15,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from enum import Enum
 
-from bot.motion import MotionCommand, MotionConfig, MotionController, body_to_wheels
+from bot.motion import MotionConfig, MotionController, body_to_wheels
 from bot.odometry import Odometry, OdometryConfig
-from bot.pid import PidGains, WheelPid
-from bot.records import EncoderReading, MotionKind, WheelTelemetry
+from bot.pid import WheelPid
+from botlab.codes import MotionKind
+from botlab.messages import EncoderReading, MotionCommand, PidGains, WheelTelemetry
 from botlab.types import Pose2D, Twist2D
 
 

@@ -11,43 +11,18 @@ the integral term is kept in duty units, so a new ki does not make the output ju
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from botlab.messages import WheelGains
 
-
-@dataclass(frozen=True)
-class WheelGains:
-    """Gains of one wheel's speed loop.
-
-    Attributes:
-        kp: Duty per (m/s) of speed error.
-        ki: Duty per m of integrated speed error.
-        kd: Duty per (m/s²) of error rate.
-        trim: Feed-forward duty per (m/s) of setpoint.
-        integral_limit: Largest magnitude of the integral term, duty.
-        stop_speed_m_s: With a zero setpoint, below this measured speed the motor is let go, m/s.
-    """
-
-    kp: float = 0.8
-    ki: float = 12.0
-    kd: float = 0.0
-    trim: float = 1.6
-    integral_limit: float = 0.4
-    stop_speed_m_s: float = 0.02
-
-
-@dataclass(frozen=True)
-class PidGains:
-    """Gains of both wheels (the same defaults: the firmware does not know the mismatch)."""
-
-    left: WheelGains = WheelGains()
-    right: WheelGains = WheelGains()
+STOP_SPEED_M_S = 0.02
+"""With a zero setpoint, below this measured speed the motor is let go, m/s."""
 
 
 class WheelPid:
     """One wheel's speed loop; call `update` at the control rate."""
 
-    def __init__(self, gains: WheelGains) -> None:
+    def __init__(self, gains: WheelGains, stop_speed_m_s: float = STOP_SPEED_M_S) -> None:
         self.gains = gains
+        self.stop_speed_m_s = stop_speed_m_s
         self.integral_duty = 0.0
         self._last_error: float | None = None
 
@@ -65,7 +40,7 @@ class WheelPid:
             dt_s: Time since the previous update, s (> 0).
         """
         g = self.gains
-        if setpoint_m_s == 0.0 and abs(measured_m_s) < g.stop_speed_m_s:
+        if setpoint_m_s == 0.0 and abs(measured_m_s) < self.stop_speed_m_s:
             self.reset()
             return 0.0
         error = setpoint_m_s - measured_m_s

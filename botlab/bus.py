@@ -12,21 +12,50 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Protocol, TypeVar
 
 import lcm
 
-from botlab.channels import DEFAULT_LCM_URL
+from botlab.channels import CHANNELS, DEFAULT_LCM_URL
 
 log = logging.getLogger(__name__)
 
 RATE_WINDOW_S = 2.0
 
 
+T = TypeVar("T")
+T_co = TypeVar("T_co", covariant=True)
+T_contra = TypeVar("T_contra", contravariant=True)
+
+_CHANNEL_TYPES = {c.name: c.type_name for c in CHANNELS}
+
+
 class LcmMessage(Protocol):
     """What lcm-gen's Python classes offer."""
 
     def encode(self) -> bytes: ...
+
+
+class Decoder(Protocol[T_co]):
+    """Bytes → message: a `botlab.codec.Codec` (dataclasses) or an lcm-gen class."""
+
+    def decode(self, data: bytes, /) -> T_co: ...
+
+
+class Encoder(Protocol[T_contra]):
+    """Message → bytes: a `botlab.codec.Codec`."""
+
+    @property
+    def type_name(self) -> str: ...
+
+    def encode(self, value: T_contra, /) -> bytes: ...
+
+
+def _check_type(channel: str, type_name: str | None) -> None:
+    """Refuse a codec whose LCM type is not the one the channel table gives the channel."""
+    expected = _CHANNEL_TYPES.get(channel)
+    if expected is not None and type_name is not None and type_name != expected:
+        raise TypeError(f"{channel} carries {expected}, not {type_name}")
 
 
 @dataclass
@@ -81,8 +110,14 @@ class Bus:
         self._stop = threading.Event()
         self._publish_lock = threading.Lock()
 
-    def subscribe(self, channel: str, msg_type: Any, handler: Callable[[Any], None]) -> None:
-        """Call `handler(decoded)` for every good message on `channel`."""
+    def subscribe(self, channel: str, msg_type: Decoder[T], handler: Callable[[T], None]) -> None:
+        """Call `handler(decoded)` for every good message on `channel`.
+
+        `msg_type` is a `botlab.codec.Codec` (the handler gets the dataclass) or, for tools that
+        want the raw lcm-gen object, the lcm-gen class. A codec whose type is not the channel's
+        (per `botlab.channels.CHANNELS`) is refused with TypeError.
+        """
+        _check_type(channel, getattr(msg_type, "type_name", None))
         stats = self.stats.setdefault(channel, ChannelStats())
 
         def on_message(_channel: str, data: bytes) -> None:
@@ -109,6 +144,11 @@ class Bus:
     def publish(self, channel: str, msg: LcmMessage) -> None:
         with self._publish_lock:
             self._lc.publish(channel, msg.encode())
+
+    def send(self, channel: str, codec: Encoder[T], value: T) -> None:
+        """Publish the dataclass `value` with its codec (checked against the channel table)."""
+        _check_type(channel, codec.type_name)
+        self.publish_bytes(channel, codec.encode(value))
 
     def publish_bytes(self, channel: str, data: bytes) -> None:
         with self._publish_lock:

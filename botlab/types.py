@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from enum import IntEnum
 
 import numpy as np
 import numpy.typing as npt
@@ -59,11 +58,19 @@ class Pose2D:
 
 @dataclass(frozen=True)
 class Twist2D:
-    """Body velocity: vx m/s forward, wz rad/s CCW, at time t s."""
+    """Body velocity (`twist2D_t`).
+
+    Attributes:
+        vx: Forward speed, m/s.
+        wz: Turn rate, rad/s, CCW.
+        t: Time stamp, s.
+        vy: Sideways speed, m/s, left positive (0 on a differential drive; an MBot Omni uses it).
+    """
 
     vx: float = 0.0
     wz: float = 0.0
     t: float = 0.0
+    vy: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -114,39 +121,3 @@ class OccupancyGrid:
     @property
     def height(self) -> int:
         return int(self.cells.shape[0])
-
-
-class PlanCode(IntEnum):
-    """Result of a plan: the values of planner_status_t's constants."""
-
-    IDLE = 0
-    PLANNED = 1
-    NO_PATH = 2
-    GOAL_OUTSIDE_MAP = 3
-    GOAL_ADJUSTED = 4
-    NO_MAP = 5
-
-
-@dataclass(frozen=True)
-class PlannerStatus:
-    """One PLANNER_STATUS: the planner's answer to the last PATH_REQUEST or replan.
-
-    Attributes:
-        result: What happened.
-        goal: Goal planned to (moved to the nearest free cell if it was blocked), map frame.
-        num_waypoints: Waypoints in the CONTROLLER_PATH published with this status.
-        path_length_m: Length of that path, m.
-        plan_time_ms: Time the plan took, ms.
-        replans: Plans made for the current goal after the first.
-        message: Human-readable reason.
-        t: Time stamp, s.
-    """
-
-    result: PlanCode
-    goal: Pose2D
-    num_waypoints: int = 0
-    path_length_m: float = 0.0
-    plan_time_ms: float = 0.0
-    replans: int = 0
-    message: str = ""
-    t: float = 0.0

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from botlab import channels as ch
+from botlab import codec
 from botlab.bus import RATE_WINDOW_S, Bus
 from botlab.codec import (
     path_from_lcm,
@@ -27,6 +28,7 @@ from botlab.codec import (
     twist_from_lcm,
     us_to_s,
 )
+from botlab.messages import PidGains, WheelGains
 from botlab.types import OccupancyGrid, Pose2D
 from lcmtypes import (
     exploration_status_t,
@@ -51,7 +53,6 @@ from lcmtypes import (
 )
 from server.alignment import TruthAlignment
 from server.config import Settings
-from server.fastcodec import GridDecoder
 from server.frames import (
     POSE_SOURCES,
     PoseSource,
@@ -69,7 +70,7 @@ from server.hub import Hub
 from server.missions import ExplorationEvent, GuidanceEvent, MissionRunner, PlannerEvent
 from server.outbox import Outbox
 from server.overlay import CSpaceOverlay, CSpaceParams
-from server.state import GroundState, PidGains, WheelGains
+from server.state import GroundState
 
 log = logging.getLogger(__name__)
 
@@ -208,7 +209,7 @@ class Bridge:
         for channel in POSE_CHANNELS:
             sub(channel, pose2D_t, self._pose_handler(channel))
         sub(ch.LIDAR, lidar_t, self._on_lidar)
-        sub(ch.SLAM_MAP, GridDecoder, self._on_map)
+        sub(ch.SLAM_MAP, codec.GRID, self._on_map)
         sub(ch.CONTROLLER_PATH, path2D_t, self._on_path)
         sub(ch.MBOT_VEL, twist2D_t, self._on_velocity)
         sub(ch.WHEEL_TELEMETRY, wheel_telemetry_t, self._on_wheels)
@@ -283,8 +284,8 @@ class Bridge:
                 self.state.notify("cspace")
 
     def _on_path(self, msg: Any) -> None:
-        poses = path_from_lcm(msg)
-        t = us_to_s(msg.utime)
+        path = path_from_lcm(msg)
+        poses, t = list(path.poses), path.t
         with self.state.lock:
             self.state.path, self.state.path_t = poses, t
             self.hub.broadcast(path_frame(t, poses), "path", sticky=True)

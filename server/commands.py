@@ -17,6 +17,8 @@ from typing import Any
 from botlab import channels as ch
 from botlab.bus import Bus
 from botlab.codec import motion_cmd_to_lcm, path_to_lcm, pose_to_lcm, s_to_us, twist_to_lcm
+from botlab.codes import MotionKind
+from botlab.messages import MotionCommand, Path2D, PidGains
 from botlab.types import Pose2D, Twist2D
 from lcmtypes import (
     exploration_cmd_t,
@@ -37,7 +39,7 @@ from server.missions import (
     StartExploration,
     StopExploration,
 )
-from server.state import GroundState, PidGains
+from server.state import GroundState
 
 log = logging.getLogger(__name__)
 
@@ -149,7 +151,7 @@ class Commands:
     def cancel_goal(self) -> None:
         """Stop following: an empty CONTROLLER_PATH (stop, for guidance) and a zero velocity."""
         self._unanswered = None
-        self.bus.publish(ch.CONTROLLER_PATH, path_to_lcm([], time.time()))
+        self.bus.publish(ch.CONTROLLER_PATH, path_to_lcm(Path2D((), time.time())))
         self.velocity(0.0, 0.0)
         self.bridge.set_goal(None)
 
@@ -189,7 +191,7 @@ class Commands:
             if isinstance(command, RequestPath):
                 self._request_path(command.goal)
             elif isinstance(command, CancelPath):
-                self.bus.publish(ch.CONTROLLER_PATH, path_to_lcm([], time.time()))
+                self.bus.publish(ch.CONTROLLER_PATH, path_to_lcm(Path2D((), time.time())))
                 if set_goal:
                     self.bridge.set_goal(None)
             elif isinstance(command, StartExploration | StopExploration):
@@ -240,12 +242,14 @@ class Commands:
         kind = motion_cmd_t.FORWARD if forward_m is not None else motion_cmd_t.TURN
         amount = forward_m if forward_m is not None else turn_rad
         msg = motion_cmd_to_lcm(
-            next(self._motion_ids),
-            kind,
-            float(amount or 0.0),
-            speed=speed,
-            tolerance=tolerance,
-            t_s=time.time(),
+            MotionCommand.of(
+                MotionKind(kind),
+                float(amount or 0.0),
+                speed=abs(speed),
+                tolerance=abs(tolerance),
+                id=next(self._motion_ids),
+                t=time.time(),
+            )
         )
         self.bus.publish(ch.MOTION_CMD, msg)
         return int(msg.id)
@@ -253,7 +257,9 @@ class Commands:
     def stop(self) -> None:
         """Everything stops: zero velocity, STOP motion, goal and missions cancelled."""
         self.velocity(0.0, 0.0)
-        stop = motion_cmd_to_lcm(next(self._motion_ids), motion_cmd_t.STOP, t_s=time.time())
+        stop = motion_cmd_to_lcm(
+            MotionCommand.of(MotionKind.STOP, id=next(self._motion_ids), t=time.time())
+        )
         self.bus.publish(ch.MOTION_CMD, stop)
         self.execute(self.missions.cancel_all(time.time()))
         self.cancel_goal()

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from botlab.messages import PidGains
 from botlab.types import LidarScan, OccupancyGrid, Pose2D, Twist2D
 from server.frames import POSE_SOURCES, PoseSource, Rect
 
@@ -40,26 +41,6 @@ KINDS = (
 
 TrajectoryPoint = tuple[float, float, float, float]
 WheelSample = tuple[float, float, float, float, float, float, float]
-
-
-@dataclass(frozen=True)
-class WheelGains:
-    """PID gains of one wheel (units as in pid_gains_t)."""
-
-    kp: float
-    ki: float
-    kd: float
-    trim: float
-    integral_limit: float
-
-
-@dataclass(frozen=True)
-class PidGains:
-    """Gains of both wheels, as last reported on PID_GAINS."""
-
-    left: WheelGains
-    right: WheelGains
-    t: float = 0.0
 
 
 @dataclass(frozen=True)

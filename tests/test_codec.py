@@ -1,56 +1,211 @@
-"""One converter per message type, round-trip tested."""
+"""One codec per LCM type, round-trip tested over every definition in `lcmtypes/defs/`.
+
+The messages are generated from lcm-gen's own description of each type (`__slots__`,
+`__typenames__`, `__dimensions__`), so a new `.lcm` is covered without a new test, and one
+without a codec fails here.
+"""
 
 from __future__ import annotations
 
 import math
+import re
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+import lcmtypes
 from botlab import codec
-from botlab.types import LidarScan, OccupancyGrid, Pose2D, Twist2D, wrap_angle
-from lcmtypes import lidar_t, motion_cmd_t, occupancy_grid_t, pose2D_t
+from botlab.bus import Bus
+from botlab.channels import CHANNELS, SLAM_POSE
+from botlab.codes import GuidanceState, MotionKind, PlanCode
+from botlab.gen_codes import ENUMS
+from botlab.messages import GuidanceStatus, MotionCommand
+from botlab.types import Pose2D, wrap_angle
 
-finite = st.floats(-1e3, 1e3, width=32)
-
-
-@given(finite, finite, st.floats(-3.0, 3.0, width=32), st.integers(0, 10**12))
-def test_pose_round_trip(x: float, y: float, theta: float, utime: int) -> None:
-    pose = Pose2D(x, y, theta, utime / 1e6)
-    back = codec.pose_from_lcm(pose2D_t.decode(codec.pose_to_lcm(pose).encode()))
-    assert (back.x, back.y, back.theta) == (x, y, theta)
-    assert codec.s_to_us(back.t) == utime
-
-
-def test_twist_round_trip() -> None:
-    twist = Twist2D(0.25, -0.5, 12.5)
-    assert codec.twist_from_lcm(codec.twist_to_lcm(twist)) == twist
+ROOT = Path(__file__).resolve().parents[1]
+DEF_NAMES = sorted(p.stem for p in (ROOT / "lcmtypes" / "defs").glob("*.lcm"))
+ENUM_OF_FIELD = {field: spec for spec in ENUMS for field in spec.fields}
+UTIME_US = st.integers(-(10**15), 4 * 10**15)  # 1938 ... 2096: whole µs survive float64 seconds
+MICROSECOND_FIELDS = {"utime", "times"}  # int64 µs stamps, seconds in the dataclasses
+INT_RANGES = {"int8_t": 7, "int16_t": 15, "int32_t": 31, "int64_t": 63}
 
 
-def test_scan_round_trip() -> None:
-    n = 360
-    scan = LidarScan(
-        t=3.0,
-        ranges_m=np.linspace(0.0, 6.0, n, dtype=np.float32).astype(np.float64),
-        thetas_rad=np.linspace(0.01, 2 * np.pi, n, dtype=np.float32).astype(np.float64),
-        times_s=np.linspace(2.875, 3.0, n),
-        intensities=np.ones(n),
-    )
-    back = codec.scan_from_lcm(lidar_t.decode(codec.scan_to_lcm(scan).encode()))
-    np.testing.assert_array_equal(back.ranges_m, scan.ranges_m)
-    np.testing.assert_array_equal(back.thetas_rad, scan.thetas_rad)
-    np.testing.assert_allclose(back.times_s, scan.times_s, atol=1e-6)
+def _enum_values(lcm_type: str, field: str) -> list[int]:
+    spec = ENUM_OF_FIELD[f"{lcm_type}.{field}"]
+    cls = getattr(lcmtypes, spec.lcm_type)
+    names = [n for n in dir(cls) if n.isupper() and n.startswith(spec.prefix)]
+    return sorted({int(getattr(cls, n)) for n in names})
 
 
-def test_grid_round_trip() -> None:
+def _scalar(lcm_type: str, field: str, typename: str) -> st.SearchStrategy[Any]:
+    if f"{lcm_type}.{field}" in ENUM_OF_FIELD:
+        return st.sampled_from(_enum_values(lcm_type, field))
+    if field in MICROSECOND_FIELDS:
+        return UTIME_US
+    if typename in INT_RANGES:
+        bits = INT_RANGES[typename]
+        return st.integers(-(2**bits), 2**bits - 1)
+    if typename == "float":
+        return st.floats(width=32, allow_nan=False, allow_infinity=False)
+    if typename == "double":
+        return st.floats(allow_nan=False, allow_infinity=False)
+    if typename == "boolean":
+        return st.booleans()
+    if typename == "string":
+        return st.text(st.characters(blacklist_characters="\x00", codec="utf-8"), max_size=12)
+    if typename.startswith("lcmtypes."):
+        return message(typename.removeprefix("lcmtypes."))
+    raise AssertionError(f"no strategy for {typename}")
+
+
+@st.composite
+def message(draw: st.DrawFn, lcm_type: str) -> Any:
+    """A random well-formed message of `lcm_type` (counts match their arrays)."""
+    cls = getattr(lcmtypes, lcm_type)
+    msg = cls()
+    counts: dict[str, int] = {}
+    for _field, _typename, dims in fields_of(cls):
+        for dim in dims or ():
+            if isinstance(dim, str) and dim not in counts:
+                counts[dim] = draw(st.integers(0, 4))
+    for field, typename, dims in fields_of(cls):
+        if field in counts:
+            setattr(msg, field, counts[field])
+        elif dims is None:
+            setattr(msg, field, draw(_scalar(lcm_type, field, typename)))
+        else:
+            (dim,) = dims
+            n = counts[dim] if isinstance(dim, str) else int(dim)
+            setattr(msg, field, [draw(_scalar(lcm_type, field, typename)) for _ in range(n)])
+    return FIXUPS.get(lcm_type, lambda m, _d: m)(msg, draw)
+
+
+def fields_of(cls: Any) -> list[tuple[str, str, Any]]:
+    return list(zip(cls.__slots__, cls.__typenames__, cls.__dimensions__, strict=True))
+
+
+def _valid_grid(msg: Any, draw: st.DrawFn) -> Any:
+    """A grid's cells must fill width × height, and its cells must have a size."""
+    msg.width, msg.height = draw(st.integers(0, 6)), draw(st.integers(0, 6))
+    msg.num_cells = msg.width * msg.height
+    msg.cells = draw(st.lists(st.integers(-128, 127), min_size=msg.num_cells,
+                              max_size=msg.num_cells))  # fmt: skip
+    msg.meters_per_cell = draw(st.floats(0.0009765625, 8.0, width=32))
+    return msg
+
+
+FIXUPS = {"occupancy_grid_t": _valid_grid}
+
+
+def _zero_unused(msg: Any, unused: tuple[str, ...]) -> Any:
+    for item in unused:
+        field, index = re.fullmatch(r"(\w+)\[(\d+)\]", item).groups()  # type: ignore[union-attr]
+        getattr(msg, field)[int(index)] = 0
+    return msg
+
+
+def test_every_definition_has_one_codec() -> None:
+    assert sorted(codec.REGISTRY) == DEF_NAMES
+    for name, c in codec.REGISTRY.items():
+        assert c.lcm_type is getattr(lcmtypes, name)
+
+
+@pytest.mark.parametrize("lcm_type", DEF_NAMES)
+def test_round_trip_is_byte_identical(lcm_type: str) -> None:
+    c = codec.codec_for(lcm_type)
+
+    @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+    @given(message(lcm_type))
+    def check(msg: Any) -> None:
+        wire = _zero_unused(msg, c.unused).encode()
+        value = c.decode(wire)
+        assert isinstance(value, c.py_type)
+        assert c.encode(value) == wire
+        assert c.encode(c.from_lcm(c.lcm_type.decode(wire))) == wire  # the slow path too
+
+    check()
+
+
+@pytest.mark.parametrize("lcm_type", DEF_NAMES)
+def test_unused_slots_are_sent_as_zero(lcm_type: str) -> None:
+    c = codec.codec_for(lcm_type)
+    for item in c.unused:
+        field, index = re.fullmatch(r"(\w+)\[(\d+)\]", item).groups()  # type: ignore[union-attr]
+        msg = c.lcm_type()
+        getattr(msg, field)[int(index)] = 5
+        assert getattr(c.to_lcm(c.decode(msg.encode())), field)[int(index)] == 0
+
+
+def test_channel_table_names_registered_types() -> None:
+    for channel in CHANNELS:
+        assert codec.channel_codec(channel.name).type_name == channel.type_name
+
+
+def test_unknown_codes_and_bad_grids_are_refused() -> None:
+    status = codec.guidance_status_to_lcm(GuidanceStatus(GuidanceState.REACHED, Pose2D()))
+    status.state = 42
+    with pytest.raises(ValueError):
+        codec.GUIDANCE_STATUS.decode(status.encode())
+    grid = lcmtypes.occupancy_grid_t()
+    grid.width, grid.height, grid.num_cells, grid.cells = 2, 2, 3, [0, 0, 0]
+    with pytest.raises(ValueError):
+        codec.GRID.decode(grid.encode())
+    grid.num_cells, grid.cells, grid.meters_per_cell = 4, [0] * 4, 0.0
+    with pytest.raises(ValueError):
+        codec.GRID.decode(grid.encode())
+    grid.meters_per_cell, grid.origin_x = 0.05, math.nan
+    with pytest.raises(ValueError):
+        codec.grid_from_lcm(lcmtypes.occupancy_grid_t.decode(grid.encode()))
+
+
+def test_nan_survives_a_round_trip() -> None:
+    status = GuidanceStatus(GuidanceState.IDLE, Pose2D(), distance_to_goal_m=math.nan)
+    back = codec.GUIDANCE_STATUS.decode(codec.GUIDANCE_STATUS.encode(status))
+    assert math.isnan(back.distance_to_goal_m) and back.state is GuidanceState.IDLE
+
+
+def test_grid_fast_path_equals_the_lcm_gen_path() -> None:
     cells = np.random.default_rng(1).integers(-127, 128, size=(30, 40)).astype(np.int8)
-    grid = OccupancyGrid(cells, -1.5, -2.0, 0.05, 7.0)
-    back = codec.grid_from_lcm(occupancy_grid_t.decode(codec.grid_to_lcm(grid).encode()))
-    np.testing.assert_array_equal(back.cells, cells)
-    assert (back.width, back.height, back.origin_x_m) == (40, 30, -1.5)
-    assert math.isclose(back.cell_size_m, 0.05, rel_tol=1e-6)  # float32 on the wire
+    grid = codec.GRID.from_lcm(lcmtypes.occupancy_grid_t.decode(
+        codec.grid_to_lcm(codec.GRID.decode(_grid_bytes(cells))).encode()))  # fmt: skip
+    np.testing.assert_array_equal(grid.cells, cells)
+    assert (grid.width, grid.height, grid.origin_x_m) == (40, 30, -1.5)
+
+
+def _grid_bytes(cells: np.ndarray[Any, Any]) -> bytes:
+    msg = lcmtypes.occupancy_grid_t()
+    msg.origin_x, msg.origin_y, msg.meters_per_cell = -1.5, -2.0, 0.05
+    msg.height, msg.width = cells.shape
+    msg.num_cells = cells.size
+    msg.cells = cells.ravel().tolist()
+    data: bytes = msg.encode()
+    return data
+
+
+def test_motion_command_amount_is_in_its_kinds_field() -> None:
+    fwd = codec.motion_cmd_to_lcm(
+        MotionCommand.of(MotionKind.FORWARD, -0.5, speed=0.2, id=7, t=2.0)
+    )
+    assert (fwd.id, fwd.distance_m, fwd.angle_rad, fwd.utime) == (7, -0.5, 0.0, 2_000_000)
+    turn = MotionCommand.of(MotionKind.TURN, 1.5, tolerance=0.01)
+    assert (turn.amount, codec.motion_cmd_to_lcm(turn).distance_m) == (1.5, 0.0)
+
+
+def test_codes_are_the_lcm_constants() -> None:
+    assert int(PlanCode.NO_MAP) == lcmtypes.planner_status_t.NO_MAP
+    assert int(GuidanceState.WAITING_POSE) == lcmtypes.guidance_status_t.WAITING_POSE
+
+
+def test_bus_refuses_a_codec_of_another_type(lcm_url: str) -> None:
+    bus = Bus(lcm_url)
+    with pytest.raises(TypeError):
+        bus.subscribe(SLAM_POSE, codec.TWIST, lambda _t: None)
+    with pytest.raises(TypeError):
+        bus.send(SLAM_POSE, codec.GRID, None)  # type: ignore[arg-type]
 
 
 def test_pose_algebra() -> None:
@@ -64,28 +219,22 @@ def test_pose_algebra() -> None:
     assert wrap_angle(math.pi) == math.pi and wrap_angle(-math.pi) == math.pi
 
 
-def test_planner_status_round_trip() -> None:
-    from botlab.types import PlanCode, PlannerStatus
-    from lcmtypes import planner_status_t
-
-    status = PlannerStatus(PlanCode.GOAL_ADJUSTED, Pose2D(1.5, -2.0, 0.5, 3.0), 7, 4.25, 1.5, 2,
-                           "goal moved", 3.0)  # fmt: skip
-    back = codec.planner_status_from_lcm(
-        planner_status_t.decode(codec.planner_status_to_lcm(status).encode())
-    )
-    assert back == status
-    assert int(PlanCode.NO_MAP) == planner_status_t.NO_MAP
-    assert int(PlanCode.GOAL_OUTSIDE_MAP) == planner_status_t.GOAL_OUTSIDE_MAP
+@pytest.mark.parametrize("lcm_type", DEF_NAMES)
+def test_truncated_or_foreign_bytes_raise(lcm_type: str) -> None:
+    c = codec.codec_for(lcm_type)
+    other = "pose2D_t" if lcm_type != "pose2D_t" else "twist2D_t"
+    good = c.lcm_type().encode()
+    for bad in (good[:-1], b"", codec.codec_for(other).lcm_type().encode()):
+        with pytest.raises(Exception):  # noqa: B017 - ValueError or struct.error: Bus counts both
+            c.decode(bad)
 
 
-def test_motion_cmd_carries_the_amount_in_its_kinds_field() -> None:
-    fwd = motion_cmd_t.decode(
-        codec.motion_cmd_to_lcm(7, motion_cmd_t.FORWARD, -0.5, speed=-0.2, t_s=2.0).encode()
-    )
-    assert (fwd.id, fwd.distance_m, fwd.angle_rad, fwd.utime) == (7, -0.5, 0.0, 2_000_000)
-    assert fwd.speed == pytest.approx(0.2)
-    turn = codec.motion_cmd_to_lcm(8, motion_cmd_t.TURN, 1.5, tolerance=-0.01)
-    assert (turn.distance_m, turn.angle_rad) == (0.0, 1.5)
-    assert turn.tolerance == pytest.approx(0.01)
-    stop = codec.motion_cmd_to_lcm(9, motion_cmd_t.STOP, 3.0)
-    assert (stop.kind, stop.distance_m, stop.angle_rad) == (motion_cmd_t.STOP, 0.0, 0.0)
+def test_grid_fast_path_refuses_a_lying_size() -> None:
+    good = _grid_bytes(np.zeros((4, 5), np.int8))
+    for bad in (good[:-1], good + b"\0", good[:20]):
+        with pytest.raises(ValueError):
+            codec.GRID.decode(bad)
+    liar = bytearray(good)
+    liar[8 + 8 + 12 : 8 + 8 + 16] = (9).to_bytes(4, "big")  # width 9 with 20 cells
+    with pytest.raises(ValueError, match="does not hold"):
+        codec.GRID.decode(bytes(liar))

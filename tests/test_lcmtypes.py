@@ -44,7 +44,7 @@ def test_committed_python_matches_lcm_gen(tmp_path: Path) -> None:
     committed = sorted(p.name for p in (ROOT / "lcmtypes").glob("*.py") if p.name != "codec.py")
     assert names == committed, "lcmtypes/ has files lcm-gen would not make (or lacks some)"
     _, mismatch, errors = filecmp.cmpfiles(generated, ROOT / "lcmtypes", names, shallow=False)
-    assert not mismatch and not errors, f"stale generated code, run `make lcmgen`: {mismatch}"
+    assert not mismatch and not errors, f"stale generated code, run `make generate`: {mismatch}"
 
 
 def test_every_definition_round_trips() -> None:

@@ -21,7 +21,7 @@ FORBIDDEN = ("lcm", "fastapi", "starlette", "uvicorn", "websockets", "viser", "m
 
 
 def pure_modules() -> list[str]:
-    names = ["botlab.types"]
+    names = ["botlab.types", "botlab.messages", "botlab.codes", "botlab.jsonable"]
     for package in PURE_PACKAGES:
         for path in sorted((ROOT / package).rglob("*.py")):
             if path.stem in ADAPTER_MODULES or "worlds" in path.parts:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from bot.records import EncoderReading
+from botlab.messages import EncoderReading
 
 
 @dataclass(frozen=True)

@@ -16,22 +16,22 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bot.motion import MotionCommand
 from bot.onboard import OnboardConfig, OnboardController
-from bot.pid import PidGains
-from bot.records import (
-    EncoderReading,
-    ImuReading,
-    MotionKind,
-    MotionStatus,
-    OdometryStatus,
-    WheelTelemetry,
-)
 from bot.sim.encoders import EncoderConfig, EncoderModel
 from bot.sim.imu import ImuConfig, ImuModel
 from bot.sim.lidar import LidarConfig, LidarModel
 from bot.sim.physics import DiffDrivePlant, PlantConfig
 from bot.world import World
+from botlab.codes import MotionKind
+from botlab.messages import (
+    EncoderReading,
+    ImuReading,
+    MotionCommand,
+    MotionStatus,
+    OdometryStatus,
+    PidGains,
+    WheelTelemetry,
+)
 from botlab.types import LidarScan, Pose2D, Twist2D
 
 
@@ -193,7 +193,8 @@ class FakeBot:
     ) -> None:
         """Start "forward amount m" or "turn amount rad" (or "stop"), run to completion."""
         k = MotionKind[kind.upper()] if isinstance(kind, str) else MotionKind(kind)
-        self.onboard.command_motion(MotionCommand(k, amount, speed, tolerance, command_id), self.t)
+        cmd = MotionCommand.of(k, amount, speed=speed, tolerance=tolerance, id=command_id)
+        self.onboard.command_motion(cmd, self.t)
 
     def stop(self) -> None:
         """Stop now."""
@@ -249,7 +250,7 @@ class FakeBot:
         imu = (
             self.imu.read(t)
             if self._step > 0
-            else ImuReading(t, self.imu.bias_rad_s, (0.0, 0.0, 9.80665), 0.0)
+            else ImuReading.planar(t, self.imu.bias_rad_s, (0.0, 0.0, 9.80665), 0.0)
         )
         result = self.onboard.tick(enc, imu.gyro_z_rad_s)
         self._duty = (result.duty_left, result.duty_right)

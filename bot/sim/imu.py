@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bot.records import ImuReading
+from botlab.messages import ImuReading
 from botlab.types import wrap_angle
 
 GRAVITY_M_S2 = 9.80665
@@ -76,4 +76,4 @@ class ImuModel:
         accel = (ax + float(noise[0]), ay + float(noise[1]), GRAVITY_M_S2 + float(noise[2]))
         self._sum_w = self._sum_dt = 0.0
         self._v_start = None
-        return ImuReading(t_s, gyro, accel, self._yaw)
+        return ImuReading.planar(t_s, gyro, accel, self._yaw)

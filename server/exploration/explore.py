@@ -14,7 +14,8 @@ import enum
 import math
 from dataclasses import dataclass, field, replace
 
-from botlab.types import OccupancyGrid, PlanCode, Pose2D
+from botlab.codes import PlanCode
+from botlab.types import OccupancyGrid, Pose2D
 from server.exploration.frontier import Frontier, FrontierConfig, find_frontiers
 from server.guidance.follow import Mode
 from server.planning.config import PlannerConfig

@@ -32,6 +32,7 @@ from botlab.channels import (
     SLAM_POSE,
 )
 from botlab.codec import grid_from_lcm, path_to_lcm, pose_from_lcm, pose_to_lcm, s_to_us
+from botlab.messages import Path2D
 from botlab.nodes import stop_on_signals
 from botlab.types import OccupancyGrid, Pose2D
 from lcmtypes import (
@@ -153,7 +154,7 @@ class ExplorerNode:
         if out.note:
             log.info("explorer: %s", out.note)
         if out.stop:
-            self.bus.publish(CONTROLLER_PATH, path_to_lcm([], now_s))
+            self.bus.publish(CONTROLLER_PATH, path_to_lcm(Path2D((), now_s)))
         if out.request is not None:
             msg = planner_request_t()
             msg.utime = s_to_us(now_s)

@@ -135,7 +135,7 @@ class GuidanceNode:
     # --- handlers (called from Bus.handle) ---
     def on_path(self, msg: path2D_t) -> None:
         with self._lock:
-            self._new_path = tuple(path_from_lcm(msg))
+            self._new_path = path_from_lcm(msg).poses
             self.counters.paths += 1
         self.tick(time.monotonic(), force=True)
 

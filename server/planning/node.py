@@ -34,6 +34,7 @@ from botlab.codec import (
     planner_status_to_lcm,
     pose_from_lcm,
 )
+from botlab.messages import Path2D
 from botlab.nodes import stop_on_signals
 from botlab.types import OccupancyGrid
 from lcmtypes import occupancy_grid_t, planner_request_t, pose2D_t
@@ -99,7 +100,7 @@ class PlannerNode:
             return
         plan_ms = (time.perf_counter() - t0) * 1e3
         status = replace(out.status, plan_time_ms=plan_ms)
-        self.bus.publish(CONTROLLER_PATH, path_to_lcm(out.path, status.t))
+        self.bus.publish(CONTROLLER_PATH, path_to_lcm(Path2D(tuple(out.path), status.t)))
         self.bus.publish(PLANNER_STATUS, planner_status_to_lcm(status))
         self.answers += 1
         log.info(

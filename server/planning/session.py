@@ -25,7 +25,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from botlab.types import OccupancyGrid, PlanCode, PlannerStatus, Pose2D
+from botlab.codes import PlanCode
+from botlab.messages import PlannerStatus
+from botlab.types import OccupancyGrid, Pose2D
 from server.planning.astar import (
     GoalOccupied,
     GoalOutsideMap,

@@ -9,10 +9,11 @@ import pytest
 
 from bot.motion import body_to_wheels, wheels_to_body
 from bot.odometry import Odometry, OdometryConfig
-from bot.pid import PidGains, WheelGains, WheelPid
-from bot.records import MotionState
+from bot.pid import WheelPid
 from bot.sim import FakeBot, SimConfig, SimOutput
 from bot.world import World, load_world
+from botlab.codes import MotionState
+from botlab.messages import PidGains, WheelGains
 from botlab.types import wrap_angle
 
 

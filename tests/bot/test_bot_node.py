@@ -16,24 +16,21 @@ from bot.node import (
     SUBSCRIBED_CHANNELS,
     SimNode,
     SimNodeConfig,
-    encoders_to_lcm,
-    gains_from_lcm,
-    gains_to_lcm,
-    motor_pwm_to_lcm,
-    motor_vel_to_lcm,
+    checked_gains,
+    motor_pwm,
+    motor_velocities,
     start_sim_process,
 )
-from bot.pid import PidGains, WheelGains
-from bot.records import EncoderReading, WheelTelemetry
 from botlab import channels as ch
+from botlab import codec
 from botlab.bus import Bus
+from botlab.messages import EncoderReading, PidGains, WheelGains, WheelTelemetry
 from lcmtypes import (
     lidar_t,
     mbot_encoders_t,
     mbot_motor_vel_t,
     motion_cmd_t,
     odometry_config_t,
-    pid_gains_t,
     pose2D_t,
     sim_status_t,
     timestamp_t,
@@ -161,8 +158,9 @@ def test_malformed_bytes_on_every_subscribed_channel_are_dropped(
 
     def all_counted() -> bool:
         stats = node.bus.stats
+        # an unknown motion kind does not decode (the codec refuses codes it has no name for)
         return all(stats[name].decode_errors >= 2 for name in SUBSCRIBED_CHANNELS) and (
-            stats[ch.MBOT_VEL_CMD].handler_errors >= 1 and stats[ch.MOTION_CMD].handler_errors >= 1
+            stats[ch.MBOT_VEL_CMD].handler_errors >= 1 and stats[ch.MOTION_CMD].decode_errors >= 3
         )
 
     t0 = node.bot.t
@@ -183,8 +181,7 @@ def test_malformed_bytes_on_every_subscribed_channel_are_dropped(
 
 def test_commands_over_lcm_reach_the_bot(node: SimNode, lcm_url: str) -> None:
     sender = Bus(lcm_url)
-    gains = gains_to_lcm(PidGains(WheelGains(kp=1.5), WheelGains(kp=2.5)), 0.0)
-    sender.publish(ch.PID_GAINS_SET, gains)
+    sender.send(ch.PID_GAINS_SET, codec.PID_GAINS, PidGains(WheelGains(kp=1.5), WheelGains(kp=2.5)))
     config = odometry_config_t()
     config.c_left, config.c_right, config.track_m = 1.01, 0.0, 0.0825
     config.gyrodometry_enabled, config.gyro_threshold_rad = False, 0.0
@@ -222,23 +219,20 @@ def test_commands_over_lcm_reach_the_bot(node: SimNode, lcm_url: str) -> None:
 
 
 def test_wire_signs_follow_the_mbot_convention() -> None:
-    enc = encoders_to_lcm(EncoderReading(1.5, 100, -98, 5, -5, 0.02))
+    enc = codec.encoders_to_lcm(EncoderReading(1.5, 100, -98, 5, -5, 0.02))
     assert list(enc.ticks) == [100, -98, 0] and list(enc.delta_ticks) == [5, -5, 0]
     assert enc.delta_time == 20_000 and enc.utime == 1_500_000
     tel = WheelTelemetry(1.0, (0.2, 0.2), (0.16, 0.16), (0.4, 0.45), (0.0, 0.0))
-    vel = motor_vel_to_lcm(tel, wheel_radius_m=0.016)
+    vel = codec.motor_velocities_to_lcm(motor_velocities(tel, wheel_radius_m=0.016))
     assert list(vel.velocity) == pytest.approx([10.0, -10.0, 0.0])  # forward: left +, right −
-    assert list(motor_pwm_to_lcm(tel).pwm) == pytest.approx([0.4, -0.45, 0.0])
+    assert list(codec.motor_pwm_to_lcm(motor_pwm(tel)).pwm) == pytest.approx([0.4, -0.45, 0.0])
 
 
-def test_gains_round_trip_and_bad_gains_are_refused() -> None:
-    gains = PidGains(WheelGains(kp=1.0, ki=2.0, trim=1.5), WheelGains(kd=0.1, integral_limit=0.3))
-    msg = pid_gains_t.decode(gains_to_lcm(gains, 0.0).encode())
-    back = gains_from_lcm(msg, PidGains())
-    assert back.left.kp == pytest.approx(1.0) and back.right.kd == pytest.approx(0.1)
-    msg.kp = [math.inf, 1.0]
+def test_bad_gains_are_refused() -> None:
+    gains = PidGains(WheelGains(kp=1.0, ki=2.0, trim=1.5), WheelGains(integral_limit=-0.3))
+    assert checked_gains(gains).right.integral_limit == 0.3
     with pytest.raises(ValueError, match="non-finite"):
-        gains_from_lcm(msg, PidGains())
+        checked_gains(PidGains(WheelGains(kp=math.inf), WheelGains()))
 
 
 def test_cli_refuses_an_unknown_world(lcm_url: str) -> None:

@@ -7,7 +7,7 @@ import math
 import pytest
 
 from bot.odometry import Odometry, OdometryConfig
-from bot.records import EncoderReading
+from botlab.messages import EncoderReading
 
 # One count of a nominal 32 mm wheel: π · 0.032 / 480 m.
 M_PER_TICK = math.pi * 0.032 / 480

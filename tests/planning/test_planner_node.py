@@ -13,7 +13,9 @@ import pytest
 from botlab.bus import Bus
 from botlab.channels import CONTROLLER_PATH, PATH_REQUEST, PLANNER_STATUS, SLAM_MAP, SLAM_POSE
 from botlab.codec import grid_to_lcm, path_from_lcm, planner_status_from_lcm, pose_to_lcm
-from botlab.types import OccupancyGrid, PlanCode, PlannerStatus, Pose2D
+from botlab.codes import PlanCode
+from botlab.messages import PlannerStatus
+from botlab.types import OccupancyGrid, Pose2D
 from lcmtypes import path2D_t, planner_request_t, planner_status_t
 from server.planning import node as planner_node
 from server.planning.config import PlannerConfig
@@ -34,7 +36,9 @@ class Harness:
         self.rx = Bus(url)
         self.paths: list[list[Pose2D]] = []
         self.statuses: list[PlannerStatus] = []
-        self.rx.subscribe(CONTROLLER_PATH, path2D_t, lambda m: self.paths.append(path_from_lcm(m)))
+        self.rx.subscribe(
+            CONTROLLER_PATH, path2D_t, lambda m: self.paths.append(list(path_from_lcm(m).poses))
+        )
         self.rx.subscribe(
             PLANNER_STATUS,
             planner_status_t,

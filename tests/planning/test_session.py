@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from botlab.types import OccupancyGrid, PlanCode, Pose2D
+from botlab.codes import PlanCode
+from botlab.types import OccupancyGrid, Pose2D
 from server.planning.config import PlannerConfig
 from server.planning.session import PlannerSession
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
+from botlab.messages import PidGains, WheelGains
 from server.api.deps import CommandsDep, StateDep
 from server.api.models import PidCreate, PidPublic, WheelGainsModel
-from server.state import PidGains, WheelGains
 
 router = APIRouter(prefix="/pid", tags=["pid"])
 
