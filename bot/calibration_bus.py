@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, TypeVar
 
 from bot.calibration import CalibrationError, Direction, SquareRun
+from botlab import codec
 from botlab.types import Pose2D
 
 if TYPE_CHECKING:
@@ -127,14 +128,14 @@ class BusSquareDriver:
             CalibrationError: when the bot aborts it or does not finish in time.
         """
         from botlab import channels as ch
-        from botlab.codec import motion_cmd_to_lcm
         from botlab.codes import MotionKind
         from botlab.messages import MotionCommand
         from lcmtypes import motion_status_t
 
         self._next_id += 1
         cmd_id = self._next_id
-        msg = motion_cmd_to_lcm(MotionCommand.of(MotionKind(kind), amount, speed=speed, id=cmd_id))
+        cmd = MotionCommand.of(MotionKind(kind), amount, speed=speed, id=cmd_id)
+        msg = codec.MOTION_CMD.to_lcm(cmd)
         # Resent only until the bot shows the id: a resend would restart the motion.
         self._send_until(ch.MOTION_CMD, msg, lambda: cmd_id in self._status, f"motion {cmd_id}")
         deadline = time.monotonic() + self.timeout_s

@@ -21,13 +21,7 @@ import numpy as np
 from botlab import channels as ch
 from botlab import codec
 from botlab.bus import RATE_WINDOW_S, Bus
-from botlab.codec import (
-    path_from_lcm,
-    pose_from_lcm,
-    scan_from_lcm,
-    twist_from_lcm,
-    us_to_s,
-)
+from botlab.codec import pose_from_lcm, scan_from_lcm, twist_from_lcm, us_to_s
 from botlab.messages import PidGains, WheelGains
 from botlab.types import OccupancyGrid, Pose2D
 from lcmtypes import (
@@ -284,7 +278,7 @@ class Bridge:
                 self.state.notify("cspace")
 
     def _on_path(self, msg: Any) -> None:
-        path = path_from_lcm(msg)
+        path = codec.PATH.from_lcm(msg)
         poses, t = list(path.poses), path.t
         with self.state.lock:
             self.state.path, self.state.path_t = poses, t

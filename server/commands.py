@@ -15,8 +15,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from botlab import channels as ch
+from botlab import codec
 from botlab.bus import Bus
-from botlab.codec import motion_cmd_to_lcm, path_to_lcm, pose_to_lcm, s_to_us, twist_to_lcm
+from botlab.codec import pose_to_lcm, s_to_us, twist_to_lcm
 from botlab.codes import MotionKind
 from botlab.messages import MotionCommand, Path2D, PidGains
 from botlab.types import Pose2D, Twist2D
@@ -151,7 +152,7 @@ class Commands:
     def cancel_goal(self) -> None:
         """Stop following: an empty CONTROLLER_PATH (stop, for guidance) and a zero velocity."""
         self._unanswered = None
-        self.bus.publish(ch.CONTROLLER_PATH, path_to_lcm(Path2D((), time.time())))
+        self.bus.publish(ch.CONTROLLER_PATH, codec.PATH.to_lcm(Path2D((), time.time())))
         self.velocity(0.0, 0.0)
         self.bridge.set_goal(None)
 
@@ -191,7 +192,7 @@ class Commands:
             if isinstance(command, RequestPath):
                 self._request_path(command.goal)
             elif isinstance(command, CancelPath):
-                self.bus.publish(ch.CONTROLLER_PATH, path_to_lcm(Path2D((), time.time())))
+                self.bus.publish(ch.CONTROLLER_PATH, codec.PATH.to_lcm(Path2D((), time.time())))
                 if set_goal:
                     self.bridge.set_goal(None)
             elif isinstance(command, StartExploration | StopExploration):
@@ -241,7 +242,7 @@ class Commands:
         _check_finite(forward_m=forward_m, turn_rad=turn_rad, speed=speed, tolerance=tolerance)
         kind = motion_cmd_t.FORWARD if forward_m is not None else motion_cmd_t.TURN
         amount = forward_m if forward_m is not None else turn_rad
-        msg = motion_cmd_to_lcm(
+        msg = codec.MOTION_CMD.to_lcm(
             MotionCommand.of(
                 MotionKind(kind),
                 float(amount or 0.0),
@@ -257,7 +258,7 @@ class Commands:
     def stop(self) -> None:
         """Everything stops: zero velocity, STOP motion, goal and missions cancelled."""
         self.velocity(0.0, 0.0)
-        stop = motion_cmd_to_lcm(
+        stop = codec.MOTION_CMD.to_lcm(
             MotionCommand.of(MotionKind.STOP, id=next(self._motion_ids), t=time.time())
         )
         self.bus.publish(ch.MOTION_CMD, stop)

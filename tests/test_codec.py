@@ -7,6 +7,7 @@ without a codec fails here.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from pathlib import Path
@@ -146,7 +147,7 @@ def test_channel_table_names_registered_types() -> None:
 
 
 def test_unknown_codes_and_bad_grids_are_refused() -> None:
-    status = codec.guidance_status_to_lcm(GuidanceStatus(GuidanceState.REACHED, Pose2D()))
+    status = codec.GUIDANCE_STATUS.to_lcm(GuidanceStatus(GuidanceState.REACHED, Pose2D()))
     status.state = 42
     with pytest.raises(ValueError):
         codec.GUIDANCE_STATUS.decode(status.encode())
@@ -187,12 +188,12 @@ def _grid_bytes(cells: np.ndarray[Any, Any]) -> bytes:
 
 
 def test_motion_command_amount_is_in_its_kinds_field() -> None:
-    fwd = codec.motion_cmd_to_lcm(
+    fwd = codec.MOTION_CMD.to_lcm(
         MotionCommand.of(MotionKind.FORWARD, -0.5, speed=0.2, id=7, t=2.0)
     )
     assert (fwd.id, fwd.distance_m, fwd.angle_rad, fwd.utime) == (7, -0.5, 0.0, 2_000_000)
     turn = MotionCommand.of(MotionKind.TURN, 1.5, tolerance=0.01)
-    assert (turn.amount, codec.motion_cmd_to_lcm(turn).distance_m) == (1.5, 0.0)
+    assert (turn.amount, codec.MOTION_CMD.to_lcm(turn).distance_m) == (1.5, 0.0)
 
 
 def test_codes_are_the_lcm_constants() -> None:
@@ -238,3 +239,23 @@ def test_grid_fast_path_refuses_a_lying_size() -> None:
     liar[8 + 8 + 12 : 8 + 8 + 16] = (9).to_bytes(4, "big")  # width 9 with 20 cells
     with pytest.raises(ValueError, match="does not hold"):
         codec.GRID.decode(bytes(liar))
+
+
+def test_a_mirror_must_cover_every_wire_field() -> None:
+    @dataclasses.dataclass(frozen=True)
+    class Partial:
+        """A status without its message.
+
+        Attributes:
+            state: The state.
+            t: Time, s.
+        """
+
+        state: GuidanceState
+        t: float = 0.0
+
+    with pytest.raises(TypeError, match="no field for"):
+        codec.mirror(lcmtypes.guidance_status_t, Partial)
+    assert "guidance_status_t" in codec.REGISTRY and codec.REGISTRY[
+        "guidance_status_t"
+    ].py_type is (GuidanceStatus)

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+import enum
+import typing
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
@@ -83,3 +86,84 @@ def register(codec: Codec[T]) -> Codec[T]:
 def codec_for(type_name: str) -> Codec[Any]:
     """The codec of an LCM type name (KeyError when there is none)."""
     return REGISTRY[type_name]
+
+
+# -- mirrored types: converters made from the field lists ----------------------------------------
+
+_Convert = Callable[[Any], Any]
+
+
+def _count_fields(lcm_type: type[Any]) -> dict[str, str]:
+    """Array field → the count field that sizes it (from lcm-gen's `__dimensions__`)."""
+    counts: dict[str, str] = {}
+    for name, dims in zip(lcm_type.__slots__, lcm_type.__dimensions__, strict=True):
+        for dim in dims or ():
+            if isinstance(dim, str):
+                counts[name] = dim
+    return counts
+
+
+def _converters(hint: Any) -> tuple[_Convert, _Convert]:
+    """(wire → Python, Python → wire) for one field of type `hint`."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if isinstance(hint, type) and issubclass(hint, enum.IntEnum):
+        return hint, int
+    if hint in (float, int, bool, str):
+        return hint, hint
+    if origin is tuple:
+        item = args[0]
+        if not all(a in (item, Ellipsis) for a in args):
+            raise TypeError(f"mixed tuple {hint} cannot mirror an LCM array")
+        from_item, to_item = _converters(item)
+        return (lambda v: tuple(from_item(x) for x in v)), (lambda v: [to_item(x) for x in v])
+    if isinstance(hint, type) and dataclasses.is_dataclass(hint):
+        nested = next((c for c in REGISTRY.values() if c.py_type is hint), None)
+        if nested is None:
+            raise TypeError(f"no codec registered for {hint.__name__} (register it first)")
+        return nested.from_lcm, nested.to_lcm
+    raise TypeError(f"no LCM mirror for a field of type {hint!r}")
+
+
+def mirror(
+    lcm_type: type[Any],
+    py_type: type[T],
+    *,
+    renames: dict[str, str] | None = None,
+) -> Codec[T]:
+    """A codec whose converters copy field by field: dataclass field `f` ↔ wire field `f`.
+
+    The dataclass's `t` (s) is the wire's `utime` (µs); `renames` maps other dataclass fields
+    to differently named wire fields. Count fields of variable arrays are filled from the
+    arrays. Enums, nested registered types and tuples (LCM arrays) convert by the field's type
+    hint. Every wire field must have a dataclass field (else TypeError here), so a field added to
+    the `.lcm` and to the dataclass needs no converter change.
+    """
+    renames = dict(renames or {})
+    hints = typing.get_type_hints(py_type)
+    counts = _count_fields(lcm_type)
+    plan: list[tuple[str, str, _Convert, _Convert]] = []
+    for f in dataclasses.fields(py_type):  # type: ignore[arg-type]
+        wire = "utime" if f.name == "t" else renames.get(f.name, f.name)
+        if wire not in lcm_type.__slots__:
+            raise TypeError(f"{py_type.__name__}.{f.name}: {lcm_type.__name__} has no {wire!r}")
+        if f.name == "t":
+            plan.append((f.name, wire, us_to_s, s_to_us))
+        else:
+            plan.append((f.name, wire, *_converters(hints[f.name])))
+    mapped = {wire for _n, wire, _a, _b in plan} | set(counts.values())
+    missing = [s for s in lcm_type.__slots__ if s not in mapped]
+    if missing:
+        raise TypeError(f"{py_type.__name__} has no field for {lcm_type.__name__}.{missing}")
+
+    def to_lcm(value: T) -> Any:
+        msg = lcm_type()
+        for name, wire, _from_wire, to_wire in plan:
+            setattr(msg, wire, to_wire(getattr(value, name)))
+        for array, count in counts.items():
+            setattr(msg, count, len(getattr(msg, array)))
+        return msg
+
+    def from_lcm(msg: Any) -> T:
+        return py_type(**{name: from_wire(getattr(msg, wire)) for name, wire, from_wire, _ in plan})
+
+    return register(Codec(lcm_type, py_type, to_lcm, from_lcm))

@@ -6,7 +6,7 @@ import struct
 
 import numpy as np
 
-from botlab.codec.core import US_PER_S, Codec, register, s_to_us, us_to_s
+from botlab.codec.core import US_PER_S, Codec, mirror, register, s_to_us, us_to_s
 from botlab.messages import Path2D
 from botlab.types import LidarScan, OccupancyGrid, Pose2D, Twist2D
 from lcmtypes import lidar_t, occupancy_grid_t, path2D_t, pose2D_t, twist2D_t
@@ -32,18 +32,6 @@ def twist_to_lcm(twist: Twist2D) -> twist2D_t:
 
 def twist_from_lcm(msg: twist2D_t) -> Twist2D:
     return Twist2D(float(msg.vx), float(msg.wz), us_to_s(msg.utime), float(msg.vy))
-
-
-def path_to_lcm(path: Path2D) -> path2D_t:
-    msg = path2D_t()
-    msg.utime = s_to_us(path.t)
-    msg.path = [pose_to_lcm(p) for p in path.poses]
-    msg.path_length = len(msg.path)
-    return msg
-
-
-def path_from_lcm(msg: path2D_t) -> Path2D:
-    return Path2D(tuple(pose_from_lcm(p) for p in msg.path), us_to_s(msg.utime))
 
 
 def scan_to_lcm(scan: LidarScan) -> lidar_t:
@@ -127,8 +115,8 @@ def grid_from_bytes(data: bytes) -> OccupancyGrid:
 
 POSE = register(Codec(pose2D_t, Pose2D, pose_to_lcm, pose_from_lcm))
 TWIST = register(Codec(twist2D_t, Twist2D, twist_to_lcm, twist_from_lcm))
-PATH = register(Codec(path2D_t, Path2D, path_to_lcm, path_from_lcm))
 SCAN = register(Codec(lidar_t, LidarScan, scan_to_lcm, scan_from_lcm))
+PATH = mirror(path2D_t, Path2D, renames={"poses": "path"})
 GRID = register(
     Codec(occupancy_grid_t, OccupancyGrid, grid_to_lcm, grid_from_lcm, fast_decode=grid_from_bytes)
 )

@@ -18,6 +18,7 @@ import threading
 import time
 from dataclasses import dataclass, field, replace
 
+from botlab import codec
 from botlab.bus import Bus
 from botlab.channels import (
     CONTROLLER_PATH,
@@ -31,7 +32,7 @@ from botlab.channels import (
     SLAM_MAP,
     SLAM_POSE,
 )
-from botlab.codec import grid_from_lcm, path_to_lcm, pose_from_lcm, pose_to_lcm, s_to_us
+from botlab.codec import grid_from_lcm, pose_from_lcm, pose_to_lcm, s_to_us
 from botlab.messages import Path2D
 from botlab.nodes import stop_on_signals
 from botlab.types import OccupancyGrid, Pose2D
@@ -154,7 +155,7 @@ class ExplorerNode:
         if out.note:
             log.info("explorer: %s", out.note)
         if out.stop:
-            self.bus.publish(CONTROLLER_PATH, path_to_lcm(Path2D((), now_s)))
+            self.bus.publish(CONTROLLER_PATH, codec.PATH.to_lcm(Path2D((), now_s)))
         if out.request is not None:
             msg = planner_request_t()
             msg.utime = s_to_us(now_s)

@@ -24,6 +24,7 @@ import threading
 import time
 from dataclasses import dataclass, field, replace
 
+from botlab import codec
 from botlab.bus import Bus
 from botlab.channels import (
     CONTROLLER_PATH,
@@ -35,14 +36,7 @@ from botlab.channels import (
     PLANNER_STATUS,
     SLAM_POSE,
 )
-from botlab.codec import (
-    path_from_lcm,
-    pose_from_lcm,
-    pose_to_lcm,
-    s_to_us,
-    twist_to_lcm,
-    us_to_s,
-)
+from botlab.codec import pose_from_lcm, pose_to_lcm, s_to_us, twist_to_lcm, us_to_s
 from botlab.nodes import stop_on_signals
 from botlab.types import Pose2D, Twist2D
 from lcmtypes import guidance_status_t, path2D_t, planner_request_t, planner_status_t, pose2D_t
@@ -135,7 +129,7 @@ class GuidanceNode:
     # --- handlers (called from Bus.handle) ---
     def on_path(self, msg: path2D_t) -> None:
         with self._lock:
-            self._new_path = path_from_lcm(msg).poses
+            self._new_path = codec.PATH.from_lcm(msg).poses
             self.counters.paths += 1
         self.tick(time.monotonic(), force=True)
 

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from botlab import codec
 from botlab.bus import Bus
 from botlab.channels import (
     CONTROLLER_PATH,
@@ -28,12 +29,7 @@ from botlab.channels import (
     SLAM_MAP,
     SLAM_POSE,
 )
-from botlab.codec import (
-    grid_from_lcm,
-    path_to_lcm,
-    planner_status_to_lcm,
-    pose_from_lcm,
-)
+from botlab.codec import grid_from_lcm, pose_from_lcm
 from botlab.messages import Path2D
 from botlab.nodes import stop_on_signals
 from botlab.types import OccupancyGrid
@@ -100,8 +96,8 @@ class PlannerNode:
             return
         plan_ms = (time.perf_counter() - t0) * 1e3
         status = replace(out.status, plan_time_ms=plan_ms)
-        self.bus.publish(CONTROLLER_PATH, path_to_lcm(Path2D(tuple(out.path), status.t)))
-        self.bus.publish(PLANNER_STATUS, planner_status_to_lcm(status))
+        self.bus.publish(CONTROLLER_PATH, codec.PATH.to_lcm(Path2D(tuple(out.path), status.t)))
+        self.bus.publish(PLANNER_STATUS, codec.PLANNER_STATUS.to_lcm(status))
         self.answers += 1
         log.info(
             "planner %s: %s (plan %.1f ms, last C-space %.1f ms)",

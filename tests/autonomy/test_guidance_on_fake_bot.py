@@ -15,9 +15,10 @@ from pathlib import Path
 import pytest
 
 from bot.world import load_world
+from botlab import codec
 from botlab.bus import Bus
 from botlab.channels import CONTROLLER_PATH, GUIDANCE_STATUS, SLAM_POSE, TRUE_POSE
-from botlab.codec import path_to_lcm, pose_from_lcm
+from botlab.codec import pose_from_lcm
 from botlab.messages import Path2D
 from botlab.types import Pose2D, wrap_angle
 from lcmtypes import guidance_status_t, pose2D_t
@@ -75,7 +76,7 @@ def test_guidance_follows_a_maze_path_on_the_fake_bot(lcm_url: str, artifacts_di
         while len(truth) < 100 and time.monotonic() < deadline:
             bus.handle(0.05)
         assert truth, "the sim does not run"
-        bus.publish(CONTROLLER_PATH, path_to_lcm(Path2D(tuple(path), truth[-1].t)))
+        bus.publish(CONTROLLER_PATH, codec.PATH.to_lcm(Path2D(tuple(path), truth[-1].t)))
         t0 = truth[-1].t
         while time.monotonic() < deadline + 60.0 and truth[-1].t - t0 < 120.0:
             bus.handle(0.05)

@@ -219,13 +219,13 @@ def test_commands_over_lcm_reach_the_bot(node: SimNode, lcm_url: str) -> None:
 
 
 def test_wire_signs_follow_the_mbot_convention() -> None:
-    enc = codec.encoders_to_lcm(EncoderReading(1.5, 100, -98, 5, -5, 0.02))
+    enc = codec.ENCODERS.to_lcm(EncoderReading(1.5, 100, -98, 5, -5, 0.02))
     assert list(enc.ticks) == [100, -98, 0] and list(enc.delta_ticks) == [5, -5, 0]
     assert enc.delta_time == 20_000 and enc.utime == 1_500_000
     tel = WheelTelemetry(1.0, (0.2, 0.2), (0.16, 0.16), (0.4, 0.45), (0.0, 0.0))
-    vel = codec.motor_velocities_to_lcm(motor_velocities(tel, wheel_radius_m=0.016))
+    vel = codec.MOTOR_VELOCITIES.to_lcm(motor_velocities(tel, wheel_radius_m=0.016))
     assert list(vel.velocity) == pytest.approx([10.0, -10.0, 0.0])  # forward: left +, right −
-    assert list(codec.motor_pwm_to_lcm(motor_pwm(tel)).pwm) == pytest.approx([0.4, -0.45, 0.0])
+    assert list(codec.MOTOR_PWM.to_lcm(motor_pwm(tel)).pwm) == pytest.approx([0.4, -0.45, 0.0])
 
 
 def test_bad_gains_are_refused() -> None:

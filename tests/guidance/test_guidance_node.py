@@ -12,6 +12,7 @@ from collections.abc import Iterator
 
 import pytest
 
+from botlab import codec
 from botlab.bus import Bus
 from botlab.channels import (
     CONTROLLER_PATH,
@@ -21,7 +22,7 @@ from botlab.channels import (
     PATH_REQUEST,
     SLAM_POSE,
 )
-from botlab.codec import path_to_lcm, pose_to_lcm
+from botlab.codec import pose_to_lcm
 from botlab.messages import Path2D
 from botlab.types import Pose2D
 from lcmtypes import guidance_status_t, planner_request_t, twist2D_t
@@ -69,7 +70,7 @@ class Harness:
             self.pump(SLAM_POSE, 1)
 
     def send_path(self, path: list[Pose2D]) -> None:
-        self.tx.publish(CONTROLLER_PATH, path_to_lcm(Path2D(tuple(path), self.t_s)))
+        self.tx.publish(CONTROLLER_PATH, codec.PATH.to_lcm(Path2D(tuple(path), self.t_s)))
         self.pump(CONTROLLER_PATH, 1)
 
     def advance(self, dt_s: float = 0.05, pose: Pose2D | None = None, slam: bool = True) -> None:

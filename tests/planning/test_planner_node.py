@@ -10,9 +10,10 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 
+from botlab import codec
 from botlab.bus import Bus
 from botlab.channels import CONTROLLER_PATH, PATH_REQUEST, PLANNER_STATUS, SLAM_MAP, SLAM_POSE
-from botlab.codec import grid_to_lcm, path_from_lcm, planner_status_from_lcm, pose_to_lcm
+from botlab.codec import grid_to_lcm, pose_to_lcm
 from botlab.codes import PlanCode
 from botlab.messages import PlannerStatus
 from botlab.types import OccupancyGrid, Pose2D
@@ -37,12 +38,14 @@ class Harness:
         self.paths: list[list[Pose2D]] = []
         self.statuses: list[PlannerStatus] = []
         self.rx.subscribe(
-            CONTROLLER_PATH, path2D_t, lambda m: self.paths.append(list(path_from_lcm(m).poses))
+            CONTROLLER_PATH,
+            path2D_t,
+            lambda m: self.paths.append(list(codec.PATH.from_lcm(m).poses)),
         )
         self.rx.subscribe(
             PLANNER_STATUS,
             planner_status_t,
-            lambda m: self.statuses.append(planner_status_from_lcm(m)),
+            lambda m: self.statuses.append(codec.PLANNER_STATUS.from_lcm(m)),
         )
 
     def pump(self, channel: str, count: int = 1) -> None:

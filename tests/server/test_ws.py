@@ -20,8 +20,9 @@ import websockets
 from fastapi.testclient import TestClient
 from server_helpers import Recorder, wait_for
 
+from botlab import codec
 from botlab.bus import Bus
-from botlab.codec import grid_to_lcm, path_to_lcm, pose_to_lcm, scan_to_lcm
+from botlab.codec import grid_to_lcm, pose_to_lcm, scan_to_lcm
 from botlab.messages import Path2D
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
 from lcmtypes import planner_request_t, twist2D_t
@@ -70,7 +71,7 @@ def test_late_joiner_gets_hello_then_the_whole_state(client: TestClient, publish
         publisher.publish("MBOT_ODOMETRY", pose_to_lcm(Pose2D(0.1 * i, 0, 0, float(i))))
     publisher.publish("LIDAR", scan_to_lcm(scan(2.0)))
     publisher.publish(
-        "CONTROLLER_PATH", path_to_lcm(Path2D((Pose2D(0, 0), Pose2D(1, 1, 0.5)), 2.0))
+        "CONTROLLER_PATH", codec.PATH.to_lcm(Path2D((Pose2D(0, 0), Pose2D(1, 1, 0.5)), 2.0))
     )
     seen: dict[str, Any] = {}
 
