@@ -1,22 +1,18 @@
 """`create_app(settings)`: the ground station's FastAPI app. Resources live in the lifespan.
 
-Startup: open the LCM bus, subscribe the bridge, start the bus thread, the frame ticker and the
-node supervisor, then the 3D view if `server/viz3d.py` exists (hook below). Shutdown reverses it.
-The dashboard (`settings.web_dir`) is served at `/`, after `/api`, `/ws` and `/docs`.
-
-3D view hook: if the module `server.viz3d` exists and `settings.viser_enabled`, the lifespan
-calls `server.viz3d.start(settings, state, commands)` if the module has such a function, else
-`server.viz3d.Viz3D.from_settings(settings, state, commands.set_goal)` and `.start()` on it; it
-keeps the object and calls `.stop()` on it at shutdown. `state` is the `GroundState`, `commands`
-the `Commands`; `set_goal(x, y, theta_or_None)` raises `CommandError` (a ValueError) to refuse.
+`build_runtime` builds each room and hands it its dependencies, in order: the bus, the state
+(the one store), the hub and the broadcast (state -> frames -> clients), the commands (the only
+publisher), the mission control (goals and missions), the intake (bus -> state) and the
+supervisor (whose node changes go to the state). Startup then starts the broadcast, the intake,
+the bus thread, the tickers, the nodes and the 3D view (`server.viz3d`, when
+`settings.viser_enabled`); shutdown reverses it. The dashboard (`settings.web_dir`) is served
+at `/`, after `/api`, `/ws` and `/docs`.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
-import importlib
-import importlib.util
 import logging
 from collections.abc import AsyncIterator
 from typing import Any
@@ -28,22 +24,25 @@ from botlab.bus import Bus
 from server.api.routes import (
     calibration,
     goal,
-    map,
+    maps,
     missions,
     motion,
     nodes,
+    overview,
     pid,
     pose,
-    state,
     stop,
     trajectory,
     velocity,
 )
-from server.bridge import Bridge
-from server.commands import Commands
+from server.broadcast import Broadcast
+from server.commands import Commands, Limits
 from server.config import Settings, get_settings
 from server.hub import Hub
+from server.intake import Intake
+from server.mission_control import MissionControl
 from server.missions import MissionRunner
+from server.overlay import CSpaceParams
 from server.runtime import Runtime
 from server.state import GroundState
 from server.supervisor import Supervisor, SupervisorPolicy
@@ -52,9 +51,9 @@ from server.ws import router as ws_router
 log = logging.getLogger(__name__)
 
 ROUTERS = (
-    state,
+    overview,
     trajectory,
-    map,
+    maps,
     goal,
     missions,
     motion,
@@ -76,39 +75,36 @@ def api_router() -> APIRouter:
 
 
 def build_runtime(settings: Settings) -> Runtime:
-    """Every resource of one app, wired, not yet started."""
+    """Every room of one app, each handed its dependencies; nothing started yet."""
     bus = Bus(settings.lcm_url)
-    ground = GroundState.from_settings(settings)
-    hub = Hub(ground, settings.ws_outbox_max_frames)
+    state = GroundState.from_settings(settings)
+    hub = Hub(state, settings.ws_outbox_max_frames)
+    broadcast = Broadcast(state, hub, settings, bus.stats)
+    commands = Commands(bus, state, Limits(settings.max_vx_m_s, settings.max_wz_rad_s))
     runner = MissionRunner(
         settings.mission_waypoint_timeout_s,
         settings.mission_goal_match_m,
         settings.mission_plan_retry_s,
     )
-    bridge = Bridge(bus, ground, hub, runner, settings)
-    commands = Commands(bus, ground, bridge, runner)
-    bridge.on_mission_commands = commands.execute
-    bridge.on_planner_answer = commands.planner_answered
+    missions = MissionControl(runner, commands, state)
+    intake = Intake(bus, state, missions, CSpaceParams.from_settings(settings))
     supervisor = Supervisor(
         settings.supervised_nodes(),
         settings.lcm_url,
         SupervisorPolicy.from_settings(settings),
-        on_change=bridge.broadcast_nodes,
+        on_change=state.set_nodes,
     )
-    return Runtime(settings, bus, ground, hub, bridge, runner, commands, supervisor)
+    return Runtime(settings, bus, state, hub, broadcast, commands, missions, intake, supervisor)
 
 
 def start_viz3d(runtime: Runtime) -> Any:
-    """Start the viser 3D view if `server/viz3d.py` exists (see the module docstring)."""
-    if not runtime.settings.viser_enabled or importlib.util.find_spec("server.viz3d") is None:
+    """Start the viser 3D view (None when it is off or failed: the dashboard runs without)."""
+    if not runtime.settings.viser_enabled:
         return None
     try:
-        viz3d = importlib.import_module("server.viz3d")
-        if hasattr(viz3d, "start"):
-            return viz3d.start(runtime.settings, runtime.state, runtime.commands)
-        view = viz3d.Viz3D.from_settings(runtime.settings, runtime.state, runtime.commands.set_goal)
-        view.start()
-        return view
+        from server import viz3d
+
+        return viz3d.start(runtime.settings, runtime.state, runtime.missions)
     except Exception:
         log.exception("the 3D view did not start; the dashboard runs without it")
         return None
@@ -122,11 +118,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         runtime = build_runtime(settings)
         app.state.runtime = runtime
-        runtime.bridge.subscribe()
-        runtime.bridge.start()
+        runtime.broadcast.start()
+        runtime.intake.start()
         runtime.bus.start()
-        runtime.bridge.broadcast_nodes(runtime.supervisor.public())
-        ticker = asyncio.create_task(runtime.bridge.run_ticker(runtime.commands.mission_tick))
+        runtime.state.set_nodes(runtime.supervisor.public())
+        tickers = [
+            asyncio.create_task(runtime.broadcast.run_ticker()),
+            asyncio.create_task(runtime.missions.run_ticker()),
+        ]
         await runtime.supervisor.start_all()
         runtime.viz3d = await asyncio.to_thread(start_viz3d, runtime)
         log.info(
@@ -142,11 +141,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 with contextlib.suppress(Exception):
                     await asyncio.to_thread(runtime.viz3d.stop)
             await runtime.supervisor.stop_all()
-            ticker.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await ticker
+            for ticker in tickers:
+                ticker.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await ticker
             runtime.bus.stop()
-            runtime.bridge.stop()
+            runtime.intake.stop()
+            runtime.broadcast.stop()
             for outbox in runtime.hub.clients:
                 runtime.hub.disconnect(outbox)
 

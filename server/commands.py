@@ -1,56 +1,38 @@
-"""What the user can make the bot do: the one adapter from REST / websocket / 3D view to LCM.
+"""The only place that publishes to the bot: every message built with its codec, every limit
+checked once.
 
-Every route, the websocket `goal` / `velocity` / `stop` / `set_pose` messages and the viser view
-call these methods, so each action is published one way only. The server never publishes
-`MBOT_TIMESYNC` (it would reset the bot's clock offset) and never reads raw encoder ticks.
+The REST routes, the websocket messages and the 3D view reach these methods (goals and missions
+through `server.mission_control.MissionControl`), so each action is published one way and
+refused one way (`CommandError`, which the API answers with 422 and the websocket with an
+`error` frame). The server never publishes `MBOT_TIMESYNC` (it would reset the bot's clock
+offset) and never reads raw encoder ticks.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
-import logging
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 from botlab import channels as ch
 from botlab import codec
 from botlab.bus import Bus
-from botlab.codec import pose_to_lcm, s_to_us, twist_to_lcm
-from botlab.codes import MotionKind
-from botlab.messages import MotionCommand, Path2D, PidGains
+from botlab.codes import ExplorationAction, MotionKind, SlamMode
+from botlab.messages import (
+    ExplorationCommand,
+    MotionCommand,
+    OdometryCalibration,
+    Path2D,
+    PidGains,
+    PlannerRequest,
+    SlamReset,
+)
 from botlab.types import Pose2D, Twist2D
-from lcmtypes import (
-    exploration_cmd_t,
-    mbot_slam_reset_t,
-    motion_cmd_t,
-    odometry_config_t,
-    pid_gains_t,
-    planner_request_t,
-)
-from server.bridge import Bridge
-from server.missions import (
-    CancelPath,
-    Command,
-    Mission,
-    MissionKind,
-    MissionRunner,
-    RequestPath,
-    StartExploration,
-    StopExploration,
-)
+from server.missions import CancelPath, Command, RequestPath, StartExploration, StopExploration
 from server.state import GroundState
-
-log = logging.getLogger(__name__)
-
-
-GOAL_RETRY_S = 2.0
-"""A manual goal no planner answered is sent again after this long, s (a starting planner)."""
-GOAL_MAX_SENDS = 5
-"""... at most this many times in all."""
-GOAL_ANSWER_RADIUS_M = 0.6
-"""A planner answer for a goal this close is the answer to ours (it may move a blocked goal)."""
 
 
 class CommandError(ValueError):
@@ -62,41 +44,51 @@ class GoalOutsideMapError(CommandError):
 
 
 @dataclass(frozen=True)
-class OdometryConfig:
-    """Calibration sent on ODOMETRY_CONFIG (0 keeps the bot's current value)."""
+class Limits:
+    """What the server accepts from an operator.
 
-    c_left: float = 0.0
-    c_right: float = 0.0
-    track_m: float = 0.0
-    gyrodometry_enabled: bool = True
-    gyro_threshold_rad: float = 0.0
+    Attributes:
+        max_vx_m_s: Largest teleop forward speed, m/s.
+        max_wz_rad_s: Largest teleop turn rate, rad/s.
+    """
 
-
-def _now_us() -> int:
-    return s_to_us(time.time())
+    max_vx_m_s: float = 1.0
+    max_wz_rad_s: float = 6.0
 
 
-def _check_finite(**values: float | None) -> None:
+def check_finite(**values: float | None) -> None:
+    """CommandError naming the values that are not finite numbers (None is allowed)."""
     bad = [k for k, v in values.items() if v is not None and not math.isfinite(v)]
     if bad:
         raise CommandError(f"{', '.join(bad)} must be finite numbers")
 
 
 class Commands:
-    """Publishes commands on the bus and keeps the state and missions in step."""
+    """Publishes on the bus and records in the state what the server itself set.
+
+    Args:
+        bus: The bot's bus.
+        state: Read for the map (goal checks), the pose (goal headings), SLAM's mode; written
+            with the goal this server requests and the trajectory reset of a new pose.
+        limits: Teleop limits.
+        clock: Wall clock, s (time stamps of the messages).
+    """
 
     def __init__(
-        self, bus: Bus, state: GroundState, bridge: Bridge, missions: MissionRunner
+        self,
+        bus: Bus,
+        state: GroundState,
+        limits: Limits,
+        clock: Callable[[], float] = time.time,
     ) -> None:
-        self.bus, self.state, self.bridge, self.missions = bus, state, bridge, missions
+        self.bus, self.state, self.limits, self.clock = bus, state, limits, clock
         self._motion_ids = itertools.count(1)
-        # A manual goal no planner has answered yet: (goal, last sent s, times sent).
-        self._unanswered: tuple[Pose2D, float, int] | None = None
 
-    # -- goals and missions ------------------------------------------------------------------
+    # -- checks ------------------------------------------------------------------------------
 
-    def check_in_map(self, x: float, y: float) -> None:
-        """Raise GoalOutsideMapError when a map is known and (x, y) is not on it."""
+    def check_goal(self, x: float, y: float, theta: float | None = None) -> None:
+        """Finite, and on the current map when there is one (else GoalOutsideMapError)."""
+        check_finite(x=x, y=y, theta=theta)
         grid = self.state.occupancy_grid()
         if grid is None:
             return
@@ -109,6 +101,46 @@ class Commands:
                 f"{y1:.3f} m"
             )
 
+    def check_velocity(self, vx: float, wz: float) -> None:
+        check_finite(vx=vx, wz=wz)
+        lim = self.limits
+        if abs(vx) > lim.max_vx_m_s or abs(wz) > lim.max_wz_rad_s:
+            raise CommandError(
+                f"velocity limits: |vx| <= {lim.max_vx_m_s} m/s, |wz| <= {lim.max_wz_rad_s} rad/s"
+            )
+
+    # -- paths and exploration (what missions ask for) -----------------------------------------
+
+    def execute(self, commands: list[Command]) -> None:
+        """Publish what the mission runner asked for."""
+        for command in commands:
+            if isinstance(command, RequestPath):
+                self.request_path(command.goal)
+            elif isinstance(command, CancelPath):
+                self.cancel_path()
+            elif isinstance(command, StartExploration):
+                self._explore(ExplorationAction.START, command.return_home)
+            elif isinstance(command, StopExploration):
+                self._explore(ExplorationAction.STOP, False)
+
+    def request_path(self, goal: Pose2D) -> Pose2D:
+        """PATH_REQUEST to `goal` (a NaN heading faces the goal from the robot); the goal sent."""
+        theta = goal.theta if math.isfinite(goal.theta) else self._heading_to(goal.x, goal.y)
+        now = self.clock()
+        goal = Pose2D(goal.x, goal.y, theta, now)
+        self.bus.send(ch.PATH_REQUEST, codec.PLANNER_REQUEST, PlannerRequest(goal, True, now))
+        self.state.set_goal(goal)
+        return goal
+
+    def cancel_path(self) -> None:
+        """An empty CONTROLLER_PATH: guidance stops following; the goal is cleared."""
+        self.bus.send(ch.CONTROLLER_PATH, codec.PATH, Path2D((), self.clock()))
+        self.state.set_goal(None)
+
+    def _explore(self, action: ExplorationAction, return_home: bool) -> None:
+        command = ExplorationCommand(action, return_home, self.clock())
+        self.bus.send(ch.EXPLORATION_CMD, codec.EXPLORATION_CMD, command)
+
     def _heading_to(self, x: float, y: float) -> float:
         """Heading from the current pose toward (x, y) (for a goal given without theta)."""
         best = self.state.best_pose()
@@ -119,114 +151,12 @@ class Commands:
             return pose.theta
         return math.atan2(y - pose.y, x - pose.x)
 
-    def _request_path(self, goal: Pose2D) -> Pose2D:
-        theta = goal.theta if math.isfinite(goal.theta) else self._heading_to(goal.x, goal.y)
-        goal = Pose2D(goal.x, goal.y, theta, time.time())
-        msg = planner_request_t()
-        msg.utime = _now_us()
-        msg.goal = pose_to_lcm(goal)
-        msg.require_plan = True
-        self.bus.publish(ch.PATH_REQUEST, msg)
-        self.bridge.set_goal(goal)
-        return goal
-
-    def set_goal(self, x: float, y: float, theta: float | None = None) -> Pose2D:
-        """Send the planner a goal (map frame, m / rad); a running mission is cancelled."""
-        _check_finite(x=x, y=y, theta=theta)
-        self.check_in_map(x, y)
-        if self.missions.active() is not None:
-            log.info("a manual goal cancels the running mission")
-            self.execute(self.missions.cancel_all(time.time()), set_goal=False)
-        goal = self._request_path(Pose2D(x, y, math.nan if theta is None else theta))
-        self._unanswered = (goal, time.time(), 1)
-        return goal
-
-    def planner_answered(self, result: int, goal: Pose2D) -> None:
-        """PLANNER_STATUS arrived (the bridge calls this): a manual goal it answers is done."""
-        pending = self._unanswered
-        if pending is None or result == 0:  # IDLE answers no request
-            return
-        if math.hypot(goal.x - pending[0].x, goal.y - pending[0].y) <= GOAL_ANSWER_RADIUS_M:
-            self._unanswered = None
-
-    def cancel_goal(self) -> None:
-        """Stop following: an empty CONTROLLER_PATH (stop, for guidance) and a zero velocity."""
-        self._unanswered = None
-        self.bus.publish(ch.CONTROLLER_PATH, codec.PATH.to_lcm(Path2D((), time.time())))
-        self.velocity(0.0, 0.0)
-        self.bridge.set_goal(None)
-
-    def create_mission(
-        self, kind: MissionKind, waypoints: list[Pose2D], *, return_home: bool = False
-    ) -> Mission:
-        """A mission; a waypoints mission with `return_home` ends where the robot is now."""
-        self._unanswered = None
-        if kind == "waypoints" and return_home and waypoints:
-            best = self.state.best_pose()
-            if best is None:
-                raise CommandError("return_home needs a pose: nothing on SLAM_POSE or odometry")
-            waypoints = [*waypoints, Pose2D(best[1].x, best[1].y, best[1].theta)]
-        for i, wp in enumerate(waypoints):
-            _check_finite(x=wp.x, y=wp.y)
-            try:
-                self.check_in_map(wp.x, wp.y)
-            except GoalOutsideMapError as exc:
-                raise GoalOutsideMapError(f"waypoint {i}: {exc}") from None
-        try:
-            mission, commands = self.missions.create(
-                kind, waypoints, time.time(), return_home=return_home
-            )
-        except ValueError as exc:
-            raise CommandError(str(exc)) from None
-        self.execute(commands)
-        return mission
-
-    def cancel_mission(self, mission_id: str) -> Mission:
-        """Cancel (KeyError when unknown)."""
-        self.execute(self.missions.cancel(mission_id, time.time()))
-        return self.missions.get(mission_id)
-
-    def execute(self, commands: list[Command], *, set_goal: bool = True) -> None:
-        """Publish what the mission runner asked for."""
-        for command in commands:
-            if isinstance(command, RequestPath):
-                self._request_path(command.goal)
-            elif isinstance(command, CancelPath):
-                self.bus.publish(ch.CONTROLLER_PATH, codec.PATH.to_lcm(Path2D((), time.time())))
-                if set_goal:
-                    self.bridge.set_goal(None)
-            elif isinstance(command, StartExploration | StopExploration):
-                msg = exploration_cmd_t()
-                msg.utime = _now_us()
-                if isinstance(command, StartExploration):
-                    msg.command = exploration_cmd_t.START
-                    msg.return_home = command.return_home
-                else:
-                    msg.command = exploration_cmd_t.STOP
-                    msg.return_home = False
-                self.bus.publish(ch.EXPLORATION_CMD, msg)
-        self.bridge.mark_status_dirty()
-
-    def mission_tick(self) -> None:
-        """Called about once a second: mission timeouts and re-sent requests."""
-        now = time.time()
-        self.execute(self.missions.tick(now))
-        pending = self._unanswered
-        if pending is not None and self.missions.active() is None:
-            goal, sent_s, count = pending
-            if count >= GOAL_MAX_SENDS:
-                log.warning("no planner answered the goal (%.2f, %.2f)", goal.x, goal.y)
-                self._unanswered = None
-            elif now - sent_s >= GOAL_RETRY_S:
-                self._request_path(goal)
-                self._unanswered = (goal, now, count + 1)
-
     # -- driving -----------------------------------------------------------------------------
 
     def velocity(self, vx: float, wz: float) -> None:
-        """Body velocity command (m/s forward, rad/s CCW) on MBOT_VEL_CMD."""
-        _check_finite(vx=vx, wz=wz)
-        self.bus.publish(ch.MBOT_VEL_CMD, twist_to_lcm(Twist2D(vx, wz, time.time())))
+        """Body velocity command (m/s forward, rad/s CCW) on MBOT_VEL_CMD, within the limits."""
+        self.check_velocity(vx, wz)
+        self.bus.send(ch.MBOT_VEL_CMD, codec.TWIST, Twist2D(vx, wz, self.clock()))
 
     def motion(
         self,
@@ -239,59 +169,46 @@ class Commands:
         """A "forward d" / "turn θ" command on MOTION_CMD; returns its id."""
         if (forward_m is None) == (turn_rad is None):
             raise CommandError("give exactly one of forward_m and turn_rad")
-        _check_finite(forward_m=forward_m, turn_rad=turn_rad, speed=speed, tolerance=tolerance)
-        kind = motion_cmd_t.FORWARD if forward_m is not None else motion_cmd_t.TURN
+        check_finite(forward_m=forward_m, turn_rad=turn_rad, speed=speed, tolerance=tolerance)
+        kind = MotionKind.FORWARD if forward_m is not None else MotionKind.TURN
         amount = forward_m if forward_m is not None else turn_rad
-        msg = codec.MOTION_CMD.to_lcm(
-            MotionCommand.of(
-                MotionKind(kind),
-                float(amount or 0.0),
-                speed=abs(speed),
-                tolerance=abs(tolerance),
-                id=next(self._motion_ids),
-                t=time.time(),
-            )
+        command = MotionCommand.of(
+            kind,
+            float(amount or 0.0),
+            speed=abs(speed),
+            tolerance=abs(tolerance),
+            id=next(self._motion_ids),
+            t=self.clock(),
         )
-        self.bus.publish(ch.MOTION_CMD, msg)
-        return int(msg.id)
+        self.bus.send(ch.MOTION_CMD, codec.MOTION_CMD, command)
+        return command.id
 
-    def stop(self) -> None:
-        """Everything stops: zero velocity, STOP motion, goal and missions cancelled."""
+    def halt(self) -> None:
+        """The bot stops: a zero velocity and a STOP motion (missions: `MissionControl.stop`)."""
         self.velocity(0.0, 0.0)
-        stop = codec.MOTION_CMD.to_lcm(
-            MotionCommand.of(MotionKind.STOP, id=next(self._motion_ids), t=time.time())
-        )
-        self.bus.publish(ch.MOTION_CMD, stop)
-        self.execute(self.missions.cancel_all(time.time()))
-        self.cancel_goal()
+        stop = MotionCommand.of(MotionKind.STOP, id=next(self._motion_ids), t=self.clock())
+        self.bus.send(ch.MOTION_CMD, codec.MOTION_CMD, stop)
 
     # -- configuration -----------------------------------------------------------------------
 
     def set_pid(self, gains: PidGains) -> None:
         """New wheel PID gains on PID_GAINS_SET (the bot reports them back on PID_GAINS)."""
-        msg = pid_gains_t()
-        msg.utime = _now_us()
-        wheels = (gains.left, gains.right)
-        for name in ("kp", "ki", "kd", "trim", "integral_limit"):
-            values = [float(getattr(w, name)) for w in wheels]
-            _check_finite(**{f"{name}_{i}": v for i, v in enumerate(values)})
-            setattr(msg, name, values)
-        self.bus.publish(ch.PID_GAINS_SET, msg)
+        for side, wheel in (("left", gains.left), ("right", gains.right)):
+            check_finite(**{f"{side}.{k}": v for k, v in vars(wheel).items()})
+        stamped = PidGains(gains.left, gains.right, self.clock())
+        self.bus.send(ch.PID_GAINS_SET, codec.PID_GAINS, stamped)
 
-    def calibrate(self, config: OdometryConfig) -> None:
-        """Odometry calibration on ODOMETRY_CONFIG."""
-        _check_finite(
-            c_left=config.c_left,
-            c_right=config.c_right,
-            track_m=config.track_m,
-            gyro_threshold_rad=config.gyro_threshold_rad,
+    def calibrate(self, calibration: OdometryCalibration) -> None:
+        """Odometry calibration on ODOMETRY_CONFIG (0 keeps a value)."""
+        c = calibration
+        check_finite(
+            c_left=c.c_left,
+            c_right=c.c_right,
+            track_m=c.track_m,
+            gyro_threshold_rad=c.gyro_threshold_rad,
         )
-        msg = odometry_config_t()
-        msg.utime = _now_us()
-        msg.c_left, msg.c_right, msg.track_m = config.c_left, config.c_right, config.track_m
-        msg.gyrodometry_enabled = bool(config.gyrodometry_enabled)
-        msg.gyro_threshold_rad = config.gyro_threshold_rad
-        self.bus.publish(ch.ODOMETRY_CONFIG, msg)
+        stamped = dataclasses.replace(calibration, t=self.clock())
+        self.bus.send(ch.ODOMETRY_CONFIG, codec.ODOMETRY_CALIBRATION, stamped)
 
     def set_pose(self, x: float, y: float, theta: float, *, reset_slam: bool = True) -> None:
         """Set the pose estimate.
@@ -300,14 +217,13 @@ class Commands:
         start over from the odometry pose: MBOT_SYSTEM_RESET in its current mode (full SLAM
         if unknown) with `retain_pose = False`; the trajectories are cleared.
         """
-        _check_finite(x=x, y=y, theta=theta)
-        self.bus.publish(ch.MBOT_ODOMETRY_RESET, pose_to_lcm(Pose2D(x, y, theta, time.time())))
+        check_finite(x=x, y=y, theta=theta)
+        now = self.clock()
+        self.bus.send(ch.MBOT_ODOMETRY_RESET, codec.POSE, Pose2D(x, y, theta, now))
         if reset_slam:
-            slam: dict[str, Any] = self.state.slam_status or {}
-            msg = mbot_slam_reset_t()
-            msg.utime = _now_us()
-            msg.slam_mode = int(slam.get("mode_id", mbot_slam_reset_t.FULL_SLAM))
-            msg.slam_map_location = str(slam.get("map_path", ""))
-            msg.retain_pose = False
-            self.bus.publish(ch.MBOT_SYSTEM_RESET, msg)
-            self.bridge.reset_trajectories()
+            slam = self.state.status.slam
+            mode = SlamMode.FULL_SLAM if slam is None else slam.mode
+            map_path = "" if slam is None else slam.map_path
+            reset = SlamReset(mode, map_path, retain_pose=False, t=now)
+            self.bus.send(ch.MBOT_SYSTEM_RESET, codec.SLAM_RESET, reset)
+            self.state.clear_trajectories()

@@ -1,45 +1,34 @@
-"""Fan-out to websocket clients: one `Outbox` per client, sticky frames for late joiners.
+"""Fan-out to websocket clients: the set of per-client outboxes, and map frames rendered once.
 
-`broadcast(frame, key)` puts a frame in every client's outbox (latest wins per key) and, for
-sticky kinds (path, goal, pid, nodes, status, motion, poses, scan), remembers the last one so a
-client connecting later gets it at once. Map frames travel as `MapUpdate`s and are rendered
-(zlib) when a client's sender is ready; renders are cached per (layer, version, rectangle), so
-clients in step share one compression. Safe to call from any thread.
+Blind to what frames mean (`server.broadcast` decides what to send when): `broadcast(frame,
+key)` puts a frame in every client's outbox (latest wins per key). Map frames travel as
+`MapUpdate`s and are rendered (zlib) when a client's sender is ready; renders are cached per
+(layer, version, rectangle), so clients in step share one compression. Safe to call from any
+thread; the hub shares the state's lock, so a new client's snapshot and the updates never
+interleave.
 """
 
 from __future__ import annotations
 
 import threading
-import time
 from collections import OrderedDict
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 
-from botlab.channels import CHANNELS
-from server.frames import (
-    CSPACE_TAG,
-    MAP_TAG,
-    POSE_SOURCES,
-    PROTOCOL_VERSION,
-    Rect,
-    json_frame,
-    map_frame,
-    trajectory_frame,
-)
 from server.outbox import Frame, MapUpdate, Outbox
-from server.state import GroundState, MapLayerState
+from server.protocol import MapHeader, Rect, encode_map_frame
+from server.state import GroundState
 
 RENDER_CACHE_SIZE = 16
 
 
 class Hub:
-    """The set of connected clients of one app."""
+    """The connected clients of one app."""
 
     def __init__(self, state: GroundState, max_frames: int = 512) -> None:
         self.state = state
         self.max_frames = max_frames
-        self._lock = state.lock  # one lock with the state: snapshots and updates never interleave
+        self._lock = state.lock
         self._clients: set[Outbox] = set()
-        self._sticky: OrderedDict[str, str] = OrderedDict()
         self._render_cache: OrderedDict[tuple[str, int, Rect | None], bytes] = OrderedDict()
         self.dropped_by_gone_clients = 0
         self._render_lock = threading.Lock()
@@ -49,28 +38,16 @@ class Hub:
         with self._lock:
             return list(self._clients)
 
-    def connect(self, notify: Callable[[], None] | None = None) -> Outbox:
-        """A new client's outbox, primed with `hello` and the whole current state."""
+    def connect(
+        self,
+        snapshot: Callable[[], Iterable[tuple[Frame, str | None]]],
+        notify: Callable[[], None] | None = None,
+    ) -> Outbox:
+        """A new client's outbox, primed with `snapshot()`'s (frame, key) pairs."""
         outbox = Outbox(self.max_frames, notify)
         with self._lock:
-            outbox.put(
-                json_frame(
-                    "hello",
-                    version=PROTOCOL_VERSION,
-                    server_time=time.time(),
-                    channels=[c.name for c in CHANNELS],
-                )
-            )
-            for source in POSE_SOURCES:
-                points = self.state.trajectory(source)
-                if points:
-                    outbox.put(trajectory_frame(source, points))
-            for key, frame in self._sticky.items():
+            for frame, key in snapshot():
                 outbox.put(frame, key)
-            if self.state.map is not None:
-                outbox.put(MapUpdate("map", True), "map")
-            if self.state.cspace is not None:
-                outbox.put(MapUpdate("cspace", True), "cspace")
             self._clients.add(outbox)
         return outbox
 
@@ -81,22 +58,12 @@ class Hub:
                 self.dropped_by_gone_clients += outbox.dropped
         outbox.close()
 
-    def broadcast(self, frame: Frame, key: str | None = None, *, sticky: bool = False) -> None:
-        """Send `frame` to all clients; `key`: latest wins; `sticky`: replayed to joiners."""
-        with self._lock:
-            if sticky and key is not None and isinstance(frame, str):
-                self._sticky[key] = frame
-            clients = list(self._clients)
-        for outbox in clients:
+    def broadcast(self, frame: Frame, key: str | None = None) -> None:
+        """Send `frame` to every client; with `key`, latest wins."""
+        for outbox in self.clients:
             outbox.put(frame, key)
 
-    def broadcast_map(self, layer: MapLayerState, name: str) -> None:
-        """A new version of the map or cspace layer: a full frame or its changed rectangle."""
-        full = layer.changed is None
-        update = MapUpdate("map" if name == "map" else "cspace", full, layer.changed)
-        self.broadcast(update, name)
-
-    def broadcast_each(self, build: Callable[[Outbox], str], key: str) -> None:
+    def broadcast_each(self, build: Callable[[Outbox], Frame], key: str) -> None:
         """A frame built per client (e.g. `rates`, which carries that client's drop count)."""
         for outbox in self.clients:
             outbox.put(build(outbox), key)
@@ -118,17 +85,19 @@ class Hub:
                 if cached is not None:
                     return cached
             height, width = layer.cells.shape
-            data = map_frame(
-                MAP_TAG if update.layer == "map" else CSPACE_TAG,
-                update.layer,
-                layer.cells,
+            header = MapHeader(
+                layer=update.layer,
+                generation=layer.generation,
                 full=rect is None,
-                rect=Rect(0, 0, int(width), int(height)) if rect is None else rect,
                 t=layer.t,
+                width=int(width),
+                height=int(height),
                 origin_x_m=layer.origin_x_m,
                 origin_y_m=layer.origin_y_m,
                 cell_size_m=layer.cell_size_m,
+                tiles=[Rect(0, 0, int(width), int(height)) if rect is None else rect],
             )
+            data = encode_map_frame(header, layer.cells)
             with self._lock:
                 self._render_cache[key] = data
                 while len(self._render_cache) > RENDER_CACHE_SIZE:

@@ -1,49 +1,54 @@
-"""Missions: a waypoint list driven through the planner and guidance, or a frontier exploration.
+"""Missions: a manual goal, a waypoint list driven through the planner and guidance, or a
+frontier exploration.
 
-A pure state machine: events in (planner / guidance / exploration status, poses, the time `now`
-in seconds), commands out (`RequestPath`, `CancelPath`, `StartExploration`, `StopExploration`).
-The server's adapter (`server.commands.Commands`) turns those into LCM messages.
+A pure state machine: events in (the codec's `PlannerStatus` / `GuidanceStatus` /
+`ExplorationStatus`, poses, the time `now` in seconds), commands out (`RequestPath`,
+`CancelPath`, `StartExploration`, `StopExploration`). The server's adapter
+(`server.mission_control.MissionControl`) feeds it and has `server.commands.Commands` publish.
 
-Waypoint mission: waypoint i is sent as a PATH_REQUEST. The planner answers on PLANNER_STATUS
-(PLANNED / GOAL_ADJUSTED give the goal it planned to; NO_PATH / GOAL_OUTSIDE_MAP fail the
-mission; NO_MAP waits, as the planner plans on its first map; a request no planner answered
-is sent again every `plan_retry_s`, up to `max_sends` times, as a planner that was still
-starting missed it).
-The waypoint is reached when GUIDANCE_STATUS says REACHED (3) for that goal (the
-planned one, or the waypoint itself, within `goal_match_m`); guidance FAILED (6) for it fails the
+Goal and waypoint missions (a manual goal is a one-waypoint mission of kind "goal"): waypoint
+i is sent as a PATH_REQUEST. The planner answers on PLANNER_STATUS (PLANNED / GOAL_ADJUSTED
+give the goal it planned to; NO_PATH / GOAL_OUTSIDE_MAP fail the mission; NO_MAP waits, as the
+planner plans on its first map; IDLE answers no request); a request no planner answered is
+sent again every `plan_retry_s`, up to `max_sends` times, as a planner that was still starting
+missed it. The waypoint is reached when GUIDANCE_STATUS says REACHED for that goal (the
+planned one, or the waypoint itself, within `goal_match_m`); guidance FAILED for it fails the
 mission; so does a waypoint timeout. Then waypoint i+1, until the last: succeeded.
 Explore mission: EXPLORATION_CMD START, done when EXPLORATION_STATUS reports completion
 (after having reported exploring), failed when it reports failure.
-One mission is active at a time; newer ones wait (pending) in order.
+One mission is active at a time; newer ones wait (pending) in order. A new goal replaces every
+pending and active mission (`go_to`).
 """
 
 from __future__ import annotations
 
+import copy
 import itertools
 import math
 import threading
-from dataclasses import asdict, dataclass, field
-from typing import Any, Literal
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Literal
 
+from botlab.codes import ExplorationResult, ExplorationState, GuidanceState, PlanCode
+from botlab.messages import ExplorationStatus, GuidanceStatus, PlannerStatus
 from botlab.types import Pose2D
 
-MissionKind = Literal["waypoints", "explore"]
+MissionKind = Literal["goal", "waypoints", "explore"]
 MissionState = Literal["pending", "active", "succeeded", "failed", "cancelled"]
 
-# planner_status_t.result, guidance_status_t.state, exploration_status_t constants
-PLANNER_PLANNED, PLANNER_NO_PATH, PLANNER_OUTSIDE, PLANNER_ADJUSTED, PLANNER_NO_MAP = 1, 2, 3, 4, 5
-PLANNER_FAILURES = {PLANNER_NO_PATH: "no path", PLANNER_OUTSIDE: "goal outside the map"}
+PLANNED_CODES = frozenset({PlanCode.PLANNED, PlanCode.GOAL_ADJUSTED})
+PLANNER_FAILURES = {PlanCode.NO_PATH: "no path", PlanCode.GOAL_OUTSIDE_MAP: "goal outside the map"}
 # NO_MAP is not a failure: the planner keeps the request and plans on its first map.
-GUIDANCE_REACHED, GUIDANCE_FAILED = 3, 6
-GUIDANCE_ACTIVE = {1, 2, 4, 5}
-EXPLORE_INITIALIZING, EXPLORE_MAPPING, EXPLORE_RETURNING = 0, 1, 2
-EXPLORE_COMPLETED, EXPLORE_FAILED = 3, 4
-EXPLORE_STATUS_COMPLETE, EXPLORE_STATUS_FAILED = 1, 2
+EXPLORING = frozenset(
+    {ExplorationState.INITIALIZING, ExplorationState.EXPLORING_MAP, ExplorationState.RETURNING_HOME}
+)
+EXPLORE_PROGRESS = {ExplorationState.EXPLORING_MAP: 0.5, ExplorationState.RETURNING_HOME: 0.9}
 
 
 @dataclass(frozen=True)
 class RequestPath:
-    """Ask the planner for a path to `goal` (map frame)."""
+    """Ask the planner for a path to `goal` (map frame; a NaN heading: face the goal)."""
 
     goal: Pose2D
 
@@ -55,45 +60,37 @@ class CancelPath:
 
 @dataclass(frozen=True)
 class StartExploration:
+    """EXPLORATION_CMD START."""
+
     return_home: bool
 
 
 @dataclass(frozen=True)
 class StopExploration:
-    pass
+    """EXPLORATION_CMD STOP."""
 
 
 Command = RequestPath | CancelPath | StartExploration | StopExploration
 
 
-@dataclass(frozen=True)
-class PlannerEvent:
-    """What PLANNER_STATUS said: `result` (planner_status_t constants), the goal it planned to."""
-
-    result: int
-    goal: Pose2D
-    message: str = ""
-
-
-@dataclass(frozen=True)
-class GuidanceEvent:
-    """What GUIDANCE_STATUS said: `state` (guidance_status_t constants), the goal it follows."""
-
-    state: int
-    goal: Pose2D
-    recoveries: int = 0
-    message: str = ""
-
-
-@dataclass(frozen=True)
-class ExplorationEvent:
-    state: int
-    status: int
-
-
 @dataclass
 class WaypointResult:
-    """Outcome of one waypoint. Times in s (server clock), distance driven in m."""
+    """Outcome of one waypoint.
+
+    Attributes:
+        index: Its place in the mission, from 0.
+        x: Map x, m.
+        y: Map y, m.
+        theta: Heading asked for, rad; null: any.
+        reached: True when reached, false when failed, null while open.
+        started_s: When it became current, s (server clock).
+        finished_s: When it was reached or failed, s.
+        time_s: From started to finished, s.
+        distance_m: Distance driven meanwhile (odometry), m.
+        collisions: Wall contacts meanwhile (when the bot reports them).
+        recoveries: Guidance recoveries meanwhile.
+        message: Why it failed, or what it waits for.
+    """
 
     index: int
     x: float
@@ -111,7 +108,22 @@ class WaypointResult:
 
 @dataclass
 class Mission:
-    """One mission as `GET /api/missions/{id}` shows it."""
+    """One mission as `GET /api/missions/{id}` and the `status` frame show it.
+
+    Attributes:
+        id: "m1", "m2", ...
+        kind: A manual goal, a waypoint list or an exploration.
+        state: Where it is.
+        created_s: When it was created, s (server clock).
+        waypoints: Per waypoint, its outcome (none for an exploration).
+        return_home: Drive back to the start at the end.
+        started_s: When it became active, s.
+        finished_s: When it ended, s.
+        current: The waypoint being driven to.
+        message: How it ended, or what it does.
+        exploration_state: The explorer's last state (explore missions).
+        progress: Share done, 0 ... 1.
+    """
 
     id: str
     kind: MissionKind
@@ -123,25 +135,18 @@ class Mission:
     finished_s: float | None = None
     current: int | None = None
     message: str = ""
-    exploration_state: int | None = None
+    exploration_state: ExplorationState | None = None
+    progress: float = 0.0
 
-    @property
-    def progress(self) -> float:
-        """Fraction done, 0 ... 1."""
+    def update_progress(self) -> None:
+        """Recompute `progress` from the state, the waypoints and the explorer's state."""
         if self.state == "succeeded":
-            return 1.0
-        if self.kind == "explore":
-            return {EXPLORE_MAPPING: 0.5, EXPLORE_RETURNING: 0.9}.get(
-                self.exploration_state or -1, 0.0
-            )
-        if not self.waypoints:
-            return 0.0
-        return sum(1 for w in self.waypoints if w.reached) / len(self.waypoints)
-
-    def to_dict(self) -> dict[str, Any]:
-        out = asdict(self)
-        out["progress"] = round(self.progress, 4)
-        return out
+            self.progress = 1.0
+        elif self.kind == "explore":
+            state = self.exploration_state
+            self.progress = 0.0 if state is None else EXPLORE_PROGRESS.get(state, 0.0)
+        elif self.waypoints:
+            self.progress = sum(1 for w in self.waypoints if w.reached) / len(self.waypoints)
 
 
 @dataclass
@@ -183,6 +188,7 @@ class MissionRunner:
     _seen_exploring: bool = False
     _explore_sent_s: float = 0.0
     _collisions: int | None = None
+    _ended: deque[Mission] = field(default_factory=lambda: deque(maxlen=100))
     _ids: itertools.count[int] = field(default_factory=lambda: itertools.count(1))
     _lock: threading.RLock = field(default_factory=threading.RLock)
 
@@ -196,10 +202,15 @@ class MissionRunner:
         *,
         return_home: bool = False,
     ) -> tuple[Mission, list[Command]]:
-        """A new mission (pending, or active at once when none is running)."""
+        """A new mission (pending, or active at once when none is running); a snapshot."""
         if kind == "waypoints" and not waypoints:
             raise ValueError("a waypoints mission needs at least one waypoint")
+        if kind == "goal" and len(waypoints) != 1:
+            raise ValueError("a goal mission has exactly one waypoint")
         with self._lock:
+            active = self.active()
+            if kind != "goal" and active is not None and active.kind == "goal":
+                self._finish(active, "cancelled", now, "replaced by a mission")
             mission_id = f"m{next(self._ids)}"
             results = [
                 WaypointResult(i, p.x, p.y, None if math.isnan(p.theta) else p.theta)
@@ -209,7 +220,25 @@ class MissionRunner:
             self.missions[mission_id] = mission
             self._queue.append(mission_id)
             self._forget_old()
-            return mission, self._start_next(now)
+            out = self._start_next(now)
+            return _snapshot(mission), out
+
+    def go_to(self, goal: Pose2D, now: float) -> tuple[Mission, list[Command]]:
+        """A manual goal: every pending and active mission is cancelled, then the goal driven.
+
+        A goal or waypoint mission it replaces sends no CancelPath (the new request supersedes
+        its path, so the robot does not stop in between); an exploration is stopped.
+        """
+        with self._lock:
+            for mission_id in list(self._queue):
+                self.cancel(mission_id, now)
+            out: list[Command] = []
+            active = self.active()
+            if active is not None:
+                out = [StopExploration()] if active.kind == "explore" else []
+                self._finish(active, "cancelled", now, "replaced by a new goal")
+            mission, start = self.create("goal", [goal], now)
+            return mission, out + start
 
     def cancel(self, mission_id: str, now: float) -> list[Command]:
         """Cancel a pending or active mission (KeyError if unknown)."""
@@ -235,82 +264,95 @@ class MissionRunner:
             return self.cancel(self._active, now)
 
     def get(self, mission_id: str) -> Mission:
+        """A snapshot of one mission (KeyError if unknown)."""
         with self._lock:
-            return self.missions[mission_id]
+            return _snapshot(self.missions[mission_id])
 
     def all(self) -> list[Mission]:
-        """Every kept mission, oldest first."""
+        """Snapshots of every kept mission, oldest first."""
         with self._lock:
-            return list(self.missions.values())
-
-    def describe(self, mission: Mission | None) -> dict[str, Any] | None:
-        """`mission.to_dict()` taken consistently (events may be updating it meanwhile)."""
-        if mission is None:
-            return None
-        with self._lock:
-            return mission.to_dict()
+            return [_snapshot(m) for m in self.missions.values()]
 
     def active(self) -> Mission | None:
+        """The active mission itself (not a copy: for the runner and its tests)."""
         with self._lock:
             return None if self._active is None else self.missions[self._active]
 
-    def latest(self) -> Mission | None:
-        """The active mission, else the most recent one."""
+    def latest(self, *, goals: bool = True) -> Mission | None:
+        """A snapshot of the active mission, else of the most recent one.
+
+        Args:
+            goals: Count manual goals (kind "goal") as missions.
+        """
         with self._lock:
-            if self._active is not None:
-                return self.missions[self._active]
-            return next(reversed(self.missions.values()), None)
+            active = self.active()
+            if active is not None and (goals or active.kind != "goal"):
+                return _snapshot(active)
+            kept = (m for m in reversed(self.missions.values()) if goals or m.kind != "goal")
+            latest = next(kept, None)
+            return None if latest is None else _snapshot(latest)
+
+    def take_ended(self) -> list[Mission]:
+        """Snapshots of the missions that ended since the last call, in order."""
+        with self._lock:
+            ended = list(self._ended)
+            self._ended.clear()
+            return ended
 
     # -- events ------------------------------------------------------------------------------
 
-    def on_planner(self, event: PlannerEvent, now: float) -> list[Command]:
+    def on_planner(self, status: PlannerStatus, now: float) -> list[Command]:
+        """PLANNER_STATUS: the answer to the current waypoint's request, or to someone else's."""
         with self._lock:
             mission, track = self._current_waypoint()
-            if mission is None or track is None:
+            if mission is None or track is None or status.result == PlanCode.IDLE:
                 return []
-            ours = track.awaiting_plan or self._matches(event.goal, track)
-            if not ours:
+            if not (track.awaiting_plan or self._matches(status.goal, track)):
                 return []
             track.answered = True
-            if event.result in (PLANNER_PLANNED, PLANNER_ADJUSTED):
-                track.planned = event.goal
+            if status.result in PLANNED_CODES:
+                track.planned = status.goal
                 track.awaiting_plan = False
                 return []
-            if event.result in PLANNER_FAILURES:
-                reason = event.message or PLANNER_FAILURES[event.result]
-                return self._fail_waypoint(mission, now, f"planner: {reason}")
-            if event.result == PLANNER_NO_MAP and mission.current is not None:
-                mission.waypoints[mission.current].message = event.message or "waiting for a map"
+            failure = PLANNER_FAILURES.get(status.result)
+            if failure is not None:
+                return self._fail_waypoint(mission, now, f"planner: {status.message or failure}")
+            if status.result == PlanCode.NO_MAP and mission.current is not None:
+                mission.waypoints[mission.current].message = status.message or "waiting for a map"
             return []
 
-    def on_guidance(self, event: GuidanceEvent, now: float) -> list[Command]:
+    def on_guidance(self, status: GuidanceStatus, now: float) -> list[Command]:
+        """GUIDANCE_STATUS: REACHED or FAILED for the current waypoint's goal ends it."""
         with self._lock:
             mission, track = self._current_waypoint()
-            if mission is None or track is None or not self._matches(event.goal, track):
+            if mission is None or track is None or not self._matches(status.goal, track):
                 return []
             assert mission.current is not None
-            mission.waypoints[mission.current].recoveries = event.recoveries
-            if event.state == GUIDANCE_REACHED:
+            mission.waypoints[mission.current].recoveries = status.recoveries
+            if status.state == GuidanceState.REACHED:
                 return self._reach_waypoint(mission, now)
-            if event.state == GUIDANCE_FAILED:
-                return self._fail_waypoint(mission, now, f"guidance: {event.message or 'failed'}")
+            if status.state == GuidanceState.FAILED:
+                return self._fail_waypoint(mission, now, f"guidance: {status.message or 'failed'}")
             return []
 
-    def on_exploration(self, event: ExplorationEvent, now: float) -> list[Command]:
+    def on_exploration(self, status: ExplorationStatus, now: float) -> list[Command]:
+        """EXPLORATION_STATUS: completion or failure ends the explore mission."""
         with self._lock:
             mission = self.active()
             if mission is None or mission.kind != "explore":
                 return []
-            mission.exploration_state = event.state
-            if event.state in (EXPLORE_INITIALIZING, EXPLORE_MAPPING, EXPLORE_RETURNING):
+            mission.exploration_state = status.state
+            if status.state in EXPLORING:
                 self._seen_exploring = True
                 return []
             if not self._seen_exploring:
                 return []  # a status left over from an earlier exploration
-            if event.state == EXPLORE_COMPLETED or event.status == EXPLORE_STATUS_COMPLETE:
+            completed = status.state == ExplorationState.COMPLETED_EXPLORATION
+            if completed or status.status == ExplorationResult.COMPLETE:
                 self._finish(mission, "succeeded", now, "exploration complete")
                 return self._start_next(now)
-            if event.state == EXPLORE_FAILED or event.status == EXPLORE_STATUS_FAILED:
+            failed = status.state == ExplorationState.FAILED_EXPLORATION
+            if failed or status.status == ExplorationResult.FAILED:
                 self._finish(mission, "failed", now, "exploration failed")
                 return self._start_next(now)
             return []
@@ -365,7 +407,7 @@ class MissionRunner:
 
     def _current_waypoint(self) -> tuple[Mission | None, _Tracking | None]:
         mission = self.active()
-        if mission is None or mission.kind != "waypoints":
+        if mission is None or mission.kind == "explore":
             return None, None
         return mission, self._track
 
@@ -423,6 +465,7 @@ class MissionRunner:
 
     def _finish(self, mission: Mission, state: MissionState, now: float, message: str) -> None:
         mission.state, mission.finished_s, mission.message = state, now, message
+        self._ended.append(_snapshot(mission))
         if self._active == mission.id:
             self._active = None
             self._track = None
@@ -431,3 +474,10 @@ class MissionRunner:
         finished = [m.id for m in self.missions.values() if m.state not in ("pending", "active")]
         for mission_id in finished[: max(0, len(self.missions) - self.max_kept)]:
             del self.missions[mission_id]
+
+
+def _snapshot(mission: Mission) -> Mission:
+    """A copy of `mission` with its progress up to date (the caller holds the lock)."""
+    copied = copy.deepcopy(mission)
+    copied.update_progress()
+    return copied

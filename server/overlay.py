@@ -8,7 +8,10 @@ the robot, so an update costs a fraction of a full distance transform.
 
 from __future__ import annotations
 
+import logging
 import math
+import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -18,6 +21,8 @@ from scipy import ndimage
 
 from botlab.types import OccupancyGrid
 from server.state import changed_rect
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -104,3 +109,54 @@ class CSpaceOverlay:
         self._frame = frame
         self._overlay = overlay
         return overlay
+
+
+class CSpaceWorker:
+    """Computes the C-space overlay off the LCM thread; only the newest map waits its turn.
+
+    Args:
+        params: The overlay's radii and wall threshold.
+        done: Called with each grid and its overlay (on the worker's thread).
+    """
+
+    def __init__(
+        self,
+        params: CSpaceParams,
+        done: Callable[[npt.NDArray[np.uint8], OccupancyGrid], object],
+    ) -> None:
+        self.overlay = CSpaceOverlay(params)
+        self._done = done
+        self._pending: OccupancyGrid | None = None
+        self._lock = threading.Lock()
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def submit(self, grid: OccupancyGrid) -> None:
+        with self._lock:
+            self._pending = grid
+        self._wake.set()
+
+    def start(self) -> None:
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="cspace", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._wake.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+            self._thread = None
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self._wake.wait()
+            self._wake.clear()
+            with self._lock:
+                grid, self._pending = self._pending, None
+            if grid is not None and not self._stop.is_set():
+                try:
+                    self._done(self.overlay.update(grid), grid)
+                except Exception:
+                    log.exception("C-space overlay failed")

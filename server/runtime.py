@@ -6,25 +6,40 @@ from dataclasses import dataclass
 from typing import Any
 
 from botlab.bus import Bus
-from server.bridge import Bridge
+from server.broadcast import Broadcast
 from server.commands import Commands
 from server.config import Settings
 from server.hub import Hub
-from server.missions import MissionRunner
+from server.intake import Intake
+from server.mission_control import MissionControl
 from server.state import GroundState
 from server.supervisor import Supervisor
 
 
 @dataclass
 class Runtime:
-    """Everything the routes and the websocket need (no module globals anywhere)."""
+    """Everything the routes and the websocket need (no module globals anywhere).
+
+    Attributes:
+        settings: The app's settings.
+        bus: The bot's bus.
+        state: The one store.
+        hub: The connected websocket clients.
+        broadcast: State -> frames -> clients.
+        commands: The only publisher to the bot.
+        missions: Goals and missions.
+        intake: Bus -> state.
+        supervisor: The worker nodes.
+        viz3d: The 3D view, when it runs.
+    """
 
     settings: Settings
     bus: Bus
     state: GroundState
     hub: Hub
-    bridge: Bridge
-    missions: MissionRunner
+    broadcast: Broadcast
     commands: Commands
+    missions: MissionControl
+    intake: Intake
     supervisor: Supervisor
     viz3d: Any = None

@@ -1,15 +1,20 @@
-"""The ground station's current picture of the bot, kept by the bridge, read by everyone else.
+"""The ground station's one store: its current picture of the bot, typed.
 
-`GroundState` is written from the LCM thread (through `server.bridge.Bridge`) and read by the
-REST routes, the websocket senders and the 3D view. Every access goes through its `lock`
-(re-entrant); the getters return immutable values or copies, so callers never hold the lock.
+Written by the intake (from the bus), the commands (the goal the server set, a trajectory
+reset), the mission control (the mission shown) and the supervisor (nodes); read by the
+broadcast, the REST routes and the 3D view. Values are the codec's dataclasses
+(`botlab.messages`, `botlab.types`); the status board is kept as the `status` frame it is sent
+as. Every access goes through `lock` (re-entrant); the getters return immutable values or
+copies, so callers never hold the lock.
 
-Listeners (`add_listener(cb)`) are called as `cb(kind)` after each update, on the LCM thread,
-with `kind` one of `KINDS`; they must be quick (set a flag, put a frame).
+Listeners (`subscribe(listener)`) are called as `listener(change, detail)` after each update,
+on the updating thread with `lock` held; they must be quick (build a frame, set a flag).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import enum
 import math
 import threading
 import time
@@ -21,26 +26,40 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from botlab.messages import PidGains
+from botlab.messages import MotionStatus, Path2D, PidGains, WheelTelemetry
 from botlab.types import LidarScan, OccupancyGrid, Pose2D, Twist2D
-from server.frames import POSE_SOURCES, PoseSource, Rect
-
-KINDS = (
-    "pose",
-    "scan",
-    "map",
-    "cspace",
-    "path",
-    "goal",
-    "wheels",
-    "pid",
-    "motion",
-    "status",
-    "velocity",
+from server.alerts import Alert, AlertBoard, AlertLevel
+from server.alignment import TruthAlignment
+from server.protocol import (
+    POSE_SOURCES,
+    NodeInfo,
+    PoseSource,
+    Rect,
+    StatusFrame,
+    TrajectoryPoint,
 )
 
-TrajectoryPoint = tuple[float, float, float, float]
-WheelSample = tuple[float, float, float, float, float, float, float]
+
+class Change(enum.StrEnum):
+    """What an update changed (the listeners' first argument)."""
+
+    POSE = "pose"  # detail: the source
+    TRAJECTORY = "trajectory"  # detail: the source whose trajectory was cleared
+    SCAN = "scan"
+    MAP = "map"
+    CSPACE = "cspace"
+    PATH = "path"
+    GOAL = "goal"
+    WHEELS = "wheels"
+    PID = "pid"
+    MOTION = "motion"
+    STATUS = "status"
+    VELOCITY = "velocity"
+    NODES = "nodes"
+    ALERTS = "alerts"
+
+
+Listener = Callable[[Change, str | None], None]
 
 
 @dataclass(frozen=True)
@@ -49,7 +68,12 @@ class MapLayerState:
 
     Attributes:
         cells: (H, W) int8 log-odds (map) or uint8 classes (cspace); never mutated.
+        origin_x_m: World x of the corner of cell (0, 0), m.
+        origin_y_m: World y of the corner of cell (0, 0), m.
+        cell_size_m: Side of one cell, m.
+        t: Time stamp of the grid, s.
         version: Incremented on each change.
+        generation: Incremented when the size, origin or cell size changes.
         changed: Bounding rectangle of the last change (None: the whole grid changed).
     """
 
@@ -59,6 +83,7 @@ class MapLayerState:
     cell_size_m: float
     t: float
     version: int
+    generation: int
     changed: Rect | None
 
 
@@ -84,6 +109,11 @@ class Trajectory:
         return True
 
 
+def _same_but_time(old: Any, new: Any) -> bool:
+    """Equal dataclasses but for their time stamp `t`."""
+    return old is not None and dataclasses.replace(new, t=old.t) == old
+
+
 @dataclass
 class GroundState:
     """Current state of the bot and the nodes as the server knows it.
@@ -96,6 +126,7 @@ class GroundState:
     trajectory_min_turn_rad: float = 0.05
     trajectory_max_gap_s: float = 1.0
     wheel_buffer_samples: int = 3000
+    max_alerts: int = 50
 
     lock: threading.RLock = field(default_factory=threading.RLock)
     poses: dict[PoseSource, Pose2D] = field(default_factory=dict)
@@ -105,23 +136,24 @@ class GroundState:
     scan_pose: Pose2D | None = None
     map: MapLayerState | None = None
     cspace: MapLayerState | None = None
-    path: list[Pose2D] = field(default_factory=list)
-    path_t: float = 0.0
+    path: Path2D = field(default_factory=Path2D)
     goal: Pose2D | None = None
-    wheels: deque[WheelSample] = field(default_factory=deque)
+    wheels: deque[WheelTelemetry] = field(default_factory=deque)
+    wheels_total: int = 0
+    """WHEEL_TELEMETRY samples received so far (the deque keeps the last ones)."""
     pid: PidGains | None = None
-    motion: dict[str, Any] | None = None
-    odometry_status: dict[str, Any] | None = None
-    slam_status: dict[str, Any] | None = None
-    planner_status: dict[str, Any] | None = None
-    guidance_status: dict[str, Any] | None = None
-    sim_status: dict[str, Any] | None = None
-    exploration_status: dict[str, Any] | None = None
+    motion: MotionStatus | None = None
+    status: StatusFrame = field(default_factory=StatusFrame)
+    nodes: tuple[NodeInfo, ...] = ()
+    truth_alignment: TruthAlignment = field(default_factory=TruthAlignment)
+    """How TRUE_POSE maps into the map frame (reset with the trajectories)."""
     started_wall_s: float = field(default_factory=time.time)
-    _listeners: list[Callable[[str], None]] = field(default_factory=list)
+    _alerts: AlertBoard = field(default_factory=AlertBoard)
+    _listeners: list[Listener] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self.wheels = deque(maxlen=self.wheel_buffer_samples)
+        self._alerts = AlertBoard(self.max_alerts)
         for source in POSE_SOURCES:
             self.trajectories[source] = Trajectory(
                 deque(maxlen=self.trajectory_max_points),
@@ -143,45 +175,135 @@ class GroundState:
 
     # -- listeners ---------------------------------------------------------------------------
 
-    def add_listener(self, callback: Callable[[str], None]) -> None:
-        """Call `callback(kind)` after every update (on the updating thread)."""
+    def subscribe(self, listener: Listener) -> None:
+        """Call `listener(change, detail)` after every update (on the updating thread)."""
         with self.lock:
-            self._listeners.append(callback)
+            self._listeners.append(listener)
 
-    def remove_listener(self, callback: Callable[[str], None]) -> None:
+    def unsubscribe(self, listener: Listener) -> None:
         with self.lock:
-            if callback in self._listeners:
-                self._listeners.remove(callback)
+            if listener in self._listeners:
+                self._listeners.remove(listener)
 
-    def notify(self, kind: str) -> None:
-        """Tell the listeners `kind` changed (the caller holds `lock`)."""
-        for callback in list(self._listeners):
-            callback(kind)
+    def _notify(self, change: Change, detail: str | None = None) -> None:
+        for listener in list(self._listeners):
+            listener(change, detail)
 
-    # -- updates (the bridge calls these with `lock` held) -------------------------------------
+    # -- updates -----------------------------------------------------------------------------
 
     def set_pose(self, source: PoseSource, pose: Pose2D) -> None:
-        self.poses[source] = pose
-        self.trajectories[source].add(pose)
+        with self.lock:
+            self.poses[source] = pose
+            self.trajectories[source].add(pose)
+            self._notify(Change.POSE, source)
+
+    def clear_trajectories(self, *sources: PoseSource) -> None:
+        """Forget the trajectories of `sources` (all when none given): their frame changed.
+
+        Forgetting all of them (a new pose estimate) also forgets the truth alignment.
+        """
+        with self.lock:
+            if not sources:
+                self.truth_alignment.reset()
+            for source in sources or POSE_SOURCES:
+                self.trajectories[source].points.clear()
+                self._notify(Change.TRAJECTORY, source)
+
+    def set_scan(self, scan: LidarScan) -> None:
+        """The latest scan, taken at the best pose known now."""
+        with self.lock:
+            best = self.best_pose()
+            self.scan, self.scan_pose = scan, None if best is None else best[1]
+            self._notify(Change.SCAN)
 
     def set_map(self, grid: OccupancyGrid) -> MapLayerState:
-        """Store a SLAM grid; returns the new layer with its changed rectangle."""
-        self.map = _next_layer(self.map, grid.cells, grid)
-        return self.map
+        """Store a SLAM grid; returns the new layer (its version moves only on a change)."""
+        with self.lock:
+            previous = self.map
+            self.map = _next_layer(previous, grid.cells, grid)
+            if previous is None or self.map.version != previous.version:
+                self._notify(Change.MAP)
+            return self.map
 
     def set_cspace(self, cells: npt.NDArray[np.uint8], grid: OccupancyGrid) -> MapLayerState:
-        self.cspace = _next_layer(self.cspace, cells, grid)
-        return self.cspace
-
-    def clear_trajectory(self, source: PoseSource) -> None:
-        """Forget one source's trajectory (its frame changed)."""
         with self.lock:
-            self.trajectories[source].points.clear()
+            previous = self.cspace
+            self.cspace = _next_layer(previous, cells, grid)
+            if previous is None or self.cspace.version != previous.version:
+                self._notify(Change.CSPACE)
+            return self.cspace
 
-    def clear_trajectories(self) -> None:
+    def set_path(self, path: Path2D) -> None:
         with self.lock:
-            for trajectory in self.trajectories.values():
-                trajectory.points.clear()
+            self.path = path
+            self._notify(Change.PATH)
+
+    def set_goal(self, goal: Pose2D | None) -> None:
+        with self.lock:
+            self.goal = goal
+            self._notify(Change.GOAL)
+
+    def set_velocity(self, velocity: Twist2D) -> None:
+        with self.lock:
+            self.velocity = velocity
+            self._notify(Change.VELOCITY)
+
+    def add_wheels(self, sample: WheelTelemetry) -> None:
+        with self.lock:
+            self.wheels.append(sample)
+            self.wheels_total += 1
+            self._notify(Change.WHEELS)
+
+    def set_pid(self, gains: PidGains) -> None:
+        """The gains the bot reports (listeners hear only of changed gains)."""
+        with self.lock:
+            changed = not _same_but_time(self.pid, gains)
+            self.pid = gains
+            if changed:
+                self._notify(Change.PID)
+
+    def set_motion(self, motion: MotionStatus) -> None:
+        """The last MOTION_STATUS (listeners hear only of changes beyond its time stamp)."""
+        with self.lock:
+            changed = not _same_but_time(self.motion, motion)
+            self.motion = motion
+            if changed:
+                self._notify(Change.MOTION)
+
+    def update_status(self, **changes: Any) -> None:
+        """Replace fields of the status board (`StatusFrame` field names)."""
+        with self.lock:
+            status = dataclasses.replace(self.status, **changes)
+            if status != self.status:
+                self.status = status
+                self._notify(Change.STATUS)
+
+    def set_nodes(self, nodes: list[NodeInfo]) -> None:
+        """The supervisor's nodes; a crash raises an alert, running again clears it."""
+        with self.lock:
+            self.nodes = tuple(nodes)
+            for node in nodes:
+                key = f"node:{node.name}"
+                if node.state == "crashed":
+                    code = node.last_exit_code
+                    self.raise_alert(
+                        key, AlertLevel.ERROR, "supervisor", f"node {node.name} crashed ({code})"
+                    )
+                elif node.state == "running" and self._alerts.clear(key):
+                    self._notify(Change.ALERTS)
+            self._notify(Change.NODES)
+
+    def raise_alert(self, key: str, level: AlertLevel, source: str, message: str) -> None:
+        """Raise (or repeat) the alert `key`."""
+        with self.lock:
+            self._alerts.raise_alert(key, level, source, message, time.time())
+            self._notify(Change.ALERTS)
+
+    def clear_alert(self, key: str) -> None:
+        """Mark the alert `key` inactive (no-op when it is not active)."""
+        with self.lock:
+            if self._alerts.clear(key):
+                self._notify(Change.ALERTS)
 
     # -- reads (thread-safe) -------------------------------------------------------------------
 
@@ -218,11 +340,15 @@ class GroundState:
 
     def current_path(self) -> list[Pose2D]:
         with self.lock:
-            return list(self.path)
+            return list(self.path.poses)
 
     def current_goal(self) -> Pose2D | None:
         with self.lock:
             return self.goal
+
+    def alerts(self) -> list[Alert]:
+        with self.lock:
+            return self._alerts.alerts()
 
 
 def _next_layer(
@@ -230,39 +356,23 @@ def _next_layer(
 ) -> MapLayerState:
     cells = np.array(cells, copy=True)
     cells.setflags(write=False)
+    frame = (grid.origin_x_m, grid.origin_y_m, grid.cell_size_m, grid.t)
+    if previous is None:
+        return MapLayerState(cells, *frame, version=1, generation=1, changed=None)
     same_frame = (
-        previous is not None
-        and previous.cells.shape == cells.shape
+        previous.cells.shape == cells.shape
         and previous.cells.dtype == cells.dtype
-        and previous.origin_x_m == grid.origin_x_m
-        and previous.origin_y_m == grid.origin_y_m
-        and previous.cell_size_m == grid.cell_size_m
+        and (previous.origin_x_m, previous.origin_y_m, previous.cell_size_m) == frame[:3]
     )
-    if previous is None or not same_frame:
-        version = 1 if previous is None else previous.version + 1
-        return MapLayerState(
-            cells, grid.origin_x_m, grid.origin_y_m, grid.cell_size_m, grid.t, version, None
-        )
+    if not same_frame:
+        generation = previous.generation + 1
+        return MapLayerState(cells, *frame, previous.version + 1, generation, changed=None)
     rect = changed_rect(previous.cells, cells)
     if rect is None:
         return MapLayerState(
-            previous.cells,
-            grid.origin_x_m,
-            grid.origin_y_m,
-            grid.cell_size_m,
-            grid.t,
-            previous.version,
-            Rect(0, 0, 0, 0),
+            previous.cells, *frame, previous.version, previous.generation, Rect(0, 0, 0, 0)
         )
-    return MapLayerState(
-        cells,
-        grid.origin_x_m,
-        grid.origin_y_m,
-        grid.cell_size_m,
-        grid.t,
-        previous.version + 1,
-        rect,
-    )
+    return MapLayerState(cells, *frame, previous.version + 1, previous.generation, rect)
 
 
 def changed_rect(old: npt.NDArray[Any], new: npt.NDArray[Any]) -> Rect | None:

@@ -24,15 +24,13 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Literal
 
 from server.config import NodeSpec, Settings
+from server.protocol import NodeInfo, NodeState
 
 log = logging.getLogger(__name__)
 
 PR_SET_PDEATHSIG = 1
-
-NodeState = Literal["stopped", "starting", "running", "crashed", "restarting"]
 
 
 @dataclass
@@ -85,16 +83,16 @@ class Node:
             return 0.0
         return time.monotonic() - self.started_mono
 
-    def public(self) -> dict[str, Any]:
+    def public(self) -> NodeInfo:
         """The node as the `nodes` frame and `GET /api/nodes` show it."""
-        return {
-            "name": self.name,
-            "state": self.state,
-            "pid": self.pid,
-            "restarts": self.restarts,
-            "uptime_s": round(self.uptime_s(), 1),
-            "last_exit_code": self.last_exit_code,
-        }
+        return NodeInfo(
+            self.name,
+            self.state,
+            self.pid,
+            self.restarts,
+            round(self.uptime_s(), 1),
+            self.last_exit_code,
+        )
 
 
 def _die_with_parent() -> None:
@@ -122,7 +120,7 @@ class Supervisor:
         specs: list[NodeSpec],
         lcm_url: str,
         policy: SupervisorPolicy | None = None,
-        on_change: Callable[[list[dict[str, Any]]], None] | None = None,
+        on_change: Callable[[list[NodeInfo]], object] | None = None,
     ) -> None:
         self.policy = policy or SupervisorPolicy()
         self.on_change = on_change
@@ -135,7 +133,7 @@ class Supervisor:
             if spec.autostart:
                 self._autostart.append(spec.name)
 
-    def public(self) -> list[dict[str, Any]]:
+    def public(self) -> list[NodeInfo]:
         return [n.public() for n in self.nodes.values()]
 
     def get(self, name: str) -> Node:

@@ -5,12 +5,13 @@ small cylinder with axes at its best pose (SLAM, else odometry), the current sca
 at LIDAR height, the planned path and the trajectories line segments, the goal a marker. A click
 on the floor sets a goal through `set_goal`, the same action `POST /api/goal` uses.
 
-Usage: the app lifespan calls `start(settings, state, commands)` (below), which builds
-`Viz3D(state, commands.set_goal, host=settings.host, port=settings.viser_port)` and starts it
+Usage: the app lifespan calls `start(settings, state, missions)` (below), which builds
+`Viz3D(state, missions.set_goal, host=settings.host, port=settings.viser_port)` and starts it
 (viser in its own thread, plus a refresh thread at `rate_hz`); at shutdown it calls `.stop()`.
+Its goals, STOP and Clear goal are the mission control's, checked as the REST routes' are.
 
-The viser client connects to `viz.url`; the dashboard links to it (`GET /api/state`
-should report it as `viz3d_url`).
+The viser client connects to `viz.url`; the dashboard links to it (`GET /api/state` reports
+it as `viz3d_url`).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import numpy as np
 import numpy.typing as npt
 
 from botlab.types import LidarScan, Pose2D
-from server.state import GroundState
+from server.state import Change, GroundState
 
 log = logging.getLogger(__name__)
 
@@ -289,12 +290,12 @@ class Viz3D:
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="viz3d", daemon=True)
         self._thread.start()
-        self.state.add_listener(self._on_state)
+        self.state.subscribe(self._on_state)
         log.info("3D view at %s", self.url)
 
     def stop(self) -> None:
         """Stop the refresh thread and viser; safe to call twice."""
-        self.state.remove_listener(self._on_state)
+        self.state.unsubscribe(self._on_state)
         self._stop.set()
         self._wake.set()
         if self._thread is not None:
@@ -306,8 +307,8 @@ class Viz3D:
 
     # -- internals ---------------------------------------------------------------------------
 
-    def _on_state(self, kind: str) -> None:
-        if kind in ("map", "path", "goal"):
+    def _on_state(self, change: Change, _detail: str | None) -> None:
+        if change in (Change.MAP, Change.PATH, Change.GOAL):
             self._wake.set()
 
     def _run(self) -> None:
@@ -559,20 +560,20 @@ def _notify(event: Any, title: str, body: str) -> None:
         log.debug("notification failed", exc_info=True)
 
 
-def start(settings: Any, state: GroundState, commands: Any) -> Viz3D:
-    """The app lifespan's hook: the 3D view on `settings.viser_port`, goals via `commands`.
+def start(settings: Any, state: GroundState, missions: Any) -> Viz3D:
+    """The app lifespan's hook: the 3D view on `settings.viser_port`, goals via `missions`.
 
     Args:
         settings: `server.config.Settings` (`host`, `viser_port`).
         state: The app's `GroundState`.
-        commands: The app's `server.commands.Commands`; a floor click calls
-            `commands.set_goal(x, y, None)`, as `POST /api/goal` does.
+        missions: The app's `server.mission_control.MissionControl`; a floor click calls
+            `missions.set_goal(x, y, None)`, as `POST /api/goal` does.
 
     Returns:
         The running view; the lifespan calls its `stop()` at shutdown.
     """
     viz = Viz3D.from_settings(
-        settings, state, commands.set_goal, stop=commands.stop, cancel_goal=commands.cancel_goal
+        settings, state, missions.set_goal, stop=missions.stop, cancel_goal=missions.cancel_goal
     )
     viz.start()
     return viz

@@ -9,69 +9,59 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import json
 import logging
-from typing import Any
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
 from server.api.deps import get_runtime
 from server.commands import CommandError, Commands
-from server.frames import json_frame
 from server.hub import Hub
+from server.mission_control import MissionControl
 from server.outbox import MapUpdate, Outbox
+from server.protocol import (
+    CancelGoalMessage,
+    ClientMessageError,
+    ErrorFrame,
+    GoalMessage,
+    NodesFrame,
+    PingMessage,
+    PongFrame,
+    SetPoseMessage,
+    StopMessage,
+    VelocityMessage,
+    encode,
+    parse_client_message,
+)
 
 log = logging.getLogger(__name__)
 
 router = APIRouter(tags=["websocket"])
 
 
-def _number(msg: dict[str, Any], key: str, default: float | None = None) -> float:
-    value = msg.get(key, default)
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise CommandError(f"{key!r} must be a number")
-    return float(value)
-
-
-def handle_client_message(
-    text: str, commands: Commands, max_vx: float, max_wz: float
-) -> str | None:
+def handle_client_message(text: str, commands: Commands, missions: MissionControl) -> str | None:
     """Carry out one client message; returns a reply frame (`pong` / `error`) or None."""
     try:
-        msg = json.loads(text)
-    except json.JSONDecodeError as exc:
-        return json_frame("error", message=f"bad JSON: {exc.msg} at position {exc.pos}")
-    if not isinstance(msg, dict) or not isinstance(msg.get("type"), str):
-        return json_frame("error", message="a message must be a JSON object with a string 'type'")
-    kind = msg["type"]
+        message = parse_client_message(text)
+    except ClientMessageError as exc:
+        return encode(ErrorFrame(message=str(exc)))
     try:
-        if kind == "ping":
-            return json_frame("pong", id=msg.get("id"))
-        if kind == "goal":
-            theta = msg.get("theta")
-            commands.set_goal(
-                _number(msg, "x"),
-                _number(msg, "y"),
-                None if theta is None else _number(msg, "theta"),
-            )
-        elif kind == "cancel_goal":
-            commands.cancel_goal()
-        elif kind == "velocity":
-            vx, wz = _number(msg, "vx"), _number(msg, "wz", 0.0)
-            if abs(vx) > max_vx or abs(wz) > max_wz:
-                raise CommandError(f"velocity limits: |vx| <= {max_vx} m/s, |wz| <= {max_wz} rad/s")
-            commands.velocity(vx, wz)
-        elif kind == "stop":
-            commands.stop()
-        elif kind == "set_pose":
-            commands.set_pose(_number(msg, "x"), _number(msg, "y"), _number(msg, "theta"))
-        else:
-            return json_frame("error", message=f"unknown message type {kind!r}")
+        if isinstance(message, PingMessage):
+            return encode(PongFrame(id=message.id))
+        if isinstance(message, GoalMessage):
+            missions.set_goal(message.x, message.y, message.theta)
+        elif isinstance(message, CancelGoalMessage):
+            missions.cancel_goal()
+        elif isinstance(message, VelocityMessage):
+            commands.velocity(message.vx, message.wz)
+        elif isinstance(message, StopMessage):
+            missions.stop()
+        elif isinstance(message, SetPoseMessage):
+            commands.set_pose(message.x, message.y, message.theta)
     except CommandError as exc:
-        return json_frame("error", message=f"{kind}: {exc}")
+        return encode(ErrorFrame(message=f"{message.type}: {exc}"))
     except Exception as exc:  # a failure inside the server: tell the client, keep the socket
-        log.exception("websocket message %r failed", kind)
-        return json_frame("error", message=f"{kind}: server error: {exc}")
+        log.exception("websocket message %r failed", message.type)
+        return encode(ErrorFrame(message=f"{message.type}: server error: {exc}"))
     return None
 
 
@@ -104,11 +94,10 @@ async def websocket_endpoint(websocket: WebSocket) -> None:
         with contextlib.suppress(RuntimeError):  # the loop is closing
             loop.call_soon_threadsafe(wake.set)
 
-    outbox = runtime.hub.connect(notify)
-    # the sticky `nodes` frame is from the last state change: its uptimes are stale
-    outbox.put(json_frame("nodes", nodes=runtime.supervisor.public()), "nodes")
+    outbox = runtime.broadcast.connect(notify)
+    # the state's nodes are from the last state change: their uptimes are stale
+    outbox.put(encode(NodesFrame(nodes=runtime.supervisor.public())), "nodes")
     sender = asyncio.create_task(send_loop(websocket, outbox, wake, runtime.hub))
-    s = runtime.settings
     try:
         while True:
             receive = asyncio.ensure_future(websocket.receive())
@@ -121,10 +110,10 @@ async def websocket_endpoint(websocket: WebSocket) -> None:
                 break
             text = message.get("text")
             if text is None:
-                outbox.put(json_frame("error", message="send JSON text frames, not binary"))
+                outbox.put(encode(ErrorFrame(message="send JSON text frames, not binary")))
                 continue
             reply = await asyncio.to_thread(
-                handle_client_message, text, runtime.commands, s.max_vx_m_s, s.max_wz_rad_s
+                handle_client_message, text, runtime.commands, runtime.missions
             )
             if reply is not None:
                 outbox.put(reply)

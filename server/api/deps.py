@@ -9,6 +9,7 @@ from starlette.requests import HTTPConnection
 
 from server.commands import Commands
 from server.config import Settings, get_settings
+from server.mission_control import MissionControl
 from server.runtime import Runtime
 from server.state import GroundState
 from server.supervisor import Supervisor
@@ -27,6 +28,10 @@ def get_commands(request: Request) -> Commands:
     return get_runtime(request).commands
 
 
+def get_missions(request: Request) -> MissionControl:
+    return get_runtime(request).missions
+
+
 def get_supervisor(request: Request) -> Supervisor:
     return get_runtime(request).supervisor
 
@@ -34,5 +39,6 @@ def get_supervisor(request: Request) -> Supervisor:
 RuntimeDep = Annotated[Runtime, Depends(get_runtime)]
 StateDep = Annotated[GroundState, Depends(get_state)]
 CommandsDep = Annotated[Commands, Depends(get_commands)]
+MissionsDep = Annotated[MissionControl, Depends(get_missions)]
 SupervisorDep = Annotated[Supervisor, Depends(get_supervisor)]
 SettingsDep = Annotated[Settings, Depends(get_settings)]

@@ -26,7 +26,7 @@ class GoalCreate(Strict):
 
 
 class GoalPublic(BaseModel):
-    goal: dict[str, float] | None
+    goal: dict[str, float | None] | None = Field(description="{x, y, theta, t}; null: none")
 
 
 class PoseCreate(Strict):
@@ -83,7 +83,7 @@ class WaypointPublic(BaseModel):
 
 class MissionPublic(BaseModel):
     id: str
-    kind: Literal["waypoints", "explore"]
+    kind: Literal["goal", "waypoints", "explore"]
     state: Literal["pending", "active", "succeeded", "failed", "cancelled"]
     progress: float = Field(description="0 ... 1")
     created_s: float
@@ -92,7 +92,7 @@ class MissionPublic(BaseModel):
     current: int | None
     message: str
     return_home: bool
-    exploration_state: int | None
+    exploration_state: str | None = Field(description="the explorer's state, e.g. exploring_map")
     waypoints: list[WaypointPublic]
 
 

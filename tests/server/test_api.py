@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import io
 import math
+import time
 
 import numpy as np
 import pytest
@@ -403,16 +404,23 @@ def test_a_goal_no_planner_answered_is_sent_again(
     client: TestClient, publisher: Bus, recorder: Recorder
 ) -> None:
     requests = recorder.listen("PATH_REQUEST", planner_request_t)
-    commands = client.app.state.runtime.commands  # type: ignore[attr-defined]
+    missions = client.app.state.runtime.missions  # type: ignore[attr-defined]
+    now = [time.time()]
+    missions.clock = lambda: now[0]  # the mission clock, stepped by the test
     assert client.post("/api/goal", json={"x": 0.5, "y": 0.5}).status_code == 202
     recorder.wait("PATH_REQUEST")
-    goal, _sent, count = commands._unanswered
-    commands._unanswered = (goal, 0.0, count)  # as if sent long ago, with no answer since
-    commands.mission_tick()
+    now[0] += 2.5  # no answer since
+    missions.tick()
     recorder.wait("PATH_REQUEST", 2)
-    # the planner answers: no more re-sends
+    # the planner answers (it moved the goal a little): no more re-sends
     publisher.publish("PLANNER_STATUS", _status(1, Pose2D(0.52, 0.5), planner_status_t))
-    wait_for(lambda: commands._unanswered is None)
-    commands.mission_tick()
-    assert commands._unanswered is None
+    wait_for(lambda: client.get("/api/state").json()["planner"])
+    now[0] += 2.5
+    missions.tick()
+    time.sleep(0.3)
+    assert len(requests) == 2
     assert all((r.goal.x, r.goal.y) == pytest.approx((0.5, 0.5)) for r in requests)
+    # the goal is a mission of its own, listed by the API (and not shown as the mission)
+    goal_missions = [m for m in client.get("/api/missions").json() if m["kind"] == "goal"]
+    assert len(goal_missions) == 1 and goal_missions[0]["state"] == "active"
+    assert client.get("/api/state").json()["mission"] is None

@@ -86,7 +86,7 @@ def test_demo_supervises_the_fake_bot_on_the_same_bus() -> None:
 def test_the_servers_pure_parts_load_no_lcm_or_web_stack() -> None:
     probe = (
         "import sys, json\n"
-        "import server.missions, server.outbox, server.frames, server.state\n"
+        "import server.missions, server.outbox, server.protocol, server.state, server.alerts\n"
         "bad = ('lcm', 'fastapi', 'starlette', 'uvicorn', 'websockets')\n"
         "print(json.dumps([m for m in bad if m in sys.modules]))\n"
     )

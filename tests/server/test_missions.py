@@ -3,23 +3,43 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import pytest
 
+from botlab.codes import ExplorationResult, ExplorationState, GuidanceState, PlanCode
+from botlab.messages import ExplorationStatus, GuidanceStatus, PlannerStatus
 from botlab.types import Pose2D
 from server.missions import (
     CancelPath,
-    ExplorationEvent,
-    GuidanceEvent,
+    Command,
+    Mission,
     MissionRunner,
-    PlannerEvent,
     RequestPath,
     StartExploration,
     StopExploration,
 )
 
-PLANNED, NO_PATH, ADJUSTED = 1, 2, 4
-FOLLOWING, REACHED, FAILED = 1, 3, 6
+PLANNED, NO_PATH, ADJUSTED = PlanCode.PLANNED, PlanCode.NO_PATH, PlanCode.GOAL_ADJUSTED
+FOLLOWING, REACHED, FAILED = GuidanceState.FOLLOWING, GuidanceState.REACHED, GuidanceState.FAILED
+
+
+def PlannerEvent(code: PlanCode, goal: Pose2D, message: str = "") -> PlannerStatus:
+    return PlannerStatus(code, goal, message=message)
+
+
+def GuidanceEvent(state: GuidanceState, goal: Pose2D, message: str = "") -> GuidanceStatus:
+    return GuidanceStatus(state, goal, message=message)
+
+
+def ExplorationEvent(state: int, status: int) -> ExplorationStatus:
+    return ExplorationStatus(ExplorationState(state), ExplorationResult(status))
+
+
+def create(runner: MissionRunner, *args: Any, **kwargs: Any) -> tuple[Mission, list[Command]]:
+    """`runner.create`, but the live mission (the runner hands out snapshots)."""
+    snapshot, out = runner.create(*args, **kwargs)
+    return runner.missions[snapshot.id], out
 
 
 def wp(x: float, y: float) -> Pose2D:
@@ -28,7 +48,7 @@ def wp(x: float, y: float) -> Pose2D:
 
 def test_waypoints_advance_on_reached_for_the_planned_goal() -> None:
     runner = MissionRunner()
-    mission, out = runner.create("waypoints", [wp(1, 0), wp(1, 1)], now=0.0)
+    mission, out = create(runner, "waypoints", [wp(1, 0), wp(1, 1)], now=0.0)
     assert mission.state == "active" and isinstance(out[0], RequestPath)
     assert (out[0].goal.x, out[0].goal.y) == (1, 0)
     # the planner moves the goal a little (blocked cell); guidance reports that goal
@@ -43,19 +63,19 @@ def test_waypoints_advance_on_reached_for_the_planned_goal() -> None:
     first = mission.waypoints[0]
     assert first.reached and first.time_s == pytest.approx(4.0)
     assert first.distance_m == pytest.approx(1.0)
-    assert mission.current == 1 and mission.progress == pytest.approx(0.5)
+    assert mission.current == 1 and runner.get(mission.id).progress == pytest.approx(0.5)
     # the stale REACHED for waypoint 0 must not count for waypoint 1
     assert runner.on_guidance(GuidanceEvent(REACHED, Pose2D(1.05, 0)), now=4.1) == []
     runner.on_planner(PlannerEvent(PLANNED, Pose2D(1, 1)), now=4.2)
     assert runner.on_guidance(GuidanceEvent(REACHED, Pose2D(1, 1)), now=9.0) == []
-    assert mission.state == "succeeded" and mission.progress == 1.0
+    assert mission.state == "succeeded" and runner.get(mission.id).progress == 1.0
     assert mission.finished_s == 9.0
 
 
 def test_planner_no_path_fails_the_mission_and_starts_the_next() -> None:
     runner = MissionRunner()
-    first, _ = runner.create("waypoints", [wp(3, 3)], now=0.0)
-    second, _ = runner.create("waypoints", [wp(0, 1)], now=0.1)
+    first, _ = create(runner, "waypoints", [wp(3, 3)], now=0.0)
+    second, _ = create(runner, "waypoints", [wp(0, 1)], now=0.1)
     assert second.state == "pending"
     out = runner.on_planner(PlannerEvent(NO_PATH, Pose2D(3, 3), "blocked"), now=1.0)
     assert first.state == "failed" and "blocked" in first.message
@@ -66,8 +86,10 @@ def test_planner_no_path_fails_the_mission_and_starts_the_next() -> None:
 
 def test_planner_no_map_waits_for_the_map() -> None:
     runner = MissionRunner()
-    mission, _ = runner.create("waypoints", [wp(1, 0)], now=0.0)
-    assert runner.on_planner(PlannerEvent(5, Pose2D(1, 0), "no map yet"), now=0.5) == []
+    mission, _ = create(runner, "waypoints", [wp(1, 0)], now=0.0)
+    assert (
+        runner.on_planner(PlannerEvent(PlanCode.NO_MAP, Pose2D(1, 0), "no map yet"), now=0.5) == []
+    )
     assert mission.state == "active" and mission.waypoints[0].message == "no map yet"
     runner.on_planner(PlannerEvent(PLANNED, Pose2D(1, 0)), now=2.0)
     runner.on_guidance(GuidanceEvent(REACHED, Pose2D(1, 0)), now=5.0)
@@ -76,7 +98,7 @@ def test_planner_no_map_waits_for_the_map() -> None:
 
 def test_guidance_failed_for_our_goal_fails_but_for_another_goal_does_not() -> None:
     runner = MissionRunner()
-    mission, _ = runner.create("waypoints", [wp(2, 0)], now=0.0)
+    mission, _ = create(runner, "waypoints", [wp(2, 0)], now=0.0)
     runner.on_planner(PlannerEvent(PLANNED, Pose2D(2, 0)), now=0.1)
     assert runner.on_guidance(GuidanceEvent(FAILED, Pose2D(-5, 5)), now=1.0) == []
     assert mission.state == "active"
@@ -86,7 +108,7 @@ def test_guidance_failed_for_our_goal_fails_but_for_another_goal_does_not() -> N
 
 def test_a_waypoint_times_out() -> None:
     runner = MissionRunner(waypoint_timeout_s=10.0)
-    mission, _ = runner.create("waypoints", [wp(2, 0)], now=0.0)
+    mission, _ = create(runner, "waypoints", [wp(2, 0)], now=0.0)
     runner.on_planner(PlannerEvent(PLANNED, Pose2D(2, 0)), now=0.5)
     assert runner.tick(now=9.0) == []
     assert isinstance(runner.tick(now=11.0)[0], CancelPath)
@@ -113,8 +135,8 @@ def test_requests_stop_after_max_sends_for_a_silent_planner() -> None:
 
 def test_cancel_active_and_pending() -> None:
     runner = MissionRunner()
-    first, _ = runner.create("waypoints", [wp(1, 0)], now=0.0)
-    second, _ = runner.create("waypoints", [wp(2, 0)], now=0.0)
+    first, _ = create(runner, "waypoints", [wp(1, 0)], now=0.0)
+    second, _ = create(runner, "waypoints", [wp(2, 0)], now=0.0)
     assert runner.cancel(second.id, now=1.0) == []
     assert second.state == "cancelled"
     assert isinstance(runner.cancel(first.id, now=1.0)[0], CancelPath)
@@ -125,13 +147,13 @@ def test_cancel_active_and_pending() -> None:
 
 def test_explore_mission_needs_exploring_before_it_accepts_completion() -> None:
     runner = MissionRunner()
-    mission, out = runner.create("explore", [], now=0.0, return_home=True)
+    mission, out = create(runner, "explore", [], now=0.0, return_home=True)
     assert out == [StartExploration(return_home=True)]
     # a COMPLETED left over from an earlier run is ignored
     runner.on_exploration(ExplorationEvent(3, 1), now=0.5)
     assert mission.state == "active"
     runner.on_exploration(ExplorationEvent(1, 0), now=1.0)
-    assert mission.progress == pytest.approx(0.5)
+    assert runner.get(mission.id).progress == pytest.approx(0.5)
     runner.on_exploration(ExplorationEvent(3, 1), now=30.0)
     assert mission.state == "succeeded"
 
@@ -147,7 +169,7 @@ def test_explore_start_is_repeated_until_the_explorer_reports() -> None:
 
 def test_cancel_explore_sends_stop() -> None:
     runner = MissionRunner()
-    mission, _ = runner.create("explore", [], now=0.0)
+    mission, _ = create(runner, "explore", [], now=0.0)
     assert runner.cancel_all(now=1.0) == [StopExploration()]
     assert mission.state == "cancelled"
 
@@ -160,6 +182,35 @@ def test_empty_waypoint_list_is_refused() -> None:
 def test_collisions_are_counted_per_waypoint() -> None:
     runner = MissionRunner()
     runner.on_collisions(5)
-    mission, _ = runner.create("waypoints", [wp(1, 0)], now=0.0)
+    mission, _ = create(runner, "waypoints", [wp(1, 0)], now=0.0)
     runner.on_collisions(7)
     assert mission.waypoints[0].collisions == 2
+
+
+def test_a_goal_is_a_one_waypoint_mission_that_replaces_the_running_ones() -> None:
+    runner = MissionRunner(plan_retry_s=2.0, max_sends=3)
+    waypoints, _ = create(runner, "waypoints", [wp(1, 0), wp(2, 0)], now=0.0)
+    goal, out = runner.go_to(wp(0, 1), now=1.0)
+    # the new request supersedes the waypoints' path: no CancelPath, the robot does not stop
+    assert [type(c) for c in out] == [RequestPath] and (out[0].goal.x, out[0].goal.y) == (0, 1)
+    assert waypoints.state == "cancelled" and goal.kind == "goal" and goal.state == "active"
+    # an IDLE status answers no request: the goal is sent again
+    runner.on_planner(PlannerEvent(PlanCode.IDLE, Pose2D(5, 5)), now=1.5)
+    assert [type(c) for c in runner.tick(now=3.1)] == [RequestPath]
+    runner.on_planner(PlannerEvent(PLANNED, Pose2D(0, 1.02)), now=3.5)
+    assert runner.tick(now=9.0) == []
+    runner.on_guidance(GuidanceEvent(REACHED, Pose2D(0, 1.02)), now=12.0)
+    assert runner.get(goal.id).state == "succeeded"
+    assert runner.latest(goals=False) is not None and runner.latest(goals=False).id == waypoints.id
+
+
+def test_a_goal_during_an_exploration_stops_the_explorer_and_a_mission_replaces_a_goal() -> None:
+    runner = MissionRunner()
+    create(runner, "explore", [], now=0.0)
+    goal, out = runner.go_to(wp(1, 1), now=1.0)
+    assert [type(c) for c in out] == [StopExploration, RequestPath]
+    mission, out = create(runner, "waypoints", [wp(2, 2)], now=2.0)
+    assert mission.state == "active" and [type(c) for c in out] == [RequestPath]
+    assert runner.get(goal.id).state == "cancelled"
+    ended = runner.take_ended()
+    assert [m.kind for m in ended] == ["explore", "goal"] and runner.take_ended() == []

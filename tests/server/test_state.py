@@ -5,9 +5,11 @@ from __future__ import annotations
 import numpy as np
 
 from botlab.types import OccupancyGrid, Pose2D
-from server.frames import Rect, parse_map_frame
+from server.broadcast import Broadcast
+from server.config import Settings
 from server.hub import Hub
 from server.outbox import MapUpdate
+from server.protocol import Rect, parse_map_frame
 from server.state import GroundState, changed_rect
 
 
@@ -40,23 +42,26 @@ def test_changed_rect_and_map_versions() -> None:
     assert (second.version, second.changed) == (2, Rect(1, 2, 3, 6))
     moved = state.set_map(OccupancyGrid(b, 1.0, 0, 0.1, 4.0))
     assert (moved.version, moved.changed) == (3, None)
+    assert (first.generation, second.generation, moved.generation) == (1, 1, 2)
 
 
 def test_a_joiner_gets_the_map_rendered_from_the_current_grid() -> None:
     state = GroundState()
     hub = Hub(state)
+    broadcast = Broadcast(state, hub, Settings(nodes=[], viser_enabled=False), {})
     cells = np.arange(20, dtype=np.int8).reshape(4, 5)
     state.set_map(OccupancyGrid(cells, -1.0, 2.0, 0.5, 1.0))
-    box = hub.connect()
+    box = broadcast.connect()
     frames = []
     while (frame := box.pop()) is not None:
         frames.append(frame)
     (update,) = [f for f in frames if isinstance(f, MapUpdate)]
     header, data = parse_map_frame(hub.render(update) or b"")
-    assert header["full"] and (header["w"], header["h"]) == (5, 4)
+    assert header["full"] and header["tiles"] == [{"x0": 0, "y0": 0, "w": 5, "h": 4}]
+    assert header["generation"] == 1 and header["origin_x_m"] == -1.0
     np.testing.assert_array_equal(np.frombuffer(data, np.int8).reshape(4, 5), cells)
     rect = hub.render(MapUpdate("map", False, Rect(1, 1, 2, 2)))
     header, data = parse_map_frame(rect or b"")
-    assert not header["full"] and (header["x0"], header["y0"]) == (1, 1)
+    assert not header["full"] and header["tiles"] == [{"x0": 1, "y0": 1, "w": 2, "h": 2}]
     np.testing.assert_array_equal(np.frombuffer(data, np.int8).reshape(2, 2), cells[1:3, 1:3])
     assert hub.render(MapUpdate("cspace", True)) is None  # no overlay yet

@@ -46,7 +46,7 @@ def test_a_killed_node_comes_back_and_stop_is_final() -> None:
             [NodeSpec(name="worker", command=SLEEPER)],
             "udpm://239.255.76.67:1?ttl=0",
             FAST_POLICY,
-            on_change=lambda nodes: changes.append(nodes[0]["state"]),
+            on_change=lambda nodes: changes.append(nodes[0].state),
         )
         await sup.start_all()
         node = sup.get("worker")
@@ -134,6 +134,11 @@ def test_rest_shows_and_controls_nodes_and_ws_reports_them(node_client: TestClie
         )
     )
     assert back["restarts"] == 1 and any("exited" in line for line in back["log"]), back
+    # the crash was raised as an alert, cleared once the node runs again
+    alerts = {a["key"]: a for a in client.get("/api/state").json()["alerts"]}
+    crash = alerts["node:worker"]
+    assert crash["level"] == "error" and crash["source"] == "supervisor" and crash["count"] == 1
+    assert "crashed (-9)" in crash["message"] and crash["active"] is False
     stopped = client.post("/api/nodes/worker/stop").json()
     assert stopped["state"] == "stopped" and stopped["pid"] is None, stopped
     with client.websocket_connect("/ws") as ws:

@@ -123,7 +123,6 @@ def _grid_state() -> GroundState:
     with state.lock:
         state.set_map(grid)
         state.set_pose("odometry", Pose2D(0.5, 0.5, 0.3, 0.0))
-        state.notify("map")
     return state
 
 

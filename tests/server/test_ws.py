@@ -28,7 +28,7 @@ from botlab.types import LidarScan, OccupancyGrid, Pose2D
 from lcmtypes import planner_request_t, twist2D_t
 from server.app import create_app
 from server.config import Settings
-from server.frames import parse_map_frame
+from server.protocol import PROTOCOL_VERSION, parse_map_frame
 
 
 def grid(cells: np.ndarray, t: float) -> OccupancyGrid:
@@ -58,7 +58,7 @@ def receive_until(ws: Any, predicate: Any, limit: int = 200) -> list[Any]:
 def is_map(frame: Any, full: bool | None = None) -> bool:
     return (
         isinstance(frame, tuple)
-        and frame[0]["type"] == "map"
+        and frame[0]["layer"] == "map"
         and (full is None or frame[0]["full"] is full)
     )
 
@@ -89,18 +89,21 @@ def test_late_joiner_gets_hello_then_the_whole_state(client: TestClient, publish
 
     with client.websocket_connect("/ws") as ws:
         first = json.loads(ws.receive_text())
-        assert first["type"] == "hello" and first["version"] == 1
+        assert first["type"] == "hello" and first["version"] == PROTOCOL_VERSION == 2
         assert "LIDAR" in first["channels"]
         frames = receive_until(ws, lambda f: is_map(f, full=True))
-        types = [f["type"] if isinstance(f, dict) else f[0]["type"] for f in frames]
+        types = [f["type"] if isinstance(f, dict) else f[0]["layer"] for f in frames]
         assert {"trajectory", "pose", "scan", "path", "nodes", "status"} <= set(types)
         trajectory = next(f for f in frames if isinstance(f, dict) and f["type"] == "trajectory")
         assert trajectory["source"] == "odometry" and len(trajectory["points"]) == 3
         path = next(f for f in frames if isinstance(f, dict) and f["type"] == "path")
-        assert path["poses"][1] == pytest.approx([1.0, 1.0, 0.5])
+        second = path["path"]["poses"][1]
+        assert (second["x"], second["y"], second["theta"]) == pytest.approx((1.0, 1.0, 0.5))
         header, data = frames[-1]
-        assert (header["width"], header["height"], header["w"], header["h"]) == (50, 40, 50, 40)
-        assert header["tag"] == 1 and header["origin_x"] == -2.0 and header["encoding"] == "zlib"
+        assert (header["width"], header["height"]) == (50, 40)
+        assert header["tiles"] == [{"x0": 0, "y0": 0, "w": 50, "h": 40}]
+        assert header["tag"] == 1 and header["origin_x_m"] == -2.0 and header["encoding"] == "zlib"
+        generation = header["generation"]
         np.testing.assert_array_equal(np.frombuffer(data, np.int8).reshape(40, 50), cells)
 
         # afterwards only the changed rectangle travels
@@ -109,14 +112,15 @@ def test_late_joiner_gets_hello_then_the_whole_state(client: TestClient, publish
         cells2[22, 41] = 50
         publisher.publish("SLAM_MAP", grid_to_lcm(grid(cells2, 2.0)))
         header, data = receive_until(ws, lambda f: is_map(f, full=False))[-1]
-        assert (header["x0"], header["y0"], header["w"], header["h"]) == (40, 20, 2, 3)
+        assert header["tiles"] == [{"x0": 40, "y0": 20, "w": 2, "h": 3}]
+        assert header["generation"] == generation
         np.testing.assert_array_equal(
             np.frombuffer(data, np.int8).reshape(3, 2), cells2[20:23, 40:42]
         )
         # a new size sends a full frame again
         publisher.publish("SLAM_MAP", grid_to_lcm(grid(np.zeros((10, 10), np.int8), 3.0)))
         header, _ = receive_until(ws, lambda f: is_map(f))[-1]
-        assert header["full"] and header["width"] == 10
+        assert header["full"] and header["width"] == 10 and header["generation"] == generation + 1
 
 
 def test_client_messages_and_bad_json(client: TestClient, recorder: Recorder) -> None:
@@ -140,7 +144,12 @@ def test_client_messages_and_bad_json(client: TestClient, recorder: Recorder) ->
         # the connection still works: a goal and a teleop command reach LCM
         ws.send_text(json.dumps({"type": "goal", "x": 0.5, "y": -0.5, "theta": 1.0}))
         goal = receive_until(ws, lambda f: isinstance(f, dict) and f["type"] == "goal")[-1]
-        assert goal["goal"] == {"x": 0.5, "y": -0.5, "theta": 1.0}
+        assert {k: goal["goal"][k] for k in ("x", "y", "theta")} == {
+            "x": 0.5,
+            "y": -0.5,
+            "theta": 1.0,
+        }
+        assert goal["goal"]["t"] > 0
         (request,) = recorder.wait("PATH_REQUEST")
         assert (request.goal.x, request.goal.theta) == pytest.approx((0.5, 1.0))
         ws.send_text(json.dumps({"type": "velocity", "vx": 0.2, "wz": 0.1}))
@@ -256,12 +265,13 @@ def test_cspace_overlay_grows_the_walls(client: TestClient, publisher: Bus) -> N
     wait_for(lambda: client.get("/api/map").status_code == 200)
     with client.websocket_connect("/ws") as ws:
         frames = receive_until(
-            ws, lambda f: isinstance(f, tuple) and f[0]["type"] == "cspace", limit=400
+            ws, lambda f: isinstance(f, tuple) and f[0]["layer"] == "cspace", limit=400
         )
     header, data = frames[-1]
     assert header["tag"] == 2 and header["full"] and (header["width"], header["height"]) == (60, 60)
+    assert header["tiles"] == [{"x0": 0, "y0": 0, "w": 60, "h": 60}]
     overlay = np.frombuffer(data, np.uint8).reshape(60, 60)
-    settings = client.app.state.runtime.bridge.cspace_params  # type: ignore[attr-defined]
+    settings = client.app.state.runtime.intake.cspace_params  # type: ignore[attr-defined]
     radius_cells = settings.radius_m / 0.05
     clearance_cells = settings.clearance_m / 0.05
     rows, cols = np.mgrid[0:60, 0:60]

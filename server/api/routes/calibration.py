@@ -4,19 +4,20 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
+from botlab.jsonable import to_jsonable
+from botlab.messages import OdometryCalibration
 from server.api.deps import CommandsDep, StateDep
 from server.api.models import Accepted, CalibrationCreate, CalibrationPublic
-from server.commands import OdometryConfig
 
 router = APIRouter(prefix="/calibration", tags=["calibration"])
 
 
 @router.get("", response_model=CalibrationPublic)
 def get_calibration(state: StateDep) -> CalibrationPublic:
-    return CalibrationPublic(status=state.odometry_status)
+    return CalibrationPublic(status=to_jsonable(state.status.odometry))
 
 
 @router.post("", response_model=Accepted, status_code=202)
 def post_calibration(body: CalibrationCreate, commands: CommandsDep) -> Accepted:
-    commands.calibrate(OdometryConfig(**body.model_dump()))
+    commands.calibrate(OdometryCalibration(**body.model_dump()))
     return Accepted(detail="sent on ODOMETRY_CONFIG")

@@ -1,37 +1,36 @@
-"""`POST /api/goal` (send the planner a goal), `DELETE /api/goal` (stop following it)."""
+"""`POST /api/goal` (drive to a goal), `DELETE /api/goal` (stop following it)."""
 
 from __future__ import annotations
 
 from fastapi import APIRouter, HTTPException
 
-from server.api.deps import CommandsDep, StateDep
+from botlab.jsonable import to_jsonable
+from server.api.deps import MissionsDep, StateDep
 from server.api.models import GoalCreate, GoalPublic
-from server.commands import CommandError, GoalOutsideMapError
-from server.frames import pose_dict
+from server.commands import CommandError
 
 router = APIRouter(prefix="/goal", tags=["goal"])
 
 
 @router.get("", response_model=GoalPublic)
 def get_goal(state: StateDep) -> GoalPublic:
-    goal = state.current_goal()
-    return GoalPublic(goal=None if goal is None else pose_dict(goal))
+    """The last goal on PATH_REQUEST, whoever sent it (null: none)."""
+    return GoalPublic(goal=to_jsonable(state.current_goal()))
 
 
 @router.post("", response_model=GoalPublic, status_code=202)
-def post_goal(body: GoalCreate, commands: CommandsDep) -> GoalPublic:
-    """Publish a PATH_REQUEST (planner_request_t); 422 when the goal is outside the map."""
+def post_goal(body: GoalCreate, missions: MissionsDep, state: StateDep) -> GoalPublic:
+    """A one-waypoint mission of kind "goal": PATH_REQUEST (planner_request_t), sent again
+    while no planner answers; 422 when the goal is outside the map."""
     try:
-        goal = commands.set_goal(body.x, body.y, body.theta)
-    except GoalOutsideMapError as exc:
-        raise HTTPException(422, str(exc)) from None
+        missions.set_goal(body.x, body.y, body.theta)
     except CommandError as exc:
         raise HTTPException(422, str(exc)) from None
-    return GoalPublic(goal=pose_dict(goal))
+    return GoalPublic(goal=to_jsonable(state.current_goal()))
 
 
 @router.delete("", response_model=GoalPublic)
-def delete_goal(commands: CommandsDep) -> GoalPublic:
+def delete_goal(missions: MissionsDep) -> GoalPublic:
     """Publish an empty CONTROLLER_PATH (guidance stops) and a zero velocity."""
-    commands.cancel_goal()
+    missions.cancel_goal()
     return GoalPublic(goal=None)

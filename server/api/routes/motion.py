@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
+from botlab.jsonable import to_jsonable
 from server.api.deps import CommandsDep, StateDep
 from server.api.models import MotionCreate, MotionPublic
 
@@ -18,10 +19,10 @@ def post_motion(body: MotionCreate, commands: CommandsDep, state: StateDep) -> M
         speed=body.speed,
         tolerance=body.tolerance,
     )
-    return MotionPublic(id=motion_id, status=state.motion)
+    return MotionPublic(id=motion_id, status=to_jsonable(state.motion))
 
 
 @router.get("", response_model=MotionPublic)
 def get_motion(state: StateDep) -> MotionPublic:
     motion = state.motion
-    return MotionPublic(id=int(motion["id"]) if motion else 0, status=motion)
+    return MotionPublic(id=0 if motion is None else motion.id, status=to_jsonable(motion))

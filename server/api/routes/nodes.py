@@ -22,12 +22,12 @@ def _node(supervisor: Supervisor, name: str) -> Node:
 
 
 def _detail(node: Node, lines: int) -> NodeDetail:
-    return NodeDetail(**node.public(), argv=node.argv, log=list(node.log)[-lines:])
+    return NodeDetail(**vars(node.public()), argv=node.argv, log=list(node.log)[-lines:])
 
 
 @router.get("", response_model=list[NodePublic])
 def list_nodes(supervisor: SupervisorDep) -> list[NodePublic]:
-    return [NodePublic(**n) for n in supervisor.public()]
+    return [NodePublic(**vars(n)) for n in supervisor.public()]
 
 
 @router.get("/{name}", response_model=NodeDetail)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
+from botlab.jsonable import to_jsonable
 from botlab.messages import PidGains, WheelGains
 from server.api.deps import CommandsDep, StateDep
 from server.api.models import PidCreate, PidPublic, WheelGainsModel
@@ -17,8 +18,8 @@ def get_pid(state: StateDep) -> PidPublic:
     if gains is None:
         return PidPublic(left=None, right=None, reported=False)
     return PidPublic(
-        left=WheelGainsModel(**vars(gains.left)),
-        right=WheelGainsModel(**vars(gains.right)),
+        left=WheelGainsModel(**to_jsonable(gains.left)),
+        right=WheelGainsModel(**to_jsonable(gains.right)),
         reported=True,
         t=gains.t,
     )

@@ -4,19 +4,18 @@ from __future__ import annotations
 
 from fastapi import APIRouter, HTTPException
 
-from server.api.deps import RuntimeDep
+from server.api.deps import CommandsDep
 from server.api.models import Accepted, VelocityCreate
+from server.commands import CommandError
 
 router = APIRouter(prefix="/velocity", tags=["drive"])
 
 
 @router.post("", response_model=Accepted, status_code=202)
-def post_velocity(body: VelocityCreate, runtime: RuntimeDep) -> Accepted:
-    s = runtime.settings
-    if abs(body.vx) > s.max_vx_m_s or abs(body.wz) > s.max_wz_rad_s:
-        raise HTTPException(
-            422,
-            f"velocity limits: |vx| <= {s.max_vx_m_s} m/s, |wz| <= {s.max_wz_rad_s} rad/s",
-        )
-    runtime.commands.velocity(body.vx, body.wz)
+def post_velocity(body: VelocityCreate, commands: CommandsDep) -> Accepted:
+    """422 beyond the server's teleop limits (`max_vx_m_s`, `max_wz_rad_s`)."""
+    try:
+        commands.velocity(body.vx, body.wz)
+    except CommandError as exc:
+        raise HTTPException(422, str(exc)) from None
     return Accepted(detail=f"vx={body.vx} m/s wz={body.wz} rad/s")

@@ -1,0 +1,159 @@
+"""Bus -> typed state: every channel the ground station shows, decoded with its codec.
+
+Handlers run on the bus's thread and get the codec's dataclasses. Poses are checked to be
+finite (TRUE_POSE aligned to the map frame first), grids start the C-space overlay on a worker
+thread, statuses go on the state's status board and, for the planner, guidance, explorer, the
+odometry poses and the sim's collisions, to the mission control too. Malformed bytes and
+failing handlers are dropped and counted by `Bus` (`bus.stats`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from botlab import channels as ch
+from botlab import codec
+from botlab.bus import Bus
+from botlab.messages import (
+    ExplorationStatus,
+    GuidanceStatus,
+    OdometryStatus,
+    PlannerRequest,
+    PlannerStatus,
+    SimStatus,
+    SlamStatus,
+)
+from botlab.types import OccupancyGrid, Pose2D
+from server.mission_control import MissionControl
+from server.overlay import CSpaceParams, CSpaceWorker
+from server.protocol import PoseSource
+from server.state import GroundState
+
+POSE_CHANNELS: dict[str, PoseSource] = {
+    ch.MBOT_ODOMETRY: "odometry",
+    ch.SLAM_POSE: "slam",
+    ch.TRUE_POSE: "truth",
+}
+COUNTED_ONLY = (
+    (ch.MBOT_ENCODERS, codec.ENCODERS),
+    (ch.MBOT_IMU, codec.IMU),
+    (ch.MBOT_MOTOR_VEL, codec.MOTOR_VELOCITIES),
+    (ch.MBOT_MOTOR_PWM, codec.MOTOR_PWM),
+    (ch.MBOT_TIMESYNC, codec.BOT_TIME),
+)
+"""Decoded (a malformed one counts as dropped) and shown in the rates only: raw encoder ticks
+are never interpreted, and MBOT_TIMESYNC is only listened to (publishing it would reset the
+bot's clock)."""
+SAME_GOAL_M = 1e-4
+"""A PATH_REQUEST this close to the goal shown is the same goal (ours come back as float32)."""
+
+
+def _check_finite(pose: Pose2D, what: str) -> Pose2D:
+    if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.theta)):
+        raise ValueError(f"non-finite pose on {what}")
+    return pose
+
+
+class Intake:
+    """Subscribes the bus and keeps the state.
+
+    Args:
+        bus: The bot's bus (started and stopped by the app).
+        state: Where everything is stored.
+        missions: Told of the statuses and poses missions follow.
+        cspace: The C-space overlay's parameters.
+    """
+
+    def __init__(
+        self, bus: Bus, state: GroundState, missions: MissionControl, cspace: CSpaceParams
+    ) -> None:
+        self.bus, self.state, self.missions = bus, state, missions
+        self.cspace_params = cspace
+        self.cspace_worker = CSpaceWorker(cspace, state.set_cspace)
+
+    def start(self) -> None:
+        """Subscribe every channel and start the C-space worker (the bus thread is the app's)."""
+        sub = self.bus.subscribe
+        for channel, source in POSE_CHANNELS.items():
+            sub(channel, codec.POSE, self._pose_handler(channel, source))
+        sub(ch.LIDAR, codec.SCAN, self.state.set_scan)
+        sub(ch.SLAM_MAP, codec.GRID, self._on_map)
+        sub(ch.CONTROLLER_PATH, codec.PATH, self.state.set_path)
+        sub(ch.PATH_REQUEST, codec.PLANNER_REQUEST, self._on_path_request)
+        sub(ch.MBOT_VEL, codec.TWIST, self.state.set_velocity)
+        sub(ch.WHEEL_TELEMETRY, codec.WHEEL_TELEMETRY, self.state.add_wheels)
+        sub(ch.PID_GAINS, codec.PID_GAINS, self.state.set_pid)
+        sub(ch.MOTION_STATUS, codec.MOTION_STATUS, self.state.set_motion)
+        sub(ch.ODOMETRY_STATUS, codec.ODOMETRY_STATUS, self._on_odometry_status)
+        sub(ch.SLAM_STATUS, codec.SLAM_STATUS, self._on_slam_status)
+        sub(ch.PLANNER_STATUS, codec.PLANNER_STATUS, self._on_planner_status)
+        sub(ch.GUIDANCE_STATUS, codec.GUIDANCE_STATUS, self._on_guidance_status)
+        sub(ch.EXPLORATION_STATUS, codec.EXPLORATION_STATUS, self._on_exploration_status)
+        sub(ch.SIM_STATUS, codec.SIM_STATUS, self._on_sim_status)
+        for channel, counted in COUNTED_ONLY:
+            sub(channel, counted, _ignore)
+        self.cspace_worker.start()
+
+    def stop(self) -> None:
+        self.cspace_worker.stop()
+
+    def _pose_handler(self, channel: str, source: PoseSource) -> Callable[[Pose2D], None]:
+        def handle(pose: Pose2D) -> None:
+            _check_finite(pose, channel)
+            state = self.state
+            with state.lock:
+                if source == "truth":
+                    pose = state.truth_alignment.on_truth(pose)
+                elif state.truth_alignment.on_reference(pose, source):
+                    state.clear_trajectories("truth")
+                state.set_pose(source, pose)
+            if source == "odometry":
+                self.missions.on_pose(pose)
+
+        return handle
+
+    def _on_map(self, grid: OccupancyGrid) -> None:
+        with self.state.lock:
+            previous = self.state.map
+            layer = self.state.set_map(grid)
+        if previous is None or layer.version != previous.version:
+            self.cspace_worker.submit(grid)
+
+    def _on_path_request(self, request: PlannerRequest) -> None:
+        """A goal sent by anyone (this server, the explorer, another ground station)."""
+        goal = _check_finite(request.goal, ch.PATH_REQUEST)
+        with self.state.lock:
+            old = self.state.goal
+            same = old is not None and all(
+                abs(a - b) < SAME_GOAL_M
+                for a, b in ((old.x, goal.x), (old.y, goal.y), (old.theta, goal.theta))
+            )
+            if not same:
+                self.state.set_goal(goal)
+
+    def _on_odometry_status(self, status: OdometryStatus) -> None:
+        self.state.update_status(odometry=status)
+
+    def _on_slam_status(self, status: SlamStatus) -> None:
+        self.state.update_status(slam=status)
+
+    def _on_planner_status(self, status: PlannerStatus) -> None:
+        self.state.update_status(planner=status)
+        self.missions.on_planner(status)
+
+    def _on_guidance_status(self, status: GuidanceStatus) -> None:
+        self.state.update_status(guidance=status)
+        self.missions.on_guidance(status)
+
+    def _on_exploration_status(self, status: ExplorationStatus) -> None:
+        self.state.update_status(exploration=status)
+        self.missions.on_exploration(status)
+
+    def _on_sim_status(self, status: SimStatus) -> None:
+        self.state.update_status(sim=status)
+        self.missions.on_collisions(status.collisions)
+
+
+def _ignore(_message: object) -> None:
+    """The handler of channels that are only counted."""

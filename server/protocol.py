@@ -1,0 +1,577 @@
+"""The `/ws` protocol, typed once: one dataclass per websocket frame, both directions.
+
+`docs/ws-protocol.md` and `web/js/protocol.js` are generated from this module by
+`python -m server.gen_protocol` (`make generate`); a test fails while either is stale.
+
+Text frames are JSON objects whose `type` says which frame it is. Every frame is a dataclass
+below with a `type` field (first in the JSON, keyword-only in `__init__`) and an `Attributes:`
+entry per field; frames that carry a message carry the codec's dataclass (`botlab.messages`,
+`botlab.types`), and `encode` turns any of them into JSON by the one generic path,
+`botlab.jsonable.to_jsonable`: enums as lower-case names, float32-faithful rounding, NaN and
+infinity as null.
+
+Map frames are binary: a tag byte (`MapTag`), a uint32 little-endian header length, the
+`MapHeader` as JSON, then the zlib-compressed cells of the header's tiles, one after the other,
+each row-major (row 0 = lowest y).
+
+Client messages are JSON text frames too, parsed by `parse_client_message` into the dataclasses
+of `CLIENT_MESSAGES`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import json
+import struct
+import zlib
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+import pydantic
+
+from botlab.jsonable import to_jsonable
+from botlab.messages import (
+    ExplorationStatus,
+    GuidanceStatus,
+    MotionStatus,
+    OdometryStatus,
+    Path2D,
+    PidGains,
+    PlannerStatus,
+    SimStatus,
+    SlamStatus,
+    WheelTelemetry,
+)
+from botlab.types import LidarScan, Pose2D
+from server.alerts import Alert
+from server.missions import Mission
+
+PROTOCOL_VERSION = 2
+"""Raised whenever a frame changes shape; `hello` carries it, the dashboard compares it."""
+
+PoseSource = Literal["odometry", "slam", "truth"]
+POSE_SOURCES: tuple[PoseSource, ...] = ("odometry", "slam", "truth")
+MapLayer = Literal["map", "cspace"]
+NodeState = Literal["stopped", "starting", "running", "crashed", "restarting"]
+TrajectoryPoint = tuple[float, float, float, float]
+"""(t s, x m, y m, theta rad)."""
+
+
+def frame_type(cls: type[Any]) -> str:
+    """The `type` value of a frame or message class."""
+    value = next(f for f in dataclasses.fields(cls) if f.name == "type").default
+    assert isinstance(value, str), f"{cls.__name__} has no `type` default"
+    return value
+
+
+# -- shared pieces ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Rect:
+    """A rectangle of grid cells (a tile): columns x0 ... x0+w-1, rows y0 ... y0+h-1.
+
+    Attributes:
+        x0: First column.
+        y0: First row (row 0 = lowest y).
+        w: Columns.
+        h: Rows.
+    """
+
+    x0: int
+    y0: int
+    w: int
+    h: int
+
+    def union(self, other: Rect) -> Rect:
+        """The smallest rectangle holding both."""
+        x0, y0 = min(self.x0, other.x0), min(self.y0, other.y0)
+        x1 = max(self.x0 + self.w, other.x0 + other.w)
+        y1 = max(self.y0 + self.h, other.y0 + other.h)
+        return Rect(x0, y0, x1 - x0, y1 - y0)
+
+
+@dataclass(frozen=True)
+class NodeInfo:
+    """One supervised worker process.
+
+    Attributes:
+        name: As in `/api/nodes/{name}`.
+        state: Supervisor state.
+        pid: Process id while it runs.
+        restarts: Restarts after crashes so far.
+        uptime_s: Time since it (re)started, s.
+        last_exit_code: Exit code of its last run (negative: killed by that signal).
+    """
+
+    name: str
+    state: NodeState
+    pid: int | None
+    restarts: int
+    uptime_s: float
+    last_exit_code: int | None
+
+
+# -- server -> client text frames -------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class HelloFrame:
+    """`hello`: the first frame on every connection; the whole current state follows.
+
+    Attributes:
+        type: "hello".
+        version: `PROTOCOL_VERSION` of the server.
+        server_time_s: The server's wall clock, s since the Unix epoch.
+        channels: Every LCM channel the project knows.
+    """
+
+    type: Literal["hello"] = field(default="hello", kw_only=True)
+    version: int
+    server_time_s: float
+    channels: list[str]
+
+
+@dataclass(frozen=True)
+class PoseFrame:
+    """`pose`: the latest pose of one source; latest wins, at most `ws_pose_rate_hz` each.
+
+    Attributes:
+        type: "pose".
+        source: Which estimate (truth is aligned to the map frame).
+        pose: The pose, map frame.
+    """
+
+    type: Literal["pose"] = field(default="pose", kw_only=True)
+    source: PoseSource
+    pose: Pose2D
+
+
+@dataclass(frozen=True)
+class TrajectoryFrame:
+    """`trajectory`: the kept trajectory of one source, on connect; with no points when the
+    trajectories are reset (`set_pose`). Its growth afterwards comes as `pose` frames.
+
+    Attributes:
+        type: "trajectory".
+        source: Which estimate.
+        points: (t s, x m, y m, theta rad) per kept point, oldest first.
+    """
+
+    type: Literal["trajectory"] = field(default="trajectory", kw_only=True)
+    source: PoseSource
+    points: list[TrajectoryPoint]
+
+
+@dataclass(frozen=True)
+class ScanFrame:
+    """`scan`: each LIDAR message (latest wins), with the pose it was taken at.
+
+    The ranges and beam angles of the codec's `LidarScan`; its per-beam times and intensities
+    are not sent (the dashboard does not draw them; they would double the frame).
+
+    Attributes:
+        type: "scan".
+        t: Time of the scan, s.
+        ranges_m: Range per beam, m; 0 or null: no return.
+        thetas_rad: Beam angle, rad, robot frame, CCW.
+        pose: The best pose (SLAM, else odometry) when it arrived, map frame; null: none yet.
+    """
+
+    type: Literal["scan"] = field(default="scan", kw_only=True)
+    t: float
+    ranges_m: npt.NDArray[np.float64] = field(metadata={"digits": 3})
+    thetas_rad: npt.NDArray[np.float64] = field(metadata={"digits": 4})
+    pose: Pose2D | None = None
+
+    @classmethod
+    def of(cls, scan: LidarScan, pose: Pose2D | None) -> ScanFrame:
+        """The frame of a scan taken at `pose`."""
+        return cls(t=scan.t, ranges_m=scan.ranges_m, thetas_rad=scan.thetas_rad, pose=pose)
+
+
+@dataclass(frozen=True)
+class PathFrame:
+    """`path`: the path guidance follows (CONTROLLER_PATH), on change; empty: no path.
+
+    Attributes:
+        type: "path".
+        path: The path, map frame.
+    """
+
+    type: Literal["path"] = field(default="path", kw_only=True)
+    path: Path2D
+
+
+@dataclass(frozen=True)
+class GoalFrame:
+    """`goal`: the last goal on PATH_REQUEST, whoever sent it, on change.
+
+    Attributes:
+        type: "goal".
+        goal: The goal, map frame; null: none (cleared).
+    """
+
+    type: Literal["goal"] = field(default="goal", kw_only=True)
+    goal: Pose2D | None
+
+
+@dataclass(frozen=True)
+class WheelsFrame:
+    """`wheels`: every WHEEL_TELEMETRY sample since the last batch (batched at
+    `ws_wheels_rate_hz`; not latest-wins).
+
+    Attributes:
+        type: "wheels".
+        samples: The samples, oldest first.
+    """
+
+    type: Literal["wheels"] = field(default="wheels", kw_only=True)
+    samples: list[WheelTelemetry]
+
+
+@dataclass(frozen=True)
+class PidFrame:
+    """`pid`: the wheel gains the bot reports on PID_GAINS, on change.
+
+    Attributes:
+        type: "pid".
+        gains: Both wheels' gains.
+    """
+
+    type: Literal["pid"] = field(default="pid", kw_only=True)
+    gains: PidGains
+
+
+@dataclass(frozen=True)
+class MotionFrame:
+    """`motion`: the last MOTION_STATUS, on change.
+
+    Attributes:
+        type: "motion".
+        motion: The current motion command's progress.
+    """
+
+    type: Literal["motion"] = field(default="motion", kw_only=True)
+    motion: MotionStatus
+
+
+@dataclass(frozen=True)
+class NodesFrame:
+    """`nodes`: the supervised nodes, on every state change.
+
+    Attributes:
+        type: "nodes".
+        nodes: Every node.
+    """
+
+    type: Literal["nodes"] = field(default="nodes", kw_only=True)
+    nodes: list[NodeInfo]
+
+
+@dataclass(frozen=True)
+class RatesFrame:
+    """`rates`: per-channel receive rates and drops, every `ws_rates_period_s`.
+
+    Attributes:
+        type: "rates".
+        channels: Messages per second over the last 2 s, per subscribed LCM channel.
+        dropped: Messages dropped (malformed bytes, failed handling), per channel.
+        ws_dropped: Frames this client missed (replaced by newer ones, or overflowed).
+    """
+
+    type: Literal["rates"] = field(default="rates", kw_only=True)
+    channels: dict[str, float]
+    dropped: dict[str, int]
+    ws_dropped: int
+
+
+@dataclass(frozen=True)
+class StatusFrame:
+    """`status`: what the nodes and missions report, on change, at most `ws_status_rate_hz`.
+
+    The ground state keeps its current status board as this frame.
+
+    Attributes:
+        type: "status".
+        mission: The active mission, else the latest one (manual goals not counted).
+        exploration: The last EXPLORATION_STATUS.
+        slam: The last SLAM_STATUS.
+        odometry: The last ODOMETRY_STATUS.
+        planner: The last PLANNER_STATUS.
+        guidance: The last GUIDANCE_STATUS.
+        sim: The last SIM_STATUS (null on a real bot).
+        replay: The server's state is fed from a recording, not the live bus (control is off).
+    """
+
+    type: Literal["status"] = field(default="status", kw_only=True)
+    mission: Mission | None = None
+    exploration: ExplorationStatus | None = None
+    slam: SlamStatus | None = None
+    odometry: OdometryStatus | None = None
+    planner: PlannerStatus | None = None
+    guidance: GuidanceStatus | None = None
+    sim: SimStatus | None = None
+    replay: bool = False
+
+
+@dataclass(frozen=True)
+class AlertsFrame:
+    """`alerts`: the kept alerts (server faults, node crashes, refused goals), on change.
+
+    Attributes:
+        type: "alerts".
+        alerts: Oldest first; a repeat raises `count` and moves the alert to the end.
+    """
+
+    type: Literal["alerts"] = field(default="alerts", kw_only=True)
+    alerts: list[Alert]
+
+
+@dataclass(frozen=True)
+class ErrorFrame:
+    """`error`: a client message that could not be carried out; the socket stays open.
+
+    Attributes:
+        type: "error".
+        message: What was wrong.
+    """
+
+    type: Literal["error"] = field(default="error", kw_only=True)
+    message: str
+
+
+@dataclass(frozen=True)
+class PongFrame:
+    """`pong`: the answer to a `ping`.
+
+    Attributes:
+        type: "pong".
+        id: The ping's id.
+    """
+
+    type: Literal["pong"] = field(default="pong", kw_only=True)
+    id: int | str | None
+
+
+ServerFrame = (
+    HelloFrame
+    | PoseFrame
+    | TrajectoryFrame
+    | ScanFrame
+    | PathFrame
+    | GoalFrame
+    | WheelsFrame
+    | PidFrame
+    | MotionFrame
+    | NodesFrame
+    | RatesFrame
+    | StatusFrame
+    | AlertsFrame
+    | ErrorFrame
+    | PongFrame
+)
+SERVER_FRAMES: tuple[type[Any], ...] = ServerFrame.__args__
+"""Every server -> client text frame, in the order the docs list them."""
+
+
+def encode(frame: ServerFrame) -> str:
+    """A text frame: compact JSON of `to_jsonable(frame)` (NaN and infinity are null)."""
+    return json.dumps(to_jsonable(frame), separators=(",", ":"), allow_nan=False)
+
+
+# -- server -> client binary map frames -------------------------------------------------------
+
+
+class MapTag(enum.IntEnum):
+    """Byte 0 of a binary map frame: which layer it carries."""
+
+    MAP = 1
+    CSPACE = 2
+
+
+MAP_HEADER_LENGTH = struct.Struct("<I")
+"""Bytes 1 ... 4 of a map frame: the JSON header's length, uint32 little-endian."""
+
+
+@dataclass(frozen=True)
+class MapHeader:
+    """The JSON header of a binary map frame (after the tag byte and the header length).
+
+    A frame carries tiles of one grid: the whole grid (`full`), or the tiles that changed.
+    Cells of tiles of an older `generation` are stale: a client drops them when it changes.
+
+    Attributes:
+        layer: "map": int8 log-odds (-127 free ... +127 occupied, 0 unknown); "cspace": uint8
+            classes (0 free, 1 obstacle for the robot's centre, 2 keep-away).
+        generation: Grid generation: raised when the grid's size, origin or cell size changes,
+            so that cells received before are no longer in place.
+        full: The tiles cover the whole grid (a late joiner's or a new generation's first).
+        t: Time stamp of the grid, s.
+        width: Grid columns.
+        height: Grid rows.
+        origin_x_m: World x of the corner of cell (0, 0), m.
+        origin_y_m: World y of the corner of cell (0, 0), m.
+        cell_size_m: Side of one cell, m.
+        tiles: The rectangles whose cells follow, in this order.
+        encoding: "zlib": the cells of all tiles, concatenated, in one zlib stream.
+    """
+
+    layer: MapLayer
+    generation: int
+    full: bool
+    t: float
+    width: int
+    height: int
+    origin_x_m: float
+    origin_y_m: float
+    cell_size_m: float
+    tiles: list[Rect]
+    encoding: Literal["zlib"] = "zlib"
+
+
+def encode_map_frame(
+    header: MapHeader, cells: npt.NDArray[np.int8] | npt.NDArray[np.uint8], level: int = 1
+) -> bytes:
+    """The binary frame of `header`'s tiles of `cells` ((H, W), row 0 = lowest y)."""
+    tag = MapTag.MAP if header.layer == "map" else MapTag.CSPACE
+    blocks = b"".join(
+        np.ascontiguousarray(cells[r.y0 : r.y0 + r.h, r.x0 : r.x0 + r.w]).tobytes()
+        for r in header.tiles
+    )
+    head = json.dumps(to_jsonable(header), separators=(",", ":"), allow_nan=False).encode()
+    return bytes([tag]) + MAP_HEADER_LENGTH.pack(len(head)) + head + zlib.compress(blocks, level)
+
+
+def parse_map_frame(data: bytes) -> tuple[dict[str, Any], bytes]:
+    """Split a binary map frame into (JSON header with `tag` added, decompressed cells)."""
+    (length,) = MAP_HEADER_LENGTH.unpack_from(data, 1)
+    end = 1 + MAP_HEADER_LENGTH.size + length
+    header: dict[str, Any] = json.loads(data[1 + MAP_HEADER_LENGTH.size : end].decode())
+    header["tag"] = data[0]
+    return header, zlib.decompress(data[end:])
+
+
+# -- client -> server text frames -------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class GoalMessage:
+    """`goal`: drive to a goal, as `POST /api/goal` (a running mission is cancelled).
+
+    Attributes:
+        type: "goal".
+        x: Map x, m.
+        y: Map y, m.
+        theta: Heading at the goal, rad, CCW; null or left out: face the goal from the robot.
+    """
+
+    type: Literal["goal"] = field(default="goal", kw_only=True)
+    x: float
+    y: float
+    theta: float | None = None
+
+
+@dataclass(frozen=True)
+class CancelGoalMessage:
+    """`cancel_goal`: stop following the goal, as `DELETE /api/goal`.
+
+    Attributes:
+        type: "cancel_goal".
+    """
+
+    type: Literal["cancel_goal"] = field(default="cancel_goal", kw_only=True)
+
+
+@dataclass(frozen=True)
+class VelocityMessage:
+    """`velocity`: teleop, as `POST /api/velocity` (within the server's limits).
+
+    Attributes:
+        type: "velocity".
+        vx: Forward speed, m/s.
+        wz: Turn rate, rad/s, CCW.
+    """
+
+    type: Literal["velocity"] = field(default="velocity", kw_only=True)
+    vx: float
+    wz: float = 0.0
+
+
+@dataclass(frozen=True)
+class StopMessage:
+    """`stop`: everything stops, as `POST /api/stop`.
+
+    Attributes:
+        type: "stop".
+    """
+
+    type: Literal["stop"] = field(default="stop", kw_only=True)
+
+
+@dataclass(frozen=True)
+class SetPoseMessage:
+    """`set_pose`: the pose estimate: odometry reset there and SLAM restarted from it, as
+    `POST /api/pose` with `reset_slam: true`; the trajectories are cleared.
+
+    Attributes:
+        type: "set_pose".
+        x: Map x, m.
+        y: Map y, m.
+        theta: Heading, rad, CCW.
+    """
+
+    type: Literal["set_pose"] = field(default="set_pose", kw_only=True)
+    x: float
+    y: float
+    theta: float
+
+
+@dataclass(frozen=True)
+class PingMessage:
+    """`ping`: answered with a `pong` carrying the same id.
+
+    Attributes:
+        type: "ping".
+        id: Anything to match the answer with.
+    """
+
+    type: Literal["ping"] = field(default="ping", kw_only=True)
+    id: int | str | None = None
+
+
+ClientMessage = (
+    GoalMessage | CancelGoalMessage | VelocityMessage | StopMessage | SetPoseMessage | PingMessage
+)
+CLIENT_MESSAGES: tuple[type[Any], ...] = ClientMessage.__args__
+"""Every client -> server message."""
+
+_CLIENT_ADAPTERS = {frame_type(cls): pydantic.TypeAdapter(cls) for cls in CLIENT_MESSAGES}
+
+
+class ClientMessageError(ValueError):
+    """A client text frame that is not one of `CLIENT_MESSAGES` (the reason is the message)."""
+
+
+def parse_client_message(text: str) -> ClientMessage:
+    """The message of a client text frame (ClientMessageError saying what is wrong)."""
+    try:
+        raw = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ClientMessageError(f"bad JSON: {exc.msg} at position {exc.pos}") from None
+    if not isinstance(raw, dict) or not isinstance(raw.get("type"), str):
+        raise ClientMessageError("a message must be a JSON object with a string 'type'")
+    adapter = _CLIENT_ADAPTERS.get(raw["type"])
+    if adapter is None:
+        raise ClientMessageError(f"unknown message type {raw['type']!r}")
+    try:
+        message: ClientMessage = adapter.validate_json(text, strict=True)
+    except pydantic.ValidationError as exc:
+        reasons = "; ".join(
+            f"{'.'.join(str(p) for p in e['loc']) or 'message'}: {e['msg']}" for e in exc.errors()
+        )
+        raise ClientMessageError(f"{raw['type']}: {reasons}") from None
+    return message
