@@ -1,0 +1,307 @@
+"""Generate `docs/ws-protocol.md` and `web/js/protocol.js` from `server/protocol.py`.
+
+Run `python -m server.gen_protocol` (or `make generate`) after changing a frame, a message it
+carries (`botlab.messages`, `botlab.types`) or a code (`botlab.codes`); `tests/server/
+test_protocol.py` fails while either file differs from what this makes. Both come from the
+same walk over the frame dataclasses: their fields, type hints and `Attributes:` docstrings.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import inspect
+import sys
+import types
+import typing
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from botlab.jsonable import field_docs, summary, type_hints
+from server import protocol
+from server.protocol import CLIENT_MESSAGES, SERVER_FRAMES, MapHeader, frame_type
+
+ROOT = Path(__file__).resolve().parents[1]
+DOC = ROOT / "docs" / "ws-protocol.md"
+JS = ROOT / "web" / "js" / "protocol.js"
+
+
+# -- the types the frames use -------------------------------------------------------------------
+
+
+def _named(tp: Any) -> bool:
+    return isinstance(tp, type) and (dataclasses.is_dataclass(tp) or issubclass(tp, enum.Enum))
+
+
+def _children(tp: Any) -> list[Any]:
+    """The type arguments and, for a dataclass, its field types."""
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
+        hints = type_hints(tp)
+        return [hints[f.name] for f in _fields(tp)]
+    return list(typing.get_args(tp))
+
+
+def _fields(cls: type) -> list[dataclasses.Field[Any]]:
+    return [f for f in dataclasses.fields(cls) if f.metadata.get("json", True)]
+
+
+def referenced(roots: tuple[type[Any], ...]) -> list[type[Any]]:
+    """Every dataclass and enum reachable from `roots` (not the roots), in first-seen order."""
+    seen: list[type[Any]] = []
+    stack = [child for root in roots for child in reversed(_children(root))]
+    while stack:
+        tp = stack.pop()
+        if _named(tp) and tp not in seen and tp not in roots:
+            seen.append(tp)
+        if not (_named(tp) and tp in seen[:-1]):
+            stack.extend(reversed(_children(tp)))
+    return seen
+
+
+def _is_array(tp: Any) -> bool:
+    return tp is np.ndarray or typing.get_origin(tp) is np.ndarray
+
+
+def _enum_names(tp: type[enum.Enum]) -> list[str]:
+    return [m.name.lower() for m in tp]
+
+
+# -- JSDoc types --------------------------------------------------------------------------------
+
+
+def js_type(tp: Any) -> str:
+    """The TypeScript (JSDoc) type of what `to_jsonable` makes of a value of type `tp`."""
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin is typing.Annotated:
+        return js_type(args[0])
+    if tp is type(None) or tp is None:
+        return "null"
+    if tp is Any:
+        return "any"
+    if tp is bool:
+        return "boolean"
+    if tp is str:
+        return "string"
+    if tp is int:
+        return "number"
+    if tp is float:
+        return "number|null"  # NaN and infinity are null
+    if _named(tp):
+        return str(tp.__name__)
+    if origin is typing.Literal:
+        return "|".join(f'"{a}"' if isinstance(a, str) else str(a).lower() for a in args)
+    if origin in (typing.Union, types.UnionType):
+        parts = [p for a in args for p in js_type(a).split("|")]
+        return "|".join(dict.fromkeys(parts))
+    if _is_array(tp):
+        return "Array<number|null>"
+    if origin is tuple and args and args[-1] is not Ellipsis:
+        return f"[{', '.join(js_type(a) for a in args)}]"
+    if origin in (list, tuple):
+        return f"Array<{js_type(args[0])}>"
+    if origin is dict:
+        return f"Object<string, {js_type(args[1])}>"
+    raise TypeError(f"no JS type for {tp!r}")
+
+
+def _jsdoc_lines(text: str) -> list[str]:
+    return [f" * {line}".rstrip() for line in text.splitlines()]
+
+
+def _typedef(cls: type[Any]) -> list[str]:
+    if issubclass(cls, enum.Enum):
+        names = _enum_names(cls)
+        union = "|".join(f'"{n}"' for n in names)
+        listed = ", ".join(f'"{n}"' for n in names)
+        return [
+            f"/** {summary(cls)} @typedef {{{union}}} {cls.__name__} */",
+            f"export const {_const_name(cls.__name__)} = Object.freeze(/** @type {{const}} */"
+            f" ([{listed}]));",
+            "",
+        ]
+    hints, docs = type_hints(cls), field_docs(cls)
+    lines = ["/**", *_jsdoc_lines(summary(cls)), f" * @typedef {{Object}} {cls.__name__}"]
+    for f in _fields(cls):
+        doc = docs.get(f.name, "")
+        lines.append(f" * @property {{{js_type(hints[f.name])}}} {f.name} {doc}".rstrip())
+    return [*lines, " */", ""]
+
+
+def _const_name(name: str) -> str:
+    """`GuidanceState` -> `GUIDANCE_STATES` (the list of its names)."""
+    snake = "".join(f"_{c}" if c.isupper() and i else c for i, c in enumerate(name)).upper()
+    return f"{snake}S"
+
+
+def render_js() -> str:
+    """The text of `web/js/protocol.js`."""
+    roots = (*SERVER_FRAMES, *CLIENT_MESSAGES, MapHeader)
+    lines = [
+        "// The /ws protocol's types and codes, for the dashboard (JSDoc, checked by tsc).",
+        "// Generated by `python -m server.gen_protocol` from server/protocol.py; do not edit.",
+        "",
+        f"export const PROTOCOL_VERSION = {protocol.PROTOCOL_VERSION};",
+        "",
+        "/** Byte 0 of a binary map frame. */",
+        "export const MAP_TAG = Object.freeze({ "
+        + ", ".join(f"{m.name}: {m.value}" for m in protocol.MapTag)
+        + " });",
+        "/** Bytes 1 ... 4: the JSON header's length, uint32 little-endian; the header from byte"
+        " 5. */",
+        f"export const MAP_HEADER_OFFSET = {1 + protocol.MAP_HEADER_LENGTH.size};",
+        "",
+    ]
+    for cls in referenced(roots):
+        lines += _typedef(cls)
+    for cls in roots:
+        lines += _typedef(cls)
+    frames = "|".join(c.__name__ for c in SERVER_FRAMES)
+    messages = "|".join(c.__name__ for c in CLIENT_MESSAGES)
+    lines += [
+        f"/** Every server -> client text frame. @typedef {{{frames}}} ServerFrame */",
+        f"/** Every client -> server message. @typedef {{{messages}}} ClientMessage */",
+        '/** @typedef {ServerFrame["type"]} FrameType */',
+        "/**",
+        " * Per frame type, a handler of that frame: what a dashboard panel exports.",
+        " * @typedef {{ [K in FrameType]?: (frame: Extract<ServerFrame, {type: K}>) => void }}"
+        " FrameHandlers",
+        " */",
+        "",
+        "/** The `type` of every server frame. */",
+        "export const FRAME_TYPES = Object.freeze(/** @type {const} */ (["
+        + ", ".join(f'"{frame_type(c)}"' for c in SERVER_FRAMES)
+        + "]));",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+# -- Markdown -----------------------------------------------------------------------------------
+
+
+def md_type(tp: Any) -> str:
+    """A readable type for the docs (dataclasses and enums link to their sections)."""
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin is typing.Annotated:
+        return md_type(args[0])
+    if tp is type(None):
+        return "null"
+    if tp in (bool, str, int):
+        return {bool: "bool", str: "string", int: "int"}[tp]
+    if tp is float:
+        return "number"
+    if _named(tp):
+        return f"[{tp.__name__}](#{tp.__name__.lower()})"
+    if origin is typing.Literal:
+        return " \\| ".join(f'`"{a}"`' for a in args)
+    if origin in (typing.Union, types.UnionType):
+        return " \\| ".join(md_type(a) for a in args)
+    if _is_array(tp):
+        return "[number]"
+    if origin is tuple and args and args[-1] is not Ellipsis:
+        return f"[{', '.join(md_type(a) for a in args)}]"
+    if origin in (list, tuple):
+        return f"[{md_type(args[0])}]"
+    if origin is dict:
+        return f"{{string: {md_type(args[1])}}}"
+    raise TypeError(f"no docs type for {tp!r}")
+
+
+def _md_section(cls: type[Any], title: str) -> list[str]:
+    doc = inspect.getdoc(cls) or ""
+    intro = doc.split("\n\n", 1)
+    head = " ".join(intro[0].split())
+    rest = intro[1].split("Attributes:", 1)[0].strip() if len(intro) > 1 else ""
+    lines = [f"### {title}", "", head, ""]
+    if rest:
+        lines += [" ".join(rest.split()), ""]
+    if issubclass(cls, enum.Enum):
+        names = ", ".join(f"`{n}`" for n in _enum_names(cls))
+        return [*lines, f"Values: {names}.", ""]
+    hints, docs = type_hints(cls), field_docs(cls)
+    lines += ["| field | type | meaning |", "|---|---|---|"]
+    for f in _fields(cls):
+        lines.append(f"| `{f.name}` | {md_type(hints[f.name])} | {docs.get(f.name, '')} |")
+    return [*lines, ""]
+
+
+def render_md() -> str:
+    """The text of `docs/ws-protocol.md`."""
+    module_doc = inspect.getdoc(protocol) or ""
+    lines = [
+        f"# `/ws` message protocol (version {protocol.PROTOCOL_VERSION})",
+        "",
+        "<!-- Generated by `python -m server.gen_protocol` from server/protocol.py; do not"
+        " edit. -->",
+        "",
+        "One websocket per browser (or script) at `ws://HOST:PORT/ws`. Metres, radians and",
+        "seconds (`t`: the bot's or sim's clock), REP-103 (x forward, y left, θ CCW), poses in",
+        "the map frame. The dashboard's types are generated too: `web/js/protocol.js`.",
+        "",
+        *module_doc.split("\n\n", 1)[1].splitlines(),
+        "",
+        "## Server → client text frames",
+        "",
+        "| type | what |",
+        "|---|---|",
+        *(f"| [`{frame_type(c)}`](#{frame_type(c)}) | {summary(c)} |" for c in SERVER_FRAMES),
+        "",
+    ]
+    for cls in SERVER_FRAMES:
+        lines += _md_section(cls, f"`{frame_type(cls)}`")
+    lines += [
+        "## Server → client binary frames (the map)",
+        "",
+        "```",
+        "byte 0       : tag, 1 = SLAM map, 2 = C-space overlay (MapTag)",
+        "bytes 1..4   : header length L, uint32 little-endian",
+        "bytes 5..5+L : the header, JSON (MapHeader below)",
+        "rest         : zlib stream of the tiles' cells, tile after tile, each row-major",
+        "               (row 0 = lowest y): map int8 log-odds, cspace uint8 classes",
+        "```",
+        "",
+        "A late joiner gets a `full` frame of the whole grid first; after that only the tiles",
+        "of changed cells are sent (today one: the bounding rectangle of the change). The",
+        "C-space overlay is computed by the server from each SLAM map with the planner's",
+        "parameters (`server/planning/config.py`; settings `cspace_*` override them) on a",
+        "worker thread, and follows its map shortly after.",
+        "",
+        *_md_section(MapHeader, "MapHeader"),
+        "## Client → server messages",
+        "",
+        "Bad JSON, a binary frame, an unknown `type` or a bad field (a goal outside the map, a",
+        "velocity beyond the server's limits) gets an `error` frame; the connection stays open.",
+        "",
+    ]
+    for cls in CLIENT_MESSAGES:
+        lines += _md_section(cls, f"`{frame_type(cls)}` (client)")
+    lines += ["## Types the frames carry", ""]
+    for cls in referenced((*SERVER_FRAMES, *CLIENT_MESSAGES, MapHeader)):
+        lines += _md_section(cls, cls.__name__)
+    lines += [
+        "## Slow clients",
+        "",
+        "Each client has its own outbox. Latest-wins kinds (`pose` per source, `scan`, `path`,",
+        "`goal`, `pid`, `motion`, `nodes`, `rates`, `status`, `alerts`, map frames merged into",
+        "the next rectangle) replace the unsent older frame of the same kind; the replaced",
+        "frames are counted (`ws_dropped`). A client that does not read never slows the LCM",
+        "thread, the other clients or the server.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+OUTPUTS = {DOC: render_md, JS: render_js}
+
+
+def main() -> int:
+    for path, render in OUTPUTS.items():
+        path.write_text(render(), "utf-8")
+        sys.stdout.write(f"wrote {path.relative_to(ROOT)}\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
