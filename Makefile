@@ -1,12 +1,13 @@
 # Two commands on a fresh Debian machine with Python 3.11:
 #   make demo   - fake bot in the default maze + ground station; prints the dashboard URL
-#   make test   - installs what the tests need (venv, Debian's chromium) and runs lint, types, tests
+#   make test   - installs what the tests need (venv, Debian's chromium, TypeScript from npm) and
+#                 runs lint, types (Python and the dashboard's JavaScript), tests
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint typecheck pytest chromium venv bench generate clean
+.PHONY: demo test lint typecheck jscheck pytest chromium venv bench generate clean
 
 venv: $(STAMP)
 
@@ -32,10 +33,18 @@ lint: venv
 typecheck: venv
 	$(BIN)/mypy
 
+# The dashboard's JavaScript, type-checked against the generated web/js/protocol.js.
+node_modules/.installed: package.json package-lock.json
+	npm ci --no-audit --no-fund --loglevel=error
+	touch $@
+
+jscheck: node_modules/.installed
+	npx --no-install tsc -p jsconfig.json
+
 pytest: venv chromium
 	$(BIN)/pytest
 
-test: lint typecheck pytest
+test: lint typecheck jscheck pytest
 
 bench: venv
 	for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
@@ -45,6 +54,7 @@ generate: venv
 	rm -f lcmtypes/*_t.py lcmtypes/__init__.py
 	$(BIN)/lcm-gen -p --ppath . lcmtypes/defs/*.lcm
 	$(BIN)/python -m botlab.gen_codes
+	$(BIN)/python -m server.gen_protocol
 
 clean:
-	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache artifacts
+	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache artifacts node_modules

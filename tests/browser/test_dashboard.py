@@ -374,8 +374,7 @@ def test_gain_editing_sends_the_new_gains_to_the_bot(stack: Stack, page: Any) ->
         # the bot takes them and reports them back (PID_GAINS), the form keeps showing them
         def reported() -> Any:
             gains = stack.api("/api/pid")
-            g = gains.get("gains", gains) if isinstance(gains, dict) else None
-            return g and g["left"]["kp"] == pytest.approx(1.25)
+            return gains["reported"] and gains["left"]["kp"] == pytest.approx(1.25)
 
         wait_for(reported, 5.0, "the bot to report kp 1.25")
         page.wait_for_timeout(1500)

@@ -1,6 +1,10 @@
 // REST helpers: JSON in, JSON out, and an error that carries the server's 4xx detail.
 
 export class ApiError extends Error {
+  /**
+   * @param {number} status
+   * @param {string} detail
+   */
   constructor(status, detail) {
     super(`${status}: ${detail}`);
     this.status = status;
@@ -8,16 +12,24 @@ export class ApiError extends Error {
   }
 }
 
+/** @param {unknown} detail */
 function describe(detail) {
   if (typeof detail === "string") return detail;
   if (Array.isArray(detail)) {
     // pydantic validation errors: [{loc, msg, ...}]
-    return detail.map((d) => `${(d.loc || []).slice(1).join(".") || "body"}: ${d.msg}`).join("; ");
+    return detail.map((/** @type {{loc?: unknown[], msg?: string}} */ d) => `${(d.loc || []).slice(1).join(".") || "body"}: ${d.msg}`).join("; ");
   }
   return JSON.stringify(detail);
 }
 
+/**
+ * @param {string} method
+ * @param {string} path
+ * @param {unknown} [body]
+ * @returns {Promise<any>} the JSON answer
+ */
 export async function api(method, path, body) {
+  /** @type {RequestInit & {headers: Record<string, string>}} */
   const init = { method, headers: {} };
   if (body !== undefined) {
     init.headers["Content-Type"] = "application/json";
@@ -34,10 +46,20 @@ export async function api(method, path, body) {
   return data;
 }
 
+/** @param {string} path */
 export const get = (path) => api("GET", path);
+/** @param {string} path @param {unknown} [body] */
 export const post = (path, body) => api("POST", path, body);
+/** @param {string} path */
 export const del = (path) => api("DELETE", path);
 
+/** What went wrong, for a toast: the server's reason when it gave one. @param {unknown} err */
+export function errorText(err) {
+  if (err instanceof ApiError) return err.detail;
+  return err instanceof Error ? err.message : String(err);
+}
+
+/** @param {string} message @param {boolean} [isError] */
 export function toast(message, isError = false) {
   const box = document.getElementById("toasts");
   if (!box) return;

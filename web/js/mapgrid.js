@@ -1,24 +1,27 @@
-// Occupancy-grid state fed by the binary map frames: header parsing, zlib inflate with the
-// browser's DecompressionStream ('deflate' is the zlib format), rectangles applied to an
-// offscreen image that the map view draws scaled.
+// Occupancy-grid state fed by the binary map frames (docs/ws-protocol.md): header parsing,
+// zlib inflate with the browser's DecompressionStream ('deflate' is the zlib format), tiles
+// applied to an offscreen image that the map view draws scaled.
 
-const KIND_MAP = 1;
-const KIND_CSPACE = 2;
+import { MAP_HEADER_OFFSET, MAP_TAG } from "./protocol.js";
 
+/** @typedef {import("./protocol.js").MapHeader} MapHeader */
+/** @typedef {{c0: number, r0: number, c1: number, r1: number}} CellBox inclusive */
+
+/** @param {ArrayBuffer} buf */
 export function parseFrame(buf) {
   const view = new DataView(buf);
-  const kind = view.getUint8(0);
+  const tag = view.getUint8(0);
   const headerLen = view.getUint32(1, true);
-  const header = JSON.parse(new TextDecoder().decode(new Uint8Array(buf, 5, headerLen)));
-  const payload = new Uint8Array(buf, 5 + headerLen);
-  return { kind, header, payload };
+  const text = new TextDecoder().decode(new Uint8Array(buf, MAP_HEADER_OFFSET, headerLen));
+  /** @type {MapHeader} */
+  const header = JSON.parse(text);
+  const payload = new Uint8Array(buf, MAP_HEADER_OFFSET + headerLen);
+  return { tag, header, payload };
 }
 
+/** @param {Uint8Array<ArrayBuffer>} bytes @param {string} encoding */
 export async function inflate(bytes, encoding) {
-  if (encoding && encoding !== "zlib") {
-    if (encoding === "raw" || encoding === "none") return bytes;
-    throw new Error(`unknown map encoding ${encoding}`);
-  }
+  if (encoding !== "zlib") throw new Error(`unknown map encoding ${encoding}`);
   const stream = new Blob([bytes]).stream().pipeThrough(new DecompressionStream("deflate"));
   return new Uint8Array(await new Response(stream).arrayBuffer());
 }
@@ -55,40 +58,59 @@ const MAP_LUT = buildMapLut();
 const CSPACE_LUT = buildCspaceLut();
 
 export class GridLayer {
-  constructor(kind) {
-    this.kind = kind;
-    this.meta = null; // {width, height, origin_x, origin_y, cell_size, t}
+  /** @param {number} tag MAP_TAG.MAP or MAP_TAG.CSPACE */
+  constructor(tag) {
+    this.tag = tag;
+    /** @type {MapHeader|null} the header of the last frame applied */
+    this.meta = null;
     this.canvas = document.createElement("canvas");
-    this.ctx = this.canvas.getContext("2d");
-    this.cells = null; // raw values (Int8Array for the map, Uint8Array for the C-space)
+    this.ctx = /** @type {CanvasRenderingContext2D} */ (this.canvas.getContext("2d"));
+    /** @type {Int8Array|Uint8Array|null} raw values (Int8Array for the map, Uint8Array for the C-space) */
+    this.cells = null;
     this.version = 0;
-    this.known = null; // bounding box of cells ever non-zero: {c0, r0, c1, r1} (inclusive)
+    /** @type {CellBox|null} bounding box of cells ever non-zero */
+    this.known = null;
   }
 
+  /**
+   * Apply a frame's tiles; false when it cannot be (a partial frame of an unknown grid).
+   * @param {MapHeader} header
+   * @param {Uint8Array} raw the tiles' cells, one after the other
+   */
   apply(header, raw) {
     const { width, height } = header;
-    const fresh = !this.meta || header.full || width !== this.meta.width || height !== this.meta.height
-      || header.origin_x !== this.meta.origin_x || header.origin_y !== this.meta.origin_y
-      || header.cell_size !== this.meta.cell_size;
+    const fresh = !this.meta || header.full || header.generation !== this.meta.generation;
     if (fresh) {
-      if (!header.full && this.meta === null) return false; // a partial frame before any full one
+      if (!header.full) return false; // a tile of a grid whose whole has not arrived
       this.canvas.width = width;
       this.canvas.height = height;
-      this.cells = this.kind === KIND_MAP ? new Int8Array(width * height) : new Uint8Array(width * height);
+      this.cells = this.tag === MAP_TAG.MAP ? new Int8Array(width * height) : new Uint8Array(width * height);
       this.known = null;
     }
-    this.meta = {
-      width, height, origin_x: header.origin_x, origin_y: header.origin_y,
-      cell_size: header.cell_size, t: header.t,
-    };
-    const x0 = header.x0 ?? 0, y0 = header.y0 ?? 0;
-    const w = header.w ?? width, h = header.h ?? height;
-    if (w <= 0 || h <= 0) return true;
-    if (raw.length < w * h) throw new Error(`map rectangle has ${raw.length} bytes, expected ${w * h}`);
-    const lut = this.kind === KIND_MAP ? MAP_LUT : CSPACE_LUT;
+    this.meta = header;
+    let offset = 0;
+    for (const tile of header.tiles) {
+      const n = tile.w * tile.h;
+      if (n <= 0) continue;
+      if (raw.length < offset + n) throw new Error(`map tiles have ${raw.length} bytes, expected more than ${offset + n}`);
+      this.applyTile(tile, raw.subarray(offset, offset + n));
+      offset += n;
+    }
+    this.version += 1;
+    return true;
+  }
+
+  /**
+   * @param {import("./protocol.js").Rect} tile
+   * @param {Uint8Array} raw its cells, row-major
+   */
+  applyTile(tile, raw) {
+    const { x0, y0, w, h } = tile;
+    const width = this.meta.width;
+    const lut = this.tag === MAP_TAG.MAP ? MAP_LUT : CSPACE_LUT;
     const img = this.ctx.createImageData(w, h);
     const px = new Uint32Array(img.data.buffer);
-    const src = this.kind === KIND_MAP ? new Int8Array(raw.buffer, raw.byteOffset, w * h) : raw;
+    const src = this.tag === MAP_TAG.MAP ? new Int8Array(raw.buffer, raw.byteOffset, w * h) : raw;
     let kc0 = Infinity, kr0 = Infinity, kc1 = -1, kr1 = -1;
     for (let r = 0; r < h; r++) {
       const rowOff = r * w;
@@ -96,7 +118,7 @@ export class GridLayer {
       for (let c = 0; c < w; c++) {
         const v = src[rowOff + c];
         this.cells[cellOff + c] = v;
-        px[rowOff + c] = lut[this.kind === KIND_MAP ? v + 128 : v];
+        px[rowOff + c] = lut[this.tag === MAP_TAG.MAP ? v + 128 : v];
         if (v !== 0) {
           if (c < kc0) kc0 = c;
           if (c > kc1) kc1 = c;
@@ -112,15 +134,16 @@ export class GridLayer {
     }
     // Image row r of the canvas holds grid row r (row 0 = lowest y); the view flips y when drawing.
     this.ctx.putImageData(img, x0, y0);
-    this.version += 1;
-    return true;
   }
 
-  // Log-odds (map) or class (C-space) at a world point, or null outside the grid.
+  /**
+   * Log-odds (map) or class (C-space) at a world point, or null outside the grid.
+   * @param {number} x @param {number} y
+   */
   valueAt(x, y) {
     if (!this.meta) return null;
-    const c = Math.floor((x - this.meta.origin_x) / this.meta.cell_size);
-    const r = Math.floor((y - this.meta.origin_y) / this.meta.cell_size);
+    const c = Math.floor((x - this.meta.origin_x_m) / this.meta.cell_size_m);
+    const r = Math.floor((y - this.meta.origin_y_m) / this.meta.cell_size_m);
     if (c < 0 || r < 0 || c >= this.meta.width || r >= this.meta.height) return null;
     return this.cells[r * this.meta.width + c];
   }
@@ -128,22 +151,24 @@ export class GridLayer {
 
 export class MapFrames {
   constructor() {
-    this.map = new GridLayer(KIND_MAP);
-    this.cspace = new GridLayer(KIND_CSPACE);
+    this.map = new GridLayer(MAP_TAG.MAP);
+    this.cspace = new GridLayer(MAP_TAG.CSPACE);
+    /** @type {Promise<void>} */
     this.queue = Promise.resolve();
     this.frames = 0;
-    this.fullFrames = 0; // whole-grid frames (on connect, on a new grid size or origin)
+    this.fullFrames = 0; // whole-grid frames (on connect, on a new generation)
     this.errors = 0;
+    /** @type {(layer: "map"|"cspace") => void} */
     this.onUpdate = () => {};
   }
 
-  // Frames are applied in arrival order (each inflate is async).
+  /** Frames are applied in arrival order (each inflate is async). @param {ArrayBuffer} buf */
   push(buf) {
     this.queue = this.queue.then(async () => {
       try {
-        const { kind, header, payload } = parseFrame(buf);
+        const { tag, header, payload } = parseFrame(buf);
         const raw = await inflate(payload, header.encoding);
-        const layer = kind === KIND_CSPACE || header.type === "cspace" ? this.cspace : this.map;
+        const layer = tag === MAP_TAG.CSPACE ? this.cspace : this.map;
         if (layer.apply(header, raw)) {
           this.frames += 1;
           if (header.full) this.fullFrames += 1;

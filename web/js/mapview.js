@@ -9,22 +9,43 @@ const COLORS = {
 const DRAG_MIN_PX = 6; // below this a press-release is a click, not a drag
 const ROBOT_RADIUS_M = 0.06; // drawn size of the MaeBot (80 mm track, a little larger body)
 
+/**
+ * What a gesture on the map does.
+ * @typedef {Object} MapActions
+ * @property {(x: number, y: number, theta: number|null) => void} setGoal
+ * @property {(x: number, y: number, theta: number) => void} setPose
+ * @property {(x: number, y: number, theta: number|null) => void} addWaypoint
+ * @property {(p: number[]|null) => void} [onCursor] the world point under the pointer
+ * @property {(on: boolean) => void} [onFollowChange]
+ */
+
 export class MapView {
+  /**
+   * @param {HTMLCanvasElement} canvas
+   * @param {import("./state.js").Store} store
+   * @param {import("./mapgrid.js").MapFrames} frames
+   * @param {MapActions} actions
+   */
   constructor(canvas, store, frames, actions) {
     this.canvas = canvas;
-    this.ctx = canvas.getContext("2d");
+    this.ctx = /** @type {CanvasRenderingContext2D} */ (canvas.getContext("2d"));
     this.store = store;
     this.frames = frames;
-    this.actions = actions; // {setGoal(x, y, theta|null), setPose(x, y, theta)}
+    this.actions = actions;
     this.view = { cx: 0, cy: 0, scale: 80 }; // world centre (m) and px per m (CSS px)
+    /** @type {Record<string, boolean>} */
     this.layers = { slam: true, odometry: true, truth: true, traces: true, scan: true, path: true, cspace: false, gridlines: true };
+    /** @type {"goal"|"waypoints"|"pose"} what a click or drag does */
     this.mode = "goal";
     this.follow = false;
     this.fitted = false;
     this.autoFit = true;
-    this.gesture = null; // {kind: 'pan'|'aim'|'pinch', ...}
-    this.touches = new Map(); // pointerId -> [px, py] of touch pointers down
-    this.cursor = null; // world point under the pointer
+    /** @type {any} {kind: 'pan'|'aim'|'pinch', ...} */
+    this.gesture = null;
+    /** @type {Map<number, number[]>} pointerId -> [px, py] of touch pointers down */
+    this.touches = new Map();
+    /** @type {number[]|null} world point under the pointer */
+    this.cursor = null;
     this.dirty = true;
     this.drawCount = 0;
     this.bindEvents();
@@ -67,8 +88,8 @@ export class MapView {
     if (!m) return;
     const k = layer.known || { c0: 0, r0: 0, c1: m.width - 1, r1: m.height - 1 };
     const margin = 4; // cells
-    const x0 = m.origin_x + (k.c0 - margin) * m.cell_size, x1 = m.origin_x + (k.c1 + 1 + margin) * m.cell_size;
-    const y0 = m.origin_y + (k.r0 - margin) * m.cell_size, y1 = m.origin_y + (k.r1 + 1 + margin) * m.cell_size;
+    const x0 = m.origin_x_m + (k.c0 - margin) * m.cell_size_m, x1 = m.origin_x_m + (k.c1 + 1 + margin) * m.cell_size_m;
+    const y0 = m.origin_y_m + (k.r0 - margin) * m.cell_size_m, y1 = m.origin_y_m + (k.r1 + 1 + margin) * m.cell_size_m;
     const wM = Math.max(1, x1 - x0), hM = Math.max(1, y1 - y0);
     this.view.cx = (x0 + x1) / 2;
     this.view.cy = (y0 + y1) / 2;
@@ -239,7 +260,7 @@ export class MapView {
   drawGrid(layer) {
     const m = layer.meta;
     if (!m) return;
-    this.ctx.drawImage(layer.canvas, m.origin_x, m.origin_y, m.width * m.cell_size, m.height * m.cell_size);
+    this.ctx.drawImage(layer.canvas, m.origin_x_m, m.origin_y_m, m.width * m.cell_size_m, m.height * m.cell_size_m);
   }
 
   drawGridlines(w, h) {
@@ -295,13 +316,13 @@ export class MapView {
     ctx.setLineDash([8, 5]);
     ctx.beginPath();
     path.forEach((p, i) => {
-      const [sx, sy] = this.toScreen(p[0], p[1]);
+      const [sx, sy] = this.toScreen(p.x, p.y);
       if (i === 0) ctx.moveTo(sx, sy); else ctx.lineTo(sx, sy);
     });
     ctx.stroke();
     ctx.setLineDash([]);
     for (const p of path) {
-      const [sx, sy] = this.toScreen(p[0], p[1]);
+      const [sx, sy] = this.toScreen(p.x, p.y);
       ctx.beginPath(); ctx.arc(sx, sy, 2.5, 0, 2 * Math.PI); ctx.fill();
     }
   }
@@ -314,10 +335,10 @@ export class MapView {
     const c = Math.cos(theta), s = Math.sin(theta);
     const size = Math.max(1.5, Math.min(4, this.view.scale * 0.02));
     ctx.fillStyle = COLORS.scan;
-    for (let i = 0; i < scan.ranges.length; i++) {
-      const r = scan.ranges[i];
-      if (!(r > 0)) continue;
-      const bx = r * Math.cos(scan.thetas[i]), by = r * Math.sin(scan.thetas[i]);
+    for (let i = 0; i < scan.ranges_m.length; i++) {
+      const r = scan.ranges_m[i];
+      if (!(r > 0)) continue; // 0 or null: no return
+      const bx = r * Math.cos(scan.thetas_rad[i]), by = r * Math.sin(scan.thetas_rad[i]);
       const [sx, sy] = this.toScreen(x + c * bx - s * by, y + s * bx + c * by);
       ctx.fillRect(sx - size / 2, sy - size / 2, size, size);
     }

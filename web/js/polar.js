@@ -4,10 +4,14 @@
 const MAX_RANGE_M = 6; // RPLIDAR A1 range
 const SHRINK_AFTER_SCANS = 16; // a smaller range must hold this long before the plot zooms in
 
+/** @typedef {import("./protocol.js").ScanFrame} ScanFrame */
+
 export class PolarPlot {
+  /** @param {HTMLCanvasElement} canvas */
   constructor(canvas) {
     this.canvas = canvas;
-    this.ctx = canvas.getContext("2d");
+    this.ctx = /** @type {CanvasRenderingContext2D} */ (canvas.getContext("2d"));
+    /** @type {ScanFrame|null} */
     this.scan = null;
     this.drawCount = 0;
     this.auto = true; // click toggles auto range / the sensor's full 6 m
@@ -26,13 +30,15 @@ export class PolarPlot {
     this.draw();
   }
 
+  /** @param {ScanFrame} scan */
   update(scan) {
     this.scan = scan;
-    if (this.auto) this.autoRange(scan.ranges);
+    if (this.auto) this.autoRange(scan.ranges_m);
     requestAnimationFrame(() => this.draw());
   }
 
   // Whole metres holding 95 % of the returns; grows at once, shrinks only after a while.
+  /** @param {Array<number|null>} ranges */
   autoRange(ranges) {
     const valid = ranges.filter((r) => r > 0).sort((a, b) => a - b);
     if (!valid.length) return;
@@ -87,21 +93,21 @@ export class PolarPlot {
       // filled "visible area" polygon, then the returns coloured by range
       ctx.beginPath();
       let started = false;
-      for (let i = 0; i < scan.ranges.length; i++) {
-        const r = scan.ranges[i];
+      for (let i = 0; i < scan.ranges_m.length; i++) {
+        const r = scan.ranges_m[i];
         if (!(r > 0)) continue;
         const rr = Math.min(r, R);
-        const x = cx - Math.sin(scan.thetas[i]) * rr * k, y = cy - Math.cos(scan.thetas[i]) * rr * k;
+        const x = cx - Math.sin(scan.thetas_rad[i]) * rr * k, y = cy - Math.cos(scan.thetas_rad[i]) * rr * k;
         if (!started) { ctx.moveTo(x, y); started = true; } else ctx.lineTo(x, y);
       }
       ctx.closePath();
       ctx.fillStyle = "rgba(56,189,248,0.08)";
       ctx.fill();
-      for (let i = 0; i < scan.ranges.length; i++) {
-        const r = scan.ranges[i];
+      for (let i = 0; i < scan.ranges_m.length; i++) {
+        const r = scan.ranges_m[i];
         if (!(r > 0)) continue;
         if (r > R) continue;
-        const x = cx - Math.sin(scan.thetas[i]) * r * k, y = cy - Math.cos(scan.thetas[i]) * r * k;
+        const x = cx - Math.sin(scan.thetas_rad[i]) * r * k, y = cy - Math.cos(scan.thetas_rad[i]) * r * k;
         ctx.fillStyle = `hsl(${Math.round(350 - 300 * Math.min(1, r / MAX_RANGE_M))}, 90%, 60%)`;
         ctx.fillRect(x - 1.5, y - 1.5, 3, 3);
       }

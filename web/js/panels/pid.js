@@ -1,14 +1,22 @@
 // PID panel: per-wheel setpoint vs measured speed (uPlot, from `wheels` frames), the seed's step
 // tests (POST /api/motion) and gain/trim editing (GET/POST /api/pid).
 
-import uPlot from "../vendor/uplot/uPlot.esm.js";
-import { get, post, toast } from "./api.js";
+import uPlot from "../../vendor/uplot/uPlot.esm.js";
+import { errorText, get, post, toast } from "../api.js";
+import { find } from "../dom.js";
+
+/** @typedef {import("../protocol.js").FrameHandlers} FrameHandlers */
+/** @typedef {import("../protocol.js").WheelTelemetry} WheelTelemetry */
+/** @typedef {import("../protocol.js").MotionStatus} MotionStatus */
+/** @typedef {import("../protocol.js").WheelGains} WheelGains */
+/** @typedef {{left: WheelGains|null, right: WheelGains|null}} Gains both wheels' (PidGains, or GET /api/pid) */
 
 const WINDOW_S = 10; // seconds of history shown
 const MAX_POINTS = 4000;
 const WHEELS = ["left", "right"];
 const FIELDS = ["kp", "ki", "kd", "trim", "integral_limit"];
 
+/** @param {HTMLElement} el */
 function makeChart(el) {
   const opts = {
     width: Math.max(200, el.clientWidth - 8),
@@ -38,24 +46,26 @@ function makeChart(el) {
 }
 
 export class PidPanel {
+  /** @param {HTMLElement} root */
   constructor(root) {
     this.root = root;
     this.data = { t: [], sp: [[], []], meas: [[], []], cmd: [[], []] };
-    this.charts = [makeChart(root.querySelector("#chart-left")), makeChart(root.querySelector("#chart-right"))];
+    this.charts = [makeChart(find(root, "#chart-left")), makeChart(find(root, "#chart-right"))];
     this.pending = false;
     this.samples = 0;
-    this.form = root.querySelector("#gains");
+    /** @type {HTMLFormElement} */
+    this.form = find(root, "#gains");
     this.formTouched = false;
     // Resizing a chart inside the observer's callback would change what it observes (a
     // "ResizeObserver loop" error): resize on the next frame, and only when the width changed.
     this.widths = [0, 0];
-    new ResizeObserver(() => requestAnimationFrame(() => this.resize())).observe(root.querySelector(".charts"));
+    new ResizeObserver(() => requestAnimationFrame(() => this.resize())).observe(find(root, ".charts"));
     this.bind();
   }
 
   resize() {
     for (const [i, id] of ["#chart-left", "#chart-right"].entries()) {
-      const width = Math.max(200, this.root.querySelector(id).clientWidth - 8);
+      const width = Math.max(200, find(this.root, id).clientWidth - 8);
       if (width !== this.widths[i]) {
         this.widths[i] = width;
         this.charts[i].setSize({ width, height: 180 });
@@ -64,15 +74,19 @@ export class PidPanel {
   }
 
   bind() {
-    this.root.querySelectorAll("[data-motion]").forEach((b) => b.addEventListener("click", () => this.step(b.dataset.motion)));
+    this.root.querySelectorAll("[data-motion]").forEach((b) => {
+      const button = /** @type {HTMLElement} */ (b);
+      button.addEventListener("click", () => this.step(button.dataset.motion));
+    });
     this.form.addEventListener("input", () => { this.formTouched = true; });
     this.form.addEventListener("submit", (ev) => { ev.preventDefault(); this.apply(); });
-    this.root.querySelector("#gains-reload").addEventListener("click", () => this.reload(true));
+    find(this.root, "#gains-reload").addEventListener("click", () => this.reload(true));
   }
 
+  /** @param {string} kind "forward", "left" or "right" */
   async step(kind) {
-    const v = Number(this.root.querySelector("#step-speed").value) || 0.25;
-    const w = Number(this.root.querySelector("#step-turn").value) || 1.5;
+    const v = Number(find(this.root, "#step-speed", HTMLInputElement).value) || 0.25;
+    const w = Number(find(this.root, "#step-turn", HTMLInputElement).value) || 1.5;
     const body = kind === "forward"
       ? { forward_m: 1.0, speed: v }
       : { turn_rad: (kind === "left" ? 1 : -1) * Math.PI / 2, speed: w };
@@ -80,30 +94,36 @@ export class PidPanel {
       const r = await post("/api/motion", body);
       toast(`motion ${r && r.id !== undefined ? `#${r.id} ` : ""}${kind === "forward" ? "forward 1 m" : `turn ${kind === "left" ? "+" : "−"}90°`}`);
     } catch (err) {
-      toast(`motion refused: ${err.detail || err.message}`, true);
+      toast(`motion refused: ${errorText(err)}`, true);
     }
   }
 
+  /** @param {MotionStatus} m */
   showMotion(m) {
-    const el = this.root.querySelector("#motion-state");
-    if (!m) { el.textContent = ""; return; }
-    const pct = m.progress !== undefined && m.progress !== null ? ` ${Math.round(m.progress * 100)} %` : "";
+    const el = find(this.root, "#motion-state");
+    const pct = m.progress !== null ? ` ${Math.round(m.progress * 100)} %` : "";
     el.textContent = `#${m.id} ${m.kind} ${m.state}${pct}`;
   }
 
+  /** @param {Gains} gains @param {boolean} [force] even when the user is editing */
   setGains(gains, force = false) {
-    if (gains && gains.gains !== undefined) gains = gains.gains; // {gains: {...}} or {left, right}
-    if (!gains || !gains.left || (this.formTouched && !force)) return;
+    if (!gains.left || !gains.right || (this.formTouched && !force)) return;
     for (const w of WHEELS) for (const f of FIELDS) {
-      const input = this.form.elements[`${w}.${f}`];
+      const input = this.input(`${w}.${f}`);
       const v = gains[w] ? gains[w][f] : undefined;
       if (input && typeof v === "number") input.value = String(Number(v.toPrecision(6)));
     }
     this.formTouched = false;
   }
 
+  /** @param {string} name @returns {HTMLInputElement} */
+  input(name) {
+    return /** @type {HTMLInputElement} */ (this.form.elements.namedItem(name));
+  }
+
+  /** @param {boolean} force */
   async reload(force) {
-    try { this.setGains(await get("/api/pid"), force); } catch (err) { toast(`PID gains: ${err.detail || err.message}`, true); }
+    try { this.setGains(await get("/api/pid"), force); } catch (err) { toast(`PID gains: ${errorText(err)}`, true); }
   }
 
   async apply() {
@@ -111,7 +131,7 @@ export class PidPanel {
     for (const w of WHEELS) {
       body[w] = {};
       for (const f of FIELDS) {
-        const v = Number(this.form.elements[`${w}.${f}`].value);
+        const v = Number(this.input(`${w}.${f}`).value);
         if (!Number.isFinite(v)) { toast(`${w} ${f} is not a number`, true); return; }
         body[w][f] = v;
       }
@@ -122,18 +142,21 @@ export class PidPanel {
       if (r && r.left) this.setGains(r, true);
       toast("PID gains sent");
     } catch (err) {
-      toast(`PID gains refused: ${err.detail || err.message}`, true);
+      toast(`PID gains refused: ${errorText(err)}`, true);
     }
   }
 
+  /** @param {WheelTelemetry[]} samples */
   addSamples(samples) {
     const d = this.data;
     for (const s of samples) {
-      if (d.t.length && s[0] < d.t[d.t.length - 1] - 1) this.clear(); // sim restarted
-      d.t.push(s[0]);
-      d.sp[0].push(s[1]); d.sp[1].push(s[2]);
-      d.meas[0].push(s[3]); d.meas[1].push(s[4]);
-      d.cmd[0].push(s[5]); d.cmd[1].push(s[6]);
+      if (d.t.length && s.t < d.t[d.t.length - 1] - 1) this.clear(); // sim restarted
+      d.t.push(s.t);
+      for (const i of [0, 1]) {
+        d.sp[i].push(s.setpoint_m_s[i]);
+        d.meas[i].push(s.measured_m_s[i]);
+        d.cmd[i].push(s.duty[i]);
+      }
     }
     this.samples += samples.length;
     const tEnd = d.t[d.t.length - 1];
@@ -159,4 +182,13 @@ export class PidPanel {
     const x = d.t.map((t) => t - tEnd);
     for (const i of [0, 1]) this.charts[i].setData([x, d.sp[i], d.meas[i], d.cmd[i]]);
   }
+}
+
+/** @param {PidPanel} panel @returns {FrameHandlers} */
+export function pidHandlers(panel) {
+  return {
+    wheels: (m) => panel.addSamples(m.samples),
+    pid: (m) => panel.setGains(m.gains),
+    motion: (m) => panel.showMotion(m.motion),
+  };
 }

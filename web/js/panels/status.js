@@ -1,14 +1,23 @@
-// Top bar and status bar: connection, pose readout, mission / SLAM state, channel rates, nodes.
+// Top bar and status bar: connection, protocol version, pose readout, mission / SLAM /
+// planner / guidance state, replay, channel rates, frames this browser missed.
 
-import { post, toast } from "./api.js";
+import { toast } from "../api.js";
+import { byId } from "../dom.js";
+import { PROTOCOL_VERSION } from "../protocol.js";
+
+/** @typedef {import("../protocol.js").FrameHandlers} FrameHandlers */
+/** @typedef {import("../protocol.js").StatusFrame} StatusFrame */
+/** @typedef {import("../protocol.js").RatesFrame} RatesFrame */
+/** @typedef {import("../protocol.js").Pose2D} Pose2D */
 
 // Channels shown first in the status bar, in this order; any others follow.
 const MAIN_CHANNELS = ["LIDAR", "MBOT_ODOMETRY", "SLAM_POSE", "SLAM_MAP", "TRUE_POSE", "WHEEL_TELEMETRY", "CONTROLLER_PATH"];
 // Channels that should always carry traffic when the bot is up (red at 0 Hz); the others are
 // sent on change (a path, a status) and are only dimmed.
 const PERIODIC = new Set(["LIDAR", "MBOT_ODOMETRY", "WHEEL_TELEMETRY", "MBOT_ENCODERS", "MBOT_IMU"]);
-const $ = (id) => document.getElementById(id);
+const $ = byId;
 
+/** @param {"connecting"|"connected"|"reconnecting"} state @param {string} [detail] */
 export function showConnection(state, detail = "") {
   const el = $("conn");
   el.dataset.state = state;
@@ -17,8 +26,10 @@ export function showConnection(state, detail = "") {
   document.body.classList.toggle("offline", state !== "connected");
 }
 
+/** @param {number|null|undefined} v @param {number} [n] */
 const fmt = (v, n = 2) => (Number.isFinite(v) ? v.toFixed(n) : "—");
 
+/** @param {string|null} src @param {Pose2D|null} p */
 export function showPose(src, p) {
   $("pose-x").textContent = p ? `${fmt(p.x)} m` : "—";
   $("pose-y").textContent = p ? `${fmt(p.y)} m` : "—";
@@ -26,8 +37,8 @@ export function showPose(src, p) {
   $("pose-src").textContent = src ? `(${src})` : "";
 }
 
-export function showStatus(status) {
-  if (!status) return;
+/** @param {StatusFrame} status */
+function showStatus(status) {
   const m = status.mission;
   let mission = "idle";
   if (m) {
@@ -41,7 +52,7 @@ export function showStatus(status) {
   }
   $("mission").textContent = mission;
   const slam = status.slam;
-  $("slam-mode").textContent = slam && slam.mode !== undefined && slam.mode !== null ? String(slam.mode) : "—";
+  $("slam-mode").textContent = slam ? slam.mode : "—";
   const plan = status.planner;
   $("plan").textContent = plan ? `${plan.result}${Number.isFinite(plan.path_length_m) && plan.path_length_m > 0 ? ` ${plan.path_length_m.toFixed(2)} m` : ""}` : "—";
   $("plan").title = plan ? `${plan.message || ""} (${plan.num_waypoints} waypoints, ${plan.plan_time_ms} ms, ${plan.replans} replans)` : "";
@@ -50,10 +61,11 @@ export function showStatus(status) {
   $("guidance").title = g ? `${g.message || ""} (cross-track ${g.cross_track_m} m, ${g.recoveries} recoveries)` : "";
 }
 
-export function showRates(rates) {
+/** @param {RatesFrame} rates */
+function showRates(rates) {
   const box = $("rates");
   const ch = rates.channels || {};
-  const live = (n) => ch[n] > 0;
+  const live = (/** @type {string} */ n) => ch[n] > 0;
   // the main channels always, the others only while they carry traffic
   const names = [
     ...MAIN_CHANNELS.filter((n) => n in ch),
@@ -82,60 +94,19 @@ export function showRates(rates) {
   $("ws-dropped").textContent = `ws dropped ${rates.ws_dropped ?? 0}`;
 }
 
-function uptime(s) {
-  if (!Number.isFinite(s)) return "—";
-  if (s < 60) return `${Math.round(s)} s`;
-  if (s < 3600) return `${Math.floor(s / 60)} min`;
-  return `${(s / 3600).toFixed(1)} h`;
+/** The replay badge: the server's state comes from a recording, not the live bus. */
+function showReplay(/** @type {boolean} */ replay) {
+  $("replay").classList.toggle("hidden", !replay);
+  document.body.classList.toggle("replay", replay);
 }
 
-// `nodes` frames come on change only, so running nodes' uptimes are advanced here, in place
-// (rebuilding the rows would swallow clicks on their buttons).
-export function tickUptimes(age_s) {
-  document.querySelectorAll("#nodes-body td.up[data-running='1']").forEach((td) => {
-    td.textContent = uptime(Number(td.dataset.base) + age_s);
-  });
-}
-
-export function showNodes(nodes) {
-  const body = $("nodes-body");
-  if (!nodes || nodes.length === 0) {
-    body.innerHTML = '<tr><td colspan="6" class="dim">no nodes reported</td></tr>';
-    return;
-  }
-  body.replaceChildren(...nodes.map((n) => {
-    const tr = document.createElement("tr");
-    tr.dataset.node = n.name;
-    const cells = [n.name, null, n.pid ?? "—", n.restarts ?? 0, uptime(n.uptime_s)];
-    for (const c of cells) {
-      const td = document.createElement("td");
-      if (c === null) {
-        const b = document.createElement("span");
-        b.className = `badge ${n.state}`;
-        b.textContent = n.state + (n.last_exit_code !== null && n.last_exit_code !== undefined && n.state !== "running" ? ` (${n.last_exit_code})` : "");
-        td.appendChild(b);
-      } else td.textContent = String(c);
-      tr.appendChild(td);
-    }
-    const upCell = tr.lastChild;
-    upCell.className = "up";
-    upCell.dataset.base = String(n.uptime_s ?? 0);
-    upCell.dataset.running = n.state === "running" && Number.isFinite(n.uptime_s) ? "1" : "0";
-    const acts = document.createElement("td");
-    acts.className = "acts";
-    for (const a of ["start", "stop", "restart"]) {
-      const b = document.createElement("button");
-      b.className = "btn btn-small";
-      b.textContent = a === "start" ? "▶" : a === "stop" ? "■" : "↻";
-      b.title = `${a} ${n.name}`;
-      b.dataset.action = a;
-      b.addEventListener("click", async () => {
-        try { await post(`/api/nodes/${encodeURIComponent(n.name)}/${a}`); toast(`${a} ${n.name}`); }
-        catch (err) { toast(`${a} ${n.name}: ${err.detail || err.message}`, true); }
-      });
-      acts.appendChild(b);
-    }
-    tr.appendChild(acts);
-    return tr;
-  }));
-}
+/** @type {FrameHandlers} */
+export const handlers = {
+  hello: (m) => {
+    document.body.dataset.wsVersion = String(m.version);
+    if (m.version !== PROTOCOL_VERSION) toast(`server speaks /ws protocol ${m.version}, this page ${PROTOCOL_VERSION}: reload`, true);
+  },
+  status: (m) => { showStatus(m); showReplay(m.replay); },
+  rates: (m) => showRates(m),
+  error: (m) => toast(`server: ${m.message}`, true),
+};

@@ -2,26 +2,35 @@
 // bot's watchdog stops it after 0.5 s without one), release of all keys sends stop, the space bar
 // and the STOP button stop at once.
 
+import { find } from "../dom.js";
+
+/** @typedef {{velocity: (vx: number, wz: number) => unknown, stop: () => unknown}} Drive */
+
 const REPEAT_MS = 100;
+/** @type {Record<string, string>} */
 const KEYMAP = {
   ArrowUp: "up", KeyW: "up", ArrowDown: "down", KeyS: "down",
   ArrowLeft: "left", KeyA: "left", ArrowRight: "right", KeyD: "right",
 };
 
 export class Teleop {
+  /** @param {HTMLElement} root @param {Drive} send */
   constructor(root, send) {
     this.root = root;
-    this.send = send; // {velocity(vx, wz), stop()}
+    this.send = send;
+    /** @type {Set<string>} */
     this.held = new Set();
+    /** @type {ReturnType<typeof setInterval> | null} */
     this.timer = null;
-    this.speed = root.querySelector("#speed");
-    this.turn = root.querySelector("#turn");
+    this.speed = find(root, "#speed", HTMLInputElement);
+    this.turn = find(root, "#turn", HTMLInputElement);
     this.bind();
     this.showSliders();
   }
 
+  /** @param {Event} ev */
   typing(ev) {
-    const t = ev.target;
+    const t = /** @type {HTMLInputElement} */ (ev.target);
     return t && (t.tagName === "INPUT" || t.tagName === "TEXTAREA" || t.tagName === "SELECT" || t.isContentEditable)
       && t.type !== "range" && t.type !== "checkbox";
   }
@@ -40,20 +49,21 @@ export class Teleop {
       if (k && this.held.delete(k)) this.update();
     });
     window.addEventListener("blur", () => { if (this.held.size) { this.held.clear(); this.update(); } });
-    this.root.querySelectorAll(".key").forEach((b) => {
+    this.root.querySelectorAll(".key").forEach((el) => {
+      const b = /** @type {HTMLElement} */ (el);
       const k = b.dataset.key;
       b.addEventListener("pointerdown", (ev) => { ev.preventDefault(); b.setPointerCapture(ev.pointerId); this.held.add(k); this.update(); });
       const up = () => { if (this.held.delete(k)) this.update(); };
       b.addEventListener("pointerup", up);
       b.addEventListener("pointercancel", up);
     });
-    this.root.querySelector("#btn-stop").addEventListener("click", () => this.stop());
+    find(this.root, "#btn-stop").addEventListener("click", () => this.stop());
     for (const el of [this.speed, this.turn]) el.addEventListener("input", () => { this.showSliders(); if (this.held.size) this.update(); });
   }
 
   showSliders() {
-    this.root.querySelector("#speed-val").textContent = Number(this.speed.value).toFixed(2);
-    this.root.querySelector("#turn-val").textContent = Number(this.turn.value).toFixed(1);
+    find(this.root, "#speed-val").textContent = Number(this.speed.value).toFixed(2);
+    find(this.root, "#turn-val").textContent = Number(this.turn.value).toFixed(1);
   }
 
   command() {
@@ -64,7 +74,7 @@ export class Teleop {
   }
 
   update() {
-    this.root.querySelectorAll(".key").forEach((b) => b.classList.toggle("active", this.held.has(b.dataset.key)));
+    this.root.querySelectorAll(".key").forEach((b) => b.classList.toggle("active", this.held.has(/** @type {HTMLElement} */ (b).dataset.key)));
     if (this.held.size === 0) { this.stop(false); return; }
     this.tick();
     if (!this.timer) this.timer = setInterval(() => this.tick(), REPEAT_MS);
@@ -76,6 +86,7 @@ export class Teleop {
     this.show(vx, wz);
   }
 
+  /** @param {boolean} [flash] */
   stop(flash = true) {
     this.held.clear();
     if (this.timer) { clearInterval(this.timer); this.timer = null; }
@@ -83,14 +94,15 @@ export class Teleop {
     this.send.stop();
     this.show(0, 0);
     if (flash) {
-      const b = this.root.querySelector("#btn-stop");
+      const b = find(this.root, "#btn-stop");
       b.classList.add("flash");
       setTimeout(() => b.classList.remove("flash"), 150);
     }
   }
 
+  /** @param {number} vx @param {number} wz */
   show(vx, wz) {
-    this.root.querySelector("#cmd-v").textContent = vx.toFixed(2);
-    this.root.querySelector("#cmd-w").textContent = wz.toFixed(2);
+    find(this.root, "#cmd-v").textContent = vx.toFixed(2);
+    find(this.root, "#cmd-w").textContent = wz.toFixed(2);
   }
 }

@@ -1,0 +1,170 @@
+// Map panel: the MapView (grid, C-space, poses, traces, scan, path, goal, waypoints) and its
+// toolbar: goal / waypoints / set-pose modes, explore, cancel, fit, follow, layers, export.
+
+import { del, errorText, post, toast } from "../api.js";
+import { byId, buttonById, canvasById, inputById } from "../dom.js";
+import { MapFrames } from "../mapgrid.js";
+import { MapView } from "../mapview.js";
+
+/** @typedef {import("../protocol.js").FrameHandlers} FrameHandlers */
+/** @typedef {import("../protocol.js").ClientMessage} ClientMessage */
+/** @typedef {import("../state.js").Store} Store */
+/** @typedef {"goal"|"waypoints"|"pose"} Mode */
+
+const HINTS = {
+  goal: "<b>click</b> goal · <b>drag</b> goal + heading · <b>right/middle-drag</b> or <b>shift-drag</b> pan · <b>wheel</b> zoom · <b>F</b> fit",
+  waypoints: "<b>click</b> add a waypoint · <b>drag</b> with heading · <b>Run</b> sends the mission · <b>right/middle-drag</b> or <b>shift-drag</b> pan · <b>Esc</b> done",
+  pose: "<b>drag</b> from the robot's position toward its heading to set the pose estimate · <b>right/middle-drag</b> or <b>shift-drag</b> pan · <b>Esc</b> cancel",
+};
+const deg = (/** @type {number} */ rad) => ((rad * 180) / Math.PI).toFixed(0);
+
+export class MapPanel {
+  /**
+   * @param {Store} store
+   * @param {(message: ClientMessage) => boolean} send a websocket message; false when offline
+   */
+  constructor(store, send) {
+    this.store = store;
+    this.send = send;
+    this.frames = new MapFrames();
+    this.view = new MapView(canvasById("map"), store, this.frames, {
+      setGoal: (x, y, theta) => this.setGoal(x, y, theta),
+      setPose: (x, y, theta) => this.setPose(x, y, theta),
+      addWaypoint: (x, y, theta) => this.addWaypoint(x, y, theta),
+      onCursor: (p) => {
+        const v = p ? this.frames.map.valueAt(p[0], p[1]) : null;
+        byId("map-cursor").textContent = p ? `${p[0].toFixed(2)}, ${p[1].toFixed(2)} m${v === null ? "" : ` · ${v}`}` : "";
+      },
+      onFollowChange: (on) => byId("btn-follow").classList.toggle("active", on),
+    });
+    this.frames.onUpdate = (layer) => {
+      byId("map-empty").classList.add("hidden");
+      if (layer === "map") this.view.onMapUpdate(); else this.view.invalidate();
+    };
+    this.bindToolbar();
+  }
+
+  /** @param {number} x @param {number} y @param {number|null} theta */
+  async setGoal(x, y, theta) {
+    /** @type {{x: number, y: number, theta?: number}} */
+    const body = { x, y };
+    if (theta !== null) body.theta = theta;
+    try {
+      const r = await post("/api/goal", body);
+      this.store.goal = (r && r.goal) || { x, y, theta, t: null }; // a `goal` frame follows
+      this.view.invalidate();
+      toast(`goal ${x.toFixed(2)}, ${y.toFixed(2)}${theta !== null ? `, ${deg(theta)}°` : ""}`);
+    } catch (err) {
+      toast(`goal refused: ${errorText(err)}`, true);
+    }
+  }
+
+  /** @param {number} x @param {number} y @param {number} theta */
+  setPose(x, y, theta) {
+    if (!this.send({ type: "set_pose", x, y, theta })) { toast("not connected", true); return; }
+    this.store.clearTraces(); // the server starts the trajectories over too
+    toast(`pose estimate ${x.toFixed(2)}, ${y.toFixed(2)}, ${deg(theta)}°`);
+    this.selectMode("goal");
+  }
+
+  /** @param {number} x @param {number} y @param {number|null} theta */
+  addWaypoint(x, y, theta) {
+    this.store.draft.push({ x, y, theta });
+    this.showDraft();
+  }
+
+  showDraft() {
+    const n = this.store.draft.length;
+    byId("wp-count").textContent = `${n} waypoint${n === 1 ? "" : "s"}`;
+    buttonById("wp-run").disabled = n === 0;
+    this.view.invalidate();
+  }
+
+  async runWaypoints() {
+    if (!this.store.draft.length) return;
+    const waypoints = this.store.draft.map((w) => (w.theta === null ? { x: w.x, y: w.y } : w));
+    try {
+      const m = await post("/api/missions", { kind: "waypoints", waypoints, return_home: inputById("wp-home").checked });
+      toast(`mission ${m.id}: ${waypoints.length} waypoints`);
+      this.store.draft = [];
+      this.showDraft();
+      this.selectMode("goal");
+    } catch (err) {
+      toast(`mission refused: ${errorText(err)}`, true);
+    }
+  }
+
+  /** @param {Mode} mode */
+  selectMode(mode) {
+    this.view.mode = mode;
+    for (const m of ["goal", "waypoints", "pose"]) byId(`mode-${m}`).classList.toggle("active", mode === m);
+    byId("wp-bar").classList.toggle("hidden", mode !== "waypoints" && this.store.draft.length === 0);
+    byId("map-hint").innerHTML = HINTS[mode];
+  }
+
+  fit() {
+    this.view.autoFit = true;
+    this.view.fit();
+  }
+
+  bindToolbar() {
+    const view = this.view;
+    byId("mode-goal").addEventListener("click", () => this.selectMode("goal"));
+    byId("mode-pose").addEventListener("click", () => this.selectMode("pose"));
+    byId("mode-waypoints").addEventListener("click", () => { this.selectMode("waypoints"); this.showDraft(); });
+    byId("wp-run").addEventListener("click", () => this.runWaypoints());
+    byId("wp-undo").addEventListener("click", () => { this.store.draft.pop(); this.showDraft(); });
+    byId("wp-clear").addEventListener("click", () => { this.store.draft = []; this.showDraft(); this.selectMode(view.mode); });
+    byId("btn-explore").addEventListener("click", async () => {
+      try { const m = await post("/api/missions", { kind: "explore" }); toast(`exploring (mission ${m.id})`); }
+      catch (err) { toast(`explore refused: ${errorText(err)}`, true); }
+    });
+    byId("btn-cancel-mission").addEventListener("click", async () => {
+      const m = this.store.status && this.store.status.mission;
+      if (!m) return;
+      try { await del(`/api/missions/${encodeURIComponent(m.id)}`); toast(`mission ${m.id} cancelled`); }
+      catch (err) { toast(`cancel: ${errorText(err)}`, true); }
+    });
+    byId("btn-fit").addEventListener("click", () => this.fit());
+    byId("btn-follow").addEventListener("click", () => {
+      view.follow = !view.follow;
+      byId("btn-follow").classList.toggle("active", view.follow);
+      view.invalidate();
+    });
+    byId("btn-cancel-goal").addEventListener("click", async () => {
+      try { await del("/api/goal"); this.store.goal = null; view.invalidate(); }
+      catch (err) { toast(`clear goal: ${errorText(err)}`, true); }
+    });
+    document.querySelectorAll("#layers input").forEach((el) => {
+      const cb = /** @type {HTMLInputElement} */ (el);
+      view.layers[cb.dataset.layer] = cb.checked;
+      cb.addEventListener("change", () => { view.layers[cb.dataset.layer] = cb.checked; view.invalidate(); });
+    });
+    window.addEventListener("keydown", (ev) => {
+      const t = /** @type {HTMLInputElement} */ (ev.target);
+      if (t && t.tagName === "INPUT" && t.type !== "range" && t.type !== "checkbox") return;
+      if (ev.code === "KeyF") this.fit();
+      if (ev.code === "Escape") { view.gesture = null; this.selectMode("goal"); view.invalidate(); }
+    });
+  }
+
+  /** @returns {FrameHandlers} */
+  handlers() {
+    const store = this.store, view = this.view;
+    return {
+      pose: (m) => { store.setPose(m.source, m.pose); view.invalidate(); },
+      trajectory: (m) => { store.setTrajectory(m.source, m.points); view.invalidate(); },
+      scan: (m) => { store.scan = m; store.scanCount += 1; view.invalidate(); },
+      path: (m) => { store.path = m.path.poses; view.invalidate(); },
+      goal: (m) => { store.goal = m.goal; view.invalidate(); },
+      motion: (m) => { store.motion = m.motion; },
+      nodes: (m) => { store.nodes = m.nodes; store.nodesAt = performance.now(); },
+      status: (m) => {
+        store.status = m;
+        const active = m.mission && (m.mission.state === "active" || m.mission.state === "pending");
+        byId("btn-cancel-mission").classList.toggle("hidden", !active);
+        view.invalidate();
+      },
+    };
+  }
+}
