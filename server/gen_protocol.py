@@ -14,6 +14,8 @@ import inspect
 import sys
 import types
 import typing
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +26,7 @@ from server import protocol
 from server.protocol import CLIENT_MESSAGES, SERVER_FRAMES, MapHeader, frame_type
 
 ROOT = Path(__file__).resolve().parents[1]
+NONE = type(None)
 DOC = ROOT / "docs" / "ws-protocol.md"
 JS = ROOT / "web" / "js" / "protocol.js"
 
@@ -68,42 +71,90 @@ def _enum_names(tp: type[enum.Enum]) -> list[str]:
     return [m.name.lower() for m in tp]
 
 
-# -- JSDoc types --------------------------------------------------------------------------------
+# -- type names: one walk, two dialects -------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Dialect:
+    """How one output names the JSON of a Python type.
+
+    Attributes:
+        scalars: The name of bool, str, int, float (may be null: NaN) and None.
+        named: A dataclass's or enum's name (a link in the docs).
+        literal: One `Literal` value.
+        union: Joins the alternatives of a union (repeats dropped).
+        array: A numpy array (floats, null for NaN).
+        fixed: A fixed-length tuple, from its item names.
+        items: A list or variable tuple, from its item name.
+        mapping: A dict with string keys, from its value name.
+    """
+
+    scalars: dict[Any, str]
+    named: Callable[[type[Any]], str]
+    literal: Callable[[Any], str]
+    union: str
+    array: str
+    fixed: Callable[[list[str]], str]
+    items: Callable[[str], str]
+    mapping: Callable[[str], str]
+
+
+def type_name(tp: Any, d: Dialect) -> str:
+    """The name, in dialect `d`, of what `to_jsonable` makes of a value of type `tp`."""
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin is typing.Annotated:
+        return type_name(args[0], d)
+    if tp in d.scalars:
+        return d.scalars[tp]
+    if _named(tp):
+        return d.named(tp)
+    if origin is typing.Literal:
+        return d.union.join(d.literal(a) for a in args)
+    if origin in (typing.Union, types.UnionType):
+        parts = [p for a in args for p in type_name(a, d).split(d.union)]
+        return d.union.join(dict.fromkeys(parts))
+    if _is_array(tp):
+        return d.array
+    if origin is tuple and args and args[-1] is not Ellipsis:
+        return d.fixed([type_name(a, d) for a in args])
+    if origin in (list, tuple):
+        return d.items(type_name(args[0], d))
+    if origin is dict:
+        return d.mapping(type_name(args[1], d))
+    raise TypeError(f"no JSON type name for {tp!r}")
+
+
+JS_TYPES = Dialect(
+    scalars={bool: "boolean", str: "string", int: "number", float: "number|null", NONE: "null"},
+    named=lambda tp: tp.__name__,
+    literal=lambda a: f'"{a}"' if isinstance(a, str) else str(a).lower(),
+    union="|",
+    array="Array<number|null>",
+    fixed=lambda items: f"[{', '.join(items)}]",
+    items=lambda item: f"Array<{item}>",
+    mapping=lambda value: f"Object<string, {value}>",
+)
+"""TypeScript, as JSDoc takes it (NaN and infinity arrive as null, so floats may be null)."""
+
+MD_TYPES = Dialect(
+    scalars={bool: "bool", str: "string", int: "int", float: "number", NONE: "null"},
+    named=lambda tp: f"[{tp.__name__}](#{tp.__name__.lower()})",
+    literal=lambda a: f'`"{a}"`',
+    union=" \\| ",
+    array="[number]",
+    fixed=lambda items: f"[{', '.join(items)}]",
+    items=lambda item: f"[{item}]",
+    mapping=lambda value: f"{{string: {value}}}",
+)
+"""Readable names for the docs' tables (dataclasses and enums link to their sections)."""
 
 
 def js_type(tp: Any) -> str:
-    """The TypeScript (JSDoc) type of what `to_jsonable` makes of a value of type `tp`."""
-    origin, args = typing.get_origin(tp), typing.get_args(tp)
-    if origin is typing.Annotated:
-        return js_type(args[0])
-    if tp is type(None) or tp is None:
-        return "null"
-    if tp is Any:
-        return "any"
-    if tp is bool:
-        return "boolean"
-    if tp is str:
-        return "string"
-    if tp is int:
-        return "number"
-    if tp is float:
-        return "number|null"  # NaN and infinity are null
-    if _named(tp):
-        return str(tp.__name__)
-    if origin is typing.Literal:
-        return "|".join(f'"{a}"' if isinstance(a, str) else str(a).lower() for a in args)
-    if origin in (typing.Union, types.UnionType):
-        parts = [p for a in args for p in js_type(a).split("|")]
-        return "|".join(dict.fromkeys(parts))
-    if _is_array(tp):
-        return "Array<number|null>"
-    if origin is tuple and args and args[-1] is not Ellipsis:
-        return f"[{', '.join(js_type(a) for a in args)}]"
-    if origin in (list, tuple):
-        return f"Array<{js_type(args[0])}>"
-    if origin is dict:
-        return f"Object<string, {js_type(args[1])}>"
-    raise TypeError(f"no JS type for {tp!r}")
+    return type_name(tp, JS_TYPES)
+
+
+def md_type(tp: Any) -> str:
+    return type_name(tp, MD_TYPES)
 
 
 def _jsdoc_lines(text: str) -> list[str]:
@@ -179,34 +230,6 @@ def render_js() -> str:
 
 
 # -- Markdown -----------------------------------------------------------------------------------
-
-
-def md_type(tp: Any) -> str:
-    """A readable type for the docs (dataclasses and enums link to their sections)."""
-    origin, args = typing.get_origin(tp), typing.get_args(tp)
-    if origin is typing.Annotated:
-        return md_type(args[0])
-    if tp is type(None):
-        return "null"
-    if tp in (bool, str, int):
-        return {bool: "bool", str: "string", int: "int"}[tp]
-    if tp is float:
-        return "number"
-    if _named(tp):
-        return f"[{tp.__name__}](#{tp.__name__.lower()})"
-    if origin is typing.Literal:
-        return " \\| ".join(f'`"{a}"`' for a in args)
-    if origin in (typing.Union, types.UnionType):
-        return " \\| ".join(md_type(a) for a in args)
-    if _is_array(tp):
-        return "[number]"
-    if origin is tuple and args and args[-1] is not Ellipsis:
-        return f"[{', '.join(md_type(a) for a in args)}]"
-    if origin in (list, tuple):
-        return f"[{md_type(args[0])}]"
-    if origin is dict:
-        return f"{{string: {md_type(args[1])}}}"
-    raise TypeError(f"no docs type for {tp!r}")
 
 
 def _md_section(cls: type[Any], title: str) -> list[str]:

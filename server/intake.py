@@ -11,19 +11,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Any
 
 from botlab import channels as ch
 from botlab import codec
 from botlab.bus import Bus
-from botlab.messages import (
-    ExplorationStatus,
-    GuidanceStatus,
-    OdometryStatus,
-    PlannerRequest,
-    PlannerStatus,
-    SimStatus,
-    SlamStatus,
-)
+from botlab.codec import Codec
+from botlab.messages import PlannerRequest
 from botlab.types import OccupancyGrid, Pose2D
 from server.mission_control import MissionControl
 from server.overlay import CSpaceParams, CSpaceWorker
@@ -45,6 +39,15 @@ COUNTED_ONLY = (
 """Decoded (a malformed one counts as dropped) and shown in the rates only: raw encoder ticks
 are never interpreted, and MBOT_TIMESYNC is only listened to (publishing it would reset the
 bot's clock)."""
+STATUS_BOARD: tuple[tuple[str, Codec[Any], str], ...] = (
+    (ch.ODOMETRY_STATUS, codec.ODOMETRY_STATUS, "odometry"),
+    (ch.SLAM_STATUS, codec.SLAM_STATUS, "slam"),
+    (ch.PLANNER_STATUS, codec.PLANNER_STATUS, "planner"),
+    (ch.GUIDANCE_STATUS, codec.GUIDANCE_STATUS, "guidance"),
+    (ch.EXPLORATION_STATUS, codec.EXPLORATION_STATUS, "exploration"),
+    (ch.SIM_STATUS, codec.SIM_STATUS, "sim"),
+)
+"""Status channels, their codecs and the `StatusFrame` field that shows the latest one."""
 SAME_GOAL_M = 1e-4
 """A PATH_REQUEST this close to the goal shown is the same goal (ours come back as float32)."""
 
@@ -85,12 +88,16 @@ class Intake:
         sub(ch.WHEEL_TELEMETRY, codec.WHEEL_TELEMETRY, self.state.add_wheels)
         sub(ch.PID_GAINS, codec.PID_GAINS, self.state.set_pid)
         sub(ch.MOTION_STATUS, codec.MOTION_STATUS, self.state.set_motion)
-        sub(ch.ODOMETRY_STATUS, codec.ODOMETRY_STATUS, self._on_odometry_status)
-        sub(ch.SLAM_STATUS, codec.SLAM_STATUS, self._on_slam_status)
-        sub(ch.PLANNER_STATUS, codec.PLANNER_STATUS, self._on_planner_status)
-        sub(ch.GUIDANCE_STATUS, codec.GUIDANCE_STATUS, self._on_guidance_status)
-        sub(ch.EXPLORATION_STATUS, codec.EXPLORATION_STATUS, self._on_exploration_status)
-        sub(ch.SIM_STATUS, codec.SIM_STATUS, self._on_sim_status)
+        m = self.missions
+        followers: dict[str, Callable[[Any], object]] = {
+            "planner": m.on_planner,
+            "guidance": m.on_guidance,
+            "exploration": m.on_exploration,
+            "sim": lambda status: m.on_collisions(status.collisions),
+        }
+        for channel, status_codec, board_field in STATUS_BOARD:
+            handler = self._status_handler(board_field, followers.get(board_field))
+            sub(channel, status_codec, handler)
         for channel, counted in COUNTED_ONLY:
             sub(channel, counted, _ignore)
         self.cspace_worker.start()
@@ -132,27 +139,17 @@ class Intake:
             if not same:
                 self.state.set_goal(goal)
 
-    def _on_odometry_status(self, status: OdometryStatus) -> None:
-        self.state.update_status(odometry=status)
+    def _status_handler(
+        self, board_field: str, follow: Callable[[Any], object] | None
+    ) -> Callable[[Any], None]:
+        """Put a status on the board (`StatusFrame.<board_field>`), then tell `follow`."""
 
-    def _on_slam_status(self, status: SlamStatus) -> None:
-        self.state.update_status(slam=status)
+        def handle(status: Any) -> None:
+            self.state.update_status(**{board_field: status})
+            if follow is not None:
+                follow(status)
 
-    def _on_planner_status(self, status: PlannerStatus) -> None:
-        self.state.update_status(planner=status)
-        self.missions.on_planner(status)
-
-    def _on_guidance_status(self, status: GuidanceStatus) -> None:
-        self.state.update_status(guidance=status)
-        self.missions.on_guidance(status)
-
-    def _on_exploration_status(self, status: ExplorationStatus) -> None:
-        self.state.update_status(exploration=status)
-        self.missions.on_exploration(status)
-
-    def _on_sim_status(self, status: SimStatus) -> None:
-        self.state.update_status(sim=status)
-        self.missions.on_collisions(status.collisions)
+        return handle
 
 
 def _ignore(_message: object) -> None:

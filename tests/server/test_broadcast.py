@@ -1,0 +1,149 @@
+"""State changes -> frames -> one client's outbox, without a socket (as foxglove's client-state
+tests): what a joiner gets, what goes out at once, what the ticker throttles, and the alerts."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import numpy as np
+import pytest
+
+from botlab.bus import ChannelStats
+from botlab.codes import GuidanceState, MotionKind, MotionState
+from botlab.messages import GuidanceStatus, MotionStatus, WheelTelemetry
+from botlab.types import LidarScan, OccupancyGrid, Pose2D
+from server.broadcast import Broadcast
+from server.config import Settings
+from server.hub import Hub
+from server.outbox import MapUpdate, Outbox
+from server.protocol import NodeInfo
+from server.state import GroundState
+
+
+def drain(outbox: Outbox) -> list[Any]:
+    """Pending frames, text ones parsed."""
+    out = []
+    while (frame := outbox.pop()) is not None:
+        out.append(json.loads(frame) if isinstance(frame, str) else frame)
+    return out
+
+
+def types(frames: list[Any]) -> list[str]:
+    return [f["type"] if isinstance(f, dict) else f"map:{f.layer}" for f in frames]
+
+
+@pytest.fixture
+def state() -> GroundState:
+    return GroundState()
+
+
+@pytest.fixture
+def stats() -> dict[str, ChannelStats]:
+    return {}
+
+
+@pytest.fixture
+def broadcast(state: GroundState, stats: dict[str, ChannelStats]) -> Broadcast:
+    b = Broadcast(state, Hub(state), Settings(nodes=[], viser_enabled=False), stats)
+    b.start()
+    return b
+
+
+def scan(t: float) -> LidarScan:
+    return LidarScan(t, np.full(4, 1.5), np.linspace(0, 3, 4), np.zeros(4), np.zeros(4))
+
+
+def test_a_joiner_gets_hello_then_the_state_with_the_map_last(
+    state: GroundState, broadcast: Broadcast
+) -> None:
+    state.set_pose("odometry", Pose2D(0.5, 0.0, 0.0, 1.0))
+    state.set_scan(scan(1.0))
+    state.set_map(OccupancyGrid(np.zeros((4, 5), np.int8), 0.0, 0.0, 0.1))
+    frames = drain(broadcast.connect())
+    assert types(frames) == [
+        "hello",
+        "trajectory",
+        "pose",
+        "scan",
+        "path",
+        "goal",
+        "nodes",
+        "alerts",
+        "status",
+        "map:map",
+    ]
+    assert frames[3]["pose"]["x"] == 0.5  # the scan with the pose it was taken at
+    assert frames[-1] == MapUpdate("map", True)
+
+
+def test_changes_go_out_at_once_and_latest_wins(state: GroundState, broadcast: Broadcast) -> None:
+    box = broadcast.connect()
+    drain(box)
+    state.set_scan(scan(1.0))
+    state.set_scan(scan(2.0))  # replaces the unsent one
+    state.set_goal(Pose2D(1.0, 2.0, 0.5, 3.0))
+    frames = drain(box)
+    assert types(frames) == ["scan", "goal"] and frames[0]["t"] == 2.0
+    assert box.dropped == 1
+    motion = MotionStatus(1.0, 4, MotionKind.FORWARD, MotionState.ACTIVE, 0.25, 0.75)
+    state.set_motion(motion)
+    state.set_motion(MotionStatus(1.1, 4, MotionKind.FORWARD, MotionState.ACTIVE, 0.25, 0.75))
+    assert types(drain(box)) == ["motion"]  # a new time stamp alone is no change
+
+
+def test_poses_wheels_and_status_wait_for_the_ticker(
+    state: GroundState, broadcast: Broadcast
+) -> None:
+    box = broadcast.connect()
+    drain(box)
+    for i in range(5):
+        state.set_pose("slam", Pose2D(0.1 * i, 0.0, 0.0, float(i)))
+        wheels = WheelTelemetry(float(i), (0.2, 0.2), (0.1, 0.1), (0.3, 0.3), (0.0, 0.0))
+        state.add_wheels(wheels)
+    guidance = GuidanceStatus(GuidanceState.FOLLOWING, Pose2D(1.0, 1.0))
+    state.update_status(guidance=guidance)
+    assert drain(box) == []
+    broadcast.flush_poses()
+    broadcast.flush_wheels()
+    broadcast.flush_status()
+    frames = drain(box)
+    assert types(frames) == ["pose", "wheels", "status"]
+    assert frames[0]["pose"]["x"] == pytest.approx(0.4)  # only the latest pose
+    assert [s["t"] for s in frames[1]["samples"]] == [0.0, 1.0, 2.0, 3.0, 4.0]  # every sample
+    assert frames[2]["guidance"]["state"] == "following"
+    for flush in (broadcast.flush_poses, broadcast.flush_wheels, broadcast.flush_status):
+        flush()
+    assert drain(box) == []  # nothing new: nothing sent
+
+
+def test_node_crashes_and_lcm_drops_raise_alerts(
+    state: GroundState, broadcast: Broadcast, stats: dict[str, ChannelStats]
+) -> None:
+    box = broadcast.connect()
+    drain(box)
+    state.set_nodes([NodeInfo("slam", "crashed", None, 0, 0.0, -9)])
+    frames = drain(box)
+    assert types(frames) == ["alerts", "nodes"]
+    (alert,) = frames[0]["alerts"]
+    assert (alert["key"], alert["level"], alert["active"]) == ("node:slam", "error", True)
+    state.set_nodes([NodeInfo("slam", "running", 42, 1, 0.5, -9)])
+    assert types(drain(box)) == ["alerts", "nodes"]
+    assert state.alerts()[0].active is False
+    stats["LIDAR"] = ChannelStats(received=3, decode_errors=2)
+    broadcast.flush_rates()
+    frames = drain(box)
+    assert types(frames) == ["alerts", "rates"] and frames[1]["dropped"] == {"LIDAR": 2}
+    broadcast.flush_rates()  # no new drops: no new alert
+    assert types(drain(box)) == ["rates"]
+
+
+def test_a_trajectory_reset_tells_every_client(state: GroundState, broadcast: Broadcast) -> None:
+    state.set_pose("slam", Pose2D(1.0, 0.0, 0.0, 1.0))
+    box = broadcast.connect()
+    drain(box)
+    state.clear_trajectories()
+    frames = drain(box)
+    assert [(f["type"], f["source"], f["points"]) for f in frames] == [
+        ("trajectory", s, []) for s in ("odometry", "slam", "truth")
+    ]
