@@ -1,0 +1,263 @@
+"""Footprint of `botlab demo`: RSS and CPU per process, idle and while crossing the maze.
+
+Starts `botlab demo` (fake bot in the maze, SLAM, planner, guidance, explorer, the ground
+station) on a private LCM URL and free ports, lets it settle, then measures every process of the
+stack for `--idle-s` seconds with the robot standing still and no browser open, then sends a goal
+across the maze (PATH_REQUEST, as the dashboard does) and measures again until guidance reports
+REACHED (or `--drive-s` passes). RSS is resident memory (shared libraries count once per
+process, as `ps` shows it); PSS shares them out fairly; CPU is % of one core over the window.
+
+With `--baseline REF` the same measurement is made first on the git revision REF (checked out
+into a temporary worktree and run with this interpreter), so "before" and "after" come from the
+same machine in the same run. Medians over `--runs`.
+
+Usage: `python bench/footprint.py [--baseline bee41ae] [--runs 1] [--idle-s 10]`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import psutil
+
+from botlab.bus import Bus
+from botlab.channels import GUIDANCE_STATUS, PATH_REQUEST, SLAM_MAP
+from lcmtypes import guidance_status_t, planner_request_t
+
+ROOT = Path(__file__).resolve().parents[1]
+GOAL_XY = (4.725, 4.725)
+"""Across the maze, as bench/maze.py: from the start cell to the top-right cell."""
+ROLES = ("server", "sim", "slam", "planner", "guidance", "explorer")
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One process over one window."""
+
+    role: str
+    rss_mb: float
+    pss_mb: float
+    cpu_pct: float
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def role_of(cmdline: list[str]) -> str:
+    """Which part of the stack a process is, from its `botlab ...` command line."""
+    args = cmdline[cmdline.index("botlab.cli") + 1 :] if "botlab.cli" in cmdline else cmdline
+    if "node" in args:
+        names = args[args.index("node") + 1 :]
+        return "+".join(n for n in names if not n.startswith("-") and n in ROLES[2:]) or "node"
+    if "sim" in args:
+        return "sim"
+    return "server"
+
+
+def pss_mb(proc: psutil.Process) -> float:
+    try:
+        text = Path(f"/proc/{proc.pid}/smaps_rollup").read_text()
+    except OSError:
+        return float("nan")
+    for line in text.splitlines():
+        if line.startswith("Pss:"):
+            return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def stack_processes(root: psutil.Process) -> list[psutil.Process]:
+    return [root, *root.children(recursive=True)]
+
+
+def measure(root: psutil.Process, window_s: float) -> list[Sample]:
+    """CPU over `window_s` and memory at its end, per process of the stack."""
+    procs = stack_processes(root)
+    start = {}
+    for p in procs:
+        with contextlib.suppress(psutil.Error):
+            t = p.cpu_times()
+            start[p.pid] = t.user + t.system
+    t0 = time.monotonic()
+    time.sleep(window_s)
+    wall = time.monotonic() - t0
+    samples = []
+    for p in procs:
+        with contextlib.suppress(psutil.Error):
+            t = p.cpu_times()
+            cpu = 100.0 * (t.user + t.system - start.get(p.pid, t.user + t.system)) / wall
+            role = role_of(p.cmdline())
+            samples.append(Sample(role, p.memory_info().rss / 2**20, pss_mb(p), cpu))
+    return samples
+
+
+def wait_for_map(bus: Bus, timeout_s: float) -> bool:
+    seen: list[bytes] = []
+    bus.subscribe_raw(SLAM_MAP, lambda _c, data: seen.append(data))
+    deadline = time.monotonic() + timeout_s
+    while not seen and time.monotonic() < deadline:
+        bus.handle(0.1)
+    return bool(seen)
+
+
+def drive_across(root: psutil.Process, bus: Bus, budget_s: float) -> tuple[list[Sample], str]:
+    """Send the goal, measure until REACHED (or FAILED, or the budget runs out)."""
+    states: list[int] = []
+    bus.subscribe_raw(
+        GUIDANCE_STATUS, lambda _c, data: states.append(guidance_status_t.decode(data).state)
+    )
+    request = planner_request_t()
+    request.utime = int(time.time() * 1e6)
+    request.goal.x, request.goal.y = GOAL_XY
+    request.goal.utime = request.utime
+    request.require_plan = True
+    bus.publish(PATH_REQUEST, request)
+    procs = stack_processes(root)
+    start = {p.pid: sum(p.cpu_times()[:2]) for p in procs}
+    t0 = time.monotonic()
+    peak: dict[int, float] = {}
+    outcome = "timeout"
+    while time.monotonic() - t0 < budget_s:
+        bus.handle(0.2)
+        for p in procs:
+            with contextlib.suppress(psutil.Error):
+                peak[p.pid] = max(peak.get(p.pid, 0.0), p.memory_info().rss / 2**20)
+        if states and states[-1] in (guidance_status_t.REACHED, guidance_status_t.FAILED):
+            outcome = "reached" if states[-1] == guidance_status_t.REACHED else "failed"
+            break
+    wall = time.monotonic() - t0
+    samples = []
+    for p in procs:
+        with contextlib.suppress(psutil.Error):
+            cpu = 100.0 * (sum(p.cpu_times()[:2]) - start.get(p.pid, 0.0)) / wall
+            samples.append(Sample(role_of(p.cmdline()), peak.get(p.pid, 0.0), pss_mb(p), cpu))
+    return samples, f"{outcome} in {wall:.0f} s"
+
+
+def run_stack(tree: Path, args: argparse.Namespace) -> tuple[list[Sample], list[Sample], str]:
+    """One demo run on the source tree `tree`: (idle samples, driving samples, outcome)."""
+    port = 20000 + free_port() % 40000
+    url = f"udpm://239.255.76.67:{port}?ttl=0"
+    cmd = [sys.executable, "-m", "botlab.cli", "--log-level", "WARNING", "demo"]
+    cmd += ["--lcm-url", url, "--port", str(free_port()), "--viser-port", str(free_port())]
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    with tempfile.TemporaryFile() as log:
+        popen = subprocess.Popen(
+            cmd, cwd=tree, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
+        )
+        root = psutil.Process(popen.pid)
+        bus = Bus(url)
+        try:
+            if not wait_for_map(bus, 90.0):
+                log.seek(0)
+                raise RuntimeError(f"no SLAM_MAP from the demo:\n{log.read().decode()[-3000:]}")
+            time.sleep(args.settle_s)
+            idle = measure(root, args.idle_s)
+            driving, outcome = drive_across(root, bus, args.drive_s)
+        finally:
+            bus.stop()
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(popen.pid, signal.SIGTERM)
+            try:
+                popen.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                os.killpg(popen.pid, signal.SIGKILL)
+    return idle, driving, outcome
+
+
+def by_role(runs: list[list[Sample]]) -> dict[str, Sample]:
+    """Median per role over runs (roles summed within a run first)."""
+    per_role: dict[str, list[Sample]] = {}
+    for samples in runs:
+        summed: dict[str, Sample] = {}
+        for s in samples:
+            old = summed.get(s.role)
+            summed[s.role] = (
+                s
+                if old is None
+                else Sample(
+                    s.role, old.rss_mb + s.rss_mb, old.pss_mb + s.pss_mb, old.cpu_pct + s.cpu_pct
+                )
+            )
+        for role, s in summed.items():
+            per_role.setdefault(role, []).append(s)
+    return {
+        role: Sample(
+            role,
+            statistics.median(s.rss_mb for s in ss),
+            statistics.median(s.pss_mb for s in ss),
+            statistics.median(s.cpu_pct for s in ss),
+        )
+        for role, ss in per_role.items()
+    }
+
+
+def report(title: str, table: dict[str, Sample]) -> None:
+    print(f"  {title}")
+    print(f"    {'process':<24} {'RSS MB':>8} {'PSS MB':>8} {'CPU %':>7}")
+    for role in sorted(table, key=lambda r: (r == "sim", r)):
+        s = table[role]
+        print(f"    {role:<24} {s.rss_mb:8.0f} {s.pss_mb:8.0f} {s.cpu_pct:7.1f}")
+    rest = [s for r, s in table.items() if r != "sim"]
+    print(
+        f"    {'stack without the sim':<24} {sum(s.rss_mb for s in rest):8.0f} "
+        f"{sum(s.pss_mb for s in rest):8.0f} {sum(s.cpu_pct for s in rest):7.1f}"
+    )
+
+
+def measure_tree(label: str, tree: Path, args: argparse.Namespace) -> None:
+    idles, drives, outcomes = [], [], []
+    for _ in range(args.runs):
+        idle, driving, outcome = run_stack(tree, args)
+        idles.append(idle)
+        drives.append(driving)
+        outcomes.append(outcome)
+    print(f"{label} ({tree}):")
+    report(
+        f"idle, {args.idle_s:.0f} s, robot still, no browser (median of {args.runs})",
+        by_role(idles),
+    )
+    report(f"crossing the maze ({', '.join(outcomes)}; RSS is the peak)", by_role(drives))
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--baseline", default=None, help="git revision to measure first")
+    parser.add_argument("--runs", type=int, default=1)
+    parser.add_argument("--settle-s", type=float, default=10.0)
+    parser.add_argument("--idle-s", type=float, default=10.0)
+    parser.add_argument("--drive-s", type=float, default=240.0)
+    args = parser.parse_args()
+    if args.baseline:
+        with tempfile.TemporaryDirectory() as tmp:
+            tree = Path(tmp) / "baseline"
+            subprocess.run(
+                ["git", "worktree", "add", "--detach", "-q", str(tree), args.baseline],
+                cwd=ROOT,
+                check=True,
+            )
+            try:
+                measure_tree(f"before ({args.baseline})", tree, args)
+            finally:
+                subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT)
+    else:
+        print("before: not measured here (give --baseline REF)")
+    measure_tree("now", ROOT, args)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
