@@ -20,6 +20,10 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "slam": ("server.slam.cli", "offline SLAM on recorded logs"),
     "eval": ("server.eval.cli", "accuracy of SLAM and odometry against ground truth"),
     "calibrate": ("bot.calibration_cli", "UMBmark odometry calibration (c_L, c_R, track)"),
+    "record": ("botlab.recording.cli_record", "record the bus into an LCM event log"),
+    "replay": ("botlab.recording.cli_replay", "play an LCM log onto its own bus, original timing"),
+    "export": ("botlab.recording.cli_export", "an LCM log as MCAP for Foxglove"),
+    "convert": ("botlab.recording.cli_convert", ".dat / CARMEN / MCAP logs into LCM logs"),
 }
 
 
