@@ -1,0 +1,71 @@
+"""Small logs with known content, for the recording tests."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from botlab import channels as ch
+from botlab.codec import grid_to_lcm, pose_to_lcm, scan_to_lcm, twist_to_lcm
+from botlab.recording.eventlog import EventLogWriter
+from botlab.types import LidarScan, OccupancyGrid, Pose2D, Twist2D
+
+T0_US = 1_700_000_000_000_000
+"""Log time of the first event."""
+BEAMS = 90
+
+
+def scan_at(t_s: float, k: int) -> LidarScan:
+    thetas = np.linspace(2 * math.pi / BEAMS, 2 * math.pi, BEAMS)
+    ranges = 1.0 + 0.01 * k + 0.1 * np.sin(thetas)
+    ranges[::7] = 0.0  # no return
+    return LidarScan(
+        t=t_s,
+        ranges_m=ranges,
+        thetas_rad=thetas,
+        times_s=t_s - 0.125 + np.arange(BEAMS) * 0.125 / BEAMS,
+        intensities=np.full(BEAMS, 40.0 + k),
+    )
+
+
+def grid_at(t_s: float, k: int) -> OccupancyGrid:
+    cells = np.zeros((30, 40), dtype=np.int8)
+    cells[: k + 1, :] = -127
+    cells[5, 3 + k] = 127
+    cells[6, 7] = 50
+    return OccupancyGrid(cells, -1.0, -0.5, 0.05, t_s)
+
+
+def drive_log(path: Path, *, seconds: float = 4.0) -> list[tuple[int, str, bytes]]:
+    """A robot driving along x: odometry and truth at 50 Hz, SLAM pose and LIDAR at 8 Hz, a map
+    each second, a velocity command and a motion command every 0.5 s. Log time = message time
+    (sim time 0 at T0_US). Returns the events written."""
+    events: list[tuple[int, str, bytes]] = []
+    steps = round(seconds * 200)
+    for i in range(steps):
+        t_us = T0_US + i * 5000
+        t_s = i * 0.005
+        if i % 4 == 0:
+            odom = Pose2D(0.2 * t_s, 0.01 * t_s, 0.02 * t_s, t_s)
+            events.append((t_us, ch.MBOT_ODOMETRY, pose_to_lcm(odom).encode()))
+            truth = Pose2D(0.2 * t_s + 0.5, 0.0, 0.0, t_s)
+            events.append((t_us, ch.TRUE_POSE, pose_to_lcm(truth).encode()))
+        if i % 25 == 0:
+            k = i // 25
+            events.append((t_us, ch.LIDAR, scan_to_lcm(scan_at(t_s, k)).encode()))
+            slam = Pose2D(0.2 * t_s, 0.0, 0.0, t_s)
+            events.append((t_us + 1000, ch.SLAM_POSE, pose_to_lcm(slam).encode()))
+        if i % 200 == 100:
+            events.append((t_us, ch.SLAM_MAP, grid_to_lcm(grid_at(t_s, i // 200)).encode()))
+        if i % 100 == 0:
+            events.append((t_us, ch.MBOT_VEL_CMD, twist_to_lcm(Twist2D(0.2, 0.0, t_s)).encode()))
+            events.append((t_us, ch.MOTION_CMD, b"\x00" * 16))
+    events.sort(key=lambda e: e[0])
+    with path.open("wb") as file:
+        writer = EventLogWriter(file)
+        for event in events:
+            writer.write(*event)
+        writer.close()
+    return events
