@@ -58,10 +58,14 @@ def full_name(cls: type[Any]) -> str:
     return f"{LCM_PACKAGE}.{cls.__name__}"
 
 
-@functools.cache
 def definition_text(cls: type[Any]) -> str:
     """The `.lcm` source of `cls` (shipped in `lcmtypes/defs/`)."""
-    resource = importlib.resources.files(LCM_PACKAGE) / "defs" / f"{cls.__name__}.lcm"
+    return _definition(cls.__name__)
+
+
+@functools.cache
+def _definition(type_name: str) -> str:
+    resource = importlib.resources.files(LCM_PACKAGE) / "defs" / f"{type_name}.lcm"
     return resource.read_text(encoding="utf-8")
 
 
@@ -143,9 +147,14 @@ def _object_schema(cls: type[Any]) -> JsonDict:
     }
 
 
-@functools.cache
 def json_schema(cls: type[Any]) -> JsonDict:
     """The JSON Schema of `to_json(cls())`, titled with the LCM name (`lcmtypes.pose2D_t`)."""
+    return _json_schema(cls.__name__)
+
+
+@functools.cache
+def _json_schema(type_name: str) -> JsonDict:
+    cls = project_types()[type_name]
     doc = (cls.__doc__ or "").strip()
     return {"title": full_name(cls), "description": doc, **_object_schema(cls)}
 
