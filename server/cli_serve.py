@@ -25,6 +25,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="comma-separated nodes to supervise (default slam,planner,guidance,explorer)",
     )
     parser.add_argument("--web-dir", default=None, help="folder served at / (default web/)")
+    parser.add_argument(
+        "--foxglove", action="store_true", help="also serve the bus to Foxglove (WebSocket)"
+    )
+    parser.add_argument(
+        "--foxglove-port", type=int, default=8765, help="Foxglove WebSocket port (8765)"
+    )
 
 
 def settings_from_args(args: argparse.Namespace, **extra: Any) -> Settings:
@@ -50,21 +56,39 @@ def settings_from_args(args: argparse.Namespace, **extra: Any) -> Settings:
     return Settings(**overrides)
 
 
-def serve(settings: Settings) -> int:
-    """Run the app on uvicorn until interrupted (logs at the `botlab --log-level` level)."""
+def serve(settings: Settings, *, foxglove_port: int | None = None) -> int:
+    """Run the app on uvicorn until interrupted (logs at the `botlab --log-level` level).
+
+    With `foxglove_port`, a read-only Foxglove WebSocket endpoint on 127.0.0.1 runs beside it
+    (`botlab.recording.foxglove_live`).
+    """
     import uvicorn
 
     from server.app import create_app
 
+    live = None
+    if foxglove_port is not None:
+        from botlab.recording.foxglove_live import FoxgloveLive, FoxgloveLiveConfig
+
+        live = FoxgloveLive(settings.lcm_url, FoxgloveLiveConfig(port=foxglove_port))
+        live.start()
+        sys.stdout.write(f"  Foxglove:  {live.url}\n")
+        sys.stdout.flush()
     level = logging.getLevelName(logging.getLogger().getEffectiveLevel()).lower()
-    uvicorn.run(
-        create_app(settings),
-        host=settings.host,
-        port=settings.port,
-        log_level=level if level in ("debug", "info", "warning", "error", "critical") else "info",
-        ws_ping_interval=20.0,
-        ws_ping_timeout=20.0,
-    )
+    try:
+        uvicorn.run(
+            create_app(settings),
+            host=settings.host,
+            port=settings.port,
+            log_level=level
+            if level in ("debug", "info", "warning", "error", "critical")
+            else "info",
+            ws_ping_interval=20.0,
+            ws_ping_timeout=20.0,
+        )
+    finally:
+        if live is not None:
+            live.stop()
     return 0
 
 
@@ -89,4 +113,4 @@ def run(args: argparse.Namespace) -> int:
     if problem is not None:
         sys.stderr.write(f"botlab serve: {problem}\n")
         return 2
-    return serve(settings)
+    return serve(settings, foxglove_port=args.foxglove_port if args.foxglove else None)
