@@ -75,3 +75,36 @@ def drive_log(path: Path, *, seconds: float = 4.0) -> list[tuple[int, str, bytes
             writer.write(*event)
         writer.close()
     return events
+
+
+ROOM_HALF_X_M, ROOM_HALF_Y_M = 2.5, 1.5
+DAT_M_PER_TICK = 2 * math.pi * 0.077 / 2000
+DAT_LASER_OFFSET_M = 0.145
+
+
+def box_ranges(x_m: float, y_m: float, heading_rad: float, angles_rad: np.ndarray) -> np.ndarray:
+    """Ranges from (x, y) to the walls of the box room, one per beam angle (robot frame)."""
+    directions = heading_rad + angles_rad
+    dx, dy = np.cos(directions), np.sin(directions)
+    with np.errstate(divide="ignore"):
+        tx = np.where(dx > 0, (ROOM_HALF_X_M - x_m) / dx, (-ROOM_HALF_X_M - x_m) / dx)
+        ty = np.where(dy > 0, (ROOM_HALF_Y_M - y_m) / dy, (-ROOM_HALF_Y_M - y_m) / dy)
+    return np.minimum(np.abs(tx), np.abs(ty))
+
+
+def write_box_dat(path: Path, *, scans: int = 25, speed_m_s: float = 0.3) -> Path:
+    """A BreezySLAM .dat log (ranges in mm) of a straight drive along x in the box room."""
+    from server.slam.logs import dat_beam_angles
+
+    angles = dat_beam_angles()
+    lines = []
+    for k in range(scans):
+        t_s = 0.1 * k
+        x_m = -1.0 + speed_m_s * t_s
+        ticks = round(speed_m_s * t_s / DAT_M_PER_TICK)
+        ranges_mm = np.rint(1000 * box_ranges(x_m + DAT_LASER_OFFSET_M, 0.0, 0.0, angles))
+        ranges_mm[ranges_mm > 4000] = 0
+        tokens = [str(1_000_000 + round(t_s * 1e6)), "0", str(ticks), str(ticks), *["0"] * 20]
+        lines.append(" ".join([*tokens, *(str(int(r)) for r in ranges_mm), "0"]))
+    path.write_text("\n".join(lines) + "\n")
+    return path
