@@ -102,9 +102,22 @@ class Bus:
 
         self._lc.subscribe(channel, on_message)
 
-    def subscribe_raw(self, channel: str, handler: Callable[[str, bytes], None]) -> None:
-        """Call `handler(channel, bytes)` for every message; `channel` may be a regex."""
-        self._lc.subscribe(channel, handler)
+    def subscribe_raw(
+        self,
+        channel: str,
+        handler: Callable[[str, bytes], None],
+        *,
+        queue_capacity: int | None = None,
+    ) -> None:
+        """Call `handler(channel, bytes)` for every message; `channel` may be a regex.
+
+        `queue_capacity`: messages LCM keeps waiting for this subscription before it drops the
+        oldest (LCM's default is 30, under half a second of the bot's channels together; a
+        subscriber that must see everything, like the recorder, asks for more).
+        """
+        subscription = self._lc.subscribe(channel, handler)
+        if queue_capacity is not None:
+            subscription.set_queue_capacity(queue_capacity)
 
     def publish(self, channel: str, msg: LcmMessage) -> None:
         with self._publish_lock:

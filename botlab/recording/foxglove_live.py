@@ -94,7 +94,7 @@ class FoxgloveLive:
             raise RuntimeError(
                 f"could not start the Foxglove server on port {cfg.port}: {exc}"
             ) from exc
-        self._bus.subscribe_raw(cfg.channels_regex, self._on_message)
+        self._bus.subscribe_raw(cfg.channels_regex, self._on_message, queue_capacity=2000)
         self._bus.start()
         log.info("Foxglove live on %s (from %s)", self.url, self.lcm_url)
 

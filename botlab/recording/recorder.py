@@ -43,6 +43,8 @@ class RecorderConfig:
         queue_max_bytes: Messages waiting to be written, bytes; beyond it new messages are
             dropped and counted (a disk far slower than the bus).
         min_free_bytes: Stop when the disk has less free space than this, bytes.
+        lcm_queue_messages: Messages LCM holds for the recorder while its thread is busy
+            (LCM's default of 30 loses messages when the process is loaded).
     """
 
     channels_regex: str = ".*"
@@ -50,6 +52,7 @@ class RecorderConfig:
     flush_period_s: float = 0.1
     queue_max_bytes: int = 64 * 1024 * 1024
     min_free_bytes: int = 64 * 1024 * 1024
+    lcm_queue_messages: int = 20_000
 
     def __post_init__(self) -> None:
         re.compile(self.channels_regex)
@@ -147,7 +150,11 @@ class Recorder:
             self.path.unlink()
             raise
         self._started_at_s = self._clock_s()
-        self._bus.subscribe_raw(self.config.channels_regex, self._on_message)
+        self._bus.subscribe_raw(
+            self.config.channels_regex,
+            self._on_message,
+            queue_capacity=self.config.lcm_queue_messages,
+        )
         self._thread = threading.Thread(target=self._write_loop, name="recorder", daemon=True)
         self._thread.start()
         self._bus.start()
