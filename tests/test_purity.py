@@ -16,12 +16,16 @@ PURE_PACKAGES = (
     "server/exploration",
     "server/eval",
 )
+PURE_MODULES = tuple(
+    f"botlab.recording.{name}"
+    for name in ("eventlog", "index", "timeline", "pacing", "lcmjson", "foxglove_convert")
+)
 ADAPTER_MODULES = {"node", "cli", "__main__"}
 FORBIDDEN = ("lcm", "fastapi", "starlette", "uvicorn", "websockets", "viser", "matplotlib")
 
 
 def pure_modules() -> list[str]:
-    names = ["botlab.types"]
+    names = ["botlab.types", *PURE_MODULES]
     for package in PURE_PACKAGES:
         for path in sorted((ROOT / package).rglob("*.py")):
             if path.stem in ADAPTER_MODULES or "worlds" in path.parts:

@@ -13,6 +13,8 @@ import sys
 import threading
 from pathlib import Path
 
+import numpy as np
+
 from botlab.bus import Bus
 from botlab.nodes import stop_on_signals
 from botlab.recording.pacing import (
@@ -49,7 +51,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def summary(stats: ReplayStats) -> str:
     published = sum(stats.published.values())
     dropped = ", ".join(f"{c} {n}" for c, n in sorted(stats.dropped_commands.items()))
-    return f"published {published} messages; dropped commands to the bot: {dropped or 'none'}"
+    text = f"published {published} messages; dropped commands to the bot: {dropped or 'none'}"
+    if stats.lateness_s:
+        p50, p95 = np.percentile(np.asarray(stats.lateness_s) * 1000.0, [50, 95])
+        text += f"; lateness p50 {p50:.2f} ms, p95 {p95:.2f} ms"
+    return text
 
 
 def run(args: argparse.Namespace) -> int:
