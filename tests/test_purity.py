@@ -25,7 +25,7 @@ FORBIDDEN = ("lcm", "fastapi", "starlette", "uvicorn", "websockets", "viser", "m
 
 
 def pure_modules() -> list[str]:
-    names = ["botlab.types", *PURE_MODULES]
+    names = ["botlab.types", "botlab.messages", "botlab.codes", "botlab.jsonable", *PURE_MODULES]
     for package in PURE_PACKAGES:
         for path in sorted((ROOT / package).rglob("*.py")):
             if path.stem in ADAPTER_MODULES or "worlds" in path.parts:
