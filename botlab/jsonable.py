@@ -222,3 +222,126 @@ def dataclass_schema(cls: type, defs: dict[str, Any]) -> dict[str, Any]:
     }
     text = summary(cls)
     return {"title": cls.__name__, "description": text, **schema} if text else schema
+
+
+# -- back from JSON --------------------------------------------------------------------------------
+
+
+def from_jsonable(tp: Any, value: Any) -> Any:
+    """The inverse of `to_jsonable` for values of type `tp` (a dataclass, enum, scalar, ...).
+
+    Enums come back from their lower-case names, null floats as NaN, arrays as tuples or numpy
+    arrays as the type says; dataclass fields left out of the JSON take their defaults.
+
+    Raises:
+        ValueError: when `value` does not have the shape `tp` asks for.
+    """
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin is typing.Annotated:
+        return from_jsonable(args[0], value)
+    if tp is Any:
+        return value
+    if origin in (typing.Union, types.UnionType):
+        return _from_union(args, value)
+    if origin is typing.Literal:
+        if value not in args:
+            raise ValueError(f"{value!r} is not one of {args}")
+        return value
+    if isinstance(tp, type) and issubclass(tp, enum.Enum):
+        return _from_enum(tp, value)
+    if tp in (bool, str, int, float) or tp is type(None):
+        return _from_scalar(tp, value)
+    if origin is np.ndarray or tp is np.ndarray:
+        return _from_array(args, value)
+    if origin in (list, tuple) or tp in (list, tuple):
+        return _from_sequence(origin or tp, args, value)
+    if origin in (dict, Mapping) or tp is dict:
+        if not isinstance(value, dict):
+            raise ValueError(f"expected an object, got {type(value).__name__}")
+        item = args[1] if len(args) == 2 else Any
+        return {k: from_jsonable(item, v) for k, v in value.items()}
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
+        return _from_dataclass(tp, value)
+    raise TypeError(f"no JSON reading for {tp!r}")
+
+
+def _from_union(args: tuple[Any, ...], value: Any) -> Any:
+    if value is None and type(None) in args:
+        return None
+    for arg in args:
+        if arg is type(None):
+            continue
+        try:
+            return from_jsonable(arg, value)
+        except (ValueError, TypeError):
+            continue
+    raise ValueError(f"{value!r} fits none of {args}")
+
+
+def _from_enum(tp: type[enum.Enum], value: Any) -> enum.Enum:
+    if not isinstance(value, str) or value.upper() not in tp.__members__:
+        raise ValueError(f"{value!r} is not a {tp.__name__}")
+    return tp[value.upper()]
+
+
+def _from_scalar(tp: Any, value: Any) -> Any:
+    if tp is float:
+        if value is None:
+            return math.nan
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ValueError(f"expected a number, got {value!r}")
+        return float(value)
+    if tp is int and (isinstance(value, bool) or not isinstance(value, int)):
+        raise ValueError(f"expected an integer, got {value!r}")
+    if tp is not int and not isinstance(value, tp):
+        raise ValueError(f"expected {tp.__name__}, got {value!r}")
+    return value
+
+
+def _from_array(args: tuple[Any, ...], value: Any) -> np.ndarray[Any, Any]:
+    dtype_args = typing.get_args(args[1]) if len(args) == 2 else ()
+    dtype = dtype_args[0] if dtype_args else np.float64
+    if not isinstance(value, list):
+        raise ValueError(f"expected an array, got {type(value).__name__}")
+    if np.issubdtype(dtype, np.floating):
+        return np.asarray(_nulls_to_nan(value), dtype=dtype)
+    return np.asarray(value, dtype=dtype)
+
+
+def _nulls_to_nan(value: Any) -> Any:
+    if isinstance(value, list):
+        return [_nulls_to_nan(v) for v in value]
+    return math.nan if value is None else value
+
+
+def _from_sequence(origin: Any, args: tuple[Any, ...], value: Any) -> Any:
+    if not isinstance(value, list):
+        raise ValueError(f"expected an array, got {type(value).__name__}")
+    if origin is tuple and args and args[-1] is not Ellipsis:
+        if len(args) != len(value):
+            raise ValueError(f"expected {len(args)} items, got {len(value)}")
+        return tuple(from_jsonable(a, v) for a, v in zip(args, value, strict=True))
+    items = [from_jsonable(args[0] if args else Any, v) for v in value]
+    return tuple(items) if origin is tuple else items
+
+
+def _from_dataclass(cls: type, value: Any) -> Any:
+    if not isinstance(value, dict):
+        raise ValueError(f"{cls.__name__}: expected an object, got {type(value).__name__}")
+    hints = type_hints(cls)
+    known = {f.name for f in dataclasses.fields(cls)}
+    unknown = set(value) - known
+    if unknown:
+        raise ValueError(f"{cls.__name__}: unknown fields {sorted(unknown)}")
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        if f.name not in value:
+            continue
+        try:
+            kwargs[f.name] = from_jsonable(hints[f.name], value[f.name])
+        except (ValueError, TypeError) as exc:
+            raise ValueError(f"{cls.__name__}.{f.name}: {exc}") from exc
+    try:
+        return cls(**kwargs)
+    except TypeError as exc:
+        raise ValueError(f"{cls.__name__}: {exc}") from exc

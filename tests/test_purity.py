@@ -18,7 +18,7 @@ PURE_PACKAGES = (
 )
 PURE_MODULES = tuple(
     f"botlab.recording.{name}"
-    for name in ("eventlog", "index", "timeline", "pacing", "lcmjson", "foxglove_convert")
+    for name in ("eventlog", "index", "timeline", "pacing", "wire", "foxglove_convert")
 )
 ADAPTER_MODULES = {"node", "cli", "__main__"}
 FORBIDDEN = ("lcm", "fastapi", "starlette", "uvicorn", "websockets", "viser", "matplotlib")

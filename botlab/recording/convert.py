@@ -27,8 +27,10 @@ from typing import Any, Literal
 import numpy as np
 
 from botlab import channels as ch
-from botlab.codec import grid_to_lcm, path_to_lcm, pose_to_lcm, s_to_us, scan_to_lcm
-from botlab.recording import lcmjson
+from botlab import codec, jsonable
+from botlab.codec import s_to_us
+from botlab.messages import Path2D
+from botlab.recording import wire
 from botlab.recording.eventlog import EventLogWriter
 from botlab.recording.foxglove_convert import LCM_ENCODING, RAW_PREFIX
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
@@ -114,10 +116,10 @@ def _scan_log_events(
         t_us = s_to_us(record.scan.t)
         if record.odom is not None:
             odom = dataclasses.replace(record.odom, t=record.scan.t)
-            _write(writer, result, t_us, ch.MBOT_ODOMETRY, pose_to_lcm(odom).encode())
+            _write(writer, result, t_us, ch.MBOT_ODOMETRY, codec.POSE.encode(odom))
         if record.truth is not None:
-            _write(writer, result, t_us, ch.TRUE_POSE, pose_to_lcm(record.truth).encode())
-        _write(writer, result, t_us, ch.LIDAR, scan_to_lcm(record.scan).encode())
+            _write(writer, result, t_us, ch.TRUE_POSE, codec.POSE.encode(record.truth))
+        _write(writer, result, t_us, ch.LIDAR, codec.SCAN.encode(record.scan))
     base = MAEBOT_NODE
     result.slam_params = [
         f"{f.name}={_param_text(getattr(log.config, f.name))}"
@@ -199,12 +201,11 @@ def _from_foxglove(
     schema: Any, channel: Any, data: bytes, factory: Any, names: _ChannelNames
 ) -> tuple[str, bytes] | None:
     if channel.message_encoding == "json":
-        title = schema.name if schema is not None else ""
-        cls = lcmjson.project_types().get(title.removeprefix(lcmjson.LCM_PACKAGE + "."))
-        if cls is None or not title.startswith(lcmjson.LCM_PACKAGE + "."):
+        found = wire.codec_named(schema.name) if schema is not None else None
+        if found is None:
             return None
-        message = lcmjson.from_json(cls, json.loads(data))
-        return names.name(channel.topic, None), message.encode()
+        value = jsonable.from_jsonable(found.py_type, json.loads(data))
+        return names.name(channel.topic, None), found.encode(value)
     if channel.message_encoding != "protobuf" or schema is None:
         return None
     decode = factory.decoder_for("protobuf", schema)
@@ -214,18 +215,18 @@ def _from_foxglove(
     if schema.name == "foxglove.PoseInFrame":
         role = ROLE_OF_POSE_FRAME.get(value.frame_id)
         pose = _pose2d(value.pose, _time_s(value.timestamp))
-        return names.name(channel.topic, role), pose_to_lcm(pose).encode()
+        return names.name(channel.topic, role), codec.POSE.encode(pose)
     role = ROLE_OF_SCHEMA.get(schema.name)
     if role is None:
         return None
     t_s = _time_s(value.timestamp)
     name = names.name(channel.topic, role)
     if schema.name == "foxglove.LaserScan":
-        return name, scan_to_lcm(_scan(value, t_s)).encode()
+        return name, codec.SCAN.encode(_scan(value, t_s))
     if schema.name == "foxglove.Grid":
-        return name, grid_to_lcm(_grid(value, t_s)).encode()
-    poses = [_pose2d(p, t_s) for p in value.poses]
-    return name, path_to_lcm(poses, t_s).encode()
+        return name, codec.GRID.encode(_grid(value, t_s))
+    poses = tuple(_pose2d(p, t_s) for p in value.poses)
+    return name, codec.PATH.encode(Path2D(poses, t_s))
 
 
 def _time_s(stamp: Any) -> float:

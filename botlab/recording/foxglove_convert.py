@@ -25,6 +25,7 @@ are still logged.
 
 from __future__ import annotations
 
+import functools
 import math
 import struct
 from dataclasses import dataclass, field
@@ -48,12 +49,10 @@ from foxglove.messages import (
 )
 
 from botlab import channels as ch
-from botlab.codec import path_from_lcm, pose_from_lcm, scan_from_lcm
-from botlab.recording import lcmjson
+from botlab import codec, jsonable
+from botlab.recording import wire
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
-from lcmtypes import lidar_t, path2D_t, pose2D_t
 from server.alignment import TruthAlignment
-from server.fastcodec import GridDecoder
 from server.slam.timeline import PoseTimeline
 
 RAW_PREFIX = "/lcm/"
@@ -187,11 +186,38 @@ def poses_in_frame(poses: list[Pose2D], time_ns: int, frame: str = FRAME_MAP) ->
 def raw_out(channel: str, data: bytes) -> RawOut:
     """The raw form of one message; a type the project does not know gets a schema named by
     its fingerprint and no definition."""
-    cls = lcmjson.type_of(data) or lcmjson.type_for_channel(channel)
-    if cls is None:
+    found = wire.codec_of(data) or wire.codec_for_channel(channel)
+    if found is None:
         name = f"lcm.unknown.{bytes(data[:8]).hex()}"
         return RawOut(RAW_PREFIX + channel, name, "", data)
-    return RawOut(RAW_PREFIX + channel, lcmjson.full_name(cls), lcmjson.definition_text(cls), data)
+    lcm_type = found.lcm_type
+    return RawOut(
+        RAW_PREFIX + channel, wire.full_name(lcm_type), wire.definition_text(lcm_type), data
+    )
+
+
+@functools.cache
+def json_schema(type_name: str) -> dict[str, Any]:
+    """The JSON Schema of a message's dataclass (`botlab.jsonable`), as Foxglove wants it: an
+    object at the top, titled with the LCM type's name (`lcmtypes.slam_status_t`)."""
+    found = codec.codec_for(type_name)
+    schema = jsonable.json_schema(found.py_type)
+    defs = schema["$defs"]
+    top = defs[found.py_type.__name__]
+    return {
+        "$schema": schema["$schema"],
+        **top,
+        "title": wire.full_name(found.lcm_type),
+        "$defs": defs,
+    }
+
+
+def json_out(topic: str, data: bytes) -> JsonOut:
+    """A message of any project type as JSON (raises ValueError for an unknown type)."""
+    found = wire.codec_of(data)
+    if found is None:
+        raise ValueError(f"{topic}: unknown LCM type")
+    return JsonOut(topic, json_schema(found.type_name), jsonable.to_jsonable(found.decode(data)))
 
 
 @dataclass
@@ -225,7 +251,7 @@ class FoxgloveConverter:
     def _decoded(self, channel: str, data: bytes, time_ns: int) -> list[Out]:
         topic = "/" + channel
         if channel == ch.LIDAR:
-            scan = scan_from_lcm(lidar_t.decode(data))
+            scan = codec.SCAN.decode(data)
             laser = Pose2D(self.laser_offset_x_m, 0.0, 0.0)
             outs: list[Out] = [
                 TypedOut(topic, laser_scan(scan, time_ns)),
@@ -233,16 +259,13 @@ class FoxgloveConverter:
             ]
             return outs + self._world_transform(time_ns)
         if channel == ch.SLAM_MAP:
-            return [TypedOut(topic, grid_message(GridDecoder.decode(data), time_ns))]
+            return [TypedOut(topic, grid_message(codec.GRID.decode(data), time_ns))]
         if channel in POSE_FRAMES:
-            return self._pose(channel, pose_from_lcm(pose2D_t.decode(data)), time_ns)
+            return self._pose(channel, codec.POSE.decode(data), time_ns)
         if channel == ch.CONTROLLER_PATH:
-            poses = path_from_lcm(path2D_t.decode(data))
-            return [TypedOut(topic, poses_in_frame(poses, time_ns))]
-        cls = lcmjson.type_of(data)
-        if cls is None:
-            raise ValueError(f"{channel}: unknown LCM type")
-        return [JsonOut(topic, lcmjson.json_schema(cls), lcmjson.to_json(cls.decode(data)))]
+            path = codec.PATH.decode(data)
+            return [TypedOut(topic, poses_in_frame(list(path.poses), time_ns))]
+        return [json_out(topic, data)]
 
     def _pose(self, channel: str, pose: Pose2D, time_ns: int) -> list[Out]:
         if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.theta)):

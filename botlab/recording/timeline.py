@@ -21,10 +21,10 @@ import numpy as np
 import numpy.typing as npt
 
 from botlab import channels as ch
-from botlab.codec import scan_from_lcm, us_to_s
+from botlab.codec import GRID, SCAN, us_to_s
 from botlab.recording.eventlog import EventHeader, EventLogReader
 from botlab.types import FloatArray, LidarScan, OccupancyGrid
-from lcmtypes import lidar_t, pose2D_t
+from lcmtypes import pose2D_t
 
 TRAJECTORY_CHANNELS: tuple[str, ...] = (ch.SLAM_POSE, ch.MBOT_ODOMETRY, ch.TRUE_POSE)
 
@@ -161,19 +161,17 @@ class Timeline:
         if message is None:
             return None
         try:
-            return scan_from_lcm(lidar_t.decode(message.data))
+            return SCAN.decode(message.data)
         except (ValueError, struct.error):
             self._count_bad(message.channel)
             return None
 
     def _decode_grid(self, message: TimedMessage | None) -> OccupancyGrid | None:
-        from server.fastcodec import GridDecoder
-
         if message is None:
             return None
         try:
-            return GridDecoder.decode(message.data)
-        except ValueError:
+            return GRID.decode(message.data)
+        except (ValueError, struct.error):
             self._count_bad(message.channel)
             return None
 

@@ -8,10 +8,12 @@ from pathlib import Path
 import numpy as np
 
 from botlab import channels as ch
-from botlab.codec import grid_to_lcm, motion_cmd_to_lcm, pose_to_lcm, scan_to_lcm, twist_to_lcm
+from botlab import codec
+from botlab.codec import grid_to_lcm, pose_to_lcm, scan_to_lcm, twist_to_lcm
+from botlab.codes import MotionKind, SlamMode
+from botlab.messages import MotionCommand, SlamStatus
 from botlab.recording.eventlog import EventLogWriter
 from botlab.types import LidarScan, OccupancyGrid, Pose2D, Twist2D
-from lcmtypes import motion_cmd_t, slam_status_t
 
 T0_US = 1_700_000_000_000_000
 """Log time of the first event."""
@@ -61,13 +63,12 @@ def drive_log(path: Path, *, seconds: float = 4.0) -> list[tuple[int, str, bytes
         if i % 200 == 100:
             events.append((t_us, ch.SLAM_MAP, grid_to_lcm(grid_at(t_s, i // 200)).encode()))
         if i % 200 == 0:
-            status = slam_status_t()
-            status.utime, status.slam_mode, status.map_path = round(t_s * 1e6), 3, "maze.yaml"
-            events.append((t_us, ch.SLAM_STATUS, status.encode()))
+            status = SlamStatus(SlamMode.FULL_SLAM, "maze.yaml", t_s)
+            events.append((t_us, ch.SLAM_STATUS, codec.SLAM_STATUS.encode(status)))
         if i % 100 == 0:
             events.append((t_us, ch.MBOT_VEL_CMD, twist_to_lcm(Twist2D(0.2, 0.0, t_s)).encode()))
-            motion = motion_cmd_to_lcm(i, motion_cmd_t.FORWARD, 0.5, speed=0.2, t_s=t_s)
-            events.append((t_us, ch.MOTION_CMD, motion.encode()))
+            motion = MotionCommand.of(MotionKind.FORWARD, 0.5, speed=0.2, id=i, t=t_s)
+            events.append((t_us, ch.MOTION_CMD, codec.MOTION_CMD.encode(motion)))
     events.sort(key=lambda e: e[0])
     with path.open("wb") as file:
         writer = EventLogWriter(file)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math
@@ -9,6 +10,7 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
+import jsonschema
 import numpy as np
 import pytest
 from mcap.reader import make_reader
@@ -16,8 +18,8 @@ from mcap_protobuf.decoder import DecoderFactory
 from recording_helpers import T0_US, drive_log, grid_at, scan_at
 
 from botlab import channels as ch
+from botlab import codec, jsonable
 from botlab.codec import pose_from_lcm
-from botlab.recording import lcmjson
 from botlab.recording.eventlog import EventLogWriter
 from botlab.recording.foxglove_convert import occupancy_percent
 from botlab.recording.mcap_export import export_mcap
@@ -80,6 +82,12 @@ def test_every_channel_has_a_schema_and_counts_match_the_lcm_log(exported: Any) 
     assert names["/SLAM_POSE"] == names["/TRUE_POSE"] == "foxglove.PoseInFrame"
     assert names["/tf"] == "foxglove.FrameTransform"
     assert names["/SLAM_STATUS"] == "lcmtypes.slam_status_t"
+    status_schema = json.loads(
+        summary.schemas[
+            next(c.schema_id for c in summary.channels.values() if c.topic == "/SLAM_STATUS")
+        ].data
+    )
+    assert status_schema["type"] == "object" and "mode" in status_schema["properties"]
     assert names["/lcm/LIDAR"] == "lcmtypes.lidar_t"
     times = [m.log_time for _s, _c, m, _v in messages]
     assert all(a <= b for a, b in itertools.pairwise(times))
@@ -144,18 +152,40 @@ def test_poses_transforms_and_json_status(exported: Any) -> None:
     assert tf[("base_link", "laser")] == Pose2D()
     world = tf[("map", "world")]  # truth = slam + 0.5 m in x: world sits 0.5 m behind map
     assert (world.x, world.y) == pytest.approx((-0.5, 0.0), abs=0.01)
+    for schema, channel, _m, value in messages:
+        if channel.message_encoding == "json":  # each JSON message fits its channel's schema
+            jsonschema.validate(value, json.loads(schema.data))
     statuses = [v for _s, c, _m, v in messages if c.topic == "/SLAM_STATUS"]
-    assert statuses[0] == {"utime": 0, "slam_mode": 3, "map_path": "maze.yaml"}
+    assert statuses[0] == {"mode": "full_slam", "map_path": "maze.yaml", "t": 0.0}
     velocity = [v for _s, c, _m, v in messages if c.topic == "/MBOT_VEL_CMD"]
     assert velocity[0]["vx"] == pytest.approx(0.2) and len(velocity) == 6
 
 
-def test_json_schemas_cover_every_field_of_every_type() -> None:
-    for cls in lcmjson.project_types().values():
-        schema = lcmjson.json_schema(cls)
-        assert schema["title"] == f"lcmtypes.{cls.__name__}"
-        assert sorted(schema["properties"]) == sorted(cls.__slots__)
-        message = cls()
-        assert lcmjson.from_json(
-            cls, json.loads(json.dumps(lcmjson.to_json(message)))
-        ).encode() == (message.encode())
+def test_every_status_type_has_an_object_schema_naming_its_lcm_type() -> None:
+    from botlab.recording.foxglove_convert import json_schema
+
+    for name, found in codec.REGISTRY.items():
+        schema = json_schema(name)
+        assert schema["type"] == "object" and schema["title"] == f"lcmtypes.{name}"
+        assert set(schema["properties"]) == {
+            f.name for f in dataclasses.fields(found.py_type) if f.metadata.get("json", True)
+        }
+
+
+def test_status_json_reads_back_to_the_same_message() -> None:
+    """`jsonable.from_jsonable` undoes `to_jsonable` for every type (what `convert` relies on)."""
+    checked = 0
+    for name, found in codec.REGISTRY.items():
+        if name == "occupancy_grid_t":
+            continue  # exported as a foxglove.Grid, not JSON
+        value = found.from_lcm(found.lcm_type())
+        text = json.dumps(jsonable.to_jsonable(value))
+        assert found.encode(jsonable.from_jsonable(found.py_type, json.loads(text))) == (
+            found.encode(value)
+        ), name
+        checked += 1
+    assert checked >= 20
+    with pytest.raises(ValueError, match="unknown fields"):
+        jsonable.from_jsonable(codec.SLAM_STATUS.py_type, {"mode": "full_slam", "oops": 1})
+    with pytest.raises(ValueError, match="mode"):
+        jsonable.from_jsonable(codec.SLAM_STATUS.py_type, {"mode": "flying"})
