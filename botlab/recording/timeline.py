@@ -16,15 +16,18 @@ import struct
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 import numpy.typing as npt
 
 from botlab import channels as ch
-from botlab.codec import GRID, SCAN, us_to_s
+from botlab.codec import GRID, SCAN, Codec, us_to_s
 from botlab.recording.eventlog import EventHeader, EventLogReader
 from botlab.types import FloatArray, LidarScan, OccupancyGrid
 from lcmtypes import pose2D_t
+
+T = TypeVar("T")
 
 TRAJECTORY_CHANNELS: tuple[str, ...] = (ch.SLAM_POSE, ch.MBOT_ODOMETRY, ch.TRUE_POSE)
 
@@ -149,28 +152,20 @@ class Timeline:
             t_s=t_s,
             timestamp_us=stamp,
             messages=messages,
-            scan=self._decode_scan(messages.get(ch.LIDAR)),
-            grid=self._decode_grid(messages.get(ch.SLAM_MAP)),
+            scan=self._decode(messages.get(ch.LIDAR), SCAN),
+            grid=self._decode(messages.get(ch.SLAM_MAP), GRID),
             trajectories=trajectories,
         )
 
     def _count_bad(self, channel: str) -> None:
         self.undecodable[channel] = self.undecodable.get(channel, 0) + 1
 
-    def _decode_scan(self, message: TimedMessage | None) -> LidarScan | None:
+    def _decode(self, message: TimedMessage | None, decoder: Codec[T]) -> T | None:
+        """The message as its dataclass; None when there is none or it does not decode."""
         if message is None:
             return None
         try:
-            return SCAN.decode(message.data)
-        except (ValueError, struct.error):
-            self._count_bad(message.channel)
-            return None
-
-    def _decode_grid(self, message: TimedMessage | None) -> OccupancyGrid | None:
-        if message is None:
-            return None
-        try:
-            return GRID.decode(message.data)
+            return decoder.decode(message.data)
         except (ValueError, struct.error):
             self._count_bad(message.channel)
             return None

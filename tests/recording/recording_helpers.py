@@ -98,14 +98,18 @@ def write_box_dat(path: Path, *, scans: int = 25, speed_m_s: float = 0.3) -> Pat
     from server.slam.logs import dat_beam_angles
 
     angles = dat_beam_angles()
-    lines = []
-    for k in range(scans):
-        t_s = 0.1 * k
-        x_m = -1.0 + speed_m_s * t_s
-        ticks = round(speed_m_s * t_s / DAT_M_PER_TICK)
-        ranges_mm = np.rint(1000 * box_ranges(x_m + DAT_LASER_OFFSET_M, 0.0, 0.0, angles))
-        ranges_mm[ranges_mm > 4000] = 0
-        tokens = [str(1_000_000 + round(t_s * 1e6)), "0", str(ticks), str(ticks), *["0"] * 20]
-        lines.append(" ".join([*tokens, *(str(int(r)) for r in ranges_mm), "0"]))
-    path.write_text("\n".join(lines) + "\n")
+    times_s = 0.1 * np.arange(scans)
+    xs_m = -1.0 + speed_m_s * times_s
+    ranges_mm = np.rint(
+        1000 * np.stack([box_ranges(x + DAT_LASER_OFFSET_M, 0, 0, angles) for x in xs_m])
+    )
+    ranges_mm[ranges_mm > 4000] = 0  # out of the sensor's reach: no return
+    ticks = np.rint(speed_m_s * times_s / DAT_M_PER_TICK).astype(int)
+    stamps_us = 1_000_000 + np.rint(times_s * 1e6).astype(int)
+    path.write_text(
+        "".join(
+            f"{stamp} 0 {tick} {tick} {' '.join(['0'] * 20)} {' '.join(map(str, row))} 0\n"
+            for stamp, tick, row in zip(stamps_us, ticks, ranges_mm.astype(int), strict=True)
+        )
+    )
     return path

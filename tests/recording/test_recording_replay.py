@@ -105,22 +105,14 @@ def test_the_robot_bus_is_recognised() -> None:
     assert not is_robot_bus("udpm://239.255.76.67:7668?ttl=0", robot)
 
 
+def botlab_replay(log: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess[str]:
+    argv = [sys.executable, "-m", "botlab.cli", "replay", str(log), *args]
+    return subprocess.run(argv, capture_output=True, text=True, check=check)
+
+
 def test_botlab_replay_refuses_the_robot_bus(tmp_path: Path) -> None:
     drive_log(tmp_path / "drive.lcm", seconds=0.5)
-    out = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "botlab.cli",
-            "replay",
-            str(tmp_path / "drive.lcm"),
-            "--lcm-url",
-            DEFAULT_LCM_URL,
-        ],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
+    out = botlab_replay(tmp_path / "drive.lcm", "--lcm-url", DEFAULT_LCM_URL, check=False)
     assert out.returncode == 2 and "robot's bus" in out.stderr
 
 
@@ -135,21 +127,8 @@ def test_botlab_replay_and_lcm_logplayer_put_the_same_messages_on_the_bus(
     bus.subscribe_raw(".*", lambda channel, _data: received.append(channel))
     bus.start()
     try:
-        subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "botlab.cli",
-                "replay",
-                str(tmp_path / "drive.lcm"),
-                "--lcm-url",
-                lcm_url,
-                "--speed",
-                "4",
-            ],
-            check=True,
-            capture_output=True,
-        )
+        out = botlab_replay(tmp_path / "drive.lcm", "--lcm-url", lcm_url, "--speed", "4")
+        assert "dropped commands to the bot: MBOT_VEL_CMD 2, MOTION_CMD 2" in out.stdout
         time.sleep(0.3)
         assert Counter(received) == expected
         received.clear()
