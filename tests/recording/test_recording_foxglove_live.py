@@ -37,6 +37,27 @@ def advertised(ws: Any, topics: set[str], timeout_s: float = 15.0) -> dict[str, 
     return channels
 
 
+def subscribe(ws: Any, channel_id: int, timeout_s: float = 10.0) -> set[int]:
+    """Subscribe until the server takes it; returns the subscription ids sent.
+
+    foxglove-sdk 0.30 may advertise a channel a moment before it accepts subscriptions to it:
+    it then answers with a status "Unknown channel ID", and the client asks again.
+    """
+    ids: set[int] = set()
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        ids.add(len(ids) + 1)
+        request = {"id": max(ids), "channelId": channel_id}
+        ws.send(json.dumps({"op": "subscribe", "subscriptions": [request]}))
+        while True:
+            frame = ws.recv(timeout=max(0.1, deadline - time.monotonic()))
+            if isinstance(frame, bytes) and frame[0] == MESSAGE_DATA:
+                return ids
+            if isinstance(frame, str) and "Unknown channel" in json.loads(frame).get("message", ""):
+                break
+    raise AssertionError("the server never took the subscription")
+
+
 def test_a_foxglove_client_gets_laser_scans_at_the_lidar_rate(lcm_url: str) -> None:
     live = FoxgloveLive(lcm_url, FoxgloveLiveConfig(port=0))
     live.start()
@@ -51,14 +72,7 @@ def test_a_foxglove_client_gets_laser_scans_at_the_lidar_rate(lcm_url: str) -> N
             scan_channel = channels["/LIDAR"]
             assert scan_channel["schemaName"] == "foxglove.LaserScan"
             assert scan_channel["encoding"] == "protobuf"
-            ws.send(
-                json.dumps(
-                    {
-                        "op": "subscribe",
-                        "subscriptions": [{"id": 7, "channelId": scan_channel["id"]}],
-                    }
-                )
-            )
+            subscriptions = subscribe(ws, scan_channel["id"])
             tap.start()
             scans: list[tuple[int, bytes]] = []
             started = time.monotonic()
@@ -66,7 +80,7 @@ def test_a_foxglove_client_gets_laser_scans_at_the_lidar_rate(lcm_url: str) -> N
                 frame = ws.recv(timeout=2.0)
                 if isinstance(frame, bytes) and frame[0] == MESSAGE_DATA:
                     subscription, log_time_ns = struct.unpack_from("<IQ", frame, 1)
-                    assert subscription == 7
+                    assert subscription in subscriptions
                     scans.append((log_time_ns, frame[13:]))
             ended = time.monotonic()
             tap.stop()
