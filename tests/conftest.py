@@ -23,6 +23,12 @@ def lcm_url() -> str:
     return free_lcm_url()
 
 
+@pytest.fixture(scope="module")
+def module_lcm_url() -> str:
+    """An LCM URL of the module's own, for module-scoped fixtures."""
+    return free_lcm_url()
+
+
 @pytest.fixture
 def lcm_bus(lcm_url: str) -> Iterator[object]:
     from botlab.bus import Bus

@@ -77,12 +77,10 @@ def drive(url: str, seconds: float) -> None:
 
 
 @pytest.fixture(scope="module")
-def session(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+def session(tmp_path_factory: pytest.TempPathFactory, module_lcm_url: str) -> tuple[Path, Path]:
     """(recorded log, live tap log) of one drive at speed 4."""
-    from conftest import free_lcm_url
-
     folder = tmp_path_factory.mktemp("session")
-    url = free_lcm_url()
+    url = module_lcm_url
     recorder = Recorder(folder / "recorded.lcm", lcm_url=url)
     recorder.start()
     tap = Tap(url, folder / "live.lcm")
