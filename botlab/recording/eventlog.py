@@ -144,7 +144,11 @@ class EventLogReader:
         return os.fstat(self._file.fileno()).st_size
 
     def headers(self, start_offset: int = 0) -> Iterator[EventHeader]:
-        """Every event's header from `start_offset` on, without reading the messages."""
+        """Every event's header from `start_offset` on, without reading the messages.
+
+        `skipped_bytes` and `truncated_bytes` count what this pass skipped.
+        """
+        self.skipped_bytes = self.truncated_bytes = 0
         offset = start_offset
         while True:
             header = self._header_at(offset)

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import lcm
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from botlab.recording.eventlog import EventLogReader, EventLogWriter, encode_event
 
@@ -75,3 +77,24 @@ def test_bad_channel_names_are_refused() -> None:
         encode_event(0, 0, "", b"")
     with pytest.raises(ValueError, match="channel name"):
         encode_event(0, 0, "X" * 300, b"")
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(st.binary(max_size=80), max_size=6), st.binary(max_size=60))
+def test_any_bytes_between_events_never_break_the_reader(
+    tmp_path_factory: pytest.TempPathFactory, noise: list[bytes], tail: bytes
+) -> None:
+    """Garbage anywhere (even half a header) costs only the garbage, counted, never a crash."""
+    path = tmp_path_factory.mktemp("fuzz") / "noisy.lcm"
+    records = [encode_event(i, *event) for i, event in enumerate(EVENTS)]
+    chunks = []
+    for k, record in enumerate(records):
+        chunks += [noise[k] if k < len(noise) else b"", record]
+    path.write_bytes(b"".join(chunks) + tail)
+    with EventLogReader(path) as reader:
+        got = [(e.timestamp_us, e.channel, e.data) for e in reader.events()]
+        assert all(h.end <= reader.size() for h in reader.headers())
+        assert reader.skipped_bytes + reader.truncated_bytes <= len(path.read_bytes())
+    if not any(b"\xed\xa1\xda\x01" in chunk for chunk in [*noise, tail]):
+        assert got == EVENTS  # garbage without a sync word costs nothing but itself
+        assert reader.skipped_bytes + reader.truncated_bytes == sum(map(len, noise[:4])) + len(tail)

@@ -115,6 +115,12 @@ def test_kill_9_loses_at_most_the_last_second(tmp_path: Path, lcm_url: str) -> N
     sent: list[tuple[int, float]] = []
     try:
         wait_for(out.exists)
+
+        def recording() -> bool:  # subscribed and writing: a probe reached the file
+            bus.publish_bytes("PROBE", b"?")
+            return out.stat().st_size > 0
+
+        wait_for(recording)
         stop = threading.Event()
 
         def send() -> None:
@@ -137,7 +143,7 @@ def test_kill_9_loses_at_most_the_last_second(tmp_path: Path, lcm_url: str) -> N
         if recorder.poll() is None:
             recorder.kill()
     with EventLogReader(out) as reader:
-        recorded = {round(pose_from_bytes(e.data)) for e in reader.events()}
+        recorded = {round(pose_from_bytes(e.data)) for e in reader.events() if e.channel != "PROBE"}
     must_have = {k for k, at in sent if at < killed_at - 1.0}
     assert len(must_have) > 50
     assert must_have <= recorded
