@@ -150,7 +150,7 @@ def laser_scan(scan: LidarScan, time_ns: int, frame: str = FRAME_LASER) -> Laser
 
 def occupancy_percent(cells: npt.NDArray[np.int8]) -> npt.NDArray[np.int8]:
     """MBot log-odds cells (-127 free … 127 occupied, 0 unknown) as ROS occupancy: -1 unknown,
-    0 … 100 (the linear map `botlab.slam.mapio` uses for PGM images)."""
+    0 … 100 (the linear map `server.slam.mapio` uses for PGM images)."""
     percent = np.rint((cells.astype(np.float64) + 127.0) * (100.0 / 254.0)).astype(np.int8)
     return np.where(cells == 0, np.int8(-1), percent).astype(np.int8)
 

@@ -6,7 +6,7 @@ Pure: headers in, a `RecordingInfo` out, and its JSON form (the sidecar `LOG.lcm
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 from botlab.codec import us_to_s
@@ -167,6 +167,3 @@ def info_from_json(value: Any) -> RecordingInfo:
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
         raise ValueError(f"malformed recording index: {exc}") from exc
 
-
-def with_name(info: RecordingInfo, name: str) -> RecordingInfo:
-    return replace(info, name=name)
