@@ -166,4 +166,3 @@ def info_from_json(value: Any) -> RecordingInfo:
         )
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
         raise ValueError(f"malformed recording index: {exc}") from exc
-
