@@ -1,8 +1,9 @@
 """The dashboard in real headless Chromium against the real server and the fake bot.
 
-Each test starts `botlab sim` and `botlab serve --no-nodes` on its own LCM URL and free ports,
-publishes the world map as SLAM_MAP (standing in for the SLAM node), opens `/` and drives the
-page as a user would. Screenshots go to the artifacts folder.
+The module starts `botlab sim` and `botlab serve --no-nodes` once, on its own LCM URL and free
+ports, and publishes the world map as SLAM_MAP (standing in for the SLAM node); each test opens
+`/` in a fresh browser page and drives it as a user would, reading the robot's pose where it
+needs one (an earlier test may have moved it). Screenshots go to the artifacts folder.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from gs_stack import Stack, ground_station, launch_browser, wait_for
+from gs_stack import REPO, Stack, ground_station, launch_browser, wait_for
 
 from botlab.types import OccupancyGrid
 
@@ -34,9 +35,12 @@ CANVAS_STATS = """(id) => {
 }"""
 
 
-@pytest.fixture
-def stack(lcm_url: str, artifacts_dir: Path) -> Iterator[Stack]:
-    with ground_station(lcm_url, artifacts_dir, viser=False) as s:
+@pytest.fixture(scope="module")
+def stack(module_lcm_url: str) -> Iterator[Stack]:
+    """One fake bot and server for the module (starting them is most of a test's time)."""
+    logs = REPO / "artifacts"
+    logs.mkdir(exist_ok=True)
+    with ground_station(module_lcm_url, logs, viser=False) as s:
         yield s
 
 
@@ -151,6 +155,7 @@ def test_dashboard_loads_and_draws_the_live_map_and_scan(
 def test_click_on_the_map_sets_a_goal_and_drag_sets_its_heading(
     stack: Stack, page: Any, artifacts_dir: Path
 ) -> None:
+    stack.api("/api/goal", "DELETE")  # an earlier test's goal, if any
     x, y = free_point_near_robot(stack)
     px, py = map_point_to_page(page, x, y)
     page.mouse.click(px, py)

@@ -10,15 +10,18 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from gs_stack import Stack, ground_station, wait_for
+from gs_stack import REPO, Stack, ground_station, wait_for
 from viser_client import viser_floor_click
 
 pytestmark = pytest.mark.slow
 
 
-@pytest.fixture
-def stack(lcm_url: str, artifacts_dir: Path) -> Iterator[Stack]:
-    with ground_station(lcm_url, artifacts_dir, viser=True) as s:
+@pytest.fixture(scope="module")
+def stack(module_lcm_url: str) -> Iterator[Stack]:
+    """One fake bot, server and 3D view for the module."""
+    logs = REPO / "artifacts"
+    logs.mkdir(exist_ok=True)
+    with ground_station(module_lcm_url, logs, viser=True) as s:
         yield s
 
 
@@ -42,6 +45,8 @@ def test_the_3d_view_answers_and_a_floor_click_sets_the_goal(stack: Stack) -> No
 
 
 def test_a_click_off_the_map_in_the_3d_view_sets_no_goal(stack: Stack) -> None:
+    stack.api("/api/goal", "DELETE")  # an earlier test's goal
+    assert stack.api("/api/goal")["goal"] is None
     asyncio.run(viser_floor_click(stack.viser_url, 50.0, 50.0))
     assert stack.api("/api/goal")["goal"] is None
     # the view lives on: a good click after the refused one still works
