@@ -263,7 +263,8 @@ def render_md() -> str:
         "seconds (`t`: the bot's or sim's clock), REP-103 (x forward, y left, θ CCW), poses in",
         "the map frame. The dashboard's types are generated too: `web/js/protocol.js`.",
         "",
-        *module_doc.split("\n\n", 1)[1].splitlines(),
+        *"\n\n".join(module_doc.split("\n\n")[2:]).splitlines(),  # past the summary and the
+        # paragraph on how these files are generated
         "",
         "## Server → client text frames",
         "",

@@ -236,12 +236,14 @@ def test_a_key_press_publishes_a_velocity_command_and_release_stops(
 
 def test_set_pose_mode_drag_publishes_an_odometry_reset(stack: Stack, page: Any) -> None:
     from botlab.bus import Bus
-    from botlab.channels import MBOT_ODOMETRY_RESET
+    from botlab.channels import MBOT_ODOMETRY_RESET, TRUE_POSE
     from lcmtypes import pose2D_t
 
     resets: list[tuple[float, float, float]] = []
+    truth: list[Any] = []
     bus = Bus(stack.lcm_url)
     bus.subscribe(MBOT_ODOMETRY_RESET, pose2D_t, lambda m: resets.append((m.x, m.y, m.theta)))
+    bus.subscribe(TRUE_POSE, pose2D_t, truth.append)
     bus.start()
     try:
         x, y = free_point_near_robot(stack, 0.2)
@@ -260,6 +262,11 @@ def test_set_pose_mode_drag_publishes_an_odometry_reset(stack: Stack, page: Any)
         # back in goal mode afterwards
         assert "active" in (page.locator("#mode-goal").get_attribute("class") or "")
     finally:
+        # the later tests of the module place points by odometry in the world frame: put the
+        # odometry back where the robot truly is
+        if truth:
+            back = {"x": truth[-1].x, "y": truth[-1].y, "theta": truth[-1].theta}
+            stack.api("/api/pose", "POST", {**back, "reset_slam": False})
         bus.stop()
 
 
@@ -341,9 +348,12 @@ def test_waypoints_mode_sends_a_mission_with_the_clicked_waypoints(
     assert page.locator("#wp-count").inner_text() == "2 waypoints"
     page.screenshot(path=str(artifacts_dir / "dashboard-waypoints.png"))
     page.click("#wp-run")
-    missions = wait_for(lambda: stack.api("/api/missions"), 5.0, "a mission")
-    m = missions[-1]
-    assert m["kind"] == "waypoints" and len(m["waypoints"]) == 2
+
+    def sent() -> list[Any]:  # earlier tests' goals are missions of kind "goal"
+        return [m for m in stack.api("/api/missions") if m["kind"] == "waypoints"]
+
+    (m,) = wait_for(sent, 5.0, "a waypoints mission")
+    assert len(m["waypoints"]) == 2
     tol_m = 2.0 / page.evaluate("botlab.mapView.view.scale") + 1e-3
     for wp, (x, y) in zip(m["waypoints"], (a, b), strict=True):
         assert wp["x"] == pytest.approx(x, abs=tol_m) and wp["y"] == pytest.approx(y, abs=tol_m)
