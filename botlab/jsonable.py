@@ -44,8 +44,21 @@ def round_float(value: float, digits: int | None = None) -> float | None:
     return float(f"{v:.7g}")
 
 
+_PLAIN = frozenset({int, str, bool, type(None)})
+_FIELD_PLANS: dict[type, tuple[tuple[str, int | None], ...]] = {}
+"""Per dataclass seen, its JSON fields and their `digits` (the same every time: fields are
+fixed when the class is made)."""
+
+
 def to_jsonable(value: Any, digits: int | None = None) -> Any:
     """`value` as plain JSON types (dict, list, str, int, float, bool, None), by the rules above."""
+    kind = type(value)
+    if kind is float:  # the common cases first (websocket frames are mostly floats)
+        return round_float(value, digits)
+    if kind in _PLAIN:
+        return value
+    if kind in _FIELD_PLANS:
+        return {name: to_jsonable(getattr(value, name), d) for name, d in _FIELD_PLANS[kind]}
     if value is None or isinstance(value, bool | str):
         return value
     if isinstance(value, enum.Enum):
@@ -59,11 +72,12 @@ def to_jsonable(value: Any, digits: int | None = None) -> Any:
     if isinstance(value, np.generic):
         return to_jsonable(value.item(), digits)
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {
-            f.name: to_jsonable(getattr(value, f.name), f.metadata.get("digits"))
+        _FIELD_PLANS[kind] = tuple(
+            (f.name, f.metadata.get("digits"))
             for f in dataclasses.fields(value)
             if f.metadata.get("json", True)
-        }
+        )
+        return to_jsonable(value, digits)
     if isinstance(value, Mapping):
         return {str(k): to_jsonable(v, digits) for k, v in value.items()}
     if isinstance(value, list | tuple):
