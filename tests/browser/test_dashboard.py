@@ -9,6 +9,8 @@ needs one (an earlier test may have moved it). Screenshots go to the artifacts f
 from __future__ import annotations
 
 import math
+import os
+import signal
 import threading
 import time
 from collections.abc import Iterator
@@ -332,6 +334,19 @@ def test_node_buttons_stop_and_start_a_supervised_node(lcm_url: str, artifacts_d
             assert nodes["explorer"]["state"] != "running"
             pg.locator("#nodes-body tr[data-node=explorer] button[data-action=start]").click()
             pg.locator("#nodes-body tr[data-node=explorer] .badge.running").wait_for(timeout=20000)
+            # a crash is an alert in the alerts panel, kept after the supervisor restarts it
+            pid = wait_for(lambda: st.api("/api/nodes/explorer")["pid"], 10.0, "the node's pid")
+            os.kill(pid, signal.SIGKILL)
+            alert = pg.locator("#alerts-list li[data-key='node:explorer']")
+            alert.wait_for(timeout=10000)
+            assert "error" in (alert.get_attribute("class") or "")
+            assert "node explorer crashed (-9)" in alert.inner_text()
+            pg.locator("#nodes-body tr[data-node=explorer] .badge.running").wait_for(timeout=20000)
+            pg.wait_for_function(
+                "!document.querySelector(\"#alerts-list li[data-key='node:explorer']\")"
+                ".classList.contains('active')",
+                timeout=10000,
+            )
             pg.screenshot(path=str(artifacts_dir / "dashboard-nodes.png"))
         finally:
             browser.close()
