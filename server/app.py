@@ -18,6 +18,7 @@ from collections.abc import AsyncIterator
 from typing import Any
 
 from fastapi import APIRouter, FastAPI
+from fastapi.exceptions import RequestValidationError
 from fastapi.staticfiles import StaticFiles
 
 from botlab.bus import Bus
@@ -38,12 +39,14 @@ from server.api.routes import (
 from server.broadcast import Broadcast
 from server.commands import Commands, Limits
 from server.config import Settings, get_settings
+from server.guards import BodyLimitMiddleware, validation_error_handler
 from server.hub import Hub
 from server.intake import Intake
 from server.mission_control import MissionControl
 from server.missions import MissionRunner
 from server.overlay import CSpaceParams
 from server.runtime import Runtime
+from server.security import ACCESS_RESPONSES, AccessMiddleware, AccessPolicy, new_token
 from server.state import GroundState
 from server.supervisor import Supervisor, SupervisorPolicy
 from server.ws import router as ws_router
@@ -68,10 +71,37 @@ ROUTERS = (
 
 def api_router() -> APIRouter:
     """All REST routers under `/api`."""
-    api = APIRouter(prefix="/api")
+    api = APIRouter(prefix="/api", responses=ACCESS_RESPONSES)
     for module in ROUTERS:
         api.include_router(module.router)
     return api
+
+
+def with_token(settings: Settings) -> Settings:
+    """`settings` with the run's token: `BOTLAB_TOKEN` / `--token`, else a random one (none
+    when auth is off)."""
+    if not settings.auth or settings.token is not None:
+        return settings
+    return settings.model_copy(update={"token": new_token()})
+
+
+def access_policy(settings: Settings) -> AccessPolicy:
+    """The access checks of `settings` (`server.security`)."""
+    return AccessPolicy.build(
+        token=settings.token if settings.auth else None,
+        bind_host=settings.host,
+        port=settings.port,
+        allowed_hosts=settings.allowed_hosts,
+        allowed_origins=settings.allowed_origins,
+    )
+
+
+def dashboard_url(settings: Settings) -> str:
+    """The URL to open: `http://HOST:PORT/?token=…` (the token becomes a cookie)."""
+    host = "127.0.0.1" if settings.host in ("0.0.0.0", "::", "") else settings.host
+    shown = f"[{host}]" if ":" in host else host
+    query = f"?token={settings.token}" if settings.auth and settings.token else ""
+    return f"http://{shown}:{settings.port}/{query}"
 
 
 def build_runtime(settings: Settings) -> Runtime:
@@ -97,14 +127,14 @@ def build_runtime(settings: Settings) -> Runtime:
     return Runtime(settings, bus, state, hub, broadcast, commands, missions, intake, supervisor)
 
 
-def start_viz3d(runtime: Runtime) -> Any:
+def start_viz3d(runtime: Runtime, access: AccessPolicy | None = None) -> Any:
     """Start the viser 3D view (None when it is off or failed: the dashboard runs without)."""
     if not runtime.settings.viser_enabled:
         return None
     try:
         from server import viz3d
 
-        return viz3d.start(runtime.settings, runtime.state, runtime.missions)
+        return viz3d.start(runtime.settings, runtime.state, runtime.missions, access)
     except Exception:
         log.exception("the 3D view did not start; the dashboard runs without it")
         return None
@@ -112,7 +142,8 @@ def start_viz3d(runtime: Runtime) -> Any:
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The app for `settings` (default: `Settings()` from the environment)."""
-    settings = settings or Settings()
+    settings = with_token(settings or Settings())
+    policy = access_policy(settings)
 
     @contextlib.asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -127,13 +158,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             asyncio.create_task(runtime.missions.run_ticker()),
         ]
         await runtime.supervisor.start_all()
-        runtime.viz3d = await asyncio.to_thread(start_viz3d, runtime)
-        log.info(
-            "ground station on http://%s:%d/ (LCM %s)",
-            settings.host,
-            settings.port,
-            settings.lcm_url,
-        )
+        runtime.viz3d = await asyncio.to_thread(start_viz3d, runtime, policy)
+        log.info("ground station on %s (LCM %s)", dashboard_url(settings), settings.lcm_url)
         try:
             yield
         finally:
@@ -159,6 +185,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     app.dependency_overrides[get_settings] = lambda: settings
+    app.state.access = policy
+    app.add_exception_handler(RequestValidationError, validation_error_handler)
+    app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
+    app.add_middleware(AccessMiddleware, policy=policy)  # outermost: runs first
     app.include_router(api_router())
     app.include_router(ws_router)
     if settings.web_dir.is_dir():

@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from server.cli_serve import check_lcm, serve, settings_from_args
+from server.cli_serve import announce, check_lcm, serve, settings_from_args
 from server.cli_serve import configure as configure_serve
 from server.config import NodeSpec, Settings
 
@@ -34,18 +34,12 @@ def demo_settings(args: argparse.Namespace) -> Settings:
 
 
 def run(args: argparse.Namespace) -> int:
-    settings = demo_settings(args)
+    from server.app import with_token
+
+    settings = with_token(demo_settings(args))
     problem = check_lcm(settings.lcm_url)
     if problem is not None:
         sys.stderr.write(f"botlab demo: {problem}\n")
         return 2
-    host = "127.0.0.1" if settings.host in ("0.0.0.0", "::") else settings.host
-    sys.stdout.write(
-        f"BotLab demo: fake bot in world {args.world!r} on {settings.lcm_url}\n"
-        f"  dashboard: http://{host}:{settings.port}/\n"
-        f"  3D view:   http://{host}:{settings.viser_port}/\n"
-        f"  REST docs: http://{host}:{settings.port}/docs\n"
-        "Ctrl-C stops everything.\n"
-    )
-    sys.stdout.flush()
+    announce(settings, f"BotLab demo: fake bot in world {args.world!r} on {settings.lcm_url}")
     return serve(settings, foxglove_port=args.foxglove_port if args.foxglove else None)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import socket
 import sys
 from typing import Any
 
@@ -31,6 +32,25 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--foxglove-port", type=int, default=8765, help="Foxglove WebSocket port (8765)"
     )
+    parser.add_argument(
+        "--no-auth",
+        action="store_true",
+        help="no token for control (loopback only; Host and Origin checks stay)",
+    )
+    parser.add_argument(
+        "--allowed-host",
+        action="append",
+        default=None,
+        metavar="NAME",
+        help="also answer to this Host name (e.g. the machine's name off loopback)",
+    )
+    parser.add_argument("--data-dir", default=None, help="runs, maps and missions (XDG data)")
+    parser.add_argument(
+        "--resume", action="store_true", help="resume the latest run's SLAM map and pose"
+    )
+    parser.add_argument(
+        "--map", default=None, dest="start_map", help="localize on this saved map (by name)"
+    )
 
 
 def settings_from_args(args: argparse.Namespace, **extra: Any) -> Settings:
@@ -42,12 +62,19 @@ def settings_from_args(args: argparse.Namespace, **extra: Any) -> Settings:
         ("lcm_url", "lcm_url"),
         ("viser_port", "viser_port"),
         ("web_dir", "web_dir"),
+        ("data_dir", "data_dir"),
+        ("start_map", "start_map"),
+        ("allowed_host", "allowed_hosts"),
     ):
         value = getattr(args, option, None)
         if value is not None:
             overrides[field] = value
     if getattr(args, "no_viser", False):
         overrides["viser_enabled"] = False
+    if getattr(args, "no_auth", False):
+        overrides["auth"] = False
+    if getattr(args, "resume", False):
+        overrides["resume"] = True
     if getattr(args, "nodes", None):
         overrides["nodes"] = [NodeSpec(name=n.strip()) for n in args.nodes.split(",") if n.strip()]
     if getattr(args, "no_nodes", False):
@@ -66,6 +93,11 @@ def serve(settings: Settings, *, foxglove_port: int | None = None) -> int:
 
     from server.app import create_app
 
+    sockets = bind_ports(settings)
+    if isinstance(sockets, str):
+        sys.stderr.write(f"botlab serve: {sockets}\n")
+        return 2
+
     live = None
     if foxglove_port is not None:
         from botlab.recording.foxglove_live import FoxgloveLive, FoxgloveLiveConfig
@@ -75,21 +107,54 @@ def serve(settings: Settings, *, foxglove_port: int | None = None) -> int:
         sys.stdout.write(f"  Foxglove:  {live.url}\n")
         sys.stdout.flush()
     level = logging.getLevelName(logging.getLogger().getEffectiveLevel()).lower()
+    config = uvicorn.Config(
+        create_app(settings),
+        host=settings.host,
+        port=settings.port,
+        log_level=level if level in ("debug", "info", "warning", "error", "critical") else "info",
+        ws_ping_interval=20.0,
+        ws_ping_timeout=20.0,
+        ws_max_size=max(1 << 20, 4 * settings.ws_max_message_bytes),
+    )
     try:
-        uvicorn.run(
-            create_app(settings),
-            host=settings.host,
-            port=settings.port,
-            log_level=level
-            if level in ("debug", "info", "warning", "error", "critical")
-            else "info",
-            ws_ping_interval=20.0,
-            ws_ping_timeout=20.0,
-        )
+        uvicorn.Server(config).run(sockets=[sockets])
     finally:
+        sockets.close()
         if live is not None:
             live.stop()
     return 0
+
+
+def bind_ports(settings: Settings) -> socket.socket | str:
+    """The HTTP socket, bound before anything starts (nodes included); or why it cannot be.
+
+    The 3D view's port is only checked here (viser binds it itself): a second server started
+    by mistake stops before it starts a second set of nodes on the bus.
+    """
+    family = socket.AF_INET6 if ":" in settings.host else socket.AF_INET
+    http = socket.socket(family, socket.SOCK_STREAM)
+    http.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        http.bind((settings.host, settings.port))
+    except OSError as exc:
+        http.close()
+        return (
+            f"port {settings.port} on {settings.host} is taken ({exc.strerror}): is another "
+            "ground station running? (--port)"
+        )
+    if settings.viser_enabled:
+        with socket.socket(family, socket.SOCK_STREAM) as probe:
+            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                probe.bind((settings.host, settings.viser_port))
+            except OSError as exc:
+                http.close()
+                return (
+                    f"the 3D view's port {settings.viser_port} is taken ({exc.strerror}) "
+                    "(--viser-port, --no-viser)"
+                )
+    http.set_inheritable(True)
+    return http
 
 
 def check_lcm(url: str) -> str | None:
@@ -107,10 +172,28 @@ def check_lcm(url: str) -> str | None:
     return None
 
 
+def announce(settings: Settings, title: str) -> None:
+    """Print the URLs to open; the dashboard's carries the token, like Jupyter's."""
+    from server.app import dashboard_url
+
+    host = "127.0.0.1" if settings.host in ("0.0.0.0", "::") else settings.host
+    lines = [title, f"  dashboard: {dashboard_url(settings)}"]
+    if settings.viser_enabled:
+        lines.append(f"  3D view:   http://{host}:{settings.viser_port}/ (the dashboard links it)")
+    lines.append(f"  REST docs: http://{host}:{settings.port}/docs")
+    if settings.auth:
+        lines.append("  scripts:   curl -H 'Authorization: Bearer TOKEN' (the token above)")
+    sys.stdout.write("\n".join(lines) + "\nCtrl-C stops everything.\n")
+    sys.stdout.flush()
+
+
 def run(args: argparse.Namespace) -> int:
-    settings = settings_from_args(args)
+    from server.app import with_token
+
+    settings = with_token(settings_from_args(args))
     problem = check_lcm(settings.lcm_url)
     if problem is not None:
         sys.stderr.write(f"botlab serve: {problem}\n")
         return 2
+    announce(settings, f"BotLab ground station on {settings.lcm_url}")
     return serve(settings, foxglove_port=args.foxglove_port if args.foxglove else None)

@@ -12,11 +12,12 @@ from __future__ import annotations
 
 import ipaddress
 import logging
+import os
 import sys
 from pathlib import Path
 from typing import Annotated
 
-from pydantic import BaseModel, Field, field_validator
+from pydantic import BaseModel, Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from botlab.channels import DEFAULT_LCM_URL
@@ -58,6 +59,26 @@ class NodeSpec(BaseModel):
         ]
 
 
+LOOPBACK_NAMES = frozenset({"localhost", "127.0.0.1", "::1", "[::1]"})
+"""Host names that always reach a server bound on loopback."""
+
+
+def is_loopback(host: str) -> bool:
+    """True when binding `host` keeps the server on this machine."""
+    if host in LOOPBACK_NAMES:
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False
+
+
+def default_data_dir() -> Path:
+    """`$BOTLAB_DATA_DIR` is read by the settings; this is the default: XDG's data home."""
+    base = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
+    return Path(base) / "botlab"
+
+
 def default_nodes() -> list[NodeSpec]:
     """SLAM, planner, guidance and explorer, each `botlab node NAME` on the server's bus."""
     return [NodeSpec(name=name) for name in DEFAULT_NODE_NAMES]
@@ -69,7 +90,26 @@ class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="BOTLAB_", frozen=True, extra="forbid")
 
     host: str = "127.0.0.1"
-    """Address uvicorn binds. Loopback by default; anything else is logged as a warning."""
+    """Address uvicorn binds. Loopback by default; off loopback the token is required."""
+    token: str | None = None
+    """The run's secret (`BOTLAB_TOKEN`); None: a random one per run (`server.security`)."""
+    auth: bool = True
+    """Require the token for control (and, off loopback, for reads); `--no-auth` turns it off,
+    on loopback only."""
+    allowed_hosts: list[str] = Field(default_factory=list)
+    """Host names the server answers to beside the loopback names and the bound address
+    (e.g. the machine's name for a dashboard opened from another computer; "*": any)."""
+    allowed_origins: list[str] = Field(default_factory=list)
+    """Origins (`http://host:port`) allowed beside the server's own (e.g. another app that
+    embeds the dashboard)."""
+    data_dir: Path = Field(default_factory=lambda: default_data_dir())
+    """Where runs (SLAM checkpoints), saved maps and the missions database live."""
+    resume: bool = False
+    """Resume the latest run's SLAM checkpoint instead of starting a fresh map (`--resume`)."""
+    start_map: str | None = None
+    """A saved map (by name) to start SLAM on in localization-only mode (`--map NAME`)."""
+    checkpoint_period_s: Annotated[float, Field(gt=0, le=600)] = 2.0
+    """SLAM writes its checkpoint this often (and on stop), s."""
     port: Annotated[int, Field(ge=1, le=65535)] = 8000
     """HTTP / websocket port."""
     viser_port: Annotated[int, Field(ge=1, le=65535)] = 8080
@@ -146,6 +186,14 @@ class Settings(BaseSettings):
     """A guidance goal this close to the planned goal is the same goal, m."""
     mission_plan_retry_s: Annotated[float, Field(gt=0)] = 2.0
     """A mission's path request no planner answered is sent again after this long, s."""
+    max_pending_missions: Annotated[int, Field(ge=1, le=10_000)] = 20
+    """Missions waiting to run at most; one more is a 422."""
+    max_waypoints: Annotated[int, Field(ge=1, le=10_000)] = 500
+    """Waypoints in one mission at most; more is a 413."""
+    max_body_bytes: Annotated[int, Field(ge=1024, le=100_000_000)] = 1_000_000
+    """Largest REST request body, bytes; larger is a 413."""
+    ws_max_message_bytes: Annotated[int, Field(ge=256, le=10_000_000)] = 65_536
+    """Largest websocket text message from a client, bytes; larger gets an `error` frame."""
 
     @field_validator("host")
     @classmethod
@@ -158,11 +206,21 @@ class Settings(BaseSettings):
             return value
         if not addr.is_loopback:
             log.warning(
-                "binding %s: the ground station (robot control, no authentication) is reachable "
-                "from other machines",
+                "binding %s: the ground station is reachable from other machines; every request "
+                "needs the token",
                 value,
             )
         return value
+
+    @model_validator(mode="after")
+    def _auth_off_loopback(self) -> Settings:
+        if not self.auth and not is_loopback(self.host):
+            raise ValueError(
+                f"auth cannot be turned off when binding {self.host}: other machines reach it"
+            )
+        if self.token is not None and len(self.token) < 8:
+            raise ValueError("token must have at least 8 characters")
+        return self
 
     @field_validator("lcm_url")
     @classmethod

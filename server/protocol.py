@@ -562,6 +562,8 @@ def parse_client_message(text: str) -> ClientMessage:
         raw = json.loads(text)
     except json.JSONDecodeError as exc:
         raise ClientMessageError(f"bad JSON: {exc.msg} at position {exc.pos}") from None
+    except RecursionError:
+        raise ClientMessageError("bad JSON: nested too deeply") from None
     if not isinstance(raw, dict) or not isinstance(raw.get("type"), str):
         raise ClientMessageError("a message must be a JSON object with a string 'type'")
     adapter = _CLIENT_ADAPTERS.get(raw["type"])

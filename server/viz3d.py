@@ -12,14 +12,24 @@ Its goals, STOP and Clear goal are the mission control's, checked as the REST ro
 
 The viser client connects to `viz.url`; the dashboard links to it (`GET /api/state` reports
 it as `viz3d_url`).
+
+Access: viser 1.1.1 checks neither Origin nor a token (`ViserServer(host, port, label,
+verbose)` is all it takes), so its port is gated here: while the server starts, its
+`websockets` server is given a `process_request` that applies `server.security.judge` (Host,
+Origin, token) to every HTTP request and websocket handshake before viser's own. The token
+comes as the dashboard's cookie (cookies ignore ports), `?token=` (a page with one is
+redirected without it, the cookie set) or a bearer header. A connection without the token may
+watch on loopback; its clicks and buttons are refused (`Viz3D.controls`).
 """
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import logging
 import math
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -27,6 +37,7 @@ import numpy as np
 import numpy.typing as npt
 
 from botlab.types import LidarScan, Pose2D
+from server.security import AccessPolicy, cookie_header, judge
 from server.state import Change, GroundState
 
 log = logging.getLogger(__name__)
@@ -203,6 +214,69 @@ def yaw_wxyz(theta_rad: float) -> tuple[float, float, float, float]:
     return (math.cos(theta_rad / 2), 0.0, 0.0, math.sin(theta_rad / 2))
 
 
+# -- the gate on viser's port ---------------------------------------------------------------------
+
+_handshake_authorized: contextvars.ContextVar[bool] = contextvars.ContextVar(
+    "viz3d_handshake_authorized", default=False
+)
+"""Set by the gate during a websocket handshake; read by the connect callback, which viser's
+handler calls in the same connection task."""
+
+
+def gate_request(policy: AccessPolicy, connection: Any, request: Any) -> Any:
+    """The answer to one request on viser's port: a refusal / redirect, or None to go on.
+
+    Args:
+        policy: The app's access policy (its cookie is the dashboard's).
+        connection: The `websockets` server connection (to build responses).
+        request: The `websockets.http11.Request` (path with query, headers).
+    """
+    headers = {k.lower(): v for k, v in request.headers.raw_items()}
+    path, _, query = request.path.partition("?")
+    kind = "websocket" if headers.get("upgrade", "").lower() == "websocket" else "http"
+    verdict = judge(policy, kind=kind, method="GET", path=path, headers=headers, query_string=query)
+    if verdict.status:
+        log.info("3D view refused %s %s: %s", kind, path, verdict.reason)
+        return connection.respond(verdict.status, verdict.reason + "\n")
+    if verdict.redirect:
+        response = connection.respond(302, "")
+        response.headers["Location"] = verdict.redirect
+        response.headers["Set-Cookie"] = cookie_header(policy)
+        return response
+    _handshake_authorized.set(verdict.authorized)
+    return None
+
+
+@contextlib.contextmanager
+def gated_websockets(policy: AccessPolicy | None) -> Iterator[None]:
+    """While viser starts its server: `websockets.asyncio.server.serve` with the gate first.
+
+    viser calls `serve` once, from its own thread, while `ViserServer()` waits for it to bind;
+    the original comes back when the block ends (nothing else in the process uses it).
+    """
+    if policy is None:
+        yield
+        return
+    import websockets.asyncio.server as ws_server
+
+    original = ws_server.serve
+
+    def serve(*args: Any, process_request: Any = None, **kwargs: Any) -> Any:
+        def check(connection: Any, request: Any) -> Any:
+            refusal = gate_request(policy, connection, request)
+            if refusal is not None:
+                return refusal
+            return None if process_request is None else process_request(connection, request)
+
+        return original(*args, process_request=check, **kwargs)
+
+    ws_server.serve = serve  # type: ignore[assignment,misc]
+    try:
+        yield
+    finally:
+        ws_server.serve = original  # type: ignore[misc]
+
+
 # -- the viser adapter ---------------------------------------------------------------------------
 
 
@@ -217,6 +291,7 @@ class Viz3D:
         *,
         stop: Callable[[], object] | None = None,
         cancel_goal: Callable[[], object] | None = None,
+        access: AccessPolicy | None = None,
         **options: Any,
     ) -> None:
         """Build the view (nothing runs until `start`).
@@ -227,6 +302,8 @@ class Viz3D:
             config: Options; keyword `options` (host, port, rate_hz, ...) override its fields.
             stop: The action behind `POST /api/stop` (a STOP button in the view's panel).
             cancel_goal: The action behind `DELETE /api/goal` (a "Clear goal" button).
+            access: The app's access policy: viser's port is gated by it (None: open, for
+                tests of the scene alone).
         """
         base = config or Viz3DConfig()
         self.config = Viz3DConfig(**{**base.__dict__, **options})
@@ -238,6 +315,11 @@ class Viz3D:
         self.set_goal = set_goal
         self.stop_action = stop
         self.cancel_goal = cancel_goal
+        self.access = access
+        self.controls: set[int] = set()
+        """Client ids that presented the token: only their clicks and buttons act."""
+        self.refused = 0
+        """Clicks and button presses refused for want of the token."""
         self.show = {"scan": True, "walls": True, "trajectory": True, "path": True}
         """Layer visibility, switched from the view's panel."""
         self._pose_text: Any = None
@@ -279,14 +361,17 @@ class Viz3D:
         """Start viser (its own thread) and the refresh thread."""
         import viser
 
-        self._server = viser.ViserServer(
-            host=self.config.host, port=self.config.port, verbose=False
-        )
+        with gated_websockets(self.access):
+            self._server = viser.ViserServer(
+                host=self.config.host, port=self.config.port, verbose=False
+            )
         self._server.gui.configure_theme(dark_mode=True, show_share_button=False)
         self._build_scene()
         self._build_panel()
         self._server.scene.on_click()(self._on_click)
+        self._server.on_client_connect(self._note_authorized)
         self._server.on_client_connect(self._on_connect)
+        self._server.on_client_disconnect(lambda client: self.controls.discard(client.client_id))
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="viz3d", daemon=True)
         self._thread.start()
@@ -351,10 +436,10 @@ class Viz3D:
         self._pose_text = gui.add_text("Pose", "—", disabled=True)
         if self.stop_action is not None:
             stop_button = gui.add_button("STOP", color="red")
-            stop_button.on_click(lambda _event: self._call(self.stop_action))
+            stop_button.on_click(lambda _event: self._call(self.stop_action))  # open, as /api/stop
         if self.cancel_goal is not None:
             clear = gui.add_button("Clear goal")
-            clear.on_click(lambda _event: self._call(self.cancel_goal))
+            clear.on_click(lambda event: self._call(self.cancel_goal, event))
         with gui.add_folder("Layers"):
             for name in self.show:
                 box = gui.add_checkbox(name.capitalize(), True)
@@ -376,14 +461,34 @@ class Viz3D:
         self.refreshes = 0  # the next refresh redraws the traces too
         self._wake.set()
 
-    @staticmethod
-    def _call(action: Callable[[], object] | None) -> None:
-        if action is None:
+    def may_control(self, event: Any) -> bool:
+        """The event's client presented the token (always, with no access policy or auth off).
+
+        A refused event is counted and its client told why."""
+        if self.access is None or not self.access.auth:
+            return True
+        if getattr(event, "client_id", None) in self.controls:
+            return True
+        self.refused += 1
+        _notify(event, "Read-only view", "open the 3D view from the dashboard (with the token)")
+        return False
+
+    def _call(self, action: Callable[[], object] | None, event: Any = None) -> None:
+        if action is None or (event is not None and not self.may_control(event)):
             return
         try:
             action()
         except Exception:  # a refused action must not break the view
             log.exception("3D view action failed")
+
+    async def _note_authorized(self, client: Any) -> None:
+        """Remember a client whose handshake presented the token.
+
+        Async on purpose: viser awaits async connect callbacks in the connection's own tasks,
+        which inherit the handshake's context (sync ones run on a thread pool, which does not).
+        """
+        if _handshake_authorized.get():
+            self.controls.add(int(client.client_id))
 
     def _on_connect(self, client: Any) -> None:
         """Point a new client's camera at the map's centre, from the south (-y), about 48° up."""
@@ -400,7 +505,7 @@ class Viz3D:
 
     def _on_click(self, event: Any) -> None:
         hit = floor_hit(tuple(event.ray_origin), tuple(event.ray_direction))
-        if hit is None:
+        if hit is None or not self.may_control(event):
             return
         self.clicks += 1
         x, y = hit
@@ -560,7 +665,9 @@ def _notify(event: Any, title: str, body: str) -> None:
         log.debug("notification failed", exc_info=True)
 
 
-def start(settings: Any, state: GroundState, missions: Any) -> Viz3D:
+def start(
+    settings: Any, state: GroundState, missions: Any, access: AccessPolicy | None = None
+) -> Viz3D:
     """The app lifespan's hook: the 3D view on `settings.viser_port`, goals via `missions`.
 
     Args:
@@ -568,12 +675,18 @@ def start(settings: Any, state: GroundState, missions: Any) -> Viz3D:
         state: The app's `GroundState`.
         missions: The app's `server.mission_control.MissionControl`; a floor click calls
             `missions.set_goal(x, y, None)`, as `POST /api/goal` does.
+        access: The app's access policy (`server.security`), which gates viser's port.
 
     Returns:
         The running view; the lifespan calls its `stop()` at shutdown.
     """
     viz = Viz3D.from_settings(
-        settings, state, missions.set_goal, stop=missions.stop, cancel_goal=missions.cancel_goal
+        settings,
+        state,
+        missions.set_goal,
+        stop=missions.stop,
+        cancel_goal=missions.cancel_goal,
+        access=access,
     )
     viz.start()
     return viz

@@ -32,18 +32,47 @@ from server.protocol import (
     encode,
     parse_client_message,
 )
+from server.security import AUTHORIZED_KEY
 
 log = logging.getLogger(__name__)
 
 router = APIRouter(tags=["websocket"])
 
 
-def handle_client_message(text: str, commands: Commands, missions: MissionControl) -> str | None:
-    """Carry out one client message; returns a reply frame (`pong` / `error`) or None."""
+OPEN_MESSAGES = (PingMessage, StopMessage)
+"""Messages a client without the token may send (`stop` can only stop the robot)."""
+
+
+def handle_client_message(
+    text: str,
+    commands: Commands,
+    missions: MissionControl,
+    *,
+    authorized: bool = True,
+    max_bytes: int = 65_536,
+) -> str | None:
+    """Carry out one client message; returns a reply frame (`pong` / `error`) or None.
+
+    Args:
+        text: The text frame.
+        commands: Velocity and pose commands.
+        missions: Goals and STOP.
+        authorized: The connection presented the run's token: it may send control messages.
+        max_bytes: Longer messages are refused unparsed.
+    """
+    if len(text) > max_bytes:
+        return encode(ErrorFrame(message=f"message of {len(text)} bytes: at most {max_bytes}"))
     try:
         message = parse_client_message(text)
     except ClientMessageError as exc:
         return encode(ErrorFrame(message=str(exc)))
+    if not authorized and not isinstance(message, OPEN_MESSAGES):
+        return encode(
+            ErrorFrame(
+                message=f"{message.type}: not authorized: connect with ?token=TOKEN (the "
+                "dashboard URL botlab serve prints carries it)"
+            )
+        )
     try:
         if isinstance(message, PingMessage):
             return encode(PongFrame(id=message.id))
@@ -86,6 +115,7 @@ async def send_loop(websocket: WebSocket, outbox: Outbox, wake: asyncio.Event, h
 @router.websocket("/ws")
 async def websocket_endpoint(websocket: WebSocket) -> None:
     runtime = get_runtime(websocket)
+    authorized = bool(websocket.scope.get(AUTHORIZED_KEY, False))
     await websocket.accept()
     loop = asyncio.get_running_loop()
     wake = asyncio.Event()
@@ -113,7 +143,12 @@ async def websocket_endpoint(websocket: WebSocket) -> None:
                 outbox.put(encode(ErrorFrame(message="send JSON text frames, not binary")))
                 continue
             reply = await asyncio.to_thread(
-                handle_client_message, text, runtime.commands, runtime.missions
+                handle_client_message,
+                text,
+                runtime.commands,
+                runtime.missions,
+                authorized=authorized,
+                max_bytes=runtime.settings.ws_max_message_bytes,
             )
             if reply is not None:
                 outbox.put(reply)

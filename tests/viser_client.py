@@ -39,10 +39,13 @@ def viser_messages(raw: bytes) -> list[dict[str, Any]]:
 
 
 @contextlib.asynccontextmanager
-async def viser_client(url: str) -> AsyncIterator[Any]:
-    """A websocket joined to the viser server at `url` (http://...), its first camera sent."""
+async def viser_client(url: str, **connect: Any) -> AsyncIterator[Any]:
+    """A websocket joined to the viser server at `url` (http://...), its first camera sent.
+
+    `connect`: more options of `websockets.connect` (`origin`, `additional_headers`)."""
     ws_url = url.replace("http://", "ws://")
-    async with websockets.connect(ws_url, subprotocols=[f"viser-v{viser.__version__}"]) as ws:
+    protocols = [f"viser-v{viser.__version__}"]
+    async with websockets.connect(ws_url, subprotocols=protocols, **connect) as ws:
         await ws.send(msgspec.msgpack.encode(VISER_CAMERA))
         yield ws
 
@@ -62,7 +65,13 @@ def floor_click_message(
 
 
 async def viser_floor_click(
-    url: str, x: float, y: float, *, wait_for_node: str = "/map", timeout_s: float = 10.0
+    url: str,
+    x: float,
+    y: float,
+    *,
+    wait_for_node: str = "/map",
+    timeout_s: float = 10.0,
+    **connect: Any,
 ) -> list[str]:
     """Join a viser server as a client, wait for a scene node, click the floor at (x, y).
 
@@ -70,7 +79,7 @@ async def viser_floor_click(
         `"Type:name"` of every scene message seen.
     """
     seen: list[str] = []
-    async with viser_client(url) as ws:
+    async with viser_client(url, **connect) as ws:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             try:

@@ -7,7 +7,10 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
+from server.guards import Wire32
+
+Finite = Wire32
+"""Every float that goes to LCM: finite and within float32 range (else a 422)."""
 Gain = Annotated[float, Field(allow_inf_nan=False, ge=0.0, le=1e4)]
 
 
@@ -51,7 +54,11 @@ class MissionCreate(Strict):
     """A mission: drive through `waypoints` in order, or explore (frontiers) until done."""
 
     kind: Literal["waypoints", "explore"] = "waypoints"
-    waypoints: list[WaypointCreate] = Field(default_factory=list, max_length=1000)
+    waypoints: list[WaypointCreate] = Field(
+        default_factory=list,
+        max_length=10_000,
+        description="at most `max_waypoints` (server setting, default 500): more is a 413",
+    )
     return_home: bool = Field(
         default=False,
         description="drive back to where the robot was when the mission was created, at the end",
@@ -84,7 +91,7 @@ class WaypointPublic(BaseModel):
 class MissionPublic(BaseModel):
     id: str
     kind: Literal["goal", "waypoints", "explore"]
-    state: Literal["pending", "active", "succeeded", "failed", "cancelled"]
+    state: Literal["pending", "active", "succeeded", "failed", "cancelled", "interrupted"]
     progress: float = Field(description="0 ... 1")
     created_s: float
     started_s: float | None

@@ -22,6 +22,8 @@ from typing import Any
 REPO = Path(__file__).resolve().parents[2]
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking"]
+TOKEN = "browser-test-token-0123456789"
+"""The stack's token (`BOTLAB_TOKEN` of the server), sent by `http_json` as a script would."""
 
 
 def free_port() -> int:
@@ -38,6 +40,7 @@ def botlab_cmd(*args: str) -> list[str]:
 def http_json(url: str, method: str = "GET", body: Any = None, timeout: float = 5.0) -> Any:
     data = None if body is None else json.dumps(body).encode()
     req = urllib.request.Request(url, data=data, method=method)
+    req.add_header("Authorization", f"Bearer {TOKEN}")
     if data is not None:
         req.add_header("Content-Type", "application/json")
     with urllib.request.urlopen(req, timeout=timeout) as resp:
@@ -86,7 +89,7 @@ class Proc:
 def start_proc(name: str, cmd: list[str], log_dir: Path) -> Proc:
     log = log_dir / f"{name}.log"
     fh = log.open("wb")
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    env = {**os.environ, "PYTHONUNBUFFERED": "1", "BOTLAB_TOKEN": TOKEN}
     popen = subprocess.Popen(
         cmd, cwd=REPO, stdout=fh, stderr=subprocess.STDOUT, env=env, start_new_session=True
     )
@@ -135,6 +138,17 @@ class Stack:
     procs: list[Proc] = field(default_factory=list)
     map_publisher: MapPublisher | None = None
 
+    @property
+    def page_url(self) -> str:
+        """The dashboard URL `botlab serve` prints: the token in it becomes a cookie."""
+        return f"{self.base_url}/?token={TOKEN}"
+
+    @property
+    def cookie_header(self) -> dict[str, str]:
+        """The token cookie a browser holds after opening `page_url` (for the 3D view)."""
+        port = self.base_url.rsplit(":", 1)[1]
+        return {"Cookie": f"botlab-token-{port}={TOKEN}"}
+
     def api(self, path: str, method: str = "GET", body: Any = None) -> Any:
         return http_json(self.base_url + path, method, body)
 
@@ -182,6 +196,7 @@ def ground_station(
             )
         )
         serve = ["serve", "--port", str(port), "--lcm-url", lcm_url]
+        serve += ["--data-dir", str(log_dir / f"data-{port}")]
         serve += ["--nodes", nodes] if nodes else ["--no-nodes"]
         serve += ["--viser-port", str(viser_port)] if viser else ["--no-viser"]
         stack.procs.append(start_proc("server", botlab_cmd(*serve), log_dir))

@@ -56,7 +56,7 @@ def page(stack: Stack) -> Iterator[Any]:
             pg = browser.new_page(viewport={"width": 1440, "height": 960})
             errors: list[str] = []
             pg.on("pageerror", lambda e: errors.append(str(e)))
-            pg.goto(stack.base_url + "/")
+            pg.goto(stack.page_url)
             pg.wait_for_function("document.getElementById('conn').dataset.state === 'connected'")
             pg.wait_for_function("window.botlab && botlab.frames.map.meta !== null", timeout=20000)
             pg.wait_for_function("botlab.store.scanCount > 2", timeout=20000)
@@ -324,7 +324,7 @@ def test_node_buttons_stop_and_start_a_supervised_node(lcm_url: str, artifacts_d
         browser = launch_browser(pw)
         try:
             pg = browser.new_page(viewport={"width": 1440, "height": 960})
-            pg.goto(st.base_url + "/")
+            pg.goto(st.page_url)
             row = pg.locator("#nodes-body tr[data-node=explorer]")
             row.locator(".badge.running").wait_for(timeout=20000)
             row.locator("button[data-action=stop]").click()

@@ -35,7 +35,9 @@ def test_the_3d_view_answers_and_a_floor_click_sets_the_goal(stack: Stack) -> No
     world = stack.map_publisher.world
     x, y = 0.6, 0.225  # in the maze's first corridor, east of the start
     assert not world.is_occupied_xy(x, y)
-    seen = asyncio.run(viser_floor_click(stack.viser_url, x, y))
+    seen = asyncio.run(
+        viser_floor_click(stack.viser_url, x, y, additional_headers=stack.cookie_header)
+    )
     assert "FrameMessage:/robot" in seen and "ImageMessage:/map" in seen
 
     goal = wait_for(lambda: stack.api("/api/goal")["goal"], 5.0, "the goal from the 3D view")
@@ -47,10 +49,14 @@ def test_the_3d_view_answers_and_a_floor_click_sets_the_goal(stack: Stack) -> No
 def test_a_click_off_the_map_in_the_3d_view_sets_no_goal(stack: Stack) -> None:
     stack.api("/api/goal", "DELETE")  # an earlier test's goal
     assert stack.api("/api/goal")["goal"] is None
-    asyncio.run(viser_floor_click(stack.viser_url, 50.0, 50.0))
+    asyncio.run(
+        viser_floor_click(stack.viser_url, 50.0, 50.0, additional_headers=stack.cookie_header)
+    )
     assert stack.api("/api/goal")["goal"] is None
     # the view lives on: a good click after the refused one still works
-    asyncio.run(viser_floor_click(stack.viser_url, 0.6, 0.225))
+    asyncio.run(
+        viser_floor_click(stack.viser_url, 0.6, 0.225, additional_headers=stack.cookie_header)
+    )
     wait_for(lambda: stack.api("/api/goal")["goal"], 5.0, "the goal after a refused one")
 
 

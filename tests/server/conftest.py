@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
-from server_helpers import Recorder
+from server_helpers import TEST_TOKEN, Recorder, authorized_client
 
 from botlab.bus import Bus
 from server.app import create_app
@@ -14,14 +15,20 @@ from server.config import Settings
 
 
 @pytest.fixture
-def settings(lcm_url: str) -> Settings:
-    """No nodes, no 3D view, the test's own bus."""
-    return Settings(lcm_url=lcm_url, nodes=[], viser_enabled=False)
+def settings(lcm_url: str, tmp_path: Path) -> Settings:
+    """No nodes, no 3D view, the test's own bus and data directory, a known token."""
+    return Settings(
+        lcm_url=lcm_url,
+        nodes=[],
+        viser_enabled=False,
+        token=TEST_TOKEN,
+        data_dir=tmp_path / "data",
+    )
 
 
 @pytest.fixture
 def client(settings: Settings) -> Iterator[TestClient]:
-    with TestClient(create_app(settings)) as test_client:
+    with authorized_client(create_app(settings)) as test_client:
         yield test_client
 
 

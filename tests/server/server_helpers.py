@@ -1,10 +1,16 @@
-"""Helpers of the server tests: polling waits and an LCM recorder."""
+"""Helpers of the server tests: polling waits, an LCM recorder, TestClients with and without
+the token."""
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
+from urllib.parse import urljoin
+
+from fastapi import FastAPI
+from fastapi.testclient import TestClient
+from starlette.testclient import WebSocketTestSession
 
 from botlab.bus import Bus
 
@@ -37,3 +43,30 @@ class Recorder:
         return list(
             wait_for(lambda: len(self.got[channel]) >= count and self.got[channel], timeout_s)
         )
+
+
+TEST_TOKEN = "test-token-0123456789"
+"""The token of the test servers (`BOTLAB_TOKEN` in a real run)."""
+BASE_URL = "http://127.0.0.1:8000"
+"""TestClient's address: a Host header the server accepts (TestClient's own is `testserver`)."""
+
+
+class LocalClient(TestClient):
+    """A TestClient whose websockets go to `BASE_URL` too (Starlette's go to `testserver`)."""
+
+    def websocket_connect(
+        self, url: str, subprotocols: Sequence[str] | None = None, **kwargs: Any
+    ) -> WebSocketTestSession:
+        ws_base = BASE_URL.replace("http://", "ws://", 1)
+        return super().websocket_connect(urljoin(ws_base, url), subprotocols, **kwargs)
+
+
+def authorized_client(app: FastAPI, **options: Any) -> LocalClient:
+    """A TestClient that sends the token as a script would (`Authorization: Bearer`)."""
+    headers = {"Authorization": f"Bearer {TEST_TOKEN}"}
+    return LocalClient(app, base_url=BASE_URL, headers=headers, **options)
+
+
+def anonymous_client(app: FastAPI, **options: Any) -> LocalClient:
+    """A TestClient without the token (a local script or page that does not know it)."""
+    return LocalClient(app, base_url=BASE_URL, **options)

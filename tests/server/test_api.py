@@ -123,8 +123,8 @@ def test_goal_publishes_a_path_request_and_refuses_goals_outside_the_map(
 
     outside = client.post("/api/goal", json={"x": 7.0, "y": 1.0})
     assert outside.status_code == 422
-    assert "outside the map" in outside.json()["detail"]
-    assert "-1.000 ... 3.000" in outside.json()["detail"]
+    assert "outside the map" in outside.json()["detail"][0]["msg"]
+    assert "-1.000 ... 3.000" in outside.json()["detail"][0]["msg"]
     for bad in ({"x": 1.0}, {"x": "a", "y": 0}, {"x": 1, "y": 1, "extra": 2}):
         assert client.post("/api/goal", json=bad).status_code == 422
     assert (
@@ -207,7 +207,7 @@ def test_mission_bad_input_unknown_ids_and_cancel(
     outside = client.post(
         "/api/missions", json={"waypoints": [{"x": 0, "y": 0}, {"x": 50, "y": 0}]}
     )
-    assert outside.status_code == 422 and "waypoint 1" in outside.json()["detail"]
+    assert outside.status_code == 422 and "waypoint 1" in outside.json()["detail"][0]["msg"]
     assert client.get("/api/missions/m999").status_code == 404
     assert client.delete("/api/missions/m999").status_code == 404
     mission_id = client.post("/api/missions", json={"waypoints": [{"x": 0, "y": 0}]}).json()["id"]
@@ -265,7 +265,7 @@ def test_motion_velocity_and_stop(client: TestClient, recorder: Recorder) -> Non
     (vel,) = recorder.wait("MBOT_VEL_CMD")
     assert (vel.vx, vel.wz) == pytest.approx((0.3, -0.5)) and vel.vy == 0.0
     too_fast = client.post("/api/velocity", json={"vx": 50.0})
-    assert too_fast.status_code == 422 and "limits" in too_fast.json()["detail"]
+    assert too_fast.status_code == 422 and "limits" in too_fast.json()["detail"][0]["msg"]
     assert client.post("/api/velocity", json={"wz": 1}).status_code == 422
 
     assert client.post("/api/stop").status_code == 200
@@ -383,7 +383,7 @@ def test_return_home_appends_the_start_pose(
 ) -> None:
     body = {"waypoints": [{"x": 1.0, "y": 0.0}], "return_home": True}
     refused = client.post("/api/missions", json=body)
-    assert refused.status_code == 422 and "needs a pose" in refused.json()["detail"]
+    assert refused.status_code == 422 and "needs a pose" in refused.json()["detail"][0]["msg"]
     publisher.publish("MBOT_ODOMETRY", pose_to_lcm(Pose2D(0.25, -0.5, 1.0, 1.0)))
     wait_for(lambda: client.get("/api/state").json()["pose"])
     mission = client.post("/api/missions", json=body).json()

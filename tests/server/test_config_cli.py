@@ -50,10 +50,15 @@ def test_bad_values_are_refused_with_the_reason() -> None:
         Settings(prot=1)  # type: ignore[call-arg]
 
 
-def test_a_public_host_is_allowed_but_warned_about(caplog: pytest.LogCaptureFixture) -> None:
+def test_a_public_host_is_warned_about_and_cannot_turn_auth_off(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
     with caplog.at_level(logging.WARNING, logger="server.config"):
         assert Settings(host="0.0.0.0").host == "0.0.0.0"
     assert "reachable from other machines" in caplog.text
+    assert not Settings(host="127.0.0.1", auth=False).auth
+    with pytest.raises(ValueError, match="auth cannot be turned off"):
+        Settings(host="0.0.0.0", auth=False)
 
 
 def test_serve_options_override_settings() -> None:

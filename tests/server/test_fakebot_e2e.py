@@ -7,7 +7,7 @@ from collections.abc import Iterator
 
 import pytest
 from fastapi.testclient import TestClient
-from server_helpers import wait_for
+from server_helpers import TEST_TOKEN, authorized_client, wait_for
 
 from bot.node import sim_command
 from server.app import create_app
@@ -18,10 +18,11 @@ from server.config import NodeSpec, Settings
 def bot_client(lcm_url: str) -> Iterator[TestClient]:
     settings = Settings(
         lcm_url=lcm_url,
+        token=TEST_TOKEN,
         viser_enabled=False,
         nodes=[NodeSpec(name="bot", command=sim_command(world="square", seed=1, lcm_url=lcm_url))],
     )
-    with TestClient(create_app(settings)) as client:
+    with authorized_client(create_app(settings)) as client:
         yield client
 
 

@@ -13,7 +13,7 @@ from collections.abc import Iterator
 import psutil
 import pytest
 from fastapi.testclient import TestClient
-from server_helpers import wait_for
+from server_helpers import TEST_TOKEN, authorized_client, wait_for
 
 from server.app import create_app
 from server.config import NodeSpec, Settings
@@ -111,13 +111,14 @@ def test_default_node_command_runs_botlab_node_on_the_servers_bus() -> None:
 def node_client(lcm_url: str) -> Iterator[TestClient]:
     settings = Settings(
         lcm_url=lcm_url,
+        token=TEST_TOKEN,
         viser_enabled=False,
         nodes=[NodeSpec(name="worker", command=SLEEPER)],
         restart_backoff_initial_s=0.05,
         startup_grace_s=0.1,
         stop_timeout_s=1.0,
     )
-    with TestClient(create_app(settings)) as client:
+    with authorized_client(create_app(settings)) as client:
         yield client
 
 

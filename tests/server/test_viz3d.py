@@ -7,14 +7,18 @@ import asyncio
 import math
 import threading
 import time
+import urllib.error
 import urllib.request
+from typing import Any
 
 import msgspec
 import numpy as np
 import pytest
+import websockets
 from viser_client import floor_click_message, viser_client, viser_messages
 
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
+from server.security import AccessPolicy, cookie_name
 from server.state import GroundState
 from server.viz3d import (
     Viz3D,
@@ -94,10 +98,12 @@ def test_yaw_wxyz_rotates_about_z() -> None:
 # -- a real viser server ------------------------------------------------------------------------
 
 
-async def _click(url: str, ray_origin: tuple[float, float, float], seconds: float) -> list[str]:
+async def _click(
+    url: str, ray_origin: tuple[float, float, float], seconds: float, **connect: Any
+) -> list[str]:
     """Connect as a viser client, collect scene messages, send one floor click."""
     seen: list[str] = []
-    async with viser_client(url) as ws:
+    async with viser_client(url, **connect) as ws:
         await asyncio.sleep(0.3)
         deadline = time.monotonic() + seconds
         clicked = False
@@ -253,5 +259,43 @@ def test_the_panel_stop_and_clear_goal_buttons_call_their_actions() -> None:
         while len(calls) < 2 and time.monotonic() < deadline:
             time.sleep(0.05)
         assert calls == ["stop", "cancel_goal"]
+    finally:
+        viz.stop()
+
+
+def test_the_3d_view_port_is_gated_like_the_dashboard() -> None:
+    """viser checks nothing itself: a foreign Host or Origin is refused on its port, a client
+    without the token watches but its clicks set no goal, the dashboard's cookie lets it drive."""
+    token = "viz-token-0123456789"
+    access = AccessPolicy.build(token=token, bind_host="127.0.0.1", port=8000)
+    goals: list[float] = []
+    viz = Viz3D(_grid_state(), lambda x, *_: goals.append(x), port=0, rate_hz=20.0, access=access)
+    viz.start()
+    try:
+        rebound = urllib.request.Request(viz.url + "/", headers={"Host": "evil.example"})
+        with pytest.raises(urllib.error.HTTPError) as refused:
+            urllib.request.urlopen(rebound, timeout=10)
+        assert refused.value.code == 403
+        with pytest.raises(websockets.InvalidStatus) as foreign:
+            asyncio.run(_click(viz.url, (1.0, 0.5, 4.0), 1.0, origin="http://evil.example"))
+        assert foreign.value.response.status_code == 403
+        asyncio.run(_click(viz.url, (1.0, 0.5, 4.0), 2.0))  # no token: watch only
+        assert goals == [] and viz.refused == 1
+        cookie = {"Cookie": f"{cookie_name(8000)}={token}"}
+        asyncio.run(_click(viz.url, (1.25, 0.5, 4.0), 2.0, additional_headers=cookie))
+        deadline = time.monotonic() + 3
+        while not goals and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert goals == [pytest.approx(1.25)]
+        with pytest.raises(websockets.InvalidStatus) as wrong:
+            asyncio.run(
+                _click(
+                    viz.url,
+                    (1.0, 0.5, 4.0),
+                    1.0,
+                    additional_headers={"Cookie": f"{cookie_name(8000)}=nope"},
+                )
+            )
+        assert wrong.value.response.status_code == 401
     finally:
         viz.stop()

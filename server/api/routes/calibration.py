@@ -8,6 +8,7 @@ from botlab.jsonable import to_jsonable
 from botlab.messages import OdometryCalibration
 from server.api.deps import CommandsDep, StateDep
 from server.api.models import Accepted, CalibrationCreate, CalibrationPublic
+from server.security import CONTROL, CONTROL_RESPONSES
 
 router = APIRouter(prefix="/calibration", tags=["calibration"])
 
@@ -17,7 +18,9 @@ def get_calibration(state: StateDep) -> CalibrationPublic:
     return CalibrationPublic(status=to_jsonable(state.status.odometry))
 
 
-@router.post("", response_model=Accepted, status_code=202)
+@router.post(
+    "", response_model=Accepted, status_code=202, dependencies=CONTROL, responses=CONTROL_RESPONSES
+)
 def post_calibration(body: CalibrationCreate, commands: CommandsDep) -> Accepted:
     commands.calibrate(OdometryCalibration(**body.model_dump()))
     return Accepted(detail="sent on ODOMETRY_CONFIG")

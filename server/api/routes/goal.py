@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, HTTPException
+from fastapi import APIRouter
 
 from botlab.jsonable import to_jsonable
 from server.api.deps import MissionsDep, StateDep
 from server.api.models import GoalCreate, GoalPublic
 from server.commands import CommandError
+from server.guards import unprocessable
+from server.security import CONTROL, CONTROL_RESPONSES
 
 router = APIRouter(prefix="/goal", tags=["goal"])
 
@@ -18,18 +20,24 @@ def get_goal(state: StateDep) -> GoalPublic:
     return GoalPublic(goal=to_jsonable(state.current_goal()))
 
 
-@router.post("", response_model=GoalPublic, status_code=202)
+@router.post(
+    "",
+    response_model=GoalPublic,
+    status_code=202,
+    dependencies=CONTROL,
+    responses=CONTROL_RESPONSES,
+)
 def post_goal(body: GoalCreate, missions: MissionsDep, state: StateDep) -> GoalPublic:
     """A one-waypoint mission of kind "goal": PATH_REQUEST (planner_request_t), sent again
     while no planner answers; 422 when the goal is outside the map."""
     try:
         missions.set_goal(body.x, body.y, body.theta)
     except CommandError as exc:
-        raise HTTPException(422, str(exc)) from None
+        raise unprocessable(str(exc)) from None
     return GoalPublic(goal=to_jsonable(state.current_goal()))
 
 
-@router.delete("", response_model=GoalPublic)
+@router.delete("", response_model=GoalPublic, dependencies=CONTROL, responses=CONTROL_RESPONSES)
 def delete_goal(missions: MissionsDep) -> GoalPublic:
     """Publish an empty CONTROLLER_PATH (guidance stops) and a zero velocity."""
     missions.cancel_goal()

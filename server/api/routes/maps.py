@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -14,8 +15,13 @@ from PIL import Image
 from botlab.types import OccupancyGrid
 from server.api.deps import RuntimeDep, StateDep
 from server.api.models import MapPublic
+from server.security import ERROR_BODY
 
 router = APIRouter(tags=["map"])
+
+NO_MAP: dict[int | str, dict[str, Any]] = {
+    404: {"description": "no map yet (nothing on SLAM_MAP)", **ERROR_BODY}
+}
 
 PGM_OCCUPIED, PGM_FREE, PGM_UNKNOWN = 0, 254, 205
 
@@ -44,7 +50,7 @@ def png_pixels(grid: OccupancyGrid) -> npt.NDArray[np.uint8]:
     return out
 
 
-@router.get("/map", response_model=MapPublic)
+@router.get("/map", response_model=MapPublic, responses=NO_MAP)
 def get_map(state: StateDep) -> MapPublic:
     layer = state.map_layer()
     if layer is None:
@@ -62,14 +68,20 @@ def get_map(state: StateDep) -> MapPublic:
     )
 
 
-@router.get("/map.png", response_class=Response, responses={200: {"content": {"image/png": {}}}})
+@router.get(
+    "/map.png", response_class=Response, responses={200: {"content": {"image/png": {}}}, **NO_MAP}
+)
 def get_map_png(state: StateDep) -> Response:
     buf = io.BytesIO()
     Image.fromarray(png_pixels(_grid(state))).save(buf, format="PNG")
     return Response(buf.getvalue(), media_type="image/png")
 
 
-@router.get("/map.pgm", response_class=Response)
+@router.get(
+    "/map.pgm",
+    response_class=Response,
+    responses={200: {"content": {"image/x-portable-graymap": {}}}, **NO_MAP},
+)
 def get_map_pgm(runtime: RuntimeDep) -> Response:
     """Binary PGM (P5) for ROS map_server / Nav2; pair it with `map.yaml`."""
     s = runtime.settings
@@ -83,7 +95,11 @@ def get_map_pgm(runtime: RuntimeDep) -> Response:
     )
 
 
-@router.get("/map.yaml", response_class=PlainTextResponse)
+@router.get(
+    "/map.yaml",
+    response_class=PlainTextResponse,
+    responses={200: {"content": {"application/x-yaml": {}}}, **NO_MAP},
+)
 def get_map_yaml(state: StateDep) -> PlainTextResponse:
     """map_server metadata; `image: map.pgm` is relative to the YAML file."""
     grid = _grid(state)

@@ -3,31 +3,57 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from fastapi import APIRouter, HTTPException
 
 from botlab.jsonable import to_jsonable
 from botlab.types import Pose2D
-from server.api.deps import MissionsDep
+from server.api.deps import MissionsDep, SettingsDep
 from server.api.models import MissionCreate, MissionPublic
 from server.commands import CommandError
+from server.guards import unprocessable
 from server.missions import Mission
+from server.security import CONTROL, CONTROL_RESPONSES, ERROR_BODY
 
 router = APIRouter(prefix="/missions", tags=["missions"])
+
+NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {"description": "no such mission", **ERROR_BODY}}
+TOO_MANY: dict[int | str, dict[str, Any]] = {
+    413: {"description": "more waypoints than `max_waypoints`", **ERROR_BODY}
+}
 
 
 def _public(mission: Mission) -> MissionPublic:
     return MissionPublic.model_validate(to_jsonable(mission))
 
 
-@router.post("", response_model=MissionPublic, status_code=201)
-def create_mission(body: MissionCreate, missions: MissionsDep) -> MissionPublic:
-    """Queue a mission; it starts at once when none is active."""
+@router.post(
+    "",
+    response_model=MissionPublic,
+    status_code=201,
+    dependencies=CONTROL,
+    responses={**CONTROL_RESPONSES, **TOO_MANY},
+)
+def create_mission(
+    body: MissionCreate, missions: MissionsDep, settings: SettingsDep
+) -> MissionPublic:
+    """Queue a mission; it starts at once when none is active. 413 beyond `max_waypoints`,
+    422 when `max_pending_missions` wait already."""
+    if len(body.waypoints) > settings.max_waypoints:
+        raise HTTPException(
+            413, f"{len(body.waypoints)} waypoints: at most {settings.max_waypoints}"
+        )
+    pending = sum(1 for m in missions.runner.all() if m.state == "pending")
+    if pending >= settings.max_pending_missions:
+        raise unprocessable(
+            f"{pending} missions wait already (max_pending_missions); cancel some first"
+        )
     waypoints = [Pose2D(w.x, w.y, math.nan if w.theta is None else w.theta) for w in body.waypoints]
     try:
         mission = missions.create(body.kind, waypoints, return_home=body.return_home)
     except CommandError as exc:
-        raise HTTPException(422, str(exc)) from None
+        raise unprocessable(str(exc)) from None
     return _public(mission)
 
 
@@ -36,7 +62,7 @@ def list_missions(missions: MissionsDep) -> list[MissionPublic]:
     return [_public(m) for m in missions.runner.all()]
 
 
-@router.get("/{mission_id}", response_model=MissionPublic)
+@router.get("/{mission_id}", response_model=MissionPublic, responses=NOT_FOUND)
 def get_mission(mission_id: str, missions: MissionsDep) -> MissionPublic:
     try:
         return _public(missions.runner.get(mission_id))
@@ -44,7 +70,12 @@ def get_mission(mission_id: str, missions: MissionsDep) -> MissionPublic:
         raise HTTPException(404, f"no mission {mission_id!r}") from None
 
 
-@router.delete("/{mission_id}", response_model=MissionPublic)
+@router.delete(
+    "/{mission_id}",
+    response_model=MissionPublic,
+    dependencies=CONTROL,
+    responses={**CONTROL_RESPONSES, **NOT_FOUND},
+)
 def cancel_mission(mission_id: str, missions: MissionsDep) -> MissionPublic:
     try:
         return _public(missions.cancel(mission_id))

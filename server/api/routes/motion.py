@@ -7,11 +7,18 @@ from fastapi import APIRouter
 from botlab.jsonable import to_jsonable
 from server.api.deps import CommandsDep, StateDep
 from server.api.models import MotionCreate, MotionPublic
+from server.security import CONTROL, CONTROL_RESPONSES
 
 router = APIRouter(prefix="/motion", tags=["drive"])
 
 
-@router.post("", response_model=MotionPublic, status_code=202)
+@router.post(
+    "",
+    response_model=MotionPublic,
+    status_code=202,
+    dependencies=CONTROL,
+    responses=CONTROL_RESPONSES,
+)
 def post_motion(body: MotionCreate, commands: CommandsDep, state: StateDep) -> MotionPublic:
     motion_id = commands.motion(
         forward_m=body.forward_m,

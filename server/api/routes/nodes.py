@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 from fastapi import APIRouter, HTTPException
 
 from server.api.deps import SupervisorDep
 from server.api.models import NodeDetail, NodePublic
+from server.security import CONTROL, CONTROL_RESPONSES, ERROR_BODY
 from server.supervisor import Node, Supervisor
+
+NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {"description": "no such node", **ERROR_BODY}}
 
 router = APIRouter(prefix="/nodes", tags=["nodes"])
 
@@ -30,12 +33,17 @@ def list_nodes(supervisor: SupervisorDep) -> list[NodePublic]:
     return [NodePublic(**vars(n)) for n in supervisor.public()]
 
 
-@router.get("/{name}", response_model=NodeDetail)
+@router.get("/{name}", response_model=NodeDetail, responses=NOT_FOUND)
 def get_node(name: str, supervisor: SupervisorDep, lines: int = 200) -> NodeDetail:
     return _detail(_node(supervisor, name), max(0, lines))
 
 
-@router.post("/{name}/{action}", response_model=NodeDetail)
+@router.post(
+    "/{name}/{action}",
+    response_model=NodeDetail,
+    dependencies=CONTROL,
+    responses={**CONTROL_RESPONSES, **NOT_FOUND},
+)
 async def node_action(
     name: str, action: Literal["start", "stop", "restart"], supervisor: SupervisorDep
 ) -> NodeDetail:

@@ -8,6 +8,7 @@ from botlab.jsonable import to_jsonable
 from botlab.messages import PidGains, WheelGains
 from server.api.deps import CommandsDep, StateDep
 from server.api.models import PidCreate, PidPublic, WheelGainsModel
+from server.security import CONTROL, CONTROL_RESPONSES
 
 router = APIRouter(prefix="/pid", tags=["pid"])
 
@@ -25,7 +26,9 @@ def get_pid(state: StateDep) -> PidPublic:
     )
 
 
-@router.post("", response_model=PidPublic, status_code=202)
+@router.post(
+    "", response_model=PidPublic, status_code=202, dependencies=CONTROL, responses=CONTROL_RESPONSES
+)
 def post_pid(body: PidCreate, commands: CommandsDep) -> PidPublic:
     """Send new gains on PID_GAINS_SET; the bot answers on PID_GAINS (then `GET` shows them)."""
     commands.set_pid(

@@ -2,20 +2,24 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, HTTPException
+from fastapi import APIRouter
 
 from server.api.deps import CommandsDep
 from server.api.models import Accepted, VelocityCreate
 from server.commands import CommandError
+from server.guards import unprocessable
+from server.security import CONTROL, CONTROL_RESPONSES
 
 router = APIRouter(prefix="/velocity", tags=["drive"])
 
 
-@router.post("", response_model=Accepted, status_code=202)
+@router.post(
+    "", response_model=Accepted, status_code=202, dependencies=CONTROL, responses=CONTROL_RESPONSES
+)
 def post_velocity(body: VelocityCreate, commands: CommandsDep) -> Accepted:
     """422 beyond the server's teleop limits (`max_vx_m_s`, `max_wz_rad_s`)."""
     try:
         commands.velocity(body.vx, body.wz)
     except CommandError as exc:
-        raise HTTPException(422, str(exc)) from None
+        raise unprocessable(str(exc)) from None
     return Accepted(detail=f"vx={body.vx} m/s wz={body.wz} rad/s")

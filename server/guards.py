@@ -1,0 +1,132 @@
+"""Bad input at the HTTP edge: bodies too large, 422s that always encode, numbers LCM can carry.
+
+- `BodyLimitMiddleware` answers 413 to a body larger than `Settings.max_body_bytes` (by its
+  Content-Length, or while it streams in), before any route parses it.
+- `validation_error_handler` answers FastAPI's `RequestValidationError` with the body the
+  OpenAPI declares (`HTTPValidationError`), with the rejected values made JSON-safe: NaN,
+  Infinity and 1e999 (which JSON parsing turns into infinity) are echoed as strings. FastAPI's
+  own handler fails to encode them and answers 500.
+- `unprocessable(reason)` is the same 422 shape for a refusal a route decides (a goal outside
+  the map, a full mission queue), so every 422 matches the schema.
+- `Wire32`: a float that must fit an LCM `float` (float32): finite and within ±3.4e38.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Awaitable, Callable, MutableMapping
+from typing import Annotated, Any
+
+from fastapi import HTTPException, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from pydantic import Field
+
+FLOAT32_MAX = 3.4028234663852886e38
+"""Largest finite float32: an LCM `float` field cannot carry more (struct.pack raises)."""
+
+Wire32 = Annotated[float, Field(allow_inf_nan=False, ge=-FLOAT32_MAX, le=FLOAT32_MAX)]
+"""A finite float that fits a float32 LCM field."""
+
+Scope = MutableMapping[str, Any]
+Message = MutableMapping[str, Any]
+Receive = Callable[[], Awaitable[Message]]
+Send = Callable[[Message], Awaitable[None]]
+ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
+
+
+def json_safe(value: Any) -> Any:
+    """`value` with every non-finite float as a string and anything else JSON cannot hold as
+    its `repr` (what a validation error echoes)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else repr(value)
+    if isinstance(value, (str, int, bool)) or value is None:
+        return value
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    return repr(value)
+
+
+def error_items(errors: Any) -> list[dict[str, Any]]:
+    """Pydantic's error list as the OpenAPI's `ValidationError` items (loc, msg, type, input)."""
+    items = []
+    for error in errors:
+        item: dict[str, Any] = {
+            "loc": [p if isinstance(p, (str, int)) else str(p) for p in error.get("loc", ())],
+            "msg": str(error.get("msg", "")),
+            "type": str(error.get("type", "value_error")),
+        }
+        if "input" in error:
+            item["input"] = json_safe(error["input"])
+        items.append(item)
+    return items
+
+
+async def validation_error_handler(_request: Request, exc: Exception) -> JSONResponse:
+    """422 `{"detail": [...]}` for a body, path or query that does not validate."""
+    assert isinstance(exc, RequestValidationError)
+    return JSONResponse(status_code=422, content={"detail": error_items(exc.errors())})
+
+
+def unprocessable(reason: str, *loc: str | int) -> HTTPException:
+    """A 422 with the validation error's shape: `{"detail": [{"loc", "msg", "type"}]}`."""
+    detail = [{"loc": list(loc) or ["body"], "msg": reason, "type": "value_error"}]
+    return HTTPException(422, detail)
+
+
+class BodyLimitMiddleware:
+    """413 for a request body above `max_bytes` (declared or streamed)."""
+
+    def __init__(self, app: ASGIApp, max_bytes: int) -> None:
+        self.app = app
+        self.max_bytes = max_bytes
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        declared = dict(scope["headers"]).get(b"content-length")
+        try:
+            too_big = declared is not None and int(declared) > self.max_bytes
+        except ValueError:
+            too_big = False
+        if too_big:
+            await _too_large(send, self.max_bytes)
+            return
+        seen = 0
+        started = False
+
+        async def limited_receive() -> Message:
+            nonlocal seen
+            message = await receive()
+            if message["type"] == "http.request":
+                seen += len(message.get("body", b""))
+                if seen > self.max_bytes:
+                    raise _BodyTooLargeError
+            return message
+
+        async def tracking_send(message: Message) -> None:
+            nonlocal started
+            if message["type"] == "http.response.start":
+                started = True
+            await send(message)
+
+        try:
+            await self.app(scope, limited_receive, tracking_send)
+        except _BodyTooLargeError:
+            if not started:
+                await _too_large(send, self.max_bytes)
+
+
+class _BodyTooLargeError(Exception):
+    """A streamed body passed the limit."""
+
+
+async def _too_large(send: Send, max_bytes: int) -> None:
+    body = json.dumps({"detail": f"request body larger than {max_bytes} bytes"}).encode()
+    headers = [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]
+    await send({"type": "http.response.start", "status": 413, "headers": headers})
+    await send({"type": "http.response.body", "body": body})

@@ -1,0 +1,243 @@
+"""Access control as an attacker tries it: foreign Host, foreign Origin, forms, no token.
+
+Each attack of issue 10 is a test here: a page on another site must neither drive the robot
+(REST or websocket) nor read its map; a DNS-rebound Host is refused; a form cannot POST control
+routes even with the cookie; without the token nothing moves, with it everything does.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+import pytest
+from fastapi.testclient import TestClient
+from server_helpers import TEST_TOKEN, Recorder, anonymous_client, wait_for
+from starlette.testclient import WebSocketDenialResponse
+
+from botlab.codec import channel_codec
+from server.app import create_app, dashboard_url, with_token
+from server.config import Settings
+from server.security import AccessPolicy, cookie_name, judge
+
+EVIL = "http://evil.example"
+CONTROL_POSTS = [
+    ("/api/goal", {"x": 0.5, "y": 0.5}),
+    ("/api/velocity", {"vx": 0.2, "wz": 0.0}),
+    ("/api/motion", {"forward_m": 0.5}),
+    ("/api/pose", {"x": 0.0, "y": 0.0, "theta": 0.0}),
+    ("/api/missions", {"waypoints": [{"x": 0.5, "y": 0.5}]}),
+    ("/api/calibration", {"c_left": 1.0}),
+    (
+        "/api/pid",
+        {
+            side: dict.fromkeys(("kp", "ki", "kd", "trim", "integral_limit"), 0.1)
+            for side in ("left", "right")
+        },
+    ),
+]
+
+
+COMMAND_CHANNELS = (
+    "MBOT_VEL_CMD",
+    "PATH_REQUEST",
+    "MOTION_CMD",
+    "MBOT_ODOMETRY_RESET",
+    "MBOT_SYSTEM_RESET",
+    "PID_GAINS_SET",
+    "ODOMETRY_CONFIG",
+)
+
+
+@pytest.fixture
+def commands(recorder: Recorder) -> Recorder:
+    """The recorder, listening to every channel the server commands the bot on."""
+    for channel in COMMAND_CHANNELS:
+        recorder.listen(channel, channel_codec(channel))
+    time.sleep(0.2)  # the subscriptions are in place before the test publishes
+    return recorder
+
+
+def nothing_on(recorder: Recorder, *channels: str, wait_s: float = 0.5) -> bool:
+    time.sleep(wait_s)  # what was published has arrived by now (loopback, ttl=0)
+    return all(not recorder.got[c] for c in channels)
+
+
+def test_a_foreign_host_is_refused_everywhere(client: TestClient) -> None:
+    for path in ("/api/state", "/", "/docs", "/openapi.json"):
+        response = client.get(path, headers={"Host": "evil.example:8000"})
+        assert response.status_code == 403, path
+        assert "Host" in response.json()["detail"]
+    host = {"Host": "evil.example:8000"}
+    with (
+        pytest.raises(WebSocketDenialResponse) as denied,
+        client.websocket_connect("/ws", headers=host),
+    ):
+        pass
+    assert denied.value.status_code == 403
+    assert client.get("/api/state", headers={"Host": "localhost:8000"}).status_code == 200
+
+
+def test_a_foreign_origin_neither_drives_nor_reads(client: TestClient, commands: Recorder) -> None:
+    origin = {"Origin": EVIL}
+    with (
+        pytest.raises(WebSocketDenialResponse) as denied,
+        client.websocket_connect("/ws", headers=origin),
+    ):
+        pass
+    assert denied.value.status_code == 403
+    for path, body in CONTROL_POSTS:
+        assert client.post(path, json=body, headers={"Origin": EVIL}).status_code == 403, path
+    assert client.get("/api/map", headers={"Origin": EVIL}).status_code == 403
+    assert client.post("/api/nodes/slam/restart", headers={"Origin": EVIL}).status_code == 403
+    assert nothing_on(commands, "MBOT_VEL_CMD", "PATH_REQUEST", "MOTION_CMD", "MBOT_ODOMETRY_RESET")
+    # the server's own origin is fine
+    own = client.get("/api/state", headers={"Origin": "http://127.0.0.1:8000"})
+    assert own.status_code == 200
+
+
+def test_without_the_token_reads_work_and_nothing_moves(
+    settings: Settings, commands: Recorder
+) -> None:
+    with anonymous_client(create_app(settings)) as anon:
+        assert anon.get("/api/state").status_code == 200
+        assert anon.get("/api/missions").status_code == 200
+        for path, body in CONTROL_POSTS:
+            refused = anon.post(path, json=body)
+            assert refused.status_code == 401, path
+            assert refused.headers["www-authenticate"] == "Bearer"
+        assert anon.delete("/api/goal").status_code == 401
+        wrong = anon.post("/api/velocity", json={"vx": 0.1}, headers={"Authorization": "Bearer x"})
+        assert wrong.status_code == 401 and wrong.json()["detail"] == "wrong token"
+        assert nothing_on(commands, "MBOT_VEL_CMD", "PATH_REQUEST", "MOTION_CMD")
+        # STOP stays open (it can only stop the robot)
+        assert anon.post("/api/stop", json={}).status_code == 200
+        assert all(v.vx == 0.0 for v in commands.wait("MBOT_VEL_CMD"))
+
+
+def test_the_websocket_streams_to_anyone_local_but_takes_control_only_with_the_token(
+    settings: Settings, commands: Recorder
+) -> None:
+    with anonymous_client(create_app(settings)) as anon:
+        with anon.websocket_connect("/ws") as ws:
+            assert ws.receive_json()["type"] == "hello"
+            ws.send_text(json.dumps({"type": "velocity", "vx": 0.2}))
+            ws.send_text(json.dumps({"type": "set_pose", "x": 1.0, "y": 1.0, "theta": 0.0}))
+            errors = [f for f in (ws.receive_json() for _ in range(40)) if f["type"] == "error"][:2]
+            assert len(errors) == 2 and all("not authorized" in e["message"] for e in errors)
+            ws.send_text(json.dumps({"type": "ping", "id": 7}))
+            wait_for(lambda: ws.receive_json()["type"] == "pong")
+        assert nothing_on(commands, "MBOT_VEL_CMD", "MBOT_ODOMETRY_RESET")
+        with anon.websocket_connect(f"/ws?token={TEST_TOKEN}") as ws:
+            ws.send_text(json.dumps({"type": "velocity", "vx": 0.2}))
+            (vel,) = commands.wait("MBOT_VEL_CMD")
+            assert vel.vx == pytest.approx(0.2)
+
+
+def test_a_form_cannot_post_control_routes_even_with_the_cookie(
+    settings: Settings, commands: Recorder
+) -> None:
+    with anonymous_client(create_app(settings)) as browser:
+        browser.cookies.set(cookie_name(settings.port), TEST_TOKEN)
+        form = {"content-type": "application/x-www-form-urlencoded"}
+        for path in ("/api/nodes/slam/restart", "/api/nodes/bot/stop", "/api/stop", "/api/goal"):
+            refused = browser.post(path, content=b"x=1", headers=form)
+            assert refused.status_code == 415, path
+        plain = browser.post(
+            "/api/velocity", content=b'{"vx": 0.2}', headers={"content-type": "text/plain"}
+        )
+        assert plain.status_code == 415
+        assert nothing_on(commands, "MBOT_VEL_CMD", "PATH_REQUEST")
+        # the dashboard's own fetch (JSON, the cookie) works
+        assert browser.post("/api/velocity", json={"vx": 0.2}).status_code == 202
+        assert (
+            browser.post("/api/nodes/nope/restart", headers={"x-botlab-request": "1"}).status_code
+            == 404
+        )
+
+
+def test_the_printed_url_sets_the_cookie_and_drops_the_token_from_the_address(
+    settings: Settings,
+) -> None:
+    assert dashboard_url(settings) == f"http://127.0.0.1:8000/?token={TEST_TOKEN}"
+    with anonymous_client(create_app(settings), follow_redirects=False) as browser:
+        first = browser.get(f"/?token={TEST_TOKEN}&panel=map")
+        assert first.status_code == 302 and first.headers["location"] == "/?panel=map"
+        cookie = first.headers["set-cookie"]
+        assert cookie.startswith(f"{cookie_name(8000)}={TEST_TOKEN};")
+        assert "HttpOnly" in cookie and "SameSite=Strict" in cookie
+        assert browser.get("/?token=wrong").status_code == 401
+
+
+def test_off_loopback_reads_need_the_token_too() -> None:
+    policy = AccessPolicy.build(
+        token="s3cret-token", bind_host="0.0.0.0", port=8000, allowed_hosts=["mbot.local"]
+    )
+    headers = {"host": "mbot.local:8000"}
+    refused = judge(
+        policy, kind="http", method="GET", path="/api/state", headers=headers, query_string=""
+    )
+    assert refused.status == 401
+    allowed = judge(
+        policy,
+        kind="http",
+        method="GET",
+        path="/api/state",
+        headers={**headers, "authorization": "Bearer s3cret-token"},
+        query_string="",
+    )
+    assert allowed.status == 0 and allowed.authorized
+    ws = judge(
+        policy,
+        kind="websocket",
+        method="GET",
+        path="/ws",
+        headers=headers,
+        query_string="token=s3cret-token",
+    )
+    assert ws.status == 0 and ws.authorized
+    other = judge(
+        policy,
+        kind="http",
+        method="GET",
+        path="/",
+        headers={"host": "evil.example"},
+        query_string="token=s3cret-token",
+    )
+    assert other.status == 403
+
+
+def test_botlab_token_fixes_the_token_and_auth_off_needs_loopback(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setenv("BOTLAB_TOKEN", "fixed-token-123")
+    assert with_token(Settings()).token == "fixed-token-123"
+    monkeypatch.delenv("BOTLAB_TOKEN")
+    first, second = with_token(Settings()).token, with_token(Settings()).token
+    assert first and second and first != second and len(first) >= 32
+    assert with_token(Settings(auth=False)).token is None
+
+
+def test_with_auth_off_control_needs_no_token_but_forms_stay_refused(
+    settings: Settings, commands: Recorder
+) -> None:
+    open_settings = settings.model_copy(update={"auth": False, "token": None})
+    with anonymous_client(create_app(open_settings)) as anon:
+        assert anon.post("/api/velocity", json={"vx": 0.1}).status_code == 202
+        form = {"content-type": "application/x-www-form-urlencoded"}
+        assert anon.post("/api/stop", content=b"", headers=form).status_code == 415
+        assert anon.get("/api/state", headers={"Origin": EVIL}).status_code == 403
+        commands.wait("MBOT_VEL_CMD")
+
+
+def test_the_openapi_declares_the_token(client: TestClient) -> None:
+    spec = client.get("/openapi.json").json()
+    assert spec["components"]["securitySchemes"]["token"] == {
+        "type": "http",
+        "scheme": "bearer",
+        "description": spec["components"]["securitySchemes"]["token"]["description"],
+    }
+    post_goal = spec["paths"]["/api/goal"]["post"]
+    assert post_goal["security"] == [{"token": []}]
+    assert {"401", "403", "415", "422"} <= set(post_goal["responses"])
+    assert "security" not in spec["paths"]["/api/stop"]["post"]
