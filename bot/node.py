@@ -91,9 +91,14 @@ class SimNodeConfig:
     sim: SimConfig = field(default_factory=SimConfig)
 
 
+COMMAND_LIMIT = 1e6
+"""No command value (m, m/s, rad, rad/s, duty, gain) of any robot is this large: beyond it a
+value is refused, before it reaches the physics and comes back as an unpackable float32."""
+
+
 def _finite(*values: float) -> None:
-    if not all(math.isfinite(v) for v in values):
-        raise ValueError(f"non-finite value in command: {values}")
+    if not all(math.isfinite(v) and abs(v) <= COMMAND_LIMIT for v in values):
+        raise ValueError(f"non-finite or absurd value in command: {values}")
 
 
 def motor_velocities(tel: WheelTelemetry, wheel_radius_m: float) -> MotorVelocities:

@@ -26,6 +26,11 @@ from dataclasses import dataclass, replace
 from botlab.messages import EncoderReading, OdometryStatus
 from botlab.types import Pose2D, wrap_angle
 
+MIN_FACTOR = 0.5
+"""Smallest wheel calibration factor accepted (UMBmark factors are within a few per cent of 1)."""
+MAX_FACTOR = 2.0
+"""Largest wheel calibration factor accepted."""
+
 
 @dataclass(frozen=True)
 class OdometryConfig:
@@ -56,6 +61,25 @@ class OdometryConfig:
     gyro_threshold_rad: float = 0.01
     still_time_s: float = 0.3
     bias_window_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        """Refuse settings no robot has (ValueError): a calibration factor of 3e38 would
+        overflow the pose on the next motion."""
+        limits = {
+            "wheel_diameter_m": (1e-3, 1.0),
+            "c_left": (MIN_FACTOR, MAX_FACTOR),
+            "c_right": (MIN_FACTOR, MAX_FACTOR),
+            "track_m": (0.01, 2.0),
+            "gyro_threshold_rad": (0.0, 1.0),
+            "still_time_s": (0.0, 60.0),
+            "bias_window_s": (1e-3, 3600.0),
+        }
+        for name, (low, high) in limits.items():
+            value = getattr(self, name)
+            if not (math.isfinite(value) and low <= value <= high):
+                raise ValueError(f"odometry {name} = {value!r} is outside [{low}, {high}]")
+        if self.ticks_per_wheel_rev < 1:
+            raise ValueError(f"ticks_per_wheel_rev = {self.ticks_per_wheel_rev} must be >= 1")
 
     @property
     def metres_per_tick(self) -> float:
@@ -106,7 +130,8 @@ class Odometry:
         self._theta = pose.theta
 
     def configure(self, **changes: float | bool) -> None:
-        """Change settings (`OdometryConfig` field names), e.g. `configure(c_left=1.01)`."""
+        """Change settings (`OdometryConfig` field names), e.g. `configure(c_left=1.01)`;
+        ValueError (and nothing changed) for a value out of range."""
         self.config = replace(self.config, **changes)  # type: ignore[arg-type]
 
     def update(self, enc: EncoderReading, gyro_z_rad_s: float) -> OdometryStep:

@@ -56,11 +56,19 @@ class Limits:
     max_wz_rad_s: float = 6.0
 
 
+FLOAT32_MAX = 3.4028234663852886e38
+"""LCM `float` fields are float32: a larger value cannot be encoded (struct raises)."""
+
+
 def check_finite(**values: float | None) -> None:
-    """CommandError naming the values that are not finite numbers (None is allowed)."""
-    bad = [k for k, v in values.items() if v is not None and not math.isfinite(v)]
+    """CommandError naming the values that are not finite float32 numbers (None is allowed)."""
+    bad = [
+        k
+        for k, v in values.items()
+        if v is not None and not (math.isfinite(v) and abs(v) <= FLOAT32_MAX)
+    ]
     if bad:
-        raise CommandError(f"{', '.join(bad)} must be finite numbers")
+        raise CommandError(f"{', '.join(bad)} must be finite numbers within float32 range")
 
 
 class Commands:

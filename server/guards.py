@@ -23,8 +23,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import Field
 
-FLOAT32_MAX = 3.4028234663852886e38
-"""Largest finite float32: an LCM `float` field cannot carry more (struct.pack raises)."""
+from server.commands import FLOAT32_MAX
 
 Wire32 = Annotated[float, Field(allow_inf_nan=False, ge=-FLOAT32_MAX, le=FLOAT32_MAX)]
 """A finite float that fits a float32 LCM field."""

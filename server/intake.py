@@ -19,6 +19,7 @@ from botlab.bus import Bus
 from botlab.codec import Codec
 from botlab.messages import PlannerRequest
 from botlab.types import OccupancyGrid, Pose2D
+from server.alerts import AlertLevel
 from server.mission_control import MissionControl
 from server.overlay import CSpaceParams, CSpaceWorker
 from server.protocol import PoseSource
@@ -73,7 +74,7 @@ class Intake:
     ) -> None:
         self.bus, self.state, self.missions = bus, state, missions
         self.cspace_params = cspace
-        self.cspace_worker = CSpaceWorker(cspace, state.set_cspace)
+        self.cspace_worker = CSpaceWorker(cspace, state.set_cspace, self._cspace_failed)
 
     def start(self) -> None:
         """Subscribe every channel and start the C-space worker (the bus thread is the app's)."""
@@ -104,6 +105,9 @@ class Intake:
 
     def stop(self) -> None:
         self.cspace_worker.stop()
+
+    def _cspace_failed(self, message: str) -> None:
+        self.state.raise_alert("server:cspace", AlertLevel.ERROR, "server", message)
 
     def _pose_handler(self, channel: str, source: PoseSource) -> Callable[[Pose2D], None]:
         def handle(pose: Pose2D) -> None:

@@ -123,9 +123,11 @@ class CSpaceWorker:
         self,
         params: CSpaceParams,
         done: Callable[[npt.NDArray[np.uint8], OccupancyGrid], object],
+        on_error: Callable[[str], object] | None = None,
     ) -> None:
         self.overlay = CSpaceOverlay(params)
         self._done = done
+        self._on_error = on_error
         self._pending: OccupancyGrid | None = None
         self._lock = threading.Lock()
         self._wake = threading.Event()
@@ -158,5 +160,7 @@ class CSpaceWorker:
             if grid is not None and not self._stop.is_set():
                 try:
                     self._done(self.overlay.update(grid), grid)
-                except Exception:
+                except Exception as exc:  # one bad grid must not end the worker
                     log.exception("C-space overlay failed")
+                    if self._on_error is not None:
+                        self._on_error(f"C-space overlay failed: {exc!r}")

@@ -188,7 +188,21 @@ class Supervisor:
         await asyncio.gather(*(self.stop(name) for name in self.nodes))
 
     async def _keep(self, node: Node) -> None:
-        """Run the node's process, and again after each crash while it is wanted."""
+        """Run the node's process, and again after each crash while it is wanted; a failure of
+        the supervision itself is logged, shown as a crash and retried after the backoff."""
+        while node.wanted:
+            try:
+                await self._keep_once(node)
+                return
+            except asyncio.CancelledError:
+                raise
+            except Exception as exc:
+                log.exception("supervising node %s failed", node.name)
+                node.log.append(f"[supervisor] supervision failed: {exc!r}")
+                self._changed(node, "crashed")
+                await asyncio.sleep(max(node.backoff_s, self.policy.backoff_initial_s))
+
+    async def _keep_once(self, node: Node) -> None:
         first = True
         while node.wanted:
             if not first:

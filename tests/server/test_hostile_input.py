@@ -1,0 +1,199 @@
+"""Bad input never breaks the server: issue 10's hostile numbers, oversized requests, a deep
+websocket message, a failing background step, a taken port. Each is a regression test."""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+import pytest
+from fastapi.testclient import TestClient
+from server_helpers import wait_for
+
+from botlab.codec import channel_codec
+from server.config import Settings
+
+HOSTILE = ["NaN", "Infinity", "-Infinity", "1e999", "1e39", "-1e39"]
+"""Raw JSON numbers: Python's JSON parser reads the first five as nan / inf; 1e39 is finite
+but beyond float32, so LCM cannot encode it."""
+
+
+def raw_post(client: TestClient, path: str, text: str) -> Any:
+    return client.post(path, content=text.encode(), headers={"content-type": "application/json"})
+
+
+def check_422(client: TestClient, response: Any) -> dict[str, Any]:
+    """A 422 whose body is the OpenAPI's HTTPValidationError."""
+    assert response.status_code == 422, response.text
+    spec = client.get("/openapi.json").json()
+    schema = {
+        **spec["components"]["schemas"]["HTTPValidationError"],
+        "components": spec["components"],
+    }
+    resolver_schema = json.loads(json.dumps(schema).replace("#/components/", "#/components/"))
+    jsonschema.validate(response.json(), resolver_schema)
+    body: dict[str, Any] = response.json()
+    assert body["detail"] and all(item["msg"] for item in body["detail"])
+    return body
+
+
+@pytest.mark.parametrize("number", HOSTILE)
+def test_hostile_numbers_are_422_with_a_reason_never_500(client: TestClient, number: str) -> None:
+    bodies = {
+        "/api/goal": f'{{"x": {number}, "y": 0.0}}',
+        "/api/pose": f'{{"x": 0.0, "y": 0.0, "theta": {number}}}',
+        "/api/velocity": f'{{"vx": {number}}}',
+        "/api/missions": f'{{"waypoints": [{{"x": 0.5, "y": 0.5, "theta": {number}}}]}}',
+        "/api/motion": f'{{"turn_rad": {number}}}',
+        "/api/calibration": f'{{"c_left": {number}}}',
+    }
+    for path, text in bodies.items():
+        body = check_422(client, raw_post(client, path, text))
+        where = [".".join(map(str, item["loc"])) for item in body["detail"]]
+        assert any(w.startswith("body") for w in where), (path, where)
+
+
+def test_a_float32_overflow_waypoint_never_reaches_the_ticker(client: TestClient) -> None:
+    refused = raw_post(client, "/api/missions", '{"waypoints": [{"x": 1e39, "y": 0.0}]}')
+    check_422(client, refused)
+    assert client.get("/api/missions").json() == []
+    with client.websocket_connect("/ws") as ws:  # the tickers still send
+        kinds = {ws.receive_json()["type"] for _ in range(15)}
+        assert "status" in kinds
+
+
+def test_mission_and_waypoint_caps(settings: Settings, lcm_url: str) -> None:
+    from server.app import create_app
+
+    capped = settings.model_copy(update={"max_pending_missions": 3, "max_waypoints": 4})
+    from server_helpers import authorized_client
+
+    with authorized_client(create_app(capped)) as client:
+        five = [{"x": 0.1 * i, "y": 0.0} for i in range(5)]
+        too_many = client.post("/api/missions", json={"waypoints": five})
+        assert too_many.status_code == 413 and "at most 4" in too_many.json()["detail"]
+        one = {"waypoints": five[:1]}
+        created = [client.post("/api/missions", json=one).status_code for _ in range(4)]
+        assert created == [201] * 4  # one active, three pending
+        full = client.post("/api/missions", json=one)
+        check_422(client, full)
+        assert "missions wait already" in full.json()["detail"][0]["msg"]
+        big = client.post(
+            "/api/goal",
+            content=b"[" + b" " * 2_000_000 + b"]",
+            headers={"content-type": "application/json"},
+        )
+        assert big.status_code == 413
+
+
+def test_a_100000_deep_json_on_the_websocket_gets_an_error_frame(client: TestClient) -> None:
+    with client.websocket_connect("/ws") as ws:
+        ws.send_text("[" * 100_000 + "]" * 100_000)
+        ws.send_text("[" * 30_000 + "]" * 30_000)  # under the size cap: the parser's depth
+        errors = wait_for(
+            lambda: [m for m in (ws.receive_json() for _ in range(30)) if m["type"] == "error"]
+        )
+        more = (
+            []
+            if len(errors) >= 2
+            else [m for m in (ws.receive_json() for _ in range(30)) if m["type"] == "error"]
+        )
+        messages = [e["message"] for e in errors + more]
+        assert any("at most" in m for m in messages) and any("deeply" in m for m in messages)
+        ws.send_text(json.dumps({"type": "ping", "id": 1}))
+        wait_for(lambda: ws.receive_json()["type"] == "pong")  # the socket lives
+
+
+def test_a_failing_background_step_is_an_alert_and_the_ticker_goes_on(
+    client: TestClient, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    runtime = client.app.state.runtime  # type: ignore[attr-defined]
+    calls = {"n": 0}
+    original = runtime.hub.broadcast
+
+    def flaky(frame: Any, key: str | None = None) -> None:
+        if key == "status":
+            calls["n"] += 1
+            if calls["n"] == 1:
+                raise RuntimeError("injected failure")
+        original(frame, key)
+
+    monkeypatch.setattr(runtime.hub, "broadcast", flaky)
+    runtime.state.update_status(replay=True)  # a status change: the ticker sends a frame
+    alerts = wait_for(
+        lambda: [
+            a for a in client.get("/api/state").json()["alerts"] if a["key"] == "server:status"
+        ]
+    )
+    assert alerts[0]["level"] == "error" and "injected failure" in alerts[0]["message"]
+    runtime.state.update_status(replay=False)
+    wait_for(lambda: calls["n"] >= 2)  # the ticker lived on: the next change went out
+
+    def broken_tick() -> None:
+        raise ValueError("mission tick injected")
+
+    monkeypatch.setattr(runtime.missions.runner, "tick", lambda _now: broken_tick())
+    wait_for(
+        lambda: any(
+            a["key"] == "server:missions" for a in client.get("/api/state").json()["alerts"]
+        ),
+        5.0,
+    )
+
+
+def test_a_bad_handler_on_the_bus_is_counted_and_alerted(
+    client: TestClient, publisher: Any
+) -> None:
+    publisher.publish_bytes("MBOT_ODOMETRY", b"\x00" * 7)
+    publisher.publish_bytes(
+        "SLAM_POSE",
+        channel_codec("SLAM_POSE").encode(
+            __import__("botlab.types", fromlist=["Pose2D"]).Pose2D(float("nan"), 0.0, 0.0, 1.0)
+        ),
+    )
+    state = wait_for(lambda: (s := client.get("/api/state").json())["dropped_total"] >= 2 and s)
+    assert state["dropped"]["MBOT_ODOMETRY"] == 1 and state["dropped"]["SLAM_POSE"] == 1
+    wait_for(
+        lambda: (
+            {"lcm:MBOT_ODOMETRY", "lcm:SLAM_POSE"}
+            <= {a["key"] for a in client.get("/api/state").json()["alerts"]}
+        )
+    )
+
+
+def test_serve_refuses_a_taken_port_before_starting_any_node(tmp_path: Path, lcm_url: str) -> None:
+    marker = tmp_path / "node-started"
+    node = {"name": "marker", "command": [sys.executable, "-c", f"open({str(marker)!r}, 'w')"]}
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        env = {**os.environ, "BOTLAB_NODES": json.dumps([node])}
+        run = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "botlab.cli",
+                "serve",
+                "--port",
+                str(port),
+                "--no-viser",
+                "--lcm-url",
+                lcm_url,
+                "--data-dir",
+                str(tmp_path / "data"),
+            ],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+    assert run.returncode == 2, run.stderr
+    assert f"port {port}" in run.stderr and "taken" in run.stderr
+    assert not marker.exists()
