@@ -39,6 +39,7 @@ SLAM_MAP = "SLAM_MAP"
 SLAM_STATUS = "SLAM_STATUS"
 SLAM_PARTICLES = "SLAM_PARTICLES"
 MBOT_SYSTEM_RESET = "MBOT_SYSTEM_RESET"
+SLAM_INITIAL_POSE = "SLAM_INITIAL_POSE"
 CONTROLLER_PATH = "CONTROLLER_PATH"
 PATH_REQUEST = "PATH_REQUEST"
 EXPLORATION_STATUS = "EXPLORATION_STATUS"
@@ -79,6 +80,7 @@ CHANNELS: tuple[Channel, ...] = (
     Channel(SLAM_MAP, "occupancy_grid_t", "1 Hz", "SLAM →"),
     Channel(SLAM_STATUS, "slam_status_t", "1 Hz", "SLAM →"),
     Channel(MBOT_SYSTEM_RESET, "mbot_slam_reset_t", "as sent", "→ SLAM"),
+    Channel(SLAM_INITIAL_POSE, "pose2D_t", "as sent", "→ SLAM (relocalize there, map kept)"),
     Channel(PATH_REQUEST, "planner_request_t", "as sent", "→ planner"),
     Channel(CONTROLLER_PATH, "path2D_t", "on replan", "planner → guidance"),
     Channel(PLANNER_STATUS, "planner_status_t", "per plan", "planner →"),

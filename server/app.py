@@ -15,6 +15,7 @@ import asyncio
 import contextlib
 import logging
 from collections.abc import AsyncIterator
+from pathlib import Path
 from typing import Any
 
 from fastapi import APIRouter, FastAPI
@@ -38,11 +39,13 @@ from server.api.routes import (
 )
 from server.broadcast import Broadcast
 from server.commands import Commands, Limits
-from server.config import Settings, get_settings
+from server.config import NodeSpec, Settings, get_settings
+from server.datadir import CHECKPOINT_NAME, DataDir
 from server.guards import BodyLimitMiddleware, validation_error_handler
 from server.hub import Hub
 from server.intake import Intake
 from server.mission_control import MissionControl
+from server.mission_store import MissionStore
 from server.missions import MissionRunner
 from server.overlay import CSpaceParams
 from server.runtime import Runtime
@@ -104,8 +107,37 @@ def dashboard_url(settings: Settings) -> str:
     return f"http://{shown}:{settings.port}/{query}"
 
 
+def pick_run(settings: Settings, data: DataDir) -> Path:
+    """This run's folder: the latest one with a SLAM checkpoint for `--resume`, else new."""
+    if settings.resume:
+        latest = data.latest_run()
+        if latest is not None:
+            log.info("resuming run %s", latest.name)
+            return latest
+        log.warning("--resume: no earlier run has a SLAM checkpoint; starting a new map")
+    return data.new_run()
+
+
+def node_specs(settings: Settings, data: DataDir, run_dir: Path) -> list[NodeSpec]:
+    """The supervised nodes; the SLAM node (when it runs the default command) gets its run's
+    checkpoint (`--checkpoint`), and with `start_map` localizes on that saved map."""
+    specs = []
+    for spec in settings.supervised_nodes():
+        if spec.name == "slam" and not spec.command:
+            extra = ["--checkpoint", str(run_dir / CHECKPOINT_NAME)]
+            extra += ["--checkpoint-period-s", str(settings.checkpoint_period_s)]
+            if settings.start_map:
+                extra += ["--mode", "localization_only"]
+                extra += ["--map", str(data.map_yaml(settings.start_map))]
+            spec = spec.model_copy(update={"args": [*spec.args, *extra]})
+        specs.append(spec)
+    return specs
+
+
 def build_runtime(settings: Settings) -> Runtime:
     """Every room of one app, each handed its dependencies; nothing started yet."""
+    data = DataDir(settings.data_dir)
+    run_dir = pick_run(settings, data)
     bus = Bus(settings.lcm_url)
     state = GroundState.from_settings(settings)
     hub = Hub(state, settings.ws_outbox_max_frames)
@@ -116,15 +148,18 @@ def build_runtime(settings: Settings) -> Runtime:
         settings.mission_goal_match_m,
         settings.mission_plan_retry_s,
     )
-    missions = MissionControl(runner, commands, state)
+    store = MissionStore(data.missions_db, run_dir.name)
+    missions = MissionControl(runner, commands, state, store=store)
     intake = Intake(bus, state, missions, CSpaceParams.from_settings(settings))
     supervisor = Supervisor(
-        settings.supervised_nodes(),
+        node_specs(settings, data, run_dir),
         settings.lcm_url,
         SupervisorPolicy.from_settings(settings),
         on_change=state.set_nodes,
     )
-    return Runtime(settings, bus, state, hub, broadcast, commands, missions, intake, supervisor)
+    runtime = Runtime(settings, bus, state, hub, broadcast, commands, missions, intake, supervisor)
+    runtime.data, runtime.run_dir = data, run_dir
+    return runtime
 
 
 def start_viz3d(runtime: Runtime, access: AccessPolicy | None = None) -> Any:
@@ -176,6 +211,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             runtime.broadcast.stop()
             for outbox in runtime.hub.clients:
                 runtime.hub.disconnect(outbox)
+            if runtime.missions.store is not None:
+                runtime.missions.store.close()
 
     app = FastAPI(
         title="BotLab Ground Station",

@@ -218,20 +218,29 @@ class Commands:
         stamped = dataclasses.replace(calibration, t=self.clock())
         self.bus.send(ch.ODOMETRY_CONFIG, codec.ODOMETRY_CALIBRATION, stamped)
 
-    def set_pose(self, x: float, y: float, theta: float, *, reset_slam: bool = True) -> None:
+    def set_pose(self, x: float, y: float, theta: float, *, relocate_slam: bool = True) -> None:
         """Set the pose estimate.
 
-        Odometry is moved there (MBOT_ODOMETRY_RESET). With `reset_slam`, SLAM is told to
-        start over from the odometry pose: MBOT_SYSTEM_RESET in its current mode (full SLAM
-        if unknown) with `retain_pose = False`; the trajectories are cleared.
+        Odometry is moved there (MBOT_ODOMETRY_RESET). With `relocate_slam`, SLAM is told the
+        robot is there (SLAM_INITIAL_POSE): it relocalizes on its current map, which is never
+        cleared; the trajectories are (the estimate jumps).
         """
         check_finite(x=x, y=y, theta=theta)
         now = self.clock()
-        self.bus.send(ch.MBOT_ODOMETRY_RESET, codec.POSE, Pose2D(x, y, theta, now))
-        if reset_slam:
-            slam = self.state.status.slam
-            mode = SlamMode.FULL_SLAM if slam is None else slam.mode
-            map_path = "" if slam is None else slam.map_path
-            reset = SlamReset(mode, map_path, retain_pose=False, t=now)
-            self.bus.send(ch.MBOT_SYSTEM_RESET, codec.SLAM_RESET, reset)
+        pose = Pose2D(x, y, theta, now)
+        self.bus.send(ch.MBOT_ODOMETRY_RESET, codec.POSE, pose)
+        if relocate_slam:
+            self.bus.send(ch.SLAM_INITIAL_POSE, codec.POSE, pose)
             self.state.clear_trajectories()
+
+    def new_map(self) -> None:
+        """SLAM starts a blank map in full SLAM mode, at its current pose (MBOT_SYSTEM_RESET);
+        the one thing that clears the map, asked for on purpose."""
+        reset = SlamReset(SlamMode.FULL_SLAM, "", retain_pose=True, t=self.clock())
+        self.bus.send(ch.MBOT_SYSTEM_RESET, codec.SLAM_RESET, reset)
+        self.state.clear_trajectories()
+
+    def localize_on(self, map_yaml: str) -> None:
+        """SLAM localizes on the saved map `map_yaml` (localization only: the map is fixed)."""
+        reset = SlamReset(SlamMode.LOCALIZATION_ONLY, map_yaml, retain_pose=True, t=self.clock())
+        self.bus.send(ch.MBOT_SYSTEM_RESET, codec.SLAM_RESET, reset)

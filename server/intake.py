@@ -130,6 +130,7 @@ class Intake:
             layer = self.state.set_map(grid)
         if previous is None or layer.version != previous.version:
             self.cspace_worker.submit(grid)
+            self.missions.on_map(grid)
 
     def _on_path_request(self, request: PlannerRequest) -> None:
         """A goal sent by anyone (this server, the explorer, another ground station)."""

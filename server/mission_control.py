@@ -14,11 +14,16 @@ import asyncio
 import logging
 import time
 from collections.abc import Callable
+from typing import Any
 
+import numpy as np
+
+from botlab.jsonable import to_jsonable
 from botlab.messages import ExplorationStatus, GuidanceStatus, PlannerStatus
-from botlab.types import Pose2D
+from botlab.types import OccupancyGrid, Pose2D
 from server.alerts import AlertLevel
 from server.commands import CommandError, Commands, GoalOutsideMapError
+from server.mission_store import MissionStore
 from server.missions import (
     PLANNED_CODES,
     PLANNER_FAILURES,
@@ -33,6 +38,11 @@ from server.state import GroundState
 log = logging.getLogger(__name__)
 
 TICK_PERIOD_S = 1.0
+MAP_LOSS_FRACTION = 0.5
+"""An exploration whose map falls below this share of the known cells it had is failed: SLAM
+lost its map (a restart without its checkpoint, a reset), and "complete" would be a lie."""
+HISTORY_KEPT = 100
+"""Missions of earlier server runs listed by `GET /api/missions`."""
 
 
 class MissionControl:
@@ -43,6 +53,8 @@ class MissionControl:
         commands: Publishes what it asks for.
         state: Where the latest mission is shown (the status board) and alerts raised.
         clock: Wall clock, s (mission times; a test steps its own).
+        store: Where missions are persisted (None: in memory only). Missions an earlier run
+            left unfinished are marked interrupted now, and new ids continue after its.
     """
 
     def __init__(
@@ -51,8 +63,20 @@ class MissionControl:
         commands: Commands,
         state: GroundState,
         clock: Callable[[], float] = time.time,
+        store: MissionStore | None = None,
     ) -> None:
         self.runner, self.commands, self.state, self.clock = runner, commands, state, clock
+        self.store = store
+        self.history: list[dict[str, Any]] = []
+        """Missions of earlier server runs (their public JSON), oldest first."""
+        self._saved: dict[str, str] = {}
+        self._known_peak = 0
+        if store is not None:
+            interrupted = store.interrupt_unfinished(self.clock())
+            if interrupted:
+                log.warning("missions interrupted by the last server stop: %s", interrupted)
+            self.history = store.earlier(HISTORY_KEPT)
+            runner.continue_ids(store.last_seq())
 
     # -- operator requests -------------------------------------------------------------------
 
@@ -93,6 +117,7 @@ class MissionControl:
             )
         except ValueError as exc:
             raise CommandError(str(exc)) from None
+        self._persist(mission)
         self._carry_out(commands)
         return mission
 
@@ -135,6 +160,22 @@ class MissionControl:
     def on_collisions(self, total: int) -> None:
         self.runner.on_collisions(total)
 
+    def on_map(self, grid: OccupancyGrid) -> None:
+        """SLAM_MAP: an exploration whose map lost most of its known cells is failed."""
+        known = int(np.count_nonzero(grid.cells))
+        active = self.runner.active()
+        if active is None or active.kind != "explore":
+            self._known_peak = 0
+            return
+        self._known_peak = max(self._known_peak, known)
+        if known < MAP_LOSS_FRACTION * self._known_peak:
+            reason = (
+                f"SLAM lost its map: known cells fell from {self._known_peak} to {known} "
+                "(a SLAM restart without its checkpoint, or a reset)"
+            )
+            self._known_peak = 0
+            self._carry_out(self.runner.abort(active.id, self.clock(), reason))
+
     # -- time --------------------------------------------------------------------------------
 
     def tick(self) -> None:
@@ -155,7 +196,13 @@ class MissionControl:
 
     def _carry_out(self, commands: list[Command]) -> None:
         self.commands.execute(commands)
-        for mission in self.runner.take_ended():
+        ended = self.runner.take_ended()
+        for mission in ended:
+            self._persist(mission)
+        active = self.runner.active()
+        if active is not None:
+            self._persist(self.runner.get(active.id))
+        for mission in ended:
             if mission.state == "failed":
                 what = "goal" if mission.kind == "goal" else f"mission {mission.id}"
                 self.state.raise_alert(
@@ -165,6 +212,29 @@ class MissionControl:
                     f"{what} failed: {mission.message}",
                 )
         self._show()
+
+    def _persist(self, mission: Mission) -> None:
+        """Save `mission` when it changed since it was last saved (a failure is an alert)."""
+        if self.store is None:
+            return
+        body: dict[str, Any] = to_jsonable(mission)
+        key = repr(sorted(body.items()))
+        if self._saved.get(mission.id) == key:
+            return
+        try:
+            self.store.save(body, self.clock())
+        except Exception as exc:  # a full disk must not stop the robot's missions
+            log.exception("saving mission %s failed", mission.id)
+            self.state.raise_alert(
+                "server:mission-store",
+                AlertLevel.ERROR,
+                "server",
+                f"missions are not being saved: {exc!r}",
+            )
+            return
+        self._saved[mission.id] = key
+        if len(self._saved) > 4 * self.runner.max_kept:
+            self._saved.clear()  # only a cache of what was written
 
     def _show(self) -> None:
         """The latest mission (manual goals not counted) on the status board."""

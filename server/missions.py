@@ -35,7 +35,9 @@ from botlab.messages import ExplorationStatus, GuidanceStatus, PlannerStatus
 from botlab.types import Pose2D
 
 MissionKind = Literal["goal", "waypoints", "explore"]
-MissionState = Literal["pending", "active", "succeeded", "failed", "cancelled"]
+MissionState = Literal["pending", "active", "succeeded", "failed", "cancelled", "interrupted"]
+"""`interrupted`: a server stopped (crashed) while it was pending or active (see
+`server.mission_store`); never set by the runner itself."""
 
 PLANNED_CODES = frozenset({PlanCode.PLANNED, PlanCode.GOAL_ADJUSTED})
 PLANNER_FAILURES = {PlanCode.NO_PATH: "no path", PlanCode.GOAL_OUTSIDE_MAP: "goal outside the map"}
@@ -262,6 +264,22 @@ class MissionRunner:
             if self._active is None:
                 return []
             return self.cancel(self._active, now)
+
+    def abort(self, mission_id: str, now: float, reason: str) -> list[Command]:
+        """Fail the active mission `mission_id` for `reason` (e.g. SLAM lost its map); no-op
+        for any other."""
+        with self._lock:
+            mission = self.missions.get(mission_id)
+            if mission is None or mission.state != "active":
+                return []
+            out = self._stop_commands(mission)
+            self._finish(mission, "failed", now, reason)
+            return out + self._start_next(now)
+
+    def continue_ids(self, after: int) -> None:
+        """Number new missions from `after` + 1 (ids stay unique across server runs)."""
+        with self._lock:
+            self._ids = itertools.count(after + 1)
 
     def get(self, mission_id: str) -> Mission:
         """A snapshot of one mission (KeyError if unknown)."""

@@ -514,8 +514,8 @@ class StopMessage:
 
 @dataclass(frozen=True)
 class SetPoseMessage:
-    """`set_pose`: the pose estimate: odometry reset there and SLAM restarted from it, as
-    `POST /api/pose` with `reset_slam: true`; the trajectories are cleared.
+    """`set_pose`: the pose estimate: odometry reset there and SLAM relocalized there on its
+    kept map, as `POST /api/pose` with `relocate_slam: true`; the trajectories are cleared.
 
     Attributes:
         type: "set_pose".

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from botlab.bus import Bus
 from server.broadcast import Broadcast
 from server.commands import Commands
 from server.config import Settings
+from server.datadir import DataDir
 from server.hub import Hub
 from server.intake import Intake
 from server.mission_control import MissionControl
@@ -31,6 +33,8 @@ class Runtime:
         intake: Bus -> state.
         supervisor: The worker nodes.
         viz3d: The 3D view, when it runs.
+        data: The data directory (maps, runs, missions).
+        run_dir: This run's folder (its SLAM checkpoint).
     """
 
     settings: Settings
@@ -43,3 +47,5 @@ class Runtime:
     intake: Intake
     supervisor: Supervisor
     viz3d: Any = None
+    data: DataDir | None = None
+    run_dir: Path | None = None

@@ -15,6 +15,7 @@ runs thousands.
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import struct
@@ -273,7 +274,14 @@ def test_fuzz_every_subscribed_channel(name: str, tmp_path: Path) -> None:
     )
     @given(burst=traffic(channels))
     def fuzz(burst: list[tuple[str, bytes]]) -> None:
-        target = TARGETS[name](tmp_path)
+        try:
+            run_burst(TARGETS[name](tmp_path), burst)
+        finally:
+            # each LCM handle holds file descriptors; LCM's select() crashes past 1024 of
+            # them, so the targets' cycles are collected now, not whenever the GC runs
+            gc.collect()
+
+    def run_burst(target: Target, burst: list[tuple[str, bytes]]) -> None:
         undecodable = dict.fromkeys(channels, 0)
         for channel, payload in burst:
             type_name = channel_type_name(channel)

@@ -38,9 +38,10 @@ class PoseCreate(Strict):
     x: Finite = Field(description="m")
     y: Finite = Field(description="m")
     theta: Finite = Field(description="rad, CCW")
-    reset_slam: bool = Field(
+    relocate_slam: bool = Field(
         default=True,
-        description="also restart SLAM from this pose (MBOT_SYSTEM_RESET, retain_pose=false)",
+        description="also tell SLAM the robot is here (SLAM_INITIAL_POSE): it relocalizes on "
+        "its current map, which is kept",
     )
 
 

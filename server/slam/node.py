@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import logging
 import time
+from pathlib import Path
 
 from botlab import channels
 from botlab.bus import Bus
@@ -18,6 +19,7 @@ from botlab.codec import grid_to_lcm, pose_from_lcm, pose_to_lcm, s_to_us, scan_
 from botlab.nodes import stop_on_signals
 from botlab.types import OccupancyGrid, Pose2D
 from lcmtypes import lidar_t, mbot_slam_reset_t, pose2D_t, slam_status_t
+from server.slam import persist
 from server.slam.cli import parse_params
 from server.slam.config import MAEBOT_NODE, SlamMode
 from server.slam.mapio import read_map
@@ -49,6 +51,16 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--param", action="append", default=[], metavar="NAME=VALUE", help="SlamConfig field"
     )
     parser.add_argument("--duration", type=float, default=0.0, help="stop after s (0: never)")
+    parser.add_argument(
+        "--checkpoint",
+        default=None,
+        metavar="PATH",
+        help="checkpoint file: resumed at start when it exists, written every "
+        "--checkpoint-period-s and on stop (server.slam.persist)",
+    )
+    parser.add_argument(
+        "--checkpoint-period-s", type=float, default=2.0, help="checkpoint period, s (2)"
+    )
 
 
 class SlamNode:
@@ -60,6 +72,13 @@ class SlamNode:
         bus.subscribe(channels.LIDAR, lidar_t, self._on_lidar)
         bus.subscribe(channels.MBOT_ODOMETRY, pose2D_t, self._on_odometry)
         bus.subscribe(channels.MBOT_SYSTEM_RESET, mbot_slam_reset_t, self._on_reset)
+        bus.subscribe(channels.SLAM_INITIAL_POSE, pose2D_t, self._on_initial_pose)
+
+    def _on_initial_pose(self, msg: pose2D_t) -> None:
+        pose = pose_from_lcm(msg)
+        if not self.service.on_initial_pose(pose):
+            raise ValueError("SLAM_INITIAL_POSE with a non-finite value")
+        log.info("SLAM relocated at (%.3f, %.3f, %.3f), map kept", pose.x, pose.y, pose.theta)
 
     def _on_lidar(self, msg: lidar_t) -> None:
         self.service.on_scan(scan_from_lcm(msg), time.monotonic())
@@ -115,21 +134,64 @@ def build_service(args: argparse.Namespace) -> SlamService:
     return service
 
 
+def resume(service: SlamService, path: Path) -> bool:
+    """Resume the checkpoint at `path` if there is one (a damaged one is logged and kept
+    aside as `PATH.damaged`, and SLAM starts afresh)."""
+    if not path.exists():
+        return False
+    try:
+        snap = persist.read(path)
+        persist.restore(service.slam, snap)
+    except ValueError as exc:
+        log.error("SLAM checkpoint unusable, starting a new map: %s", exc)
+        path.replace(path.with_name(path.name + ".damaged"))
+        return False
+    service.map_path = snap.map_path
+    log.info(
+        "SLAM resumed %s: mode %s, %d known cells, pose (%.3f, %.3f, %.3f)",
+        path,
+        snap.mode,
+        snap.known_cells(),
+        snap.pose.x,
+        snap.pose.y,
+        snap.pose.theta,
+    )
+    return True
+
+
+def take_snapshot(service: SlamService) -> persist.SlamSnapshot:
+    return persist.snapshot(
+        service.slam, mode=service.slam.mode, map_path=service.map_path, now_s=time.time()
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     try:
         service = build_service(args)
     except (OSError, ValueError) as exc:
         log.error("botlab node slam: %s", exc)
         return 2
+    checkpoint = Path(args.checkpoint) if args.checkpoint else None
+    if checkpoint is not None:
+        resume(service, checkpoint)
     bus = Bus(args.lcm_url)
     node = SlamNode(bus, service)
     log.info("SLAM node on %s, mode %s", args.lcm_url, service.slam.mode)
-    started = last_log = time.monotonic()
+    writer = None
+    if checkpoint is not None:
+        writer = persist.CheckpointWriter(
+            checkpoint, on_error=lambda exc: log.error("SLAM checkpoint not written: %s", exc)
+        )
+    started = last_log = last_checkpoint = time.monotonic()
     try:
         with stop_on_signals() as stop:
             while not stop.is_set():
-                node.spin_once(0.01)
+                out = node.spin_once(0.01)
                 now = time.monotonic()
+                due = now - last_checkpoint >= args.checkpoint_period_s
+                if writer is not None and due and (out.pose is not None or out.grid is not None):
+                    writer.submit(take_snapshot(service))
+                    last_checkpoint = now
                 if now - last_log >= COUNTER_LOG_PERIOD_S:
                     counters = service.counters_dict()
                     log.info("SLAM counters: %s, bus dropped %d", counters, bus.dropped_total())
@@ -137,5 +199,7 @@ def run(args: argparse.Namespace) -> int:
                 if args.duration and now - started >= args.duration:
                     break
     finally:
+        if writer is not None:
+            writer.close(final=take_snapshot(service))
         bus.stop()
     return 0

@@ -8,10 +8,12 @@ Older waiting scans are dropped and counted, so the node never builds a backlog.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
 from server.slam.config import MAEBOT_NODE, SlamConfig, SlamMode
+from server.slam.persist import relocate
 from server.slam.scan import sweep_twist
 from server.slam.slam import CoreSlam
 from server.slam.timeline import PoseTimeline
@@ -60,6 +62,8 @@ class ServiceCounters:
         without_odometry: Scans dropped because odometry did not cover their time.
         resets: Resets applied.
         reset_errors: Resets refused (unknown mode, unreadable map).
+        relocations: Poses set on the kept map (SLAM_INITIAL_POSE).
+        relocation_errors: Poses refused (not finite).
     """
 
     scans_in: int = 0
@@ -70,6 +74,8 @@ class ServiceCounters:
     without_odometry: int = 0
     resets: int = 0
     reset_errors: int = 0
+    relocations: int = 0
+    relocation_errors: int = 0
 
 
 @dataclass
@@ -149,6 +155,17 @@ class SlamService:
         self._force_map = True
         self._last_status_s = -1e18
         self.counters.resets += 1
+        return True
+
+    def on_initial_pose(self, pose: Pose2D) -> bool:
+        """Relocate SLAM at `pose` (map frame) on its current map, which is kept; False (and
+        counted) for a pose that is not finite."""
+        if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.theta)):
+            self.counters.relocation_errors += 1
+            return False
+        relocate(self.slam, pose)
+        self._pending = None
+        self.counters.relocations += 1
         return True
 
     def step(self, now_s: float) -> StepOutput:

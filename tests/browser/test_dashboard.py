@@ -268,7 +268,7 @@ def test_set_pose_mode_drag_publishes_an_odometry_reset(stack: Stack, page: Any)
         # odometry back where the robot truly is
         if truth:
             back = {"x": truth[-1].x, "y": truth[-1].y, "theta": truth[-1].theta}
-            stack.api("/api/pose", "POST", {**back, "reset_slam": False})
+            stack.api("/api/pose", "POST", {**back, "relocate_slam": False})
         bus.stop()
 
 

@@ -317,14 +317,19 @@ def test_calibration_sends_odometry_config_and_shows_status(
     assert shown["c_left"] == pytest.approx(1.02) and shown["bias_calibrated"] is True
 
 
-def test_set_pose_resets_odometry_and_slam(client: TestClient, recorder: Recorder) -> None:
+def test_set_pose_moves_odometry_and_relocates_slam_without_clearing_its_map(
+    client: TestClient, recorder: Recorder
+) -> None:
     recorder.listen("MBOT_ODOMETRY_RESET", pose2D_t)
-    recorder.listen("MBOT_SYSTEM_RESET", mbot_slam_reset_t)
+    recorder.listen("SLAM_INITIAL_POSE", pose2D_t)
+    system_resets = recorder.listen("MBOT_SYSTEM_RESET", mbot_slam_reset_t)
     assert client.post("/api/pose", json={"x": 1.0, "y": -0.5, "theta": 3.0}).status_code == 202
     (reset,) = recorder.wait("MBOT_ODOMETRY_RESET")
     assert (reset.x, reset.y, reset.theta) == pytest.approx((1.0, -0.5, 3.0))
-    (slam,) = recorder.wait("MBOT_SYSTEM_RESET")
-    assert slam.slam_mode == mbot_slam_reset_t.FULL_SLAM and not slam.retain_pose
+    (slam,) = recorder.wait("SLAM_INITIAL_POSE")
+    assert (slam.x, slam.y, slam.theta) == pytest.approx((1.0, -0.5, 3.0))
+    time.sleep(0.3)
+    assert system_resets == []  # the map is never cleared by a pose
     assert client.post("/api/pose", json={"x": 1.0, "y": 0}).status_code == 422
 
 

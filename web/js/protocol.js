@@ -38,7 +38,7 @@ export const ALERT_LEVELS = Object.freeze(/** @type {const} */ (["info", "warnin
  * @typedef {Object} Mission
  * @property {string} id "m1", "m2", ...
  * @property {"goal"|"waypoints"|"explore"} kind A manual goal, a waypoint list or an exploration.
- * @property {"pending"|"active"|"succeeded"|"failed"|"cancelled"} state Where it is.
+ * @property {"pending"|"active"|"succeeded"|"failed"|"cancelled"|"interrupted"} state Where it is.
  * @property {number|null} created_s When it was created, s (server clock).
  * @property {Array<WaypointResult>} waypoints Per waypoint, its outcome (none for an exploration).
  * @property {boolean} return_home Drive back to the start at the end.
@@ -372,7 +372,7 @@ export const MOTION_STATES = Object.freeze(/** @type {const} */ (["idle", "activ
  */
 
 /**
- * `set_pose`: the pose estimate: odometry reset there and SLAM restarted from it, as `POST /api/pose` with `reset_slam: true`; the trajectories are cleared.
+ * `set_pose`: the pose estimate: odometry reset there and SLAM relocalized there on its kept map, as `POST /api/pose` with `relocate_slam: true`; the trajectories are cleared.
  * @typedef {Object} SetPoseMessage
  * @property {"set_pose"} type "set_pose".
  * @property {number|null} x Map x, m.

@@ -59,7 +59,10 @@ def create_mission(
 
 @router.get("", response_model=list[MissionPublic])
 def list_missions(missions: MissionsDep) -> list[MissionPublic]:
-    return [_public(m) for m in missions.runner.all()]
+    """Missions of earlier server runs (from the missions database: finished, or
+    `interrupted` by a crash), then this run's, oldest first."""
+    earlier = [MissionPublic.model_validate(body) for body in missions.history]
+    return earlier + [_public(m) for m in missions.runner.all()]
 
 
 @router.get("/{mission_id}", response_model=MissionPublic, responses=NOT_FOUND)
@@ -67,7 +70,11 @@ def get_mission(mission_id: str, missions: MissionsDep) -> MissionPublic:
     try:
         return _public(missions.runner.get(mission_id))
     except KeyError:
-        raise HTTPException(404, f"no mission {mission_id!r}") from None
+        pass
+    for body in missions.history:
+        if body["id"] == mission_id:
+            return MissionPublic.model_validate(body)
+    raise HTTPException(404, f"no mission {mission_id!r}")
 
 
 @router.delete(

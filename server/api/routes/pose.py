@@ -1,4 +1,4 @@
-"""`POST /api/pose`: set the pose estimate (odometry reset, and SLAM restarted from it)."""
+"""`POST /api/pose`: set the pose estimate (odometry reset, SLAM relocalized there)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,8 @@ router = APIRouter(prefix="/pose", tags=["pose"])
     "", response_model=Accepted, status_code=202, dependencies=CONTROL, responses=CONTROL_RESPONSES
 )
 def post_pose(body: PoseCreate, commands: CommandsDep) -> Accepted:
-    """MBOT_ODOMETRY_RESET to (x, y, theta); with `reset_slam`, MBOT_SYSTEM_RESET too."""
-    commands.set_pose(body.x, body.y, body.theta, reset_slam=body.reset_slam)
-    sent = "MBOT_ODOMETRY_RESET" + (" + MBOT_SYSTEM_RESET" if body.reset_slam else "")
+    """MBOT_ODOMETRY_RESET to (x, y, theta); with `relocate_slam`, SLAM_INITIAL_POSE too (the
+    map is kept)."""
+    commands.set_pose(body.x, body.y, body.theta, relocate_slam=body.relocate_slam)
+    sent = "MBOT_ODOMETRY_RESET" + (" + SLAM_INITIAL_POSE" if body.relocate_slam else "")
     return Accepted(detail=f"sent {sent}")

@@ -1,0 +1,122 @@
+"""Missions that survive the server: one SQLite row per mission in the data directory.
+
+`MissionControl` saves a mission when it is created and whenever it changes (its snapshot as
+the JSON `GET /api/missions` shows). At start-up `interrupt_unfinished` marks every mission a
+previous server left pending or active as `interrupted`, with the reason, the time it was
+found and the state it was in: a crash (kill -9, power cut) never leaves a mission that looks
+as if it ran, let alone succeeded. The file uses SQLite's write-ahead log with
+`synchronous=NORMAL`: a committed row survives the process being killed (a power cut may lose
+the last commits, never corrupt the file).
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import threading
+from pathlib import Path
+from typing import Any
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS missions (
+    id TEXT PRIMARY KEY,
+    seq INTEGER NOT NULL,
+    run TEXT NOT NULL,
+    state TEXT NOT NULL,
+    body TEXT NOT NULL,
+    updated_s REAL NOT NULL
+);
+CREATE INDEX IF NOT EXISTS missions_seq ON missions (seq);
+"""
+UNFINISHED = ("pending", "active")
+
+
+def mission_seq(mission_id: str) -> int:
+    """The number in an id like "m12" (0 for any other id)."""
+    digits = mission_id.lstrip("m")
+    return int(digits) if digits.isdigit() else 0
+
+
+class MissionStore:
+    """The missions database (thread-safe: the LCM thread and the event loop both write).
+
+    Args:
+        path: The SQLite file (its folder is created).
+        run: This server run's id (kept with each row).
+    """
+
+    def __init__(self, path: Path, run: str) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.path, self.run = path, run
+        self._db = sqlite3.connect(path, check_same_thread=False, isolation_level=None)
+        self._lock = threading.Lock()
+        with self._lock:
+            self._db.execute("PRAGMA journal_mode=WAL")
+            self._db.execute("PRAGMA synchronous=NORMAL")
+            self._db.executescript(SCHEMA)
+
+    def close(self) -> None:
+        with self._lock:
+            self._db.close()
+
+    def save(self, body: dict[str, Any], now_s: float) -> None:
+        """Insert or replace one mission (`body`: its public JSON, with `id` and `state`)."""
+        row = (
+            body["id"],
+            mission_seq(body["id"]),
+            self.run,
+            body["state"],
+            json.dumps(body, allow_nan=False),
+            now_s,
+        )
+        with self._lock:
+            self._db.execute(
+                "INSERT OR REPLACE INTO missions (id, seq, run, state, body, updated_s) "
+                "VALUES (?, ?, ?, ?, ?, ?)",
+                row,
+            )
+
+    def interrupt_unfinished(self, now_s: float) -> list[str]:
+        """Mark what an earlier run left pending or active as interrupted; their ids."""
+        with self._lock:
+            rows = self._db.execute(
+                "SELECT body, run FROM missions WHERE state IN (?, ?) AND run != ?",
+                (*UNFINISHED, self.run),
+            ).fetchall()
+        ids = []
+        for text, run in rows:
+            body = json.loads(text)
+            was = body["state"]
+            body["state"] = "interrupted"
+            body["finished_s"] = now_s
+            body["message"] = (
+                f"interrupted: the server (run {run}) stopped while this mission was {was} "
+                "(a crash, a kill or a power cut); it was not completed"
+            )
+            body["current"] = None
+            self.save_as(body, run, now_s)
+            ids.append(body["id"])
+        return ids
+
+    def save_as(self, body: dict[str, Any], run: str, now_s: float) -> None:
+        """`save` keeping the run a row came from."""
+        with self._lock:
+            self._db.execute(
+                "UPDATE missions SET state = ?, body = ?, updated_s = ? WHERE id = ? AND run = ?",
+                (body["state"], json.dumps(body, allow_nan=False), now_s, body["id"], run),
+            )
+
+    def earlier(self, limit: int) -> list[dict[str, Any]]:
+        """The last `limit` missions of earlier runs, oldest first."""
+        with self._lock:
+            rows = self._db.execute(
+                "SELECT body FROM missions WHERE run != ? ORDER BY seq DESC LIMIT ?",
+                (self.run, limit),
+            ).fetchall()
+        return [json.loads(text) for (text,) in reversed(rows)]
+
+    def last_seq(self) -> int:
+        """The largest mission number ever stored (new ids continue after it)."""
+        with self._lock:
+            (seq,) = self._db.execute("SELECT COALESCE(MAX(seq), 0) FROM missions").fetchone()
+        return int(seq)

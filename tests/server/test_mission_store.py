@@ -1,0 +1,158 @@
+"""Missions survive the server: kept in SQLite in the data directory; after a crash finished
+ones are listed as they ended and the interrupted one says so, never "succeeded"; an
+exploration whose SLAM lost its map fails instead of completing."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from server_helpers import TEST_TOKEN, authorized_client, wait_for
+
+from botlab.codes import ExplorationResult, ExplorationState
+from botlab.messages import ExplorationStatus
+from botlab.types import OccupancyGrid
+from server.app import create_app
+from server.config import Settings
+from server.mission_store import MissionStore
+
+
+def two_missions(client: object) -> tuple[str, str, str]:
+    """A cancelled mission, an active one and a pending one (ids)."""
+    post = client.post  # type: ignore[attr-defined]
+    done = post("/api/missions", json={"waypoints": [{"x": 0.5, "y": 0.0}]}).json()["id"]
+    assert client.delete(f"/api/missions/{done}").json()["state"] == "cancelled"  # type: ignore[attr-defined]
+    active = post("/api/missions", json={"waypoints": [{"x": 1.0, "y": 0.0}]}).json()["id"]
+    pending = post("/api/missions", json={"kind": "explore"}).json()["id"]
+    return done, active, pending
+
+
+def test_missions_outlive_the_server_and_the_unfinished_are_interrupted(settings: Settings) -> None:
+    with authorized_client(create_app(settings)) as client:
+        done, active, pending = two_missions(client)
+        states = {m["id"]: m["state"] for m in client.get("/api/missions").json()}
+        assert states == {done: "cancelled", active: "active", pending: "pending"}
+    # a second server on the same data directory (the first one stopped without finishing)
+    with authorized_client(create_app(settings)) as client:
+        listed = {m["id"]: m for m in client.get("/api/missions").json()}
+        assert listed[done]["state"] == "cancelled"
+        for mission_id in (active, pending):
+            assert listed[mission_id]["state"] == "interrupted"
+            assert "stopped while this mission was" in listed[mission_id]["message"]
+            assert listed[mission_id]["finished_s"] is not None
+        assert client.get(f"/api/missions/{active}").json()["state"] == "interrupted"
+        new = client.post("/api/missions", json={"waypoints": [{"x": 0.2, "y": 0.0}]}).json()
+        assert new["id"] not in listed  # ids continue across runs
+        assert [m["id"] for m in client.get("/api/missions").json()][-1] == new["id"]
+
+
+def test_a_damaged_row_is_never_succeeded(tmp_path: Path) -> None:
+    store = MissionStore(tmp_path / "missions.sqlite", "run-a")
+    store.save({"id": "m7", "state": "active", "kind": "explore", "message": ""}, 1.0)
+    store.close()
+    later = MissionStore(tmp_path / "missions.sqlite", "run-b")
+    assert later.interrupt_unfinished(5.0) == ["m7"]
+    (row,) = later.earlier(10)
+    assert row["state"] == "interrupted" and row["finished_s"] == 5.0
+    assert later.last_seq() == 7
+    assert later.interrupt_unfinished(6.0) == []  # done once
+
+
+def test_an_exploration_fails_when_slam_loses_its_map(client: object) -> None:
+    runtime = client.app.state.runtime  # type: ignore[attr-defined]
+    missions = runtime.missions
+    mission = missions.create("explore", [])
+    missions.on_exploration(
+        ExplorationStatus(ExplorationState.EXPLORING_MAP, ExplorationResult.IN_PROGRESS)
+    )
+    cells = np.zeros((100, 100), np.int8)
+    cells[:60] = -100
+    missions.on_map(OccupancyGrid(cells, 0.0, 0.0, 0.05))
+    restarted = np.zeros((100, 100), np.int8)
+    restarted[:5] = -100  # a SLAM that started over: 5 rows known instead of 60
+    missions.on_map(OccupancyGrid(restarted, 0.0, 0.0, 0.05))
+    failed = missions.runner.get(mission.id)
+    assert failed.state == "failed" and "SLAM lost its map" in failed.message
+    missions.on_exploration(
+        ExplorationStatus(ExplorationState.COMPLETED_EXPLORATION, ExplorationResult.COMPLETE)
+    )
+    assert missions.runner.get(mission.id).state == "failed"  # never "succeeded" afterwards
+
+
+@pytest.mark.slow
+def test_kill_9_of_the_server_keeps_its_missions(tmp_path: Path, lcm_url: str) -> None:
+    port = _free_port()
+    data = tmp_path / "data"
+    serve = [
+        sys.executable,
+        "-m",
+        "botlab.cli",
+        "serve",
+        "--port",
+        str(port),
+        "--no-viser",
+        "--no-nodes",
+        "--lcm-url",
+        lcm_url,
+        "--data-dir",
+        str(data),
+    ]
+    env = {**os.environ, "BOTLAB_TOKEN": TEST_TOKEN}
+    base = f"http://127.0.0.1:{port}"
+
+    def start() -> subprocess.Popen[bytes]:
+        proc = subprocess.Popen(
+            serve,
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,
+        )
+        wait_for(lambda: _call(base, "GET", "/api/state") is not None, 40.0)
+        return proc
+
+    first = start()
+    try:
+        active = _call(base, "POST", "/api/missions", {"waypoints": [{"x": 1.0, "y": 0.0}]})
+        assert active is not None and active["state"] == "active"
+    finally:
+        os.killpg(first.pid, signal.SIGKILL)
+        first.wait(10)
+    second = start()
+    try:
+        listed = {m["id"]: m for m in _call(base, "GET", "/api/missions") or []}
+        assert listed[active["id"]]["state"] == "interrupted"
+    finally:
+        os.killpg(second.pid, signal.SIGTERM)
+        second.wait(20)
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+        return port
+
+
+def _call(base: str, method: str, path: str, body: object = None) -> object:
+    import urllib.error
+    import urllib.request
+
+    data = None if body is None else json.dumps(body).encode()
+    req = urllib.request.Request(base + path, data=data, method=method)
+    req.add_header("Authorization", f"Bearer {TEST_TOKEN}")
+    if data is not None:
+        req.add_header("Content-Type", "application/json")
+    try:
+        with urllib.request.urlopen(req, timeout=5) as resp:
+            return json.loads(resp.read() or b"null")
+    except (urllib.error.URLError, ConnectionError):
+        return None
