@@ -6,6 +6,7 @@ dropped and counted per channel; the node goes on. Rates are measured over a sli
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import threading
 import time
@@ -109,6 +110,7 @@ class Bus:
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._publish_lock = threading.Lock()
+        self._subscriptions: list[lcm.LCMSubscription] = []
 
     def subscribe(self, channel: str, msg_type: Decoder[T], handler: Callable[[T], None]) -> None:
         """Call `handler(decoded)` for every good message on `channel`.
@@ -135,7 +137,7 @@ class Bus:
                 stats.handler_errors += 1
                 log.exception("handler for %s failed; message dropped", channel)
 
-        self._lc.subscribe(channel, on_message)
+        self._subscriptions.append(self._lc.subscribe(channel, on_message))
 
     def subscribe_raw(
         self,
@@ -151,6 +153,7 @@ class Bus:
         subscriber that must see everything, like the recorder, asks for more).
         """
         subscription = self._lc.subscribe(channel, handler)
+        self._subscriptions.append(subscription)
         if queue_capacity is not None:
             subscription.set_queue_capacity(queue_capacity)
 
@@ -203,6 +206,16 @@ class Bus:
         if self._thread is not None:
             self._thread.join(timeout=2.0)
             self._thread = None
+
+    def close(self) -> None:
+        """Stop, and drop every subscription: LCM holds the handlers from C, where Python's
+        garbage collector cannot see the cycle, so a bus is freed (its sockets closed) only
+        after this. A process that opens many buses (tests) calls it; a node need not."""
+        self.stop()
+        for subscription in self._subscriptions:
+            with contextlib.suppress(Exception):
+                self._lc.unsubscribe(subscription)
+        self._subscriptions.clear()
 
     def dropped_total(self) -> int:
         return sum(s.dropped for s in self.stats.values())

@@ -26,6 +26,7 @@ from botlab.bus import Bus
 from server.api.routes import (
     calibration,
     goal,
+    library,
     maps,
     missions,
     motion,
@@ -60,6 +61,7 @@ ROUTERS = (
     overview,
     trajectory,
     maps,
+    library,
     goal,
     missions,
     motion,

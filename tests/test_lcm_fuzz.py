@@ -274,11 +274,14 @@ def test_fuzz_every_subscribed_channel(name: str, tmp_path: Path) -> None:
     )
     @given(burst=traffic(channels))
     def fuzz(burst: list[tuple[str, bytes]]) -> None:
+        target = TARGETS[name](tmp_path)
         try:
-            run_burst(TARGETS[name](tmp_path), burst)
+            run_burst(target, burst)
         finally:
-            # each LCM handle holds file descriptors; LCM's select() crashes past 1024 of
-            # them, so the targets' cycles are collected now, not whenever the GC runs
+            # each LCM handle holds file descriptors and LCM's select() crashes past 1024 of
+            # them: the bus is closed (its handlers released) and collected now
+            target.bus.close()
+            del target
             gc.collect()
 
     def run_burst(target: Target, burst: list[tuple[str, bytes]]) -> None:

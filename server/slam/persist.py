@@ -25,6 +25,7 @@ import math
 import os
 import tempfile
 import threading
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
@@ -209,7 +210,7 @@ def read(path: Path) -> SlamSnapshot:
         with np.load(path, allow_pickle=False) as data:
             header = json.loads(bytes(data["__header__"]).decode())
             arrays = {k[2:]: np.array(data[k]) for k in data.files if k.startswith("a_")}
-    except (OSError, KeyError, ValueError, json.JSONDecodeError) as exc:
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise ValueError(f"{path}: not a SLAM checkpoint ({exc})") from exc
     if header.get("format") != FORMAT:
         raise ValueError(f"{path}: checkpoint format {header.get('format')}, not {FORMAT}")

@@ -1,0 +1,196 @@
+"""SLAM keeps its map: checkpoints round-trip exactly, a damaged one is refused, Set pose keeps
+the map, and a SLAM node killed with SIGKILL during a drive comes back (restarted by the
+supervisor) with its map and its pose."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bot.node import sim_command
+from botlab import channels as ch
+from botlab import codec
+from botlab.bus import Bus
+from botlab.types import LidarScan, OccupancyGrid, Pose2D, Twist2D
+from server.config import NodeSpec
+from server.slam import persist
+from server.slam.config import MAEBOT_NODE
+from server.slam.service import SlamService
+from server.supervisor import Supervisor, SupervisorPolicy
+
+
+def ring_scan(t: float, radius_m: float = 1.5, n: int = 360) -> LidarScan:
+    """A scan of a square room seen from its middle."""
+    th = np.linspace(-math.pi, math.pi, n, endpoint=False)
+    ranges = radius_m / np.maximum(np.abs(np.cos(th)), np.abs(np.sin(th)))
+    return LidarScan(t, ranges, th, np.full(n, t), np.zeros(n))
+
+
+def mapped_service() -> SlamService:
+    service = SlamService(MAEBOT_NODE)
+    for k in range(6):
+        t = 1.0 + 0.125 * k
+        service.on_odometry(Pose2D(0.01 * k, 0.0, 0.0, t))
+        service.on_scan(ring_scan(t), 0.0)
+        service.step(10.0 + k)
+    return service
+
+
+def test_a_checkpoint_round_trips_the_map_pose_and_anchor_exactly(tmp_path: Path) -> None:
+    service = mapped_service()
+    snap = persist.snapshot(service.slam, mode="full_slam", map_path="", now_s=5.0)
+    path = tmp_path / "run" / "slam.ckpt.npz"
+    persist.write(snap, path)
+    assert [p.name for p in path.parent.iterdir()] == ["slam.ckpt.npz"]  # no temporary left
+    back = persist.read(path)
+    fresh = SlamService(MAEBOT_NODE)
+    persist.restore(fresh.slam, back)
+    assert np.array_equal(fresh.slam.map.values, service.slam.map.values)
+    assert fresh.slam.pose == service.slam.pose and back.odom == snap.odom
+    assert back.known_cells() == snap.known_cells() > 1000
+    # the resumed SLAM predicts from the anchor: odometry moved 0.2 m on
+    t = 3.0
+    fresh.on_odometry(Pose2D(0.25, 0.0, 0.0, t))
+    fresh.on_scan(ring_scan(t), 0.0)
+    out = fresh.step(20.0)
+    assert out.pose is not None and out.pose.x == pytest.approx(0.25, abs=0.03)
+
+
+def test_a_damaged_checkpoint_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "slam.ckpt.npz"
+    persist.write(
+        persist.snapshot(mapped_service().slam, mode="full_slam", map_path="", now_s=1.0), path
+    )
+    path.write_bytes(path.read_bytes()[:100])
+    with pytest.raises(ValueError, match="not a SLAM checkpoint"):
+        persist.read(path)
+
+
+def test_set_pose_relocates_on_the_kept_map() -> None:
+    service = mapped_service()
+    before = service.slam.map.values.copy()
+    assert service.on_initial_pose(Pose2D(0.3, -0.2, 0.5))
+    assert np.array_equal(service.slam.map.values, before)
+    assert (service.slam.pose.x, service.slam.pose.y) == (0.3, -0.2)
+    assert not service.on_initial_pose(Pose2D(math.nan, 0.0, 0.0))
+    assert service.counters.relocation_errors == 1
+
+
+class Watch:
+    """SLAM_MAP known cells, SLAM_POSE and TRUE_POSE / odometry, with arrival times."""
+
+    def __init__(self, lcm_url: str) -> None:
+        self.bus = Bus(lcm_url)
+        self.maps: list[tuple[float, int]] = []
+        self.slam: list[tuple[float, Pose2D]] = []
+        self.truth: list[Pose2D] = []
+        self.odom0: Pose2D | None = None
+        self.bus.subscribe(ch.SLAM_MAP, codec.GRID, self._map)
+        self.bus.subscribe(
+            ch.SLAM_POSE, codec.POSE, lambda p: self.slam.append((time.monotonic(), p))
+        )
+        self.bus.subscribe(ch.TRUE_POSE, codec.POSE, self.truth.append)
+        self.bus.subscribe(ch.MBOT_ODOMETRY, codec.POSE, self._odom)
+        self.bus.start()
+
+    def _map(self, grid: OccupancyGrid) -> None:
+        self.maps.append((time.monotonic(), int(np.count_nonzero(grid.cells))))
+
+    def _odom(self, pose: Pose2D) -> None:
+        if self.odom0 is None and self.truth:
+            self.odom0, self.truth0 = pose, self.truth[-1]
+
+    def error_m(self, pose: Pose2D) -> float:
+        """Distance of a SLAM pose from the truth at its time (truth in the odometry frame)."""
+        assert self.odom0 is not None
+        align = self.truth0.compose(self.odom0.inverse())
+        truth = min(self.truth, key=lambda p: abs(p.t - pose.t))
+        local = align.inverse().compose(truth)
+        return math.hypot(local.x - pose.x, local.y - pose.y)
+
+
+@pytest.mark.slow
+def test_kill_9_of_slam_during_a_drive_keeps_the_map_and_the_pose(
+    lcm_url: str, tmp_path: Path
+) -> None:
+    checkpoint = tmp_path / "slam.ckpt.npz"
+    slam = NodeSpec(
+        name="slam", args=["--checkpoint", str(checkpoint), "--checkpoint-period-s", "1"]
+    )
+    bot = NodeSpec(
+        name="bot", command=sim_command(world="maze", speed=1.0, seed=3, lcm_url=lcm_url)
+    )
+    policy = SupervisorPolicy(backoff_initial_s=0.5, startup_grace_s=0.3)
+    watch = Watch(lcm_url)
+    driver = Bus(lcm_url)
+    driving = threading.Event()
+
+    def drive() -> None:  # a slow circle inside the start cell, 10 Hz like a teleop
+        while not driving.is_set():
+            driver.send(ch.MBOT_VEL_CMD, codec.TWIST, Twist2D(0.04, 0.5, time.time()))
+            time.sleep(0.1)
+
+    async def scenario() -> dict[str, float]:
+        sup = Supervisor([bot, slam], lcm_url, policy)
+        started = time.monotonic()
+        await sup.start_all()
+        threading.Thread(target=drive, daemon=True).start()
+        try:
+            await _until(lambda: watch.maps and watch.slam, 90.0)
+            first_map = watch.maps[0][0] - started
+            first_pose = watch.slam[0][0] - started
+            await _until(lambda: len(watch.maps) >= 8 and checkpoint.exists(), 90.0)
+            await asyncio.sleep(1.5)  # a checkpoint of the grown map
+            known = watch.maps[-1][1]
+            pid = sup.get("slam").pid
+            assert pid is not None
+            killed = time.monotonic()
+            os.killpg(pid, signal.SIGKILL)
+            await _until(lambda: any(t > killed and k >= 0.99 * known for t, k in watch.maps), 30.0)
+            back = next(t for t, k in watch.maps if t > killed and k >= 0.99 * known)
+            await _until(
+                lambda: any(t > back and watch.error_m(p) <= 0.05 for t, p in watch.slam), 30.0
+            )
+            located = next(t for t, p in watch.slam if t > back and watch.error_m(p) <= 0.05)
+            after = [watch.error_m(p) for t, p in watch.slam if t > killed]
+            return {
+                "map_s": back - killed,
+                "pose_s": located - killed,
+                "first_error_m": after[0],
+                "restarts": float(sup.get("slam").restarts),
+                "first_map_s": first_map,
+                "first_pose_s": first_pose,
+            }
+        finally:
+            driving.set()
+            await sup.stop_all()
+
+    try:
+        result = asyncio.run(scenario())
+    finally:
+        watch.bus.stop()
+    print("kill -9 of SLAM:", result)
+    assert result["restarts"] == 1
+    assert result["first_error_m"] <= 0.05  # the first pose after the restart is already right
+    # Back within 5 s; on a machine so loaded that the node's own first start (import, bus,
+    # first map, first pose) took longer, within that plus the restart backoff and a second:
+    # resuming costs no more than starting (bench/slam_restart.py measures it on its own).
+    slack = policy.backoff_initial_s + 1.0
+    assert result["map_s"] <= max(5.0, result["first_map_s"] + slack)
+    assert result["pose_s"] <= max(5.0, result["first_pose_s"] + slack)
+
+
+async def _until(predicate: object, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():  # type: ignore[operator]
+        if time.monotonic() > deadline:
+            raise AssertionError(f"not within {timeout_s} s")
+        await asyncio.sleep(0.05)
