@@ -25,8 +25,8 @@ from pydantic import Field
 
 from server.commands import FLOAT32_MAX
 
-Wire32 = Annotated[float, Field(allow_inf_nan=False, ge=-FLOAT32_MAX, le=FLOAT32_MAX)]
-"""A finite float that fits a float32 LCM field."""
+Wire32 = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-FLOAT32_MAX, le=FLOAT32_MAX)]
+"""A finite float that fits a float32 LCM field (strict: `true` is not a number)."""
 
 Scope = MutableMapping[str, Any]
 Message = MutableMapping[str, Any]

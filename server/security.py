@@ -391,6 +391,8 @@ ACCESS_RESPONSES: dict[int | str, dict[str, Any]] = {
 }
 """Responses every operation may give (declared in the OpenAPI)."""
 CONTROL_RESPONSES: dict[int | str, dict[str, Any]] = {
+    400: {"description": "the body is not JSON", **ERROR_BODY},
+    413: {"description": "the body is larger than `max_body_bytes`", **ERROR_BODY},
     415: {"description": "sent as a form could: needs a JSON body or a header", **ERROR_BODY},
 }
 """Responses control operations may give beside `ACCESS_RESPONSES`."""

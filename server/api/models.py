@@ -5,13 +5,13 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field
 
 from server.guards import Wire32
 
 Finite = Wire32
 """Every float that goes to LCM: finite and within float32 range (else a 422)."""
-Gain = Annotated[float, Field(allow_inf_nan=False, ge=0.0, le=1e4)]
+Gain = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0.0, le=1e4)]
 
 
 class Strict(BaseModel):
@@ -51,12 +51,12 @@ class WaypointCreate(Strict):
     theta: Finite | None = Field(default=None, description="rad; omitted: any heading")
 
 
-class MissionCreate(Strict):
-    """A mission: drive through `waypoints` in order, or explore (frontiers) until done."""
+class WaypointsMissionCreate(Strict):
+    """Drive through `waypoints` in order."""
 
-    kind: Literal["waypoints", "explore"] = "waypoints"
+    kind: Literal["waypoints"] = "waypoints"
     waypoints: list[WaypointCreate] = Field(
-        default_factory=list,
+        min_length=1,
         max_length=10_000,
         description="at most `max_waypoints` (server setting, default 500): more is a 413",
     )
@@ -65,13 +65,16 @@ class MissionCreate(Strict):
         description="drive back to where the robot was when the mission was created, at the end",
     )
 
-    @model_validator(mode="after")
-    def _waypoints_for_kind(self) -> MissionCreate:
-        if self.kind == "waypoints" and not self.waypoints:
-            raise ValueError("a waypoints mission needs at least one waypoint")
-        if self.kind == "explore" and self.waypoints:
-            raise ValueError("an explore mission takes no waypoints")
-        return self
+
+class ExploreMissionCreate(Strict):
+    """Explore (frontiers) until the map is complete."""
+
+    kind: Literal["explore"]
+    return_home: bool = Field(default=False, description="come back to the start at the end")
+
+
+MissionCreate = WaypointsMissionCreate | ExploreMissionCreate
+"""A mission: waypoints (`kind` may be left out) or an exploration."""
 
 
 class WaypointPublic(BaseModel):
@@ -104,25 +107,30 @@ class MissionPublic(BaseModel):
     waypoints: list[WaypointPublic]
 
 
-class MotionCreate(Strict):
-    """Drive `forward_m` (signed) or turn `turn_rad` (signed, CCW positive): give exactly one."""
+Speed = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0, le=5)]
+Tolerance = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0, le=1)]
 
-    forward_m: Annotated[float, Field(allow_inf_nan=False, ge=-20, le=20)] | None = None
-    turn_rad: (
-        Annotated[float, Field(allow_inf_nan=False, ge=-4 * math.pi, le=4 * math.pi)] | None
-    ) = None
-    speed: Annotated[float, Field(allow_inf_nan=False, ge=0, le=5)] = Field(
-        default=0.0, description="m/s (forward) or rad/s (turn); 0 = the bot's default"
-    )
-    tolerance: Annotated[float, Field(allow_inf_nan=False, ge=0, le=1)] = Field(
-        default=0.0, description="m or rad; 0 = the bot's default (0.05 m, 1 deg)"
-    )
 
-    @model_validator(mode="after")
-    def _exactly_one(self) -> MotionCreate:
-        if (self.forward_m is None) == (self.turn_rad is None):
-            raise ValueError("give exactly one of forward_m and turn_rad")
-        return self
+class ForwardCreate(Strict):
+    """Drive `forward_m` (signed)."""
+
+    forward_m: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-20, le=20)]
+    speed: Speed = Field(default=0.0, description="m/s; 0 = the bot's default")
+    tolerance: Tolerance = Field(default=0.0, description="m; 0 = the bot's default (0.05 m)")
+
+
+class TurnCreate(Strict):
+    """Turn `turn_rad` (signed, CCW positive)."""
+
+    turn_rad: Annotated[
+        float, Field(strict=True, allow_inf_nan=False, ge=-4 * math.pi, le=4 * math.pi)
+    ]
+    speed: Speed = Field(default=0.0, description="rad/s; 0 = the bot's default")
+    tolerance: Tolerance = Field(default=0.0, description="rad; 0 = the bot's default (1 deg)")
+
+
+MotionCreate = ForwardCreate | TurnCreate
+"""Drive a distance or turn an angle: exactly one of `forward_m` and `turn_rad`."""
 
 
 class MotionPublic(BaseModel):
@@ -161,11 +169,11 @@ class PidPublic(BaseModel):
 class CalibrationCreate(Strict):
     """Odometry calibration (0 keeps the bot's current value)."""
 
-    c_left: Annotated[float, Field(allow_inf_nan=False, ge=0, le=2)] = 0.0
-    c_right: Annotated[float, Field(allow_inf_nan=False, ge=0, le=2)] = 0.0
-    track_m: Annotated[float, Field(allow_inf_nan=False, ge=0, le=2)] = 0.0
+    c_left: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0, le=2)] = 0.0
+    c_right: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0, le=2)] = 0.0
+    track_m: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0, le=2)] = 0.0
     gyrodometry_enabled: bool = True
-    gyro_threshold_rad: Annotated[float, Field(allow_inf_nan=False, ge=0, le=1)] = 0.0
+    gyro_threshold_rad: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0, le=1)] = 0.0
 
 
 class CalibrationPublic(BaseModel):

@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import shutil
 import time
-from typing import Any
+from typing import Annotated, Any
 
 import yaml
 from fastapi import APIRouter, HTTPException
+from fastapi import Path as PathParam
 from pydantic import BaseModel, Field
 
 from server.api.deps import CommandsDep, RuntimeDep, StateDep
@@ -32,6 +33,7 @@ CONFLICT: dict[int | str, dict[str, Any]] = {
     404: {"description": "no map yet (nothing on SLAM_MAP)", **ERROR_BODY},
 }
 NAME_PATTERN = MAP_NAME.pattern
+MapName = Annotated[str, PathParam(pattern=NAME_PATTERN, description="a saved map's name")]
 
 
 class MapSave(Strict):
@@ -134,7 +136,7 @@ def save_map(body: MapSave, runtime: RuntimeDep, state: StateDep) -> SavedMap:
     dependencies=CONTROL,
     responses={**CONTROL_RESPONSES, **NOT_FOUND},
 )
-def delete_map(name: str, runtime: RuntimeDep) -> Accepted:
+def delete_map(name: MapName, runtime: RuntimeDep) -> Accepted:
     folder = _dir(_data(runtime), name)
     if not (folder / "map.yaml").exists():
         raise HTTPException(404, f"no saved map {name!r}")
@@ -149,7 +151,7 @@ def delete_map(name: str, runtime: RuntimeDep) -> Accepted:
     dependencies=CONTROL,
     responses={**CONTROL_RESPONSES, **NOT_FOUND},
 )
-def load_map(name: str, runtime: RuntimeDep, commands: CommandsDep) -> Accepted:
+def load_map(name: MapName, runtime: RuntimeDep, commands: CommandsDep) -> Accepted:
     """SLAM localizes on the saved map (localization only: the map is not changed)."""
     data = _data(runtime)
     _dir(data, name)

@@ -10,7 +10,7 @@ from fastapi import APIRouter, HTTPException
 from botlab.jsonable import to_jsonable
 from botlab.types import Pose2D
 from server.api.deps import MissionsDep, SettingsDep
-from server.api.models import MissionCreate, MissionPublic
+from server.api.models import MissionCreate, MissionPublic, WaypointsMissionCreate
 from server.commands import CommandError
 from server.guards import unprocessable
 from server.missions import Mission
@@ -40,16 +40,15 @@ def create_mission(
 ) -> MissionPublic:
     """Queue a mission; it starts at once when none is active. 413 beyond `max_waypoints`,
     422 when `max_pending_missions` wait already."""
-    if len(body.waypoints) > settings.max_waypoints:
-        raise HTTPException(
-            413, f"{len(body.waypoints)} waypoints: at most {settings.max_waypoints}"
-        )
+    given = body.waypoints if isinstance(body, WaypointsMissionCreate) else []
+    if len(given) > settings.max_waypoints:
+        raise HTTPException(413, f"{len(given)} waypoints: at most {settings.max_waypoints}")
     pending = sum(1 for m in missions.runner.all() if m.state == "pending")
     if pending >= settings.max_pending_missions:
         raise unprocessable(
             f"{pending} missions wait already (max_pending_missions); cancel some first"
         )
-    waypoints = [Pose2D(w.x, w.y, math.nan if w.theta is None else w.theta) for w in body.waypoints]
+    waypoints = [Pose2D(w.x, w.y, math.nan if w.theta is None else w.theta) for w in given]
     try:
         mission = missions.create(body.kind, waypoints, return_home=body.return_home)
     except CommandError as exc:

@@ -6,7 +6,7 @@ from fastapi import APIRouter
 
 from botlab.jsonable import to_jsonable
 from server.api.deps import CommandsDep, StateDep
-from server.api.models import MotionCreate, MotionPublic
+from server.api.models import ForwardCreate, MotionCreate, MotionPublic, TurnCreate
 from server.security import CONTROL, CONTROL_RESPONSES
 
 router = APIRouter(prefix="/motion", tags=["drive"])
@@ -20,11 +20,10 @@ router = APIRouter(prefix="/motion", tags=["drive"])
     responses=CONTROL_RESPONSES,
 )
 def post_motion(body: MotionCreate, commands: CommandsDep, state: StateDep) -> MotionPublic:
+    forward = body.forward_m if isinstance(body, ForwardCreate) else None
+    turn = body.turn_rad if isinstance(body, TurnCreate) else None
     motion_id = commands.motion(
-        forward_m=body.forward_m,
-        turn_rad=body.turn_rad,
-        speed=body.speed,
-        tolerance=body.tolerance,
+        forward_m=forward, turn_rad=turn, speed=body.speed, tolerance=body.tolerance
     )
     return MotionPublic(id=motion_id, status=to_jsonable(state.motion))
 

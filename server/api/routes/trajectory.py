@@ -23,7 +23,11 @@ def tum_lines(points: list[tuple[float, float, float, float]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-@router.get("", response_model=None)
+@router.get(
+    "",
+    response_model=None,
+    responses={200: {"content": {"application/json": {}, "text/plain": {}}}},
+)
 def get_trajectory(
     state: StateDep,
     source: PoseSource | None = None,

@@ -1,0 +1,106 @@
+"""Schemathesis against `/openapi.json` of a live server: every operation, every check (no 500,
+responses as documented, bad input refused, good input accepted, auth enforced), a short
+profile (`SCHEMATHESIS_EXAMPLES`, default 12 per operation; `bench/` runs long ones)."""
+
+from __future__ import annotations
+
+import os
+import socket
+import threading
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+import schemathesis
+import uvicorn
+from hypothesis import HealthCheck, given
+from hypothesis import settings as hypothesis_settings
+from schemathesis import GenerationMode
+from schemathesis.specs.openapi.checks import positive_data_acceptance
+from server_helpers import TEST_TOKEN
+
+from server.app import create_app
+from server.config import Settings
+
+EXAMPLES = int(os.environ.get("SCHEMATHESIS_EXAMPLES", "12"))
+STATEFUL = {"POST /api/goal", "POST /api/missions", "POST /api/velocity"}
+"""Operations whose schema-valid requests may be refused by the state (422 with a reason): a
+goal outside the current map, a waypoint mission's return home before any pose, a full queue,
+a speed beyond the configured limits. For them schemathesis's positive-acceptance check is
+replaced by: a 422 of a schema-valid body says why, as `server.guards.unprocessable` does."""
+AUTH = {"Authorization": f"Bearer {TEST_TOKEN}"}
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port: int = sock.getsockname()[1]
+        return port
+
+
+@pytest.fixture(scope="module")
+def live_api(module_lcm_url: str, tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    """A real uvicorn with the app (no nodes, its own bus and data directory)."""
+    port = _free_port()
+    settings = Settings(
+        lcm_url=module_lcm_url,
+        nodes=[],
+        viser_enabled=False,
+        token=TEST_TOKEN,
+        port=port,
+        data_dir=tmp_path_factory.mktemp("schemathesis") / "data",
+    )
+    server = uvicorn.Server(
+        uvicorn.Config(create_app(settings), host="127.0.0.1", port=port, log_level="warning")
+    )
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 30
+    while not server.started:
+        assert time.monotonic() < deadline, "the server did not start"
+        time.sleep(0.05)
+    yield f"http://127.0.0.1:{port}"
+    server.should_exit = True
+    thread.join(10)
+
+
+def _operations() -> list[Any]:
+    """Every operation of the app's OpenAPI (made without starting the app)."""
+    spec = create_app(Settings(nodes=[], viser_enabled=False, token=TEST_TOKEN)).openapi()
+    schema = schemathesis.openapi.from_dict(spec)
+    return [result.ok() for result in schema.get_all_operations()]
+
+
+OPERATIONS = _operations()
+
+
+@pytest.mark.parametrize("operation", OPERATIONS, ids=lambda op: op.label)
+def test_every_operation_keeps_its_contract(operation: Any, live_api: str) -> None:
+    """Valid and invalid requests of one operation, every check of schemathesis."""
+    strategy = operation.as_strategy(GenerationMode.POSITIVE) | operation.as_strategy(
+        GenerationMode.NEGATIVE
+    )
+
+    @hypothesis_settings(
+        max_examples=EXAMPLES,
+        deadline=None,
+        database=None,
+        suppress_health_check=list(HealthCheck),
+    )
+    @given(case=strategy)
+    def check(case: Any) -> None:
+        if operation.label not in STATEFUL:
+            case.call_and_validate(base_url=live_api, headers=AUTH)
+            return
+        response = case.call_and_validate(
+            base_url=live_api, headers=AUTH, excluded_checks=[positive_data_acceptance]
+        )
+        if response.status_code == 422:
+            detail = response.json()["detail"]
+            schema_errors = [d for d in detail if d["loc"] != ["body"]]
+            refusals = [d for d in detail if d["loc"] == ["body"]]
+            # a schema-valid body is refused only for a stated reason of the robot's state
+            assert schema_errors or all(d["type"] == "value_error" and d["msg"] for d in refusals)
+
+    check()
