@@ -150,6 +150,7 @@ class Target:
     step: Callable[[], object]
     check: Callable[[], None]
     exact: bool = False
+    close: Callable[[], None] | None = None
 
 
 def sim_target(_tmp: Path) -> Target:
@@ -235,7 +236,13 @@ def server_target(tmp: Path) -> Target:
             if not isinstance(frame, (str, bytes)):
                 runtime.hub.render(frame)  # a map update: the binary frame
 
-    return Target(runtime.bus, step, lambda: None, exact=True)
+    def close() -> None:
+        runtime.intake.stop()
+        runtime.broadcast.stop()
+        if runtime.missions.store is not None:
+            runtime.missions.store.close()
+
+    return Target(runtime.bus, step, lambda: None, exact=True, close=close)
 
 
 TARGETS = {
@@ -280,6 +287,8 @@ def test_fuzz_every_subscribed_channel(name: str, tmp_path: Path) -> None:
         finally:
             # each LCM handle holds file descriptors and LCM's select() crashes past 1024 of
             # them: the bus is closed (its handlers released) and collected now
+            if target.close is not None:
+                target.close()
             target.bus.close()
             del target
             gc.collect()

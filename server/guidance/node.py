@@ -60,6 +60,17 @@ for again (same goal: the planner replans and publishes it again)."""
 LOST_PATH_RETRIES = 3
 
 
+MAX_COORD_M = 1e6
+"""No pose or path point of a ground robot is a thousand kilometres out: beyond it a message is
+refused (its distances would not fit the float32 fields of GUIDANCE_STATUS)."""
+
+
+def _plausible(pose: Pose2D) -> bool:
+    """Finite, and within ±MAX_COORD_M."""
+    finite = all(math.isfinite(v) for v in (pose.x, pose.y, pose.theta))
+    return finite and abs(pose.x) <= MAX_COORD_M and abs(pose.y) <= MAX_COORD_M
+
+
 @dataclass
 class BotClock:
     """The bot's clock as seen through message stamps.
@@ -128,8 +139,11 @@ class GuidanceNode:
 
     # --- handlers (called from Bus.handle) ---
     def on_path(self, msg: path2D_t) -> None:
+        poses = codec.PATH.from_lcm(msg).poses
+        if not all(_plausible(p) for p in poses):
+            raise ValueError(f"CONTROLLER_PATH beyond ±{MAX_COORD_M:g} m or not finite")
         with self._lock:
-            self._new_path = codec.PATH.from_lcm(msg).poses
+            self._new_path = poses
             self.counters.paths += 1
         self.tick(time.monotonic(), force=True)
 
@@ -162,8 +176,8 @@ class GuidanceNode:
 
     def on_slam_pose(self, msg: pose2D_t) -> None:
         pose = pose_from_lcm(msg)
-        if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.theta)):
-            raise ValueError("SLAM_POSE with a non-finite value")
+        if not _plausible(pose):
+            raise ValueError(f"SLAM_POSE not finite or beyond ±{MAX_COORD_M:g} m")
         with self._lock:
             self._slam = pose
             odom = self._odom.at(pose.t)
@@ -172,8 +186,8 @@ class GuidanceNode:
 
     def on_odometry(self, msg: pose2D_t) -> None:
         pose = pose_from_lcm(msg)
-        if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.theta)):
-            raise ValueError("MBOT_ODOMETRY with a non-finite value")
+        if not _plausible(pose):
+            raise ValueError(f"MBOT_ODOMETRY not finite or beyond ±{MAX_COORD_M:g} m")
         with self._lock:
             self._odom = self._odom.add(pose)
             self.clock.observe(pose.t, time.monotonic())
