@@ -6,6 +6,7 @@ import { byId } from "./dom.js";
 import { AlertsPanel } from "./panels/alerts.js";
 import { LidarPanel } from "./panels/lidar.js";
 import { MapPanel } from "./panels/map.js";
+import { initMaps } from "./panels/maps.js";
 import * as nodes from "./panels/nodes.js";
 import { PidPanel, pidHandlers } from "./panels/pid.js";
 import * as status from "./panels/status.js";
@@ -23,6 +24,7 @@ const send = (/** @type {ClientMessage} */ message) => link.send(message);
 const map = new MapPanel(store, send);
 const lidar = new LidarPanel();
 const pid = new PidPanel(byId("panel-pid"));
+initMaps();
 new Teleop(byId("panel-teleop"), {
   velocity: (vx, wz) => send({ type: "velocity", vx, wz }) || post("/api/velocity", { vx, wz }).catch(() => {}),
   stop: () => send({ type: "stop" }) || post("/api/stop").catch(() => {}),

@@ -27,6 +27,24 @@ export function tickUptimes() {
   });
 }
 
+/** What stopping or restarting a node does to the map, for the confirmation (null: no question). */
+const CONSEQUENCES = {
+  /** @type {Record<string, string>} */
+  slam: {
+    stop: "SLAM stops: no map updates and no SLAM pose until it is started again. Its map is kept (checkpointed) and comes back when it starts.",
+    restart: "SLAM restarts: it resumes its checkpoint (the map and pose of at most a few seconds ago) and relocalizes on it. The map is kept.",
+  },
+};
+
+/**
+ * Ask before an action with consequences (the browser's confirm dialog).
+ * @param {string} name @param {string} action
+ */
+function confirmed(name, action) {
+  const text = /** @type {Record<string, Record<string, string>>} */ (CONSEQUENCES)[name]?.[action];
+  return text === undefined || window.confirm(`${action} ${name}?\n\n${text}`);
+}
+
 /** @param {NodeInfo} n */
 function row(n) {
   const tr = document.createElement("tr");
@@ -55,6 +73,7 @@ function row(n) {
     b.title = `${a} ${n.name}`;
     b.dataset.action = a;
     b.addEventListener("click", async () => {
+      if (!confirmed(n.name, a)) return;
       try { await post(`/api/nodes/${encodeURIComponent(n.name)}/${a}`); toast(`${a} ${n.name}`); }
       catch (err) { toast(`${a} ${n.name}: ${errorText(err)}`, true); }
     });

@@ -1,0 +1,55 @@
+// Saved maps (GET/POST /api/maps): save the current map by name, localize on a saved one,
+// start a new map. Each action that changes SLAM's map says what happens to it and asks first.
+
+import { del, errorText, get, post, toast } from "../api.js";
+import { byId } from "../dom.js";
+
+/** @typedef {{name: string, width: number, height: number, cell_size_m: number}} SavedMap */
+
+/** @param {HTMLSelectElement} select */
+async function refresh(select) {
+  try {
+    const library = /** @type {{maps: SavedMap[], localizing_on: string|null}} */ (await get("/api/maps"));
+    const kept = select.value;
+    select.replaceChildren(...library.maps.map((m) => {
+      const o = document.createElement("option");
+      o.value = m.name;
+      o.textContent = `${m.name} (${m.width}×${m.height})${m.name === library.localizing_on ? " ← localizing" : ""}`;
+      return o;
+    }));
+    if (library.maps.some((m) => m.name === kept)) select.value = kept;
+    byId("map-none").hidden = library.maps.length > 0;
+  } catch (err) { toast(`maps: ${errorText(err)}`, true); }
+}
+
+/**
+ * @param {string} what @param {() => Promise<unknown>} action @param {HTMLSelectElement} select
+ */
+async function run(what, action, select) {
+  try { await action(); toast(what); } catch (err) { toast(`${what}: ${errorText(err)}`, true); }
+  await refresh(select);
+}
+
+export function initMaps() {
+  const select = /** @type {HTMLSelectElement} */ (byId("map-saved"));
+  byId("map-save").addEventListener("click", () => {
+    const name = window.prompt("Save the current map as (letters, digits, _ . -):", "map");
+    if (!name) return;
+    run(`saved map ${name}`, () => post("/api/maps", { name }), select);
+  });
+  byId("map-load").addEventListener("click", () => {
+    const name = select.value;
+    if (!name || !window.confirm(`Localize on ${name}?\n\nSLAM switches to localization only on the saved map: the map it is building now is replaced (save it first to keep it) and stays fixed.`)) return;
+    run(`localizing on ${name}`, () => post(`/api/maps/${encodeURIComponent(name)}/load`, {}), select);
+  });
+  byId("map-delete").addEventListener("click", () => {
+    const name = select.value;
+    if (!name || !window.confirm(`Delete the saved map ${name}? SLAM's current map is not affected.`)) return;
+    run(`deleted ${name}`, () => del(`/api/maps/${encodeURIComponent(name)}`), select);
+  });
+  byId("map-new").addEventListener("click", () => {
+    if (!window.confirm("Start a new map?\n\nSLAM forgets the current map and starts a blank one (full SLAM) where the robot is. Save the current map first to keep it.")) return;
+    run("new map started", () => post("/api/slam/new-map", {}), select);
+  });
+  refresh(select);
+}
