@@ -15,6 +15,7 @@ PURE_PACKAGES = (
     "server/guidance",
     "server/exploration",
     "server/eval",
+    "server/workbench",
 )
 PURE_MODULES = tuple(
     f"botlab.recording.{name}"
