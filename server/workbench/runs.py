@@ -192,7 +192,6 @@ class Run:
     """One test's record.
 
     Attributes:
-        id: Number in the store (0 before it is stored).
         kind: "wheel_step", "identify", "forward" or "turn".
         label: Short human description ("step both 0.30 m/s", "forward 1.00 m").
         spec: What was asked for.
@@ -202,8 +201,11 @@ class Run:
         right: Right wheel loop.
         gains: PID gains in force during the run (as PID_GAINS reported), if known.
         poses: Pose traces recorded (truth, SLAM, odometry: those that were published).
-        outcome: "done", "aborted" (the bot ended it early), "timeout" or "cancelled".
+        outcome: "done", "aborted" (the bot ended the motion early), "interrupted" (the
+            setpoint changed under the run: the watchdog or another command) or "cancelled".
         end_time_s: `t_s` where the test's command ended (the step's end, motion DONE), s.
+        note: Why the run ended early, if it did.
+        id: Number in the store (0 before it is stored).
     """
 
     kind: RunKind
@@ -217,6 +219,7 @@ class Run:
     poses: tuple[PoseTrace, ...] = ()
     outcome: str = "done"
     end_time_s: float = 0.0
+    note: str = ""
     id: int = 0
 
     def wheel(self, name: Wheel) -> WheelTrace:
@@ -254,6 +257,11 @@ def wheel_traces(
     return t, left, right
 
 
+def setpoints_match(a: Sequence[float], b: Sequence[float]) -> bool:
+    """Two (left, right) setpoints are equal to float32 precision (they cross the wire as such)."""
+    return all(math.isclose(x, y, rel_tol=1e-5, abs_tol=1e-6) for x, y in zip(a, b, strict=True))
+
+
 def step_start(samples: Sequence[WheelTelemetry], setpoints_m_s: tuple[float, float]) -> float:
     """Bot time of the first sample whose setpoints are `setpoints_m_s` (the step), s.
 
@@ -261,10 +269,7 @@ def step_start(samples: Sequence[WheelTelemetry], setpoints_m_s: tuple[float, fl
         RunError: when no sample shows them (the bot never took the command).
     """
     for s in samples:
-        if all(
-            math.isclose(a, b, rel_tol=1e-5, abs_tol=1e-6)
-            for a, b in zip(s.setpoint_m_s, setpoints_m_s, strict=True)
-        ):
+        if setpoints_match(s.setpoint_m_s, setpoints_m_s):
             return s.t
     raise RunError(f"the bot never showed the setpoints {setpoints_m_s}")
 

@@ -51,6 +51,10 @@ Feedforward = Literal["none", "model", "keep"]
 FEEDFORWARDS: tuple[Feedforward, ...] = ("none", "model", "keep")
 
 MAX_DEAD_TIME_S = 0.5
+DEAD_TIME_STARTS = (0.25, 0.75, 1.5, 2.5)
+"""Dead times the fit starts from, in control periods (besides the ARX guess)."""
+MAX_MISSING_SHARE = 0.05
+"""A run missing more of its samples than this (telemetry lost) is refused."""
 MIN_FIT_R2 = 0.9
 """Below this share of the variance explained, a fit is flagged as poor."""
 
@@ -172,7 +176,8 @@ def uniform_samples(
     if not dt > 0.0:
         raise IdentificationError("sample times do not increase")
     grid = t_s[0] + dt * np.arange(round((t_s[-1] - t_s[0]) / dt) + 1)
-    held = np.clip(np.searchsorted(t_s, grid + 1e-9 * dt, side="right") - 1, 0, t_s.size - 1)
+    # the sample in force at each grid time (time stamps jitter by float rounding: half a period)
+    held = np.clip(np.searchsorted(t_s, grid + 0.5 * dt, side="right") - 1, 0, t_s.size - 1)
     return dt, duty[held], np.interp(grid, t_s, measured_m_s)
 
 
@@ -214,6 +219,9 @@ def identify_wheel(
     v_raw = np.asarray(measured_m_s, dtype=np.float64)
     ok = np.isfinite(t) & np.isfinite(u_raw) & np.isfinite(v_raw)
     dt, u, v = uniform_samples(t[ok], u_raw[ok], v_raw[ok])
+    missing = u.size - int(np.count_nonzero(ok))
+    if missing > MAX_MISSING_SHARE * u.size:
+        raise IdentificationError(f"{missing} of {u.size} samples missing: record again")
     if u.size < 20:
         raise IdentificationError(f"{u.size} samples: a fit needs at least 20")
     if np.ptp(v) < 0.02 or np.ptp(u) < 0.05:
@@ -221,19 +229,27 @@ def identify_wheel(
     guess = _arx_guess(u, v, dt)
     lower = np.array([0.01, dt / 10.0, 0.0, 0.0])
     upper = np.array([20.0, 5.0, MAX_DEAD_TIME_S, 0.6])
-    x0 = np.clip(np.array(guess), lower + 1e-9, upper - 1e-9)
 
     def residual(p: FloatArray) -> FloatArray:
         out: FloatArray = simulate_open_loop(p[0], p[1], p[2], p[3], u, dt, v[0]) - v
         return out
 
-    fit = least_squares(residual, x0, bounds=(lower, upper), x_scale=[0.5, 0.05, 0.02, 0.05])
+    # The cost has local minima in θ (whole periods): start from several dead times.
+    fits = []
+    for dead0 in sorted({guess[2] + 0.5 * dt, *(f * dt for f in DEAD_TIME_STARTS)}):
+        x0 = np.clip(np.array([guess[0], guess[1], dead0, guess[3]]), lower + 1e-9, upper - 1e-9)
+        fits.append(
+            least_squares(residual, x0, bounds=(lower, upper), x_scale=[0.5, 0.05, 0.02, 0.05])
+        )
+    fit = min(fits, key=lambda f: float(f.cost))
     if not fit.success:
         raise IdentificationError(f"the fit did not converge: {fit.message}")
     gain, tau, dead, band = (float(x) for x in fit.x)
     res = residual(fit.x)
     r2 = 1.0 - float(np.sum(res**2)) / max(float(np.sum((v - v.mean()) ** 2)), 1e-12)
     warnings = []
+    if missing > 0:
+        warnings.append(f"{missing} samples were missing (filled with the duty held)")
     if r2 < MIN_FIT_R2:
         warnings.append(f"poor fit: the model explains {100 * r2:.0f} % of the variance")
     if dead >= MAX_DEAD_TIME_S - 1e-6 or tau >= upper[1] - 1e-6:

@@ -168,3 +168,19 @@ def test_proposal_predicts_both_gain_sets_for_both_wheels() -> None:
         # the fake bot's defaults overshoot by about 20 %; SIMC settles faster with less
         assert new.metrics.overshoot_pct < cur.metrics.overshoot_pct
         assert new.metrics.settling_time_s < cur.metrics.settling_time_s
+
+
+def test_fit_survives_time_stamps_that_jitter_and_refuses_a_run_with_gaps() -> None:
+    # Bot times around 1.7e9 s carry float rounding of ~0.2 µs; samples must not slip a period.
+    rng = np.random.default_rng(3)
+    duty = staircase_duty(rng)
+    v = simulate_open_loop(0.68, 0.08, 0.015, 0.06, duty, DT)
+    t = np.arange(duty.size) * DT + rng.uniform(-3e-7, 3e-7, duty.size)
+    t[1:] -= 1e-8 * np.arange(1, duty.size)  # a median period a little under 20 ms
+    fit = identify_wheel("left", t, duty, v)
+    assert fit.dead_time_s == pytest.approx(0.015, abs=0.002)
+    assert fit.r2 > 0.999
+    keep = np.ones(duty.size, dtype=bool)
+    keep[100:120] = False  # 20 of 300 samples lost
+    with pytest.raises(IdentificationError, match="missing"):
+        identify_wheel("left", t[keep], duty[keep], v[keep])

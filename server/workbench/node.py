@@ -1,0 +1,659 @@
+"""The workbench's procedures on the bus: true steps, motion tests, identification, gyro checks.
+
+`Workbench(bus)` subscribes to what the bot reports (WHEEL_TELEMETRY, PID_GAINS, MOTION_STATUS,
+ODOMETRY_STATUS, MBOT_ODOMETRY, MBOT_IMU, MBOT_ENCODERS, TRUE_POSE, SLAM_POSE) and starts the
+bus's dispatch thread if it is not running. Each procedure blocks its caller until done and
+returns dataclasses of `server.workbench`; one runs at a time.
+
+- Wheel-speed steps and the identification staircase go out on MBOT_MOTOR_VEL_CMD (MBot signs:
+  left rad/s forward-positive, right forward-negative, nominal wheel radius): the bot's
+  wheel-speed mode puts the setpoint straight into its PID, so the step has no ramp. The
+  schedule is kept on the bot's clock, from WHEEL_TELEMETRY: a segment starts when the bot shows
+  its setpoints, and the setpoint is re-sent every `resend_s` of bot time (the watchdog stops the
+  motors 0.5 s after the last command). A setpoint that changes under the run (the watchdog, a
+  teleop command) ends it as "interrupted".
+- Motion tests send MOTION_CMD with a fresh id (re-sent only while MOTION_STATUS has not shown
+  it: a re-send restarts a motion) and end `settle_s` after MOTION_STATUS shows DONE or ABORTED.
+- Wall time is used only to notice a silent bot (`stall_timeout_s` without telemetry) and to
+  give up on a command nobody answers.
+
+Needs a bot that publishes WHEEL_TELEMETRY (the BotLab firmware in `bot/`, the fake bot); a sim
+run as fast as the CPU allows (`--speed 0`) outruns the re-sends: use a paced sim.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import math
+import random
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any, TypeVar
+
+from botlab import channels as ch
+from botlab import codec
+from botlab.bus import Bus
+from botlab.codes import MotionKind, MotionState
+from botlab.messages import (
+    EncoderReading,
+    ImuReading,
+    MotionCommand,
+    MotionStatus,
+    MotorVelocities,
+    OdometryCalibration,
+    OdometryStatus,
+    PidGains,
+    WheelGains,
+    WheelTelemetry,
+)
+from botlab.types import Pose2D
+from server.workbench.gyro import (
+    GyroBias,
+    GyroThresholdReport,
+    gyro_bias,
+    gyro_threshold,
+    heading_increments,
+)
+from server.workbench.metrics import RunMetrics, run_metrics
+from server.workbench.runs import (
+    MotionSpec,
+    PoseTrace,
+    Run,
+    RunError,
+    RunKind,
+    RunStore,
+    StaircaseSpec,
+    StepSpec,
+    setpoints_match,
+    wheel_traces,
+)
+from server.workbench.tuning import (
+    Feedforward,
+    TuningProposal,
+    TuningRule,
+    identify_run,
+    tuning_proposal,
+)
+
+log = logging.getLogger(__name__)
+T = TypeVar("T")
+Setpoints = tuple[float, float]
+
+
+class WorkbenchError(RuntimeError):
+    """A procedure could not run (no bot, a run in progress, the bot moved, nobody answered)."""
+
+
+@dataclass(frozen=True)
+class WorkbenchConfig:
+    """How the procedures talk to the bot.
+
+    Attributes:
+        wheel_radius_m: Wheel radius for MBOT_MOTOR_VEL_CMD's rad/s, m (the MBot's nominal).
+        resend_s: Bot time between re-sends of a wheel-speed setpoint, s (watchdog 0.5 s).
+        motion_resend_s: Bot time after which a MOTION_CMD not yet in MOTION_STATUS is re-sent, s.
+        still_speed_m_s: Both wheels slower than this count as at rest, m/s.
+        stall_timeout_s: Wall time without WHEEL_TELEMETRY after which a run fails, s.
+        answer_timeout_s: Wall time a setting (gains, odometry config) may take to show, s.
+        band_floor_m_s: Smallest settling band of the metrics, m/s: about one encoder count per
+            control period at the nominal 16 mm wheel (π · 32 mm / 480 counts · 50 Hz ≈ 10 mm/s)
+            halved by the bot's speed filter.
+        run_capacity: Runs kept in the store.
+    """
+
+    wheel_radius_m: float = 0.016
+    resend_s: float = 0.1
+    motion_resend_s: float = 0.5
+    still_speed_m_s: float = 0.02
+    stall_timeout_s: float = 5.0
+    answer_timeout_s: float = 5.0
+    band_floor_m_s: float = 0.005
+    run_capacity: int = 50
+
+
+@dataclass
+class _Recording:
+    """What the bot reported while a run was recorded."""
+
+    telemetry: list[WheelTelemetry] = field(default_factory=list)
+    truth: list[Pose2D] = field(default_factory=list)
+    slam: list[Pose2D] = field(default_factory=list)
+    odometry: list[Pose2D] = field(default_factory=list)
+    imu: list[ImuReading] = field(default_factory=list)
+    encoders: list[EncoderReading] = field(default_factory=list)
+
+
+@dataclass
+class _Schedule:
+    """Setpoint segments ((left, right) m/s, duration s) followed on the bot's clock."""
+
+    segments: list[tuple[Setpoints, float]]
+    index: int = 0
+    shown_at: list[float | None] = field(default_factory=list)
+    last_sent_t: float | None = None
+    finished: bool = False
+    interrupted: str | None = None
+
+    def __post_init__(self) -> None:
+        self.shown_at = [None] * len(self.segments)
+
+    def advance(self, tel: WheelTelemetry, resend_s: float) -> Setpoints | None:
+        """Follow the schedule at this sample; the setpoints to send now, or None."""
+        if self.finished or self.interrupted:
+            return None
+        want, duration = self.segments[self.index]
+        shown = self.shown_at[self.index]
+        matches = setpoints_match(tel.setpoint_m_s, want)
+        if shown is None:
+            if matches and (self.index == 0 or self.last_sent_t is not None):
+                self.shown_at[self.index] = shown = tel.t
+        elif not matches:
+            self.interrupted = (
+                f"the bot's setpoints changed to {tel.setpoint_m_s} during the run "
+                "(the watchdog, or another command)"
+            )
+            return None
+        if shown is not None and tel.t - shown >= duration - 1e-6:
+            self.index += 1
+            if self.index == len(self.segments):
+                self.finished = True
+                return None
+            self.last_sent_t = tel.t
+            return self.segments[self.index][0]
+        if self.last_sent_t is None or tel.t - self.last_sent_t >= resend_s - 1e-6:
+            self.last_sent_t = tel.t
+            return want
+        return None
+
+
+@dataclass
+class _MotionJob:
+    """A motion command followed through MOTION_STATUS, on the bot's clock."""
+
+    command: MotionCommand
+    settle_s: float
+    sent_t: float | None = None
+    seen: bool = False
+    state: MotionState | None = None
+    end_t: float | None = None
+    finished: bool = False
+
+    def on_status(self, status: MotionStatus) -> None:
+        if status.id != self.command.id:
+            return
+        self.seen = True
+        self.state = status.state
+        if status.state in (MotionState.DONE, MotionState.ABORTED) and self.end_t is None:
+            self.end_t = status.t
+
+    def advance(self, tel: WheelTelemetry, resend_s: float) -> bool:
+        """True when the command should be (re)sent now."""
+        if self.end_t is not None and tel.t - self.end_t >= self.settle_s - 1e-6:
+            self.finished = True
+        if self.seen or self.finished:
+            return False
+        if self.sent_t is None or tel.t - self.sent_t >= resend_s:
+            self.sent_t = tel.t
+            return True
+        return False
+
+
+class Workbench:
+    """The workbench's procedures on the bot at the other end of `bus`.
+
+    Args:
+        bus: An open bus (its dispatch thread is started if it is not running).
+        config: Settings.
+        store: Where runs are kept (a new one by default).
+    """
+
+    def __init__(
+        self, bus: Bus, config: WorkbenchConfig | None = None, store: RunStore | None = None
+    ) -> None:
+        self.bus = bus
+        self.config = config or WorkbenchConfig()
+        self.store = store or RunStore(self.config.run_capacity)
+        self._cond = threading.Condition()
+        self._busy = threading.Lock()
+        self._recording: _Recording | None = None
+        self._schedule: _Schedule | None = None
+        self._motion: _MotionJob | None = None
+        self._telemetry: WheelTelemetry | None = None
+        self._telemetry_wall = 0.0
+        self._gains: PidGains | None = None
+        self._odometry_status: OdometryStatus | None = None
+        self._ids = itertools.count(random.randrange(1 << 20) * 64 + 1)
+        sub = bus.subscribe
+        sub(ch.WHEEL_TELEMETRY, codec.WHEEL_TELEMETRY, self._on_telemetry)
+        sub(ch.PID_GAINS, codec.PID_GAINS, self._on_gains)
+        sub(ch.MOTION_STATUS, codec.MOTION_STATUS, self._on_motion_status)
+        sub(ch.ODOMETRY_STATUS, codec.ODOMETRY_STATUS, self._on_odometry_status)
+        sub(ch.TRUE_POSE, codec.POSE, self._recorder("truth"))
+        sub(ch.SLAM_POSE, codec.POSE, self._recorder("slam"))
+        sub(ch.MBOT_ODOMETRY, codec.POSE, self._recorder("odometry"))
+        sub(ch.MBOT_IMU, codec.IMU, self._recorder("imu"))
+        sub(ch.MBOT_ENCODERS, codec.ENCODERS, self._recorder("encoders"))
+        bus.start()
+
+    # -- what the bot reports (bus thread) ------------------------------------------------------
+    def _recorder(self, name: str) -> Callable[[Any], None]:
+        def record(value: Any) -> None:
+            rec = self._recording
+            if rec is not None:
+                getattr(rec, name).append(value)
+
+        return record
+
+    def _on_telemetry(self, tel: WheelTelemetry) -> None:
+        with self._cond:
+            self._telemetry, self._telemetry_wall = tel, time.monotonic()
+            if self._recording is not None:
+                self._recording.telemetry.append(tel)
+            if self._schedule is not None:
+                setpoints = self._schedule.advance(tel, self.config.resend_s)
+                if setpoints is not None:
+                    self._send_wheels(setpoints, tel.t)
+            motion = self._motion
+            if motion is not None and motion.advance(tel, self.config.motion_resend_s):
+                self.bus.send(ch.MOTION_CMD, codec.MOTION_CMD, motion.command)
+            self._cond.notify_all()
+
+    def _on_gains(self, gains: PidGains) -> None:
+        with self._cond:
+            self._gains = gains
+            self._cond.notify_all()
+
+    def _on_motion_status(self, status: MotionStatus) -> None:
+        with self._cond:
+            if self._motion is not None:
+                self._motion.on_status(status)
+            self._cond.notify_all()
+
+    def _on_odometry_status(self, status: OdometryStatus) -> None:
+        with self._cond:
+            self._odometry_status = status
+            self._cond.notify_all()
+
+    def _send_wheels(self, setpoints: Setpoints, t: float) -> None:
+        r = self.config.wheel_radius_m
+        left, right = setpoints
+        self.bus.send(
+            ch.MBOT_MOTOR_VEL_CMD, codec.MOTOR_VELOCITIES, MotorVelocities(t, left / r, -right / r)
+        )
+
+    # -- state ------------------------------------------------------------------------------
+    @property
+    def gains(self) -> PidGains | None:
+        """The gains the bot last reported (PID_GAINS), if any."""
+        return self._gains
+
+    @property
+    def odometry_status(self) -> OdometryStatus | None:
+        """The bot's last ODOMETRY_STATUS, if any."""
+        return self._odometry_status
+
+    def wait_for_bot(self, timeout_s: float | None = None) -> WheelTelemetry:
+        """The next WHEEL_TELEMETRY sample (the bot is alive).
+
+        Raises:
+            WorkbenchError: when none comes within `timeout_s` (default stall_timeout_s).
+        """
+        timeout = self.config.stall_timeout_s if timeout_s is None else timeout_s
+        with self._cond:
+            before = self._telemetry
+            if not self._cond.wait_for(lambda: self._telemetry is not before, timeout):
+                raise WorkbenchError(f"no WHEEL_TELEMETRY from the bot in {timeout} s")
+            assert self._telemetry is not None
+            return self._telemetry
+
+    def _wait(self, get: Callable[[], T | None], what: str, timeout_s: float) -> T:
+        with self._cond:
+            if not self._cond.wait_for(lambda: get() is not None, timeout_s):
+                raise WorkbenchError(f"no {what} from the bot in {timeout_s} s")
+            value = get()
+            assert value is not None
+            return value
+
+    # -- runs ---------------------------------------------------------------------------------
+    def step(self, spec: StepSpec, *, cancel: threading.Event | None = None) -> Run:
+        """Run a true wheel-speed step and keep it in the store.
+
+        Raises:
+            WorkbenchError: when the bot is silent, moving, or another run is going.
+        """
+        up = spec.setpoints_m_s(spec.speed_m_s)
+        segments = [((0.0, 0.0), spec.pre_s), (up, spec.hold_s), ((0.0, 0.0), spec.rest_s)]
+        label = f"step {spec.wheels} {spec.speed_m_s:.2f} m/s"
+        return self._scheduled_run("wheel_step", label, spec, segments, cancel)
+
+    def staircase(self, spec: StaircaseSpec, *, cancel: threading.Event | None = None) -> Run:
+        """Run an identification staircase (both wheels) and keep it in the store."""
+        segments = [((0.0, 0.0), spec.pre_s)]
+        segments += [((v, v), spec.dwell_s) for v in spec.levels_m_s]
+        segments.append(((0.0, 0.0), spec.rest_s))
+        levels = ", ".join(f"{v:.2f}" for v in spec.levels_m_s)
+        return self._scheduled_run("identify", f"staircase {levels} m/s", spec, segments, cancel)
+
+    def motion_test(self, spec: MotionSpec, *, cancel: threading.Event | None = None) -> Run:
+        """Run "forward d" or "turn θ" through MOTION_CMD and keep the run in the store."""
+        with self._exclusive():
+            rec, job, outcome = self._run_motion(spec, cancel)
+        start = _motion_start(rec.telemetry, job)
+        end = (job.end_t if job.end_t is not None else rec.telemetry[-1].t) - start
+        unit = "m" if spec.kind == "forward" else "rad"
+        label = f"{spec.kind} {spec.amount:.2f} {unit}"
+        run = self._build_run(spec.kind, label, spec, rec, start, outcome, end)
+        return self.store.add(run)
+
+    def metrics(self, run: Run) -> RunMetrics:
+        """The run's metrics (settling band floored at `band_floor_m_s`)."""
+        return run_metrics(run, band_floor_m_s=self.config.band_floor_m_s)
+
+    def _scheduled_run(
+        self,
+        kind: RunKind,
+        label: str,
+        spec: StepSpec | StaircaseSpec,
+        segments: list[tuple[Setpoints, float]],
+        cancel: threading.Event | None,
+    ) -> Run:
+        with self._exclusive():
+            self._require_rest()
+            schedule = _Schedule(segments)
+            rec = self._record_until(lambda: schedule.finished or schedule.interrupted, cancel,
+                                     schedule=schedule)  # fmt: skip
+        outcome = "done" if schedule.finished else "interrupted"
+        if cancel is not None and cancel.is_set():
+            outcome = "cancelled"
+        if schedule.interrupted:
+            log.warning("%s: %s", label, schedule.interrupted)
+        start = schedule.shown_at[1]
+        if start is None:
+            raise WorkbenchError(f"{label}: the bot never took the setpoint ({outcome})")
+        end_shown = schedule.shown_at[-1]
+        end = (end_shown if end_shown is not None else rec.telemetry[-1].t) - start
+        run = self._build_run(kind, label, spec, rec, start, outcome, end)
+        return self.store.add(replace(run, note=schedule.interrupted or ""))
+
+    def _run_motion(
+        self, spec: MotionSpec, cancel: threading.Event | None
+    ) -> tuple[_Recording, _MotionJob, str]:
+        kind = MotionKind.FORWARD if spec.kind == "forward" else MotionKind.TURN
+        command = MotionCommand.of(kind, spec.amount, speed=spec.speed, id=next(self._ids))
+        job = _MotionJob(command, spec.settle_s)
+        rec = self._record_until(lambda: job.finished, cancel, motion=job)
+        if cancel is not None and cancel.is_set():
+            self.bus.send(ch.MOTION_CMD, codec.MOTION_CMD, MotionCommand(MotionKind.STOP))
+            return rec, job, "cancelled"
+        return rec, job, "done" if job.state == MotionState.DONE else "aborted"
+
+    def _record_until(
+        self,
+        done: Callable[[], object],
+        cancel: threading.Event | None,
+        *,
+        schedule: _Schedule | None = None,
+        motion: _MotionJob | None = None,
+    ) -> _Recording:
+        """Record while the telemetry handler drives `schedule` or `motion`, until `done()`."""
+        self.wait_for_bot()
+        rec = _Recording()
+        with self._cond:
+            self._recording, self._schedule, self._motion = rec, schedule, motion
+        try:
+            with self._cond:
+                while not done():
+                    if cancel is not None and cancel.is_set():
+                        break
+                    self._cond.wait(0.05)
+                    if time.monotonic() - self._telemetry_wall > self.config.stall_timeout_s:
+                        raise WorkbenchError("the bot stopped sending WHEEL_TELEMETRY")
+        finally:
+            with self._cond:
+                self._recording = self._schedule = self._motion = None
+            if schedule is not None and not schedule.finished:
+                self._send_wheels((0.0, 0.0), 0.0)
+        if not rec.telemetry:
+            raise WorkbenchError("no WHEEL_TELEMETRY during the run")
+        return rec
+
+    def _build_run(
+        self,
+        kind: RunKind,
+        label: str,
+        spec: StepSpec | StaircaseSpec | MotionSpec,
+        rec: _Recording,
+        start: float,
+        outcome: str,
+        end: float,
+    ) -> Run:
+        t, left, right = wheel_traces(rec.telemetry, start)
+        poses = tuple(
+            PoseTrace.of(source, getattr(rec, source), start)
+            for source in ("truth", "slam", "odometry")
+            if getattr(rec, source)
+        )
+        return Run(kind, label, spec, start, t, left, right, self._gains, poses, outcome, end)
+
+    def _require_rest(self) -> None:
+        tel = self.wait_for_bot()
+        speed = max(abs(v) for v in tel.measured_m_s)
+        if speed > self.config.still_speed_m_s:
+            raise WorkbenchError(f"the bot is moving ({speed:.3f} m/s): stop it first")
+
+    def _exclusive(self) -> _Exclusive:
+        return _Exclusive(self._busy)
+
+    # -- tuning ----------------------------------------------------------------------------------
+    def identify(
+        self,
+        spec: StaircaseSpec | None = None,
+        *,
+        rule: TuningRule = "simc",
+        closed_loop_tau_s: float | None = None,
+        feedforward: Feedforward = "none",
+        setpoint_m_s: float = 0.3,
+        cancel: threading.Event | None = None,
+    ) -> tuple[Run, TuningProposal]:
+        """Run the staircase, identify both wheels, propose gains and predict (nothing applied).
+
+        Raises:
+            WorkbenchError: when the bot has not reported its gains.
+            IdentificationError: when the run cannot identify a wheel.
+        """
+        run = self.staircase(spec or StaircaseSpec(), cancel=cancel)
+        current = run.gains or self._wait(lambda: self._gains, "PID_GAINS", 2.0)
+        proposal = tuning_proposal(
+            identify_run(run),
+            current,
+            rule=rule,
+            closed_loop_tau_s=closed_loop_tau_s,
+            feedforward=feedforward,
+            setpoint_m_s=setpoint_m_s,
+        )
+        return run, proposal
+
+    def apply_gains(self, gains: PidGains) -> PidGains:
+        """Send `gains` on PID_GAINS_SET (re-sent) until PID_GAINS shows them; what it shows.
+
+        Raises:
+            WorkbenchError: when the bot does not show them within `answer_timeout_s`.
+        """
+
+        def shown() -> PidGains | None:
+            g = self._gains
+            return g if g is not None and _gains_equal(g, gains) else None
+
+        return self._send_until(ch.PID_GAINS_SET, codec.PID_GAINS, gains, shown, "PID_GAINS")
+
+    # -- odometry settings and the gyro ----------------------------------------------------------
+    def configure_odometry(self, change: OdometryCalibration) -> OdometryStatus:
+        """Send ODOMETRY_CONFIG (0 keeps a value) until ODOMETRY_STATUS shows it in force."""
+
+        def shown() -> OdometryStatus | None:
+            s = self._odometry_status
+            return s if s is not None and _odometry_shows(s, change) else None
+
+        return self._send_until(
+            ch.ODOMETRY_CONFIG, codec.ODOMETRY_CALIBRATION, change, shown, "ODOMETRY_STATUS"
+        )
+
+    def measure_gyro_bias(self, duration_s: float = 5.0, *, batches: int = 10) -> GyroBias:
+        """The gyro's bias with its uncertainty over `duration_s` of bot time at rest.
+
+        Raises:
+            WorkbenchError: when the robot moves (encoder counts) or the IMU is silent.
+        """
+        if not duration_s > 0.0:
+            raise WorkbenchError(f"duration_s must be > 0, got {duration_s}")
+        with self._exclusive():
+            self._require_rest()
+            rec = _Recording()
+            with self._cond:
+                self._recording = rec
+            try:
+                self._wait_bot_time(rec, duration_s)
+            finally:
+                with self._cond:
+                    self._recording = None
+        if any(e.delta_left or e.delta_right for e in rec.encoders):
+            raise WorkbenchError("the robot moved during the bias measurement: keep it still")
+        if not rec.imu:
+            raise WorkbenchError("no MBOT_IMU during the bias measurement")
+        status = self._odometry_status
+        return gyro_bias(
+            [m.t for m in rec.imu],
+            [m.gyro_z_rad_s for m in rec.imu],
+            onboard_rad_s=status.gyro_bias_rad_s if status is not None else None,
+            batches=batches,
+        )
+
+    def _wait_bot_time(self, rec: _Recording, duration_s: float) -> None:
+        start = self.wait_for_bot().t
+        with self._cond:
+            while self._telemetry is not None and self._telemetry.t - start < duration_s:
+                self._cond.wait(0.05)
+                if time.monotonic() - self._telemetry_wall > self.config.stall_timeout_s:
+                    raise WorkbenchError("the bot stopped sending WHEEL_TELEMETRY")
+
+    def gyro_threshold_procedure(
+        self,
+        motions: Sequence[MotionSpec] = (
+            MotionSpec("turn", math.pi / 2),
+            MotionSpec("turn", -math.pi / 2),
+            MotionSpec("forward", 0.3),
+            MotionSpec("forward", -0.3),
+        ),
+        *,
+        quantile: float = 0.999,
+        margin: float = 1.5,
+    ) -> GyroThresholdReport:
+        """Drive `motions` with gyrodometry off; the disagreement report and a threshold.
+
+        The gyrodometry setting in force is restored afterwards; nothing else is changed
+        (apply the proposal with `configure_odometry`). The motions end where they began.
+        """
+        before = self._wait(lambda: self._odometry_status, "ODOMETRY_STATUS", 2.0)
+        if before.gyrodometry_enabled:
+            self.configure_odometry(OdometryCalibration(gyrodometry_enabled=False))
+        wheel: list[float] = []
+        gyro: list[float] = []
+        try:
+            for spec in motions:
+                with self._exclusive():
+                    self._require_rest()
+                    rec, _, outcome = self._run_motion(spec, None)
+                if outcome != "done":
+                    raise WorkbenchError(f"{spec.kind} {spec.amount} ended {outcome}")
+                dw, dg = heading_increments(
+                    [p.t for p in rec.odometry],
+                    [p.theta for p in rec.odometry],
+                    [m.t for m in rec.imu],
+                    [m.gyro_z_rad_s for m in rec.imu],
+                    bias_rad_s=before.gyro_bias_rad_s,
+                )
+                wheel += dw.tolist()
+                gyro += dg.tolist()
+        finally:
+            if before.gyrodometry_enabled:
+                self.configure_odometry(OdometryCalibration(gyrodometry_enabled=True))
+        return gyro_threshold(
+            wheel,
+            gyro,
+            current_threshold_rad=before.gyro_threshold_rad,
+            quantile=quantile,
+            margin=margin,
+        )
+
+    # -- sending settings --------------------------------------------------------------------------
+    def _send_until(
+        self,
+        channel: str,
+        message_codec: codec.Codec[Any],
+        value: Any,
+        shown: Callable[[], T | None],
+        what: str,
+    ) -> T:
+        deadline = time.monotonic() + self.config.answer_timeout_s
+        with self._cond:
+            while time.monotonic() < deadline:
+                self.bus.send(channel, message_codec, value)
+                if self._cond.wait_for(lambda: shown() is not None, 0.5):
+                    result = shown()
+                    assert result is not None
+                    return result
+        raise WorkbenchError(f"the bot did not show the new setting on {what}")
+
+
+class _Exclusive:
+    """One procedure at a time: a second one is refused, not queued."""
+
+    def __init__(self, lock: threading.Lock) -> None:
+        self._lock = lock
+
+    def __enter__(self) -> None:
+        if not self._lock.acquire(blocking=False):
+            raise WorkbenchError("another workbench run is in progress")
+
+    def __exit__(self, *exc: object) -> None:
+        self._lock.release()
+
+
+def _motion_start(telemetry: Sequence[WheelTelemetry], job: _MotionJob) -> float:
+    """Bot time the motion began: the first sample after sending with a nonzero setpoint."""
+    sent = job.sent_t if job.sent_t is not None else telemetry[0].t
+    for tel in telemetry:
+        if tel.t > sent and any(v != 0.0 for v in tel.setpoint_m_s):
+            return tel.t
+    return sent
+
+
+def _gains_equal(a: PidGains, b: PidGains) -> bool:
+    pairs = ((a.left, b.left), (a.right, b.right))
+    return all(_wheel_gains_equal(x, y) for x, y in pairs)
+
+
+def _wheel_gains_equal(a: WheelGains, b: WheelGains) -> bool:
+    names = ("kp", "ki", "kd", "trim", "integral_limit")
+    return all(
+        math.isclose(getattr(a, n), getattr(b, n), rel_tol=1e-5, abs_tol=1e-7) for n in names
+    )
+
+
+def _odometry_shows(status: OdometryStatus, change: OdometryCalibration) -> bool:
+    """The status carries every value the change sets (0 in the change keeps a value)."""
+    if status.gyrodometry_enabled != change.gyrodometry_enabled:
+        return False
+    pairs = (
+        (status.c_left, change.c_left),
+        (status.c_right, change.c_right),
+        (status.track_m, change.track_m),
+        (status.gyro_threshold_rad, change.gyro_threshold_rad),
+    )
+    return all(want == 0.0 or math.isclose(got, want, rel_tol=1e-5) for got, want in pairs)
+
+
+__all__ = ["RunError", "Workbench", "WorkbenchConfig", "WorkbenchError"]
