@@ -3,7 +3,10 @@
 Step metrics follow the usual definitions (as MATLAB's `stepinfo`), relative to the response's
 own initial value y₀ (mean before the step) and final value y_f (mean over the last part of the
 window), span Δ = y_f − y₀:
-- rise time: from the first crossing of y₀ + 0.1Δ to the first crossing of y₀ + 0.9Δ after it;
+- rise time: from the first crossing of y₀ + 0.1Δ to the first crossing of y₀ + 0.9Δ after it
+  (ill-conditioned for a response that creeps near 90 %, as a PI over a deadband does: then
+  compare the delay time);
+- delay time: from the step to the first crossing of y₀ + 0.5Δ;
 - overshoot: (peak − y_f)/|Δ| · 100 %, 0 when the response never passes y_f;
 - settling time: from the step to the last time |y − y_f| leaves the band (2 % of |Δ| by
   default, or a floor given by the caller for noisy signals); None if it leaves the band during
@@ -48,6 +51,7 @@ class StepMetrics:
         target: The setpoint after the step.
         final: y_f, mean of the response over the final window.
         rise_time_s: 10 → 90 % of Δ, s; None if it never gets there.
+        delay_time_s: Step → 50 % of Δ, s; None if it never gets there.
         overshoot_pct: (peak − y_f)/|Δ| · 100, ≥ 0.
         peak: Extreme value in the direction of the step.
         peak_time_s: Time of the peak after the step, s.
@@ -65,6 +69,7 @@ class StepMetrics:
     target: float
     final: float
     rise_time_s: float | None
+    delay_time_s: float | None
     overshoot_pct: float
     peak: float
     peak_time_s: float
@@ -129,6 +134,7 @@ def step_metrics(
         target=target,
         final=final,
         rise_time_s=_rise_time(tw, (yw - initial) / span) if moved else None,
+        delay_time_s=_delay_time(tw, (yw - initial) / span) if moved else None,
         overshoot_pct=max(0.0, float(yw[peak_i] - final) / span * 100.0) if moved else 0.0,
         peak=float(yw[peak_i]),
         peak_time_s=float(tw[peak_i]),
@@ -170,6 +176,12 @@ def _rise_time(t: FloatArray, u: FloatArray) -> float | None:
         return None
     t_high, i_high = _crossing(t, u, RISE_HIGH, i_low)
     return None if i_high < 0 else t_high - t_low
+
+
+def _delay_time(t: FloatArray, u: FloatArray) -> float | None:
+    """Time to 50 % of the normalised response u."""
+    t_half, i = _crossing(t, u, 0.5)
+    return None if i < 0 else t_half
 
 
 def _settling_time(t: FloatArray, error: FloatArray, band: float, latest_s: float) -> float | None:

@@ -10,8 +10,8 @@ returns dataclasses of `server.workbench`; one runs at a time.
   wheel-speed mode puts the setpoint straight into its PID, so the step has no ramp. The
   schedule is kept on the bot's clock, from WHEEL_TELEMETRY: a segment starts when the bot shows
   its setpoints, and the setpoint is re-sent every `resend_s` of bot time (the watchdog stops the
-  motors 0.5 s after the last command). A setpoint that changes under the run (the watchdog, a
-  teleop command) ends it as "interrupted".
+  motors 0.5 s after the last command), and every `keepalive_s` of wall time as well. A
+  setpoint that changes under the run (the watchdog, a teleop command) ends it as "interrupted".
 - Motion tests send MOTION_CMD with a fresh id (re-sent only while MOTION_STATUS has not shown
   it: a re-send restarts a motion) and end `settle_s` after MOTION_STATUS shows DONE or ABORTED.
 - Wall time is used only to notice a silent bot (`stall_timeout_s` without telemetry) and to
@@ -94,6 +94,8 @@ class WorkbenchConfig:
     Attributes:
         wheel_radius_m: Wheel radius for MBOT_MOTOR_VEL_CMD's rad/s, m (the MBot's nominal).
         resend_s: Bot time between re-sends of a wheel-speed setpoint, s (watchdog 0.5 s).
+        keepalive_s: Wall time between re-sends too, s: a sim catching up after a stall runs
+            its clock faster than telemetry comes in, and the watchdog runs on its clock.
         motion_resend_s: Bot time after which a MOTION_CMD not yet in MOTION_STATUS is re-sent, s.
         still_speed_m_s: Both wheels slower than this count as at rest, m/s.
         stall_timeout_s: Wall time without WHEEL_TELEMETRY after which a run fails, s.
@@ -106,6 +108,7 @@ class WorkbenchConfig:
 
     wheel_radius_m: float = 0.016
     resend_s: float = 0.1
+    keepalive_s: float = 0.02
     motion_resend_s: float = 0.5
     still_speed_m_s: float = 0.02
     stall_timeout_s: float = 5.0
@@ -134,6 +137,7 @@ class _Schedule:
     index: int = 0
     shown_at: list[float | None] = field(default_factory=list)
     last_sent_t: float | None = None
+    current: Setpoints | None = None
     finished: bool = False
     interrupted: str | None = None
 
@@ -162,9 +166,11 @@ class _Schedule:
                 self.finished = True
                 return None
             self.last_sent_t = tel.t
-            return self.segments[self.index][0]
+            self.current = self.segments[self.index][0]
+            return self.current
         if self.last_sent_t is None or tel.t - self.last_sent_t >= resend_s - 1e-6:
             self.last_sent_t = tel.t
+            self.current = want
             return want
         return None
 
@@ -276,6 +282,9 @@ class Workbench:
         with self._cond:
             self._odometry_status = status
             self._cond.notify_all()
+
+    def _telemetry_t(self) -> float:
+        return self._telemetry.t if self._telemetry is not None else 0.0
 
     def _send_wheels(self, setpoints: Setpoints, t: float) -> None:
         r = self.config.wheel_radius_m
@@ -403,14 +412,21 @@ class Workbench:
         rec = _Recording()
         with self._cond:
             self._recording, self._schedule, self._motion = rec, schedule, motion
+        keepalive = self.config.keepalive_s
+        last_keepalive = time.monotonic()
         try:
             with self._cond:
                 while not done():
                     if cancel is not None and cancel.is_set():
                         break
-                    self._cond.wait(0.05)
-                    if time.monotonic() - self._telemetry_wall > self.config.stall_timeout_s:
+                    self._cond.wait(keepalive)
+                    now = time.monotonic()
+                    if now - self._telemetry_wall > self.config.stall_timeout_s:
                         raise WorkbenchError("the bot stopped sending WHEEL_TELEMETRY")
+                    current = schedule.current if schedule is not None else None
+                    if current is not None and not done() and now - last_keepalive >= keepalive:
+                        self._send_wheels(current, self._telemetry_t())
+                        last_keepalive = now
         finally:
             with self._cond:
                 self._recording = self._schedule = self._motion = None
@@ -501,40 +517,56 @@ class Workbench:
             ch.ODOMETRY_CONFIG, codec.ODOMETRY_CALIBRATION, change, shown, "ODOMETRY_STATUS"
         )
 
-    def measure_gyro_bias(self, duration_s: float = 5.0, *, batches: int = 10) -> GyroBias:
+    def measure_gyro_bias(
+        self, duration_s: float = 5.0, *, batches: int = 10, settle_s: float = 0.5
+    ) -> GyroBias:
         """The gyro's bias with its uncertainty over `duration_s` of bot time at rest.
 
+        The window starts once the encoders have shown no count for `settle_s` (a wheel that
+        coasts after a run is not at rest); every count within it restarts the window, and the
+        measurement fails if the robot does not keep still for it within `duration_s + 5 s`.
+
         Raises:
-            WorkbenchError: when the robot moves (encoder counts) or the IMU is silent.
+            WorkbenchError: when the robot keeps moving or the IMU is silent.
         """
         if not duration_s > 0.0:
             raise WorkbenchError(f"duration_s must be > 0, got {duration_s}")
         with self._exclusive():
-            self._require_rest()
             rec = _Recording()
             with self._cond:
                 self._recording = rec
             try:
-                self._wait_bot_time(rec, duration_s)
+                still_from = self._wait_still(rec, duration_s, settle_s)
             finally:
                 with self._cond:
                     self._recording = None
-        if any(e.delta_left or e.delta_right for e in rec.encoders):
-            raise WorkbenchError("the robot moved during the bias measurement: keep it still")
-        if not rec.imu:
+        imu = [m for m in rec.imu if m.t >= still_from]
+        if not imu:
             raise WorkbenchError("no MBOT_IMU during the bias measurement")
         status = self._odometry_status
         return gyro_bias(
-            [m.t for m in rec.imu],
-            [m.gyro_z_rad_s for m in rec.imu],
+            [m.t for m in imu],
+            [m.gyro_z_rad_s for m in imu],
             onboard_rad_s=status.gyro_bias_rad_s if status is not None else None,
             batches=batches,
         )
 
-    def _wait_bot_time(self, rec: _Recording, duration_s: float) -> None:
-        start = self.wait_for_bot().t
+    def _wait_still(self, rec: _Recording, duration_s: float, settle_s: float) -> float:
+        """Bot time from which the encoders stayed still for `duration_s` (after `settle_s`)."""
+        begin = self.wait_for_bot().t
+        still_from = begin + settle_s
+        seen = 0
         with self._cond:
-            while self._telemetry is not None and self._telemetry.t - start < duration_s:
+            while True:
+                for enc in rec.encoders[seen:]:
+                    if enc.delta_left or enc.delta_right:
+                        still_from = enc.t + settle_s
+                seen = len(rec.encoders)
+                now = self._telemetry.t if self._telemetry is not None else begin
+                if now - still_from >= duration_s:
+                    return still_from
+                if now - begin > duration_s + settle_s + 5.0:
+                    raise WorkbenchError("the robot does not keep still: the bias needs it at rest")
                 self._cond.wait(0.05)
                 if time.monotonic() - self._telemetry_wall > self.config.stall_timeout_s:
                     raise WorkbenchError("the bot stopped sending WHEEL_TELEMETRY")

@@ -43,6 +43,7 @@ def test_first_order_rise_and_settling_are_tau_ln9_and_tau_ln50(
     t = sampled(rate_hz, 12 * tau)
     m = step_metrics(t, amp * first_order(t, tau), target=amp)
     assert m.rise_time_s == pytest.approx(tau * math.log(9.0), abs=tol_s)
+    assert m.delay_time_s == pytest.approx(tau * math.log(2.0), abs=tol_s)
     assert m.settling_time_s == pytest.approx(tau * math.log(50.0), abs=tol_s)
     assert m.overshoot_pct == pytest.approx(0.0, abs=0.01)  # y_f is a mean just below y(end)
     assert m.initial == 0.0
