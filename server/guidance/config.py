@@ -131,3 +131,24 @@ class GuidanceConfig:
             raise ValueError("need 0 <= slow_heading_error_rad < heading_error_turn_rad")
         if self.lookahead_max_m < self.lookahead_min_m:
             raise ValueError("GuidanceConfig.lookahead_max_m must be >= lookahead_min_m")
+
+
+SEED = GuidanceConfig(
+    turn_in_place_angle_rad=math.radians(2.0),
+    heading_error_turn_rad=math.radians(2.0),
+    new_path_turn_rad=math.radians(2.0),
+    slow_heading_error_rad=math.radians(1.0),
+    turn_exit_angle_rad=math.radians(1.0),
+    bend_angle_rad=math.radians(1.0),
+    lookahead_min_m=0.05,
+    lookahead_time_s=0.0,
+    lookahead_max_m=0.05,
+)
+"""The seed's guidance: turn on the spot until within 1° of the way on, then drive towards a
+point 5 cm ahead; every bend of more than 2° is a stop and a turn; at the goal 5 cm and 1° (the
+defaults). The seed drove 5 cm motion commands one after another and waited on timeouts between
+them; this keeps its geometry (5 cm steps, 1° turns) without the waits, so the comparison with
+the default's pure pursuit is about the path, not the pauses."""
+
+PRESETS: dict[str, GuidanceConfig] = {"default": GuidanceConfig(), "seed": SEED}
+"""Named guidance settings (`botlab node guidance --preset NAME`)."""

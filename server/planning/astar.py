@@ -7,7 +7,9 @@ Hart, Nilsson & Raphael, "A Formal Basis for the Heuristic Determination of Mini
 optimal. The open list is ordered by ``g + h (1 + 1e-9)`` (ties towards the goal) quantised to
 2^-20 cells; keys that close may pop in either order, which could add at most about 1e-6 cells
 per step of the path (the tests find the costs equal to an independent Dijkstra's to 1e-6
-relative; the bench's costs equal the plain-Python A*'s to the printed 1e-3).
+relative; the bench's costs equal the plain-Python A*'s to the printed 1e-3). With
+`step_costs="uniform"` (the seed's preset) every move costs 1 instead, with the Chebyshev
+heuristic.
 
 Before any search: a start inside an obstacle moves to the nearest free cell (the seed's BFS
 fix, done as a nearest-cell search in a window); a goal that is blocked or not connected to the
@@ -128,8 +130,11 @@ def _search(
     kind: int,
     tie: float,
     max_penalty: float,
+    diagonal: float,
 ) -> tuple[I64Array, float, int]:
     """A* over flat cell indices; returns (path of flat indices, cost, expansions).
+
+    A diagonal step costs `diagonal` (sqrt(2): true lengths; 1: the seed's uniform costs).
 
     Works on a copy of the grid padded by one blocked cell (no bounds checks), keeps one status
     byte per cell (blocked, closed, seen, parent direction), and orders the open list by
@@ -151,8 +156,7 @@ def _search(
     off = np.array([-w2, w2, -1, 1, -w2 - 1, -w2 + 1, w2 - 1, w2 + 1])
     dr8 = np.array([-1, 1, 0, 0, -1, -1, 1, 1])
     dc8 = np.array([0, 0, -1, 1, -1, 1, -1, 1])
-    step8 = np.array([1.0, 1.0, 1.0, 1.0, 1.4142135623730951, 1.4142135623730951,
-                      1.4142135623730951, 1.4142135623730951])  # fmt: skip
+    step8 = np.array([1.0, 1.0, 1.0, 1.0, diagonal, diagonal, diagonal, diagonal])
     idx_bits = index_bits(n2)
     scale = key_scale(n2, idx_bits, max_penalty)
     mask = (np.int64(1) << idx_bits) - 1
@@ -447,7 +451,8 @@ def plan(
     start, start_adjusted = _fix_start(space, start_cell, cfg)
     goal, goal_adjusted = _fix_goal(space, goal_cell, int(space.labels[start]), cfg)
     w = space.width
-    if cfg.jump_points and space.max_penalty == 0.0:
+    uniform = cfg.step_costs == "uniform"
+    if cfg.jump_points and space.max_penalty == 0.0 and not uniform:
         flat, cost, expansions = jps.search(
             space.blocked, start[0] * w + start[1], goal[0] * w + goal[1], _TIE_BREAK
         )
@@ -460,6 +465,7 @@ def plan(
             HEURISTICS[cfg.heuristic],
             _TIE_BREAK,
             space.max_penalty,
+            1.0 if uniform else _SQRT2,
         )
     if len(flat) == 0:  # cannot happen when labels are right; kept as a guard
         raise NoPathFound(f"no path from {start} to {goal}")

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 Heuristic = Literal["octile", "euclidean", "chebyshev"]
+StepCosts = Literal["true", "uniform"]
 
 
 @dataclass(frozen=True)
@@ -37,6 +38,10 @@ class PlannerConfig:
             least 0.15 m from wall centres (0.10 m at 0).
         heuristic: A* heuristic. All three are admissible for the true 1 / sqrt(2) step costs,
             so all give optimal paths; octile is the tightest (fewest expansions).
+        step_costs: "true": a step costs its length (1 straight, sqrt(2) diagonal). "uniform":
+            every move costs 1 (the seed's A*, Chebyshev distance: paths up to about 11 %
+            longer, zigzags as short as straight lines); needs the chebyshev heuristic (the
+            others overestimate such costs) and plain A* (jump point search assumes true costs).
         jump_points: Search with jump point search (`server.planning.jps`) when the C-space has no
             keep-away cost (clearance_weight 0): the same optimal paths, an order of magnitude
             fewer heap operations. With a keep-away cost, plain A* runs.
@@ -61,6 +66,7 @@ class PlannerConfig:
     clearance_distance_m: float = 0.2
     clearance_weight: float = 1.0
     heuristic: Heuristic = "octile"
+    step_costs: StepCosts = "true"
     jump_points: bool = True
     simplify: bool = True
     dynamic_thresholding: bool = False
@@ -79,5 +85,24 @@ class PlannerConfig:
             raise ValueError("clearance_weight must be >= 0")
         if self.heuristic not in ("octile", "euclidean", "chebyshev"):
             raise ValueError(f"unknown heuristic {self.heuristic!r}")
+        if self.step_costs not in ("true", "uniform"):
+            raise ValueError(f"step_costs must be true or uniform, not {self.step_costs!r}")
+        if self.step_costs == "uniform" and self.heuristic != "chebyshev":
+            raise ValueError("uniform step costs need the chebyshev heuristic")
         if self.goal_search_radius_m < 0 or self.start_search_radius_m < 0:
             raise ValueError("search radii must be >= 0 m")
+
+
+SEED = PlannerConfig(
+    step_costs="uniform",
+    heuristic="chebyshev",
+    clearance_weight=0.0,
+    jump_points=False,
+)
+"""The seed's A*: 8-connected, every move costing 1 (Chebyshev), no keep-away cost near walls.
+Its C-space (walls above VALID_THRESHOLD 120 of BreezySLAM's 8-bit map, grown by a disc) is
+the default's: the threshold is the same (log-odds 8), and the distance-transform mask equals
+the seed's convolution (tests/planning/test_cspace.py)."""
+
+PRESETS: dict[str, PlannerConfig] = {"default": PlannerConfig(), "seed": SEED}
+"""Named planner settings (`botlab node planner --preset NAME`)."""

@@ -174,3 +174,23 @@ MAEBOT_NODE = SlamConfig(
 MBot's 20 m x 20 m map but at 1.25 cm cells (the node publishes it at the MBot's 2.5 cm), a hole
 width for thin maze walls. Finer cells matter: on the sim maze 2.5 cm cells give about 18 mm ATE
 RMSE, 1.25 cm cells about 9 mm."""
+
+SEED = SlamConfig(
+    map_size_pixels=800,
+    map_size_meters=8.0,
+    map_center_x_m=2.0,
+    map_center_y_m=2.0,
+    max_range_m=12.0,
+    deskew=False,
+    poor_match_ratio=0.0,
+)
+"""The seed's BreezySLAM: RMHC_SLAM with its defaults (map quality 50, hole width 600 mm, sigma
+100 mm / 20°, 1000 search iterations), 1 cm cells on an 800 × 800 map (the 640 000 cells its
+A* scanned), ranges up to BreezySLAM's RPLidarA1 model's 12 m, no de-skew of turns, and every
+scan blended (no poor-match rule; the check for a sudden drop in the hit ratio remains). The map
+spans (−2, −2) … (6, 6) m around the start, so a maze started from a corner fits. BreezySLAM's
+A1 model traces a 0 reading as free space to 12 m: `--param no_return_range_m=12` does that
+too; it is off here because the sim's 2 % dropouts then erase walls."""
+
+PRESETS: dict[str, SlamConfig] = {"default": MAEBOT_NODE, "seed": SEED}
+"""Named settings of the live node (`botlab node slam --preset NAME`); "default" is MAEBOT_NODE."""

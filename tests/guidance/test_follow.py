@@ -8,7 +8,7 @@ from dataclasses import dataclass, field, replace
 import pytest
 
 from botlab.types import Pose2D, Twist2D, wrap_angle
-from server.guidance.config import GuidanceConfig
+from server.guidance.config import PRESETS, SEED, GuidanceConfig
 from server.guidance.follow import (
     GuidanceEvent,
     GuidanceInputs,
@@ -121,6 +121,24 @@ def test_l_path_turns_in_place_at_the_corner_and_aligns_at_goal() -> None:
     for p in run.poses:
         assert min(abs(p.y) if p.x <= 1.0 else 9.0, abs(p.x - 1.0)) < 0.06
     assert_limits(run)
+
+
+def test_seed_preset_turns_on_the_spot_to_1_degree_and_reaches_5_cm() -> None:
+    goal = Pose2D(1.0, 1.0, math.pi / 2)
+    run = drive([Pose2D(0.0, 0.0), Pose2D(1.0, 0.0), goal], Pose2D(0.0, 0.0, 0.3), SEED)
+    assert run.state.mode is Mode.REACHED
+    dist, heading = final_errors(run, goal)
+    assert dist <= SEED.goal_tolerance_m and heading <= math.radians(1.0)
+    starts = [i for i in range(1, len(run.modes)) if run.modes[i - 1] is Mode.TURNING
+              and run.modes[i] is not Mode.TURNING]  # fmt: skip
+    # from the start heading it drives off only once within about 1° of the first leg
+    assert abs(wrap_angle(run.poses[starts[0]].theta)) < math.radians(1.5)
+    # with a 5 cm lookahead the corner is cut in short turn-and-drive steps, slower than default
+    assert len(starts) > 2
+    assert len(run.poses) > len(drive([Pose2D(0.0, 0.0), Pose2D(1.0, 0.0), goal],
+                                      Pose2D(0.0, 0.0, 0.3)).poses)  # fmt: skip
+    assert_limits(run, SEED)
+    assert PRESETS["seed"] is SEED and PRESETS["default"] == GuidanceConfig()
 
 
 def test_smooth_gentle_curve_does_not_stop() -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -22,7 +23,7 @@ from server.planning.astar import (
     path_is_clear,
     plan,
 )
-from server.planning.config import PlannerConfig
+from server.planning.config import PRESETS, SEED, PlannerConfig
 from server.planning.cspace import CSpace, compute_cspace
 from server.planning.frames import grid_to_world
 from server.planning.planner import get_planner, plan_on_map
@@ -31,7 +32,9 @@ from server.planning.synthetic import as_grid, cluttered_cells, maze_cells
 CELL_M = 0.05
 
 
-def reference_costs(space: CSpace, start: tuple[int, int]) -> np.ndarray:
+def reference_costs(
+    space: CSpace, start: tuple[int, int], diagonal: float = math.sqrt(2.0)
+) -> np.ndarray:
     """Dijkstra on the explicit 8-connected graph (no corner cutting), (H, W) costs."""
     h, w = space.blocked.shape
     free = ~space.blocked
@@ -50,7 +53,7 @@ def reference_costs(space: CSpace, start: tuple[int, int]) -> np.ndarray:
                         continue
                     rows.append(idx[r, c])
                     cols.append(idx[vr, vc])
-                    step = math.sqrt(2.0) if dr and dc else 1.0
+                    step = diagonal if dr and dc else 1.0
                     weights.append(step * (1.0 + float(space.penalty[vr, vc])))
     graph = coo_matrix((weights, (rows, cols)), shape=(h * w, h * w)).tocsr()
     return np.asarray(dijkstra(graph, indices=idx[start])).reshape(h, w)
@@ -111,6 +114,32 @@ def test_optimal_against_dijkstra(seed: int, heuristic: str, jump_points: bool) 
     for goal in unreachable[:3]:
         with pytest.raises(NoPathFound):
             plan(space, grid_to_world(space, *start), grid_to_world(space, *goal), cfg)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_seed_preset_is_optimal_for_uniform_costs(seed: int) -> None:
+    """The seed's A* (every move 1, Chebyshev) against Dijkstra with diagonal steps of 1."""
+    grid = random_grid(seed)
+    cfg = replace(
+        SEED, inflation_radius_m=0.05, start_search_radius_m=0.0, goal_search_radius_m=0.0,
+        simplify=False,
+    )  # fmt: skip
+    space = compute_cspace(grid, cfg)
+    free = np.argwhere(~space.blocked)
+    rng = np.random.default_rng(200 + seed)
+    start = tuple(int(v) for v in free[rng.integers(len(free))])
+    costs = reference_costs(space, start, diagonal=1.0)
+    reachable = np.argwhere(np.isfinite(costs))
+    for goal in reachable[rng.integers(len(reachable), size=6)]:
+        result = plan(space, grid_to_world(space, *start), grid_to_world(space, *goal), cfg)
+        assert result.cost == pytest.approx(costs[tuple(goal)], rel=1e-9, abs=1e-9)
+        assert len(result.cells) - 1 == pytest.approx(result.cost)  # one per move
+
+
+def test_seed_preset_needs_chebyshev() -> None:
+    with pytest.raises(ValueError, match="chebyshev"):
+        replace(SEED, heuristic="octile")
+    assert PRESETS["seed"] is SEED and PRESETS["default"] == PlannerConfig()
 
 
 def test_true_step_costs_and_straight_line_after_simplification() -> None:
