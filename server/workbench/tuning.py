@@ -1,19 +1,25 @@
 """Tuning assistant: identify a wheel from a run, propose PI gains by a named rule, predict.
 
-Model (per wheel): first order plus dead time, behind a deadband, from duty u to measured speed,
+Model (per wheel): two lags plus dead time, behind a deadband, from duty u to measured speed y,
 
-    τ · dv/dt = K · dz(u(t − θ)) − v,      dz(u) = sign(u) · max(|u| − u₀, 0),
+    τ · dv/dt = K · dz(u(t − θ)) − v,   τ₂ · dy/dt = v − y,   dz(u) = sign(u) · max(|u| − u₀, 0),
 
-K the speed per unit of duty beyond the deadband (m/s), τ the time constant (s), θ the dead time
-(s: the motor's lag beyond first order, the encoder speed's averaging and filter, the duty held
-over a control period), u₀ the deadband (duty). The duty is held over each control period, so
-the model is discretised exactly (zero-order hold, with θ split into whole periods and a
+K the speed per unit of duty beyond the deadband (m/s), τ the motor's time constant (s), τ₂ the
+measurement's lag (s: the bot's encoder speed is low-pass filtered), θ the dead time (s), u₀ the
+deadband (duty); τ₂ = 0 is first order plus dead time. The duty is held over each control
+period, so the model is discretised exactly (zero-order hold, θ split into whole periods and a
 fraction). The fit is output-error least squares (`scipy.optimize.least_squares`) from an ARX
-first guess; it needs a run whose duty visits several levels (one level only fixes
-K·(u − u₀)): `runs.StaircaseSpec`'s staircase, or any step run with a step up and down.
+first guess and several starting dead times; it needs a run whose duty visits several levels
+(one level only fixes K·(u − u₀)): `runs.StaircaseSpec`'s staircase, or any step run with a step
+up and down. On the fake bot the fit finds the motors' K, τ and u₀ and τ₂ ≈ 20 ms (its speed
+filter, 0.6 per 20 ms tick: −20 ms / ln 0.4 = 22 ms); a first-order fit lumps τ₂ into θ, which
+is enough for slow motors but under-predicts the overshoot of fast ones (RMS prediction error
+up to 13 mm/s against 3 mm/s for this model, `bench/workbench.py`).
 
 Rules (Skogestad 2003, "Simple analytic rules for model reduction and PID controller tuning";
-lambda / IMC tuning as in Åström & Hägglund, "Advanced PID Control", 2006), for a PI on e in m/s:
+lambda / IMC tuning as in Åström & Hägglund, "Advanced PID Control", 2006), for a PI on e in m/s,
+on the first-order-plus-dead-time equivalent by Skogestad's half rule (the smaller lag's half
+goes to the time constant, half to the dead time: τ ← τ + τ₂/2, θ ← θ + τ₂/2, with τ ≥ τ₂):
 - SIMC: kp = τ / (K (τc + θ)), τI = min(τ, 4 (τc + θ)), ki = kp / τI; τc = θ by default
   (Skogestad's "tight control" choice);
 - lambda: kp = τ / (K (λ + θ)), τI = τ; λ = τ by default (closed loop as fast as the open loop).
@@ -32,12 +38,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
+import numba
 import numpy as np
 import numpy.typing as npt
 from scipy.optimize import least_squares
-from scipy.signal import lfilter
 
 from bot.pid import WheelPid
 from botlab.messages import PidGains, WheelGains
@@ -51,6 +57,8 @@ Feedforward = Literal["none", "model", "keep"]
 FEEDFORWARDS: tuple[Feedforward, ...] = ("none", "model", "keep")
 
 MAX_DEAD_TIME_S = 0.5
+MAX_TAU_S = 5.0
+MAX_TAU2_S = 0.3
 DEAD_TIME_STARTS = (0.25, 0.75, 1.5, 2.5)
 """Dead times the fit starts from, in control periods (besides the ARX guess)."""
 MAX_MISSING_SHARE = 0.05
@@ -65,12 +73,12 @@ class IdentificationError(ValueError):
 
 @dataclass(frozen=True)
 class WheelModel:
-    """A wheel's identified first-order-plus-dead-time model with a deadband.
+    """A wheel's identified model: two lags plus dead time, with a deadband.
 
     Attributes:
         wheel: "left" or "right".
         gain_m_s: K, steady speed per unit of duty beyond the deadband, m/s.
-        tau_s: τ, time constant, s.
+        tau_s: τ, the motor's time constant (the larger lag), s.
         dead_time_s: θ, dead time, s.
         deadband: u₀, duty below which the wheel does not turn.
         dt_s: Control period the model was fitted at, s.
@@ -78,6 +86,7 @@ class WheelModel:
         r2: Share of the measured speed's variance the model explains.
         samples: Samples fitted.
         warnings: Reasons to distrust the fit (poor fit, parameter at a bound).
+        tau2_s: τ₂, the measurement's lag (the smaller lag), s; 0: first order.
     """
 
     wheel: Wheel
@@ -90,24 +99,11 @@ class WheelModel:
     r2: float
     samples: int
     warnings: tuple[str, ...] = ()
+    tau2_s: float = 0.0
 
-
-@dataclass(frozen=True)
-class _Discrete:
-    """The model at period dt: v[k+1] = a v[k] + b_old w[k−m−1] + b_new w[k−m], w = K dz(u)."""
-
-    a: float
-    b_old: float
-    b_new: float
-    delay: int
-
-
-def _discretise(gain: float, tau_s: float, dead_s: float, dt_s: float) -> _Discrete:
-    m = math.floor(dead_s / dt_s + 1e-9)
-    frac = dead_s / dt_s - m
-    a_old = math.exp(-frac * dt_s / tau_s)
-    a_new = math.exp(-(1.0 - frac) * dt_s / tau_s)
-    return _Discrete(a_old * a_new, a_new * (1.0 - a_old) * gain, (1.0 - a_new) * gain, m)
+    def first_order(self) -> tuple[float, float]:
+        """(τ, θ) of the first-order-plus-dead-time equivalent by the half rule, s."""
+        return self.tau_s + 0.5 * self.tau2_s, self.dead_time_s + 0.5 * self.tau2_s
 
 
 def deadzone(duty: npt.ArrayLike, deadband: float) -> FloatArray:
@@ -115,6 +111,70 @@ def deadzone(duty: npt.ArrayLike, deadband: float) -> FloatArray:
     u = np.clip(np.asarray(duty, dtype=np.float64), -1.0, 1.0)
     out: FloatArray = np.sign(u) * np.maximum(np.abs(u) - deadband, 0.0)
     return out
+
+
+@dataclass(frozen=True)
+class _Discrete:
+    """The model over one period: the older input for `h[0]`, then the newer one for `h[1]`.
+
+    Per sub-interval i with the drive w = K·dz(u) held: v ← a[i] v + (1 − a[i]) w and
+    y ← a2[i] y + g[i] (v − w) + (1 − a2[i]) w (v before its update); y = v when τ₂ = 0.
+    """
+
+    delay: int
+    a: tuple[float, float]
+    a2: tuple[float, float]
+    g: tuple[float, float]
+    second: bool
+
+
+def _discretise(tau_s: float, tau2_s: float, dead_s: float, dt_s: float) -> _Discrete:
+    m = math.floor(dead_s / dt_s + 1e-9)
+    frac = dead_s / dt_s - m
+    h = (frac * dt_s, (1.0 - frac) * dt_s)
+    a = (math.exp(-h[0] / tau_s), math.exp(-h[1] / tau_s))
+    if tau2_s <= 0.0:
+        return _Discrete(m, a, (0.0, 0.0), (0.0, 0.0), False)
+    if abs(tau_s - tau2_s) < 1e-6 * tau_s:  # equal lags: the limit, nudged
+        tau2_s = tau_s * (1.0 - 1e-6)
+    a2 = (math.exp(-h[0] / tau2_s), math.exp(-h[1] / tau2_s))
+    g = tuple(tau_s * (a[i] - a2[i]) / (tau_s - tau2_s) for i in range(2))
+    return _Discrete(m, a, a2, (g[0], g[1]), True)
+
+
+@numba.njit(cache=True)
+def _period(
+    v: float, y: float, w_old: float, w_new: float, a: FloatArray, a2: FloatArray,
+    g: FloatArray, second: bool,
+) -> tuple[float, float]:  # fmt: skip
+    """(v, y) one period on: the older drive, then the newer one (see `_Discrete`)."""
+    for i in range(2):
+        w = w_old if i == 0 else w_new
+        if second:
+            y = a2[i] * y + g[i] * (v - w) + (1.0 - a2[i]) * w
+        v = a[i] * v + (1.0 - a[i]) * w
+        if not second:
+            y = v
+    return v, y
+
+
+@numba.njit(cache=True)
+def _run(
+    w: FloatArray, delay: int, a: FloatArray, a2: FloatArray, g: FloatArray, second: bool,
+    y0: float,
+) -> FloatArray:  # fmt: skip
+    """Model output at each sample for drives w (prefixed with delay + 1 earlier ones)."""
+    n = w.shape[0] - delay - 1
+    out = np.empty(n)
+    v = y = y0
+    for k in range(n):
+        out[k] = y
+        v, y = _period(v, y, w[k], w[k + 1], a, a2, g, second)
+    return out
+
+
+def _arrays(d: _Discrete) -> tuple[FloatArray, FloatArray, FloatArray]:
+    return np.array(d.a), np.array(d.a2), np.array(d.g)
 
 
 def simulate_open_loop(
@@ -125,24 +185,17 @@ def simulate_open_loop(
     duty: npt.ArrayLike,
     dt_s: float,
     v0_m_s: float = 0.0,
+    tau2_s: float = 0.0,
 ) -> FloatArray:
     """Model speed at each sample for duties held over each period, (N,), m/s.
 
-    Before the first sample the duty is taken as duty[0] and the speed as v0_m_s.
+    Before the first sample the duty is taken as duty[0] and the model at rest at v0_m_s.
     """
     u = np.asarray(duty, dtype=np.float64)
-    d = _discretise(1.0, tau_s, dead_time_s, dt_s)
-    w = deadzone(np.concatenate([np.full(d.delay + 1, u[0]), u]), deadband)
-    n = u.size
-    w_old = w[: n - 1]  # w[k − m − 1] for k = 0 … n − 2 (prefix padded)
-    w_new = w[1:n]
-    drive = gain_m_s * (d.b_old * w_old + d.b_new * w_new)
-    v = np.empty(n, dtype=np.float64)
-    v[0] = v0_m_s
-    if n > 1:
-        zi = np.array([d.a * v0_m_s])
-        v[1:] = lfilter([1.0], [1.0, -d.a], drive, zi=zi)[0]
-    return v
+    d = _discretise(tau_s, tau2_s, dead_time_s, dt_s)
+    w = gain_m_s * deadzone(np.concatenate([np.full(d.delay + 1, u[0]), u]), deadband)
+    out: FloatArray = _run(w, d.delay, *_arrays(d), d.second, v0_m_s)
+    return out
 
 
 class ModelSim:
@@ -150,16 +203,21 @@ class ModelSim:
 
     def __init__(self, model: WheelModel, dt_s: float, v0_m_s: float = 0.0) -> None:
         self.model = model
-        self._d = _discretise(model.gain_m_s, model.tau_s, model.dead_time_s, dt_s)
-        self._inputs = [0.0] * (self._d.delay + 2)
-        self.v_m_s = v0_m_s
+        self._d = _discretise(model.tau_s, model.tau2_s, model.dead_time_s, dt_s)
+        self._coef = _arrays(self._d)
+        self._drives = [0.0] * (self._d.delay + 2)
+        self._v = self.v_m_s = v0_m_s
 
     def step(self, duty: float) -> float:
         """Apply `duty` for one period; the speed at the next sample, m/s."""
-        self._inputs.append(float(deadzone(duty, self.model.deadband)))
-        self._inputs.pop(0)
-        w_new, w_old = self._inputs[-1 - self._d.delay], self._inputs[-2 - self._d.delay]
-        self.v_m_s = self._d.a * self.v_m_s + self._d.b_old * w_old + self._d.b_new * w_new
+        m = self.model
+        self._drives.append(m.gain_m_s * float(deadzone(duty, m.deadband)))
+        self._drives.pop(0)
+        delay = self._d.delay
+        w_new, w_old = self._drives[-1 - delay], self._drives[-2 - delay]
+        self._v, self.v_m_s = _period(
+            self._v, self.v_m_s, w_old, w_new, *self._coef, self._d.second
+        )
         return self.v_m_s
 
 
@@ -200,19 +258,25 @@ def _arx_guess(u: FloatArray, v: FloatArray, dt: float) -> tuple[float, float, f
 
 
 def identify_wheel(
-    wheel: Wheel, t_s: npt.ArrayLike, duty: npt.ArrayLike, measured_m_s: npt.ArrayLike
+    wheel: Wheel,
+    t_s: npt.ArrayLike,
+    duty: npt.ArrayLike,
+    measured_m_s: npt.ArrayLike,
+    *,
+    second_order: bool = True,
 ) -> WheelModel:
-    """Fit the first-order-plus-dead-time model to one wheel's duty → measured speed.
+    """Fit the model to one wheel's duty → measured speed.
 
     Args:
         wheel: Which wheel (kept in the result).
         t_s: (N,) sample times, s.
         duty: (N,) duty applied from each sample to the next.
         measured_m_s: (N,) measured speed at each sample, m/s.
+        second_order: Fit the measurement's lag τ₂ too (False: first order plus dead time).
 
     Raises:
-        IdentificationError: with fewer than 20 samples, a duty that never leaves the
-            deadband region, or a fit that does not converge.
+        IdentificationError: with fewer than 20 samples, gaps in the telemetry, a duty that
+            never leaves the deadband region, or a fit that does not converge.
     """
     t = np.asarray(t_s, dtype=np.float64)
     u_raw = np.asarray(duty, dtype=np.float64)
@@ -226,38 +290,52 @@ def identify_wheel(
         raise IdentificationError(f"{u.size} samples: a fit needs at least 20")
     if np.ptp(v) < 0.02 or np.ptp(u) < 0.05:
         raise IdentificationError("the run hardly moved the wheel: nothing to identify")
-    guess = _arx_guess(u, v, dt)
-    lower = np.array([0.01, dt / 10.0, 0.0, 0.0])
-    upper = np.array([20.0, 5.0, MAX_DEAD_TIME_S, 0.6])
-
-    def residual(p: FloatArray) -> FloatArray:
-        out: FloatArray = simulate_open_loop(p[0], p[1], p[2], p[3], u, dt, v[0]) - v
-        return out
-
-    # The cost has local minima in θ (whole periods): start from several dead times.
-    fits = []
-    for dead0 in sorted({guess[2] + 0.5 * dt, *(f * dt for f in DEAD_TIME_STARTS)}):
-        x0 = np.clip(np.array([guess[0], guess[1], dead0, guess[3]]), lower + 1e-9, upper - 1e-9)
-        fits.append(
-            least_squares(residual, x0, bounds=(lower, upper), x_scale=[0.5, 0.05, 0.02, 0.05])
-        )
-    fit = min(fits, key=lambda f: float(f.cost))
-    if not fit.success:
-        raise IdentificationError(f"the fit did not converge: {fit.message}")
-    gain, tau, dead, band = (float(x) for x in fit.x)
-    res = residual(fit.x)
+    fit = _best_fit(u, v, dt, second_order)
+    gain, tau, tau2, dead, band = (float(x) for x in fit.x)
+    if tau2 > tau:  # the two lags are interchangeable: τ is the larger
+        tau, tau2 = tau2, tau
+    res = fit.fun
     r2 = 1.0 - float(np.sum(res**2)) / max(float(np.sum((v - v.mean()) ** 2)), 1e-12)
     warnings = []
     if missing > 0:
         warnings.append(f"{missing} samples were missing (filled with the duty held)")
     if r2 < MIN_FIT_R2:
         warnings.append(f"poor fit: the model explains {100 * r2:.0f} % of the variance")
-    if dead >= MAX_DEAD_TIME_S - 1e-6 or tau >= upper[1] - 1e-6:
+    if dead >= MAX_DEAD_TIME_S - 1e-6 or max(tau, tau2) >= MAX_TAU_S - 1e-6:
         warnings.append("a parameter is at the bound of its range")
     return WheelModel(
         wheel, gain, tau, dead, band, dt, float(np.sqrt(np.mean(res**2))), r2, int(u.size),
-        tuple(warnings),
+        tuple(warnings), tau2,
     )  # fmt: skip
+
+
+def _best_fit(u: FloatArray, v: FloatArray, dt: float, second_order: bool) -> Any:
+    """The least-squares fit of (K, τ, τ₂, θ, u₀) with the lowest cost over several starts."""
+    guess = _arx_guess(u, v, dt)
+    tau2_max = MAX_TAU2_S if second_order else 0.0
+    lower = np.array([0.01, dt / 10.0, 0.0, 0.0, 0.0])
+    upper = np.array([20.0, MAX_TAU_S, tau2_max + 1e-12, MAX_DEAD_TIME_S, 0.6])
+
+    def residual(p: FloatArray) -> FloatArray:
+        sim = simulate_open_loop(p[0], p[1], p[3], p[4], u, dt, v[0], tau2_s=p[2])
+        out: FloatArray = sim - v
+        return out
+
+    # The cost has local minima in θ (whole periods): start from several dead times.
+    fits = []
+    tau2_0 = dt if second_order else 0.0
+    for dead0 in sorted({guess[2] + 0.5 * dt, *(f * dt for f in DEAD_TIME_STARTS)}):
+        x0 = np.array([guess[0], guess[1], tau2_0, dead0, guess[3]])
+        x0 = np.clip(x0, lower, upper - 1e-9)
+        fits.append(
+            least_squares(
+                residual, x0, bounds=(lower, upper), x_scale=[0.5, 0.05, 0.01, 0.01, 0.05]
+            )
+        )
+    fit = min(fits, key=lambda f: float(f.cost))
+    if not fit.success:
+        raise IdentificationError(f"the fit did not converge: {fit.message}")
+    return fit
 
 
 def identify_run(run: Run) -> tuple[WheelModel, WheelModel]:
@@ -320,7 +398,8 @@ def propose_gains(
     Raises:
         ValueError: for an unknown rule or feed-forward, or a τc that is not positive.
     """
-    theta, tau, k = model.dead_time_s, model.tau_s, model.gain_m_s
+    tau, theta = model.first_order()
+    k = model.gain_m_s
     if rule == "simc":
         tc = closed_loop_tau_s if closed_loop_tau_s is not None else max(theta, model.dt_s)
         tau_i = min(tau, 4.0 * (tc + theta))

@@ -136,13 +136,14 @@ def test_forward_and_turn_tests_are_judged_by_ground_truth(sim: tuple[SimNode, W
 def test_proposed_gains_measure_as_predicted(sim: tuple[SimNode, Workbench]) -> None:
     """Identify, apply the proposal, step: the measured response follows the prediction.
 
-    Tolerance: RMS(measured − predicted) ≤ 8 mm/s over the 1.5 s after a 0.3 m/s step (2.7 %
-    of it): the measured speed itself is noisy by about 2.5 mm/s RMS (one encoder count per
-    tick, filtered), and the first-order model leaves out the bot's speed filter, which shows
-    as about half a control period of extra lag in the rise. Delay time (to 50 %) within one
-    control period, overshoot within 6 points, final value within 3 mm/s. The 10–90 % rise time
-    is not compared: over the deadband the PI reaches about 90 % fast and creeps on, so it jumps
-    between 0.07 and 0.2 s for responses a few mm/s apart.
+    Tolerance: RMS(measured − predicted) ≤ 5 mm/s over the 1.5 s after a 0.3 m/s step (1.7 %
+    of it): the measured speed itself is noisy by about 2.5 mm/s RMS (about one encoder count
+    per tick, filtered), which the noise-free prediction cannot follow; the model's own error
+    adds 1–2 mm/s (`bench/workbench.py`: 2.3–2.9 mm/s median, 4.9 worst, over motors of their
+    own). Delay time (to 50 %) within one control period, overshoot within 4 points, final
+    value within 3 mm/s. The 10–90 % rise time is not compared: over the deadband the PI
+    reaches about 90 % fast and creeps on, so it jumps between 0.07 and 0.2 s for responses a
+    few mm/s apart.
     """
     _, bench = sim
     before = bench.gains
@@ -164,12 +165,12 @@ def test_proposed_gains_measure_as_predicted(sim: tuple[SimNode, Workbench]) -> 
         window = (tuned.t_s >= 0) & (tuned.t_s <= 1.5)
         measured = tuned.wheel(name).measured_m_s[window]  # type: ignore[arg-type]
         model = np.interp(tuned.t_s[window], predicted.t_s, predicted.measured_m_s)
-        assert float(np.sqrt(np.mean((measured - model) ** 2))) <= 0.008
+        assert float(np.sqrt(np.mean((measured - model) ** 2))) <= 0.005
         got = bench.metrics(tuned).wheels[i].step
         want = predicted.metrics
         assert got is not None and want is not None
         assert got.delay_time_s == pytest.approx(want.delay_time_s, abs=DT)
-        assert got.overshoot_pct == pytest.approx(want.overshoot_pct, abs=6.0)
+        assert got.overshoot_pct == pytest.approx(want.overshoot_pct, abs=4.0)
         assert got.final == pytest.approx(want.final, abs=0.003)
         # and the proposal beats the defaults, measured
         old = bench.metrics(current).wheels[i].step

@@ -48,6 +48,17 @@ def test_stepwise_and_vectorised_simulations_agree() -> None:
     np.testing.assert_allclose(vec, step, atol=1e-12)
 
 
+def test_open_loop_matches_the_continuous_two_lag_response() -> None:
+    gain, tau, tau2, dead = 0.5, 0.1, 0.03, 0.03
+    duty = np.r_[np.zeros(5), np.full(100, 0.8)]
+    v = simulate_open_loop(gain, tau, dead, 0.1, duty, DT, tau2_s=tau2)
+    t = np.arange(duty.size) * DT - 5 * DT - dead
+    shape = 1 - (tau * np.exp(-t / tau) - tau2 * np.exp(-t / tau2)) / (tau - tau2)
+    np.testing.assert_allclose(v, np.where(t > 0, gain * 0.7 * shape, 0.0), atol=1e-12)
+    sim = ModelSim(model(gain_m_s=gain, tau_s=tau, tau2_s=tau2, dead_time_s=dead, deadband=0.1), DT)
+    np.testing.assert_allclose([0.0] + [sim.step(float(u)) for u in duty[:-1]], v, atol=1e-12)
+
+
 def test_open_loop_matches_the_continuous_first_order_response() -> None:
     gain, tau, dead = 0.5, 0.1, 0.03
     duty = np.r_[np.zeros(5), np.full(100, 0.8)]
@@ -57,18 +68,19 @@ def test_open_loop_matches_the_continuous_first_order_response() -> None:
     np.testing.assert_allclose(v, expected, atol=1e-12)
 
 
-@pytest.mark.parametrize("dead_s", [0.0, 0.013, 0.041])
-def test_fit_recovers_a_synthetic_plant_with_noise(dead_s: float) -> None:
+@pytest.mark.parametrize(("dead_s", "tau2_s"), [(0.0, 0.0), (0.013, 0.0), (0.041, 0.0),
+                                                 (0.0, 0.02), (0.02, 0.04)])  # fmt: skip
+def test_fit_recovers_a_synthetic_plant_with_noise(dead_s: float, tau2_s: float) -> None:
     rng = np.random.default_rng(7)
-    truth = model(gain_m_s=0.62, tau_s=0.11, dead_time_s=dead_s, deadband=0.09)
-    duty = staircase_duty(rng)
-    v = simulate_open_loop(0.62, 0.11, dead_s, 0.09, duty, DT)
+    duty = staircase_duty(rng, 400)
+    v = simulate_open_loop(0.62, 0.11, dead_s, 0.09, duty, DT, tau2_s=tau2_s)
     t = np.arange(duty.size) * DT
     fit = identify_wheel("right", t, duty, v + rng.normal(0.0, 0.003, v.size))
-    assert fit.gain_m_s == pytest.approx(truth.gain_m_s, rel=0.02)
-    assert fit.tau_s == pytest.approx(truth.tau_s, rel=0.05)
-    assert fit.dead_time_s == pytest.approx(dead_s, abs=0.004)
+    assert fit.gain_m_s == pytest.approx(0.62, rel=0.02)
+    assert fit.tau_s == pytest.approx(0.11, rel=0.05)
     assert fit.deadband == pytest.approx(0.09, abs=0.01)
+    # a small lag and a dead time look alike in noisy data: their sum is what is pinned down
+    assert fit.dead_time_s + fit.tau2_s == pytest.approx(dead_s + tau2_s, abs=0.006)
     assert fit.r2 > 0.99 and not fit.warnings
 
 
@@ -103,10 +115,11 @@ def test_fit_finds_the_fake_bots_motors_from_a_closed_loop_staircase() -> None:
         k_true = gain_rad_s * 0.016 / (1 - band)
         assert fit.gain_m_s == pytest.approx(k_true, rel=0.02)
         assert fit.deadband == pytest.approx(band, abs=0.01)
-        # the encoder speed's averaging and filter add a little lag to the motor's τ
-        assert tau <= fit.tau_s <= tau + 0.02
-        assert 0.0 < fit.dead_time_s < 2 * DT
-        assert fit.r2 > 0.99
+        assert fit.tau_s == pytest.approx(tau, rel=0.03)
+        # the second lag is the bot's speed filter (0.6 per 20 ms tick: −20 ms / ln 0.4 = 22 ms)
+        assert fit.tau2_s == pytest.approx(-DT / math.log(0.4), abs=0.004)
+        assert fit.dead_time_s < DT
+        assert fit.r2 > 0.999
 
 
 def test_simc_and_lambda_formulas() -> None:
