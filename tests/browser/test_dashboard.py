@@ -1,13 +1,16 @@
 """The dashboard in real headless Chromium against the real server and the fake bot.
 
-Each test starts `botlab sim` and `botlab serve --no-nodes` on its own LCM URL and free ports,
-publishes the world map as SLAM_MAP (standing in for the SLAM node), opens `/` and drives the
-page as a user would. Screenshots go to the artifacts folder.
+The module starts `botlab sim` and `botlab serve --no-nodes` once, on its own LCM URL and free
+ports, and publishes the world map as SLAM_MAP (standing in for the SLAM node); each test opens
+`/` in a fresh browser page and drives it as a user would, reading the robot's pose where it
+needs one (an earlier test may have moved it). Screenshots go to the artifacts folder.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import signal
 import threading
 import time
 from collections.abc import Iterator
@@ -15,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from gs_stack import Stack, ground_station, launch_browser, wait_for
+from gs_stack import REPO, Stack, ground_station, launch_browser, wait_for
 
 from botlab.types import OccupancyGrid
 
@@ -34,9 +37,12 @@ CANVAS_STATS = """(id) => {
 }"""
 
 
-@pytest.fixture
-def stack(lcm_url: str, artifacts_dir: Path) -> Iterator[Stack]:
-    with ground_station(lcm_url, artifacts_dir, viser=False) as s:
+@pytest.fixture(scope="module")
+def stack(module_lcm_url: str) -> Iterator[Stack]:
+    """One fake bot and server for the module (starting them is most of a test's time)."""
+    logs = REPO / "artifacts"
+    logs.mkdir(exist_ok=True)
+    with ground_station(module_lcm_url, logs, viser=False) as s:
         yield s
 
 
@@ -151,6 +157,7 @@ def test_dashboard_loads_and_draws_the_live_map_and_scan(
 def test_click_on_the_map_sets_a_goal_and_drag_sets_its_heading(
     stack: Stack, page: Any, artifacts_dir: Path
 ) -> None:
+    stack.api("/api/goal", "DELETE")  # an earlier test's goal, if any
     x, y = free_point_near_robot(stack)
     px, py = map_point_to_page(page, x, y)
     page.mouse.click(px, py)
@@ -231,12 +238,14 @@ def test_a_key_press_publishes_a_velocity_command_and_release_stops(
 
 def test_set_pose_mode_drag_publishes_an_odometry_reset(stack: Stack, page: Any) -> None:
     from botlab.bus import Bus
-    from botlab.channels import MBOT_ODOMETRY_RESET
+    from botlab.channels import MBOT_ODOMETRY_RESET, TRUE_POSE
     from lcmtypes import pose2D_t
 
     resets: list[tuple[float, float, float]] = []
+    truth: list[Any] = []
     bus = Bus(stack.lcm_url)
     bus.subscribe(MBOT_ODOMETRY_RESET, pose2D_t, lambda m: resets.append((m.x, m.y, m.theta)))
+    bus.subscribe(TRUE_POSE, pose2D_t, truth.append)
     bus.start()
     try:
         x, y = free_point_near_robot(stack, 0.2)
@@ -255,6 +264,11 @@ def test_set_pose_mode_drag_publishes_an_odometry_reset(stack: Stack, page: Any)
         # back in goal mode afterwards
         assert "active" in (page.locator("#mode-goal").get_attribute("class") or "")
     finally:
+        # the later tests of the module place points by odometry in the world frame: put the
+        # odometry back where the robot truly is
+        if truth:
+            back = {"x": truth[-1].x, "y": truth[-1].y, "theta": truth[-1].theta}
+            stack.api("/api/pose", "POST", {**back, "reset_slam": False})
         bus.stop()
 
 
@@ -320,6 +334,19 @@ def test_node_buttons_stop_and_start_a_supervised_node(lcm_url: str, artifacts_d
             assert nodes["explorer"]["state"] != "running"
             pg.locator("#nodes-body tr[data-node=explorer] button[data-action=start]").click()
             pg.locator("#nodes-body tr[data-node=explorer] .badge.running").wait_for(timeout=20000)
+            # a crash is an alert in the alerts panel, kept after the supervisor restarts it
+            pid = wait_for(lambda: st.api("/api/nodes/explorer")["pid"], 10.0, "the node's pid")
+            os.kill(pid, signal.SIGKILL)
+            alert = pg.locator("#alerts-list li[data-key='node:explorer']")
+            alert.wait_for(timeout=10000)
+            assert "error" in (alert.get_attribute("class") or "")
+            assert "node explorer crashed (-9)" in alert.inner_text()
+            pg.locator("#nodes-body tr[data-node=explorer] .badge.running").wait_for(timeout=20000)
+            pg.wait_for_function(
+                "!document.querySelector(\"#alerts-list li[data-key='node:explorer']\")"
+                ".classList.contains('active')",
+                timeout=10000,
+            )
             pg.screenshot(path=str(artifacts_dir / "dashboard-nodes.png"))
         finally:
             browser.close()
@@ -336,9 +363,12 @@ def test_waypoints_mode_sends_a_mission_with_the_clicked_waypoints(
     assert page.locator("#wp-count").inner_text() == "2 waypoints"
     page.screenshot(path=str(artifacts_dir / "dashboard-waypoints.png"))
     page.click("#wp-run")
-    missions = wait_for(lambda: stack.api("/api/missions"), 5.0, "a mission")
-    m = missions[-1]
-    assert m["kind"] == "waypoints" and len(m["waypoints"]) == 2
+
+    def sent() -> list[Any]:  # earlier tests' goals are missions of kind "goal"
+        return [m for m in stack.api("/api/missions") if m["kind"] == "waypoints"]
+
+    (m,) = wait_for(sent, 5.0, "a waypoints mission")
+    assert len(m["waypoints"]) == 2
     tol_m = 2.0 / page.evaluate("botlab.mapView.view.scale") + 1e-3
     for wp, (x, y) in zip(m["waypoints"], (a, b), strict=True):
         assert wp["x"] == pytest.approx(x, abs=tol_m) and wp["y"] == pytest.approx(y, abs=tol_m)
@@ -374,8 +404,7 @@ def test_gain_editing_sends_the_new_gains_to_the_bot(stack: Stack, page: Any) ->
         # the bot takes them and reports them back (PID_GAINS), the form keeps showing them
         def reported() -> Any:
             gains = stack.api("/api/pid")
-            g = gains.get("gains", gains) if isinstance(gains, dict) else None
-            return g and g["left"]["kp"] == pytest.approx(1.25)
+            return gains["reported"] and gains["left"]["kp"] == pytest.approx(1.25)
 
         wait_for(reported, 5.0, "the bot to report kp 1.25")
         page.wait_for_timeout(1500)
