@@ -14,7 +14,7 @@ first guess and several starting dead times; it needs a run whose duty visits se
 up and down. On the fake bot the fit finds the motors' K, τ and u₀ and τ₂ ≈ 20 ms (its speed
 filter, 0.6 per 20 ms tick: −20 ms / ln 0.4 = 22 ms); a first-order fit lumps τ₂ into θ, which
 is enough for slow motors but under-predicts the overshoot of fast ones (RMS prediction error
-up to 13 mm/s against 3 mm/s for this model, `bench/workbench.py`).
+up to 13 mm/s against at most 5 for this model, `bench/workbench.py`).
 
 Rules (Skogestad 2003, "Simple analytic rules for model reduction and PID controller tuning";
 lambda / IMC tuning as in Åström & Hägglund, "Advanced PID Control", 2006), for a PI on e in m/s,

@@ -16,6 +16,7 @@ from server.workbench.runs import wheel_traces
 from server.workbench.tuning import (
     IdentificationError,
     ModelSim,
+    TuningProposal,
     WheelModel,
     identify_wheel,
     predict_step,
@@ -197,3 +198,15 @@ def test_fit_survives_time_stamps_that_jitter_and_refuses_a_run_with_gaps() -> N
     keep[100:120] = False  # 20 of 300 samples lost
     with pytest.raises(IdentificationError, match="missing"):
         identify_wheel("left", t[keep], duty[keep], v[keep])
+
+
+def test_a_proposal_serves_as_json_valid_against_its_schema() -> None:
+    jsonschema = pytest.importorskip("jsonschema")
+    from botlab.jsonable import json_schema, to_jsonable
+
+    models = (model(), model(tau2_s=0.02))
+    prop = tuning_proposal(models, PidGains(), setpoint_m_s=0.3)
+    data = to_jsonable(prop)
+    jsonschema.validate(data, json_schema(TuningProposal))
+    assert data["gains"]["left"]["kp"] == pytest.approx(prop.gains.left.kp, rel=1e-6)
+    assert len(data["predicted_proposed"][1]["measured_m_s"]) == prop.predicted_proposed[1].t_s.size
