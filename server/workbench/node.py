@@ -31,11 +31,11 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any, TypeVar
+from typing import Any, Protocol, TypeVar
 
 from botlab import channels as ch
 from botlab import codec
-from botlab.bus import Bus
+from botlab.bus import Bus, Encoder
 from botlab.codes import MotionKind, MotionState
 from botlab.messages import (
     EncoderReading,
@@ -207,6 +207,12 @@ class _MotionJob:
         return False
 
 
+class Sender(Protocol):
+    """What publishes the workbench's commands: `Bus.send`, or the server's one publisher."""
+
+    def send(self, channel: str, codec: Encoder[T], value: T) -> None: ...
+
+
 class Workbench:
     """The workbench's procedures on the bot at the other end of `bus`.
 
@@ -214,12 +220,21 @@ class Workbench:
         bus: An open bus (its dispatch thread is started if it is not running).
         config: Settings.
         store: Where runs are kept (a new one by default).
+        sender: Publishes the commands (MBOT_MOTOR_VEL_CMD, MOTION_CMD, PID_GAINS_SET,
+            ODOMETRY_CONFIG); the bus itself by default. A server whose publishing goes through
+            one place passes that here.
     """
 
     def __init__(
-        self, bus: Bus, config: WorkbenchConfig | None = None, store: RunStore | None = None
+        self,
+        bus: Bus,
+        config: WorkbenchConfig | None = None,
+        store: RunStore | None = None,
+        *,
+        sender: Sender | None = None,
     ) -> None:
         self.bus = bus
+        self.sender: Sender = sender or bus
         self.config = config or WorkbenchConfig()
         self.store = store or RunStore(self.config.run_capacity)
         self._cond = threading.Condition()
@@ -264,7 +279,7 @@ class Workbench:
                     self._send_wheels(setpoints, tel.t)
             motion = self._motion
             if motion is not None and motion.advance(tel, self.config.motion_resend_s):
-                self.bus.send(ch.MOTION_CMD, codec.MOTION_CMD, motion.command)
+                self.sender.send(ch.MOTION_CMD, codec.MOTION_CMD, motion.command)
             self._cond.notify_all()
 
     def _on_gains(self, gains: PidGains) -> None:
@@ -289,7 +304,7 @@ class Workbench:
     def _send_wheels(self, setpoints: Setpoints, t: float) -> None:
         r = self.config.wheel_radius_m
         left, right = setpoints
-        self.bus.send(
+        self.sender.send(
             ch.MBOT_MOTOR_VEL_CMD, codec.MOTOR_VELOCITIES, MotorVelocities(t, left / r, -right / r)
         )
 
@@ -395,7 +410,7 @@ class Workbench:
         job = _MotionJob(command, spec.settle_s)
         rec = self._record_until(lambda: job.finished, cancel, motion=job)
         if cancel is not None and cancel.is_set():
-            self.bus.send(ch.MOTION_CMD, codec.MOTION_CMD, MotionCommand(MotionKind.STOP))
+            self.sender.send(ch.MOTION_CMD, codec.MOTION_CMD, MotionCommand(MotionKind.STOP))
             return rec, job, "cancelled"
         return rec, job, "done" if job.state == MotionState.DONE else "aborted"
 
@@ -632,7 +647,7 @@ class Workbench:
         deadline = time.monotonic() + self.config.answer_timeout_s
         with self._cond:
             while time.monotonic() < deadline:
-                self.bus.send(channel, message_codec, value)
+                self.sender.send(channel, message_codec, value)
                 if self._cond.wait_for(lambda: shown() is not None, 0.5):
                     result = shown()
                     assert result is not None

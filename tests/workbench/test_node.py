@@ -250,3 +250,20 @@ def test_refusals(sim: tuple[SimNode, Workbench], lcm_url: str) -> None:
             Workbench(silent, WorkbenchConfig(stall_timeout_s=0.3)).step(StepSpec())
     finally:
         silent.stop()
+
+
+def test_every_command_goes_through_the_given_sender(sim: tuple[SimNode, Workbench]) -> None:
+    _, bench = sim
+    wait_until_still(bench)
+    sent: list[str] = []
+
+    class Forward:
+        def send(self, channel: str, codec: object, value: object) -> None:
+            sent.append(channel)
+            bench.bus.send(channel, codec, value)  # type: ignore[arg-type]
+
+    own = Workbench(bench.bus, sender=Forward())
+    run = own.step(StepSpec("right", 0.2, hold_s=0.8, rest_s=0.2))
+    assert run.outcome == "done"
+    assert set(sent) == {ch.MBOT_MOTOR_VEL_CMD}
+    assert len(sent) >= 10  # re-sent through the hold: the watchdog never tripped
