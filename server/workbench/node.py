@@ -17,8 +17,13 @@ returns dataclasses of `server.workbench`; one runs at a time.
 - Wall time is used only to notice a silent bot (`stall_timeout_s` without telemetry) and to
   give up on a command nobody answers.
 
-Needs a bot that publishes WHEEL_TELEMETRY (the BotLab firmware in `bot/`, the fake bot); a sim
-run as fast as the CPU allows (`--speed 0`) outruns the re-sends: use a paced sim.
+WHEEL_TELEMETRY comes from the BotLab firmware (`bot/`, the fake bot). A stock MBot has none:
+until one is seen, MBOT_MOTOR_VEL and MBOT_MOTOR_PWM of the same tick stand in (measured speed
+and duty; the setpoint is the one last sent, from the first sample whose duty moved towards it:
+an interruption goes unseen, and the integrator is unknown). A stock MBot takes no MOTION_CMD
+or PID_GAINS_SET: steps and their metrics work, and the identification (but the prediction uses
+the BotLab PID). A sim run as fast as the CPU allows (`--speed 0`) outruns the re-sends: use a
+paced sim.
 """
 
 from __future__ import annotations
@@ -42,6 +47,7 @@ from botlab.messages import (
     ImuReading,
     MotionCommand,
     MotionStatus,
+    MotorPwm,
     MotorVelocities,
     OdometryCalibration,
     OdometryStatus,
@@ -79,6 +85,11 @@ from server.workbench.tuning import (
 )
 
 log = logging.getLogger(__name__)
+QUEUE_CAPACITY = 2000
+"""Messages LCM keeps per subscription (its default of 30 is half a second of one 50 Hz
+channel at 1×, a few ticks at 8×, and lost telemetry leaves gaps in a run)."""
+DUTY_REACTION = 0.05
+"""A stock MBot's duty moving this much towards a new setpoint shows it took it (duty)."""
 T = TypeVar("T")
 Setpoints = tuple[float, float]
 
@@ -246,20 +257,49 @@ class Workbench:
         self._telemetry_wall = 0.0
         self._gains: PidGains | None = None
         self._odometry_status: OdometryStatus | None = None
+        self._pwm: MotorPwm | None = None
+        self._vel: MotorVelocities | None = None
+        self._stand_in_t: float | None = None
+        self._stand_in_duty: Setpoints | None = None
+        self._taken_setpoints: Setpoints | None = None
+        self._sent_setpoints: Setpoints | None = None
+        self.native_telemetry = False
+        """WHEEL_TELEMETRY seen; until then a stock MBot's MBOT_MOTOR_VEL / _PWM stand in."""
         self._ids = itertools.count(random.randrange(1 << 20) * 64 + 1)
-        sub = bus.subscribe
-        sub(ch.WHEEL_TELEMETRY, codec.WHEEL_TELEMETRY, self._on_telemetry)
-        sub(ch.PID_GAINS, codec.PID_GAINS, self._on_gains)
-        sub(ch.MOTION_STATUS, codec.MOTION_STATUS, self._on_motion_status)
-        sub(ch.ODOMETRY_STATUS, codec.ODOMETRY_STATUS, self._on_odometry_status)
-        sub(ch.TRUE_POSE, codec.POSE, self._recorder("truth"))
-        sub(ch.SLAM_POSE, codec.POSE, self._recorder("slam"))
-        sub(ch.MBOT_ODOMETRY, codec.POSE, self._recorder("odometry"))
-        sub(ch.MBOT_IMU, codec.IMU, self._recorder("imu"))
-        sub(ch.MBOT_ENCODERS, codec.ENCODERS, self._recorder("encoders"))
+        self.dropped: dict[str, int] = {}
+        """Messages per channel that did not decode or whose handling failed."""
+        handlers: dict[str, Callable[[Any], None]] = {
+            ch.WHEEL_TELEMETRY: self._on_native_telemetry,
+            ch.MBOT_MOTOR_VEL: self._on_motor_velocities,
+            ch.MBOT_MOTOR_PWM: self._on_motor_pwm,
+            ch.PID_GAINS: self._on_gains,
+            ch.MOTION_STATUS: self._on_motion_status,
+            ch.ODOMETRY_STATUS: self._on_odometry_status,
+            ch.TRUE_POSE: self._recorder("truth"),
+            ch.SLAM_POSE: self._recorder("slam"),
+            ch.MBOT_ODOMETRY: self._recorder("odometry"),
+            ch.MBOT_IMU: self._recorder("imu"),
+            ch.MBOT_ENCODERS: self._recorder("encoders"),
+        }
+        for channel, handler in handlers.items():
+            self._subscribe(channel, handler)
         bus.start()
 
     # -- what the bot reports (bus thread) ------------------------------------------------------
+    def _subscribe(self, channel: str, handler: Callable[[Any], None]) -> None:
+        """Decode with the channel's codec; a deep LCM queue, so a busy moment loses no sample."""
+        message_codec = codec.channel_codec(channel)
+        self.dropped[channel] = 0
+
+        def on_message(_channel: str, data: bytes) -> None:
+            try:
+                handler(message_codec.decode(data))
+            except Exception:
+                self.dropped[channel] += 1
+                log.debug("dropped a %s message", channel, exc_info=True)
+
+        self.bus.subscribe_raw(channel, on_message, queue_capacity=QUEUE_CAPACITY)
+
     def _recorder(self, name: str) -> Callable[[Any], None]:
         def record(value: Any) -> None:
             rec = self._recording
@@ -267,6 +307,56 @@ class Workbench:
                 getattr(rec, name).append(value)
 
         return record
+
+    def _on_native_telemetry(self, tel: WheelTelemetry) -> None:
+        self.native_telemetry = True
+        self._on_telemetry(tel)
+
+    def _on_motor_pwm(self, pwm: MotorPwm) -> None:
+        self._pwm = pwm
+        self._stand_in()
+
+    def _on_motor_velocities(self, vel: MotorVelocities) -> None:
+        self._vel = vel
+        self._stand_in()
+
+    def _stand_in(self) -> None:
+        """A stock MBot (no WHEEL_TELEMETRY): its wheel loop from MBOT_MOTOR_VEL and _PWM."""
+        vel, pwm = self._vel, self._pwm
+        if self.native_telemetry or vel is None or pwm is None or abs(pwm.t - vel.t) > 1e-4:
+            return
+        if vel.t == self._stand_in_t:
+            return
+        self._stand_in_t = vel.t
+        r = self.config.wheel_radius_m
+        measured = (vel.left_rad_s * r, -vel.right_rad_s * r)
+        duty = (pwm.left, -pwm.right)
+        setpoints = self._stand_in_setpoints(duty, measured)
+        self._on_telemetry(WheelTelemetry(vel.t, setpoints, measured, duty, (math.nan, math.nan)))
+
+    def _stand_in_setpoints(self, duty: Setpoints, measured: Setpoints) -> Setpoints:
+        """The setpoints a stock MBot is taken to have: the last sent, once its duty reacted.
+
+        A new setpoint counts as taken on the first sample whose duty moved its way by more
+        than `DUTY_REACTION` (a PID answers a step at once), or at once when it is 0 and the
+        wheels stand still with no duty (nothing to react).
+        """
+        sent, taken, before = self._sent_setpoints, self._taken_setpoints, self._stand_in_duty
+        self._stand_in_duty = duty
+        if sent is None or sent == taken:
+            return taken or (math.nan, math.nan)
+        at_rest = max(abs(v) for v in (*sent, *duty)) == 0.0 and max(map(abs, measured)) < (
+            self.config.still_speed_m_s
+        )
+        old = taken or (0.0, 0.0)
+        reacted = before is not None and any(
+            (d - b) * math.copysign(1.0, s - o) > DUTY_REACTION
+            for d, b, s, o in zip(duty, before, sent, old, strict=True)
+            if s != o
+        )
+        if at_rest or reacted:
+            self._taken_setpoints = sent
+        return self._taken_setpoints or (math.nan, math.nan)
 
     def _on_telemetry(self, tel: WheelTelemetry) -> None:
         with self._cond:
@@ -304,6 +394,7 @@ class Workbench:
     def _send_wheels(self, setpoints: Setpoints, t: float) -> None:
         r = self.config.wheel_radius_m
         left, right = setpoints
+        self._sent_setpoints = setpoints
         self.sender.send(
             ch.MBOT_MOTOR_VEL_CMD, codec.MOTOR_VELOCITIES, MotorVelocities(t, left / r, -right / r)
         )

@@ -238,14 +238,15 @@ def wheel_traces(
 ) -> tuple[FloatArray, WheelTrace, WheelTrace]:
     """(t_s relative to t0_s, left, right) from WHEEL_TELEMETRY samples in time order.
 
-    Samples with a non-finite value are dropped; repeated times keep the first sample.
+    Samples with a non-finite time, setpoint, speed or duty are dropped (the integrator may be
+    NaN: a stock MBot does not report it); repeated times keep the first sample.
 
     Raises:
         RunError: when no sample is left.
     """
     rows = [(s.t, *s.setpoint_m_s, *s.measured_m_s, *s.duty, *s.integrator) for s in samples]
     arr = np.array(rows, dtype=np.float64).reshape(-1, 9)
-    arr = arr[np.isfinite(arr).all(axis=1)]
+    arr = arr[np.isfinite(arr[:, :7]).all(axis=1)]  # the integrator may be unknown (NaN)
     arr = arr[np.argsort(arr[:, 0], kind="stable")]
     if arr.shape[0] == 0:
         raise RunError("no wheel telemetry in the run")

@@ -24,7 +24,7 @@ from botlab.bus import Bus
 from botlab.messages import MotorVelocities, OdometryCalibration, PidGains
 from server.workbench.metrics import SEED_DRIFT_TOLERANCE_M
 from server.workbench.node import Workbench, WorkbenchConfig, WorkbenchError
-from server.workbench.runs import MotionSpec, StepSpec, wheel_traces
+from server.workbench.runs import MotionSpec, Run, StepSpec, wheel_traces
 
 SPEED = 4.0
 SEED = 4
@@ -81,11 +81,15 @@ def test_a_step_over_the_bus_is_the_true_step_sample_for_sample(lcm_url: str) ->
     np.testing.assert_allclose(sp[held], 0.3, rtol=1e-6)  # no ramp: 0.3 from the first sample
     # held at least as asked (on the bot's clock), past the 0.5 s watchdog: the re-sends worked
     assert run.end_time_s >= 1.2 - 1e-6
-    # the same step on a fresh in-process bot (deterministic wheels) gives the same response
+    assert_same_as_in_process(run, held, 0.3)
+
+
+def assert_same_as_in_process(run: Run, held: np.ndarray, speed: float) -> None:
+    """The same step on a fresh in-process bot (deterministic wheels) gives the same response."""
     bot = FakeBot(load_world("empty"), seed=SEED, config=SimConfig(lidar_enabled=False))
     samples = []
     for _ in range(int(np.count_nonzero(held))):
-        bot.command_wheel_speeds(wire_speed(0.3), wire_speed(0.3))
+        bot.command_wheel_speeds(wire_speed(speed), wire_speed(speed))
         samples += bot.advance(DT).telemetry
     _, left, right = wheel_traces(samples, 0.0)
     # (float32 on the wire; one encoder count more or less would be 5 mm/s)
@@ -267,3 +271,37 @@ def test_every_command_goes_through_the_given_sender(sim: tuple[SimNode, Workben
     assert run.outcome == "done"
     assert set(sent) == {ch.MBOT_MOTOR_VEL_CMD}
     assert len(sent) >= 10  # re-sent through the hold: the watchdog never tripped
+
+
+def test_a_stock_mbot_without_wheel_telemetry_still_gets_steps(lcm_url: str) -> None:
+    """MBOT_MOTOR_VEL and MBOT_MOTOR_PWM stand in for WHEEL_TELEMETRY (MBot signs undone)."""
+    node = SimNode(
+        SimNodeConfig(
+            world="empty", speed=SPEED, lcm_url=lcm_url, seed=SEED,
+            sim=SimConfig(lidar_enabled=False),
+        )
+    )  # fmt: skip
+    publish = node._publish
+
+    def stock(channel: str, value: object) -> None:
+        if channel not in (ch.WHEEL_TELEMETRY, ch.PID_GAINS, ch.MOTION_STATUS):
+            publish(channel, value)
+
+    node._publish = stock  # type: ignore[method-assign]
+    stop = threading.Event()
+    thread = threading.Thread(target=node.run, args=(stop,), daemon=True)
+    thread.start()
+    bus = Bus(lcm_url)
+    try:
+        bench = Workbench(bus)
+        run = bench.step(StepSpec("both", 0.3, hold_s=1.0, rest_s=0.4))
+    finally:
+        stop.set()
+        thread.join(timeout=5)
+        bus.stop()
+    assert not bench.native_telemetry and run.outcome == "done"
+    assert np.all(np.isnan(run.left.integrator))
+    # the step starts on the tick the bot's duty answers it: the same response, sample for
+    # sample, as WHEEL_TELEMETRY gives (MBot signs undone)
+    held = (run.t_s >= 0.0) & (run.t_s < run.end_time_s)
+    assert_same_as_in_process(run, held, 0.3)
