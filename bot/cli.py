@@ -5,22 +5,20 @@
 `--world` takes a shipped name (maze, yard, square, empty) or the path of any ROS map YAML.
 `--speed K` runs K× faster than real time (0: as fast as possible); every utime is sim time,
 starting at a fixed epoch-like offset (see `bot.node.SIM_EPOCH_S`).
+
+Importing this module loads neither the simulator nor LCM (the ground station builds the
+command line of `botlab sim` with `sim_command`).
 """
 
 from __future__ import annotations
 
 import argparse
-import logging
-import signal
-import threading
+from collections.abc import Sequence
 from dataclasses import replace
-from types import FrameType
 
-from bot.sim.fakebot import SimConfig
-from bot.world import WORLD_NAMES, WorldError
+from bot.world import WORLD_NAMES
 from botlab.channels import DEFAULT_LCM_URL
-
-log = logging.getLogger(__name__)
+from botlab.cli import command
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -55,8 +53,24 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def sim_command(
+    *,
+    world: str = "maze",
+    speed: float = 1.0,
+    seed: int = 0,
+    lcm_url: str = DEFAULT_LCM_URL,
+    extra_args: Sequence[str] = (),
+) -> list[str]:
+    """The argv of `botlab sim` with these settings (this interpreter)."""
+    settings = ["--world", world, "--speed", str(speed), "--seed", str(seed)]
+    return command("sim", *settings, "--lcm-url", lcm_url, *extra_args)
+
+
 def run(args: argparse.Namespace) -> int:
     from bot.node import SimNode, SimNodeConfig
+    from bot.sim.fakebot import SimConfig
+    from botlab.bus import Bus
+    from botlab.nodes import run_node
 
     sim = SimConfig(lidar_enabled=not args.no_lidar)
     if args.watchdog is not None:
@@ -69,17 +83,8 @@ def run(args: argparse.Namespace) -> int:
         duration_s=args.duration,
         sim=sim,
     )
-    try:
-        node = SimNode(config)
-    except (WorldError, RuntimeError) as exc:
-        log.error("%s", exc)
-        return 2
-    stop = threading.Event()
 
-    def on_signal(_signum: int, _frame: FrameType | None) -> None:
-        stop.set()
+    def build(bus: Bus) -> SimNode:
+        return SimNode(config, bus)
 
-    signal.signal(signal.SIGTERM, on_signal)
-    signal.signal(signal.SIGINT, on_signal)
-    node.run(stop)
-    return 0
+    return run_node("sim", args.lcm_url, build, report_period_s=config.log_period_s)

@@ -21,12 +21,12 @@ from __future__ import annotations
 import logging
 import math
 import subprocess
-import sys
 import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
+from bot.cli import sim_command
 from bot.sim.fakebot import FakeBot, SimConfig, SimOutput
 from bot.world import load_world
 from botlab import channels as ch
@@ -43,12 +43,16 @@ from botlab.messages import (
     WheelGains,
     WheelTelemetry,
 )
+from botlab.nodes import spin
 from botlab.types import Pose2D, Twist2D
 
 log = logging.getLogger(__name__)
 
 SIM_EPOCH_S = 1_700_000_000.0
 """Sim time at start, s: utimes look like Unix µs (2023-11-14 22:13:20 UTC), yet repeat."""
+
+MAX_WAIT_S = 0.1
+"""Longest wait for commands in one `spin_once`, wall s (a stop request is seen this soon)."""
 
 SUBSCRIBED_CHANNELS: tuple[str, ...] = (
     ch.MBOT_VEL_CMD,
@@ -140,6 +144,8 @@ class SimNode:
         self._next_timesync_t = self.bot.t
         self._gains_changed = True
         self.published = 0
+        self._started: tuple[float, float] | None = None
+        """(sim, wall) time of the first `spin_once`, s."""
         self._subscribe()
 
     # -- inputs -------------------------------------------------------------------------------
@@ -246,46 +252,51 @@ class SimNode:
         """Dropped messages per subscribed channel."""
         return {c: s.dropped for c, s in self.bus.stats.items()}
 
+    def spin_once(self) -> bool:
+        """Step one chunk when wall time has caught up with sim time; else listen for commands.
+
+        Returns:
+            False once `duration_s` of sim time has passed, else True.
+        """
+        cfg = self.config
+        if self._started is None:
+            self._started = (self.bot.t, time.monotonic())
+            log.info(
+                "fake bot in %s (seed %d) at %s× real time on %s",
+                self.world.name,
+                cfg.seed,
+                cfg.speed if cfg.speed > 0 else "max",
+                cfg.lcm_url,
+            )
+        t0_sim, t0_wall = self._started
+        if cfg.duration_s is not None and self.bot.t - t0_sim >= cfg.duration_s - 1e-9:
+            return False
+        if cfg.speed > 0:
+            wait_s = t0_wall + (self.bot.t - t0_sim) / cfg.speed - time.monotonic()
+            if wait_s > 0:
+                self.bus.handle(min(wait_s, MAX_WAIT_S))
+                return True
+        self.step()
+        return True
+
     def run(self, stop: threading.Event | None = None) -> None:
         """Run until `stop` is set or `duration_s` of sim time has passed."""
-        cfg = self.config
-        stop = stop or threading.Event()
-        t0_sim, t0_wall = self.bot.t, time.monotonic()
-        next_log = t0_wall + cfg.log_period_s
-        log.info(
-            "fake bot in %s (seed %d) at %s× real time on %s",
-            self.world.name,
-            cfg.seed,
-            cfg.speed if cfg.speed > 0 else "max",
-            cfg.lcm_url,
-        )
-        while not stop.is_set():
-            if cfg.duration_s is not None and self.bot.t - t0_sim >= cfg.duration_s - 1e-9:
-                break
-            self.step()
-            now = time.monotonic()
-            if cfg.speed > 0:
-                wall_due = t0_wall + (self.bot.t - t0_sim) / cfg.speed
-                # Listen for commands while waiting for wall time to catch up with sim time.
-                while now < wall_due and not stop.is_set():
-                    self.bus.handle(wall_due - now)
-                    now = time.monotonic()
-            if now >= next_log:
-                next_log = now + cfg.log_period_s
-                self._log_progress(now - t0_wall, t0_sim)
-        self._log_progress(time.monotonic() - t0_wall, t0_sim)
+        spin(self, stop or threading.Event(), report_period_s=self.config.log_period_s)
+        log.info("%s", self.report())
 
-    def _log_progress(self, wall_s: float, t0_sim: float) -> None:
-        sim_s = self.bot.t - t0_sim
-        log.info(
-            "sim %.1f s in %.1f s wall (%.1f×), %d published, %d collisions, dropped %s",
-            sim_s,
-            wall_s,
-            sim_s / wall_s if wall_s > 0 else 0.0,
-            self.published,
-            self.bot.collisions,
-            self.dropped_counts(),
+    def report(self) -> str:
+        """Sim and wall time so far, messages published, collisions, drops per channel."""
+        t0_sim, t0_wall = self._started or (self.bot.t, time.monotonic())
+        sim_s, wall_s = self.bot.t - t0_sim, time.monotonic() - t0_wall
+        factor = sim_s / wall_s if wall_s > 0 else 0.0
+        return (
+            f"sim {sim_s:.1f} s in {wall_s:.1f} s wall ({factor:.1f}×), "
+            f"{self.published} published, {self.bot.collisions} collisions, "
+            f"dropped {self.dropped_counts()}"
         )
+
+    def close(self) -> None:
+        """Nothing to send on the way out (the motors stop with the process)."""
 
 
 def start_sim_thread(config: SimNodeConfig) -> tuple[SimNode, threading.Thread, threading.Event]:
@@ -295,32 +306,6 @@ def start_sim_thread(config: SimNodeConfig) -> tuple[SimNode, threading.Thread, 
     thread = threading.Thread(target=node.run, args=(stop,), name="fake-bot", daemon=True)
     thread.start()
     return node, thread, stop
-
-
-def sim_command(
-    *,
-    world: str = "maze",
-    speed: float = 1.0,
-    seed: int = 0,
-    lcm_url: str = ch.DEFAULT_LCM_URL,
-    extra_args: Sequence[str] = (),
-) -> list[str]:
-    """The argv of `botlab sim` with these settings (this interpreter)."""
-    return [
-        sys.executable,
-        "-m",
-        "botlab.cli",
-        "sim",
-        "--world",
-        world,
-        "--speed",
-        str(speed),
-        "--seed",
-        str(seed),
-        "--lcm-url",
-        lcm_url,
-        *extra_args,
-    ]
 
 
 def start_sim_process(

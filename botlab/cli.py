@@ -16,11 +16,20 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("bot.cli", "run the simulated MaeBot (fake bot) on LCM"),
     "serve": ("server.cli_serve", "run the ground station (web dashboard, REST, node supervisor)"),
     "demo": ("server.cli_demo", "fake bot in the maze + ground station; prints the dashboard URL"),
-    "node": ("server.cli_node", "run one worker node (slam, planner, guidance) on LCM"),
+    "node": ("server.cli_node", "run one worker node (slam, planner, guidance, explorer) on LCM"),
     "slam": ("server.slam.cli", "offline SLAM on recorded logs"),
     "eval": ("server.eval.cli", "accuracy of SLAM and odometry against ground truth"),
     "calibrate": ("bot.calibration_cli", "UMBmark odometry calibration (c_L, c_R, track)"),
 }
+
+
+def command(*args: str) -> list[str]:
+    """The argv that runs `botlab ARGS...` with this interpreter, e.g. for a child process.
+
+    `command("node", "slam", "--lcm-url", url)` is
+    `[sys.executable, "-m", "botlab.cli", "node", "slam", "--lcm-url", url]`.
+    """
+    return [sys.executable, "-m", "botlab.cli", *args]
 
 
 def build_parser(argv: Sequence[str]) -> argparse.ArgumentParser:

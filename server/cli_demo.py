@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from bot.cli import sim_command
 from server.cli_serve import check_lcm, serve, settings_from_args
 from server.cli_serve import configure as configure_serve
 from server.config import NodeSpec, Settings
@@ -22,9 +23,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def bot_node(args: argparse.Namespace, lcm_url: str) -> NodeSpec:
     """The fake bot as a supervised process on the server's bus."""
-    command = [sys.executable, "-m", "botlab.cli", "sim", "--world", str(args.world)]
-    command += ["--speed", str(args.speed), "--seed", str(args.seed), "--lcm-url", lcm_url]
-    return NodeSpec(name="bot", command=command)
+    argv = sim_command(world=str(args.world), speed=args.speed, seed=args.seed, lcm_url=lcm_url)
+    return NodeSpec(name="bot", command=argv)
 
 
 def demo_settings(args: argparse.Namespace) -> Settings:

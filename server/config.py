@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import ipaddress
 import logging
-import sys
 from pathlib import Path
 from typing import Annotated
 
@@ -20,6 +19,7 @@ from pydantic import BaseModel, Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from botlab.channels import DEFAULT_LCM_URL
+from botlab.cli import command
 
 log = logging.getLogger(__name__)
 
@@ -46,16 +46,7 @@ class NodeSpec(BaseModel):
         """The argv to start this node with."""
         if self.command:
             return [*self.command, *self.args]
-        return [
-            sys.executable,
-            "-m",
-            "botlab.cli",
-            "node",
-            self.name,
-            "--lcm-url",
-            lcm_url,
-            *self.args,
-        ]
+        return command("node", self.name, "--lcm-url", lcm_url, *self.args)
 
 
 def default_nodes() -> list[NodeSpec]:

@@ -29,11 +29,9 @@ from botlab.channels import (
     SLAM_MAP,
     SLAM_POSE,
 )
-from botlab.codec import grid_from_lcm, pose_from_lcm
-from botlab.messages import Path2D
-from botlab.nodes import stop_on_signals
-from botlab.types import OccupancyGrid
-from lcmtypes import occupancy_grid_t, planner_request_t, pose2D_t
+from botlab.messages import Path2D, PlannerRequest
+from botlab.nodes import run_node
+from botlab.types import OccupancyGrid, Pose2D
 from server.planning.config import PlannerConfig
 from server.planning.planner import plan_on_map
 from server.planning.session import PlannerOutput, PlannerSession
@@ -58,14 +56,13 @@ class PlannerNode:
     _lock: threading.Lock = field(default_factory=threading.Lock)
 
     def __post_init__(self) -> None:
-        self.bus.subscribe(SLAM_MAP, occupancy_grid_t, self.on_map)
-        self.bus.subscribe(SLAM_POSE, pose2D_t, self.on_slam_pose)
+        self.bus.subscribe(SLAM_MAP, codec.GRID, self.on_map)
+        self.bus.subscribe(SLAM_POSE, codec.POSE, self.on_slam_pose)
         if self.use_odometry:
-            self.bus.subscribe(MBOT_ODOMETRY, pose2D_t, self.on_odometry)
-        self.bus.subscribe(PATH_REQUEST, planner_request_t, self.on_request)
+            self.bus.subscribe(MBOT_ODOMETRY, codec.POSE, self.on_odometry)
+        self.bus.subscribe(PATH_REQUEST, codec.PLANNER_REQUEST, self.on_request)
 
-    def on_map(self, msg: occupancy_grid_t) -> None:
-        grid = grid_from_lcm(msg)
+    def on_map(self, grid: OccupancyGrid) -> None:
         with self._lock:
             t0 = time.perf_counter()
             self.session.set_map(grid)
@@ -74,21 +71,18 @@ class PlannerNode:
             out = self.session.check_path(time.monotonic())
             self._publish(out, t1)
 
-    def on_slam_pose(self, msg: pose2D_t) -> None:
-        pose = pose_from_lcm(msg)
+    def on_slam_pose(self, pose: Pose2D) -> None:
         with self._lock:
             self.session.on_slam_pose(pose, time.monotonic())
 
-    def on_odometry(self, msg: pose2D_t) -> None:
-        pose = pose_from_lcm(msg)
+    def on_odometry(self, pose: Pose2D) -> None:
         with self._lock:
             self.session.on_odometry(pose, time.monotonic())
 
-    def on_request(self, msg: planner_request_t) -> None:
-        goal = pose_from_lcm(msg.goal)
+    def on_request(self, request: PlannerRequest) -> None:
         with self._lock:
             t0 = time.perf_counter()
-            out = self.session.on_request(goal, time.monotonic())
+            out = self.session.on_request(request.goal, time.monotonic())
             self._publish(out, t0)
 
     def _publish(self, out: PlannerOutput | None, t0: float) -> None:
@@ -96,8 +90,8 @@ class PlannerNode:
             return
         plan_ms = (time.perf_counter() - t0) * 1e3
         status = replace(out.status, plan_time_ms=plan_ms)
-        self.bus.publish(CONTROLLER_PATH, codec.PATH.to_lcm(Path2D(tuple(out.path), status.t)))
-        self.bus.publish(PLANNER_STATUS, codec.PLANNER_STATUS.to_lcm(status))
+        self.bus.send(CONTROLLER_PATH, codec.PATH, Path2D(tuple(out.path), status.t))
+        self.bus.send(PLANNER_STATUS, codec.PLANNER_STATUS, status)
         self.answers += 1
         log.info(
             "planner %s: %s (plan %.1f ms, last C-space %.1f ms)",
@@ -106,6 +100,17 @@ class PlannerNode:
             plan_ms,
             self.cspace_ms,
         )
+
+    def spin_once(self) -> bool:
+        """Handle what arrives within 0.1 s (the handlers answer)."""
+        self.bus.handle(0.1)
+        return True
+
+    def report(self) -> str:
+        return f"planner: {self.answers} answers, last C-space {self.cspace_ms:.1f} ms"
+
+    def close(self) -> None:
+        """Nothing to send on the way out."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -153,21 +158,18 @@ def warm_up(cfg: PlannerConfig) -> list[float]:
 
 def run(args: argparse.Namespace) -> int:
     """Run the planner node until SIGINT/SIGTERM."""
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
-    cfg = PlannerConfig(
-        inflation_radius_m=args.inflation_radius_m,
-        occupied_threshold=args.occupied_threshold,
-        clearance_weight=args.clearance_weight,
-        unknown_as_free=not args.unknown_blocked,
-        dynamic_thresholding=args.dynamic_thresholding,
-    )
-    session = PlannerSession(cfg=cfg, planner=args.planner, pose_timeout_s=args.pose_timeout_s)
-    warm_up(cfg)
-    bus = Bus(args.lcm_url)
-    PlannerNode(bus, session, use_odometry=not args.no_odometry)
-    log.info("planner node on %s (%s)", args.lcm_url, cfg)
-    with stop_on_signals() as stop:
-        while not stop.is_set():
-            bus.handle(0.1)
-    log.info("planner node stopped; dropped %d messages", bus.dropped_total())
-    return 0
+
+    def build(bus: Bus) -> PlannerNode:
+        cfg = PlannerConfig(
+            inflation_radius_m=args.inflation_radius_m,
+            occupied_threshold=args.occupied_threshold,
+            clearance_weight=args.clearance_weight,
+            unknown_as_free=not args.unknown_blocked,
+            dynamic_thresholding=args.dynamic_thresholding,
+        )
+        session = PlannerSession(cfg=cfg, planner=args.planner, pose_timeout_s=args.pose_timeout_s)
+        warm_up(cfg)
+        log.info("planner %s: %s", args.planner, cfg)
+        return PlannerNode(bus, session, use_odometry=not args.no_odometry)
+
+    return run_node("planner", args.lcm_url, build)

@@ -3,7 +3,8 @@
 Subscribes LIDAR (lidar_t), MBOT_ODOMETRY (pose2D_t) and MBOT_SYSTEM_RESET (mbot_slam_reset_t);
 publishes SLAM_POSE (pose2D_t, one per processed scan), SLAM_MAP (occupancy_grid_t, MBot int8
 log-odds, about 1 Hz) and SLAM_STATUS (slam_status_t, 1 Hz). Only the newest scan is processed;
-older waiting ones are dropped and counted. Malformed packets are dropped and counted by the bus.
+older waiting ones are dropped and counted. Malformed packets (and resets to a mode that does not
+exist) are dropped and counted by the bus.
 """
 
 from __future__ import annotations
@@ -12,20 +13,17 @@ import argparse
 import logging
 import time
 
-from botlab import channels
+from botlab import channels, codec
 from botlab.bus import Bus
-from botlab.codec import grid_to_lcm, pose_from_lcm, pose_to_lcm, s_to_us, scan_from_lcm
-from botlab.nodes import stop_on_signals
-from botlab.types import OccupancyGrid, Pose2D
-from lcmtypes import lidar_t, mbot_slam_reset_t, pose2D_t, slam_status_t
+from botlab.messages import SlamReset, SlamStatus
+from botlab.nodes import run_node
+from botlab.types import LidarScan, OccupancyGrid, Pose2D
 from server.slam.cli import parse_params
 from server.slam.config import MAEBOT_NODE, SlamMode
 from server.slam.mapio import read_map
 from server.slam.service import CODE_BY_MODE, MODE_BY_CODE, SlamService, StepOutput
 
 log = logging.getLogger(__name__)
-
-COUNTER_LOG_PERIOD_S = 10.0
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -52,53 +50,68 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 class SlamNode:
-    """Glue between the bus and `SlamService`: decode, step, encode, publish."""
+    """Glue between the bus and `SlamService`: decode, step, encode, publish.
 
-    def __init__(self, bus: Bus, service: SlamService) -> None:
+    Args:
+        bus: The bus it subscribes and publishes on.
+        service: SLAM with the node's pacing.
+        duration_s: Wall time after which `spin_once` says it is done, s (0: never).
+    """
+
+    def __init__(self, bus: Bus, service: SlamService, duration_s: float = 0.0) -> None:
         self.bus = bus
         self.service = service
-        bus.subscribe(channels.LIDAR, lidar_t, self._on_lidar)
-        bus.subscribe(channels.MBOT_ODOMETRY, pose2D_t, self._on_odometry)
-        bus.subscribe(channels.MBOT_SYSTEM_RESET, mbot_slam_reset_t, self._on_reset)
+        self.duration_s = duration_s
+        self._started_s = time.monotonic()
+        bus.subscribe(channels.LIDAR, codec.SCAN, self._on_lidar)
+        bus.subscribe(channels.MBOT_ODOMETRY, codec.POSE, self._on_odometry)
+        bus.subscribe(channels.MBOT_SYSTEM_RESET, codec.SLAM_RESET, self._on_reset)
 
-    def _on_lidar(self, msg: lidar_t) -> None:
-        self.service.on_scan(scan_from_lcm(msg), time.monotonic())
+    def _on_lidar(self, scan: LidarScan) -> None:
+        self.service.on_scan(scan, time.monotonic())
 
-    def _on_odometry(self, msg: pose2D_t) -> None:
-        self.service.on_odometry(pose_from_lcm(msg))
+    def _on_odometry(self, pose: Pose2D) -> None:
+        self.service.on_odometry(pose)
 
-    def _on_reset(self, msg: mbot_slam_reset_t) -> None:
-        mode = MODE_BY_CODE.get(int(msg.slam_mode))
+    def _on_reset(self, reset: SlamReset) -> None:
+        mode = MODE_BY_CODE.get(reset.mode)
         grid: OccupancyGrid | None = None
-        path = str(msg.slam_map_location or "")
         if mode == "localization_only":
             try:
-                grid = read_map(path)
+                grid = read_map(reset.map_path)
             except (OSError, ValueError) as exc:
-                log.error("localization map %r unreadable: %s", path, exc)
-        if self.service.on_reset(int(msg.slam_mode), grid, path, bool(msg.retain_pose)):
-            log.info("SLAM reset: mode %s, map %r", mode, path)
+                log.error("localization map %r unreadable: %s", reset.map_path, exc)
+        if self.service.on_reset(reset.mode, grid, reset.map_path, reset.retain_pose):
+            log.info("SLAM reset: mode %s, map %r", mode, reset.map_path)
         else:
-            log.warning("SLAM reset refused: mode %s, map %r", msg.slam_mode, path)
+            log.warning("SLAM reset refused: mode %s, map %r", reset.mode.name, reset.map_path)
 
-    def spin_once(self, timeout_s: float = 0.01) -> StepOutput:
-        """Handle waiting messages, step the service and publish what it gives."""
+    def spin_once(self, timeout_s: float = 0.01) -> bool:
+        """Handle waiting messages, step the service and publish what it gives.
+
+        Returns:
+            False once `duration_s` is over, else True.
+        """
         self.bus.handle_pending(timeout_s)
-        out = self.service.step(time.monotonic())
-        self.publish(out)
-        return out
+        now_s = time.monotonic()
+        self.publish(self.service.step(now_s))
+        return not (self.duration_s > 0 and now_s - self._started_s >= self.duration_s)
 
     def publish(self, out: StepOutput) -> None:
         if out.pose is not None:
-            self.bus.publish(channels.SLAM_POSE, pose_to_lcm(out.pose))
+            self.bus.send(channels.SLAM_POSE, codec.POSE, out.pose)
         if out.grid is not None:
-            self.bus.publish(channels.SLAM_MAP, grid_to_lcm(out.grid))
+            self.bus.send(channels.SLAM_MAP, codec.GRID, out.grid)
         if out.status is not None:
-            msg = slam_status_t()
-            msg.utime = s_to_us(self.service.slam.pose.t)
-            msg.slam_mode = CODE_BY_MODE[out.status[0]]
-            msg.map_path = out.status[1]
-            self.bus.publish(channels.SLAM_STATUS, msg)
+            mode, map_path = out.status
+            status = SlamStatus(CODE_BY_MODE[mode], map_path, self.service.slam.pose.t)
+            self.bus.send(channels.SLAM_STATUS, codec.SLAM_STATUS, status)
+
+    def report(self) -> str:
+        return f"SLAM counters: {self.service.counters_dict()}"
+
+    def close(self) -> None:
+        """Nothing to send on the way out."""
 
 
 def build_service(args: argparse.Namespace) -> SlamService:
@@ -116,26 +129,9 @@ def build_service(args: argparse.Namespace) -> SlamService:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        service = build_service(args)
-    except (OSError, ValueError) as exc:
-        log.error("botlab node slam: %s", exc)
-        return 2
-    bus = Bus(args.lcm_url)
-    node = SlamNode(bus, service)
-    log.info("SLAM node on %s, mode %s", args.lcm_url, service.slam.mode)
-    started = last_log = time.monotonic()
-    try:
-        with stop_on_signals() as stop:
-            while not stop.is_set():
-                node.spin_once(0.01)
-                now = time.monotonic()
-                if now - last_log >= COUNTER_LOG_PERIOD_S:
-                    counters = service.counters_dict()
-                    log.info("SLAM counters: %s, bus dropped %d", counters, bus.dropped_total())
-                    last_log = now
-                if args.duration and now - started >= args.duration:
-                    break
-    finally:
-        bus.stop()
-    return 0
+    def build(bus: Bus) -> SlamNode:
+        node = SlamNode(bus, build_service(args), duration_s=args.duration)
+        log.info("SLAM in mode %s", node.service.slam.mode)
+        return node
+
+    return run_node("slam", args.lcm_url, build)

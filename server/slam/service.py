@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from botlab.codes import SlamMode as SlamModeCode
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
 from server.slam.config import MAEBOT_NODE, SlamConfig, SlamMode
 from server.slam.scan import sweep_twist
@@ -17,13 +18,15 @@ from server.slam.slam import CoreSlam
 from server.slam.timeline import PoseTimeline
 
 MODE_BY_CODE: dict[int, SlamMode] = {
-    0: "mapping_only",
-    1: "action_only",
-    2: "localization_only",
-    3: "full_slam",
+    SlamModeCode.MAPPING_ONLY: "mapping_only",
+    SlamModeCode.ACTION_ONLY: "action_only",
+    SlamModeCode.LOCALIZATION_ONLY: "localization_only",
+    SlamModeCode.FULL_SLAM: "full_slam",
 }
-"""mbot_slam_reset_t.slam_mode codes."""
-CODE_BY_MODE: dict[SlamMode, int] = {mode: code for code, mode in MODE_BY_CODE.items()}
+"""SLAM's modes by their wire code (`mbot_slam_reset_t.slam_mode`, `slam_status_t.slam_mode`)."""
+CODE_BY_MODE: dict[SlamMode, SlamModeCode] = {
+    mode: SlamModeCode(code) for code, mode in MODE_BY_CODE.items()
+}
 
 
 @dataclass(frozen=True)

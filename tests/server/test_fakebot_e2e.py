@@ -9,7 +9,7 @@ import pytest
 from fastapi.testclient import TestClient
 from server_helpers import wait_for
 
-from bot.node import sim_command
+from bot.cli import sim_command
 from server.app import create_app
 from server.config import NodeSpec, Settings
 

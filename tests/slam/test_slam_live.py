@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from bot.node import sim_command
+from bot.cli import sim_command
 from bot.world import load_world
 from botlab import channels
 from botlab.bus import Bus
