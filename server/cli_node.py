@@ -1,6 +1,8 @@
-"""`botlab node NAME`: run one worker node (an LCM node) on its own, anywhere on the bus.
+"""`botlab node NAME [OPTIONS]`: run one worker node (an LCM node) on its own, anywhere on the bus.
 
 Each node lives in `server/<name>/node.py` and offers `configure(parser)` and `run(args) -> int`.
+Only the node asked for is imported (its options are parsed by its own parser), so the guidance
+node does not carry the planner's or SLAM's compiled kernels.
 """
 
 from __future__ import annotations
@@ -17,12 +19,24 @@ NODES: dict[str, str] = {
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    sub = parser.add_subparsers(dest="node", required=True, metavar="NODE")
-    for name, module_name in NODES.items():
-        node_parser = sub.add_parser(name, help=f"the {name} node")
-        importlib.import_module(module_name).configure(node_parser)
+    parser.add_argument("node", choices=NODES, metavar="NODE", help=f"one of {', '.join(NODES)}")
+    parser.add_argument(
+        "node_args",
+        nargs=argparse.REMAINDER,
+        metavar="...",
+        help="the node's options (botlab node NODE --help lists them)",
+    )
+
+
+def node_parser(name: str) -> argparse.ArgumentParser:
+    """The option parser of node `name` (imports that node's module only)."""
+    module = importlib.import_module(NODES[name])
+    parser = argparse.ArgumentParser(prog=f"botlab node {name}", description=module.__doc__)
+    module.configure(parser)
+    return parser
 
 
 def run(args: argparse.Namespace) -> int:
-    result: int = importlib.import_module(NODES[args.node]).run(args)
+    node_args = node_parser(args.node).parse_args(args.node_args)
+    result: int = importlib.import_module(NODES[args.node]).run(node_args)
     return result

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 import numpy.typing as npt
-from scipy import ndimage, signal
+from scipy import ndimage
 
 from botlab.types import OccupancyGrid
 from server.planning.config import PlannerConfig
@@ -98,6 +98,8 @@ def inflate_convolve(walls: BoolArray, radius_cells: float) -> BoolArray:
     Returns:
         (H, W) bool, True within radius_cells of a wall cell.
     """
+    from scipy import signal  # here: scipy.signal costs the planner and explorer ~50 MB of RSS
+
     if radius_cells < 0:
         raise ValueError("radius must be >= 0")
     grown = signal.convolve2d(walls.astype(np.float64), disc_kernel(radius_cells), mode="same")
