@@ -21,8 +21,8 @@ import statistics
 import sys
 import time
 
-from bot.calibration import CalibrationResult
-from bot.calibration_run import apply_calibration, benchmark, run_umbmark
+from bot.calibration.sim import apply_calibration, benchmark, run_umbmark
+from bot.calibration.umbmark import CalibrationResult
 from bot.sim import FakeBot
 from bot.sim.fakebot import SimConfig
 from bot.sim.tour import drive_tour, plan_tour

@@ -19,7 +19,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "node": ("server.cli_node", "run one worker node (slam, planner, guidance, explorer) on LCM"),
     "slam": ("server.slam.cli", "offline SLAM on recorded logs"),
     "eval": ("server.eval.cli", "accuracy of SLAM and odometry against ground truth"),
-    "calibrate": ("bot.calibration_cli", "UMBmark odometry calibration (c_L, c_R, track)"),
+    "calibrate": ("bot.calibration.cli", "UMBmark odometry calibration (c_L, c_R, track)"),
 }
 
 

@@ -8,7 +8,15 @@ from pathlib import Path
 
 import pytest
 
-from bot.calibration import (
+from bot.calibration.cli import read_runs
+from bot.calibration.sim import (
+    UmbmarkConfig,
+    apply_calibration,
+    benchmark,
+    run_umbmark,
+    square_starts,
+)
+from bot.calibration.umbmark import (
     CalibrationError,
     Direction,
     SquareRun,
@@ -18,14 +26,6 @@ from bot.calibration import (
     track_ratio,
     umbmark_errors,
 )
-from bot.calibration_cli import read_runs
-from bot.calibration_run import (
-    UmbmarkConfig,
-    apply_calibration,
-    benchmark,
-    run_umbmark,
-    square_starts,
-)
 from bot.node import SimNode
 from bot.sim import FakeBot
 from bot.sim.fakebot import SimConfig
@@ -34,6 +34,7 @@ from bot.sim.tour import drive_tour, plan_tour
 from bot.world import load_world
 from botlab.bus import Bus
 from botlab.cli import main
+from botlab.messages import OdometryStatus
 from botlab.types import Pose2D
 from server.eval.metrics import ate
 
@@ -376,7 +377,8 @@ def test_cli_drives_a_bot_over_lcm_and_applies(bot_on_lcm: SimNode, lcm_url: str
 def test_real_bot_procedure_asks_for_placement_and_measurements(
     bot_on_lcm: SimNode, lcm_url: str
 ) -> None:
-    from bot.calibration_bus import BusSquareDriver, measure_over_bus, relative_xy
+    from bot.calibration.node import BusSquareDriver
+    from bot.calibration.procedure import measure_runs, relative_xy
 
     bot = bot_on_lcm.bot
     prompts: list[str] = []
@@ -395,7 +397,7 @@ def test_real_bot_procedure_asks_for_placement_and_measurements(
 
     bus = Bus(lcm_url)
     try:
-        runs = measure_over_bus(BusSquareDriver(bus), runs=1, side_m=1.0, ask=user)
+        runs = measure_runs(BusSquareDriver(bus), runs=1, side_m=1.0, ask=user)
     finally:
         bus.stop()
     assert [r.direction for r in runs] == ["cw", "ccw"]
@@ -409,9 +411,55 @@ def test_real_bot_procedure_asks_for_placement_and_measurements(
 
 @pytest.mark.parametrize("text", ["", "1", "1 2 3", "x 1", "nan 1", "1 inf"])
 def test_measured_position_must_be_two_finite_numbers(text: str) -> None:
-    from bot.calibration_bus import parse_xy
+    from bot.calibration.procedure import parse_xy
 
     with pytest.raises(CalibrationError):
         parse_xy(text)
     assert parse_xy(" -0.061, 0.0478 ") == (-0.061, 0.0478)
     assert parse_xy("0.1 0.2") == (0.1, 0.2)
+
+
+class ScriptedDriver:
+    """A `SquareDriver` without a bus: squares whose ends are given, one of them failing."""
+
+    def __init__(self, fail_on_square: int) -> None:
+        self.fail_on_square = fail_on_square
+        self.squares = 0
+        self.gyrodometry_calls: list[bool] = []
+
+    def settings(self) -> OdometryStatus:
+        return OdometryStatus(0.0, True, False, 0, 0.0, True, 1.0, 1.0, 0.08, 0.01)
+
+    def set_gyrodometry(self, enabled: bool) -> None:
+        self.gyrodometry_calls.append(enabled)
+
+    def truth(self) -> Pose2D:
+        return Pose2D(0.01 * self.squares, 0.0, 0.0)
+
+    def square(self, direction: Direction, side_m: float) -> tuple[Pose2D, Pose2D]:
+        self.squares += 1
+        if self.squares == self.fail_on_square:
+            raise CalibrationError("the bot aborted a motion")
+        return Pose2D(1.0, 2.0, math.pi / 2), Pose2D(1.0, 2.05, math.pi / 2)
+
+
+def test_procedure_restores_gyrodometry_when_a_run_fails() -> None:
+    from bot.calibration.procedure import measure_runs
+
+    driver = ScriptedDriver(fail_on_square=3)
+    with pytest.raises(CalibrationError, match="aborted"):
+        measure_runs(driver, runs=2, side_m=1.0, ask=None)
+    assert driver.gyrodometry_calls == [False, True]
+
+
+def test_procedure_takes_ends_in_the_start_frame() -> None:
+    from bot.calibration.procedure import measure_runs
+
+    driver = ScriptedDriver(fail_on_square=0)
+    runs = measure_runs(driver, runs=1, side_m=1.0, ask=None)
+    assert [r.direction for r in runs] == ["cw", "ccw"]
+    # odometry moved 5 cm along map +y while heading +y: 5 cm forward in the start frame
+    assert (runs[0].odometry_x_m, runs[0].odometry_y_m) == pytest.approx((0.05, 0.0))
+    # truth moved 1 cm along +x while heading 0 (truth() is read before and after the square)
+    assert (runs[0].true_x_m, runs[0].true_y_m) == pytest.approx((0.01, 0.0))
+    assert driver.gyrodometry_calls == [False, True]

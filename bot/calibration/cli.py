@@ -24,11 +24,12 @@ import argparse
 import logging
 import math
 import sys
-import time
 from pathlib import Path
 from typing import cast
 
-from bot.calibration import (
+from bot.calibration.node import BusSquareDriver
+from bot.calibration.procedure import measure_runs
+from bot.calibration.umbmark import (
     CalibrationError,
     CalibrationResult,
     Direction,
@@ -36,6 +37,7 @@ from bot.calibration import (
     UmbmarkErrors,
     calibrate,
 )
+from botlab.bus import Bus
 
 log = logging.getLogger(__name__)
 
@@ -106,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _on_fake_bot(args: argparse.Namespace) -> CalibrationResult:
-    from bot.calibration_run import UmbmarkConfig, apply_calibration, benchmark, run_umbmark
+    from bot.calibration.sim import UmbmarkConfig, apply_calibration, benchmark, run_umbmark
     from bot.sim import FakeBot
     from bot.sim.fakebot import SimConfig
     from bot.world import WorldError, load_world
@@ -157,9 +159,6 @@ def _from_measurements(args: argparse.Namespace) -> CalibrationResult:
 
 
 def _over_bus(args: argparse.Namespace) -> CalibrationResult:
-    from bot.calibration_bus import BusSquareDriver, measure_over_bus
-    from botlab.bus import Bus
-
     bus = Bus(args.bot_url)
     try:
         driver = BusSquareDriver(bus)
@@ -170,7 +169,7 @@ def _over_bus(args: argparse.Namespace) -> CalibrationResult:
             f"track {force.track_m:g} m\n"
         )
         ask = None if args.truth_from_lcm else input
-        runs = measure_over_bus(driver, runs=args.runs, side_m=args.side, ask=ask)
+        runs = measure_runs(driver, runs=args.runs, side_m=args.side, ask=ask)
     finally:
         bus.stop()
     result = calibrate(
@@ -230,44 +229,22 @@ def _factors_text(first: CalibrationResult, final: CalibrationResult) -> str:
 
 
 def _apply(url: str, result: CalibrationResult, timeout_s: float) -> int:
-    from botlab import channels as ch
-    from botlab.bus import Bus
-    from lcmtypes import odometry_config_t, odometry_status_t
-
-    msg = odometry_config_t()
-    msg.c_left, msg.c_right, msg.track_m = result.c_left, result.c_right, result.track_m
-    msg.gyrodometry_enabled = True
-    msg.gyro_threshold_rad = 0.0
-    seen: list[tuple[float, float, float]] = []
+    """Send the factors to the bot at `url` and wait until ODOMETRY_STATUS shows them."""
     try:
         bus = Bus(url)
     except RuntimeError as exc:
         log.error("%s", exc)
         return 2
-    bus.subscribe(
-        ch.ODOMETRY_STATUS,
-        odometry_status_t,
-        lambda s: seen.append((float(s.c_left), float(s.c_right), float(s.track_m))),
-    )
-    deadline = time.monotonic() + timeout_s
-    next_send = 0.0
-    while time.monotonic() < deadline:
-        if time.monotonic() >= next_send:
-            msg.utime = int(time.time() * 1e6)
-            bus.publish(ch.ODOMETRY_CONFIG, msg)  # idempotent: resent until confirmed
-            next_send = time.monotonic() + 0.5
-        bus.handle_pending(0.05)
-        if seen and _in_force(seen[-1], result):
-            _write(f"applied: ODOMETRY_STATUS at {url} shows the new factors\n")
-            return 0
-    log.error("sent on ODOMETRY_CONFIG at %s, but no ODOMETRY_STATUS showed them in force", url)
-    return 1
-
-
-def _in_force(got: tuple[float, float, float], result: CalibrationResult) -> bool:
-    """The status's (c_L, c_R, track) equal the result's (to float32 precision)."""
-    want = (result.c_left, result.c_right, result.track_m)
-    return all(math.isclose(g, w, rel_tol=1e-5) for g, w in zip(got, want, strict=True))
+    try:
+        driver = BusSquareDriver(bus, timeout_s=timeout_s)
+        driver.set_factors(result.c_left, result.c_right, result.track_m)
+    except CalibrationError:
+        log.error("sent on ODOMETRY_CONFIG at %s, but no ODOMETRY_STATUS showed them in force", url)
+        return 1
+    finally:
+        bus.stop()
+    _write(f"applied: ODOMETRY_STATUS at {url} shows the new factors\n")
+    return 0
 
 
 def _write(text: str) -> None:

@@ -1,4 +1,4 @@
-"""Run UMBmark (`bot.calibration`) on a `FakeBot`, in process, with the bot's own motion commands.
+"""UMBmark (`bot.calibration.umbmark`) on a `FakeBot`, in process, with its own motion commands.
 
 Each run: the operator's part is simulated (the robot is put back on the start mark, at rest, and
 its odometry reset to the origin); then the bot drives the square with its own motion controller
@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from bot.calibration import (
+from bot.calibration.umbmark import (
     CalibrationError,
     CalibrationResult,
     Direction,
