@@ -14,35 +14,22 @@ import enum
 import math
 from dataclasses import dataclass, field, replace
 
-from botlab.codes import PlanCode
+from botlab.codes import ExplorationResult, ExplorationState, GuidanceState, PlanCode
 from botlab.types import OccupancyGrid, Pose2D
 from server.exploration.frontier import Frontier, FrontierConfig, find_frontiers
-from server.guidance.follow import Mode
 from server.planning.config import PlannerConfig
 
 
 class Phase(enum.IntEnum):
-    """Exploration states; 0-4 equal `exploration_status_t.STATE_*`. IDLE is never published."""
+    """Exploration states: the MBot's (`botlab.codes.ExplorationState`) and IDLE."""
 
-    INITIALIZING = 0
-    EXPLORING_MAP = 1
-    RETURNING_HOME = 2
-    COMPLETED_EXPLORATION = 3
-    FAILED_EXPLORATION = 4
+    INITIALIZING = ExplorationState.INITIALIZING.value
+    EXPLORING_MAP = ExplorationState.EXPLORING_MAP.value
+    RETURNING_HOME = ExplorationState.RETURNING_HOME.value
+    COMPLETED_EXPLORATION = ExplorationState.COMPLETED_EXPLORATION.value
+    FAILED_EXPLORATION = ExplorationState.FAILED_EXPLORATION.value
     IDLE = -1
-
-
-class Status(enum.IntEnum):
-    """`exploration_status_t.STATUS_*`."""
-
-    IN_PROGRESS = 0
-    COMPLETE = 1
-    FAILED = 2
-
-
-PLANNER_PLANNED, PLANNER_NO_PATH = int(PlanCode.PLANNED), int(PlanCode.NO_PATH)
-PLANNER_OUTSIDE, PLANNER_ADJUSTED = int(PlanCode.GOAL_OUTSIDE_MAP), int(PlanCode.GOAL_ADJUSTED)
-GUIDANCE_REACHED, GUIDANCE_FAILED = int(Mode.REACHED), int(Mode.FAILED)
+    """Not started, or stopped by request; not an MBot state (see `ExplorerState.wire_status`)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -81,7 +68,7 @@ class ExplorerConfig:
 class PlannerFeedback:
     """A PLANNER_STATUS: result code and the goal planned to (x, y), m."""
 
-    result: int
+    result: PlanCode
     goal_xy_m: tuple[float, float]
 
 
@@ -89,7 +76,7 @@ class PlannerFeedback:
 class GuidanceFeedback:
     """A GUIDANCE_STATUS: state code and the goal followed (x, y), m."""
 
-    state: int
+    state: GuidanceState
     goal_xy_m: tuple[float, float]
 
 
@@ -172,12 +159,23 @@ class ExplorerState:
     message: str = "idle"
 
     @property
-    def status(self) -> Status:
+    def status(self) -> ExplorationResult:
         if self.phase is Phase.COMPLETED_EXPLORATION:
-            return Status.COMPLETE
+            return ExplorationResult.COMPLETE
         if self.phase is Phase.FAILED_EXPLORATION:
-            return Status.FAILED
-        return Status.IN_PROGRESS
+            return ExplorationResult.FAILED
+        return ExplorationResult.IN_PROGRESS
+
+    @property
+    def wire_status(self) -> tuple[ExplorationState, ExplorationResult]:
+        """(state, status) as EXPLORATION_STATUS reports them.
+
+        IDLE (stopped by request) is not an MBot state: it reports as a failed exploration,
+        since it did not complete.
+        """
+        if self.phase is Phase.IDLE:
+            return ExplorationState.FAILED_EXPLORATION, ExplorationResult.FAILED
+        return ExplorationState(self.phase.value), self.status
 
 
 def step(
@@ -247,11 +245,11 @@ def _goal_feedback(
             break
         if not _near(fb.goal_xy_m, (goal.x, goal.y), match_m):
             continue  # about another goal (an earlier request, or a replan for it)
-        if fb.result in (PLANNER_PLANNED, PLANNER_ADJUSTED):
+        if fb.result in (PlanCode.PLANNED, PlanCode.GOAL_ADJUSTED):
             state = replace(
                 state, awaiting_plan=False, goal=replace(goal, x=fb.goal_xy_m[0], y=fb.goal_xy_m[1])
             )
-        elif fb.result in (PLANNER_NO_PATH, PLANNER_OUTSIDE):
+        elif fb.result in (PlanCode.NO_PATH, PlanCode.GOAL_OUTSIDE_MAP):
             return state, "failed"
     g = inputs.guidance
     goal = state.goal
@@ -260,9 +258,9 @@ def _goal_feedback(
         and goal is not None
         and _near(g.goal_xy_m, (goal.x, goal.y), cfg.reach_tolerance_m)
     ):
-        if g.state == GUIDANCE_REACHED:
+        if g.state == GuidanceState.REACHED:
             return state, "done"
-        if g.state == GUIDANCE_FAILED:
+        if g.state == GuidanceState.FAILED:
             return state, "failed"
     return state, ""
 

@@ -32,19 +32,17 @@ from botlab.channels import (
     SLAM_MAP,
     SLAM_POSE,
 )
-from botlab.codec import grid_from_lcm, pose_from_lcm, pose_to_lcm, s_to_us
-from botlab.messages import Path2D
-from botlab.nodes import stop_on_signals
-from botlab.types import OccupancyGrid, Pose2D
-from lcmtypes import (
-    exploration_cmd_t,
-    exploration_status_t,
-    guidance_status_t,
-    occupancy_grid_t,
-    planner_request_t,
-    planner_status_t,
-    pose2D_t,
+from botlab.codes import ExplorationAction
+from botlab.messages import (
+    ExplorationCommand,
+    ExplorationStatus,
+    GuidanceStatus,
+    Path2D,
+    PlannerRequest,
+    PlannerStatus,
 )
+from botlab.nodes import run_node
+from botlab.types import OccupancyGrid, Pose2D
 from server.exploration.explore import (
     ExplorerCommand,
     ExplorerConfig,
@@ -85,46 +83,42 @@ class ExplorerNode:
     _commanded: bool = False
 
     def __post_init__(self) -> None:
-        self.bus.subscribe(EXPLORATION_CMD, exploration_cmd_t, self.on_command)
-        self.bus.subscribe(SLAM_POSE, pose2D_t, self.on_pose)
-        self.bus.subscribe(MBOT_ODOMETRY, pose2D_t, self.on_odometry)
-        self.bus.subscribe(SLAM_MAP, occupancy_grid_t, self.on_map)
-        self.bus.subscribe(PLANNER_STATUS, planner_status_t, self.on_planner)
-        self.bus.subscribe(GUIDANCE_STATUS, guidance_status_t, self.on_guidance)
+        self.bus.subscribe(EXPLORATION_CMD, codec.EXPLORATION_CMD, self.on_command)
+        self.bus.subscribe(SLAM_POSE, codec.POSE, self.on_pose)
+        self.bus.subscribe(MBOT_ODOMETRY, codec.POSE, self.on_odometry)
+        self.bus.subscribe(SLAM_MAP, codec.GRID, self.on_map)
+        self.bus.subscribe(PLANNER_STATUS, codec.PLANNER_STATUS, self.on_planner)
+        self.bus.subscribe(GUIDANCE_STATUS, codec.GUIDANCE_STATUS, self.on_guidance)
 
-    def on_command(self, msg: exploration_cmd_t) -> None:
-        if msg.command not in (exploration_cmd_t.START, exploration_cmd_t.STOP):
-            raise ValueError(f"unknown exploration command {msg.command}")
+    def on_command(self, cmd: ExplorationCommand) -> None:
         with self._lock:
-            start = msg.command == exploration_cmd_t.START
-            self._command = ExplorerCommand(start, bool(msg.return_home))
+            start = cmd.action is ExplorationAction.START
+            self._command = ExplorerCommand(start, cmd.return_home)
             self._commanded = True
         self.tick(time.monotonic(), force=True)
 
-    def on_pose(self, msg: pose2D_t) -> None:
-        pose = pose_from_lcm(msg)
+    def on_pose(self, pose: Pose2D) -> None:
         with self._lock:
             self._pose = pose
             self.clock.observe(pose.t, time.monotonic())
 
-    def on_odometry(self, msg: pose2D_t) -> None:
+    def on_odometry(self, pose: Pose2D) -> None:
         with self._lock:
-            self.clock.observe(pose_from_lcm(msg).t, time.monotonic())
+            self.clock.observe(pose.t, time.monotonic())
 
-    def on_map(self, msg: occupancy_grid_t) -> None:
-        grid = grid_from_lcm(msg)
-        if grid.cell_size_m <= 0 or grid.width == 0 or grid.height == 0:
-            raise ValueError("SLAM_MAP with no cells or a bad cell size")
+    def on_map(self, grid: OccupancyGrid) -> None:
+        if grid.width == 0 or grid.height == 0:
+            raise ValueError("SLAM_MAP with no cells")
         with self._lock:
             self._grid, self._grid_is_new = grid, True
 
-    def on_planner(self, msg: planner_status_t) -> None:
+    def on_planner(self, status: PlannerStatus) -> None:
         with self._lock:
-            self._planner.append(PlannerFeedback(int(msg.result), (msg.goal.x, msg.goal.y)))
+            self._planner.append(PlannerFeedback(status.result, (status.goal.x, status.goal.y)))
 
-    def on_guidance(self, msg: guidance_status_t) -> None:
+    def on_guidance(self, status: GuidanceStatus) -> None:
         with self._lock:
-            self._guidance = GuidanceFeedback(int(msg.state), (msg.goal.x, msg.goal.y))
+            self._guidance = GuidanceFeedback(status.state, (status.goal.x, status.goal.y))
 
     def tick(self, wall_s: float, force: bool = False) -> ExplorerOutput | None:
         """Step the mission when something arrived or `step_interval_s` of bot time passed."""
@@ -155,13 +149,10 @@ class ExplorerNode:
         if out.note:
             log.info("explorer: %s", out.note)
         if out.stop:
-            self.bus.publish(CONTROLLER_PATH, codec.PATH.to_lcm(Path2D((), now_s)))
+            self.bus.send(CONTROLLER_PATH, codec.PATH, Path2D((), now_s))
         if out.request is not None:
-            msg = planner_request_t()
-            msg.utime = s_to_us(now_s)
-            msg.goal = pose_to_lcm(replace(out.request, t=now_s))
-            msg.require_plan = True
-            self.bus.publish(PATH_REQUEST, msg)
+            request = PlannerRequest(replace(out.request, t=now_s), require_plan=True, t=now_s)
+            self.bus.send(PATH_REQUEST, codec.PLANNER_REQUEST, request)
             self.requests += 1
         changed = self.state.phase is not before
         if self._commanded and (changed or now_s - self._last_status_s >= 1.0 / self.status_hz):
@@ -169,23 +160,22 @@ class ExplorerNode:
 
     def publish_status(self, now_s: float) -> None:
         self._last_status_s = now_s
-        msg = exploration_status_t()
-        msg.utime = s_to_us(now_s)
-        phase = self.state.phase
-        if phase is Phase.IDLE:  # stopped by request: not an MBot state; it did not complete
-            msg.state = int(Phase.FAILED_EXPLORATION)
-            msg.status = exploration_status_t.STATUS_FAILED
-        else:
-            msg.state, msg.status = int(phase), int(self.state.status)
-        self.bus.publish(EXPLORATION_STATUS, msg)
+        state, result = self.state.wire_status
+        self.bus.send(
+            EXPLORATION_STATUS, codec.EXPLORATION_STATUS, ExplorationStatus(state, result, now_s)
+        )
 
-    def spin(self, stop: threading.Event) -> None:
-        while not stop.is_set():
-            try:
-                self.bus.handle(0.05)
-            except OSError:  # the wait was interrupted (a signal); the loop checks `stop`
-                continue
-            self.tick(time.monotonic())
+    def spin_once(self) -> bool:
+        """Handle what arrives within 0.05 s, then step if something is due."""
+        self.bus.handle(0.05)
+        self.tick(time.monotonic())
+        return True
+
+    def report(self) -> str:
+        return f"explorer {self.state.phase.name}: {self.requests} requests, {self.state.message}"
+
+    def close(self) -> None:
+        """Nothing to send on the way out (guidance stops the robot when it stops)."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -209,29 +199,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
+    def build(bus: Bus) -> ExplorerNode:
         planner = PlannerConfig(
             inflation_radius_m=args.inflation_radius_m,
             occupied_threshold=args.occupied_threshold,
         )
-    except ValueError as exc:
-        log.error("bad explorer settings: %s", exc)
-        return 2
-    cfg = ExplorerConfig(planner=planner)
-    node = ExplorerNode(Bus(args.lcm_url), cfg, status_hz=args.status_hz)
-    log.info("explorer node on %s", args.lcm_url)
-    with stop_on_signals() as stop:
-        node.spin(stop)
-    return 0
+        return ExplorerNode(bus, ExplorerConfig(planner=planner), status_hz=args.status_hz)
 
-
-def main() -> int:
-    """`python -m` entry (the same as `botlab node ...`)."""
-    parser = argparse.ArgumentParser(description=__doc__)
-    configure(parser)
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    return run(parser.parse_args())
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    return run_node("explorer", args.lcm_url, build)

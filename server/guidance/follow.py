@@ -21,26 +21,30 @@ import math
 from dataclasses import dataclass, field, replace
 from typing import Literal
 
+from botlab import codes
 from botlab.types import Pose2D, Twist2D, wrap_angle
 from server.guidance.config import GuidanceConfig
 
 
 class Mode(enum.IntEnum):
-    """Tracker modes. 0-6 equal the `guidance_status_t` constants; ALIGNING reports as TURNING."""
+    """Tracker modes: the GUIDANCE_STATUS states (`botlab.codes.GuidanceState`) and ALIGNING."""
 
-    IDLE = 0
-    FOLLOWING = 1
-    TURNING = 2
-    REACHED = 3
-    WAITING_POSE = 4
-    RECOVERING = 5
-    FAILED = 6
-    ALIGNING = 7
+    IDLE = codes.GuidanceState.IDLE.value
+    FOLLOWING = codes.GuidanceState.FOLLOWING.value
+    TURNING = codes.GuidanceState.TURNING.value
+    REACHED = codes.GuidanceState.REACHED.value
+    WAITING_POSE = codes.GuidanceState.WAITING_POSE.value
+    RECOVERING = codes.GuidanceState.RECOVERING.value
+    FAILED = codes.GuidanceState.FAILED.value
+    ALIGNING = max(codes.GuidanceState) + 1
+    """Turning in place onto a new path; not on the wire (reported as TURNING)."""
 
     @property
-    def status_code(self) -> int:
-        """The `guidance_status_t.state` value of this mode."""
-        return int(Mode.TURNING) if self is Mode.ALIGNING else int(self)
+    def wire_state(self) -> codes.GuidanceState:
+        """The GUIDANCE_STATUS state this mode is reported as."""
+        if self is Mode.ALIGNING:
+            return codes.GuidanceState.TURNING
+        return codes.GuidanceState(self.value)
 
 
 ACTIVE_MODES = frozenset(
@@ -55,8 +59,8 @@ _ANGLE_EPS = 1e-6
 
 
 @dataclass(frozen=True)
-class GuidanceEvent:
-    """Something the node acts on: `replan` → PATH_REQUEST for the same goal.
+class TrackerEvent:
+    """Something the tracker raises and the node acts on: `replan` → PATH_REQUEST, same goal.
 
     Attributes:
         kind: reached (goal reached), replan (a new path is wanted), stuck (a recovery began),
@@ -92,7 +96,7 @@ class GuidanceOutput:
     """
 
     cmd: Twist2D
-    events: tuple[GuidanceEvent, ...] = ()
+    events: tuple[TrackerEvent, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -182,7 +186,7 @@ def step(
     Returns:
         The new state and the command (with events) to send now.
     """
-    events: list[GuidanceEvent] = []
+    events: list[TrackerEvent] = []
     if inputs.new_path is not None:
         state = accept_path(state, inputs.new_path, inputs.pose, now_s)
     dt_s = _dt(state, cfg, now_s)
@@ -266,7 +270,7 @@ def accept_path(
 
 
 def _emit(
-    state: GuidanceState, cmd: Twist2D, events: list[GuidanceEvent]
+    state: GuidanceState, cmd: Twist2D, events: list[TrackerEvent]
 ) -> tuple[GuidanceState, GuidanceOutput]:
     return state, GuidanceOutput(cmd, tuple(events))
 
@@ -294,7 +298,7 @@ def _dedupe(path: tuple[Pose2D, ...]) -> tuple[Pose2D, ...]:
 
 
 def _wait_for_pose(
-    state: GuidanceState, now_s: float, events: list[GuidanceEvent], pose: Pose2D | None
+    state: GuidanceState, now_s: float, events: list[TrackerEvent], pose: Pose2D | None
 ) -> tuple[GuidanceState, GuidanceOutput]:
     resume = state.resume_mode if state.mode is Mode.WAITING_POSE else state.mode
     if resume in (Mode.TURNING, Mode.ALIGNING):
@@ -432,17 +436,17 @@ def _request_replan(
     reason: str,
     cfg: GuidanceConfig,
     now_s: float,
-    events: list[GuidanceEvent],
+    events: list[TrackerEvent],
     force: bool = False,
 ) -> GuidanceState:
     if not force and now_s - state.last_replan_s < cfg.replan_min_interval_s:
         return state
-    events.append(GuidanceEvent("replan", reason))
+    events.append(TrackerEvent("replan", reason))
     return replace(state, replan_requests=state.replan_requests + 1, last_replan_s=now_s)
 
 
 def _check_stray(
-    state: GuidanceState, cfg: GuidanceConfig, now_s: float, events: list[GuidanceEvent]
+    state: GuidanceState, cfg: GuidanceConfig, now_s: float, events: list[TrackerEvent]
 ) -> GuidanceState:
     if state.cross_track_m <= cfg.stray_distance_m:
         return state
@@ -455,7 +459,7 @@ def _check_stuck(
     pose: Pose2D,
     cfg: GuidanceConfig,
     now_s: float,
-    events: list[GuidanceEvent],
+    events: list[TrackerEvent],
 ) -> GuidanceState:
     ref = state.progress_pose
     if ref is None or _moved(ref, pose, cfg):
@@ -463,9 +467,9 @@ def _check_stuck(
     if now_s - state.progress_s < cfg.stuck_time_s:
         return state
     if state.recoveries >= cfg.max_recoveries:
-        events.append(GuidanceEvent("failed", f"stuck after {state.recoveries} recoveries"))
+        events.append(TrackerEvent("failed", f"stuck after {state.recoveries} recoveries"))
         return replace(state, mode=Mode.FAILED, recovery=None, message="failed: stuck")
-    events.append(GuidanceEvent("stuck", f"no progress for {now_s - state.progress_s:.1f} s"))
+    events.append(TrackerEvent("stuck", f"no progress for {now_s - state.progress_s:.1f} s"))
     return replace(
         state,
         mode=Mode.RECOVERING,
@@ -495,7 +499,7 @@ def _recover(
     track: _Track,
     cfg: GuidanceConfig,
     now_s: float,
-    events: list[GuidanceEvent],
+    events: list[TrackerEvent],
 ) -> tuple[GuidanceState, Twist2D]:
     rec = state.recovery or Recovery("backoff", pose, now_s)
     if rec.phase == "backoff":
@@ -525,7 +529,7 @@ def _drive(
     track: _Track,
     cfg: GuidanceConfig,
     now_s: float,
-    events: list[GuidanceEvent],
+    events: list[TrackerEvent],
 ) -> tuple[GuidanceState, Twist2D]:
     goal = state.path[-1]
     if _at_goal(state, pose, track, cfg):
@@ -583,11 +587,11 @@ def _align(
     goal: Pose2D,
     cfg: GuidanceConfig,
     now_s: float,
-    events: list[GuidanceEvent],
+    events: list[TrackerEvent],
 ) -> tuple[GuidanceState, Twist2D]:
     error = 0.0 if not math.isfinite(goal.theta) else wrap_angle(goal.theta - pose.theta)
     if abs(error) <= cfg.goal_heading_tolerance_rad:
-        events.append(GuidanceEvent("reached", f"goal reached ({state.distance_to_goal_m:.3f} m)"))
+        events.append(TrackerEvent("reached", f"goal reached ({state.distance_to_goal_m:.3f} m)"))
         return replace(state, mode=Mode.REACHED, message="goal reached"), Twist2D(t=now_s)
     new = replace(state, mode=Mode.ALIGNING, message="turning to the goal heading")
     return new, Twist2D(0.0, _turn_rate(error, cfg), now_s)

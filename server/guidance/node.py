@@ -36,10 +36,10 @@ from botlab.channels import (
     PLANNER_STATUS,
     SLAM_POSE,
 )
-from botlab.codec import pose_from_lcm, pose_to_lcm, s_to_us, twist_to_lcm, us_to_s
-from botlab.nodes import stop_on_signals
+from botlab.codes import PlanCode
+from botlab.messages import GuidanceStatus, Path2D, PlannerRequest, PlannerStatus
+from botlab.nodes import run_node
 from botlab.types import Pose2D, Twist2D
-from lcmtypes import guidance_status_t, path2D_t, planner_request_t, planner_status_t, pose2D_t
 from server.guidance.config import GuidanceConfig
 from server.guidance.follow import (
     ACTIVE_MODES,
@@ -120,24 +120,24 @@ class GuidanceNode:
     _path_retries: int = 0
 
     def __post_init__(self) -> None:
-        self.bus.subscribe(CONTROLLER_PATH, path2D_t, self.on_path)
-        self.bus.subscribe(PLANNER_STATUS, planner_status_t, self.on_planner_status)
-        self.bus.subscribe(SLAM_POSE, pose2D_t, self.on_slam_pose)
+        self.bus.subscribe(CONTROLLER_PATH, codec.PATH, self.on_path)
+        self.bus.subscribe(PLANNER_STATUS, codec.PLANNER_STATUS, self.on_planner_status)
+        self.bus.subscribe(SLAM_POSE, codec.POSE, self.on_slam_pose)
         if self.use_odometry:
-            self.bus.subscribe(MBOT_ODOMETRY, pose2D_t, self.on_odometry)
+            self.bus.subscribe(MBOT_ODOMETRY, codec.POSE, self.on_odometry)
 
     # --- handlers (called from Bus.handle) ---
-    def on_path(self, msg: path2D_t) -> None:
+    def on_path(self, path: Path2D) -> None:
         with self._lock:
-            self._new_path = codec.PATH.from_lcm(msg).poses
+            self._new_path = path.poses
             self.counters.paths += 1
         self.tick(time.monotonic(), force=True)
 
-    def on_planner_status(self, msg: planner_status_t) -> None:
-        planned = msg.result in (planner_status_t.PLANNED, planner_status_t.GOAL_ADJUSTED)
+    def on_planner_status(self, status: PlannerStatus) -> None:
+        planned = status.result in (PlanCode.PLANNED, PlanCode.GOAL_ADJUSTED)
         with self._lock:
-            if planned and msg.num_waypoints > 0:
-                self._announced = (pose_from_lcm(msg.goal), us_to_s(msg.utime))
+            if planned and status.num_waypoints > 0:
+                self._announced = (status.goal, status.t)
 
     def _check_lost_path(self, now_s: float) -> None:
         """A path the planner announced but that never arrived (a lost packet): ask again."""
@@ -160,8 +160,7 @@ class GuidanceNode:
         self._announced = (goal, now_s)
         self._request_path(goal, now_s)
 
-    def on_slam_pose(self, msg: pose2D_t) -> None:
-        pose = pose_from_lcm(msg)
+    def on_slam_pose(self, pose: Pose2D) -> None:
         if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.theta)):
             raise ValueError("SLAM_POSE with a non-finite value")
         with self._lock:
@@ -170,8 +169,7 @@ class GuidanceNode:
             self._correction = None if odom is None else map_from_odom(pose, odom)
             self.clock.observe(pose.t, time.monotonic())
 
-    def on_odometry(self, msg: pose2D_t) -> None:
-        pose = pose_from_lcm(msg)
+    def on_odometry(self, pose: Pose2D) -> None:
         if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.theta)):
             raise ValueError("MBOT_ODOMETRY with a non-finite value")
         with self._lock:
@@ -214,7 +212,7 @@ class GuidanceNode:
         active = self.state.mode in ACTIVE_MODES
         if active or self._stops_left > 0:
             cmd = out.cmd if active else Twist2D(t=now_s)
-            self.bus.publish(MBOT_VEL_CMD, twist_to_lcm(replace(cmd, t=now_s)))
+            self.bus.send(MBOT_VEL_CMD, codec.TWIST, replace(cmd, t=now_s))
             self.counters.commands += 1
             if not active:
                 self._stops_left -= 1
@@ -224,40 +222,45 @@ class GuidanceNode:
                 self._request_path(self.state.goal, now_s)
         if out.events or now_s - self._last_status_s >= 1.0 / self.status_hz:
             self._last_status_s = now_s
-            self.bus.publish(GUIDANCE_STATUS, self.status_message(now_s))
+            self.bus.send(GUIDANCE_STATUS, codec.GUIDANCE_STATUS, self.status_message(now_s))
             self.counters.statuses += 1
 
     def _request_path(self, goal: Pose2D, now_s: float) -> None:
-        msg = planner_request_t()
-        msg.utime = s_to_us(now_s)
-        msg.goal = pose_to_lcm(replace(goal, t=now_s))
-        msg.require_plan = True
-        self.bus.publish(PATH_REQUEST, msg)
+        request = PlannerRequest(replace(goal, t=now_s), require_plan=True, t=now_s)
+        self.bus.send(PATH_REQUEST, codec.PLANNER_REQUEST, request)
         self.counters.path_requests += 1
 
-    def status_message(self, now_s: float) -> guidance_status_t:
+    def status_message(self, now_s: float) -> GuidanceStatus:
+        """The GUIDANCE_STATUS of the tracker's state, stamped `now_s` (bot clock, s)."""
         st = self.state
-        msg = guidance_status_t()
-        msg.utime = s_to_us(now_s)
-        msg.state = st.mode.status_code
         goal = st.goal if st.goal is not None else Pose2D(math.nan, math.nan, math.nan)
-        msg.goal = pose_to_lcm(replace(goal, t=now_s))
-        msg.distance_to_goal_m = st.distance_to_goal_m if st.goal is not None else math.nan
-        msg.cross_track_m = st.cross_track_m
-        msg.replan_requests = st.replan_requests
-        msg.recoveries = st.recoveries
-        msg.message = st.message
-        return msg
+        return GuidanceStatus(
+            state=st.mode.wire_state,
+            goal=replace(goal, t=now_s),
+            distance_to_goal_m=st.distance_to_goal_m if st.goal is not None else math.nan,
+            cross_track_m=st.cross_track_m,
+            replan_requests=st.replan_requests,
+            recoveries=st.recoveries,
+            message=st.message,
+            t=now_s,
+        )
 
-    def spin(self, stop: threading.Event) -> None:
-        """Handle messages and tick until `stop` is set."""
-        period_s = 1.0 / (4.0 * self.rate_hz)
-        while not stop.is_set():
-            try:
-                self.bus.handle(period_s)
-            except OSError:  # the wait was interrupted (a signal); the loop checks `stop`
-                continue
-            self.tick(time.monotonic())
+    def spin_once(self) -> bool:
+        """Handle what arrives within a quarter of a control period, then tick."""
+        self.bus.handle(1.0 / (4.0 * self.rate_hz))
+        self.tick(time.monotonic())
+        return True
+
+    def report(self) -> str:
+        c = self.counters
+        return (
+            f"guidance {self.state.mode.name}: {c.ticks} ticks, {c.commands} commands, "
+            f"{c.statuses} statuses, {c.paths} paths, {c.path_requests} path requests"
+        )
+
+    def close(self) -> None:
+        """A last zero twist, so the robot does not drive on the previous command."""
+        self.bus.send(MBOT_VEL_CMD, codec.TWIST, Twist2D())
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -314,32 +317,13 @@ def config_from_args(args: argparse.Namespace) -> GuidanceConfig:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        cfg = config_from_args(args)
-    except ValueError as exc:
-        log.error("bad guidance settings: %s", exc)
-        return 2
-    node = GuidanceNode(
-        Bus(args.lcm_url),
-        cfg,
-        rate_hz=args.rate_hz,
-        status_hz=args.status_hz,
-        use_odometry=not args.no_odometry,
-    )
-    log.info("guidance node on %s", args.lcm_url)
-    with stop_on_signals() as stop:
-        node.spin(stop)
-    node.bus.publish(MBOT_VEL_CMD, twist_to_lcm(Twist2D()))
-    return 0
+    def build(bus: Bus) -> GuidanceNode:
+        return GuidanceNode(
+            bus,
+            config_from_args(args),
+            rate_hz=args.rate_hz,
+            status_hz=args.status_hz,
+            use_odometry=not args.no_odometry,
+        )
 
-
-def main() -> int:
-    """`python -m` entry (the same as `botlab node ...`)."""
-    parser = argparse.ArgumentParser(description=__doc__)
-    configure(parser)
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    return run(parser.parse_args())
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    return run_node("guidance", args.lcm_url, build)

@@ -4,13 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from botlab.codes import ExplorationResult, ExplorationState, GuidanceState, PlanCode
 from botlab.types import OccupancyGrid, Pose2D
 from lcmtypes import exploration_status_t
 from server.exploration.explore import (
-    GUIDANCE_FAILED,
-    GUIDANCE_REACHED,
-    PLANNER_NO_PATH,
-    PLANNER_PLANNED,
     ExplorerCommand,
     ExplorerConfig,
     ExplorerInputs,
@@ -18,7 +15,6 @@ from server.exploration.explore import (
     GuidanceFeedback,
     Phase,
     PlannerFeedback,
-    Status,
     step,
 )
 
@@ -52,7 +48,20 @@ def test_phase_codes_match_exploration_status_t() -> None:
         assert Phase[name] == getattr(exploration_status_t, "STATE_" + name)
     assert Phase.FAILED_EXPLORATION == exploration_status_t.STATE_FAILED_EXPLORATION
     for name in ("IN_PROGRESS", "COMPLETE", "FAILED"):
-        assert Status[name] == getattr(exploration_status_t, "STATUS_" + name)
+        assert ExplorationResult[name] == getattr(exploration_status_t, "STATUS_" + name)
+
+
+def test_wire_status_reports_a_stop_as_a_failed_exploration() -> None:
+    for phase in Phase:
+        state = ExplorerState(phase=phase)
+        wire_state, result = state.wire_status
+        if phase is Phase.IDLE:
+            assert (wire_state, result) == (
+                ExplorationState.FAILED_EXPLORATION,
+                ExplorationResult.FAILED,
+            )
+        else:
+            assert (wire_state.name, result) == (phase.name, state.status)
 
 
 def test_explores_then_returns_home_then_completes() -> None:
@@ -65,10 +74,10 @@ def test_explores_then_returns_home_then_completes() -> None:
     assert state.phase is Phase.RETURNING_HOME
     assert out.request is not None
     assert (out.request.x, out.request.y, out.request.theta) == (HOME.x, HOME.y, HOME.theta)
-    home_fb = GuidanceFeedback(GUIDANCE_REACHED, (HOME.x, HOME.y))
+    home_fb = GuidanceFeedback(GuidanceState.REACHED, (HOME.x, HOME.y))
     state, out = step(state, ExplorerInputs(HOME, done, guidance=home_fb), CFG, 20.0)
     assert state.phase is Phase.COMPLETED_EXPLORATION
-    assert state.status is Status.COMPLETE
+    assert state.status is ExplorationResult.COMPLETE
 
 
 def test_without_return_home_completes_where_it_is() -> None:
@@ -84,7 +93,7 @@ def test_unplannable_goal_is_excluded_and_another_chosen() -> None:
     grid.cells[1:-1, 2:4] = UNKNOWN  # a second frontier, behind the robot
     state, first = step(*started_args(grid))
     assert first.request is not None
-    fb = PlannerFeedback(PLANNER_NO_PATH, (first.request.x, first.request.y))
+    fb = PlannerFeedback(PlanCode.NO_PATH, (first.request.x, first.request.y))
     state, out = step(state, ExplorerInputs(HOME, grid, planner=(fb,)), CFG, 2.0)
     assert (first.request.x, first.request.y) in state.excluded
     assert out.request is not None
@@ -103,7 +112,7 @@ def started_args(
 def test_goal_kept_while_its_frontier_exists() -> None:
     grid = grid_with(slice(50, 79))
     state, goal = started(grid)
-    planned = PlannerFeedback(PLANNER_PLANNED, (goal.x, goal.y))
+    planned = PlannerFeedback(PlanCode.PLANNED, (goal.x, goal.y))
     state, out = step(
         state, ExplorerInputs(HOME, grid, grid_is_new=True, planner=(planned,)), CFG, 3.0
     )
@@ -115,7 +124,7 @@ def test_goal_kept_while_its_frontier_exists() -> None:
 def test_tracker_failure_drops_the_goal() -> None:
     grid = grid_with(slice(50, 79))
     state, goal = started(grid)
-    fb = GuidanceFeedback(GUIDANCE_FAILED, (goal.x, goal.y))
+    fb = GuidanceFeedback(GuidanceState.FAILED, (goal.x, goal.y))
     state, _ = step(state, ExplorerInputs(HOME, grid, guidance=fb), CFG, 3.0)
     assert (goal.x, goal.y) in state.excluded
 
@@ -126,7 +135,7 @@ def test_no_map_times_out_to_failed() -> None:
     )
     state, out = step(state, ExplorerInputs(None, None), CFG, CFG.init_timeout_s + 1.0)
     assert state.phase is Phase.FAILED_EXPLORATION
-    assert state.status is Status.FAILED
+    assert state.status is ExplorationResult.FAILED
     assert out.stop
 
 

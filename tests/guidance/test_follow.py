@@ -10,10 +10,10 @@ import pytest
 from botlab.types import Pose2D, Twist2D, wrap_angle
 from server.guidance.config import GuidanceConfig
 from server.guidance.follow import (
-    GuidanceEvent,
     GuidanceInputs,
     GuidanceState,
     Mode,
+    TrackerEvent,
     step,
 )
 
@@ -50,7 +50,7 @@ class Run:
     poses: list[Pose2D] = field(default_factory=list)
     cmds: list[Twist2D] = field(default_factory=list)
     modes: list[Mode] = field(default_factory=list)
-    events: list[GuidanceEvent] = field(default_factory=list)
+    events: list[TrackerEvent] = field(default_factory=list)
     state: GuidanceState = field(default_factory=GuidanceState)
 
 
@@ -283,8 +283,9 @@ def test_mode_status_codes_match_guidance_status_t() -> None:
     from lcmtypes import guidance_status_t
 
     for name in ("IDLE", "FOLLOWING", "TURNING", "REACHED", "WAITING_POSE", "RECOVERING", "FAILED"):
-        assert Mode[name].status_code == getattr(guidance_status_t, name)
-    assert Mode.ALIGNING.status_code == guidance_status_t.TURNING
+        assert Mode[name].wire_state == getattr(guidance_status_t, name)
+        assert Mode[name].wire_state.name == name
+    assert Mode.ALIGNING.wire_state == guidance_status_t.TURNING
 
 
 @pytest.mark.parametrize(
