@@ -26,7 +26,6 @@ import re
 import signal
 import statistics
 import subprocess
-import sys
 import tempfile
 import time
 from dataclasses import dataclass, field, replace
@@ -48,6 +47,7 @@ from botlab.channels import (
     SLAM_POSE,
     TRUE_POSE,
 )
+from botlab.cli import command
 from botlab.codec import grid_from_lcm, pose_from_lcm, pose_to_lcm, s_to_us
 from botlab.types import OccupancyGrid, Pose2D, wrap_angle
 from lcmtypes import (
@@ -233,10 +233,9 @@ class Stack:
     ) -> None:
         self.log_dir = log_dir
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
-        py = [sys.executable, "-m", "botlab.cli"]
-        argv = {"sim": [*py, "sim", "--world", world, "--speed", str(speed), "--seed", str(seed)]}
+        argv = {"sim": command("sim", "--world", world, "--speed", str(speed), "--seed", str(seed))}
         for name in nodes:
-            argv[name] = [*py, "node", name]
+            argv[name] = command("node", name)
         for name, more in (extra or {}).items():
             if name in argv:
                 argv[name] = [*argv[name], *more]

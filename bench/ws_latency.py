@@ -35,6 +35,7 @@ import psutil
 import websockets
 
 from botlab.bus import Bus
+from botlab.cli import command
 from botlab.codec import pose_to_lcm, s_to_us, scan_to_lcm
 from botlab.types import LidarScan, Pose2D
 from lcmtypes import lidar_t, occupancy_grid_t, wheel_telemetry_t
@@ -178,10 +179,7 @@ def main() -> int:
 
     port = free_port()
     lcm_url = f"udpm://239.255.76.67:{random.randrange(20000, 60000)}?ttl=0"
-    cmd = [
-        sys.executable,
-        "-m",
-        "botlab.cli",
+    cmd = command(
         "--log-level",
         "WARNING",
         "serve",
@@ -191,7 +189,7 @@ def main() -> int:
         lcm_url,
         "--no-nodes",
         "--no-viser",
-    ]
+    )
     proc = subprocess.Popen(
         cmd,
         stdout=subprocess.DEVNULL,

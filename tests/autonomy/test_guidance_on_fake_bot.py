@@ -8,7 +8,6 @@ import math
 import re
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -18,6 +17,7 @@ from bot.world import load_world
 from botlab import codec
 from botlab.bus import Bus
 from botlab.channels import CONTROLLER_PATH, GUIDANCE_STATUS, SLAM_POSE, TRUE_POSE
+from botlab.cli import command
 from botlab.codec import pose_from_lcm
 from botlab.messages import Path2D
 from botlab.types import Pose2D, wrap_angle
@@ -48,11 +48,10 @@ def test_guidance_follows_a_maze_path_on_the_fake_bot(lcm_url: str, artifacts_di
 
     log_dir = artifacts_dir / "guidance-on-fake-bot"
     log_dir.mkdir(exist_ok=True)
-    py = [sys.executable, "-m", "botlab.cli"]
     procs = []
     for name, argv in (
-        ("sim", [*py, "sim", "--world", "maze", "--speed", "2", "--no-lidar"]),
-        ("guidance", [*py, "node", "guidance"]),
+        ("sim", command("sim", "--world", "maze", "--speed", "2", "--no-lidar")),
+        ("guidance", command("node", "guidance")),
     ):
         log = open(log_dir / f"{name}.log", "wb")  # noqa: SIM115 - lives as long as the process
         procs.append(

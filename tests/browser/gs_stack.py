@@ -10,7 +10,6 @@ import os
 import signal
 import socket
 import subprocess
-import sys
 import threading
 import time
 import urllib.request
@@ -18,6 +17,8 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from botlab.cli import command
 
 REPO = Path(__file__).resolve().parents[2]
 CHROMIUM = "/usr/bin/chromium"
@@ -29,10 +30,6 @@ def free_port() -> int:
         s.bind(("127.0.0.1", 0))
         port: int = s.getsockname()[1]
         return port
-
-
-def botlab_cmd(*args: str) -> list[str]:
-    return [sys.executable, "-m", "botlab.cli", *args]
 
 
 def http_json(url: str, method: str = "GET", body: Any = None, timeout: float = 5.0) -> Any:
@@ -167,7 +164,7 @@ def ground_station(
         stack.procs.append(
             start_proc(
                 "sim",
-                botlab_cmd(
+                command(
                     "sim",
                     "--world",
                     world,
@@ -184,7 +181,7 @@ def ground_station(
         serve = ["serve", "--port", str(port), "--lcm-url", lcm_url]
         serve += ["--nodes", nodes] if nodes else ["--no-nodes"]
         serve += ["--viser-port", str(viser_port)] if viser else ["--no-viser"]
-        stack.procs.append(start_proc("server", botlab_cmd(*serve), log_dir))
+        stack.procs.append(start_proc("server", command(*serve), log_dir))
         stack.map_publisher = MapPublisher(lcm_url, world).start()
 
         def up() -> bool:
