@@ -2,15 +2,22 @@
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import signal
+import subprocess
+import sys
 import threading
+from pathlib import Path
 
 import pytest
 
 from botlab.bus import Bus
 from botlab.nodes import run_node, spin, stop_on_signals
+from server.cli_node import NODES
+
+ROOT = Path(__file__).resolve().parents[1]
 
 SIGNALS = (signal.SIGTERM, signal.SIGINT)
 
@@ -129,3 +136,39 @@ def test_spin_reports_every_period_of_its_clock(
     reports = [r.getMessage() for r in caplog.records if r.name == "botlab.nodes"]
     # reports after passes 3 (1.2 s), 6 (2.4 s); pass 8 (3.2 s) ends the loop before its look
     assert reports == ["spun 3; bus dropped 0", "spun 6; bus dropped 0"]
+
+
+WEB_STACK = ("fastapi", "starlette", "uvicorn", "pydantic", "viser")
+
+
+def modules_loaded_by(*argv: str) -> set[str]:
+    """The modules `botlab ARGV` has loaded once its parser is built and its node imported."""
+    probe = (
+        "import json, sys\n"
+        "from botlab.cli import build_parser\n"
+        "from server.cli_node import NODES, node_parser\n"
+        f"argv = {list(argv)!r}\n"
+        "args = build_parser(argv).parse_args(argv)\n"
+        "node_parser(args.node).parse_args(args.node_args)\n"
+        "print(json.dumps(sorted(sys.modules)))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", probe], cwd=ROOT, capture_output=True, text=True, check=True
+    )
+    return set(json.loads(out.stdout.strip().splitlines()[-1]))
+
+
+@pytest.mark.parametrize("name", sorted(NODES))
+def test_botlab_node_loads_that_node_alone_and_no_web_stack(name: str) -> None:
+    loaded = modules_loaded_by("node", name, "--lcm-url", "udpm://239.255.76.67:7667?ttl=0")
+    assert NODES[name] in loaded
+    others = {module for other, module in NODES.items() if other != name}
+    if name == "explorer":
+        others.discard("server.guidance.node")  # BotClock lives there until it gets a module
+    assert loaded & others == set()
+    assert loaded & set(WEB_STACK) == set()
+
+
+def test_the_guidance_node_loads_no_compiled_kernels() -> None:
+    loaded = modules_loaded_by("node", "guidance")
+    assert {"numba", "scipy", "llvmlite"} & loaded == set()
