@@ -23,7 +23,6 @@ import signal
 import socket
 import statistics
 import subprocess
-import sys
 import tempfile
 import time
 from dataclasses import dataclass
@@ -33,6 +32,7 @@ import psutil
 
 from botlab.bus import Bus
 from botlab.channels import GUIDANCE_STATUS, PATH_REQUEST, SLAM_MAP
+from botlab.cli import command
 from lcmtypes import guidance_status_t, planner_request_t
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -151,7 +151,7 @@ def run_stack(tree: Path, args: argparse.Namespace) -> tuple[list[Sample], list[
     """One demo run on the source tree `tree`: (idle samples, driving samples, outcome)."""
     port = 20000 + free_port() % 40000
     url = f"udpm://239.255.76.67:{port}?ttl=0"
-    cmd = [sys.executable, "-m", "botlab.cli", "--log-level", "WARNING", "demo"]
+    cmd = command("--log-level", "WARNING", "demo")
     cmd += ["--lcm-url", url, "--port", str(free_port()), "--viser-port", str(free_port())]
     env = {**os.environ, "PYTHONPATH": str(tree)}
     with tempfile.TemporaryFile() as log:

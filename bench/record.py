@@ -27,8 +27,9 @@ from pathlib import Path
 import numpy as np
 import psutil
 
-from bot.node import sim_command
+from bot.cli import sim_command
 from botlab.bus import Bus
+from botlab.cli import command
 from botlab.recording.eventlog import EventLogReader
 from botlab.recording.pacing import COMMAND_CHANNELS
 from lcmtypes import lidar_t, pose2D_t
@@ -88,10 +89,7 @@ def record(seconds: float, speed: float, log_path: Path) -> None:
         [*base, "-c", COUNTER, sim_url, str(seconds + 2.0)], cwd=ROOT, stdout=subprocess.PIPE
     )
     recorder = subprocess.Popen(
-        [
-            *base,
-            "-m",
-            "botlab.cli",
+        command(
             "--log-level",
             "WARNING",
             "record",
@@ -100,7 +98,7 @@ def record(seconds: float, speed: float, log_path: Path) -> None:
             sim_url,
             "--duration",
             str(seconds + 2.0),
-        ],
+        ),
         cwd=ROOT,
         stdout=subprocess.PIPE,
     )
@@ -172,7 +170,7 @@ def replay(log_path: Path) -> None:
 
     def run_ours() -> None:
         out = subprocess.run(
-            [sys.executable, "-m", "botlab.cli", "replay", str(log_path), "--lcm-url", ours_url],
+            command("replay", str(log_path), "--lcm-url", ours_url),
             cwd=ROOT,
             check=True,
             capture_output=True,

@@ -5,7 +5,6 @@ from __future__ import annotations
 import gzip
 import math
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +12,7 @@ import pytest
 from recording_helpers import drive_log, write_box_dat
 
 from botlab import channels as ch
+from botlab.cli import command
 from botlab.recording.convert import convert
 from botlab.recording.eventlog import EventLogReader
 from botlab.recording.mcap_export import export_mcap
@@ -75,7 +75,7 @@ def test_carmen_converts_with_odometry_at_each_scan(tmp_path: Path, packed: bool
     else:
         source.write_text(carmen_text())
     out = subprocess.run(
-        [sys.executable, "-m", "botlab.cli", "convert", str(source), str(tmp_path / "run.lcm")],
+        command("convert", str(source), str(tmp_path / "run.lcm")),
         capture_output=True,
         text=True,
         check=True,

@@ -7,7 +7,6 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -16,6 +15,7 @@ import lcm
 import pytest
 
 from botlab.bus import Bus
+from botlab.cli import command
 from botlab.codec import pose_to_lcm
 from botlab.recording.catalog import list_recordings, recording_info, sidecar_path
 from botlab.recording.eventlog import EventLogReader
@@ -107,7 +107,7 @@ def test_kill_9_loses_at_most_the_last_second(tmp_path: Path, lcm_url: str) -> N
     """`botlab record` killed with SIGKILL: every message sent over 1 s before is in the log."""
     out = tmp_path / "killed.lcm"
     recorder = subprocess.Popen(
-        [sys.executable, "-m", "botlab.cli", "record", str(out), "--lcm-url", lcm_url],
+        command("record", str(out), "--lcm-url", lcm_url),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
     )

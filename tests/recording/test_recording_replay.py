@@ -13,6 +13,7 @@ from recording_helpers import T0_US, drive_log
 
 from botlab.bus import Bus
 from botlab.channels import DEFAULT_LCM_URL
+from botlab.cli import command
 from botlab.recording.pacing import COMMAND_CHANNELS, ReplayConfig, is_robot_bus
 from botlab.recording.player import Player
 
@@ -106,7 +107,7 @@ def test_the_robot_bus_is_recognised() -> None:
 
 
 def botlab_replay(log: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess[str]:
-    argv = [sys.executable, "-m", "botlab.cli", "replay", str(log), *args]
+    argv = command("replay", str(log), *args)
     return subprocess.run(argv, capture_output=True, text=True, check=check)
 
 
