@@ -1,10 +1,11 @@
 """UMBmark on a bot through a `SquareDriver` (`bot.calibration.node` is the one on LCM).
 
 Each run: the bot drives an L × L square with its own motion commands; the odometry's end
-position is taken in the frame of the pose it had when the run began (no odometry reset is
-needed); the true end position is either typed in by the user (measured on the floor) or, for
-the fake bot, taken from its ground truth the same way. Gyrodometry is off during the runs
-(wheels only: UMBmark calibrates the wheels) and the setting in force before is restored.
+position (and heading change) is taken in the frame of the pose it had when the run began (no
+odometry reset is needed); the true end position is either typed in by the user (measured on
+the floor) or, for the fake bot, taken from its ground truth the same way, with the heading.
+Gyrodometry is off during the runs (wheels only: UMBmark calibrates the wheels) and the setting
+in force before is restored.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from typing import Protocol
 
 from bot.calibration.umbmark import CalibrationError, Direction, SquareRun
 from botlab.messages import OdometryStatus
-from botlab.types import Pose2D
+from botlab.types import Pose2D, wrap_angle
 
 DIRECTIONS: tuple[Direction, Direction] = ("cw", "ccw")
 
@@ -71,12 +72,16 @@ def measure_runs(
     side_m: float,
     ask: Callable[[str], str] | None,
     wheels_only: bool = True,
+    place: Callable[[Direction, int], None] | None = None,
+    on_run: Callable[[SquareRun], None] | None = None,
 ) -> list[SquareRun]:
     """`runs` CW then `runs` CCW squares on the bot; true ends typed in (`ask`) or ground truth.
 
     With `ask` (a real bot), before each run the user is asked to put the robot on its start
     mark, and after it to type the measured end "x y" (m, start frame). With `ask=None` (the fake
-    bot) each run starts where the last ended and its true end comes from `driver.truth()`.
+    bot) the true end and heading come from `driver.truth()`, and each run starts where the last
+    ended unless `place(direction, k)` puts the robot on its mark first (k: the run's index in
+    its direction). `on_run` gets each run when it is done.
     """
     if runs < 1:
         raise CalibrationError(f"runs must be ≥ 1, got {runs}")
@@ -88,7 +93,11 @@ def measure_runs(
         for direction in DIRECTIONS:
             for k in range(runs):
                 label = f"{direction.upper()} run {k + 1}/{runs}"
+                if place is not None and ask is None:
+                    place(direction, k)
                 result.append(_one_run(driver, direction, side_m, label, ask))
+                if on_run is not None:
+                    on_run(result[-1])
     finally:
         if wheels_only and before.gyrodometry_enabled:
             driver.set_gyrodometry(True)
@@ -111,12 +120,16 @@ def _one_run(
     true_start = driver.truth() if ask is None else None
     odo_start, odo_end = driver.square(direction, side_m)
     odo_x, odo_y = relative_xy(odo_start, odo_end)
+    odo_theta = wrap_angle(odo_end.theta - odo_start.theta)
     if true_start is not None:
-        true_x, true_y = relative_xy(true_start, driver.truth())
+        true_end = driver.truth()
+        true_x, true_y = relative_xy(true_start, true_end)
+        true_theta: float | None = wrap_angle(true_end.theta - true_start.theta)
     else:
         assert ask is not None
         true_x, true_y = _ask_xy(ask, f"{label}: measured end x y, m (x forward, y left): ")
-    return SquareRun(direction, true_x, true_y, odo_x, odo_y)
+        true_theta = None
+    return SquareRun(direction, true_x, true_y, odo_x, odo_y, true_theta, odo_theta)
 
 
 def _ask_xy(ask: Callable[[str], str], prompt: str) -> tuple[float, float]:

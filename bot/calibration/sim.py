@@ -28,7 +28,7 @@ from bot.calibration.umbmark import (
 )
 from bot.sim.fakebot import FakeBot
 from botlab.codes import MotionState
-from botlab.types import Pose2D
+from botlab.types import Pose2D, wrap_angle
 
 
 @dataclass(frozen=True)
@@ -83,7 +83,8 @@ def drive_square(
         raise CalibrationError(f"the {direction} square touched a wall: clear the floor")
     true_x, true_y = _in_frame(origin, bot.true_pose)
     odo = bot.odometry_pose
-    return SquareRun(direction, true_x, true_y, odo.x, odo.y)
+    turned = wrap_angle(bot.true_pose.theta - origin.theta)
+    return SquareRun(direction, true_x, true_y, odo.x, odo.y, turned, odo.theta)
 
 
 def measure_umbmark(

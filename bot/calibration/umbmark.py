@@ -57,6 +57,8 @@ class SquareRun:
         true_y_m: Measured true end position y, m.
         odometry_x_m: End position x the odometry computed, m (0 if it returned exactly).
         odometry_y_m: End position y the odometry computed, m.
+        true_theta_rad: Measured true heading change over the run, rad (None: not measured).
+        odometry_theta_rad: Heading change the odometry computed over the run, rad.
     """
 
     direction: Direction
@@ -64,11 +66,20 @@ class SquareRun:
     true_y_m: float
     odometry_x_m: float = 0.0
     odometry_y_m: float = 0.0
+    true_theta_rad: float | None = None
+    odometry_theta_rad: float = 0.0
 
     @property
     def error_m(self) -> tuple[float, float]:
         """Return error ε = p_true − p_odometry, (x, y) m."""
         return self.true_x_m - self.odometry_x_m, self.true_y_m - self.odometry_y_m
+
+    @property
+    def error_theta_rad(self) -> float | None:
+        """Heading error ε_θ = Δθ_true − Δθ_odometry, wrapped to (−π, π], rad (None: unknown)."""
+        if self.true_theta_rad is None:
+            return None
+        return math.remainder(self.true_theta_rad - self.odometry_theta_rad, math.tau)
 
 
 @dataclass(frozen=True)

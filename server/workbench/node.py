@@ -38,6 +38,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, Protocol, TypeVar
 
+from bot.calibration.procedure import measure_runs
+from bot.calibration.sim import square_starts
+from bot.calibration.umbmark import CalibrationError, CalibrationResult, Direction, SquareRun
 from botlab import channels as ch
 from botlab import codec
 from botlab.bus import Bus, Encoder
@@ -55,7 +58,7 @@ from botlab.messages import (
     WheelGains,
     WheelTelemetry,
 )
-from botlab.types import Pose2D
+from botlab.types import Pose2D, wrap_angle
 from server.workbench.gyro import (
     GyroBias,
     GyroThresholdReport,
@@ -83,11 +86,23 @@ from server.workbench.tuning import (
     identify_run,
     tuning_proposal,
 )
+from server.workbench.umbmark import (
+    LEGS_PER_SQUARE,
+    CalibrationPanel,
+    Phase,
+    UmbmarkProgress,
+    calibration_panel,
+    progress,
+)
 
 log = logging.getLogger(__name__)
 QUEUE_CAPACITY = 2000
 """Messages LCM keeps per subscription (its default of 30 is half a second of one 50 Hz
 channel at 1×, a few ticks at 8×, and lost telemetry leaves gaps in a run)."""
+SQUARE_SETTLE_S = 0.5
+"""Bot time at rest after a square before its end is read, s."""
+PLACE_TOLERANCE_M = 0.02
+"""The sim's robot counts as on its mark within this distance, m."""
 DUTY_REACTION = 0.05
 """A stock MBot's duty moving this much towards a new setpoint shows it took it (duty)."""
 T = TypeVar("T")
@@ -107,7 +122,9 @@ class WorkbenchConfig:
         resend_s: Bot time between re-sends of a wheel-speed setpoint, s (watchdog 0.5 s).
         keepalive_s: Wall time between re-sends too, s: a sim catching up after a stall runs
             its clock faster than telemetry comes in, and the watchdog runs on its clock.
-        motion_resend_s: Bot time after which a MOTION_CMD not yet in MOTION_STATUS is re-sent, s.
+        motion_resend_s: Bot time after which a MOTION_CMD not yet in MOTION_STATUS is re-sent, s
+            (and `motion_resend_wall_s` of wall time: a re-send restarts the motion).
+        motion_resend_wall_s: See `motion_resend_s`, wall s.
         still_speed_m_s: Both wheels slower than this count as at rest, m/s.
         stall_timeout_s: Wall time without WHEEL_TELEMETRY after which a run fails, s.
         answer_timeout_s: Wall time a setting (gains, odometry config) may take to show, s.
@@ -121,6 +138,7 @@ class WorkbenchConfig:
     resend_s: float = 0.1
     keepalive_s: float = 0.02
     motion_resend_s: float = 0.5
+    motion_resend_wall_s: float = 1.0
     still_speed_m_s: float = 0.02
     stall_timeout_s: float = 5.0
     answer_timeout_s: float = 5.0
@@ -193,6 +211,7 @@ class _MotionJob:
     command: MotionCommand
     settle_s: float
     sent_t: float | None = None
+    sent_wall: float = 0.0
     seen: bool = False
     state: MotionState | None = None
     end_t: float | None = None
@@ -206,14 +225,22 @@ class _MotionJob:
         if status.state in (MotionState.DONE, MotionState.ABORTED) and self.end_t is None:
             self.end_t = status.t
 
-    def advance(self, tel: WheelTelemetry, resend_s: float) -> bool:
-        """True when the command should be (re)sent now."""
+    def advance(self, tel: WheelTelemetry, resend_s: float, resend_wall_s: float) -> bool:
+        """True when the command should be (re)sent now.
+
+        A re-send restarts the motion on the bot (aborting the first, if it did arrive), so it
+        goes out only for a command unseen for `resend_s` of bot time and `resend_wall_s` of
+        wall time (a MOTION_STATUS merely late on a loaded machine must not trigger it).
+        """
         if self.end_t is not None and tel.t - self.end_t >= self.settle_s - 1e-6:
             self.finished = True
         if self.seen or self.finished:
             return False
-        if self.sent_t is None or tel.t - self.sent_t >= resend_s:
-            self.sent_t = tel.t
+        now = time.monotonic()
+        if self.sent_t is None or (
+            tel.t - self.sent_t >= resend_s and now - self.sent_wall >= resend_wall_s
+        ):
+            self.sent_t, self.sent_wall = tel.t, now
             return True
         return False
 
@@ -257,6 +284,8 @@ class Workbench:
         self._telemetry_wall = 0.0
         self._gains: PidGains | None = None
         self._odometry_status: OdometryStatus | None = None
+        self._latest: dict[str, Any] = {}
+        self._marks: dict[Direction, Pose2D] | None = None
         self._pwm: MotorPwm | None = None
         self._vel: MotorVelocities | None = None
         self._stand_in_t: float | None = None
@@ -302,6 +331,7 @@ class Workbench:
 
     def _recorder(self, name: str) -> Callable[[Any], None]:
         def record(value: Any) -> None:
+            self._latest[name] = value
             rec = self._recording
             if rec is not None:
                 getattr(rec, name).append(value)
@@ -368,7 +398,8 @@ class Workbench:
                 if setpoints is not None:
                     self._send_wheels(setpoints, tel.t)
             motion = self._motion
-            if motion is not None and motion.advance(tel, self.config.motion_resend_s):
+            resend = (self.config.motion_resend_s, self.config.motion_resend_wall_s)
+            if motion is not None and motion.advance(tel, *resend):
                 self.sender.send(ch.MOTION_CMD, codec.MOTION_CMD, motion.command)
             self._cond.notify_all()
 
@@ -726,6 +757,105 @@ class Workbench:
             margin=margin,
         )
 
+    # -- UMBmark -----------------------------------------------------------------------------------
+    def umbmark(
+        self,
+        *,
+        runs: int = 5,
+        side_m: float = 1.0,
+        speed_m_s: float = 0.0,
+        ask: Callable[[str], str] | None = None,
+        on_progress: Callable[[UmbmarkProgress], None] | None = None,
+        cancel: threading.Event | None = None,
+    ) -> CalibrationPanel:
+        """UMBmark with the factors in force: the "before" scatter and the new factors.
+
+        With `ask=None` (the sim) the true ends come from TRUE_POSE and the robot drives itself
+        to each run's mark (CW squares start one side to the left of the CCW mark, which is
+        where the robot stands now, so both cover the same patch); with `ask` (a real bot) the
+        user places it and types the measured end (`bot.calibration.procedure`). Nothing is
+        applied: `apply_calibration(panel.result)` does that, `umbmark_after` measures again.
+
+        Raises:
+            CalibrationError: when a motion fails, the robot touches nothing it should, or the
+                runs give no calibration; WorkbenchError when the bot is silent or busy.
+        """
+        status = self._wait(lambda: self._odometry_status, "ODOMETRY_STATUS", 2.0)
+        factors = (status.c_left, status.c_right, status.track_m)
+        if ask is None:
+            start = self._wait(lambda: self._latest.get("truth"), "TRUE_POSE", 2.0)
+            self._marks = square_starts(start, side_m)
+        before = self.umbmark_runs(
+            "before", runs=runs, side_m=side_m, speed_m_s=speed_m_s, ask=ask,
+            on_progress=on_progress, cancel=cancel,
+        )  # fmt: skip
+        return calibration_panel(before, factors, side_m=side_m)
+
+    def umbmark_after(
+        self,
+        panel: CalibrationPanel,
+        *,
+        speed_m_s: float = 0.0,
+        ask: Callable[[str], str] | None = None,
+        on_progress: Callable[[UmbmarkProgress], None] | None = None,
+        cancel: threading.Event | None = None,
+    ) -> CalibrationPanel:
+        """The same squares with the factors now in force: `panel` with its "after" scatter."""
+        status = self._wait(lambda: self._odometry_status, "ODOMETRY_STATUS", 2.0)
+        runs = max(panel.before.errors.runs)
+        after = self.umbmark_runs(
+            "after", runs=runs, side_m=panel.side_m, speed_m_s=speed_m_s, ask=ask,
+            on_progress=on_progress, cancel=cancel,
+        )  # fmt: skip
+        return calibration_panel(
+            panel.before.runs,
+            panel.before.factors,
+            side_m=panel.side_m,
+            after=after,
+            after_factors=(status.c_left, status.c_right, status.track_m),
+        )
+
+    def apply_calibration(self, result: CalibrationResult) -> OdometryStatus:
+        """Send the result's c_L, c_R and track (gyrodometry as in force) until in force."""
+        status = self._wait(lambda: self._odometry_status, "ODOMETRY_STATUS", 2.0)
+        change = OdometryCalibration(
+            result.c_left, result.c_right, result.track_m, status.gyrodometry_enabled
+        )
+        return self.configure_odometry(change)
+
+    def umbmark_runs(
+        self,
+        phase: Phase,
+        *,
+        runs: int,
+        side_m: float,
+        speed_m_s: float = 0.0,
+        ask: Callable[[str], str] | None = None,
+        on_progress: Callable[[UmbmarkProgress], None] | None = None,
+        cancel: threading.Event | None = None,
+    ) -> list[SquareRun]:
+        """`runs` CW then CCW squares (gyrodometry off meanwhile), with progress events."""
+        driver = _WorkbenchSquares(self, phase, runs, speed_m_s, on_progress, cancel)
+        place = None if ask is not None or self._marks is None else driver.place
+        with self._exclusive():
+            return measure_runs(
+                driver, runs=runs, side_m=side_m, ask=ask, place=place, on_run=driver.run_done
+            )
+
+    def _motion_or_fail(self, spec: MotionSpec, cancel: threading.Event | None) -> None:
+        _, _, outcome = self._run_motion(spec, cancel)
+        if outcome != "done":
+            raise CalibrationError(f"{spec.kind} {spec.amount:.3f} ended {outcome}")
+
+    def _settle(self, duration_s: float) -> None:
+        """Wait `duration_s` of bot time."""
+        start = self.wait_for_bot().t
+        with self._cond:
+            while self._telemetry is not None and self._telemetry.t - start < duration_s:
+                self._cond.wait(0.05)
+                if time.monotonic() - self._telemetry_wall > self.config.stall_timeout_s:
+                    raise WorkbenchError("the bot stopped sending WHEEL_TELEMETRY")
+
     # -- sending settings --------------------------------------------------------------------------
     def _send_until(
         self,
@@ -744,6 +874,94 @@ class Workbench:
                     assert result is not None
                     return result
         raise WorkbenchError(f"the bot did not show the new setting on {what}")
+
+
+class _WorkbenchSquares:
+    """The `bot.calibration.procedure.SquareDriver` of the workbench: squares leg by leg
+    through the workbench's motion tests, with progress events, and (the sim) the way back to
+    each run's mark by TRUE_POSE."""
+
+    def __init__(
+        self,
+        bench: Workbench,
+        phase: Phase,
+        runs: int,
+        speed_m_s: float,
+        on_progress: Callable[[UmbmarkProgress], None] | None,
+        cancel: threading.Event | None,
+    ) -> None:
+        self.bench, self.phase, self.runs, self.speed_m_s = bench, phase, runs, speed_m_s
+        self.on_progress, self.cancel = on_progress, cancel
+        self.done = {"cw": 0, "ccw": 0}
+
+    def _report(self, direction: Direction, legs: int, message: str = "") -> None:
+        if self.on_progress is not None:
+            run = min(self.runs, self.done[direction] + 1)
+            self.on_progress(progress(self.phase, direction, run, self.runs, legs, message))
+
+    def settings(self) -> OdometryStatus:
+        b = self.bench
+        return b._wait(lambda: b._odometry_status, "ODOMETRY_STATUS", 2.0)
+
+    def set_gyrodometry(self, enabled: bool) -> None:
+        self.bench.configure_odometry(OdometryCalibration(gyrodometry_enabled=enabled))
+
+    def truth(self) -> Pose2D:
+        b = self.bench
+        b._settle(0.05)  # a pose from after the last motion
+        pose: Pose2D = b._wait(lambda: b._latest.get("truth"), "TRUE_POSE", 2.0)
+        return pose
+
+    def _odometry(self) -> Pose2D:
+        b = self.bench
+        pose: Pose2D = b._wait(lambda: b._latest.get("odometry"), "MBOT_ODOMETRY", 2.0)
+        return pose
+
+    def square(self, direction: Direction, side_m: float) -> tuple[Pose2D, Pose2D]:
+        start = self._odometry()
+        turn = math.copysign(0.5 * math.pi, 1.0 if direction == "ccw" else -1.0)
+        for leg in range(LEGS_PER_SQUARE):
+            self._check_cancel()
+            if leg % 2 == 0:
+                spec = MotionSpec("forward", side_m, self.speed_m_s, 0.0)
+            else:
+                spec = MotionSpec("turn", turn, 0.0, 0.0)
+            self.bench._motion_or_fail(spec, self.cancel)
+            self._report(direction, leg + 1)
+        self.bench._settle(SQUARE_SETTLE_S)
+        return start, self._odometry()
+
+    def run_done(self, run: SquareRun) -> None:
+        self.done[run.direction] += 1
+        self._report(run.direction, LEGS_PER_SQUARE, f"{run.direction.upper()} run done")
+
+    def place(self, direction: Direction, k: int) -> None:
+        """Drive to the run's mark by TRUE_POSE (turn, straight, turn; twice at most)."""
+        marks = self.bench._marks
+        assert marks is not None
+        mark = marks[direction]
+        self._report(direction, 0, f"to the {direction.upper()} mark")
+        for _ in range(3):
+            here = self.truth()
+            dx, dy = mark.x - here.x, mark.y - here.y
+            distance = math.hypot(dx, dy)
+            if distance > PLACE_TOLERANCE_M:
+                self._turn(wrap_angle(math.atan2(dy, dx) - here.theta))
+                self._check_cancel()
+                self.bench._motion_or_fail(MotionSpec("forward", distance), self.cancel)
+            self._turn(wrap_angle(mark.theta - self.truth().theta))
+            here = self.truth()
+            if math.hypot(mark.x - here.x, mark.y - here.y) <= PLACE_TOLERANCE_M:
+                return
+
+    def _turn(self, angle_rad: float) -> None:
+        if abs(angle_rad) > math.radians(1.0):
+            self._check_cancel()
+            self.bench._motion_or_fail(MotionSpec("turn", angle_rad), self.cancel)
+
+    def _check_cancel(self) -> None:
+        if self.cancel is not None and self.cancel.is_set():
+            raise CalibrationError("UMBmark cancelled")
 
 
 class _Exclusive:

@@ -13,6 +13,7 @@ from bot.calibration.sim import (
     UmbmarkConfig,
     apply_calibration,
     benchmark,
+    measure_umbmark,
     run_umbmark,
     square_starts,
 )
@@ -259,6 +260,19 @@ def test_umbmark_on_the_fake_bot_finds_its_true_wheels_and_track() -> None:
     after = benchmark(bot, UmbmarkConfig(runs=3))
     assert after.e_max_syst_m < result.errors.e_max_syst_m / 10
     assert bot.onboard.odometry.config.c_left == result.c_left
+
+
+def test_heading_errors_follow_the_two_error_types() -> None:
+    """ε_θ of a square: 4(β − α) counter-clockwise, 4(β + α) clockwise (each turn short by α,
+    each leg turning β), measured apart from the positions the factors come from."""
+    bot = square_bot()
+    runs = measure_umbmark(bot, UmbmarkConfig(runs=2))
+    result = calibrate(runs)
+    for run in runs:
+        sign = -1.0 if run.direction == "ccw" else 1.0
+        expected = 4 * (result.beta_rad + sign * result.alpha_rad)
+        assert run.error_theta_rad == pytest.approx(expected, abs=0.02)
+    assert SquareRun("cw", 0.0, 0.0).error_theta_rad is None  # a tape gives no heading
 
 
 @pytest.mark.slow

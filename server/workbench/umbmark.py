@@ -1,0 +1,213 @@
+"""UMBmark for the calibration panel: the end-point scatter before and after calibration (the
+seed's Fig. 5), the angular-error table ε_θ (its Fig. 6), the factors, and progress events.
+
+A UMBmark session drives n clockwise and n counter-clockwise squares with the factors in force
+("before"), computes c_L, c_R and the track from them (`bot.calibration.umbmark.calibrate`),
+and, once the user has applied them, the same squares again ("after"). For each run the panel
+shows its return error ε = p_true − p_odometry (start frame, x forward, y left) as a point, the
+two clusters' centres of gravity and E_max,syst, and the heading error ε_θ = Δθ_true − Δθ_odometry
+(when the true heading was measured: the sim's ground truth; a tape measure gives no heading).
+
+Pure: runs in, dataclasses out.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from bot.calibration.umbmark import (
+    CalibrationResult,
+    Direction,
+    SquareRun,
+    UmbmarkErrors,
+    calibrate,
+    umbmark_errors,
+)
+
+FloatArray = npt.NDArray[np.float64]
+Phase = Literal["before", "after"]
+LEGS_PER_SQUARE = 8
+"""A square is four "forward L" and four "turn ±90°" motion commands."""
+
+
+@dataclass(frozen=True, eq=False)
+class ScatterSet:
+    """One set of UMBmark runs as the panel draws it (the seed's Fig. 5, one panel).
+
+    Attributes:
+        phase: "before" (the factors in force) or "after" (the new factors applied).
+        factors: (c_left, c_right, track_m) in force during the runs.
+        cw_error_m: (n, 2) return errors ε (x, y) of the clockwise runs, m.
+        ccw_error_m: (n, 2) return errors of the counter-clockwise runs, m.
+        cw_theta_rad: (n,) heading errors ε_θ of the clockwise runs, rad (NaN: not measured).
+        ccw_theta_rad: (n,) heading errors of the counter-clockwise runs, rad.
+        errors: Centres of gravity, their distances, E_max,syst and the spread.
+        runs: The runs themselves (true and odometry ends, headings).
+    """
+
+    phase: Phase
+    factors: tuple[float, float, float]
+    cw_error_m: FloatArray
+    ccw_error_m: FloatArray
+    cw_theta_rad: FloatArray
+    ccw_theta_rad: FloatArray
+    errors: UmbmarkErrors
+    runs: tuple[SquareRun, ...]
+
+
+@dataclass(frozen=True)
+class AngularErrors:
+    """One row of the ε_θ table (the seed's Fig. 6): a direction's heading errors in one phase.
+
+    Attributes:
+        phase: "before" or "after".
+        direction: "cw" or "ccw".
+        theta_rad: ε_θ of each run in order, rad (None: not measured).
+        mean_rad: Mean of the measured ones, rad (None if none).
+        std_rad: Their sample standard deviation, rad (None with fewer than two).
+    """
+
+    phase: Phase
+    direction: Direction
+    theta_rad: tuple[float | None, ...]
+    mean_rad: float | None
+    std_rad: float | None
+
+
+@dataclass(frozen=True)
+class CalibrationPanel:
+    """Everything the calibration panel shows for one UMBmark session.
+
+    Attributes:
+        side_m: Side of the squares, m.
+        before: The runs with the factors in force.
+        result: α, β, E_d, E_b and the new c_L, c_R and track from `before`.
+        after: The runs with the new factors, once driven.
+        angular_errors: The ε_θ table: cw and ccw rows, before (and after).
+        improvement: E_max,syst before / after (None until after is driven).
+    """
+
+    side_m: float
+    before: ScatterSet
+    result: CalibrationResult
+    after: ScatterSet | None
+    angular_errors: tuple[AngularErrors, ...]
+    improvement: float | None
+
+
+def scatter_set(
+    phase: Phase, runs: Sequence[SquareRun], factors: tuple[float, float, float]
+) -> ScatterSet:
+    """The runs of one phase as points, heading errors and their statistics.
+
+    Raises:
+        CalibrationError: when a direction has no run or an error is not finite.
+    """
+    errors = umbmark_errors(runs)
+
+    def points(direction: Direction) -> FloatArray:
+        pts = [r.error_m for r in runs if r.direction == direction]
+        return np.array(pts, dtype=np.float64).reshape(-1, 2)
+
+    def thetas(direction: Direction) -> FloatArray:
+        values = [r.error_theta_rad for r in runs if r.direction == direction]
+        return np.array([math.nan if v is None else v for v in values], dtype=np.float64)
+
+    return ScatterSet(
+        phase, factors, points("cw"), points("ccw"), thetas("cw"), thetas("ccw"), errors,
+        tuple(runs),
+    )  # fmt: skip
+
+
+def angular_errors(scatter: ScatterSet) -> tuple[AngularErrors, AngularErrors]:
+    """The cw and ccw rows of the ε_θ table for one phase."""
+    rows = []
+    direction: Direction
+    for direction, values in (("cw", scatter.cw_theta_rad), ("ccw", scatter.ccw_theta_rad)):
+        measured = values[np.isfinite(values)]
+        rows.append(
+            AngularErrors(
+                scatter.phase,
+                direction,
+                tuple(None if not math.isfinite(v) else float(v) for v in values),
+                float(np.mean(measured)) if measured.size else None,
+                float(np.std(measured, ddof=1)) if measured.size > 1 else None,
+            )
+        )
+    return rows[0], rows[1]
+
+
+def calibration_panel(
+    before: Sequence[SquareRun],
+    factors: tuple[float, float, float],
+    *,
+    side_m: float = 1.0,
+    after: Sequence[SquareRun] | None = None,
+    after_factors: tuple[float, float, float] | None = None,
+) -> CalibrationPanel:
+    """The panel's data from the "before" runs (and the "after" runs once driven).
+
+    Args:
+        before: Runs driven with `factors` in force.
+        factors: (c_left, c_right, track_m) in force during `before`.
+        side_m: Side of the squares, m.
+        after: Runs driven with the new factors.
+        after_factors: Factors in force during `after` (default: the result's).
+
+    Raises:
+        CalibrationError: as `bot.calibration.umbmark.calibrate`.
+    """
+    c_left, c_right, track = factors
+    result = calibrate(before, side_m=side_m, c_left=c_left, c_right=c_right, track_m=track)
+    first = scatter_set("before", before, factors)
+    second = None
+    if after:
+        new = after_factors or (result.c_left, result.c_right, result.track_m)
+        second = scatter_set("after", after, new)
+    rows = angular_errors(first) + (angular_errors(second) if second is not None else ())
+    improvement = None
+    if second is not None and second.errors.e_max_syst_m > 0:
+        improvement = first.errors.e_max_syst_m / second.errors.e_max_syst_m
+    return CalibrationPanel(side_m, first, result, second, rows, improvement)
+
+
+@dataclass(frozen=True)
+class UmbmarkProgress:
+    """Where a UMBmark session is (for a progress bar).
+
+    Attributes:
+        phase: "before" or "after".
+        direction: Direction of the square being driven.
+        run: The run in its direction, 1-based.
+        runs: Runs per direction.
+        legs_done: Motion commands of this square done (0 … 8).
+        fraction: Share of the phase done, 0 … 1.
+        message: What is happening, in words.
+    """
+
+    phase: Phase
+    direction: Direction
+    run: int
+    runs: int
+    legs_done: int
+    fraction: float
+    message: str
+
+
+def progress(
+    phase: Phase, direction: Direction, run: int, runs: int, legs_done: int, message: str = ""
+) -> UmbmarkProgress:
+    """A progress event; the fraction counts legs over both directions' squares."""
+    squares_before = (0 if direction == "cw" else runs) + (run - 1)
+    total = 2 * runs * LEGS_PER_SQUARE
+    fraction = (squares_before * LEGS_PER_SQUARE + legs_done) / total if total else 1.0
+    text = message or f"{direction.upper()} run {run}/{runs}: {legs_done}/{LEGS_PER_SQUARE} legs"
+    return UmbmarkProgress(
+        phase, direction, run, runs, legs_done, min(1.0, max(0.0, fraction)), text
+    )
