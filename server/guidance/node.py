@@ -40,7 +40,7 @@ from botlab.codes import PlanCode
 from botlab.messages import GuidanceStatus, Path2D, PlannerRequest, PlannerStatus
 from botlab.nodes import run_node
 from botlab.types import Pose2D, Twist2D
-from server.guidance.config import GuidanceConfig
+from server.guidance.config import PRESETS, GuidanceConfig
 from server.guidance.follow import (
     ACTIVE_MODES,
     GuidanceInputs,
@@ -264,35 +264,30 @@ class GuidanceNode:
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    d = GuidanceConfig()
+    """Options of `botlab node guidance` (tracker settings not given come from the preset)."""
     parser.add_argument("--lcm-url", default=DEFAULT_LCM_URL, help="LCM URL (default %(default)s)")
     parser.add_argument("--rate-hz", type=float, default=20.0, help="control rate, bot-clock Hz")
     parser.add_argument("--status-hz", type=float, default=10.0, help="GUIDANCE_STATUS rate, Hz")
-    parser.add_argument("--max-speed", type=float, default=d.max_speed_m_s, help="m/s")
     parser.add_argument(
-        "--max-angular-speed", type=float, default=d.max_angular_speed_rad_s, help="rad/s"
+        "--preset",
+        choices=sorted(PRESETS),
+        default="default",
+        help="named settings: default, or seed (turn to 1°, 5 cm steps)",
     )
-    parser.add_argument("--max-accel", type=float, default=d.max_accel_m_s2, help="m/s²")
-    parser.add_argument("--goal-tolerance", type=float, default=d.goal_tolerance_m, help="m")
-    parser.add_argument(
-        "--goal-heading-tolerance-deg",
-        type=float,
-        default=math.degrees(d.goal_heading_tolerance_rad),
-        help="degrees",
-    )
-    parser.add_argument(
-        "--stale-pose-timeout", type=float, default=d.stale_pose_timeout_s, help="bot-clock s"
-    )
+    parser.add_argument("--max-speed", type=float, help="m/s")
+    parser.add_argument("--max-angular-speed", type=float, help="rad/s")
+    parser.add_argument("--max-accel", type=float, help="m/s²")
+    parser.add_argument("--goal-tolerance", type=float, help="m")
+    parser.add_argument("--goal-heading-tolerance-deg", type=float, help="degrees")
+    parser.add_argument("--stale-pose-timeout", type=float, help="bot-clock s")
     parser.add_argument(
         "--turn-in-place-deg",
         type=float,
-        default=math.degrees(d.turn_in_place_angle_rad),
         help="path corners sharper than this are taken by stopping and turning in place, degrees",
     )
     parser.add_argument(
         "--bend-deg",
         type=float,
-        default=math.degrees(d.bend_angle_rad),
         help="the lookahead stops at (and the robot slows for) bends sharper than this, degrees",
     )
     parser.add_argument(
@@ -303,17 +298,23 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args: argparse.Namespace) -> GuidanceConfig:
-    """The tracker settings the command line asks for."""
-    return GuidanceConfig(
-        max_speed_m_s=args.max_speed,
-        max_angular_speed_rad_s=args.max_angular_speed,
-        max_accel_m_s2=args.max_accel,
-        goal_tolerance_m=args.goal_tolerance,
-        goal_heading_tolerance_rad=math.radians(args.goal_heading_tolerance_deg),
-        stale_pose_timeout_s=args.stale_pose_timeout,
-        turn_in_place_angle_rad=math.radians(args.turn_in_place_deg),
-        bend_angle_rad=math.radians(args.bend_deg),
-    )
+    """The preset's tracker settings with those the command line gives."""
+
+    def rad(deg: float | None) -> float | None:
+        return None if deg is None else math.radians(deg)
+
+    given: dict[str, float | None] = {
+        "max_speed_m_s": args.max_speed,
+        "max_angular_speed_rad_s": args.max_angular_speed,
+        "max_accel_m_s2": args.max_accel,
+        "goal_tolerance_m": args.goal_tolerance,
+        "goal_heading_tolerance_rad": rad(args.goal_heading_tolerance_deg),
+        "stale_pose_timeout_s": args.stale_pose_timeout,
+        "turn_in_place_angle_rad": rad(args.turn_in_place_deg),
+        "bend_angle_rad": rad(args.bend_deg),
+    }
+    changes = {k: v for k, v in given.items() if v is not None}
+    return replace(PRESETS[args.preset], **changes)  # type: ignore[arg-type]
 
 
 def run(args: argparse.Namespace) -> int:

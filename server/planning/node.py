@@ -32,7 +32,7 @@ from botlab.channels import (
 from botlab.messages import Path2D, PlannerRequest
 from botlab.nodes import run_node
 from botlab.types import OccupancyGrid, Pose2D
-from server.planning.config import PlannerConfig
+from server.planning.config import PRESETS, PlannerConfig
 from server.planning.planner import plan_on_map
 from server.planning.session import PlannerOutput, PlannerSession
 
@@ -114,19 +114,18 @@ class PlannerNode:
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    """Options of `botlab node planner`."""
-    d = PlannerConfig()
+    """Options of `botlab node planner` (settings not given come from the preset)."""
     parser.add_argument("--lcm-url", default=DEFAULT_LCM_URL, help="LCM bus URL")
     parser.add_argument("--planner", default="astar", help="planner name (astar)")
     parser.add_argument(
-        "--inflation-radius-m", type=float, default=d.inflation_radius_m, help="wall growth, m"
+        "--preset",
+        choices=sorted(PRESETS),
+        default="default",
+        help="named settings: default, or seed (the seed's A*: every move costs 1)",
     )
-    parser.add_argument(
-        "--occupied-threshold", type=int, default=d.occupied_threshold, help="log-odds > this"
-    )
-    parser.add_argument(
-        "--clearance-weight", type=float, default=d.clearance_weight, help="keep-away weight"
-    )
+    parser.add_argument("--inflation-radius-m", type=float, help="wall growth, m")
+    parser.add_argument("--occupied-threshold", type=int, help="log-odds > this is a wall")
+    parser.add_argument("--clearance-weight", type=float, help="keep-away weight")
     parser.add_argument(
         "--unknown-blocked", action="store_true", help="treat unknown cells as obstacles"
     )
@@ -137,6 +136,19 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--pose-timeout-s", type=float, default=3.0, help="SLAM pose age before odometry, s"
     )
     parser.add_argument("--no-odometry", action="store_true", help="never fall back to odometry")
+
+
+def config_from_args(args: argparse.Namespace) -> PlannerConfig:
+    """The preset with the settings the command line gives."""
+    given: dict[str, object] = {
+        "inflation_radius_m": args.inflation_radius_m,
+        "occupied_threshold": args.occupied_threshold,
+        "clearance_weight": args.clearance_weight,
+        "unknown_as_free": False if args.unknown_blocked else None,
+        "dynamic_thresholding": True if args.dynamic_thresholding else None,
+    }
+    changes = {k: v for k, v in given.items() if v is not None}
+    return replace(PRESETS[args.preset], **changes)  # type: ignore[arg-type]
 
 
 def warm_up(cfg: PlannerConfig) -> list[float]:
@@ -160,13 +172,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the planner node until SIGINT/SIGTERM."""
 
     def build(bus: Bus) -> PlannerNode:
-        cfg = PlannerConfig(
-            inflation_radius_m=args.inflation_radius_m,
-            occupied_threshold=args.occupied_threshold,
-            clearance_weight=args.clearance_weight,
-            unknown_as_free=not args.unknown_blocked,
-            dynamic_thresholding=args.dynamic_thresholding,
-        )
+        cfg = config_from_args(args)
         session = PlannerSession(cfg=cfg, planner=args.planner, pose_timeout_s=args.pose_timeout_s)
         warm_up(cfg)
         log.info("planner %s: %s", args.planner, cfg)

@@ -19,7 +19,7 @@ from botlab.messages import SlamReset, SlamStatus
 from botlab.nodes import run_node
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
 from server.slam.cli import parse_params
-from server.slam.config import MAEBOT_NODE, SlamMode
+from server.slam.config import PRESETS, SlamMode
 from server.slam.mapio import read_map
 from server.slam.service import CODE_BY_MODE, MODE_BY_CODE, SlamService, StepOutput
 
@@ -44,7 +44,17 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "(default: the map frame is the odometry frame)",
     )
     parser.add_argument(
-        "--param", action="append", default=[], metavar="NAME=VALUE", help="SlamConfig field"
+        "--preset",
+        choices=sorted(PRESETS),
+        default="default",
+        help="named settings: default (MAEBOT_NODE), or seed (the seed's BreezySLAM)",
+    )
+    parser.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="SlamConfig field, over the preset",
     )
     parser.add_argument("--duration", type=float, default=0.0, help="stop after s (0: never)")
 
@@ -116,7 +126,7 @@ class SlamNode:
 
 def build_service(args: argparse.Namespace) -> SlamService:
     """The service from the command line (raises ValueError for bad parameters)."""
-    config = MAEBOT_NODE.with_overrides(parse_params(args.param))
+    config = PRESETS[args.preset].with_overrides(parse_params(args.param))
     origin = Pose2D(*args.odom_origin) if args.odom_origin else None
     mode: SlamMode = args.mode
     if mode == "localization_only" and not args.map:
