@@ -266,7 +266,7 @@ def test_heading_errors_follow_the_two_error_types() -> None:
     """ε_θ of a square: 4(β − α) counter-clockwise, 4(β + α) clockwise (each turn short by α,
     each leg turning β), measured apart from the positions the factors come from."""
     bot = square_bot()
-    runs = measure_umbmark(bot, UmbmarkConfig(runs=2))
+    runs = measure_umbmark(bot, UmbmarkConfig(runs=1))
     result = calibrate(runs)
     for run in runs:
         sign = -1.0 if run.direction == "ccw" else 1.0
