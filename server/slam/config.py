@@ -8,10 +8,107 @@ and seconds.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 SlamMode = Literal["mapping_only", "action_only", "localization_only", "full_slam"]
+SlamMethod = Literal["graph", "rmhc"]
+"""`graph`: submaps, loop closure and a pose graph (`graphslam.GraphSlam`, the default);
+`rmhc`: the seed's CoreSLAM with random-mutation hill climbing on one fixed map (`CoreSlam`)."""
+
+
+@dataclass(frozen=True)
+class GraphConfig:
+    """Front end, loop closure and pose graph of `GraphSlam` (set as `graph.NAME=VALUE`).
+
+    Attributes:
+        submap_scans: Scans blended into a submap before the next one starts; the front end
+            matches against the older of the two live submaps (N to 2N scans).
+        insert_min_move_m: A scan is blended into the submaps only after the robot moved this
+            far since the last one blended (or turned `insert_min_turn_rad`), m.
+        insert_min_turn_rad: See `insert_min_move_m`, rad.
+        window_m: Translation window of the front-end search with no motion, m.
+        window_per_m: Growth of the window per metre of odometry motion since the last scan.
+        window_rad: Heading window with no motion, rad.
+        window_rad_per_rad: Growth of the heading window per radian of odometry turn.
+        window_rad_per_m: Growth of the heading window per metre of odometry motion, rad/m.
+        grid_search_min_m: Below this translation window (and `grid_search_min_rad`) the
+            front end only fits (Gauss-Newton from the prediction); above either, a
+            branch-and-bound search over the window comes first, m.
+        grid_search_min_rad: See `grid_search_min_m`, rad.
+        keyframe_distance_m: A scan becomes a keyframe (a graph node whose scan is kept) after
+            this much motion since the last keyframe, m ...
+        keyframe_angle_rad: ... or this much turn, rad ...
+        keyframe_interval_s: ... or this much time, s.
+        loop_radius_m: Keyframes this close to the current estimate are loop candidates, m.
+        loop_min_path_m: ... if the path since them is at least this long, m.
+        loop_window_m: Translation window of a loop search right after a closure, m ...
+        loop_window_per_m: ... growing by this much per metre of path since, ...
+        loop_max_window_m: ... up to this, m.
+        loop_window_rad: Heading window of a loop search right after a closure, rad ...
+        loop_window_rad_per_m: ... growing by this much per metre of path since, rad/m ...
+        loop_max_window_rad: ... up to this, rad.
+        loop_min_hit_ratio: A loop match is accepted only with at least this share of its hits
+            on the candidate map's walls ...
+        loop_max_score: ... a mean map value under its hits (of free) at most this ...
+        loop_min_ambiguity: ... and no pose farther than `loop_ambiguity_m` scoring within this
+            of it (two identical corridors: the match is ambiguous and rejected).
+        loop_ambiguity_m: See `loop_min_ambiguity`, m.
+        loop_map_radius_m: Old keyframes within this distance of the candidate make up the map
+            the scan is verified against, m.
+        loop_map_keyframes: At most this many of them (the nearest).
+        loop_every_keyframes: Loop closure is tried at every n-th keyframe.
+        render_quality: Blending weight of a keyframe scan in the rendered map, of 256.
+        rerender_shift_cells: After an optimisation, the map is rendered again from all
+            keyframes when a keyframe moved more than this many cells.
+        odom_sigma_m: Std of a front-end constraint between consecutive keyframes, m ...
+        odom_sigma_per_m: ... plus this per metre between them ...
+        odom_sigma_rad: ... and on heading, rad ...
+        odom_sigma_rad_per_rad: ... plus this per radian turned.
+        loop_sigma_m: Std of a loop-closure constraint, m (cell sizes are added).
+        loop_sigma_rad: Same on heading, rad.
+        cauchy_k: Cauchy kernel scale of loop constraints (whitened units).
+        max_thin_hits: Hits used by the grid search at most (thinned on a grid).
+    """
+
+    submap_scans: int = 60
+    insert_min_move_m: float = 0.01
+    insert_min_turn_rad: float = 0.01
+    window_m: float = 0.02
+    window_per_m: float = 0.25
+    window_rad: float = 0.02
+    window_rad_per_rad: float = 0.25
+    window_rad_per_m: float = 0.1
+    grid_search_min_m: float = 0.05
+    grid_search_min_rad: float = 0.05
+    keyframe_distance_m: float = 0.25
+    keyframe_angle_rad: float = 0.35
+    keyframe_interval_s: float = 10.0
+    loop_radius_m: float = 2.5
+    loop_min_path_m: float = 4.0
+    loop_window_m: float = 0.15
+    loop_window_per_m: float = 0.03
+    loop_max_window_m: float = 2.5
+    loop_window_rad: float = 0.08
+    loop_window_rad_per_m: float = 0.005
+    loop_max_window_rad: float = 0.6
+    loop_min_hit_ratio: float = 0.45
+    loop_max_score: float = 0.4
+    loop_min_ambiguity: float = 0.04
+    loop_ambiguity_m: float = 0.6
+    loop_map_radius_m: float = 4.0
+    loop_map_keyframes: int = 40
+    loop_every_keyframes: int = 1
+    render_quality: int = 90
+    rerender_shift_cells: float = 0.3
+    odom_sigma_m: float = 0.005
+    odom_sigma_per_m: float = 0.02
+    odom_sigma_rad: float = 0.003
+    odom_sigma_rad_per_rad: float = 0.02
+    loop_sigma_m: float = 0.01
+    loop_sigma_rad: float = 0.005
+    cauchy_k: float = 1.0
+    max_thin_hits: int = 400
 
 
 @dataclass(frozen=True)
@@ -66,6 +163,8 @@ class SlamConfig:
         first_scan_weight: The first scan on a blank map is blended this many times, so the
             next scans are matched against a well-formed map (1: as CoreSLAM).
         min_hits: Scans with fewer usable hits are not matched (pose from odometry only).
+        method: `graph` (submaps, loop closure, pose graph) or `rmhc` (the seed's CoreSLAM).
+        graph: Settings of the graph method.
     """
 
     map_size_pixels: int = 800
@@ -100,6 +199,8 @@ class SlamConfig:
     poor_match_ratio: float = 0.2
     min_hits: int = 10
     first_scan_weight: int = 1
+    method: SlamMethod = "graph"
+    graph: GraphConfig = field(default_factory=GraphConfig)
 
     def __post_init__(self) -> None:
         if self.map_size_pixels < 2 or self.map_size_meters <= 0:
@@ -110,6 +211,8 @@ class SlamConfig:
             raise ValueError("hole_width_mm must be > 0 and the sigmas >= 0")
         if self.max_search_iter < 0:
             raise ValueError("max_search_iter must be >= 0")
+        if self.method not in ("graph", "rmhc"):
+            raise ValueError(f"method must be graph or rmhc, not {self.method!r}")
 
     @property
     def cell_size_m(self) -> float:
@@ -130,15 +233,28 @@ class SlamConfig:
             ValueError: for an unknown field or a value of the wrong type.
         """
         fields = {f.name: f for f in dataclasses.fields(self)}
+        graph_fields = {f.name for f in dataclasses.fields(GraphConfig)}
         values: dict[str, object] = {}
+        graph_values: dict[str, object] = {}
         for name, text in overrides.items():
-            if name not in fields:
+            if name.startswith("graph."):
+                key = name.removeprefix("graph.")
+                if key not in graph_fields:
+                    known = sorted(graph_fields)
+                    raise ValueError(f"unknown SLAM parameter {name!r}; graph.* known: {known}")
+                graph_values[key] = _parse_value(getattr(self.graph, key), key, text)
+                continue
+            if name not in fields or name == "graph":
                 raise ValueError(f"unknown SLAM parameter {name!r}; known: {sorted(fields)}")
             values[name] = _parse_value(getattr(self, name), name, text)
+        if graph_values:
+            values["graph"] = dataclasses.replace(self.graph, **graph_values)  # type: ignore[arg-type]
         return dataclasses.replace(self, **values)  # type: ignore[arg-type]
 
 
 def _parse_value(current: object, name: str, text: str) -> object:
+    if isinstance(current, str):
+        return text
     if text.lower() in ("none", "null") and name in ("no_return_range_m", "halve_sigma_after"):
         return None
     if isinstance(current, bool):

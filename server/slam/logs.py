@@ -7,16 +7,17 @@ The LCM reader imports `lcm` only when called, so this module stays free of it.
 
 from __future__ import annotations
 
+import gzip
 import math
 import struct
 from collections.abc import Iterator
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Literal
+from typing import Literal, TextIO
 
 import numpy as np
 
-from botlab.types import LidarScan, Pose2D
+from botlab.types import LidarScan, Pose2D, wrap_angle
 from server.slam.config import BREEZYSLAM_DAT, SlamConfig
 from server.slam.timeline import PoseTimeline
 
@@ -62,6 +63,8 @@ class SlamLog:
         config: SLAM parameters suited to its sensor (BreezySLAM defaults for the map and search).
         truth: Every true pose in the log (empty if it has none).
         dropped: Messages that did not decode (LCM logs), skipped.
+        laser_poses: Poses carried by the laser messages of a CARMEN log that also has ODOM
+            lines (never used as odometry; in "corrected" logs, the reference trajectory).
     """
 
     kind: LogKind
@@ -69,6 +72,7 @@ class SlamLog:
     config: SlamConfig
     truth: list[Pose2D]
     dropped: int = 0
+    laser_poses: list[Pose2D] = field(default_factory=list)
 
     def __iter__(self) -> Iterator[LogRecord]:
         return iter(self.records)
@@ -82,8 +86,12 @@ class LogFormatError(ValueError):
 
 
 def detect_kind(path: Path) -> LogKind:
-    """Guess the format from the suffix, then from the content."""
+    """Guess the format from the suffix (inside a `.gz`), then from the content."""
     suffix = path.suffix.lower()
+    if suffix == ".gz":
+        suffix = Path(path.stem).suffix.lower()
+        if suffix not in (".dat", ".lcm", ".lcmlog"):
+            return "carmen"
     if suffix == ".dat":
         return "dat"
     if suffix in (".lcm", ".lcmlog") or path.name.startswith("lcmlog"):
@@ -130,7 +138,7 @@ def read_dat(path: Path) -> SlamLog:
     offsets_s = (np.arange(DAT_BEAMS) - (DAT_BEAMS - 1)) * DAT_STEP_S
     records: list[LogRecord] = []
     odom = _DiffDrive(DAT_TICKS_PER_REV, DAT_WHEEL_RADIUS_M, DAT_TRACK_M)
-    with path.open() as handle:
+    with _open_text(path) as handle:
         for number, line in enumerate(handle, start=1):
             tokens = line.split()
             if not tokens:
@@ -180,6 +188,11 @@ class _DiffDrive:
 
 # --- CARMEN ----------------------------------------------------------------------------------
 
+CARMEN_LASERS = ("FLASER", "ROBOTLASER1", "RAWLASER1")
+CARMEN_ODOMETRY_RESTART_S = 1.0
+"""An ODOM line stamped at t <= 0, or this much before the line before it, restarts the
+odometry frame (a reset, a reboot or a pose written over the odometry) instead of moving."""
+
 
 def carmen_fan(count: int) -> np.ndarray:
     """Beam angles of a FLASER message: a 180° fan centred ahead (1°, 0.5° … steps)."""
@@ -189,61 +202,147 @@ def carmen_fan(count: int) -> np.ndarray:
     return -math.pi / 2 + np.arange(count) * step
 
 
-def _carmen_laser(tokens: list[str]) -> tuple[LidarScan, Pose2D, Pose2D]:
-    """A FLASER or ROBOTLASER1 line → (scan, laser pose, robot odometry pose)."""
+def _open_text(path: Path) -> TextIO:
+    """A text log, gzip-compressed or not."""
+    with path.open("rb") as probe:
+        compressed = probe.read(2) == b"\x1f\x8b"
+    if compressed:
+        return gzip.open(path, "rt", encoding="utf-8", errors="replace")
+    return path.open(encoding="utf-8", errors="replace")
+
+
+def _no_return_at_max(ranges: np.ndarray, max_range_m: float) -> np.ndarray:
+    """Readings at or beyond the sensor's maximum are no-returns (range 0)."""
+    return np.where(ranges >= max_range_m - 1e-6, 0.0, ranges)
+
+
+def _carmen_laser(tokens: list[str]) -> tuple[LidarScan, Pose2D | None, Pose2D | None]:
+    """A FLASER, ROBOTLASER1 or RAWLASER1 line → (scan, laser pose, robot odometry pose).
+
+    RAWLASER1 carries no pose (both poses are None).
+    """
     t_s = float(tokens[-3])
-    if tokens[0] == "ROBOTLASER1":
+    values: list[float] = []
+    if tokens[0] in ("ROBOTLASER1", "RAWLASER1"):
         start, _fov, resolution, max_range = (float(v) for v in tokens[2:6])
         count = int(tokens[8])
         ranges = np.array(tokens[9 : 9 + count], float)
         rest = 9 + count
         rest += 1 + int(tokens[rest])  # remissions
-        values = [float(v) for v in tokens[rest : rest + 6]]
+        if tokens[0] == "ROBOTLASER1":
+            values = [float(v) for v in tokens[rest : rest + 6]]
         thetas = start + np.arange(count) * resolution
-        ranges = np.where(ranges >= max_range, 0.0, ranges)
+        ranges = _no_return_at_max(ranges, max_range)
     else:
         count = int(tokens[1])
-        ranges = np.array(tokens[2 : 2 + count], float)
+        ranges = _no_return_at_max(np.array(tokens[2 : 2 + count], float), CARMEN_MAX_RANGE_M)
         values = [float(v) for v in tokens[2 + count : 8 + count]]
         thetas = carmen_fan(count)
-    if len(values) < 6 or ranges.shape[0] != count:
+    if ranges.shape[0] != count or (tokens[0] != "RAWLASER1" and len(values) < 6):
         raise ValueError("truncated laser message")
+    scan = LidarScan(t_s, ranges, np.asarray(thetas, np.float64), np.full(count, t_s))
+    if not values:
+        return scan, None, None
     laser = Pose2D(values[0], values[1], values[2], t_s)
     robot = Pose2D(values[3], values[4], values[5], t_s)
-    scan = LidarScan(t_s, ranges, np.asarray(thetas, np.float64), np.full(count, t_s))
     return scan, laser, robot
 
 
-def read_carmen(path: Path) -> SlamLog:
-    """Read a CARMEN log (FLASER, ROBOTLASER1 and ODOM lines; other lines are skipped).
+def carmen_odometry(lines: list[Pose2D]) -> list[Pose2D]:
+    """ODOM poses in file order → one continuous odometry series in time order.
 
-    Odometry at a scan comes from the ODOM lines when the log has them, else from the laser
-    message's own robot pose. The lidar's forward offset is the median of laser pose relative
-    to robot pose.
+    A line stamped at t <= 0 or more than `CARMEN_ODOMETRY_RESTART_S` before the line before it
+    restarts the odometry frame: its pose is the origin of a new segment, joined to the last
+    pose of the previous one (no motion in between), and its stamp is not used. So a pose
+    written over the odometry (corrected logs do this after every scan) never leaks into it.
+    Within a segment, lines are sorted by time and a repeated stamp keeps its first line.
     """
-    scans: list[tuple[LidarScan, Pose2D]] = []
+    segments: list[list[Pose2D]] = []
+    last_t = -math.inf
+    for pose in lines:
+        restart = pose.t <= 0.0 or pose.t < last_t - CARMEN_ODOMETRY_RESTART_S
+        if restart or not segments:
+            segments.append([Pose2D(pose.x, pose.y, pose.theta, max(last_t, pose.t))])
+        else:
+            segments[-1].append(pose)
+        if not restart:
+            last_t = pose.t
+    series: list[Pose2D] = []
+    joined: Pose2D | None = None  # the last line (in file order) of the previous segment
+    for segment in segments:
+        head = segment[0]
+        to_series = (joined or head).compose(head.inverse())
+        seen: set[float] = {head.t} if series else set()
+        for pose in sorted(segment, key=lambda p: p.t):
+            if pose.t in seen:
+                continue
+            seen.add(pose.t)
+            series.append(replace(to_series.compose(pose), t=pose.t))
+        joined = to_series.compose(segment[-1])
+    series.sort(key=lambda p: p.t)
+    return series
+
+
+def interpolate_poses(series: list[Pose2D], times_s: np.ndarray) -> list[Pose2D]:
+    """Poses of a time-sorted series at `times_s`: linear across any gap, held at the ends."""
+    t = np.array([p.t for p in series])
+    x = np.interp(times_s, t, [p.x for p in series])
+    y = np.interp(times_s, t, [p.y for p in series])
+    theta = np.interp(times_s, t, np.unwrap([p.theta for p in series]))
+    return [
+        Pose2D(float(a), float(b), wrap_angle(float(c)), float(s))
+        for a, b, c, s in zip(x, y, theta, times_s, strict=True)
+    ]
+
+
+def read_carmen(path: Path) -> SlamLog:
+    """Read a CARMEN log (FLASER, ROBOTLASER1, RAWLASER1 and ODOM lines; others skipped).
+
+    Odometry comes from the ODOM lines alone when the log has any (`carmen_odometry`,
+    interpolated to each scan's time); the poses in the laser messages then become the log's
+    `laser_poses` (in corrected logs, the reference trajectory) and are never used as odometry.
+    A log without ODOM lines takes its odometry from the laser messages (CARMEN's own rule).
+    The lidar's forward offset is `robot_frontlaser_offset` if the log sets it, else the median
+    of laser pose relative to robot pose.
+    """
+    scans: list[tuple[LidarScan, Pose2D | None]] = []
     offsets: list[float] = []
-    odometry = PoseTimeline(max_gap_s=2.0, max_extrapolation_s=0.5)
-    with path.open() as handle:
+    odom_lines: list[Pose2D] = []
+    param_offset: float | None = None
+    with _open_text(path) as handle:
         for number, line in enumerate(handle, start=1):
             tokens = line.split()
-            if not tokens or tokens[0] not in ("FLASER", "ROBOTLASER1", "ODOM"):
+            if not tokens:
                 continue
             try:
                 if tokens[0] == "ODOM":
                     x, y, theta = (float(v) for v in tokens[1:4])
-                    odometry.append(Pose2D(x, y, theta, float(tokens[-3])))
-                    continue
-                scan, laser, robot = _carmen_laser(tokens)
+                    odom_lines.append(Pose2D(x, y, theta, float(tokens[-3])))
+                elif tokens[0] == "PARAM" and tokens[1] == "robot_frontlaser_offset":
+                    param_offset = float(tokens[2])
+                elif tokens[0] in CARMEN_LASERS:
+                    scan, laser, robot = _carmen_laser(tokens)
+                    scans.append((scan, robot))
+                    if laser is not None and robot is not None:
+                        offsets.append(laser.relative_to(robot).x)
             except (ValueError, IndexError) as exc:
                 raise LogFormatError(f"{path}:{number}: bad {tokens[0]} line: {exc}") from exc
-            scans.append((scan, robot))
-            offsets.append(laser.relative_to(robot).x)
-    records = []
-    for scan, robot in sorted(scans, key=lambda pair: pair[0].t):
-        odom = odometry.at(scan.t) if len(odometry) else robot
-        records.append(LogRecord(scan, odom or robot))
-    offset = float(np.clip(np.median(offsets), 0.0, 1.0)) if offsets else 0.0
+            if odom_lines and not math.isfinite(odom_lines[-1].t + odom_lines[-1].x):
+                raise LogFormatError(f"{path}:{number}: ODOM line with a non-finite value")
+    scans.sort(key=lambda pair: pair[0].t)
+    laser_poses = [robot for _, robot in scans if robot is not None]
+    if odom_lines:
+        times = np.array([scan.t for scan, _ in scans])
+        series = carmen_odometry(odom_lines)
+        odometry: list[Pose2D | None] = list(interpolate_poses(series, times)) if scans else []
+    else:
+        odometry = [robot for _, robot in scans]
+        laser_poses = []
+    records = [LogRecord(scan, odom) for (scan, _), odom in zip(scans, odometry, strict=True)]
+    if param_offset is not None:
+        offset = param_offset
+    else:
+        offset = float(np.clip(np.median(offsets), 0.0, 1.0)) if offsets else 0.0
     config = replace(
         SlamConfig(),
         laser_offset_x_m=offset,
@@ -251,7 +350,7 @@ def read_carmen(path: Path) -> SlamLog:
         scan_period_s=0.2,
         deskew=False,
     )
-    return SlamLog("carmen", records, config, [])
+    return SlamLog("carmen", records, config, [], laser_poses=laser_poses)
 
 
 # --- LCM logs (lcm-logger) -------------------------------------------------------------------

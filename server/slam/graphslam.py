@@ -1,0 +1,639 @@
+"""`GraphSlam`: scan matching to submaps, loop closure, a pose graph, a map that grows in tiles.
+
+Per scan (in the spirit of Cartographer, Hess et al. 2016, and slam_toolbox):
+
+1. *Predict* from wheel odometry (the local frame: the front end's own, drifting frame).
+2. *Match* the scan to the older of two live submaps (each a `TiledMap` of the last scans):
+   a Gauss-Newton fit from the prediction, preceded by a branch-and-bound search over a window
+   that grows with the odometry motion since the last scan (sparse logs move metres between
+   scans). Blend the scan into both submaps; every `submap_scans` scans a new one starts and
+   the oldest is dropped, so the front end never matches against old, drifted parts of the map.
+3. Every `keyframe_distance_m` / `keyframe_angle_rad` the scan becomes a *keyframe*: a node of
+   the pose graph (`PoseGraph`, GTSAM iSAM2) joined to the last one by the front end's motion.
+4. *Loop closure*: old keyframes near the current estimate are candidates; the scan is matched
+   against a map rendered from the old keyframes around the nearest one, over a window that
+   grows with the path since the last closure. It is accepted only if enough hits land on
+   walls, the fit is good and no distant pose fits nearly as well (ambiguity); the constraint
+   carries a robust kernel. The graph is then optimised.
+5. The *map* (`self.map`) is rendered from the keyframes at their optimised poses: each new
+   keyframe is blended in, and after an optimisation that moved keyframes it is rendered again.
+
+The pose returned for a scan is the optimised pose of its keyframe composed with the front
+end's motion since: it jumps when a loop closes. `trajectory()` gives every scan's pose from
+the final graph. Deterministic: no random numbers at all (the seed is for the `rmhc` method).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from botlab.types import LidarScan, OccupancyGrid, Pose2D
+from server.slam.config import SlamConfig, SlamMode
+from server.slam.grid import FREE, OCCUPIED_BELIEF, UNKNOWN
+from server.slam.matcher import Match, Window, search, thin_hits
+from server.slam.posegraph import PoseGraph, Sigmas
+from server.slam.scan import BodyTwist, PreparedScan, prepare_scan, twist_between
+from server.slam.tiles import TiledMap
+
+CLOCK_RESTART_S = 10.0
+"""A scan this much older than the last one means the sender's clock restarted (not stale)."""
+POOR_MATCHES_BEFORE_FORCED_INSERT = 5
+"""After this many poor front-end matches in a row the scan is blended in anyway."""
+
+F32 = npt.NDArray[np.float32]
+
+
+@dataclass
+class GraphStats:
+    """Counters of `GraphSlam`.
+
+    Attributes:
+        scans: Scans given to `update`.
+        processed: Scans that produced a pose.
+        stale: Scans dropped because their time was not after the last one.
+        sparse: Scans with fewer than `min_hits` usable hits (pose from odometry only).
+        dropped_beams: Beams dropped (NaN, out of range, untraced no-return).
+        odometry_jumps: Odometry steps too long to be real motion (ignored).
+        poor_matches: Front-end matches with too few hits on the submap's walls.
+        grid_searches: Front-end matches that needed the branch-and-bound search.
+        keyframes: Keyframes (graph nodes) made.
+        loop_candidates: Loop-closure verifications tried.
+        loop_closures: Loop closures accepted.
+        loop_rejected_ratio: Rejected for too few hits on walls or a poor fit.
+        loop_rejected_ambiguous: Rejected because another pose fitted nearly as well.
+        optimizations: Graph optimisations after a loop closure.
+        renders: Full map renders from the keyframes.
+        clock_restarts: Times the scan clock jumped far back.
+        last_match_ratio: Share of the last front-end match's hits on walls.
+    """
+
+    scans: int = 0
+    processed: int = 0
+    stale: int = 0
+    sparse: int = 0
+    dropped_beams: int = 0
+    odometry_jumps: int = 0
+    poor_matches: int = 0
+    grid_searches: int = 0
+    keyframes: int = 0
+    loop_candidates: int = 0
+    loop_closures: int = 0
+    loop_rejected_ratio: int = 0
+    loop_rejected_ambiguous: int = 0
+    optimizations: int = 0
+    renders: int = 0
+    clock_restarts: int = 0
+    last_match_ratio: float = 0.0
+
+
+@dataclass
+class Keyframe:
+    """A graph node: its scan (robot frame, float32) and its poses.
+
+    Attributes:
+        node: Graph node id (0, 1, …).
+        local: Front-end pose (local frame).
+        pose: Optimised pose (map frame).
+        path_m: Distance travelled from the start to it, m.
+        rays: (origin_x, origin_y, end_x, end_y) robot frame, m, and is_hit.
+        hits: (hit_x, hit_y) robot frame, m (all hits, for matching).
+    """
+
+    node: int
+    local: Pose2D
+    pose: Pose2D
+    path_m: float
+    rays: tuple[F32, F32, F32, F32, npt.NDArray[np.bool_]]
+    hits: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]
+
+
+@dataclass
+class Submap:
+    """A live submap of the front end (local frame)."""
+
+    map: TiledMap
+    scans: int = 0
+
+
+@dataclass
+class _ScanRecord:
+    t: float
+    node: int
+    relative: Pose2D  # the scan's local pose in its keyframe's local frame
+
+
+@dataclass
+class _LoopMap:
+    nodes: tuple[int, ...]
+    poses: list[Pose2D]
+    map: TiledMap = field(repr=False)
+
+
+def _compose_arrays(pose: Pose2D, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    c, s = math.cos(pose.theta), math.sin(pose.theta)
+    return pose.x + c * x - s * y, pose.y + s * x + c * y
+
+
+class GraphSlam:
+    """Graph SLAM over a growing tiled map.
+
+    Args:
+        config: Sensor, map and search parameters (`config.graph` for this method).
+        mode: `full_slam`, `mapping_only` (poses from odometry), `localization_only` (match
+            against a loaded map, nothing added) or `action_only` (odometry only).
+        initial_pose: Pose at the first scan (map frame); None takes the first odometry pose
+            mapped by `odom_origin`.
+        odom_origin: Map-frame pose of the odometry frame's origin; None is the identity.
+        keep_trajectory: Keep every scan's pose for `trajectory()` (off for a long live run).
+    """
+
+    def __init__(
+        self,
+        config: SlamConfig | None = None,
+        *,
+        mode: SlamMode = "full_slam",
+        initial_pose: Pose2D | None = None,
+        odom_origin: Pose2D | None = None,
+        keep_trajectory: bool = True,
+    ) -> None:
+        self.config = config or SlamConfig()
+        self.odom_origin = odom_origin or Pose2D()
+        self.mode: SlamMode = mode
+        self.keep_trajectory = keep_trajectory
+        self._initial_pose = initial_pose
+        self._fixed_map: TiledMap | None = None
+        self._start()
+
+    def _start(self) -> None:
+        self.stats = GraphStats()
+        self.graph = PoseGraph(cauchy_k=self.config.graph.cauchy_k)
+        self.keyframes: list[Keyframe] = []
+        self.submaps: list[Submap] = []
+        self.map = TiledMap(self.config.cell_size_m)
+        self.pose: Pose2D = self._initial_pose or Pose2D()
+        self._local = self.pose
+        self._started = False
+        self._last_t = -math.inf
+        self._last_odom: Pose2D | None = None
+        self._last_inserted: Pose2D | None = None
+        self._poor_in_a_row = 0
+        self._path_m = 0.0
+        self._last_closure_path_m = 0.0
+        self._records: list[_ScanRecord] = []
+        self._map_dirty = False
+        self._rendered_nodes = 0
+        self._loop_map: _LoopMap | None = None
+
+    # --- the public API shared with CoreSlam -------------------------------------------------
+
+    @property
+    def cell_size_m(self) -> float:
+        """Side of one map cell, m."""
+        return self.config.cell_size_m
+
+    def reset(
+        self,
+        *,
+        mode: SlamMode | None = None,
+        grid: OccupancyGrid | None = None,
+        pose: Pose2D | None = None,
+        retain_pose: bool = True,
+    ) -> None:
+        """Start again: an empty graph and map (or `grid` to localize on), the pose kept unless
+        told otherwise (see `CoreSlam.reset`)."""
+        if mode is not None:
+            self.mode = mode
+        kept = self.pose
+        self._fixed_map = None if grid is None else _tiled_from_grid(grid)
+        self._start()
+        if pose is not None:
+            self.pose = self._local = pose
+            self._started = True
+        elif retain_pose and kept is not None:
+            self.pose = self._local = kept
+            self._started = kept != Pose2D()
+            if not self._started:
+                self.pose = self._local = self._initial_pose or Pose2D()
+
+    def load_grid(self, grid: OccupancyGrid) -> None:
+        """Localize on `grid` (MBot int8 convention) from now on, keeping mode and pose."""
+        self.reset(grid=grid)
+
+    def occupancy_grid(
+        self,
+        t_s: float | None = None,
+        factor: int = 1,
+        include_m: tuple[float, float, float, float] | None = None,
+    ) -> OccupancyGrid:
+        """The map of the known extent in the MBot int8 log-odds convention.
+
+        Args:
+            t_s: Time stamp, s (default: the last scan's).
+            factor: Cells merged per side for a coarser copy.
+            include_m: A box (x0, y0, x1, y1), m, the grid covers even where nothing is known.
+        """
+        stamp = self.pose.t if t_s is None else t_s
+        if self._fixed_map is not None and not self.keyframes:
+            return self._fixed_map.to_occupancy_grid(stamp, factor, include_m)
+        return self.rendered_map().to_occupancy_grid(stamp, factor, include_m)
+
+    def rendered_map(self) -> TiledMap:
+        """The map rendered from the keyframes at their optimised poses (brought up to date)."""
+        if self._map_dirty:
+            self._render_all()
+        elif self._rendered_nodes < len(self.keyframes):
+            for kf in self.keyframes[self._rendered_nodes :]:
+                self._render(self.map, kf)
+            self._rendered_nodes = len(self.keyframes)
+        return self.map
+
+    def trajectory(self) -> list[Pose2D]:
+        """Every processed scan's pose from the current graph (map frame)."""
+        out = []
+        for record in self._records:
+            kf = self.keyframes[record.node]
+            pose = kf.pose.compose(record.relative)
+            out.append(Pose2D(pose.x, pose.y, pose.theta, record.t))
+        return out
+
+    def keyframe_poses(self) -> list[Pose2D]:
+        """The optimised pose of every keyframe."""
+        return [kf.pose for kf in self.keyframes]
+
+    # --- per scan ---------------------------------------------------------------------------
+
+    def update(
+        self, scan: LidarScan, odom_pose: Pose2D | None = None, twist: BodyTwist | None = None
+    ) -> Pose2D:
+        """Process one scan and return the pose estimate at `scan.t` (map frame).
+
+        Args:
+            scan: The scan (ranges m, thetas rad, per-beam times s).
+            odom_pose: Wheel-odometry pose at `scan.t` (any fixed frame); None means no motion.
+            twist: Body twist during the sweep for de-skewing; None derives it from odometry.
+        """
+        self.stats.scans += 1
+        if not math.isfinite(scan.t):
+            self.stats.stale += 1
+            return self.pose
+        if scan.t < self._last_t - CLOCK_RESTART_S:
+            self.stats.clock_restarts += 1
+            self._last_t = -math.inf
+            self._last_odom = None
+        if scan.t <= self._last_t:
+            self.stats.stale += 1
+            return self.pose
+        if odom_pose is not None and not all(
+            math.isfinite(v) for v in (odom_pose.x, odom_pose.y, odom_pose.theta)
+        ):
+            odom_pose = None
+        predicted, motion = self._predict(scan.t, odom_pose)
+        prepared = prepare_scan(scan, self.config, motion if twist is None else twist)
+        self.stats.dropped_beams += prepared.dropped
+        self._last_t = scan.t
+        moved = math.hypot(predicted.x - self._local.x, predicted.y - self._local.y)
+        local = self._estimate(predicted, prepared)
+        self._path_m += moved
+        self._local = Pose2D(local.x, local.y, local.theta, scan.t)
+        self.stats.processed += 1
+        if self.mode in ("full_slam", "mapping_only") and prepared.hit_count >= 1:
+            self._maybe_keyframe(prepared)
+        self.pose = self._global_of(self._local)
+        if self.keep_trajectory and self.keyframes:
+            kf = self.keyframes[-1]
+            self._records.append(_ScanRecord(scan.t, kf.node, self._local.relative_to(kf.local)))
+        return self.pose
+
+    def _predict(self, t_s: float, odom: Pose2D | None) -> tuple[Pose2D, BodyTwist | None]:
+        """Local pose predicted by odometry, and the body twist since the last scan."""
+        if not self._started:
+            self._started = True
+            if self._initial_pose is None and odom is not None and not self.keyframes:
+                start = self.odom_origin.compose(odom)
+                self.pose = self._local = Pose2D(start.x, start.y, start.theta, t_s)
+            self._last_odom = odom
+            return Pose2D(self._local.x, self._local.y, self._local.theta, t_s), None
+        last, self._last_odom = self._last_odom, odom
+        if odom is None or last is None:
+            return self._local, None
+        delta = odom.relative_to(last)
+        c = self.config
+        dt = max(0.0, t_s - last.t)
+        if (
+            math.hypot(delta.x, delta.y) > c.max_odometry_jump_m + c.max_speed_m_s * dt
+            or abs(delta.theta) > c.max_odometry_jump_rad + c.max_turn_rate_rad_s * dt
+        ):
+            self.stats.odometry_jumps += 1
+            return self._local, None
+        return self._local.compose(delta), twist_between(last, odom)
+
+    def _estimate(self, predicted: Pose2D, prepared: PreparedScan) -> Pose2D:
+        if self.mode == "action_only":
+            return predicted
+        if prepared.hit_count < self.config.min_hits:
+            self.stats.sparse += 1
+            return predicted
+        hx, hy = prepared.end_x[prepared.is_hit], prepared.end_y[prepared.is_hit]
+        if self.mode == "localization_only":
+            if self._fixed_map is None:
+                return predicted
+            return self._front_match(self._fixed_map, predicted, hx, hy)[0]
+        if self.mode == "mapping_only" or not self.submaps:
+            pose = predicted
+        else:
+            pose, good = self._front_match(self.submaps[0].map, predicted, hx, hy)
+            if not good and self._poor_in_a_row < POOR_MATCHES_BEFORE_FORCED_INSERT:
+                return pose
+        self._insert_into_submaps(pose, prepared)
+        return pose
+
+    def _front_match(
+        self, target: TiledMap, predicted: Pose2D, hx: np.ndarray, hy: np.ndarray
+    ) -> tuple[Pose2D, bool]:
+        g = self.config.graph
+        moved = math.hypot(predicted.x - self._local.x, predicted.y - self._local.y)
+        turned = abs(math.remainder(predicted.theta - self._local.theta, math.tau))
+        window = Window(
+            g.window_m + g.window_per_m * moved,
+            g.window_rad + g.window_rad_per_rad * turned + g.window_rad_per_m * moved,
+        )
+        if window.xy_m < g.grid_search_min_m and window.theta_rad < g.grid_search_min_rad:
+            window = Window(0.0, 0.0)
+        else:
+            self.stats.grid_searches += 1
+        tx, ty = self._thin(hx, hy) if window.xy_m > 0 else (hx, hy)
+        found = search(
+            target,
+            tx,
+            ty,
+            (predicted.x, predicted.y, predicted.theta),
+            window,
+            refine=False,
+            occupied_threshold=OCCUPIED_BELIEF,
+        )
+        fitted = search(
+            target,
+            hx,
+            hy,
+            (found.x_m, found.y_m, found.theta_rad),
+            Window(0.0, 0.0),
+            occupied_threshold=OCCUPIED_BELIEF,
+        )
+        self.stats.last_match_ratio = fitted.hit_ratio
+        good = fitted.hit_ratio >= self.config.poor_match_ratio
+        if good:
+            self._poor_in_a_row = 0
+        else:
+            self.stats.poor_matches += 1
+            self._poor_in_a_row += 1
+        return Pose2D(fitted.x_m, fitted.y_m, fitted.theta_rad, predicted.t), good
+
+    def _thin(self, hx: np.ndarray, hy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        cell = self.config.cell_size_m
+        size = cell
+        tx, ty = thin_hits(hx, hy, size)
+        while tx.size > self.config.graph.max_thin_hits:
+            size *= 1.5
+            tx, ty = thin_hits(hx, hy, size)
+        return tx, ty
+
+    def _insert_into_submaps(self, pose: Pose2D, prepared: PreparedScan) -> None:
+        g = self.config.graph
+        last = self._last_inserted
+        if last is not None and self.submaps:
+            moved = math.hypot(pose.x - last.x, pose.y - last.y)
+            turned = abs(math.remainder(pose.theta - last.theta, math.tau))
+            if moved < g.insert_min_move_m and turned < g.insert_min_turn_rad:
+                return
+        self._last_inserted = pose
+        if not self.submaps or self.submaps[-1].scans >= g.submap_scans:
+            self.submaps.append(Submap(TiledMap(self.config.cell_size_m)))
+        first = self.submaps[0].scans == 0
+        for submap in self.submaps:
+            for _ in range(self.config.first_scan_weight if first else 1):
+                self._blend(submap.map, pose, prepared, self.config.map_quality)
+            submap.scans += 1
+        if self.submaps[0].scans >= 2 * g.submap_scans and len(self.submaps) > 1:
+            self.submaps.pop(0)
+
+    def _blend(self, target: TiledMap, pose: Pose2D, prepared: PreparedScan, quality: int) -> None:
+        ox, oy = _compose_arrays(pose, prepared.origin_x, prepared.origin_y)
+        ex, ey = _compose_arrays(pose, prepared.end_x, prepared.end_y)
+        c = self.config
+        target.insert_rays(
+            ox,
+            oy,
+            ex,
+            ey,
+            prepared.is_hit,
+            hole_width_m=c.hole_width_mm / 1000.0,
+            quality=quality,
+            free_quality=int(quality * c.no_return_quality_factor),
+        )
+
+    # --- keyframes and the graph -------------------------------------------------------------
+
+    def _global_of(self, local: Pose2D) -> Pose2D:
+        if not self.keyframes:
+            return local
+        kf = self.keyframes[-1]
+        pose = kf.pose.compose(local.relative_to(kf.local))
+        return Pose2D(pose.x, pose.y, pose.theta, local.t)
+
+    def _maybe_keyframe(self, prepared: PreparedScan) -> None:
+        g = self.config.graph
+        local = self._local
+        if self.keyframes:
+            last = self.keyframes[-1]
+            moved = math.hypot(local.x - last.local.x, local.y - last.local.y)
+            turned = abs(math.remainder(local.theta - last.local.theta, math.tau))
+            waited = local.t - last.local.t
+            if (
+                moved < g.keyframe_distance_m
+                and turned < g.keyframe_angle_rad
+                and waited < g.keyframe_interval_s
+            ):
+                return
+        node = len(self.keyframes)
+        pose = self._global_of(local)
+        rays = (
+            prepared.origin_x.astype(np.float32),
+            prepared.origin_y.astype(np.float32),
+            prepared.end_x.astype(np.float32),
+            prepared.end_y.astype(np.float32),
+            prepared.is_hit.copy(),
+        )
+        hits = (
+            np.ascontiguousarray(prepared.end_x[prepared.is_hit]),
+            np.ascontiguousarray(prepared.end_y[prepared.is_hit]),
+        )
+        kf = Keyframe(node, local, pose, self._path_m, rays, hits)
+        self.graph.add_node(node, pose)
+        if self.keyframes:
+            last = self.keyframes[-1]
+            self.graph.add_constraint(
+                last.node, node, local.relative_to(last.local), self._odom_sigmas(last, kf)
+            )
+        self.keyframes.append(kf)
+        self.stats.keyframes += 1
+        closed = False
+        if self.mode == "full_slam" and node % max(1, g.loop_every_keyframes) == 0:
+            closed = self._try_loop(kf)
+        estimates = self.graph.optimize(extra_iterations=2 if closed else 0)
+        if closed:
+            self.stats.optimizations += 1
+            self._apply(estimates)
+        else:
+            kf.pose = estimates[node]
+
+    def _odom_sigmas(self, a: Keyframe, b: Keyframe) -> Sigmas:
+        g = self.config.graph
+        delta = b.local.relative_to(a.local)
+        distance = math.hypot(delta.x, delta.y)
+        xy = g.odom_sigma_m + g.odom_sigma_per_m * distance
+        th = g.odom_sigma_rad + g.odom_sigma_rad_per_rad * abs(delta.theta)
+        return Sigmas(xy, xy, th + 0.01 * distance)
+
+    def _apply(self, estimates: dict[int, Pose2D]) -> None:
+        shift = 0.0
+        for kf in self.keyframes:
+            new = estimates[kf.node]
+            shift = max(shift, math.hypot(new.x - kf.pose.x, new.y - kf.pose.y))
+            kf.pose = new
+        if shift > self.config.graph.rerender_shift_cells * self.config.cell_size_m:
+            self._map_dirty = True
+
+    def _try_loop(self, kf: Keyframe) -> bool:
+        """Look for, verify and add one loop closure at keyframe `kf`."""
+        g = self.config.graph
+        old = [
+            other
+            for other in self.keyframes[:-1]
+            if kf.path_m - other.path_m >= g.loop_min_path_m
+            and math.hypot(other.pose.x - kf.pose.x, other.pose.y - kf.pose.y) <= g.loop_radius_m
+        ]
+        if not old:
+            return False
+        candidate = min(
+            old, key=lambda o: math.hypot(o.pose.x - kf.pose.x, o.pose.y - kf.pose.y)
+        )
+        target = self._loop_target(kf, candidate)
+        since = kf.path_m - self._last_closure_path_m
+        window = Window(
+            min(g.loop_max_window_m, g.loop_window_m + g.loop_window_per_m * since),
+            min(g.loop_max_window_rad, g.loop_window_rad + g.loop_window_rad_per_m * since),
+        )
+        self.stats.loop_candidates += 1
+        hx, hy = kf.hits
+        tx, ty = self._thin(hx, hy)
+        coarse = search(
+            target,
+            tx,
+            ty,
+            (kf.pose.x, kf.pose.y, kf.pose.theta),
+            window,
+            ambiguity_m=g.loop_ambiguity_m,
+            refine=False,
+            occupied_threshold=OCCUPIED_BELIEF,
+        )
+        fitted = search(
+            target,
+            hx,
+            hy,
+            (coarse.x_m, coarse.y_m, coarse.theta_rad),
+            Window(0.0, 0.0),
+            occupied_threshold=OCCUPIED_BELIEF,
+        )
+        if not self._loop_accepted(fitted, coarse):
+            return False
+        measured = Pose2D(fitted.x_m, fitted.y_m, fitted.theta_rad, kf.local.t)
+        relative = measured.relative_to(candidate.pose)
+        cell = self.config.cell_size_m
+        sigmas = Sigmas(g.loop_sigma_m + cell, g.loop_sigma_m + cell, g.loop_sigma_rad)
+        self.graph.add_constraint(candidate.node, kf.node, relative, sigmas, robust=True)
+        self.stats.loop_closures += 1
+        self._last_closure_path_m = kf.path_m
+        return True
+
+    def _loop_accepted(self, fitted: Match, coarse: Match) -> bool:
+        g = self.config.graph
+        if fitted.hit_ratio < g.loop_min_hit_ratio or fitted.score > g.loop_max_score:
+            self.stats.loop_rejected_ratio += 1
+            return False
+        if coarse.ambiguity is not None and coarse.ambiguity < g.loop_min_ambiguity:
+            self.stats.loop_rejected_ambiguous += 1
+            return False
+        return True
+
+    def _loop_target(self, kf: Keyframe, candidate: Keyframe) -> TiledMap:
+        """A map of the old keyframes around `candidate`, at their optimised poses (cached)."""
+        g = self.config.graph
+        near = sorted(
+            (
+                other
+                for other in self.keyframes
+                if kf.path_m - other.path_m >= g.loop_min_path_m
+                and math.hypot(other.pose.x - candidate.pose.x, other.pose.y - candidate.pose.y)
+                <= g.loop_map_radius_m
+            ),
+            key=lambda o: math.hypot(o.pose.x - candidate.pose.x, o.pose.y - candidate.pose.y),
+        )[: g.loop_map_keyframes]
+        near.sort(key=lambda o: o.node)
+        nodes = tuple(o.node for o in near)
+        cached = self._loop_map
+        if cached is not None and cached.nodes == nodes:
+            limit = g.rerender_shift_cells * self.config.cell_size_m
+            if all(
+                math.hypot(o.pose.x - p.x, o.pose.y - p.y) <= limit
+                and abs(math.remainder(o.pose.theta - p.theta, math.tau)) <= 0.002
+                for o, p in zip(near, cached.poses, strict=True)
+            ):
+                return cached.map
+        target = TiledMap(self.config.cell_size_m)
+        for other in near:
+            self._render(target, other)
+        self._loop_map = _LoopMap(nodes, [o.pose for o in near], target)
+        return target
+
+    # --- rendering --------------------------------------------------------------------------
+
+    def _render(self, target: TiledMap, kf: Keyframe) -> None:
+        ox, oy, ex, ey, is_hit = kf.rays
+        wox, woy = _compose_arrays(kf.pose, ox.astype(np.float64), oy.astype(np.float64))
+        wex, wey = _compose_arrays(kf.pose, ex.astype(np.float64), ey.astype(np.float64))
+        c = self.config
+        quality = c.graph.render_quality
+        target.insert_rays(
+            wox,
+            woy,
+            wex,
+            wey,
+            is_hit,
+            hole_width_m=c.hole_width_mm / 1000.0,
+            quality=quality,
+            free_quality=int(quality * c.no_return_quality_factor),
+        )
+
+    def _render_all(self) -> None:
+        self.map.clear()
+        for kf in self.keyframes:
+            self._render(self.map, kf)
+        self._rendered_nodes = len(self.keyframes)
+        self._map_dirty = False
+        self.stats.renders += 1
+
+
+def _tiled_from_grid(grid: OccupancyGrid) -> TiledMap:
+    """A loaded MBot grid as a tiled CoreSLAM map (its origin snapped to whole cells)."""
+    target = TiledMap(grid.cell_size_m)
+    values = np.clip(
+        np.rint(UNKNOWN - grid.cells.astype(np.float64) * (UNKNOWN / 127.0)), 0, FREE
+    ).astype(np.uint16)
+    ix0 = round(grid.origin_x_m / grid.cell_size_m)
+    iy0 = round(grid.origin_y_m / grid.cell_size_m)
+    target.write_dense(ix0, iy0, values)
+    return target
