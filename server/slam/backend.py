@@ -148,8 +148,7 @@ def run_log(
     map_in_log = Pose2D() if first is None else Pose2D(first.x, first.y, first.theta)
     to_map = map_in_log.inverse()
     odometry = [
-        None if r.odom is None else _stamped(to_map.compose(r.odom), r.odom.t)
-        for r in log.records
+        None if r.odom is None else _stamped(to_map.compose(r.odom), r.odom.t) for r in log.records
     ]
     present = [p for p in odometry if p is not None]
     config = sized_for(config, present)

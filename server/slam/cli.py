@@ -1,8 +1,10 @@
-"""`botlab slam run LOG --out DIR`: offline SLAM on a recorded log.
+"""`botlab slam run LOG --out DIR`: offline SLAM on a recorded log, with no parameters needed.
 
-Reads BreezySLAM `.dat`, CARMEN and LCM logs; writes the map (map.png, map.pgm + map.yaml in the
-ROS map_server format), the SLAM trajectory (trajectory.tum, trajectory.csv) and the odometry
-trajectory (odometry.tum), with a progress bar on stderr.
+Reads BreezySLAM `.dat`, CARMEN (plain or gzip) and LCM logs; writes the map (map.png, map.pgm
++ map.yaml in the ROS map_server format), the SLAM trajectory (trajectory.tum, trajectory.csv:
+the final, optimised one; trajectory_online.tum: as estimated at each scan's time), the
+odometry (odometry.tum), frame.yaml (how the map frame, which starts at the robot's pose at the
+first scan, lies in the log's odometry frame) and summary.json, with a progress bar on stderr.
 """
 
 from __future__ import annotations
@@ -13,12 +15,14 @@ import sys
 import time
 from pathlib import Path
 
+import yaml
+
 from botlab.types import Pose2D
+from server.slam.backend import OfflineRun, run_log
 from server.slam.config import SlamConfig
 from server.slam.logs import LogFormatError, read_log
 from server.slam.mapio import write_csv, write_map, write_tum
 from server.slam.progress import ProgressBar
-from server.slam.slam import CoreSlam
 
 
 def parse_params(items: list[str]) -> dict[str, str]:
@@ -42,6 +46,13 @@ def add_slam_options(parser: argparse.ArgumentParser) -> None:
         help="set a SlamConfig field, e.g. --param hole_width_mm=100 (repeatable)",
     )
     parser.add_argument("--seed", type=int, default=None, help="seed of the RMHC search")
+    parser.add_argument(
+        "--method",
+        choices=["graph", "rmhc"],
+        default=None,
+        help="graph: submaps, loop closure, pose graph (default); rmhc: the seed's CoreSLAM "
+        "with random-mutation hill climbing on one fixed map (BreezySLAM-compatible)",
+    )
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -62,6 +73,8 @@ def build_config(base: SlamConfig, args: argparse.Namespace) -> SlamConfig:
     config = base.with_overrides(parse_params(args.param))
     if args.seed is not None:
         config = config.with_overrides({"seed": str(args.seed)})
+    if getattr(args, "method", None) is not None:
+        config = config.with_overrides({"method": args.method})
     return config
 
 
@@ -75,37 +88,53 @@ def run(args: argparse.Namespace) -> int:
     if not log.records:
         sys.stderr.write(f"botlab slam: {args.log} holds no scans\n")
         return 2
-    slam = CoreSlam(config, mode=args.mode)
     bar = None if args.no_progress else ProgressBar(len(log), sys.stderr, label="slam ")
-    trajectory: list[Pose2D] = []
-    odometry: list[Pose2D] = []
     start = time.perf_counter()
-    for index, record in enumerate(log, start=1):
-        trajectory.append(slam.update(record.scan, record.odom))
-        if record.odom is not None:
-            odometry.append(record.odom)
+
+    def progress(done: int) -> None:
         if bar is not None:
-            bar.update(index, index / max(time.perf_counter() - start, 1e-9))
+            bar.update(done, done / max(time.perf_counter() - start, 1e-9))
+
+    result = run_log(log, config, mode=args.mode, progress=progress)
     elapsed = time.perf_counter() - start
     if bar is not None:
         bar.close()
     out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    write_map(slam.occupancy_grid(), out / "map")
-    write_tum(trajectory, out / "trajectory.tum")
-    write_csv(trajectory, out / "trajectory.csv")
-    write_tum(odometry, out / "odometry.tum")
+    write_outputs(out, result)
     summary = {
         "log": str(args.log),
+        "method": result.config.method,
         "scans": len(log),
         "undecodable_messages": log.dropped,
         "seconds": round(elapsed, 3),
         "scans_per_s": round(len(log) / max(elapsed, 1e-9), 1),
-        "stats": vars(slam.stats),
+        "map_in_log_frame": _pose_list(result.map_in_log),
+        "stats": vars(result.stats),
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     sys.stdout.write(
-        f"{len(log)} scans in {elapsed:.2f} s ({summary['scans_per_s']} scans/s); "
-        f"wrote {out}/map.png, map.pgm, map.yaml, trajectory.tum, trajectory.csv\n"
+        f"{len(log)} scans in {elapsed:.2f} s ({summary['scans_per_s']} scans/s, "
+        f"{result.config.method}); wrote {out}/map.png, map.pgm, map.yaml, frame.yaml, "
+        "trajectory.tum, trajectory.csv\n"
     )
     return 0
+
+
+def _pose_list(pose: Pose2D) -> list[float]:
+    return [round(pose.x, 6), round(pose.y, 6), round(pose.theta, 9)]
+
+
+def write_outputs(out: Path, result: OfflineRun) -> None:
+    """Map, trajectories and the map frame's place in the log's frame, into `out`."""
+    out.mkdir(parents=True, exist_ok=True)
+    write_map(result.grid, out / "map")
+    write_tum(result.trajectory, out / "trajectory.tum")
+    write_csv(result.trajectory, out / "trajectory.csv")
+    write_tum(result.online, out / "trajectory_online.tum")
+    write_tum(result.odometry, out / "odometry.tum")
+    frame = {
+        "map_frame_in_log_frame": _pose_list(result.map_in_log),
+        "note": "The map frame is the robot's pose at the first scan. A map-frame pose p is "
+        "T ⊕ p in the log's odometry frame, T = map_frame_in_log_frame [x m, y m, theta rad].",
+    }
+    (out / "frame.yaml").write_text(yaml.safe_dump(frame, sort_keys=False, allow_unicode=True))

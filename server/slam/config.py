@@ -57,7 +57,8 @@ class GraphConfig:
         loop_map_radius_m: Old keyframes within this distance of the candidate make up the map
             the scan is verified against, m.
         loop_map_keyframes: At most this many of them (the nearest).
-        loop_every_keyframes: Loop closure is tried at every n-th keyframe.
+        loop_every_keyframes: Loop closure is tried at every n-th keyframe ...
+        loop_cooldown_m: ... once the path since the last accepted closure is this long, m.
         render_quality: Blending weight of a keyframe scan in the rendered map, of 256.
         rerender_shift_cells: After an optimisation, the map is rendered again from all
             keyframes when a keyframe moved more than this many cells.
@@ -76,9 +77,9 @@ class GraphConfig:
     insert_min_turn_rad: float = 0.01
     window_m: float = 0.02
     window_per_m: float = 0.25
-    window_rad: float = 0.02
-    window_rad_per_rad: float = 0.25
-    window_rad_per_m: float = 0.1
+    window_rad: float = 0.03
+    window_rad_per_rad: float = 0.3
+    window_rad_per_m: float = 0.25
     grid_search_min_m: float = 0.05
     grid_search_min_rad: float = 0.05
     keyframe_distance_m: float = 0.25
@@ -99,6 +100,7 @@ class GraphConfig:
     loop_map_radius_m: float = 4.0
     loop_map_keyframes: int = 40
     loop_every_keyframes: int = 1
+    loop_cooldown_m: float = 1.0
     render_quality: int = 90
     rerender_shift_cells: float = 0.3
     odom_sigma_m: float = 0.005

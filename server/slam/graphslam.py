@@ -43,6 +43,12 @@ CLOCK_RESTART_S = 10.0
 """A scan this much older than the last one means the sender's clock restarted (not stale)."""
 POOR_MATCHES_BEFORE_FORCED_INSERT = 5
 """After this many poor front-end matches in a row the scan is blended in anyway."""
+RETRY_BELOW_AVERAGE = 0.75
+"""A front-end match whose hit ratio is below this share of the recent average is retried."""
+RETRY_WIDEN = 3.0
+"""The retry's window is this many times wider."""
+LOOP_MAPS_KEPT = 6
+"""Loop-closure maps kept for reuse (each covers a square of `loop_map_radius_m`)."""
 
 F32 = npt.NDArray[np.float32]
 
@@ -60,6 +66,7 @@ class GraphStats:
         odometry_jumps: Odometry steps too long to be real motion (ignored).
         poor_matches: Front-end matches with too few hits on the submap's walls.
         grid_searches: Front-end matches that needed the branch-and-bound search.
+        retries: Front-end matches searched again over a wider window.
         keyframes: Keyframes (graph nodes) made.
         loop_candidates: Loop-closure verifications tried.
         loop_closures: Loop closures accepted.
@@ -79,6 +86,7 @@ class GraphStats:
     odometry_jumps: int = 0
     poor_matches: int = 0
     grid_searches: int = 0
+    retries: int = 0
     keyframes: int = 0
     loop_candidates: int = 0
     loop_closures: int = 0
@@ -128,8 +136,9 @@ class _ScanRecord:
 
 @dataclass
 class _LoopMap:
-    nodes: tuple[int, ...]
-    poses: list[Pose2D]
+    """A map rendered from old keyframes at `poses` (its own frame: the map frame then)."""
+
+    poses: dict[int, Pose2D]
     map: TiledMap = field(repr=False)
 
 
@@ -166,6 +175,7 @@ class GraphSlam:
         self.keep_trajectory = keep_trajectory
         self._initial_pose = initial_pose
         self._fixed_map: TiledMap | None = None
+        self._fixed_grid: OccupancyGrid | None = None
         self._start()
 
     def _start(self) -> None:
@@ -181,12 +191,15 @@ class GraphSlam:
         self._last_odom: Pose2D | None = None
         self._last_inserted: Pose2D | None = None
         self._poor_in_a_row = 0
+        self._ratio_average = 0.0
         self._path_m = 0.0
         self._last_closure_path_m = 0.0
         self._records: list[_ScanRecord] = []
         self._map_dirty = False
         self._rendered_nodes = 0
-        self._loop_map: _LoopMap | None = None
+        self._loop_maps: dict[tuple[int, int], _LoopMap] = {}
+        self._xy = np.zeros((0, 2))  # keyframe positions (map frame), for neighbour queries
+        self._path = np.zeros(0)  # keyframe path lengths, m
 
     # --- the public API shared with CoreSlam -------------------------------------------------
 
@@ -209,6 +222,7 @@ class GraphSlam:
             self.mode = mode
         kept = self.pose
         self._fixed_map = None if grid is None else _tiled_from_grid(grid)
+        self._fixed_grid = grid
         self._start()
         if pose is not None:
             self.pose = self._local = pose
@@ -237,7 +251,11 @@ class GraphSlam:
             include_m: A box (x0, y0, x1, y1), m, the grid covers even where nothing is known.
         """
         stamp = self.pose.t if t_s is None else t_s
-        if self._fixed_map is not None and not self.keyframes:
+        if self._fixed_grid is not None and not self.keyframes:
+            g = self._fixed_grid
+            if factor <= 1:  # the loaded map, as it was given (never updated)
+                return OccupancyGrid(g.cells, g.origin_x_m, g.origin_y_m, g.cell_size_m, stamp)
+            assert self._fixed_map is not None
             return self._fixed_map.to_occupancy_grid(stamp, factor, include_m)
         return self.rendered_map().to_occupancy_grid(stamp, factor, include_m)
 
@@ -354,6 +372,9 @@ class GraphSlam:
     def _front_match(
         self, target: TiledMap, predicted: Pose2D, hx: np.ndarray, hy: np.ndarray
     ) -> tuple[Pose2D, bool]:
+        """Match to `target` over a window grown with the motion; a poor result (hit ratio
+        well below the recent average) is searched again over a window `RETRY_WIDEN` times
+        wider, and the better of the two kept."""
         g = self.config.graph
         moved = math.hypot(predicted.x - self._local.x, predicted.y - self._local.y)
         turned = abs(math.remainder(predicted.theta - self._local.theta, math.tau))
@@ -361,6 +382,36 @@ class GraphSlam:
             g.window_m + g.window_per_m * moved,
             g.window_rad + g.window_rad_per_rad * turned + g.window_rad_per_m * moved,
         )
+        fitted = self._match_in(target, predicted, hx, hy, window)
+        expected = max(self.config.poor_match_ratio, RETRY_BELOW_AVERAGE * self._ratio_average)
+        if fitted.hit_ratio < expected:
+            wide = Window(
+                RETRY_WIDEN * window.xy_m + g.window_m,
+                min(math.pi, RETRY_WIDEN * window.theta_rad + g.window_rad),
+            )
+            retry = self._match_in(target, predicted, hx, hy, wide)
+            self.stats.retries += 1
+            if retry.hit_ratio > fitted.hit_ratio:
+                fitted = retry
+        self.stats.last_match_ratio = fitted.hit_ratio
+        good = fitted.hit_ratio >= self.config.poor_match_ratio
+        if good:
+            self._poor_in_a_row = 0
+            self._ratio_average = 0.9 * self._ratio_average + 0.1 * fitted.hit_ratio
+        else:
+            self.stats.poor_matches += 1
+            self._poor_in_a_row += 1
+        return Pose2D(fitted.x_m, fitted.y_m, fitted.theta_rad, predicted.t), good
+
+    def _match_in(
+        self,
+        target: TiledMap,
+        predicted: Pose2D,
+        hx: np.ndarray,
+        hy: np.ndarray,
+        window: Window,
+    ) -> Match:
+        g = self.config.graph
         if window.xy_m < g.grid_search_min_m and window.theta_rad < g.grid_search_min_rad:
             window = Window(0.0, 0.0)
         else:
@@ -375,7 +426,7 @@ class GraphSlam:
             refine=False,
             occupied_threshold=OCCUPIED_BELIEF,
         )
-        fitted = search(
+        return search(
             target,
             hx,
             hy,
@@ -383,14 +434,6 @@ class GraphSlam:
             Window(0.0, 0.0),
             occupied_threshold=OCCUPIED_BELIEF,
         )
-        self.stats.last_match_ratio = fitted.hit_ratio
-        good = fitted.hit_ratio >= self.config.poor_match_ratio
-        if good:
-            self._poor_in_a_row = 0
-        else:
-            self.stats.poor_matches += 1
-            self._poor_in_a_row += 1
-        return Pose2D(fitted.x_m, fitted.y_m, fitted.theta_rad, predicted.t), good
 
     def _thin(self, hx: np.ndarray, hy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         cell = self.config.cell_size_m
@@ -479,16 +522,18 @@ class GraphSlam:
                 last.node, node, local.relative_to(last.local), self._odom_sigmas(last, kf)
             )
         self.keyframes.append(kf)
+        self._path = np.append(self._path, kf.path_m)
         self.stats.keyframes += 1
         closed = False
-        if self.mode == "full_slam" and node % max(1, g.loop_every_keyframes) == 0:
+        cooled = kf.path_m - self._last_closure_path_m >= g.loop_cooldown_m
+        if self.mode == "full_slam" and cooled and node % max(1, g.loop_every_keyframes) == 0:
             closed = self._try_loop(kf)
-        estimates = self.graph.optimize(extra_iterations=2 if closed else 0)
         if closed:
             self.stats.optimizations += 1
-            self._apply(estimates)
+            self._apply(self.graph.optimize(extra_iterations=2))
         else:
-            kf.pose = estimates[node]
+            kf.pose = self.graph.optimize_latest(node)
+            self._xy = np.vstack([self._xy, [kf.pose.x, kf.pose.y]])
 
     def _odom_sigmas(self, a: Keyframe, b: Keyframe) -> Sigmas:
         g = self.config.graph
@@ -504,24 +549,26 @@ class GraphSlam:
             new = estimates[kf.node]
             shift = max(shift, math.hypot(new.x - kf.pose.x, new.y - kf.pose.y))
             kf.pose = new
+        self._xy = np.array([[kf.pose.x, kf.pose.y] for kf in self.keyframes])
         if shift > self.config.graph.rerender_shift_cells * self.config.cell_size_m:
             self._map_dirty = True
 
     def _try_loop(self, kf: Keyframe) -> bool:
         """Look for, verify and add one loop closure at keyframe `kf`."""
         g = self.config.graph
-        old = [
-            other
-            for other in self.keyframes[:-1]
-            if kf.path_m - other.path_m >= g.loop_min_path_m
-            and math.hypot(other.pose.x - kf.pose.x, other.pose.y - kf.pose.y) <= g.loop_radius_m
-        ]
-        if not old:
+        count = len(self.keyframes) - 1
+        if count <= 0:
             return False
-        candidate = min(
-            old, key=lambda o: math.hypot(o.pose.x - kf.pose.x, o.pose.y - kf.pose.y)
-        )
-        target = self._loop_target(kf, candidate)
+        xy, path = self._xy[:count], self._path[:count]
+        distance = np.hypot(xy[:, 0] - kf.pose.x, xy[:, 1] - kf.pose.y)
+        eligible = (kf.path_m - path >= g.loop_min_path_m) & (distance <= g.loop_radius_m)
+        if not eligible.any():
+            return False
+        candidate = self.keyframes[int(np.argmin(np.where(eligible, distance, np.inf)))]
+        loop_map = self._loop_target(kf, candidate)
+        # The rendered map may lag the graph by a rigid move: search in its frame.
+        rendered = loop_map.poses[candidate.node]
+        start = rendered.compose(kf.pose.relative_to(candidate.pose))
         since = kf.path_m - self._last_closure_path_m
         window = Window(
             min(g.loop_max_window_m, g.loop_window_m + g.loop_window_per_m * since),
@@ -531,17 +578,17 @@ class GraphSlam:
         hx, hy = kf.hits
         tx, ty = self._thin(hx, hy)
         coarse = search(
-            target,
+            loop_map.map,
             tx,
             ty,
-            (kf.pose.x, kf.pose.y, kf.pose.theta),
+            (start.x, start.y, start.theta),
             window,
             ambiguity_m=g.loop_ambiguity_m,
             refine=False,
             occupied_threshold=OCCUPIED_BELIEF,
         )
         fitted = search(
-            target,
+            loop_map.map,
             hx,
             hy,
             (coarse.x_m, coarse.y_m, coarse.theta_rad),
@@ -551,7 +598,7 @@ class GraphSlam:
         if not self._loop_accepted(fitted, coarse):
             return False
         measured = Pose2D(fitted.x_m, fitted.y_m, fitted.theta_rad, kf.local.t)
-        relative = measured.relative_to(candidate.pose)
+        relative = measured.relative_to(rendered)
         cell = self.config.cell_size_m
         sigmas = Sigmas(g.loop_sigma_m + cell, g.loop_sigma_m + cell, g.loop_sigma_rad)
         self.graph.add_constraint(candidate.node, kf.node, relative, sigmas, robust=True)
@@ -569,35 +616,58 @@ class GraphSlam:
             return False
         return True
 
-    def _loop_target(self, kf: Keyframe, candidate: Keyframe) -> TiledMap:
-        """A map of the old keyframes around `candidate`, at their optimised poses (cached)."""
+    def _loop_target(self, kf: Keyframe, candidate: Keyframe) -> _LoopMap:
+        """A map of the old keyframes near `candidate`, at their optimised poses.
+
+        Maps are kept per square of side `loop_map_radius_m` (the candidate's), a few at a
+        time: a kept one gets the keyframes that became old enough since, and is rendered
+        afresh only if its keyframes moved relative to each other (a rigid move of them all
+        leaves it valid in its own frame, which the caller searches in).
+        """
         g = self.config.graph
-        near = sorted(
-            (
-                other
-                for other in self.keyframes
-                if kf.path_m - other.path_m >= g.loop_min_path_m
-                and math.hypot(other.pose.x - candidate.pose.x, other.pose.y - candidate.pose.y)
-                <= g.loop_map_radius_m
-            ),
-            key=lambda o: math.hypot(o.pose.x - candidate.pose.x, o.pose.y - candidate.pose.y),
-        )[: g.loop_map_keyframes]
-        near.sort(key=lambda o: o.node)
-        nodes = tuple(o.node for o in near)
-        cached = self._loop_map
-        if cached is not None and cached.nodes == nodes:
-            limit = g.rerender_shift_cells * self.config.cell_size_m
-            if all(
-                math.hypot(o.pose.x - p.x, o.pose.y - p.y) <= limit
-                and abs(math.remainder(o.pose.theta - p.theta, math.tau)) <= 0.002
-                for o, p in zip(near, cached.poses, strict=True)
-            ):
-                return cached.map
-        target = TiledMap(self.config.cell_size_m)
-        for other in near:
-            self._render(target, other)
-        self._loop_map = _LoopMap(nodes, [o.pose for o in near], target)
-        return target
+        side = g.loop_map_radius_m
+        key = (math.floor(candidate.pose.x / side), math.floor(candidate.pose.y / side))
+        centre_x, centre_y = (key[0] + 0.5) * side, (key[1] + 0.5) * side
+        count = len(self.keyframes) - 1
+        xy, path = self._xy[:count], self._path[:count]
+        distance = np.hypot(xy[:, 0] - centre_x, xy[:, 1] - centre_y)
+        eligible = (kf.path_m - path >= g.loop_min_path_m) & (distance <= side)
+        order = np.argsort(np.where(eligible, distance, np.inf), kind="stable")
+        chosen = [int(k) for k in order[: min(g.loop_map_keyframes, int(eligible.sum()))]]
+        if candidate.node not in chosen:
+            chosen.append(candidate.node)
+        cached = self._loop_maps.pop(key, None)
+        if cached is not None and not self._still_rigid(cached):
+            cached = None
+        if cached is None:
+            cached = _LoopMap({}, TiledMap(self.config.cell_size_m))
+        for node in chosen:
+            if node not in cached.poses and len(cached.poses) < 2 * g.loop_map_keyframes:
+                other = self.keyframes[node]
+                self._render(cached.map, other)
+                cached.poses[node] = other.pose
+        self._loop_maps[key] = cached
+        while len(self._loop_maps) > LOOP_MAPS_KEPT:
+            self._loop_maps.pop(next(iter(self._loop_maps)))
+        return cached
+
+    def _still_rigid(self, cached: _LoopMap) -> bool:
+        """True if the keyframes of `cached` kept their poses relative to each other since
+        they were rendered."""
+        limit = self.config.graph.rerender_shift_cells * self.config.cell_size_m
+        nodes = list(cached.poses)
+        if not nodes:
+            return True
+        anchor = self.keyframes[nodes[0]]
+        then = cached.poses[nodes[0]]
+        for node in nodes[1:]:
+            now_rel = self.keyframes[node].pose.relative_to(anchor.pose)
+            then_rel = cached.poses[node].relative_to(then)
+            if math.hypot(now_rel.x - then_rel.x, now_rel.y - then_rel.y) > limit:
+                return False
+            if abs(math.remainder(now_rel.theta - then_rel.theta, math.tau)) > 0.002:
+                return False
+        return True
 
     # --- rendering --------------------------------------------------------------------------
 

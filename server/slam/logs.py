@@ -36,6 +36,9 @@ DAT_STEP_S = 0.1 / 1024
 """Time between two URG-04LX beams: 1024 steps per turn at 10 Hz."""
 
 CARMEN_MAX_RANGE_M = 50.0
+CARMEN_MAP_QUALITY = 90
+"""CARMEN logs are often keyframe logs (a scan every metre or so): each scan is blended in
+more strongly than BreezySLAM's 50/256 so that walls form from the few scans that see them."""
 
 
 @dataclass(frozen=True)
@@ -349,6 +352,7 @@ def read_carmen(path: Path) -> SlamLog:
         max_range_m=CARMEN_MAX_RANGE_M,
         scan_period_s=0.2,
         deskew=False,
+        map_quality=CARMEN_MAP_QUALITY,
     )
     return SlamLog("carmen", records, config, [], laser_poses=laser_poses)
 

@@ -288,6 +288,7 @@ def search(
     max_levels: int = 6,
     refine: bool = True,
     occupied_threshold: int,
+    grid_range_m: float = 12.0,
 ) -> Match:
     """Match hits (robot frame, m) to `target` within `window` around `start` (x, y, theta).
 
@@ -302,6 +303,8 @@ def search(
         max_levels: Pyramid levels at most.
         refine: Fit off the grid after the search.
         occupied_threshold: Map value below which a cell counts as occupied for `hit_ratio`.
+        grid_range_m: The grid search uses the hits this close (or the nearer half of them,
+            if farther); the fit uses all, m.
     """
     cell = target.cell_size_m
     inv = 1.0 / cell
@@ -309,15 +312,18 @@ def search(
     hx = np.ascontiguousarray(hits_x_m * inv)
     hy = np.ascontiguousarray(hits_y_m * inv)
     second = grid_best = math.inf
-    window_px = int(math.ceil(window.xy_m * inv))
+    window_px = math.ceil(window.xy_m * inv)
     if window_px >= 1 or window.theta_rad > 0.0:
-        far = float(np.max(np.hypot(hits_x_m, hits_y_m))) if hits_x_m.size else 1.0
+        distance = np.hypot(hits_x_m, hits_y_m)
+        near = distance <= max(grid_range_m, float(np.median(distance)) if distance.size else 0)
+        gx, gy = np.ascontiguousarray(hx[near]), np.ascontiguousarray(hy[near])
+        far = float(np.max(distance[near])) if gx.size else 1.0
         step = angle_step_for(far, cell)
-        steps = int(math.ceil(window.theta_rad / step))
+        steps = math.ceil(window.theta_rad / step)
         levels = 0
         while (1 << (levels + 1)) <= 2 * window_px and levels < max_levels:
             levels += 1
-        reach = int(math.ceil(far * inv)) + window_px + 2
+        reach = math.ceil(far * inv) + window_px + 2
         cx, cy = int(np.floor(x * inv)), int(np.floor(y * inv))
         ix0, iy0 = cx - reach, cy - reach
         side = 2 * reach + 1 + (1 << levels)
@@ -328,15 +334,15 @@ def search(
         pyramid = min_pyramid(values, levels)
         bx, by, theta, grid_best, second = bnb_search(
             pyramid,
-            hx,
-            hy,
+            gx,
+            gy,
             x * inv - ix0,
             y * inv - iy0,
             theta,
             window_px,
             steps,
             step,
-            int(math.ceil(ambiguity_m * inv)) if ambiguity_m > 0 else 0,
+            math.ceil(ambiguity_m * inv) if ambiguity_m > 0 else 0,
         )
         x, y = (bx + ix0) * cell, (by + iy0) * cell
     px, py = target.to_index_px(x, y)

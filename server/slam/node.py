@@ -34,6 +34,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--mode", choices=sorted(CODE_BY_MODE), default="full_slam", help="start mode"
     )
     parser.add_argument(
+        "--method",
+        choices=["graph", "rmhc"],
+        default=None,
+        help="graph: submaps, loop closure, pose graph (default); rmhc: the seed's CoreSLAM",
+    )
+    parser.add_argument(
         "--map", default=None, help="map YAML (ROS map_server) to localize on (localization_only)"
     )
     parser.add_argument(
@@ -104,6 +110,8 @@ class SlamNode:
 def build_service(args: argparse.Namespace) -> SlamService:
     """The service from the command line (raises ValueError for bad parameters)."""
     config = MAEBOT_NODE.with_overrides(parse_params(args.param))
+    if getattr(args, "method", None) is not None:
+        config = config.with_overrides({"method": args.method})
     origin = Pose2D(*args.odom_origin) if args.odom_origin else None
     mode: SlamMode = args.mode
     if mode == "localization_only" and not args.map:

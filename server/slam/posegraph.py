@@ -94,7 +94,7 @@ class PoseGraph:
         base = gtsam.noiseModel.Diagonal.Sigmas(
             np.array([sigmas.x_m, sigmas.y_m, sigmas.theta_rad])
         )
-        noise = base
+        noise: gtsam.noiseModel.Base = base
         if robust:
             kernel = gtsam.noiseModel.mEstimator.Cauchy.Create(self._cauchy_k)
             noise = gtsam.noiseModel.Robust.Create(kernel, base)
@@ -115,6 +115,16 @@ class PoseGraph:
             node: _from_gtsam(result.atPose2(node), t) for node, t in self._times.items()
         }
         return dict(self._estimate)
+
+    def optimize_latest(self, node: int) -> Pose2D:
+        """Add what is pending to iSAM2 and return the estimate of `node` alone (cheaper)."""
+        if self._pending.size() or self._pending_values.size():
+            self._isam.update(self._pending, self._pending_values)
+            self._pending = gtsam.NonlinearFactorGraph()
+            self._pending_values = gtsam.Values()
+        pose = _from_gtsam(self._isam.calculateEstimatePose2(node), self._times[node])
+        self._estimate[node] = pose
+        return pose
 
     def estimate(self, node: int) -> Pose2D:
         """The last optimised (or initial) estimate of a node."""

@@ -11,9 +11,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
+from server.slam.backend import make_slam
 from server.slam.config import MAEBOT_NODE, SlamConfig, SlamMode
+from server.slam.graphslam import GraphSlam
 from server.slam.scan import sweep_twist
-from server.slam.slam import CoreSlam
 from server.slam.timeline import PoseTimeline
 
 MODE_BY_CODE: dict[int, SlamMode] = {
@@ -31,7 +32,9 @@ class ServiceConfig:
     """Pacing of the node.
 
     Attributes:
-        map_period_s: Wall time between two map publications, s (≥ 1 Hz by default).
+        map_period_s: Wall time between two map publications, s (≥ 1 Hz by default); a map
+            larger than `map_period_cells` cells is published proportionally less often.
+        map_period_cells: Cells of a map published every `map_period_s` (800 x 800).
         status_period_s: Wall time between two status publications, s.
         odometry_wait_s: How long a scan may wait for odometry that reaches its time, s; a scan
             still without odometry then is dropped and counted (unless no odometry ever came).
@@ -41,6 +44,7 @@ class ServiceConfig:
     """
 
     map_period_s: float = 1.0
+    map_period_cells: int = 640_000
     status_period_s: float = 1.0
     odometry_wait_s: float = 0.25
     empty_scan_beams: int = 1
@@ -100,12 +104,14 @@ class SlamService:
     odom_origin: Pose2D | None = None
 
     def __post_init__(self) -> None:
-        self.slam = CoreSlam(
+        self.slam = make_slam(
             self.config,
             mode=self.mode,
             initial_pose=self.initial_pose,
             odom_origin=self.odom_origin,
+            keep_trajectory=False,
         )
+        self._map_period_s = self.service.map_period_s
         self.odometry = PoseTimeline(max_gap_s=0.5, max_extrapolation_s=0.05, max_length=1000)
         self.counters = ServiceCounters()
         self.map_path = ""
@@ -165,9 +171,12 @@ class SlamService:
                     sweep_twist(self.odometry, scan, self.config.scan_period_s) if odom else None
                 )
                 out.pose = self.slam.update(scan, odom, twist)
-        due = now_s - self._last_map_s >= self.service.map_period_s
+        due = now_s - self._last_map_s >= self._map_period_s
         if self._force_map or (due and self.slam.stats.processed):
-            out.grid = self.slam.occupancy_grid(factor=self.publish_factor)
+            out.grid = self.published_grid()
+            cells = out.grid.width * out.grid.height
+            scale = max(1.0, cells / self.service.map_period_cells)
+            self._map_period_s = self.service.map_period_s * scale
             self._last_map_s = now_s
             self._force_map = False
         if now_s - self._last_status_s >= self.service.status_period_s:
@@ -178,8 +187,23 @@ class SlamService:
     @property
     def publish_factor(self) -> int:
         """Cells merged per side in the published map."""
-        cell = self.slam.map.cell_size_m
+        cell = self.slam.cell_size_m
         return max(1, round(self.service.map_publish_cell_m / cell))
+
+    def published_grid(self) -> OccupancyGrid:
+        """The whole map for SLAM_MAP: the known extent, and at least the configured square
+        (`map_size_meters` around the map centre) so that a planner can aim into it."""
+        if not isinstance(self.slam, GraphSlam):
+            return self.slam.occupancy_grid(factor=self.publish_factor)
+        c = self.config
+        half = c.map_size_meters / 2
+        box = (
+            c.map_center_x_m - half,
+            c.map_center_y_m - half,
+            c.map_center_x_m + half,
+            c.map_center_y_m + half,
+        )
+        return self.slam.occupancy_grid(factor=self.publish_factor, include_m=box)
 
     def _odometry_ready(self, scan: LidarScan, now_s: float) -> bool:
         last = self.odometry.last

@@ -140,6 +140,11 @@ class CoreSlam:
             self.pose = self._initial_pose or Pose2D()
             self._started = False
 
+    @property
+    def cell_size_m(self) -> float:
+        """Side of one map cell, m."""
+        return self.map.cell_size_m
+
     def load_grid(self, grid: OccupancyGrid) -> None:
         """Replace the map by `grid` (MBot int8 convention), keeping mode and pose."""
         self.reset(grid=grid)

@@ -214,7 +214,7 @@ def tiles_score(
         fx = x_px + c * hit_x_px[i] - s * hit_y_px[i]
         fy = y_px + s * hit_x_px[i] + c * hit_y_px[i]
         total += _bilinear(pool, index, fx, fy)[0]
-    return total / max(n, 1) / FREE
+    return float(total / max(n, 1) / FREE)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -240,7 +240,7 @@ def tiles_occupied_fraction(
         iy = int(np.floor(y_px + s * hit_x_px[i] + c * hit_y_px[i]))
         if _read(pool, index, ix, iy) < threshold:
             inside += 1
-    return inside / n
+    return float(inside / n)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -329,11 +329,29 @@ def tiles_refine(
 
 @numba.njit(cache=True, nogil=True)
 def _gather(pool: Pool, index: Index, ix0: int, iy0: int, out: Pool) -> None:
-    """Copy the index cells [ix0, ix0 + W) × [iy0, iy0 + H) into `out` (UNKNOWN where empty)."""
+    """Copy the index cells [ix0, ix0 + W) × [iy0, iy0 + H) into `out` (UNKNOWN where empty),
+    a tile's rows at a time."""
     height, width = out.shape
-    for r in range(height):
-        for q in range(width):
-            out[r, q] = _read(pool, index, ix0 + q, iy0 + r)
+    out[:, :] = UNKNOWN
+    ty_first = max(iy0, 0) >> TILE_SHIFT
+    ty_last = min((iy0 + height - 1) >> TILE_SHIFT, index.shape[0] - 1)
+    tx_first = max(ix0, 0) >> TILE_SHIFT
+    tx_last = min((ix0 + width - 1) >> TILE_SHIFT, index.shape[1] - 1)
+    if iy0 + height <= 0 or ix0 + width <= 0:
+        return
+    for ty in range(ty_first, ty_last + 1):
+        for tx in range(tx_first, tx_last + 1):
+            slot = index[ty, tx]
+            if slot < 0:
+                continue
+            y_lo = max(ty * TILE_CELLS, iy0)
+            y_hi = min((ty + 1) * TILE_CELLS, iy0 + height)
+            x_lo = max(tx * TILE_CELLS, ix0)
+            x_hi = min((tx + 1) * TILE_CELLS, ix0 + width)
+            for y in range(y_lo, y_hi):
+                out[y - iy0, x_lo - ix0 : x_hi - ix0] = pool[
+                    slot, y - ty * TILE_CELLS, x_lo - tx * TILE_CELLS : x_hi - tx * TILE_CELLS
+                ]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -611,9 +629,7 @@ class TiledMap:
         tiles = []
         for slot in fresh:
             tx, ty = self.tile_xy[slot]
-            grid = OccupancyGrid(
-                _LOG_ODDS[self.pool[slot]], tx * side, ty * side, cell, 0.0
-            )
+            grid = OccupancyGrid(_LOG_ODDS[self.pool[slot]], tx * side, ty * side, cell, 0.0)
             tiles.append(Tile(tx, ty, grid, int(self.tile_gen[slot])))
         return tiles
 

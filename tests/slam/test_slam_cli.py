@@ -26,12 +26,23 @@ def test_slam_run_writes_map_and_trajectories(
     meta = yaml.safe_load((out / "map.yaml").read_text())
     assert meta["image"] == "map.pgm" and meta["resolution"] == pytest.approx(0.04)
     grid = read_map(out / "map.yaml")
-    assert grid.width == 800 and (grid.cells > 50).any() and (grid.cells < -50).any()
+    # The map grows to the room seen (6 m x 4 m), not a fixed square.
+    assert grid.width * 0.04 >= 6.0 and grid.height * 0.04 >= 4.0 and grid.width < 400
+    assert (grid.cells > 50).any() and (grid.cells < -50).any()
+    frame = yaml.safe_load((out / "frame.yaml").read_text())
+    assert frame["map_frame_in_log_frame"] == [0.0, 0.0, 0.0]  # the .dat odometry starts at 0
     assert (out / "map.png").stat().st_size > 0
     trajectory = read_tum(out / "trajectory.tum")
     assert len(trajectory) == 12 and trajectory[0].x == pytest.approx(0.0)
     csv_lines = (out / "trajectory.csv").read_text().splitlines()
     assert csv_lines[0] == "t_s,x_m,y_m,theta_rad" and len(csv_lines) == 13
+
+
+def test_rmhc_method_keeps_the_seeds_fixed_map(tmp_path: Path) -> None:
+    log = write_room_dat(tmp_path / "room.dat", scans=6)
+    out = tmp_path / "out"
+    assert main(["slam", "run", str(log), "--out", str(out), "--method", "rmhc"]) == 0
+    assert read_map(out / "map.yaml").width == 800  # BreezySLAM's 800 px over 32 m
 
 
 def test_slam_run_rejects_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
