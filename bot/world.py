@@ -29,7 +29,7 @@ from PIL import Image
 from botlab.types import OccupancyGrid, Pose2D
 
 WORLDS_DIR = Path(__file__).resolve().parent / "worlds"
-WORLD_NAMES: tuple[str, ...] = ("maze", "yard", "square", "empty")
+WORLD_NAMES: tuple[str, ...] = ("maze", "yard", "square", "empty", "office")
 """Worlds shipped in `bot/worlds/` (`<name>.yaml` + its image)."""
 
 BoolArray = npt.NDArray[np.bool_]

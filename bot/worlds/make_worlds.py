@@ -9,10 +9,15 @@ Every world is generated from a fixed seed, so rerunning the script reproduces t
 - square: 3 m × 3 m walled room at 0.025 m/cell; the start leaves 1 m all round for the
   1 m × 1 m calibration square (driven CCW from the start).
 - empty: 14 m × 14 m of free floor at 0.05 m/cell; from the start nothing is within LIDAR range.
+- office: a 44 m × 34 m office floor at 0.05 m/cell: a 2 m corridor ring and a central corridor
+  (two loops, and the ring itself), offices along them with 1 m doors (some shut), desks and
+  cabinets in the rooms; the corridor centre lines are `OFFICE_*` below (the scripted drive in
+  `bot/sim/office_drive.py` follows them).
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -194,12 +199,143 @@ def make_empty(out_dir: Path, side_m: float = 14.0) -> None:
     )
 
 
+OFFICE_SIZE_M = (44.0, 34.0)
+OFFICE_RING_M = (6.0, 6.0, 38.0, 28.0)
+"""Outer edge (x0, y0, x1, y1) of the 2 m corridor ring, m."""
+OFFICE_CORRIDOR_M = 2.0
+OFFICE_CENTRE_X_M = 21.0
+"""West edge of the central north-south corridor, m."""
+OFFICE_WALL_M = 0.15
+OFFICE_DOOR_M = 1.0
+
+
+def _box(px: U8, res: float, x0: float, y0: float, x1: float, y1: float, value: int) -> None:
+    """Fill the world box [x0, x1] × [y0, y1] (m, row 0 = lowest y)."""
+    c0, c1 = round(x0 / res), max(round(x0 / res) + 1, round(x1 / res))
+    r0, r1 = round(y0 / res), max(round(y0 / res) + 1, round(y1 / res))
+    px[max(r0, 0) : r1, max(c0, 0) : c1] = value
+
+
+def _wall_x(px: U8, res: float, x0: float, x1: float, y: float) -> None:
+    """A horizontal wall from x0 to x1 at y."""
+    _box(px, res, x0, y - OFFICE_WALL_M / 2, x1, y + OFFICE_WALL_M / 2, OCCUPIED)
+
+
+def _wall_y(px: U8, res: float, x: float, y0: float, y1: float) -> None:
+    """A vertical wall from y0 to y1 at x."""
+    _box(px, res, x - OFFICE_WALL_M / 2, y0, x + OFFICE_WALL_M / 2, y1, OCCUPIED)
+
+
+def _door(px: U8, res: float, x: float, y: float, along_x: bool) -> None:
+    """A door opening centred at (x, y) in a wall running along x (or along y)."""
+    half, deep = OFFICE_DOOR_M / 2, OFFICE_WALL_M
+    if along_x:
+        _box(px, res, x - half, y - deep, x + half, y + deep, FREE)
+    else:
+        _box(px, res, x - deep, y - half, x + deep, y + half, FREE)
+
+
+def _row_of_rooms(
+    px: U8,
+    res: float,
+    rng: np.random.Generator,
+    span: tuple[float, float],
+    depth: tuple[float, float],
+    door_y: float,
+    along_x: bool,
+) -> None:
+    """Rooms side by side along a corridor: partitions across `depth`, a door each at
+    `door_y` (the corridor-side wall), some shut; desks and cabinets inside."""
+    a, b = span
+    width = (b - a) / max(1, round((b - a) / float(rng.uniform(4.0, 5.5))))
+    edges = np.arange(a, b + 1e-6, width)
+    lo, hi = min(depth), max(depth)
+    for k, (e0, e1) in enumerate(itertools.pairwise(edges)):
+        if k > 0:
+            if along_x:
+                _wall_y(px, res, e0, lo, hi)
+            else:
+                _wall_x(px, res, lo, hi, e0)
+        shut = rng.random() < 0.2
+        if not shut:
+            offset = float(rng.uniform(0.9, (e1 - e0) - 0.9))
+            if along_x:
+                _door(px, res, e0 + offset, door_y, along_x=True)
+            else:
+                _door(px, res, door_y, e0 + offset, along_x=False)
+        for _ in range(int(rng.integers(1, 4))):
+            w, d = float(rng.uniform(0.5, 1.6)), float(rng.uniform(0.4, 0.8))
+            u = float(rng.uniform(e0 + 0.5, e1 - 0.5 - w))
+            v = float(rng.uniform(lo + 0.6, hi - 0.6 - d))
+            if along_x:
+                _box(px, res, u, v, u + w, v + d, OCCUPIED)
+            else:
+                _box(px, res, v, u, v + d, u + w, OCCUPIED)
+
+
+def make_office(out_dir: Path) -> None:
+    """An office floor: a corridor ring and a central corridor (two loops), rooms, doors."""
+    res = 0.05
+    width_m, height_m = OFFICE_SIZE_M
+    rx0, ry0, rx1, ry1 = OFFICE_RING_M
+    c, cx = OFFICE_CORRIDOR_M, OFFICE_CENTRE_X_M
+    px = np.full((round(height_m / res), round(width_m / res)), FREE, dtype=np.uint8)
+    wall = OFFICE_WALL_M
+    # Exterior walls, then the ring's outer and inner walls and the central corridor's walls.
+    _wall_x(px, res, 0, width_m, wall / 2)
+    _wall_x(px, res, 0, width_m, height_m - wall / 2)
+    _wall_y(px, res, wall / 2, 0, height_m)
+    _wall_y(px, res, width_m - wall / 2, 0, height_m)
+    for x0, y0, x1, y1 in ((rx0, ry0, rx1, ry1), (rx0 + c, ry0 + c, rx1 - c, ry1 - c)):
+        _wall_x(px, res, x0, x1, y0)
+        _wall_x(px, res, x0, x1, y1)
+        _wall_y(px, res, x0, y0, y1)
+        _wall_y(px, res, x1, y0, y1)
+    _wall_y(px, res, cx, ry0 + c, ry1 - c)
+    _wall_y(px, res, cx + c, ry0 + c, ry1 - c)
+    _box(px, res, cx + wall / 2, ry0 + c - wall, cx + c - wall / 2, ry0 + c + wall, FREE)
+    _box(px, res, cx + wall / 2, ry1 - c - wall, cx + c - wall / 2, ry1 - c + wall, FREE)
+    rng = np.random.default_rng(4440)
+    # Outer rooms: between the exterior and the ring, doors onto the ring.
+    _row_of_rooms(px, res, rng, (rx0, rx1), (wall, ry0), ry0, along_x=True)
+    _row_of_rooms(px, res, rng, (rx0, rx1), (ry1, height_m - wall), ry1, along_x=True)
+    _row_of_rooms(px, res, rng, (wall, height_m - wall), (wall, rx0), rx0, along_x=False)
+    _row_of_rooms(px, res, rng, (wall, height_m - wall), (rx1, width_m - wall), rx1, along_x=False)
+    # Inner rooms: two blocks inside the ring, split along y, doors onto the ring.
+    mid_y = (ry0 + ry1) / 2
+    for x0, x1 in ((rx0 + c, cx), (cx + c, rx1 - c)):
+        _wall_x(px, res, x0, x1, mid_y)
+        _row_of_rooms(px, res, rng, (x0, x1), (ry0 + c, mid_y), ry0 + c, along_x=True)
+        _row_of_rooms(px, res, rng, (x0, x1), (mid_y, ry1 - c), ry1 - c, along_x=True)
+    # The ring's corners stay open; the corridors keep their width clear of furniture.
+    for x0, y0, x1, y1 in (
+        (rx0, ry0, rx1, ry0 + c),
+        (rx0, ry1 - c, rx1, ry1),
+        (rx0, ry0, rx0 + c, ry1),
+        (rx1 - c, ry0, rx1, ry1),
+        (cx, ry0, cx + c, ry1),
+    ):
+        _box(px, res, x0 + wall / 2, y0 + wall / 2, x1 - wall / 2, y1 - wall / 2, FREE)
+    start = (rx0 + c / 2, ry0 + c + 2.0, math.pi / 2)
+    save_world(
+        out_dir,
+        "office",
+        px,
+        res,
+        (0.0, 0.0),
+        start,
+        f"Office floor {width_m:.0f} m x {height_m:.0f} m: corridor ring and central corridor "
+        "(two loops), offices with doors",
+    )
+
+
 def main(out_dir: Path = HERE) -> None:
     """Write every shipped world into `out_dir`."""
     make_maze(out_dir)
     make_yard(out_dir)
     make_square(out_dir)
     make_empty(out_dir)
+    make_office(out_dir)
 
 
 if __name__ == "__main__":

@@ -16,14 +16,17 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from bot.world import World
 from botlab.types import OccupancyGrid, Pose2D
 from server.eval.metrics import (
     Relation,
     ate,
     format_relations,
+    loop_relations_from_truth,
     read_relations,
     relation_metric,
     relations_from_truth,
+    wall_agreement,
 )
 from server.slam.cli import add_slam_options, build_config
 from server.slam.config import MAEBOT_NODE
@@ -36,6 +39,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
     sim.add_argument("--world", default="maze", help="shipped world name or map YAML")
     sim.add_argument("--duration", type=float, default=180.0, help="sim time to drive, s")
     sim.add_argument("--out", type=Path, default=None, help="write plot, map, trajectories")
+    sim.add_argument(
+        "--drive",
+        choices=["random", "figure-eights"],
+        default="random",
+        help="random: a route through random goals; figure-eights: the office world's corridor "
+        "loops (`--laps` of them; the drive ends with the laps or --duration)",
+    )
+    sim.add_argument("--laps", type=int, default=2, help="figure eights to drive (office)")
     add_slam_options(sim)
     lcm_log = sub.add_parser("log", help="run SLAM on a recorded LCM log with TRUE_POSE")
     lcm_log.add_argument("log", type=Path)
@@ -65,24 +76,30 @@ def _run_sim(args: argparse.Namespace) -> int:
     seed = 0 if args.seed is None else args.seed
     config = build_config(MAEBOT_NODE, args)
     world = load_world(args.world)
+    route = None
+    if args.drive == "figure-eights":
+        from bot.sim.office_drive import figure_eights
+
+        route = figure_eights(args.laps)
     sys.stderr.write(f"driving {args.world} for {args.duration:.0f} s of sim time (seed {seed})\n")
-    result = run_sim(world, duration_s=args.duration, seed=seed, config=config)
+    result = run_sim(world, duration_s=args.duration, seed=seed, config=config, route=route)
     sys.stdout.write(
         f"world {args.world}, {args.duration:.0f} s, seed {seed}: {len(result.slam)} scans, "
         f"{result.collisions} collisions, SLAM counters {vars(result.stats)}\n"
     )
-    _report(result.slam, result.odometry, result.truth, args.out, result.grid, world_grid=world)
+    _report(result.slam, result.odometry, result.truth, args.out, result.grid, world=world)
     return 0
 
 
 def _run_log(args: argparse.Namespace) -> int:
+    from server.slam.backend import make_slam
+    from server.slam.graphslam import GraphSlam
     from server.slam.logs import read_lcm_log
-    from server.slam.slam import CoreSlam
 
     log = read_lcm_log(args.log)
     if not log.truth:
         raise ValueError(f"{args.log} has no TRUE_POSE messages")
-    slam = CoreSlam(build_config(log.config, args))
+    slam = make_slam(build_config(log.config, args))
     estimate, odometry = [], []
     first = next((r for r in log.records if r.odom is not None and r.truth is not None), None)
     if first is None or first.odom is None or first.truth is None:
@@ -95,6 +112,8 @@ def _run_log(args: argparse.Namespace) -> int:
         odom = to_world.compose(record.odom)
         estimate.append(slam.update(record.scan, odom))
         odometry.append(odom)
+    if isinstance(slam, GraphSlam):
+        estimate = slam.trajectory()
     _report(estimate, odometry, log.truth, args.out, slam.occupancy_grid())
     return 0
 
@@ -106,12 +125,12 @@ def _run_relations(args: argparse.Namespace) -> int:
     return 0
 
 
-def _relation_line(name: str, r: object) -> str:
+def _relation_line(name: str, r: object, label: str = "relations") -> str:
     from server.eval.metrics import RelationResult
 
     assert isinstance(r, RelationResult)
     return (
-        f"{name:9s} relations {r.count}: trans {r.trans_mean_m:.4f} ± {r.trans_std_m:.4f} m, "
+        f"{name:9s} {label} {r.count}: trans {r.trans_mean_m:.4f} ± {r.trans_std_m:.4f} m, "
         f"trans² {r.trans_sq_mean_m2:.6f} ± {r.trans_sq_std_m2:.6f} m², "
         f"rot {r.rot_mean_deg:.3f} ± {r.rot_std_deg:.3f}°, "
         f"rot² {r.rot_sq_mean_deg2:.4f} ± {r.rot_sq_std_deg2:.4f} deg²"
@@ -124,7 +143,7 @@ def _report(
     truth: Sequence[Pose2D],
     out: Path | None,
     grid: OccupancyGrid | None,
-    world_grid: object | None = None,
+    world: World | None = None,
 ) -> None:
     lines = []
     for name, poses in (("SLAM", slam), ("odometry", odometry)):
@@ -137,6 +156,25 @@ def _report(
     relations = relations_from_truth(truth, spacing_s=1.0)
     for name, poses in (("SLAM", slam), ("odometry", odometry)):
         lines.append(_relation_line(name, relation_metric(poses, relations)))
+    loops = loop_relations_from_truth(truth)
+    for name, poses in (("SLAM", slam), ("odometry", odometry)):
+        if loops:
+            lines.append(_relation_line(name, relation_metric(poses, loops), "loop relations"))
+    if not loops:
+        lines.append("loop relations: none (no place passed twice > 20 m apart along the path)")
+    if world is not None and grid is not None:
+        share, count = wall_agreement(
+            grid.cells,
+            (grid.origin_x_m, grid.origin_y_m),
+            grid.cell_size_m,
+            world.occupied,
+            (world.origin_x_m, world.origin_y_m),
+            world.resolution_m,
+        )
+        lines.append(
+            f"map       walls: {share * 100:.1f} % of {count} occupied cells within one cell "
+            "of a true wall"
+        )
     sys.stdout.write("\n".join(lines) + "\n")
     if out is not None:
         _write_outputs(out, slam, odometry, truth, relations, grid)

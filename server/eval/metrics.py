@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 
 from botlab.types import Pose2D, wrap_angle
 from server.slam.timeline import PoseTimeline
@@ -217,6 +218,82 @@ def relations_from_truth(
             relations.append(Relation(t, t + spacing_s, d.x, d.y, d.theta))
         t += spacing_s
     return relations
+
+
+def loop_relations_from_truth(
+    truth: Sequence[Pose2D],
+    *,
+    spacing_s: float = 1.0,
+    max_distance_m: float = 2.0,
+    min_path_m: float = 20.0,
+) -> list[Relation]:
+    """Loop relations: true poses sampled every `spacing_s`, paired when they are less than
+    `max_distance_m` apart in space but more than `min_path_m` apart along the path.
+
+    One relation per pose and revisit: of each run of consecutive later samples that qualify,
+    the nearest in space. These relations measure whether SLAM puts a place it passes twice
+    in the same spot (what loop closure is for); odometry and pure scan matching drift here.
+    """
+    line = timeline_of(truth)
+    if len(line) < 2:
+        return []
+    poses = line.poses()
+    times = np.arange(poses[0].t, poses[-1].t + 1e-9, spacing_s)
+    samples = [p for p in (line.at(float(t)) for t in times) if p is not None]
+    if len(samples) < 2:
+        return []
+    xy = np.array([(p.x, p.y) for p in samples])
+    step = np.hypot(*np.diff(xy, axis=0).T)
+    path = np.concatenate([[0.0], np.cumsum(step)])
+    relations = []
+    for i, a in enumerate(samples):
+        later = np.arange(i + 1, len(samples))
+        ok = (np.hypot(*(xy[later] - xy[i]).T) < max_distance_m) & (
+            path[later] - path[i] > min_path_m
+        )
+        if not ok.any():
+            continue
+        runs = np.split(later[ok], np.flatnonzero(np.diff(later[ok]) > 1) + 1)
+        for run in runs:
+            j = int(run[np.argmin(np.hypot(*(xy[run] - xy[i]).T))])
+            d = samples[j].relative_to(a)
+            relations.append(Relation(a.t, samples[j].t, d.x, d.y, d.theta))
+    return relations
+
+
+def wall_agreement(
+    grid_cells: npt.NDArray[np.int8],
+    grid_origin_m: tuple[float, float],
+    grid_cell_m: float,
+    world_solid: npt.NDArray[np.bool_],
+    world_origin_m: tuple[float, float],
+    world_cell_m: float,
+    *,
+    occupied_above: int = 0,
+) -> tuple[float, int]:
+    """Share of the SLAM map's occupied cells within one cell of a true wall.
+
+    A SLAM cell (int8 log-odds > `occupied_above`) agrees when its centre lies within one SLAM
+    cell of a solid cell of the world (distance to the solid cell's area). Cells off the
+    world's image count as disagreeing.
+
+    Returns:
+        (share in [0, 1], number of occupied SLAM cells).
+    """
+    from scipy import ndimage
+
+    dist = ndimage.distance_transform_edt(~world_solid) * world_cell_m
+    rows, cols = np.nonzero(grid_cells > occupied_above)
+    if rows.size == 0:
+        return 0.0, 0
+    x = grid_origin_m[0] + (cols + 0.5) * grid_cell_m
+    y = grid_origin_m[1] + (rows + 0.5) * grid_cell_m
+    wc = np.floor((x - world_origin_m[0]) / world_cell_m).astype(np.int64)
+    wr = np.floor((y - world_origin_m[1]) / world_cell_m).astype(np.int64)
+    inside = (wr >= 0) & (wc >= 0) & (wr < world_solid.shape[0]) & (wc < world_solid.shape[1])
+    near = np.zeros(rows.size, dtype=bool)
+    near[inside] = dist[wr[inside], wc[inside]] - world_cell_m / 2 <= grid_cell_m
+    return float(near.mean()), int(rows.size)
 
 
 def format_relations(relations: Sequence[Relation]) -> str:
