@@ -54,9 +54,9 @@ class GraphConfig:
         loop_min_ambiguity: ... and no pose farther than `loop_ambiguity_m` scoring within this
             of it (two identical corridors: the match is ambiguous and rejected).
         loop_ambiguity_m: See `loop_min_ambiguity`, m.
-        loop_map_radius_m: Old keyframes within this distance of the candidate make up the map
-            the scan is verified against, m.
-        loop_map_keyframes: At most this many of them (the nearest).
+        loop_map_radius_m: The map a candidate is verified against is rendered from the chain
+            of keyframes around it (consecutive ones) that lie within this distance of it, m;
+        loop_map_keyframes: the chain is this many keyframes long.
         loop_every_keyframes: Loop closure is tried at every n-th keyframe ...
         loop_cooldown_m: ... once the path since the last accepted closure is this long, m.
         render_quality: Blending weight of a keyframe scan in the rendered map, of 256.
@@ -68,7 +68,7 @@ class GraphConfig:
         odom_sigma_rad_per_rad: ... plus this per radian turned.
         loop_sigma_m: Std of a loop-closure constraint, m (cell sizes are added).
         loop_sigma_rad: Same on heading, rad.
-        cauchy_k: Cauchy kernel scale of loop constraints (whitened units).
+        robust_k: Huber kernel scale of loop constraints (whitened units).
         max_thin_hits: Hits used by the grid search at most (thinned on a grid).
     """
 
@@ -109,7 +109,7 @@ class GraphConfig:
     odom_sigma_rad_per_rad: float = 0.02
     loop_sigma_m: float = 0.01
     loop_sigma_rad: float = 0.005
-    cauchy_k: float = 1.0
+    robust_k: float = 3.0
     max_thin_hits: int = 400
 
 

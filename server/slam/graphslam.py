@@ -27,12 +27,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
 
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
-from server.slam.config import SlamConfig, SlamMode
+from server.slam.config import GraphConfig, SlamConfig, SlamMode
 from server.slam.grid import FREE, OCCUPIED_BELIEF, UNKNOWN
 from server.slam.matcher import Match, Window, search, thin_hits
 from server.slam.posegraph import PoseGraph, Sigmas
@@ -43,6 +44,10 @@ CLOCK_RESTART_S = 10.0
 """A scan this much older than the last one means the sender's clock restarted (not stale)."""
 POOR_MATCHES_BEFORE_FORCED_INSERT = 5
 """After this many poor front-end matches in a row the scan is blended in anyway."""
+GRID_REFINE_CELLS = 1.5
+"""After a grid search, the fit moves the pose at most this many cells (the grid's step)."""
+CLOSURE_ITERATIONS = 4
+"""Extra iSAM2 iterations after a loop closure (the robust kernel is re-weighted each)."""
 RETRY_BELOW_AVERAGE = 0.75
 """A front-end match whose hit ratio is below this share of the recent average is retried."""
 RETRY_WIDEN = 3.0
@@ -180,7 +185,7 @@ class GraphSlam:
 
     def _start(self) -> None:
         self.stats = GraphStats()
-        self.graph = PoseGraph(cauchy_k=self.config.graph.cauchy_k)
+        self.graph = PoseGraph(robust_k=self.config.graph.robust_k)
         self.keyframes: list[Keyframe] = []
         self.submaps: list[Submap] = []
         self.map = TiledMap(self.config.cell_size_m)
@@ -412,10 +417,13 @@ class GraphSlam:
         window: Window,
     ) -> Match:
         g = self.config.graph
+        cell = target.cell_size_m
+        reach = window.xy_m + cell
         if window.xy_m < g.grid_search_min_m and window.theta_rad < g.grid_search_min_rad:
             window = Window(0.0, 0.0)
         else:
             self.stats.grid_searches += 1
+            reach = GRID_REFINE_CELLS * cell
         tx, ty = self._thin(hx, hy) if window.xy_m > 0 else (hx, hy)
         found = search(
             target,
@@ -433,6 +441,7 @@ class GraphSlam:
             (found.x_m, found.y_m, found.theta_rad),
             Window(0.0, 0.0),
             occupied_threshold=OCCUPIED_BELIEF,
+            refine_reach_m=reach,
         )
 
     def _thin(self, hx: np.ndarray, hy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -530,7 +539,7 @@ class GraphSlam:
             closed = self._try_loop(kf)
         if closed:
             self.stats.optimizations += 1
-            self._apply(self.graph.optimize(extra_iterations=2))
+            self._apply(self.graph.optimize(extra_iterations=CLOSURE_ITERATIONS))
         else:
             kf.pose = self.graph.optimize_latest(node)
             self._xy = np.vstack([self._xy, [kf.pose.x, kf.pose.y]])
@@ -575,27 +584,14 @@ class GraphSlam:
             min(g.loop_max_window_rad, g.loop_window_rad + g.loop_window_rad_per_m * since),
         )
         self.stats.loop_candidates += 1
-        hx, hy = kf.hits
-        tx, ty = self._thin(hx, hy)
-        coarse = search(
-            loop_map.map,
-            tx,
-            ty,
-            (start.x, start.y, start.theta),
-            window,
-            ambiguity_m=g.loop_ambiguity_m,
-            refine=False,
-            occupied_threshold=OCCUPIED_BELIEF,
+        fitted, verdict = verify_loop(
+            loop_map.map, kf.hits, (start.x, start.y, start.theta), window, self.config.graph
         )
-        fitted = search(
-            loop_map.map,
-            hx,
-            hy,
-            (coarse.x_m, coarse.y_m, coarse.theta_rad),
-            Window(0.0, 0.0),
-            occupied_threshold=OCCUPIED_BELIEF,
-        )
-        if not self._loop_accepted(fitted, coarse):
+        if verdict == "poor":
+            self.stats.loop_rejected_ratio += 1
+        elif verdict == "ambiguous":
+            self.stats.loop_rejected_ambiguous += 1
+        if fitted is None:
             return False
         measured = Pose2D(fitted.x_m, fitted.y_m, fitted.theta_rad, kf.local.t)
         relative = measured.relative_to(rendered)
@@ -606,46 +602,41 @@ class GraphSlam:
         self._last_closure_path_m = kf.path_m
         return True
 
-    def _loop_accepted(self, fitted: Match, coarse: Match) -> bool:
-        g = self.config.graph
-        if fitted.hit_ratio < g.loop_min_hit_ratio or fitted.score > g.loop_max_score:
-            self.stats.loop_rejected_ratio += 1
-            return False
-        if coarse.ambiguity is not None and coarse.ambiguity < g.loop_min_ambiguity:
-            self.stats.loop_rejected_ambiguous += 1
-            return False
-        return True
-
     def _loop_target(self, kf: Keyframe, candidate: Keyframe) -> _LoopMap:
-        """A map of the old keyframes near `candidate`, at their optimised poses.
+        """A map of the chain of old keyframes around `candidate`, at their optimised poses.
 
-        Maps are kept per square of side `loop_map_radius_m` (the candidate's), a few at a
-        time: a kept one gets the keyframes that became old enough since, and is rendered
-        afresh only if its keyframes moved relative to each other (a rigid move of them all
-        leaves it valid in its own frame, which the caller searches in).
+        A chain (consecutive keyframes, `loop_map_keyframes` of them centred on a multiple of
+        half that) is consistent in itself; keyframes that are merely near in space may come
+        from a later pass that has not been closed yet, and mixing the two would double the
+        walls. Chains are kept a few at a time and rendered afresh only if their keyframes
+        moved relative to each other (a rigid move leaves the map valid in its own frame,
+        which the caller searches in).
         """
         g = self.config.graph
-        side = g.loop_map_radius_m
-        key = (math.floor(candidate.pose.x / side), math.floor(candidate.pose.y / side))
-        centre_x, centre_y = (key[0] + 0.5) * side, (key[1] + 0.5) * side
-        count = len(self.keyframes) - 1
-        xy, path = self._xy[:count], self._path[:count]
-        distance = np.hypot(xy[:, 0] - centre_x, xy[:, 1] - centre_y)
-        eligible = (kf.path_m - path >= g.loop_min_path_m) & (distance <= side)
-        order = np.argsort(np.where(eligible, distance, np.inf), kind="stable")
-        chosen = [int(k) for k in order[: min(g.loop_map_keyframes, int(eligible.sum()))]]
-        if candidate.node not in chosen:
-            chosen.append(candidate.node)
+        half = max(1, g.loop_map_keyframes // 2)
+        key = (candidate.node // half, 0)
+        first = max(0, key[0] * half - half // 2)
+        last = min(len(self.keyframes) - 1, first + 2 * half)
+        radius = g.loop_map_radius_m
+        chain = [
+            other
+            for other in self.keyframes[first : last + 1]
+            if kf.path_m - other.path_m >= g.loop_min_path_m
+            and math.hypot(other.pose.x - candidate.pose.x, other.pose.y - candidate.pose.y)
+            <= radius
+        ]
         cached = self._loop_maps.pop(key, None)
         if cached is not None and not self._still_rigid(cached):
             cached = None
         if cached is None:
             cached = _LoopMap({}, TiledMap(self.config.cell_size_m))
-        for node in chosen:
-            if node not in cached.poses and len(cached.poses) < 2 * g.loop_map_keyframes:
-                other = self.keyframes[node]
+        for other in chain:
+            if other.node not in cached.poses:
                 self._render(cached.map, other)
-                cached.poses[node] = other.pose
+                cached.poses[other.node] = other.pose
+        if candidate.node not in cached.poses:
+            self._render(cached.map, candidate)
+            cached.poses[candidate.node] = candidate.pose
         self._loop_maps[key] = cached
         while len(self._loop_maps) > LOOP_MAPS_KEPT:
             self._loop_maps.pop(next(iter(self._loop_maps)))
@@ -695,6 +686,60 @@ class GraphSlam:
         self._rendered_nodes = len(self.keyframes)
         self._map_dirty = False
         self.stats.renders += 1
+
+
+LoopVerdict = Literal["accepted", "poor", "ambiguous"]
+
+
+def verify_loop(
+    target: TiledMap,
+    hits: tuple[np.ndarray, np.ndarray],
+    start: tuple[float, float, float],
+    window: Window,
+    config: GraphConfig,
+) -> tuple[Match | None, LoopVerdict]:
+    """Verify a loop-closure candidate: match a keyframe's hits to an old part of the map.
+
+    A branch-and-bound search over `window` around `start` (x, y, theta in the target's frame),
+    then a fit. Accepted only if enough hits land on walls (`loop_min_hit_ratio`), the fit is
+    good (`loop_max_score`) and no pose farther than `loop_ambiguity_m` scores within
+    `loop_min_ambiguity` of the best: a scan that fits two places (two identical corridors,
+    a featureless hall) says nothing about which one it is in.
+
+    Returns:
+        (the fitted match, "accepted") or (None, why it was rejected).
+    """
+    hx, hy = hits
+    cell = target.cell_size_m
+    size = cell
+    tx, ty = thin_hits(hx, hy, size)
+    while tx.size > config.max_thin_hits:
+        size *= 1.5
+        tx, ty = thin_hits(hx, hy, size)
+    coarse = search(
+        target,
+        tx,
+        ty,
+        start,
+        window,
+        ambiguity_m=config.loop_ambiguity_m,
+        refine=False,
+        occupied_threshold=OCCUPIED_BELIEF,
+    )
+    fitted = search(
+        target,
+        hx,
+        hy,
+        (coarse.x_m, coarse.y_m, coarse.theta_rad),
+        Window(0.0, 0.0),
+        occupied_threshold=OCCUPIED_BELIEF,
+        refine_reach_m=GRID_REFINE_CELLS * cell,
+    )
+    if fitted.hit_ratio < config.loop_min_hit_ratio or fitted.score > config.loop_max_score:
+        return None, "poor"
+    if coarse.ambiguity is not None and coarse.ambiguity < config.loop_min_ambiguity:
+        return None, "ambiguous"
+    return fitted, "accepted"
 
 
 def _tiled_from_grid(grid: OccupancyGrid) -> TiledMap:

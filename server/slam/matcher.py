@@ -289,6 +289,7 @@ def search(
     refine: bool = True,
     occupied_threshold: int,
     grid_range_m: float = 12.0,
+    refine_reach_m: float = 0.05,
 ) -> Match:
     """Match hits (robot frame, m) to `target` within `window` around `start` (x, y, theta).
 
@@ -305,6 +306,7 @@ def search(
         occupied_threshold: Map value below which a cell counts as occupied for `hit_ratio`.
         grid_range_m: The grid search uses the hits this close (or the nearer half of them,
             if farther); the fit uses all, m.
+        refine_reach_m: The fit moves the position at most this far (at least one cell), m.
     """
     cell = target.cell_size_m
     inv = 1.0 / cell
@@ -348,7 +350,16 @@ def search(
     px, py = target.to_index_px(x, y)
     if refine:
         px, py, theta, score = tiles_refine(
-            target.pool, target.index, hx, hy, px, py, theta, REFINE_ITERATIONS, 2.0
+            target.pool,
+            target.index,
+            hx,
+            hy,
+            px,
+            py,
+            theta,
+            REFINE_ITERATIONS,
+            2.0,
+            max(1.0, refine_reach_m * inv),
         )
     else:
         score = tiles_score(target.pool, target.index, hx, hy, px, py, theta)

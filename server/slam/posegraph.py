@@ -1,8 +1,10 @@
 """The pose graph: keyframe poses, relative-pose constraints, optimised with GTSAM's iSAM2.
 
 Nodes are planar poses (gtsam.Pose2). Constraints between two nodes are `BetweenFactorPose2`s
-with diagonal noise; loop closures get a robust Cauchy kernel so that one wrong closure that
-slipped through verification bends the graph little. The first node is held by a tight prior
+with diagonal noise; loop closures get a robust Huber kernel, so that a wrong closure that
+slipped through verification pulls with a bounded force (a Cauchy kernel would also bound it,
+but its weight vanishes for the large residual of a true closure after a long drift, so the
+graph would not move). The first node is held by a tight prior
 (the map frame is fixed by it). iSAM2 (Kaess et al. 2012) re-linearises only what a new
 factor touches, so adding a keyframe costs little and a loop closure costs one update.
 
@@ -44,18 +46,18 @@ class PoseGraph:
     """Keyframe poses and constraints.
 
     Args:
-        cauchy_k: Scale of the Cauchy kernel of robust constraints (whitened units).
+        robust_k: Scale of the Huber kernel of robust constraints (whitened units).
         relinearize_threshold: iSAM2's relinearisation threshold.
     """
 
-    def __init__(self, *, cauchy_k: float = 1.0, relinearize_threshold: float = 0.01) -> None:
+    def __init__(self, *, robust_k: float = 3.0, relinearize_threshold: float = 0.01) -> None:
         params = gtsam.ISAM2Params()
         params.setRelinearizeThreshold(relinearize_threshold)
         params.relinearizeSkip = 1
         self._isam = gtsam.ISAM2(params)
         self._pending = gtsam.NonlinearFactorGraph()
         self._pending_values = gtsam.Values()
-        self._cauchy_k = cauchy_k
+        self._robust_k = robust_k
         self._times: dict[int, float] = {}
         self._estimate: dict[int, Pose2D] = {}
         self.constraints = 0
@@ -96,7 +98,7 @@ class PoseGraph:
         )
         noise: gtsam.noiseModel.Base = base
         if robust:
-            kernel = gtsam.noiseModel.mEstimator.Cauchy.Create(self._cauchy_k)
+            kernel = gtsam.noiseModel.mEstimator.Huber.Create(self._robust_k)
             noise = gtsam.noiseModel.Robust.Create(kernel, base)
             self.loop_constraints += 1
         self._pending.add(gtsam.BetweenFactorPose2(first, second, _to_gtsam(relative), noise))

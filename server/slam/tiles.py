@@ -254,12 +254,14 @@ def tiles_refine(
     theta_rad: float,
     iterations: int,
     max_step_px: float,
+    max_shift_px: float,
 ) -> tuple[float, float, float, float]:
     """Gauss-Newton (Levenberg-Marquardt damped) fit of the hits to the walls of the map.
 
     Minimises Σ (M(pᵢ)/FREE)² over the pose, M the bilinear map, as Hector SLAM does
     (Kohlbrecher et al. 2011), in index pixels. A step that does not lower the cost is retried
-    with more damping; steps are clipped to `max_step_px` (and max_step_px / 10 rad).
+    with more damping; steps are clipped to `max_step_px` (and max_step_px / 10 rad), and the
+    result stays within `max_shift_px` of the start (a weakly constrained axis does not wander).
 
     Returns:
         (x_px, y_px, theta_rad, mean value of FREE under the hits at the result).
@@ -297,12 +299,14 @@ def tiles_refine(
         h[1, 0] = h[0, 1]
         h[2, 0] = h[0, 2]
         h[2, 1] = h[1, 2]
-        scale = max(h[0, 0], h[1, 1], h[2, 2], 1e-12)
+        floor = 1e-9 * max(h[0, 0], h[1, 1], h[2, 2], 1e-12)
         improved = False
         for _try in range(4):
+            # Marquardt's damping, per axis: a weakly constrained axis (along a corridor)
+            # still moves as far as its own curvature allows.
             a = h.copy()
             for k in range(3):
-                a[k, k] += damping * scale
+                a[k, k] += damping * max(h[k, k], floor)
             step = np.linalg.solve(a, -g)
             step_xy = math.hypot(step[0], step[1])
             if step_xy > max_step_px:
@@ -312,6 +316,10 @@ def tiles_refine(
             cx = best_x + step[0]
             cy = best_y + step[1]
             ct = best_t + step[2]
+            off = math.hypot(cx - x_px, cy - y_px)
+            if off > max_shift_px:
+                cx = x_px + (cx - x_px) * max_shift_px / off
+                cy = y_px + (cy - y_px) * max_shift_px / off
             trial = tiles_score(pool, index, hit_x_px, hit_y_px, cx, cy, ct)
             if trial < cost:
                 best_x = cx
