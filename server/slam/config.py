@@ -36,12 +36,17 @@ class GraphConfig:
             front end only fits (Gauss-Newton from the prediction); above either, a
             branch-and-bound search over the window comes first, m.
         grid_search_min_rad: See `grid_search_min_m`, rad.
+        window_prior: Cost of the front end's grid search, per hit and of a free cell's value,
+            for moving the pose to the window's edge (quadratic in the distance): where the
+            scan does not tell (along a plain corridor) the prediction wins.
         keyframe_distance_m: A scan becomes a keyframe (a graph node whose scan is kept) after
             this much motion since the last keyframe, m ...
         keyframe_angle_rad: ... or this much turn, rad ...
         keyframe_interval_s: ... or this much time, s.
         loop_radius_m: Keyframes this close to the current estimate are loop candidates, m.
-        loop_min_path_m: ... if the path since them is at least this long, m.
+        loop_min_path_m: ... if the path since them is at least this long, m, ...
+        loop_min_detour: ... and at least this many times their distance (a return after a
+            detour, not the same corridor a few metres back).
         loop_window_m: Translation window of a loop search right after a closure, m ...
         loop_window_per_m: ... growing by this much per metre of path since, ...
         loop_max_window_m: ... up to this, m.
@@ -82,19 +87,21 @@ class GraphConfig:
     window_rad_per_m: float = 0.25
     grid_search_min_m: float = 0.05
     grid_search_min_rad: float = 0.05
+    window_prior: float = 0.05
     keyframe_distance_m: float = 0.25
     keyframe_angle_rad: float = 0.35
     keyframe_interval_s: float = 10.0
     loop_radius_m: float = 2.5
     loop_min_path_m: float = 4.0
+    loop_min_detour: float = 4.0
     loop_window_m: float = 0.15
     loop_window_per_m: float = 0.03
     loop_max_window_m: float = 2.5
     loop_window_rad: float = 0.08
     loop_window_rad_per_m: float = 0.005
     loop_max_window_rad: float = 0.6
-    loop_min_hit_ratio: float = 0.45
-    loop_max_score: float = 0.4
+    loop_min_hit_ratio: float = 0.4
+    loop_max_score: float = 0.55
     loop_min_ambiguity: float = 0.04
     loop_ambiguity_m: float = 0.6
     loop_map_radius_m: float = 4.0

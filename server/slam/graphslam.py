@@ -433,6 +433,7 @@ class GraphSlam:
             window,
             refine=False,
             occupied_threshold=OCCUPIED_BELIEF,
+            prior_at_edge=g.window_prior,
         )
         return search(
             target,
@@ -570,7 +571,15 @@ class GraphSlam:
             return False
         xy, path = self._xy[:count], self._path[:count]
         distance = np.hypot(xy[:, 0] - kf.pose.x, xy[:, 1] - kf.pose.y)
-        eligible = (kf.path_m - path >= g.loop_min_path_m) & (distance <= g.loop_radius_m)
+        travelled = kf.path_m - path
+        # A loop is a return after a detour: along a straight corridor the path back to an
+        # earlier keyframe is about as long as the distance to it, and a match there only
+        # tells how much of the corridor overlaps (nothing along it).
+        eligible = (
+            (travelled >= g.loop_min_path_m)
+            & (travelled >= g.loop_min_detour * distance)
+            & (distance <= g.loop_radius_m)
+        )
         if not eligible.any():
             return False
         candidate = self.keyframes[int(np.argmin(np.where(eligible, distance, np.inf)))]
@@ -735,10 +744,10 @@ def verify_loop(
         occupied_threshold=OCCUPIED_BELIEF,
         refine_reach_m=GRID_REFINE_CELLS * cell,
     )
-    if fitted.hit_ratio < config.loop_min_hit_ratio or fitted.score > config.loop_max_score:
-        return None, "poor"
     if coarse.ambiguity is not None and coarse.ambiguity < config.loop_min_ambiguity:
         return None, "ambiguous"
+    if fitted.hit_ratio < config.loop_min_hit_ratio or fitted.score > config.loop_max_score:
+        return None, "poor"
     return fitted, "accepted"
 
 

@@ -93,10 +93,20 @@ def min_pyramid(values: Pyramid, levels: int) -> Pyramid:
 
 @numba.njit(cache=True, nogil=True)
 def _block_score(
-    level: Pyramid, base_x: npt.NDArray[np.int64], base_y: npt.NDArray[np.int64], i: int, j: int
+    level: Pyramid,
+    base_x: npt.NDArray[np.int64],
+    base_y: npt.NDArray[np.int64],
+    i: int,
+    j: int,
+    size: int,
+    prior: float,
 ) -> float:
+    """Lower bound of the score over translations [i, i + size) × [j, j + size): the map part
+    from the min-pooled level, plus the prior at the block's point nearest the centre."""
     height, width = level.shape
-    total = 0
+    ni = 0 if i <= 0 < i + size else min(abs(i), abs(i + size - 1))
+    nj = 0 if j <= 0 < j + size else min(abs(j), abs(j + size - 1))
+    total = prior * (ni * ni + nj * nj)
     for h in range(base_x.shape[0]):
         x = base_x[h] + i
         y = base_y[h] + j
@@ -119,6 +129,7 @@ def bnb_search(
     angle_steps: int,
     angle_step_rad: float,
     exclude_px: int,
+    prior: float,
 ) -> tuple[float, float, float, float, float]:
     """Best pose of the window (exact on its grid), and the best one away from it.
 
@@ -131,6 +142,9 @@ def bnb_search(
         angle_step_rad: Heading step, rad.
         exclude_px: After the search, the best pose farther than this (cells, any heading)
             from the result is searched too (for the ambiguity test); 0 skips it.
+        prior: Cost of a translation by one cell from the centre, squared, in score units
+            (as Cartographer's real-time matcher weighs its delta: it breaks the tie along
+            a plain corridor in favour of the prediction).
 
     Returns:
         (x_px, y_px, theta, mean value per hit of the best pose, same for the best pose
@@ -175,7 +189,9 @@ def bnb_search(
                     roots_a.append(a)
                     roots_i.append(i)
                     roots_j.append(j)
-                    roots_b.append(_block_score(pyramid[levels], base_x[a], base_y[a], i, j))
+                    roots_b.append(
+                        _block_score(pyramid[levels], base_x[a], base_y[a], i, j, size, prior)
+                    )
                     j += size
                 i += size
         order = np.argsort(-np.array(roots_b))
@@ -236,7 +252,9 @@ def bnb_search(
                         continue
                     child_i[count] = ci
                     child_j[count] = cj
-                    child_b[count] = _block_score(pyramid[level - 1], base_x[a], base_y[a], ci, cj)
+                    child_b[count] = _block_score(
+                        pyramid[level - 1], base_x[a], base_y[a], ci, cj, half, prior
+                    )
                     count += 1
             ranks = np.argsort(-child_b[:count])
             if top + count >= cap:
@@ -290,6 +308,7 @@ def search(
     occupied_threshold: int,
     grid_range_m: float = 12.0,
     refine_reach_m: float = 0.05,
+    prior_at_edge: float = 0.0,
 ) -> Match:
     """Match hits (robot frame, m) to `target` within `window` around `start` (x, y, theta).
 
@@ -307,6 +326,8 @@ def search(
         grid_range_m: The grid search uses the hits this close (or the nearer half of them,
             if farther); the fit uses all, m.
         refine_reach_m: The fit moves the position at most this far (at least one cell), m.
+        prior_at_edge: Cost per hit, of FREE, of a translation to the window's edge (grows
+            with the square of the distance from `start`); 0: none.
     """
     cell = target.cell_size_m
     inv = 1.0 / cell
@@ -345,6 +366,7 @@ def search(
             steps,
             step,
             math.ceil(ambiguity_m * inv) if ambiguity_m > 0 else 0,
+            prior_at_edge * FREE * gx.size / max(window_px, 1) ** 2,
         )
         x, y = (bx + ix0) * cell, (by + iy0) * cell
     px, py = target.to_index_px(x, y)

@@ -175,24 +175,31 @@ def tiles_update(
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _bilinear(pool: Pool, index: Index, fx: float, fy: float) -> tuple[float, float, float]:
-    """Map value at index pixel (fx, fy) between cell centres, and its gradient (per pixel)."""
+def _bilinear(pool: Pool, index: Index, fx: float, fy: float) -> tuple[float, float, float, bool]:
+    """Map value at index pixel (fx, fy) between cell centres, its gradient (per pixel), and
+    whether all four cells around it were ever observed (a never-seen cell is exactly
+    UNKNOWN: any blend moves it)."""
     gx = fx - 0.5
     gy = fy - 0.5
     ix = int(np.floor(gx))
     iy = int(np.floor(gy))
     ax = gx - ix
     ay = gy - iy
-    v00 = float(_read(pool, index, ix, iy))
-    v10 = float(_read(pool, index, ix + 1, iy))
-    v01 = float(_read(pool, index, ix, iy + 1))
-    v11 = float(_read(pool, index, ix + 1, iy + 1))
+    r00 = _read(pool, index, ix, iy)
+    r10 = _read(pool, index, ix + 1, iy)
+    r01 = _read(pool, index, ix, iy + 1)
+    r11 = _read(pool, index, ix + 1, iy + 1)
+    seen = r00 != UNKNOWN and r10 != UNKNOWN and r01 != UNKNOWN and r11 != UNKNOWN
+    v00 = float(r00)
+    v10 = float(r10)
+    v01 = float(r01)
+    v11 = float(r11)
     low = v00 + ax * (v10 - v00)
     high = v01 + ax * (v11 - v01)
     value = low + ay * (high - low)
     d_x = (1.0 - ay) * (v10 - v00) + ay * (v11 - v01)
     d_y = high - low
-    return value, d_x, d_y
+    return value, d_x, d_y, seen
 
 
 @numba.njit(cache=True, nogil=True)
@@ -205,16 +212,26 @@ def tiles_score(
     y_px: float,
     theta_rad: float,
 ) -> float:
-    """Mean bilinear map value under the hits of a pose, of FREE (0 all on walls … 1 all free)."""
+    """Mean bilinear map value under the hits of a pose, of FREE (0 all on walls … 1 all free).
+
+    Hits next to never-observed cells are left out: the map says nothing there, and counting
+    them (as unknown, half-way between wall and free) pulls a pose back into the known part
+    of the map, e.g. backwards along a corridor being mapped. None left: 1.
+    """
     c = math.cos(theta_rad)
     s = math.sin(theta_rad)
     total = 0.0
-    n = hit_x_px.shape[0]
-    for i in range(n):
+    used = 0
+    for i in range(hit_x_px.shape[0]):
         fx = x_px + c * hit_x_px[i] - s * hit_y_px[i]
         fy = y_px + s * hit_x_px[i] + c * hit_y_px[i]
-        total += _bilinear(pool, index, fx, fy)[0]
-    return float(total / max(n, 1) / FREE)
+        value, _, _, seen = _bilinear(pool, index, fx, fy)
+        if seen:
+            total += value
+            used += 1
+    if used == 0:
+        return 1.0
+    return float(total / used / FREE)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -282,7 +299,9 @@ def tiles_refine(
             hy = hit_y_px[i]
             fx = best_x + c * hx - s * hy
             fy = best_y + s * hx + c * hy
-            value, d_x, d_y = _bilinear(pool, index, fx, fy)
+            value, d_x, d_y, seen = _bilinear(pool, index, fx, fy)
+            if not seen:
+                continue
             r = value / FREE
             j0 = d_x / FREE
             j1 = d_y / FREE
