@@ -34,6 +34,11 @@ FloatArray = npt.NDArray[np.float64]
 Pyramid = npt.NDArray[np.uint16]
 
 REFINE_ITERATIONS = 12
+FIT_PRIOR_PER_CELL = 0.002
+"""Default prior of the fit: a one-cell shift costs as much as 0.2 % of a free cell's squared
+value per hit (a well-placed wall moves the fit by far more; a plain corridor does not)."""
+FIT_PRIOR_PER_RAD = 6.0
+"""Default prior of the fit on heading: 1° costs about as much as a one-cell shift."""
 
 
 @dataclass(frozen=True)
@@ -309,6 +314,8 @@ def search(
     grid_range_m: float = 12.0,
     refine_reach_m: float = 0.05,
     prior_at_edge: float = 0.0,
+    fit_prior_per_cell: float = FIT_PRIOR_PER_CELL,
+    fit_prior_per_rad: float = FIT_PRIOR_PER_RAD,
 ) -> Match:
     """Match hits (robot frame, m) to `target` within `window` around `start` (x, y, theta).
 
@@ -328,6 +335,9 @@ def search(
         refine_reach_m: The fit moves the position at most this far (at least one cell), m.
         prior_at_edge: Cost per hit, of FREE, of a translation to the window's edge (grows
             with the square of the distance from `start`); 0: none.
+        fit_prior_per_cell: The fit's prior towards its start: cost of one cell, squared, in
+            mean squared value (of FREE) per hit.
+        fit_prior_per_rad: The same for one radian of heading.
     """
     cell = target.cell_size_m
     inv = 1.0 / cell
@@ -382,6 +392,8 @@ def search(
             REFINE_ITERATIONS,
             2.0,
             max(1.0, refine_reach_m * inv),
+            fit_prior_per_cell,
+            fit_prior_per_rad,
         )
     else:
         score = tiles_score(target.pool, target.index, hx, hy, px, py, theta)

@@ -261,6 +261,32 @@ def tiles_occupied_fraction(
 
 
 @numba.njit(cache=True, nogil=True)
+def _fit_cost(
+    pool: Pool,
+    index: Index,
+    hit_x_px: FloatArray,
+    hit_y_px: FloatArray,
+    x_px: float,
+    y_px: float,
+    theta_rad: float,
+) -> float:
+    """Mean of (value / FREE)² over the hits next to observed cells (1 if none)."""
+    c = math.cos(theta_rad)
+    s = math.sin(theta_rad)
+    total = 0.0
+    used = 0
+    for i in range(hit_x_px.shape[0]):
+        fx = x_px + c * hit_x_px[i] - s * hit_y_px[i]
+        fy = y_px + s * hit_x_px[i] + c * hit_y_px[i]
+        value, _, _, seen = _bilinear(pool, index, fx, fy)
+        if seen:
+            r = value / FREE
+            total += r * r
+            used += 1
+    return total / used if used else 1.0
+
+
+@numba.njit(cache=True, nogil=True)
 def tiles_refine(
     pool: Pool,
     index: Index,
@@ -272,13 +298,18 @@ def tiles_refine(
     iterations: int,
     max_step_px: float,
     max_shift_px: float,
+    prior_xy: float,
+    prior_theta: float,
 ) -> tuple[float, float, float, float]:
     """Gauss-Newton (Levenberg-Marquardt damped) fit of the hits to the walls of the map.
 
-    Minimises Σ (M(pᵢ)/FREE)² over the pose, M the bilinear map, as Hector SLAM does
-    (Kohlbrecher et al. 2011), in index pixels. A step that does not lower the cost is retried
-    with more damping; steps are clipped to `max_step_px` (and max_step_px / 10 rad), and the
-    result stays within `max_shift_px` of the start (a weakly constrained axis does not wander).
+    Minimises mean (M(pᵢ)/FREE)² over the hits, M the bilinear map (Hector SLAM, Kohlbrecher
+    et al. 2011), plus a prior prior_xy·|Δxy|² + prior_theta·Δθ² towards the start (as
+    Cartographer's Ceres matcher weighs its translation and rotation from the prediction):
+    where the scan does not tell (along a plain corridor), the fit stays put instead of
+    wandering. In index pixels. A step that does not lower the cost is retried with more
+    damping; steps are clipped to `max_step_px` (and max_step_px / 10 rad), and the result
+    stays within `max_shift_px` of the start.
 
     Returns:
         (x_px, y_px, theta_rad, mean value of FREE under the hits at the result).
@@ -287,13 +318,14 @@ def tiles_refine(
     best_x = x_px
     best_y = y_px
     best_t = theta_rad
-    cost = tiles_score(pool, index, hit_x_px, hit_y_px, x_px, y_px, theta_rad)
+    cost = _fit_cost(pool, index, hit_x_px, hit_y_px, x_px, y_px, theta_rad)
     damping = 1e-3
     for _ in range(iterations):
         c = math.cos(best_t)
         s = math.sin(best_t)
         h = np.zeros((3, 3))
         g = np.zeros(3)
+        used = 0
         for i in range(n):
             hx = hit_x_px[i]
             hy = hit_y_px[i]
@@ -302,6 +334,7 @@ def tiles_refine(
             value, d_x, d_y, seen = _bilinear(pool, index, fx, fy)
             if not seen:
                 continue
+            used += 1
             r = value / FREE
             j0 = d_x / FREE
             j1 = d_y / FREE
@@ -315,9 +348,21 @@ def tiles_refine(
             h[1, 1] += j1 * j1
             h[1, 2] += j1 * j2
             h[2, 2] += j2 * j2
+        if used == 0:
+            break
         h[1, 0] = h[0, 1]
         h[2, 0] = h[0, 2]
         h[2, 1] = h[1, 2]
+        h /= used
+        g /= used
+        h[0, 0] += prior_xy
+        h[1, 1] += prior_xy
+        h[2, 2] += prior_theta
+        g[0] += prior_xy * (best_x - x_px)
+        g[1] += prior_xy * (best_y - y_px)
+        g[2] += prior_theta * (best_t - theta_rad)
+        total = cost + prior_xy * ((best_x - x_px) ** 2 + (best_y - y_px) ** 2)
+        total += prior_theta * (best_t - theta_rad) ** 2
         floor = 1e-9 * max(h[0, 0], h[1, 1], h[2, 2], 1e-12)
         improved = False
         for _try in range(4):
@@ -339,19 +384,23 @@ def tiles_refine(
             if off > max_shift_px:
                 cx = x_px + (cx - x_px) * max_shift_px / off
                 cy = y_px + (cy - y_px) * max_shift_px / off
-            trial = tiles_score(pool, index, hit_x_px, hit_y_px, cx, cy, ct)
-            if trial < cost:
+            fit = _fit_cost(pool, index, hit_x_px, hit_y_px, cx, cy, ct)
+            trial = fit + prior_xy * ((cx - x_px) ** 2 + (cy - y_px) ** 2)
+            trial += prior_theta * (ct - theta_rad) ** 2
+            if trial < total:
                 best_x = cx
                 best_y = cy
                 best_t = ct
-                cost = trial
+                cost = fit
                 damping = max(damping * 0.3, 1e-6)
                 improved = True
                 break
             damping *= 10.0
         if not improved or (abs(step[0]) + abs(step[1]) < 1e-3 and abs(step[2]) < 1e-5):
             break
-    return best_x, best_y, best_t, cost
+    return best_x, best_y, best_t, tiles_score(
+        pool, index, hit_x_px, hit_y_px, best_x, best_y, best_t
+    )
 
 
 @numba.njit(cache=True, nogil=True)

@@ -102,7 +102,7 @@ def test_a_drive_off_the_initial_extent_keeps_map_and_pose_right() -> None:
 
 def plain_loop() -> np.ndarray:
     """A 20 m x 10 m corridor ring with plain walls but for a cluttered stretch at the start
-    (with a 3 m lidar a scan matcher drifts along the plain corridors; the start is
+    (with a 3.5 m lidar a scan matcher drifts along the plain corridors; the start is
     recognisable)."""
     parts = box(-1.0, -1.0, 19.0, 9.0) + box(0.6, 0.6, 17.4, 7.4)
     rng = np.random.default_rng(3)
@@ -120,9 +120,9 @@ def loop_run() -> SyntheticRun:
         plain_loop(),
         route,
         speed_m_s=1.0,
-        max_range_m=3.0,
-        odom_scale_error=0.01,
-        odom_heading_drift=0.005,
+        max_range_m=3.5,
+        odom_scale_error=0.015,
+        odom_heading_drift=0.01,
     )
 
 
