@@ -1,39 +1,337 @@
-"""SLAM speed on BreezySLAM's exp2.dat with BreezySLAM's defaults (800 px / 32 m, 1000 iterations).
+"""SLAM benchmark: the graph method beside the seed's RMHC-only mode, in the same run.
 
-Prints the median scans/s of a few full runs (after a warm-up that loads the numba cache), the
-reference figure of the C BreezySLAM on this machine (about 200 scans/s), an in-run baseline
-(the same kernels run as plain Python/NumPy, without numba, on the first scans), the ratios,
-and the memory peak.
+Sections (all by default; `--only NAME` repeats):
 
-    .venv/bin/python bench/slam.py [--runs 5] [--log PATH]
+- `radish`: Intel and ACES (`../shared/datasets/radish/`), scans from FLASER, odometry from ODOM
+  only, no options; ATE against the FLASER poses after SE(2) alignment (graph, rmhc, odometry),
+  seconds; map pictures in `artifacts/slam/`.
+- `building`: a 2000-scan CARMEN log of the office written here (361 beams over 180°, 5 Hz:
+  400 s of log), SLAM time against the log's duration (the target: ≥ 10× real time).
+- `office`: the office world, two figure eights (≥ 15 min), relation errors on the two
+  truth-made sets (1 s apart; loops: < 2 m apart, > 20 m along the path), wall agreement,
+  ATE cross-checked with evo.
+- `maze`: the 180 s maze drive of `botlab eval sim`, ATE.
+- `memory`: RSS after 15 and 30 minutes of figure eights in the office (the same area).
+- `startup`: `botlab slam run exp2.dat` as a whole process, median of runs.
+- `exp2`: scans/s on BreezySLAM's exp2.dat, and the seed's kernels run as plain Python.
+
+    .venv/bin/python bench/slam.py [--only radish --only building ...] [--runs 3]
 """
 
 from __future__ import annotations
 
 import argparse
-import resource
+import dataclasses
+import math
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
-import tracemalloc
 import warnings
-from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+import psutil
+
+from botlab.types import Pose2D
+from server.eval.metrics import (
+    ate,
+    loop_relations_from_truth,
+    relation_metric,
+    relations_from_truth,
+    wall_agreement,
+)
 from server.slam import grid, rmhc, slam
-from server.slam.logs import SlamLog, read_dat
+from server.slam.backend import run_log
+from server.slam.config import MAEBOT_NODE
+from server.slam.logs import SlamLog, read_dat, read_log
+from server.slam.mapio import write_map
 
 ROOT = Path(__file__).resolve().parents[1]
-
-DEFAULT_LOG = ROOT.parent / "shared" / "datasets" / "breezyslam" / "exp2.dat"
-C_BREEZYSLAM_SCANS_PER_S = 200.0
-"""The C BreezySLAM on exp2.dat with its defaults on this 2-core machine (the issue's figure)."""
+DATA = next(
+    (p / "shared" / "datasets" for p in ROOT.parents if (p / "shared" / "datasets").is_dir()),
+    ROOT.parent / "shared" / "datasets",
+)
+"""`shared/datasets` beside the checkout (or a worktree's checkout)."""
+ARTIFACTS = ROOT / "artifacts" / "slam"
 PYTHON_BASELINE_SCANS = 8
+SECTIONS = ("radish", "building", "office", "maze", "memory", "startup", "exp2")
 
 
-def run_once(log: SlamLog, limit: int | None = None) -> float:
-    """One SLAM run over the log (or its first `limit` scans); returns scans/s."""
+def aligned_ate_m(estimate: list[Pose2D], reference: list[Pose2D]) -> float:
+    return ate(estimate, reference, align=True, max_gap_s=100.0).rmse_m
+
+
+def bench_radish() -> None:
+    print("== Radish logs: ATE vs the FLASER poses after SE(2) alignment (targets 0.10 / 0.20 m)")
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    for name in ("intel", "aces"):
+        path = DATA / "radish" / f"{name}-corrected.log.gz"
+        if not path.exists():
+            print(f"  {name}: {path} missing, not measured here")
+            continue
+        log = read_log(path)
+        figures = {}
+        for method in ("graph", "rmhc"):
+            start = time.perf_counter()
+            run = run_log(log, log.config.with_overrides({"method": method}))
+            seconds = time.perf_counter() - start
+            to_map = run.map_in_log.inverse()
+            reference = [dataclasses.replace(to_map.compose(p), t=p.t) for p in log.laser_poses]
+            figures[method] = (aligned_ate_m(run.trajectory, reference), seconds)
+            figures["odometry"] = (aligned_ate_m(run.odometry, reference), 0.0)
+            write_map(run.grid, ARTIFACTS / f"{name}_{method}")
+        g, r, o = figures["graph"], figures["rmhc"], figures["odometry"]
+        print(
+            f"  {name}: {len(log)} scans | graph ATE {g[0]:.3f} m in {g[1]:.1f} s | "
+            f"rmhc-only {r[0]:.3f} m in {r[1]:.1f} s | odometry {o[0]:.3f} m | "
+            f"maps artifacts/slam/{name}_graph.png, {name}_rmhc.png"
+        )
+
+
+def write_building_log(path: Path, scans: int = 2000, rate_hz: float = 5.0) -> float:
+    """The fake bot's figure eights in the office as a CARMEN log; returns its duration, s."""
+    from bot.sim import FakeBot
+    from bot.sim.office_drive import figure_eights
+    from bot.sim.raycast import cast_rays
+    from bot.world import load_world
+    from server.eval.route import FollowerConfig, RouteFollower
+
+    world = load_world("office")
+    bot = FakeBot(world, seed=2)
+    follower = RouteFollower(figure_eights(2), FollowerConfig(speed_m_s=0.3, lookahead_m=0.3))
+    solid = np.ascontiguousarray(world.occupied, dtype=np.uint8)
+    beams = 361
+    angles = np.linspace(-math.pi / 2, math.pi / 2, beams)
+    rng = np.random.default_rng(2)
+    lines = []
+    next_odom = next_scan = 0.0
+    written = 0
+    while written < scans:
+        bot.command_velocity(*follower.command(bot.true_pose))
+        bot.advance(0.02)
+        t, odom = bot.t, bot.odometry_pose
+        pose = f"{odom.x:.6f} {odom.y:.6f} {odom.theta:.6f}"
+        if t >= next_odom:
+            lines.append(f"ODOM {pose} 0 0 0 {t:.6f} bench {t:.6f}")
+            next_odom += 0.1
+        if t >= next_scan:
+            true = bot.true_pose
+            ranges = cast_rays(
+                solid,
+                world.origin_x_m,
+                world.origin_y_m,
+                world.resolution_m,
+                np.full(beams, true.x),
+                np.full(beams, true.y),
+                angles + true.theta,
+                30.0,
+            )
+            ranges = np.where(np.isfinite(ranges), ranges + rng.normal(0, 0.01, beams), 81.9)
+            text = " ".join(f"{r:.3f}" for r in ranges)
+            lines.append(f"FLASER {beams} {text} {pose} {pose} {t:.6f} bench {t:.6f}")
+            next_scan += 1.0 / rate_hz
+            written += 1
+    path.write_text("\n".join(lines) + "\n")
+    return scans / rate_hz
+
+
+def bench_building() -> None:
+    print("== Building log: 2000 scans, 361 beams over 180 deg (target <= 40 s, >= 10x real time)")
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "office.log"
+        duration = write_building_log(path)
+        log = read_log(path)
+        for method in ("graph", "rmhc"):
+            start = time.perf_counter()
+            run = run_log(log, log.config.with_overrides({"method": method}))
+            seconds = time.perf_counter() - start
+            print(
+                f"  {method:5s}: {seconds:.1f} s for {len(log)} scans = "
+                f"{duration / seconds:.1f}x real time ({duration:.0f} s of log); "
+                f"stats {_short_stats(run.stats)}"
+            )
+
+
+def _short_stats(stats: object) -> str:
+    wanted = ("keyframes", "loop_closures", "loop_candidates", "poor_matches")
+    values = vars(stats)
+    return ", ".join(f"{k} {values[k]}" for k in wanted if k in values)
+
+
+def office_run(method: str, laps: int = 2, duration_s: float = 1000.0) -> object:
+    from bot.sim.office_drive import figure_eights
+    from bot.world import load_world
+    from server.eval.route import FollowerConfig
+    from server.eval.sim import run_sim
+
+    world = load_world("office")
+    config = MAEBOT_NODE.with_overrides({"method": method})
+    if method == "rmhc":  # the seed's fixed map, enlarged by hand to hold the office
+        config = dataclasses.replace(
+            config,
+            map_size_pixels=4800,
+            map_size_meters=60.0,
+            map_center_x_m=22.0,
+            map_center_y_m=17.0,
+        )
+    follower = FollowerConfig(speed_m_s=0.3, lookahead_m=0.3)
+    return run_sim(
+        world,
+        duration_s=duration_s,
+        seed=1,
+        config=config,
+        route=figure_eights(laps),
+        follower=follower,
+    )
+
+
+def bench_office() -> None:
+    from bot.world import load_world
+
+    print("== Office, two figure eights (targets: both relation sets <= 0.03 m, loop set 10x")
+    print("   better than RMHC-only and odometry, >= 95 % of walls within one cell)")
+    world = load_world("office")
+    for method in ("graph", "rmhc"):
+        start = time.perf_counter()
+        result = office_run(method)
+        seconds = time.perf_counter() - start
+        truth = result.truth  # type: ignore[attr-defined]
+        steps = relations_from_truth(truth, spacing_s=1.0)
+        loops = loop_relations_from_truth(truth)
+        rows = [("SLAM", result.slam), ("odometry", result.odometry)]  # type: ignore[attr-defined]
+        if method == "rmhc":
+            rows = rows[:1]
+        for name, poses in rows:
+            step = relation_metric(poses, steps)
+            loop = relation_metric(poses, loops)
+            label = f"{method} {name}" if name == "SLAM" else name
+            print(
+                f"  {label:13s}: relations 1 s {step.trans_mean_m:.4f} m ({step.count}), "
+                f"loops {loop.trans_mean_m:.4f} m ({loop.count}), ATE "
+                f"{ate(poses, truth).rmse_m:.3f} m"
+            )
+        grid_ = result.grid  # type: ignore[attr-defined]
+        coarse = _merged(grid_)
+        share, count = wall_agreement(
+            coarse.cells,
+            (coarse.origin_x_m, coarse.origin_y_m),
+            coarse.cell_size_m,
+            world.occupied,
+            (world.origin_x_m, world.origin_y_m),
+            world.resolution_m,
+            occupied_above=38,
+        )
+        print(
+            f"  {method} map: {share * 100:.1f} % of {count} occupied cells (p > 0.65, 2.5 cm "
+            f"as published) within one cell of a true wall; {seconds:.0f} s wall time"
+        )
+        write_map(coarse, ARTIFACTS / f"office_{method}")
+        if method == "graph":
+            _evo_check(result.slam, truth)  # type: ignore[attr-defined]
+
+
+def _merged(grid_: object) -> object:
+    from botlab.types import OccupancyGrid
+
+    assert isinstance(grid_, OccupancyGrid)
+    h, w = grid_.height // 2 * 2, grid_.width // 2 * 2
+    cells = grid_.cells[:h, :w].reshape(h // 2, 2, w // 2, 2).max(axis=(1, 3))
+    return OccupancyGrid(cells, grid_.origin_x_m, grid_.origin_y_m, 2 * grid_.cell_size_m)
+
+
+def _evo_check(estimate: list[Pose2D], truth: list[Pose2D]) -> None:
+    """ATE with evo (associated by time, SE(2)-aligned) beside ours."""
+    try:
+        from evo.core import metrics, sync
+        from evo.core.trajectory import PoseTrajectory3D
+    except ImportError:
+        print("  evo not installed: cross-check not measured here")
+        return
+
+    def traj(poses: list[Pose2D]) -> PoseTrajectory3D:
+        xyz = np.array([[p.x, p.y, 0.0] for p in poses])
+        quat = np.array([[math.cos(p.theta / 2), 0, 0, math.sin(p.theta / 2)] for p in poses])
+        return PoseTrajectory3D(xyz, quat, np.array([p.t for p in poses]))
+
+    ref, est = sync.associate_trajectories(traj(truth), traj(estimate), max_diff=0.02)
+    est.align(ref, correct_scale=False)
+    ape = metrics.APE(metrics.PoseRelation.translation_part)
+    ape.process_data((ref, est))
+    ours = ate(estimate, truth, align=True).rmse_m
+    print(
+        f"  evo APE RMSE {ape.get_statistic(metrics.StatisticsType.rmse):.4f} m; ours {ours:.4f} m"
+    )
+
+
+def bench_maze() -> None:
+    from bot.world import load_world
+    from server.eval.sim import run_sim
+
+    print("== Maze, 180 s drive (target: no worse than today, ATE <= 10 mm)")
+    world = load_world("maze")
+    for method in ("graph", "rmhc"):
+        result = run_sim(
+            world, duration_s=180.0, seed=1, config=MAEBOT_NODE.with_overrides({"method": method})
+        )
+        print(f"  {method:5s}: ATE {ate(result.slam, result.truth).rmse_m * 1000:.1f} mm")
+
+
+def bench_memory() -> None:
+    from bot.sim.office_drive import figure_eights
+    from bot.world import load_world
+    from server.eval.sim import run_sim
+
+    print("== Memory: RSS after 15 and 30 min of figure eights in the office (target <= 1.1x)")
+    process = psutil.Process()
+    marks: dict[int, float] = {}
+
+    def sample(t_s: float, _slam: object) -> None:
+        for minute in (15, 30):
+            if minute not in marks and t_s >= 60.0 * minute:
+                marks[minute] = process.memory_info().rss / 1e6
+
+    run_sim(load_world("office"), duration_s=1801.0, seed=3, route=figure_eights(8), on_scan=sample)
+    if len(marks) == 2:
+        print(
+            f"  RSS {marks[15]:.0f} MB at 15 min, {marks[30]:.0f} MB at 30 min: "
+            f"{marks[30] / marks[15]:.2f}x (the drive keeps every pose for the report)"
+        )
+
+
+def bench_startup(runs: int) -> None:
+    print("== Start-up: `botlab slam run exp2.dat` as a whole process (target <= 2 s)")
+    log = DATA / "breezyslam" / "exp2.dat"
+    exe = ROOT / ".venv" / "bin" / "botlab"
+    for method in ("graph", "rmhc"):
+        times = []
+        for _ in range(runs):
+            with tempfile.TemporaryDirectory() as tmp:
+                start = time.perf_counter()
+                subprocess.run(
+                    [
+                        str(exe),
+                        "slam",
+                        "run",
+                        str(log),
+                        "--out",
+                        tmp,
+                        "--no-progress",
+                        "--method",
+                        method,
+                    ],
+                    check=True,
+                    capture_output=True,
+                )
+                times.append(time.perf_counter() - start)
+        print(f"  {method:5s}: median {statistics.median(times):.2f} s over {runs} runs")
+    print("  C BreezySLAM example: not measured here (not built on this machine)")
+
+
+def run_rmhc(log: SlamLog, limit: int | None = None) -> float:
     records = log.records[:limit] if limit else log.records
-    core = slam.CoreSlam(log.config)
+    core = slam.CoreSlam(dataclasses.replace(log.config, method="rmhc"))
     start = time.perf_counter()
     for record in records:
         core.update(record.scan, record.odom)
@@ -41,7 +339,7 @@ def run_once(log: SlamLog, limit: int | None = None) -> float:
 
 
 def python_baseline(log: SlamLog) -> float:
-    """The same algorithm with every kernel run as plain Python (numba's py_func)."""
+    """The seed's kernels run as plain Python (numba's py_func), on the first scans."""
     patches = [
         (grid, "_trace_ray"),
         (grid, "scan_score"),
@@ -62,81 +360,54 @@ def python_baseline(log: SlamLog) -> float:
             setattr(module, name, fn.py_func)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # uint64 wrap-around in the generator is intended
-            return run_once(log, PYTHON_BASELINE_SCANS)
+            return run_rmhc(log, PYTHON_BASELINE_SCANS)
     finally:
         for module, name, fn in saved:
             setattr(module, name, fn)
 
 
-def node_config_rate(duration_s: float = 30.0) -> tuple[float, int]:
-    """scans/s of the node's config (1.25 cm cells, bilinear) on fake-bot maze scans."""
-    from bot.sim import FakeBot
-    from bot.world import load_world
-    from server.eval.route import RouteFollower, plan_route
-    from server.slam.config import MAEBOT_NODE
-    from server.slam.timeline import PoseTimeline
-
-    world = load_world("maze")
-    bot = FakeBot(world, seed=1)
-    follower = RouteFollower(plan_route(world, world.start, length_m=10.0, seed=1))
-    odometry = PoseTimeline(max_gap_s=0.5)
-    records = []
-    while bot.t < duration_s:
-        bot.command_velocity(*follower.command(bot.true_pose))
-        out = bot.advance(0.02)
-        for pose in out.odometry:
-            odometry.append(pose)
-        records += [(scan, odometry.at(scan.t)) for scan in out.scans]
-    core = slam.CoreSlam(MAEBOT_NODE)
-    start = time.perf_counter()
-    for scan, odom in records:
-        core.update(scan, odom)
-    return len(records) / (time.perf_counter() - start), len(records)
+def bench_exp2(runs: int) -> None:
+    print("== exp2.dat (BreezySLAM defaults for rmhc)")
+    log = read_dat(DATA / "breezyslam" / "exp2.dat")
+    run_rmhc(log, 5)
+    rates = [run_rmhc(log) for _ in range(runs)]
+    graph_rates = []
+    for _ in range(runs):
+        start = time.perf_counter()
+        run_log(log, log.config)
+        graph_rates.append(len(log) / (time.perf_counter() - start))
+    python_rate = python_baseline(log)
+    print(
+        f"  rmhc-only: median {statistics.median(rates):.0f} scans/s; graph: median "
+        f"{statistics.median(graph_rates):.0f} scans/s (incl. loop closure)"
+    )
+    print(f"  in-run baseline, the seed's kernels as plain Python: {python_rate:.2f} scans/s")
+    print("  C BreezySLAM: not measured here (not built on this machine)")
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--runs", type=int, default=5)
-    parser.add_argument("--log", type=Path, default=DEFAULT_LOG)
+    parser.add_argument("--only", action="append", choices=SECTIONS, default=None)
+    parser.add_argument("--runs", type=int, default=3)
     args = parser.parse_args()
-    log = read_dat(args.log)
-    c = log.config
-    print(
-        f"log {args.log.name}: {len(log)} scans; map {c.map_size_pixels} px / "
-        f"{c.map_size_meters} m, max_search_iter {c.max_search_iter}, "
-        f"sigma {c.sigma_xy_mm} mm / {c.sigma_theta_deg} deg, hole {c.hole_width_mm} mm"
-    )
-    warm = time.perf_counter()
-    run_once(log, 5)
-    print(f"warm-up (numba cache load or compile): {time.perf_counter() - warm:.2f} s")
-    rates = [run_once(log) for _ in range(args.runs)]
-    median = statistics.median(rates)
-    print(f"numba kernels: median {median:.0f} scans/s over {args.runs} runs ", end="")
-    print(f"(min {min(rates):.0f}, max {max(rates):.0f})")
-    traced = SlamLog(log.kind, log.records, replace(c, no_return_range_m=4.0), log.truth)
-    zero_rates = [run_once(traced) for _ in range(args.runs)]
-    print(
-        f"  with 0 readings traced as free to 4 m as BreezySLAM does: median "
-        f"{statistics.median(zero_rates):.0f} scans/s"
-    )
-    tracemalloc.start()
-    run_once(log)
-    _, traced_peak = tracemalloc.get_traced_memory()
-    tracemalloc.stop()
-    python_rate = python_baseline(log)
-    print(f"in-run baseline, same kernels as plain Python: {python_rate:.2f} scans/s", end=" ")
-    print(f"(first {PYTHON_BASELINE_SCANS} scans)")
-    node_rate, node_scans = node_config_rate()
-    print(
-        f"node config (1600 px / 20 m, bilinear) on {node_scans} fake-bot maze scans: "
-        f"{node_rate:.0f} scans/s (the fake bot at --speed 4 sends 32 scans/s)"
-    )
-    print(f"reference: C BreezySLAM on this machine ~{C_BREEZYSLAM_SCANS_PER_S:.0f} scans/s")
-    print(f"ratio vs C BreezySLAM: {median / C_BREEZYSLAM_SCANS_PER_S:.2f}x")
-    print(f"ratio vs plain Python: {median / python_rate:.0f}x")
-    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(f"memory: peak RSS {peak_mb:.0f} MB (whole process), Python allocations peak ", end="")
-    print(f"{traced_peak / 1e6:.1f} MB during the timed runs")
+    sections = args.only or list(SECTIONS)
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    for name in sections:
+        if name == "radish":
+            bench_radish()
+        elif name == "building":
+            bench_building()
+        elif name == "office":
+            bench_office()
+        elif name == "maze":
+            bench_maze()
+        elif name == "memory":
+            bench_memory()
+        elif name == "startup":
+            bench_startup(args.runs)
+        else:
+            bench_exp2(args.runs)
+        sys.stdout.flush()
     return 0
 
 

@@ -22,8 +22,10 @@ from server.slam.scan import BodyTwist
 from server.slam.slam import CoreSlam
 
 RMHC_MAP_MARGIN_M = 8.0
-"""The rmhc map reaches this far beyond the odometry's extent (a lidar sees that far or more
-beyond the path; farther hits fall off the fixed map), m."""
+"""An enlarged rmhc map reaches this far beyond the odometry's extent (a lidar sees that far
+or more beyond the path; farther hits fall off the fixed map), m."""
+RMHC_FIT_MARGIN_M = 1.0
+"""The configured rmhc map is kept when the odometry stays this far inside it, m."""
 
 
 class SlamBackend(Protocol):
@@ -109,7 +111,7 @@ def sized_for(config: SlamConfig, odometry: list[Pose2D]) -> SlamConfig:
         return config
     xs, ys = [p.x for p in odometry], [p.y for p in odometry]
     half = config.map_size_meters / 2
-    m = RMHC_MAP_MARGIN_M
+    m = RMHC_FIT_MARGIN_M
     fits = (
         min(xs) - m >= config.map_center_x_m - half
         and max(xs) + m <= config.map_center_x_m + half
@@ -118,7 +120,8 @@ def sized_for(config: SlamConfig, odometry: list[Pose2D]) -> SlamConfig:
     )
     if fits:
         return config
-    side = max(max(xs) - min(xs), max(ys) - min(ys)) + 2 * m
+    m = RMHC_MAP_MARGIN_M
+    side = max(max(xs) - min(xs), max(ys) - min(ys), config.map_size_meters) + 2 * m
     pixels = math.ceil(side / config.cell_size_m)
     return dataclasses.replace(
         config,

@@ -13,9 +13,11 @@ from server.eval.metrics import (
     align_se2,
     ate,
     format_relations,
+    loop_relations_from_truth,
     parse_relations,
     relation_metric,
     relations_from_truth,
+    wall_agreement,
 )
 
 
@@ -95,3 +97,59 @@ def test_relations_file_format_round_trips() -> None:
     assert parse_relations(text) == relations
     with pytest.raises(ValueError, match="line 1"):
         parse_relations("1 2 3\n")
+
+
+def test_ate_agrees_with_evo() -> None:
+    evo = pytest.importorskip("evo")
+    from evo.core import metrics, sync
+    from evo.core.trajectory import PoseTrajectory3D
+
+    rng = np.random.default_rng(2)
+    truth = [
+        Pose2D(math.cos(0.05 * k) * 3, math.sin(0.1 * k), 0.02 * k, 0.1 * k) for k in range(200)
+    ]
+    offset = Pose2D(0.3, -0.1, 0.2)
+    estimate = [
+        offset.compose(Pose2D(p.x + rng.normal(0, 0.02), p.y + rng.normal(0, 0.02), p.theta, p.t))
+        for p in truth
+    ]
+
+    def traj(poses: list[Pose2D]) -> PoseTrajectory3D:
+        xyz = np.array([[p.x, p.y, 0.0] for p in poses])
+        quat = np.array([[math.cos(p.theta / 2), 0, 0, math.sin(p.theta / 2)] for p in poses])
+        return PoseTrajectory3D(xyz, quat, np.array([p.t for p in poses]))
+
+    ref, est = sync.associate_trajectories(traj(truth), traj(estimate), max_diff=0.01)
+    est.align(ref, correct_scale=False)
+    ape = metrics.APE(metrics.PoseRelation.translation_part)
+    ape.process_data((ref, est))
+    theirs = ape.get_statistic(metrics.StatisticsType.rmse)
+    assert evo is not None and theirs > 0.01
+    assert ate(estimate, truth, align=True).rmse_m == pytest.approx(theirs, rel=1e-3)
+
+
+def test_loop_relations_pair_returns_not_neighbours() -> None:
+    # A 10 m square driven twice at 1 m/s: each place is passed again 40 m later.
+    def at(t: float) -> Pose2D:
+        s = t % 40.0
+        side, f = int(s // 10), s % 10
+        x, y = [(f, 0.0), (10.0, f), (10.0 - f, 10.0), (0.0, 10.0 - f)][side]
+        return Pose2D(x, y, side * math.pi / 2, t)
+
+    truth = [at(0.1 * k) for k in range(800)]
+    loops = loop_relations_from_truth(truth)
+    assert loops and all(r.t2 - r.t1 > 20.0 for r in loops)
+    assert all(math.hypot(r.x, r.y) < 2.0 for r in loops)
+    assert relation_metric(truth, loops).trans_mean_m < 1e-6
+    drifted = [Pose2D(p.x + 0.01 * p.t, p.y, p.theta, p.t) for p in truth]
+    assert relation_metric(drifted, loops).trans_mean_m == pytest.approx(0.4, rel=0.05)
+
+
+def test_wall_agreement_counts_cells_near_true_walls() -> None:
+    solid = np.zeros((40, 40), bool)
+    solid[20, :] = True  # a wall along x at y = 1.0 .. 1.05 (5 cm cells)
+    cells = np.full((80, 80), -127, np.int8)  # SLAM map at 2.5 cm
+    cells[40, :] = 127  # on the wall
+    cells[45, :40] = 127  # 12 cm off it over half its length
+    share, count = wall_agreement(cells, (0.0, 0.0), 0.025, solid, (0.0, 0.0), 0.05)
+    assert count == 120 and share == pytest.approx(80 / 120)

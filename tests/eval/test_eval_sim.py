@@ -77,3 +77,15 @@ def test_eval_log_runs_slam_on_a_recorded_lcm_log(
     text = capsys.readouterr().out
     slam_mm = float(text.split("SLAM      ATE (no alignment) RMSE ")[1].split(" mm")[0])
     assert slam_mm < 25.0
+
+
+def test_eval_on_a_short_office_drive(capsys: pytest.CaptureFixture[str]) -> None:
+    args = ["eval", "sim", "--world", "office", "--drive", "figure-eights", "--duration", "30"]
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    slam_mm = float(text.split("SLAM      ATE (no alignment) RMSE ")[1].split(" mm")[0])
+    odom_mm = float(text.split("odometry  ATE (no alignment) RMSE ")[1].split(" mm")[0])
+    assert slam_mm < 60.0 and slam_mm < odom_mm / 3
+    assert "loop relations: none" in text  # 30 s pass no place twice
+    share = float(text.split("map       walls: ")[1].split(" %")[0])
+    assert share > 30.0
