@@ -160,14 +160,16 @@ def _short_stats(stats: object) -> str:
     return ", ".join(f"{k} {values[k]}" for k in wanted if k in values)
 
 
-def office_run(method: str, laps: int = 2, duration_s: float = 1000.0) -> object:
+def office_run(
+    method: str, laps: int = 2, duration_s: float = 1000.0, params: dict[str, str] | None = None
+) -> object:
     from bot.sim.office_drive import figure_eights
     from bot.world import load_world
     from server.eval.route import FollowerConfig
     from server.eval.sim import run_sim
 
     world = load_world("office")
-    config = MAEBOT_NODE.with_overrides({"method": method})
+    config = MAEBOT_NODE.with_overrides({"method": method, **(params or {})})
     if method == "rmhc":  # the seed's fixed map, enlarged by hand to hold the office
         config = dataclasses.replace(
             config,

@@ -307,6 +307,12 @@ def make_office(out_dir: Path) -> None:
         _wall_x(px, res, x0, x1, mid_y)
         _row_of_rooms(px, res, rng, (x0, x1), (ry0 + c, mid_y), ry0 + c, along_x=True)
         _row_of_rooms(px, res, rng, (x0, x1), (mid_y, ry1 - c), ry1 - c, along_x=True)
+    # The rooms beside the central corridor have doors onto it too (a corridor with plain
+    # walls for 18 m would be unlike an office, and featureless along its length).
+    for wall_x in (cx, cx + c):
+        for y in np.arange(ry0 + c + 2.0, ry1 - c - 1.0, float(rng.uniform(3.0, 4.5))):
+            if abs(y - mid_y) > 1.0:
+                _door(px, res, wall_x, float(y) + float(rng.uniform(-0.5, 0.5)), along_x=False)
     # The ring's corners stay open; the corridors keep their width clear of furniture.
     for x0, y0, x1, y1 in (
         (rx0, ry0, rx1, ry0 + c),

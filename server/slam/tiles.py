@@ -398,8 +398,11 @@ def tiles_refine(
             damping *= 10.0
         if not improved or (abs(step[0]) + abs(step[1]) < 1e-3 and abs(step[2]) < 1e-5):
             break
-    return best_x, best_y, best_t, tiles_score(
-        pool, index, hit_x_px, hit_y_px, best_x, best_y, best_t
+    return (
+        best_x,
+        best_y,
+        best_t,
+        tiles_score(pool, index, hit_x_px, hit_y_px, best_x, best_y, best_t),
     )
 
 
@@ -428,6 +431,38 @@ def _gather(pool: Pool, index: Index, ix0: int, iy0: int, out: Pool) -> None:
                 out[y - iy0, x_lo - ix0 : x_hi - ix0] = pool[
                     slot, y - ty * TILE_CELLS, x_lo - tx * TILE_CELLS : x_hi - tx * TILE_CELLS
                 ]
+
+
+@numba.njit(cache=True, nogil=True)
+def _mark_tiles(
+    ox: FloatArray,
+    oy: FloatArray,
+    ex: FloatArray,
+    ey: FloatArray,
+    pad_m: float,
+    tile_m: float,
+    tx0: int,
+    ty0: int,
+    mask: npt.NDArray[np.bool_],
+) -> None:
+    """Mark in `mask` (tiles from (tx0, ty0)) the tiles each ray passes, sampled every half
+    tile, and the corners of a pad-sized box around each end."""
+    inv = 1.0 / tile_m
+    for i in range(ox.shape[0]):
+        dx = ex[i] - ox[i]
+        dy = ey[i] - oy[i]
+        steps = int(math.sqrt(dx * dx + dy * dy) / (0.5 * tile_m)) + 1
+        for k in range(steps + 1):
+            f = k / steps
+            mask[
+                int(np.floor((oy[i] + f * dy) * inv)) - ty0,
+                int(np.floor((ox[i] + f * dx) * inv)) - tx0,
+            ] = True
+        for a in (-pad_m, pad_m):
+            for b in (-pad_m, pad_m):
+                mask[
+                    int(np.floor((ey[i] + b) * inv)) - ty0, int(np.floor((ex[i] + a) * inv)) - tx0
+                ] = True
 
 
 @numba.njit(cache=True, nogil=True)
@@ -549,18 +584,16 @@ class TiledMap:
         `pad_m` past their ends, pass through (sampled every half tile, plus the corners of a
         pad-sized box around each end)."""
         tile_m = TILE_CELLS * self.cell_size_m
-        length = np.hypot(ex_m - ox_m, ey_m - oy_m)
-        steps = np.ceil(length / (0.5 * tile_m)).astype(np.int64) + 1
-        owner = np.repeat(np.arange(length.size), steps)
-        first = np.cumsum(steps) - steps
-        frac = (np.arange(owner.size) - first[owner]) / np.maximum(steps[owner] - 1, 1)
-        xs = ox_m[owner] + frac * (ex_m - ox_m)[owner]
-        ys = oy_m[owner] + frac * (ey_m - oy_m)[owner]
-        corners = [(ex_m + a * pad_m, ey_m + b * pad_m) for a in (-1, 1) for b in (-1, 1)]
-        xs = np.concatenate([xs, *(c[0] for c in corners)])
-        ys = np.concatenate([ys, *(c[1] for c in corners)])
-        inv = 1.0 / tile_m
-        return np.stack([np.floor(xs * inv), np.floor(ys * inv)], axis=1).astype(np.int64)
+        xs = np.concatenate([ox_m, ex_m])
+        ys = np.concatenate([oy_m, ey_m])
+        tx0 = math.floor((float(xs.min()) - pad_m) / tile_m)
+        ty0 = math.floor((float(ys.min()) - pad_m) / tile_m)
+        tx1 = math.floor((float(xs.max()) + pad_m) / tile_m)
+        ty1 = math.floor((float(ys.max()) + pad_m) / tile_m)
+        mask = np.zeros((ty1 - ty0 + 1, tx1 - tx0 + 1), dtype=np.bool_)
+        _mark_tiles(ox_m, oy_m, ex_m, ey_m, pad_m, tile_m, tx0, ty0, mask)
+        rows, cols = np.nonzero(mask)
+        return np.stack([cols + tx0, rows + ty0], axis=1).astype(np.int64)
 
     # --- updates ----------------------------------------------------------------------------
 
