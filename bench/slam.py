@@ -38,6 +38,7 @@ from botlab.types import Pose2D
 from server.eval.metrics import (
     ate,
     loop_relations_from_truth,
+    published_cells,
     relation_metric,
     relations_from_truth,
     wall_agreement,
@@ -215,7 +216,7 @@ def bench_office() -> None:
                 f"{ate(poses, truth).rmse_m:.3f} m"
             )
         grid_ = result.grid  # type: ignore[attr-defined]
-        coarse = _merged(grid_)
+        coarse = published_cells(grid_)
         share, count = wall_agreement(
             coarse.cells,
             (coarse.origin_x_m, coarse.origin_y_m),
@@ -232,15 +233,6 @@ def bench_office() -> None:
         write_map(coarse, ARTIFACTS / f"office_{method}")
         if method == "graph":
             _evo_check(result.slam, truth)  # type: ignore[attr-defined]
-
-
-def _merged(grid_: object) -> object:
-    from botlab.types import OccupancyGrid
-
-    assert isinstance(grid_, OccupancyGrid)
-    h, w = grid_.height // 2 * 2, grid_.width // 2 * 2
-    cells = grid_.cells[:h, :w].reshape(h // 2, 2, w // 2, 2).max(axis=(1, 3))
-    return OccupancyGrid(cells, grid_.origin_x_m, grid_.origin_y_m, 2 * grid_.cell_size_m)
 
 
 def _evo_check(estimate: list[Pose2D], truth: list[Pose2D]) -> None:

@@ -19,10 +19,14 @@ from pathlib import Path
 from bot.world import World
 from botlab.types import OccupancyGrid, Pose2D
 from server.eval.metrics import (
+    OCCUPIED_LOG_ODDS,
     Relation,
+    align_se2,
+    associate,
     ate,
     format_relations,
     loop_relations_from_truth,
+    published_cells,
     read_relations,
     relation_metric,
     relations_from_truth,
@@ -163,17 +167,24 @@ def _report(
     if not loops:
         lines.append("loop relations: none (no place passed twice > 20 m apart along the path)")
     if world is not None and grid is not None:
-        share, count = wall_agreement(
-            grid.cells,
-            (grid.origin_x_m, grid.origin_y_m),
-            grid.cell_size_m,
-            world.occupied,
-            (world.origin_x_m, world.origin_y_m),
-            world.resolution_m,
-        )
+        published = published_cells(grid)
+        shares = [
+            wall_agreement(
+                published.cells,
+                (published.origin_x_m, published.origin_y_m),
+                published.cell_size_m,
+                world.occupied,
+                (world.origin_x_m, world.origin_y_m),
+                world.resolution_m,
+                occupied_above=OCCUPIED_LOG_ODDS,
+                transform=transform,
+            )
+            for transform in (None, align_se2(associate(slam, truth)))
+        ]
         lines.append(
-            f"map       walls: {share * 100:.1f} % of {count} occupied cells within one cell "
-            "of a true wall"
+            f"map       walls: {shares[0][0] * 100:.1f} % of {shares[0][1]} occupied cells "
+            f"(p > 0.65 at {published.cell_size_m * 100:.1f} cm) within one cell of a true wall, "
+            f"{shares[1][0] * 100:.1f} % after the SE(2) alignment of the trajectory"
         )
     sys.stdout.write("\n".join(lines) + "\n")
     if out is not None:

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from botlab.types import Pose2D, wrap_angle
+from botlab.types import OccupancyGrid, Pose2D, wrap_angle
 from server.slam.timeline import PoseTimeline
 
 
@@ -270,12 +270,14 @@ def wall_agreement(
     world_cell_m: float,
     *,
     occupied_above: int = 0,
+    transform: Pose2D | None = None,
 ) -> tuple[float, int]:
     """Share of the SLAM map's occupied cells within one cell of a true wall.
 
     A SLAM cell (int8 log-odds > `occupied_above`) agrees when its centre lies within one SLAM
     cell of a solid cell of the world (distance to the solid cell's area). Cells off the
-    world's image count as disagreeing.
+    world's image count as disagreeing. `transform` (e.g. `align_se2` of the trajectory)
+    maps SLAM-map points into the world first; None takes the map frame as the world's.
 
     Returns:
         (share in [0, 1], number of occupied SLAM cells).
@@ -288,12 +290,28 @@ def wall_agreement(
         return 0.0, 0
     x = grid_origin_m[0] + (cols + 0.5) * grid_cell_m
     y = grid_origin_m[1] + (rows + 0.5) * grid_cell_m
+    if transform is not None:
+        c, s = math.cos(transform.theta), math.sin(transform.theta)
+        x, y = transform.x + c * x - s * y, transform.y + s * x + c * y
     wc = np.floor((x - world_origin_m[0]) / world_cell_m).astype(np.int64)
     wr = np.floor((y - world_origin_m[1]) / world_cell_m).astype(np.int64)
     inside = (wr >= 0) & (wc >= 0) & (wr < world_solid.shape[0]) & (wc < world_solid.shape[1])
     near = np.zeros(rows.size, dtype=bool)
     near[inside] = dist[wr[inside], wc[inside]] - world_cell_m / 2 <= grid_cell_m
     return float(near.mean()), int(rows.size)
+
+
+OCCUPIED_LOG_ODDS = 38
+"""int8 log-odds above which a cell is occupied as ROS map_server reads a map (p > 0.65)."""
+
+
+def published_cells(grid: OccupancyGrid, cell_m: float = 0.025) -> OccupancyGrid:
+    """The grid merged to about `cell_m` cells, the most occupied of each block kept (the
+    MBot's 2.5 cm, as the SLAM node publishes it)."""
+    f = max(1, round(cell_m / grid.cell_size_m))
+    h, w = grid.height // f * f, grid.width // f * f
+    cells = grid.cells[:h, :w].reshape(h // f, f, w // f, f).max(axis=(1, 3))
+    return OccupancyGrid(cells, grid.origin_x_m, grid.origin_y_m, f * grid.cell_size_m, grid.t)
 
 
 def format_relations(relations: Sequence[Relation]) -> str:
