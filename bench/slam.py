@@ -46,7 +46,13 @@ from server.eval.metrics import (
 from server.slam import grid, rmhc, slam
 from server.slam.backend import run_log
 from server.slam.config import MAEBOT_NODE
-from server.slam.logs import SlamLog, read_dat, read_log
+from server.slam.logs import (
+    SlamLog,
+    carmen_flaser_line,
+    carmen_odom_line,
+    read_dat,
+    read_log,
+)
 from server.slam.mapio import write_map
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -94,17 +100,13 @@ def bench_radish() -> None:
 def write_building_log(path: Path, scans: int = 2000, rate_hz: float = 5.0) -> float:
     """The fake bot's figure eights in the office as a CARMEN log; returns its duration, s."""
     from bot.sim import FakeBot
-    from bot.sim.office_drive import figure_eights
-    from bot.sim.raycast import cast_rays
+    from bot.sim.office_drive import fan_ranges, figure_eights
     from bot.world import load_world
     from server.eval.route import FollowerConfig, RouteFollower
 
     world = load_world("office")
     bot = FakeBot(world, seed=2)
     follower = RouteFollower(figure_eights(2), FollowerConfig(speed_m_s=0.3, lookahead_m=0.3))
-    solid = np.ascontiguousarray(world.occupied, dtype=np.uint8)
-    beams = 361
-    angles = np.linspace(-math.pi / 2, math.pi / 2, beams)
     rng = np.random.default_rng(2)
     lines = []
     next_odom = next_scan = 0.0
@@ -112,26 +114,12 @@ def write_building_log(path: Path, scans: int = 2000, rate_hz: float = 5.0) -> f
     while written < scans:
         bot.command_velocity(*follower.command(bot.true_pose))
         bot.advance(0.02)
-        t, odom = bot.t, bot.odometry_pose
-        pose = f"{odom.x:.6f} {odom.y:.6f} {odom.theta:.6f}"
-        if t >= next_odom:
-            lines.append(f"ODOM {pose} 0 0 0 {t:.6f} bench {t:.6f}")
+        odom = dataclasses.replace(bot.odometry_pose, t=bot.t)
+        if bot.t >= next_odom:
+            lines.append(carmen_odom_line(odom))
             next_odom += 0.1
-        if t >= next_scan:
-            true = bot.true_pose
-            ranges = cast_rays(
-                solid,
-                world.origin_x_m,
-                world.origin_y_m,
-                world.resolution_m,
-                np.full(beams, true.x),
-                np.full(beams, true.y),
-                angles + true.theta,
-                30.0,
-            )
-            ranges = np.where(np.isfinite(ranges), ranges + rng.normal(0, 0.01, beams), 81.9)
-            text = " ".join(f"{r:.3f}" for r in ranges)
-            lines.append(f"FLASER {beams} {text} {pose} {pose} {t:.6f} bench {t:.6f}")
+        if bot.t >= next_scan:
+            lines.append(carmen_flaser_line(fan_ranges(world, bot.true_pose, rng=rng), odom))
             next_scan += 1.0 / rate_hz
             written += 1
     path.write_text("\n".join(lines) + "\n")

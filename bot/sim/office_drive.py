@@ -13,6 +13,13 @@ from __future__ import annotations
 import itertools
 import math
 
+import numpy as np
+import numpy.typing as npt
+
+from bot.sim.raycast import cast_rays
+from bot.world import World
+from botlab.types import Pose2D
+
 WEST_X_M = 7.0
 EAST_X_M = 37.0
 CENTRE_X_M = 22.0
@@ -53,3 +60,31 @@ def figure_eights(laps: int = 2, spacing_m: float = 0.25) -> list[tuple[float, f
 def route_length_m(route: list[tuple[float, float]]) -> float:
     """Length of a waypoint route, m."""
     return sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in itertools.pairwise(route))
+
+
+def fan_ranges(
+    world: World,
+    pose: Pose2D,
+    *,
+    beams: int = 361,
+    max_range_m: float = 30.0,
+    noise_m: float = 0.01,
+    no_return_m: float = 81.9,
+    rng: np.random.Generator | None = None,
+) -> npt.NDArray[np.float64]:
+    """A SICK-like laser for CARMEN logs of a sim world: `beams` over the 180° ahead of
+    `pose` (true pose), Gaussian range noise, `no_return_m` where nothing is within range."""
+    solid = np.ascontiguousarray(world.occupied, dtype=np.uint8)
+    angles = np.linspace(-math.pi / 2, math.pi / 2, beams) + pose.theta
+    ranges = cast_rays(
+        solid,
+        world.origin_x_m,
+        world.origin_y_m,
+        world.resolution_m,
+        np.full(beams, pose.x),
+        np.full(beams, pose.y),
+        angles,
+        max_range_m,
+    )
+    noise = (rng or np.random.default_rng(0)).normal(0.0, noise_m, beams)
+    return np.where(np.isfinite(ranges), ranges + noise, no_return_m)

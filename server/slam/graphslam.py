@@ -37,7 +37,7 @@ from server.slam.config import GraphConfig, SlamConfig, SlamMode
 from server.slam.grid import FREE, OCCUPIED_BELIEF, UNKNOWN
 from server.slam.matcher import Match, Window, search, thin_hits
 from server.slam.posegraph import PoseGraph, Sigmas
-from server.slam.scan import BodyTwist, PreparedScan, prepare_scan, twist_between
+from server.slam.scan import BodyTwist, PreparedScan, odometry_step, prepare_scan
 from server.slam.tiles import TiledMap
 
 CLOCK_RESTART_S = 10.0
@@ -341,18 +341,9 @@ class GraphSlam:
             self._last_odom = odom
             return Pose2D(self._local.x, self._local.y, self._local.theta, t_s), None
         last, self._last_odom = self._last_odom, odom
-        if odom is None or last is None:
-            return self._local, None
-        delta = odom.relative_to(last)
-        c = self.config
-        dt = max(0.0, t_s - last.t)
-        if (
-            math.hypot(delta.x, delta.y) > c.max_odometry_jump_m + c.max_speed_m_s * dt
-            or abs(delta.theta) > c.max_odometry_jump_rad + c.max_turn_rate_rad_s * dt
-        ):
-            self.stats.odometry_jumps += 1
-            return self._local, None
-        return self._local.compose(delta), twist_between(last, odom)
+        predicted, twist, jumped = odometry_step(self._local, last, odom, t_s, self.config)
+        self.stats.odometry_jumps += int(jumped)
+        return predicted, twist
 
     def _estimate(self, predicted: Pose2D, prepared: PreparedScan) -> Pose2D:
         if self.mode == "action_only":

@@ -298,6 +298,22 @@ def interpolate_poses(series: list[Pose2D], times_s: np.ndarray) -> list[Pose2D]
     ]
 
 
+def carmen_odom_line(pose: Pose2D, *, decimals: int = 6, host: str = "botlab") -> str:
+    """An ODOM line (velocities 0) for a pose (m, rad) at pose.t (s)."""
+    p = f"{pose.x:.{decimals}f} {pose.y:.{decimals}f} {pose.theta:.{decimals}f}"
+    return f"ODOM {p} 0 0 0 {pose.t:.6f} {host} {pose.t:.6f}"
+
+
+def carmen_flaser_line(
+    ranges_m: np.ndarray, pose: Pose2D, *, decimals: int = 6, host: str = "botlab"
+) -> str:
+    """A FLASER line: ranges over the 180° fan (`carmen_fan`), laser and robot pose both
+    `pose` (m, rad), at pose.t (s)."""
+    p = f"{pose.x:.{decimals}f} {pose.y:.{decimals}f} {pose.theta:.{decimals}f}"
+    text = " ".join(f"{r:.3f}" for r in ranges_m)
+    return f"FLASER {len(ranges_m)} {text} {p} {p} {pose.t:.6f} {host} {pose.t:.6f}"
+
+
 def read_carmen(path: Path) -> SlamLog:
     """Read a CARMEN log (FLASER, ROBOTLASER1, RAWLASER1 and ODOM lines; others skipped).
 

@@ -164,3 +164,23 @@ def prepare_scan(scan: LidarScan, config: SlamConfig, twist: BodyTwist | None) -
         is_hit=np.ascontiguousarray(hit[keep]),
         dropped=int(n - np.count_nonzero(keep)),
     )
+
+
+def odometry_step(
+    pose: Pose2D, last: Pose2D | None, odom: Pose2D | None, t_s: float, config: SlamConfig
+) -> tuple[Pose2D, BodyTwist | None, bool]:
+    """`pose` moved by the odometry step from `last` to `odom`, the body twist of that step,
+    and whether the step was a jump (too long for the time between: an odometry reset).
+
+    With either odometry pose missing, or after a jump, the pose stays where it is.
+    """
+    if odom is None or last is None:
+        return pose, None, False
+    delta = odom.relative_to(last)
+    dt = max(0.0, t_s - last.t)
+    if (
+        math.hypot(delta.x, delta.y) > config.max_odometry_jump_m + config.max_speed_m_s * dt
+        or abs(delta.theta) > config.max_odometry_jump_rad + config.max_turn_rate_rad_s * dt
+    ):
+        return pose, None, True
+    return pose.compose(delta), twist_between(last, odom), False

@@ -20,7 +20,7 @@ from botlab.types import LidarScan, OccupancyGrid, Pose2D, wrap_angle
 from server.slam.config import SlamConfig, SlamMode
 from server.slam.grid import OCCUPIED_BELIEF, CoreMap, map_update, occupied_fraction
 from server.slam.rmhc import new_rng_state, rmhc_search
-from server.slam.scan import BodyTwist, PreparedScan, prepare_scan, twist_between
+from server.slam.scan import BodyTwist, PreparedScan, odometry_step, prepare_scan
 
 POOR_MATCHES_BEFORE_FORCED_UPDATE = 5
 """After this many poor matches in a row the map is updated anyway (new ground, not a jump)."""
@@ -211,18 +211,9 @@ class CoreSlam:
         # The pose estimate stays paired with the odometry it was predicted from: a scan
         # without odometry breaks the pairing (no motion is predicted across it, none twice).
         last, self._last_odom = self._last_odom, odom
-        if odom is None or last is None:
-            return self.pose, None
-        delta = odom.relative_to(last)
-        c = self.config
-        dt = max(0.0, t_s - last.t)
-        if (
-            math.hypot(delta.x, delta.y) > c.max_odometry_jump_m + c.max_speed_m_s * dt
-            or abs(delta.theta) > c.max_odometry_jump_rad + c.max_turn_rate_rad_s * dt
-        ):
-            self.stats.odometry_jumps += 1
-            return self.pose, None
-        return self.pose.compose(delta), twist_between(last, odom)
+        predicted, twist, jumped = odometry_step(self.pose, last, odom, t_s, self.config)
+        self.stats.odometry_jumps += int(jumped)
+        return predicted, twist
 
     def _estimate(self, predicted: Pose2D, prepared: PreparedScan) -> Pose2D:
         """Search (if the mode says so) and update the map (if the mode says so)."""

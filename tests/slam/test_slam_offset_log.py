@@ -3,6 +3,7 @@ result as the same log without the offset (the map frame starts at the first pos
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -11,11 +12,12 @@ import pytest
 import yaml
 
 from bot.sim import FakeBot
-from bot.sim.raycast import cast_rays
+from bot.sim.office_drive import fan_ranges
 from bot.world import load_world
 from botlab.cli import main
 from botlab.types import Pose2D
 from server.eval.route import RouteFollower, plan_route
+from server.slam.logs import carmen_flaser_line, carmen_odom_line
 from server.slam.mapio import read_map, read_tum
 
 OFFSET = Pose2D(500.0, -300.0, 2.0)
@@ -25,13 +27,12 @@ BEAMS = 361  # over 180°: 0.5° steps
 def write_carmen_logs(
     directory: Path, duration_s: float = 25.0, world_name: str = "maze"
 ) -> tuple[Path, Path]:
-    """The fake bot driving the maze as a CARMEN log (FLASER at 5 Hz, ODOM at 10 Hz), and the
-    same log with its odometry moved by OFFSET. FLASER poses are the odometry too."""
+    """The fake bot driving a world as a CARMEN log (FLASER at 5 Hz, ODOM at 10 Hz), and the
+    same log with its odometry moved by OFFSET. FLASER poses are the odometry too. Poses are
+    written to 1e-9 (rotated by 2 rad, 6 decimals would round the two logs differently)."""
     world = load_world(world_name)
     bot = FakeBot(world, seed=5)
     follower = RouteFollower(plan_route(world, world.start, length_m=8.0, seed=5))
-    solid = np.ascontiguousarray(world.occupied, dtype=np.uint8)
-    angles = np.linspace(-math.pi / 2, math.pi / 2, BEAMS)
     rng = np.random.default_rng(5)
     plain: list[str] = []
     moved: list[str] = []
@@ -39,30 +40,16 @@ def write_carmen_logs(
     while bot.t < duration_s:
         bot.command_velocity(*follower.command(bot.true_pose))
         bot.advance(0.02)
-        t, odom = bot.t, bot.odometry_pose
-        for lines, pose in ((plain, odom), (moved, OFFSET.compose(odom))):
-            if t >= next_odom:
-                lines.append(
-                    f"ODOM {pose.x:.9f} {pose.y:.9f} {pose.theta:.9f} 0 0 0 {t:.6f} h {t:.6f}"
-                )
-        next_odom += 0.1 if t >= next_odom else 0.0
-        if t >= next_scan:
-            true = bot.true_pose
-            ranges = cast_rays(
-                solid,
-                world.origin_x_m,
-                world.origin_y_m,
-                world.resolution_m,
-                np.full(BEAMS, true.x),
-                np.full(BEAMS, true.y),
-                angles + true.theta,
-                8.0,
-            )
-            ranges = np.where(np.isfinite(ranges), ranges + rng.normal(0, 0.005, BEAMS), 81.9)
-            text = " ".join(f"{r:.3f}" for r in ranges)
-            for lines, pose in ((plain, odom), (moved, OFFSET.compose(odom))):
-                p = f"{pose.x:.9f} {pose.y:.9f} {pose.theta:.9f}"
-                lines.append(f"FLASER {BEAMS} {text} {p} {p} {t:.6f} h {t:.6f}")
+        odom = dataclasses.replace(bot.odometry_pose, t=bot.t)
+        poses = ((plain, odom), (moved, dataclasses.replace(OFFSET.compose(odom), t=bot.t)))
+        if bot.t >= next_odom:
+            for lines, pose in poses:
+                lines.append(carmen_odom_line(pose, decimals=9))
+            next_odom += 0.1
+        if bot.t >= next_scan:
+            ranges = fan_ranges(world, bot.true_pose, beams=BEAMS, max_range_m=8.0, rng=rng)
+            for lines, pose in poses:
+                lines.append(carmen_flaser_line(ranges, pose, decimals=9))
             next_scan += 0.2
     paths = directory / "plain.log", directory / "offset.log"
     for path, lines in zip(paths, (plain, moved), strict=True):
