@@ -58,7 +58,10 @@ class GraphConfig:
         loop_max_score: ... a mean map value under its hits (of free) at most this ...
         loop_min_ambiguity: ... and no pose farther than `loop_ambiguity_m` scoring within this
             of it (two identical corridors: the match is ambiguous and rejected).
-        loop_ambiguity_m: See `loop_min_ambiguity`, m.
+        loop_ambiguity_m: See `loop_min_ambiguity`, m (small: a maze of 0.5 m cells offers
+            a second fit one cell away).
+        loop_window_prior: Cost of the loop search, per hit and of a free cell's value, for a
+            pose at the window's edge (quadratic): of two equal fits the nearer wins.
         loop_map_radius_m: The map a candidate is verified against is rendered from the chain
             of keyframes around it (consecutive ones) that lie within this distance of it, m;
         loop_map_keyframes: the chain is this many keyframes long.
@@ -100,10 +103,11 @@ class GraphConfig:
     loop_window_rad: float = 0.08
     loop_window_rad_per_m: float = 0.005
     loop_max_window_rad: float = 0.6
-    loop_min_hit_ratio: float = 0.4
-    loop_max_score: float = 0.55
+    loop_min_hit_ratio: float = 0.55
+    loop_max_score: float = 0.5
     loop_min_ambiguity: float = 0.04
-    loop_ambiguity_m: float = 0.6
+    loop_window_prior: float = 0.02
+    loop_ambiguity_m: float = 0.15
     loop_map_radius_m: float = 4.0
     loop_map_keyframes: int = 40
     loop_every_keyframes: int = 1

@@ -725,6 +725,7 @@ def verify_loop(
         ambiguity_m=config.loop_ambiguity_m,
         refine=False,
         occupied_threshold=OCCUPIED_BELIEF,
+        prior_at_edge=config.loop_window_prior,
     )
     fitted = search(
         target,
