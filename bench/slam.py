@@ -205,18 +205,25 @@ def bench_office() -> None:
             )
         grid_ = result.grid  # type: ignore[attr-defined]
         coarse = published_cells(grid_)
-        share, count = wall_agreement(
-            coarse.cells,
-            (coarse.origin_x_m, coarse.origin_y_m),
-            coarse.cell_size_m,
-            world.occupied,
-            (world.origin_x_m, world.origin_y_m),
-            world.resolution_m,
-            occupied_above=38,
-        )
+        aligned = align_se2(associate(result.slam, truth))  # type: ignore[attr-defined]
+        shares = [
+            wall_agreement(
+                coarse.cells,
+                (coarse.origin_x_m, coarse.origin_y_m),
+                coarse.cell_size_m,
+                world.occupied,
+                (world.origin_x_m, world.origin_y_m),
+                world.resolution_m,
+                occupied_above=OCCUPIED_LOG_ODDS,
+                transform=transform,
+            )
+            for transform in (None, aligned)
+        ]
         print(
-            f"  {method} map: {share * 100:.1f} % of {count} occupied cells (p > 0.65, 2.5 cm "
-            f"as published) within one cell of a true wall; {seconds:.0f} s wall time"
+            f"  {method} map: {shares[0][0] * 100:.1f} % of {shares[0][1]} occupied cells "
+            f"(p > 0.65, 2.5 cm as published) within one cell of a true wall, "
+            f"{shares[1][0] * 100:.1f} % after the SE(2) alignment of the trajectory; "
+            f"{seconds:.0f} s wall time"
         )
         write_map(coarse, ARTIFACTS / f"office_{method}")
         if method == "graph":
