@@ -36,6 +36,9 @@ import psutil
 
 from botlab.types import Pose2D
 from server.eval.metrics import (
+    OCCUPIED_LOG_ODDS,
+    align_se2,
+    associate,
     ate,
     loop_relations_from_truth,
     published_cells,
