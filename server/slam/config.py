@@ -59,7 +59,7 @@ class GraphConfig:
         loop_min_ambiguity: ... and no pose farther than `loop_ambiguity_m` scoring within this
             of it (two identical corridors: the match is ambiguous and rejected).
         loop_ambiguity_m: See `loop_min_ambiguity`, m (small: a maze of 0.5 m cells offers
-            a second fit one cell away).
+            a second fit one cell away); at least the hole width (the score is smooth over it).
         loop_window_prior: Cost of the loop search, per hit and of a free cell's value, for a
             pose at the window's edge (quadratic): of two equal fits the nearer wins.
         loop_map_radius_m: The map a candidate is verified against is rendered from the chain

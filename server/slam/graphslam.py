@@ -25,6 +25,7 @@ the final graph. Deterministic: no random numbers at all (the seed is for the `r
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Literal
@@ -584,8 +585,14 @@ class GraphSlam:
             min(g.loop_max_window_rad, g.loop_window_rad + g.loop_window_rad_per_m * since),
         )
         self.stats.loop_candidates += 1
+        # Two fits are told apart only beyond the width of the wall profile the map is drawn
+        # with (the score is smooth over it).
+        hole_m = self.config.hole_width_mm / 1000.0
+        graph = self.config.graph
+        if hole_m > graph.loop_ambiguity_m:
+            graph = dataclasses.replace(graph, loop_ambiguity_m=hole_m)
         fitted, verdict = verify_loop(
-            loop_map.map, kf.hits, (start.x, start.y, start.theta), window, self.config.graph
+            loop_map.map, kf.hits, (start.x, start.y, start.theta), window, graph
         )
         if verdict == "poor":
             self.stats.loop_rejected_ratio += 1
