@@ -136,11 +136,12 @@ def bench_building() -> None:
         duration = write_building_log(path)
         log = read_log(path)
         for method in ("graph", "rmhc"):
-            start = time.perf_counter()
+            start, cpu = time.perf_counter(), time.process_time()
             run = run_log(log, log.config.with_overrides({"method": method}))
             seconds = time.perf_counter() - start
+            cpu = time.process_time() - cpu
             print(
-                f"  {method:5s}: {seconds:.1f} s for {len(log)} scans = "
+                f"  {method:5s}: {seconds:.1f} s wall ({cpu:.1f} s CPU) for {len(log)} scans = "
                 f"{duration / seconds:.1f}x real time ({duration:.0f} s of log); "
                 f"stats {_short_stats(run.stats)}"
             )

@@ -102,7 +102,7 @@ class GraphConfig:
     loop_max_window_m: float = 2.5
     loop_window_rad: float = 0.08
     loop_window_rad_per_m: float = 0.005
-    loop_max_window_rad: float = 0.6
+    loop_max_window_rad: float = 0.35
     loop_min_hit_ratio: float = 0.55
     loop_max_score: float = 0.5
     loop_min_ambiguity: float = 0.04

@@ -34,6 +34,8 @@ FloatArray = npt.NDArray[np.float64]
 Pyramid = npt.NDArray[np.uint16]
 
 REFINE_ITERATIONS = 12
+ANGLE_STEP_RANGE_M = 9.0
+"""Range at which the grid search's heading step moves a hit by one cell, m."""
 FIT_PRIOR_PER_CELL = 0.002
 """Default prior of the fit: a one-cell shift costs as much as 0.2 % of a free cell's squared
 value per hit (a well-placed wall moves the fit by far more; a plain corridor does not)."""
@@ -351,7 +353,9 @@ def search(
         near = distance <= max(grid_range_m, float(np.median(distance)) if distance.size else 0)
         gx, gy = np.ascontiguousarray(hx[near]), np.ascontiguousarray(hy[near])
         far = float(np.max(distance[near])) if gx.size else 1.0
-        step = angle_step_for(far, cell)
+        # The heading grid is set for hits at most ANGLE_STEP_RANGE_M away: farther ones may
+        # move by a cell or two between steps, which the fit that follows takes up.
+        step = angle_step_for(min(far, ANGLE_STEP_RANGE_M), cell)
         steps = math.ceil(window.theta_rad / step)
         levels = 0
         while (1 << (levels + 1)) <= 2 * window_px and levels < max_levels:
