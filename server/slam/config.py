@@ -8,10 +8,120 @@ and seconds.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 SlamMode = Literal["mapping_only", "action_only", "localization_only", "full_slam"]
+SlamMethod = Literal["graph", "rmhc"]
+"""`graph`: submaps, loop closure and a pose graph (`graphslam.GraphSlam`, the default);
+`rmhc`: the seed's CoreSLAM with random-mutation hill climbing on one fixed map (`CoreSlam`)."""
+
+
+@dataclass(frozen=True)
+class GraphConfig:
+    """Front end, loop closure and pose graph of `GraphSlam` (set as `graph.NAME=VALUE`).
+
+    Attributes:
+        submap_scans: Scans blended into a submap before the next one starts; the front end
+            matches against the older of the two live submaps (N to 2N scans).
+        insert_min_move_m: A scan is blended into the submaps only after the robot moved this
+            far since the last one blended (or turned `insert_min_turn_rad`), m.
+        insert_min_turn_rad: See `insert_min_move_m`, rad.
+        window_m: Translation window of the front-end search with no motion, m.
+        window_per_m: Growth of the window per metre of odometry motion since the last scan.
+        window_rad: Heading window with no motion, rad.
+        window_rad_per_rad: Growth of the heading window per radian of odometry turn.
+        window_rad_per_m: Growth of the heading window per metre of odometry motion, rad/m.
+        grid_search_min_m: Below this translation window (and `grid_search_min_rad`) the
+            front end only fits (Gauss-Newton from the prediction); above either, a
+            branch-and-bound search over the window comes first, m.
+        grid_search_min_rad: See `grid_search_min_m`, rad.
+        window_prior: Cost of the front end's grid search, per hit and of a free cell's value,
+            for moving the pose to the window's edge (quadratic in the distance): where the
+            scan does not tell (along a plain corridor) the prediction wins.
+        keyframe_distance_m: A scan becomes a keyframe (a graph node whose scan is kept) after
+            this much motion since the last keyframe, m ...
+        keyframe_angle_rad: ... or this much turn, rad ...
+        keyframe_interval_s: ... or this much time, s.
+        loop_radius_m: Keyframes this close to the current estimate are loop candidates, m.
+        loop_min_path_m: ... if the path since them is at least this long, m, ...
+        loop_min_detour: ... and at least this many times their distance (a return after a
+            detour, not the same corridor a few metres back).
+        loop_window_m: Translation window of a loop search right after a closure, m ...
+        loop_window_per_m: ... growing by this much per metre of path since, ...
+        loop_max_window_m: ... up to this, m.
+        loop_window_rad: Heading window of a loop search right after a closure, rad ...
+        loop_window_rad_per_m: ... growing by this much per metre of path since, rad/m ...
+        loop_max_window_rad: ... up to this, rad.
+        loop_min_hit_ratio: A loop match is accepted only with at least this share of its hits
+            on the candidate map's walls ...
+        loop_max_score: ... a mean map value under its hits (of free) at most this ...
+        loop_min_ambiguity: ... and no pose farther than `loop_ambiguity_m` scoring within this
+            of it (two identical corridors: the match is ambiguous and rejected).
+        loop_ambiguity_m: See `loop_min_ambiguity`, m (small: a maze of 0.5 m cells offers
+            a second fit one cell away); at least the hole width (the score is smooth over it).
+        loop_window_prior: Cost of the loop search, per hit and of a free cell's value, for a
+            pose at the window's edge (quadratic): of two equal fits the nearer wins.
+        loop_map_radius_m: The map a candidate is verified against is rendered from the chain
+            of keyframes around it (consecutive ones) that lie within this distance of it, m;
+        loop_map_keyframes: the chain is this many keyframes long.
+        loop_every_keyframes: Loop closure is tried at every n-th keyframe ...
+        loop_cooldown_m: ... once the path since the last accepted closure is this long, m.
+        render_quality: Blending weight of a keyframe scan in the rendered map, of 256.
+        rerender_shift_cells: After an optimisation, the map is rendered again from all
+            keyframes when a keyframe moved more than this many cells.
+        odom_sigma_m: Std of a front-end constraint between consecutive keyframes, m ...
+        odom_sigma_per_m: ... plus this per metre between them ...
+        odom_sigma_rad: ... and on heading, rad ...
+        odom_sigma_rad_per_rad: ... plus this per radian turned.
+        loop_sigma_m: Std of a loop-closure constraint, m (cell sizes are added).
+        loop_sigma_rad: Same on heading, rad.
+        robust_k: Huber kernel scale of loop constraints (whitened units).
+        max_thin_hits: Hits used by the grid search at most (thinned on a grid).
+    """
+
+    submap_scans: int = 60
+    insert_min_move_m: float = 0.01
+    insert_min_turn_rad: float = 0.01
+    window_m: float = 0.02
+    window_per_m: float = 0.25
+    window_rad: float = 0.03
+    window_rad_per_rad: float = 0.3
+    window_rad_per_m: float = 0.25
+    grid_search_min_m: float = 0.05
+    grid_search_min_rad: float = 0.05
+    window_prior: float = 0.05
+    keyframe_distance_m: float = 0.25
+    keyframe_angle_rad: float = 0.35
+    keyframe_interval_s: float = 10.0
+    loop_radius_m: float = 2.5
+    loop_min_path_m: float = 4.0
+    loop_min_detour: float = 4.0
+    loop_window_m: float = 0.15
+    loop_window_per_m: float = 0.03
+    loop_max_window_m: float = 2.5
+    loop_window_rad: float = 0.08
+    loop_window_rad_per_m: float = 0.005
+    loop_max_window_rad: float = 0.35
+    loop_min_hit_ratio: float = 0.55
+    loop_max_score: float = 0.5
+    loop_min_ambiguity: float = 0.04
+    loop_window_prior: float = 0.02
+    loop_ambiguity_m: float = 0.15
+    loop_map_radius_m: float = 4.0
+    loop_map_keyframes: int = 40
+    loop_every_keyframes: int = 1
+    loop_cooldown_m: float = 1.0
+    render_quality: int = 90
+    rerender_shift_cells: float = 0.3
+    odom_sigma_m: float = 0.005
+    odom_sigma_per_m: float = 0.02
+    odom_sigma_rad: float = 0.003
+    odom_sigma_rad_per_rad: float = 0.02
+    loop_sigma_m: float = 0.01
+    loop_sigma_rad: float = 0.005
+    robust_k: float = 3.0
+    max_thin_hits: int = 400
 
 
 @dataclass(frozen=True)
@@ -66,6 +176,8 @@ class SlamConfig:
         first_scan_weight: The first scan on a blank map is blended this many times, so the
             next scans are matched against a well-formed map (1: as CoreSLAM).
         min_hits: Scans with fewer usable hits are not matched (pose from odometry only).
+        method: `graph` (submaps, loop closure, pose graph) or `rmhc` (the seed's CoreSLAM).
+        graph: Settings of the graph method.
     """
 
     map_size_pixels: int = 800
@@ -100,6 +212,8 @@ class SlamConfig:
     poor_match_ratio: float = 0.2
     min_hits: int = 10
     first_scan_weight: int = 1
+    method: SlamMethod = "graph"
+    graph: GraphConfig = field(default_factory=GraphConfig)
 
     def __post_init__(self) -> None:
         if self.map_size_pixels < 2 or self.map_size_meters <= 0:
@@ -110,6 +224,8 @@ class SlamConfig:
             raise ValueError("hole_width_mm must be > 0 and the sigmas >= 0")
         if self.max_search_iter < 0:
             raise ValueError("max_search_iter must be >= 0")
+        if self.method not in ("graph", "rmhc"):
+            raise ValueError(f"method must be graph or rmhc, not {self.method!r}")
 
     @property
     def cell_size_m(self) -> float:
@@ -130,15 +246,28 @@ class SlamConfig:
             ValueError: for an unknown field or a value of the wrong type.
         """
         fields = {f.name: f for f in dataclasses.fields(self)}
+        graph_fields = {f.name for f in dataclasses.fields(GraphConfig)}
         values: dict[str, object] = {}
+        graph_values: dict[str, object] = {}
         for name, text in overrides.items():
-            if name not in fields:
+            if name.startswith("graph."):
+                key = name.removeprefix("graph.")
+                if key not in graph_fields:
+                    known = sorted(graph_fields)
+                    raise ValueError(f"unknown SLAM parameter {name!r}; graph.* known: {known}")
+                graph_values[key] = _parse_value(getattr(self.graph, key), key, text)
+                continue
+            if name not in fields or name == "graph":
                 raise ValueError(f"unknown SLAM parameter {name!r}; known: {sorted(fields)}")
             values[name] = _parse_value(getattr(self, name), name, text)
+        if graph_values:
+            values["graph"] = dataclasses.replace(self.graph, **graph_values)  # type: ignore[arg-type]
         return dataclasses.replace(self, **values)  # type: ignore[arg-type]
 
 
 def _parse_value(current: object, name: str, text: str) -> object:
+    if isinstance(current, str):
+        return text
     if text.lower() in ("none", "null") and name in ("no_return_range_m", "halve_sigma_after"):
         return None
     if isinstance(current, bool):
@@ -176,6 +305,7 @@ width for thin maze walls. Finer cells matter: on the sim maze 2.5 cm cells give
 RMSE, 1.25 cm cells about 9 mm."""
 
 SEED = SlamConfig(
+    method="rmhc",
     map_size_pixels=800,
     map_size_meters=8.0,
     map_center_x_m=2.0,
@@ -184,7 +314,7 @@ SEED = SlamConfig(
     deskew=False,
     poor_match_ratio=0.0,
 )
-"""The seed's BreezySLAM: RMHC_SLAM with its defaults (map quality 50, hole width 600 mm, sigma
+"""The seed's BreezySLAM (the `rmhc` method: no loop closure): RMHC_SLAM with its defaults (map quality 50, hole width 600 mm, sigma
 100 mm / 20°, 1000 search iterations), 1 cm cells on an 800 × 800 map (the 640 000 cells its
 A* scanned), ranges up to BreezySLAM's RPLidarA1 model's 12 m, no de-skew of turns, and every
 scan blended (no poor-match rule; the check for a sudden drop in the hit ratio remains). The map
