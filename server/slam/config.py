@@ -314,13 +314,14 @@ SEED = SlamConfig(
     deskew=False,
     poor_match_ratio=0.0,
 )
-"""The seed's BreezySLAM (the `rmhc` method: no loop closure): RMHC_SLAM with its defaults (map quality 50, hole width 600 mm, sigma
-100 mm / 20°, 1000 search iterations), 1 cm cells on an 800 × 800 map (the 640 000 cells its
-A* scanned), ranges up to BreezySLAM's RPLidarA1 model's 12 m, no de-skew of turns, and every
-scan blended (no poor-match rule; the check for a sudden drop in the hit ratio remains). The map
-spans (−2, −2) … (6, 6) m around the start, so a maze started from a corner fits. BreezySLAM's
-A1 model traces a 0 reading as free space to 12 m: `--param no_return_range_m=12` does that
-too; it is off here because the sim's 2 % dropouts then erase walls."""
+"""The seed's BreezySLAM (the `rmhc` method: no loop closure): RMHC_SLAM with its defaults (map
+quality 50, hole width 600 mm, sigma 100 mm / 20°, 1000 search iterations), 1 cm cells on an
+800 × 800 map (the 640 000 cells its A* scanned), ranges up to BreezySLAM's RPLidarA1 model's
+12 m, no de-skew of turns, and every scan blended (no poor-match rule; the check for a sudden
+drop in the hit ratio remains). The map spans (−2, −2) … (6, 6) m around the start, so a maze
+started from a corner fits. BreezySLAM's A1 model traces a 0 reading as free space to 12 m:
+`--param no_return_range_m=12` does that too; it is off here because the sim's 2 % dropouts then
+erase walls."""
 
 PRESETS: dict[str, SlamConfig] = {"default": MAEBOT_NODE, "seed": SEED}
 """Named settings of the live node (`botlab node slam --preset NAME`); "default" is MAEBOT_NODE."""
