@@ -31,6 +31,7 @@ import tempfile
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -39,25 +40,38 @@ from bot.sim.physics import PlantConfig, clearance_map
 from bot.world import World, load_world
 from botlab.bus import Bus
 from botlab.channels import (
+    CONTROLLER_PATH,
     EXPLORATION_CMD,
     EXPLORATION_STATUS,
     GUIDANCE_STATUS,
+    MBOT_VEL_CMD,
     PATH_REQUEST,
     PLANNER_STATUS,
+    SIM_STATUS,
     SLAM_MAP,
     SLAM_POSE,
     TRUE_POSE,
 )
-from botlab.codec import grid_from_lcm, pose_from_lcm, pose_to_lcm, s_to_us
+from botlab.codec import (
+    grid_from_lcm,
+    path_from_lcm,
+    pose_from_lcm,
+    pose_to_lcm,
+    s_to_us,
+    twist_from_lcm,
+)
 from botlab.types import OccupancyGrid, Pose2D, wrap_angle
 from lcmtypes import (
     exploration_cmd_t,
     exploration_status_t,
     guidance_status_t,
     occupancy_grid_t,
+    path2D_t,
     planner_request_t,
     planner_status_t,
     pose2D_t,
+    sim_status_t,
+    twist2D_t,
 )
 from server.exploration.frontier import known_free_fraction
 from server.guidance.config import GuidanceConfig
@@ -67,6 +81,7 @@ from server.planning.cspace import compute_cspace
 from server.planning.frames import world_to_cells
 
 ROOT = Path(__file__).resolve().parents[1]
+Sample = TypeVar("Sample", bound=tuple[Any, ...])
 INFLATION_M = 0.12
 """C-space inflation of the runs, m: the planner's 0.09 m default leaves the robot's edge
 3.5 cm from a wall on the C-space boundary, and the optimistic plans through unknown space
@@ -128,6 +143,14 @@ class Observer:
     max_recoveries: int = 0
     pairs: list[tuple[Pose2D, Pose2D]] = field(default_factory=list)
     """(SLAM pose, latest true pose) at each SLAM pose."""
+    cmds: list[tuple[float, float, float]] = field(default_factory=list)
+    """(sim time at arrival s, vx m/s, wz rad/s) of each MBOT_VEL_CMD."""
+    paths: list[tuple[float, list[Pose2D]]] = field(default_factory=list)
+    """(sim time at arrival s, waypoints in the map frame) of each CONTROLLER_PATH."""
+    modes: list[tuple[float, int, str]] = field(default_factory=list)
+    """(sim time at arrival s, state, message) of each GUIDANCE_STATUS."""
+    collision_counts: list[tuple[float, int]] = field(default_factory=list)
+    """(sim time s, count) of each SIM_STATUS: a count going up is a wall contact in between."""
 
     def __post_init__(self) -> None:
         self.bus.subscribe(TRUE_POSE, pose2D_t, self._on_truth)
@@ -136,6 +159,19 @@ class Observer:
         self.bus.subscribe(GUIDANCE_STATUS, guidance_status_t, self._on_guidance)
         self.bus.subscribe(PLANNER_STATUS, planner_status_t, self.planner.append)
         self.bus.subscribe(EXPLORATION_STATUS, exploration_status_t, self._on_exploration)
+        self.bus.subscribe(MBOT_VEL_CMD, twist2D_t, self._on_cmd)
+        self.bus.subscribe(CONTROLLER_PATH, path2D_t, self._on_path)
+        self.bus.subscribe(SIM_STATUS, sim_status_t, self._on_sim_status)
+
+    def _on_cmd(self, msg: twist2D_t) -> None:
+        cmd = twist_from_lcm(msg)
+        self.cmds.append((self.sim_now_s, cmd.vx, cmd.wz))
+
+    def _on_path(self, msg: path2D_t) -> None:
+        self.paths.append((self.sim_now_s, path_from_lcm(msg)))
+
+    def _on_sim_status(self, msg: sim_status_t) -> None:
+        self.collision_counts.append((msg.utime / 1e6, int(msg.collisions)))
 
     def _on_truth(self, msg: pose2D_t) -> None:
         self.truth.append(pose_from_lcm(msg))
@@ -152,6 +188,7 @@ class Observer:
 
     def _on_guidance(self, msg: guidance_status_t) -> None:
         self.guidance = msg
+        self.modes.append((self.sim_now_s, int(msg.state), msg.message))
         self.max_replans = max(self.max_replans, int(msg.replan_requests))
         self.max_recoveries = max(self.max_recoveries, int(msg.recoveries))
 
@@ -194,6 +231,8 @@ class RunResult:
     slam_error_end_m: float = math.nan
     logs: Path | None = None
     contacts: list[Pose2D] = field(default_factory=list)
+    contact_notes: list[str] = field(default_factory=list)
+    """What happened at each wall contact the sim counted (`contact_notes`)."""
 
     def line(self) -> str:
         parts = [
@@ -215,7 +254,7 @@ class RunResult:
             )
         if math.isfinite(self.home_error_m):
             parts.append(f"home error {self.home_error_m * 100:.1f} cm")
-        return ", ".join(parts)
+        return "; ".join([", ".join(parts), *self.contact_notes])
 
 
 class Stack:
@@ -317,6 +356,83 @@ def contacts(world: World, truth: list[Pose2D], within_m: float = 0.015) -> list
     return [truth[int(i)] for i in starts]
 
 
+def _at(samples: list[Sample], t_s: float) -> Sample | None:
+    """The last sample (its first element the time, s) at or before t_s, or None."""
+    before = [s for s in samples if s[0] <= t_s]
+    return before[-1] if before else None
+
+
+def contact_notes(world: World, obs: Observer, m_w: Pose2D) -> list[str]:
+    """One line per wall contact the sim counted: when, where (the closest true pose in the
+    SIM_STATUS second that counted it), what guidance was doing and commanding, and how far the
+    contact lay from the path then being followed and from the SLAM pose."""
+    notes: list[str] = []
+    w_m = m_w.inverse()
+    times = np.array([p.t for p in obs.truth])
+    counts = obs.collision_counts
+    for (t0, c0), (t1, c1) in itertools.pairwise(counts):
+        if c1 <= c0 or not len(times):
+            continue
+        window = np.flatnonzero((times > t0 - 0.1) & (times <= t1))
+        if not len(window):
+            continue
+        edge = _edge_clearance(world, [obs.truth[int(i)] for i in window])
+        k = int(window[int(np.argmin(edge))])
+        at = obs.truth[k]
+        cmd = _at(obs.cmds, at.t)
+        mode = _at(obs.modes, at.t)
+        path = _at(obs.paths, at.t)
+        parts = [
+            f"contact {c1} at t={at.t:.2f} s ({at.x:.3f}, {at.y:.3f}, "
+            f"{math.degrees(at.theta):.0f}°), edge {edge.min() * 100:.1f} cm"
+        ]
+        if cmd is not None:
+            parts.append(f"cmd vx {cmd[1]:.2f} m/s wz {cmd[2]:.2f} rad/s")
+        if mode is not None:
+            parts.append(f"guidance {mode[1]} '{mode[2]}'")
+        if path is not None:
+            xy = [w_m.compose(p) for p in path[1]]
+            off = _path_distance([(p.x, p.y) for p in xy], (at.x, at.y))
+            parts.append(f"path {at.t - path[0]:.2f} s old, {off * 100:.1f} cm from it")
+        slam = [s for s, _ in obs.pairs if s.t <= at.t]
+        if slam:
+            p = w_m.compose(slam[-1])
+            parts.append(f"SLAM {math.hypot(p.x - at.x, p.y - at.y) * 100:.1f} cm off")
+        notes.append(", ".join(parts))
+    return notes
+
+
+def _path_distance(xy: list[tuple[float, float]], p: tuple[float, float]) -> float:
+    """Distance from p to the polyline xy, m (inf for an empty one)."""
+    if len(xy) == 1:
+        return math.hypot(p[0] - xy[0][0], p[1] - xy[0][1])
+    best = math.inf
+    for (ax, ay), (bx, by) in itertools.pairwise(xy):
+        dx, dy = bx - ax, by - ay
+        length2 = dx * dx + dy * dy
+        f = 0.0 if length2 == 0 else ((p[0] - ax) * dx + (p[1] - ay) * dy) / length2
+        f = min(max(f, 0.0), 1.0)
+        best = min(best, math.hypot(p[0] - ax - f * dx, p[1] - ay - f * dy))
+    return best
+
+
+def save_trace(obs: Observer, m_w: Pose2D, path: Path) -> None:
+    """The run's record for a post-mortem (`np.load`): true poses, SLAM poses (map frame),
+    commands, paths (flattened: t, index, x, y, theta; map frame), guidance states, collision
+    counts, and the map-from-world transform."""
+    flat = [(t, i, p.x, p.y, p.theta) for t, poses in obs.paths for i, p in enumerate(poses)]
+    np.savez_compressed(
+        path,
+        truth=np.array([(p.t, p.x, p.y, p.theta) for p in obs.truth]).reshape(-1, 4),
+        slam=np.array([(p.t, p.x, p.y, p.theta) for p, _ in obs.pairs]).reshape(-1, 4),
+        cmds=np.array(obs.cmds).reshape(-1, 3),
+        paths=np.array(flat).reshape(-1, 5),
+        modes=np.array([(t, s) for t, s, _ in obs.modes]).reshape(-1, 2),
+        collisions=np.array(obs.collision_counts).reshape(-1, 2),
+        map_from_world=(m_w.x, m_w.y, m_w.theta),
+    )
+
+
 def _slam_errors(obs: Observer, m_w: Pose2D) -> tuple[float, float]:
     """Largest and last distance between the SLAM pose (in the world frame) and the true pose
     at the same utime, m."""
@@ -406,6 +522,8 @@ def drive_to_goal(
         result.planner_replans = max((int(s.replans) for s in obs.planner), default=0)
         result.min_clearance_m = _clearance(world, obs.truth)
         result.contacts = contacts(world, obs.truth)
+        result.contact_notes = contact_notes(world, obs, m_w)
+        save_trace(obs, m_w, log_dir / "trace.npz")
         result.driven_m = _driven(obs.truth)
         result.slam_error_max_m, result.slam_error_end_m = _slam_errors(obs, m_w)
     finally:
@@ -469,6 +587,8 @@ def explore(
         result.recoveries = obs.max_recoveries
         result.min_clearance_m = _clearance(world, obs.truth)
         result.contacts = contacts(world, obs.truth)
+        result.contact_notes = contact_notes(world, obs, m_w)
+        save_trace(obs, m_w, log_dir / "trace.npz")
         result.driven_m = _driven(obs.truth)
         result.slam_error_max_m, result.slam_error_end_m = _slam_errors(obs, m_w)
         if obs.grid is not None:
