@@ -70,10 +70,13 @@ def test_guidance_follows_a_maze_path_on_the_fake_bot(lcm_url: str, artifacts_di
     bus.subscribe(TRUE_POSE, pose2D_t, on_truth)
     bus.subscribe(GUIDANCE_STATUS, guidance_status_t, statuses.append)
     try:
+        # a path published before the guidance node subscribed is lost (LCM keeps nothing):
+        # wait until the node is up, as its status says, and the sim has run a while
         deadline = time.monotonic() + 60.0
-        while len(truth) < 100 and time.monotonic() < deadline:
+        while (len(truth) < 100 or not statuses) and time.monotonic() < deadline:
             bus.handle(0.05)
         assert truth, "the sim does not run"
+        assert statuses, "the guidance node did not start"
         bus.publish(CONTROLLER_PATH, path_to_lcm(path, truth[-1].t))
         t0 = truth[-1].t
         while time.monotonic() < deadline + 60.0 and truth[-1].t - t0 < 120.0:
