@@ -7,7 +7,9 @@ publishes EXPLORATION_STATUS (exploration_status_t, the MBot's states) at `--sta
 first command on. STOP (or a failure) publishes an empty CONTROLLER_PATH, which stops the
 tracker.
 
-Time is the bot's clock (SLAM_POSE / MBOT_ODOMETRY stamps), as in the guidance node.
+Time is the bot's clock (SLAM_POSE / MBOT_ODOMETRY stamps, through `botlab.clock.BotClock`),
+as in the guidance node: a bot restart is followed, a stamp far off the clock is dropped (a pose
+so stamped too) and counted, and the mission's timers run on local time, which never jumps.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from botlab.channels import (
     SLAM_MAP,
     SLAM_POSE,
 )
+from botlab.clock import BotClock
 from botlab.codec import grid_from_lcm, path_to_lcm, pose_from_lcm, pose_to_lcm, s_to_us
 from botlab.nodes import stop_on_signals
 from botlab.types import OccupancyGrid, Pose2D
@@ -54,7 +57,6 @@ from server.exploration.explore import (
     PlannerFeedback,
     step,
 )
-from server.guidance.node import BotClock
 from server.planning.config import PlannerConfig
 
 log = logging.getLogger(__name__)
@@ -102,8 +104,9 @@ class ExplorerNode:
     def on_pose(self, msg: pose2D_t) -> None:
         pose = pose_from_lcm(msg)
         with self._lock:
-            self._pose = pose
-            self.clock.observe(pose.t, time.monotonic())
+            t_s = self.clock.observe(pose.t, time.monotonic())
+            if t_s is not None:
+                self._pose = replace(pose, t=t_s)
 
     def on_odometry(self, msg: pose2D_t) -> None:
         with self._lock:
@@ -152,12 +155,13 @@ class ExplorerNode:
     def _publish(self, out: ExplorerOutput, now_s: float, before: Phase) -> None:
         if out.note:
             log.info("explorer: %s", out.note)
+        stamp_s = self.clock.to_bot(now_s)
         if out.stop:
-            self.bus.publish(CONTROLLER_PATH, path_to_lcm([], now_s))
+            self.bus.publish(CONTROLLER_PATH, path_to_lcm([], stamp_s))
         if out.request is not None:
             msg = planner_request_t()
-            msg.utime = s_to_us(now_s)
-            msg.goal = pose_to_lcm(replace(out.request, t=now_s))
+            msg.utime = s_to_us(stamp_s)
+            msg.goal = pose_to_lcm(replace(out.request, t=stamp_s))
             msg.require_plan = True
             self.bus.publish(PATH_REQUEST, msg)
             self.requests += 1
@@ -168,7 +172,7 @@ class ExplorerNode:
     def publish_status(self, now_s: float) -> None:
         self._last_status_s = now_s
         msg = exploration_status_t()
-        msg.utime = s_to_us(now_s)
+        msg.utime = s_to_us(self.clock.to_bot(now_s))
         phase = self.state.phase
         if phase is Phase.IDLE:  # stopped by request: not an MBot state; it did not complete
             msg.state = int(Phase.FAILED_EXPLORATION)

@@ -6,6 +6,8 @@ the last SLAM pose forward when SLAM_POSE is silent for `--pose-timeout-s`) and 
 pose, waypoints, the goal with its heading; empty = stop) and PLANNER_STATUS (planner_status_t)
 after every plan, replan or failure. The rules live in `server.planning.session`.
 planner_request_t.require_plan is not consulted: every request is answered with a plan.
+Stamps go through `botlab.clock.BotClock`: a pose or map stamped far off the bot's clock (the
+year 2100) is dropped and counted, a bot restart is followed, and outputs carry bot time.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from botlab.channels import (
     SLAM_MAP,
     SLAM_POSE,
 )
+from botlab.clock import BotClock
 from botlab.codec import (
     grid_from_lcm,
     path_to_lcm,
@@ -35,7 +38,7 @@ from botlab.codec import (
     pose_from_lcm,
 )
 from botlab.nodes import stop_on_signals
-from botlab.types import OccupancyGrid
+from botlab.types import OccupancyGrid, Pose2D
 from lcmtypes import occupancy_grid_t, planner_request_t, pose2D_t
 from server.planning.config import PlannerConfig
 from server.planning.planner import plan_on_map
@@ -58,6 +61,8 @@ class PlannerNode:
     answers: int = 0
     """Answers published, each one CONTROLLER_PATH and one PLANNER_STATUS."""
     cspace_ms: float = 0.0
+    clock: BotClock = field(default_factory=BotClock)
+    """Pose and map stamps; the session sees them in the clock's local time."""
     _lock: threading.Lock = field(default_factory=threading.Lock)
 
     def __post_init__(self) -> None:
@@ -70,22 +75,31 @@ class PlannerNode:
     def on_map(self, msg: occupancy_grid_t) -> None:
         grid = grid_from_lcm(msg)
         with self._lock:
+            t_s = self.clock.observe(grid.t, time.monotonic())
+            if t_s is None:
+                return
             t0 = time.perf_counter()
-            self.session.set_map(grid)
+            self.session.set_map(replace(grid, t=t_s))
             t1 = time.perf_counter()
             self.cspace_ms = (t1 - t0) * 1e3
             out = self.session.check_path(time.monotonic())
             self._publish(out, t1)
 
     def on_slam_pose(self, msg: pose2D_t) -> None:
-        pose = pose_from_lcm(msg)
         with self._lock:
-            self.session.on_slam_pose(pose, time.monotonic())
+            pose = self._local(pose_from_lcm(msg))
+            if pose is not None:
+                self.session.on_slam_pose(pose, time.monotonic())
 
     def on_odometry(self, msg: pose2D_t) -> None:
-        pose = pose_from_lcm(msg)
         with self._lock:
-            self.session.on_odometry(pose, time.monotonic())
+            pose = self._local(pose_from_lcm(msg))
+            if pose is not None:
+                self.session.on_odometry(pose, time.monotonic())
+
+    def _local(self, pose: Pose2D) -> Pose2D | None:
+        t_s = self.clock.observe(pose.t, time.monotonic())
+        return None if t_s is None else replace(pose, t=t_s)
 
     def on_request(self, msg: planner_request_t) -> None:
         goal = pose_from_lcm(msg.goal)
@@ -98,8 +112,11 @@ class PlannerNode:
         if out is None:
             return
         plan_ms = (time.perf_counter() - t0) * 1e3
-        status = replace(out.status, plan_time_ms=plan_ms)
-        self.bus.publish(CONTROLLER_PATH, path_to_lcm(out.path, status.t))
+        to_bot = self.clock.to_bot
+        status = replace(out.status, plan_time_ms=plan_ms, t=to_bot(out.status.t))
+        status = replace(status, goal=replace(status.goal, t=status.t))
+        path = [replace(p, t=to_bot(p.t)) for p in out.path]
+        self.bus.publish(CONTROLLER_PATH, path_to_lcm(path, status.t))
         self.bus.publish(PLANNER_STATUS, planner_status_to_lcm(status))
         self.answers += 1
         log.info(
@@ -167,10 +184,14 @@ def run(args: argparse.Namespace) -> int:
     session = PlannerSession(cfg=cfg, planner=args.planner, pose_timeout_s=args.pose_timeout_s)
     warm_up(cfg)
     bus = Bus(args.lcm_url)
-    PlannerNode(bus, session, use_odometry=not args.no_odometry)
+    node = PlannerNode(bus, session, use_odometry=not args.no_odometry)
     log.info("planner node on %s (%s)", args.lcm_url, cfg)
     with stop_on_signals() as stop:
         while not stop.is_set():
             bus.handle(0.1)
-    log.info("planner node stopped; dropped %d messages", bus.dropped_total())
+    log.info(
+        "planner node stopped; dropped %d messages, %d off the bot's clock",
+        bus.dropped_total(),
+        node.clock.dropped,
+    )
     return 0

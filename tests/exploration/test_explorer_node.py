@@ -74,3 +74,21 @@ def test_start_map_pose_gives_frontier_request_and_status(lcm_url: str) -> None:
     finally:
         for bus in (node.bus, tx, rx):
             bus.stop()
+
+
+def test_stamps_off_the_bots_clock_are_dropped_and_a_restart_followed(lcm_url: str) -> None:
+    node = ExplorerNode(Bus(lcm_url))
+    try:
+        wall = time.monotonic()
+        node.on_pose(pose_to_lcm(Pose2D(0.5, 0.5, 0.0, 100.0)))
+        node.on_pose(pose_to_lcm(Pose2D(3.0, 3.0, 0.0, 4.1e9)))  # the year 2100
+        assert node.clock.dropped == 1
+        assert node._pose is not None and node._pose.x == 0.5
+        before = node.clock.now(wall)
+        for t_s in (0.1, 0.2, 0.3):  # the bot restarted
+            node.on_pose(pose_to_lcm(Pose2D(0.6, 0.5, 0.0, t_s)))
+        assert node.clock.restarts == 1 and node._pose.x == 0.6
+        now = node.clock.now(time.monotonic())
+        assert before is not None and now is not None and now >= before, "its timers run on"
+    finally:
+        node.bus.stop()

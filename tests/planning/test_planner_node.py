@@ -6,6 +6,7 @@ import argparse
 import math
 import time
 from collections.abc import Iterator
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -134,3 +135,25 @@ def test_nan_pose_dropped_and_counted(harness: Harness) -> None:
     harness.tx.publish(SLAM_POSE, pose_to_lcm(Pose2D(math.nan, 1.0, 0.0, 2.0)))
     harness.pump(SLAM_POSE)
     assert harness.node.bus.stats[SLAM_POSE].handler_errors == 1
+
+
+def test_stamps_off_the_bots_clock_are_dropped_and_a_restart_followed(harness: Harness) -> None:
+    harness.tx.publish(SLAM_MAP, grid_to_lcm(replace(room_grid(), t=100.0)))
+    harness.pump(SLAM_MAP)
+    for t_s in (100.0, 4.1e9, 100.1):  # one pose stamped in the year 2100, far from the spot
+        x = 3.0 if t_s > 1e9 else 0.5
+        harness.tx.publish(SLAM_POSE, pose_to_lcm(Pose2D(x, 1.0, 0.0, t_s)))
+        harness.pump(SLAM_POSE)
+    assert harness.node.clock.dropped == 1
+    harness.request(Pose2D(3.5, 1.0))
+    harness.listen(1)
+    assert harness.statuses[-1].t == pytest.approx(100.1)
+    assert harness.paths[-1][0].x == pytest.approx(0.5), "planned from the real pose"
+    for t_s in (0.1, 0.2, 0.3, 0.4):  # the bot restarted: its clock counts from zero
+        harness.tx.publish(SLAM_POSE, pose_to_lcm(Pose2D(0.6, 1.0, 0.0, t_s)))
+        harness.pump(SLAM_POSE)
+    harness.request(Pose2D(3.5, 1.0))
+    harness.listen(2)
+    assert harness.node.clock.restarts == 1
+    assert harness.statuses[-1].t == pytest.approx(0.4), "stamped on its new clock"
+    assert all(p.t == pytest.approx(0.4) for p in harness.paths[-1])
