@@ -14,8 +14,12 @@ Behaviour:
 * The current pose is the SLAM pose; if none arrived within `pose_timeout_s`, the last SLAM pose
   carried forward by the odometry (MBOT_ODOMETRY) moved since; before any SLAM pose, odometry
   itself (the map frame is the odometry frame until SLAM corrects it). The status says which.
+* A SLAM pose that jumps away from where odometry puts it (a loop closure corrected it) makes
+  the next map replan from the corrected pose, even if the path is still clear there: the old
+  path was planned in the map before the correction.
 * A failed plan publishes an empty path (stop) with the reason.
-* Outputs are stamped with the latest bot time seen (pose or map stamps), not `now_s`.
+* Outputs are stamped with the latest time seen on a pose or map stamp (the node's clock),
+  not `now_s`.
 """
 
 from __future__ import annotations
@@ -60,6 +64,10 @@ class PlannerSession:
         same_goal_tol_m: Requests whose goals are this close (and headings within
             `same_goal_tol_rad`) are the same goal, m.
         same_goal_tol_rad: See `same_goal_tol_m`, rad.
+        pose_jump_m: A SLAM pose this far from the last one carried forward by odometry is a
+            jump (a loop closure): the next map replans, m.
+        pose_jump_rad: ... or one turned this much from it, rad.
+        pose_jumps: Jumps seen.
     """
 
     cfg: PlannerConfig = field(default_factory=PlannerConfig)
@@ -67,6 +75,9 @@ class PlannerSession:
     pose_timeout_s: float = 3.0
     same_goal_tol_m: float = 0.01
     same_goal_tol_rad: float = 0.01
+    pose_jump_m: float = 0.15
+    pose_jump_rad: float = 0.15
+    pose_jumps: int = 0
     grid: OccupancyGrid | None = None
     space: CSpace | None = None
     goal: Pose2D | None = None
@@ -77,13 +88,22 @@ class PlannerSession:
     _slam_pose: tuple[Pose2D, float] | None = None
     _odom_pose: tuple[Pose2D, float] | None = None
     _odom_at_slam: Pose2D | None = None
+    _replan_on_map: bool = False
 
     # --- inputs ---
     def on_slam_pose(self, pose: Pose2D, now_s: float) -> None:
         """Record the SLAM pose (map frame) received at `now_s` (ValueError if not finite)."""
         _require_finite(pose, "SLAM pose")
+        odom = None if self._odom_pose is None else self._odom_pose[0]
+        if self._slam_pose is not None and self._odom_at_slam is not None and odom is not None:
+            expected = self._slam_pose[0].compose(odom.relative_to(self._odom_at_slam))
+            far = math.hypot(pose.x - expected.x, pose.y - expected.y) >= self.pose_jump_m
+            turned = abs(math.remainder(pose.theta - expected.theta, math.tau))
+            if far or turned >= self.pose_jump_rad:
+                self.pose_jumps += 1
+                self._replan_on_map = True
         self._slam_pose = (pose, now_s)
-        self._odom_at_slam = None if self._odom_pose is None else self._odom_pose[0]
+        self._odom_at_slam = odom
 
     def on_odometry(self, pose: Pose2D, now_s: float) -> None:
         """Record the odometry pose received at `now_s` (ValueError if not finite)."""
@@ -103,7 +123,11 @@ class PlannerSession:
     def check_path(self, now_s: float) -> PlannerOutput | None:
         """Replan if the current path is blocked in the current map or the goal is pending."""
         if self.goal is None:
+            self._replan_on_map = False
             return None
+        if self._replan_on_map and self.result is not None:
+            self._replan_on_map = False
+            return self._plan(now_s, replan=True, reason="the pose jumped (map corrected)")
         if self.result is None or not self._remaining_path_clear(now_s):
             reason = "path blocked in the new map" if self.result is not None else "map updated"
             return self._plan(now_s, replan=self.plans > 0, reason=reason)

@@ -158,3 +158,22 @@ def test_non_finite_poses_are_refused() -> None:
     with pytest.raises(ValueError, match="non-finite"):
         s.on_odometry(Pose2D(0.0, math.inf), now_s=0.1)
     assert s.current_pose(now_s=0.2) == (Pose2D(0.5, 1.0), "slam")
+
+
+def test_a_slam_pose_jump_replans_from_the_corrected_pose_on_the_next_map() -> None:
+    s = session()
+    s.on_map(room_grid(), now_s=0.0)
+    s.on_odometry(Pose2D(0.0, 0.0), now_s=0.0)
+    s.on_slam_pose(Pose2D(0.5, 1.0), now_s=0.0)
+    s.on_request(GOAL, now_s=0.0)
+    s.on_odometry(Pose2D(0.1, 0.0), now_s=0.5)  # 0.1 m on, and SLAM agrees: no jump
+    s.on_slam_pose(Pose2D(0.6, 1.0), now_s=0.5)
+    assert s.on_map(room_grid(), now_s=1.0) is None
+    # a loop closure: SLAM puts the robot 0.5 m from where odometry carried it
+    s.on_odometry(Pose2D(0.2, 0.0), now_s=1.5)
+    s.on_slam_pose(Pose2D(0.7, 0.5), now_s=1.5)
+    assert s.pose_jumps == 1
+    out = s.on_map(room_grid(), now_s=2.0)  # the old path is still clear in it: replans anyway
+    assert out is not None and "pose jumped" in out.status.message
+    assert (out.path[0].x, out.path[0].y) == (0.7, 0.5)
+    assert s.on_map(room_grid(), now_s=3.0) is None, "once"
