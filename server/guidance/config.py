@@ -3,7 +3,54 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True, kw_only=True)
+class MonitorConfig:
+    """Settings of the LIDAR collision monitor (`server.guidance.monitor`). SI units.
+
+    Attributes:
+        enabled: False: commands go out unchecked.
+        footprint_radius_m: Radius of the robot's disc footprint (MaeBot), m.
+        collision_margin_m: The swept disc is the footprint grown by this: LIDAR noise, the
+            footprint not quite a disc, m.
+        min_clearance_m: A point already within the margin stops the robot only when the motion
+            would bring it this close to the footprint, m.
+        blocked_distance_m: Less free distance than this along the command's arc is blocked:
+            the robot only turns (and asks for a new path), m.
+        decel_m_s2: Deceleration the speed cap plans to stop with, m/s² (below the tracker's
+            braking limit, so the robot can follow it).
+        latency_s: Time from a scan to the wheels acting on a command (the control period,
+            motor lag), s: the distance covered in it is kept free too.
+        memory_s: LIDAR returns are remembered this long, s.
+        lidar_min_range_m: The LIDAR sees nothing closer than this, m: remembered returns that
+            close to the sensor are kept until the robot moves away from them.
+        lidar_mount_x_m: Sensor position ahead of the robot's centre, m.
+        lidar_mount_y_m: Sensor position left of the robot's centre, m.
+    """
+
+    enabled: bool = True
+    footprint_radius_m: float = 0.055
+    collision_margin_m: float = 0.03
+    min_clearance_m: float = 0.02
+    blocked_distance_m: float = 0.01
+    decel_m_s2: float = 1.0
+    latency_s: float = 0.1
+    memory_s: float = 1.0
+    lidar_min_range_m: float = 0.15
+    lidar_mount_x_m: float = 0.0
+    lidar_mount_y_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("footprint_radius_m", "decel_m_s2", "memory_s"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"MonitorConfig.{name} must be > 0, got {getattr(self, name)}")
+        for name in ("min_clearance_m", "blocked_distance_m", "latency_s", "lidar_min_range_m"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"MonitorConfig.{name} must be >= 0, got {getattr(self, name)}")
+        if not 0.0 <= self.min_clearance_m <= self.collision_margin_m:
+            raise ValueError("MonitorConfig: need 0 <= min_clearance_m <= collision_margin_m")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -61,6 +108,14 @@ class GuidanceConfig:
         recovery_rotate_timeout_s: Then it turns towards the path for at most this long, s.
         max_recoveries: After this many recoveries for one goal the goal fails.
         search_window: Path segments searched ahead of the current one for the closest point.
+        pose_jump_replan_m: A pose correction (a SLAM loop closure) that moves the robot this
+            far asks for a new path from the corrected pose, m.
+        pose_jump_replan_rad: ... or that turns it this much, rad.
+        pose_jump_stop_m: A correction this large also stops the robot until the new path
+            comes (or `pose_jump_hold_s` passes): the old path is in the old map's frame, m.
+        pose_jump_stop_rad: ... or one that turns it this much, rad.
+        pose_jump_hold_s: Longest stop after a large pose jump, s.
+        monitor: The LIDAR collision monitor's settings.
     """
 
     max_speed_m_s: float = 0.3
@@ -99,6 +154,12 @@ class GuidanceConfig:
     recovery_rotate_timeout_s: float = 4.0
     max_recoveries: int = 5
     search_window: int = 3
+    pose_jump_replan_m: float = 0.1
+    pose_jump_replan_rad: float = 0.1
+    pose_jump_stop_m: float = 0.3
+    pose_jump_stop_rad: float = 0.3
+    pose_jump_hold_s: float = 2.0
+    monitor: MonitorConfig = field(default_factory=MonitorConfig)
 
     def __post_init__(self) -> None:
         positive = (
@@ -113,6 +174,8 @@ class GuidanceConfig:
             "stale_pose_timeout_s",
             "max_dt_s",
             "stuck_time_s",
+            "pose_jump_replan_m",
+            "pose_jump_replan_rad",
         )
         for name in positive:
             if not getattr(self, name) > 0.0:
@@ -131,3 +194,10 @@ class GuidanceConfig:
             raise ValueError("need 0 <= slow_heading_error_rad < heading_error_turn_rad")
         if self.lookahead_max_m < self.lookahead_min_m:
             raise ValueError("GuidanceConfig.lookahead_max_m must be >= lookahead_min_m")
+        jump_stop = (self.pose_jump_stop_m, self.pose_jump_stop_rad)
+        if not (
+            jump_stop[0] >= self.pose_jump_replan_m and jump_stop[1] >= self.pose_jump_replan_rad
+        ):
+            raise ValueError(
+                "GuidanceConfig: the pose-jump stop thresholds must be >= the replan ones"
+            )

@@ -9,7 +9,11 @@ turns to the goal heading.
 
 It never drives on a stale pose (it stops and waits), asks for a replan when the robot strays
 from the path, and when it makes no progress it recovers: back off, turn towards the path, ask
-for a replan.
+for a replan. Every command passes the LIDAR collision monitor (`server.guidance.monitor`) last:
+slower when something is close along its arc, turning only when the sweep is blocked (and a
+replan is asked for). When the pose jumps (a SLAM loop closure corrects it), it finds its place
+on the path again and asks for a new path from the corrected pose; after a large jump it stops
+until that path comes.
 
 Everything is pure: `step(state, inputs, cfg, now_s) -> (state, output)`; time is passed in.
 """
@@ -17,12 +21,17 @@ Everything is pure: `step(state, inputs, cfg, now_s) -> (state, output)`; time i
 from __future__ import annotations
 
 import enum
+import itertools
 import math
 from dataclasses import dataclass, field, replace
 from typing import Literal
 
+import numpy as np
+import numpy.typing as npt
+
 from botlab.types import Pose2D, Twist2D, wrap_angle
 from server.guidance.config import GuidanceConfig
+from server.guidance.monitor import guard
 
 
 class Mode(enum.IntEnum):
@@ -76,10 +85,18 @@ class GuidanceInputs:
         pose: The latest pose estimate (map frame), its `t` the time it is valid at, s; None if
             there is none yet.
         new_path: A path received since the last step, or None. An empty tuple means stop.
+        obstacles: (N, 2) LIDAR points near the robot in its body frame now, m, for the
+            collision monitor; None: no LIDAR (commands go out unchecked).
+        pose_jump_m: How far a pose correction since the last step moved the pose, m (0: none;
+            smooth odometry motion is not a jump).
+        pose_jump_rad: How much it turned it, rad.
     """
 
     pose: Pose2D | None
     new_path: tuple[Pose2D, ...] | None = None
+    obstacles: npt.NDArray[np.float64] | None = None
+    pose_jump_m: float = 0.0
+    pose_jump_rad: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -131,6 +148,9 @@ class GuidanceState:
         distance_to_goal_m: Straight-line distance to the goal at the last step, m.
         joining: A new path has just come and the robot has not yet set off along it (it turns in
             place onto it above `new_path_turn_rad`).
+        hold_until_s: After a large pose jump the robot stands until a new path comes or this
+            time passes, s; None: no hold.
+        pose_jumps: Pose jumps large enough to replan for, since the start.
         message: Human-readable state.
     """
 
@@ -149,6 +169,8 @@ class GuidanceState:
     cross_track_m: float = 0.0
     distance_to_goal_m: float = 0.0
     joining: bool = False
+    hold_until_s: float | None = None
+    pose_jumps: int = 0
     message: str = "idle"
 
     @property
@@ -196,6 +218,7 @@ def step(
         state = replace(state, mode=state.resume_mode, progress_pose=pose, progress_s=now_s)
     if len(state.path) == 1:
         state = replace(state, path=(replace(pose, t=state.path[0].t), state.path[0]))
+    state = _on_pose_jump(state, inputs, pose, cfg, now_s, events)
     track = _locate(state, pose, cfg)
     state = replace(
         state,
@@ -210,13 +233,14 @@ def step(
         state = _check_stuck(state, pose, cfg, now_s, events)
         if state.mode is Mode.RECOVERING:
             desired = Twist2D(-cfg.max_reverse_speed_m_s, 0.0, now_s)
-        elif state.mode is Mode.FAILED:
+        elif state.mode is Mode.FAILED or _holding(state, now_s):
             desired = Twist2D(t=now_s)
         else:
             state, desired = _drive(state, pose, track, cfg, now_s, events)
     if state.mode not in ACTIVE_MODES:
         return _emit(replace(state, last_cmd=Twist2D(t=now_s)), Twist2D(t=now_s), events)
     cmd = _limit(desired, state.last_cmd, cfg, dt_s, now_s)
+    state, cmd = _monitor(state, cmd, inputs, cfg, now_s, events)
     return _emit(replace(state, last_cmd=cmd), cmd, events)
 
 
@@ -233,7 +257,17 @@ def accept_path(
     """
     cleaned = _dedupe(path)
     if not cleaned:
-        return replace(state, mode=Mode.IDLE, path=(), segment=0, recovery=None, message="stopped")
+        return replace(
+            state,
+            mode=Mode.IDLE,
+            path=(),
+            segment=0,
+            recovery=None,
+            hold_until_s=None,
+            message="stopped",
+        )
+    if state.mode in ACTIVE_MODES and _same_path(cleaned, state.path):
+        return state  # the same path sent again: nothing changes
     same_goal = state.goal is not None and _same_goal(state.goal, cleaned[-1])
     if len(cleaned) == 1 and pose is not None:
         cleaned = (replace(pose, t=cleaned[0].t), cleaned[0])
@@ -245,6 +279,7 @@ def accept_path(
             path=cleaned,
             segment=0,
             joining=True,
+            hold_until_s=None,
             resume_mode=mode,
             replan_requests=state.replan_requests if same_goal else 0,
             recoveries=state.recoveries if same_goal else 0,
@@ -256,6 +291,7 @@ def accept_path(
         path=cleaned,
         segment=0,
         joining=True,
+        hold_until_s=None,
         recovery=state.recovery if keep_recovery else None,
         progress_pose=pose,
         progress_s=now_s,
@@ -279,6 +315,17 @@ def _dt(state: GuidanceState, cfg: GuidanceConfig, now_s: float) -> float:
 
 def _same_goal(a: Pose2D, b: Pose2D) -> bool:
     return math.hypot(a.x - b.x, a.y - b.y) < 0.02
+
+
+def _same_path(a: tuple[Pose2D, ...], b: tuple[Pose2D, ...]) -> bool:
+    """Same waypoints (within 1 mm; headings within 1 mrad, NaN equal to NaN)."""
+
+    def close(p: Pose2D, q: Pose2D) -> bool:
+        both_nan = math.isnan(p.theta) and math.isnan(q.theta)
+        turn = 0.0 if both_nan else abs(wrap_angle(p.theta - q.theta))
+        return math.hypot(p.x - q.x, p.y - q.y) < 1e-3 and turn < 1e-3
+
+    return len(a) == len(b) and all(close(p, q) for p, q in zip(a, b, strict=True))
 
 
 def _dedupe(path: tuple[Pose2D, ...]) -> tuple[Pose2D, ...]:
@@ -425,6 +472,66 @@ def _locate(state: GuidanceState, pose: Pose2D, cfg: GuidanceConfig) -> _Track:
         speed_cap_m_s=cap,
         goal_distance_m=math.hypot(goal.x - pose.x, goal.y - pose.y),
     )
+
+
+def _on_pose_jump(
+    state: GuidanceState,
+    inputs: GuidanceInputs,
+    pose: Pose2D,
+    cfg: GuidanceConfig,
+    now_s: float,
+    events: list[GuidanceEvent],
+) -> GuidanceState:
+    """A pose correction that moved the robot: find its place on the path again, ask for a new
+    path from the corrected pose, and after a large one stand until it comes."""
+    small = inputs.pose_jump_m < cfg.pose_jump_replan_m
+    if small and inputs.pose_jump_rad < cfg.pose_jump_replan_rad:
+        return state
+    jump = f"pose jumped {inputs.pose_jump_m:.2f} m / {math.degrees(inputs.pose_jump_rad):.0f}°"
+    state = replace(
+        state,
+        segment=_nearest_segment(state.path, (pose.x, pose.y)),
+        pose_jumps=state.pose_jumps + 1,
+        progress_pose=pose,
+        progress_s=now_s,
+    )
+    state = _request_replan(
+        state, f"{jump}: a path from the corrected pose", cfg, now_s, events, True
+    )
+    large = inputs.pose_jump_m >= cfg.pose_jump_stop_m
+    if large or inputs.pose_jump_rad >= cfg.pose_jump_stop_rad:
+        hold = now_s + cfg.pose_jump_hold_s
+        return replace(state, hold_until_s=hold, joining=True, message=f"{jump}: stopped")
+    return state
+
+
+def _holding(state: GuidanceState, now_s: float) -> bool:
+    """Standing after a large pose jump, waiting for the new path."""
+    return state.hold_until_s is not None and now_s < state.hold_until_s
+
+
+def _nearest_segment(path: tuple[Pose2D, ...], p: tuple[float, float]) -> int:
+    """Index of the segment of `path` nearest to p."""
+    distances = [_segment_distance(p, a, b)[0] for a, b in itertools.pairwise(path)]
+    return int(np.argmin(distances)) if distances else 0
+
+
+def _monitor(
+    state: GuidanceState,
+    cmd: Twist2D,
+    inputs: GuidanceInputs,
+    cfg: GuidanceConfig,
+    now_s: float,
+    events: list[GuidanceEvent],
+) -> tuple[GuidanceState, Twist2D]:
+    """The collision monitor has the last word; a blocked sweep while following asks for a new
+    path (the map may not show yet what the LIDAR sees)."""
+    out = guard(cmd, inputs.obstacles, cfg.monitor)
+    if out.blocked and state.mode is Mode.FOLLOWING:
+        reason = f"blocked: {out.free_m * 100:.0f} cm free ahead on the LIDAR"
+        state = _request_replan(state, reason, cfg, now_s, events)
+        state = replace(state, message=f"following; {reason}")
+    return state, out.cmd
 
 
 def _request_replan(

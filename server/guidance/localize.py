@@ -12,6 +12,9 @@ import bisect
 import math
 from dataclasses import dataclass
 
+import numpy as np
+import numpy.typing as npt
+
 from botlab.types import Pose2D, wrap_angle
 
 
@@ -52,6 +55,38 @@ class OdometryHistory:
             wrap_angle(a.theta + f * wrap_angle(b.theta - a.theta)),
             t_s,
         )
+
+    def poses_at(self, times_s: npt.NDArray[np.float64]) -> npt.NDArray[np.float64] | None:
+        """(N, 3) x, y, theta interpolated at each of `times_s` (held at the ends of the
+        history), or None without history."""
+        if not self.poses:
+            return None
+        t = np.array([p.t for p in self.poses])
+        theta = np.unwrap([p.theta for p in self.poses])
+        at = np.asarray(times_s, dtype=np.float64)
+        return np.column_stack(
+            [
+                np.interp(at, t, [p.x for p in self.poses]),
+                np.interp(at, t, [p.y for p in self.poses]),
+                np.interp(at, t, theta),
+            ]
+        )
+
+
+def continues(previous: Pose2D, pose: Pose2D, max_speed_m_s: float, max_turn_rad_s: float) -> bool:
+    """True if odometry could have moved from `previous` to `pose` in the time between them
+    (False: it was reset, or the bot restarted)."""
+    dt_s = max(pose.t - previous.t, 0.0)
+    moved = math.hypot(pose.x - previous.x, pose.y - previous.y)
+    turned = abs(wrap_angle(pose.theta - previous.theta))
+    return moved <= 0.05 + max_speed_m_s * dt_s and turned <= 0.2 + max_turn_rad_s * dt_s
+
+
+def correction_change(before: Pose2D, after: Pose2D, odom_now: Pose2D) -> tuple[float, float]:
+    """How far and how much a new map_T_odom correction moves the robot's map pose now: the
+    distance, m, and the absolute turn, rad (a SLAM loop closure makes these large)."""
+    a, b = before.compose(odom_now), after.compose(odom_now)
+    return math.hypot(b.x - a.x, b.y - a.y), abs(wrap_angle(b.theta - a.theta))
 
 
 def map_from_odom(slam: Pose2D, odom_at_slam: Pose2D) -> Pose2D:

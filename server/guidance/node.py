@@ -1,18 +1,25 @@
 """`botlab node guidance`: follow CONTROLLER_PATH with the SLAM pose, publish MBOT_VEL_CMD.
 
 Subscribes CONTROLLER_PATH (path2D_t; empty = stop), SLAM_POSE (pose2D_t), MBOT_ODOMETRY
-(pose2D_t, to carry the pose forward between SLAM fixes) and PLANNER_STATUS (a path it
-announces that does not arrive within a second is asked for again). Publishes MBOT_VEL_CMD
-(twist2D_t) at `--rate-hz` while following (and a few zero twists when it stops, then nothing,
-so teleop is not overridden), GUIDANCE_STATUS (guidance_status_t) at `--status-hz`, and
-PATH_REQUEST (planner_request_t, same goal) when the tracker wants a replan.
+(pose2D_t, to carry the pose forward between SLAM fixes), LIDAR (lidar_t, for the collision
+monitor) and PLANNER_STATUS (a path it announces that does not arrive within a second is asked
+for again). Publishes MBOT_VEL_CMD (twist2D_t) at `--rate-hz` while following (and a few zero
+twists when it stops, then nothing, so teleop is not overridden), GUIDANCE_STATUS
+(guidance_status_t) at `--status-hz`, and PATH_REQUEST (planner_request_t, same goal) when the
+tracker wants a replan.
 
-Time: the node runs on the bot's clock, not on the wall clock. "Now" is the newest utime seen
-on MBOT_ODOMETRY or SLAM_POSE; when no stamp has come for 0.1 s of wall time, it runs on at
-wall rate (1×), so a clock that stops (a dead sim or bot) still makes the pose stale. The
-tracker steps every 1/rate_hz of that clock, so under `botlab sim --speed K` the node ticks
-K× faster in wall time and the control loop sees the same 20 Hz in sim time, whatever K is;
-pose staleness is judged in sim seconds too.
+Time: the node runs on the bot's clock (`botlab.clock.BotClock`), not on the wall clock. "Now"
+is the newest utime seen on MBOT_ODOMETRY, SLAM_POSE or LIDAR; when no stamp has come for 0.1 s
+of wall time, it runs on at wall rate (1×), so a clock that stops (a dead sim or bot) still
+makes the pose stale. A bot restart (its clock back at zero) is followed after a few stamps; a
+stamp far off the clock (the year 2100) is dropped and counted. The tracker steps every
+1/rate_hz of that clock, so under `botlab sim --speed K` the node ticks K× faster in wall time
+and the control loop sees the same 20 Hz in sim time, whatever K is; pose staleness is judged
+in sim seconds too.
+
+Pose: the last SLAM fix carried forward by odometry. A new fix whose correction moves the robot
+(a SLAM loop closure) is passed to the tracker as a pose jump; odometry that jumps (reset, bot
+restart) is started afresh (the pose is the SLAM fix alone until the next one).
 """
 
 from __future__ import annotations
@@ -24,29 +31,41 @@ import threading
 import time
 from dataclasses import dataclass, field, replace
 
+import numpy as np
+import numpy.typing as npt
+
 from botlab.bus import Bus
 from botlab.channels import (
     CONTROLLER_PATH,
     DEFAULT_LCM_URL,
     GUIDANCE_STATUS,
+    LIDAR,
     MBOT_ODOMETRY,
     MBOT_VEL_CMD,
     PATH_REQUEST,
     PLANNER_STATUS,
     SLAM_POSE,
 )
+from botlab.clock import BotClock
 from botlab.codec import (
     path_from_lcm,
     pose_from_lcm,
     pose_to_lcm,
     s_to_us,
+    scan_from_lcm,
     twist_to_lcm,
-    us_to_s,
 )
 from botlab.nodes import stop_on_signals
 from botlab.types import Pose2D, Twist2D
-from lcmtypes import guidance_status_t, path2D_t, planner_request_t, planner_status_t, pose2D_t
-from server.guidance.config import GuidanceConfig
+from lcmtypes import (
+    guidance_status_t,
+    lidar_t,
+    path2D_t,
+    planner_request_t,
+    planner_status_t,
+    pose2D_t,
+)
+from server.guidance.config import GuidanceConfig, MonitorConfig
 from server.guidance.follow import (
     ACTIVE_MODES,
     GuidanceInputs,
@@ -54,7 +73,14 @@ from server.guidance.follow import (
     GuidanceState,
     step,
 )
-from server.guidance.localize import OdometryHistory, fused_pose, map_from_odom
+from server.guidance.localize import (
+    OdometryHistory,
+    continues,
+    correction_change,
+    fused_pose,
+    map_from_odom,
+)
+from server.guidance.monitor import ObstacleMemory, scan_points
 
 log = logging.getLogger(__name__)
 
@@ -64,30 +90,18 @@ LOST_PATH_S = 1.0
 """A path announced in PLANNER_STATUS but not received within this (bot clock, s) is asked
 for again (same goal: the planner replans and publishes it again)."""
 LOST_PATH_RETRIES = 3
+ODOMETRY_MAX_TURN_RAD_S = 20.0
+"""Odometry turning faster than this between two poses was reset (so was any moving faster
+than ten times the speed limit)."""
 
 
-@dataclass
-class BotClock:
-    """The bot's clock as seen through message stamps.
-
-    It reads the newest stamp while stamps keep coming; when none has arrived for `hold_s` of
-    wall time (a dead bot or sim), it runs on at wall rate from there, so poses go stale.
-    """
-
-    last_s: float | None = None
-    wall_at_last_s: float = 0.0
-    hold_s: float = 0.1
-
-    def observe(self, t_s: float, wall_s: float) -> None:
-        # Snap to the newest stamp even if the extrapolation ran ahead (a sim slower than real
-        # time), so poses do not look stale just because the machine is busy.
-        if self.last_s is None or t_s >= self.last_s:
-            self.last_s, self.wall_at_last_s = t_s, wall_s
-
-    def now(self, wall_s: float) -> float | None:
-        if self.last_s is None:
-            return None
-        return self.last_s + max(wall_s - self.wall_at_last_s - self.hold_s, 0.0)
+def monitor_reach_m(cfg: GuidanceConfig) -> float:
+    """Points farther than this from the robot's centre never cap its speed, m: the stopping
+    distance from the speed limit, the blocked distance and the grown footprint, plus 0.2 m."""
+    m = cfg.monitor
+    v = cfg.max_speed_m_s
+    stop_m = v * m.latency_s + v * v / (2.0 * m.decel_m_s2) + m.blocked_distance_m
+    return stop_m + m.footprint_radius_m + m.collision_margin_m + 0.2
 
 
 @dataclass
@@ -99,6 +113,11 @@ class NodeCounters:
     statuses: int = 0
     path_requests: int = 0
     paths: int = 0
+    scans: int = 0
+    odometry_resets: int = 0
+    """Odometry that jumped (reset or restarted) and was started afresh."""
+    pose_jumps: int = 0
+    """SLAM fixes whose correction moved the pose by the tracker's replan threshold or more."""
 
 
 @dataclass
@@ -117,6 +136,13 @@ class GuidanceNode:
     _slam: Pose2D | None = None
     _correction: Pose2D | None = None
     _odom: OdometryHistory = field(default_factory=OdometryHistory)
+    _slam_track: OdometryHistory = field(default_factory=OdometryHistory)
+    """Recent SLAM poses: the monitor's frame when odometry is not used."""
+    _obstacles: ObstacleMemory = field(default_factory=ObstacleMemory)
+    _jump: tuple[float, float] = (0.0, 0.0)
+    """The largest pose jump (m, rad) since the last tick."""
+    _switches: int = 0
+    """Clock switches (restarts, jumps) already acted on."""
     _new_path: tuple[Pose2D, ...] | None = None
     _last_tick_s: float = -math.inf
     _last_status_s: float = -math.inf
@@ -131,6 +157,8 @@ class GuidanceNode:
         self.bus.subscribe(SLAM_POSE, pose2D_t, self.on_slam_pose)
         if self.use_odometry:
             self.bus.subscribe(MBOT_ODOMETRY, pose2D_t, self.on_odometry)
+        if self.cfg.monitor.enabled:
+            self.bus.subscribe(LIDAR, lidar_t, self.on_scan)
 
     # --- handlers (called from Bus.handle) ---
     def on_path(self, msg: path2D_t) -> None:
@@ -142,8 +170,9 @@ class GuidanceNode:
     def on_planner_status(self, msg: planner_status_t) -> None:
         planned = msg.result in (planner_status_t.PLANNED, planner_status_t.GOAL_ADJUSTED)
         with self._lock:
-            if planned and msg.num_waypoints > 0:
-                self._announced = (pose_from_lcm(msg.goal), us_to_s(msg.utime))
+            now_s = self.clock.now(time.monotonic())
+            if planned and msg.num_waypoints > 0 and now_s is not None:
+                self._announced = (pose_from_lcm(msg.goal), now_s)
 
     def _check_lost_path(self, now_s: float) -> None:
         """A path the planner announced but that never arrived (a lost packet): ask again."""
@@ -167,22 +196,80 @@ class GuidanceNode:
         self._request_path(goal, now_s)
 
     def on_slam_pose(self, msg: pose2D_t) -> None:
-        pose = pose_from_lcm(msg)
-        if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.theta)):
-            raise ValueError("SLAM_POSE with a non-finite value")
+        pose = _finite_pose(msg, "SLAM_POSE")
         with self._lock:
+            t_s = self._observe(pose.t)
+            if t_s is None:
+                return
+            pose = replace(pose, t=t_s)
             self._slam = pose
+            self._slam_track = self._slam_track.add(pose)
             odom = self._odom.at(pose.t)
-            self._correction = None if odom is None else map_from_odom(pose, odom)
-            self.clock.observe(pose.t, time.monotonic())
+            correction = None if odom is None else map_from_odom(pose, odom)
+            odom_now = self._odom.poses[-1] if self._odom.poses else None
+            if self._correction is not None and correction is not None and odom_now is not None:
+                moved_m, turned_rad = correction_change(self._correction, correction, odom_now)
+                self._jump = (max(self._jump[0], moved_m), max(self._jump[1], turned_rad))
+            self._correction = correction
 
     def on_odometry(self, msg: pose2D_t) -> None:
-        pose = pose_from_lcm(msg)
-        if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.theta)):
-            raise ValueError("MBOT_ODOMETRY with a non-finite value")
+        pose = _finite_pose(msg, "MBOT_ODOMETRY")
         with self._lock:
+            t_s = self._observe(pose.t)
+            if t_s is None:
+                return
+            pose = replace(pose, t=t_s)
+            last = self._odom.poses[-1] if self._odom.poses else None
+            fast = 10.0 * self.cfg.max_speed_m_s
+            if last is not None and not continues(last, pose, fast, ODOMETRY_MAX_TURN_RAD_S):
+                log.warning("odometry jumped (reset or restart): starting it afresh")
+                self.counters.odometry_resets += 1
+                self._forget_motion()
             self._odom = self._odom.add(pose)
-            self.clock.observe(pose.t, time.monotonic())
+
+    def on_scan(self, msg: lidar_t) -> None:
+        scan = scan_from_lcm(msg)
+        with self._lock:
+            t_s = self._observe(scan.t)
+            if t_s is None:
+                return
+            frame = self._odom if self.use_odometry else self._slam_track
+            times_s = np.where(np.isfinite(scan.times_s), scan.times_s, scan.t) + (t_s - scan.t)
+            beam_poses = frame.poses_at(np.clip(times_s, t_s - 1.0, t_s))
+            robot = frame.at(t_s) or (frame.poses[-1] if frame.poses else None)
+            if beam_poses is None or robot is None:
+                return
+            m = self.cfg.monitor
+            sensor = robot.compose(Pose2D(m.lidar_mount_x_m, m.lidar_mount_y_m, 0.0))
+            points = scan_points(scan.ranges_m, scan.thetas_rad, beam_poses, self.cfg.monitor)
+            self._obstacles = self._obstacles.add(points, t_s, sensor, self.cfg.monitor)
+            self.counters.scans += 1
+
+    def _observe(self, stamp_s: float) -> float | None:
+        """A stamp in local time (None: drop the message); a clock switch (bot restart)
+        forgets the odometry, whose poses and times started again."""
+        t_s = self.clock.observe(stamp_s, time.monotonic())
+        switches = self.clock.restarts + self.clock.jumps
+        if switches != self._switches:
+            self._switches = switches
+            log.warning("the bot's clock restarted or jumped: following its new time line")
+            self._forget_motion()
+        return t_s
+
+    def _forget_motion(self) -> None:
+        self._odom = OdometryHistory()
+        self._correction = None
+        self._obstacles = ObstacleMemory()
+
+    def obstacles(self) -> npt.NDArray[np.float64] | None:
+        """The remembered LIDAR points near the robot, in its body frame now (None before any
+        scan or without the monitor)."""
+        if not self.counters.scans or not self.cfg.monitor.enabled:
+            return None
+        frame = self._odom if self.use_odometry else self._slam_track
+        if not frame.poses:
+            return None
+        return self._obstacles.in_body(frame.poses[-1], monitor_reach_m(self.cfg))
 
     # --- the loop ---
     def current_pose(self) -> Pose2D | None:
@@ -203,11 +290,19 @@ class GuidanceNode:
             if not force and now_s - self._last_tick_s < 1.0 / self.rate_hz - 1e-6:
                 return None
             self._last_tick_s = now_s
-            inputs = GuidanceInputs(self.current_pose(), self._new_path)
-            self._new_path = None
+            inputs = GuidanceInputs(
+                self.current_pose(),
+                self._new_path,
+                obstacles=self.obstacles(),
+                pose_jump_m=self._jump[0],
+                pose_jump_rad=self._jump[1],
+            )
+            self._new_path, self._jump = None, (0.0, 0.0)
+            jumps_before = self.state.pose_jumps
             was_active = self.state.mode in ACTIVE_MODES
             self.state, out = step(self.state, inputs, self.cfg, now_s)
             self.counters.ticks += 1
+            self.counters.pose_jumps += self.state.pose_jumps - jumps_before
             if self.state.mode in ACTIVE_MODES:
                 self._stops_left = STOP_REPEATS
             elif was_active or force:
@@ -219,8 +314,8 @@ class GuidanceNode:
     def _publish(self, out: GuidanceOutput, now_s: float) -> None:
         active = self.state.mode in ACTIVE_MODES
         if active or self._stops_left > 0:
-            cmd = out.cmd if active else Twist2D(t=now_s)
-            self.bus.publish(MBOT_VEL_CMD, twist_to_lcm(replace(cmd, t=now_s)))
+            cmd = out.cmd if active else Twist2D()
+            self.bus.publish(MBOT_VEL_CMD, twist_to_lcm(replace(cmd, t=self.clock.to_bot(now_s))))
             self.counters.commands += 1
             if not active:
                 self._stops_left -= 1
@@ -234,20 +329,22 @@ class GuidanceNode:
             self.counters.statuses += 1
 
     def _request_path(self, goal: Pose2D, now_s: float) -> None:
+        stamp_s = self.clock.to_bot(now_s)
         msg = planner_request_t()
-        msg.utime = s_to_us(now_s)
-        msg.goal = pose_to_lcm(replace(goal, t=now_s))
+        msg.utime = s_to_us(stamp_s)
+        msg.goal = pose_to_lcm(replace(goal, t=stamp_s))
         msg.require_plan = True
         self.bus.publish(PATH_REQUEST, msg)
         self.counters.path_requests += 1
 
     def status_message(self, now_s: float) -> guidance_status_t:
         st = self.state
+        stamp_s = self.clock.to_bot(now_s)
         msg = guidance_status_t()
-        msg.utime = s_to_us(now_s)
+        msg.utime = s_to_us(stamp_s)
         msg.state = st.mode.status_code
         goal = st.goal if st.goal is not None else Pose2D(math.nan, math.nan, math.nan)
-        msg.goal = pose_to_lcm(replace(goal, t=now_s))
+        msg.goal = pose_to_lcm(replace(goal, t=stamp_s))
         msg.distance_to_goal_m = st.distance_to_goal_m if st.goal is not None else math.nan
         msg.cross_track_m = st.cross_track_m
         msg.replan_requests = st.replan_requests
@@ -264,6 +361,13 @@ class GuidanceNode:
             except OSError:  # the wait was interrupted (a signal); the loop checks `stop`
                 continue
             self.tick(time.monotonic())
+
+
+def _finite_pose(msg: pose2D_t, channel: str) -> Pose2D:
+    pose = pose_from_lcm(msg)
+    if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.theta)):
+        raise ValueError(f"{channel} with a non-finite value")
+    return pose
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -303,6 +407,17 @@ def configure(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="steer on SLAM_POSE alone (do not carry it forward with MBOT_ODOMETRY)",
     )
+    parser.add_argument(
+        "--no-collision-monitor",
+        action="store_true",
+        help="do not check commands against the LIDAR (do not subscribe LIDAR)",
+    )
+    parser.add_argument(
+        "--collision-margin",
+        type=float,
+        default=d.monitor.collision_margin_m,
+        help="the monitor's footprint is the robot's disc grown by this, m",
+    )
 
 
 def config_from_args(args: argparse.Namespace) -> GuidanceConfig:
@@ -316,6 +431,9 @@ def config_from_args(args: argparse.Namespace) -> GuidanceConfig:
         stale_pose_timeout_s=args.stale_pose_timeout,
         turn_in_place_angle_rad=math.radians(args.turn_in_place_deg),
         bend_angle_rad=math.radians(args.bend_deg),
+        monitor=MonitorConfig(
+            enabled=not args.no_collision_monitor, collision_margin_m=args.collision_margin
+        ),
     )
 
 

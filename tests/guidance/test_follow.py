@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
+import numpy as np
 import pytest
 
 from botlab.types import Pose2D, Twist2D, wrap_angle
@@ -53,24 +54,46 @@ class Run:
     events: list[GuidanceEvent] = field(default_factory=list)
     state: GuidanceState = field(default_factory=GuidanceState)
 
+    def step(self, inputs: GuidanceInputs, cfg: GuidanceConfig, t: float) -> Twist2D:
+        """One tracker step, recorded; the command."""
+        self.state, out = step(self.state, inputs, cfg, t)
+        assert inputs.pose is not None
+        self.poses.append(inputs.pose)
+        self.cmds.append(out.cmd)
+        self.modes.append(self.state.mode)
+        self.events.extend(out.events)
+        return out.cmd
 
-def drive(path: list[Pose2D], start: Pose2D, cfg: GuidanceConfig = CFG, max_s: float = 60.0) -> Run:
+
+def drive(
+    path: list[Pose2D],
+    start: Pose2D,
+    cfg: GuidanceConfig = CFG,
+    max_s: float = 60.0,
+    walls: np.ndarray | None = None,
+) -> Run:
+    """Closed loop from `start`; `walls` (N, 2) world points the LIDAR sees (the path does not
+    know them)."""
     bot = Unicycle(start)
     run = Run()
     new_path: tuple[Pose2D, ...] | None = tuple(path)
     t = 0.0
     while t < max_s:
-        run.state, out = step(run.state, GuidanceInputs(bot.pose, new_path), cfg, t)
+        seen = None if walls is None else in_body(walls, bot.pose)
+        cmd = run.step(GuidanceInputs(bot.pose, new_path, obstacles=seen), cfg, t)
         new_path = None
-        run.poses.append(bot.pose)
-        run.cmds.append(out.cmd)
-        run.modes.append(run.state.mode)
-        run.events.extend(out.events)
         if run.state.mode is Mode.REACHED:
             break
-        bot.advance(out.cmd, DT_S)
+        bot.advance(cmd, DT_S)
         t += DT_S
     return run
+
+
+def in_body(points: np.ndarray, pose: Pose2D) -> np.ndarray:
+    """World points (N, 2) in the body frame of `pose`."""
+    c, s = math.cos(pose.theta), math.sin(pose.theta)
+    dx, dy = points[:, 0] - pose.x, points[:, 1] - pose.y
+    return np.column_stack([c * dx + s * dy, -s * dx + c * dy])
 
 
 def assert_limits(run: Run, cfg: GuidanceConfig = CFG) -> None:
@@ -79,6 +102,8 @@ def assert_limits(run: Run, cfg: GuidanceConfig = CFG) -> None:
     for cmd in run.cmds:
         assert -cfg.max_reverse_speed_m_s - eps <= cmd.vx <= cfg.max_speed_m_s + eps
         assert abs(cmd.wz) <= cfg.max_angular_speed_rad_s + eps
+        stopped = (cmd.vx, cmd.wz) == (0.0, 0.0)
+        assert abs(cmd.wz - prev.wz) <= cfg.max_angular_accel_rad_s2 * DT_S + 1e-6 or stopped
         if cmd.vx != 0.0 or prev.vx != 0.0:
             slowing = abs(cmd.vx) < abs(prev.vx) and cmd.vx * prev.vx >= 0.0
             rate = max(cfg.max_brake_m_s2, cfg.max_accel_m_s2) if slowing else cfg.max_accel_m_s2
@@ -360,3 +385,83 @@ def test_a_new_path_nearly_straight_ahead_is_driven_on_without_stopping() -> Non
     assert Mode.TURNING not in run.modes
     assert min(c.vx for c in run.cmds[40:60]) > 0.5 * CFG.max_speed_m_s
     assert wide < 0.03
+
+
+def test_a_wall_the_path_runs_through_stops_the_robot_short_of_it() -> None:
+    # the maze contact: a path planned through unknown space runs into a wall the LIDAR sees
+    # before the map shows it; the robot must stop short of it, only turn, and ask for a path
+    wall = np.array([(1.0, y) for y in np.arange(-0.5, 0.5, 0.01)])
+    path = [Pose2D(0.0, 0.0), Pose2D(2.0, 0.3)]
+    run = drive(path, Pose2D(0.0, 0.0, 0.0), max_s=6.0, walls=wall)  # (stuck recovery at 7 s)
+    radius = CFG.monitor.footprint_radius_m
+    gaps = [1.0 - p.x - radius for p in run.poses]
+    assert min(gaps) > CFG.monitor.min_clearance_m, "never touches"
+    assert gaps[-1] < CFG.monitor.collision_margin_m + 0.02, "but gets close"
+    assert all(c.vx == 0.0 for c in run.cmds[-20:]), "then stands, turning at most"
+    assert any(e.kind == "replan" and "blocked" in e.reason for e in run.events)
+    assert_limits(run)
+
+
+def _jump_run(offset: Pose2D, new_path_after_s: float = 0.5) -> tuple[Run, int]:
+    """Drive +x; at 2 s the pose estimate jumps by `offset` (a SLAM loop closure) and, for a
+    replan, a path from the corrected pose comes `new_path_after_s` later. Returns the run
+    (poses are the estimates) and the index of the jump."""
+    bot = Unicycle(Pose2D(0.0, 0.0, 0.0))
+    run = Run()
+    new: tuple[Pose2D, ...] | None = (Pose2D(0.0, 0.0), Pose2D(3.0, 0.0))
+    correction, t, jump_at, replanned = Pose2D(), 0.0, 40, False
+    for i in range(400):
+        if i == jump_at:
+            correction = offset
+        pose = replace(correction.compose(bot.pose), t=t)
+        jumped = math.hypot(offset.x, offset.y) if i == jump_at else 0.0
+        turned = abs(offset.theta) if i == jump_at else 0.0
+        asked = any(e.kind == "replan" for e in run.events)
+        if asked and not replanned and t >= jump_at * DT_S + new_path_after_s:
+            new, replanned = (pose, Pose2D(3.0, 0.0)), True
+        inputs = GuidanceInputs(pose, new, pose_jump_m=jumped, pose_jump_rad=turned)
+        cmd = run.step(inputs, CFG, t)
+        new = None
+        if run.state.mode is Mode.REACHED:
+            break
+        bot.advance(cmd, DT_S)
+        t += DT_S
+    return run, jump_at
+
+
+def test_a_large_pose_jump_stops_smoothly_replans_and_keeps_following() -> None:
+    run, k = _jump_run(Pose2D(0.0, 0.6, 0.0))
+    assert run.cmds[k - 1].vx == pytest.approx(CFG.max_speed_m_s)
+    assert [e.kind for e in run.events] == ["replan", "reached"]
+    assert "pose jumped 0.60 m" in run.events[0].reason
+    stop = k + math.ceil(CFG.max_speed_m_s / CFG.max_brake_m_s2 / DT_S)
+    assert run.cmds[stop].vx == 0.0, "braked to a stop at the braking limit"
+    assert run.state.mode is Mode.REACHED
+    assert final_errors(run, Pose2D(3.0, 0.0))[0] <= CFG.goal_tolerance_m
+    assert_limits(run)  # no lurch: every step within the acceleration limits
+
+
+def test_a_small_pose_correction_is_driven_through() -> None:
+    run, k = _jump_run(Pose2D(0.0, 0.04, 0.0))
+    assert run.state.mode is Mode.REACHED
+    assert [e.kind for e in run.events] == ["reached"]
+    assert min(c.vx for c in run.cmds[k : k + 20]) > 0.5 * CFG.max_speed_m_s
+    assert_limits(run)
+
+
+def test_a_medium_pose_jump_replans_without_stopping() -> None:
+    run, k = _jump_run(Pose2D(-0.2, 0.0, 0.0))  # thrown back along the path
+    assert [e.kind for e in run.events] == ["replan", "reached"]
+    assert min(c.vx for c in run.cmds[k : k + 10]) > 0.5 * CFG.max_speed_m_s
+    assert_limits(run)
+
+
+def test_the_same_path_sent_again_changes_nothing() -> None:
+    # a planner that sends its path again (or a duplicate packet) must not make the robot stop
+    # and re-join it
+    path = (Pose2D(0.0, 0.0), Pose2D(1.0, 0.0), Pose2D(1.0, 1.0, math.pi / 2))
+    run = drive(list(path), Pose2D(0.0, 0.0, 0.0), max_s=2.0)
+    state = run.state
+    again, _ = step(state, GuidanceInputs(run.poses[-1], path), CFG, 2.0)
+    moved, _ = step(state, GuidanceInputs(run.poses[-1]), CFG, 2.0)
+    assert again == moved

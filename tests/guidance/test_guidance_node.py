@@ -10,19 +10,21 @@ import math
 import time
 from collections.abc import Iterator
 
+import numpy as np
 import pytest
 
 from botlab.bus import Bus
 from botlab.channels import (
     CONTROLLER_PATH,
     GUIDANCE_STATUS,
+    LIDAR,
     MBOT_ODOMETRY,
     MBOT_VEL_CMD,
     PATH_REQUEST,
     SLAM_POSE,
 )
-from botlab.codec import path_to_lcm, pose_to_lcm
-from botlab.types import Pose2D
+from botlab.codec import path_to_lcm, pose_to_lcm, scan_to_lcm
+from botlab.types import LidarScan, Pose2D
 from lcmtypes import guidance_status_t, planner_request_t, twist2D_t
 from server.guidance import node as guidance_node
 from server.guidance.follow import Mode
@@ -207,3 +209,79 @@ def test_announced_path_that_never_arrives_is_asked_for_again(harness: Harness) 
         harness.advance()
     harness.listen()
     assert len(harness.requests) == 1
+
+
+def _follow_for(harness: Harness, ticks: int) -> None:
+    harness.send_pose(Pose2D())
+    harness.send_path([Pose2D(0.0, 0.0), Pose2D(2.0, 0.0, 0.0)])
+    for _ in range(ticks):
+        harness.advance()
+
+
+def test_a_bot_restart_does_not_stall_guidance(harness: Harness) -> None:
+    _follow_for(harness, 5)
+    harness.t_s = 0.5  # the bot restarted: its clock counts from zero again
+    for _ in range(harness.node.clock.confirm_count + 5):
+        harness.advance()
+    harness.listen()
+    assert harness.node.clock.restarts == 1
+    assert harness.node.state.mode is Mode.FOLLOWING
+    assert harness.cmds[-1].vx > 0.0
+    assert harness.cmds[-1].utime == pytest.approx(harness.t_s * 1e6, abs=1e6), "its new clock"
+
+
+def test_one_odometry_stamp_in_the_year_2100_is_dropped(harness: Harness) -> None:
+    _follow_for(harness, 5)
+    stamp = Pose2D(0.0, 0.0, 0.0, 4.1e9)
+    harness.tx.publish(MBOT_ODOMETRY, pose_to_lcm(stamp))
+    harness.pump(MBOT_ODOMETRY, 1)
+    for _ in range(round(2 * harness.node.cfg.stale_pose_timeout_s / 0.05)):
+        harness.advance()
+    assert harness.node.clock.dropped == 1
+    assert harness.node.state.mode is Mode.FOLLOWING, "not left waiting for a pose"
+
+
+def test_a_slam_pose_jump_stops_asks_for_a_path_and_follows_the_new_one(
+    harness: Harness,
+) -> None:
+    _follow_for(harness, 10)
+    harness.listen()
+    assert harness.cmds[-1].vx > 0.1 and not harness.requests
+    # a loop closure: SLAM now puts the robot 0.6 m to the left of where odometry carried it
+    harness.advance(pose=Pose2D(0.0, 0.0), slam=False)
+    harness.t_s += 0.05
+    harness.tx.publish(SLAM_POSE, pose_to_lcm(Pose2D(0.0, 0.6, 0.0, harness.t_s)))
+    harness.pump(SLAM_POSE, 1)
+    for _ in range(10):
+        harness.advance(slam=False)
+    harness.listen()
+    assert harness.node.counters.pose_jumps == 1
+    assert len(harness.requests) == 1 and harness.requests[0].goal.x == 2.0
+    assert (harness.cmds[-1].vx, harness.cmds[-1].wz) == (0.0, 0.0), "stopped"
+    harness.send_path([Pose2D(0.0, 0.6), Pose2D(2.0, 0.0, 0.0)])
+    for _ in range(10):
+        harness.advance(slam=False)
+    harness.listen()
+    assert harness.node.state.mode is Mode.FOLLOWING
+    assert harness.cmds[-1].vx > 0.0
+
+
+def test_a_wall_on_the_lidar_stops_the_robot_the_path_does_not_know(harness: Harness) -> None:
+    _follow_for(harness, 10)
+    thetas = np.linspace(-0.6, 0.6, 61)
+    scan = LidarScan(
+        t=harness.t_s,
+        ranges_m=0.08 / np.cos(thetas),  # a wall 8 cm ahead of the centre
+        thetas_rad=thetas,
+        times_s=np.full(61, harness.t_s),
+    )
+    harness.tx.publish(LIDAR, scan_to_lcm(scan))
+    harness.pump(LIDAR, 1)
+    points = harness.node.obstacles()
+    assert points is not None and points[30] == pytest.approx((0.08, 0.0))
+    for _ in range(3):
+        harness.advance()
+    harness.listen()
+    assert harness.cmds[-1].vx == 0.0
+    assert "blocked" in harness.statuses[-1].message
+    assert harness.requests, "asks for a path around it"
