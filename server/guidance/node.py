@@ -249,6 +249,8 @@ class GuidanceNode:
         """A stamp in local time (None: drop the message); a clock switch (bot restart)
         forgets the odometry, whose poses and times started again."""
         t_s = self.clock.observe(stamp_s, time.monotonic())
+        if t_s is None and math.log10(self.clock.dropped).is_integer():  # 1st, 10th, 100th...
+            log.warning("dropped a message stamped %.3f s: off the bot's clock", stamp_s)
         switches = self.clock.restarts + self.clock.jumps
         if switches != self._switches:
             self._switches = switches
