@@ -143,8 +143,9 @@ class Observer:
     max_recoveries: int = 0
     pairs: list[tuple[Pose2D, Pose2D]] = field(default_factory=list)
     """(SLAM pose, latest true pose) at each SLAM pose."""
-    cmds: list[tuple[float, float, float]] = field(default_factory=list)
-    """(sim time at arrival s, vx m/s, wz rad/s) of each MBOT_VEL_CMD."""
+    cmds: list[tuple[float, float, float, float]] = field(default_factory=list)
+    """(sim time at arrival s, vx m/s, wz rad/s, its stamp s) of each MBOT_VEL_CMD: arrival
+    minus stamp is how far guidance lags the sim."""
     paths: list[tuple[float, list[Pose2D]]] = field(default_factory=list)
     """(sim time at arrival s, waypoints in the map frame) of each CONTROLLER_PATH."""
     modes: list[tuple[float, int, str]] = field(default_factory=list)
@@ -165,7 +166,7 @@ class Observer:
 
     def _on_cmd(self, msg: twist2D_t) -> None:
         cmd = twist_from_lcm(msg)
-        self.cmds.append((self.sim_now_s, cmd.vx, cmd.wz))
+        self.cmds.append((self.sim_now_s, cmd.vx, cmd.wz, cmd.t))
 
     def _on_path(self, msg: path2D_t) -> None:
         self.paths.append((self.sim_now_s, path_from_lcm(msg)))
@@ -233,6 +234,8 @@ class RunResult:
     contacts: list[Pose2D] = field(default_factory=list)
     contact_notes: list[str] = field(default_factory=list)
     """What happened at each wall contact the sim counted (`contact_notes`)."""
+    cpu_s: dict[str, float] = field(default_factory=dict)
+    """CPU time each process used in the run, s."""
 
     def line(self) -> str:
         parts = [
@@ -247,6 +250,8 @@ class RunResult:
             f"SLAM error max {self.slam_error_max_m * 100:.1f} cm / end "
             f"{self.slam_error_end_m * 100:.1f} cm",
         ]
+        if self.cpu_s:
+            parts.append("CPU " + " ".join(f"{k} {v:.1f} s" for k, v in self.cpu_s.items()))
         if math.isfinite(self.coverage):
             parts.append(
                 f"coverage {self.coverage * 100:.1f} % seen, {self.coverage_free * 100:.1f} % "
@@ -287,6 +292,19 @@ class Stack:
 
     def dead(self) -> list[str]:
         return [n for n, p in self.procs.items() if p.poll() is not None]
+
+    def cpu_s(self) -> dict[str, float]:
+        """CPU time (user + system) each process has used so far, s (Linux /proc; NaN
+        elsewhere or once a process is gone)."""
+        out = {}
+        tick_s = 1.0 / os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else math.nan
+        for name, p in self.procs.items():
+            try:
+                fields = Path(f"/proc/{p.pid}/stat").read_text().rsplit(")", 1)[1].split()
+                out[name] = (int(fields[11]) + int(fields[12])) * tick_s
+            except (OSError, IndexError, ValueError):
+                out[name] = math.nan
+        return out
 
     def stop(self) -> None:
         for p in self.procs.values():
@@ -418,14 +436,14 @@ def _path_distance(xy: list[tuple[float, float]], p: tuple[float, float]) -> flo
 
 def save_trace(obs: Observer, m_w: Pose2D, path: Path) -> None:
     """The run's record for a post-mortem (`np.load`): true poses, SLAM poses (map frame),
-    commands, paths (flattened: t, index, x, y, theta; map frame), guidance states, collision
-    counts, and the map-from-world transform."""
+    commands (with their stamps), paths (flattened: t, index, x, y, theta; map frame), guidance
+    states, collision counts, and the map-from-world transform."""
     flat = [(t, i, p.x, p.y, p.theta) for t, poses in obs.paths for i, p in enumerate(poses)]
     np.savez_compressed(
         path,
         truth=np.array([(p.t, p.x, p.y, p.theta) for p in obs.truth]).reshape(-1, 4),
         slam=np.array([(p.t, p.x, p.y, p.theta) for p, _ in obs.pairs]).reshape(-1, 4),
-        cmds=np.array(obs.cmds).reshape(-1, 3),
+        cmds=np.array(obs.cmds).reshape(-1, 4),
         paths=np.array(flat).reshape(-1, 5),
         modes=np.array([(t, s) for t, s, _ in obs.modes]).reshape(-1, 2),
         collisions=np.array(obs.collision_counts).reshape(-1, 2),
@@ -527,6 +545,7 @@ def drive_to_goal(
         result.driven_m = _driven(obs.truth)
         result.slam_error_max_m, result.slam_error_end_m = _slam_errors(obs, m_w)
     finally:
+        result.cpu_s = stack.cpu_s()
         stack.stop()
         bus.stop()
         result.wall_time_s = time.monotonic() - wall0
@@ -610,6 +629,7 @@ def explore(
                 obs.grid, world_free, frame, planner_cfg, map_from_world=m_w
             )
     finally:
+        result.cpu_s = stack.cpu_s()
         stack.stop()
         bus.stop()
         result.wall_time_s = time.monotonic() - wall0

@@ -29,6 +29,15 @@ from server.guidance.config import MonitorConfig
 
 FloatArray = npt.NDArray[np.float64]
 
+APPROACH_M = 0.005
+"""Inside the margin, the motion may bring the robot at most this much closer to anything
+than it is (LIDAR noise is about 4 mm), and never closer than this to the footprint, m."""
+APPROACH_SLOPE = 0.1
+"""Inside the margin, closing in on the nearest obstacle at more than this (about 6°) is
+blocked."""
+PROBE_M = 0.01
+"""How far along the arc the closing-in is judged, m."""
+
 
 def _empty() -> FloatArray:
     return np.zeros((0, 2))
@@ -167,15 +176,42 @@ def _arc(x: FloatArray, y: FloatArray, curvature: float, radius_m: float) -> Flo
 def sweep_free_m(points: FloatArray, cmd: Twist2D, cfg: MonitorConfig) -> float:
     """Free distance along the arc of `cmd` for the footprint grown by the collision margin, m.
 
-    Only points the footprint would come within `cfg.min_clearance_m` of count: a wall the
-    robot drives along inside the margin (a path that starts near it) does not stop it; one it
-    closes in on stops it the margin short.
+    It counts only if the motion would bring the footprint within `cfg.min_clearance_m` of a
+    point: a wall the robot drives along inside the margin (a path that starts near it) does
+    not stop it. A robot already inside that margin may not close in on the nearest obstacle
+    (faster than `APPROACH_SLOPE`; below `APPROACH_M` from the footprint, not at all) and may
+    come no closer to anything than `APPROACH_M` less than it is now, nor closer than
+    `APPROACH_M` to the footprint: along or away from a wall, not into it. Points within half
+    the footprint's radius are returns from the robot itself.
     """
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    near = np.hypot(pts[:, 0], pts[:, 1])
+    outside = near > 0.5 * cfg.footprint_radius_m
+    pts, near = pts[outside], near[outside]
+    if not len(pts) or cmd.vx == 0.0:
+        return math.inf
+    c0 = float(near.min())
     hard_m = cfg.footprint_radius_m + cfg.min_clearance_m
-    hits = np.isfinite(contact_arcs_m(points, cmd.vx, cmd.wz, hard_m))
+    floor_m = cfg.footprint_radius_m + APPROACH_M
+    if c0 < hard_m:
+        slope = APPROACH_SLOPE if c0 >= floor_m else 0.0
+        if _clearance_after(pts, cmd, PROBE_M) < c0 - slope * PROBE_M - 1e-9:
+            return 0.0
+    closer_m = c0 - APPROACH_M if c0 < floor_m else max(c0 - APPROACH_M, floor_m)
+    if math.isinf(free_distance_m(pts, cmd.vx, cmd.wz, min(hard_m, closer_m))):
+        return math.inf
     soft_m = cfg.footprint_radius_m + cfg.collision_margin_m
-    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)[hits]
-    return free_distance_m(pts, cmd.vx, cmd.wz, soft_m)
+    return free_distance_m(pts, cmd.vx, cmd.wz, min(soft_m, closer_m))
+
+
+def _clearance_after(points: FloatArray, cmd: Twist2D, s_m: float) -> float:
+    """Distance from the robot's centre to the nearest point after driving `s_m` along the arc
+    of `cmd`, m."""
+    k = cmd.wz / cmd.vx
+    a = k * s_m
+    x, y = (s_m, 0.0) if abs(k) < 1e-6 else (math.sin(a) / k, (1.0 - math.cos(a)) / k)
+    x = x if cmd.vx > 0.0 else -x  # reversing: the mirror image (see `free_distance_m`)
+    return float(np.hypot(points[:, 0] - x, points[:, 1] - y).min())
 
 
 def safe_speed(free_m: float, cfg: MonitorConfig) -> float:

@@ -10,6 +10,7 @@ import pytest
 from botlab.types import Pose2D, Twist2D
 from server.guidance.config import MonitorConfig
 from server.guidance.monitor import (
+    APPROACH_M,
     ObstacleMemory,
     free_distance_m,
     guard,
@@ -72,7 +73,15 @@ def test_a_wall_alongside_within_the_margin_does_not_block_driving_along_it() ->
     side = CFG.footprint_radius_m + 0.5 * (CFG.min_clearance_m + CFG.collision_margin_m)
     wall = np.array([(x, side) for x in np.linspace(-0.5, 1.0, 151)])
     assert math.isinf(sweep_free_m(wall, Twist2D(0.3, 0.0), CFG))
-    assert sweep_free_m(wall, Twist2D(0.3, 1.0), CFG) < 0.05, "turning into it"
+    assert sweep_free_m(wall, Twist2D(0.3, 1.0), CFG) < 0.1, "turning into it"
+    # pushed to 2 mm from a wall: it may drive away from it at an angle, not along or into it
+    touching = wall * (1.0, (CFG.footprint_radius_m + 0.002) / side)
+    c, s = math.cos(0.25), math.sin(0.25)
+    receding = touching @ np.array([[c, -s], [s, c]]).T  # the wall turned 14° away ahead
+    assert math.isinf(sweep_free_m(receding, Twist2D(0.3, 0.0), CFG)), "drives away"
+    assert math.isinf(sweep_free_m(touching, Twist2D(0.3, 0.0), CFG)), "or along it"
+    closing = touching @ np.array([[c, s], [-s, c]]).T
+    assert guard(Twist2D(0.3, 0.0), closing, CFG).blocked, "not into it"
 
 
 def test_speed_is_capped_so_the_robot_stops_short_then_only_turns() -> None:
@@ -106,3 +115,17 @@ def test_memory_keeps_points_still_while_the_robot_moves_and_forgets_them() -> N
     # ... unless it is closer to the sensor than the LIDAR can see
     blind = memory.add(np.zeros((0, 2)), 5.0, Pose2D(0.9, 0.0, 0.0), CFG)
     assert len(blind.points) == 1
+
+
+def test_creeping_into_a_wall_inside_the_margin_stops_short_of_it() -> None:
+    # 1.5 cm from a wall, always commanded straight on at 4° into it: each step may lose a
+    # little clearance, but it must not add up to a touch
+    wall = np.array([(x, 0.07) for x in np.arange(-1.0, 3.0, 0.005)])
+    x, y, theta = 0.0, 0.0, math.radians(4.0)
+    for _ in range(400):
+        c, s = math.cos(theta), math.sin(theta)
+        rel = wall - (x, y)
+        body = np.column_stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]])
+        vx = guard(Twist2D(0.3, 0.0), body, CFG).cmd.vx
+        x, y = x + vx * 0.05 * c, y + vx * 0.05 * s
+    assert 0.07 - y >= CFG.footprint_radius_m + APPROACH_M - 1e-3
