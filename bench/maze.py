@@ -325,15 +325,17 @@ class Stack:
 
 
 def _wait_ready(obs: Observer, stack: Stack, timeout_s: float) -> str | None:
-    """Wait until SLAM publishes poses and a map; an error message if it does not."""
+    """Wait until SLAM publishes poses and a map and guidance its status (a path published
+    before guidance subscribed would be lost); an error message if they do not."""
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
         obs.pump(0.2)
         if stack.dead():
             return f"process died: {stack.dead()}"
-        if obs.slam_count >= 3 and obs.map_count >= 1 and obs.truth:
+        slam = obs.slam_count >= 3 and obs.map_count >= 1 and obs.truth
+        if slam and obs.guidance is not None:
             return None
-    return "SLAM did not start (no SLAM_POSE / SLAM_MAP)"
+    return "SLAM or guidance did not start (no SLAM_POSE / SLAM_MAP / GUIDANCE_STATUS)"
 
 
 def _map_from_world(obs: Observer) -> Pose2D:
@@ -585,6 +587,7 @@ def explore(
         cmd.utime = s_to_us(t0)
         cmd.command, cmd.return_home = exploration_cmd_t.START, True
         bus.publish(EXPLORATION_CMD, cmd)
+        sent = time.monotonic()
         result.outcome = "timed out"
         while obs.sim_now_s - t0 < budget_sim_s and time.monotonic() - wall0 < budget_sim_s * 3:
             obs.pump(0.2)
@@ -592,6 +595,11 @@ def explore(
                 result.outcome = f"process died: {stack.dead()}"
                 break
             e = obs.exploration
+            if e is None and time.monotonic() - sent > 3.0:
+                # no status: the explorer was not subscribed yet (it starts slower than SLAM
+                # on a busy machine) and the START was lost; a START it did get answers at once
+                bus.publish(EXPLORATION_CMD, cmd)
+                sent = time.monotonic()
             if e is not None and e.state == exploration_status_t.STATE_COMPLETED_EXPLORATION:
                 result.outcome = "completed"
                 break
