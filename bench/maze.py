@@ -38,6 +38,7 @@ import numpy.typing as npt
 
 from bot.sim.physics import PlantConfig, clearance_map
 from bot.world import World, load_world
+from botlab import codec
 from botlab.bus import Bus
 from botlab.channels import (
     CONTROLLER_PATH,
@@ -54,7 +55,6 @@ from botlab.channels import (
 )
 from botlab.codec import (
     grid_from_lcm,
-    path_from_lcm,
     pose_from_lcm,
     pose_to_lcm,
     s_to_us,
@@ -169,7 +169,7 @@ class Observer:
         self.cmds.append((self.sim_now_s, cmd.vx, cmd.wz, cmd.t))
 
     def _on_path(self, msg: path2D_t) -> None:
-        self.paths.append((self.sim_now_s, path_from_lcm(msg)))
+        self.paths.append((self.sim_now_s, list(codec.PATH.from_lcm(msg).poses)))
 
     def _on_sim_status(self, msg: sim_status_t) -> None:
         self.collision_counts.append((msg.utime / 1e6, int(msg.collisions)))

@@ -20,6 +20,7 @@ import threading
 import time
 from dataclasses import dataclass, field, replace
 
+from botlab import codec
 from botlab.bus import Bus
 from botlab.channels import (
     CONTROLLER_PATH,
@@ -34,7 +35,8 @@ from botlab.channels import (
     SLAM_POSE,
 )
 from botlab.clock import BotClock
-from botlab.codec import grid_from_lcm, path_to_lcm, pose_from_lcm, pose_to_lcm, s_to_us
+from botlab.codec import grid_from_lcm, pose_from_lcm, pose_to_lcm, s_to_us
+from botlab.messages import Path2D
 from botlab.nodes import stop_on_signals
 from botlab.types import OccupancyGrid, Pose2D
 from lcmtypes import (
@@ -157,7 +159,7 @@ class ExplorerNode:
             log.info("explorer: %s", out.note)
         stamp_s = self.clock.to_bot(now_s)
         if out.stop:
-            self.bus.publish(CONTROLLER_PATH, path_to_lcm([], stamp_s))
+            self.bus.publish(CONTROLLER_PATH, codec.PATH.to_lcm(Path2D((), stamp_s)))
         if out.request is not None:
             msg = planner_request_t()
             msg.utime = s_to_us(stamp_s)

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import numpy.typing as npt
 
+from botlab import codec
 from botlab.bus import Bus
 from botlab.channels import (
     CONTROLLER_PATH,
@@ -47,14 +48,7 @@ from botlab.channels import (
     SLAM_POSE,
 )
 from botlab.clock import BotClock
-from botlab.codec import (
-    path_from_lcm,
-    pose_from_lcm,
-    pose_to_lcm,
-    s_to_us,
-    scan_from_lcm,
-    twist_to_lcm,
-)
+from botlab.codec import pose_from_lcm, pose_to_lcm, s_to_us, scan_from_lcm, twist_to_lcm
 from botlab.nodes import stop_on_signals
 from botlab.types import Pose2D, Twist2D
 from lcmtypes import (
@@ -163,7 +157,7 @@ class GuidanceNode:
     # --- handlers (called from Bus.handle) ---
     def on_path(self, msg: path2D_t) -> None:
         with self._lock:
-            self._new_path = tuple(path_from_lcm(msg))
+            self._new_path = codec.PATH.from_lcm(msg).poses
             self.counters.paths += 1
         self.tick(time.monotonic(), force=True)
 

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from botlab import codec
 from botlab.bus import Bus
 from botlab.channels import (
     CONTROLLER_PATH,
@@ -31,12 +32,8 @@ from botlab.channels import (
     SLAM_POSE,
 )
 from botlab.clock import BotClock
-from botlab.codec import (
-    grid_from_lcm,
-    path_to_lcm,
-    planner_status_to_lcm,
-    pose_from_lcm,
-)
+from botlab.codec import grid_from_lcm, pose_from_lcm
+from botlab.messages import Path2D
 from botlab.nodes import stop_on_signals
 from botlab.types import OccupancyGrid, Pose2D
 from lcmtypes import occupancy_grid_t, planner_request_t, pose2D_t
@@ -115,9 +112,9 @@ class PlannerNode:
         to_bot = self.clock.to_bot
         status = replace(out.status, plan_time_ms=plan_ms, t=to_bot(out.status.t))
         status = replace(status, goal=replace(status.goal, t=status.t))
-        path = [replace(p, t=to_bot(p.t)) for p in out.path]
-        self.bus.publish(CONTROLLER_PATH, path_to_lcm(path, status.t))
-        self.bus.publish(PLANNER_STATUS, planner_status_to_lcm(status))
+        path = tuple(replace(p, t=to_bot(p.t)) for p in out.path)
+        self.bus.publish(CONTROLLER_PATH, codec.PATH.to_lcm(Path2D(path, status.t)))
+        self.bus.publish(PLANNER_STATUS, codec.PLANNER_STATUS.to_lcm(status))
         self.answers += 1
         log.info(
             "planner %s: %s (plan %.1f ms, last C-space %.1f ms)",
