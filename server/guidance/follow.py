@@ -266,8 +266,8 @@ def accept_path(
             hold_until_s=None,
             message="stopped",
         )
-    if state.mode in ACTIVE_MODES and _same_path(cleaned, state.path):
-        return state  # the same path sent again: nothing changes
+    if state.mode is not Mode.IDLE and _same_path(cleaned, state.path):
+        return state  # the same path sent again (while following it, or done): nothing changes
     same_goal = state.goal is not None and _same_goal(state.goal, cleaned[-1])
     if len(cleaned) == 1 and pose is not None:
         cleaned = (replace(pose, t=cleaned[0].t), cleaned[0])

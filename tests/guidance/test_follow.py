@@ -465,3 +465,7 @@ def test_the_same_path_sent_again_changes_nothing() -> None:
     again, _ = step(state, GuidanceInputs(run.poses[-1], path), CFG, 2.0)
     moved, _ = step(state, GuidanceInputs(run.poses[-1]), CFG, 2.0)
     assert again == moved
+    done = drive(list(path), Pose2D(0.0, 0.0, 0.0))
+    assert done.state.mode is Mode.REACHED
+    after, out = step(done.state, GuidanceInputs(done.poses[-1], path), CFG, 60.0)
+    assert after.mode is Mode.REACHED and not out.events, "a goal reached is not driven again"
