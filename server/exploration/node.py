@@ -5,7 +5,7 @@ PLANNER_STATUS and GUIDANCE_STATUS, sends PATH_REQUESTs (planner_request_t) for 
 until no reachable frontier is left, then one for the start pose (if `return_home`), and
 publishes EXPLORATION_STATUS (exploration_status_t, the MBot's states) at `--status-hz` from the
 first command on. STOP (or a failure) publishes an empty CONTROLLER_PATH, which stops the
-tracker.
+tracker, and a PATH_REQUEST with a NaN goal, which cancels the planner's goal.
 
 Time is the bot's clock (SLAM_POSE / MBOT_ODOMETRY stamps, through `botlab.clock.BotClock`),
 as in the guidance node: a bot restart is followed, a stamp far off the clock is dropped (a pose
@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import threading
 import time
 from dataclasses import dataclass, field, replace
@@ -160,16 +161,22 @@ class ExplorerNode:
         stamp_s = self.clock.to_bot(now_s)
         if out.stop:
             self.bus.publish(CONTROLLER_PATH, codec.PATH.to_lcm(Path2D((), stamp_s)))
+            # and cancel the planner's goal, or its next replan (a path the map now blocks)
+            # would set the robot going again
+            self._request(Pose2D(math.nan, math.nan, math.nan), stamp_s)
         if out.request is not None:
-            msg = planner_request_t()
-            msg.utime = s_to_us(stamp_s)
-            msg.goal = pose_to_lcm(replace(out.request, t=stamp_s))
-            msg.require_plan = True
-            self.bus.publish(PATH_REQUEST, msg)
+            self._request(out.request, stamp_s)
             self.requests += 1
         changed = self.state.phase is not before
         if self._commanded and (changed or now_s - self._last_status_s >= 1.0 / self.status_hz):
             self.publish_status(now_s)
+
+    def _request(self, goal: Pose2D, stamp_s: float) -> None:
+        msg = planner_request_t()
+        msg.utime = s_to_us(stamp_s)
+        msg.goal = pose_to_lcm(replace(goal, t=stamp_s))
+        msg.require_plan = True
+        self.bus.publish(PATH_REQUEST, msg)
 
     def publish_status(self, now_s: float) -> None:
         self._last_status_s = now_s

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 
@@ -69,8 +70,11 @@ def test_start_map_pose_gives_frontier_request_and_status(lcm_url: str) -> None:
         cmd.command = exploration_cmd_t.STOP
         tx.publish(EXPLORATION_CMD, cmd)
         pump(node.bus, EXPLORATION_CMD, 1)
-        wait_for(rx, lambda: bool(paths))
+        asked = len(requests)
+        wait_for(rx, lambda: bool(paths) and len(requests) > asked)
         assert paths and paths[-1].path_length == 0, "STOP sends an empty path"
+        # ... and cancels the planner's goal (a later replan would set the robot going again)
+        assert len(requests) == asked + 1 and math.isnan(requests[-1].goal.x)
     finally:
         for bus in (node.bus, tx, rx):
             bus.stop()
