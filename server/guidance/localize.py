@@ -61,16 +61,10 @@ class OdometryHistory:
         history), or None without history."""
         if not self.poses:
             return None
-        t = np.array([p.t for p in self.poses])
-        theta = np.unwrap([p.theta for p in self.poses])
+        t, x, y, theta = np.array([(p.t, p.x, p.y, p.theta) for p in self.poses]).T
         at = np.asarray(times_s, dtype=np.float64)
-        return np.column_stack(
-            [
-                np.interp(at, t, [p.x for p in self.poses]),
-                np.interp(at, t, [p.y for p in self.poses]),
-                np.interp(at, t, theta),
-            ]
-        )
+        xs, ys = np.interp(at, t, x), np.interp(at, t, y)
+        return np.column_stack([xs, ys, np.interp(at, t, np.unwrap(theta))])
 
 
 def continues(previous: Pose2D, pose: Pose2D, max_speed_m_s: float, max_turn_rad_s: float) -> bool:

@@ -84,6 +84,8 @@ LOST_PATH_S = 1.0
 """A path announced in PLANNER_STATUS but not received within this (bot clock, s) is asked
 for again (same goal: the planner replans and publishes it again)."""
 LOST_PATH_RETRIES = 3
+MAX_DRAIN = 500
+"""Most messages handled between two looks at the clock (a backlog of a few seconds)."""
 ODOMETRY_MAX_TURN_RAD_S = 20.0
 """Odometry turning faster than this between two poses was reset (so was any moving faster
 than ten times the speed limit)."""
@@ -349,11 +351,19 @@ class GuidanceNode:
         return msg
 
     def spin(self, stop: threading.Event) -> None:
-        """Handle messages and tick until `stop` is set."""
+        """Handle messages and tick until `stop` is set.
+
+        Every message already waiting is handled before the tracker steps (up to
+        `MAX_DRAIN`): after the process was held up (a busy machine), the command is the one for
+        the newest pose and scan, not one of a string computed for the backlog while the robot
+        drives on.
+        """
         period_s = 1.0 / (4.0 * self.rate_hz)
         while not stop.is_set():
             try:
-                self.bus.handle(period_s)
+                handled = 0
+                while handled < MAX_DRAIN and self.bus.handle(period_s if not handled else 0.0):
+                    handled += 1
             except OSError:  # the wait was interrupted (a signal); the loop checks `stop`
                 continue
             self.tick(time.monotonic())

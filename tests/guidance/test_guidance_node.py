@@ -7,8 +7,11 @@ from __future__ import annotations
 
 import argparse
 import math
+import threading
 import time
-from collections.abc import Iterator
+from collections import deque
+from collections.abc import Callable, Iterator
+from typing import Any
 
 import numpy as np
 import pytest
@@ -287,3 +290,51 @@ def test_a_wall_on_the_lidar_stops_the_robot_the_path_does_not_know(harness: Har
     assert harness.cmds[-1].vx == 0.0
     assert "blocked" in harness.statuses[-1].message
     assert harness.requests, "asks for a path around it"
+
+
+class QueueBus:
+    """A bus whose messages wait in a queue until handled: a backlog, deterministically."""
+
+    def __init__(self) -> None:
+        self.handlers: dict[str, Callable[[Any], None]] = {}
+        self.queue: deque[tuple[str, Any]] = deque()
+        self.sent: list[tuple[str, Any]] = []
+
+    def subscribe(self, channel: str, lcm_type: type, handler: Callable[[Any], None]) -> None:
+        self.handlers[channel] = handler
+
+    def handle(self, timeout_s: float) -> bool:
+        if not self.queue:
+            return False
+        channel, msg = self.queue.popleft()
+        self.handlers[channel](msg)
+        return True
+
+    def publish(self, channel: str, msg: Any) -> None:
+        self.sent.append((channel, msg))
+
+
+def test_after_a_backlog_it_steers_on_the_newest_pose() -> None:
+    # the process was held up (a busy machine) while 2 s of poses piled up: the next command
+    # is for the newest one, not one of a string computed for the backlog
+    bus = QueueBus()
+    node = GuidanceNode(bus)  # type: ignore[arg-type]
+    node.on_odometry(pose_to_lcm(Pose2D(0.0, 0.0, 0.0, 100.0)))
+    node.on_slam_pose(pose_to_lcm(Pose2D(0.0, 0.0, 0.0, 100.0)))
+    node.on_path(codec.PATH.to_lcm(Path2D((Pose2D(), Pose2D(2.0, 0.0, 0.0)), 100.0)))
+    bus.sent.clear()
+    for i in range(1, 41):
+        stamped = pose_to_lcm(Pose2D(0.0075 * i, 0.0, 0.0, 100.0 + 0.05 * i))
+        bus.queue.extend([(MBOT_ODOMETRY, stamped), (SLAM_POSE, stamped)])
+    stop = threading.Event()
+    spinner = threading.Thread(target=node.spin, args=(stop,))
+    spinner.start()
+    deadline = time.monotonic() + 5.0
+    while bus.queue and time.monotonic() < deadline:
+        time.sleep(0.01)
+    time.sleep(0.05)
+    stop.set()
+    spinner.join()
+    cmds = [m for channel, m in bus.sent if channel == MBOT_VEL_CMD]
+    assert len(cmds) == 1
+    assert cmds[0].utime == pytest.approx(102.0e6, abs=0.1e6)
