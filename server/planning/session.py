@@ -14,9 +14,10 @@ Behaviour:
 * The current pose is the SLAM pose; if none arrived within `pose_timeout_s`, the last SLAM pose
   carried forward by the odometry (MBOT_ODOMETRY) moved since; before any SLAM pose, odometry
   itself (the map frame is the odometry frame until SLAM corrects it). The status says which.
-* A SLAM pose that jumps away from where odometry puts it (a loop closure corrected it) makes
-  the next map replan from the corrected pose, even if the path is still clear there: the old
-  path was planned in the map before the correction.
+* A SLAM pose that jumps away from where odometry puts it (odometry at the SLAM poses' own
+  times: they come late; a loop closure corrected it) makes the next map replan from the
+  corrected pose, even if the path is still clear there: the old path was planned in the map
+  before the correction.
 * A failed plan publishes an empty path (stop) with the reason.
 * Outputs are stamped with the latest time seen on a pose or map stamp (the node's clock),
   not `now_s`.
@@ -25,6 +26,7 @@ Behaviour:
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -89,6 +91,8 @@ class PlannerSession:
     plans: int = 0
     _slam_pose: tuple[Pose2D, float] | None = None
     _odom_pose: tuple[Pose2D, float] | None = None
+    _odom_track: deque[Pose2D] = field(default_factory=lambda: deque(maxlen=256))
+    """Recent odometry poses, to find the one at a SLAM pose's time (SLAM poses come late)."""
     _odom_at_slam: Pose2D | None = None
     _replan_on_map: bool = False
 
@@ -96,21 +100,39 @@ class PlannerSession:
     def on_slam_pose(self, pose: Pose2D, now_s: float) -> None:
         """Record the SLAM pose (map frame) received at `now_s` (ValueError if not finite)."""
         _require_finite(pose, "SLAM pose")
-        odom = None if self._odom_pose is None else self._odom_pose[0]
-        if self._slam_pose is not None and self._odom_at_slam is not None and odom is not None:
-            expected = self._slam_pose[0].compose(odom.relative_to(self._odom_at_slam))
-            far = math.hypot(pose.x - expected.x, pose.y - expected.y) >= self.pose_jump_m
-            turned = abs(math.remainder(pose.theta - expected.theta, math.tau))
-            if far or turned >= self.pose_jump_rad:
-                self.pose_jumps += 1
-                self._replan_on_map = True
+        odom = self._odom_near(pose.t)
+        if self._jumped(pose, odom):
+            self.pose_jumps += 1
+            self._replan_on_map = True
         self._slam_pose = (pose, now_s)
         self._odom_at_slam = odom
+
+    def _jumped(self, pose: Pose2D, odom: Pose2D | None) -> bool:
+        """The SLAM pose is far from the last one moved on by odometry (both SLAM poses with
+        odometry within 0.1 s of their times)."""
+        last, anchor = self._slam_pose, self._odom_at_slam
+        if last is None or anchor is None or odom is None:
+            return False
+        if abs(odom.t - pose.t) > 0.1 or abs(anchor.t - last[0].t) > 0.1:
+            return False
+        expected = last[0].compose(odom.relative_to(anchor))
+        far = math.hypot(pose.x - expected.x, pose.y - expected.y) >= self.pose_jump_m
+        turned = abs(math.remainder(pose.theta - expected.theta, math.tau))
+        return far or turned >= self.pose_jump_rad
 
     def on_odometry(self, pose: Pose2D, now_s: float) -> None:
         """Record the odometry pose received at `now_s` (ValueError if not finite)."""
         _require_finite(pose, "odometry pose")
         self._odom_pose = (pose, now_s)
+        self._odom_track.append(pose)
+
+    def _odom_near(self, t_s: float) -> Pose2D | None:
+        """The recent odometry pose nearest in time to t_s (the newest of equals), or None."""
+        best: Pose2D | None = None
+        for pose in reversed(self._odom_track):
+            if best is None or abs(pose.t - t_s) < abs(best.t - t_s):
+                best = pose
+        return best
 
     def on_map(self, grid: OccupancyGrid, now_s: float) -> PlannerOutput | None:
         """A new SLAM map: new C-space; replan if the path is blocked or the goal was pending."""

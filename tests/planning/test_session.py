@@ -178,3 +178,17 @@ def test_a_slam_pose_jump_replans_from_the_corrected_pose_on_the_next_map() -> N
     assert out is not None and "pose jumped" in out.status.message
     assert (out.path[0].x, out.path[0].y) == (0.7, 0.5)
     assert s.on_map(room_grid(), now_s=3.0) is None, "once"
+
+
+def test_a_late_slam_pose_while_turning_is_no_jump() -> None:
+    # SLAM poses come a scan late, and later on a busy machine: compared with the odometry of
+    # their own time, a turn at 1.8 rad/s is no jump
+    s = session()
+    s.on_map(room_grid(), now_s=0.0)
+    for i in range(90):
+        t = 0.02 * i
+        s.on_odometry(Pose2D(0.0, 0.0, 1.8 * t, t), now_s=t)
+        if i % 6 == 5 and t > 0.4:  # a SLAM pose for 0.05 or 0.35 s ago, at the true heading
+            lag = 0.05 if i % 12 == 5 else 0.35
+            s.on_slam_pose(Pose2D(0.5, 1.0, 1.8 * (t - lag), t - lag), now_s=t)
+    assert s.pose_jumps == 0
