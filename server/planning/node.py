@@ -6,6 +6,8 @@ the last SLAM pose forward when SLAM_POSE is silent for `--pose-timeout-s`) and 
 pose, waypoints, the goal with its heading; empty = stop) and PLANNER_STATUS (planner_status_t)
 after every plan, replan or failure. The rules live in `server.planning.session`.
 planner_request_t.require_plan is not consulted: every request is answered with a plan.
+Stamps go through `botlab.clock.BotClock`: a pose or map stamped far off the bot's clock (the
+year 2100) is dropped and counted, a bot restart is followed, and outputs carry bot time.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from botlab.channels import (
     SLAM_MAP,
     SLAM_POSE,
 )
+from botlab.clock import BotClock
 from botlab.messages import Path2D, PlannerRequest
 from botlab.nodes import run_node
 from botlab.types import OccupancyGrid, Pose2D
@@ -53,6 +56,8 @@ class PlannerNode:
     answers: int = 0
     """Answers published, each one CONTROLLER_PATH and one PLANNER_STATUS."""
     cspace_ms: float = 0.0
+    clock: BotClock = field(default_factory=BotClock)
+    """Pose and map stamps; the session sees them in the clock's local time."""
     _lock: threading.Lock = field(default_factory=threading.Lock)
 
     def __post_init__(self) -> None:
@@ -64,8 +69,11 @@ class PlannerNode:
 
     def on_map(self, grid: OccupancyGrid) -> None:
         with self._lock:
+            t_s = self.clock.observe(grid.t, time.monotonic())
+            if t_s is None:
+                return
             t0 = time.perf_counter()
-            self.session.set_map(grid)
+            self.session.set_map(replace(grid, t=t_s))
             t1 = time.perf_counter()
             self.cspace_ms = (t1 - t0) * 1e3
             out = self.session.check_path(time.monotonic())
@@ -73,11 +81,19 @@ class PlannerNode:
 
     def on_slam_pose(self, pose: Pose2D) -> None:
         with self._lock:
-            self.session.on_slam_pose(pose, time.monotonic())
+            local = self._local(pose)
+            if local is not None:
+                self.session.on_slam_pose(local, time.monotonic())
 
     def on_odometry(self, pose: Pose2D) -> None:
         with self._lock:
-            self.session.on_odometry(pose, time.monotonic())
+            local = self._local(pose)
+            if local is not None:
+                self.session.on_odometry(local, time.monotonic())
+
+    def _local(self, pose: Pose2D) -> Pose2D | None:
+        t_s = self.clock.observe(pose.t, time.monotonic())
+        return None if t_s is None else replace(pose, t=t_s)
 
     def on_request(self, request: PlannerRequest) -> None:
         with self._lock:
@@ -89,8 +105,11 @@ class PlannerNode:
         if out is None:
             return
         plan_ms = (time.perf_counter() - t0) * 1e3
-        status = replace(out.status, plan_time_ms=plan_ms)
-        self.bus.send(CONTROLLER_PATH, codec.PATH, Path2D(tuple(out.path), status.t))
+        to_bot = self.clock.to_bot
+        status = replace(out.status, plan_time_ms=plan_ms, t=to_bot(out.status.t))
+        status = replace(status, goal=replace(status.goal, t=status.t))
+        path = tuple(replace(p, t=to_bot(p.t)) for p in out.path)
+        self.bus.send(CONTROLLER_PATH, codec.PATH, Path2D(path, status.t))
         self.bus.send(PLANNER_STATUS, codec.PLANNER_STATUS, status)
         self.answers += 1
         log.info(

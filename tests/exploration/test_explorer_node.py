@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 
@@ -69,8 +70,29 @@ def test_start_map_pose_gives_frontier_request_and_status(lcm_url: str) -> None:
         cmd.command = exploration_cmd_t.STOP
         tx.publish(EXPLORATION_CMD, cmd)
         pump(node.bus, EXPLORATION_CMD, 1)
-        wait_for(rx, lambda: bool(paths))
+        asked = len(requests)
+        wait_for(rx, lambda: bool(paths) and len(requests) > asked)
         assert paths and paths[-1].path_length == 0, "STOP sends an empty path"
+        # ... and cancels the planner's goal (a later replan would set the robot going again)
+        assert len(requests) == asked + 1 and math.isnan(requests[-1].goal.x)
     finally:
         for bus in (node.bus, tx, rx):
             bus.stop()
+
+
+def test_stamps_off_the_bots_clock_are_dropped_and_a_restart_followed(lcm_url: str) -> None:
+    node = ExplorerNode(Bus(lcm_url))
+    try:
+        wall = time.monotonic()
+        node.on_pose(Pose2D(0.5, 0.5, 0.0, 100.0))
+        node.on_pose(Pose2D(3.0, 3.0, 0.0, 4.1e9))  # the year 2100
+        assert node.clock.dropped == 1
+        assert node._pose is not None and node._pose.x == 0.5
+        before = node.clock.now(wall)
+        for t_s in (0.1, 0.2, 0.3):  # the bot restarted
+            node.on_pose(Pose2D(0.6, 0.5, 0.0, t_s))
+        assert node.clock.restarts == 1 and node._pose.x == 0.6
+        now = node.clock.now(time.monotonic())
+        assert before is not None and now is not None and now >= before, "its timers run on"
+    finally:
+        node.bus.stop()
