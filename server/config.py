@@ -13,7 +13,6 @@ from __future__ import annotations
 import ipaddress
 import logging
 import os
-import sys
 from pathlib import Path
 from typing import Annotated
 
@@ -21,6 +20,7 @@ from pydantic import BaseModel, Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from botlab.channels import DEFAULT_LCM_URL
+from botlab.cli import command
 
 log = logging.getLogger(__name__)
 
@@ -47,16 +47,7 @@ class NodeSpec(BaseModel):
         """The argv to start this node with."""
         if self.command:
             return [*self.command, *self.args]
-        return [
-            sys.executable,
-            "-m",
-            "botlab.cli",
-            "node",
-            self.name,
-            "--lcm-url",
-            lcm_url,
-            *self.args,
-        ]
+        return command("node", self.name, "--lcm-url", lcm_url, *self.args)
 
 
 LOOPBACK_NAMES = frozenset({"localhost", "127.0.0.1", "::1", "[::1]"})

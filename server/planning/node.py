@@ -6,6 +6,8 @@ the last SLAM pose forward when SLAM_POSE is silent for `--pose-timeout-s`) and 
 pose, waypoints, the goal with its heading; empty = stop) and PLANNER_STATUS (planner_status_t)
 after every plan, replan or failure. The rules live in `server.planning.session`.
 planner_request_t.require_plan is not consulted: every request is answered with a plan.
+Stamps go through `botlab.clock.BotClock`: a pose or map stamped far off the bot's clock (the
+year 2100) is dropped and counted, a bot restart is followed, and outputs carry bot time.
 """
 
 from __future__ import annotations
@@ -29,12 +31,11 @@ from botlab.channels import (
     SLAM_MAP,
     SLAM_POSE,
 )
-from botlab.codec import grid_from_lcm, pose_from_lcm
-from botlab.messages import Path2D
-from botlab.nodes import stop_on_signals
-from botlab.types import OccupancyGrid
-from lcmtypes import occupancy_grid_t, planner_request_t, pose2D_t
-from server.planning.config import PlannerConfig
+from botlab.clock import BotClock
+from botlab.messages import Path2D, PlannerRequest
+from botlab.nodes import run_node
+from botlab.types import OccupancyGrid, Pose2D
+from server.planning.config import PRESETS, PlannerConfig
 from server.planning.planner import plan_on_map
 from server.planning.session import PlannerOutput, PlannerSession
 
@@ -55,49 +56,61 @@ class PlannerNode:
     answers: int = 0
     """Answers published, each one CONTROLLER_PATH and one PLANNER_STATUS."""
     cspace_ms: float = 0.0
+    clock: BotClock = field(default_factory=BotClock)
+    """Pose and map stamps; the session sees them in the clock's local time."""
     _lock: threading.Lock = field(default_factory=threading.Lock)
 
     def __post_init__(self) -> None:
-        self.bus.subscribe(SLAM_MAP, occupancy_grid_t, self.on_map)
-        self.bus.subscribe(SLAM_POSE, pose2D_t, self.on_slam_pose)
+        self.bus.subscribe(SLAM_MAP, codec.GRID, self.on_map)
+        self.bus.subscribe(SLAM_POSE, codec.POSE, self.on_slam_pose)
         if self.use_odometry:
-            self.bus.subscribe(MBOT_ODOMETRY, pose2D_t, self.on_odometry)
-        self.bus.subscribe(PATH_REQUEST, planner_request_t, self.on_request)
+            self.bus.subscribe(MBOT_ODOMETRY, codec.POSE, self.on_odometry)
+        self.bus.subscribe(PATH_REQUEST, codec.PLANNER_REQUEST, self.on_request)
 
-    def on_map(self, msg: occupancy_grid_t) -> None:
-        grid = grid_from_lcm(msg)
+    def on_map(self, grid: OccupancyGrid) -> None:
         with self._lock:
+            t_s = self.clock.observe(grid.t, time.monotonic())
+            if t_s is None:
+                return
             t0 = time.perf_counter()
-            self.session.set_map(grid)
+            self.session.set_map(replace(grid, t=t_s))
             t1 = time.perf_counter()
             self.cspace_ms = (t1 - t0) * 1e3
             out = self.session.check_path(time.monotonic())
             self._publish(out, t1)
 
-    def on_slam_pose(self, msg: pose2D_t) -> None:
-        pose = pose_from_lcm(msg)
+    def on_slam_pose(self, pose: Pose2D) -> None:
         with self._lock:
-            self.session.on_slam_pose(pose, time.monotonic())
+            local = self._local(pose)
+            if local is not None:
+                self.session.on_slam_pose(local, time.monotonic())
 
-    def on_odometry(self, msg: pose2D_t) -> None:
-        pose = pose_from_lcm(msg)
+    def on_odometry(self, pose: Pose2D) -> None:
         with self._lock:
-            self.session.on_odometry(pose, time.monotonic())
+            local = self._local(pose)
+            if local is not None:
+                self.session.on_odometry(local, time.monotonic())
 
-    def on_request(self, msg: planner_request_t) -> None:
-        goal = pose_from_lcm(msg.goal)
+    def _local(self, pose: Pose2D) -> Pose2D | None:
+        t_s = self.clock.observe(pose.t, time.monotonic())
+        return None if t_s is None else replace(pose, t=t_s)
+
+    def on_request(self, request: PlannerRequest) -> None:
         with self._lock:
             t0 = time.perf_counter()
-            out = self.session.on_request(goal, time.monotonic())
+            out = self.session.on_request(request.goal, time.monotonic())
             self._publish(out, t0)
 
     def _publish(self, out: PlannerOutput | None, t0: float) -> None:
         if out is None:
             return
         plan_ms = (time.perf_counter() - t0) * 1e3
-        status = replace(out.status, plan_time_ms=plan_ms)
-        self.bus.publish(CONTROLLER_PATH, codec.PATH.to_lcm(Path2D(tuple(out.path), status.t)))
-        self.bus.publish(PLANNER_STATUS, codec.PLANNER_STATUS.to_lcm(status))
+        to_bot = self.clock.to_bot
+        status = replace(out.status, plan_time_ms=plan_ms, t=to_bot(out.status.t))
+        status = replace(status, goal=replace(status.goal, t=status.t))
+        path = tuple(replace(p, t=to_bot(p.t)) for p in out.path)
+        self.bus.send(CONTROLLER_PATH, codec.PATH, Path2D(path, status.t))
+        self.bus.send(PLANNER_STATUS, codec.PLANNER_STATUS, status)
         self.answers += 1
         log.info(
             "planner %s: %s (plan %.1f ms, last C-space %.1f ms)",
@@ -107,21 +120,31 @@ class PlannerNode:
             self.cspace_ms,
         )
 
+    def spin_once(self) -> bool:
+        """Handle what arrives within 0.1 s (the handlers answer)."""
+        self.bus.handle(0.1)
+        return True
+
+    def report(self) -> str:
+        return f"planner: {self.answers} answers, last C-space {self.cspace_ms:.1f} ms"
+
+    def close(self) -> None:
+        """Nothing to send on the way out."""
+
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    """Options of `botlab node planner`."""
-    d = PlannerConfig()
+    """Options of `botlab node planner` (settings not given come from the preset)."""
     parser.add_argument("--lcm-url", default=DEFAULT_LCM_URL, help="LCM bus URL")
     parser.add_argument("--planner", default="astar", help="planner name (astar)")
     parser.add_argument(
-        "--inflation-radius-m", type=float, default=d.inflation_radius_m, help="wall growth, m"
+        "--preset",
+        choices=sorted(PRESETS),
+        default="default",
+        help="named settings: default, or seed (the seed's A*: every move costs 1)",
     )
-    parser.add_argument(
-        "--occupied-threshold", type=int, default=d.occupied_threshold, help="log-odds > this"
-    )
-    parser.add_argument(
-        "--clearance-weight", type=float, default=d.clearance_weight, help="keep-away weight"
-    )
+    parser.add_argument("--inflation-radius-m", type=float, help="wall growth, m")
+    parser.add_argument("--occupied-threshold", type=int, help="log-odds > this is a wall")
+    parser.add_argument("--clearance-weight", type=float, help="keep-away weight")
     parser.add_argument(
         "--unknown-blocked", action="store_true", help="treat unknown cells as obstacles"
     )
@@ -132,6 +155,19 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--pose-timeout-s", type=float, default=3.0, help="SLAM pose age before odometry, s"
     )
     parser.add_argument("--no-odometry", action="store_true", help="never fall back to odometry")
+
+
+def config_from_args(args: argparse.Namespace) -> PlannerConfig:
+    """The preset with the settings the command line gives."""
+    given: dict[str, object] = {
+        "inflation_radius_m": args.inflation_radius_m,
+        "occupied_threshold": args.occupied_threshold,
+        "clearance_weight": args.clearance_weight,
+        "unknown_as_free": False if args.unknown_blocked else None,
+        "dynamic_thresholding": True if args.dynamic_thresholding else None,
+    }
+    changes = {k: v for k, v in given.items() if v is not None}
+    return replace(PRESETS[args.preset], **changes)  # type: ignore[arg-type]
 
 
 def warm_up(cfg: PlannerConfig) -> list[float]:
@@ -153,21 +189,12 @@ def warm_up(cfg: PlannerConfig) -> list[float]:
 
 def run(args: argparse.Namespace) -> int:
     """Run the planner node until SIGINT/SIGTERM."""
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
-    cfg = PlannerConfig(
-        inflation_radius_m=args.inflation_radius_m,
-        occupied_threshold=args.occupied_threshold,
-        clearance_weight=args.clearance_weight,
-        unknown_as_free=not args.unknown_blocked,
-        dynamic_thresholding=args.dynamic_thresholding,
-    )
-    session = PlannerSession(cfg=cfg, planner=args.planner, pose_timeout_s=args.pose_timeout_s)
-    warm_up(cfg)
-    bus = Bus(args.lcm_url)
-    PlannerNode(bus, session, use_odometry=not args.no_odometry)
-    log.info("planner node on %s (%s)", args.lcm_url, cfg)
-    with stop_on_signals() as stop:
-        while not stop.is_set():
-            bus.handle(0.1)
-    log.info("planner node stopped; dropped %d messages", bus.dropped_total())
-    return 0
+
+    def build(bus: Bus) -> PlannerNode:
+        cfg = config_from_args(args)
+        session = PlannerSession(cfg=cfg, planner=args.planner, pose_timeout_s=args.pose_timeout_s)
+        warm_up(cfg)
+        log.info("planner %s: %s", args.planner, cfg)
+        return PlannerNode(bus, session, use_odometry=not args.no_odometry)
+
+    return run_node("planner", args.lcm_url, build)

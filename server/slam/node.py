@@ -3,7 +3,8 @@
 Subscribes LIDAR (lidar_t), MBOT_ODOMETRY (pose2D_t) and MBOT_SYSTEM_RESET (mbot_slam_reset_t);
 publishes SLAM_POSE (pose2D_t, one per processed scan), SLAM_MAP (occupancy_grid_t, MBot int8
 log-odds, about 1 Hz) and SLAM_STATUS (slam_status_t, 1 Hz). Only the newest scan is processed;
-older waiting ones are dropped and counted. Malformed packets are dropped and counted by the bus.
+older waiting ones are dropped and counted. Malformed packets (and resets to a mode that does not
+exist) are dropped and counted by the bus.
 """
 
 from __future__ import annotations
@@ -13,27 +14,30 @@ import logging
 import time
 from pathlib import Path
 
-from botlab import channels
+from botlab import channels, codec
 from botlab.bus import Bus
-from botlab.codec import grid_to_lcm, pose_from_lcm, pose_to_lcm, s_to_us, scan_from_lcm
-from botlab.nodes import stop_on_signals
-from botlab.types import OccupancyGrid, Pose2D
-from lcmtypes import lidar_t, mbot_slam_reset_t, pose2D_t, slam_status_t
+from botlab.messages import SlamReset, SlamStatus
+from botlab.nodes import run_node
+from botlab.types import LidarScan, OccupancyGrid, Pose2D
 from server.slam import persist
 from server.slam.cli import parse_params
-from server.slam.config import MAEBOT_NODE, SlamMode
+from server.slam.config import PRESETS, SlamMode
 from server.slam.mapio import read_map
 from server.slam.service import CODE_BY_MODE, MODE_BY_CODE, SlamService, StepOutput
 
 log = logging.getLogger(__name__)
-
-COUNTER_LOG_PERIOD_S = 10.0
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lcm-url", default=channels.DEFAULT_LCM_URL, help="LCM URL")
     parser.add_argument(
         "--mode", choices=sorted(CODE_BY_MODE), default="full_slam", help="start mode"
+    )
+    parser.add_argument(
+        "--method",
+        choices=["graph", "rmhc"],
+        default=None,
+        help="graph: submaps, loop closure, pose graph (default); rmhc: the seed's CoreSLAM",
     )
     parser.add_argument(
         "--map", default=None, help="map YAML (ROS map_server) to localize on (localization_only)"
@@ -48,7 +52,17 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "(default: the map frame is the odometry frame)",
     )
     parser.add_argument(
-        "--param", action="append", default=[], metavar="NAME=VALUE", help="SlamConfig field"
+        "--preset",
+        choices=sorted(PRESETS),
+        default="default",
+        help="named settings: default (MAEBOT_NODE), or seed (the seed's BreezySLAM)",
+    )
+    parser.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="SlamConfig field, over the preset",
     )
     parser.add_argument("--duration", type=float, default=0.0, help="stop after s (0: never)")
     parser.add_argument(
@@ -64,65 +78,105 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 class SlamNode:
-    """Glue between the bus and `SlamService`: decode, step, encode, publish."""
+    """Glue between the bus and `SlamService`: decode, step, encode, publish.
 
-    def __init__(self, bus: Bus, service: SlamService) -> None:
+    Args:
+        bus: The bus it subscribes and publishes on.
+        service: SLAM with the node's pacing.
+        duration_s: Wall time after which `spin_once` says it is done, s (0: never).
+    """
+
+    def __init__(
+        self,
+        bus: Bus,
+        service: SlamService,
+        duration_s: float = 0.0,
+        *,
+        checkpoint: Path | None = None,
+        checkpoint_period_s: float = 2.0,
+    ) -> None:
         self.bus = bus
         self.service = service
-        bus.subscribe(channels.LIDAR, lidar_t, self._on_lidar)
-        bus.subscribe(channels.MBOT_ODOMETRY, pose2D_t, self._on_odometry)
-        bus.subscribe(channels.MBOT_SYSTEM_RESET, mbot_slam_reset_t, self._on_reset)
-        bus.subscribe(channels.SLAM_INITIAL_POSE, pose2D_t, self._on_initial_pose)
+        self.checkpoint_period_s = checkpoint_period_s
+        self._writer: persist.CheckpointWriter | None = None
+        self._last_checkpoint_s = time.monotonic()
+        if checkpoint is not None:
+            resume(service, checkpoint)
+            self._writer = persist.CheckpointWriter(
+                checkpoint, on_error=lambda exc: log.error("SLAM checkpoint not written: %s", exc)
+            )
+        self.duration_s = duration_s
+        self._started_s = time.monotonic()
+        bus.subscribe(channels.LIDAR, codec.SCAN, self._on_lidar)
+        bus.subscribe(channels.MBOT_ODOMETRY, codec.POSE, self._on_odometry)
+        bus.subscribe(channels.MBOT_SYSTEM_RESET, codec.SLAM_RESET, self._on_reset)
+        bus.subscribe(channels.SLAM_INITIAL_POSE, codec.POSE, self._on_initial_pose)
 
-    def _on_initial_pose(self, msg: pose2D_t) -> None:
-        pose = pose_from_lcm(msg)
+    def _on_initial_pose(self, pose: Pose2D) -> None:
         if not self.service.on_initial_pose(pose):
             raise ValueError("SLAM_INITIAL_POSE with a non-finite value")
         log.info("SLAM relocated at (%.3f, %.3f, %.3f), map kept", pose.x, pose.y, pose.theta)
 
-    def _on_lidar(self, msg: lidar_t) -> None:
-        self.service.on_scan(scan_from_lcm(msg), time.monotonic())
+    def _on_lidar(self, scan: LidarScan) -> None:
+        self.service.on_scan(scan, time.monotonic())
 
-    def _on_odometry(self, msg: pose2D_t) -> None:
-        self.service.on_odometry(pose_from_lcm(msg))
+    def _on_odometry(self, pose: Pose2D) -> None:
+        self.service.on_odometry(pose)
 
-    def _on_reset(self, msg: mbot_slam_reset_t) -> None:
-        mode = MODE_BY_CODE.get(int(msg.slam_mode))
+    def _on_reset(self, reset: SlamReset) -> None:
+        mode = MODE_BY_CODE.get(reset.mode)
         grid: OccupancyGrid | None = None
-        path = str(msg.slam_map_location or "")
         if mode == "localization_only":
             try:
-                grid = read_map(path)
+                grid = read_map(reset.map_path)
             except (OSError, ValueError) as exc:
-                log.error("localization map %r unreadable: %s", path, exc)
-        if self.service.on_reset(int(msg.slam_mode), grid, path, bool(msg.retain_pose)):
-            log.info("SLAM reset: mode %s, map %r", mode, path)
+                log.error("localization map %r unreadable: %s", reset.map_path, exc)
+        if self.service.on_reset(reset.mode, grid, reset.map_path, reset.retain_pose):
+            log.info("SLAM reset: mode %s, map %r", mode, reset.map_path)
         else:
-            log.warning("SLAM reset refused: mode %s, map %r", msg.slam_mode, path)
+            log.warning("SLAM reset refused: mode %s, map %r", reset.mode.name, reset.map_path)
 
-    def spin_once(self, timeout_s: float = 0.01) -> StepOutput:
-        """Handle waiting messages, step the service and publish what it gives."""
+    def spin_once(self, timeout_s: float = 0.01) -> bool:
+        """Handle waiting messages, step the service and publish what it gives.
+
+        Returns:
+            False once `duration_s` is over, else True.
+        """
         self.bus.handle_pending(timeout_s)
-        out = self.service.step(time.monotonic())
+        now_s = time.monotonic()
+        out = self.service.step(now_s)
         self.publish(out)
-        return out
+        due = now_s - self._last_checkpoint_s >= self.checkpoint_period_s
+        if self._writer is not None and due and (out.pose is not None or out.grid is not None):
+            self._writer.submit(take_snapshot(self.service))
+            self._last_checkpoint_s = now_s
+        return not (self.duration_s > 0 and now_s - self._started_s >= self.duration_s)
 
     def publish(self, out: StepOutput) -> None:
         if out.pose is not None:
-            self.bus.publish(channels.SLAM_POSE, pose_to_lcm(out.pose))
+            self.bus.send(channels.SLAM_POSE, codec.POSE, out.pose)
         if out.grid is not None:
-            self.bus.publish(channels.SLAM_MAP, grid_to_lcm(out.grid))
+            self.bus.send(channels.SLAM_MAP, codec.GRID, out.grid)
         if out.status is not None:
-            msg = slam_status_t()
-            msg.utime = s_to_us(self.service.slam.pose.t)
-            msg.slam_mode = CODE_BY_MODE[out.status[0]]
-            msg.map_path = out.status[1]
-            self.bus.publish(channels.SLAM_STATUS, msg)
+            mode, map_path = out.status
+            status = SlamStatus(CODE_BY_MODE[mode], map_path, self.service.slam.pose.t)
+            self.bus.send(channels.SLAM_STATUS, codec.SLAM_STATUS, status)
+
+    def report(self) -> str:
+        return f"SLAM counters: {self.service.counters_dict()}"
+
+    def close(self) -> None:
+        """The last checkpoint (nothing to send on the way out)."""
+        if self._writer is not None:
+            self._writer.close(final=take_snapshot(self.service))
+            self._writer = None
 
 
 def build_service(args: argparse.Namespace) -> SlamService:
     """The service from the command line (raises ValueError for bad parameters)."""
-    config = MAEBOT_NODE.with_overrides(parse_params(args.param))
+    config = PRESETS[args.preset].with_overrides(parse_params(args.param))
+    if getattr(args, "method", None) is not None:
+        config = config.with_overrides({"method": args.method})
     origin = Pose2D(*args.odom_origin) if args.odom_origin else None
     mode: SlamMode = args.mode
     if mode == "localization_only" and not args.map:
@@ -166,40 +220,15 @@ def take_snapshot(service: SlamService) -> persist.SlamSnapshot:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        service = build_service(args)
-    except (OSError, ValueError) as exc:
-        log.error("botlab node slam: %s", exc)
-        return 2
-    checkpoint = Path(args.checkpoint) if args.checkpoint else None
-    if checkpoint is not None:
-        resume(service, checkpoint)
-    bus = Bus(args.lcm_url)
-    node = SlamNode(bus, service)
-    log.info("SLAM node on %s, mode %s", args.lcm_url, service.slam.mode)
-    writer = None
-    if checkpoint is not None:
-        writer = persist.CheckpointWriter(
-            checkpoint, on_error=lambda exc: log.error("SLAM checkpoint not written: %s", exc)
+    def build(bus: Bus) -> SlamNode:
+        node = SlamNode(
+            bus,
+            build_service(args),
+            duration_s=args.duration,
+            checkpoint=Path(args.checkpoint) if args.checkpoint else None,
+            checkpoint_period_s=args.checkpoint_period_s,
         )
-    started = last_log = last_checkpoint = time.monotonic()
-    try:
-        with stop_on_signals() as stop:
-            while not stop.is_set():
-                out = node.spin_once(0.01)
-                now = time.monotonic()
-                due = now - last_checkpoint >= args.checkpoint_period_s
-                if writer is not None and due and (out.pose is not None or out.grid is not None):
-                    writer.submit(take_snapshot(service))
-                    last_checkpoint = now
-                if now - last_log >= COUNTER_LOG_PERIOD_S:
-                    counters = service.counters_dict()
-                    log.info("SLAM counters: %s, bus dropped %d", counters, bus.dropped_total())
-                    last_log = now
-                if args.duration and now - started >= args.duration:
-                    break
-    finally:
-        if writer is not None:
-            writer.close(final=take_snapshot(service))
-        bus.stop()
-    return 0
+        log.info("SLAM in mode %s", node.service.slam.mode)
+        return node
+
+    return run_node("slam", args.lcm_url, build)

@@ -8,10 +8,13 @@ back end's own arrays. `write` is atomic (a temporary file in the same folder, f
 fsync of the folder): a kill -9 at any moment leaves the previous checkpoint or the new one,
 never a torn file.
 
-Back ends: a back end offering `checkpoint_state()` / `restore_state(...)` (the pose-graph
-back end: keyframes, scans, constraints) is saved exactly as it says. `CoreSlam` (the seed's
-grid SLAM) is saved here: its uint16 map, exactly. Any other back end falls back to its
-occupancy grid, reloaded with `reset(grid=...)`.
+Back ends: `GraphSlam` is saved as its keyframes (front-end and optimised poses, the scan
+rays each one renders, path lengths) and its front-end state; resumed, the graph is rebuilt as
+a chain of the optimised relative poses (so the map renders exactly as it did, loop closures
+included, and later loops still close onto it) and the front end's submap from the last
+keyframes. `CoreSlam` (the seed's grid SLAM) is saved as its uint16 map, exactly. A back end
+offering `checkpoint_state()` / `restore_state(...)` is saved as it says; any other falls back
+to its occupancy grid, reloaded with `reset(grid=...)`.
 
 `relocate` puts the pose somewhere on the current map without clearing it (*Set pose*).
 Pure: no files except `write` / `read`, no clock (times are passed in).
@@ -35,8 +38,10 @@ import numpy.typing as npt
 
 from botlab.types import OccupancyGrid, Pose2D
 from server.slam.config import SlamMode
+from server.slam.graphslam import GraphSlam, Keyframe, Submap
 from server.slam.grid import UNKNOWN, CoreMap
 from server.slam.slam import CoreSlam
+from server.slam.tiles import TiledMap
 
 FORMAT = 1
 """Checkpoint format version (a file of another version is refused, not misread)."""
@@ -87,6 +92,8 @@ class SlamSnapshot:
         """Cells the map knows (not unknown), as the published grid counts them."""
         if self.backend == "rmhc":
             return int(np.count_nonzero(self.arrays["values"] != UNKNOWN))
+        if "known" in self.arrays:
+            return int(self.arrays["known"][0])
         if "cells" in self.arrays:
             return int(np.count_nonzero(self.arrays["cells"]))
         return -1
@@ -106,6 +113,10 @@ def snapshot(slam: Any, *, mode: SlamMode, map_path: str, now_s: float) -> SlamS
         }
         return SlamSnapshot(
             mode, map_path, pose, slam._last_odom, slam._last_t, "rmhc", arrays, now_s
+        )
+    if isinstance(slam, GraphSlam):
+        return SlamSnapshot(
+            mode, map_path, pose, slam._last_odom, slam._last_t, "graph", graph_arrays(slam), now_s
         )
     if isinstance(slam, Checkpointable):
         odom = getattr(slam, "_last_odom", None)
@@ -142,6 +153,11 @@ def restore(slam: Any, snap: SlamSnapshot) -> None:
         slam._poor_in_a_row = 0
         slam._ratio_average = None
         return
+    if snap.backend == "graph":
+        if not isinstance(slam, GraphSlam):
+            raise ValueError("a graph checkpoint needs the graph back end")
+        restore_graph(slam, snap)
+        return
     if snap.backend == "state":
         if not isinstance(slam, Checkpointable):
             raise ValueError("this checkpoint needs a back end with restore_state")
@@ -158,6 +174,18 @@ def relocate(slam: Any, pose: Pose2D) -> None:
     if hasattr(slam, "relocate"):
         slam.relocate(pose)
         return
+    if isinstance(slam, GraphSlam):
+        if slam.keyframes:  # the local pose whose global pose is `pose`
+            kf = slam.keyframes[-1]
+            local = kf.local.compose(kf.pose.inverse().compose(pose))
+        else:
+            local = pose
+        slam._local = Pose2D(local.x, local.y, local.theta, slam._local.t)
+        slam.pose = Pose2D(pose.x, pose.y, pose.theta, slam.pose.t)
+        slam._started = True
+        slam._last_odom = None
+        slam._poor_in_a_row = 0
+        return
     if isinstance(slam, CoreSlam):
         slam.pose = Pose2D(pose.x, pose.y, pose.theta, slam.pose.t)
         slam._started = True
@@ -166,6 +194,122 @@ def relocate(slam: Any, pose: Pose2D) -> None:
         slam._ratio_average = None
         return
     slam.reset(pose=pose, grid=slam.occupancy_grid())
+
+
+# -- the graph back end ---------------------------------------------------------------------------
+
+
+def _pose_rows(poses: list[Pose2D]) -> npt.NDArray[np.float64]:
+    return np.array([[p.x, p.y, p.theta, p.t] for p in poses], dtype=np.float64).reshape(-1, 4)
+
+
+def graph_arrays(slam: GraphSlam) -> Arrays:
+    """GraphSlam's keyframes and front-end state as arrays (see the module docstring)."""
+    kfs = slam.keyframes
+    rays = [kf.rays for kf in kfs]
+    sizes = [len(r[0]) for r in rays]
+    offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+
+    def column(i: int, dtype: Any) -> npt.NDArray[Any]:
+        parts = [np.asarray(r[i], dtype=dtype) for r in rays]
+        return np.concatenate(parts) if parts else np.zeros(0, dtype=dtype)
+
+    odom = slam._last_odom
+    grid = slam.occupancy_grid()
+    return {
+        "kf_local": _pose_rows([kf.local for kf in kfs]),
+        "kf_pose": _pose_rows([kf.pose for kf in kfs]),
+        "kf_path": np.array([kf.path_m for kf in kfs], dtype=np.float64),
+        "ray_offsets": offsets,
+        "ray_ox": column(0, np.float32),
+        "ray_oy": column(1, np.float32),
+        "ray_ex": column(2, np.float32),
+        "ray_ey": column(3, np.float32),
+        "ray_hit": column(4, np.bool_),
+        "local": _pose_rows([slam._local]),
+        "odom": _pose_rows([odom]) if odom is not None else np.zeros((0, 4)),
+        "path": np.array([slam._path_m, slam._last_closure_path_m], dtype=np.float64),
+        "known": np.array([int(np.count_nonzero(grid.cells))], dtype=np.int64),
+    }
+
+
+def restore_graph(slam: GraphSlam, snap: SlamSnapshot) -> None:
+    """Rebuild GraphSlam from `graph_arrays`: keyframes, a graph chained on their optimised
+    relative poses, the map (rendered from them) and a front-end submap of the last ones."""
+    a = snap.arrays
+    slam._start()
+    slam.mode = snap.mode
+    offsets = a["ray_offsets"]
+    for node, (local, pose, path_m) in enumerate(
+        zip(a["kf_local"], a["kf_pose"], a["kf_path"], strict=True)
+    ):
+        lo, hi = int(offsets[node]), int(offsets[node + 1])
+        rays = tuple(a[k][lo:hi].copy() for k in ("ray_ox", "ray_oy", "ray_ex", "ray_ey"))
+        is_hit = a["ray_hit"][lo:hi].copy()
+        ex, ey = rays[2].astype(np.float64), rays[3].astype(np.float64)
+        kf = Keyframe(
+            node,
+            Pose2D(*local),
+            Pose2D(*pose),
+            float(path_m),
+            (rays[0], rays[1], rays[2], rays[3], is_hit),
+            (np.ascontiguousarray(ex[is_hit]), np.ascontiguousarray(ey[is_hit])),
+        )
+        slam.graph.add_node(node, kf.pose)
+        if slam.keyframes:
+            last = slam.keyframes[-1]
+            relative = kf.pose.relative_to(last.pose)
+            slam.graph.add_constraint(last.node, node, relative, slam._odom_sigmas(last, kf))
+        slam.keyframes.append(kf)
+    if slam.keyframes:
+        estimates = slam.graph.optimize()
+        for kf in slam.keyframes:
+            kf.pose = estimates.get(kf.node, kf.pose)
+    slam._xy = np.array([[kf.pose.x, kf.pose.y] for kf in slam.keyframes]).reshape(-1, 2)
+    slam._path = a["kf_path"].astype(np.float64).copy()
+    slam._map_dirty = True
+    slam._rendered_nodes = 0
+    _rebuild_submap(slam)
+    local = Pose2D(*a["local"][0])
+    slam._local = local
+    slam.pose = snap.pose
+    slam._started = True
+    slam._last_odom = snap.odom
+    slam._last_t = snap.last_scan_t
+    slam._last_inserted = local
+    slam._path_m, slam._last_closure_path_m = (float(v) for v in a["path"])
+    slam.stats.keyframes = len(slam.keyframes)
+
+
+def _rebuild_submap(slam: GraphSlam) -> None:
+    """The front end's submap (local frame) from the last keyframes' rays."""
+    recent = slam.keyframes[-max(1, slam.config.graph.submap_scans) :]
+    if not recent:
+        return
+    submap = Submap(TiledMap(slam.config.cell_size_m))
+    c = slam.config
+    for kf in recent:
+        ox, oy, ex, ey, is_hit = kf.rays
+        cos, sin = math.cos(kf.local.theta), math.sin(kf.local.theta)
+
+        def world(x: npt.NDArray[Any], y: npt.NDArray[Any]) -> tuple[Any, Any]:
+            x64, y64 = x.astype(np.float64), y.astype(np.float64)
+            return kf.local.x + cos * x64 - sin * y64, kf.local.y + sin * x64 + cos * y64
+
+        wox, woy = world(ox, oy)
+        wex, wey = world(ex, ey)
+        submap.map.insert_rays(
+            wox,
+            woy,
+            wex,
+            wey,
+            is_hit,
+            hole_width_m=c.hole_width_mm / 1000.0,
+            quality=c.map_quality,
+            free_quality=int(c.map_quality * c.no_return_quality_factor),
+        )
+        submap.scans += 1
+    slam.submaps = [submap]
 
 
 # -- files -----------------------------------------------------------------------------------------

@@ -1,4 +1,4 @@
-"""Run UMBmark (`bot.calibration`) on a `FakeBot`, in process, with the bot's own motion commands.
+"""UMBmark (`bot.calibration.umbmark`) on a `FakeBot`, in process, with its own motion commands.
 
 Each run: the operator's part is simulated (the robot is put back on the start mark, at rest, and
 its odometry reset to the origin); then the bot drives the square with its own motion controller
@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from bot.calibration import (
+from bot.calibration.umbmark import (
     CalibrationError,
     CalibrationResult,
     Direction,
@@ -28,7 +28,7 @@ from bot.calibration import (
 )
 from bot.sim.fakebot import FakeBot
 from botlab.codes import MotionState
-from botlab.types import Pose2D
+from botlab.types import Pose2D, wrap_angle
 
 
 @dataclass(frozen=True)
@@ -83,7 +83,8 @@ def drive_square(
         raise CalibrationError(f"the {direction} square touched a wall: clear the floor")
     true_x, true_y = _in_frame(origin, bot.true_pose)
     odo = bot.odometry_pose
-    return SquareRun(direction, true_x, true_y, odo.x, odo.y)
+    turned = wrap_angle(bot.true_pose.theta - origin.theta)
+    return SquareRun(direction, true_x, true_y, odo.x, odo.y, turned, odo.theta)
 
 
 def measure_umbmark(
