@@ -66,6 +66,8 @@ class ChannelStats:
     decode_errors: int = 0
     handler_errors: int = 0
     arrivals: deque[float] = field(default_factory=lambda: deque(maxlen=2000))
+    last_error: str = ""
+    """Why the last dropped message was dropped ("" before any)."""
 
     @property
     def dropped(self) -> int:
@@ -127,12 +129,14 @@ class Bus:
                 msg = msg_type.decode(data)
             except Exception as exc:
                 stats.decode_errors += 1
+                stats.last_error = f"malformed: {exc}"
                 log.debug("dropped malformed %s message: %s", channel, exc)
                 return
             try:
                 handler(msg)
-            except Exception:
+            except Exception as exc:
                 stats.handler_errors += 1
+                stats.last_error = f"not handled: {exc}"
                 log.exception("handler for %s failed; message dropped", channel)
 
         self._lc.subscribe(channel, on_message)

@@ -53,6 +53,8 @@ PLANNER_STATUS = "PLANNER_STATUS"
 GUIDANCE_STATUS = "GUIDANCE_STATUS"
 EXPLORATION_CMD = "EXPLORATION_CMD"
 SIM_STATUS = "SIM_STATUS"
+EXPLORATION_PROGRESS = "EXPLORATION_PROGRESS"
+DIAGNOSTICS = "DIAGNOSTICS"
 
 CHANNELS: tuple[Channel, ...] = (
     Channel(MBOT_ENCODERS, "mbot_encoders_t", "50 Hz", "bot →"),
@@ -85,6 +87,8 @@ CHANNELS: tuple[Channel, ...] = (
     Channel(GUIDANCE_STATUS, "guidance_status_t", "10 Hz", "guidance →"),
     Channel(EXPLORATION_CMD, "exploration_cmd_t", "as sent", "→ explorer"),
     Channel(EXPLORATION_STATUS, "exploration_status_t", "1 Hz", "explorer →"),
+    Channel(EXPLORATION_PROGRESS, "exploration_progress_t", "1 Hz", "explorer →"),
+    Channel(DIAGNOSTICS, "diagnostic_t", "on change, 1 Hz while not OK", "any BotLab node →"),
 )
 
 

@@ -91,6 +91,18 @@ class MotionState(IntEnum):
     ABORTED = 3
 
 
+class DiagnosticLevel(IntEnum):
+    """How bad a reported condition is (DIAGNOSTICS); OK ends it.
+
+    Values of `diagnostic_t.level`.
+    """
+
+    OK = 0
+    WARN = 1
+    ERROR = 2
+    STALE = 3
+
+
 class PlanCode(IntEnum):
     """The planner's answer to a request (PLANNER_STATUS).
 
@@ -106,6 +118,7 @@ class PlanCode(IntEnum):
 
 
 __all__ = [
+    "DiagnosticLevel",
     "ExplorationAction",
     "ExplorationResult",
     "ExplorationState",

@@ -87,6 +87,13 @@ ENUMS: tuple[EnumSpec, ...] = (
         "States of a motion command (MOTION_STATUS).",
     ),
     EnumSpec(
+        "DiagnosticLevel",
+        "diagnostic_t",
+        "",
+        ("diagnostic_t.level",),
+        "How bad a reported condition is (DIAGNOSTICS); OK ends it.",
+    ),
+    EnumSpec(
         "PlanCode",
         "planner_status_t",
         "",

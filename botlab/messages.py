@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass, field
 
 from botlab.codes import (
+    DiagnosticLevel,
     ExplorationAction,
     ExplorationResult,
     ExplorationState,
@@ -473,6 +474,71 @@ class ExplorationStatus:
     state: ExplorationState
     status: ExplorationResult
     t: float = 0.0
+
+
+@dataclass(frozen=True)
+class ExplorationProgress:
+    """The figures behind an exploration (`exploration_progress_t`, EXPLORATION_PROGRESS).
+
+    Attributes:
+        known_free_m2: Map area believed free (log-odds below the planner's free threshold), m².
+        known_occupied_m2: Map area believed occupied (walls), m².
+        frontiers: Reachable frontier clusters at the last selection.
+        frontier_cells: Their frontier cells.
+        goal_distance_m: Straight line from the robot to the current goal, m; NaN: no goal.
+        goal_travel_m: Travel distance to the current frontier when it was chosen, m; NaN: none.
+        goals_sent: Frontier goals requested so far.
+        goals_dropped: Goals given up (unreachable, failed, timed out).
+        elapsed_s: Time since START, s (bot clock); NaN once it is over.
+        message: What the explorer does, in plain words.
+        t: Time stamp, s (bot clock).
+    """
+
+    known_free_m2: float = 0.0
+    known_occupied_m2: float = 0.0
+    frontiers: int = 0
+    frontier_cells: int = 0
+    goal_distance_m: float = math.nan
+    goal_travel_m: float = math.nan
+    goals_sent: int = 0
+    goals_dropped: int = 0
+    elapsed_s: float = 0.0
+    message: str = ""
+    t: float = 0.0
+
+
+@dataclass(frozen=True)
+class Diagnostic:
+    """One condition a BotLab process reports (`diagnostic_t`, DIAGNOSTICS), after ROS
+    `diagnostic_msgs/DiagnosticStatus`; the ground station shows it as an alert.
+
+    Attributes:
+        source: The reporting process ("slam", "recorder", ...).
+        name: The condition, the same across reports ("match", "disk", ...).
+        level: How bad; OK: the condition is over.
+        message: What is wrong, in plain words.
+        occurrences: Times the condition has arisen so far (a rise is a new occurrence).
+        keys: Names of the figures behind the message (SI units, the unit in the name).
+        values: Their values, in the order of `keys`.
+        t: Time stamp, s.
+    """
+
+    source: str
+    name: str
+    level: DiagnosticLevel
+    message: str = ""
+    occurrences: int = 0
+    keys: tuple[str, ...] = ()
+    values: tuple[float, ...] = ()
+    t: float = 0.0
+
+    def __post_init__(self) -> None:
+        if len(self.keys) != len(self.values):
+            raise ValueError(f"{len(self.keys)} keys for {len(self.values)} values")
+
+    def figures(self) -> dict[str, float]:
+        """The figures by name."""
+        return dict(zip(self.keys, self.values, strict=True))
 
 
 @dataclass(frozen=True)

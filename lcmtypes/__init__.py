@@ -4,7 +4,9 @@ DO NOT MODIFY BY HAND!!!!
 lcm-gen 1.5.3
 """
 
+from .diagnostic_t import diagnostic_t as diagnostic_t
 from .exploration_cmd_t import exploration_cmd_t as exploration_cmd_t
+from .exploration_progress_t import exploration_progress_t as exploration_progress_t
 from .exploration_status_t import exploration_status_t as exploration_status_t
 from .guidance_status_t import guidance_status_t as guidance_status_t
 from .lidar_t import lidar_t as lidar_t

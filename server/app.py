@@ -2,11 +2,11 @@
 
 `build_runtime` builds each room and hands it its dependencies, in order: the bus, the state
 (the one store), the hub and the broadcast (state -> frames -> clients), the commands (the only
-publisher), the mission control (goals and missions), the intake (bus -> state) and the
-supervisor (whose node changes go to the state). Startup then starts the broadcast, the intake,
-the bus thread, the tickers, the nodes and the 3D view (`server.viz3d`, when
-`settings.viser_enabled`); shutdown reverses it. The dashboard (`settings.web_dir`) is served
-at `/`, after `/api`, `/ws` and `/docs`.
+publisher), the mission control (goals and missions), the monitor (what went wrong -> alerts),
+the intake (bus -> state) and the supervisor (whose node changes and crashes go to the state).
+Startup then starts the broadcast, the intake, the bus thread, the tickers, the nodes and the 3D
+view (`server.viz3d`, when `settings.viser_enabled`); shutdown reverses it. The dashboard
+(`settings.web_dir`) is served at `/`, after `/api`, `/ws` and `/docs`.
 """
 
 from __future__ import annotations
@@ -14,14 +14,16 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from typing import Any
 
 from fastapi import APIRouter, FastAPI
 from fastapi.staticfiles import StaticFiles
 
 from botlab.bus import Bus
+from server.alerts import AlertLevel
 from server.api.routes import (
+    alerts,
     calibration,
     goal,
     maps,
@@ -42,10 +44,11 @@ from server.hub import Hub
 from server.intake import Intake
 from server.mission_control import MissionControl
 from server.missions import MissionRunner
+from server.monitor import Monitor
 from server.overlay import CSpaceParams
 from server.runtime import Runtime
 from server.state import GroundState
-from server.supervisor import Supervisor, SupervisorPolicy
+from server.supervisor import NodeExit, Supervisor, SupervisorPolicy
 from server.ws import router as ws_router
 
 log = logging.getLogger(__name__)
@@ -63,6 +66,7 @@ ROUTERS = (
     calibration,
     pose,
     nodes,
+    alerts,
 )
 
 
@@ -72,6 +76,21 @@ def api_router() -> APIRouter:
     for module in ROUTERS:
         api.include_router(module.router)
     return api
+
+
+def node_exit_alert(state: GroundState) -> Callable[[NodeExit], None]:
+    """The supervisor's exit callback: a crash is an error alert with the node's last lines."""
+
+    def on_exit(report: NodeExit) -> None:
+        state.raise_alert(
+            f"node:{report.name}",
+            AlertLevel.ERROR,
+            "supervisor",
+            report.message(),
+            detail="\n".join(report.log_tail),
+        )
+
+    return on_exit
 
 
 def build_runtime(settings: Settings) -> Runtime:
@@ -87,14 +106,18 @@ def build_runtime(settings: Settings) -> Runtime:
         settings.mission_plan_retry_s,
     )
     missions = MissionControl(runner, commands, state)
-    intake = Intake(bus, state, missions, CSpaceParams.from_settings(settings))
+    monitor = Monitor(state, bus.stats)
+    intake = Intake(bus, state, missions, monitor, CSpaceParams.from_settings(settings))
     supervisor = Supervisor(
         settings.supervised_nodes(),
         settings.lcm_url,
         SupervisorPolicy.from_settings(settings),
         on_change=state.set_nodes,
+        on_exit=node_exit_alert(state),
     )
-    return Runtime(settings, bus, state, hub, broadcast, commands, missions, intake, supervisor)
+    return Runtime(
+        settings, bus, state, hub, broadcast, commands, missions, monitor, intake, supervisor
+    )
 
 
 def start_viz3d(runtime: Runtime) -> Any:
@@ -125,6 +148,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         tickers = [
             asyncio.create_task(runtime.broadcast.run_ticker()),
             asyncio.create_task(runtime.missions.run_ticker()),
+            asyncio.create_task(runtime.monitor.run_ticker()),
         ]
         await runtime.supervisor.start_all()
         runtime.viz3d = await asyncio.to_thread(start_viz3d, runtime)

@@ -80,7 +80,6 @@ class Broadcast:
         self._wheels_sent = 0
         self._status_dirty = True
         self._last_status = ""
-        self._dropped_seen: dict[str, int] = {}
         self._immediate: dict[Change, Callable[[], Keyed]] = {
             Change.SCAN: self._scan,
             Change.PATH: self._path,
@@ -216,15 +215,6 @@ class Broadcast:
 
     def flush_rates(self) -> None:
         rates, dropped = channel_rates(self.channel_stats)
-        for name, count in dropped.items():
-            if count > self._dropped_seen.get(name, 0):
-                self.state.raise_alert(
-                    f"lcm:{name}",
-                    AlertLevel.WARNING,
-                    "lcm",
-                    f"{count} malformed or failed messages dropped on {name}",
-                )
-        self._dropped_seen = dropped
 
         def build(outbox: Outbox) -> str:
             frame = RatesFrame(channels=rates, dropped=dropped, ws_dropped=outbox.dropped)

@@ -133,8 +133,14 @@ class Commands:
         return goal
 
     def cancel_path(self) -> None:
-        """An empty CONTROLLER_PATH: guidance stops following; the goal is cleared."""
-        self.bus.send(ch.CONTROLLER_PATH, codec.PATH, Path2D((), self.clock()))
+        """Guidance stops following and the goal is cleared: an empty CONTROLLER_PATH and,
+        when a BotLab planner answers (it reports PLANNER_STATUS), a PATH_REQUEST with a NaN
+        goal, its cancel (else it would replan on the next map and send a new path)."""
+        now = self.clock()
+        if self.state.status.planner is not None:
+            cancel = PlannerRequest(Pose2D(math.nan, math.nan, math.nan, now), False, now)
+            self.bus.send(ch.PATH_REQUEST, codec.PLANNER_REQUEST, cancel)
+        self.bus.send(ch.CONTROLLER_PATH, codec.PATH, Path2D((), now))
         self.state.set_goal(None)
 
     def _explore(self, action: ExplorationAction, return_home: bool) -> None:

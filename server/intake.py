@@ -3,8 +3,9 @@
 Handlers run on the bus's thread and get the codec's dataclasses. Poses are checked to be
 finite (TRUE_POSE aligned to the map frame first), grids start the C-space overlay on a worker
 thread, statuses go on the state's status board and, for the planner, guidance, explorer, the
-odometry poses and the sim's collisions, to the mission control too. Malformed bytes and
-failing handlers are dropped and counted by `Bus` (`bus.stats`).
+odometry poses and the sim's collisions, to the mission control too; the monitor hears what may
+raise an alert (diagnostics, collisions, wheel stalls, the planner's answers, pose arrivals).
+Malformed bytes and failing handlers are dropped and counted by `Bus` (`bus.stats`).
 """
 
 from __future__ import annotations
@@ -17,9 +18,10 @@ from botlab import channels as ch
 from botlab import codec
 from botlab.bus import Bus
 from botlab.codec import Codec
-from botlab.messages import PlannerRequest
+from botlab.messages import PlannerRequest, WheelTelemetry
 from botlab.types import OccupancyGrid, Pose2D
 from server.mission_control import MissionControl
+from server.monitor import Monitor
 from server.overlay import CSpaceParams, CSpaceWorker
 from server.protocol import PoseSource
 from server.state import GroundState
@@ -32,8 +34,6 @@ POSE_CHANNELS: dict[str, PoseSource] = {
 COUNTED_ONLY = (
     (ch.MBOT_ENCODERS, codec.ENCODERS),
     (ch.MBOT_IMU, codec.IMU),
-    (ch.MBOT_MOTOR_VEL, codec.MOTOR_VELOCITIES),
-    (ch.MBOT_MOTOR_PWM, codec.MOTOR_PWM),
     (ch.MBOT_TIMESYNC, codec.BOT_TIME),
 )
 """Decoded (a malformed one counts as dropped) and shown in the rates only: raw encoder ticks
@@ -45,6 +45,7 @@ STATUS_BOARD: tuple[tuple[str, Codec[Any], str], ...] = (
     (ch.PLANNER_STATUS, codec.PLANNER_STATUS, "planner"),
     (ch.GUIDANCE_STATUS, codec.GUIDANCE_STATUS, "guidance"),
     (ch.EXPLORATION_STATUS, codec.EXPLORATION_STATUS, "exploration"),
+    (ch.EXPLORATION_PROGRESS, codec.EXPLORATION_PROGRESS, "exploration_progress"),
     (ch.SIM_STATUS, codec.SIM_STATUS, "sim"),
 )
 """Status channels, their codecs and the `StatusFrame` field that shows the latest one."""
@@ -65,13 +66,19 @@ class Intake:
         bus: The bot's bus (started and stopped by the app).
         state: Where everything is stored.
         missions: Told of the statuses and poses missions follow.
+        monitor: Told of what may raise an alert.
         cspace: The C-space overlay's parameters.
     """
 
     def __init__(
-        self, bus: Bus, state: GroundState, missions: MissionControl, cspace: CSpaceParams
+        self,
+        bus: Bus,
+        state: GroundState,
+        missions: MissionControl,
+        monitor: Monitor,
+        cspace: CSpaceParams,
     ) -> None:
-        self.bus, self.state, self.missions = bus, state, missions
+        self.bus, self.state, self.missions, self.monitor = bus, state, missions, monitor
         self.cspace_params = cspace
         self.cspace_worker = CSpaceWorker(cspace, state.set_cspace)
 
@@ -85,18 +92,22 @@ class Intake:
         sub(ch.CONTROLLER_PATH, codec.PATH, self.state.set_path)
         sub(ch.PATH_REQUEST, codec.PLANNER_REQUEST, self._on_path_request)
         sub(ch.MBOT_VEL, codec.TWIST, self.state.set_velocity)
-        sub(ch.WHEEL_TELEMETRY, codec.WHEEL_TELEMETRY, self.state.add_wheels)
+        sub(ch.WHEEL_TELEMETRY, codec.WHEEL_TELEMETRY, self._on_wheels)
+        sub(ch.MBOT_MOTOR_PWM, codec.MOTOR_PWM, self.monitor.on_motor_pwm)
+        sub(ch.MBOT_MOTOR_VEL, codec.MOTOR_VELOCITIES, self.monitor.on_motor_velocities)
         sub(ch.PID_GAINS, codec.PID_GAINS, self.state.set_pid)
         sub(ch.MOTION_STATUS, codec.MOTION_STATUS, self.state.set_motion)
-        m = self.missions
-        followers: dict[str, Callable[[Any], object]] = {
-            "planner": m.on_planner,
-            "guidance": m.on_guidance,
-            "exploration": m.on_exploration,
-            "sim": lambda status: m.on_collisions(status.collisions),
+        sub(ch.DIAGNOSTICS, codec.DIAGNOSTIC, self.monitor.on_diagnostic)
+        m, watch = self.missions, self.monitor
+        followers: dict[str, tuple[Callable[[Any], object], ...]] = {
+            "planner": (m.on_planner, watch.on_planner),
+            "guidance": (m.on_guidance, watch.on_guidance),
+            "exploration": (m.on_exploration,),
+            "exploration_progress": (m.on_exploration_progress,),
+            "sim": (lambda status: m.on_collisions(status.collisions), watch.on_sim),
         }
         for channel, status_codec, board_field in STATUS_BOARD:
-            handler = self._status_handler(board_field, followers.get(board_field))
+            handler = self._status_handler(board_field, followers.get(board_field, ()))
             sub(channel, status_codec, handler)
         for channel, counted in COUNTED_ONLY:
             sub(channel, counted, _ignore)
@@ -115,6 +126,7 @@ class Intake:
                 elif state.truth_alignment.on_reference(pose, source):
                     state.clear_trajectories("truth")
                 state.set_pose(source, pose)
+            self.monitor.on_pose(source)
             if source == "odometry":
                 self.missions.on_pose(pose)
 
@@ -127,9 +139,19 @@ class Intake:
         if previous is None or layer.version != previous.version:
             self.cspace_worker.submit(grid)
 
+    def _on_wheels(self, sample: WheelTelemetry) -> None:
+        self.state.add_wheels(sample)
+        self.monitor.on_wheels(sample)
+
     def _on_path_request(self, request: PlannerRequest) -> None:
-        """A goal sent by anyone (this server, the explorer, another ground station)."""
-        goal = _check_finite(request.goal, ch.PATH_REQUEST)
+        """A goal sent by anyone (this server, the explorer, another ground station); a
+        non-finite goal cancels the planner's goal: none is shown."""
+        if not (math.isfinite(request.goal.x) and math.isfinite(request.goal.y)):
+            with self.state.lock:
+                if self.state.goal is not None:
+                    self.state.set_goal(None)
+            return
+        goal = request.goal
         with self.state.lock:
             old = self.state.goal
             same = old is not None and all(
@@ -140,13 +162,13 @@ class Intake:
                 self.state.set_goal(goal)
 
     def _status_handler(
-        self, board_field: str, follow: Callable[[Any], object] | None
+        self, board_field: str, followers: tuple[Callable[[Any], object], ...]
     ) -> Callable[[Any], None]:
-        """Put a status on the board (`StatusFrame.<board_field>`), then tell `follow`."""
+        """Put a status on the board (`StatusFrame.<board_field>`), then tell each follower."""
 
         def handle(status: Any) -> None:
             self.state.update_status(**{board_field: status})
-            if follow is not None:
+            for follow in followers:
                 follow(status)
 
         return handle

@@ -2,10 +2,11 @@
 published by `Commands`, its latest mission shown in the state.
 
 Everything an operator asks that involves the planner goes through here: a manual goal (a
-one-waypoint mission with the runner's retry), waypoint and explore missions, cancelling, and
-STOP. The intake hands it PLANNER_STATUS / GUIDANCE_STATUS / EXPLORATION_STATUS (the codec's
-dataclasses), odometry poses and the sim's collision count; `run_ticker` repeats unanswered
-requests and times waypoints out about once a second.
+one-waypoint mission with the runner's retry), waypoint and explore missions, cancelling, STOP,
+and a new pose estimate (which pauses guidance until the operator resumes or sends a goal).
+The intake hands it PLANNER_STATUS / GUIDANCE_STATUS / EXPLORATION_STATUS /
+EXPLORATION_PROGRESS (the codec's dataclasses), odometry poses and the sim's collision count;
+`run_ticker` repeats unanswered requests and times waypoints out about once a second.
 """
 
 from __future__ import annotations
@@ -15,24 +16,18 @@ import logging
 import time
 from collections.abc import Callable
 
-from botlab.messages import ExplorationStatus, GuidanceStatus, PlannerStatus
+from botlab.messages import ExplorationProgress, ExplorationStatus, GuidanceStatus, PlannerStatus
 from botlab.types import Pose2D
 from server.alerts import AlertLevel
 from server.commands import CommandError, Commands, GoalOutsideMapError
-from server.missions import (
-    PLANNED_CODES,
-    PLANNER_FAILURES,
-    CancelPath,
-    Command,
-    Mission,
-    MissionKind,
-)
+from server.missions import CancelPath, Command, Mission, MissionKind
 from server.missions import MissionRunner as Runner
 from server.state import GroundState
 
 log = logging.getLogger(__name__)
 
 TICK_PERIOD_S = 1.0
+POSE_SET = "the pose estimate was set"
 
 
 class MissionControl:
@@ -107,27 +102,33 @@ class MissionControl:
         self._carry_out(self.runner.cancel_all(self.clock()))
         self.cancel_goal()
 
+    def set_pose(self, x: float, y: float, theta: float, *, reset_slam: bool = True) -> None:
+        """A new pose estimate (`Commands.set_pose`); guidance holds until `resume` or a goal
+        (the path it followed was planned in the old frame)."""
+        self.commands.set_pose(x, y, theta, reset_slam=reset_slam)
+        self._carry_out(self.runner.pause(POSE_SET, self.clock()))
+        self.commands.velocity(0.0, 0.0)
+
+    def resume(self) -> Mission | None:
+        """Go on after a pause: the current waypoint planned again from the new pose, or the
+        exploration started again; the mission resumed (None: there was none)."""
+        self._carry_out(self.runner.resume(self.clock()))
+        return self.runner.latest(goals=True) if self.runner.active() else None
+
     # -- events (the intake, on the LCM thread) ------------------------------------------------
 
     def on_planner(self, status: PlannerStatus) -> None:
         self._carry_out(self.runner.on_planner(status, self.clock()))
-        failure = PLANNER_FAILURES.get(status.result)
-        if failure is not None:
-            goal = status.goal
-            self.state.raise_alert(
-                "planner:goal",
-                AlertLevel.WARNING,
-                "planner",
-                f"goal ({goal.x:.2f}, {goal.y:.2f}) refused: {status.message or failure}",
-            )
-        elif status.result in PLANNED_CODES:
-            self.state.clear_alert("planner:goal")
 
     def on_guidance(self, status: GuidanceStatus) -> None:
         self._carry_out(self.runner.on_guidance(status, self.clock()))
 
     def on_exploration(self, status: ExplorationStatus) -> None:
         self._carry_out(self.runner.on_exploration(status, self.clock()))
+
+    def on_exploration_progress(self, progress: ExplorationProgress) -> None:
+        self.runner.on_exploration_progress(progress)
+        self._show()
 
     def on_pose(self, pose: Pose2D) -> None:
         self.runner.on_pose(pose)
@@ -167,5 +168,5 @@ class MissionControl:
         self._show()
 
     def _show(self) -> None:
-        """The latest mission (manual goals not counted) on the status board."""
-        self.state.update_status(mission=self.runner.latest(goals=False))
+        """The latest mission (manual goals not counted) and the pause on the status board."""
+        self.state.update_status(mission=self.runner.latest(goals=False), paused=self.runner.paused)

@@ -15,9 +15,15 @@ missed it. The waypoint is reached when GUIDANCE_STATUS says REACHED for that go
 planned one, or the waypoint itself, within `goal_match_m`); guidance FAILED for it fails the
 mission; so does a waypoint timeout. Then waypoint i+1, until the last: succeeded.
 Explore mission: EXPLORATION_CMD START, done when EXPLORATION_STATUS reports completion
-(after having reported exploring), failed when it reports failure.
+(after having reported exploring), failed when it reports failure; its figures (known area,
+frontiers left) come on EXPLORATION_PROGRESS. A mission that ends (reached, failed, cancelled,
+complete) cancels the path, so no stale goal or path stays behind.
 One mission is active at a time; newer ones wait (pending) in order. A new goal replaces every
 pending and active mission (`go_to`).
+`pause` holds guidance (the pose estimate was set: the old path is in the old frame): the path
+is cancelled, an exploration stopped, statuses are ignored and nothing is re-sent until
+`resume` (the current waypoint is planned again from the new pose, the exploration started
+again), a new goal, or the end of the mission.
 """
 
 from __future__ import annotations
@@ -31,7 +37,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from botlab.codes import ExplorationResult, ExplorationState, GuidanceState, PlanCode
-from botlab.messages import ExplorationStatus, GuidanceStatus, PlannerStatus
+from botlab.messages import ExplorationProgress, ExplorationStatus, GuidanceStatus, PlannerStatus
 from botlab.types import Pose2D
 
 MissionKind = Literal["goal", "waypoints", "explore"]
@@ -43,7 +49,6 @@ PLANNER_FAILURES = {PlanCode.NO_PATH: "no path", PlanCode.GOAL_OUTSIDE_MAP: "goa
 EXPLORING = frozenset(
     {ExplorationState.INITIALIZING, ExplorationState.EXPLORING_MAP, ExplorationState.RETURNING_HOME}
 )
-EXPLORE_PROGRESS = {ExplorationState.EXPLORING_MAP: 0.5, ExplorationState.RETURNING_HOME: 0.9}
 
 
 @dataclass(frozen=True)
@@ -122,7 +127,11 @@ class Mission:
         current: The waypoint being driven to.
         message: How it ended, or what it does.
         exploration_state: The explorer's last state (explore missions).
-        progress: Share done, 0 ... 1.
+        exploration: The explorer's last figures (explore missions): known area, frontiers
+            left, distance to the current goal.
+        paused: Guidance holds for this mission until it is resumed (`MissionRunner.pause`).
+        progress: Share done, 0 ... 1; null while an exploration runs (the area still to see
+            is not known: its figures are in `exploration`).
     """
 
     id: str
@@ -136,15 +145,16 @@ class Mission:
     current: int | None = None
     message: str = ""
     exploration_state: ExplorationState | None = None
-    progress: float = 0.0
+    exploration: ExplorationProgress | None = None
+    paused: bool = False
+    progress: float | None = 0.0
 
     def update_progress(self) -> None:
-        """Recompute `progress` from the state, the waypoints and the explorer's state."""
+        """Recompute `progress` from the state and the waypoints."""
         if self.state == "succeeded":
             self.progress = 1.0
         elif self.kind == "explore":
-            state = self.exploration_state
-            self.progress = 0.0 if state is None else EXPLORE_PROGRESS.get(state, 0.0)
+            self.progress = None
         elif self.waypoints:
             self.progress = sum(1 for w in self.waypoints if w.reached) / len(self.waypoints)
 
@@ -188,6 +198,8 @@ class MissionRunner:
     _seen_exploring: bool = False
     _explore_sent_s: float = 0.0
     _collisions: int | None = None
+    _paused: str = ""
+    _paused_since_s: float = 0.0
     _ended: deque[Mission] = field(default_factory=lambda: deque(maxlen=100))
     _ids: itertools.count[int] = field(default_factory=lambda: itertools.count(1))
     _lock: threading.RLock = field(default_factory=threading.RLock)
@@ -237,8 +249,57 @@ class MissionRunner:
             if active is not None:
                 out = [StopExploration()] if active.kind == "explore" else []
                 self._finish(active, "cancelled", now, "replaced by a new goal")
+            self._paused = ""
             mission, start = self.create("goal", [goal], now)
             return mission, out + start
+
+    @property
+    def paused(self) -> str:
+        """Why guidance holds ("" when it does not)."""
+        with self._lock:
+            return self._paused
+
+    def pause(self, reason: str, now: float) -> list[Command]:
+        """Hold guidance: the path cancelled (an exploration stopped) until `resume`."""
+        with self._lock:
+            active = self.active()
+            if not self._paused:
+                self._paused_since_s = now
+            self._paused = reason
+            if active is None:
+                return [CancelPath()]
+            active.paused = True
+            if active.kind == "explore":
+                self._seen_exploring = False
+                return [StopExploration(), CancelPath()]
+            return [CancelPath()]
+
+    def resume(self, now: float) -> list[Command]:
+        """Go on after `pause`: plan the current waypoint again, or explore again."""
+        with self._lock:
+            if not self._paused:
+                return []
+            self._paused = ""
+            active = self.active()
+            if active is None:
+                return []
+            active.paused = False
+            if active.kind == "explore":
+                self._seen_exploring = False
+                self._explore_sent_s = now
+                return [StartExploration(active.return_home)]
+            assert active.current is not None and self._track is not None
+            wp = active.waypoints[active.current]
+            if wp.started_s is not None:
+                wp.started_s += now - self._paused_since_s  # the pause does not count
+            track = self._track
+            self._track = _Tracking(
+                track.target,
+                now,
+                last_pose=track.last_pose,
+                collisions_at_start=track.collisions_at_start,
+            )
+            return [RequestPath(track.target)]
 
     def cancel(self, mission_id: str, now: float) -> list[Command]:
         """Cancel a pending or active mission (KeyError if unknown)."""
@@ -259,6 +320,7 @@ class MissionRunner:
         with self._lock:
             for mission_id in list(self._queue):
                 self.cancel(mission_id, now)
+            self._paused = ""
             if self._active is None:
                 return []
             return self.cancel(self._active, now)
@@ -307,6 +369,8 @@ class MissionRunner:
             mission, track = self._current_waypoint()
             if mission is None or track is None or status.result == PlanCode.IDLE:
                 return []
+            if self._paused:
+                return []
             if not (track.awaiting_plan or self._matches(status.goal, track)):
                 return []
             track.answered = True
@@ -327,6 +391,8 @@ class MissionRunner:
             mission, track = self._current_waypoint()
             if mission is None or track is None or not self._matches(status.goal, track):
                 return []
+            if self._paused:
+                return []
             assert mission.current is not None
             mission.waypoints[mission.current].recoveries = status.recoveries
             if status.state == GuidanceState.REACHED:
@@ -339,7 +405,7 @@ class MissionRunner:
         """EXPLORATION_STATUS: completion or failure ends the explore mission."""
         with self._lock:
             mission = self.active()
-            if mission is None or mission.kind != "explore":
+            if mission is None or mission.kind != "explore" or self._paused:
                 return []
             mission.exploration_state = status.state
             if status.state in EXPLORING:
@@ -350,12 +416,19 @@ class MissionRunner:
             completed = status.state == ExplorationState.COMPLETED_EXPLORATION
             if completed or status.status == ExplorationResult.COMPLETE:
                 self._finish(mission, "succeeded", now, "exploration complete")
-                return self._start_next(now)
+                return [CancelPath(), *self._start_next(now)]
             failed = status.state == ExplorationState.FAILED_EXPLORATION
             if failed or status.status == ExplorationResult.FAILED:
                 self._finish(mission, "failed", now, "exploration failed")
-                return self._start_next(now)
+                return [CancelPath(), *self._start_next(now)]
             return []
+
+    def on_exploration_progress(self, progress: ExplorationProgress) -> None:
+        """EXPLORATION_PROGRESS: the active exploration's figures."""
+        with self._lock:
+            mission = self.active()
+            if mission is not None and mission.kind == "explore":
+                mission.exploration = progress
 
     def on_pose(self, pose: Pose2D) -> None:
         """Accumulate the distance driven for the current waypoint (odometry poses)."""
@@ -383,6 +456,8 @@ class MissionRunner:
         """Fail a waypoint that took too long; repeat requests nobody answered."""
         with self._lock:
             active = self.active()
+            if self._paused:
+                return []
             if active is not None and active.kind == "explore":
                 if not self._seen_exploring and now - self._explore_sent_s >= self.plan_retry_s:
                     self._explore_sent_s = now
@@ -424,6 +499,7 @@ class MissionRunner:
             return []
         mission = self.missions[self._queue.pop(0)]
         self._active = mission.id
+        self._paused = ""
         mission.state = "active"
         mission.started_s = now
         if mission.kind == "explore":
@@ -450,7 +526,7 @@ class MissionRunner:
         if mission.current + 1 < len(mission.waypoints):
             return self._begin_waypoint(mission, mission.current + 1, now)
         self._finish(mission, "succeeded", now, "all waypoints reached")
-        return self._start_next(now)
+        return [CancelPath(), *self._start_next(now)]
 
     def _fail_waypoint(self, mission: Mission, now: float, reason: str) -> list[Command]:
         assert mission.current is not None
@@ -461,14 +537,16 @@ class MissionRunner:
         return [CancelPath(), *self._start_next(now)]
 
     def _stop_commands(self, mission: Mission) -> list[Command]:
-        return [StopExploration()] if mission.kind == "explore" else [CancelPath()]
+        return [StopExploration(), CancelPath()] if mission.kind == "explore" else [CancelPath()]
 
     def _finish(self, mission: Mission, state: MissionState, now: float, message: str) -> None:
         mission.state, mission.finished_s, mission.message = state, now, message
+        mission.paused = False
         self._ended.append(_snapshot(mission))
         if self._active == mission.id:
             self._active = None
             self._track = None
+            self._paused = ""
 
     def _forget_old(self) -> None:
         finished = [m.id for m in self.missions.values() if m.state not in ("pending", "active")]

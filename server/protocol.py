@@ -34,6 +34,7 @@ import pydantic
 
 from botlab.jsonable import to_jsonable
 from botlab.messages import (
+    ExplorationProgress,
     ExplorationStatus,
     GuidanceStatus,
     MotionStatus,
@@ -49,7 +50,7 @@ from botlab.types import LidarScan, Pose2D
 from server.alerts import Alert
 from server.missions import Mission
 
-PROTOCOL_VERSION = 2
+PROTOCOL_VERSION = 3
 """Raised whenever a frame changes shape; `hello` carries it, the dashboard compares it."""
 
 PoseSource = Literal["odometry", "slam", "truth"]
@@ -299,23 +300,28 @@ class StatusFrame:
         type: "status".
         mission: The active mission, else the latest one (manual goals not counted).
         exploration: The last EXPLORATION_STATUS.
+        exploration_progress: The last EXPLORATION_PROGRESS (the explorer's figures).
         slam: The last SLAM_STATUS.
         odometry: The last ODOMETRY_STATUS.
         planner: The last PLANNER_STATUS.
         guidance: The last GUIDANCE_STATUS.
         sim: The last SIM_STATUS (null on a real bot).
         replay: The server's state is fed from a recording, not the live bus (control is off).
+        paused: Why guidance is paused (the pose estimate was set): the robot holds until the
+            operator resumes (`resume`) or sends a goal; "" when it is not paused.
     """
 
     type: Literal["status"] = field(default="status", kw_only=True)
     mission: Mission | None = None
     exploration: ExplorationStatus | None = None
+    exploration_progress: ExplorationProgress | None = None
     slam: SlamStatus | None = None
     odometry: OdometryStatus | None = None
     planner: PlannerStatus | None = None
     guidance: GuidanceStatus | None = None
     sim: SimStatus | None = None
     replay: bool = False
+    paused: str = ""
 
 
 @dataclass(frozen=True)
@@ -515,7 +521,8 @@ class StopMessage:
 @dataclass(frozen=True)
 class SetPoseMessage:
     """`set_pose`: the pose estimate: odometry reset there and SLAM restarted from it, as
-    `POST /api/pose` with `reset_slam: true`; the trajectories are cleared.
+    `POST /api/pose` with `reset_slam: true`; the trajectories are cleared and guidance pauses
+    until `resume` or a goal.
 
     Attributes:
         type: "set_pose".
@@ -528,6 +535,31 @@ class SetPoseMessage:
     x: float
     y: float
     theta: float
+
+
+@dataclass(frozen=True)
+class ResumeMessage:
+    """`resume`: guidance goes on after a pause (the pose estimate was set), as
+    `POST /api/missions/resume`.
+
+    Attributes:
+        type: "resume".
+    """
+
+    type: Literal["resume"] = field(default="resume", kw_only=True)
+
+
+@dataclass(frozen=True)
+class AckAlertMessage:
+    """`ack_alert`: the operator has seen an alert, as `POST /api/alerts/ack`.
+
+    Attributes:
+        type: "ack_alert".
+        key: The alert's key; null: every alert.
+    """
+
+    type: Literal["ack_alert"] = field(default="ack_alert", kw_only=True)
+    key: str | None = None
 
 
 @dataclass(frozen=True)
@@ -544,7 +576,14 @@ class PingMessage:
 
 
 ClientMessage = (
-    GoalMessage | CancelGoalMessage | VelocityMessage | StopMessage | SetPoseMessage | PingMessage
+    GoalMessage
+    | CancelGoalMessage
+    | VelocityMessage
+    | StopMessage
+    | SetPoseMessage
+    | ResumeMessage
+    | AckAlertMessage
+    | PingMessage
 )
 CLIENT_MESSAGES: tuple[type[Any], ...] = ClientMessage.__args__
 """Every client -> server message."""

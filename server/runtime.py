@@ -12,6 +12,7 @@ from server.config import Settings
 from server.hub import Hub
 from server.intake import Intake
 from server.mission_control import MissionControl
+from server.monitor import Monitor
 from server.state import GroundState
 from server.supervisor import Supervisor
 
@@ -28,6 +29,7 @@ class Runtime:
         broadcast: State -> frames -> clients.
         commands: The only publisher to the bot.
         missions: Goals and missions.
+        monitor: What went wrong -> alerts.
         intake: Bus -> state.
         supervisor: The worker nodes.
         viz3d: The 3D view, when it runs.
@@ -40,6 +42,7 @@ class Runtime:
     broadcast: Broadcast
     commands: Commands
     missions: MissionControl
+    monitor: Monitor
     intake: Intake
     supervisor: Supervisor
     viz3d: Any = None

@@ -279,31 +279,51 @@ class GroundState:
                 self._notify(Change.STATUS)
 
     def set_nodes(self, nodes: list[NodeInfo]) -> None:
-        """The supervisor's nodes; a crash raises an alert, running again clears it."""
+        """The supervisor's nodes; a node running again clears its crash alert."""
         with self.lock:
             self.nodes = tuple(nodes)
             for node in nodes:
-                key = f"node:{node.name}"
-                if node.state == "crashed":
-                    code = node.last_exit_code
-                    self.raise_alert(
-                        key, AlertLevel.ERROR, "supervisor", f"node {node.name} crashed ({code})"
-                    )
-                elif node.state == "running" and self._alerts.clear(key):
-                    self._notify(Change.ALERTS)
+                alert = self._alerts.get(f"node:{node.name}")
+                if node.state == "running" and alert is not None and alert.active:
+                    self.clear_alert(alert.key, f"{alert.message}; running again")
             self._notify(Change.NODES)
 
-    def raise_alert(self, key: str, level: AlertLevel, source: str, message: str) -> None:
-        """Raise (or repeat) the alert `key`."""
+    def raise_alert(
+        self,
+        key: str,
+        level: AlertLevel,
+        source: str,
+        message: str,
+        *,
+        detail: str = "",
+        repeat: bool = True,
+    ) -> None:
+        """Raise (or repeat) the alert `key` (`AlertBoard.raise_alert`)."""
         with self.lock:
-            self._alerts.raise_alert(key, level, source, message, time.time())
-            self._notify(Change.ALERTS)
-
-    def clear_alert(self, key: str) -> None:
-        """Mark the alert `key` inactive (no-op when it is not active)."""
-        with self.lock:
-            if self._alerts.clear(key):
+            _, changed = self._alerts.raise_alert(
+                key, level, source, message, time.time(), detail=detail, repeat=repeat
+            )
+            if changed:
                 self._notify(Change.ALERTS)
+
+    def clear_alert(self, key: str, message: str | None = None) -> None:
+        """Mark the alert `key` inactive, with a new `message` if given (no-op when it is not
+        active)."""
+        with self.lock:
+            if self._alerts.clear(key, message):
+                self._notify(Change.ALERTS)
+
+    def acknowledge_alert(self, key: str | None = None) -> int:
+        """The operator has seen alert `key` (every alert when None); how many were not yet
+        acknowledged (KeyError when `key` is unknown)."""
+        with self.lock:
+            if key is None:
+                changed = self._alerts.acknowledge_all()
+            else:
+                changed = int(self._alerts.acknowledge(key))
+            if changed:
+                self._notify(Change.ALERTS)
+            return changed
 
     # -- reads (thread-safe) -------------------------------------------------------------------
 

@@ -31,6 +31,8 @@ from server.protocol import NodeInfo, NodeState
 log = logging.getLogger(__name__)
 
 PR_SET_PDEATHSIG = 1
+CRASH_LOG_LINES = 20
+"""Log lines a crash report carries (the alert's detail)."""
 
 
 @dataclass
@@ -58,6 +60,27 @@ class SupervisorPolicy:
         )
 
 
+class LogTail(deque[str]):
+    """The last `maxlen` output lines of a node, counting every line it ever appended."""
+
+    def __init__(self, maxlen: int) -> None:
+        super().__init__(maxlen=maxlen)
+        self.total = 0
+        """Lines appended so far; line i (from 0) is kept while i >= total - len(self)."""
+
+    def append(self, line: str) -> None:
+        super().append(line)
+        self.total += 1
+
+    def since(self, after: int, limit: int) -> tuple[int, list[str]]:
+        """(index of the first line returned, the kept lines from index `after` on, at most
+        the last `limit` of them); an index beyond the end returns no lines from `total` (the
+        server restarted: the asker starts over there)."""
+        first_kept = self.total - len(self)
+        start = min(max(after, first_kept, self.total - max(0, limit)), self.total)
+        return start, list(self)[start - first_kept :]
+
+
 @dataclass
 class Node:
     """One supervised process and its bookkeeping."""
@@ -70,7 +93,7 @@ class Node:
     last_exit_code: int | None = None
     started_mono: float | None = None
     backoff_s: float = 0.0
-    log: deque[str] = field(default_factory=lambda: deque(maxlen=400))
+    log: LogTail = field(default_factory=lambda: LogTail(400))
     proc: asyncio.subprocess.Process | None = None
     task: asyncio.Task[None] | None = None
 
@@ -95,6 +118,50 @@ class Node:
         )
 
 
+def exit_code_text(code: int | None) -> str:
+    """An exit code in words: "exit code 1", "killed by SIGKILL", "could not start"."""
+    if code is None:
+        return "could not start"
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exit code {code}"
+
+
+@dataclass(frozen=True)
+class NodeExit:
+    """A node whose process ended while it should have been running.
+
+    Attributes:
+        name: The node.
+        exit_code: Its process's exit code (negative: the signal that killed it; None: it did
+            not start).
+        ran_s: How long it ran, s.
+        restarts: Restarts after crashes so far.
+        restart_in_s: When it is started again, s from now (None: it is not).
+        log_tail: Its last output lines, oldest first.
+    """
+
+    name: str
+    exit_code: int | None
+    ran_s: float
+    restarts: int
+    restart_in_s: float | None
+    log_tail: tuple[str, ...]
+
+    def message(self) -> str:
+        """What happened, in plain words."""
+        then = (
+            "not restarted"
+            if self.restart_in_s is None
+            else f"restart {self.restarts + 1} in {self.restart_in_s:g} s"
+        )
+        ran = f"after {self.ran_s:.1f} s"
+        return f"node {self.name} crashed ({exit_code_text(self.exit_code)}) {ran}; {then}"
+
+
 def _die_with_parent() -> None:
     """In the child, before exec: SIGTERM when the server dies, even by SIGKILL (Linux)."""
     if sys.platform.startswith("linux"):
@@ -113,6 +180,8 @@ class Supervisor:
         lcm_url: Passed to nodes that use the default `botlab node` command.
         policy: Restart and stop timing.
         on_change: Called with `public()` of all nodes after every state change.
+        on_exit: Called with a `NodeExit` when a wanted node's process ends (before its state
+            becomes "crashed").
     """
 
     def __init__(
@@ -121,14 +190,16 @@ class Supervisor:
         lcm_url: str,
         policy: SupervisorPolicy | None = None,
         on_change: Callable[[list[NodeInfo]], object] | None = None,
+        on_exit: Callable[[NodeExit], object] | None = None,
     ) -> None:
         self.policy = policy or SupervisorPolicy()
         self.on_change = on_change
+        self.on_exit = on_exit
         self.nodes: dict[str, Node] = {}
         self._autostart: list[str] = []
         for spec in specs:
             node = Node(spec.name, spec.argv(lcm_url))
-            node.log = deque(maxlen=self.policy.log_tail_lines)
+            node.log = LogTail(self.policy.log_tail_lines)
             self.nodes[spec.name] = node
             if spec.autostart:
                 self._autostart.append(spec.name)
@@ -200,19 +271,34 @@ class Supervisor:
             ran_s = time.monotonic() - (node.started_mono or time.monotonic())
             if not node.wanted:
                 break
-            self._changed(node, "crashed")
             node.log.append(f"[supervisor] exited with code {code} after {ran_s:.1f} s")
-            if not self.policy.restart_on_crash:
+            restart = self.policy.restart_on_crash
+            if restart:
+                if ran_s >= self.policy.stable_s:
+                    node.backoff_s = 0.0
+                node.backoff_s = (
+                    self.policy.backoff_initial_s
+                    if node.backoff_s == 0.0
+                    else min(node.backoff_s * 2, self.policy.backoff_max_s)
+                )
+            self._report_exit(node, code, ran_s, node.backoff_s if restart else None)
+            self._changed(node, "crashed")
+            if not restart:
                 node.wanted = False
                 break
-            if ran_s >= self.policy.stable_s:
-                node.backoff_s = 0.0
-            node.backoff_s = (
-                self.policy.backoff_initial_s
-                if node.backoff_s == 0.0
-                else min(node.backoff_s * 2, self.policy.backoff_max_s)
-            )
             await asyncio.sleep(node.backoff_s)
+
+    def _report_exit(
+        self, node: Node, code: int | None, ran_s: float, restart_in_s: float | None
+    ) -> None:
+        if self.on_exit is None:
+            return
+        tail = tuple(list(node.log)[-CRASH_LOG_LINES:])
+        report = NodeExit(node.name, code, ran_s, node.restarts, restart_in_s, tail)
+        try:
+            self.on_exit(report)
+        except Exception:
+            log.exception("node exit callback failed")
 
     async def _run_once(self, node: Node) -> int | None:
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}

@@ -14,11 +14,11 @@ import logging
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
 from server.api.deps import get_runtime
-from server.commands import CommandError, Commands
+from server.commands import CommandError
 from server.hub import Hub
-from server.mission_control import MissionControl
 from server.outbox import MapUpdate, Outbox
 from server.protocol import (
+    AckAlertMessage,
     CancelGoalMessage,
     ClientMessageError,
     ErrorFrame,
@@ -26,24 +26,27 @@ from server.protocol import (
     NodesFrame,
     PingMessage,
     PongFrame,
+    ResumeMessage,
     SetPoseMessage,
     StopMessage,
     VelocityMessage,
     encode,
     parse_client_message,
 )
+from server.runtime import Runtime
 
 log = logging.getLogger(__name__)
 
 router = APIRouter(tags=["websocket"])
 
 
-def handle_client_message(text: str, commands: Commands, missions: MissionControl) -> str | None:
+def handle_client_message(text: str, runtime: Runtime) -> str | None:
     """Carry out one client message; returns a reply frame (`pong` / `error`) or None."""
     try:
         message = parse_client_message(text)
     except ClientMessageError as exc:
         return encode(ErrorFrame(message=str(exc)))
+    commands, missions = runtime.commands, runtime.missions
     try:
         if isinstance(message, PingMessage):
             return encode(PongFrame(id=message.id))
@@ -56,7 +59,13 @@ def handle_client_message(text: str, commands: Commands, missions: MissionContro
         elif isinstance(message, StopMessage):
             missions.stop()
         elif isinstance(message, SetPoseMessage):
-            commands.set_pose(message.x, message.y, message.theta)
+            missions.set_pose(message.x, message.y, message.theta)
+        elif isinstance(message, ResumeMessage):
+            missions.resume()
+        elif isinstance(message, AckAlertMessage):
+            runtime.state.acknowledge_alert(message.key)
+    except KeyError as exc:
+        return encode(ErrorFrame(message=f"{message.type}: no alert {exc}"))
     except CommandError as exc:
         return encode(ErrorFrame(message=f"{message.type}: {exc}"))
     except Exception as exc:  # a failure inside the server: tell the client, keep the socket
@@ -112,9 +121,7 @@ async def websocket_endpoint(websocket: WebSocket) -> None:
             if text is None:
                 outbox.put(encode(ErrorFrame(message="send JSON text frames, not binary")))
                 continue
-            reply = await asyncio.to_thread(
-                handle_client_message, text, runtime.commands, runtime.missions
-            )
+            reply = await asyncio.to_thread(handle_client_message, text, runtime)
             if reply is not None:
                 outbox.put(reply)
     except (WebSocketDisconnect, RuntimeError) as exc:

@@ -50,7 +50,9 @@ from botlab.codec.geometry import (
     twist_to_lcm,
 )
 from botlab.codec.nodes import (
+    DIAGNOSTIC,
     EXPLORATION_CMD,
+    EXPLORATION_PROGRESS,
     EXPLORATION_STATUS,
     GUIDANCE_STATUS,
     PARTICLE,
@@ -76,8 +78,10 @@ def channel_type_name(channel: str) -> str | None:
 
 __all__ = [
     "BOT_TIME",
+    "DIAGNOSTIC",
     "ENCODERS",
     "EXPLORATION_CMD",
+    "EXPLORATION_PROGRESS",
     "EXPLORATION_STATUS",
     "GRID",
     "GUIDANCE_STATUS",

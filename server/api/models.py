@@ -85,7 +85,9 @@ class MissionPublic(BaseModel):
     id: str
     kind: Literal["goal", "waypoints", "explore"]
     state: Literal["pending", "active", "succeeded", "failed", "cancelled"]
-    progress: float = Field(description="0 ... 1")
+    progress: float | None = Field(
+        description="0 ... 1; null while an exploration runs (see `exploration`)"
+    )
     created_s: float
     started_s: float | None
     finished_s: float | None
@@ -93,7 +95,27 @@ class MissionPublic(BaseModel):
     message: str
     return_home: bool
     exploration_state: str | None = Field(description="the explorer's state, e.g. exploring_map")
+    exploration: dict[str, Any] | None = Field(
+        description="the explorer's figures (EXPLORATION_PROGRESS): known_free_m2, frontiers, "
+        "goal_distance_m, ..."
+    )
+    paused: bool = Field(description="guidance holds for it until resumed")
     waypoints: list[WaypointPublic]
+
+
+class Resumed(BaseModel):
+    resumed: bool = Field(description="guidance was paused and goes on")
+    mission: MissionPublic | None = Field(description="the mission that goes on, if any")
+
+
+class AlertAck(Strict):
+    """Which alert the operator has seen."""
+
+    key: str | None = Field(default=None, description="the alert's key; omitted: every alert")
+
+
+class AlertsAcked(BaseModel):
+    acknowledged: int = Field(description="alerts that were not acknowledged before")
 
 
 class MotionCreate(Strict):
@@ -189,6 +211,18 @@ class NodePublic(BaseModel):
 class NodeDetail(NodePublic):
     argv: list[str]
     log: list[str] = Field(description="last lines of stdout/stderr")
+    log_total: int = Field(description="lines the node has written since the server started")
+
+
+class NodeLog(BaseModel):
+    """Output lines of a node from index `first` on (line indexes count from the server's
+    start; ask again with `after=total` for the lines that follow)."""
+
+    name: str
+    state: Literal["stopped", "starting", "running", "crashed", "restarting"]
+    first: int = Field(description="index of the first line in `lines`")
+    total: int = Field(description="lines written so far")
+    lines: list[str]
 
 
 class Accepted(BaseModel):

@@ -154,6 +154,9 @@ class ExplorerState:
         home_attempts: Tries to plan home so far.
         goals_sent: Frontier goals requested so far.
         frontiers_left: Reachable frontiers at the last computation.
+        frontier_cells: Their frontier cells.
+        goal_travel_m: Travel distance to the current frontier goal when it was chosen, m
+            (NaN: no frontier goal).
         message: Human-readable state.
     """
 
@@ -169,6 +172,8 @@ class ExplorerState:
     home_attempts: int = 0
     goals_sent: int = 0
     frontiers_left: int = 0
+    frontier_cells: int = 0
+    goal_travel_m: float = math.nan
     message: str = "idle"
 
     @property
@@ -292,7 +297,14 @@ def _explore(
 def _drop_goal(state: ExplorerState, why: str) -> ExplorerState:
     assert state.goal is not None
     excluded = (*state.excluded, (state.goal.x, state.goal.y))
-    return replace(state, goal=None, awaiting_plan=False, excluded=excluded, message=f"goal {why}")
+    return replace(
+        state,
+        goal=None,
+        goal_travel_m=math.nan,
+        awaiting_plan=False,
+        excluded=excluded,
+        message=f"goal {why}",
+    )
 
 
 def _select(
@@ -307,7 +319,12 @@ def _select(
     frontiers = find_frontiers(
         grid, (pose.x, pose.y), cfg.planner, cfg.frontier, exclude_xy_m=state.excluded
     )
-    state = replace(state, last_select_s=now_s, frontiers_left=len(frontiers))
+    state = replace(
+        state,
+        last_select_s=now_s,
+        frontiers_left=len(frontiers),
+        frontier_cells=sum(f.size_cells for f in frontiers),
+    )
     if not frontiers:
         return _finish_exploring(state, pose, now_s)
     best = frontiers[0]
@@ -333,6 +350,7 @@ def _request_frontier(
         goal_since_s=now_s,
         awaiting_plan=True,
         goals_sent=state.goals_sent + 1,
+        goal_travel_m=frontier.distance_m,
         message=f"to a frontier of {frontier.size_cells} cells, {frontier.distance_m:.1f} m away",
     )
     return new, ExplorerOutput(request=goal, note=new.message)
@@ -342,13 +360,20 @@ def _finish_exploring(
     state: ExplorerState, pose: Pose2D, now_s: float
 ) -> tuple[ExplorerState, ExplorerOutput]:
     if not state.return_home or state.home is None:
-        done = replace(state, phase=Phase.COMPLETED_EXPLORATION, goal=None, message="map complete")
+        done = replace(
+            state,
+            phase=Phase.COMPLETED_EXPLORATION,
+            goal=None,
+            goal_travel_m=math.nan,
+            message="map complete",
+        )
         return done, ExplorerOutput(stop=True, note="map complete")
     home = replace(state.home, t=now_s)
     new = replace(
         state,
         phase=Phase.RETURNING_HOME,
         goal=home,
+        goal_travel_m=math.nan,
         goal_since_s=now_s,
         awaiting_plan=True,
         home_attempts=1,

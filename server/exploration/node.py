@@ -3,8 +3,9 @@
 Idle until an EXPLORATION_CMD (exploration_cmd_t) START. Then it watches SLAM_MAP, SLAM_POSE,
 PLANNER_STATUS and GUIDANCE_STATUS, sends PATH_REQUESTs (planner_request_t) for frontier goals
 until no reachable frontier is left, then one for the start pose (if `return_home`), and
-publishes EXPLORATION_STATUS (exploration_status_t, the MBot's states) at `--status-hz` from the
-first command on. STOP (or a failure) publishes an empty CONTROLLER_PATH, which stops the
+publishes EXPLORATION_STATUS (exploration_status_t, the MBot's states) and EXPLORATION_PROGRESS
+(exploration_progress_t: known area, frontiers left, distance to the goal) at `--status-hz` from
+the first command on. STOP (or a failure) publishes an empty CONTROLLER_PATH, which stops the
 tracker.
 
 Time is the bot's clock (SLAM_POSE / MBOT_ODOMETRY stamps), as in the guidance node.
@@ -24,6 +25,7 @@ from botlab.channels import (
     CONTROLLER_PATH,
     DEFAULT_LCM_URL,
     EXPLORATION_CMD,
+    EXPLORATION_PROGRESS,
     EXPLORATION_STATUS,
     GUIDANCE_STATUS,
     MBOT_ODOMETRY,
@@ -56,6 +58,7 @@ from server.exploration.explore import (
     PlannerFeedback,
     step,
 )
+from server.exploration.progress import exploration_progress
 from server.guidance.node import BotClock
 from server.planning.config import PlannerConfig
 
@@ -178,6 +181,8 @@ class ExplorerNode:
         else:
             msg.state, msg.status = int(phase), int(self.state.status)
         self.bus.publish(EXPLORATION_STATUS, msg)
+        progress = exploration_progress(self.state, self._grid, self._pose, self.cfg.planner, now_s)
+        self.bus.send(EXPLORATION_PROGRESS, codec.EXPLORATION_PROGRESS, progress)
 
     def spin(self, stop: threading.Event) -> None:
         while not stop.is_set():

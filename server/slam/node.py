@@ -2,17 +2,19 @@
 
 Subscribes LIDAR (lidar_t), MBOT_ODOMETRY (pose2D_t) and MBOT_SYSTEM_RESET (mbot_slam_reset_t);
 publishes SLAM_POSE (pose2D_t, one per processed scan), SLAM_MAP (occupancy_grid_t, MBot int8
-log-odds, about 1 Hz) and SLAM_STATUS (slam_status_t, 1 Hz). Only the newest scan is processed;
+log-odds, about 1 Hz), SLAM_STATUS (slam_status_t, 1 Hz) and, on DIAGNOSTICS (diagnostic_t), poor
+matches, relocalisation and being lost (`server.slam.health`). Only the newest scan is processed;
 older waiting ones are dropped and counted. Malformed packets are dropped and counted by the bus.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import time
 
-from botlab import channels
+from botlab import channels, codec
 from botlab.bus import Bus
 from botlab.codec import grid_to_lcm, pose_from_lcm, pose_to_lcm, s_to_us, scan_from_lcm
 from botlab.nodes import stop_on_signals
@@ -20,6 +22,7 @@ from botlab.types import OccupancyGrid, Pose2D
 from lcmtypes import lidar_t, mbot_slam_reset_t, pose2D_t, slam_status_t
 from server.slam.cli import parse_params
 from server.slam.config import MAEBOT_NODE, SlamMode
+from server.slam.health import SlamHealth
 from server.slam.mapio import read_map
 from server.slam.service import CODE_BY_MODE, MODE_BY_CODE, SlamService, StepOutput
 
@@ -57,6 +60,7 @@ class SlamNode:
     def __init__(self, bus: Bus, service: SlamService) -> None:
         self.bus = bus
         self.service = service
+        self.health = SlamHealth()
         bus.subscribe(channels.LIDAR, lidar_t, self._on_lidar)
         bus.subscribe(channels.MBOT_ODOMETRY, pose2D_t, self._on_odometry)
         bus.subscribe(channels.MBOT_SYSTEM_RESET, mbot_slam_reset_t, self._on_reset)
@@ -84,8 +88,12 @@ class SlamNode:
     def spin_once(self, timeout_s: float = 0.01) -> StepOutput:
         """Handle waiting messages, step the service and publish what it gives."""
         self.bus.handle_pending(timeout_s)
-        out = self.service.step(time.monotonic())
+        now_s = time.monotonic()
+        out = self.service.step(now_s)
         self.publish(out)
+        for report in self.health.update(self.service.slam.stats, now_s):
+            stamped = dataclasses.replace(report, t=self.service.slam.pose.t)
+            self.bus.send(channels.DIAGNOSTICS, codec.DIAGNOSTIC, stamped)
         return out
 
     def publish(self, out: StepOutput) -> None:

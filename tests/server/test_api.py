@@ -424,3 +424,60 @@ def test_a_goal_no_planner_answered_is_sent_again(
     goal_missions = [m for m in client.get("/api/missions").json() if m["kind"] == "goal"]
     assert len(goal_missions) == 1 and goal_missions[0]["state"] == "active"
     assert client.get("/api/state").json()["mission"] is None
+
+
+def test_clearing_the_goal_cancels_the_planners_goal_too(
+    client: TestClient, publisher: Bus, recorder: Recorder
+) -> None:
+    requests = recorder.listen("PATH_REQUEST", planner_request_t)
+    # a BotLab planner answers (PLANNER_STATUS): it is told to forget the goal, or it would
+    # replan on the next map and guidance would drive off again
+    publisher.publish("PLANNER_STATUS", _status(planner_status_t.IDLE, Pose2D(), planner_status_t))
+    wait_for(lambda: client.get("/api/state").json()["planner"])
+    assert client.post("/api/goal", json={"x": 0.5, "y": 0.5}).status_code == 202
+    wait_for(lambda: client.get("/api/goal").json()["goal"])
+    client.delete("/api/goal")
+    cancel = wait_for(lambda: [r for r in requests if math.isnan(r.goal.x)])
+    assert cancel and not cancel[0].require_plan
+    # the cancel comes back on the bus: no goal shown, and no dropped message counted
+    assert client.get("/api/goal").json() == {"goal": None}
+    assert client.get("/api/state").json()["dropped"].get("PATH_REQUEST", 0) == 0
+
+
+def test_set_pose_pauses_guidance_until_resume(
+    client: TestClient, publisher: Bus, recorder: Recorder
+) -> None:
+    requests = recorder.listen("PATH_REQUEST", planner_request_t)
+    paths = recorder.listen("CONTROLLER_PATH", path2D_t)
+    created = client.post("/api/missions", json={"waypoints": [{"x": 1.0, "y": 1.0}]}).json()
+    wait_for(lambda: requests)
+    assert client.post("/api/pose", json={"x": 0.2, "y": 0.1, "theta": 0.0}).status_code == 202
+    wait_for(lambda: paths and paths[-1].path_length == 0)
+    state = wait_for(lambda: (s := client.get("/api/state").json())["paused"] and s)
+    assert state["paused"] == "the pose estimate was set"
+    assert client.get(f"/api/missions/{created['id']}").json()["paused"] is True
+    sent = len(requests)
+    resumed = client.post("/api/missions/resume").json()
+    assert resumed["resumed"] is True and resumed["mission"]["id"] == created["id"]
+    again = wait_for(lambda: len(requests) > sent and requests[-1])
+    assert (again.goal.x, again.goal.y) == pytest.approx((1.0, 1.0))
+    assert wait_for(lambda: client.get("/api/state").json()["paused"] == "")
+    assert client.post("/api/missions/resume").json()["resumed"] is False  # nothing paused
+
+
+def test_diagnostics_become_alerts_and_exploration_figures_reach_the_state(
+    client: TestClient, publisher: Bus
+) -> None:
+    from botlab import codec as codecs
+    from botlab.codes import DiagnosticLevel
+    from botlab.messages import Diagnostic, ExplorationProgress
+
+    report = Diagnostic("slam", "match", DiagnosticLevel.ERROR, "SLAM is lost", 1)
+    publisher.send("DIAGNOSTICS", codecs.DIAGNOSTIC, report)
+    alerts = wait_for(lambda: {a["key"]: a for a in client.get("/api/alerts").json()})
+    assert alerts["slam:match"]["level"] == "error" and alerts["slam:match"]["source"] == "slam"
+    progress = ExplorationProgress(known_free_m2=4.25, frontiers=3, goal_distance_m=1.5)
+    publisher.send("EXPLORATION_PROGRESS", codecs.EXPLORATION_PROGRESS, progress)
+    shown = wait_for(lambda: client.get("/api/state").json()["exploration_progress"])
+    assert shown["known_free_m2"] == 4.25 and shown["frontiers"] == 3
+    assert shown["goal_travel_m"] is None  # NaN: no goal travel known

@@ -13,6 +13,7 @@ from botlab.bus import ChannelStats
 from botlab.codes import GuidanceState, MotionKind, MotionState
 from botlab.messages import GuidanceStatus, MotionStatus, WheelTelemetry
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
+from server.alerts import AlertLevel
 from server.broadcast import Broadcast
 from server.config import Settings
 from server.hub import Hub
@@ -117,25 +118,33 @@ def test_poses_wheels_and_status_wait_for_the_ticker(
     assert drain(box) == []  # nothing new: nothing sent
 
 
-def test_node_crashes_and_lcm_drops_raise_alerts(
+def test_alerts_go_out_on_each_visible_change_and_a_running_node_clears_its_crash(
     state: GroundState, broadcast: Broadcast, stats: dict[str, ChannelStats]
 ) -> None:
     box = broadcast.connect()
     drain(box)
-    state.set_nodes([NodeInfo("slam", "crashed", None, 0, 0.0, -9)])
+    state.raise_alert("node:slam", AlertLevel.ERROR, "supervisor", "node slam crashed")
     frames = drain(box)
-    assert types(frames) == ["alerts", "nodes"]
+    assert types(frames) == ["alerts"]
     (alert,) = frames[0]["alerts"]
     assert (alert["key"], alert["level"], alert["active"]) == ("node:slam", "error", True)
+    assert alert["acknowledged"] is False
+    state.raise_alert("pose:slam", AlertLevel.WARNING, "server", "stale", repeat=False)
+    state.raise_alert("pose:slam", AlertLevel.WARNING, "server", "stale", repeat=False)
+    assert types(drain(box)) == ["alerts"]  # the same condition again shows nothing new
     state.set_nodes([NodeInfo("slam", "running", 42, 1, 0.5, -9)])
-    assert types(drain(box)) == ["alerts", "nodes"]
-    assert state.alerts()[0].active is False
+    frames = drain(box)
+    assert types(frames) == ["alerts", "nodes"]
+    crash = next(a for a in frames[0]["alerts"] if a["key"] == "node:slam")
+    assert crash["active"] is False and crash["message"].endswith("running again")
+    assert state.acknowledge_alert("node:slam") == 1
+    frames = drain(box)
+    assert types(frames) == ["alerts"] and frames[0]["alerts"][0]["acknowledged"] is True
+    assert state.acknowledge_alert("node:slam") == 0 and drain(box) == []
     stats["LIDAR"] = ChannelStats(received=3, decode_errors=2)
     broadcast.flush_rates()
     frames = drain(box)
-    assert types(frames) == ["alerts", "rates"] and frames[1]["dropped"] == {"LIDAR": 2}
-    broadcast.flush_rates()  # no new drops: no new alert
-    assert types(drain(box)) == ["rates"]
+    assert types(frames) == ["rates"] and frames[0]["dropped"] == {"LIDAR": 2}
 
 
 def test_a_trajectory_reset_tells_every_client(state: GroundState, broadcast: Broadcast) -> None:

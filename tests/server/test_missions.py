@@ -8,7 +8,7 @@ from typing import Any
 import pytest
 
 from botlab.codes import ExplorationResult, ExplorationState, GuidanceState, PlanCode
-from botlab.messages import ExplorationStatus, GuidanceStatus, PlannerStatus
+from botlab.messages import ExplorationProgress, ExplorationStatus, GuidanceStatus, PlannerStatus
 from botlab.types import Pose2D
 from server.missions import (
     CancelPath,
@@ -67,7 +67,8 @@ def test_waypoints_advance_on_reached_for_the_planned_goal() -> None:
     # the stale REACHED for waypoint 0 must not count for waypoint 1
     assert runner.on_guidance(GuidanceEvent(REACHED, Pose2D(1.05, 0)), now=4.1) == []
     runner.on_planner(PlannerEvent(PLANNED, Pose2D(1, 1)), now=4.2)
-    assert runner.on_guidance(GuidanceEvent(REACHED, Pose2D(1, 1)), now=9.0) == []
+    # the end cancels the path: the planner forgets the goal, nothing stale stays shown
+    assert runner.on_guidance(GuidanceEvent(REACHED, Pose2D(1, 1)), now=9.0) == [CancelPath()]
     assert mission.state == "succeeded" and runner.get(mission.id).progress == 1.0
     assert mission.finished_s == 9.0
 
@@ -153,9 +154,13 @@ def test_explore_mission_needs_exploring_before_it_accepts_completion() -> None:
     runner.on_exploration(ExplorationEvent(3, 1), now=0.5)
     assert mission.state == "active"
     runner.on_exploration(ExplorationEvent(1, 0), now=1.0)
-    assert runner.get(mission.id).progress == pytest.approx(0.5)
-    runner.on_exploration(ExplorationEvent(3, 1), now=30.0)
-    assert mission.state == "succeeded"
+    # no made-up share while exploring: the explorer's figures instead
+    assert runner.get(mission.id).progress is None
+    runner.on_exploration_progress(ExplorationProgress(known_free_m2=3.5, frontiers=4))
+    figures = runner.get(mission.id).exploration
+    assert figures is not None and (figures.known_free_m2, figures.frontiers) == (3.5, 4)
+    assert runner.on_exploration(ExplorationEvent(3, 1), now=30.0) == [CancelPath()]
+    assert mission.state == "succeeded" and runner.get(mission.id).progress == 1.0
 
 
 def test_explore_start_is_repeated_until_the_explorer_reports() -> None:
@@ -170,7 +175,7 @@ def test_explore_start_is_repeated_until_the_explorer_reports() -> None:
 def test_cancel_explore_sends_stop() -> None:
     runner = MissionRunner()
     mission, _ = create(runner, "explore", [], now=0.0)
-    assert runner.cancel_all(now=1.0) == [StopExploration()]
+    assert runner.cancel_all(now=1.0) == [StopExploration(), CancelPath()]
     assert mission.state == "cancelled"
 
 
@@ -214,3 +219,46 @@ def test_a_goal_during_an_exploration_stops_the_explorer_and_a_mission_replaces_
     assert runner.get(goal.id).state == "cancelled"
     ended = runner.take_ended()
     assert [m.kind for m in ended] == ["explore", "goal"] and runner.take_ended() == []
+
+
+def test_a_pause_holds_guidance_until_resume_then_plans_the_waypoint_again() -> None:
+    runner = MissionRunner(plan_retry_s=2.0, waypoint_timeout_s=10.0)
+    mission, _ = create(runner, "waypoints", [wp(1, 0), wp(2, 0)], now=0.0)
+    runner.on_planner(PlannerEvent(PLANNED, Pose2D(1, 0)), now=0.5)
+    assert runner.pause("the pose estimate was set", now=1.0) == [CancelPath()]
+    assert runner.paused == "the pose estimate was set" and runner.get(mission.id).paused
+    # while paused: statuses change nothing, nothing is re-sent, the waypoint does not time out
+    assert runner.on_guidance(GuidanceEvent(REACHED, Pose2D(1, 0)), now=2.0) == []
+    assert runner.on_planner(PlannerEvent(NO_PATH, Pose2D(1, 0)), now=2.0) == []
+    assert runner.tick(now=30.0) == []
+    assert mission.state == "active" and mission.current == 0
+    out = runner.resume(now=31.0)
+    assert [type(c) for c in out] == [RequestPath]
+    assert (out[0].goal.x, out[0].goal.y) == (1, 0)
+    assert runner.paused == "" and not runner.get(mission.id).paused
+    assert runner.tick(now=32.0) == []  # the pause's 30 s did not count toward the timeout
+    assert runner.resume(now=33.0) == []  # not paused: nothing to do
+
+
+def test_a_pause_stops_an_exploration_and_resume_starts_it_again() -> None:
+    runner = MissionRunner()
+    mission, _ = create(runner, "explore", [], now=0.0, return_home=True)
+    runner.on_exploration(ExplorationEvent(1, 0), now=1.0)
+    assert runner.pause("the pose estimate was set", now=2.0) == [StopExploration(), CancelPath()]
+    # the explorer reports its stop as a failure: that does not end the paused mission
+    runner.on_exploration(ExplorationEvent(4, 2), now=2.5)
+    assert mission.state == "active"
+    assert runner.resume(now=3.0) == [StartExploration(return_home=True)]
+    runner.on_exploration(ExplorationEvent(4, 2), now=3.5)  # a left-over status
+    assert mission.state == "active"
+
+
+def test_a_goal_ends_the_pause_and_without_a_mission_a_pause_only_cancels_the_path() -> None:
+    runner = MissionRunner()
+    assert runner.pause("the pose estimate was set", now=0.0) == [CancelPath()]
+    assert runner.paused
+    _, out = runner.go_to(Pose2D(1, 1, math.nan), now=1.0)
+    assert [type(c) for c in out] == [RequestPath] and runner.paused == ""
+    runner.pause("the pose estimate was set", now=2.0)
+    runner.cancel_all(now=3.0)
+    assert runner.paused == ""

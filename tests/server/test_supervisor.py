@@ -134,11 +134,23 @@ def test_rest_shows_and_controls_nodes_and_ws_reports_them(node_client: TestClie
         )
     )
     assert back["restarts"] == 1 and any("exited" in line for line in back["log"]), back
-    # the crash was raised as an alert, cleared once the node runs again
+    # the crash was raised as an alert with the exit and the last lines, inactive once the node
+    # runs again but unacknowledged until the operator says so
     alerts = {a["key"]: a for a in client.get("/api/state").json()["alerts"]}
     crash = alerts["node:worker"]
     assert crash["level"] == "error" and crash["source"] == "supervisor" and crash["count"] == 1
-    assert "crashed (-9)" in crash["message"] and crash["active"] is False
+    assert "crashed (killed by SIGKILL)" in crash["message"], crash
+    assert "restart 1 in 0.05 s" in crash["message"] and crash["active"] is False
+    assert "[supervisor] exited with code -9" in crash["detail"]
+    assert crash["acknowledged"] is False
+    assert client.post("/api/alerts/ack", json={"key": "node:worker"}).json() == {"acknowledged": 1}
+    assert client.get("/api/alerts").json()[0]["acknowledged"] is True
+    assert client.post("/api/alerts/ack", json={"key": "nope"}).status_code == 404
+    # the log viewer's paging: lines after an index
+    log = client.get("/api/nodes/worker/log").json()
+    assert log["total"] >= 3 and log["first"] + len(log["lines"]) == log["total"]
+    later = client.get(f"/api/nodes/worker/log?after={log['total']}").json()
+    assert later["lines"] == [] and later["first"] == log["total"]
     stopped = client.post("/api/nodes/worker/stop").json()
     assert stopped["state"] == "stopped" and stopped["pid"] is None, stopped
     with client.websocket_connect("/ws") as ws:
@@ -203,3 +215,23 @@ def test_a_late_joiner_gets_current_uptimes(node_client: TestClient) -> None:
             if len(uptimes) == 2:
                 break
     assert uptimes and uptimes[-1] >= 1.5, uptimes
+
+
+def test_an_exit_in_words_and_the_log_tail_paged_by_index() -> None:
+    from server.supervisor import LogTail, NodeExit, exit_code_text
+
+    assert exit_code_text(-9) == "killed by SIGKILL" and exit_code_text(3) == "exit code 3"
+    assert exit_code_text(None) == "could not start"
+    crash = NodeExit("slam", -11, 12.34, 1, 0.5, ("Traceback", "boom"))
+    assert (
+        crash.message() == "node slam crashed (killed by SIGSEGV) after 12.3 s; restart 2 in 0.5 s"
+    )
+    assert NodeExit("slam", 1, 0.2, 0, None, ()).message().endswith("; not restarted")
+    tail = LogTail(3)
+    for k in range(5):
+        tail.append(f"line {k}")
+    assert tail.total == 5 and list(tail) == ["line 2", "line 3", "line 4"]
+    assert tail.since(0, 100) == (2, ["line 2", "line 3", "line 4"])  # 0 and 1 are gone
+    assert tail.since(4, 100) == (4, ["line 4"])
+    assert tail.since(0, 1) == (4, ["line 4"])
+    assert tail.since(9, 100) == (5, [])

@@ -89,7 +89,7 @@ def test_late_joiner_gets_hello_then_the_whole_state(client: TestClient, publish
 
     with client.websocket_connect("/ws") as ws:
         first = json.loads(ws.receive_text())
-        assert first["type"] == "hello" and first["version"] == PROTOCOL_VERSION == 2
+        assert first["type"] == "hello" and first["version"] == PROTOCOL_VERSION == 3
         assert "LIDAR" in first["channels"]
         frames = receive_until(ws, lambda f: is_map(f, full=True))
         types = [f["type"] if isinstance(f, dict) else f[0]["layer"] for f in frames]
@@ -159,6 +159,20 @@ def test_client_messages_and_bad_json(client: TestClient, recorder: Recorder) ->
         ws.send_text(json.dumps({"type": "set_pose", "x": 1.0, "y": 2.0, "theta": 0.0}))
         reset = receive_until(ws, lambda f: isinstance(f, dict) and f["type"] == "trajectory")
         assert reset[-1]["points"] == []
+        # ... and pauses guidance until `resume`
+        paused = receive_until(ws, lambda f: isinstance(f, dict) and f.get("paused"))[-1]
+        assert paused["type"] == "status" and paused["mission"] is None
+        ws.send_text(json.dumps({"type": "resume"}))
+        receive_until(
+            ws, lambda f: isinstance(f, dict) and f.get("type") == "status" and not f["paused"]
+        )
+        # an alert is acknowledged by its key; an unknown key is an error frame
+        ws.send_text(json.dumps({"type": "ack_alert", "key": "nope"}))
+        error = receive_until(ws, lambda f: isinstance(f, dict) and f["type"] == "error")[-1]
+        assert "no alert" in error["message"]
+        ws.send_text(json.dumps({"type": "ack_alert"}))
+        ws.send_text(json.dumps({"type": "ping", "id": 8}))
+        receive_until(ws, lambda f: isinstance(f, dict) and f["type"] == "pong")
 
 
 def free_port() -> int:

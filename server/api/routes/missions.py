@@ -1,4 +1,4 @@
-"""`/api/missions`: create (waypoints or explore), list, inspect, cancel."""
+"""`/api/missions`: create (waypoints or explore), list, inspect, cancel, resume after a pause."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from fastapi import APIRouter, HTTPException
 from botlab.jsonable import to_jsonable
 from botlab.types import Pose2D
 from server.api.deps import MissionsDep
-from server.api.models import MissionCreate, MissionPublic
+from server.api.models import MissionCreate, MissionPublic, Resumed
 from server.commands import CommandError
 from server.missions import Mission
 
@@ -29,6 +29,15 @@ def create_mission(body: MissionCreate, missions: MissionsDep) -> MissionPublic:
     except CommandError as exc:
         raise HTTPException(422, str(exc)) from None
     return _public(mission)
+
+
+@router.post("/resume", response_model=Resumed)
+def resume(missions: MissionsDep) -> Resumed:
+    """Guidance goes on after a pause (the pose estimate was set): the current waypoint is
+    planned again from the new pose, an exploration started again."""
+    was = missions.runner.paused
+    mission = missions.resume()
+    return Resumed(resumed=bool(was), mission=None if mission is None else _public(mission))
 
 
 @router.get("", response_model=list[MissionPublic])

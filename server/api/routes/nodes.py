@@ -1,13 +1,14 @@
-"""`GET /api/nodes`, `GET /api/nodes/{name}` (with log tail), `POST /api/nodes/{name}/{action}`."""
+"""`GET /api/nodes`, `GET /api/nodes/{name}` (with log tail), `GET /api/nodes/{name}/log`
+(lines after an index, for a log viewer), `POST /api/nodes/{name}/{action}`."""
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
-from fastapi import APIRouter, HTTPException
+from fastapi import APIRouter, HTTPException, Query
 
 from server.api.deps import SupervisorDep
-from server.api.models import NodeDetail, NodePublic
+from server.api.models import NodeDetail, NodeLog, NodePublic
 from server.supervisor import Node, Supervisor
 
 router = APIRouter(prefix="/nodes", tags=["nodes"])
@@ -22,7 +23,8 @@ def _node(supervisor: Supervisor, name: str) -> Node:
 
 
 def _detail(node: Node, lines: int) -> NodeDetail:
-    return NodeDetail(**vars(node.public()), argv=node.argv, log=list(node.log)[-lines:])
+    _, tail = node.log.since(0, lines)
+    return NodeDetail(**vars(node.public()), argv=node.argv, log=tail, log_total=node.log.total)
 
 
 @router.get("", response_model=list[NodePublic])
@@ -33,6 +35,19 @@ def list_nodes(supervisor: SupervisorDep) -> list[NodePublic]:
 @router.get("/{name}", response_model=NodeDetail)
 def get_node(name: str, supervisor: SupervisorDep, lines: int = 200) -> NodeDetail:
     return _detail(_node(supervisor, name), max(0, lines))
+
+
+@router.get("/{name}/log", response_model=NodeLog)
+def get_node_log(
+    name: str,
+    supervisor: SupervisorDep,
+    after: Annotated[int, Query(ge=0, description="first line index wanted")] = 0,
+    lines: Annotated[int, Query(ge=0, le=100_000, description="at most this many")] = 400,
+) -> NodeLog:
+    """The kept output lines with index `after` or later (the last `lines` of them)."""
+    node = _node(supervisor, name)
+    first, kept = node.log.since(after, lines)
+    return NodeLog(name=name, state=node.state, first=first, total=node.log.total, lines=kept)
 
 
 @router.post("/{name}/{action}", response_model=NodeDetail)
