@@ -22,6 +22,7 @@ from fastapi.staticfiles import StaticFiles
 
 from botlab.bus import Bus
 from server.alerts import AlertLevel
+from server.api.docs import add_docs
 from server.api.routes import (
     alerts,
     calibration,
@@ -181,7 +182,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         description="REST API of the ground station; the live stream is the `/ws` websocket "
         "(docs/ws-protocol.md). Metres, radians, seconds; map frame, REP-103.",
         lifespan=lifespan,
+        docs_url=None,
+        redoc_url=None,
     )
+    add_docs(app)
     app.dependency_overrides[get_settings] = lambda: settings
     app.include_router(api_router())
     app.include_router(ws_router)

@@ -298,7 +298,8 @@ class StatusFrame:
 
     Attributes:
         type: "status".
-        mission: The active mission, else the latest one (manual goals not counted).
+        mission: The active mission, else the latest one (manual goals count only while
+            guidance is paused).
         exploration: The last EXPLORATION_STATUS.
         exploration_progress: The last EXPLORATION_PROGRESS (the explorer's figures).
         slam: The last SLAM_STATUS.

@@ -3,7 +3,9 @@
 The map is a textured plane on the floor (z = 0, the occupancy grid as an image), the robot a
 small cylinder with axes at its best pose (SLAM, else odometry), the current scan a point cloud
 at LIDAR height, the planned path and the trajectories line segments, the goal a marker. A click
-on the floor sets a goal through `set_goal`, the same action `POST /api/goal` uses.
+on the floor sets a goal through `set_goal`, the same action `POST /api/goal` uses. The camera
+starts framing the known part of the map (not the whole grid); *Fit map* frames it again and
+*Follow robot* keeps the robot in the middle as it drives.
 
 Usage: the app lifespan calls `start(settings, state, missions)` (below), which builds
 `Viz3D(state, missions.set_goal, host=settings.host, port=settings.viser_port)` and starts it
@@ -42,6 +44,12 @@ WALL_LOGODDS = 30
 """Cells above this log-odds are walls in the 3D view."""
 ROBOT_RADIUS_M = 0.05
 ROBOT_HEIGHT_M = 0.08
+CAMERA_ELEVATION_RAD = math.radians(48.0)
+"""The camera looks down at the map from the south (-y) this far above the horizon."""
+CAMERA_FOV_RAD = math.radians(50.0)
+"""Vertical field of view the camera fit assumes (viser's default is about 50°)."""
+MIN_VIEW_SPAN_M = 1.5
+"""The fit frames at least this much (a map of a few cells, or none)."""
 
 _UNKNOWN_RGB = np.array([96, 102, 112], dtype=np.float64)
 _FREE_RGB = np.array([226, 230, 236], dtype=np.float64)
@@ -198,6 +206,53 @@ def wall_points(
     return out
 
 
+Box = tuple[float, float, float, float]
+"""(x0, y0, x1, y1), m, map frame."""
+
+
+def known_box(
+    cells: npt.NDArray[np.int8], origin_x_m: float, origin_y_m: float, cell_size_m: float
+) -> Box | None:
+    """The bounding box of the grid's known (non-zero) cells, or None when none is known."""
+    rows = np.flatnonzero(np.asarray(cells).any(axis=1))
+    cols = np.flatnonzero(np.asarray(cells).any(axis=0))
+    if rows.size == 0:
+        return None
+    return (
+        origin_x_m + float(cols[0]) * cell_size_m,
+        origin_y_m + float(rows[0]) * cell_size_m,
+        origin_x_m + float(cols[-1] + 1) * cell_size_m,
+        origin_y_m + float(rows[-1] + 1) * cell_size_m,
+    )
+
+
+def camera_fit(
+    box: Box | None, fov_rad: float = CAMERA_FOV_RAD
+) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """(position, look_at) of a camera that frames `box` from the south, 48° up.
+
+    The camera stands far enough back that the box's diagonal fits the vertical field of view
+    with a 10 % margin; an unknown box frames `MIN_VIEW_SPAN_M` around the origin.
+    """
+    x0, y0, x1, y1 = box if box is not None else (-0.5, -0.5, 0.5, 0.5)
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    span = max(math.hypot(x1 - x0, y1 - y0), MIN_VIEW_SPAN_M) * 1.1
+    distance = span / 2 / math.tan(fov_rad / 2)
+    back = distance * math.cos(CAMERA_ELEVATION_RAD)
+    up = distance * math.sin(CAMERA_ELEVATION_RAD)
+    return (cx, cy - back, up), (cx, cy, 0.0)
+
+
+def follow_camera(
+    position: tuple[float, float, float],
+    look_at: tuple[float, float, float],
+    target_xy_m: tuple[float, float],
+) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """The camera moved (not turned) so that it looks at `target_xy_m` on the floor."""
+    dx, dy = target_xy_m[0] - look_at[0], target_xy_m[1] - look_at[1]
+    return (position[0] + dx, position[1] + dy, position[2]), (target_xy_m[0], target_xy_m[1], 0.0)
+
+
 def yaw_wxyz(theta_rad: float) -> tuple[float, float, float, float]:
     """Quaternion (w, x, y, z) of a rotation by `theta_rad` about +z."""
     return (math.cos(theta_rad / 2), 0.0, 0.0, math.sin(theta_rad / 2))
@@ -240,6 +295,9 @@ class Viz3D:
         self.cancel_goal = cancel_goal
         self.show = {"scan": True, "walls": True, "trajectory": True, "path": True}
         """Layer visibility, switched from the view's panel."""
+        self.follow = False
+        """Keep every client's camera on the robot (the panel's *Follow robot*)."""
+        self._fitted = False
         self._pose_text: Any = None
         self._server: Any = None
         self._thread: threading.Thread | None = None
@@ -355,6 +413,15 @@ class Viz3D:
         if self.cancel_goal is not None:
             clear = gui.add_button("Clear goal")
             clear.on_click(lambda _event: self._call(self.cancel_goal))
+        with gui.add_folder("Camera"):
+            fit = gui.add_button("Fit map")
+            fit.on_click(lambda _event: self.fit_cameras())
+            follow = gui.add_checkbox("Follow robot", False)
+
+            def on_follow(_event: Any) -> None:
+                self.follow = bool(follow.value)
+
+            follow.on_update(on_follow)
         with gui.add_folder("Layers"):
             for name in self.show:
                 box = gui.add_checkbox(name.capitalize(), True)
@@ -385,18 +452,46 @@ class Viz3D:
         except Exception:  # a refused action must not break the view
             log.exception("3D view action failed")
 
-    def _on_connect(self, client: Any) -> None:
-        """Point a new client's camera at the map's centre, from the south (-y), about 48° up."""
+    def known_box(self) -> Box | None:
+        """The known part of the current map (None before a map, or on a blank one)."""
         layer = self.state.map_layer()
-        cx, cy, span = 0.0, 0.0, 4.0
-        if layer is not None:
-            h, w = layer.cells.shape
-            span = max(w, h) * layer.cell_size_m
-            cx = layer.origin_x_m + w * layer.cell_size_m / 2
-            cy = layer.origin_y_m + h * layer.cell_size_m / 2
+        if layer is None:
+            return None
+        return known_box(layer.cells, layer.origin_x_m, layer.origin_y_m, layer.cell_size_m)
+
+    def _fit(self, client: Any) -> None:
+        position, look_at = camera_fit(self.known_box())
         client.camera.up_direction = (0.0, 0.0, 1.0)
-        client.camera.position = (cx, cy - 0.8 * span, 0.9 * span)
-        client.camera.look_at = (cx, cy, 0.0)
+        with client.atomic():
+            client.camera.position = position
+            client.camera.look_at = look_at
+
+    def fit_cameras(self) -> None:
+        """Frame the known map in every client's camera."""
+        if self._server is None:
+            return
+        for client in self._server.get_clients().values():
+            self._fit(client)
+
+    def _on_connect(self, client: Any) -> None:
+        """A new client's camera frames the known map from the south (-y), 48° up."""
+        self._fit(client)
+
+    def _follow(self) -> None:
+        best = self.state.best_pose()
+        if best is None or self._server is None:
+            return
+        pose = best[1]
+        for client in self._server.get_clients().values():
+            cam = client.camera
+            position, look_at = follow_camera(
+                tuple(cam.position), tuple(cam.look_at), (pose.x, pose.y)
+            )
+            if math.hypot(look_at[0] - cam.look_at[0], look_at[1] - cam.look_at[1]) < 0.01:
+                continue
+            with client.atomic():
+                cam.position = position
+                cam.look_at = look_at
 
     def _on_click(self, event: Any) -> None:
         hit = floor_hit(tuple(event.ray_origin), tuple(event.ray_direction))
@@ -422,6 +517,8 @@ class Viz3D:
         scene = self._server.scene
         self._refresh_map(scene)
         self._refresh_robot()
+        if self.follow:
+            self._follow()
         self._refresh_scan(scene)
         self._refresh_path(scene)
         self._refresh_goal(scene)
@@ -433,6 +530,9 @@ class Viz3D:
         if layer is None or layer.version == self._map_version:
             return
         self._map_version = layer.version
+        if not self._fitted and self.known_box() is not None:
+            self._fitted = True  # the first known map: frame it for those who came before
+            self.fit_cameras()
         h, w = layer.cells.shape
         width_m, height_m = w * layer.cell_size_m, h * layer.cell_size_m
         scene.add_image(

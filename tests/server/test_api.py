@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import io
 import math
+import re
 import time
 
 import numpy as np
@@ -349,9 +350,17 @@ def test_openapi_and_dashboard_are_served(client: TestClient) -> None:
     paths = client.get("/openapi.json").json()["paths"]
     for path in ("/api/state", "/api/goal", "/api/missions/{mission_id}", "/api/map.pgm"):
         assert path in paths
-    assert client.get("/docs").status_code == 200
     index = client.get("/")
     assert index.status_code == 200 and "<html" in index.text.lower()
+    # the docs pages load only what this server serves (they work with no internet)
+    for page in ("/docs", "/redoc"):
+        html = client.get(page)
+        assert html.status_code == 200
+        refs = re.findall(r'(?:src|href|spec-url)="([^"]+)"|url: \'([^\']+)\'', html.text)
+        urls = [a or b for a, b in refs]
+        assert urls and not [u for u in urls if "//" in u], urls
+        for url in urls:
+            assert client.get("/" + url).status_code == 200, url
 
 
 def test_nan_from_a_node_is_null_not_an_error(client: TestClient, publisher: Bus) -> None:
@@ -481,3 +490,21 @@ def test_diagnostics_become_alerts_and_exploration_figures_reach_the_state(
     shown = wait_for(lambda: client.get("/api/state").json()["exploration_progress"])
     assert shown["known_free_m2"] == 4.25 and shown["frontiers"] == 3
     assert shown["goal_travel_m"] is None  # NaN: no goal travel known
+
+
+def test_map_png_is_cropped_to_the_known_area(client: TestClient, publisher: Bus) -> None:
+    cells = np.zeros((200, 300), dtype=np.int8)  # 15 m x 10 m, mostly unknown
+    cells[50:70, 100:140] = -100  # a known room of 40 x 20 cells ...
+    cells[50, 100:140] = 120  # ... with a wall
+    publisher.publish("SLAM_MAP", grid_to_lcm(OccupancyGrid(cells, -5.0, -2.0, 0.05, 1.0)))
+    wait_for(lambda: client.get("/api/map").status_code == 200)
+    response = client.get("/api/map.png")
+    png = Image.open(io.BytesIO(response.content))
+    assert png.size == (40 + 8, 20 + 8)  # the known cells and 4 more on each side
+    x0, y0 = (float(v) for v in response.headers["x-map-origin"].split(","))
+    assert (x0, y0) == pytest.approx((-5.0 + 96 * 0.05, -2.0 + 46 * 0.05))
+    assert float(response.headers["x-map-cell-size"]) == pytest.approx(0.05)
+    pixels = np.asarray(png)
+    assert pixels[-5, 10] < 50 and pixels[-6, 10] > 200  # the wall's row (north up), free above
+    whole = Image.open(io.BytesIO(client.get("/api/map.png?full=true").content))
+    assert whole.size == (300, 200)

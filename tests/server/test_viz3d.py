@@ -17,9 +17,13 @@ from viser_client import floor_click_message, viser_client, viser_messages
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
 from server.state import GroundState
 from server.viz3d import (
+    CAMERA_FOV_RAD,
     Viz3D,
+    camera_fit,
     floor_hit,
+    follow_camera,
     grid_image,
+    known_box,
     polyline_segments,
     scan_points,
     wall_points,
@@ -35,6 +39,30 @@ def test_grid_image_shades_free_unknown_occupied_and_keeps_row_order() -> None:
     assert free > unknown > occupied
     # row 0 (lowest y) stays row 0: viser draws image row 0 at the plane's -y edge
     assert (img[1] == img[0, 2]).all()
+
+
+def test_the_camera_frames_the_known_map_not_the_whole_grid() -> None:
+    cells = np.zeros((400, 400), dtype=np.int8)  # a 20 m grid at 5 cm ...
+    cells[180:220, 150:230] = -100  # ... of which 4 m x 2 m are known
+    box = known_box(cells, -10.0, -10.0, 0.05)
+    assert box == pytest.approx((-2.5, -1.0, 1.5, 1.0))
+    assert known_box(np.zeros((3, 3), dtype=np.int8), 0.0, 0.0, 0.05) is None
+    position, look_at = camera_fit(box)
+    assert look_at == pytest.approx((-0.5, 0.0, 0.0))
+    eye, view = np.array(position), np.array(look_at) - np.array(position)
+    assert eye[1] < look_at[1] and eye[2] > 0  # from the south, above
+    assert math.degrees(math.atan2(view[2] * -1, math.hypot(view[0], view[1]))) == pytest.approx(48)
+    corners = [(x, y, 0.0) for x in (box[0], box[2]) for y in (box[1], box[3])]  # type: ignore[index]
+    for corner in corners:
+        ray = np.array(corner) - eye
+        angle = math.acos(ray @ view / (np.linalg.norm(ray) * np.linalg.norm(view)))
+        assert angle <= CAMERA_FOV_RAD / 2  # every known corner is in view ...
+    assert np.linalg.norm(view) < 8.0  # ... from close by (the whole 20 m grid needs ~25 m)
+
+
+def test_following_moves_the_camera_without_turning_it() -> None:
+    position, look_at = follow_camera((1.0, -3.0, 4.0), (1.0, 0.0, 0.0), (2.5, 0.5))
+    assert look_at == (2.5, 0.5, 0.0) and position == pytest.approx((2.5, -2.5, 4.0))
 
 
 def test_floor_hit_intersects_z0_and_refuses_rays_that_miss() -> None:

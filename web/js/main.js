@@ -1,16 +1,21 @@
 // Dashboard entry point: one store, one websocket, and the panels, each handing the link its
-// table of frame handlers (web/js/protocol.js types every frame).
+// table of frame handlers (web/js/protocol.js types every frame); the layout (views, panel
+// sizes and folds, kept per browser), the theme and the keyboard shortcuts.
 
 import { get, post } from "./api.js";
+import { dialogOpen } from "./dialog.js";
 import { byId } from "./dom.js";
+import { Layout } from "./layout.js";
 import { AlertsPanel } from "./panels/alerts.js";
 import { LidarPanel } from "./panels/lidar.js";
+import { LogViewer } from "./panels/logs.js";
 import { MapPanel } from "./panels/map.js";
-import * as nodes from "./panels/nodes.js";
+import { NodesPanel } from "./panels/nodes.js";
 import { PidPanel, pidHandlers } from "./panels/pid.js";
-import * as status from "./panels/status.js";
+import { StatusPanel, running, showConnection, showPose } from "./panels/status.js";
 import { Teleop } from "./panels/teleop.js";
 import { Store } from "./state.js";
+import { cycleTheme, onThemeChange, themeChoice } from "./theme.js";
 import { Link, wsUrl } from "./ws.js";
 
 /** @typedef {import("./protocol.js").ClientMessage} ClientMessage */
@@ -22,22 +27,64 @@ const send = (/** @type {ClientMessage} */ message) => link.send(message);
 
 const map = new MapPanel(store, send);
 const lidar = new LidarPanel();
-const pid = new PidPanel(byId("panel-pid"));
+const pid = new PidPanel(byId("panel-pid"), () => (store.status && store.status.odometry ? store.status.odometry.track_m : null));
+const logs = new LogViewer();
+const alerts = new AlertsPanel(send, (node) => logs.open(node));
+const nodes = new NodesPanel(() => running(store.status && store.status.mission), (node) => logs.open(node), (names) => logs.setNodes(names));
+const status = new StatusPanel();
 new Teleop(byId("panel-teleop"), {
   velocity: (vx, wz) => send({ type: "velocity", vx, wz }) || post("/api/velocity", { vx, wz }).catch(() => {}),
   stop: () => send({ type: "stop" }) || post("/api/stop").catch(() => {}),
 });
+const layout = new Layout((view) => {
+  if (view === "workbench") requestAnimationFrame(() => { pid.resize(); pid.redraw(); });
+  if (view === "drive") map.view.invalidate();
+});
 
 link = new Link(
   wsUrl(),
-  [map.handlers(), lidar.handlers(), pidHandlers(pid), nodes.handlers, status.handlers, new AlertsPanel().handlers()],
+  [map.handlers(), lidar.handlers(), pidHandlers(pid), nodes.handlers(), status.handlers(), alerts.handlers()],
   {
-    connecting: (attempt) => status.showConnection(attempt ? "reconnecting" : "connecting", attempt ? ` (${attempt})` : ""),
-    open: () => { status.showConnection("connected"); store.clearTraces(); },
-    close: () => status.showConnection("reconnecting"),
+    connecting: (attempt) => showConnection(attempt ? "reconnecting" : "connecting", attempt ? ` (${attempt})` : ""),
+    open: () => { showConnection("connected"); store.clearTraces(); },
+    close: () => showConnection("reconnecting"),
     binary: (data) => map.frames.push(data),
   },
 );
+
+// the theme: canvases and charts redraw in the new colours
+const themeButton = byId("btn-theme");
+const showThemeChoice = () => { themeButton.title = `theme: ${themeChoice() === "system" ? "follows the system" : themeChoice()} (T)`; };
+showThemeChoice();
+onThemeChange(() => { map.view.refreshColours(); lidar.polar.draw(); showThemeChoice(); });
+themeButton.addEventListener("click", () => { cycleTheme(); showThemeChoice(); });
+
+// the shortcut overlay, the layout reset, the phone's extra readouts
+const help = /** @type {HTMLDialogElement} */ (byId("help"));
+byId("btn-help").addEventListener("click", () => help.showModal());
+byId("layout-reset").addEventListener("click", () => { layout.reset(); help.close(); });
+byId("btn-more").addEventListener("click", () => {
+  const on = document.body.classList.toggle("show-more");
+  byId("btn-more").setAttribute("aria-expanded", String(on));
+});
+
+/** @param {KeyboardEvent} ev */
+function typing(ev) {
+  const t = /** @type {HTMLElement} */ (ev.target);
+  if (!t || !t.tagName) return false;
+  const input = /** @type {HTMLInputElement} */ (t);
+  return (t.tagName === "INPUT" && input.type !== "range" && input.type !== "checkbox") || t.tagName === "TEXTAREA" || t.tagName === "SELECT" || t.isContentEditable;
+}
+
+window.addEventListener("keydown", (ev) => {
+  if (typing(ev) || ev.ctrlKey || ev.metaKey || ev.altKey || dialogOpen()) return;
+  if (ev.key === "?") { ev.preventDefault(); help.showModal(); return; }
+  const views = { Digit1: "drive", Digit2: "workbench", Digit3: "calibration" };
+  if (ev.code in views) { layout.showView(views[ev.code]); return; }
+  if (ev.code === "KeyK") alerts.acknowledgeLatest();
+  else if (ev.code === "KeyT") { cycleTheme(); showThemeChoice(); }
+  else if (ev.code === "KeyH" && layout.view === "workbench") pid.setHold(!pid.held);
+});
 
 // The export menu closes after a choice or a click elsewhere.
 document.addEventListener("click", (ev) => {
@@ -50,16 +97,16 @@ document.addEventListener("click", (ev) => {
 // A clicked button gives the focus back, so that the space bar means STOP, not "press it again".
 document.addEventListener("click", (ev) => {
   const b = ev.target instanceof Element ? ev.target.closest("button") : null;
-  if (b) b.blur();
+  if (b && !b.closest("dialog")) b.blur();
 });
 
 // the pose readout at a few Hz (poses arrive at up to 30 Hz per source)
 setInterval(() => {
   const [src, p] = store.bestPose();
-  status.showPose(src, p);
+  showPose(src, p);
   const silent = link.connected && link.lastMessageAt ? (performance.now() - link.lastMessageAt) / 1000 : 0;
   if (silent > 3) byId("ws-dropped").textContent = `no data for ${silent.toFixed(0)} s`;
-  byId("clock").textContent = new Date().toISOString().slice(11, 19) + " UTC";
+  byId("clock").textContent = new Date().toLocaleTimeString([], { hour12: false });
   if (store.nodes.length) nodes.tickUptimes();
 }, 200);
 
@@ -74,5 +121,5 @@ link.connect();
 
 // for the browser tests and the curious: window.botlab
 Object.assign(window, {
-  botlab: { store, frames: map.frames, mapView: map.view, polar: lidar.polar, pid, link },
+  botlab: { store, frames: map.frames, mapView: map.view, polar: lidar.polar, pid, link, alerts, layout, logs },
 });

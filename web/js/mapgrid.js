@@ -1,8 +1,9 @@
 // Occupancy-grid state fed by the binary map frames (docs/ws-protocol.md): header parsing,
 // zlib inflate with the browser's DecompressionStream ('deflate' is the zlib format), tiles
-// applied to an offscreen image that the map view draws scaled.
+// applied to an offscreen image that the map view draws scaled, in the theme's colours.
 
 import { MAP_HEADER_OFFSET, MAP_TAG } from "./protocol.js";
+import { cssVar, rgb } from "./theme.js";
 
 /** @typedef {import("./protocol.js").MapHeader} MapHeader */
 /** @typedef {{c0: number, r0: number, c1: number, r1: number}} CellBox inclusive */
@@ -26,12 +27,9 @@ export async function inflate(bytes, encoding) {
   return new Uint8Array(await new Response(stream).arrayBuffer());
 }
 
-// Colours of the dark theme: unknown, free, occupied (RGB).
-const UNKNOWN = [22, 27, 36];
-const FREE = [54, 64, 82];
-const OCC = [236, 241, 248];
-
+// The theme's unknown, free and occupied colours, blended by |log-odds|.
 function buildMapLut() {
+  const UNKNOWN = rgb(cssVar("--map-unknown")), FREE = rgb(cssVar("--map-free")), OCC = rgb(cssVar("--map-occupied"));
   // index = int8 value + 128
   const lut = new Uint32Array(256);
   const le = new Uint8Array(new Uint32Array([1]).buffer)[0] === 1;
@@ -54,8 +52,13 @@ function buildCspaceLut() {
   return lut;
 }
 
-const MAP_LUT = buildMapLut();
+let MAP_LUT = buildMapLut();
 const CSPACE_LUT = buildCspaceLut();
+
+/** The theme changed: the map's colours with it (repaint the layers afterwards). */
+export function rebuildColours() {
+  MAP_LUT = buildMapLut();
+}
 
 export class GridLayer {
   /** @param {number} tag MAP_TAG.MAP or MAP_TAG.CSPACE */
@@ -136,6 +139,19 @@ export class GridLayer {
     this.ctx.putImageData(img, x0, y0);
   }
 
+  /** Paint the whole grid again from its cells (new colours). */
+  repaint() {
+    const m = this.meta;
+    if (!m || !this.cells) return;
+    const raw = this.tag === MAP_TAG.MAP
+      ? new Uint8Array(this.cells.buffer, this.cells.byteOffset, this.cells.length)
+      : /** @type {Uint8Array} */ (this.cells);
+    const known = this.known;
+    this.applyTile({ x0: 0, y0: 0, w: m.width, h: m.height }, raw.slice());
+    this.known = known;
+    this.version += 1;
+  }
+
   /**
    * Log-odds (map) or class (C-space) at a world point, or null outside the grid.
    * @param {number} x @param {number} y
@@ -160,6 +176,12 @@ export class MapFrames {
     this.errors = 0;
     /** @type {(layer: "map"|"cspace") => void} */
     this.onUpdate = () => {};
+  }
+
+  repaint() {
+    rebuildColours();
+    this.map.repaint();
+    this.cspace.repaint();
   }
 
   /** Frames are applied in arrival order (each inflate is async). @param {ArrayBuffer} buf */

@@ -1,11 +1,19 @@
 // The map panel: occupancy grid, C-space overlay, poses, traces, scan, path and goal on a canvas,
 // with pan (right/middle drag or shift-drag), zoom (wheel), click = goal, drag = goal + heading,
-// and a "Set pose" mode (drag = pose estimate).
+// and a "Set pose" mode (drag = pose estimate). Colours are the theme's (web/js/theme.js).
 
-const COLORS = {
-  slam: "#38bdf8", odometry: "#f59e0b", truth: "#22c55e",
-  scan: "#f43f5e", path: "#a78bfa", goal: "#facc15", grid: "rgba(120,140,170,0.10)",
-};
+import { cssVar } from "./theme.js";
+
+/** The theme's colours of what the map draws. */
+function themeColours() {
+  return {
+    slam: cssVar("--slam"), odometry: cssVar("--odom"), truth: cssVar("--truth"),
+    scan: cssVar("--scan"), path: cssVar("--path"), goal: cssVar("--goal"),
+    grid: cssVar("--canvas-grid"), bg: cssVar("--canvas-bg"), text: cssVar("--canvas-text"),
+    overlay: cssVar("--overlay-bg"),
+  };
+}
+let COLORS = themeColours();
 const DRAG_MIN_PX = 6; // below this a press-release is a click, not a drag
 const ROBOT_RADIUS_M = 0.06; // drawn size of the MaeBot (80 mm track, a little larger body)
 
@@ -59,6 +67,13 @@ export class MapView {
   }
 
   invalidate() { this.dirty = true; }
+
+  /** The theme changed: new colours, the grid repainted. */
+  refreshColours() {
+    COLORS = themeColours();
+    this.frames.repaint();
+    this.dirty = true;
+  }
 
   resize() {
     const dpr = window.devicePixelRatio || 1;
@@ -235,7 +250,7 @@ export class MapView {
       if (p) { this.view.cx = p.x; this.view.cy = p.y; }
     }
     ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
-    ctx.fillStyle = "#0d1118";
+    ctx.fillStyle = COLORS.bg;
     ctx.fillRect(0, 0, w, h);
 
     // World transform: metres, y up.
@@ -251,6 +266,7 @@ export class MapView {
     if (this.layers.path) this.drawPath();
     if (this.layers.scan) this.drawScan();
     this.drawWaypoints();
+    this.drawPausedGoal();
     this.drawGoal(this.store.goal, COLORS.goal);
     for (const src of ["truth", "odometry", "slam"]) if (this.layers[src] && this.store.poses[src]) this.drawRobot(this.store.poses[src], COLORS[src]);
     this.drawGesture();
@@ -391,6 +407,15 @@ export class MapView {
     this.drawWaypointList(this.store.draft, "#e879f9", true);
   }
 
+  // The goal guidance holds for while paused (the pose estimate was set), dashed.
+  drawPausedGoal() {
+    const st = this.store.status;
+    const m = st && st.paused && st.mission;
+    if (!m || m.state !== "active" || m.kind === "explore" || m.current === null || !m.waypoints) return;
+    const wp = m.waypoints[m.current];
+    if (wp) this.drawGoal({ x: wp.x, y: wp.y, theta: wp.theta }, COLORS.goal, true);
+  }
+
   drawWaypointList(list, color, dashed = false) {
     if (!list.length) return;
     const ctx = this.ctx;
@@ -409,14 +434,14 @@ export class MapView {
     ctx.textBaseline = "middle";
     list.forEach((w, i) => {
       const [sx, sy] = this.toScreen(w.x, w.y);
-      ctx.fillStyle = w.done ? color : "#0d1118";
+      ctx.fillStyle = w.done ? color : COLORS.bg;
       ctx.strokeStyle = color;
       ctx.beginPath(); ctx.arc(sx, sy, 9, 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
       if (w.theta !== null && w.theta !== undefined && Number.isFinite(w.theta)) {
         ctx.beginPath(); ctx.moveTo(sx + 9 * Math.cos(w.theta), sy - 9 * Math.sin(w.theta));
         ctx.lineTo(sx + 20 * Math.cos(w.theta), sy - 20 * Math.sin(w.theta)); ctx.stroke();
       }
-      ctx.fillStyle = w.done ? "#0d1118" : color;
+      ctx.fillStyle = w.done ? COLORS.bg : color;
       ctx.fillText(String(i + 1), sx, sy + 0.5);
     });
     ctx.textBaseline = "alphabetic";
@@ -435,11 +460,11 @@ export class MapView {
     const len = niceStep(120 / this.view.scale);
     const px = len * this.view.scale;
     const x1 = w - 16, x0 = x1 - px, y = h - 18;
-    ctx.fillStyle = "rgba(11,15,21,0.72)";
+    ctx.fillStyle = COLORS.overlay;
     ctx.fillRect(x0 - 8, y - 22, px + 16, 28);
-    ctx.strokeStyle = "#d8e0ec"; ctx.lineWidth = 2;
+    ctx.strokeStyle = COLORS.text; ctx.lineWidth = 2;
     ctx.beginPath(); ctx.moveTo(x0, y - 4); ctx.lineTo(x0, y); ctx.lineTo(x1, y); ctx.lineTo(x1, y - 4); ctx.stroke();
-    ctx.fillStyle = "#d8e0ec"; ctx.font = "12px system-ui, sans-serif"; ctx.textAlign = "center";
+    ctx.fillStyle = COLORS.text; ctx.font = "12px system-ui, sans-serif"; ctx.textAlign = "center";
     ctx.fillText(len >= 1 ? `${len} m` : `${Math.round(len * 100)} cm`, (x0 + x1) / 2, y - 6);
   }
 }

@@ -1,5 +1,7 @@
 // LIDAR polar plot: the latest scan in the robot frame, bot at the origin, forward (x) up,
-// left (y) to the left. Redrawn once per scan.
+// left (y) to the left. Redrawn once per scan, in the theme's colours.
+
+import { cssVar } from "./theme.js";
 
 const MAX_RANGE_M = 6; // RPLIDAR A1 range
 const SHRINK_AFTER_SCANS = 16; // a smaller range must hold this long before the plot zooms in
@@ -56,16 +58,19 @@ export class PolarPlot {
     const ctx = this.ctx;
     const dpr = this.canvas.width / Math.max(1, this.canvas.clientWidth);
     const w = this.canvas.clientWidth, h = this.canvas.clientHeight;
+    if (Math.min(w, h) < 40) return; // hidden or folded: nothing to draw on
     ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
-    ctx.fillStyle = "#0d1118";
+    ctx.fillStyle = cssVar("--canvas-bg");
     ctx.fillRect(0, 0, w, h);
+    const text = cssVar("--canvas-text");
     const cx = w / 2, cy = h / 2;
     const R = this.rangeM;
     const k = (Math.min(w, h) / 2 - 14) / R; // px per m
 
     // rings every metre, spokes every 30 degrees
-    ctx.strokeStyle = "rgba(120,140,170,0.22)";
-    ctx.fillStyle = "rgba(160,175,200,0.7)";
+    ctx.strokeStyle = cssVar("--canvas-ring");
+    ctx.fillStyle = text;
+    ctx.globalAlpha = 0.75;
     ctx.font = "10px system-ui, sans-serif";
     ctx.lineWidth = 1;
     const ring = R <= 2 ? 0.5 : 1;
@@ -79,7 +84,7 @@ export class PolarPlot {
       ctx.lineTo(cx - Math.sin(t) * R * k, cy - Math.cos(t) * R * k);
       ctx.stroke();
     }
-    ctx.fillStyle = "rgba(160,175,200,0.9)";
+    ctx.globalAlpha = 0.9;
     ctx.textAlign = "center";
     ctx.fillText("0°", cx, 10);
     ctx.fillText("+90°", 18, cy - 4);
@@ -87,6 +92,7 @@ export class PolarPlot {
     ctx.textAlign = "right";
     ctx.fillText(this.auto ? `auto ${R} m` : `${R} m`, w - 6, h - 6);
     ctx.textAlign = "left";
+    ctx.globalAlpha = 1;
 
     const scan = this.scan;
     if (scan) {
@@ -113,7 +119,7 @@ export class PolarPlot {
       }
     }
     // the bot
-    ctx.fillStyle = "#38bdf8";
+    ctx.fillStyle = cssVar("--accent");
     ctx.beginPath(); ctx.moveTo(cx, cy - 9); ctx.lineTo(cx - 6, cy + 6); ctx.lineTo(cx + 6, cy + 6); ctx.closePath(); ctx.fill();
   }
 }

@@ -331,7 +331,7 @@ export const MOTION_STATES = Object.freeze(/** @type {const} */ (["idle", "activ
  * `status`: what the nodes and missions report, on change, at most `ws_status_rate_hz`.
  * @typedef {Object} StatusFrame
  * @property {"status"} type "status".
- * @property {Mission|null} mission The active mission, else the latest one (manual goals not counted).
+ * @property {Mission|null} mission The active mission, else the latest one (manual goals count only while guidance is paused).
  * @property {ExplorationStatus|null} exploration The last EXPLORATION_STATUS.
  * @property {ExplorationProgress|null} exploration_progress The last EXPLORATION_PROGRESS (the explorer's figures).
  * @property {SlamStatus|null} slam The last SLAM_STATUS.

@@ -7,7 +7,7 @@ import io
 import numpy as np
 import numpy.typing as npt
 import yaml
-from fastapi import APIRouter, HTTPException
+from fastapi import APIRouter, HTTPException, Query
 from fastapi.responses import PlainTextResponse, Response
 from PIL import Image
 
@@ -18,6 +18,8 @@ from server.api.models import MapPublic
 router = APIRouter(tags=["map"])
 
 PGM_OCCUPIED, PGM_FREE, PGM_UNKNOWN = 0, 254, 205
+PNG_MARGIN_CELLS = 4
+"""Unknown cells kept around the known area in map.png."""
 
 
 def _grid(state: StateDep) -> OccupancyGrid:
@@ -44,6 +46,24 @@ def png_pixels(grid: OccupancyGrid) -> npt.NDArray[np.uint8]:
     return out
 
 
+def known_area(grid: OccupancyGrid, margin_cells: int) -> OccupancyGrid:
+    """The part of `grid` around its known (non-zero) cells, `margin_cells` wider on each side
+    within the grid; the whole grid when nothing is known."""
+    rows = np.flatnonzero(grid.cells.any(axis=1))
+    cols = np.flatnonzero(grid.cells.any(axis=0))
+    if rows.size == 0:
+        return grid
+    r0, r1 = max(0, rows[0] - margin_cells), min(grid.height, rows[-1] + 1 + margin_cells)
+    c0, c1 = max(0, cols[0] - margin_cells), min(grid.width, cols[-1] + 1 + margin_cells)
+    return OccupancyGrid(
+        grid.cells[r0:r1, c0:c1],
+        grid.origin_x_m + c0 * grid.cell_size_m,
+        grid.origin_y_m + r0 * grid.cell_size_m,
+        grid.cell_size_m,
+        grid.t,
+    )
+
+
 @router.get("/map", response_model=MapPublic)
 def get_map(state: StateDep) -> MapPublic:
     layer = state.map_layer()
@@ -63,10 +83,23 @@ def get_map(state: StateDep) -> MapPublic:
 
 
 @router.get("/map.png", response_class=Response, responses={200: {"content": {"image/png": {}}}})
-def get_map_png(state: StateDep) -> Response:
+def get_map_png(
+    state: StateDep,
+    full: bool = Query(default=False, description="the whole grid, not only the known area"),
+) -> Response:
+    """The map as a grey image (north up), cropped to the known area with a small margin
+    (`full=true`: the whole grid). Headers `X-Map-Origin` ("x,y" of the image's lower-left
+    corner, m, map frame) and `X-Map-Cell-Size` (m) place it."""
+    grid = _grid(state)
+    if not full:
+        grid = known_area(grid, PNG_MARGIN_CELLS)
     buf = io.BytesIO()
-    Image.fromarray(png_pixels(_grid(state))).save(buf, format="PNG")
-    return Response(buf.getvalue(), media_type="image/png")
+    Image.fromarray(png_pixels(grid)).save(buf, format="PNG")
+    headers = {
+        "X-Map-Origin": f"{grid.origin_x_m:.6f},{grid.origin_y_m:.6f}",
+        "X-Map-Cell-Size": f"{grid.cell_size_m:.6f}",
+    }
+    return Response(buf.getvalue(), media_type="image/png", headers=headers)
 
 
 @router.get("/map.pgm", response_class=Response)

@@ -1,10 +1,14 @@
 // Map panel: the MapView (grid, C-space, poses, traces, scan, path, goal, waypoints) and its
 // toolbar: goal / waypoints / set-pose modes, explore, cancel, fit, follow, layers, export.
+// A goal in unknown space, or one that would end a running mission, is asked about first; a new
+// pose estimate pauses guidance (Resume, or a new goal, goes on).
 
 import { del, errorText, post, toast } from "../api.js";
+import { confirmAction } from "../dialog.js";
 import { byId, buttonById, canvasById, inputById } from "../dom.js";
 import { MapFrames } from "../mapgrid.js";
 import { MapView } from "../mapview.js";
+import { running } from "./status.js";
 
 /** @typedef {import("../protocol.js").FrameHandlers} FrameHandlers */
 /** @typedef {import("../protocol.js").ClientMessage} ClientMessage */
@@ -12,11 +16,42 @@ import { MapView } from "../mapview.js";
 /** @typedef {"goal"|"waypoints"|"pose"} Mode */
 
 const HINTS = {
-  goal: "<b>click</b> goal · <b>drag</b> goal + heading · <b>right/middle-drag</b> or <b>shift-drag</b> pan · <b>wheel</b> zoom · <b>F</b> fit",
+  goal: "<b>click</b> goal · <b>drag</b> goal + heading · <b>right/middle-drag</b> or <b>shift-drag</b> pan · <b>wheel</b> zoom · <b>F</b> fit · <b>?</b> keys",
   waypoints: "<b>click</b> add a waypoint · <b>drag</b> with heading · <b>Run</b> sends the mission · <b>right/middle-drag</b> or <b>shift-drag</b> pan · <b>Esc</b> done",
-  pose: "<b>drag</b> from the robot's position toward its heading to set the pose estimate · <b>right/middle-drag</b> or <b>shift-drag</b> pan · <b>Esc</b> cancel",
+  pose: "<b>drag</b> from the robot's position toward its heading to set the pose estimate (guidance pauses) · <b>right/middle-drag</b> or <b>shift-drag</b> pan · <b>Esc</b> cancel",
 };
+const TOUCH_HINTS = {
+  goal: "<b>tap</b> goal · <b>drag</b> goal + heading · <b>two fingers</b> pan and zoom",
+  waypoints: "<b>tap</b> add a waypoint · <b>drag</b> with heading · <b>Run</b> sends them · <b>two fingers</b> pan and zoom",
+  pose: "<b>drag</b> from the robot toward its heading: the pose estimate (guidance pauses) · <b>two fingers</b> pan and zoom",
+};
+const touchFirst = window.matchMedia("(pointer: coarse)").matches;
 const deg = (/** @type {number} */ rad) => ((rad * 180) / Math.PI).toFixed(0);
+// Cells whose log-odds lies in [0, UNKNOWN_MAX] are not known free (the planner's thresholds:
+// free below 0, a wall above 8).
+const UNKNOWN_MAX = 8;
+
+/**
+ * What to ask before sending a goal at (x, y), or null: a goal in unknown space, one that ends
+ * a running mission.
+ * @param {number|null} cell the map's log-odds there (null: off the map)
+ * @param {number|null} distance_m from the robot, m
+ * @param {import("../protocol.js").Mission|null} mission the mission on the status board
+ * @returns {import("../dialog.js").Question|null}
+ */
+export function goalQuestion(cell, distance_m, mission) {
+  const reasons = [];
+  const away = distance_m === null ? "" : ` ${distance_m.toFixed(1)} m from the robot`;
+  if (cell !== null && cell >= 0 && cell <= UNKNOWN_MAX) {
+    reasons.push(`The goal is in unknown space${away}: nothing is mapped there yet, so the planner may find no path, or one through walls it has not seen.`);
+  }
+  if (running(mission) && mission.kind !== "goal") {
+    const what = mission.kind === "explore" ? "the running exploration" : `the running ${mission.kind} mission (${mission.id})`;
+    reasons.push(`This goal cancels ${what}.`);
+  }
+  if (!reasons.length) return null;
+  return { title: "Send this goal?", body: reasons.join("\n\n"), ok: "Send the goal" };
+}
 
 export class MapPanel {
   /**
@@ -42,10 +77,15 @@ export class MapPanel {
       if (layer === "map") this.view.onMapUpdate(); else this.view.invalidate();
     };
     this.bindToolbar();
+    this.selectMode("goal");
   }
 
   /** @param {number} x @param {number} y @param {number|null} theta */
   async setGoal(x, y, theta) {
+    const [, pose] = this.store.bestPose();
+    const distance = pose ? Math.hypot(x - pose.x, y - pose.y) : null;
+    const question = goalQuestion(this.frames.map.valueAt(x, y), distance, this.store.status && this.store.status.mission);
+    if (question && !(await confirmAction(question))) return;
     /** @type {{x: number, y: number, theta?: number}} */
     const body = { x, y };
     if (theta !== null) body.theta = theta;
@@ -62,9 +102,18 @@ export class MapPanel {
   /** @param {number} x @param {number} y @param {number} theta */
   setPose(x, y, theta) {
     if (!this.send({ type: "set_pose", x, y, theta })) { toast("not connected", true); return; }
-    this.store.clearTraces(); // the server starts the trajectories over too
-    toast(`pose estimate ${x.toFixed(2)}, ${y.toFixed(2)}, ${deg(theta)}°`);
+    // traces drawn in the old frame go (the server starts the trajectories over too), and so
+    // do the path and the goal: guidance pauses until Resume or a new goal
+    this.store.clearTraces();
+    this.store.path = [];
+    this.store.goal = null;
+    this.view.invalidate();
+    toast(`pose estimate ${x.toFixed(2)}, ${y.toFixed(2)}, ${deg(theta)}°: guidance paused`);
     this.selectMode("goal");
+  }
+
+  resume() {
+    if (!this.send({ type: "resume" })) post("/api/missions/resume").catch((err) => toast(`resume: ${errorText(err)}`, true));
   }
 
   /** @param {number} x @param {number} y @param {number|null} theta */
@@ -99,7 +148,7 @@ export class MapPanel {
     this.view.mode = mode;
     for (const m of ["goal", "waypoints", "pose"]) byId(`mode-${m}`).classList.toggle("active", mode === m);
     byId("wp-bar").classList.toggle("hidden", mode !== "waypoints" && this.store.draft.length === 0);
-    byId("map-hint").innerHTML = HINTS[mode];
+    byId("map-hint").innerHTML = (touchFirst ? TOUCH_HINTS : HINTS)[mode];
   }
 
   fit() {
@@ -116,7 +165,9 @@ export class MapPanel {
     byId("wp-undo").addEventListener("click", () => { this.store.draft.pop(); this.showDraft(); });
     byId("wp-clear").addEventListener("click", () => { this.store.draft = []; this.showDraft(); this.selectMode(view.mode); });
     byId("btn-explore").addEventListener("click", async () => {
-      try { const m = await post("/api/missions", { kind: "explore" }); toast(`exploring (mission ${m.id})`); }
+      const m = this.store.status && this.store.status.mission;
+      if (running(m) && !(await confirmAction({ title: "Explore after the running mission?", body: `Mission ${m.id} (${m.kind}) is running: the exploration waits until it ends. Cancel it first to explore now.`, ok: "Queue the exploration" }))) return;
+      try { const created = await post("/api/missions", { kind: "explore" }); toast(`exploring (mission ${created.id})`); }
       catch (err) { toast(`explore refused: ${errorText(err)}`, true); }
     });
     byId("btn-cancel-mission").addEventListener("click", async () => {
@@ -126,6 +177,7 @@ export class MapPanel {
       catch (err) { toast(`cancel: ${errorText(err)}`, true); }
     });
     byId("btn-fit").addEventListener("click", () => this.fit());
+    byId("btn-resume").addEventListener("click", () => this.resume());
     byId("btn-follow").addEventListener("click", () => {
       view.follow = !view.follow;
       byId("btn-follow").classList.toggle("active", view.follow);
@@ -143,6 +195,7 @@ export class MapPanel {
     window.addEventListener("keydown", (ev) => {
       const t = /** @type {HTMLInputElement} */ (ev.target);
       if (t && t.tagName === "INPUT" && t.type !== "range" && t.type !== "checkbox") return;
+      if (ev.ctrlKey || ev.metaKey || ev.altKey || document.querySelector("dialog[open]")) return;
       if (ev.code === "KeyF") this.fit();
       if (ev.code === "Escape") { view.gesture = null; this.selectMode("goal"); view.invalidate(); }
     });

@@ -1,7 +1,10 @@
-// Nodes panel: each supervised worker with its state, pid, restarts and uptime, and buttons
-// to start, stop and restart it (POST /api/nodes/{name}/{action}).
+// Nodes panel: each supervised worker with its state, pid, restarts and uptime, buttons to start,
+// stop and restart it (POST /api/nodes/{name}/{action}) and to open its log. Stopping or
+// restarting SLAM asks first (the map and the pose start over or freeze), as does stopping a
+// node a running mission needs.
 
 import { errorText, post, toast } from "../api.js";
+import { confirmAction } from "../dialog.js";
 import { byId } from "../dom.js";
 
 /** @typedef {import("../protocol.js").FrameHandlers} FrameHandlers */
@@ -15,67 +18,115 @@ function uptime(s) {
   return `${(s / 3600).toFixed(1)} h`;
 }
 
-let shownAt = 0; // performance.now() of the last `nodes` frame
+const ACTIONS = /** @type {const} */ ([["start", "▶"], ["stop", "■"], ["restart", "↻"]]);
 
-// `nodes` frames come on change only, so running nodes' uptimes are advanced here, in place
-// (rebuilding the rows would swallow clicks on their buttons).
-export function tickUptimes() {
-  const age_s = (performance.now() - shownAt) / 1000;
-  document.querySelectorAll("#nodes-body td.up[data-running='1']").forEach((td) => {
-    const cell = /** @type {HTMLElement} */ (td);
-    cell.textContent = uptime(Number(cell.dataset.base) + age_s);
-  });
+/**
+ * What stopping or restarting a node costs, or null when it needs no question.
+ * @param {string} name @param {"start"|"stop"|"restart"} action @param {boolean} missionActive
+ * @returns {import("../dialog.js").Question|null}
+ */
+export function nodeActionQuestion(name, action, missionActive) {
+  if (action === "start") return null;
+  if (name === "slam") {
+    return action === "stop"
+      ? { title: "Stop SLAM?", body: "The map stops growing and the pose is no longer corrected: the robot drives on odometry alone, and a running mission may go astray.", ok: "Stop SLAM", danger: true }
+      : { title: "Restart SLAM?", body: "SLAM starts over with an empty map from the robot's odometry pose: the map built so far is lost (export it first), and goals are planned on the new map.", ok: "Restart SLAM", danger: true };
+  }
+  if (missionActive && ["planner", "guidance", "explorer"].includes(name)) {
+    return { title: `${action === "stop" ? "Stop" : "Restart"} the ${name}?`, body: `A mission is running and needs the ${name}: it may stall or fail.`, ok: action === "stop" ? "Stop" : "Restart", danger: true };
+  }
+  return null;
 }
 
-/** @param {NodeInfo} n */
-function row(n) {
-  const tr = document.createElement("tr");
-  tr.dataset.node = n.name;
-  const cells = [n.name, null, n.pid ?? "—", n.restarts ?? 0, uptime(n.uptime_s)];
-  for (const c of cells) {
-    const td = document.createElement("td");
-    if (c === null) {
-      const b = document.createElement("span");
-      b.className = `badge ${n.state}`;
-      b.textContent = n.state + (n.last_exit_code !== null && n.state !== "running" ? ` (${n.last_exit_code})` : "");
-      td.appendChild(b);
-    } else td.textContent = String(c);
-    tr.appendChild(td);
+export class NodesPanel {
+  /**
+   * @param {() => boolean} missionActive whether a mission runs now
+   * @param {(node: string) => void} openLog show a node's log
+   * @param {(names: string[]) => void} [onNodes] the node names, on each change
+   */
+  constructor(missionActive, openLog, onNodes) {
+    this.missionActive = missionActive;
+    this.openLog = openLog;
+    this.onNodes = onNodes || (() => {});
+    this.shownAt = 0; // performance.now() of the last `nodes` frame
   }
-  const upCell = /** @type {HTMLTableCellElement} */ (tr.lastChild);
-  upCell.className = "up";
-  upCell.dataset.base = String(n.uptime_s ?? 0);
-  upCell.dataset.running = n.state === "running" && Number.isFinite(n.uptime_s) ? "1" : "0";
-  const acts = document.createElement("td");
-  acts.className = "acts";
-  for (const a of ["start", "stop", "restart"]) {
-    const b = document.createElement("button");
-    b.className = "btn btn-small";
-    b.textContent = a === "start" ? "▶" : a === "stop" ? "■" : "↻";
-    b.title = `${a} ${n.name}`;
-    b.dataset.action = a;
-    b.addEventListener("click", async () => {
-      try { await post(`/api/nodes/${encodeURIComponent(n.name)}/${a}`); toast(`${a} ${n.name}`); }
-      catch (err) { toast(`${a} ${n.name}: ${errorText(err)}`, true); }
+
+  // `nodes` frames come on change only, so running nodes' uptimes are advanced here, in place
+  // (rebuilding the rows would swallow clicks on their buttons).
+  tickUptimes() {
+    const age_s = (performance.now() - this.shownAt) / 1000;
+    document.querySelectorAll("#nodes-body td.up[data-running='1']").forEach((td) => {
+      const cell = /** @type {HTMLElement} */ (td);
+      cell.textContent = uptime(Number(cell.dataset.base) + age_s);
     });
-    acts.appendChild(b);
   }
-  tr.appendChild(acts);
-  return tr;
-}
 
-/** @param {NodeInfo[]} nodes */
-function showNodes(nodes) {
-  shownAt = performance.now();
-  const body = byId("nodes-body");
-  if (nodes.length === 0) {
-    body.innerHTML = '<tr><td colspan="6" class="dim">no nodes reported</td></tr>';
-    return;
+  /** @param {string} name @param {"start"|"stop"|"restart"} action */
+  async act(name, action) {
+    const question = nodeActionQuestion(name, action, this.missionActive());
+    if (question && !(await confirmAction(question))) return;
+    try { await post(`/api/nodes/${encodeURIComponent(name)}/${action}`); toast(`${action} ${name}`); }
+    catch (err) { toast(`${action} ${name}: ${errorText(err)}`, true); }
   }
-  body.replaceChildren(...nodes.map(row));
-}
 
-/** @type {FrameHandlers} */
-export const handlers = {
-  nodes: (m) => showNodes(m.nodes),
-};
+  /** @param {NodeInfo} n */
+  row(n) {
+    const tr = document.createElement("tr");
+    tr.dataset.node = n.name;
+    const name = document.createElement("td");
+    name.textContent = n.name;
+    const state = document.createElement("td");
+    const badge = document.createElement("span");
+    badge.className = `badge ${n.state}`;
+    badge.textContent = n.state + (n.last_exit_code !== null && n.state !== "running" && n.state !== "stopped" ? ` (${n.last_exit_code})` : "");
+    state.appendChild(badge);
+    const pid = document.createElement("td");
+    pid.className = "opt";
+    pid.textContent = String(n.pid ?? "—");
+    const restarts = document.createElement("td");
+    restarts.className = "opt";
+    restarts.textContent = String(n.restarts ?? 0);
+    const up = document.createElement("td");
+    up.className = "up";
+    up.textContent = uptime(n.uptime_s);
+    up.dataset.base = String(n.uptime_s ?? 0);
+    up.dataset.running = n.state === "running" && Number.isFinite(n.uptime_s) ? "1" : "0";
+    const acts = document.createElement("td");
+    acts.className = "acts";
+    for (const [action, label] of ACTIONS) {
+      const b = document.createElement("button");
+      b.className = "btn btn-small";
+      b.textContent = label;
+      b.title = `${action} ${n.name}`;
+      b.dataset.action = action;
+      b.addEventListener("click", () => this.act(n.name, action));
+      acts.appendChild(b);
+    }
+    const log = document.createElement("button");
+    log.className = "btn btn-small";
+    log.textContent = "log";
+    log.title = `${n.name}'s output`;
+    log.dataset.action = "log";
+    log.addEventListener("click", () => this.openLog(n.name));
+    acts.appendChild(log);
+    tr.append(name, state, pid, restarts, up, acts);
+    return tr;
+  }
+
+  /** @param {NodeInfo[]} nodes */
+  show(nodes) {
+    this.shownAt = performance.now();
+    const body = byId("nodes-body");
+    this.onNodes(nodes.map((n) => n.name));
+    if (nodes.length === 0) {
+      body.innerHTML = '<tr><td colspan="6" class="dim">no nodes reported</td></tr>';
+      return;
+    }
+    body.replaceChildren(...nodes.map((n) => this.row(n)));
+  }
+
+  /** @returns {FrameHandlers} */
+  handlers() {
+    return { nodes: (m) => this.show(m.nodes) };
+  }
+}

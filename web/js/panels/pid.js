@@ -1,8 +1,11 @@
-// PID panel: per-wheel setpoint vs measured speed (uPlot, from `wheels` frames), the seed's step
-// tests (POST /api/motion) and gain/trim editing (GET/POST /api/pid).
+// PID panel, live: per wheel the setpoint, the measured speed and the duty, and the body's speed
+// and turn rate (from the wheels and the track), from `wheels` frames (every control tick), over
+// a chosen window of up to 60 s of the last 120 s kept; Hold stops the scrolling while the data
+// keeps coming. The seed's motion tests (POST /api/motion) and gain/trim editing (GET/POST
+// /api/pid).
 
-import uPlot from "../../vendor/uplot/uPlot.esm.js";
 import { errorText, get, post, toast } from "../api.js";
+import { Chart } from "../charts.js";
 import { find } from "../dom.js";
 
 /** @typedef {import("../protocol.js").FrameHandlers} FrameHandlers */
@@ -11,66 +14,61 @@ import { find } from "../dom.js";
 /** @typedef {import("../protocol.js").WheelGains} WheelGains */
 /** @typedef {{left: WheelGains|null, right: WheelGains|null}} Gains both wheels' (PidGains, or GET /api/pid) */
 
-const WINDOW_S = 10; // seconds of history shown
-const MAX_POINTS = 4000;
+const KEEP_S = 120; // seconds of samples kept
 const WHEELS = ["left", "right"];
 const FIELDS = ["kp", "ki", "kd", "trim", "integral_limit"];
+const DEFAULT_TRACK_M = 0.08; // the MaeBot's, until ODOMETRY_STATUS tells
 
-/** @param {HTMLElement} el */
-function makeChart(el) {
-  const opts = {
-    width: Math.max(200, el.clientWidth - 8),
-    height: 180,
-    pxAlign: 0,
-    // x: seconds relative to the newest sample; v: never narrower than +-0.05 m/s around 0
-    scales: {
-      x: { time: false, range: [-WINDOW_S, 0] },
-      v: { range: (u, lo, hi) => { const a = Math.min(lo ?? 0, -0.05), b = Math.max(hi ?? 0, 0.05), p = 0.08 * (b - a); return [a - p, b + p]; } },
-      d: { range: [-1, 1] },
-    },
-    axes: [
-      { stroke: "#7d8aa0", grid: { stroke: "rgba(120,140,170,0.12)" }, ticks: { stroke: "#263044" }, values: (u, v) => v.map((x) => `${+x.toFixed(1)} s`), label: "t − now" },
-      { scale: "v", stroke: "#7d8aa0", grid: { stroke: "rgba(120,140,170,0.12)" }, ticks: { stroke: "#263044" }, label: "m/s", size: 50 },
-      { scale: "d", side: 1, stroke: "#7d8aa0", grid: { show: false }, label: "duty", size: 44 },
-    ],
-    series: [
-      { label: "t", value: (u, v) => (v == null ? "—" : `${v.toFixed(2)} s`) },
-      { label: "setpoint", points: { show: false }, scale: "v", stroke: "#facc15", width: 1.5, value: (u, v) => (v == null ? "—" : v.toFixed(3)) },
-      { label: "measured", points: { show: false }, scale: "v", stroke: "#38bdf8", width: 1.5, value: (u, v) => (v == null ? "—" : v.toFixed(3)) },
-      { label: "duty", points: { show: false }, scale: "d", stroke: "rgba(244,63,94,0.9)", width: 1, value: (u, v) => (v == null ? "—" : v.toFixed(2)) },
-    ],
-    legend: { live: true },
-    cursor: { drag: { x: false, y: false } },
-  };
-  return new uPlot(opts, [[], [], [], []], el);
-}
+/** The never-narrower-than ±`min` range of a speed axis. @param {number} min */
+const symmetricAtLeast = (min) => (/** @type {any} */ _u, /** @type {number|null} */ lo, /** @type {number|null} */ hi) => {
+  const a = Math.min(lo ?? 0, -min), b = Math.max(hi ?? 0, min), pad = 0.08 * (b - a);
+  return [a - pad, b + pad];
+};
 
 export class PidPanel {
-  /** @param {HTMLElement} root */
-  constructor(root) {
+  /**
+   * @param {HTMLElement} root
+   * @param {() => number|null} track the track in force (ODOMETRY_STATUS), m
+   */
+  constructor(root, track) {
     this.root = root;
-    this.data = { t: [], sp: [[], []], meas: [[], []], cmd: [[], []] };
-    this.charts = [makeChart(find(root, "#chart-left")), makeChart(find(root, "#chart-right"))];
+    this.track = track;
+    this.data = { t: [], sp: [[], []], meas: [[], []], duty: [[], []] };
+    this.windowS = Number(find(root, "#pid-window", HTMLSelectElement).value) || 30;
+    this.held = false;
+    const xRange = () => [-this.windowS, 0];
+    const wheel = (/** @type {string} */ id) => new Chart(find(root, id), {
+      xLabel: "t − now (s)",
+      scales: { x: { time: false, range: xRange }, v: { range: symmetricAtLeast(0.05) }, d: { range: [-1, 1] } },
+      axes: [{ scale: "v", label: "m/s", digits: 2 }, { scale: "d", label: "duty", side: 1, digits: 1 }],
+      series: [
+        { label: "setpoint (m/s)", color: "--goal", scale: "v" },
+        { label: "measured (m/s)", color: "--slam", scale: "v" },
+        { label: "duty", color: "--scan", scale: "d", width: 1 },
+      ],
+    });
+    this.charts = [wheel("#chart-left"), wheel("#chart-right")];
+    this.body = new Chart(find(root, "#chart-body"), {
+      xLabel: "t − now (s)",
+      scales: { x: { time: false, range: xRange }, v: { range: symmetricAtLeast(0.05) }, w: { range: symmetricAtLeast(0.5) } },
+      axes: [{ scale: "v", label: "m/s", digits: 2 }, { scale: "w", label: "rad/s", side: 1, digits: 1 }],
+      series: [
+        { label: "v measured (m/s)", color: "--slam", scale: "v" },
+        { label: "ω measured (rad/s)", color: "--path", scale: "w" },
+        { label: "ω setpoint (rad/s)", color: "--goal", scale: "w", dash: [6, 4] },
+      ],
+    });
     this.pending = false;
     this.samples = 0;
     /** @type {HTMLFormElement} */
     this.form = find(root, "#gains");
     this.formTouched = false;
-    // Resizing a chart inside the observer's callback would change what it observes (a
-    // "ResizeObserver loop" error): resize on the next frame, and only when the width changed.
-    this.widths = [0, 0];
     new ResizeObserver(() => requestAnimationFrame(() => this.resize())).observe(find(root, ".charts"));
     this.bind();
   }
 
   resize() {
-    for (const [i, id] of ["#chart-left", "#chart-right"].entries()) {
-      const width = Math.max(200, find(this.root, id).clientWidth - 8);
-      if (width !== this.widths[i]) {
-        this.widths[i] = width;
-        this.charts[i].setSize({ width, height: 180 });
-      }
-    }
+    for (const c of [...this.charts, this.body]) c.resize();
   }
 
   bind() {
@@ -81,6 +79,20 @@ export class PidPanel {
     this.form.addEventListener("input", () => { this.formTouched = true; });
     this.form.addEventListener("submit", (ev) => { ev.preventDefault(); this.apply(); });
     find(this.root, "#gains-reload").addEventListener("click", () => this.reload(true));
+    find(this.root, "#pid-window", HTMLSelectElement).addEventListener("change", (ev) => {
+      this.windowS = Number(/** @type {HTMLSelectElement} */ (ev.target).value) || 30;
+      this.redraw();
+    });
+    find(this.root, "#pid-hold").addEventListener("click", () => this.setHold(!this.held));
+  }
+
+  /** @param {boolean} on */
+  setHold(on) {
+    this.held = on;
+    const b = find(this.root, "#pid-hold");
+    b.classList.toggle("active", on);
+    b.textContent = on ? "Held" : "Hold";
+    if (!on) this.redraw();
   }
 
   /** @param {string} kind "forward", "left" or "right" */
@@ -155,32 +167,46 @@ export class PidPanel {
       for (const i of [0, 1]) {
         d.sp[i].push(s.setpoint_m_s[i]);
         d.meas[i].push(s.measured_m_s[i]);
-        d.cmd[i].push(s.duty[i]);
+        d.duty[i].push(s.duty[i]);
       }
     }
     this.samples += samples.length;
     const tEnd = d.t[d.t.length - 1];
     let cut = 0;
-    while (cut < d.t.length && (d.t[cut] < tEnd - WINDOW_S || d.t.length - cut > MAX_POINTS)) cut++;
+    while (cut < d.t.length && d.t[cut] < tEnd - KEEP_S) cut++;
     if (cut > 0) {
       d.t.splice(0, cut);
-      for (const k of ["sp", "meas", "cmd"]) for (const i of [0, 1]) d[k][i].splice(0, cut);
+      for (const k of ["sp", "meas", "duty"]) for (const i of [0, 1]) d[k][i].splice(0, cut);
     }
-    if (!this.pending) {
+    if (!this.pending && !this.held) {
       this.pending = true;
       requestAnimationFrame(() => { this.pending = false; this.redraw(); });
     }
   }
 
   clear() {
-    this.data = { t: [], sp: [[], []], meas: [[], []], cmd: [[], []] };
+    this.data = { t: [], sp: [[], []], meas: [[], []], duty: [[], []] };
   }
 
+  /** The samples of the window, x relative to the newest. */
   redraw() {
     const d = this.data;
+    if (this.held || !this.root.offsetParent) return; // held, or the view is not shown
     const tEnd = d.t.length ? d.t[d.t.length - 1] : 0;
-    const x = d.t.map((t) => t - tEnd);
-    for (const i of [0, 1]) this.charts[i].setData([x, d.sp[i], d.meas[i], d.cmd[i]]);
+    let first = 0;
+    while (first < d.t.length && d.t[first] < tEnd - this.windowS) first++;
+    const x = d.t.slice(first).map((t) => t - tEnd);
+    const part = (/** @type {number[]} */ a) => a.slice(first);
+    for (const i of [0, 1]) this.charts[i].setData([x, part(d.sp[i]), part(d.meas[i]), part(d.duty[i])]);
+    const track = this.track() || DEFAULT_TRACK_M;
+    const [ml, mr] = [part(d.meas[0]), part(d.meas[1])];
+    const [sl, sr] = [part(d.sp[0]), part(d.sp[1])];
+    this.body.setData([
+      x,
+      ml.map((l, k) => (l + mr[k]) / 2),
+      ml.map((l, k) => (mr[k] - l) / track),
+      sl.map((l, k) => (sr[k] - l) / track),
+    ]);
   }
 }
 

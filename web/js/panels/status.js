@@ -1,5 +1,6 @@
-// Top bar and status bar: connection, protocol version, pose readout, mission / SLAM /
-// planner / guidance state, replay, channel rates, frames this browser missed.
+// Top bar and status bar: connection, protocol version, pose readout, mission (with the
+// explorer's real figures, and Resume while guidance is paused), SLAM / planner / guidance state
+// in plain words, replay, channel rates, frames this browser missed; a toast when a mission ends.
 
 import { toast } from "../api.js";
 import { byId } from "../dom.js";
@@ -9,6 +10,8 @@ import { PROTOCOL_VERSION } from "../protocol.js";
 /** @typedef {import("../protocol.js").StatusFrame} StatusFrame */
 /** @typedef {import("../protocol.js").RatesFrame} RatesFrame */
 /** @typedef {import("../protocol.js").Pose2D} Pose2D */
+/** @typedef {import("../protocol.js").Mission} Mission */
+/** @typedef {import("../protocol.js").PlannerStatus} PlannerStatus */
 
 // Channels shown first in the status bar, in this order; any others follow.
 const MAIN_CHANNELS = ["LIDAR", "MBOT_ODOMETRY", "SLAM_POSE", "SLAM_MAP", "TRUE_POSE", "WHEEL_TELEMETRY", "CONTROLLER_PATH"];
@@ -37,61 +40,142 @@ export function showPose(src, p) {
   $("pose-src").textContent = src ? `(${src})` : "";
 }
 
-/** @param {StatusFrame} status */
-function showStatus(status) {
-  const m = status.mission;
-  let mission = "idle";
-  if (m) {
-    const pct = typeof m.progress === "number" ? ` ${Math.round(m.progress * 100)} %` : "";
-    const wp = m.kind === "waypoints" && m.current !== null && m.current !== undefined && m.waypoints
-      ? ` · wp ${m.current + 1}/${m.waypoints.length}` : "";
-    mission = `${m.kind ?? "mission"} ${m.state}${pct}${wp}`;
-    $("mission").title = m.message || "";
-  } else if (status.exploration) {
-    mission = `explore ${status.exploration.state ?? ""}`;
-  }
-  $("mission").textContent = mission;
-  const slam = status.slam;
-  $("slam-mode").textContent = slam ? slam.mode : "—";
-  const plan = status.planner;
-  $("plan").textContent = plan ? `${plan.result}${Number.isFinite(plan.path_length_m) && plan.path_length_m > 0 ? ` ${plan.path_length_m.toFixed(2)} m` : ""}` : "—";
-  $("plan").title = plan ? `${plan.message || ""} (${plan.num_waypoints} waypoints, ${plan.plan_time_ms} ms, ${plan.replans} replans)` : "";
-  const g = status.guidance;
-  $("guidance").textContent = g ? `${g.state}${Number.isFinite(g.distance_to_goal_m) ? ` ${g.distance_to_goal_m.toFixed(2)} m` : ""}` : "—";
-  $("guidance").title = g ? `${g.message || ""} (cross-track ${g.cross_track_m} m, ${g.recoveries} recoveries)` : "";
+/** @param {Mission|null|undefined} m */
+export const running = (m) => !!m && (m.state === "active" || m.state === "pending");
+
+/**
+ * The exploration in figures: "exploring · 23.4 m² free · 5 frontiers · next 1.8 m".
+ * @param {Mission} m @param {StatusFrame} status
+ */
+function exploreText(m, status) {
+  const p = m.exploration || status.exploration_progress;
+  const state = m.exploration_state;
+  if (state === "returning_home") return `returning home${p && Number.isFinite(p.goal_distance_m) ? ` · ${p.goal_distance_m.toFixed(1)} m` : ""}`;
+  if (!p || state === null || state === "initializing") return "exploring: waiting for a map and a pose";
+  const parts = [`exploring · ${p.known_free_m2.toFixed(1)} m² free`, `${p.frontiers} frontier${p.frontiers === 1 ? "" : "s"}`];
+  if (Number.isFinite(p.goal_distance_m)) parts.push(`next ${p.goal_distance_m.toFixed(1)} m`);
+  return parts.join(" · ");
 }
 
-/** @param {RatesFrame} rates */
-function showRates(rates) {
-  const box = $("rates");
-  const ch = rates.channels || {};
-  const live = (/** @type {string} */ n) => ch[n] > 0;
-  // the main channels always, the others only while they carry traffic
-  const names = [
-    ...MAIN_CHANNELS.filter((n) => n in ch),
-    ...Object.keys(ch).filter((n) => !MAIN_CHANNELS.includes(n) && live(n)).sort(),
-  ];
-  const silent = Object.keys(ch).filter((n) => !names.includes(n)).sort();
-  const items = names.map((n) => {
-    const el = document.createElement("span");
-    el.className = live(n) ? "rate" : PERIODIC.has(n) ? "rate stale" : "rate idle";
-    el.dataset.channel = n;
-    const name = document.createElement("span");
-    name.className = "ch";
-    name.textContent = n;
-    const bad = rates.dropped && rates.dropped[n] ? ` ⚠${rates.dropped[n]} bad` : "";
-    el.append(name, ` ${fmt(ch[n], 1)} Hz${bad}`);
-    return el;
-  });
-  if (silent.length) {
-    const el = document.createElement("span");
-    el.className = "rate dim";
-    el.title = silent.join("\n");
-    el.textContent = `+${silent.length} silent`;
-    items.push(el);
+/**
+ * What the mission readout says: only a running mission; "idle" once it ended.
+ * @param {StatusFrame} status
+ * @returns {{text: string, title: string}}
+ */
+export function missionText(status) {
+  const m = status.mission;
+  if (!running(m)) {
+    return { text: "idle", title: m ? `last: ${m.kind} ${m.id} ${m.state}${m.message ? `: ${m.message}` : ""}` : "" };
   }
-  box.replaceChildren(...items);
-  $("ws-dropped").textContent = `ws dropped ${rates.ws_dropped ?? 0}`;
+  const title = `${m.kind} ${m.id} ${m.state}${m.message ? `: ${m.message}` : ""}`;
+  if (status.paused) return { text: `${m.kind === "explore" ? "exploration" : m.kind} paused: ${status.paused}`, title };
+  if (m.state === "pending") return { text: `${m.kind} waiting`, title };
+  if (m.kind === "explore") return { text: exploreText(m, status), title };
+  if (m.kind === "waypoints" && m.current !== null && m.waypoints) {
+    const pct = typeof m.progress === "number" ? ` · ${Math.round(m.progress * 100)} %` : "";
+    return { text: `waypoints ${m.current + 1}/${m.waypoints.length}${pct}`, title };
+  }
+  return { text: m.kind, title };
+}
+
+/** The planner's last answer in plain words. @param {PlannerStatus|null} plan */
+export function planText(plan) {
+  if (!plan) return "—";
+  const length = Number.isFinite(plan.path_length_m) && plan.path_length_m > 0 ? ` ${plan.path_length_m.toFixed(2)} m` : "";
+  switch (plan.result) {
+    case "planned": return `planned${length}`;
+    case "goal_adjusted": return `goal moved to a free cell ·${length}`;
+    case "no_path": return "no path";
+    case "goal_outside_map": return "goal off the map";
+    case "no_map": return "waiting for a map";
+    default: return "idle";
+  }
+}
+
+const GUIDANCE_WORDS = { idle: "idle", following: "following", turning: "turning", reached: "reached", waiting_pose: "waiting for a pose", recovering: "recovering", failed: "failed" };
+
+export class StatusPanel {
+  constructor() {
+    /** @type {Mission|null} the last running mission seen, to tell when it ends */
+    this.lastRunning = null;
+  }
+
+  /** @param {StatusFrame} status */
+  show(status) {
+    const m = missionText(status);
+    $("mission").textContent = m.text;
+    $("mission").title = m.title;
+    $("btn-resume").classList.toggle("hidden", !status.paused);
+    const paused = $("map-paused");
+    paused.classList.toggle("hidden", !status.paused);
+    if (status.paused) paused.textContent = `Guidance paused: ${status.paused}. Resume, or send a goal.`;
+    this.noticeEnd(status.mission);
+    const slam = status.slam;
+    $("slam-mode").textContent = slam ? slam.mode : "—";
+    const plan = status.planner;
+    $("plan").textContent = planText(plan);
+    $("plan").title = plan ? `${plan.message || ""} (${plan.num_waypoints} waypoints, ${plan.plan_time_ms} ms, ${plan.replans} replans)` : "";
+    const g = status.guidance;
+    $("guidance").textContent = g ? `${GUIDANCE_WORDS[g.state] ?? g.state}${g.state !== "idle" && Number.isFinite(g.distance_to_goal_m) ? ` ${g.distance_to_goal_m.toFixed(2)} m` : ""}` : "—";
+    $("guidance").title = g ? `${g.message || ""} (cross-track ${g.cross_track_m} m, ${g.recoveries} recoveries)` : "";
+  }
+
+  /** A toast when the mission that ran has ended. @param {Mission|null} m */
+  noticeEnd(m) {
+    const was = this.lastRunning;
+    this.lastRunning = running(m) ? m : null;
+    if (!was || (m && m.id === was.id && running(m))) return;
+    if (!m || m.id !== was.id) return; // replaced: the new one speaks for itself
+    const what = was.kind === "explore" ? "exploration" : was.kind === "goal" ? "goal" : `mission ${m.id}`;
+    const words = { succeeded: "done", failed: "failed", cancelled: "cancelled" };
+    toast(`${what} ${words[m.state] ?? m.state}${m.message ? `: ${m.message}` : ""}`, m.state === "failed");
+  }
+
+  /** @param {RatesFrame} rates */
+  showRates(rates) {
+    const box = $("rates");
+    const ch = rates.channels || {};
+    const live = (/** @type {string} */ n) => ch[n] > 0;
+    // the main channels always, the others only while they carry traffic
+    const names = [
+      ...MAIN_CHANNELS.filter((n) => n in ch),
+      ...Object.keys(ch).filter((n) => !MAIN_CHANNELS.includes(n) && live(n)).sort(),
+    ];
+    const silent = Object.keys(ch).filter((n) => !names.includes(n)).sort();
+    const items = names.map((n) => {
+      const el = document.createElement("span");
+      el.className = live(n) ? "rate" : PERIODIC.has(n) ? "rate stale" : "rate idle";
+      el.dataset.channel = n;
+      const name = document.createElement("span");
+      name.className = "ch";
+      name.textContent = n;
+      const bad = rates.dropped && rates.dropped[n] ? ` ⚠${rates.dropped[n]} bad` : "";
+      el.append(name, ` ${fmt(ch[n], 1)} Hz${bad}`);
+      return el;
+    });
+    if (silent.length) {
+      const el = document.createElement("span");
+      el.className = "rate dim";
+      el.title = silent.join("\n");
+      el.textContent = `+${silent.length} silent`;
+      items.push(el);
+    }
+    box.replaceChildren(...items);
+    $("ws-dropped").textContent = `ws dropped ${rates.ws_dropped ?? 0}`;
+  }
+
+  /** @returns {FrameHandlers} */
+  handlers() {
+    return {
+      hello: (m) => {
+        document.body.dataset.wsVersion = String(m.version);
+        if (m.version !== PROTOCOL_VERSION) toast(`server speaks /ws protocol ${m.version}, this page ${PROTOCOL_VERSION}: reload`, true);
+      },
+      status: (m) => { this.show(m); showReplay(m.replay); },
+      rates: (m) => this.showRates(m),
+      error: (m) => toast(`server: ${m.message}`, true),
+    };
+  }
 }
 
 /** The replay badge: the server's state comes from a recording, not the live bus. */
@@ -99,14 +183,3 @@ function showReplay(/** @type {boolean} */ replay) {
   $("replay").classList.toggle("hidden", !replay);
   document.body.classList.toggle("replay", replay);
 }
-
-/** @type {FrameHandlers} */
-export const handlers = {
-  hello: (m) => {
-    document.body.dataset.wsVersion = String(m.version);
-    if (m.version !== PROTOCOL_VERSION) toast(`server speaks /ws protocol ${m.version}, this page ${PROTOCOL_VERSION}: reload`, true);
-  },
-  status: (m) => { showStatus(m); showReplay(m.replay); },
-  rates: (m) => showRates(m),
-  error: (m) => toast(`server: ${m.message}`, true),
-};

@@ -26,6 +26,10 @@ export class Teleop {
     this.turn = find(root, "#turn", HTMLInputElement);
     this.bind();
     this.showSliders();
+    const touch = window.matchMedia("(pointer: coarse)").matches;
+    find(root, "#teleop-state").textContent = touch
+      ? "hold an arrow to drive · release stops"
+      : "keys: WASD / arrows · space = STOP";
   }
 
   /** @param {Event} ev */
@@ -38,6 +42,7 @@ export class Teleop {
   bind() {
     window.addEventListener("keydown", (ev) => {
       if (this.typing(ev) || ev.ctrlKey || ev.metaKey || ev.altKey) return;
+      if (document.querySelector("dialog[open]")) return;
       if (ev.code === "Space") { ev.preventDefault(); this.stop(); return; }
       const k = KEYMAP[ev.code];
       if (!k) return;
