@@ -118,12 +118,14 @@ class AlertBoard:
         self._trim()
         return alert, True
 
-    def clear(self, key: str, message: str | None = None) -> bool:
-        """Mark `key` inactive (with a new `message` if given); True when it was active."""
+    def clear(self, key: str, note: str | None = None) -> bool:
+        """Mark `key` inactive, its message followed by `note` (how it ended) if given; True
+        when it was active."""
         old = self._alerts.get(key)
         if old is None or not old.active:
             return False
-        self._alerts[key] = replace(old, active=False, message=message or old.message)
+        message = f"{old.message}; {note}" if note else old.message
+        self._alerts[key] = replace(old, active=False, message=message)
         return True
 
     def acknowledge(self, key: str) -> bool:

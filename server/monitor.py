@@ -134,7 +134,7 @@ class Monitor:
         """A DIAGNOSTICS report: an alert per `source:name`, cleared by OK."""
         key = f"{report.source}:{report.name}"
         if report.level == DiagnosticLevel.OK:
-            self.state.clear_alert(key, report.message)
+            self.state.clear_alert(key, f"over: {report.message}")
             return
         seen = self._occurrences.get(key)
         self._occurrences[key] = report.occurrences
@@ -191,7 +191,7 @@ class Monitor:
         self, t: float, duty: tuple[float, float], turning: tuple[bool, bool]
     ) -> None:
         if not self._stalls.update(t, duty, turning):
-            self.state.clear_alert("bot:stall", "the wheels turn again")
+            self.state.clear_alert("bot:stall", "over: the wheels turn again")
             return
         stalled = self._stalls.stalled(t)
         what = " and ".join(
@@ -249,7 +249,7 @@ class Monitor:
                 repeat=False,
             )
         else:
-            self.state.clear_alert("guidance:pose", "guidance has a fresh pose again")
+            self.state.clear_alert("guidance:pose", "over: guidance has a fresh pose again")
 
     def on_pose(self, source: str) -> None:
         """A pose of `source` arrived now."""
@@ -284,7 +284,7 @@ class Monitor:
                     repeat=False,
                 )
             else:
-                self.state.clear_alert(key, f"{STALE_POSE_CHANNELS[source]} is live again")
+                self.state.clear_alert(key, f"over: {STALE_POSE_CHANNELS[source]} is live again")
 
     def _check_drops(self) -> None:
         for name, stats in list(self.channel_stats.items()):

@@ -285,7 +285,7 @@ class GroundState:
             for node in nodes:
                 alert = self._alerts.get(f"node:{node.name}")
                 if node.state == "running" and alert is not None and alert.active:
-                    self.clear_alert(alert.key, f"{alert.message}; running again")
+                    self.clear_alert(alert.key, "running again")
             self._notify(Change.NODES)
 
     def raise_alert(
@@ -306,11 +306,11 @@ class GroundState:
             if changed:
                 self._notify(Change.ALERTS)
 
-    def clear_alert(self, key: str, message: str | None = None) -> None:
-        """Mark the alert `key` inactive, with a new `message` if given (no-op when it is not
+    def clear_alert(self, key: str, note: str | None = None) -> None:
+        """Mark the alert `key` inactive, with a `note` on how it ended (no-op when it is not
         active)."""
         with self.lock:
-            if self._alerts.clear(key, message):
+            if self._alerts.clear(key, note):
                 self._notify(Change.ALERTS)
 
     def acknowledge_alert(self, key: str | None = None) -> int:

@@ -31,6 +31,8 @@ def add_docs(app: FastAPI) -> None:
             swagger_js_url="docs/assets/swagger-ui/swagger-ui-bundle.js",
             swagger_css_url="docs/assets/swagger-ui/swagger-ui.css",
             swagger_favicon_url="docs/assets/swagger-ui/favicon-32x32.png",
+            # no badge fetched from the online spec validator
+            swagger_ui_parameters={"validatorUrl": None},
         )
 
     @app.get("/redoc", include_in_schema=False)

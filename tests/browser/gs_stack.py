@@ -153,10 +153,14 @@ def ground_station(
     world: str = "maze",
     viser: bool = True,
     nodes: str | None = None,
+    speed: float = 1.0,
+    publish_map: bool = True,
 ) -> Iterator[Stack]:
     """Fake bot + server (+ the map publisher) running; everything stopped on exit.
 
     `nodes`: comma-separated worker nodes for the server to supervise (default: none).
+    `speed`: the sim's speed-up. `publish_map`: the world map stands in for SLAM's (turn it off
+    when the slam node runs).
     """
     port, viser_port = free_port(), free_port()
     stack = Stack(lcm_url, f"http://127.0.0.1:{port}", f"http://127.0.0.1:{viser_port}")
@@ -169,7 +173,7 @@ def ground_station(
                     "--world",
                     world,
                     "--speed",
-                    "1",
+                    str(speed),
                     "--seed",
                     str(seed),
                     "--lcm-url",
@@ -182,14 +186,16 @@ def ground_station(
         serve += ["--nodes", nodes] if nodes else ["--no-nodes"]
         serve += ["--viser-port", str(viser_port)] if viser else ["--no-viser"]
         stack.procs.append(start_proc("server", command(*serve), log_dir))
-        stack.map_publisher = MapPublisher(lcm_url, world).start()
+        if publish_map:
+            stack.map_publisher = MapPublisher(lcm_url, world).start()
 
         def up() -> bool:
             stack.check_alive()
             state = stack.api("/api/state")
             return bool(state.get("map")) and bool(state.get("pose"))
 
-        wait_for(up, 40.0, f"server with a map and a pose\n{stack.logs()}", period_s=0.25)
+        ready_s = 40.0 if publish_map else 120.0  # a SLAM node compiles its kernels first
+        wait_for(up, ready_s, f"server with a map and a pose\n{stack.logs()}", period_s=0.25)
         yield stack
     finally:
         if stack.map_publisher is not None:

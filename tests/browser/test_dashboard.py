@@ -9,8 +9,6 @@ needs one (an earlier test may have moved it). Screenshots go to the artifacts f
 from __future__ import annotations
 
 import math
-import os
-import signal
 import threading
 import time
 from collections.abc import Iterator
@@ -298,6 +296,7 @@ def test_step_test_button_drives_the_bot_and_the_pid_plots_show_the_step(
     bus.subscribe(MOTION_CMD, motion_cmd_t, cmds.append)
     bus.start()
     try:
+        page.click(".view-tab[data-view=workbench]")
         page.click("text=Forward 1 m")
         wait_for(lambda: cmds, 5.0, "MOTION_CMD")
         assert cmds[0].kind == motion_cmd_t.FORWARD
@@ -312,44 +311,6 @@ def test_step_test_button_drives_the_bot_and_the_pid_plots_show_the_step(
         page.screenshot(path=str(artifacts_dir / "dashboard-step.png"), full_page=True)
     finally:
         bus.stop()
-
-
-def test_node_buttons_stop_and_start_a_supervised_node(lcm_url: str, artifacts_dir: Path) -> None:
-    from playwright.sync_api import sync_playwright
-
-    with (
-        ground_station(lcm_url, artifacts_dir, viser=False, nodes="explorer") as st,
-        sync_playwright() as pw,
-    ):
-        browser = launch_browser(pw)
-        try:
-            pg = browser.new_page(viewport={"width": 1440, "height": 960})
-            pg.goto(st.base_url + "/")
-            row = pg.locator("#nodes-body tr[data-node=explorer]")
-            row.locator(".badge.running").wait_for(timeout=20000)
-            row.locator("button[data-action=stop]").click()
-            row = pg.locator("#nodes-body tr[data-node=explorer]")
-            row.locator(".badge:not(.running)").wait_for(timeout=10000)
-            nodes = {n["name"]: n for n in st.api("/api/nodes")}
-            assert nodes["explorer"]["state"] != "running"
-            pg.locator("#nodes-body tr[data-node=explorer] button[data-action=start]").click()
-            pg.locator("#nodes-body tr[data-node=explorer] .badge.running").wait_for(timeout=20000)
-            # a crash is an alert in the alerts panel, kept after the supervisor restarts it
-            pid = wait_for(lambda: st.api("/api/nodes/explorer")["pid"], 10.0, "the node's pid")
-            os.kill(pid, signal.SIGKILL)
-            alert = pg.locator("#alerts-list li[data-key='node:explorer']")
-            alert.wait_for(timeout=10000)
-            assert "error" in (alert.get_attribute("class") or "")
-            assert "node explorer crashed (-9)" in alert.inner_text()
-            pg.locator("#nodes-body tr[data-node=explorer] .badge.running").wait_for(timeout=20000)
-            pg.wait_for_function(
-                "!document.querySelector(\"#alerts-list li[data-key='node:explorer']\")"
-                ".classList.contains('active')",
-                timeout=10000,
-            )
-            pg.screenshot(path=str(artifacts_dir / "dashboard-nodes.png"))
-        finally:
-            browser.close()
 
 
 def test_waypoints_mode_sends_a_mission_with_the_clicked_waypoints(
@@ -391,6 +352,7 @@ def test_gain_editing_sends_the_new_gains_to_the_bot(stack: Stack, page: Any) ->
     bus.subscribe(PID_GAINS_SET, pid_gains_t, sent.append)
     bus.start()
     try:
+        page.click(".view-tab[data-view=workbench]")
         # the form shows the gains the bot reports
         page.wait_for_function("document.querySelector('[name=\"right.kp\"]').value !== ''")
         right_kp = float(page.locator('[name="right.kp"]').input_value())

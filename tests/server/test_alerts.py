@@ -35,7 +35,8 @@ def test_clear_keeps_the_alert_and_acknowledge_all_and_unknown_keys() -> None:
     board.raise_alert("b", E, "x", "two", 2.0)
     board.clear("a", "over")
     a = board.get("a")
-    assert a is not None and not a.active and a.message == "over" and a.detail == "line 1\nline 2"
+    assert a is not None and not a.active and a.message == "one; over"
+    assert a.detail == "line 1\nline 2"
     assert board.acknowledge_all() == 2 and board.acknowledge_all() == 0
     with pytest.raises(KeyError):
         board.acknowledge("c")

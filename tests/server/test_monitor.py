@@ -76,7 +76,7 @@ def test_diagnostics_raise_by_occurrence_and_ok_clears(
     assert a.level.name == "ERROR" and a.message == "SLAM is lost"
     monitor.on_diagnostic(report(DiagnosticLevel.OK, 1, "scans match the map"))
     a = alert(state, "slam:match")
-    assert not a.active and a.message == "scans match the map"
+    assert not a.active and a.message == "SLAM is lost; over: scans match the map"
     monitor.on_diagnostic(report(DiagnosticLevel.WARN, 2, "poor scan matches"))
     assert alert(state, "slam:match").count == 3 and alert(state, "slam:match").active
 
