@@ -21,7 +21,7 @@ from botlab.messages import SlamReset, SlamStatus
 from botlab.nodes import run_node
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
 from server.slam.cli import parse_params
-from server.slam.config import MAEBOT_NODE, SlamMode
+from server.slam.config import PRESETS, SlamMode
 from server.slam.health import SlamHealth
 from server.slam.mapio import read_map
 from server.slam.service import CODE_BY_MODE, MODE_BY_CODE, SlamService, StepOutput
@@ -33,6 +33,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lcm-url", default=channels.DEFAULT_LCM_URL, help="LCM URL")
     parser.add_argument(
         "--mode", choices=sorted(CODE_BY_MODE), default="full_slam", help="start mode"
+    )
+    parser.add_argument(
+        "--method",
+        choices=["graph", "rmhc"],
+        default=None,
+        help="graph: submaps, loop closure, pose graph (default); rmhc: the seed's CoreSLAM",
     )
     parser.add_argument(
         "--map", default=None, help="map YAML (ROS map_server) to localize on (localization_only)"
@@ -47,7 +53,17 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "(default: the map frame is the odometry frame)",
     )
     parser.add_argument(
-        "--param", action="append", default=[], metavar="NAME=VALUE", help="SlamConfig field"
+        "--preset",
+        choices=sorted(PRESETS),
+        default="default",
+        help="named settings: default (MAEBOT_NODE), or seed (the seed's BreezySLAM)",
+    )
+    parser.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="SlamConfig field, over the preset",
     )
     parser.add_argument("--duration", type=float, default=0.0, help="stop after s (0: never)")
 
@@ -123,7 +139,9 @@ class SlamNode:
 
 def build_service(args: argparse.Namespace) -> SlamService:
     """The service from the command line (raises ValueError for bad parameters)."""
-    config = MAEBOT_NODE.with_overrides(parse_params(args.param))
+    config = PRESETS[args.preset].with_overrides(parse_params(args.param))
+    if getattr(args, "method", None) is not None:
+        config = config.with_overrides({"method": args.method})
     origin = Pose2D(*args.odom_origin) if args.odom_origin else None
     mode: SlamMode = args.mode
     if mode == "localization_only" and not args.map:
