@@ -11,7 +11,6 @@ EXPLORATION_PROGRESS (the codec's dataclasses), odometry poses and the sim's col
 
 from __future__ import annotations
 
-import asyncio
 import logging
 import time
 from collections.abc import Callable
@@ -23,6 +22,7 @@ from server.commands import CommandError, Commands, GoalOutsideMapError
 from server.missions import CancelPath, Command, Mission, MissionKind
 from server.missions import MissionRunner as Runner
 from server.state import GroundState
+from server.ticker import run_every
 
 log = logging.getLogger(__name__)
 
@@ -144,15 +144,7 @@ class MissionControl:
 
     async def run_ticker(self) -> None:
         """`tick` every TICK_PERIOD_S forever (cancel the task to stop)."""
-        while True:
-            try:
-                self.tick()
-            except Exception as exc:
-                log.exception("mission tick failed")
-                self.state.raise_alert(
-                    "server:missions", AlertLevel.ERROR, "server", f"mission tick failed: {exc!r}"
-                )
-            await asyncio.sleep(TICK_PERIOD_S)
+        await run_every(TICK_PERIOD_S, self.tick, self.state, "server:missions", "mission tick")
 
     def _carry_out(self, commands: list[Command]) -> None:
         self.commands.execute(commands)

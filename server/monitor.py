@@ -16,8 +16,6 @@ Fed by the intake (on the bus's thread) and by its own ticker (about once a seco
 
 from __future__ import annotations
 
-import asyncio
-import logging
 import math
 import time
 from collections.abc import Callable, Mapping
@@ -36,8 +34,7 @@ from botlab.messages import (
 )
 from server.alerts import AlertLevel
 from server.state import GroundState
-
-log = logging.getLogger(__name__)
+from server.ticker import run_every
 
 ALERT_LEVELS = {
     DiagnosticLevel.WARN: AlertLevel.WARNING,
@@ -302,15 +299,7 @@ class Monitor:
 
     async def run_ticker(self) -> None:
         """`tick` every `tick_s` forever (cancel the task to stop)."""
-        while True:
-            try:
-                self.tick()
-            except Exception as exc:
-                log.exception("monitor tick failed")
-                self.state.raise_alert(
-                    "server:monitor", AlertLevel.ERROR, "server", f"monitor failed: {exc!r}"
-                )
-            await asyncio.sleep(self.config.tick_s)
+        await run_every(self.config.tick_s, self.tick, self.state, "server:monitor", "monitor")
 
 
 def _figure(value: float) -> str:

@@ -206,3 +206,16 @@ def ground_station(
 
 def launch_browser(playwright: Any) -> Any:
     return playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+
+
+def open_dashboard(browser: Any, stack: Stack, width: int, height: int, **options: Any) -> Any:
+    """A new page on the dashboard, connected and with a map; its page errors collect in
+    `page.errors` (each test asserts there are none)."""
+    page = browser.new_page(viewport={"width": width, "height": height}, **options)
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.errors = errors
+    page.goto(stack.base_url + "/")
+    page.wait_for_function("document.getElementById('conn').dataset.state === 'connected'")
+    page.wait_for_function("window.botlab && botlab.frames.map.meta !== null", timeout=30000)
+    return page

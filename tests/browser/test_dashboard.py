@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from gs_stack import REPO, Stack, ground_station, launch_browser, wait_for
+from gs_stack import REPO, Stack, ground_station, launch_browser, open_dashboard, wait_for
 
 from botlab.types import OccupancyGrid
 
@@ -51,16 +51,10 @@ def page(stack: Stack) -> Iterator[Any]:
     with sync_playwright() as pw:
         browser = launch_browser(pw)
         try:
-            pg = browser.new_page(viewport={"width": 1440, "height": 960})
-            errors: list[str] = []
-            pg.on("pageerror", lambda e: errors.append(str(e)))
-            pg.goto(stack.base_url + "/")
-            pg.wait_for_function("document.getElementById('conn').dataset.state === 'connected'")
-            pg.wait_for_function("window.botlab && botlab.frames.map.meta !== null", timeout=20000)
+            pg = open_dashboard(browser, stack, 1440, 960)
             pg.wait_for_function("botlab.store.scanCount > 2", timeout=20000)
-            pg.errors = errors  # type: ignore[attr-defined]
             yield pg
-            assert errors == [], f"page errors: {errors}"
+            assert pg.errors == [], f"page errors: {pg.errors}"
         finally:
             browser.close()
 

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from gs_stack import REPO, Stack, ground_station, launch_browser, wait_for
+from gs_stack import REPO, Stack, ground_station, launch_browser, open_dashboard, wait_for
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -49,20 +49,9 @@ def browser() -> Iterator[Any]:
             b.close()
 
 
-def open_page(browser: Any, stack: Stack, width: int, height: int, **options: Any) -> Any:
-    pg = browser.new_page(viewport={"width": width, "height": height}, **options)
-    errors: list[str] = []
-    pg.on("pageerror", lambda e: errors.append(str(e)))
-    pg.errors = errors
-    pg.goto(stack.base_url + "/")
-    pg.wait_for_function("document.getElementById('conn').dataset.state === 'connected'")
-    pg.wait_for_function("window.botlab && botlab.frames.map.meta !== null", timeout=20000)
-    return pg
-
-
 @pytest.fixture
 def page(browser: Any, stack: Stack) -> Iterator[Any]:
-    pg = open_page(browser, stack, 1440, 900)
+    pg = open_dashboard(browser, stack, 1440, 900)
     yield pg
     assert pg.errors == [], f"page errors: {pg.errors}"
 
@@ -193,7 +182,7 @@ def test_set_pose_pauses_guidance_until_resumed(
 def test_at_1280x720_map_lidar_status_and_alerts_fit_without_scrolling(
     stack: Stack, browser: Any, artifacts_dir: Path
 ) -> None:
-    pg = open_page(browser, stack, 1280, 720)
+    pg = open_dashboard(browser, stack, 1280, 720)
     stack.api("/api/alerts/ack", "POST", {})
     pg.wait_for_timeout(1000)
     assert pg.evaluate("document.documentElement.scrollHeight") <= 720
@@ -227,7 +216,9 @@ def test_at_1280x720_map_lidar_status_and_alerts_fit_without_scrolling(
 def test_on_a_390x844_phone_nothing_is_clipped(
     stack: Stack, browser: Any, artifacts_dir: Path
 ) -> None:
-    pg = open_page(browser, stack, 390, 844, has_touch=True, is_mobile=True, device_scale_factor=2)
+    pg = open_dashboard(
+        browser, stack, 390, 844, has_touch=True, is_mobile=True, device_scale_factor=2
+    )
     pg.wait_for_timeout(1000)
     assert pg.evaluate(BOX, ".topbar")["h"] <= 90  # was 157 px
     assert pg.evaluate("document.documentElement.scrollWidth") <= 390
@@ -252,7 +243,7 @@ def test_on_a_390x844_phone_nothing_is_clipped(
 
 
 def test_themes_follow_the_system_and_a_choice_is_kept(stack: Stack, browser: Any) -> None:
-    pg = open_page(browser, stack, 1280, 720, color_scheme="dark")
+    pg = open_dashboard(browser, stack, 1280, 720, color_scheme="dark")
     background = "getComputedStyle(document.body).backgroundColor"
     pixel = """(() => {
       const c = document.getElementById("map");
