@@ -11,7 +11,6 @@ EXPLORATION_PROGRESS (the codec's dataclasses), odometry poses and the sim's col
 
 from __future__ import annotations
 
-import logging
 import time
 from collections.abc import Callable
 
@@ -23,8 +22,6 @@ from server.missions import CancelPath, Command, Mission, MissionKind
 from server.missions import MissionRunner as Runner
 from server.state import GroundState
 from server.ticker import run_every
-
-log = logging.getLogger(__name__)
 
 TICK_PERIOD_S = 1.0
 POSE_SET = "the pose estimate was set"
