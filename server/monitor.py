@@ -242,7 +242,7 @@ class Monitor:
                 "guidance:pose",
                 AlertLevel.WARNING,
                 "guidance",
-                f"guidance stopped the robot: no fresh pose ({status.message or 'waiting'})",
+                f"guidance holds the robot: {status.message or 'no fresh pose'}",
                 repeat=False,
             )
         else:

@@ -168,7 +168,7 @@ def test_guidance_waiting_for_a_pose(state: GroundState, monitor: Monitor) -> No
     monitor.on_guidance(
         GuidanceStatus(GuidanceState.WAITING_POSE, Pose2D(), message="pose 1.2 s old")
     )
-    assert "no fresh pose (pose 1.2 s old)" in alert(state, "guidance:pose").message
+    assert alert(state, "guidance:pose").message == "guidance holds the robot: pose 1.2 s old"
     monitor.on_guidance(GuidanceStatus(GuidanceState.FOLLOWING, Pose2D(), math.nan))
     assert not alert(state, "guidance:pose").active
 
