@@ -338,3 +338,56 @@ def test_docs_work_with_the_network_blocked(
     pg.get_by_text("/api/alerts/ack").first.wait_for(timeout=30000)
     assert outside == []
     context.close()
+
+
+def test_the_odometry_panel_applies_settings_on_request_and_shows_the_gyro_in_use(
+    stack: Stack, page: Any, artifacts_dir: Path
+) -> None:
+    from botlab.bus import Bus
+    from botlab.channels import ODOMETRY_CONFIG
+    from lcmtypes import odometry_config_t
+
+    sent: list[Any] = []
+    bus = Bus(stack.lcm_url)
+    bus.subscribe(ODOMETRY_CONFIG, odometry_config_t, sent.append)
+    bus.start()
+    before = wait_for(lambda: stack.api("/api/calibration")["status"], 10.0, "ODOMETRY_STATUS")
+    try:
+        page.keyboard.press("3")
+        page.wait_for_function("document.getElementById('odo-c-left').textContent !== '—'")
+        # a threshold far below any real disagreement: the gyro wins on every turning update
+        page.fill('[name="gyro_threshold_deg"]', "0.001")
+        page.check('[name="gyrodometry_enabled"]')
+        page.click("#odo-form button[type=submit]")
+        page.locator("#dialog").wait_for(state="visible")
+        page.click("#dialog-cancel")  # declined: nothing sent
+        page.wait_for_timeout(300)
+        assert sent == []
+        page.click("#odo-form button[type=submit]")
+        page.click("#dialog-ok")
+        wait_for(lambda: sent, 5.0, "ODOMETRY_CONFIG")
+        assert math.degrees(sent[-1].gyro_threshold_rad) == pytest.approx(0.001, rel=1e-3)
+        assert sent[-1].c_left == pytest.approx(before["c_left"], abs=1e-4)  # kept as shown
+        page.wait_for_function("document.getElementById('odo-threshold').textContent === '0.001°'")
+        for _ in range(10):  # turn on the spot for a second
+            stack.api("/api/velocity", "POST", {"vx": 0.0, "wz": 1.5})
+            page.wait_for_timeout(100)
+        stack.api("/api/stop", "POST")
+        page.wait_for_function(
+            "/the gyro won [1-9]\\d* times?/.test(document.getElementById('gyro-use').textContent)",
+            timeout=10000,
+        )
+        page.screenshot(path=str(artifacts_dir / "calibration-odometry.png"))
+    finally:
+        stack.api(
+            "/api/calibration",
+            "POST",
+            {
+                "c_left": before["c_left"],
+                "c_right": before["c_right"],
+                "track_m": before["track_m"],
+                "gyrodometry_enabled": before["gyrodometry_enabled"],
+                "gyro_threshold_rad": before["gyro_threshold_rad"],
+            },
+        )
+        bus.stop()

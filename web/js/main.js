@@ -7,6 +7,7 @@ import { dialogOpen } from "./dialog.js";
 import { byId } from "./dom.js";
 import { Layout } from "./layout.js";
 import { AlertsPanel } from "./panels/alerts.js";
+import { OdometryPanel } from "./panels/calibration.js";
 import { LidarPanel } from "./panels/lidar.js";
 import { LogViewer } from "./panels/logs.js";
 import { MapPanel } from "./panels/map.js";
@@ -32,6 +33,7 @@ const logs = new LogViewer();
 const alerts = new AlertsPanel(send, (node) => logs.open(node));
 const nodes = new NodesPanel(() => running(store.status && store.status.mission), (node) => logs.open(node), (names) => logs.setNodes(names));
 const status = new StatusPanel();
+const odometry = new OdometryPanel();
 new Teleop(byId("panel-teleop"), {
   velocity: (vx, wz) => send({ type: "velocity", vx, wz }) || post("/api/velocity", { vx, wz }).catch(() => {}),
   stop: () => send({ type: "stop" }) || post("/api/stop").catch(() => {}),
@@ -43,7 +45,7 @@ const layout = new Layout((view) => {
 
 link = new Link(
   wsUrl(),
-  [map.handlers(), lidar.handlers(), pidHandlers(pid), nodes.handlers(), status.handlers(), alerts.handlers()],
+  [map.handlers(), lidar.handlers(), pidHandlers(pid), nodes.handlers(), status.handlers(), alerts.handlers(), odometry.handlers()],
   {
     connecting: (attempt) => showConnection(attempt ? "reconnecting" : "connecting", attempt ? ` (${attempt})` : ""),
     open: () => { showConnection("connected"); store.clearTraces(); },
@@ -121,5 +123,5 @@ link.connect();
 
 // for the browser tests and the curious: window.botlab
 Object.assign(window, {
-  botlab: { store, frames: map.frames, mapView: map.view, polar: lidar.polar, pid, link, alerts, layout, logs },
+  botlab: { store, frames: map.frames, mapView: map.view, polar: lidar.polar, pid, link, alerts, layout, logs, odometry },
 });
