@@ -7,6 +7,11 @@ supervisor (whose node changes go to the state). Startup then starts the broadca
 the bus thread, the tickers, the nodes and the 3D view (`server.viz3d`, when
 `settings.viser_enabled`); shutdown reverses it. The dashboard (`settings.web_dir`) is served
 at `/`, after `/api`, `/ws` and `/docs`.
+
+Beside the live path: the views (what the websocket clients see: the live state, or a replay
+stage), the control gate (closed while replaying: a refused command is a 409), the recorder
+(`server.recordings`), the replay (`server.replay`) and, with `settings.foxglove_enabled`, the
+live Foxglove endpoint (`botlab.recording.foxglove_live`, read-only, on 127.0.0.1).
 """
 
 from __future__ import annotations
@@ -15,9 +20,11 @@ import asyncio
 import contextlib
 import logging
 from collections.abc import AsyncIterator
+from pathlib import Path
 from typing import Any
 
-from fastapi import APIRouter, FastAPI
+from fastapi import APIRouter, FastAPI, Request
+from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 from botlab.bus import Bus
@@ -31,6 +38,8 @@ from server.api.routes import (
     overview,
     pid,
     pose,
+    recordings,
+    replay,
     stop,
     trajectory,
     velocity,
@@ -38,14 +47,19 @@ from server.api.routes import (
 from server.broadcast import Broadcast
 from server.commands import Commands, Limits
 from server.config import Settings, get_settings
+from server.gate import ControlGate, ControlRefusedError
 from server.hub import Hub
 from server.intake import Intake
 from server.mission_control import MissionControl
 from server.missions import MissionRunner
 from server.overlay import CSpaceParams
+from server.protocol import encode
+from server.recordings import RecordingService
+from server.replay import ReplayService
 from server.runtime import Runtime
 from server.state import GroundState
 from server.supervisor import Supervisor, SupervisorPolicy
+from server.views import Views
 from server.ws import router as ws_router
 
 log = logging.getLogger(__name__)
@@ -63,6 +77,8 @@ ROUTERS = (
     calibration,
     pose,
     nodes,
+    recordings,
+    replay,
 )
 
 
@@ -80,7 +96,10 @@ def build_runtime(settings: Settings) -> Runtime:
     state = GroundState.from_settings(settings)
     hub = Hub(state, settings.ws_outbox_max_frames)
     broadcast = Broadcast(state, hub, settings, bus.stats)
-    commands = Commands(bus, state, Limits(settings.max_vx_m_s, settings.max_wz_rad_s))
+    views = Views(hub, broadcast)
+    gate = ControlGate()
+    limits = Limits(settings.max_vx_m_s, settings.max_wz_rad_s)
+    commands = Commands(bus, state, limits, gate=gate)
     runner = MissionRunner(
         settings.mission_waypoint_timeout_s,
         settings.mission_goal_match_m,
@@ -94,7 +113,59 @@ def build_runtime(settings: Settings) -> Runtime:
         SupervisorPolicy.from_settings(settings),
         on_change=state.set_nodes,
     )
-    return Runtime(settings, bus, state, hub, broadcast, commands, missions, intake, supervisor)
+    recorder = RecordingService(
+        settings.recordings_folder(),
+        settings.lcm_url,
+        cap_bytes=settings.recordings_max_bytes,
+        channels_regex=settings.recording_channels_regex,
+        state=state,
+        publish=lambda frame: views.publish_fact("recording", encode(frame)),
+    )
+
+    def recording_name() -> str | None:
+        status = recorder.status()
+        return Path(status.path).name if status is not None and status.recording else None
+
+    replayer = ReplayService(
+        settings,
+        views,
+        gate,
+        state,
+        mission_active=lambda: runner.active() is not None,
+        path_of=recorder.path_of,
+        recording_name=recording_name,
+    )
+    return Runtime(
+        settings,
+        bus,
+        state,
+        hub,
+        broadcast,
+        commands,
+        missions,
+        intake,
+        supervisor,
+        views=views,
+        gate=gate,
+        recordings=recorder,
+        replay=replayer,
+    )
+
+
+def start_foxglove(settings: Settings) -> Any:
+    """The live Foxglove endpoint (None when it is off or failed: the server runs without)."""
+    if not settings.foxglove_enabled:
+        return None
+    from botlab.recording.foxglove_live import FoxgloveLive, FoxgloveLiveConfig
+
+    live = FoxgloveLive(settings.lcm_url, FoxgloveLiveConfig(port=settings.foxglove_port))
+    try:
+        live.start()
+    except RuntimeError:
+        log.exception("the Foxglove endpoint did not start; the server runs without it")
+        return None
+    log.info("Foxglove live on %s", live.url)
+    return live
 
 
 def start_viz3d(runtime: Runtime) -> Any:
@@ -122,10 +193,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         runtime.intake.start()
         runtime.bus.start()
         runtime.state.set_nodes(runtime.supervisor.public())
+        runtime.replay.start(asyncio.get_running_loop())
         tickers = [
             asyncio.create_task(runtime.broadcast.run_ticker()),
             asyncio.create_task(runtime.missions.run_ticker()),
+            asyncio.create_task(runtime.recordings.run_ticker()),
+            asyncio.create_task(runtime.replay.run_ticker()),
         ]
+        runtime.foxglove = await asyncio.to_thread(start_foxglove, settings)
         await runtime.supervisor.start_all()
         runtime.viz3d = await asyncio.to_thread(start_viz3d, runtime)
         log.info(
@@ -137,6 +212,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         try:
             yield
         finally:
+            await asyncio.to_thread(runtime.replay.close)
+            await asyncio.to_thread(runtime.recordings.close)
+            if runtime.foxglove is not None:
+                await asyncio.to_thread(runtime.foxglove.stop)
             if runtime.viz3d is not None and hasattr(runtime.viz3d, "stop"):
                 with contextlib.suppress(Exception):
                     await asyncio.to_thread(runtime.viz3d.stop)
@@ -159,6 +238,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     app.dependency_overrides[get_settings] = lambda: settings
+    app.add_exception_handler(ControlRefusedError, _control_refused)
     app.include_router(api_router())
     app.include_router(ws_router)
     if settings.web_dir.is_dir():
@@ -166,3 +246,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     else:
         log.warning("no dashboard: %s is not a folder", settings.web_dir)
     return app
+
+
+async def _control_refused(_request: Request, exc: Exception) -> JSONResponse:
+    """A command refused while control is off (a replay is open): 409 with the reason."""
+    return JSONResponse({"detail": str(exc)}, status_code=409)

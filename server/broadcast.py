@@ -6,6 +6,10 @@ Throttled ones go out from `run_ticker` on the event loop: `pose` per source at 
 `ws_pose_rate_hz`, `wheels` batches at `ws_wheels_rate_hz`, `status` at most
 `ws_status_rate_hz` and only on change, `rates` every `ws_rates_period_s`.
 A new client gets `hello` and the whole current state, built from the state (`connect`).
+
+While a replay is shown (`server.views`), the live broadcast is `muted`: it sends only the
+server's own facts (`SERVER_FACTS`: nodes, alerts), and a replay stage's broadcast, made with
+`server_facts=False`, sends everything else from the recording's state.
 """
 
 from __future__ import annotations
@@ -45,6 +49,8 @@ from server.state import Change, GroundState
 log = logging.getLogger(__name__)
 
 Keyed = tuple[Frame, str | None]
+SERVER_FACTS = frozenset({Change.NODES, Change.ALERTS})
+"""Changes about the server itself rather than the bot: shown in the live and the replay view."""
 
 
 def channel_rates(
@@ -65,6 +71,8 @@ class Broadcast:
         hub: The connected clients.
         settings: The throttled frames' rates.
         channel_stats: The bus's live per-channel counters (`Bus.stats`), for `rates`.
+        server_facts: Send the state's nodes and alerts (False for a replay stage, whose
+            state holds none: the live broadcast sends the server's).
     """
 
     def __init__(
@@ -73,9 +81,14 @@ class Broadcast:
         hub: Hub,
         settings: Settings,
         channel_stats: Mapping[str, ChannelStats],
+        *,
+        server_facts: bool = True,
     ) -> None:
         self.state, self.hub, self.settings = state, hub, settings
         self.channel_stats = channel_stats
+        self.server_facts = server_facts
+        self.muted = False
+        """Send only `SERVER_FACTS` (a replay is shown)."""
         self._pose_dirty: set[PoseSource] = set()
         self._wheels_sent = 0
         self._status_dirty = True
@@ -101,6 +114,9 @@ class Broadcast:
 
     def on_change(self, change: Change, detail: str | None) -> None:
         """The state listener (called with the state's lock held)."""
+        fact = change in SERVER_FACTS
+        if (fact and not self.server_facts) or (self.muted and not fact):
+            return
         build = self._immediate.get(change)
         if build is not None:
             frame, key = build()
@@ -169,8 +185,8 @@ class Broadcast:
             Change.GOAL: True,
             Change.PID: s.pid is not None,
             Change.MOTION: s.motion is not None,
-            Change.NODES: True,
-            Change.ALERTS: True,
+            Change.NODES: self.server_facts,
+            Change.ALERTS: self.server_facts,
         }
         for change, shown in present.items():
             if shown:
@@ -187,7 +203,14 @@ class Broadcast:
 
     # -- throttled frames (event loop) -------------------------------------------------------
 
+    def server_fact_frames(self) -> list[Keyed]:
+        """The `nodes` and `alerts` frames of the state (a replay view's snapshot adds them)."""
+        with self.state.lock:
+            return [self._nodes(), self._alerts()]
+
     def flush_poses(self) -> None:
+        if self.muted:
+            return
         with self.state.lock:
             dirty, self._pose_dirty = self._pose_dirty, set()
             for source in dirty:
@@ -195,6 +218,8 @@ class Broadcast:
                 self.hub.broadcast(frame, key)
 
     def flush_wheels(self) -> None:
+        if self.muted:
+            return
         with self.state.lock:
             fresh = min(self.state.wheels_total - self._wheels_sent, len(self.state.wheels))
             self._wheels_sent = self.state.wheels_total
@@ -204,6 +229,8 @@ class Broadcast:
         self.hub.broadcast(encode(WheelsFrame(samples=samples)))
 
     def flush_status(self) -> None:
+        if self.muted:
+            return
         with self.state.lock:
             if not self._status_dirty:
                 return
@@ -225,6 +252,8 @@ class Broadcast:
                     f"{count} malformed or failed messages dropped on {name}",
                 )
         self._dropped_seen = dropped
+        if self.muted:
+            return
 
         def build(outbox: Outbox) -> str:
             frame = RatesFrame(channels=rates, dropped=dropped, ws_dropped=outbox.dropped)

@@ -48,4 +48,4 @@ def run(args: argparse.Namespace) -> int:
         "Ctrl-C stops everything.\n"
     )
     sys.stdout.flush()
-    return serve(settings, foxglove_port=args.foxglove_port if args.foxglove else None)
+    return serve(settings)

@@ -29,7 +29,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--foxglove", action="store_true", help="also serve the bus to Foxglove (WebSocket)"
     )
     parser.add_argument(
-        "--foxglove-port", type=int, default=8765, help="Foxglove WebSocket port (8765)"
+        "--foxglove-port", type=int, default=None, help="Foxglove WebSocket port (8765)"
+    )
+    parser.add_argument(
+        "--recordings-dir", default=None, help="recordings folder (default DATA_DIR/recordings)"
+    )
+    parser.add_argument(
+        "--data-dir", default=None, help="data folder (default ~/.local/share/botlab)"
     )
 
 
@@ -42,10 +48,15 @@ def settings_from_args(args: argparse.Namespace, **extra: Any) -> Settings:
         ("lcm_url", "lcm_url"),
         ("viser_port", "viser_port"),
         ("web_dir", "web_dir"),
+        ("foxglove_port", "foxglove_port"),
+        ("recordings_dir", "recordings_dir"),
+        ("data_dir", "data_dir"),
     ):
         value = getattr(args, option, None)
         if value is not None:
             overrides[field] = value
+    if getattr(args, "foxglove", False):
+        overrides["foxglove_enabled"] = True
     if getattr(args, "no_viser", False):
         overrides["viser_enabled"] = False
     if getattr(args, "nodes", None):
@@ -56,39 +67,28 @@ def settings_from_args(args: argparse.Namespace, **extra: Any) -> Settings:
     return Settings(**overrides)
 
 
-def serve(settings: Settings, *, foxglove_port: int | None = None) -> int:
+def serve(settings: Settings) -> int:
     """Run the app on uvicorn until interrupted (logs at the `botlab --log-level` level).
 
-    With `foxglove_port`, a read-only Foxglove WebSocket endpoint on 127.0.0.1 runs beside it
-    (`botlab.recording.foxglove_live`).
+    With `settings.foxglove_enabled`, the app's lifespan also serves the bus to Foxglove,
+    read-only, on 127.0.0.1 (`botlab.recording.foxglove_live`).
     """
     import uvicorn
 
     from server.app import create_app
 
-    live = None
-    if foxglove_port is not None:
-        from botlab.recording.foxglove_live import FoxgloveLive, FoxgloveLiveConfig
-
-        live = FoxgloveLive(settings.lcm_url, FoxgloveLiveConfig(port=foxglove_port))
-        live.start()
-        sys.stdout.write(f"  Foxglove:  {live.url}\n")
+    if settings.foxglove_enabled:
+        sys.stdout.write(f"  Foxglove:  ws://127.0.0.1:{settings.foxglove_port}\n")
         sys.stdout.flush()
     level = logging.getLevelName(logging.getLogger().getEffectiveLevel()).lower()
-    try:
-        uvicorn.run(
-            create_app(settings),
-            host=settings.host,
-            port=settings.port,
-            log_level=level
-            if level in ("debug", "info", "warning", "error", "critical")
-            else "info",
-            ws_ping_interval=20.0,
-            ws_ping_timeout=20.0,
-        )
-    finally:
-        if live is not None:
-            live.stop()
+    uvicorn.run(
+        create_app(settings),
+        host=settings.host,
+        port=settings.port,
+        log_level=level if level in ("debug", "info", "warning", "error", "critical") else "info",
+        ws_ping_interval=20.0,
+        ws_ping_timeout=20.0,
+    )
     return 0
 
 
@@ -113,4 +113,4 @@ def run(args: argparse.Namespace) -> int:
     if problem is not None:
         sys.stderr.write(f"botlab serve: {problem}\n")
         return 2
-    return serve(settings, foxglove_port=args.foxglove_port if args.foxglove else None)
+    return serve(settings)

@@ -4,8 +4,10 @@ checked once.
 The REST routes, the websocket messages and the 3D view reach these methods (goals and missions
 through `server.mission_control.MissionControl`), so each action is published one way and
 refused one way (`CommandError`, which the API answers with 422 and the websocket with an
-`error` frame). The server never publishes `MBOT_TIMESYNC` (it would reset the bot's clock
-offset) and never reads raw encoder ticks.
+`error` frame). While control is off (a replay is open: `server.gate`), whatever would make
+the bot move or change its configuration raises `ControlRefusedError` (409); stopping never does.
+The server never publishes `MBOT_TIMESYNC` (it would reset the bot's clock offset) and never
+reads raw encoder ticks.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from botlab.messages import (
     SlamReset,
 )
 from botlab.types import Pose2D, Twist2D
+from server.gate import ControlGate
 from server.missions import CancelPath, Command, RequestPath, StartExploration, StopExploration
 from server.state import GroundState
 
@@ -72,6 +75,7 @@ class Commands:
             with the goal this server requests and the trajectory reset of a new pose.
         limits: Teleop limits.
         clock: Wall clock, s (time stamps of the messages).
+        gate: Whether control is on (default: always).
     """
 
     def __init__(
@@ -80,8 +84,10 @@ class Commands:
         state: GroundState,
         limits: Limits,
         clock: Callable[[], float] = time.time,
+        gate: ControlGate | None = None,
     ) -> None:
         self.bus, self.state, self.limits, self.clock = bus, state, limits, clock
+        self.gate = gate or ControlGate()
         self._motion_ids = itertools.count(1)
 
     # -- checks ------------------------------------------------------------------------------
@@ -156,6 +162,8 @@ class Commands:
     def velocity(self, vx: float, wz: float) -> None:
         """Body velocity command (m/s forward, rad/s CCW) on MBOT_VEL_CMD, within the limits."""
         self.check_velocity(vx, wz)
+        if vx != 0.0 or wz != 0.0:
+            self.gate.check("velocity")
         self.bus.send(ch.MBOT_VEL_CMD, codec.TWIST, Twist2D(vx, wz, self.clock()))
 
     def motion(
@@ -167,6 +175,7 @@ class Commands:
         tolerance: float = 0.0,
     ) -> int:
         """A "forward d" / "turn θ" command on MOTION_CMD; returns its id."""
+        self.gate.check("motion")
         if (forward_m is None) == (turn_rad is None):
             raise CommandError("give exactly one of forward_m and turn_rad")
         check_finite(forward_m=forward_m, turn_rad=turn_rad, speed=speed, tolerance=tolerance)
@@ -193,6 +202,7 @@ class Commands:
 
     def set_pid(self, gains: PidGains) -> None:
         """New wheel PID gains on PID_GAINS_SET (the bot reports them back on PID_GAINS)."""
+        self.gate.check("PID gains")
         for side, wheel in (("left", gains.left), ("right", gains.right)):
             check_finite(**{f"{side}.{k}": v for k, v in vars(wheel).items()})
         stamped = PidGains(gains.left, gains.right, self.clock())
@@ -200,6 +210,7 @@ class Commands:
 
     def calibrate(self, calibration: OdometryCalibration) -> None:
         """Odometry calibration on ODOMETRY_CONFIG (0 keeps a value)."""
+        self.gate.check("calibration")
         c = calibration
         check_finite(
             c_left=c.c_left,
@@ -217,6 +228,7 @@ class Commands:
         start over from the odometry pose: MBOT_SYSTEM_RESET in its current mode (full SLAM
         if unknown) with `retain_pose = False`; the trajectories are cleared.
         """
+        self.gate.check("pose estimate")
         check_finite(x=x, y=y, theta=theta)
         now = self.clock()
         self.bus.send(ch.MBOT_ODOMETRY_RESET, codec.POSE, Pose2D(x, y, theta, now))

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import ipaddress
 import logging
+import os
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -24,6 +25,16 @@ from botlab.channels import DEFAULT_LCM_URL
 log = logging.getLogger(__name__)
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
+GIB = 1024**3
+
+
+def default_data_dir() -> Path:
+    """Where the ground station keeps its data: `$XDG_DATA_HOME/botlab`, else
+    `~/.local/share/botlab`."""
+    base = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
+    return Path(base) / "botlab"
+
+
 DEFAULT_NODE_NAMES: tuple[str, ...] = ("slam", "planner", "guidance", "explorer")
 
 
@@ -147,6 +158,21 @@ class Settings(BaseSettings):
     mission_plan_retry_s: Annotated[float, Field(gt=0)] = 2.0
     """A mission's path request no planner answered is sent again after this long, s."""
 
+    data_dir: Path = Field(default_factory=default_data_dir)
+    """Folder of the ground station's data (`$XDG_DATA_HOME/botlab`, else
+    `~/.local/share/botlab`); created when something is first written."""
+    recordings_dir: Path | None = None
+    """Folder of the recordings (`POST /api/recordings`); None: `data_dir / "recordings"`."""
+    recordings_max_bytes: Annotated[int, Field(ge=1024 * 1024)] = 4 * GIB
+    """Cap on the recordings folder, bytes: a recording stops cleanly (and an alert says so)
+    before the folder would pass it, and none starts once it is reached."""
+    recording_channels_regex: str = ".*"
+    """Channels the server records (an LCM regex; ".*" is every channel)."""
+    foxglove_enabled: bool = False
+    """Serve the bus to Foxglove (WebSocket, read-only) in the server's lifespan."""
+    foxglove_port: Annotated[int, Field(ge=0, le=65535)] = 8765
+    """Port of the Foxglove WebSocket endpoint (on 127.0.0.1); 0: any free port."""
+
     @field_validator("host")
     @classmethod
     def _check_host(cls, value: str) -> str:
@@ -178,6 +204,10 @@ class Settings(BaseSettings):
         if len(names) != len(set(names)):
             raise ValueError(f"node names must be unique: {names}")
         return value
+
+    def recordings_folder(self) -> Path:
+        """Where recordings go (`recordings_dir`, else `data_dir / "recordings"`)."""
+        return self.recordings_dir or self.data_dir / "recordings"
 
     def supervised_nodes(self) -> list[NodeSpec]:
         """The nodes the supervisor manages (none with `supervise_nodes` off)."""

@@ -2,10 +2,11 @@
 
 Blind to what frames mean (`server.broadcast` decides what to send when): `broadcast(frame,
 key)` puts a frame in every client's outbox (latest wins per key). Map frames travel as
-`MapUpdate`s and are rendered (zlib) when a client's sender is ready; renders are cached per
-(layer, version, rectangle), so clients in step share one compression. Safe to call from any
-thread; the hub shares the state's lock, so a new client's snapshot and the updates never
-interleave.
+`MapUpdate`s and are rendered (zlib) when a client's sender is ready, from the grids of the
+state shown (`show`: the live state, or a replay stage's); renders are cached per (state
+shown, layer, version, rectangle), so clients in step share one compression. Safe to call from
+any thread; the hub shares the live state's lock, so a new client's snapshot and the updates
+never interleave.
 """
 
 from __future__ import annotations
@@ -29,7 +30,9 @@ class Hub:
         self.max_frames = max_frames
         self._lock = state.lock
         self._clients: set[Outbox] = set()
-        self._render_cache: OrderedDict[tuple[str, int, Rect | None], bytes] = OrderedDict()
+        self._shown = state
+        self._shown_id = 0
+        self._render_cache: OrderedDict[tuple[int, str, int, Rect | None], bytes] = OrderedDict()
         self.dropped_by_gone_clients = 0
         self._render_lock = threading.Lock()
 
@@ -58,6 +61,21 @@ class Hub:
                 self.dropped_by_gone_clients += outbox.dropped
         outbox.close()
 
+    def show(self, state: GroundState) -> None:
+        """Render map frames from `state`'s grids from now on."""
+        with self._lock:
+            self._shown = state
+            self._shown_id += 1
+
+    def reprime(self, snapshot: Callable[[], Iterable[tuple[Frame, str | None]]]) -> None:
+        """Every client starts over: its pending frames are dropped, `snapshot()` put instead."""
+        with self._lock:
+            frames = list(snapshot())
+            for outbox in self._clients:
+                outbox.clear()
+                for frame, key in frames:
+                    outbox.put(frame, key)
+
     def broadcast(self, frame: Frame, key: str | None = None) -> None:
         """Send `frame` to every client; with `key`, latest wins."""
         for outbox in self.clients:
@@ -76,11 +94,12 @@ class Hub:
         """
         with self._render_lock:
             with self._lock:
-                layer = self.state.map if update.layer == "map" else self.state.cspace
+                shown = self._shown
+                layer = shown.map if update.layer == "map" else shown.cspace
                 if layer is None:
                     return None
                 rect = None if update.full else update.rect
-                key = (update.layer, layer.version, rect)
+                key = (self._shown_id, update.layer, layer.version, rect)
                 cached = self._render_cache.get(key)
                 if cached is not None:
                     return cached

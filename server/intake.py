@@ -11,15 +11,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Protocol
 
 from botlab import channels as ch
 from botlab import codec
 from botlab.bus import Bus
 from botlab.codec import Codec
-from botlab.messages import PlannerRequest
+from botlab.messages import ExplorationStatus, GuidanceStatus, PlannerRequest, PlannerStatus
 from botlab.types import OccupancyGrid, Pose2D
-from server.mission_control import MissionControl
 from server.overlay import CSpaceParams, CSpaceWorker
 from server.protocol import PoseSource
 from server.state import GroundState
@@ -52,6 +51,16 @@ SAME_GOAL_M = 1e-4
 """A PATH_REQUEST this close to the goal shown is the same goal (ours come back as float32)."""
 
 
+class MissionFollower(Protocol):
+    """What the intake tells the missions (`server.mission_control.MissionControl`)."""
+
+    def on_planner(self, status: PlannerStatus) -> None: ...
+    def on_guidance(self, status: GuidanceStatus) -> None: ...
+    def on_exploration(self, status: ExplorationStatus) -> None: ...
+    def on_pose(self, pose: Pose2D) -> None: ...
+    def on_collisions(self, total: int) -> None: ...
+
+
 def _check_finite(pose: Pose2D, what: str) -> Pose2D:
     if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.theta)):
         raise ValueError(f"non-finite pose on {what}")
@@ -69,7 +78,7 @@ class Intake:
     """
 
     def __init__(
-        self, bus: Bus, state: GroundState, missions: MissionControl, cspace: CSpaceParams
+        self, bus: Bus, state: GroundState, missions: MissionFollower, cspace: CSpaceParams
     ) -> None:
         self.bus, self.state, self.missions = bus, state, missions
         self.cspace_params = cspace

@@ -58,6 +58,7 @@ class MissionControl:
 
     def set_goal(self, x: float, y: float, theta: float | None = None) -> Mission:
         """Drive to (x, y) (map frame, m / rad); running missions are cancelled."""
+        self.commands.gate.check("goal")
         self.commands.check_goal(x, y, theta)
         goal = Pose2D(x, y, float("nan") if theta is None else theta)
         mission, commands = self.runner.go_to(goal, self.clock())
@@ -77,6 +78,7 @@ class MissionControl:
         self, kind: MissionKind, waypoints: list[Pose2D], *, return_home: bool = False
     ) -> Mission:
         """A mission; a waypoints mission with `return_home` ends where the robot is now."""
+        self.commands.gate.check("mission")
         if kind == "waypoints" and return_home and waypoints:
             best = self.state.best_pose()
             if best is None:

@@ -96,6 +96,14 @@ class Outbox:
             self.sent += 1
             return frame
 
+    def clear(self) -> int:
+        """Forget the pending frames (counted as dropped: a new view replaces them); how many."""
+        with self._lock:
+            count = len(self._items)
+            self._items.clear()
+            self.dropped += count
+            return count
+
     def close(self) -> None:
         """Refuse further frames and forget the pending ones."""
         with self._lock:

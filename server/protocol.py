@@ -332,6 +332,73 @@ class AlertsFrame:
 
 
 @dataclass(frozen=True)
+class RecordingFrame:
+    """`recording`: the ground station's recorder (`POST /api/recordings`), every second while
+    it records and on every start and stop; the same in the live and the replay view.
+
+    Attributes:
+        type: "recording".
+        recording: A recording is being written.
+        name: The recording being written, else the last one (null: none since start-up).
+        duration_s: Time recorded, s.
+        size_bytes: Bytes written so far.
+        messages: Messages written so far.
+        dropped: Messages the recorder could not write (its queue was full).
+        stop_reason: Why the last recording stopped ("stopped", "size cap", "disk full",
+            "write error"); null while recording.
+        folder_bytes: Bytes of every recording in the recordings folder.
+        cap_bytes: The folder's cap (`recordings_max_bytes`), bytes.
+        disk_free_bytes: Free space on the folder's disk, bytes.
+    """
+
+    type: Literal["recording"] = field(default="recording", kw_only=True)
+    recording: bool = False
+    name: str | None = None
+    duration_s: float = 0.0
+    size_bytes: int = 0
+    messages: int = 0
+    dropped: int = 0
+    stop_reason: str | None = None
+    folder_bytes: int = 0
+    cap_bytes: int = 0
+    disk_free_bytes: int = 0
+
+
+@dataclass(frozen=True)
+class ReplayFrame:
+    """`replay`: the dashboard's replay (`/api/replay`), on every change and about 5 times a
+    second while it plays; `open` false in the live view.
+
+    While a replay is open, every other frame but `nodes`, `alerts` and `recording` comes
+    from the recording, at the replay's position, and a seek starts the client over with a
+    new `hello` and that moment's whole state.
+
+    Attributes:
+        type: "replay".
+        open: A recording is open for replay (control of the robot is refused).
+        name: The recording.
+        duration_s: Its length, s.
+        t_s: The position shown, s after the recording's first message.
+        playing: Playing (else paused).
+        speed: Log seconds per second of playing.
+        has_map: The recording holds SLAM_MAP messages.
+        map_at_t: A map exists at `t_s` (false before the first SLAM_MAP, or with none).
+        message: What the operator should know (e.g. that the recording holds no map).
+    """
+
+    type: Literal["replay"] = field(default="replay", kw_only=True)
+    open: bool = False
+    name: str | None = None
+    duration_s: float = 0.0
+    t_s: float = 0.0
+    playing: bool = False
+    speed: float = 1.0
+    has_map: bool = False
+    map_at_t: bool = False
+    message: str | None = None
+
+
+@dataclass(frozen=True)
 class ErrorFrame:
     """`error`: a client message that could not be carried out; the socket stays open.
 
@@ -371,6 +438,8 @@ ServerFrame = (
     | RatesFrame
     | StatusFrame
     | AlertsFrame
+    | RecordingFrame
+    | ReplayFrame
     | ErrorFrame
     | PongFrame
 )

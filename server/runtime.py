@@ -9,11 +9,15 @@ from botlab.bus import Bus
 from server.broadcast import Broadcast
 from server.commands import Commands
 from server.config import Settings
+from server.gate import ControlGate
 from server.hub import Hub
 from server.intake import Intake
 from server.mission_control import MissionControl
+from server.recordings import RecordingService
+from server.replay import ReplayService
 from server.state import GroundState
 from server.supervisor import Supervisor
+from server.views import Views
 
 
 @dataclass
@@ -30,7 +34,12 @@ class Runtime:
         missions: Goals and missions.
         intake: Bus -> state.
         supervisor: The worker nodes.
+        views: What the websocket clients see (live, or a replay).
+        gate: Whether operators may command the robot (not while replaying).
+        recordings: The ground station's recorder and its folder.
+        replay: The dashboard's replay.
         viz3d: The 3D view, when it runs.
+        foxglove: The live Foxglove endpoint, when it runs.
     """
 
     settings: Settings
@@ -42,4 +51,9 @@ class Runtime:
     missions: MissionControl
     intake: Intake
     supervisor: Supervisor
+    views: Views
+    gate: ControlGate
+    recordings: RecordingService
+    replay: ReplayService
     viz3d: Any = None
+    foxglove: Any = None

@@ -15,6 +15,7 @@ from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
 from server.api.deps import get_runtime
 from server.commands import CommandError, Commands
+from server.gate import ControlRefusedError
 from server.hub import Hub
 from server.mission_control import MissionControl
 from server.outbox import MapUpdate, Outbox
@@ -57,7 +58,7 @@ def handle_client_message(text: str, commands: Commands, missions: MissionContro
             missions.stop()
         elif isinstance(message, SetPoseMessage):
             commands.set_pose(message.x, message.y, message.theta)
-    except CommandError as exc:
+    except (CommandError, ControlRefusedError) as exc:
         return encode(ErrorFrame(message=f"{message.type}: {exc}"))
     except Exception as exc:  # a failure inside the server: tell the client, keep the socket
         log.exception("websocket message %r failed", message.type)
@@ -94,7 +95,7 @@ async def websocket_endpoint(websocket: WebSocket) -> None:
         with contextlib.suppress(RuntimeError):  # the loop is closing
             loop.call_soon_threadsafe(wake.set)
 
-    outbox = runtime.broadcast.connect(notify)
+    outbox = runtime.views.connect(notify)
     # the state's nodes are from the last state change: their uptimes are stale
     outbox.put(encode(NodesFrame(nodes=runtime.supervisor.public())), "nodes")
     sender = asyncio.create_task(send_loop(websocket, outbox, wake, runtime.hub))

@@ -50,7 +50,7 @@ class Player:
     """Plays one log; `run()` blocks until the end (or forever with `loop`) or `stop()`.
 
     Args:
-        path: The log.
+        path: The log, or a `Timeline` of it (kept open: the caller closes it).
         publish: Sends one message (channel, bytes) onto the target bus.
         config: Speed, start, loop.
         clock_s: Monotonic clock, s.
@@ -59,15 +59,18 @@ class Player:
 
     def __init__(
         self,
-        path: str | Path,
+        path: str | Path | Timeline,
         publish: Publish,
         config: ReplayConfig | None = None,
         *,
         clock_s: Callable[[], float] = time.monotonic,
         sleep_s: Callable[[float], None] = time.sleep,
     ) -> None:
-        self.timeline = Timeline(path)
+        self._owns_timeline = not isinstance(path, Timeline)
+        self.timeline = path if isinstance(path, Timeline) else Timeline(path)
         self.publish = publish
+        self.position_us: int | None = None
+        """Log time of the last message played (or dropped), µs; None before the first."""
         self.config = config or ReplayConfig()
         self.clock_s = clock_s
         self.sleep_s = sleep_s
@@ -78,7 +81,8 @@ class Player:
         self._stop.set()
 
     def close(self) -> None:
-        self.timeline.close()
+        if self._owns_timeline:
+            self.timeline.close()
 
     def run(self) -> ReplayStats:
         cfg = self.config
@@ -123,6 +127,7 @@ class Player:
             self.sleep_s(min(remaining, MAX_SLEEP_S))
 
     def _emit(self, header: EventHeader, due_s: float) -> None:
+        self.position_us = header.timestamp_us
         if is_command_channel(header.channel):
             self.stats.count(self.stats.dropped_commands, header.channel)
             return

@@ -97,6 +97,7 @@ class Timeline:
         self.start_us = min(times, default=0)
         self.end_us = max(times, default=0)
         self._times_sorted = sorted(range(len(self.headers)), key=lambda i: times[i])
+        self._sorted_times_us = [times[i] for i in self._times_sorted]
         self._trajectories: dict[str, tuple[npt.NDArray[np.int64], FloatArray]] | None = None
         self.undecodable: dict[str, int] = {}
 
@@ -124,6 +125,11 @@ class Timeline:
     def read(self, header: EventHeader) -> TimedMessage:
         return TimedMessage(header.channel, header.timestamp_us, self._reader.read_data(header))
 
+    def first_us(self, channel: str) -> int | None:
+        """Receive time of the first event on `channel` (None: no such channel)."""
+        index = self._channels.get(channel)
+        return index.times_us[0] if index else None
+
     def latest(self, channel: str, t_s: float) -> TimedMessage | None:
         """The last message on `channel` at or before `t_s` (None: none yet)."""
         index = self._channels.get(channel)
@@ -133,9 +139,22 @@ class Timeline:
     def headers_from(self, t_s: float) -> Iterator[EventHeader]:
         """Every event at or after `t_s`, in time order."""
         start = self.timestamp_us(t_s)
-        times = [self.headers[i].timestamp_us for i in self._times_sorted]
+        times = self._sorted_times_us
         for k in range(bisect.bisect_left(times, start), len(times)):
             yield self.headers[self._times_sorted[k]]
+
+    def last_headers(self, channel: str, t_s: float, count: int) -> list[EventHeader]:
+        """The last `count` events on `channel` at or before `t_s`, oldest first."""
+        index = self._channels.get(channel)
+        if index is None or count <= 0:
+            return []
+        k = bisect.bisect_right(index.times_us, self.timestamp_us(t_s))
+        return index.headers[max(0, k - count) : k]
+
+    def trajectory_arrays(self) -> dict[str, tuple[npt.NDArray[np.int64], FloatArray]]:
+        """Per pose channel (`TRAJECTORY_CHANNELS`): receive times (N,) µs and (N, 4) rows of
+        (message time s, x m, y m, theta rad), in receive-time order; decoded once."""
+        return self._trajectory_arrays()
 
     def state_at(self, t_s: float) -> TimelineState:
         """The recorded state at `t_s` seconds after the log's start (see the module doc)."""

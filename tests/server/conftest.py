@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
@@ -14,9 +15,9 @@ from server.config import Settings
 
 
 @pytest.fixture
-def settings(lcm_url: str) -> Settings:
+def settings(lcm_url: str, tmp_path: Path) -> Settings:
     """No nodes, no 3D view, the test's own bus."""
-    return Settings(lcm_url=lcm_url, nodes=[], viser_enabled=False)
+    return Settings(lcm_url=lcm_url, nodes=[], viser_enabled=False, data_dir=tmp_path)
 
 
 @pytest.fixture

@@ -35,7 +35,9 @@ from server.protocol import (
     PongFrame,
     PoseFrame,
     RatesFrame,
+    RecordingFrame,
     Rect,
+    ReplayFrame,
     ScanFrame,
     StatusFrame,
     TrajectoryFrame,
@@ -63,6 +65,8 @@ SAMPLES = [
     RatesFrame(channels={"LIDAR": 8.3}, dropped={"LIDAR": 0}, ws_dropped=2),
     StatusFrame(guidance=GuidanceStatus(GuidanceState.WAITING_POSE, POSE)),
     AlertsFrame(alerts=[Alert("node:slam", AlertLevel.ERROR, "supervisor", "crashed", 1.0, 2.0)]),
+    RecordingFrame(recording=True, name="rec.lcm", duration_s=2.5, size_bytes=1024, messages=9),
+    ReplayFrame(open=True, name="rec.lcm", duration_s=10.0, t_s=2.5, playing=True, speed=0.25),
     ErrorFrame(message="nope"),
     PongFrame(id=7),
 ]

@@ -329,6 +329,37 @@ export const MOTION_STATES = Object.freeze(/** @type {const} */ (["idle", "activ
  */
 
 /**
+ * `recording`: the ground station's recorder (`POST /api/recordings`), every second while it records and on every start and stop; the same in the live and the replay view.
+ * @typedef {Object} RecordingFrame
+ * @property {"recording"} type "recording".
+ * @property {boolean} recording A recording is being written.
+ * @property {string|null} name The recording being written, else the last one (null: none since start-up).
+ * @property {number|null} duration_s Time recorded, s.
+ * @property {number} size_bytes Bytes written so far.
+ * @property {number} messages Messages written so far.
+ * @property {number} dropped Messages the recorder could not write (its queue was full).
+ * @property {string|null} stop_reason Why the last recording stopped ("stopped", "size cap", "disk full", "write error"); null while recording.
+ * @property {number} folder_bytes Bytes of every recording in the recordings folder.
+ * @property {number} cap_bytes The folder's cap (`recordings_max_bytes`), bytes.
+ * @property {number} disk_free_bytes Free space on the folder's disk, bytes.
+ */
+
+/**
+ * `replay`: the dashboard's replay (`/api/replay`), on every change and about 5 times a second while it plays; `open` false in the live view.
+ * @typedef {Object} ReplayFrame
+ * @property {"replay"} type "replay".
+ * @property {boolean} open A recording is open for replay (control of the robot is refused).
+ * @property {string|null} name The recording.
+ * @property {number|null} duration_s Its length, s.
+ * @property {number|null} t_s The position shown, s after the recording's first message.
+ * @property {boolean} playing Playing (else paused).
+ * @property {number|null} speed Log seconds per second of playing.
+ * @property {boolean} has_map The recording holds SLAM_MAP messages.
+ * @property {boolean} map_at_t A map exists at `t_s` (false before the first SLAM_MAP, or with none).
+ * @property {string|null} message What the operator should know (e.g. that the recording holds no map).
+ */
+
+/**
  * `error`: a client message that could not be carried out; the socket stays open.
  * @typedef {Object} ErrorFrame
  * @property {"error"} type "error".
@@ -403,7 +434,7 @@ export const MOTION_STATES = Object.freeze(/** @type {const} */ (["idle", "activ
  * @property {"zlib"} encoding "zlib": the cells of all tiles, concatenated, in one zlib stream.
  */
 
-/** Every server -> client text frame. @typedef {HelloFrame|PoseFrame|TrajectoryFrame|ScanFrame|PathFrame|GoalFrame|WheelsFrame|PidFrame|MotionFrame|NodesFrame|RatesFrame|StatusFrame|AlertsFrame|ErrorFrame|PongFrame} ServerFrame */
+/** Every server -> client text frame. @typedef {HelloFrame|PoseFrame|TrajectoryFrame|ScanFrame|PathFrame|GoalFrame|WheelsFrame|PidFrame|MotionFrame|NodesFrame|RatesFrame|StatusFrame|AlertsFrame|RecordingFrame|ReplayFrame|ErrorFrame|PongFrame} ServerFrame */
 /** Every client -> server message. @typedef {GoalMessage|CancelGoalMessage|VelocityMessage|StopMessage|SetPoseMessage|PingMessage} ClientMessage */
 /** @typedef {ServerFrame["type"]} FrameType */
 /**
@@ -412,4 +443,4 @@ export const MOTION_STATES = Object.freeze(/** @type {const} */ (["idle", "activ
  */
 
 /** The `type` of every server frame. */
-export const FRAME_TYPES = Object.freeze(/** @type {const} */ (["hello", "pose", "trajectory", "scan", "path", "goal", "wheels", "pid", "motion", "nodes", "rates", "status", "alerts", "error", "pong"]));
+export const FRAME_TYPES = Object.freeze(/** @type {const} */ (["hello", "pose", "trajectory", "scan", "path", "goal", "wheels", "pid", "motion", "nodes", "rates", "status", "alerts", "recording", "replay", "error", "pong"]));

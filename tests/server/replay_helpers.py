@@ -1,0 +1,86 @@
+"""A recording with known content at every moment, for the replay tests.
+
+The robot drives along x at 0.1 m/s for `seconds`: odometry and truth (1 m further, the sim's
+world frame) at 50 Hz, SLAM pose and LIDAR at 8 Hz (every range of scan k is 1 + 0.01 k), a
+map at 0.5, 1.5, 2.5 ... s (map k marks rows 0 ... k occupied: each moment's map differs),
+wheel telemetry at 50 Hz, SLAM status each second, and a velocity command each second (which
+a replay must never send). Log time = T0_US + message time.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from botlab import channels as ch
+from botlab import codec
+from botlab.codes import SlamMode
+from botlab.messages import SlamStatus, WheelTelemetry
+from botlab.recording.eventlog import EventLogWriter
+from botlab.types import LidarScan, OccupancyGrid, Pose2D, Twist2D
+
+T0_US = 1_700_000_000_000_000
+SPEED_M_S = 0.1
+TRUTH_OFFSET_M = 1.0
+BEAMS = 60
+MAP_SHAPE = (20, 30)
+
+
+def odometry_at(t_s: float) -> Pose2D:
+    return Pose2D(SPEED_M_S * t_s, 0.0, 0.0, t_s)
+
+
+def scan_range_m(k: int) -> float:
+    return 1.0 + 0.01 * k
+
+
+def map_cells(k: int) -> np.ndarray:
+    cells = np.full(MAP_SHAPE, -100, dtype=np.int8)
+    cells[: k + 1, 0] = 120
+    return cells
+
+
+def write_drive(path: Path, seconds: float = 4.0) -> Path:
+    events: list[tuple[int, str, bytes]] = []
+
+    def add(t_s: float, channel: str, data: bytes) -> None:
+        events.append((T0_US + round(t_s * 1e6), channel, data))
+
+    for i in range(round(seconds * 50) + 1):
+        t = i / 50
+        add(t, ch.MBOT_ODOMETRY, codec.POSE.encode(odometry_at(t)))
+        truth = Pose2D(SPEED_M_S * t + TRUTH_OFFSET_M, 0.0, 0.0, t)
+        add(t + 0.0001, ch.TRUE_POSE, codec.POSE.encode(truth))
+        wheels = WheelTelemetry(t, (0.1, 0.1), (0.1 + 0.001 * i, 0.1), (0.3, 0.3), (0.0, 0.0))
+        add(t + 0.0002, ch.WHEEL_TELEMETRY, codec.WHEEL_TELEMETRY.encode(wheels))
+    for k in range(round(seconds * 8) + 1):
+        t = k / 8
+        thetas = np.linspace(2 * np.pi / BEAMS, 2 * np.pi, BEAMS)
+        scan = LidarScan(t, np.full(BEAMS, scan_range_m(k)), thetas, np.full(BEAMS, t))
+        add(t + 0.0003, ch.LIDAR, codec.SCAN.encode(scan))
+        add(t + 0.0004, ch.SLAM_POSE, codec.POSE.encode(odometry_at(t)))
+    for k in range(int(seconds)):
+        t = k + 0.5
+        grid = OccupancyGrid(map_cells(k), -0.5, -0.5, 0.05, t)
+        add(t + 0.0005, ch.SLAM_MAP, codec.GRID.encode(grid))
+        add(float(k), ch.SLAM_STATUS, codec.SLAM_STATUS.encode(SlamStatus(SlamMode.FULL_SLAM)))
+        add(k + 0.01, ch.MBOT_VEL_CMD, codec.TWIST.encode(Twist2D(0.1, 0.0, float(k))))
+    events.sort(key=lambda e: e[0])
+    with path.open("wb") as file:
+        writer = EventLogWriter(file)
+        for event in events:
+            writer.write(*event)
+        writer.close()
+    return path
+
+
+def latest_scan_index(t_s: float) -> int:
+    """Index of the last scan recorded at or before `t_s`."""
+    return int((t_s - 0.0003) * 8 + 1e-9)
+
+
+def latest_map_index(t_s: float) -> int | None:
+    """Index of the last map recorded at or before `t_s` (None: none yet)."""
+    k = int(t_s - 0.5 - 0.0005 + 1e-9) if t_s >= 0.5005 else None
+    return k
