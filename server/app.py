@@ -40,6 +40,7 @@ from server.api.routes import (
     pose,
     recordings,
     replay,
+    slam_runs,
     stop,
     trajectory,
     velocity,
@@ -57,6 +58,7 @@ from server.protocol import encode
 from server.recordings import RecordingService
 from server.replay import ReplayService
 from server.runtime import Runtime
+from server.slam_runs import SlamRunService
 from server.state import GroundState
 from server.supervisor import Supervisor, SupervisorPolicy
 from server.views import Views
@@ -79,6 +81,7 @@ ROUTERS = (
     nodes,
     recordings,
     replay,
+    slam_runs,
 )
 
 
@@ -135,6 +138,12 @@ def build_runtime(settings: Settings) -> Runtime:
         path_of=recorder.path_of,
         recording_name=recording_name,
     )
+    runs = SlamRunService(
+        recorder.folder,
+        recorder.path_of,
+        room_for=recorder.check_room,
+        on_done=lambda run: recorder.tick(),
+    )
     return Runtime(
         settings,
         bus,
@@ -149,6 +158,7 @@ def build_runtime(settings: Settings) -> Runtime:
         gate=gate,
         recordings=recorder,
         replay=replayer,
+        slam_runs=runs,
     )
 
 
@@ -214,6 +224,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         finally:
             await asyncio.to_thread(runtime.replay.close)
             await asyncio.to_thread(runtime.recordings.close)
+            await asyncio.to_thread(runtime.slam_runs.close)
             if runtime.foxglove is not None:
                 await asyncio.to_thread(runtime.foxglove.stop)
             if runtime.viz3d is not None and hasattr(runtime.viz3d, "stop"):

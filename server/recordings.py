@@ -42,6 +42,13 @@ SIDECAR_RESERVE_BYTES = 256 * 1024
 """Kept free under the cap for the index sidecar written when a recording closes, bytes."""
 TICK_PERIOD_S = 1.0
 ALERT_KEY = "recording"
+RUN_SUFFIX = ".run.json"
+"""Beside a recording made by a SLAM run (`server.slam_runs`): what it was run on and how."""
+
+
+def run_info_path(recording: Path) -> Path:
+    """The SLAM run description beside `recording` (there only for a run's recordings)."""
+    return recording.with_name(recording.name + RUN_SUFFIX)
 
 
 class RecordingError(Exception):
@@ -209,7 +216,13 @@ class RecordingService:
                 raise RecordingError(409, f"{name} is being recorded: stop first")
             path.unlink()
             sidecar_path(path).unlink(missing_ok=True)
+            run_info_path(path).unlink(missing_ok=True)
         self._publish()
+
+    def check_room(self, size_bytes: int) -> None:
+        """Raise RecordingError 507 when `size_bytes` more would pass the folder's cap."""
+        if self.usage().folder_bytes + size_bytes + SIDECAR_RESERVE_BYTES > self.cap_bytes:
+            raise RecordingError(507, self._full_message())
 
     def usage(self) -> FolderUsage:
         """The folder's size against its cap, and its disk's free space."""

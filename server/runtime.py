@@ -15,6 +15,7 @@ from server.intake import Intake
 from server.mission_control import MissionControl
 from server.recordings import RecordingService
 from server.replay import ReplayService
+from server.slam_runs import SlamRunService
 from server.state import GroundState
 from server.supervisor import Supervisor
 from server.views import Views
@@ -38,6 +39,7 @@ class Runtime:
         gate: Whether operators may command the robot (not while replaying).
         recordings: The ground station's recorder and its folder.
         replay: The dashboard's replay.
+        slam_runs: SLAM re-runs on recordings.
         viz3d: The 3D view, when it runs.
         foxglove: The live Foxglove endpoint, when it runs.
     """
@@ -55,5 +57,6 @@ class Runtime:
     gate: ControlGate
     recordings: RecordingService
     replay: ReplayService
+    slam_runs: SlamRunService
     viz3d: Any = None
     foxglove: Any = None

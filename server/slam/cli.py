@@ -2,12 +2,15 @@
 
 Reads BreezySLAM `.dat`, CARMEN and LCM logs; writes the map (map.png, map.pgm + map.yaml in the
 ROS map_server format), the SLAM trajectory (trajectory.tum, trajectory.csv) and the odometry
-trajectory (odometry.tum), with a progress bar on stderr.
+trajectory (odometry.tum), with a progress bar on stderr. With `--lcm-out RUN.lcm` the run is
+also an LCM log of what the SLAM node would publish (SLAM_POSE per scan, SLAM_MAP keyframes;
+`server.slam.runlog`), timed like the source log.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import sys
 import time
@@ -18,6 +21,8 @@ from server.slam.config import SlamConfig
 from server.slam.logs import LogFormatError, read_log
 from server.slam.mapio import write_csv, write_map, write_tum
 from server.slam.progress import ProgressBar
+from server.slam.runlog import RunLogWriter, receive_clock
+from server.slam.service import ServiceConfig
 from server.slam.slam import CoreSlam
 
 
@@ -54,6 +59,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--mode", choices=["full_slam", "mapping_only", "action_only"], default="full_slam"
     )
     run_parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run_parser.add_argument(
+        "--lcm-out", type=Path, default=None, help="also write the run as an LCM log"
+    )
+    run_parser.add_argument(
+        "--map-every-s", type=float, default=1.0, help="SLAM_MAP keyframe period in it (1 s)"
+    )
     add_slam_options(run_parser)
 
 
@@ -63,6 +74,14 @@ def build_config(base: SlamConfig, args: argparse.Namespace) -> SlamConfig:
     if args.seed is not None:
         config = config.with_overrides({"seed": str(args.seed)})
     return config
+
+
+def _run_log_writer(args: argparse.Namespace, kind: str, config: SlamConfig) -> RunLogWriter | None:
+    if args.lcm_out is None:
+        return None
+    return RunLogWriter(
+        args.lcm_out, receive_clock(args.log if kind == "lcm" else None), args.map_every_s
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -75,18 +94,29 @@ def run(args: argparse.Namespace) -> int:
     if not log.records:
         sys.stderr.write(f"botlab slam: {args.log} holds no scans\n")
         return 2
+    if args.lcm_out is not None and args.lcm_out.exists():
+        sys.stderr.write(f"botlab slam: {args.lcm_out} exists\n")
+        return 2
     slam = CoreSlam(config, mode=args.mode)
     bar = None if args.no_progress else ProgressBar(len(log), sys.stderr, label="slam ")
     trajectory: list[Pose2D] = []
     odometry: list[Pose2D] = []
+    run_log = _run_log_writer(args, log.kind, config)
+    factor = max(1, round(ServiceConfig().map_publish_cell_m / config.cell_size_m))
     start = time.perf_counter()
     for index, record in enumerate(log, start=1):
         trajectory.append(slam.update(record.scan, record.odom))
         if record.odom is not None:
             odometry.append(record.odom)
+        if run_log is not None:
+            t = record.scan.t
+            run_log.add(t, trajectory[-1], functools.partial(slam.occupancy_grid, t, factor))
         if bar is not None:
             bar.update(index, index / max(time.perf_counter() - start, 1e-9))
     elapsed = time.perf_counter() - start
+    if run_log is not None:
+        last_t = log.records[-1].scan.t
+        run_log.close(last_t, slam.occupancy_grid(last_t, factor))
     if bar is not None:
         bar.close()
     out: Path = args.out

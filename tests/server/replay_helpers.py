@@ -1,8 +1,9 @@
 """A recording with known content at every moment, for the replay tests.
 
-The robot drives along x at 0.1 m/s for `seconds`: odometry and truth (1 m further, the sim's
-world frame) at 50 Hz, SLAM pose and LIDAR at 8 Hz (every range of scan k is 1 + 0.01 k), a
-map at 0.5, 1.5, 2.5 ... s (map k marks rows 0 ... k occupied: each moment's map differs),
+The robot drives along x at 0.1 m/s for `seconds` in a 4 m x 3 m room: odometry and truth
+(1 m further, the sim's world frame) at 50 Hz, SLAM pose and LIDAR at 8 Hz (the room's walls
+seen from the odometry pose), a map at 0.5, 1.5, 2.5 ... s (map k marks rows 0 ... k
+occupied: each moment's map differs),
 wheel telemetry at 50 Hz, SLAM status each second, and a velocity command each second (which
 a replay must never send). Log time = T0_US + message time.
 """
@@ -31,8 +32,22 @@ def odometry_at(t_s: float) -> Pose2D:
     return Pose2D(SPEED_M_S * t_s, 0.0, 0.0, t_s)
 
 
-def scan_range_m(k: int) -> float:
-    return 1.0 + 0.01 * k
+ROOM_M = (-1.0, 3.0, -1.5, 1.5)
+"""The room's walls: x from, x to, y from, y to (odometry frame), m."""
+
+
+def thetas_rad() -> np.ndarray:
+    return np.linspace(2 * np.pi / BEAMS, 2 * np.pi, BEAMS)
+
+
+def room_ranges_m(x_m: float) -> np.ndarray:
+    """The ranges from (x_m, 0) heading 0 to the room's walls, per beam."""
+    x0, x1, y0, y1 = ROOM_M
+    c, s = np.cos(thetas_rad()), np.sin(thetas_rad())
+    with np.errstate(divide="ignore"):
+        tx = np.where(c > 0, (x1 - x_m) / c, np.where(c < 0, (x0 - x_m) / c, np.inf))
+        ty = np.where(s > 0, y1 / s, np.where(s < 0, y0 / s, np.inf))
+    return np.minimum(tx, ty)
 
 
 def map_cells(k: int) -> np.ndarray:
@@ -56,8 +71,8 @@ def write_drive(path: Path, seconds: float = 4.0) -> Path:
         add(t + 0.0002, ch.WHEEL_TELEMETRY, codec.WHEEL_TELEMETRY.encode(wheels))
     for k in range(round(seconds * 8) + 1):
         t = k / 8
-        thetas = np.linspace(2 * np.pi / BEAMS, 2 * np.pi, BEAMS)
-        scan = LidarScan(t, np.full(BEAMS, scan_range_m(k)), thetas, np.full(BEAMS, t))
+        ranges = room_ranges_m(SPEED_M_S * t)
+        scan = LidarScan(t, ranges, thetas_rad(), np.full(BEAMS, t))
         add(t + 0.0003, ch.LIDAR, codec.SCAN.encode(scan))
         add(t + 0.0004, ch.SLAM_POSE, codec.POSE.encode(odometry_at(t)))
     for k in range(int(seconds)):

@@ -19,7 +19,7 @@ from replay_helpers import (
     latest_map_index,
     latest_scan_index,
     map_cells,
-    scan_range_m,
+    room_ranges_m,
     write_drive,
 )
 from server_helpers import Recorder, wait_for
@@ -102,7 +102,9 @@ def test_a_seek_shows_the_recorded_state_at_that_time(client: TestClient, record
             scan = view["scan"]
             k = latest_scan_index(t_s)
             assert scan["t"] == pytest.approx(k / 8)
-            assert scan["ranges_m"][0] == pytest.approx(scan_range_m(k), abs=1e-3)
+            np.testing.assert_allclose(
+                scan["ranges_m"], room_ranges_m(SPEED_M_S * k / 8), atol=1e-3
+            )
             # drawn at the pose shown when it came: the SLAM pose of the scan before it
             assert scan["pose"]["x"] == pytest.approx(SPEED_M_S * max(0, k - 1) / 8, abs=1e-6)
             odometry = view["pose"]["odometry"]["pose"]

@@ -30,3 +30,16 @@ export function find(root, selector, kind) {
   if (!(el instanceof cls)) throw new Error(`no ${cls.name} ${selector}`);
   return /** @type {T} */ (el);
 }
+
+/**
+ * A new element with attributes (`class`, `id`, `title`, `data-*`, ...) and children.
+ * @param {string} tag
+ * @param {Record<string, string>} [attrs]
+ * @param {Array<Node|string>} [children]
+ */
+export function el(tag, attrs = {}, children = []) {
+  const node = document.createElement(tag);
+  for (const [name, value] of Object.entries(attrs)) node.setAttribute(name, value);
+  node.append(...children);
+  return node;
+}

@@ -1,15 +1,19 @@
 // Dashboard entry point: one store, one websocket, and the panels, each handing the link its
 // table of frame handlers (web/js/protocol.js types every frame).
 
-import { get, post } from "./api.js";
+import { get, post, toast } from "./api.js";
+import { controlAllowed } from "./control.js";
 import { byId } from "./dom.js";
 import { AlertsPanel } from "./panels/alerts.js";
 import { LidarPanel } from "./panels/lidar.js";
 import { MapPanel } from "./panels/map.js";
 import * as nodes from "./panels/nodes.js";
 import { PidPanel, pidHandlers } from "./panels/pid.js";
+import { RecordingsPanel } from "./panels/recordings.js";
+import { SlamRuns } from "./panels/slamruns.js";
 import * as status from "./panels/status.js";
 import { Teleop } from "./panels/teleop.js";
+import { TimelinePanel } from "./panels/timeline.js";
 import { Store } from "./state.js";
 import { Link, wsUrl } from "./ws.js";
 
@@ -24,13 +28,23 @@ const map = new MapPanel(store, send);
 const lidar = new LidarPanel();
 const pid = new PidPanel(byId("panel-pid"));
 new Teleop(byId("panel-teleop"), {
-  velocity: (vx, wz) => send({ type: "velocity", vx, wz }) || post("/api/velocity", { vx, wz }).catch(() => {}),
+  velocity: (vx, wz) => {
+    if ((vx || wz) && !controlAllowed(toast)) return; // a zero velocity is a stop
+    return send({ type: "velocity", vx, wz }) || post("/api/velocity", { vx, wz }).catch(() => {});
+  },
   stop: () => send({ type: "stop" }) || post("/api/stop").catch(() => {}),
 });
 
+const timeline = new TimelinePanel({ store, frames: map.frames, view: map.view, polar: lidar.polar, pid });
+const slamRuns = new SlamRuns();
+const recordings = new RecordingsPanel((name) => slamRuns.open(name));
+
 link = new Link(
   wsUrl(),
-  [map.handlers(), lidar.handlers(), pidHandlers(pid), nodes.handlers, status.handlers, new AlertsPanel().handlers()],
+  [
+    timeline.handlers(), map.handlers(), lidar.handlers(), pidHandlers(pid), nodes.handlers, status.handlers,
+    new AlertsPanel().handlers(), recordings.handlers(),
+  ],
   {
     connecting: (attempt) => status.showConnection(attempt ? "reconnecting" : "connecting", attempt ? ` (${attempt})` : ""),
     open: () => { status.showConnection("connected"); store.clearTraces(); },
@@ -74,5 +88,5 @@ link.connect();
 
 // for the browser tests and the curious: window.botlab
 Object.assign(window, {
-  botlab: { store, frames: map.frames, mapView: map.view, polar: lidar.polar, pid, link },
+  botlab: { store, frames: map.frames, mapView: map.view, polar: lidar.polar, pid, link, timeline, recordings, slamRuns },
 });

@@ -162,6 +162,18 @@ export class MapFrames {
     this.onUpdate = () => {};
   }
 
+  /**
+   * Forget both grids once the frames that came before are applied (a new view follows).
+   * @param {() => void} [then] called after
+   */
+  reset(then = () => {}) {
+    this.queue = this.queue.then(() => {
+      this.map = new GridLayer(MAP_TAG.MAP);
+      this.cspace = new GridLayer(MAP_TAG.CSPACE);
+      then();
+    });
+  }
+
   /** Frames are applied in arrival order (each inflate is async). @param {ArrayBuffer} buf */
   push(buf) {
     this.queue = this.queue.then(async () => {

@@ -78,4 +78,14 @@ export class Store {
   clearTraces() {
     for (const s of SOURCES) this.traces[s] = [];
   }
+
+  /** Forget what the server showed (a new view follows: another replay moment, or live). */
+  resetView() {
+    this.clearTraces();
+    this.poses = { slam: null, odometry: null, truth: null };
+    this.scan = null;
+    this.path = [];
+    this.goal = null;
+    this.motion = null;
+  }
 }

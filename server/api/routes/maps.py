@@ -62,11 +62,16 @@ def get_map(state: StateDep) -> MapPublic:
     )
 
 
+def png_response(grid: OccupancyGrid) -> Response:
+    """`grid` as a PNG answer (`png_pixels`)."""
+    buf = io.BytesIO()
+    Image.fromarray(png_pixels(grid)).save(buf, format="PNG")
+    return Response(buf.getvalue(), media_type="image/png")
+
+
 @router.get("/map.png", response_class=Response, responses={200: {"content": {"image/png": {}}}})
 def get_map_png(state: StateDep) -> Response:
-    buf = io.BytesIO()
-    Image.fromarray(png_pixels(_grid(state))).save(buf, format="PNG")
-    return Response(buf.getvalue(), media_type="image/png")
+    return png_response(_grid(state))
 
 
 @router.get("/map.pgm", response_class=Response)

@@ -20,6 +20,7 @@ from starlette.background import BackgroundTask
 
 from botlab.recording.index import RecordingInfo
 from botlab.recording.recorder import RecorderStatus
+from botlab.recording.timeline import Timeline
 from server.api.deps import RuntimeDep
 from server.recordings import FolderUsage, RecordingError
 
@@ -164,6 +165,22 @@ def get_recording(name: str, runtime: RuntimeDep) -> RecordingPublic:
         if info.name == path.name:
             return _public(info)
     raise HTTPException(409, f"{name} is being recorded")
+
+
+@router.get(
+    "/{name}/map.png", response_class=Response, responses={200: {"content": {"image/png": {}}}}
+)
+def recording_map_png(name: str, runtime: RuntimeDep) -> Response:
+    """The recording's last SLAM_MAP as a grey image (north up), as `/api/map.png`."""
+    from server.api.routes.maps import png_response
+
+    with _http_errors():
+        path = runtime.recordings.path_of(name)
+    with Timeline(path) as timeline:
+        grid = timeline.state_at(timeline.duration_s).grid
+    if grid is None:
+        raise HTTPException(404, f"{name} holds no SLAM_MAP")
+    return png_response(grid)
 
 
 @router.get("/{name}/download", response_class=FileResponse)

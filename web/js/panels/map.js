@@ -2,6 +2,7 @@
 // toolbar: goal / waypoints / set-pose modes, explore, cancel, fit, follow, layers, export.
 
 import { del, errorText, post, toast } from "../api.js";
+import { controlAllowed } from "../control.js";
 import { byId, buttonById, canvasById, inputById } from "../dom.js";
 import { MapFrames } from "../mapgrid.js";
 import { MapView } from "../mapview.js";
@@ -46,6 +47,7 @@ export class MapPanel {
 
   /** @param {number} x @param {number} y @param {number|null} theta */
   async setGoal(x, y, theta) {
+    if (!controlAllowed(toast)) return;
     /** @type {{x: number, y: number, theta?: number}} */
     const body = { x, y };
     if (theta !== null) body.theta = theta;
@@ -61,6 +63,7 @@ export class MapPanel {
 
   /** @param {number} x @param {number} y @param {number} theta */
   setPose(x, y, theta) {
+    if (!controlAllowed(toast)) return;
     if (!this.send({ type: "set_pose", x, y, theta })) { toast("not connected", true); return; }
     this.store.clearTraces(); // the server starts the trajectories over too
     toast(`pose estimate ${x.toFixed(2)}, ${y.toFixed(2)}, ${deg(theta)}°`);
@@ -69,6 +72,7 @@ export class MapPanel {
 
   /** @param {number} x @param {number} y @param {number|null} theta */
   addWaypoint(x, y, theta) {
+    if (!controlAllowed(toast)) return;
     this.store.draft.push({ x, y, theta });
     this.showDraft();
   }
