@@ -142,7 +142,7 @@ def build_runtime(settings: Settings) -> Runtime:
         recorder.folder,
         recorder.path_of,
         room_for=recorder.check_room,
-        on_done=lambda run: recorder.tick(),
+        on_done=lambda run: recorder.publish_frame(),
     )
     return Runtime(
         settings,

@@ -309,6 +309,10 @@ class RecordingService:
             "record again"
         )
 
+    def publish_frame(self) -> None:
+        """Send the `recording` frame (the folder changed)."""
+        self._publish()
+
     def _publish(self) -> None:
         try:
             self.publish(self.frame())

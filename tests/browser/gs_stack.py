@@ -156,10 +156,12 @@ def ground_station(
     world: str = "maze",
     viser: bool = True,
     nodes: str | None = None,
+    serve_args: tuple[str, ...] = (),
 ) -> Iterator[Stack]:
     """Fake bot + server (+ the map publisher) running; everything stopped on exit.
 
     `nodes`: comma-separated worker nodes for the server to supervise (default: none).
+    `serve_args`: more options of `botlab serve`.
     """
     port, viser_port = free_port(), free_port()
     stack = Stack(lcm_url, f"http://127.0.0.1:{port}", f"http://127.0.0.1:{viser_port}")
@@ -184,6 +186,7 @@ def ground_station(
         serve = ["serve", "--port", str(port), "--lcm-url", lcm_url]
         serve += ["--nodes", nodes] if nodes else ["--no-nodes"]
         serve += ["--viser-port", str(viser_port)] if viser else ["--no-viser"]
+        serve += serve_args
         stack.procs.append(start_proc("server", botlab_cmd(*serve), log_dir))
         stack.map_publisher = MapPublisher(lcm_url, world).start()
 

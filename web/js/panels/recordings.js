@@ -86,7 +86,7 @@ export class RecordingsPanel {
       : f.stop_reason && f.stop_reason !== "stopped" ? `${f.name} stopped: ${f.stop_reason}` : "";
     state.classList.toggle("rec-live", f.recording);
     byId("rec-usage").textContent = `${bytes(f.folder_bytes)} of ${bytes(f.cap_bytes)} · ${bytes(f.disk_free_bytes)} free on disk`;
-    if (!was || was.recording !== f.recording || was.name !== f.name) this.refresh();
+    if (!was || was.recording !== f.recording || was.name !== f.name || (!f.recording && was.folder_bytes !== f.folder_bytes)) this.refresh();
   }
 
   showList() {
