@@ -18,7 +18,6 @@ import json
 import logging
 import shutil
 import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -27,6 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
+from botlab.cli import command as botlab_command
 from botlab.recording.catalog import scan_log, write_sidecar
 from botlab.recording.merge import merge_logs
 from server.recordings import run_info_path
@@ -104,7 +104,7 @@ class SlamRunService:
         command: list[str] | None = None,
     ) -> None:
         self.folder, self.path_of, self.room_for, self.on_done = folder, path_of, room_for, on_done
-        self.command = command or [sys.executable, "-m", "botlab.cli"]
+        self.command = command or botlab_command()
         self._lock = threading.Lock()
         self._runs: dict[int, SlamRun] = {}
         self._ids = itertools.count(1)
