@@ -48,6 +48,7 @@ from server.api.routes import (
 from server.broadcast import Broadcast
 from server.commands import Commands, Limits
 from server.config import Settings, get_settings
+from server.errors import ServiceError
 from server.gate import ControlGate, ControlRefusedError
 from server.hub import Hub
 from server.intake import Intake
@@ -250,6 +251,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.dependency_overrides[get_settings] = lambda: settings
     app.add_exception_handler(ControlRefusedError, _control_refused)
+    app.add_exception_handler(ServiceError, _service_error)
     app.include_router(api_router())
     app.include_router(ws_router)
     if settings.web_dir.is_dir():
@@ -262,3 +264,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 async def _control_refused(_request: Request, exc: Exception) -> JSONResponse:
     """A command refused while control is off (a replay is open): 409 with the reason."""
     return JSONResponse({"detail": str(exc)}, status_code=409)
+
+
+async def _service_error(_request: Request, exc: Exception) -> JSONResponse:
+    """A recording, replay or SLAM-run request refused: its status and reason."""
+    assert isinstance(exc, ServiceError)
+    return JSONResponse({"detail": str(exc)}, status_code=exc.status)

@@ -29,6 +29,7 @@ from botlab.recording.catalog import is_log_name, list_recordings, sidecar_path
 from botlab.recording.index import RecordingInfo
 from botlab.recording.recorder import STOPPED, Recorder, RecorderConfig, RecorderStatus
 from server.alerts import AlertLevel
+from server.errors import ServiceError
 from server.protocol import RecordingFrame
 from server.state import GroundState
 
@@ -51,12 +52,8 @@ def run_info_path(recording: Path) -> Path:
     return recording.with_name(recording.name + RUN_SUFFIX)
 
 
-class RecordingError(Exception):
+class RecordingError(ServiceError):
     """A recording request that cannot be carried out; `status` is the HTTP answer."""
-
-    def __init__(self, status: int, message: str) -> None:
-        super().__init__(message)
-        self.status = status
 
 
 def check_name(name: str) -> str:

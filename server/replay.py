@@ -38,6 +38,7 @@ from botlab.recording.timeline import TimedMessage, Timeline
 from botlab.types import Pose2D
 from server.broadcast import Broadcast
 from server.config import Settings
+from server.errors import ServiceError
 from server.gate import ControlGate
 from server.hub import Hub
 from server.intake import Intake
@@ -56,12 +57,8 @@ TICK_PERIOD_S = 0.2
 MEMQ_URL = "memq://"
 
 
-class ReplayError(Exception):
+class ReplayError(ServiceError):
     """A replay request that cannot be carried out; `status` is the HTTP answer."""
-
-    def __init__(self, status: int, message: str) -> None:
-        super().__init__(message)
-        self.status = status
 
 
 class _NoMissions:

@@ -29,6 +29,7 @@ from typing import Literal
 from botlab.cli import command as botlab_command
 from botlab.recording.catalog import scan_log, write_sidecar
 from botlab.recording.merge import merge_logs
+from server.errors import ServiceError
 from server.recordings import run_info_path
 from server.slam.config import MAEBOT_NODE, SlamConfig
 
@@ -38,12 +39,8 @@ RunState = Literal["running", "done", "failed"]
 STDERR_TAIL_CHARS = 2000
 
 
-class SlamRunError(Exception):
+class SlamRunError(ServiceError):
     """A run request that cannot be carried out; `status` is the HTTP answer."""
-
-    def __init__(self, status: int, message: str) -> None:
-        super().__init__(message)
-        self.status = status
 
 
 @dataclass

@@ -118,6 +118,16 @@ class EventLogWriter:
         self._file.close()
 
 
+def write_log(path: str | Path, events: list[tuple[int, str, bytes]]) -> None:
+    """The log `path` (written over) of `events` (receive time µs, channel, bytes), in
+    receive-time order."""
+    with Path(path).open("wb") as file:
+        writer = EventLogWriter(file)
+        for timestamp_us, channel, data in sorted(events, key=lambda e: e[0]):
+            writer.write(timestamp_us, channel, data)
+        writer.flush()
+
+
 class EventLogReader:
     """Reads an event log: headers alone (cheap) or with data, and single events by offset.
 

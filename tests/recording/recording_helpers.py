@@ -12,7 +12,7 @@ from botlab import codec
 from botlab.codec import grid_to_lcm, pose_to_lcm, scan_to_lcm, twist_to_lcm
 from botlab.codes import MotionKind, SlamMode
 from botlab.messages import MotionCommand, SlamStatus
-from botlab.recording.eventlog import EventLogWriter
+from botlab.recording.eventlog import write_log
 from botlab.types import LidarScan, OccupancyGrid, Pose2D, Twist2D
 
 T0_US = 1_700_000_000_000_000
@@ -70,11 +70,7 @@ def drive_log(path: Path, *, seconds: float = 4.0) -> list[tuple[int, str, bytes
             motion = MotionCommand.of(MotionKind.FORWARD, 0.5, speed=0.2, id=i, t=t_s)
             events.append((t_us, ch.MOTION_CMD, codec.MOTION_CMD.encode(motion)))
     events.sort(key=lambda e: e[0])
-    with path.open("wb") as file:
-        writer = EventLogWriter(file)
-        for event in events:
-            writer.write(*event)
-        writer.close()
+    write_log(path, events)
     return events
 
 

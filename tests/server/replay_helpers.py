@@ -18,7 +18,7 @@ from botlab import channels as ch
 from botlab import codec
 from botlab.codes import SlamMode
 from botlab.messages import SlamStatus, WheelTelemetry
-from botlab.recording.eventlog import EventLogWriter
+from botlab.recording.eventlog import write_log
 from botlab.types import LidarScan, OccupancyGrid, Pose2D, Twist2D
 
 T0_US = 1_700_000_000_000_000
@@ -82,11 +82,7 @@ def write_drive(path: Path, seconds: float = 4.0) -> Path:
         add(float(k), ch.SLAM_STATUS, codec.SLAM_STATUS.encode(SlamStatus(SlamMode.FULL_SLAM)))
         add(k + 0.01, ch.MBOT_VEL_CMD, codec.TWIST.encode(Twist2D(0.1, 0.0, float(k))))
     events.sort(key=lambda e: e[0])
-    with path.open("wb") as file:
-        writer = EventLogWriter(file)
-        for event in events:
-            writer.write(*event)
-        writer.close()
+    write_log(path, events)
     return path
 
 

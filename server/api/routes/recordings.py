@@ -6,10 +6,8 @@ Recordings are standard LCM event logs (`lcm-logger`'s format) in the recordings
 
 from __future__ import annotations
 
-import contextlib
 import os
 import tempfile
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -22,7 +20,7 @@ from botlab.recording.index import RecordingInfo
 from botlab.recording.recorder import RecorderStatus
 from botlab.recording.timeline import Timeline
 from server.api.deps import RuntimeDep
-from server.recordings import FolderUsage, RecordingError
+from server.recordings import FolderUsage
 
 router = APIRouter(prefix="/recordings", tags=["recordings"])
 
@@ -124,14 +122,6 @@ def _usage(folder: Path, usage: FolderUsage) -> UsagePublic:
     return UsagePublic(folder=str(folder), **vars(usage))
 
 
-@contextlib.contextmanager
-def _http_errors() -> Iterator[None]:
-    try:
-        yield
-    except RecordingError as exc:
-        raise HTTPException(exc.status, str(exc)) from None
-
-
 @router.get("", response_model=RecordingsPublic)
 def list_recordings(runtime: RuntimeDep) -> RecordingsPublic:
     """Every recording of the folder, the recorder's state and the folder's disk use."""
@@ -147,11 +137,10 @@ def list_recordings(runtime: RuntimeDep) -> RecordingsPublic:
 def post_recording(body: RecordingAction, runtime: RuntimeDep) -> RecorderPublic:
     """Start or stop recording every channel of the bot's bus. 409: already recording / not
     recording / the name is taken; 507: the folder's cap is reached."""
-    with _http_errors():
-        if body.action == "start":
-            status = runtime.recordings.start(body.name)
-        else:
-            status = runtime.recordings.stop()
+    if body.action == "start":
+        status = runtime.recordings.start(body.name)
+    else:
+        status = runtime.recordings.stop()
     public = _recorder(status)
     assert public is not None
     return public
@@ -159,8 +148,7 @@ def post_recording(body: RecordingAction, runtime: RuntimeDep) -> RecorderPublic
 
 @router.get("/{name}", response_model=RecordingPublic)
 def get_recording(name: str, runtime: RuntimeDep) -> RecordingPublic:
-    with _http_errors():
-        path = runtime.recordings.path_of(name)
+    path = runtime.recordings.path_of(name)
     for info in runtime.recordings.recordings():
         if info.name == path.name:
             return _public(info)
@@ -174,8 +162,7 @@ def recording_map_png(name: str, runtime: RuntimeDep) -> Response:
     """The recording's last SLAM_MAP as a grey image (north up), as `/api/map.png`."""
     from server.api.routes.maps import png_response
 
-    with _http_errors():
-        path = runtime.recordings.path_of(name)
+    path = runtime.recordings.path_of(name)
     with Timeline(path) as timeline:
         grid = timeline.state_at(timeline.duration_s).grid
     if grid is None:
@@ -186,8 +173,7 @@ def recording_map_png(name: str, runtime: RuntimeDep) -> Response:
 @router.get("/{name}/download", response_class=FileResponse)
 def download_recording(name: str, runtime: RuntimeDep) -> FileResponse:
     """The LCM event log (lcm-logplayer, lcm-spy, `botlab replay` read it)."""
-    with _http_errors():
-        path = runtime.recordings.path_of(name)
+    path = runtime.recordings.path_of(name)
     return FileResponse(path, media_type="application/octet-stream", filename=path.name)
 
 
@@ -201,8 +187,7 @@ def download_mcap(
     docs/recording.md), written on request."""
     from botlab.recording.mcap_export import export_mcap
 
-    with _http_errors():
-        path = runtime.recordings.path_of(name)
+    path = runtime.recordings.path_of(name)
     handle, temporary = tempfile.mkstemp(prefix="botlab-", suffix=".mcap")
     os.close(handle)
     try:
@@ -223,6 +208,5 @@ def delete_recording(name: str, runtime: RuntimeDep) -> Response:
     """Delete the log and its index. 409 while it is recorded or replayed."""
     if runtime.replay.name == name:
         raise HTTPException(409, f"{name} is open for replay: close the replay first")
-    with _http_errors():
-        runtime.recordings.delete(name)
+    runtime.recordings.delete(name)
     return Response(status_code=204)

@@ -7,17 +7,14 @@ docs/recording.md.
 
 from __future__ import annotations
 
-import contextlib
-from collections.abc import Iterator
 from typing import Annotated, Any
 
-from fastapi import APIRouter, HTTPException
+from fastapi import APIRouter
 from pydantic import BaseModel, ConfigDict, Field
 
 from botlab.jsonable import to_jsonable
 from server.api.deps import RuntimeDep
-from server.recordings import RecordingError
-from server.replay import MAX_SPEED, MIN_SPEED, ReplayError
+from server.replay import MAX_SPEED, MIN_SPEED
 
 router = APIRouter(prefix="/replay", tags=["replay"])
 
@@ -40,14 +37,6 @@ class ReplayChange(BaseModel):
     speed: Speed | None = Field(default=None, description="log seconds per second")
 
 
-@contextlib.contextmanager
-def _http_errors() -> Iterator[None]:
-    try:
-        yield
-    except (ReplayError, RecordingError) as exc:
-        raise HTTPException(exc.status, str(exc)) from None
-
-
 def _body(frame: object) -> dict[str, Any]:
     body: dict[str, Any] = to_jsonable(frame)
     del body["type"]
@@ -64,15 +53,13 @@ def get_replay(runtime: RuntimeDep) -> dict[str, Any]:
 def open_replay(body: ReplayOpen, runtime: RuntimeDep) -> dict[str, Any]:
     """Open a recording, paused at `t_s`; control of the robot is off until it is closed.
     409 while a mission runs or the recording is being written."""
-    with _http_errors():
-        return _body(runtime.replay.open(body.name, body.t_s))
+    return _body(runtime.replay.open(body.name, body.t_s))
 
 
 @router.patch("")
 def change_replay(body: ReplayChange, runtime: RuntimeDep) -> dict[str, Any]:
     """Seek, change the speed, play or pause. 409 when nothing is open."""
-    with _http_errors():
-        return _body(runtime.replay.update(playing=body.playing, t_s=body.t_s, speed=body.speed))
+    return _body(runtime.replay.update(playing=body.playing, t_s=body.t_s, speed=body.speed))
 
 
 @router.delete("")

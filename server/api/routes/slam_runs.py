@@ -4,18 +4,15 @@ TRUE_POSE). See docs/recording.md."""
 
 from __future__ import annotations
 
-import contextlib
-from collections.abc import Iterator
 from typing import Annotated, Any
 
-from fastapi import APIRouter, HTTPException, Query
+from fastapi import APIRouter, Query
 from pydantic import BaseModel, ConfigDict, Field
 
 from botlab.jsonable import to_jsonable
 from server.api.deps import RuntimeDep
 from server.eval.compare import compare, read_side
-from server.recordings import RecordingError
-from server.slam_runs import SlamRunError, parameters
+from server.slam_runs import parameters
 
 router = APIRouter(prefix="/slam-runs", tags=["slam runs"])
 
@@ -34,14 +31,6 @@ class SlamRunCreate(BaseModel):
     )
 
 
-@contextlib.contextmanager
-def _http_errors() -> Iterator[None]:
-    try:
-        yield
-    except (SlamRunError, RecordingError) as exc:
-        raise HTTPException(exc.status, str(exc)) from None
-
-
 @router.get("/params")
 def get_params() -> list[dict[str, Any]]:
     """Every SLAM parameter a run may set, with the value a run starts from."""
@@ -58,8 +47,7 @@ def get_compare(
     """Both SLAM results: each recording's last map (`/api/recordings/NAME/map.png`), its
     SLAM_POSE trajectory (thinned), and the metrics: B's relation metric against relations
     from A's trajectory, each against the truth (relations, SE(2)-aligned ATE)."""
-    with _http_errors():
-        sides = [read_side(runtime.recordings.path_of(name)) for name in (a, b)]
+    sides = [read_side(runtime.recordings.path_of(name)) for name in (a, b)]
     result = compare(sides[0], sides[1])
     body: dict[str, Any] = to_jsonable(result)
     body["sides"] = [_side(side) for side in sides]
@@ -90,8 +78,7 @@ def start_run(body: SlamRunCreate, runtime: RuntimeDep) -> dict[str, Any]:
     """Run SLAM on a recording with `params`; when done it is a new recording
     (`STEM.slam-N.lcm`: the recording with this run's SLAM_POSE and SLAM_MAP). 409 while
     another run is on, 422 for an unknown parameter or value."""
-    with _http_errors():
-        run = runtime.slam_runs.start(body.recording, body.params)
+    run = runtime.slam_runs.start(body.recording, body.params)
     result: dict[str, Any] = to_jsonable(run)
     return result
 
@@ -104,6 +91,5 @@ def list_runs(runtime: RuntimeDep) -> list[dict[str, Any]]:
 
 @router.get("/{run_id}")
 def get_run(run_id: int, runtime: RuntimeDep) -> dict[str, Any]:
-    with _http_errors():
-        result: dict[str, Any] = to_jsonable(runtime.slam_runs.get(run_id))
+    result: dict[str, Any] = to_jsonable(runtime.slam_runs.get(run_id))
     return result
