@@ -10,19 +10,31 @@
    baseline, by LCM's `lcm-logplayer`, each onto its own URL; one subscriber measures each
    message's lateness (arrival minus the log's timing, both aligned at the first message):
    p50 / p95 / p99, and the player's own publish lateness.
+3. The ground station records (`POST /api/recordings`): `botlab serve --no-nodes` beside the
+   sim; the server's CPU share over a window before, while and after recording (the overhead
+   is the middle one minus the mean of the others, all in the same run), the messages missing
+   from its log (time-stamp gaps, as in 1) and what its recorder dropped. Then the recording
+   is opened for replay in the server and seeked to random times: the round trip of each
+   seek (`PATCH /api/replay`, which builds that moment's state), next to a plain
+   `GET /api/replay` round trip as the baseline.
 
-Usage: .venv/bin/python bench/record.py [--seconds 20] [--speed 1]
+Usage: .venv/bin/python bench/record.py [--seconds 20] [--speed 1] [--seeks 20]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import random
+import socket
 import subprocess
 import sys
 import tempfile
 import threading
 import time
+import urllib.request
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import psutil
@@ -198,15 +210,104 @@ def replay(log_path: Path) -> None:
     print(f"  botlab replay says: {summary[0] if summary else '?'}")
 
 
+def http(base: str, path: str, method: str = "GET", body: Any = None) -> Any:
+    data = None if body is None else json.dumps(body).encode()
+    request = urllib.request.Request(base + path, data=data, method=method)
+    request.add_header("Content-Type", "application/json")
+    with urllib.request.urlopen(request, timeout=60) as response:
+        return json.loads(response.read().decode() or "null")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+        return port
+
+
+def wait_up(base: str, timeout_s: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            http(base, "/api/state")
+            return
+        except OSError:
+            time.sleep(0.3)
+    raise RuntimeError("the server did not come up")
+
+
+def round_trips_ms(call: Any, count: int) -> tuple[float, float]:
+    """Median and p95 of `count` calls of `call()`, ms."""
+    times = []
+    for _ in range(count):
+        start = time.perf_counter()
+        call()
+        times.append((time.perf_counter() - start) * 1000.0)
+    p50, p95 = np.percentile(times, [50, 95])
+    return float(p50), float(p95)
+
+
+def server_recording(seconds: float, speed: float, folder: Path, seeks: int) -> None:
+    sim_url, port = url(7804), free_port()
+    base = f"http://127.0.0.1:{port}"
+    quiet = {"cwd": ROOT, "stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    sim = subprocess.Popen(sim_command(world="maze", speed=speed, seed=0, lcm_url=sim_url), **quiet)
+    serve = ["--log-level", "WARNING", "serve", "--no-nodes", "--no-viser", "--port", str(port)]
+    serve += ["--lcm-url", sim_url, "--recordings-dir", str(folder)]
+    server = subprocess.Popen(command(*serve), **quiet)  # type: ignore[call-overload]
+    try:
+        wait_up(base)
+        time.sleep(2.0)
+        process = psutil.Process(server.pid)
+        before = cpu_share(process, seconds)
+        started = http(base, "/api/recordings", "POST", {"action": "start", "name": "srv"})
+        during = cpu_share(process, seconds)
+        stopped = http(base, "/api/recordings", "POST", {"action": "stop"})
+        after = cpu_share(process, seconds)
+        missing = gaps(folder / started["name"])
+        overhead = during - (before + after) / 2
+        print(f"server recording, sim at {speed}x, {seconds:.0f} s windows:")
+        print(
+            f"  botlab serve CPU {before:.1f} % before, {during:.1f} % recording, {after:.1f} % "
+            f"after: recording costs {overhead:.1f} % of a core"
+        )
+        count = sum(stopped["messages"].values())
+        print(
+            f"  recorded {count} messages in {stopped['duration_s']:.1f} s, "
+            f"{stopped['size_bytes'] / 1e6:.1f} MB; recorder dropped {stopped['dropped']}"
+        )
+        print(f"  missing from the log (time-stamp gaps): {missing}")
+        sim.terminate()
+        sim.wait(timeout=10)
+        opened = http(base, "/api/replay", "POST", {"name": started["name"]})
+        rng = random.Random(0)
+        duration = opened["duration_s"]
+        seek_p50, seek_p95 = round_trips_ms(
+            lambda: http(base, "/api/replay", "PATCH", {"t_s": rng.uniform(0, duration)}), seeks
+        )
+        get_p50, get_p95 = round_trips_ms(lambda: http(base, "/api/replay"), seeks)
+        print(
+            f"  replay in the server, {seeks} seeks to random times of the {duration:.0f} s "
+            f"log: {seek_p50:.1f} / {seek_p95:.1f} ms p50 / p95; baseline GET /api/replay "
+            f"{get_p50:.1f} / {get_p95:.1f} ms"
+        )
+    finally:
+        for child in (server, sim):
+            child.terminate()
+            child.wait(timeout=15)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=20.0, help="recording window, s")
     parser.add_argument("--speed", type=float, default=1.0, help="sim speed factor")
+    parser.add_argument("--seeks", type=int, default=20, help="seeks timed in the server")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="bench-record-") as folder:
         log_path = Path(folder) / "bench.lcm"
         record(args.seconds, args.speed, log_path)
         replay(log_path)
+        server_recording(args.seconds, args.speed, Path(folder) / "server", args.seeks)
 
 
 if __name__ == "__main__":
