@@ -9,9 +9,10 @@ touched; the live broadcast goes on sending the server's own facts (nodes, alert
 Seeking builds a fresh stage holding the recorded state at that moment, with no history of
 the stage before: the latest message of every channel at or before t (so the map is the last
 SLAM_MAP recorded by then: seeking backwards restores that moment's map, not a smear), the
-last wheel samples, and the trajectories, poses and truth alignment the live server would
-have had (`server.replay_index.PoseHistory`, one pass at open). Playing feeds the stage from
-there with the recorded timing (`botlab.recording.player.Player`, never a command channel).
+wheel samples of the last 12 s (the PID plots), and the trajectories, poses and truth
+alignment the live server would have had (`server.replay_index.PoseHistory`, one pass at
+open). Playing feeds the stage from there with the recorded timing
+(`botlab.recording.player.Player`, never a command channel).
 
 While a recording is open, control of the robot is off (`server.gate`): what is shown is not
 the robot's present. Opening is refused while a mission runs, and while the recording is
@@ -55,6 +56,11 @@ MIN_SPEED, MAX_SPEED = 0.25, 8.0
 TICK_PERIOD_S = 0.2
 """The `replay` frame's period while playing, s."""
 MEMQ_URL = "memq://"
+FALLBACK_MESSAGES = 8
+"""A seek shows the latest message of a channel the intake takes among this many."""
+WHEELS_WINDOW_S = 12.0
+"""Wheel samples a seek puts in the state: this long before t (the PID plots show 10 s), at
+most `wheel_buffer_samples`."""
 
 
 class ReplayError(ServiceError):
@@ -379,26 +385,37 @@ def fill_stage(
         for source, points in at.trajectories.items():
             state.trajectories[source].points.extend(points)
         state.truth_alignment = at.alignment
-    messages: list[TimedMessage] = []
-    for channel in timeline.channels:
-        if channel in POSE_CHANNELS or is_command_channel(channel):
-            continue
+    channels = [
+        c for c in timeline.channels if c not in POSE_CHANNELS and not is_command_channel(c)
+    ]
+    latest = {c: timeline.last_headers(c, t_s, 1) for c in channels}
+    for channel in sorted(channels, key=lambda c: latest[c][0].timestamp_us if latest[c] else 0):
         if channel == ch.WHEEL_TELEMETRY:
-            headers = timeline.last_headers(channel, t_s, wheel_samples)
-            messages.extend(timeline.read(h) for h in headers)
-            continue
-        latest = timeline.latest(channel, t_s)
-        if latest is not None:
-            messages.append(latest)
-    messages.sort(key=lambda m: m.timestamp_us)
-    for message in messages:
-        stage.feed(message.channel, message.data)
-    scan = next((m for m in reversed(messages) if m.channel == ch.LIDAR), None)
-    if scan is not None:
-        with state.lock:
-            if state.scan is not None:  # drawn at the pose shown when it was received
-                state.scan_pose = poses.best_at(scan.timestamp_us)
+            since_us = timeline.timestamp_us(t_s - WHEELS_WINDOW_S)
+            for header in timeline.last_headers(channel, t_s, wheel_samples):
+                if header.timestamp_us >= since_us:
+                    stage.feed(channel, timeline.read(header).data)
+        else:
+            scan = _feed_latest_good(stage, timeline, channel, t_s)
+            if channel == ch.LIDAR and scan is not None:
+                with state.lock:  # drawn at the pose shown when it was received
+                    state.scan_pose = poses.best_at(scan.timestamp_us)
     stage.forget_arrivals()
+
+
+def _feed_latest_good(
+    stage: ReplayStage, timeline: Timeline, channel: str, t_s: float
+) -> TimedMessage | None:
+    """Feed the latest message of `channel` at or before `t_s` that the intake takes (a
+    malformed one is counted and the one before it tried, up to FALLBACK_MESSAGES)."""
+    stats = stage.bus.stats.get(channel)
+    for header in reversed(timeline.last_headers(channel, t_s, FALLBACK_MESSAGES)):
+        message = timeline.read(header)
+        dropped = stats.dropped if stats is not None else 0
+        stage.feed(channel, message.data)
+        if stats is None or stats.dropped == dropped:
+            return message
+    return None
 
 
 def _check_time(t_s: float, duration_s: float) -> None:

@@ -16,9 +16,12 @@ PURE_PACKAGES = (
     "server/exploration",
     "server/eval",
 )
-PURE_MODULES = tuple(
-    f"botlab.recording.{name}"
-    for name in ("eventlog", "index", "timeline", "pacing", "wire", "foxglove_convert")
+PURE_MODULES = (
+    *(
+        f"botlab.recording.{name}"
+        for name in ("eventlog", "index", "timeline", "pacing", "wire", "foxglove_convert", "merge")
+    ),
+    "server.replay_index",
 )
 ADAPTER_MODULES = {"node", "cli", "__main__"}
 FORBIDDEN = ("lcm", "fastapi", "starlette", "uvicorn", "websockets", "viser", "matplotlib")

@@ -238,3 +238,39 @@ def test_truth_far_from_the_map_frame_is_aligned(tmp_path: Path) -> None:
     raw = at.alignment.on_truth(Pose2D(1.0 + TRUTH_OFFSET_M, 0.0, 0.0, 9.0))
     assert raw.x == pytest.approx(1.0, abs=1e-4)  # world x - 1 m = map x
     assert at.poses["truth"].x == pytest.approx(SPEED_M_S * at.poses["truth"].t, abs=1e-4)
+
+
+def test_bad_messages_in_a_recording_are_dropped_and_counted(
+    client: TestClient, settings: Settings
+) -> None:
+    from replay_helpers import T0_US
+
+    from botlab.recording.eventlog import EventLogReader, write_log
+
+    folder = settings.recordings_folder()
+    folder.mkdir(parents=True)
+    write_drive(folder / "base.lcm", 2.0)
+    with EventLogReader(folder / "base.lcm") as reader:
+        events = [(e.timestamp_us, e.channel, e.data) for e in reader.events()]
+    nan_pose = pose_to_lcm(Pose2D(float("nan"), 0.0, 0.0, 1.2495)).encode()
+    events += [
+        (T0_US + 1_240_000, "LIDAR", b"\x00\x01 not a scan"),
+        (T0_US + 1_100_000, "SLAM_MAP", b"garbage"),
+        (T0_US + 1_249_500, "MBOT_ODOMETRY", nan_pose),
+        (T0_US + 1_300_000, "SOMETHING_ELSE", b"\xff" * 5),
+    ]
+    write_log(folder / "bad.lcm", events)
+    assert client.post("/api/replay", json={"name": "bad.lcm", "t_s": 1.25}).status_code == 201
+    stage = client.app.state.runtime.replay.stage()  # type: ignore[attr-defined]
+    dropped = {name: s.dropped for name, s in stage.bus.stats.items() if s.dropped}
+    assert dropped == {"LIDAR": 1, "SLAM_MAP": 1}  # the latest of each was a bad one ...
+    assert stage.state.scan.t == pytest.approx(1.125)  # ... and the one before it is shown
+    assert stage.state.map is not None and stage.state.map.t == pytest.approx(0.5)
+    odometry = stage.state.poses["odometry"]
+    assert odometry.t == pytest.approx(1.24) and np.isfinite(odometry.x)  # the NaN one skipped
+    body = client.patch("/api/replay", json={"playing": True, "speed": 8.0}).json()
+    assert body["playing"]
+    done = wait_for(lambda: (r := client.get("/api/replay").json())["playing"] is False and r)
+    assert done["t_s"] == pytest.approx(2.0, abs=0.01)
+    stage = client.app.state.runtime.replay.stage()  # type: ignore[attr-defined]
+    assert stage.state.scan.t == pytest.approx(2.0)  # good messages after the bad ones went on
