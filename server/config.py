@@ -13,6 +13,7 @@ from __future__ import annotations
 import ipaddress
 import logging
 import os
+import re
 from pathlib import Path
 from typing import Annotated
 
@@ -186,6 +187,15 @@ class Settings(BaseSettings):
     def _check_lcm_url(cls, value: str) -> str:
         if not value.startswith(("udpm://", "memq://", "file://")):
             raise ValueError(f"lcm_url {value!r} must start with udpm://, memq:// or file://")
+        return value
+
+    @field_validator("recording_channels_regex")
+    @classmethod
+    def _check_regex(cls, value: str) -> str:
+        try:
+            re.compile(value)
+        except re.error as exc:
+            raise ValueError(f"recording_channels_regex {value!r}: {exc}") from None
         return value
 
     @field_validator("nodes")

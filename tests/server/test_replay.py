@@ -176,7 +176,9 @@ def test_control_is_refused_while_replaying_and_stop_is_not(
         assert "replaying drive.lcm" in response.json()["detail"]
     assert client.post("/api/stop").status_code == 200  # stopping always works
     assert recorder.wait("MBOT_VEL_CMD")[-1].vx == 0.0
-    with client.websocket_connect("/ws") as ws:
+    with client.websocket_connect("/ws") as ws:  # a client joining during the replay ...
+        view = snapshot_after_seek(ws, 0.0)
+        assert view["status"]["replay"] and view["pose"]["odometry"]["pose"]["t"] == 0.0
         ws.send_text(json.dumps({"type": "velocity", "vx": 0.2, "wz": 0.0}))
         error = frames_until_quiet(ws, lambda f: isinstance(f, dict) and f["type"] == "error")
         assert "refused" in error[-1]["message"] and "replaying" in error[-1]["message"]
