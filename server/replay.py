@@ -30,13 +30,17 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from botlab import channels as ch
-from botlab.bus import Bus
-from botlab.messages import ExplorationStatus, GuidanceStatus, PlannerStatus
+from botlab.bus import Bus, ChannelStats
+from botlab.messages import ExplorationStatus, GuidanceStatus, PlannerStatus, WheelTelemetry
+from botlab.recording.eventlog import EventHeader
 from botlab.recording.pacing import ReplayConfig, is_command_channel
 from botlab.recording.player import Player
 from botlab.recording.timeline import TimedMessage, Timeline
 from botlab.types import Pose2D
+from lcmtypes import wheel_telemetry_t
 from server.broadcast import Broadcast
 from server.config import Settings
 from server.errors import ServiceError
@@ -58,6 +62,8 @@ TICK_PERIOD_S = 0.2
 MEMQ_URL = "memq://"
 FALLBACK_MESSAGES = 8
 """A seek shows the latest message of a channel the intake takes among this many."""
+_WHEELS_RECORD = np.dtype([("fingerprint", "S8"), ("utime", ">i8"), ("values", ">f4", (8,))])
+"""wheel_telemetry_t on the wire: setpoints, measured speeds, duties, integrators (2 each)."""
 WHEELS_WINDOW_S = 12.0
 """Wheel samples a seek puts in the state: this long before t (the PID plots show 10 s), at
 most `wheel_buffer_samples`."""
@@ -392,15 +398,34 @@ def fill_stage(
     for channel in sorted(channels, key=lambda c: latest[c][0].timestamp_us if latest[c] else 0):
         if channel == ch.WHEEL_TELEMETRY:
             since_us = timeline.timestamp_us(t_s - WHEELS_WINDOW_S)
-            for header in timeline.last_headers(channel, t_s, wheel_samples):
-                if header.timestamp_us >= since_us:
-                    stage.feed(channel, timeline.read(header).data)
+            headers = timeline.last_headers(channel, t_s, wheel_samples)
+            samples = wheel_samples_of(timeline, [h for h in headers if h.timestamp_us >= since_us])
+            with state.lock:
+                state.wheels.extend(samples)
+                state.wheels_total += len(samples)
+            stats = stage.bus.stats.setdefault(channel, ChannelStats())
+            stats.decode_errors += len(headers) - len(samples)  # not WHEEL_TELEMETRY's size
         else:
             scan = _feed_latest_good(stage, timeline, channel, t_s)
             if channel == ch.LIDAR and scan is not None:
                 with state.lock:  # drawn at the pose shown when it was received
                     state.scan_pose = poses.best_at(scan.timestamp_us)
     stage.forget_arrivals()
+
+
+def wheel_samples_of(timeline: Timeline, headers: list[EventHeader]) -> list[WheelTelemetry]:
+    """The WHEEL_TELEMETRY samples of `headers`, decoded at once (numpy): what the intake's
+    codec gives for each, without a round trip per message; others than wheel_telemetry_t
+    are left out."""
+    good = [h for h in headers if h.data_size == _WHEELS_RECORD.itemsize]
+    blob = b"".join(timeline.read(h).data for h in good)
+    records = np.frombuffer(blob, dtype=_WHEELS_RECORD)
+    records = records[records["fingerprint"] == wheel_telemetry_t._get_packed_fingerprint()]
+    values = records["values"].astype(np.float64).tolist()
+    return [
+        WheelTelemetry(utime / 1e6, (v[0], v[1]), (v[2], v[3]), (v[4], v[5]), (v[6], v[7]))
+        for utime, v in zip(records["utime"].tolist(), values, strict=True)
+    ]
 
 
 def _feed_latest_good(

@@ -24,8 +24,10 @@ from replay_helpers import (
 )
 from server_helpers import Recorder, wait_for
 
+from botlab import codec
 from botlab.bus import Bus
 from botlab.codec import pose_to_lcm
+from botlab.recording.timeline import Timeline
 from botlab.types import Pose2D
 from lcmtypes import twist2D_t
 from server.config import Settings
@@ -127,7 +129,7 @@ def test_a_seek_shows_the_recorded_state_at_that_time(client: TestClient, record
 
 
 def test_the_replay_state_keeps_the_last_wheel_samples_and_statuses(
-    client: TestClient, recording: str
+    client: TestClient, recording: str, settings: Settings
 ) -> None:
     client.post("/api/replay", json={"name": recording, "t_s": 2.001})
     stage = client.app.state.runtime.replay.stage()  # type: ignore[attr-defined]
@@ -135,6 +137,10 @@ def test_the_replay_state_keeps_the_last_wheel_samples_and_statuses(
         wheels = list(stage.state.wheels)
         status = stage.state.status
     assert wheels[-1].t == pytest.approx(2.0) and len(wheels) == 101  # 50 Hz since 0
+    with Timeline(settings.recordings_folder() / recording) as timeline:  # as the codec has them
+        headers = timeline.last_headers("WHEEL_TELEMETRY", 2.001, 101)
+        expected = [codec.WHEEL_TELEMETRY.decode(timeline.read(h).data) for h in headers]
+    assert wheels == expected
     assert status.slam is not None and status.replay
     assert stage.state.goal is None
 
@@ -230,7 +236,6 @@ def test_replay_requests_that_cannot_be_carried_out(client: TestClient, recordin
 
 
 def test_truth_far_from_the_map_frame_is_aligned(tmp_path: Path) -> None:
-    from botlab.recording.timeline import Timeline
     from server.replay_index import PoseHistory
 
     path = write_drive(tmp_path / "d.lcm", 2.0)
@@ -260,12 +265,13 @@ def test_bad_messages_in_a_recording_are_dropped_and_counted(
         (T0_US + 1_100_000, "SLAM_MAP", b"garbage"),
         (T0_US + 1_249_500, "MBOT_ODOMETRY", nan_pose),
         (T0_US + 1_300_000, "SOMETHING_ELSE", b"\xff" * 5),
+        (T0_US + 1_245_000, "WHEEL_TELEMETRY", b"\x00" * 48),  # the right size, no type
     ]
     write_log(folder / "bad.lcm", events)
     assert client.post("/api/replay", json={"name": "bad.lcm", "t_s": 1.25}).status_code == 201
     stage = client.app.state.runtime.replay.stage()  # type: ignore[attr-defined]
     dropped = {name: s.dropped for name, s in stage.bus.stats.items() if s.dropped}
-    assert dropped == {"LIDAR": 1, "SLAM_MAP": 1}  # the latest of each was a bad one ...
+    assert dropped == {"LIDAR": 1, "SLAM_MAP": 1, "WHEEL_TELEMETRY": 1}  # latest were bad ...
     assert stage.state.scan.t == pytest.approx(1.125)  # ... and the one before it is shown
     assert stage.state.map is not None and stage.state.map.t == pytest.approx(0.5)
     odometry = stage.state.poses["odometry"]
