@@ -1,10 +1,13 @@
-"""`botlab slam run LOG --out DIR`: offline SLAM on a recorded log.
+"""`botlab slam run LOG --out DIR`: offline SLAM on a recorded log, with no parameters needed.
 
-Reads BreezySLAM `.dat`, CARMEN and LCM logs; writes the map (map.png, map.pgm + map.yaml in the
-ROS map_server format), the SLAM trajectory (trajectory.tum, trajectory.csv) and the odometry
-trajectory (odometry.tum), with a progress bar on stderr. With `--lcm-out RUN.lcm` the run is
-also an LCM log of what the SLAM node would publish (SLAM_POSE per scan, SLAM_MAP keyframes;
-`server.slam.runlog`), timed like the source log.
+Reads BreezySLAM `.dat`, CARMEN (plain or gzip) and LCM logs; writes the map (map.png, map.pgm
++ map.yaml in the ROS map_server format), the SLAM trajectory (trajectory.tum, trajectory.csv:
+the final, optimised one; trajectory_online.tum: as estimated at each scan's time), the
+odometry (odometry.tum), frame.yaml (how the map frame, which starts at the robot's pose at the
+first scan, lies in the log's odometry frame) and summary.json, with a progress bar on stderr.
+With `--lcm-out RUN.lcm` the run is also an LCM log of what the SLAM node would have published
+(SLAM_POSE per scan as estimated then, SLAM_MAP keyframes; `server.slam.runlog`), timed like
+the source log.
 """
 
 from __future__ import annotations
@@ -16,14 +19,16 @@ import sys
 import time
 from pathlib import Path
 
-from botlab.types import Pose2D
+import yaml
+
+from botlab.types import LidarScan, Pose2D
+from server.slam.backend import OfflineRun, SlamBackend, run_log
 from server.slam.config import SlamConfig
 from server.slam.logs import LogFormatError, read_log
 from server.slam.mapio import write_csv, write_map, write_tum
 from server.slam.progress import ProgressBar
 from server.slam.runlog import RunLogWriter, receive_clock
 from server.slam.service import ServiceConfig
-from server.slam.slam import CoreSlam
 
 
 def parse_params(items: list[str]) -> dict[str, str]:
@@ -47,6 +52,13 @@ def add_slam_options(parser: argparse.ArgumentParser) -> None:
         help="set a SlamConfig field, e.g. --param hole_width_mm=100 (repeatable)",
     )
     parser.add_argument("--seed", type=int, default=None, help="seed of the RMHC search")
+    parser.add_argument(
+        "--method",
+        choices=["graph", "rmhc"],
+        default=None,
+        help="graph: submaps, loop closure, pose graph (default); rmhc: the seed's CoreSLAM "
+        "with random-mutation hill climbing on one fixed map (BreezySLAM-compatible)",
+    )
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -73,15 +85,38 @@ def build_config(base: SlamConfig, args: argparse.Namespace) -> SlamConfig:
     config = base.with_overrides(parse_params(args.param))
     if args.seed is not None:
         config = config.with_overrides({"seed": str(args.seed)})
+    if getattr(args, "method", None) is not None:
+        config = config.with_overrides({"method": args.method})
     return config
 
 
-def _run_log_writer(args: argparse.Namespace, kind: str, config: SlamConfig) -> RunLogWriter | None:
+def _run_log_writer(args: argparse.Namespace, kind: str) -> _RunOutput | None:
     if args.lcm_out is None:
         return None
-    return RunLogWriter(
-        args.lcm_out, receive_clock(args.log if kind == "lcm" else None), args.map_every_s
-    )
+    clock = receive_clock(args.log if kind == "lcm" else None)
+    return _RunOutput(RunLogWriter(args.lcm_out, clock, args.map_every_s))
+
+
+class _RunOutput:
+    """Feeds a `RunLogWriter` from `run_log`'s scans (maps at the node's published cell size)."""
+
+    def __init__(self, writer: RunLogWriter) -> None:
+        self.writer = writer
+        self.slam: SlamBackend | None = None
+        self.last_t: float | None = None
+
+    def factor(self, slam: SlamBackend) -> int:
+        return max(1, round(ServiceConfig().map_publish_cell_m / slam.cell_size_m))
+
+    def on_scan(self, scan: LidarScan, pose: Pose2D, slam: SlamBackend) -> None:
+        self.slam, self.last_t = slam, scan.t
+        grid = functools.partial(slam.occupancy_grid, scan.t, self.factor(slam))
+        self.writer.add(scan.t, pose, grid)
+
+    def finish(self) -> None:
+        slam, t = self.slam, self.last_t
+        final = None if slam is None or t is None else slam.occupancy_grid(t, self.factor(slam))
+        self.writer.close(t, final)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -97,45 +132,57 @@ def run(args: argparse.Namespace) -> int:
     if args.lcm_out is not None and args.lcm_out.exists():
         sys.stderr.write(f"botlab slam: {args.lcm_out} exists\n")
         return 2
-    slam = CoreSlam(config, mode=args.mode)
     bar = None if args.no_progress else ProgressBar(len(log), sys.stderr, label="slam ")
-    trajectory: list[Pose2D] = []
-    odometry: list[Pose2D] = []
-    run_log = _run_log_writer(args, log.kind, config)
-    factor = max(1, round(ServiceConfig().map_publish_cell_m / config.cell_size_m))
     start = time.perf_counter()
-    for index, record in enumerate(log, start=1):
-        trajectory.append(slam.update(record.scan, record.odom))
-        if record.odom is not None:
-            odometry.append(record.odom)
-        if run_log is not None:
-            t = record.scan.t
-            run_log.add(t, trajectory[-1], functools.partial(slam.occupancy_grid, t, factor))
+    run_out = _run_log_writer(args, log.kind)
+
+    def progress(done: int) -> None:
         if bar is not None:
-            bar.update(index, index / max(time.perf_counter() - start, 1e-9))
+            bar.update(done, done / max(time.perf_counter() - start, 1e-9))
+
+    on_scan = None if run_out is None else run_out.on_scan
+    result = run_log(log, config, mode=args.mode, progress=progress, on_scan=on_scan)
     elapsed = time.perf_counter() - start
-    if run_log is not None:
-        last_t = log.records[-1].scan.t
-        run_log.close(last_t, slam.occupancy_grid(last_t, factor))
+    if run_out is not None:
+        run_out.finish()
     if bar is not None:
         bar.close()
     out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    write_map(slam.occupancy_grid(), out / "map")
-    write_tum(trajectory, out / "trajectory.tum")
-    write_csv(trajectory, out / "trajectory.csv")
-    write_tum(odometry, out / "odometry.tum")
+    write_outputs(out, result)
     summary = {
         "log": str(args.log),
+        "method": result.config.method,
         "scans": len(log),
         "undecodable_messages": log.dropped,
         "seconds": round(elapsed, 3),
         "scans_per_s": round(len(log) / max(elapsed, 1e-9), 1),
-        "stats": vars(slam.stats),
+        "map_in_log_frame": _pose_list(result.map_in_log),
+        "stats": vars(result.stats),
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     sys.stdout.write(
-        f"{len(log)} scans in {elapsed:.2f} s ({summary['scans_per_s']} scans/s); "
-        f"wrote {out}/map.png, map.pgm, map.yaml, trajectory.tum, trajectory.csv\n"
+        f"{len(log)} scans in {elapsed:.2f} s ({summary['scans_per_s']} scans/s, "
+        f"{result.config.method}); wrote {out}/map.png, map.pgm, map.yaml, frame.yaml, "
+        "trajectory.tum, trajectory.csv\n"
     )
     return 0
+
+
+def _pose_list(pose: Pose2D) -> list[float]:
+    return [round(pose.x, 6), round(pose.y, 6), round(pose.theta, 9)]
+
+
+def write_outputs(out: Path, result: OfflineRun) -> None:
+    """Map, trajectories and the map frame's place in the log's frame, into `out`."""
+    out.mkdir(parents=True, exist_ok=True)
+    write_map(result.grid, out / "map")
+    write_tum(result.trajectory, out / "trajectory.tum")
+    write_csv(result.trajectory, out / "trajectory.csv")
+    write_tum(result.online, out / "trajectory_online.tum")
+    write_tum(result.odometry, out / "odometry.tum")
+    frame = {
+        "map_frame_in_log_frame": _pose_list(result.map_in_log),
+        "note": "The map frame is the robot's pose at the first scan. A map-frame pose p is "
+        "T ⊕ p in the log's odometry frame, T = map_frame_in_log_frame [x m, y m, theta rad].",
+    }
+    (out / "frame.yaml").write_text(yaml.safe_dump(frame, sort_keys=False, allow_unicode=True))
