@@ -23,6 +23,8 @@ from botlab.recording.timeline import Timeline
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 RECORD_S = 10.0
+RECORDED_WALL_S: list[float] = []
+"""From the click on Record to the click on Stop, s (the recording lasts about that long)."""
 SCAN_PERIOD_S = 0.125
 """Longer than one revolution of the sim's LIDAR (8.3 Hz): "within one scan"."""
 
@@ -79,6 +81,7 @@ def recording(stack: Stack, page: Any, folder: Path) -> Path:
     driver = threading.Thread(target=drive, args=(stack, stop), daemon=True)
     driver.start()
     try:
+        started = time.monotonic()
         page.click("#rec-button")
         page.wait_for_function("document.getElementById('rec-button').textContent.includes('Stop')")
         time.sleep(2.0)
@@ -87,6 +90,7 @@ def recording(stack: Stack, page: Any, folder: Path) -> Path:
         time.sleep(RECORD_S - 2.0)
         page.screenshot(path=str(REPO / "artifacts" / "record.png"))
         page.click("#rec-button")
+        RECORDED_WALL_S.append(time.monotonic() - started)
     finally:
         stop.set()
         driver.join()
@@ -148,7 +152,7 @@ def test_record_open_play_pause_and_seek(
 ) -> None:
     listed = stack.api("/api/recordings")["recordings"]
     (info,) = [r for r in listed if r["name"] == recording.name]
-    assert info["duration_s"] == pytest.approx(RECORD_S, abs=1.5)
+    assert RECORD_S - 0.5 < info["duration_s"] < RECORDED_WALL_S[-1] + 0.5
     assert info["channels"]["LIDAR"]["messages"] > 60
 
     page.click(f"#rec-body tr[data-name='{recording.name}'] button:text('Open')")
