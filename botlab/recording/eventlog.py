@@ -29,6 +29,7 @@ MAX_CHANNEL_BYTES = 255
 MAX_EVENT_BYTES = 1 << 30
 """Largest message accepted when reading; anything larger is taken for corruption."""
 _RESYNC_CHUNK = 1 << 16
+_READ_AHEAD = 1 << 16
 
 
 @dataclass(frozen=True)
@@ -140,6 +141,8 @@ class EventLogReader:
         self._file = self.path.open("rb")
         self.skipped_bytes = 0
         self.truncated_bytes = 0
+        self._block = b""
+        self._block_start = 0
 
     def __enter__(self) -> EventLogReader:
         return self
@@ -159,9 +162,9 @@ class EventLogReader:
         `skipped_bytes` and `truncated_bytes` count what this pass skipped.
         """
         self.skipped_bytes = self.truncated_bytes = 0
-        offset = start_offset
+        offset, size = start_offset, self.size()
         while True:
-            header = self._header_at(offset)
+            header = self._header_at(offset, size)
             if header is None:
                 return
             yield header
@@ -174,8 +177,7 @@ class EventLogReader:
 
     def read_data(self, header: EventHeader) -> bytes:
         """The message bytes of the event `header` describes."""
-        self._file.seek(header.data_offset)
-        return self._file.read(header.data_size)
+        return self._read_at(header.data_offset, header.data_size)
 
     def event_at(self, offset: int) -> LogEvent:
         """The event whose sync word is at `offset`.
@@ -183,16 +185,16 @@ class EventLogReader:
         Raises:
             ValueError: if no whole event starts there.
         """
-        header = self._parse(offset)
+        header = self._parse(offset, self.size())
         if header is None:
             raise ValueError(f"{self.path}: no event at offset {offset}")
         return LogEvent(header, self.read_data(header))
 
-    def _header_at(self, offset: int) -> EventHeader | None:
-        """The first whole event at or after `offset`, skipping garbage; None at the end."""
-        size = self.size()
+    def _header_at(self, offset: int, size: int) -> EventHeader | None:
+        """The first whole event at or after `offset` (of `size` bytes in the file), skipping
+        garbage; None at the end."""
         while offset < size:
-            header = self._parse(offset)
+            header = self._parse(offset, size)
             if header is not None:
                 return header
             found = self._find_sync(offset + 1, size)
@@ -208,9 +210,18 @@ class EventLogReader:
             offset = found
         return None
 
-    def _parse(self, offset: int) -> EventHeader | None:
+    def _read_at(self, offset: int, count: int) -> bytes:
+        """`count` bytes at `offset`, from a read-ahead block (a header pass reads the file in
+        blocks, not with two system calls per event)."""
+        start = offset - self._block_start
+        if start >= 0 and start + count <= len(self._block):
+            return self._block[start : start + count]
         self._file.seek(offset)
-        raw = self._file.read(HEADER.size)
+        self._block, self._block_start = self._file.read(max(count, _READ_AHEAD)), offset
+        return self._block[:count]
+
+    def _parse(self, offset: int, size: int) -> EventHeader | None:
+        raw = self._read_at(offset, HEADER.size)
         if len(raw) < HEADER.size:
             return None
         sync, eventnum, timestamp_us, channel_len, data_len = HEADER.unpack(raw)
@@ -218,8 +229,8 @@ class EventLogReader:
             return None
         if not 0 <= data_len <= MAX_EVENT_BYTES:
             return None
-        name = self._file.read(channel_len)
-        if len(name) < channel_len or offset + HEADER.size + channel_len + data_len > self.size():
+        name = self._read_at(offset + HEADER.size, channel_len)
+        if len(name) < channel_len or offset + HEADER.size + channel_len + data_len > size:
             return None
         try:
             channel = name.decode()
