@@ -2,7 +2,7 @@
 // table of frame handlers (web/js/protocol.js types every frame).
 
 import { get, post, toast } from "./api.js";
-import { controlAllowed } from "./control.js";
+import { control, controlAllowed } from "./control.js";
 import { byId } from "./dom.js";
 import { AlertsPanel } from "./panels/alerts.js";
 import { LidarPanel } from "./panels/lidar.js";
@@ -33,6 +33,7 @@ new Teleop(byId("panel-teleop"), {
     return send({ type: "velocity", vx, wz }) || post("/api/velocity", { vx, wz }).catch(() => {});
   },
   stop: () => send({ type: "stop" }) || post("/api/stop").catch(() => {}),
+  enabled: () => !control.locked,
 });
 
 const timeline = new TimelinePanel({ store, frames: map.frames, view: map.view, polar: lidar.polar, pid });

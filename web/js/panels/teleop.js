@@ -4,7 +4,7 @@
 
 import { find } from "../dom.js";
 
-/** @typedef {{velocity: (vx: number, wz: number) => unknown, stop: () => unknown}} Drive */
+/** @typedef {{velocity: (vx: number, wz: number) => unknown, stop: () => unknown, enabled?: () => boolean}} Drive enabled: driving keys work (STOP always does) */
 
 const REPEAT_MS = 100;
 /** @type {Record<string, string>} */
@@ -40,7 +40,7 @@ export class Teleop {
       if (this.typing(ev) || ev.ctrlKey || ev.metaKey || ev.altKey) return;
       if (ev.code === "Space") { ev.preventDefault(); this.stop(); return; }
       const k = KEYMAP[ev.code];
-      if (!k) return;
+      if (!k || (this.send.enabled && !this.send.enabled())) return;
       ev.preventDefault();
       if (!this.held.has(k)) { this.held.add(k); this.update(); }
     });
@@ -52,7 +52,10 @@ export class Teleop {
     this.root.querySelectorAll(".key").forEach((el) => {
       const b = /** @type {HTMLElement} */ (el);
       const k = b.dataset.key;
-      b.addEventListener("pointerdown", (ev) => { ev.preventDefault(); b.setPointerCapture(ev.pointerId); this.held.add(k); this.update(); });
+      b.addEventListener("pointerdown", (ev) => {
+        if (this.send.enabled && !this.send.enabled()) return;
+        ev.preventDefault(); b.setPointerCapture(ev.pointerId); this.held.add(k); this.update();
+      });
       const up = () => { if (this.held.delete(k)) this.update(); };
       b.addEventListener("pointerup", up);
       b.addEventListener("pointercancel", up);
