@@ -11,6 +11,7 @@ import threading
 import time
 import urllib.error
 from collections.abc import Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +19,7 @@ import pytest
 from gs_stack import REPO, Stack, ground_station, launch_browser
 
 from botlab import codec
+from botlab.bus import Bus
 from botlab.recording.timeline import Timeline
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
@@ -138,6 +140,20 @@ def shown_matches_recording(page: Any, log: Path, t_s: float) -> None:
     )
 
 
+@dataclass
+class Listened:
+    bus: Bus
+    got: list[bytes] = field(default_factory=list)
+
+
+def listen(stack: Stack, channel: str) -> Listened:
+    """What is published on `channel` of the stack's bus from now on."""
+    listened = Listened(Bus(stack.lcm_url))
+    listened.bus.subscribe_raw(channel, lambda _c, data: listened.got.append(data))
+    listened.bus.start()
+    return listened
+
+
 def refused(stack: Stack, path: str, body: Any) -> int:
     """The HTTP status of a control request (409 while replaying)."""
     try:
@@ -162,6 +178,15 @@ def test_record_open_play_pause_and_seek(
     assert page.locator("#mode-goal").is_disabled() and page.locator(".key").first.is_disabled()
     assert page.locator("#btn-stop").is_enabled()  # STOP always works
     assert refused(stack, "/api/goal", {"x": 0.0, "y": 0.0}) == 409
+    commands = listen(stack, "MBOT_VEL_CMD")
+    try:  # the teleop keys do nothing: not a velocity, not even a stop on release
+        page.keyboard.down("w")
+        page.wait_for_timeout(400)
+        page.keyboard.up("w")
+        page.wait_for_timeout(400)
+    finally:
+        commands.bus.stop()
+    assert commands.got == []
 
     # play, then pause: the position moves on, then holds
     page.click("#tl-play")
