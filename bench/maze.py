@@ -30,34 +30,48 @@ import tempfile
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any, TypeVar
 
 import numpy as np
 import numpy.typing as npt
 
 from bot.sim.physics import PlantConfig, clearance_map
 from bot.world import World, load_world
+from botlab import codec
 from botlab.bus import Bus
 from botlab.channels import (
+    CONTROLLER_PATH,
     EXPLORATION_CMD,
     EXPLORATION_STATUS,
     GUIDANCE_STATUS,
+    MBOT_VEL_CMD,
     PATH_REQUEST,
     PLANNER_STATUS,
+    SIM_STATUS,
     SLAM_MAP,
     SLAM_POSE,
     TRUE_POSE,
 )
 from botlab.cli import command
-from botlab.codec import grid_from_lcm, pose_from_lcm, pose_to_lcm, s_to_us
+from botlab.codec import (
+    grid_from_lcm,
+    pose_from_lcm,
+    pose_to_lcm,
+    s_to_us,
+    twist_from_lcm,
+)
 from botlab.types import OccupancyGrid, Pose2D, wrap_angle
 from lcmtypes import (
     exploration_cmd_t,
     exploration_status_t,
     guidance_status_t,
     occupancy_grid_t,
+    path2D_t,
     planner_request_t,
     planner_status_t,
     pose2D_t,
+    sim_status_t,
+    twist2D_t,
 )
 from server.exploration.frontier import known_free_fraction
 from server.guidance.config import GuidanceConfig
@@ -67,6 +81,7 @@ from server.planning.cspace import compute_cspace
 from server.planning.frames import world_to_cells
 
 ROOT = Path(__file__).resolve().parents[1]
+Sample = TypeVar("Sample", bound=tuple[Any, ...])
 INFLATION_M = 0.12
 """C-space inflation of the runs, m: the planner's 0.09 m default leaves the robot's edge
 3.5 cm from a wall on the C-space boundary, and the optimistic plans through unknown space
@@ -128,6 +143,15 @@ class Observer:
     max_recoveries: int = 0
     pairs: list[tuple[Pose2D, Pose2D]] = field(default_factory=list)
     """(SLAM pose, latest true pose) at each SLAM pose."""
+    cmds: list[tuple[float, float, float, float]] = field(default_factory=list)
+    """(sim time at arrival s, vx m/s, wz rad/s, its stamp s) of each MBOT_VEL_CMD: arrival
+    minus stamp is how far guidance lags the sim."""
+    paths: list[tuple[float, list[Pose2D]]] = field(default_factory=list)
+    """(sim time at arrival s, waypoints in the map frame) of each CONTROLLER_PATH."""
+    modes: list[tuple[float, int, str]] = field(default_factory=list)
+    """(sim time at arrival s, state, message) of each GUIDANCE_STATUS."""
+    collision_counts: list[tuple[float, int]] = field(default_factory=list)
+    """(sim time s, count) of each SIM_STATUS: a count going up is a wall contact in between."""
 
     def __post_init__(self) -> None:
         self.bus.subscribe(TRUE_POSE, pose2D_t, self._on_truth)
@@ -136,6 +160,19 @@ class Observer:
         self.bus.subscribe(GUIDANCE_STATUS, guidance_status_t, self._on_guidance)
         self.bus.subscribe(PLANNER_STATUS, planner_status_t, self.planner.append)
         self.bus.subscribe(EXPLORATION_STATUS, exploration_status_t, self._on_exploration)
+        self.bus.subscribe(MBOT_VEL_CMD, twist2D_t, self._on_cmd)
+        self.bus.subscribe(CONTROLLER_PATH, path2D_t, self._on_path)
+        self.bus.subscribe(SIM_STATUS, sim_status_t, self._on_sim_status)
+
+    def _on_cmd(self, msg: twist2D_t) -> None:
+        cmd = twist_from_lcm(msg)
+        self.cmds.append((self.sim_now_s, cmd.vx, cmd.wz, cmd.t))
+
+    def _on_path(self, msg: path2D_t) -> None:
+        self.paths.append((self.sim_now_s, list(codec.PATH.from_lcm(msg).poses)))
+
+    def _on_sim_status(self, msg: sim_status_t) -> None:
+        self.collision_counts.append((msg.utime / 1e6, int(msg.collisions)))
 
     def _on_truth(self, msg: pose2D_t) -> None:
         self.truth.append(pose_from_lcm(msg))
@@ -152,6 +189,7 @@ class Observer:
 
     def _on_guidance(self, msg: guidance_status_t) -> None:
         self.guidance = msg
+        self.modes.append((self.sim_now_s, int(msg.state), msg.message))
         self.max_replans = max(self.max_replans, int(msg.replan_requests))
         self.max_recoveries = max(self.max_recoveries, int(msg.recoveries))
 
@@ -194,6 +232,10 @@ class RunResult:
     slam_error_end_m: float = math.nan
     logs: Path | None = None
     contacts: list[Pose2D] = field(default_factory=list)
+    contact_notes: list[str] = field(default_factory=list)
+    """What happened at each wall contact the sim counted (`contact_notes`)."""
+    cpu_s: dict[str, float] = field(default_factory=dict)
+    """CPU time each process used in the run, s."""
 
     def line(self) -> str:
         parts = [
@@ -208,6 +250,8 @@ class RunResult:
             f"SLAM error max {self.slam_error_max_m * 100:.1f} cm / end "
             f"{self.slam_error_end_m * 100:.1f} cm",
         ]
+        if self.cpu_s:
+            parts.append("CPU " + " ".join(f"{k} {v:.1f} s" for k, v in self.cpu_s.items()))
         if math.isfinite(self.coverage):
             parts.append(
                 f"coverage {self.coverage * 100:.1f} % seen, {self.coverage_free * 100:.1f} % "
@@ -215,7 +259,7 @@ class RunResult:
             )
         if math.isfinite(self.home_error_m):
             parts.append(f"home error {self.home_error_m * 100:.1f} cm")
-        return ", ".join(parts)
+        return "; ".join([", ".join(parts), *self.contact_notes])
 
 
 class Stack:
@@ -248,6 +292,19 @@ class Stack:
     def dead(self) -> list[str]:
         return [n for n, p in self.procs.items() if p.poll() is not None]
 
+    def cpu_s(self) -> dict[str, float]:
+        """CPU time (user + system) each process has used so far, s (Linux /proc; NaN
+        elsewhere or once a process is gone)."""
+        out = {}
+        tick_s = 1.0 / os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else math.nan
+        for name, p in self.procs.items():
+            try:
+                fields = Path(f"/proc/{p.pid}/stat").read_text().rsplit(")", 1)[1].split()
+                out[name] = (int(fields[11]) + int(fields[12])) * tick_s
+            except (OSError, IndexError, ValueError):
+                out[name] = math.nan
+        return out
+
     def stop(self) -> None:
         for p in self.procs.values():
             if p.poll() is None:
@@ -267,15 +324,17 @@ class Stack:
 
 
 def _wait_ready(obs: Observer, stack: Stack, timeout_s: float) -> str | None:
-    """Wait until SLAM publishes poses and a map; an error message if it does not."""
+    """Wait until SLAM publishes poses and a map and guidance its status (a path published
+    before guidance subscribed would be lost); an error message if they do not."""
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
         obs.pump(0.2)
         if stack.dead():
             return f"process died: {stack.dead()}"
-        if obs.slam_count >= 3 and obs.map_count >= 1 and obs.truth:
+        slam = obs.slam_count >= 3 and obs.map_count >= 1 and obs.truth
+        if slam and obs.guidance is not None:
             return None
-    return "SLAM did not start (no SLAM_POSE / SLAM_MAP)"
+    return "SLAM or guidance did not start (no SLAM_POSE / SLAM_MAP / GUIDANCE_STATUS)"
 
 
 def _map_from_world(obs: Observer) -> Pose2D:
@@ -314,6 +373,83 @@ def contacts(world: World, truth: list[Pose2D], within_m: float = 0.015) -> list
     close = _edge_clearance(world, truth) < within_m
     starts = np.flatnonzero(close & ~np.concatenate([[False], close[:-1]]))
     return [truth[int(i)] for i in starts]
+
+
+def _at(samples: list[Sample], t_s: float) -> Sample | None:
+    """The last sample (its first element the time, s) at or before t_s, or None."""
+    before = [s for s in samples if s[0] <= t_s]
+    return before[-1] if before else None
+
+
+def contact_notes(world: World, obs: Observer, m_w: Pose2D) -> list[str]:
+    """One line per wall contact the sim counted: when, where (the closest true pose in the
+    SIM_STATUS second that counted it), what guidance was doing and commanding, and how far the
+    contact lay from the path then being followed and from the SLAM pose."""
+    notes: list[str] = []
+    w_m = m_w.inverse()
+    times = np.array([p.t for p in obs.truth])
+    counts = obs.collision_counts
+    for (t0, c0), (t1, c1) in itertools.pairwise(counts):
+        if c1 <= c0 or not len(times):
+            continue
+        window = np.flatnonzero((times > t0 - 0.1) & (times <= t1))
+        if not len(window):
+            continue
+        edge = _edge_clearance(world, [obs.truth[int(i)] for i in window])
+        k = int(window[int(np.argmin(edge))])
+        at = obs.truth[k]
+        cmd = _at(obs.cmds, at.t)
+        mode = _at(obs.modes, at.t)
+        path = _at(obs.paths, at.t)
+        parts = [
+            f"contact {c1} at t={at.t:.2f} s ({at.x:.3f}, {at.y:.3f}, "
+            f"{math.degrees(at.theta):.0f}°), edge {edge.min() * 100:.1f} cm"
+        ]
+        if cmd is not None:
+            parts.append(f"cmd vx {cmd[1]:.2f} m/s wz {cmd[2]:.2f} rad/s")
+        if mode is not None:
+            parts.append(f"guidance {mode[1]} '{mode[2]}'")
+        if path is not None:
+            xy = [w_m.compose(p) for p in path[1]]
+            off = _path_distance([(p.x, p.y) for p in xy], (at.x, at.y))
+            parts.append(f"path {at.t - path[0]:.2f} s old, {off * 100:.1f} cm from it")
+        slam = [s for s, _ in obs.pairs if s.t <= at.t]
+        if slam:
+            p = w_m.compose(slam[-1])
+            parts.append(f"SLAM {math.hypot(p.x - at.x, p.y - at.y) * 100:.1f} cm off")
+        notes.append(", ".join(parts))
+    return notes
+
+
+def _path_distance(xy: list[tuple[float, float]], p: tuple[float, float]) -> float:
+    """Distance from p to the polyline xy, m (inf for an empty one)."""
+    if len(xy) == 1:
+        return math.hypot(p[0] - xy[0][0], p[1] - xy[0][1])
+    best = math.inf
+    for (ax, ay), (bx, by) in itertools.pairwise(xy):
+        dx, dy = bx - ax, by - ay
+        length2 = dx * dx + dy * dy
+        f = 0.0 if length2 == 0 else ((p[0] - ax) * dx + (p[1] - ay) * dy) / length2
+        f = min(max(f, 0.0), 1.0)
+        best = min(best, math.hypot(p[0] - ax - f * dx, p[1] - ay - f * dy))
+    return best
+
+
+def save_trace(obs: Observer, m_w: Pose2D, path: Path) -> None:
+    """The run's record for a post-mortem (`np.load`): true poses, SLAM poses (map frame),
+    commands (with their stamps), paths (flattened: t, index, x, y, theta; map frame), guidance
+    states, collision counts, and the map-from-world transform."""
+    flat = [(t, i, p.x, p.y, p.theta) for t, poses in obs.paths for i, p in enumerate(poses)]
+    np.savez_compressed(
+        path,
+        truth=np.array([(p.t, p.x, p.y, p.theta) for p in obs.truth]).reshape(-1, 4),
+        slam=np.array([(p.t, p.x, p.y, p.theta) for p, _ in obs.pairs]).reshape(-1, 4),
+        cmds=np.array(obs.cmds).reshape(-1, 4),
+        paths=np.array(flat).reshape(-1, 5),
+        modes=np.array([(t, s) for t, s, _ in obs.modes]).reshape(-1, 2),
+        collisions=np.array(obs.collision_counts).reshape(-1, 2),
+        map_from_world=(m_w.x, m_w.y, m_w.theta),
+    )
 
 
 def _slam_errors(obs: Observer, m_w: Pose2D) -> tuple[float, float]:
@@ -405,9 +541,12 @@ def drive_to_goal(
         result.planner_replans = max((int(s.replans) for s in obs.planner), default=0)
         result.min_clearance_m = _clearance(world, obs.truth)
         result.contacts = contacts(world, obs.truth)
+        result.contact_notes = contact_notes(world, obs, m_w)
+        save_trace(obs, m_w, log_dir / "trace.npz")
         result.driven_m = _driven(obs.truth)
         result.slam_error_max_m, result.slam_error_end_m = _slam_errors(obs, m_w)
     finally:
+        result.cpu_s = stack.cpu_s()
         stack.stop()
         bus.stop()
         result.wall_time_s = time.monotonic() - wall0
@@ -447,6 +586,7 @@ def explore(
         cmd.utime = s_to_us(t0)
         cmd.command, cmd.return_home = exploration_cmd_t.START, True
         bus.publish(EXPLORATION_CMD, cmd)
+        sent = time.monotonic()
         result.outcome = "timed out"
         while obs.sim_now_s - t0 < budget_sim_s and time.monotonic() - wall0 < budget_sim_s * 3:
             obs.pump(0.2)
@@ -454,6 +594,11 @@ def explore(
                 result.outcome = f"process died: {stack.dead()}"
                 break
             e = obs.exploration
+            if e is None and time.monotonic() - sent > 3.0:
+                # no status: the explorer was not subscribed yet (it starts slower than SLAM
+                # on a busy machine) and the START was lost; a START it did get answers at once
+                bus.publish(EXPLORATION_CMD, cmd)
+                sent = time.monotonic()
             if e is not None and e.state == exploration_status_t.STATE_COMPLETED_EXPLORATION:
                 result.outcome = "completed"
                 break
@@ -468,6 +613,8 @@ def explore(
         result.recoveries = obs.max_recoveries
         result.min_clearance_m = _clearance(world, obs.truth)
         result.contacts = contacts(world, obs.truth)
+        result.contact_notes = contact_notes(world, obs, m_w)
+        save_trace(obs, m_w, log_dir / "trace.npz")
         result.driven_m = _driven(obs.truth)
         result.slam_error_max_m, result.slam_error_end_m = _slam_errors(obs, m_w)
         if obs.grid is not None:
@@ -489,6 +636,7 @@ def explore(
                 obs.grid, world_free, frame, planner_cfg, map_from_world=m_w
             )
     finally:
+        result.cpu_s = stack.cpu_s()
         stack.stop()
         bus.stop()
         result.wall_time_s = time.monotonic() - wall0

@@ -5,15 +5,18 @@ PLANNER_STATUS and GUIDANCE_STATUS, sends PATH_REQUESTs (planner_request_t) for 
 until no reachable frontier is left, then one for the start pose (if `return_home`), and
 publishes EXPLORATION_STATUS (exploration_status_t, the MBot's states) at `--status-hz` from the
 first command on. STOP (or a failure) publishes an empty CONTROLLER_PATH, which stops the
-tracker.
+tracker, and a PATH_REQUEST with a NaN goal, which cancels the planner's goal.
 
-Time is the bot's clock (SLAM_POSE / MBOT_ODOMETRY stamps), as in the guidance node.
+Time is the bot's clock (SLAM_POSE / MBOT_ODOMETRY stamps, through `botlab.clock.BotClock`),
+as in the guidance node: a bot restart is followed, a stamp far off the clock is dropped (a pose
+so stamped too) and counted, and the mission's timers run on local time, which never jumps.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import math
 import threading
 import time
 from dataclasses import dataclass, field, replace
@@ -32,6 +35,7 @@ from botlab.channels import (
     SLAM_MAP,
     SLAM_POSE,
 )
+from botlab.clock import BotClock
 from botlab.codes import ExplorationAction
 from botlab.messages import (
     ExplorationCommand,
@@ -54,7 +58,6 @@ from server.exploration.explore import (
     PlannerFeedback,
     step,
 )
-from server.guidance.node import BotClock
 from server.planning.config import PlannerConfig
 
 log = logging.getLogger(__name__)
@@ -99,8 +102,9 @@ class ExplorerNode:
 
     def on_pose(self, pose: Pose2D) -> None:
         with self._lock:
-            self._pose = pose
-            self.clock.observe(pose.t, time.monotonic())
+            t_s = self.clock.observe(pose.t, time.monotonic())
+            if t_s is not None:
+                self._pose = replace(pose, t=t_s)
 
     def on_odometry(self, pose: Pose2D) -> None:
         with self._lock:
@@ -148,21 +152,29 @@ class ExplorerNode:
     def _publish(self, out: ExplorerOutput, now_s: float, before: Phase) -> None:
         if out.note:
             log.info("explorer: %s", out.note)
+        stamp_s = self.clock.to_bot(now_s)
         if out.stop:
-            self.bus.send(CONTROLLER_PATH, codec.PATH, Path2D((), now_s))
+            self.bus.send(CONTROLLER_PATH, codec.PATH, Path2D((), stamp_s))
+            # and cancel the planner's goal, or its next replan (a path the map now blocks)
+            # would set the robot going again
+            self._request(Pose2D(math.nan, math.nan, math.nan), stamp_s)
         if out.request is not None:
-            request = PlannerRequest(replace(out.request, t=now_s), require_plan=True, t=now_s)
-            self.bus.send(PATH_REQUEST, codec.PLANNER_REQUEST, request)
+            self._request(out.request, stamp_s)
             self.requests += 1
         changed = self.state.phase is not before
         if self._commanded and (changed or now_s - self._last_status_s >= 1.0 / self.status_hz):
             self.publish_status(now_s)
 
+    def _request(self, goal: Pose2D, stamp_s: float) -> None:
+        request = PlannerRequest(replace(goal, t=stamp_s), require_plan=True, t=stamp_s)
+        self.bus.send(PATH_REQUEST, codec.PLANNER_REQUEST, request)
+
     def publish_status(self, now_s: float) -> None:
         self._last_status_s = now_s
         state, result = self.state.wire_status
+        stamp_s = self.clock.to_bot(now_s)
         self.bus.send(
-            EXPLORATION_STATUS, codec.EXPLORATION_STATUS, ExplorationStatus(state, result, now_s)
+            EXPLORATION_STATUS, codec.EXPLORATION_STATUS, ExplorationStatus(state, result, stamp_s)
         )
 
     def spin_once(self) -> bool:
