@@ -5,11 +5,15 @@ Reads BreezySLAM `.dat`, CARMEN (plain or gzip) and LCM logs; writes the map (ma
 the final, optimised one; trajectory_online.tum: as estimated at each scan's time), the
 odometry (odometry.tum), frame.yaml (how the map frame, which starts at the robot's pose at the
 first scan, lies in the log's odometry frame) and summary.json, with a progress bar on stderr.
+With `--lcm-out RUN.lcm` the run is also an LCM log of what the SLAM node would have published
+(SLAM_POSE per scan as estimated then, SLAM_MAP keyframes; `server.slam.runlog`), timed like
+the source log.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import sys
 import time
@@ -17,12 +21,14 @@ from pathlib import Path
 
 import yaml
 
-from botlab.types import Pose2D
-from server.slam.backend import OfflineRun, run_log
+from botlab.types import LidarScan, Pose2D
+from server.slam.backend import OfflineRun, SlamBackend, run_log
 from server.slam.config import SlamConfig
 from server.slam.logs import LogFormatError, read_log
 from server.slam.mapio import write_csv, write_map, write_tum
 from server.slam.progress import ProgressBar
+from server.slam.runlog import RunLogWriter, receive_clock
+from server.slam.service import ServiceConfig
 
 
 def parse_params(items: list[str]) -> dict[str, str]:
@@ -65,6 +71,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--mode", choices=["full_slam", "mapping_only", "action_only"], default="full_slam"
     )
     run_parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run_parser.add_argument(
+        "--lcm-out", type=Path, default=None, help="also write the run as an LCM log"
+    )
+    run_parser.add_argument(
+        "--map-every-s", type=float, default=1.0, help="SLAM_MAP keyframe period in it (1 s)"
+    )
     add_slam_options(run_parser)
 
 
@@ -78,6 +90,35 @@ def build_config(base: SlamConfig, args: argparse.Namespace) -> SlamConfig:
     return config
 
 
+def _run_log_writer(args: argparse.Namespace, kind: str) -> _RunOutput | None:
+    if args.lcm_out is None:
+        return None
+    clock = receive_clock(args.log if kind == "lcm" else None)
+    return _RunOutput(RunLogWriter(args.lcm_out, clock, args.map_every_s))
+
+
+class _RunOutput:
+    """Feeds a `RunLogWriter` from `run_log`'s scans (maps at the node's published cell size)."""
+
+    def __init__(self, writer: RunLogWriter) -> None:
+        self.writer = writer
+        self.slam: SlamBackend | None = None
+        self.last_t: float | None = None
+
+    def factor(self, slam: SlamBackend) -> int:
+        return max(1, round(ServiceConfig().map_publish_cell_m / slam.cell_size_m))
+
+    def on_scan(self, scan: LidarScan, pose: Pose2D, slam: SlamBackend) -> None:
+        self.slam, self.last_t = slam, scan.t
+        grid = functools.partial(slam.occupancy_grid, scan.t, self.factor(slam))
+        self.writer.add(scan.t, pose, grid)
+
+    def finish(self) -> None:
+        slam, t = self.slam, self.last_t
+        final = None if slam is None or t is None else slam.occupancy_grid(t, self.factor(slam))
+        self.writer.close(t, final)
+
+
 def run(args: argparse.Namespace) -> int:
     try:
         log = read_log(args.log, args.format)
@@ -88,15 +129,22 @@ def run(args: argparse.Namespace) -> int:
     if not log.records:
         sys.stderr.write(f"botlab slam: {args.log} holds no scans\n")
         return 2
+    if args.lcm_out is not None and args.lcm_out.exists():
+        sys.stderr.write(f"botlab slam: {args.lcm_out} exists\n")
+        return 2
     bar = None if args.no_progress else ProgressBar(len(log), sys.stderr, label="slam ")
     start = time.perf_counter()
+    run_out = _run_log_writer(args, log.kind)
 
     def progress(done: int) -> None:
         if bar is not None:
             bar.update(done, done / max(time.perf_counter() - start, 1e-9))
 
-    result = run_log(log, config, mode=args.mode, progress=progress)
+    on_scan = None if run_out is None else run_out.on_scan
+    result = run_log(log, config, mode=args.mode, progress=progress, on_scan=on_scan)
     elapsed = time.perf_counter() - start
+    if run_out is not None:
+        run_out.finish()
     if bar is not None:
         bar.close()
     out: Path = args.out
