@@ -12,15 +12,20 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Protocol
 
 from botlab import channels as ch
 from botlab import codec
 from botlab.bus import Bus
 from botlab.codec import Codec
-from botlab.messages import PlannerRequest, WheelTelemetry
+from botlab.messages import (
+    ExplorationStatus,
+    GuidanceStatus,
+    PlannerRequest,
+    PlannerStatus,
+    WheelTelemetry,
+)
 from botlab.types import OccupancyGrid, Pose2D
-from server.mission_control import MissionControl
 from server.monitor import Monitor
 from server.overlay import CSpaceParams, CSpaceWorker
 from server.protocol import PoseSource
@@ -53,6 +58,16 @@ SAME_GOAL_M = 1e-4
 """A PATH_REQUEST this close to the goal shown is the same goal (ours come back as float32)."""
 
 
+class MissionFollower(Protocol):
+    """What the intake tells the missions (`server.mission_control.MissionControl`)."""
+
+    def on_planner(self, status: PlannerStatus) -> None: ...
+    def on_guidance(self, status: GuidanceStatus) -> None: ...
+    def on_exploration(self, status: ExplorationStatus) -> None: ...
+    def on_pose(self, pose: Pose2D) -> None: ...
+    def on_collisions(self, total: int) -> None: ...
+
+
 def _check_finite(pose: Pose2D, what: str) -> Pose2D:
     if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.theta)):
         raise ValueError(f"non-finite pose on {what}")
@@ -74,7 +89,7 @@ class Intake:
         self,
         bus: Bus,
         state: GroundState,
-        missions: MissionControl,
+        missions: MissionFollower,
         monitor: Monitor,
         cspace: CSpaceParams,
     ) -> None:

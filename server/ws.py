@@ -15,6 +15,7 @@ from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
 from server.api.deps import get_runtime
 from server.commands import CommandError
+from server.gate import ControlRefusedError
 from server.hub import Hub
 from server.outbox import MapUpdate, Outbox
 from server.protocol import (
@@ -66,7 +67,7 @@ def handle_client_message(text: str, runtime: Runtime) -> str | None:
             runtime.state.acknowledge_alert(message.key)
     except KeyError as exc:
         return encode(ErrorFrame(message=f"{message.type}: no alert {exc}"))
-    except CommandError as exc:
+    except (CommandError, ControlRefusedError) as exc:
         return encode(ErrorFrame(message=f"{message.type}: {exc}"))
     except Exception as exc:  # a failure inside the server: tell the client, keep the socket
         log.exception("websocket message %r failed", message.type)
@@ -103,7 +104,7 @@ async def websocket_endpoint(websocket: WebSocket) -> None:
         with contextlib.suppress(RuntimeError):  # the loop is closing
             loop.call_soon_threadsafe(wake.set)
 
-    outbox = runtime.broadcast.connect(notify)
+    outbox = runtime.views.connect(notify)
     # the state's nodes are from the last state change: their uptimes are stale
     outbox.put(encode(NodesFrame(nodes=runtime.supervisor.public())), "nodes")
     sender = asyncio.create_task(send_loop(websocket, outbox, wake, runtime.hub))

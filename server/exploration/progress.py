@@ -31,8 +31,10 @@ def exploration_progress(
     pose: Pose2D | None,
     planner: PlannerConfig,
     now_s: float,
+    stamp_s: float | None = None,
 ) -> ExplorationProgress:
-    """The figures of `state` at `now_s` (bot clock, s) with the latest map and pose."""
+    """The figures of `state` at `now_s` (the explorer's local clock, s, as its timers) with
+    the latest map and pose, stamped `stamp_s` (the bot's clock; default `now_s`)."""
     free_m2, occupied_m2 = (0.0, 0.0) if grid is None else known_areas_m2(grid, planner)
     goal = state.goal
     distance = (
@@ -50,5 +52,5 @@ def exploration_progress(
         goals_dropped=len(state.excluded),
         elapsed_s=max(0.0, now_s - state.started_s) if active else math.nan,
         message=state.message,
-        t=now_s,
+        t=now_s if stamp_s is None else stamp_s,
     )

@@ -155,12 +155,13 @@ def ground_station(
     nodes: str | None = None,
     speed: float = 1.0,
     publish_map: bool = True,
+    serve_args: tuple[str, ...] = (),
 ) -> Iterator[Stack]:
     """Fake bot + server (+ the map publisher) running; everything stopped on exit.
 
     `nodes`: comma-separated worker nodes for the server to supervise (default: none).
     `speed`: the sim's speed-up. `publish_map`: the world map stands in for SLAM's (turn it off
-    when the slam node runs).
+    when the slam node runs). `serve_args`: more options of `botlab serve`.
     """
     port, viser_port = free_port(), free_port()
     stack = Stack(lcm_url, f"http://127.0.0.1:{port}", f"http://127.0.0.1:{viser_port}")
@@ -185,6 +186,7 @@ def ground_station(
         serve = ["serve", "--port", str(port), "--lcm-url", lcm_url]
         serve += ["--nodes", nodes] if nodes else ["--no-nodes"]
         serve += ["--viser-port", str(viser_port)] if viser else ["--no-viser"]
+        serve += serve_args
         stack.procs.append(start_proc("server", command(*serve), log_dir))
         if publish_map:
             stack.map_publisher = MapPublisher(lcm_url, world).start()

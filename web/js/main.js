@@ -2,7 +2,8 @@
 // table of frame handlers (web/js/protocol.js types every frame); the layout (views, panel
 // sizes and folds, kept per browser), the theme and the keyboard shortcuts.
 
-import { get, post } from "./api.js";
+import { get, post, toast } from "./api.js";
+import { control, controlAllowed } from "./control.js";
 import { dialogOpen } from "./dialog.js";
 import { byId } from "./dom.js";
 import { Layout } from "./layout.js";
@@ -13,8 +14,11 @@ import { LogViewer } from "./panels/logs.js";
 import { MapPanel } from "./panels/map.js";
 import { NodesPanel } from "./panels/nodes.js";
 import { PidPanel, pidHandlers } from "./panels/pid.js";
+import { RecordingsPanel } from "./panels/recordings.js";
+import { SlamRuns } from "./panels/slamruns.js";
 import { StatusPanel, running, showConnection, showPose } from "./panels/status.js";
 import { Teleop } from "./panels/teleop.js";
+import { TimelinePanel } from "./panels/timeline.js";
 import { Store } from "./state.js";
 import { cycleTheme, onThemeChange, themeChoice } from "./theme.js";
 import { Link, wsUrl } from "./ws.js";
@@ -35,17 +39,28 @@ const nodes = new NodesPanel(() => running(store.status && store.status.mission)
 const status = new StatusPanel();
 const odometry = new OdometryPanel();
 new Teleop(byId("panel-teleop"), {
-  velocity: (vx, wz) => send({ type: "velocity", vx, wz }) || post("/api/velocity", { vx, wz }).catch(() => {}),
+  velocity: (vx, wz) => {
+    if ((vx || wz) && !controlAllowed(toast)) return; // a zero velocity is a stop
+    return send({ type: "velocity", vx, wz }) || post("/api/velocity", { vx, wz }).catch(() => {});
+  },
   stop: () => send({ type: "stop" }) || post("/api/stop").catch(() => {}),
+  enabled: () => !control.locked,
 });
 const layout = new Layout((view) => {
   if (view === "workbench") requestAnimationFrame(() => { pid.resize(); pid.redraw(); });
   if (view === "drive") map.view.invalidate();
 });
 
+const timeline = new TimelinePanel({ store, frames: map.frames, view: map.view, polar: lidar.polar, pid });
+const slamRuns = new SlamRuns();
+const recordings = new RecordingsPanel((name) => slamRuns.open(name));
+
 link = new Link(
   wsUrl(),
-  [map.handlers(), lidar.handlers(), pidHandlers(pid), nodes.handlers(), status.handlers(), alerts.handlers(), odometry.handlers()],
+  [
+    timeline.handlers(), map.handlers(), lidar.handlers(), pidHandlers(pid), nodes.handlers(), status.handlers(),
+    alerts.handlers(), odometry.handlers(), recordings.handlers(),
+  ],
   {
     connecting: (attempt) => showConnection(attempt ? "reconnecting" : "connecting", attempt ? ` (${attempt})` : ""),
     open: () => { showConnection("connected"); store.clearTraces(); },
@@ -123,5 +138,5 @@ link.connect();
 
 // for the browser tests and the curious: window.botlab
 Object.assign(window, {
-  botlab: { store, frames: map.frames, mapView: map.view, polar: lidar.polar, pid, link, alerts, layout, logs, odometry },
+  botlab: { store, frames: map.frames, mapView: map.view, polar: lidar.polar, pid, link, alerts, layout, logs, odometry, timeline, recordings, slamRuns },
 });

@@ -82,17 +82,9 @@ def get_map(state: StateDep) -> MapPublic:
     )
 
 
-@router.get("/map.png", response_class=Response, responses={200: {"content": {"image/png": {}}}})
-def get_map_png(
-    state: StateDep,
-    full: bool = Query(default=False, description="the whole grid, not only the known area"),
-) -> Response:
-    """The map as a grey image (north up), cropped to the known area with a small margin
-    (`full=true`: the whole grid). Headers `X-Map-Origin` ("x,y" of the image's lower-left
-    corner, m, map frame) and `X-Map-Cell-Size` (m) place it."""
-    grid = _grid(state)
-    if not full:
-        grid = known_area(grid, PNG_MARGIN_CELLS)
+def png_response(grid: OccupancyGrid) -> Response:
+    """`grid` as a PNG answer (`png_pixels`); headers `X-Map-Origin` ("x,y" of the image's
+    lower-left corner, m, map frame) and `X-Map-Cell-Size` (m) place it."""
     buf = io.BytesIO()
     Image.fromarray(png_pixels(grid)).save(buf, format="PNG")
     headers = {
@@ -100,6 +92,19 @@ def get_map_png(
         "X-Map-Cell-Size": f"{grid.cell_size_m:.6f}",
     }
     return Response(buf.getvalue(), media_type="image/png", headers=headers)
+
+
+@router.get("/map.png", response_class=Response, responses={200: {"content": {"image/png": {}}}})
+def get_map_png(
+    state: StateDep,
+    full: bool = Query(default=False, description="the whole grid, not only the known area"),
+) -> Response:
+    """The map as a grey image (north up), cropped to the known area with a small margin
+    (`full=true`: the whole grid), placed by its `X-Map-Origin` and `X-Map-Cell-Size` headers."""
+    grid = _grid(state)
+    if not full:
+        grid = known_area(grid, PNG_MARGIN_CELLS)
+    return png_response(grid)
 
 
 @router.get("/map.pgm", response_class=Response)

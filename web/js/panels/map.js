@@ -5,6 +5,7 @@
 
 import { del, errorText, post, toast } from "../api.js";
 import { confirmAction } from "../dialog.js";
+import { controlAllowed } from "../control.js";
 import { byId, buttonById, canvasById, inputById } from "../dom.js";
 import { MapFrames } from "../mapgrid.js";
 import { MapView } from "../mapview.js";
@@ -82,6 +83,7 @@ export class MapPanel {
 
   /** @param {number} x @param {number} y @param {number|null} theta */
   async setGoal(x, y, theta) {
+    if (!controlAllowed(toast)) return;
     const [, pose] = this.store.bestPose();
     const distance = pose ? Math.hypot(x - pose.x, y - pose.y) : null;
     const question = goalQuestion(this.frames.map.valueAt(x, y), distance, this.store.status && this.store.status.mission);
@@ -101,6 +103,7 @@ export class MapPanel {
 
   /** @param {number} x @param {number} y @param {number} theta */
   setPose(x, y, theta) {
+    if (!controlAllowed(toast)) return;
     if (!this.send({ type: "set_pose", x, y, theta })) { toast("not connected", true); return; }
     // traces drawn in the old frame go (the server starts the trajectories over too), and so
     // do the path and the goal: guidance pauses until Resume or a new goal
@@ -118,6 +121,7 @@ export class MapPanel {
 
   /** @param {number} x @param {number} y @param {number|null} theta */
   addWaypoint(x, y, theta) {
+    if (!controlAllowed(toast)) return;
     this.store.draft.push({ x, y, theta });
     this.showDraft();
   }
