@@ -2,11 +2,11 @@
 
 `build_runtime` builds each room and hands it its dependencies, in order: the bus, the state
 (the one store), the hub and the broadcast (state -> frames -> clients), the commands (the only
-publisher), the mission control (goals and missions), the intake (bus -> state) and the
-supervisor (whose node changes go to the state). Startup then starts the broadcast, the intake,
-the bus thread, the tickers, the nodes and the 3D view (`server.viz3d`, when
-`settings.viser_enabled`); shutdown reverses it. The dashboard (`settings.web_dir`) is served
-at `/`, after `/api`, `/ws` and `/docs`.
+publisher), the mission control (goals and missions), the monitor (what went wrong -> alerts),
+the intake (bus -> state) and the supervisor (whose node changes and crashes go to the state).
+Startup then starts the broadcast, the intake, the bus thread, the tickers, the nodes and the 3D
+view (`server.viz3d`, when `settings.viser_enabled`); shutdown reverses it. The dashboard
+(`settings.web_dir`) is served at `/`, after `/api`, `/ws` and `/docs`.
 
 Beside the live path: the views (what the websocket clients see: the live state, or a replay
 stage), the control gate (closed while replaying: a refused command is a 409), the recorder
@@ -19,7 +19,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +28,10 @@ from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 from botlab.bus import Bus
+from server.alerts import AlertLevel
+from server.api.docs import add_docs
 from server.api.routes import (
+    alerts,
     calibration,
     goal,
     maps,
@@ -54,6 +57,7 @@ from server.hub import Hub
 from server.intake import Intake
 from server.mission_control import MissionControl
 from server.missions import MissionRunner
+from server.monitor import Monitor
 from server.overlay import CSpaceParams
 from server.protocol import encode
 from server.recordings import RecordingService
@@ -61,8 +65,10 @@ from server.replay import ReplayService
 from server.runtime import Runtime
 from server.slam_runs import SlamRunService
 from server.state import GroundState
-from server.supervisor import Supervisor, SupervisorPolicy
-from server.views import Views
+    alerts,
+    recordings,
+    replay,
+    slam_runs,
 from server.ws import router as ws_router
 
 log = logging.getLogger(__name__)
@@ -80,9 +86,8 @@ ROUTERS = (
     calibration,
     pose,
     nodes,
-    recordings,
-    replay,
-    slam_runs,
+from server.supervisor import NodeExit, Supervisor, SupervisorPolicy
+from server.views import Views
 )
 
 
@@ -92,6 +97,21 @@ def api_router() -> APIRouter:
     for module in ROUTERS:
         api.include_router(module.router)
     return api
+
+
+def node_exit_alert(state: GroundState) -> Callable[[NodeExit], None]:
+    """The supervisor's exit callback: a crash is an error alert with the node's last lines."""
+
+    def on_exit(report: NodeExit) -> None:
+        state.raise_alert(
+            f"node:{report.name}",
+            AlertLevel.ERROR,
+            "supervisor",
+            report.message(),
+            detail="\n".join(report.log_tail),
+        )
+
+    return on_exit
 
 
 def build_runtime(settings: Settings) -> Runtime:
@@ -110,12 +130,14 @@ def build_runtime(settings: Settings) -> Runtime:
         settings.mission_plan_retry_s,
     )
     missions = MissionControl(runner, commands, state)
-    intake = Intake(bus, state, missions, CSpaceParams.from_settings(settings))
+    monitor = Monitor(state, bus.stats)
+    intake = Intake(bus, state, missions, monitor, CSpaceParams.from_settings(settings))
     supervisor = Supervisor(
         settings.supervised_nodes(),
         settings.lcm_url,
         SupervisorPolicy.from_settings(settings),
         on_change=state.set_nodes,
+        on_exit=node_exit_alert(state),
     )
     recorder = RecordingService(
         settings.recordings_folder(),
@@ -153,6 +175,7 @@ def build_runtime(settings: Settings) -> Runtime:
         broadcast,
         commands,
         missions,
+        monitor,
         intake,
         supervisor,
         views=views,
@@ -208,6 +231,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         tickers = [
             asyncio.create_task(runtime.broadcast.run_ticker()),
             asyncio.create_task(runtime.missions.run_ticker()),
+            asyncio.create_task(runtime.monitor.run_ticker()),
             asyncio.create_task(runtime.recordings.run_ticker()),
             asyncio.create_task(runtime.replay.run_ticker()),
         ]
@@ -248,7 +272,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         description="REST API of the ground station; the live stream is the `/ws` websocket "
         "(docs/ws-protocol.md). Metres, radians, seconds; map frame, REP-103.",
         lifespan=lifespan,
+        docs_url=None,
+        redoc_url=None,
     )
+    add_docs(app)
     app.dependency_overrides[get_settings] = lambda: settings
     app.add_exception_handler(ControlRefusedError, _control_refused)
     app.add_exception_handler(ServiceError, _service_error)

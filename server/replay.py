@@ -47,6 +47,7 @@ from server.errors import ServiceError
 from server.gate import ControlGate
 from server.hub import Hub
 from server.intake import Intake
+from server.monitor import Monitor
 from server.overlay import CSpaceParams
 from server.protocol import ReplayFrame, encode
 from server.replay_index import POSE_CHANNELS, Decimation, PoseHistory
@@ -105,7 +106,11 @@ class ReplayStage:
         self.state = GroundState.from_settings(settings)
         self.state.update_status(replay=True)
         self.intake = Intake(
-            self.bus, self.state, _NoMissions(), CSpaceParams.from_settings(settings)
+            self.bus,
+            self.state,
+            _NoMissions(),
+            Monitor(self.state, self.bus.stats),
+            CSpaceParams.from_settings(settings),
         )
         self.broadcast = Broadcast(self.state, hub, settings, self.bus.stats, server_facts=False)
         self.dropped_commands = 0

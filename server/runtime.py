@@ -13,6 +13,7 @@ from server.gate import ControlGate
 from server.hub import Hub
 from server.intake import Intake
 from server.mission_control import MissionControl
+from server.monitor import Monitor
 from server.recordings import RecordingService
 from server.replay import ReplayService
 from server.slam_runs import SlamRunService
@@ -33,6 +34,7 @@ class Runtime:
         broadcast: State -> frames -> clients.
         commands: The only publisher to the bot.
         missions: Goals and missions.
+        monitor: What went wrong -> alerts.
         intake: Bus -> state.
         supervisor: The worker nodes.
         views: What the websocket clients see (live, or a replay).
@@ -51,6 +53,7 @@ class Runtime:
     broadcast: Broadcast
     commands: Commands
     missions: MissionControl
+    monitor: Monitor
     intake: Intake
     supervisor: Supervisor
     views: Views

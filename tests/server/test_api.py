@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import io
 import math
+import re
 import time
 
 import numpy as np
@@ -349,9 +350,17 @@ def test_openapi_and_dashboard_are_served(client: TestClient) -> None:
     paths = client.get("/openapi.json").json()["paths"]
     for path in ("/api/state", "/api/goal", "/api/missions/{mission_id}", "/api/map.pgm"):
         assert path in paths
-    assert client.get("/docs").status_code == 200
     index = client.get("/")
     assert index.status_code == 200 and "<html" in index.text.lower()
+    # the docs pages load only what this server serves (they work with no internet)
+    for page in ("/docs", "/redoc"):
+        html = client.get(page)
+        assert html.status_code == 200
+        refs = re.findall(r'(?:src|href|spec-url)="([^"]+)"|url: \'([^\']+)\'', html.text)
+        urls = [a or b for a, b in refs]
+        assert urls and not [u for u in urls if "//" in u], urls
+        for url in urls:
+            assert client.get("/" + url).status_code == 200, url
 
 
 def test_nan_from_a_node_is_null_not_an_error(client: TestClient, publisher: Bus) -> None:
@@ -424,3 +433,78 @@ def test_a_goal_no_planner_answered_is_sent_again(
     goal_missions = [m for m in client.get("/api/missions").json() if m["kind"] == "goal"]
     assert len(goal_missions) == 1 and goal_missions[0]["state"] == "active"
     assert client.get("/api/state").json()["mission"] is None
+
+
+def test_clearing_the_goal_cancels_the_planners_goal_too(
+    client: TestClient, publisher: Bus, recorder: Recorder
+) -> None:
+    requests = recorder.listen("PATH_REQUEST", planner_request_t)
+    # a BotLab planner answers (PLANNER_STATUS): it is told to forget the goal, or it would
+    # replan on the next map and guidance would drive off again
+    publisher.publish("PLANNER_STATUS", _status(planner_status_t.IDLE, Pose2D(), planner_status_t))
+    wait_for(lambda: client.get("/api/state").json()["planner"])
+    assert client.post("/api/goal", json={"x": 0.5, "y": 0.5}).status_code == 202
+    wait_for(lambda: client.get("/api/goal").json()["goal"])
+    client.delete("/api/goal")
+    cancel = wait_for(lambda: [r for r in requests if math.isnan(r.goal.x)])
+    assert cancel and not cancel[0].require_plan
+    # the cancel comes back on the bus: no goal shown, and no dropped message counted
+    assert client.get("/api/goal").json() == {"goal": None}
+    assert client.get("/api/state").json()["dropped"].get("PATH_REQUEST", 0) == 0
+
+
+def test_set_pose_pauses_guidance_until_resume(
+    client: TestClient, publisher: Bus, recorder: Recorder
+) -> None:
+    requests = recorder.listen("PATH_REQUEST", planner_request_t)
+    paths = recorder.listen("CONTROLLER_PATH", path2D_t)
+    created = client.post("/api/missions", json={"waypoints": [{"x": 1.0, "y": 1.0}]}).json()
+    wait_for(lambda: requests)
+    assert client.post("/api/pose", json={"x": 0.2, "y": 0.1, "theta": 0.0}).status_code == 202
+    wait_for(lambda: paths and paths[-1].path_length == 0)
+    state = wait_for(lambda: (s := client.get("/api/state").json())["paused"] and s)
+    assert state["paused"] == "the pose estimate was set"
+    assert client.get(f"/api/missions/{created['id']}").json()["paused"] is True
+    sent = len(requests)
+    resumed = client.post("/api/missions/resume").json()
+    assert resumed["resumed"] is True and resumed["mission"]["id"] == created["id"]
+    again = wait_for(lambda: len(requests) > sent and requests[-1])
+    assert (again.goal.x, again.goal.y) == pytest.approx((1.0, 1.0))
+    assert wait_for(lambda: client.get("/api/state").json()["paused"] == "")
+    assert client.post("/api/missions/resume").json()["resumed"] is False  # nothing paused
+
+
+def test_diagnostics_become_alerts_and_exploration_figures_reach_the_state(
+    client: TestClient, publisher: Bus
+) -> None:
+    from botlab import codec as codecs
+    from botlab.codes import DiagnosticLevel
+    from botlab.messages import Diagnostic, ExplorationProgress
+
+    report = Diagnostic("slam", "match", DiagnosticLevel.ERROR, "SLAM is lost", 1)
+    publisher.send("DIAGNOSTICS", codecs.DIAGNOSTIC, report)
+    alerts = wait_for(lambda: {a["key"]: a for a in client.get("/api/alerts").json()})
+    assert alerts["slam:match"]["level"] == "error" and alerts["slam:match"]["source"] == "slam"
+    progress = ExplorationProgress(known_free_m2=4.25, frontiers=3, goal_distance_m=1.5)
+    publisher.send("EXPLORATION_PROGRESS", codecs.EXPLORATION_PROGRESS, progress)
+    shown = wait_for(lambda: client.get("/api/state").json()["exploration_progress"])
+    assert shown["known_free_m2"] == 4.25 and shown["frontiers"] == 3
+    assert shown["goal_travel_m"] is None  # NaN: no goal travel known
+
+
+def test_map_png_is_cropped_to_the_known_area(client: TestClient, publisher: Bus) -> None:
+    cells = np.zeros((200, 300), dtype=np.int8)  # 15 m x 10 m, mostly unknown
+    cells[50:70, 100:140] = -100  # a known room of 40 x 20 cells ...
+    cells[50, 100:140] = 120  # ... with a wall
+    publisher.publish("SLAM_MAP", grid_to_lcm(OccupancyGrid(cells, -5.0, -2.0, 0.05, 1.0)))
+    wait_for(lambda: client.get("/api/map").status_code == 200)
+    response = client.get("/api/map.png")
+    png = Image.open(io.BytesIO(response.content))
+    assert png.size == (40 + 8, 20 + 8)  # the known cells and 4 more on each side
+    x0, y0 = (float(v) for v in response.headers["x-map-origin"].split(","))
+    assert (x0, y0) == pytest.approx((-5.0 + 96 * 0.05, -2.0 + 46 * 0.05))
+    assert float(response.headers["x-map-cell-size"]) == pytest.approx(0.05)
+    pixels = np.asarray(png)
+    assert pixels[-5, 10] < 50 and pixels[-6, 10] > 200  # the wall's row (north up), free above
+    whole = Image.open(io.BytesIO(client.get("/api/map.png?full=true").content))
+    assert whole.size == (300, 200)
