@@ -65,10 +65,8 @@ from server.replay import ReplayService
 from server.runtime import Runtime
 from server.slam_runs import SlamRunService
 from server.state import GroundState
-    alerts,
-    recordings,
-    replay,
-    slam_runs,
+from server.supervisor import NodeExit, Supervisor, SupervisorPolicy
+from server.views import Views
 from server.ws import router as ws_router
 
 log = logging.getLogger(__name__)
@@ -86,8 +84,10 @@ ROUTERS = (
     calibration,
     pose,
     nodes,
-from server.supervisor import NodeExit, Supervisor, SupervisorPolicy
-from server.views import Views
+    alerts,
+    recordings,
+    replay,
+    slam_runs,
 )
 
 

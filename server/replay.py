@@ -34,7 +34,13 @@ import numpy as np
 
 from botlab import channels as ch
 from botlab.bus import Bus, ChannelStats
-from botlab.messages import ExplorationStatus, GuidanceStatus, PlannerStatus, WheelTelemetry
+from botlab.messages import (
+    ExplorationProgress,
+    ExplorationStatus,
+    GuidanceStatus,
+    PlannerStatus,
+    WheelTelemetry,
+)
 from botlab.recording.eventlog import EventHeader
 from botlab.recording.pacing import ReplayConfig, is_command_channel
 from botlab.recording.player import Player
@@ -84,6 +90,9 @@ class _NoMissions:
         pass
 
     def on_exploration(self, status: ExplorationStatus) -> None:
+        pass
+
+    def on_exploration_progress(self, progress: ExplorationProgress) -> None:
         pass
 
     def on_pose(self, pose: Pose2D) -> None:

@@ -46,14 +46,13 @@ new Teleop(byId("panel-teleop"), {
   stop: () => send({ type: "stop" }) || post("/api/stop").catch(() => {}),
   enabled: () => !control.locked,
 });
+const timeline = new TimelinePanel({ store, frames: map.frames, view: map.view, polar: lidar.polar, pid });
+const slamRuns = new SlamRuns();
+const recordings = new RecordingsPanel((name) => slamRuns.open(name));
 const layout = new Layout((view) => {
   if (view === "workbench") requestAnimationFrame(() => { pid.resize(); pid.redraw(); });
   if (view === "drive") map.view.invalidate();
 });
-
-const timeline = new TimelinePanel({ store, frames: map.frames, view: map.view, polar: lidar.polar, pid });
-const slamRuns = new SlamRuns();
-const recordings = new RecordingsPanel((name) => slamRuns.open(name));
 
 link = new Link(
   wsUrl(),

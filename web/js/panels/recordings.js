@@ -26,6 +26,7 @@ export function bytes(n) {
 
 function build() {
   const head = el("div", { class: "panel-head" }, [
+    el("button", { class: "collapse", "aria-label": "collapse recordings", "aria-expanded": "true" }),
     el("h2", {}, ["Recordings"]),
     el("button", { id: "rec-button", class: "btn btn-small rec-button", title: "record every channel of the bus" }, ["● Record"]),
     el("span", { id: "rec-state", class: "num small" }),
@@ -35,7 +36,9 @@ function build() {
     el("thead", {}, [el("tr", {}, ["name", "start", "length", "size", "messages", ""].map((h) => el("th", {}, [h])))]),
     el("tbody", { id: "rec-body" }, [el("tr", {}, [el("td", { colspan: "6", class: "dim" }, ["no recordings"])])]),
   ]);
-  return el("section", { id: "panel-recordings", class: "panel panel-recordings" }, [head, table]);
+  const body = el("div", { class: "panel-body" }, [table]);
+  const resizer = el("div", { class: "resizer", "aria-hidden": "true", title: "drag to resize" });
+  return el("section", { id: "panel-recordings", class: "panel panel-recordings", "data-panel": "recordings" }, [head, body, resizer]);
 }
 
 export class RecordingsPanel {
@@ -43,7 +46,7 @@ export class RecordingsPanel {
   constructor(runSlam) {
     this.runSlam = runSlam;
     this.root = build();
-    document.querySelector("main.grid").appendChild(this.root);
+    byId("panel-teleop").before(this.root); // a side panel of the drive view, before the layout binds them
     /** @type {RecordingFrame|null} */
     this.frame = null;
     /** @type {Recording[]} */
