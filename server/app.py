@@ -2,11 +2,16 @@
 
 `build_runtime` builds each room and hands it its dependencies, in order: the bus, the state
 (the one store), the hub and the broadcast (state -> frames -> clients), the commands (the only
-publisher), the mission control (goals and missions), the intake (bus -> state) and the
-supervisor (whose node changes go to the state). Startup then starts the broadcast, the intake,
-the bus thread, the tickers, the nodes and the 3D view (`server.viz3d`, when
-`settings.viser_enabled`); shutdown reverses it. The dashboard (`settings.web_dir`) is served
-at `/`, after `/api`, `/ws` and `/docs`.
+publisher), the mission control (goals and missions), the monitor (what went wrong -> alerts),
+the intake (bus -> state) and the supervisor (whose node changes and crashes go to the state).
+Startup then starts the broadcast, the intake, the bus thread, the tickers, the nodes and the 3D
+view (`server.viz3d`, when `settings.viser_enabled`); shutdown reverses it. The dashboard
+(`settings.web_dir`) is served at `/`, after `/api`, `/ws` and `/docs`.
+
+Beside the live path: the views (what the websocket clients see: the live state, or a replay
+stage), the control gate (closed while replaying: a refused command is a 409), the recorder
+(`server.recordings`), the replay (`server.replay`) and, with `settings.foxglove_enabled`, the
+live Foxglove endpoint (`botlab.recording.foxglove_live`, read-only, on 127.0.0.1).
 """
 
 from __future__ import annotations
@@ -14,16 +19,20 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 from typing import Any
 
-from fastapi import APIRouter, FastAPI
+from fastapi import APIRouter, FastAPI, Request
 from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 from botlab.bus import Bus
+from server.alerts import AlertLevel
+from server.api.docs import add_docs
 from server.api.routes import (
+    alerts,
     calibration,
     goal,
     library,
@@ -34,6 +43,9 @@ from server.api.routes import (
     overview,
     pid,
     pose,
+    recordings,
+    replay,
+    slam_runs,
     stop,
     trajectory,
     velocity,
@@ -42,17 +54,25 @@ from server.broadcast import Broadcast
 from server.commands import Commands, Limits
 from server.config import NodeSpec, Settings, get_settings
 from server.datadir import CHECKPOINT_NAME, DataDir
+from server.errors import ServiceError
+from server.gate import ControlGate, ControlRefusedError
 from server.guards import BodyLimitMiddleware, validation_error_handler
 from server.hub import Hub
 from server.intake import Intake
 from server.mission_control import MissionControl
 from server.mission_store import MissionStore
 from server.missions import MissionRunner
+from server.monitor import Monitor
 from server.overlay import CSpaceParams
+from server.protocol import encode
+from server.recordings import RecordingService
+from server.replay import ReplayService
 from server.runtime import Runtime
 from server.security import ACCESS_RESPONSES, AccessMiddleware, AccessPolicy, new_token
+from server.slam_runs import SlamRunService
 from server.state import GroundState
-from server.supervisor import Supervisor, SupervisorPolicy
+from server.supervisor import NodeExit, Supervisor, SupervisorPolicy
+from server.views import Views
 from server.ws import router as ws_router
 
 log = logging.getLogger(__name__)
@@ -71,6 +91,10 @@ ROUTERS = (
     calibration,
     pose,
     nodes,
+    alerts,
+    recordings,
+    replay,
+    slam_runs,
 )
 
 
@@ -136,6 +160,21 @@ def node_specs(settings: Settings, data: DataDir, run_dir: Path) -> list[NodeSpe
     return specs
 
 
+def node_exit_alert(state: GroundState) -> Callable[[NodeExit], None]:
+    """The supervisor's exit callback: a crash is an error alert with the node's last lines."""
+
+    def on_exit(report: NodeExit) -> None:
+        state.raise_alert(
+            f"node:{report.name}",
+            AlertLevel.ERROR,
+            "supervisor",
+            report.message(),
+            detail="\n".join(report.log_tail),
+        )
+
+    return on_exit
+
+
 def build_runtime(settings: Settings) -> Runtime:
     """Every room of one app, each handed its dependencies; nothing started yet."""
     data = DataDir(settings.data_dir)
@@ -144,7 +183,10 @@ def build_runtime(settings: Settings) -> Runtime:
     state = GroundState.from_settings(settings)
     hub = Hub(state, settings.ws_outbox_max_frames)
     broadcast = Broadcast(state, hub, settings, bus.stats)
-    commands = Commands(bus, state, Limits(settings.max_vx_m_s, settings.max_wz_rad_s))
+    views = Views(hub, broadcast)
+    gate = ControlGate()
+    limits = Limits(settings.max_vx_m_s, settings.max_wz_rad_s)
+    commands = Commands(bus, state, limits, gate=gate)
     runner = MissionRunner(
         settings.mission_waypoint_timeout_s,
         settings.mission_goal_match_m,
@@ -152,16 +194,78 @@ def build_runtime(settings: Settings) -> Runtime:
     )
     store = MissionStore(data.missions_db, run_dir.name)
     missions = MissionControl(runner, commands, state, store=store)
-    intake = Intake(bus, state, missions, CSpaceParams.from_settings(settings))
+    monitor = Monitor(state, bus.stats)
+    intake = Intake(bus, state, missions, monitor, CSpaceParams.from_settings(settings))
     supervisor = Supervisor(
         node_specs(settings, data, run_dir),
         settings.lcm_url,
         SupervisorPolicy.from_settings(settings),
         on_change=state.set_nodes,
+        on_exit=node_exit_alert(state),
     )
-    runtime = Runtime(settings, bus, state, hub, broadcast, commands, missions, intake, supervisor)
-    runtime.data, runtime.run_dir = data, run_dir
-    return runtime
+    recorder = RecordingService(
+        settings.recordings_folder(),
+        settings.lcm_url,
+        cap_bytes=settings.recordings_max_bytes,
+        channels_regex=settings.recording_channels_regex,
+        state=state,
+        publish=lambda frame: views.publish_fact("recording", encode(frame)),
+    )
+
+    def recording_name() -> str | None:
+        status = recorder.status()
+        return Path(status.path).name if status is not None and status.recording else None
+
+    replayer = ReplayService(
+        settings,
+        views,
+        gate,
+        state,
+        mission_active=lambda: runner.active() is not None,
+        path_of=recorder.path_of,
+        recording_name=recording_name,
+    )
+    runs = SlamRunService(
+        recorder.folder,
+        recorder.path_of,
+        room_for=recorder.check_room,
+        on_done=lambda run: recorder.publish_frame(),
+    )
+    return Runtime(
+        settings,
+        bus,
+        state,
+        hub,
+        broadcast,
+        commands,
+        missions,
+        monitor,
+        intake,
+        supervisor,
+        views=views,
+        gate=gate,
+        recordings=recorder,
+        replay=replayer,
+        slam_runs=runs,
+        data=data,
+        run_dir=run_dir,
+    )
+
+
+def start_foxglove(settings: Settings) -> Any:
+    """The live Foxglove endpoint (None when it is off or failed: the server runs without)."""
+    if not settings.foxglove_enabled:
+        return None
+    from botlab.recording.foxglove_live import FoxgloveLive, FoxgloveLiveConfig
+
+    live = FoxgloveLive(settings.lcm_url, FoxgloveLiveConfig(port=settings.foxglove_port))
+    try:
+        live.start()
+    except RuntimeError:
+        log.exception("the Foxglove endpoint did not start; the server runs without it")
+        return None
+    log.info("Foxglove live on %s", live.url)
+    return live
 
 
 def start_viz3d(runtime: Runtime, access: AccessPolicy | None = None) -> Any:
@@ -190,16 +294,26 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         runtime.intake.start()
         runtime.bus.start()
         runtime.state.set_nodes(runtime.supervisor.public())
+        runtime.replay.start(asyncio.get_running_loop())
         tickers = [
             asyncio.create_task(runtime.broadcast.run_ticker()),
             asyncio.create_task(runtime.missions.run_ticker()),
+            asyncio.create_task(runtime.monitor.run_ticker()),
+            asyncio.create_task(runtime.recordings.run_ticker()),
+            asyncio.create_task(runtime.replay.run_ticker()),
         ]
+        runtime.foxglove = await asyncio.to_thread(start_foxglove, settings)
         await runtime.supervisor.start_all()
         runtime.viz3d = await asyncio.to_thread(start_viz3d, runtime, policy)
         log.info("ground station on %s (LCM %s)", dashboard_url(settings), settings.lcm_url)
         try:
             yield
         finally:
+            await asyncio.to_thread(runtime.replay.close)
+            await asyncio.to_thread(runtime.recordings.close)
+            await asyncio.to_thread(runtime.slam_runs.close)
+            if runtime.foxglove is not None:
+                await asyncio.to_thread(runtime.foxglove.stop)
             if runtime.viz3d is not None and hasattr(runtime.viz3d, "stop"):
                 with contextlib.suppress(Exception):
                     await asyncio.to_thread(runtime.viz3d.stop)
@@ -222,12 +336,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         description="REST API of the ground station; the live stream is the `/ws` websocket "
         "(docs/ws-protocol.md). Metres, radians, seconds; map frame, REP-103.",
         lifespan=lifespan,
+        docs_url=None,
+        redoc_url=None,
     )
+    add_docs(app)
     app.dependency_overrides[get_settings] = lambda: settings
     app.state.access = policy
     app.add_exception_handler(RequestValidationError, validation_error_handler)
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
     app.add_middleware(AccessMiddleware, policy=policy)  # outermost: runs first
+    app.add_exception_handler(ControlRefusedError, _control_refused)
+    app.add_exception_handler(ServiceError, _service_error)
     app.include_router(api_router())
     app.include_router(ws_router)
     if settings.web_dir.is_dir():
@@ -235,3 +354,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     else:
         log.warning("no dashboard: %s is not a folder", settings.web_dir)
     return app
+
+
+async def _control_refused(_request: Request, exc: Exception) -> JSONResponse:
+    """A command refused while control is off (a replay is open): 409 with the reason."""
+    return JSONResponse({"detail": str(exc)}, status_code=409)
+
+
+async def _service_error(_request: Request, exc: Exception) -> JSONResponse:
+    """A recording, replay or SLAM-run request refused: its status and reason."""
+    assert isinstance(exc, ServiceError)
+    if exc.status == 422:  # the shape every 422 has (the OpenAPI's HTTPValidationError)
+        detail = [{"loc": ["body"], "msg": str(exc), "type": "value_error"}]
+        return JSONResponse({"detail": detail}, status_code=422)
+    return JSONResponse({"detail": str(exc)}, status_code=exc.status)

@@ -42,4 +42,4 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"botlab demo: {problem}\n")
         return 2
     announce(settings, f"BotLab demo: fake bot in world {args.world!r} on {settings.lcm_url}")
-    return serve(settings, foxglove_port=args.foxglove_port if args.foxglove else None)
+    return serve(settings)

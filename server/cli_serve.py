@@ -30,7 +30,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--foxglove", action="store_true", help="also serve the bus to Foxglove (WebSocket)"
     )
     parser.add_argument(
-        "--foxglove-port", type=int, default=8765, help="Foxglove WebSocket port (8765)"
+        "--foxglove-port", type=int, default=None, help="Foxglove WebSocket port (8765)"
+    )
+    parser.add_argument(
+        "--recordings-dir", default=None, help="recordings folder (default DATA_DIR/recordings)"
+    )
+    parser.add_argument(
+        "--data-dir",
+        default=None,
+        help="runs, maps, missions and recordings (default ~/.local/share/botlab)",
     )
     parser.add_argument(
         "--no-auth",
@@ -44,7 +52,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
         metavar="NAME",
         help="also answer to this Host name (e.g. the machine's name off loopback)",
     )
-    parser.add_argument("--data-dir", default=None, help="runs, maps and missions (XDG data)")
     parser.add_argument(
         "--resume", action="store_true", help="resume the latest run's SLAM map and pose"
     )
@@ -62,6 +69,8 @@ def settings_from_args(args: argparse.Namespace, **extra: Any) -> Settings:
         ("lcm_url", "lcm_url"),
         ("viser_port", "viser_port"),
         ("web_dir", "web_dir"),
+        ("foxglove_port", "foxglove_port"),
+        ("recordings_dir", "recordings_dir"),
         ("data_dir", "data_dir"),
         ("start_map", "start_map"),
         ("allowed_host", "allowed_hosts"),
@@ -69,6 +78,8 @@ def settings_from_args(args: argparse.Namespace, **extra: Any) -> Settings:
         value = getattr(args, option, None)
         if value is not None:
             overrides[field] = value
+    if getattr(args, "foxglove", False):
+        overrides["foxglove_enabled"] = True
     if getattr(args, "no_viser", False):
         overrides["viser_enabled"] = False
     if getattr(args, "no_auth", False):
@@ -83,11 +94,11 @@ def settings_from_args(args: argparse.Namespace, **extra: Any) -> Settings:
     return Settings(**overrides)
 
 
-def serve(settings: Settings, *, foxglove_port: int | None = None) -> int:
+def serve(settings: Settings) -> int:
     """Run the app on uvicorn until interrupted (logs at the `botlab --log-level` level).
 
-    With `foxglove_port`, a read-only Foxglove WebSocket endpoint on 127.0.0.1 runs beside it
-    (`botlab.recording.foxglove_live`).
+    With `settings.foxglove_enabled`, the app's lifespan also serves the bus to Foxglove,
+    read-only, on 127.0.0.1 (`botlab.recording.foxglove_live`).
     """
     import uvicorn
 
@@ -98,13 +109,8 @@ def serve(settings: Settings, *, foxglove_port: int | None = None) -> int:
         sys.stderr.write(f"botlab serve: {sockets}\n")
         return 2
 
-    live = None
-    if foxglove_port is not None:
-        from botlab.recording.foxglove_live import FoxgloveLive, FoxgloveLiveConfig
-
-        live = FoxgloveLive(settings.lcm_url, FoxgloveLiveConfig(port=foxglove_port))
-        live.start()
-        sys.stdout.write(f"  Foxglove:  {live.url}\n")
+    if settings.foxglove_enabled:
+        sys.stdout.write(f"  Foxglove:  ws://127.0.0.1:{settings.foxglove_port}\n")
         sys.stdout.flush()
     level = logging.getLevelName(logging.getLogger().getEffectiveLevel()).lower()
     config = uvicorn.Config(
@@ -120,8 +126,6 @@ def serve(settings: Settings, *, foxglove_port: int | None = None) -> int:
         uvicorn.Server(config).run(sockets=[sockets])
     finally:
         sockets.close()
-        if live is not None:
-            live.stop()
     return 0
 
 
@@ -196,4 +200,4 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"botlab serve: {problem}\n")
         return 2
     announce(settings, f"BotLab ground station on {settings.lcm_url}")
-    return serve(settings, foxglove_port=args.foxglove_port if args.foxglove else None)
+    return serve(settings)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import ipaddress
 import logging
 import os
+import re
 from pathlib import Path
 from typing import Annotated
 
@@ -25,6 +26,16 @@ from botlab.cli import command
 log = logging.getLogger(__name__)
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
+GIB = 1024**3
+
+
+def default_data_dir() -> Path:
+    """Where the ground station keeps its data: `$XDG_DATA_HOME/botlab`, else
+    `~/.local/share/botlab`."""
+    base = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
+    return Path(base) / "botlab"
+
+
 DEFAULT_NODE_NAMES: tuple[str, ...] = ("slam", "planner", "guidance", "explorer")
 
 
@@ -64,12 +75,6 @@ def is_loopback(host: str) -> bool:
         return False
 
 
-def default_data_dir() -> Path:
-    """`$BOTLAB_DATA_DIR` is read by the settings; this is the default: XDG's data home."""
-    base = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
-    return Path(base) / "botlab"
-
-
 def default_nodes() -> list[NodeSpec]:
     """SLAM, planner, guidance and explorer, each `botlab node NAME` on the server's bus."""
     return [NodeSpec(name=name) for name in DEFAULT_NODE_NAMES]
@@ -93,8 +98,6 @@ class Settings(BaseSettings):
     allowed_origins: list[str] = Field(default_factory=list)
     """Origins (`http://host:port`) allowed beside the server's own (e.g. another app that
     embeds the dashboard)."""
-    data_dir: Path = Field(default_factory=lambda: default_data_dir())
-    """Where runs (SLAM checkpoints), saved maps and the missions database live."""
     resume: bool = False
     """Resume the latest run's SLAM checkpoint instead of starting a fresh map (`--resume`)."""
     start_map: str | None = None
@@ -186,6 +189,22 @@ class Settings(BaseSettings):
     ws_max_message_bytes: Annotated[int, Field(ge=256, le=10_000_000)] = 65_536
     """Largest websocket text message from a client, bytes; larger gets an `error` frame."""
 
+    data_dir: Path = Field(default_factory=default_data_dir)
+    """Folder of the ground station's data: runs (SLAM checkpoints), saved maps, the missions
+    database, recordings (`$XDG_DATA_HOME/botlab`, else `~/.local/share/botlab`); created when
+    something is first written."""
+    recordings_dir: Path | None = None
+    """Folder of the recordings (`POST /api/recordings`); None: `data_dir / "recordings"`."""
+    recordings_max_bytes: Annotated[int, Field(ge=1024 * 1024)] = 4 * GIB
+    """Cap on the recordings folder, bytes: a recording stops cleanly (and an alert says so)
+    before the folder would pass it, and none starts once it is reached."""
+    recording_channels_regex: str = ".*"
+    """Channels the server records (an LCM regex; ".*" is every channel)."""
+    foxglove_enabled: bool = False
+    """Serve the bus to Foxglove (WebSocket, read-only) in the server's lifespan."""
+    foxglove_port: Annotated[int, Field(ge=0, le=65535)] = 8765
+    """Port of the Foxglove WebSocket endpoint (on 127.0.0.1); 0: any free port."""
+
     @field_validator("host")
     @classmethod
     def _check_host(cls, value: str) -> str:
@@ -220,6 +239,15 @@ class Settings(BaseSettings):
             raise ValueError(f"lcm_url {value!r} must start with udpm://, memq:// or file://")
         return value
 
+    @field_validator("recording_channels_regex")
+    @classmethod
+    def _check_regex(cls, value: str) -> str:
+        try:
+            re.compile(value)
+        except re.error as exc:
+            raise ValueError(f"recording_channels_regex {value!r}: {exc}") from None
+        return value
+
     @field_validator("nodes")
     @classmethod
     def _unique_names(cls, value: list[NodeSpec]) -> list[NodeSpec]:
@@ -227,6 +255,10 @@ class Settings(BaseSettings):
         if len(names) != len(set(names)):
             raise ValueError(f"node names must be unique: {names}")
         return value
+
+    def recordings_folder(self) -> Path:
+        """Where recordings go (`recordings_dir`, else `data_dir / "recordings"`)."""
+        return self.recordings_dir or self.data_dir / "recordings"
 
     def supervised_nodes(self) -> list[NodeSpec]:
         """The nodes the supervisor manages (none with `supervise_nodes` off)."""

@@ -47,11 +47,20 @@ class DataDir:
         return self.root / "missions.sqlite"
 
     def new_run(self, now_s: float | None = None) -> Path:
-        """A fresh run folder, named by the local time and the process id."""
+        """A fresh run folder, named by the local time and the process id (and a count when
+        the same process starts two runs within a second: a run's missions are told apart
+        from earlier runs' by its name)."""
         stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(now_s))
-        run = self.runs / f"{stamp}-{os.getpid()}"
-        run.mkdir(parents=True, exist_ok=True)
-        return run
+        self.runs.mkdir(parents=True, exist_ok=True)
+        base = f"{stamp}-{os.getpid()}"
+        for n in range(1000):
+            run = self.runs / (base if n == 0 else f"{base}.{n}")
+            try:
+                run.mkdir()
+            except FileExistsError:
+                continue
+            return run
+        raise RuntimeError(f"no free run folder in {self.runs} for {base}")
 
     def latest_run(self) -> Path | None:
         """The run whose checkpoint is newest (None: no run has one)."""

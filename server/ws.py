@@ -14,11 +14,12 @@ import logging
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
 from server.api.deps import get_runtime
-from server.commands import CommandError, Commands
+from server.commands import CommandError
+from server.gate import ControlRefusedError
 from server.hub import Hub
-from server.mission_control import MissionControl
 from server.outbox import MapUpdate, Outbox
 from server.protocol import (
+    AckAlertMessage,
     CancelGoalMessage,
     ClientMessageError,
     ErrorFrame,
@@ -26,12 +27,14 @@ from server.protocol import (
     NodesFrame,
     PingMessage,
     PongFrame,
+    ResumeMessage,
     SetPoseMessage,
     StopMessage,
     VelocityMessage,
     encode,
     parse_client_message,
 )
+from server.runtime import Runtime
 from server.security import AUTHORIZED_KEY
 
 log = logging.getLogger(__name__)
@@ -44,19 +47,14 @@ OPEN_MESSAGES = (PingMessage, StopMessage)
 
 
 def handle_client_message(
-    text: str,
-    commands: Commands,
-    missions: MissionControl,
-    *,
-    authorized: bool = True,
-    max_bytes: int = 65_536,
+    text: str, runtime: Runtime, *, authorized: bool = True, max_bytes: int = 65_536
 ) -> str | None:
     """Carry out one client message; returns a reply frame (`pong` / `error`) or None.
 
     Args:
         text: The text frame.
-        commands: Velocity and pose commands.
-        missions: Goals and STOP.
+        runtime: The commands (velocity), the missions (goals, STOP, pose, resume) and the
+            state (alerts acknowledged).
         authorized: The connection presented the run's token: it may send control messages.
         max_bytes: Longer messages are refused unparsed.
     """
@@ -73,6 +71,7 @@ def handle_client_message(
                 "dashboard URL botlab serve prints carries it)"
             )
         )
+    commands, missions = runtime.commands, runtime.missions
     try:
         if isinstance(message, PingMessage):
             return encode(PongFrame(id=message.id))
@@ -85,8 +84,14 @@ def handle_client_message(
         elif isinstance(message, StopMessage):
             missions.stop()
         elif isinstance(message, SetPoseMessage):
-            commands.set_pose(message.x, message.y, message.theta)
-    except CommandError as exc:
+            missions.set_pose(message.x, message.y, message.theta)
+        elif isinstance(message, ResumeMessage):
+            missions.resume()
+        elif isinstance(message, AckAlertMessage):
+            runtime.state.acknowledge_alert(message.key)
+    except KeyError as exc:
+        return encode(ErrorFrame(message=f"{message.type}: no alert {exc}"))
+    except (CommandError, ControlRefusedError) as exc:
         return encode(ErrorFrame(message=f"{message.type}: {exc}"))
     except Exception as exc:  # a failure inside the server: tell the client, keep the socket
         log.exception("websocket message %r failed", message.type)
@@ -124,7 +129,7 @@ async def websocket_endpoint(websocket: WebSocket) -> None:
         with contextlib.suppress(RuntimeError):  # the loop is closing
             loop.call_soon_threadsafe(wake.set)
 
-    outbox = runtime.broadcast.connect(notify)
+    outbox = runtime.views.connect(notify)
     # the state's nodes are from the last state change: their uptimes are stale
     outbox.put(encode(NodesFrame(nodes=runtime.supervisor.public())), "nodes")
     sender = asyncio.create_task(send_loop(websocket, outbox, wake, runtime.hub))
@@ -145,8 +150,7 @@ async def websocket_endpoint(websocket: WebSocket) -> None:
             reply = await asyncio.to_thread(
                 handle_client_message,
                 text,
-                runtime.commands,
-                runtime.missions,
+                runtime,
                 authorized=authorized,
                 max_bytes=runtime.settings.ws_max_message_bytes,
             )

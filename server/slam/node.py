@@ -2,7 +2,8 @@
 
 Subscribes LIDAR (lidar_t), MBOT_ODOMETRY (pose2D_t) and MBOT_SYSTEM_RESET (mbot_slam_reset_t);
 publishes SLAM_POSE (pose2D_t, one per processed scan), SLAM_MAP (occupancy_grid_t, MBot int8
-log-odds, about 1 Hz) and SLAM_STATUS (slam_status_t, 1 Hz). Only the newest scan is processed;
+log-odds, about 1 Hz), SLAM_STATUS (slam_status_t, 1 Hz) and, on DIAGNOSTICS (diagnostic_t), poor
+matches, relocalisation and being lost (`server.slam.health`). Only the newest scan is processed;
 older waiting ones are dropped and counted. Malformed packets (and resets to a mode that does not
 exist) are dropped and counted by the bus.
 """
@@ -10,6 +11,7 @@ exist) are dropped and counted by the bus.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import time
 from pathlib import Path
@@ -22,6 +24,7 @@ from botlab.types import LidarScan, OccupancyGrid, Pose2D
 from server.slam import persist
 from server.slam.cli import parse_params
 from server.slam.config import PRESETS, SlamMode
+from server.slam.health import SlamHealth
 from server.slam.mapio import read_map
 from server.slam.service import CODE_BY_MODE, MODE_BY_CODE, SlamService, StepOutput
 
@@ -105,6 +108,7 @@ class SlamNode:
             self._writer = persist.CheckpointWriter(
                 checkpoint, on_error=lambda exc: log.error("SLAM checkpoint not written: %s", exc)
             )
+        self.health = SlamHealth()
         self.duration_s = duration_s
         self._started_s = time.monotonic()
         bus.subscribe(channels.LIDAR, codec.SCAN, self._on_lidar)
@@ -146,6 +150,9 @@ class SlamNode:
         now_s = time.monotonic()
         out = self.service.step(now_s)
         self.publish(out)
+        for report in self.health.update(self.service.slam.stats, now_s):
+            stamped = dataclasses.replace(report, t=self.service.slam.pose.t)
+            self.bus.send(channels.DIAGNOSTICS, codec.DIAGNOSTIC, stamped)
         due = now_s - self._last_checkpoint_s >= self.checkpoint_period_s
         if self._writer is not None and due and (out.pose is not None or out.grid is not None):
             self._writer.submit(take_snapshot(self.service))

@@ -290,14 +290,8 @@ def _rebuild_submap(slam: GraphSlam) -> None:
     c = slam.config
     for kf in recent:
         ox, oy, ex, ey, is_hit = kf.rays
-        cos, sin = math.cos(kf.local.theta), math.sin(kf.local.theta)
-
-        def world(x: npt.NDArray[Any], y: npt.NDArray[Any]) -> tuple[Any, Any]:
-            x64, y64 = x.astype(np.float64), y.astype(np.float64)
-            return kf.local.x + cos * x64 - sin * y64, kf.local.y + sin * x64 + cos * y64
-
-        wox, woy = world(ox, oy)
-        wex, wey = world(ex, ey)
+        wox, woy = _to_frame(kf.local, ox, oy)
+        wex, wey = _to_frame(kf.local, ex, ey)
         submap.map.insert_rays(
             wox,
             woy,
@@ -310,6 +304,15 @@ def _rebuild_submap(slam: GraphSlam) -> None:
         )
         submap.scans += 1
     slam.submaps = [submap]
+
+
+def _to_frame(
+    pose: Pose2D, x: npt.NDArray[Any], y: npt.NDArray[Any]
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Points (m) in the frame of `pose` into the frame `pose` is given in."""
+    cos, sin = math.cos(pose.theta), math.sin(pose.theta)
+    x64, y64 = x.astype(np.float64), y.astype(np.float64)
+    return pose.x + cos * x64 - sin * y64, pose.y + sin * x64 + cos * y64
 
 
 # -- files -----------------------------------------------------------------------------------------

@@ -241,3 +241,26 @@ def test_the_openapi_declares_the_token(client: TestClient) -> None:
     assert post_goal["security"] == [{"token": []}]
     assert {"401", "403", "415", "422"} <= set(post_goal["responses"])
     assert "security" not in spec["paths"]["/api/stop"]["post"]
+
+
+OPEN_ROUTES = {("POST", "/api/stop")}
+"""Routes that change something but need no token (STOP can only stop the robot)."""
+
+
+def test_every_route_that_changes_something_needs_the_token(settings: Settings) -> None:
+    """A new POST / PUT / PATCH / DELETE route without `dependencies=CONTROL` fails here, so
+    no feature (recordings, replay, alerts, workbench, ...) is left open by forgetting it."""
+    from fastapi.routing import APIRoute
+
+    from server.security import require_control
+
+    app = create_app(settings)
+    unguarded = []
+    for route in app.routes:
+        if not isinstance(route, APIRoute):
+            continue
+        for method in route.methods - {"GET", "HEAD", "OPTIONS"}:
+            calls = {dep.call for dep in route.dependant.dependencies}
+            if require_control not in calls and (method, route.path) not in OPEN_ROUTES:
+                unguarded.append(f"{method} {route.path}")
+    assert unguarded == []

@@ -2,6 +2,7 @@
 // start a new map. Each action that changes SLAM's map says what happens to it and asks first.
 
 import { del, errorText, get, post, toast } from "../api.js";
+import { confirmAction } from "../dialog.js";
 import { byId } from "../dom.js";
 
 /** @typedef {{name: string, width: number, height: number, cell_size_m: number}} SavedMap */
@@ -37,18 +38,18 @@ export function initMaps() {
     if (!name) return;
     run(`saved map ${name}`, () => post("/api/maps", { name }), select);
   });
-  byId("map-load").addEventListener("click", () => {
+  byId("map-load").addEventListener("click", async () => {
     const name = select.value;
-    if (!name || !window.confirm(`Localize on ${name}?\n\nSLAM switches to localization only on the saved map: the map it is building now is replaced (save it first to keep it) and stays fixed.`)) return;
+    if (!name || !(await confirmAction({ title: `Localize on ${name}?`, body: "SLAM switches to localization only on the saved map: the map it is building now is replaced (save it first to keep it) and stays fixed.", ok: "Localize", danger: true }))) return;
     run(`localizing on ${name}`, () => post(`/api/maps/${encodeURIComponent(name)}/load`, {}), select);
   });
-  byId("map-delete").addEventListener("click", () => {
+  byId("map-delete").addEventListener("click", async () => {
     const name = select.value;
-    if (!name || !window.confirm(`Delete the saved map ${name}? SLAM's current map is not affected.`)) return;
+    if (!name || !(await confirmAction({ title: `Delete the saved map ${name}?`, body: "SLAM's current map is not affected.", ok: "Delete", danger: true }))) return;
     run(`deleted ${name}`, () => del(`/api/maps/${encodeURIComponent(name)}`), select);
   });
-  byId("map-new").addEventListener("click", () => {
-    if (!window.confirm("Start a new map?\n\nSLAM forgets the current map and starts a blank one (full SLAM) where the robot is. Save the current map first to keep it.")) return;
+  byId("map-new").addEventListener("click", async () => {
+    if (!(await confirmAction({ title: "Start a new map?", body: "SLAM forgets the current map and starts a blank one (full SLAM) where the robot is. Save the current map first to keep it.", ok: "New map", danger: true }))) return;
     run("new map started", () => post("/api/slam/new-map", {}), select);
   });
   refresh(select);
