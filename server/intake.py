@@ -27,6 +27,7 @@ from botlab.messages import (
     WheelTelemetry,
 )
 from botlab.types import OccupancyGrid, Pose2D
+from server.alerts import AlertLevel
 from server.monitor import Monitor
 from server.overlay import CSpaceParams, CSpaceWorker
 from server.protocol import PoseSource
@@ -67,6 +68,7 @@ class MissionFollower(Protocol):
     def on_exploration(self, status: ExplorationStatus) -> None: ...
     def on_exploration_progress(self, progress: ExplorationProgress) -> None: ...
     def on_pose(self, pose: Pose2D) -> None: ...
+    def on_map(self, grid: OccupancyGrid) -> None: ...
     def on_collisions(self, total: int) -> None: ...
 
 
@@ -97,7 +99,7 @@ class Intake:
     ) -> None:
         self.bus, self.state, self.missions, self.monitor = bus, state, missions, monitor
         self.cspace_params = cspace
-        self.cspace_worker = CSpaceWorker(cspace, state.set_cspace)
+        self.cspace_worker = CSpaceWorker(cspace, state.set_cspace, self._cspace_failed)
 
     def start(self) -> None:
         """Subscribe every channel and start the C-space worker (the bus thread is the app's)."""
@@ -133,6 +135,9 @@ class Intake:
     def stop(self) -> None:
         self.cspace_worker.stop()
 
+    def _cspace_failed(self, message: str) -> None:
+        self.state.raise_alert("server:cspace", AlertLevel.ERROR, "server", message)
+
     def _pose_handler(self, channel: str, source: PoseSource) -> Callable[[Pose2D], None]:
         def handle(pose: Pose2D) -> None:
             _check_finite(pose, channel)
@@ -155,6 +160,7 @@ class Intake:
             layer = self.state.set_map(grid)
         if previous is None or layer.version != previous.version:
             self.cspace_worker.submit(grid)
+            self.missions.on_map(grid)
 
     def _on_wheels(self, sample: WheelTelemetry) -> None:
         self.state.add_wheels(sample)

@@ -192,10 +192,13 @@ class RecordingService:
         """The log file of the recording `name`.
 
         Raises:
-            RecordingError: 404 when there is none, 422 for a bad name.
+            RecordingError: 404 when there is none (or the name is not a log's), 422 for a
+                name outside `NAME_PATTERN`.
         """
-        if not NAME_PATTERN.match(name) or not is_log_name(name):
+        if not NAME_PATTERN.match(name):
             raise RecordingError(422, f"bad recording name {name!r}")
+        if not is_log_name(name):
+            raise RecordingError(404, f"no recording {name!r} (not an LCM log's name)")
         path = self.folder / name
         if not path.is_file():
             raise RecordingError(404, f"no recording {name!r}")

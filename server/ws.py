@@ -35,18 +35,42 @@ from server.protocol import (
     parse_client_message,
 )
 from server.runtime import Runtime
+from server.security import AUTHORIZED_KEY
 
 log = logging.getLogger(__name__)
 
 router = APIRouter(tags=["websocket"])
 
 
-def handle_client_message(text: str, runtime: Runtime) -> str | None:
-    """Carry out one client message; returns a reply frame (`pong` / `error`) or None."""
+OPEN_MESSAGES = (PingMessage, StopMessage)
+"""Messages a client without the token may send (`stop` can only stop the robot)."""
+
+
+def handle_client_message(
+    text: str, runtime: Runtime, *, authorized: bool = True, max_bytes: int = 65_536
+) -> str | None:
+    """Carry out one client message; returns a reply frame (`pong` / `error`) or None.
+
+    Args:
+        text: The text frame.
+        runtime: The commands (velocity), the missions (goals, STOP, pose, resume) and the
+            state (alerts acknowledged).
+        authorized: The connection presented the run's token: it may send control messages.
+        max_bytes: Longer messages are refused unparsed.
+    """
+    if len(text) > max_bytes:
+        return encode(ErrorFrame(message=f"message of {len(text)} bytes: at most {max_bytes}"))
     try:
         message = parse_client_message(text)
     except ClientMessageError as exc:
         return encode(ErrorFrame(message=str(exc)))
+    if not authorized and not isinstance(message, OPEN_MESSAGES):
+        return encode(
+            ErrorFrame(
+                message=f"{message.type}: not authorized: connect with ?token=TOKEN (the "
+                "dashboard URL botlab serve prints carries it)"
+            )
+        )
     commands, missions = runtime.commands, runtime.missions
     try:
         if isinstance(message, PingMessage):
@@ -96,6 +120,7 @@ async def send_loop(websocket: WebSocket, outbox: Outbox, wake: asyncio.Event, h
 @router.websocket("/ws")
 async def websocket_endpoint(websocket: WebSocket) -> None:
     runtime = get_runtime(websocket)
+    authorized = bool(websocket.scope.get(AUTHORIZED_KEY, False))
     await websocket.accept()
     loop = asyncio.get_running_loop()
     wake = asyncio.Event()
@@ -122,7 +147,13 @@ async def websocket_endpoint(websocket: WebSocket) -> None:
             if text is None:
                 outbox.put(encode(ErrorFrame(message="send JSON text frames, not binary")))
                 continue
-            reply = await asyncio.to_thread(handle_client_message, text, runtime)
+            reply = await asyncio.to_thread(
+                handle_client_message,
+                text,
+                runtime,
+                authorized=authorized,
+                max_bytes=runtime.settings.ws_max_message_bytes,
+            )
             if reply is not None:
                 outbox.put(reply)
     except (WebSocketDisconnect, RuntimeError) as exc:

@@ -151,6 +151,8 @@ class GuidanceNode:
 
     # --- handlers (called from Bus.handle) ---
     def on_path(self, path: Path2D) -> None:
+        for pose in path.poses:
+            _check_finite(pose, "CONTROLLER_PATH")
         with self._lock:
             self._new_path = path.poses
             self.counters.paths += 1
@@ -365,9 +367,18 @@ class GuidanceNode:
         self.bus.send(MBOT_VEL_CMD, codec.TWIST, Twist2D())
 
 
+MAX_COORD_M = 1e6
+"""No pose or path point of a ground robot is a thousand kilometres out: beyond it a message is
+refused (its distances would not fit the float32 fields of GUIDANCE_STATUS)."""
+
+
 def _check_finite(pose: Pose2D, channel: str) -> None:
+    """ValueError (the bus counts the message as dropped) for a pose that is not finite or
+    lies beyond ±MAX_COORD_M."""
     if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.theta)):
         raise ValueError(f"{channel} with a non-finite value")
+    if abs(pose.x) > MAX_COORD_M or abs(pose.y) > MAX_COORD_M:
+        raise ValueError(f"{channel} beyond ±{MAX_COORD_M:g} m")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

@@ -3,35 +3,60 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from fastapi import APIRouter, HTTPException
 
 from botlab.jsonable import to_jsonable
 from botlab.types import Pose2D
-from server.api.deps import MissionsDep
-from server.api.models import MissionCreate, MissionPublic, Resumed
+from server.api.deps import MissionsDep, SettingsDep
+from server.api.models import MissionCreate, MissionPublic, Resumed, WaypointsMissionCreate
 from server.commands import CommandError
+from server.guards import unprocessable
 from server.missions import Mission
+from server.security import CONTROL, CONTROL_RESPONSES, ERROR_BODY
 
 router = APIRouter(prefix="/missions", tags=["missions"])
+
+NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {"description": "no such mission", **ERROR_BODY}}
+TOO_MANY: dict[int | str, dict[str, Any]] = {
+    413: {"description": "more waypoints than `max_waypoints`", **ERROR_BODY}
+}
 
 
 def _public(mission: Mission) -> MissionPublic:
     return MissionPublic.model_validate(to_jsonable(mission))
 
 
-@router.post("", response_model=MissionPublic, status_code=201)
-def create_mission(body: MissionCreate, missions: MissionsDep) -> MissionPublic:
-    """Queue a mission; it starts at once when none is active."""
-    waypoints = [Pose2D(w.x, w.y, math.nan if w.theta is None else w.theta) for w in body.waypoints]
+@router.post(
+    "",
+    response_model=MissionPublic,
+    status_code=201,
+    dependencies=CONTROL,
+    responses={**CONTROL_RESPONSES, **TOO_MANY},
+)
+def create_mission(
+    body: MissionCreate, missions: MissionsDep, settings: SettingsDep
+) -> MissionPublic:
+    """Queue a mission; it starts at once when none is active. 413 beyond `max_waypoints`,
+    422 when `max_pending_missions` wait already."""
+    given = body.waypoints if isinstance(body, WaypointsMissionCreate) else []
+    if len(given) > settings.max_waypoints:
+        raise HTTPException(413, f"{len(given)} waypoints: at most {settings.max_waypoints}")
+    pending = sum(1 for m in missions.runner.all() if m.state == "pending")
+    if pending >= settings.max_pending_missions:
+        raise unprocessable(
+            f"{pending} missions wait already (max_pending_missions); cancel some first"
+        )
+    waypoints = [Pose2D(w.x, w.y, math.nan if w.theta is None else w.theta) for w in given]
     try:
         mission = missions.create(body.kind, waypoints, return_home=body.return_home)
     except CommandError as exc:
-        raise HTTPException(422, str(exc)) from None
+        raise unprocessable(str(exc)) from None
     return _public(mission)
 
 
-@router.post("/resume", response_model=Resumed)
+@router.post("/resume", response_model=Resumed, dependencies=CONTROL, responses=CONTROL_RESPONSES)
 def resume(missions: MissionsDep) -> Resumed:
     """Guidance goes on after a pause (the pose estimate was set): the current waypoint is
     planned again from the new pose, an exploration started again."""
@@ -42,18 +67,30 @@ def resume(missions: MissionsDep) -> Resumed:
 
 @router.get("", response_model=list[MissionPublic])
 def list_missions(missions: MissionsDep) -> list[MissionPublic]:
-    return [_public(m) for m in missions.runner.all()]
+    """Missions of earlier server runs (from the missions database: finished, or
+    `interrupted` by a crash), then this run's, oldest first."""
+    earlier = [MissionPublic.model_validate(body) for body in missions.history]
+    return earlier + [_public(m) for m in missions.runner.all()]
 
 
-@router.get("/{mission_id}", response_model=MissionPublic)
+@router.get("/{mission_id}", response_model=MissionPublic, responses=NOT_FOUND)
 def get_mission(mission_id: str, missions: MissionsDep) -> MissionPublic:
     try:
         return _public(missions.runner.get(mission_id))
     except KeyError:
-        raise HTTPException(404, f"no mission {mission_id!r}") from None
+        pass
+    for body in missions.history:
+        if body["id"] == mission_id:
+            return MissionPublic.model_validate(body)
+    raise HTTPException(404, f"no mission {mission_id!r}")
 
 
-@router.delete("/{mission_id}", response_model=MissionPublic)
+@router.delete(
+    "/{mission_id}",
+    response_model=MissionPublic,
+    dependencies=CONTROL,
+    responses={**CONTROL_RESPONSES, **NOT_FOUND},
+)
 def cancel_mission(mission_id: str, missions: MissionsDep) -> MissionPublic:
     try:
         return _public(missions.cancel(mission_id))

@@ -1,6 +1,6 @@
 // Nodes panel: each supervised worker with its state, pid, restarts and uptime, buttons to start,
 // stop and restart it (POST /api/nodes/{name}/{action}) and to open its log. Stopping or
-// restarting SLAM asks first (the map and the pose start over or freeze), as does stopping a
+// restarting SLAM asks first (the map freezes, or comes back from its checkpoint), as does stopping a
 // node a running mission needs.
 
 import { errorText, post, toast } from "../api.js";
@@ -29,8 +29,8 @@ export function nodeActionQuestion(name, action, missionActive) {
   if (action === "start") return null;
   if (name === "slam") {
     return action === "stop"
-      ? { title: "Stop SLAM?", body: "The map stops growing and the pose is no longer corrected: the robot drives on odometry alone, and a running mission may go astray.", ok: "Stop SLAM", danger: true }
-      : { title: "Restart SLAM?", body: "SLAM starts over with an empty map from the robot's odometry pose: the map built so far is lost (export it first), and goals are planned on the new map.", ok: "Restart SLAM", danger: true };
+      ? { title: "Stop SLAM?", body: "The map stops growing and the pose is no longer corrected: the robot drives on odometry alone, and a running mission may go astray. The map is kept (checkpointed) and comes back when SLAM starts.", ok: "Stop SLAM", danger: true }
+      : { title: "Restart SLAM?", body: "SLAM resumes its checkpoint (the map and pose of at most a few seconds ago) and relocalizes on it: the map is kept. To start a blank map, use “new map”.", ok: "Restart SLAM", danger: true };
   }
   if (missionActive && ["planner", "guidance", "explorer"].includes(name)) {
     return { title: `${action === "stop" ? "Stop" : "Restart"} the ${name}?`, body: `A mission is running and needs the ${name}: it may stall or fail.`, ok: action === "stop" ? "Stop" : "Restart", danger: true };
