@@ -143,7 +143,9 @@ def test_kill_9_loses_at_most_the_last_second(tmp_path: Path, lcm_url: str) -> N
         if recorder.poll() is None:
             recorder.kill()
     with EventLogReader(out) as reader:
-        recorded = {round(pose_from_bytes(e.data)) for e in reader.events() if e.channel != "PROBE"}
+        recorded = {  # the recorder's own DIAGNOSTICS (disk) are in the log too
+            round(pose_from_bytes(e.data)) for e in reader.events() if e.channel == "MBOT_ODOMETRY"
+        }
     must_have = {k for k, at in sent if at < killed_at - 1.0}
     assert len(must_have) > 50
     assert must_have <= recorded

@@ -10,6 +10,7 @@ import os
 import signal
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -27,39 +28,55 @@ from server.slam.service import SlamService
 from server.supervisor import Supervisor, SupervisorPolicy
 
 
-def ring_scan(t: float, radius_m: float = 1.5, n: int = 360) -> LidarScan:
-    """A scan of a square room seen from its middle."""
+def ring_scan(t: float, x_m: float = 0.0, half_side_m: float = 1.5, n: int = 360) -> LidarScan:
+    """A scan of a square room (centred on the origin) seen from (`x_m`, 0), heading 0."""
     th = np.linspace(-math.pi, math.pi, n, endpoint=False)
-    ranges = radius_m / np.maximum(np.abs(np.cos(th)), np.abs(np.sin(th)))
+    c, s = np.cos(th), np.sin(th)
+    with np.errstate(divide="ignore"):
+        to_x_wall = np.where(c > 0, (half_side_m - x_m) / c, (-half_side_m - x_m) / c)
+        to_y_wall = half_side_m / np.abs(s)
+    ranges = np.minimum(np.where(c != 0, to_x_wall, np.inf), to_y_wall)
     return LidarScan(t, ranges, th, np.full(n, t), np.zeros(n))
 
 
-def mapped_service() -> SlamService:
-    service = SlamService(MAEBOT_NODE)
+METHODS = pytest.mark.parametrize("method", ["graph", "rmhc"])
+"""Both back ends checkpoint: the pose graph (the default) and the seed's CoreSLAM."""
+
+
+def map_cells(service: SlamService) -> np.ndarray:
+    """The map SLAM would publish now (whatever the back end keeps inside)."""
+    return service.slam.occupancy_grid().cells
+
+
+def mapped_service(method: str = "graph") -> SlamService:
+    service = SlamService(replace(MAEBOT_NODE, method=method))
     for k in range(6):
         t = 1.0 + 0.125 * k
         service.on_odometry(Pose2D(0.01 * k, 0.0, 0.0, t))
-        service.on_scan(ring_scan(t), 0.0)
+        service.on_scan(ring_scan(t, 0.01 * k), 0.0)
         service.step(10.0 + k)
     return service
 
 
-def test_a_checkpoint_round_trips_the_map_pose_and_anchor_exactly(tmp_path: Path) -> None:
-    service = mapped_service()
+@METHODS
+def test_a_checkpoint_round_trips_the_map_pose_and_anchor_exactly(
+    tmp_path: Path, method: str
+) -> None:
+    service = mapped_service(method)
     snap = persist.snapshot(service.slam, mode="full_slam", map_path="", now_s=5.0)
     path = tmp_path / "run" / "slam.ckpt.npz"
     persist.write(snap, path)
     assert [p.name for p in path.parent.iterdir()] == ["slam.ckpt.npz"]  # no temporary left
     back = persist.read(path)
-    fresh = SlamService(MAEBOT_NODE)
+    fresh = SlamService(replace(MAEBOT_NODE, method=method))
     persist.restore(fresh.slam, back)
-    assert np.array_equal(fresh.slam.map.values, service.slam.map.values)
+    assert np.array_equal(map_cells(fresh), map_cells(service))
     assert fresh.slam.pose == service.slam.pose and back.odom == snap.odom
     assert back.known_cells() == snap.known_cells() > 1000
     # the resumed SLAM predicts from the anchor: odometry moved 0.2 m on
     t = 3.0
     fresh.on_odometry(Pose2D(0.25, 0.0, 0.0, t))
-    fresh.on_scan(ring_scan(t), 0.0)
+    fresh.on_scan(ring_scan(t, 0.25), 0.0)
     out = fresh.step(20.0)
     assert out.pose is not None and out.pose.x == pytest.approx(0.25, abs=0.03)
 
@@ -74,11 +91,12 @@ def test_a_damaged_checkpoint_is_refused(tmp_path: Path) -> None:
         persist.read(path)
 
 
-def test_set_pose_relocates_on_the_kept_map() -> None:
-    service = mapped_service()
-    before = service.slam.map.values.copy()
+@METHODS
+def test_set_pose_relocates_on_the_kept_map(method: str) -> None:
+    service = mapped_service(method)
+    before = map_cells(service).copy()
     assert service.on_initial_pose(Pose2D(0.3, -0.2, 0.5))
-    assert np.array_equal(service.slam.map.values, before)
+    assert np.array_equal(map_cells(service), before)
     assert (service.slam.pose.x, service.slam.pose.y) == (0.3, -0.2)
     assert not service.on_initial_pose(Pose2D(math.nan, 0.0, 0.0))
     assert service.counters.relocation_errors == 1
