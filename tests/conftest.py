@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import random
 from collections.abc import Iterator
@@ -35,7 +36,31 @@ def lcm_bus(lcm_url: str) -> Iterator[object]:
 
     bus = Bus(lcm_url)
     yield bus
-    bus.stop()
+    bus.close()
+
+
+@pytest.fixture(autouse=True, scope="module")
+def close_the_modules_buses() -> Iterator[None]:
+    """Every bus a test module opened is closed when the module ends. LCM holds a bus's
+    handlers from C, so a bus left open keeps its sockets for the rest of the session, and a
+    process past 1024 descriptors crashes inside LCM's select() (the fuzz, late in the suite)."""
+    from botlab.bus import Bus
+
+    opened: list[Bus] = []
+    original = Bus.__init__
+
+    def tracking_init(self: Bus, *args: object, **kwargs: object) -> None:
+        original(self, *args, **kwargs)  # type: ignore[arg-type]
+        opened.append(self)
+
+    Bus.__init__ = tracking_init  # type: ignore[method-assign]
+    try:
+        yield
+    finally:
+        Bus.__init__ = original  # type: ignore[method-assign]
+        for bus in opened:
+            with contextlib.suppress(Exception):
+                bus.close()
 
 
 @pytest.fixture
