@@ -50,13 +50,24 @@ class CSpaceParams:
         )
 
 
-def _squared_distance_cells(walls: npt.NDArray[np.bool_]) -> npt.NDArray[np.float64]:
-    try:
-        from server.planning.cspace import squared_distance_cells
-    except ImportError:
-        dist = ndimage.distance_transform_edt(~walls)
-        return np.asarray(dist, dtype=np.float64) ** 2
-    return squared_distance_cells(walls)
+def squared_distance_cells(walls: npt.NDArray[np.bool_]) -> npt.NDArray[np.float64]:
+    """Exact squared distance, in cells^2, from each cell centre to the nearest wall.
+
+    The same values as the planner's `server.planning.cspace.squared_distance_cells`, from
+    scipy's transform (the nearest wall's indices, so the squares are exact integers): the
+    planner's numba kernel would load numba and LLVM (about 90 MB of RSS) into the server.
+
+    Args:
+        walls: (H, W) bool, at least one True.
+
+    Returns:
+        (H, W) float64 squared distances; 0 on walls.
+    """
+    nearest = ndimage.distance_transform_edt(~walls, return_distances=False, return_indices=True)
+    rows, cols = np.indices(walls.shape)
+    dr = rows - nearest[0]
+    dc = cols - nearest[1]
+    return np.asarray(dr * dr + dc * dc, dtype=np.float64)
 
 
 def cspace_cells(grid: OccupancyGrid, params: CSpaceParams) -> npt.NDArray[np.uint8]:
@@ -65,7 +76,7 @@ def cspace_cells(grid: OccupancyGrid, params: CSpaceParams) -> npt.NDArray[np.ui
     out = np.zeros(grid.cells.shape, dtype=np.uint8)
     if not walls.any():
         return out
-    sq = _squared_distance_cells(walls)
+    sq = squared_distance_cells(walls)
     cell2 = grid.cell_size_m**2
     out[sq * cell2 < params.clearance_m**2] = 2
     out[sq * cell2 <= params.radius_m**2 + 1e-12] = 1

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 
 from botlab.types import OccupancyGrid
-from server.overlay import CSpaceOverlay, CSpaceParams, cspace_cells
+from server.overlay import CSpaceOverlay, CSpaceParams, cspace_cells, squared_distance_cells
+from server.planning import cspace
 
 PARAMS = CSpaceParams(occupied_logodds=10, radius_m=0.1, clearance_m=0.2)
 
@@ -35,3 +39,28 @@ def test_incremental_updates_equal_full_recomputation() -> None:
         np.testing.assert_array_equal(inc.update(grid), cspace_cells(grid, PARAMS))
     moved = OccupancyGrid(cells.copy(), 0.0, -1.0, 0.05)  # a new origin: full recomputation
     np.testing.assert_array_equal(inc.update(moved), cspace_cells(moved, PARAMS))
+
+
+def test_squared_distances_equal_the_planners_exactly() -> None:
+    rng = np.random.default_rng(8)
+    for density in (0.001, 0.02, 0.3):
+        walls = rng.random((97, 131)) < density
+        walls[rng.integers(0, 97), rng.integers(0, 131)] = True
+        ours = squared_distance_cells(walls)
+        np.testing.assert_array_equal(ours, cspace.squared_distance_cells(walls))
+        assert ours.dtype == np.float64
+
+
+def test_the_overlay_loads_no_numba_into_the_server() -> None:
+    probe = (
+        "import sys, numpy as np\n"
+        "import server.app\n"
+        "from botlab.types import OccupancyGrid\n"
+        "from server.overlay import CSpaceOverlay, CSpaceParams\n"
+        "cells = np.full((40, 40), -50, np.int8); cells[20, 20] = 100\n"
+        "params = CSpaceParams(occupied_logodds=10, radius_m=0.1, clearance_m=0.2)\n"
+        "assert CSpaceOverlay(params).update(OccupancyGrid(cells, 0, 0, 0.05)).any()\n"
+        "print(sorted({m.split('.')[0] for m in sys.modules} & {'numba', 'llvmlite'}))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "[]"
