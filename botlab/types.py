@@ -121,3 +121,12 @@ class OccupancyGrid:
     @property
     def height(self) -> int:
         return int(self.cells.shape[0])
+
+    def same_map(self, other: OccupancyGrid) -> bool:
+        """The same cells in the same place and cell size (time stamps aside)."""
+        frame = (self.origin_x_m, self.origin_y_m, self.cell_size_m)
+        return (
+            frame == (other.origin_x_m, other.origin_y_m, other.cell_size_m)
+            and self.cells.shape == other.cells.shape
+            and bool(np.array_equal(self.cells, other.cells))
+        )

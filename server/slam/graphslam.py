@@ -265,6 +265,15 @@ class GraphSlam:
             return self._fixed_map.to_occupancy_grid(stamp, factor, include_m)
         return self.rendered_map().to_occupancy_grid(stamp, factor, include_m)
 
+    def map_revision(self) -> tuple[object, int]:
+        """What `occupancy_grid()` renders from, and that map's generation: equal revisions
+        give equal cells (every write bumps a `TiledMap`'s generation; a reset makes a new
+        map), so a publisher can tell an unchanged map without rendering it."""
+        if self._fixed_grid is not None and not self.keyframes:
+            return (self._fixed_grid, 0)
+        tiled = self.rendered_map()
+        return (tiled, tiled.generation)
+
     def rendered_map(self) -> TiledMap:
         """The map rendered from the keyframes at their optimised poses (brought up to date)."""
         if self._map_dirty:

@@ -38,6 +38,10 @@ class ServiceConfig:
         map_period_s: Wall time between two map publications, s (≥ 1 Hz by default); a map
             larger than `map_period_cells` cells is published proportionally less often.
         map_period_cells: Cells of a map published every `map_period_s` (800 x 800).
+        map_keepalive_s: A map that has not changed since it was last published is published
+            again only after this long, s: a robot standing still does not make SLAM, the
+            planner, the explorer and the server encode and decode the same map every second,
+            and a node that starts late still gets one within this time.
         status_period_s: Wall time between two status publications, s.
         odometry_wait_s: How long a scan may wait for odometry that reaches its time, s; a scan
             still without odometry then is dropped and counted (unless no odometry ever came).
@@ -48,6 +52,7 @@ class ServiceConfig:
 
     map_period_s: float = 1.0
     map_period_cells: int = 640_000
+    map_keepalive_s: float = 5.0
     status_period_s: float = 1.0
     odometry_wait_s: float = 0.25
     empty_scan_beams: int = 1
@@ -121,6 +126,9 @@ class SlamService:
         self._pending: LidarScan | None = None
         self._pending_since = 0.0
         self._last_map_s = -1e18
+        self._last_sent_map_s = -1e18
+        self._last_map_key: tuple[object, int] | None = None
+        self._last_grid: OccupancyGrid | None = None
         self._last_status_s = -1e18
         self._force_map = True
 
@@ -176,16 +184,37 @@ class SlamService:
                 out.pose = self.slam.update(scan, odom, twist)
         due = now_s - self._last_map_s >= self._map_period_s
         if self._force_map or (due and self.slam.stats.processed):
-            out.grid = self.published_grid()
+            out.grid = self._map_to_publish(now_s, force=self._force_map)
+            self._last_map_s = now_s
+            self._force_map = False
+        if out.grid is not None:
             cells = out.grid.width * out.grid.height
             scale = max(1.0, cells / self.service.map_period_cells)
             self._map_period_s = self.service.map_period_s * scale
-            self._last_map_s = now_s
-            self._force_map = False
+            self._last_sent_map_s = now_s
         if now_s - self._last_status_s >= self.service.status_period_s:
             out.status = (self.slam.mode, self.map_path)
             self._last_status_s = now_s
         return out
+
+    def _map_to_publish(self, now_s: float, *, force: bool) -> OccupancyGrid | None:
+        """The map to publish now, or None when it has not changed since the last one (until
+        `map_keepalive_s` has passed)."""
+        keepalive = force or now_s - self._last_sent_map_s >= self.service.map_keepalive_s
+        key = self._map_key()
+        if not keepalive and _same_revision(key, self._last_map_key):
+            return None
+        grid = self.published_grid()
+        last = self._last_grid
+        self._last_map_key = key
+        self._last_grid = grid
+        if not keepalive and last is not None and grid.same_map(last):
+            return None
+        return grid
+
+    def _map_key(self) -> tuple[object, int] | None:
+        """The graph SLAM's map revision; None for a backend without one (CoreSlam)."""
+        return self.slam.map_revision() if isinstance(self.slam, GraphSlam) else None
 
     @property
     def publish_factor(self) -> int:
@@ -219,3 +248,8 @@ class SlamService:
         merged: dict[str, int | float] = dict(vars(self.counters))
         merged.update({f"slam_{k}": v for k, v in vars(self.slam.stats).items()})
         return merged
+
+
+def _same_revision(a: tuple[object, int] | None, b: tuple[object, int] | None) -> bool:
+    """Both revisions known and of the same map object at the same generation."""
+    return a is not None and b is not None and a[0] is b[0] and a[1] == b[1]

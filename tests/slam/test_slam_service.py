@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 from slam_synthetic import static_scan
 
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
@@ -84,3 +85,21 @@ def test_reset_switches_mode_and_refuses_what_it_cannot_do() -> None:
     assert svc.slam.mode == "localization_only" and svc.map_path == "/maps/lab.yaml"
     assert svc.counters.resets == 2 and svc.counters.reset_errors == 2
     assert svc.step(now_s=5.0).status == ("localization_only", "/maps/lab.yaml")
+
+
+@pytest.mark.parametrize("method", ["graph", "rmhc"])
+def test_an_unchanged_map_is_sent_again_only_after_the_keepalive(method: str) -> None:
+    config = CONFIG.with_overrides({"method": method})
+    svc = SlamService(
+        config, ServiceConfig(map_period_s=1.0, map_keepalive_s=5.0), initial_pose=Pose2D()
+    )
+    svc.on_odometry(Pose2D(t=1.0))
+    svc.on_scan(static_scan(0.0, 0.0, 0.0, 1.0), now_s=0.0)
+    assert svc.step(now_s=0.0).grid is not None
+    sent = [now for now in np.arange(1.0, 7.0, 0.25) if svc.step(now_s=now).grid is not None]
+    assert sent == [5.0]  # nothing new came in: the same map once, after the keepalive
+    for k in range(1, 11):  # it drives 0.5 m in 1 s of bot time, a scan every 5 cm
+        svc.on_odometry(Pose2D(0.05 * k, 0.0, 0.0, t=1.0 + 0.1 * k))
+        svc.on_scan(static_scan(0.05 * k, 0.0, 0.0, 1.0 + 0.1 * k), now_s=6.9)
+        assert svc.step(now_s=6.9).pose is not None
+    assert svc.step(now_s=7.0).grid is not None  # the map changed: sent before the keepalive
