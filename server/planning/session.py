@@ -140,9 +140,14 @@ class PlannerSession:
         return self.check_path(now_s)
 
     def set_map(self, grid: OccupancyGrid) -> None:
-        """Take a new SLAM map and compute its C-space (the first half of `on_map`)."""
+        """Take a new SLAM map and compute its C-space (the first half of `on_map`).
+
+        A map with the same cells in the same place as the last one (SLAM sends it again while
+        the robot stands still) keeps the C-space already computed."""
+        unchanged = self.grid is not None and self.space is not None and grid.same_map(self.grid)
         self.grid = grid
-        self.space = compute_cspace(grid, self.cfg)
+        if not unchanged:
+            self.space = compute_cspace(grid, self.cfg)
 
     def check_path(self, now_s: float) -> PlannerOutput | None:
         """Replan if the current path is blocked in the current map or the goal is pending."""

@@ -192,3 +192,20 @@ def test_a_late_slam_pose_while_turning_is_no_jump() -> None:
             lag = 0.05 if i % 12 == 5 else 0.35
             s.on_slam_pose(Pose2D(0.5, 1.0, 1.8 * (t - lag), t - lag), now_s=t)
     assert s.pose_jumps == 0
+
+
+def test_the_same_map_again_keeps_its_c_space_and_a_changed_one_gets_a_new_one() -> None:
+    s = session()
+    s.set_map(room_grid(t=1.0))
+    space = s.space
+    s.set_map(room_grid(t=2.0))  # SLAM sent the same cells again (robot standing still)
+    assert s.space is space and s.grid is not None and s.grid.t == 2.0
+    moved = room_grid(t=3.0)
+    moved = OccupancyGrid(moved.cells, 0.05, 0.0, CELL_M, 3.0)  # same cells, shifted origin
+    s.set_map(moved)
+    assert s.space is not space and s.space is not None and s.space.origin_x_m == 0.05
+    changed = room_grid(t=4.0)
+    changed.cells[20, 10] = 127
+    space = s.space
+    s.set_map(changed)
+    assert s.space is not space and s.space is not None and s.space.blocked[20, 10]
