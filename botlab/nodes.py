@@ -14,7 +14,8 @@ import logging
 import signal
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
 from types import FrameType
 from typing import Protocol
 
@@ -23,6 +24,10 @@ from botlab.bus import Bus
 log = logging.getLogger(__name__)
 
 STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT)
+
+NODE_JOIN = "+"
+"""Joins worker nodes that run in one process: `botlab node slam + planner`, and in a
+supervised node's name (`planner+guidance+explorer`)."""
 
 REPORT_PERIOD_S = 10.0
 """Wall time between two log lines of a running node's counters, s."""
@@ -127,20 +132,111 @@ def run_node(
         The exit code: 0 after a clean stop, 2 when the bus does not open or `build` refuses
         its settings (logged, not raised).
     """
+    return run_nodes([NodeRecipe(name, lcm_url, build)], report_period_s=report_period_s)
+
+
+@dataclass(frozen=True)
+class NodeRecipe:
+    """How to make one node of a process: its name (for the log), bus URL and builder."""
+
+    name: str
+    lcm_url: str
+    build: Callable[[Bus], Node]
+
+
+def run_nodes(recipes: Sequence[NodeRecipe], *, report_period_s: float = REPORT_PERIOD_S) -> int:
+    """Run several nodes in this process, each on its own bus and thread, as `run_node` does one.
+
+    One process holds the libraries once (numpy, numba's LLVM, ...) where one process per node
+    would load them once per node. Each node keeps its own bus (its own LCM handle, the same
+    messages it would get alone) and loop, so none waits on another's handlers. The first node
+    spins on the main thread. The process stops on SIGTERM / SIGINT, when a node is done, or
+    when one crashes (its exception is raised once every node is closed, so a supervisor sees
+    the process fail and restarts it).
+
+    Args:
+        recipes: The nodes; their names must differ.
+        report_period_s: Wall time between two log lines of each node's counters, s.
+
+    Returns:
+        0 after a clean stop, 2 when a bus does not open or a node refuses its settings (then
+        none of them runs).
+    """
+    names = [r.name for r in recipes]
+    if not recipes or len(set(names)) != len(names):
+        raise ValueError(f"node names must be given and differ, got {names}")
+    built: list[tuple[NodeRecipe, Bus, Node]] = []
     try:
-        bus = Bus(lcm_url)
-        node = build(bus)
+        for recipe in recipes:
+            bus = Bus(recipe.lcm_url)
+            try:
+                built.append((recipe, bus, recipe.build(bus)))
+            except BaseException:
+                bus.stop()
+                raise
     except BUILD_ERRORS as exc:
-        log.error("%s: %s", name, exc)
+        log.error("%s: %s", recipe.name, exc)
+        _close_all(built)
         return 2
-    log.info("%s node on %s", name, lcm_url)
+    except BaseException:
+        _close_all(built)
+        raise
+    for recipe, _bus, _node in built:
+        log.info("%s node on %s", recipe.name, recipe.lcm_url)
+    errors: list[BaseException] = []
     try:
         with stop_on_signals() as stop:
-            spin(node, stop, report_period_s=report_period_s)
+            threads = [
+                threading.Thread(
+                    target=_spin_until_stop,
+                    args=(node, stop, errors, report_period_s),
+                    name=f"node:{recipe.name}",
+                    daemon=True,
+                )
+                for recipe, _bus, node in built[1:]
+            ]
+            for thread in threads:
+                thread.start()
+            try:
+                _spin_until_stop(built[0][2], stop, errors, report_period_s)
+            finally:
+                stop.set()
+                for thread in threads:
+                    thread.join()
     finally:
+        _close_all(built)
+    for recipe, bus, node in built:
+        log.info(
+            "%s node stopped: %s; bus dropped %d", recipe.name, node.report(), bus.dropped_total()
+        )
+    if errors:
+        raise errors[0]
+    return 0
+
+
+def _spin_until_stop(
+    node: Node, stop: threading.Event, errors: list[BaseException], report_period_s: float
+) -> None:
+    """`spin` the node; when it is done or raises, stop the others (the error is kept)."""
+    try:
+        spin(node, stop, report_period_s=report_period_s)
+    except BaseException as exc:
+        errors.append(exc)
+        if threading.current_thread() is threading.main_thread():
+            raise
+    finally:
+        stop.set()
+
+
+def _close_all(built: Sequence[tuple[NodeRecipe, Bus, Node]]) -> None:
+    """Every node's `close()`, then its bus's stop (each even when an earlier one fails)."""
+    if not built:
+        return
+    (_recipe, bus, node), rest = built[0], built[1:]
+    try:
         try:
             node.close()
         finally:
             bus.stop()
-    log.info("%s node stopped: %s; bus dropped %d", name, node.report(), bus.dropped_total())
-    return 0
+    finally:
+        _close_all(rest)

@@ -22,7 +22,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--nodes",
         default=None,
-        help="comma-separated nodes to supervise (default slam,planner,guidance,explorer)",
+        help="comma-separated processes to supervise, + joins nodes into one process "
+        "(default slam,planner+guidance+explorer)",
     )
     parser.add_argument("--web-dir", default=None, help="folder served at / (default web/)")
     parser.add_argument(

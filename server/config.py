@@ -17,11 +17,12 @@ import re
 from pathlib import Path
 from typing import Annotated
 
-from pydantic import BaseModel, Field, field_validator
+from pydantic import BaseModel, Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from botlab.channels import DEFAULT_LCM_URL
 from botlab.cli import command
+from botlab.nodes import NODE_JOIN
 
 log = logging.getLogger(__name__)
 
@@ -36,33 +37,54 @@ def default_data_dir() -> Path:
     return Path(base) / "botlab"
 
 
-DEFAULT_NODE_NAMES: tuple[str, ...] = ("slam", "planner", "guidance", "explorer")
+DEFAULT_NODE_NAMES: tuple[str, ...] = ("slam", "planner+guidance+explorer")
+"""The worker processes. SLAM runs alone: it uses the most CPU (its kernels release the GIL,
+but a process of its own gets a core of its own) and its map survives a restart of the others.
+The planner, guidance and the explorer share one process (`botlab node planner + guidance +
+explorer`): one copy of numpy, scipy and numba's LLVM instead of three."""
 
 
 class NodeSpec(BaseModel):
     """One supervised worker process.
 
     Attributes:
-        name: Name shown in the UI and used in `/api/nodes/{name}`.
-        command: Full argv. Empty means `python -m botlab.cli node NAME --lcm-url URL ARGS...`.
-        args: Extra arguments appended to the default command.
+        name: Name shown in the UI and used in `/api/nodes/{name}`; worker node names joined by
+            `+` (`planner+guidance+explorer`) run those nodes in one process.
+        command: Full argv. Empty means `python -m botlab.cli node NAME --lcm-url URL ARGS...`
+            (`node A --lcm-url URL + B --lcm-url URL ...` for a joined name).
+        args: Extra arguments appended to the default command (of a single node only: the nodes
+            of a joined name take their options through `command`).
         autostart: Start it with the server.
     """
 
-    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_\-]+$", max_length=40)]
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_\-]+(\+[A-Za-z0-9_\-]+)*$", max_length=80)]
     command: list[str] = Field(default_factory=list)
     args: list[str] = Field(default_factory=list)
     autostart: bool = True
+
+    @model_validator(mode="after")
+    def _args_of_one_node(self) -> NodeSpec:
+        if self.args and not self.command and len(self.node_names) > 1:
+            raise ValueError(f"node {self.name!r}: args apply to one node; give a command")
+        return self
+
+    @property
+    def node_names(self) -> list[str]:
+        """The worker nodes this process runs (the name, split at `+`)."""
+        return self.name.split(NODE_JOIN)
 
     def argv(self, lcm_url: str) -> list[str]:
         """The argv to start this node with."""
         if self.command:
             return [*self.command, *self.args]
-        return command("node", self.name, "--lcm-url", lcm_url, *self.args)
+        parts: list[str] = []
+        for node in self.node_names:
+            parts += [*([NODE_JOIN] if parts else []), node, "--lcm-url", lcm_url]
+        return command("node", *parts, *self.args)
 
 
 def default_nodes() -> list[NodeSpec]:
-    """SLAM, planner, guidance and explorer, each `botlab node NAME` on the server's bus."""
+    """SLAM, and the planner, guidance and explorer in one process, on the server's bus."""
     return [NodeSpec(name=name) for name in DEFAULT_NODE_NAMES]
 
 

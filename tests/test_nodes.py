@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 
 from botlab.bus import Bus
-from botlab.nodes import run_node, spin, stop_on_signals
-from server.cli_node import NODES
+from botlab.nodes import NodeRecipe, run_node, run_nodes, spin, stop_on_signals
+from server.cli_node import NODES, split_nodes
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -120,6 +120,95 @@ def test_a_crashing_node_is_still_closed(lcm_url: str) -> None:
     assert nodes[0].closed
 
 
+class WaitingNode(ScriptedNode):
+    """A node whose passes wait on its bus, like a real node's loop."""
+
+    def spin_once(self) -> bool:
+        self.bus.handle(0.01)
+        return super().spin_once()
+
+
+def test_run_nodes_runs_each_node_on_its_own_bus_and_stops_all_when_one_is_done(
+    lcm_url: str,
+) -> None:
+    nodes: dict[str, ScriptedNode] = {}
+
+    def builder(name: str, passes: int) -> NodeRecipe:
+        def build(bus: Bus) -> ScriptedNode:
+            nodes[name] = WaitingNode(bus, passes=passes)
+            return nodes[name]
+
+        return NodeRecipe(name, lcm_url, build)
+
+    before = {sig: signal.getsignal(sig) for sig in SIGNALS}
+    assert run_nodes([builder("first", 10**9), builder("second", 5)]) == 0
+    assert nodes["second"].spun == 5 and nodes["first"].spun >= 1
+    assert nodes["first"].bus is not nodes["second"].bus
+    assert all(n.closed for n in nodes.values())
+    assert {sig: signal.getsignal(sig) for sig in SIGNALS} == before
+
+
+def test_run_nodes_stops_every_node_on_sigterm(lcm_url: str) -> None:
+    nodes: list[ScriptedNode] = []
+
+    def build(passes: int, signal_at: int = -1) -> NodeRecipe:
+        def make(bus: Bus) -> ScriptedNode:
+            nodes.append(WaitingNode(bus, passes=passes, signal_at=signal_at))
+            return nodes[-1]
+
+        return NodeRecipe(f"n{len(nodes)}-{passes}", lcm_url, make)
+
+    assert run_nodes([build(10**9, signal_at=3), build(10**9 + 1)]) == 0
+    assert nodes[0].spun == 3 and all(n.closed for n in nodes)
+
+
+def test_a_node_crashing_on_its_thread_stops_and_closes_all_and_raises(lcm_url: str) -> None:
+    nodes: list[ScriptedNode] = []
+
+    def recipe(name: str, crash_at: int) -> NodeRecipe:
+        def build(bus: Bus) -> ScriptedNode:
+            nodes.append(WaitingNode(bus, passes=10**9, crash_at=crash_at))
+            return nodes[-1]
+
+        return NodeRecipe(name, lcm_url, build)
+
+    with pytest.raises(RuntimeError, match="handler bug"):
+        run_nodes([recipe("main", -1), recipe("worker", 3)])
+    assert all(n.closed for n in nodes) and len(nodes) == 2
+
+
+def test_run_nodes_refuses_bad_settings_of_any_node_and_closes_those_built(
+    lcm_url: str, caplog: pytest.LogCaptureFixture
+) -> None:
+    built: list[ScriptedNode] = []
+
+    def good(bus: Bus) -> ScriptedNode:
+        built.append(ScriptedNode(bus, passes=1))
+        return built[-1]
+
+    def bad(bus: Bus) -> ScriptedNode:
+        raise ValueError("--rate-hz must be > 0")
+
+    with caplog.at_level(logging.ERROR):
+        assert run_nodes([NodeRecipe("a", lcm_url, good), NodeRecipe("b", lcm_url, bad)]) == 2
+    assert "b: --rate-hz must be > 0" in caplog.text
+    assert built[0].closed and built[0].spun == 0
+    with pytest.raises(ValueError, match="differ"):
+        run_nodes([NodeRecipe("a", lcm_url, good), NodeRecipe("a", lcm_url, good)])
+
+
+def test_nodes_joined_by_plus_each_get_their_own_options() -> None:
+    assert split_nodes("slam", ["--preset", "seed", "+", "planner", "+", "guidance", "-v"]) == [
+        ("slam", ["--preset", "seed"]),
+        ("planner", []),
+        ("guidance", ["-v"]),
+    ]
+    assert split_nodes("planner", ["--planner", "astar"]) == [("planner", ["--planner", "astar"])]
+    for bad in (["+"], ["+", "sim"], ["+", "slam"], ["+", "--preset"]):
+        with pytest.raises(SystemExit):
+            split_nodes("slam", bad)
+
+
 def test_spin_reports_every_period_of_its_clock(
     lcm_bus: Bus, caplog: pytest.LogCaptureFixture
 ) -> None:
@@ -172,3 +261,33 @@ def test_botlab_node_loads_that_node_alone_and_no_web_stack(name: str) -> None:
 def test_the_guidance_node_loads_no_compiled_kernels() -> None:
     loaded = modules_loaded_by("node", "guidance")
     assert {"numba", "scipy", "llvmlite"} & loaded == set()
+
+
+def test_botlab_node_joined_by_plus_runs_both_in_one_process_and_stops_cleanly(
+    lcm_url: str, lcm_bus: Bus
+) -> None:
+    from botlab.channels import EXPLORATION_CMD, EXPLORATION_STATUS, GUIDANCE_STATUS
+    from botlab.cli import command
+    from lcmtypes import exploration_cmd_t
+
+    seen: list[str] = []
+    lcm_bus.subscribe_raw(f"{GUIDANCE_STATUS}|{EXPLORATION_STATUS}", lambda ch, _d: seen.append(ch))
+    argv = command(
+        "node", *("guidance", "--lcm-url", lcm_url, "+", "explorer", "--lcm-url", lcm_url)
+    )
+    proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        cmd = exploration_cmd_t()
+        cmd.command = exploration_cmd_t.STOP
+        for _ in range(200):  # up to ~20 s for the interpreter and its imports
+            lcm_bus.publish(EXPLORATION_CMD, cmd)  # the explorer answers a command with status
+            lcm_bus.handle_pending(0.1)
+            if {GUIDANCE_STATUS, EXPLORATION_STATUS} <= set(seen) or proc.poll() is not None:
+                break
+        assert {GUIDANCE_STATUS, EXPLORATION_STATUS} <= set(seen)
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=20)
+    assert proc.returncode == 0, out.decode()
+    text = out.decode()
+    assert "guidance node stopped" in text and "explorer node stopped" in text

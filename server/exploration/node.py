@@ -19,6 +19,7 @@ import logging
 import math
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 from botlab import codec
@@ -210,7 +211,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def run(args: argparse.Namespace) -> int:
+def build_node(args: argparse.Namespace) -> Callable[[Bus], ExplorerNode]:
+    """What builds this node on a bus from its command line (for `run` and node groups)."""
+
     def build(bus: Bus) -> ExplorerNode:
         planner = PlannerConfig(
             inflation_radius_m=args.inflation_radius_m,
@@ -218,4 +221,8 @@ def run(args: argparse.Namespace) -> int:
         )
         return ExplorerNode(bus, ExplorerConfig(planner=planner), status_hz=args.status_hz)
 
-    return run_node("explorer", args.lcm_url, build)
+    return build
+
+
+def run(args: argparse.Namespace) -> int:
+    return run_node("explorer", args.lcm_url, build_node(args))

@@ -29,6 +29,7 @@ import logging
 import math
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -438,7 +439,9 @@ def config_from_args(args: argparse.Namespace) -> GuidanceConfig:
     return replace(preset, **changes, monitor=monitor)  # type: ignore[arg-type]
 
 
-def run(args: argparse.Namespace) -> int:
+def build_node(args: argparse.Namespace) -> Callable[[Bus], GuidanceNode]:
+    """What builds this node on a bus from its command line (for `run` and node groups)."""
+
     def build(bus: Bus) -> GuidanceNode:
         return GuidanceNode(
             bus,
@@ -448,4 +451,8 @@ def run(args: argparse.Namespace) -> int:
             use_odometry=not args.no_odometry,
         )
 
-    return run_node("guidance", args.lcm_url, build)
+    return build
+
+
+def run(args: argparse.Namespace) -> int:
+    return run_node("guidance", args.lcm_url, build_node(args))

@@ -16,6 +16,7 @@ import argparse
 import logging
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -187,8 +188,8 @@ def warm_up(cfg: PlannerConfig) -> list[float]:
     return lengths
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run the planner node until SIGINT/SIGTERM."""
+def build_node(args: argparse.Namespace) -> Callable[[Bus], PlannerNode]:
+    """What builds this node on a bus from its command line (for `run` and node groups)."""
 
     def build(bus: Bus) -> PlannerNode:
         cfg = config_from_args(args)
@@ -197,4 +198,9 @@ def run(args: argparse.Namespace) -> int:
         log.info("planner %s: %s", args.planner, cfg)
         return PlannerNode(bus, session, use_odometry=not args.no_odometry)
 
-    return run_node("planner", args.lcm_url, build)
+    return build
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the planner node until SIGINT/SIGTERM."""
+    return run_node("planner", args.lcm_url, build_node(args))

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import logging
 import time
+from collections.abc import Callable
 
 from botlab import channels, codec
 from botlab.bus import Bus
@@ -146,10 +147,16 @@ def build_service(args: argparse.Namespace) -> SlamService:
     return service
 
 
-def run(args: argparse.Namespace) -> int:
+def build_node(args: argparse.Namespace) -> Callable[[Bus], SlamNode]:
+    """What builds this node on a bus from its command line (for `run` and node groups)."""
+
     def build(bus: Bus) -> SlamNode:
         node = SlamNode(bus, build_service(args), duration_s=args.duration)
         log.info("SLAM in mode %s", node.service.slam.mode)
         return node
 
-    return run_node("slam", args.lcm_url, build)
+    return build
+
+
+def run(args: argparse.Namespace) -> int:
+    return run_node("slam", args.lcm_url, build_node(args))

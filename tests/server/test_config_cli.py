@@ -27,7 +27,29 @@ def parse(configure: object, argv: list[str]) -> argparse.Namespace:
 def test_defaults_are_loopback_and_the_standard_ports() -> None:
     s = Settings()
     assert (s.host, s.port, s.viser_port) == ("127.0.0.1", 8000, 8080)
-    assert [n.name for n in s.supervised_nodes()] == ["slam", "planner", "guidance", "explorer"]
+    nodes = s.supervised_nodes()
+    assert [n.name for n in nodes] == ["slam", "planner+guidance+explorer"]
+    assert [n.node_names for n in nodes] == [["slam"], ["planner", "guidance", "explorer"]]
+
+
+def test_a_joined_name_runs_its_nodes_in_one_process_each_on_the_bus() -> None:
+    url = "udpm://239.255.76.67:7668?ttl=0"
+    argv = NodeSpec(name="planner+guidance").argv(url)
+    assert argv[1:] == [
+        *("-m", "botlab.cli", "node"),
+        *("planner", "--lcm-url", url, "+", "guidance", "--lcm-url", url),
+    ]
+    with pytest.raises(ValidationError, match="args apply to one node"):
+        NodeSpec(name="planner+guidance", args=["--preset", "seed"])
+    for bad in ("planner+", "+guidance", "planner++guidance", "planner + guidance"):
+        with pytest.raises(ValidationError):
+            NodeSpec(name=bad)
+    args = parse(configure_serve, ["--nodes", "slam, planner+guidance,explorer"])
+    assert [n.name for n in settings_from_args(args).nodes] == [
+        "slam",
+        "planner+guidance",
+        "explorer",
+    ]
 
 
 def test_environment_overrides(monkeypatch: pytest.MonkeyPatch) -> None:
