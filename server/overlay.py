@@ -17,7 +17,6 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from scipy import ndimage
 
 from botlab.types import OccupancyGrid
 from server.state import changed_rect
@@ -50,24 +49,48 @@ class CSpaceParams:
         )
 
 
-def squared_distance_cells(walls: npt.NDArray[np.bool_]) -> npt.NDArray[np.float64]:
-    """Exact squared distance, in cells^2, from each cell centre to the nearest wall.
+def cells_near_walls(walls: npt.NDArray[np.bool_], max_sq_cells: int) -> npt.NDArray[np.bool_]:
+    """Cells with a wall cell at most `sqrt(max_sq_cells)` cells away (centre to centre).
 
-    The same values as the planner's `server.planning.cspace.squared_distance_cells`, from
-    scipy's transform (the nearest wall's indices, so the squares are exact integers): the
-    planner's numba kernel would load numba and LLVM (about 90 MB of RSS) into the server.
+    Exact, in numpy alone: the disc is cut into rows; for each row offset, a window sum along
+    the columns (prefix sums) tells which cells have a wall in that row of their disc. The
+    planner's distance transform (numba) would load numba and LLVM into the server (about 90 MB
+    of RSS), scipy's another 25 MB.
 
     Args:
-        walls: (H, W) bool, at least one True.
+        walls: (H, W) bool.
+        max_sq_cells: Largest squared distance counted, cells^2 (negative: no cell).
 
     Returns:
-        (H, W) float64 squared distances; 0 on walls.
+        (H, W) bool.
     """
-    nearest = ndimage.distance_transform_edt(~walls, return_distances=False, return_indices=True)
-    rows, cols = np.indices(walls.shape)
-    dr = rows - nearest[0]
-    dc = cols - nearest[1]
-    return np.asarray(dr * dr + dc * dc, dtype=np.float64)
+    h, w = walls.shape
+    out = np.zeros((h, w), dtype=np.bool_)
+    if max_sq_cells < 0 or h == 0 or w == 0:
+        return out
+    reach = math.isqrt(max_sq_cells)
+    padded = np.zeros((h, w + 2 * reach + 1), dtype=np.int32)
+    np.cumsum(walls, axis=1, dtype=np.int32, out=padded[:, reach + 1 : reach + 1 + w])
+    padded[:, reach + 1 + w :] = padded[:, reach + w : reach + 1 + w]
+    for dr in range(-reach, reach + 1):
+        half = math.isqrt(max_sq_cells - dr * dr)
+        lo = reach - half  # prefix sums before column c - half, padded
+        hit = padded[:, lo + 2 * half + 1 : lo + 2 * half + 1 + w] > padded[:, lo : lo + w]
+        if dr >= 0:
+            out[: h - dr] |= hit[dr:]
+        else:
+            out[-dr:] |= hit[: h + dr]
+    return out
+
+
+def _largest_sq_cells(within: Callable[[int], bool], limit: int) -> int:
+    """The largest squared distance d (cells^2, 0 <= d <= limit) with `within(d)`, or -1."""
+    best = -1
+    for d in range(limit + 1):
+        if not within(d):
+            break
+        best = d
+    return best
 
 
 def cspace_cells(grid: OccupancyGrid, params: CSpaceParams) -> npt.NDArray[np.uint8]:
@@ -76,10 +99,13 @@ def cspace_cells(grid: OccupancyGrid, params: CSpaceParams) -> npt.NDArray[np.ui
     out = np.zeros(grid.cells.shape, dtype=np.uint8)
     if not walls.any():
         return out
-    sq = squared_distance_cells(walls)
     cell2 = grid.cell_size_m**2
-    out[sq * cell2 < params.clearance_m**2] = 2
-    out[sq * cell2 <= params.radius_m**2 + 1e-12] = 1
+    limit = math.ceil(max(params.radius_m, params.clearance_m) ** 2 / cell2) + 1
+    # the same comparisons as on exact squared distances (integers), so the same cells
+    clear_sq = _largest_sq_cells(lambda d: d * cell2 < params.clearance_m**2, limit)
+    radius_sq = _largest_sq_cells(lambda d: d * cell2 <= params.radius_m**2 + 1e-12, limit)
+    out[cells_near_walls(walls, clear_sq)] = 2
+    out[cells_near_walls(walls, radius_sq)] = 1
     return out
 
 

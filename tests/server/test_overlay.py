@@ -6,9 +6,10 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from botlab.types import OccupancyGrid
-from server.overlay import CSpaceOverlay, CSpaceParams, cspace_cells, squared_distance_cells
+from server.overlay import CSpaceOverlay, CSpaceParams, cspace_cells
 from server.planning import cspace
 
 PARAMS = CSpaceParams(occupied_logodds=10, radius_m=0.1, clearance_m=0.2)
@@ -41,17 +42,28 @@ def test_incremental_updates_equal_full_recomputation() -> None:
     np.testing.assert_array_equal(inc.update(moved), cspace_cells(moved, PARAMS))
 
 
-def test_squared_distances_equal_the_planners_exactly() -> None:
+@pytest.mark.parametrize(
+    ("cell_m", "radius_m", "clearance_m"),
+    [(0.05, 0.1, 0.2), (0.025, 0.1, 0.2), (0.05, 0.0, 0.07), (0.03, 0.17, 0.17), (0.1, 0.5, 0.0)],
+)
+def test_the_rings_are_those_of_exact_distances(
+    cell_m: float, radius_m: float, clearance_m: float
+) -> None:
     rng = np.random.default_rng(8)
+    params = CSpaceParams(occupied_logodds=10, radius_m=radius_m, clearance_m=clearance_m)
     for density in (0.001, 0.02, 0.3):
         walls = rng.random((97, 131)) < density
         walls[rng.integers(0, 97), rng.integers(0, 131)] = True
-        ours = squared_distance_cells(walls)
-        np.testing.assert_array_equal(ours, cspace.squared_distance_cells(walls))
-        assert ours.dtype == np.float64
+        cells = np.where(walls, 100, -40).astype(np.int8)
+        sq_m2 = cspace.squared_distance_cells(walls) * cell_m**2  # the planner's transform
+        expected = np.zeros(walls.shape, np.uint8)
+        expected[sq_m2 < clearance_m**2] = 2
+        expected[sq_m2 <= radius_m**2 + 1e-12] = 1
+        got = cspace_cells(OccupancyGrid(cells, 0.0, 0.0, cell_m), params)
+        np.testing.assert_array_equal(got, expected)
 
 
-def test_the_overlay_loads_no_numba_into_the_server() -> None:
+def test_the_overlay_loads_neither_numba_nor_scipy_into_the_server() -> None:
     probe = (
         "import sys, numpy as np\n"
         "import server.app\n"
@@ -60,7 +72,7 @@ def test_the_overlay_loads_no_numba_into_the_server() -> None:
         "cells = np.full((40, 40), -50, np.int8); cells[20, 20] = 100\n"
         "params = CSpaceParams(occupied_logodds=10, radius_m=0.1, clearance_m=0.2)\n"
         "assert CSpaceOverlay(params).update(OccupancyGrid(cells, 0, 0, 0.05)).any()\n"
-        "print(sorted({m.split('.')[0] for m in sys.modules} & {'numba', 'llvmlite'}))\n"
+        "print(sorted({m.split('.')[0] for m in sys.modules} & {'numba', 'llvmlite', 'scipy'}))\n"
     )
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
     assert out.stdout.strip().splitlines()[-1] == "[]"
