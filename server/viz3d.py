@@ -253,6 +253,8 @@ class Viz3D:
         self._robot: Any = None
         self.clicks = 0
         self.refreshes = 0
+        self.passes = 0
+        """Passes of the refresh thread (a pass refreshes the scene only if a client watches)."""
 
     @classmethod
     def from_settings(
@@ -313,11 +315,21 @@ class Viz3D:
 
     def _run(self) -> None:
         period_s = 1.0 / self.config.rate_hz
+        watched = False
         while not self._stop.is_set():
-            try:
-                self.refresh()
-            except Exception:  # a bad frame must not end the view
-                log.exception("3D view refresh failed")
+            self.passes += 1
+            # Nobody watching: nothing is drawn (no image, no point clouds for nobody). The
+            # first client then gets every layer afresh, as after a layer toggle.
+            if self._server is not None and self._server.get_clients():
+                if not watched:
+                    self._force_redraw()
+                    watched = True
+                try:
+                    self.refresh()
+                except Exception:  # a bad frame must not end the view
+                    log.exception("3D view refresh failed")
+            else:
+                watched = False
             self._wake.wait(period_s)
             self._wake.clear()
 
@@ -397,6 +409,7 @@ class Viz3D:
         client.camera.up_direction = (0.0, 0.0, 1.0)
         client.camera.position = (cx, cy - 0.8 * span, 0.9 * span)
         client.camera.look_at = (cx, cy, 0.0)
+        self._wake.set()  # draw the scene for it now
 
     def _on_click(self, event: Any) -> None:
         hit = floor_hit(tuple(event.ray_origin), tuple(event.ray_direction))

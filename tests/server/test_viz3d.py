@@ -165,9 +165,9 @@ def test_a_refused_goal_does_not_break_the_view() -> None:
         while not calls and time.monotonic() < deadline:
             time.sleep(0.05)
         assert calls == [50.0]
-        refreshes = viz.refreshes
+        passes = viz.passes
         time.sleep(0.3)
-        assert viz.refreshes > refreshes  # the refresh thread lives on
+        assert viz.passes > passes  # the refresh thread lives on
     finally:
         viz.stop()
 
@@ -205,6 +205,22 @@ def test_refresh_pushes_map_scan_and_traces_and_follows_a_full_trajectory() -> N
     trace = {c.args[0]: c.args[1] for c in scene.add_line_segments.call_args_list}
     assert trace["/trajectory/odometry"][-1, 1, 0] == pytest.approx(7.0)
     assert scene.add_image.call_count == 1  # the unchanged map is not sent again
+
+
+def test_nothing_is_drawn_while_no_client_watches_and_a_client_gets_every_layer() -> None:
+    state = _grid_state()
+    viz = Viz3D(state, lambda *_: None, port=0, rate_hz=50.0)
+    viz.start()
+    try:
+        deadline = time.monotonic() + 5
+        while viz.passes < 5 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert viz.passes >= 5 and viz.refreshes == 0  # the thread runs, draws nothing
+        seen = asyncio.run(_click(viz.url, (50.0, 50.0, 4.0), seconds=1.5))
+        assert viz.refreshes > 0
+        assert {"ImageMessage:/map", "FrameMessage:/robot"} <= set(seen)
+    finally:
+        viz.stop()
 
 
 def test_a_bad_refresh_rate_is_refused_with_a_clear_error() -> None:
