@@ -60,7 +60,12 @@ def channel_rates(
     now = time.monotonic() if now is None else now
     snapshot = dict(stats)
     rates = {name: round(s.rate_hz(now), 2) for name, s in snapshot.items()}
-    return rates, {name: s.dropped for name, s in snapshot.items()}
+    return rates, dropped_counts(snapshot)
+
+
+def dropped_counts(stats: Mapping[str, ChannelStats]) -> dict[str, int]:
+    """Per-channel dropped message counts (malformed or failed)."""
+    return {name: s.dropped for name, s in dict(stats).items()}
 
 
 class Broadcast:
@@ -117,6 +122,8 @@ class Broadcast:
         fact = change in SERVER_FACTS
         if (fact and not self.server_facts) or (self.muted and not fact):
             return
+        if not self.hub.clients:
+            return  # nobody to tell: a client that connects gets `snapshot()` (same lock)
         build = self._immediate.get(change)
         if build is not None:
             frame, key = build()
@@ -213,6 +220,8 @@ class Broadcast:
             return
         with self.state.lock:
             dirty, self._pose_dirty = self._pose_dirty, set()
+            if not self.hub.clients:
+                return
             for source in dirty:
                 frame, key = self._pose(source)
                 self.hub.broadcast(frame, key)
@@ -223,7 +232,7 @@ class Broadcast:
         with self.state.lock:
             fresh = min(self.state.wheels_total - self._wheels_sent, len(self.state.wheels))
             self._wheels_sent = self.state.wheels_total
-            if fresh <= 0:
+            if fresh <= 0 or not self.hub.clients:
                 return
             samples = list(self.state.wheels)[-fresh:]
         self.hub.broadcast(encode(WheelsFrame(samples=samples)))
@@ -232,7 +241,7 @@ class Broadcast:
         if self.muted:
             return
         with self.state.lock:
-            if not self._status_dirty:
+            if not self._status_dirty or not self.hub.clients:
                 return
             self._status_dirty = False
             status = self.state.status
@@ -242,7 +251,11 @@ class Broadcast:
             self.hub.broadcast(frame, "status")
 
     def flush_rates(self) -> None:
-        rates, dropped = channel_rates(self.channel_stats)
+        watched = bool(self.hub.clients)
+        if watched:
+            rates, dropped = channel_rates(self.channel_stats)
+        else:  # the drops still raise alerts; the rates are for clients only
+            rates, dropped = {}, dropped_counts(self.channel_stats)
         for name, count in dropped.items():
             if count > self._dropped_seen.get(name, 0):
                 self.state.raise_alert(
@@ -252,7 +265,7 @@ class Broadcast:
                     f"{count} malformed or failed messages dropped on {name}",
                 )
         self._dropped_seen = dropped
-        if self.muted:
+        if self.muted or not watched:
             return
 
         def build(outbox: Outbox) -> str:

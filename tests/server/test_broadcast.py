@@ -147,3 +147,30 @@ def test_a_trajectory_reset_tells_every_client(state: GroundState, broadcast: Br
     assert [(f["type"], f["source"], f["points"]) for f in frames] == [
         ("trajectory", s, []) for s in ("odometry", "slam", "truth")
     ]
+
+
+def test_with_no_client_no_frame_is_built_and_a_joiner_still_gets_everything(
+    state: GroundState, broadcast: Broadcast, stats: dict[str, ChannelStats]
+) -> None:
+    built: list[str] = []
+    original = broadcast.hub.broadcast
+    broadcast.hub.broadcast = lambda frame, key=None: built.append(str(key))  # type: ignore[method-assign]
+    stats["LIDAR"] = ChannelStats(decode_errors=2)
+    for i in range(3):
+        state.set_pose("slam", Pose2D(0.1 * i, 0.0, 0.0, float(i)))
+        state.set_scan(scan(float(i)))
+        state.add_wheels(WheelTelemetry(float(i), (0.2, 0.2), (0.1, 0.1), (0.3, 0.3), (0, 0)))
+    state.update_status(guidance=GuidanceStatus(GuidanceState.FOLLOWING, Pose2D(1.0, 1.0)))
+    for flush in (broadcast.flush_poses, broadcast.flush_wheels, broadcast.flush_status):
+        flush()
+    broadcast.flush_rates()
+    assert built == []  # nobody watching: nothing encoded
+    assert any(a.key == "lcm:LIDAR" for a in state.alerts())  # drops still raise their alert
+    broadcast.hub.broadcast = original  # type: ignore[method-assign]
+    frames = drain(broadcast.connect())
+    by_type = {f["type"]: f for f in frames if isinstance(f, dict)}
+    assert by_type["pose"]["pose"]["x"] == pytest.approx(0.2)
+    assert by_type["scan"]["t"] == pytest.approx(2.0)
+    assert by_type["status"]["guidance"]["state"] == "following"
+    broadcast.flush_wheels()
+    assert drain(broadcast.hub.clients[0]) == []  # no backlog of the wheels nobody saw
