@@ -11,6 +11,9 @@ With `--baseline REF` the same measurement is made first on the git revision REF
 into a temporary worktree and run with this interpreter), so "before" and "after" come from the
 same machine in the same run. Medians over `--runs`.
 
+Each tree is first run once unmeasured (`--no-warm-up` skips it): a baseline checked out into a
+fresh worktree has no numba cache yet, and its kernels would be compiled while it is measured.
+
 Usage: `python bench/footprint.py [--baseline bee41ae] [--runs 1] [--idle-s 10]`.
 """
 
@@ -147,8 +150,14 @@ def drive_across(root: psutil.Process, bus: Bus, budget_s: float) -> tuple[list[
     return samples, f"{outcome} in {wall:.0f} s"
 
 
-def run_stack(tree: Path, args: argparse.Namespace) -> tuple[list[Sample], list[Sample], str]:
-    """One demo run on the source tree `tree`: (idle samples, driving samples, outcome)."""
+def run_stack(
+    tree: Path, args: argparse.Namespace, *, measured: bool = True
+) -> tuple[list[Sample], list[Sample], str]:
+    """One demo run on the source tree `tree`: (idle samples, driving samples, outcome).
+
+    Unmeasured (`measured=False`), it only waits for the first map and `--warm-up-s`: a
+    warm-up that fills numba's cache of a fresh tree (`make venv` does it for SLAM), so that
+    no kernel is compiled while a tree is measured."""
     port = 20000 + free_port() % 40000
     url = f"udpm://239.255.76.67:{port}?ttl=0"
     cmd = command("--log-level", "WARNING", "demo")
@@ -164,7 +173,9 @@ def run_stack(tree: Path, args: argparse.Namespace) -> tuple[list[Sample], list[
             if not wait_for_map(bus, 90.0):
                 log.seek(0)
                 raise RuntimeError(f"no SLAM_MAP from the demo:\n{log.read().decode()[-3000:]}")
-            time.sleep(args.settle_s)
+            time.sleep(args.settle_s if measured else args.warm_up_s)
+            if not measured:
+                return [], [], "warm-up"
             idle = measure(root, args.idle_s)
             driving, outcome = drive_across(root, bus, args.drive_s)
         finally:
@@ -220,6 +231,8 @@ def report(title: str, table: dict[str, Sample]) -> None:
 
 def measure_tree(label: str, tree: Path, args: argparse.Namespace) -> None:
     idles, drives, outcomes = [], [], []
+    if args.warm_up:
+        run_stack(tree, args, measured=False)
     for _ in range(args.runs):
         idle, driving, outcome = run_stack(tree, args)
         idles.append(idle)
@@ -240,6 +253,13 @@ def main() -> int:
     parser.add_argument("--settle-s", type=float, default=10.0)
     parser.add_argument("--idle-s", type=float, default=10.0)
     parser.add_argument("--drive-s", type=float, default=240.0)
+    parser.add_argument(
+        "--no-warm-up",
+        dest="warm_up",
+        action="store_false",
+        help="skip the unmeasured first run of each tree (it fills numba's cache)",
+    )
+    parser.add_argument("--warm-up-s", type=float, default=60.0, help="length of the warm-up run")
     args = parser.parse_args()
     if args.baseline:
         with tempfile.TemporaryDirectory() as tmp:
