@@ -76,7 +76,7 @@ CHANNELS: tuple[Channel, ...] = (
     Channel(MOTION_CMD, "motion_cmd_t", "as sent", "→ bot"),
     Channel(ODOMETRY_CONFIG, "odometry_config_t", "as sent", "→ bot"),
     Channel(SLAM_POSE, "pose2D_t", "scan rate", "SLAM →"),
-    Channel(SLAM_MAP, "occupancy_grid_t", "1 Hz", "SLAM →"),
+    Channel(SLAM_MAP, "occupancy_grid_t", "1 Hz; unchanged: every 5 s", "SLAM →"),
     Channel(SLAM_STATUS, "slam_status_t", "1 Hz", "SLAM →"),
     Channel(MBOT_SYSTEM_RESET, "mbot_slam_reset_t", "as sent", "→ SLAM"),
     Channel(PATH_REQUEST, "planner_request_t", "as sent", "→ planner"),
