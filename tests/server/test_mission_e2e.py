@@ -1,5 +1,6 @@
-"""End to end: the server supervises the fake bot and the SLAM, planner and guidance nodes, and
-a waypoint mission posted over REST is driven to success through them."""
+"""End to end: the server supervises the fake bot, the SLAM node and the planner and guidance
+nodes in one process (as the default stack runs them), and a waypoint mission posted over REST
+is driven to success through them."""
 
 from __future__ import annotations
 
@@ -23,8 +24,7 @@ def stack(lcm_url: str) -> Iterator[TestClient]:
         nodes=[
             NodeSpec(name="bot", command=sim_command(world="square", seed=2, lcm_url=lcm_url)),
             NodeSpec(name="slam"),
-            NodeSpec(name="planner"),
-            NodeSpec(name="guidance"),
+            NodeSpec(name="planner+guidance"),
         ],
     )
     with TestClient(create_app(settings)) as client:
@@ -50,9 +50,8 @@ def test_a_waypoint_mission_succeeds_through_the_real_nodes(stack: TestClient) -
         mission = wait_for(finished, timeout_s=120.0)
     except AssertionError:
         state = client.get("/api/state").json()
-        logs = {
-            n: client.get(f"/api/nodes/{n}").json()["log"][-5:] for n in ("planner", "guidance")
-        }
+        names = ("slam", "planner+guidance")
+        logs = {n: client.get(f"/api/nodes/{n}").json()["log"][-5:] for n in names}
         raise AssertionError(
             {k: state[k] for k in ("mission", "planner", "guidance", "poses")} | logs
         ) from None
