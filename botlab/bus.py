@@ -6,6 +6,7 @@ dropped and counted per channel; the node goes on. Rates are measured over a sli
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import threading
 import time
@@ -66,6 +67,8 @@ class ChannelStats:
     decode_errors: int = 0
     handler_errors: int = 0
     arrivals: deque[float] = field(default_factory=lambda: deque(maxlen=2000))
+    last_error: str = ""
+    """Why the last dropped message was dropped ("" before any)."""
 
     @property
     def dropped(self) -> int:
@@ -109,6 +112,7 @@ class Bus:
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._publish_lock = threading.Lock()
+        self._subscriptions: list[lcm.LCMSubscription] = []
 
     def subscribe(self, channel: str, msg_type: Decoder[T], handler: Callable[[T], None]) -> None:
         """Call `handler(decoded)` for every good message on `channel`.
@@ -127,15 +131,17 @@ class Bus:
                 msg = msg_type.decode(data)
             except Exception as exc:
                 stats.decode_errors += 1
+                stats.last_error = f"malformed: {exc}"
                 log.debug("dropped malformed %s message: %s", channel, exc)
                 return
             try:
                 handler(msg)
-            except Exception:
+            except Exception as exc:
                 stats.handler_errors += 1
+                stats.last_error = f"not handled: {exc}"
                 log.exception("handler for %s failed; message dropped", channel)
 
-        self._lc.subscribe(channel, on_message)
+        self._subscriptions.append(self._lc.subscribe(channel, on_message))
 
     def subscribe_raw(
         self,
@@ -151,6 +157,7 @@ class Bus:
         subscriber that must see everything, like the recorder, asks for more).
         """
         subscription = self._lc.subscribe(channel, handler)
+        self._subscriptions.append(subscription)
         if queue_capacity is not None:
             subscription.set_queue_capacity(queue_capacity)
 
@@ -203,6 +210,16 @@ class Bus:
         if self._thread is not None:
             self._thread.join(timeout=2.0)
             self._thread = None
+
+    def close(self) -> None:
+        """Stop, and drop every subscription: LCM holds the handlers from C, where Python's
+        garbage collector cannot see the cycle, so a bus is freed (its sockets closed) only
+        after this. A process that opens many buses (tests) calls it; a node need not."""
+        self.stop()
+        for subscription in self._subscriptions:
+            with contextlib.suppress(Exception):
+                self._lc.unsubscribe(subscription)
+        self._subscriptions.clear()
 
     def dropped_total(self) -> int:
         return sum(s.dropped for s in self.stats.values())

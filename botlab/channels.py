@@ -39,6 +39,7 @@ SLAM_MAP = "SLAM_MAP"
 SLAM_STATUS = "SLAM_STATUS"
 SLAM_PARTICLES = "SLAM_PARTICLES"
 MBOT_SYSTEM_RESET = "MBOT_SYSTEM_RESET"
+SLAM_INITIAL_POSE = "SLAM_INITIAL_POSE"
 CONTROLLER_PATH = "CONTROLLER_PATH"
 PATH_REQUEST = "PATH_REQUEST"
 EXPLORATION_STATUS = "EXPLORATION_STATUS"
@@ -53,6 +54,8 @@ PLANNER_STATUS = "PLANNER_STATUS"
 GUIDANCE_STATUS = "GUIDANCE_STATUS"
 EXPLORATION_CMD = "EXPLORATION_CMD"
 SIM_STATUS = "SIM_STATUS"
+EXPLORATION_PROGRESS = "EXPLORATION_PROGRESS"
+DIAGNOSTICS = "DIAGNOSTICS"
 
 CHANNELS: tuple[Channel, ...] = (
     Channel(MBOT_ENCODERS, "mbot_encoders_t", "50 Hz", "bot →"),
@@ -79,12 +82,15 @@ CHANNELS: tuple[Channel, ...] = (
     Channel(SLAM_MAP, "occupancy_grid_t", "1 Hz; unchanged: every 5 s", "SLAM →"),
     Channel(SLAM_STATUS, "slam_status_t", "1 Hz", "SLAM →"),
     Channel(MBOT_SYSTEM_RESET, "mbot_slam_reset_t", "as sent", "→ SLAM"),
+    Channel(SLAM_INITIAL_POSE, "pose2D_t", "as sent", "→ SLAM (relocalize there, map kept)"),
     Channel(PATH_REQUEST, "planner_request_t", "as sent", "→ planner"),
     Channel(CONTROLLER_PATH, "path2D_t", "on replan", "planner → guidance"),
     Channel(PLANNER_STATUS, "planner_status_t", "per plan", "planner →"),
     Channel(GUIDANCE_STATUS, "guidance_status_t", "10 Hz", "guidance →"),
     Channel(EXPLORATION_CMD, "exploration_cmd_t", "as sent", "→ explorer"),
     Channel(EXPLORATION_STATUS, "exploration_status_t", "1 Hz", "explorer →"),
+    Channel(EXPLORATION_PROGRESS, "exploration_progress_t", "1 Hz", "explorer →"),
+    Channel(DIAGNOSTICS, "diagnostic_t", "on change, 1 Hz while not OK", "any BotLab node →"),
 )
 
 

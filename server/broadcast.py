@@ -60,12 +60,7 @@ def channel_rates(
     now = time.monotonic() if now is None else now
     snapshot = dict(stats)
     rates = {name: round(s.rate_hz(now), 2) for name, s in snapshot.items()}
-    return rates, dropped_counts(snapshot)
-
-
-def dropped_counts(stats: Mapping[str, ChannelStats]) -> dict[str, int]:
-    """Per-channel dropped message counts (malformed or failed)."""
-    return {name: s.dropped for name, s in dict(stats).items()}
+    return rates, {name: s.dropped for name, s in snapshot.items()}
 
 
 class Broadcast:
@@ -98,7 +93,6 @@ class Broadcast:
         self._wheels_sent = 0
         self._status_dirty = True
         self._last_status = ""
-        self._dropped_seen: dict[str, int] = {}
         self._immediate: dict[Change, Callable[[], Keyed]] = {
             Change.SCAN: self._scan,
             Change.PATH: self._path,
@@ -251,22 +245,9 @@ class Broadcast:
             self.hub.broadcast(frame, "status")
 
     def flush_rates(self) -> None:
-        watched = bool(self.hub.clients)
-        if watched:
-            rates, dropped = channel_rates(self.channel_stats)
-        else:  # the drops still raise alerts; the rates are for clients only
-            rates, dropped = {}, dropped_counts(self.channel_stats)
-        for name, count in dropped.items():
-            if count > self._dropped_seen.get(name, 0):
-                self.state.raise_alert(
-                    f"lcm:{name}",
-                    AlertLevel.WARNING,
-                    "lcm",
-                    f"{count} malformed or failed messages dropped on {name}",
-                )
-        self._dropped_seen = dropped
-        if self.muted or not watched:
-            return
+        if self.muted or not self.hub.clients:
+            return  # the rates are for clients only (a joiner gets them within a period)
+        rates, dropped = channel_rates(self.channel_stats)
 
         def build(outbox: Outbox) -> str:
             frame = RatesFrame(channels=rates, dropped=dropped, ws_dropped=outbox.dropped)

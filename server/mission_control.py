@@ -2,26 +2,29 @@
 published by `Commands`, its latest mission shown in the state.
 
 Everything an operator asks that involves the planner goes through here: a manual goal (a
-one-waypoint mission with the runner's retry), waypoint and explore missions, cancelling, and
-STOP. The intake hands it PLANNER_STATUS / GUIDANCE_STATUS / EXPLORATION_STATUS (the codec's
-dataclasses), odometry poses and the sim's collision count; `run_ticker` repeats unanswered
-requests and times waypoints out about once a second.
+one-waypoint mission with the runner's retry), waypoint and explore missions, cancelling, STOP,
+and a new pose estimate (which pauses guidance until the operator resumes or sends a goal).
+The intake hands it PLANNER_STATUS / GUIDANCE_STATUS / EXPLORATION_STATUS /
+EXPLORATION_PROGRESS (the codec's dataclasses), odometry poses and the sim's collision count;
+`run_ticker` repeats unanswered requests and times waypoints out about once a second.
 """
 
 from __future__ import annotations
 
-import asyncio
 import logging
 import time
 from collections.abc import Callable
+from typing import Any
 
-from botlab.messages import ExplorationStatus, GuidanceStatus, PlannerStatus
-from botlab.types import Pose2D
+import numpy as np
+
+from botlab.jsonable import to_jsonable
+from botlab.messages import ExplorationProgress, ExplorationStatus, GuidanceStatus, PlannerStatus
+from botlab.types import OccupancyGrid, Pose2D
 from server.alerts import AlertLevel
 from server.commands import CommandError, Commands, GoalOutsideMapError
+from server.mission_store import MissionStore
 from server.missions import (
-    PLANNED_CODES,
-    PLANNER_FAILURES,
     CancelPath,
     Command,
     Mission,
@@ -29,10 +32,17 @@ from server.missions import (
 )
 from server.missions import MissionRunner as Runner
 from server.state import GroundState
+from server.ticker import run_every
 
 log = logging.getLogger(__name__)
 
 TICK_PERIOD_S = 1.0
+MAP_LOSS_FRACTION = 0.5
+"""An exploration whose map falls below this share of the known cells it had is failed: SLAM
+lost its map (a restart without its checkpoint, a reset), and "complete" would be a lie."""
+HISTORY_KEPT = 100
+"""Missions of earlier server runs listed by `GET /api/missions`."""
+POSE_SET = "the pose estimate was set"
 
 
 class MissionControl:
@@ -43,6 +53,8 @@ class MissionControl:
         commands: Publishes what it asks for.
         state: Where the latest mission is shown (the status board) and alerts raised.
         clock: Wall clock, s (mission times; a test steps its own).
+        store: Where missions are persisted (None: in memory only). Missions an earlier run
+            left unfinished are marked interrupted now, and new ids continue after its.
     """
 
     def __init__(
@@ -51,8 +63,20 @@ class MissionControl:
         commands: Commands,
         state: GroundState,
         clock: Callable[[], float] = time.time,
+        store: MissionStore | None = None,
     ) -> None:
         self.runner, self.commands, self.state, self.clock = runner, commands, state, clock
+        self.store = store
+        self.history: list[dict[str, Any]] = []
+        """Missions of earlier server runs (their public JSON), oldest first."""
+        self._saved: dict[str, str] = {}
+        self._known_peak = 0
+        if store is not None:
+            interrupted = store.interrupt_unfinished(self.clock())
+            if interrupted:
+                log.warning("missions interrupted by the last server stop: %s", interrupted)
+            self.history = store.earlier(HISTORY_KEPT)
+            runner.continue_ids(store.last_seq())
 
     # -- operator requests -------------------------------------------------------------------
 
@@ -95,6 +119,7 @@ class MissionControl:
             )
         except ValueError as exc:
             raise CommandError(str(exc)) from None
+        self._persist(mission)
         self._carry_out(commands)
         return mission
 
@@ -109,21 +134,23 @@ class MissionControl:
         self._carry_out(self.runner.cancel_all(self.clock()))
         self.cancel_goal()
 
+    def set_pose(self, x: float, y: float, theta: float, *, relocate_slam: bool = True) -> None:
+        """A new pose estimate (`Commands.set_pose`); guidance holds until `resume` or a goal
+        (the path it followed was planned in the old frame)."""
+        self.commands.set_pose(x, y, theta, relocate_slam=relocate_slam)
+        self._carry_out(self.runner.pause(POSE_SET, self.clock()))
+        self.commands.velocity(0.0, 0.0)
+
+    def resume(self) -> Mission | None:
+        """Go on after a pause: the current waypoint planned again from the new pose, or the
+        exploration started again; the mission resumed (None: there was none)."""
+        self._carry_out(self.runner.resume(self.clock()))
+        return self.runner.latest(goals=True) if self.runner.active() else None
+
     # -- events (the intake, on the LCM thread) ------------------------------------------------
 
     def on_planner(self, status: PlannerStatus) -> None:
         self._carry_out(self.runner.on_planner(status, self.clock()))
-        failure = PLANNER_FAILURES.get(status.result)
-        if failure is not None:
-            goal = status.goal
-            self.state.raise_alert(
-                "planner:goal",
-                AlertLevel.WARNING,
-                "planner",
-                f"goal ({goal.x:.2f}, {goal.y:.2f}) refused: {status.message or failure}",
-            )
-        elif status.result in PLANNED_CODES:
-            self.state.clear_alert("planner:goal")
 
     def on_guidance(self, status: GuidanceStatus) -> None:
         self._carry_out(self.runner.on_guidance(status, self.clock()))
@@ -131,11 +158,31 @@ class MissionControl:
     def on_exploration(self, status: ExplorationStatus) -> None:
         self._carry_out(self.runner.on_exploration(status, self.clock()))
 
+    def on_exploration_progress(self, progress: ExplorationProgress) -> None:
+        self.runner.on_exploration_progress(progress)
+        self._show()
+
     def on_pose(self, pose: Pose2D) -> None:
         self.runner.on_pose(pose)
 
     def on_collisions(self, total: int) -> None:
         self.runner.on_collisions(total)
+
+    def on_map(self, grid: OccupancyGrid) -> None:
+        """SLAM_MAP: an exploration whose map lost most of its known cells is failed."""
+        known = int(np.count_nonzero(grid.cells))
+        active = self.runner.active()
+        if active is None or active.kind != "explore":
+            self._known_peak = 0
+            return
+        self._known_peak = max(self._known_peak, known)
+        if known < MAP_LOSS_FRACTION * self._known_peak:
+            reason = (
+                f"SLAM lost its map: known cells fell from {self._known_peak} to {known} "
+                "(a SLAM restart without its checkpoint, or a reset)"
+            )
+            self._known_peak = 0
+            self._carry_out(self.runner.abort(active.id, self.clock(), reason))
 
     # -- time --------------------------------------------------------------------------------
 
@@ -145,19 +192,17 @@ class MissionControl:
 
     async def run_ticker(self) -> None:
         """`tick` every TICK_PERIOD_S forever (cancel the task to stop)."""
-        while True:
-            try:
-                self.tick()
-            except Exception as exc:
-                log.exception("mission tick failed")
-                self.state.raise_alert(
-                    "server:missions", AlertLevel.ERROR, "server", f"mission tick failed: {exc!r}"
-                )
-            await asyncio.sleep(TICK_PERIOD_S)
+        await run_every(TICK_PERIOD_S, self.tick, self.state, "server:missions", "mission tick")
 
     def _carry_out(self, commands: list[Command]) -> None:
         self.commands.execute(commands)
-        for mission in self.runner.take_ended():
+        ended = self.runner.take_ended()
+        for mission in ended:
+            self._persist(mission)
+        active = self.runner.active()
+        if active is not None:
+            self._persist(self.runner.get(active.id))
+        for mission in ended:
             if mission.state == "failed":
                 what = "goal" if mission.kind == "goal" else f"mission {mission.id}"
                 self.state.raise_alert(
@@ -168,6 +213,29 @@ class MissionControl:
                 )
         self._show()
 
+    def _persist(self, mission: Mission) -> None:
+        """Save `mission` when it changed since it was last saved (a failure is an alert)."""
+        if self.store is None:
+            return
+        body: dict[str, Any] = to_jsonable(mission)
+        key = repr(sorted(body.items()))
+        if self._saved.get(mission.id) == key:
+            return
+        try:
+            self.store.save(body, self.clock())
+        except Exception as exc:  # a full disk must not stop the robot's missions
+            log.exception("saving mission %s failed", mission.id)
+            self.state.raise_alert(
+                "server:mission-store",
+                AlertLevel.ERROR,
+                "server",
+                f"missions are not being saved: {exc!r}",
+            )
+            return
+        self._saved[mission.id] = key
+        if len(self._saved) > 4 * self.runner.max_kept:
+            self._saved.clear()  # only a cache of what was written
+
     def _show(self) -> None:
-        """The latest mission (manual goals not counted) on the status board."""
-        self.state.update_status(mission=self.runner.latest(goals=False))
+        """The latest mission (manual goals not counted) and the pause on the status board."""
+        self.state.update_status(mission=self.runner.latest(goals=False), paused=self.runner.paused)

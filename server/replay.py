@@ -34,12 +34,18 @@ import numpy as np
 
 from botlab import channels as ch
 from botlab.bus import Bus, ChannelStats
-from botlab.messages import ExplorationStatus, GuidanceStatus, PlannerStatus, WheelTelemetry
+from botlab.messages import (
+    ExplorationProgress,
+    ExplorationStatus,
+    GuidanceStatus,
+    PlannerStatus,
+    WheelTelemetry,
+)
 from botlab.recording.eventlog import EventHeader
 from botlab.recording.pacing import ReplayConfig, is_command_channel
 from botlab.recording.player import Player
 from botlab.recording.timeline import TimedMessage, Timeline
-from botlab.types import Pose2D
+from botlab.types import OccupancyGrid, Pose2D
 from lcmtypes import wheel_telemetry_t
 from server.broadcast import Broadcast
 from server.config import Settings
@@ -47,6 +53,7 @@ from server.errors import ServiceError
 from server.gate import ControlGate
 from server.hub import Hub
 from server.intake import Intake
+from server.monitor import Monitor
 from server.overlay import CSpaceParams
 from server.protocol import ReplayFrame, encode
 from server.replay_index import POSE_CHANNELS, Decimation, PoseHistory
@@ -85,7 +92,13 @@ class _NoMissions:
     def on_exploration(self, status: ExplorationStatus) -> None:
         pass
 
+    def on_exploration_progress(self, progress: ExplorationProgress) -> None:
+        pass
+
     def on_pose(self, pose: Pose2D) -> None:
+        pass
+
+    def on_map(self, grid: OccupancyGrid) -> None:
         pass
 
     def on_collisions(self, total: int) -> None:
@@ -105,7 +118,11 @@ class ReplayStage:
         self.state = GroundState.from_settings(settings)
         self.state.update_status(replay=True)
         self.intake = Intake(
-            self.bus, self.state, _NoMissions(), CSpaceParams.from_settings(settings)
+            self.bus,
+            self.state,
+            _NoMissions(),
+            Monitor(self.state, self.bus.stats),
+            CSpaceParams.from_settings(settings),
         )
         self.broadcast = Broadcast(self.state, hub, settings, self.bus.stats, server_facts=False)
         self.dropped_commands = 0

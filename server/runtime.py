@@ -3,16 +3,19 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from botlab.bus import Bus
 from server.broadcast import Broadcast
 from server.commands import Commands
 from server.config import Settings
+from server.datadir import DataDir
 from server.gate import ControlGate
 from server.hub import Hub
 from server.intake import Intake
 from server.mission_control import MissionControl
+from server.monitor import Monitor
 from server.recordings import RecordingService
 from server.replay import ReplayService
 from server.slam_runs import SlamRunService
@@ -33,6 +36,7 @@ class Runtime:
         broadcast: State -> frames -> clients.
         commands: The only publisher to the bot.
         missions: Goals and missions.
+        monitor: What went wrong -> alerts.
         intake: Bus -> state.
         supervisor: The worker nodes.
         views: What the websocket clients see (live, or a replay).
@@ -41,6 +45,8 @@ class Runtime:
         replay: The dashboard's replay.
         slam_runs: SLAM re-runs on recordings.
         viz3d: The 3D view, when it runs.
+        data: The data directory (maps, runs, missions).
+        run_dir: This run's folder (its SLAM checkpoint).
         foxglove: The live Foxglove endpoint, when it runs.
     """
 
@@ -51,6 +57,7 @@ class Runtime:
     broadcast: Broadcast
     commands: Commands
     missions: MissionControl
+    monitor: Monitor
     intake: Intake
     supervisor: Supervisor
     views: Views
@@ -59,4 +66,6 @@ class Runtime:
     replay: ReplayService
     slam_runs: SlamRunService
     viz3d: Any = None
+    data: DataDir | None = None
+    run_dir: Path | None = None
     foxglove: Any = None

@@ -3,7 +3,9 @@
 The map is a textured plane on the floor (z = 0, the occupancy grid as an image), the robot a
 small cylinder with axes at its best pose (SLAM, else odometry), the current scan a point cloud
 at LIDAR height, the planned path and the trajectories line segments, the goal a marker. A click
-on the floor sets a goal through `set_goal`, the same action `POST /api/goal` uses.
+on the floor sets a goal through `set_goal`, the same action `POST /api/goal` uses. The camera
+starts framing the known part of the map (not the whole grid); *Fit map* frames it again and
+*Follow robot* keeps the robot in the middle as it drives.
 
 Usage: the app lifespan calls `start(settings, state, missions)` (below), which builds
 `Viz3D(state, missions.set_goal, host=settings.host, port=settings.viser_port)` and starts it
@@ -12,14 +14,24 @@ Its goals, STOP and Clear goal are the mission control's, checked as the REST ro
 
 The viser client connects to `viz.url`; the dashboard links to it (`GET /api/state` reports
 it as `viz3d_url`).
+
+Access: viser 1.1.1 checks neither Origin nor a token (`ViserServer(host, port, label,
+verbose)` is all it takes), so its port is gated here: while the server starts, its
+`websockets` server is given a `process_request` that applies `server.security.judge` (Host,
+Origin, token) to every HTTP request and websocket handshake before viser's own. The token
+comes as the dashboard's cookie (cookies ignore ports), `?token=` (a page with one is
+redirected without it, the cookie set) or a bearer header. A connection without the token may
+watch on loopback; its clicks and buttons are refused (`Viz3D.controls`).
 """
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import logging
 import math
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -27,6 +39,7 @@ import numpy as np
 import numpy.typing as npt
 
 from botlab.types import LidarScan, Pose2D
+from server.security import AccessPolicy, cookie_header, judge
 from server.state import Change, GroundState
 
 log = logging.getLogger(__name__)
@@ -42,6 +55,12 @@ WALL_LOGODDS = 30
 """Cells above this log-odds are walls in the 3D view."""
 ROBOT_RADIUS_M = 0.05
 ROBOT_HEIGHT_M = 0.08
+CAMERA_ELEVATION_RAD = math.radians(48.0)
+"""The camera looks down at the map from the south (-y) this far above the horizon."""
+CAMERA_FOV_RAD = math.radians(50.0)
+"""Vertical field of view the camera fit assumes (viser's default is about 50°)."""
+MIN_VIEW_SPAN_M = 1.5
+"""The fit frames at least this much (a map of a few cells, or none)."""
 
 _UNKNOWN_RGB = np.array([96, 102, 112], dtype=np.float64)
 _FREE_RGB = np.array([226, 230, 236], dtype=np.float64)
@@ -198,9 +217,119 @@ def wall_points(
     return out
 
 
+Box = tuple[float, float, float, float]
+"""(x0, y0, x1, y1), m, map frame."""
+
+
+def known_box(
+    cells: npt.NDArray[np.int8], origin_x_m: float, origin_y_m: float, cell_size_m: float
+) -> Box | None:
+    """The bounding box of the grid's known (non-zero) cells, or None when none is known."""
+    rows = np.flatnonzero(np.asarray(cells).any(axis=1))
+    cols = np.flatnonzero(np.asarray(cells).any(axis=0))
+    if rows.size == 0:
+        return None
+    return (
+        origin_x_m + float(cols[0]) * cell_size_m,
+        origin_y_m + float(rows[0]) * cell_size_m,
+        origin_x_m + float(cols[-1] + 1) * cell_size_m,
+        origin_y_m + float(rows[-1] + 1) * cell_size_m,
+    )
+
+
+def camera_fit(
+    box: Box | None, fov_rad: float = CAMERA_FOV_RAD
+) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """(position, look_at) of a camera that frames `box` from the south, 48° up.
+
+    The camera stands far enough back that the box's diagonal fits the vertical field of view
+    with a 10 % margin; an unknown box frames `MIN_VIEW_SPAN_M` around the origin.
+    """
+    x0, y0, x1, y1 = box if box is not None else (-0.5, -0.5, 0.5, 0.5)
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    span = max(math.hypot(x1 - x0, y1 - y0), MIN_VIEW_SPAN_M) * 1.1
+    distance = span / 2 / math.tan(fov_rad / 2)
+    back = distance * math.cos(CAMERA_ELEVATION_RAD)
+    up = distance * math.sin(CAMERA_ELEVATION_RAD)
+    return (cx, cy - back, up), (cx, cy, 0.0)
+
+
+def follow_camera(
+    position: tuple[float, float, float],
+    look_at: tuple[float, float, float],
+    target_xy_m: tuple[float, float],
+) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """The camera moved (not turned) so that it looks at `target_xy_m` on the floor."""
+    dx, dy = target_xy_m[0] - look_at[0], target_xy_m[1] - look_at[1]
+    return (position[0] + dx, position[1] + dy, position[2]), (target_xy_m[0], target_xy_m[1], 0.0)
+
+
 def yaw_wxyz(theta_rad: float) -> tuple[float, float, float, float]:
     """Quaternion (w, x, y, z) of a rotation by `theta_rad` about +z."""
     return (math.cos(theta_rad / 2), 0.0, 0.0, math.sin(theta_rad / 2))
+
+
+# -- the gate on viser's port ---------------------------------------------------------------------
+
+_handshake_authorized: contextvars.ContextVar[bool] = contextvars.ContextVar(
+    "viz3d_handshake_authorized", default=False
+)
+"""Set by the gate during a websocket handshake; read by the connect callback, which viser's
+handler calls in the same connection task."""
+
+
+def gate_request(policy: AccessPolicy, connection: Any, request: Any) -> Any:
+    """The answer to one request on viser's port: a refusal / redirect, or None to go on.
+
+    Args:
+        policy: The app's access policy (its cookie is the dashboard's).
+        connection: The `websockets` server connection (to build responses).
+        request: The `websockets.http11.Request` (path with query, headers).
+    """
+    headers = {k.lower(): v for k, v in request.headers.raw_items()}
+    path, _, query = request.path.partition("?")
+    kind = "websocket" if headers.get("upgrade", "").lower() == "websocket" else "http"
+    verdict = judge(policy, kind=kind, method="GET", path=path, headers=headers, query_string=query)
+    if verdict.status:
+        log.info("3D view refused %s %s: %s", kind, path, verdict.reason)
+        return connection.respond(verdict.status, verdict.reason + "\n")
+    if verdict.redirect:
+        response = connection.respond(302, "")
+        response.headers["Location"] = verdict.redirect
+        response.headers["Set-Cookie"] = cookie_header(policy)
+        return response
+    _handshake_authorized.set(verdict.authorized)
+    return None
+
+
+@contextlib.contextmanager
+def gated_websockets(policy: AccessPolicy | None) -> Iterator[None]:
+    """While viser starts its server: `websockets.asyncio.server.serve` with the gate first.
+
+    viser calls `serve` once, from its own thread, while `ViserServer()` waits for it to bind;
+    the original comes back when the block ends (nothing else in the process uses it).
+    """
+    if policy is None:
+        yield
+        return
+    import websockets.asyncio.server as ws_server
+
+    original = ws_server.serve
+
+    def serve(*args: Any, process_request: Any = None, **kwargs: Any) -> Any:
+        def check(connection: Any, request: Any) -> Any:
+            refusal = gate_request(policy, connection, request)
+            if refusal is not None:
+                return refusal
+            return None if process_request is None else process_request(connection, request)
+
+        return original(*args, process_request=check, **kwargs)
+
+    ws_server.serve = serve  # type: ignore[assignment,misc]
+    try:
+        yield
+    finally:
+        ws_server.serve = original  # type: ignore[misc]
 
 
 # -- the viser adapter ---------------------------------------------------------------------------
@@ -217,6 +346,7 @@ class Viz3D:
         *,
         stop: Callable[[], object] | None = None,
         cancel_goal: Callable[[], object] | None = None,
+        access: AccessPolicy | None = None,
         **options: Any,
     ) -> None:
         """Build the view (nothing runs until `start`).
@@ -227,6 +357,8 @@ class Viz3D:
             config: Options; keyword `options` (host, port, rate_hz, ...) override its fields.
             stop: The action behind `POST /api/stop` (a STOP button in the view's panel).
             cancel_goal: The action behind `DELETE /api/goal` (a "Clear goal" button).
+            access: The app's access policy: viser's port is gated by it (None: open, for
+                tests of the scene alone).
         """
         base = config or Viz3DConfig()
         self.config = Viz3DConfig(**{**base.__dict__, **options})
@@ -238,8 +370,16 @@ class Viz3D:
         self.set_goal = set_goal
         self.stop_action = stop
         self.cancel_goal = cancel_goal
+        self.access = access
+        self.controls: set[int] = set()
+        """Client ids that presented the token: only their clicks and buttons act."""
+        self.refused = 0
+        """Clicks and button presses refused for want of the token."""
         self.show = {"scan": True, "walls": True, "trajectory": True, "path": True}
         """Layer visibility, switched from the view's panel."""
+        self.follow = False
+        """Keep every client's camera on the robot (the panel's *Follow robot*)."""
+        self._fitted = False
         self._pose_text: Any = None
         self._server: Any = None
         self._thread: threading.Thread | None = None
@@ -281,14 +421,17 @@ class Viz3D:
         """Start viser (its own thread) and the refresh thread."""
         import viser
 
-        self._server = viser.ViserServer(
-            host=self.config.host, port=self.config.port, verbose=False
-        )
+        with gated_websockets(self.access):
+            self._server = viser.ViserServer(
+                host=self.config.host, port=self.config.port, verbose=False
+            )
         self._server.gui.configure_theme(dark_mode=True, show_share_button=False)
         self._build_scene()
         self._build_panel()
         self._server.scene.on_click()(self._on_click)
+        self._server.on_client_connect(self._note_authorized)
         self._server.on_client_connect(self._on_connect)
+        self._server.on_client_disconnect(lambda client: self.controls.discard(client.client_id))
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="viz3d", daemon=True)
         self._thread.start()
@@ -363,10 +506,19 @@ class Viz3D:
         self._pose_text = gui.add_text("Pose", "—", disabled=True)
         if self.stop_action is not None:
             stop_button = gui.add_button("STOP", color="red")
-            stop_button.on_click(lambda _event: self._call(self.stop_action))
+            stop_button.on_click(lambda _event: self._call(self.stop_action))  # open, as /api/stop
         if self.cancel_goal is not None:
             clear = gui.add_button("Clear goal")
-            clear.on_click(lambda _event: self._call(self.cancel_goal))
+            clear.on_click(lambda event: self._call(self.cancel_goal, event))
+        with gui.add_folder("Camera"):
+            fit = gui.add_button("Fit map")
+            fit.on_click(lambda _event: self.fit_cameras())
+            follow = gui.add_checkbox("Follow robot", False)
+
+            def on_follow(_event: Any) -> None:
+                self.follow = bool(follow.value)
+
+            follow.on_update(on_follow)
         with gui.add_folder("Layers"):
             for name in self.show:
                 box = gui.add_checkbox(name.capitalize(), True)
@@ -388,32 +540,80 @@ class Viz3D:
         self.refreshes = 0  # the next refresh redraws the traces too
         self._wake.set()
 
-    @staticmethod
-    def _call(action: Callable[[], object] | None) -> None:
-        if action is None:
+    def may_control(self, event: Any) -> bool:
+        """The event's client presented the token (always, with no access policy or auth off).
+
+        A refused event is counted and its client told why."""
+        if self.access is None or not self.access.auth:
+            return True
+        if getattr(event, "client_id", None) in self.controls:
+            return True
+        self.refused += 1
+        _notify(event, "Read-only view", "open the 3D view from the dashboard (with the token)")
+        return False
+
+    def _call(self, action: Callable[[], object] | None, event: Any = None) -> None:
+        if action is None or (event is not None and not self.may_control(event)):
             return
         try:
             action()
         except Exception:  # a refused action must not break the view
             log.exception("3D view action failed")
 
-    def _on_connect(self, client: Any) -> None:
-        """Point a new client's camera at the map's centre, from the south (-y), about 48° up."""
+    async def _note_authorized(self, client: Any) -> None:
+        """Remember a client whose handshake presented the token.
+
+        Async on purpose: viser awaits async connect callbacks in the connection's own tasks,
+        which inherit the handshake's context (sync ones run on a thread pool, which does not).
+        """
+        if _handshake_authorized.get():
+            self.controls.add(int(client.client_id))
+
+    def known_box(self) -> Box | None:
+        """The known part of the current map (None before a map, or on a blank one)."""
         layer = self.state.map_layer()
-        cx, cy, span = 0.0, 0.0, 4.0
-        if layer is not None:
-            h, w = layer.cells.shape
-            span = max(w, h) * layer.cell_size_m
-            cx = layer.origin_x_m + w * layer.cell_size_m / 2
-            cy = layer.origin_y_m + h * layer.cell_size_m / 2
+        if layer is None:
+            return None
+        return known_box(layer.cells, layer.origin_x_m, layer.origin_y_m, layer.cell_size_m)
+
+    def _fit(self, client: Any) -> None:
+        position, look_at = camera_fit(self.known_box())
         client.camera.up_direction = (0.0, 0.0, 1.0)
-        client.camera.position = (cx, cy - 0.8 * span, 0.9 * span)
-        client.camera.look_at = (cx, cy, 0.0)
+        with client.atomic():
+            client.camera.position = position
+            client.camera.look_at = look_at
+
+    def fit_cameras(self) -> None:
+        """Frame the known map in every client's camera."""
+        if self._server is None:
+            return
+        for client in self._server.get_clients().values():
+            self._fit(client)
+
+    def _on_connect(self, client: Any) -> None:
+        """A new client's camera frames the known map from the south (-y), 48° up."""
+        self._fit(client)
         self._wake.set()  # draw the scene for it now
+
+    def _follow(self) -> None:
+        best = self.state.best_pose()
+        if best is None or self._server is None:
+            return
+        pose = best[1]
+        for client in self._server.get_clients().values():
+            cam = client.camera
+            position, look_at = follow_camera(
+                tuple(cam.position), tuple(cam.look_at), (pose.x, pose.y)
+            )
+            if math.hypot(look_at[0] - cam.look_at[0], look_at[1] - cam.look_at[1]) < 0.01:
+                continue
+            with client.atomic():
+                cam.position = position
+                cam.look_at = look_at
 
     def _on_click(self, event: Any) -> None:
         hit = floor_hit(tuple(event.ray_origin), tuple(event.ray_direction))
-        if hit is None:
+        if hit is None or not self.may_control(event):
             return
         self.clicks += 1
         x, y = hit
@@ -435,6 +635,8 @@ class Viz3D:
         scene = self._server.scene
         self._refresh_map(scene)
         self._refresh_robot()
+        if self.follow:
+            self._follow()
         self._refresh_scan(scene)
         self._refresh_path(scene)
         self._refresh_goal(scene)
@@ -446,6 +648,9 @@ class Viz3D:
         if layer is None or layer.version == self._map_version:
             return
         self._map_version = layer.version
+        if not self._fitted and self.known_box() is not None:
+            self._fitted = True  # the first known map: frame it for those who came before
+            self.fit_cameras()
         h, w = layer.cells.shape
         width_m, height_m = w * layer.cell_size_m, h * layer.cell_size_m
         scene.add_image(
@@ -573,7 +778,9 @@ def _notify(event: Any, title: str, body: str) -> None:
         log.debug("notification failed", exc_info=True)
 
 
-def start(settings: Any, state: GroundState, missions: Any) -> Viz3D:
+def start(
+    settings: Any, state: GroundState, missions: Any, access: AccessPolicy | None = None
+) -> Viz3D:
     """The app lifespan's hook: the 3D view on `settings.viser_port`, goals via `missions`.
 
     Args:
@@ -581,12 +788,18 @@ def start(settings: Any, state: GroundState, missions: Any) -> Viz3D:
         state: The app's `GroundState`.
         missions: The app's `server.mission_control.MissionControl`; a floor click calls
             `missions.set_goal(x, y, None)`, as `POST /api/goal` does.
+        access: The app's access policy (`server.security`), which gates viser's port.
 
     Returns:
         The running view; the lifespan calls its `stop()` at shutdown.
     """
     viz = Viz3D.from_settings(
-        settings, state, missions.set_goal, stop=missions.stop, cancel_goal=missions.cancel_goal
+        settings,
+        state,
+        missions.set_goal,
+        stop=missions.stop,
+        cancel_goal=missions.cancel_goal,
+        access=access,
     )
     viz.start()
     return viz

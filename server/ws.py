@@ -14,12 +14,12 @@ import logging
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
 from server.api.deps import get_runtime
-from server.commands import CommandError, Commands
+from server.commands import CommandError
 from server.gate import ControlRefusedError
 from server.hub import Hub
-from server.mission_control import MissionControl
 from server.outbox import MapUpdate, Outbox
 from server.protocol import (
+    AckAlertMessage,
     CancelGoalMessage,
     ClientMessageError,
     ErrorFrame,
@@ -27,24 +27,51 @@ from server.protocol import (
     NodesFrame,
     PingMessage,
     PongFrame,
+    ResumeMessage,
     SetPoseMessage,
     StopMessage,
     VelocityMessage,
     encode,
     parse_client_message,
 )
+from server.runtime import Runtime
+from server.security import AUTHORIZED_KEY
 
 log = logging.getLogger(__name__)
 
 router = APIRouter(tags=["websocket"])
 
 
-def handle_client_message(text: str, commands: Commands, missions: MissionControl) -> str | None:
-    """Carry out one client message; returns a reply frame (`pong` / `error`) or None."""
+OPEN_MESSAGES = (PingMessage, StopMessage)
+"""Messages a client without the token may send (`stop` can only stop the robot)."""
+
+
+def handle_client_message(
+    text: str, runtime: Runtime, *, authorized: bool = True, max_bytes: int = 65_536
+) -> str | None:
+    """Carry out one client message; returns a reply frame (`pong` / `error`) or None.
+
+    Args:
+        text: The text frame.
+        runtime: The commands (velocity), the missions (goals, STOP, pose, resume) and the
+            state (alerts acknowledged).
+        authorized: The connection presented the run's token: it may send control messages.
+        max_bytes: Longer messages are refused unparsed.
+    """
+    if len(text) > max_bytes:
+        return encode(ErrorFrame(message=f"message of {len(text)} bytes: at most {max_bytes}"))
     try:
         message = parse_client_message(text)
     except ClientMessageError as exc:
         return encode(ErrorFrame(message=str(exc)))
+    if not authorized and not isinstance(message, OPEN_MESSAGES):
+        return encode(
+            ErrorFrame(
+                message=f"{message.type}: not authorized: connect with ?token=TOKEN (the "
+                "dashboard URL botlab serve prints carries it)"
+            )
+        )
+    commands, missions = runtime.commands, runtime.missions
     try:
         if isinstance(message, PingMessage):
             return encode(PongFrame(id=message.id))
@@ -57,7 +84,13 @@ def handle_client_message(text: str, commands: Commands, missions: MissionContro
         elif isinstance(message, StopMessage):
             missions.stop()
         elif isinstance(message, SetPoseMessage):
-            commands.set_pose(message.x, message.y, message.theta)
+            missions.set_pose(message.x, message.y, message.theta)
+        elif isinstance(message, ResumeMessage):
+            missions.resume()
+        elif isinstance(message, AckAlertMessage):
+            runtime.state.acknowledge_alert(message.key)
+    except KeyError as exc:
+        return encode(ErrorFrame(message=f"{message.type}: no alert {exc}"))
     except (CommandError, ControlRefusedError) as exc:
         return encode(ErrorFrame(message=f"{message.type}: {exc}"))
     except Exception as exc:  # a failure inside the server: tell the client, keep the socket
@@ -87,6 +120,7 @@ async def send_loop(websocket: WebSocket, outbox: Outbox, wake: asyncio.Event, h
 @router.websocket("/ws")
 async def websocket_endpoint(websocket: WebSocket) -> None:
     runtime = get_runtime(websocket)
+    authorized = bool(websocket.scope.get(AUTHORIZED_KEY, False))
     await websocket.accept()
     loop = asyncio.get_running_loop()
     wake = asyncio.Event()
@@ -114,7 +148,11 @@ async def websocket_endpoint(websocket: WebSocket) -> None:
                 outbox.put(encode(ErrorFrame(message="send JSON text frames, not binary")))
                 continue
             reply = await asyncio.to_thread(
-                handle_client_message, text, runtime.commands, runtime.missions
+                handle_client_message,
+                text,
+                runtime,
+                authorized=authorized,
+                max_bytes=runtime.settings.ws_max_message_bytes,
             )
             if reply is not None:
                 outbox.put(reply)

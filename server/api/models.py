@@ -5,10 +5,13 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-Gain = Annotated[float, Field(allow_inf_nan=False, ge=0.0, le=1e4)]
+from server.guards import Wire32
+
+Finite = Wire32
+"""Every float that goes to LCM: finite and within float32 range (else a 422)."""
+Gain = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0.0, le=1e4)]
 
 
 class Strict(BaseModel):
@@ -35,9 +38,10 @@ class PoseCreate(Strict):
     x: Finite = Field(description="m")
     y: Finite = Field(description="m")
     theta: Finite = Field(description="rad, CCW")
-    reset_slam: bool = Field(
+    relocate_slam: bool = Field(
         default=True,
-        description="also restart SLAM from this pose (MBOT_SYSTEM_RESET, retain_pose=false)",
+        description="also tell SLAM the robot is here (SLAM_INITIAL_POSE): it relocalizes on "
+        "its current map, which is kept",
     )
 
 
@@ -47,23 +51,30 @@ class WaypointCreate(Strict):
     theta: Finite | None = Field(default=None, description="rad; omitted: any heading")
 
 
-class MissionCreate(Strict):
-    """A mission: drive through `waypoints` in order, or explore (frontiers) until done."""
+class WaypointsMissionCreate(Strict):
+    """Drive through `waypoints` in order."""
 
-    kind: Literal["waypoints", "explore"] = "waypoints"
-    waypoints: list[WaypointCreate] = Field(default_factory=list, max_length=1000)
+    kind: Literal["waypoints"] = "waypoints"
+    waypoints: list[WaypointCreate] = Field(
+        min_length=1,
+        max_length=10_000,
+        description="at most `max_waypoints` (server setting, default 500): more is a 413",
+    )
     return_home: bool = Field(
         default=False,
         description="drive back to where the robot was when the mission was created, at the end",
     )
 
-    @model_validator(mode="after")
-    def _waypoints_for_kind(self) -> MissionCreate:
-        if self.kind == "waypoints" and not self.waypoints:
-            raise ValueError("a waypoints mission needs at least one waypoint")
-        if self.kind == "explore" and self.waypoints:
-            raise ValueError("an explore mission takes no waypoints")
-        return self
+
+class ExploreMissionCreate(Strict):
+    """Explore (frontiers) until the map is complete."""
+
+    kind: Literal["explore"]
+    return_home: bool = Field(default=False, description="come back to the start at the end")
+
+
+MissionCreate = WaypointsMissionCreate | ExploreMissionCreate
+"""A mission: waypoints (`kind` may be left out) or an exploration."""
 
 
 class WaypointPublic(BaseModel):
@@ -84,8 +95,10 @@ class WaypointPublic(BaseModel):
 class MissionPublic(BaseModel):
     id: str
     kind: Literal["goal", "waypoints", "explore"]
-    state: Literal["pending", "active", "succeeded", "failed", "cancelled"]
-    progress: float = Field(description="0 ... 1")
+    state: Literal["pending", "active", "succeeded", "failed", "cancelled", "interrupted"]
+    progress: float | None = Field(
+        description="0 ... 1; null while an exploration runs (see `exploration`)"
+    )
     created_s: float
     started_s: float | None
     finished_s: float | None
@@ -93,28 +106,53 @@ class MissionPublic(BaseModel):
     message: str
     return_home: bool
     exploration_state: str | None = Field(description="the explorer's state, e.g. exploring_map")
+    exploration: dict[str, Any] | None = Field(
+        description="the explorer's figures (EXPLORATION_PROGRESS): known_free_m2, frontiers, "
+        "goal_distance_m, ..."
+    )
+    paused: bool = Field(description="guidance holds for it until resumed")
     waypoints: list[WaypointPublic]
 
 
-class MotionCreate(Strict):
-    """Drive `forward_m` (signed) or turn `turn_rad` (signed, CCW positive): give exactly one."""
+Speed = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0, le=5)]
+Tolerance = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0, le=1)]
 
-    forward_m: Annotated[float, Field(allow_inf_nan=False, ge=-20, le=20)] | None = None
-    turn_rad: (
-        Annotated[float, Field(allow_inf_nan=False, ge=-4 * math.pi, le=4 * math.pi)] | None
-    ) = None
-    speed: Annotated[float, Field(allow_inf_nan=False, ge=0, le=5)] = Field(
-        default=0.0, description="m/s (forward) or rad/s (turn); 0 = the bot's default"
-    )
-    tolerance: Annotated[float, Field(allow_inf_nan=False, ge=0, le=1)] = Field(
-        default=0.0, description="m or rad; 0 = the bot's default (0.05 m, 1 deg)"
-    )
 
-    @model_validator(mode="after")
-    def _exactly_one(self) -> MotionCreate:
-        if (self.forward_m is None) == (self.turn_rad is None):
-            raise ValueError("give exactly one of forward_m and turn_rad")
-        return self
+class Resumed(BaseModel):
+    resumed: bool = Field(description="guidance was paused and goes on")
+    mission: MissionPublic | None = Field(description="the mission that goes on, if any")
+
+
+class AlertAck(Strict):
+    """Which alert the operator has seen."""
+
+    key: str | None = Field(default=None, description="the alert's key; omitted: every alert")
+
+
+class AlertsAcked(BaseModel):
+    acknowledged: int = Field(description="alerts that were not acknowledged before")
+
+
+class ForwardCreate(Strict):
+    """Drive `forward_m` (signed)."""
+
+    forward_m: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-20, le=20)]
+    speed: Speed = Field(default=0.0, description="m/s; 0 = the bot's default")
+    tolerance: Tolerance = Field(default=0.0, description="m; 0 = the bot's default (0.05 m)")
+
+
+class TurnCreate(Strict):
+    """Turn `turn_rad` (signed, CCW positive)."""
+
+    turn_rad: Annotated[
+        float, Field(strict=True, allow_inf_nan=False, ge=-4 * math.pi, le=4 * math.pi)
+    ]
+    speed: Speed = Field(default=0.0, description="rad/s; 0 = the bot's default")
+    tolerance: Tolerance = Field(default=0.0, description="rad; 0 = the bot's default (1 deg)")
+
+
+MotionCreate = ForwardCreate | TurnCreate
+"""Drive a distance or turn an angle: exactly one of `forward_m` and `turn_rad`."""
 
 
 class MotionPublic(BaseModel):
@@ -153,11 +191,11 @@ class PidPublic(BaseModel):
 class CalibrationCreate(Strict):
     """Odometry calibration (0 keeps the bot's current value)."""
 
-    c_left: Annotated[float, Field(allow_inf_nan=False, ge=0, le=2)] = 0.0
-    c_right: Annotated[float, Field(allow_inf_nan=False, ge=0, le=2)] = 0.0
-    track_m: Annotated[float, Field(allow_inf_nan=False, ge=0, le=2)] = 0.0
+    c_left: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0, le=2)] = 0.0
+    c_right: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0, le=2)] = 0.0
+    track_m: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0, le=2)] = 0.0
     gyrodometry_enabled: bool = True
-    gyro_threshold_rad: Annotated[float, Field(allow_inf_nan=False, ge=0, le=1)] = 0.0
+    gyro_threshold_rad: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0, le=1)] = 0.0
 
 
 class CalibrationPublic(BaseModel):
@@ -189,6 +227,18 @@ class NodePublic(BaseModel):
 class NodeDetail(NodePublic):
     argv: list[str]
     log: list[str] = Field(description="last lines of stdout/stderr")
+    log_total: int = Field(description="lines the node has written since the server started")
+
+
+class NodeLog(BaseModel):
+    """Output lines of a node from index `first` on (line indexes count from the server's
+    start; ask again with `after=total` for the lines that follow)."""
+
+    name: str
+    state: Literal["stopped", "starting", "running", "crashed", "restarting"]
+    first: int = Field(description="index of the first line in `lines`")
+    total: int = Field(description="lines written so far")
+    lines: list[str]
 
 
 class Accepted(BaseModel):

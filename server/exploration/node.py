@@ -3,8 +3,9 @@
 Idle until an EXPLORATION_CMD (exploration_cmd_t) START. Then it watches SLAM_MAP, SLAM_POSE,
 PLANNER_STATUS and GUIDANCE_STATUS, sends PATH_REQUESTs (planner_request_t) for frontier goals
 until no reachable frontier is left, then one for the start pose (if `return_home`), and
-publishes EXPLORATION_STATUS (exploration_status_t, the MBot's states) at `--status-hz` from the
-first command on. STOP (or a failure) publishes an empty CONTROLLER_PATH, which stops the
+publishes EXPLORATION_STATUS (exploration_status_t, the MBot's states) and EXPLORATION_PROGRESS
+(exploration_progress_t: known area, frontiers left, distance to the goal) at `--status-hz` from
+the first command on. STOP (or a failure) publishes an empty CONTROLLER_PATH, which stops the
 tracker, and a PATH_REQUEST with a NaN goal, which cancels the planner's goal.
 
 Time is the bot's clock (SLAM_POSE / MBOT_ODOMETRY stamps, through `botlab.clock.BotClock`),
@@ -28,6 +29,7 @@ from botlab.channels import (
     CONTROLLER_PATH,
     DEFAULT_LCM_URL,
     EXPLORATION_CMD,
+    EXPLORATION_PROGRESS,
     EXPLORATION_STATUS,
     GUIDANCE_STATUS,
     MBOT_ODOMETRY,
@@ -59,6 +61,7 @@ from server.exploration.explore import (
     PlannerFeedback,
     step,
 )
+from server.exploration.progress import exploration_progress
 from server.planning.config import PlannerConfig
 
 log = logging.getLogger(__name__)
@@ -177,6 +180,10 @@ class ExplorerNode:
         self.bus.send(
             EXPLORATION_STATUS, codec.EXPLORATION_STATUS, ExplorationStatus(state, result, stamp_s)
         )
+        progress = exploration_progress(
+            self.state, self._grid, self._pose, self.cfg.planner, now_s, stamp_s
+        )
+        self.bus.send(EXPLORATION_PROGRESS, codec.EXPLORATION_PROGRESS, progress)
 
     def spin_once(self) -> bool:
         """Handle what arrives within 0.05 s, then step if something is due."""

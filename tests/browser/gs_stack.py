@@ -23,6 +23,8 @@ from botlab.cli import command
 REPO = Path(__file__).resolve().parents[2]
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking"]
+TOKEN = "browser-test-token-0123456789"
+"""The stack's token (`BOTLAB_TOKEN` of the server), sent by `http_json` as a script would."""
 
 
 def free_port() -> int:
@@ -35,6 +37,7 @@ def free_port() -> int:
 def http_json(url: str, method: str = "GET", body: Any = None, timeout: float = 5.0) -> Any:
     data = None if body is None else json.dumps(body).encode()
     req = urllib.request.Request(url, data=data, method=method)
+    req.add_header("Authorization", f"Bearer {TOKEN}")
     if data is not None:
         req.add_header("Content-Type", "application/json")
     with urllib.request.urlopen(req, timeout=timeout) as resp:
@@ -83,7 +86,7 @@ class Proc:
 def start_proc(name: str, cmd: list[str], log_dir: Path) -> Proc:
     log = log_dir / f"{name}.log"
     fh = log.open("wb")
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    env = {**os.environ, "PYTHONUNBUFFERED": "1", "BOTLAB_TOKEN": TOKEN}
     popen = subprocess.Popen(
         cmd, cwd=REPO, stdout=fh, stderr=subprocess.STDOUT, env=env, start_new_session=True
     )
@@ -132,6 +135,17 @@ class Stack:
     procs: list[Proc] = field(default_factory=list)
     map_publisher: MapPublisher | None = None
 
+    @property
+    def page_url(self) -> str:
+        """The dashboard URL `botlab serve` prints: the token in it becomes a cookie."""
+        return f"{self.base_url}/?token={TOKEN}"
+
+    @property
+    def cookie_header(self) -> dict[str, str]:
+        """The token cookie a browser holds after opening `page_url` (for the 3D view)."""
+        port = self.base_url.rsplit(":", 1)[1]
+        return {"Cookie": f"botlab-token-{port}={TOKEN}"}
+
     def api(self, path: str, method: str = "GET", body: Any = None) -> Any:
         return http_json(self.base_url + path, method, body)
 
@@ -153,12 +167,15 @@ def ground_station(
     world: str = "maze",
     viser: bool = True,
     nodes: str | None = None,
+    speed: float = 1.0,
+    publish_map: bool = True,
     serve_args: tuple[str, ...] = (),
 ) -> Iterator[Stack]:
     """Fake bot + server (+ the map publisher) running; everything stopped on exit.
 
     `nodes`: comma-separated worker nodes for the server to supervise (default: none).
-    `serve_args`: more options of `botlab serve`.
+    `speed`: the sim's speed-up. `publish_map`: the world map stands in for SLAM's (turn it off
+    when the slam node runs). `serve_args`: more options of `botlab serve`.
     """
     port, viser_port = free_port(), free_port()
     stack = Stack(lcm_url, f"http://127.0.0.1:{port}", f"http://127.0.0.1:{viser_port}")
@@ -171,7 +188,7 @@ def ground_station(
                     "--world",
                     world,
                     "--speed",
-                    "1",
+                    str(speed),
                     "--seed",
                     str(seed),
                     "--lcm-url",
@@ -181,18 +198,21 @@ def ground_station(
             )
         )
         serve = ["serve", "--port", str(port), "--lcm-url", lcm_url]
+        serve += ["--data-dir", str(log_dir / f"data-{port}")]
         serve += ["--nodes", nodes] if nodes else ["--no-nodes"]
         serve += ["--viser-port", str(viser_port)] if viser else ["--no-viser"]
         serve += serve_args
         stack.procs.append(start_proc("server", command(*serve), log_dir))
-        stack.map_publisher = MapPublisher(lcm_url, world).start()
+        if publish_map:
+            stack.map_publisher = MapPublisher(lcm_url, world).start()
 
         def up() -> bool:
             stack.check_alive()
             state = stack.api("/api/state")
             return bool(state.get("map")) and bool(state.get("pose"))
 
-        wait_for(up, 40.0, f"server with a map and a pose\n{stack.logs()}", period_s=0.25)
+        ready_s = 40.0 if publish_map else 120.0  # a SLAM node compiles its kernels first
+        wait_for(up, ready_s, f"server with a map and a pose\n{stack.logs()}", period_s=0.25)
         yield stack
     finally:
         if stack.map_publisher is not None:
@@ -203,3 +223,16 @@ def ground_station(
 
 def launch_browser(playwright: Any) -> Any:
     return playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+
+
+def open_dashboard(browser: Any, stack: Stack, width: int, height: int, **options: Any) -> Any:
+    """A new page on the dashboard, connected and with a map; its page errors collect in
+    `page.errors` (each test asserts there are none)."""
+    page = browser.new_page(viewport={"width": width, "height": height}, **options)
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.errors = errors
+    page.goto(stack.page_url)
+    page.wait_for_function("document.getElementById('conn').dataset.state === 'connected'")
+    page.wait_for_function("window.botlab && botlab.frames.map.meta !== null", timeout=30000)
+    return page

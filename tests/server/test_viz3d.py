@@ -7,19 +7,27 @@ import asyncio
 import math
 import threading
 import time
+import urllib.error
 import urllib.request
+from typing import Any
 
 import msgspec
 import numpy as np
 import pytest
+import websockets
 from viser_client import floor_click_message, viser_client, viser_messages
 
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
+from server.security import AccessPolicy, cookie_name
 from server.state import GroundState
 from server.viz3d import (
+    CAMERA_FOV_RAD,
     Viz3D,
+    camera_fit,
     floor_hit,
+    follow_camera,
     grid_image,
+    known_box,
     polyline_segments,
     scan_points,
     wall_points,
@@ -35,6 +43,30 @@ def test_grid_image_shades_free_unknown_occupied_and_keeps_row_order() -> None:
     assert free > unknown > occupied
     # row 0 (lowest y) stays row 0: viser draws image row 0 at the plane's -y edge
     assert (img[1] == img[0, 2]).all()
+
+
+def test_the_camera_frames_the_known_map_not_the_whole_grid() -> None:
+    cells = np.zeros((400, 400), dtype=np.int8)  # a 20 m grid at 5 cm ...
+    cells[180:220, 150:230] = -100  # ... of which 4 m x 2 m are known
+    box = known_box(cells, -10.0, -10.0, 0.05)
+    assert box == pytest.approx((-2.5, -1.0, 1.5, 1.0))
+    assert known_box(np.zeros((3, 3), dtype=np.int8), 0.0, 0.0, 0.05) is None
+    position, look_at = camera_fit(box)
+    assert look_at == pytest.approx((-0.5, 0.0, 0.0))
+    eye, view = np.array(position), np.array(look_at) - np.array(position)
+    assert eye[1] < look_at[1] and eye[2] > 0  # from the south, above
+    assert math.degrees(math.atan2(view[2] * -1, math.hypot(view[0], view[1]))) == pytest.approx(48)
+    corners = [(x, y, 0.0) for x in (box[0], box[2]) for y in (box[1], box[3])]  # type: ignore[index]
+    for corner in corners:
+        ray = np.array(corner) - eye
+        angle = math.acos(ray @ view / (np.linalg.norm(ray) * np.linalg.norm(view)))
+        assert angle <= CAMERA_FOV_RAD / 2  # every known corner is in view ...
+    assert np.linalg.norm(view) < 8.0  # ... from close by (the whole 20 m grid needs ~25 m)
+
+
+def test_following_moves_the_camera_without_turning_it() -> None:
+    position, look_at = follow_camera((1.0, -3.0, 4.0), (1.0, 0.0, 0.0), (2.5, 0.5))
+    assert look_at == (2.5, 0.5, 0.0) and position == pytest.approx((2.5, -2.5, 4.0))
 
 
 def test_floor_hit_intersects_z0_and_refuses_rays_that_miss() -> None:
@@ -94,10 +126,12 @@ def test_yaw_wxyz_rotates_about_z() -> None:
 # -- a real viser server ------------------------------------------------------------------------
 
 
-async def _click(url: str, ray_origin: tuple[float, float, float], seconds: float) -> list[str]:
+async def _click(
+    url: str, ray_origin: tuple[float, float, float], seconds: float, **connect: Any
+) -> list[str]:
     """Connect as a viser client, collect scene messages, send one floor click."""
     seen: list[str] = []
-    async with viser_client(url) as ws:
+    async with viser_client(url, **connect) as ws:
         await asyncio.sleep(0.3)
         deadline = time.monotonic() + seconds
         clicked = False
@@ -269,5 +303,43 @@ def test_the_panel_stop_and_clear_goal_buttons_call_their_actions() -> None:
         while len(calls) < 2 and time.monotonic() < deadline:
             time.sleep(0.05)
         assert calls == ["stop", "cancel_goal"]
+    finally:
+        viz.stop()
+
+
+def test_the_3d_view_port_is_gated_like_the_dashboard() -> None:
+    """viser checks nothing itself: a foreign Host or Origin is refused on its port, a client
+    without the token watches but its clicks set no goal, the dashboard's cookie lets it drive."""
+    token = "viz-token-0123456789"
+    access = AccessPolicy.build(token=token, bind_host="127.0.0.1", port=8000)
+    goals: list[float] = []
+    viz = Viz3D(_grid_state(), lambda x, *_: goals.append(x), port=0, rate_hz=20.0, access=access)
+    viz.start()
+    try:
+        rebound = urllib.request.Request(viz.url + "/", headers={"Host": "evil.example"})
+        with pytest.raises(urllib.error.HTTPError) as refused:
+            urllib.request.urlopen(rebound, timeout=10)
+        assert refused.value.code == 403
+        with pytest.raises(websockets.InvalidStatus) as foreign:
+            asyncio.run(_click(viz.url, (1.0, 0.5, 4.0), 1.0, origin="http://evil.example"))
+        assert foreign.value.response.status_code == 403
+        asyncio.run(_click(viz.url, (1.0, 0.5, 4.0), 2.0))  # no token: watch only
+        assert goals == [] and viz.refused == 1
+        cookie = {"Cookie": f"{cookie_name(8000)}={token}"}
+        asyncio.run(_click(viz.url, (1.25, 0.5, 4.0), 2.0, additional_headers=cookie))
+        deadline = time.monotonic() + 3
+        while not goals and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert goals == [pytest.approx(1.25)]
+        with pytest.raises(websockets.InvalidStatus) as wrong:
+            asyncio.run(
+                _click(
+                    viz.url,
+                    (1.0, 0.5, 4.0),
+                    1.0,
+                    additional_headers={"Cookie": f"{cookie_name(8000)}=nope"},
+                )
+            )
+        assert wrong.value.response.status_code == 401
     finally:
         viz.stop()

@@ -14,9 +14,12 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from botlab.jsonable import to_jsonable
 from server.api.deps import RuntimeDep
+from server.errors import SERVICE_RESPONSES
+from server.recordings import NAME_PATTERN
 from server.replay import MAX_SPEED, MIN_SPEED
+from server.security import CONTROL, CONTROL_RESPONSES
 
-router = APIRouter(prefix="/replay", tags=["replay"])
+router = APIRouter(prefix="/replay", tags=["replay"], responses=SERVICE_RESPONSES)
 
 Seconds = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 Speed = Annotated[float, Field(ge=MIN_SPEED, le=MAX_SPEED, allow_inf_nan=False)]
@@ -25,7 +28,9 @@ Speed = Annotated[float, Field(ge=MIN_SPEED, le=MAX_SPEED, allow_inf_nan=False)]
 class ReplayOpen(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    name: Annotated[str, Field(max_length=120)] = Field(description="a recording's name")
+    name: Annotated[str, Field(pattern=NAME_PATTERN.pattern)] = Field(
+        description="a recording's name"
+    )
     t_s: Seconds = Field(default=0.0, description="where to open it, s after its start")
 
 
@@ -49,20 +54,20 @@ def get_replay(runtime: RuntimeDep) -> dict[str, Any]:
     return _body(runtime.replay.frame())
 
 
-@router.post("", status_code=201)
+@router.post("", status_code=201, dependencies=CONTROL, responses=CONTROL_RESPONSES)
 def open_replay(body: ReplayOpen, runtime: RuntimeDep) -> dict[str, Any]:
     """Open a recording, paused at `t_s`; control of the robot is off until it is closed.
     409 while a mission runs or the recording is being written."""
     return _body(runtime.replay.open(body.name, body.t_s))
 
 
-@router.patch("")
+@router.patch("", dependencies=CONTROL, responses=CONTROL_RESPONSES)
 def change_replay(body: ReplayChange, runtime: RuntimeDep) -> dict[str, Any]:
     """Seek, change the speed, play or pause. 409 when nothing is open."""
     return _body(runtime.replay.update(playing=body.playing, t_s=body.t_s, speed=body.speed))
 
 
-@router.delete("")
+@router.delete("", dependencies=CONTROL, responses=CONTROL_RESPONSES)
 def close_replay(runtime: RuntimeDep) -> dict[str, Any]:
     """Back to the live view; control is on again."""
     return _body(runtime.replay.close())

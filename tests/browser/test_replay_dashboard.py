@@ -62,7 +62,7 @@ def page(stack: Stack, browser: Any) -> Iterator[Any]:
     pg = browser.new_page(viewport={"width": 1440, "height": 1200})
     errors: list[str] = []
     pg.on("pageerror", lambda e: errors.append(str(e)))
-    pg.goto(stack.base_url + "/")
+    pg.goto(stack.page_url)
     pg.wait_for_function("document.getElementById('conn').dataset.state === 'connected'")
     pg.wait_for_function("botlab.frames.map.meta !== null && botlab.store.scanCount > 2")
     yield pg
