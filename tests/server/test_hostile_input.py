@@ -125,15 +125,17 @@ def test_a_failing_background_step_is_an_alert_and_the_ticker_goes_on(
         original(frame, key)
 
     monkeypatch.setattr(runtime.hub, "broadcast", flaky)
-    runtime.state.update_status(replay=True)  # a status change: the ticker sends a frame
-    alerts = wait_for(
-        lambda: [
-            a for a in client.get("/api/state").json()["alerts"] if a["key"] == "server:status"
-        ]
-    )
-    assert alerts[0]["level"] == "error" and "injected failure" in alerts[0]["message"]
-    runtime.state.update_status(replay=False)
-    wait_for(lambda: calls["n"] >= 2)  # the ticker lived on: the next change went out
+    with client.websocket_connect("/ws"):  # status frames are built for a client only
+        wait_for(lambda: runtime.hub.clients)
+        runtime.state.update_status(replay=True)  # a status change: the ticker sends a frame
+        alerts = wait_for(
+            lambda: [
+                a for a in client.get("/api/state").json()["alerts"] if a["key"] == "server:status"
+            ]
+        )
+        assert alerts[0]["level"] == "error" and "injected failure" in alerts[0]["message"]
+        runtime.state.update_status(replay=False)
+        wait_for(lambda: calls["n"] >= 2)  # the ticker lived on: the next change went out
 
     def broken_tick() -> None:
         raise ValueError("mission tick injected")
