@@ -14,6 +14,7 @@ import argparse
 import dataclasses
 import logging
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from botlab import channels, codec
@@ -226,7 +227,9 @@ def take_snapshot(service: SlamService) -> persist.SlamSnapshot:
     )
 
 
-def run(args: argparse.Namespace) -> int:
+def build_node(args: argparse.Namespace) -> Callable[[Bus], SlamNode]:
+    """What builds this node on a bus from its command line (for `run` and node groups)."""
+
     def build(bus: Bus) -> SlamNode:
         node = SlamNode(
             bus,
@@ -238,4 +241,8 @@ def run(args: argparse.Namespace) -> int:
         log.info("SLAM in mode %s", node.service.slam.mode)
         return node
 
-    return run_node("slam", args.lcm_url, build)
+    return build
+
+
+def run(args: argparse.Namespace) -> int:
+    return run_node("slam", args.lcm_url, build_node(args))
