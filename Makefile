@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[test,dev]'
-	$(BIN)/python -m server.slam.warmup  # fill numba's cache: no JIT at the first SLAM run
+	$(BIN)/python -m server.slam.aot  # SLAM kernels ahead of time (else numba's cache filled)
 	touch $(STAMP)
 
 demo: venv

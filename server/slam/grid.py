@@ -13,11 +13,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 import numpy.typing as npt
 
 from botlab.types import OccupancyGrid
+from server.slam.jit import kernel
 
 OBSTACLE = 0
 """Map value of a certain obstacle."""
@@ -97,7 +97,7 @@ class CoreMap:
         return (self.values >> 8).astype(np.uint8).tobytes()
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel()
 def _trace_ray(
     values: MapArray,
     x0: float,
@@ -153,7 +153,7 @@ def _trace_ray(
     return updates
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel("i8(u2[:, ::1], f8[::1], f8[::1], f8[::1], f8[::1], b1[::1], f8, i8, i8)")
 def map_update(
     values: MapArray,
     origin_x_px: npt.NDArray[np.float64],
@@ -208,7 +208,7 @@ def map_update(
     return updates
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel("f8(u2[:, ::1], f8[::1], f8[::1], f8, f8, f8)")
 def scan_score(
     values: MapArray,
     hit_x_px: npt.NDArray[np.float64],
@@ -243,7 +243,7 @@ def scan_score(
     return float(total)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel("f8(u2[:, ::1], f8[::1], f8[::1], f8, f8, f8)")
 def scan_score_bilinear(
     values: MapArray,
     hit_x_px: npt.NDArray[np.float64],
@@ -276,7 +276,7 @@ def scan_score_bilinear(
     return total
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel("f8(u2[:, ::1], f8[::1], f8[::1], f8, f8, f8, i8)")
 def occupied_fraction(
     values: MapArray,
     hit_x_px: npt.NDArray[np.float64],

@@ -17,11 +17,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 import numpy.typing as npt
 
 from server.slam.grid import FREE, UNKNOWN
+from server.slam.jit import kernel
 from server.slam.tiles import (
     TILE_CELLS,
     TiledMap,
@@ -98,7 +98,7 @@ def min_pyramid(values: Pyramid, levels: int) -> Pyramid:
     return pyramid
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel()
 def _block_score(
     level: Pyramid,
     base_x: npt.NDArray[np.int64],
@@ -124,7 +124,9 @@ def _block_score(
     return float(total)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel(
+    "Tuple((f8, f8, f8, f8, f8))(u2[:, :, ::1], f8[::1], f8[::1], f8, f8, f8, i8, i8, f8, i8, f8)"
+)
 def bnb_search(
     pyramid: Pyramid,
     hit_x_px: FloatArray,

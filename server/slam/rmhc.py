@@ -8,11 +8,11 @@ generator whose state the caller owns, so a run is the same for the same seed.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 import numpy.typing as npt
 
 from server.slam.grid import MapArray, scan_score, scan_score_bilinear
+from server.slam.jit import kernel
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _MIX1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -28,7 +28,7 @@ def new_rng_state(seed: int) -> npt.NDArray[np.uint64]:
     return np.array([seed & 0xFFFFFFFFFFFFFFFF], dtype=np.uint64)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel()
 def _uniform(state: npt.NDArray[np.uint64]) -> float:
     """A uniform number in (0, 1) from splitmix64."""
     state[0] += _GOLDEN
@@ -39,7 +39,7 @@ def _uniform(state: npt.NDArray[np.uint64]) -> float:
     return (float(z >> _S11) + 0.5) * (1.0 / 9007199254740992.0)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel()
 def _normal_pair(state: npt.NDArray[np.uint64]) -> tuple[float, float]:
     """Two independent standard normal numbers (Box–Muller)."""
     radius = np.sqrt(-2.0 * np.log(_uniform(state)))
@@ -47,7 +47,7 @@ def _normal_pair(state: npt.NDArray[np.uint64]) -> tuple[float, float]:
     return radius * np.cos(angle), radius * np.sin(angle)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel()
 def _score(
     values: MapArray,
     hit_x_px: npt.NDArray[np.float64],
@@ -63,7 +63,10 @@ def _score(
     return scan_score(values, hit_x_px, hit_y_px, x_px, y_px, theta_rad)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel(
+    "Tuple((f8, f8, f8, f8, i8))(u2[:, ::1], f8[::1], f8[::1], f8, f8, f8, f8, f8, "
+    "i8, i8, u8[::1], b1, f8, f8, f8, f8, f8)"
+)
 def rmhc_search(
     values: MapArray,
     hit_x_px: npt.NDArray[np.float64],

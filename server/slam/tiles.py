@@ -18,12 +18,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 import numpy.typing as npt
 
 from botlab.types import OccupancyGrid
 from server.slam.grid import _LOG_ODDS, FREE, OBSTACLE, UNKNOWN
+from server.slam.jit import kernel
 
 TILE_SHIFT = 6
 TILE_CELLS = 1 << TILE_SHIFT
@@ -52,7 +52,7 @@ class Tile:
     generation: int
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@kernel(inline=True)
 def _read(pool: Pool, index: Index, ix: int, iy: int) -> int:
     """The value of index cell (ix, iy); UNKNOWN outside the index or in an empty tile."""
     if ix < 0 or iy < 0:
@@ -67,7 +67,7 @@ def _read(pool: Pool, index: Index, ix: int, iy: int) -> int:
     return int(pool[slot, iy & (TILE_CELLS - 1), ix & (TILE_CELLS - 1)])
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel()
 def _blend_ray(
     pool: Pool,
     index: Index,
@@ -133,7 +133,10 @@ def _blend_ray(
         tile_gen[slot] = generation
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel(
+    "void(u2[:, :, ::1], i4[:, ::1], i8[::1], i8, f8[::1], f8[::1], f8[::1], "
+    "f8[::1], b1[::1], f8, i8, i8)"
+)
 def tiles_update(
     pool: Pool,
     index: Index,
@@ -174,7 +177,7 @@ def tiles_update(
                 )
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@kernel(inline=True)
 def _bilinear(pool: Pool, index: Index, fx: float, fy: float) -> tuple[float, float, float, bool]:
     """Map value at index pixel (fx, fy) between cell centres, its gradient (per pixel), and
     whether all four cells around it were ever observed (a never-seen cell is exactly
@@ -202,7 +205,7 @@ def _bilinear(pool: Pool, index: Index, fx: float, fy: float) -> tuple[float, fl
     return value, d_x, d_y, seen
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel("f8(u2[:, :, ::1], i4[:, ::1], f8[::1], f8[::1], f8, f8, f8)")
 def tiles_score(
     pool: Pool,
     index: Index,
@@ -234,7 +237,7 @@ def tiles_score(
     return float(total / used / FREE)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel("f8(u2[:, :, ::1], i4[:, ::1], f8[::1], f8[::1], f8, f8, f8, i8)")
 def tiles_occupied_fraction(
     pool: Pool,
     index: Index,
@@ -260,7 +263,7 @@ def tiles_occupied_fraction(
     return float(inside / n)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel()
 def _fit_cost(
     pool: Pool,
     index: Index,
@@ -286,7 +289,10 @@ def _fit_cost(
     return total / used if used else 1.0
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel(
+    "Tuple((f8, f8, f8, f8))(u2[:, :, ::1], i4[:, ::1], f8[::1], f8[::1], f8, f8, "
+    "f8, i8, f8, f8, f8, f8)"
+)
 def tiles_refine(
     pool: Pool,
     index: Index,
@@ -406,7 +412,7 @@ def tiles_refine(
     )
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel("void(u2[:, :, ::1], i4[:, ::1], i8, i8, u2[:, ::1])")
 def _gather(pool: Pool, index: Index, ix0: int, iy0: int, out: Pool) -> None:
     """Copy the index cells [ix0, ix0 + W) × [iy0, iy0 + H) into `out` (UNKNOWN where empty),
     a tile's rows at a time."""
@@ -433,7 +439,7 @@ def _gather(pool: Pool, index: Index, ix0: int, iy0: int, out: Pool) -> None:
                 ]
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel("void(f8[::1], f8[::1], f8[::1], f8[::1], f8, f8, i8, i8, b1[:, ::1])")
 def _mark_tiles(
     ox: FloatArray,
     oy: FloatArray,
@@ -465,7 +471,7 @@ def _mark_tiles(
                 ] = True
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel("void(u2[:, :, ::1], i4[:, ::1], i8, i8, u2[:, ::1])")
 def _scatter(pool: Pool, index: Index, ix0: int, iy0: int, values: Pool) -> None:
     """Write `values` into the index cells from (ix0, iy0) (their tiles must exist)."""
     height, width = values.shape

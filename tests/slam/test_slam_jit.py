@@ -1,0 +1,79 @@
+"""SLAM kernels: the ahead-of-time build is used only when fresh; compiled code agrees with
+the plain Python functions."""
+
+from __future__ import annotations
+
+import sys
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from server.slam import jit, tiles
+from server.slam.tiles import TiledMap
+
+
+def _fake_build(digest: int) -> types.ModuleType:
+    module = types.ModuleType(jit.AOT_MODULE)
+    module.source_digest = lambda: digest  # type: ignore[attr-defined]
+    return module
+
+
+def test_a_stale_build_is_refused_and_a_fresh_one_taken(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, jit.AOT_MODULE, _fake_build(jit.source_digest() ^ 1))
+    assert jit._load_aot() is None
+    fresh = _fake_build(jit.source_digest())
+    monkeypatch.setitem(sys.modules, jit.AOT_MODULE, fresh)
+    assert jit._load_aot() is fresh
+
+
+def test_the_digest_follows_the_kernel_sources(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    for name in jit.KERNEL_MODULES:
+        (tmp_path / f"{name}.py").write_bytes((jit._HERE / f"{name}.py").read_bytes())
+    monkeypatch.setattr(jit, "_HERE", tmp_path)
+    before = jit.source_digest()
+    (tmp_path / "tiles.py").write_text((tmp_path / "tiles.py").read_text() + "\n# edited\n")
+    assert jit.source_digest() != before
+
+
+def _box_rays() -> tuple[np.ndarray, np.ndarray]:
+    """Hits of the walls of a 4 m x 3 m box from its centre, 360 beams, m."""
+    angles = np.linspace(-np.pi, np.pi, 360, endpoint=False)
+    c, s = np.cos(angles), np.sin(angles)
+    with np.errstate(divide="ignore"):
+        tx = np.where(c > 0, 2.0 / c, np.where(c < 0, -2.0 / c, np.inf))
+        ty = np.where(s > 0, 1.5 / s, np.where(s < 0, -1.5 / s, np.inf))
+    ranges = np.minimum(tx, ty)
+    return ranges * c, ranges * s
+
+
+def test_compiled_fit_agrees_with_python() -> None:
+    """The Gauss-Newton fit (the kernel with the most code) as compiled and as Python."""
+    ex, ey = _box_rays()
+    room = TiledMap(0.05)
+    zeros = np.zeros_like(ex)
+    for _ in range(3):
+        room.insert_rays(
+            zeros,
+            zeros,
+            ex,
+            ey,
+            np.ones(ex.size, dtype=np.bool_),
+            hole_width_m=0.1,
+            quality=50,
+            free_quality=50,
+        )
+    px, py = room.to_index_px(0.07, -0.04)  # the scan, 7 cm and 4 cm off, 2 degrees turned
+    hx, hy = ex / 0.05, ey / 0.05
+    args = (room.pool, room.index, hx, hy, px, py, 0.035, 10, 2.0, 10.0, 0.0, 0.0)
+    compiled = tiles.tiles_refine(*args)
+    assert jit.compiled_by() in ("aot", "jit")
+    python = tiles.tiles_refine.py_func(*args)
+    np.testing.assert_allclose(compiled, python, rtol=1e-9, atol=1e-9)
+    centre = room.to_index_px(0.0, 0.0)
+    # from 1.4 px and 0.8 px off to within half a cell of the truth
+    assert abs(compiled[0] - centre[0]) < 0.5 and abs(compiled[1] - centre[1]) < 0.5
+    assert abs(compiled[2]) < 0.5 * 0.035
