@@ -289,6 +289,37 @@ def _fit_cost(
     return total / used if used else 1.0
 
 
+@kernel()
+def _solve3(a: npt.NDArray[np.float64], b: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """x with a·x = b for a (3, 3) non-singular `a` (Gaussian elimination, partial pivoting).
+
+    By hand rather than `np.linalg.solve`: numba's LAPACK comes from SciPy, whose import
+    costs a third of a second at every start-up for one 3 × 3 system per iteration.
+    """
+    m = a.copy()
+    x = b.copy()
+    for col in range(3):
+        pivot = col
+        for row in range(col + 1, 3):
+            if abs(m[row, col]) > abs(m[pivot, col]):
+                pivot = row
+        if pivot != col:
+            for k in range(3):
+                m[col, k], m[pivot, k] = m[pivot, k], m[col, k]
+            x[col], x[pivot] = x[pivot], x[col]
+        for row in range(col + 1, 3):
+            factor = m[row, col] / m[col, col]
+            for k in range(col, 3):
+                m[row, k] -= factor * m[col, k]
+            x[row] -= factor * x[col]
+    for row in range(2, -1, -1):
+        total = x[row]
+        for k in range(row + 1, 3):
+            total -= m[row, k] * x[k]
+        x[row] = total / m[row, row]
+    return x
+
+
 @kernel(
     "Tuple((f8, f8, f8, f8))(u2[:, :, ::1], i4[:, ::1], f8[::1], f8[::1], f8, f8, "
     "f8, i8, f8, f8, f8, f8)"
@@ -377,7 +408,7 @@ def tiles_refine(
             a = h.copy()
             for k in range(3):
                 a[k, k] += damping * max(h[k, k], floor)
-            step = np.linalg.solve(a, -g)
+            step = _solve3(a, -g)
             step_xy = math.hypot(step[0], step[1])
             if step_xy > max_step_px:
                 step *= max_step_px / step_xy

@@ -14,6 +14,15 @@ from server.slam import jit, tiles
 from server.slam.tiles import TiledMap
 
 
+def test_solve3_matches_lapack_with_and_without_pivoting() -> None:
+    rng = np.random.default_rng(4)
+    systems = [rng.normal(size=(3, 3)) + 3 * np.eye(3) for _ in range(20)]
+    systems.append(np.array([[0.0, 2.0, 1.0], [1.0, 0.0, 3.0], [4.0, 1.0, 0.0]]))  # zero pivots
+    for a in systems:
+        b = rng.normal(size=3)
+        np.testing.assert_allclose(tiles._solve3.py_func(a, b), np.linalg.solve(a, b), rtol=1e-10)
+
+
 def _fake_build(digest: int) -> types.ModuleType:
     module = types.ModuleType(jit.AOT_MODULE)
     module.source_digest = lambda: digest  # type: ignore[attr-defined]
