@@ -12,7 +12,8 @@ Sections (all by default; `--only NAME` repeats):
   ATE cross-checked with evo.
 - `maze`: the 180 s maze drive of `botlab eval sim`, ATE.
 - `memory`: RSS after 15 and 30 minutes of figure eights in the office (the same area).
-- `startup`: `botlab slam run exp2.dat` as a whole process, median of runs.
+- `startup`: `botlab slam run exp2.dat` as a whole process (`/usr/bin/time`), median of at
+  least 5 runs, beside numba's JIT with its cache filled (`BOTLAB_SLAM_JIT=1`).
 - `exp2`: scans/s on BreezySLAM's exp2.dat, and the seed's kernels run as plain Python.
 
     .venv/bin/python bench/slam.py [--only radish --only building ...] [--runs 3]
@@ -22,7 +23,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import math
+import os
 import statistics
 import subprocess
 import sys
@@ -46,7 +49,7 @@ from server.eval.metrics import (
     relations_from_truth,
     wall_agreement,
 )
-from server.slam import grid, rmhc, slam
+from server.slam import grid, jit, rmhc, slam
 from server.slam.backend import run_log
 from server.slam.config import MAEBOT_NODE
 from server.slam.logs import (
@@ -293,32 +296,41 @@ def bench_memory() -> None:
         )
 
 
+def _timed_run(exe: Path, log: Path, method: str, env: dict[str, str]) -> tuple[float, str]:
+    """Wall seconds of one `botlab slam run` by `/usr/bin/time`, and how kernels ran."""
+    with tempfile.TemporaryDirectory() as tmp:
+        command = [str(exe), "slam", "run", str(log), "--out", tmp, "--no-progress"]
+        command += ["--method", method]
+        timer = Path("/usr/bin/time")
+        if timer.exists():
+            command = [str(timer), "-f", "%e", *command]
+        start = time.perf_counter()
+        done = subprocess.run(command, check=True, capture_output=True, text=True, env=env)
+        wall_s = time.perf_counter() - start
+        if timer.exists():
+            wall_s = float(done.stderr.strip().splitlines()[-1])
+        kernels = json.loads((Path(tmp) / "summary.json").read_text()).get("kernels", "?")
+    return wall_s, kernels
+
+
 def bench_startup(runs: int) -> None:
-    print("== Start-up: `botlab slam run exp2.dat` as a whole process (target <= 2 s)")
+    print("== Start-up: `botlab slam run exp2.dat` as a whole process (target <= 2 s wall)")
     log = DATA / "breezyslam" / "exp2.dat"
     exe = ROOT / ".venv" / "bin" / "botlab"
+    modes = {"default": {}, "numba JIT, cache filled (baseline)": {jit.JIT_ENV: "1"}}
     for method in ("graph", "rmhc"):
-        times = []
-        for _ in range(runs):
-            with tempfile.TemporaryDirectory() as tmp:
-                start = time.perf_counter()
-                subprocess.run(
-                    [
-                        str(exe),
-                        "slam",
-                        "run",
-                        str(log),
-                        "--out",
-                        tmp,
-                        "--no-progress",
-                        "--method",
-                        method,
-                    ],
-                    check=True,
-                    capture_output=True,
-                )
-                times.append(time.perf_counter() - start)
-        print(f"  {method:5s}: median {statistics.median(times):.2f} s over {runs} runs")
+        for label, extra in modes.items():
+            env = {**os.environ, **extra}
+            _timed_run(exe, log, method, env)  # page cache, numba cache index
+            walls, kernels = [], set()
+            for _ in range(runs):
+                wall_s, how = _timed_run(exe, log, method, env)
+                walls.append(wall_s)
+                kernels.add(how)
+            print(
+                f"  {method:5s} {label}: median {statistics.median(walls):.2f} s wall over "
+                f"{runs} runs (kernels: {', '.join(sorted(kernels))})"
+            )
     print("  C BreezySLAM example: not measured here (not built on this machine)")
 
 
@@ -397,7 +409,7 @@ def main() -> int:
         elif name == "memory":
             bench_memory()
         elif name == "startup":
-            bench_startup(args.runs)
+            bench_startup(max(args.runs, 5))
         else:
             bench_exp2(args.runs)
         sys.stdout.flush()

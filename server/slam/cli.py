@@ -18,6 +18,7 @@ from pathlib import Path
 import yaml
 
 from botlab.types import Pose2D
+from server.slam import jit
 from server.slam.backend import OfflineRun, run_log
 from server.slam.config import SlamConfig
 from server.slam.logs import LogFormatError, read_log
@@ -110,6 +111,7 @@ def run(args: argparse.Namespace) -> int:
         "scans_per_s": round(len(log) / max(elapsed, 1e-9), 1),
         "map_in_log_frame": _pose_list(result.map_in_log),
         "stats": vars(result.stats),
+        "kernels": jit.compiled_by(),
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     sys.stdout.write(
