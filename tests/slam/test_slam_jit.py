@@ -11,6 +11,8 @@ import numpy as np
 import pytest
 
 from server.slam import jit, tiles
+from server.slam.grid import UNKNOWN
+from server.slam.matcher import min_pyramid
 from server.slam.tiles import TiledMap
 
 
@@ -86,3 +88,17 @@ def test_compiled_fit_agrees_with_python() -> None:
     # from 1.4 px and 0.8 px off to within half a cell of the truth
     assert abs(compiled[0] - centre[0]) < 0.5 and abs(compiled[1] - centre[1]) < 0.5
     assert abs(compiled[2]) < 0.5 * 0.035
+
+
+def test_min_pyramid_is_the_minimum_over_each_window() -> None:
+    """Level k at (x, y): the minimum over [x, x + 2^k) × [y, y + 2^k), UNKNOWN past the edge."""
+    rng = np.random.default_rng(7)
+    values = rng.integers(0, UNKNOWN, size=(13, 21)).astype(np.uint16)
+    pyramid = min_pyramid(values, 4)
+    padded = np.full((13 + 16, 21 + 16), UNKNOWN, dtype=np.uint16)
+    padded[:13, :21] = values
+    for k in range(5):
+        size = 1 << k
+        for y in range(13):
+            for x in range(21):
+                assert pyramid[k, y, x] == padded[y : y + size, x : x + size].min()
