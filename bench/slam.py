@@ -26,6 +26,7 @@ import dataclasses
 import json
 import math
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -296,21 +297,26 @@ def bench_memory() -> None:
         )
 
 
-def _timed_run(exe: Path, log: Path, method: str, env: dict[str, str]) -> tuple[float, str]:
-    """Wall seconds of one `botlab slam run` by `/usr/bin/time`, and how kernels ran."""
+def _timed_run(exe: Path, log: Path, method: str, env: dict[str, str]) -> tuple[float, float, str]:
+    """Wall and CPU (user + sys) seconds of one `botlab slam run` by `/usr/bin/time` (by the
+    clock and the child's rusage where it is missing), and how its kernels ran."""
+    timer = Path("/usr/bin/time")
     with tempfile.TemporaryDirectory() as tmp:
         command = [str(exe), "slam", "run", str(log), "--out", tmp, "--no-progress"]
         command += ["--method", method]
-        timer = Path("/usr/bin/time")
         if timer.exists():
-            command = [str(timer), "-f", "%e", *command]
+            command = [str(timer), "-f", "%e %U %S", *command]
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         start = time.perf_counter()
         done = subprocess.run(command, check=True, capture_output=True, text=True, env=env)
         wall_s = time.perf_counter() - start
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu_s = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
         if timer.exists():
-            wall_s = float(done.stderr.strip().splitlines()[-1])
+            wall, user, system = done.stderr.strip().splitlines()[-1].split()
+            wall_s, cpu_s = float(wall), float(user) + float(system)
         kernels = json.loads((Path(tmp) / "summary.json").read_text()).get("kernels", "?")
-    return wall_s, kernels
+    return wall_s, cpu_s, kernels
 
 
 def bench_startup(runs: int) -> None:
@@ -321,15 +327,17 @@ def bench_startup(runs: int) -> None:
     for method in ("graph", "rmhc"):
         for label, extra in modes.items():
             env = {**os.environ, **extra}
-            _timed_run(exe, log, method, env)  # page cache, numba cache index
-            walls, kernels = [], set()
+            _timed_run(exe, log, method, env)  # page cache; fills numba's cache if stale
+            walls, cpus, kernels = [], [], set()
             for _ in range(runs):
-                wall_s, how = _timed_run(exe, log, method, env)
+                wall_s, cpu_s, how = _timed_run(exe, log, method, env)
                 walls.append(wall_s)
+                cpus.append(cpu_s)
                 kernels.add(how)
             print(
-                f"  {method:5s} {label}: median {statistics.median(walls):.2f} s wall over "
-                f"{runs} runs (kernels: {', '.join(sorted(kernels))})"
+                f"  {method:5s} {label}: median {statistics.median(walls):.2f} s wall, "
+                f"{statistics.median(cpus):.2f} s CPU over {runs} runs "
+                f"(kernels: {', '.join(sorted(kernels))}; load {os.getloadavg()[0]:.1f})"
             )
     print("  C BreezySLAM example: not measured here (not built on this machine)")
 
