@@ -9,14 +9,21 @@ STAMP := $(VENV)/.installed
 
 .PHONY: demo test lint typecheck jscheck pytest chromium venv bench generate clean
 
-venv: $(STAMP)
+KERNELS := $(VENV)/.slam-kernels
+KERNEL_SOURCES := $(addprefix server/slam/,jit.py aot.py grid.py rmhc.py tiles.py matcher.py)
+
+venv: $(STAMP) $(KERNELS)
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[test,dev]'
-	$(BIN)/python -m server.slam.aot  # SLAM kernels ahead of time (else numba's cache filled)
 	touch $(STAMP)
+
+# SLAM kernels ahead of time, again whenever a kernel changes (else numba's cache filled)
+$(KERNELS): $(STAMP) $(KERNEL_SOURCES)
+	$(BIN)/python -m server.slam.aot
+	touch $(KERNELS)
 
 demo: venv
 	$(BIN)/botlab demo
@@ -58,4 +65,4 @@ generate: venv
 	$(BIN)/python -m server.gen_protocol
 
 clean:
-	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache artifacts node_modules
+	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache artifacts node_modules server/slam/_kernels_aot*
