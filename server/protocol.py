@@ -34,6 +34,7 @@ import pydantic
 
 from botlab.jsonable import to_jsonable
 from botlab.messages import (
+    ExplorationProgress,
     ExplorationStatus,
     GuidanceStatus,
     MotionStatus,
@@ -49,7 +50,7 @@ from botlab.types import LidarScan, Pose2D
 from server.alerts import Alert
 from server.missions import Mission
 
-PROTOCOL_VERSION = 2
+PROTOCOL_VERSION = 4
 """Raised whenever a frame changes shape; `hello` carries it, the dashboard compares it."""
 
 PoseSource = Literal["odometry", "slam", "truth"]
@@ -297,25 +298,31 @@ class StatusFrame:
 
     Attributes:
         type: "status".
-        mission: The active mission, else the latest one (manual goals not counted).
+        mission: The active mission, else the latest one (manual goals count only while
+            guidance is paused).
         exploration: The last EXPLORATION_STATUS.
+        exploration_progress: The last EXPLORATION_PROGRESS (the explorer's figures).
         slam: The last SLAM_STATUS.
         odometry: The last ODOMETRY_STATUS.
         planner: The last PLANNER_STATUS.
         guidance: The last GUIDANCE_STATUS.
         sim: The last SIM_STATUS (null on a real bot).
         replay: The server's state is fed from a recording, not the live bus (control is off).
+        paused: Why guidance is paused (the pose estimate was set): the robot holds until the
+            operator resumes (`resume`) or sends a goal; "" when it is not paused.
     """
 
     type: Literal["status"] = field(default="status", kw_only=True)
     mission: Mission | None = None
     exploration: ExplorationStatus | None = None
+    exploration_progress: ExplorationProgress | None = None
     slam: SlamStatus | None = None
     odometry: OdometryStatus | None = None
     planner: PlannerStatus | None = None
     guidance: GuidanceStatus | None = None
     sim: SimStatus | None = None
     replay: bool = False
+    paused: str = ""
 
 
 @dataclass(frozen=True)
@@ -329,6 +336,73 @@ class AlertsFrame:
 
     type: Literal["alerts"] = field(default="alerts", kw_only=True)
     alerts: list[Alert]
+
+
+@dataclass(frozen=True)
+class RecordingFrame:
+    """`recording`: the ground station's recorder (`POST /api/recordings`), every second while
+    it records and on every start and stop; the same in the live and the replay view.
+
+    Attributes:
+        type: "recording".
+        recording: A recording is being written.
+        name: The recording being written, else the last one (null: none since start-up).
+        duration_s: Time recorded, s.
+        size_bytes: Bytes written so far.
+        messages: Messages written so far.
+        dropped: Messages the recorder could not write (its queue was full).
+        stop_reason: Why the last recording stopped ("stopped", "size cap", "disk full",
+            "write error"); null while recording.
+        folder_bytes: Bytes of every recording in the recordings folder.
+        cap_bytes: The folder's cap (`recordings_max_bytes`), bytes.
+        disk_free_bytes: Free space on the folder's disk, bytes.
+    """
+
+    type: Literal["recording"] = field(default="recording", kw_only=True)
+    recording: bool = False
+    name: str | None = None
+    duration_s: float = 0.0
+    size_bytes: int = 0
+    messages: int = 0
+    dropped: int = 0
+    stop_reason: str | None = None
+    folder_bytes: int = 0
+    cap_bytes: int = 0
+    disk_free_bytes: int = 0
+
+
+@dataclass(frozen=True)
+class ReplayFrame:
+    """`replay`: the dashboard's replay (`/api/replay`), on every change and about 5 times a
+    second while it plays; `open` false in the live view.
+
+    While a replay is open, every other frame but `nodes`, `alerts` and `recording` comes
+    from the recording, at the replay's position, and a seek starts the client over with a
+    new `hello` and that moment's whole state.
+
+    Attributes:
+        type: "replay".
+        open: A recording is open for replay (control of the robot is refused).
+        name: The recording.
+        duration_s: Its length, s.
+        t_s: The position shown, s after the recording's first message.
+        playing: Playing (else paused).
+        speed: Log seconds per second of playing.
+        has_map: The recording holds SLAM_MAP messages.
+        map_at_t: A map exists at `t_s` (false before the first SLAM_MAP, or with none).
+        message: What the operator should know (e.g. that the recording holds no map).
+    """
+
+    type: Literal["replay"] = field(default="replay", kw_only=True)
+    open: bool = False
+    name: str | None = None
+    duration_s: float = 0.0
+    t_s: float = 0.0
+    playing: bool = False
+    speed: float = 1.0
+    has_map: bool = False
+    map_at_t: bool = False
+    message: str | None = None
 
 
 @dataclass(frozen=True)
@@ -371,6 +445,8 @@ ServerFrame = (
     | RatesFrame
     | StatusFrame
     | AlertsFrame
+    | RecordingFrame
+    | ReplayFrame
     | ErrorFrame
     | PongFrame
 )
@@ -515,7 +591,8 @@ class StopMessage:
 @dataclass(frozen=True)
 class SetPoseMessage:
     """`set_pose`: the pose estimate: odometry reset there and SLAM restarted from it, as
-    `POST /api/pose` with `reset_slam: true`; the trajectories are cleared.
+    `POST /api/pose` with `reset_slam: true`; the trajectories are cleared and guidance pauses
+    until `resume` or a goal.
 
     Attributes:
         type: "set_pose".
@@ -528,6 +605,31 @@ class SetPoseMessage:
     x: float
     y: float
     theta: float
+
+
+@dataclass(frozen=True)
+class ResumeMessage:
+    """`resume`: guidance goes on after a pause (the pose estimate was set), as
+    `POST /api/missions/resume`.
+
+    Attributes:
+        type: "resume".
+    """
+
+    type: Literal["resume"] = field(default="resume", kw_only=True)
+
+
+@dataclass(frozen=True)
+class AckAlertMessage:
+    """`ack_alert`: the operator has seen an alert, as `POST /api/alerts/ack`.
+
+    Attributes:
+        type: "ack_alert".
+        key: The alert's key; null: every alert.
+    """
+
+    type: Literal["ack_alert"] = field(default="ack_alert", kw_only=True)
+    key: str | None = None
 
 
 @dataclass(frozen=True)
@@ -544,7 +646,14 @@ class PingMessage:
 
 
 ClientMessage = (
-    GoalMessage | CancelGoalMessage | VelocityMessage | StopMessage | SetPoseMessage | PingMessage
+    GoalMessage
+    | CancelGoalMessage
+    | VelocityMessage
+    | StopMessage
+    | SetPoseMessage
+    | ResumeMessage
+    | AckAlertMessage
+    | PingMessage
 )
 CLIENT_MESSAGES: tuple[type[Any], ...] = ClientMessage.__args__
 """Every client -> server message."""

@@ -138,6 +138,7 @@ def run_log(
     *,
     mode: SlamMode = "full_slam",
     progress: Callable[[int], None] | None = None,
+    on_scan: Callable[[LidarScan, Pose2D, SlamBackend], None] | None = None,
 ) -> OfflineRun:
     """Run SLAM over a whole log, the map frame at the robot's pose at the first scan.
 
@@ -146,6 +147,8 @@ def run_log(
         config: SLAM parameters (the log's suggestion, with any overrides).
         mode: full_slam, mapping_only or action_only.
         progress: Called with the number of scans done after each scan.
+        on_scan: Called after each processed scan with the scan, its pose as estimated then
+            and the SLAM (e.g. to take its map at that time: `botlab slam run --lcm-out`).
     """
     first = next((r.odom for r in log.records if r.odom is not None), None)
     map_in_log = Pose2D() if first is None else Pose2D(first.x, first.y, first.theta)
@@ -162,6 +165,8 @@ def run_log(
         pose = slam.update(record.scan, odom)
         if slam.stats.processed > before:  # type: ignore[attr-defined]
             online.append(pose)
+            if on_scan is not None:
+                on_scan(record.scan, pose, slam)
         if progress is not None:
             progress(k)
     trajectory = slam.trajectory() if isinstance(slam, GraphSlam) else list(online)

@@ -2,7 +2,8 @@
 
 Subscribes LIDAR (lidar_t), MBOT_ODOMETRY (pose2D_t) and MBOT_SYSTEM_RESET (mbot_slam_reset_t);
 publishes SLAM_POSE (pose2D_t, one per processed scan), SLAM_MAP (occupancy_grid_t, MBot int8
-log-odds, about 1 Hz) and SLAM_STATUS (slam_status_t, 1 Hz). Only the newest scan is processed;
+log-odds, about 1 Hz), SLAM_STATUS (slam_status_t, 1 Hz) and, on DIAGNOSTICS (diagnostic_t), poor
+matches, relocalisation and being lost (`server.slam.health`). Only the newest scan is processed;
 older waiting ones are dropped and counted. Malformed packets (and resets to a mode that does not
 exist) are dropped and counted by the bus.
 """
@@ -10,6 +11,7 @@ exist) are dropped and counted by the bus.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import time
 
@@ -20,6 +22,7 @@ from botlab.nodes import run_node
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
 from server.slam.cli import parse_params
 from server.slam.config import PRESETS, SlamMode
+from server.slam.health import SlamHealth
 from server.slam.mapio import read_map
 from server.slam.service import CODE_BY_MODE, MODE_BY_CODE, SlamService, StepOutput
 
@@ -77,6 +80,7 @@ class SlamNode:
     def __init__(self, bus: Bus, service: SlamService, duration_s: float = 0.0) -> None:
         self.bus = bus
         self.service = service
+        self.health = SlamHealth()
         self.duration_s = duration_s
         self._started_s = time.monotonic()
         bus.subscribe(channels.LIDAR, codec.SCAN, self._on_lidar)
@@ -111,6 +115,9 @@ class SlamNode:
         self.bus.handle_pending(timeout_s)
         now_s = time.monotonic()
         self.publish(self.service.step(now_s))
+        for report in self.health.update(self.service.slam.stats, now_s):
+            stamped = dataclasses.replace(report, t=self.service.slam.pose.t)
+            self.bus.send(channels.DIAGNOSTICS, codec.DIAGNOSTIC, stamped)
         return not (self.duration_s > 0 and now_s - self._started_s >= self.duration_s)
 
     def publish(self, out: StepOutput) -> None:

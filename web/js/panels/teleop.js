@@ -4,7 +4,7 @@
 
 import { find } from "../dom.js";
 
-/** @typedef {{velocity: (vx: number, wz: number) => unknown, stop: () => unknown}} Drive */
+/** @typedef {{velocity: (vx: number, wz: number) => unknown, stop: () => unknown, enabled?: () => boolean}} Drive enabled: driving keys work (STOP always does) */
 
 const REPEAT_MS = 100;
 /** @type {Record<string, string>} */
@@ -26,6 +26,10 @@ export class Teleop {
     this.turn = find(root, "#turn", HTMLInputElement);
     this.bind();
     this.showSliders();
+    const touch = window.matchMedia("(pointer: coarse)").matches;
+    find(root, "#teleop-state").textContent = touch
+      ? "hold an arrow to drive · release stops"
+      : "keys: WASD / arrows · space = STOP";
   }
 
   /** @param {Event} ev */
@@ -38,9 +42,10 @@ export class Teleop {
   bind() {
     window.addEventListener("keydown", (ev) => {
       if (this.typing(ev) || ev.ctrlKey || ev.metaKey || ev.altKey) return;
+      if (document.querySelector("dialog[open]")) return;
       if (ev.code === "Space") { ev.preventDefault(); this.stop(); return; }
       const k = KEYMAP[ev.code];
-      if (!k) return;
+      if (!k || (this.send.enabled && !this.send.enabled())) return;
       ev.preventDefault();
       if (!this.held.has(k)) { this.held.add(k); this.update(); }
     });
@@ -52,7 +57,10 @@ export class Teleop {
     this.root.querySelectorAll(".key").forEach((el) => {
       const b = /** @type {HTMLElement} */ (el);
       const k = b.dataset.key;
-      b.addEventListener("pointerdown", (ev) => { ev.preventDefault(); b.setPointerCapture(ev.pointerId); this.held.add(k); this.update(); });
+      b.addEventListener("pointerdown", (ev) => {
+        if (this.send.enabled && !this.send.enabled()) return;
+        ev.preventDefault(); b.setPointerCapture(ev.pointerId); this.held.add(k); this.update();
+      });
       const up = () => { if (this.held.delete(k)) this.update(); };
       b.addEventListener("pointerup", up);
       b.addEventListener("pointercancel", up);
