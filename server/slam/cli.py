@@ -18,6 +18,7 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import yaml
 
@@ -28,8 +29,10 @@ from server.slam.config import SlamConfig
 from server.slam.logs import LogFormatError, read_log
 from server.slam.mapio import write_csv, write_map, write_tum
 from server.slam.progress import ProgressBar
-from server.slam.runlog import RunLogWriter, receive_clock
 from server.slam.service import ServiceConfig
+
+if TYPE_CHECKING:
+    from server.slam.runlog import RunLogWriter
 
 
 def parse_params(items: list[str]) -> dict[str, str]:
@@ -94,6 +97,9 @@ def build_config(base: SlamConfig, args: argparse.Namespace) -> SlamConfig:
 def _run_log_writer(args: argparse.Namespace, kind: str) -> _RunOutput | None:
     if args.lcm_out is None:
         return None
+    # Only here: the LCM codec it loads costs 0.1 s of every start-up without --lcm-out.
+    from server.slam.runlog import RunLogWriter, receive_clock
+
     clock = receive_clock(args.log if kind == "lcm" else None)
     return _RunOutput(RunLogWriter(args.lcm_out, clock, args.map_every_s))
 
