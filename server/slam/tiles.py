@@ -563,13 +563,20 @@ class TiledMap:
 
     # --- allocation -------------------------------------------------------------------------
 
-    def ensure_tiles(self, tiles: npt.NDArray[np.int64]) -> None:
-        """Allocate the tiles (K, 2) of world tile coordinates (tx, ty) that are missing."""
+    def ensure_tiles(self, tiles: npt.NDArray[np.int64], *, distinct: bool = False) -> None:
+        """Allocate the tiles (K, 2) of world tile coordinates (tx, ty) that are missing.
+
+        Args:
+            tiles: (K, 2) tile coordinates, in any order, repeats allowed ...
+            distinct: ... unless True: then each at most once, in (tx, ty) order (as
+                `tiles_along` gives them), and they are not sorted again.
+        """
         if tiles.size == 0:
             return
         tiles = tiles.reshape(-1, 2)
-        keys = np.unique((tiles[:, 0] << 32) + (tiles[:, 1] + (1 << 31)))
-        tiles = np.stack([keys >> 32, (keys & 0xFFFFFFFF) - (1 << 31)], axis=1)
+        if not distinct:
+            keys = np.unique((tiles[:, 0] << 32) + (tiles[:, 1] + (1 << 31)))
+            tiles = np.stack([keys >> 32, (keys & 0xFFFFFFFF) - (1 << 31)], axis=1)
         self._grow_index(
             int(tiles[:, 0].min()),
             int(tiles[:, 1].min()),
@@ -619,7 +626,7 @@ class TiledMap:
     ) -> npt.NDArray[np.int64]:
         """World tile coordinates (K, 2) that rays from (ox, oy) to (ex, ey), extended by
         `pad_m` past their ends, pass through (sampled every half tile, plus the corners of a
-        pad-sized box around each end)."""
+        pad-sized box around each end); each once, in (tx, ty) order."""
         tile_m = TILE_CELLS * self.cell_size_m
         xs = np.concatenate([ox_m, ex_m])
         ys = np.concatenate([oy_m, ey_m])
@@ -629,7 +636,7 @@ class TiledMap:
         ty1 = math.floor((float(ys.max()) + pad_m) / tile_m)
         mask = np.zeros((ty1 - ty0 + 1, tx1 - tx0 + 1), dtype=np.bool_)
         _mark_tiles(ox_m, oy_m, ex_m, ey_m, pad_m, tile_m, tx0, ty0, mask)
-        rows, cols = np.nonzero(mask)
+        cols, rows = np.nonzero(mask.T)
         return np.stack([cols + tx0, rows + ty0], axis=1).astype(np.int64)
 
     # --- updates ----------------------------------------------------------------------------
@@ -659,7 +666,8 @@ class TiledMap:
         if ox_m.size == 0:
             return
         hole_half_px = max(0.5, 0.5 * hole_width_m / self.cell_size_m)
-        self.ensure_tiles(self.tiles_along(ox_m, oy_m, ex_m, ey_m, 0.5 * hole_width_m))
+        tiles = self.tiles_along(ox_m, oy_m, ex_m, ey_m, 0.5 * hole_width_m)
+        self.ensure_tiles(tiles, distinct=True)
         self.generation += 1
         inv = 1.0 / self.cell_size_m
         sx, sy = self.tx0 * TILE_CELLS, self.ty0 * TILE_CELLS
