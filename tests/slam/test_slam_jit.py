@@ -102,3 +102,19 @@ def test_min_pyramid_is_the_minimum_over_each_window() -> None:
         for y in range(13):
             for x in range(21):
                 assert pyramid[k, y, x] == padded[y : y + size, x : x + size].min()
+
+
+def test_rays_tiles_are_distinct_and_sorted_as_the_map_would_sort_them() -> None:
+    """`insert_rays` allocates `tiles_along`'s tiles without sorting them again."""
+    rng = np.random.default_rng(3)
+    ox, oy = rng.uniform(-5, 5, 50), rng.uniform(-5, 5, 50)
+    ex, ey = ox + rng.uniform(-8, 8, 50), oy + rng.uniform(-8, 8, 50)
+    room = TiledMap(0.05)
+    tiles_xy = room.tiles_along(ox, oy, ex, ey, 0.2)
+    keys = (tiles_xy[:, 0] << 32) + (tiles_xy[:, 1] + (1 << 31))
+    assert np.array_equal(keys, np.unique(keys))
+    sorted_again = TiledMap(0.05)
+    sorted_again.ensure_tiles(tiles_xy[::-1].copy())
+    room.ensure_tiles(tiles_xy, distinct=True)
+    assert room.tile_xy == sorted_again.tile_xy
+    assert np.array_equal(room.index, sorted_again.index)
