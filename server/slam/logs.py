@@ -153,7 +153,7 @@ def read_dat(path: Path) -> SlamLog:
             try:
                 t_s = int(tokens[0]) / 1e6
                 pose = odom.step(int(tokens[2]), int(tokens[3]), t_s)
-                ranges = np.array(tokens[DAT_FIRST_RANGE : DAT_FIRST_RANGE + DAT_BEAMS], float)
+                ranges = _dat_ranges_mm(tokens[DAT_FIRST_RANGE : DAT_FIRST_RANGE + DAT_BEAMS])
             except ValueError as exc:
                 raise LogFormatError(f"{path}:{number}: {exc}") from exc
             scan = LidarScan(
@@ -164,6 +164,19 @@ def read_dat(path: Path) -> SlamLog:
             )
             records.append(LogRecord(scan, pose))
     return SlamLog("dat", records, BREEZYSLAM_DAT, [])
+
+
+def _dat_ranges_mm(tokens: list[str]) -> np.ndarray:
+    """Ranges of a .dat line, mm: integers as BreezySLAM writes them (parsed as such, a third
+    faster than as floats), else any numbers.
+
+    Raises:
+        ValueError: a token that is not a number.
+    """
+    try:
+        return np.array(list(map(int, tokens)), dtype=np.float64)
+    except ValueError:
+        return np.array(tokens, dtype=np.float64)
 
 
 class _DiffDrive:

@@ -51,6 +51,20 @@ def test_dat_reader_turns_ticks_into_odometry_and_drops_the_margins(tmp_path: Pa
     assert log.config.laser_offset_x_m == pytest.approx(0.145)
 
 
+def test_dat_ranges_in_fractional_mm_are_read_and_words_refused(tmp_path: Path) -> None:
+    path = tmp_path / "fractional.dat"
+    tokens = dat_line(1, 0, 0, 100).split()
+    kept_beam = 4 + 20 + DAT_MARGIN_BEAMS  # time, 14000, two wheel ticks, 20 aux, the margin
+    tokens[kept_beam] = "1500.5"
+    path.write_text(" ".join(tokens) + "\n")
+    first = read_log(path).records[0].scan
+    assert first.ranges_m[0] == pytest.approx(1.5005) and first.ranges_m[1] == 0.1
+    tokens[kept_beam] = "12abc"
+    path.write_text(" ".join(tokens) + "\n")
+    with pytest.raises(LogFormatError, match=":1:"):
+        read_log(path)
+
+
 def test_dat_reader_reports_the_bad_line(tmp_path: Path) -> None:
     path = tmp_path / "bad.dat"
     path.write_text(dat_line(1, 0, 0, 100) + "\n1 2 3\n")
