@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from fastapi import APIRouter, FastAPI, Request
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
@@ -34,6 +35,7 @@ from server.api.routes import (
     alerts,
     calibration,
     goal,
+    library,
     maps,
     missions,
     motion,
@@ -50,12 +52,15 @@ from server.api.routes import (
 )
 from server.broadcast import Broadcast
 from server.commands import Commands, Limits
-from server.config import Settings, get_settings
+from server.config import NodeSpec, Settings, get_settings
+from server.datadir import CHECKPOINT_NAME, DataDir
 from server.errors import ServiceError
 from server.gate import ControlGate, ControlRefusedError
+from server.guards import BodyLimitMiddleware, validation_error_handler
 from server.hub import Hub
 from server.intake import Intake
 from server.mission_control import MissionControl
+from server.mission_store import MissionStore
 from server.missions import MissionRunner
 from server.monitor import Monitor
 from server.overlay import CSpaceParams
@@ -63,6 +68,7 @@ from server.protocol import encode
 from server.recordings import RecordingService
 from server.replay import ReplayService
 from server.runtime import Runtime
+from server.security import ACCESS_RESPONSES, AccessMiddleware, AccessPolicy, new_token
 from server.slam_runs import SlamRunService
 from server.state import GroundState
 from server.supervisor import NodeExit, Supervisor, SupervisorPolicy
@@ -75,6 +81,7 @@ ROUTERS = (
     overview,
     trajectory,
     maps,
+    library,
     goal,
     missions,
     motion,
@@ -93,10 +100,64 @@ ROUTERS = (
 
 def api_router() -> APIRouter:
     """All REST routers under `/api`."""
-    api = APIRouter(prefix="/api")
+    api = APIRouter(prefix="/api", responses=ACCESS_RESPONSES)
     for module in ROUTERS:
         api.include_router(module.router)
     return api
+
+
+def with_token(settings: Settings) -> Settings:
+    """`settings` with the run's token: `BOTLAB_TOKEN` / `--token`, else a random one (none
+    when auth is off)."""
+    if not settings.auth or settings.token is not None:
+        return settings
+    return settings.model_copy(update={"token": new_token()})
+
+
+def access_policy(settings: Settings) -> AccessPolicy:
+    """The access checks of `settings` (`server.security`)."""
+    return AccessPolicy.build(
+        token=settings.token if settings.auth else None,
+        bind_host=settings.host,
+        port=settings.port,
+        allowed_hosts=settings.allowed_hosts,
+        allowed_origins=settings.allowed_origins,
+    )
+
+
+def dashboard_url(settings: Settings) -> str:
+    """The URL to open: `http://HOST:PORT/?token=…` (the token becomes a cookie)."""
+    host = "127.0.0.1" if settings.host in ("0.0.0.0", "::", "") else settings.host
+    shown = f"[{host}]" if ":" in host else host
+    query = f"?token={settings.token}" if settings.auth and settings.token else ""
+    return f"http://{shown}:{settings.port}/{query}"
+
+
+def pick_run(settings: Settings, data: DataDir) -> Path:
+    """This run's folder: the latest one with a SLAM checkpoint for `--resume`, else new."""
+    if settings.resume:
+        latest = data.latest_run()
+        if latest is not None:
+            log.info("resuming run %s", latest.name)
+            return latest
+        log.warning("--resume: no earlier run has a SLAM checkpoint; starting a new map")
+    return data.new_run()
+
+
+def node_specs(settings: Settings, data: DataDir, run_dir: Path) -> list[NodeSpec]:
+    """The supervised nodes; the SLAM node (when it runs the default command) gets its run's
+    checkpoint (`--checkpoint`), and with `start_map` localizes on that saved map."""
+    specs = []
+    for spec in settings.supervised_nodes():
+        if spec.name == "slam" and not spec.command:
+            extra = ["--checkpoint", str(run_dir / CHECKPOINT_NAME)]
+            extra += ["--checkpoint-period-s", str(settings.checkpoint_period_s)]
+            if settings.start_map:
+                extra += ["--mode", "localization_only"]
+                extra += ["--map", str(data.map_yaml(settings.start_map))]
+            spec = spec.model_copy(update={"args": [*spec.args, *extra]})
+        specs.append(spec)
+    return specs
 
 
 def node_exit_alert(state: GroundState) -> Callable[[NodeExit], None]:
@@ -116,6 +177,8 @@ def node_exit_alert(state: GroundState) -> Callable[[NodeExit], None]:
 
 def build_runtime(settings: Settings) -> Runtime:
     """Every room of one app, each handed its dependencies; nothing started yet."""
+    data = DataDir(settings.data_dir)
+    run_dir = pick_run(settings, data)
     bus = Bus(settings.lcm_url)
     state = GroundState.from_settings(settings)
     hub = Hub(state, settings.ws_outbox_max_frames)
@@ -129,11 +192,12 @@ def build_runtime(settings: Settings) -> Runtime:
         settings.mission_goal_match_m,
         settings.mission_plan_retry_s,
     )
-    missions = MissionControl(runner, commands, state)
+    store = MissionStore(data.missions_db, run_dir.name)
+    missions = MissionControl(runner, commands, state, store=store)
     monitor = Monitor(state, bus.stats)
     intake = Intake(bus, state, missions, monitor, CSpaceParams.from_settings(settings))
     supervisor = Supervisor(
-        settings.supervised_nodes(),
+        node_specs(settings, data, run_dir),
         settings.lcm_url,
         SupervisorPolicy.from_settings(settings),
         on_change=state.set_nodes,
@@ -183,6 +247,8 @@ def build_runtime(settings: Settings) -> Runtime:
         recordings=recorder,
         replay=replayer,
         slam_runs=runs,
+        data=data,
+        run_dir=run_dir,
     )
 
 
@@ -202,14 +268,14 @@ def start_foxglove(settings: Settings) -> Any:
     return live
 
 
-def start_viz3d(runtime: Runtime) -> Any:
+def start_viz3d(runtime: Runtime, access: AccessPolicy | None = None) -> Any:
     """Start the viser 3D view (None when it is off or failed: the dashboard runs without)."""
     if not runtime.settings.viser_enabled:
         return None
     try:
         from server import viz3d
 
-        return viz3d.start(runtime.settings, runtime.state, runtime.missions)
+        return viz3d.start(runtime.settings, runtime.state, runtime.missions, access)
     except Exception:
         log.exception("the 3D view did not start; the dashboard runs without it")
         return None
@@ -217,7 +283,8 @@ def start_viz3d(runtime: Runtime) -> Any:
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The app for `settings` (default: `Settings()` from the environment)."""
-    settings = settings or Settings()
+    settings = with_token(settings or Settings())
+    policy = access_policy(settings)
 
     @contextlib.asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -237,13 +304,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         ]
         runtime.foxglove = await asyncio.to_thread(start_foxglove, settings)
         await runtime.supervisor.start_all()
-        runtime.viz3d = await asyncio.to_thread(start_viz3d, runtime)
-        log.info(
-            "ground station on http://%s:%d/ (LCM %s)",
-            settings.host,
-            settings.port,
-            settings.lcm_url,
-        )
+        runtime.viz3d = await asyncio.to_thread(start_viz3d, runtime, policy)
+        log.info("ground station on %s (LCM %s)", dashboard_url(settings), settings.lcm_url)
         try:
             yield
         finally:
@@ -265,6 +327,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             runtime.broadcast.stop()
             for outbox in runtime.hub.clients:
                 runtime.hub.disconnect(outbox)
+            if runtime.missions.store is not None:
+                runtime.missions.store.close()
 
     app = FastAPI(
         title="BotLab Ground Station",
@@ -277,6 +341,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     add_docs(app)
     app.dependency_overrides[get_settings] = lambda: settings
+    app.state.access = policy
+    app.add_exception_handler(RequestValidationError, validation_error_handler)
+    app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
+    app.add_middleware(AccessMiddleware, policy=policy)  # outermost: runs first
     app.add_exception_handler(ControlRefusedError, _control_refused)
     app.add_exception_handler(ServiceError, _service_error)
     app.include_router(api_router())
@@ -296,4 +364,7 @@ async def _control_refused(_request: Request, exc: Exception) -> JSONResponse:
 async def _service_error(_request: Request, exc: Exception) -> JSONResponse:
     """A recording, replay or SLAM-run request refused: its status and reason."""
     assert isinstance(exc, ServiceError)
+    if exc.status == 422:  # the shape every 422 has (the OpenAPI's HTTPValidationError)
+        detail = [{"loc": ["body"], "msg": str(exc), "type": "value_error"}]
+        return JSONResponse({"detail": detail}, status_code=422)
     return JSONResponse({"detail": str(exc)}, status_code=exc.status)

@@ -590,9 +590,9 @@ class StopMessage:
 
 @dataclass(frozen=True)
 class SetPoseMessage:
-    """`set_pose`: the pose estimate: odometry reset there and SLAM restarted from it, as
-    `POST /api/pose` with `reset_slam: true`; the trajectories are cleared and guidance pauses
-    until `resume` or a goal.
+    """`set_pose`: the pose estimate: odometry reset there and SLAM relocalized there on its
+    kept map, as `POST /api/pose` with `relocate_slam: true`; the trajectories are cleared and
+    guidance pauses until `resume` or a goal.
 
     Attributes:
         type: "set_pose".
@@ -671,6 +671,8 @@ def parse_client_message(text: str) -> ClientMessage:
         raw = json.loads(text)
     except json.JSONDecodeError as exc:
         raise ClientMessageError(f"bad JSON: {exc.msg} at position {exc.pos}") from None
+    except RecursionError:
+        raise ClientMessageError("bad JSON: nested too deeply") from None
     if not isinstance(raw, dict) or not isinstance(raw.get("type"), str):
         raise ClientMessageError("a message must be a JSON object with a string 'type'")
     adapter = _CLIENT_ADAPTERS.get(raw["type"])

@@ -45,7 +45,7 @@ from botlab.recording.eventlog import EventHeader
 from botlab.recording.pacing import ReplayConfig, is_command_channel
 from botlab.recording.player import Player
 from botlab.recording.timeline import TimedMessage, Timeline
-from botlab.types import Pose2D
+from botlab.types import OccupancyGrid, Pose2D
 from lcmtypes import wheel_telemetry_t
 from server.broadcast import Broadcast
 from server.config import Settings
@@ -96,6 +96,9 @@ class _NoMissions:
         pass
 
     def on_pose(self, pose: Pose2D) -> None:
+        pass
+
+    def on_map(self, grid: OccupancyGrid) -> None:
         pass
 
     def on_collisions(self, total: int) -> None:

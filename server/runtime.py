@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from botlab.bus import Bus
 from server.broadcast import Broadcast
 from server.commands import Commands
 from server.config import Settings
+from server.datadir import DataDir
 from server.gate import ControlGate
 from server.hub import Hub
 from server.intake import Intake
@@ -43,6 +45,8 @@ class Runtime:
         replay: The dashboard's replay.
         slam_runs: SLAM re-runs on recordings.
         viz3d: The 3D view, when it runs.
+        data: The data directory (maps, runs, missions).
+        run_dir: This run's folder (its SLAM checkpoint).
         foxglove: The live Foxglove endpoint, when it runs.
     """
 
@@ -62,4 +66,6 @@ class Runtime:
     replay: ReplayService
     slam_runs: SlamRunService
     viz3d: Any = None
+    data: DataDir | None = None
+    run_dir: Path | None = None
     foxglove: Any = None

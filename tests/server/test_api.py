@@ -124,8 +124,8 @@ def test_goal_publishes_a_path_request_and_refuses_goals_outside_the_map(
 
     outside = client.post("/api/goal", json={"x": 7.0, "y": 1.0})
     assert outside.status_code == 422
-    assert "outside the map" in outside.json()["detail"]
-    assert "-1.000 ... 3.000" in outside.json()["detail"]
+    assert "outside the map" in outside.json()["detail"][0]["msg"]
+    assert "-1.000 ... 3.000" in outside.json()["detail"][0]["msg"]
     for bad in ({"x": 1.0}, {"x": "a", "y": 0}, {"x": 1, "y": 1, "extra": 2}):
         assert client.post("/api/goal", json=bad).status_code == 422
     assert (
@@ -208,7 +208,7 @@ def test_mission_bad_input_unknown_ids_and_cancel(
     outside = client.post(
         "/api/missions", json={"waypoints": [{"x": 0, "y": 0}, {"x": 50, "y": 0}]}
     )
-    assert outside.status_code == 422 and "waypoint 1" in outside.json()["detail"]
+    assert outside.status_code == 422 and "waypoint 1" in outside.json()["detail"][0]["msg"]
     assert client.get("/api/missions/m999").status_code == 404
     assert client.delete("/api/missions/m999").status_code == 404
     mission_id = client.post("/api/missions", json={"waypoints": [{"x": 0, "y": 0}]}).json()["id"]
@@ -266,7 +266,7 @@ def test_motion_velocity_and_stop(client: TestClient, recorder: Recorder) -> Non
     (vel,) = recorder.wait("MBOT_VEL_CMD")
     assert (vel.vx, vel.wz) == pytest.approx((0.3, -0.5)) and vel.vy == 0.0
     too_fast = client.post("/api/velocity", json={"vx": 50.0})
-    assert too_fast.status_code == 422 and "limits" in too_fast.json()["detail"]
+    assert too_fast.status_code == 422 and "limits" in too_fast.json()["detail"][0]["msg"]
     assert client.post("/api/velocity", json={"wz": 1}).status_code == 422
 
     assert client.post("/api/stop").status_code == 200
@@ -318,14 +318,19 @@ def test_calibration_sends_odometry_config_and_shows_status(
     assert shown["c_left"] == pytest.approx(1.02) and shown["bias_calibrated"] is True
 
 
-def test_set_pose_resets_odometry_and_slam(client: TestClient, recorder: Recorder) -> None:
+def test_set_pose_moves_odometry_and_relocates_slam_without_clearing_its_map(
+    client: TestClient, recorder: Recorder
+) -> None:
     recorder.listen("MBOT_ODOMETRY_RESET", pose2D_t)
-    recorder.listen("MBOT_SYSTEM_RESET", mbot_slam_reset_t)
+    recorder.listen("SLAM_INITIAL_POSE", pose2D_t)
+    system_resets = recorder.listen("MBOT_SYSTEM_RESET", mbot_slam_reset_t)
     assert client.post("/api/pose", json={"x": 1.0, "y": -0.5, "theta": 3.0}).status_code == 202
     (reset,) = recorder.wait("MBOT_ODOMETRY_RESET")
     assert (reset.x, reset.y, reset.theta) == pytest.approx((1.0, -0.5, 3.0))
-    (slam,) = recorder.wait("MBOT_SYSTEM_RESET")
-    assert slam.slam_mode == mbot_slam_reset_t.FULL_SLAM and not slam.retain_pose
+    (slam,) = recorder.wait("SLAM_INITIAL_POSE")
+    assert (slam.x, slam.y, slam.theta) == pytest.approx((1.0, -0.5, 3.0))
+    time.sleep(0.3)
+    assert system_resets == []  # the map is never cleared by a pose
     assert client.post("/api/pose", json={"x": 1.0, "y": 0}).status_code == 422
 
 
@@ -392,7 +397,7 @@ def test_return_home_appends_the_start_pose(
 ) -> None:
     body = {"waypoints": [{"x": 1.0, "y": 0.0}], "return_home": True}
     refused = client.post("/api/missions", json=body)
-    assert refused.status_code == 422 and "needs a pose" in refused.json()["detail"]
+    assert refused.status_code == 422 and "needs a pose" in refused.json()["detail"][0]["msg"]
     publisher.publish("MBOT_ODOMETRY", pose_to_lcm(Pose2D(0.25, -0.5, 1.0, 1.0)))
     wait_for(lambda: client.get("/api/state").json()["pose"])
     mission = client.post("/api/missions", json=body).json()

@@ -11,7 +11,7 @@ import lcm
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
-from server_helpers import wait_for
+from server_helpers import TEST_TOKEN, authorized_client, wait_for
 from test_ws import receive_until
 
 from botlab.bus import Bus
@@ -116,9 +116,14 @@ def test_the_folder_cap_stops_recording_cleanly_with_an_alert(
 ) -> None:
     cap = 1_600_000  # 256 kB stay free for the index: the recording may take about 1.34 MB
     settings = Settings(
-        lcm_url=lcm_url, nodes=[], viser_enabled=False, data_dir=tmp_path, recordings_max_bytes=cap
+        lcm_url=lcm_url,
+        nodes=[],
+        viser_enabled=False,
+        data_dir=tmp_path,
+        recordings_max_bytes=cap,
+        token=TEST_TOKEN,
     )
-    with TestClient(create_app(settings)) as client, client.websocket_connect("/ws") as ws:
+    with authorized_client(create_app(settings)) as client, client.websocket_connect("/ws") as ws:
         client.post("/api/recordings", json={"action": "start", "name": "big"})
         for k in range(60):  # 40 kB each: 2.4 MB offered
             publisher.publish("SLAM_MAP", map_message(k))

@@ -74,7 +74,7 @@ def test_bad_slam_runs_are_refused(client: TestClient, settings: Settings) -> No
     folder.mkdir(parents=True)
     write_drive(folder / "drive.lcm", 1.0)
     bad = client.post("/api/slam-runs", json={"recording": "drive.lcm", "params": {"nope": "1"}})
-    assert bad.status_code == 422 and "unknown SLAM parameter" in bad.json()["detail"]
+    assert bad.status_code == 422 and "unknown SLAM parameter" in bad.json()["detail"][0]["msg"]
     typed = {"recording": "drive.lcm", "params": {"map_quality": "lots"}}
     assert client.post("/api/slam-runs", json=typed).status_code == 422
     assert client.post("/api/slam-runs", json={"recording": "none.lcm"}).status_code == 404

@@ -9,6 +9,7 @@ from fastapi import APIRouter, HTTPException
 from botlab.jsonable import to_jsonable
 from server.api.deps import StateDep
 from server.api.models import AlertAck, AlertsAcked
+from server.security import CONTROL, CONTROL_RESPONSES, ERROR_BODY
 
 router = APIRouter(prefix="/alerts", tags=["alerts"])
 
@@ -21,7 +22,12 @@ def list_alerts(state: StateDep) -> list[dict[str, Any]]:
     return alerts
 
 
-@router.post("/ack", response_model=AlertsAcked)
+@router.post(
+    "/ack",
+    response_model=AlertsAcked,
+    dependencies=CONTROL,
+    responses={**CONTROL_RESPONSES, 404: {"description": "no such alert", **ERROR_BODY}},
+)
 def acknowledge(body: AlertAck, state: StateDep) -> AlertsAcked:
     """Mark one alert (`key`) or every alert as seen; a new occurrence asks again."""
     try:

@@ -1,5 +1,5 @@
-"""`POST /api/pose`: set the pose estimate (odometry reset, and SLAM restarted from it);
-guidance pauses until `POST /api/missions/resume` or a new goal."""
+"""`POST /api/pose`: set the pose estimate (odometry reset, SLAM relocalized there on its kept
+map); guidance pauses until `POST /api/missions/resume` or a new goal."""
 
 from __future__ import annotations
 
@@ -7,15 +7,18 @@ from fastapi import APIRouter
 
 from server.api.deps import MissionsDep
 from server.api.models import Accepted, PoseCreate
+from server.security import CONTROL, CONTROL_RESPONSES
 
 router = APIRouter(prefix="/pose", tags=["pose"])
 
 
-@router.post("", response_model=Accepted, status_code=202)
+@router.post(
+    "", response_model=Accepted, status_code=202, dependencies=CONTROL, responses=CONTROL_RESPONSES
+)
 def post_pose(body: PoseCreate, missions: MissionsDep) -> Accepted:
-    """MBOT_ODOMETRY_RESET to (x, y, theta); with `reset_slam`, MBOT_SYSTEM_RESET too. The
-    path is cancelled and guidance holds (a running mission pauses) until
+    """MBOT_ODOMETRY_RESET to (x, y, theta); with `relocate_slam`, SLAM_INITIAL_POSE too (the
+    map is kept). The path is cancelled and guidance holds (a running mission pauses) until
     `POST /api/missions/resume` or a new goal: the old path is in the old frame."""
-    missions.set_pose(body.x, body.y, body.theta, reset_slam=body.reset_slam)
-    sent = "MBOT_ODOMETRY_RESET" + (" + MBOT_SYSTEM_RESET" if body.reset_slam else "")
+    missions.set_pose(body.x, body.y, body.theta, relocate_slam=body.relocate_slam)
+    sent = "MBOT_ODOMETRY_RESET" + (" + SLAM_INITIAL_POSE" if body.relocate_slam else "")
     return Accepted(detail=f"sent {sent}; guidance paused until resumed or a new goal")

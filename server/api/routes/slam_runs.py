@@ -11,10 +11,13 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from botlab.jsonable import to_jsonable
 from server.api.deps import RuntimeDep
+from server.errors import SERVICE_RESPONSES
 from server.eval.compare import compare, read_side
+from server.recordings import NAME_PATTERN
+from server.security import CONTROL, CONTROL_RESPONSES
 from server.slam_runs import parameters
 
-router = APIRouter(prefix="/slam-runs", tags=["slam runs"])
+router = APIRouter(prefix="/slam-runs", tags=["slam runs"], responses=SERVICE_RESPONSES)
 
 MAX_POINTS = 2000
 """Trajectory points sent per side for drawing (evenly thinned)."""
@@ -23,7 +26,9 @@ MAX_POINTS = 2000
 class SlamRunCreate(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    recording: Annotated[str, Field(max_length=120)] = Field(description="a recording's name")
+    recording: Annotated[str, Field(pattern=NAME_PATTERN.pattern)] = Field(
+        description="a recording's name"
+    )
     params: dict[str, str] = Field(
         default_factory=dict,
         max_length=64,
@@ -41,8 +46,10 @@ def get_params() -> list[dict[str, Any]]:
 @router.get("/compare")
 def get_compare(
     runtime: RuntimeDep,
-    a: Annotated[str, Query(max_length=120, description="a recording")],
-    b: Annotated[str, Query(max_length=120, description="another one of the same drive")],
+    a: Annotated[str, Query(pattern=NAME_PATTERN.pattern, description="a recording")],
+    b: Annotated[
+        str, Query(pattern=NAME_PATTERN.pattern, description="another one of the same drive")
+    ],
 ) -> dict[str, Any]:
     """Both SLAM results: each recording's last map (`/api/recordings/NAME/map.png`), its
     SLAM_POSE trajectory (thinned), and the metrics: B's relation metric against relations
@@ -73,7 +80,7 @@ def _side(side: Any) -> dict[str, Any]:
     }
 
 
-@router.post("", status_code=202)
+@router.post("", status_code=202, dependencies=CONTROL, responses=CONTROL_RESPONSES)
 def start_run(body: SlamRunCreate, runtime: RuntimeDep) -> dict[str, Any]:
     """Run SLAM on a recording with `params`; when done it is a new recording
     (`STEM.slam-N.lcm`: the recording with this run's SLAM_POSE and SLAM_MAP). 409 while
