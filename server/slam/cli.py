@@ -18,17 +18,21 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import yaml
 
 from botlab.types import LidarScan, Pose2D
+from server.slam import jit
 from server.slam.backend import OfflineRun, SlamBackend, run_log
 from server.slam.config import SlamConfig
 from server.slam.logs import LogFormatError, read_log
 from server.slam.mapio import write_csv, write_map, write_tum
 from server.slam.progress import ProgressBar
-from server.slam.runlog import RunLogWriter, receive_clock
 from server.slam.service import ServiceConfig
+
+if TYPE_CHECKING:
+    from server.slam.runlog import RunLogWriter
 
 
 def parse_params(items: list[str]) -> dict[str, str]:
@@ -93,6 +97,9 @@ def build_config(base: SlamConfig, args: argparse.Namespace) -> SlamConfig:
 def _run_log_writer(args: argparse.Namespace, kind: str) -> _RunOutput | None:
     if args.lcm_out is None:
         return None
+    # Only here: the LCM codec it loads costs 0.1 s of every start-up without --lcm-out.
+    from server.slam.runlog import RunLogWriter, receive_clock
+
     clock = receive_clock(args.log if kind == "lcm" else None)
     return _RunOutput(RunLogWriter(args.lcm_out, clock, args.map_every_s))
 
@@ -158,6 +165,7 @@ def run(args: argparse.Namespace) -> int:
         "scans_per_s": round(len(log) / max(elapsed, 1e-9), 1),
         "map_in_log_frame": _pose_list(result.map_in_log),
         "stats": vars(result.stats),
+        "kernels": jit.compiled_by(),
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     sys.stdout.write(
