@@ -36,6 +36,8 @@ LIDAR = "LIDAR"
 TRUE_POSE = "TRUE_POSE"
 SLAM_POSE = "SLAM_POSE"
 SLAM_MAP = "SLAM_MAP"
+SLAM_MAP_TILES = "SLAM_MAP_TILES"
+SLAM_TRAJECTORY = "SLAM_TRAJECTORY"
 SLAM_STATUS = "SLAM_STATUS"
 SLAM_PARTICLES = "SLAM_PARTICLES"
 MBOT_SYSTEM_RESET = "MBOT_SYSTEM_RESET"
@@ -76,7 +78,9 @@ CHANNELS: tuple[Channel, ...] = (
     Channel(MOTION_CMD, "motion_cmd_t", "as sent", "→ bot"),
     Channel(ODOMETRY_CONFIG, "odometry_config_t", "as sent", "→ bot"),
     Channel(SLAM_POSE, "pose2D_t", "scan rate", "SLAM →"),
-    Channel(SLAM_MAP, "occupancy_grid_t", "1 Hz", "SLAM →"),
+    Channel(SLAM_MAP, "occupancy_grid_t", "1 Hz, less when large", "SLAM →"),
+    Channel(SLAM_MAP_TILES, "map_tiles_t", "2 Hz, 10 Hz while catching up", "SLAM →"),
+    Channel(SLAM_TRAJECTORY, "path2D_t", "after a loop closure", "SLAM →"),
     Channel(SLAM_STATUS, "slam_status_t", "1 Hz", "SLAM →"),
     Channel(MBOT_SYSTEM_RESET, "mbot_slam_reset_t", "as sent", "→ SLAM"),
     Channel(PATH_REQUEST, "planner_request_t", "as sent", "→ planner"),

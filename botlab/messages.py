@@ -12,6 +12,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+import numpy.typing as npt
+
 from botlab.codes import (
     ExplorationAction,
     ExplorationResult,
@@ -365,6 +368,49 @@ class SlamStatus:
     mode: SlamMode
     map_path: str = ""
     t: float = 0.0
+
+
+@dataclass(frozen=True, eq=False)
+class MapTiles:
+    """Tiles of SLAM's growing map (`map_tiles_t`, SLAM_MAP_TILES): the ones that changed, and a
+    few unchanged ones in turn for listeners that joined late or lost a message.
+
+    Tile (tile_x[i], tile_y[i]) covers the cells [tile_x[i]·T, (tile_x[i] + 1)·T) ×
+    [tile_y[i]·T, (tile_y[i] + 1)·T), T = `tile_cells`, counted from (origin_x_m, origin_y_m).
+
+    Attributes:
+        generation: Raised when the map is re-rendered (loop closure) or reset: a tile held from
+            an older generation is stale.
+        cleared: This generation is a new map (a reset): drop the older tiles at once (else keep
+            showing them until `tile_count` tiles of this generation are in).
+        tile_count: Tiles the map holds in all, this generation.
+        origin_x_m: World x of the corner of tile (0, 0), m.
+        origin_y_m: World y of the corner of tile (0, 0), m.
+        cell_size_m: Side of one cell, m.
+        tile_x: (N,) int32 tile columns.
+        tile_y: (N,) int32 tile rows.
+        cells: (N, T, T) int8 log-odds (-127 free ... +127 occupied, 0 unknown), row 0 = lowest y.
+        t: Time of the map (its last scan), s.
+    """
+
+    generation: int
+    cleared: bool
+    tile_count: int
+    origin_x_m: float
+    origin_y_m: float
+    cell_size_m: float
+    tile_x: npt.NDArray[np.int32]
+    tile_y: npt.NDArray[np.int32]
+    cells: npt.NDArray[np.int8]
+    t: float = 0.0
+
+    @property
+    def tile_cells(self) -> int:
+        """Side of a tile, cells."""
+        return int(self.cells.shape[1])
+
+    def __len__(self) -> int:
+        return int(self.tile_x.shape[0])
 
 
 @dataclass(frozen=True)

@@ -99,7 +99,20 @@ def _valid_grid(msg: Any, draw: st.DrawFn) -> Any:
     return msg
 
 
-FIXUPS = {"occupancy_grid_t": _valid_grid}
+def _valid_tiles(msg: Any, draw: st.DrawFn) -> Any:
+    """Tiles: both coordinate arrays one per tile, their cells filling them."""
+    msg.tile_cells, msg.num_tiles = draw(st.integers(1, 3)), draw(st.integers(0, 3))
+    msg.tile_x = draw(st.lists(st.integers(-(2**31), 2**31 - 1), min_size=msg.num_tiles,
+                               max_size=msg.num_tiles))  # fmt: skip
+    msg.tile_y = list(reversed(msg.tile_x))
+    msg.num_cells = msg.num_tiles * msg.tile_cells**2
+    msg.cells = draw(st.lists(st.integers(-128, 127), min_size=msg.num_cells,
+                              max_size=msg.num_cells))  # fmt: skip
+    msg.meters_per_cell = draw(st.floats(0.0009765625, 8.0, width=32))
+    return msg
+
+
+FIXUPS = {"occupancy_grid_t": _valid_grid, "map_tiles_t": _valid_tiles}
 
 
 def _zero_unused(msg: Any, unused: tuple[str, ...]) -> Any:

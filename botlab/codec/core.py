@@ -41,6 +41,8 @@ class Codec(Generic[T]):
             MBot's unused third wheel slot.
         fast_decode: Bytes → dataclass without the lcm-gen object, for big messages (None: the
             lcm-gen decoder, then `from_lcm`).
+        fast_encode: Dataclass → bytes without the lcm-gen object, for big messages (None:
+            `to_lcm`, then the lcm-gen encoder); the same bytes.
     """
 
     lcm_type: type[Any]
@@ -49,6 +51,7 @@ class Codec(Generic[T]):
     from_lcm: Callable[[Any], T]
     unused: tuple[str, ...] = ()
     fast_decode: Callable[[bytes], T] | None = None
+    fast_encode: Callable[[T], bytes] | None = None
 
     @property
     def type_name(self) -> str:
@@ -67,6 +70,8 @@ class Codec(Generic[T]):
 
     def encode(self, value: T) -> bytes:
         """Dataclass → bytes for the bus."""
+        if self.fast_encode is not None:
+            return self.fast_encode(value)
         data: bytes = self.to_lcm(value).encode()
         return data
 

@@ -5,11 +5,12 @@ from __future__ import annotations
 import struct
 
 import numpy as np
+import numpy.typing as npt
 
 from botlab.codec.core import US_PER_S, Codec, mirror, register, s_to_us, us_to_s
-from botlab.messages import Path2D
+from botlab.messages import MapTiles, Path2D
 from botlab.types import LidarScan, OccupancyGrid, Pose2D, Twist2D
-from lcmtypes import lidar_t, occupancy_grid_t, path2D_t, pose2D_t, twist2D_t
+from lcmtypes import lidar_t, map_tiles_t, occupancy_grid_t, path2D_t, pose2D_t, twist2D_t
 
 
 def pose_to_lcm(pose: Pose2D) -> pose2D_t:
@@ -113,10 +114,154 @@ def grid_from_bytes(data: bytes) -> OccupancyGrid:
     )
 
 
+def grid_to_bytes(grid: OccupancyGrid) -> bytes:
+    """`grid_to_lcm(grid).encode()` with one `tobytes` for the cells (lcm-gen packs them one by
+    one: about 0.3 s for a 2000 x 1500 map, in the SLAM node's loop)."""
+    head = _GRID_HEAD.pack(
+        s_to_us(grid.t),
+        grid.origin_x_m,
+        grid.origin_y_m,
+        grid.cell_size_m,
+        grid.width,
+        grid.height,
+        grid.width * grid.height,
+    )
+    cells = np.ascontiguousarray(grid.cells, dtype=np.int8).tobytes()
+    return bytes(occupancy_grid_t._get_packed_fingerprint()) + head + cells
+
+
+# -- map tiles (SLAM_MAP_TILES) ------------------------------------------------------------------
+
+_TILES_HEAD = struct.Struct(">qqbifffii")
+"""utime, generation, cleared, tile_count, origin_x, origin_y, meters_per_cell, tile_cells,
+num_tiles: the fields before the tile arrays."""
+
+
+def _check_tiles(tile_cells: int, num_tiles: int, num_cells: int) -> None:
+    if tile_cells < 1 or num_tiles < 0 or num_cells != num_tiles * tile_cells * tile_cells:
+        raise ValueError(
+            f"map tiles: {num_cells} cells do not make {num_tiles} tiles of {tile_cells}^2"
+        )
+
+
+def tiles_to_lcm(tiles: MapTiles) -> map_tiles_t:
+    msg = map_tiles_t()
+    msg.utime = s_to_us(tiles.t)
+    msg.generation, msg.cleared, msg.tile_count = tiles.generation, tiles.cleared, tiles.tile_count
+    msg.origin_x, msg.origin_y = tiles.origin_x_m, tiles.origin_y_m
+    msg.meters_per_cell, msg.tile_cells = tiles.cell_size_m, tiles.tile_cells
+    msg.num_tiles = len(tiles)
+    msg.tile_x = tiles.tile_x.astype(int).tolist()
+    msg.tile_y = tiles.tile_y.astype(int).tolist()
+    msg.num_cells = int(tiles.cells.size)
+    msg.cells = np.ascontiguousarray(tiles.cells, dtype=np.int8).ravel().tolist()
+    return msg
+
+
+def _tiles(
+    head: tuple[int, int, int, int, float, float, float, int, int],
+    tile_x: npt.NDArray[np.int32],
+    tile_y: npt.NDArray[np.int32],
+    cells: npt.NDArray[np.int8],
+) -> MapTiles:
+    utime, generation, cleared, tile_count, ox, oy, cell, tile_cells, num_tiles = head
+    _check_grid_frame(ox, oy, cell)
+    return MapTiles(
+        generation=int(generation),
+        cleared=bool(cleared),
+        tile_count=int(tile_count),
+        origin_x_m=float(ox),
+        origin_y_m=float(oy),
+        cell_size_m=float(cell),
+        tile_x=tile_x,
+        tile_y=tile_y,
+        cells=cells.reshape(num_tiles, tile_cells, tile_cells),
+        t=us_to_s(utime),
+    )
+
+
+def tiles_from_lcm(msg: map_tiles_t) -> MapTiles:
+    n, side = int(msg.num_tiles), int(msg.tile_cells)
+    _check_tiles(side, n, int(msg.num_cells))
+    head = (msg.utime, msg.generation, msg.cleared, msg.tile_count, msg.origin_x, msg.origin_y)
+    return _tiles(
+        (*head, msg.meters_per_cell, side, n),
+        np.asarray(msg.tile_x, dtype=np.int32).reshape(n),
+        np.asarray(msg.tile_y, dtype=np.int32).reshape(n),
+        np.asarray(msg.cells, dtype=np.int8),
+    )
+
+
+def tiles_from_bytes(data: bytes) -> MapTiles:
+    """`tiles_from_lcm(map_tiles_t.decode(data))` with `np.frombuffer` for the arrays (the cells
+    are a read-only view of `data`)."""
+    if data[:8] != map_tiles_t._get_packed_fingerprint():
+        raise ValueError("not a map_tiles_t (fingerprint differs)")
+    at = 8 + _TILES_HEAD.size
+    if len(data) < at:
+        raise ValueError("truncated map_tiles_t header")
+    head = _TILES_HEAD.unpack_from(data, 8)
+    side, n = head[7], head[8]
+    if n < 0 or len(data) < at + 8 * n + 4:
+        raise ValueError(f"map_tiles_t of {n} tiles is truncated")
+    tile_x = np.frombuffer(data, dtype=">i4", count=n, offset=at).astype(np.int32)
+    tile_y = np.frombuffer(data, dtype=">i4", count=n, offset=at + 4 * n).astype(np.int32)
+    (num_cells,) = struct.unpack_from(">i", data, at + 8 * n)
+    _check_tiles(side, n, num_cells)
+    start = at + 8 * n + 4
+    if len(data) != start + num_cells:
+        raise ValueError(f"map_tiles_t of {num_cells} cells has {len(data) - start} bytes")
+    cells = np.frombuffer(data, dtype=np.int8, count=num_cells, offset=start)
+    return _tiles(head, tile_x, tile_y, cells)
+
+
+def tiles_to_bytes(tiles: MapTiles) -> bytes:
+    """`tiles_to_lcm(tiles).encode()` with `tobytes` for the arrays."""
+    n, side = len(tiles), tiles.tile_cells
+    head = _TILES_HEAD.pack(
+        s_to_us(tiles.t),
+        tiles.generation,
+        tiles.cleared,
+        tiles.tile_count,
+        tiles.origin_x_m,
+        tiles.origin_y_m,
+        tiles.cell_size_m,
+        side,
+        n,
+    )
+    return b"".join(
+        (
+            bytes(map_tiles_t._get_packed_fingerprint()),
+            head,
+            np.ascontiguousarray(tiles.tile_x, dtype=">i4").tobytes(),
+            np.ascontiguousarray(tiles.tile_y, dtype=">i4").tobytes(),
+            struct.pack(">i", n * side * side),
+            np.ascontiguousarray(tiles.cells, dtype=np.int8).tobytes(),
+        )
+    )
+
+
 POSE = register(Codec(pose2D_t, Pose2D, pose_to_lcm, pose_from_lcm))
 TWIST = register(Codec(twist2D_t, Twist2D, twist_to_lcm, twist_from_lcm))
 SCAN = register(Codec(lidar_t, LidarScan, scan_to_lcm, scan_from_lcm))
 PATH = mirror(path2D_t, Path2D, renames={"poses": "path"})
 GRID = register(
-    Codec(occupancy_grid_t, OccupancyGrid, grid_to_lcm, grid_from_lcm, fast_decode=grid_from_bytes)
+    Codec(
+        occupancy_grid_t,
+        OccupancyGrid,
+        grid_to_lcm,
+        grid_from_lcm,
+        fast_decode=grid_from_bytes,
+        fast_encode=grid_to_bytes,
+    )
+)
+MAP_TILES = register(
+    Codec(
+        map_tiles_t,
+        MapTiles,
+        tiles_to_lcm,
+        tiles_from_lcm,
+        fast_decode=tiles_from_bytes,
+        fast_encode=tiles_to_bytes,
+    )
 )
