@@ -2,9 +2,11 @@
 
 Subscribes LIDAR (lidar_t), MBOT_ODOMETRY (pose2D_t) and MBOT_SYSTEM_RESET (mbot_slam_reset_t);
 publishes SLAM_POSE (pose2D_t, one per processed scan), SLAM_MAP (occupancy_grid_t, MBot int8
-log-odds, about 1 Hz) and SLAM_STATUS (slam_status_t, 1 Hz). Only the newest scan is processed;
-older waiting ones are dropped and counted. Malformed packets (and resets to a mode that does not
-exist) are dropped and counted by the bus.
+log-odds, the whole known extent, about 1 Hz and less when large), SLAM_MAP_TILES (map_tiles_t,
+the tiles that changed, 2 Hz), SLAM_TRAJECTORY (path2D_t, the keyframes' optimised poses after
+a loop closure re-rendered the map) and SLAM_STATUS (slam_status_t, 1 Hz). Only the newest scan
+is processed; older waiting ones are dropped and counted. Malformed packets (and resets to a mode
+that does not exist) are dropped and counted by the bus.
 """
 
 from __future__ import annotations
@@ -116,6 +118,10 @@ class SlamNode:
     def publish(self, out: StepOutput) -> None:
         if out.pose is not None:
             self.bus.send(channels.SLAM_POSE, codec.POSE, out.pose)
+        if out.tiles is not None:
+            self.bus.send(channels.SLAM_MAP_TILES, codec.MAP_TILES, out.tiles)
+        if out.trajectory is not None:
+            self.bus.send(channels.SLAM_TRAJECTORY, codec.PATH, out.trajectory)
         if out.grid is not None:
             self.bus.send(channels.SLAM_MAP, codec.GRID, out.grid)
         if out.status is not None:
@@ -141,8 +147,7 @@ def build_service(args: argparse.Namespace) -> SlamService:
         raise ValueError("--mode localization_only needs --map")
     service = SlamService(config, mode=mode, odom_origin=origin)
     if args.map:
-        service.slam.reset(grid=read_map(args.map))
-        service.map_path = args.map
+        service.load_map(read_map(args.map), args.map)
     return service
 
 

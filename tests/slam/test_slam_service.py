@@ -55,10 +55,15 @@ def test_map_and_status_are_paced_by_wall_time() -> None:
     assert later.grid is not None and later.status is not None
 
 
-def test_published_map_is_merged_to_the_mbot_cell_size() -> None:
+def test_published_map_is_the_known_extent_at_the_mbot_cell_size() -> None:
     svc = SlamService(MAEBOT_NODE, ServiceConfig(map_publish_cell_m=0.025))
+    svc.on_scan(static_scan(0.0, 0.0, 0.0, 1.0), now_s=0.0)
     grid = svc.step(now_s=0.0).grid
-    assert grid is not None and grid.cell_size_m == 0.025 and grid.width == 800
+    assert grid is not None and grid.cell_size_m == 0.025
+    # the 6 x 4 m room the scan sees, to the tile: not the configured 20 m square
+    x0, y0 = grid.origin_x_m, grid.origin_y_m
+    x1, y1 = x0 + grid.width * grid.cell_size_m, y0 + grid.height * grid.cell_size_m
+    assert -4.0 < x0 <= -3.0 and -3.0 < y0 <= -2.0 and 3.0 <= x1 < 4.0 and 2.0 <= y1 < 3.0
 
 
 def test_empty_scans_and_bad_odometry_are_dropped_and_counted() -> None:
