@@ -340,11 +340,20 @@ def line_of_sight(space: CSpace, a: Cell, b: Cell, *, max_penalty: float = np.in
     return bool(_line_ok(space.blocked, space.penalty, float(max_penalty), a[0], a[1], b[0], b[1]))
 
 
-def path_is_clear(space: CSpace, cells: I64Array) -> bool:
-    """True if every segment of a cell polyline has line of sight in `space` (and is on it)."""
+def path_is_clear(space: CSpace, cells: I64Array, *, outside_free: bool = False) -> bool:
+    """True if every segment of a cell polyline has line of sight in `space` (and is on it).
+
+    Args:
+        space: The C-space.
+        cells: (N, 2) (row, col) of the polyline's points.
+        outside_free: Cells off the grid are free (unknown space beyond the map, planned
+            through optimistically): only the parts of the segments on the grid are checked.
+    """
     pts = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
     if len(pts) == 0:
         return True
+    if outside_free:
+        return _clipped_path_clear(space, pts)
     for i in range(len(pts)):
         if not in_bounds(space, int(pts[i, 0]), int(pts[i, 1])):
             return False
@@ -354,6 +363,52 @@ def path_is_clear(space: CSpace, cells: I64Array) -> bool:
         line_of_sight(space, (int(p[0]), int(p[1])), (int(q[0]), int(q[1])))
         for p, q in itertools.pairwise(pts)
     )
+
+
+def _clipped_path_clear(space: CSpace, pts: I64Array) -> bool:
+    """`path_is_clear` for the parts of the segments that lie on the grid."""
+    if len(pts) == 1:
+        r, c = int(pts[0, 0]), int(pts[0, 1])
+        return not in_bounds(space, r, c) or not bool(space.blocked[r, c])
+    for p, q in itertools.pairwise(pts):
+        clipped = clip_segment(
+            (float(p[0]), float(p[1])), (float(q[0]), float(q[1])), space.height, space.width
+        )
+        if clipped is None:
+            continue
+        a, b = clipped
+        if not line_of_sight(space, a, b):
+            return False
+    return True
+
+
+def clip_segment(
+    a: tuple[float, float], b: tuple[float, float], rows: int, cols: int
+) -> tuple[Cell, Cell] | None:
+    """The part of the segment a-b (cell coordinates, (row, col)) on a rows x cols grid, as
+    its two end cells (Liang-Barsky), or None if it misses the grid."""
+    lo, hi = 0.0, 1.0
+    d = (b[0] - a[0], b[1] - a[1])
+    for k, size in ((0, rows), (1, cols)):
+        for p, q in ((-d[k], a[k]), (d[k], size - 1 - a[k])):
+            if p == 0.0:
+                if q < 0.0:
+                    return None
+                continue
+            s = q / p
+            if p < 0.0:
+                lo = max(lo, s)
+            else:
+                hi = min(hi, s)
+    if lo > hi:
+        return None
+
+    def at(s: float) -> Cell:
+        r = min(max(round(a[0] + s * d[0]), 0), rows - 1)
+        c = min(max(round(a[1] + s * d[1]), 0), cols - 1)
+        return int(r), int(c)
+
+    return at(lo), at(hi)
 
 
 def nearest_free_cell(

@@ -56,6 +56,13 @@ class PlannerConfig:
         start_search_radius_m: A start inside a C-space obstacle (the robot grazed a wall, or
             the map moved) moves to the nearest free cell within this distance, m (the seed's
             BFS fix).
+        max_goal_beyond_m: A goal outside the map is planned to through unknown space (when
+            `unknown_as_free`) if it lies at most this far beyond the known map, m; farther
+            is refused (GOAL_OUTSIDE_MAP).
+        beyond_margin_m: Unknown space added around the start and such a goal, m.
+        max_plan_cells: Most cells a search beyond the map covers: a larger area is searched
+            with cells merged (2 x 2, 3 x 3, ...) to stay within it, which bounds its time and
+            memory (about 30 bytes a cell).
     """
 
     occupied_threshold: int = 8
@@ -73,6 +80,9 @@ class PlannerConfig:
     dynamic_thresholds: tuple[int, ...] = field(default=(40, 80, 120))
     goal_search_radius_m: float = 0.5
     start_search_radius_m: float = 0.3
+    max_goal_beyond_m: float = 50.0
+    beyond_margin_m: float = 1.0
+    max_plan_cells: int = 4_000_000
 
     def __post_init__(self) -> None:
         if not -128 <= self.occupied_threshold <= 127:
@@ -91,6 +101,10 @@ class PlannerConfig:
             raise ValueError("uniform step costs need the chebyshev heuristic")
         if self.goal_search_radius_m < 0 or self.start_search_radius_m < 0:
             raise ValueError("search radii must be >= 0 m")
+        if self.max_goal_beyond_m < 0 or self.beyond_margin_m < 0:
+            raise ValueError("max_goal_beyond_m and beyond_margin_m must be >= 0 m")
+        if self.max_plan_cells < 1024:
+            raise ValueError("max_plan_cells must be >= 1024")
 
 
 SEED = PlannerConfig(

@@ -10,14 +10,22 @@ Two ways to grow the walls give the same mask:
   thresholded at the radius. The same transform gives every cell's clearance, from which the
   keep-away cost follows. This is the one `compute_cspace` uses.
 
-Reachability is precomputed as connected components (`scipy.ndimage.label`), so a planner can
-answer "no path" at once. Diagonal steps may not cut corners (both side cells must be free), so
-8-connected reachability equals 4-connected components.
+Reachability is given by connected components (`scipy.ndimage.label`, computed when first
+asked for), so a planner can answer "no path" at once. Diagonal steps may not cut corners (both
+side cells must be free), so 8-connected reachability equals 4-connected components.
+
+A growing map changes in tiles: `update_cspace` recomputes only the windows around the changed
+cells (a wall affects cells within the inflation and keep-away distances), `grow_cspace` puts a
+C-space into a larger array of the same frame, `pad_cspace` extends one by unknown cells (goals
+beyond the map), `coarsen_cspace` merges its cells for a search over a large area.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numba
 import numpy as np
@@ -44,27 +52,30 @@ class CSpace:
         penalty: (H, W) float32 >= 0, keep-away cost of entering a cell, as a multiple of the
             step's length (0 far from walls and on blocked cells).
         clearance_m: (H, W) float32, distance from the cell centre to the nearest wall cell
-            centre, m (capped at a large value when the map has no walls).
-        labels: (H, W) int32 connected components of the free cells (4-connected), 0 on blocked
-            cells; two free cells are connected iff their labels are equal.
+            centre, m (capped at a large value when the map has no walls). Exact up to
+            `reach_m`; after `update_cspace` a value beyond `reach_m` may be smaller than the
+            true distance (it is still beyond `reach_m`).
         unknown: (H, W) bool, cells whose log-odds lies in the unknown band.
         origin_x_m: World x of cell (0, 0)'s corner, m.
         origin_y_m: World y of cell (0, 0)'s corner, m.
         cell_size_m: Cell side, m.
         occupied_threshold: The log-odds threshold these walls were drawn at.
-        max_penalty: Largest keep-away penalty (0: uniform step costs).
+        max_penalty: Largest keep-away penalty (0: uniform step costs); after an incremental
+            update, an upper bound of it.
+        reach_m: How far a wall's influence reaches (inflation or keep-away distance), m.
     """
 
     blocked: BoolArray
     penalty: F32Array
     clearance_m: F32Array
-    labels: I32Array
     unknown: BoolArray
     origin_x_m: float
     origin_y_m: float
     cell_size_m: float
     occupied_threshold: int
     max_penalty: float = 0.0
+    reach_m: float = 0.0
+    _labels: list[I32Array] = field(default_factory=list, repr=False)
 
     @property
     def width(self) -> int:
@@ -73,6 +84,15 @@ class CSpace:
     @property
     def height(self) -> int:
         return int(self.blocked.shape[0])
+
+    @property
+    def labels(self) -> I32Array:
+        """(H, W) int32 connected components of the free cells (4-connected), 0 on blocked
+        cells; two free cells are connected iff their labels are equal (computed once)."""
+        if not self._labels:
+            labels, _ = ndimage.label(~self.blocked)
+            self._labels.append(labels.astype(np.int32, copy=False))
+        return self._labels[0]
 
 
 def wall_mask(cells: npt.NDArray[np.int8], occupied_threshold: int) -> BoolArray:
@@ -234,27 +254,164 @@ def compute_cspace(
         raise ValueError(f"cell size must be > 0 m, got {grid.cell_size_m}")
     threshold = cfg.occupied_threshold if occupied_threshold is None else occupied_threshold
     cells = np.asarray(grid.cells, dtype=np.int8)
-    walls = wall_mask(cells, threshold)
-    unknown = (cells >= cfg.free_threshold) & ~walls
-    blocked, penalty, clear = _blocked_and_penalty(
-        squared_distance_cells(walls),
-        unknown,
-        not cfg.unknown_as_free,
-        float(grid.cell_size_m),
-        float(cfg.inflation_radius_m),
-        float(cfg.clearance_distance_m),
-        float(cfg.clearance_weight),
-    )
-    labels, _ = ndimage.label(~blocked)
+    blocked, penalty, clear, unknown = _window(cells, cfg, threshold, float(grid.cell_size_m))
     return CSpace(
         blocked=blocked,
         penalty=penalty,
         clearance_m=clear,
-        labels=labels.astype(np.int32, copy=False),
         unknown=unknown,
         origin_x_m=float(grid.origin_x_m),
         origin_y_m=float(grid.origin_y_m),
         cell_size_m=float(grid.cell_size_m),
         occupied_threshold=int(threshold),
         max_penalty=float(penalty.max(initial=0.0)),
+        reach_m=_reach_m(cfg),
+    )
+
+
+def _reach_m(cfg: PlannerConfig) -> float:
+    return max(cfg.inflation_radius_m, cfg.clearance_distance_m)
+
+
+def _window(
+    cells: npt.NDArray[np.int8], cfg: PlannerConfig, threshold: int, cell_size_m: float
+) -> tuple[BoolArray, F32Array, F32Array, BoolArray]:
+    """(blocked, penalty, clearance, unknown) of a block of cells, as `compute_cspace`."""
+    walls = wall_mask(cells, threshold)
+    unknown = (cells >= cfg.free_threshold) & ~walls
+    blocked, penalty, clear = _blocked_and_penalty(
+        squared_distance_cells(walls),
+        unknown,
+        not cfg.unknown_as_free,
+        cell_size_m,
+        float(cfg.inflation_radius_m),
+        float(cfg.clearance_distance_m),
+        float(cfg.clearance_weight),
+    )
+    return blocked, penalty, clear, unknown
+
+
+CellWindow = tuple[int, int, int, int]
+"""(row0, col0, row1, col1) of array cells, ends exclusive."""
+
+FULL_UPDATE_SHARE = 0.25
+"""`update_cspace` recomputes the whole C-space when the windows cover more than this share."""
+
+
+def update_cspace(
+    space: CSpace, cells: npt.NDArray[np.int8], changed: Sequence[CellWindow], cfg: PlannerConfig
+) -> CSpace:
+    """The C-space of `cells` (same shape and frame as `space`) after the cells in `changed`
+    changed: only the windows around them are recomputed, in `space`'s arrays (which the
+    result shares; `space` is not to be used afterwards).
+
+    Args:
+        space: The C-space of the cells before the change.
+        cells: (H, W) int8 log-odds now.
+        changed: Windows of changed cells (row0, col0, row1, col1), array cells.
+        cfg: The planner settings `space` was made with.
+    """
+    h, w = cells.shape
+    if (h, w) != space.blocked.shape:
+        raise ValueError(f"cells {cells.shape} do not match the C-space {space.blocked.shape}")
+    grid = OccupancyGrid(cells, space.origin_x_m, space.origin_y_m, space.cell_size_m)
+    area = sum((r1 - r0) * (c1 - c0) for r0, c0, r1, c1 in changed)
+    if area > FULL_UPDATE_SHARE * h * w:
+        return compute_cspace(grid, cfg, occupied_threshold=space.occupied_threshold)
+    margin = math.ceil(_reach_m(cfg) / space.cell_size_m) + 1
+    for r0, c0, r1, c1 in changed:
+        # cells within `margin` of the change may change; they depend on walls within `margin`
+        ir0, ic0 = max(0, r0 - margin), max(0, c0 - margin)
+        ir1, ic1 = min(h, r1 + margin), min(w, c1 + margin)
+        or0, oc0 = max(0, ir0 - margin), max(0, ic0 - margin)
+        or1, oc1 = min(h, ir1 + margin), min(w, ic1 + margin)
+        if ir0 >= ir1 or ic0 >= ic1:
+            continue
+        parts = _window(
+            np.ascontiguousarray(cells[or0:or1, oc0:oc1]),
+            cfg,
+            space.occupied_threshold,
+            space.cell_size_m,
+        )
+        inner = (slice(ir0 - or0, ir1 - or0), slice(ic0 - oc0, ic1 - oc0))
+        for target, part in zip(
+            (space.blocked, space.penalty, space.clearance_m, space.unknown), parts, strict=True
+        ):
+            target[ir0:ir1, ic0:ic1] = part[inner]
+    bound = float(cfg.clearance_weight) if cfg.clearance_distance_m > cfg.inflation_radius_m else 0
+    return replace(space, max_penalty=max(space.max_penalty, bound), _labels=[])
+
+
+def grow_cspace(
+    space: CSpace, shape: tuple[int, int], row0: int, col0: int, *, unknown_blocked: bool
+) -> CSpace:
+    """`space` placed at (row0, col0) of a larger array of unknown cells (the map's array grew;
+    the new cells have no walls, and none of the old walls reaches them: the map keeps a margin
+    of unknown cells). Its origin moves to the larger array's corner.
+
+    Args:
+        space: The C-space.
+        shape: (H, W) of the larger array.
+        row0: Row of the larger array where `space`'s row 0 goes.
+        col0: Column of it.
+        unknown_blocked: Unknown cells are blocked (`PlannerConfig.unknown_as_free` False).
+    """
+    h, w = space.blocked.shape
+    if row0 < 0 or col0 < 0 or row0 + h > shape[0] or col0 + w > shape[1]:
+        raise ValueError("the C-space does not fit the larger array there")
+    before, after = (row0, col0), (shape[0] - row0 - h, shape[1] - col0 - w)
+    return pad_cspace(space, before, after, unknown_blocked=unknown_blocked)
+
+
+def pad_cspace(
+    space: CSpace,
+    before: tuple[int, int],
+    after: tuple[int, int],
+    *,
+    unknown_blocked: bool,
+) -> CSpace:
+    """`space` with unknown cells added around it: `before` (rows, cols) below / left and
+    `after` (rows, cols) above / right. Walls of `space` must not reach its edge."""
+    pad = ((before[0], after[0]), (before[1], after[1]))
+    cell = space.cell_size_m
+    far = np.float32(np.sqrt(2.0) * (sum(space.blocked.shape) + sum(before) + sum(after)) * cell)
+    return CSpace(
+        blocked=np.pad(space.blocked, pad, constant_values=unknown_blocked),
+        penalty=np.pad(space.penalty, pad, constant_values=0.0),
+        clearance_m=np.pad(space.clearance_m, pad, constant_values=far),
+        unknown=np.pad(space.unknown, pad, constant_values=True),
+        origin_x_m=space.origin_x_m - before[1] * cell,
+        origin_y_m=space.origin_y_m - before[0] * cell,
+        cell_size_m=cell,
+        occupied_threshold=space.occupied_threshold,
+        max_penalty=space.max_penalty,
+        reach_m=space.reach_m,
+    )
+
+
+def coarsen_cspace(space: CSpace, factor: int, *, unknown_blocked: bool) -> CSpace:
+    """`space` with `factor` x `factor` cells merged: a merged cell is blocked if any of its
+    cells is, costs the largest keep-away penalty of them, and has their smallest clearance
+    (the array is padded with unknown cells to a whole number of merged cells)."""
+    if factor <= 1:
+        return space
+    h, w = space.blocked.shape
+    ph, pw = -(-h // factor) * factor - h, -(-w // factor) * factor - w
+    padded = pad_cspace(space, (0, 0), (ph, pw), unknown_blocked=unknown_blocked)
+    rows, cols = (h + ph) // factor, (w + pw) // factor
+
+    def merged(a: npt.NDArray[Any]) -> npt.NDArray[Any]:
+        return a.reshape(rows, factor, cols, factor).swapaxes(1, 2).reshape(rows, cols, -1)
+
+    return CSpace(
+        blocked=np.asarray(merged(padded.blocked).any(axis=2)),
+        penalty=merged(padded.penalty).max(axis=2),
+        clearance_m=merged(padded.clearance_m).min(axis=2),
+        unknown=np.asarray(merged(padded.unknown).all(axis=2)),
+        origin_x_m=space.origin_x_m,
+        origin_y_m=space.origin_y_m,
+        cell_size_m=space.cell_size_m * factor,
+        occupied_threshold=space.occupied_threshold,
+        max_penalty=space.max_penalty,
+        reach_m=space.reach_m,
     )

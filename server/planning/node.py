@@ -1,6 +1,8 @@
 """`botlab node planner`: C-space + A* on the SLAM map, answering PATH_REQUEST.
 
-Subscribes SLAM_MAP (occupancy_grid_t), SLAM_POSE (pose2D_t), MBOT_ODOMETRY (pose2D_t: carries
+Subscribes SLAM_MAP_TILES (map_tiles_t: the map's changed tiles; the C-space follows them),
+SLAM_MAP (occupancy_grid_t: the whole map, which fills in tiles not received yet, or is the map
+when no tiles come), SLAM_POSE (pose2D_t), MBOT_ODOMETRY (pose2D_t: carries
 the last SLAM pose forward when SLAM_POSE is silent for `--pose-timeout-s`) and PATH_REQUEST
 (planner_request_t; a non-finite goal cancels). Publishes CONTROLLER_PATH (path2D_t: the robot's
 pose, waypoints, the goal with its heading; empty = stop) and PLANNER_STATUS (planner_status_t)
@@ -27,9 +29,10 @@ from botlab.channels import (
     PATH_REQUEST,
     PLANNER_STATUS,
     SLAM_MAP,
+    SLAM_MAP_TILES,
     SLAM_POSE,
 )
-from botlab.messages import Path2D, PlannerRequest
+from botlab.messages import MapTiles, Path2D, PlannerRequest
 from botlab.nodes import run_node
 from botlab.types import OccupancyGrid, Pose2D
 from server.planning.config import PRESETS, PlannerConfig
@@ -57,6 +60,7 @@ class PlannerNode:
 
     def __post_init__(self) -> None:
         self.bus.subscribe(SLAM_MAP, codec.GRID, self.on_map)
+        self.bus.subscribe(SLAM_MAP_TILES, codec.MAP_TILES, self.on_tiles)
         self.bus.subscribe(SLAM_POSE, codec.POSE, self.on_slam_pose)
         if self.use_odometry:
             self.bus.subscribe(MBOT_ODOMETRY, codec.POSE, self.on_odometry)
@@ -65,11 +69,20 @@ class PlannerNode:
     def on_map(self, grid: OccupancyGrid) -> None:
         with self._lock:
             t0 = time.perf_counter()
-            self.session.set_map(grid)
-            t1 = time.perf_counter()
-            self.cspace_ms = (t1 - t0) * 1e3
-            out = self.session.check_path(time.monotonic())
-            self._publish(out, t1)
+            self.session.set_map(grid, time.monotonic())
+            self._after_map(t0)
+
+    def on_tiles(self, tiles: MapTiles) -> None:
+        with self._lock:
+            t0 = time.perf_counter()
+            self.session.set_tiles(tiles, time.monotonic())
+            self._after_map(t0)
+
+    def _after_map(self, t0: float) -> None:
+        t1 = time.perf_counter()
+        self.cspace_ms = (t1 - t0) * 1e3
+        out = self.session.check_path(time.monotonic())
+        self._publish(out, t1)
 
     def on_slam_pose(self, pose: Pose2D) -> None:
         with self._lock:

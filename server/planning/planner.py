@@ -1,14 +1,26 @@
-"""Planners picked by name, and planning on a SLAM map with optional dynamic thresholding."""
+"""Planners picked by name, planning on a SLAM map with optional dynamic thresholding, and
+planning to a goal beyond the map through unknown space."""
 
 from __future__ import annotations
 
+import math
 from typing import Protocol
 
 from botlab.types import OccupancyGrid
 from server.planning import astar
-from server.planning.astar import GoalOccupied, NoPathFound, PlanResult, StartOccupied
+from server.planning.astar import (
+    GoalOccupied,
+    GoalOutsideMap,
+    NoPathFound,
+    PlanResult,
+    StartOccupied,
+)
 from server.planning.config import PlannerConfig
-from server.planning.cspace import CSpace, compute_cspace
+from server.planning.cspace import CSpace, coarsen_cspace, compute_cspace, pad_cspace
+from server.planning.frames import world_in_bounds
+
+Bounds = tuple[float, float, float, float]
+"""(x0, y0, x1, y1), m."""
 
 
 class Planner(Protocol):
@@ -92,3 +104,87 @@ def plan_on_map(
             except (NoPathFound, GoalOccupied, StartOccupied):
                 continue
         raise first_error from None
+
+
+def distance_beyond_m(bounds: Bounds, x_m: float, y_m: float) -> float:
+    """How far a point lies outside a box (0 inside), m."""
+    x0, y0, x1, y1 = bounds
+    return math.hypot(max(x0 - x_m, 0.0, x_m - x1), max(y0 - y_m, 0.0, y_m - y1))
+
+
+def check_goal_beyond(bounds: Bounds | None, x_m: float, y_m: float, cfg: PlannerConfig) -> None:
+    """GoalOutsideMap (with the reason) for a goal the planner will not plan to beyond the
+    known map `bounds` (None: no map yet, anything goes)."""
+    if bounds is None:
+        return
+    beyond = distance_beyond_m(bounds, x_m, y_m)
+    if beyond <= 0.0:
+        return
+    x0, y0, x1, y1 = bounds
+    where = (
+        f"goal ({x_m:.2f}, {y_m:.2f}) m is {beyond:.1f} m beyond the known map "
+        f"(x {x0:.2f}..{x1:.2f} m, y {y0:.2f}..{y1:.2f} m)"
+    )
+    if not cfg.unknown_as_free:
+        raise GoalOutsideMap(f"{where}, and unknown space is blocked (--unknown-blocked)")
+    if beyond > cfg.max_goal_beyond_m:
+        raise GoalOutsideMap(
+            f"{where}: goals are planned to through unknown space up to "
+            f"{cfg.max_goal_beyond_m:.1f} m beyond it (max_goal_beyond_m)"
+        )
+
+
+def plan_beyond_map(
+    space: CSpace,
+    known: Bounds | None,
+    start_xy_m: tuple[float, float],
+    goal_xy_m: tuple[float, float],
+    cfg: PlannerConfig,
+    *,
+    planner: str = "astar",
+) -> tuple[PlanResult, int]:
+    """Plan where the start or the goal lies off `space`: optimistically, through unknown space.
+
+    The C-space is padded with unknown (free) cells to hold both, with `cfg.beyond_margin_m`
+    around them; an area of more than `cfg.max_plan_cells` cells is searched with cells merged
+    (a merged cell is blocked if any of its cells is), so the search stays bounded. Walls of
+    `space` must not reach its edge (the map keeps a margin of unknown cells).
+
+    Args:
+        space: The C-space of the map.
+        known: The known map's box (x0, y0, x1, y1), m: a goal farther than
+            `cfg.max_goal_beyond_m` beyond it is refused; None: the whole of `space`.
+        start_xy_m: Start (x, y), m.
+        goal_xy_m: Goal (x, y), m.
+        cfg: Planner settings.
+        planner: Planner name.
+
+    Returns:
+        The path, and the number of cells merged per side (1: none).
+
+    Raises:
+        GoalOutsideMap (too far, or unknown space is blocked), and the planner's typed errors.
+    """
+    cell = space.cell_size_m
+    array = (
+        space.origin_x_m,
+        space.origin_y_m,
+        space.origin_x_m + space.width * cell,
+        space.origin_y_m + space.height * cell,
+    )
+    check_goal_beyond(known or array, *goal_xy_m, cfg)
+    if not cfg.unknown_as_free:
+        raise GoalOutsideMap("the start is off the map, and unknown space is blocked")
+    margin = cfg.beyond_margin_m + cfg.goal_search_radius_m
+    xs = (start_xy_m[0], goal_xy_m[0])
+    ys = (start_xy_m[1], goal_xy_m[1])
+    left = max(0, math.ceil((array[0] - (min(xs) - margin)) / cell))
+    below = max(0, math.ceil((array[1] - (min(ys) - margin)) / cell))
+    right = max(0, math.ceil((max(xs) + margin - array[2]) / cell))
+    above = max(0, math.ceil((max(ys) + margin - array[3]) / cell))
+    cells = (space.height + below + above) * (space.width + left + right)
+    factor = max(1, math.ceil(math.sqrt(cells / cfg.max_plan_cells)))
+    padded = pad_cspace(space, (below, left), (above, right), unknown_blocked=False)
+    coarse = coarsen_cspace(padded, factor, unknown_blocked=False)
+    assert world_in_bounds(coarse, *goal_xy_m) and world_in_bounds(coarse, *start_xy_m)
+    return get_planner(planner).plan(coarse, start_xy_m, goal_xy_m, cfg), factor

@@ -8,9 +8,13 @@ Behaviour:
 * A request with a new goal plans from the current pose (replans reset to 0); a request with the
   same goal (guidance asks again when it strays or is stuck) replans and counts a replan.
 * A request with a non-finite goal cancels: an empty path (stop) and status IDLE.
-* Each new map recomputes the C-space; if the remaining path (from the segment nearest the robot)
-  is no longer clear, the planner replans from the current pose. A goal that had no path is
-  retried on every new map (the map fills in).
+* The map comes in tiles (SLAM_MAP_TILES) or as whole grids (SLAM_MAP), kept in a `MapSpace`
+  whose C-space is updated around the changed tiles. After each change, if the remaining path
+  (from the segment nearest the robot) is no longer clear, the planner replans from the current
+  pose. A goal that had no path is retried on every new map (the map fills in).
+* A goal beyond the map is planned to through unknown space (optimistically, when unknown cells
+  count as free) if it lies within `max_goal_beyond_m` of the known map, with a bounded search
+  (`plan_beyond_map`); farther, the answer is GOAL_OUTSIDE_MAP with the reason.
 * The current pose is the SLAM pose; if none arrived within `pose_timeout_s`, the last SLAM pose
   carried forward by the odometry (MBOT_ODOMETRY) moved since; before any SLAM pose, odometry
   itself (the map frame is the odometry frame until SLAM corrects it). The status says which.
@@ -26,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from botlab.codes import PlanCode
-from botlab.messages import PlannerStatus
+from botlab.messages import MapTiles, PlannerStatus
 from botlab.types import OccupancyGrid, Pose2D
 from server.planning.astar import (
     GoalOccupied,
@@ -39,8 +43,14 @@ from server.planning.astar import (
 )
 from server.planning.config import PlannerConfig
 from server.planning.cspace import CSpace, compute_cspace
-from server.planning.frames import world_to_cells
-from server.planning.planner import plan_on_map
+from server.planning.frames import world_in_bounds, world_to_cells
+from server.planning.mapspace import MapSpace
+from server.planning.planner import (
+    check_goal_beyond,
+    distance_beyond_m,
+    plan_beyond_map,
+    plan_on_map,
+)
 
 
 @dataclass(frozen=True)
@@ -76,6 +86,7 @@ class PlannerSession:
     path: list[Pose2D] = field(default_factory=list)
     replans: int = 0
     plans: int = 0
+    maps: MapSpace | None = None
     _slam_pose: tuple[Pose2D, float] | None = None
     _odom_pose: tuple[Pose2D, float] | None = None
     _odom_at_slam: Pose2D | None = None
@@ -94,13 +105,33 @@ class PlannerSession:
 
     def on_map(self, grid: OccupancyGrid, now_s: float) -> PlannerOutput | None:
         """A new SLAM map: new C-space; replan if the path is blocked or the goal was pending."""
-        self.set_map(grid)
+        self.set_map(grid, now_s)
         return self.check_path(now_s)
 
-    def set_map(self, grid: OccupancyGrid) -> None:
-        """Take a new SLAM map and compute its C-space (the first half of `on_map`)."""
-        self.grid = grid
-        self.space = compute_cspace(grid, self.cfg)
+    def on_tiles(self, tiles: MapTiles, now_s: float) -> PlannerOutput | None:
+        """Changed tiles of the SLAM map: as `on_map`."""
+        self.set_tiles(tiles, now_s)
+        return self.check_path(now_s)
+
+    def set_map(self, grid: OccupancyGrid, now_s: float = 0.0) -> None:
+        """Take a whole SLAM map and update the C-space (the first half of `on_map`); while
+        tiles come, it only fills in tiles not received yet."""
+        self._map_space().apply_grid(grid, now_s)
+        self._sync_map()
+
+    def set_tiles(self, tiles: MapTiles, now_s: float) -> None:
+        """Take changed tiles and update the C-space around them."""
+        self._map_space().apply_tiles(tiles, now_s)
+        self._sync_map()
+
+    def _map_space(self) -> MapSpace:
+        if self.maps is None or self.maps.cfg != self.cfg:
+            self.maps = MapSpace(self.cfg)
+        return self.maps
+
+    def _sync_map(self) -> None:
+        assert self.maps is not None
+        self.grid, self.space = self.maps.grid, self.maps.space
 
     def check_path(self, now_s: float) -> PlannerOutput | None:
         """Replan if the current path is blocked in the current map or the goal is pending."""
@@ -166,7 +197,34 @@ class PlannerSession:
         k = 0
         if pose is not None:
             k = _nearest_segment(xy, (pose[0].x, pose[0].y))
-        return path_is_clear(space, world_to_cells(space, xy[k:]))
+        cells = world_to_cells(space, xy[k:])
+        return path_is_clear(space, cells, outside_free=self.cfg.unknown_as_free)
+
+    def _known_bounds(self) -> tuple[float, float, float, float] | None:
+        return None if self.maps is None else self.maps.mosaic.known_bounds_m()
+
+    def _search(self, pose: Pose2D, goal: Pose2D) -> tuple[PlanResult, str]:
+        """Plan on the map, or beyond it when the start or the goal is off it; and a note."""
+        assert self.grid is not None and self.space is not None
+        start, end = (pose.x, pose.y), (goal.x, goal.y)
+        known = self._known_bounds()
+        check_goal_beyond(known, *end, self.cfg)
+        beyond = 0.0 if known is None else distance_beyond_m(known, *end)
+        factor = 1
+        if world_in_bounds(self.space, *start) and world_in_bounds(self.space, *end):
+            result, _ = plan_on_map(
+                self.grid, start, end, self.cfg, space=self.space, planner=self.planner
+            )
+        else:
+            result, factor = plan_beyond_map(
+                self.space, known, start, end, self.cfg, planner=self.planner
+            )
+        if beyond <= 0.0:
+            return result, ""
+        note = f"through unknown space, the goal {beyond:.1f} m beyond the known map"
+        if factor > 1:
+            note += f" (searched at {factor} x {factor} cells)"
+        return result, note
 
     def stamp_s(self) -> float:
         """The latest bot-clock time seen on a pose or map, s (0 before any)."""
@@ -197,14 +255,7 @@ class PlannerSession:
             self.replans += 1
         self.plans += 1
         try:
-            result, _ = plan_on_map(
-                self.grid,
-                (pose.x, pose.y),
-                (goal.x, goal.y),
-                self.cfg,
-                space=self.space,
-                planner=self.planner,
-            )
+            result, beyond = self._search(pose, goal)
         except GoalOutsideMap as exc:
             return self._fail(PlanCode.GOAL_OUTSIDE_MAP, goal, str(exc), now_s)
         except StartOutsideMap as exc:
@@ -216,6 +267,8 @@ class PlannerSession:
         final = self.path[-1]
         code = PlanCode.GOAL_ADJUSTED if result.goal_adjusted else PlanCode.PLANNED
         notes = [reason, f"pose from {source}"]
+        if beyond:
+            notes.append(beyond)
         if result.goal_adjusted:
             notes.append(f"goal moved to the nearest free cell ({final.x:.2f}, {final.y:.2f}) m")
         if result.start_adjusted:

@@ -111,10 +111,11 @@ def test_goal_outside_map_and_malformed_bytes(harness: Harness) -> None:
     harness.pump(SLAM_MAP)
     assert harness.node.bus.stats[PATH_REQUEST].decode_errors == 1
     assert harness.node.bus.stats[SLAM_MAP].decode_errors == 1
-    harness.request(Pose2D(-3.0, 1.0))
+    harness.request(Pose2D(-56.0, 1.0))
     harness.listen(1)
     assert harness.statuses[-1].result == PlanCode.GOAL_OUTSIDE_MAP
-    assert "outside the map" in harness.statuses[-1].message
+    assert "56.0 m beyond the known map" in harness.statuses[-1].message
+    assert "max_goal_beyond_m" in harness.statuses[-1].message
     assert harness.paths[-1] == []
 
 

@@ -57,13 +57,44 @@ def test_no_map_then_plans_on_first_map() -> None:
     assert later.status.replans == 0  # waiting for the map was not a plan
 
 
-def test_goal_outside_map() -> None:
+def test_goal_beyond_a_closed_room_has_no_path_and_past_the_limit_is_refused() -> None:
     s = session()
     s.on_map(room_grid(), now_s=0.0)
     s.on_slam_pose(Pose2D(0.5, 1.0), now_s=0.0)
     out = s.on_request(Pose2D(12.0, 1.0), now_s=0.0)
-    assert out.status.result == PlanCode.GOAL_OUTSIDE_MAP and out.path == []
-    assert "outside the map" in out.status.message
+    assert out.status.result == PlanCode.NO_PATH and out.path == []
+    far = s.on_request(Pose2D(4.0 + 50.5, 1.0), now_s=0.0)
+    assert far.status.result == PlanCode.GOAL_OUTSIDE_MAP and far.path == []
+    assert "50.5 m beyond the known map (x 0.00..4.00 m" in far.status.message
+    assert "up to 50.0 m beyond it (max_goal_beyond_m)" in far.status.message
+
+
+def open_room_grid() -> OccupancyGrid:
+    """`room_grid` with a door in its right wall."""
+    grid = room_grid()
+    grid.cells[16:24, -1] = -127
+    return grid
+
+
+@pytest.mark.parametrize("beyond_m", [8.0, 45.0])
+def test_goal_beyond_the_map_is_planned_through_unknown_space(beyond_m: float) -> None:
+    s = PlannerSession(cfg=PlannerConfig(inflation_radius_m=0.08, max_plan_cells=200_000))
+    s.on_map(open_room_grid(), now_s=0.0)
+    s.on_slam_pose(Pose2D(0.5, 1.0), now_s=0.0)
+    goal = Pose2D(4.0 + beyond_m, 0.5)
+    out = s.on_request(goal, now_s=0.0)
+    assert out.status.result == PlanCode.PLANNED, out.status.message
+    assert f"{beyond_m:.1f} m beyond the known map" in out.status.message
+    assert math.dist((out.path[-1].x, out.path[-1].y), (goal.x, goal.y)) < 1e-6
+    xy = np.array([(p.x, p.y) for p in out.path])
+    # through the door: the path leaves the room at x = 4 m between its door posts
+    crossing = np.flatnonzero((xy[:-1, 0] < 4.0) & (xy[1:, 0] >= 4.0))
+    assert len(crossing) == 1
+    i = int(crossing[0])
+    y_at = np.interp(4.0, xy[i : i + 2, 0], xy[i : i + 2, 1])
+    assert 0.8 < y_at < 1.2
+    # the bounded search merged cells for the larger area (200 000 cells at most)
+    assert ("searched at" in out.status.message) == (beyond_m > 10)
 
 
 def test_goal_in_wall_is_adjusted() -> None:
@@ -80,10 +111,10 @@ def test_same_goal_replans_and_new_goal_resets() -> None:
     s.on_map(room_grid(), now_s=0.0)
     s.on_slam_pose(Pose2D(0.5, 1.0), now_s=0.0)
     s.on_request(GOAL, now_s=0.0)
-    s.on_slam_pose(Pose2D(1.0, 1.9), now_s=1.0)
+    s.on_slam_pose(Pose2D(1.01, 1.86), now_s=1.0)
     again = s.on_request(Pose2D(GOAL.x, GOAL.y, GOAL.theta, t=9.0), now_s=1.0)
     assert again.status.replans == 1
-    assert (again.path[0].x, again.path[0].y) == (1.0, 1.9)
+    assert (again.path[0].x, again.path[0].y) == (1.01, 1.86)
     other = s.on_request(Pose2D(3.5, 0.5), now_s=1.5)
     assert other.status.replans == 0
 

@@ -1,0 +1,87 @@
+"""The growing SLAM map and its C-space, kept up to date tile by tile (planner and explorer).
+
+`MapSpace` holds a `server.maptiles.TileMosaic` fed by SLAM_MAP_TILES (`apply_tiles`) and
+SLAM_MAP (`apply_grid`: while tiles come, a whole map only fills in tiles not received yet; a
+map that comes alone, as an MBot's does, is the map). Each update recomputes the C-space only
+around the tiles that changed (`update_cspace`); when the map's array grows the old C-space is
+moved into the new one (`grow_cspace`), never recomputed whole. Pure: time is passed in.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from botlab.messages import MapTiles
+from botlab.types import OccupancyGrid
+from server.maptiles import MosaicUpdate, TileMosaic
+from server.planning.config import PlannerConfig
+from server.planning.cspace import CellWindow, CSpace, compute_cspace, grow_cspace, update_cspace
+
+TILES_TIMEOUT_S = 5.0
+"""Without SLAM_MAP_TILES for this long, a whole SLAM_MAP is the map again, s."""
+
+
+@dataclass
+class MapSpace:
+    """The map (a `TileMosaic`) and its C-space.
+
+    Attributes:
+        cfg: Planner settings of the C-space.
+        tiles_timeout_s: See `TILES_TIMEOUT_S`.
+        mosaic: The map as received.
+        space: Its C-space (None before any map).
+        updates: Map messages that changed something.
+    """
+
+    cfg: PlannerConfig = field(default_factory=PlannerConfig)
+    tiles_timeout_s: float = TILES_TIMEOUT_S
+    mosaic: TileMosaic = field(default_factory=TileMosaic)
+    space: CSpace | None = None
+    updates: int = 0
+    _tiles_s: float = -math.inf
+    _anchor: tuple[int, int] = (0, 0)
+
+    @property
+    def grid(self) -> OccupancyGrid | None:
+        """The map as one grid (the tiles held and an unknown margin), or None before any."""
+        return None if self.space is None else self.mosaic.grid()
+
+    def tiles_live(self, now_s: float) -> bool:
+        """SLAM_MAP_TILES arrived within `tiles_timeout_s`."""
+        return now_s - self._tiles_s <= self.tiles_timeout_s
+
+    def apply_tiles(self, tiles: MapTiles, now_s: float) -> bool:
+        """A SLAM_MAP_TILES message; True if the map changed."""
+        self._tiles_s = now_s
+        return self._follow(self.mosaic.apply_tiles(tiles))
+
+    def apply_grid(self, grid: OccupancyGrid, now_s: float) -> bool:
+        """A SLAM_MAP message; True if the map changed."""
+        return self._follow(self.mosaic.apply_grid(grid, fill_only=self.tiles_live(now_s)))
+
+    def _follow(self, update: MosaicUpdate) -> bool:
+        m = self.mosaic
+        if m.cell_size_m <= 0 or (self.space is not None and not update.changed):
+            return False
+        grid = m.grid()
+        if self.space is None or update.reframed:
+            self.space = compute_cspace(grid, self.cfg)
+        else:
+            if update.grown:
+                rows, cols = m.row0 - self._anchor[1], m.col0 - self._anchor[0]
+                self.space = grow_cspace(
+                    self.space,
+                    grid.cells.shape,
+                    -rows,
+                    -cols,
+                    unknown_blocked=not self.cfg.unknown_as_free,
+                )
+            windows: list[CellWindow] = [
+                (r.y0 - m.row0, r.x0 - m.col0, r.y0 - m.row0 + r.h, r.x0 - m.col0 + r.w)
+                for r in update.rects
+            ]
+            self.space = update_cspace(self.space, grid.cells, windows, self.cfg)
+        self._anchor = (m.col0, m.row0)
+        self.updates += 1
+        return True
