@@ -34,6 +34,8 @@ TileKey = tuple[int, int]
 
 DEFAULT_TILE_CELLS = 32
 """Tile side for a map that comes only as whole grids (an MBot's SLAM_MAP), cells."""
+TILES_TIMEOUT_S = 5.0
+"""Without SLAM_MAP_TILES for this long, a whole SLAM_MAP is the map again (wall time), s."""
 FRAME_TOLERANCE = 1e-4
 """Relative difference of two cell sizes, or of an origin offset from whole cells, below which
 they are the same (the wire carries float32)."""
@@ -372,15 +374,16 @@ class TileMosaic:
         self.col0 = self.row0 = 0
 
     def _fit(self, tile_x: npt.NDArray[np.integer], tile_y: npt.NDArray[np.integer]) -> bool:
-        """Grow the dense array to hold these tiles (and every tile held); True if it moved."""
+        """Grow the dense array to hold these tiles (and every tile held) with at least
+        `chunk_cells` unknown cells beyond them; True if it moved."""
         if len(tile_x) == 0:
             return False
-        side = self.tile_cells
+        side, k = self.tile_cells, self.chunk_cells
         c0, r0 = int(tile_x.min()) * side, int(tile_y.min()) * side
         c1, r1 = (int(tile_x.max()) + 1) * side, (int(tile_y.max()) + 1) * side
         h, w = self._cells.shape
-        inside = c0 >= self.col0 and r0 >= self.row0
-        if h and inside and c1 <= self.col0 + w and r1 <= self.row0 + h:
+        inside = c0 - k >= self.col0 and r0 - k >= self.row0
+        if h and inside and c1 + k <= self.col0 + w and r1 + k <= self.row0 + h:
             return False
         if h:
             c0, r0 = min(c0, self.col0), min(r0, self.row0)

@@ -14,12 +14,9 @@ from dataclasses import dataclass, field
 
 from botlab.messages import MapTiles
 from botlab.types import OccupancyGrid
-from server.maptiles import MosaicUpdate, TileMosaic
+from server.maptiles import TILES_TIMEOUT_S, MosaicUpdate, TileMosaic
 from server.planning.config import PlannerConfig
 from server.planning.cspace import CellWindow, CSpace, compute_cspace, grow_cspace, update_cspace
-
-TILES_TIMEOUT_S = 5.0
-"""Without SLAM_MAP_TILES for this long, a whole SLAM_MAP is the map again, s."""
 
 
 @dataclass
@@ -65,7 +62,9 @@ class MapSpace:
         if m.cell_size_m <= 0 or (self.space is not None and not update.changed):
             return False
         grid = m.grid()
-        if self.space is None or update.reframed:
+        reach_cells = self.space.reach_m / m.cell_size_m if self.space is not None else 0.0
+        if self.space is None or update.reframed or (update.grown and reach_cells >= m.chunk_cells):
+            # (walls reach past the unknown margin the array keeps: growing needs them all)
             self.space = compute_cspace(grid, self.cfg)
         else:
             if update.grown:
