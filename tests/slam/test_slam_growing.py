@@ -1,0 +1,104 @@
+"""The live node's growing map: a drive off the initial extent through `SlamService`, its
+SLAM_MAP_TILES stream rebuilt by a listener (`TileMosaic`, as the ground station and the planner
+keep it), and a planner on those tiles aiming beyond the known extent (no LCM, a stepped clock)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from slam_worlds import corridor, drive, segments_array
+
+from botlab import codec
+from botlab.codes import PlanCode
+from botlab.types import Pose2D
+from server.maptiles import CellRect, TileMosaic
+from server.planning.config import PlannerConfig
+from server.planning.session import PlannerSession
+from server.slam.config import MAEBOT_NODE
+from server.slam.service import ServiceConfig, SlamService
+
+CONFIG = MAEBOT_NODE.with_overrides({"map_size_pixels": "400", "map_size_meters": "10"})
+"""The node's settings with a 10 m initial square (5 m each side of the start)."""
+SCAN_PERIOD_S = 0.125
+
+
+def corridor_world() -> np.ndarray:
+    """A corridor 2 m wide from x = -1 to 15 m along y = 0, open at its east end."""
+    return segments_array([*corridor(-1.0, 15.0, 0.0, 2.0), (-1.0, -1.0, -1.0, 1.0)])
+
+
+def occupied_centres(cells: np.ndarray, x0: float, y0: float, cell: float) -> np.ndarray:
+    """(N, 2) world centres of the cells SLAM holds occupied, m."""
+    rows, cols = np.nonzero(cells > 50)
+    return np.column_stack((x0 + (cols + 0.5) * cell, y0 + (rows + 0.5) * cell))
+
+
+def distance_to_segments(xy: np.ndarray, segments: np.ndarray) -> np.ndarray:
+    """(N,) distance of each point to the nearest segment (x0, y0, x1, y1), m."""
+    a, b = segments[None, :, :2], segments[None, :, 2:]
+    p = xy[:, None, :]
+    ab = b - a
+    s = np.clip(((p - a) * ab).sum(axis=2) / np.maximum((ab * ab).sum(axis=2), 1e-12), 0.0, 1.0)
+    nearest = a + s[:, :, None] * ab
+    return np.sqrt(((p - nearest) ** 2).sum(axis=2)).min(axis=1)
+
+
+def test_a_drive_off_the_initial_extent_streams_the_growing_map() -> None:
+    run = drive(corridor_world(), [(0.0, 0.0), (12.0, 0.0)], speed_m_s=0.8, odom_scale_error=0.04)
+    svc = SlamService(CONFIG, ServiceConfig(), initial_pose=run.truth[0])
+    mosaic = TileMosaic()
+    planner = PlannerSession(cfg=PlannerConfig())
+    errors, messages, now_s = [], 0, 0.0
+    for scan, odom, truth in zip(run.scans, run.odometry, run.truth, strict=True):
+        svc.on_odometry(odom)
+        svc.on_scan(scan, now_s)
+        out = svc.step(now_s)
+        if out.pose is not None:
+            errors.append(math.hypot(out.pose.x - truth.x, out.pose.y - truth.y))
+            planner.on_slam_pose(out.pose, now_s)
+        if out.tiles is not None:
+            tiles = codec.MAP_TILES.decode(codec.MAP_TILES.encode(out.tiles))  # as on the bus
+            mosaic.apply_tiles(tiles)
+            planner.on_tiles(tiles, now_s)
+            messages += 1
+        now_s += SCAN_PERIOD_S
+    for _ in range(20):  # tiles still waiting their turn go out
+        now_s += SCAN_PERIOD_S
+        out = svc.step(now_s)
+        if out.tiles is not None:
+            mosaic.apply_tiles(out.tiles)
+            planner.on_tiles(out.tiles, now_s)
+    assert len(errors) == len(run.scans) and max(errors) < 0.08
+    assert messages >= len(run.scans) * SCAN_PERIOD_S / 0.5 * 0.8  # about 2 Hz while mapping
+
+    # The listener's map is SLAM's whole map (SLAM_MAP), cell for cell, and reaches past the
+    # initial 10 m square to the corridor's far walls.
+    whole = svc.published_grid()
+    cell = whole.cell_size_m
+    assert math.isclose(mosaic.cell_size_m, cell, rel_tol=1e-6)
+    col = round((whole.origin_x_m - mosaic.origin_x_m) / cell)
+    row = round((whole.origin_y_m - mosaic.origin_y_m) / cell)
+    copy = mosaic.crop(CellRect(col, row, whole.width, whole.height))
+    np.testing.assert_array_equal(copy.cells, whole.cells)
+    bounds = mosaic.known_bounds_m()
+    assert bounds is not None and bounds[2] > 15.0 and bounds[0] < -0.9
+    occupied_xy = occupied_centres(copy.cells, copy.origin_x_m, copy.origin_y_m, cell)
+    near = distance_to_segments(occupied_xy, corridor_world()) <= 2 * cell
+    assert near.mean() >= 0.95  # the walls are where the world's are
+    assert occupied_xy[:, 0].max() > 14.0  # ... out to the corridor's far end
+
+    # A goal 20 m past the corridor's open end, beyond the known map, is planned to through it.
+    goal = Pose2D(bounds[2] + 20.0, 0.0)
+    result = planner.on_request(goal, now_s)
+    assert result.status.result == PlanCode.PLANNED, result.status.message
+    assert "beyond the known map" in result.status.message
+    xy = np.array([(p.x, p.y) for p in result.path])
+    assert np.all(np.diff(xy[:, 0]) > 0)  # straight out of the corridor's open end
+    assert np.all(np.abs(np.interp(np.arange(1.0, 15.0), xy[:, 0], xy[:, 1])) < 0.8)
+    assert math.dist((xy[-1, 0], xy[-1, 1]), (goal.x, goal.y)) < 1e-6
+    past = planner.on_request(Pose2D(bounds[2] + 60.0, 0.0), now_s)
+    assert past.status.result == PlanCode.GOAL_OUTSIDE_MAP
+    assert (
+        "beyond the known map" in past.status.message and "max_goal_beyond_m" in past.status.message
+    )
