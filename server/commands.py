@@ -31,7 +31,9 @@ from botlab.messages import (
     SlamReset,
 )
 from botlab.types import Pose2D, Twist2D
+from server.maptiles import distance_beyond_m, known_bounds_m
 from server.missions import CancelPath, Command, RequestPath, StartExploration, StopExploration
+from server.planning.config import PlannerConfig
 from server.state import GroundState
 
 
@@ -72,6 +74,8 @@ class Commands:
             with the goal this server requests and the trajectory reset of a new pose.
         limits: Teleop limits.
         clock: Wall clock, s (time stamps of the messages).
+        max_goal_beyond_m: Goals farther than this beyond the map's known cells are refused, m
+            (the planner's `max_goal_beyond_m`).
     """
 
     def __init__(
@@ -80,25 +84,30 @@ class Commands:
         state: GroundState,
         limits: Limits,
         clock: Callable[[], float] = time.time,
+        max_goal_beyond_m: float = PlannerConfig().max_goal_beyond_m,
     ) -> None:
         self.bus, self.state, self.limits, self.clock = bus, state, limits, clock
+        self.max_goal_beyond_m = max_goal_beyond_m
         self._motion_ids = itertools.count(1)
 
     # -- checks ------------------------------------------------------------------------------
 
     def check_goal(self, x: float, y: float, theta: float | None = None) -> None:
-        """Finite, and on the current map when there is one (else GoalOutsideMapError)."""
+        """Finite, and at most `max_goal_beyond_m` beyond the known part of the current map
+        when there is one (else GoalOutsideMapError): the planner plans into unknown space."""
         check_finite(x=x, y=y, theta=theta)
         grid = self.state.occupancy_grid()
-        if grid is None:
+        bounds = None if grid is None else known_bounds_m(grid)
+        if bounds is None:
             return
-        x1 = grid.origin_x_m + grid.width * grid.cell_size_m
-        y1 = grid.origin_y_m + grid.height * grid.cell_size_m
-        if not (grid.origin_x_m <= x < x1 and grid.origin_y_m <= y < y1):
+        beyond = distance_beyond_m(bounds, x, y)
+        if beyond > self.max_goal_beyond_m:
+            x0, y0, x1, y1 = bounds
             raise GoalOutsideMapError(
-                f"goal ({x:.3f}, {y:.3f}) m is outside the map, which spans "
-                f"x {grid.origin_x_m:.3f} ... {x1:.3f} m and y {grid.origin_y_m:.3f} ... "
-                f"{y1:.3f} m"
+                f"goal ({x:.3f}, {y:.3f}) m is outside the map, {beyond:.1f} m beyond its known "
+                f"part, which spans x {x0:.3f} ... {x1:.3f} m and y {y0:.3f} ... {y1:.3f} m; "
+                f"goals up to {self.max_goal_beyond_m:.1f} m beyond it are planned to through "
+                "unknown space"
             )
 
     def check_velocity(self, vx: float, wz: float) -> None:

@@ -10,6 +10,7 @@ failing handlers are dropped and counted by `Bus` (`bus.stats`).
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -17,8 +18,9 @@ from botlab import channels as ch
 from botlab import codec
 from botlab.bus import Bus
 from botlab.codec import Codec
-from botlab.messages import PlannerRequest
+from botlab.messages import MapTiles, PlannerRequest
 from botlab.types import OccupancyGrid, Pose2D
+from server.maptiles import TILES_TIMEOUT_S, TileMosaic
 from server.mission_control import MissionControl
 from server.overlay import CSpaceParams, CSpaceWorker
 from server.protocol import PoseSource
@@ -74,6 +76,9 @@ class Intake:
         self.bus, self.state, self.missions = bus, state, missions
         self.cspace_params = cspace
         self.cspace_worker = CSpaceWorker(cspace, state.set_cspace)
+        # SLAM's growing map from SLAM_MAP_TILES (and the whole SLAM_MAP while tiles come)
+        self.mosaic = TileMosaic()
+        self._tiles_s = -math.inf
 
     def start(self) -> None:
         """Subscribe every channel and start the C-space worker (the bus thread is the app's)."""
@@ -82,6 +87,7 @@ class Intake:
             sub(channel, codec.POSE, self._pose_handler(channel, source))
         sub(ch.LIDAR, codec.SCAN, self.state.set_scan)
         sub(ch.SLAM_MAP, codec.GRID, self._on_map)
+        sub(ch.SLAM_MAP_TILES, codec.MAP_TILES, self._on_tiles)
         sub(ch.CONTROLLER_PATH, codec.PATH, self.state.set_path)
         sub(ch.PATH_REQUEST, codec.PLANNER_REQUEST, self._on_path_request)
         sub(ch.MBOT_VEL, codec.TWIST, self.state.set_velocity)
@@ -120,7 +126,28 @@ class Intake:
 
         return handle
 
+    def _tiles_live(self) -> bool:
+        return time.monotonic() - self._tiles_s <= TILES_TIMEOUT_S
+
+    def _on_tiles(self, tiles: MapTiles) -> None:
+        """Changed tiles: the map shown is the mosaic (its array grows in chunks, so the
+        dashboard gets the changed rectangles, not the whole map, on most messages)."""
+        self._tiles_s = time.monotonic()
+        if self.mosaic.apply_tiles(tiles).changed:
+            self._show(self.mosaic.grid())
+
     def _on_map(self, grid: OccupancyGrid) -> None:
+        """A whole map: while tiles come it only fills in tiles not received yet; alone (an
+        MBot's SLAM), it is the map."""
+        if self._tiles_live():
+            if self.mosaic.apply_grid(grid, fill_only=True).changed:
+                self._show(self.mosaic.grid())
+            return
+        if not self.mosaic.empty:
+            self.mosaic = TileMosaic()
+        self._show(grid)
+
+    def _show(self, grid: OccupancyGrid) -> None:
         with self.state.lock:
             previous = self.state.map
             layer = self.state.set_map(grid)

@@ -41,6 +41,28 @@ FRAME_TOLERANCE = 1e-4
 they are the same (the wire carries float32)."""
 
 
+def distance_beyond_m(bounds: tuple[float, float, float, float], x_m: float, y_m: float) -> float:
+    """How far a point lies outside a box (x0, y0, x1, y1) (0 inside), m."""
+    x0, y0, x1, y1 = bounds
+    return math.hypot(max(x0 - x_m, 0.0, x_m - x1), max(y0 - y_m, 0.0, y_m - y1))
+
+
+def known_bounds_m(grid: OccupancyGrid) -> tuple[float, float, float, float] | None:
+    """(x0, y0, x1, y1) of a grid's known (not unknown, 0) cells, world m, or None if none."""
+    known = np.asarray(grid.cells) != 0
+    rows, cols = np.flatnonzero(known.any(axis=1)), np.flatnonzero(known.any(axis=0))
+    if len(rows) == 0:
+        return None
+    c = grid.cell_size_m
+    x0, y0 = grid.origin_x_m + int(cols[0]) * c, grid.origin_y_m + int(rows[0]) * c
+    return (
+        x0,
+        y0,
+        grid.origin_x_m + (int(cols[-1]) + 1) * c,
+        grid.origin_y_m + (int(rows[-1]) + 1) * c,
+    )
+
+
 @dataclass(frozen=True)
 class CellRect:
     """A rectangle of frame cells: columns x0 ... x0+w-1, rows y0 ... y0+h-1 (may be negative).
@@ -165,17 +187,7 @@ class TileMosaic:
         return self._bounds_cache[0]
 
     def _known_cells_bounds(self) -> tuple[float, float, float, float] | None:
-        known = self._cells != 0
-        rows, cols = np.flatnonzero(known.any(axis=1)), np.flatnonzero(known.any(axis=0))
-        if len(rows) == 0:
-            return None
-        rect = CellRect(
-            self.col0 + int(cols[0]),
-            self.row0 + int(rows[0]),
-            int(cols[-1] - cols[0]) + 1,
-            int(rows[-1] - rows[0]) + 1,
-        )
-        return self.rect_bounds_m(rect)
+        return None if self.cell_size_m <= 0 else known_bounds_m(self.grid())
 
     def rect_bounds_m(self, rect: CellRect) -> tuple[float, float, float, float]:
         """(x0, y0, x1, y1) of a rectangle of frame cells, world m."""

@@ -7,6 +7,7 @@ import math
 from typing import Protocol
 
 from botlab.types import OccupancyGrid
+from server.maptiles import distance_beyond_m
 from server.planning import astar
 from server.planning.astar import (
     GoalOccupied,
@@ -104,12 +105,6 @@ def plan_on_map(
             except (NoPathFound, GoalOccupied, StartOccupied):
                 continue
         raise first_error from None
-
-
-def distance_beyond_m(bounds: Bounds, x_m: float, y_m: float) -> float:
-    """How far a point lies outside a box (0 inside), m."""
-    x0, y0, x1, y1 = bounds
-    return math.hypot(max(x0 - x_m, 0.0, x_m - x1), max(y0 - y_m, 0.0, y_m - y1))
 
 
 def check_goal_beyond(bounds: Bounds | None, x_m: float, y_m: float, cfg: PlannerConfig) -> None:

@@ -32,6 +32,7 @@ import numpy as np
 from botlab.codes import PlanCode
 from botlab.messages import MapTiles, PlannerStatus
 from botlab.types import OccupancyGrid, Pose2D
+from server.maptiles import distance_beyond_m
 from server.planning.astar import (
     GoalOccupied,
     GoalOutsideMap,
@@ -45,12 +46,7 @@ from server.planning.config import PlannerConfig
 from server.planning.cspace import CSpace, compute_cspace
 from server.planning.frames import world_in_bounds, world_to_cells
 from server.planning.mapspace import MapSpace
-from server.planning.planner import (
-    check_goal_beyond,
-    distance_beyond_m,
-    plan_beyond_map,
-    plan_on_map,
-)
+from server.planning.planner import check_goal_beyond, plan_beyond_map, plan_on_map
 
 
 @dataclass(frozen=True)

@@ -17,8 +17,10 @@ from fastapi.testclient import TestClient
 from PIL import Image
 from server_helpers import Recorder, wait_for
 
+from botlab import codec
 from botlab.bus import Bus
 from botlab.codec import grid_to_lcm, pose_to_lcm
+from botlab.messages import MapTiles
 from botlab.types import OccupancyGrid, Pose2D
 from lcmtypes import (
     exploration_cmd_t,
@@ -121,10 +123,11 @@ def test_goal_publishes_a_path_request_and_refuses_goals_outside_the_map(
     assert request.goal.theta == pytest.approx(0.3) and request.require_plan
     assert client.get("/api/goal").json()["goal"]["x"] == 1.5
 
-    outside = client.post("/api/goal", json={"x": 7.0, "y": 1.0})
+    outside = client.post("/api/goal", json={"x": 3.0 + 50.5, "y": 1.0})
     assert outside.status_code == 422
-    assert "outside the map" in outside.json()["detail"]
-    assert "-1.000 ... 3.000" in outside.json()["detail"]
+    assert "outside the map, 50.5 m beyond its known part" in outside.json()["detail"]
+    assert "x -1.000 ... 3.000 m" in outside.json()["detail"]
+    assert "up to 50.0 m beyond it" in outside.json()["detail"]
     for bad in ({"x": 1.0}, {"x": "a", "y": 0}, {"x": 1, "y": 1, "extra": 2}):
         assert client.post("/api/goal", json=bad).status_code == 422
     assert (
@@ -134,6 +137,9 @@ def test_goal_publishes_a_path_request_and_refuses_goals_outside_the_map(
         == 422
     )
     assert len(requests) == 1
+    beyond = client.post("/api/goal", json={"x": 28.0, "y": 1.0})  # 25 m beyond: planned to
+    assert beyond.status_code == 202
+    recorder.wait("PATH_REQUEST", 2)
 
 
 def test_goal_without_theta_faces_the_goal_and_delete_stops(
@@ -205,7 +211,7 @@ def test_mission_bad_input_unknown_ids_and_cancel(
     assert client.post("/api/missions", json={"kind": "dance"}).status_code == 422
     publish_map(publisher, client)
     outside = client.post(
-        "/api/missions", json={"waypoints": [{"x": 0, "y": 0}, {"x": 50, "y": 0}]}
+        "/api/missions", json={"waypoints": [{"x": 0, "y": 0}, {"x": 60, "y": 0}]}
     )
     assert outside.status_code == 422 and "waypoint 1" in outside.json()["detail"]
     assert client.get("/api/missions/m999").status_code == 404
@@ -424,3 +430,43 @@ def test_a_goal_no_planner_answered_is_sent_again(
     goal_missions = [m for m in client.get("/api/missions").json() if m["kind"] == "goal"]
     assert len(goal_missions) == 1 and goal_missions[0]["state"] == "active"
     assert client.get("/api/state").json()["mission"] is None
+
+
+def test_the_map_grows_from_slam_map_tiles(client: TestClient, publisher: Bus) -> None:
+    side, cell = 32, 0.05
+    wall = np.full((side, side), -100, dtype=np.int8)
+    wall[:, -1] = 120
+
+    def publish_tiles(keys: list[tuple[int, int]], generation: int = 1) -> None:
+        tiles = MapTiles(
+            generation=generation,
+            cleared=True,
+            tile_count=len(keys),
+            origin_x_m=0.0,
+            origin_y_m=0.0,
+            cell_size_m=cell,
+            tile_x=np.array([k[0] for k in keys], dtype=np.int32),
+            tile_y=np.array([k[1] for k in keys], dtype=np.int32),
+            cells=np.stack([wall] * len(keys)),
+            t=1.0,
+        )
+        publisher.publish_bytes("SLAM_MAP_TILES", codec.MAP_TILES.encode(tiles))
+
+    def extent() -> tuple[float, float] | None:
+        response = client.get("/api/map")
+        if response.status_code != 200:
+            return None
+        meta = response.json()
+        return meta["origin_x_m"], meta["origin_x_m"] + meta["width"] * meta["cell_size_m"]
+
+    publish_tiles([(0, 0)])
+    first = wait_for(extent)
+    assert first[0] < 0.0 and first[1] > side * cell
+    publish_tiles([(0, 0), (8, 0)])  # 12.8 m east: the map grows to hold it
+    grown = wait_for(lambda: (e := extent()) is not None and e[1] > 9 * side * cell and e)
+    assert grown[0] <= first[0]
+    assert client.post("/api/goal", json={"x": 12.0 + 40.0, "y": 0.5}).status_code == 202
+    far = client.post("/api/goal", json={"x": 9 * side * cell + 50.5, "y": 0.5})
+    assert far.status_code == 422 and "50.5 m beyond its known part" in far.json()["detail"]
+    publisher.publish_bytes("SLAM_MAP_TILES", b"\x00 not map tiles")
+    wait_for(lambda: client.get("/api/state").json()["dropped"].get("SLAM_MAP_TILES") == 1)
