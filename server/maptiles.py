@@ -397,12 +397,12 @@ class TileMosaic:
         inside = c0 - k >= self.col0 and r0 - k >= self.row0
         if h and inside and c1 + k <= self.col0 + w and r1 + k <= self.row0 + h:
             return False
-        if h:
-            c0, r0 = min(c0, self.col0), min(r0, self.row0)
-            c1, r1 = max(c1, self.col0 + w), max(r1, self.row0 + h)
-        k = self.chunk_cells
+        # the margin is counted from the tiles, and the old array stays inside the new one
         nc0, nr0 = (c0 // k - 1) * k, (r0 // k - 1) * k
         nc1, nr1 = (-(-c1 // k) + 1) * k, (-(-r1 // k) + 1) * k
+        if h:
+            nc0, nr0 = min(nc0, self.col0), min(nr0, self.row0)
+            nc1, nr1 = max(nc1, self.col0 + w), max(nr1, self.row0 + h)
         grown = np.zeros((nr1 - nr0, nc1 - nc0), dtype=np.int8)
         if h:
             grown[self.row0 - nr0 : self.row0 - nr0 + h, self.col0 - nc0 : self.col0 - nc0 + w] = (
@@ -410,3 +410,32 @@ class TileMosaic:
             )
         self._cells, self.col0, self.row0 = grown, nc0, nr0
         return True
+
+
+@dataclass
+class MapFeed:
+    """SLAM_MAP_TILES and SLAM_MAP into one `TileMosaic`: while tiles come (within
+    `tiles_timeout_s`), a whole map only fills in tiles not received yet; a map that comes
+    alone (an MBot's SLAM) is the map. Time is passed in (wall time, s).
+
+    Attributes:
+        mosaic: The map as received.
+        tiles_timeout_s: See `TILES_TIMEOUT_S`.
+    """
+
+    mosaic: TileMosaic = field(default_factory=TileMosaic)
+    tiles_timeout_s: float = TILES_TIMEOUT_S
+    _tiles_s: float = -math.inf
+
+    def tiles_live(self, now_s: float) -> bool:
+        """SLAM_MAP_TILES arrived within `tiles_timeout_s`."""
+        return now_s - self._tiles_s <= self.tiles_timeout_s
+
+    def on_tiles(self, tiles: MapTiles, now_s: float) -> MosaicUpdate:
+        """A SLAM_MAP_TILES message."""
+        self._tiles_s = now_s
+        return self.mosaic.apply_tiles(tiles)
+
+    def on_grid(self, grid: OccupancyGrid, now_s: float) -> MosaicUpdate:
+        """A SLAM_MAP message."""
+        return self.mosaic.apply_grid(grid, fill_only=self.tiles_live(now_s))

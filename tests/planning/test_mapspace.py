@@ -61,6 +61,9 @@ def test_tiles_growing_in_every_direction_keep_the_cspace_exact(unknown_as_free:
         assert np.all(maps.space.clearance_m[~near] > reach)
         assert maps.space.origin_x_m == pytest.approx(fresh.origin_x_m)
     assert grown >= 3
+    # the unknown margin is one or two chunks beyond the tiles, however often the map grew
+    tiles_h, tiles_w = 6 * SIDE, 7 * SIDE  # rows -3 ... 2, columns -2 ... 4
+    assert maps.mosaic.cells.shape <= (tiles_h + 4 * 32, tiles_w + 4 * 32)
 
 
 def test_a_whole_map_only_fills_in_while_tiles_come_and_is_the_map_when_alone() -> None:
