@@ -20,7 +20,7 @@ from botlab.bus import Bus
 from botlab.codec import Codec
 from botlab.messages import MapTiles, PlannerRequest
 from botlab.types import OccupancyGrid, Pose2D
-from server.maptiles import TILES_TIMEOUT_S, TileMosaic
+from server.maptiles import MapFeed
 from server.mission_control import MissionControl
 from server.overlay import CSpaceParams, CSpaceWorker
 from server.protocol import PoseSource
@@ -77,8 +77,7 @@ class Intake:
         self.cspace_params = cspace
         self.cspace_worker = CSpaceWorker(cspace, state.set_cspace)
         # SLAM's growing map from SLAM_MAP_TILES (and the whole SLAM_MAP while tiles come)
-        self.mosaic = TileMosaic()
-        self._tiles_s = -math.inf
+        self.map_feed = MapFeed()
 
     def start(self) -> None:
         """Subscribe every channel and start the C-space worker (the bus thread is the app's)."""
@@ -126,25 +125,22 @@ class Intake:
 
         return handle
 
-    def _tiles_live(self) -> bool:
-        return time.monotonic() - self._tiles_s <= TILES_TIMEOUT_S
-
     def _on_tiles(self, tiles: MapTiles) -> None:
         """Changed tiles: the map shown is the mosaic (its array grows in chunks, so the
         dashboard gets the changed rectangles, not the whole map, on most messages)."""
-        self._tiles_s = time.monotonic()
-        if self.mosaic.apply_tiles(tiles).changed:
-            self._show(self.mosaic.grid())
+        if self.map_feed.on_tiles(tiles, time.monotonic()).changed:
+            self._show(self.map_feed.mosaic.grid())
 
     def _on_map(self, grid: OccupancyGrid) -> None:
         """A whole map: while tiles come it only fills in tiles not received yet; alone (an
-        MBot's SLAM), it is the map."""
-        if self._tiles_live():
-            if self.mosaic.apply_grid(grid, fill_only=True).changed:
-                self._show(self.mosaic.grid())
+        MBot's SLAM), it is the map as it came."""
+        feed = self.map_feed
+        if feed.tiles_live(time.monotonic()):
+            if feed.on_grid(grid, time.monotonic()).changed:
+                self._show(feed.mosaic.grid())
             return
-        if not self.mosaic.empty:
-            self.mosaic = TileMosaic()
+        if not feed.mosaic.empty:
+            self.map_feed = MapFeed()
         self._show(grid)
 
     def _show(self, grid: OccupancyGrid) -> None:

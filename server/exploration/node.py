@@ -30,6 +30,7 @@ from botlab.channels import (
     PATH_REQUEST,
     PLANNER_STATUS,
     SLAM_MAP,
+    SLAM_MAP_TILES,
     SLAM_POSE,
 )
 from botlab.codes import ExplorationAction
@@ -37,6 +38,7 @@ from botlab.messages import (
     ExplorationCommand,
     ExplorationStatus,
     GuidanceStatus,
+    MapTiles,
     Path2D,
     PlannerRequest,
     PlannerStatus,
@@ -55,6 +57,7 @@ from server.exploration.explore import (
     step,
 )
 from server.guidance.node import BotClock
+from server.maptiles import MapFeed
 from server.planning.config import PlannerConfig
 
 log = logging.getLogger(__name__)
@@ -75,6 +78,7 @@ class ExplorerNode:
     _pose: Pose2D | None = None
     _grid: OccupancyGrid | None = None
     _grid_is_new: bool = False
+    _map_feed: MapFeed = field(default_factory=MapFeed)
     _command: ExplorerCommand | None = None
     _planner: list[PlannerFeedback] = field(default_factory=list)
     _guidance: GuidanceFeedback | None = None
@@ -87,6 +91,7 @@ class ExplorerNode:
         self.bus.subscribe(SLAM_POSE, codec.POSE, self.on_pose)
         self.bus.subscribe(MBOT_ODOMETRY, codec.POSE, self.on_odometry)
         self.bus.subscribe(SLAM_MAP, codec.GRID, self.on_map)
+        self.bus.subscribe(SLAM_MAP_TILES, codec.MAP_TILES, self.on_tiles)
         self.bus.subscribe(PLANNER_STATUS, codec.PLANNER_STATUS, self.on_planner)
         self.bus.subscribe(GUIDANCE_STATUS, codec.GUIDANCE_STATUS, self.on_guidance)
 
@@ -107,10 +112,28 @@ class ExplorerNode:
             self.clock.observe(pose.t, time.monotonic())
 
     def on_map(self, grid: OccupancyGrid) -> None:
+        """A whole map: while tiles come it only fills in tiles not received yet; alone (an
+        MBot's SLAM), it is the map."""
         if grid.width == 0 or grid.height == 0:
             raise ValueError("SLAM_MAP with no cells")
         with self._lock:
-            self._grid, self._grid_is_new = grid, True
+            feed = self._map_feed
+            if not feed.tiles_live(time.monotonic()):
+                self._grid, self._grid_is_new = grid, True
+            elif feed.on_grid(grid, time.monotonic()).changed:
+                self._take_mosaic()
+
+    def on_tiles(self, tiles: MapTiles) -> None:
+        """Changed tiles of SLAM's growing map (the mosaic keeps unknown cells beyond the
+        known extent, so a frontier at its edge is one)."""
+        with self._lock:
+            if self._map_feed.on_tiles(tiles, time.monotonic()).changed:
+                self._take_mosaic()
+
+    def _take_mosaic(self) -> None:
+        g = self._map_feed.mosaic.grid()
+        self._grid = OccupancyGrid(g.cells.copy(), g.origin_x_m, g.origin_y_m, g.cell_size_m, g.t)
+        self._grid_is_new = True
 
     def on_planner(self, status: PlannerStatus) -> None:
         with self._lock:

@@ -9,12 +9,11 @@ moved into the new one (`grow_cspace`), never recomputed whole. Pure: time is pa
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 from botlab.messages import MapTiles
 from botlab.types import OccupancyGrid
-from server.maptiles import TILES_TIMEOUT_S, MosaicUpdate, TileMosaic
+from server.maptiles import MapFeed, MosaicUpdate, TileMosaic
 from server.planning.config import PlannerConfig
 from server.planning.cspace import CellWindow, CSpace, compute_cspace, grow_cspace, update_cspace
 
@@ -25,37 +24,39 @@ class MapSpace:
 
     Attributes:
         cfg: Planner settings of the C-space.
-        tiles_timeout_s: See `TILES_TIMEOUT_S`.
-        mosaic: The map as received.
+        feed: The map as received (tiles and whole maps).
         space: Its C-space (None before any map).
         updates: Map messages that changed something.
     """
 
     cfg: PlannerConfig = field(default_factory=PlannerConfig)
-    tiles_timeout_s: float = TILES_TIMEOUT_S
-    mosaic: TileMosaic = field(default_factory=TileMosaic)
+    feed: MapFeed = field(default_factory=MapFeed)
     space: CSpace | None = None
     updates: int = 0
-    _tiles_s: float = -math.inf
     _anchor: tuple[int, int] = (0, 0)
+
+    @property
+    def mosaic(self) -> TileMosaic:
+        """The map as received."""
+        return self.feed.mosaic
+
+    @property
+    def tiles_timeout_s(self) -> float:
+        """See `TILES_TIMEOUT_S`."""
+        return self.feed.tiles_timeout_s
 
     @property
     def grid(self) -> OccupancyGrid | None:
         """The map as one grid (the tiles held and an unknown margin), or None before any."""
         return None if self.space is None else self.mosaic.grid()
 
-    def tiles_live(self, now_s: float) -> bool:
-        """SLAM_MAP_TILES arrived within `tiles_timeout_s`."""
-        return now_s - self._tiles_s <= self.tiles_timeout_s
-
     def apply_tiles(self, tiles: MapTiles, now_s: float) -> bool:
         """A SLAM_MAP_TILES message; True if the map changed."""
-        self._tiles_s = now_s
-        return self._follow(self.mosaic.apply_tiles(tiles))
+        return self._follow(self.feed.on_tiles(tiles, now_s))
 
     def apply_grid(self, grid: OccupancyGrid, now_s: float) -> bool:
         """A SLAM_MAP message; True if the map changed."""
-        return self._follow(self.mosaic.apply_grid(grid, fill_only=self.tiles_live(now_s)))
+        return self._follow(self.feed.on_grid(grid, now_s))
 
     def _follow(self, update: MosaicUpdate) -> bool:
         m = self.mosaic

@@ -7,6 +7,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from botlab import codec
 from botlab.bus import Bus
 from botlab.channels import (
     CONTROLLER_PATH,
@@ -14,9 +15,11 @@ from botlab.channels import (
     EXPLORATION_STATUS,
     PATH_REQUEST,
     SLAM_MAP,
+    SLAM_MAP_TILES,
     SLAM_POSE,
 )
 from botlab.codec import grid_to_lcm, pose_to_lcm
+from botlab.messages import MapTiles
 from botlab.types import OccupancyGrid, Pose2D
 from lcmtypes import exploration_cmd_t, exploration_status_t, path2D_t, planner_request_t
 from server.exploration.node import ExplorerNode
@@ -71,6 +74,45 @@ def test_start_map_pose_gives_frontier_request_and_status(lcm_url: str) -> None:
         pump(node.bus, EXPLORATION_CMD, 1)
         wait_for(rx, lambda: bool(paths))
         assert paths and paths[-1].path_length == 0, "STOP sends an empty path"
+    finally:
+        for bus in (node.bus, tx, rx):
+            bus.stop()
+
+
+def test_a_frontier_at_the_edge_of_the_known_tiles_is_explored(lcm_url: str) -> None:
+    """Free space reaching the edge of SLAM's tiles borders unknown space beyond them (a whole
+    grid of that extent alone would have no frontier there)."""
+    node = ExplorerNode(Bus(lcm_url))
+    tx, rx = Bus(lcm_url), Bus(lcm_url)
+    requests: list[planner_request_t] = []
+    rx.subscribe(PATH_REQUEST, planner_request_t, requests.append)
+    try:
+        side = 32
+        cells = np.full((side, 2 * side), -127, dtype=np.int8)
+        cells[0, :] = cells[-1, :] = cells[:, 0] = 127  # open to the east, at the tiles' edge
+        tiles = MapTiles(
+            generation=1,
+            cleared=True,
+            tile_count=2,
+            origin_x_m=0.0,
+            origin_y_m=0.0,
+            cell_size_m=0.05,
+            tile_x=np.array([0, 1], dtype=np.int32),
+            tile_y=np.array([0, 0], dtype=np.int32),
+            cells=np.stack([cells[:, :side], cells[:, side:]]),
+            t=10.0,
+        )
+        tx.publish(SLAM_POSE, pose_to_lcm(Pose2D(0.5, 0.8, 0.0, 10.0)))
+        tx.publish_bytes(SLAM_MAP_TILES, codec.MAP_TILES.encode(tiles))
+        pump(node.bus, SLAM_MAP_TILES, 1)
+        cmd = exploration_cmd_t()
+        cmd.command, cmd.return_home = exploration_cmd_t.START, False
+        tx.publish(EXPLORATION_CMD, cmd)
+        pump(node.bus, EXPLORATION_CMD, 1)
+        node.tick(time.monotonic(), force=True)
+        wait_for(rx, lambda: bool(requests))
+        assert requests, "no PATH_REQUEST for the frontier at the tiles' edge"
+        assert requests[-1].goal.x > 2.5  # the east end, 3.2 m
     finally:
         for bus in (node.bus, tx, rx):
             bus.stop()
