@@ -4,8 +4,10 @@ checked once.
 The REST routes, the websocket messages and the 3D view reach these methods (goals and missions
 through `server.mission_control.MissionControl`), so each action is published one way and
 refused one way (`CommandError`, which the API answers with 422 and the websocket with an
-`error` frame). The server never publishes `MBOT_TIMESYNC` (it would reset the bot's clock
-offset) and never reads raw encoder ticks.
+`error` frame). While control is off (a replay is open: `server.gate`), whatever would make
+the bot move or change its configuration raises `ControlRefusedError` (409); stopping never does.
+The server never publishes `MBOT_TIMESYNC` (it would reset the bot's clock offset) and never
+reads raw encoder ticks.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from botlab.messages import (
     SlamReset,
 )
 from botlab.types import Pose2D, Twist2D
+from server.gate import ControlGate
 from server.maptiles import distance_beyond_m, known_bounds_m
 from server.missions import CancelPath, Command, RequestPath, StartExploration, StopExploration
 from server.planning.config import PlannerConfig
@@ -74,6 +77,7 @@ class Commands:
             with the goal this server requests and the trajectory reset of a new pose.
         limits: Teleop limits.
         clock: Wall clock, s (time stamps of the messages).
+        gate: Whether control is on (default: always).
         max_goal_beyond_m: Goals farther than this beyond the map's known cells are refused, m
             (the planner's `max_goal_beyond_m`).
     """
@@ -84,9 +88,11 @@ class Commands:
         state: GroundState,
         limits: Limits,
         clock: Callable[[], float] = time.time,
+        gate: ControlGate | None = None,
         max_goal_beyond_m: float = PlannerConfig().max_goal_beyond_m,
     ) -> None:
         self.bus, self.state, self.limits, self.clock = bus, state, limits, clock
+        self.gate = gate or ControlGate()
         self.max_goal_beyond_m = max_goal_beyond_m
         self._motion_ids = itertools.count(1)
 
@@ -142,8 +148,14 @@ class Commands:
         return goal
 
     def cancel_path(self) -> None:
-        """An empty CONTROLLER_PATH: guidance stops following; the goal is cleared."""
-        self.bus.send(ch.CONTROLLER_PATH, codec.PATH, Path2D((), self.clock()))
+        """Guidance stops following and the goal is cleared: an empty CONTROLLER_PATH and,
+        when a BotLab planner answers (it reports PLANNER_STATUS), a PATH_REQUEST with a NaN
+        goal, its cancel (else it would replan on the next map and send a new path)."""
+        now = self.clock()
+        if self.state.status.planner is not None:
+            cancel = PlannerRequest(Pose2D(math.nan, math.nan, math.nan, now), False, now)
+            self.bus.send(ch.PATH_REQUEST, codec.PLANNER_REQUEST, cancel)
+        self.bus.send(ch.CONTROLLER_PATH, codec.PATH, Path2D((), now))
         self.state.set_goal(None)
 
     def _explore(self, action: ExplorationAction, return_home: bool) -> None:
@@ -165,6 +177,8 @@ class Commands:
     def velocity(self, vx: float, wz: float) -> None:
         """Body velocity command (m/s forward, rad/s CCW) on MBOT_VEL_CMD, within the limits."""
         self.check_velocity(vx, wz)
+        if vx != 0.0 or wz != 0.0:
+            self.gate.check("velocity")
         self.bus.send(ch.MBOT_VEL_CMD, codec.TWIST, Twist2D(vx, wz, self.clock()))
 
     def motion(
@@ -176,6 +190,7 @@ class Commands:
         tolerance: float = 0.0,
     ) -> int:
         """A "forward d" / "turn θ" command on MOTION_CMD; returns its id."""
+        self.gate.check("motion")
         if (forward_m is None) == (turn_rad is None):
             raise CommandError("give exactly one of forward_m and turn_rad")
         check_finite(forward_m=forward_m, turn_rad=turn_rad, speed=speed, tolerance=tolerance)
@@ -202,6 +217,7 @@ class Commands:
 
     def set_pid(self, gains: PidGains) -> None:
         """New wheel PID gains on PID_GAINS_SET (the bot reports them back on PID_GAINS)."""
+        self.gate.check("PID gains")
         for side, wheel in (("left", gains.left), ("right", gains.right)):
             check_finite(**{f"{side}.{k}": v for k, v in vars(wheel).items()})
         stamped = PidGains(gains.left, gains.right, self.clock())
@@ -209,6 +225,7 @@ class Commands:
 
     def calibrate(self, calibration: OdometryCalibration) -> None:
         """Odometry calibration on ODOMETRY_CONFIG (0 keeps a value)."""
+        self.gate.check("calibration")
         c = calibration
         check_finite(
             c_left=c.c_left,
@@ -226,6 +243,7 @@ class Commands:
         start over from the odometry pose: MBOT_SYSTEM_RESET in its current mode (full SLAM
         if unknown) with `retain_pose = False`; the trajectories are cleared.
         """
+        self.gate.check("pose estimate")
         check_finite(x=x, y=y, theta=theta)
         now = self.clock()
         self.bus.send(ch.MBOT_ODOMETRY_RESET, codec.POSE, Pose2D(x, y, theta, now))

@@ -153,10 +153,15 @@ def ground_station(
     world: str = "maze",
     viser: bool = True,
     nodes: str | None = None,
+    speed: float = 1.0,
+    publish_map: bool = True,
+    serve_args: tuple[str, ...] = (),
 ) -> Iterator[Stack]:
     """Fake bot + server (+ the map publisher) running; everything stopped on exit.
 
     `nodes`: comma-separated worker nodes for the server to supervise (default: none).
+    `speed`: the sim's speed-up. `publish_map`: the world map stands in for SLAM's (turn it off
+    when the slam node runs). `serve_args`: more options of `botlab serve`.
     """
     port, viser_port = free_port(), free_port()
     stack = Stack(lcm_url, f"http://127.0.0.1:{port}", f"http://127.0.0.1:{viser_port}")
@@ -169,7 +174,7 @@ def ground_station(
                     "--world",
                     world,
                     "--speed",
-                    "1",
+                    str(speed),
                     "--seed",
                     str(seed),
                     "--lcm-url",
@@ -181,15 +186,18 @@ def ground_station(
         serve = ["serve", "--port", str(port), "--lcm-url", lcm_url]
         serve += ["--nodes", nodes] if nodes else ["--no-nodes"]
         serve += ["--viser-port", str(viser_port)] if viser else ["--no-viser"]
+        serve += serve_args
         stack.procs.append(start_proc("server", command(*serve), log_dir))
-        stack.map_publisher = MapPublisher(lcm_url, world).start()
+        if publish_map:
+            stack.map_publisher = MapPublisher(lcm_url, world).start()
 
         def up() -> bool:
             stack.check_alive()
             state = stack.api("/api/state")
             return bool(state.get("map")) and bool(state.get("pose"))
 
-        wait_for(up, 40.0, f"server with a map and a pose\n{stack.logs()}", period_s=0.25)
+        ready_s = 40.0 if publish_map else 120.0  # a SLAM node compiles its kernels first
+        wait_for(up, ready_s, f"server with a map and a pose\n{stack.logs()}", period_s=0.25)
         yield stack
     finally:
         if stack.map_publisher is not None:
@@ -200,3 +208,16 @@ def ground_station(
 
 def launch_browser(playwright: Any) -> Any:
     return playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+
+
+def open_dashboard(browser: Any, stack: Stack, width: int, height: int, **options: Any) -> Any:
+    """A new page on the dashboard, connected and with a map; its page errors collect in
+    `page.errors` (each test asserts there are none)."""
+    page = browser.new_page(viewport={"width": width, "height": height}, **options)
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.errors = errors
+    page.goto(stack.base_url + "/")
+    page.wait_for_function("document.getElementById('conn').dataset.state === 'connected'")
+    page.wait_for_function("window.botlab && botlab.frames.map.meta !== null", timeout=30000)
+    return page

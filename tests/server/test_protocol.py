@@ -35,7 +35,9 @@ from server.protocol import (
     PongFrame,
     PoseFrame,
     RatesFrame,
+    RecordingFrame,
     Rect,
+    ReplayFrame,
     ScanFrame,
     StatusFrame,
     TrajectoryFrame,
@@ -63,6 +65,8 @@ SAMPLES = [
     RatesFrame(channels={"LIDAR": 8.3}, dropped={"LIDAR": 0}, ws_dropped=2),
     StatusFrame(guidance=GuidanceStatus(GuidanceState.WAITING_POSE, POSE)),
     AlertsFrame(alerts=[Alert("node:slam", AlertLevel.ERROR, "supervisor", "crashed", 1.0, 2.0)]),
+    RecordingFrame(recording=True, name="rec.lcm", duration_s=2.5, size_bytes=1024, messages=9),
+    ReplayFrame(open=True, name="rec.lcm", duration_s=10.0, t_s=2.5, playing=True, speed=0.25),
     ErrorFrame(message="nope"),
     PongFrame(id=7),
 ]
@@ -142,4 +146,4 @@ def test_the_js_module_lists_every_frame_and_code() -> None:
     for cls in SERVER_FRAMES:
         assert f"@typedef {{Object}} {cls.__name__}" in js
     assert 'export const PLAN_CODES = Object.freeze(/** @type {const} */ (["idle", "planned"' in js
-    assert len(PlanCode) == 6 and "export const PROTOCOL_VERSION = 2;" in js
+    assert len(PlanCode) == 6 and "export const PROTOCOL_VERSION = 4;" in js
