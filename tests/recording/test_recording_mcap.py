@@ -20,6 +20,7 @@ from recording_helpers import T0_US, drive_log, grid_at, scan_at
 from botlab import channels as ch
 from botlab import codec, jsonable
 from botlab.codec import pose_from_lcm
+from botlab.messages import MapTiles
 from botlab.recording.eventlog import EventLogWriter
 from botlab.recording.foxglove_convert import occupancy_percent
 from botlab.recording.mcap_export import export_mcap
@@ -172,13 +173,30 @@ def test_every_status_type_has_an_object_schema_naming_its_lcm_type() -> None:
         }
 
 
+SAMPLES: dict[str, Any] = {
+    "map_tiles_t": MapTiles(
+        generation=3,
+        cleared=False,
+        tile_count=5,
+        origin_x_m=-1.0,
+        origin_y_m=2.0,
+        cell_size_m=0.05,
+        tile_x=np.array([2, -4], dtype=np.int32),
+        tile_y=np.array([-1, 0], dtype=np.int32),
+        cells=np.arange(-4, 4, dtype=np.int8).reshape(2, 2, 2),
+        t=1.5,
+    )
+}
+"""Values for types whose all-zero default is not a valid message (no cell size)."""
+
+
 def test_status_json_reads_back_to_the_same_message() -> None:
     """`jsonable.from_jsonable` undoes `to_jsonable` for every type (what `convert` relies on)."""
     checked = 0
     for name, found in codec.REGISTRY.items():
         if name == "occupancy_grid_t":
             continue  # exported as a foxglove.Grid, not JSON
-        value = found.from_lcm(found.lcm_type())
+        value = SAMPLES[name] if name in SAMPLES else found.from_lcm(found.lcm_type())
         text = json.dumps(jsonable.to_jsonable(value))
         assert found.encode(jsonable.from_jsonable(found.py_type, json.loads(text))) == (
             found.encode(value)
