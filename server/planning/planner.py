@@ -171,15 +171,18 @@ def plan_beyond_map(
     if not cfg.unknown_as_free:
         raise GoalOutsideMap("the start is off the map, and unknown space is blocked")
     margin = cfg.beyond_margin_m + cfg.goal_search_radius_m
-    xs = (start_xy_m[0], goal_xy_m[0])
-    ys = (start_xy_m[1], goal_xy_m[1])
-    left = max(0, math.ceil((array[0] - (min(xs) - margin)) / cell))
-    below = max(0, math.ceil((array[1] - (min(ys) - margin)) / cell))
-    right = max(0, math.ceil((max(xs) + margin - array[2]) / cell))
-    above = max(0, math.ceil((max(ys) + margin - array[3]) / cell))
-    cells = (space.height + below + above) * (space.width + left + right)
-    factor = max(1, math.ceil(math.sqrt(cells / cfg.max_plan_cells)))
-    padded = pad_cspace(space, (below, left), (above, right), unknown_blocked=False)
-    coarse = coarsen_cspace(padded, factor, unknown_blocked=False)
+    xs = (min(start_xy_m[0], goal_xy_m[0]) - margin, max(start_xy_m[0], goal_xy_m[0]) + margin)
+    ys = (min(start_xy_m[1], goal_xy_m[1]) - margin, max(start_xy_m[1], goal_xy_m[1]) + margin)
+    width_m = max(xs[1], array[2]) - min(xs[0], array[0])
+    height_m = max(ys[1], array[3]) - min(ys[0], array[1])
+    factor = max(1, math.ceil(math.sqrt(width_m * height_m / cell**2 / cfg.max_plan_cells)))
+    # merge first, then pad at the merged size: the padding never exists at full resolution
+    merged = coarsen_cspace(space, factor, unknown_blocked=False)
+    step = merged.cell_size_m
+    x0, y0 = merged.origin_x_m, merged.origin_y_m
+    x1, y1 = x0 + merged.width * step, y0 + merged.height * step
+    left, below = max(0, math.ceil((x0 - xs[0]) / step)), max(0, math.ceil((y0 - ys[0]) / step))
+    right, above = max(0, math.ceil((xs[1] - x1) / step)), max(0, math.ceil((ys[1] - y1) / step))
+    coarse = pad_cspace(merged, (below, left), (above, right), unknown_blocked=False)
     assert world_in_bounds(coarse, *goal_xy_m) and world_in_bounds(coarse, *start_xy_m)
     return get_planner(planner).plan(coarse, start_xy_m, goal_xy_m, cfg), factor

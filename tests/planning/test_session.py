@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import tracemalloc
 
 import numpy as np
 import pytest
@@ -11,6 +12,8 @@ import pytest
 from botlab.codes import PlanCode
 from botlab.types import OccupancyGrid, Pose2D
 from server.planning.config import PlannerConfig
+from server.planning.cspace import compute_cspace
+from server.planning.planner import plan_beyond_map
 from server.planning.session import PlannerSession
 
 CELL_M = 0.05
@@ -223,3 +226,21 @@ def test_a_late_slam_pose_while_turning_is_no_jump() -> None:
             lag = 0.05 if i % 12 == 5 else 0.35
             s.on_slam_pose(Pose2D(0.5, 1.0, 1.8 * (t - lag), t - lag), now_s=t)
     assert s.pose_jumps == 0
+
+
+def test_a_search_far_beyond_the_map_is_bounded_in_memory() -> None:
+    """To (40, 30) m from a 4 x 2 m room at 2.5 cm: 1640 x 1240 cells at full size (20 MB of
+    C-space); with `max_plan_cells` 40 000 the search runs on about that many merged cells."""
+    cfg = PlannerConfig(inflation_radius_m=0.08, max_plan_cells=40_000)
+    room = room_grid()
+    cells = np.repeat(np.repeat(room.cells, 2, axis=0), 2, axis=1)
+    cells[:, -2:] = -127  # no east wall
+    space = compute_cspace(OccupancyGrid(cells, 0.0, 0.0, CELL_M / 2), cfg)
+    tracemalloc.start()
+    try:
+        result, factor = plan_beyond_map(space, (0.0, 0.0, 4.0, 2.0), (3.5, 1.0), (40.0, 30.0), cfg)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert factor >= 7 and peak < 3_000_000
+    assert math.dist(tuple(result.waypoints_xy_m[-1]), (40.0, 30.0)) < 1e-6
