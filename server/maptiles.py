@@ -34,6 +34,9 @@ TileKey = tuple[int, int]
 
 DEFAULT_TILE_CELLS = 32
 """Tile side for a map that comes only as whole grids (an MBot's SLAM_MAP), cells."""
+MAX_CELLS = 64_000_000
+"""Largest dense array a mosaic holds (64 MB: a 200 m square at 2.5 cm), cells: tiles far off
+(a corrupt or hostile message) are refused rather than allocated."""
 TILES_TIMEOUT_S = 5.0
 """Without SLAM_MAP_TILES for this long, a whole SLAM_MAP is the map again (wall time), s."""
 FRAME_TOLERANCE = 1e-4
@@ -116,6 +119,8 @@ class TileMosaic:
     Attributes:
         chunk_cells: The dense array grows in steps of this many cells, with this many unknown
             cells kept beyond the tiles held.
+        max_cells: A message that would grow the dense array beyond this many cells is
+            refused (ValueError).
         origin_x_m: World x of the frame's cell (0, 0) corner, m.
         origin_y_m: World y of it, m.
         cell_size_m: Side of a cell, m (0 before the first message).
@@ -128,6 +133,7 @@ class TileMosaic:
     """
 
     chunk_cells: int = 256
+    max_cells: int = MAX_CELLS
     origin_x_m: float = 0.0
     origin_y_m: float = 0.0
     cell_size_m: float = 0.0
@@ -223,6 +229,10 @@ class TileMosaic:
         """Take a SLAM_MAP_TILES message (see the module docstring for generations)."""
         if tiles.cell_size_m <= 0 or tiles.tile_cells < 1:
             raise ValueError("map tiles need a cell size > 0 and tiles of at least one cell")
+        if len(tiles):
+            span_x = int(tiles.tile_x.max()) - int(tiles.tile_x.min()) + 1
+            span_y = int(tiles.tile_y.max()) - int(tiles.tile_y.min()) + 1
+            self._check_size(span_y * tiles.tile_cells, span_x * tiles.tile_cells)
         reframed = self._reframe_if_needed(
             tiles.origin_x_m, tiles.origin_y_m, tiles.cell_size_m, tiles.tile_cells
         )
@@ -385,6 +395,13 @@ class TileMosaic:
         self._cells = np.zeros((0, 0), dtype=np.int8)
         self.col0 = self.row0 = 0
 
+    def _check_size(self, rows: int, cols: int) -> None:
+        if rows * cols > self.max_cells:
+            raise ValueError(
+                f"map tiles would make a {cols} x {rows}-cell map, more than {self.max_cells} "
+                "cells (max_cells)"
+            )
+
     def _fit(self, tile_x: npt.NDArray[np.integer], tile_y: npt.NDArray[np.integer]) -> bool:
         """Grow the dense array to hold these tiles (and every tile held) with at least
         `chunk_cells` unknown cells beyond them; True if it moved."""
@@ -403,6 +420,7 @@ class TileMosaic:
         if h:
             nc0, nr0 = min(nc0, self.col0), min(nr0, self.row0)
             nc1, nr1 = max(nc1, self.col0 + w), max(nr1, self.row0 + h)
+        self._check_size(nr1 - nr0, nc1 - nc0)
         grown = np.zeros((nr1 - nr0, nc1 - nc0), dtype=np.int8)
         if h:
             grown[self.row0 - nr0 : self.row0 - nr0 + h, self.col0 - nc0 : self.col0 - nc0 + w] = (

@@ -77,3 +77,17 @@ def test_a_whole_map_only_fills_in_while_tiles_come_and_is_the_map_when_alone() 
     assert maps.apply_grid(older, now_s=1.0 + maps.tiles_timeout_s + 1.0)  # tiles stopped
     held = maps.mosaic.known_grid()
     assert held is not None and held.cells.max() == -100
+
+
+@pytest.mark.parametrize("far", [[(0, 0), (2**30, 0)], [(-(2**31), 2**31 - 1)]])
+def test_tiles_far_off_are_refused_and_the_map_held_stays(far: list[tuple[int, int]]) -> None:
+    maps = MapSpace(PlannerConfig())
+    wall = np.full((SIDE, SIDE), 120, dtype=np.int8)
+    maps.apply_tiles(tiles([(0, 0)], wall), now_s=0.0)
+    before, shape = maps.mosaic.known_grid(), maps.mosaic.cells.shape
+    with pytest.raises(ValueError, match="max_cells"):
+        maps.apply_tiles(tiles(far, np.stack([wall] * len(far))), now_s=1.0)
+    after = maps.mosaic.known_grid()
+    assert before is not None and after is not None
+    np.testing.assert_array_equal(after.cells, before.cells)
+    assert maps.mosaic.cells.shape == shape
