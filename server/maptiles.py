@@ -28,6 +28,7 @@ import numpy.typing as npt
 
 from botlab.messages import MapTiles
 from botlab.types import OccupancyGrid
+from server.protocol import Rect
 
 Cells = npt.NDArray[np.int8]
 TileKey = tuple[int, int]
@@ -66,28 +67,9 @@ def known_bounds_m(grid: OccupancyGrid) -> tuple[float, float, float, float] | N
     )
 
 
-@dataclass(frozen=True)
-class CellRect:
-    """A rectangle of frame cells: columns x0 ... x0+w-1, rows y0 ... y0+h-1 (may be negative).
-
-    Attributes:
-        x0: First column.
-        y0: First row (rows count up in y).
-        w: Columns.
-        h: Rows.
-    """
-
-    x0: int
-    y0: int
-    w: int
-    h: int
-
-    def union(self, other: CellRect) -> CellRect:
-        """The smallest rectangle holding both."""
-        x0, y0 = min(self.x0, other.x0), min(self.y0, other.y0)
-        x1 = max(self.x0 + self.w, other.x0 + other.w)
-        y1 = max(self.y0 + self.h, other.y0 + other.h)
-        return CellRect(x0, y0, x1 - x0, y1 - y0)
+CellRect = Rect
+"""A rectangle of frame cells (may be negative: the frame's origin is the corner of tile (0, 0),
+and the map grows in every direction)."""
 
 
 @dataclass(frozen=True)
