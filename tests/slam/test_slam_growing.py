@@ -11,6 +11,7 @@ from slam_worlds import corridor, drive, segments_array
 
 from botlab import codec
 from botlab.codes import PlanCode
+from botlab.codes import SlamMode as SlamModeCode
 from botlab.types import Pose2D
 from server.maptiles import CellRect, TileMosaic
 from server.planning.config import PlannerConfig
@@ -102,3 +103,42 @@ def test_a_drive_off_the_initial_extent_streams_the_growing_map() -> None:
     assert (
         "beyond the known map" in past.status.message and "max_goal_beyond_m" in past.status.message
     )
+
+
+def test_a_late_listener_catches_up_and_a_reset_clears_the_tiles() -> None:
+    run = drive(corridor_world(), [(0.0, 0.0), (4.0, 0.0)], speed_m_s=0.8)
+    pacing = ServiceConfig(refresh_tiles_per_message=2)
+    svc = SlamService(CONFIG, pacing, initial_pose=run.truth[0])
+    early, late = TileMosaic(), TileMosaic()
+    now_s = 0.0
+    for scan, odom in zip(run.scans, run.odometry, strict=True):
+        svc.on_odometry(odom)
+        svc.on_scan(scan, now_s)
+        out = svc.step(now_s)
+        if out.tiles is not None:
+            early.apply_tiles(out.tiles)
+        now_s += SCAN_PERIOD_S
+    held, counts = early.tile_count, []
+    for _ in range(60):  # the late one joins now: unchanged tiles go out again, 2 a message
+        now_s += SCAN_PERIOD_S
+        out = svc.step(now_s)
+        if out.tiles is not None:
+            late.apply_tiles(out.tiles)
+            early.apply_tiles(out.tiles)
+            counts.append(late.tile_count)
+    assert counts[0] <= 2 < held and counts[-1] == early.tile_count == held
+    a, b = early.known_grid(), late.known_grid()
+    assert a is not None and b is not None
+    np.testing.assert_array_equal(a.cells, b.cells)
+
+    generation = svc.tiles.generation
+    assert svc.on_reset(SlamModeCode.FULL_SLAM, None, "", retain_pose=True)
+    sent = []
+    for _ in range(10):
+        now_s += SCAN_PERIOD_S
+        out = svc.step(now_s)
+        if out.tiles is not None:
+            sent.append(out.tiles)
+    assert sent and sent[0].generation > generation and sent[0].cleared
+    early.apply_tiles(sent[0])
+    assert early.tile_count == len(sent[0]) < held  # the old map's tiles are gone at once
