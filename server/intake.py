@@ -169,8 +169,7 @@ class Intake:
             if feed.on_grid(grid, time.monotonic()).changed:
                 self._show(feed.mosaic.grid())
             return
-        if not feed.mosaic.empty:
-            self.map_feed = MapFeed()
+        feed.remember(grid)
         self._show(grid)
 
     def _show(self, grid: OccupancyGrid) -> None:

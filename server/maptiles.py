@@ -93,6 +93,12 @@ class MosaicUpdate:
         """Anything at all changed."""
         return self.reframed or self.grown or bool(self.rects)
 
+    def then(self, later: MosaicUpdate) -> MosaicUpdate:
+        """What this update and a later one changed together."""
+        return MosaicUpdate(
+            self.reframed or later.reframed, self.grown or later.grown, self.rects + later.rects
+        )
+
 
 @dataclass
 class TileMosaic:
@@ -426,16 +432,30 @@ class MapFeed:
     mosaic: TileMosaic = field(default_factory=TileMosaic)
     tiles_timeout_s: float = TILES_TIMEOUT_S
     _tiles_s: float = -math.inf
+    _last_grid: OccupancyGrid | None = None
 
     def tiles_live(self, now_s: float) -> bool:
         """SLAM_MAP_TILES arrived within `tiles_timeout_s`."""
         return now_s - self._tiles_s <= self.tiles_timeout_s
 
     def on_tiles(self, tiles: MapTiles, now_s: float) -> MosaicUpdate:
-        """A SLAM_MAP_TILES message."""
+        """A SLAM_MAP_TILES message; the first after whole maps alone is completed by the last
+        of them (tiles it does not hold), so that a listener that joined late (or a replay
+        seek) shows the whole map at once, not only the tiles of one message."""
         self._tiles_s = now_s
-        return self.mosaic.apply_tiles(tiles)
+        update = self.mosaic.apply_tiles(tiles)
+        if self._last_grid is not None:
+            update = update.then(self.mosaic.apply_grid(self._last_grid, fill_only=True))
+            self._last_grid = None
+        return update
 
     def on_grid(self, grid: OccupancyGrid, now_s: float) -> MosaicUpdate:
-        """A SLAM_MAP message."""
-        return self.mosaic.apply_grid(grid, fill_only=self.tiles_live(now_s))
+        """A SLAM_MAP message: fills in while tiles come, else it is the map."""
+        if self.tiles_live(now_s):
+            return self.mosaic.apply_grid(grid, fill_only=True)
+        self._last_grid = grid
+        return self.mosaic.apply_grid(grid)
+
+    def remember(self, grid: OccupancyGrid) -> None:
+        """A SLAM_MAP shown as it came (tiles not live): kept to complete the first tiles."""
+        self._last_grid = grid

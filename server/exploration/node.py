@@ -126,6 +126,7 @@ class ExplorerNode:
         with self._lock:
             feed = self._map_feed
             if not feed.tiles_live(time.monotonic()):
+                feed.remember(grid)
                 self._grid, self._grid_is_new = grid, True
             elif feed.on_grid(grid, time.monotonic()).changed:
                 self._take_mosaic()

@@ -7,6 +7,7 @@ import pytest
 
 from botlab.messages import MapTiles
 from botlab.types import OccupancyGrid
+from server.maptiles import CellRect
 from server.planning.config import PlannerConfig
 from server.planning.cspace import compute_cspace
 from server.planning.mapspace import MapSpace
@@ -91,3 +92,27 @@ def test_tiles_far_off_are_refused_and_the_map_held_stays(far: list[tuple[int, i
     assert before is not None and after is not None
     np.testing.assert_array_equal(after.cells, before.cells)
     assert maps.mosaic.cells.shape == shape
+
+
+def test_the_first_tiles_after_whole_maps_keep_the_rest_of_the_map() -> None:
+    """A planner started late: SLAM_MAP (the whole known extent, its corner on the tiles'
+    lattice but not a tile corner) then one message of tiles: the map is all of it at once."""
+    maps = MapSpace(PlannerConfig())
+    cells = np.full((3 * SIDE, 3 * SIDE), -100, dtype=np.int8)
+    cells[:, 0] = 120
+    corner = -SIDE * CELL_M + 5 * CELL_M  # 5 cells into tile -1
+    maps.apply_grid(OccupancyGrid(cells, corner, corner, CELL_M), now_s=0.0)
+    wall = np.full((SIDE, SIDE), 120, dtype=np.int8)
+    maps.apply_tiles(tiles([(0, 0)], wall), now_s=1.0)
+    held = maps.mosaic.known_bounds_m()
+    assert held == pytest.approx(
+        (corner, corner, corner + 3 * SIDE * CELL_M, corner + 3 * SIDE * CELL_M)
+    )
+    grid = maps.mosaic.known_grid()
+    assert grid is not None
+    at = maps.mosaic.crop(CellRect(SIDE, SIDE, SIDE, SIDE))  # a tile only the SLAM_MAP held
+    np.testing.assert_array_equal(at.cells, cells[SIDE - 5 : 2 * SIDE - 5, SIDE - 5 : 2 * SIDE - 5])
+    mine = maps.mosaic.crop(CellRect(0, 0, SIDE, SIDE))
+    assert (mine.cells == 120).all()  # the tile sent is newer than the map
+    assert maps.space is not None and maps.grid is not None
+    np.testing.assert_array_equal(maps.space.blocked, compute_cspace(maps.grid, maps.cfg).blocked)

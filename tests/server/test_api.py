@@ -468,9 +468,30 @@ def test_the_map_grows_from_slam_map_tiles(client: TestClient, publisher: Bus) -
         meta = response.json()
         return meta["origin_x_m"], meta["origin_x_m"] + meta["width"] * meta["cell_size_m"]
 
+    # the ground station came up while SLAM ran: a whole map first (its corner on the tiles'
+    # lattice), then the first tiles message: the map shown is all of it, not one tile
+    known = np.full((side, 3 * side), -100, dtype=np.int8)
+    known[:, 2 * side :] = 120
+    publisher.publish("SLAM_MAP", grid_to_lcm(OccupancyGrid(known, -side * cell, 0.0, cell, 0.5)))
+    wait_for(extent)
     publish_tiles([(0, 0)])
+
+    def shown_cells() -> np.ndarray | None:
+        """The map's known cells (the PNG crops them with 4 more each side), row 0 = lowest y."""
+        png = Image.open(io.BytesIO(client.get("/api/map.png").content))
+        if png.size != (3 * side + 8, side + 8):
+            return None
+        return np.asarray(png)[::-1][4:-4, 4:-4]
+
+    (pixels,) = wait_for(
+        lambda: (p := shown_cells()) is not None and (p[:, 2 * side - 1] < 128).all() and [p]
+    )
+    assert (pixels[:, :side] == 128 + 100).all()  # the SLAM_MAP's tile -1: free
+    assert (pixels[:, 2 * side - 1] == 128 - 120).all()  # the tile sent: its wall column
+    assert (pixels[:, side : 2 * side - 1] == 128 + 100).all()
+    assert (pixels[:, 2 * side :] == 128 - 120).all()  # the SLAM_MAP's tile 1: walls
     first = wait_for(extent)
-    assert first[0] < 0.0 and first[1] > side * cell
+    assert first[0] < -side * cell and first[1] > 2 * side * cell
     publish_tiles([(0, 0), (8, 0)])  # 12.8 m east: the map grows to hold it
     grown = wait_for(lambda: (e := extent()) is not None and e[1] > 9 * side * cell and e)
     assert grown[0] <= first[0]
