@@ -25,7 +25,9 @@ PNG_MARGIN_CELLS = 4
 def _grid(state: StateDep) -> OccupancyGrid:
     grid = state.occupancy_grid()
     if grid is None:
-        raise HTTPException(404, "no map yet: nothing has been received on SLAM_MAP or SLAM_MAP_TILES")
+        raise HTTPException(
+            404, "no map yet: nothing has been received on SLAM_MAP or SLAM_MAP_TILES"
+        )
     return grid
 
 
@@ -68,7 +70,9 @@ def known_area(grid: OccupancyGrid, margin_cells: int) -> OccupancyGrid:
 def get_map(state: StateDep) -> MapPublic:
     layer = state.map_layer()
     if layer is None:
-        raise HTTPException(404, "no map yet: nothing has been received on SLAM_MAP or SLAM_MAP_TILES")
+        raise HTTPException(
+            404, "no map yet: nothing has been received on SLAM_MAP or SLAM_MAP_TILES"
+        )
     height, width = layer.cells.shape
     return MapPublic(
         width=int(width),
