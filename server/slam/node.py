@@ -16,12 +16,14 @@ import argparse
 import dataclasses
 import logging
 import time
+from pathlib import Path
 
 from botlab import channels, codec
 from botlab.bus import Bus
 from botlab.messages import SlamReset, SlamStatus
 from botlab.nodes import run_node
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
+from server.slam import persist
 from server.slam.cli import parse_params
 from server.slam.config import PRESETS, SlamMode
 from server.slam.health import SlamHealth
@@ -68,6 +70,16 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="SlamConfig field, over the preset",
     )
     parser.add_argument("--duration", type=float, default=0.0, help="stop after s (0: never)")
+    parser.add_argument(
+        "--checkpoint",
+        default=None,
+        metavar="PATH",
+        help="checkpoint file: resumed at start when it exists, written every "
+        "--checkpoint-period-s and on stop (server.slam.persist)",
+    )
+    parser.add_argument(
+        "--checkpoint-period-s", type=float, default=2.0, help="checkpoint period, s (2)"
+    )
 
 
 class SlamNode:
@@ -79,15 +91,37 @@ class SlamNode:
         duration_s: Wall time after which `spin_once` says it is done, s (0: never).
     """
 
-    def __init__(self, bus: Bus, service: SlamService, duration_s: float = 0.0) -> None:
+    def __init__(
+        self,
+        bus: Bus,
+        service: SlamService,
+        duration_s: float = 0.0,
+        *,
+        checkpoint: Path | None = None,
+        checkpoint_period_s: float = 2.0,
+    ) -> None:
         self.bus = bus
         self.service = service
+        self.checkpoint_period_s = checkpoint_period_s
+        self._writer: persist.CheckpointWriter | None = None
+        self._last_checkpoint_s = time.monotonic()
+        if checkpoint is not None:
+            resume(service, checkpoint)
+            self._writer = persist.CheckpointWriter(
+                checkpoint, on_error=lambda exc: log.error("SLAM checkpoint not written: %s", exc)
+            )
         self.health = SlamHealth()
         self.duration_s = duration_s
         self._started_s = time.monotonic()
         bus.subscribe(channels.LIDAR, codec.SCAN, self._on_lidar)
         bus.subscribe(channels.MBOT_ODOMETRY, codec.POSE, self._on_odometry)
         bus.subscribe(channels.MBOT_SYSTEM_RESET, codec.SLAM_RESET, self._on_reset)
+        bus.subscribe(channels.SLAM_INITIAL_POSE, codec.POSE, self._on_initial_pose)
+
+    def _on_initial_pose(self, pose: Pose2D) -> None:
+        if not self.service.on_initial_pose(pose):
+            raise ValueError("SLAM_INITIAL_POSE with a non-finite value")
+        log.info("SLAM relocated at (%.3f, %.3f, %.3f), map kept", pose.x, pose.y, pose.theta)
 
     def _on_lidar(self, scan: LidarScan) -> None:
         self.service.on_scan(scan, time.monotonic())
@@ -116,10 +150,15 @@ class SlamNode:
         """
         self.bus.handle_pending(timeout_s)
         now_s = time.monotonic()
-        self.publish(self.service.step(now_s))
+        out = self.service.step(now_s)
+        self.publish(out)
         for report in self.health.update(self.service.slam.stats, now_s):
             stamped = dataclasses.replace(report, t=self.service.slam.pose.t)
             self.bus.send(channels.DIAGNOSTICS, codec.DIAGNOSTIC, stamped)
+        due = now_s - self._last_checkpoint_s >= self.checkpoint_period_s
+        if self._writer is not None and due and (out.pose is not None or out.grid is not None):
+            self._writer.submit(take_snapshot(self.service))
+            self._last_checkpoint_s = now_s
         return not (self.duration_s > 0 and now_s - self._started_s >= self.duration_s)
 
     def publish(self, out: StepOutput) -> None:
@@ -140,7 +179,10 @@ class SlamNode:
         return f"SLAM counters: {self.service.counters_dict()}"
 
     def close(self) -> None:
-        """Nothing to send on the way out."""
+        """The last checkpoint (nothing to send on the way out)."""
+        if self._writer is not None:
+            self._writer.close(final=take_snapshot(self.service))
+            self._writer = None
 
 
 def build_service(args: argparse.Namespace) -> SlamService:
@@ -158,9 +200,47 @@ def build_service(args: argparse.Namespace) -> SlamService:
     return service
 
 
+def resume(service: SlamService, path: Path) -> bool:
+    """Resume the checkpoint at `path` if there is one (a damaged one is logged and kept
+    aside as `PATH.damaged`, and SLAM starts afresh)."""
+    if not path.exists():
+        return False
+    try:
+        snap = persist.read(path)
+        persist.restore(service.slam, snap)
+    except ValueError as exc:
+        log.error("SLAM checkpoint unusable, starting a new map: %s", exc)
+        path.replace(path.with_name(path.name + ".damaged"))
+        return False
+    service.map_path = snap.map_path
+    service.map_replaced()
+    log.info(
+        "SLAM resumed %s: mode %s, %d known cells, pose (%.3f, %.3f, %.3f)",
+        path,
+        snap.mode,
+        snap.known_cells(),
+        snap.pose.x,
+        snap.pose.y,
+        snap.pose.theta,
+    )
+    return True
+
+
+def take_snapshot(service: SlamService) -> persist.SlamSnapshot:
+    return persist.snapshot(
+        service.slam, mode=service.slam.mode, map_path=service.map_path, now_s=time.time()
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     def build(bus: Bus) -> SlamNode:
-        node = SlamNode(bus, build_service(args), duration_s=args.duration)
+        node = SlamNode(
+            bus,
+            build_service(args),
+            duration_s=args.duration,
+            checkpoint=Path(args.checkpoint) if args.checkpoint else None,
+            checkpoint_period_s=args.checkpoint_period_s,
+        )
         log.info("SLAM in mode %s", node.service.slam.mode)
         return node
 

@@ -29,6 +29,7 @@ from server.slam.backend import SlamBackend, make_slam
 from server.slam.config import MAEBOT_NODE, SlamConfig, SlamMode
 from server.slam.graphslam import GraphSlam
 from server.slam.grid import CoreMap
+from server.slam.persist import relocate
 from server.slam.scan import sweep_twist
 from server.slam.tiles import TILE_CELLS, TiledMap
 from server.slam.timeline import PoseTimeline
@@ -100,6 +101,8 @@ class ServiceCounters:
         without_odometry: Scans dropped because odometry did not cover their time.
         resets: Resets applied.
         reset_errors: Resets refused (unknown mode, unreadable map).
+        relocations: Poses set on the kept map (SLAM_INITIAL_POSE).
+        relocation_errors: Poses refused (not finite).
     """
 
     scans_in: int = 0
@@ -110,6 +113,8 @@ class ServiceCounters:
     without_odometry: int = 0
     resets: int = 0
     reset_errors: int = 0
+    relocations: int = 0
+    relocation_errors: int = 0
     tiles_sent: int = 0
     tile_messages: int = 0
     generations: int = 0
@@ -427,9 +432,25 @@ class SlamService:
         """Localize on a loaded map from now on (keeping mode and pose); it is what goes out."""
         self.slam.reset(grid=grid)
         self.map_path = map_path
+        self.map_replaced()
+
+    def map_replaced(self) -> None:
+        """SLAM's map was replaced from outside (a loaded map, a checkpoint resumed): it goes
+        out whole, its tiles as a new cleared generation."""
         self._view = self._tile_view()
         self._reset_pending = True
         self._force_map = True
+
+    def on_initial_pose(self, pose: Pose2D) -> bool:
+        """Relocate SLAM at `pose` (map frame) on its current map, which is kept; False (and
+        counted) for a pose that is not finite."""
+        if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.theta)):
+            self.counters.relocation_errors += 1
+            return False
+        relocate(self.slam, pose)
+        self._pending = None
+        self.counters.relocations += 1
+        return True
 
     def step(self, now_s: float) -> StepOutput:
         """Process the newest waiting scan if its odometry is in, and pace map and status."""

@@ -23,6 +23,8 @@ from botlab.cli import command
 REPO = Path(__file__).resolve().parents[2]
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking"]
+TOKEN = "browser-test-token-0123456789"
+"""The stack's token (`BOTLAB_TOKEN` of the server), sent by `http_json` as a script would."""
 
 
 def free_port() -> int:
@@ -35,6 +37,7 @@ def free_port() -> int:
 def http_json(url: str, method: str = "GET", body: Any = None, timeout: float = 5.0) -> Any:
     data = None if body is None else json.dumps(body).encode()
     req = urllib.request.Request(url, data=data, method=method)
+    req.add_header("Authorization", f"Bearer {TOKEN}")
     if data is not None:
         req.add_header("Content-Type", "application/json")
     with urllib.request.urlopen(req, timeout=timeout) as resp:
@@ -83,7 +86,7 @@ class Proc:
 def start_proc(name: str, cmd: list[str], log_dir: Path) -> Proc:
     log = log_dir / f"{name}.log"
     fh = log.open("wb")
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    env = {**os.environ, "PYTHONUNBUFFERED": "1", "BOTLAB_TOKEN": TOKEN}
     popen = subprocess.Popen(
         cmd, cwd=REPO, stdout=fh, stderr=subprocess.STDOUT, env=env, start_new_session=True
     )
@@ -131,6 +134,17 @@ class Stack:
     viser_url: str
     procs: list[Proc] = field(default_factory=list)
     map_publisher: MapPublisher | None = None
+
+    @property
+    def page_url(self) -> str:
+        """The dashboard URL `botlab serve` prints: the token in it becomes a cookie."""
+        return f"{self.base_url}/?token={TOKEN}"
+
+    @property
+    def cookie_header(self) -> dict[str, str]:
+        """The token cookie a browser holds after opening `page_url` (for the 3D view)."""
+        port = self.base_url.rsplit(":", 1)[1]
+        return {"Cookie": f"botlab-token-{port}={TOKEN}"}
 
     def api(self, path: str, method: str = "GET", body: Any = None) -> Any:
         return http_json(self.base_url + path, method, body)
@@ -184,6 +198,7 @@ def ground_station(
             )
         )
         serve = ["serve", "--port", str(port), "--lcm-url", lcm_url]
+        serve += ["--data-dir", str(log_dir / f"data-{port}")]
         serve += ["--nodes", nodes] if nodes else ["--no-nodes"]
         serve += ["--viser-port", str(viser_port)] if viser else ["--no-viser"]
         serve += serve_args
@@ -217,7 +232,7 @@ def open_dashboard(browser: Any, stack: Stack, width: int, height: int, **option
     errors: list[str] = []
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.errors = errors
-    page.goto(stack.base_url + "/")
+    page.goto(stack.page_url)
     page.wait_for_function("document.getElementById('conn').dataset.state === 'connected'")
     page.wait_for_function("window.botlab && botlab.frames.map.meta !== null", timeout=30000)
     return page

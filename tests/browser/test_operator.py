@@ -173,7 +173,7 @@ def test_set_pose_pauses_guidance_until_resumed(
         if truth:  # odometry back on the truth for the other tests
             t = truth[-1]
             stack.api(
-                "/api/pose", "POST", {"x": t.x, "y": t.y, "theta": t.theta, "reset_slam": False}
+                "/api/pose", "POST", {"x": t.x, "y": t.y, "theta": t.theta, "relocate_slam": False}
             )
             stack.api("/api/missions/resume", "POST")
         bus.stop()
@@ -268,7 +268,7 @@ def test_themes_follow_the_system_and_a_choice_is_kept(stack: Stack, browser: An
 def test_the_layout_is_kept_per_browser(stack: Stack, browser: Any) -> None:
     context = browser.new_context(viewport={"width": 1440, "height": 900})
     pg = context.new_page()
-    pg.goto(stack.base_url + "/")
+    pg.goto(stack.page_url)
     pg.wait_for_function("document.getElementById('conn').dataset.state === 'connected'")
     side = pg.evaluate(BOX, "#side")["w"]
     split = pg.evaluate(BOX, "#splitter")

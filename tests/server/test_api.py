@@ -126,9 +126,9 @@ def test_goal_publishes_a_path_request_and_refuses_goals_outside_the_map(
 
     outside = client.post("/api/goal", json={"x": 3.0 + 50.5, "y": 1.0})
     assert outside.status_code == 422
-    assert "outside the map, 50.5 m beyond its known part" in outside.json()["detail"]
-    assert "x -1.000 ... 3.000 m" in outside.json()["detail"]
-    assert "up to 50.0 m beyond it" in outside.json()["detail"]
+    detail = outside.json()["detail"][0]["msg"]
+    assert "outside the map, 50.5 m beyond its known part" in detail
+    assert "x -1.000 ... 3.000 m" in detail and "up to 50.0 m beyond it" in detail
     for bad in ({"x": 1.0}, {"x": "a", "y": 0}, {"x": 1, "y": 1, "extra": 2}):
         assert client.post("/api/goal", json=bad).status_code == 422
     assert (
@@ -214,7 +214,7 @@ def test_mission_bad_input_unknown_ids_and_cancel(
     outside = client.post(
         "/api/missions", json={"waypoints": [{"x": 0, "y": 0}, {"x": 60, "y": 0}]}
     )
-    assert outside.status_code == 422 and "waypoint 1" in outside.json()["detail"]
+    assert outside.status_code == 422 and "waypoint 1" in outside.json()["detail"][0]["msg"]
     assert client.get("/api/missions/m999").status_code == 404
     assert client.delete("/api/missions/m999").status_code == 404
     mission_id = client.post("/api/missions", json={"waypoints": [{"x": 0, "y": 0}]}).json()["id"]
@@ -272,7 +272,7 @@ def test_motion_velocity_and_stop(client: TestClient, recorder: Recorder) -> Non
     (vel,) = recorder.wait("MBOT_VEL_CMD")
     assert (vel.vx, vel.wz) == pytest.approx((0.3, -0.5)) and vel.vy == 0.0
     too_fast = client.post("/api/velocity", json={"vx": 50.0})
-    assert too_fast.status_code == 422 and "limits" in too_fast.json()["detail"]
+    assert too_fast.status_code == 422 and "limits" in too_fast.json()["detail"][0]["msg"]
     assert client.post("/api/velocity", json={"wz": 1}).status_code == 422
 
     assert client.post("/api/stop").status_code == 200
@@ -324,14 +324,19 @@ def test_calibration_sends_odometry_config_and_shows_status(
     assert shown["c_left"] == pytest.approx(1.02) and shown["bias_calibrated"] is True
 
 
-def test_set_pose_resets_odometry_and_slam(client: TestClient, recorder: Recorder) -> None:
+def test_set_pose_moves_odometry_and_relocates_slam_without_clearing_its_map(
+    client: TestClient, recorder: Recorder
+) -> None:
     recorder.listen("MBOT_ODOMETRY_RESET", pose2D_t)
-    recorder.listen("MBOT_SYSTEM_RESET", mbot_slam_reset_t)
+    recorder.listen("SLAM_INITIAL_POSE", pose2D_t)
+    system_resets = recorder.listen("MBOT_SYSTEM_RESET", mbot_slam_reset_t)
     assert client.post("/api/pose", json={"x": 1.0, "y": -0.5, "theta": 3.0}).status_code == 202
     (reset,) = recorder.wait("MBOT_ODOMETRY_RESET")
     assert (reset.x, reset.y, reset.theta) == pytest.approx((1.0, -0.5, 3.0))
-    (slam,) = recorder.wait("MBOT_SYSTEM_RESET")
-    assert slam.slam_mode == mbot_slam_reset_t.FULL_SLAM and not slam.retain_pose
+    (slam,) = recorder.wait("SLAM_INITIAL_POSE")
+    assert (slam.x, slam.y, slam.theta) == pytest.approx((1.0, -0.5, 3.0))
+    time.sleep(0.3)
+    assert system_resets == []  # the map is never cleared by a pose
     assert client.post("/api/pose", json={"x": 1.0, "y": 0}).status_code == 422
 
 
@@ -398,7 +403,7 @@ def test_return_home_appends_the_start_pose(
 ) -> None:
     body = {"waypoints": [{"x": 1.0, "y": 0.0}], "return_home": True}
     refused = client.post("/api/missions", json=body)
-    assert refused.status_code == 422 and "needs a pose" in refused.json()["detail"]
+    assert refused.status_code == 422 and "needs a pose" in refused.json()["detail"][0]["msg"]
     publisher.publish("MBOT_ODOMETRY", pose_to_lcm(Pose2D(0.25, -0.5, 1.0, 1.0)))
     wait_for(lambda: client.get("/api/state").json()["pose"])
     mission = client.post("/api/missions", json=body).json()
@@ -497,7 +502,8 @@ def test_the_map_grows_from_slam_map_tiles(client: TestClient, publisher: Bus) -
     assert grown[0] <= first[0]
     assert client.post("/api/goal", json={"x": 12.0 + 40.0, "y": 0.5}).status_code == 202
     far = client.post("/api/goal", json={"x": 9 * side * cell + 50.5, "y": 0.5})
-    assert far.status_code == 422 and "50.5 m beyond its known part" in far.json()["detail"]
+    assert far.status_code == 422
+    assert "50.5 m beyond its known part" in far.json()["detail"][0]["msg"]
     publisher.publish_bytes("SLAM_MAP_TILES", b"\x00 not map tiles")
     wait_for(lambda: client.get("/api/state").json()["dropped"].get("SLAM_MAP_TILES") == 1)
 

@@ -12,6 +12,7 @@ import { OdometryPanel } from "./panels/calibration.js";
 import { LidarPanel } from "./panels/lidar.js";
 import { LogViewer } from "./panels/logs.js";
 import { MapPanel } from "./panels/map.js";
+import { initMaps } from "./panels/maps.js";
 import { NodesPanel } from "./panels/nodes.js";
 import { PidPanel, pidHandlers } from "./panels/pid.js";
 import { RecordingsPanel } from "./panels/recordings.js";
@@ -38,6 +39,7 @@ const alerts = new AlertsPanel(send, (node) => logs.open(node));
 const nodes = new NodesPanel(() => running(store.status && store.status.mission), (node) => logs.open(node), (names) => logs.setNodes(names));
 const status = new StatusPanel();
 const odometry = new OdometryPanel();
+initMaps();
 new Teleop(byId("panel-teleop"), {
   velocity: (vx, wz) => {
     if ((vx || wz) && !controlAllowed(toast)) return; // a zero velocity is a stop

@@ -3,13 +3,16 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, HTTPException, Query
 
 from server.api.deps import SupervisorDep
 from server.api.models import NodeDetail, NodeLog, NodePublic
+from server.security import CONTROL, CONTROL_RESPONSES, ERROR_BODY
 from server.supervisor import Node, Supervisor
+
+NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {"description": "no such node", **ERROR_BODY}}
 
 router = APIRouter(prefix="/nodes", tags=["nodes"])
 
@@ -32,12 +35,12 @@ def list_nodes(supervisor: SupervisorDep) -> list[NodePublic]:
     return [NodePublic(**vars(n)) for n in supervisor.public()]
 
 
-@router.get("/{name}", response_model=NodeDetail)
+@router.get("/{name}", response_model=NodeDetail, responses=NOT_FOUND)
 def get_node(name: str, supervisor: SupervisorDep, lines: int = 200) -> NodeDetail:
     return _detail(_node(supervisor, name), max(0, lines))
 
 
-@router.get("/{name}/log", response_model=NodeLog)
+@router.get("/{name}/log", response_model=NodeLog, responses=NOT_FOUND)
 def get_node_log(
     name: str,
     supervisor: SupervisorDep,
@@ -50,7 +53,12 @@ def get_node_log(
     return NodeLog(name=name, state=node.state, first=first, total=node.log.total, lines=kept)
 
 
-@router.post("/{name}/{action}", response_model=NodeDetail)
+@router.post(
+    "/{name}/{action}",
+    response_model=NodeDetail,
+    dependencies=CONTROL,
+    responses={**CONTROL_RESPONSES, **NOT_FOUND},
+)
 async def node_action(
     name: str, action: Literal["start", "stop", "restart"], supervisor: SupervisorDep
 ) -> NodeDetail:

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, HTTPException, Query, Response
+from fastapi import Path as PathParam
 from fastapi.responses import FileResponse
 from pydantic import BaseModel, ConfigDict, Field
 from starlette.background import BackgroundTask
@@ -20,9 +21,14 @@ from botlab.recording.index import RecordingInfo
 from botlab.recording.recorder import RecorderStatus
 from botlab.recording.timeline import Timeline
 from server.api.deps import RuntimeDep
-from server.recordings import FolderUsage
+from server.errors import SERVICE_RESPONSES
+from server.recordings import NAME_PATTERN, FolderUsage
+from server.security import CONTROL, CONTROL_RESPONSES
 
-router = APIRouter(prefix="/recordings", tags=["recordings"])
+router = APIRouter(prefix="/recordings", tags=["recordings"], responses=SERVICE_RESPONSES)
+RecordingName = Annotated[
+    str, PathParam(pattern=NAME_PATTERN.pattern, description="a recording's file name")
+]
 
 
 class ChannelPublic(BaseModel):
@@ -78,7 +84,7 @@ class RecordingAction(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     action: Literal["start", "stop"]
-    name: Annotated[str, Field(max_length=120)] | None = Field(
+    name: Annotated[str, Field(pattern=NAME_PATTERN.pattern)] | None = Field(
         default=None, description="file name for `start` (default rec-YYYYMMDD-HHMMSS.lcm)"
     )
 
@@ -133,7 +139,12 @@ def list_recordings(runtime: RuntimeDep) -> RecordingsPublic:
     )
 
 
-@router.post("", response_model=RecorderPublic)
+@router.post(
+    "",
+    response_model=RecorderPublic,
+    dependencies=CONTROL,
+    responses=CONTROL_RESPONSES,
+)
 def post_recording(body: RecordingAction, runtime: RuntimeDep) -> RecorderPublic:
     """Start or stop recording every channel of the bot's bus. 409: already recording / not
     recording / the name is taken; 507: the folder's cap is reached."""
@@ -147,7 +158,7 @@ def post_recording(body: RecordingAction, runtime: RuntimeDep) -> RecorderPublic
 
 
 @router.get("/{name}", response_model=RecordingPublic)
-def get_recording(name: str, runtime: RuntimeDep) -> RecordingPublic:
+def get_recording(name: RecordingName, runtime: RuntimeDep) -> RecordingPublic:
     path = runtime.recordings.path_of(name)
     for info in runtime.recordings.recordings():
         if info.name == path.name:
@@ -158,7 +169,7 @@ def get_recording(name: str, runtime: RuntimeDep) -> RecordingPublic:
 @router.get(
     "/{name}/map.png", response_class=Response, responses={200: {"content": {"image/png": {}}}}
 )
-def recording_map_png(name: str, runtime: RuntimeDep) -> Response:
+def recording_map_png(name: RecordingName, runtime: RuntimeDep) -> Response:
     """The recording's last SLAM_MAP as a grey image (north up), as `/api/map.png`."""
     from server.api.routes.maps import png_response
 
@@ -171,7 +182,7 @@ def recording_map_png(name: str, runtime: RuntimeDep) -> Response:
 
 
 @router.get("/{name}/download", response_class=FileResponse)
-def download_recording(name: str, runtime: RuntimeDep) -> FileResponse:
+def download_recording(name: RecordingName, runtime: RuntimeDep) -> FileResponse:
     """The LCM event log (lcm-logplayer, lcm-spy, `botlab replay` read it)."""
     path = runtime.recordings.path_of(name)
     return FileResponse(path, media_type="application/octet-stream", filename=path.name)
@@ -179,7 +190,7 @@ def download_recording(name: str, runtime: RuntimeDep) -> FileResponse:
 
 @router.get("/{name}/mcap", response_class=FileResponse)
 def download_mcap(
-    name: str,
+    name: RecordingName,
     runtime: RuntimeDep,
     laser_offset_x_m: Annotated[float, Query(ge=-1.0, le=1.0, allow_inf_nan=False)] = 0.0,
 ) -> FileResponse:
@@ -203,8 +214,14 @@ def download_mcap(
     )
 
 
-@router.delete("/{name}", status_code=204, response_class=Response)
-def delete_recording(name: str, runtime: RuntimeDep) -> Response:
+@router.delete(
+    "/{name}",
+    status_code=204,
+    response_class=Response,
+    dependencies=CONTROL,
+    responses=CONTROL_RESPONSES,
+)
+def delete_recording(name: RecordingName, runtime: RuntimeDep) -> Response:
     """Delete the log and its index. 409 while it is recorded or replayed."""
     if runtime.replay.name == name:
         raise HTTPException(409, f"{name} is open for replay: close the replay first")
