@@ -157,7 +157,8 @@ class Broadcast:
     def _map_update(self, layer: MapLayer) -> Keyed:
         current = self.state.map if layer == "map" else self.state.cspace
         assert current is not None
-        return MapUpdate(layer, current.changed is None, current.changed), layer
+        update = MapUpdate(layer, current.changed is None, current.changed, current.tiles)
+        return update, layer
 
     def _pose(self, source: PoseSource) -> Keyed:
         return encode(PoseFrame(source=source, pose=self.state.poses[source])), f"pose:{source}"

@@ -32,7 +32,9 @@ class Hub:
         self._clients: set[Outbox] = set()
         self._shown = state
         self._shown_id = 0
-        self._render_cache: OrderedDict[tuple[int, str, int, Rect | None], bytes] = OrderedDict()
+        self._render_cache: OrderedDict[
+            tuple[int, str, int, Rect | None, tuple[Rect, ...]], bytes
+        ] = OrderedDict()
         self.dropped_by_gone_clients = 0
         self._render_lock = threading.Lock()
 
@@ -99,7 +101,8 @@ class Hub:
                 if layer is None:
                     return None
                 rect = None if update.full else update.rect
-                key = (self._shown_id, update.layer, layer.version, rect)
+                tiles = [] if rect is None else list(update.tiles) or [rect]
+                key = (self._shown_id, update.layer, layer.version, rect, tuple(tiles))
                 cached = self._render_cache.get(key)
                 if cached is not None:
                     return cached
@@ -114,7 +117,7 @@ class Hub:
                 origin_x_m=layer.origin_x_m,
                 origin_y_m=layer.origin_y_m,
                 cell_size_m=layer.cell_size_m,
-                tiles=[Rect(0, 0, int(width), int(height)) if rect is None else rect],
+                tiles=tiles or [Rect(0, 0, int(width), int(height))],
             )
             data = encode_map_frame(header, layer.cells)
             with self._lock:

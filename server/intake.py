@@ -30,10 +30,10 @@ from botlab.messages import (
 )
 from botlab.types import OccupancyGrid, Pose2D
 from server.alerts import AlertLevel
-from server.maptiles import MapFeed
+from server.maptiles import MapFeed, MosaicUpdate
 from server.monitor import Monitor
 from server.overlay import CSpaceParams, CSpaceWorker
-from server.protocol import PoseSource
+from server.protocol import PoseSource, Rect
 from server.state import GroundState
 
 POSE_CHANNELS: dict[str, PoseSource] = {
@@ -105,6 +105,7 @@ class Intake:
         self.cspace_worker = CSpaceWorker(cspace, state.set_cspace, self._cspace_failed)
         # SLAM's growing map from SLAM_MAP_TILES (and the whole SLAM_MAP while tiles come)
         self.map_feed = MapFeed()
+        self._showing_mosaic = False  # the map shown is the mosaic's (else a SLAM_MAP as it came)
 
     def start(self) -> None:
         """Subscribe every channel and start the C-space worker (the bus thread is the app's)."""
@@ -162,25 +163,34 @@ class Intake:
 
     def _on_tiles(self, tiles: MapTiles) -> None:
         """Changed tiles: the map shown is the mosaic (its array grows in chunks, so the
-        dashboard gets the changed rectangles, not the whole map, on most messages)."""
-        if self.map_feed.on_tiles(tiles, time.monotonic()).changed:
-            self._show(self.map_feed.mosaic.grid())
+        dashboard gets the changed tiles, not the whole map, on most messages)."""
+        self._show_mosaic(self.map_feed.on_tiles(tiles, time.monotonic()))
 
     def _on_map(self, grid: OccupancyGrid) -> None:
         """A whole map: while tiles come it only fills in tiles not received yet; alone (an
         MBot's SLAM), it is the map as it came."""
         feed = self.map_feed
         if feed.tiles_live(time.monotonic()):
-            if feed.on_grid(grid, time.monotonic()).changed:
-                self._show(feed.mosaic.grid())
+            self._show_mosaic(feed.on_grid(grid, time.monotonic()))
             return
         feed.remember(grid)
+        self._showing_mosaic = False
         self._show(grid)
 
-    def _show(self, grid: OccupancyGrid) -> None:
+    def _show_mosaic(self, update: MosaicUpdate) -> None:
+        if not update.changed:
+            return
+        m = self.map_feed.mosaic
+        tiles = None
+        if self._showing_mosaic and not (update.reframed or update.grown):
+            tiles = tuple(Rect(r.x0 - m.col0, r.y0 - m.row0, r.w, r.h) for r in update.rects)
+        self._showing_mosaic = True
+        self._show(m.grid(), tiles)
+
+    def _show(self, grid: OccupancyGrid, tiles: tuple[Rect, ...] | None = None) -> None:
         with self.state.lock:
             previous = self.state.map
-            layer = self.state.set_map(grid)
+            layer = self.state.set_map(grid, tiles)
         if previous is None or layer.version != previous.version:
             self.cspace_worker.submit(grid)
             self.missions.on_map(grid)

@@ -21,17 +21,28 @@ from server.protocol import MapLayer, Rect
 
 @dataclass(frozen=True)
 class MapUpdate:
-    """A pending map frame: which layer, and either the full grid or a rectangle of it."""
+    """A pending map frame: which layer, and either the full grid or a rectangle of it (and
+    the tiles within it that changed, when known: only they travel)."""
 
     layer: MapLayer
     full: bool
     rect: Rect | None = None
+    tiles: tuple[Rect, ...] = ()
 
     def merge(self, newer: MapUpdate) -> MapUpdate:
-        """One update covering both (a full one swallows rectangles)."""
+        """One update covering both (a full one swallows rectangles; more than
+        `MAX_FRAME_TILES` tiles become their bounding rectangle)."""
         if self.full or newer.full or self.rect is None or newer.rect is None:
             return MapUpdate(self.layer, True, None)
-        return MapUpdate(self.layer, False, self.rect.union(newer.rect))
+        rect = self.rect.union(newer.rect)
+        tiles: tuple[Rect, ...] = ()
+        if self.tiles and newer.tiles:
+            tiles = tuple(dict.fromkeys(self.tiles + newer.tiles))
+        return MapUpdate(self.layer, False, rect, tiles if len(tiles) <= MAX_FRAME_TILES else ())
+
+
+MAX_FRAME_TILES = 256
+"""Most tiles one map frame lists; more are sent as their bounding rectangle."""
 
 
 Frame = str | bytes | MapUpdate

@@ -75,6 +75,8 @@ class MapLayerState:
         version: Incremented on each change.
         generation: Incremented when the size, origin or cell size changes.
         changed: Bounding rectangle of the last change (None: the whole grid changed).
+        tiles: The rectangles that changed, when the map came as tiles (within `changed`;
+            empty: `changed` as a whole).
     """
 
     cells: npt.NDArray[Any]
@@ -85,6 +87,7 @@ class MapLayerState:
     version: int
     generation: int
     changed: Rect | None
+    tiles: tuple[Rect, ...] = ()
 
 
 @dataclass
@@ -216,11 +219,17 @@ class GroundState:
             self.scan, self.scan_pose = scan, None if best is None else best[1]
             self._notify(Change.SCAN)
 
-    def set_map(self, grid: OccupancyGrid) -> MapLayerState:
-        """Store a SLAM grid; returns the new layer (its version moves only on a change)."""
+    def set_map(self, grid: OccupancyGrid, tiles: tuple[Rect, ...] | None = None) -> MapLayerState:
+        """Store a SLAM grid; returns the new layer (its version moves only on a change).
+
+        Args:
+            grid: The map.
+            tiles: The rectangles of `grid` (array cells) that changed since the last one, when
+                known (SLAM_MAP_TILES); None: found by comparing the cells.
+        """
         with self.lock:
             previous = self.map
-            self.map = _next_layer(previous, grid.cells, grid)
+            self.map = _next_layer(previous, grid.cells, grid, tiles)
             if previous is None or self.map.version != previous.version:
                 self._notify(Change.MAP)
             return self.map
@@ -372,7 +381,10 @@ class GroundState:
 
 
 def _next_layer(
-    previous: MapLayerState | None, cells: npt.NDArray[Any], grid: OccupancyGrid
+    previous: MapLayerState | None,
+    cells: npt.NDArray[Any],
+    grid: OccupancyGrid,
+    tiles: tuple[Rect, ...] | None = None,
 ) -> MapLayerState:
     cells = np.array(cells, copy=True)
     cells.setflags(write=False)
@@ -387,12 +399,35 @@ def _next_layer(
     if not same_frame:
         generation = previous.generation + 1
         return MapLayerState(cells, *frame, previous.version + 1, generation, changed=None)
-    rect = changed_rect(previous.cells, cells)
+    if tiles is not None:
+        tiles = _clipped(tiles, cells.shape)
+    rect = changed_rect(previous.cells, cells) if tiles is None else _bounding(tiles)
     if rect is None:
         return MapLayerState(
             previous.cells, *frame, previous.version, previous.generation, Rect(0, 0, 0, 0)
         )
-    return MapLayerState(cells, *frame, previous.version + 1, previous.generation, rect)
+    version = previous.version + 1
+    return MapLayerState(cells, *frame, version, previous.generation, rect, tiles or ())
+
+
+def _clipped(tiles: tuple[Rect, ...], shape: tuple[int, ...]) -> tuple[Rect, ...]:
+    """The parts of `tiles` on an array of `shape` (rows, cols), empty ones left out."""
+    out = []
+    for t in tiles:
+        x0, y0 = max(t.x0, 0), max(t.y0, 0)
+        x1, y1 = min(t.x0 + t.w, shape[1]), min(t.y0 + t.h, shape[0])
+        if x1 > x0 and y1 > y0:
+            out.append(Rect(x0, y0, x1 - x0, y1 - y0))
+    return tuple(dict.fromkeys(out))
+
+
+def _bounding(tiles: tuple[Rect, ...]) -> Rect | None:
+    if not tiles:
+        return None
+    rect = tiles[0]
+    for t in tiles[1:]:
+        rect = rect.union(t)
+    return rect
 
 
 def changed_rect(old: npt.NDArray[Any], new: npt.NDArray[Any]) -> Rect | None:

@@ -23,7 +23,7 @@ from server_helpers import Recorder, wait_for
 from botlab import codec
 from botlab.bus import Bus
 from botlab.codec import grid_to_lcm, pose_to_lcm, scan_to_lcm
-from botlab.messages import Path2D
+from botlab.messages import MapTiles, Path2D
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
 from lcmtypes import planner_request_t, twist2D_t
 from server.app import create_app
@@ -294,3 +294,43 @@ def test_cspace_overlay_grows_the_walls(client: TestClient, publisher: Bus) -> N
     assert (overlay[(dist > radius_cells + 1e-6) & (dist < clearance_cells - 1e-6)] == 2).all()
     assert (overlay[dist > clearance_cells + 1e-6] == 0).all()
     assert overlay[0, 0] == 0 and overlay[30, 30] == 1
+
+
+def test_tiles_from_slam_travel_as_the_tiles_that_changed(
+    client: TestClient, publisher: Bus
+) -> None:
+    side, cell = 32, 0.05
+
+    def tiles(keys: list[tuple[int, int]], value: int) -> MapTiles:
+        return MapTiles(
+            generation=1,
+            cleared=True,
+            tile_count=2,
+            origin_x_m=0.0,
+            origin_y_m=0.0,
+            cell_size_m=cell,
+            tile_x=np.array([k[0] for k in keys], dtype=np.int32),
+            tile_y=np.array([k[1] for k in keys], dtype=np.int32),
+            cells=np.full((len(keys), side, side), value, dtype=np.int8),
+            t=1.0,
+        )
+
+    publisher.publish_bytes("SLAM_MAP_TILES", codec.MAP_TILES.encode(tiles([(0, 0), (6, 0)], -90)))
+    wait_for(lambda: client.get("/api/state").json()["map"])
+    with client.websocket_connect("/ws") as ws:
+        header, data = receive_until(ws, lambda f: is_map(f, full=True))[-1]
+        # the mosaic's array: the tiles and a chunk of unknown cells around them
+        col0 = round(-header["origin_x_m"] / cell)
+        row0 = round(-header["origin_y_m"] / cell)
+        full = np.frombuffer(data, np.int8).reshape(header["height"], header["width"])
+        assert (full[row0 : row0 + side, col0 : col0 + side] == -90).all()
+        # both tiles change: the two of them travel, not the 7-tile rectangle holding them
+        publisher.publish_bytes(
+            "SLAM_MAP_TILES", codec.MAP_TILES.encode(tiles([(0, 0), (6, 0)], 100))
+        )
+        header, data = receive_until(ws, lambda f: is_map(f, full=False))[-1]
+        assert header["tiles"] == [
+            {"x0": col0, "y0": row0, "w": side, "h": side},
+            {"x0": col0 + 6 * side, "y0": row0, "w": side, "h": side},
+        ]
+        assert len(data) == 2 * side * side and set(data) == {100}
