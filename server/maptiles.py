@@ -28,7 +28,6 @@ import numpy.typing as npt
 
 from botlab.messages import MapTiles
 from botlab.types import OccupancyGrid
-from server.protocol import Rect
 
 Cells = npt.NDArray[np.int8]
 TileKey = tuple[int, int]
@@ -67,9 +66,24 @@ def known_bounds_m(grid: OccupancyGrid) -> tuple[float, float, float, float] | N
     )
 
 
-CellRect = Rect
-"""A rectangle of frame cells (may be negative: the frame's origin is the corner of tile (0, 0),
-and the map grows in every direction)."""
+@dataclass(frozen=True)
+class CellRect:
+    """A rectangle of frame cells: columns x0 ... x0+w-1, rows y0 ... y0+h-1 (may be negative:
+    the frame's origin is the corner of tile (0, 0), and the map grows in every direction).
+    `server.protocol.Rect` is the same shape, but the planner and explorer nodes that use this
+    module must not load the web stack (pydantic) it comes with.
+
+    Attributes:
+        x0: First column.
+        y0: First row (rows count up in y).
+        w: Columns.
+        h: Rows.
+    """
+
+    x0: int
+    y0: int
+    w: int
+    h: int
 
 
 @dataclass(frozen=True)
