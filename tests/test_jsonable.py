@@ -62,6 +62,9 @@ def test_messages_validate_against_their_schema(lcm_type: str) -> None:
     if lcm_type == "occupancy_grid_t":  # a grid needs cells of a size
         msg.width, msg.height, msg.num_cells, msg.cells = 2, 1, 2, [-127, 127]
         msg.meters_per_cell = 0.05
+    if lcm_type == "map_tiles_t":  # tiles need cells of a size, filling them
+        msg.tile_cells, msg.num_tiles, msg.tile_x, msg.tile_y = 1, 2, [0, -3], [5, 0]
+        msg.num_cells, msg.cells, msg.meters_per_cell = 2, [-127, 127], 0.05
     value = c.decode(msg.encode())
     schema = json_schema(c.py_type)
     jsonschema.validate(to_jsonable(value), schema)
