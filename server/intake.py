@@ -11,6 +11,7 @@ Malformed bytes and failing handlers are dropped and counted by `Bus` (`bus.stat
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from typing import Any, Protocol
 
@@ -22,15 +23,17 @@ from botlab.messages import (
     ExplorationProgress,
     ExplorationStatus,
     GuidanceStatus,
+    MapTiles,
     PlannerRequest,
     PlannerStatus,
     WheelTelemetry,
 )
 from botlab.types import OccupancyGrid, Pose2D
 from server.alerts import AlertLevel
+from server.maptiles import MapFeed, MosaicUpdate
 from server.monitor import Monitor
 from server.overlay import CSpaceParams, CSpaceWorker
-from server.protocol import PoseSource
+from server.protocol import PoseSource, Rect
 from server.state import GroundState
 
 POSE_CHANNELS: dict[str, PoseSource] = {
@@ -100,6 +103,9 @@ class Intake:
         self.bus, self.state, self.missions, self.monitor = bus, state, missions, monitor
         self.cspace_params = cspace
         self.cspace_worker = CSpaceWorker(cspace, state.set_cspace, self._cspace_failed)
+        # SLAM's growing map from SLAM_MAP_TILES (and the whole SLAM_MAP while tiles come)
+        self.map_feed = MapFeed()
+        self._showing_mosaic = False  # the map shown is the mosaic's (else a SLAM_MAP as it came)
 
     def start(self) -> None:
         """Subscribe every channel and start the C-space worker (the bus thread is the app's)."""
@@ -108,6 +114,7 @@ class Intake:
             sub(channel, codec.POSE, self._pose_handler(channel, source))
         sub(ch.LIDAR, codec.SCAN, self.state.set_scan)
         sub(ch.SLAM_MAP, codec.GRID, self._on_map)
+        sub(ch.SLAM_MAP_TILES, codec.MAP_TILES, self._on_tiles)
         sub(ch.CONTROLLER_PATH, codec.PATH, self.state.set_path)
         sub(ch.PATH_REQUEST, codec.PLANNER_REQUEST, self._on_path_request)
         sub(ch.MBOT_VEL, codec.TWIST, self.state.set_velocity)
@@ -154,10 +161,36 @@ class Intake:
 
         return handle
 
+    def _on_tiles(self, tiles: MapTiles) -> None:
+        """Changed tiles: the map shown is the mosaic (its array grows in chunks, so the
+        dashboard gets the changed tiles, not the whole map, on most messages)."""
+        self._show_mosaic(self.map_feed.on_tiles(tiles, time.monotonic()))
+
     def _on_map(self, grid: OccupancyGrid) -> None:
+        """A whole map: while tiles come it only fills in tiles not received yet; alone (an
+        MBot's SLAM), it is the map as it came."""
+        feed = self.map_feed
+        if feed.tiles_live(time.monotonic()):
+            self._show_mosaic(feed.on_grid(grid, time.monotonic()))
+            return
+        feed.remember(grid)
+        self._showing_mosaic = False
+        self._show(grid)
+
+    def _show_mosaic(self, update: MosaicUpdate) -> None:
+        if not update.changed:
+            return
+        m = self.map_feed.mosaic
+        tiles = None
+        if self._showing_mosaic and not (update.reframed or update.grown):
+            tiles = tuple(Rect(r.x0 - m.col0, r.y0 - m.row0, r.w, r.h) for r in update.rects)
+        self._showing_mosaic = True
+        self._show(m.grid(), tiles)
+
+    def _show(self, grid: OccupancyGrid, tiles: tuple[Rect, ...] | None = None) -> None:
         with self.state.lock:
             previous = self.state.map
-            layer = self.state.set_map(grid)
+            layer = self.state.set_map(grid, tiles)
         if previous is None or layer.version != previous.version:
             self.cspace_worker.submit(grid)
             self.missions.on_map(grid)

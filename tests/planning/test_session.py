@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import tracemalloc
 
 import numpy as np
 import pytest
@@ -11,6 +12,8 @@ import pytest
 from botlab.codes import PlanCode
 from botlab.types import OccupancyGrid, Pose2D
 from server.planning.config import PlannerConfig
+from server.planning.cspace import CSpace, compute_cspace
+from server.planning.planner import plan_beyond_map
 from server.planning.session import PlannerSession
 
 CELL_M = 0.05
@@ -57,13 +60,44 @@ def test_no_map_then_plans_on_first_map() -> None:
     assert later.status.replans == 0  # waiting for the map was not a plan
 
 
-def test_goal_outside_map() -> None:
+def test_goal_beyond_a_closed_room_has_no_path_and_past_the_limit_is_refused() -> None:
     s = session()
     s.on_map(room_grid(), now_s=0.0)
     s.on_slam_pose(Pose2D(0.5, 1.0), now_s=0.0)
     out = s.on_request(Pose2D(12.0, 1.0), now_s=0.0)
-    assert out.status.result == PlanCode.GOAL_OUTSIDE_MAP and out.path == []
-    assert "outside the map" in out.status.message
+    assert out.status.result == PlanCode.NO_PATH and out.path == []
+    far = s.on_request(Pose2D(4.0 + 50.5, 1.0), now_s=0.0)
+    assert far.status.result == PlanCode.GOAL_OUTSIDE_MAP and far.path == []
+    assert "50.5 m beyond the known map (x 0.00..4.00 m" in far.status.message
+    assert "up to 50.0 m beyond it (max_goal_beyond_m)" in far.status.message
+
+
+def open_room_grid() -> OccupancyGrid:
+    """`room_grid` with a door in its right wall."""
+    grid = room_grid()
+    grid.cells[16:24, -1] = -127
+    return grid
+
+
+@pytest.mark.parametrize("beyond_m", [8.0, 45.0])
+def test_goal_beyond_the_map_is_planned_through_unknown_space(beyond_m: float) -> None:
+    s = PlannerSession(cfg=PlannerConfig(inflation_radius_m=0.08, max_plan_cells=200_000))
+    s.on_map(open_room_grid(), now_s=0.0)
+    s.on_slam_pose(Pose2D(0.5, 1.0), now_s=0.0)
+    goal = Pose2D(4.0 + beyond_m, 0.5)
+    out = s.on_request(goal, now_s=0.0)
+    assert out.status.result == PlanCode.PLANNED, out.status.message
+    assert f"{beyond_m:.1f} m beyond the known map" in out.status.message
+    assert math.dist((out.path[-1].x, out.path[-1].y), (goal.x, goal.y)) < 1e-6
+    xy = np.array([(p.x, p.y) for p in out.path])
+    # through the door: the path leaves the room at x = 4 m between its door posts
+    crossing = np.flatnonzero((xy[:-1, 0] < 4.0) & (xy[1:, 0] >= 4.0))
+    assert len(crossing) == 1
+    i = int(crossing[0])
+    y_at = np.interp(4.0, xy[i : i + 2, 0], xy[i : i + 2, 1])
+    assert 0.8 < y_at < 1.2
+    # the bounded search merged cells for the larger area (200 000 cells at most)
+    assert ("searched at" in out.status.message) == (beyond_m > 10)
 
 
 def test_goal_in_wall_is_adjusted() -> None:
@@ -80,10 +114,10 @@ def test_same_goal_replans_and_new_goal_resets() -> None:
     s.on_map(room_grid(), now_s=0.0)
     s.on_slam_pose(Pose2D(0.5, 1.0), now_s=0.0)
     s.on_request(GOAL, now_s=0.0)
-    s.on_slam_pose(Pose2D(1.0, 1.9), now_s=1.0)
+    s.on_slam_pose(Pose2D(1.01, 1.86), now_s=1.0)
     again = s.on_request(Pose2D(GOAL.x, GOAL.y, GOAL.theta, t=9.0), now_s=1.0)
     assert again.status.replans == 1
-    assert (again.path[0].x, again.path[0].y) == (1.0, 1.9)
+    assert (again.path[0].x, again.path[0].y) == (1.01, 1.86)
     other = s.on_request(Pose2D(3.5, 0.5), now_s=1.5)
     assert other.status.replans == 0
 
@@ -194,18 +228,40 @@ def test_a_late_slam_pose_while_turning_is_no_jump() -> None:
     assert s.pose_jumps == 0
 
 
-def test_the_same_map_again_keeps_its_c_space_and_a_changed_one_gets_a_new_one() -> None:
+def test_the_same_map_again_keeps_its_c_space_and_a_changed_one_updates_it() -> None:
     s = session()
     s.set_map(room_grid(t=1.0))
     space = s.space
     s.set_map(room_grid(t=2.0))  # SLAM sent the same cells again (robot standing still)
     assert s.space is space and s.grid is not None and s.grid.t == 2.0
-    moved = room_grid(t=3.0)
-    moved = OccupancyGrid(moved.cells, 0.05, 0.0, CELL_M, 3.0)  # same cells, shifted origin
-    s.set_map(moved)
-    assert s.space is not space and s.space is not None and s.space.origin_x_m == 0.05
-    changed = room_grid(t=4.0)
-    changed.cells[20, 10] = 127
-    space = s.space
+    changed = room_grid(t=3.0)
+    changed.cells[20, 10] = 127  # a new obstacle
+    x_m, y_m = (10 + 0.5) * CELL_M, (20 + 0.5) * CELL_M
+    assert s.space is not None and not blocked_at(s.space, x_m, y_m)
     s.set_map(changed)
-    assert s.space is not space and s.space is not None and s.space.blocked[20, 10]
+    assert s.space is not None and blocked_at(s.space, x_m, y_m)
+
+
+def blocked_at(space: CSpace, x_m: float, y_m: float) -> bool:
+    """Whether the C-space blocks the map-frame point (x_m, y_m)."""
+    row = int((y_m - space.origin_y_m) / space.cell_size_m)
+    col = int((x_m - space.origin_x_m) / space.cell_size_m)
+    return bool(space.blocked[row, col])
+
+
+def test_a_search_far_beyond_the_map_is_bounded_in_memory() -> None:
+    """To (40, 30) m from a 4 x 2 m room at 2.5 cm: 1640 x 1240 cells at full size (20 MB of
+    C-space); with `max_plan_cells` 40 000 the search runs on about that many merged cells."""
+    cfg = PlannerConfig(inflation_radius_m=0.08, max_plan_cells=40_000)
+    room = room_grid()
+    cells = np.repeat(np.repeat(room.cells, 2, axis=0), 2, axis=1)
+    cells[:, -2:] = -127  # no east wall
+    space = compute_cspace(OccupancyGrid(cells, 0.0, 0.0, CELL_M / 2), cfg)
+    tracemalloc.start()
+    try:
+        result, factor = plan_beyond_map(space, (0.0, 0.0, 4.0, 2.0), (3.5, 1.0), (40.0, 30.0), cfg)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert factor >= 7 and peak < 3_000_000
+    assert math.dist(tuple(result.waypoints_xy_m[-1]), (40.0, 30.0)) < 1e-6
