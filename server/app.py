@@ -49,7 +49,9 @@ from server.api.routes import (
     stop,
     trajectory,
     velocity,
+    workbench,
 )
+from server.bench import BenchService
 from server.broadcast import Broadcast
 from server.commands import Commands, Limits
 from server.config import NodeSpec, Settings, get_settings
@@ -59,6 +61,7 @@ from server.gate import ControlGate, ControlRefusedError
 from server.guards import BodyLimitMiddleware, validation_error_handler
 from server.hub import Hub
 from server.intake import Intake
+from server.jobs import Job
 from server.mission_control import MissionControl
 from server.mission_store import MissionStore
 from server.missions import MissionRunner
@@ -95,6 +98,7 @@ ROUTERS = (
     recordings,
     replay,
     slam_runs,
+    workbench,
 )
 
 
@@ -175,6 +179,17 @@ def node_exit_alert(state: GroundState) -> Callable[[NodeExit], None]:
     return on_exit
 
 
+def workbench_alert(state: GroundState) -> Callable[[Job], None]:
+    """The workbench jobs' failure callback: a warning alert with the reason."""
+
+    def on_failure(job: Job) -> None:
+        state.raise_alert(
+            f"workbench:{job.kind}", AlertLevel.WARNING, "workbench", f"{job.kind}: {job.error}"
+        )
+
+    return on_failure
+
+
 def build_runtime(settings: Settings) -> Runtime:
     """Every room of one app, each handed its dependencies; nothing started yet."""
     data = DataDir(settings.data_dir)
@@ -216,12 +231,13 @@ def build_runtime(settings: Settings) -> Runtime:
         status = recorder.status()
         return Path(status.path).name if status is not None and status.recording else None
 
+    bench = BenchService(bus, gate, on_failure=workbench_alert(state))
     replayer = ReplayService(
         settings,
         views,
         gate,
         state,
-        mission_active=lambda: runner.active() is not None,
+        mission_active=lambda: runner.active() is not None or bench.busy(),
         path_of=recorder.path_of,
         recording_name=recording_name,
     )
@@ -249,6 +265,7 @@ def build_runtime(settings: Settings) -> Runtime:
         slam_runs=runs,
         data=data,
         run_dir=run_dir,
+        bench=bench,
     )
 
 
@@ -292,6 +309,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.runtime = runtime
         runtime.broadcast.start()
         runtime.intake.start()
+        if runtime.bench is not None:
+            runtime.bench.start()  # its subscriptions, before the bus thread runs
         runtime.bus.start()
         runtime.state.set_nodes(runtime.supervisor.public())
         runtime.replay.start(asyncio.get_running_loop())
@@ -312,6 +331,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             await asyncio.to_thread(runtime.replay.close)
             await asyncio.to_thread(runtime.recordings.close)
             await asyncio.to_thread(runtime.slam_runs.close)
+            if runtime.bench is not None:
+                await asyncio.to_thread(runtime.bench.close)
             if runtime.foxglove is not None:
                 await asyncio.to_thread(runtime.foxglove.stop)
             if runtime.viz3d is not None and hasattr(runtime.viz3d, "stop"):

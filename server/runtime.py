@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from botlab.bus import Bus
+from server.bench import BenchService
 from server.broadcast import Broadcast
 from server.commands import Commands
 from server.config import Settings
@@ -48,6 +49,7 @@ class Runtime:
         data: The data directory (maps, runs, missions).
         run_dir: This run's folder (its SLAM checkpoint).
         foxglove: The live Foxglove endpoint, when it runs.
+        bench: The PID and calibration workbench (its procedures as jobs).
     """
 
     settings: Settings
@@ -69,3 +71,4 @@ class Runtime:
     data: DataDir | None = None
     run_dir: Path | None = None
     foxglove: Any = None
+    bench: BenchService | None = None
