@@ -20,6 +20,8 @@ import { SlamRuns } from "./panels/slamruns.js";
 import { StatusPanel, running, showConnection, showPose } from "./panels/status.js";
 import { Teleop } from "./panels/teleop.js";
 import { TimelinePanel } from "./panels/timeline.js";
+import { GyroPanel, UmbmarkPanel } from "./panels/umbmark.js";
+import { RunsPanel, TuningPanel } from "./panels/workbench.js";
 import { Store } from "./state.js";
 import { cycleTheme, onThemeChange, themeChoice } from "./theme.js";
 import { Link, wsUrl } from "./ws.js";
@@ -39,6 +41,11 @@ const alerts = new AlertsPanel(send, (node) => logs.open(node));
 const nodes = new NodesPanel(() => running(store.status && store.status.mission), (node) => logs.open(node), (names) => logs.setNodes(names));
 const status = new StatusPanel();
 const odometry = new OdometryPanel();
+const runs = new RunsPanel(byId("panel-runs"));
+const tuning = new TuningPanel(byId("panel-tuning"), runs, () => pid.reload(true));
+const odometryStatus = () => (store.status ? store.status.odometry : null);
+const umbmark = new UmbmarkPanel(byId("panel-umbmark"), odometryStatus);
+const gyro = new GyroPanel(byId("panel-gyro"), odometryStatus);
 initMaps();
 new Teleop(byId("panel-teleop"), {
   velocity: (vx, wz) => {
@@ -52,7 +59,7 @@ const timeline = new TimelinePanel({ store, frames: map.frames, view: map.view, 
 const slamRuns = new SlamRuns();
 const recordings = new RecordingsPanel((name) => slamRuns.open(name));
 const layout = new Layout((view) => {
-  if (view === "workbench") requestAnimationFrame(() => { pid.resize(); pid.redraw(); });
+  if (view === "workbench") requestAnimationFrame(() => { pid.resize(); pid.redraw(); runs.resize(); runs.draw(); });
   if (view === "drive") map.view.invalidate();
 });
 
@@ -134,10 +141,11 @@ get("/api/state")
   .then((s) => { viz3d.href = (s && s.viz3d_url) || `http://${location.hostname}:8080`; })
   .catch(() => { viz3d.href = `http://${location.hostname}:8080`; });
 pid.reload(false);
+runs.refresh();
 
 link.connect();
 
 // for the browser tests and the curious: window.botlab
 Object.assign(window, {
-  botlab: { store, frames: map.frames, mapView: map.view, polar: lidar.polar, pid, link, alerts, layout, logs, odometry, timeline, recordings, slamRuns },
+  botlab: { store, frames: map.frames, mapView: map.view, polar: lidar.polar, pid, link, alerts, layout, logs, odometry, timeline, recordings, slamRuns, runs, tuning, umbmark, gyro },
 });
