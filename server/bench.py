@@ -264,9 +264,7 @@ class BenchService:
     def apply_proposal(self) -> dict[str, Any]:
         """Send the last proposal's gains until PID_GAINS shows them; the gains in force."""
         proposal = self.last_proposal()
-        self.gate.check("PID gains")
-        self._not_while_running()
-        return self._applied(lambda: to_jsonable(self.bench.apply_gains(proposal.gains)))
+        return self._apply("PID gains", lambda: self.bench.apply_gains(proposal.gains))
 
     def last_panel(self) -> CalibrationPanel:
         with self._lock:
@@ -282,18 +280,17 @@ class BenchService:
     def apply_calibration(self) -> dict[str, Any]:
         """Send the last panel's c_L, c_R and track until ODOMETRY_STATUS shows them."""
         panel = self.last_panel()
-        self.gate.check("calibration")
-        self._not_while_running()
-        return self._applied(lambda: to_jsonable(self.bench.apply_calibration(panel.result)))
+        return self._apply("calibration", lambda: self.bench.apply_calibration(panel.result))
 
-    def _not_while_running(self) -> None:
+    def _apply(self, what: str, send: Callable[[], Any]) -> dict[str, Any]:
+        """`send()` (it blocks until the bot shows the value) when control is on and no job
+        runs; what the bot shows, as JSON."""
+        self.gate.check(what)
         job = self.jobs.running()
         if job is not None:
             raise ServiceError(409, f"job {job.id} ({job.kind}) is still running")
-
-    def _applied(self, send: Callable[[], Any]) -> dict[str, Any]:
         try:
-            shown: dict[str, Any] = send()
+            shown: dict[str, Any] = to_jsonable(send())
         except WorkbenchError as exc:  # the bot did not show it in time
             raise ServiceError(409, str(exc)) from None
         return shown

@@ -236,3 +236,19 @@ def open_dashboard(browser: Any, stack: Stack, width: int, height: int, **option
     page.wait_for_function("document.getElementById('conn').dataset.state === 'connected'")
     page.wait_for_function("window.botlab && botlab.frames.map.meta !== null", timeout=30000)
     return page
+
+
+@contextlib.contextmanager
+def dashboard_page(stack: Stack, width: int, height: int) -> Iterator[Any]:
+    """A browser of its own with one dashboard page (`open_dashboard`); on exit, the page must
+    have had no errors."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        browser = launch_browser(pw)
+        try:
+            page = open_dashboard(browser, stack, width, height)
+            yield page
+            assert page.errors == [], f"page errors: {page.errors}"
+        finally:
+            browser.close()

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from gs_stack import REPO, Stack, ground_station, launch_browser, open_dashboard, wait_for
+from gs_stack import REPO, Stack, dashboard_page, ground_station, wait_for
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -28,16 +28,8 @@ def stack(module_lcm_url: str) -> Iterator[Stack]:
 
 @pytest.fixture
 def page(stack: Stack) -> Iterator[Any]:
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as pw:
-        browser = launch_browser(pw)
-        try:
-            pg = open_dashboard(browser, stack, 1440, 900)
-            yield pg
-            assert pg.errors == [], f"page errors: {pg.errors}"
-        finally:
-            browser.close()
+    with dashboard_page(stack, 1440, 900) as pg:
+        yield pg
 
 
 def cells(page: Any, table: str) -> dict[str, list[str]]:

@@ -221,3 +221,17 @@ def test_gyro_bias_has_its_uncertainty(client: TestClient) -> None:
     assert bias["samples"] > 50 and bias["duration_s"] >= 1.9
     assert bias["ci95_rad_s"] > 0 and bias["std_rad_s"] > 0
     assert abs(bias["mean_rad_s"]) < 0.05
+
+
+def test_the_gyrodometry_threshold_procedure_proposes_and_restores_the_setting(
+    client: TestClient,
+) -> None:
+    before = client.get("/api/calibration").json()["status"]
+    done = finished(client, client.post("/api/workbench/gyro/threshold").json())
+    assert done["state"] == "succeeded", done["error"]
+    report = done["result"]
+    assert report["moving_samples"] > 20
+    assert 0.0 <= report["p50_rad"] <= report["p999_rad"] < report["proposed_threshold_rad"]
+    assert report["current_threshold_rad"] == pytest.approx(before["gyro_threshold_rad"])
+    after = client.get("/api/calibration").json()["status"]
+    assert after["gyrodometry_enabled"] == before["gyrodometry_enabled"]

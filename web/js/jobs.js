@@ -3,7 +3,7 @@
 // progress until it ends; one job runs at a time, so the page keeps the one it follows for the
 // Cancel buttons.
 
-import { get, post } from "./api.js";
+import { errorText, get, post, toast } from "./api.js";
 
 /**
  * @typedef {Object} Job
@@ -58,4 +58,23 @@ export function describeJob(job) {
   }
   if (job.state === "failed") return `${job.kind} failed: ${job.error}`;
   return `${job.kind} ${job.state}`;
+}
+
+/**
+ * Run a job for a panel: its updates to `show`, a refusal or a failure as a toast.
+ * @param {string} path @param {unknown} body @param {(job: Job) => void} show
+ * @param {string} what names the procedure in a refusal's toast
+ * @returns {Promise<Job|null>} the job when it succeeded, else null
+ */
+export async function followJob(path, body, show, what) {
+  let job;
+  try {
+    job = await runJob(path, body, show);
+  } catch (err) {
+    toast(`${what} refused: ${errorText(err)}`, true);
+    return null;
+  }
+  if (job.state === "succeeded") return job;
+  toast(describeJob(job), true);
+  return null;
 }

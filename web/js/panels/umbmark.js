@@ -8,7 +8,7 @@
 import { errorText, post, toast } from "../api.js";
 import { confirmAction } from "../dialog.js";
 import { el, find } from "../dom.js";
-import { cancelCurrent, describeJob, runJob } from "../jobs.js";
+import { cancelCurrent, describeJob, followJob } from "../jobs.js";
 import { cssVar } from "../theme.js";
 import { fixed, table } from "./workbench.js";
 
@@ -113,15 +113,8 @@ export class UmbmarkPanel {
 
   /** @param {string} path @param {unknown} body */
   async run(path, body) {
-    let job;
-    try {
-      job = await runJob(path, body, (j) => this.showJob(j));
-    } catch (err) {
-      toast(`UMBmark refused: ${errorText(err)}`, true);
-      return;
-    }
-    if (job.state !== "succeeded") { toast(describeJob(job), true); return; }
-    this.show(job.result);
+    const job = await followJob(path, body, (j) => this.showJob(j), "UMBmark");
+    if (job) this.show(job.result);
   }
 
   /** @param {any} panel a CalibrationPanel */
@@ -233,15 +226,8 @@ export class GyroPanel {
   }
 
   /** @param {string} path @param {unknown} body @returns {Promise<Job|null>} */
-  async job(path, body) {
-    try {
-      const job = await runJob(path, body, (j) => this.showJob(j));
-      if (job.state === "succeeded") return job;
-      toast(describeJob(job), true);
-    } catch (err) {
-      toast(`gyro: ${errorText(err)}`, true);
-    }
-    return null;
+  job(path, body) {
+    return followJob(path, body, (j) => this.showJob(j), "gyro");
   }
 
   async applyThreshold() {

@@ -10,7 +10,7 @@ import { errorText, get, post, toast } from "../api.js";
 import { Chart } from "../charts.js";
 import { confirmAction } from "../dialog.js";
 import { el, find } from "../dom.js";
-import { cancelCurrent, describeJob, runJob } from "../jobs.js";
+import { cancelCurrent, describeJob, followJob } from "../jobs.js";
 
 /** @typedef {import("../jobs.js").Job} Job */
 
@@ -116,16 +116,12 @@ export class RunsPanel {
 
   /** Run a job that records a run; show the run when it is done. @param {string} path @param {unknown} body */
   async start(path, body) {
-    let job;
-    try {
-      job = await runJob(path, body, (j) => this.showJob(j));
-    } catch (err) {
-      toast(`run refused: ${errorText(err)}`, true);
-      return;
-    }
-    if (job.state === "failed") toast(describeJob(job), true);
+    /** @type {Job|null} */
+    let ended = null;
+    await followJob(path, body, (j) => { this.showJob(j); ended = j; }, "run");
     await this.refresh();
-    if (job.result && typeof job.result.run_id === "number") await this.select(job.result.run_id);
+    const result = ended ? /** @type {Job} */ (ended).result : null;
+    if (result && typeof result.run_id === "number") await this.select(result.run_id);
   }
 
   /** Fetch the list of kept runs. */
@@ -245,14 +241,8 @@ export class TuningPanel {
       feedforward: find(this.root, "#tune-ff", HTMLSelectElement).value,
       setpoint_m_s: Number(find(this.root, "#tune-speed", HTMLInputElement).value) || 0.3,
     };
-    let job;
-    try {
-      job = await runJob("/api/workbench/tuning", body, (j) => { find(this.root, "#tune-job").textContent = describeJob(j); });
-    } catch (err) {
-      toast(`tuning refused: ${errorText(err)}`, true);
-      return;
-    }
-    if (job.state !== "succeeded") { toast(describeJob(job), true); return; }
+    const job = await followJob("/api/workbench/tuning", body, (j) => { find(this.root, "#tune-job").textContent = describeJob(j); }, "tuning");
+    if (!job) return;
     this.show(job.result.proposal);
     await this.runs.refresh();
   }
