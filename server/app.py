@@ -43,6 +43,7 @@ from server.api.routes import (
     overview,
     pid,
     pose,
+    presets,
     recordings,
     replay,
     slam_runs,
@@ -99,6 +100,7 @@ ROUTERS = (
     replay,
     slam_runs,
     workbench,
+    presets,
 )
 
 

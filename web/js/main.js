@@ -14,6 +14,7 @@ import { LogViewer } from "./panels/logs.js";
 import { MapPanel } from "./panels/map.js";
 import { initMaps } from "./panels/maps.js";
 import { NodesPanel } from "./panels/nodes.js";
+import { PresetsPanel } from "./panels/presets.js";
 import { PidPanel, pidHandlers } from "./panels/pid.js";
 import { RecordingsPanel } from "./panels/recordings.js";
 import { SlamRuns } from "./panels/slamruns.js";
@@ -46,6 +47,7 @@ const tuning = new TuningPanel(byId("panel-tuning"), runs, () => pid.reload(true
 const odometryStatus = () => (store.status ? store.status.odometry : null);
 const umbmark = new UmbmarkPanel(byId("panel-umbmark"), odometryStatus);
 const gyro = new GyroPanel(byId("panel-gyro"), odometryStatus);
+const presets = new PresetsPanel(byId("panel-presets"));
 initMaps();
 new Teleop(byId("panel-teleop"), {
   velocity: (vx, wz) => {
@@ -142,10 +144,11 @@ get("/api/state")
   .catch(() => { viz3d.href = `http://${location.hostname}:8080`; });
 pid.reload(false);
 runs.refresh();
+presets.refresh();
 
 link.connect();
 
 // for the browser tests and the curious: window.botlab
 Object.assign(window, {
-  botlab: { store, frames: map.frames, mapView: map.view, polar: lidar.polar, pid, link, alerts, layout, logs, odometry, timeline, recordings, slamRuns, runs, tuning, umbmark, gyro },
+  botlab: { store, frames: map.frames, mapView: map.view, polar: lidar.polar, pid, link, alerts, layout, logs, odometry, timeline, recordings, slamRuns, runs, tuning, umbmark, gyro, presets },
 });
