@@ -1,12 +1,15 @@
 """The PID and calibration workbench in real headless Chromium against the fake bot (`square`
-world, 8× real time): a true step run from the Workbench view shows its metrics per wheel (the
+world, 4× real time): a true step run from the Workbench view shows its metrics per wheel (the
 figures the server computed), a second one is overlaid with it, its CSV downloads; UMBmark from
 the Calibration view (one square each way) with its progress, scatter and ε_θ table, the factors
-applied on request, and the scatter after them shrinks. Screenshots go to artifacts/.
+applied on request, and the scatter after them shrinks (kept on a reload). UMBmark goes first:
+from the world's start pose its squares cover the patch (1, 1)-(2, 2), clear of the walls even
+before calibration (the odometry is some 30 cm off after a square). Screenshots go to artifacts/.
 """
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Iterator
 from pathlib import Path
@@ -16,13 +19,16 @@ import pytest
 from gs_stack import REPO, Stack, dashboard_page, ground_station, wait_for
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
+SPEED = 4.0
+"""The sim's speed-up: at 8x on a loaded 2-core machine (the sim fell to 6x) one UMBmark pass in
+three read a square's end far off; 4x leaves the workbench twice the margin."""
 
 
 @pytest.fixture(scope="module")
 def stack(module_lcm_url: str) -> Iterator[Stack]:
     logs = REPO / "artifacts" / "browser-workbench"
     logs.mkdir(parents=True, exist_ok=True)
-    with ground_station(module_lcm_url, logs, viser=False, world="square", speed=8.0) as s:
+    with ground_station(module_lcm_url, logs, viser=False, world="square", speed=SPEED) as s:
         yield s
 
 
@@ -46,44 +52,6 @@ def wait_bot_still(stack: Stack) -> None:
         return abs(wheels.get("vx", 0.0)) < 0.01 and abs(wheels.get("wz", 0.0)) < 0.05
 
     wait_for(still, 10, "the robot at rest")
-
-
-def test_a_true_step_run_shows_its_metrics_overlay_and_csv(
-    stack: Stack, page: Any, artifacts_dir: Path
-) -> None:
-    page.click(".view-tab[data-view=workbench]")
-    page.fill("#run-speed", "0.3")
-    page.fill("#run-hold", "1.2")
-    page.click("#run-step")
-    page.wait_for_selector("#run-metrics table[data-metrics=step]", timeout=30000)
-    run_id = page.evaluate("botlab.runs.selected")
-    body = stack.api(f"/api/workbench/runs/{run_id}")
-    assert body["run"]["kind"] == "wheel_step" and body["run"]["outcome"] == "done"
-    shown = cells(page, "#run-metrics table[data-metrics=step]")
-    for i, wheel in enumerate(body["metrics"]["wheels"]):
-        step = wheel["step"]
-        # the table shows the server's figures, in ms and %
-        assert shown["rise 10–90 % (ms)"][i] == f"{step['rise_time_s'] * 1000:.0f}"
-        assert shown["overshoot (%)"][i] == f"{step['overshoot_pct']:.1f}"
-        assert shown["final (m/s)"][i] == f"{step['final']:.3f}"
-        assert 0.0 < step["rise_time_s"] < 0.5 and step["final"] == pytest.approx(0.3, abs=0.015)
-    setpoint = page.evaluate("botlab.runs.charts[0].data[1]")
-    assert max(setpoint) == pytest.approx(0.3, abs=1e-3)  # a true step: 0 then 0.3, no ramp
-    assert sorted({round(v, 3) for v in setpoint}) == [0.0, 0.3]
-
-    wait_bot_still(stack)
-    page.fill("#run-hold", "0.8")
-    page.click("#run-step")
-    page.wait_for_function(f"botlab.runs.selected !== {run_id} && botlab.runs.previous !== null")
-    assert page.evaluate("botlab.runs.previous.run.id") == run_id
-    overlaid = page.evaluate("botlab.runs.charts[0].data[3].filter(v => v !== null).length")
-    assert overlaid > 50  # the previous run's measured speed is drawn beside this one's
-    assert "(prev)" in page.inner_text("#run-metrics table[data-metrics=step] thead")
-    csv = page.evaluate("fetch(document.getElementById('run-csv').href).then(r => r.text())")
-    header = next(line for line in csv.splitlines() if not line.startswith("#"))
-    assert header.startswith("t_s,left_setpoint_m_s,left_measured_m_s")
-    assert page.locator("#runs-list li").count() == 2
-    page.screenshot(path=str(artifacts_dir / "workbench-step.png"), full_page=True)
 
 
 def test_umbmark_from_the_calibration_view_shrinks_the_scatter(
@@ -119,8 +87,52 @@ def test_umbmark_from_the_calibration_view_shrinks_the_scatter(
     page.click("#umb-after")
     page.wait_for_selector("#umb-scatter circle[data-point^=after]", timeout=120000)
     after_panel = stack.api("/api/workbench/umbmark")
+    (artifacts_dir / "calibration-umbmark.json").write_text(json.dumps(after_panel, indent=1))
     after = max(after_panel["after"]["errors"]["r_cw_m"], after_panel["after"]["errors"]["r_ccw_m"])
     assert after < before / 3, (before, after)
     errors = cells(page, "#umb-figures table[data-umbmark=errors]")
     assert errors["E_max,syst (mm)"] == [f"{before * 1000:.1f}", f"{after * 1000:.1f}"]
     page.screenshot(path=str(artifacts_dir / "calibration-umbmark.png"), full_page=True)
+    page.reload()
+    page.click(".view-tab[data-view=calibration]")
+    page.wait_for_selector("#umb-scatter circle[data-point^=after]", timeout=10000)
+    assert page.locator("#umb-scatter circle[data-point^=after]").count() == 2  # kept on reload
+
+
+def test_a_true_step_run_shows_its_metrics_overlay_and_csv(
+    stack: Stack, page: Any, artifacts_dir: Path
+) -> None:
+    page.click(".view-tab[data-view=workbench]")
+    page.fill("#run-speed", "0.3")
+    page.fill("#run-hold", "1.2")
+    page.click("#run-step")
+    page.wait_for_selector("#run-metrics table[data-metrics=step]", timeout=30000)
+    run_id = page.evaluate("botlab.runs.selected")
+    body = stack.api(f"/api/workbench/runs/{run_id}")
+    run = body["run"]
+    assert run["kind"] == "wheel_step" and run["outcome"] == "done", run["note"]
+    shown = cells(page, "#run-metrics table[data-metrics=step]")
+    for i, wheel in enumerate(body["metrics"]["wheels"]):
+        step = wheel["step"]
+        # the table shows the server's figures, in ms and %
+        assert shown["rise 10–90 % (ms)"][i] == f"{step['rise_time_s'] * 1000:.0f}"
+        assert shown["overshoot (%)"][i] == f"{step['overshoot_pct']:.1f}"
+        assert shown["final (m/s)"][i] == f"{step['final']:.3f}"
+        assert 0.0 < step["rise_time_s"] < 0.5 and step["final"] == pytest.approx(0.3, abs=0.015)
+    setpoint = page.evaluate("botlab.runs.charts[0].data[1]")
+    assert max(setpoint) == pytest.approx(0.3, abs=1e-3)  # a true step: 0 then 0.3, no ramp
+    assert sorted({round(v, 3) for v in setpoint}) == [0.0, 0.3]
+
+    wait_bot_still(stack)
+    page.fill("#run-hold", "0.8")
+    page.click("#run-step")
+    page.wait_for_function(f"botlab.runs.selected !== {run_id} && botlab.runs.previous !== null")
+    assert page.evaluate("botlab.runs.previous.run.id") == run_id
+    overlaid = page.evaluate("botlab.runs.charts[0].data[3].filter(v => v !== null).length")
+    assert overlaid > 50  # the previous run's measured speed is drawn beside this one's
+    assert "(prev)" in page.inner_text("#run-metrics table[data-metrics=step] thead")
+    csv = page.evaluate("fetch(document.getElementById('run-csv').href).then(r => r.text())")
+    header = next(line for line in csv.splitlines() if not line.startswith("#"))
+    assert header.startswith("t_s,left_setpoint_m_s,left_measured_m_s")
+    assert page.locator("#runs-list li").count() == 2
+    page.screenshot(path=str(artifacts_dir / "workbench-step.png"), full_page=True)

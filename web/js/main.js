@@ -145,6 +145,14 @@ get("/api/state")
 pid.reload(false);
 runs.refresh();
 presets.refresh();
+// what the workbench's procedures left (a reloaded page shows the last proposal and UMBmark)
+get("/api/workbench/jobs").then((/** @type {import("./jobs.js").Job[]} */ jobs) => {
+  const last = (/** @type {string[]} */ kinds) => jobs.filter((j) => kinds.includes(j.kind) && j.state === "succeeded").pop();
+  const tuned = last(["tuning"]);
+  if (tuned) tuning.show(tuned.result.proposal);
+  const measured = last(["umbmark", "umbmark_after"]);
+  if (measured) umbmark.show(measured.result);
+}).catch(() => {});
 
 link.connect();
 
