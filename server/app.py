@@ -192,6 +192,16 @@ def workbench_alert(state: GroundState) -> Callable[[Job], None]:
     return on_failure
 
 
+def sim_collisions(state: GroundState) -> Callable[[], int | None]:
+    """The sim's wall-contact count from its last SIM_STATUS (None: no sim)."""
+
+    def count() -> int | None:
+        sim = state.status.sim
+        return None if sim is None else sim.collisions
+
+    return count
+
+
 def build_runtime(settings: Settings) -> Runtime:
     """Every room of one app, each handed its dependencies; nothing started yet."""
     data = DataDir(settings.data_dir)
@@ -233,7 +243,9 @@ def build_runtime(settings: Settings) -> Runtime:
         status = recorder.status()
         return Path(status.path).name if status is not None and status.recording else None
 
-    bench = BenchService(bus, gate, on_failure=workbench_alert(state))
+    bench = BenchService(
+        bus, gate, on_failure=workbench_alert(state), collisions=sim_collisions(state)
+    )
     replayer = ReplayService(
         settings,
         views,

@@ -34,6 +34,10 @@ from server.workbench.umbmark import CalibrationPanel, UmbmarkProgress
 log = logging.getLogger(__name__)
 
 
+class CollisionError(RuntimeError):
+    """The robot touched a wall during a procedure whose result that spoils."""
+
+
 @dataclass(frozen=True)
 class RunSummary:
     """One kept run, for the list.
@@ -65,6 +69,8 @@ class BenchService:
         gate: The control gate (closed while a replay is shown).
         config: The workbench's settings.
         on_failure: Called with a job that failed (the server raises an alert).
+        collisions: The sim's wall-contact count (SIM_STATUS), None on a real bot: UMBmark
+            fails as soon as it rises (a square that touched a wall measures the wall).
     """
 
     def __init__(
@@ -73,8 +79,10 @@ class BenchService:
         gate: ControlGate,
         config: WorkbenchConfig | None = None,
         on_failure: Callable[[Job], object] | None = None,
+        collisions: Callable[[], int | None] = lambda: None,
     ) -> None:
         self.bus, self.gate, self.config = bus, gate, config or WorkbenchConfig()
+        self.collisions = collisions
         self.jobs = Jobs(on_failure=on_failure)
         self._bench: Workbench | None = None
         self._proposal: TuningProposal | None = None
@@ -175,7 +183,7 @@ class BenchService:
 
         def run(ctx: JobContext) -> dict[str, Any]:
             panel = self.bench.umbmark(
-                runs=runs, side_m=side_m, on_progress=_progress(ctx), cancel=ctx.cancelled
+                runs=runs, side_m=side_m, on_progress=self._progress(ctx), cancel=ctx.cancelled
             )
             with self._lock:
                 self._panel = panel
@@ -188,7 +196,8 @@ class BenchService:
         panel = self.last_panel()
 
         def run(ctx: JobContext) -> dict[str, Any]:
-            done = self.bench.umbmark_after(panel, on_progress=_progress(ctx), cancel=ctx.cancelled)
+            progress = self._progress(ctx)
+            done = self.bench.umbmark_after(panel, on_progress=progress, cancel=ctx.cancelled)
             with self._lock:
                 self._panel = done
             return self.panel_json(done)
@@ -212,6 +221,22 @@ class BenchService:
             return to_jsonable(self.bench.gyro_threshold_procedure())
 
         return self._start("gyro_threshold", "gyrodometry threshold procedure", run)
+
+    def _progress(self, ctx: JobContext) -> Callable[[UmbmarkProgress], None]:
+        """UMBmark's progress events as the job's progress; a wall contact since the start
+        ends it (CollisionError)."""
+        before = self.collisions()
+
+        def report(event: UmbmarkProgress) -> None:
+            now = self.collisions()
+            if before is not None and now is not None and now > before:
+                raise CollisionError(
+                    f"the robot touched a wall {now - before} time(s) during UMBmark: nothing "
+                    "measured is kept (start it with a square's side of room all round)"
+                )
+            ctx.progress(event.fraction, f"{event.phase}: {event.message}")
+
+        return report
 
     # -- runs ---------------------------------------------------------------------------------
     def _run_result(self, run: Run) -> dict[str, Any]:
@@ -294,12 +319,3 @@ class BenchService:
         except WorkbenchError as exc:  # the bot did not show it in time
             raise ServiceError(409, str(exc)) from None
         return shown
-
-
-def _progress(ctx: JobContext) -> Callable[[UmbmarkProgress], None]:
-    """UMBmark's progress events as the job's progress (share of all squares of the phase)."""
-
-    def report(event: UmbmarkProgress) -> None:
-        ctx.progress(event.fraction, f"{event.phase}: {event.message}")
-
-    return report

@@ -16,10 +16,15 @@ from server_helpers import TEST_TOKEN, anonymous_client, authorized_client, wait
 
 from bot.node import SimNode, SimNodeConfig, start_sim_thread
 from bot.sim.fakebot import SimConfig
+from botlab.bus import Bus
 from server.app import create_app
+from server.bench import BenchService
 from server.config import Settings
+from server.gate import ControlGate
+from server.jobs import JobContext, Jobs
 from server.runtime import Runtime
 from server.workbench.runs import Run, StepSpec, WheelTrace
+from server.workbench.umbmark import progress
 
 TAU_S = 0.1
 """Time constant of the synthetic first-order response, s."""
@@ -235,3 +240,23 @@ def test_the_gyrodometry_threshold_procedure_proposes_and_restores_the_setting(
     assert report["current_threshold_rad"] == pytest.approx(before["gyro_threshold_rad"])
     after = client.get("/api/calibration").json()["status"]
     assert after["gyrodometry_enabled"] == before["gyrodometry_enabled"]
+
+
+def test_umbmark_fails_at_the_first_wall_contact(module_lcm_url: str) -> None:
+    """A square that touched a wall measures the wall: the job fails at the next leg."""
+    contacts = [3]
+    service = BenchService(Bus(module_lcm_url), ControlGate(), collisions=lambda: contacts[0])
+    jobs = Jobs()
+    legs: list[int] = []
+
+    def umbmark(ctx: JobContext) -> None:
+        report = service._progress(ctx)
+        for leg in range(1, 9):
+            report(progress("before", "cw", 1, 1, leg, ""))
+            legs.append(leg)
+            if leg == 3:
+                contacts[0] += 1  # the sim's SIM_STATUS count rises
+
+    done = jobs.wait(jobs.start("umbmark", umbmark).id, 5.0)
+    assert done.state == "failed" and "touched a wall 1 time" in done.error
+    assert legs == [1, 2, 3]
