@@ -20,8 +20,10 @@ from gs_stack import REPO, Stack, dashboard_page, ground_station, wait_for
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 SPEED = 4.0
-"""The sim's speed-up: at 8x on a loaded 2-core machine (the sim fell to 6x) one UMBmark pass in
-three read a square's end far off; 4x leaves the workbench twice the margin."""
+"""The sim's speed-up. At 8x on a loaded 2-core machine (the sim fell to 6x) two passes in four
+measured badly when the step test went first: it had moved the robot 0.6 m towards a wall, and
+one pass logged a wall contact. UMBmark now goes first (and fails on a contact); 4x also leaves
+the workbench's re-sends twice the margin."""
 
 
 @pytest.fixture(scope="module")
