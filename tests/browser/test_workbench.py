@@ -2,7 +2,8 @@
 world, 4× real time): a true step run from the Workbench view shows its metrics per wheel (the
 figures the server computed), a second one is overlaid with it, its CSV downloads; UMBmark from
 the Calibration view (one square each way) with its progress, scatter and ε_θ table, the factors
-applied on request, and the scatter after them shrinks (kept on a reload). UMBmark goes first:
+applied on request, and the scatter after them shrinks (kept on a reload); the tuning
+assistant's proposal, applied only once the dialog is confirmed. UMBmark goes first:
 from the world's start pose its squares cover the patch (1, 1)-(2, 2), clear of the walls even
 before calibration (the odometry is some 30 cm off after a square). Screenshots go to artifacts/.
 """
@@ -138,3 +139,30 @@ def test_a_true_step_run_shows_its_metrics_overlay_and_csv(
     assert header.startswith("t_s,left_setpoint_m_s,left_measured_m_s")
     assert page.locator("#runs-list li").count() == 2
     page.screenshot(path=str(artifacts_dir / "workbench-step.png"), full_page=True)
+
+
+def test_the_tuning_proposal_is_applied_only_after_asking(stack: Stack, page: Any) -> None:
+    wait_bot_still(stack)
+    page.click(".view-tab[data-view=workbench]")
+    gains_before = stack.api("/api/pid")
+    page.click("#tune-run")
+    page.wait_for_selector("#tune-table table[data-tuning]", timeout=30000)
+    proposal = stack.api("/api/workbench/tuning")
+    rows = cells(page, "#tune-table table[data-tuning]")
+    kp = [proposal["current"][w]["kp"] for w in ("left", "right")]
+    new_kp = [proposal["gains"][w]["kp"] for w in ("left", "right")]
+    assert rows["kp now → proposed"] == [
+        f"{a:.3f} → {b:.3f}" for a, b in zip(kp, new_kp, strict=True)
+    ]
+    predicted = page.evaluate("botlab.tuning.charts[0].data[3].length")
+    assert predicted > 20  # the predicted step with the proposed gains is drawn
+    page.click("#tune-apply")
+    page.click("#dialog-cancel")  # asked first: nothing is sent when the user says no
+    assert stack.api("/api/pid")["left"] == gains_before["left"]
+    page.click("#tune-apply")
+    page.click("#dialog-ok")
+    wait_for(
+        lambda: abs(stack.api("/api/pid")["left"]["kp"] - new_kp[0]) < 1e-4 * max(1.0, new_kp[0]),
+        10,
+        "the proposed gains in force",
+    )
