@@ -107,6 +107,12 @@ class BenchService:
             raise ServiceError(409, "the workbench is not started")
         return self._bench
 
+    def stop(self) -> None:
+        """STOP: the running procedure (if any) is cancelled as well (never refused)."""
+        job = self.jobs.running()
+        if job is not None:
+            self.jobs.cancel(job.id)
+
     def busy(self) -> bool:
         """True while a procedure runs."""
         return self.jobs.running() is not None

@@ -83,6 +83,8 @@ def handle_client_message(
             commands.velocity(message.vx, message.wz)
         elif isinstance(message, StopMessage):
             missions.stop()
+            if runtime.bench is not None:
+                runtime.bench.stop()
         elif isinstance(message, SetPoseMessage):
             missions.set_pose(message.x, message.y, message.theta)
         elif isinstance(message, ResumeMessage):

@@ -187,6 +187,16 @@ def test_a_cancelled_step_stops_and_ends_cancelled(client: TestClient) -> None:
     wait_for(lambda: max(map(abs, bench.bench.wait_for_bot().measured_m_s)) < 0.01, 10)
 
 
+def test_stop_also_cancels_a_running_procedure(client: TestClient) -> None:
+    bench = runtime_of(client).bench
+    assert bench is not None
+    job = client.post("/api/workbench/step", json={"hold_s": 8.0}).json()
+    wait_for(lambda: min(bench.bench.wait_for_bot().setpoint_m_s) > 0.2, 10)
+    assert client.post("/api/stop").status_code == 200
+    assert finished(client, job, timeout_s=5)["state"] == "cancelled"
+    wait_for(lambda: max(map(abs, bench.bench.wait_for_bot().measured_m_s)) < 0.01, 10)
+
+
 def test_control_is_refused_while_a_replay_is_shown(client: TestClient) -> None:
     gate = runtime_of(client).gate
     gate.close("a replay is shown")
