@@ -116,6 +116,8 @@ class Broadcast:
         fact = change in SERVER_FACTS
         if (fact and not self.server_facts) or (self.muted and not fact):
             return
+        if not self.hub.clients:
+            return  # nobody to tell: a client that connects gets `snapshot()` (same lock)
         build = self._immediate.get(change)
         if build is not None:
             frame, key = build()
@@ -212,6 +214,8 @@ class Broadcast:
             return
         with self.state.lock:
             dirty, self._pose_dirty = self._pose_dirty, set()
+            if not self.hub.clients:
+                return
             for source in dirty:
                 frame, key = self._pose(source)
                 self.hub.broadcast(frame, key)
@@ -222,7 +226,7 @@ class Broadcast:
         with self.state.lock:
             fresh = min(self.state.wheels_total - self._wheels_sent, len(self.state.wheels))
             self._wheels_sent = self.state.wheels_total
-            if fresh <= 0:
+            if fresh <= 0 or not self.hub.clients:
                 return
             samples = list(self.state.wheels)[-fresh:]
         self.hub.broadcast(encode(WheelsFrame(samples=samples)))
@@ -231,7 +235,7 @@ class Broadcast:
         if self.muted:
             return
         with self.state.lock:
-            if not self._status_dirty:
+            if not self._status_dirty or not self.hub.clients:
                 return
             self._status_dirty = False
             status = self.state.status
@@ -241,9 +245,9 @@ class Broadcast:
             self.hub.broadcast(frame, "status")
 
     def flush_rates(self) -> None:
+        if self.muted or not self.hub.clients:
+            return  # the rates are for clients only (a joiner gets them within a period)
         rates, dropped = channel_rates(self.channel_stats)
-        if self.muted:
-            return
 
         def build(outbox: Outbox) -> str:
             frame = RatesFrame(channels=rates, dropped=dropped, ws_dropped=outbox.dropped)

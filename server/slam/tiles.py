@@ -18,12 +18,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 import numpy.typing as npt
 
 from botlab.types import OccupancyGrid
 from server.slam.grid import _LOG_ODDS, FREE, OBSTACLE, UNKNOWN
+from server.slam.jit import kernel
 
 TILE_SHIFT = 6
 TILE_CELLS = 1 << TILE_SHIFT
@@ -52,7 +52,7 @@ class Tile:
     generation: int
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@kernel(inline=True)
 def _read(pool: Pool, index: Index, ix: int, iy: int) -> int:
     """The value of index cell (ix, iy); UNKNOWN outside the index or in an empty tile."""
     if ix < 0 or iy < 0:
@@ -67,7 +67,7 @@ def _read(pool: Pool, index: Index, ix: int, iy: int) -> int:
     return int(pool[slot, iy & (TILE_CELLS - 1), ix & (TILE_CELLS - 1)])
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel()
 def _blend_ray(
     pool: Pool,
     index: Index,
@@ -133,7 +133,10 @@ def _blend_ray(
         tile_gen[slot] = generation
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel(
+    "void(u2[:, :, ::1], i4[:, ::1], i8[::1], i8, f8[::1], f8[::1], f8[::1], "
+    "f8[::1], b1[::1], f8, i8, i8)"
+)
 def tiles_update(
     pool: Pool,
     index: Index,
@@ -174,7 +177,7 @@ def tiles_update(
                 )
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@kernel(inline=True)
 def _bilinear(pool: Pool, index: Index, fx: float, fy: float) -> tuple[float, float, float, bool]:
     """Map value at index pixel (fx, fy) between cell centres, its gradient (per pixel), and
     whether all four cells around it were ever observed (a never-seen cell is exactly
@@ -202,7 +205,7 @@ def _bilinear(pool: Pool, index: Index, fx: float, fy: float) -> tuple[float, fl
     return value, d_x, d_y, seen
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel("f8(u2[:, :, ::1], i4[:, ::1], f8[::1], f8[::1], f8, f8, f8)")
 def tiles_score(
     pool: Pool,
     index: Index,
@@ -234,7 +237,7 @@ def tiles_score(
     return float(total / used / FREE)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel("f8(u2[:, :, ::1], i4[:, ::1], f8[::1], f8[::1], f8, f8, f8, i8)")
 def tiles_occupied_fraction(
     pool: Pool,
     index: Index,
@@ -260,7 +263,7 @@ def tiles_occupied_fraction(
     return float(inside / n)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel()
 def _fit_cost(
     pool: Pool,
     index: Index,
@@ -286,7 +289,41 @@ def _fit_cost(
     return total / used if used else 1.0
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel()
+def _solve3(a: npt.NDArray[np.float64], b: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """x with a·x = b for a (3, 3) non-singular `a` (Gaussian elimination, partial pivoting).
+
+    By hand rather than `np.linalg.solve`: numba's LAPACK comes from SciPy, whose import
+    costs a third of a second at every start-up for one 3 × 3 system per iteration.
+    """
+    m = a.copy()
+    x = b.copy()
+    for col in range(3):
+        pivot = col
+        for row in range(col + 1, 3):
+            if abs(m[row, col]) > abs(m[pivot, col]):
+                pivot = row
+        if pivot != col:
+            for k in range(3):
+                m[col, k], m[pivot, k] = m[pivot, k], m[col, k]
+            x[col], x[pivot] = x[pivot], x[col]
+        for row in range(col + 1, 3):
+            factor = m[row, col] / m[col, col]
+            for k in range(col, 3):
+                m[row, k] -= factor * m[col, k]
+            x[row] -= factor * x[col]
+    for row in range(2, -1, -1):
+        total = x[row]
+        for k in range(row + 1, 3):
+            total -= m[row, k] * x[k]
+        x[row] = total / m[row, row]
+    return x
+
+
+@kernel(
+    "Tuple((f8, f8, f8, f8))(u2[:, :, ::1], i4[:, ::1], f8[::1], f8[::1], f8, f8, "
+    "f8, i8, f8, f8, f8, f8)"
+)
 def tiles_refine(
     pool: Pool,
     index: Index,
@@ -371,7 +408,7 @@ def tiles_refine(
             a = h.copy()
             for k in range(3):
                 a[k, k] += damping * max(h[k, k], floor)
-            step = np.linalg.solve(a, -g)
+            step = _solve3(a, -g)
             step_xy = math.hypot(step[0], step[1])
             if step_xy > max_step_px:
                 step *= max_step_px / step_xy
@@ -406,7 +443,7 @@ def tiles_refine(
     )
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel("void(u2[:, :, ::1], i4[:, ::1], i8, i8, u2[:, ::1])")
 def _gather(pool: Pool, index: Index, ix0: int, iy0: int, out: Pool) -> None:
     """Copy the index cells [ix0, ix0 + W) × [iy0, iy0 + H) into `out` (UNKNOWN where empty),
     a tile's rows at a time."""
@@ -433,7 +470,7 @@ def _gather(pool: Pool, index: Index, ix0: int, iy0: int, out: Pool) -> None:
                 ]
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel("void(f8[::1], f8[::1], f8[::1], f8[::1], f8, f8, i8, i8, b1[:, ::1])")
 def _mark_tiles(
     ox: FloatArray,
     oy: FloatArray,
@@ -465,7 +502,7 @@ def _mark_tiles(
                 ] = True
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel("void(u2[:, :, ::1], i4[:, ::1], i8, i8, u2[:, ::1])")
 def _scatter(pool: Pool, index: Index, ix0: int, iy0: int, values: Pool) -> None:
     """Write `values` into the index cells from (ix0, iy0) (their tiles must exist)."""
     height, width = values.shape
@@ -526,13 +563,20 @@ class TiledMap:
 
     # --- allocation -------------------------------------------------------------------------
 
-    def ensure_tiles(self, tiles: npt.NDArray[np.int64]) -> None:
-        """Allocate the tiles (K, 2) of world tile coordinates (tx, ty) that are missing."""
+    def ensure_tiles(self, tiles: npt.NDArray[np.int64], *, distinct: bool = False) -> None:
+        """Allocate the tiles (K, 2) of world tile coordinates (tx, ty) that are missing.
+
+        Args:
+            tiles: (K, 2) tile coordinates, in any order, repeats allowed ...
+            distinct: ... unless True: then each at most once, in (tx, ty) order (as
+                `tiles_along` gives them), and they are not sorted again.
+        """
         if tiles.size == 0:
             return
         tiles = tiles.reshape(-1, 2)
-        keys = np.unique((tiles[:, 0] << 32) + (tiles[:, 1] + (1 << 31)))
-        tiles = np.stack([keys >> 32, (keys & 0xFFFFFFFF) - (1 << 31)], axis=1)
+        if not distinct:
+            keys = np.unique((tiles[:, 0] << 32) + (tiles[:, 1] + (1 << 31)))
+            tiles = np.stack([keys >> 32, (keys & 0xFFFFFFFF) - (1 << 31)], axis=1)
         self._grow_index(
             int(tiles[:, 0].min()),
             int(tiles[:, 1].min()),
@@ -582,7 +626,7 @@ class TiledMap:
     ) -> npt.NDArray[np.int64]:
         """World tile coordinates (K, 2) that rays from (ox, oy) to (ex, ey), extended by
         `pad_m` past their ends, pass through (sampled every half tile, plus the corners of a
-        pad-sized box around each end)."""
+        pad-sized box around each end); each once, in (tx, ty) order."""
         tile_m = TILE_CELLS * self.cell_size_m
         xs = np.concatenate([ox_m, ex_m])
         ys = np.concatenate([oy_m, ey_m])
@@ -592,7 +636,7 @@ class TiledMap:
         ty1 = math.floor((float(ys.max()) + pad_m) / tile_m)
         mask = np.zeros((ty1 - ty0 + 1, tx1 - tx0 + 1), dtype=np.bool_)
         _mark_tiles(ox_m, oy_m, ex_m, ey_m, pad_m, tile_m, tx0, ty0, mask)
-        rows, cols = np.nonzero(mask)
+        cols, rows = np.nonzero(mask.T)
         return np.stack([cols + tx0, rows + ty0], axis=1).astype(np.int64)
 
     # --- updates ----------------------------------------------------------------------------
@@ -622,7 +666,8 @@ class TiledMap:
         if ox_m.size == 0:
             return
         hole_half_px = max(0.5, 0.5 * hole_width_m / self.cell_size_m)
-        self.ensure_tiles(self.tiles_along(ox_m, oy_m, ex_m, ey_m, 0.5 * hole_width_m))
+        tiles = self.tiles_along(ox_m, oy_m, ex_m, ey_m, 0.5 * hole_width_m)
+        self.ensure_tiles(tiles, distinct=True)
         self.generation += 1
         inv = 1.0 / self.cell_size_m
         sx, sy = self.tx0 * TILE_CELLS, self.ty0 * TILE_CELLS
