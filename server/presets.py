@@ -2,8 +2,10 @@
 
 Each of the planner, SLAM and guidance nodes takes `--preset NAME` (`server/planning/config.py`,
 `server/slam/config.py`, `server/guidance/config.py`: `PRESETS`). `node_presets` lists them with
-the settings each changes against "default"; `with_preset` gives a node's argv with another
-preset (the supervisor restarts the node with it). Pure: no I/O.
+the settings each changes against "default"; `with_preset` gives a process's argv with another
+preset for one of its nodes (the supervisor restarts the process with it). A supervised process
+may run several nodes (`botlab node planner --lcm-url U + guidance --lcm-url U`): each node's
+options are its own part of the argv, between the `+`. Pure: no I/O.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from botlab.jsonable import to_jsonable
+from botlab.nodes import NODE_JOIN
 
 PRESET_FLAG = "--preset"
 DEFAULT = "default"
@@ -38,11 +41,14 @@ class NodePresets:
 
     Attributes:
         node: "planner", "slam" or "guidance".
+        process: The supervised process that runs it ("planner+guidance+explorer"): a change
+            restarts all of its nodes.
         current: The preset in force ("default" without `--preset`).
         presets: Every preset the node knows.
     """
 
     node: str
+    process: str
     current: str
     presets: tuple[PresetInfo, ...]
 
@@ -71,8 +77,31 @@ def changes(preset: Any, default: Any) -> dict[str, Any]:
     return {k: v for k, v in mine.items() if base.get(k) != v}
 
 
+def node_part(argv: Sequence[str], node: str) -> tuple[int, int]:
+    """The slice `[start, end)` of `argv` that holds `node`'s options: the whole argv for one
+    node, else its part between the `+` (the first part starts after `node NAME`).
+
+    Raises:
+        KeyError: when no part runs `node`.
+    """
+    cuts = [i for i, arg in enumerate(argv) if arg == NODE_JOIN]
+    if not cuts:
+        return 0, len(argv)
+    bounds = list(zip([-1, *cuts], [*cuts, len(argv)], strict=True))
+    for k, (before, end) in enumerate(bounds):
+        part = list(argv[before + 1 : end])
+        if k == 0:  # python -m botlab.cli node NAME ...
+            name = part[part.index("node") + 1] if "node" in part[:-1] else None
+        else:
+            name = part[0] if part else None
+        if name == node:
+            return before + 1, end
+    raise KeyError(node)
+
+
 def current_preset(argv: Sequence[str]) -> str:
-    """The preset an argv selects (the last `--preset NAME` / `--preset=NAME`)."""
+    """The preset an argv (or a node's part of one) selects: the last `--preset NAME` or
+    `--preset=NAME`."""
     name = DEFAULT
     for i, arg in enumerate(argv):
         if arg == PRESET_FLAG and i + 1 < len(argv):
@@ -82,25 +111,32 @@ def current_preset(argv: Sequence[str]) -> str:
     return name
 
 
-def with_preset(argv: Sequence[str], preset: str) -> list[str]:
-    """`argv` selecting `preset` instead of what it selected."""
+def _without_preset(part: Sequence[str]) -> list[str]:
     out: list[str] = []
     skip = False
-    for i, arg in enumerate(argv):
+    for i, arg in enumerate(part):
         if skip:
             skip = False
-            continue
-        if arg == PRESET_FLAG and i + 1 < len(argv):
+        elif arg == PRESET_FLAG and i + 1 < len(part):
             skip = True
-            continue
-        if arg.startswith(PRESET_FLAG + "="):
-            continue
-        out.append(arg)
-    return [*out, PRESET_FLAG, preset]
+        elif not arg.startswith(PRESET_FLAG + "="):
+            out.append(arg)
+    return out
 
 
-def node_presets(name: str, argv: Sequence[str], table: Mapping[str, Any]) -> NodePresets:
-    """The presets of node `name` (its `PRESETS` table) and the one `argv` selects."""
+def with_preset(argv: Sequence[str], preset: str, node: str | None = None) -> list[str]:
+    """`argv` with `node`'s part (all of it when `node` is None) selecting `preset`."""
+    start, end = (0, len(argv)) if node is None else node_part(argv, node)
+    part = [*_without_preset(argv[start:end]), PRESET_FLAG, preset]
+    return [*argv[:start], *part, *argv[end:]]
+
+
+def node_presets(
+    name: str, argv: Sequence[str], table: Mapping[str, Any], process: str | None = None
+) -> NodePresets:
+    """The presets of node `name` (its `PRESETS` table) and the one its part of `argv`
+    selects; `process` names the supervised process (default: `name`)."""
     default = table[DEFAULT]
     infos = tuple(PresetInfo(key, changes(cfg, default)) for key, cfg in table.items())
-    return NodePresets(name, current_preset(argv), infos)
+    start, end = node_part(argv, name)
+    return NodePresets(name, process or name, current_preset(argv[start:end]), infos)

@@ -3,12 +3,14 @@ and switching a supervised node to one (it restarts with `--preset NAME`; docs/w
 
 from __future__ import annotations
 
+import contextlib
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter
 from pydantic import Field
 
 from botlab.jsonable import to_jsonable
+from botlab.nodes import NODE_JOIN
 from server.api.deps import MissionsDep, RuntimeDep, SupervisorDep
 from server.api.models import Strict
 from server.errors import ServiceError
@@ -31,13 +33,19 @@ class PresetChange(Strict):
     preset: Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]{0,31}$", description='"seed", ...')]
 
 
+def _runs(process: str, node: str) -> bool:
+    return node in process.split(NODE_JOIN)
+
+
 def _presets(supervisor: Supervisor) -> list[dict[str, Any]]:
     tables = preset_tables()
-    return [
-        to_jsonable(node_presets(name, node.argv, tables[name]))
-        for name, node in supervisor.nodes.items()
-        if name in tables
-    ]
+    found = []
+    for process, proc in supervisor.nodes.items():
+        for name in process.split(NODE_JOIN):
+            if name in tables:
+                with contextlib.suppress(KeyError):  # a command of its own: no part named so
+                    found.append(to_jsonable(node_presets(name, proc.argv, tables[name], process)))
+    return found
 
 
 @router.get("")
@@ -51,20 +59,24 @@ def list_presets(supervisor: SupervisorDep) -> list[dict[str, Any]]:
 async def set_preset(
     body: PresetChange, runtime: RuntimeDep, missions: MissionsDep
 ) -> list[dict[str, Any]]:
-    """Restart the node with `--preset NAME` (a SLAM node starts a new map). 409 while a
-    mission runs or a replay is shown; 404 for a node not supervised here or an unknown
-    preset."""
+    """Restart the process that runs the node with `--preset NAME` in the node's options (its
+    other nodes restart too; a SLAM node starts a new map). 409 while a mission runs or a
+    replay is shown; 404 for a node not supervised here or an unknown preset."""
     runtime.gate.check("preset change")
     supervisor = runtime.supervisor
-    node = supervisor.nodes.get(body.node)
-    if node is None:
+    process = next((p for p in supervisor.nodes if _runs(p, body.node)), None)
+    if process is None:
         raise ServiceError(404, f"{body.node} is not supervised by this server")
     table = preset_tables()[body.node]
     if body.preset not in table:
         raise ServiceError(404, f"{body.node} has no preset {body.preset!r} ({', '.join(table)})")
     if missions.runner.active() is not None:
         raise ServiceError(409, "a mission is running: cancel it before changing a preset")
-    node.argv = with_preset(node.argv, body.preset)
-    if node.wanted:
-        await supervisor.restart(body.node)
+    proc = supervisor.nodes[process]
+    try:
+        proc.argv = with_preset(proc.argv, body.preset, body.node)
+    except KeyError:
+        raise ServiceError(404, f"{process}'s command has no part for {body.node}") from None
+    if proc.wanted:
+        await supervisor.restart(process)
     return _presets(supervisor)

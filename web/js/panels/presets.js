@@ -8,7 +8,7 @@ import { el, find } from "../dom.js";
 
 /**
  * @typedef {{name: string, changes: Record<string, unknown>}} Preset
- * @typedef {{node: string, current: string, presets: Preset[]}} NodePresets
+ * @typedef {{node: string, process: string, current: string, presets: Preset[]}} NodePresets
  */
 
 /** "step_costs uniform, heuristic chebyshev" @param {Record<string, unknown>} changes */
@@ -46,19 +46,21 @@ export class PresetsPanel {
       showDetail();
       select.addEventListener("change", showDetail);
       const apply = el("button", { class: "btn btn-small", type: "button" }, ["Use…"]);
-      apply.addEventListener("click", () => this.choose(n.node, select.value, n.current));
-      return el("div", { class: "preset-row" }, [el("strong", {}, [n.node]), el("span", { class: "small" }, [`in force: ${n.current}`]), select, apply, detail]);
+      apply.addEventListener("click", () => this.choose(n, select.value));
+      return el("div", { class: "preset-row" }, [el("strong", { title: `runs in ${n.process}` }, [n.node]), el("span", { class: "small" }, [`in force: ${n.current}`]), select, apply, detail]);
     }));
   }
 
-  /** @param {string} node @param {string} preset @param {string} current */
-  async choose(node, preset, current) {
-    if (preset === current) { toast(`${node} already uses ${preset}`); return; }
+  /** @param {NodePresets} n @param {string} preset */
+  async choose(n, preset) {
+    const node = n.node;
+    if (preset === n.current) { toast(`${node} already uses ${preset}`); return; }
+    const others = n.process.split("+").filter((x) => x !== node);
     const ok = await confirmAction({
       title: `Restart ${node} with the ${preset} preset?`,
-      body: `The node stops and starts again with --preset ${preset}.${node === "slam" ? "\n\nSLAM starts a new map (save the current one first if you need it)." : ""}`,
+      body: `The process ${n.process} stops and starts again, with --preset ${preset} for ${node}${others.length ? ` (${others.join(", ")} restart too)` : ""}.${others.includes("slam") || node === "slam" ? "\n\nSLAM starts a new map (save the current one first if you need it)." : ""}`,
       ok: "Restart",
-      danger: node === "slam",
+      danger: node === "slam" || others.includes("slam"),
     });
     if (!ok) return;
     try { this.show(await post("/api/presets", { node, preset })); toast(`${node}: ${preset}`); }
