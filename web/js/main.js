@@ -14,12 +14,15 @@ import { LogViewer } from "./panels/logs.js";
 import { MapPanel } from "./panels/map.js";
 import { initMaps } from "./panels/maps.js";
 import { NodesPanel } from "./panels/nodes.js";
+import { PresetsPanel } from "./panels/presets.js";
 import { PidPanel, pidHandlers } from "./panels/pid.js";
 import { RecordingsPanel } from "./panels/recordings.js";
 import { SlamRuns } from "./panels/slamruns.js";
 import { StatusPanel, running, showConnection, showPose } from "./panels/status.js";
 import { Teleop } from "./panels/teleop.js";
 import { TimelinePanel } from "./panels/timeline.js";
+import { GyroPanel, UmbmarkPanel } from "./panels/umbmark.js";
+import { RunsPanel, TuningPanel } from "./panels/workbench.js";
 import { Store } from "./state.js";
 import { cycleTheme, onThemeChange, themeChoice } from "./theme.js";
 import { Link, wsUrl } from "./ws.js";
@@ -39,6 +42,12 @@ const alerts = new AlertsPanel(send, (node) => logs.open(node));
 const nodes = new NodesPanel(() => running(store.status && store.status.mission), (node) => logs.open(node), (names) => logs.setNodes(names));
 const status = new StatusPanel();
 const odometry = new OdometryPanel();
+const runs = new RunsPanel(byId("panel-runs"));
+const tuning = new TuningPanel(byId("panel-tuning"), runs, () => pid.reload(true));
+const odometryStatus = () => (store.status ? store.status.odometry : null);
+const umbmark = new UmbmarkPanel(byId("panel-umbmark"), odometryStatus);
+const gyro = new GyroPanel(byId("panel-gyro"), odometryStatus);
+const presets = new PresetsPanel(byId("panel-presets"));
 initMaps();
 new Teleop(byId("panel-teleop"), {
   velocity: (vx, wz) => {
@@ -52,7 +61,7 @@ const timeline = new TimelinePanel({ store, frames: map.frames, view: map.view, 
 const slamRuns = new SlamRuns();
 const recordings = new RecordingsPanel((name) => slamRuns.open(name));
 const layout = new Layout((view) => {
-  if (view === "workbench") requestAnimationFrame(() => { pid.resize(); pid.redraw(); });
+  if (view === "workbench") requestAnimationFrame(() => { pid.resize(); pid.redraw(); runs.resize(); runs.draw(); });
   if (view === "drive") map.view.invalidate();
 });
 
@@ -134,10 +143,20 @@ get("/api/state")
   .then((s) => { viz3d.href = (s && s.viz3d_url) || `http://${location.hostname}:8080`; })
   .catch(() => { viz3d.href = `http://${location.hostname}:8080`; });
 pid.reload(false);
+runs.refresh();
+presets.refresh();
+// what the workbench's procedures left (a reloaded page shows the last proposal and UMBmark)
+get("/api/workbench/jobs").then((/** @type {import("./jobs.js").Job[]} */ jobs) => {
+  const last = (/** @type {string[]} */ kinds) => jobs.filter((j) => kinds.includes(j.kind) && j.state === "succeeded").pop();
+  const tuned = last(["tuning"]);
+  if (tuned) tuning.show(tuned.result.proposal);
+  const measured = last(["umbmark", "umbmark_after"]);
+  if (measured) umbmark.show(measured.result);
+}).catch(() => {});
 
 link.connect();
 
 // for the browser tests and the curious: window.botlab
 Object.assign(window, {
-  botlab: { store, frames: map.frames, mapView: map.view, polar: lidar.polar, pid, link, alerts, layout, logs, odometry, timeline, recordings, slamRuns },
+  botlab: { store, frames: map.frames, mapView: map.view, polar: lidar.polar, pid, link, alerts, layout, logs, odometry, timeline, recordings, slamRuns, runs, tuning, umbmark, gyro, presets },
 });
