@@ -27,6 +27,15 @@ class GraphConfig:
         insert_min_move_m: A scan is blended into the submaps only after the robot moved this
             far since the last one blended (or turned `insert_min_turn_rad`), m.
         insert_min_turn_rad: See `insert_min_move_m`, rad.
+        still_move_m: While odometry has moved less than this since the last matched scan
+            (and turned less than `still_turn_rad`), a scan is not matched: the pose is the
+            odometry's (a robot standing still costs next to no CPU, as slam_toolbox's minimum
+            travel), m ...
+        still_turn_rad: ... rad ...
+        still_rematch_s: ... but one scan is matched at least this often, s (a robot moved
+            without its wheels turning is found again) ...
+        still_after_scans: ... and not before this many scans were matched (the first map is
+            built from several scans, as before).
         window_m: Translation window of the front-end search with no motion, m.
         window_per_m: Growth of the window per metre of odometry motion since the last scan.
         window_rad: Heading window with no motion, rad.
@@ -83,6 +92,10 @@ class GraphConfig:
     submap_scans: int = 60
     insert_min_move_m: float = 0.01
     insert_min_turn_rad: float = 0.01
+    still_move_m: float = 0.002
+    still_turn_rad: float = 0.003
+    still_rematch_s: float = 2.0
+    still_after_scans: int = 16
     window_m: float = 0.02
     window_per_m: float = 0.25
     window_rad: float = 0.03

@@ -33,7 +33,7 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from botlab.types import LidarScan, OccupancyGrid, Pose2D
+from botlab.types import LidarScan, OccupancyGrid, Pose2D, wrap_angle
 from server.slam.config import GraphConfig, SlamConfig, SlamMode
 from server.slam.grid import FREE, OCCUPIED_BELIEF, UNKNOWN
 from server.slam.matcher import Match, Window, search, thin_hits
@@ -81,6 +81,7 @@ class GraphStats:
         optimizations: Graph optimisations after a loop closure.
         renders: Full map renders from the keyframes.
         clock_restarts: Times the scan clock jumped far back.
+        still: Scans not matched because odometry showed the robot standing still.
         last_match_ratio: Share of the last front-end match's hits on walls.
     """
 
@@ -102,6 +103,7 @@ class GraphStats:
     renders: int = 0
     clock_restarts: int = 0
     last_match_ratio: float = 0.0
+    still: int = 0
 
 
 @dataclass
@@ -192,6 +194,8 @@ class GraphSlam:
         self.map = TiledMap(self.config.cell_size_m)
         self.pose: Pose2D = self._initial_pose or Pose2D()
         self._local = self.pose
+        self._matched = self.pose  # the last matched scan's local pose
+        self._last_matched_t = -math.inf
         self._started = False
         self._last_t = -math.inf
         self._last_odom: Pose2D | None = None
@@ -325,6 +329,12 @@ class GraphSlam:
         ):
             odom_pose = None
         predicted, motion = self._predict(scan.t, odom_pose)
+        if self._standing_still(predicted, odom_pose):
+            self.stats.still += 1
+            self._last_t = scan.t
+            self._local = predicted
+            return self._publish_pose(scan.t)
+        self._last_matched_t = scan.t
         prepared = prepare_scan(scan, self.config, motion if twist is None else twist)
         self.stats.dropped_beams += prepared.dropped
         self._last_t = scan.t
@@ -332,14 +342,34 @@ class GraphSlam:
         local = self._estimate(predicted, prepared)
         self._path_m += moved
         self._local = Pose2D(local.x, local.y, local.theta, scan.t)
+        self._matched = self._local
         self.stats.processed += 1
         if self.mode in ("full_slam", "mapping_only") and prepared.hit_count >= 1:
             self._maybe_keyframe(prepared)
+        return self._publish_pose(scan.t)
+
+    def _publish_pose(self, t_s: float) -> Pose2D:
+        """The map-frame pose of the local one (kept for the trajectory when asked)."""
         self.pose = self._global_of(self._local)
         if self.keep_trajectory and self.keyframes:
             kf = self.keyframes[-1]
-            self._records.append(_ScanRecord(scan.t, kf.node, self._local.relative_to(kf.local)))
+            self._records.append(_ScanRecord(t_s, kf.node, self._local.relative_to(kf.local)))
         return self.pose
+
+    def _standing_still(self, predicted: Pose2D, odom: Pose2D | None) -> bool:
+        """Whether this scan may go unmatched: full SLAM or localization with odometry, the
+        odometry within `still_move_m` / `still_turn_rad` of the last matched scan's pose, and
+        a match less than `still_rematch_s` ago."""
+        g = self.config.graph
+        if odom is None or self.mode not in ("full_slam", "localization_only"):
+            return False
+        if not self.keyframes or self.stats.processed < g.still_after_scans:
+            return False
+        if predicted.t - self._last_matched_t >= g.still_rematch_s:
+            return False
+        moved = math.hypot(predicted.x - self._matched.x, predicted.y - self._matched.y)
+        turned = abs(wrap_angle(predicted.theta - self._matched.theta))
+        return moved < g.still_move_m and turned < g.still_turn_rad
 
     def _predict(self, t_s: float, odom: Pose2D | None) -> tuple[Pose2D, BodyTwist | None]:
         """Local pose predicted by odometry, and the body twist since the last scan."""

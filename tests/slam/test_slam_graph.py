@@ -205,3 +205,31 @@ def test_a_false_loop_between_identical_corridors_is_rejected() -> None:
     match, verdict = verify_loop(north, hits, (6.25, 3.08, 0.02), Window(0.4, 0.1), config)
     assert verdict == "accepted" and match is not None
     assert abs(match.x_m - here.x) < 0.02 and abs(match.y_m - here.y) < 0.02
+
+
+def test_a_robot_standing_still_is_not_matched_until_it_moves_or_a_while_passed() -> None:
+    """Standing still (odometry unchanged), scans go unmatched: the pose is odometry's and
+    the map is not touched; every `still_rematch_s` one scan is matched; motion matches."""
+    world = segments_array(box(-2.0, -1.5, 2.0, 1.5) + box(0.5, 0.3, 0.8, 0.6))
+    slam = GraphSlam(CONFIG)
+    odom = Pose2D(0.0, 0.0, 0.0)
+    t = 0.0
+    for _ in range(slam.config.graph.still_after_scans):  # the first map: every scan matched
+        t += 0.125
+        slam.update(scan_at(world, dataclasses.replace(odom, t=t)), dataclasses.replace(odom, t=t))
+    assert slam.stats.processed == slam.config.graph.still_after_scans
+    processed, revision = slam.stats.processed, slam.map_revision()
+    period_s = slam.config.graph.still_rematch_s
+    for _ in range(int(period_s / 0.125) - 1):  # standing still for just under the period
+        t += 0.125
+        pose = slam.update(scan_at(world, Pose2D(0, 0, 0, t)), Pose2D(0, 0, 0, t))
+        assert math.hypot(pose.x, pose.y) < 0.01
+    assert slam.stats.processed == processed and slam.stats.still >= int(period_s / 0.125) - 1
+    assert slam.map_revision() == revision
+    t += 0.25  # the period is over: one scan is matched again
+    slam.update(scan_at(world, Pose2D(0, 0, 0, t)), Pose2D(0, 0, 0, t))
+    assert slam.stats.processed == processed + 1
+    t += 0.125  # the robot moves 5 cm: matched
+    moved = Pose2D(0.05, 0.0, 0.0, t)
+    pose = slam.update(scan_at(world, moved), moved)
+    assert slam.stats.processed == processed + 2 and pose.x == pytest.approx(0.05, abs=0.01)
