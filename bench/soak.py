@@ -181,7 +181,8 @@ async def soak(
         if not got:
             missed.append(-1)
             continue
-        window = {t for t in lidar.arrived if min(got) <= t <= max(got)}
+        arrived = lidar.arrived.copy()  # the LCM thread adds to it meanwhile
+        window = {t for t in arrived if min(got) <= t <= max(got)}
         missed.append(len(window - got))
     return {
         "latencies": latencies,

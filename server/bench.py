@@ -19,7 +19,7 @@ import logging
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from botlab.bus import Bus
 from botlab.jsonable import to_jsonable
@@ -28,8 +28,10 @@ from server.gate import ControlGate
 from server.jobs import Job, JobBusyError, JobContext, Jobs
 from server.workbench.node import Workbench, WorkbenchConfig, WorkbenchError
 from server.workbench.runs import MotionSpec, Run, RunError, StaircaseSpec, StepSpec
-from server.workbench.tuning import Feedforward, TuningProposal, TuningRule
 from server.workbench.umbmark import CalibrationPanel, UmbmarkProgress
+
+if TYPE_CHECKING:  # the tuning assistant (numba, scipy) is loaded when it first runs
+    from server.workbench.tuning import Feedforward, TuningProposal, TuningRule
 
 log = logging.getLogger(__name__)
 

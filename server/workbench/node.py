@@ -36,10 +36,9 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any, Protocol, TypeVar
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 from bot.calibration.procedure import measure_runs
-from bot.calibration.sim import square_starts
 from bot.calibration.umbmark import CalibrationError, CalibrationResult, Direction, SquareRun
 from botlab import channels as ch
 from botlab import codec
@@ -79,13 +78,6 @@ from server.workbench.runs import (
     setpoints_match,
     wheel_traces,
 )
-from server.workbench.tuning import (
-    Feedforward,
-    TuningProposal,
-    TuningRule,
-    identify_run,
-    tuning_proposal,
-)
 from server.workbench.umbmark import (
     LEGS_PER_SQUARE,
     CalibrationPanel,
@@ -94,6 +86,9 @@ from server.workbench.umbmark import (
     calibration_panel,
     progress,
 )
+
+if TYPE_CHECKING:  # the tuning assistant (numba, scipy) is loaded when it first runs
+    from server.workbench.tuning import Feedforward, TuningProposal, TuningRule
 
 log = logging.getLogger(__name__)
 QUEUE_CAPACITY = 2000
@@ -617,6 +612,8 @@ class Workbench:
             WorkbenchError: when the bot has not reported its gains.
             IdentificationError: when the run cannot identify a wheel.
         """
+        from server.workbench.tuning import identify_run, tuning_proposal
+
         run = self.staircase(spec or StaircaseSpec(), cancel=cancel)
         current = run.gains or self._wait(lambda: self._gains, "PID_GAINS", 2.0)
         proposal = tuning_proposal(
@@ -784,6 +781,8 @@ class Workbench:
         factors = (status.c_left, status.c_right, status.track_m)
         if ask is None:
             start = self._wait(lambda: self._latest.get("truth"), "TRUE_POSE", 2.0)
+            from bot.calibration.sim import square_starts  # the sim's world (numba): lazily
+
             self._marks = square_starts(start, side_m)
         before = self.umbmark_runs(
             "before", runs=runs, side_m=side_m, speed_m_s=speed_m_s, ask=ask,
