@@ -55,6 +55,7 @@ pytest: venv chromium
 test: lint typecheck jscheck pytest
 
 bench: venv
+	$(BIN)/pytest -m long
 	for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
 # Everything generated from lcmtypes/defs/*.lcm (tests fail while any of it is stale).

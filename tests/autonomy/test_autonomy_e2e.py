@@ -53,7 +53,7 @@ def test_goal_across_an_unknown_world_is_reached_without_collisions(
     assert result.collisions == 0, _report(result)
 
 
-@pytest.mark.slow
+@pytest.mark.long  # two minutes: `make bench` runs it (`pytest -m long`)
 @pytest.mark.timeout(900)
 def test_exploration_maps_the_maze_and_returns_home(lcm_url: str, artifacts_dir: Path) -> None:
     bench = _bench()

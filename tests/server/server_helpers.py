@@ -70,3 +70,16 @@ def authorized_client(app: FastAPI, **options: Any) -> LocalClient:
 def anonymous_client(app: FastAPI, **options: Any) -> LocalClient:
     """A TestClient without the token (a local script or page that does not know it)."""
     return LocalClient(app, base_url=BASE_URL, **options)
+
+
+def receive_errors(ws: Any, count: int, max_frames: int = 60) -> list[dict[str, Any]]:
+    """The first `count` `error` frames on `ws`, reading at most `max_frames` frames (the
+    tickers' frames come between them; reading stops as soon as the errors are in)."""
+    errors: list[dict[str, Any]] = []
+    for _ in range(max_frames):
+        frame = ws.receive_json()
+        if frame["type"] == "error":
+            errors.append(frame)
+            if len(errors) == count:
+                break
+    return errors

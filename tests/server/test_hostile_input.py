@@ -14,7 +14,7 @@ from typing import Any
 import jsonschema
 import pytest
 from fastapi.testclient import TestClient
-from server_helpers import wait_for
+from server_helpers import receive_errors, wait_for
 
 from botlab.codec import channel_codec
 from server.config import Settings
@@ -96,15 +96,7 @@ def test_a_100000_deep_json_on_the_websocket_gets_an_error_frame(client: TestCli
     with client.websocket_connect("/ws") as ws:
         ws.send_text("[" * 100_000 + "]" * 100_000)
         ws.send_text("[" * 30_000 + "]" * 30_000)  # under the size cap: the parser's depth
-        errors = wait_for(
-            lambda: [m for m in (ws.receive_json() for _ in range(30)) if m["type"] == "error"]
-        )
-        more = (
-            []
-            if len(errors) >= 2
-            else [m for m in (ws.receive_json() for _ in range(30)) if m["type"] == "error"]
-        )
-        messages = [e["message"] for e in errors + more]
+        messages = [e["message"] for e in receive_errors(ws, 2)]
         assert any("at most" in m for m in messages) and any("deeply" in m for m in messages)
         ws.send_text(json.dumps({"type": "ping", "id": 1}))
         wait_for(lambda: ws.receive_json()["type"] == "pong")  # the socket lives

@@ -12,7 +12,7 @@ import time
 
 import pytest
 from fastapi.testclient import TestClient
-from server_helpers import TEST_TOKEN, Recorder, anonymous_client, wait_for
+from server_helpers import TEST_TOKEN, Recorder, anonymous_client, receive_errors, wait_for
 from starlette.testclient import WebSocketDenialResponse
 
 from botlab.codec import channel_codec
@@ -123,7 +123,7 @@ def test_the_websocket_streams_to_anyone_local_but_takes_control_only_with_the_t
             assert ws.receive_json()["type"] == "hello"
             ws.send_text(json.dumps({"type": "velocity", "vx": 0.2}))
             ws.send_text(json.dumps({"type": "set_pose", "x": 1.0, "y": 1.0, "theta": 0.0}))
-            errors = [f for f in (ws.receive_json() for _ in range(40)) if f["type"] == "error"][:2]
+            errors = receive_errors(ws, 2)
             assert len(errors) == 2 and all("not authorized" in e["message"] for e in errors)
             ws.send_text(json.dumps({"type": "ping", "id": 7}))
             wait_for(lambda: ws.receive_json()["type"] == "pong")

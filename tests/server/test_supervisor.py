@@ -213,8 +213,7 @@ def test_a_late_joiner_gets_current_uptimes(node_client: TestClient) -> None:
             frame = ws.receive_json()
             if frame["type"] == "nodes":
                 uptimes.append(frame["nodes"][0]["uptime_s"])
-            if len(uptimes) == 2:
-                break
+                break  # the joiner's first nodes frame already shows the current uptime
     assert uptimes and uptimes[-1] >= 1.5, uptimes
 
 
