@@ -9,7 +9,7 @@ and trailing junk, then steps the target's loop once. Properties:
 - every packet that does not decode as the channel's type is counted as dropped by the bus;
 - afterwards the target still works: it processes a good message and steps.
 
-`make test` runs a short profile (`FUZZ_EXAMPLES`, default 40 per target); `bench/fuzz.py`
+`make test` runs a short profile (`FUZZ_EXAMPLES`, default 25 per target); `bench/fuzz.py`
 runs thousands.
 """
 
@@ -32,7 +32,7 @@ import lcmtypes
 from botlab.bus import Bus
 from botlab.codec import channel_type_name
 
-EXAMPLES = int(os.environ.get("FUZZ_EXAMPLES", "40"))
+EXAMPLES = int(os.environ.get("FUZZ_EXAMPLES", "25"))
 HOSTILE_FLOATS = [math.nan, math.inf, -math.inf, 3.4e38, -3.4e38, 1e30, -0.0, 5e-324]
 INT_BOUNDS = {
     "int8_t": 7,

@@ -157,6 +157,8 @@ class GuidanceNode:
         with self._lock:
             self._new_path = path.poses
             self.counters.paths += 1
+            if not path.poses:  # a stop or a cancel: a path announced before it is not wanted
+                self._announced, self._path_retries = None, 0
         self.tick(time.monotonic(), force=True)
 
     def on_planner_status(self, status: PlannerStatus) -> None:

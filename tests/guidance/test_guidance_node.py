@@ -215,6 +215,28 @@ def test_announced_path_that_never_arrives_is_asked_for_again(harness: Harness) 
     assert len(harness.requests) == 1
 
 
+def test_an_announced_path_is_not_asked_for_after_a_cancel(harness: Harness) -> None:
+    """The planner announced a path, then the path was cancelled (an empty CONTROLLER_PATH,
+    as a mission's cancel sends): the cancelled goal is never asked for again."""
+    from botlab.channels import PLANNER_STATUS
+    from lcmtypes import planner_status_t
+
+    harness.send_pose(Pose2D())
+    status = planner_status_t()
+    status.utime = round(harness.t_s * 1e6)
+    status.result = planner_status_t.PLANNED
+    status.goal = pose_to_lcm(Pose2D(3.0, 1.0, 0.5, harness.t_s))
+    status.num_waypoints = 4
+    status.message = ""
+    harness.tx.publish(PLANNER_STATUS, status)
+    harness.pump(PLANNER_STATUS, 1)
+    harness.send_path([])  # cancelled before the announced path came
+    for _ in range(round(3 * guidance_node.LOST_PATH_S / 0.05)):
+        harness.advance()
+    harness.listen()
+    assert harness.requests == []
+
+
 def _follow_for(harness: Harness, ticks: int) -> None:
     harness.send_pose(Pose2D())
     harness.send_path([Pose2D(0.0, 0.0), Pose2D(2.0, 0.0, 0.0)])
