@@ -189,7 +189,8 @@ def test_command_line_settings() -> None:
     assert guidance_node.run(bad) == 2
 
 
-def test_announced_path_that_never_arrives_is_asked_for_again(harness: Harness) -> None:
+def announce_a_path(harness: Harness) -> None:
+    """The robot at the origin; PLANNER_STATUS announces a 4-waypoint path to (3, 1)."""
     from botlab.channels import PLANNER_STATUS
     from lcmtypes import planner_status_t
 
@@ -200,8 +201,12 @@ def test_announced_path_that_never_arrives_is_asked_for_again(harness: Harness) 
     status.goal = pose_to_lcm(Pose2D(3.0, 1.0, 0.5, harness.t_s))
     status.num_waypoints = 4
     status.message = ""
-    harness.tx.publish(PLANNER_STATUS, status)  # ... but its CONTROLLER_PATH is lost
+    harness.tx.publish(PLANNER_STATUS, status)
     harness.pump(PLANNER_STATUS, 1)
+
+
+def test_announced_path_that_never_arrives_is_asked_for_again(harness: Harness) -> None:
+    announce_a_path(harness)  # ... but its CONTROLLER_PATH is lost
     for _ in range(round(guidance_node.LOST_PATH_S / 0.05) + 2):
         harness.advance()
     harness.listen()
@@ -218,18 +223,7 @@ def test_announced_path_that_never_arrives_is_asked_for_again(harness: Harness) 
 def test_an_announced_path_is_not_asked_for_after_a_cancel(harness: Harness) -> None:
     """The planner announced a path, then the path was cancelled (an empty CONTROLLER_PATH,
     as a mission's cancel sends): the cancelled goal is never asked for again."""
-    from botlab.channels import PLANNER_STATUS
-    from lcmtypes import planner_status_t
-
-    harness.send_pose(Pose2D())
-    status = planner_status_t()
-    status.utime = round(harness.t_s * 1e6)
-    status.result = planner_status_t.PLANNED
-    status.goal = pose_to_lcm(Pose2D(3.0, 1.0, 0.5, harness.t_s))
-    status.num_waypoints = 4
-    status.message = ""
-    harness.tx.publish(PLANNER_STATUS, status)
-    harness.pump(PLANNER_STATUS, 1)
+    announce_a_path(harness)
     harness.send_path([])  # cancelled before the announced path came
     for _ in range(round(3 * guidance_node.LOST_PATH_S / 0.05)):
         harness.advance()
