@@ -130,7 +130,7 @@ def test_rest_shows_and_controls_nodes_and_ws_reports_them(node_client: TestClie
     back = wait_for(
         lambda: (
             (n := client.get("/api/nodes/worker").json())["state"] == "running"
-            and n["pid"] != node["pid"]
+            and n["pid"] not in (None, node["pid"])
             and n
         )
     )
