@@ -98,9 +98,10 @@ def test_every_operation_keeps_its_contract(operation: Any, live_api: str) -> No
         )
         if response.status_code == 422:
             detail = response.json()["detail"]
-            schema_errors = [d for d in detail if d["loc"] != ["body"]]
-            refusals = [d for d in detail if d["loc"] == ["body"]]
-            # a schema-valid body is refused only for a stated reason of the robot's state
-            assert schema_errors or all(d["type"] == "value_error" and d["msg"] for d in refusals)
+            # pydantic's errors (a field, or the whole body missing / not JSON) vs the server's
+            # own refusals of a schema-valid body, which must state the robot's reason
+            refusals = [d for d in detail if d["loc"] == ["body"] and d["type"] == "value_error"]
+            schema_errors = [d for d in detail if d not in refusals]
+            assert schema_errors or (refusals and all(d["msg"] for d in refusals))
 
     check()
