@@ -100,7 +100,7 @@ def test_relations_file_format_round_trips() -> None:
 
 
 def test_ate_agrees_with_evo() -> None:
-    evo = pytest.importorskip("evo")
+    import evo  # a test dependency (pyproject): missing, the test fails, not skips
     from evo.core import metrics, sync
     from evo.core.trajectory import PoseTrajectory3D
 

@@ -201,7 +201,8 @@ def test_fit_survives_time_stamps_that_jitter_and_refuses_a_run_with_gaps() -> N
 
 
 def test_a_proposal_serves_as_json_valid_against_its_schema() -> None:
-    jsonschema = pytest.importorskip("jsonschema")
+    import jsonschema  # a test dependency (pyproject): missing, the test fails, not skips
+
     from botlab.jsonable import json_schema, to_jsonable
 
     models = (model(), model(tau2_s=0.02))
