@@ -42,11 +42,13 @@ def _enum_values(lcm_type: str, field: str) -> list[int]:
     return sorted({int(getattr(cls, n)) for n in names})
 
 
-def _scalar(lcm_type: str, field: str, typename: str) -> st.SearchStrategy[Any]:
+def _scalar(
+    lcm_type: str, field: str, typename: str, utime: st.SearchStrategy[int]
+) -> st.SearchStrategy[Any]:
     if f"{lcm_type}.{field}" in ENUM_OF_FIELD:
         return st.sampled_from(_enum_values(lcm_type, field))
     if field in MICROSECOND_FIELDS:
-        return UTIME_US
+        return utime
     if typename in INT_RANGES:
         bits = INT_RANGES[typename]
         return st.integers(-(2**bits), 2**bits - 1)
@@ -59,12 +61,12 @@ def _scalar(lcm_type: str, field: str, typename: str) -> st.SearchStrategy[Any]:
     if typename == "string":
         return st.text(st.characters(blacklist_characters="\x00", codec="utf-8"), max_size=12)
     if typename.startswith("lcmtypes."):
-        return message(typename.removeprefix("lcmtypes."))
+        return message(typename.removeprefix("lcmtypes."), utime)
     raise AssertionError(f"no strategy for {typename}")
 
 
 @st.composite
-def message(draw: st.DrawFn, lcm_type: str) -> Any:
+def message(draw: st.DrawFn, lcm_type: str, utime: st.SearchStrategy[int] = UTIME_US) -> Any:
     """A random well-formed message of `lcm_type` (counts match their arrays)."""
     cls = getattr(lcmtypes, lcm_type)
     msg = cls()
@@ -77,11 +79,11 @@ def message(draw: st.DrawFn, lcm_type: str) -> Any:
         if field in counts:
             setattr(msg, field, counts[field])
         elif dims is None:
-            setattr(msg, field, draw(_scalar(lcm_type, field, typename)))
+            setattr(msg, field, draw(_scalar(lcm_type, field, typename, utime)))
         else:
             (dim,) = dims
             n = counts[dim] if isinstance(dim, str) else int(dim)
-            setattr(msg, field, [draw(_scalar(lcm_type, field, typename)) for _ in range(n)])
+            setattr(msg, field, [draw(_scalar(lcm_type, field, typename, utime)) for _ in range(n)])
     return FIXUPS.get(lcm_type, lambda m, _d: m)(msg, draw)
 
 
@@ -140,6 +142,28 @@ def test_round_trip_is_byte_identical(lcm_type: str) -> None:
         assert isinstance(value, c.py_type)
         assert c.encode(value) == wire
         assert c.encode(c.from_lcm(c.lcm_type.decode(wire))) == wire  # the slow path too
+
+    check()
+
+
+ANY_INT64 = st.one_of(
+    st.sampled_from([-(2**63), -(2**63) + 1, 2**63 - 513, 2**63 - 1]),
+    st.integers(-(2**63), 2**63 - 1),
+)
+
+
+@pytest.mark.parametrize("lcm_type", DEF_NAMES)
+def test_any_int64_stamp_is_sent_back_saturated_not_raised(lcm_type: str) -> None:
+    """A node answering a message stamped at int64's far end (seconds in between) can send."""
+    c = codec.codec_for(lcm_type)
+
+    @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+    @given(message(lcm_type, ANY_INT64))
+    def check(msg: Any) -> None:
+        wire = _zero_unused(msg, c.unused).encode()
+        again = c.lcm_type.decode(c.encode(c.decode(wire)))
+        if hasattr(msg, "utime"):
+            assert abs(again.utime - msg.utime) <= 2**63 * 2**-52  # float64 seconds' resolution
 
     check()
 

@@ -9,14 +9,35 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
 
+import numpy as np
+
 T = TypeVar("T")
 
 US_PER_S = 1_000_000
+INT64_MIN, INT64_MAX = -(2**63), 2**63 - 1
+_FLOAT_BELOW_INT64_MAX = 2.0**63 - 1024  # the largest float64 below 2**63
 
 
 def s_to_us(t_s: float) -> int:
-    """Seconds to integer microseconds (LCM's `utime`)."""
-    return round(t_s * US_PER_S)
+    """Seconds to integer microseconds (LCM's `utime`), saturated to int64.
+
+    A stamp decoded from the far end of int64 (a hostile or corrupt `utime`) becomes a float that
+    rounds one past it; saturating lets the node that got it publish its answer instead of
+    raising in the encoder; so does an infinite one. NaN raises ValueError (no time at all is a
+    bug, not an input).
+    """
+    t_us = t_s * US_PER_S
+    if t_us != t_us:
+        raise ValueError("a NaN time stamp")
+    return max(INT64_MIN, min(INT64_MAX, round(max(float(INT64_MIN), min(2.0**63, t_us)))))
+
+
+def s_to_us_array(times_s: np.ndarray) -> np.ndarray:
+    """`s_to_us` for an array (int64; a cast of an out-of-range float would wrap silently)."""
+    t_us = np.round(np.asarray(times_s, dtype=np.float64) * US_PER_S)
+    if np.isnan(t_us).any():
+        raise ValueError("a NaN time stamp")
+    return np.clip(t_us, float(INT64_MIN), _FLOAT_BELOW_INT64_MAX).astype(np.int64)
 
 
 def us_to_s(t_us: int) -> float:

@@ -7,7 +7,7 @@ import struct
 import numpy as np
 import numpy.typing as npt
 
-from botlab.codec.core import US_PER_S, Codec, mirror, register, s_to_us, us_to_s
+from botlab.codec.core import US_PER_S, Codec, mirror, register, s_to_us, s_to_us_array, us_to_s
 from botlab.messages import MapTiles, Path2D
 from botlab.types import LidarScan, OccupancyGrid, Pose2D, Twist2D
 from lcmtypes import lidar_t, map_tiles_t, occupancy_grid_t, path2D_t, pose2D_t, twist2D_t
@@ -42,7 +42,7 @@ def scan_to_lcm(scan: LidarScan) -> lidar_t:
     msg.num_ranges = n
     msg.ranges = scan.ranges_m.astype(float).tolist()
     msg.thetas = scan.thetas_rad.astype(float).tolist()
-    msg.times = np.round(scan.times_s * US_PER_S).astype(np.int64).tolist()
+    msg.times = s_to_us_array(scan.times_s).tolist()
     intensities = scan.intensities if len(scan.intensities) == n else np.zeros(n)
     msg.intensities = intensities.astype(float).tolist()
     return msg
