@@ -99,13 +99,33 @@ def with_receive_buffer(url: str) -> str:
     return f"{url}{'&' if '?' in url else '?'}recv_buf_size={RECV_BUF_BYTES}"
 
 
+class _ClosedLcm:
+    """What a closed Bus holds instead of its LCM handle: it sends and receives nothing."""
+
+    def __init__(self, url: str) -> None:
+        self.url = url
+
+    def subscribe(self, channel: str, _handler: object) -> lcm.LCMSubscription:
+        raise RuntimeError(f"subscribing {channel} on a closed bus ({self.url})")
+
+    def unsubscribe(self, _subscription: object) -> None:
+        return None
+
+    def publish(self, channel: str, _data: bytes) -> None:
+        log.debug("%s not sent: the bus (%s) is closed", channel, self.url)
+
+    def handle_timeout(self, timeout_ms: int) -> int:
+        time.sleep(timeout_ms / 1000)
+        return 0
+
+
 class Bus:
     """A thin, counting wrapper around one `lcm.LCM` handle."""
 
     def __init__(self, url: str = DEFAULT_LCM_URL) -> None:
         self.url = url
         try:
-            self._lc = lcm.LCM(with_receive_buffer(url))
+            self._lc: lcm.LCM | _ClosedLcm = lcm.LCM(with_receive_buffer(url))
         except RuntimeError as exc:
             raise RuntimeError(f"could not open LCM at {url}: {exc}") from exc
         self.stats: dict[str, ChannelStats] = {}
@@ -220,6 +240,9 @@ class Bus:
             with contextlib.suppress(Exception):
                 self._lc.unsubscribe(subscription)
         self._subscriptions.clear()
+        # Whatever still holds this Bus (a logged traceback's frames do) must not hold the LCM
+        # handle and its descriptors too: past 1024 of them LCM's select() corrupts memory.
+        self._lc = _ClosedLcm(self.url)
 
     def dropped_total(self) -> int:
         return sum(s.dropped for s in self.stats.values())

@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import gc
+import os
 from pathlib import Path
+
+import pytest
 
 from botlab.bus import Bus
 from botlab.channels import CHANNELS, channel_table_markdown
@@ -67,3 +71,27 @@ def test_udpm_urls_get_a_large_receive_buffer() -> None:
     kept = "udpm://239.255.76.67:7667?ttl=0&recv_buf_size=1000"
     assert with_receive_buffer(kept) == kept
     assert with_receive_buffer("memq://") == "memq://"
+
+
+def test_a_closed_bus_still_referenced_holds_no_descriptors(lcm_url: str) -> None:
+    """A traceback logged from a handler keeps its Bus alive; the LCM handle must not be."""
+
+    def open_descriptors() -> int:
+        return len(os.listdir("/proc/self/fd"))
+
+    kept: list[Bus] = []
+    gc.collect()
+    before = open_descriptors()
+    for _ in range(20):
+        bus = Bus(lcm_url)
+        bus.subscribe("MBOT_VEL_CMD", twist2D_t, lambda _m: None)
+        bus.publish("MBOT_VEL_CMD", twist2D_t())
+        bus.handle(0.05)
+        bus.close()
+        kept.append(bus)
+    gc.collect()
+    assert open_descriptors() <= before + 1
+    kept[0].publish("MBOT_VEL_CMD", twist2D_t())  # dropped: nothing to send it with
+    assert kept[0].handle(0.0) is False
+    with pytest.raises(RuntimeError, match="closed"):
+        kept[0].subscribe("MBOT_VEL_CMD", twist2D_t, lambda _m: None)
