@@ -126,10 +126,15 @@ def test_replayed_over_the_bus_slam_is_within_a_centimetre(
         assert ch.MBOT_VEL_CMD not in replayed.channels
     live_poses, _ = slam_on(live)
     replayed_poses, _ = slam_on(tmp_path / "replayed.lcm")
-    assert abs(len(replayed_poses) - len(live_poses)) <= 1
-    errors = [
-        math.hypot(a.x - b.x, a.y - b.y) for a, b in zip(live_poses, replayed_poses, strict=False)
-    ]
+    live_t = [p.t for p in live_poses]
+    replayed_t = [p.t for p in replayed_poses]
+    assert len(set(replayed_t)) == len(replayed_t), "a scan replayed twice"
+    missing = sorted(set(live_t) - set(replayed_t))
+    foreign = sorted(set(replayed_t) - set(live_t))
+    assert len(missing) <= 1 and not foreign, (missing, foreign, len(live_t), len(replayed_t))
+    by_time = {p.t: p for p in replayed_poses}
+    errors = [math.hypot(p.x - by_time[p.t].x, p.y - by_time[p.t].y) for p in live_poses
+              if p.t in by_time]  # fmt: skip
     assert max(errors) < 0.01
 
 
