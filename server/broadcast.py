@@ -1,7 +1,8 @@
 """State -> frames -> every client's outbox: what is sent when (docs/ws-protocol.md).
 
 `Broadcast` listens to the ground state. Immediate frames (scan, map, path, goal, pid, motion,
-nodes, alerts, trajectory resets) go out from the updating thread as the state changes.
+nodes, alerts, trajectory resets and corrections) go out from the updating thread as the state
+changes.
 Throttled ones go out from `run_ticker` on the event loop: `pose` per source at most
 `ws_pose_rate_hz`, `wheels` batches at `ws_wheels_rate_hz`, `status` at most
 `ws_status_rate_hz` and only on change, `rates` every `ws_rates_period_s`.
@@ -41,6 +42,7 @@ from server.protocol import (
     RatesFrame,
     ScanFrame,
     TrajectoryFrame,
+    TrajectoryReason,
     WheelsFrame,
     encode,
 )
@@ -127,7 +129,9 @@ class Broadcast:
         elif change == Change.STATUS:
             self._status_dirty = True
         elif change == Change.TRAJECTORY:
-            self.hub.broadcast(encode(TrajectoryFrame(source=detail, points=[])))  # type: ignore[arg-type]
+            self.hub.broadcast(*self._trajectory(detail, "reset"))  # type: ignore[arg-type]
+        elif change == Change.CORRECTED:
+            self.hub.broadcast(*self._trajectory(detail, "corrected"))  # type: ignore[arg-type]
 
     # -- frames of the current state (the state's lock held) ----------------------------------
 
@@ -162,6 +166,13 @@ class Broadcast:
         update = MapUpdate(layer, current.changed is None, current.changed, current.tiles)
         return update, layer
 
+    def _trajectory(self, source: PoseSource, reason: TrajectoryReason) -> Keyed:
+        """The kept trajectory of `source` (latest wins: a correction or reset supersedes the
+        one before)."""
+        points = self.state.trajectory(source)
+        frame = TrajectoryFrame(source=source, points=points, reason=reason)
+        return encode(frame), f"trajectory:{source}"
+
     def _pose(self, source: PoseSource) -> Keyed:
         return encode(PoseFrame(source=source, pose=self.state.poses[source])), f"pose:{source}"
 
@@ -175,9 +186,8 @@ class Broadcast:
         )
         yield encode(hello), None
         for source in POSE_SOURCES:
-            points = s.trajectory(source)
-            if points:
-                yield encode(TrajectoryFrame(source=source, points=points)), None
+            if s.trajectories[source].points:
+                yield self._trajectory(source, "connect")
         for source in POSE_SOURCES:
             if source in s.poses:
                 yield self._pose(source)

@@ -5,15 +5,20 @@ finite (TRUE_POSE aligned to the map frame first), grids start the C-space overl
 thread, statuses go on the state's status board and, for the planner, guidance, explorer, the
 odometry poses and the sim's collisions, to the mission control too; the monitor hears what may
 raise an alert (diagnostics, collisions, wheel stalls, the planner's answers, pose arrivals).
+SLAM_TRAJECTORY (the optimised keyframe poses after a loop closure) replaces the SLAM trace by
+its correction (`server.trace_correction`); one that does not fit it is refused.
 Malformed bytes and failing handlers are dropped and counted by `Bus` (`bus.stats`).
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections.abc import Callable
 from typing import Any, Protocol
+
+import numpy as np
 
 from botlab import channels as ch
 from botlab import codec
@@ -24,6 +29,7 @@ from botlab.messages import (
     ExplorationStatus,
     GuidanceStatus,
     MapTiles,
+    Path2D,
     PlannerRequest,
     PlannerStatus,
     WheelTelemetry,
@@ -35,6 +41,8 @@ from server.monitor import Monitor
 from server.overlay import CSpaceParams, CSpaceWorker
 from server.protocol import PoseSource, Rect
 from server.state import GroundState
+
+log = logging.getLogger(__name__)
 
 POSE_CHANNELS: dict[str, PoseSource] = {
     ch.MBOT_ODOMETRY: "odometry",
@@ -115,6 +123,7 @@ class Intake:
         sub(ch.LIDAR, codec.SCAN, self.state.set_scan)
         sub(ch.SLAM_MAP, codec.GRID, self._on_map)
         sub(ch.SLAM_MAP_TILES, codec.MAP_TILES, self._on_tiles)
+        sub(ch.SLAM_TRAJECTORY, codec.PATH, self._on_slam_trajectory)
         sub(ch.CONTROLLER_PATH, codec.PATH, self.state.set_path)
         sub(ch.PATH_REQUEST, codec.PLANNER_REQUEST, self._on_path_request)
         sub(ch.MBOT_VEL, codec.TWIST, self.state.set_velocity)
@@ -160,6 +169,18 @@ class Intake:
                 self.missions.on_pose(pose)
 
         return handle
+
+    def _on_slam_trajectory(self, path: Path2D) -> None:
+        """SLAM's optimised keyframe poses (after a loop closure): the SLAM trace is redrawn
+        from them. One that does not fit the trace (`TraceCorrectionError`) is dropped and
+        counted."""
+        keyframes = np.array([(p.t, p.x, p.y, p.theta) for p in path.poses], dtype=np.float64)
+        corrected = self.state.correct_trajectory("slam", keyframes.reshape(-1, 4))
+        log.debug(
+            "SLAM trace corrected from %d keyframes (points moved up to %.3f m)",
+            corrected.keyframes,
+            corrected.moved_m,
+        )
 
     def _on_tiles(self, tiles: MapTiles) -> None:
         """Changed tiles: the map shown is the mosaic (its array grows in chunks, so the

@@ -50,7 +50,7 @@ from botlab.types import LidarScan, Pose2D
 from server.alerts import Alert
 from server.missions import Mission
 
-PROTOCOL_VERSION = 4
+PROTOCOL_VERSION = 5
 """Raised whenever a frame changes shape; `hello` carries it, the dashboard compares it."""
 
 PoseSource = Literal["odometry", "slam", "truth"]
@@ -59,6 +59,9 @@ MapLayer = Literal["map", "cspace"]
 NodeState = Literal["stopped", "starting", "running", "crashed", "restarting"]
 TrajectoryPoint = tuple[float, float, float, float]
 """(t s, x m, y m, theta rad)."""
+TrajectoryReason = Literal["connect", "reset", "corrected"]
+"""Why a `trajectory` frame came: a new client's snapshot, a reset (no points), or a correction
+(the whole trajectory redrawn from SLAM's optimised poses after a loop closure)."""
 
 
 def frame_type(cls: type[Any]) -> str:
@@ -153,18 +156,23 @@ class PoseFrame:
 
 @dataclass(frozen=True)
 class TrajectoryFrame:
-    """`trajectory`: the kept trajectory of one source, on connect; with no points when the
-    trajectories are reset (`set_pose`). Its growth afterwards comes as `pose` frames.
+    """`trajectory`: the kept trajectory of one source, which replaces the one drawn: on
+    connect; with no points when the trajectories are reset (`set_pose`); the whole SLAM
+    trajectory again when SLAM corrected it (SLAM_TRAJECTORY after a loop closure: the
+    keyframes at their optimised poses, the poses between and after them moved with them).
+    Latest wins per source. Its growth afterwards comes as `pose` frames.
 
     Attributes:
         type: "trajectory".
         source: Which estimate.
         points: (t s, x m, y m, theta rad) per kept point, oldest first.
+        reason: Why it came: connect (the snapshot), reset, corrected.
     """
 
     type: Literal["trajectory"] = field(default="trajectory", kw_only=True)
     source: PoseSource
     points: list[TrajectoryPoint]
+    reason: TrajectoryReason
 
 
 @dataclass(frozen=True)

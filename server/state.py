@@ -38,6 +38,7 @@ from server.protocol import (
     StatusFrame,
     TrajectoryPoint,
 )
+from server.trace_correction import CorrectedTrace, correct_trace
 
 
 class Change(enum.StrEnum):
@@ -45,6 +46,7 @@ class Change(enum.StrEnum):
 
     POSE = "pose"  # detail: the source
     TRAJECTORY = "trajectory"  # detail: the source whose trajectory was cleared
+    CORRECTED = "corrected"  # detail: the source whose trajectory was replaced, corrected
     SCAN = "scan"
     MAP = "map"
     CSPACE = "cspace"
@@ -92,12 +94,30 @@ class MapLayerState:
 
 @dataclass
 class Trajectory:
-    """Decimated, bounded trajectory of one pose source."""
+    """Decimated, bounded trajectory of one pose source.
+
+    Attributes:
+        points: The kept points, oldest first (a deque with `maxlen`).
+        min_step_m: A pose is kept when it moved this far from the last kept point, m ...
+        min_turn_rad: ... or turned this much, rad ...
+        max_gap_s: ... or this much time passed, s.
+        corrections: Times the points were replaced by corrected ones (SLAM_TRAJECTORY).
+        revision: Raised whenever the points are cleared or replaced (not when one is added).
+    """
 
     points: deque[TrajectoryPoint]
     min_step_m: float
     min_turn_rad: float
     max_gap_s: float
+    corrections: int = 0
+    revision: int = 0
+
+    def replace(self, rows: npt.NDArray[np.float64]) -> None:
+        """Keep `rows` (N, 4: t s, x m, y m, theta rad) instead (the newest `maxlen`)."""
+        self.points.clear()
+        self.points.extend((t, x, y, th) for t, x, y, th in rows.tolist())
+        self.corrections += 1
+        self.revision += 1
 
     def add(self, pose: Pose2D) -> bool:
         """Keep `pose` if it moved, turned or aged enough since the last kept point."""
@@ -210,7 +230,35 @@ class GroundState:
                 self.truth_alignment.reset()
             for source in sources or POSE_SOURCES:
                 self.trajectories[source].points.clear()
+                self.trajectories[source].revision += 1
                 self._notify(Change.TRAJECTORY, source)
+
+    def correct_trajectory(
+        self, source: PoseSource, keyframes: npt.NDArray[np.float64]
+    ) -> CorrectedTrace:
+        """Replace the trajectory of `source` by its correction from optimised keyframe poses
+        (`server.trace_correction.correct_trace`; SLAM_TRAJECTORY for the SLAM trace).
+
+        Args:
+            source: Whose trajectory.
+            keyframes: (M, 4) keyframe poses (t s, x m, y m, theta rad), oldest first.
+
+        Raises:
+            TraceCorrectionError: The keyframes do not fit the trajectory (it is left as it was).
+        """
+        with self.lock:
+            trajectory = self.trajectories[source]
+            trace = np.array(trajectory.points, dtype=np.float64).reshape(-1, 4)
+            latest = self.poses.get(source)
+            corrected = correct_trace(
+                trace,
+                keyframes,
+                latest_t_s=None if latest is None else latest.t,
+                max_points=trajectory.points.maxlen or self.trajectory_max_points,
+            )
+            trajectory.replace(corrected.points)
+            self._notify(Change.CORRECTED, source)
+            return corrected
 
     def set_scan(self, scan: LidarScan) -> None:
         """The latest scan, taken at the best pose known now."""

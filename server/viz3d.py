@@ -389,7 +389,7 @@ class Viz3D:
         self._scan_t: float | None = None
         self._path_key: tuple[Any, ...] | None = None
         self._goal_key: Pose2D | bool | None = False
-        self._traj_key: dict[str, tuple[int, Any]] = {}
+        self._traj_key: dict[str, tuple[int, int, Any]] = {}
         self._robot: Any = None
         self.clicks = 0
         self.refreshes = 0
@@ -746,8 +746,11 @@ class Viz3D:
 
     def _refresh_trajectories(self, scene: Any) -> None:
         for source, rgb in _SOURCE_RGB.items():
-            points = self.state.trajectory(source)  # type: ignore[arg-type]
-            key = (len(points), points[-1] if points else None)  # a full deque keeps its length
+            with self.state.lock:
+                points = self.state.trajectory(source)  # type: ignore[arg-type]
+                revision = self.state.trajectories[source].revision  # type: ignore[index]
+            # a full deque keeps its length; a correction (loop closure) redraws it all
+            key = (revision, len(points), points[-1] if points else None)
             if key == self._traj_key.get(source):
                 continue
             self._traj_key[source] = key

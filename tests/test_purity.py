@@ -23,6 +23,7 @@ PURE_MODULES = (
         for name in ("eventlog", "index", "timeline", "pacing", "wire", "foxglove_convert", "merge")
     ),
     "server.replay_index",
+    "server.trace_correction",
 )
 ADAPTER_MODULES = {"node", "cli", "__main__"}
 FORBIDDEN = ("lcm", "fastapi", "starlette", "uvicorn", "websockets", "viser", "matplotlib")

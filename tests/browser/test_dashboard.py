@@ -367,3 +367,59 @@ def test_gain_editing_sends_the_new_gains_to_the_bot(stack: Stack, page: Any) ->
         assert float(page.locator('[name="left.kp"]').input_value()) == pytest.approx(1.25)
     finally:
         bus.stop()
+
+
+# JS: which of the map-frame points have the SLAM trace's blue drawn within 2 px
+TRACE_DRAWN_AT = """(points) => {
+  const c = document.getElementById("map"), ctx = c.getContext("2d");
+  const k = c.width / c.clientWidth;
+  return points.map(([x, y]) => {
+    const [sx, sy] = botlab.mapView.toScreen(x, y);
+    const d = ctx.getImageData(Math.round(sx * k) - 2, Math.round(sy * k) - 2, 5, 5).data;
+    for (let i = 0; i < d.length; i += 4) {
+      if (d[i + 2] > d[i] + 80 && d[i + 1] > d[i] + 40) return true;
+    }
+    return false;
+  });
+}"""
+
+
+def test_a_loop_closure_redraws_the_slam_trail_live_and_for_a_late_joiner(
+    stack: Stack, page: Any
+) -> None:
+    # last in the module: the SLAM pose it sends stays the best pose the server knows
+    from botlab import codec
+    from botlab.bus import Bus
+    from botlab.channels import SLAM_POSE, SLAM_TRAJECTORY
+    from botlab.messages import Path2D
+    from botlab.types import Pose2D
+
+    meta = page.evaluate("botlab.frames.map.meta")
+    x0 = meta["origin_x_m"] + 0.3 * meta["width"] * meta["cell_size_m"]
+    y0 = meta["origin_y_m"] + 0.5 * meta["height"] * meta["cell_size_m"]
+    turn = 0.3  # SLAM drove 1 m along x, then found it had been heading 0.3 rad to the left
+
+    def corrected(i: float) -> Pose2D:
+        return Pose2D(x0 + 0.1 * i * math.cos(turn), y0 + 0.1 * i * math.sin(turn), turn, 1e3 + i)
+
+    old = [[x0 + 0.1 * i, y0] for i in (3.5, 5.5, 7.5)]  # between the points sent
+    new = [[corrected(i).x, corrected(i).y] for i in (1.5, 3.5, 5.5, 7.5)]
+    bus = Bus(stack.lcm_url)
+    try:
+        for i in range(10):
+            bus.send(SLAM_POSE, codec.POSE, Pose2D(x0 + 0.1 * i, y0, 0.0, 1e3 + i))
+            time.sleep(0.05)
+        page.wait_for_function(f"({TRACE_DRAWN_AT})({old}).every(Boolean)", timeout=10000)
+        bus.send(SLAM_POSE, codec.POSE, corrected(10))  # the scan that closed the loop
+        keyframes = Path2D(tuple(corrected(i) for i in (0, 5, 10)), 1e3 + 10)
+        bus.send(SLAM_TRAJECTORY, codec.PATH, keyframes)
+    finally:
+        bus.stop()
+    page.wait_for_function(f"({TRACE_DRAWN_AT})({new}).every(Boolean)", timeout=10000)
+    assert not any(page.evaluate(TRACE_DRAWN_AT, old)), "the first estimate is gone"
+    # a client that joins now (the dashboard reconnecting) gets the corrected trail
+    page.evaluate("botlab.store.traces.slam = []; botlab.link.ws.close()")
+    page.wait_for_function("botlab.store.traces.slam.length === 11", timeout=10000)
+    trail = page.evaluate("botlab.store.traces.slam")
+    for (x, y), i in zip(trail, range(11), strict=True):
+        assert (x, y) == pytest.approx((corrected(i).x, corrected(i).y), abs=1e-4)

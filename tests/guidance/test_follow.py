@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pytest
 
-from botlab.types import Pose2D, Twist2D, wrap_angle
+from botlab.types import OccupancyGrid, Pose2D, Twist2D, wrap_angle
 from server.guidance.config import PRESETS, SEED, GuidanceConfig
 from server.guidance.follow import (
     GuidanceInputs,
@@ -17,6 +18,9 @@ from server.guidance.follow import (
     TrackerEvent,
     step,
 )
+from server.guidance.localize import OdometryHistory, correction_change, fused_pose, map_from_odom
+from server.planning.config import PlannerConfig
+from server.planning.session import PlannerOutput, PlannerSession
 
 DT_S = 0.05
 CFG = GuidanceConfig()
@@ -473,6 +477,111 @@ def test_a_medium_pose_jump_replans_without_stopping() -> None:
     assert [e.kind for e in run.events] == ["replan", "reached"]
     assert min(c.vx for c in run.cmds[k : k + 10]) > 0.5 * CFG.max_speed_m_s
     assert_limits(run)
+
+
+def office_room() -> OccupancyGrid:
+    """A 6 x 3 m room with a pillar in the middle (0.05 m cells)."""
+    cells = np.full((60, 120), -127, dtype=np.int8)
+    cells[0, :] = cells[-1, :] = cells[:, 0] = cells[:, -1] = 127
+    cells[26:34, 56:64] = 127
+    return OccupancyGrid(cells, 0.0, 0.0, 0.05, 0.0)
+
+
+@dataclass
+class LoopClosureDrive:
+    """The tracker and the planner's session closed-loop, as their nodes wire them: the tracker
+    steers on the SLAM pose carried forward by odometry (`server.guidance.localize`), a pose
+    jump is the change of that correction, the planner replans on its own and on request."""
+
+    planner: PlannerSession
+    bot: Unicycle
+    run: Run = field(default_factory=Run)
+    odometry: OdometryHistory = field(default_factory=OdometryHistory)
+    slam: Pose2D | None = None
+    correction: Pose2D | None = None
+    jump: tuple[float, float] = (0.0, 0.0)
+    new_path: tuple[Pose2D, ...] | None = None
+    plans: list[tuple[float, tuple[Pose2D, ...]]] = field(default_factory=list)
+    true_poses: list[Pose2D] = field(default_factory=list)
+
+    def take(self, out: PlannerOutput | None, t: float) -> None:
+        if out is not None and out.path:
+            self.new_path = tuple(out.path)
+            self.plans.append((t, self.new_path))
+
+    def on_slam(self, slam: Pose2D) -> None:
+        self.slam = slam
+        odom = self.odometry.at(slam.t)
+        assert odom is not None
+        correction = map_from_odom(slam, odom)
+        if self.correction is not None:
+            moved, turned = correction_change(self.correction, correction, self.odometry.poses[-1])
+            self.jump = (max(self.jump[0], moved), max(self.jump[1], turned))
+        self.correction = correction
+
+    def step(self, t: float, map_error: Pose2D, goal: Pose2D) -> Twist2D:
+        truth = replace(self.bot.pose, t=t)
+        self.true_poses.append(truth)
+        self.odometry = self.odometry.add(truth)  # odometry frame = the world's, no slip
+        self.planner.on_odometry(truth, t)
+        i = round(t / DT_S)
+        if i % 3 == 0:  # SLAM at about 7 Hz: the world seen through its map error
+            slam = replace(map_error.compose(truth), t=t)
+            self.on_slam(slam)
+            self.planner.on_slam_pose(slam, t)
+        if i % 10 == 5:  # the map, twice a second
+            self.take(self.planner.on_map(office_room(), t), t)
+        assert self.slam is not None
+        pose = fused_pose(self.slam, self.correction, self.odometry.poses[-1])
+        inputs = GuidanceInputs(
+            pose, self.new_path, pose_jump_m=self.jump[0], pose_jump_rad=self.jump[1]
+        )
+        self.new_path, self.jump = None, (0.0, 0.0)
+        events = len(self.run.events)
+        cmd = self.run.step(inputs, CFG, t)
+        if any(e.kind == "replan" for e in self.run.events[events:]):
+            self.take(self.planner.on_request(goal, t), t)
+        return cmd
+
+
+def test_a_loop_closure_jump_of_30_cm_and_10_degrees_is_replanned_without_a_lurch() -> None:
+    # SLAM drifted 0.3 m to the left and 10° clockwise around where the robot is at 4 s; then
+    # a loop closes and its pose jumps back to the truth while the robot follows its path
+    centre = Pose2D(1.7, 1.0)
+    drift = Pose2D(0.0, 0.3).compose(centre.compose(Pose2D(0.0, 0.0, math.radians(-10.0))))
+    drift = drift.compose(centre.inverse())
+    goal = Pose2D(5.0, 2.2, 0.0)
+    drive = LoopClosureDrive(
+        PlannerSession(cfg=PlannerConfig(inflation_radius_m=0.15)), Unicycle(Pose2D(0.6, 0.7, 0.3))
+    )
+    drive.planner.on_map(office_room(), 0.0)
+    t, jump_s = 0.0, 4.0
+    while t < 60.0 and drive.run.state.mode is not Mode.REACHED:
+        cmd = drive.step(t, drift if t < jump_s else Pose2D(), goal)
+        if t == 0.0:
+            drive.take(drive.planner.on_request(goal, t), t)
+        drive.bot.advance(cmd, DT_S)
+        t = round(t + DT_S, 9)
+    k = round(jump_s / DT_S)
+    assert drive.planner.pose_jumps == 1 and drive.run.state.pose_jumps == 1
+    replan = next(e for e in drive.run.events if e.kind == "replan")
+    moved_m, turned_deg = (float(v) for v in re.findall(r"[\d.]+", replan.reason)[:2])
+    assert 0.25 <= moved_m <= 0.4 and turned_deg == pytest.approx(10.0, abs=1.0)
+    # a path from the corrected pose came (the planner replanned) and was followed to the goal
+    after = [(at, path) for at, path in drive.plans if at >= jump_s]
+    assert after, "no path from the corrected pose"
+    at, path = after[0]
+    start = drive.true_poses[round(at / DT_S)]
+    assert math.hypot(path[0].x - start.x, path[0].y - start.y) < 0.05
+    assert drive.run.state.mode is Mode.REACHED
+    end = drive.true_poses[-1]
+    assert math.hypot(end.x - goal.x, end.y - goal.y) <= CFG.goal_tolerance_m + 1e-9
+    # no lurch: every command within the speed, acceleration and turn-rate limits, no reversing,
+    # and no spin: from the jump to the goal the robot turns about 40° in all (its heading was
+    # 27° off the goal's, the corrected path bends towards it)
+    assert_limits(drive.run)
+    assert min(c.vx for c in drive.run.cmds[k:]) >= 0.0
+    assert sum(abs(c.wz) * DT_S for c in drive.run.cmds[k:]) < math.radians(60.0)
 
 
 def test_the_same_path_sent_again_changes_nothing() -> None:

@@ -5,7 +5,8 @@ The robot drives along x at 0.1 m/s for `seconds` in a 4 m x 3 m room: odometry 
 seen from the odometry pose), a map at 0.5, 1.5, 2.5 ... s (map k marks rows 0 ... k
 occupied: each moment's map differs),
 wheel telemetry at 50 Hz, SLAM status each second, and a velocity command each second (which
-a replay must never send). Log time = T0_US + message time.
+a replay must never send); optionally a loop closure that corrects the SLAM poses. Log
+time = T0_US + message time.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import numpy as np
 from botlab import channels as ch
 from botlab import codec
 from botlab.codes import SlamMode
-from botlab.messages import SlamStatus, WheelTelemetry
+from botlab.messages import Path2D, SlamStatus, WheelTelemetry
 from botlab.recording.eventlog import write_log
 from botlab.types import LidarScan, OccupancyGrid, Pose2D, Twist2D
 
@@ -56,7 +57,21 @@ def map_cells(k: int) -> np.ndarray:
     return cells
 
 
-def write_drive(path: Path, seconds: float = 4.0) -> Path:
+CORRECTION_RAD = 0.1
+"""The heading a loop closure finds the drive had (`write_drive(corrected_at_s=...)`), rad."""
+
+
+def corrected(pose: Pose2D) -> Pose2D:
+    """A pose of the drive as the loop closure corrects it: turned by CORRECTION_RAD about the
+    origin."""
+    p = Pose2D(0.0, 0.0, CORRECTION_RAD).compose(pose)
+    return Pose2D(p.x, p.y, p.theta, pose.t)
+
+
+def write_drive(path: Path, seconds: float = 4.0, corrected_at_s: float | None = None) -> Path:
+    """Write the drive; with `corrected_at_s` (a scan's time), SLAM closes a loop then: it
+    sends SLAM_TRAJECTORY (keyframes every 0.5 s, `corrected`) after that scan's pose, and its
+    poses from that scan on are corrected."""
     events: list[tuple[int, str, bytes]] = []
 
     def add(t_s: float, channel: str, data: bytes) -> None:
@@ -74,7 +89,13 @@ def write_drive(path: Path, seconds: float = 4.0) -> Path:
         ranges = room_ranges_m(SPEED_M_S * t)
         scan = LidarScan(t, ranges, thetas_rad(), np.full(BEAMS, t))
         add(t + 0.0003, ch.LIDAR, codec.SCAN.encode(scan))
-        add(t + 0.0004, ch.SLAM_POSE, codec.POSE.encode(odometry_at(t)))
+        closed = corrected_at_s is not None and t >= corrected_at_s - 1e-9
+        slam = corrected(odometry_at(t)) if closed else odometry_at(t)
+        add(t + 0.0004, ch.SLAM_POSE, codec.POSE.encode(slam))
+    if corrected_at_s is not None:
+        keyframes = [corrected(odometry_at(0.5 * k)) for k in range(int(corrected_at_s / 0.5) + 1)]
+        path2d = Path2D(tuple(keyframes), corrected_at_s)
+        add(corrected_at_s + 0.0006, ch.SLAM_TRAJECTORY, codec.PATH.encode(path2d))
     for k in range(int(seconds)):
         t = k + 0.5
         grid = OccupancyGrid(map_cells(k), -0.5, -0.5, 0.05, t)

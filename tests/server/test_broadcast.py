@@ -153,9 +153,33 @@ def test_a_trajectory_reset_tells_every_client(state: GroundState, broadcast: Br
     drain(box)
     state.clear_trajectories()
     frames = drain(box)
-    assert [(f["type"], f["source"], f["points"]) for f in frames] == [
-        ("trajectory", s, []) for s in ("odometry", "slam", "truth")
+    assert [(f["type"], f["source"], f["points"], f["reason"]) for f in frames] == [
+        ("trajectory", s, [], "reset") for s in ("odometry", "slam", "truth")
     ]
+
+
+def test_a_corrected_slam_trace_is_redrawn_by_every_client_and_a_joiner(
+    state: GroundState, broadcast: Broadcast
+) -> None:
+    for i in range(11):  # 1 m along x, then SLAM finds it was 1 m along a 0.2 rad heading
+        state.set_pose("slam", Pose2D(0.1 * i, 0.0, 0.0, 0.1 * i))
+    box = broadcast.connect()
+    drain(box)
+    keyframes = np.array([(0.0, 0.0, 0.0, 0.2), (0.5, 0.5 * np.cos(0.2), 0.5 * np.sin(0.2), 0.2)])
+    state.correct_trajectory("slam", keyframes)
+    state.correct_trajectory("slam", keyframes)  # a second one before the client read
+    frames = drain(box)
+    assert [(f["type"], f["source"], f["reason"]) for f in frames] == [
+        ("trajectory", "slam", "corrected")  # latest wins: one frame
+    ]
+    end = frames[0]["points"][-1]
+    assert end[1:] == pytest.approx([np.cos(0.2), np.sin(0.2), 0.2], abs=1e-6)
+    assert state.trajectories["slam"].corrections == 2
+    state.set_pose("slam", Pose2D(1.1 * np.cos(0.2), 1.1 * np.sin(0.2), 0.2, 1.1))
+    joined = [f for f in drain(broadcast.connect()) if f["type"] == "trajectory"]
+    assert [(f["source"], f["reason"]) for f in joined] == [("slam", "connect")]
+    assert joined[0]["points"][:-1] == frames[0]["points"]
+    assert joined[0]["points"][-1][1] == pytest.approx(1.1 * np.cos(0.2), abs=1e-6)
 
 
 def test_with_no_client_no_frame_is_built_and_a_joiner_still_gets_everything(

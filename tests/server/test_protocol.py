@@ -54,7 +54,9 @@ POSE = Pose2D(1.25, -0.5, math.pi / 2, 1700000000.25)
 SAMPLES = [
     HelloFrame(version=2, server_time_s=1700000000.5, channels=["LIDAR"]),
     PoseFrame(source="slam", pose=POSE),
-    TrajectoryFrame(source="odometry", points=[(1.0, 0.0, 0.0, 0.0), (2.0, 0.1, 0.0, 0.05)]),
+    TrajectoryFrame(
+        source="odometry", points=[(1.0, 0.0, 0.0, 0.0), (2.0, 0.1, 0.0, 0.05)], reason="corrected"
+    ),
     ScanFrame(t=1.0, ranges_m=np.array([1.0, math.nan]), thetas_rad=np.zeros(2), pose=POSE),
     PathFrame(path=Path2D((POSE, POSE), 3.0)),
     GoalFrame(goal=None),
@@ -146,4 +148,4 @@ def test_the_js_module_lists_every_frame_and_code() -> None:
     for cls in SERVER_FRAMES:
         assert f"@typedef {{Object}} {cls.__name__}" in js
     assert 'export const PLAN_CODES = Object.freeze(/** @type {const} */ (["idle", "planned"' in js
-    assert len(PlanCode) == 6 and "export const PROTOCOL_VERSION = 4;" in js
+    assert len(PlanCode) == 6 and "export const PROTOCOL_VERSION = 5;" in js

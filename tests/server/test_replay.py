@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 from replay_helpers import (
+    CORRECTION_RAD,
     MAP_SHAPE,
     SPEED_M_S,
     TRUTH_OFFSET_M,
@@ -162,6 +163,38 @@ def test_playing_reaches_the_end_and_never_sends_a_command(
     assert sent == [] and odometry == []  # ... and nothing of the replay reached the bus
     state = client.get("/api/state").json()
     assert state["pose"] is None and state["replay"] is True  # the live state: no replayed pose
+
+
+def assert_on_the_corrected_heading(points: list[list[float]]) -> None:
+    """SLAM trace points (t, x, y, theta) where the loop closure put the drive: along
+    CORRECTION_RAD from the origin, at 0.1 m/s."""
+    rows = np.array(points)
+    expected_x = SPEED_M_S * rows[:, 0] * np.cos(CORRECTION_RAD)
+    np.testing.assert_allclose(rows[:, 1], expected_x, atol=1e-5)
+    np.testing.assert_allclose(rows[:, 2], rows[:, 1] * np.tan(CORRECTION_RAD), atol=1e-5)
+    np.testing.assert_allclose(rows[:, 3], CORRECTION_RAD, atol=1e-5)
+
+
+def test_a_recorded_loop_closure_redraws_the_slam_trace_when_seeked_and_played(
+    client: TestClient, settings: Settings
+) -> None:
+    folder = settings.recordings_folder()
+    folder.mkdir(parents=True)
+    write_drive(folder / "closed.lcm", 3.0, corrected_at_s=2.0)
+    with client.websocket_connect("/ws") as ws:
+        assert client.post("/api/replay", json={"name": "closed.lcm", "t_s": 2.5}).is_success
+        points = snapshot_after_seek(ws, 2.5)["trajectory"]["slam"]["points"]
+        assert points[0][0] == 0.0 and 2.25 <= points[-1][0] <= 2.5  # a point per 2 cm
+        assert_on_the_corrected_heading(points)  # also the poses before the closure
+        seek(client, 1.5)  # before it: the trace as first estimated, along x
+        before = snapshot_after_seek(ws, 1.5)["trajectory"]["slam"]["points"]
+        assert 1.25 <= before[-1][0] <= 1.5 and {p[2] for p in before} == {0.0}
+        client.patch("/api/replay", json={"playing": True, "speed": 8.0})
+        frames = frames_until_quiet(ws, lambda f: isinstance(f, dict) and f["type"] == "trajectory")
+        played = frames[-1]
+        assert (played["source"], played["reason"]) == ("slam", "corrected")
+        assert played["points"][-1][0] == pytest.approx(2.0)
+        assert_on_the_corrected_heading(played["points"])
 
 
 def test_control_is_refused_while_replaying_and_stop_is_not(

@@ -241,6 +241,28 @@ def test_refresh_pushes_map_scan_and_traces_and_follows_a_full_trajectory() -> N
     assert scene.add_image.call_count == 1  # the unchanged map is not sent again
 
 
+def test_a_corrected_slam_trace_is_redrawn_though_its_length_and_end_stay() -> None:
+    from unittest import mock
+
+    state = GroundState(trajectory_min_step_m=0.0)
+    for i in range(20):
+        state.set_pose("slam", Pose2D(0.1 * i, 0.0, 0.0, float(i)))
+    viz = Viz3D(state, lambda *_: None, port=0, rate_hz=5.0)
+    viz._server = mock.MagicMock()
+    viz._robot = mock.MagicMock()
+    scene = viz._server.scene
+    viz.refresh()
+    # a loop closure moved the start 0.2 m to the left; the current pose was right already
+    end = state.trajectory("slam")[-1]
+    state.correct_trajectory("slam", np.array([(0.0, 0.0, 0.2, 0.0), end]))
+    assert len(state.trajectory("slam")) == 20 and state.trajectory("slam")[-1] == end
+    for _ in range(5):  # the traces are redrawn about once a second
+        viz.refresh()
+    segments = scene.add_line_segments.call_args_list
+    drawn = [c.args[1] for c in segments if c.args[0] == "/trajectory/slam"]
+    assert len(drawn) == 2 and drawn[-1][0, 0, 1] == pytest.approx(0.2)
+
+
 def test_nothing_is_drawn_while_no_client_watches_and_a_client_gets_every_layer() -> None:
     state = _grid_state()
     viz = Viz3D(state, lambda *_: None, port=0, rate_hz=50.0)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import base64
 import json
+import math
 import os
 import socket
 import threading
@@ -89,7 +90,7 @@ def test_late_joiner_gets_hello_then_the_whole_state(client: TestClient, publish
 
     with client.websocket_connect("/ws") as ws:
         first = json.loads(ws.receive_text())
-        assert first["type"] == "hello" and first["version"] == PROTOCOL_VERSION == 4
+        assert first["type"] == "hello" and first["version"] == PROTOCOL_VERSION == 5
         assert "LIDAR" in first["channels"]
         frames = receive_until(ws, lambda f: is_map(f, full=True))
         types = [f["type"] if isinstance(f, dict) else f[0]["layer"] for f in frames]
@@ -334,3 +335,41 @@ def test_tiles_from_slam_travel_as_the_tiles_that_changed(
             {"x0": col0 + 6 * side, "y0": row0, "w": side, "h": side},
         ]
         assert len(data) == 2 * side * side and set(data) == {100}
+
+
+def test_a_slam_trajectory_redraws_the_slam_trace_and_bad_ones_are_counted(
+    client: TestClient, publisher: Bus
+) -> None:
+    # SLAM drove 1 m along x; after a loop closure its keyframes say the heading was 0.2 rad
+    for i in range(11):
+        publisher.publish("SLAM_POSE", pose_to_lcm(Pose2D(0.1 * i, 0.0, 0.0, 10.0 + 0.1 * i)))
+    wait_for(lambda: len(client.get("/api/trajectory?source=slam").json()["points"]) == 11)
+
+    def send(*poses: tuple[float, float, float, float]) -> None:
+        path = Path2D(tuple(Pose2D(x, y, th, t) for t, x, y, th in poses), 11.0)
+        publisher.publish_bytes("SLAM_TRAJECTORY", codec.PATH.encode(path))
+
+    c, s = math.cos(0.2), math.sin(0.2)
+    with client.websocket_connect("/ws") as ws:
+        joined = receive_until(ws, lambda f: isinstance(f, dict) and f["type"] == "trajectory")
+        assert joined[-1]["reason"] == "connect" and len(joined[-1]["points"]) == 11
+        send()  # empty
+        send((10.0, 0.0, math.nan, 0.0))
+        send((10.5, 0.5, 0.0, 0.0), (10.0, 0.0, 0.0, 0.0))  # out of order
+        send((2.0, 0.0, 0.0, 0.0), (9.0, 1.0, 0.0, 0.0))  # a run before a reset
+        send((50.0, 0.0, 0.0, 0.0), (60.0, 1.0, 0.0, 0.0))  # another run's clock
+        send((10.0, 0.0, 0.0, 0.2), (10.5, 0.5 * c, 0.5 * s, 0.2))
+        frames = receive_until(ws, lambda f: isinstance(f, dict) and f["type"] == "trajectory")
+        corrected = frames[-1]
+        assert (corrected["source"], corrected["reason"]) == ("slam", "corrected")
+        points = np.array(corrected["points"])
+        assert len(points) == 11
+        # the keyframes and the poses between and after them, along the corrected heading
+        expected = np.array([(10.0 + 0.1 * i, 0.1 * i * c, 0.1 * i * s, 0.2) for i in range(11)])
+        np.testing.assert_allclose(points, expected, atol=1e-5)
+    state = client.get("/api/state").json()
+    assert state["trajectories"]["slam"] == {"points": 11, "corrections": 1}
+    assert state["dropped"]["SLAM_TRAJECTORY"] == 5
+    assert state["poses"]["slam"]["theta"] == 0.0, "the pose is SLAM's to give, not redrawn"
+    served = client.get("/api/trajectory?source=slam").json()["points"]
+    np.testing.assert_allclose(served, expected, atol=1e-5)

@@ -69,12 +69,27 @@ class ScanSummary:
 
 
 @dataclass(frozen=True)
+class TrajectorySummary:
+    """One source's kept trajectory (the points: `GET /api/trajectory`).
+
+    Attributes:
+        points: Points kept.
+        corrections: Times it was redrawn from corrected poses (SLAM_TRAJECTORY, after a loop
+            closure).
+    """
+
+    points: int
+    corrections: int
+
+
+@dataclass(frozen=True)
 class Overview:
     """What `GET /api/state` answers, beside the status board's fields.
 
     Attributes:
         pose: The best pose; null before any.
         poses: The latest pose per source.
+        trajectories: The kept trajectory per source.
         velocity: The last MBOT_VEL.
         goal: The goal shown.
         path_length: Waypoints of the path followed.
@@ -93,6 +108,7 @@ class Overview:
 
     pose: BestPose | None
     poses: dict[str, Pose2D]
+    trajectories: dict[str, TrajectorySummary]
     velocity: Twist2D | None
     goal: Pose2D | None
     path_length: int
@@ -126,6 +142,10 @@ def overview(runtime: Runtime) -> Overview:
             if best is None or pose is None
             else BestPose(best[0], pose.x, pose.y, pose.theta, pose.t),
             poses={s: state.poses[s] for s in POSE_SOURCES if s in state.poses},
+            trajectories={
+                s: TrajectorySummary(len(t.points), t.corrections)
+                for s, t in state.trajectories.items()
+            },
             velocity=state.velocity,
             goal=state.goal,
             path_length=len(state.path.poses),
