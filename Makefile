@@ -49,8 +49,11 @@ node_modules/.installed: package.json package-lock.json
 jscheck: node_modules/.installed
 	npx --no-install tsc -p jsconfig.json
 
+# Two workers, each test module whole on one (its module-scoped stack started once): the suite
+# is half waiting on real-time drives and half CPU, so two cores finish it in about 2/3 the time.
+PYTEST_WORKERS ?= 2
 pytest: venv chromium
-	$(BIN)/pytest
+	$(BIN)/pytest -n $(PYTEST_WORKERS) --dist loadfile
 
 test: lint typecheck jscheck pytest
 

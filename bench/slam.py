@@ -12,6 +12,10 @@ Sections (all by default; `--only NAME` repeats):
   ATE cross-checked with evo.
 - `maze`: the 180 s maze drive of `botlab eval sim`, ATE.
 - `memory`: RSS after 15 and 30 minutes of figure eights in the office (the same area).
+- `live`: the SLAM node on LCM beside `botlab sim --world office --speed 2` (a process),
+  figure eights steered by the true pose: scans processed and dropped as stale, the wall time
+  from a LIDAR message to its SLAM_POSE (p50 / p95), the node's CPU share, ATE; graph and
+  rmhc-only in the same run.
 - `startup`: `botlab slam run exp2.dat` as a whole process (`/usr/bin/time`), median of at
   least 5 runs, beside numba's JIT with its cache filled (`BOTLAB_SLAM_JIT=1`).
 - `exp2`: scans/s on BreezySLAM's exp2.dat, and the seed's kernels run as plain Python.
@@ -26,6 +30,7 @@ import dataclasses
 import json
 import math
 import os
+import random
 import resource
 import statistics
 import subprocess
@@ -70,7 +75,7 @@ DATA = next(
 """`shared/datasets` beside the checkout (or a worktree's checkout)."""
 ARTIFACTS = ROOT / "artifacts" / "slam"
 PYTHON_BASELINE_SCANS = 8
-SECTIONS = ("radish", "building", "office", "maze", "memory", "startup", "exp2")
+SECTIONS = ("radish", "building", "office", "maze", "memory", "live", "startup", "exp2")
 
 
 def aligned_ate_m(estimate: list[Pose2D], reference: list[Pose2D]) -> float:
@@ -297,6 +302,83 @@ def bench_memory() -> None:
         )
 
 
+def _live_run(method: str, wall_s: float, speed: float) -> str:
+    """One live run of the SLAM node (this thread) beside the sim (a process); its figures."""
+    from bot.cli import sim_command
+    from bot.sim.office_drive import figure_eights
+    from bot.world import load_world
+    from botlab import channels
+    from botlab.bus import Bus
+    from botlab.codec import pose_from_lcm, twist_to_lcm
+    from botlab.types import Twist2D
+    from lcmtypes import lidar_t, pose2D_t
+    from server.eval.route import RouteFollower
+    from server.slam import node as slam_node
+
+    url = f"udpm://239.255.76.67:{random.randrange(20000, 60000)}?ttl=0"
+    world = load_world("office")
+    start = world.start
+    command = sim_command(world="office", speed=speed, seed=1, lcm_url=url)
+    sim = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        parser = argparse.ArgumentParser()
+        slam_node.configure(parser)
+        origin = [str(v) for v in (start.x, start.y, start.theta)]
+        args = parser.parse_args(["--lcm-url", url, "--odom-origin", *origin, "--method", method])
+        node = slam_node.SlamNode(Bus(url), slam_node.build_service(args))
+        listener = Bus(url)
+        scan_wall: dict[int, float] = {}
+        lags_s: list[float] = []
+        truth: list[Pose2D] = []
+        estimate: list[Pose2D] = []
+
+        def on_scan(msg: lidar_t) -> None:
+            scan_wall[msg.utime] = time.monotonic()
+
+        def on_pose(msg: pose2D_t) -> None:
+            estimate.append(pose_from_lcm(msg))
+            if msg.utime in scan_wall:
+                lags_s.append(time.monotonic() - scan_wall[msg.utime])
+
+        listener.subscribe(channels.LIDAR, lidar_t, on_scan)
+        listener.subscribe(channels.SLAM_POSE, pose2D_t, on_pose)
+        listener.subscribe(channels.TRUE_POSE, pose2D_t, lambda m: truth.append(pose_from_lcm(m)))
+        listener.start()
+        follower = RouteFollower(figure_eights(4))
+        deadline, last_command = time.monotonic() + wall_s, 0.0
+        cpu0 = time.thread_time()
+        began = time.monotonic()
+        while time.monotonic() < deadline:
+            node.spin_once(0.005)
+            if truth and time.monotonic() - last_command > 0.02:
+                vx, wz = follower.command(truth[-1])
+                listener.publish(channels.MBOT_VEL_CMD, twist_to_lcm(Twist2D(vx, wz, truth[-1].t)))
+                last_command = time.monotonic()
+        cpu_share = (time.thread_time() - cpu0) / (time.monotonic() - began)
+        listener.close()
+        node.bus.close()
+    finally:
+        sim.terminate()
+        sim.wait(timeout=10)
+    counters, stats = node.service.counters, node.service.slam.stats
+    sim_s = truth[-1].t - truth[0].t if truth else 0.0
+    lag = np.percentile(lags_s, [50, 95]) * 1000 if lags_s else [math.nan, math.nan]
+    return (
+        f"  {method:5s}: {sim_s:.0f} s sim in {wall_s:.0f} s wall ({sim_s / wall_s:.2f}x); "
+        f"{counters.scans_in} scans in, {stats.processed} processed, {counters.stale_dropped} "
+        f"dropped as stale; LIDAR -> SLAM_POSE p50 / p95 {lag[0]:.0f} / {lag[1]:.0f} ms; "
+        f"node {cpu_share * 100:.0f} % of a core; ATE {ate(estimate, truth).rmse_m * 1000:.0f} mm "
+        f"({ate(estimate, truth, align=True).rmse_m * 1000:.0f} mm aligned) "
+        f"(load {os.getloadavg()[0]:.1f})"
+    )
+
+
+def bench_live(wall_s: float = 120.0, speed: float = 2.0) -> None:
+    print(f"== Live: the SLAM node beside `botlab sim --world office --speed {speed:g}`")
+    for method in ("graph", "rmhc"):
+        print(_live_run(method, wall_s, speed), flush=True)
+
+
 def _timed_run(exe: Path, log: Path, method: str, env: dict[str, str]) -> tuple[float, float, str]:
     """Wall and CPU (user + sys) seconds of one `botlab slam run` by `/usr/bin/time` (by the
     clock and the child's rusage where it is missing), and how its kernels ran."""
@@ -416,6 +498,8 @@ def main() -> int:
             bench_maze()
         elif name == "memory":
             bench_memory()
+        elif name == "live":
+            bench_live()
         elif name == "startup":
             bench_startup(max(args.runs, 5))
         else:
