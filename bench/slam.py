@@ -312,7 +312,7 @@ def _live_run(method: str, wall_s: float, speed: float) -> str:
     from botlab.codec import pose_from_lcm, twist_to_lcm
     from botlab.types import Twist2D
     from lcmtypes import lidar_t, pose2D_t
-    from server.eval.route import RouteFollower
+    from server.eval.route import RouteFollower, steer_for
     from server.slam import node as slam_node
 
     url = f"udpm://239.255.76.67:{random.randrange(20000, 60000)}?ttl=0"
@@ -344,16 +344,14 @@ def _live_run(method: str, wall_s: float, speed: float) -> str:
         listener.subscribe(channels.SLAM_POSE, pose2D_t, on_pose)
         listener.subscribe(channels.TRUE_POSE, pose2D_t, lambda m: truth.append(pose_from_lcm(m)))
         listener.start()
-        follower = RouteFollower(figure_eights(4))
-        deadline, last_command = time.monotonic() + wall_s, 0.0
-        cpu0 = time.thread_time()
-        began = time.monotonic()
-        while time.monotonic() < deadline:
-            node.spin_once(0.005)
-            if truth and time.monotonic() - last_command > 0.02:
-                vx, wz = follower.command(truth[-1])
-                listener.publish(channels.MBOT_VEL_CMD, twist_to_lcm(Twist2D(vx, wz, truth[-1].t)))
-                last_command = time.monotonic()
+
+        def send(vx: float, wz: float, t: float) -> None:
+            listener.publish(channels.MBOT_VEL_CMD, twist_to_lcm(Twist2D(vx, wz, t)))
+
+        cpu0, began = time.thread_time(), time.monotonic()
+        steer_for(
+            wall_s, RouteFollower(figure_eights(4)), truth, send, lambda: node.spin_once(0.005)
+        )
         cpu_share = (time.thread_time() - cpu0) / (time.monotonic() - began)
         listener.close()
         node.bus.close()

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import heapq
 import math
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -142,3 +144,28 @@ class RouteFollower:
         if abs(error) > c.turn_in_place_rad:
             return 0.0, wz
         return c.speed_m_s * math.cos(error), wz
+
+
+def steer_for(
+    wall_s: float,
+    follower: RouteFollower,
+    truth: list[Pose2D],
+    send: Callable[[float, float, float], None],
+    spin: Callable[[], object],
+    *,
+    command_period_s: float = 0.02,
+    clock: Callable[[], float] = time.monotonic,
+) -> None:
+    """Drive a live bot along `follower`'s route for `wall_s` of `clock` time.
+
+    Between commands `spin()` steps whatever runs in this thread (a node under test); every
+    `command_period_s` the follower's (vx, wz) for the latest true pose (`truth`, appended by
+    a subscriber) goes out as `send(vx m/s, wz rad/s, t s of that pose)`.
+    """
+    deadline, last_command = clock() + wall_s, -math.inf
+    while clock() < deadline:
+        spin()
+        if truth and clock() - last_command > command_period_s:
+            vx, wz = follower.command(truth[-1])
+            send(vx, wz, truth[-1].t)
+            last_command = clock()

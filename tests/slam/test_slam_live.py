@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import subprocess
-import time
 from pathlib import Path
 
 import pytest
@@ -17,7 +16,7 @@ from botlab.codec import pose_from_lcm, twist_to_lcm
 from botlab.types import Pose2D, Twist2D
 from lcmtypes import occupancy_grid_t, pose2D_t
 from server.eval.metrics import ate
-from server.eval.route import RouteFollower, plan_route
+from server.eval.route import RouteFollower, plan_route, steer_for
 from server.slam import node as slam_node
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -52,14 +51,11 @@ def test_node_keeps_up_with_the_fake_bot_at_speed_4(lcm_url: str) -> None:
         driver.subscribe(channels.SLAM_POSE, pose2D_t, lambda m: estimate.append(pose_from_lcm(m)))
         driver.subscribe(channels.SLAM_MAP, occupancy_grid_t, lambda m: maps.append(m.width))
         driver.start()
-        deadline = time.monotonic() + WALL_S
-        last_command = 0.0
-        while time.monotonic() < deadline:
-            node.spin_once(0.005)
-            if truth and time.monotonic() - last_command > 0.02:
-                vx, wz = follower.command(truth[-1])
-                driver.publish(channels.MBOT_VEL_CMD, twist_to_lcm(Twist2D(vx, wz, truth[-1].t)))
-                last_command = time.monotonic()
+
+        def send(vx: float, wz: float, t: float) -> None:
+            driver.publish(channels.MBOT_VEL_CMD, twist_to_lcm(Twist2D(vx, wz, t)))
+
+        steer_for(WALL_S, follower, truth, send, lambda: node.spin_once(0.005))
         driver.stop()
         node.bus.stop()
     finally:
