@@ -296,3 +296,60 @@ def test_a_mirror_must_cover_every_wire_field() -> None:
     assert "guidance_status_t" in codec.REGISTRY and codec.REGISTRY[
         "guidance_status_t"
     ].py_type is (GuidanceStatus)
+
+
+def _scan_message(n: int) -> lcmtypes.lidar_t:
+    rng = np.random.default_rng(n)
+    msg = lcmtypes.lidar_t()
+    msg.utime, msg.num_ranges = 1_234_567_890_123, n
+    msg.ranges = rng.uniform(0.0, 12.0, n).tolist()
+    msg.thetas = rng.uniform(-np.pi, np.pi, n).tolist()
+    msg.times = rng.integers(-(2**62), 2**62, n).tolist()
+    msg.intensities = [float("nan"), *rng.uniform(0.0, 50.0, n - 1)] if n else []
+    return msg
+
+
+@pytest.mark.parametrize("n", [0, 1, 361])
+def test_scan_fast_path_equals_the_lcm_gen_path(n: int) -> None:
+    data = _scan_message(n).encode()
+    fast, slow = codec.SCAN.decode(data), codec.scan_from_lcm(lcmtypes.lidar_t.decode(data))
+    assert fast.t == slow.t
+    for name in ("ranges_m", "thetas_rad", "times_s", "intensities"):
+        a, b = getattr(fast, name), getattr(slow, name)
+        assert a.dtype == b.dtype == np.float64 and a.flags.writeable
+        np.testing.assert_array_equal(a, b)
+
+
+def test_scan_fast_path_refuses_a_lying_count() -> None:
+    good = _scan_message(5).encode()
+    for bad in (good[:-1], good + b"\0", good[:15], b""):
+        with pytest.raises(ValueError):
+            codec.SCAN.decode(bad)
+    for count in (6, 4, -1):
+        liar = bytearray(good)
+        liar[16:20] = count.to_bytes(4, "big", signed=True)
+        with pytest.raises(ValueError, match="beams"):
+            codec.SCAN.decode(bytes(liar))
+
+
+@pytest.mark.parametrize(
+    "lcm_type", [n for n in DEF_NAMES if codec.codec_for(n).fast_decode is None]
+)
+def test_one_byte_more_or_less_is_refused(lcm_type: str) -> None:
+    """Every way `Codec.decode` frames an lcm-gen message (fixed size, the bytes read,
+    re-encoding) refuses trailing bytes and a last field cut short (the fast paths: above)."""
+    c = codec.codec_for(lcm_type)
+    good = c.lcm_type().encode()
+    c.decode(good)
+    for bad in (good + b"\0", good[:-1]):
+        with pytest.raises(Exception):  # noqa: B017 - ValueError or struct.error: Bus counts both
+            c.decode(bad)
+
+
+def test_a_string_cut_short_is_refused() -> None:
+    """lcm-gen reads a string past the end of the bytes as a shorter one: still refused."""
+    status = GuidanceStatus(GuidanceState.IDLE, Pose2D(), message="following the path")
+    data = codec.GUIDANCE_STATUS.encode(status)
+    for cut in (1, 3, len(status.message) + 1):
+        with pytest.raises(ValueError, match="bytes wanted"):
+            codec.GUIDANCE_STATUS.decode(data[:-cut])

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import importlib
+import io
 import typing
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -73,6 +75,12 @@ class Codec(Generic[T]):
     unused: tuple[str, ...] = ()
     fast_decode: Callable[[bytes], T] | None = None
     fast_encode: Callable[[T], bytes] | None = None
+    _framing: int = dataclasses.field(init=False, repr=False, compare=False)
+    """How `decode` checks that the bytes make exactly one message: the message's size in bytes
+    (every one of the type has it), FRAMED_BY_READS or READ_EXACTLY."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_framing", _framing_of(self.lcm_type))
 
     @property
     def type_name(self) -> str:
@@ -83,9 +91,21 @@ class Codec(Generic[T]):
         """Bytes off the bus → dataclass (ValueError / struct.error for bad bytes)."""
         if self.fast_decode is not None:
             return self.fast_decode(data)
-        msg = self.lcm_type.decode(data)
-        # lcm-gen reads a truncated string as a shorter one and ignores trailing bytes.
-        if len(msg.encode()) != len(data):
+        # lcm-gen ignores trailing bytes and reads a truncated string as a shorter one.
+        framing = self._framing
+        if framing == FRAMED_BY_READS:
+            buf = io.BytesIO(data)
+            msg = self.lcm_type.decode(buf)
+            whole = buf.tell() == len(data)
+        elif framing == READ_EXACTLY:
+            buf = _ExactReader(data)
+            msg = self.lcm_type.decode(buf)
+            # A string that is not UTF-8 is read with replacement characters: refused too.
+            whole = buf.tell() == len(data) and len(msg.encode()) == len(data)
+        else:
+            whole = len(data) == framing
+            msg = self.lcm_type.decode(data) if whole else None
+        if not whole:
             raise ValueError(f"{self.type_name}: {len(data)} bytes do not make one message")
         return self.from_lcm(msg)
 
@@ -95,6 +115,41 @@ class Codec(Generic[T]):
             return self.fast_encode(value)
         data: bytes = self.to_lcm(value).encode()
         return data
+
+
+FRAMED_BY_READS = -1
+"""`Codec._framing` of a type of variable size whose every field lcm-gen reads with
+`struct.unpack` (which refuses short bytes): the message ends where the decoder stopped."""
+READ_EXACTLY = -2
+"""`Codec._framing` of a type with a string or byte array, which lcm-gen reads with a bare
+`read` (short at the end of the bytes, without a word): read through `_ExactReader`."""
+
+
+class _ExactReader(io.BytesIO):
+    """Bytes that refuse a short read (ValueError), so a cut string is not a shorter one."""
+
+    def read(self, size: int | None = -1, /) -> bytes:
+        chunk = super().read(size)
+        if size is not None and size >= 0 and len(chunk) != size:
+            raise ValueError(f"{size} bytes wanted, {len(chunk)} left")
+        return chunk
+
+
+def _framing_of(lcm_type: type[Any]) -> int:
+    """`Codec._framing` for an lcm-gen class (from its `__typenames__` and `__dimensions__`)."""
+    fixed = True
+    for typename, dims in zip(lcm_type.__typenames__, lcm_type.__dimensions__, strict=True):
+        if typename in ("string", "byte"):
+            return READ_EXACTLY
+        if any(isinstance(d, str) for d in dims or ()):
+            fixed = False
+        if "." in typename:  # a nested lcm-gen type, e.g. "lcmtypes.pose2D_t"
+            package, _, name = typename.rpartition(".")
+            nested = _framing_of(getattr(importlib.import_module(package), name))
+            if nested == READ_EXACTLY:
+                return nested
+            fixed = fixed and nested >= 0
+    return len(lcm_type().encode()) if fixed else FRAMED_BY_READS
 
 
 REGISTRY: dict[str, Codec[Any]] = {}

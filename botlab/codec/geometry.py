@@ -59,6 +59,41 @@ def scan_from_lcm(msg: lidar_t) -> LidarScan:
     )
 
 
+_SCAN_HEAD = struct.Struct(">qi")
+"""utime, num_ranges: the fields before the four beam arrays."""
+_BEAM_BYTES = 4 + 4 + 8 + 4
+"""One beam's range (float), theta (float), time (int64) and intensity (float), bytes."""
+
+
+def scan_from_bytes(data: bytes) -> LidarScan:
+    """`scan_from_lcm(lidar_t.decode(data))` with one `np.frombuffer` per beam array.
+
+    lcm-gen's Python unpacks the beams into tuples that become arrays again; a scan is decoded
+    by the server, SLAM and guidance, 8 times a second each.
+    """
+    if data[:8] != lidar_t._get_packed_fingerprint():
+        raise ValueError("not a lidar_t (fingerprint differs)")
+    head_end = 8 + _SCAN_HEAD.size
+    if len(data) < head_end:
+        raise ValueError("truncated lidar_t header")
+    utime, n = _SCAN_HEAD.unpack_from(data, 8)
+    if n < 0 or len(data) != head_end + n * _BEAM_BYTES:
+        raise ValueError(f"lidar_t of {n} beams has {len(data) - head_end} bytes")
+    arrays = []
+    offset = head_end
+    for dtype in (">f4", ">f4", ">i8", ">f4"):
+        arrays.append(np.frombuffer(data, dtype=dtype, count=n, offset=offset).astype(np.float64))
+        offset += n * np.dtype(dtype).itemsize
+    ranges, thetas, times_us, intensities = arrays
+    return LidarScan(
+        t=us_to_s(utime),
+        ranges_m=ranges,
+        thetas_rad=thetas,
+        times_s=times_us / US_PER_S,
+        intensities=intensities,
+    )
+
+
 def grid_to_lcm(grid: OccupancyGrid) -> occupancy_grid_t:
     msg = occupancy_grid_t()
     msg.utime = s_to_us(grid.t)
@@ -243,7 +278,7 @@ def tiles_to_bytes(tiles: MapTiles) -> bytes:
 
 POSE = register(Codec(pose2D_t, Pose2D, pose_to_lcm, pose_from_lcm))
 TWIST = register(Codec(twist2D_t, Twist2D, twist_to_lcm, twist_from_lcm))
-SCAN = register(Codec(lidar_t, LidarScan, scan_to_lcm, scan_from_lcm))
+SCAN = register(Codec(lidar_t, LidarScan, scan_to_lcm, scan_from_lcm, fast_decode=scan_from_bytes))
 PATH = mirror(path2D_t, Path2D, renames={"poses": "path"})
 GRID = register(
     Codec(
