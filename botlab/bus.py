@@ -13,7 +13,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Protocol, TypeVar
+from typing import Any, Generic, Protocol, TypeVar
 
 import lcm
 
@@ -85,6 +85,41 @@ class ChannelStats:
         return (len(recent) - 1) / max(now - recent[0], 1e-6)
 
 
+DEFAULT_QUEUE_CAPACITY = 30
+"""Messages LCM keeps waiting for one subscription unless told otherwise (LCM's default)."""
+
+
+@dataclass
+class _Fanout(Generic[T]):
+    """One LCM subscription of `Bus.subscribe`: decode once, hand to every handler."""
+
+    channel: str
+    msg_type: Decoder[T]
+    stats: ChannelStats
+    handlers: tuple[Callable[[T], None], ...] = ()
+    subscription: Any = None
+    queue_capacity: int = DEFAULT_QUEUE_CAPACITY
+
+    def on_message(self, _channel: str, data: bytes) -> None:
+        stats = self.stats
+        stats.received += 1
+        stats.arrivals.append(time.monotonic())
+        try:
+            msg = self.msg_type.decode(data)
+        except Exception as exc:
+            stats.decode_errors += 1
+            stats.last_error = f"malformed: {exc}"
+            log.debug("dropped malformed %s message: %s", self.channel, exc)
+            return
+        for handler in self.handlers:
+            try:
+                handler(msg)
+            except Exception as exc:
+                stats.handler_errors += 1
+                stats.last_error = f"not handled: {exc}"
+                log.exception("handler for %s failed; message dropped", self.channel)
+
+
 RECV_BUF_BYTES = 4 * 1024 * 1024
 """Socket receive buffer asked for on udpm URLs. Every LCM socket receives every channel, and
 the kernel's default (about 200 kB) is smaller than one 800 x 800 SLAM_MAP: without this, a
@@ -113,35 +148,41 @@ class Bus:
         self._stop = threading.Event()
         self._publish_lock = threading.Lock()
         self._subscriptions: list[lcm.LCMSubscription] = []
+        self._fanouts: dict[tuple[str, Decoder[Any]], _Fanout[Any]] = {}
 
-    def subscribe(self, channel: str, msg_type: Decoder[T], handler: Callable[[T], None]) -> None:
+    def subscribe(
+        self,
+        channel: str,
+        msg_type: Decoder[T],
+        handler: Callable[[T], None],
+        *,
+        queue_capacity: int | None = None,
+    ) -> None:
         """Call `handler(decoded)` for every good message on `channel`.
 
         `msg_type` is a `botlab.codec.Codec` (the handler gets the dataclass) or, for tools that
         want the raw lcm-gen object, the lcm-gen class. A codec whose type is not the channel's
         (per `botlab.channels.CHANNELS`) is refused with TypeError.
+
+        Handlers of one channel and codec share one LCM subscription: a message is received,
+        counted and decoded once, then each handler gets the same decoded message (so none may
+        change it) in the order they subscribed; one that raises does not keep it from the
+        others. `queue_capacity` is as for `subscribe_raw` (a later handler's can only raise
+        it).
         """
         _check_type(channel, getattr(msg_type, "type_name", None))
-        stats = self.stats.setdefault(channel, ChannelStats())
-
-        def on_message(_channel: str, data: bytes) -> None:
-            stats.received += 1
-            stats.arrivals.append(time.monotonic())
-            try:
-                msg = msg_type.decode(data)
-            except Exception as exc:
-                stats.decode_errors += 1
-                stats.last_error = f"malformed: {exc}"
-                log.debug("dropped malformed %s message: %s", channel, exc)
-                return
-            try:
-                handler(msg)
-            except Exception as exc:
-                stats.handler_errors += 1
-                stats.last_error = f"not handled: {exc}"
-                log.exception("handler for %s failed; message dropped", channel)
-
-        self._subscriptions.append(self._lc.subscribe(channel, on_message))
+        fanout = self._fanouts.get((channel, msg_type))
+        first = fanout is None
+        if fanout is None:
+            stats = self.stats.setdefault(channel, ChannelStats())
+            fanout = _Fanout(channel, msg_type, stats)
+            fanout.subscription = self._lc.subscribe(channel, fanout.on_message)
+            self._subscriptions.append(fanout.subscription)
+            self._fanouts[(channel, msg_type)] = fanout
+        fanout.handlers = (*fanout.handlers, handler)
+        if queue_capacity is not None and (first or queue_capacity > fanout.queue_capacity):
+            fanout.queue_capacity = queue_capacity
+            fanout.subscription.set_queue_capacity(queue_capacity)
 
     def subscribe_raw(
         self,
@@ -220,6 +261,7 @@ class Bus:
             with contextlib.suppress(Exception):
                 self._lc.unsubscribe(subscription)
         self._subscriptions.clear()
+        self._fanouts.clear()
 
     def dropped_total(self) -> int:
         return sum(s.dropped for s in self.stats.values())

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from botlab import codec
 from botlab.bus import Bus
-from botlab.channels import CHANNELS, channel_table_markdown
+from botlab.channels import CHANNELS, SLAM_POSE, channel_table_markdown
+from botlab.types import Pose2D
 from lcmtypes import pose2D_t, twist2D_t
 
 
@@ -67,3 +69,46 @@ def test_udpm_urls_get_a_large_receive_buffer() -> None:
     kept = "udpm://239.255.76.67:7667?ttl=0&recv_buf_size=1000"
     assert with_receive_buffer(kept) == kept
     assert with_receive_buffer("memq://") == "memq://"
+
+
+class CountingPoseCodec:
+    """`codec.POSE` that counts its decodes."""
+
+    def __init__(self) -> None:
+        self.decodes = 0
+
+    @property
+    def type_name(self) -> str:
+        return codec.POSE.type_name
+
+    def decode(self, data: bytes) -> Pose2D:
+        self.decodes += 1
+        return codec.POSE.decode(data)
+
+
+def test_handlers_of_one_channel_share_one_decode(lcm_url: str) -> None:
+    rx, tx = Bus(lcm_url), Bus(lcm_url)
+    counting = CountingPoseCodec()
+    first: list[Pose2D] = []
+    second: list[Pose2D] = []
+
+    def failing(_pose: Pose2D) -> None:
+        raise RuntimeError("this handler always fails")
+
+    rx.subscribe(SLAM_POSE, counting, first.append)
+    rx.subscribe(SLAM_POSE, counting, failing)
+    rx.subscribe(SLAM_POSE, counting, second.append)
+    tx.send(SLAM_POSE, codec.POSE, Pose2D(1.0, 2.0, 0.5, 3.0))
+    tx.publish_bytes(SLAM_POSE, b"\x00\x01garbage")
+    tx.send(SLAM_POSE, codec.POSE, Pose2D(-1.0, 0.0, 0.0, 4.0))
+    for _ in range(50):
+        rx.handle(0.05)
+        if rx.stats[SLAM_POSE].received >= 3:
+            break
+    stats = rx.stats[SLAM_POSE]
+    assert [p.x for p in first] == [1.0, -1.0]
+    assert all(a is b for a, b in zip(first, second, strict=True))
+    assert counting.decodes == 3 and stats.received == 3
+    assert stats.decode_errors == 1 and stats.handler_errors == 2
+    rx.close()
+    tx.close()

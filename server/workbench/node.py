@@ -291,7 +291,8 @@ class Workbench:
         """WHEEL_TELEMETRY seen; until then a stock MBot's MBOT_MOTOR_VEL / _PWM stand in."""
         self._ids = itertools.count(random.randrange(1 << 20) * 64 + 1)
         self.dropped: dict[str, int] = {}
-        """Messages per channel that did not decode or whose handling failed."""
+        """Messages per channel whose handling failed (those that did not decode are counted
+        in the bus's `stats`)."""
         handlers: dict[str, Callable[[Any], None]] = {
             ch.WHEEL_TELEMETRY: self._on_native_telemetry,
             ch.MBOT_MOTOR_VEL: self._on_motor_velocities,
@@ -311,18 +312,20 @@ class Workbench:
 
     # -- what the bot reports (bus thread) ------------------------------------------------------
     def _subscribe(self, channel: str, handler: Callable[[Any], None]) -> None:
-        """Decode with the channel's codec; a deep LCM queue, so a busy moment loses no sample."""
-        message_codec = codec.channel_codec(channel)
+        """Decode with the channel's codec (once for the ground station's intake and the
+        workbench: they share the bus's subscription); a deep LCM queue, so a busy moment
+        loses no sample."""
         self.dropped[channel] = 0
 
-        def on_message(_channel: str, data: bytes) -> None:
+        def on_value(value: Any) -> None:
             try:
-                handler(message_codec.decode(data))
+                handler(value)
             except Exception:
                 self.dropped[channel] += 1
                 log.debug("dropped a %s message", channel, exc_info=True)
 
-        self.bus.subscribe_raw(channel, on_message, queue_capacity=QUEUE_CAPACITY)
+        message_codec = codec.channel_codec(channel)
+        self.bus.subscribe(channel, message_codec, on_value, queue_capacity=QUEUE_CAPACITY)
 
     def _recorder(self, name: str) -> Callable[[Any], None]:
         def record(value: Any) -> None:
