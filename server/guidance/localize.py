@@ -32,10 +32,13 @@ class OdometryHistory:
 
     def add(self, pose: Pose2D) -> OdometryHistory:
         """This history with `pose` appended (out-of-order poses are dropped)."""
-        if self.poses and pose.t <= self.poses[-1].t:
+        poses = self.poses
+        if poses and pose.t <= poses[-1].t:
             return self
-        kept = [p for p in self.poses if pose.t - p.t <= self.span_s]
-        return OdometryHistory((*kept, pose), self.span_s)
+        first = 0  # sorted by time: the poses older than span_s are the first ones
+        while first < len(poses) and pose.t - poses[first].t > self.span_s:
+            first += 1
+        return OdometryHistory((*poses[first:], pose), self.span_s)
 
     def at(self, t_s: float) -> Pose2D | None:
         """Odometry pose at time t_s, interpolated; None if t_s is outside the history."""
