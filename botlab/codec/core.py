@@ -196,7 +196,7 @@ def _converters(hint: Any) -> tuple[_Convert, _Convert]:
         if not all(a in (item, Ellipsis) for a in args):
             raise TypeError(f"mixed tuple {hint} cannot mirror an LCM array")
         from_item, to_item = _converters(item)
-        return (lambda v: tuple(from_item(x) for x in v)), (lambda v: [to_item(x) for x in v])
+        return (lambda v: tuple(map(from_item, v))), (lambda v: list(map(to_item, v)))
     if isinstance(hint, type) and dataclasses.is_dataclass(hint):
         nested = next((c for c in REGISTRY.values() if c.py_type is hint), None)
         if nested is None:
