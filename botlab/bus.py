@@ -134,15 +134,143 @@ def with_receive_buffer(url: str) -> str:
     return f"{url}{'&' if '?' in url else '?'}recv_buf_size={RECV_BUF_BYTES}"
 
 
-class Bus:
-    """A thin, counting wrapper around one `lcm.LCM` handle."""
+def open_lcm(url: str) -> lcm.LCM:
+    """An LCM handle on `url` (with the large receive buffer); RuntimeError naming the URL."""
+    try:
+        return lcm.LCM(with_receive_buffer(url))
+    except RuntimeError as exc:
+        raise RuntimeError(f"could not open LCM at {url}: {exc}") from exc
 
-    def __init__(self, url: str = DEFAULT_LCM_URL) -> None:
+
+class _LcmHandle(Protocol):
+    """What `Bus` uses of an `lcm.LCM` (also offered by `SharedLcm`'s endpoints)."""
+
+    def subscribe(self, channel: str, handler: Callable[[str, bytes], None]) -> Any: ...
+    def unsubscribe(self, subscription: Any) -> None: ...
+    def publish(self, channel: str, data: bytes) -> None: ...
+    def handle_timeout(self, timeout_ms: int) -> int: ...
+
+
+class SharedLcm:
+    """One LCM handle for the buses of several nodes in one process (`botlab.nodes.run_nodes`).
+
+    Every LCM handle on a udpm URL has its own socket and receive thread, and each receives
+    and parses every packet on the bus (about 450 a second from a bot), whatever it is
+    subscribed to. Nodes that share a process share one handle instead: its thread (`start`)
+    puts each message in the queue of every bus subscribed to its channel, and each node's
+    loop takes its own messages from its own queue in `Bus.handle`, as it would from its own
+    handle, so a node busy in a handler delays no other. A node still runs alone on its own
+    `Bus(url)`.
+
+    Args:
+        url: LCM URL of the bus.
+    """
+
+    def __init__(self, url: str) -> None:
         self.url = url
-        try:
-            self._lc = lcm.LCM(with_receive_buffer(url))
-        except RuntimeError as exc:
-            raise RuntimeError(f"could not open LCM at {url}: {exc}") from exc
+        self._lc = open_lcm(url)
+        self._publish_lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+
+    def endpoint(self) -> _SharedEndpoint:
+        """A handle of its own for one bus (`Bus(url, shared=...)` takes one)."""
+        return _SharedEndpoint(self)
+
+    def start(self) -> None:
+        """Receive on a background thread until `stop()` (call it once every bus subscribed)."""
+        if self._thread is None:
+            self._stop.clear()
+            self._thread = threading.Thread(target=self._spin, name=f"lcm:{self.url}", daemon=True)
+            self._thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self._lc.handle_timeout(50)
+            except OSError as exc:  # a wait interrupted by a signal
+                log.debug("LCM wait interrupted: %s", exc)
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+
+
+class _SharedSubscription:
+    """One bus's subscription on a `SharedLcm`: queues what arrives for that bus."""
+
+    def __init__(self, endpoint: _SharedEndpoint, handler: Callable[[str, bytes], None]) -> None:
+        self.endpoint, self.handler = endpoint, handler
+        self.capacity = DEFAULT_QUEUE_CAPACITY
+        self.waiting = 0
+        self.discarded = 0
+        """Messages that came while `capacity` were waiting (LCM discards those too)."""
+        self.lcm_subscription: Any = None
+
+    def set_queue_capacity(self, capacity: int) -> None:
+        self.capacity = capacity
+        self.lcm_subscription.set_queue_capacity(capacity)
+
+    def on_message(self, channel: str, data: bytes) -> None:
+        """On the shared handle's thread."""
+        endpoint = self.endpoint
+        with endpoint.ready:
+            if 0 < self.capacity <= self.waiting:
+                self.discarded += 1
+                return
+            self.waiting += 1
+            endpoint.queue.append((self, channel, data))
+            endpoint.ready.notify()
+
+
+class _SharedEndpoint:
+    """A bus's view of a `SharedLcm`: `lcm.LCM`'s calls, with a queue of its own."""
+
+    def __init__(self, shared: SharedLcm) -> None:
+        self.shared = shared
+        self.queue: deque[tuple[_SharedSubscription, str, bytes]] = deque()
+        self.ready = threading.Condition()
+
+    def subscribe(self, channel: str, handler: Callable[[str, bytes], None]) -> _SharedSubscription:
+        subscription = _SharedSubscription(self, handler)
+        subscription.lcm_subscription = self.shared._lc.subscribe(channel, subscription.on_message)
+        return subscription
+
+    def unsubscribe(self, subscription: _SharedSubscription) -> None:
+        self.shared._lc.unsubscribe(subscription.lcm_subscription)
+
+    def publish(self, channel: str, data: bytes) -> None:
+        with self.shared._publish_lock:
+            self.shared._lc.publish(channel, data)
+
+    def handle_timeout(self, timeout_ms: int) -> int:
+        """Hand the oldest waiting message to its handler (1), or 0 after `timeout_ms`."""
+        with self.ready:
+            if not self.queue and timeout_ms > 0:
+                self.ready.wait(timeout_ms / 1000)
+            if not self.queue:
+                return 0
+            subscription, channel, data = self.queue.popleft()
+            subscription.waiting -= 1
+        subscription.handler(channel, data)
+        return 1
+
+
+class Bus:
+    """A thin, counting wrapper around one `lcm.LCM` handle (or a `SharedLcm` endpoint).
+
+    Args:
+        url: LCM URL of the bus.
+        shared: The process's shared handle on `url` to use instead of a handle of its own.
+    """
+
+    def __init__(self, url: str = DEFAULT_LCM_URL, *, shared: SharedLcm | None = None) -> None:
+        self.url = url
+        if shared is not None and shared.url != url:
+            raise ValueError(f"a bus on {url} cannot share a handle on {shared.url}")
+        self._lc: _LcmHandle = open_lcm(url) if shared is None else shared.endpoint()
         self.stats: dict[str, ChannelStats] = {}
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()

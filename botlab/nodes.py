@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from types import FrameType
 from typing import Protocol
 
-from botlab.bus import Bus
+from botlab.bus import Bus, SharedLcm
 
 log = logging.getLogger(__name__)
 
@@ -148,11 +148,13 @@ def run_nodes(recipes: Sequence[NodeRecipe], *, report_period_s: float = REPORT_
     """Run several nodes in this process, each on its own bus and thread, as `run_node` does one.
 
     One process holds the libraries once (numpy, numba's LLVM, ...) where one process per node
-    would load them once per node. Each node keeps its own bus (its own LCM handle, the same
-    messages it would get alone) and loop, so none waits on another's handlers. The first node
-    spins on the main thread. The process stops on SIGTERM / SIGINT, when a node is done, or
-    when one crashes (its exception is raised once every node is closed, so a supervisor sees
-    the process fail and restarts it).
+    would load them once per node. Each node keeps its own bus (its own queue of the messages
+    it would get alone, its own counters) and loop, so none waits on another's handlers; the
+    buses of the nodes on one URL share one LCM handle (`botlab.bus.SharedLcm`: one socket
+    receiving the bus's packets instead of one per node; a node alone has a handle of its
+    own). The first node spins on the main thread. The process stops on SIGTERM / SIGINT, when
+    a node is done, or when one crashes (its exception is raised once every node is closed, so
+    a supervisor sees the process fail and restarts it).
 
     Args:
         recipes: The nodes; their names must differ.
@@ -166,9 +168,14 @@ def run_nodes(recipes: Sequence[NodeRecipe], *, report_period_s: float = REPORT_
     if not recipes or len(set(names)) != len(names):
         raise ValueError(f"node names must be given and differ, got {names}")
     built: list[tuple[NodeRecipe, Bus, Node]] = []
+    shared: dict[str, SharedLcm] = {}
     try:
         for recipe in recipes:
-            bus = Bus(recipe.lcm_url)
+            url = recipe.lcm_url
+            alone = [r.lcm_url for r in recipes].count(url) == 1
+            if not alone and url not in shared:
+                shared[url] = SharedLcm(url)
+            bus = Bus(url) if alone else Bus(url, shared=shared[url])
             try:
                 built.append((recipe, bus, recipe.build(bus)))
             except BaseException:
@@ -184,6 +191,8 @@ def run_nodes(recipes: Sequence[NodeRecipe], *, report_period_s: float = REPORT_
     for recipe, _bus, _node in built:
         log.info("%s node on %s", recipe.name, recipe.lcm_url)
     errors: list[BaseException] = []
+    for handle in shared.values():
+        handle.start()  # every node has subscribed
     try:
         with stop_on_signals() as stop:
             threads = [
@@ -205,6 +214,8 @@ def run_nodes(recipes: Sequence[NodeRecipe], *, report_period_s: float = REPORT_
                     thread.join()
     finally:
         _close_all(built)
+        for handle in shared.values():
+            handle.stop()
     for recipe, bus, node in built:
         log.info(
             "%s node stopped: %s; bus dropped %d", recipe.name, node.report(), bus.dropped_total()

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
 from botlab import codec
-from botlab.bus import Bus
+from botlab.bus import Bus, SharedLcm
 from botlab.channels import CHANNELS, SLAM_POSE, channel_table_markdown
 from botlab.types import Pose2D
 from lcmtypes import pose2D_t, twist2D_t
@@ -112,3 +114,51 @@ def test_handlers_of_one_channel_share_one_decode(lcm_url: str) -> None:
     assert stats.decode_errors == 1 and stats.handler_errors == 2
     rx.close()
     tx.close()
+
+
+def _drain(bus: Bus, channel: str, count: int) -> None:
+    for _ in range(100):
+        bus.handle(0.05)
+        if channel in bus.stats and bus.stats[channel].received >= count:
+            return
+
+
+def test_buses_sharing_one_handle_each_get_their_channels_on_their_own_queue(
+    lcm_url: str,
+) -> None:
+    shared = SharedLcm(lcm_url)
+    busy, free, tx = Bus(lcm_url, shared=shared), Bus(lcm_url, shared=shared), Bus(lcm_url)
+    busy_poses: list[Pose2D] = []
+    free_poses: list[Pose2D] = []
+    free_raw: list[str] = []
+    busy.subscribe(SLAM_POSE, codec.POSE, busy_poses.append)
+    free.subscribe(SLAM_POSE, codec.POSE, free_poses.append, queue_capacity=100)
+    free.subscribe_raw("PING", lambda channel, _data: free_raw.append(channel))
+    shared.start()
+    try:
+        for k in range(40):  # more than the busy bus's queue holds (30, LCM's default)
+            tx.send(SLAM_POSE, codec.POSE, Pose2D(float(k), 0.0, 0.0, float(k)))
+        busy.publish_bytes("PING", b"from a bus of the shared handle")
+        _drain(free, SLAM_POSE, 40)
+        for _ in range(40):
+            free.handle(0.05)
+            if free_raw:
+                break
+        # The busy bus's node never looked at its queue meanwhile: the free one got everything.
+        assert [p.x for p in free_poses] == [float(k) for k in range(40)]
+        assert free_raw == ["PING"] and busy_poses == []
+        while busy.handle(0.0):
+            pass
+        assert [p.x for p in busy_poses] == [float(k) for k in range(30)]
+        assert busy.stats[SLAM_POSE].received == 30 and free.stats[SLAM_POSE].received == 40
+        assert "PING" not in busy.stats
+    finally:
+        shared.stop()
+        for bus in (busy, free, tx):
+            bus.close()
+
+
+def test_a_bus_shares_only_a_handle_on_its_own_url(lcm_url: str) -> None:
+    shared = SharedLcm(lcm_url)
+    with pytest.raises(ValueError, match="cannot share"):
+        Bus("udpm://239.255.76.67:7999?ttl=0", shared=shared)
