@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import queue
 import threading
 import time
 from collections import deque
@@ -172,10 +173,40 @@ class SharedLcm:
         self._publish_lock = threading.Lock()
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
+        self._channels: dict[str, _SharedChannel] = {}
 
     def endpoint(self) -> _SharedEndpoint:
         """A handle of its own for one bus (`Bus(url, shared=...)` takes one)."""
         return _SharedEndpoint(self)
+
+    def _subscribe(self, channel: str, subscription: _SharedSubscription) -> None:
+        """One LCM subscription per channel (or regex), whose messages go to every queue."""
+        shared = self._channels.get(channel)
+        if shared is None:
+            shared = self._channels[channel] = _SharedChannel()
+            shared.lcm_subscription = self._lc.subscribe(channel, shared.on_message)
+        shared.subscriptions = (*shared.subscriptions, subscription)
+        self._deepen(channel, subscription.capacity)
+
+    def _deepen(self, channel: str, capacity: int) -> None:
+        """The channel's LCM queue at least `capacity` deep (what its thread has not moved)."""
+        shared = self._channels[channel]
+        if capacity > shared.capacity:
+            shared.capacity = capacity
+            shared.lcm_subscription.set_queue_capacity(capacity)
+
+    def _unsubscribe(self, channel: str, subscription: _SharedSubscription) -> None:
+        shared = self._channels.get(channel)
+        if shared is None:
+            return
+        shared.subscriptions = tuple(s for s in shared.subscriptions if s is not subscription)
+        if not shared.subscriptions:
+            self._lc.unsubscribe(shared.lcm_subscription)
+            del self._channels[channel]
+
+    def _publish(self, channel: str, data: bytes) -> None:
+        with self._publish_lock:
+            self._lc.publish(channel, data)
 
     def start(self) -> None:
         """Receive on a background thread until `stop()` (call it once every bus subscribed)."""
@@ -198,31 +229,44 @@ class SharedLcm:
             self._thread = None
 
 
-class _SharedSubscription:
-    """One bus's subscription on a `SharedLcm`: queues what arrives for that bus."""
+@dataclass
+class _SharedChannel:
+    """The shared handle's one LCM subscription of a channel, and the buses' behind it."""
 
-    def __init__(self, endpoint: _SharedEndpoint, handler: Callable[[str, bytes], None]) -> None:
-        self.endpoint, self.handler = endpoint, handler
-        self.capacity = DEFAULT_QUEUE_CAPACITY
-        self.waiting = 0
-        self.discarded = 0
-        """Messages that came while `capacity` were waiting (LCM discards those too)."""
-        self.lcm_subscription: Any = None
-
-    def set_queue_capacity(self, capacity: int) -> None:
-        self.capacity = capacity
-        self.lcm_subscription.set_queue_capacity(capacity)
+    subscriptions: tuple[_SharedSubscription, ...] = ()
+    lcm_subscription: Any = None
+    capacity: int = DEFAULT_QUEUE_CAPACITY
 
     def on_message(self, channel: str, data: bytes) -> None:
         """On the shared handle's thread."""
-        endpoint = self.endpoint
-        with endpoint.ready:
-            if 0 < self.capacity <= self.waiting:
-                self.discarded += 1
-                return
-            self.waiting += 1
-            endpoint.queue.append((self, channel, data))
-            endpoint.ready.notify()
+        for subscription in self.subscriptions:
+            subscription.offer(channel, data)
+
+
+class _SharedSubscription:
+    """One bus's subscription on a `SharedLcm`: queues what arrives for that bus, up to its
+    capacity, as LCM does (what comes while `capacity` messages wait is discarded)."""
+
+    def __init__(self, endpoint: _SharedEndpoint, handler: Callable[[str, bytes], None]) -> None:
+        self.endpoint, self.handler = endpoint, handler
+        self.channel = ""
+        self.capacity = DEFAULT_QUEUE_CAPACITY
+        self.queued = 0
+        """Messages queued (written by the shared handle's thread only)."""
+        self.taken = 0
+        """Messages taken from the queue (written by the bus's thread only)."""
+        self.discarded = 0
+
+    def set_queue_capacity(self, capacity: int) -> None:
+        self.capacity = capacity
+        self.endpoint.shared._deepen(self.channel, capacity)
+
+    def offer(self, channel: str, data: bytes) -> None:
+        if self.queued - self.taken >= self.capacity > 0:
+            self.discarded += 1
+            return
+        self.queued += 1
+        self.endpoint.queue.put((self, channel, data))
 
 
 class _SharedEndpoint:
@@ -230,30 +274,30 @@ class _SharedEndpoint:
 
     def __init__(self, shared: SharedLcm) -> None:
         self.shared = shared
-        self.queue: deque[tuple[_SharedSubscription, str, bytes]] = deque()
-        self.ready = threading.Condition()
+        self.queue: queue.SimpleQueue[tuple[_SharedSubscription, str, bytes]] = queue.SimpleQueue()
 
     def subscribe(self, channel: str, handler: Callable[[str, bytes], None]) -> _SharedSubscription:
         subscription = _SharedSubscription(self, handler)
-        subscription.lcm_subscription = self.shared._lc.subscribe(channel, subscription.on_message)
+        subscription.channel = channel
+        self.shared._subscribe(channel, subscription)
         return subscription
 
     def unsubscribe(self, subscription: _SharedSubscription) -> None:
-        self.shared._lc.unsubscribe(subscription.lcm_subscription)
+        self.shared._unsubscribe(subscription.channel, subscription)
 
     def publish(self, channel: str, data: bytes) -> None:
-        with self.shared._publish_lock:
-            self.shared._lc.publish(channel, data)
+        self.shared._publish(channel, data)
 
     def handle_timeout(self, timeout_ms: int) -> int:
         """Hand the oldest waiting message to its handler (1), or 0 after `timeout_ms`."""
-        with self.ready:
-            if not self.queue and timeout_ms > 0:
-                self.ready.wait(timeout_ms / 1000)
-            if not self.queue:
-                return 0
-            subscription, channel, data = self.queue.popleft()
-            subscription.waiting -= 1
+        try:
+            if timeout_ms > 0:
+                subscription, channel, data = self.queue.get(timeout=timeout_ms / 1000)
+            else:
+                subscription, channel, data = self.queue.get_nowait()
+        except queue.Empty:
+            return 0
+        subscription.taken += 1
         subscription.handler(channel, data)
         return 1
 
