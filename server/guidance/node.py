@@ -285,10 +285,12 @@ class GuidanceNode:
             if not force and now_s - self._last_tick_s < 1.0 / self.rate_hz - 1e-6:
                 return None
             self._last_tick_s = now_s
+            # An idle tracker given no path steps without looking at the obstacles.
+            tracking = self.state.mode in ACTIVE_MODES or self._new_path is not None
             inputs = GuidanceInputs(
                 self.current_pose(),
                 self._new_path,
-                obstacles=self.obstacles(),
+                obstacles=self.obstacles() if tracking else None,
                 pose_jump_m=self._jump[0],
                 pose_jump_rad=self._jump[1],
             )
