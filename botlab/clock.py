@@ -100,6 +100,24 @@ class BotClock:
         idle_s = max(wall_s - self._wall_at_last_s - self.hold_s, 0.0)
         return self._last_s + self._offset_s + idle_s
 
+    def wall_when(self, local_s: float, wall_s: float) -> float | None:
+        """When, in wall time, `now()` reaches `local_s` if no stamp comes before (a node waits
+        that long for messages: its clock cannot get there sooner without one), s.
+
+        Args:
+            local_s: A local time, s.
+            wall_s: Wall (monotonic) time now, s.
+
+        Returns:
+            `wall_s` if the clock is there already; None before the first stamp.
+        """
+        if self._last_s is None:
+            return None
+        ahead_s = local_s - (self._last_s + self._offset_s)
+        if ahead_s <= 0.0:
+            return wall_s
+        return max(wall_s, self._wall_at_last_s + self.hold_s + ahead_s)
+
     def to_bot(self, local_s: float) -> float:
         """A local time as a stamp on the bot's clock, s."""
         return local_s - self._offset_s

@@ -152,6 +152,10 @@ def test_buses_sharing_one_handle_each_get_their_channels_on_their_own_queue(
         assert [p.x for p in busy_poses] == [float(k) for k in range(30)]
         assert busy.stats[SLAM_POSE].received == 30 and free.stats[SLAM_POSE].received == 40
         assert "PING" not in busy.stats
+        busy.close()  # its node is gone: the other bus still gets the channel
+        tx.send(SLAM_POSE, codec.POSE, Pose2D(99.0, 0.0, 0.0, 99.0))
+        _drain(free, SLAM_POSE, 41)
+        assert free_poses[-1].x == 99.0 and len(busy_poses) == 30
     finally:
         shared.stop()
         for bus in (busy, free, tx):

@@ -85,3 +85,16 @@ def test_stamps_after_a_long_silence_are_taken_at_once() -> None:
     # the link was down for 30 s; the bot's clock ran on
     assert clock.observe(130.1, 30.1) == pytest.approx(130.1)
     assert clock.jumps == 0 and clock.dropped == 0
+
+
+def test_wall_when_says_when_the_clock_gets_to_a_time_without_stamps() -> None:
+    clock = BotClock(hold_s=0.1)
+    assert clock.wall_when(5.0, 0.0) is None
+    clock.observe(10.0, 100.0)
+    # stamps stand still for hold_s, then the clock runs at wall rate
+    assert clock.wall_when(10.05, 100.02) == pytest.approx(100.15)
+    later = clock.wall_when(10.05, 100.02)
+    assert later is not None and clock.now(later) == pytest.approx(10.05)
+    assert clock.now(later - 1e-3) < 10.05
+    assert clock.wall_when(9.0, 100.02) == 100.02  # there already
+    assert clock.wall_when(10.05, 101.0) == 101.0  # past it already

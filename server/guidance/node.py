@@ -353,12 +353,25 @@ class GuidanceNode:
         After the process was held up (a busy machine), the command is the one for the newest
         pose and scan, not one of a string computed for the backlog while the robot drives on.
         """
-        period_s = 1.0 / (4.0 * self.rate_hz)
         handled = 0
-        while handled < MAX_DRAIN and self.bus.handle(period_s if not handled else 0.0):
+        wait_s = self.wait_s(time.monotonic())
+        while handled < MAX_DRAIN and self.bus.handle(wait_s if not handled else 0.0):
             handled += 1
         self.tick(time.monotonic())
         return True
+
+    def wait_s(self, wall_s: float) -> float:
+        """How long to wait at `wall_s` for a message before the next tick, s: until the bot
+        clock could make a tick due without a new stamp (it stands still for `hold_s` after
+        each), at most a control period; a quarter period before the first stamp. Waking sooner
+        would find nothing to do: the clock only moves with stamps, which come with messages."""
+        period_s = 1.0 / self.rate_hz
+        with self._lock:
+            due_wall_s = self.clock.wall_when(self._last_tick_s + period_s - 1e-6, wall_s)
+        if due_wall_s is None:
+            return period_s / 4.0
+        # whole milliseconds, rounded up: LCM waits in those, and a wait cut short would spin
+        return min(math.ceil(max(due_wall_s - wall_s, 0.0) * 1000.0) / 1000.0, period_s)
 
     def report(self) -> str:
         c = self.counters

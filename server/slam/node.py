@@ -33,6 +33,12 @@ from server.slam.service import CODE_BY_MODE, MODE_BY_CODE, SlamService, StepOut
 
 log = logging.getLogger(__name__)
 
+IDLE_WAIT_S = 0.025
+"""Longest wait for a message between two steps, s. The bot's odometry (50 Hz) wakes the loop
+sooner; without it the tiles, map and status (periods of 0.1 s and more) go out at most this
+late. Each wake-up costs CPU on an idle robot (a 10 ms wait woke the loop 50 times a second
+for nothing between odometry messages)."""
+
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lcm-url", default=channels.DEFAULT_LCM_URL, help="LCM URL")
@@ -143,8 +149,9 @@ class SlamNode:
         else:
             log.warning("SLAM reset refused: mode %s, map %r", reset.mode.name, reset.map_path)
 
-    def spin_once(self, timeout_s: float = 0.01) -> bool:
-        """Handle waiting messages, step the service and publish what it gives.
+    def spin_once(self, timeout_s: float = IDLE_WAIT_S) -> bool:
+        """Handle waiting messages (waiting up to `timeout_s` for one), step the service and
+        publish what it gives.
 
         Returns:
             False once `duration_s` is over, else True.

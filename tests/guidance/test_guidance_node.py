@@ -346,3 +346,20 @@ def test_after_a_backlog_it_steers_on_the_newest_pose() -> None:
     cmds = [m for channel, m in bus.sent if channel == MBOT_VEL_CMD]
     assert len(cmds) == 1
     assert cmds[0].t == pytest.approx(102.0, abs=0.1)
+
+
+def test_it_waits_for_messages_until_its_clock_can_make_a_tick_due(harness: Harness) -> None:
+    """The bot clock stands still for `hold_s` after a stamp: waking before it could make a
+    tick due would find nothing to do (and each wake-up costs CPU on an idle robot)."""
+    node = harness.node
+    period_s = 1.0 / node.rate_hz
+    assert node.wait_s(50.0) == pytest.approx(period_s / 4.0)  # no stamp yet
+    node.clock.observe(10.0, 100.0)
+    assert node.tick(100.0) is not None
+    hold_s = node.clock.hold_s
+    assert hold_s > period_s  # so a whole period passes without a tick due
+    assert node.wait_s(100.0) == pytest.approx(period_s)
+    almost = 100.0 + hold_s + period_s - 0.02
+    assert node.wait_s(almost) == pytest.approx(0.02)
+    assert node.wait_s(100.0 + hold_s + period_s) == 0.0
+    assert node.tick(100.0 + hold_s + period_s) is not None
