@@ -4,7 +4,8 @@
 nodes, alerts, trajectory resets) go out from the updating thread as the state changes.
 Throttled ones go out from `run_ticker` on the event loop: `pose` per source at most
 `ws_pose_rate_hz`, `wheels` batches at `ws_wheels_rate_hz`, `status` at most
-`ws_status_rate_hz` and only on change, `rates` every `ws_rates_period_s`.
+`ws_status_rate_hz` and only on change, `rates` every `ws_rates_period_s`; with no client
+connected the ticker looks only every `IDLE_TICK_S`.
 A new client gets `hello` and the whole current state, built from the state (`connect`).
 
 While a replay is shown (`server.views`), the live broadcast is `muted`: it sends only the
@@ -49,6 +50,9 @@ from server.state import Change, GroundState
 log = logging.getLogger(__name__)
 
 Keyed = tuple[Frame, str | None]
+IDLE_TICK_S = 0.25
+"""The throttled frames' ticker period while no client is connected, s (the first pose, wheels
+and status frames after a client connects come at most this late; its snapshot at once)."""
 SERVER_FACTS = frozenset({Change.NODES, Change.ALERTS})
 """Changes about the server itself rather than the bot: shown in the live and the replay view."""
 
@@ -288,4 +292,6 @@ class Broadcast:
                             "server",
                             f"sending {kind} frames failed: {exc!r}",
                         )
-            await asyncio.sleep(step)
+            # Nobody connected: no frame is built, and waking 30 times a second to find that
+            # out costs an idle robot's CPU; a client that connects gets its snapshot at once.
+            await asyncio.sleep(step if self.hub.clients else max(step, IDLE_TICK_S))
