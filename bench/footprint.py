@@ -13,6 +13,8 @@ same machine in the same run. Medians over `--runs`.
 
 Each tree is first run once unmeasured (`--no-warm-up` skips it): a baseline checked out into a
 fresh worktree has no numba cache yet, and its kernels would be compiled while it is measured.
+A baseline that has SLAM's ahead-of-time kernels (`server/slam/aot.py`) gets them built first,
+as `make venv` builds them in a checkout, so that its SLAM does not load numba's JIT instead.
 
 Usage: `python bench/footprint.py [--baseline bee41ae] [--runs 1] [--idle-s 10]`.
 """
@@ -26,6 +28,7 @@ import signal
 import socket
 import statistics
 import subprocess
+import sys
 import tempfile
 import time
 from dataclasses import dataclass
@@ -246,6 +249,14 @@ def measure_tree(label: str, tree: Path, args: argparse.Namespace) -> None:
     report(f"crossing the maze ({', '.join(outcomes)}; RSS is the peak)", by_role(drives))
 
 
+def build_aot_kernels(tree: Path) -> None:
+    """SLAM's ahead-of-time kernels in the checkout `tree`, if it has them (as `make venv`)."""
+    if not (tree / "server" / "slam" / "aot.py").exists():
+        return
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    subprocess.run([sys.executable, "-m", "server.slam.aot"], cwd=tree, env=env, check=True)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--baseline", default=None, help="git revision to measure first")
@@ -270,6 +281,7 @@ def main() -> int:
                 check=True,
             )
             try:
+                build_aot_kernels(tree)
                 measure_tree(f"before ({args.baseline})", tree, args)
             finally:
                 subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT)

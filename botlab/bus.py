@@ -2,6 +2,8 @@
 
 A message that does not decode (wrong fingerprint, truncated bytes) or whose handler raises is
 dropped and counted per channel; the node goes on. Rates are measured over a sliding window.
+Handlers of one channel share one subscription and one decode. Nodes that share a process share
+one LCM handle (`SharedLcm`), each on a bus of its own.
 """
 
 from __future__ import annotations
