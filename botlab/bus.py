@@ -2,18 +2,21 @@
 
 A message that does not decode (wrong fingerprint, truncated bytes) or whose handler raises is
 dropped and counted per channel; the node goes on. Rates are measured over a sliding window.
+Handlers of one channel share one subscription and one decode. Nodes that share a process share
+one LCM handle (`SharedLcm`), each on a bus of its own.
 """
 
 from __future__ import annotations
 
 import contextlib
 import logging
+import queue
 import threading
 import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Protocol, TypeVar
+from typing import Any, Generic, Protocol, TypeVar
 
 import lcm
 
@@ -85,6 +88,41 @@ class ChannelStats:
         return (len(recent) - 1) / max(now - recent[0], 1e-6)
 
 
+DEFAULT_QUEUE_CAPACITY = 30
+"""Messages LCM keeps waiting for one subscription unless told otherwise (LCM's default)."""
+
+
+@dataclass
+class _Fanout(Generic[T]):
+    """One LCM subscription of `Bus.subscribe`: decode once, hand to every handler."""
+
+    channel: str
+    msg_type: Decoder[T]
+    stats: ChannelStats
+    handlers: tuple[Callable[[T], None], ...] = ()
+    subscription: Any = None
+    queue_capacity: int = DEFAULT_QUEUE_CAPACITY
+
+    def on_message(self, _channel: str, data: bytes) -> None:
+        stats = self.stats
+        stats.received += 1
+        stats.arrivals.append(time.monotonic())
+        try:
+            msg = self.msg_type.decode(data)
+        except Exception as exc:
+            stats.decode_errors += 1
+            stats.last_error = f"malformed: {exc}"
+            log.debug("dropped malformed %s message: %s", self.channel, exc)
+            return
+        for handler in self.handlers:
+            try:
+                handler(msg)
+            except Exception as exc:
+                stats.handler_errors += 1
+                stats.last_error = f"not handled: {exc}"
+                log.exception("handler for %s failed; message dropped", self.channel)
+
+
 RECV_BUF_BYTES = 4 * 1024 * 1024
 """Socket receive buffer asked for on udpm URLs. Every LCM socket receives every channel, and
 the kernel's default (about 200 kB) is smaller than one 800 x 800 SLAM_MAP: without this, a
@@ -99,19 +137,27 @@ def with_receive_buffer(url: str) -> str:
     return f"{url}{'&' if '?' in url else '?'}recv_buf_size={RECV_BUF_BYTES}"
 
 
+def open_lcm(url: str) -> lcm.LCM:
+    """An LCM handle on `url` (with the large receive buffer); RuntimeError naming the URL."""
+    try:
+        return lcm.LCM(with_receive_buffer(url))
+    except RuntimeError as exc:
+        raise RuntimeError(f"could not open LCM at {url}: {exc}") from exc
+
+
 class _ClosedLcm:
     """What a closed Bus holds instead of its LCM handle: it sends and receives nothing."""
 
     def __init__(self, url: str) -> None:
         self.url = url
 
-    def subscribe(self, channel: str, _handler: object) -> lcm.LCMSubscription:
+    def subscribe(self, channel: str, handler: Callable[[str, bytes], None]) -> Any:
         raise RuntimeError(f"subscribing {channel} on a closed bus ({self.url})")
 
-    def unsubscribe(self, _subscription: object) -> None:
+    def unsubscribe(self, subscription: Any) -> None:
         return None
 
-    def publish(self, channel: str, _data: bytes) -> None:
+    def publish(self, channel: str, data: bytes) -> None:
         log.debug("%s not sent: the bus (%s) is closed", channel, self.url)
 
     def handle_timeout(self, timeout_ms: int) -> int:
@@ -119,49 +165,218 @@ class _ClosedLcm:
         return 0
 
 
-class Bus:
-    """A thin, counting wrapper around one `lcm.LCM` handle."""
+class _LcmHandle(Protocol):
+    """What `Bus` uses of an `lcm.LCM` (also offered by `SharedLcm`'s endpoints)."""
 
-    def __init__(self, url: str = DEFAULT_LCM_URL) -> None:
+    def subscribe(self, channel: str, handler: Callable[[str, bytes], None]) -> Any: ...
+    def unsubscribe(self, subscription: Any) -> None: ...
+    def publish(self, channel: str, data: bytes) -> None: ...
+    def handle_timeout(self, timeout_ms: int) -> int: ...
+
+
+class SharedLcm:
+    """One LCM handle for the buses of several nodes in one process (`botlab.nodes.run_nodes`).
+
+    Every LCM handle on a udpm URL has its own socket and receive thread, and each receives
+    and parses every packet on the bus (about 450 a second from a bot), whatever it is
+    subscribed to. Nodes that share a process share one handle instead: its thread (`start`)
+    puts each message in the queue of every bus subscribed to its channel, and each node's
+    loop takes its own messages from its own queue in `Bus.handle`, as it would from its own
+    handle, so a node busy in a handler delays no other. A node still runs alone on its own
+    `Bus(url)`.
+
+    Args:
+        url: LCM URL of the bus.
+    """
+
+    def __init__(self, url: str) -> None:
         self.url = url
+        self._lc = open_lcm(url)
+        self._publish_lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._channels: dict[str, _SharedChannel] = {}
+
+    def endpoint(self) -> _SharedEndpoint:
+        """A handle of its own for one bus (`Bus(url, shared=...)` takes one)."""
+        return _SharedEndpoint(self)
+
+    def _subscribe(self, channel: str, subscription: _SharedSubscription) -> None:
+        """One LCM subscription per channel (or regex), whose messages go to every queue."""
+        shared = self._channels.get(channel)
+        if shared is None:
+            shared = self._channels[channel] = _SharedChannel()
+            shared.lcm_subscription = self._lc.subscribe(channel, shared.on_message)
+        shared.subscriptions = (*shared.subscriptions, subscription)
+        self._deepen(channel, subscription.capacity)
+
+    def _deepen(self, channel: str, capacity: int) -> None:
+        """The channel's LCM queue at least `capacity` deep (what its thread has not moved)."""
+        shared = self._channels[channel]
+        if capacity > shared.capacity:
+            shared.capacity = capacity
+            shared.lcm_subscription.set_queue_capacity(capacity)
+
+    def _unsubscribe(self, channel: str, subscription: _SharedSubscription) -> None:
+        shared = self._channels.get(channel)
+        if shared is None:
+            return
+        shared.subscriptions = tuple(s for s in shared.subscriptions if s is not subscription)
+        if not shared.subscriptions:
+            self._lc.unsubscribe(shared.lcm_subscription)
+            del self._channels[channel]
+
+    def _publish(self, channel: str, data: bytes) -> None:
+        with self._publish_lock:
+            self._lc.publish(channel, data)
+
+    def start(self) -> None:
+        """Receive on a background thread until `stop()` (call it once every bus subscribed)."""
+        if self._thread is None:
+            self._stop.clear()
+            self._thread = threading.Thread(target=self._spin, name=f"lcm:{self.url}", daemon=True)
+            self._thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self._lc.handle_timeout(50)
+            except OSError as exc:  # a wait interrupted by a signal
+                log.debug("LCM wait interrupted: %s", exc)
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+
+
+@dataclass
+class _SharedChannel:
+    """The shared handle's one LCM subscription of a channel, and the buses' behind it."""
+
+    subscriptions: tuple[_SharedSubscription, ...] = ()
+    lcm_subscription: Any = None
+    capacity: int = DEFAULT_QUEUE_CAPACITY
+
+    def on_message(self, channel: str, data: bytes) -> None:
+        """On the shared handle's thread."""
+        for subscription in self.subscriptions:
+            subscription.offer(channel, data)
+
+
+class _SharedSubscription:
+    """One bus's subscription on a `SharedLcm`: queues what arrives for that bus, up to its
+    capacity, as LCM does (what comes while `capacity` messages wait is discarded)."""
+
+    def __init__(self, endpoint: _SharedEndpoint, handler: Callable[[str, bytes], None]) -> None:
+        self.endpoint, self.handler = endpoint, handler
+        self.channel = ""
+        self.capacity = DEFAULT_QUEUE_CAPACITY
+        self.queued = 0
+        """Messages queued (written by the shared handle's thread only)."""
+        self.taken = 0
+        """Messages taken from the queue (written by the bus's thread only)."""
+        self.discarded = 0
+
+    def set_queue_capacity(self, capacity: int) -> None:
+        self.capacity = capacity
+        self.endpoint.shared._deepen(self.channel, capacity)
+
+    def offer(self, channel: str, data: bytes) -> None:
+        if self.queued - self.taken >= self.capacity > 0:
+            self.discarded += 1
+            return
+        self.queued += 1
+        self.endpoint.queue.put((self, channel, data))
+
+
+class _SharedEndpoint:
+    """A bus's view of a `SharedLcm`: `lcm.LCM`'s calls, with a queue of its own."""
+
+    def __init__(self, shared: SharedLcm) -> None:
+        self.shared = shared
+        self.queue: queue.SimpleQueue[tuple[_SharedSubscription, str, bytes]] = queue.SimpleQueue()
+
+    def subscribe(self, channel: str, handler: Callable[[str, bytes], None]) -> _SharedSubscription:
+        subscription = _SharedSubscription(self, handler)
+        subscription.channel = channel
+        self.shared._subscribe(channel, subscription)
+        return subscription
+
+    def unsubscribe(self, subscription: _SharedSubscription) -> None:
+        self.shared._unsubscribe(subscription.channel, subscription)
+
+    def publish(self, channel: str, data: bytes) -> None:
+        self.shared._publish(channel, data)
+
+    def handle_timeout(self, timeout_ms: int) -> int:
+        """Hand the oldest waiting message to its handler (1), or 0 after `timeout_ms`."""
         try:
-            self._lc: lcm.LCM | _ClosedLcm = lcm.LCM(with_receive_buffer(url))
-        except RuntimeError as exc:
-            raise RuntimeError(f"could not open LCM at {url}: {exc}") from exc
+            if timeout_ms > 0:
+                subscription, channel, data = self.queue.get(timeout=timeout_ms / 1000)
+            else:
+                subscription, channel, data = self.queue.get_nowait()
+        except queue.Empty:
+            return 0
+        subscription.taken += 1
+        subscription.handler(channel, data)
+        return 1
+
+
+class Bus:
+    """A thin, counting wrapper around one `lcm.LCM` handle (or a `SharedLcm` endpoint).
+
+    Args:
+        url: LCM URL of the bus.
+        shared: The process's shared handle on `url` to use instead of a handle of its own.
+    """
+
+    def __init__(self, url: str = DEFAULT_LCM_URL, *, shared: SharedLcm | None = None) -> None:
+        self.url = url
+        if shared is not None and shared.url != url:
+            raise ValueError(f"a bus on {url} cannot share a handle on {shared.url}")
+        self._lc: _LcmHandle = open_lcm(url) if shared is None else shared.endpoint()
         self.stats: dict[str, ChannelStats] = {}
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._publish_lock = threading.Lock()
         self._subscriptions: list[lcm.LCMSubscription] = []
+        self._fanouts: dict[tuple[str, Decoder[Any]], _Fanout[Any]] = {}
 
-    def subscribe(self, channel: str, msg_type: Decoder[T], handler: Callable[[T], None]) -> None:
+    def subscribe(
+        self,
+        channel: str,
+        msg_type: Decoder[T],
+        handler: Callable[[T], None],
+        *,
+        queue_capacity: int | None = None,
+    ) -> None:
         """Call `handler(decoded)` for every good message on `channel`.
 
         `msg_type` is a `botlab.codec.Codec` (the handler gets the dataclass) or, for tools that
         want the raw lcm-gen object, the lcm-gen class. A codec whose type is not the channel's
         (per `botlab.channels.CHANNELS`) is refused with TypeError.
+
+        Handlers of one channel and codec share one LCM subscription: a message is received,
+        counted and decoded once, then each handler gets the same decoded message (so none may
+        change it) in the order they subscribed; one that raises does not keep it from the
+        others. `queue_capacity` is as for `subscribe_raw` (a later handler's can only raise
+        it).
         """
         _check_type(channel, getattr(msg_type, "type_name", None))
-        stats = self.stats.setdefault(channel, ChannelStats())
-
-        def on_message(_channel: str, data: bytes) -> None:
-            stats.received += 1
-            stats.arrivals.append(time.monotonic())
-            try:
-                msg = msg_type.decode(data)
-            except Exception as exc:
-                stats.decode_errors += 1
-                stats.last_error = f"malformed: {exc}"
-                log.debug("dropped malformed %s message: %s", channel, exc)
-                return
-            try:
-                handler(msg)
-            except Exception as exc:
-                stats.handler_errors += 1
-                stats.last_error = f"not handled: {exc}"
-                log.exception("handler for %s failed; message dropped", channel)
-
-        self._subscriptions.append(self._lc.subscribe(channel, on_message))
+        fanout = self._fanouts.get((channel, msg_type))
+        first = fanout is None
+        if fanout is None:
+            stats = self.stats.setdefault(channel, ChannelStats())
+            fanout = _Fanout(channel, msg_type, stats)
+            fanout.subscription = self._lc.subscribe(channel, fanout.on_message)
+            self._subscriptions.append(fanout.subscription)
+            self._fanouts[(channel, msg_type)] = fanout
+        fanout.handlers = (*fanout.handlers, handler)
+        if queue_capacity is not None and (first or queue_capacity > fanout.queue_capacity):
+            fanout.queue_capacity = queue_capacity
+            fanout.subscription.set_queue_capacity(queue_capacity)
 
     def subscribe_raw(
         self,
@@ -240,6 +455,7 @@ class Bus:
             with contextlib.suppress(Exception):
                 self._lc.unsubscribe(subscription)
         self._subscriptions.clear()
+        self._fanouts.clear()
         # Whatever still holds this Bus (a logged traceback's frames do) must not hold the LCM
         # handle and its descriptors too: past 1024 of them LCM's select() corrupts memory.
         self._lc = _ClosedLcm(self.url)
