@@ -49,9 +49,10 @@ node_modules/.installed: package.json package-lock.json
 jscheck: node_modules/.installed
 	npx --no-install tsc -p jsconfig.json
 
-# Two workers, each test module whole on one (its module-scoped stack started once): the suite
-# is half waiting on real-time drives and half CPU, so two cores finish it in about 2/3 the time.
-PYTEST_WORKERS ?= 2
+# Serial by default: on two workers (PYTEST_WORKERS=2, each module whole on one) the suite takes
+# about 2/3 of the time, but the yard crossing, sharing the cores with the other worker's tests,
+# ended 10-12 cm from its goal (limit 10) in two runs of four; serially it has not.
+PYTEST_WORKERS ?= 0
 pytest: venv chromium
 	$(BIN)/pytest -n $(PYTEST_WORKERS) --dist loadfile
 
