@@ -31,7 +31,7 @@ def s_to_us(t_s: float) -> int:
     t_us = t_s * US_PER_S
     if t_us != t_us:
         raise ValueError("a NaN time stamp")
-    return max(INT64_MIN, min(INT64_MAX, round(max(float(INT64_MIN), min(2.0**63, t_us)))))
+    return min(INT64_MAX, round(min(max(t_us, float(INT64_MIN)), 2.0**63)))
 
 
 def s_to_us_array(times_s: np.ndarray) -> np.ndarray:

@@ -133,8 +133,8 @@ def test_replayed_over_the_bus_slam_is_within_a_centimetre(
     foreign = sorted(set(replayed_t) - set(live_t))
     assert len(missing) <= 1 and not foreign, (missing, foreign, len(live_t), len(replayed_t))
     by_time = {p.t: p for p in replayed_poses}
-    errors = [math.hypot(p.x - by_time[p.t].x, p.y - by_time[p.t].y) for p in live_poses
-              if p.t in by_time]  # fmt: skip
+    paired = [(p, by_time[p.t]) for p in live_poses if p.t in by_time]
+    errors = [math.hypot(a.x - b.x, a.y - b.y) for a, b in paired]
     assert max(errors) < 0.01
 
 
