@@ -7,18 +7,32 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint typecheck jscheck pytest chromium venv bench generate clean
+.PHONY: demo test lint typecheck jscheck pytest chromium venv bench generate clean lock \
+	container-check
 
 KERNELS := $(VENV)/.slam-kernels
 KERNEL_SOURCES := $(addprefix server/slam/,jit.py aot.py grid.py rmhc.py tiles.py matcher.py)
 
+LOCK := docker/requirements.lock
+
 venv: $(STAMP) $(KERNELS)
 
-$(STAMP): pyproject.toml
+# The runtime dependencies at the versions the image pins (docker/requirements.lock), so the
+# tests run on what the image runs; the test and dev tools are not pinned.
+$(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[test,dev]'
+	$(PYTHON) docker/lock.py --constraints $(VENV)/constraints.txt
+	$(BIN)/pip install --quiet -c $(VENV)/constraints.txt -e '.[test,dev]'
 	touch $(STAMP)
+
+# The image's pins, compiled again (pip-tools) only when pyproject.toml's dependencies changed.
+$(LOCK): pyproject.toml
+	$(PYTHON) docker/lock.py
+
+# ... or anew, to the newest versions that fit.
+lock:
+	$(PYTHON) docker/lock.py --upgrade
 
 # SLAM kernels ahead of time, again whenever a kernel changes (else numba's cache filled)
 $(KERNELS): $(STAMP) $(KERNEL_SOURCES)
@@ -61,6 +75,12 @@ test: lint typecheck jscheck pytest
 bench: venv
 	$(BIN)/pytest -m long
 	for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+
+# Builds the image with docker or podman (installed with apt if neither works), runs
+# docker/compose.yaml and drives the fake bot to a goal through it; removes what it started.
+# Minutes: not part of `make test`. BASE=IMAGE builds on another base (docker/check.py).
+container-check: $(LOCK)
+	$(PYTHON) docker/check.py
 
 # Everything generated from lcmtypes/defs/*.lcm (tests fail while any of it is stale).
 generate: venv
