@@ -16,6 +16,10 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("bot.cli", "run the simulated MaeBot (fake bot) on LCM"),
     "serve": ("server.cli_serve", "run the ground station (web dashboard, REST, node supervisor)"),
     "demo": ("server.cli_demo", "fake bot in the maze + ground station; prints the dashboard URL"),
+    "health": (
+        "server.cli_health",
+        "exit 0 if the ground station answers, else 1 (a health check)",
+    ),
     "node": ("server.cli_node", "run one worker node (slam, planner, guidance, explorer) on LCM"),
     "slam": ("server.slam.cli", "offline SLAM on recorded logs"),
     "eval": ("server.eval.cli", "accuracy of SLAM and odometry against ground truth"),

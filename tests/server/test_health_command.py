@@ -1,0 +1,94 @@
+"""`botlab health`: 0 when the ground station answers /api/state, 1 (and why) otherwise."""
+
+from __future__ import annotations
+
+import http.server
+import socket
+import threading
+import time
+from collections.abc import Iterator
+
+import pytest
+import uvicorn
+
+from botlab.cli import main
+from server.app import create_app
+from server.config import Settings
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port: int = sock.getsockname()[1]
+        return port
+
+
+@pytest.fixture
+def server_port(settings: Settings) -> Iterator[int]:
+    """The real app on uvicorn, 127.0.0.1 and a free port."""
+    port = free_port()
+    server = uvicorn.Server(
+        uvicorn.Config(create_app(settings), host="127.0.0.1", port=port, log_level="warning")
+    )
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 30
+    while not server.started and time.monotonic() < deadline:
+        time.sleep(0.05)
+    yield port
+    server.should_exit = True
+    thread.join(10.0)
+
+
+def test_healthy_when_the_server_answers(
+    server_port: int, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["health", "--url", f"http://127.0.0.1:{server_port}"]) == 0
+    assert f"127.0.0.1:{server_port}/api/state answers" in capsys.readouterr().out
+
+
+def test_asks_the_port_the_settings_give(server_port: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """As in the container: BOTLAB_PORT (and a wildcard BOTLAB_HOST, asked on loopback)."""
+    monkeypatch.setenv("BOTLAB_PORT", str(server_port))
+    monkeypatch.setenv("BOTLAB_HOST", "0.0.0.0")
+    assert main(["health"]) == 0
+    monkeypatch.setenv("BOTLAB_PORT", str(free_port()))
+    assert main(["health", "--timeout-s", "1"]) == 1
+
+
+def test_unhealthy_when_nothing_listens(capsys: pytest.CaptureFixture[str]) -> None:
+    port = free_port()
+    assert main(["health", "--url", f"http://127.0.0.1:{port}", "--timeout-s", "1"]) == 1
+    assert "refused" in capsys.readouterr().err
+
+
+class Answer(http.server.BaseHTTPRequestHandler):
+    status = 200
+    body = b"{}"
+
+    def do_GET(self) -> None:
+        self.send_response(self.status)
+        self.end_headers()
+        self.wfile.write(self.body)
+
+    def log_message(self, *args: object) -> None:
+        pass
+
+
+@pytest.mark.parametrize(
+    ("status", "body", "why"),
+    [(500, b"{}", "HTTP 500"), (200, b"<html>", "Expecting value"), (200, b"[1]", "not a state")],
+)
+def test_unhealthy_when_the_answer_is_wrong(
+    status: int, body: bytes, why: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    handler = type("Wrong", (Answer,), {"status": status, "body": body})
+    httpd = http.server.HTTPServer(("127.0.0.1", 0), handler)
+    thread = threading.Thread(target=httpd.serve_forever, daemon=True)
+    thread.start()
+    try:
+        url = f"http://127.0.0.1:{httpd.server_port}"
+        assert main(["health", "--url", url, "--timeout-s", "2"]) == 1
+    finally:
+        httpd.shutdown()
+    assert why in capsys.readouterr().err
