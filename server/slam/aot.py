@@ -23,8 +23,11 @@ from server.slam import jit
 _log = logging.getLogger(__name__)
 
 
-def build(out_dir: Path | None = None) -> Path:
+def build(out_dir: Path | None = None, cpu: str = "host") -> Path:
     """Compile the kernels into `out_dir` (default: beside this module); returns the file.
+
+    `cpu` is LLVM's name of the CPU to compile for: "host" (this machine's, the fastest here)
+    or "generic" (any CPU of the architecture: for an image that runs elsewhere).
 
     Raises:
         ImportError: numba or its `pycc` is not there.
@@ -40,7 +43,7 @@ def build(out_dir: Path | None = None) -> Path:
         cc = pycc.CC(module)
         cc.output_dir = tmp
         cc.verbose = False
-        cc.target_cpu = "host"
+        cc.target_cpu = "" if cpu == "generic" else cpu
         for k in kernels:
             if k.signature is not None:
                 cc.export(k.export_name, k.signature)(k.py_func)
@@ -64,10 +67,24 @@ def _digest_function(digest: int) -> Any:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=None, help="directory of the build")
+    parser.add_argument(
+        "--cpu", default="host", help='CPU to compile for: "host" (default) or "generic"'
+    )
+    parser.add_argument(
+        "--check",
+        action="store_true",
+        help="build nothing; exit 1 unless a fresh ahead-of-time build is there",
+    )
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
+    if args.check:
+        if jit.aot_build_is_fresh():
+            _log.info("SLAM kernels: a fresh ahead-of-time build is there")
+            return 0
+        _log.error("SLAM kernels: no fresh ahead-of-time build")
+        return 1
     try:
-        path = build(args.out)
+        path = build(args.out, args.cpu)
     except Exception as exc:  # no compiler, no pycc: numba's JIT stays, with a warm cache
         _log.warning("SLAM kernels: no ahead-of-time build (%s); warming numba's cache", exc)
         from server.slam.warmup import warm_up

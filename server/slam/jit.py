@@ -131,6 +131,11 @@ def _resolve_all_unlocked() -> None:
     use_numba()
 
 
+def aot_build_is_fresh() -> bool:
+    """Whether an ahead-of-time build is there and was made from the kernels on disk."""
+    return _load_aot() is not None
+
+
 def _load_aot() -> Any:
     try:
         module = importlib.import_module(AOT_MODULE)
