@@ -1,42 +1,72 @@
 # Fake bot + ground station on the host's network (LCM is UDP multicast: host networking lets
-# both containers, the host and any real MBot on the LAN share one bus).
+# both containers, the host and a real MBot on the LAN share one bus). docs/server.md#docker.
 #
-#   docker compose -f docker/compose.yaml up --build
-#   open http://127.0.0.1:8000/ (dashboard) and http://127.0.0.1:8080/ (3D view)
+#   docker compose -f docker/compose.yaml up --build      # or: podman-compose -f docker/compose.yaml up --build
+#   docker compose -f docker/compose.yaml logs server     # the dashboard URL with its token
+#   MBOT_LCM_URL='udpm://239.255.76.67:7667?ttl=1' docker compose -f docker/compose.yaml up
+#                                                         # a real MBot's bus instead of the fake bot
 #
-# The server binds 127.0.0.1 of the host (host network), as it does outside Docker. To point it
-# at a real MBot instead of the fake bot: `docker compose -f docker/compose.yaml up server`
-# with BOTLAB_LCM_URL set (see docs/server.md, "Connecting to a real MBot").
+# Variables (all optional): MBOT_LCM_URL (the real MBot's bus: the server listens there and the
+# fake bot does not start), BOTLAB_WORLD (the fake bot's world, maze), BOTLAB_LCM_URL (the fake
+# bot's bus), BOTLAB_PORT / BOTLAB_VISER_PORT (8000 / 8080), BOTLAB_HOST (the bind address,
+# 127.0.0.1: with host networking the host's loopback), BOTLAB_BASE (the image's base).
 name: botlab
 
 x-botlab: &botlab
   build:
     context: ..
     dockerfile: docker/Dockerfile
-  image: botlab:latest
+    args:
+      BASE: ${BOTLAB_BASE:-python:3.11-slim}
+  image: ${BOTLAB_IMAGE:-botlab:latest}
   network_mode: host
-  restart: unless-stopped
-  environment:
-    BOTLAB_LCM_URL: ${BOTLAB_LCM_URL:-udpm://239.255.76.67:7667?ttl=0}
 
 services:
   bot:
     <<: *botlab
+    restart: on-failure
+    environment:
+      BOTLAB_LCM_URL: ${BOTLAB_LCM_URL:-udpm://239.255.76.67:7667?ttl=0}
+      BOTLAB_WORLD: ${BOTLAB_WORLD:-maze}
+      MBOT_LCM_URL: # from the caller's environment, unset if it has none
     command:
       - sh
       - -c
-      - exec botlab sim --world "${BOTLAB_WORLD:-maze}" --speed 1 --seed 0 --lcm-url "$$BOTLAB_LCM_URL"
+      - |
+        if [ -n "$$MBOT_LCM_URL" ]; then
+          echo "MBOT_LCM_URL is set: the ground station listens to the MBot there; no fake bot"
+          exit 0
+        fi
+        exec botlab sim --world "$$BOTLAB_WORLD" --speed 1 --seed 0 --lcm-url "$$BOTLAB_LCM_URL"
     healthcheck:
       disable: true
 
   server:
     <<: *botlab
+    restart: unless-stopped
     depends_on:
       - bot
     environment:
       BOTLAB_LCM_URL: ${BOTLAB_LCM_URL:-udpm://239.255.76.67:7667?ttl=0}
-      BOTLAB_HOST: 127.0.0.1
-      BOTLAB_PORT: "8000"
-      BOTLAB_VISER_PORT: "8080"
+      MBOT_LCM_URL:
+      BOTLAB_HOST: ${BOTLAB_HOST:-127.0.0.1}
+      BOTLAB_PORT: ${BOTLAB_PORT:-8000}
+      BOTLAB_VISER_PORT: ${BOTLAB_VISER_PORT:-8080}
+    volumes:
+      - data:/data
     # The server supervises the SLAM, planner, guidance and explorer nodes itself.
-    command: ["botlab", "serve"]
+    command:
+      - sh
+      - -c
+      - exec botlab serve --lcm-url "$${MBOT_LCM_URL:-$$BOTLAB_LCM_URL}"
+    # The image's HEALTHCHECK, declared here too: OCI images (podman's default) drop it.
+    healthcheck:
+      test: ["CMD-SHELL", "botlab health"]
+      interval: 30s
+      timeout: 5s
+      start_period: 60s
+      retries: 3
+    stop_grace_period: 15s
+
+volumes:
+  data:
