@@ -16,13 +16,23 @@ fresh worktree has no numba cache yet, and its kernels would be compiled while i
 A baseline that has SLAM's ahead-of-time kernels (`server/slam/aot.py`) gets them built first,
 as `make venv` builds them in a checkout, so that its SLAM does not load numba's JIT instead.
 
-Usage: `python bench/footprint.py [--baseline bee41ae] [--runs 1] [--idle-s 10]`.
+With `--container` the same stack is also measured as docker/compose.yaml runs it (the image
+built and started as `make container-check` does it, docker/check.py: the bot and the server
+containers on the host network, a private bus, free ports), after `botlab demo` outside
+containers in the same run. The processes measured are those of the two containers (seen from
+the host, which shares their kernel) and the engine's monitor of each (podman's conmon,
+Docker's containerd shim), which counts to the container it watches; the first start of the
+stack is the warm-up (it fills the numba cache volume, as the first `botlab demo` fills the
+checkout's).
+
+Usage: `python bench/footprint.py [--baseline bee41ae] [--container] [--runs 1] [--idle-s 10]`.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib.util
 import os
 import signal
 import socket
@@ -31,8 +41,10 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
 
 import psutil
 
@@ -45,6 +57,9 @@ ROOT = Path(__file__).resolve().parents[1]
 GOAL_XY = (4.725, 4.725)
 """Across the maze, as bench/maze.py: from the start cell to the top-right cell."""
 ROLES = ("server", "sim", "slam", "planner", "guidance", "explorer")
+Labeller = Callable[[psutil.Process], str]
+ENGINE_MONITORS = ("conmon", "containerd-shim")
+"""The container engine's process beside each container (it counts to the container)."""
 
 
 @dataclass(frozen=True)
@@ -65,6 +80,8 @@ def free_port() -> int:
 
 def role_of(cmdline: list[str]) -> str:
     """Which part of the stack a process is, from its `botlab ...` command line."""
+    if cmdline and Path(cmdline[0]).name.startswith(ENGINE_MONITORS):
+        return "engine"
     args = cmdline[cmdline.index("botlab.cli") + 1 :] if "botlab.cli" in cmdline else cmdline
     if "node" in args:
         names = args[args.index("node") + 1 :]
@@ -89,9 +106,14 @@ def stack_processes(root: psutil.Process) -> list[psutil.Process]:
     return [root, *root.children(recursive=True)]
 
 
-def measure(root: psutil.Process, window_s: float) -> list[Sample]:
+def label_of(proc: psutil.Process) -> str:
+    return role_of(proc.cmdline())
+
+
+def measure(
+    procs: list[psutil.Process], window_s: float, label: Labeller = label_of
+) -> list[Sample]:
     """CPU over `window_s` and memory at its end, per process of the stack."""
-    procs = stack_processes(root)
     start = {}
     for p in procs:
         with contextlib.suppress(psutil.Error):
@@ -105,7 +127,7 @@ def measure(root: psutil.Process, window_s: float) -> list[Sample]:
         with contextlib.suppress(psutil.Error):
             t = p.cpu_times()
             cpu = 100.0 * (t.user + t.system - start.get(p.pid, t.user + t.system)) / wall
-            role = role_of(p.cmdline())
+            role = label(p)
             samples.append(Sample(role, p.memory_info().rss / 2**20, pss_mb(p), cpu))
     return samples
 
@@ -119,7 +141,9 @@ def wait_for_map(bus: Bus, timeout_s: float) -> bool:
     return bool(seen)
 
 
-def drive_across(root: psutil.Process, bus: Bus, budget_s: float) -> tuple[list[Sample], str]:
+def drive_across(
+    procs: list[psutil.Process], bus: Bus, budget_s: float, label: Labeller = label_of
+) -> tuple[list[Sample], str]:
     """Send the goal, measure until REACHED (or FAILED, or the budget runs out)."""
     states: list[int] = []
     bus.subscribe_raw(
@@ -131,7 +155,6 @@ def drive_across(root: psutil.Process, bus: Bus, budget_s: float) -> tuple[list[
     request.goal.utime = request.utime
     request.require_plan = True
     bus.publish(PATH_REQUEST, request)
-    procs = stack_processes(root)
     start = {p.pid: sum(p.cpu_times()[:2]) for p in procs}
     t0 = time.monotonic()
     peak: dict[int, float] = {}
@@ -149,7 +172,7 @@ def drive_across(root: psutil.Process, bus: Bus, budget_s: float) -> tuple[list[
     for p in procs:
         with contextlib.suppress(psutil.Error):
             cpu = 100.0 * (sum(p.cpu_times()[:2]) - start.get(p.pid, 0.0)) / wall
-            samples.append(Sample(role_of(p.cmdline()), peak.get(p.pid, 0.0), pss_mb(p), cpu))
+            samples.append(Sample(label(p), peak.get(p.pid, 0.0), pss_mb(p), cpu))
     return samples, f"{outcome} in {wall:.0f} s"
 
 
@@ -179,8 +202,8 @@ def run_stack(
             time.sleep(args.settle_s if measured else args.warm_up_s)
             if not measured:
                 return [], [], "warm-up"
-            idle = measure(root, args.idle_s)
-            driving, outcome = drive_across(root, bus, args.drive_s)
+            idle = measure(stack_processes(root), args.idle_s)
+            driving, outcome = drive_across(stack_processes(root), bus, args.drive_s)
         finally:
             bus.stop()
             with contextlib.suppress(ProcessLookupError):
@@ -189,6 +212,54 @@ def run_stack(
                 popen.wait(timeout=15)
             except subprocess.TimeoutExpired:
                 os.killpg(popen.pid, signal.SIGKILL)
+    return idle, driving, outcome
+
+
+def load_container_check() -> ModuleType:
+    """docker/check.py (engine, base, build, compose), which is a script, not a package."""
+    spec = importlib.util.spec_from_file_location("container_check", ROOT / "docker" / "check.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up there
+    spec.loader.exec_module(module)
+    return module
+
+
+def container_processes(check: ModuleType, stack: object, service: str) -> list[psutil.Process]:
+    """The processes of one service's container and the engine's monitor of it."""
+    engine = stack.engine  # type: ignore[attr-defined]
+    name = stack.container(service)  # type: ignore[attr-defined]
+    pid = int(engine("inspect", "--format", "{{.State.Pid}}", name, capture=True).stdout)
+    root = psutil.Process(pid)
+    parent = root.parent()
+    monitor = [parent] if parent and parent.name().startswith(ENGINE_MONITORS) else []
+    return [*monitor, *stack_processes(root)]
+
+
+def run_container_stack(
+    check: ModuleType, engine: object, args: argparse.Namespace, *, measured: bool = True
+) -> tuple[list[Sample], list[Sample], str]:
+    """One start of docker/compose.yaml (the image built already): as `run_stack`."""
+    project = f"botlab-footprint-{os.getpid()}"
+    with check.stack_up(engine, check.IMAGE, project) as stack:
+        bus = Bus(stack.env["BOTLAB_LCM_URL"])
+        try:
+            if not wait_for_map(bus, 180.0):
+                raise RuntimeError(f"no SLAM_MAP from the container stack {project}")
+            time.sleep(args.settle_s if measured else args.warm_up_s)
+            if not measured:
+                return [], [], "warm-up"
+            server = container_processes(check, stack, "server")
+            bot = container_processes(check, stack, "bot")
+            bot_pids = {p.pid for p in bot}
+
+            def label(proc: psutil.Process) -> str:
+                return "sim" if proc.pid in bot_pids else label_of(proc)
+
+            idle = measure(server + bot, args.idle_s, label)
+            driving, outcome = drive_across(server + bot, bus, args.drive_s, label)
+        finally:
+            bus.stop()
     return idle, driving, outcome
 
 
@@ -225,7 +296,7 @@ def report(title: str, table: dict[str, Sample]) -> None:
     for role in sorted(table, key=lambda r: (r == "sim", r)):
         s = table[role]
         print(f"    {role:<24} {s.rss_mb:8.0f} {s.pss_mb:8.0f} {s.cpu_pct:7.1f}")
-    rest = [s for r, s in table.items() if r != "sim"]
+    rest = [s for r, s in table.items() if r != "sim"]  # the engine's monitor of the server counts
     print(
         f"    {'stack without the sim':<24} {sum(s.rss_mb for s in rest):8.0f} "
         f"{sum(s.pss_mb for s in rest):8.0f} {sum(s.cpu_pct for s in rest):7.1f}"
@@ -233,15 +304,42 @@ def report(title: str, table: dict[str, Sample]) -> None:
 
 
 def measure_tree(label: str, tree: Path, args: argparse.Namespace) -> None:
+    measure_runs(
+        f"{label} ({tree})", lambda measured: run_stack(tree, args, measured=measured), args
+    )
+
+
+def measure_container(args: argparse.Namespace) -> None:
+    """The compose stack, the image built (or found in the cache) as make container-check."""
+    check = load_container_check()
+    engine = check.find_engine()
+    base = check.pick_base(engine, None)
+    if engine.name == "podman":
+        check.fit_podman(engine, base)
+    check.WORK.mkdir(parents=True, exist_ok=True)
+    build_s = check.build_image(engine, base)
+    print(f"container image {check.IMAGE} on {base}: built in {build_s:.0f} s ({engine.name})")
+    measure_runs(
+        f"containers ({engine.name}, docker/compose.yaml)",
+        lambda measured: run_container_stack(check, engine, args, measured=measured),
+        args,
+    )
+
+
+def measure_runs(
+    title: str,
+    one_run: Callable[[bool], tuple[list[Sample], list[Sample], str]],
+    args: argparse.Namespace,
+) -> None:
     idles, drives, outcomes = [], [], []
     if args.warm_up:
-        run_stack(tree, args, measured=False)
+        one_run(False)
     for _ in range(args.runs):
-        idle, driving, outcome = run_stack(tree, args)
+        idle, driving, outcome = one_run(True)
         idles.append(idle)
         drives.append(driving)
         outcomes.append(outcome)
-    print(f"{label} ({tree}):")
+    print(f"{title}:")
     report(
         f"idle, {args.idle_s:.0f} s, robot still, no browser (median of {args.runs})",
         by_role(idles),
@@ -271,6 +369,11 @@ def main() -> int:
         help="skip the unmeasured first run of each tree (it fills numba's cache)",
     )
     parser.add_argument("--warm-up-s", type=float, default=60.0, help="length of the warm-up run")
+    parser.add_argument(
+        "--container",
+        action="store_true",
+        help="also measure docker/compose.yaml's stack (image built as make container-check)",
+    )
     args = parser.parse_args()
     if args.baseline:
         with tempfile.TemporaryDirectory() as tmp:
@@ -288,6 +391,10 @@ def main() -> int:
     else:
         print("before: not measured here (give --baseline REF)")
     measure_tree("now", ROOT, args)
+    if args.container:
+        measure_container(args)
+    else:
+        print("containers: not measured here (give --container)")
     return 0
 
 

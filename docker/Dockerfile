@@ -28,7 +28,8 @@ RUN python -m venv "$VIRTUAL_ENV" \
 
 
 # SLAM's kernels compiled ahead of time (server/slam/aot.py, as `make venv` does), from the
-# kernel modules and what they import only, so that they are rebuilt only when SLAM changes.
+# kernel modules and what they import only (server/slam, botlab/types.py), so that they are
+# rebuilt only when those change (a build that misses an import fails at --check).
 # SLAM_CPU: the CPU the kernels are compiled for; "generic" runs on any CPU of the
 # architecture ("host": this build machine's, faster there, may not start elsewhere).
 # The C and C++ compilers (numba's compiler check wants both) and Python's headers (there in
@@ -40,7 +41,7 @@ RUN headers="$(python -c 'import os, sysconfig; print("" if os.path.exists(os.pa
     && rm -rf /var/lib/apt/lists/*
 ARG SLAM_CPU=generic
 WORKDIR /app
-COPY botlab botlab
+COPY botlab/__init__.py botlab/types.py botlab/
 COPY server/__init__.py server/__init__.py
 COPY server/slam server/slam
 RUN python -m server.slam.aot --cpu "$SLAM_CPU" \

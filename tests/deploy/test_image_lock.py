@@ -20,6 +20,7 @@ def load_lock_module() -> ModuleType:
     spec = importlib.util.spec_from_file_location("docker_lock", ROOT / "docker" / "lock.py")
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up there
     spec.loader.exec_module(module)
     return module
 

@@ -1,18 +1,24 @@
 """Helpers of the server tests: polling waits, an LCM recorder, TestClients with and without
-the token."""
+the token, the app on a real uvicorn."""
 
 from __future__ import annotations
 
+import contextlib
+import socket
+import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 from urllib.parse import urljoin
 
+import uvicorn
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
 from starlette.testclient import WebSocketTestSession
 
 from botlab.bus import Bus
+from server.app import create_app
+from server.config import Settings
 
 
 def wait_for(predicate: Callable[[], Any], timeout_s: float = 20.0) -> Any:
@@ -25,6 +31,32 @@ def wait_for(predicate: Callable[[], Any], timeout_s: float = 20.0) -> Any:
         if time.monotonic() > deadline:
             raise AssertionError(f"condition not met within {timeout_s} s")
         time.sleep(0.02)
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port: int = sock.getsockname()[1]
+        return port
+
+
+@contextlib.contextmanager
+def uvicorn_in_thread(settings: Settings, **config: Any) -> Iterator[int]:
+    """The app of `settings` on a real uvicorn on 127.0.0.1 and `settings.port` (a free port
+    when it is the default); yields the port, stops it on the way out."""
+    port = free_port() if settings.port == Settings.model_fields["port"].default else settings.port
+    app = create_app(settings.model_copy(update={"port": port}))
+    server = uvicorn.Server(
+        uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning", **config)
+    )
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    wait_for(lambda: server.started, 30.0)
+    try:
+        yield port
+    finally:
+        server.should_exit = True
+        thread.join(10.0)
 
 
 class Recorder:

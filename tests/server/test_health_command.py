@@ -3,41 +3,21 @@
 from __future__ import annotations
 
 import http.server
-import socket
 import threading
-import time
 from collections.abc import Iterator
 
 import pytest
-import uvicorn
+from server_helpers import free_port, uvicorn_in_thread
 
 from botlab.cli import main
-from server.app import create_app
 from server.config import Settings
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        port: int = sock.getsockname()[1]
-        return port
 
 
 @pytest.fixture
 def server_port(settings: Settings) -> Iterator[int]:
     """The real app on uvicorn, 127.0.0.1 and a free port."""
-    port = free_port()
-    server = uvicorn.Server(
-        uvicorn.Config(create_app(settings), host="127.0.0.1", port=port, log_level="warning")
-    )
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 30
-    while not server.started and time.monotonic() < deadline:
-        time.sleep(0.05)
-    yield port
-    server.should_exit = True
-    thread.join(10.0)
+    with uvicorn_in_thread(settings) as port:
+        yield port
 
 
 def test_healthy_when_the_server_answers(

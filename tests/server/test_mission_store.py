@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from server_helpers import TEST_TOKEN, authorized_client, wait_for
+from server_helpers import TEST_TOKEN, authorized_client, free_port, wait_for
 
 from botlab.codes import ExplorationResult, ExplorationState
 from botlab.messages import ExplorationStatus
@@ -87,7 +87,7 @@ def test_an_exploration_fails_when_slam_loses_its_map(client: object) -> None:
 
 @pytest.mark.slow
 def test_kill_9_of_the_server_keeps_its_missions(tmp_path: Path, lcm_url: str) -> None:
-    port = _free_port()
+    port = free_port()
     data = tmp_path / "data"
     serve = [
         sys.executable,
@@ -131,15 +131,6 @@ def test_kill_9_of_the_server_keeps_its_missions(tmp_path: Path, lcm_url: str) -
     finally:
         os.killpg(second.pid, signal.SIGTERM)
         second.wait(20)
-
-
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
 
 
 def _call(base: str, method: str, path: str, body: object = None) -> object:

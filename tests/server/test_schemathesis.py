@@ -5,20 +5,16 @@ profile (`SCHEMATHESIS_EXAMPLES`, default 12 per operation; `bench/` runs long o
 from __future__ import annotations
 
 import os
-import socket
-import threading
-import time
 from collections.abc import Iterator
 from typing import Any
 
 import pytest
 import schemathesis
-import uvicorn
 from hypothesis import HealthCheck, given
 from hypothesis import settings as hypothesis_settings
 from schemathesis import GenerationMode
 from schemathesis.specs.openapi.checks import positive_data_acceptance
-from server_helpers import TEST_TOKEN
+from server_helpers import TEST_TOKEN, uvicorn_in_thread
 
 from server.app import create_app
 from server.config import Settings
@@ -32,37 +28,18 @@ replaced by: a 422 of a schema-valid body says why, as `server.guards.unprocessa
 AUTH = {"Authorization": f"Bearer {TEST_TOKEN}"}
 
 
-def _free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        port: int = sock.getsockname()[1]
-        return port
-
-
 @pytest.fixture(scope="module")
 def live_api(module_lcm_url: str, tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     """A real uvicorn with the app (no nodes, its own bus and data directory)."""
-    port = _free_port()
     settings = Settings(
         lcm_url=module_lcm_url,
         nodes=[],
         viser_enabled=False,
         token=TEST_TOKEN,
-        port=port,
         data_dir=tmp_path_factory.mktemp("schemathesis") / "data",
     )
-    server = uvicorn.Server(
-        uvicorn.Config(create_app(settings), host="127.0.0.1", port=port, log_level="warning")
-    )
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 30
-    while not server.started:
-        assert time.monotonic() < deadline, "the server did not start"
-        time.sleep(0.05)
-    yield f"http://127.0.0.1:{port}"
-    server.should_exit = True
-    thread.join(10)
+    with uvicorn_in_thread(settings) as port:
+        yield f"http://127.0.0.1:{port}"
 
 
 def _operations() -> list[Any]:

@@ -8,7 +8,6 @@ import json
 import math
 import os
 import socket
-import threading
 import time
 import urllib.request
 from collections.abc import Iterator
@@ -16,10 +15,9 @@ from typing import Any
 
 import numpy as np
 import pytest
-import uvicorn
 import websockets
 from fastapi.testclient import TestClient
-from server_helpers import Recorder, wait_for
+from server_helpers import Recorder, uvicorn_in_thread, wait_for
 
 from botlab import codec
 from botlab.bus import Bus
@@ -27,7 +25,6 @@ from botlab.codec import grid_to_lcm, pose_to_lcm, scan_to_lcm
 from botlab.messages import MapTiles, Path2D
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
 from lcmtypes import planner_request_t, twist2D_t
-from server.app import create_app
 from server.config import Settings
 from server.protocol import PROTOCOL_VERSION, parse_map_frame
 
@@ -176,31 +173,11 @@ def test_client_messages_and_bad_json(client: TestClient, recorder: Recorder) ->
         receive_until(ws, lambda f: isinstance(f, dict) and f["type"] == "pong")
 
 
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        port: int = sock.getsockname()[1]
-        return port
-
-
 @pytest.fixture
 def live_server(settings: Settings) -> Iterator[str]:
     """A real uvicorn on 127.0.0.1 and a free port; yields its ws URL."""
-    port = free_port()
-    config = uvicorn.Config(
-        create_app(settings.model_copy(update={"port": port})),
-        host="127.0.0.1",
-        port=port,
-        log_level="warning",
-        ws_ping_interval=None,
-    )
-    server = uvicorn.Server(config)
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    wait_for(lambda: server.started, 30.0)
-    yield f"ws://127.0.0.1:{port}/ws"
-    server.should_exit = True
-    thread.join(10.0)
+    with uvicorn_in_thread(settings, ws_ping_interval=None) as port:
+        yield f"ws://127.0.0.1:{port}/ws"
 
 
 def never_reading_client(port: int) -> socket.socket:
