@@ -135,6 +135,12 @@ def find_engine() -> Engine:
     return Engine("podman", podman_compose())
 
 
+def compose_version(text: str) -> tuple[int, ...]:
+    """podman-compose's version from what `podman-compose --version` prints ((0,): none)."""
+    found = re.search(r"podman-compos(?:e|er) version:?\s+(\d+)\.(\d+)\.(\d+)", text)
+    return tuple(int(g) for g in found.groups()) if found else (0,)
+
+
 def podman_compose() -> list[str]:
     """podman-compose: Debian's if it is 1.0.4 or later, else PODMAN_COMPOSE from PyPI.
 
@@ -144,8 +150,7 @@ def podman_compose() -> list[str]:
     """
     if shutil.which("podman-compose"):
         out = run(["podman-compose", "--version"], check=False, capture=True)
-        found = re.search(r"podman-compose(?:r)? version:?\s+(\d+)\.(\d+)\.(\d+)", out.stdout)
-        if found and tuple(int(g) for g in found.groups()) >= (1, 0, 4):
+        if compose_version(out.stdout) >= (1, 0, 4):
             return ["podman-compose"]
     tools = WORK / "tools"
     if not (tools / "bin" / "podman-compose").exists():
@@ -178,9 +183,9 @@ def fit_podman(engine: Engine, image: str) -> None:
     log(f"  using {conf.relative_to(ROOT)} (runc, cgroupfs, no default ulimits)")
 
 
-def debian_mirror() -> str | None:
+def debian_mirror(apt: Path = Path("/etc/apt")) -> str | None:
     """The Debian mirror the host's apt uses for bookworm (None: debootstrap's default)."""
-    sources = Path("/etc/apt/sources.list.d/debian.sources")
+    sources = apt / "sources.list.d" / "debian.sources"
     if sources.exists():
         for stanza in sources.read_text().split("\n\n"):
             fields = dict(
@@ -189,7 +194,7 @@ def debian_mirror() -> str | None:
             suites = fields.get("Suites", "").split()
             if "bookworm" in suites and fields.get("URIs"):
                 return fields["URIs"].split()[0]
-    listing = Path("/etc/apt/sources.list")
+    listing = apt / "sources.list"
     if listing.exists():
         for line in listing.read_text().splitlines():
             parts = line.split()
@@ -450,6 +455,24 @@ def drive_to_goal(stack: Stack, token: str, goal: tuple[float, float], timeout_s
     return seconds
 
 
+def check_health(stack: Stack) -> None:
+    """The health check compose.yaml declares, as the engine runs it, says healthy."""
+    name = stack.container("server")
+    if stack.engine.name == "podman":  # podman's timers need systemd: run the check once
+        out = stack.engine("healthcheck", "run", name, check=False, capture=True)
+        if out.returncode != 0:
+            raise SystemExit(f"podman healthcheck run {name}: {out.stdout}{out.stderr}")
+        log(f"podman healthcheck run {name}: {out.stdout.strip() or 'healthy'}")
+        return
+
+    def status() -> str | None:
+        out = stack.engine("inspect", "--format", "{{.State.Health.Status}}", name, capture=True)
+        return "healthy" if out.stdout.strip() == "healthy" else None
+
+    wait_for(f"{name} healthy", status, 120.0, every_s=2.0)
+    log(f"{name}: healthy (docker ran its health check)")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--base", default=os.environ.get("BASE") or None, help="base image")
@@ -483,12 +506,7 @@ def main(argv: list[str] | None = None) -> int:
         goal = (args.goal[0], args.goal[1])
         seconds = drive_to_goal(stack, token, goal, args.timeout_s)
         log(f"goal {goal} reached in {seconds:.0f} s")
-        health = stack.engine(
-            "exec", stack.container("server"), "botlab", "health", check=False, capture=True
-        )
-        if health.returncode != 0:
-            raise SystemExit(f"botlab health in the server's container failed: {health.stderr}")
-        log(health.stdout.strip())
+        check_health(stack)
     log(f"stopped and removed project {project} (containers, volumes)")
     log(f"passed in {time.monotonic() - t_start:.0f} s")
     return 0
