@@ -8,11 +8,12 @@
 The lock is pip-tools' `pip-compile --generate-hashes` of pyproject.toml (every runtime
 dependency and the build backend, each pinned with the hashes of all its files, so the image
 installs with `pip install --require-hashes`). Its first line is a digest of what it was
-compiled from (the dependencies, the build requirements, requires-python and this Python's
-minor version), so `make` recompiles it when they change, not when a checkout's file times
+compiled from (the dependencies, the build requirements and requires-python), so `make`
+recompiles it when they change, not when a checkout's file times
 say so, and an image built next month installs what was tested. pip-tools runs in a venv of
 its own (`artifacts/lock-tools`), so a stale lock never has to be installed to be renewed.
-Run it with the Python the image has (3.11): the resolution is for this interpreter.
+It compiles only with the Python the image has (3.11): pip-compile resolves for the
+interpreter it runs on.
 """
 
 from __future__ import annotations
@@ -30,17 +31,17 @@ ROOT = Path(__file__).resolve().parents[1]
 LOCK = ROOT / "docker" / "requirements.lock"
 TOOLS = ROOT / "artifacts" / "lock-tools"
 PIP_TOOLS = "pip-tools>=7.4"
+IMAGE_PYTHON = (3, 11)
 DIGEST_PREFIX = "# compiled from pyproject.toml sha256:"
 
 
 def inputs_digest(pyproject: Path = ROOT / "pyproject.toml") -> str:
-    """Digest of what the lock depends on in `pyproject` (and of this Python's minor version)."""
+    """Digest of what the lock depends on in `pyproject`."""
     data = tomllib.loads(pyproject.read_text())
     inputs = {
         "dependencies": data["project"].get("dependencies", []),
         "requires-python": data["project"].get("requires-python", ""),
         "build-system": data.get("build-system", {}).get("requires", []),
-        "python": f"{sys.version_info.major}.{sys.version_info.minor}",
     }
     return hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()
 
@@ -68,6 +69,11 @@ def pins(lock: Path = LOCK) -> dict[str, str]:
 
 
 def pip_compile(upgrade: bool) -> None:
+    if sys.version_info[:2] != IMAGE_PYTHON:
+        raise SystemExit(
+            "docker/lock.py compiles the lock for the image's Python "
+            f"{'.'.join(map(str, IMAGE_PYTHON))}: run it with that (PYTHON=python3.11 make lock)"
+        )
     python = TOOLS / "bin" / "python"
     if not (TOOLS / "bin" / "pip-compile").exists():
         subprocess.run([sys.executable, "-m", "venv", str(TOOLS)], check=True)
