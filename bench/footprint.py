@@ -303,13 +303,13 @@ def report(title: str, table: dict[str, Sample]) -> None:
     )
 
 
-def measure_tree(label: str, tree: Path, args: argparse.Namespace) -> None:
-    measure_runs(
+def measure_tree(label: str, tree: Path, args: argparse.Namespace) -> dict[str, Sample]:
+    return measure_runs(
         f"{label} ({tree})", lambda measured: run_stack(tree, args, measured=measured), args
     )
 
 
-def measure_container(args: argparse.Namespace) -> None:
+def measure_container(args: argparse.Namespace) -> dict[str, Sample]:
     """The compose stack, the image built (or found in the cache) as make container-check."""
     check = load_container_check()
     engine = check.find_engine()
@@ -319,7 +319,7 @@ def measure_container(args: argparse.Namespace) -> None:
     check.WORK.mkdir(parents=True, exist_ok=True)
     build_s = check.build_image(engine, base)
     print(f"container image {check.IMAGE} on {base}: built in {build_s:.0f} s ({engine.name})")
-    measure_runs(
+    return measure_runs(
         f"containers ({engine.name}, docker/compose.yaml)",
         lambda measured: run_container_stack(check, engine, args, measured=measured),
         args,
@@ -330,7 +330,8 @@ def measure_runs(
     title: str,
     one_run: Callable[[bool], tuple[list[Sample], list[Sample], str]],
     args: argparse.Namespace,
-) -> None:
+) -> dict[str, Sample]:
+    """Median tables of `args.runs` runs (after a warm-up); returns the idle one."""
     idles, drives, outcomes = [], [], []
     if args.warm_up:
         one_run(False)
@@ -345,6 +346,13 @@ def measure_runs(
         by_role(idles),
     )
     report(f"crossing the maze ({', '.join(outcomes)}; RSS is the peak)", by_role(drives))
+    return by_role(idles)
+
+
+def without_sim(table: dict[str, Sample]) -> tuple[float, float]:
+    """RSS MB and CPU % of the stack without the sim."""
+    rest = [s for role, s in table.items() if role != "sim"]
+    return sum(s.rss_mb for s in rest), sum(s.cpu_pct for s in rest)
 
 
 def build_aot_kernels(tree: Path) -> None:
@@ -390,9 +398,15 @@ def main() -> int:
                 subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT)
     else:
         print("before: not measured here (give --baseline REF)")
-    measure_tree("now", ROOT, args)
+    outside = measure_tree("now", ROOT, args)
     if args.container:
-        measure_container(args)
+        inside = measure_container(args)
+        (rss_out, cpu_out), (rss_in, cpu_in) = without_sim(outside), without_sim(inside)
+        print(
+            f"idle, the stack without the sim: containers {rss_in:.0f} MB, {cpu_in:.1f} % / "
+            f"botlab demo {rss_out:.0f} MB, {cpu_out:.1f} % = RSS {rss_in / rss_out:.2f}x, "
+            f"CPU {cpu_in / cpu_out:.2f}x"
+        )
     else:
         print("containers: not measured here (give --container)")
     return 0
