@@ -260,7 +260,9 @@ def pick_base(engine: Engine, wanted: str | None) -> str:
         return DEFAULT_BASE
     log(f"{DEFAULT_BASE} cannot be pulled ({pulled.stderr.strip().splitlines()[-1][-160:]})")
     if not engine.has_image(STAND_IN_BASE):
+        t0 = time.monotonic()
         build_stand_in_base(engine)
+        log(f"built the stand-in base in {time.monotonic() - t0:.0f} s")
     return STAND_IN_BASE
 
 
