@@ -2,18 +2,24 @@
 
 The container health check (docker/compose.yaml, the Dockerfile's HEALTHCHECK) and a probe for
 systemd or a script. It reads the same `BOTLAB_*` settings as `botlab serve` (host, port,
-token), so it asks the server those settings started; `--url` asks another one.
+token), so it asks the server those settings started; `--url` asks another one. Where the
+environment gives BOTLAB_HOST and BOTLAB_PORT (as compose.yaml does) it reads them without
+loading pydantic and `server.config`: a check then costs about 0.05 s of CPU instead of 0.3,
+which matters when an engine runs it every 30 s beside an idle stack.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import urllib.error
 import urllib.request
+from typing import TYPE_CHECKING
 
-from server.config import Settings
+if TYPE_CHECKING:
+    from server.config import Settings
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -23,11 +29,22 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--timeout-s", type=float, default=3.0, help="answer within (3 s)")
 
 
-def state_url(settings: Settings) -> str:
-    """`/api/state` of the server `settings` describe (a wildcard bind is asked on loopback)."""
-    host = "127.0.0.1" if settings.host in ("0.0.0.0", "") else settings.host
+def state_url(host: str, port: int) -> str:
+    """`/api/state` of a server bound to `host`:`port` (a wildcard bind is asked on loopback)."""
+    host = "127.0.0.1" if host in ("0.0.0.0", "") else host
     host = "[::1]" if host == "::" else f"[{host}]" if ":" in host else host
-    return f"http://{host}:{settings.port}/api/state"
+    return f"http://{host}:{port}/api/state"
+
+
+def server_address() -> tuple[str, int, str | None]:
+    """Host, port and token of the server the `BOTLAB_*` settings describe."""
+    env = os.environ
+    if "BOTLAB_HOST" in env and env.get("BOTLAB_PORT", "").isdigit():
+        return env["BOTLAB_HOST"], int(env["BOTLAB_PORT"]), env.get("BOTLAB_TOKEN") or None
+    from server.config import Settings  # the defaults, and whatever else the env gives
+
+    settings: Settings = Settings()
+    return settings.host, settings.port, settings.token
 
 
 def check(url: str, token: str | None, timeout_s: float) -> str | None:
@@ -46,9 +63,9 @@ def check(url: str, token: str | None, timeout_s: float) -> str | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    settings = Settings()
-    url = args.url.rstrip("/") + "/api/state" if args.url else state_url(settings)
-    problem = check(url, settings.token, args.timeout_s)
+    host, port, token = server_address()
+    url = args.url.rstrip("/") + "/api/state" if args.url else state_url(host, port)
+    problem = check(url, token, args.timeout_s)
     if problem is not None:
         sys.stderr.write(f"botlab health: {problem}\n")
         return 1

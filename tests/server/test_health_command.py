@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import http.server
+import os
+import subprocess
+import sys
 import threading
 from collections.abc import Iterator
 
@@ -34,6 +37,29 @@ def test_asks_the_port_the_settings_give(server_port: int, monkeypatch: pytest.M
     assert main(["health"]) == 0
     monkeypatch.setenv("BOTLAB_PORT", str(free_port()))
     assert main(["health", "--timeout-s", "1"]) == 1
+
+
+def test_the_defaults_come_from_the_settings(
+    server_port: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Without BOTLAB_HOST it asks server.config's default host (127.0.0.1)."""
+    monkeypatch.delenv("BOTLAB_HOST", raising=False)
+    monkeypatch.setenv("BOTLAB_PORT", str(server_port))
+    assert main(["health"]) == 0
+
+
+def test_with_host_and_port_in_the_environment_pydantic_is_not_loaded() -> None:
+    """What keeps a check every 30 s cheap beside an idle stack."""
+    code = (
+        "import sys; from botlab.cli import main; main(['health', '--timeout-s', '0.5']);"
+        "print(sorted(m for m in sys.modules if m.startswith(('pydantic', 'server.config'))))"
+    )
+    env = {**os.environ, "BOTLAB_HOST": "127.0.0.1", "BOTLAB_PORT": str(free_port())}
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60
+    )
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr
+    assert "refused" in out.stderr
 
 
 def test_unhealthy_when_nothing_listens(capsys: pytest.CaptureFixture[str]) -> None:
