@@ -2,24 +2,11 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
-from types import ModuleType
 
-ROOT = Path(__file__).resolve().parents[2]
+from docker_scripts import load_script
 
-
-def load_check() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("container_check", ROOT / "docker" / "check.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up there
-    spec.loader.exec_module(module)
-    return module
-
-
-check = load_check()
+check = load_script("check")
 
 
 def test_the_stand_in_base_uses_the_mirror_of_the_hosts_apt(tmp_path: Path) -> None:

@@ -2,30 +2,20 @@
 
 from __future__ import annotations
 
-import importlib.util
 import re
 import subprocess
 import sys
 import tomllib
 from pathlib import Path
-from types import ModuleType
 
+from docker_scripts import load_script
 from packaging.requirements import Requirement
 from packaging.utils import canonicalize_name
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def load_lock_module() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("docker_lock", ROOT / "docker" / "lock.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up there
-    spec.loader.exec_module(module)
-    return module
-
-
-lock = load_lock_module()
+lock = load_script("lock")
 
 
 def test_the_lock_was_compiled_from_the_current_pyproject() -> None:
