@@ -44,8 +44,8 @@ services:
   server:
     <<: *botlab
     restart: unless-stopped
-    depends_on:
-      - bot
+    # No depends_on: with MBOT_LCM_URL the bot exits at once, and podman-compose would wait for
+    # it to run; the server needs nothing of it to start (the bus is empty until it talks).
     environment:
       BOTLAB_LCM_URL: ${BOTLAB_LCM_URL:-udpm://239.255.76.67:7667?ttl=0}
       MBOT_LCM_URL:

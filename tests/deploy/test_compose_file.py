@@ -63,6 +63,8 @@ def test_mbot_lcm_url_points_the_server_at_the_mbot_and_keeps_the_fake_bot_off(
     assert code == 0  # restart: on-failure, so it stays stopped
     assert "botlab" not in out.split()[0] and "no fake bot" in out
     assert COMPOSE["services"]["bot"]["restart"] == "on-failure"
+    # ... and the server does not wait for it (podman-compose 1.6 waited for ever)
+    assert "depends_on" not in COMPOSE["services"]["server"]
     code, out = run_service(tmp_path, "server", MBOT_LCM_URL=MBOT_URL)
     assert (code, out.split()) == (0, ["botlab", "serve", "--lcm-url", MBOT_URL])
 
