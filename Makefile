@@ -67,7 +67,7 @@ generate: venv
 	rm -f lcmtypes/*_t.py lcmtypes/__init__.py
 	$(BIN)/lcm-gen -p --ppath . lcmtypes/defs/*.lcm
 	$(BIN)/python -m botlab.gen_codes
-	$(BIN)/python -m server.gen_protocol
+	$(BIN)/python -m server.wire.gen_protocol
 
 clean:
 	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache artifacts node_modules server/slam/_kernels_aot*

@@ -15,8 +15,8 @@ from unittest import mock
 import numpy as np
 
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
-from server.state import GroundState
-from server.viz3d import Viz3D, polyline_segments
+from server.feed.viz3d import Viz3D, polyline_segments
+from server.station.state import GroundState
 
 N_POINTS = 20_000
 SOURCES = ("slam", "odometry", "truth")

@@ -23,7 +23,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "record": ("botlab.recording.cli_record", "record the bus into an LCM event log"),
     "replay": ("botlab.recording.cli_replay", "play an LCM log onto its own bus, original timing"),
     "export": ("botlab.recording.cli_export", "an LCM log as MCAP for Foxglove"),
-    "convert": ("botlab.recording.cli_convert", ".dat / CARMEN / MCAP logs into LCM logs"),
+    "convert": ("server.cli_convert", ".dat / CARMEN / MCAP logs into LCM logs"),
 }
 
 

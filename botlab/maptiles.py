@@ -70,7 +70,7 @@ def known_bounds_m(grid: OccupancyGrid) -> tuple[float, float, float, float] | N
 class CellRect:
     """A rectangle of frame cells: columns x0 ... x0+w-1, rows y0 ... y0+h-1 (may be negative:
     the frame's origin is the corner of tile (0, 0), and the map grows in every direction).
-    `server.protocol.Rect` is the same shape, but the planner and explorer nodes that use this
+    `server.wire.protocol.Rect` is the same shape, but the planner and explorer nodes that use this
     module must not load the web stack (pydantic) it comes with.
 
     Attributes:

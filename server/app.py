@@ -5,13 +5,14 @@
 publisher), the mission control (goals and missions), the monitor (what went wrong -> alerts),
 the intake (bus -> state) and the supervisor (whose node changes and crashes go to the state).
 Startup then starts the broadcast, the intake, the bus thread, the tickers, the nodes and the 3D
-view (`server.viz3d`, when `settings.viser_enabled`); shutdown reverses it. The dashboard
+view (`server.feed.viz3d`, when `settings.viser_enabled`); shutdown reverses it. The dashboard
 (`settings.web_dir`) is served at `/`, after `/api`, `/ws` and `/docs`.
 
 Beside the live path: the views (what the websocket clients see: the live state, or a replay
 stage), the control gate (closed while replaying: a refused command is a 409), the recorder
-(`server.recordings`), the replay (`server.replay`) and, with `settings.foxglove_enabled`, the
-live Foxglove endpoint (`botlab.recording.foxglove_live`, read-only, on 127.0.0.1).
+(`server.recording.recordings`), the replay (`server.recording.replay`) and, with
+`settings.foxglove_enabled`, the live Foxglove endpoint (`botlab.recording.foxglove_live`,
+read-only, on 127.0.0.1).
 """
 
 from __future__ import annotations
@@ -29,8 +30,8 @@ from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 from botlab.bus import Bus
-from server.alerts import AlertLevel
 from server.api.docs import add_docs
+from server.api.guards import BodyLimitMiddleware, validation_error_handler
 from server.api.routes import (
     alerts,
     calibration,
@@ -52,32 +53,32 @@ from server.api.routes import (
     velocity,
     workbench,
 )
-from server.bench import BenchService
-from server.broadcast import Broadcast
-from server.commands import Commands, Limits
-from server.config import NodeSpec, Settings, get_settings
-from server.datadir import CHECKPOINT_NAME, DataDir
-from server.errors import ServiceError
-from server.gate import ControlGate, ControlRefusedError
-from server.guards import BodyLimitMiddleware, validation_error_handler
-from server.hub import Hub
-from server.intake import Intake
-from server.jobs import Job
-from server.mission_control import MissionControl
-from server.mission_store import MissionStore
-from server.missions import MissionRunner
-from server.monitor import Monitor
-from server.overlay import CSpaceParams
-from server.protocol import encode
-from server.recordings import RecordingService
-from server.replay import ReplayService
-from server.runtime import Runtime
-from server.security import ACCESS_RESPONSES, AccessMiddleware, AccessPolicy, new_token
-from server.slam_runs import SlamRunService
-from server.state import GroundState
-from server.supervisor import NodeExit, Supervisor, SupervisorPolicy
-from server.views import Views
-from server.ws import router as ws_router
+from server.api.runtime import Runtime
+from server.api.ws import router as ws_router
+from server.control.commands import Commands, Limits
+from server.control.gate import ControlGate, ControlRefusedError
+from server.control.mission_control import MissionControl
+from server.control.mission_store import MissionStore
+from server.core.config import NodeSpec, Settings, get_settings
+from server.core.datadir import CHECKPOINT_NAME, DataDir
+from server.core.errors import ServiceError
+from server.core.security import ACCESS_RESPONSES, AccessMiddleware, AccessPolicy, new_token
+from server.feed.broadcast import Broadcast
+from server.feed.hub import Hub
+from server.feed.views import Views
+from server.model.alerts import AlertLevel
+from server.model.missions import MissionRunner
+from server.procedures.bench import BenchService
+from server.procedures.jobs import Job
+from server.recording.recordings import RecordingService
+from server.recording.replay import ReplayService
+from server.recording.slam_runs import SlamRunService
+from server.station.intake import Intake
+from server.station.monitor import Monitor
+from server.station.overlay import CSpaceParams
+from server.station.state import GroundState
+from server.supervision.supervisor import NodeExit, Supervisor, SupervisorPolicy
+from server.wire.protocol import encode
 
 log = logging.getLogger(__name__)
 
@@ -121,7 +122,7 @@ def with_token(settings: Settings) -> Settings:
 
 
 def access_policy(settings: Settings) -> AccessPolicy:
-    """The access checks of `settings` (`server.security`)."""
+    """The access checks of `settings` (`server.core.security`)."""
     return AccessPolicy.build(
         token=settings.token if settings.auth else None,
         bind_host=settings.host,
@@ -304,7 +305,7 @@ def start_viz3d(runtime: Runtime, access: AccessPolicy | None = None) -> Any:
     if not runtime.settings.viser_enabled:
         return None
     try:
-        from server import viz3d
+        from server.feed import viz3d
 
         return viz3d.start(runtime.settings, runtime.state, runtime.missions, access)
     except Exception:

@@ -16,7 +16,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from botlab.recording.convert import convert
+    from server.recording.convert import convert
     from server.slam.logs import LogFormatError
 
     try:

@@ -11,7 +11,7 @@ import sys
 from bot.cli import sim_command
 from server.cli_serve import announce, check_lcm, serve, settings_from_args
 from server.cli_serve import configure as configure_serve
-from server.config import NodeSpec, Settings
+from server.core.config import NodeSpec, Settings
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

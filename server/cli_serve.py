@@ -8,7 +8,7 @@ import socket
 import sys
 from typing import Any
 
-from server.config import NodeSpec, Settings
+from server.core.config import NodeSpec, Settings
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

@@ -218,7 +218,7 @@ def explorer_target(_tmp: Path) -> Target:
 
 def server_target(tmp: Path) -> Target:
     from server.app import build_runtime
-    from server.config import Settings
+    from server.core.config import Settings
 
     settings = Settings(lcm_url="memq://", nodes=[], viser_enabled=False, data_dir=tmp / "data")
     runtime = build_runtime(settings)

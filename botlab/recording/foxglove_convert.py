@@ -50,10 +50,10 @@ from foxglove.messages import (
 
 from botlab import channels as ch
 from botlab import codec, jsonable
+from botlab.alignment import TruthAlignment
+from botlab.pose_timeline import PoseTimeline
 from botlab.recording import wire
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
-from server.alignment import TruthAlignment
-from server.slam.timeline import PoseTimeline
 
 RAW_PREFIX = "/lcm/"
 TF_TOPIC = "/tf"

@@ -1,1 +1,3 @@
-"""The REST API: one router per resource in `server/api/routes/`, joined in `api_router()`."""
+"""The HTTP and websocket edge: the REST routes (`routes/`), the `/ws` transport (`ws`), the
+request and response models, the dependencies and the `Runtime` the lifespan builds.
+"""

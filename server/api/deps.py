@@ -7,12 +7,12 @@ from typing import Annotated
 from fastapi import Depends, Request
 from starlette.requests import HTTPConnection
 
-from server.commands import Commands
-from server.config import Settings, get_settings
-from server.mission_control import MissionControl
-from server.runtime import Runtime
-from server.state import GroundState
-from server.supervisor import Supervisor
+from server.api.runtime import Runtime
+from server.control.commands import Commands
+from server.control.mission_control import MissionControl
+from server.core.config import Settings, get_settings
+from server.station.state import GroundState
+from server.supervision.supervisor import Supervisor
 
 
 def get_runtime(conn: HTTPConnection) -> Runtime:

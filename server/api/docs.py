@@ -9,7 +9,7 @@ from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
 from fastapi.responses import HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
-from server.config import REPO_ROOT
+from server.core.config import REPO_ROOT
 
 VENDOR = REPO_ROOT / "web" / "vendor"
 ASSETS = "/docs/assets"

@@ -23,7 +23,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import Field
 
-from server.commands import FLOAT32_MAX
+from server.control.commands import FLOAT32_MAX
 
 Wire32 = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-FLOAT32_MAX, le=FLOAT32_MAX)]
 """A finite float that fits a float32 LCM field (strict: `true` is not a number)."""

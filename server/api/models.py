@@ -7,7 +7,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from server.guards import Wire32
+from server.api.guards import Wire32
 
 Finite = Wire32
 """Every float that goes to LCM: finite and within float32 range (else a 422)."""

@@ -7,22 +7,22 @@ from pathlib import Path
 from typing import Any
 
 from botlab.bus import Bus
-from server.bench import BenchService
-from server.broadcast import Broadcast
-from server.commands import Commands
-from server.config import Settings
-from server.datadir import DataDir
-from server.gate import ControlGate
-from server.hub import Hub
-from server.intake import Intake
-from server.mission_control import MissionControl
-from server.monitor import Monitor
-from server.recordings import RecordingService
-from server.replay import ReplayService
-from server.slam_runs import SlamRunService
-from server.state import GroundState
-from server.supervisor import Supervisor
-from server.views import Views
+from server.control.commands import Commands
+from server.control.gate import ControlGate
+from server.control.mission_control import MissionControl
+from server.core.config import Settings
+from server.core.datadir import DataDir
+from server.feed.broadcast import Broadcast
+from server.feed.hub import Hub
+from server.feed.views import Views
+from server.procedures.bench import BenchService
+from server.recording.recordings import RecordingService
+from server.recording.replay import ReplayService
+from server.recording.slam_runs import SlamRunService
+from server.station.intake import Intake
+from server.station.monitor import Monitor
+from server.station.state import GroundState
+from server.supervision.supervisor import Supervisor
 
 
 @dataclass

@@ -14,11 +14,13 @@ import logging
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
 from server.api.deps import get_runtime
-from server.commands import CommandError
-from server.gate import ControlRefusedError
-from server.hub import Hub
-from server.outbox import MapUpdate, Outbox
-from server.protocol import (
+from server.api.runtime import Runtime
+from server.control.commands import CommandError
+from server.control.gate import ControlRefusedError
+from server.core.security import AUTHORIZED_KEY
+from server.feed.hub import Hub
+from server.feed.outbox import MapUpdate, Outbox
+from server.wire.protocol import (
     AckAlertMessage,
     CancelGoalMessage,
     ClientMessageError,
@@ -34,8 +36,6 @@ from server.protocol import (
     encode,
     parse_client_message,
 )
-from server.runtime import Runtime
-from server.security import AUTHORIZED_KEY
 
 log = logging.getLogger(__name__)
 

@@ -2,9 +2,9 @@
 checked once.
 
 The REST routes, the websocket messages and the 3D view reach these methods (goals and missions
-through `server.mission_control.MissionControl`), so each action is published one way and
+through `server.control.mission_control.MissionControl`), so each action is published one way and
 refused one way (`CommandError`, which the API answers with 422 and the websocket with an
-`error` frame). While control is off (a replay is open: `server.gate`), whatever would make
+`error` frame). While control is off (a replay is open: `server.control.gate`), whatever would make
 the bot move or change its configuration raises `ControlRefusedError` (409); stopping never does.
 The server never publishes `MBOT_TIMESYNC` (it would reset the bot's clock offset) and never
 reads raw encoder ticks.
@@ -23,6 +23,7 @@ from botlab import channels as ch
 from botlab import codec
 from botlab.bus import Bus
 from botlab.codes import ExplorationAction, MotionKind, SlamMode
+from botlab.maptiles import distance_beyond_m, known_bounds_m
 from botlab.messages import (
     ExplorationCommand,
     MotionCommand,
@@ -33,11 +34,16 @@ from botlab.messages import (
     SlamReset,
 )
 from botlab.types import Pose2D, Twist2D
-from server.gate import ControlGate
-from server.maptiles import distance_beyond_m, known_bounds_m
-from server.missions import CancelPath, Command, RequestPath, StartExploration, StopExploration
+from server.control.gate import ControlGate
+from server.model.missions import (
+    CancelPath,
+    Command,
+    RequestPath,
+    StartExploration,
+    StopExploration,
+)
 from server.planning.config import PlannerConfig
-from server.state import GroundState
+from server.station.state import GroundState
 
 
 class CommandError(ValueError):

@@ -21,18 +21,18 @@ import numpy as np
 from botlab.jsonable import to_jsonable
 from botlab.messages import ExplorationProgress, ExplorationStatus, GuidanceStatus, PlannerStatus
 from botlab.types import OccupancyGrid, Pose2D
-from server.alerts import AlertLevel
-from server.commands import CommandError, Commands, GoalOutsideMapError
-from server.mission_store import MissionStore
-from server.missions import (
+from server.control.commands import CommandError, Commands, GoalOutsideMapError
+from server.control.mission_store import MissionStore
+from server.model.alerts import AlertLevel
+from server.model.missions import (
     CancelPath,
     Command,
     Mission,
     MissionKind,
 )
-from server.missions import MissionRunner as Runner
-from server.state import GroundState
-from server.ticker import run_every
+from server.model.missions import MissionRunner as Runner
+from server.station.state import GroundState
+from server.station.ticker import run_every
 
 log = logging.getLogger(__name__)
 

@@ -26,7 +26,7 @@ from botlab.nodes import NODE_JOIN
 
 log = logging.getLogger(__name__)
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
+REPO_ROOT = Path(__file__).resolve().parents[2]
 GIB = 1024**3
 
 
@@ -110,7 +110,7 @@ class Settings(BaseSettings):
     host: str = "127.0.0.1"
     """Address uvicorn binds. Loopback by default; off loopback the token is required."""
     token: str | None = None
-    """The run's secret (`BOTLAB_TOKEN`); None: a random one per run (`server.security`)."""
+    """The run's secret (`BOTLAB_TOKEN`); None: a random one per run (`server.core.security`)."""
     auth: bool = True
     """Require the token for control (and, off loopback, for reads); `--no-auth` turns it off,
     on loopback only."""
@@ -129,9 +129,9 @@ class Settings(BaseSettings):
     port: Annotated[int, Field(ge=1, le=65535)] = 8000
     """HTTP / websocket port."""
     viser_port: Annotated[int, Field(ge=1, le=65535)] = 8080
-    """Port of the viser 3D view (server/viz3d.py)."""
+    """Port of the viser 3D view (server/feed/viz3d.py)."""
     viser_enabled: bool = True
-    """Start the 3D view with the server when `server/viz3d.py` exists."""
+    """Start the 3D view with the server when `server/feed/viz3d.py` exists."""
     lcm_url: str = DEFAULT_LCM_URL
     """LCM provider URL of the bot's bus."""
     web_dir: Path = REPO_ROOT / "web"

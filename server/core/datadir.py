@@ -1,7 +1,7 @@
 """The data directory: what the ground station keeps across runs (`Settings.data_dir`).
 
     DATA_DIR/
-      missions.sqlite          every mission, across runs (server.mission_store)
+      missions.sqlite          every mission, across runs (server.control.mission_store)
       runs/RUN/slam.ckpt.npz   the SLAM checkpoint of one server run (server.slam.checkpoint)
       maps/NAME/map.yaml       saved maps (ROS map_server: map.yaml, map.pgm, map.png)
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from server.security import ERROR_BODY
+from server.core.security import ERROR_BODY
 
 SERVICE_RESPONSES: dict[int | str, dict[str, Any]] = {
     404: {"description": "no such recording or run", **ERROR_BODY},

@@ -40,7 +40,7 @@ from urllib.parse import parse_qsl, urlencode, urlsplit
 from fastapi import Depends, HTTPException, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
-from server.config import LOOPBACK_NAMES, is_loopback
+from server.core.config import LOOPBACK_NAMES, is_loopback
 
 log = logging.getLogger(__name__)
 

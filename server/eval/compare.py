@@ -1,9 +1,9 @@
 """Two SLAM results on one recording, side by side: maps, trajectories and their metrics.
 
 Each side is a recording's SLAM: its SLAM_POSE trajectory and its last SLAM_MAP (a recording
-as recorded, or one made by re-running SLAM on it: `server.slam_runs`). Between the two, the
-relation metric of Kümmerle et al. 2009 (`server.eval.metrics`) of B against relations taken
-from A's trajectory every `spacing_s` (how far B's motion departs from A's, whatever their
+as recorded, or one made by re-running SLAM on it: `server.recording.slam_runs`). Between the
+two, the relation metric of Kümmerle et al. 2009 (`server.eval.metrics`) of B against relations
+taken from A's trajectory every `spacing_s` (how far B's motion departs from A's, whatever their
 map frames); where the recording has TRUE_POSE, each side's relation metric against the
 truth's relations and its ATE after the best SE(2) alignment (SLAM's map frame is not the
 simulator's world frame). Poses are paired by message time (the scans' times).

@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
+from botlab.pose_timeline import PoseTimeline
 from botlab.types import OccupancyGrid, Pose2D, wrap_angle
-from server.slam.timeline import PoseTimeline
 
 
 @dataclass(frozen=True)

@@ -12,13 +12,13 @@ from dataclasses import dataclass, field
 
 from bot.sim import FakeBot
 from bot.world import World
+from botlab.pose_timeline import PoseTimeline
 from botlab.types import OccupancyGrid, Pose2D
 from server.eval.route import FollowerConfig, RouteFollower, plan_route
 from server.slam.backend import make_slam
 from server.slam.config import MAEBOT_NODE, SlamConfig
 from server.slam.graphslam import GraphSlam
 from server.slam.scan import sweep_twist
-from server.slam.timeline import PoseTimeline
 
 CONTROL_DT_S = 0.02
 

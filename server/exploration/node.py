@@ -41,6 +41,7 @@ from botlab.channels import (
 )
 from botlab.clock import BotClock
 from botlab.codes import ExplorationAction
+from botlab.maptiles import MapFeed
 from botlab.messages import (
     ExplorationCommand,
     ExplorationStatus,
@@ -64,7 +65,6 @@ from server.exploration.explore import (
     step,
 )
 from server.exploration.progress import exploration_progress
-from server.maptiles import MapFeed
 from server.planning.config import PlannerConfig
 
 log = logging.getLogger(__name__)

@@ -9,7 +9,7 @@ Throttled ones go out from `run_ticker` on the event loop: `pose` per source at 
 connected the ticker looks only every `IDLE_TICK_S`.
 A new client gets `hello` and the whole current state, built from the state (`connect`).
 
-While a replay is shown (`server.views`), the live broadcast is `muted`: it sends only the
+While a replay is shown (`server.feed.views`), the live broadcast is `muted`: it sends only the
 server's own facts (`SERVER_FACTS`: nodes, alerts), and a replay stage's broadcast, made with
 `server_facts=False`, sends everything else from the recording's state.
 """
@@ -23,11 +23,12 @@ from collections.abc import Callable, Iterator, Mapping
 
 from botlab.bus import ChannelStats
 from botlab.channels import CHANNELS
-from server.alerts import AlertLevel
-from server.config import Settings
-from server.hub import Hub
-from server.outbox import Frame, MapUpdate, Outbox
-from server.protocol import (
+from server.core.config import Settings
+from server.feed.hub import Hub
+from server.feed.outbox import Frame, MapUpdate, Outbox
+from server.model.alerts import AlertLevel
+from server.station.state import Change, GroundState
+from server.wire.protocol import (
     POSE_SOURCES,
     PROTOCOL_VERSION,
     AlertsFrame,
@@ -47,7 +48,6 @@ from server.protocol import (
     WheelsFrame,
     encode,
 )
-from server.state import Change, GroundState
 
 log = logging.getLogger(__name__)
 

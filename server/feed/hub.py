@@ -1,6 +1,6 @@
 """Fan-out to websocket clients: the set of per-client outboxes, and map frames rendered once.
 
-Blind to what frames mean (`server.broadcast` decides what to send when): `broadcast(frame,
+Blind to what frames mean (`server.feed.broadcast` decides what to send when): `broadcast(frame,
 key)` puts a frame in every client's outbox (latest wins per key). Map frames travel as
 `MapUpdate`s and are rendered (zlib) when a client's sender is ready, from the grids of the
 state shown (`show`: the live state, or a replay stage's); renders are cached per (state
@@ -15,9 +15,9 @@ import threading
 from collections import OrderedDict
 from collections.abc import Callable, Iterable
 
-from server.outbox import Frame, MapUpdate, Outbox
-from server.protocol import MapHeader, Rect, encode_map_frame
-from server.state import GroundState
+from server.feed.outbox import Frame, MapUpdate, Outbox
+from server.station.state import GroundState
+from server.wire.protocol import MapHeader, Rect, encode_map_frame
 
 RENDER_CACHE_SIZE = 16
 

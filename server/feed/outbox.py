@@ -16,7 +16,7 @@ from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from server.protocol import MapLayer, Rect
+from server.wire.protocol import MapLayer, Rect
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,7 @@
 
 Every client sees the same view. In the live view the live broadcast sends everything. When a
 replay stage is shown (`show(stage_broadcast)`), the live broadcast is muted but for the
-server's own facts (nodes, alerts: `server.broadcast.SERVER_FACTS`), the stage's broadcast
+server's own facts (nodes, alerts: `server.feed.broadcast.SERVER_FACTS`), the stage's broadcast
 sends the recording's state, and every client starts over with the stage's snapshot (which
 begins with `hello`, so the dashboard drops what it showed before). The live state itself is
 never written by a replay.
@@ -16,9 +16,9 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from server.broadcast import Broadcast, Keyed
-from server.hub import Hub
-from server.outbox import Outbox
+from server.feed.broadcast import Broadcast, Keyed
+from server.feed.hub import Hub
+from server.feed.outbox import Outbox
 
 
 class Views:

@@ -17,7 +17,7 @@ it as `viz3d_url`).
 
 Access: viser 1.1.1 checks neither Origin nor a token (`ViserServer(host, port, label,
 verbose)` is all it takes), so its port is gated here: while the server starts, its
-`websockets` server is given a `process_request` that applies `server.security.judge` (Host,
+`websockets` server is given a `process_request` that applies `server.core.security.judge` (Host,
 Origin, token) to every HTTP request and websocket handshake before viser's own. The token
 comes as the dashboard's cookie (cookies ignore ports), `?token=` (a page with one is
 redirected without it, the cookie set) or a bearer header. A connection without the token may
@@ -39,8 +39,8 @@ import numpy as np
 import numpy.typing as npt
 
 from botlab.types import LidarScan, Pose2D
-from server.security import AccessPolicy, cookie_header, judge
-from server.state import Change, GroundState
+from server.core.security import AccessPolicy, cookie_header, judge
+from server.station.state import Change, GroundState
 
 log = logging.getLogger(__name__)
 
@@ -400,7 +400,7 @@ class Viz3D:
     def from_settings(
         cls, settings: Any, state: GroundState, set_goal: GoalSetter, **actions: Any
     ) -> Viz3D:
-        """The view as `server.config.Settings` asks: `host`, `viser_port`."""
+        """The view as `server.core.config.Settings` asks: `host`, `viser_port`."""
         return cls(state, set_goal, host=settings.host, port=settings.viser_port, **actions)
 
     @property
@@ -787,11 +787,11 @@ def start(
     """The app lifespan's hook: the 3D view on `settings.viser_port`, goals via `missions`.
 
     Args:
-        settings: `server.config.Settings` (`host`, `viser_port`).
+        settings: `server.core.config.Settings` (`host`, `viser_port`).
         state: The app's `GroundState`.
-        missions: The app's `server.mission_control.MissionControl`; a floor click calls
+        missions: The app's `server.control.mission_control.MissionControl`; a floor click calls
             `missions.set_goal(x, y, None)`, as `POST /api/goal` does.
-        access: The app's access policy (`server.security`), which gates viser's port.
+        access: The app's access policy (`server.core.security`), which gates viser's port.
 
     Returns:
         The running view; the lifespan calls its `stop()` at shutdown.

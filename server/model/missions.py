@@ -4,7 +4,8 @@ frontier exploration.
 A pure state machine: events in (the codec's `PlannerStatus` / `GuidanceStatus` /
 `ExplorationStatus`, poses, the time `now` in seconds), commands out (`RequestPath`,
 `CancelPath`, `StartExploration`, `StopExploration`). The server's adapter
-(`server.mission_control.MissionControl`) feeds it and has `server.commands.Commands` publish.
+(`server.control.mission_control.MissionControl`) feeds it and has
+`server.control.commands.Commands` publish.
 
 Goal and waypoint missions (a manual goal is a one-waypoint mission of kind "goal"): waypoint
 i is sent as a PATH_REQUEST. The planner answers on PLANNER_STATUS (PLANNED / GOAL_ADJUSTED
@@ -43,7 +44,7 @@ from botlab.types import Pose2D
 MissionKind = Literal["goal", "waypoints", "explore"]
 MissionState = Literal["pending", "active", "succeeded", "failed", "cancelled", "interrupted"]
 """`interrupted`: a server stopped (crashed) while it was pending or active (see
-`server.mission_store`); never set by the runner itself."""
+`server.control.mission_store`); never set by the runner itself."""
 
 PLANNED_CODES = frozenset({PlanCode.PLANNED, PlanCode.GOAL_ADJUSTED})
 PLANNER_FAILURES = {PlanCode.NO_PATH: "no path", PlanCode.GOAL_OUTSIDE_MAP: "goal outside the map"}

@@ -1,6 +1,6 @@
 """The growing SLAM map and its C-space, kept up to date tile by tile (planner and explorer).
 
-`MapSpace` holds a `server.maptiles.TileMosaic` fed by SLAM_MAP_TILES (`apply_tiles`) and
+`MapSpace` holds a `botlab.maptiles.TileMosaic` fed by SLAM_MAP_TILES (`apply_tiles`) and
 SLAM_MAP (`apply_grid`: while tiles come, a whole map only fills in tiles not received yet; a
 map that comes alone, as an MBot's does, is the map). Each update recomputes the C-space only
 around the tiles that changed (`update_cspace`); when the map's array grows the old C-space is
@@ -11,9 +11,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from botlab.maptiles import MapFeed, MosaicUpdate, TileMosaic
 from botlab.messages import MapTiles
 from botlab.types import OccupancyGrid
-from server.maptiles import MapFeed, MosaicUpdate, TileMosaic
 from server.planning.config import PlannerConfig
 from server.planning.cspace import CellWindow, CSpace, compute_cspace, grow_cspace, update_cspace
 

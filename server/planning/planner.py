@@ -6,8 +6,8 @@ from __future__ import annotations
 import math
 from typing import Protocol
 
+from botlab.maptiles import distance_beyond_m
 from botlab.types import OccupancyGrid
-from server.maptiles import distance_beyond_m
 from server.planning import astar
 from server.planning.astar import (
     GoalOccupied,

@@ -36,9 +36,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from botlab.codes import PlanCode
+from botlab.maptiles import distance_beyond_m
 from botlab.messages import MapTiles, PlannerStatus
 from botlab.types import OccupancyGrid, Pose2D
-from server.maptiles import distance_beyond_m
 from server.planning.astar import (
     GoalOccupied,
     GoalOutsideMap,

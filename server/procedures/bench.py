@@ -1,7 +1,7 @@
 """The workbench as a service of the server: its procedures as jobs, what they left to apply.
 
 `BenchService` holds the server's one `server.workbench.Workbench` (built at `start()`, in the
-lifespan, once the bus runs) and a `server.jobs.Jobs`: a step, a motion test, the tuning
+lifespan, once the bus runs) and a `server.procedures.jobs.Jobs`: a step, a motion test, the tuning
 assistant's identification, UMBmark and the gyro procedures each run on a thread of their own,
 one at a time, with progress and cancel, while the routes answer at once. Each job's result is
 JSON-ready (`botlab.jsonable.to_jsonable`); a finished run stays in the workbench's `RunStore`.
@@ -23,9 +23,9 @@ from typing import TYPE_CHECKING, Any
 
 from botlab.bus import Bus
 from botlab.jsonable import to_jsonable
-from server.errors import ServiceError
-from server.gate import ControlGate
-from server.jobs import Job, JobBusyError, JobContext, Jobs
+from server.control.gate import ControlGate
+from server.core.errors import ServiceError
+from server.procedures.jobs import Job, JobBusyError, JobContext, Jobs
 from server.workbench.node import Workbench, WorkbenchConfig, WorkbenchError
 from server.workbench.runs import MotionSpec, Run, RunError, StaircaseSpec, StepSpec
 from server.workbench.umbmark import CalibrationPanel, UmbmarkProgress

@@ -28,10 +28,10 @@ from pathlib import Path
 from botlab.recording.catalog import is_log_name, list_recordings, sidecar_path
 from botlab.recording.index import RecordingInfo
 from botlab.recording.recorder import STOPPED, Recorder, RecorderConfig, RecorderStatus
-from server.alerts import AlertLevel
-from server.errors import ServiceError
-from server.protocol import RecordingFrame
-from server.state import GroundState
+from server.core.errors import ServiceError
+from server.model.alerts import AlertLevel
+from server.station.state import GroundState
+from server.wire.protocol import RecordingFrame
 
 log = logging.getLogger(__name__)
 
@@ -44,7 +44,8 @@ SIDECAR_RESERVE_BYTES = 256 * 1024
 TICK_PERIOD_S = 1.0
 ALERT_KEY = "recording"
 RUN_SUFFIX = ".run.json"
-"""Beside a recording made by a SLAM run (`server.slam_runs`): what it was run on and how."""
+"""Beside a recording made by a SLAM run (`server.recording.slam_runs`): what it was run on and
+how."""
 
 
 def run_info_path(recording: Path) -> Path:

@@ -2,7 +2,7 @@
 
 Opening a recording (`POST /api/replay`) builds a `ReplayStage`: its own `GroundState`, fed
 through its own `Intake` on a private in-process bus (`memq://`, which reaches no network), and
-its own `Broadcast`; `server.views` shows it to every client instead of the live state. The
+its own `Broadcast`; `server.feed.views` shows it to every client instead of the live state. The
 live bus, the live state, the nodes (live SLAM and its checkpoints) and the missions are not
 touched; the live broadcast goes on sending the server's own facts (nodes, alerts).
 
@@ -10,11 +10,11 @@ Seeking builds a fresh stage holding the recorded state at that moment, with no 
 the stage before: the latest message of every channel at or before t (so the map is the last
 SLAM_MAP recorded by then: seeking backwards restores that moment's map, not a smear), the
 wheel samples of the last 12 s (the PID plots), and the trajectories, poses and truth
-alignment the live server would have had (`server.replay_index.PoseHistory`, one pass at
+alignment the live server would have had (`server.recording.replay_index.PoseHistory`, one pass at
 open). Playing feeds the stage from there with the recorded timing
 (`botlab.recording.player.Player`, never a command channel).
 
-While a recording is open, control of the robot is off (`server.gate`): what is shown is not
+While a recording is open, control of the robot is off (`server.control.gate`): what is shown is not
 the robot's present. Opening is refused while a mission runs, and while the recording is
 still being written.
 """
@@ -47,18 +47,18 @@ from botlab.recording.player import Player
 from botlab.recording.timeline import TimedMessage, Timeline
 from botlab.types import OccupancyGrid, Pose2D
 from lcmtypes import wheel_telemetry_t
-from server.broadcast import Broadcast
-from server.config import Settings
-from server.errors import ServiceError
-from server.gate import ControlGate
-from server.hub import Hub
-from server.intake import Intake
-from server.monitor import Monitor
-from server.overlay import CSpaceParams
-from server.protocol import ReplayFrame, encode
-from server.replay_index import POSE_CHANNELS, Decimation, PoseHistory
-from server.state import GroundState
-from server.views import Views
+from server.control.gate import ControlGate
+from server.core.config import Settings
+from server.core.errors import ServiceError
+from server.feed.broadcast import Broadcast
+from server.feed.hub import Hub
+from server.feed.views import Views
+from server.recording.replay_index import POSE_CHANNELS, Decimation, PoseHistory
+from server.station.intake import Intake
+from server.station.monitor import Monitor
+from server.station.overlay import CSpaceParams
+from server.station.state import GroundState
+from server.wire.protocol import ReplayFrame, encode
 
 log = logging.getLogger(__name__)
 

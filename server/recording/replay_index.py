@@ -1,14 +1,14 @@
 """The pose side of a recording's state at any moment, computed once per recording.
 
 What the live server keeps from the pose channels (MBOT_ODOMETRY, SLAM_POSE, TRUE_POSE) depends
-on their whole history: each trajectory is decimated point after point (`server.state.
+on their whole history: each trajectory is decimated point after point (`server.station.state.
 Trajectory`), and ground truth is aligned to the map frame by the first map-frame pose that
-meets a true pose in time (`server.alignment.TruthAlignment`; a better alignment clears the
+meets a true pose in time (`botlab.alignment.TruthAlignment`; a better alignment clears the
 truth trajectory). Both are causal, so one pass over the recording in receive-time order, doing
-exactly what the intake does (`server.intake`), gives every moment at once: the trajectory kept
-up to t is the prefix of the kept points received by t (after the last clear), the latest pose
-is a look-up, and the alignment in force at t is the last one fixed before it. A seek is then
-a binary search, however long the recording.
+exactly what the intake does (`server.station.intake`), gives every moment at once: the
+trajectory kept up to t is the prefix of the kept points received by t (after the last clear),
+the latest pose is a look-up, and the alignment in force at t is the last one fixed before it.
+A seek is then a binary search, however long the recording.
 
 Pure: arrays in (`Timeline.trajectory_arrays`), dataclasses out; no LCM, no clock.
 """
@@ -23,10 +23,10 @@ import numpy as np
 import numpy.typing as npt
 
 from botlab import channels as ch
+from botlab.alignment import TruthAlignment
 from botlab.types import FloatArray, Pose2D
-from server.alignment import TruthAlignment
-from server.protocol import POSE_SOURCES, PoseSource, TrajectoryPoint
-from server.state import Trajectory
+from server.station.state import Trajectory
+from server.wire.protocol import POSE_SOURCES, PoseSource, TrajectoryPoint
 
 POSE_CHANNELS: dict[str, PoseSource] = {
     ch.MBOT_ODOMETRY: "odometry",

@@ -29,8 +29,8 @@ from typing import Literal
 from botlab.cli import command as botlab_command
 from botlab.recording.catalog import scan_log, write_sidecar
 from botlab.recording.merge import merge_logs
-from server.errors import ServiceError
-from server.recordings import run_info_path
+from server.core.errors import ServiceError
+from server.recording.recordings import run_info_path
 from server.slam.config import MAEBOT_NODE, SlamConfig
 
 log = logging.getLogger(__name__)

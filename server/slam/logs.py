@@ -17,9 +17,9 @@ from typing import Literal, TextIO
 
 import numpy as np
 
+from botlab.pose_timeline import PoseTimeline
 from botlab.types import LidarScan, Pose2D, wrap_angle
 from server.slam.config import BREEZYSLAM_DAT, SlamConfig
-from server.slam.timeline import PoseTimeline
 
 LogKind = Literal["dat", "carmen", "lcm"]
 

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from botlab.pose_timeline import PoseTimeline
 from botlab.types import LidarScan, Pose2D
 from server.slam.config import SlamConfig
-from server.slam.timeline import PoseTimeline
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -24,6 +24,7 @@ import numpy.typing as npt
 
 from botlab.codes import SlamMode as SlamModeCode
 from botlab.messages import MapTiles, Path2D
+from botlab.pose_timeline import PoseTimeline
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
 from server.slam.backend import SlamBackend, make_slam
 from server.slam.config import MAEBOT_NODE, SlamConfig, SlamMode
@@ -32,7 +33,6 @@ from server.slam.grid import CoreMap
 from server.slam.persist import relocate
 from server.slam.scan import sweep_twist
 from server.slam.tiles import TILE_CELLS, TiledMap
-from server.slam.timeline import PoseTimeline
 
 TileKey = tuple[int, int]
 

@@ -6,7 +6,7 @@ thread, statuses go on the state's status board and, for the planner, guidance, 
 odometry poses and the sim's collisions, to the mission control too; the monitor hears what may
 raise an alert (diagnostics, collisions, wheel stalls, the planner's answers, pose arrivals).
 SLAM_TRAJECTORY (the optimised keyframe poses after a loop closure) replaces the SLAM trace by
-its correction (`server.trace_correction`); one that does not fit it is refused.
+its correction (`server.model.trace_correction`); one that does not fit it is refused.
 Malformed bytes and failing handlers are dropped and counted by `Bus` (`bus.stats`).
 """
 
@@ -24,6 +24,7 @@ from botlab import channels as ch
 from botlab import codec
 from botlab.bus import Bus
 from botlab.codec import Codec
+from botlab.maptiles import MapFeed, MosaicUpdate
 from botlab.messages import (
     ExplorationProgress,
     ExplorationStatus,
@@ -35,12 +36,11 @@ from botlab.messages import (
     WheelTelemetry,
 )
 from botlab.types import OccupancyGrid, Pose2D
-from server.alerts import AlertLevel
-from server.maptiles import MapFeed, MosaicUpdate
-from server.monitor import Monitor
-from server.overlay import CSpaceParams, CSpaceWorker
-from server.protocol import PoseSource, Rect
-from server.state import GroundState
+from server.model.alerts import AlertLevel
+from server.station.monitor import Monitor
+from server.station.overlay import CSpaceParams, CSpaceWorker
+from server.station.state import GroundState
+from server.wire.protocol import PoseSource, Rect
 
 log = logging.getLogger(__name__)
 
@@ -72,7 +72,7 @@ SAME_GOAL_M = 1e-4
 
 
 class MissionFollower(Protocol):
-    """What the intake tells the missions (`server.mission_control.MissionControl`)."""
+    """What the intake tells the missions (`server.control.mission_control.MissionControl`)."""
 
     def on_planner(self, status: PlannerStatus) -> None: ...
     def on_guidance(self, status: GuidanceStatus) -> None: ...

@@ -1,4 +1,5 @@
-"""The monitor room: what the bus says went wrong, as alerts in the one model (`server.alerts`).
+"""The monitor: what the bus says went wrong, as alerts in the one model
+(`server.model.alerts`).
 
 Fed by the intake (on the bus's thread) and by its own ticker (about once a second):
 
@@ -32,9 +33,9 @@ from botlab.messages import (
     SimStatus,
     WheelTelemetry,
 )
-from server.alerts import AlertLevel
-from server.state import GroundState
-from server.ticker import run_every
+from server.model.alerts import AlertLevel
+from server.station.state import GroundState
+from server.station.ticker import run_every
 
 ALERT_LEVELS = {
     DiagnosticLevel.WARN: AlertLevel.WARNING,

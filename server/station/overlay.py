@@ -19,7 +19,7 @@ import numpy as np
 import numpy.typing as npt
 
 from botlab.types import OccupancyGrid
-from server.state import changed_rect
+from server.station.state import changed_rect
 
 log = logging.getLogger(__name__)
 

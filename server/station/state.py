@@ -26,11 +26,12 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from botlab.alignment import TruthAlignment
 from botlab.messages import MotionStatus, Path2D, PidGains, WheelTelemetry
 from botlab.types import LidarScan, OccupancyGrid, Pose2D, Twist2D
-from server.alerts import Alert, AlertBoard, AlertLevel
-from server.alignment import TruthAlignment
-from server.protocol import (
+from server.model.alerts import Alert, AlertBoard, AlertLevel
+from server.model.trace_correction import CorrectedTrace, correct_trace
+from server.wire.protocol import (
     POSE_SOURCES,
     NodeInfo,
     PoseSource,
@@ -38,7 +39,6 @@ from server.protocol import (
     StatusFrame,
     TrajectoryPoint,
 )
-from server.trace_correction import CorrectedTrace, correct_trace
 
 
 class Change(enum.StrEnum):
@@ -187,7 +187,7 @@ class GroundState:
 
     @classmethod
     def from_settings(cls, settings: Any) -> GroundState:
-        """A state sized by a `server.config.Settings`."""
+        """A state sized by a `server.core.config.Settings`."""
         return cls(
             trajectory_max_points=settings.trajectory_max_points,
             trajectory_min_step_m=settings.trajectory_min_step_m,
@@ -237,7 +237,7 @@ class GroundState:
         self, source: PoseSource, keyframes: npt.NDArray[np.float64]
     ) -> CorrectedTrace:
         """Replace the trajectory of `source` by its correction from optimised keyframe poses
-        (`server.trace_correction.correct_trace`; SLAM_TRAJECTORY for the SLAM trace).
+        (`server.model.trace_correction.correct_trace`; SLAM_TRAJECTORY for the SLAM trace).
 
         Args:
             source: Whose trajectory.

@@ -6,8 +6,8 @@ import asyncio
 import logging
 from collections.abc import Callable
 
-from server.alerts import AlertLevel
-from server.state import GroundState
+from server.model.alerts import AlertLevel
+from server.station.state import GroundState
 
 log = logging.getLogger(__name__)
 

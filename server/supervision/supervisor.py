@@ -25,8 +25,8 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from server.config import NodeSpec, Settings
-from server.protocol import NodeInfo, NodeState
+from server.core.config import NodeSpec, Settings
+from server.wire.protocol import NodeInfo, NodeState
 
 log = logging.getLogger(__name__)
 
@@ -37,7 +37,7 @@ CRASH_LOG_LINES = 20
 
 @dataclass
 class SupervisorPolicy:
-    """Restart and stop timing (s); see `server.config.Settings` for the meanings."""
+    """Restart and stop timing (s); see `server.core.config.Settings` for the meanings."""
 
     restart_on_crash: bool = True
     backoff_initial_s: float = 0.5

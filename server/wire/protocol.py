@@ -1,7 +1,7 @@
 """The `/ws` protocol, typed once: one dataclass per websocket frame, both directions.
 
 `docs/ws-protocol.md` and `web/js/protocol.js` are generated from this module by
-`python -m server.gen_protocol` (`make generate`); a test fails while either is stale.
+`python -m server.wire.gen_protocol` (`make generate`); a test fails while either is stale.
 
 Text frames are JSON objects whose `type` says which frame it is. Every frame is a dataclass
 below with a `type` field (first in the JSON, keyword-only in `__init__`) and an `Attributes:`
@@ -47,8 +47,8 @@ from botlab.messages import (
     WheelTelemetry,
 )
 from botlab.types import LidarScan, Pose2D
-from server.alerts import Alert
-from server.missions import Mission
+from server.model.alerts import Alert
+from server.model.missions import Mission
 
 PROTOCOL_VERSION = 5
 """Raised whenever a frame changes shape; `hello` carries it, the dashboard compares it."""

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from botlab.maptiles import CellRect
 from botlab.messages import MapTiles
 from botlab.types import OccupancyGrid
-from server.maptiles import CellRect
 from server.planning.config import PlannerConfig
 from server.planning.cspace import compute_cspace
 from server.planning.mapspace import MapSpace

@@ -13,10 +13,10 @@ from recording_helpers import drive_log, write_box_dat
 
 from botlab import channels as ch
 from botlab.cli import command
-from botlab.recording.convert import convert
 from botlab.recording.eventlog import EventLogReader
 from botlab.recording.mcap_export import export_mcap
 from lcmtypes import lidar_t, occupancy_grid_t, pose2D_t
+from server.recording.convert import convert
 from server.slam.config import BREEZYSLAM_DAT
 from server.slam.logs import read_log
 from server.slam.slam import CoreSlam

@@ -11,7 +11,7 @@ from server_helpers import TEST_TOKEN, Recorder, authorized_client
 
 from botlab.bus import Bus
 from server.app import create_app
-from server.config import Settings
+from server.core.config import Settings
 
 
 @pytest.fixture

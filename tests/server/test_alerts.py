@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from server.alerts import AlertBoard, AlertLevel
+from server.model.alerts import AlertBoard, AlertLevel
 
 W, E = AlertLevel.WARNING, AlertLevel.ERROR
 

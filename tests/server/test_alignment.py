@@ -9,11 +9,11 @@ import pytest
 from fastapi.testclient import TestClient
 
 from botlab import channels as ch
+from botlab.alignment import TruthAlignment
 from botlab.bus import Bus
 from botlab.codec import pose_to_lcm
 from botlab.types import Pose2D
 from lcmtypes import pose2D_t, sim_status_t
-from server.alignment import TruthAlignment
 
 START = Pose2D(0.225, 0.225, 0.3)
 

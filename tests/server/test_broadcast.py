@@ -13,13 +13,13 @@ from botlab.bus import ChannelStats
 from botlab.codes import GuidanceState, MotionKind, MotionState
 from botlab.messages import GuidanceStatus, MotionStatus, WheelTelemetry
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
-from server.alerts import AlertLevel
-from server.broadcast import Broadcast
-from server.config import Settings
-from server.hub import Hub
-from server.outbox import MapUpdate, Outbox
-from server.protocol import NodeInfo
-from server.state import GroundState
+from server.core.config import Settings
+from server.feed.broadcast import Broadcast
+from server.feed.hub import Hub
+from server.feed.outbox import MapUpdate, Outbox
+from server.model.alerts import AlertLevel
+from server.station.state import GroundState
+from server.wire.protocol import NodeInfo
 
 
 def drain(outbox: Outbox) -> list[Any]:

@@ -15,7 +15,7 @@ from server.cli_demo import configure as configure_demo
 from server.cli_demo import demo_settings
 from server.cli_serve import check_lcm, settings_from_args
 from server.cli_serve import configure as configure_serve
-from server.config import NodeSpec, Settings
+from server.core.config import NodeSpec, Settings
 
 
 def parse(configure: object, argv: list[str]) -> argparse.Namespace:
@@ -75,7 +75,7 @@ def test_bad_values_are_refused_with_the_reason() -> None:
 def test_a_public_host_is_warned_about_and_cannot_turn_auth_off(
     caplog: pytest.LogCaptureFixture,
 ) -> None:
-    with caplog.at_level(logging.WARNING, logger="server.config"):
+    with caplog.at_level(logging.WARNING, logger="server.core.config"):
         assert Settings(host="0.0.0.0").host == "0.0.0.0"
     assert "reachable from other machines" in caplog.text
     assert not Settings(host="127.0.0.1", auth=False).auth
@@ -113,7 +113,8 @@ def test_demo_supervises_the_fake_bot_on_the_same_bus() -> None:
 def test_the_servers_pure_parts_load_no_lcm_or_web_stack() -> None:
     probe = (
         "import sys, json\n"
-        "import server.missions, server.outbox, server.protocol, server.state, server.alerts\n"
+        "import server.model.missions, server.feed.outbox, server.wire.protocol\n"
+        "import server.station.state, server.model.alerts\n"
         "bad = ('lcm', 'fastapi', 'starlette', 'uvicorn', 'websockets')\n"
         "print(json.dumps([m for m in bad if m in sys.modules]))\n"
     )

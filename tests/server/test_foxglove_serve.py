@@ -16,7 +16,7 @@ from botlab.codec import pose_to_lcm
 from botlab.types import Pose2D
 from server.app import create_app
 from server.cli_serve import configure, settings_from_args
-from server.config import Settings
+from server.core.config import Settings
 
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 

@@ -17,7 +17,7 @@ from fastapi.testclient import TestClient
 from server_helpers import receive_errors, wait_for
 
 from botlab.codec import channel_codec
-from server.config import Settings
+from server.core.config import Settings
 
 HOSTILE = ["NaN", "Infinity", "-Infinity", "1e999", "1e39", "-1e39"]
 """Raw JSON numbers: Python's JSON parser reads the first five as nan / inf; 1e39 is finite

@@ -6,7 +6,7 @@ import threading
 
 import pytest
 
-from server.jobs import Job, JobBusyError, JobContext, Jobs
+from server.procedures.jobs import Job, JobBusyError, JobContext, Jobs
 
 
 def test_a_job_reports_progress_and_its_result_and_only_one_runs_at_a_time() -> None:

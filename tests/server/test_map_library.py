@@ -11,7 +11,7 @@ from server_helpers import Recorder, wait_for
 from botlab.codec import grid_to_lcm
 from botlab.types import OccupancyGrid
 from lcmtypes import mbot_slam_reset_t
-from server.config import Settings
+from server.core.config import Settings
 from server.slam.mapio import read_map
 
 

@@ -13,7 +13,7 @@ from server_helpers import TEST_TOKEN, authorized_client, wait_for
 
 from bot.cli import sim_command
 from server.app import create_app
-from server.config import NodeSpec, Settings
+from server.core.config import NodeSpec, Settings
 
 
 @pytest.fixture

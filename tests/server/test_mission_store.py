@@ -19,8 +19,8 @@ from botlab.codes import ExplorationResult, ExplorationState
 from botlab.messages import ExplorationStatus
 from botlab.types import OccupancyGrid
 from server.app import create_app
-from server.config import Settings
-from server.mission_store import MissionStore
+from server.control.mission_store import MissionStore
+from server.core.config import Settings
 
 
 def two_missions(client: object) -> tuple[str, str, str]:

@@ -10,7 +10,7 @@ import pytest
 from botlab.codes import ExplorationResult, ExplorationState, GuidanceState, PlanCode
 from botlab.messages import ExplorationProgress, ExplorationStatus, GuidanceStatus, PlannerStatus
 from botlab.types import Pose2D
-from server.missions import (
+from server.model.missions import (
     CancelPath,
     Command,
     Mission,

@@ -19,10 +19,10 @@ from botlab.messages import (
     WheelTelemetry,
 )
 from botlab.types import Pose2D
-from server.alerts import Alert
-from server.missions import Mission
-from server.monitor import Monitor, StallDetector
-from server.state import GroundState
+from server.model.alerts import Alert
+from server.model.missions import Mission
+from server.station.monitor import Monitor, StallDetector
+from server.station.state import GroundState
 
 
 class Clock:

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from server.outbox import MapUpdate, Outbox
-from server.protocol import Rect
+from server.feed.outbox import MapUpdate, Outbox
+from server.wire.protocol import Rect
 
 
 def drain(outbox: Outbox) -> list[object]:

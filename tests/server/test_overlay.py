@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from botlab.types import OccupancyGrid
-from server.overlay import CSpaceOverlay, CSpaceParams, cspace_cells
 from server.planning import cspace
+from server.station.overlay import CSpaceOverlay, CSpaceParams, cspace_cells
 
 PARAMS = CSpaceParams(occupied_logodds=10, radius_m=0.1, clearance_m=0.2)
 
@@ -68,7 +68,7 @@ def test_the_overlay_loads_neither_numba_nor_scipy_into_the_server() -> None:
         "import sys, numpy as np\n"
         "import server.app\n"
         "from botlab.types import OccupancyGrid\n"
-        "from server.overlay import CSpaceOverlay, CSpaceParams\n"
+        "from server.station.overlay import CSpaceOverlay, CSpaceParams\n"
         "cells = np.full((40, 40), -50, np.int8); cells[20, 20] = 100\n"
         "params = CSpaceParams(occupied_logodds=10, radius_m=0.1, clearance_m=0.2)\n"
         "assert CSpaceOverlay(params).update(OccupancyGrid(cells, 0, 0, 0.05)).any()\n"

@@ -9,8 +9,8 @@ from pathlib import Path
 from server_helpers import TEST_TOKEN, authorized_client, wait_for
 
 from server.app import create_app
-from server.config import NodeSpec, Settings
-from server.presets import current_preset, node_presets, preset_tables, with_preset
+from server.core.config import NodeSpec, Settings
+from server.supervision.presets import current_preset, node_presets, preset_tables, with_preset
 
 
 def test_the_seed_presets_name_what_they_change() -> None:

@@ -15,9 +15,9 @@ from botlab.codes import GuidanceState, MotionKind, MotionState, PlanCode
 from botlab.jsonable import field_docs, json_schema
 from botlab.messages import GuidanceStatus, MotionStatus, Path2D, PidGains, WheelTelemetry
 from botlab.types import Pose2D
-from server import gen_protocol
-from server.alerts import Alert, AlertLevel
-from server.protocol import (
+from server.model.alerts import Alert, AlertLevel
+from server.wire import gen_protocol
+from server.wire.protocol import (
     CLIENT_MESSAGES,
     SERVER_FRAMES,
     AlertsFrame,
@@ -77,7 +77,7 @@ SAMPLES = [
 def test_the_generated_docs_and_js_are_up_to_date() -> None:
     for path, render in gen_protocol.OUTPUTS.items():
         assert path.read_text("utf-8") == render(), (
-            f"{path.name} is stale: run `make generate` (python -m server.gen_protocol)"
+            f"{path.name} is stale: run `make generate` (python -m server.wire.gen_protocol)"
         )
 
 

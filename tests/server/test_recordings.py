@@ -18,8 +18,8 @@ from botlab.bus import Bus
 from botlab.codec import grid_to_lcm, pose_to_lcm
 from botlab.types import OccupancyGrid, Pose2D
 from server.app import create_app
-from server.config import Settings
-from server.recordings import check_name
+from server.core.config import Settings
+from server.recording.recordings import check_name
 
 
 def publish_until_recorded(client: TestClient, bus: Bus, count: int) -> None:

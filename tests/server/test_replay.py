@@ -31,8 +31,8 @@ from botlab.codec import pose_to_lcm
 from botlab.recording.timeline import Timeline
 from botlab.types import Pose2D
 from lcmtypes import twist2D_t
-from server.config import Settings
-from server.protocol import parse_map_frame
+from server.core.config import Settings
+from server.wire.protocol import parse_map_frame
 
 DURATION_S = 4.0
 
@@ -269,7 +269,7 @@ def test_replay_requests_that_cannot_be_carried_out(client: TestClient, recordin
 
 
 def test_truth_far_from_the_map_frame_is_aligned(tmp_path: Path) -> None:
-    from server.replay_index import PoseHistory
+    from server.recording.replay_index import PoseHistory
 
     path = write_drive(tmp_path / "d.lcm", 2.0)
     with Timeline(path) as timeline:

@@ -21,14 +21,14 @@ from schemathesis.specs.openapi.checks import positive_data_acceptance
 from server_helpers import TEST_TOKEN
 
 from server.app import create_app
-from server.config import Settings
+from server.core.config import Settings
 
 EXAMPLES = int(os.environ.get("SCHEMATHESIS_EXAMPLES", "12"))
 STATEFUL = {"POST /api/goal", "POST /api/missions", "POST /api/velocity"}
 """Operations whose schema-valid requests may be refused by the state (422 with a reason): a
 goal outside the current map, a waypoint mission's return home before any pose, a full queue,
 a speed beyond the configured limits. For them schemathesis's positive-acceptance check is
-replaced by: a 422 of a schema-valid body says why, as `server.guards.unprocessable` does."""
+replaced by: a 422 of a schema-valid body says why, as `server.api.guards.unprocessable` does."""
 AUTH = {"Authorization": f"Bearer {TEST_TOKEN}"}
 
 

@@ -17,8 +17,8 @@ from starlette.testclient import WebSocketDenialResponse
 
 from botlab.codec import channel_codec
 from server.app import create_app, dashboard_url, with_token
-from server.config import Settings
-from server.security import AccessPolicy, cookie_name, judge
+from server.core.config import Settings
+from server.core.security import AccessPolicy, cookie_name, judge
 
 EVIL = "http://evil.example"
 CONTROL_POSTS = [
@@ -252,7 +252,7 @@ def test_every_route_that_changes_something_needs_the_token(settings: Settings) 
     no feature (recordings, replay, alerts, workbench, ...) is left open by forgetting it."""
     from fastapi.routing import APIRoute
 
-    from server.security import require_control
+    from server.core.security import require_control
 
     app = create_app(settings)
     unguarded = []

@@ -12,7 +12,7 @@ from replay_helpers import write_drive
 from server_helpers import wait_for
 
 from botlab.recording.timeline import Timeline
-from server.config import Settings
+from server.core.config import Settings
 
 
 def test_a_slam_run_makes_a_recording_with_maps_and_is_compared(

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 
 from botlab.types import OccupancyGrid, Pose2D
-from server.broadcast import Broadcast
-from server.config import Settings
-from server.hub import Hub
-from server.outbox import MapUpdate
-from server.protocol import Rect, parse_map_frame
-from server.state import GroundState, changed_rect
+from server.core.config import Settings
+from server.feed.broadcast import Broadcast
+from server.feed.hub import Hub
+from server.feed.outbox import MapUpdate
+from server.station.state import GroundState, changed_rect
+from server.wire.protocol import Rect, parse_map_frame
 
 
 def test_trajectory_is_decimated_and_bounded() -> None:

@@ -16,8 +16,8 @@ from fastapi.testclient import TestClient
 from server_helpers import TEST_TOKEN, authorized_client, wait_for
 
 from server.app import create_app
-from server.config import NodeSpec, Settings
-from server.supervisor import Supervisor, SupervisorPolicy
+from server.core.config import NodeSpec, Settings
+from server.supervision.supervisor import Supervisor, SupervisorPolicy
 
 SLEEPER = [sys.executable, "-c", "import time; print('up', flush=True); time.sleep(600)"]
 STUBBORN = [
@@ -172,8 +172,8 @@ def test_rest_shows_and_controls_nodes_and_ws_reports_them(node_client: TestClie
 
 PARENT = """
 import asyncio, sys
-from server.config import NodeSpec
-from server.supervisor import Supervisor, SupervisorPolicy
+from server.core.config import NodeSpec
+from server.supervision.supervisor import Supervisor, SupervisorPolicy
 async def main():
     cmd = [sys.executable, "-c", "import time; time.sleep(600)"]
     sup = Supervisor([NodeSpec(name="n", command=cmd)], "udpm://x", SupervisorPolicy())
@@ -218,7 +218,7 @@ def test_a_late_joiner_gets_current_uptimes(node_client: TestClient) -> None:
 
 
 def test_an_exit_in_words_and_the_log_tail_paged_by_index() -> None:
-    from server.supervisor import LogTail, NodeExit, exit_code_text
+    from server.supervision.supervisor import LogTail, NodeExit, exit_code_text
 
     assert exit_code_text(-9) == "killed by SIGKILL" and exit_code_text(3) == "exit code 3"
     assert exit_code_text(None) == "could not start"

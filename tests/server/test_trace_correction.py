@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from botlab.types import Pose2D
-from server.state import Trajectory
-from server.trace_correction import TraceCorrectionError, correct_trace
+from server.model.trace_correction import TraceCorrectionError, correct_trace
+from server.station.state import Trajectory
 
 DT_S = 0.1
 KEYFRAME_EVERY = 5

@@ -18,9 +18,8 @@ import websockets
 from viser_client import floor_click_message, viser_client, viser_messages
 
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
-from server.security import AccessPolicy, cookie_name
-from server.state import GroundState
-from server.viz3d import (
+from server.core.security import AccessPolicy, cookie_name
+from server.feed.viz3d import (
     CAMERA_FOV_RAD,
     Viz3D,
     camera_fit,
@@ -33,6 +32,7 @@ from server.viz3d import (
     wall_points,
     yaw_wxyz,
 )
+from server.station.state import GroundState
 
 
 def test_grid_image_shades_free_unknown_occupied_and_keeps_row_order() -> None:

@@ -17,12 +17,12 @@ from server_helpers import TEST_TOKEN, anonymous_client, authorized_client, wait
 from bot.node import SimNode, SimNodeConfig, start_sim_thread
 from bot.sim.fakebot import SimConfig
 from botlab.bus import Bus
+from server.api.runtime import Runtime
 from server.app import create_app
-from server.bench import BenchService
-from server.config import Settings
-from server.gate import ControlGate
-from server.jobs import JobContext, Jobs
-from server.runtime import Runtime
+from server.control.gate import ControlGate
+from server.core.config import Settings
+from server.procedures.bench import BenchService
+from server.procedures.jobs import JobContext, Jobs
 from server.workbench.runs import Run, StepSpec, WheelTrace
 from server.workbench.umbmark import progress
 

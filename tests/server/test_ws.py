@@ -28,8 +28,8 @@ from botlab.messages import MapTiles, Path2D
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
 from lcmtypes import planner_request_t, twist2D_t
 from server.app import create_app
-from server.config import Settings
-from server.protocol import PROTOCOL_VERSION, parse_map_frame
+from server.core.config import Settings
+from server.wire.protocol import PROTOCOL_VERSION, parse_map_frame
 
 
 def grid(cells: np.ndarray, t: float) -> OccupancyGrid:

@@ -16,16 +16,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bot.node import sim_command
+from bot.cli import sim_command
 from botlab import channels as ch
 from botlab import codec
 from botlab.bus import Bus
 from botlab.types import LidarScan, OccupancyGrid, Pose2D, Twist2D
-from server.config import NodeSpec
+from server.core.config import NodeSpec
 from server.slam import persist
 from server.slam.config import MAEBOT_NODE
 from server.slam.service import SlamService
-from server.supervisor import Supervisor, SupervisorPolicy
+from server.supervision.supervisor import Supervisor, SupervisorPolicy
 
 
 def ring_scan(t: float, x_m: float = 0.0, half_side_m: float = 1.5, n: int = 360) -> LidarScan:

@@ -12,8 +12,8 @@ from slam_worlds import corridor, drive, segments_array
 from botlab import codec
 from botlab.codes import PlanCode
 from botlab.codes import SlamMode as SlamModeCode
+from botlab.maptiles import CellRect, TileMosaic
 from botlab.types import Pose2D
-from server.maptiles import CellRect, TileMosaic
 from server.planning.config import PlannerConfig
 from server.planning.session import PlannerSession
 from server.slam.config import MAEBOT_NODE

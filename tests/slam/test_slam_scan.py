@@ -10,6 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from slam_synthetic import ROOM_SEGMENTS, cast
 
+from botlab.pose_timeline import PoseTimeline
 from botlab.types import LidarScan, Pose2D
 from server.slam.config import SlamConfig
 from server.slam.scan import (
@@ -20,7 +21,6 @@ from server.slam.scan import (
     se2_log,
     sweep_twist,
 )
-from server.slam.timeline import PoseTimeline
 
 small = st.floats(-2.0, 2.0)
 

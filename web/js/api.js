@@ -32,7 +32,7 @@ export async function api(method, path, body) {
   /** @type {RequestInit & {headers: Record<string, string>}} */
   const init = { method, headers: {} };
   // A header no HTML form can set: the server refuses control requests without it or a JSON
-  // body (server/security.py); the token itself travels in the cookie the dashboard URL set.
+  // body (server/core/security.py); the token itself travels in the cookie the dashboard URL set.
   if (method !== "GET") init.headers["X-BotLab-Request"] = "1";
   if (body !== undefined) {
     init.headers["Content-Type"] = "application/json";

@@ -9,7 +9,7 @@ from fastapi import APIRouter, HTTPException
 from botlab.jsonable import to_jsonable
 from server.api.deps import StateDep
 from server.api.models import AlertAck, AlertsAcked
-from server.security import CONTROL, CONTROL_RESPONSES, ERROR_BODY
+from server.core.security import CONTROL, CONTROL_RESPONSES, ERROR_BODY
 
 router = APIRouter(prefix="/alerts", tags=["alerts"])
 

@@ -8,7 +8,7 @@ from botlab.jsonable import to_jsonable
 from botlab.messages import OdometryCalibration
 from server.api.deps import CommandsDep, StateDep
 from server.api.models import Accepted, CalibrationCreate, CalibrationPublic
-from server.security import CONTROL, CONTROL_RESPONSES
+from server.core.security import CONTROL, CONTROL_RESPONSES
 
 router = APIRouter(prefix="/calibration", tags=["calibration"])
 

@@ -6,10 +6,10 @@ from fastapi import APIRouter
 
 from botlab.jsonable import to_jsonable
 from server.api.deps import MissionsDep, StateDep
+from server.api.guards import unprocessable
 from server.api.models import GoalCreate, GoalPublic
-from server.commands import CommandError
-from server.guards import unprocessable
-from server.security import CONTROL, CONTROL_RESPONSES
+from server.control.commands import CommandError
+from server.core.security import CONTROL, CONTROL_RESPONSES
 
 router = APIRouter(prefix="/goal", tags=["goal"])
 

@@ -18,11 +18,11 @@ from fastapi import Path as PathParam
 from pydantic import BaseModel, Field
 
 from server.api.deps import CommandsDep, RuntimeDep, StateDep
+from server.api.guards import unprocessable
 from server.api.models import Accepted, Strict
-from server.datadir import MAP_NAME, DataDir, MapNameError
-from server.guards import unprocessable
-from server.runtime import Runtime
-from server.security import CONTROL, CONTROL_RESPONSES, ERROR_BODY
+from server.api.runtime import Runtime
+from server.core.datadir import MAP_NAME, DataDir, MapNameError
+from server.core.security import CONTROL, CONTROL_RESPONSES, ERROR_BODY
 from server.slam.mapio import write_map
 
 router = APIRouter(tags=["map"])

@@ -15,7 +15,7 @@ from PIL import Image
 from botlab.types import OccupancyGrid
 from server.api.deps import RuntimeDep, StateDep
 from server.api.models import MapPublic
-from server.security import ERROR_BODY
+from server.core.security import ERROR_BODY
 
 router = APIRouter(tags=["map"])
 

@@ -10,11 +10,11 @@ from fastapi import APIRouter, HTTPException
 from botlab.jsonable import to_jsonable
 from botlab.types import Pose2D
 from server.api.deps import MissionsDep, SettingsDep
+from server.api.guards import unprocessable
 from server.api.models import MissionCreate, MissionPublic, Resumed, WaypointsMissionCreate
-from server.commands import CommandError
-from server.guards import unprocessable
-from server.missions import Mission
-from server.security import CONTROL, CONTROL_RESPONSES, ERROR_BODY
+from server.control.commands import CommandError
+from server.core.security import CONTROL, CONTROL_RESPONSES, ERROR_BODY
+from server.model.missions import Mission
 
 router = APIRouter(prefix="/missions", tags=["missions"])
 

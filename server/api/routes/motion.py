@@ -7,7 +7,7 @@ from fastapi import APIRouter
 from botlab.jsonable import to_jsonable
 from server.api.deps import CommandsDep, StateDep
 from server.api.models import ForwardCreate, MotionCreate, MotionPublic, TurnCreate
-from server.security import CONTROL, CONTROL_RESPONSES
+from server.core.security import CONTROL, CONTROL_RESPONSES
 
 router = APIRouter(prefix="/motion", tags=["drive"])
 

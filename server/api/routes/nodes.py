@@ -9,8 +9,8 @@ from fastapi import APIRouter, HTTPException, Query
 
 from server.api.deps import SupervisorDep
 from server.api.models import NodeDetail, NodeLog, NodePublic
-from server.security import CONTROL, CONTROL_RESPONSES, ERROR_BODY
-from server.supervisor import Node, Supervisor
+from server.core.security import CONTROL, CONTROL_RESPONSES, ERROR_BODY
+from server.supervision.supervisor import Node, Supervisor
 
 NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {"description": "no such node", **ERROR_BODY}}
 

@@ -10,11 +10,11 @@ from fastapi import APIRouter
 from botlab.jsonable import to_jsonable
 from botlab.messages import MotionStatus
 from botlab.types import Pose2D, Twist2D
-from server.alerts import Alert
 from server.api.deps import RuntimeDep
-from server.broadcast import channel_rates
-from server.protocol import POSE_SOURCES, NodeInfo, PoseSource
-from server.runtime import Runtime
+from server.api.runtime import Runtime
+from server.feed.broadcast import channel_rates
+from server.model.alerts import Alert
+from server.wire.protocol import POSE_SOURCES, NodeInfo, PoseSource
 
 router = APIRouter(prefix="/state", tags=["state"])
 

@@ -8,7 +8,7 @@ from botlab.jsonable import to_jsonable
 from botlab.messages import PidGains, WheelGains
 from server.api.deps import CommandsDep, StateDep
 from server.api.models import PidCreate, PidPublic, WheelGainsModel
-from server.security import CONTROL, CONTROL_RESPONSES
+from server.core.security import CONTROL, CONTROL_RESPONSES
 
 router = APIRouter(prefix="/pid", tags=["pid"])
 

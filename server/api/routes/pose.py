@@ -7,7 +7,7 @@ from fastapi import APIRouter
 
 from server.api.deps import MissionsDep
 from server.api.models import Accepted, PoseCreate
-from server.security import CONTROL, CONTROL_RESPONSES
+from server.core.security import CONTROL, CONTROL_RESPONSES
 
 router = APIRouter(prefix="/pose", tags=["pose"])
 

@@ -13,10 +13,10 @@ from botlab.jsonable import to_jsonable
 from botlab.nodes import NODE_JOIN
 from server.api.deps import MissionsDep, RuntimeDep, SupervisorDep
 from server.api.models import Strict
-from server.errors import ServiceError
-from server.presets import node_presets, preset_tables, with_preset
-from server.security import CONTROL, CONTROL_RESPONSES, ERROR_BODY
-from server.supervisor import Supervisor
+from server.core.errors import ServiceError
+from server.core.security import CONTROL, CONTROL_RESPONSES, ERROR_BODY
+from server.supervision.presets import node_presets, preset_tables, with_preset
+from server.supervision.supervisor import Supervisor
 
 router = APIRouter(
     prefix="/presets",

@@ -21,9 +21,9 @@ from botlab.recording.index import RecordingInfo
 from botlab.recording.recorder import RecorderStatus
 from botlab.recording.timeline import Timeline
 from server.api.deps import RuntimeDep
-from server.errors import SERVICE_RESPONSES
-from server.recordings import NAME_PATTERN, FolderUsage
-from server.security import CONTROL, CONTROL_RESPONSES
+from server.core.errors import SERVICE_RESPONSES
+from server.core.security import CONTROL, CONTROL_RESPONSES
+from server.recording.recordings import NAME_PATTERN, FolderUsage
 
 router = APIRouter(prefix="/recordings", tags=["recordings"], responses=SERVICE_RESPONSES)
 RecordingName = Annotated[

@@ -14,10 +14,10 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from botlab.jsonable import to_jsonable
 from server.api.deps import RuntimeDep
-from server.errors import SERVICE_RESPONSES
-from server.recordings import NAME_PATTERN
-from server.replay import MAX_SPEED, MIN_SPEED
-from server.security import CONTROL, CONTROL_RESPONSES
+from server.core.errors import SERVICE_RESPONSES
+from server.core.security import CONTROL, CONTROL_RESPONSES
+from server.recording.recordings import NAME_PATTERN
+from server.recording.replay import MAX_SPEED, MIN_SPEED
 
 router = APIRouter(prefix="/replay", tags=["replay"], responses=SERVICE_RESPONSES)
 

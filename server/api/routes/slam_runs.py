@@ -11,11 +11,11 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from botlab.jsonable import to_jsonable
 from server.api.deps import RuntimeDep
-from server.errors import SERVICE_RESPONSES
+from server.core.errors import SERVICE_RESPONSES
+from server.core.security import CONTROL, CONTROL_RESPONSES
 from server.eval.compare import compare, read_side
-from server.recordings import NAME_PATTERN
-from server.security import CONTROL, CONTROL_RESPONSES
-from server.slam_runs import parameters
+from server.recording.recordings import NAME_PATTERN
+from server.recording.slam_runs import parameters
 
 router = APIRouter(prefix="/slam-runs", tags=["slam runs"], responses=SERVICE_RESPONSES)
 

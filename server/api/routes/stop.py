@@ -7,7 +7,7 @@ from fastapi import APIRouter
 
 from server.api.deps import MissionsDep, RuntimeDep
 from server.api.models import Accepted
-from server.security import CONTROL_RESPONSES, NOT_FORM
+from server.core.security import CONTROL_RESPONSES, NOT_FORM
 
 router = APIRouter(prefix="/stop", tags=["drive"])
 

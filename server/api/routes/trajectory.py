@@ -9,7 +9,7 @@ from fastapi import APIRouter
 from fastapi.responses import PlainTextResponse, Response
 
 from server.api.deps import StateDep
-from server.protocol import PoseSource
+from server.wire.protocol import PoseSource
 
 router = APIRouter(prefix="/trajectory", tags=["trajectory"])
 

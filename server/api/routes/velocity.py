@@ -5,10 +5,10 @@ from __future__ import annotations
 from fastapi import APIRouter
 
 from server.api.deps import CommandsDep
+from server.api.guards import unprocessable
 from server.api.models import Accepted, VelocityCreate
-from server.commands import CommandError
-from server.guards import unprocessable
-from server.security import CONTROL, CONTROL_RESPONSES
+from server.control.commands import CommandError
+from server.core.security import CONTROL, CONTROL_RESPONSES
 
 router = APIRouter(prefix="/velocity", tags=["drive"])
 

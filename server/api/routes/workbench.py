@@ -19,11 +19,11 @@ from pydantic import BeforeValidator, Field
 from botlab.jsonable import to_jsonable
 from server.api.deps import RuntimeDep
 from server.api.models import Strict
-from server.bench import BenchService
-from server.errors import ServiceError
-from server.jobs import Job
-from server.runtime import Runtime
-from server.security import CONTROL, CONTROL_RESPONSES, ERROR_BODY
+from server.api.runtime import Runtime
+from server.core.errors import ServiceError
+from server.core.security import CONTROL, CONTROL_RESPONSES, ERROR_BODY
+from server.procedures.bench import BenchService
+from server.procedures.jobs import Job
 from server.workbench.runs import MotionSpec, StepSpec, run_csv
 
 BENCH_RESPONSES: dict[int | str, dict[str, Any]] = {

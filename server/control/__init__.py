@@ -1,0 +1,3 @@
+"""Everything that commands the robot: the one publisher (`commands`), goals and missions
+(`mission_control`, `mission_store`), the control gate.
+"""

@@ -1,0 +1,1 @@
+"""What every room may use: the settings, access control, the data directory, service errors."""

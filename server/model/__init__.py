@@ -1,0 +1,3 @@
+"""Pure: missions, alerts, the trace correction (numpy and dataclasses; no LCM, web stack or
+wall clock).
+"""

@@ -1,0 +1,1 @@
+"""The worker nodes' processes: the supervisor and the node presets."""

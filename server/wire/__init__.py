@@ -1,0 +1,3 @@
+"""The `/ws` protocol, typed once (frames and client messages), and the generator of its docs
+and JavaScript types.
+"""
