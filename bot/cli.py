@@ -13,6 +13,7 @@ command line of `botlab sim` with `sim_command`).
 from __future__ import annotations
 
 import argparse
+import subprocess
 from collections.abc import Sequence
 from dataclasses import replace
 
@@ -88,3 +89,17 @@ def run(args: argparse.Namespace) -> int:
         return SimNode(config, bus)
 
     return run_node("sim", args.lcm_url, build, report_period_s=config.log_period_s)
+
+
+def start_sim_process(
+    *,
+    world: str = "maze",
+    speed: float = 1.0,
+    seed: int = 0,
+    lcm_url: str = DEFAULT_LCM_URL,
+    extra_args: Sequence[str] = (),
+    **popen_kwargs: object,
+) -> subprocess.Popen[bytes]:
+    """Start `botlab sim` as a child process (terminate() it to stop)."""
+    argv = sim_command(world=world, speed=speed, seed=seed, lcm_url=lcm_url, extra_args=extra_args)
+    return subprocess.Popen(argv, **popen_kwargs)  # type: ignore[call-overload, no-any-return]

@@ -20,13 +20,10 @@ from __future__ import annotations
 
 import logging
 import math
-import subprocess
 import threading
 import time
-from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
-from bot.cli import sim_command
 from bot.sim.fakebot import FakeBot, SimConfig, SimOutput
 from bot.world import load_world
 from botlab import channels as ch
@@ -311,17 +308,3 @@ def start_sim_thread(config: SimNodeConfig) -> tuple[SimNode, threading.Thread, 
     thread = threading.Thread(target=node.run, args=(stop,), name="fake-bot", daemon=True)
     thread.start()
     return node, thread, stop
-
-
-def start_sim_process(
-    *,
-    world: str = "maze",
-    speed: float = 1.0,
-    seed: int = 0,
-    lcm_url: str = ch.DEFAULT_LCM_URL,
-    extra_args: Sequence[str] = (),
-    **popen_kwargs: object,
-) -> subprocess.Popen[bytes]:
-    """Start `botlab sim` as a child process (terminate() it to stop)."""
-    argv = sim_command(world=world, speed=speed, seed=seed, lcm_url=lcm_url, extra_args=extra_args)
-    return subprocess.Popen(argv, **popen_kwargs)  # type: ignore[call-overload, no-any-return]

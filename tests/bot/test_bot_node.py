@@ -11,6 +11,7 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 
+from bot.cli import start_sim_process
 from bot.node import (
     SIM_EPOCH_S,
     SUBSCRIBED_CHANNELS,
@@ -19,7 +20,6 @@ from bot.node import (
     checked_gains,
     motor_pwm,
     motor_velocities,
-    start_sim_process,
 )
 from botlab import channels as ch
 from botlab import codec
