@@ -16,14 +16,17 @@ PURE_PACKAGES = (
     "server/exploration",
     "server/eval",
     "server/workbench",
+    "server/model",
 )
 PURE_MODULES = (
     *(
         f"botlab.recording.{name}"
         for name in ("eventlog", "index", "timeline", "pacing", "wire", "foxglove_convert", "merge")
     ),
-    "server.replay_index",
-    "server.trace_correction",
+    "botlab.alignment",
+    "botlab.maptiles",
+    "botlab.pose_timeline",
+    "server.recording.replay_index",
 )
 ADAPTER_MODULES = {"node", "cli", "__main__"}
 FORBIDDEN = ("lcm", "fastapi", "starlette", "uvicorn", "websockets", "viser", "matplotlib")
