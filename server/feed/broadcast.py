@@ -1,8 +1,9 @@
 """State -> frames -> every client's outbox: what is sent when (docs/ws-protocol.md).
 
-`Broadcast` listens to the ground state. Immediate frames (scan, map, path, goal, pid, motion,
-nodes, alerts, trajectory resets and corrections) go out from the updating thread as the state
-changes.
+`Broadcast` listens to the ground state. One table (`Broadcast.frames`) says, per kind of state
+change, what the change sends and what a new client gets of it, so a new frame is one row.
+Immediate frames (scan, map, path, goal, pid, motion, nodes, alerts, trajectory resets and
+corrections) go out from the updating thread as the state changes.
 Throttled ones go out from `run_ticker` on the event loop: `pose` per source at most
 `ws_pose_rate_hz`, `wheels` batches at `ws_wheels_rate_hz`, `status` at most
 `ws_status_rate_hz` and only on change, `rates` every `ws_rates_period_s`; with no client
@@ -19,7 +20,9 @@ from __future__ import annotations
 import asyncio
 import logging
 import time
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import dataclass
+from typing import cast
 
 from botlab.bus import ChannelStats
 from botlab.channels import CHANNELS
@@ -57,6 +60,20 @@ IDLE_TICK_S = 0.25
 and status frames after a client connects come at most this late; its snapshot at once)."""
 SERVER_FACTS = frozenset({Change.NODES, Change.ALERTS})
 """Changes about the server itself rather than the bot: shown in the live and the replay view."""
+
+
+@dataclass(frozen=True)
+class FrameRule:
+    """What one kind of state change sends, and what a new client gets of it.
+
+    Attributes:
+        on_change: Called with the change's detail (the state's lock held): sends a frame at
+            once, or marks a throttled one due.
+        snapshot: The frames a new client gets, from the current state (none: nothing yet).
+    """
+
+    on_change: Callable[[str | None], None]
+    snapshot: Callable[[], Iterable[Keyed]]
 
 
 def channel_rates(
@@ -99,16 +116,61 @@ class Broadcast:
         self._wheels_sent = 0
         self._status_dirty = True
         self._last_status = ""
-        self._immediate: dict[Change, Callable[[], Keyed]] = {
-            Change.SCAN: self._scan,
-            Change.PATH: self._path,
-            Change.GOAL: self._goal,
-            Change.PID: self._pid,
-            Change.MOTION: self._motion,
-            Change.NODES: self._nodes,
-            Change.ALERTS: self._alerts,
-            Change.MAP: lambda: self._map_update("map"),
-            Change.CSPACE: lambda: self._map_update("cspace"),
+        self.frames = self._frame_rules()
+        """Per kind of change, in the order a new client's snapshot lists them."""
+
+    def _frame_rules(self) -> dict[Change, FrameRule]:
+        s = self.state
+
+        def at_once(build: Callable[[], Keyed], present: Callable[[], bool]) -> FrameRule:
+            """A latest-wins frame sent on every change, in the snapshot when `present`."""
+            return FrameRule(
+                lambda _detail: self.hub.broadcast(*build()),
+                lambda: [build()] if present() else [],
+            )
+
+        def trajectory(reason: TrajectoryReason) -> Callable[[str | None], None]:
+            """The whole trajectory of the change's source again, for `reason`."""
+            return lambda source: self.hub.broadcast(
+                *self._trajectory(cast(PoseSource, source), reason)
+            )
+
+        def map_layer(layer: MapLayer) -> FrameRule:
+            """The changed tiles at once; a new client gets the whole grid (rendered when it
+            is ready)."""
+
+            def whole() -> list[Keyed]:
+                current = s.map if layer == "map" else s.cspace
+                return [] if current is None else [(MapUpdate(layer, True), layer)]
+
+            return FrameRule(lambda _detail: self.hub.broadcast(*self._map_update(layer)), whole)
+
+        def facts() -> bool:
+            return self.server_facts  # the live state's nodes and alerts, not a replay's
+
+        return {
+            Change.TRAJECTORY: FrameRule(
+                trajectory("reset"),
+                lambda: [
+                    self._trajectory(p, "connect") for p in POSE_SOURCES if s.trajectories[p].points
+                ],
+            ),
+            # a new client gets the corrected trajectory as the `trajectory` above
+            Change.CORRECTED: FrameRule(trajectory("corrected"), lambda: []),
+            Change.POSE: FrameRule(
+                lambda source: self._pose_dirty.add(cast(PoseSource, source)),
+                lambda: [self._pose(p) for p in POSE_SOURCES if p in s.poses],
+            ),
+            Change.SCAN: at_once(self._scan, lambda: s.scan is not None),
+            Change.PATH: at_once(self._path, lambda: True),
+            Change.GOAL: at_once(self._goal, lambda: True),
+            Change.PID: at_once(self._pid, lambda: s.pid is not None),
+            Change.MOTION: at_once(self._motion, lambda: s.motion is not None),
+            Change.NODES: at_once(self._nodes, facts),
+            Change.ALERTS: at_once(self._alerts, facts),
+            Change.STATUS: FrameRule(self._mark_status, lambda: [(encode(s.status), "status")]),
+            Change.MAP: map_layer("map"),
+            Change.CSPACE: map_layer("cspace"),
         }
 
     def start(self) -> None:
@@ -124,18 +186,12 @@ class Broadcast:
             return
         if not self.hub.clients:
             return  # nobody to tell: a client that connects gets `snapshot()` (same lock)
-        build = self._immediate.get(change)
-        if build is not None:
-            frame, key = build()
-            self.hub.broadcast(frame, key)
-        elif change == Change.POSE:
-            self._pose_dirty.add(detail)  # type: ignore[arg-type]
-        elif change == Change.STATUS:
-            self._status_dirty = True
-        elif change == Change.TRAJECTORY:
-            self.hub.broadcast(*self._trajectory(detail, "reset"))  # type: ignore[arg-type]
-        elif change == Change.CORRECTED:
-            self.hub.broadcast(*self._trajectory(detail, "corrected"))  # type: ignore[arg-type]
+        rule = self.frames.get(change)
+        if rule is not None:  # the others (wheels, velocity) are read when they are sent
+            rule.on_change(detail)
+
+    def _mark_status(self, _detail: str | None) -> None:
+        self._status_dirty = True
 
     # -- frames of the current state (the state's lock held) ----------------------------------
 
@@ -182,35 +238,14 @@ class Broadcast:
 
     def snapshot(self) -> Iterator[Keyed]:
         """`hello` and the whole current state, as a new client gets it (lock held)."""
-        s = self.state
         hello = HelloFrame(
             version=PROTOCOL_VERSION,
             server_time_s=time.time(),
             channels=[c.name for c in CHANNELS],
         )
         yield encode(hello), None
-        for source in POSE_SOURCES:
-            if s.trajectories[source].points:
-                yield self._trajectory(source, "connect")
-        for source in POSE_SOURCES:
-            if source in s.poses:
-                yield self._pose(source)
-        present = {
-            Change.SCAN: s.scan is not None,
-            Change.PATH: True,
-            Change.GOAL: True,
-            Change.PID: s.pid is not None,
-            Change.MOTION: s.motion is not None,
-            Change.NODES: self.server_facts,
-            Change.ALERTS: self.server_facts,
-        }
-        for change, shown in present.items():
-            if shown:
-                yield self._immediate[change]()
-        yield encode(s.status), "status"
-        for layer, current in (("map", s.map), ("cspace", s.cspace)):
-            if current is not None:  # the whole grid, rendered when the client is ready
-                yield MapUpdate(layer, True), layer  # type: ignore[arg-type]
+        for rule in self.frames.values():
+            yield from rule.snapshot()
 
     def connect(self, notify: Callable[[], None] | None = None) -> Outbox:
         """A new client's outbox, primed with `snapshot()`."""
