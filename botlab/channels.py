@@ -1,6 +1,10 @@
 """Every LCM channel the project uses, with its type, nominal rate and direction.
 
-This table is the source of the README's channel table (a test keeps the two equal).
+This table is the one declaration of a channel: the README's channel table is made from it (a
+test keeps the two equal), `botlab.codec.channel_codec` finds a channel's codec by its type, and
+the ground station follows it: a channel with a `status` name is a node's status report, which
+the server's intake keeps on its status board and every websocket client gets in its `status`
+frame (and its snapshot), with no other list to edit (docs/server.md, "Adding to the server").
 MBot channels keep the MBot's names and wire-identical types; BotLab's own channels carry
 what the MBot lacks.
 """
@@ -14,12 +18,26 @@ DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
 
 @dataclass(frozen=True)
 class Channel:
-    """One row of the channel table."""
+    """One row of the channel table.
+
+    Attributes:
+        name: The LCM channel.
+        type_name: Its LCM type (`lcmtypes/defs/TYPE.lcm`).
+        rate: Nominal rate, in words.
+        direction: Who publishes it, who listens.
+        status: For a node's status report, its name on the ground station's status board
+            (the `status` frame's field that carries its latest message); "" for the others.
+        message: The dataclass of a type that has no codec in `botlab.codec`: the codec is then
+            the mirror of the LCM type and this dataclass (same field names, `t` as `utime`);
+            None when `botlab.codec` has the type's codec.
+    """
 
     name: str
     type_name: str
     rate: str
     direction: str
+    status: str = ""
+    message: type | None = None
 
 
 MBOT_ENCODERS = "MBOT_ENCODERS"
@@ -69,11 +87,11 @@ CHANNELS: tuple[Channel, ...] = (
     Channel(MBOT_TIMESYNC, "timestamp_t", "1 Hz", "bot → (fake bot only; never the server)"),
     Channel(LIDAR, "lidar_t", "8 Hz", "bot →"),
     Channel(TRUE_POSE, "pose2D_t", "50 Hz", "sim →"),
-    Channel(SIM_STATUS, "sim_status_t", "1 Hz", "sim →"),
+    Channel(SIM_STATUS, "sim_status_t", "1 Hz", "sim →", status="sim"),
     Channel(WHEEL_TELEMETRY, "wheel_telemetry_t", "50 Hz", "bot →"),
     Channel(PID_GAINS, "pid_gains_t", "1 Hz and on change", "bot →"),
     Channel(MOTION_STATUS, "motion_status_t", "10 Hz", "bot →"),
-    Channel(ODOMETRY_STATUS, "odometry_status_t", "10 Hz", "bot →"),
+    Channel(ODOMETRY_STATUS, "odometry_status_t", "10 Hz", "bot →", status="odometry"),
     Channel(MBOT_VEL_CMD, "twist2D_t", "as sent", "→ bot"),
     Channel(MBOT_MOTOR_VEL_CMD, "mbot_motor_vel_t", "as sent", "→ bot"),
     Channel(MBOT_ODOMETRY_RESET, "pose2D_t", "as sent", "→ bot"),
@@ -84,18 +102,29 @@ CHANNELS: tuple[Channel, ...] = (
     Channel(SLAM_MAP, "occupancy_grid_t", "1 Hz, less when large; unchanged: every 5 s", "SLAM →"),
     Channel(SLAM_MAP_TILES, "map_tiles_t", "2 Hz, 10 Hz while catching up", "SLAM →"),
     Channel(SLAM_TRAJECTORY, "path2D_t", "after a loop closure", "SLAM →"),
-    Channel(SLAM_STATUS, "slam_status_t", "1 Hz", "SLAM →"),
+    Channel(SLAM_STATUS, "slam_status_t", "1 Hz", "SLAM →", status="slam"),
     Channel(MBOT_SYSTEM_RESET, "mbot_slam_reset_t", "as sent", "→ SLAM"),
     Channel(SLAM_INITIAL_POSE, "pose2D_t", "as sent", "→ SLAM (relocalize there, map kept)"),
     Channel(PATH_REQUEST, "planner_request_t", "as sent", "→ planner"),
     Channel(CONTROLLER_PATH, "path2D_t", "on replan", "planner → guidance"),
-    Channel(PLANNER_STATUS, "planner_status_t", "per plan", "planner →"),
-    Channel(GUIDANCE_STATUS, "guidance_status_t", "10 Hz", "guidance →"),
+    Channel(PLANNER_STATUS, "planner_status_t", "per plan", "planner →", status="planner"),
+    Channel(GUIDANCE_STATUS, "guidance_status_t", "10 Hz", "guidance →", status="guidance"),
     Channel(EXPLORATION_CMD, "exploration_cmd_t", "as sent", "→ explorer"),
-    Channel(EXPLORATION_STATUS, "exploration_status_t", "1 Hz", "explorer →"),
-    Channel(EXPLORATION_PROGRESS, "exploration_progress_t", "1 Hz", "explorer →"),
+    Channel(EXPLORATION_STATUS, "exploration_status_t", "1 Hz", "explorer →", status="exploration"),
+    Channel(
+        EXPLORATION_PROGRESS,
+        "exploration_progress_t",
+        "1 Hz",
+        "explorer →",
+        status="exploration_progress",
+    ),
     Channel(DIAGNOSTICS, "diagnostic_t", "on change, 1 Hz while not OK", "any BotLab node →"),
 )
+
+
+def status_channels() -> tuple[Channel, ...]:
+    """The nodes' status reports (the channels with a `status` name), in table order."""
+    return tuple(c for c in CHANNELS if c.status)
 
 
 def channel_table_markdown() -> str:

@@ -29,7 +29,9 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
+from botlab import channels as ch
 from botlab.bus import Bus
+from botlab.messages import SimStatus
 from server.api.docs import add_docs
 from server.api.guards import BodyLimitMiddleware, validation_error_handler
 from server.api.routes import (
@@ -55,7 +57,7 @@ from server.api.routes import (
 )
 from server.api.runtime import Runtime
 from server.api.ws import router as ws_router
-from server.control.commands import Commands, Limits
+from server.control.commands import CommandError, Commands, Limits
 from server.control.gate import ControlGate, ControlRefusedError
 from server.control.mission_control import MissionControl
 from server.control.mission_store import MissionStore
@@ -66,7 +68,7 @@ from server.core.security import ACCESS_RESPONSES, AccessMiddleware, AccessPolic
 from server.feed.broadcast import Broadcast
 from server.feed.hub import Hub
 from server.feed.views import Views
-from server.model.alerts import AlertLevel
+from server.model.alerts import AlertLevel, UnknownAlertError
 from server.model.missions import MissionRunner
 from server.procedures.bench import BenchService
 from server.procedures.jobs import Job
@@ -78,6 +80,7 @@ from server.station.monitor import Monitor
 from server.station.overlay import CSpaceParams
 from server.station.state import GroundState
 from server.supervision.supervisor import NodeExit, Supervisor, SupervisorPolicy
+from server.wire.dispatch import ClientHandlers
 from server.wire.protocol import encode
 
 log = logging.getLogger(__name__)
@@ -197,7 +200,7 @@ def sim_collisions(state: GroundState) -> Callable[[], int | None]:
     """The sim's wall-contact count from its last SIM_STATUS (None: no sim)."""
 
     def count() -> int | None:
-        sim = state.status.sim
+        sim = state.status.latest(ch.SIM_STATUS, SimStatus)
         return None if sim is None else sim.collisions
 
     return count
@@ -262,6 +265,9 @@ def build_runtime(settings: Settings) -> Runtime:
         room_for=recorder.check_room,
         on_done=lambda run: recorder.publish_frame(),
     )
+    handlers = ClientHandlers(refusals=(CommandError, ControlRefusedError, UnknownAlertError))
+    for room in (missions, commands, monitor, bench):  # stop: the missions, then the workbench
+        room.register_handlers(handlers)
     return Runtime(
         settings,
         bus,
@@ -278,6 +284,7 @@ def build_runtime(settings: Settings) -> Runtime:
         recordings=recorder,
         replay=replayer,
         slam_runs=runs,
+        handlers=handlers,
         data=data,
         run_dir=run_dir,
         bench=bench,

@@ -15,9 +15,11 @@ and to its dataclass needs nothing here. Hand-written pairs remain where the wir
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Any
 
-from botlab.channels import CHANNELS
+import lcmtypes
+from botlab.channels import CHANNELS, Channel
 from botlab.codec.bot import (
     BOT_TIME,
     ENCODERS,
@@ -32,7 +34,16 @@ from botlab.codec.bot import (
     SIM_STATUS,
     WHEEL_TELEMETRY,
 )
-from botlab.codec.core import REGISTRY, US_PER_S, Codec, codec_for, mirror, s_to_us, us_to_s
+from botlab.codec.core import (
+    FLOAT32_MAX,
+    REGISTRY,
+    US_PER_S,
+    Codec,
+    codec_for,
+    mirror,
+    s_to_us,
+    us_to_s,
+)
 from botlab.codec.geometry import (
     GRID,
     MAP_TILES,
@@ -70,6 +81,16 @@ from botlab.codec.nodes import (
     SLAM_STATUS,
 )
 
+
+def mirror_declared(channels: Iterable[Channel]) -> None:
+    """Register the codecs of the channels that name their dataclass (`Channel.message`) and
+    whose type has no codec yet: the mirror of the LCM type and the dataclass."""
+    for channel in channels:
+        if channel.message is not None and channel.type_name not in REGISTRY:
+            mirror(getattr(lcmtypes, channel.type_name), channel.message)
+
+
+mirror_declared(CHANNELS)
 _CHANNEL_TYPES = {c.name: c.type_name for c in CHANNELS}
 
 
@@ -90,6 +111,7 @@ __all__ = [
     "EXPLORATION_CMD",
     "EXPLORATION_PROGRESS",
     "EXPLORATION_STATUS",
+    "FLOAT32_MAX",
     "GRID",
     "GUIDANCE_STATUS",
     "IMU",
@@ -124,6 +146,7 @@ __all__ = [
     "grid_to_bytes",
     "grid_to_lcm",
     "mirror",
+    "mirror_declared",
     "pose_from_lcm",
     "pose_to_lcm",
     "s_to_us",

@@ -152,6 +152,8 @@ def _framing_of(lcm_type: type[Any]) -> int:
     return len(lcm_type().encode()) if fixed else FRAMED_BY_READS
 
 
+FLOAT32_MAX = 3.4028234663852886e38
+"""LCM `float` fields are float32: a larger value cannot be encoded (struct raises)."""
 REGISTRY: dict[str, Codec[Any]] = {}
 """Every codec, by LCM type name."""
 

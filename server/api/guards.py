@@ -8,7 +8,6 @@
   own handler fails to encode them and answers 500.
 - `unprocessable(reason)` is the same 422 shape for a refusal a route decides (a goal outside
   the map, a full mission queue), so every 422 matches the schema.
-- `Wire32`: a float that must fit an LCM `float` (float32): finite and within ±3.4e38.
 """
 
 from __future__ import annotations
@@ -16,17 +15,11 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Awaitable, Callable, MutableMapping
-from typing import Annotated, Any
+from typing import Any
 
 from fastapi import HTTPException, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from pydantic import Field
-
-from server.control.commands import FLOAT32_MAX
-
-Wire32 = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-FLOAT32_MAX, le=FLOAT32_MAX)]
-"""A finite float that fits a float32 LCM field (strict: `true` is not a number)."""
 
 Scope = MutableMapping[str, Any]
 Message = MutableMapping[str, Any]

@@ -1,4 +1,9 @@
-"""Request (…Create) and response (…Public) bodies of the REST API. Metres, radians, seconds."""
+"""Request (…Create) and response (…Public) bodies of the REST API. Metres, radians, seconds.
+
+The bodies of the commands the websocket takes too (a goal, a pose, a velocity, resume, stop,
+an alert seen) are not here: they are the protocol's client messages
+(`server.wire.protocol.GoalMessage`, ...), one schema for both.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +12,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from server.api.guards import Wire32
+from server.wire.protocol import Wire32
 
 Finite = Wire32
 """Every float that goes to LCM: finite and within float32 range (else a 422)."""
@@ -18,31 +23,8 @@ class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
-class GoalCreate(Strict):
-    """A goal in the map frame."""
-
-    x: Finite = Field(description="m")
-    y: Finite = Field(description="m")
-    theta: Finite | None = Field(
-        default=None, description="rad, CCW; omitted: the heading from the robot to the goal"
-    )
-
-
 class GoalPublic(BaseModel):
     goal: dict[str, float | None] | None = Field(description="{x, y, theta, t}; null: none")
-
-
-class PoseCreate(Strict):
-    """A pose estimate (map frame)."""
-
-    x: Finite = Field(description="m")
-    y: Finite = Field(description="m")
-    theta: Finite = Field(description="rad, CCW")
-    relocate_slam: bool = Field(
-        default=True,
-        description="also tell SLAM the robot is here (SLAM_INITIAL_POSE): it relocalizes on "
-        "its current map, which is kept",
-    )
 
 
 class WaypointCreate(Strict):
@@ -123,12 +105,6 @@ class Resumed(BaseModel):
     mission: MissionPublic | None = Field(description="the mission that goes on, if any")
 
 
-class AlertAck(Strict):
-    """Which alert the operator has seen."""
-
-    key: str | None = Field(default=None, description="the alert's key; omitted: every alert")
-
-
 class AlertsAcked(BaseModel):
     acknowledged: int = Field(description="alerts that were not acknowledged before")
 
@@ -158,11 +134,6 @@ MotionCreate = ForwardCreate | TurnCreate
 class MotionPublic(BaseModel):
     id: int
     status: dict[str, Any] | None = Field(description="the last MOTION_STATUS")
-
-
-class VelocityCreate(Strict):
-    vx: Finite = Field(description="m/s forward")
-    wz: Finite = Field(default=0.0, description="rad/s CCW")
 
 
 class WheelGainsModel(Strict):

@@ -23,6 +23,7 @@ from server.station.intake import Intake
 from server.station.monitor import Monitor
 from server.station.state import GroundState
 from server.supervision.supervisor import Supervisor
+from server.wire.dispatch import ClientHandlers
 
 
 @dataclass
@@ -45,6 +46,7 @@ class Runtime:
         recordings: The ground station's recorder and its folder.
         replay: The dashboard's replay.
         slam_runs: SLAM re-runs on recordings.
+        handlers: What each websocket client message does (registered by the rooms).
         viz3d: The 3D view, when it runs.
         data: The data directory (maps, runs, missions).
         run_dir: This run's folder (its SLAM checkpoint).
@@ -67,6 +69,7 @@ class Runtime:
     recordings: RecordingService
     replay: ReplayService
     slam_runs: SlamRunService
+    handlers: ClientHandlers
     viz3d: Any = None
     data: DataDir | None = None
     run_dir: Path | None = None

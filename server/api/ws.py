@@ -1,5 +1,9 @@
 """`/ws`: the websocket of docs/ws-protocol.md. One sender task per client drains its outbox.
 
+A transport that knows nothing of what messages mean: a text frame goes to the runtime's
+`ClientHandlers` (`server.wire.dispatch`), where each room registered what a message does to it,
+and the reply (a `pong`, an `error`) comes back to the sender.
+
 A client that does not read only blocks its own sender (its outbox keeps the latest frames and
 counts the rest); the LCM thread and the other clients never wait for it. A client that vanishes
 is dropped from the hub, whatever it was doing.
@@ -14,91 +18,18 @@ import logging
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
 from server.api.deps import get_runtime
-from server.api.runtime import Runtime
-from server.control.commands import CommandError
-from server.control.gate import ControlRefusedError
 from server.core.security import AUTHORIZED_KEY
 from server.feed.hub import Hub
 from server.feed.outbox import MapUpdate, Outbox
 from server.wire.protocol import (
-    AckAlertMessage,
-    CancelGoalMessage,
-    ClientMessageError,
     ErrorFrame,
-    GoalMessage,
     NodesFrame,
-    PingMessage,
-    PongFrame,
-    ResumeMessage,
-    SetPoseMessage,
-    StopMessage,
-    VelocityMessage,
     encode,
-    parse_client_message,
 )
 
 log = logging.getLogger(__name__)
 
 router = APIRouter(tags=["websocket"])
-
-
-OPEN_MESSAGES = (PingMessage, StopMessage)
-"""Messages a client without the token may send (`stop` can only stop the robot)."""
-
-
-def handle_client_message(
-    text: str, runtime: Runtime, *, authorized: bool = True, max_bytes: int = 65_536
-) -> str | None:
-    """Carry out one client message; returns a reply frame (`pong` / `error`) or None.
-
-    Args:
-        text: The text frame.
-        runtime: The commands (velocity), the missions (goals, STOP, pose, resume) and the
-            state (alerts acknowledged).
-        authorized: The connection presented the run's token: it may send control messages.
-        max_bytes: Longer messages are refused unparsed.
-    """
-    if len(text) > max_bytes:
-        return encode(ErrorFrame(message=f"message of {len(text)} bytes: at most {max_bytes}"))
-    try:
-        message = parse_client_message(text)
-    except ClientMessageError as exc:
-        return encode(ErrorFrame(message=str(exc)))
-    if not authorized and not isinstance(message, OPEN_MESSAGES):
-        return encode(
-            ErrorFrame(
-                message=f"{message.type}: not authorized: connect with ?token=TOKEN (the "
-                "dashboard URL botlab serve prints carries it)"
-            )
-        )
-    commands, missions = runtime.commands, runtime.missions
-    try:
-        if isinstance(message, PingMessage):
-            return encode(PongFrame(id=message.id))
-        if isinstance(message, GoalMessage):
-            missions.set_goal(message.x, message.y, message.theta)
-        elif isinstance(message, CancelGoalMessage):
-            missions.cancel_goal()
-        elif isinstance(message, VelocityMessage):
-            commands.velocity(message.vx, message.wz)
-        elif isinstance(message, StopMessage):
-            missions.stop()
-            if runtime.bench is not None:
-                runtime.bench.stop()
-        elif isinstance(message, SetPoseMessage):
-            missions.set_pose(message.x, message.y, message.theta)
-        elif isinstance(message, ResumeMessage):
-            missions.resume()
-        elif isinstance(message, AckAlertMessage):
-            runtime.state.acknowledge_alert(message.key)
-    except KeyError as exc:
-        return encode(ErrorFrame(message=f"{message.type}: no alert {exc}"))
-    except (CommandError, ControlRefusedError) as exc:
-        return encode(ErrorFrame(message=f"{message.type}: {exc}"))
-    except Exception as exc:  # a failure inside the server: tell the client, keep the socket
-        log.exception("websocket message %r failed", message.type)
-        return encode(ErrorFrame(message=f"{message.type}: server error: {exc}"))
-    return None
 
 
 async def send_loop(websocket: WebSocket, outbox: Outbox, wake: asyncio.Event, hub: Hub) -> None:
@@ -150,9 +81,8 @@ async def websocket_endpoint(websocket: WebSocket) -> None:
                 outbox.put(encode(ErrorFrame(message="send JSON text frames, not binary")))
                 continue
             reply = await asyncio.to_thread(
-                handle_client_message,
+                runtime.handlers.handle,
                 text,
-                runtime,
                 authorized=authorized,
                 max_bytes=runtime.settings.ws_max_message_bytes,
             )

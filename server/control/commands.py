@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from botlab import channels as ch
 from botlab import codec
 from botlab.bus import Bus
+from botlab.codec import FLOAT32_MAX
 from botlab.codes import ExplorationAction, MotionKind, SlamMode
 from botlab.maptiles import distance_beyond_m, known_bounds_m
 from botlab.messages import (
@@ -31,6 +32,7 @@ from botlab.messages import (
     Path2D,
     PidGains,
     PlannerRequest,
+    PlannerStatus,
     SlamReset,
 )
 from botlab.types import Pose2D, Twist2D
@@ -44,6 +46,8 @@ from server.model.missions import (
 )
 from server.planning.config import PlannerConfig
 from server.station.state import GroundState
+from server.wire.dispatch import ClientHandlers
+from server.wire.protocol import VelocityMessage
 
 
 class CommandError(ValueError):
@@ -65,10 +69,6 @@ class Limits:
 
     max_vx_m_s: float = 1.0
     max_wz_rad_s: float = 6.0
-
-
-FLOAT32_MAX = 3.4028234663852886e38
-"""LCM `float` fields are float32: a larger value cannot be encoded (struct raises)."""
 
 
 def check_finite(**values: float | None) -> None:
@@ -166,7 +166,7 @@ class Commands:
         when a BotLab planner answers (it reports PLANNER_STATUS), a PATH_REQUEST with a NaN
         goal, its cancel (else it would replan on the next map and send a new path)."""
         now = self.clock()
-        if self.state.status.planner is not None:
+        if self.state.status.latest(ch.PLANNER_STATUS, PlannerStatus) is not None:
             cancel = PlannerRequest(Pose2D(math.nan, math.nan, math.nan, now), False, now)
             self.bus.send(ch.PATH_REQUEST, codec.PLANNER_REQUEST, cancel)
         self.bus.send(ch.CONTROLLER_PATH, codec.PATH, Path2D((), now))
@@ -194,6 +194,10 @@ class Commands:
         if vx != 0.0 or wz != 0.0:
             self.gate.check("velocity")
         self.bus.send(ch.MBOT_VEL_CMD, codec.TWIST, Twist2D(vx, wz, self.clock()))
+
+    def register_handlers(self, handlers: ClientHandlers) -> None:
+        """What the websocket's velocity message does."""
+        handlers.register(VelocityMessage, lambda m: self.velocity(m.vx, m.wz))
 
     def motion(
         self,

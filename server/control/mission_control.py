@@ -33,6 +33,14 @@ from server.model.missions import (
 from server.model.missions import MissionRunner as Runner
 from server.station.state import GroundState
 from server.station.ticker import run_every
+from server.wire.dispatch import ClientHandlers
+from server.wire.protocol import (
+    CancelGoalMessage,
+    GoalMessage,
+    ResumeMessage,
+    SetPoseMessage,
+    StopMessage,
+)
 
 log = logging.getLogger(__name__)
 
@@ -146,6 +154,20 @@ class MissionControl:
         exploration started again; the mission resumed (None: there was none)."""
         self._carry_out(self.runner.resume(self.clock()))
         return self.runner.latest(goals=True) if self.runner.active() else None
+
+    def register_handlers(self, handlers: ClientHandlers) -> None:
+        """What the websocket's goal, cancel_goal, stop, set_pose and resume messages do."""
+        handlers.register(GoalMessage, lambda m: self.set_goal(m.x, m.y, m.theta))
+        handlers.register(CancelGoalMessage, lambda _m: self.cancel_goal())
+        handlers.register(StopMessage, lambda _m: self.stop())
+        handlers.register(
+            SetPoseMessage,
+            lambda m: self.set_pose(m.x, m.y, m.theta, relocate_slam=m.relocate_slam),
+        )
+        handlers.register(ResumeMessage, lambda _m: self.resume())
+
+    def _set_pose(self, message: SetPoseMessage) -> None:
+        self.set_pose(message.x, message.y, message.theta, relocate_slam=message.relocate_slam)
 
     # -- events (the intake, on the LCM thread) ------------------------------------------------
 

@@ -19,6 +19,10 @@ from collections import OrderedDict
 from dataclasses import dataclass, replace
 
 
+class UnknownAlertError(LookupError):
+    """No alert has this key."""
+
+
 class AlertLevel(enum.IntEnum):
     """How bad an alert is (sent as its lower-case name)."""
 

@@ -26,6 +26,8 @@ from botlab.jsonable import to_jsonable
 from server.control.gate import ControlGate
 from server.core.errors import ServiceError
 from server.procedures.jobs import Job, JobBusyError, JobContext, Jobs
+from server.wire.dispatch import ClientHandlers
+from server.wire.protocol import StopMessage
 from server.workbench.node import Workbench, WorkbenchConfig, WorkbenchError
 from server.workbench.runs import MotionSpec, Run, RunError, StaircaseSpec, StepSpec
 from server.workbench.umbmark import CalibrationPanel, UmbmarkProgress
@@ -114,6 +116,10 @@ class BenchService:
         job = self.jobs.running()
         if job is not None:
             self.jobs.cancel(job.id)
+
+    def register_handlers(self, handlers: ClientHandlers) -> None:
+        """The websocket's stop message cancels the running procedure too."""
+        handlers.register(StopMessage, lambda _m: self.stop())
 
     def busy(self) -> bool:
         """True while a procedure runs."""

@@ -53,12 +53,12 @@ from server.core.errors import ServiceError
 from server.feed.broadcast import Broadcast
 from server.feed.hub import Hub
 from server.feed.views import Views
-from server.recording.replay_index import POSE_CHANNELS, Decimation, PoseHistory
+from server.recording.replay_index import Decimation, PoseHistory
 from server.station.intake import Intake
 from server.station.monitor import Monitor
 from server.station.overlay import CSpaceParams
 from server.station.state import GroundState
-from server.wire.protocol import ReplayFrame, encode
+from server.wire.protocol import POSE_CHANNELS, ReplayFrame, encode
 
 log = logging.getLogger(__name__)
 

@@ -22,17 +22,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
-from botlab import channels as ch
 from botlab.alignment import TruthAlignment
 from botlab.types import FloatArray, Pose2D
 from server.station.state import Trajectory
-from server.wire.protocol import POSE_SOURCES, PoseSource, TrajectoryPoint
+from server.wire.protocol import POSE_CHANNELS, POSE_SOURCES, PoseSource, TrajectoryPoint
 
-POSE_CHANNELS: dict[str, PoseSource] = {
-    ch.MBOT_ODOMETRY: "odometry",
-    ch.SLAM_POSE: "slam",
-    ch.TRUE_POSE: "truth",
-}
 TRUTH_BUFFER = 50
 """True poses a `TruthAlignment` remembers (its pairing window)."""
 BEST_ORDER: tuple[PoseSource, ...] = ("slam", "odometry", "truth")

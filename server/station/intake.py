@@ -1,6 +1,9 @@
 """Bus -> typed state: every channel the ground station shows, decoded with its codec.
 
-Handlers run on the bus's thread and get the codec's dataclasses. Poses are checked to be
+Each channel is subscribed with the codec of its type in the channel table
+(`botlab.codec.channel_codec`), and every status channel of the table (`Channel.status`) goes
+on the status board with no list here. Handlers run on the bus's thread and get the codec's
+dataclasses. Poses are checked to be
 finite (TRUE_POSE aligned to the map frame first), grids start the C-space overlay on a worker
 thread, statuses go on the state's status board and, for the planner, guidance, explorer, the
 odometry poses and the sim's collisions, to the mission control too; the monitor hears what may
@@ -21,9 +24,9 @@ from typing import Any, Protocol
 import numpy as np
 
 from botlab import channels as ch
-from botlab import codec
 from botlab.bus import Bus
-from botlab.codec import Codec
+from botlab.channels import status_channels
+from botlab.codec import channel_codec
 from botlab.maptiles import MapFeed, MosaicUpdate
 from botlab.messages import (
     ExplorationProgress,
@@ -40,33 +43,14 @@ from server.model.alerts import AlertLevel
 from server.station.monitor import Monitor
 from server.station.overlay import CSpaceParams, CSpaceWorker
 from server.station.state import GroundState
-from server.wire.protocol import PoseSource, Rect
+from server.wire.protocol import POSE_CHANNELS, PoseSource, Rect
 
 log = logging.getLogger(__name__)
 
-POSE_CHANNELS: dict[str, PoseSource] = {
-    ch.MBOT_ODOMETRY: "odometry",
-    ch.SLAM_POSE: "slam",
-    ch.TRUE_POSE: "truth",
-}
-COUNTED_ONLY = (
-    (ch.MBOT_ENCODERS, codec.ENCODERS),
-    (ch.MBOT_IMU, codec.IMU),
-    (ch.MBOT_TIMESYNC, codec.BOT_TIME),
-)
+COUNTED_ONLY = (ch.MBOT_ENCODERS, ch.MBOT_IMU, ch.MBOT_TIMESYNC)
 """Decoded (a malformed one counts as dropped) and shown in the rates only: raw encoder ticks
 are never interpreted, and MBOT_TIMESYNC is only listened to (publishing it would reset the
 bot's clock)."""
-STATUS_BOARD: tuple[tuple[str, Codec[Any], str], ...] = (
-    (ch.ODOMETRY_STATUS, codec.ODOMETRY_STATUS, "odometry"),
-    (ch.SLAM_STATUS, codec.SLAM_STATUS, "slam"),
-    (ch.PLANNER_STATUS, codec.PLANNER_STATUS, "planner"),
-    (ch.GUIDANCE_STATUS, codec.GUIDANCE_STATUS, "guidance"),
-    (ch.EXPLORATION_STATUS, codec.EXPLORATION_STATUS, "exploration"),
-    (ch.EXPLORATION_PROGRESS, codec.EXPLORATION_PROGRESS, "exploration_progress"),
-    (ch.SIM_STATUS, codec.SIM_STATUS, "sim"),
-)
-"""Status channels, their codecs and the `StatusFrame` field that shows the latest one."""
 SAME_GOAL_M = 1e-4
 """A PATH_REQUEST this close to the goal shown is the same goal (ours come back as float32)."""
 
@@ -117,36 +101,44 @@ class Intake:
 
     def start(self) -> None:
         """Subscribe every channel and start the C-space worker (the bus thread is the app's)."""
-        sub = self.bus.subscribe
-        for channel, source in POSE_CHANNELS.items():
-            sub(channel, codec.POSE, self._pose_handler(channel, source))
-        sub(ch.LIDAR, codec.SCAN, self.state.set_scan)
-        sub(ch.SLAM_MAP, codec.GRID, self._on_map)
-        sub(ch.SLAM_MAP_TILES, codec.MAP_TILES, self._on_tiles)
-        sub(ch.SLAM_TRAJECTORY, codec.PATH, self._on_slam_trajectory)
-        sub(ch.CONTROLLER_PATH, codec.PATH, self.state.set_path)
-        sub(ch.PATH_REQUEST, codec.PLANNER_REQUEST, self._on_path_request)
-        sub(ch.MBOT_VEL, codec.TWIST, self.state.set_velocity)
-        sub(ch.WHEEL_TELEMETRY, codec.WHEEL_TELEMETRY, self._on_wheels)
-        sub(ch.MBOT_MOTOR_PWM, codec.MOTOR_PWM, self.monitor.on_motor_pwm)
-        sub(ch.MBOT_MOTOR_VEL, codec.MOTOR_VELOCITIES, self.monitor.on_motor_velocities)
-        sub(ch.PID_GAINS, codec.PID_GAINS, self.state.set_pid)
-        sub(ch.MOTION_STATUS, codec.MOTION_STATUS, self.state.set_motion)
-        sub(ch.DIAGNOSTICS, codec.DIAGNOSTIC, self.monitor.on_diagnostic)
+        for channel, handler in self.handlers().items():
+            self.bus.subscribe(channel, channel_codec(channel), handler)
+        self.cspace_worker.start()
+
+    def handlers(self) -> dict[str, Callable[[Any], None]]:
+        """The handler of each channel the intake hears."""
+        handlers: dict[str, Callable[[Any], None]] = {
+            channel: self._pose_handler(channel, source)
+            for channel, source in POSE_CHANNELS.items()
+        }
+        handlers |= {
+            ch.LIDAR: self.state.set_scan,
+            ch.SLAM_MAP: self._on_map,
+            ch.SLAM_MAP_TILES: self._on_tiles,
+            ch.SLAM_TRAJECTORY: self._on_slam_trajectory,
+            ch.CONTROLLER_PATH: self.state.set_path,
+            ch.PATH_REQUEST: self._on_path_request,
+            ch.MBOT_VEL: self.state.set_velocity,
+            ch.WHEEL_TELEMETRY: self._on_wheels,
+            ch.MBOT_MOTOR_PWM: self.monitor.on_motor_pwm,
+            ch.MBOT_MOTOR_VEL: self.monitor.on_motor_velocities,
+            ch.PID_GAINS: self.state.set_pid,
+            ch.MOTION_STATUS: self.state.set_motion,
+            ch.DIAGNOSTICS: self.monitor.on_diagnostic,
+        }
         m, watch = self.missions, self.monitor
         followers: dict[str, tuple[Callable[[Any], object], ...]] = {
-            "planner": (m.on_planner, watch.on_planner),
-            "guidance": (m.on_guidance, watch.on_guidance),
-            "exploration": (m.on_exploration,),
-            "exploration_progress": (m.on_exploration_progress,),
-            "sim": (lambda status: m.on_collisions(status.collisions), watch.on_sim),
+            ch.PLANNER_STATUS: (m.on_planner, watch.on_planner),
+            ch.GUIDANCE_STATUS: (m.on_guidance, watch.on_guidance),
+            ch.EXPLORATION_STATUS: (m.on_exploration,),
+            ch.EXPLORATION_PROGRESS: (m.on_exploration_progress,),
+            ch.SIM_STATUS: (lambda status: m.on_collisions(status.collisions), watch.on_sim),
         }
-        for channel, status_codec, board_field in STATUS_BOARD:
-            handler = self._status_handler(board_field, followers.get(board_field, ()))
-            sub(channel, status_codec, handler)
-        for channel, counted in COUNTED_ONLY:
-            sub(channel, counted, _ignore)
-        self.cspace_worker.start()
+        for status in status_channels():
+            followed = followers.get(status.name, ())
+            handlers[status.name] = self._status_handler(status.status, followed)
+        handlers |= dict.fromkeys(COUNTED_ONLY, _ignore)
+        return handlers
 
     def stop(self) -> None:
         self.cspace_worker.stop()

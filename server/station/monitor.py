@@ -33,9 +33,11 @@ from botlab.messages import (
     SimStatus,
     WheelTelemetry,
 )
-from server.model.alerts import AlertLevel
+from server.model.alerts import AlertLevel, UnknownAlertError
 from server.station.state import GroundState
 from server.station.ticker import run_every
+from server.wire.dispatch import ClientHandlers
+from server.wire.protocol import AckAlertMessage
 
 ALERT_LEVELS = {
     DiagnosticLevel.WARN: AlertLevel.WARNING,
@@ -125,6 +127,16 @@ class Monitor:
         self._stalls = StallDetector(c.stall_duty, c.stall_s)
         self._native_wheels = False
         self._pwm: MotorPwm | None = None
+
+    def register_handlers(self, handlers: ClientHandlers) -> None:
+        """The websocket's ack_alert message: the operator has seen an alert."""
+        handlers.register(AckAlertMessage, self._acknowledge)
+
+    def _acknowledge(self, message: AckAlertMessage) -> None:
+        try:
+            self.state.acknowledge_alert(message.key)
+        except KeyError:
+            raise UnknownAlertError(f"no alert {message.key!r}") from None
 
     # -- the bus thread ------------------------------------------------------------------------
 

@@ -135,6 +135,8 @@ JS_TYPES = Dialect(
     mapping=lambda value: f"Object<string, {value}>",
 )
 """TypeScript, as JSDoc takes it (NaN and infinity arrive as null, so floats may be null)."""
+JS_SENT_TYPES = dataclasses.replace(JS_TYPES, scalars={**JS_TYPES.scalars, float: "number"})
+"""TypeScript of what a client sends: finite numbers (the server refuses NaN and null)."""
 
 MD_TYPES = Dialect(
     scalars={bool: "bool", str: "string", int: "int", float: "number", NONE: "null"},
@@ -176,8 +178,18 @@ def _typedef(cls: type[Any]) -> list[str]:
     lines = ["/**", *_jsdoc_lines(summary(cls)), f" * @typedef {{Object}} {cls.__name__}"]
     for f in _fields(cls):
         doc = docs.get(f.name, "")
-        lines.append(f" * @property {{{js_type(hints[f.name])}}} {f.name} {doc}".rstrip())
+        name = f"[{f.name}]" if _may_leave_out(cls, f) else f.name
+        tp = type_name(hints[f.name], JS_SENT_TYPES if cls in CLIENT_MESSAGES else JS_TYPES)
+        lines.append(f" * @property {{{tp}}} {name} {doc}".rstrip())
     return [*lines, " */", ""]
+
+
+def _may_leave_out(cls: type[Any], f: dataclasses.Field[Any]) -> bool:
+    """A client message's field with a default (but its `type`): a client may leave it out."""
+    has_default = (
+        f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
+    )
+    return cls in CLIENT_MESSAGES and f.name != "type" and has_default
 
 
 def _const_name(name: str) -> str:
@@ -225,6 +237,15 @@ def render_js() -> str:
         "export const FRAME_TYPES = Object.freeze(/** @type {const} */ (["
         + ", ".join(f'"{frame_type(c)}"' for c in SERVER_FRAMES)
         + "]));",
+        "",
+        "/**",
+        " * The REST route that takes each client message as its body (the same schema): what the",
+        " * dashboard sends when its socket is down. `ping` has none.",
+        ' * @type {Readonly<{ [K in ClientMessage["type"]]?: string }>}',
+        " */",
+        "export const REST_ROUTES = Object.freeze({ "
+        + ", ".join(f'{frame_type(c)}: "{c.REST}"' for c in CLIENT_MESSAGES if c.REST)
+        + " });",
         "",
     ]
     return "\n".join(lines)
@@ -296,12 +317,17 @@ def render_md() -> str:
         *_md_section(MapHeader, "MapHeader"),
         "## Client → server messages",
         "",
-        "Bad JSON, a binary frame, an unknown `type` or a bad field (a goal outside the map, a",
-        "velocity beyond the server's limits) gets an `error` frame; the connection stays open.",
+        "Bad JSON, a binary frame, an unknown `type`, an unknown or bad field (a goal outside",
+        "the map, a velocity beyond the server's limits) gets an `error` frame; the connection",
+        "stays open. Each message (but `ping`) is also the body of a REST route, with the same",
+        "schema (there `type` may be left out): one model per command, for both.",
         "",
     ]
     for cls in CLIENT_MESSAGES:
-        lines += _md_section(cls, f"`{frame_type(cls)}` (client)")
+        section = _md_section(cls, f"`{frame_type(cls)}` (client)")
+        if cls.REST:
+            section[4:4] = [f"The same over REST: `{cls.REST}`.", ""]
+        lines += section
     lines += ["## Types the frames carry", ""]
     for cls in referenced((*SERVER_FRAMES, *CLIENT_MESSAGES, MapHeader)):
         lines += _md_section(cls, cls.__name__)

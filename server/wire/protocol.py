@@ -20,32 +20,24 @@ of `CLIENT_MESSAGES`.
 
 from __future__ import annotations
 
+import builtins
 import dataclasses
 import enum
 import json
 import struct
 import zlib
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Annotated, Any, ClassVar, Literal, TypeVar
 
 import numpy as np
 import numpy.typing as npt
 import pydantic
 
-from botlab.jsonable import to_jsonable
-from botlab.messages import (
-    ExplorationProgress,
-    ExplorationStatus,
-    GuidanceStatus,
-    MotionStatus,
-    OdometryStatus,
-    Path2D,
-    PidGains,
-    PlannerStatus,
-    SimStatus,
-    SlamStatus,
-    WheelTelemetry,
-)
+from botlab import channels as ch
+from botlab.channels import status_channels
+from botlab.codec import FLOAT32_MAX, channel_codec
+from botlab.jsonable import field_docs, summary, to_jsonable
+from botlab.messages import MotionStatus, Path2D, PidGains, WheelTelemetry
 from botlab.types import LidarScan, Pose2D
 from server.model.alerts import Alert
 from server.model.missions import Mission
@@ -53,8 +45,15 @@ from server.model.missions import Mission
 PROTOCOL_VERSION = 5
 """Raised whenever a frame changes shape; `hello` carries it, the dashboard compares it."""
 
+T = TypeVar("T")
 PoseSource = Literal["odometry", "slam", "truth"]
 POSE_SOURCES: tuple[PoseSource, ...] = ("odometry", "slam", "truth")
+POSE_CHANNELS: dict[str, PoseSource] = {
+    ch.MBOT_ODOMETRY: "odometry",
+    ch.SLAM_POSE: "slam",
+    ch.TRUE_POSE: "truth",
+}
+"""The channel of each pose source."""
 MapLayer = Literal["map", "cspace"]
 NodeState = Literal["stopped", "starting", "running", "crashed", "restarting"]
 TrajectoryPoint = tuple[float, float, float, float]
@@ -298,23 +297,44 @@ class RatesFrame:
     ws_dropped: int
 
 
+def _with_status_board(cls: type[T]) -> type[T]:
+    """Give the status frame one field per status channel of the channel table
+    (`botlab.channels.status_channels`), after `mission`, typed with its codec's dataclass and
+    documented from its row: a status channel is declared once, there."""
+    annotations = dict(cls.__annotations__)
+    fields, lines = {}, []
+    for channel in status_channels():
+        message = channel_codec(channel.name).py_type
+        fields[channel.status] = message | None
+        setattr(cls, channel.status, None)
+        lines.append(
+            f"        {channel.status}: The last {channel.name} ({channel.direction}, "
+            f"{channel.rate}); null: none yet."
+        )
+    keys = list(annotations)
+    at = keys.index("mission") + 1
+    cls.__annotations__ = {
+        **{k: annotations[k] for k in keys[:at]},
+        **fields,
+        **{k: annotations[k] for k in keys[at:]},
+    }
+    cls.__doc__ = (cls.__doc__ or "").rstrip() + "\n" + "\n".join(lines) + "\n    "
+    return cls
+
+
 @dataclass(frozen=True)
+@_with_status_board
 class StatusFrame:
     """`status`: what the nodes and missions report, on change, at most `ws_status_rate_hz`.
 
-    The ground state keeps its current status board as this frame.
+    The ground state keeps its current status board as this frame. Besides the mission, the
+    replay and the pause, it has one field per status channel of the channel table
+    (`botlab/channels.py`, `status`), which holds that channel's last message.
 
     Attributes:
         type: "status".
         mission: The active mission, else the latest one (manual goals count only while
             guidance is paused).
-        exploration: The last EXPLORATION_STATUS.
-        exploration_progress: The last EXPLORATION_PROGRESS (the explorer's figures).
-        slam: The last SLAM_STATUS.
-        odometry: The last ODOMETRY_STATUS.
-        planner: The last PLANNER_STATUS.
-        guidance: The last GUIDANCE_STATUS.
-        sim: The last SIM_STATUS (null on a real bot).
         replay: The server's state is fed from a recording, not the live bus (control is off).
         paused: Why guidance is paused (the pose estimate was set): the robot holds until the
             operator resumes (`resume`) or sends a goal; "" when it is not paused.
@@ -322,15 +342,18 @@ class StatusFrame:
 
     type: Literal["status"] = field(default="status", kw_only=True)
     mission: Mission | None = None
-    exploration: ExplorationStatus | None = None
-    exploration_progress: ExplorationProgress | None = None
-    slam: SlamStatus | None = None
-    odometry: OdometryStatus | None = None
-    planner: PlannerStatus | None = None
-    guidance: GuidanceStatus | None = None
-    sim: SimStatus | None = None
     replay: bool = False
     paused: str = ""
+
+    def latest(self, channel: str, kind: builtins.type[T]) -> T | None:
+        """The last message of the status channel `channel` on the board (None: none yet)."""
+        value = getattr(self, STATUS_FIELDS[channel])
+        assert value is None or isinstance(value, kind), f"{channel}: {type(value).__name__}"
+        return value
+
+
+STATUS_FIELDS: dict[str, str] = {c.name: c.status for c in status_channels()}
+"""The status frame's field of each status channel."""
 
 
 @dataclass(frozen=True)
@@ -541,10 +564,28 @@ def parse_map_frame(data: bytes) -> tuple[dict[str, Any], bytes]:
 
 # -- client -> server text frames -------------------------------------------------------------
 
+Wire32 = Annotated[
+    float, pydantic.Field(strict=True, allow_inf_nan=False, ge=-FLOAT32_MAX, le=FLOAT32_MAX)
+]
+"""A finite float that fits a float32 LCM field (strict: `true` is not a number)."""
+
+
+def _describe(schema: dict[str, Any], cls: type[Any]) -> None:
+    """The JSON schema (OpenAPI) of a message, described by its docstring."""
+    schema["description"] = summary(cls)
+    for name, doc in field_docs(cls).items():
+        if name in schema.get("properties", {}):
+            schema["properties"][name]["description"] = doc
+
+
+COMMAND_CONFIG = pydantic.ConfigDict(extra="forbid", json_schema_extra=_describe)
+"""A client message is one schema for the websocket and for REST: unknown fields are refused,
+and the OpenAPI describes its fields as the docs do."""
+
 
 @dataclass(frozen=True)
 class GoalMessage:
-    """`goal`: drive to a goal, as `POST /api/goal` (a running mission is cancelled).
+    """`goal`: drive to a goal (a running mission is cancelled).
 
     Attributes:
         type: "goal".
@@ -553,26 +594,30 @@ class GoalMessage:
         theta: Heading at the goal, rad, CCW; null or left out: face the goal from the robot.
     """
 
+    __pydantic_config__ = COMMAND_CONFIG
+    REST: ClassVar[str] = "POST /api/goal"
     type: Literal["goal"] = field(default="goal", kw_only=True)
-    x: float
-    y: float
-    theta: float | None = None
+    x: Wire32
+    y: Wire32
+    theta: Wire32 | None = None
 
 
 @dataclass(frozen=True)
 class CancelGoalMessage:
-    """`cancel_goal`: stop following the goal, as `DELETE /api/goal`.
+    """`cancel_goal`: stop following the goal.
 
     Attributes:
         type: "cancel_goal".
     """
 
+    __pydantic_config__ = COMMAND_CONFIG
+    REST: ClassVar[str] = "DELETE /api/goal"
     type: Literal["cancel_goal"] = field(default="cancel_goal", kw_only=True)
 
 
 @dataclass(frozen=True)
 class VelocityMessage:
-    """`velocity`: teleop, as `POST /api/velocity` (within the server's limits).
+    """`velocity`: teleop (within the server's limits).
 
     Attributes:
         type: "velocity".
@@ -580,62 +625,74 @@ class VelocityMessage:
         wz: Turn rate, rad/s, CCW.
     """
 
+    __pydantic_config__ = COMMAND_CONFIG
+    REST: ClassVar[str] = "POST /api/velocity"
     type: Literal["velocity"] = field(default="velocity", kw_only=True)
-    vx: float
-    wz: float = 0.0
+    vx: Wire32
+    wz: Wire32 = 0.0
 
 
 @dataclass(frozen=True)
 class StopMessage:
-    """`stop`: everything stops, as `POST /api/stop`.
+    """`stop`: everything stops.
 
     Attributes:
         type: "stop".
     """
 
+    __pydantic_config__ = COMMAND_CONFIG
+    REST: ClassVar[str] = "POST /api/stop"
     type: Literal["stop"] = field(default="stop", kw_only=True)
 
 
 @dataclass(frozen=True)
 class SetPoseMessage:
-    """`set_pose`: the pose estimate: odometry reset there and SLAM relocalized there on its
-    kept map, as `POST /api/pose` with `relocate_slam: true`; the trajectories are cleared and
-    guidance pauses until `resume` or a goal.
+    """`set_pose`: the pose estimate: odometry reset there and (with `relocate_slam`) SLAM
+    relocalized there on its kept map; the trajectories are cleared and guidance pauses until
+    `resume` or a goal.
 
     Attributes:
         type: "set_pose".
         x: Map x, m.
         y: Map y, m.
         theta: Heading, rad, CCW.
+        relocate_slam: Also tell SLAM the robot is here (SLAM_INITIAL_POSE): it relocalizes on
+            its current map, which is kept.
     """
 
+    __pydantic_config__ = COMMAND_CONFIG
+    REST: ClassVar[str] = "POST /api/pose"
     type: Literal["set_pose"] = field(default="set_pose", kw_only=True)
-    x: float
-    y: float
-    theta: float
+    x: Wire32
+    y: Wire32
+    theta: Wire32
+    relocate_slam: bool = True
 
 
 @dataclass(frozen=True)
 class ResumeMessage:
-    """`resume`: guidance goes on after a pause (the pose estimate was set), as
-    `POST /api/missions/resume`.
+    """`resume`: guidance goes on after a pause (the pose estimate was set).
 
     Attributes:
         type: "resume".
     """
 
+    __pydantic_config__ = COMMAND_CONFIG
+    REST: ClassVar[str] = "POST /api/missions/resume"
     type: Literal["resume"] = field(default="resume", kw_only=True)
 
 
 @dataclass(frozen=True)
 class AckAlertMessage:
-    """`ack_alert`: the operator has seen an alert, as `POST /api/alerts/ack`.
+    """`ack_alert`: the operator has seen an alert.
 
     Attributes:
         type: "ack_alert".
-        key: The alert's key; null: every alert.
+        key: The alert's key; null or left out: every alert.
     """
 
+    __pydantic_config__ = COMMAND_CONFIG
+    REST: ClassVar[str] = "POST /api/alerts/ack"
     type: Literal["ack_alert"] = field(default="ack_alert", kw_only=True)
     key: str | None = None
 
@@ -649,6 +706,8 @@ class PingMessage:
         id: Anything to match the answer with.
     """
 
+    __pydantic_config__ = COMMAND_CONFIG
+    REST: ClassVar[str] = ""
     type: Literal["ping"] = field(default="ping", kw_only=True)
     id: int | str | None = None
 
@@ -665,6 +724,8 @@ ClientMessage = (
 )
 CLIENT_MESSAGES: tuple[type[Any], ...] = ClientMessage.__args__
 """Every client -> server message."""
+OPEN_MESSAGES: tuple[type[Any], ...] = (PingMessage, StopMessage)
+"""Messages a client without the token may send (`stop` can only stop the robot)."""
 
 _CLIENT_ADAPTERS = {frame_type(cls): pydantic.TypeAdapter(cls) for cls in CLIENT_MESSAGES}
 

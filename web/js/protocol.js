@@ -91,26 +91,23 @@ export const EXPLORATION_STATES = Object.freeze(/** @type {const} */ (["initiali
  */
 
 /**
- * Where the explorer is (`exploration_status_t`, EXPLORATION_STATUS).
- * @typedef {Object} ExplorationStatus
- * @property {ExplorationState} state Its state.
- * @property {ExplorationResult} status How it is going.
- * @property {number|null} t Time stamp, s.
+ * The simulator's bookkeeping (`sim_status_t`, SIM_STATUS).
+ * @typedef {Object} SimStatus
+ * @property {number|null} t Sim time, s.
+ * @property {string} world World name or map YAML path.
+ * @property {Pose2D} start Start pose in the world frame (TRUE_POSE's frame).
+ * @property {number} collisions Wall contacts since the sim started.
+ * @property {number|null} speed_factor Requested sim speed (0: as fast as possible).
  */
-
-/** How the exploration is going (EXPLORATION_STATUS). @typedef {"in_progress"|"complete"|"failed"} ExplorationResult */
-export const EXPLORATION_RESULTS = Object.freeze(/** @type {const} */ (["in_progress", "complete", "failed"]));
 
 /**
- * SLAM's mode (`slam_status_t`, SLAM_STATUS).
- * @typedef {Object} SlamStatus
- * @property {SlamMode} mode The mode it runs in.
- * @property {string} map_path The map file it localizes on, or "".
- * @property {number|null} t Time stamp, s.
+ * A planar pose.
+ * @typedef {Object} Pose2D
+ * @property {number|null} x Forward / map x, m.
+ * @property {number|null} y Left / map y, m.
+ * @property {number|null} theta Heading, rad, CCW from x.
+ * @property {number|null} t Time stamp, s (sim or bot clock).
  */
-
-/** SLAM's modes (MBot). @typedef {"mapping_only"|"action_only"|"localization_only"|"full_slam"} SlamMode */
-export const SLAM_MODES = Object.freeze(/** @type {const} */ (["mapping_only", "action_only", "localization_only", "full_slam"]));
 
 /**
  * What the odometry is doing (`odometry_status_t`, ODOMETRY_STATUS).
@@ -126,6 +123,17 @@ export const SLAM_MODES = Object.freeze(/** @type {const} */ (["mapping_only", "
  * @property {number|null} track_m Wheel separation in force, m.
  * @property {number|null} gyro_threshold_rad Heading-change disagreement above which the gyro wins, rad.
  */
+
+/**
+ * SLAM's mode (`slam_status_t`, SLAM_STATUS).
+ * @typedef {Object} SlamStatus
+ * @property {SlamMode} mode The mode it runs in.
+ * @property {string} map_path The map file it localizes on, or "".
+ * @property {number|null} t Time stamp, s.
+ */
+
+/** SLAM's modes (MBot). @typedef {"mapping_only"|"action_only"|"localization_only"|"full_slam"} SlamMode */
+export const SLAM_MODES = Object.freeze(/** @type {const} */ (["mapping_only", "action_only", "localization_only", "full_slam"]));
 
 /**
  * The planner's answer to the last PATH_REQUEST or replan (`planner_status_t`).
@@ -144,15 +152,6 @@ export const SLAM_MODES = Object.freeze(/** @type {const} */ (["mapping_only", "
 export const PLAN_CODES = Object.freeze(/** @type {const} */ (["idle", "planned", "no_path", "goal_outside_map", "goal_adjusted", "no_map"]));
 
 /**
- * A planar pose.
- * @typedef {Object} Pose2D
- * @property {number|null} x Forward / map x, m.
- * @property {number|null} y Left / map y, m.
- * @property {number|null} theta Heading, rad, CCW from x.
- * @property {number|null} t Time stamp, s (sim or bot clock).
- */
-
-/**
  * What path following is doing (`guidance_status_t`, GUIDANCE_STATUS).
  * @typedef {Object} GuidanceStatus
  * @property {GuidanceState} state The tracker's state.
@@ -169,14 +168,15 @@ export const PLAN_CODES = Object.freeze(/** @type {const} */ (["idle", "planned"
 export const GUIDANCE_STATES = Object.freeze(/** @type {const} */ (["idle", "following", "turning", "reached", "waiting_pose", "recovering", "failed"]));
 
 /**
- * The simulator's bookkeeping (`sim_status_t`, SIM_STATUS).
- * @typedef {Object} SimStatus
- * @property {number|null} t Sim time, s.
- * @property {string} world World name or map YAML path.
- * @property {Pose2D} start Start pose in the world frame (TRUE_POSE's frame).
- * @property {number} collisions Wall contacts since the sim started.
- * @property {number|null} speed_factor Requested sim speed (0: as fast as possible).
+ * Where the explorer is (`exploration_status_t`, EXPLORATION_STATUS).
+ * @typedef {Object} ExplorationStatus
+ * @property {ExplorationState} state Its state.
+ * @property {ExplorationResult} status How it is going.
+ * @property {number|null} t Time stamp, s.
  */
+
+/** How the exploration is going (EXPLORATION_STATUS). @typedef {"in_progress"|"complete"|"failed"} ExplorationResult */
+export const EXPLORATION_RESULTS = Object.freeze(/** @type {const} */ (["in_progress", "complete", "failed"]));
 
 /**
  * One supervised worker process.
@@ -333,13 +333,13 @@ export const MOTION_STATES = Object.freeze(/** @type {const} */ (["idle", "activ
  * @typedef {Object} StatusFrame
  * @property {"status"} type "status".
  * @property {Mission|null} mission The active mission, else the latest one (manual goals count only while guidance is paused).
- * @property {ExplorationStatus|null} exploration The last EXPLORATION_STATUS.
- * @property {ExplorationProgress|null} exploration_progress The last EXPLORATION_PROGRESS (the explorer's figures).
- * @property {SlamStatus|null} slam The last SLAM_STATUS.
- * @property {OdometryStatus|null} odometry The last ODOMETRY_STATUS.
- * @property {PlannerStatus|null} planner The last PLANNER_STATUS.
- * @property {GuidanceStatus|null} guidance The last GUIDANCE_STATUS.
- * @property {SimStatus|null} sim The last SIM_STATUS (null on a real bot).
+ * @property {SimStatus|null} sim The last SIM_STATUS (sim →, 1 Hz); null: none yet.
+ * @property {OdometryStatus|null} odometry The last ODOMETRY_STATUS (bot →, 10 Hz); null: none yet.
+ * @property {SlamStatus|null} slam The last SLAM_STATUS (SLAM →, 1 Hz); null: none yet.
+ * @property {PlannerStatus|null} planner The last PLANNER_STATUS (planner →, per plan); null: none yet.
+ * @property {GuidanceStatus|null} guidance The last GUIDANCE_STATUS (guidance →, 10 Hz); null: none yet.
+ * @property {ExplorationStatus|null} exploration The last EXPLORATION_STATUS (explorer →, 1 Hz); null: none yet.
+ * @property {ExplorationProgress|null} exploration_progress The last EXPLORATION_PROGRESS (explorer →, 1 Hz); null: none yet.
  * @property {boolean} replay The server's state is fed from a recording, not the live bus (control is off).
  * @property {string} paused Why guidance is paused (the pose estimate was set): the robot holds until the operator resumes (`resume`) or sends a goal; "" when it is not paused.
  */
@@ -397,61 +397,62 @@ export const MOTION_STATES = Object.freeze(/** @type {const} */ (["idle", "activ
  */
 
 /**
- * `goal`: drive to a goal, as `POST /api/goal` (a running mission is cancelled).
+ * `goal`: drive to a goal (a running mission is cancelled).
  * @typedef {Object} GoalMessage
  * @property {"goal"} type "goal".
- * @property {number|null} x Map x, m.
- * @property {number|null} y Map y, m.
- * @property {number|null} theta Heading at the goal, rad, CCW; null or left out: face the goal from the robot.
+ * @property {number} x Map x, m.
+ * @property {number} y Map y, m.
+ * @property {number|null} [theta] Heading at the goal, rad, CCW; null or left out: face the goal from the robot.
  */
 
 /**
- * `cancel_goal`: stop following the goal, as `DELETE /api/goal`.
+ * `cancel_goal`: stop following the goal.
  * @typedef {Object} CancelGoalMessage
  * @property {"cancel_goal"} type "cancel_goal".
  */
 
 /**
- * `velocity`: teleop, as `POST /api/velocity` (within the server's limits).
+ * `velocity`: teleop (within the server's limits).
  * @typedef {Object} VelocityMessage
  * @property {"velocity"} type "velocity".
- * @property {number|null} vx Forward speed, m/s.
- * @property {number|null} wz Turn rate, rad/s, CCW.
+ * @property {number} vx Forward speed, m/s.
+ * @property {number} [wz] Turn rate, rad/s, CCW.
  */
 
 /**
- * `stop`: everything stops, as `POST /api/stop`.
+ * `stop`: everything stops.
  * @typedef {Object} StopMessage
  * @property {"stop"} type "stop".
  */
 
 /**
- * `set_pose`: the pose estimate: odometry reset there and SLAM relocalized there on its kept map, as `POST /api/pose` with `relocate_slam: true`; the trajectories are cleared and guidance pauses until `resume` or a goal.
+ * `set_pose`: the pose estimate: odometry reset there and (with `relocate_slam`) SLAM relocalized there on its kept map; the trajectories are cleared and guidance pauses until `resume` or a goal.
  * @typedef {Object} SetPoseMessage
  * @property {"set_pose"} type "set_pose".
- * @property {number|null} x Map x, m.
- * @property {number|null} y Map y, m.
- * @property {number|null} theta Heading, rad, CCW.
+ * @property {number} x Map x, m.
+ * @property {number} y Map y, m.
+ * @property {number} theta Heading, rad, CCW.
+ * @property {boolean} [relocate_slam] Also tell SLAM the robot is here (SLAM_INITIAL_POSE): it relocalizes on its current map, which is kept.
  */
 
 /**
- * `resume`: guidance goes on after a pause (the pose estimate was set), as `POST /api/missions/resume`.
+ * `resume`: guidance goes on after a pause (the pose estimate was set).
  * @typedef {Object} ResumeMessage
  * @property {"resume"} type "resume".
  */
 
 /**
- * `ack_alert`: the operator has seen an alert, as `POST /api/alerts/ack`.
+ * `ack_alert`: the operator has seen an alert.
  * @typedef {Object} AckAlertMessage
  * @property {"ack_alert"} type "ack_alert".
- * @property {string|null} key The alert's key; null: every alert.
+ * @property {string|null} [key] The alert's key; null or left out: every alert.
  */
 
 /**
  * `ping`: answered with a `pong` carrying the same id.
  * @typedef {Object} PingMessage
  * @property {"ping"} type "ping".
- * @property {number|string|null} id Anything to match the answer with.
+ * @property {number|string|null} [id] Anything to match the answer with.
  */
 
 /**
@@ -480,3 +481,10 @@ export const MOTION_STATES = Object.freeze(/** @type {const} */ (["idle", "activ
 
 /** The `type` of every server frame. */
 export const FRAME_TYPES = Object.freeze(/** @type {const} */ (["hello", "pose", "trajectory", "scan", "path", "goal", "wheels", "pid", "motion", "nodes", "rates", "status", "alerts", "recording", "replay", "error", "pong"]));
+
+/**
+ * The REST route that takes each client message as its body (the same schema): what the
+ * dashboard sends when its socket is down. `ping` has none.
+ * @type {Readonly<{ [K in ClientMessage["type"]]?: string }>}
+ */
+export const REST_ROUTES = Object.freeze({ goal: "POST /api/goal", cancel_goal: "DELETE /api/goal", velocity: "POST /api/velocity", stop: "POST /api/stop", set_pose: "POST /api/pose", resume: "POST /api/missions/resume", ack_alert: "POST /api/alerts/ack" });

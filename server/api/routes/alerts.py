@@ -8,8 +8,9 @@ from fastapi import APIRouter, HTTPException
 
 from botlab.jsonable import to_jsonable
 from server.api.deps import StateDep
-from server.api.models import AlertAck, AlertsAcked
+from server.api.models import AlertsAcked
 from server.core.security import CONTROL, CONTROL_RESPONSES, ERROR_BODY
+from server.wire.protocol import AckAlertMessage
 
 router = APIRouter(prefix="/alerts", tags=["alerts"])
 
@@ -28,8 +29,9 @@ def list_alerts(state: StateDep) -> list[dict[str, Any]]:
     dependencies=CONTROL,
     responses={**CONTROL_RESPONSES, 404: {"description": "no such alert", **ERROR_BODY}},
 )
-def acknowledge(body: AlertAck, state: StateDep) -> AlertsAcked:
-    """Mark one alert (`key`) or every alert as seen; a new occurrence asks again."""
+def acknowledge(body: AckAlertMessage, state: StateDep) -> AlertsAcked:
+    """The websocket's `ack_alert` message over REST: mark one alert (`key`) or every alert as seen;
+    a new occurrence asks again."""
     try:
         return AlertsAcked(acknowledged=state.acknowledge_alert(body.key))
     except KeyError:

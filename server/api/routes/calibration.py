@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
+from botlab import channels as ch
 from botlab.jsonable import to_jsonable
-from botlab.messages import OdometryCalibration
+from botlab.messages import OdometryCalibration, OdometryStatus
 from server.api.deps import CommandsDep, StateDep
 from server.api.models import Accepted, CalibrationCreate, CalibrationPublic
 from server.core.security import CONTROL, CONTROL_RESPONSES
@@ -15,7 +16,9 @@ router = APIRouter(prefix="/calibration", tags=["calibration"])
 
 @router.get("", response_model=CalibrationPublic)
 def get_calibration(state: StateDep) -> CalibrationPublic:
-    return CalibrationPublic(status=to_jsonable(state.status.odometry))
+    return CalibrationPublic(
+        status=to_jsonable(state.status.latest(ch.ODOMETRY_STATUS, OdometryStatus))
+    )
 
 
 @router.post(

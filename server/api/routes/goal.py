@@ -7,9 +7,10 @@ from fastapi import APIRouter
 from botlab.jsonable import to_jsonable
 from server.api.deps import MissionsDep, StateDep
 from server.api.guards import unprocessable
-from server.api.models import GoalCreate, GoalPublic
+from server.api.models import GoalPublic
 from server.control.commands import CommandError
 from server.core.security import CONTROL, CONTROL_RESPONSES
+from server.wire.protocol import GoalMessage
 
 router = APIRouter(prefix="/goal", tags=["goal"])
 
@@ -27,9 +28,10 @@ def get_goal(state: StateDep) -> GoalPublic:
     dependencies=CONTROL,
     responses=CONTROL_RESPONSES,
 )
-def post_goal(body: GoalCreate, missions: MissionsDep, state: StateDep) -> GoalPublic:
-    """A one-waypoint mission of kind "goal": PATH_REQUEST (planner_request_t), sent again
-    while no planner answers; 422 when the goal is outside the map."""
+def post_goal(body: GoalMessage, missions: MissionsDep, state: StateDep) -> GoalPublic:
+    """The websocket's `goal` message over REST. A one-waypoint mission of kind "goal":
+    PATH_REQUEST (planner_request_t), sent again while no planner answers; 422 when the goal is
+    outside the map."""
     try:
         missions.set_goal(body.x, body.y, body.theta)
     except CommandError as exc:

@@ -17,6 +17,8 @@ from fastapi import APIRouter, HTTPException
 from fastapi import Path as PathParam
 from pydantic import BaseModel, Field
 
+from botlab import channels as ch
+from botlab.messages import SlamStatus
 from server.api.deps import CommandsDep, RuntimeDep, StateDep
 from server.api.guards import unprocessable
 from server.api.models import Accepted, Strict
@@ -100,7 +102,7 @@ def list_maps(runtime: RuntimeDep) -> MapLibrary:
             maps.append(_describe(data, name))
         except (OSError, ValueError, KeyError, TypeError):
             continue  # a damaged folder is not listed
-    slam = runtime.state.status.slam
+    slam = runtime.state.status.latest(ch.SLAM_STATUS, SlamStatus)
     path = "" if slam is None else slam.map_path
     localizing = next((m.name for m in maps if path and m.yaml_path == path), None)
     return MapLibrary(maps=maps, localizing_on=localizing)

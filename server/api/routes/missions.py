@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import APIRouter, HTTPException
+from fastapi import APIRouter, Body, HTTPException
 
 from botlab.jsonable import to_jsonable
 from botlab.types import Pose2D
@@ -15,6 +15,7 @@ from server.api.models import MissionCreate, MissionPublic, Resumed, WaypointsMi
 from server.control.commands import CommandError
 from server.core.security import CONTROL, CONTROL_RESPONSES, ERROR_BODY
 from server.model.missions import Mission
+from server.wire.protocol import ResumeMessage
 
 router = APIRouter(prefix="/missions", tags=["missions"])
 
@@ -57,9 +58,10 @@ def create_mission(
 
 
 @router.post("/resume", response_model=Resumed, dependencies=CONTROL, responses=CONTROL_RESPONSES)
-def resume(missions: MissionsDep) -> Resumed:
-    """Guidance goes on after a pause (the pose estimate was set): the current waypoint is
-    planned again from the new pose, an exploration started again."""
+def resume(missions: MissionsDep, body: Annotated[ResumeMessage | None, Body()] = None) -> Resumed:
+    """The websocket's `resume` message over REST (its body may be left out): guidance goes on after
+    a pause (the pose estimate was set): the current waypoint is planned again from the new pose, an
+    exploration started again."""
     was = missions.runner.paused
     mission = missions.resume()
     return Resumed(resumed=bool(was), mission=None if mission is None else _public(mission))

@@ -3,19 +3,24 @@ workbench procedure."""
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+from typing import Annotated
 
-from server.api.deps import MissionsDep, RuntimeDep
+from fastapi import APIRouter, Body, HTTPException
+
+from server.api.deps import RuntimeDep
 from server.api.models import Accepted
 from server.core.security import CONTROL_RESPONSES, NOT_FORM
+from server.wire.protocol import ErrorFrame, StopMessage
 
 router = APIRouter(prefix="/stop", tags=["drive"])
 
 
 @router.post("", response_model=Accepted, dependencies=NOT_FORM, responses=CONTROL_RESPONSES)
-def post_stop(missions: MissionsDep, runtime: RuntimeDep) -> Accepted:
-    """Open without the token (it can only stop the robot), but never to a form."""
-    missions.stop()
-    if runtime.bench is not None:
-        runtime.bench.stop()
+def post_stop(runtime: RuntimeDep, body: Annotated[StopMessage | None, Body()] = None) -> Accepted:
+    """The websocket's `stop` message over REST (its body may be left out), carried out by the
+    same handlers (the missions, the workbench). Open without the token (it can only stop the
+    robot), but never to a form."""
+    reply = runtime.handlers.dispatch(body or StopMessage())
+    if isinstance(reply, ErrorFrame):
+        raise HTTPException(500, reply.message)
     return Accepted(detail="stopped")
