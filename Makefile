@@ -41,7 +41,8 @@ lint: venv
 typecheck: venv
 	$(BIN)/mypy
 
-# The dashboard's JavaScript, type-checked against the generated web/js/protocol.js.
+# The dashboard's JavaScript, type-checked against the generated web/js/protocol.js (the
+# websocket) and web/js/rest.js (the REST API).
 node_modules/.installed: package.json package-lock.json
 	npm ci --no-audit --no-fund --loglevel=error
 	touch $@
@@ -62,12 +63,14 @@ bench: venv
 	$(BIN)/pytest -m long
 	for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
-# Everything generated from lcmtypes/defs/*.lcm (tests fail while any of it is stale).
+# Everything generated: from lcmtypes/defs/*.lcm, the websocket protocol and the REST API's
+# OpenAPI document (tests fail while any of it is stale).
 generate: venv
 	rm -f lcmtypes/*_t.py lcmtypes/__init__.py
 	$(BIN)/lcm-gen -p --ppath . lcmtypes/defs/*.lcm
 	$(BIN)/python -m botlab.gen_codes
 	$(BIN)/python -m server.wire.gen_protocol
+	$(BIN)/python -m server.gen_client
 
 clean:
 	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache artifacts node_modules server/slam/_kernels_aot*

@@ -13,7 +13,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 ALGORITHMS = ("slam", "planning", "guidance", "exploration", "eval", "workbench")
-ENTRY_POINTS = ("app", "cli_serve", "cli_demo", "cli_node", "cli_convert")
+ENTRY_POINTS = ("app", "cli_serve", "cli_demo", "cli_node", "cli_convert", "gen_client")
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("entry points",),
     ("server.api",),

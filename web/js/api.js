@@ -1,4 +1,5 @@
-// REST helpers: JSON in, JSON out, and an error that carries the server's 4xx detail.
+// The REST transport: JSON in, JSON out, and an error that carries the server's 4xx detail.
+// The dashboard calls the typed functions of the generated web/js/rest.js, which use `api`.
 
 export class ApiError extends Error {
   /**
@@ -48,13 +49,6 @@ export async function api(method, path, body) {
   }
   return data;
 }
-
-/** @param {string} path */
-export const get = (path) => api("GET", path);
-/** @param {string} path @param {unknown} [body] */
-export const post = (path, body) => api("POST", path, body);
-/** @param {string} path */
-export const del = (path) => api("DELETE", path);
 
 /** What went wrong, for a toast: the server's reason when it gave one. @param {unknown} err */
 export function errorText(err) {

@@ -3,7 +3,8 @@
 // progress until it ends; one job runs at a time, so the page keeps the one it follows for the
 // Cancel buttons.
 
-import { errorText, get, post, toast } from "./api.js";
+import { errorText, toast } from "./api.js";
+import { cancelJob, getJob } from "./rest.js";
 
 /**
  * @typedef {Object} Job
@@ -23,20 +24,19 @@ let current = null;
 
 /**
  * Start a job and follow it to its end.
- * @param {string} path e.g. "/api/workbench/step"
- * @param {unknown} body
+ * @param {() => Promise<Object<string, any>>} start the REST call that starts it, e.g.
+ *   `() => startStep(body)` (the API declares a job as an object: its fields are `Job`'s)
  * @param {(job: Job) => void} [onUpdate] called with every poll's answer
  * @returns {Promise<Job>} the job once it has ended (any state)
  */
-export async function runJob(path, body, onUpdate) {
-  /** @type {Job} */
-  let job = await post(path, body);
+export async function runJob(start, onUpdate) {
+  let job = /** @type {Job} */ (await start());
   current = job;
   try {
     if (onUpdate) onUpdate(job);
     while (job.state === "running") {
       await new Promise((resolve) => setTimeout(resolve, POLL_MS));
-      job = await get(`/api/workbench/jobs/${job.id}`);
+      job = /** @type {Job} */ (await getJob(job.id));
       if (onUpdate) onUpdate(job);
     }
     return job;
@@ -47,7 +47,7 @@ export async function runJob(path, body, onUpdate) {
 
 /** Ask the job this page follows (if any) to stop; the robot stops. */
 export async function cancelCurrent() {
-  if (current) await post(`/api/workbench/jobs/${current.id}/cancel`);
+  if (current) await cancelJob(current.id);
 }
 
 /** "umbmark 40 % · before: CW square 1 of 2", "step failed: the bot is moving" @param {Job} job */
@@ -62,14 +62,15 @@ export function describeJob(job) {
 
 /**
  * Run a job for a panel: its updates to `show`, a refusal or a failure as a toast.
- * @param {string} path @param {unknown} body @param {(job: Job) => void} show
+ * @param {() => Promise<Object<string, any>>} start the REST call that starts it
+ * @param {(job: Job) => void} show
  * @param {string} what names the procedure in a refusal's toast
  * @returns {Promise<Job|null>} the job when it succeeded, else null
  */
-export async function followJob(path, body, show, what) {
+export async function followJob(start, show, what) {
   let job;
   try {
-    job = await runJob(path, body, show);
+    job = await runJob(start, show);
   } catch (err) {
     toast(`${what} refused: ${errorText(err)}`, true);
     return null;

@@ -2,7 +2,8 @@
 // table of frame handlers (web/js/protocol.js types every frame); the layout (views, panel
 // sizes and folds, kept per browser), the theme and the keyboard shortcuts.
 
-import { get, post, toast } from "./api.js";
+import { toast } from "./api.js";
+import { commandSender } from "./command.js";
 import { control, controlAllowed } from "./control.js";
 import { dialogOpen } from "./dialog.js";
 import { byId } from "./dom.js";
@@ -23,22 +24,22 @@ import { Teleop } from "./panels/teleop.js";
 import { TimelinePanel } from "./panels/timeline.js";
 import { GyroPanel, UmbmarkPanel } from "./panels/umbmark.js";
 import { RunsPanel, TuningPanel } from "./panels/workbench.js";
+import * as rest from "./rest.js";
 import { Store } from "./state.js";
 import { cycleTheme, onThemeChange, themeChoice } from "./theme.js";
 import { Link, wsUrl } from "./ws.js";
 
-/** @typedef {import("./protocol.js").ClientMessage} ClientMessage */
-
 const store = new Store();
 /** @type {Link} */
 let link;
-const send = (/** @type {ClientMessage} */ message) => link.send(message);
+// every command, from every panel: over the websocket while it is open, else REST
+const command = commandSender({ send: (message) => link.send(message) });
 
-const map = new MapPanel(store, send);
+const map = new MapPanel(store, command);
 const lidar = new LidarPanel();
 const pid = new PidPanel(byId("panel-pid"), () => (store.status && store.status.odometry ? store.status.odometry.track_m : null));
 const logs = new LogViewer();
-const alerts = new AlertsPanel(send, (node) => logs.open(node));
+const alerts = new AlertsPanel(command, (node) => logs.open(node));
 const nodes = new NodesPanel(() => running(store.status && store.status.mission), (node) => logs.open(node), (names) => logs.setNodes(names));
 const status = new StatusPanel();
 const odometry = new OdometryPanel();
@@ -52,9 +53,9 @@ initMaps();
 new Teleop(byId("panel-teleop"), {
   velocity: (vx, wz) => {
     if ((vx || wz) && !controlAllowed(toast)) return; // a zero velocity is a stop
-    return send({ type: "velocity", vx, wz }) || post("/api/velocity", { vx, wz }).catch(() => {});
+    command({ type: "velocity", vx, wz }, () => {}); // key repeats: no toast per refusal
   },
-  stop: () => send({ type: "stop" }) || post("/api/stop").catch(() => {}),
+  stop: () => command({ type: "stop" }, () => {}),
   enabled: () => !control.locked,
 });
 const timeline = new TimelinePanel({ store, frames: map.frames, view: map.view, polar: lidar.polar, pid });
@@ -139,14 +140,15 @@ setInterval(() => {
 
 // where the 3D view lives, as the server reports it
 const viz3d = /** @type {HTMLAnchorElement} */ (byId("viz3d-link"));
-get("/api/state")
+rest.getState()
   .then((s) => { viz3d.href = (s && s.viz3d_url) || `http://${location.hostname}:8080`; })
   .catch(() => { viz3d.href = `http://${location.hostname}:8080`; });
 pid.reload(false);
 runs.refresh();
 presets.refresh();
 // what the workbench's procedures left (a reloaded page shows the last proposal and UMBmark)
-get("/api/workbench/jobs").then((/** @type {import("./jobs.js").Job[]} */ jobs) => {
+rest.listJobs().then((listed) => {
+  const jobs = /** @type {import("./jobs.js").Job[]} */ (listed);
   const last = (/** @type {string[]} */ kinds) => jobs.filter((j) => kinds.includes(j.kind) && j.state === "succeeded").pop();
   const tuned = last(["tuning"]);
   if (tuned) tuning.show(tuned.result.proposal);

@@ -3,12 +3,12 @@
 // shows the detail (a crashed node's last log lines, SLAM's figures). The latest unacknowledged
 // warning or error stays in the status bar's chip until it is acknowledged (✓ or K).
 
-import { errorText, post, toast } from "../api.js";
+import { toast } from "../api.js";
 import { byId } from "../dom.js";
 
 /** @typedef {import("../protocol.js").FrameHandlers} FrameHandlers */
 /** @typedef {import("../protocol.js").Alert} Alert */
-/** @typedef {import("../protocol.js").ClientMessage} ClientMessage */
+/** @typedef {import("../command.js").Command} Command */
 
 const LEVELS = { info: 0, warning: 1, error: 2 };
 
@@ -31,11 +31,11 @@ export function latestUnacknowledged(alerts) {
 
 export class AlertsPanel {
   /**
-   * @param {(message: ClientMessage) => boolean} send a websocket message; false when offline
+   * @param {Command} command sends a command (over the websocket, else REST)
    * @param {(node: string) => void} openLog show a node's log
    */
-  constructor(send, openLog) {
-    this.send = send;
+  constructor(command, openLog) {
+    this.command = command;
     this.openLog = openLog;
     /** @type {Alert[]} */
     this.alerts = [];
@@ -48,8 +48,7 @@ export class AlertsPanel {
 
   /** Acknowledge `key` (every alert: null), over the socket or REST. @param {string|null} key */
   acknowledge(key) {
-    if (this.send({ type: "ack_alert", key })) return;
-    post("/api/alerts/ack", key === null ? {} : { key }).catch((err) => toast(`acknowledge: ${errorText(err)}`, true));
+    this.command({ type: "ack_alert", key }, (reason) => toast(`acknowledge: ${reason}`, true));
   }
 
   acknowledgeLatest() {

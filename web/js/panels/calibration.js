@@ -4,7 +4,8 @@
 // form that applies new values on request (POST /api/calibration → ODOMETRY_CONFIG).
 
 import { confirmAction } from "../dialog.js";
-import { errorText, get, post, toast } from "../api.js";
+import { errorText, toast } from "../api.js";
+import { getCalibration, postCalibration } from "../rest.js";
 import { byId, find } from "../dom.js";
 
 /** @typedef {import("../protocol.js").FrameHandlers} FrameHandlers */
@@ -28,7 +29,7 @@ export class OdometryPanel {
     this.form.addEventListener("input", () => { this.touched = true; });
     this.form.addEventListener("submit", (ev) => { ev.preventDefault(); this.apply(); });
     byId("odo-reload").addEventListener("click", async () => {
-      try { const r = await get("/api/calibration"); if (r.status) this.fill(r.status, true); }
+      try { const r = await getCalibration(); if (r.status) this.fill(/** @type {OdometryStatus} */ (/** @type {unknown} */ (r.status)), true); }
       catch (err) { toast(`odometry: ${errorText(err)}`, true); }
     });
   }
@@ -92,7 +93,7 @@ export class OdometryPanel {
       ok: "Apply",
     });
     if (!ok) return;
-    try { await post("/api/calibration", body); this.touched = false; toast("odometry settings sent"); }
+    try { await postCalibration(body); this.touched = false; toast("odometry settings sent"); }
     catch (err) { toast(`odometry settings refused: ${errorText(err)}`, true); }
   }
 

@@ -1,7 +1,8 @@
 // The per-node log viewer: the supervisor's tail of a node's output (GET /api/nodes/{name}/log),
 // then every new line once a second while it is open, following the end unless told not to.
 
-import { errorText, get } from "../api.js";
+import { errorText } from "../api.js";
+import { getNodeLog } from "../rest.js";
 import { byId, inputById } from "../dom.js";
 
 const POLL_MS = 1000;
@@ -57,7 +58,7 @@ export class LogViewer {
   async poll() {
     const node = this.node;
     try {
-      const r = await get(`/api/nodes/${encodeURIComponent(node)}/log?after=${this.next}&lines=${MAX_LINES}`);
+      const r = await getNodeLog(node, { after: this.next, lines: MAX_LINES });
       if (node !== this.node) return;
       if (r.first > this.next && this.lines.length) this.lines.push(`… ${r.first - this.next} lines no longer kept …`);
       if (r.first < this.next) this.lines = []; // the server started over

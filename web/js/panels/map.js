@@ -3,16 +3,17 @@
 // A goal in unknown space, or one that would end a running mission, is asked about first; a new
 // pose estimate pauses guidance (Resume, or a new goal, goes on).
 
-import { del, errorText, post, toast } from "../api.js";
+import { errorText, toast } from "../api.js";
 import { confirmAction } from "../dialog.js";
 import { controlAllowed } from "../control.js";
 import { byId, buttonById, canvasById, inputById } from "../dom.js";
 import { MapFrames } from "../mapgrid.js";
 import { MapView } from "../mapview.js";
+import { cancelMission, createMission } from "../rest.js";
 import { running } from "./status.js";
 
 /** @typedef {import("../protocol.js").FrameHandlers} FrameHandlers */
-/** @typedef {import("../protocol.js").ClientMessage} ClientMessage */
+/** @typedef {import("../command.js").Command} Command */
 /** @typedef {import("../state.js").Store} Store */
 /** @typedef {"goal"|"waypoints"|"pose"} Mode */
 
@@ -57,11 +58,11 @@ export function goalQuestion(cell, distance_m, mission) {
 export class MapPanel {
   /**
    * @param {Store} store
-   * @param {(message: ClientMessage) => boolean} send a websocket message; false when offline
+   * @param {Command} command sends a command (over the websocket, else REST)
    */
-  constructor(store, send) {
+  constructor(store, command) {
     this.store = store;
-    this.send = send;
+    this.command = command;
     this.frames = new MapFrames();
     this.view = new MapView(canvasById("map"), store, this.frames, {
       setGoal: (x, y, theta) => this.setGoal(x, y, theta),
@@ -88,23 +89,15 @@ export class MapPanel {
     const distance = pose ? Math.hypot(x - pose.x, y - pose.y) : null;
     const question = goalQuestion(this.frames.map.valueAt(x, y), distance, this.store.status && this.store.status.mission);
     if (question && !(await confirmAction(question))) return;
-    /** @type {{x: number, y: number, theta?: number}} */
-    const body = { x, y };
-    if (theta !== null) body.theta = theta;
-    try {
-      const r = await post("/api/goal", body);
-      this.store.goal = (r && r.goal) || { x, y, theta, t: null }; // a `goal` frame follows
-      this.view.invalidate();
-      toast(`goal ${x.toFixed(2)}, ${y.toFixed(2)}${theta !== null ? `, ${deg(theta)}°` : ""}`);
-    } catch (err) {
-      toast(`goal refused: ${errorText(err)}`, true);
-    }
+    // the server's `goal` frame draws it; a refusal comes back as an error (a toast)
+    this.command({ type: "goal", x, y, theta }, (reason) => toast(`goal refused: ${reason}`, true));
+    toast(`goal ${x.toFixed(2)}, ${y.toFixed(2)}${theta !== null ? `, ${deg(theta)}°` : ""}`);
   }
 
   /** @param {number} x @param {number} y @param {number} theta */
   setPose(x, y, theta) {
     if (!controlAllowed(toast)) return;
-    if (!this.send({ type: "set_pose", x, y, theta })) { toast("not connected", true); return; }
+    this.command({ type: "set_pose", x, y, theta });
     // traces drawn in the old frame go (the server starts the trajectories over too), and so
     // do the path and the goal: guidance pauses until Resume or a new goal
     this.store.clearTraces();
@@ -116,7 +109,7 @@ export class MapPanel {
   }
 
   resume() {
-    if (!this.send({ type: "resume" })) post("/api/missions/resume").catch((err) => toast(`resume: ${errorText(err)}`, true));
+    this.command({ type: "resume" });
   }
 
   /** @param {number} x @param {number} y @param {number|null} theta */
@@ -137,7 +130,7 @@ export class MapPanel {
     if (!this.store.draft.length) return;
     const waypoints = this.store.draft.map((w) => (w.theta === null ? { x: w.x, y: w.y } : w));
     try {
-      const m = await post("/api/missions", { kind: "waypoints", waypoints, return_home: inputById("wp-home").checked });
+      const m = await createMission({ kind: "waypoints", waypoints, return_home: inputById("wp-home").checked });
       toast(`mission ${m.id}: ${waypoints.length} waypoints`);
       this.store.draft = [];
       this.showDraft();
@@ -171,13 +164,13 @@ export class MapPanel {
     byId("btn-explore").addEventListener("click", async () => {
       const m = this.store.status && this.store.status.mission;
       if (running(m) && !(await confirmAction({ title: "Explore after the running mission?", body: `Mission ${m.id} (${m.kind}) is running: the exploration waits until it ends. Cancel it first to explore now.`, ok: "Queue the exploration" }))) return;
-      try { const created = await post("/api/missions", { kind: "explore" }); toast(`exploring (mission ${created.id})`); }
+      try { const created = await createMission({ kind: "explore" }); toast(`exploring (mission ${created.id})`); }
       catch (err) { toast(`explore refused: ${errorText(err)}`, true); }
     });
     byId("btn-cancel-mission").addEventListener("click", async () => {
       const m = this.store.status && this.store.status.mission;
       if (!m) return;
-      try { await del(`/api/missions/${encodeURIComponent(m.id)}`); toast(`mission ${m.id} cancelled`); }
+      try { await cancelMission(m.id); toast(`mission ${m.id} cancelled`); }
       catch (err) { toast(`cancel: ${errorText(err)}`, true); }
     });
     byId("btn-fit").addEventListener("click", () => this.fit());
@@ -187,9 +180,10 @@ export class MapPanel {
       byId("btn-follow").classList.toggle("active", view.follow);
       view.invalidate();
     });
-    byId("btn-cancel-goal").addEventListener("click", async () => {
-      try { await del("/api/goal"); this.store.goal = null; view.invalidate(); }
-      catch (err) { toast(`clear goal: ${errorText(err)}`, true); }
+    byId("btn-cancel-goal").addEventListener("click", () => {
+      this.command({ type: "cancel_goal" }, (reason) => toast(`clear goal: ${reason}`, true));
+      this.store.goal = null;
+      view.invalidate();
     });
     document.querySelectorAll("#layers input").forEach((el) => {
       const cb = /** @type {HTMLInputElement} */ (el);

@@ -1,7 +1,8 @@
 // Saved maps (GET/POST /api/maps): save the current map by name, localize on a saved one,
 // start a new map. Each action that changes SLAM's map says what happens to it and asks first.
 
-import { del, errorText, get, post, toast } from "../api.js";
+import { errorText, toast } from "../api.js";
+import { deleteMap, listMaps, loadMap, newMap, saveMap } from "../rest.js";
 import { confirmAction } from "../dialog.js";
 import { byId } from "../dom.js";
 
@@ -10,7 +11,7 @@ import { byId } from "../dom.js";
 /** @param {HTMLSelectElement} select */
 async function refresh(select) {
   try {
-    const library = /** @type {{maps: SavedMap[], localizing_on: string|null}} */ (await get("/api/maps"));
+    const library = /** @type {{maps: SavedMap[], localizing_on: string|null}} */ (await listMaps());
     const kept = select.value;
     select.replaceChildren(...library.maps.map((m) => {
       const o = document.createElement("option");
@@ -36,21 +37,21 @@ export function initMaps() {
   byId("map-save").addEventListener("click", () => {
     const name = window.prompt("Save the current map as (letters, digits, _ . -):", "map");
     if (!name) return;
-    run(`saved map ${name}`, () => post("/api/maps", { name }), select);
+    run(`saved map ${name}`, () => saveMap({ name }), select);
   });
   byId("map-load").addEventListener("click", async () => {
     const name = select.value;
     if (!name || !(await confirmAction({ title: `Localize on ${name}?`, body: "SLAM switches to localization only on the saved map: the map it is building now is replaced (save it first to keep it) and stays fixed.", ok: "Localize", danger: true }))) return;
-    run(`localizing on ${name}`, () => post(`/api/maps/${encodeURIComponent(name)}/load`, {}), select);
+    run(`localizing on ${name}`, () => loadMap(name), select);
   });
   byId("map-delete").addEventListener("click", async () => {
     const name = select.value;
     if (!name || !(await confirmAction({ title: `Delete the saved map ${name}?`, body: "SLAM's current map is not affected.", ok: "Delete", danger: true }))) return;
-    run(`deleted ${name}`, () => del(`/api/maps/${encodeURIComponent(name)}`), select);
+    run(`deleted ${name}`, () => deleteMap(name), select);
   });
   byId("map-new").addEventListener("click", async () => {
     if (!(await confirmAction({ title: "Start a new map?", body: "SLAM forgets the current map and starts a blank one (full SLAM) where the robot is. Save the current map first to keep it.", ok: "New map", danger: true }))) return;
-    run("new map started", () => post("/api/slam/new-map", {}), select);
+    run("new map started", () => newMap(), select);
   });
   refresh(select);
 }

@@ -3,7 +3,8 @@
 // restarting SLAM asks first (the map freezes, or comes back from its checkpoint), as does stopping a
 // node a running mission needs.
 
-import { errorText, post, toast } from "../api.js";
+import { errorText, toast } from "../api.js";
+import { nodeAction } from "../rest.js";
 import { confirmAction } from "../dialog.js";
 import { byId } from "../dom.js";
 
@@ -65,7 +66,7 @@ export class NodesPanel {
   async act(name, action) {
     const question = nodeActionQuestion(name, action, this.missionActive());
     if (question && !(await confirmAction(question))) return;
-    try { await post(`/api/nodes/${encodeURIComponent(name)}/${action}`); toast(`${action} ${name}`); }
+    try { await nodeAction(name, action); toast(`${action} ${name}`); }
     catch (err) { toast(`${action} ${name}: ${errorText(err)}`, true); }
   }
 

@@ -4,7 +4,8 @@
 // keeps coming. The seed's motion tests (POST /api/motion) and gain/trim editing (GET/POST
 // /api/pid).
 
-import { errorText, get, post, toast } from "../api.js";
+import { errorText, toast } from "../api.js";
+import { getPid, postMotion, postPid } from "../rest.js";
 import { Chart } from "../charts.js";
 import { find } from "../dom.js";
 
@@ -103,7 +104,7 @@ export class PidPanel {
       ? { forward_m: 1.0, speed: v }
       : { turn_rad: (kind === "left" ? 1 : -1) * Math.PI / 2, speed: w };
     try {
-      const r = await post("/api/motion", body);
+      const r = await postMotion(body);
       toast(`motion ${r && r.id !== undefined ? `#${r.id} ` : ""}${kind === "forward" ? "forward 1 m" : `turn ${kind === "left" ? "+" : "−"}90°`}`);
     } catch (err) {
       toast(`motion refused: ${errorText(err)}`, true);
@@ -135,11 +136,11 @@ export class PidPanel {
 
   /** @param {boolean} force */
   async reload(force) {
-    try { this.setGains(await get("/api/pid"), force); } catch (err) { toast(`PID gains: ${errorText(err)}`, true); }
+    try { this.setGains(await getPid(), force); } catch (err) { toast(`PID gains: ${errorText(err)}`, true); }
   }
 
   async apply() {
-    const body = {};
+    const body = /** @type {import("../rest.js").PidCreate} */ (/** @type {unknown} */ ({}));
     for (const w of WHEELS) {
       body[w] = {};
       for (const f of FIELDS) {
@@ -149,7 +150,7 @@ export class PidPanel {
       }
     }
     try {
-      const r = await post("/api/pid", body);
+      const r = await postPid(body);
       this.formTouched = false;
       if (r && r.left) this.setGains(r, true);
       toast("PID gains sent");

@@ -2,7 +2,8 @@
 // and the seed's beside today's defaults, with what each changes (GET /api/presets); choosing
 // one restarts the node with it, after asking (POST /api/presets).
 
-import { errorText, get, post, toast } from "../api.js";
+import { errorText, toast } from "../api.js";
+import { listPresets, setPreset } from "../rest.js";
 import { confirmAction } from "../dialog.js";
 import { el, find } from "../dom.js";
 
@@ -27,7 +28,7 @@ export class PresetsPanel {
   async refresh() {
     /** @type {NodePresets[]} */
     let nodes;
-    try { nodes = await get("/api/presets"); } catch (err) { toast(`presets: ${errorText(err)}`, true); return; }
+    try { nodes = /** @type {NodePresets[]} */ (await listPresets()); } catch (err) { toast(`presets: ${errorText(err)}`, true); return; }
     this.show(nodes);
   }
 
@@ -63,7 +64,7 @@ export class PresetsPanel {
       danger: node === "slam" || others.includes("slam"),
     });
     if (!ok) return;
-    try { this.show(await post("/api/presets", { node, preset })); toast(`${node}: ${preset}`); }
+    try { this.show(/** @type {NodePresets[]} */ (await setPreset({ node: /** @type {import("../rest.js").PresetChange["node"]} */ (node), preset }))); toast(`${node}: ${preset}`); }
     catch (err) { toast(`preset refused: ${errorText(err)}`, true); }
   }
 }

@@ -3,7 +3,8 @@
 // /api/recordings) to open for replay (POST /api/replay), download as LCM or MCAP, re-run
 // SLAM on (POST /api/recordings/{name}/slam) or delete.
 
-import { del, errorText, get, post, toast } from "../api.js";
+import { errorText, toast } from "../api.js";
+import { deleteRecording, listRecordings, openReplay, postRecording } from "../rest.js";
 import { byId, el } from "../dom.js";
 import { clock } from "./timeline.js";
 
@@ -58,7 +59,7 @@ export class RecordingsPanel {
   async toggle() {
     const recording = this.frame && this.frame.recording;
     try {
-      const r = await post("/api/recordings", { action: recording ? "stop" : "start" });
+      const r = await postRecording({ action: recording ? "stop" : "start" });
       toast(recording ? `recorded ${r.name}: ${clock(r.duration_s)}, ${bytes(r.size_bytes)}` : `recording ${r.name}`);
     } catch (err) {
       toast(`record: ${errorText(err)}`, true);
@@ -68,7 +69,7 @@ export class RecordingsPanel {
 
   async refresh() {
     try {
-      const body = await get("/api/recordings");
+      const body = await listRecordings();
       this.recordings = body.recordings;
       this.showList();
     } catch (err) {
@@ -128,14 +129,14 @@ export class RecordingsPanel {
 
   /** @param {string} name */
   async open(name) {
-    try { await post("/api/replay", { name }); toast(`replaying ${name}: control of the robot is off`); }
+    try { await openReplay({ name }); toast(`replaying ${name}: control of the robot is off`); }
     catch (err) { toast(`replay: ${errorText(err)}`, true); }
   }
 
   /** @param {string} name */
   async remove(name) {
     if (!window.confirm(`Delete ${name}?`)) return;
-    try { await del(`/api/recordings/${encodeURIComponent(name)}`); toast(`deleted ${name}`); }
+    try { await deleteRecording(name); toast(`deleted ${name}`); }
     catch (err) { toast(`delete: ${errorText(err)}`, true); }
     this.refresh();
   }

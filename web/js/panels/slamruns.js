@@ -3,7 +3,8 @@
 // relation metric of B against A, and each against the truth where the log has TRUE_POSE.
 // A run's result is a new recording (STEM.slam-N.lcm) that replays like any other.
 
-import { errorText, get, post, toast } from "../api.js";
+import { errorText, toast } from "../api.js";
+import { getCompare, getParams, listRecordings, slamRunsGetRun, startRun } from "../rest.js";
 import { byId, el } from "../dom.js";
 
 /**
@@ -67,8 +68,8 @@ export class SlamRuns {
     byId("slam-result").replaceChildren();
     if (!this.dialog.open) this.dialog.showModal();
     try {
-      const [params, listing] = await Promise.all([get("/api/slam-runs/params"), get("/api/recordings")]);
-      byId("slam-param-list").replaceChildren(...params.map((/** @type {{name: string, value: unknown}} */ p) => {
+      const [params, listing] = await Promise.all([getParams(), listRecordings()]);
+      byId("slam-param-list").replaceChildren(...params.map((p) => {
         const item = el("code", { title: "add this line" }, [`${p.name}=${p.value}`]);
         item.addEventListener("click", () => {
           const area = /** @type {HTMLTextAreaElement} */ (byId("slam-params"));
@@ -104,7 +105,7 @@ export class SlamRuns {
     let params;
     try { params = this.params(); } catch (err) { toast(errorText(err), true); return; }
     try {
-      const run = await post("/api/slam-runs", { recording: this.recording, params });
+      const run = await startRun({ recording: this.recording, params });
       this.poll(run.id);
     } catch (err) {
       toast(`SLAM run refused: ${errorText(err)}`, true);
@@ -115,7 +116,7 @@ export class SlamRuns {
   async poll(id) {
     const state = byId("slam-state");
     try {
-      const run = await get(`/api/slam-runs/${id}`);
+      const run = await slamRunsGetRun(id);
       if (run.state === "running") {
         state.textContent = `running… ${run.seconds.toFixed(0)} s`;
         this.timer = setTimeout(() => this.poll(id), POLL_MS);
@@ -136,8 +137,7 @@ export class SlamRuns {
   async compare(other) {
     if (!other) return;
     try {
-      const q = new URLSearchParams({ a: this.recording, b: other });
-      this.comparison = await get(`/api/slam-runs/compare?${q}`);
+      this.comparison = /** @type {Comparison} */ (await getCompare({ a: this.recording, b: other }));
       this.showComparison(this.comparison);
     } catch (err) {
       toast(`compare: ${errorText(err)}`, true);

@@ -92,6 +92,42 @@ export function planText(plan) {
   }
 }
 
+// The status board's fields this bar (or another panel) shows in its own way; any other status
+// channel (a new row of botlab/channels.py) gets a readout of its own below, with no edit here.
+const SHOWN_ELSEWHERE = new Set(["type", "mission", "replay", "paused", "slam", "planner", "guidance", "odometry", "sim", "exploration", "exploration_progress"]);
+
+/** A status message in a few words: its state, mode or message, else that it came. @param {any} value */
+function statusWords(value) {
+  if (!value || typeof value !== "object") return String(value ?? "—");
+  for (const key of ["state", "mode", "status", "message"]) if (typeof value[key] === "string" && value[key]) return value[key];
+  return "reported";
+}
+
+/** A readout per status channel the bar has none for. @param {StatusFrame} status */
+function showOtherStatuses(status) {
+  let after = $("guidance").closest(".readout");
+  for (const [name, value] of Object.entries(status)) {
+    if (SHOWN_ELSEWHERE.has(name) || value === null) continue;
+    let box = /** @type {HTMLElement|null} */ (document.querySelector(`.readout[data-status="${CSS.escape(name)}"]`));
+    if (!box) {
+      box = document.createElement("div");
+      box.className = "readout readout-extra";
+      box.dataset.status = name;
+      const label = document.createElement("span");
+      label.className = "lbl";
+      label.textContent = name.replaceAll("_", " ");
+      const shown = document.createElement("span");
+      shown.className = "num";
+      box.append(label, " ", shown);
+      after?.after(box);
+    }
+    const shown = /** @type {HTMLElement} */ (box.querySelector(".num"));
+    shown.textContent = statusWords(value);
+    box.title = JSON.stringify(value);
+    after = box;
+  }
+}
+
 const GUIDANCE_WORDS = { idle: "idle", following: "following", turning: "turning", reached: "reached", waiting_pose: "waiting for a pose", recovering: "recovering", failed: "failed" };
 
 export class StatusPanel {
@@ -118,6 +154,7 @@ export class StatusPanel {
     const g = status.guidance;
     $("guidance").textContent = g ? `${GUIDANCE_WORDS[g.state] ?? g.state}${g.state !== "idle" && Number.isFinite(g.distance_to_goal_m) ? ` ${g.distance_to_goal_m.toFixed(2)} m` : ""}` : "—";
     $("guidance").title = g ? `${g.message || ""} (cross-track ${g.cross_track_m} m, ${g.recoveries} recoveries)` : "";
+    showOtherStatuses(status);
   }
 
   /** A toast when the mission that ran has ended. @param {Mission|null} m */

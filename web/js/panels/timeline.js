@@ -4,7 +4,8 @@
 // state, so on `hello` everything shown is dropped (store, grids, scan, PID plots). While a
 // recording is open the robot's controls are locked (control.js).
 
-import { api, del, errorText, toast } from "../api.js";
+import { errorText, toast } from "../api.js";
+import { changeReplay, closeReplay } from "../rest.js";
 import { setLocked } from "../control.js";
 import { byId, el } from "../dom.js";
 
@@ -62,7 +63,7 @@ export class TimelinePanel {
   bind() {
     byId("tl-play").addEventListener("click", () => this.change({ playing: !(this.replay && this.replay.playing) }));
     this.speed.addEventListener("change", () => this.change({ speed: Number(this.speed.value) }));
-    byId("tl-close").addEventListener("click", () => del("/api/replay").catch((err) => toast(`replay: ${errorText(err)}`, true)));
+    byId("tl-close").addEventListener("click", () => closeReplay().catch((err) => toast(`replay: ${errorText(err)}`, true)));
     const s = this.scrub;
     s.addEventListener("pointerdown", () => { this.dragging = true; });
     s.addEventListener("input", () => { this.showTime(Number(s.value)); this.seek(Number(s.value)); });
@@ -71,7 +72,7 @@ export class TimelinePanel {
 
   /** @param {Record<string, unknown>} body */
   async change(body) {
-    try { this.show(await api("PATCH", "/api/replay", body)); }
+    try { this.show(/** @type {ReplayFrame} */ (await changeReplay(body))); }
     catch (err) { toast(`replay: ${errorText(err)}`, true); }
   }
 
@@ -80,7 +81,7 @@ export class TimelinePanel {
     if (this.seeking) { this.pendingSeek = t_s; return; }
     this.seeking = true;
     try {
-      await api("PATCH", "/api/replay", { t_s });
+      await changeReplay({ t_s });
       this.seeks += 1;
     } catch (err) {
       toast(`seek: ${errorText(err)}`, true);

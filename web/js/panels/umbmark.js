@@ -5,10 +5,11 @@
 // shrink. The gyro bias with its uncertainty, and the gyrodometry threshold procedure with its
 // proposal applied on request (POST /api/calibration).
 
-import { errorText, post, toast } from "../api.js";
+import { errorText, toast } from "../api.js";
 import { confirmAction } from "../dialog.js";
 import { el, find } from "../dom.js";
 import { cancelCurrent, describeJob, followJob } from "../jobs.js";
+import * as rest from "../rest.js";
 import { cssVar } from "../theme.js";
 import { fixed, table } from "./workbench.js";
 
@@ -94,11 +95,11 @@ export class UmbmarkPanel {
     this.status = status;
     /** @type {any} the last CalibrationPanel */
     this.panel = null;
-    find(root, "#umb-run").addEventListener("click", () => this.run("/api/workbench/umbmark", {
+    find(root, "#umb-run").addEventListener("click", () => this.run(() => rest.startUmbmark({
       runs: Number(find(root, "#umb-runs", HTMLInputElement).value) || 2,
       side_m: Number(find(root, "#umb-side", HTMLInputElement).value) || 1.0,
-    }));
-    find(root, "#umb-after").addEventListener("click", () => this.run("/api/workbench/umbmark/after", undefined));
+    })));
+    find(root, "#umb-after").addEventListener("click", () => this.run(rest.startUmbmarkAfter));
     find(root, "#umb-apply").addEventListener("click", () => this.apply());
     find(root, "#umb-cancel").addEventListener("click", () => cancelCurrent().catch((err) => toast(`cancel: ${errorText(err)}`, true)));
   }
@@ -111,9 +112,9 @@ export class UmbmarkPanel {
     find(this.root, "#umb-cancel", HTMLButtonElement).disabled = job.state !== "running";
   }
 
-  /** @param {string} path @param {unknown} body */
-  async run(path, body) {
-    const job = await followJob(path, body, (j) => this.showJob(j), "UMBmark");
+  /** @param {() => Promise<Object<string, any>>} start */
+  async run(start) {
+    const job = await followJob(start, (j) => this.showJob(j), "UMBmark");
     if (job) this.show(job.result);
   }
 
@@ -162,7 +163,7 @@ export class UmbmarkPanel {
     });
     if (!ok) return;
     try {
-      await post("/api/workbench/umbmark/apply");
+      await rest.applyUmbmark();
       toast("UMBmark factors in force");
     } catch (err) {
       toast(`factors refused: ${errorText(err)}`, true);
@@ -196,7 +197,7 @@ export class GyroPanel {
 
   async bias() {
     const duration_s = Number(find(this.root, "#gyro-duration", HTMLInputElement).value) || 5;
-    const job = await this.job("/api/workbench/gyro/bias", { duration_s });
+    const job = await this.job(() => rest.startGyroBias({ duration_s }));
     if (!job) return;
     const b = job.result;
     find(this.root, "#gyro-bias").replaceChildren(table(["gyro bias", ""], [
@@ -211,7 +212,7 @@ export class GyroPanel {
   }
 
   async threshold() {
-    const job = await this.job("/api/workbench/gyro/threshold", undefined);
+    const job = await this.job(rest.startGyroThreshold);
     if (!job) return;
     const r = job.result;
     this.report = r;
@@ -225,9 +226,9 @@ export class GyroPanel {
     ], { "data-gyro": "threshold" }));
   }
 
-  /** @param {string} path @param {unknown} body @returns {Promise<Job|null>} */
-  job(path, body) {
-    return followJob(path, body, (j) => this.showJob(j), "gyro");
+  /** @param {() => Promise<Object<string, any>>} start @returns {Promise<Job|null>} */
+  job(start) {
+    return followJob(start, (j) => this.showJob(j), "gyro");
   }
 
   async applyThreshold() {
@@ -240,7 +241,7 @@ export class GyroPanel {
     });
     if (!ok) return;
     try {
-      await post("/api/calibration", { gyro_threshold_rad: r.proposed_threshold_rad, gyrodometry_enabled: s.gyrodometry_enabled });
+      await rest.postCalibration({ gyro_threshold_rad: r.proposed_threshold_rad, gyrodometry_enabled: s.gyrodometry_enabled });
       toast("gyrodometry threshold sent");
     } catch (err) {
       toast(`threshold refused: ${errorText(err)}`, true);

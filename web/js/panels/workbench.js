@@ -6,13 +6,17 @@
 // propose gains, the predicted step with the current and the proposed gains beside the measured
 // one, applied only when asked (POST /api/workbench/tuning, .../apply).
 
-import { errorText, get, post, toast } from "../api.js";
+import { errorText, toast } from "../api.js";
 import { Chart } from "../charts.js";
 import { confirmAction } from "../dialog.js";
 import { el, find } from "../dom.js";
 import { cancelCurrent, describeJob, followJob } from "../jobs.js";
+import * as rest from "../rest.js";
 
 /** @typedef {import("../jobs.js").Job} Job */
+/** @typedef {import("../rest.js").StepCreate} StepCreate */
+/** @typedef {import("../rest.js").MotionCreate} MotionCreate */
+/** @typedef {import("../rest.js").TuningCreate} TuningCreate */
 
 const WHEELS = ["left", "right"];
 const DEG = 180 / Math.PI;
@@ -83,7 +87,7 @@ export class RunsPanel {
     find(root, "#run-step").addEventListener("click", () => this.startStep());
     root.querySelectorAll("[data-run-motion]").forEach((b) => {
       const button = /** @type {HTMLElement} */ (b);
-      button.addEventListener("click", () => this.startMotion(button.dataset.runMotion || "forward"));
+      button.addEventListener("click", () => this.startMotion(/** @type {MotionCreate["kind"]} */ (button.dataset.runMotion || "forward")));
     });
     find(root, "#run-cancel").addEventListener("click", () => cancelCurrent().catch((err) => toast(`cancel: ${errorText(err)}`, true)));
     find(root, "#run-overlay", HTMLInputElement).addEventListener("change", () => this.draw());
@@ -101,24 +105,25 @@ export class RunsPanel {
 
   async startStep() {
     const value = (/** @type {string} */ id) => Number(find(this.root, id, HTMLInputElement).value);
+    /** @type {StepCreate} */
     const body = {
-      wheels: find(this.root, "#run-wheels", HTMLSelectElement).value,
+      wheels: /** @type {StepCreate["wheels"]} */ (find(this.root, "#run-wheels", HTMLSelectElement).value),
       speed_m_s: value("#run-speed"),
       hold_s: value("#run-hold"),
     };
-    await this.start("/api/workbench/step", body);
+    await this.start(() => rest.startStep(body));
   }
 
-  /** @param {string} kind "forward", "turn_left" or "turn_right" */
+  /** @param {MotionCreate["kind"]} kind */
   async startMotion(kind) {
-    await this.start("/api/workbench/motion", { kind, distance_m: 1.0, angle_rad: Math.PI / 2 });
+    await this.start(() => rest.startMotion({ kind, distance_m: 1.0, angle_rad: Math.PI / 2 }));
   }
 
-  /** Run a job that records a run; show the run when it is done. @param {string} path @param {unknown} body */
-  async start(path, body) {
+  /** Run a job that records a run; show the run when it is done. @param {() => Promise<Object<string, any>>} start */
+  async start(start) {
     /** @type {Job|null} */
     let ended = null;
-    await followJob(path, body, (j) => { this.showJob(j); ended = j; }, "run");
+    await followJob(start, (j) => { this.showJob(j); ended = j; }, "run");
     await this.refresh();
     const result = ended ? /** @type {Job} */ (ended).result : null;
     if (result && typeof result.run_id === "number") await this.select(result.run_id);
@@ -126,7 +131,7 @@ export class RunsPanel {
 
   /** Fetch the list of kept runs. */
   async refresh() {
-    try { this.list = await get("/api/workbench/runs"); } catch (err) { toast(`runs: ${errorText(err)}`, true); return; }
+    try { this.list = await rest.workbenchListRuns(); } catch (err) { toast(`runs: ${errorText(err)}`, true); return; }
     const ul = find(this.root, "#runs-list");
     if (!this.list.length) { ul.replaceChildren(el("li", { class: "dim empty" }, ["no runs yet"])); return; }
     ul.replaceChildren(...this.list.slice().reverse().map((r) => {
@@ -142,9 +147,9 @@ export class RunsPanel {
   /** Show run `id` (with its previous one). @param {number} id */
   async select(id) {
     try {
-      this.shown = await get(`/api/workbench/runs/${id}`);
+      this.shown = await rest.workbenchGetRun(id);
       const prev = this.shown.previous_id;
-      this.previous = prev === null ? null : await get(`/api/workbench/runs/${prev}`);
+      this.previous = prev === null ? null : await rest.workbenchGetRun(prev);
     } catch (err) {
       toast(`run ${id}: ${errorText(err)}`, true);
       return;
@@ -236,12 +241,13 @@ export class TuningPanel {
   }
 
   async run() {
+    /** @type {TuningCreate} */
     const body = {
-      rule: find(this.root, "#tune-rule", HTMLSelectElement).value,
-      feedforward: find(this.root, "#tune-ff", HTMLSelectElement).value,
+      rule: /** @type {TuningCreate["rule"]} */ (find(this.root, "#tune-rule", HTMLSelectElement).value),
+      feedforward: /** @type {TuningCreate["feedforward"]} */ (find(this.root, "#tune-ff", HTMLSelectElement).value),
       setpoint_m_s: Number(find(this.root, "#tune-speed", HTMLInputElement).value) || 0.3,
     };
-    const job = await followJob("/api/workbench/tuning", body, (j) => { find(this.root, "#tune-job").textContent = describeJob(j); }, "tuning");
+    const job = await followJob(() => rest.startTuning(body), (j) => { find(this.root, "#tune-job").textContent = describeJob(j); }, "tuning");
     if (!job) return;
     this.show(job.result.proposal);
     await this.runs.refresh();
@@ -297,7 +303,7 @@ export class TuningPanel {
     });
     if (!ok) return;
     try {
-      await post("/api/workbench/tuning/apply");
+      await rest.applyTuning();
       toast("proposed gains in force");
       this.onApplied();
     } catch (err) {
