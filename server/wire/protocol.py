@@ -15,7 +15,9 @@ Map frames are binary: a tag byte (`MapTag`), a uint32 little-endian header leng
 each row-major (row 0 = lowest y).
 
 Client messages are JSON text frames too, parsed by `parse_client_message` into the dataclasses
-of `CLIENT_MESSAGES`.
+of `CLIENT_MESSAGES` and handed to what the server's rooms registered for them
+(`server/wire/dispatch.py`). Each command is one schema: the same dataclass is the body of its
+REST route (`REST`), so a script, the websocket and the dashboard send the same JSON.
 """
 
 from __future__ import annotations
