@@ -323,7 +323,7 @@ def check_image(engine: Engine, image: str) -> None:
         "the dashboard and the worlds are where the server finds them": [
             "python",
             "-c",
-            "from server.config import Settings; from bot.world import load_world as w;"
+            "from server.core.config import Settings; from bot.world import load_world as w;"
             " assert (Settings().web_dir / 'index.html').is_file(); w('maze')",
         ],
     }

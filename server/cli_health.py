@@ -4,7 +4,7 @@ The container health check (docker/compose.yaml, the Dockerfile's HEALTHCHECK) a
 systemd or a script. It reads the same `BOTLAB_*` settings as `botlab serve` (host, port,
 token), so it asks the server those settings started; `--url` asks another one. Where the
 environment gives BOTLAB_HOST and BOTLAB_PORT (as compose.yaml does) it reads them without
-loading pydantic and `server.config`: a check then costs about 0.05 s of CPU instead of 0.3,
+loading pydantic and `server.core.config`: a check then costs about 0.05 s of CPU instead of 0.3,
 which matters when an engine runs it every 30 s beside an idle stack.
 """
 
@@ -19,7 +19,7 @@ import urllib.request
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from server.config import Settings
+    from server.core.config import Settings
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -41,7 +41,7 @@ def server_address() -> tuple[str, int, str | None]:
     env = os.environ
     if "BOTLAB_HOST" in env and env.get("BOTLAB_PORT", "").isdigit():
         return env["BOTLAB_HOST"], int(env["BOTLAB_PORT"]), env.get("BOTLAB_TOKEN") or None
-    from server.config import Settings  # the defaults, and whatever else the env gives
+    from server.core.config import Settings  # the defaults, and whatever else the env gives
 
     settings: Settings = Settings()
     return settings.host, settings.port, settings.token

@@ -18,7 +18,7 @@ from starlette.testclient import WebSocketTestSession
 
 from botlab.bus import Bus
 from server.app import create_app
-from server.config import Settings
+from server.core.config import Settings
 
 
 def wait_for(predicate: Callable[[], Any], timeout_s: float = 20.0) -> Any:

@@ -13,7 +13,7 @@ import pytest
 from server_helpers import free_port, uvicorn_in_thread
 
 from botlab.cli import main
-from server.config import Settings
+from server.core.config import Settings
 
 
 @pytest.fixture
@@ -42,7 +42,7 @@ def test_asks_the_port_the_settings_give(server_port: int, monkeypatch: pytest.M
 def test_the_defaults_come_from_the_settings(
     server_port: int, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """Without BOTLAB_HOST it asks server.config's default host (127.0.0.1)."""
+    """Without BOTLAB_HOST it asks server.core.config's default host (127.0.0.1)."""
     monkeypatch.delenv("BOTLAB_HOST", raising=False)
     monkeypatch.setenv("BOTLAB_PORT", str(server_port))
     assert main(["health"]) == 0
@@ -52,7 +52,7 @@ def test_with_host_and_port_in_the_environment_pydantic_is_not_loaded() -> None:
     """What keeps a check every 30 s cheap beside an idle stack."""
     code = (
         "import sys; from botlab.cli import main; main(['health', '--timeout-s', '0.5']);"
-        "print(sorted(m for m in sys.modules if m.startswith(('pydantic', 'server.config'))))"
+        "print(sorted(m for m in sys.modules if m.startswith(('pydantic', 'server.core.config'))))"
     )
     env = {**os.environ, "BOTLAB_HOST": "127.0.0.1", "BOTLAB_PORT": str(free_port())}
     out = subprocess.run(
