@@ -71,6 +71,9 @@ FALLBACK_MESSAGES = 8
 """A seek shows the latest message of a channel the intake takes among this many."""
 _WHEELS_RECORD = np.dtype([("fingerprint", "S8"), ("utime", ">i8"), ("values", ">f4", (8,))])
 """wheel_telemetry_t on the wire: setpoints, measured speeds, duties, integrators (2 each)."""
+FIRST_AFTER_CHANNELS = (ch.SLAM_MAP,)
+"""Channels a seek before their first message shows that first message of (the map: a
+recording opened at 0 shows its first map, not an empty panel)."""
 WHEELS_WINDOW_S = 12.0
 """Wheel samples a seek puts in the state: this long before t (the PID plots show 10 s), at
 most `wheel_buffer_samples`."""
@@ -297,7 +300,10 @@ class ReplayService:
                 playing=session.thread is not None,
                 speed=session.speed,
                 has_map=has_map,
-                map_at_t=first_map is not None and first_map <= position,
+                map_at_t=has_map,
+                first_map_s=(
+                    None if first_map is None else round((first_map - timeline.start_us) / 1e6, 6)
+                ),
                 message=message,
             )
 
@@ -416,12 +422,16 @@ def fill_stage(
         if channel == ch.WHEEL_TELEMETRY:
             since_us = timeline.timestamp_us(t_s - WHEELS_WINDOW_S)
             headers = timeline.last_headers(channel, t_s, wheel_samples)
-            samples = wheel_samples_of(timeline, [h for h in headers if h.timestamp_us >= since_us])
+            window = [h for h in headers if h.timestamp_us >= since_us]
+            samples = wheel_samples_of(timeline, window)
             with state.lock:
                 state.wheels.extend(samples)
                 state.wheels_total += len(samples)
             stats = stage.bus.stats.setdefault(channel, ChannelStats())
-            stats.decode_errors += len(headers) - len(samples)  # not WHEEL_TELEMETRY's size
+            # the window's messages that are not wheel_telemetry_t (those before it are not read)
+            stats.decode_errors += len(window) - len(samples)
+        elif channel in FIRST_AFTER_CHANNELS and not latest[channel]:
+            _feed_first_after(stage, timeline, channel, t_s)
         else:
             scan = _feed_latest_good(stage, timeline, channel, t_s)
             if channel == ch.LIDAR and scan is not None:
@@ -458,6 +468,23 @@ def _feed_latest_good(
         if stats is None or stats.dropped == dropped:
             return message
     return None
+
+
+def _feed_first_after(stage: ReplayStage, timeline: Timeline, channel: str, t_s: float) -> None:
+    """Feed the first message of `channel` after `t_s` that the intake takes (the first map of
+    a recording shown from its start, not "no map yet"), up to FALLBACK_MESSAGES tried."""
+    start_us = timeline.timestamp_us(t_s)
+    tried = 0
+    for header in timeline.headers_from(t_s):
+        if header.channel != channel or header.timestamp_us < start_us:
+            continue
+        stats = stage.bus.stats.get(channel)
+        dropped = stats.dropped if stats is not None else 0
+        stage.feed(channel, timeline.read(header).data)
+        stats = stage.bus.stats.get(channel)
+        tried += 1
+        if (stats is not None and stats.dropped == dropped) or tried >= FALLBACK_MESSAGES:
+            return
 
 
 def _check_time(t_s: float, duration_s: float) -> None:

@@ -422,7 +422,9 @@ class ReplayFrame:
         playing: Playing (else paused).
         speed: Log seconds per second of playing.
         has_map: The recording holds SLAM_MAP messages.
-        map_at_t: A map exists at `t_s` (false before the first SLAM_MAP, or with none).
+        map_at_t: A map is shown at `t_s`: the latest SLAM_MAP at or before it, or before the
+            first one that first map (false only for a recording with none).
+        first_map_s: When the first SLAM_MAP came, s after the first message (None: none).
         message: What the operator should know (e.g. that the recording holds no map).
     """
 
@@ -435,6 +437,7 @@ class ReplayFrame:
     speed: float = 1.0
     has_map: bool = False
     map_at_t: bool = False
+    first_map_s: float | None = None
     message: str | None = None
 
 

@@ -119,13 +119,13 @@ def test_a_seek_shows_the_recorded_state_at_that_time(client: TestClient, record
             points = view["trajectory"]["odometry"]["points"]
             assert points[-1][0] <= t_s and points[0][0] == 0.0
             m = latest_map_index(t_s)
-            if m is None:
-                assert "map" not in view
-            else:
-                header, cells = view["map"][-1]
-                assert header["full"] and header["t"] == pytest.approx(m + 0.5)
-                grid = np.frombuffer(cells, dtype=np.int8).reshape(MAP_SHAPE)
-                np.testing.assert_array_equal(grid, map_cells(m))  # that moment's map only
+            m = 0 if m is None else m  # before the first map: the first map, not none
+            header, cells = view["map"][-1]
+            assert header["full"] and header["t"] == pytest.approx(m + 0.5)
+            grid = np.frombuffer(cells, dtype=np.int8).reshape(MAP_SHAPE)
+            np.testing.assert_array_equal(grid, map_cells(m))  # that moment's map only
+            assert view["replay"]["map_at_t"]
+            assert view["replay"]["first_map_s"] == pytest.approx(0.5, abs=0.001)
             assert "nodes" in view and "alerts" in view  # the server's own facts, live
 
 
@@ -144,6 +144,21 @@ def test_the_replay_state_keeps_the_last_wheel_samples_and_statuses(
     assert wheels == expected
     assert status.slam is not None and status.replay
     assert stage.state.goal is None
+
+
+def test_a_seek_long_after_the_start_counts_no_good_wheel_sample_as_bad(
+    client: TestClient, settings: Settings
+) -> None:
+    folder = settings.recordings_folder()
+    folder.mkdir(parents=True)
+    write_drive(folder / "long.lcm", 20.0)  # 50 Hz wheel samples: more than the 12 s shown
+    assert client.post("/api/replay", json={"name": "long.lcm", "t_s": 19.0}).status_code == 201
+    stage = client.app.state.runtime.replay.stage()  # type: ignore[attr-defined]
+    assert stage.bus.stats["WHEEL_TELEMETRY"].dropped == 0
+    with stage.state.lock:
+        wheels = list(stage.state.wheels)
+    assert wheels[-1].t == pytest.approx(19.0, abs=0.03)
+    assert wheels[-1].t - wheels[0].t == pytest.approx(12.0, abs=0.03)  # the window shown
 
 
 def test_playing_reaches_the_end_and_never_sends_a_command(

@@ -378,7 +378,8 @@ export const MOTION_STATES = Object.freeze(/** @type {const} */ (["idle", "activ
  * @property {boolean} playing Playing (else paused).
  * @property {number|null} speed Log seconds per second of playing.
  * @property {boolean} has_map The recording holds SLAM_MAP messages.
- * @property {boolean} map_at_t A map exists at `t_s` (false before the first SLAM_MAP, or with none).
+ * @property {boolean} map_at_t A map is shown at `t_s`: the latest SLAM_MAP at or before it, or before the first one that first map (false only for a recording with none).
+ * @property {number|null} first_map_s When the first SLAM_MAP came, s after the first message (None: none).
  * @property {string|null} message What the operator should know (e.g. that the recording holds no map).
  */
 

@@ -115,11 +115,13 @@ export class TimelinePanel {
       this.showTime(r.t_s);
     }
     if (Number(this.speed.value) !== r.speed) this.speed.value = String(r.speed);
-    const message = r.message || (r.map_at_t ? "" : "no map yet at this moment of the recording");
+    const first = r.first_map_s;
+    const early = first !== null && first !== undefined && r.t_s < first;
+    const message = r.message || (early ? `the map shown is the first, from ${clock(first)}` : "");
     byId("tl-message").textContent = message;
     const empty = byId("map-empty");
     if (!r.map_at_t) {
-      empty.textContent = r.has_map ? "no map yet at this moment" : "this recording holds no map";
+      empty.textContent = "this recording holds no map";
       empty.classList.remove("hidden");
     }
   }
