@@ -14,6 +14,7 @@ from collections.abc import Sequence
 
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("bot.cli", "run the simulated MaeBot (fake bot) on LCM"),
+    "world": ("bot.world_cli", "generate an office floor (rooms, doors, loops) as a world"),
     "serve": ("server.cli_serve", "run the ground station (web dashboard, REST, node supervisor)"),
     "demo": ("server.cli_demo", "fake bot in the maze + ground station; prints the dashboard URL"),
     "health": (

@@ -16,14 +16,30 @@ from server.core.config import NodeSpec, Settings
 
 def configure(parser: argparse.ArgumentParser) -> None:
     configure_serve(parser)
-    parser.add_argument("--world", default="maze", help="world name or map YAML (default maze)")
+    parser.add_argument(
+        "--world",
+        default="maze",
+        help="world name or map YAML, e.g. from botlab world generate (default maze)",
+    )
     parser.add_argument("--speed", type=float, default=1.0, help="sim speed factor (default 1)")
     parser.add_argument("--seed", type=int, default=0, help="sim random seed (default 0)")
 
 
+def world_argument(world: str) -> str:
+    """A shipped world's name as is, a map YAML's path made absolute (the sim is a child process).
+
+    Raises:
+        WorldError: Neither a shipped name nor a file.
+    """
+    from bot.world import WORLD_NAMES, world_yaml_path
+
+    return world if world in WORLD_NAMES else str(world_yaml_path(world).resolve())
+
+
 def bot_node(args: argparse.Namespace, lcm_url: str) -> NodeSpec:
     """The fake bot as a supervised process on the server's bus."""
-    argv = sim_command(world=str(args.world), speed=args.speed, seed=args.seed, lcm_url=lcm_url)
+    world = world_argument(str(args.world))
+    argv = sim_command(world=world, speed=args.speed, seed=args.seed, lcm_url=lcm_url)
     return NodeSpec(name="bot", command=argv)
 
 
@@ -34,9 +50,14 @@ def demo_settings(args: argparse.Namespace) -> Settings:
 
 
 def run(args: argparse.Namespace) -> int:
+    from bot.world import WorldError
     from server.app import with_token
 
-    settings = with_token(demo_settings(args))
+    try:
+        settings = with_token(demo_settings(args))
+    except WorldError as exc:
+        sys.stderr.write(f"botlab demo: {exc}\n")
+        return 2
     problem = check_lcm(settings.lcm_url)
     if problem is not None:
         sys.stderr.write(f"botlab demo: {problem}\n")

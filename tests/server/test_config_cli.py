@@ -7,6 +7,7 @@ import json
 import logging
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from pydantic import ValidationError
@@ -108,6 +109,28 @@ def test_demo_supervises_the_fake_bot_on_the_same_bus() -> None:
     assert argv[argv.index("--world") + 1] == "yard" and argv[argv.index("--lcm-url") + 1] == url
     with_nodes = demo_settings(parse(configure_demo, []))
     assert [n.name for n in with_nodes.supervised_nodes()][:2] == ["bot", "slam"]
+
+
+def test_demo_takes_a_generated_floor_by_relative_path(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from botlab.cli import main as botlab_main
+
+    monkeypatch.chdir(tmp_path)
+    assert (
+        botlab_main(["world", "generate", "--seed", "2", "--size", "16x16", "--out", "f.yaml"]) == 0
+    )
+    s = demo_settings(parse(configure_demo, ["--world", "f.yaml", "--no-nodes"]))
+    (bot,) = s.supervised_nodes()
+    argv = bot.argv(s.lcm_url)
+    assert argv[argv.index("--world") + 1] == str(tmp_path / "f.yaml")
+
+
+def test_demo_refuses_a_world_that_is_not_there(capsys: pytest.CaptureFixture[str]) -> None:
+    from server.cli_demo import run as run_demo
+
+    assert run_demo(parse(configure_demo, ["--world", "no-such-floor.yaml", "--no-nodes"])) == 2
+    assert "no world 'no-such-floor.yaml'" in capsys.readouterr().err
 
 
 def test_the_servers_pure_parts_load_no_lcm_or_web_stack() -> None:
