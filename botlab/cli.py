@@ -60,7 +60,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s"
     )
     module_name = SUBCOMMANDS[args.command][0]
-    result: int = importlib.import_module(module_name).run(args)
+    try:
+        result: int = importlib.import_module(module_name).run(args)
+    except KeyboardInterrupt:  # Ctrl-C before a command's own handling: no traceback
+        sys.stderr.write(f"botlab {args.command}: interrupted\n")
+        return 130
     return result
 
 

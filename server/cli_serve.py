@@ -123,11 +123,35 @@ def serve(settings: Settings) -> int:
         ws_ping_timeout=20.0,
         ws_max_size=max(1 << 20, 4 * settings.ws_max_message_bytes),
     )
+    quiet_polling(logging.getLogger("uvicorn.access"))
     try:
         uvicorn.Server(config).run(sockets=[sockets])
+    except KeyboardInterrupt:  # Ctrl-C: uvicorn has shut down cleanly, then raises it again
+        sys.stderr.write("stopped (Ctrl-C)\n")
     finally:
         sockets.close()
     return 0
+
+
+class QuietPolling(logging.Filter):
+    """Drops uvicorn's access lines of reads that went well (GET / HEAD answered below 400:
+    the dashboard's and scripts' polling, several a second) unless the log level is DEBUG;
+    commands (POST, PATCH, DELETE ...) and every refusal or error stay in the log."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        args = record.args
+        if not isinstance(args, tuple) or len(args) < 5:
+            return True
+        method, status = args[1], args[4]
+        if method in ("GET", "HEAD") and isinstance(status, int) and status < 400:
+            return logging.getLogger().isEnabledFor(logging.DEBUG)
+        return True
+
+
+def quiet_polling(logger: logging.Logger) -> None:
+    """`QuietPolling` on `logger` (uvicorn's access log), once."""
+    if not any(isinstance(f, QuietPolling) for f in logger.filters):
+        logger.addFilter(QuietPolling())
 
 
 def bind_ports(settings: Settings) -> socket.socket | str:
