@@ -37,6 +37,19 @@ DEFAULT_TILE_CELLS = 32
 MAX_CELLS = 64_000_000
 """Largest dense array a mosaic holds (64 MB: a 200 m square at 2.5 cm), cells: tiles far off
 (a corrupt or hostile message) are refused rather than allocated."""
+POSE_LIMIT_M = 50.0
+"""Largest |x| or |y| of a pose SLAM is set to or resumes at (map frame, m). SLAM's map grows
+to where the robot is: a map reaching out to it (100 m square and the lidar's range) stays well
+within `MAX_CELLS` of every listener, where a pose set at x = 1e4 m asked SLAM for 321 GiB.
+The ground station refuses a farther pose (422), SLAM drops one from the bus (counted) and does
+not resume a checkpoint holding one."""
+
+
+def pose_within_limit(x_m: float, y_m: float) -> bool:
+    """Finite and within `POSE_LIMIT_M` of the map's origin in x and in y."""
+    return all(math.isfinite(v) and abs(v) <= POSE_LIMIT_M for v in (x_m, y_m))
+
+
 TILES_TIMEOUT_S = 5.0
 """Without SLAM_MAP_TILES for this long, a whole SLAM_MAP is the map again (wall time), s."""
 FRAME_TOLERANCE = 1e-4

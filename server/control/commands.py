@@ -24,7 +24,7 @@ from botlab import codec
 from botlab.bus import Bus
 from botlab.codec import FLOAT32_MAX
 from botlab.codes import ExplorationAction, MotionKind, SlamMode
-from botlab.maptiles import distance_beyond_m, known_bounds_m
+from botlab.maptiles import POSE_LIMIT_M, distance_beyond_m, known_bounds_m, pose_within_limit
 from botlab.messages import (
     ExplorationCommand,
     MotionCommand,
@@ -263,6 +263,11 @@ class Commands:
         """
         self.gate.check("pose estimate")
         check_finite(x=x, y=y, theta=theta)
+        if not pose_within_limit(x, y):
+            raise CommandError(
+                f"pose ({x:.6g}, {y:.6g}) m is beyond what SLAM's map can hold: |x| and |y| must "
+                f"be at most {POSE_LIMIT_M:g} m"
+            )
         now = self.clock()
         pose = Pose2D(x, y, theta, now)
         self.bus.send(ch.MBOT_ODOMETRY_RESET, codec.POSE, pose)

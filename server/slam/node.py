@@ -13,15 +13,18 @@ resets to a mode that does not exist) are dropped and counted by the bus.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import logging
+import math
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 from botlab import channels, codec
 from botlab.bus import Bus
-from botlab.messages import SlamReset, SlamStatus
+from botlab.codes import DiagnosticLevel
+from botlab.messages import Diagnostic, SlamReset, SlamStatus
 from botlab.nodes import run_node
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
 from server.slam import persist
@@ -38,6 +41,18 @@ IDLE_WAIT_S = 0.025
 sooner; without it the tiles, map and status (periods of 0.1 s and more) go out at most this
 late. Each wake-up costs CPU on an idle robot (a 10 ms wait woke the loop 50 times a second
 for nothing between odometry messages)."""
+
+CRASH_LOOP_STARTS = 3
+"""Starts in a row that resumed the checkpoint and ended within `STABLE_S`: the next start sets
+the checkpoint aside (`PATH.crashloop`) and begins a new map, with an error alert (as a Nav2
+lifecycle manager gives up on a node that keeps failing to come up): a crash loop is never the
+steady state of SLAM, whatever its checkpoint holds."""
+STABLE_S = 10.0
+"""A SLAM node that ran this long came up well: its start no longer counts, s (the
+supervisor's `restart_stable_s`)."""
+ALERT_REPEAT_S = 2.0
+"""The error about a checkpoint set aside goes out this often while the node is young, s (a
+ground station whose bus is still opening hears a later one)."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -112,8 +127,13 @@ class SlamNode:
         self.checkpoint_period_s = checkpoint_period_s
         self._writer: persist.CheckpointWriter | None = None
         self._last_checkpoint_s = time.monotonic()
+        self._starts: StartGuard | None = None
+        self.set_aside: str | None = None
+        """Why the checkpoint was set aside at start (an error alert), None if it was not."""
+        self._alert_s = -math.inf
         if checkpoint is not None:
-            resume(service, checkpoint)
+            self._starts = StartGuard(checkpoint)
+            self.set_aside = resume(service, checkpoint, self._starts)
             self._writer = persist.CheckpointWriter(
                 checkpoint, on_error=lambda exc: log.error("SLAM checkpoint not written: %s", exc)
             )
@@ -127,7 +147,7 @@ class SlamNode:
 
     def _on_initial_pose(self, pose: Pose2D) -> None:
         if not self.service.on_initial_pose(pose):
-            raise ValueError("SLAM_INITIAL_POSE with a non-finite value")
+            raise ValueError("SLAM_INITIAL_POSE not finite or beyond POSE_LIMIT_M")
         log.info("SLAM relocated at (%.3f, %.3f, %.3f), map kept", pose.x, pose.y, pose.theta)
 
     def _on_lidar(self, scan: LidarScan) -> None:
@@ -160,7 +180,17 @@ class SlamNode:
         now_s = time.monotonic()
         out = self.service.step(now_s)
         self.publish(out)
-        for report in self.health.update(self.service.slam.stats, now_s):
+        reports = self.health.update(self.service.slam.stats, now_s)
+        young = now_s - self._started_s < STABLE_S
+        if self.set_aside is not None and young and now_s - self._alert_s >= ALERT_REPEAT_S:
+            self._alert_s = now_s
+            reports.append(
+                Diagnostic("slam", "checkpoint", DiagnosticLevel.ERROR, self.set_aside, 1)
+            )
+        if self._starts is not None and not young:
+            self._starts.stable()
+            self._starts = None
+        for report in reports:
             stamped = dataclasses.replace(report, t=self.service.slam.pose.t)
             self.bus.send(channels.DIAGNOSTICS, codec.DIAGNOSTIC, stamped)
         due = now_s - self._last_checkpoint_s >= self.checkpoint_period_s
@@ -208,18 +238,77 @@ def build_service(args: argparse.Namespace) -> SlamService:
     return service
 
 
-def resume(service: SlamService, path: Path) -> bool:
-    """Resume the checkpoint at `path` if there is one (a damaged one is logged and kept
-    aside as `PATH.damaged`, and SLAM starts afresh)."""
+class StartGuard:
+    """Counts the starts in a row that resumed a checkpoint and did not run `STABLE_S`, in a
+    file beside it (`PATH.starts`): a process that crashes at start-up leaves its count up."""
+
+    def __init__(self, checkpoint: Path) -> None:
+        self.path = checkpoint.with_name(checkpoint.name + ".starts")
+
+    def failed(self) -> int:
+        """Starts in a row that did not come up well (0: none, or no file)."""
+        try:
+            return max(0, int(self.path.read_text().strip() or 0))
+        except (OSError, ValueError):
+            return 0
+
+    def begin(self) -> None:
+        """This start counts until `stable`."""
+        try:
+            self.path.write_text(f"{self.failed() + 1}\n")
+        except OSError as exc:
+            log.warning("SLAM start count not written: %s", exc)
+
+    def stable(self) -> None:
+        """The node came up well: the count is gone."""
+        with contextlib.suppress(OSError):
+            self.path.unlink()
+
+
+def set_checkpoint_aside(path: Path, suffix: str) -> Path:
+    """Move the checkpoint out of the way (`PATH.SUFFIX`, replacing an older one); kept for a
+    look, never resumed."""
+    aside = path.with_name(path.name + suffix)
+    path.replace(aside)
+    return aside
+
+
+def resume(service: SlamService, path: Path, starts: StartGuard | None = None) -> str | None:
+    """Resume the checkpoint at `path` if there is one and it holds up (`persist.check`).
+
+    A damaged or implausible checkpoint is set aside as `PATH.damaged`; after
+    `CRASH_LOOP_STARTS` starts in a row that resumed it and crashed (counted by `starts`), it is
+    set aside as `PATH.crashloop`. Either way SLAM starts a new map.
+
+    Returns:
+        What was set aside and why (for an error alert), None when nothing was.
+    """
     if not path.exists():
-        return False
+        if starts is not None:
+            starts.stable()
+        return None
+    if starts is not None and starts.failed() >= CRASH_LOOP_STARTS:
+        aside = set_checkpoint_aside(path, ".crashloop")
+        starts.stable()
+        why = (
+            f"SLAM crashed {CRASH_LOOP_STARTS} times in a row at start-up resuming its "
+            f"checkpoint: started a new map; the old checkpoint is kept as {aside}"
+        )
+        log.error("%s", why)
+        return why
     try:
         snap = persist.read(path)
+        persist.check(snap)
+        if starts is not None:
+            starts.begin()
         persist.restore(service.slam, snap)
     except ValueError as exc:
-        log.error("SLAM checkpoint unusable, starting a new map: %s", exc)
-        path.replace(path.with_name(path.name + ".damaged"))
-        return False
+        aside = set_checkpoint_aside(path, ".damaged")
+        if starts is not None:
+            starts.stable()
+        why = f"SLAM checkpoint unusable ({exc}): started a new map; it is kept as {aside}"
+        log.error("%s", why)
+        return why
     service.map_path = snap.map_path
     service.map_replaced()
     log.info(
@@ -231,7 +320,7 @@ def resume(service: SlamService, path: Path) -> bool:
         snap.pose.y,
         snap.pose.theta,
     )
-    return True
+    return None
 
 
 def take_snapshot(service: SlamService) -> persist.SlamSnapshot:

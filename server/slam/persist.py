@@ -36,6 +36,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 import numpy.typing as npt
 
+from botlab.maptiles import MAX_CELLS, POSE_LIMIT_M, pose_within_limit
 from botlab.types import OccupancyGrid, Pose2D
 from server.slam.config import SlamMode
 from server.slam.graphslam import GraphSlam, Keyframe, Submap
@@ -194,6 +195,62 @@ def relocate(slam: Any, pose: Pose2D) -> None:
         slam._ratio_average = None
         return
     slam.reset(pose=pose, grid=slam.occupancy_grid())
+
+
+# -- checking a checkpoint before it is resumed ----------------------------------------------------
+
+
+def check(snap: SlamSnapshot) -> None:
+    """Refuse (ValueError) a checkpoint SLAM could not go on from: a pose, anchor or keyframe
+    that is not finite or lies beyond `POSE_LIMIT_M` (the map would grow out to it: a pose at
+    x = 1e4 m made every resumed SLAM ask for 321 GiB), arrays of the wrong shape or lengths
+    that do not add up, a map larger than `MAX_CELLS`."""
+    poses = [("pose", snap.pose)] + ([] if snap.odom is None else [("odometry", snap.odom)])
+    for name, pose in poses:
+        if not (math.isfinite(pose.theta) and pose_within_limit(pose.x, pose.y)):
+            raise ValueError(
+                f"checkpoint {name} ({pose.x:.6g}, {pose.y:.6g}, {pose.theta:.6g}) is not finite "
+                f"or beyond {POSE_LIMIT_M:g} m"
+            )
+    a = snap.arrays
+    try:
+        if snap.backend == "graph":
+            _check_graph(a)
+        elif snap.backend in ("rmhc", "grid"):
+            cells = a["values"] if snap.backend == "rmhc" else a["cells"]
+            frame = np.asarray(a["frame"], dtype=np.float64)
+            if cells.ndim != 2 or cells.size > MAX_CELLS:
+                raise ValueError(f"a map of shape {cells.shape}")
+            if frame.shape != (3,) or not np.all(np.isfinite(frame)) or frame[2] <= 0:
+                raise ValueError(f"map frame {frame.tolist()}")
+    except KeyError as exc:
+        raise ValueError(f"checkpoint lacks {exc}") from None
+
+
+def _check_graph(a: Arrays) -> None:
+    n = len(a["kf_pose"])
+    for key in ("kf_local", "kf_pose", "local"):
+        rows = np.asarray(a[key], dtype=np.float64)
+        if rows.ndim != 2 or rows.shape[1] != 4 or not np.all(np.isfinite(rows[:, :3])):
+            raise ValueError(f"{key}: not rows of finite poses")
+        if np.any(np.abs(rows[:, :2]) > POSE_LIMIT_M):
+            raise ValueError(f"{key}: a pose beyond {POSE_LIMIT_M:g} m")
+    offsets = np.asarray(a["ray_offsets"])
+    if (
+        len(a["kf_local"]) != n
+        or len(a["kf_path"]) != n
+        or len(a["local"]) != 1
+        or offsets.shape != (n + 1,)
+        or offsets[0] != 0
+        or np.any(np.diff(offsets) < 0)
+    ):
+        raise ValueError("keyframe arrays of different lengths")
+    for key in ("ray_ox", "ray_oy", "ray_ex", "ray_ey", "ray_hit"):
+        if a[key].shape != (int(offsets[-1]),):
+            raise ValueError(f"{key}: {a[key].shape[0]} rays, not {int(offsets[-1])}")
+    for key in ("ray_ox", "ray_oy", "ray_ex", "ray_ey"):
+        if not np.all(np.isfinite(a[key])):
+            raise ValueError(f"{key}: not finite")
 
 
 # -- the graph back end ---------------------------------------------------------------------------

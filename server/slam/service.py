@@ -23,6 +23,7 @@ import numpy as np
 import numpy.typing as npt
 
 from botlab.codes import SlamMode as SlamModeCode
+from botlab.maptiles import pose_within_limit
 from botlab.messages import MapTiles, Path2D
 from botlab.pose_timeline import PoseTimeline
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
@@ -451,8 +452,9 @@ class SlamService:
 
     def on_initial_pose(self, pose: Pose2D) -> bool:
         """Relocate SLAM at `pose` (map frame) on its current map, which is kept; False (and
-        counted) for a pose that is not finite."""
-        if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.theta)):
+        counted) for a pose that is not finite or beyond `POSE_LIMIT_M` (the map would grow out
+        to it)."""
+        if not (math.isfinite(pose.theta) and pose_within_limit(pose.x, pose.y)):
             self.counters.relocation_errors += 1
             return False
         relocate(self.slam, pose)

@@ -14,9 +14,11 @@ from typing import Any
 import jsonschema
 import pytest
 from fastapi.testclient import TestClient
-from server_helpers import receive_errors, wait_for
+from server_helpers import Recorder, receive_errors, wait_for
 
 from botlab.codec import channel_codec
+from botlab.maptiles import POSE_LIMIT_M
+from lcmtypes import pose2D_t
 from server.core.config import Settings
 
 HOSTILE = ["NaN", "Infinity", "-Infinity", "1e999", "1e39", "-1e39"]
@@ -191,3 +193,21 @@ def test_serve_refuses_a_taken_port_before_starting_any_node(tmp_path: Path, lcm
     assert run.returncode == 2, run.stderr
     assert f"port {port}" in run.stderr and "taken" in run.stderr
     assert not marker.exists()
+
+
+# -- issue 19 ----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("x", [10000, 3e38, 100])
+def test_a_far_set_pose_is_422_saying_the_limit_and_never_reaches_slam(
+    client: TestClient, recorder: Recorder, x: float
+) -> None:
+    """Issue 19.1: `POST /api/pose {"x": 10000, ...}` was 202 and SLAM crashed on every restart."""
+    sent = recorder.listen("SLAM_INITIAL_POSE", pose2D_t)
+    resets = recorder.listen("MBOT_ODOMETRY_RESET", pose2D_t)
+    answer = client.post("/api/pose", json={"x": x, "y": 0, "theta": 0})
+    assert answer.status_code == 422, answer.text
+    assert f"at most {POSE_LIMIT_M:g} m" in answer.text
+    assert client.post("/api/pose", json={"x": 0.5, "y": 0, "theta": 0}).status_code == 202
+    recorder.wait("SLAM_INITIAL_POSE")
+    assert [p.x for p in sent] == [0.5] and [p.x for p in resets] == [0.5]

@@ -20,10 +20,14 @@ from bot.cli import sim_command
 from botlab import channels as ch
 from botlab import codec
 from botlab.bus import Bus
+from botlab.codes import DiagnosticLevel
+from botlab.maptiles import POSE_LIMIT_M
+from botlab.messages import Diagnostic
 from botlab.types import LidarScan, OccupancyGrid, Pose2D, Twist2D
 from server.core.config import NodeSpec
 from server.slam import persist
 from server.slam.config import MAEBOT_NODE
+from server.slam.node import CRASH_LOOP_STARTS, SlamNode, StartGuard, resume
 from server.slam.service import SlamService
 from server.supervision.supervisor import Supervisor, SupervisorPolicy
 
@@ -212,3 +216,96 @@ async def _until(predicate: object, timeout_s: float) -> None:
         if time.monotonic() > deadline:
             raise AssertionError(f"not within {timeout_s} s")
         await asyncio.sleep(0.05)
+
+
+# -- issue 19.1: no input kills SLAM for good -----------------------------------------------------
+
+
+@METHODS
+def test_slam_drops_a_pose_beyond_the_limit(method: str) -> None:
+    service = mapped_service(method)
+    before = service.slam.pose
+    for x in (1e4, 3e38, -(POSE_LIMIT_M + 1)):
+        assert not service.on_initial_pose(Pose2D(x, 0.0, 0.0))
+    assert service.slam.pose == before and service.counters.relocation_errors == 3
+    assert service.on_initial_pose(Pose2D(POSE_LIMIT_M, 0.0, 0.0))
+
+
+def far_checkpoint(tmp_path: Path, method: str = "graph") -> Path:
+    """The checkpoint a SLAM left after `POST /api/pose {"x": 10000}` was let through."""
+    service = mapped_service(method)
+    persist.relocate(service.slam, Pose2D(1e4, 0.0, 0.0))
+    path = tmp_path / "slam.ckpt.npz"
+    persist.write(persist.snapshot(service.slam, mode="full_slam", map_path="", now_s=1.0), path)
+    return path
+
+
+@METHODS
+def test_a_checkpoint_with_a_far_pose_is_set_aside_not_resumed(tmp_path: Path, method: str) -> None:
+    path = far_checkpoint(tmp_path, method)
+    with pytest.raises(ValueError, match="beyond"):
+        persist.check(persist.read(path))
+    fresh = SlamService(replace(MAEBOT_NODE, method=method))
+    why = resume(fresh, path, StartGuard(path))
+    assert why is not None and "unusable" in why and "beyond" in why
+    assert not path.exists() and path.with_name(path.name + ".damaged").exists()
+    assert np.count_nonzero(map_cells(fresh)) == 0  # a new map
+
+
+def test_a_good_checkpoint_passes_the_check(tmp_path: Path) -> None:
+    snap = persist.snapshot(mapped_service().slam, mode="full_slam", map_path="", now_s=1.0)
+    persist.check(snap)
+    arrays = dict(snap.arrays, ray_ex=snap.arrays["ray_ex"][:-1])
+    with pytest.raises(ValueError, match="rays"):
+        persist.check(replace(snap, arrays=arrays))
+
+
+def test_a_crash_loop_at_start_up_ends_in_a_new_map_and_an_error(tmp_path: Path) -> None:
+    """Three starts in a row that resumed the checkpoint and died before running STABLE_S: the
+    fourth sets it aside, starts a new map and says so (the node sends it as an ERROR)."""
+    path = tmp_path / "slam.ckpt.npz"
+    persist.write(
+        persist.snapshot(mapped_service().slam, mode="full_slam", map_path="", now_s=1.0), path
+    )
+    for _ in range(CRASH_LOOP_STARTS):  # each start resumes the map, then the process dies
+        service = SlamService(MAEBOT_NODE)
+        assert resume(service, path, StartGuard(path)) is None
+        assert np.count_nonzero(map_cells(service)) > 1000
+    service = SlamService(MAEBOT_NODE)
+    why = resume(service, path, StartGuard(path))
+    assert why is not None and f"crashed {CRASH_LOOP_STARTS} times" in why
+    assert path.with_name(path.name + ".crashloop").exists() and not path.exists()
+    assert np.count_nonzero(map_cells(service)) == 0
+    assert StartGuard(path).failed() == 0
+
+
+def test_a_start_that_ran_stable_does_not_count(tmp_path: Path) -> None:
+    path = tmp_path / "slam.ckpt.npz"
+    persist.write(
+        persist.snapshot(mapped_service().slam, mode="full_slam", map_path="", now_s=1.0), path
+    )
+    for _ in range(CRASH_LOOP_STARTS + 2):
+        guard = StartGuard(path)
+        assert resume(SlamService(MAEBOT_NODE), path, guard) is None
+        guard.stable()  # ran STABLE_S
+    assert path.exists()
+
+
+def test_the_node_alerts_the_checkpoint_it_set_aside(tmp_path: Path, lcm_url: str) -> None:
+    path = far_checkpoint(tmp_path)
+    bus = Bus(lcm_url)
+    reports: list[Diagnostic] = []
+    listener = Bus(lcm_url)
+    listener.subscribe(ch.DIAGNOSTICS, codec.DIAGNOSTIC, reports.append)
+    listener.start()
+    node = SlamNode(bus, SlamService(MAEBOT_NODE), checkpoint=path)
+    try:
+        deadline = time.monotonic() + 5.0
+        while not reports and time.monotonic() < deadline:
+            node.spin_once()
+    finally:
+        node.close()
+        bus.stop()
+        listener.stop()
+    (report,) = [r for r in reports if r.name == "checkpoint"][:1]
+    assert report.level == DiagnosticLevel.ERROR and "unusable" in report.message
