@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from gs_stack import REPO, Stack, ground_station, launch_browser, open_dashboard
+from gs_stack import REPO, Stack, ground_station, launch_browser, open_dashboard, wait_for
 
 from botlab import channels as ch
 from botlab import codec
@@ -105,3 +105,162 @@ def test_a_clean_replay_shows_no_bad_messages_and_its_first_map_at_the_start(
         assert page.locator("#tl-message").inner_text() == ""
     finally:
         stack.api("/api/replay", "DELETE")
+
+
+OFF_SIDEWAYS = """() => {
+  // every visible control, and the part of it its clipping boxes show: what lies outside the
+  // viewport sideways, or is cut off by a box that clips or scrolls it sideways
+  const W = document.documentElement.clientWidth, out = [];
+  for (const el of document.querySelectorAll("button, a, select, input, summary, .badge")) {
+    if (el.closest("dialog:not([open])") || el.closest(".hidden")) continue;
+    if (el.closest("details:not([open])") && !el.closest("summary")) continue;
+    const cs = getComputedStyle(el);
+    if (cs.display === "none" || cs.visibility === "hidden") continue;
+    const r = el.getBoundingClientRect();
+    if (!r.width || !r.height) continue;
+    let left = 0, right = W;
+    for (let a = el.parentElement; a && a !== document.body; a = a.parentElement) {
+      if (getComputedStyle(a).overflowX === "visible") continue;
+      const b = a.getBoundingClientRect();
+      left = Math.max(left, b.left); right = Math.min(right, b.right);
+    }
+    if (r.left < left - 0.5 || r.right > right + 0.5) {
+      const text = (el.textContent || "").trim().slice(0, 16);
+      const span = `${r.left.toFixed(0)}..${r.right.toFixed(0)}`;
+      const box = `${left.toFixed(0)}..${right.toFixed(0)}`;
+      out.push(`${el.id || el.className} "${text}" ${span} of ${box}`);
+    }
+  }
+  return out;
+}"""
+STOP_IN_VIEW = """() => {
+  // a STOP button inside the viewport, not covered, with the page not scrolled
+  const H = window.innerHeight, W = document.documentElement.clientWidth;
+  for (const id of ["btn-stop-top", "btn-stop"]) {
+    const b = document.getElementById(id);
+    const r = b.getBoundingClientRect();
+    if (!r.width || r.top < 0 || r.left < 0 || r.bottom > H || r.right > W) continue;
+    if (document.elementFromPoint(r.left + r.width / 2, r.top + r.height / 2) === b) return id;
+  }
+  return null;
+}"""
+SIZES = [(1600, 900), (1280, 720), (390, 844)]
+
+
+def a_recording(folder: Path) -> str:
+    """A recording in the Recordings panel (its row has the most buttons of the side column)."""
+    name = "rec-2026-12-25T06-14-00.lcm"
+    if not (folder / name).exists():
+        write_clean_log(folder / name, 2.0, first_map_s=0.5)
+    return name
+
+
+@pytest.mark.parametrize(("width", "height"), SIZES, ids=[f"{w}x{h}" for w, h in SIZES])
+def test_no_control_lies_off_the_screen_sideways_and_stop_is_in_view(
+    stack: Stack, browser: Any, folder: Path, artifacts_dir: Path, width: int, height: int
+) -> None:
+    name = a_recording(folder)
+    phone = width < 900
+    options = {"has_touch": True, "is_mobile": True, "device_scale_factor": 2} if phone else {}
+    pg = open_dashboard(browser, stack, width, height, **options)
+    try:
+        pg.locator(f"#rec-body tr[data-name='{name}'] button:text('Open')").wait_for()
+        pg.wait_for_function("document.querySelectorAll('#rates .rate').length > 3")
+        for view in ("drive", "workbench", "calibration"):
+            pg.evaluate("window.scrollTo(0, 0)")
+            pg.click(f".view-tab[data-view={view}]")
+            pg.wait_for_function(
+                f"!document.getElementById('view-{view}').classList.contains('hidden')"
+            )
+            assert pg.evaluate(OFF_SIDEWAYS) == [], view
+            assert pg.evaluate(CLIPPED) == [], view
+            assert pg.evaluate("document.documentElement.scrollWidth") <= width, view
+            assert pg.evaluate(STOP_IN_VIEW) is not None, view
+            if not phone:
+                assert pg.evaluate("document.querySelector('.topbar').offsetHeight") <= 50
+        pg.click(".view-tab[data-view=drive]")
+        # the status bar: no channel cut mid-word, the rest behind "+N"
+        cut = pg.evaluate(
+            """() => { const box = document.getElementById('rates').getBoundingClientRect();
+              return [...document.querySelectorAll('#rates .rate:not(.hidden)')]
+                .filter((r) => r.getBoundingClientRect().right > box.right + 0.5)
+                .map((r) => r.textContent); }"""
+        )
+        assert cut == []
+        if phone:  # the workbench charts are not squashed beside the gains
+            pg.click(".view-tab[data-view=workbench]")
+            widths = pg.evaluate(
+                "[...document.querySelectorAll('#panel-pid .chart')].map((c) => c.offsetWidth)"
+            )
+            assert min(widths) >= 0.85 * width, widths
+            pg.click(".view-tab[data-view=drive]")
+        pg.screenshot(path=str(artifacts_dir / f"round2-layout-{width}x{height}.png"))
+        assert pg.errors == []
+    finally:
+        pg.close()
+
+
+def test_the_top_bar_stop_stops_the_robot(stack: Stack, page: Any) -> None:
+    from botlab.bus import Bus
+    from botlab.channels import MBOT_VEL_CMD
+    from lcmtypes import twist2D_t
+
+    seen: list[tuple[float, float]] = []
+    bus = Bus(stack.lcm_url)
+    bus.subscribe(MBOT_VEL_CMD, twist2D_t, lambda msg: seen.append((msg.vx, msg.wz)))
+    bus.start()
+    try:
+        stack.api("/api/velocity", "POST", {"vx": 0.1, "wz": 0.0})
+        wait_for(lambda: any(vx > 0 for vx, _ in seen), 5.0, "the forward command")
+        page.click("#btn-stop-top")
+        wait_for(lambda: seen[-1] == (0.0, 0.0), 5.0, "a stop on MBOT_VEL_CMD")
+    finally:
+        bus.stop()
+
+
+HEADER = """(text) => {
+  // the top bar with `text` as the mission readout and Resume shown, measured before any frame
+  // can redraw it; then put back
+  const m = document.getElementById("mission"), resume = document.getElementById("btn-resume");
+  const [before, hidden] = [m.textContent, resume.classList.contains("hidden")];
+  m.textContent = text;
+  resume.classList.remove("hidden");
+  const out = {
+    height: document.querySelector(".topbar").offsetHeight,
+    cut: m.scrollWidth > m.clientWidth + 1,
+    tabs: document.querySelector(".views").getBoundingClientRect().x,
+  };
+  m.textContent = before;
+  resume.classList.toggle("hidden", hidden);
+  return out;
+}"""
+TABS_X = "document.querySelector('.views').getBoundingClientRect().x"
+
+
+def test_the_header_stays_one_row_when_a_mission_starts(stack: Stack, browser: Any) -> None:
+    pg = open_dashboard(browser, stack, 1600, 900)
+    try:
+        tabs_x = pg.evaluate(TABS_X)
+        height = pg.evaluate("document.querySelector('.topbar').offsetHeight")
+        assert height <= 50
+        body = {"waypoints": [{"x": 1.0, "y": 0.2}, {"x": 2.0, "y": 2.0, "theta": 1.57}]}
+        mission = stack.api("/api/missions", "POST", body)
+        pg.wait_for_function(
+            "document.getElementById('mission').textContent.startsWith('waypoints')"
+        )
+        assert pg.evaluate("document.querySelector('.topbar').offsetHeight") == height
+        assert pg.evaluate(TABS_X) == pytest.approx(tabs_x, abs=1)  # the tabs do not move
+        # the longest readout the dashboard writes, whole at 1600 px, one row at 1280 px too
+        longest = "exploring · 123.4 m² free · 16 frontiers · next 11.8 m"
+        shown = pg.evaluate(HEADER, longest)
+        assert shown["height"] == height and not shown["cut"], shown
+        assert shown["tabs"] == pytest.approx(tabs_x, abs=1)
+        pg.set_viewport_size({"width": 1280, "height": 720})
+        shown = pg.evaluate(HEADER, longest)
+        assert shown["height"] <= 50, shown
+        assert pg.get_attribute("#mission", "title")  # the whole text is one hover away
+        assert pg.errors == []
+    finally:
+        stack.api("/api/stop", "POST", {})
+        pg.close()
+    assert stack.api(f"/api/missions/{mission['id']}")["state"] != "active"

@@ -75,7 +75,12 @@ export class NodesPanel {
     const tr = document.createElement("tr");
     tr.dataset.node = n.name;
     const name = document.createElement("td");
-    name.textContent = n.name;
+    name.className = "node-name";
+    // a joined process ("planner+guidance+explorer") may break after each "+"
+    n.name.split("+").forEach((part, i) => {
+      if (i > 0) name.append("+", document.createElement("wbr"));
+      name.append(part);
+    });
     const state = document.createElement("td");
     const badge = document.createElement("span");
     badge.className = `badge ${n.state}`;

@@ -114,8 +114,14 @@ export class RecordingsPanel {
       this.button("SLAM…", "run SLAM on it with other parameters and compare", () => this.runSlam(r.name)),
       this.button("Delete", "delete the log and its index", () => this.remove(r.name)),
     ]);
-    const cells = [r.name, start, clock(r.duration_s), bytes(r.size_bytes), String(r.messages)];
-    const tr = el("tr", { "data-name": r.name, title: channels }, [...cells.map((c) => el("td", {}, [c])), acts]);
+    const cells = [
+      el("td", { class: "rec-name" }, [r.name]),
+      el("td", { class: "rec-start", title: "start" }, [start]),
+      el("td", { class: "rec-length", title: "length" }, [clock(r.duration_s)]),
+      el("td", { class: "rec-size", title: "size" }, [bytes(r.size_bytes)]),
+      el("td", { class: "rec-messages", title: "messages" }, [`${r.messages} msgs`]),
+    ];
+    const tr = el("tr", { "data-name": r.name, title: channels }, [...cells, acts]);
     if (!r.complete) tr.classList.add("incomplete");
     return tr;
   }

@@ -190,14 +190,26 @@ export class StatusPanel {
       el.append(name, ` ${fmt(ch[n], 1)} Hz${bad}`);
       return el;
     });
-    if (silent.length) {
-      const el = document.createElement("span");
-      el.className = "rate dim";
-      el.title = silent.join("\n");
-      el.textContent = `+${silent.length} silent`;
-      items.push(el);
-    }
+    const more = document.createElement("span");
+    more.className = "rate dim rates-more";
+    items.push(more);
     box.replaceChildren(...items);
+    // what does not fit whole goes behind "+N" (its tooltip lists it): no channel cut mid-word
+    const folded = [];
+    const showMore = () => {
+      const n = folded.length + silent.length;
+      more.textContent = n ? `+${n}${folded.length ? "" : " silent"}` : "";
+      more.title = [...folded.map((e) => e.textContent), ...silent.map((c) => `${c} (silent)`)].join("\n");
+      more.classList.toggle("hidden", n === 0);
+    };
+    showMore();
+    const shown = items.slice(0, -1);
+    while (shown.length && box.clientWidth > 0 && box.scrollWidth > box.clientWidth + 1) {
+      const last = /** @type {HTMLElement} */ (shown.pop());
+      last.classList.add("hidden");
+      folded.unshift(last);
+      showMore();
+    }
     $("ws-dropped").textContent = `ws dropped ${rates.ws_dropped ?? 0}`;
   }
 

@@ -66,6 +66,9 @@ export class Teleop {
       b.addEventListener("pointercancel", up);
     });
     find(this.root, "#btn-stop").addEventListener("click", () => this.stop());
+    // the top bar's STOP: in reach on every view and layout without scrolling
+    const top = document.getElementById("btn-stop-top");
+    if (top) top.addEventListener("click", () => this.stop());
     for (const el of [this.speed, this.turn]) el.addEventListener("input", () => { this.showSliders(); if (this.held.size) this.update(); });
   }
 
