@@ -18,12 +18,23 @@ LOCK := docker/requirements.lock
 venv: $(STAMP) $(KERNELS)
 
 # The runtime dependencies at the versions the image pins (docker/requirements.lock), so the
-# tests run on what the image runs; the test and dev tools are not pinned.
+# tests run on what the image runs; the test and dev tools are not pinned (the wheelhouse's
+# stay until `rm -rf $(WHEELS)`). Installed from a wheelhouse outside the work tree that a second
+# clone or a fresh venv reuses without the network (pip's own cache keeps nothing here); what it
+# lacks (the first run, a new pin) is fetched into it first. No byte-compiling at install:
+# Python compiles what it imports.
+WHEELS ?= $(HOME)/.cache/botlab/wheels
+PIP_LOCAL = $(BIN)/pip install --quiet --no-compile --no-index --find-links $(WHEELS)
+PIP_FETCH = $(BIN)/pip wheel --quiet --wheel-dir $(WHEELS)
 $(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install --quiet --upgrade pip
 	$(PYTHON) docker/lock.py --constraints $(VENV)/constraints.txt
-	$(BIN)/pip install --quiet -c $(VENV)/constraints.txt -e '.[test,dev]'
+	$(PIP_LOCAL) --upgrade pip 2>/dev/null || \
+	  { $(PIP_FETCH) pip && $(PIP_LOCAL) --upgrade pip; }
+	$(PIP_LOCAL) -c $(VENV)/constraints.txt -e '.[test,dev]' 2>/dev/null || \
+	  { $(PIP_FETCH) -c $(VENV)/constraints.txt '.[test,dev]' 'setuptools>=68' && \
+	    rm -f $(WHEELS)/botlab-*.whl && \
+	    $(PIP_LOCAL) -c $(VENV)/constraints.txt -e '.[test,dev]'; }
 	touch $(STAMP)
 
 # The image's pins, compiled again (pip-tools) only when pyproject.toml's dependencies changed.
@@ -52,13 +63,16 @@ lint: venv
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
+# mypy's cache outside the work tree, so a fresh clone checks only what changed (mypy checks
+# each cached module against its source's hash, whichever clone wrote it).
+MYPY_CACHE ?= $(HOME)/.cache/botlab/mypy
 typecheck: venv
-	$(BIN)/mypy
+	$(BIN)/mypy --cache-dir $(MYPY_CACHE)
 
 # The dashboard's JavaScript, type-checked against the generated web/js/protocol.js (the
 # websocket) and web/js/rest.js (the REST API).
 node_modules/.installed: package.json package-lock.json
-	npm ci --no-audit --no-fund --loglevel=error
+	npm ci --prefer-offline --no-audit --no-fund --loglevel=error
 	touch $@
 
 jscheck: node_modules/.installed

@@ -1,19 +1,22 @@
 """The long fuzz: `tests/test_lcm_fuzz.py` with thousands of examples per target.
 
-`make test` runs 25 hypothesis examples per target (the fake bot, SLAM, planner, guidance,
-explorer, the server: each fed hostile packets on every channel it subscribes); this runs
+`make test` runs 25 hypothesis examples per target, always the same ones (seed 20): the fake
+bot, SLAM, planner, guidance, explorer, the server, each fed hostile packets on every channel
+it subscribes. This runs
 `--examples` per target (default 1000), one pytest process per target so that a crash (a
 segfault in a C extension kills the process, not only the test) names its target. Prints per
 target: the examples run, the wall time, examples per second and the outcome; the exit status
-is 1 if any target failed. There is no baseline: the figure is whether anything broke.
+is 1 if any target failed. There is no baseline: the figure is whether anything broke. The seed
+is new on each run (`--seed` to repeat one) and printed first.
 
-Usage: .venv/bin/python bench/fuzz.py [--examples 1000] [--only slam,server]
+Usage: .venv/bin/python bench/fuzz.py [--examples 1000] [--only slam,server] [--seed N]
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import random
 import subprocess
 import sys
 import time
@@ -23,10 +26,10 @@ ROOT = Path(__file__).resolve().parents[1]
 TARGETS = ("sim", "slam", "planner", "guidance", "explorer", "server")
 
 
-def run_target(name: str, examples: int) -> tuple[float, int, str]:
+def run_target(name: str, examples: int, seed: int) -> tuple[float, int, str]:
     """One target's fuzz in its own pytest process: (wall s, return code, last output line)."""
     test = f"tests/test_lcm_fuzz.py::test_fuzz_every_subscribed_channel[{name}]"
-    env = {**os.environ, "FUZZ_EXAMPLES": str(examples)}
+    env = {**os.environ, "FUZZ_EXAMPLES": str(examples), "FUZZ_SEED": str(seed)}
     start = time.perf_counter()
     done = subprocess.run(
         [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--durations=0", test],
@@ -48,11 +51,14 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--examples", type=int, default=1000, help="examples per target")
     parser.add_argument("--only", default=",".join(TARGETS), help="comma-separated targets")
+    parser.add_argument("--seed", type=int, default=None, help="hypothesis seed (default: new)")
     args = parser.parse_args()
+    seed = random.randrange(1 << 31) if args.seed is None else args.seed
+    print(f"seed {seed}")
     failed = 0
     print(f"{'target':<10} {'examples':>8} {'wall s':>8} {'examples/s':>10}  outcome")
     for name in args.only.split(","):
-        wall_s, code, tail = run_target(name, args.examples)
+        wall_s, code, tail = run_target(name, args.examples, seed)
         outcome = "ok" if code == 0 else f"FAILED (exit {code}): {tail}"
         failed += code != 0
         rate = args.examples / wall_s

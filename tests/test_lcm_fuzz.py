@@ -9,8 +9,9 @@ and trailing junk, then steps the target's loop once. Properties:
 - every packet that does not decode as the channel's type is counted as dropped by the bus;
 - afterwards the target still works: it processes a good message and steps.
 
-`make test` runs a short profile (`FUZZ_EXAMPLES`, default 25 per target); `bench/fuzz.py`
-runs thousands.
+`make test` runs a short, seeded profile (`FUZZ_EXAMPLES`, default 25 per target, from
+`FUZZ_SEED`, default 20): the same packets on every run, so a failure in the suite is one that
+reproduces. `bench/fuzz.py` runs thousands, from a fresh seed each time.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, given, seed, settings
 from hypothesis import strategies as st
 
 import lcmtypes
@@ -33,6 +34,10 @@ from botlab.bus import Bus
 from botlab.codec import channel_type_name
 
 EXAMPLES = int(os.environ.get("FUZZ_EXAMPLES", "25"))
+SEED = int(os.environ.get("FUZZ_SEED", "20"))
+FD_COLLECT = 256
+"""Open file descriptors past which an example ends with a full collection (LCM's select()
+crashes past 1024; a full `gc.collect()` per example was most of the fuzz's time)."""
 HOSTILE_FLOATS = [math.nan, math.inf, -math.inf, 3.4e38, -3.4e38, 1e30, -0.0, 5e-324]
 INT_BOUNDS = {
     "int8_t": 7,
@@ -273,6 +278,7 @@ def test_fuzz_every_subscribed_channel(name: str, tmp_path: Path) -> None:
     channels = sorted(c for c in TARGETS[name](tmp_path).bus.stats if channel_type_name(c))
     assert channels, f"{name} subscribes nothing through Bus.subscribe"
 
+    @seed(SEED)
     @settings(
         max_examples=EXAMPLES,
         deadline=None,
@@ -286,12 +292,15 @@ def test_fuzz_every_subscribed_channel(name: str, tmp_path: Path) -> None:
             run_burst(target, burst)
         finally:
             # each LCM handle holds file descriptors and LCM's select() crashes past 1024 of
-            # them: the bus is closed (its handlers released) and collected now
+            # them: the bus is closed (its handlers released) and the young objects collected
+            # now; all of them if descriptors pile up all the same
             if target.close is not None:
                 target.close()
             target.bus.close()
             del target
-            gc.collect()
+            gc.collect(1)
+            if len(os.listdir("/proc/self/fd")) > FD_COLLECT:
+                gc.collect()
 
     def run_burst(target: Target, burst: list[tuple[str, bytes]]) -> None:
         undecodable = dict.fromkeys(channels, 0)

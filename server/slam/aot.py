@@ -5,15 +5,23 @@ module, `server/slam/_kernels_aot.<abi>.so`, for the CPU it is built on, with a 
 kernel sources so a stale build is never used. A machine without a C compiler (or a numba
 without `pycc`) keeps numba's JIT: the build then warms numba's cache instead
 (`server.slam.warmup`), so the first run does not compile either.
+
+A build is kept in a cache outside the work tree (`~/.cache/botlab/slam-kernels`, or under
+`$BOTLAB_CACHE_DIR` / `$XDG_CACHE_HOME`), keyed by the kernels' source digest, the CPU, numba's
+version and the extension's ABI: a second clone, or a fresh venv of the same sources, copies it
+(a second) instead of compiling again (about a minute). `--no-cache` compiles regardless.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import importlib
 import logging
+import os
 import shutil
 import sys
+import sysconfig
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -57,6 +65,54 @@ def build(out_dir: Path | None = None, cpu: str = "host") -> Path:
     return final
 
 
+def cache_dir() -> Path:
+    """Where built kernels are kept between clones (see the module docstring)."""
+    if root := os.environ.get("BOTLAB_CACHE_DIR"):
+        return Path(root) / "slam-kernels"
+    xdg = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(xdg) / "botlab" / "slam-kernels"
+
+
+def cache_key(cpu: str) -> str:
+    """What a build depends on: the kernels' source, the CPU, numba, the Python ABI."""
+    import numba
+
+    if cpu == "host":  # its name and its features (a VM may hide some)
+        llvm: Any = importlib.import_module("llvmlite.binding")  # untyped
+        features = hashlib.sha256(llvm.get_host_cpu_features().flatten().encode()).hexdigest()
+        cpu = f"host-{llvm.get_host_cpu_name()}-{features[:8]}"
+    abi = sysconfig.get_config_var("SOABI") or sys.implementation.cache_tag
+    return f"{jit.source_digest():016x}-{cpu}-numba{numba.__version__}-{abi}"
+
+
+def _copy_atomic(src: Path, final: Path) -> None:
+    staged = final.parent / f".{final.name}.{os.getpid()}.tmp"
+    shutil.copyfile(src, staged)
+    staged.replace(final)  # atomic: a process importing it never sees half a file
+
+
+def build_cached(out_dir: Path | None = None, cpu: str = "host") -> tuple[Path, bool]:
+    """`build`, or a copy of the cached build of the same key; the build is cached.
+
+    Returns:
+        The file, and whether it came from the cache.
+    """
+    target = out_dir or Path(jit.__file__).resolve().parent
+    kept = cache_dir() / cache_key(cpu)
+    hits = sorted(kept.glob(f"{jit.AOT_MODULE.rsplit('.', 1)[-1]}*")) if kept.is_dir() else []
+    if hits:
+        final = target / hits[0].name
+        _copy_atomic(hits[0], final)
+        return final, True
+    final = build(out_dir, cpu)
+    try:
+        kept.mkdir(parents=True, exist_ok=True)
+        _copy_atomic(final, kept / final.name)
+    except OSError as exc:  # a read-only home: the build stands, uncached
+        _log.warning("SLAM kernels: not cached in %s (%s)", kept, exc)
+    return final, False
+
+
 def _digest_function(digest: int) -> Any:
     def source_digest() -> int:
         return digest
@@ -75,6 +131,9 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="build nothing; exit 1 unless a fresh ahead-of-time build is there",
     )
+    parser.add_argument(
+        "--no-cache", action="store_true", help=f"compile even if {cache_dir()} has the build"
+    )
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     if args.check:
@@ -84,12 +143,18 @@ def main(argv: list[str] | None = None) -> int:
         _log.error("SLAM kernels: no fresh ahead-of-time build")
         return 1
     try:
-        path = build(args.out, args.cpu)
+        if args.no_cache:
+            path, cached = build(args.out, args.cpu), False
+        else:
+            path, cached = build_cached(args.out, args.cpu)
     except Exception as exc:  # no compiler, no pycc: numba's JIT stays, with a warm cache
         _log.warning("SLAM kernels: no ahead-of-time build (%s); warming numba's cache", exc)
         from server.slam.warmup import warm_up
 
         warm_up()
+        return 0
+    if cached:
+        _log.info("SLAM kernels: this source's ahead-of-time build, from the cache: %s", path)
         return 0
     _log.info("SLAM kernels built ahead of time: %s", path)
     return 0

@@ -118,3 +118,38 @@ def test_rays_tiles_are_distinct_and_sorted_as_the_map_would_sort_them() -> None
     room.ensure_tiles(tiles_xy, distinct=True)
     assert room.tile_xy == sorted_again.tile_xy
     assert np.array_equal(room.index, sorted_again.index)
+
+
+def test_a_build_is_cached_by_source_and_copied_for_the_same_source(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    from server.slam import aot
+
+    builds: list[Path] = []
+
+    def fake_build(out_dir: Path | None = None, cpu: str = "host") -> Path:
+        assert out_dir is not None
+        path = out_dir / f"_kernels_aot.{len(builds)}.so"
+        path.write_bytes(b"kernels built from digest %d" % jit.source_digest())
+        builds.append(path)
+        return path
+
+    monkeypatch.setenv("BOTLAB_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(aot, "build", fake_build)
+    first_tree, second_tree = tmp_path / "clone1", tmp_path / "clone2"
+    first_tree.mkdir()
+    second_tree.mkdir()
+    path, cached = aot.build_cached(first_tree, "generic")
+    assert not cached and len(builds) == 1
+    assert (
+        aot.cache_dir() / aot.cache_key("generic") / path.name
+    ).read_bytes() == path.read_bytes()
+    again, cached = aot.build_cached(second_tree, "generic")
+    assert cached and len(builds) == 1, "the same sources: copied, not compiled"
+    assert again.parent == second_tree and again.read_bytes() == path.read_bytes()
+    # a kernel edited: another key, compiled again
+    key = aot.cache_key("generic")
+    monkeypatch.setattr(jit, "source_digest", lambda: 12345)
+    assert aot.cache_key("generic") != key
+    _, cached = aot.build_cached(second_tree, "generic")
+    assert not cached and len(builds) == 2
