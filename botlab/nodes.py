@@ -11,6 +11,9 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
+import os
+import select
 import signal
 import threading
 import time
@@ -19,6 +22,7 @@ from dataclasses import dataclass
 from types import FrameType
 from typing import Protocol
 
+from botlab import lifeline
 from botlab.bus import Bus, SharedLcm
 
 log = logging.getLogger(__name__)
@@ -61,9 +65,56 @@ class Node(Protocol):
         ...
 
 
+class Stop(Protocol):
+    """What a loop polls to know it should end (`threading.Event` or `StopFlag`)."""
+
+    def is_set(self) -> bool: ...
+
+    def set(self) -> None: ...
+
+
+class StopFlag:
+    """A stop flag a signal handler may set. `threading.Event.set` takes the event's lock,
+    which the main thread the handler interrupts may be holding (inside the event's own `set`
+    or `wait`): the handler then waits on itself for ever, and the process ignores every later
+    SIGTERM (an orphaned fake bot hung so, parent pid 1). This flag takes no lock: `set` is a
+    bool and one byte into a non-blocking pipe that `wait` selects on."""
+
+    def __init__(self) -> None:
+        self._set = False
+        self._read_fd, self._write_fd = os.pipe()
+        os.set_blocking(self._write_fd, False)
+
+    def is_set(self) -> bool:
+        return self._set
+
+    def set(self) -> None:
+        """Safe in a signal handler and from any thread; never blocks."""
+        self._set = True
+        with contextlib.suppress(OSError):  # full (set many times already) or closed
+            os.write(self._write_fd, b"x")
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Wait until set or `timeout` s passed; whether it is set."""
+        if self._set:
+            return True
+        try:
+            select.select([self._read_fd], [], [], None if timeout is None else max(0.0, timeout))
+        except (OSError, ValueError):  # closed: wait as a sleep would
+            if timeout is not None and math.isfinite(timeout):
+                time.sleep(max(0.0, timeout))
+        return self._set
+
+    def close(self) -> None:
+        for fd in (self._read_fd, self._write_fd):
+            with contextlib.suppress(OSError):
+                os.close(fd)
+
+
 @contextlib.contextmanager
-def stop_on_signals() -> Iterator[threading.Event]:
-    """A stop flag that SIGTERM and SIGINT set while the block runs.
+def stop_on_signals() -> Iterator[StopFlag]:
+    """A stop flag that SIGTERM and SIGINT set while the block runs (the handler never blocks:
+    `StopFlag`).
 
     The previous handlers come back when the block exits (normally or by an exception), so a
     node run in-process (tests, `botlab demo`) leaves the interpreter as it found it. Like
@@ -72,7 +123,7 @@ def stop_on_signals() -> Iterator[threading.Event]:
     Yields:
         The event a node's loop polls (`while not stop.is_set(): ...`).
     """
-    stop = threading.Event()
+    stop = StopFlag()
 
     def on_signal(_signum: int, _frame: FrameType | None) -> None:
         stop.set()
@@ -83,11 +134,12 @@ def stop_on_signals() -> Iterator[threading.Event]:
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+        stop.close()
 
 
 def spin(
     node: Node,
-    stop: threading.Event,
+    stop: Stop,
     *,
     report_period_s: float = REPORT_PERIOD_S,
     clock: Callable[[], float] = time.monotonic,
@@ -195,6 +247,7 @@ def run_nodes(recipes: Sequence[NodeRecipe], *, report_period_s: float = REPORT_
         handle.start()  # every node has subscribed
     try:
         with stop_on_signals() as stop:
+            lifeline.watch(stop.set)  # a supervised node stops when its supervisor dies
             threads = [
                 threading.Thread(
                     target=_spin_until_stop,
@@ -226,7 +279,7 @@ def run_nodes(recipes: Sequence[NodeRecipe], *, report_period_s: float = REPORT_
 
 
 def _spin_until_stop(
-    node: Node, stop: threading.Event, errors: list[BaseException], report_period_s: float
+    node: Node, stop: Stop, errors: list[BaseException], report_period_s: float
 ) -> None:
     """`spin` the node; when it is done or raises, stop the others (the error is kept)."""
     try:

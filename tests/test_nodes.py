@@ -291,3 +291,41 @@ def test_botlab_node_joined_by_plus_runs_both_in_one_process_and_stops_cleanly(
     assert proc.returncode == 0, out.decode()
     text = out.decode()
     assert "guidance node stopped" in text and "explorer node stopped" in text
+
+
+def test_the_stop_handler_never_blocks_even_when_it_interrupts_set(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Issue 19.7: SIGTERM arriving while the main thread is inside the flag's own `set` (where
+    `threading.Event` holds its lock) sets it and returns: the handler takes no lock."""
+    real_write = os.write
+    writes: list[int] = []
+
+    def write(fd: int, data: bytes) -> int:
+        writes.append(fd)
+        if len(writes) == 1:
+            signal.raise_signal(signal.SIGTERM)  # the handler runs here, inside set()
+        return real_write(fd, data)
+
+    with stop_on_signals() as stop:
+        monkeypatch.setattr(os, "write", write)
+        stop.set()
+        monkeypatch.undo()
+        assert stop.is_set() and len(writes) == 2
+        assert stop.wait(0.0)
+
+
+def test_a_lifeline_cut_stops_the_node_then_ends_it() -> None:
+    from botlab import lifeline
+
+    line = lifeline.Lifeline()
+    asked: list[str] = []
+    ended: list[int] = []
+    env = line.child_env({})
+    thread = lifeline.watch(lambda: asked.append("stop"), grace_s=0.0, env=env, exit=ended.append)
+    assert thread is not None and thread.is_alive()
+    os.close(line.write_fd)  # the parent dies: its end of the pipe closes
+    thread.join(5.0)
+    assert asked == ["stop"] and ended == [lifeline.EXIT_PARENT_GONE]
+    os.close(line.read_fd)
+    assert lifeline.watch(lambda: None, env={}) is None

@@ -1,7 +1,8 @@
 """Node supervision after procman's sheriff: start, stop, restart, watch, restart on crash.
 
 Each node is a child process (its own session, so signals reach its children too) whose
-stdout and stderr go to a bounded log tail. States:
+stdout and stderr go to a bounded log tail. Children die with the server, even after kill -9:
+a parent-death signal (SIGTERM) and a lifeline pipe they watch (`botlab.lifeline`). States:
 
     stopped --start--> starting --alive startup_grace_s--> running
     running/starting --exits while wanted--> crashed --backoff--> restarting --> starting
@@ -15,22 +16,20 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import ctypes
 import logging
 import os
 import signal
-import sys
 import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from botlab.lifeline import Lifeline, die_with_parent
 from server.core.config import NodeSpec, Settings
 from server.wire.protocol import NodeInfo, NodeState
 
 log = logging.getLogger(__name__)
 
-PR_SET_PDEATHSIG = 1
 CRASH_LOG_LINES = 20
 """Log lines a crash report carries (the alert's detail)."""
 
@@ -162,16 +161,6 @@ class NodeExit:
         return f"node {self.name} crashed ({exit_code_text(self.exit_code)}) {ran}; {then}"
 
 
-def _die_with_parent() -> None:
-    """In the child, before exec: SIGTERM when the server dies, even by SIGKILL (Linux)."""
-    if sys.platform.startswith("linux"):
-        try:
-            libc = ctypes.CDLL(None, use_errno=True)
-            libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
-        except (OSError, AttributeError):
-            pass
-
-
 class Supervisor:
     """Keeps a set of named processes in their wanted state.
 
@@ -197,6 +186,8 @@ class Supervisor:
         self.on_exit = on_exit
         self.nodes: dict[str, Node] = {}
         self._autostart: list[str] = []
+        self._lifeline: Lifeline | None = None
+        """The pipe every node watches (`botlab.lifeline`): they die with this process."""
         for spec in specs:
             node = Node(spec.name, spec.argv(lcm_url))
             node.log = LogTail(self.policy.log_tail_lines)
@@ -257,6 +248,9 @@ class Supervisor:
 
     async def stop_all(self) -> None:
         await asyncio.gather(*(self.stop(name) for name in self.nodes))
+        if self._lifeline is not None:
+            self._lifeline.close()
+            self._lifeline = None
 
     async def _keep(self, node: Node) -> None:
         """Run the node's process, and again after each crash while it is wanted; a failure of
@@ -315,7 +309,9 @@ class Supervisor:
             log.exception("node exit callback failed")
 
     async def _run_once(self, node: Node) -> int | None:
-        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        if self._lifeline is None:
+            self._lifeline = Lifeline()
+        env = self._lifeline.child_env({**os.environ, "PYTHONUNBUFFERED": "1"})
         try:
             node.proc = await asyncio.create_subprocess_exec(
                 *node.argv,
@@ -324,7 +320,8 @@ class Supervisor:
                 stderr=asyncio.subprocess.STDOUT,
                 env=env,
                 start_new_session=True,
-                preexec_fn=_die_with_parent,
+                preexec_fn=die_with_parent,
+                pass_fds=(self._lifeline.read_fd,),
             )
         except OSError as exc:
             node.log.append(f"[supervisor] could not start {node.argv[0]}: {exc}")

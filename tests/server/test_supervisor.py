@@ -175,7 +175,7 @@ import asyncio, sys
 from server.core.config import NodeSpec
 from server.supervision.supervisor import Supervisor, SupervisorPolicy
 async def main():
-    cmd = [sys.executable, "-c", "import time; time.sleep(600)"]
+    cmd = [sys.executable, "-c", sys.argv[1]]
     sup = Supervisor([NodeSpec(name="n", command=cmd)], "udpm://x", SupervisorPolicy())
     await sup.start("n")
     while sup.get("n").pid is None:
@@ -186,12 +186,27 @@ asyncio.run(main())
 """
 
 
-def test_nodes_die_with_a_server_killed_by_sigkill() -> None:
-    parent = subprocess.Popen([sys.executable, "-c", PARENT], stdout=subprocess.PIPE, text=True)
+PLAIN_NODE = "import time; time.sleep(600)"
+HUNG_NODE = """
+import signal, time
+from botlab import lifeline
+signal.signal(signal.SIGTERM, signal.SIG_IGN)  # its stop hangs, as the orphaned fake bot's did
+lifeline.watch(lambda: None, grace_s=0.5)
+time.sleep(600)
+"""
+
+
+@pytest.mark.parametrize("node", [PLAIN_NODE, HUNG_NODE], ids=["plain", "stop-hangs"])
+def test_nodes_die_with_a_server_killed_by_sigkill(node: str) -> None:
+    """Issue 19.7: a node whose SIGTERM does nothing dies too (the lifeline it watches)."""
+    parent = subprocess.Popen(
+        [sys.executable, "-c", PARENT, node], stdout=subprocess.PIPE, text=True
+    )
     try:
         assert parent.stdout is not None
         node_pid = int(parent.stdout.readline())
         assert psutil.pid_exists(node_pid)
+        time.sleep(1.0)  # the node is up (its SIGTERM ignored, its lifeline watched)
         parent.kill()
         parent.wait(10)
         wait_for(
