@@ -26,6 +26,8 @@ RMHC_MAP_MARGIN_M = 8.0
 or more beyond the path; farther hits fall off the fixed map), m."""
 RMHC_FIT_MARGIN_M = 1.0
 """The configured rmhc map is kept when the odometry stays this far inside it, m."""
+MIN_MATCHED_SHARE = 0.5
+"""A full-SLAM run that matched fewer of its scans than this share failed (`run_failure`)."""
 
 
 class SlamBackend(Protocol):
@@ -183,3 +185,40 @@ def run_log(
 
 def _stamped(pose: Pose2D, t_s: float) -> Pose2D:
     return Pose2D(pose.x, pose.y, pose.theta, t_s)
+
+
+def matched_share(stats: object) -> float:
+    """Share of the scans given to a SLAM that its scan matching placed: processed (or
+    skipped as standing still), with enough hits, and not a poor match. 0 with no scans."""
+    scans = int(getattr(stats, "scans", 0))
+    if scans <= 0:
+        return 0.0
+    matched = (
+        int(getattr(stats, "processed", 0))
+        + int(getattr(stats, "still", 0))
+        - int(getattr(stats, "sparse", 0))
+        - int(getattr(stats, "poor_matches", 0))
+    )
+    return max(0, matched) / scans
+
+
+def run_failure(run: OfflineRun, mode: SlamMode = "full_slam") -> str | None:
+    """Why a full-SLAM run is no SLAM result (None if it is one): it matched fewer than
+    `MIN_MATCHED_SHARE` of its scans, so its trajectory is mostly odometry."""
+    if mode != "full_slam":
+        return None
+    stats = run.stats
+    share = matched_share(stats)
+    if share >= MIN_MATCHED_SHARE:
+        return None
+    scans = int(getattr(stats, "scans", 0))
+    parts = [
+        f"{name} {int(getattr(stats, name, 0))}"
+        for name in ("stale", "sparse", "poor_matches")
+        if int(getattr(stats, name, 0))
+    ]
+    why = f" ({', '.join(parts)})" if parts else ""
+    return (
+        f"scan matching placed {share:.0%} of {scans} scans{why}, below "
+        f"{MIN_MATCHED_SHARE:.0%}: the result would be the odometry, not a SLAM map"
+    )

@@ -24,7 +24,7 @@ import yaml
 
 from botlab.types import LidarScan, Pose2D
 from server.slam import jit
-from server.slam.backend import OfflineRun, SlamBackend, run_log
+from server.slam.backend import OfflineRun, SlamBackend, matched_share, run_failure, run_log
 from server.slam.config import SlamConfig
 from server.slam.logs import LogFormatError, read_log
 from server.slam.mapio import write_csv, write_map, write_tum
@@ -136,6 +136,8 @@ def run(args: argparse.Namespace) -> int:
     if not log.records:
         sys.stderr.write(f"botlab slam: {args.log} holds no scans\n")
         return 2
+    for line in repair_lines(log.repairs):
+        sys.stderr.write(f"botlab slam: {args.log}: {line}\n")
     if args.lcm_out is not None and args.lcm_out.exists():
         sys.stderr.write(f"botlab slam: {args.lcm_out} exists\n")
         return 2
@@ -155,18 +157,30 @@ def run(args: argparse.Namespace) -> int:
     if bar is not None:
         bar.close()
     out: Path = args.out
-    write_outputs(out, result)
+    failure = run_failure(result, args.mode)
     summary = {
         "log": str(args.log),
         "method": result.config.method,
         "scans": len(log),
         "undecodable_messages": log.dropped,
+        "repairs": log.repairs,
         "seconds": round(elapsed, 3),
         "scans_per_s": round(len(log) / max(elapsed, 1e-9), 1),
+        "matched_share": round(matched_share(result.stats), 4),
+        "failed": failure,
         "map_in_log_frame": _pose_list(result.map_in_log),
         "stats": vars(result.stats),
         "kernels": jit.compiled_by(),
     }
+    out.mkdir(parents=True, exist_ok=True)
+    if failure is not None:
+        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        sys.stderr.write(
+            f"botlab slam: {args.log}: failed: {failure}; no map or trajectory written "
+            f"(counters in {out}/summary.json)\n"
+        )
+        return 3
+    write_outputs(out, result)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     sys.stdout.write(
         f"{len(log)} scans in {elapsed:.2f} s ({summary['scans_per_s']} scans/s, "
@@ -174,6 +188,23 @@ def run(args: argparse.Namespace) -> int:
         "trajectory.tum, trajectory.csv\n"
     )
     return 0
+
+
+REPAIR_TEXT = {
+    "unordered_scan_stamps": "scan stamps that cannot order the scans (equal, zero, negative "
+    "or going backwards)",
+    "scans_restamped_in_line_order": "scans read in line order and restamped",
+    "odometry_lines_repeating_a_scan_pose": "ODOM lines repeating a scan's pose, not used as "
+    "motion",
+    "scan_gaps_without_odometry": "gaps between scans without an ODOM increment",
+    "scans_without_usable_odometry": "scans mapped without odometry (constant-velocity "
+    "motion model)",
+}
+
+
+def repair_lines(repairs: dict[str, int]) -> list[str]:
+    """What a reader repaired, one line per kind: `"<count> <what>"`."""
+    return [f"repaired: {count} {REPAIR_TEXT.get(name, name)}" for name, count in repairs.items()]
 
 
 def _pose_list(pose: Pose2D) -> list[float]:

@@ -48,6 +48,9 @@ class GraphConfig:
         window_prior: Cost of the front end's grid search, per hit and of a free cell's value,
             for moving the pose to the window's edge (quadratic in the distance): where the
             scan does not tell (along a plain corridor) the prediction wins.
+        motion_model_window_m: Without odometry the prediction is the last scan's motion
+            repeated (constant velocity); the front-end window is this much wider, m ...
+        motion_model_window_rad: ... and this much wider in heading, rad.
         keyframe_distance_m: A scan becomes a keyframe (a graph node whose scan is kept) after
             this much motion since the last keyframe, m ...
         keyframe_angle_rad: ... or this much turn, rad ...
@@ -104,6 +107,8 @@ class GraphConfig:
     grid_search_min_m: float = 0.05
     grid_search_min_rad: float = 0.05
     window_prior: float = 0.05
+    motion_model_window_m: float = 0.5
+    motion_model_window_rad: float = 0.5
     keyframe_distance_m: float = 0.25
     keyframe_angle_rad: float = 0.35
     keyframe_interval_s: float = 10.0

@@ -82,6 +82,8 @@ class GraphStats:
         renders: Full map renders from the keyframes.
         clock_restarts: Times the scan clock jumped far back.
         still: Scans not matched because odometry showed the robot standing still.
+        good_matches: Front-end matches with enough hits on the submap's walls.
+        motion_model: Scans predicted by the constant-velocity motion model (no odometry).
         last_match_ratio: Share of the last front-end match's hits on walls.
     """
 
@@ -104,6 +106,8 @@ class GraphStats:
     clock_restarts: int = 0
     last_match_ratio: float = 0.0
     still: int = 0
+    good_matches: int = 0
+    motion_model: int = 0
 
 
 @dataclass
@@ -202,6 +206,8 @@ class GraphSlam:
         self._last_inserted: Pose2D | None = None
         self._poor_in_a_row = 0
         self._ratio_average = 0.0
+        self._velocity = Pose2D()  # local motion of the last scan, for the motion model
+        self._weak_prediction = False
         self._path_m = 0.0
         self._last_closure_path_m = 0.0
         self._records: list[_ScanRecord] = []
@@ -329,6 +335,12 @@ class GraphSlam:
         ):
             odom_pose = None
         predicted, motion = self._predict(scan.t, odom_pose)
+        self._weak_prediction = odom_pose is None and self.stats.processed > 0
+        if self._weak_prediction:
+            # No odometry: constant velocity, the motion of the last scan repeated.
+            self.stats.motion_model += 1
+            ahead = self._local.compose(self._velocity)
+            predicted = Pose2D(ahead.x, ahead.y, ahead.theta, scan.t)
         if self._standing_still(predicted, odom_pose):
             self.stats.still += 1
             self._last_t = scan.t
@@ -340,6 +352,8 @@ class GraphSlam:
         self._last_t = scan.t
         moved = math.hypot(predicted.x - self._local.x, predicted.y - self._local.y)
         local = self._estimate(predicted, prepared)
+        if odom_pose is None:
+            self._velocity = local.relative_to(self._local)
         self._path_m += moved
         self._local = Pose2D(local.x, local.y, local.theta, scan.t)
         self._matched = self._local
@@ -418,6 +432,11 @@ class GraphSlam:
             g.window_m + g.window_per_m * moved,
             g.window_rad + g.window_rad_per_rad * turned + g.window_rad_per_m * moved,
         )
+        if self._weak_prediction:
+            window = Window(
+                window.xy_m + g.motion_model_window_m,
+                min(math.pi, window.theta_rad + g.motion_model_window_rad),
+            )
         fitted = self._match_in(target, predicted, hx, hy, window)
         expected = max(self.config.poor_match_ratio, RETRY_BELOW_AVERAGE * self._ratio_average)
         if fitted.hit_ratio < expected:
@@ -432,6 +451,7 @@ class GraphSlam:
         self.stats.last_match_ratio = fitted.hit_ratio
         good = fitted.hit_ratio >= self.config.poor_match_ratio
         if good:
+            self.stats.good_matches += 1
             self._poor_in_a_row = 0
             self._ratio_average = 0.9 * self._ratio_average + 0.1 * fitted.hit_ratio
         else:

@@ -68,6 +68,8 @@ class SlamLog:
         dropped: Messages that did not decode (LCM logs), skipped.
         laser_poses: Poses carried by the laser messages of a CARMEN log that also has ODOM
             lines (never used as odometry; in "corrected" logs, the reference trajectory).
+        repairs: What the reader repaired, and how often (e.g. scans restamped in line order
+            when the log's clock cannot order them); empty for a sound log.
     """
 
     kind: LogKind
@@ -76,6 +78,7 @@ class SlamLog:
     truth: list[Pose2D]
     dropped: int = 0
     laser_poses: list[Pose2D] = field(default_factory=list)
+    repairs: dict[str, int] = field(default_factory=dict)
 
     def __iter__(self) -> Iterator[LogRecord]:
         return iter(self.records)
@@ -327,6 +330,24 @@ def carmen_flaser_line(
     return f"FLASER {len(ranges_m)} {text} {p} {p} {pose.t:.6f} {host} {pose.t:.6f}"
 
 
+CARMEN_LINE_ORDER_PERIOD_S = 1.0
+"""Scan times given to a log read in line order (its own stamps cannot order anything), s."""
+CARMEN_REPEAT_TOLERANCE = 1e-4
+"""An ODOM line within this (m and rad) of the laser pose just before it repeats that pose."""
+CARMEN_MIN_ODOMETRY_SHARE = 0.5
+"""A log read in line order has usable odometry only if at least this share of the gaps
+between scans hold an ODOM line that is not a repeat of a laser pose."""
+
+
+@dataclass(frozen=True)
+class _CarmenLine:
+    """One ODOM or laser line, in file order."""
+
+    scan: LidarScan | None
+    pose: Pose2D | None  # ODOM: its pose; laser: the robot pose it carries
+    laser: Pose2D | None = None
+
+
 def read_carmen(path: Path) -> SlamLog:
     """Read a CARMEN log (FLASER, ROBOTLASER1, RAWLASER1 and ODOM lines; others skipped).
 
@@ -336,10 +357,13 @@ def read_carmen(path: Path) -> SlamLog:
     A log without ODOM lines takes its odometry from the laser messages (CARMEN's own rule).
     The lidar's forward offset is `robot_frontlaser_offset` if the log sets it, else the median
     of laser pose relative to robot pose.
+
+    A log whose laser stamps cannot order its scans (equal, zero, negative or going backwards)
+    is read in line order instead (`_carmen_line_order`): the repairs are counted in
+    `SlamLog.repairs`.
     """
-    scans: list[tuple[LidarScan, Pose2D | None]] = []
+    lines: list[_CarmenLine] = []
     offsets: list[float] = []
-    odom_lines: list[Pose2D] = []
     param_offset: float | None = None
     with _open_text(path) as handle:
         for number, line in enumerate(handle, start=1):
@@ -349,28 +373,28 @@ def read_carmen(path: Path) -> SlamLog:
             try:
                 if tokens[0] == "ODOM":
                     x, y, theta = (float(v) for v in tokens[1:4])
-                    odom_lines.append(Pose2D(x, y, theta, float(tokens[-3])))
+                    odom = Pose2D(x, y, theta, float(tokens[-3]))
+                    lines.append(_CarmenLine(None, odom))
                 elif tokens[0] == "PARAM" and tokens[1] == "robot_frontlaser_offset":
                     param_offset = float(tokens[2])
                 elif tokens[0] in CARMEN_LASERS:
                     scan, laser, robot = _carmen_laser(tokens)
-                    scans.append((scan, robot))
+                    lines.append(_CarmenLine(scan, robot, laser))
                     if laser is not None and robot is not None:
                         offsets.append(laser.relative_to(robot).x)
             except (ValueError, IndexError) as exc:
                 raise LogFormatError(f"{path}:{number}: bad {tokens[0]} line: {exc}") from exc
-            if odom_lines and not math.isfinite(odom_lines[-1].t + odom_lines[-1].x):
+            last = lines[-1].pose if lines and lines[-1].scan is None else None
+            if last is not None and not math.isfinite(last.t + last.x + last.y + last.theta):
                 raise LogFormatError(f"{path}:{number}: ODOM line with a non-finite value")
-    scans.sort(key=lambda pair: pair[0].t)
-    laser_poses = [robot for _, robot in scans if robot is not None]
-    if odom_lines:
-        times = np.array([scan.t for scan, _ in scans])
-        series = carmen_odometry(odom_lines)
-        odometry: list[Pose2D | None] = list(interpolate_poses(series, times)) if scans else []
+    laser_times = [line.scan.t for line in lines if line.scan is not None]
+    broken = _unordered_stamps(laser_times)
+    if broken:
+        records, laser_poses, repairs = _carmen_line_order(lines)
+        repairs = {"unordered_scan_stamps": broken, **repairs}
     else:
-        odometry = [robot for _, robot in scans]
-        laser_poses = []
-    records = [LogRecord(scan, odom) for (scan, _), odom in zip(scans, odometry, strict=True)]
+        records, laser_poses = _carmen_by_time(lines)
+        repairs = {}
     if param_offset is not None:
         offset = param_offset
     else:
@@ -383,7 +407,115 @@ def read_carmen(path: Path) -> SlamLog:
         deskew=False,
         map_quality=CARMEN_MAP_QUALITY,
     )
-    return SlamLog("carmen", records, config, [], laser_poses=laser_poses)
+    return SlamLog("carmen", records, config, [], laser_poses=laser_poses, repairs=repairs)
+
+
+def _unordered_stamps(times: list[float]) -> int:
+    """How many laser stamps cannot order the scans: not finite, at or below 0, or not after
+    the one before (0 for a clock that can be trusted)."""
+    bad = 0
+    last = -math.inf
+    for t in times:
+        if not math.isfinite(t) or t <= 0.0 or t <= last:
+            bad += 1
+        last = max(last, t) if math.isfinite(t) else last
+    return bad
+
+
+def _carmen_by_time(lines: list[_CarmenLine]) -> tuple[list[LogRecord], list[Pose2D]]:
+    """Records of a log whose stamps order its events: scans sorted by time, odometry from
+    the ODOM lines (`carmen_odometry`) interpolated to each scan's time."""
+    scans = [(line.scan, line.pose) for line in lines if line.scan is not None]
+    odom_lines = [line.pose for line in lines if line.scan is None and line.pose is not None]
+    scans.sort(key=lambda pair: pair[0].t)
+    laser_poses = [robot for _, robot in scans if robot is not None]
+    if odom_lines:
+        times = np.array([scan.t for scan, _ in scans])
+        series = carmen_odometry(odom_lines)
+        odometry: list[Pose2D | None] = list(interpolate_poses(series, times)) if scans else []
+    else:
+        odometry = [robot for _, robot in scans]
+        laser_poses = []
+    records = [LogRecord(scan, odom) for (scan, _), odom in zip(scans, odometry, strict=True)]
+    return records, laser_poses
+
+
+def _repeats(a: Pose2D, b: Pose2D) -> bool:
+    tol = CARMEN_REPEAT_TOLERANCE
+    return (
+        abs(a.x - b.x) <= tol
+        and abs(a.y - b.y) <= tol
+        and abs(math.remainder(a.theta - b.theta, math.tau)) <= tol
+    )
+
+
+def _carmen_line_order(
+    lines: list[_CarmenLine],
+) -> tuple[list[LogRecord], list[Pose2D], dict[str, int]]:
+    """Records of a log whose stamps cannot order its events, in the order of its lines.
+
+    Each scan is stamped k x `CARMEN_LINE_ORDER_PERIOD_S` (k its place in the file) and paired
+    with the odometry of the ODOM lines before it. The odometry is rebuilt from increments: an
+    ODOM line that repeats the pose of the laser line just before it (a corrected pose written
+    over the odometry) restarts the chain without moving; every other ODOM line moves it by
+    its increment from the ODOM line before. A log in which fewer than
+    `CARMEN_MIN_ODOMETRY_SHARE` of the gaps between scans hold such an increment has no usable
+    odometry: its records carry none (the SLAM predicts with its motion model).
+
+    Returns:
+        The records, the laser poses (the reference of corrected logs; empty when the log has
+        no ODOM lines, as in `_carmen_by_time`) and the repairs counted.
+    """
+    has_odom = any(line.scan is None for line in lines)
+    raw = Pose2D()
+    anchor: Pose2D | None = None
+    previous_laser: Pose2D | None = None
+    moved_since_scan = False
+    scans: list[tuple[LidarScan, Pose2D | None, bool]] = []
+    repeats = 0
+    for line in lines:
+        if line.scan is None:
+            assert line.pose is not None
+            pose = line.pose
+            if previous_laser is not None and _repeats(pose, previous_laser):
+                repeats += 1
+            elif anchor is not None:
+                raw = raw.compose(pose.relative_to(anchor))
+                moved_since_scan = True
+            else:
+                moved_since_scan = True
+            anchor = pose
+            previous_laser = None
+            continue
+        t_s = len(scans) * CARMEN_LINE_ORDER_PERIOD_S
+        scan = line.scan
+        stamped = LidarScan(t_s, scan.ranges_m, scan.thetas_rad, np.full(scan.ranges_m.shape, t_s))
+        robot = line.pose
+        source = raw if has_odom else robot
+        odom = None if source is None else Pose2D(source.x, source.y, source.theta, t_s)
+        scans.append((stamped, odom, moved_since_scan))
+        moved_since_scan = False
+        previous_laser = robot
+    gaps = max(1, len(scans) - 1)
+    with_odometry = sum(1 for _, _, moved in scans[1:] if moved)
+    usable = not has_odom or with_odometry >= CARMEN_MIN_ODOMETRY_SHARE * gaps
+    repairs = {"scans_restamped_in_line_order": len(scans)}
+    if has_odom:
+        repairs["odometry_lines_repeating_a_scan_pose"] = repeats
+        repairs["scan_gaps_without_odometry"] = gaps - with_odometry if scans else 0
+    records: list[LogRecord] = []
+    for scan, odom, _ in scans:
+        records.append(LogRecord(scan, odom if usable else None))
+    if not usable:
+        repairs["scans_without_usable_odometry"] = len(scans)
+    laser_poses: list[Pose2D] = []
+    if has_odom:
+        for (scan, _, _), line in zip(
+            scans, (line for line in lines if line.scan is not None), strict=True
+        ):
+            if line.pose is not None:
+                laser_poses.append(Pose2D(line.pose.x, line.pose.y, line.pose.theta, scan.t))
+    return records, laser_poses, repairs
 
 
 # --- LCM logs (lcm-logger) -------------------------------------------------------------------
