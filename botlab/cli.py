@@ -14,6 +14,7 @@ from collections.abc import Sequence
 
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("bot.cli", "run the simulated MaeBot (fake bot) on LCM"),
+    "world": ("bot.world_cli", "generate an office floor (rooms, doors, loops) as a world"),
     "serve": ("server.cli_serve", "run the ground station (web dashboard, REST, node supervisor)"),
     "demo": ("server.cli_demo", "fake bot in the maze + ground station; prints the dashboard URL"),
     "health": (
@@ -59,7 +60,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s"
     )
     module_name = SUBCOMMANDS[args.command][0]
-    result: int = importlib.import_module(module_name).run(args)
+    try:
+        result: int = importlib.import_module(module_name).run(args)
+    except KeyboardInterrupt:  # Ctrl-C before a command's own handling: no traceback
+        sys.stderr.write(f"botlab {args.command}: interrupted\n")
+        return 130
     return result
 
 
