@@ -236,6 +236,8 @@ class RunResult:
     """What happened at each wall contact the sim counted (`contact_notes`)."""
     cpu_s: dict[str, float] = field(default_factory=dict)
     """CPU time each process used in the run, s."""
+    final_pose: Pose2D | None = None
+    """The last true pose (lockstep runs: the same to the bit from run to run)."""
 
     def line(self) -> str:
         parts = [
@@ -551,6 +553,75 @@ def drive_to_goal(
         bus.stop()
         result.wall_time_s = time.monotonic() - wall0
         result.collisions = stack.sim_collisions()
+    return result
+
+
+def drive_to_goal_lockstep(
+    world_name: str = "maze",
+    *,
+    goal: Pose2D | None = None,
+    seed: int = 0,
+    budget_sim_s: float = 240.0,
+    log_dir: Path | None = None,
+) -> RunResult:
+    """`drive_to_goal` in lockstep (`server.lockstep`): the sim and the nodes in this process,
+    stepped together on sim time, so the run is the same whatever the machine's load. The
+    request goes out at a fixed sim time (the stack's readiness is a matter of steps)."""
+    from bot.node import SimNodeConfig
+    from server.lockstep import Lockstep
+
+    world = load_world(world_name)
+    goal = goal or GOALS[world_name]
+    log_dir = log_dir or Path(tempfile.mkdtemp(prefix=f"botlab-lockstep-{world_name}-"))
+    wall0 = time.monotonic()
+    stack = Lockstep(SimNodeConfig(world=world_name, seed=seed), node_args=NODE_ARGS)
+    obs = Observer(stack.bus)
+    result = RunResult(world_name, "not started", logs=log_dir)
+    try:
+        stack.run_for(2.0)  # SLAM's first poses and map, the robot at rest
+        if not (obs.slam_count >= 3 and obs.map_count >= 1 and obs.guidance is not None):
+            result.outcome = (
+                "SLAM or guidance did not start (no SLAM_POSE / SLAM_MAP / GUIDANCE_STATUS)"
+            )
+            return result
+        m_w = _map_from_world(obs)
+        goal_map = m_w.compose(goal)
+        t0 = obs.sim_now_s
+        _request(obs, goal_map)
+        result.outcome = "timed out"
+
+        def settled() -> bool:
+            g = obs.guidance
+            if g is None or math.isnan(g.goal.x):
+                return False
+            near = math.hypot(g.goal.x - goal_map.x, g.goal.y - goal_map.y) < 0.3
+            return near and g.state in (guidance_status_t.REACHED, guidance_status_t.FAILED)
+
+        if stack.run_for(budget_sim_s, settled):
+            g = obs.guidance
+            assert g is not None
+            reached = g.state == guidance_status_t.REACHED
+            result.outcome = "reached" if reached else f"guidance failed: {g.message}"
+        end = obs.truth[-1]
+        planned = [s.utime / 1e6 for s in obs.planner if s.result in PLANNED_CODES]
+        result.first_plan_s = planned[0] - t0 if planned else math.nan
+        result.sim_time_s = end.t - (planned[0] if planned else t0)
+        result.error_m = math.hypot(end.x - goal.x, end.y - goal.y)
+        result.heading_error_deg = abs(math.degrees(wrap_angle(end.theta - goal.theta)))
+        result.replans = obs.max_replans
+        result.recoveries = obs.max_recoveries
+        result.planner_replans = max((int(s.replans) for s in obs.planner), default=0)
+        result.min_clearance_m = _clearance(world, obs.truth)
+        result.contacts = contacts(world, obs.truth)
+        result.contact_notes = contact_notes(world, obs, m_w)
+        save_trace(obs, m_w, log_dir / "trace.npz")
+        result.driven_m = _driven(obs.truth)
+        result.slam_error_max_m, result.slam_error_end_m = _slam_errors(obs, m_w)
+        result.final_pose = end
+    finally:
+        result.collisions = int(stack.sim.bot.collisions)
+        stack.close()
+        result.wall_time_s = time.monotonic() - wall0
     return result
 
 

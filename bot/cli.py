@@ -47,6 +47,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="do not simulate the LIDAR (faster, no LIDAR channel)",
     )
     parser.add_argument(
+        "--publish-clock",
+        action="store_true",
+        help="publish SIM_CLOCK after every step, for nodes run with --sim-time",
+    )
+    parser.add_argument(
         "--watchdog",
         type=float,
         default=None,
@@ -82,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         lcm_url=args.lcm_url,
         duration_s=args.duration,
+        publish_clock=args.publish_clock,
         sim=sim,
     )
 

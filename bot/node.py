@@ -76,6 +76,8 @@ class SimNodeConfig:
         gains_period_s: Period of PID_GAINS (also sent on every change), s.
         timesync_period_s: Period of MBOT_TIMESYNC, s.
         log_period_s: Period of the progress log line (wall time), s.
+        publish_clock: Publish SIM_CLOCK after every step: the clock of the nodes run with
+            `--sim-time` (ROS's `/clock`).
         sim: The simulated bot (its start_time_s is replaced by SIM_EPOCH_S).
     """
 
@@ -89,6 +91,7 @@ class SimNodeConfig:
     gains_period_s: float = 1.0
     timesync_period_s: float = 1.0
     log_period_s: float = 10.0
+    publish_clock: bool = False
     sim: SimConfig = field(default_factory=SimConfig)
 
 
@@ -248,6 +251,8 @@ class SimNode:
         self.publish_periodic()
         out = self.bot.advance(self.config.chunk_s)
         self.publish_output(out)
+        if self.config.publish_clock:  # last: a node that sees it has the step's messages
+            self._publish(ch.SIM_CLOCK, BotTime(self.bot.t))
         return out
 
     def dropped_counts(self) -> dict[str, int]:

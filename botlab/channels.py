@@ -74,6 +74,7 @@ PLANNER_STATUS = "PLANNER_STATUS"
 GUIDANCE_STATUS = "GUIDANCE_STATUS"
 EXPLORATION_CMD = "EXPLORATION_CMD"
 SIM_STATUS = "SIM_STATUS"
+SIM_CLOCK = "SIM_CLOCK"
 EXPLORATION_PROGRESS = "EXPLORATION_PROGRESS"
 DIAGNOSTICS = "DIAGNOSTICS"
 
@@ -88,6 +89,7 @@ CHANNELS: tuple[Channel, ...] = (
     Channel(LIDAR, "lidar_t", "8 Hz", "bot →"),
     Channel(TRUE_POSE, "pose2D_t", "50 Hz", "sim →"),
     Channel(SIM_STATUS, "sim_status_t", "1 Hz", "sim →", status="sim"),
+    Channel(SIM_CLOCK, "timestamp_t", "every step (50 Hz)", "sim → (`--publish-clock`)"),
     Channel(WHEEL_TELEMETRY, "wheel_telemetry_t", "50 Hz", "bot →"),
     Channel(PID_GAINS, "pid_gains_t", "1 Hz and on change", "bot →"),
     Channel(MOTION_STATUS, "motion_status_t", "10 Hz", "bot →"),

@@ -24,7 +24,13 @@ Everything is counted (`dropped`, `restarts`, `jumps`). Pure: the wall time is p
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
+
+if TYPE_CHECKING:
+    from botlab.bus import Bus
+    from botlab.messages import BotTime
 
 
 @dataclass
@@ -152,3 +158,72 @@ class BotClock:
         self._last_s, self._wall_at_last_s = cand.newest_s, wall_s
         self._candidate = None
         return t_s + self._offset_s
+
+
+# -- the clock a node runs on ------------------------------------------------------------------
+
+
+class Clock(Protocol):
+    """Where a node takes its time from: timers, timeouts, rates, watchdogs, pacing.
+
+    The wall (monotonic) clock by default; the sim's clock under `--sim-time`, as ROS 2 nodes
+    take `/clock` under `use_sim_time`. Nothing in a node reads `time.monotonic()` itself
+    (`tests/test_clock_use.py` checks it).
+    """
+
+    def now_s(self) -> float:
+        """The time now, s (monotonic: never goes back)."""
+        ...
+
+
+class WallClock:
+    """The machine's monotonic clock."""
+
+    def now_s(self) -> float:
+        return time.monotonic()
+
+
+WALL: Clock = WallClock()
+"""The default clock of every node."""
+
+
+class SimClock:
+    """The sim's clock: the newest `SIM_CLOCK` stamp (or what a lockstep runner sets).
+
+    It stands still between stamps, and at zero before the first (ROS 2's `use_sim_time` before
+    `/clock`). A stamp behind the newest one (a reordered packet, a sim restarted) is counted in
+    `behind` and does not move it back; a non-finite one is counted in `dropped`.
+    """
+
+    def __init__(self) -> None:
+        self._t_s = 0.0
+        self.stamps = 0
+        self.behind = 0
+        self.dropped = 0
+
+    def now_s(self) -> float:
+        return self._t_s
+
+    def set(self, t_s: float) -> None:
+        """Move the clock to `t_s`, s (sim time)."""
+        if not math.isfinite(t_s):
+            self.dropped += 1
+            return
+        self.stamps += 1
+        if t_s < self._t_s:
+            self.behind += 1
+            return
+        self._t_s = t_s
+
+    def on_stamp(self, stamp: BotTime) -> None:
+        """A `SIM_CLOCK` message (a `Bus.subscribe` handler)."""
+        self.set(stamp.t)
+
+
+def sim_clock_on(bus: Bus) -> SimClock:
+    """A `SimClock` following `SIM_CLOCK` on `bus` (as the bus's messages are handled)."""
+    from botlab import channels, codec
+
+    clock = SimClock()
+    bus.subscribe(channels.SIM_CLOCK, codec.BOT_TIME, clock.on_stamp)
+    return clock

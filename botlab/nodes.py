@@ -9,6 +9,7 @@ counters) and `close` (last words); `run_node` does the rest, the same way for e
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import logging
 import math
@@ -24,6 +25,7 @@ from typing import Protocol
 
 from botlab import lifeline
 from botlab.bus import Bus, SharedLcm
+from botlab.clock import WALL, Clock, sim_clock_on
 
 log = logging.getLogger(__name__)
 
@@ -304,3 +306,18 @@ def _close_all(built: Sequence[tuple[NodeRecipe, Bus, Node]]) -> None:
             bus.stop()
     finally:
         _close_all(rest)
+
+
+def add_time_options(parser: argparse.ArgumentParser) -> None:
+    """`--sim-time`, shared by every node's command line."""
+    parser.add_argument(
+        "--sim-time",
+        action="store_true",
+        help="run on the sim's clock (SIM_CLOCK of `botlab sim --publish-clock`), as a ROS 2 "
+        "node with use_sim_time; default: the wall clock",
+    )
+
+
+def node_clock(args: argparse.Namespace, bus: Bus) -> Clock:
+    """The clock a node built from `args` runs on: the sim's (`--sim-time`) or the wall's."""
+    return sim_clock_on(bus) if getattr(args, "sim_time", False) else WALL

@@ -19,7 +19,6 @@ import argparse
 import logging
 import math
 import threading
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
@@ -39,7 +38,7 @@ from botlab.channels import (
     SLAM_MAP_TILES,
     SLAM_POSE,
 )
-from botlab.clock import BotClock
+from botlab.clock import WALL, BotClock, Clock
 from botlab.codes import ExplorationAction
 from botlab.maptiles import MapFeed
 from botlab.messages import (
@@ -51,7 +50,7 @@ from botlab.messages import (
     PlannerRequest,
     PlannerStatus,
 )
-from botlab.nodes import run_node
+from botlab.nodes import add_time_options, node_clock, run_node
 from botlab.types import OccupancyGrid, Pose2D
 from server.exploration.explore import (
     ExplorerCommand,
@@ -80,6 +79,8 @@ class ExplorerNode:
     status_hz: float = 1.0
     state: ExplorerState = field(default_factory=ExplorerState)
     clock: BotClock = field(default_factory=BotClock)
+    time_source: Clock = WALL
+    """The clock the node runs on: wall by default, the sim's under `--sim-time`."""
     requests: int = 0
     _lock: threading.Lock = field(default_factory=threading.Lock)
     _pose: Pose2D | None = None
@@ -107,17 +108,17 @@ class ExplorerNode:
             start = cmd.action is ExplorationAction.START
             self._command = ExplorerCommand(start, cmd.return_home)
             self._commanded = True
-        self.tick(time.monotonic(), force=True)
+        self.tick(self.time_source.now_s(), force=True)
 
     def on_pose(self, pose: Pose2D) -> None:
         with self._lock:
-            t_s = self.clock.observe(pose.t, time.monotonic())
+            t_s = self.clock.observe(pose.t, self.time_source.now_s())
             if t_s is not None:
                 self._pose = replace(pose, t=t_s)
 
     def on_odometry(self, pose: Pose2D) -> None:
         with self._lock:
-            self.clock.observe(pose.t, time.monotonic())
+            self.clock.observe(pose.t, self.time_source.now_s())
 
     def on_map(self, grid: OccupancyGrid) -> None:
         """A whole map: while tiles come it only fills in tiles not received yet; alone (an
@@ -126,17 +127,17 @@ class ExplorerNode:
             raise ValueError("SLAM_MAP with no cells")
         with self._lock:
             feed = self._map_feed
-            if not feed.tiles_live(time.monotonic()):
+            if not feed.tiles_live(self.time_source.now_s()):
                 feed.remember(grid)
                 self._grid, self._grid_is_new = grid, True
-            elif feed.on_grid(grid, time.monotonic()).changed:
+            elif feed.on_grid(grid, self.time_source.now_s()).changed:
                 self._take_mosaic()
 
     def on_tiles(self, tiles: MapTiles) -> None:
         """Changed tiles of SLAM's growing map (the mosaic keeps unknown cells beyond the
         known extent, so a frontier at its edge is one)."""
         with self._lock:
-            if self._map_feed.on_tiles(tiles, time.monotonic()).changed:
+            if self._map_feed.on_tiles(tiles, self.time_source.now_s()).changed:
                 self._take_mosaic()
 
     def _take_mosaic(self) -> None:
@@ -212,7 +213,7 @@ class ExplorerNode:
     def spin_once(self) -> bool:
         """Handle what arrives within 0.05 s, then step if something is due."""
         self.bus.handle(0.05)
-        self.tick(time.monotonic())
+        self.tick(self.time_source.now_s())
         return True
 
     def report(self) -> str:
@@ -224,6 +225,7 @@ class ExplorerNode:
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lcm-url", default=DEFAULT_LCM_URL, help="LCM URL (default %(default)s)")
+    add_time_options(parser)
     parser.add_argument(
         "--status-hz", type=float, default=1.0, help="EXPLORATION_STATUS rate, bot-clock Hz"
     )
@@ -250,7 +252,12 @@ def build_node(args: argparse.Namespace) -> Callable[[Bus], ExplorerNode]:
             inflation_radius_m=args.inflation_radius_m,
             occupied_threshold=args.occupied_threshold,
         )
-        return ExplorerNode(bus, ExplorerConfig(planner=planner), status_hz=args.status_hz)
+        return ExplorerNode(
+            bus,
+            ExplorerConfig(planner=planner),
+            status_hz=args.status_hz,
+            time_source=node_clock(args, bus),
+        )
 
     return build
 

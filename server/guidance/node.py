@@ -28,7 +28,6 @@ import argparse
 import logging
 import math
 import threading
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
@@ -48,10 +47,10 @@ from botlab.channels import (
     PLANNER_STATUS,
     SLAM_POSE,
 )
-from botlab.clock import BotClock
+from botlab.clock import WALL, BotClock, Clock
 from botlab.codes import PlanCode
 from botlab.messages import GuidanceStatus, Path2D, PlannerRequest, PlannerStatus
-from botlab.nodes import run_node
+from botlab.nodes import add_time_options, node_clock, run_node
 from botlab.types import LidarScan, Pose2D, Twist2D
 from server.guidance.config import PRESETS, GuidanceConfig
 from server.guidance.follow import (
@@ -122,6 +121,8 @@ class GuidanceNode:
     state: GuidanceState = field(default_factory=GuidanceState)
     counters: NodeCounters = field(default_factory=NodeCounters)
     clock: BotClock = field(default_factory=BotClock)
+    time_source: Clock = WALL
+    """The clock the node runs on: wall by default, the sim's under `--sim-time`."""
     _lock: threading.Lock = field(default_factory=threading.Lock)
     _slam: Pose2D | None = None
     _correction: Pose2D | None = None
@@ -159,12 +160,12 @@ class GuidanceNode:
             self.counters.paths += 1
             if not path.poses:  # a stop or a cancel: a path announced before it is not wanted
                 self._announced, self._path_retries = None, 0
-        self.tick(time.monotonic(), force=True)
+        self.tick(self.time_source.now_s(), force=True)
 
     def on_planner_status(self, status: PlannerStatus) -> None:
         planned = status.result in (PlanCode.PLANNED, PlanCode.GOAL_ADJUSTED)
         with self._lock:
-            now_s = self.clock.now(time.monotonic())
+            now_s = self.clock.now(self.time_source.now_s())
             if planned and status.num_waypoints > 0 and now_s is not None:
                 self._announced = (status.goal, now_s)
 
@@ -241,7 +242,7 @@ class GuidanceNode:
     def _observe(self, stamp_s: float) -> float | None:
         """A stamp in local time (None: drop the message); a clock switch (bot restart)
         forgets the odometry, whose poses and times started again."""
-        t_s = self.clock.observe(stamp_s, time.monotonic())
+        t_s = self.clock.observe(stamp_s, self.time_source.now_s())
         if t_s is None and math.log10(self.clock.dropped).is_integer():  # 1st, 10th, 100th...
             log.warning("dropped a message stamped %.3f s: off the bot's clock", stamp_s)
         switches = self.clock.restarts + self.clock.jumps
@@ -354,10 +355,10 @@ class GuidanceNode:
         pose and scan, not one of a string computed for the backlog while the robot drives on.
         """
         handled = 0
-        wait_s = self.wait_s(time.monotonic())
+        wait_s = self.wait_s(self.time_source.now_s())
         while handled < MAX_DRAIN and self.bus.handle(wait_s if not handled else 0.0):
             handled += 1
-        self.tick(time.monotonic())
+        self.tick(self.time_source.now_s())
         return True
 
     def wait_s(self, wall_s: float) -> float:
@@ -404,6 +405,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lcm-url", default=DEFAULT_LCM_URL, help="LCM URL (default %(default)s)")
     parser.add_argument("--rate-hz", type=float, default=20.0, help="control rate, bot-clock Hz")
     parser.add_argument("--status-hz", type=float, default=10.0, help="GUIDANCE_STATUS rate, Hz")
+    add_time_options(parser)
     parser.add_argument(
         "--preset",
         choices=sorted(PRESETS),
@@ -477,6 +479,7 @@ def build_node(args: argparse.Namespace) -> Callable[[Bus], GuidanceNode]:
             rate_hz=args.rate_hz,
             status_hz=args.status_hz,
             use_odometry=not args.no_odometry,
+            time_source=node_clock(args, bus),
         )
 
     return build

@@ -35,9 +35,9 @@ from botlab.channels import (
     SLAM_MAP_TILES,
     SLAM_POSE,
 )
-from botlab.clock import BotClock
+from botlab.clock import WALL, BotClock, Clock
 from botlab.messages import MapTiles, Path2D, PlannerRequest
-from botlab.nodes import run_node
+from botlab.nodes import add_time_options, node_clock, run_node
 from botlab.types import OccupancyGrid, Pose2D
 from server.planning.config import PRESETS, PlannerConfig
 from server.planning.planner import plan_on_map
@@ -62,6 +62,8 @@ class PlannerNode:
     cspace_ms: float = 0.0
     clock: BotClock = field(default_factory=BotClock)
     """Pose and map stamps; the session sees them in the clock's local time."""
+    time_source: Clock = WALL
+    """The clock the node runs on: wall by default, the sim's under `--sim-time`."""
     _lock: threading.Lock = field(default_factory=threading.Lock)
 
     def __post_init__(self) -> None:
@@ -74,48 +76,48 @@ class PlannerNode:
 
     def on_map(self, grid: OccupancyGrid) -> None:
         with self._lock:
-            t_s = self.clock.observe(grid.t, time.monotonic())
+            t_s = self.clock.observe(grid.t, self.time_source.now_s())
             if t_s is None:
                 return
             t0 = time.perf_counter()
-            self.session.set_map(replace(grid, t=t_s), time.monotonic())
+            self.session.set_map(replace(grid, t=t_s), self.time_source.now_s())
             self._after_map(t0)
 
     def on_tiles(self, tiles: MapTiles) -> None:
         with self._lock:
-            t_s = self.clock.observe(tiles.t, time.monotonic())
+            t_s = self.clock.observe(tiles.t, self.time_source.now_s())
             if t_s is None:
                 return
             t0 = time.perf_counter()
-            self.session.set_tiles(replace(tiles, t=t_s), time.monotonic())
+            self.session.set_tiles(replace(tiles, t=t_s), self.time_source.now_s())
             self._after_map(t0)
 
     def _after_map(self, t0: float) -> None:
         t1 = time.perf_counter()
         self.cspace_ms = (t1 - t0) * 1e3
-        out = self.session.check_path(time.monotonic())
+        out = self.session.check_path(self.time_source.now_s())
         self._publish(out, t1)
 
     def on_slam_pose(self, pose: Pose2D) -> None:
         with self._lock:
             local = self._local(pose)
             if local is not None:
-                self.session.on_slam_pose(local, time.monotonic())
+                self.session.on_slam_pose(local, self.time_source.now_s())
 
     def on_odometry(self, pose: Pose2D) -> None:
         with self._lock:
             local = self._local(pose)
             if local is not None:
-                self.session.on_odometry(local, time.monotonic())
+                self.session.on_odometry(local, self.time_source.now_s())
 
     def _local(self, pose: Pose2D) -> Pose2D | None:
-        t_s = self.clock.observe(pose.t, time.monotonic())
+        t_s = self.clock.observe(pose.t, self.time_source.now_s())
         return None if t_s is None else replace(pose, t=t_s)
 
     def on_request(self, request: PlannerRequest) -> None:
         with self._lock:
             t0 = time.perf_counter()
-            out = self.session.on_request(request.goal, time.monotonic())
+            out = self.session.on_request(request.goal, self.time_source.now_s())
             self._publish(out, t0)
 
     def _publish(self, out: PlannerOutput | None, t0: float) -> None:
@@ -153,6 +155,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     """Options of `botlab node planner` (settings not given come from the preset)."""
     parser.add_argument("--lcm-url", default=DEFAULT_LCM_URL, help="LCM bus URL")
     parser.add_argument("--planner", default="astar", help="planner name (astar)")
+    add_time_options(parser)
     parser.add_argument(
         "--preset",
         choices=sorted(PRESETS),
@@ -212,7 +215,9 @@ def build_node(args: argparse.Namespace) -> Callable[[Bus], PlannerNode]:
         session = PlannerSession(cfg=cfg, planner=args.planner, pose_timeout_s=args.pose_timeout_s)
         warm_up(cfg)
         log.info("planner %s: %s", args.planner, cfg)
-        return PlannerNode(bus, session, use_odometry=not args.no_odometry)
+        return PlannerNode(
+            bus, session, use_odometry=not args.no_odometry, time_source=node_clock(args, bus)
+        )
 
     return build
 

@@ -23,9 +23,10 @@ from pathlib import Path
 
 from botlab import channels, codec
 from botlab.bus import Bus
+from botlab.clock import WALL, Clock
 from botlab.codes import DiagnosticLevel
 from botlab.messages import Diagnostic, SlamReset, SlamStatus
-from botlab.nodes import run_node
+from botlab.nodes import add_time_options, node_clock, run_node
 from botlab.types import LidarScan, OccupancyGrid, Pose2D
 from server.slam import persist
 from server.slam.cli import parse_params
@@ -57,6 +58,7 @@ ground station whose bus is still opening hears a later one)."""
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lcm-url", default=channels.DEFAULT_LCM_URL, help="LCM URL")
+    add_time_options(parser)
     parser.add_argument(
         "--mode", choices=sorted(CODE_BY_MODE), default="full_slam", help="start mode"
     )
@@ -110,7 +112,7 @@ class SlamNode:
     Args:
         bus: The bus it subscribes and publishes on.
         service: SLAM with the node's pacing.
-        duration_s: Wall time after which `spin_once` says it is done, s (0: never).
+        duration_s: Time (of `time_source`) after which `spin_once` says it is done, s (0: never).
     """
 
     def __init__(
@@ -121,12 +123,15 @@ class SlamNode:
         *,
         checkpoint: Path | None = None,
         checkpoint_period_s: float = 2.0,
+        time_source: Clock = WALL,
     ) -> None:
         self.bus = bus
+        self.time_source = time_source
+        """The clock the node runs on: wall by default, the sim's under `--sim-time`."""
         self.service = service
         self.checkpoint_period_s = checkpoint_period_s
         self._writer: persist.CheckpointWriter | None = None
-        self._last_checkpoint_s = time.monotonic()
+        self._last_checkpoint_s = self.time_source.now_s()
         self._starts: StartGuard | None = None
         self.set_aside: str | None = None
         """Why the checkpoint was set aside at start (an error alert), None if it was not."""
@@ -139,7 +144,7 @@ class SlamNode:
             )
         self.health = SlamHealth()
         self.duration_s = duration_s
-        self._started_s = time.monotonic()
+        self._started_s = self.time_source.now_s()
         bus.subscribe(channels.LIDAR, codec.SCAN, self._on_lidar)
         bus.subscribe(channels.MBOT_ODOMETRY, codec.POSE, self._on_odometry)
         bus.subscribe(channels.MBOT_SYSTEM_RESET, codec.SLAM_RESET, self._on_reset)
@@ -151,7 +156,7 @@ class SlamNode:
         log.info("SLAM relocated at (%.3f, %.3f, %.3f), map kept", pose.x, pose.y, pose.theta)
 
     def _on_lidar(self, scan: LidarScan) -> None:
-        self.service.on_scan(scan, time.monotonic())
+        self.service.on_scan(scan, self.time_source.now_s())
 
     def _on_odometry(self, pose: Pose2D) -> None:
         self.service.on_odometry(pose)
@@ -177,7 +182,7 @@ class SlamNode:
             False once `duration_s` is over, else True.
         """
         self.bus.handle_pending(timeout_s)
-        now_s = time.monotonic()
+        now_s = self.time_source.now_s()
         out = self.service.step(now_s)
         self.publish(out)
         reports = self.health.update(self.service.slam.stats, now_s)
@@ -339,6 +344,7 @@ def build_node(args: argparse.Namespace) -> Callable[[Bus], SlamNode]:
             duration_s=args.duration,
             checkpoint=Path(args.checkpoint) if args.checkpoint else None,
             checkpoint_period_s=args.checkpoint_period_s,
+            time_source=node_clock(args, bus),
         )
         log.info("SLAM in mode %s", node.service.slam.mode)
         return node
