@@ -2,9 +2,11 @@
 
 Sections (all by default; `--only NAME` repeats):
 
-- `radish`: Intel and ACES (`../shared/datasets/radish/`), scans from FLASER, odometry from ODOM
-  only, no options; ATE against the FLASER poses after SE(2) alignment (graph, rmhc, odometry),
-  seconds; map pictures in `artifacts/slam/`.
+- `radish`: the ten Radish logs (`../shared/datasets/radish/`), tuning and validation apart,
+  scans from FLASER, odometry from ODOM only, no options (`server.eval.reference`, as
+  `botlab eval reference`): ATE against the FLASER poses after SE(2) alignment, relation
+  errors between consecutive scans and across loops, scans/s, closures accepted / rejected,
+  odometry's ATE; the seed's rmhc on Intel and ACES; map pictures in `artifacts/slam/`.
 - `building`: a 2000-scan CARMEN log of the office written here (361 beams over 180°, 5 Hz:
   400 s of log), SLAM time against the log's duration (the target: ≥ 10× real time).
 - `office`: the office world, two figure eights (≥ 15 min), relation errors on the two
@@ -82,31 +84,44 @@ def aligned_ate_m(estimate: list[Pose2D], reference: list[Pose2D]) -> float:
     return ate(estimate, reference, align=True, max_gap_s=100.0).rmse_m
 
 
+RADISH_TUNING = ("intel", "aces", "freiburg-101", "fhw", "freiburg-campus")
+"""Radish logs the defaults may be tuned on."""
+RADISH_VALIDATION = ("acapulco", "seattle", "belgioioso", "orebro", "infinite-corridor")
+"""Radish logs never tuned on (set aside before any tuning; three with broken clocks)."""
+
+
 def bench_radish() -> None:
-    print("== Radish logs: ATE vs the FLASER poses after SE(2) alignment (targets 0.10 / 0.20 m)")
+    from server.eval.reference import format_run, run_reference_log
+
+    print(
+        "== Radish logs, no options: ATE after SE(2) alignment and relation errors against the "
+        "FLASER poses (targets: ATE 0.10 m; broken clocks 0.30 m; ACES 0.20 m; no relation "
+        "over 0.5 m; 100 scans/s)"
+    )
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    for name in ("intel", "aces"):
-        path = DATA / "radish" / f"{name}-corrected.log.gz"
-        if not path.exists():
-            print(f"  {name}: {path} missing, not measured here")
-            continue
-        log = read_log(path)
-        figures = {}
-        for method in ("graph", "rmhc"):
-            start = time.perf_counter()
-            run = run_log(log, log.config.with_overrides({"method": method}))
-            seconds = time.perf_counter() - start
-            to_map = run.map_in_log.inverse()
-            reference = [dataclasses.replace(to_map.compose(p), t=p.t) for p in log.laser_poses]
-            figures[method] = (aligned_ate_m(run.trajectory, reference), seconds)
-            figures["odometry"] = (aligned_ate_m(run.odometry, reference), 0.0)
-            write_map(run.grid, ARTIFACTS / f"{name}_{method}")
-        g, r, o = figures["graph"], figures["rmhc"], figures["odometry"]
-        print(
-            f"  {name}: {len(log)} scans | graph ATE {g[0]:.3f} m in {g[1]:.1f} s | "
-            f"rmhc-only {r[0]:.3f} m in {r[1]:.1f} s | odometry {o[0]:.3f} m | "
-            f"maps artifacts/slam/{name}_graph.png, {name}_rmhc.png"
-        )
+    for split, names in (("tuning", RADISH_TUNING), ("validation", RADISH_VALIDATION)):
+        print(f"  -- {split} logs")
+        for name in names:
+            path = DATA / "radish" / f"{name}-corrected.log.gz"
+            if not path.exists():
+                print(f"  {name}: {path} missing, not measured here")
+                continue
+            log = read_log(path)
+            result, run = run_reference_log(path, log=log)
+            write_map(run.grid, ARTIFACTS / f"{name}_graph")
+            print(f"  {format_run(result)} (load {os.getloadavg()[0]:.1f})", flush=True)
+            if name in ("intel", "aces"):
+                start = time.perf_counter()
+                rmhc_run = run_log(log, log.config.with_overrides({"method": "rmhc"}))
+                seconds = time.perf_counter() - start
+                to_map = rmhc_run.map_in_log.inverse()
+                reference = [dataclasses.replace(to_map.compose(p), t=p.t) for p in log.laser_poses]
+                write_map(rmhc_run.grid, ARTIFACTS / f"{name}_rmhc")
+                print(
+                    f"    {name} rmhc-only (the seed): ATE "
+                    f"{aligned_ate_m(rmhc_run.trajectory, reference):.3f} m in {seconds:.1f} s"
+                )
+    print("  maps: artifacts/slam/<log>_graph.png")
 
 
 def write_building_log(path: Path, scans: int = 2000, rate_hz: float = 5.0) -> float:

@@ -3,6 +3,12 @@
     botlab eval sim --world maze --duration 180 --seed 1 [--out DIR]
     botlab eval log RUN.lcm [--out DIR]
     botlab eval relations TRAJECTORY.tum --relations FILE
+    botlab eval reference LOG [LOG ...]
+
+`reference` runs SLAM with no options on CARMEN logs whose laser lines carry a reference
+trajectory (the Radish "corrected" logs) and prints, per log, ATE after SE(2) alignment, the
+relation errors between consecutive scans and across loops (mean, share over 0.5 m), scans/s
+and the loop closures accepted and rejected (`server.eval.reference`).
 
 ATE is reported without alignment (SLAM starts at the true start pose, so this is the honest
 figure) and, beside it, after the best SE(2) alignment. The relation metric (Kümmerle et al.
@@ -59,6 +65,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     rel = sub.add_parser("relations", help="relation metric of a TUM trajectory")
     rel.add_argument("trajectory", type=Path, help="TUM trajectory file")
     rel.add_argument("--relations", type=Path, required=True, help="t1 t2 x y z roll pitch yaw")
+    ref = sub.add_parser(
+        "reference", help="SLAM on CARMEN logs with a reference trajectory (Radish corrected)"
+    )
+    ref.add_argument("logs", type=Path, nargs="+", help="CARMEN logs (laser poses = reference)")
+    ref.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -67,6 +78,8 @@ def run(args: argparse.Namespace) -> int:
             return _run_sim(args)
         if args.eval_command == "log":
             return _run_log(args)
+        if args.eval_command == "reference":
+            return _run_reference(args)
         return _run_relations(args)
     except (OSError, ValueError) as exc:
         sys.stderr.write(f"botlab eval: {exc}\n")
@@ -120,6 +133,25 @@ def _run_log(args: argparse.Namespace) -> int:
         estimate = slam.trajectory()
     _report(estimate, odometry, log.truth, args.out, slam.occupancy_grid())
     return 0
+
+
+def _run_reference(args: argparse.Namespace) -> int:
+    from server.eval.reference import format_run, run_reference_log
+    from server.slam.cli import parse_params
+    from server.slam.logs import LogFormatError
+
+    overrides = parse_params(args.param)
+    failed = False
+    for path in args.logs:
+        try:
+            result, _ = run_reference_log(path, overrides=overrides)
+        except LogFormatError as exc:
+            sys.stderr.write(f"botlab eval: {exc}\n")
+            return 2
+        sys.stdout.write(format_run(result) + "\n")
+        sys.stdout.flush()
+        failed = failed or result.failure is not None
+    return 3 if failed else 0
 
 
 def _run_relations(args: argparse.Namespace) -> int:
