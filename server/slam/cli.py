@@ -194,6 +194,7 @@ REPAIR_TEXT = {
     "unordered_scan_stamps": "scan stamps that cannot order the scans (equal, zero, negative "
     "or going backwards)",
     "scans_restamped_in_line_order": "scans read in line order and restamped",
+    "scan_stamps_out_of_order_sorted": "scan stamps out of order (the scans sorted by time)",
     "odometry_lines_repeating_a_scan_pose": "ODOM lines repeating a scan's pose, not used as "
     "motion",
     "scan_gaps_without_odometry": "gaps between scans without an ODOM increment",

@@ -51,6 +51,12 @@ class GraphConfig:
         motion_model_window_m: Without odometry the prediction is the last scan's motion
             repeated (constant velocity); the front-end window is this much wider, m ...
         motion_model_window_rad: ... and this much wider in heading, rad.
+        coarse_above_rad: Without odometry (the motion model's prediction), a front-end
+            search over a heading window wider than this is coarse to fine: first a heading
+            grid whose step moves a hit `coarse_range_m` away by a cell, over the window ...
+        coarse_range_m: ... m, then the fine grid over two coarse steps and at most
+            `coarse_fine_window_m` around the coarse result, m.
+        coarse_fine_window_m: See `coarse_range_m`, m.
         keyframe_distance_m: A scan becomes a keyframe (a graph node whose scan is kept) after
             this much motion since the last keyframe, m ...
         keyframe_angle_rad: ... or this much turn, rad ...
@@ -109,6 +115,9 @@ class GraphConfig:
     window_prior: float = 0.05
     motion_model_window_m: float = 0.5
     motion_model_window_rad: float = 0.5
+    coarse_above_rad: float = 0.4
+    coarse_range_m: float = 2.0
+    coarse_fine_window_m: float = 0.2
     keyframe_distance_m: float = 0.25
     keyframe_angle_rad: float = 0.35
     keyframe_interval_s: float = 10.0

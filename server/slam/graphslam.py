@@ -36,7 +36,7 @@ import numpy.typing as npt
 from botlab.types import LidarScan, OccupancyGrid, Pose2D, wrap_angle
 from server.slam.config import GraphConfig, SlamConfig, SlamMode
 from server.slam.grid import FREE, OCCUPIED_BELIEF, UNKNOWN
-from server.slam.matcher import Match, Window, search, thin_hits
+from server.slam.matcher import Match, Window, angle_step_for, search, thin_hits
 from server.slam.posegraph import PoseGraph, Sigmas
 from server.slam.scan import BodyTwist, PreparedScan, odometry_step, prepare_scan
 from server.slam.tiles import TiledMap
@@ -476,11 +476,29 @@ class GraphSlam:
             self.stats.grid_searches += 1
             reach = GRID_REFINE_CELLS * cell
         tx, ty = self._thin(hx, hy) if window.xy_m > 0 else (hx, hy)
+        start = (predicted.x, predicted.y, predicted.theta)
+        if self._weak_prediction and window.theta_rad > g.coarse_above_rad:
+            # Without odometry, coarse to fine: a heading grid for hits `coarse_range_m` away
+            # over the whole window, then the fine grid over two coarse steps around its best.
+            coarse = search(
+                target,
+                tx,
+                ty,
+                start,
+                window,
+                refine=False,
+                occupied_threshold=OCCUPIED_BELIEF,
+                prior_at_edge=g.window_prior,
+                angle_step_range_m=g.coarse_range_m,
+            )
+            step = angle_step_for(g.coarse_range_m, cell)
+            start = (coarse.x_m, coarse.y_m, coarse.theta_rad)
+            window = Window(min(window.xy_m, g.coarse_fine_window_m), 2 * step)
         found = search(
             target,
             tx,
             ty,
-            (predicted.x, predicted.y, predicted.theta),
+            start,
             window,
             refine=False,
             occupied_threshold=OCCUPIED_BELIEF,

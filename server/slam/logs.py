@@ -334,6 +334,9 @@ CARMEN_LINE_ORDER_PERIOD_S = 1.0
 """Scan times given to a log read in line order (its own stamps cannot order anything), s."""
 CARMEN_REPEAT_TOLERANCE = 1e-4
 """An ODOM line within this (m and rad) of the laser pose just before it repeats that pose."""
+CARMEN_LINE_ORDER_SHARE = 0.05
+"""A log with more than this share of laser stamps that cannot order the scans is read in line
+order; with fewer (a line or two out of place) its scans are sorted by time as usual."""
 CARMEN_MIN_ODOMETRY_SHARE = 0.5
 """A log read in line order has usable odometry only if at least this share of the gaps
 between scans hold an ODOM line that is not a repeat of a laser pose."""
@@ -358,8 +361,9 @@ def read_carmen(path: Path) -> SlamLog:
     The lidar's forward offset is `robot_frontlaser_offset` if the log sets it, else the median
     of laser pose relative to robot pose.
 
-    A log whose laser stamps cannot order its scans (equal, zero, negative or going backwards)
-    is read in line order instead (`_carmen_line_order`): the repairs are counted in
+    A log in which more than `CARMEN_LINE_ORDER_SHARE` of the laser stamps cannot order the
+    scans (equal, zero, negative or going backwards) is read in line order instead
+    (`_carmen_line_order`); a few are sorted by time. The repairs are counted in
     `SlamLog.repairs`.
     """
     lines: list[_CarmenLine] = []
@@ -389,12 +393,12 @@ def read_carmen(path: Path) -> SlamLog:
                 raise LogFormatError(f"{path}:{number}: ODOM line with a non-finite value")
     laser_times = [line.scan.t for line in lines if line.scan is not None]
     broken = _unordered_stamps(laser_times)
-    if broken:
+    if broken > CARMEN_LINE_ORDER_SHARE * len(laser_times):
         records, laser_poses, repairs = _carmen_line_order(lines)
         repairs = {"unordered_scan_stamps": broken, **repairs}
     else:
         records, laser_poses = _carmen_by_time(lines)
-        repairs = {}
+        repairs = {"scan_stamps_out_of_order_sorted": broken} if broken else {}
     if param_offset is not None:
         offset = param_offset
     else:

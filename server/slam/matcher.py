@@ -320,6 +320,7 @@ def search(
     prior_at_edge: float = 0.0,
     fit_prior_per_cell: float = FIT_PRIOR_PER_CELL,
     fit_prior_per_rad: float = FIT_PRIOR_PER_RAD,
+    angle_step_range_m: float = ANGLE_STEP_RANGE_M,
 ) -> Match:
     """Match hits (robot frame, m) to `target` within `window` around `start` (x, y, theta).
 
@@ -342,6 +343,8 @@ def search(
         fit_prior_per_cell: The fit's prior towards its start: cost of one cell, squared, in
             mean squared value (of FREE) per hit.
         fit_prior_per_rad: The same for one radian of heading.
+        angle_step_range_m: The heading grid's step moves a hit this far away by about one
+            cell (smaller: a coarser heading grid, for a first pass over a wide window), m.
     """
     cell = target.cell_size_m
     inv = 1.0 / cell
@@ -357,7 +360,7 @@ def search(
         far = float(np.max(distance[near])) if gx.size else 1.0
         # The heading grid is set for hits at most ANGLE_STEP_RANGE_M away: farther ones may
         # move by a cell or two between steps, which the fit that follows takes up.
-        step = angle_step_for(min(far, ANGLE_STEP_RANGE_M), cell)
+        step = angle_step_for(min(far, angle_step_range_m), cell)
         steps = math.ceil(window.theta_rad / step)
         levels = 0
         while (1 << (levels + 1)) <= 2 * window_px and levels < max_levels:

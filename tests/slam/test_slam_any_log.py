@@ -155,3 +155,17 @@ def test_a_run_that_matches_nothing_fails_clearly(
     assert not (out / "trajectory.tum").exists() and not (out / "map.png").exists()
     summary = json.loads((out / "summary.json").read_text())
     assert summary["failed"] and summary["matched_share"] == 0.0
+
+
+def test_a_stamp_or_two_out_of_order_is_sorted_not_read_in_line_order(tmp_path: Path) -> None:
+    write_log(tmp_path / "plain.log")
+    lines = (tmp_path / "plain.log").read_text().splitlines()
+    flaser = [k for k, line in enumerate(lines) if line.startswith("FLASER")]
+    # The tenth scan stamped as the ninth (as in Intel's log: 4 such stamps of 910).
+    tokens = lines[flaser[9]].split()
+    tokens[-3] = tokens[-1] = lines[flaser[8]].split()[-3]
+    lines[flaser[9]] = " ".join(tokens)
+    (tmp_path / "one.log").write_text("\n".join(lines) + "\n")
+    log = read_log(tmp_path / "one.log")
+    assert log.repairs == {"scan_stamps_out_of_order_sorted": 1}
+    assert log.records[1].scan.t == read_log(tmp_path / "plain.log").records[1].scan.t
