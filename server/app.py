@@ -28,12 +28,18 @@ from fastapi import APIRouter, FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from botlab import channels as ch
 from botlab.bus import Bus
 from botlab.messages import SimStatus
 from server.api.docs import add_docs
-from server.api.guards import BodyLimitMiddleware, validation_error_handler
+from server.api.guards import (
+    BodyLimitMiddleware,
+    SafeJSONResponse,
+    http_error_handler,
+    validation_error_handler,
+)
 from server.api.routes import (
     alerts,
     calibration,
@@ -379,6 +385,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         description="REST API of the ground station; the live stream is the `/ws` websocket "
         "(docs/ws-protocol.md). Metres, radians, seconds; map frame, REP-103.",
         lifespan=lifespan,
+        default_response_class=SafeJSONResponse,
         docs_url=None,
         redoc_url=None,
     )
@@ -386,6 +393,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.dependency_overrides[get_settings] = lambda: settings
     app.state.access = policy
     app.add_exception_handler(RequestValidationError, validation_error_handler)
+    app.add_exception_handler(StarletteHTTPException, http_error_handler)
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
     app.add_middleware(AccessMiddleware, policy=policy)  # outermost: runs first
     app.add_exception_handler(ControlRefusedError, _control_refused)
@@ -401,7 +409,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
 async def _control_refused(_request: Request, exc: Exception) -> JSONResponse:
     """A command refused while control is off (a replay is open): 409 with the reason."""
-    return JSONResponse({"detail": str(exc)}, status_code=409)
+    return SafeJSONResponse({"detail": str(exc)}, status_code=409)
 
 
 async def _service_error(_request: Request, exc: Exception) -> JSONResponse:
@@ -409,5 +417,5 @@ async def _service_error(_request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, ServiceError)
     if exc.status == 422:  # the shape every 422 has (the OpenAPI's HTTPValidationError)
         detail = [{"loc": ["body"], "msg": str(exc), "type": "value_error"}]
-        return JSONResponse({"detail": detail}, status_code=422)
-    return JSONResponse({"detail": str(exc)}, status_code=exc.status)
+        return SafeJSONResponse({"detail": detail}, status_code=422)
+    return SafeJSONResponse({"detail": str(exc)}, status_code=exc.status)

@@ -6,6 +6,9 @@
   OpenAPI declares (`HTTPValidationError`), with the rejected values made JSON-safe: NaN,
   Infinity and 1e999 (which JSON parsing turns into infinity) are echoed as strings. FastAPI's
   own handler fails to encode them and answers 500.
+- `SafeJSONResponse` is every JSON answer (the app's default response class and the body of
+  every error handler): whatever a request carried into it (a lone surrogate `"\ud800"`, which
+  UTF-8 cannot encode and which made every 422 that echoed it a 500; a NaN), the body encodes.
 - `unprocessable(reason)` is the same 422 shape for a refusal a route decides (a goal outside
   the map, a full mission queue), so every 422 matches the schema.
 """
@@ -19,7 +22,8 @@ from typing import Any
 
 from fastapi import HTTPException, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 Scope = MutableMapping[str, Any]
 Message = MutableMapping[str, Any]
@@ -28,18 +32,40 @@ Send = Callable[[Message], Awaitable[None]]
 ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
 
 
+def utf8_safe(text: str) -> str:
+    """`text` with every lone surrogate (which UTF-8 cannot encode) as U+FFFD."""
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return "".join("\ufffd" if 0xD800 <= ord(c) <= 0xDFFF else c for c in text)
+    return text
+
+
 def json_safe(value: Any) -> Any:
-    """`value` with every non-finite float as a string and anything else JSON cannot hold as
-    its `repr` (what a validation error echoes)."""
+    """`value` with every non-finite float as a string, every lone surrogate replaced and
+    anything else JSON cannot hold as its `repr` (what a validation error echoes)."""
     if isinstance(value, float):
         return value if math.isfinite(value) else repr(value)
-    if isinstance(value, (str, int, bool)) or value is None:
+    if isinstance(value, str):
+        return utf8_safe(value)
+    if isinstance(value, (int, bool)) or value is None:
         return value
     if isinstance(value, dict):
-        return {str(k): json_safe(v) for k, v in value.items()}
+        return {utf8_safe(str(k)): json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [json_safe(v) for v in value]
-    return repr(value)
+    return utf8_safe(repr(value))
+
+
+class SafeJSONResponse(JSONResponse):
+    """A JSON answer that always encodes: when the content holds what JSON or UTF-8 cannot
+    (a lone surrogate, a NaN, an object), it is sent as `json_safe` makes it."""
+
+    def render(self, content: Any) -> bytes:
+        try:
+            return super().render(content)
+        except (TypeError, ValueError):  # UnicodeEncodeError is a ValueError
+            return super().render(json_safe(content))
 
 
 def error_items(errors: Any) -> list[dict[str, Any]]:
@@ -47,8 +73,10 @@ def error_items(errors: Any) -> list[dict[str, Any]]:
     items = []
     for error in errors:
         item: dict[str, Any] = {
-            "loc": [p if isinstance(p, (str, int)) else str(p) for p in error.get("loc", ())],
-            "msg": str(error.get("msg", "")),
+            "loc": [
+                json_safe(p if isinstance(p, (str, int)) else str(p)) for p in error.get("loc", ())
+            ],
+            "msg": utf8_safe(str(error.get("msg", ""))),
             "type": str(error.get("type", "value_error")),
         }
         if "input" in error:
@@ -60,7 +88,16 @@ def error_items(errors: Any) -> list[dict[str, Any]]:
 async def validation_error_handler(_request: Request, exc: Exception) -> JSONResponse:
     """422 `{"detail": [...]}` for a body, path or query that does not validate."""
     assert isinstance(exc, RequestValidationError)
-    return JSONResponse(status_code=422, content={"detail": error_items(exc.errors())})
+    return SafeJSONResponse(status_code=422, content={"detail": error_items(exc.errors())})
+
+
+async def http_error_handler(_request: Request, exc: Exception) -> Response:
+    """FastAPI's HTTPException answer (`{"detail": ...}`), in a body that always encodes (a
+    route's message may quote what the request named)."""
+    assert isinstance(exc, StarletteHTTPException)
+    if exc.status_code in (204, 304):
+        return Response(status_code=exc.status_code, headers=exc.headers)
+    return SafeJSONResponse({"detail": exc.detail}, exc.status_code, headers=exc.headers)
 
 
 def unprocessable(reason: str, *loc: str | int) -> HTTPException:

@@ -39,6 +39,7 @@ from botlab import channels as ch
 from botlab.channels import status_channels
 from botlab.codec import FLOAT32_MAX, channel_codec
 from botlab.jsonable import field_docs, summary, to_jsonable
+from botlab.maptiles import POSE_LIMIT_M
 from botlab.messages import MotionStatus, Path2D, PidGains, WheelTelemetry
 from botlab.types import LidarScan, Pose2D
 from server.model.alerts import Alert
@@ -574,6 +575,12 @@ Wire32 = Annotated[
 ]
 """A finite float that fits a float32 LCM field (strict: `true` is not a number)."""
 
+PoseXY = Annotated[
+    float, pydantic.Field(strict=True, allow_inf_nan=False, ge=-POSE_LIMIT_M, le=POSE_LIMIT_M)
+]
+"""A map coordinate of a pose estimate: within `botlab.maptiles.POSE_LIMIT_M` (50 m) of the
+origin, where SLAM's map can hold it (a far one made SLAM crash on every restart)."""
+
 
 def _describe(schema: dict[str, Any], cls: type[Any]) -> None:
     """The JSON schema (OpenAPI) of a message, described by its docstring."""
@@ -658,8 +665,8 @@ class SetPoseMessage:
 
     Attributes:
         type: "set_pose".
-        x: Map x, m.
-        y: Map y, m.
+        x: Map x, m, within 50 m of the origin (`botlab.maptiles.POSE_LIMIT_M`).
+        y: Map y, m, within 50 m of the origin.
         theta: Heading, rad, CCW.
         relocate_slam: Also tell SLAM the robot is here (SLAM_INITIAL_POSE): it relocalizes on
             its current map, which is kept.
@@ -668,8 +675,8 @@ class SetPoseMessage:
     __pydantic_config__ = COMMAND_CONFIG
     REST: ClassVar[str] = "POST /api/pose"
     type: Literal["set_pose"] = field(default="set_pose", kw_only=True)
-    x: Wire32
-    y: Wire32
+    x: PoseXY
+    y: PoseXY
     theta: Wire32
     relocate_slam: bool = True
 

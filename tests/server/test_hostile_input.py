@@ -4,6 +4,7 @@ websocket message, a failing background step, a taken port. Each is a regression
 from __future__ import annotations
 
 import json
+import math
 import os
 import socket
 import subprocess
@@ -207,7 +208,51 @@ def test_a_far_set_pose_is_422_saying_the_limit_and_never_reaches_slam(
     resets = recorder.listen("MBOT_ODOMETRY_RESET", pose2D_t)
     answer = client.post("/api/pose", json={"x": x, "y": 0, "theta": 0})
     assert answer.status_code == 422, answer.text
-    assert f"at most {POSE_LIMIT_M:g} m" in answer.text
+    assert f"less than or equal to {POSE_LIMIT_M:g}" in answer.text
     assert client.post("/api/pose", json={"x": 0.5, "y": 0, "theta": 0}).status_code == 202
     recorder.wait("SLAM_INITIAL_POSE")
     assert [p.x for p in sent] == [0.5] and [p.x for p in resets] == [0.5]
+
+
+LONE = '"\\ud800"'
+"""A JSON string holding a lone surrogate: Python reads it, UTF-8 cannot encode it."""
+
+
+@pytest.mark.parametrize(
+    ("method", "path", "text"),
+    [
+        ("POST", "/api/goal", f'{{"x": 0.2, "y": {LONE}}}'),
+        ("POST", "/api/goal", f'{{"x": 0.2, "y": 0.1, {LONE}: 1}}'),
+        ("POST", "/api/missions", f'{{"waypoints": [{{"x": 0.5, "y": {LONE}}}]}}'),
+        ("POST", "/api/maps", f'{{"name": {LONE}}}'),
+        ("POST", "/api/recordings", f'{{"action": "start", "name": {LONE}}}'),
+        ("POST", "/api/replay", f'{{"recording": {LONE}, "name": {LONE}}}'),
+        ("POST", "/api/slam-runs", f'{{"recording": {LONE}, "params": {{{LONE}: {LONE}}}}}'),
+        ("POST", "/api/presets", f'{{"name": {LONE}, "nodes": {LONE}}}'),
+        ("POST", "/api/pose", f'{{"x": 0, "y": 0, "theta": {LONE}}}'),
+        ("POST", "/api/alerts/ack", f'{{"key": {LONE}}}'),
+    ],
+)
+def test_a_lone_surrogate_is_an_error_that_encodes_never_500(
+    client: TestClient, method: str, path: str, text: str
+) -> None:
+    """Issue 19.5: the 422 handler echoed "\\ud800" and failed to encode it (500)."""
+    answer = client.request(
+        method, path, content=text.encode(), headers={"content-type": "application/json"}
+    )
+    assert 400 <= answer.status_code < 500, (path, answer.status_code, answer.text)
+    body = answer.json()
+    assert body["detail"], body
+    answer.content.decode("utf-8")  # strict: the body is UTF-8
+
+
+def test_every_json_answer_encodes_whatever_it_holds() -> None:
+    from server.api.guards import SafeJSONResponse
+
+    body = SafeJSONResponse({"detail": "\ud800", "n": math.nan, "\udfff": [object()]}).body
+    back = json.loads(body.decode("utf-8"))
+    assert (
+        back["detail"] == "\ufffd"
+        and back["n"] == "nan"
+        and list(back) == ["detail", "n", "\ufffd"]
+    )

@@ -430,8 +430,8 @@ export const MOTION_STATES = Object.freeze(/** @type {const} */ (["idle", "activ
  * `set_pose`: the pose estimate: odometry reset there and (with `relocate_slam`) SLAM relocalized there on its kept map; the trajectories are cleared and guidance pauses until `resume` or a goal.
  * @typedef {Object} SetPoseMessage
  * @property {"set_pose"} type "set_pose".
- * @property {number} x Map x, m.
- * @property {number} y Map y, m.
+ * @property {number} x Map x, m, within 50 m of the origin (`botlab.maptiles.POSE_LIMIT_M`).
+ * @property {number} y Map y, m, within 50 m of the origin.
  * @property {number} theta Heading, rad, CCW.
  * @property {boolean} [relocate_slam] Also tell SLAM the robot is here (SLAM_INITIAL_POSE): it relocalizes on its current map, which is kept.
  */

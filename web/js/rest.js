@@ -548,7 +548,7 @@ export const postCalibration = (body) => api("POST", `/api/calibration`, body);
 
 /**
  * `POST /api/pose`: Post Pose.
- * The websocket's `set_pose` message over REST. MBOT_ODOMETRY_RESET to (x, y, theta); with `relocate_slam`, SLAM_INITIAL_POSE too (the map is kept). The path is cancelled and guidance holds (a running mission pauses) until `POST /api/missions/resume` or a new goal: the old path is in the old frame.
+ * The websocket's `set_pose` message over REST. MBOT_ODOMETRY_RESET to (x, y, theta); with `relocate_slam`, SLAM_INITIAL_POSE too (the map is kept). The path is cancelled and guidance holds (a running mission pauses) until `POST /api/missions/resume` or a new goal: the old path is in the old frame. 422 for a pose beyond what SLAM's map can hold (`botlab.maptiles.POSE_LIMIT_M` in x and in y).
  * @param {SetPoseMessage} body
  * @returns {Promise<Accepted>}
  */
