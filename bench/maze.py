@@ -644,13 +644,105 @@ def explore(
     return result
 
 
+FAR_GOAL_M = (25.0, 40.0)
+"""Goals on floors are this far from the start along the shortest path in the true map, m."""
+
+
+def far_goal(world: World, seed: int, span_m: tuple[float, float] = FAR_GOAL_M) -> Pose2D:
+    """A goal `span_m` away from the world's start along the true map's shortest path, drawn
+    with `seed` among free cells with 0.3 m of clearance (the robot knows none of the way)."""
+    cfg = PlannerConfig(clearance_weight=0.0, unknown_weight=0.0, inflation_radius_m=INFLATION_M)
+    space = compute_cspace(world.to_occupancy_grid(), cfg)
+    rng = np.random.default_rng(seed)
+    roomy = np.argwhere(space.clearance_m >= 0.3)
+    start = (world.start.x, world.start.y)
+    for _ in range(400):
+        r, c = roomy[int(rng.integers(0, len(roomy)))]
+        x = world.origin_x_m + (c + 0.5) * world.resolution_m
+        y = world.origin_y_m + (r + 0.5) * world.resolution_m
+        if not 0.5 * span_m[0] <= math.dist(start, (x, y)) <= span_m[1]:
+            continue  # (the path is at least the straight line: no search for these)
+        try:
+            length_m = astar.plan(space, start, (x, y), cfg).length_m
+        except astar.PlanningError:
+            continue
+        if span_m[0] <= length_m <= span_m[1]:
+            return Pose2D(x, y, float(rng.uniform(-math.pi, math.pi)))
+    raise RuntimeError(f"no goal {span_m} m from the start of {world.name}")
+
+
+def floor_runs(
+    seeds: list[int], *, size: str, speed: float, office: bool, out_dir: Path
+) -> list[tuple[str, RunResult, float]]:
+    """Goals 25–40 m through unknown space on generated floors (and the office world): each run
+    with its oracle time, computed in this run from the true map."""
+    from bot.floors import FloorSpec, generate_floor, parse_size, write_floor
+
+    width_m, height_m = parse_size(size)
+    worlds: list[tuple[str, int]] = []
+    for seed in seeds:
+        path = out_dir / f"floor-{seed}.yaml"
+        write_floor(generate_floor(FloorSpec(seed=seed, width_m=width_m, height_m=height_m)), path)
+        worlds.append((str(path), seed))
+    if office:
+        worlds.append(("office", 0))
+    max_speed = GuidanceConfig().max_speed_m_s
+    out = []
+    for name, seed in worlds:
+        world = load_world(name)
+        goal = far_goal(world, seed)
+        length_m, oracle_s = oracle(world, goal, max_speed)
+        budget_s = max(240.0, 4.0 * oracle_s)
+        label = Path(name).stem
+        print(
+            f"{label}: goal ({goal.x:.2f}, {goal.y:.2f}) from ({world.start.x:.2f}, "
+            f"{world.start.y:.2f}), oracle {length_m:.1f} m = {oracle_s:.1f} s",
+            flush=True,
+        )
+        r = drive_to_goal(name, goal=goal, speed=speed, seed=seed, budget_sim_s=budget_s)
+        print(f"  {r.line()}  [logs {r.logs}]; ratio {r.sim_time_s / oracle_s:.2f}", flush=True)
+        out.append((label, r, oracle_s))
+    return out
+
+
+def summarize_floors(runs: list[tuple[str, RunResult, float]]) -> str:
+    """Reached count, median and worst ratio to the oracle, collisions."""
+    ok = [(r, o) for _, r, o in runs if r.outcome == "reached" and r.error_m <= 0.10]
+    ratios = sorted(r.sim_time_s / o for r, o in ok)
+    collisions = sum(max(r.collisions, 0) for _, r, _ in runs)
+    line = f"reached within 0.10 m: {len(ok)}/{len(runs)}; collisions {collisions}"
+    if ratios:
+        line += (
+            f"; time / oracle median {statistics.median(ratios):.2f} (target <= 2.0), worst "
+            f"{ratios[-1]:.2f} (target <= 3) of those reached"
+        )
+    return line
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--world", default="maze", choices=sorted(GOALS))
     parser.add_argument("--runs", type=int, default=3)
     parser.add_argument("--speed", type=float, default=3.0, help="sim speed-up (2 cores: 2-4)")
     parser.add_argument("--explore", action="store_true", help="also one exploration run")
+    parser.add_argument(
+        "--floors",
+        type=int,
+        default=0,
+        help="instead: goals 25-40 m away on this many generated floors (seeds from --first-seed)",
+    )
+    parser.add_argument("--first-seed", type=int, default=100, help="first floor seed")
+    parser.add_argument("--size", default="60x60", help="floor size, m (default 60x60)")
+    parser.add_argument("--office", action="store_true", help="with --floors: also the office")
     args = parser.parse_args()
+    if args.floors or args.office:
+        seeds = list(range(args.first_seed, args.first_seed + args.floors))
+        out_dir = Path(tempfile.mkdtemp(prefix="botlab-floors-"))
+        runs = floor_runs(
+            seeds, size=args.size, speed=args.speed, office=args.office, out_dir=out_dir
+        )
+        print(summarize_floors(runs))
+        return 0 if all(r.outcome == "reached" for _, r, _ in runs) else 1
     max_speed = GuidanceConfig().max_speed_m_s
     world = load_world(args.world)
     length_m, oracle_s = oracle(world, GOALS[args.world], max_speed)

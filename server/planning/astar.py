@@ -296,8 +296,48 @@ def _line_ok(
 
 
 @numba.njit(cache=True)
-def _simplify(blocked: BoolArray, penalty: F32Array, rows: I64Array, cols: I64Array) -> I64Array:
-    """Greedy line-of-sight shortcuts; returns the indices of the kept path points."""
+def _line_meets(mask: BoolArray, r0: int, c0: int, r1: int, c1: int) -> bool:
+    """True if the supercover segment runs through a `mask` cell after its first cell."""
+    nr = abs(r1 - r0)
+    nc = abs(c1 - c0)
+    sr = 1 if r1 > r0 else -1
+    sc = 1 if c1 > c0 else -1
+    r = r0
+    c = c0
+    ir = 0
+    ic = 0
+    while ir < nr or ic < nc:
+        decision = (1 + 2 * ic) * nr - (1 + 2 * ir) * nc
+        if decision == 0:
+            r += sr
+            c += sc
+            ir += 1
+            ic += 1
+        elif decision < 0:
+            c += sc
+            ic += 1
+        else:
+            r += sr
+            ir += 1
+        if mask[r, c]:
+            return True
+    return False
+
+
+@numba.njit(cache=True)
+def _simplify(
+    blocked: BoolArray,
+    penalty: F32Array,
+    rows: I64Array,
+    cols: I64Array,
+    unknown: BoolArray,
+    unknown_costs: bool,
+) -> I64Array:
+    """Greedy line-of-sight shortcuts; returns the indices of the kept path points.
+
+    With `unknown_costs` (unknown cells cost extra), a shortcut runs through unknown cells only
+    where the path it replaces does after its anchor: the path's way into the unknown (at the
+    frontier it chose) is kept."""
     n = rows.shape[0]
     keep = np.empty(n, dtype=np.int64)
     m = 0
@@ -308,8 +348,13 @@ def _simplify(blocked: BoolArray, penalty: F32Array, rows: I64Array, cols: I64Ar
         limit = penalty[rows[anchor], cols[anchor]]
         best = anchor + 1
         j = anchor + 1
+        all_unknown = True
         while j < n:
             limit = max(limit, penalty[rows[j], cols[j]])
+            all_unknown = all_unknown and unknown[rows[j], cols[j]]
+            entering = unknown_costs and not all_unknown
+            if entering and _line_meets(unknown, rows[anchor], cols[anchor], rows[j], cols[j]):
+                break
             if _line_ok(
                 blocked, penalty, limit + 1e-6, rows[anchor], cols[anchor], rows[j], cols[j]
             ):
@@ -527,7 +572,12 @@ def plan(
     cells = np.stack([flat // w, flat % w], axis=1)
     if cfg.simplify and len(cells) > 2:
         keep = _simplify(
-            space.blocked, space.penalty, np.ascontiguousarray(cells[:, 0]), cells[:, 1].copy()
+            space.blocked,
+            space.penalty,
+            np.ascontiguousarray(cells[:, 0]),
+            cells[:, 1].copy(),
+            space.unknown,
+            cfg.unknown_as_free and cfg.unknown_weight > 0.0,
         )
         waypoint_cells = cells[keep]
     else:

@@ -36,6 +36,11 @@ class PlannerConfig:
             `clearance_distance_m`. 0 gives the plain shortest path. On the sim maze (0.45 m
             corridors) 1.0 makes the crossing about 9 % longer and keeps the path's centre at
             least 0.15 m from wall centres (0.10 m at 0).
+        unknown_weight: Extra cost of a step into an unknown cell (with `unknown_as_free`), as a
+            multiple of its length: at equal length a route through known free space beats one
+            through unknown space, and a route to a goal in unknown space stays in known space
+            until the frontier nearest the goal along it (it enters the unknown sooner only where
+            that saves more than this share of the unknown part). 0: unknown costs as free.
         heuristic: A* heuristic. All three are admissible for the true 1 / sqrt(2) step costs,
             so all give optimal paths; octile is the tightest (fewest expansions).
         step_costs: "true": a step costs its length (1 straight, sqrt(2) diagonal). "uniform":
@@ -72,6 +77,7 @@ class PlannerConfig:
     unknown_as_free: bool = True
     clearance_distance_m: float = 0.2
     clearance_weight: float = 1.0
+    unknown_weight: float = 0.3
     heuristic: Heuristic = "octile"
     step_costs: StepCosts = "true"
     jump_points: bool = True
@@ -91,6 +97,8 @@ class PlannerConfig:
             raise ValueError("free_threshold must not exceed occupied_threshold + 1")
         if self.inflation_radius_m < 0 or self.robot_radius_m < 0:
             raise ValueError("radii must be >= 0 m")
+        if not self.unknown_weight >= 0:
+            raise ValueError(f"unknown_weight must be >= 0, got {self.unknown_weight}")
         if self.clearance_weight < 0:
             raise ValueError("clearance_weight must be >= 0")
         if self.heuristic not in ("octile", "euclidean", "chebyshev"):
@@ -111,6 +119,7 @@ SEED = PlannerConfig(
     step_costs="uniform",
     heuristic="chebyshev",
     clearance_weight=0.0,
+    unknown_weight=0.0,
     jump_points=False,
 )
 """The seed's A*: 8-connected, every move costing 1 (Chebyshev), no keep-away cost near walls.

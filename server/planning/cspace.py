@@ -217,6 +217,7 @@ def _blocked_and_penalty(
     inflation_m: float,
     clearance_m: float,
     weight: float,
+    unknown_weight: float,
 ) -> tuple[BoolArray, F32Array, F32Array]:
     h, w = sq_dist.shape
     blocked = np.empty((h, w), dtype=np.bool_)
@@ -234,6 +235,8 @@ def _blocked_and_penalty(
             if not b and span > 0.0 and weight > 0.0 and d < clearance_m:
                 x = (clearance_m - d) / span
                 penalty[r, c] = weight * min(x, 1.0) * min(x, 1.0)
+            if not b and unknown_weight > 0.0 and unknown[r, c]:
+                penalty[r, c] += unknown_weight
     return blocked, penalty, clear
 
 
@@ -287,8 +290,14 @@ def _window(
         float(cfg.inflation_radius_m),
         float(cfg.clearance_distance_m),
         float(cfg.clearance_weight),
+        unknown_penalty(cfg),
     )
     return blocked, penalty, clear, unknown
+
+
+def unknown_penalty(cfg: PlannerConfig) -> float:
+    """The extra cost of entering an unknown cell under `cfg` (0 when unknown is blocked)."""
+    return float(cfg.unknown_weight) if cfg.unknown_as_free else 0.0
 
 
 CellWindow = tuple[int, int, int, int]
@@ -339,11 +348,18 @@ def update_cspace(
         ):
             target[ir0:ir1, ic0:ic1] = part[inner]
     bound = float(cfg.clearance_weight) if cfg.clearance_distance_m > cfg.inflation_radius_m else 0
+    bound += unknown_penalty(cfg)
     return replace(space, max_penalty=max(space.max_penalty, bound), _labels=[])
 
 
 def grow_cspace(
-    space: CSpace, shape: tuple[int, int], row0: int, col0: int, *, unknown_blocked: bool
+    space: CSpace,
+    shape: tuple[int, int],
+    row0: int,
+    col0: int,
+    *,
+    unknown_blocked: bool,
+    unknown_cost: float = 0.0,
 ) -> CSpace:
     """`space` placed at (row0, col0) of a larger array of unknown cells (the map's array grew;
     the new cells have no walls, and none of the old walls reaches them: the map keeps a margin
@@ -355,12 +371,15 @@ def grow_cspace(
         row0: Row of the larger array where `space`'s row 0 goes.
         col0: Column of it.
         unknown_blocked: Unknown cells are blocked (`PlannerConfig.unknown_as_free` False).
+        unknown_cost: Penalty of the new (unknown) cells (`unknown_penalty(cfg)`).
     """
     h, w = space.blocked.shape
     if row0 < 0 or col0 < 0 or row0 + h > shape[0] or col0 + w > shape[1]:
         raise ValueError("the C-space does not fit the larger array there")
     before, after = (row0, col0), (shape[0] - row0 - h, shape[1] - col0 - w)
-    return pad_cspace(space, before, after, unknown_blocked=unknown_blocked)
+    return pad_cspace(
+        space, before, after, unknown_blocked=unknown_blocked, unknown_cost=unknown_cost
+    )
 
 
 def pad_cspace(
@@ -369,27 +388,33 @@ def pad_cspace(
     after: tuple[int, int],
     *,
     unknown_blocked: bool,
+    unknown_cost: float = 0.0,
 ) -> CSpace:
     """`space` with unknown cells added around it: `before` (rows, cols) below / left and
-    `after` (rows, cols) above / right. Walls of `space` must not reach its edge."""
+    `after` (rows, cols) above / right, each with penalty `unknown_cost` (none if blocked).
+    Walls of `space` must not reach its edge."""
     pad = ((before[0], after[0]), (before[1], after[1]))
     cell = space.cell_size_m
     far = np.float32(np.sqrt(2.0) * (sum(space.blocked.shape) + sum(before) + sum(after)) * cell)
     return CSpace(
         blocked=np.pad(space.blocked, pad, constant_values=unknown_blocked),
-        penalty=np.pad(space.penalty, pad, constant_values=0.0),
+        penalty=np.pad(
+            space.penalty, pad, constant_values=0.0 if unknown_blocked else unknown_cost
+        ),
         clearance_m=np.pad(space.clearance_m, pad, constant_values=far),
         unknown=np.pad(space.unknown, pad, constant_values=True),
         origin_x_m=space.origin_x_m - before[1] * cell,
         origin_y_m=space.origin_y_m - before[0] * cell,
         cell_size_m=cell,
         occupied_threshold=space.occupied_threshold,
-        max_penalty=space.max_penalty,
+        max_penalty=max(space.max_penalty, 0.0 if unknown_blocked else unknown_cost),
         reach_m=space.reach_m,
     )
 
 
-def coarsen_cspace(space: CSpace, factor: int, *, unknown_blocked: bool) -> CSpace:
+def coarsen_cspace(
+    space: CSpace, factor: int, *, unknown_blocked: bool, unknown_cost: float = 0.0
+) -> CSpace:
     """`space` with `factor` x `factor` cells merged: a merged cell is blocked if any of its
     cells is, costs the largest keep-away penalty of them, and has their smallest clearance
     (the array is padded with unknown cells to a whole number of merged cells)."""
@@ -397,7 +422,9 @@ def coarsen_cspace(space: CSpace, factor: int, *, unknown_blocked: bool) -> CSpa
         return space
     h, w = space.blocked.shape
     ph, pw = -(-h // factor) * factor - h, -(-w // factor) * factor - w
-    padded = pad_cspace(space, (0, 0), (ph, pw), unknown_blocked=unknown_blocked)
+    padded = pad_cspace(
+        space, (0, 0), (ph, pw), unknown_blocked=unknown_blocked, unknown_cost=unknown_cost
+    )
     rows, cols = (h + ph) // factor, (w + pw) // factor
 
     def merged(a: npt.NDArray[Any]) -> npt.NDArray[Any]:

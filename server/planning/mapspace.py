@@ -15,7 +15,14 @@ from botlab.maptiles import MapFeed, MosaicUpdate, TileMosaic
 from botlab.messages import MapTiles
 from botlab.types import OccupancyGrid
 from server.planning.config import PlannerConfig
-from server.planning.cspace import CellWindow, CSpace, compute_cspace, grow_cspace, update_cspace
+from server.planning.cspace import (
+    CellWindow,
+    CSpace,
+    compute_cspace,
+    grow_cspace,
+    unknown_penalty,
+    update_cspace,
+)
 
 
 @dataclass
@@ -76,6 +83,7 @@ class MapSpace:
                     -rows,
                     -cols,
                     unknown_blocked=not self.cfg.unknown_as_free,
+                    unknown_cost=unknown_penalty(self.cfg),
                 )
             windows: list[CellWindow] = [
                 (r.y0 - m.row0, r.x0 - m.col0, r.y0 - m.row0 + r.h, r.x0 - m.col0 + r.w)

@@ -17,7 +17,13 @@ from server.planning.astar import (
     StartOccupied,
 )
 from server.planning.config import PlannerConfig
-from server.planning.cspace import CSpace, coarsen_cspace, compute_cspace, pad_cspace
+from server.planning.cspace import (
+    CSpace,
+    coarsen_cspace,
+    compute_cspace,
+    pad_cspace,
+    unknown_penalty,
+)
 from server.planning.frames import world_in_bounds
 
 Bounds = tuple[float, float, float, float]
@@ -177,12 +183,15 @@ def plan_beyond_map(
     height_m = max(ys[1], array[3]) - min(ys[0], array[1])
     factor = max(1, math.ceil(math.sqrt(width_m * height_m / cell**2 / cfg.max_plan_cells)))
     # merge first, then pad at the merged size: the padding never exists at full resolution
-    merged = coarsen_cspace(space, factor, unknown_blocked=False)
+    cost = unknown_penalty(cfg)
+    merged = coarsen_cspace(space, factor, unknown_blocked=False, unknown_cost=cost)
     step = merged.cell_size_m
     x0, y0 = merged.origin_x_m, merged.origin_y_m
     x1, y1 = x0 + merged.width * step, y0 + merged.height * step
     left, below = max(0, math.ceil((x0 - xs[0]) / step)), max(0, math.ceil((y0 - ys[0]) / step))
     right, above = max(0, math.ceil((xs[1] - x1) / step)), max(0, math.ceil((ys[1] - y1) / step))
-    coarse = pad_cspace(merged, (below, left), (above, right), unknown_blocked=False)
+    coarse = pad_cspace(
+        merged, (below, left), (above, right), unknown_blocked=False, unknown_cost=cost
+    )
     assert world_in_bounds(coarse, *goal_xy_m) and world_in_bounds(coarse, *start_xy_m)
     return get_planner(planner).plan(coarse, start_xy_m, goal_xy_m, cfg), factor

@@ -31,9 +31,10 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
+import numpy.typing as npt
 
 from botlab.codes import PlanCode
 from botlab.maptiles import distance_beyond_m
@@ -78,6 +79,12 @@ class PlannerSession:
             jump (a loop closure): the next map replans, m.
         pose_jump_rad: ... or one turned this much from it, rad.
         pose_jumps: Jumps seen.
+        switch_fraction: Route commitment: a replan replaces the route being followed (still
+            clear from the robot) only if the new route is shorter than the rest of it by this
+            share of it and by `switch_margin_m`.
+        switch_margin_m: See `switch_fraction`, m.
+        routes_kept: Replans that kept the route being followed.
+        routes_switched: Replans that replaced a route still clear by a clearly shorter one.
     """
 
     cfg: PlannerConfig = field(default_factory=PlannerConfig)
@@ -88,6 +95,10 @@ class PlannerSession:
     pose_jump_m: float = 0.15
     pose_jump_rad: float = 0.15
     pose_jumps: int = 0
+    switch_fraction: float = 0.15
+    switch_margin_m: float = 1.0
+    routes_kept: int = 0
+    routes_switched: int = 0
     grid: OccupancyGrid | None = None
     space: CSpace | None = None
     goal: Pose2D | None = None
@@ -102,6 +113,9 @@ class PlannerSession:
     """Recent odometry poses, to find the one at a SLAM pose's time (SLAM poses come late)."""
     _odom_at_slam: Pose2D | None = None
     _replan_on_map: bool = False
+    _route: npt.NDArray[np.float64] | None = None
+    """The route being followed (waypoints, m), from where the robot joined it last."""
+    _route_ahead: npt.NDArray[np.float64] | None = None
 
     # --- inputs ---
     def on_slam_pose(self, pose: Pose2D, now_s: float) -> None:
@@ -178,7 +192,9 @@ class PlannerSession:
             return None
         if self._replan_on_map and self.result is not None:
             self._replan_on_map = False
-            return self._plan(now_s, replan=True, reason="the pose jumped (map corrected)")
+            return self._plan(
+                now_s, replan=True, reason="the pose jumped (map corrected)", commit=False
+            )
         if self.result is None or not self._remaining_path_clear(now_s):
             reason = "path blocked in the new map" if self.result is not None else "map updated"
             return self._plan(now_s, replan=self.plans > 0, reason=reason)
@@ -187,7 +203,7 @@ class PlannerSession:
     def on_request(self, goal: Pose2D, now_s: float) -> PlannerOutput:
         """A PATH_REQUEST: plan to `goal` (same goal: replan; non-finite goal: cancel)."""
         if not all(math.isfinite(v) for v in (goal.x, goal.y)):
-            self.goal, self.result, self.path = None, None, []
+            self.goal, self.result, self.path, self._route = None, None, [], None
             self.replans = self.plans = 0
             status = PlannerStatus(PlanCode.IDLE, goal, message="goal cancelled", t=self.stamp_s())
             return PlannerOutput([], status)
@@ -277,12 +293,64 @@ class PlannerSession:
         return max(stamps)
 
     def _fail(self, code: PlanCode, goal: Pose2D, message: str, now_s: float) -> PlannerOutput:
-        self.result, self.path = None, []
+        self.result, self.path, self._route = None, [], None
         status = PlannerStatus(code, goal, replans=self.replans, message=message, t=self.stamp_s())
         return PlannerOutput([], status)
 
-    def _plan(self, now_s: float, *, replan: bool, reason: str) -> PlannerOutput:
-        """Plan to the goal; `replans` counts searches after the first (waits do not count)."""
+    def _committed_rest(self, pose: Pose2D) -> npt.NDArray[np.float64] | None:
+        """The route being followed from the robot on: (robot, its nearest point on the route,
+        the waypoints after it), or None if there is none or any of it is blocked now."""
+        if self.space is None or self._route is None or len(self._route) < 2:
+            return None
+        xy = self._route
+        here = np.array([pose.x, pose.y])
+        k = _nearest_segment(xy, (pose.x, pose.y))
+        a, b = xy[k], xy[k + 1]
+        ab = b - a
+        s = float(np.clip(np.dot(here - a, ab) / max(float(np.dot(ab, ab)), 1e-12), 0.0, 1.0))
+        points = [here, a + s * ab, *xy[k + 1 :]]
+        self._route_ahead = np.array(points[1:])
+        # (no zero-length segments: the nearest point may be the robot or the next waypoint)
+        kept = [points[0]]
+        for q in points[1:]:
+            if math.hypot(*(q - kept[-1])) > 0.01:
+                kept.append(q)
+        if len(kept) == 1:
+            kept.append(points[-1])
+        rest = np.array(kept)
+        cells = world_to_cells(self.space, rest)
+        if not path_is_clear(self.space, cells, outside_free=self.cfg.unknown_as_free):
+            return None
+        return rest
+
+    def _keep_route(
+        self, pose: Pose2D, new: PlanResult
+    ) -> tuple[npt.NDArray[np.float64], str] | None:
+        """Route commitment: the rest of the route being followed, if the new route does not
+        beat it by the clear margin (`switch_fraction` and `switch_margin_m`) and ends at the
+        same place; else None (take the new one)."""
+        rest = self._committed_rest(pose)
+        if rest is None:
+            return None
+        end_new = new.waypoints_xy_m[-1]
+        if math.hypot(*(rest[-1] - end_new)) > 0.05:
+            return None
+        rest_m = float(np.sum(np.hypot(*np.diff(rest, axis=0).T)))
+        gain_m = rest_m - new.length_m
+        if gain_m > self.switch_margin_m and gain_m > self.switch_fraction * rest_m:
+            self.routes_switched += 1
+            return None
+        self.routes_kept += 1
+        note = f"kept the route followed ({rest_m:.1f} m left; the new one {new.length_m:.1f} m)"
+        return rest, note
+
+    def _plan(
+        self, now_s: float, *, replan: bool, reason: str, commit: bool = True
+    ) -> PlannerOutput:
+        """Plan to the goal; `replans` counts searches after the first (waits do not count).
+
+        With `commit`, a replan keeps the route being followed unless it is blocked or the new
+        one is clearly shorter (`_keep_route`)."""
         goal = self.goal
         assert goal is not None
         if self.grid is None or self.space is None:
@@ -304,11 +372,22 @@ class PlannerSession:
             return self._fail(PlanCode.NO_PATH, goal, f"robot is off the map: {exc}", now_s)
         except (StartOccupied, GoalOccupied, NoPathFound) as exc:
             return self._fail(PlanCode.NO_PATH, goal, str(exc), now_s)
+        kept = None
+        followed = self.result
+        if commit and replan and followed is not None:
+            kept = self._keep_route(pose, result)
+        if kept is not None and followed is not None:
+            xy, kept_note = kept
+            length = float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
+            result = replace(followed, waypoints_xy_m=xy, length_m=length)
+        self._route = self._route_ahead if kept is not None else result.waypoints_xy_m
         self.result = result
         self.path = _poses(result, pose, goal, self.stamp_s())
         final = self.path[-1]
         code = PlanCode.GOAL_ADJUSTED if result.goal_adjusted else PlanCode.PLANNED
         notes = [reason, f"pose from {source}"]
+        if kept is not None:
+            notes.append(kept_note)
         if beyond:
             notes.append(beyond)
         if result.goal_adjusted:

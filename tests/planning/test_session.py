@@ -265,3 +265,128 @@ def test_a_search_far_beyond_the_map_is_bounded_in_memory() -> None:
         tracemalloc.stop()
     assert factor >= 7 and peak < 3_000_000
     assert math.dist(tuple(result.waypoints_xy_m[-1]), (40.0, 30.0)) < 1e-6
+
+
+# --- route commitment ---
+
+
+def two_way_grid() -> OccupancyGrid:
+    """A 10 x 4 m hall with a wall across its middle (x = 5 m), open 0.6 m at both ends: two
+    routes of equal length from (1, 2) to (9, 2), over the top and under the bottom."""
+    cells = np.full((80, 200), -127, dtype=np.int8)
+    cells[0, :] = cells[-1, :] = cells[:, 0] = cells[:, -1] = 127
+    cells[12:68, 100] = 127
+    return OccupancyGrid(cells, 0.0, 0.0, CELL_M)
+
+
+FAR_GOAL = Pose2D(9.0, 2.0, 0.0)
+
+
+def went_over(path: list[Pose2D]) -> bool:
+    """True if the path passes the middle wall above it."""
+    xy = np.array([(p.x, p.y) for p in path])
+    i = int(np.flatnonzero((xy[:-1, 0] < 5.0) & (xy[1:, 0] >= 5.0))[0])
+    return float(np.interp(5.0, xy[i : i + 2, 0], xy[i : i + 2, 1])) > 2.0
+
+
+def fresh_route_over(pose: Pose2D) -> bool:
+    """Which way a planner with no route to keep goes from `pose`."""
+    s = session()
+    s.on_map(two_way_grid(), now_s=0.0)
+    s.on_slam_pose(pose, now_s=0.0)
+    return went_over(s.on_request(FAR_GOAL, now_s=0.0).path)
+
+
+def test_two_near_equal_routes_no_switching_back_and_forth() -> None:
+    s = session()
+    s.on_map(two_way_grid(), now_s=0.0)
+    s.on_slam_pose(Pose2D(1.0, 2.0), now_s=0.0)
+    first = s.on_request(FAR_GOAL, now_s=0.0)
+    over = went_over(first.path)
+    # The robot wanders a little to either side and guidance asks again each time (strayed):
+    # a fresh plan from half of these poses goes the other way, the committed route does not.
+    flips = 0
+    for k in range(8):
+        dy = (-0.12 if over else 0.12) * (1 if k % 2 == 0 else -1)
+        pose = Pose2D(1.2 + 0.2 * k, 2.0 + dy)
+        flips += fresh_route_over(pose) != over
+        s.on_slam_pose(pose, now_s=1.0 + k)
+        out = s.on_request(FAR_GOAL, now_s=1.0 + k)
+        assert out.status.result == PlanCode.PLANNED
+        assert went_over(out.path) == over, k
+        assert (out.path[0].x, out.path[0].y) == (pose.x, pose.y)
+        assert "kept the route followed" in out.status.message
+        assert out.status.replans == k + 1
+    assert flips >= 4  # the test means something: without commitment it would switch
+    assert s.routes_kept == 8 and s.routes_switched == 0
+
+
+def test_a_clearly_shorter_route_replaces_the_followed_one() -> None:
+    s = session()
+    s.on_map(two_way_grid(), now_s=0.0)
+    s.on_slam_pose(Pose2D(1.0, 2.0), now_s=0.0)
+    over = went_over(s.on_request(FAR_GOAL, now_s=0.0).path)
+    # Pushed far to the other side (2 m back to the route): the other way is > 1 m shorter.
+    pose = Pose2D(2.0, 0.4 if over else 3.6)
+    s.on_slam_pose(pose, now_s=1.0)
+    out = s.on_request(FAR_GOAL, now_s=1.0)
+    assert went_over(out.path) != over
+    assert "kept" not in out.status.message and s.routes_switched == 1
+
+
+def test_a_route_blocked_mid_way_is_replaced_at_once() -> None:
+    s = session()
+    s.on_map(two_way_grid(), now_s=0.0)
+    s.on_slam_pose(Pose2D(1.0, 2.0), now_s=0.0)
+    over = went_over(s.on_request(FAR_GOAL, now_s=0.0).path)
+    s.on_slam_pose(Pose2D(2.0, 2.0), now_s=1.0)
+    assert went_over(s.on_request(FAR_GOAL, now_s=1.0).path) == over  # committed
+    blocked = two_way_grid()
+    if over:
+        blocked.cells[68:, 100] = 127
+    else:
+        blocked.cells[:12, 100] = 127
+    out = s.on_map(blocked, now_s=1.5)  # the first map that shows it: replanned in this call
+    assert out is not None and out.status.result == PlanCode.PLANNED
+    assert "blocked" in out.status.message and "kept" not in out.status.message
+    assert went_over(out.path) != over
+    assert (out.path[0].x, out.path[0].y) == (2.0, 2.0)
+
+
+# --- known free space over unknown space ---
+
+
+def test_at_equal_length_the_route_through_known_space_wins() -> None:
+    for unknown_side in ("over", "under"):
+        grid = two_way_grid()
+        rows = slice(41, 79) if unknown_side == "over" else slice(1, 39)
+        grid.cells[rows, 60:140] = 0  # unknown around one of the two ways
+        grid.cells[12:68, 100] = 127
+        s = session()
+        s.on_map(grid, now_s=0.0)
+        s.on_slam_pose(Pose2D(1.0, 2.0), now_s=0.0)
+        out = s.on_request(FAR_GOAL, now_s=0.0)
+        assert went_over(out.path) == (unknown_side == "under"), unknown_side
+
+
+def test_a_goal_in_unknown_space_is_approached_through_known_space() -> None:
+    """Known free strip along y = 1 m, unknown above it; the goal 2 m up at its far end: the
+    route follows the strip and leaves it near the goal, not at once in a straight line."""
+    cells = np.zeros((120, 220), dtype=np.int8)  # 11 x 6 m, all unknown
+    cells[10:30, 0:200] = -127  # known free: y 0.5..1.5 m, x 0..10 m
+    grid = OccupancyGrid(cells, 0.0, 0.0, CELL_M)
+    goal = Pose2D(9.0, 3.5, 0.0)
+    entries = {}
+    for weight in (0.0, PlannerConfig().unknown_weight):
+        s = PlannerSession(cfg=PlannerConfig(inflation_radius_m=0.08, unknown_weight=weight))
+        s.on_map(grid, now_s=0.0)
+        s.on_slam_pose(Pose2D(0.5, 1.0), now_s=0.0)
+        out = s.on_request(goal, now_s=0.0)
+        assert out.status.result == PlanCode.PLANNED
+        xy = np.array([(p.x, p.y) for p in out.path])
+        dense = np.concatenate(
+            [np.linspace(a, b, 50, endpoint=False) for a, b in itertools.pairwise(xy)]
+        )
+        entries[weight] = float(dense[np.flatnonzero(dense[:, 1] > 1.5)[0], 0])
+    assert entries[0.0] < 3.0, entries  # no cost: the straight line (it leaves at x = 2.2 m)
+    assert entries[PlannerConfig().unknown_weight] > 6.0, entries  # along the strip first
