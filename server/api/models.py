@@ -215,3 +215,16 @@ class NodeLog(BaseModel):
 class Accepted(BaseModel):
     ok: bool = True
     detail: str = ""
+
+
+class PoseFitPublic(BaseModel):
+    """How well the latest scan fits the map at a proposed pose, beside the current estimate
+    (`server.model.scan_fit`): the check the dashboard makes before it sets a pose."""
+
+    new_fit: float | None = Field(
+        description="share of the scan's returns on the known map that end on a wall at the "
+        "proposed pose, 0..1 (null: no map, no scan or too few returns on the map)"
+    )
+    current_fit: float | None = Field(description="the same at the current estimate")
+    returns: int = Field(description="returns judged at the proposed pose")
+    much_worse: bool = Field(description="the proposed pose fits much worse: ask before taking it")

@@ -273,12 +273,18 @@ class Commands:
         self.bus.send(ch.MBOT_ODOMETRY_RESET, codec.POSE, pose)
         if relocate_slam:
             self.bus.send(ch.SLAM_INITIAL_POSE, codec.POSE, pose)
-            self.state.clear_trajectories()
+            # the estimate jumps; the map frame does not: truth stays where it is, aligned as
+            # before (it shows how far off the new estimate is, never moves with it)
+            self.state.clear_trajectories("slam", "odometry")
 
     def new_map(self) -> None:
-        """SLAM starts a blank map in full SLAM mode, at its current pose (MBOT_SYSTEM_RESET);
-        the one thing that clears the map, asked for on purpose."""
-        reset = SlamReset(SlamMode.FULL_SLAM, "", retain_pose=True, t=self.clock())
+        """SLAM starts a blank map in full SLAM mode with the robot at the origin, and odometry
+        starts there too (MBOT_SYSTEM_RESET, MBOT_ODOMETRY_RESET to 0, 0, 0); the one thing
+        that clears the map, asked for on purpose. A new map is a new map frame: the
+        trajectories and the truth alignment start over."""
+        now = self.clock()
+        reset = SlamReset(SlamMode.FULL_SLAM, "", retain_pose=False, t=now)
+        self.bus.send(ch.MBOT_ODOMETRY_RESET, codec.POSE, Pose2D(0.0, 0.0, 0.0, now))
         self.bus.send(ch.MBOT_SYSTEM_RESET, codec.SLAM_RESET, reset)
         self.state.clear_trajectories()
 

@@ -247,6 +247,14 @@ def test_set_pose_mode_drag_publishes_an_odometry_reset(stack: Stack, page: Any)
         page.mouse.down()
         page.mouse.move(px - 60, py, steps=5)  # page-left = map -x: heading 180 degrees
         page.mouse.up()
+
+        def sent_or_asked() -> bool:  # a pose the scan fits much worse is asked about first
+            return bool(resets) or bool(page.evaluate("document.getElementById('dialog').open"))
+
+        wait_for(sent_or_asked, 5.0, "MBOT_ODOMETRY_RESET or the question")
+        if not resets:
+            assert "does not fit" in page.locator("#dialog-title").inner_text()
+            page.click("#dialog-ok")
         wait_for(lambda: resets, 5.0, "MBOT_ODOMETRY_RESET")
         scale = page.evaluate("botlab.mapView.view.scale")
         rx, ry, rth = resets[0]

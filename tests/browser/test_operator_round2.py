@@ -264,3 +264,113 @@ def test_the_header_stays_one_row_when_a_mission_starts(stack: Stack, browser: A
         stack.api("/api/stop", "POST", {})
         pg.close()
     assert stack.api(f"/api/missions/{mission['id']}")["state"] != "active"
+
+
+def drag_pose(page: Any, x: float, y: float, theta: float) -> None:
+    """Set-pose mode: press at (x, y) on the map, release toward `theta`."""
+    import math
+
+    page.click("#mode-pose")
+    sx, sy = page.evaluate(f"botlab.mapView.toScreen({x}, {y})")
+    box = page.locator("#map").bounding_box()
+    px, py = box["x"] + sx, box["y"] + sy
+    page.mouse.move(px, py)
+    page.mouse.down()
+    page.mouse.move(px + 60 * math.cos(theta), py - 60 * math.sin(theta), steps=5)
+    page.mouse.up()
+
+
+def test_a_set_pose_160_degrees_off_is_asked_about_and_truth_stays(stack: Stack, page: Any) -> None:
+    import math
+
+    from botlab.bus import Bus
+    from botlab.channels import MBOT_ODOMETRY_RESET, TRUE_POSE
+    from lcmtypes import pose2D_t
+
+    resets: list[tuple[float, float, float]] = []
+    truth: list[Any] = []
+    bus = Bus(stack.lcm_url)
+    bus.subscribe(MBOT_ODOMETRY_RESET, pose2D_t, lambda m: resets.append((m.x, m.y, m.theta)))
+    bus.subscribe(TRUE_POSE, pose2D_t, truth.append)
+    bus.start()
+    try:
+        # odometry on the robot's true pose in the world frame: the stand-in map's frame
+        wait_for(lambda: truth, 5.0, "TRUE_POSE")
+        x, y, theta = truth[-1].x, truth[-1].y, truth[-1].theta
+        stack.api("/api/pose", "POST", {"x": x, "y": y, "theta": theta, "relocate_slam": False})
+        fit = f"/api/pose/fit?x={x}&y={y}&theta={theta}"
+        wait_for(lambda: (stack.api(fit)["current_fit"] or 0) > 0.8, 5.0, "the scan on the map")
+        resets.clear()
+        page.wait_for_function(
+            "botlab.store.traces.truth.length > 0 && botlab.store.poses.truth && botlab.store.scan"
+        )
+        wrong = theta + math.radians(160)
+        drag_pose(page, x, y, wrong)
+        dialog = page.locator("#dialog")
+        dialog.wait_for(state="visible", timeout=5000)
+        assert "does not fit" in page.locator("#dialog-title").inner_text()
+        assert "%" in page.locator("#dialog-body").inner_text()  # the fits, in figures
+        page.click("#dialog-cancel")  # declined: nothing is sent
+        dialog.wait_for(state="hidden")
+        page.wait_for_timeout(500)
+        assert resets == []
+        # the right heading is taken without a question
+        drag_pose(page, x, y, theta)
+        wait_for(lambda: resets, 5.0, "MBOT_ODOMETRY_RESET")
+        assert not page.locator("#dialog").is_visible()
+        assert abs(math.remainder(resets[-1][2] - theta, math.tau)) < 0.1
+        # taken anyway: truth is not moved with the wrong estimate (its trace stays, too)
+        truth_before = page.evaluate("botlab.store.poses.truth")
+        trace_before = page.evaluate("botlab.store.traces.truth.length")
+        drag_pose(page, x, y, wrong)
+        dialog.wait_for(state="visible", timeout=5000)
+        page.click("#dialog-ok")
+        wait_for(lambda: len(resets) == 2, 5.0, "the second MBOT_ODOMETRY_RESET")
+        page.wait_for_timeout(1000)
+        truth_after = page.evaluate("botlab.store.poses.truth")
+        assert (
+            math.hypot(truth_after["x"] - truth_before["x"], truth_after["y"] - truth_before["y"])
+            < 0.05
+        )
+        assert page.evaluate("botlab.store.traces.truth.length") >= trace_before > 0
+    finally:
+        if truth:  # odometry back on the truth for the other tests
+            t = truth[-1]
+            back = {"x": t.x, "y": t.y, "theta": t.theta, "relocate_slam": False}
+            stack.api("/api/pose", "POST", back)
+        stack.api("/api/missions/resume", "POST")
+        bus.stop()
+
+
+def test_a_new_map_resets_the_pose_and_fits_the_view(stack: Stack, page: Any) -> None:
+    from botlab.bus import Bus
+    from botlab.channels import MBOT_ODOMETRY_RESET, MBOT_SYSTEM_RESET, TRUE_POSE
+    from lcmtypes import mbot_slam_reset_t, pose2D_t
+
+    resets: list[Any] = []
+    system: list[Any] = []
+    truth: list[Any] = []
+    bus = Bus(stack.lcm_url)
+    bus.subscribe(MBOT_ODOMETRY_RESET, pose2D_t, resets.append)
+    bus.subscribe(MBOT_SYSTEM_RESET, mbot_slam_reset_t, system.append)
+    bus.subscribe(TRUE_POSE, pose2D_t, truth.append)
+    bus.start()
+    try:
+        page.mouse.move(400, 400)
+        page.mouse.wheel(0, -600)  # zoomed in: the view no longer follows the map
+        page.wait_for_function("!botlab.mapView.autoFit")
+        page.click("#map-new")
+        page.locator("#dialog").wait_for(state="visible")
+        assert "origin" in page.locator("#dialog-body").inner_text()
+        page.click("#dialog-ok")
+        wait_for(lambda: resets and system, 5.0, "MBOT_ODOMETRY_RESET and MBOT_SYSTEM_RESET")
+        assert (resets[-1].x, resets[-1].y, resets[-1].theta) == (0.0, 0.0, 0.0)
+        assert not system[-1].retain_pose
+        page.wait_for_function("botlab.mapView.autoFit")  # fitted, and following the new map
+        assert page.evaluate("botlab.store.traces.slam.length") <= 1
+    finally:
+        if truth:  # odometry back on the truth for the other tests
+            t = truth[-1]
+            back = {"x": t.x, "y": t.y, "theta": t.theta, "relocate_slam": False}
+            stack.api("/api/pose", "POST", back)
+        bus.stop()

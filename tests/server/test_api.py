@@ -340,6 +340,50 @@ def test_set_pose_moves_odometry_and_relocates_slam_without_clearing_its_map(
     assert client.post("/api/pose", json={"x": 1.0, "y": 0}).status_code == 422
 
 
+def test_a_set_pose_keeps_the_truth_where_it_is(client: TestClient, publisher: Bus) -> None:
+    """The estimate jumps, the map frame does not: truth is not re-aligned to the new estimate."""
+    from botlab.codec import POSE
+
+    state = client.app.state.runtime.state  # type: ignore[attr-defined]
+    for k in range(5):  # SLAM and truth together: the alignment is fixed from them
+        t = 1.0 + 0.02 * k
+        publisher.send("TRUE_POSE", POSE, Pose2D(3.0 + 0.01 * k, 2.0, 0.0, t))
+        publisher.send("SLAM_POSE", POSE, Pose2D(0.01 * k, 0.0, 0.0, t))
+    wait_for(lambda: state.truth_alignment.source == "slam")
+    aligned = state.truth_alignment.map_from_world
+    assert client.post("/api/pose", json={"x": 0.0, "y": 0.0, "theta": 2.8}).status_code == 202
+    assert state.truth_alignment.map_from_world == aligned
+    assert client.get("/api/trajectory?source=truth").json()["points"]  # truth's trace stays
+    assert client.get("/api/trajectory?source=slam").json()["points"] == []
+
+
+def test_the_pose_fit_compares_the_scan_at_a_proposed_pose_with_the_current_one(
+    client: TestClient, publisher: Bus
+) -> None:
+    from botlab.codec import GRID, POSE, SCAN
+    from botlab.types import LidarScan
+
+    cells = np.full((60, 60), -127, dtype=np.int8)  # a 3 m room of 5 cm cells
+    cells[0, :] = cells[-1, :] = cells[:, 0] = cells[:, -1] = 127
+    publisher.send("SLAM_MAP", GRID, OccupancyGrid(cells, 0.0, 0.0, 0.05, 1.0))
+    publisher.send("SLAM_POSE", POSE, Pose2D(1.0, 1.5, 0.0, 1.0))
+    thetas = np.linspace(-np.pi / 2, np.pi / 2, 91)  # the walls ahead and at the sides
+    c, s = np.cos(thetas), np.sin(thetas)
+    with np.errstate(divide="ignore"):
+        to_x = np.where(c > 1e-9, (2.975 - 1.0) / c, np.inf)
+        to_y = np.where(s > 0, (2.975 - 1.5) / s, np.where(s < 0, (0.025 - 1.5) / s, np.inf))
+    ranges = np.minimum(to_x, to_y)
+    publisher.send("LIDAR", SCAN, LidarScan(1.0, ranges, thetas, np.full(91, 1.0)))
+    wait_for(lambda: client.get("/api/map").status_code == 200)
+    here = wait_for(
+        lambda: (f := client.get("/api/pose/fit?x=1&y=1.5&theta=0").json())["new_fit"] and f
+    )
+    assert here["new_fit"] > 0.9 and here["current_fit"] > 0.9 and not here["much_worse"]
+    turned = client.get(f"/api/pose/fit?x=1&y=1.5&theta={math.radians(160)}").json()
+    assert turned["new_fit"] < 0.5 and turned["much_worse"]
+    assert client.get("/api/pose/fit?x=nan&y=0&theta=0").status_code == 422
+
+
 def test_nodes_unknown_and_bad_action(client: TestClient) -> None:
     assert client.get("/api/nodes").json() == []
     missing = client.post("/api/nodes/slam/start")

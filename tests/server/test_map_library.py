@@ -10,7 +10,7 @@ from server_helpers import Recorder, wait_for
 
 from botlab.codec import grid_to_lcm
 from botlab.types import OccupancyGrid
-from lcmtypes import mbot_slam_reset_t
+from lcmtypes import mbot_slam_reset_t, pose2D_t
 from server.core.config import Settings
 from server.slam.mapio import read_map
 
@@ -52,8 +52,13 @@ def test_map_names_never_leave_the_data_directory(client: TestClient) -> None:
     assert client.delete("/api/maps/.hidden").status_code == 422
 
 
-def test_new_map_is_a_deliberate_reset(client: TestClient, recorder: Recorder) -> None:
+def test_new_map_is_a_deliberate_reset_with_the_robot_at_the_origin(
+    client: TestClient, recorder: Recorder
+) -> None:
     recorder.listen("MBOT_SYSTEM_RESET", mbot_slam_reset_t)
+    recorder.listen("MBOT_ODOMETRY_RESET", pose2D_t)
     assert client.post("/api/slam/new-map", json={}).status_code == 202
     (reset,) = recorder.wait("MBOT_SYSTEM_RESET")
-    assert reset.slam_mode == mbot_slam_reset_t.FULL_SLAM and reset.retain_pose
+    assert reset.slam_mode == mbot_slam_reset_t.FULL_SLAM and not reset.retain_pose
+    (odometry,) = recorder.wait("MBOT_ODOMETRY_RESET")
+    assert (odometry.x, odometry.y, odometry.theta) == (0.0, 0.0, 0.0)

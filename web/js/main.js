@@ -49,7 +49,7 @@ const odometryStatus = () => (store.status ? store.status.odometry : null);
 const umbmark = new UmbmarkPanel(byId("panel-umbmark"), odometryStatus);
 const gyro = new GyroPanel(byId("panel-gyro"), odometryStatus);
 const presets = new PresetsPanel(byId("panel-presets"));
-initMaps();
+initMaps(() => map.startOver());
 new Teleop(byId("panel-teleop"), {
   velocity: (vx, wz) => {
     if ((vx || wz) && !controlAllowed(toast)) return; // a zero velocity is a stop

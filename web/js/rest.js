@@ -190,6 +190,15 @@ function search(query = {}) {
  */
 
 /**
+ * How well the latest scan fits the map at a proposed pose, beside the current estimate (`server.model.scan_fit`): the check the dashboard makes before it sets a pose.
+ * @typedef {Object} PoseFitPublic
+ * @property {number|null} new_fit share of the scan's returns on the known map that end on a wall at the proposed pose, 0..1 (null: no map, no scan or too few returns on the map)
+ * @property {number|null} current_fit the same at the current estimate
+ * @property {number} returns returns judged at the proposed pose
+ * @property {boolean} much_worse the proposed pose fits much worse: ask before taking it
+ */
+
+/**
  * @typedef {Object} PresetChange
  * @property {"planner"|"slam"|"guidance"} node
  * @property {string} preset "seed", ...
@@ -553,6 +562,14 @@ export const postCalibration = (body) => api("POST", `/api/calibration`, body);
  * @returns {Promise<Accepted>}
  */
 export const postPose = (body) => api("POST", `/api/pose`, body);
+
+/**
+ * `GET /api/pose/fit`: Get Pose Fit.
+ * The latest scan's fit on the map at (x m, y m, theta rad), beside its fit at the pose it was taken at (SLAM's, else odometry's): `much_worse` when the new pose's is lower by more than a quarter of the returns (a heading far off). Nothing is sent.
+ * @param {{x: number, y: number, theta: number}} query
+ * @returns {Promise<PoseFitPublic>}
+ */
+export const getPoseFit = (query) => api("GET", `/api/pose/fit` + search(query));
 
 /**
  * `GET /api/nodes`: List Nodes.

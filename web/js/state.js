@@ -75,8 +75,9 @@ export class Store {
     }
   }
 
-  clearTraces() {
-    for (const s of SOURCES) this.traces[s] = [];
+  /** @param {boolean} [keepTruth] a new pose estimate: the truth trace stays (its frame is the map's) */
+  clearTraces(keepTruth = false) {
+    for (const s of SOURCES) if (!(keepTruth && s === "truth")) this.traces[s] = [];
   }
 
   /** Forget what the server showed (a new view follows: another replay moment, or live). */

@@ -9,7 +9,7 @@ import { controlAllowed } from "../control.js";
 import { byId, buttonById, canvasById, inputById } from "../dom.js";
 import { MapFrames } from "../mapgrid.js";
 import { MapView } from "../mapview.js";
-import { cancelMission, createMission } from "../rest.js";
+import { cancelMission, createMission, getPoseFit } from "../rest.js";
 import { running } from "./status.js";
 
 /** @typedef {import("../protocol.js").FrameHandlers} FrameHandlers */
@@ -95,17 +95,23 @@ export class MapPanel {
   }
 
   /** @param {number} x @param {number} y @param {number} theta */
-  setPose(x, y, theta) {
+  async setPose(x, y, theta) {
     if (!controlAllowed(toast)) return;
+    this.selectMode("goal");
+    // the scan is checked against the map at the new pose first: a pose that fits it much worse
+    // than the current one (a heading far off) smears the map for good once SLAM takes it
+    let fit = null;
+    try { fit = await getPoseFit({ x, y, theta }); } catch (err) { toast(`pose check: ${errorText(err)}`, true); }
+    const question = poseQuestion(fit, deg(theta));
+    if (question && !(await confirmAction(question))) { toast("pose estimate not set"); return; }
     this.command({ type: "set_pose", x, y, theta });
-    // traces drawn in the old frame go (the server starts the trajectories over too), and so
-    // do the path and the goal: guidance pauses until Resume or a new goal
-    this.store.clearTraces();
+    // traces drawn with the old estimate go (the server starts them over too), and so do the
+    // path and the goal: guidance pauses until Resume or a new goal; truth stays where it is
+    this.store.clearTraces(true);
     this.store.path = [];
     this.store.goal = null;
     this.view.invalidate();
     toast(`pose estimate ${x.toFixed(2)}, ${y.toFixed(2)}, ${deg(theta)}°: guidance paused`);
-    this.selectMode("goal");
   }
 
   resume() {
@@ -151,6 +157,16 @@ export class MapPanel {
   fit() {
     this.view.autoFit = true;
     this.view.fit();
+  }
+
+  /** A new map: its frame is new, so every trace, the path and the goal go; the view fits it
+   * (and follows it as it grows). */
+  startOver() {
+    this.store.clearTraces();
+    this.store.path = [];
+    this.store.goal = null;
+    this.fit();
+    this.view.invalidate();
   }
 
   bindToolbar() {
@@ -218,4 +234,18 @@ export class MapPanel {
       },
     };
   }
+}
+
+/**
+ * The question to ask before a pose estimate the scan fits much worse than the current one
+ * (null: take it). @param {import("../rest.js").PoseFitPublic|null} fit @param {string} heading
+ */
+export function poseQuestion(fit, heading) {
+  if (!fit || !fit.much_worse || fit.new_fit === null || fit.current_fit === null) return null;
+  const pct = (/** @type {number} */ f) => `${Math.round(f * 100)} %`;
+  return {
+    title: "The scan does not fit this pose",
+    body: `At this pose (heading ${heading}°) ${pct(fit.new_fit)} of the scan's returns fall on the map's walls, against ${pct(fit.current_fit)} at the current estimate: the heading or the place is most likely wrong. SLAM would build on it and smear the map for good.`,
+    ok: "Set it anyway",
+  };
 }

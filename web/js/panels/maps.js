@@ -32,7 +32,8 @@ async function run(what, action, select) {
   await refresh(select);
 }
 
-export function initMaps() {
+/** @param {() => void} [onNewMap] a new map was started (the map panel starts over and fits) */
+export function initMaps(onNewMap = () => {}) {
   const select = /** @type {HTMLSelectElement} */ (byId("map-saved"));
   byId("map-save").addEventListener("click", () => {
     const name = window.prompt("Save the current map as (letters, digits, _ . -):", "map");
@@ -50,8 +51,9 @@ export function initMaps() {
     run(`deleted ${name}`, () => deleteMap(name), select);
   });
   byId("map-new").addEventListener("click", async () => {
-    if (!(await confirmAction({ title: "Start a new map?", body: "SLAM forgets the current map and starts a blank one (full SLAM) where the robot is. Save the current map first to keep it.", ok: "New map", danger: true }))) return;
-    run("new map started", () => newMap(), select);
+    if (!(await confirmAction({ title: "Start a new map?", body: "SLAM forgets the current map and starts a blank one (full SLAM) with the robot at the origin (0, 0, 0), odometry too. Save the current map first to keep it.", ok: "New map", danger: true }))) return;
+    await run("new map started: the robot at the origin", () => newMap(), select);
+    onNewMap();
   });
   refresh(select);
 }
