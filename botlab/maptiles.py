@@ -50,6 +50,14 @@ def pose_within_limit(x_m: float, y_m: float) -> bool:
     return all(math.isfinite(v) and abs(v) <= POSE_LIMIT_M for v in (x_m, y_m))
 
 
+MAX_FRAME_M = 20 * POSE_LIMIT_M
+"""Tiles farther than this from the frame's origin are refused, m (SLAM's poses stay within
+`POSE_LIMIT_M`; a tile index of 2**31 - 1 is corrupt or hostile)."""
+RESTART_BELIEVED = 3
+"""Messages in a row in one other frame or of a lower generation (not going down), none
+`cleared`, after which they are taken as a restarted SLAM whose first (cleared) message was
+lost (SLAM sends tiles at 2 Hz): a corrupt or hostile message is dropped (counted by the bus) and
+the map held stays."""
 TILES_TIMEOUT_S = 5.0
 """Without SLAM_MAP_TILES for this long, a whole SLAM_MAP is the map again (wall time), s."""
 FRAME_TOLERANCE = 1e-4
@@ -163,6 +171,10 @@ class TileMosaic:
     """Held tile -> the generation it came with."""
     _bounds_cache: tuple[tuple[float, float, float, float] | None] | None = None
     """`known_bounds_m`, until the next change (None: not computed)."""
+    _doubted: tuple[tuple[float, float, float, int], int, int] | None = None
+    """The frame and generation of the last message refused as not starting a new map, and
+    how many such messages came in a row in that frame, generations not going down
+    (`RESTART_BELIEVED`); None: the last message was taken."""
 
     # -- reads -------------------------------------------------------------------------------
 
@@ -241,13 +253,16 @@ class TileMosaic:
     # -- tiles -------------------------------------------------------------------------------
 
     def apply_tiles(self, tiles: MapTiles) -> MosaicUpdate:
-        """Take a SLAM_MAP_TILES message (see the module docstring for generations)."""
-        if tiles.cell_size_m <= 0 or tiles.tile_cells < 1:
-            raise ValueError("map tiles need a cell size > 0 and tiles of at least one cell")
-        if len(tiles):
-            span_x = int(tiles.tile_x.max()) - int(tiles.tile_x.min()) + 1
-            span_y = int(tiles.tile_y.max()) - int(tiles.tile_y.min()) + 1
-            self._check_size(span_y * tiles.tile_cells, span_x * tiles.tile_cells)
+        """Take a SLAM_MAP_TILES message (see the module docstring for generations).
+
+        A message the map cannot take is refused (ValueError) before anything changes, so the
+        map held stays: tiles in another frame, or of a lower generation, that do not start a
+        new map (`cleared`; a restarted SLAM's first message does) while tiles are held, unless
+        `RESTART_BELIEVED` such messages came in a row (a restarted SLAM whose first message
+        was lost); tiles that would grow the map beyond `max_cells`.
+        """
+        self.check_tiles(tiles)
+        self._doubted = None
         reframed = self._reframe_if_needed(
             tiles.origin_x_m, tiles.origin_y_m, tiles.cell_size_m, tiles.tile_cells
         )
@@ -271,6 +286,66 @@ class TileMosaic:
         if reframed or rects:
             self._bounds_cache = None
         return MosaicUpdate(reframed, grown, tuple(rects))
+
+    def check_tiles(self, tiles: MapTiles) -> None:
+        """ValueError for a message `apply_tiles` refuses (nothing changes; see there)."""
+        if not (
+            math.isfinite(tiles.origin_x_m)
+            and math.isfinite(tiles.origin_y_m)
+            and math.isfinite(tiles.cell_size_m)
+            and tiles.cell_size_m > 0
+            and tiles.tile_cells >= 1
+        ):
+            raise ValueError("map tiles need a finite frame, a cell size > 0 and tiles of a cell")
+        held = self.map_generation
+        same_frame = self._same_frame(
+            tiles.origin_x_m, tiles.origin_y_m, tiles.cell_size_m, tiles.tile_cells
+        )
+        keep = same_frame and not (
+            held is not None
+            and (tiles.generation < held or (tiles.generation > held and tiles.cleared))
+        )
+        lower = held is not None and tiles.generation < held
+        if self._tiles and not tiles.cleared and (not same_frame or lower):
+            frame = (tiles.origin_x_m, tiles.origin_y_m, tiles.cell_size_m, tiles.tile_cells)
+            last = self._doubted
+            in_step = last is not None and last[0] == frame and last[1] <= tiles.generation
+            count = last[2] + 1 if in_step and last is not None else 1
+            self._doubted = (frame, tiles.generation, count)
+            if count < RESTART_BELIEVED:
+                what = "another frame" if not same_frame else f"generation {tiles.generation}"
+                raise ValueError(
+                    f"map tiles in {what} (holding generation {held}) that do not start a new "
+                    "map (cleared): dropped"
+                )
+        if len(tiles) == 0:
+            return
+        side = tiles.tile_cells
+        xs, ys = tiles.tile_x.astype(np.int64), tiles.tile_y.astype(np.int64)
+        c0, c1 = int(xs.min()) * side, (int(xs.max()) + 1) * side
+        r0, r1 = int(ys.min()) * side, (int(ys.max()) + 1) * side
+        x0, x1, y0, y1 = c0, c1, r0, r1
+        if keep and self._cells.size:
+            h, w = self._cells.shape
+            c0, c1 = min(c0, self.col0), max(c1, self.col0 + w)
+            r0, r1 = min(r0, self.row0), max(r1, self.row0 + h)
+        margin = 3 * self.chunk_cells  # the chunk rounding and margin `_fit` adds
+        self._check_size(r1 - r0 + margin, c1 - c0 + margin)
+        reach_m = max(abs(x0), abs(x1), abs(y0), abs(y1)) * tiles.cell_size_m
+        if reach_m > MAX_FRAME_M:
+            raise ValueError(
+                f"map tiles {reach_m:.3g} m from the frame origin (at most {MAX_FRAME_M:g} m)"
+            )
+
+    def _same_frame(self, ox: float, oy: float, cell: float, side: int) -> bool:
+        c = self.cell_size_m
+        return (
+            c > 0
+            and side == self.tile_cells
+            and abs(cell - c) <= FRAME_TOLERANCE * c
+            and abs(ox - self.origin_x_m) <= FRAME_TOLERANCE * c
+            and abs(oy - self.origin_y_m) <= FRAME_TOLERANCE * c
+        )
 
     def _drop_stale(self, generation: int, tile_count: int) -> list[CellRect]:
         """Drop tiles of older generations once the current one is complete."""
@@ -385,15 +460,7 @@ class TileMosaic:
     # -- frame and dense array -----------------------------------------------------------------
 
     def _reframe_if_needed(self, ox: float, oy: float, cell: float, side: int) -> bool:
-        c = self.cell_size_m
-        same = (
-            c > 0
-            and side == self.tile_cells
-            and abs(cell - c) <= FRAME_TOLERANCE * c
-            and abs(ox - self.origin_x_m) <= FRAME_TOLERANCE * c
-            and abs(oy - self.origin_y_m) <= FRAME_TOLERANCE * c
-        )
-        if same:
+        if self._same_frame(ox, oy, cell, side):
             return False
         self._set_frame(ox, oy, cell, side)
         return True

@@ -46,8 +46,13 @@ log = logging.getLogger(__name__)
 
 TICK_PERIOD_S = 1.0
 MAP_LOSS_FRACTION = 0.5
-"""An exploration whose map falls below this share of the known cells it had is failed: SLAM
-lost its map (a restart without its checkpoint, a reset), and "complete" would be a lie."""
+"""An exploration whose map stays below this share of the known cells it had for
+`MAP_LOSS_CONFIRM_S` is paused, with an error alert: SLAM lost its map (a restart without its
+checkpoint, a reset), and exploring on would end in a "complete" that is a lie."""
+MAP_LOSS_CONFIRM_S = 5.0
+"""A fall of the known cells counts as a loss once it lasted this long, s: a SLAM restart that
+resumes its checkpoint sends the map again as a new generation, tile messages at a time, and
+is whole again within a few seconds."""
 HISTORY_KEPT = 100
 """Missions of earlier server runs listed by `GET /api/missions`."""
 POSE_SET = "the pose estimate was set"
@@ -79,6 +84,7 @@ class MissionControl:
         """Missions of earlier server runs (their public JSON), oldest first."""
         self._saved: dict[str, str] = {}
         self._known_peak = 0
+        self._loss_since_s: float | None = None
         if store is not None:
             interrupted = store.interrupt_unfinished(self.clock())
             if interrupted:
@@ -191,20 +197,35 @@ class MissionControl:
         self.runner.on_collisions(total)
 
     def on_map(self, grid: OccupancyGrid) -> None:
-        """SLAM_MAP: an exploration whose map lost most of its known cells is failed."""
+        """SLAM_MAP: an exploration whose map lost most of its known cells, for longer than
+        `MAP_LOSS_CONFIRM_S`, is paused with an error alert (resume it to explore the new map,
+        or cancel it)."""
         known = int(np.count_nonzero(grid.cells))
         active = self.runner.active()
-        if active is None or active.kind != "explore":
-            self._known_peak = 0
+        if active is None or active.kind != "explore" or active.paused:
+            self._known_peak, self._loss_since_s = known if active is not None else 0, None
             return
         self._known_peak = max(self._known_peak, known)
-        if known < MAP_LOSS_FRACTION * self._known_peak:
-            reason = (
-                f"SLAM lost its map: known cells fell from {self._known_peak} to {known} "
-                "(a SLAM restart without its checkpoint, or a reset)"
-            )
-            self._known_peak = 0
-            self._carry_out(self.runner.abort(active.id, self.clock(), reason))
+        if known >= MAP_LOSS_FRACTION * self._known_peak:
+            self._loss_since_s = None
+            return
+        now = self.clock()
+        if self._loss_since_s is None:
+            self._loss_since_s = now
+        if now - self._loss_since_s < MAP_LOSS_CONFIRM_S:
+            return
+        reason = (
+            f"SLAM lost its map: known cells fell from {self._known_peak} to {known} "
+            f"for {MAP_LOSS_CONFIRM_S:g} s (a SLAM restart without its checkpoint, or a reset)"
+        )
+        self._known_peak, self._loss_since_s = known, None
+        self._carry_out(self.runner.pause(reason, now))
+        self.state.raise_alert(
+            f"mission:{active.id}:map",
+            AlertLevel.ERROR,
+            "missions",
+            f"mission {active.id} paused: {reason}; resume it to explore the new map, or cancel it",
+        )
 
     # -- time --------------------------------------------------------------------------------
 

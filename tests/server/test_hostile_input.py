@@ -13,12 +13,15 @@ from pathlib import Path
 from typing import Any
 
 import jsonschema
+import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 from server_helpers import Recorder, receive_errors, wait_for
 
+from botlab import codec
 from botlab.codec import channel_codec
-from botlab.maptiles import POSE_LIMIT_M
+from botlab.maptiles import POSE_LIMIT_M, RESTART_BELIEVED, TileMosaic
+from botlab.messages import MapTiles
 from lcmtypes import pose2D_t
 from server.core.config import Settings
 
@@ -256,3 +259,74 @@ def test_every_json_answer_encodes_whatever_it_holds() -> None:
         and back["n"] == "nan"
         and list(back) == ["detail", "n", "\ufffd"]
     )
+
+
+def tiles_message(
+    generation: int, keys: list[tuple[int, int]], *, cleared: bool = False, side: int = 32
+) -> MapTiles:
+    cells = np.full((len(keys), side, side), -100, dtype=np.int8)
+    return MapTiles(
+        generation=generation,
+        cleared=cleared,
+        tile_count=len(keys),
+        origin_x_m=0.0,
+        origin_y_m=0.0,
+        cell_size_m=0.025,
+        tile_x=np.array([k[0] for k in keys], dtype=np.int32),
+        tile_y=np.array([k[1] for k in keys], dtype=np.int32),
+        cells=cells,
+        t=1.0,
+    )
+
+
+HOSTILE_TILES = {
+    "absurd index": tiles_message(57, [(2**31 - 1, 0)], side=1),
+    "generation 0": tiles_message(0, [(0, 0)]),
+    "another frame": tiles_message(57, [(0, 0)], side=8),
+}
+"""Issue 19.3: each of these made exploration fail ("SLAM lost its map")."""
+
+
+@pytest.mark.parametrize("name", list(HOSTILE_TILES))
+def test_a_bad_map_tiles_message_is_dropped_and_the_map_kept(name: str) -> None:
+    mosaic = TileMosaic()
+    keys = [(x, y) for x in range(6) for y in range(4)]
+    mosaic.apply_tiles(tiles_message(56, keys, cleared=True))
+    mosaic.apply_tiles(tiles_message(57, keys))
+    known = int(np.count_nonzero(mosaic.cells))
+    with pytest.raises(ValueError):
+        mosaic.apply_tiles(HOSTILE_TILES[name])
+    assert int(np.count_nonzero(mosaic.cells)) == known == 24 * 32 * 32
+    mosaic.apply_tiles(tiles_message(57, keys[:1]))  # SLAM goes on: its next message is taken
+    assert int(np.count_nonzero(mosaic.cells)) == known
+
+
+def test_a_restarted_slam_is_believed_when_its_cleared_message_was_lost() -> None:
+    mosaic = TileMosaic()
+    mosaic.apply_tiles(tiles_message(57, [(0, 0), (1, 0)], cleared=True))
+    for _ in range(RESTART_BELIEVED - 1):
+        with pytest.raises(ValueError):
+            mosaic.apply_tiles(tiles_message(2, [(0, 0)]))
+    mosaic.apply_tiles(tiles_message(2, [(0, 0)]))
+    assert mosaic.map_generation == 2 and mosaic.tile_count == 1
+    mosaic.apply_tiles(tiles_message(1, [(3, 3)], cleared=True))  # a restart says so: at once
+    assert mosaic.map_generation == 1 and mosaic.tile_count == 1
+
+
+def test_bad_map_tiles_on_the_bus_are_counted_and_the_map_shown_stays(
+    client: TestClient, publisher: Any
+) -> None:
+    keys = [(x, y) for x in range(6) for y in range(4)]
+    publisher.publish_bytes(
+        "SLAM_MAP_TILES", codec.MAP_TILES.encode(tiles_message(3, keys, cleared=True))
+    )
+
+    def known() -> int:
+        answer = client.get("/api/map.pgm")
+        return 0 if answer.status_code != 200 else answer.content.count(b"\xfe")
+
+    shown = wait_for(known)
+    for tiles in HOSTILE_TILES.values():
+        publisher.publish_bytes("SLAM_MAP_TILES", codec.MAP_TILES.encode(tiles))
+    wait_for(lambda: client.get("/api/state").json()["dropped"].get("SLAM_MAP_TILES") == 3)
+    assert known() == shown

@@ -1,6 +1,6 @@
 """Missions survive the server: kept in SQLite in the data directory; after a crash finished
 ones are listed as they ended and the interrupted one says so, never "succeeded"; an
-exploration whose SLAM lost its map fails instead of completing."""
+exploration whose SLAM lost its map pauses instead of completing."""
 
 from __future__ import annotations
 
@@ -19,8 +19,10 @@ from botlab.codes import ExplorationResult, ExplorationState
 from botlab.messages import ExplorationStatus
 from botlab.types import OccupancyGrid
 from server.app import create_app
+from server.control.mission_control import MAP_LOSS_CONFIRM_S
 from server.control.mission_store import MissionStore
 from server.core.config import Settings
+from server.model.alerts import AlertLevel
 
 
 def two_missions(client: object) -> tuple[str, str, str]:
@@ -64,9 +66,13 @@ def test_a_damaged_row_is_never_succeeded(tmp_path: Path) -> None:
     assert later.interrupt_unfinished(6.0) == []  # done once
 
 
-def test_an_exploration_fails_when_slam_loses_its_map(client: object) -> None:
+def test_an_exploration_pauses_with_an_error_when_slam_loses_its_map(client: object) -> None:
+    """Issue 19.3: a real loss (lasting MAP_LOSS_CONFIRM_S) pauses the exploration, with an
+    error alert, rather than failing it; it never "succeeds" on the lost map."""
     runtime = client.app.state.runtime  # type: ignore[attr-defined]
     missions = runtime.missions
+    now = [1000.0]
+    missions.clock = lambda: now[0]
     mission = missions.create("explore", [])
     missions.on_exploration(
         ExplorationStatus(ExplorationState.EXPLORING_MAP, ExplorationResult.IN_PROGRESS)
@@ -77,12 +83,41 @@ def test_an_exploration_fails_when_slam_loses_its_map(client: object) -> None:
     restarted = np.zeros((100, 100), np.int8)
     restarted[:5] = -100  # a SLAM that started over: 5 rows known instead of 60
     missions.on_map(OccupancyGrid(restarted, 0.0, 0.0, 0.05))
-    failed = missions.runner.get(mission.id)
-    assert failed.state == "failed" and "SLAM lost its map" in failed.message
+    assert not missions.runner.get(mission.id).paused  # not yet: it may be a resume
+    now[0] += MAP_LOSS_CONFIRM_S
+    missions.on_map(OccupancyGrid(restarted, 0.0, 0.0, 0.05))
+    paused = missions.runner.get(mission.id)
+    assert paused.state == "active" and paused.paused
+    alerts = [a for a in runtime.state.alerts() if a.key == f"mission:{mission.id}:map"]
+    assert alerts and alerts[0].level == AlertLevel.ERROR
+    assert "SLAM lost its map" in alerts[0].message
     missions.on_exploration(
         ExplorationStatus(ExplorationState.COMPLETED_EXPLORATION, ExplorationResult.COMPLETE)
     )
-    assert missions.runner.get(mission.id).state == "failed"  # never "succeeded" afterwards
+    assert missions.runner.get(mission.id).state != "succeeded"
+
+
+def test_a_slam_restart_that_resumes_its_checkpoint_is_not_a_lost_map(client: object) -> None:
+    runtime = client.app.state.runtime  # type: ignore[attr-defined]
+    missions = runtime.missions
+    now = [1000.0]
+    missions.clock = lambda: now[0]
+    mission = missions.create("explore", [])
+    missions.on_exploration(
+        ExplorationStatus(ExplorationState.EXPLORING_MAP, ExplorationResult.IN_PROGRESS)
+    )
+    cells = np.zeros((100, 100), np.int8)
+    cells[:60] = -100
+    missions.on_map(OccupancyGrid(cells, 0.0, 0.0, 0.05))
+    first = np.zeros((100, 100), np.int8)
+    first[:5] = -100  # the resumed map's first tiles message
+    missions.on_map(OccupancyGrid(first, 0.0, 0.0, 0.05))
+    now[0] += 1.0
+    missions.on_map(OccupancyGrid(cells, 0.0, 0.0, 0.05))  # whole again
+    now[0] += MAP_LOSS_CONFIRM_S
+    missions.on_map(OccupancyGrid(cells, 0.0, 0.0, 0.05))
+    going = missions.runner.get(mission.id)
+    assert going.state == "active" and not going.paused
 
 
 @pytest.mark.slow
