@@ -491,7 +491,7 @@ def drive_to_goal(
     """One run: the stack drives the robot to `goal` (world frame) in an unknown world."""
     world = load_world(world_name)
     goal = goal or GOALS[world_name]
-    log_dir = log_dir or Path(tempfile.mkdtemp(prefix=f"botlab-{world_name}-"))
+    log_dir = log_dir or Path(tempfile.mkdtemp(prefix=f"botlab-{Path(world_name).stem}-"))
     url = url or free_url()
     bus = Bus(url)
     obs = Observer(bus)
@@ -565,7 +565,7 @@ def explore(
 ) -> RunResult:
     """One exploration run: START, until COMPLETED/FAILED; coverage of the true free area."""
     world = load_world(world_name)
-    log_dir = log_dir or Path(tempfile.mkdtemp(prefix=f"botlab-explore-{world_name}-"))
+    log_dir = log_dir or Path(tempfile.mkdtemp(prefix=f"botlab-explore-{Path(world_name).stem}-"))
     url = url or free_url()
     bus = Bus(url)
     obs = Observer(bus)

@@ -3,7 +3,8 @@
 Baselines measured in the same run: the seed's C-space (convolve2d with a circular filter) and a
 plain-Python heapq A* with the same costs on the same C-space.
 
-Run: `.venv/bin/python bench/plan.py` (on a quiet machine: the figures are wall-clock medians).
+Run: `.venv/bin/python bench/plan.py` (on a quiet machine: the figures are wall-clock medians);
+`--live`: only the replans on a 2000 x 2000-cell live map (a generated floor) with the node's costs.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import heapq
 import math
 import os
 import statistics
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -55,13 +57,16 @@ def cluttered_grid() -> OccupancyGrid:
     return as_grid(cluttered_cells(SIZE, 350, 25, seed=7), CELL_M)
 
 
-def slam_like(grid: OccupancyGrid, seed: int = 3) -> OccupancyGrid:
-    """Noisy log-odds: uneven wall and free evidence, speckle, an unknown band at the edge."""
+def slam_like(grid: OccupancyGrid, seed: int = 3, *, unknown_band: bool = True) -> OccupancyGrid:
+    """Noisy log-odds: uneven wall and free evidence, speckle, an unknown band at the edge
+    (unknown cells, 0, stay unknown)."""
     rng = np.random.default_rng(seed)
     walls = grid.cells > 0
     cells = np.where(walls, rng.integers(5, 128, walls.shape), rng.integers(-127, -5, walls.shape))
     cells[rng.random(walls.shape) < 0.002] = 60
-    cells[:, -120:] = 0
+    cells[grid.cells == 0] = 0
+    if unknown_band:
+        cells[:, -120:] = 0
     return replace(grid, cells=cells.astype(np.int8))
 
 
@@ -181,6 +186,70 @@ def bench_cspace() -> None:
     )
 
 
+def live_floor_grid(
+    seed: int = 0, side_m: float = 100.0, seen_m: float = 12.0
+) -> tuple[OccupancyGrid, list[tuple[float, float]], tuple[float, float]]:
+    """A 2000 x 2000-cell live map: a generated 100 m floor (0.05 m cells) known only within
+    `seen_m` of the first half of the route from its start to a goal about 40 m away (the
+    rest unknown, as while driving there), SLAM-like log-odds. Returns the grid, the robot's
+    poses along the route's first half (where replans happen) and the goal."""
+    from scipy import ndimage
+
+    from bot.floors import FloorSpec, generate_floor
+
+    floor = generate_floor(FloorSpec(seed=seed, width_m=side_m, height_m=side_m))
+    res = floor.spec.resolution_m
+    truth = OccupancyGrid(np.where(floor.occupied, 127, -127).astype(np.int8), 0.0, 0.0, res)
+    cfg = replace(CFG, inflation_radius_m=0.12)
+    space = compute_cspace(truth, cfg)
+    start = floor.start_xy_m
+    rng = np.random.default_rng(seed)
+    free = np.argwhere(space.clearance_m >= 0.3)
+    while True:
+        r, c = free[int(rng.integers(0, len(free)))]
+        goal = grid_to_world(space, int(r), int(c))
+        if 30.0 <= math.dist(start, goal) <= 40.0:
+            try:
+                route = plan(space, start, goal, cfg)
+            except NoPathFound:
+                continue
+            break
+    cells = route.cells[: len(route.cells) // 2]
+    seen = np.zeros(floor.occupied.shape, dtype=bool)
+    seen[cells[:, 0], cells[:, 1]] = True
+    seen = ndimage.distance_transform_edt(~seen) * res <= seen_m
+    live = np.where(seen, truth.cells, 0).astype(np.int8)
+    poses = [grid_to_world(space, int(r), int(c)) for r, c in cells[:: max(1, len(cells) // 40)]]
+    return slam_like(replace(truth, cells=live), unknown_band=False), poses, goal
+
+
+def bench_live() -> None:
+    """Replans on a 2000 x 2000 live map with the node's default costs (keep-away + unknown)."""
+    grid, poses, goal = live_floor_grid()
+    cfg = replace(CFG_KEEP_AWAY, inflation_radius_m=0.12)
+    space = compute_cspace(grid, cfg)
+    plan(space, poses[0], goal, cfg)
+    wall, cpu, expansions = [], [], []
+    for pose in poses:
+        t0, c0 = time.perf_counter(), time.thread_time()
+        result = plan(space, pose, goal, cfg)
+        wall.append((time.perf_counter() - t0) * 1e3)
+        cpu.append((time.thread_time() - c0) * 1e3)
+        expansions.append(result.expansions)
+    p95 = float(np.percentile(wall, 95))
+    print(
+        f"\n[live floor] {grid.cells.shape[1]}x{grid.cells.shape[0]} cells at 0.05 m (a generated "
+        f"100 m floor, known 12 m around the way driven), {len(poses)} replans from the way "
+        f"to a goal {math.dist(poses[0], goal):.0f} m off, keep-away + unknown cost (the node's)"
+    )
+    print(
+        f"  replan: median {statistics.median(wall):.1f} ms, p95 {p95:.1f} ms (CPU median "
+        f"{statistics.median(cpu):.1f}, p95 {float(np.percentile(cpu, 95)):.1f}); median "
+        f"{statistics.median(expansions):.0f} expansions; target p95 <= 10 ms: "
+        f"{'met' if p95 <= 10.0 else 'NOT met'}"
+    )
+
+
 def main() -> None:
     load = os.getloadavg()[0]
     print(f"load average {load:.1f} on {os.cpu_count()} CPUs (wall-clock medians suffer above 1)")
@@ -188,11 +257,15 @@ def main() -> None:
     warm = compute_cspace(maze_grid(), CFG)
     plan(warm, grid_to_world(warm, 10, 10), grid_to_world(warm, 11, 11), CFG)
     print(f"numba warm-up (compile or cache load): {(time.perf_counter() - t0) * 1e3:.0f} ms")
+    if "--live" in sys.argv[1:]:
+        bench_live()
+        return
     bench_cspace()
     bench_grid("maze, 15 % of walls opened (loops)", maze_grid())
     bench_grid("perfect maze (worst case: the path visits most of the maze)", maze_grid(0.0))
     bench_grid("cluttered", cluttered_grid())
-    print("\ntargets: A* <= 10 ms, no-path <= 3 ms, C-space <= 20 ms")
+    bench_live()
+    print("\ntargets: A* <= 10 ms, no-path <= 3 ms, C-space <= 20 ms, live replan p95 <= 10 ms")
 
 
 if __name__ == "__main__":
