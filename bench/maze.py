@@ -734,7 +734,38 @@ def main() -> int:
     parser.add_argument("--first-seed", type=int, default=100, help="first floor seed")
     parser.add_argument("--size", default="60x60", help="floor size, m (default 60x60)")
     parser.add_argument("--office", action="store_true", help="with --floors: also the office")
+    parser.add_argument(
+        "--explore-floor",
+        type=int,
+        default=None,
+        metavar="SEED",
+        help="instead: explore the generated floor of this seed (--size) and come home",
+    )
+    parser.add_argument(
+        "--budget-s", type=float, default=3600.0, help="exploration budget, sim s (default 3600)"
+    )
     args = parser.parse_args()
+    if args.explore_floor is not None:
+        from bot.floors import FloorSpec, generate_floor, parse_size, write_floor
+
+        width_m, height_m = parse_size(args.size)
+        floor = generate_floor(
+            FloorSpec(seed=args.explore_floor, width_m=width_m, height_m=height_m)
+        )
+        path = Path(tempfile.mkdtemp(prefix="botlab-floors-")) / f"floor-{args.explore_floor}.yaml"
+        write_floor(floor, path)
+        print(
+            f"floor {args.explore_floor} ({args.size} m): {floor.free_area_m2:.0f} m2 free, "
+            f"{floor.rooms} rooms",
+            flush=True,
+        )
+        e = explore(str(path), speed=args.speed, budget_sim_s=args.budget_s)
+        print(f"exploration: {e.line()}  [logs {e.logs}]")
+        print(
+            f"{e.sim_time_s:.0f} s sim for {floor.free_area_m2:.0f} m2: "
+            f"{floor.free_area_m2 / max(e.sim_time_s, 1e-9):.2f} m2/s; driven {e.driven_m:.0f} m"
+        )
+        return 0 if e.outcome == "completed" and e.coverage >= 0.95 else 1
     if args.floors or args.office:
         seeds = list(range(args.first_seed, args.first_seed + args.floors))
         out_dir = Path(tempfile.mkdtemp(prefix="botlab-floors-"))

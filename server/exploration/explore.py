@@ -42,7 +42,11 @@ class ExplorerConfig:
         reselect_interval_s: Frontiers are recomputed at most this often, s.
         keep_radius_m: The current goal is kept while a frontier goal lies this close to it, m.
         switch_margin_m: ... unless another frontier is cheaper by more than this, m.
-        goal_timeout_s: A frontier goal not done within this time is given up, s.
+        goal_timeout_s: A frontier goal not done within this time is given up, s (at least:
+            see `goal_time_per_m_s`).
+        goal_time_per_m_s: ... or within this many seconds per metre of the path the planner
+            planned to it, if longer (a building-scale floor: frontiers 30 m away), s/m (10: a
+            third of guidance's 0.3 m/s cruise).
         home_timeout_s: The way home (which can cross the whole map) is asked for again after
             this long, s.
         planner_timeout_s: A request the planner does not answer within this is sent again, s.
@@ -57,6 +61,7 @@ class ExplorerConfig:
     keep_radius_m: float = 0.4
     switch_margin_m: float = 1.0
     goal_timeout_s: float = 60.0
+    goal_time_per_m_s: float = 10.0
     home_timeout_s: float = 240.0
     planner_timeout_s: float = 5.0
     init_timeout_s: float = 30.0
@@ -66,10 +71,12 @@ class ExplorerConfig:
 
 @dataclass(frozen=True)
 class PlannerFeedback:
-    """A PLANNER_STATUS: result code and the goal planned to (x, y), m."""
+    """A PLANNER_STATUS: result code, the goal planned to (x, y), m, and the path's length, m
+    (NaN: not given)."""
 
     result: PlanCode
     goal_xy_m: tuple[float, float]
+    path_length_m: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -134,6 +141,7 @@ class ExplorerState:
         home: Pose at START (map frame).
         goal: The goal requested last (map frame), or None.
         goal_since_s: When it was requested, s.
+        goal_time_s: Time allowed for it, s (`goal_timeout_s`, more for a long planned path).
         awaiting_plan: True until the planner answers the request.
         excluded: Goals given up or reached without clearing their frontier, m.
         started_s: Time of START, s.
@@ -152,6 +160,7 @@ class ExplorerState:
     home: Pose2D | None = None
     goal: Pose2D | None = None
     goal_since_s: float = 0.0
+    goal_time_s: float = 0.0
     awaiting_plan: bool = False
     excluded: tuple[tuple[float, float], ...] = ()
     started_s: float = 0.0
@@ -251,8 +260,14 @@ def _goal_feedback(
         if not _near(fb.goal_xy_m, (goal.x, goal.y), match_m):
             continue  # about another goal (an earlier request, or a replan for it)
         if fb.result in (PlanCode.PLANNED, PlanCode.GOAL_ADJUSTED):
+            allowed_s = cfg.goal_timeout_s
+            if math.isfinite(fb.path_length_m):
+                allowed_s = max(allowed_s, fb.path_length_m * cfg.goal_time_per_m_s)
             state = replace(
-                state, awaiting_plan=False, goal=replace(goal, x=fb.goal_xy_m[0], y=fb.goal_xy_m[1])
+                state,
+                awaiting_plan=False,
+                goal=replace(goal, x=fb.goal_xy_m[0], y=fb.goal_xy_m[1]),
+                goal_time_s=allowed_s,
             )
         elif fb.result in (PlanCode.NO_PATH, PlanCode.GOAL_OUTSIDE_MAP):
             return state, "failed"
@@ -278,7 +293,9 @@ def _explore(
     if outcome and state.goal is not None:
         state = _drop_goal(state, outcome)
         force = True
-    elif state.goal is not None and now_s - state.goal_since_s > cfg.goal_timeout_s:
+    elif state.goal is not None and now_s - state.goal_since_s > max(
+        cfg.goal_timeout_s, state.goal_time_s
+    ):
         state = _drop_goal(state, "timed out")
         force = True
     if inputs.grid is None or inputs.pose is None:
@@ -346,6 +363,7 @@ def _request_frontier(
         state,
         goal=goal,
         goal_since_s=now_s,
+        goal_time_s=0.0,
         awaiting_plan=True,
         goals_sent=state.goals_sent + 1,
         goal_travel_m=frontier.distance_m,

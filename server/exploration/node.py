@@ -146,7 +146,9 @@ class ExplorerNode:
 
     def on_planner(self, status: PlannerStatus) -> None:
         with self._lock:
-            self._planner.append(PlannerFeedback(status.result, (status.goal.x, status.goal.y)))
+            goal_xy = (status.goal.x, status.goal.y)
+            length_m = status.path_length_m if status.num_waypoints > 0 else math.nan
+            self._planner.append(PlannerFeedback(status.result, goal_xy, length_m))
 
     def on_guidance(self, status: GuidanceStatus) -> None:
         with self._lock:

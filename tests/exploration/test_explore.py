@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from botlab.codes import ExplorationResult, ExplorationState, GuidanceState, PlanCode
@@ -144,3 +146,20 @@ def test_stop_command_stops() -> None:
     state, out = step(state, ExplorerInputs(HOME, None, command=ExplorerCommand(False)), CFG, 4.0)
     assert state.phase is Phase.IDLE
     assert out.stop
+
+
+def test_a_far_frontier_gets_time_for_its_planned_length() -> None:
+    """60 s is the least a frontier goal gets; a path of 30 m planned to it gets 300 s."""
+    grid = grid_with(slice(50, 79))
+    for length_m, kept_at_s in ((math.nan, None), (3.0, None), (30.0, 250.0)):
+        state, goal = started(grid)
+        planned = PlannerFeedback(PlanCode.PLANNED, (goal.x, goal.y), length_m)
+        state, _ = step(state, ExplorerInputs(HOME, grid, planner=(planned,)), CFG, 3.0)
+        later, _ = step(state, ExplorerInputs(HOME, grid), CFG, 3.0 + 90.0)
+        if kept_at_s is None:
+            assert later.goal is None or (later.goal.x, later.goal.y) != (goal.x, goal.y)
+            assert (goal.x, goal.y) in later.excluded
+        else:
+            assert later.goal is not None and (later.goal.x, later.goal.y) == (goal.x, goal.y)
+            last, _ = step(state, ExplorerInputs(HOME, grid), CFG, 3.0 + 310.0)
+            assert (goal.x, goal.y) in last.excluded
