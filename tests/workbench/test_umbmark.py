@@ -24,6 +24,9 @@ from server.workbench.umbmark import (
     scatter_set,
 )
 
+SPEED = 24.0
+"""The fake bot's speed-up (no LIDAR): the workbench runs on bot time, so only the stall
+watchdog (5 s of wall time without telemetry) sees the wall clock."""
 BEFORE = [
     SquareRun("cw", -0.30, -0.28, 0.01, 0.0, 0.02, -0.10),
     SquareRun("cw", -0.32, -0.30, 0.0, 0.01, 0.03, -0.09),
@@ -83,7 +86,7 @@ def test_umbmark_session_on_the_fake_bot_shrinks_the_scatter(lcm_url: str) -> No
     """One CW and one CCW square before and after, the bot driving itself to its marks."""
     node, thread, stop = start_sim_thread(
         SimNodeConfig(
-            world="square", speed=8.0, lcm_url=lcm_url, sim=SimConfig(lidar_enabled=False)
+            world="square", speed=SPEED, lcm_url=lcm_url, sim=SimConfig(lidar_enabled=False)
         )
     )
     bus = Bus(lcm_url)
@@ -121,7 +124,7 @@ def test_umbmark_session_on_the_fake_bot_shrinks_the_scatter(lcm_url: str) -> No
 def test_a_cancelled_session_stops_and_restores_gyrodometry(lcm_url: str) -> None:
     node, thread, stop = start_sim_thread(
         SimNodeConfig(
-            world="square", speed=8.0, lcm_url=lcm_url, sim=SimConfig(lidar_enabled=False)
+            world="square", speed=SPEED, lcm_url=lcm_url, sim=SimConfig(lidar_enabled=False)
         )
     )
     bus = Bus(lcm_url)
