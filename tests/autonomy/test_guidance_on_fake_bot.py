@@ -1,38 +1,32 @@
 """The guidance node driving the fake bot's real physics (motor lag, deadband, slip), with the
 true pose standing in for SLAM and a path planned on the true map: this isolates the tracker
-from SLAM and from planning on a partial map."""
+from SLAM and from planning on a partial map. In lockstep on sim time (`server.lockstep`)."""
 
 from __future__ import annotations
 
 import math
-import re
-import signal
-import subprocess
-import time
-from pathlib import Path
 
 import pytest
 
+from bot.node import SimNodeConfig
+from bot.sim.fakebot import SimConfig
 from bot.world import load_world
 from botlab import codec
-from botlab.bus import Bus
 from botlab.channels import CONTROLLER_PATH, GUIDANCE_STATUS, SLAM_POSE, TRUE_POSE
-from botlab.cli import command
 from botlab.codec import pose_from_lcm
 from botlab.messages import Path2D
 from botlab.types import Pose2D, wrap_angle
 from lcmtypes import guidance_status_t, pose2D_t
 from server.guidance.config import GuidanceConfig
+from server.lockstep import Lockstep
 from server.planning import astar
 from server.planning.config import PlannerConfig
 from server.planning.cspace import compute_cspace
 
-ROOT = Path(__file__).resolve().parents[2]
-
 
 @pytest.mark.slow
 @pytest.mark.timeout(180)
-def test_guidance_follows_a_maze_path_on_the_fake_bot(lcm_url: str, artifacts_dir: Path) -> None:
+def test_guidance_follows_a_maze_path_on_the_fake_bot() -> None:
     world = load_world("maze")
     goal = Pose2D(2.225, 2.225, math.pi)
     cfg = PlannerConfig(inflation_radius_m=0.12)
@@ -46,20 +40,10 @@ def test_guidance_follows_a_maze_path_on_the_fake_bot(lcm_url: str, artifacts_di
     path[-1] = Pose2D(path[-1].x, path[-1].y, goal.theta)
     assert len(path) >= 4, "a path with corners"
 
-    log_dir = artifacts_dir / "guidance-on-fake-bot"
-    log_dir.mkdir(exist_ok=True)
-    procs = []
-    for name, argv in (
-        ("sim", command("sim", "--world", "maze", "--speed", "2", "--no-lidar")),
-        ("guidance", command("node", "guidance")),
-    ):
-        log = open(log_dir / f"{name}.log", "wb")  # noqa: SIM115 - lives as long as the process
-        procs.append(
-            subprocess.Popen(
-                [*argv, "--lcm-url", lcm_url], stdout=log, stderr=subprocess.STDOUT, cwd=ROOT
-            )
-        )
-    bus = Bus(lcm_url)
+    # in lockstep (server.lockstep): the node and the sim stepped together on sim time, so
+    # the drive is the same whatever the machine's load
+    stack = Lockstep(SimNodeConfig(world="maze", sim=SimConfig(lidar_enabled=False)), ("guidance",))
+    bus = stack.bus
     truth: list[Pose2D] = []
     statuses: list[guidance_status_t] = []
 
@@ -71,34 +55,20 @@ def test_guidance_follows_a_maze_path_on_the_fake_bot(lcm_url: str, artifacts_di
     bus.subscribe(TRUE_POSE, pose2D_t, on_truth)
     bus.subscribe(GUIDANCE_STATUS, guidance_status_t, statuses.append)
     try:
-        # a path published before the guidance node subscribed is lost (LCM keeps nothing):
-        # wait until the node is up, as its status says, and the sim has run a while
-        deadline = time.monotonic() + 60.0
-        while (len(truth) < 100 or not statuses) and time.monotonic() < deadline:
-            bus.handle(0.05)
+        stack.run_for(2.0)
         assert truth, "the sim does not run"
         assert statuses, "the guidance node did not start"
         bus.publish(CONTROLLER_PATH, codec.PATH.to_lcm(Path2D(tuple(path), truth[-1].t)))
         t0 = truth[-1].t
-        while time.monotonic() < deadline + 60.0 and truth[-1].t - t0 < 120.0:
-            bus.handle(0.05)
-            if statuses and statuses[-1].state == guidance_status_t.REACHED:
-                break
-        assert statuses and statuses[-1].state == guidance_status_t.REACHED
+        stack.run_for(120.0, lambda: statuses[-1].state == guidance_status_t.REACHED)
+        assert statuses[-1].state == guidance_status_t.REACHED
         elapsed = truth[-1].t - t0
+        collisions = stack.sim.bot.collisions
     finally:
-        bus.stop()
-        for p in procs:
-            p.send_signal(signal.SIGINT)
-        for p in procs:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stack.close()
     end = truth[-1]
     tol = GuidanceConfig()
     assert math.hypot(end.x - goal.x, end.y - goal.y) <= tol.goal_tolerance_m + 0.01
     assert abs(wrap_angle(end.theta - goal.theta)) <= 2 * tol.goal_heading_tolerance_rad
-    found = re.findall(r"(\d+) collisions", (log_dir / "sim.log").read_text("utf-8"))
-    assert found and int(found[-1]) == 0
+    assert collisions == 0
     print(f"{plan.length_m:.2f} m path with {len(path)} waypoints in {elapsed:.1f} s sim")
