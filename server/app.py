@@ -297,20 +297,47 @@ def build_runtime(settings: Settings) -> Runtime:
     )
 
 
-def start_foxglove(settings: Settings) -> Any:
+class GatedFoxglove:
+    """The live Foxglove endpoint: the SDK's server on a loopback port of its own, and the gate
+    (`server.api.foxglove_gate`) on the Foxglove port, which checks Host, Origin and token."""
+
+    def __init__(self, live: Any, gate: Any) -> None:
+        self.live, self.gate = live, gate
+
+    @property
+    def url(self) -> str:
+        return str(self.gate.url)
+
+    def stop(self) -> None:
+        self.gate.stop()
+        self.live.stop()
+
+
+def start_foxglove(settings: Settings, policy: AccessPolicy | None = None) -> GatedFoxglove | None:
     """The live Foxglove endpoint (None when it is off or failed: the server runs without)."""
     if not settings.foxglove_enabled:
         return None
     from botlab.recording.foxglove_live import FoxgloveLive, FoxgloveLiveConfig
+    from server.api.foxglove_gate import FoxgloveAccess, FoxgloveGate
 
-    live = FoxgloveLive(settings.lcm_url, FoxgloveLiveConfig(port=settings.foxglove_port))
+    live = FoxgloveLive(settings.lcm_url, FoxgloveLiveConfig(port=0))
     try:
         live.start()
     except RuntimeError:
         log.exception("the Foxglove endpoint did not start; the server runs without it")
         return None
-    log.info("Foxglove live on %s", live.url)
-    return live
+    access = FoxgloveAccess.build(
+        policy or access_policy(settings), settings.foxglove_allowed_origins
+    )
+    gate = FoxgloveGate(access, "127.0.0.1", settings.foxglove_port, live.port)
+    try:
+        gate.start()
+    except RuntimeError:
+        log.exception("the Foxglove port did not open; the server runs without Foxglove")
+        live.stop()
+        return None
+    log.info("Foxglove live on %s (Host, Origin and token checked)", gate.url)
+    return GatedFoxglove(live, gate)
 
 
 def start_viz3d(runtime: Runtime, access: AccessPolicy | None = None) -> Any:
@@ -349,7 +376,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             asyncio.create_task(runtime.recordings.run_ticker()),
             asyncio.create_task(runtime.replay.run_ticker()),
         ]
-        runtime.foxglove = await asyncio.to_thread(start_foxglove, settings)
+        runtime.foxglove = await asyncio.to_thread(start_foxglove, settings, policy)
         await runtime.supervisor.start_all()
         runtime.viz3d = await asyncio.to_thread(start_viz3d, runtime, policy)
         log.info("ground station on %s (LCM %s)", dashboard_url(settings), settings.lcm_url)

@@ -226,6 +226,11 @@ class Settings(BaseSettings):
     """Serve the bus to Foxglove (WebSocket, read-only) in the server's lifespan."""
     foxglove_port: Annotated[int, Field(ge=0, le=65535)] = 8765
     """Port of the Foxglove WebSocket endpoint (on 127.0.0.1); 0: any free port."""
+    foxglove_allowed_origins: list[str] = Field(
+        default_factory=lambda: ["https://app.foxglove.dev"]
+    )
+    """Browser origins allowed on the Foxglove port beside loopback ones and `allowed_origins`
+    (Foxglove's web app by default; its desktop app sends none)."""
 
     @field_validator("host")
     @classmethod
