@@ -61,13 +61,17 @@ class GraphConfig:
             this much motion since the last keyframe, m ...
         keyframe_angle_rad: ... or this much turn, rad ...
         keyframe_interval_s: ... or this much time, s.
-        loop_radius_m: Keyframes this close to the current estimate are loop candidates, m.
+        loop_radius_m: Keyframes this close to the current estimate (or as far as the loop
+            search window reaches, if farther) are loop candidates, m; 0 turns loop closure
+            off.
         loop_min_path_m: ... if the path since them is at least this long, m, ...
         loop_min_detour: ... and at least this many times their distance (a return after a
             detour, not the same corridor a few metres back).
         loop_window_m: Translation window of a loop search right after a closure, m ...
-        loop_window_per_m: ... growing by this much per metre of path since, ...
-        loop_max_window_m: ... up to this, m.
+        loop_window_per_m: ... growing by this much per metre of path since (the drift that
+            may have built up), ...
+        loop_max_window_m: ... up to this, m; candidates are looked for as far as the window
+            reaches (at least `loop_radius_m`).
         loop_window_rad: Heading window of a loop search right after a closure, rad ...
         loop_window_rad_per_m: ... growing by this much per metre of path since, rad/m ...
         loop_max_window_rad: ... up to this, rad.
@@ -80,6 +84,11 @@ class GraphConfig:
             a second fit one cell away); at least the hole width (the score is smooth over it).
         loop_window_prior: Cost of the loop search, per hit and of a free cell's value, for a
             pose at the window's edge (quadratic): of two equal fits the nearer wins.
+        loop_confirm_m: A verified closure that moves the estimate by more than this waits
+            for a later closure that agrees with it (`ClosureGate`), m ...
+        loop_confirm_keyframes: ... for this many keyframes at most ...
+        loop_consistency_m: ... agreeing: asking for the same correction within this, m ...
+        loop_consistency_rad: ... and this, rad.
         loop_map_radius_m: The map a candidate is verified against is rendered from the chain
             of keyframes around it (consecutive ones) that lie within this distance of it, m;
         loop_map_keyframes: the chain is this many keyframes long.
@@ -126,7 +135,7 @@ class GraphConfig:
     loop_min_detour: float = 4.0
     loop_window_m: float = 0.15
     loop_window_per_m: float = 0.03
-    loop_max_window_m: float = 2.5
+    loop_max_window_m: float = 8.0
     loop_window_rad: float = 0.08
     loop_window_rad_per_m: float = 0.005
     loop_max_window_rad: float = 0.35
@@ -135,6 +144,10 @@ class GraphConfig:
     loop_min_ambiguity: float = 0.04
     loop_window_prior: float = 0.02
     loop_ambiguity_m: float = 0.15
+    loop_confirm_m: float = 2.0
+    loop_confirm_keyframes: int = 12
+    loop_consistency_m: float = 0.3
+    loop_consistency_rad: float = 0.05
     loop_map_radius_m: float = 4.0
     loop_map_keyframes: int = 40
     loop_every_keyframes: int = 1

@@ -78,6 +78,8 @@ class GraphStats:
         loop_closures: Loop closures accepted.
         loop_rejected_ratio: Rejected for too few hits on walls or a poor fit.
         loop_rejected_ambiguous: Rejected because another pose fitted nearly as well.
+        loop_rejected_inconsistent: Verified closures rejected by `ClosureGate`: a large
+            correction that a later closure contradicted, or that none confirmed in time.
         optimizations: Graph optimisations after a loop closure.
         renders: Full map renders from the keyframes.
         clock_restarts: Times the scan clock jumped far back.
@@ -101,6 +103,7 @@ class GraphStats:
     loop_closures: int = 0
     loop_rejected_ratio: int = 0
     loop_rejected_ambiguous: int = 0
+    loop_rejected_inconsistent: int = 0
     optimizations: int = 0
     renders: int = 0
     clock_restarts: int = 0
@@ -210,6 +213,7 @@ class GraphSlam:
         self._weak_prediction = False
         self._path_m = 0.0
         self._last_closure_path_m = 0.0
+        self._gate = ClosureGate(self.config.graph)
         self._records: list[_ScanRecord] = []
         self._map_dirty = False
         self._rendered_nodes = 0
@@ -633,11 +637,19 @@ class GraphSlam:
             self._map_dirty = True
 
     def _try_loop(self, kf: Keyframe) -> bool:
-        """Look for, verify and add one loop closure at keyframe `kf`."""
+        """Look for, verify and (once consistent) add a loop closure at keyframe `kf`.
+
+        The candidate radius and the search window grow with the path since the last accepted
+        closure (`loop_search`). A verified closure that moves the estimate by more than
+        `loop_confirm_m` is held (`ClosureGate`) until a closure at a later keyframe agrees
+        with it; one that disagrees, or none within `loop_confirm_keyframes`, rejects it.
+        """
         g = self.config.graph
         count = len(self.keyframes) - 1
-        if count <= 0:
+        if count <= 0 or g.loop_radius_m <= 0:
             return False
+        since = kf.path_m - self._last_closure_path_m
+        radius, window = loop_search(g, since)
         xy, path = self._xy[:count], self._path[:count]
         distance = np.hypot(xy[:, 0] - kf.pose.x, xy[:, 1] - kf.pose.y)
         travelled = kf.path_m - path
@@ -647,8 +659,9 @@ class GraphSlam:
         eligible = (
             (travelled >= g.loop_min_path_m)
             & (travelled >= g.loop_min_detour * distance)
-            & (distance <= g.loop_radius_m)
+            & (distance <= radius)
         )
+        self.stats.loop_rejected_inconsistent += self._gate.expire(kf.node)
         if not eligible.any():
             return False
         candidate = self.keyframes[int(np.argmin(np.where(eligible, distance, np.inf)))]
@@ -656,11 +669,6 @@ class GraphSlam:
         # The rendered map may lag the graph by a rigid move: search in its frame.
         rendered = loop_map.poses[candidate.node]
         start = rendered.compose(kf.pose.relative_to(candidate.pose))
-        since = kf.path_m - self._last_closure_path_m
-        window = Window(
-            min(g.loop_max_window_m, g.loop_window_m + g.loop_window_per_m * since),
-            min(g.loop_max_window_rad, g.loop_window_rad + g.loop_window_rad_per_m * since),
-        )
         self.stats.loop_candidates += 1
         # Two fits are told apart only beyond the width of the wall profile the map is drawn
         # with (the score is smooth over it).
@@ -679,10 +687,18 @@ class GraphSlam:
             return False
         measured = Pose2D(fitted.x_m, fitted.y_m, fitted.theta_rad, kf.local.t)
         relative = measured.relative_to(rendered)
+        # The correction: how the closure would move the current estimate (map frame).
+        corrected = candidate.pose.compose(relative)
+        closure = Closure(candidate.node, kf.node, relative, corrected.compose(kf.pose.inverse()))
+        accepted, rejected = self._gate.offer(closure)
+        self.stats.loop_rejected_inconsistent += rejected
+        if not accepted:
+            return False
         cell = self.config.cell_size_m
         sigmas = Sigmas(g.loop_sigma_m + cell, g.loop_sigma_m + cell, g.loop_sigma_rad)
-        self.graph.add_constraint(candidate.node, kf.node, relative, sigmas, robust=True)
-        self.stats.loop_closures += 1
+        for c in accepted:
+            self.graph.add_constraint(c.old_node, c.new_node, c.relative, sigmas, robust=True)
+            self.stats.loop_closures += 1
         self._last_closure_path_m = kf.path_m
         return True
 
@@ -773,6 +789,95 @@ class GraphSlam:
 
 
 LoopVerdict = Literal["accepted", "poor", "ambiguous"]
+
+
+def loop_search(config: GraphConfig, since_m: float) -> tuple[float, Window]:
+    """Candidate radius (m) and verification window of a loop search after `since_m` metres
+    of path since the last accepted closure.
+
+    The drift that may have built up since grows with that path (`loop_window_m` plus
+    `loop_window_per_m` per metre, up to `loop_max_window_m`): the window covers it, and
+    candidates are looked for at least that far (and at least `loop_radius_m`) from the
+    estimate, so that a return after metres of drift still finds the place it came back to.
+    """
+    drift = min(config.loop_max_window_m, config.loop_window_m + config.loop_window_per_m * since_m)
+    heading = min(
+        config.loop_max_window_rad,
+        config.loop_window_rad + config.loop_window_rad_per_m * since_m,
+    )
+    return max(config.loop_radius_m, drift), Window(drift, heading)
+
+
+@dataclass(frozen=True)
+class Closure:
+    """A verified loop closure.
+
+    Attributes:
+        old_node, new_node: The graph nodes it joins.
+        relative: The new node's pose in the old one's frame (the constraint).
+        correction: The map-frame move it asks of the current estimate (corrected ⊕ estimate⁻¹).
+    """
+
+    old_node: int
+    new_node: int
+    relative: Pose2D
+    correction: Pose2D
+
+
+def _moves(correction: Pose2D) -> float:
+    return math.hypot(correction.x, correction.y)
+
+
+class ClosureGate:
+    """Consistency of loop closures with each other and with the odometry, before they move
+    the graph (a light form of pairwise consistency, Mangelson et al. 2018).
+
+    A closure whose correction is within `loop_confirm_m` of the estimate agrees with the
+    odometry and passes at once. A larger one is held: it passes, with the closure that
+    confirms it, when a closure at a later keyframe asks for the same correction (within
+    `loop_consistency_m` and `loop_consistency_rad`); one that asks for another correction
+    rejects it (the later one is held in its place); so does no confirmation within
+    `loop_confirm_keyframes` keyframes. A wrong closure that looks right (a place like
+    another) is thus one closure at most, and never moves the graph alone.
+    """
+
+    def __init__(self, config: GraphConfig) -> None:
+        self.config = config
+        self.pending: Closure | None = None
+
+    def offer(self, closure: Closure) -> tuple[list[Closure], int]:
+        """The closures to add now, and how many held ones were rejected (the search window
+        already bounds a correction by the drift since the last closure)."""
+        g = self.config
+        if self.pending is None:
+            if _moves(closure.correction) <= g.loop_confirm_m:
+                return [closure], 0
+            self.pending = closure
+            return [], 0
+        held = self.pending
+        gap = closure.correction.relative_to(held.correction)
+        agree = (
+            math.hypot(gap.x, gap.y) <= g.loop_consistency_m
+            and abs(math.remainder(gap.theta, math.tau)) <= g.loop_consistency_rad
+        )
+        if agree:
+            self.pending = None
+            return [held, closure], 0
+        if _moves(closure.correction) <= g.loop_confirm_m:
+            # The new one agrees with the odometry, the held one with nothing.
+            self.pending = None
+            return [closure], 1
+        self.pending = closure
+        return [], 1
+
+    def expire(self, node: int) -> int:
+        """Drop a held closure no later one confirmed within `loop_confirm_keyframes` of
+        `node`; how many were dropped (0 or 1)."""
+        held = self.pending
+        if held is not None and node - held.new_node > self.config.loop_confirm_keyframes:
+            self.pending = None
+            return 1
+        return 0
 
 
 def verify_loop(
