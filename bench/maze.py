@@ -236,6 +236,8 @@ class RunResult:
     """What happened at each wall contact the sim counted (`contact_notes`)."""
     cpu_s: dict[str, float] = field(default_factory=dict)
     """CPU time each process used in the run, s."""
+    final_pose: Pose2D | None = None
+    """The last true pose (lockstep runs: the same to the bit from run to run)."""
 
     def line(self) -> str:
         parts = [
@@ -491,7 +493,7 @@ def drive_to_goal(
     """One run: the stack drives the robot to `goal` (world frame) in an unknown world."""
     world = load_world(world_name)
     goal = goal or GOALS[world_name]
-    log_dir = log_dir or Path(tempfile.mkdtemp(prefix=f"botlab-{world_name}-"))
+    log_dir = log_dir or Path(tempfile.mkdtemp(prefix=f"botlab-{Path(world_name).stem}-"))
     url = url or free_url()
     bus = Bus(url)
     obs = Observer(bus)
@@ -554,6 +556,75 @@ def drive_to_goal(
     return result
 
 
+def drive_to_goal_lockstep(
+    world_name: str = "maze",
+    *,
+    goal: Pose2D | None = None,
+    seed: int = 0,
+    budget_sim_s: float = 240.0,
+    log_dir: Path | None = None,
+) -> RunResult:
+    """`drive_to_goal` in lockstep (`server.lockstep`): the sim and the nodes in this process,
+    stepped together on sim time, so the run is the same whatever the machine's load. The
+    request goes out at a fixed sim time (the stack's readiness is a matter of steps)."""
+    from bot.node import SimNodeConfig
+    from server.lockstep import Lockstep
+
+    world = load_world(world_name)
+    goal = goal or GOALS[world_name]
+    log_dir = log_dir or Path(tempfile.mkdtemp(prefix=f"botlab-lockstep-{world_name}-"))
+    wall0 = time.monotonic()
+    stack = Lockstep(SimNodeConfig(world=world_name, seed=seed), node_args=NODE_ARGS)
+    obs = Observer(stack.bus)
+    result = RunResult(world_name, "not started", logs=log_dir)
+    try:
+        stack.run_for(2.0)  # SLAM's first poses and map, the robot at rest
+        if not (obs.slam_count >= 3 and obs.map_count >= 1 and obs.guidance is not None):
+            result.outcome = (
+                "SLAM or guidance did not start (no SLAM_POSE / SLAM_MAP / GUIDANCE_STATUS)"
+            )
+            return result
+        m_w = _map_from_world(obs)
+        goal_map = m_w.compose(goal)
+        t0 = obs.sim_now_s
+        _request(obs, goal_map)
+        result.outcome = "timed out"
+
+        def settled() -> bool:
+            g = obs.guidance
+            if g is None or math.isnan(g.goal.x):
+                return False
+            near = math.hypot(g.goal.x - goal_map.x, g.goal.y - goal_map.y) < 0.3
+            return near and g.state in (guidance_status_t.REACHED, guidance_status_t.FAILED)
+
+        if stack.run_for(budget_sim_s, settled):
+            g = obs.guidance
+            assert g is not None
+            reached = g.state == guidance_status_t.REACHED
+            result.outcome = "reached" if reached else f"guidance failed: {g.message}"
+        end = obs.truth[-1]
+        planned = [s.utime / 1e6 for s in obs.planner if s.result in PLANNED_CODES]
+        result.first_plan_s = planned[0] - t0 if planned else math.nan
+        result.sim_time_s = end.t - (planned[0] if planned else t0)
+        result.error_m = math.hypot(end.x - goal.x, end.y - goal.y)
+        result.heading_error_deg = abs(math.degrees(wrap_angle(end.theta - goal.theta)))
+        result.replans = obs.max_replans
+        result.recoveries = obs.max_recoveries
+        result.planner_replans = max((int(s.replans) for s in obs.planner), default=0)
+        result.min_clearance_m = _clearance(world, obs.truth)
+        result.contacts = contacts(world, obs.truth)
+        result.contact_notes = contact_notes(world, obs, m_w)
+        save_trace(obs, m_w, log_dir / "trace.npz")
+        result.driven_m = _driven(obs.truth)
+        result.slam_error_max_m, result.slam_error_end_m = _slam_errors(obs, m_w)
+        result.final_pose = end
+    finally:
+        result.collisions = int(stack.sim.bot.collisions)
+        stack.close()
+        result.wall_time_s = time.monotonic() - wall0
+    return result
+
+
 def explore(
     world_name: str = "maze",
     *,
@@ -565,7 +636,7 @@ def explore(
 ) -> RunResult:
     """One exploration run: START, until COMPLETED/FAILED; coverage of the true free area."""
     world = load_world(world_name)
-    log_dir = log_dir or Path(tempfile.mkdtemp(prefix=f"botlab-explore-{world_name}-"))
+    log_dir = log_dir or Path(tempfile.mkdtemp(prefix=f"botlab-explore-{Path(world_name).stem}-"))
     url = url or free_url()
     bus = Bus(url)
     obs = Observer(bus)
@@ -734,7 +805,38 @@ def main() -> int:
     parser.add_argument("--first-seed", type=int, default=100, help="first floor seed")
     parser.add_argument("--size", default="60x60", help="floor size, m (default 60x60)")
     parser.add_argument("--office", action="store_true", help="with --floors: also the office")
+    parser.add_argument(
+        "--explore-floor",
+        type=int,
+        default=None,
+        metavar="SEED",
+        help="instead: explore the generated floor of this seed (--size) and come home",
+    )
+    parser.add_argument(
+        "--budget-s", type=float, default=3600.0, help="exploration budget, sim s (default 3600)"
+    )
     args = parser.parse_args()
+    if args.explore_floor is not None:
+        from bot.floors import FloorSpec, generate_floor, parse_size, write_floor
+
+        width_m, height_m = parse_size(args.size)
+        floor = generate_floor(
+            FloorSpec(seed=args.explore_floor, width_m=width_m, height_m=height_m)
+        )
+        path = Path(tempfile.mkdtemp(prefix="botlab-floors-")) / f"floor-{args.explore_floor}.yaml"
+        write_floor(floor, path)
+        print(
+            f"floor {args.explore_floor} ({args.size} m): {floor.free_area_m2:.0f} m2 free, "
+            f"{floor.rooms} rooms",
+            flush=True,
+        )
+        e = explore(str(path), speed=args.speed, budget_sim_s=args.budget_s)
+        print(f"exploration: {e.line()}  [logs {e.logs}]")
+        print(
+            f"{e.sim_time_s:.0f} s sim for {floor.free_area_m2:.0f} m2: "
+            f"{floor.free_area_m2 / max(e.sim_time_s, 1e-9):.2f} m2/s; driven {e.driven_m:.0f} m"
+        )
+        return 0 if e.outcome == "completed" and e.coverage >= 0.95 else 1
     if args.floors or args.office:
         seeds = list(range(args.first_seed, args.first_seed + args.floors))
         out_dir = Path(tempfile.mkdtemp(prefix="botlab-floors-"))
