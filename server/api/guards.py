@@ -1,7 +1,8 @@
 """Bad input at the HTTP edge: bodies too large, 422s that always encode, numbers LCM can carry.
 
 - `BodyLimitMiddleware` answers 413 to a body larger than `Settings.max_body_bytes` (by its
-  Content-Length, or while it streams in), before any route parses it.
+  Content-Length, or while it streams in), before any route parses it; `POST /api/stop`'s body
+  is drained unread (stopping is never refused, whatever came with it).
 - `validation_error_handler` answers FastAPI's `RequestValidationError` with the body the
   OpenAPI declares (`HTTPValidationError`), with the rejected values made JSON-safe: NaN,
   Infinity and 1e999 (which JSON parsing turns into infinity) are echoed as strings. FastAPI's
@@ -24,6 +25,8 @@ from fastapi import HTTPException, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
 from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from server.core.security import STOP_PATH
 
 Scope = MutableMapping[str, Any]
 Message = MutableMapping[str, Any]
@@ -117,6 +120,9 @@ class BodyLimitMiddleware:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
+        if scope.get("method") == "POST" and scope.get("path") == STOP_PATH:
+            await self.app(scope, _unread(receive), send)  # stopping is never refused
+            return
         declared = dict(scope["headers"]).get(b"content-length")
         try:
             too_big = declared is not None and int(declared) > self.max_bytes
@@ -148,6 +154,20 @@ class BodyLimitMiddleware:
         except _BodyTooLargeError:
             if not started:
                 await _too_large(send, self.max_bytes)
+
+
+def _unread(receive: Receive) -> Receive:
+    """A receive that drains the request's body unread and hands the app an empty one."""
+
+    async def drained() -> Message:
+        while True:
+            message = await receive()
+            if message["type"] != "http.request":
+                return message
+            if not message.get("more_body", False):
+                return {"type": "http.request", "body": b"", "more_body": False}
+
+    return drained
 
 
 class _BodyTooLargeError(Exception):

@@ -33,7 +33,6 @@ import logging
 import secrets
 from collections.abc import Awaitable, Callable, Iterable, MutableMapping
 from dataclasses import dataclass
-from http.cookies import CookieError, SimpleCookie
 from typing import Annotated, Any
 from urllib.parse import parse_qsl, urlencode, urlsplit
 
@@ -56,6 +55,31 @@ Message = MutableMapping[str, Any]
 Receive = Callable[[], Awaitable[Message]]
 Send = Callable[[Message], Awaitable[None]]
 ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
+
+
+STOP_PATH = "/api/stop"
+"""`POST /api/stop` is never refused for its token (a stale cookie, a wrong one) nor for its
+body (`server.api.guards.BodyLimitMiddleware` drops it unread): it can only stop the robot. Host
+and Origin are checked as for every request, and it is never a form's (`require_not_form`)."""
+NEEDS_TOKEN_REASON = "this server needs its token: open the URL it printed (…/?token=…)"
+STALE_REASON = (
+    "the token changed (the ground station restarted): open the URL it printed "
+    "(…/?token=…); the old token's cookie is cleared"
+)
+STALE_PAGE_REASON = "stale token"
+STALE_PAGE = """<!doctype html>
+<html><head><meta charset="utf-8"><title>BotLab: the token changed</title></head>
+<body style="font-family: sans-serif; max-width: 40em; margin: 3em auto">
+<h1>The ground station's token changed</h1>
+<p>This browser kept the token of an earlier run of the ground station; it has restarted with
+a new one, so the old one was cleared.</p>
+<p>Open the dashboard URL the ground station printed when it started (in its terminal or log:
+<code>dashboard: http://…/?token=…</code>). A fixed token (<code>BOTLAB_TOKEN</code>) keeps the
+same URL across restarts.</p>
+<p>Stopping the robot (<code>POST /api/stop</code>) needs no token.</p>
+</body></html>
+"""
+"""The page a browser with a stale token cookie gets at `/` (and any page), with status 401."""
 
 
 def new_token() -> str:
@@ -176,16 +200,24 @@ def presented_token(headers: dict[str, str], query_string: str, cookie: str) -> 
     for key, value in parse_qsl(query_string, keep_blank_values=True):
         if key == "token":
             return Presented(value, "query")
-    raw = headers.get("cookie")
-    if raw:
-        jar: SimpleCookie = SimpleCookie()
-        try:
-            jar.load(raw)
-        except CookieError:
-            return Presented(None, "")
-        if cookie in jar:
-            return Presented(jar[cookie].value, "cookie")
+    kept = cookie_value(headers.get("cookie", ""), cookie)
+    if kept is not None:
+        return Presented(kept, "cookie")
     return Presented(None, "")
+
+
+def cookie_value(header: str, name: str) -> str | None:
+    """The value of cookie `name` in a Cookie header, read leniently (as browsers write it:
+    `a=1; b=2`): another app's malformed cookie on the same host (`a="x`) spoils nothing but
+    itself (`http.cookies.SimpleCookie` dropped every cookie after it)."""
+    for part in header.split(";"):
+        key, sep, value = part.partition("=")
+        if sep and key.strip() == name:
+            value = value.strip()
+            if len(value) >= 2 and value[0] == value[-1] == '"':
+                value = value[1:-1]
+            return value
+    return None
 
 
 def without_token(path: str, query_string: str) -> str:
@@ -204,12 +236,15 @@ class Verdict:
         authorized: The right token was presented.
         redirect: Where to send a browser that opened a page with a good `?token=` (with the
             cookie set), or "".
+        stale_cookie: The token cookie is from an earlier run (the token changed): it is
+            cleared, and a page is answered with one that says how to get the new URL.
     """
 
     status: int
     reason: str
     authorized: bool
     redirect: str = ""
+    stale_cookie: bool = False
 
 
 def judge(
@@ -240,17 +275,28 @@ def judge(
     if not policy.auth:
         return Verdict(0, "", True)
     shown = presented_token(headers, query_string, policy.cookie)
+    stale = shown.via == "cookie" and not policy.token_matches(shown.token)
+    if stale:  # a cookie from an earlier run: as if none was shown (it is cleared)
+        shown = Presented(None, "")
+    if kind == "http" and method == "POST" and path == STOP_PATH:
+        return Verdict(0, "", policy.token_matches(shown.token), stale_cookie=stale)
     if shown.token is not None and not policy.token_matches(shown.token):
         return Verdict(401, "wrong token", False)
     authorized = shown.token is not None
-    if policy.reads_need_token and not authorized:
-        return Verdict(
-            401, "this server needs its token: open the URL it printed (…/?token=…)", False
-        )
     page = kind == "http" and method == "GET" and not path.startswith("/api/")
+    if stale and page:
+        return Verdict(401, STALE_PAGE_REASON, False, stale_cookie=True)
+    if policy.reads_need_token and not authorized:
+        reason = STALE_REASON if stale else NEEDS_TOKEN_REASON
+        return Verdict(401, reason, False, stale_cookie=stale)
     if authorized and shown.via == "query" and page:
         return Verdict(0, "", True, redirect=without_token(path, query_string))
-    return Verdict(0, "", authorized)
+    return Verdict(0, "", authorized, stale_cookie=stale)
+
+
+def clear_cookie_header(policy: AccessPolicy) -> str:
+    """`Set-Cookie` value that deletes the token cookie (a stale one)."""
+    return f"{policy.cookie}=; Path=/; Max-Age=0; HttpOnly; SameSite=Strict"
 
 
 def cookie_header(policy: AccessPolicy) -> str:
@@ -285,7 +331,7 @@ class AccessMiddleware:
         )
         if verdict.status:
             log.info("refused %s %s: %s", scope["type"], scope.get("path"), verdict.reason)
-            await _refuse(scope, send, verdict)
+            await _refuse(scope, send, verdict, self.policy)
             return
         if verdict.redirect:
             await _send_simple(
@@ -299,12 +345,30 @@ class AccessMiddleware:
             )
             return
         scope[AUTHORIZED_KEY] = verdict.authorized
+        if verdict.stale_cookie and scope["type"] == "http":
+            clear = (b"set-cookie", clear_cookie_header(self.policy).encode())
+
+            async def clearing_send(message: Message) -> None:
+                if message["type"] == "http.response.start":
+                    message = {**message, "headers": [*message.get("headers", []), clear]}
+                await send(message)
+
+            await self.app(scope, receive, clearing_send)
+            return
         await self.app(scope, receive, send)
 
 
-async def _refuse(scope: Scope, send: Send, verdict: Verdict) -> None:
+async def _refuse(scope: Scope, send: Send, verdict: Verdict, policy: AccessPolicy) -> None:
     body = json.dumps({"detail": verdict.reason}).encode()
     extra = [(b"www-authenticate", b"Bearer")] if verdict.status == 401 else []
+    if verdict.stale_cookie:
+        extra.append((b"set-cookie", clear_cookie_header(policy).encode()))
+    if verdict.reason == STALE_PAGE_REASON and scope["type"] == "http":
+        page = STALE_PAGE.encode()
+        await _send_simple(
+            send, 401, page, [(b"content-type", b"text/html; charset=utf-8"), *extra]
+        )
+        return
     if scope["type"] == "websocket":
         # A denial before accept: the server answers the handshake with this HTTP response.
         await send(

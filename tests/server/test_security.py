@@ -264,3 +264,56 @@ def test_every_route_that_changes_something_needs_the_token(settings: Settings) 
             if require_control not in calls and (method, route.path) not in OPEN_ROUTES:
                 unguarded.append(f"{method} {route.path}")
     assert unguarded == []
+
+
+# -- issue 19.8: the cookie ------------------------------------------------------------------
+
+
+def cookie_client(settings: Settings, cookie: str) -> TestClient:
+    return anonymous_client(create_app(settings), headers={"Cookie": cookie})
+
+
+def test_a_stale_cookie_is_cleared_reads_go_on_and_the_page_says_the_token_changed(
+    settings: Settings,
+) -> None:
+    """A cookie from before a restart got 401 everywhere, `/` and `POST /api/stop` included."""
+    name = cookie_name(settings.port)
+    with cookie_client(settings, f"{name}=token-of-an-earlier-run") as client:
+        page = client.get("/")
+        assert page.status_code == 401 and "token changed" in page.text.lower()
+        assert "?token=" in page.text and page.headers["content-type"].startswith("text/html")
+        assert (
+            f"{name}=;" in page.headers["set-cookie"] and "Max-Age=0" in page.headers["set-cookie"]
+        )
+        assert client.get("/api/state").status_code == 200  # loopback reads need no token
+        stop = client.post("/api/stop", json={"type": "stop"})
+        assert stop.status_code == 200, stop.text
+        goal = client.post("/api/goal", json={"x": 0.1, "y": 0.1})
+        assert goal.status_code == 401  # control still needs the (new) token
+
+
+def test_another_apps_malformed_cookie_does_not_drop_the_token(settings: Settings) -> None:
+    name = cookie_name(settings.port)
+    for cookie in (
+        f'a="x; {name}={TEST_TOKEN}',
+        f'{name}={TEST_TOKEN}; a="x',
+        f"x; {name}={TEST_TOKEN}",
+    ):
+        with cookie_client(settings, cookie) as client:
+            answer = client.post("/api/goal", json={"x": 0.1, "y": 0.1})
+            assert answer.status_code != 401, (cookie, answer.text)
+
+
+@pytest.mark.parametrize(
+    "headers", [{"Authorization": "Bearer wrong"}, {}], ids=["wrong token", "no token"]
+)
+def test_stop_is_never_refused_for_its_token_or_its_body(
+    settings: Settings, headers: dict[str, str]
+) -> None:
+    big = b"{" + b" " * (2 * 1024 * 1024) + b"}"  # 2 MB: beyond max_body_bytes
+    with anonymous_client(create_app(settings), headers=headers) as client:
+        answer = client.post("/api/stop", content=big, headers={"content-type": "application/json"})
+        assert answer.status_code == 200, answer.text
+        assert client.post(
+            "/api/goal", content=big, headers={"content-type": "application/json"}
+        ).status_code in (401, 413)
