@@ -70,7 +70,13 @@ from server.control.mission_store import MissionStore
 from server.core.config import NodeSpec, Settings, get_settings
 from server.core.datadir import CHECKPOINT_NAME, DataDir
 from server.core.errors import ServiceError
-from server.core.security import ACCESS_RESPONSES, AccessMiddleware, AccessPolicy, new_token
+from server.core.security import (
+    ACCESS_RESPONSES,
+    AccessMiddleware,
+    AccessPolicy,
+    new_token,
+    scrub_tokens_from_logs,
+)
 from server.feed.broadcast import Broadcast
 from server.feed.hub import Hub
 from server.feed.views import Views
@@ -357,6 +363,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     """The app for `settings` (default: `Settings()` from the environment)."""
     settings = with_token(settings or Settings())
     policy = access_policy(settings)
+    scrub_tokens_from_logs()  # the access log never shows the token
 
     @contextlib.asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:

@@ -30,6 +30,7 @@ from __future__ import annotations
 import hmac
 import json
 import logging
+import re
 import secrets
 from collections.abc import Awaitable, Callable, Iterable, MutableMapping
 from dataclasses import dataclass
@@ -80,6 +81,43 @@ same URL across restarts.</p>
 </body></html>
 """
 """The page a browser with a stale token cookie gets at `/` (and any page), with status 401."""
+
+
+TOKEN_IN_TEXT = re.compile(r"(?i)((?:[?&;]|%3f|%26)token(?:=|%3d))[^&\s\"';#]*")
+"""`token=VALUE` in a URL's query (plain or percent-encoded)."""
+
+
+def scrub_token(text: str) -> str:
+    """`text` with the value of every `token=` query parameter as `[secret]` (as Jupyter
+    Server keeps its token out of its access log)."""
+    return TOKEN_IN_TEXT.sub(r"\1[secret]", text)
+
+
+class TokenScrubber(logging.Filter):
+    """Rewrites log records so no `?token=` value reaches the log (uvicorn's access lines,
+    `"WebSocket /ws?token=…" [accepted]`, carry the path with its query)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if isinstance(record.msg, str) and "token" in record.msg.lower():
+            record.msg = scrub_token(record.msg)
+        args = record.args
+        if isinstance(args, tuple):
+            record.args = tuple(scrub_token(a) if isinstance(a, str) else a for a in args)
+        elif isinstance(args, dict):
+            record.args = {k: scrub_token(v) if isinstance(v, str) else v for k, v in args.items()}
+        return True
+
+
+SCRUBBED_LOGGERS = ("uvicorn.access", "uvicorn.error", "uvicorn")
+"""Loggers that write request paths (with their queries)."""
+
+
+def scrub_tokens_from_logs() -> None:
+    """`TokenScrubber` on every logger that writes request paths, once."""
+    for name in SCRUBBED_LOGGERS:
+        logger = logging.getLogger(name)
+        if not any(isinstance(f, TokenScrubber) for f in logger.filters):
+            logger.addFilter(TokenScrubber())
 
 
 def new_token() -> str:

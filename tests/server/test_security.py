@@ -8,12 +8,26 @@ routes even with the cookie; without the token nothing moves, with it everything
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
+import sys
 import time
+import urllib.request
+from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
-from server_helpers import TEST_TOKEN, Recorder, anonymous_client, receive_errors, wait_for
+from server_helpers import (
+    TEST_TOKEN,
+    Recorder,
+    anonymous_client,
+    free_port,
+    receive_errors,
+    wait_for,
+)
 from starlette.testclient import WebSocketDenialResponse
+from websockets.sync.client import connect as ws_connect
 
 from botlab.codec import channel_codec
 from server.app import create_app, dashboard_url, with_token
@@ -317,3 +331,48 @@ def test_stop_is_never_refused_for_its_token_or_its_body(
         assert client.post(
             "/api/goal", content=big, headers={"content-type": "application/json"}
         ).status_code in (401, 413)
+
+
+@pytest.mark.slow
+def test_the_token_never_reaches_the_access_log(tmp_path: Path, lcm_url: str) -> None:
+    """Issue 19.9: uvicorn logged `"WebSocket /ws?token=…" [accepted]`."""
+    port = free_port()
+    serve = [sys.executable, "-m", "botlab.cli", "--log-level", "info", "serve"]
+    serve += ["--port", str(port), "--no-viser", "--no-nodes", "--lcm-url", lcm_url]
+    serve += ["--data-dir", str(tmp_path / "data")]
+    env = {**os.environ, "BOTLAB_TOKEN": TEST_TOKEN}
+    log_path = tmp_path / "serve.log"
+    with log_path.open("wb") as log_file:
+        proc = subprocess.Popen(
+            serve, env=env, stdout=log_file, stderr=subprocess.STDOUT, start_new_session=True
+        )
+        try:
+            base = f"127.0.0.1:{port}"
+            wait_for(lambda: _reachable(f"http://{base}/api/state"), 40.0)
+            with ws_connect(f"ws://{base}/ws?token={TEST_TOKEN}", open_timeout=10) as ws:
+                ws.recv(timeout=5)
+            stop = urllib.request.Request(
+                f"http://{base}/api/stop?token={TEST_TOKEN}",
+                data=b"{}",
+                headers={"content-type": "application/json"},
+            )
+            urllib.request.urlopen(stop, timeout=5).read()
+            time.sleep(0.5)
+        finally:
+            os.killpg(proc.pid, signal.SIGTERM)
+            proc.wait(20)
+    text = log_path.read_text(errors="replace")
+    assert "WebSocket /ws?token=[secret]" in text, text[-2000:]
+    assert "POST /api/stop?token=[secret]" in text, text[-2000:]
+    # the only lines that carry it are the URLs printed at start, on purpose
+    carrying = [line for line in text.splitlines() if TEST_TOKEN in line]
+    printed = ("dashboard: http", "ground station on http")
+    assert carrying and all(any(p in line for p in printed) for line in carrying), carrying
+
+
+def _reachable(url: str) -> bool:
+    try:
+        urllib.request.urlopen(url, timeout=2).read()
+    except OSError:
+        return False
+    return True
