@@ -8,12 +8,26 @@ routes even with the cookie; without the token nothing moves, with it everything
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
+import sys
 import time
+import urllib.request
+from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
-from server_helpers import TEST_TOKEN, Recorder, anonymous_client, receive_errors, wait_for
+from server_helpers import (
+    TEST_TOKEN,
+    Recorder,
+    anonymous_client,
+    free_port,
+    receive_errors,
+    wait_for,
+)
 from starlette.testclient import WebSocketDenialResponse
+from websockets.sync.client import connect as ws_connect
 
 from botlab.codec import channel_codec
 from server.app import create_app, dashboard_url, with_token
@@ -264,3 +278,101 @@ def test_every_route_that_changes_something_needs_the_token(settings: Settings) 
             if require_control not in calls and (method, route.path) not in OPEN_ROUTES:
                 unguarded.append(f"{method} {route.path}")
     assert unguarded == []
+
+
+# -- issue 19.8: the cookie ------------------------------------------------------------------
+
+
+def cookie_client(settings: Settings, cookie: str) -> TestClient:
+    return anonymous_client(create_app(settings), headers={"Cookie": cookie})
+
+
+def test_a_stale_cookie_is_cleared_reads_go_on_and_the_page_says_the_token_changed(
+    settings: Settings,
+) -> None:
+    """A cookie from before a restart got 401 everywhere, `/` and `POST /api/stop` included."""
+    name = cookie_name(settings.port)
+    with cookie_client(settings, f"{name}=token-of-an-earlier-run") as client:
+        page = client.get("/")
+        assert page.status_code == 401 and "token changed" in page.text.lower()
+        assert "?token=" in page.text and page.headers["content-type"].startswith("text/html")
+        assert (
+            f"{name}=;" in page.headers["set-cookie"] and "Max-Age=0" in page.headers["set-cookie"]
+        )
+        assert client.get("/api/state").status_code == 200  # loopback reads need no token
+        stop = client.post("/api/stop", json={"type": "stop"})
+        assert stop.status_code == 200, stop.text
+        goal = client.post("/api/goal", json={"x": 0.1, "y": 0.1})
+        assert goal.status_code == 401  # control still needs the (new) token
+
+
+def test_another_apps_malformed_cookie_does_not_drop_the_token(settings: Settings) -> None:
+    name = cookie_name(settings.port)
+    for cookie in (
+        f'a="x; {name}={TEST_TOKEN}',
+        f'{name}={TEST_TOKEN}; a="x',
+        f"x; {name}={TEST_TOKEN}",
+    ):
+        with cookie_client(settings, cookie) as client:
+            answer = client.post("/api/goal", json={"x": 0.1, "y": 0.1})
+            assert answer.status_code != 401, (cookie, answer.text)
+
+
+@pytest.mark.parametrize(
+    "headers", [{"Authorization": "Bearer wrong"}, {}], ids=["wrong token", "no token"]
+)
+def test_stop_is_never_refused_for_its_token_or_its_body(
+    settings: Settings, headers: dict[str, str]
+) -> None:
+    big = b"{" + b" " * (2 * 1024 * 1024) + b"}"  # 2 MB: beyond max_body_bytes
+    with anonymous_client(create_app(settings), headers=headers) as client:
+        answer = client.post("/api/stop", content=big, headers={"content-type": "application/json"})
+        assert answer.status_code == 200, answer.text
+        assert client.post(
+            "/api/goal", content=big, headers={"content-type": "application/json"}
+        ).status_code in (401, 413)
+
+
+@pytest.mark.slow
+def test_the_token_never_reaches_the_access_log(tmp_path: Path, lcm_url: str) -> None:
+    """Issue 19.9: uvicorn logged `"WebSocket /ws?token=…" [accepted]`."""
+    port = free_port()
+    serve = [sys.executable, "-m", "botlab.cli", "--log-level", "info", "serve"]
+    serve += ["--port", str(port), "--no-viser", "--no-nodes", "--lcm-url", lcm_url]
+    serve += ["--data-dir", str(tmp_path / "data")]
+    env = {**os.environ, "BOTLAB_TOKEN": TEST_TOKEN}
+    log_path = tmp_path / "serve.log"
+    with log_path.open("wb") as log_file:
+        proc = subprocess.Popen(
+            serve, env=env, stdout=log_file, stderr=subprocess.STDOUT, start_new_session=True
+        )
+        try:
+            base = f"127.0.0.1:{port}"
+            wait_for(lambda: _reachable(f"http://{base}/api/state"), 40.0)
+            with ws_connect(f"ws://{base}/ws?token={TEST_TOKEN}", open_timeout=10) as ws:
+                ws.recv(timeout=5)
+            stop = urllib.request.Request(
+                f"http://{base}/api/stop?token={TEST_TOKEN}",
+                data=b"{}",
+                headers={"content-type": "application/json"},
+            )
+            urllib.request.urlopen(stop, timeout=5).read()
+            time.sleep(0.5)
+        finally:
+            os.killpg(proc.pid, signal.SIGTERM)
+            proc.wait(20)
+    text = log_path.read_text(errors="replace")
+    assert "WebSocket /ws?token=[secret]" in text, text[-2000:]
+    assert "POST /api/stop?token=[secret]" in text, text[-2000:]
+    # the only lines that carry it are the URLs printed at start, on purpose
+    carrying = [line for line in text.splitlines() if TEST_TOKEN in line]
+    printed = ("dashboard: http", "ground station on http")
+    assert carrying and all(any(p in line for p in printed) for line in carrying), carrying
+
+
+def _reachable(url: str) -> bool:
+    try:
+        urllib.request.urlopen(url, timeout=2).read()
+    except OSError:
+        return False
+    return True
