@@ -374,3 +374,34 @@ def test_a_new_map_resets_the_pose_and_fits_the_view(stack: Stack, page: Any) ->
             back = {"x": t.x, "y": t.y, "theta": t.theta, "relocate_slam": False}
             stack.api("/api/pose", "POST", back)
         bus.stop()
+
+
+def test_explore_comes_home_unless_told_not_to_and_says_so(stack: Stack, page: Any) -> None:
+    home = page.locator("#explore-home")
+    assert home.is_visible() and home.is_checked()  # the choice is in view, README's default
+    created = []
+    try:
+        for want in (True, False):
+            home.set_checked(want)
+            page.click("#btn-explore")
+            mission = wait_for(
+                lambda: (m := stack.api("/api/state")["mission"]) and m["kind"] == "explore" and m,
+                5.0,
+                "the exploration",
+            )
+            created.append(mission["id"])
+            assert stack.api(f"/api/missions/{mission['id']}")["return_home"] is want
+            words = "then back to the start" if want else "stops where it ends"
+            page.wait_for_function(
+                f"document.getElementById('mission').title.includes({words!r})", timeout=5000
+            )
+            stack.api(f"/api/missions/{mission['id']}", "DELETE")
+            wait_for(lambda: stack.api("/api/state")["mission"]["state"] != "active", 5.0, "end")
+        # the choice is kept in this browser
+        page.reload()
+        page.wait_for_function("document.getElementById('conn').dataset.state === 'connected'")
+        assert not page.locator("#explore-home").is_checked()
+    finally:
+        page.evaluate("localStorage.removeItem('botlab.exploreHome')")
+        stack.api("/api/stop", "POST", {})
+    assert created[0] != created[1]

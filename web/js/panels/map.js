@@ -28,6 +28,8 @@ const TOUCH_HINTS = {
   pose: "<b>drag</b> from the robot toward its heading: the pose estimate (guidance pauses) · <b>two fingers</b> pan and zoom",
 };
 const touchFirst = window.matchMedia("(pointer: coarse)").matches;
+/** localStorage: whether Explore comes home at the end ("0": it stops where it ends) */
+const EXPLORE_HOME_KEY = "botlab.exploreHome";
 const deg = (/** @type {number} */ rad) => ((rad * 180) / Math.PI).toFixed(0);
 // Cells whose log-odds lies in [0, UNKNOWN_MAX] are not known free (the planner's thresholds:
 // free below 0, a wall above 8).
@@ -180,9 +182,16 @@ export class MapPanel {
     byId("btn-explore").addEventListener("click", async () => {
       const m = this.store.status && this.store.status.mission;
       if (running(m) && !(await confirmAction({ title: "Explore after the running mission?", body: `Mission ${m.id} (${m.kind}) is running: the exploration waits until it ends. Cancel it first to explore now.`, ok: "Queue the exploration" }))) return;
-      try { const created = await createMission({ kind: "explore" }); toast(`exploring (mission ${created.id})`); }
+      const home = inputById("explore-home").checked;
+      try {
+        const created = await createMission({ kind: "explore", return_home: home });
+        toast(`exploring (mission ${created.id})${home ? ", then back to the start" : ", stopping where it ends"}`);
+      }
       catch (err) { toast(`explore refused: ${errorText(err)}`, true); }
     });
+    const home = inputById("explore-home");
+    home.checked = localStorage.getItem(EXPLORE_HOME_KEY) !== "0";
+    home.addEventListener("change", () => localStorage.setItem(EXPLORE_HOME_KEY, home.checked ? "1" : "0"));
     byId("btn-cancel-mission").addEventListener("click", async () => {
       const m = this.store.status && this.store.status.mission;
       if (!m) return;

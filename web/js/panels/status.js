@@ -67,7 +67,8 @@ export function missionText(status) {
   if (!running(m)) {
     return { text: "idle", title: m ? `last: ${m.kind} ${m.id} ${m.state}${m.message ? `: ${m.message}` : ""}` : "" };
   }
-  const title = `${m.kind} ${m.id} ${m.state}${m.message ? `: ${m.message}` : ""}`;
+  const home = m.kind === "explore" ? (m.return_home ? " · then back to the start" : " · stops where it ends") : "";
+  const title = `${m.kind} ${m.id} ${m.state}${home}${m.message ? `: ${m.message}` : ""}`;
   if (status.paused) return { text: `${m.kind === "explore" ? "exploration" : m.kind} paused: ${status.paused}`, title };
   if (m.state === "pending") return { text: `${m.kind} waiting`, title };
   if (m.kind === "explore") return { text: exploreText(m, status), title };
