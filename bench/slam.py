@@ -419,6 +419,7 @@ def bench_startup(runs: int) -> None:
     log = DATA / "breezyslam" / "exp2.dat"
     exe = ROOT / ".venv" / "bin" / "botlab"
     modes = {"default": {}, "numba JIT, cache filled (baseline)": {jit.JIT_ENV: "1"}}
+    graph_walls: list[float] = []
     for method in ("graph", "rmhc"):
         for label, extra in modes.items():
             env = {**os.environ, **extra}
@@ -429,12 +430,88 @@ def bench_startup(runs: int) -> None:
                 walls.append(wall_s)
                 cpus.append(cpu_s)
                 kernels.add(how)
+            if method == "graph" and not extra:
+                graph_walls = walls
             print(
                 f"  {method:5s} {label}: median {statistics.median(walls):.2f} s wall, "
                 f"{statistics.median(cpus):.2f} s CPU over {runs} runs "
                 f"(kernels: {', '.join(sorted(kernels))}; load {os.getloadavg()[0]:.1f})"
             )
-    print("  C BreezySLAM example: not measured here (not built on this machine)")
+    c_runs = breezyslam_runs(log, runs)
+    if isinstance(c_runs, str):
+        print(f"  C BreezySLAM example: not measured here ({c_runs})")
+        return
+    walls, cpus = c_runs
+    print(
+        f"  C BreezySLAM (the seed's library, examples/log2pgm.py exp2 1 9999), same run: median "
+        f"{statistics.median(walls):.2f} s wall, {statistics.median(cpus):.2f} s CPU over "
+        f"{runs} runs (load {os.getloadavg()[0]:.1f})"
+    )
+    ours = statistics.median(graph_walls)
+    print(
+        f"  graph vs C BreezySLAM, whole process: {statistics.median(walls) / ours:.2f}x "
+        "faster (target 2.5x)"
+    )
+
+
+BREEZYSLAM_SOURCE = DATA.parent / "baselines" / "breezyslam"
+BREEZYSLAM_BUILD = ARTIFACTS / "breezyslam"
+
+
+def breezyslam_python() -> Path | str:
+    """A scratch virtual environment with the C BreezySLAM built from
+    `../shared/baselines/breezyslam` (SOURCE.md), built once into `artifacts/slam/`; or why
+    it could not be built."""
+    python = BREEZYSLAM_BUILD / "venv" / "bin" / "python"
+    if python.exists():
+        return python
+    if not BREEZYSLAM_SOURCE.is_dir():
+        return f"{BREEZYSLAM_SOURCE} missing"
+    import shutil
+
+    BREEZYSLAM_BUILD.mkdir(parents=True, exist_ok=True)
+    src = BREEZYSLAM_BUILD / "src"
+    shutil.rmtree(src, ignore_errors=True)
+    shutil.copytree(BREEZYSLAM_SOURCE, src)
+    for path in src.rglob("*"):
+        path.chmod(path.stat().st_mode | 0o200)
+    try:
+        subprocess.run([sys.executable, "-m", "venv", str(python.parents[1])], check=True)
+        pip = [str(python.parent / "pip"), "install", "--quiet"]
+        subprocess.run([*pip, "numpy", "setuptools"], check=True, capture_output=True)
+        subprocess.run([*pip, "."], check=True, capture_output=True, cwd=src / "python")
+    except (subprocess.CalledProcessError, OSError) as exc:
+        shutil.rmtree(python.parents[1], ignore_errors=True)
+        return f"build failed: {exc}"
+    return python
+
+
+def breezyslam_runs(log: Path, runs: int) -> tuple[list[float], list[float]] | str:
+    """Wall and CPU seconds of the seed's C BreezySLAM example on `log` (a .dat), `runs`
+    times after one warm-up run; or why it was not measured."""
+    python = breezyslam_python()
+    if isinstance(python, str):
+        return python
+    example = BREEZYSLAM_SOURCE / "examples" / "log2pgm.py"
+    timer = Path("/usr/bin/time")
+    walls, cpus = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        (Path(tmp) / log.name).symlink_to(log)
+        command = [str(python), str(example), log.stem, "1", "9999"]
+        if timer.exists():
+            command = [str(timer), "-f", "%e %U %S", *command]
+        for k in range(runs + 1):
+            start = time.perf_counter()
+            done = subprocess.run(command, check=True, capture_output=True, text=True, cwd=tmp)
+            wall_s = time.perf_counter() - start
+            cpu_s = float("nan")
+            if timer.exists():
+                wall, user, system = done.stderr.strip().splitlines()[-1].split()
+                wall_s, cpu_s = float(wall), float(user) + float(system)
+            if k > 0:
+                walls.append(wall_s)
+                cpus.append(cpu_s)
+    return walls, cpus
 
 
 def run_rmhc(log: SlamLog, limit: int | None = None) -> float:
