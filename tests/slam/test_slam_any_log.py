@@ -21,6 +21,7 @@ from botlab.cli import main
 from botlab.types import Pose2D
 from server.eval.metrics import ate
 from server.eval.route import RouteFollower, plan_route
+from server.slam.backend import run_log
 from server.slam.logs import carmen_flaser_line, carmen_odom_line, read_log
 from server.slam.mapio import read_map, read_tum
 
@@ -169,3 +170,11 @@ def test_a_stamp_or_two_out_of_order_is_sorted_not_read_in_line_order(tmp_path: 
     log = read_log(tmp_path / "one.log")
     assert log.repairs == {"scan_stamps_out_of_order_sorted": 1}
     assert log.records[1].scan.t == read_log(tmp_path / "plain.log").records[1].scan.t
+
+
+def test_line_order_and_the_motion_model_are_deterministic(tmp_path: Path) -> None:
+    write_log(tmp_path / "noodom.log", stamps="zero", odometry="repeat", duration_s=8.0)
+    log = read_log(tmp_path / "noodom.log")
+    first, again = (run_log(log, log.config) for _ in range(2))
+    assert first.trajectory == again.trajectory and len(first.trajectory) > 30
+    assert np.array_equal(first.grid.cells, again.grid.cells)
