@@ -20,6 +20,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import secrets
 from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 from typing import Any
@@ -235,7 +236,9 @@ def build_runtime(settings: Settings) -> Runtime:
         settings.mission_goal_match_m,
         settings.mission_plan_retry_s,
     )
-    store = MissionStore(data.missions_db, run_dir.name)
+    # one id per server process: `--resume` reuses the run folder (its SLAM checkpoint), and
+    # the missions the killed process left must still be an earlier run's (interrupted, listed)
+    store = MissionStore(data.missions_db, f"{run_dir.name}/{secrets.token_hex(4)}")
     missions = MissionControl(runner, commands, state, store=store)
     monitor = Monitor(state, bus.stats)
     intake = Intake(bus, state, missions, monitor, CSpaceParams.from_settings(settings))

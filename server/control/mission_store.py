@@ -42,7 +42,8 @@ class MissionStore:
 
     Args:
         path: The SQLite file (its folder is created).
-        run: This server run's id (kept with each row).
+        run: This server process's id (kept with each row): rows of any other are an earlier
+            run's, a process that `--resume`d the same run folder included.
     """
 
     def __init__(self, path: Path, run: str) -> None:

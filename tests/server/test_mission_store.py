@@ -121,7 +121,12 @@ def test_a_slam_restart_that_resumes_its_checkpoint_is_not_a_lost_map(client: ob
 
 
 @pytest.mark.slow
-def test_kill_9_of_the_server_keeps_its_missions(tmp_path: Path, lcm_url: str) -> None:
+@pytest.mark.parametrize("resume", [False, True], ids=["new run", "--resume"])
+def test_kill_9_of_the_server_keeps_its_missions(
+    tmp_path: Path, lcm_url: str, resume: bool
+) -> None:
+    """Issue 19.4: with `--resume` (the same run folder) `/api/missions` listed none of them
+    and `GET /api/missions/ID` was 404."""
     port = free_port()
     data = tmp_path / "data"
     serve = [
@@ -141,9 +146,9 @@ def test_kill_9_of_the_server_keeps_its_missions(tmp_path: Path, lcm_url: str) -
     env = {**os.environ, "BOTLAB_TOKEN": TEST_TOKEN}
     base = f"http://127.0.0.1:{port}"
 
-    def start() -> subprocess.Popen[bytes]:
+    def start(*extra: str) -> subprocess.Popen[bytes]:
         proc = subprocess.Popen(
-            serve,
+            [*serve, *extra],
             env=env,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
@@ -159,10 +164,17 @@ def test_kill_9_of_the_server_keeps_its_missions(tmp_path: Path, lcm_url: str) -
     finally:
         os.killpg(first.pid, signal.SIGKILL)
         first.wait(10)
-    second = start()
+    if resume:  # a run with a SLAM checkpoint to resume
+        (data / "runs").mkdir(parents=True, exist_ok=True)
+        runs = sorted((data / "runs").iterdir())
+        assert runs
+        (runs[-1] / "slam.ckpt.npz").write_bytes(b"")
+    second = start(*(["--resume"] if resume else []))
     try:
         listed = {m["id"]: m for m in _call(base, "GET", "/api/missions") or []}
         assert listed[active["id"]]["state"] == "interrupted"
+        one = _call(base, "GET", f"/api/missions/{active['id']}")
+        assert isinstance(one, dict) and one["state"] == "interrupted"
     finally:
         os.killpg(second.pid, signal.SIGTERM)
         second.wait(20)
