@@ -8,6 +8,7 @@ and seconds.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -316,7 +317,10 @@ def _parse_value(current: object, name: str, text: str) -> object:
         return text.lower() in ("1", "true", "yes")
     if isinstance(current, int) or name == "halve_sigma_after":
         return int(text)
-    return float(text)
+    value = float(text)
+    if not math.isfinite(value):  # "nan", "inf" and "1e999" parse; no parameter can use them
+        raise ValueError(f"{name} takes a finite number, not {text!r}")
+    return value
 
 
 BREEZYSLAM_DAT = SlamConfig(laser_offset_x_m=0.145, min_range_m=0.02, scan_period_s=0.1)

@@ -81,3 +81,19 @@ def test_bad_slam_runs_are_refused(client: TestClient, settings: Settings) -> No
     assert client.get("/api/slam-runs/99").status_code == 404
     params = {p["name"]: p for p in client.get("/api/slam-runs/params").json()}
     assert params["hole_width_mm"]["type"] == "float"
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf", "1e999", "NaN"])
+def test_non_finite_slam_run_parameters_are_422_up_front(
+    client: TestClient, settings: Settings, value: str
+) -> None:
+    """Issue 19.6: "nan", "inf", "1e999" were 202 and the run failed later."""
+    folder = settings.recordings_folder()
+    folder.mkdir(parents=True)
+    write_drive(folder / "drive.lcm", 1.0)
+    for name in ("hole_width_mm", "graph.loop_radius_m"):
+        body = {"recording": "drive.lcm", "params": {name: value}}
+        answer = client.post("/api/slam-runs", json=body)
+        assert answer.status_code == 422, answer.text
+        assert "finite" in answer.json()["detail"][0]["msg"]
+    assert client.get("/api/slam-runs").json() == []  # none started
