@@ -4,8 +4,9 @@ The map is a textured plane on the floor (z = 0, the occupancy grid as an image)
 small cylinder with axes at its best pose (SLAM, else odometry), the current scan a point cloud
 at LIDAR height, the planned path and the trajectories line segments, the goal a marker. A click
 on the floor sets a goal through `set_goal`, the same action `POST /api/goal` uses. The camera
-starts framing the known part of the map (not the whole grid); *Fit map* frames it again and
-*Follow robot* keeps the robot in the middle as it drives.
+starts framing the known part of the map (not the whole grid, filling the view along its
+tighter side); each browser has its own *Fit map* (frames it again) and *Follow robot* (keeps
+the robot in the middle as it drives), so one browser's choice never moves another's camera.
 
 Usage: the app lifespan calls `start(settings, state, missions)` (below), which builds
 `Viz3D(state, missions.set_goal, host=settings.host, port=settings.viser_port)` and starts it
@@ -238,20 +239,46 @@ def known_box(
 
 
 def camera_fit(
-    box: Box | None, fov_rad: float = CAMERA_FOV_RAD
+    box: Box | None, fov_rad: float = CAMERA_FOV_RAD, aspect: float = 16 / 9
 ) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
     """(position, look_at) of a camera that frames `box` from the south, 48° up.
 
-    The camera stands far enough back that the box's diagonal fits the vertical field of view
-    with a 10 % margin; an unknown box frames `MIN_VIEW_SPAN_M` around the origin.
+    The camera stands as close as it can with every corner of the box inside its view (vertical
+    field of view `fov_rad`, width / height `aspect`) and a 5 % margin, so the map fills the view
+    along its tighter side; an unknown box frames `MIN_VIEW_SPAN_M` around the origin.
     """
     x0, y0, x1, y1 = box if box is not None else (-0.5, -0.5, 0.5, 0.5)
+    if max(x1 - x0, y1 - y0) < MIN_VIEW_SPAN_M:
+        cx, cy, half = (x0 + x1) / 2, (y0 + y1) / 2, MIN_VIEW_SPAN_M / 2
+        x0, x1, y0, y1 = cx - half, cx + half, cy - half, cy + half
     cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
-    span = max(math.hypot(x1 - x0, y1 - y0), MIN_VIEW_SPAN_M) * 1.1
-    distance = span / 2 / math.tan(fov_rad / 2)
-    back = distance * math.cos(CAMERA_ELEVATION_RAD)
-    up = distance * math.sin(CAMERA_ELEVATION_RAD)
-    return (cx, cy - back, up), (cx, cy, 0.0)
+    back_dir = (0.0, -math.cos(CAMERA_ELEVATION_RAD), math.sin(CAMERA_ELEVATION_RAD))
+    tan_v = math.tan(fov_rad / 2) * 0.95
+    tan_h = tan_v * max(aspect, 1e-3)
+    corners = [(x, y) for x in (x0, x1) for y in (y0, y1)]
+
+    def fits(distance: float) -> bool:
+        eye = (cx + distance * back_dir[0], cy + distance * back_dir[1], distance * back_dir[2])
+        forward = (-back_dir[0], -back_dir[1], -back_dir[2])
+        up = (0.0, math.sin(CAMERA_ELEVATION_RAD), math.cos(CAMERA_ELEVATION_RAD))
+        for x, y in corners:
+            v = (x - eye[0], y - eye[1], -eye[2])
+            depth = v[0] * forward[0] + v[1] * forward[1] + v[2] * forward[2]
+            if depth <= 0:
+                return False
+            if abs(v[0]) / depth > tan_h:  # the right axis is +x
+                return False
+            if abs(v[0] * up[0] + v[1] * up[1] + v[2] * up[2]) / depth > tan_v:
+                return False
+        return True
+
+    near, far = 0.05, 1000.0
+    for _ in range(60):  # the closest distance that fits (bisection)
+        mid = (near + far) / 2
+        near, far = (near, mid) if fits(mid) else (mid, far)
+    distance = far
+    eye = (cx + distance * back_dir[0], cy + distance * back_dir[1], distance * back_dir[2])
+    return eye, (cx, cy, 0.0)
 
 
 def follow_camera(
@@ -377,8 +404,8 @@ class Viz3D:
         """Clicks and button presses refused for want of the token."""
         self.show = {"scan": True, "walls": True, "trajectory": True, "path": True}
         """Layer visibility, switched from the view's panel."""
-        self.follow = False
-        """Keep every client's camera on the robot (the panel's *Follow robot*)."""
+        self.following: set[int] = set()
+        """The clients whose camera follows the robot (each browser's *Follow robot*)."""
         self._fitted = False
         self._pose_text: Any = None
         self._server: Any = None
@@ -490,7 +517,9 @@ class Viz3D:
             plane="xy",
             position=(0.0, 0.0, -0.002),
         )
-        self._robot = scene.add_frame("/robot", axes_length=0.12, axes_radius=0.006, visible=False)
+        # axes and a marker larger than the robot itself: in view from a fitted camera over a
+        # whole maze (the 5 cm body alone is a speck)
+        self._robot = scene.add_frame("/robot", axes_length=0.3, axes_radius=0.012, visible=False)
         scene.add_cylinder(
             "/robot/body",
             radius=ROBOT_RADIUS_M,
@@ -510,15 +539,6 @@ class Viz3D:
         if self.cancel_goal is not None:
             clear = gui.add_button("Clear goal")
             clear.on_click(lambda event: self._call(self.cancel_goal, event))
-        with gui.add_folder("Camera"):
-            fit = gui.add_button("Fit map")
-            fit.on_click(lambda _event: self.fit_cameras())
-            follow = gui.add_checkbox("Follow robot", False)
-
-            def on_follow(_event: Any) -> None:
-                self.follow = bool(follow.value)
-
-            follow.on_update(on_follow)
         with gui.add_folder("Layers"):
             for name in self.show:
                 box = gui.add_checkbox(name.capitalize(), True)
@@ -576,8 +596,27 @@ class Viz3D:
             return None
         return known_box(layer.cells, layer.origin_x_m, layer.origin_y_m, layer.cell_size_m)
 
+    def _build_camera_panel(self, client: Any) -> None:
+        """This browser's own camera folder: *Fit map* and *Follow robot* move its camera only
+        (another browser's choice never changes this one's)."""
+        client_id = int(client.client_id)
+        with client.gui.add_folder("Camera"):
+            fit = client.gui.add_button("Fit map")
+            fit.on_click(lambda _event: self._fit(client))
+            follow = client.gui.add_checkbox("Follow robot", False)
+
+            def on_follow(_event: Any) -> None:
+                if follow.value:
+                    self.following.add(client_id)
+                    self._wake.set()
+                else:
+                    self.following.discard(client_id)
+
+            follow.on_update(on_follow)
+
     def _fit(self, client: Any) -> None:
-        position, look_at = camera_fit(self.known_box())
+        aspect = float(getattr(client.camera, "aspect", 0.0) or 16 / 9)
+        position, look_at = camera_fit(self.known_box(), aspect=aspect)
         client.camera.up_direction = (0.0, 0.0, 1.0)
         with client.atomic():
             client.camera.position = position
@@ -591,7 +630,9 @@ class Viz3D:
             self._fit(client)
 
     def _on_connect(self, client: Any) -> None:
-        """A new client's camera frames the known map from the south (-y), 48° up."""
+        """A new client's camera frames the known map from the south (-y), 48° up; it gets
+        its own camera controls."""
+        self._build_camera_panel(client)
         self._fit(client)
         self._wake.set()  # draw the scene for it now
 
@@ -600,14 +641,16 @@ class Viz3D:
         if best is None or self._server is None:
             return
         pose = best[1]
-        for client in self._server.get_clients().values():
-            cam = client.camera
+        clients = self._server.get_clients()
+        self.following &= set(clients)  # those gone
+        for client_id in sorted(self.following):
+            cam = clients[client_id].camera
             position, look_at = follow_camera(
                 tuple(cam.position), tuple(cam.look_at), (pose.x, pose.y)
             )
             if math.hypot(look_at[0] - cam.look_at[0], look_at[1] - cam.look_at[1]) < 0.01:
                 continue
-            with client.atomic():
+            with clients[client_id].atomic():
                 cam.position = position
                 cam.look_at = look_at
 
@@ -635,7 +678,7 @@ class Viz3D:
         scene = self._server.scene
         self._refresh_map(scene)
         self._refresh_robot()
-        if self.follow:
+        if self.following:
             self._follow()
         self._refresh_scan(scene)
         self._refresh_path(scene)
@@ -736,9 +779,9 @@ class Viz3D:
             return
         scene.add_frame(
             "/goal",
-            axes_length=0.15,
-            axes_radius=0.008,
-            origin_radius=0.03,
+            axes_length=0.3,
+            axes_radius=0.012,
+            origin_radius=0.06,
             origin_color=_GOAL_RGB,
             position=(goal.x, goal.y, 0.0),
             wxyz=yaw_wxyz(goal.theta if math.isfinite(goal.theta) else 0.0),

@@ -56,12 +56,26 @@ def test_the_camera_frames_the_known_map_not_the_whole_grid() -> None:
     eye, view = np.array(position), np.array(look_at) - np.array(position)
     assert eye[1] < look_at[1] and eye[2] > 0  # from the south, above
     assert math.degrees(math.atan2(view[2] * -1, math.hypot(view[0], view[1]))) == pytest.approx(48)
-    corners = [(x, y, 0.0) for x in (box[0], box[2]) for y in (box[1], box[3])]  # type: ignore[index]
-    for corner in corners:
-        ray = np.array(corner) - eye
-        angle = math.acos(ray @ view / (np.linalg.norm(ray) * np.linalg.norm(view)))
-        assert angle <= CAMERA_FOV_RAD / 2  # every known corner is in view ...
-    assert np.linalg.norm(view) < 8.0  # ... from close by (the whole 20 m grid needs ~25 m)
+    for aspect in (16 / 9, 1.0, 0.6):
+        position, look_at = camera_fit(box, aspect=aspect)
+        eye, view = np.array(position), np.array(look_at) - np.array(position)
+        forward = view / np.linalg.norm(view)
+        right = np.array([1.0, 0.0, 0.0])
+        up = np.cross(right, forward)
+        tan_v = math.tan(CAMERA_FOV_RAD / 2)
+        spread_h, spread_v = [], []
+        for x in (box[0], box[2]):  # type: ignore[index]
+            for y in (box[1], box[3]):  # type: ignore[index]
+                ray = np.array([x, y, 0.0]) - eye
+                depth = ray @ forward
+                spread_h.append(ray @ right / depth / (tan_v * aspect))
+                spread_v.append(ray @ up / depth / tan_v)
+        # every known corner is in view, and the map fills it along its tighter side (it filled
+        # about a quarter of the view before: half of each side)
+        assert max(map(abs, spread_h + spread_v)) <= 1.0
+        fill_h = (max(spread_h) - min(spread_h)) / 2
+        fill_v = (max(spread_v) - min(spread_v)) / 2
+        assert max(fill_h, fill_v) >= 0.9, (aspect, fill_h, fill_v)
 
 
 def test_following_moves_the_camera_without_turning_it() -> None:
@@ -365,3 +379,32 @@ def test_the_3d_view_port_is_gated_like_the_dashboard() -> None:
         assert wrong.value.response.status_code == 401
     finally:
         viz.stop()
+
+
+def test_follow_robot_is_each_browsers_own() -> None:
+    from unittest import mock
+
+    viz = Viz3D(_grid_state(), lambda *_: None, port=0)
+    viz._server = mock.MagicMock()
+    clients = {}
+    for client_id in (1, 2):
+        client = mock.MagicMock()
+        client.client_id = client_id
+        client.camera.position, client.camera.look_at = (0.0, -3.0, 3.0), (0.0, 0.0, 0.0)
+        clients[client_id] = client
+    viz._server.get_clients.return_value = clients
+    boxes = {}
+    for client in clients.values():  # each browser gets its own Follow robot box
+        viz._build_camera_panel(client)
+        boxes[client.client_id] = client.gui.add_checkbox.return_value
+    handler = boxes[1].on_update.call_args.args[0]
+    boxes[1].value = True
+    handler(None)  # browser 1 ticks it
+    assert viz.following == {1}
+    viz._follow()
+    assert clients[1].camera.look_at == (0.5, 0.5, 0.0)  # the robot's pose
+    assert clients[2].camera.look_at == (0.0, 0.0, 0.0)  # browser 2's camera stays
+    viz._server.gui.add_checkbox.assert_not_called()  # no shared Follow box
+    del clients[1]  # browser 1 leaves
+    viz._follow()
+    assert viz.following == set()
