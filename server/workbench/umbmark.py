@@ -207,7 +207,16 @@ def progress(
     squares_before = (0 if direction == "cw" else runs) + (run - 1)
     total = 2 * runs * LEGS_PER_SQUARE
     fraction = (squares_before * LEGS_PER_SQUARE + legs_done) / total if total else 1.0
-    text = message or f"{direction.upper()} run {run}/{runs}: {legs_done}/{LEGS_PER_SQUARE} legs"
+    text = message or f"{direction.upper()} square {run}/{runs}: {square_step(legs_done)}"
     return UmbmarkProgress(
         phase, direction, run, runs, legs_done, min(1.0, max(0.0, fraction)), text
     )
+
+
+def square_step(legs_done: int) -> str:
+    """Where in its square the robot is, in words: "side 2 of 4", "turn 2 of 4", "square done"
+    (a square's motion commands are a side, a turn, a side, ...: LEGS_PER_SQUARE of them)."""
+    if legs_done >= LEGS_PER_SQUARE:
+        return "square done"
+    number = legs_done // 2 + 1
+    return f"{'side' if legs_done % 2 == 0 else 'turn'} {number} of {LEGS_PER_SQUARE // 2}"

@@ -405,3 +405,15 @@ def test_explore_comes_home_unless_told_not_to_and_says_so(stack: Stack, page: A
         page.evaluate("localStorage.removeItem('botlab.exploreHome')")
         stack.api("/api/stop", "POST", {})
     assert created[0] != created[1]
+
+
+def test_plot_ticks_show_every_tick_exactly(page: Any) -> None:
+    """Ticks of 0.25 read "0.25", not "0.3"; whole ticks keep the axis's decimals."""
+    labels = page.evaluate(
+        """async () => {
+          const { tickFormatter } = await import("./js/charts.js");
+          const f = tickFormatter(1);
+          return [f(null, [0, 0.25, 0.5, 0.75]), f(null, [0, 1, 2]), f(null, [-0.1, null, 0.1])];
+        }"""
+    )
+    assert labels == [["0.00", "0.25", "0.50", "0.75"], ["0.0", "1.0", "2.0"], ["-0.1", "", "0.1"]]

@@ -78,7 +78,11 @@ def test_progress_counts_legs_over_both_directions() -> None:
     assert progress("before", "cw", 1, 2, 0).fraction == 0.0
     assert progress("before", "cw", 2, 2, 4).fraction == pytest.approx(12 / 32)
     assert progress("before", "ccw", 2, 2, LEGS_PER_SQUARE).fraction == 1.0
-    assert "CCW run 1/2" in progress("after", "ccw", 1, 2, 3).message
+    # in words: which side or turn of the square, not "3/8 legs"
+    assert progress("after", "ccw", 1, 2, 3).message == "CCW square 1/2: turn 2 of 4"
+    assert progress("before", "cw", 2, 2, 0).message == "CW square 2/2: side 1 of 4"
+    assert progress("before", "cw", 2, 2, 6).message == "CW square 2/2: side 4 of 4"
+    assert progress("before", "cw", 1, 2, LEGS_PER_SQUARE).message.endswith("square done")
 
 
 @pytest.mark.slow

@@ -33,8 +33,19 @@ import { cssVar, onThemeChange } from "./theme.js";
 /** @param {string} c */
 const colour = (c) => (c.startsWith("--") ? cssVar(c) : c);
 
-/** "0.05", "−0.10": fixed decimals (the default formatter drops ticks on small ranges). @param {number} digits */
-const ticks = (digits) => (/** @type {any} */ _u, /** @type {number[]} */ values) => values.map((v) => (v === null ? "" : v.toFixed(digits)));
+/**
+ * Tick labels with the same decimals on every tick of an axis: at least `digits`, and as many
+ * more as it takes to show each tick exactly ("0.25", never "0.3"; the default formatter drops
+ * ticks on small ranges). @param {number} digits
+ */
+export const tickFormatter = (digits) => (/** @type {any} */ _u, /** @type {(number|null)[]} */ values) => {
+  const shown = values.filter((v) => v !== null && Number.isFinite(v));
+  let d = digits;
+  const exact = (/** @type {number} */ v) => Math.abs(Number(v.toFixed(d)) - v) <= 1e-9 * Math.max(1, Math.abs(v));
+  while (d < 6 && !shown.every((v) => exact(/** @type {number} */ (v)))) d++;
+  return values.map((v) => (v === null ? "" : v.toFixed(d)));
+};
+const ticks = tickFormatter;
 
 export class Chart {
   /** @param {HTMLElement} el the chart's box (a `.chart-title` with a `[data-legend]` inside is used) @param {ChartSpec} spec */
