@@ -2,7 +2,10 @@
 
 `make test` runs 25 hypothesis examples per target, always the same ones (seed 20): the fake
 bot, SLAM, planner, guidance, explorer, the server, each fed hostile packets on every channel
-it subscribes. This runs
+it subscribes; and issue 19's two: `map-tiles` (SLAM_MAP_TILES messages that decode, with
+hostile field values, against a held map: refused or taken, the map never lost) and
+`surrogates` (JSON bodies with lone surrogates on every REST route: never a 500, always UTF-8;
+`tests/server/test_input_fuzz.py`). This runs
 `--examples` per target (default 1000), one pytest process per target so that a crash (a
 segfault in a C extension kills the process, not only the test) names its target. Prints per
 target: the examples run, the wall time, examples per second and the outcome; the exit status
@@ -23,12 +26,19 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-TARGETS = ("sim", "slam", "planner", "guidance", "explorer", "server")
+TARGETS = ("sim", "slam", "planner", "guidance", "explorer", "server", "map-tiles", "surrogates")
+TESTS = {
+    "map-tiles": "tests/server/test_input_fuzz.py::"
+    "test_fuzz_map_tiles_a_refused_message_leaves_the_map_held",
+    "surrogates": "tests/server/test_input_fuzz.py::"
+    "test_fuzz_lone_surrogates_on_every_route_never_500",
+}
+"""Targets that are not `tests/test_lcm_fuzz.py`'s per-node ones."""
 
 
 def run_target(name: str, examples: int, seed: int) -> tuple[float, int, str]:
     """One target's fuzz in its own pytest process: (wall s, return code, last output line)."""
-    test = f"tests/test_lcm_fuzz.py::test_fuzz_every_subscribed_channel[{name}]"
+    test = TESTS.get(name, f"tests/test_lcm_fuzz.py::test_fuzz_every_subscribed_channel[{name}]")
     env = {**os.environ, "FUZZ_EXAMPLES": str(examples), "FUZZ_SEED": str(seed)}
     start = time.perf_counter()
     done = subprocess.run(
