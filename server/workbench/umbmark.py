@@ -29,11 +29,15 @@ from bot.calibration.umbmark import (
     calibrate,
     umbmark_errors,
 )
+from botlab.types import OccupancyGrid, Pose2D
 
 FloatArray = npt.NDArray[np.float64]
 Phase = Literal["before", "after"]
 LEGS_PER_SQUARE = 8
 """A square is four "forward L" and four "turn ±90°" motion commands."""
+SQUARE_CLEARANCE_M = 0.1
+"""How far a UMBmark square's path must keep from walls: the MaeBot's radius (0.055 m) and a
+margin for the odometry errors UMBmark measures, m."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -220,3 +224,62 @@ def square_step(legs_done: int) -> str:
         return "square done"
     number = legs_done // 2 + 1
     return f"{'side' if legs_done % 2 == 0 else 'turn'} {number} of {LEGS_PER_SQUARE // 2}"
+
+
+@dataclass(frozen=True)
+class SquareBlocked:
+    """Where a UMBmark square would meet a wall.
+
+    Attributes:
+        direction: The square ("cw": to the right of the start heading, "ccw": to the left).
+        x_m: Map x of the first point of its path too near a wall, m.
+        y_m: Map y of that point, m.
+    """
+
+    direction: Direction
+    x_m: float
+    y_m: float
+
+
+def square_blocked(
+    grid: OccupancyGrid,
+    start: Pose2D,
+    side_m: float,
+    *,
+    clearance_m: float,
+    occupied_above: int = 0,
+) -> SquareBlocked | None:
+    """The first point of the CW or the CCW square from `start` (sides of `side_m`, the
+    first along the start heading) whose distance to a wall of `grid` is under `clearance_m`
+    (the robot's radius and a margin); None when both squares fit. Unknown cells do not block
+    (a square over unmapped floor is the operator's call); off the grid does not either."""
+    walls = np.asarray(grid.cells) > np.int8(occupied_above)
+    radius = max(0, math.ceil(clearance_m / grid.cell_size_m))
+    near = walls.copy()
+    h, w = walls.shape
+    for dr in range(-radius, radius + 1):
+        for dc in range(-radius, radius + 1):
+            if dr * dr + dc * dc > radius * radius or (dr == 0 and dc == 0):
+                continue
+            src = walls[max(0, -dr) : h - max(0, dr), max(0, -dc) : w - max(0, dc)]
+            near[max(0, dr) : h - max(0, -dr), max(0, dc) : w - max(0, -dc)] |= src
+    step_m = grid.cell_size_m / 2
+    samples = max(2, math.ceil(side_m / step_m) + 1)
+    heading = np.array([math.cos(start.theta), math.sin(start.theta)])
+    for direction in ("cw", "ccw"):
+        turn = -1.0 if direction == "cw" else 1.0
+        side = np.array([-heading[1], heading[0]]) * turn
+        corner = np.array([start.x, start.y])
+        for edge in (heading, side, -heading, -side):
+            t = np.linspace(0.0, side_m, samples)[:, None]
+            points = corner + t * edge
+            cols = np.floor((points[:, 0] - grid.origin_x_m) / grid.cell_size_m).astype(int)
+            rows = np.floor((points[:, 1] - grid.origin_y_m) / grid.cell_size_m).astype(int)
+            inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+            hit = np.zeros(len(points), dtype=bool)
+            hit[inside] = near[rows[inside], cols[inside]]
+            if hit.any():
+                k = int(np.argmax(hit))
+                return SquareBlocked(direction, float(points[k, 0]), float(points[k, 1]))
+            corner = corner + side_m * edge
+    return None

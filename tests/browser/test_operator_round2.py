@@ -417,3 +417,15 @@ def test_plot_ticks_show_every_tick_exactly(page: Any) -> None:
         }"""
     )
     assert labels == [["0.00", "0.25", "0.50", "0.75"], ["0.0", "1.0", "2.0"], ["-0.1", "", "0.1"]]
+
+
+def test_umbmark_in_the_maze_is_refused_before_the_robot_moves(stack: Stack, page: Any) -> None:
+    """The robot stands in the maze's corner: 1 m squares meet its walls, so the map check
+    refuses them before a single motion (it touched a wall after 32 s)."""
+    page.click(".view-tab[data-view=calibration]")
+    page.fill("#umb-side", "1.0")
+    page.click("#umb-run")
+    toast = page.locator(".toast.err", has_text="do not fit here")
+    toast.wait_for(timeout=5000)
+    assert "wall" in toast.inner_text()
+    page.click(".view-tab[data-view=drive]")

@@ -384,6 +384,24 @@ def test_the_pose_fit_compares_the_scan_at_a_proposed_pose_with_the_current_one(
     assert client.get("/api/pose/fit?x=nan&y=0&theta=0").status_code == 422
 
 
+def test_umbmark_is_refused_where_its_squares_meet_a_wall(
+    client: TestClient, publisher: Bus
+) -> None:
+    from botlab.codec import GRID, POSE
+
+    cells = np.full((60, 60), -127, dtype=np.int8)  # 3 m x 3 m, a wall at x = 1.5 m
+    cells[:, 30] = 127
+    publisher.send("SLAM_MAP", GRID, OccupancyGrid(cells, 0.0, 0.0, 0.05, 1.0))
+    publisher.send("SLAM_POSE", POSE, Pose2D(1.0, 1.5, 0.0, 1.0))
+    wait_for(lambda: client.get("/api/map").status_code == 200)
+    wait_for(lambda: client.get("/api/state").json()["pose"]["source"] == "slam")
+    refused = client.post("/api/workbench/umbmark", json={"runs": 1, "side_m": 1.0})
+    assert refused.status_code == 409
+    assert "do not fit here" in refused.json()["detail"] and "wall" in refused.json()["detail"]
+    small = client.post("/api/workbench/umbmark", json={"runs": 1, "side_m": 0.3})
+    assert "do not fit" not in small.text  # 0.3 m squares fit (whatever the bench answers)
+
+
 def test_nodes_unknown_and_bad_action(client: TestClient) -> None:
     assert client.get("/api/nodes").json() == []
     missing = client.post("/api/nodes/slam/start")

@@ -151,3 +151,24 @@ def test_a_cancelled_session_stops_and_restores_gyrodometry(lcm_url: str) -> Non
         bus.stop()
     assert status is not None and status.gyrodometry_enabled
     assert not node.bot.onboard.motion.active
+
+
+def test_the_squares_are_checked_against_the_map_before_driving() -> None:
+    from botlab.types import OccupancyGrid, Pose2D
+    from server.workbench.umbmark import square_blocked
+
+    cells = np.full((100, 100), -127, dtype=np.int8)  # 5 m x 5 m of free floor, 5 cm cells
+    cells[:, 70] = 127  # a wall at x = 3.5 m
+    grid = OccupancyGrid(cells, 0.0, 0.0, 0.05)
+    start = Pose2D(2.0, 2.5, 0.0)
+    assert square_blocked(grid, start, 1.0, clearance_m=0.1) is None  # 1 m squares fit
+    blocked = square_blocked(grid, start, 1.45, clearance_m=0.1)  # the far side within 5 cm
+    assert blocked is not None and blocked.direction == "cw"
+    assert blocked.x_m == pytest.approx(3.4, abs=0.05)  # where the path comes near the wall
+    # facing the other way the squares go to the left and right of that heading
+    cells[40, :] = 127  # a wall at y = 2.0 m: on the right of a robot facing +x
+    blocked = square_blocked(grid, start, 1.0, clearance_m=0.1)
+    assert blocked is not None and blocked.direction == "cw"
+    facing_west = Pose2D(2.0, 2.5, math.pi)  # the CW square now goes to +y, the CCW one to -y
+    blocked = square_blocked(grid, facing_west, 1.0, clearance_m=0.1)
+    assert blocked is not None and blocked.direction == "ccw"

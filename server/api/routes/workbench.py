@@ -25,6 +25,7 @@ from server.core.security import CONTROL, CONTROL_RESPONSES, ERROR_BODY
 from server.procedures.bench import BenchService
 from server.procedures.jobs import Job
 from server.workbench.runs import MotionSpec, StepSpec, run_csv
+from server.workbench.umbmark import SQUARE_CLEARANCE_M, square_blocked
 
 BENCH_RESPONSES: dict[int | str, dict[str, Any]] = {
     404: {"description": "no such run or job, or nothing to apply yet", **ERROR_BODY},
@@ -215,7 +216,26 @@ def apply_tuning(runtime: RuntimeDep) -> dict[str, Any]:
 def start_umbmark(body: UmbmarkCreate, runtime: RuntimeDep) -> dict[str, Any]:
     """UMBmark with the factors in force, as a job: the "before" scatter, the ε_θ table and the
     new c_L, c_R and track (nothing applied). In the sim the robot drives to each mark."""
+    check_room(runtime, body.side_m)
     return _job(_bench(runtime).start_umbmark(runs=body.runs, side_m=body.side_m))
+
+
+def check_room(runtime: Runtime, side_m: float) -> None:
+    """409 when the map shows a wall within SQUARE_CLEARANCE_M of the CW or the CCW square
+    from the robot's pose (no map or no pose: nothing to check)."""
+    grid, best = runtime.state.occupancy_grid(), runtime.state.best_pose()
+    if grid is None or best is None:
+        return
+    blocked = square_blocked(grid, best[1], side_m, clearance_m=SQUARE_CLEARANCE_M)
+    if blocked is not None:
+        side = "right" if blocked.direction == "cw" else "left"
+        raise ServiceError(
+            409,
+            f"the {side_m:g} m squares do not fit here: the {blocked.direction.upper()} square "
+            f"(to the {side}) passes within {SQUARE_CLEARANCE_M:g} m of a wall at "
+            f"({blocked.x_m:.2f}, {blocked.y_m:.2f}) m; drive the robot to open floor (or the "
+            "square world) or use a smaller side",
+        )
 
 
 @router.post("/umbmark/after", **START)
