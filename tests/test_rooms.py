@@ -21,6 +21,7 @@ ENTRY_POINTS = (
     "cli_convert",
     "cli_health",
     "gen_client",
+    "lockstep",
 )
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("entry points",),
