@@ -72,6 +72,8 @@ class ChannelStats:
     arrivals: deque[float] = field(default_factory=lambda: deque(maxlen=2000))
     last_error: str = ""
     """Why the last dropped message was dropped ("" before any)."""
+    last_size_bytes: int = 0
+    """Size of the last message received, bytes."""
 
     @property
     def dropped(self) -> int:
@@ -106,6 +108,7 @@ class _Fanout(Generic[T]):
     def on_message(self, _channel: str, data: bytes) -> None:
         stats = self.stats
         stats.received += 1
+        stats.last_size_bytes = len(data)
         stats.arrivals.append(time.monotonic())
         try:
             msg = self.msg_type.decode(data)

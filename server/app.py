@@ -45,6 +45,7 @@ from server.api.routes import (
     alerts,
     calibration,
     goal,
+    inspect,
     library,
     maps,
     missions,
@@ -118,6 +119,7 @@ ROUTERS = (
     slam_runs,
     workbench,
     presets,
+    inspect,
 )
 
 

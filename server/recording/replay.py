@@ -26,6 +26,7 @@ import concurrent.futures
 import logging
 import math
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -427,6 +428,10 @@ def fill_stage(
             with state.lock:
                 state.wheels.extend(samples)
                 state.wheels_total += len(samples)
+            if samples:  # the inspector's history too, spaced as recorded, ending now
+                now_s, last_t = time.time(), samples[-1].t
+                for sample in samples[-state.messages.history :]:
+                    state.messages.record(channel, sample, now_s - (last_t - sample.t))
             stats = stage.bus.stats.setdefault(channel, ChannelStats())
             # the window's messages that are not wheel_telemetry_t (those before it are not read)
             stats.decode_errors += len(window) - len(samples)

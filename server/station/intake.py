@@ -102,7 +102,7 @@ class Intake:
     def start(self) -> None:
         """Subscribe every channel and start the C-space worker (the bus thread is the app's)."""
         for channel, handler in self.handlers().items():
-            self.bus.subscribe(channel, channel_codec(channel), handler)
+            self.bus.subscribe(channel, channel_codec(channel), self._logged(channel, handler))
         self.cspace_worker.start()
 
     def handlers(self) -> dict[str, Callable[[Any], None]]:
@@ -139,6 +139,16 @@ class Intake:
             handlers[status.name] = self._status_handler(status.status, followed)
         handlers |= dict.fromkeys(COUNTED_ONLY, _ignore)
         return handlers
+
+    def _logged(self, channel: str, handler: Callable[[Any], None]) -> Callable[[Any], None]:
+        """`handler`, the message kept for the inspector first (`GroundState.messages`)."""
+        log = self.state.messages
+
+        def handle(message: Any) -> None:
+            log.record(channel, message)
+            handler(message)
+
+        return handle
 
     def stop(self) -> None:
         self.cspace_worker.stop()

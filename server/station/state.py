@@ -31,6 +31,7 @@ from botlab.messages import MotionStatus, Path2D, PidGains, WheelTelemetry
 from botlab.types import LidarScan, OccupancyGrid, Pose2D, Twist2D
 from server.model.alerts import Alert, AlertBoard, AlertLevel
 from server.model.trace_correction import CorrectedTrace, correct_trace
+from server.station.messages import MessageLog
 from server.wire.protocol import (
     POSE_SOURCES,
     NodeInfo,
@@ -171,6 +172,8 @@ class GroundState:
     truth_alignment: TruthAlignment = field(default_factory=TruthAlignment)
     """How TRUE_POSE maps into the map frame (reset with the trajectories)."""
     started_wall_s: float = field(default_factory=time.time)
+    messages: MessageLog = field(default_factory=MessageLog)
+    """The last decoded messages of every channel heard (the message inspector)."""
     _alerts: AlertBoard = field(default_factory=AlertBoard)
     _listeners: list[Listener] = field(default_factory=list)
 

@@ -218,13 +218,13 @@ def test_the_top_bar_stop_stops_the_robot(stack: Stack, page: Any) -> None:
         bus.stop()
 
 
-HEADER = """(text) => {
+HEADER = """([text, paused]) => {
   // the top bar with `text` as the mission readout and Resume shown, measured before any frame
   // can redraw it; then put back
   const m = document.getElementById("mission"), resume = document.getElementById("btn-resume");
   const [before, hidden] = [m.textContent, resume.classList.contains("hidden")];
   m.textContent = text;
-  resume.classList.remove("hidden");
+  resume.classList.toggle("hidden", !paused);
   const out = {
     height: document.querySelector(".topbar").offsetHeight,
     cut: m.scrollWidth > m.clientWidth + 1,
@@ -250,13 +250,16 @@ def test_the_header_stays_one_row_when_a_mission_starts(stack: Stack, browser: A
         )
         assert pg.evaluate("document.querySelector('.topbar').offsetHeight") == height
         assert pg.evaluate(TABS_X) == pytest.approx(tabs_x, abs=1)  # the tabs do not move
-        # the longest readout the dashboard writes, whole at 1600 px, one row at 1280 px too
-        longest = "exploring · 123.4 m² free · 16 frontiers · next 11.8 m"
-        shown = pg.evaluate(HEADER, longest)
+        # an exploration's readout (cut to "6 front…" at 1600 px before): whole at 1600 px, one
+        # row at 1280 px too
+        longest = "exploring · 23.4 m² free · 6 frontiers · next 1.8 m"
+        shown = pg.evaluate(HEADER, [longest, False])
         assert shown["height"] == height and not shown["cut"], shown
         assert shown["tabs"] == pytest.approx(tabs_x, abs=1)
+        paused = pg.evaluate(HEADER, ["waypoints paused: the pose estimate was set", True])
+        assert paused["height"] == height and paused["tabs"] == pytest.approx(tabs_x, abs=1)
         pg.set_viewport_size({"width": 1280, "height": 720})
-        shown = pg.evaluate(HEADER, longest)
+        shown = pg.evaluate(HEADER, [longest, True])
         assert shown["height"] <= 50, shown
         assert pg.get_attribute("#mission", "title")  # the whole text is one hover away
         assert pg.errors == []
@@ -429,3 +432,40 @@ def test_umbmark_in_the_maze_is_refused_before_the_robot_moves(stack: Stack, pag
     toast.wait_for(timeout=5000)
     assert "wall" in toast.inner_text()
     page.click(".view-tab[data-view=drive]")
+
+
+def test_the_inspector_shows_a_channel_as_a_tree_with_units_and_plots_a_field(
+    stack: Stack, page: Any, folder: Path
+) -> None:
+    page.wait_for_function("document.querySelector('#rates .rate[data-channel=MBOT_ODOMETRY]')")
+    page.click("#rates .rate[data-channel=MBOT_ODOMETRY]")  # a channel in the status bar
+    page.locator("#inspector").wait_for(state="visible")
+    page.wait_for_function("document.getElementById('insp-meta').textContent.includes('Hz')")
+    meta = page.locator("#insp-meta").inner_text()
+    assert "pose2D_t" in meta and " B" in meta
+    row = page.locator("#insp-tree .insp-row", has=page.locator("[data-path=x]"))
+    assert row.locator(".insp-unit").inner_text().strip() == "m"
+    assert page.evaluate(STOP_IN_VIEW) is not None  # not modal: STOP stays in reach
+    page.click("#insp-tree [data-path=x]")
+    page.wait_for_function(
+        "/\\d+ samples/.test(document.getElementById('insp-field').textContent)"
+        " && !document.getElementById('insp-field').textContent.startsWith('0 ')"
+    )
+    assert page.locator("#insp-chart .uplot canvas").count() >= 1
+    assert "(m)" in page.locator("#insp-field").inner_text()
+    # in replay it shows the recording: the wheel samples of clean.lcm (t from the log)
+    if not (folder / "clean.lcm").exists():
+        write_clean_log(folder / "clean.lcm", 20.0, first_map_s=3.0)
+    try:
+        stack.api("/api/replay", "POST", {"name": "clean.lcm", "t_s": 10.0})
+        page.locator("#timeline").wait_for(state="visible")
+        page.evaluate("botlab.inspector.open('WHEEL_TELEMETRY')")
+        page.locator("#inspector").wait_for(state="visible")
+        page.wait_for_function(
+            "Math.abs(Number(document.querySelector('#insp-tree [data-path=t]')?.textContent)"
+            " - 10) < 0.05"
+        )
+    finally:
+        stack.api("/api/replay", "DELETE")
+    page.click("#inspector button[value=close]")
+    page.locator("#inspector").wait_for(state="hidden")

@@ -643,3 +643,31 @@ def test_map_png_is_cropped_to_the_known_area(client: TestClient, publisher: Bus
     assert pixels[-5, 10] < 50 and pixels[-6, 10] > 200  # the wall's row (north up), free above
     whole = Image.open(io.BytesIO(client.get("/api/map.png?full=true").content))
     assert whole.size == (300, 200)
+
+
+def test_the_inspector_shows_a_channels_latest_message_with_units_and_a_field_over_time(
+    client: TestClient, publisher: Bus
+) -> None:
+    from botlab.codec import POSE
+
+    for k in range(5):
+        publisher.send("SLAM_POSE", POSE, Pose2D(0.1 * k, -0.2, 0.5, 1.0 + k))
+    wait_for(lambda: client.get("/api/inspect/SLAM_POSE").status_code == 200)
+    body = wait_for(
+        lambda: (
+            (b := client.get("/api/inspect/SLAM_POSE?field=x").json())
+            and len(b["series"]) == 5
+            and b
+        )
+    )
+    assert body["type"] == "pose2D_t" and body["received"] == 5 and body["size_bytes"] > 0
+    assert body["message"]["x"] == pytest.approx(0.4) and body["message"]["theta"] == pytest.approx(
+        0.5
+    )
+    assert body["units"]["x"] == "m" and body["units"]["theta"] == "rad"
+    assert [v for _, v in body["series"]] == pytest.approx([0.0, 0.1, 0.2, 0.3, 0.4])
+    listed = {c["channel"]: c for c in client.get("/api/inspect").json()}
+    assert listed["SLAM_POSE"]["received"] == 5
+    assert client.get("/api/inspect/NOTHING_HERE").status_code == 404
+    assert client.get("/api/inspect/SLAM_POSE?field=x;drop").status_code == 422
+    assert client.get("/api/inspect/SLAM_POSE?field=nope").json()["series"] == []

@@ -46,5 +46,6 @@ export function confirmAction(q) {
 
 /** Whether a modal dialog is open (keyboard shortcuts stand aside). */
 export function dialogOpen() {
-  return document.querySelector("dialog[open]") !== null;
+  // a modal one: the inspector (not modal) leaves the keys to the page
+  return [...document.querySelectorAll("dialog[open]")].some((d) => d.matches(":modal"));
 }

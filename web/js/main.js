@@ -12,6 +12,7 @@ import { AlertsPanel } from "./panels/alerts.js";
 import { OdometryPanel } from "./panels/calibration.js";
 import { LidarPanel } from "./panels/lidar.js";
 import { LogViewer } from "./panels/logs.js";
+import { Inspector } from "./panels/inspector.js";
 import { MapPanel } from "./panels/map.js";
 import { initMaps } from "./panels/maps.js";
 import { NodesPanel } from "./panels/nodes.js";
@@ -39,6 +40,12 @@ const map = new MapPanel(store, command);
 const lidar = new LidarPanel();
 const pid = new PidPanel(byId("panel-pid"), () => (store.status && store.status.odometry ? store.status.odometry.track_m : null));
 const logs = new LogViewer();
+const inspector = new Inspector();
+byId("btn-inspect").addEventListener("click", () => inspector.open());
+byId("rates").addEventListener("click", (ev) => {
+  const rate = /** @type {HTMLElement} */ (ev.target).closest("[data-channel]");
+  if (rate) inspector.open(/** @type {HTMLElement} */ (rate).dataset.channel);
+});
 const alerts = new AlertsPanel(command, (node) => logs.open(node));
 const nodes = new NodesPanel(() => running(store.status && store.status.mission), (node) => logs.open(node), (names) => logs.setNodes(names));
 const status = new StatusPanel();
@@ -112,6 +119,7 @@ window.addEventListener("keydown", (ev) => {
   if (ev.code === "KeyK") alerts.acknowledgeLatest();
   else if (ev.code === "KeyT") { cycleTheme(); showThemeChoice(); }
   else if (ev.code === "KeyH" && layout.view === "workbench") pid.setHold(!pid.held);
+  else if (ev.code === "KeyI") inspector.open();
 });
 
 // The export menu closes after a choice or a click elsewhere.
@@ -160,5 +168,5 @@ link.connect();
 
 // for the browser tests and the curious: window.botlab
 Object.assign(window, {
-  botlab: { store, frames: map.frames, mapView: map.view, polar: lidar.polar, pid, link, alerts, layout, logs, odometry, timeline, recordings, slamRuns, runs, tuning, umbmark, gyro, presets },
+  botlab: { store, frames: map.frames, mapView: map.view, polar: lidar.polar, pid, link, alerts, layout, logs, inspector, odometry, timeline, recordings, slamRuns, runs, tuning, umbmark, gyro, presets },
 });

@@ -42,11 +42,36 @@ function search(query = {}) {
  */
 
 /**
+ * @typedef {Object} ChannelMessage
+ * @property {string} channel
+ * @property {string} type the LCM type (botlab.channels)
+ * @property {number} rate_hz messages per second lately
+ * @property {number} size_bytes size of the last message, bytes
+ * @property {number} received messages received
+ * @property {number} dropped messages that did not decode or were not handled
+ * @property {number|null} t_s wall time the latest message came, s (null: none)
+ * @property {any} message the latest decoded message as JSON (null: none yet)
+ * @property {any} units the same tree with each field's unit ("": none)
+ * @property {string|null} field the field plotted (its path, e.g. pose.x)
+ * @property {Array<[number, number]>} series (wall time s, value) of `field` in the last messages kept
+ */
+
+/**
  * @typedef {Object} ChannelPublic
  * @property {number} messages events on the channel
  * @property {number} bytes message bytes (headers not counted)
  * @property {number} first_s receive time of the first event, s since the epoch
  * @property {number} last_s receive time of the last event, s since the epoch
+ */
+
+/**
+ * @typedef {Object} ChannelSummary
+ * @property {string} channel
+ * @property {string} type the LCM type (botlab.channels)
+ * @property {number} rate_hz messages per second lately
+ * @property {number} size_bytes size of the last message, bytes
+ * @property {number} received messages received
+ * @property {number} dropped messages that did not decode or were not handled
  */
 
 /**
@@ -863,3 +888,19 @@ export const listPresets = () => api("GET", `/api/presets`);
  * @returns {Promise<Array<Object<string, any>>>}
  */
 export const setPreset = (body) => api("POST", `/api/presets`, body);
+
+/**
+ * `GET /api/inspect`: List Channels.
+ * Every channel heard (live, or the replay's), by name.
+ * @returns {Promise<Array<ChannelSummary>>}
+ */
+export const listChannels = () => api("GET", `/api/inspect`);
+
+/**
+ * `GET /api/inspect/{channel}`: Get Channel.
+ * The latest message of `channel` as a tree with units; with `field`, that number over the last messages kept. 404 for a channel never heard.
+ * @param {string} channel
+ * @param {{field?: string|null}} [query]
+ * @returns {Promise<ChannelMessage>}
+ */
+export const getChannel = (channel, query) => api("GET", `/api/inspect/${encodeURIComponent(channel)}` + search(query));
