@@ -224,9 +224,24 @@ def live_floor_grid(
 
 
 def bench_live() -> None:
-    """Replans on a 2000 x 2000 live map with the node's default costs (keep-away + unknown)."""
+    """Replans on a 2000 x 2000 live map with the node's default costs (keep-away + unknown),
+    and with unknown space costing as free (`unknown_weight=0`, the default before it)."""
     grid, poses, goal = live_floor_grid()
-    cfg = replace(CFG_KEEP_AWAY, inflation_radius_m=0.12)
+    base = replace(CFG_KEEP_AWAY, inflation_radius_m=0.12)
+    for cfg, what in (
+        (base, "keep-away + unknown cost (the node's)"),
+        (replace(base, unknown_weight=0.0), "keep-away, unknown costs as free (unknown_weight 0)"),
+    ):
+        _bench_live_case(grid, poses, goal, cfg, what)
+
+
+def _bench_live_case(
+    grid: OccupancyGrid,
+    poses: list[tuple[float, float]],
+    goal: tuple[float, float],
+    cfg: PlannerConfig,
+    what: str,
+) -> None:
     space = compute_cspace(grid, cfg)
     plan(space, poses[0], goal, cfg)
     wall, cpu, expansions = [], [], []
@@ -240,7 +255,7 @@ def bench_live() -> None:
     print(
         f"\n[live floor] {grid.cells.shape[1]}x{grid.cells.shape[0]} cells at 0.05 m (a generated "
         f"100 m floor, known 12 m around the way driven), {len(poses)} replans from the way "
-        f"to a goal {math.dist(poses[0], goal):.0f} m off, keep-away + unknown cost (the node's)"
+        f"to a goal {math.dist(poses[0], goal):.0f} m off, {what}"
     )
     print(
         f"  replan: median {statistics.median(wall):.1f} ms, p95 {p95:.1f} ms (CPU median "
