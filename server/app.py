@@ -238,7 +238,9 @@ def build_runtime(settings: Settings) -> Runtime:
     )
     # one id per server process: `--resume` reuses the run folder (its SLAM checkpoint), and
     # the missions the killed process left must still be an earlier run's (interrupted, listed)
-    store = MissionStore(data.missions_db, f"{run_dir.name}/{secrets.token_hex(4)}")
+    store = MissionStore(
+        data.missions_db, f"{run_dir.name}/{secrets.token_hex(4)}", settings.missions_kept
+    )
     missions = MissionControl(runner, commands, state, store=store)
     monitor = Monitor(state, bus.stats)
     intake = Intake(bus, state, missions, monitor, CSpaceParams.from_settings(settings))

@@ -8,8 +8,10 @@ from __future__ import annotations
 import argparse
 import sys
 
+import pydantic
+
 from bot.cli import sim_command
-from server.cli_serve import announce, check_lcm, serve, settings_from_args
+from server.cli_serve import announce, check_lcm, serve, settings_from_args, settings_problem
 from server.cli_serve import configure as configure_serve
 from server.core.config import NodeSpec, Settings
 
@@ -57,6 +59,9 @@ def run(args: argparse.Namespace) -> int:
         settings = with_token(demo_settings(args))
     except WorldError as exc:
         sys.stderr.write(f"botlab demo: {exc}\n")
+        return 2
+    except pydantic.ValidationError as exc:
+        sys.stderr.write(f"botlab demo: {settings_problem(exc)}\n")
         return 2
     problem = check_lcm(settings.lcm_url)
     if problem is not None:

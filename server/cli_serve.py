@@ -8,6 +8,8 @@ import socket
 import sys
 from typing import Any
 
+import pydantic
+
 from server.core.config import NodeSpec, Settings
 
 
@@ -216,10 +218,24 @@ def announce(settings: Settings, title: str) -> None:
     sys.stdout.flush()
 
 
+def settings_problem(exc: pydantic.ValidationError) -> str:
+    """A settings error in one line: what is wrong with which option (no traceback)."""
+    parts = []
+    for error in exc.errors():
+        where = ".".join(str(p) for p in error.get("loc", ()))
+        message = str(error.get("msg", "")).removeprefix("Value error, ")
+        parts.append(f"{where}: {message}" if where else message)
+    return "; ".join(parts)
+
+
 def run(args: argparse.Namespace) -> int:
     from server.app import with_token
 
-    settings = with_token(settings_from_args(args))
+    try:
+        settings = with_token(settings_from_args(args))
+    except pydantic.ValidationError as exc:
+        sys.stderr.write(f"botlab serve: {settings_problem(exc)}\n")
+        return 2
     problem = check_lcm(settings.lcm_url)
     if problem is not None:
         sys.stderr.write(f"botlab serve: {problem}\n")

@@ -132,19 +132,28 @@ class BodyLimitMiddleware:
             await _too_large(send, self.max_bytes)
             return
         seen = 0
-        started = False
+        started = refused = False
 
         async def limited_receive() -> Message:
-            nonlocal seen
+            nonlocal seen, refused
+            if refused:
+                return {"type": "http.disconnect"}
             message = await receive()
             if message["type"] == "http.request":
                 seen += len(message.get("body", b""))
                 if seen > self.max_bytes:
-                    raise _BodyTooLargeError
+                    # answered 413 now (a route would make the parse error a 400) and the app
+                    # sees the client gone; whatever it answers is dropped
+                    refused = True
+                    if not started:
+                        await _too_large(send, self.max_bytes)
+                    return {"type": "http.disconnect"}
             return message
 
         async def tracking_send(message: Message) -> None:
             nonlocal started
+            if refused:
+                return
             if message["type"] == "http.response.start":
                 started = True
             await send(message)
@@ -154,6 +163,9 @@ class BodyLimitMiddleware:
         except _BodyTooLargeError:
             if not started:
                 await _too_large(send, self.max_bytes)
+        except Exception:
+            if not refused:
+                raise
 
 
 def _unread(receive: Receive) -> Receive:

@@ -12,7 +12,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from server.wire.protocol import Wire32
+from server.wire.protocol import Heading, Wire32
 
 Finite = Wire32
 """Every float that goes to LCM: finite and within float32 range (else a 422)."""
@@ -30,7 +30,7 @@ class GoalPublic(BaseModel):
 class WaypointCreate(Strict):
     x: Finite = Field(description="m")
     y: Finite = Field(description="m")
-    theta: Finite | None = Field(default=None, description="rad; omitted: any heading")
+    theta: Heading | None = Field(default=None, description="rad; omitted: any heading")
 
 
 class WaypointsMissionCreate(Strict):

@@ -31,6 +31,10 @@ CREATE INDEX IF NOT EXISTS missions_seq ON missions (seq);
 UNFINISHED = ("pending", "active")
 
 
+KEEP_MISSIONS = 1000
+"""Finished missions the database keeps by default (`Settings.missions_kept`)."""
+
+
 def mission_seq(mission_id: str) -> int:
     """The number in an id like "m12" (0 for any other id)."""
     digits = mission_id.lstrip("m")
@@ -44,11 +48,13 @@ class MissionStore:
         path: The SQLite file (its folder is created).
         run: This server process's id (kept with each row): rows of any other are an earlier
             run's, a process that `--resume`d the same run folder included.
+        keep: Finished missions kept, the newest (older rows are deleted as new ones end; a goal
+            flood made 4 187 rows); unfinished ones are always kept.
     """
 
-    def __init__(self, path: Path, run: str) -> None:
+    def __init__(self, path: Path, run: str, keep: int = KEEP_MISSIONS) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
-        self.path, self.run = path, run
+        self.path, self.run, self.keep = path, run, keep
         self._db = sqlite3.connect(path, check_same_thread=False, isolation_level=None)
         self._lock = threading.Lock()
         with self._lock:
@@ -76,6 +82,13 @@ class MissionStore:
                 "VALUES (?, ?, ?, ?, ?, ?)",
                 row,
             )
+            if body["state"] not in UNFINISHED:
+                self._db.execute(
+                    "DELETE FROM missions WHERE state NOT IN (?, ?) AND seq < ("
+                    "SELECT MIN(seq) FROM (SELECT seq FROM missions WHERE state NOT IN (?, ?) "
+                    "ORDER BY seq DESC LIMIT ?))",
+                    (*UNFINISHED, *UNFINISHED, self.keep),
+                )
 
     def interrupt_unfinished(self, now_s: float) -> list[str]:
         """Mark what an earlier run left pending or active as interrupted; their ids."""

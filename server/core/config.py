@@ -222,6 +222,8 @@ class Settings(BaseSettings):
     before the folder would pass it, and none starts once it is reached."""
     recording_channels_regex: str = ".*"
     """Channels the server records (an LCM regex; ".*" is every channel)."""
+    missions_kept: Annotated[int, Field(ge=10, le=10_000_000)] = 1000
+    """Finished missions the missions database keeps (the newest; unfinished ones always)."""
     foxglove_enabled: bool = False
     """Serve the bus to Foxglove (WebSocket, read-only) in the server's lifespan."""
     foxglove_port: Annotated[int, Field(ge=0, le=65535)] = 8765

@@ -472,6 +472,24 @@ def require_control(
     require_not_form(request)
 
 
+def require_token(
+    request: Request,
+    _credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer_scheme)],
+) -> None:
+    """401 without the run's token, for a read that hands out what a recording or a node's
+    log holds (any local user could download them)."""
+    if not is_authorized(request):
+        raise HTTPException(
+            401,
+            "this read needs the run's token: Authorization: Bearer TOKEN (the dashboard URL "
+            "botlab serve prints carries it)",
+            headers={"WWW-Authenticate": "Bearer"},
+        )
+
+
+TOKEN_READ = [Depends(require_token)]
+"""Reads that need the token even on loopback: recordings' contents, node logs."""
+
 CONTROL = [Depends(require_control)]
 """`dependencies=` of every route that moves the bot or changes state."""
 NOT_FORM = [Depends(require_not_form)]

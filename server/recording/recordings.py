@@ -134,10 +134,20 @@ class RecordingService:
             path = self.folder / check_name(name or f"rec-{stamp}.lcm")
             if path.exists():
                 raise RecordingError(409, f"a recording named {path.name} exists")
-            left = self.cap_bytes - self.usage().folder_bytes - SIDECAR_RESERVE_BYTES
+            usage = self.usage()
+            left = self.cap_bytes - usage.folder_bytes - SIDECAR_RESERVE_BYTES
             if left < MIN_RECORDING_BYTES:
                 raise RecordingError(507, self._full_message())
             config = RecorderConfig(channels_regex=self.channels_regex, max_bytes=left)
+            needed = config.min_free_bytes + MIN_RECORDING_BYTES
+            if usage.disk_free_bytes < needed:
+                # the recorder would stop at once (200, then an immediate stop): say so now
+                free_mib, needed_mib = usage.disk_free_bytes / 2**20, needed / 2**20
+                raise RecordingError(
+                    507,
+                    f"the disk of {self.folder} has {free_mib:.0f} MiB free; a recording "
+                    f"needs {needed_mib:.0f} MiB",
+                )
             recorder = Recorder(path, lcm_url=self.lcm_url, config=config)
             try:
                 recorder.start()

@@ -575,6 +575,15 @@ Wire32 = Annotated[
 ]
 """A finite float that fits a float32 LCM field (strict: `true` is not a number)."""
 
+THETA_LIMIT_RAD = 1000.0
+"""Largest |heading| a client may send, rad (about 160 turns): 3e38 was taken, and a heading so
+large has no precision left to say which way the robot faces."""
+Heading = Annotated[
+    float,
+    pydantic.Field(strict=True, allow_inf_nan=False, ge=-THETA_LIMIT_RAD, le=THETA_LIMIT_RAD),
+]
+"""A heading a client sends, rad: finite, within `THETA_LIMIT_RAD`."""
+
 PoseXY = Annotated[
     float, pydantic.Field(strict=True, allow_inf_nan=False, ge=-POSE_LIMIT_M, le=POSE_LIMIT_M)
 ]
@@ -611,7 +620,7 @@ class GoalMessage:
     type: Literal["goal"] = field(default="goal", kw_only=True)
     x: Wire32
     y: Wire32
-    theta: Wire32 | None = None
+    theta: Heading | None = None
 
 
 @dataclass(frozen=True)
@@ -677,7 +686,7 @@ class SetPoseMessage:
     type: Literal["set_pose"] = field(default="set_pose", kw_only=True)
     x: PoseXY
     y: PoseXY
-    theta: Wire32
+    theta: Heading
     relocate_slam: bool = True
 
 

@@ -330,3 +330,101 @@ def test_bad_map_tiles_on_the_bus_are_counted_and_the_map_shown_stays(
         publisher.publish_bytes("SLAM_MAP_TILES", codec.MAP_TILES.encode(tiles))
     wait_for(lambda: client.get("/api/state").json()["dropped"].get("SLAM_MAP_TILES") == 3)
     assert known() == shown
+
+
+# -- issue 19.10 -------------------------------------------------------------------------------
+
+
+def test_a_heading_of_3e38_is_422(client: TestClient) -> None:
+    bodies = {
+        "/api/goal": {"x": 0.2, "y": 0.2, "theta": 3e38},
+        "/api/pose": {"x": 0.2, "y": 0.2, "theta": 3e38},
+        "/api/missions": {"waypoints": [{"x": 0.5, "y": 0.5, "theta": 3e38}]},
+    }
+    for path, body in bodies.items():
+        assert client.post(path, json=body).status_code == 422, path
+    assert client.post("/api/goal", json={"x": 0.2, "y": 0.2, "theta": 6.0}).status_code != 422
+
+
+def test_replay_t_s_true_is_not_a_number(client: TestClient) -> None:
+    answer = client.post("/api/replay", json={"name": "drive.lcm", "t_s": True})
+    assert answer.status_code == 422 and "t_s" in answer.text
+    assert client.patch("/api/replay", json={"t_s": True}).status_code == 422
+
+
+def test_no_auth_off_loopback_is_one_clear_line_not_a_traceback() -> None:
+    done = subprocess.run(
+        [sys.executable, "-m", "botlab.cli", "serve", "--no-auth", "--host", "0.0.0.0"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert done.returncode == 2
+    assert "Traceback" not in done.stderr and "pydantic" not in done.stderr
+    refusal = [line for line in done.stderr.splitlines() if line.startswith("botlab serve:")]
+    assert len(refusal) == 1 and "auth" in refusal[0], done.stderr
+
+
+def test_a_large_chunked_body_is_413(client: TestClient, settings: Settings) -> None:
+    chunk = b" " * 1_000_000
+
+    def body() -> Any:
+        yield b'{"waypoints": ['
+        for _ in range(5):  # 5 MB, no Content-Length: chunked
+            yield chunk
+        yield b"]}"
+
+    answer = client.post(
+        "/api/missions", content=body(), headers={"content-type": "application/json"}
+    )
+    assert answer.status_code == 413, answer.text
+    assert str(settings.max_body_bytes) in answer.text
+
+
+def test_a_recording_with_too_little_disk_is_507_up_front(
+    client: TestClient, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import shutil
+
+    from server.recording import recordings
+
+    real = shutil.disk_usage
+
+    def nearly_full(path: Any) -> Any:
+        usage = real(path)
+        return type(usage)(usage.total, usage.total - 10 * 2**20, 10 * 2**20)
+
+    monkeypatch.setattr(recordings.shutil, "disk_usage", nearly_full)
+    answer = client.post("/api/recordings", json={"action": "start"})
+    assert answer.status_code == 507 and "MiB free" in answer.text, answer.text
+    assert client.get("/api/recordings").json()["recorder"] is None  # none started
+
+
+def test_the_missions_table_keeps_the_last_n(tmp_path: Path) -> None:
+    from server.control.mission_store import MissionStore
+
+    store = MissionStore(tmp_path / "missions.sqlite", "run-a", keep=10)
+    store.save({"id": "m1", "state": "active", "kind": "goal", "message": ""}, 0.0)
+    for i in range(2, 60):
+        store.save({"id": f"m{i}", "state": "succeeded", "kind": "goal", "message": ""}, i)
+    rows = store._db.execute("SELECT id, state FROM missions ORDER BY seq").fetchall()
+    store.close()
+    assert rows[0] == ("m1", "active")  # unfinished: kept
+    assert [r[0] for r in rows[1:]] == [f"m{i}" for i in range(50, 60)]
+
+
+def test_recordings_and_node_logs_need_the_token(settings: Settings) -> None:
+    from server_helpers import anonymous_client
+
+    from server.app import create_app
+
+    with anonymous_client(create_app(settings)) as anonymous:
+        for path in (
+            "/api/recordings/drive.lcm/download",
+            "/api/recordings/drive.lcm/mcap",
+            "/api/nodes/slam/log",
+            "/api/nodes/slam",
+        ):
+            assert anonymous.get(path).status_code == 401, path
+        assert anonymous.get("/api/state").status_code == 200  # other reads stay open

@@ -31,7 +31,10 @@ def test_save_list_load_and_delete_a_map(
     back = read_map(settings.data_dir / "maps" / "lab" / "map.yaml")
     assert np.array_equal(np.sign(back.cells), np.sign(cells))
     assert (back.origin_x_m, back.cell_size_m) == pytest.approx((-1.0, 0.05))
-    assert [m["name"] for m in client.get("/api/maps").json()["maps"]] == ["lab"]
+    (listed,) = client.get("/api/maps").json()["maps"]
+    assert listed["name"] == "lab"
+    # issue 19.10: no absolute path of the server's disk to a reader
+    assert listed["yaml_path"] == "maps/lab/map.yaml" and str(settings.data_dir) not in str(listed)
 
     resets = recorder.listen("MBOT_SYSTEM_RESET", mbot_slam_reset_t)
     assert client.post("/api/maps/lab/load", json={}).status_code == 202

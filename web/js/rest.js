@@ -275,7 +275,7 @@ function search(query = {}) {
  * @property {number} origin_x_m
  * @property {number} origin_y_m
  * @property {number} saved_s when it was saved, s (wall clock)
- * @property {string} yaml_path map.yaml on the server (what SLAM is given)
+ * @property {string} yaml_path its map.yaml, relative to the server's data directory (absolute paths of the server's disk are not shown to readers)
  */
 
 /** @typedef {import("./protocol.js").SetPoseMessage} SetPoseMessage */
@@ -522,8 +522,8 @@ export const postVelocity = (body) => api("POST", `/api/velocity`, body);
 
 /**
  * `POST /api/stop`: Post Stop.
- * The websocket's `stop` message over REST (its body may be left out), carried out by the same handlers (the missions, the workbench). Open without the token (it can only stop the robot), but never to a form.
- * @param {StopMessage|null} [body]
+ * The websocket's `stop` message over REST (its body may be left out), carried out by the same handlers (the missions, the workbench). Open without the token (it can only stop the robot) and whatever its body (it is not read), but never to a form.
+ * @param {StopMessage|null|any} [body]
  * @returns {Promise<Accepted>}
  */
 export const postStop = (body) => api("POST", `/api/stop`, body);

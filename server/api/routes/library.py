@@ -53,7 +53,10 @@ class SavedMap(BaseModel):
     origin_x_m: float
     origin_y_m: float
     saved_s: float = Field(description="when it was saved, s (wall clock)")
-    yaml_path: str = Field(description="map.yaml on the server (what SLAM is given)")
+    yaml_path: str = Field(
+        description="its map.yaml, relative to the server's data directory (absolute paths of "
+        "the server's disk are not shown to readers)"
+    )
 
 
 class MapLibrary(BaseModel):
@@ -82,7 +85,7 @@ def _describe(data: DataDir, name: str) -> SavedMap:
         origin_x_m=float(meta["origin"][0]),
         origin_y_m=float(meta["origin"][1]),
         saved_s=path.stat().st_mtime,
-        yaml_path=str(path),
+        yaml_path=path.relative_to(data.root).as_posix(),
     )
 
 
@@ -104,7 +107,7 @@ def list_maps(runtime: RuntimeDep) -> MapLibrary:
             continue  # a damaged folder is not listed
     slam = runtime.state.status.latest(ch.SLAM_STATUS, SlamStatus)
     path = "" if slam is None else slam.map_path
-    localizing = next((m.name for m in maps if path and m.yaml_path == path), None)
+    localizing = next((m.name for m in maps if path and str(data.map_yaml(m.name)) == path), None)
     return MapLibrary(maps=maps, localizing_on=localizing)
 
 

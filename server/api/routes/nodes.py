@@ -9,7 +9,7 @@ from fastapi import APIRouter, HTTPException, Query
 
 from server.api.deps import SupervisorDep
 from server.api.models import NodeDetail, NodeLog, NodePublic
-from server.core.security import CONTROL, CONTROL_RESPONSES, ERROR_BODY
+from server.core.security import CONTROL, CONTROL_RESPONSES, ERROR_BODY, TOKEN_READ
 from server.supervision.supervisor import Node, Supervisor
 
 NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {"description": "no such node", **ERROR_BODY}}
@@ -35,12 +35,12 @@ def list_nodes(supervisor: SupervisorDep) -> list[NodePublic]:
     return [NodePublic(**vars(n)) for n in supervisor.public()]
 
 
-@router.get("/{name}", response_model=NodeDetail, responses=NOT_FOUND)
+@router.get("/{name}", response_model=NodeDetail, responses=NOT_FOUND, dependencies=TOKEN_READ)
 def get_node(name: str, supervisor: SupervisorDep, lines: int = 200) -> NodeDetail:
     return _detail(_node(supervisor, name), max(0, lines))
 
 
-@router.get("/{name}/log", response_model=NodeLog, responses=NOT_FOUND)
+@router.get("/{name}/log", response_model=NodeLog, responses=NOT_FOUND, dependencies=TOKEN_READ)
 def get_node_log(
     name: str,
     supervisor: SupervisorDep,

@@ -22,7 +22,7 @@ from botlab.recording.recorder import RecorderStatus
 from botlab.recording.timeline import Timeline
 from server.api.deps import RuntimeDep
 from server.core.errors import SERVICE_RESPONSES
-from server.core.security import CONTROL, CONTROL_RESPONSES
+from server.core.security import CONTROL, CONTROL_RESPONSES, TOKEN_READ
 from server.recording.recordings import NAME_PATTERN, FolderUsage
 
 router = APIRouter(prefix="/recordings", tags=["recordings"], responses=SERVICE_RESPONSES)
@@ -181,14 +181,14 @@ def recording_map_png(name: RecordingName, runtime: RuntimeDep) -> Response:
     return png_response(grid)
 
 
-@router.get("/{name}/download", response_class=FileResponse)
+@router.get("/{name}/download", response_class=FileResponse, dependencies=TOKEN_READ)
 def download_recording(name: RecordingName, runtime: RuntimeDep) -> FileResponse:
     """The LCM event log (lcm-logplayer, lcm-spy, `botlab replay` read it)."""
     path = runtime.recordings.path_of(name)
     return FileResponse(path, media_type="application/octet-stream", filename=path.name)
 
 
-@router.get("/{name}/mcap", response_class=FileResponse)
+@router.get("/{name}/mcap", response_class=FileResponse, dependencies=TOKEN_READ)
 def download_mcap(
     name: RecordingName,
     runtime: RuntimeDep,

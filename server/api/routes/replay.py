@@ -21,8 +21,9 @@ from server.recording.replay import MAX_SPEED, MIN_SPEED
 
 router = APIRouter(prefix="/replay", tags=["replay"], responses=SERVICE_RESPONSES)
 
-Seconds = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
-Speed = Annotated[float, Field(ge=MIN_SPEED, le=MAX_SPEED, allow_inf_nan=False)]
+Seconds = Annotated[float, Field(strict=True, ge=0.0, allow_inf_nan=False)]
+"""Strict: `true` is not 1.0 s."""
+Speed = Annotated[float, Field(strict=True, ge=MIN_SPEED, le=MAX_SPEED, allow_inf_nan=False)]
 
 
 class ReplayOpen(BaseModel):

@@ -3,7 +3,7 @@ workbench procedure."""
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, HTTPException
 
@@ -15,11 +15,26 @@ from server.wire.protocol import ErrorFrame, StopMessage
 router = APIRouter(prefix="/stop", tags=["drive"])
 
 
-@router.post("", response_model=Accepted, dependencies=NOT_FORM, responses=CONTROL_RESPONSES)
+ANY_BODY: dict[str, Any] = {
+    "requestBody": {
+        "description": "ignored: stopping never depends on what came with it",
+        "content": {"application/json": {"schema": {"anyOf": [{}]}}},
+    }
+}
+"""The body is drained unread (`server.api.guards.BodyLimitMiddleware`): any is taken."""
+
+
+@router.post(
+    "",
+    response_model=Accepted,
+    dependencies=NOT_FORM,
+    responses=CONTROL_RESPONSES,
+    openapi_extra=ANY_BODY,
+)
 def post_stop(runtime: RuntimeDep, body: Annotated[StopMessage | None, Body()] = None) -> Accepted:
     """The websocket's `stop` message over REST (its body may be left out), carried out by the
     same handlers (the missions, the workbench). Open without the token (it can only stop the
-    robot), but never to a form."""
+    robot) and whatever its body (it is not read), but never to a form."""
     reply = runtime.handlers.dispatch(body or StopMessage())
     if isinstance(reply, ErrorFrame):
         raise HTTPException(500, reply.message)
