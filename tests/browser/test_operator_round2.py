@@ -405,3 +405,27 @@ def test_explore_comes_home_unless_told_not_to_and_says_so(stack: Stack, page: A
         page.evaluate("localStorage.removeItem('botlab.exploreHome')")
         stack.api("/api/stop", "POST", {})
     assert created[0] != created[1]
+
+
+def test_plot_ticks_show_every_tick_exactly(page: Any) -> None:
+    """Ticks of 0.25 read "0.25", not "0.3"; whole ticks keep the axis's decimals."""
+    labels = page.evaluate(
+        """async () => {
+          const { tickFormatter } = await import("./js/charts.js");
+          const f = tickFormatter(1);
+          return [f(null, [0, 0.25, 0.5, 0.75]), f(null, [0, 1, 2]), f(null, [-0.1, null, 0.1])];
+        }"""
+    )
+    assert labels == [["0.00", "0.25", "0.50", "0.75"], ["0.0", "1.0", "2.0"], ["-0.1", "", "0.1"]]
+
+
+def test_umbmark_in_the_maze_is_refused_before_the_robot_moves(stack: Stack, page: Any) -> None:
+    """The robot stands in the maze's corner: 1 m squares meet its walls, so the map check
+    refuses them before a single motion (it touched a wall after 32 s)."""
+    page.click(".view-tab[data-view=calibration]")
+    page.fill("#umb-side", "1.0")
+    page.click("#umb-run")
+    toast = page.locator(".toast.err", has_text="do not fit here")
+    toast.wait_for(timeout=5000)
+    assert "wall" in toast.inner_text()
+    page.click(".view-tab[data-view=drive]")
