@@ -832,9 +832,10 @@ def main() -> int:
         )
         e = explore(str(path), speed=args.speed, budget_sim_s=args.budget_s)
         print(f"exploration: {e.line()}  [logs {e.logs}]")
+        seen_m2 = e.coverage * floor.free_area_m2 if math.isfinite(e.coverage) else math.nan
         print(
-            f"{e.sim_time_s:.0f} s sim for {floor.free_area_m2:.0f} m2: "
-            f"{floor.free_area_m2 / max(e.sim_time_s, 1e-9):.2f} m2/s; driven {e.driven_m:.0f} m"
+            f"{e.sim_time_s:.0f} s sim: {seen_m2:.0f} of {floor.free_area_m2:.0f} m2 seen, "
+            f"{seen_m2 / max(e.sim_time_s, 1e-9):.2f} m2/s; driven {e.driven_m:.0f} m"
         )
         return 0 if e.outcome == "completed" and e.coverage >= 0.95 else 1
     if args.floors or args.office:
