@@ -80,7 +80,9 @@ jscheck: node_modules/.installed
 
 # Serial by default: on two workers (PYTEST_WORKERS=2, each module whole on one) the suite takes
 # about 2/3 of the time, but the yard crossing, sharing the cores with the other worker's tests,
-# ended 10-12 cm from its goal (limit 10) in two runs of four; serially it has not.
+# ended 10-12 cm from its goal (limit 10) in two runs of four. The crossings now run in lockstep
+# (server/lockstep.py), load-independent; two workers become the default once 5 clean-clone runs
+# of 5 pass beside a CPU hog (README, Development).
 PYTEST_WORKERS ?= 0
 pytest: venv chromium
 	$(BIN)/pytest -n $(PYTEST_WORKERS) --dist loadfile
