@@ -105,3 +105,34 @@ def test_the_sim_publishes_its_clock_after_the_step_s_messages_when_asked() -> N
         assert "clock" not in order, "no SIM_CLOCK unless --publish-clock"
     finally:
         bus.close()
+
+
+def test_botlab_sim_publishes_its_clock_on_the_bus_for_sim_time_nodes(lcm_url: str) -> None:
+    """Over LCM between processes: `botlab sim --publish-clock` at 4x, a `SimClock` following
+    it runs at the sim's rate from the sim's epoch."""
+    import subprocess
+    import time
+
+    from bot.cli import sim_command
+    from bot.node import SIM_EPOCH_S
+
+    bus = Bus(lcm_url)
+    clock = sim_clock_on(bus)
+    argv = sim_command(world="square", speed=4.0, lcm_url=lcm_url, extra_args=["--publish-clock"])
+    sim = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60.0
+        while clock.stamps < 10 and time.monotonic() < deadline:
+            bus.handle(0.05)
+        assert clock.stamps >= 10, "no SIM_CLOCK from botlab sim --publish-clock"
+        t0_sim, t0_wall = clock.now_s(), time.monotonic()
+        while time.monotonic() - t0_wall < 2.0:
+            bus.handle(0.05)
+        sim_s, wall_s = clock.now_s() - t0_sim, time.monotonic() - t0_wall
+    finally:
+        sim.terminate()
+        sim.wait(timeout=10)
+        bus.close()
+    assert SIM_EPOCH_S <= t0_sim < SIM_EPOCH_S + 60.0
+    assert sim_s > 0 and sim_s <= 4.0 * wall_s + 0.1, (sim_s, wall_s)
+    assert clock.behind == 0 and clock.dropped == 0
