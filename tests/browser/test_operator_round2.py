@@ -469,3 +469,18 @@ def test_the_inspector_shows_a_channel_as_a_tree_with_units_and_plots_a_field(
         stack.api("/api/replay", "DELETE")
     page.click("#inspector button[value=close]")
     page.locator("#inspector").wait_for(state="hidden")
+
+
+def test_clear_traces_empties_every_trail_and_keeps_the_poses(stack: Stack, page: Any) -> None:
+    try:
+        for _ in range(10):  # the robot drives a small arc: its traces grow
+            stack.api("/api/velocity", "POST", {"vx": 0.1, "wz": 0.8})
+            page.wait_for_timeout(200)
+        page.wait_for_function("botlab.store.traces.odometry.length > 2", timeout=10000)
+        page.click("#btn-clear-traces")
+        page.wait_for_function("botlab.store.traces.odometry.length <= 2")
+        points = stack.api("/api/trajectory?source=odometry")["points"]
+        assert len(points) <= 2  # on the server too (every browser's), restarted from here
+        assert page.evaluate("botlab.store.poses.odometry") is not None  # the pose stays
+    finally:
+        stack.api("/api/stop", "POST", {})

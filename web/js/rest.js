@@ -424,6 +424,13 @@ export const getState = () => api("GET", `/api/state`);
 export const getTrajectory = (query) => api("GET", `/api/trajectory` + search(query));
 
 /**
+ * `DELETE /api/trajectory`: Clear Trajectories.
+ * Clear the SLAM, odometry and truth traces (the dashboard's *Clear traces*): every browser's trails start again from here. Nothing is sent to the robot; the poses, the map and the truth alignment stay.
+ * @returns {Promise<Accepted>}
+ */
+export const clearTrajectories = () => api("DELETE", `/api/trajectory`);
+
+/**
  * `GET /api/map`: Get Map.
  * @returns {Promise<MapPublic>}
  */

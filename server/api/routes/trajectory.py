@@ -9,6 +9,8 @@ from fastapi import APIRouter
 from fastapi.responses import PlainTextResponse, Response
 
 from server.api.deps import StateDep
+from server.api.models import Accepted
+from server.core.security import CONTROL, CONTROL_RESPONSES
 from server.wire.protocol import PoseSource
 
 router = APIRouter(prefix="/trajectory", tags=["trajectory"])
@@ -43,3 +45,12 @@ def get_trajectory(
             headers={"Content-Disposition": f'attachment; filename="trajectory_{source}.tum"'},
         )
     return {"source": source, "points": [list(p) for p in points]}
+
+
+@router.delete("", response_model=Accepted, dependencies=CONTROL, responses=CONTROL_RESPONSES)
+def clear_trajectories(state: StateDep) -> Accepted:
+    """Clear the SLAM, odometry and truth traces (the dashboard's *Clear traces*): every
+    browser's trails start again from here. Nothing is sent to the robot; the poses, the map and
+    the truth alignment stay."""
+    state.clear_trajectories("slam", "odometry", "truth")
+    return Accepted(detail="traces cleared")

@@ -9,7 +9,7 @@ import { controlAllowed } from "../control.js";
 import { byId, buttonById, canvasById, inputById } from "../dom.js";
 import { MapFrames } from "../mapgrid.js";
 import { MapView } from "../mapview.js";
-import { cancelMission, createMission, getPoseFit } from "../rest.js";
+import { cancelMission, clearTrajectories, createMission, getPoseFit } from "../rest.js";
 import { running } from "./status.js";
 
 /** @typedef {import("../protocol.js").FrameHandlers} FrameHandlers */
@@ -199,6 +199,10 @@ export class MapPanel {
       catch (err) { toast(`cancel: ${errorText(err)}`, true); }
     });
     byId("btn-fit").addEventListener("click", () => this.fit());
+    byId("btn-clear-traces").addEventListener("click", async () => {
+      try { await clearTrajectories(); this.store.clearTraces(); this.view.invalidate(); toast("traces cleared"); }
+      catch (err) { toast(`clear traces: ${errorText(err)}`, true); }
+    });
     byId("btn-resume").addEventListener("click", () => this.resume());
     byId("btn-follow").addEventListener("click", () => {
       view.follow = !view.follow;
