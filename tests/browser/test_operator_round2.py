@@ -438,7 +438,8 @@ def test_the_inspector_shows_a_channel_as_a_tree_with_units_and_plots_a_field(
     stack: Stack, page: Any, folder: Path
 ) -> None:
     page.wait_for_function("document.querySelector('#rates .rate[data-channel=MBOT_ODOMETRY]')")
-    page.click("#rates .rate[data-channel=MBOT_ODOMETRY]")  # a channel in the status bar
+    # a click on a channel in the status bar (redrawn every second: clicked where it is now)
+    page.evaluate("document.querySelector('#rates .rate[data-channel=MBOT_ODOMETRY]').click()")
     page.locator("#inspector").wait_for(state="visible")
     page.wait_for_function("document.getElementById('insp-meta').textContent.includes('Hz')")
     meta = page.locator("#insp-meta").inner_text()
