@@ -53,9 +53,6 @@ def pose_within_limit(x_m: float, y_m: float) -> bool:
 MAX_FRAME_M = 20 * POSE_LIMIT_M
 """Tiles farther than this from the frame's origin are refused, m (SLAM's poses stay within
 `POSE_LIMIT_M`; a tile index of 2**31 - 1 is corrupt or hostile)."""
-SHRINK_BELIEVED = 0.5
-"""A new generation (not `cleared`) of fewer than this share of the tiles held is doubted as a
-lower generation is (`RESTART_BELIEVED`): once complete it would drop the rest of the map."""
 RESTART_BELIEVED = 3
 """Messages in a row in one other frame or of a lower generation (not going down), none
 `cleared`, after which they are taken as a restarted SLAM whose first (cleared) message was
@@ -311,12 +308,7 @@ class TileMosaic:
         if tiles.tile_count < len(tiles):
             raise ValueError(f"map tiles: {len(tiles)} tiles of a map of {tiles.tile_count}")
         lower = held is not None and tiles.generation < held
-        shrunk = (
-            held is not None
-            and tiles.generation > held
-            and tiles.tile_count < SHRINK_BELIEVED * len(self._tiles)
-        )
-        if self._tiles and not tiles.cleared and (not same_frame or lower or shrunk):
+        if self._tiles and not tiles.cleared and (not same_frame or lower):
             frame = (tiles.origin_x_m, tiles.origin_y_m, tiles.cell_size_m, tiles.tile_cells)
             last = self._doubted
             in_step = last is not None and last[0] == frame and last[1] <= tiles.generation

@@ -47,7 +47,7 @@ def test_ctrl_c_stops_the_server_quietly_and_polling_is_not_logged(
         stop.add_header("Content-Type", "application/json")
         urllib.request.urlopen(stop, timeout=2).read()
         try:
-            urllib.request.urlopen(f"{base}/api/nodes/nobody", timeout=2)
+            urllib.request.urlopen(f"{base}/api/missions/nobody", timeout=2)
         except urllib.error.HTTPError as err:
             assert err.code == 404
         os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C reaches the terminal's process group
@@ -62,7 +62,7 @@ def test_ctrl_c_stops_the_server_quietly_and_polling_is_not_logged(
     assert "stopped (Ctrl-C)" in text
     assert '"GET /api/state' not in text  # the polling reads ...
     assert '"POST /api/stop HTTP/1.1" 200' in text  # ... but not the commands
-    assert '"GET /api/nodes/nobody HTTP/1.1" 404' in text  # ... nor the refusals
+    assert '"GET /api/missions/nobody HTTP/1.1" 404' in text  # ... nor the refusals
 
 
 def access_record(method: str, status: int) -> logging.LogRecord:

@@ -367,13 +367,17 @@ def test_the_3d_view_port_is_gated_like_the_dashboard() -> None:
         while not goals and time.monotonic() < deadline:
             time.sleep(0.05)
         assert goals == [pytest.approx(1.25)]
+        # a stale cookie (an earlier run's token) counts as none (issue 19.8): watch only
+        stale = {"Cookie": f"{cookie_name(8000)}=nope"}
+        asyncio.run(_click(viz.url, (1.0, 0.5, 4.0), 1.0, additional_headers=stale))
+        assert goals == [pytest.approx(1.25)] and viz.refused == 2
         with pytest.raises(websockets.InvalidStatus) as wrong:
             asyncio.run(
                 _click(
                     viz.url,
                     (1.0, 0.5, 4.0),
                     1.0,
-                    additional_headers={"Cookie": f"{cookie_name(8000)}=nope"},
+                    additional_headers={"Authorization": "Bearer nope"},
                 )
             )
         assert wrong.value.response.status_code == 401
