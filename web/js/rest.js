@@ -42,11 +42,36 @@ function search(query = {}) {
  */
 
 /**
+ * @typedef {Object} ChannelMessage
+ * @property {string} channel
+ * @property {string} type the LCM type (botlab.channels)
+ * @property {number} rate_hz messages per second lately
+ * @property {number} size_bytes size of the last message, bytes
+ * @property {number} received messages received
+ * @property {number} dropped messages that did not decode or were not handled
+ * @property {number|null} t_s wall time the latest message came, s (null: none)
+ * @property {any} message the latest decoded message as JSON (null: none yet)
+ * @property {any} units the same tree with each field's unit ("": none)
+ * @property {string|null} field the field plotted (its path, e.g. pose.x)
+ * @property {Array<[number, number]>} series (wall time s, value) of `field` in the last messages kept
+ */
+
+/**
  * @typedef {Object} ChannelPublic
  * @property {number} messages events on the channel
  * @property {number} bytes message bytes (headers not counted)
  * @property {number} first_s receive time of the first event, s since the epoch
  * @property {number} last_s receive time of the last event, s since the epoch
+ */
+
+/**
+ * @typedef {Object} ChannelSummary
+ * @property {string} channel
+ * @property {string} type the LCM type (botlab.channels)
+ * @property {number} rate_hz messages per second lately
+ * @property {number} size_bytes size of the last message, bytes
+ * @property {number} received messages received
+ * @property {number} dropped messages that did not decode or were not handled
  */
 
 /**
@@ -397,6 +422,13 @@ export const getState = () => api("GET", `/api/state`);
  * @returns {Promise<any>}
  */
 export const getTrajectory = (query) => api("GET", `/api/trajectory` + search(query));
+
+/**
+ * `DELETE /api/trajectory`: Clear Trajectories.
+ * Clear the SLAM, odometry and truth traces (the dashboard's *Clear traces*): every browser's trails start again from here. Nothing is sent to the robot; the poses, the map and the truth alignment stay.
+ * @returns {Promise<Accepted>}
+ */
+export const clearTrajectories = () => api("DELETE", `/api/trajectory`);
 
 /**
  * `GET /api/map`: Get Map.
@@ -863,3 +895,19 @@ export const listPresets = () => api("GET", `/api/presets`);
  * @returns {Promise<Array<Object<string, any>>>}
  */
 export const setPreset = (body) => api("POST", `/api/presets`, body);
+
+/**
+ * `GET /api/inspect`: List Channels.
+ * Every channel heard (live, or the replay's), by name.
+ * @returns {Promise<Array<ChannelSummary>>}
+ */
+export const listChannels = () => api("GET", `/api/inspect`);
+
+/**
+ * `GET /api/inspect/{channel}`: Get Channel.
+ * The latest message of `channel` as a tree with units; with `field`, that number over the last messages kept. 404 for a channel never heard.
+ * @param {string} channel
+ * @param {{field?: string|null}} [query]
+ * @returns {Promise<ChannelMessage>}
+ */
+export const getChannel = (channel, query) => api("GET", `/api/inspect/${encodeURIComponent(channel)}` + search(query));
