@@ -8,6 +8,7 @@ import { control, controlAllowed } from "./control.js";
 import { dialogOpen } from "./dialog.js";
 import { byId } from "./dom.js";
 import { Layout } from "./layout.js";
+import { bindLayouts } from "./panels/layouts.js";
 import { AlertsPanel } from "./panels/alerts.js";
 import { OdometryPanel } from "./panels/calibration.js";
 import { LidarPanel } from "./panels/lidar.js";
@@ -98,6 +99,7 @@ themeButton.addEventListener("click", () => { cycleTheme(); showThemeChoice(); }
 const help = /** @type {HTMLDialogElement} */ (byId("help"));
 byId("btn-help").addEventListener("click", () => help.showModal());
 byId("layout-reset").addEventListener("click", () => { layout.reset(); help.close(); });
+bindLayouts(layout);
 byId("btn-more").addEventListener("click", () => {
   const on = document.body.classList.toggle("show-more");
   byId("btn-more").setAttribute("aria-expanded", String(on));

@@ -1,0 +1,162 @@
+"""The rest of issue 22's operator round, in real headless Chromium against the fake bot and the
+server: named layouts (save, switch, export and import as a JSON file, a bad file refused with
+its reason).
+
+One fake bot and server and one browser for the module.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from gs_stack import REPO, Stack, ground_station, launch_browser, open_dashboard
+
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
+
+
+@pytest.fixture(scope="module")
+def stack(module_lcm_url: str) -> Iterator[Stack]:
+    logs = REPO / "artifacts" / "browser-operator-round3"
+    logs.mkdir(parents=True, exist_ok=True)
+    with ground_station(module_lcm_url, logs, viser=False) as s:
+        yield s
+
+
+@pytest.fixture(scope="module")
+def browser(stack: Stack) -> Iterator[Any]:
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        chromium = launch_browser(pw)
+        try:
+            yield chromium
+        finally:
+            chromium.close()
+
+
+@pytest.fixture
+def page(browser: Any, stack: Stack) -> Iterator[Any]:
+    pg = open_dashboard(browser, stack, 1440, 900)
+    yield pg
+    assert pg.errors == [], f"page errors: {pg.errors}"
+    pg.close()
+
+
+def alerts_folded(page: Any) -> bool:
+    return bool(
+        page.evaluate("document.getElementById('panel-alerts').classList.contains('collapsed')")
+    )
+
+
+def save_layout(page: Any, name: str) -> None:
+    page.click("#btn-help")
+    page.fill("#layout-name", name)
+    page.click("#layout-save")
+    page.wait_for_function(
+        f"document.getElementById('layout-msg').textContent === 'saved \"{name}\"'"
+    )
+    page.keyboard.press("Escape")
+
+
+def test_a_named_layout_is_saved_switched_to_exported_and_imported(
+    page: Any, browser: Any, stack: Stack, tmp_path: Path
+) -> None:
+    assert not alerts_folded(page)
+    page.click("#panel-alerts .collapse")
+    assert alerts_folded(page)
+    save_layout(page, "compact")
+    page.click("#panel-alerts .collapse")  # unfolded again: the live layout is not "compact"
+    save_layout(page, "open")
+    assert not alerts_folded(page)
+
+    page.click("#btn-help")
+    page.select_option("#layout-names", "compact")
+    page.click("#layout-use")
+    assert alerts_folded(page)  # switched: the alerts panel folded as it was saved
+    page.select_option("#layout-names", "open")
+    page.click("#layout-use")
+    assert not alerts_folded(page)
+
+    with page.expect_download() as info:
+        page.click("#layout-export")
+    path = tmp_path / "layouts.json"
+    info.value.save_as(path)
+    exported = json.loads(path.read_text())
+    assert exported["format"] == "botlab-layouts"
+    assert set(exported["layouts"]) == {"compact", "open"}
+    assert exported["layouts"]["compact"]["panels"]["alerts"]["collapsed"] is True
+    assert exported["layouts"]["open"]["panels"]["alerts"]["collapsed"] is False
+
+    # another browser (its own storage) imports the file and switches to one of its layouts
+    other = open_dashboard(browser, stack, 1280, 720)
+    try:
+        other.click("#btn-help")
+        assert other.evaluate("document.getElementById('layout-names').disabled")  # none yet
+        other.set_input_files("#layout-import", str(path))
+        other.wait_for_function(
+            "document.getElementById('layout-msg').textContent.startsWith('imported 2')"
+        )
+        names = other.evaluate(
+            "[...document.getElementById('layout-names').options].map((o) => o.value)"
+        )
+        assert names == ["compact", "open"]
+        assert not alerts_folded(other)
+        other.select_option("#layout-names", "compact")
+        other.click("#layout-use")
+        assert alerts_folded(other)
+        assert other.errors == []
+    finally:
+        other.close()
+
+
+def layouts_file(layouts: dict[str, Any]) -> bytes:
+    return json.dumps({"format": "botlab-layouts", "version": 1, "layouts": layouts}).encode()
+
+
+BAD_FILES = [
+    ("not json", b"{layouts: nope", "not JSON"),
+    ("other format", b'{"format": "foxglove", "version": 1, "layouts": {}}', '"format"'),
+    (
+        "a bad height",
+        layouts_file({"tall": {"panels": {"alerts": {"height": -5}}}}),
+        'layout "tall" has panel "alerts" with height -5',
+    ),
+    (
+        "an unknown panel",
+        layouts_file({"x": {"panels": {"rocket": {}}}}),
+        'panel "rocket"',
+    ),
+    (
+        "an unknown view",
+        layouts_file({"x": {"view": "cockpit"}}),
+        '"cockpit"',
+    ),
+]
+
+
+def test_a_bad_layouts_file_is_refused_with_its_reason_and_changes_nothing(page: Any) -> None:
+    save_layout(page, "mine")
+    before = page.evaluate("localStorage.getItem('botlab.layouts.v1')")
+    page.click("#btn-help")
+    for label, content, reason in BAD_FILES:
+        page.set_input_files(
+            "#layout-import",
+            files=[{"name": "bad.json", "mimeType": "application/json", "buffer": content}],
+        )
+        page.wait_for_function(
+            "(r) => document.getElementById('layout-msg').textContent.includes(r)", arg=reason
+        )
+        msg = page.locator("#layout-msg")
+        assert msg.text_content().startswith("bad.json refused: "), label
+        assert "error" in (msg.get_attribute("class") or ""), label
+        assert msg.is_visible(), label
+        page.evaluate("document.getElementById('layout-msg').textContent = ''")
+        assert page.evaluate("localStorage.getItem('botlab.layouts.v1')") == before, label
+    names = page.evaluate(
+        "[...document.getElementById('layout-names').options].map((o) => o.value)"
+    )
+    assert names == ["mine"]
