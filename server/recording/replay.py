@@ -54,6 +54,7 @@ from server.core.errors import ServiceError
 from server.feed.broadcast import Broadcast
 from server.feed.hub import Hub
 from server.feed.views import Views
+from server.recording.replay_events import ReplayEvents, find_events
 from server.recording.replay_index import Decimation, PoseHistory
 from server.station.intake import Intake
 from server.station.monitor import Monitor
@@ -163,6 +164,7 @@ class _Session:
     poses: PoseHistory
     stage: ReplayStage
     position_us: int
+    events: ReplayEvents
     speed: float = 1.0
     player: Player | None = None
     thread: threading.Thread | None = None
@@ -227,11 +229,12 @@ class ReplayService:
                 _check_time(t_s, timeline.duration_s)
                 poses = PoseHistory(timeline.trajectory_arrays(), self.decimation)
                 stage = self._stage_at(timeline, poses, t_s)
+                events = find_events(timeline)
             except BaseException:
                 timeline.close()
                 raise
             position = timeline.timestamp_us(t_s)
-            self._session = _Session(name, path, timeline, poses, stage, position)
+            self._session = _Session(name, path, timeline, poses, stage, position, events)
             reason = f"replaying {name}: close the replay to control the robot"
             self.gate.close(reason)
             self.live.update_status(replay=True)
@@ -307,6 +310,15 @@ class ReplayService:
                 ),
                 message=message,
             )
+
+    def events(self) -> ReplayEvents:
+        """The open recording's timeline markers (`server.recording.replay_events`).
+
+        Raises:
+            ReplayError: 409 when nothing is open.
+        """
+        with self._lock:
+            return self._require().events
 
     @property
     def name(self) -> str | None:

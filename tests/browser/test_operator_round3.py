@@ -1,6 +1,6 @@
 """The rest of issue 22's operator round, in real headless Chromium against the fake bot and the
 server: named layouts (save, switch, export and import as a JSON file, a bad file refused with
-its reason).
+its reason); the replay timeline's event markers.
 
 One fake bot and server and one browser for the module.
 """
@@ -15,14 +15,30 @@ from typing import Any
 import pytest
 from gs_stack import REPO, Stack, ground_station, launch_browser, open_dashboard
 
+from botlab import channels as ch
+from botlab import codec
+from botlab.codes import DiagnosticLevel, ExplorationResult, ExplorationState
+from botlab.messages import Diagnostic, ExplorationStatus, Path2D, WheelTelemetry
+from botlab.recording.eventlog import write_log
+from botlab.types import Pose2D
+
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 
+T0_US = 1_700_000_000_000_000
+
+
 @pytest.fixture(scope="module")
-def stack(module_lcm_url: str) -> Iterator[Stack]:
+def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("recordings")
+
+
+@pytest.fixture(scope="module")
+def stack(module_lcm_url: str, folder: Path) -> Iterator[Stack]:
     logs = REPO / "artifacts" / "browser-operator-round3"
     logs.mkdir(parents=True, exist_ok=True)
-    with ground_station(module_lcm_url, logs, viser=False) as s:
+    args = ("--recordings-dir", str(folder))
+    with ground_station(module_lcm_url, logs, viser=False, serve_args=args) as s:
         yield s
 
 
@@ -160,3 +176,77 @@ def test_a_bad_layouts_file_is_refused_with_its_reason_and_changes_nothing(page:
         "[...document.getElementById('layout-names').options].map((o) => o.value)"
     )
     assert names == ["mine"]
+
+
+def write_events_log(path: Path) -> None:
+    """20 s of wheels; an alert at 4 s, an exploration from 6 s to 16 s, a loop closure at 10 s."""
+    us = lambda t_s: T0_US + round(t_s * 1e6)  # noqa: E731
+    wheels = codec.WHEEL_TELEMETRY.encode(
+        WheelTelemetry(0.0, (0.1, 0.1), (0.1, 0.1), (0.3, 0.3), (0.0, 0.0))
+    )
+    events = [(us(i / 10), ch.WHEEL_TELEMETRY, wheels) for i in range(201)]
+    alert = Diagnostic("slam", "match", DiagnosticLevel.WARN, "scan match poor", 1)
+    explore = codec.EXPLORATION_STATUS.encode
+    events += [
+        (us(4.0), ch.DIAGNOSTICS, codec.DIAGNOSTIC.encode(alert)),
+        (
+            us(6.0),
+            ch.EXPLORATION_STATUS,
+            explore(
+                ExplorationStatus(ExplorationState.EXPLORING_MAP, ExplorationResult.IN_PROGRESS)
+            ),
+        ),
+        (us(10.0), ch.SLAM_TRAJECTORY, codec.PATH.encode(Path2D((Pose2D(0, 0, 0),)))),
+        (
+            us(16.0),
+            ch.EXPLORATION_STATUS,
+            explore(
+                ExplorationStatus(
+                    ExplorationState.COMPLETED_EXPLORATION, ExplorationResult.COMPLETE
+                )
+            ),
+        ),
+    ]
+    write_log(path, events)
+
+
+def test_the_replay_timeline_marks_the_recordings_events_and_a_marker_seeks(
+    stack: Stack, page: Any, folder: Path
+) -> None:
+    write_events_log(folder / "events.lcm")
+    try:
+        stack.api("/api/replay", "POST", {"name": "events.lcm", "t_s": 0.0})
+        page.locator("#timeline").wait_for(state="visible")
+        page.wait_for_function("document.querySelectorAll('#tl-marks .tl-mark').length === 4")
+        marks = page.evaluate(
+            """[...document.querySelectorAll('#tl-marks .tl-mark')].map((m) => {
+              const r = m.getBoundingClientRect();
+              return {kind: m.dataset.kind, title: m.title, x: r.left + r.width / 2}; })"""
+        )
+        assert [m["kind"] for m in marks] == [
+            "alert",
+            "mission_start",
+            "loop_closure",
+            "mission_end",
+        ]
+        assert "slam match: scan match poor" in marks[0]["title"]
+        assert marks[0]["title"].startswith("0:04.00")
+        assert marks[3]["title"] == "0:16.00 exploration completed"
+        # each marker sits where its time is along the scrubber
+        box = page.evaluate(
+            "(() => { const r = document.getElementById('tl-scrub').getBoundingClientRect();"
+            " return [r.left, r.right]; })()"
+        )
+        thumb_px = 16  # the range's ends are half a thumb in from its box
+        left, right = box[0] + thumb_px / 2, box[1] - thumb_px / 2
+        for mark, t_s in zip(marks, (4.0, 6.0, 10.0, 16.0), strict=True):
+            assert abs(mark["x"] - (left + (right - left) * t_s / 20.0)) < 6, (mark, box)
+        # a click on the loop closure's marker seeks there
+        page.locator("#tl-marks .tl-loop_closure").click()
+        page.wait_for_function(
+            "document.getElementById('tl-time').textContent.startsWith('0:10.00')"
+        )
+        page.wait_for_function("botlab.timeline.seeks >= 1")
+        assert stack.api("/api/replay")["t_s"] == pytest.approx(10.0, abs=0.01)
+    finally:
+        stack.api("/api/replay", "DELETE")

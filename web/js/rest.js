@@ -727,6 +727,13 @@ export const closeReplay = () => api("DELETE", `/api/replay`);
 export const changeReplay = (body) => api("PATCH", `/api/replay`, body);
 
 /**
+ * `GET /api/replay/events`: Get Replay Events.
+ * The open recording's timeline markers: alerts, mission starts and ends, loop closures (`events`: `t_s`, `kind`, `label`), with `dropped` past the cap and `undecodable` messages. 409 when nothing is open.
+ * @returns {Promise<Object<string, any>>}
+ */
+export const getReplayEvents = () => api("GET", `/api/replay/events`);
+
+/**
  * `GET /api/slam-runs/params`: Get Params.
  * Every SLAM parameter a run may set, with the value a run starts from.
  * @returns {Promise<Array<Object<string, any>>>}

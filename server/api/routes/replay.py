@@ -55,6 +55,15 @@ def get_replay(runtime: RuntimeDep) -> dict[str, Any]:
     return _body(runtime.replay.frame())
 
 
+@router.get("/events")
+def get_replay_events(runtime: RuntimeDep) -> dict[str, Any]:
+    """The open recording's timeline markers: alerts, mission starts and ends, loop closures
+    (`events`: `t_s`, `kind`, `label`), with `dropped` past the cap and `undecodable` messages.
+    409 when nothing is open."""
+    body: dict[str, Any] = to_jsonable(runtime.replay.events())
+    return body
+
+
 @router.post("", status_code=201, dependencies=CONTROL, responses=CONTROL_RESPONSES)
 def open_replay(body: ReplayOpen, runtime: RuntimeDep) -> dict[str, Any]:
     """Open a recording, paused at `t_s`; control of the robot is off until it is closed.

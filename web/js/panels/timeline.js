@@ -2,10 +2,12 @@
 // (0.25x to 8x), a scrubber that seeks (PATCH /api/replay), the position, back to live.
 // The server reprimes every client after a seek with a new `hello` and that moment's whole
 // state, so on `hello` everything shown is dropped (store, grids, scan, PID plots). While a
-// recording is open the robot's controls are locked (control.js).
+// recording is open the robot's controls are locked (control.js). Markers over the scrubber show
+// the recording's events (GET /api/replay/events: alerts, mission starts and ends, loop
+// closures); a marker's tooltip says what happened, a click seeks there.
 
 import { errorText, toast } from "../api.js";
-import { changeReplay, closeReplay } from "../rest.js";
+import { changeReplay, closeReplay, getReplayEvents } from "../rest.js";
 import { setLocked } from "../control.js";
 import { byId, el } from "../dom.js";
 
@@ -33,7 +35,10 @@ function build() {
   return el("div", { id: "timeline", class: "timeline hidden" }, [
     el("button", { id: "tl-play", class: "btn btn-small", title: "play / pause" }, ["▶"]),
     speed,
-    el("input", { id: "tl-scrub", type: "range", min: "0", max: "1", step: "0.01", value: "0", "aria-label": "replay position" }),
+    el("div", { class: "tl-track" }, [
+      el("input", { id: "tl-scrub", type: "range", min: "0", max: "1", step: "0.01", value: "0", "aria-label": "replay position" }),
+      el("div", { id: "tl-marks", class: "tl-marks" }),
+    ]),
     el("span", { id: "tl-time", class: "num small" }, ["0:00.00 / 0:00.00"]),
     el("span", { id: "tl-name", class: "small dim" }),
     el("button", { id: "tl-close", class: "btn btn-small", title: "close the replay: the live robot again" }, ["Back to live"]),
@@ -57,6 +62,10 @@ export class TimelinePanel {
     this.pendingSeek = null;
     this.seeks = 0; // seeks done (for the tests)
     this.replayFlag = false; // the `status` frame's
+    /** @type {string|null} the recording whose markers are shown */
+    this.marksFor = null;
+    /** @type {{t_s: number, kind: string, label: string}[]} */
+    this.events = [];
     this.bind();
   }
 
@@ -106,7 +115,8 @@ export class TimelinePanel {
     this.replay = r;
     this.root.classList.toggle("hidden", !r.open);
     this.lock();
-    if (!r.open) return;
+    if (!r.open) { this.marksFor = null; return; }
+    if (this.marksFor !== r.name) this.loadMarks(r.name || "", r.duration_s);
     byId("tl-play").textContent = r.playing ? "⏸" : "▶";
     byId("tl-name").textContent = r.name || "";
     this.scrub.max = String(r.duration_s);
@@ -124,6 +134,29 @@ export class TimelinePanel {
       empty.textContent = "this recording holds no map";
       empty.classList.remove("hidden");
     }
+  }
+
+  /** Fetch and draw the markers of the recording open. @param {string} name @param {number} duration_s */
+  async loadMarks(name, duration_s) {
+    this.marksFor = name;
+    const marks = byId("tl-marks");
+    marks.replaceChildren();
+    /** @type {Object<string, any>} */
+    let body;
+    try { body = await getReplayEvents(); }
+    catch (err) { toast(`replay events: ${errorText(err)}`, true); return; }
+    if (this.marksFor !== name) return; // another recording opened meanwhile
+    this.events = body.events || [];
+    const d = duration_s > 0 ? duration_s : 1;
+    marks.replaceChildren(...this.events.map((e) => {
+      const b = el("button", {
+        class: `tl-mark tl-${e.kind}`, type: "button", "data-kind": e.kind, "data-t": String(e.t_s),
+        title: `${clock(e.t_s)} ${e.label}`, "aria-label": `${e.label} at ${clock(e.t_s)}`,
+      });
+      b.style.left = `${(100 * Math.min(Math.max(e.t_s / d, 0), 1)).toFixed(3)}%`;
+      b.addEventListener("click", () => { this.scrub.value = String(e.t_s); this.showTime(e.t_s); this.seek(e.t_s); });
+      return b;
+    }));
   }
 
   lock() {
