@@ -94,6 +94,15 @@ class MissionPublic(BaseModel):
     )
     paused: bool = Field(description="guidance holds for it until resumed")
     waypoints: list[WaypointPublic]
+    resumed_from: str | None = Field(
+        default=None,
+        description="the interrupted mission (of an earlier server run) this one takes up",
+    )
+    resumed_as: str | None = Field(
+        default=None,
+        description="the mission that took this interrupted one up "
+        "(`POST /api/missions/{id}/resume`)",
+    )
 
 
 Speed = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0, le=5)]

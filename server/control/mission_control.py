@@ -12,6 +12,7 @@ EXPLORATION_PROGRESS (the codec's dataclasses), odometry poses and the sim's col
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable
 from typing import Any
@@ -56,6 +57,10 @@ is whole again within a few seconds."""
 HISTORY_KEPT = 100
 """Missions of earlier server runs listed by `GET /api/missions`."""
 POSE_SET = "the pose estimate was set"
+
+
+class NotResumableError(Exception):
+    """Only an `interrupted` mission that was not taken up yet can be resumed (a 409)."""
 
 
 class MissionControl:
@@ -137,10 +142,81 @@ class MissionControl:
         self._carry_out(commands)
         return mission
 
-    def cancel(self, mission_id: str) -> Mission:
-        """Cancel a mission (KeyError when unknown); its snapshot."""
+    def cancel(self, mission_id: str) -> dict[str, Any]:
+        """Cancel a mission (KeyError when unknown); its public JSON. An earlier run's
+        `interrupted` mission becomes `cancelled` (in the database too): the operator has
+        decided it will not be taken up; an earlier run's finished mission is left as it is."""
+        if mission_id in self._earlier():
+            return self._cancel_earlier(mission_id)
         self._carry_out(self.runner.cancel(mission_id, self.clock()))
-        return self.runner.get(mission_id)
+        body: dict[str, Any] = to_jsonable(self.runner.get(mission_id))
+        return body
+
+    def resume_interrupted(self, mission_id: str) -> Mission:
+        """Take up an earlier run's `interrupted` mission as a new mission (a new id, queued as
+        `POST /api/missions` queues): a goal is driven to again, a waypoints mission goes on
+        with the waypoints it had not reached (from the one it was driving to), an exploration
+        starts again on the map SLAM resumed. The old mission stays `interrupted`, with
+        `resumed_as` the new one's id (and the new one's `resumed_from` the old one's).
+
+        Raises:
+            KeyError: No such mission of an earlier run.
+            NotResumableError: It is not interrupted, or was resumed already.
+            CommandError: A waypoint is no longer reachable (outside the map), or the gate is
+                closed (replaying).
+        """
+        body = self._earlier()[mission_id]
+        if body["state"] != "interrupted" or body.get("resumed_as"):
+            taken = f" (resumed as {body['resumed_as']})" if body.get("resumed_as") else ""
+            raise NotResumableError(
+                f"mission {mission_id} is {body['state']}{taken}: only an interrupted mission "
+                "can be resumed, once"
+            )
+        left = [w for w in body["waypoints"] if not w["reached"]]
+        poses = [
+            Pose2D(w["x"], w["y"], float("nan") if w["theta"] is None else w["theta"]) for w in left
+        ]
+        kind: MissionKind = body["kind"]
+        if kind == "goal":
+            self.commands.gate.check("goal")
+            goal = poses[0]
+            self.commands.check_goal(goal.x, goal.y, None if math.isnan(goal.theta) else goal.theta)
+            mission, commands = self.runner.go_to(goal, self.clock(), resumed_from=mission_id)
+        else:
+            self.commands.gate.check("mission")
+            for wp in poses:
+                self.commands.check_goal(wp.x, wp.y)
+            try:
+                mission, commands = self.runner.create(
+                    kind,
+                    poses,
+                    self.clock(),
+                    return_home=bool(body["return_home"]),
+                    resumed_from=mission_id,
+                )
+            except ValueError as exc:
+                raise CommandError(str(exc)) from None
+        body["resumed_as"] = mission.id
+        body["message"] = f"{body['message']}; resumed as {mission.id}"
+        self._store_earlier(body)
+        self._persist(mission)
+        self._carry_out(commands)
+        return self.runner.get(mission.id)
+
+    def _earlier(self) -> dict[str, dict[str, Any]]:
+        return {body["id"]: body for body in self.history}
+
+    def _cancel_earlier(self, mission_id: str) -> dict[str, Any]:
+        body = self._earlier()[mission_id]
+        if body["state"] == "interrupted" and not body.get("resumed_as"):
+            body["state"] = "cancelled"
+            body["message"] = f"cancelled after it was {body['message']}"
+            self._store_earlier(body)
+        return body
+
+    def _store_earlier(self, body: dict[str, Any]) -> None:
+        if self.store is not None:
+            self.store.update_earlier(body, self.clock())
 
     def stop(self) -> None:
         """Everything stops: zero velocity, STOP motion, every mission and the goal cancelled."""

@@ -120,6 +120,15 @@ class MissionStore:
                 (body["state"], json.dumps(body, allow_nan=False), now_s, body["id"], run),
             )
 
+    def update_earlier(self, body: dict[str, Any], now_s: float) -> None:
+        """Rewrite an earlier run's mission (cancelled or resumed after an interruption),
+        keeping the run it came from."""
+        with self._lock:
+            self._db.execute(
+                "UPDATE missions SET state = ?, body = ?, updated_s = ? WHERE id = ?",
+                (body["state"], json.dumps(body, allow_nan=False), now_s, body["id"]),
+            )
+
     def earlier(self, limit: int) -> list[dict[str, Any]]:
         """The last `limit` missions of earlier runs, oldest first."""
         with self._lock:

@@ -135,6 +135,9 @@ class Mission:
         paused: Guidance holds for this mission until it is resumed (`MissionRunner.pause`).
         progress: Share done, 0 ... 1; null while an exploration runs (the area still to see
             is not known: its figures are in `exploration`).
+        resumed_from: The interrupted mission (of an earlier server run) this one takes up.
+        resumed_as: The mission that took this interrupted one up (set by the server on the
+            stored mission; null in the runner).
     """
 
     id: str
@@ -151,6 +154,8 @@ class Mission:
     exploration: ExplorationProgress | None = None
     paused: bool = False
     progress: float | None = 0.0
+    resumed_from: str | None = None
+    resumed_as: str | None = None
 
     def update_progress(self) -> None:
         """Recompute `progress` from the state and the waypoints."""
@@ -216,8 +221,10 @@ class MissionRunner:
         now: float,
         *,
         return_home: bool = False,
+        resumed_from: str | None = None,
     ) -> tuple[Mission, list[Command]]:
-        """A new mission (pending, or active at once when none is running); a snapshot."""
+        """A new mission (pending, or active at once when none is running); a snapshot.
+        `resumed_from`: the interrupted mission it takes up (kept on it, for the record)."""
         if kind == "waypoints" and not waypoints:
             raise ValueError("a waypoints mission needs at least one waypoint")
         if kind == "goal" and len(waypoints) != 1:
@@ -232,13 +239,16 @@ class MissionRunner:
                 for i, p in enumerate(waypoints)
             ]
             mission = Mission(mission_id, kind, "pending", now, results, return_home)
+            mission.resumed_from = resumed_from
             self.missions[mission_id] = mission
             self._queue.append(mission_id)
             self._forget_old()
             out = self._start_next(now)
             return _snapshot(mission), out
 
-    def go_to(self, goal: Pose2D, now: float) -> tuple[Mission, list[Command]]:
+    def go_to(
+        self, goal: Pose2D, now: float, *, resumed_from: str | None = None
+    ) -> tuple[Mission, list[Command]]:
         """A manual goal: every pending and active mission is cancelled, then the goal driven.
 
         A goal or waypoint mission it replaces sends no CancelPath (the new request supersedes
@@ -253,7 +263,7 @@ class MissionRunner:
                 out = [StopExploration()] if active.kind == "explore" else []
                 self._finish(active, "cancelled", now, "replaced by a new goal")
             self._paused = ""
-            mission, start = self.create("goal", [goal], now)
+            mission, start = self.create("goal", [goal], now, resumed_from=resumed_from)
             return mission, out + start
 
     @property

@@ -16,13 +16,16 @@ import pytest
 from server_helpers import TEST_TOKEN, authorized_client, free_port, wait_for
 
 from botlab.codes import ExplorationResult, ExplorationState
+from botlab.jsonable import to_jsonable
 from botlab.messages import ExplorationStatus
 from botlab.types import OccupancyGrid
 from server.app import create_app
 from server.control.mission_control import MAP_LOSS_CONFIRM_S
 from server.control.mission_store import MissionStore
 from server.core.config import Settings
+from server.core.datadir import DataDir
 from server.model.alerts import AlertLevel
+from server.model.missions import Mission, WaypointResult
 
 
 def two_missions(client: object) -> tuple[str, str, str]:
@@ -52,6 +55,67 @@ def test_missions_outlive_the_server_and_the_unfinished_are_interrupted(settings
         new = client.post("/api/missions", json={"waypoints": [{"x": 0.2, "y": 0.0}]}).json()
         assert new["id"] not in listed  # ids continue across runs
         assert [m["id"] for m in client.get("/api/missions").json()][-1] == new["id"]
+
+
+def killed_run_missions(data_dir: Path) -> None:
+    """What kill -9 of a server leaves in its database: a waypoints mission active at its second
+    waypoint (the first reached), an exploration waiting behind it (issue 19.4)."""
+    store = MissionStore(DataDir(data_dir).missions_db, "killed-run/0000")
+    reached = WaypointResult(0, 0.5, 0.0, None, reached=True, started_s=10.0, finished_s=20.0)
+    drive = Mission("m1", "waypoints", "active", 10.0, [reached], started_s=10.0, current=1)
+    drive.waypoints += [
+        WaypointResult(1, 1.0, 0.5, 1.5, started_s=20.0),
+        WaypointResult(2, 0.2, 0.0, None),
+    ]
+    explore = Mission("m2", "explore", "pending", 11.0, [], return_home=True)
+    for mission in (drive, explore):
+        store.save(to_jsonable(mission), 30.0)
+    store.close()
+
+
+def test_an_interrupted_mission_is_resumed_as_a_new_one_or_cancelled(settings: Settings) -> None:
+    """Issue 19.4: after a kill -9 the missions are `interrupted`; resuming one queues a new
+    mission with the waypoints not reached yet, once; cancelling one makes it `cancelled`; both
+    are kept in the database for the next server."""
+    killed_run_missions(settings.data_dir)
+    with authorized_client(create_app(settings)) as client:
+        assert client.get("/api/missions/m1").json()["state"] == "interrupted"
+        resumed = client.post("/api/missions/m1/resume")
+        assert resumed.status_code == 201, resumed.text
+        new = resumed.json()
+        assert new["id"] == "m3" and new["kind"] == "waypoints" and new["state"] == "active"
+        assert new["resumed_from"] == "m1"
+        assert [(w["x"], w["y"], w["theta"]) for w in new["waypoints"]] == [
+            (1.0, 0.5, 1.5),
+            (0.2, 0.0, None),
+        ]
+        old = client.get("/api/missions/m1").json()
+        assert old["state"] == "interrupted" and old["resumed_as"] == "m3"
+        again = client.post("/api/missions/m1/resume")
+        assert again.status_code == 409 and "resumed as m3" in again.json()["detail"]
+
+        cancelled = client.delete("/api/missions/m2")
+        assert cancelled.status_code == 200
+        assert cancelled.json()["state"] == "cancelled"
+        assert client.get("/api/missions/m2").json()["state"] == "cancelled"
+        assert client.post("/api/missions/m2/resume").status_code == 409
+        assert client.post("/api/missions/m9/resume").status_code == 404
+        assert client.post("/api/missions/m3/resume").status_code == 404  # this run's
+    with authorized_client(create_app(settings)) as client:  # the next server sees the same
+        listed = {m["id"]: m for m in client.get("/api/missions").json()}
+        assert listed["m1"]["resumed_as"] == "m3" and listed["m1"]["state"] == "interrupted"
+        assert listed["m2"]["state"] == "cancelled"
+        assert listed["m3"]["state"] == "interrupted" and listed["m3"]["resumed_from"] == "m1"
+        explore = client.post("/api/missions/m3/resume").json()
+        assert explore["waypoints"][0]["x"] == 1.0  # it had reached none of its own
+
+
+def test_a_resumed_exploration_keeps_return_home(settings: Settings) -> None:
+    killed_run_missions(settings.data_dir)
+    with authorized_client(create_app(settings)) as client:
+        new = client.post("/api/missions/m2/resume").json()
+        assert new["kind"] == "explore" and new["return_home"] is True
+        assert new["resumed_from"] == "m2" and new["state"] == "active"
 
 
 def test_a_damaged_row_is_never_succeeded(tmp_path: Path) -> None:

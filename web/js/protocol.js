@@ -52,6 +52,8 @@ export const ALERT_LEVELS = Object.freeze(/** @type {const} */ (["info", "warnin
  * @property {ExplorationProgress|null} exploration The explorer's last figures (explore missions): known area, frontiers left, distance to the current goal.
  * @property {boolean} paused Guidance holds for this mission until it is resumed (`MissionRunner.pause`).
  * @property {number|null} progress Share done, 0 ... 1; null while an exploration runs (the area still to see is not known: its figures are in `exploration`).
+ * @property {string|null} resumed_from The interrupted mission (of an earlier server run) this one takes up.
+ * @property {string|null} resumed_as The mission that took this interrupted one up (set by the server on the stored mission; null in the runner).
  */
 
 /**

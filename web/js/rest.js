@@ -148,6 +148,8 @@ function search(query = {}) {
  * @property {Object<string, any>|null} exploration the explorer's figures (EXPLORATION_PROGRESS): known_free_m2, frontiers, goal_distance_m, ...
  * @property {boolean} paused guidance holds for it until resumed
  * @property {Array<WaypointPublic>} waypoints
+ * @property {string|null} [resumed_from] the interrupted mission (of an earlier server run) this one takes up
+ * @property {string|null} [resumed_as] the mission that took this interrupted one up (`POST /api/missions/{id}/resume`)
  */
 
 /**
@@ -526,10 +528,19 @@ export const getMission = (mission_id) => api("GET", `/api/missions/${encodeURIC
 
 /**
  * `DELETE /api/missions/{mission_id}`: Cancel Mission.
+ * Cancel a pending or active mission; an `interrupted` one (a server stopped while it ran) becomes `cancelled`, so it is not taken up. A finished mission is returned as it is.
  * @param {string} mission_id
  * @returns {Promise<MissionPublic>}
  */
 export const cancelMission = (mission_id) => api("DELETE", `/api/missions/${encodeURIComponent(mission_id)}`);
+
+/**
+ * `POST /api/missions/{mission_id}/resume`: Resume Interrupted.
+ * Take up an `interrupted` mission (a server stopped while it ran) as a new mission, with a new id, queued as `POST /api/missions` queues: what a Nav2 client does when its action server died, sending the goal again. A goal is driven to again; a waypoints mission goes on from the waypoint it was driving to (those reached are not driven again); an exploration starts again on the map SLAM resumed. The new mission's `resumed_from` is the old id, the old mission's `resumed_as` the new id (it stays `interrupted`). 409 for any other state or a second resume; 422 when a waypoint is outside the map now or `max_pending_missions` wait.
+ * @param {string} mission_id
+ * @returns {Promise<MissionPublic>}
+ */
+export const resumeInterrupted = (mission_id) => api("POST", `/api/missions/${encodeURIComponent(mission_id)}/resume`);
 
 /**
  * `GET /api/motion`: Get Motion.

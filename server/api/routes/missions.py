@@ -1,4 +1,5 @@
-"""`/api/missions`: create (waypoints or explore), list, inspect, cancel, resume after a pause."""
+"""`/api/missions`: create (waypoints or explore), list, inspect, cancel, resume after a pause,
+resume an interrupted one."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from server.api.deps import MissionsDep, SettingsDep
 from server.api.guards import unprocessable
 from server.api.models import MissionCreate, MissionPublic, Resumed, WaypointsMissionCreate
 from server.control.commands import CommandError
+from server.control.mission_control import NotResumableError
 from server.core.security import CONTROL, CONTROL_RESPONSES, ERROR_BODY
 from server.model.missions import Mission
 from server.wire.protocol import ResumeMessage
@@ -20,6 +22,9 @@ from server.wire.protocol import ResumeMessage
 router = APIRouter(prefix="/missions", tags=["missions"])
 
 NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {"description": "no such mission", **ERROR_BODY}}
+NOT_RESUMABLE: dict[int | str, dict[str, Any]] = {
+    409: {"description": "not an interrupted mission, or resumed already", **ERROR_BODY}
+}
 TOO_MANY: dict[int | str, dict[str, Any]] = {
     413: {"description": "more waypoints than `max_waypoints`", **ERROR_BODY}
 }
@@ -94,7 +99,41 @@ def get_mission(mission_id: str, missions: MissionsDep) -> MissionPublic:
     responses={**CONTROL_RESPONSES, **NOT_FOUND},
 )
 def cancel_mission(mission_id: str, missions: MissionsDep) -> MissionPublic:
+    """Cancel a pending or active mission; an `interrupted` one (a server stopped while it ran)
+    becomes `cancelled`, so it is not taken up. A finished mission is returned as it is."""
     try:
-        return _public(missions.cancel(mission_id))
+        return MissionPublic.model_validate(missions.cancel(mission_id))
     except KeyError:
         raise HTTPException(404, f"no mission {mission_id!r}") from None
+
+
+@router.post(
+    "/{mission_id}/resume",
+    response_model=MissionPublic,
+    status_code=201,
+    dependencies=CONTROL,
+    responses={**CONTROL_RESPONSES, **NOT_FOUND, **NOT_RESUMABLE},
+)
+def resume_interrupted(
+    mission_id: str, missions: MissionsDep, settings: SettingsDep
+) -> MissionPublic:
+    """Take up an `interrupted` mission (a server stopped while it ran) as a new mission, with
+    a new id, queued as `POST /api/missions` queues: what a Nav2 client does when its action
+    server died, sending the goal again. A goal is driven to again; a waypoints mission goes on
+    from the waypoint it was driving to (those reached are not driven again); an exploration
+    starts again on the map SLAM resumed. The new mission's `resumed_from` is the old id, the
+    old mission's `resumed_as` the new id (it stays `interrupted`). 409 for any other state or
+    a second resume; 422 when a waypoint is outside the map now or `max_pending_missions` wait."""
+    pending = sum(1 for m in missions.runner.all() if m.state == "pending")
+    if pending >= settings.max_pending_missions:
+        raise unprocessable(
+            f"{pending} missions wait already (max_pending_missions); cancel some first"
+        )
+    try:
+        return _public(missions.resume_interrupted(mission_id))
+    except KeyError:
+        raise HTTPException(404, f"no interrupted mission {mission_id!r}") from None
+    except NotResumableError as exc:
+        raise HTTPException(409, str(exc)) from None
+    except CommandError as exc:
+        raise unprocessable(str(exc)) from None
