@@ -52,6 +52,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="publish SIM_CLOCK after every step, for nodes run with --sim-time",
     )
     parser.add_argument(
+        "--pose-file",
+        default=None,
+        help="keep the true pose, odometry and clock in this JSON file (atomically, every "
+        "0.5 s), and start from it when it holds a state of this world (botlab demo --resume)",
+    )
+    parser.add_argument(
         "--watchdog",
         type=float,
         default=None,
@@ -89,6 +95,7 @@ def run(args: argparse.Namespace) -> int:
         duration_s=args.duration,
         publish_clock=args.publish_clock,
         sim=sim,
+        pose_file=args.pose_file,
     )
 
     def build(bus: Bus) -> SimNode:

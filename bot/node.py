@@ -23,7 +23,9 @@ import math
 import threading
 import time
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 
+from bot.sim import saved_pose
 from bot.sim.fakebot import FakeBot, SimConfig, SimOutput
 from bot.world import load_world
 from botlab import channels as ch
@@ -79,6 +81,10 @@ class SimNodeConfig:
         publish_clock: Publish SIM_CLOCK after every step: the clock of the nodes run with
             `--sim-time` (ROS's `/clock`).
         sim: The simulated bot (its start_time_s is replaced by SIM_EPOCH_S).
+        pose_file: Where the bot's true pose, odometry and clock are kept (`bot.sim.saved_pose`,
+            written every SAVE_PERIOD_S of sim time and on close): when it holds a state of this
+            world at start, the bot starts there (a resumed demo finds it where it was) instead
+            of at the world's start and SIM_EPOCH_S. None: not kept.
     """
 
     world: str = "maze"
@@ -93,6 +99,7 @@ class SimNodeConfig:
     log_period_s: float = 10.0
     publish_clock: bool = False
     sim: SimConfig = field(default_factory=SimConfig)
+    pose_file: str | None = None
 
 
 COMMAND_LIMIT = 1e6
@@ -140,8 +147,17 @@ class SimNode:
         self.config = config
         self.bus = bus or Bus(config.lcm_url)
         self.world = load_world(config.world)
-        sim_cfg = replace(config.sim, start_time_s=SIM_EPOCH_S)
-        self.bot = FakeBot(self.world, seed=config.seed, config=sim_cfg)
+        self._pose_file = None if config.pose_file is None else Path(config.pose_file)
+        saved = self._saved_pose()
+        start_s = SIM_EPOCH_S if saved is None else saved.t_s
+        sim_cfg = replace(config.sim, start_time_s=start_s)
+        start = None if saved is None else saved.truth
+        self.bot = FakeBot(self.world, seed=config.seed, config=sim_cfg, start=start)
+        if saved is not None:
+            self.bot.reset_odometry(saved.odometry)
+        self.resumed = saved
+        """The saved state the bot started from (None: the world's start)."""
+        self._next_save_t = self.bot.t
         self.bot.lidar.warm_up()  # so the first scan does not make the clock stutter
         self._wheel_radius_m = 0.5 * sim_cfg.onboard.odometry.wheel_diameter_m
         self._ticks = 0
@@ -152,6 +168,35 @@ class SimNode:
         self._started: tuple[float, float] | None = None
         """(sim, wall) time of the first `spin_once`, s."""
         self._subscribe()
+
+    def _saved_pose(self) -> saved_pose.SavedPose | None:
+        if self._pose_file is None:
+            return None
+        try:
+            saved = saved_pose.read(self._pose_file, self.world)
+        except FileNotFoundError:
+            return None
+        except (OSError, saved_pose.SavedPoseError) as exc:
+            log.warning("not resuming the saved pose: %s; starting at the world's start", exc)
+            return None
+        log.info(
+            "resuming the saved pose: true (%.3f, %.3f, %.3f), odometry (%.3f, %.3f, %.3f)",
+            *(saved.truth.x, saved.truth.y, saved.truth.theta),
+            *(saved.odometry.x, saved.odometry.y, saved.odometry.theta),
+        )
+        return saved
+
+    def save_pose(self) -> None:
+        """Write the true pose, odometry and clock to `pose_file` (a failure is logged)."""
+        if self._pose_file is None:
+            return
+        state = saved_pose.SavedPose(
+            self.world.name, self.bot.t, self.bot.true_pose, self.bot.odometry_pose
+        )
+        try:
+            saved_pose.write(self._pose_file, state)
+        except (OSError, ValueError) as exc:  # a full disk must not stop the bot
+            log.warning("saving the sim pose to %s failed: %s", self._pose_file, exc)
 
     # -- inputs -------------------------------------------------------------------------------
     def _subscribe(self) -> None:
@@ -253,6 +298,9 @@ class SimNode:
         self.publish_output(out)
         if self.config.publish_clock:  # last: a node that sees it has the step's messages
             self._publish(ch.SIM_CLOCK, BotTime(self.bot.t))
+        if self._pose_file is not None and self.bot.t >= self._next_save_t - 1e-9:
+            self.save_pose()
+            self._next_save_t = self.bot.t + saved_pose.SAVE_PERIOD_S
         return out
 
     def dropped_counts(self) -> dict[str, int]:
@@ -303,7 +351,8 @@ class SimNode:
         )
 
     def close(self) -> None:
-        """Nothing to send on the way out (the motors stop with the process)."""
+        """Save the pose one last time (nothing to send: the motors stop with the process)."""
+        self.save_pose()
 
 
 def start_sim_thread(config: SimNodeConfig) -> tuple[SimNode, threading.Thread, threading.Event]:

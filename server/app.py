@@ -69,7 +69,7 @@ from server.control.commands import CommandError, Commands, Limits
 from server.control.gate import ControlGate, ControlRefusedError
 from server.control.mission_control import MissionControl
 from server.control.mission_store import MissionStore
-from server.core.config import NodeSpec, Settings, get_settings
+from server.core.config import RUN_DIR, NodeSpec, Settings, get_settings
 from server.core.datadir import CHECKPOINT_NAME, DataDir
 from server.core.errors import ServiceError
 from server.core.security import (
@@ -171,9 +171,18 @@ def pick_run(settings: Settings, data: DataDir) -> Path:
 
 def node_specs(settings: Settings, data: DataDir, run_dir: Path) -> list[NodeSpec]:
     """The supervised nodes; the SLAM node (when it runs the default command) gets its run's
-    checkpoint (`--checkpoint`), and with `start_map` localizes on that saved map."""
+    checkpoint (`--checkpoint`), and with `start_map` localizes on that saved map. `{run_dir}`
+    in a node's command or args is this run's folder (the demo's fake bot keeps its pose there,
+    so `--resume` finds it where SLAM's checkpoint has it)."""
     specs = []
     for spec in settings.supervised_nodes():
+        if any(RUN_DIR in part for part in (*spec.command, *spec.args)):
+            spec = spec.model_copy(
+                update={
+                    "command": [p.replace(RUN_DIR, str(run_dir)) for p in spec.command],
+                    "args": [p.replace(RUN_DIR, str(run_dir)) for p in spec.args],
+                }
+            )
         if spec.name == "slam" and not spec.command:
             extra = ["--checkpoint", str(run_dir / CHECKPOINT_NAME)]
             extra += ["--checkpoint-period-s", str(settings.checkpoint_period_s)]

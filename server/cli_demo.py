@@ -13,7 +13,7 @@ import pydantic
 from bot.cli import sim_command
 from server.cli_serve import announce, check_lcm, serve, settings_from_args, settings_problem
 from server.cli_serve import configure as configure_serve
-from server.core.config import NodeSpec, Settings
+from server.core.config import RUN_DIR, NodeSpec, Settings
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -38,10 +38,20 @@ def world_argument(world: str) -> str:
     return world if world in WORLD_NAMES else str(world_yaml_path(world).resolve())
 
 
+SIM_POSE_NAME = "sim_pose.json"
+"""The fake bot's pose file in the run folder (`bot.sim.saved_pose`)."""
+
+
 def bot_node(args: argparse.Namespace, lcm_url: str) -> NodeSpec:
-    """The fake bot as a supervised process on the server's bus."""
+    """The fake bot as a supervised process on the server's bus; it keeps its true pose,
+    odometry and clock in the run folder, and starts from them when they are there (a
+    `--resume`d run, or the supervisor restarting it): the robot is where SLAM's checkpoint
+    has it, not back at the world's start."""
     world = world_argument(str(args.world))
-    argv = sim_command(world=world, speed=args.speed, seed=args.seed, lcm_url=lcm_url)
+    pose_file = ["--pose-file", f"{RUN_DIR}/{SIM_POSE_NAME}"]
+    argv = sim_command(
+        world=world, speed=args.speed, seed=args.seed, lcm_url=lcm_url, extra_args=pose_file
+    )
     return NodeSpec(name="bot", command=argv)
 
 

@@ -44,13 +44,19 @@ The planner, guidance and the explorer share one process (`botlab node planner +
 explorer`): one copy of numpy, scipy and numba's LLVM instead of three."""
 
 
+RUN_DIR = "{run_dir}"
+"""Replaced by this run's folder in a supervised node's command and args
+(`server.app.node_specs`)."""
+
+
 class NodeSpec(BaseModel):
     """One supervised worker process.
 
     Attributes:
         name: Name shown in the UI and used in `/api/nodes/{name}`; worker node names joined by
             `+` (`planner+guidance+explorer`) run those nodes in one process.
-        command: Full argv. Empty means `python -m botlab.cli node NAME --lcm-url URL ARGS...`
+        command: Full argv (`{run_dir}` in it, or in `args`, is this run's folder). Empty
+            means `python -m botlab.cli node NAME --lcm-url URL ARGS...`
             (`node A --lcm-url URL + B --lcm-url URL ...` for a joined name).
         args: Extra arguments appended to the default command (of a single node only: the nodes
             of a joined name take their options through `command`).
