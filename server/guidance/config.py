@@ -96,7 +96,13 @@ class GuidanceConfig:
             tolerance from the goal resumes driving (hysteresis).
         stale_pose_timeout_s: A pose older than this (on the clock passed to `step`) is not driven
             on: the robot stops and waits, s. (The node carries the last SLAM fix forward with
-            odometry, so a few missed scans do not stop the robot; a silent SLAM does.)
+            odometry, so a few missed scans do not stop the robot; see `carry_max_s` for a
+            silent SLAM.)
+        carry_max_s: A SLAM fix up to this old is still driven on when the node has carried it
+            forward by fresh odometry (dead reckoning), at no more than `carry_speed_m_s`;
+            older, the robot stops and waits. At most `stale_pose_timeout_s` disables it, s.
+        carry_max_m: ... and only while the odometry has run at most this far since the fix, m.
+        carry_speed_m_s: Speed limit while driving on a carried pose, m/s.
         max_dt_s: Longest step used for the acceleration limits (after a pause), s.
         stray_distance_m: Farther than this from the path asks for a replan, m.
         replan_min_interval_s: Shortest time between two replan requests, s.
@@ -143,6 +149,9 @@ class GuidanceConfig:
     goal_heading_tolerance_rad: float = math.radians(1.0)
     goal_leave_factor: float = 2.0
     stale_pose_timeout_s: float = 1.0
+    carry_max_s: float = 5.0
+    carry_max_m: float = 1.0
+    carry_speed_m_s: float = 0.15
     max_dt_s: float = 0.2
     stray_distance_m: float = 0.15
     replan_min_interval_s: float = 2.0
@@ -176,6 +185,7 @@ class GuidanceConfig:
             "stuck_time_s",
             "pose_jump_replan_m",
             "pose_jump_replan_rad",
+            "carry_speed_m_s",
         )
         for name in positive:
             if not getattr(self, name) > 0.0:
@@ -192,6 +202,8 @@ class GuidanceConfig:
             )
         if not 0.0 <= self.slow_heading_error_rad < self.heading_error_turn_rad:
             raise ValueError("need 0 <= slow_heading_error_rad < heading_error_turn_rad")
+        if not (self.carry_max_s >= 0.0 and self.carry_max_m >= 0.0):
+            raise ValueError("GuidanceConfig.carry_max_s and carry_max_m must be >= 0")
         if self.lookahead_max_m < self.lookahead_min_m:
             raise ValueError("GuidanceConfig.lookahead_max_m must be >= lookahead_min_m")
         jump_stop = (self.pose_jump_stop_m, self.pose_jump_stop_rad)

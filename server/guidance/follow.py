@@ -32,6 +32,7 @@ import numpy.typing as npt
 from botlab import codes
 from botlab.types import Pose2D, Twist2D, wrap_angle
 from server.guidance.config import GuidanceConfig
+from server.guidance.localize import pose_freshness
 from server.guidance.monitor import guard
 
 
@@ -63,6 +64,8 @@ ACTIVE_MODES = frozenset(
 
 EventKind = Literal["reached", "replan", "stuck", "failed"]
 
+_CARRIED_NOTE = "; on odometry"
+"""Added to the message while the pose is carried by odometry (an old SLAM fix)."""
 _ANGLE_EPS = 1e-6
 """Grid paths turn by exact multiples of 45°: round-off must not make some of them corners."""
 
@@ -94,6 +97,10 @@ class GuidanceInputs:
         pose_jump_m: How far a pose correction since the last step moved the pose, m (0: none;
             smooth odometry motion is not a jump).
         pose_jump_rad: How much it turned it, rad.
+        odometry_s: Time of the odometry pose `pose` was carried forward to from its SLAM fix,
+            s; None: not carried (the fix alone). A fix older than `stale_pose_timeout_s` is
+            still driven on, slowly, while carried by fresh odometry (`carry_max_s`).
+        carried_m: Odometry distance run since the SLAM fix, m.
     """
 
     pose: Pose2D | None
@@ -101,6 +108,8 @@ class GuidanceInputs:
     obstacles: npt.NDArray[np.float64] | None = None
     pose_jump_m: float = 0.0
     pose_jump_rad: float = 0.0
+    odometry_s: float | None = None
+    carried_m: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -216,7 +225,16 @@ def step(
     if state.mode not in ACTIVE_MODES:
         return _emit(replace(state, last_cmd=Twist2D(t=now_s)), Twist2D(t=now_s), events)
     pose = inputs.pose
-    if pose is None or now_s - pose.t > cfg.stale_pose_timeout_s:
+    freshness = pose_freshness(
+        None if pose is None else pose.t,
+        inputs.odometry_s,
+        inputs.carried_m,
+        now_s,
+        stale_s=cfg.stale_pose_timeout_s,
+        carry_max_s=cfg.carry_max_s,
+        carry_max_m=cfg.carry_max_m,
+    )
+    if pose is None or freshness == "stale":
         return _wait_for_pose(state, now_s, events, pose)
     if state.mode is Mode.WAITING_POSE:
         state = replace(state, mode=state.resume_mode, progress_pose=pose, progress_s=now_s)
@@ -241,6 +259,14 @@ def step(
             desired = Twist2D(t=now_s)
         else:
             state, desired = _drive(state, pose, track, cfg, now_s, events)
+    if freshness == "carried":
+        cap = cfg.carry_speed_m_s
+        desired = replace(desired, vx=min(max(desired.vx, -cap), cap))
+        age_s = now_s - pose.t
+        base = state.message.split(_CARRIED_NOTE)[0]
+        state = replace(state, message=f"{base}{_CARRIED_NOTE}, SLAM {age_s:.1f} s old")
+    elif _CARRIED_NOTE in state.message:
+        state = replace(state, message=state.message.split(_CARRIED_NOTE)[0])
     if state.mode not in ACTIVE_MODES:
         return _emit(replace(state, last_cmd=Twist2D(t=now_s)), Twist2D(t=now_s), events)
     cmd = _limit(desired, state.last_cmd, cfg, dt_s, now_s)

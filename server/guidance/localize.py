@@ -11,6 +11,7 @@ from __future__ import annotations
 import bisect
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -96,9 +97,60 @@ def fused_pose(slam: Pose2D, correction: Pose2D | None, odom_now: Pose2D | None)
 
     The result carries the SLAM pose's time stamp (the age of the absolute fix).
     """
+    return carry_forward(slam, correction, odom_now)[0]
+
+
+def carry_forward(
+    slam: Pose2D, correction: Pose2D | None, odom_now: Pose2D | None
+) -> tuple[Pose2D, float | None]:
+    """The robot's map pose now (as `fused_pose`) and the time of the odometry pose it was
+    carried to, s (None: not carried, the SLAM pose alone).
+
+    With `correction = slam ⊕ odom_at_fix⁻¹` this is `slam ⊕ (odom_at_fix⁻¹ ⊕ odom_now)`: the
+    fix moved by the odometry increment since it, in the robot's frame at the fix.
+    """
     if correction is None or odom_now is None or odom_now.t < slam.t:
-        return slam
+        return slam, None
     p = correction.compose(odom_now)
     if not (math.isfinite(p.x) and math.isfinite(p.y) and math.isfinite(p.theta)):
-        return slam
-    return Pose2D(p.x, p.y, p.theta, slam.t)
+        return slam, None
+    return Pose2D(p.x, p.y, p.theta, slam.t), odom_now.t
+
+
+PoseFreshness = Literal["fresh", "carried", "stale"]
+
+
+def pose_freshness(
+    fix_s: float | None,
+    odometry_s: float | None,
+    carried_m: float,
+    now_s: float,
+    *,
+    stale_s: float,
+    carry_max_s: float,
+    carry_max_m: float,
+) -> PoseFreshness:
+    """Whether a pose may be driven on at `now_s`.
+
+    Args:
+        fix_s: Time of the SLAM fix the pose comes from, s (None: no pose).
+        odometry_s: Time of the odometry pose it was carried to, s (None: not carried).
+        carried_m: Odometry distance run since the fix, m.
+        now_s: Current time, s.
+        stale_s: A fix up to this old is fresh, s.
+        carry_max_s: Older, but up to this old, it is carried if the odometry is fresh (at most
+            `stale_s` old) and has run at most `carry_max_m` since the fix, s.
+        carry_max_m: See `carry_max_s`, m.
+
+    Returns:
+        fresh (drive), carried (drive slowly, on odometry) or stale (stop and wait).
+    """
+    if fix_s is None:
+        return "stale"
+    if now_s - fix_s <= stale_s:
+        return "fresh"
+    if odometry_s is None or now_s - odometry_s > stale_s:
+        return "stale"
+    if now_s - fix_s > carry_max_s or not carried_m <= carry_max_m:
+        return "stale"
+    return "carried"

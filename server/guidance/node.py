@@ -17,7 +17,9 @@ stamp far off the clock (the year 2100) is dropped and counted. The tracker step
 and the control loop sees the same 20 Hz in sim time, whatever K is; pose staleness is judged
 in sim seconds too.
 
-Pose: the last SLAM fix carried forward by odometry. A new fix whose correction moves the robot
+Pose: the last SLAM fix carried forward by odometry. When SLAM falls silent the tracker drives
+on that carried pose, slowly, for a bounded time and odometry distance (`carry_max_s`,
+`carry_max_m`), then stops and waits. A new fix whose correction moves the robot
 (a SLAM loop closure) is passed to the tracker as a pose jump; odometry that jumps (reset, bot
 restart) is started afresh (the pose is the SLAM fix alone until the next one).
 """
@@ -62,9 +64,9 @@ from server.guidance.follow import (
 )
 from server.guidance.localize import (
     OdometryHistory,
+    carry_forward,
     continues,
     correction_change,
-    fused_pose,
     map_from_odom,
 )
 from server.guidance.monitor import ObstacleMemory, scan_points
@@ -127,6 +129,10 @@ class GuidanceNode:
     _slam: Pose2D | None = None
     _correction: Pose2D | None = None
     _odom: OdometryHistory = field(default_factory=OdometryHistory)
+    _travel_m: float = 0.0
+    """Odometry distance run since the odometry (re)started, m."""
+    _travel_at_fix_m: float = 0.0
+    """`_travel_m` when the last SLAM fix came."""
     _slam_track: OdometryHistory = field(default_factory=OdometryHistory)
     """Recent SLAM poses: the monitor's frame when odometry is not used."""
     _obstacles: ObstacleMemory = field(default_factory=ObstacleMemory)
@@ -198,6 +204,7 @@ class GuidanceNode:
                 return
             pose = replace(pose, t=t_s)
             self._slam = pose
+            self._travel_at_fix_m = self._travel_m
             self._slam_track = self._slam_track.add(pose)
             odom = self._odom.at(pose.t)
             correction = None if odom is None else map_from_odom(pose, odom)
@@ -220,6 +227,8 @@ class GuidanceNode:
                 log.warning("odometry jumped (reset or restart): starting it afresh")
                 self.counters.odometry_resets += 1
                 self._forget_motion()
+            elif last is not None and pose.t > last.t:
+                self._travel_m += math.hypot(pose.x - last.x, pose.y - last.y)
             self._odom = self._odom.add(pose)
 
     def on_scan(self, scan: LidarScan) -> None:
@@ -270,10 +279,16 @@ class GuidanceNode:
     # --- the loop ---
     def current_pose(self) -> Pose2D | None:
         """The SLAM pose carried forward by odometry (stamped with the SLAM fix's time)."""
+        return self._carried()[0]
+
+    def _carried(self) -> tuple[Pose2D | None, float | None, float]:
+        """The carried pose, the time of the odometry it was carried to (None: not carried)
+        and the odometry distance since the fix, m."""
         if self._slam is None:
-            return None
+            return None, None, 0.0
         odom_now = self._odom.poses[-1] if self._odom.poses else None
-        return fused_pose(self._slam, self._correction, odom_now)
+        pose, odometry_s = carry_forward(self._slam, self._correction, odom_now)
+        return pose, odometry_s, max(self._travel_m - self._travel_at_fix_m, 0.0)
 
     def tick(self, wall_s: float, force: bool = False) -> GuidanceOutput | None:
         """Step the tracker if a control period of bot time has passed (or `force`)."""
@@ -288,12 +303,15 @@ class GuidanceNode:
             self._last_tick_s = now_s
             # An idle tracker given no path steps without looking at the obstacles.
             tracking = self.state.mode in ACTIVE_MODES or self._new_path is not None
+            pose, odometry_s, carried_m = self._carried()
             inputs = GuidanceInputs(
-                self.current_pose(),
+                pose,
                 self._new_path,
                 obstacles=self.obstacles() if tracking else None,
                 pose_jump_m=self._jump[0],
                 pose_jump_rad=self._jump[1],
+                odometry_s=odometry_s,
+                carried_m=carried_m,
             )
             self._new_path, self._jump = None, (0.0, 0.0)
             jumps_before = self.state.pose_jumps
@@ -419,6 +437,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--goal-heading-tolerance-deg", type=float, help="degrees")
     parser.add_argument("--stale-pose-timeout", type=float, help="bot-clock s")
     parser.add_argument(
+        "--carry-max-s",
+        type=float,
+        help="drive on odometry alone (slowly) until the SLAM fix is this old, bot-clock s",
+    )
+    parser.add_argument(
+        "--carry-max-m", type=float, help="... or the odometry has run this far since it, m"
+    )
+    parser.add_argument(
         "--turn-in-place-deg",
         type=float,
         help="path corners sharper than this are taken by stopping and turning in place, degrees",
@@ -458,6 +484,8 @@ def config_from_args(args: argparse.Namespace) -> GuidanceConfig:
         "goal_tolerance_m": args.goal_tolerance,
         "goal_heading_tolerance_rad": rad(args.goal_heading_tolerance_deg),
         "stale_pose_timeout_s": args.stale_pose_timeout,
+        "carry_max_s": args.carry_max_s,
+        "carry_max_m": args.carry_max_m,
         "turn_in_place_angle_rad": rad(args.turn_in_place_deg),
         "bend_angle_rad": rad(args.bend_deg),
     }

@@ -18,6 +18,8 @@ from botlab.messages import Path2D
 from botlab.types import Pose2D, wrap_angle
 from lcmtypes import guidance_status_t, pose2D_t
 from server.guidance.config import GuidanceConfig
+from server.guidance.follow import Mode
+from server.guidance.node import GuidanceNode
 from server.lockstep import Lockstep
 from server.planning import astar
 from server.planning.config import PlannerConfig
@@ -72,3 +74,56 @@ def test_guidance_follows_a_maze_path_on_the_fake_bot() -> None:
     assert abs(wrap_angle(end.theta - goal.theta)) <= 2 * tol.goal_heading_tolerance_rad
     assert collisions == 0
     print(f"{plan.length_m:.2f} m path with {len(path)} waypoints in {elapsed:.1f} s sim")
+
+
+@pytest.mark.timeout(120)
+def test_guidance_drives_through_a_2_s_slam_pause_on_odometry() -> None:
+    world = load_world("square")
+    start = world.start
+    goal = Pose2D(start.x + 1.0 * math.cos(start.theta), start.y + 1.0 * math.sin(start.theta))
+    sim = SimNodeConfig(world="square", sim=SimConfig(lidar_enabled=False))
+    stack = Lockstep(sim, ("guidance",))
+    node = stack.node("guidance")
+    assert isinstance(node, GuidanceNode)
+    bus = stack.bus
+    truth: list[Pose2D] = []
+    pause_s = (math.inf, math.inf)  # sim time span in which no SLAM pose is published
+
+    def on_truth(msg: pose2D_t) -> None:
+        pose = pose_from_lcm(msg)
+        truth.append(pose)
+        if len(truth) % 5 == 0 and not pause_s[0] <= pose.t < pause_s[1]:
+            bus.publish(SLAM_POSE, msg)  # 10 Hz, the true pose standing in for SLAM
+
+    during: list[tuple[Mode, str]] = []
+
+    def record() -> bool:
+        during.append((node.state.mode, node.state.message))
+        return False
+
+    bus.subscribe(TRUE_POSE, pose2D_t, on_truth)
+    try:
+        stack.run_for(1.0)
+        path = (Pose2D(start.x, start.y), goal)
+        bus.publish(CONTROLLER_PATH, codec.PATH.to_lcm(Path2D(path, truth[-1].t)))
+        stack.run_for(1.0)  # under way
+        assert node.state.mode is Mode.FOLLOWING
+        pause_s = (truth[-1].t, truth[-1].t + 2.0)
+        at_pause = truth[-1]
+        stack.run_for(2.0, record)
+        at_resume = truth[-1]
+        stack.run_for(30.0, lambda: node.state.mode is Mode.REACHED)
+        collisions = stack.sim.bot.collisions
+    finally:
+        stack.close()
+    assert during and all(mode is not Mode.WAITING_POSE for mode, _ in during), (
+        "it kept driving through the pause"
+    )
+    assert any("on odometry" in message for _, message in during), "on the carried pose"
+    moved_m = math.hypot(at_resume.x - at_pause.x, at_resume.y - at_pause.y)
+    cfg = GuidanceConfig()
+    assert moved_m > cfg.carry_speed_m_s * 1.0, "it moved during the pause"
+    assert node.state.mode is Mode.REACHED
+    end = truth[-1]
+    assert math.hypot(end.x - goal.x, end.y - goal.y) <= cfg.goal_tolerance_m + 0.01
+    assert collisions == 0

@@ -220,6 +220,46 @@ def test_stale_pose_stops_and_waits_then_resumes() -> None:
     assert out.cmd.vx > 0.0
 
 
+def test_an_old_fix_carried_by_odometry_is_driven_on_slowly_until_its_bound() -> None:
+    path = (Pose2D(0.0, 0.0), Pose2D(5.0, 0.0))
+    state = GuidanceState()
+    fix = Pose2D(0.5, 0.0, 0.0, t=10.0)
+    state, out = step(state, GuidanceInputs(fix, path), CFG, 10.0)
+    t, x = 10.0, 0.5
+    speeds: dict[float, float] = {}
+    while state.mode is not Mode.WAITING_POSE and t < 20.0:
+        t += 0.05
+        pose = Pose2D(x, 0.0, 0.0, fix.t)  # the fix carried along by odometry
+        inputs = GuidanceInputs(pose, odometry_s=t - 0.02, carried_m=x - 0.5)
+        state, out = step(state, inputs, CFG, t)
+        speeds[round(t - fix.t, 2)] = out.cmd.vx
+        x += out.cmd.vx * 0.05
+    assert max(v for a, v in speeds.items() if a <= CFG.stale_pose_timeout_s) > CFG.carry_speed_m_s
+    carried = [v for a, v in speeds.items() if CFG.stale_pose_timeout_s + 0.5 < a < 4.9]
+    assert carried and min(carried) > 0.0, "it keeps driving on the carried pose"
+    assert max(carried) <= CFG.carry_speed_m_s + 1e-9, "slowly"
+    assert "on odometry" in state.message or state.mode is Mode.WAITING_POSE
+    assert state.mode is Mode.WAITING_POSE, "then it stops and waits"
+    assert t - fix.t == pytest.approx(CFG.carry_max_s, abs=0.06)
+    assert (out.cmd.vx, out.cmd.wz) == (0.0, 0.0)
+    # a fresh fix: on again at full speed
+    state, out = step(state, GuidanceInputs(Pose2D(x, 0.0, 0.0, t + 0.05)), CFG, t + 0.05)
+    assert state.mode is Mode.FOLLOWING and "on odometry" not in state.message
+
+
+def test_a_carried_pose_stops_after_its_distance() -> None:
+    cfg = replace(CFG, carry_max_m=0.2)
+    path = (Pose2D(0.0, 0.0), Pose2D(5.0, 0.0))
+    fix = Pose2D(0.5, 0.0, 0.0, t=10.0)
+    state, _ = step(GuidanceState(), GuidanceInputs(fix, path), cfg, 10.0)
+    inputs = GuidanceInputs(replace(fix, x=0.6), odometry_s=11.5, carried_m=0.1)
+    state, out = step(state, inputs, cfg, 11.5)
+    assert state.mode is Mode.FOLLOWING and out.cmd.vx > 0.0
+    inputs = GuidanceInputs(replace(fix, x=0.75), odometry_s=11.55, carried_m=0.25)
+    state, out = step(state, inputs, cfg, 11.55)
+    assert state.mode is Mode.WAITING_POSE and out.cmd.vx == 0.0
+
+
 def test_no_pose_at_all_waits() -> None:
     path = (Pose2D(0.0, 0.0), Pose2D(1.0, 0.0))
     state, out = step(GuidanceState(), GuidanceInputs(None, path), CFG, 0.0)

@@ -123,19 +123,36 @@ def test_empty_path_sends_zero_twist_then_goes_quiet(harness: Harness) -> None:
     assert len(zeros) == guidance_node.STOP_REPEATS, "a few zero twists, then quiet"
 
 
-def test_stale_slam_pose_stops_the_robot(harness: Harness) -> None:
+def test_a_silent_slam_is_driven_through_on_odometry_then_stops_the_robot(
+    harness: Harness,
+) -> None:
     harness.send_pose(Pose2D())
     harness.send_path([Pose2D(0.0, 0.0), Pose2D(2.0, 0.0, 0.0)])
     for _ in range(5):
         harness.advance()
-    # SLAM goes quiet while the bot's clock (odometry) runs on
-    for _ in range(round(harness.node.cfg.stale_pose_timeout_s / 0.05) + 3):
-        harness.advance(slam=False)
+    cfg = harness.node.cfg
+    # SLAM goes quiet while the bot's clock and its odometry run on (the robot moving at the
+    # carried speed): past the stale timeout the fix carried by odometry is still driven on,
+    # slowly
+    x = 0.0
+    for _ in range(round(cfg.stale_pose_timeout_s / 0.05) + 3):
+        x += cfg.carry_speed_m_s * 0.05
+        harness.advance(pose=Pose2D(x, 0.0, 0.0), slam=False)
+    harness.listen()
+    assert harness.node.state.mode is Mode.FOLLOWING
+    assert 0.0 < harness.cmds[-1].vx <= cfg.carry_speed_m_s + 1e-6
+    assert "on odometry" in harness.statuses[-1].message
+    # ... until the fix is carry_max_s old
+    for i in range(round((cfg.carry_max_s - cfg.stale_pose_timeout_s) / 0.05) + 3):
+        x += cfg.carry_speed_m_s * 0.05
+        harness.advance(pose=Pose2D(x, 0.0, 0.0), slam=False)
+        if i % 10 == 9:
+            harness.listen()  # as it goes: a long backlog would overflow the socket's buffer
     harness.listen()
     assert harness.node.state.mode is Mode.WAITING_POSE
     assert (harness.cmds[-1].vx, harness.cmds[-1].wz) == (0.0, 0.0)
     assert harness.statuses[-1].state == guidance_status_t.WAITING_POSE
-    harness.advance()
+    harness.advance(pose=Pose2D(x, 0.0, 0.0))
     assert harness.node.state.mode is Mode.FOLLOWING
 
 
