@@ -1,6 +1,6 @@
 """The rest of issue 22's operator round, in real headless Chromium against the fake bot and the
 server: named layouts (save, switch, export and import as a JSON file, a bad file refused with
-its reason); the replay timeline's event markers.
+its reason); the replay timeline's event markers; map save / load in a Maps panel of its own.
 
 One fake bot and server and one browser for the module.
 """
@@ -250,3 +250,30 @@ def test_the_replay_timeline_marks_the_recordings_events_and_a_marker_seeks(
         assert stack.api("/api/replay")["t_s"] == pytest.approx(10.0, abs=0.01)
     finally:
         stack.api("/api/replay", "DELETE")
+
+
+MAP_CONTROLS = ("#map-saved", "#map-save", "#map-load", "#map-delete", "#map-new")
+
+
+def test_map_save_and_load_sit_in_a_maps_panel_of_their_own(stack: Stack, page: Any) -> None:
+    assert page.locator("#panel-maps h2").text_content() == "Maps"
+    for sel in MAP_CONTROLS:
+        assert page.locator(f"#panel-maps {sel}").is_visible(), sel
+        assert page.locator(f"#panel-nodes {sel}").count() == 0, sel
+    # saving from the panel: the name asked for, the map listed there
+    page.once("dialog", lambda d: d.accept("round3-maze"))
+    page.click("#map-save")
+    page.wait_for_function(
+        "[...document.getElementById('map-saved').options].some((o) => o.value === 'round3-maze')",
+        timeout=15000,
+    )
+    assert page.locator("#map-none").is_hidden()
+    assert any(m["name"] == "round3-maze" for m in stack.api("/api/maps")["maps"])
+    # the panel folds like the others, and the fold is kept
+    page.click("#panel-maps .collapse")
+    assert page.locator("#map-save").is_hidden()
+    page.reload()
+    page.wait_for_function("document.getElementById('conn').dataset.state === 'connected'")
+    assert page.locator("#map-save").is_hidden()
+    page.click("#panel-maps .collapse")
+    assert page.locator("#map-save").is_visible()
