@@ -90,7 +90,9 @@ RADISH_VALIDATION = ("acapulco", "seattle", "belgioioso", "orebro", "infinite-co
 """Radish logs never tuned on (set aside before any tuning; three with broken clocks)."""
 
 
-def bench_radish() -> None:
+def bench_radish(logs: list[str] | None = None, baseline: dict[str, str] | None = None) -> None:
+    """The Radish logs (`logs`: only these); with `baseline`, each also run with those
+    overrides in the same run, printed as `baseline:` lines."""
     from server.eval.reference import format_run, run_reference_log
 
     print(
@@ -102,11 +104,18 @@ def bench_radish() -> None:
     for split, names in (("tuning", RADISH_TUNING), ("validation", RADISH_VALIDATION)):
         print(f"  -- {split} logs")
         for name in names:
+            if logs is not None and name not in logs:
+                continue
             path = DATA / "radish" / f"{name}-corrected.log.gz"
             if not path.exists():
                 print(f"  {name}: {path} missing, not measured here")
                 continue
             log = read_log(path)
+            if baseline:
+                before, _ = run_reference_log(path, log=log, overrides=baseline)
+                print(
+                    f"  baseline {format_run(before)} (load {os.getloadavg()[0]:.1f})", flush=True
+                )
             result, run = run_reference_log(path, log=log)
             write_map(run.grid, ARTIFACTS / f"{name}_graph")
             print(f"  {format_run(result)} (load {os.getloadavg()[0]:.1f})", flush=True)
@@ -574,12 +583,27 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--only", action="append", choices=SECTIONS, default=None)
     parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument(
+        "--logs", default=None, help="radish: only these logs, comma-separated (e.g. intel,aces)"
+    )
+    parser.add_argument(
+        "--baseline",
+        action="append",
+        default=[],
+        metavar="K=V",
+        help="radish: also run each log with this override, in the same run (repeatable)",
+    )
     args = parser.parse_args()
+    logs = None if args.logs is None else [n.strip() for n in args.logs.split(",") if n.strip()]
+    unknown = sorted(set(logs or ()) - set(RADISH_TUNING) - set(RADISH_VALIDATION))
+    if unknown:
+        parser.error(f"--logs: unknown Radish logs {', '.join(unknown)}")
+    baseline = dict(kv.split("=", 1) for kv in args.baseline if "=" in kv)
     sections = args.only or list(SECTIONS)
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     for name in sections:
         if name == "radish":
-            bench_radish()
+            bench_radish(logs, baseline)
         elif name == "building":
             bench_building()
         elif name == "office":

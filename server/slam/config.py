@@ -81,6 +81,11 @@ class GraphConfig:
         loop_max_score: ... a mean map value under its hits (of free) at most this ...
         loop_min_ambiguity: ... and no pose farther than `loop_ambiguity_m` scoring within this
             of it (two identical corridors: the match is ambiguous and rejected).
+        loop_max_grid_score: The loop search's grid looks only for poses whose mean value
+            under the thinned hits (of free; never-seen cells as free) is at most this, and
+            prunes the others at the coarsest level of the branch and bound it can; a
+            candidate whose best is within `loop_min_ambiguity` of it is rejected as poor
+            before the fit (the ambiguity test stays exact below); above 1: no bound.
         loop_ambiguity_m: See `loop_min_ambiguity`, m (small: a maze of 0.5 m cells offers
             a second fit one cell away); at least the hole width (the score is smooth over it).
         loop_window_prior: Cost of the loop search, per hit and of a free cell's value, for a
@@ -95,6 +100,10 @@ class GraphConfig:
         loop_map_keyframes: the chain is this many keyframes long.
         loop_every_keyframes: Loop closure is tried at every n-th keyframe ...
         loop_cooldown_m: ... once the path since the last accepted closure is this long, m.
+        loop_retry_m: A chain of old keyframes a loop search rejected is not searched again
+            (until a closure is accepted) for a keyframe within this of the rejected one, in
+            the frame of the candidate then, ... (0: always searched), m ...
+        loop_retry_rad: ... and this in heading, unless the window grew by `loop_retry_m`, rad.
         render_quality: Blending weight of a keyframe scan in the rendered map, of 256.
         rerender_shift_cells: After an optimisation, the map is rendered again from all
             keyframes when a keyframe moved more than this many cells.
@@ -145,6 +154,7 @@ class GraphConfig:
     loop_min_ambiguity: float = 0.04
     loop_window_prior: float = 0.02
     loop_ambiguity_m: float = 0.15
+    loop_max_grid_score: float = 0.7
     loop_confirm_m: float = 2.0
     loop_confirm_keyframes: int = 12
     loop_consistency_m: float = 0.3
@@ -153,6 +163,8 @@ class GraphConfig:
     loop_map_keyframes: int = 40
     loop_every_keyframes: int = 1
     loop_cooldown_m: float = 1.0
+    loop_retry_m: float = 0.0
+    loop_retry_rad: float = 0.5
     render_quality: int = 90
     rerender_shift_cells: float = 0.3
     odom_sigma_m: float = 0.005

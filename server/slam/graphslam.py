@@ -75,6 +75,8 @@ class GraphStats:
         retries: Front-end matches searched again over a wider window.
         keyframes: Keyframes (graph nodes) made.
         loop_candidates: Loop-closure verifications tried.
+        loop_skipped_repeat: Loop candidates not searched again: the same chain of old
+            keyframes was rejected from nearly the same hypothesis (`loop_retry_m`).
         loop_closures: Loop closures accepted.
         loop_rejected_ratio: Rejected for too few hits on walls or a poor fit.
         loop_rejected_ambiguous: Rejected because another pose fitted nearly as well.
@@ -100,6 +102,7 @@ class GraphStats:
     retries: int = 0
     keyframes: int = 0
     loop_candidates: int = 0
+    loop_skipped_repeat: int = 0
     loop_closures: int = 0
     loop_rejected_ratio: int = 0
     loop_rejected_ambiguous: int = 0
@@ -218,6 +221,7 @@ class GraphSlam:
         self._map_dirty = False
         self._rendered_nodes = 0
         self._loop_maps: dict[tuple[int, int], _LoopMap] = {}
+        self._rejected = RejectedSearches(self.config.graph)
         self._xy = np.zeros((0, 2))  # keyframe positions (map frame), for neighbour queries
         self._path = np.zeros(0)  # keyframe path lengths, m
 
@@ -665,10 +669,20 @@ class GraphSlam:
         if not eligible.any():
             return False
         candidate = self.keyframes[int(np.argmin(np.where(eligible, distance, np.inf)))]
+        key = self._chain_key(candidate)
+        # The hypothesis in the candidate's frame: the same one asked again (the same chain,
+        # nearly the same place and heading, the drift not grown) gets the same answer.
+        asked = kf.pose.relative_to(candidate.pose)
+        held = self._rejected.node(key)
+        if held is not None and self._rejected.repeats(
+            key, self.keyframes[held].pose, kf.pose, window.xy_m
+        ):
+            self.stats.loop_skipped_repeat += 1
+            return False
         loop_map = self._loop_target(kf, candidate)
         # The rendered map may lag the graph by a rigid move: search in its frame.
         rendered = loop_map.poses[candidate.node]
-        start = rendered.compose(kf.pose.relative_to(candidate.pose))
+        start = rendered.compose(asked)
         self.stats.loop_candidates += 1
         # Two fits are told apart only beyond the width of the wall profile the map is drawn
         # with (the score is smooth over it).
@@ -684,6 +698,7 @@ class GraphSlam:
         elif verdict == "ambiguous":
             self.stats.loop_rejected_ambiguous += 1
         if fitted is None:
+            self._rejected.note(key, candidate.node, asked, window.xy_m)
             return False
         measured = Pose2D(fitted.x_m, fitted.y_m, fitted.theta_rad, kf.local.t)
         relative = measured.relative_to(rendered)
@@ -700,7 +715,13 @@ class GraphSlam:
             self.graph.add_constraint(c.old_node, c.new_node, c.relative, sigmas, robust=True)
             self.stats.loop_closures += 1
         self._last_closure_path_m = kf.path_m
+        # The graph moved: old answers were given about other estimates.
+        self._rejected.clear()
         return True
+
+    def _chain_key(self, candidate: Keyframe) -> tuple[int, int]:
+        half = max(1, self.config.graph.loop_map_keyframes // 2)
+        return (candidate.node // half, 0)
 
     def _loop_target(self, kf: Keyframe, candidate: Keyframe) -> _LoopMap:
         """A map of the chain of old keyframes around `candidate`, at their optimised poses.
@@ -714,7 +735,7 @@ class GraphSlam:
         """
         g = self.config.graph
         half = max(1, g.loop_map_keyframes // 2)
-        key = (candidate.node // half, 0)
+        key = self._chain_key(candidate)
         first = max(0, key[0] * half - half // 2)
         last = min(len(self.keyframes) - 1, first + 2 * half)
         radius = g.loop_map_radius_m
@@ -806,6 +827,52 @@ def loop_search(config: GraphConfig, since_m: float) -> tuple[float, Window]:
         config.loop_window_rad + config.loop_window_rad_per_m * since_m,
     )
     return max(config.loop_radius_m, drift), Window(drift, heading)
+
+
+class RejectedSearches:
+    """Loop searches rejected since the last accepted closure, so as not to ask the same
+    question twice (the cost of a wide search is paid once per place, not once per keyframe).
+
+    A search of a chain of old keyframes (`key`) that was rejected (poor or ambiguous) is not
+    repeated for a keyframe within `loop_retry_m` and `loop_retry_rad` of the rejected one,
+    both seen from the candidate then (at its current pose), unless the window grew by more
+    than `loop_retry_m` since (the drift grew). Cleared when a closure moves the graph.
+    """
+
+    def __init__(self, config: GraphConfig) -> None:
+        self.config = config
+        self._held: dict[tuple[int, int], tuple[int, Pose2D, float]] = {}
+
+    def note(self, key: tuple[int, int], node: int, asked: Pose2D, window_m: float) -> None:
+        """A search of chain `key` for a keyframe at `asked` (in candidate `node`'s frame)
+        over a `window_m` window was rejected."""
+        if self.config.loop_retry_m > 0:
+            self._held[key] = (node, asked, window_m)
+
+    def node(self, key: tuple[int, int]) -> int | None:
+        """The candidate of the rejected search of chain `key`, if one is held."""
+        held = self._held.get(key)
+        return None if held is None else held[0]
+
+    def repeats(
+        self, key: tuple[int, int], candidate: Pose2D, pose: Pose2D, window_m: float
+    ) -> bool:
+        """True if searching chain `key` for a keyframe at `pose` (map frame) over `window_m`
+        asks again what was rejected; `candidate`: the current pose of `node(key)`."""
+        g = self.config
+        held = self._held.get(key)
+        if g.loop_retry_m <= 0 or held is None:
+            return False
+        _, then, then_window_m = held
+        now = pose.relative_to(candidate)
+        return (
+            math.hypot(now.x - then.x, now.y - then.y) <= g.loop_retry_m
+            and abs(math.remainder(now.theta - then.theta, math.tau)) <= g.loop_retry_rad
+            and window_m <= then_window_m + g.loop_retry_m
+        )
+
+    def clear(self) -> None:
+        self._held.clear()
 
 
 @dataclass(frozen=True)
@@ -915,7 +982,14 @@ def verify_loop(
         refine=False,
         occupied_threshold=OCCUPIED_BELIEF,
         prior_at_edge=config.loop_window_prior,
+        max_grid_score=config.loop_max_grid_score,
     )
+    # Nothing under the bound (or too near it for the ambiguity test to be exact): no pose
+    # of the window can pass; the fine fit is not made.
+    if coarse.grid_score is not None and (
+        coarse.grid_score > config.loop_max_grid_score - config.loop_min_ambiguity
+    ):
+        return None, "poor"
     fitted = search(
         target,
         hx,

@@ -67,6 +67,8 @@ class Match:
         ambiguity: Best score of a pose farther than `AMBIGUITY_DISTANCE_CELLS` from the
             result, minus the result's score, in the same units (small: another place fits
             nearly as well; None when not computed).
+        grid_score: The grid search's best mean value under the (thinned) hits, of FREE
+            (inf: no pose under `search`'s `max_grid_score`; None: no grid search).
     """
 
     x_m: float
@@ -75,6 +77,7 @@ class Match:
     score: float
     hit_ratio: float
     ambiguity: float | None = None
+    grid_score: float | None = None
 
 
 def min_pyramid(values: Pyramid, levels: int) -> Pyramid:
@@ -125,7 +128,8 @@ def _block_score(
 
 
 @kernel(
-    "Tuple((f8, f8, f8, f8, f8))(u2[:, :, ::1], f8[::1], f8[::1], f8, f8, f8, i8, i8, f8, i8, f8)"
+    "Tuple((f8, f8, f8, f8, f8))"
+    "(u2[:, :, ::1], f8[::1], f8[::1], f8, f8, f8, i8, i8, f8, i8, f8, f8)"
 )
 def bnb_search(
     pyramid: Pyramid,
@@ -139,6 +143,7 @@ def bnb_search(
     angle_step_rad: float,
     exclude_px: int,
     prior: float,
+    max_per_hit: float,
 ) -> tuple[float, float, float, float, float]:
     """Best pose of the window (exact on its grid), and the best one away from it.
 
@@ -154,10 +159,14 @@ def bnb_search(
         prior: Cost of a translation by one cell from the centre, squared, in score units
             (as Cartographer's real-time matcher weighs its delta: it breaks the tie along
             a plain corridor in favour of the prediction).
+        max_per_hit: Only poses scoring at most this (mean value per hit, prior included)
+            are of interest: a block whose bound is above it is pruned at its level, however
+            coarse (Cartographer's minimum score of its global search); inf: none.
 
     Returns:
         (x_px, y_px, theta, mean value per hit of the best pose, same for the best pose
-        farther than `exclude_px`; inf if none or skipped).
+        farther than `exclude_px`; inf if none or skipped). With no pose at most
+        `max_per_hit`: the centre and inf.
     """
     levels = pyramid.shape[0] - 1
     n_angles = 2 * angle_steps + 1
@@ -176,7 +185,10 @@ def bnb_search(
     best_i = 0
     best_j = 0
     second = np.inf
+    ceiling = max_per_hit * n if max_per_hit < np.inf else np.inf
     for rnd in range(2 if exclude_px > 0 else 1):
+        if rnd == 1 and best == np.inf:
+            break
         cap = 4096
         st_level = np.empty(cap, dtype=np.int64)
         st_a = np.empty(cap, dtype=np.int64)
@@ -218,7 +230,7 @@ def bnb_search(
             st_j[top] = roots_j[k]
             st_bound[top] = roots_b[k]
             top += 1
-        limit = np.inf
+        limit = ceiling
         while top > 0:
             top -= 1
             level = st_level[top]
@@ -321,6 +333,7 @@ def search(
     fit_prior_per_cell: float = FIT_PRIOR_PER_CELL,
     fit_prior_per_rad: float = FIT_PRIOR_PER_RAD,
     angle_step_range_m: float = ANGLE_STEP_RANGE_M,
+    max_grid_score: float = math.inf,
 ) -> Match:
     """Match hits (robot frame, m) to `target` within `window` around `start` (x, y, theta).
 
@@ -345,6 +358,10 @@ def search(
         fit_prior_per_rad: The same for one radian of heading.
         angle_step_range_m: The heading grid's step moves a hit this far away by about one
             cell (smaller: a coarser heading grid, for a first pass over a wide window), m.
+        max_grid_score: The grid search looks only for poses whose mean value under the
+            hits (of FREE, never-seen cells as free, prior included) is at most this, and
+            prunes the rest at the coarsest level it can (`Match.grid_score` is inf when none
+            is); inf: no bound.
     """
     cell = target.cell_size_m
     inv = 1.0 / cell
@@ -353,7 +370,8 @@ def search(
     hy = np.ascontiguousarray(hits_y_m * inv)
     second = grid_best = math.inf
     window_px = math.ceil(window.xy_m * inv)
-    if window_px >= 1 or window.theta_rad > 0.0:
+    searched = window_px >= 1 or window.theta_rad > 0.0
+    if searched:
         distance = np.hypot(hits_x_m, hits_y_m)
         near = distance <= max(grid_range_m, float(np.median(distance)) if distance.size else 0)
         gx, gy = np.ascontiguousarray(hx[near]), np.ascontiguousarray(hy[near])
@@ -386,6 +404,7 @@ def search(
             step,
             math.ceil(ambiguity_m * inv) if ambiguity_m > 0 else 0,
             prior_at_edge * FREE * gx.size / max(window_px, 1) ** 2,
+            max_grid_score * FREE,
         )
         x, y = (bx + ix0) * cell, (by + iy0) * cell
     px, py = target.to_index_px(x, y)
@@ -411,7 +430,8 @@ def search(
     )
     wx, wy = target.index_px_to_world(px, py)
     ambiguity = None if ambiguity_m <= 0 else float((second - grid_best) / 65535.0)
-    return Match(wx, wy, float(theta), float(score), float(ratio), ambiguity)
+    grid_score = float(grid_best / FREE) if searched else None
+    return Match(wx, wy, float(theta), float(score), float(ratio), ambiguity, grid_score)
 
 
 __all__ = [
