@@ -215,8 +215,20 @@ class MissionControl:
         return body
 
     def _store_earlier(self, body: dict[str, Any]) -> None:
-        if self.store is not None:
+        """Save an earlier run's mission as changed here (a failure is an alert, as in
+        `_persist`: this server shows the change, the next one would not)."""
+        if self.store is None:
+            return
+        try:
             self.store.update_earlier(body, self.clock())
+        except Exception as exc:
+            log.exception("saving mission %s failed", body["id"])
+            self.state.raise_alert(
+                "server:mission-store",
+                AlertLevel.ERROR,
+                "server",
+                f"missions are not being saved: {exc!r}",
+            )
 
     def stop(self) -> None:
         """Everything stops: zero velocity, STOP motion, every mission and the goal cancelled."""

@@ -118,6 +118,19 @@ def test_a_resumed_exploration_keeps_return_home(settings: Settings) -> None:
         assert new["resumed_from"] == "m2" and new["state"] == "active"
 
 
+def test_cancelling_an_interrupted_mission_on_a_broken_store_is_an_alert(
+    settings: Settings,
+) -> None:
+    killed_run_missions(settings.data_dir)
+    with authorized_client(create_app(settings)) as client:
+        runtime = client.app.state.runtime  # type: ignore[attr-defined]
+        runtime.missions.store.close()  # the database is gone (a full disk, a lost mount)
+        cancelled = client.delete("/api/missions/m2")
+        assert cancelled.status_code == 200 and cancelled.json()["state"] == "cancelled"
+        (alert,) = [a for a in runtime.state.alerts() if a.key == "server:mission-store"]
+        assert alert.level == AlertLevel.ERROR and "not being saved" in alert.message
+
+
 def test_a_damaged_row_is_never_succeeded(tmp_path: Path) -> None:
     store = MissionStore(tmp_path / "missions.sqlite", "run-a")
     store.save({"id": "m7", "state": "active", "kind": "explore", "message": ""}, 1.0)
