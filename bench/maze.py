@@ -815,7 +815,14 @@ def main() -> int:
     parser.add_argument(
         "--budget-s", type=float, default=3600.0, help="exploration budget, sim s (default 3600)"
     )
+    parser.add_argument(
+        "--no-carry",
+        action="store_true",
+        help="guidance stops on a stale SLAM pose (`--carry-max-s 0`: no driving on odometry)",
+    )
     args = parser.parse_args()
+    if args.no_carry:
+        NODE_ARGS["guidance"] = ["--carry-max-s", "0"]
     if args.explore_floor is not None:
         from bot.floors import FloorSpec, generate_floor, parse_size, write_floor
 

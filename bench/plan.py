@@ -229,7 +229,11 @@ def bench_live() -> None:
     grid, poses, goal = live_floor_grid()
     base = replace(CFG_KEEP_AWAY, inflation_radius_m=0.12)
     for cfg, what in (
-        (base, "keep-away + unknown cost (the node's)"),
+        (base, "keep-away + unknown cost (the node's), heuristic with the unknown cost"),
+        (
+            replace(base, unknown_heuristic=False),
+            "keep-away + unknown cost, plain octile heuristic (before)",
+        ),
         (replace(base, unknown_weight=0.0), "keep-away, unknown costs as free (unknown_weight 0)"),
     ):
         _bench_live_case(grid, poses, goal, cfg, what)

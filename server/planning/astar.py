@@ -131,10 +131,16 @@ def _search(
     tie: float,
     max_penalty: float,
     diagonal: float,
+    ball_weight: float = 0.0,
+    ball_radius: float = 0.0,
 ) -> tuple[I64Array, float, int]:
     """A* over flat cell indices; returns (path of flat indices, cost, expansions).
 
     A diagonal step costs `diagonal` (sqrt(2): true lengths; 1: the seed's uniform costs).
+    The heuristic is ``h + ball_weight * min(ball_radius, h)``: with every cell nearer the goal
+    than `ball_radius` (cells) costing at least `ball_weight` extra per cell of step (a goal deep
+    in unknown space, `goal_ball`), the last `ball_radius` of any path costs that much more, and
+    the heuristic stays consistent (0, 0: the plain one).
 
     Works on a copy of the grid padded by one blocked cell (no bounds checks), keeps one status
     byte per cell (blocked, closed, seen, parent direction), and orders the open list by
@@ -167,6 +173,7 @@ def _search(
     sr = s // w2
     sc = s - sr * w2
     h0 = _heuristic(abs(sr - gr), abs(sc - gc), kind)
+    h0 += ball_weight * min(ball_radius, h0)
     heap[0] = (np.int64(h0 * hw * scale) << idx_bits) | s
     size = 1
     expansions = 0
@@ -230,6 +237,7 @@ def _search(
             g[v] = gv
             info[v] = (iv & 15) | 4 | (k << 4)
             hv = _heuristic(abs(vr - gr), abs(vc - gc), kind)
+            hv += ball_weight * min(ball_radius, hv)
             key = (np.int64((gv + hv * hw) * scale) << idx_bits) | v
             if (key >> idx_bits) <= (top >> idx_bits):
                 # no worse than the node just expanded, hence than the whole heap: LIFO
@@ -256,6 +264,38 @@ def _search(
         if i > 0:
             x -= off[info[x] >> 4]
     return path, g[t], expansions
+
+
+@numba.njit(cache=True)
+def goal_ball(
+    blocked: BoolArray, penalty: F32Array, goal_r: int, goal_c: int, weight: float
+) -> float:
+    """Euclidean distance, cells, from the goal cell to the nearest cell that is free and
+    costs less than `weight` extra (0: the goal cell is one): every cell nearer than this costs
+    at least `weight` extra or is blocked. Searched in square rings outwards (O(r²) cells); off
+    the grid counts as blocked."""
+    h, w = blocked.shape
+    best2 = -1
+    k = 0
+    while best2 < 0 or k * k < best2:
+        if k > h + w:
+            break
+        for r in range(goal_r - k, goal_r + k + 1):
+            if r < 0 or r >= h:
+                continue
+            edge = r == goal_r - k or r == goal_r + k
+            step = 1 if edge else 2 * k
+            c = goal_c - k
+            while c <= goal_c + k:
+                if 0 <= c < w and not blocked[r, c] and penalty[r, c] < weight:
+                    d2 = (r - goal_r) ** 2 + (c - goal_c) ** 2
+                    if best2 < 0 or d2 < best2:
+                        best2 = d2
+                c += step if step > 0 else 1
+        k += 1
+    if best2 < 0:
+        return float(h + w)
+    return math.sqrt(best2)
 
 
 @numba.njit(cache=True)
@@ -557,6 +597,11 @@ def plan(
             space.blocked, start[0] * w + start[1], goal[0] * w + goal[1], _TIE_BREAK
         )
     else:
+        ball_w, ball_r = 0.0, 0.0
+        unknown_w = cfg.unknown_weight if cfg.unknown_as_free else 0.0
+        if unknown_w > 0.0 and cfg.unknown_heuristic and cfg.heuristic == "octile" and not uniform:
+            ball_w = unknown_w * (1.0 - 1e-6)  # below float32 round-off of the penalties
+            ball_r = goal_ball(space.blocked, space.penalty, goal[0], goal[1], ball_w)
         flat, cost, expansions = _search(
             space.blocked,
             space.penalty,
@@ -566,6 +611,8 @@ def plan(
             _TIE_BREAK,
             space.max_penalty,
             1.0 if uniform else _SQRT2,
+            ball_w,
+            ball_r,
         )
     if len(flat) == 0:  # cannot happen when labels are right; kept as a guard
         raise NoPathFound(f"no path from {start} to {goal}")

@@ -41,6 +41,10 @@ class PlannerConfig:
             through unknown space, and a route to a goal in unknown space stays in known space
             until the frontier nearest the goal along it (it enters the unknown sooner only where
             that saves more than this share of the unknown part). 0: unknown costs as free.
+        unknown_heuristic: With the octile heuristic and true step costs, add the unknown cost
+            of the last stretch to a goal in unknown space (`astar.goal_ball`: within the
+            distance to the nearest cheaper cell, every step costs `unknown_weight` more): still
+            consistent, so still optimal, and fewer expansions. False: the plain octile.
         heuristic: A* heuristic. All three are admissible for the true 1 / sqrt(2) step costs,
             so all give optimal paths; octile is the tightest (fewest expansions).
         step_costs: "true": a step costs its length (1 straight, sqrt(2) diagonal). "uniform":
@@ -78,6 +82,7 @@ class PlannerConfig:
     clearance_distance_m: float = 0.2
     clearance_weight: float = 1.0
     unknown_weight: float = 0.3
+    unknown_heuristic: bool = True
     heuristic: Heuristic = "octile"
     step_costs: StepCosts = "true"
     jump_points: bool = True

@@ -315,3 +315,51 @@ def test_heap_key_scale_coarsens_only_when_needed() -> None:
     assert key_scale(802 * 802, 20, 1e6) < 2.0**20
     with pytest.raises(ValueError, match="too large"):
         key_scale(1 << 40, 41, 1e6)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_goal_deep_in_unknown_space_stays_optimal_with_fewer_expansions(seed: int) -> None:
+    """The unknown-space cost in the heuristic (`goal_ball`): same optimal cost as Dijkstra,
+    fewer cells expanded than the plain octile heuristic."""
+    rng = np.random.default_rng(seed)
+    h, w = 40, 60
+    cells = np.where(rng.random((h, w)) < 0.06, 127, -127).astype(np.int8)
+    rr, cc = np.mgrid[0:h, 0:w]
+    gr, gc = int(rng.integers(12, 28)), int(rng.integers(42, 52))
+    radius = float(rng.uniform(8.0, 14.0))
+    cells[(rr - gr) ** 2 + (cc - gc) ** 2 < radius**2] = 0  # unknown around the goal
+    cells[gr, gc] = 0
+    grid = OccupancyGrid(cells, 0.0, 0.0, CELL_M)
+    cfg = PlannerConfig(
+        inflation_radius_m=0.05,
+        clearance_distance_m=0.15,
+        clearance_weight=1.0,
+        unknown_weight=0.3,
+        start_search_radius_m=0.0,
+        goal_search_radius_m=0.0,
+        simplify=False,
+    )
+    space = compute_cspace(grid, cfg)
+    free = np.argwhere(~space.blocked[:, :10])
+    start = tuple(int(v) for v in free[rng.integers(len(free))])
+    goal = (gr, gc)
+    costs = reference_costs(space, start)
+    if not np.isfinite(costs[goal]):
+        pytest.skip("goal walled off in this draw")
+    ball = astar.goal_ball(space.blocked, space.penalty, gr, gc, 0.3 * (1 - 1e-6))
+    assert ball >= radius - 2.0, "the unknown disc (less its inflated obstacles' reach)"
+    result = plan(space, grid_to_world(space, *start), grid_to_world(space, *goal), cfg)
+    assert result.cost == pytest.approx(costs[goal], rel=1e-6)
+    assert check_cell_path(space, result.cells) == pytest.approx(result.cost, rel=1e-9)
+    _, plain_cost, plain_expansions = astar._search(
+        space.blocked,
+        space.penalty,
+        start[0] * w + start[1],
+        gr * w + gc,
+        0,
+        1e-9,
+        space.max_penalty,
+        math.sqrt(2.0),
+    )
+    assert plain_cost == pytest.approx(result.cost, rel=1e-6)
+    assert result.expansions < plain_expansions
