@@ -63,6 +63,10 @@ CAMERA_FOV_RAD = math.radians(50.0)
 MIN_VIEW_SPAN_M = 1.5
 """The fit frames at least this much (a map of a few cells, or none)."""
 
+LIGHT_AMBIENT = 1.6
+"""The 3D view's ambient light (three.js intensity): the floor's colours as the map has them."""
+LIGHT_SUN = 1.0
+"""Its directional light, from above a little south: the walls' sides shaded apart."""
 _UNKNOWN_RGB = np.array([96, 102, 112], dtype=np.float64)
 _FREE_RGB = np.array([226, 230, 236], dtype=np.float64)
 _OCCUPIED_RGB = np.array([18, 20, 26], dtype=np.float64)
@@ -506,6 +510,15 @@ class Viz3D:
     def _build_scene(self) -> None:
         scene = self._server.scene
         scene.set_up_direction("+z")
+        # lit by lights of its own: viser's default environment map is an HDRI the browser
+        # fetches, and offline (a lab without internet, the tests) the scene then starts almost
+        # black (the free floor, RGB 226, drawn at about 28)
+        scene.configure_environment_map(None)
+        scene.configure_default_lights(enabled=False, cast_shadow=False)
+        scene.add_light_ambient("/light/ambient", intensity=LIGHT_AMBIENT)
+        scene.add_light_directional(
+            "/light/sun", intensity=LIGHT_SUN, wxyz=(math.cos(0.3), math.sin(0.3), 0.0, 0.0)
+        )
         scene.add_grid(
             "/grid",
             width=12.0,

@@ -9,6 +9,7 @@ import urllib.request
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
 import pytest
 from gs_stack import REPO, Stack, ground_station, wait_for
 from viser_client import viser_floor_click
@@ -78,5 +79,13 @@ def test_the_3d_view_renders_in_chromium(stack: Stack, artifacts_dir: Path) -> N
             page.wait_for_timeout(3000)  # software WebGL: let the map texture arrive and draw
             page.screenshot(path=str(artifacts_dir / "viz3d.png"))
             assert errors == [], errors
+            # lit, not almost black (issue 22.7): the fitted maze's free floor (RGB 226) fills
+            # the middle of the view; unlit (an HDRI that cannot load offline) two runs gave 30, 109
+            from PIL import Image
+
+            grey = np.asarray(Image.open(artifacts_dir / "viz3d.png").convert("L"), dtype=float)
+            h, w = grey.shape
+            middle = grey[int(0.4 * h) : int(0.75 * h), int(0.35 * w) : int(0.65 * w)]
+            assert float(np.percentile(middle, 75)) > 150, float(np.percentile(middle, 75))
         finally:
             browser.close()
