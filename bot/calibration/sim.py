@@ -24,6 +24,7 @@ from bot.calibration.umbmark import (
     SquareRun,
     UmbmarkErrors,
     calibrate,
+    square_starts,
     umbmark_errors,
 )
 from bot.sim.fakebot import FakeBot
@@ -52,13 +53,6 @@ class UmbmarkConfig:
     settle_s: float = 0.5
     motion_timeout_s: float = 30.0
     wheels_only: bool = True
-
-
-def square_starts(start: Pose2D, side_m: float) -> dict[Direction, Pose2D]:
-    """Start poses of the CCW and CW squares so both cover the same patch (world frame)."""
-    c, s = math.cos(start.theta), math.sin(start.theta)
-    cw = Pose2D(start.x - s * side_m, start.y + c * side_m, start.theta, start.t)
-    return {"ccw": start, "cw": cw}
 
 
 def drive_square(

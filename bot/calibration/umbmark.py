@@ -40,7 +40,16 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
+from botlab.types import Pose2D
+
 Direction = Literal["cw", "ccw"]
+
+
+def square_starts(start: Pose2D, side_m: float) -> dict[Direction, Pose2D]:
+    """Start poses of the CCW and CW squares so both cover the same patch (world frame)."""
+    c, s = math.cos(start.theta), math.sin(start.theta)
+    cw = Pose2D(start.x - s * side_m, start.y + c * side_m, start.theta, start.t)
+    return {"ccw": start, "cw": cw}
 
 
 class CalibrationError(ValueError):

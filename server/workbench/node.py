@@ -39,7 +39,13 @@ from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 from bot.calibration.procedure import measure_runs
-from bot.calibration.umbmark import CalibrationError, CalibrationResult, Direction, SquareRun
+from bot.calibration.umbmark import (
+    CalibrationError,
+    CalibrationResult,
+    Direction,
+    SquareRun,
+    square_starts,
+)
 from botlab import channels as ch
 from botlab import codec
 from botlab.bus import Bus, Encoder
@@ -784,8 +790,6 @@ class Workbench:
         factors = (status.c_left, status.c_right, status.track_m)
         if ask is None:
             start = self._wait(lambda: self._latest.get("truth"), "TRUE_POSE", 2.0)
-            from bot.calibration.sim import square_starts  # the sim's world (numba): lazily
-
             self._marks = square_starts(start, side_m)
         before = self.umbmark_runs(
             "before", runs=runs, side_m=side_m, speed_m_s=speed_m_s, ask=ask,

@@ -14,7 +14,7 @@ Pure: runs in, dataclasses out.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -243,14 +243,15 @@ class SquareBlocked:
 
 def square_blocked(
     grid: OccupancyGrid,
-    start: Pose2D,
+    starts: Mapping[Direction, Pose2D],
     side_m: float,
     *,
     clearance_m: float,
     occupied_above: int = 0,
 ) -> SquareBlocked | None:
-    """The first point of the CW or the CCW square from `start` (sides of `side_m`, the
-    first along the start heading) whose distance to a wall of `grid` is under `clearance_m`
+    """The first point of the CW or the CCW square, each from its start in `starts` (sides of
+    `side_m`, the first along the start heading; `bot.calibration.umbmark.square_starts` gives
+    the workbench's, both over one patch) whose distance to a wall of `grid` is under `clearance_m`
     (the robot's radius and a margin); None when both squares fit. Unknown cells do not block
     (a square over unmapped floor is the operator's call); off the grid does not either."""
     walls = np.asarray(grid.cells) > np.int8(occupied_above)
@@ -265,8 +266,8 @@ def square_blocked(
             near[max(0, dr) : h - max(0, -dr), max(0, dc) : w - max(0, -dc)] |= src
     step_m = grid.cell_size_m / 2
     samples = max(2, math.ceil(side_m / step_m) + 1)
-    heading = np.array([math.cos(start.theta), math.sin(start.theta)])
-    for direction in ("cw", "ccw"):
+    for direction, start in starts.items():
+        heading = np.array([math.cos(start.theta), math.sin(start.theta)])
         turn = -1.0 if direction == "cw" else 1.0
         side = np.array([-heading[1], heading[0]]) * turn
         corner = np.array([start.x, start.y])

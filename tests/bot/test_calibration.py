@@ -15,7 +15,6 @@ from bot.calibration.sim import (
     benchmark,
     measure_umbmark,
     run_umbmark,
-    square_starts,
 )
 from bot.calibration.umbmark import (
     CalibrationError,
@@ -24,6 +23,7 @@ from bot.calibration.umbmark import (
     calibrate,
     diameter_ratio,
     error_angles,
+    square_starts,
     track_ratio,
     umbmark_errors,
 )

@@ -388,7 +388,12 @@ def test_explore_comes_home_unless_told_not_to_and_says_so(stack: Stack, page: A
             home.set_checked(want)
             page.click("#btn-explore")
             mission = wait_for(
-                lambda: (m := stack.api("/api/state")["mission"]) and m["kind"] == "explore" and m,
+                lambda: (
+                    (m := stack.api("/api/state")["mission"])
+                    and m["kind"] == "explore"
+                    and m["id"] not in created  # the new one, not the one just cancelled
+                    and m
+                ),
                 5.0,
                 "the exploration",
             )

@@ -19,6 +19,8 @@ from typing import Any
 import pytest
 from gs_stack import REPO, Stack, dashboard_page, ground_station, wait_for
 
+from bot.world import load_world
+
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 SPEED = 4.0
 """The sim's speed-up. At 8x on a loaded 2-core machine (the sim fell to 6x) two passes in four
@@ -32,6 +34,11 @@ def stack(module_lcm_url: str) -> Iterator[Stack]:
     logs = REPO / "artifacts" / "browser-workbench"
     logs.mkdir(parents=True, exist_ok=True)
     with ground_station(module_lcm_url, logs, viser=False, world="square", speed=SPEED) as s:
+        # the stand-in SLAM map is in the world's frame: odometry onto the world's start too, so
+        # the pose the map checks (UMBmark's room) is where the robot is, as with a real SLAM
+        start = load_world("square").start
+        back = {"x": start.x, "y": start.y, "theta": start.theta, "relocate_slam": False}
+        s.api("/api/pose", "POST", back)
         yield s
 
 

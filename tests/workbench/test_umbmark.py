@@ -154,6 +154,7 @@ def test_a_cancelled_session_stops_and_restores_gyrodometry(lcm_url: str) -> Non
 
 
 def test_the_squares_are_checked_against_the_map_before_driving() -> None:
+    from bot.calibration.umbmark import square_starts
     from botlab.types import OccupancyGrid, Pose2D
     from server.workbench.umbmark import square_blocked
 
@@ -161,14 +162,21 @@ def test_the_squares_are_checked_against_the_map_before_driving() -> None:
     cells[:, 70] = 127  # a wall at x = 3.5 m
     grid = OccupancyGrid(cells, 0.0, 0.0, 0.05)
     start = Pose2D(2.0, 2.5, 0.0)
-    assert square_blocked(grid, start, 1.0, clearance_m=0.1) is None  # 1 m squares fit
-    blocked = square_blocked(grid, start, 1.45, clearance_m=0.1)  # the far side within 5 cm
+    here = {"cw": start, "ccw": start}  # both squares from one spot (a bot placed by hand)
+    assert square_blocked(grid, here, 1.0, clearance_m=0.1) is None  # 1 m squares fit
+    blocked = square_blocked(grid, here, 1.45, clearance_m=0.1)  # the far side within 5 cm
     assert blocked is not None and blocked.direction == "cw"
     assert blocked.x_m == pytest.approx(3.4, abs=0.05)  # where the path comes near the wall
     # facing the other way the squares go to the left and right of that heading
     cells[40, :] = 127  # a wall at y = 2.0 m: on the right of a robot facing +x
-    blocked = square_blocked(grid, start, 1.0, clearance_m=0.1)
+    blocked = square_blocked(grid, here, 1.0, clearance_m=0.1)
     assert blocked is not None and blocked.direction == "cw"
+    # the workbench's squares both cover the patch ahead and to the left: a wall on the right
+    # is no obstacle to them
+    assert square_blocked(grid, square_starts(start, 1.0), 1.0, clearance_m=0.1) is None
     facing_west = Pose2D(2.0, 2.5, math.pi)  # the CW square now goes to +y, the CCW one to -y
-    blocked = square_blocked(grid, facing_west, 1.0, clearance_m=0.1)
+    west = {"cw": facing_west, "ccw": facing_west}
+    blocked = square_blocked(grid, west, 1.0, clearance_m=0.1)
     assert blocked is not None and blocked.direction == "ccw"
+    blocked = square_blocked(grid, square_starts(facing_west, 1.0), 1.0, clearance_m=0.1)
+    assert blocked is not None  # to the left of west is -y: the wall at y = 2.0 m

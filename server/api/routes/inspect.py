@@ -16,6 +16,7 @@ from botlab.channels import CHANNELS
 from botlab.jsonable import to_jsonable
 from server.api.deps import RuntimeDep
 from server.api.runtime import Runtime
+from server.core.security import ERROR_BODY
 from server.station.messages import MessageLog, units_tree
 
 router = APIRouter(prefix="/inspect", tags=["inspect"])
@@ -69,7 +70,11 @@ def list_channels(runtime: RuntimeDep) -> list[ChannelSummary]:
     return [_summary(name, stats.get(name)) for name in names]
 
 
-@router.get("/{channel}", response_model=ChannelMessage)
+@router.get(
+    "/{channel}",
+    response_model=ChannelMessage,
+    responses={404: {"description": "a channel never heard", **ERROR_BODY}},
+)
 def get_channel(
     channel: Annotated[str, PathParam(max_length=64, pattern=r"^[A-Za-z0-9_]+$")],
     runtime: RuntimeDep,

@@ -16,6 +16,7 @@ from fastapi import APIRouter, Response
 from fastapi import Path as PathParam
 from pydantic import BeforeValidator, Field
 
+from bot.calibration.umbmark import square_starts
 from botlab.jsonable import to_jsonable
 from server.api.deps import RuntimeDep
 from server.api.models import Strict
@@ -222,19 +223,20 @@ def start_umbmark(body: UmbmarkCreate, runtime: RuntimeDep) -> dict[str, Any]:
 
 def check_room(runtime: Runtime, side_m: float) -> None:
     """409 when the map shows a wall within SQUARE_CLEARANCE_M of the CW or the CCW square
-    from the robot's pose (no map or no pose: nothing to check)."""
+    as the workbench drives them from the robot's pose (both over the patch ahead and to the
+    left: `square_starts`); no map or no pose: nothing to check."""
     grid, best = runtime.state.occupancy_grid(), runtime.state.best_pose()
     if grid is None or best is None:
         return
-    blocked = square_blocked(grid, best[1], side_m, clearance_m=SQUARE_CLEARANCE_M)
+    starts = square_starts(best[1], side_m)
+    blocked = square_blocked(grid, starts, side_m, clearance_m=SQUARE_CLEARANCE_M)
     if blocked is not None:
-        side = "right" if blocked.direction == "cw" else "left"
         raise ServiceError(
             409,
             f"the {side_m:g} m squares do not fit here: the {blocked.direction.upper()} square "
-            f"(to the {side}) passes within {SQUARE_CLEARANCE_M:g} m of a wall at "
-            f"({blocked.x_m:.2f}, {blocked.y_m:.2f}) m; drive the robot to open floor (or the "
-            "square world) or use a smaller side",
+            f"(over the patch ahead and to the left) passes within {SQUARE_CLEARANCE_M:g} m "
+            f"of a wall at ({blocked.x_m:.2f}, {blocked.y_m:.2f}) m; drive the robot to open "
+            "floor (or the square world) or use a smaller side",
         )
 
 

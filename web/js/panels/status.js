@@ -135,6 +135,10 @@ export class StatusPanel {
   constructor() {
     /** @type {Mission|null} the last running mission seen, to tell when it ends */
     this.lastRunning = null;
+    /** @type {(() => void)|null} folds the rates into the status bar's room again */
+    this.fitRates = null;
+    /** @type {ResizeObserver|null} */
+    this.ratesObserver = null;
   }
 
   /** @param {StatusFrame} status */
@@ -196,20 +200,32 @@ export class StatusPanel {
     items.push(more);
     box.replaceChildren(...items);
     // what does not fit whole goes behind "+N" (its tooltip lists it): no channel cut mid-word
-    const folded = [];
-    const showMore = () => {
-      const n = folded.length + silent.length;
-      more.textContent = n ? `+${n}${folded.length ? "" : " silent"}` : "";
-      more.title = [...folded.map((e) => e.textContent), ...silent.map((c) => `${c} (silent)`)].join("\n");
-      more.classList.toggle("hidden", n === 0);
-    };
-    showMore();
     const shown = items.slice(0, -1);
-    while (shown.length && box.clientWidth > 0 && box.scrollWidth > box.clientWidth + 1) {
-      const last = /** @type {HTMLElement} */ (shown.pop());
-      last.classList.add("hidden");
-      folded.unshift(last);
+    const fit = () => {
+      const folded = [];
+      const showMore = () => {
+        const n = folded.length + silent.length;
+        more.textContent = n ? `+${n}${folded.length ? "" : " silent"}` : "";
+        more.title = [...folded.map((e) => e.textContent), ...silent.map((c) => `${c} (silent)`)].join("\n");
+        more.classList.toggle("hidden", n === 0);
+      };
+      for (const el of shown) el.classList.remove("hidden");
       showMore();
+      let i = shown.length;
+      while (i > 0 && box.clientWidth > 0 && box.scrollWidth > box.clientWidth + 1) {
+        const last = shown[--i];
+        last.classList.add("hidden");
+        folded.unshift(last);
+        showMore();
+      }
+    };
+    fit();
+    // the box's width is what its neighbours leave (an alert chip, the counters), not its content:
+    // fit again whenever they change it, not only when the next rates frame comes
+    this.fitRates = fit;
+    if (!this.ratesObserver) {
+      this.ratesObserver = new ResizeObserver(() => this.fitRates && this.fitRates());
+      this.ratesObserver.observe(box);
     }
     $("ws-dropped").textContent = `ws dropped ${rates.ws_dropped ?? 0}`;
   }
