@@ -12,15 +12,13 @@ value, or a true pose inside a wall or off the map: the sim then starts at the w
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 from bot.world import World
+from botlab.atomic import write_atomically
 from botlab.types import Pose2D
 
 FORMAT = "botlab-sim-pose/1"
@@ -63,22 +61,7 @@ def write(path: Path, saved: SavedPose) -> None:
         "odometry": _pose_json(saved.odometry),
     }
     text = json.dumps(body, allow_nan=False)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    dir_fd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(dir_fd)
-    finally:
-        os.close(dir_fd)
+    write_atomically(path, lambda f: f.write(text.encode("utf-8")))
 
 
 def _pose(value: object, what: str, t_s: float) -> Pose2D:

@@ -22,11 +22,8 @@ Pure: no files except `write` / `read`, no clock (times are passed in).
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
-import os
-import tempfile
 import threading
 import zipfile
 from dataclasses import dataclass, field
@@ -36,6 +33,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 import numpy.typing as npt
 
+from botlab.atomic import write_atomically
 from botlab.maptiles import MAX_CELLS, POSE_LIMIT_M, pose_within_limit
 from botlab.types import OccupancyGrid, Pose2D
 from server.slam.config import SlamMode
@@ -387,25 +385,9 @@ def write(snap: SlamSnapshot, path: Path) -> None:
         "backend": snap.backend,
         "saved_s": snap.saved_s,
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            header_bytes = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
-            named: dict[str, Any] = {f"a_{k}": v for k, v in snap.arrays.items()}
-            np.savez(f, __header__=header_bytes, **named)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    dir_fd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(dir_fd)
-    finally:
-        os.close(dir_fd)
+    header_bytes = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
+    named: dict[str, Any] = {f"a_{k}": v for k, v in snap.arrays.items()}
+    write_atomically(path, lambda f: np.savez(f, __header__=header_bytes, **named))
 
 
 def read(path: Path) -> SlamSnapshot:
