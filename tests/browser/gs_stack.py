@@ -225,6 +225,28 @@ def launch_browser(playwright: Any) -> Any:
     return playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
 
 
+@contextlib.contextmanager
+def shared_browser() -> Iterator[Any]:
+    """One chromium for a whole module (each test opens its own pages in it)."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        chromium = launch_browser(pw)
+        try:
+            yield chromium
+        finally:
+            chromium.close()
+
+
+@contextlib.contextmanager
+def recording_station(lcm_url: str, logs: Path, recordings: Path) -> Iterator[Stack]:
+    """`ground_station` (no 3D view) recording into `recordings`; its logs in `logs`."""
+    logs.mkdir(parents=True, exist_ok=True)
+    args = ("--recordings-dir", str(recordings))
+    with ground_station(lcm_url, logs, viser=False, serve_args=args) as s:
+        yield s
+
+
 def open_dashboard(browser: Any, stack: Stack, width: int, height: int, **options: Any) -> Any:
     """A new page on the dashboard, connected and with a map; its page errors collect in
     `page.errors` (each test asserts there are none)."""

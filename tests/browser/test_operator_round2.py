@@ -15,7 +15,14 @@ from typing import Any
 
 import numpy as np
 import pytest
-from gs_stack import REPO, Stack, ground_station, launch_browser, open_dashboard, wait_for
+from gs_stack import (
+    REPO,
+    Stack,
+    open_dashboard,
+    recording_station,
+    shared_browser,
+    wait_for,
+)
 
 from botlab import channels as ch
 from botlab import codec
@@ -39,22 +46,14 @@ def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def stack(module_lcm_url: str, folder: Path) -> Iterator[Stack]:
     logs = REPO / "artifacts" / "browser-operator-round2"
-    logs.mkdir(parents=True, exist_ok=True)
-    args = ("--recordings-dir", str(folder))
-    with ground_station(module_lcm_url, logs, viser=False, serve_args=args) as s:
+    with recording_station(module_lcm_url, logs, folder) as s:
         yield s
 
 
 @pytest.fixture(scope="module")
 def browser(stack: Stack) -> Iterator[Any]:
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as pw:
-        chromium = launch_browser(pw)
-        try:
-            yield chromium
-        finally:
-            chromium.close()
+    with shared_browser() as chromium:
+        yield chromium
 
 
 @pytest.fixture
@@ -405,6 +404,11 @@ def test_explore_comes_home_unless_told_not_to_and_says_so(stack: Stack, page: A
             )
             stack.api(f"/api/missions/{mission['id']}", "DELETE")
             wait_for(lambda: stack.api("/api/state")["mission"]["state"] != "active", 5.0, "end")
+            # and the dashboard has seen it end (else Explore asks to queue behind it)
+            page.wait_for_function(
+                "!['active', 'pending'].includes(botlab.store.status?.mission?.state)",
+                timeout=5000,
+            )
         # the choice is kept in this browser
         page.reload()
         page.wait_for_function("document.getElementById('conn').dataset.state === 'connected'")

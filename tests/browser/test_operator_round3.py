@@ -13,7 +13,13 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from gs_stack import REPO, Stack, ground_station, launch_browser, open_dashboard
+from gs_stack import (
+    REPO,
+    Stack,
+    open_dashboard,
+    recording_station,
+    shared_browser,
+)
 
 from botlab import channels as ch
 from botlab import codec
@@ -36,22 +42,14 @@ def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def stack(module_lcm_url: str, folder: Path) -> Iterator[Stack]:
     logs = REPO / "artifacts" / "browser-operator-round3"
-    logs.mkdir(parents=True, exist_ok=True)
-    args = ("--recordings-dir", str(folder))
-    with ground_station(module_lcm_url, logs, viser=False, serve_args=args) as s:
+    with recording_station(module_lcm_url, logs, folder) as s:
         yield s
 
 
 @pytest.fixture(scope="module")
 def browser(stack: Stack) -> Iterator[Any]:
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as pw:
-        chromium = launch_browser(pw)
-        try:
-            yield chromium
-        finally:
-            chromium.close()
+    with shared_browser() as chromium:
+        yield chromium
 
 
 @pytest.fixture

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from gs_stack import REPO, Stack, ground_station, launch_browser
+from gs_stack import REPO, Stack, recording_station, shared_browser
 
 from botlab import codec
 from botlab.bus import Bus
@@ -38,23 +38,14 @@ def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def stack(module_lcm_url: str, folder: Path) -> Iterator[Stack]:
-    logs = REPO / "artifacts"
-    logs.mkdir(exist_ok=True)
-    args = ("--recordings-dir", str(folder))
-    with ground_station(module_lcm_url, logs, viser=False, serve_args=args) as s:
+    with recording_station(module_lcm_url, REPO / "artifacts", folder) as s:
         yield s
 
 
 @pytest.fixture(scope="module")
 def browser(stack: Stack) -> Iterator[Any]:
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as pw:
-        chromium = launch_browser(pw)
-        try:
-            yield chromium
-        finally:
-            chromium.close()
+    with shared_browser() as chromium:
+        yield chromium
 
 
 @pytest.fixture(scope="module")
