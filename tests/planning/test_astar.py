@@ -327,6 +327,7 @@ def test_goal_deep_in_unknown_space_stays_optimal_with_fewer_expansions(seed: in
     rr, cc = np.mgrid[0:h, 0:w]
     gr, gc = int(rng.integers(12, 28)), int(rng.integers(42, 52))
     radius = float(rng.uniform(8.0, 14.0))
+    cells[gr - 2 : gr + 3, :] = -127  # a free band to the goal (wider than the inflation)
     cells[(rr - gr) ** 2 + (cc - gc) ** 2 < radius**2] = 0  # unknown around the goal
     cells[gr, gc] = 0
     grid = OccupancyGrid(cells, 0.0, 0.0, CELL_M)
@@ -340,12 +341,11 @@ def test_goal_deep_in_unknown_space_stays_optimal_with_fewer_expansions(seed: in
         simplify=False,
     )
     space = compute_cspace(grid, cfg)
-    free = np.argwhere(~space.blocked[:, :10])
-    start = tuple(int(v) for v in free[rng.integers(len(free))])
+    free = np.flatnonzero(~space.blocked[gr, :10])  # on the free band, 30+ cells from the goal
+    start = (gr, int(free[rng.integers(len(free))]))
     goal = (gr, gc)
     costs = reference_costs(space, start)
-    if not np.isfinite(costs[goal]):
-        pytest.skip("goal walled off in this draw")
+    assert np.isfinite(costs[goal])
     ball = astar.goal_ball(space.blocked, space.penalty, gr, gc, 0.3 * (1 - 1e-6))
     assert ball >= radius - 2.0, "the unknown disc (less its inflated obstacles' reach)"
     result = plan(space, grid_to_world(space, *start), grid_to_world(space, *goal), cfg)
