@@ -26,6 +26,7 @@ the final graph. Deterministic: no random numbers at all (the seed is for the `r
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Literal
@@ -485,33 +486,23 @@ class GraphSlam:
             reach = GRID_REFINE_CELLS * cell
         tx, ty = self._thin(hx, hy) if window.xy_m > 0 else (hx, hy)
         start = (predicted.x, predicted.y, predicted.theta)
-        if self._weak_prediction and window.theta_rad > g.coarse_above_rad:
-            # Without odometry, coarse to fine: a heading grid for hits `coarse_range_m` away
-            # over the whole window, then the fine grid over two coarse steps around its best.
-            coarse = search(
-                target,
-                tx,
-                ty,
-                start,
-                window,
-                refine=False,
-                occupied_threshold=OCCUPIED_BELIEF,
-                prior_at_edge=g.window_prior,
-                angle_step_range_m=g.coarse_range_m,
-            )
-            step = angle_step_for(g.coarse_range_m, cell)
-            start = (coarse.x_m, coarse.y_m, coarse.theta_rad)
-            window = Window(min(window.xy_m, g.coarse_fine_window_m), 2 * step)
-        found = search(
+        window_search = functools.partial(
+            search,
             target,
             tx,
             ty,
-            start,
-            window,
             refine=False,
             occupied_threshold=OCCUPIED_BELIEF,
             prior_at_edge=g.window_prior,
         )
+        if self._weak_prediction and window.theta_rad > g.coarse_above_rad:
+            # Without odometry, coarse to fine: a heading grid for hits `coarse_range_m` away
+            # over the whole window, then the fine grid over two coarse steps around its best.
+            coarse = window_search(start, window, angle_step_range_m=g.coarse_range_m)
+            step = angle_step_for(g.coarse_range_m, cell)
+            start = (coarse.x_m, coarse.y_m, coarse.theta_rad)
+            window = Window(min(window.xy_m, g.coarse_fine_window_m), 2 * step)
+        found = window_search(start, window)
         return search(
             target,
             hx,
