@@ -407,8 +407,9 @@ class SlamService:
             return
         if self._pending is not None:
             self.counters.stale_dropped += 1
+        else:  # the wait for odometry counts from the first scan waiting, so none starves
+            self._pending_since = now_s
         self._pending = scan
-        self._pending_since = now_s
 
     def on_odometry(self, pose: Pose2D) -> None:
         """An odometry pose arrived (out-of-order or non-finite ones are counted and dropped)."""
@@ -559,9 +560,16 @@ class SlamService:
 
     def _odometry_ready(self, scan: LidarScan, now_s: float) -> bool:
         last = self.odometry.last
-        if last is None or last.t >= scan.t:
+        if last is not None and last.t >= scan.t:
             return True
+        if last is None and not self._expects_odometry():
+            return True  # a run without odometry: scans alone
         return now_s - self._pending_since >= self.service.odometry_wait_s
+
+    def _expects_odometry(self) -> bool:
+        """Odometry came before, or SLAM holds an odometry anchor (a resumed checkpoint): a
+        scan that arrives first waits for it rather than being matched with no motion."""
+        return self.counters.odometry_in > 0 or getattr(self.slam, "_last_odom", None) is not None
 
     def counters_dict(self) -> dict[str, int | float]:
         """All counters (service and SLAM) for logs and status."""

@@ -85,6 +85,33 @@ def test_a_checkpoint_round_trips_the_map_pose_and_anchor_exactly(
     assert out.pose is not None and out.pose.x == pytest.approx(0.25, abs=0.03)
 
 
+@METHODS
+def test_a_resumed_slam_waits_for_odometry_before_matching_its_first_scan(method: str) -> None:
+    service = mapped_service(method)
+    snap = persist.snapshot(service.slam, mode="full_slam", map_path="", now_s=5.0)
+    fresh = SlamService(replace(MAEBOT_NODE, method=method))
+    persist.restore(fresh.slam, snap)
+    # the restarted node hears a scan first: the robot went on 0.3 m while SLAM was down
+    fresh.on_scan(ring_scan(3.0, 0.3), now_s=20.0)
+    assert fresh.step(20.01).pose is None  # waits for the odometry of its time
+    fresh.on_scan(ring_scan(3.125, 0.3), now_s=20.1)  # replaces it; the wait goes on
+    assert fresh.step(20.11).pose is None
+    fresh.on_odometry(Pose2D(0.3, 0.0, 0.0, 3.13))
+    out = fresh.step(20.12)
+    assert out.pose is not None and out.pose.x == pytest.approx(0.3, abs=0.03)
+    assert fresh.counters.without_odometry == 0
+
+
+def test_a_scan_waiting_for_odometry_that_never_comes_is_not_starved() -> None:
+    service = mapped_service()
+    service.on_odometry(Pose2D(0.05, 0.0, 0.0, 2.0))
+    for k in range(4):  # scans every 0.125 s; odometry stopped: each replaces the last
+        service.on_scan(ring_scan(2.5 + 0.125 * k, 0.05), now_s=30.0 + 0.125 * k)
+        service.step(30.0 + 0.125 * k + 0.01)
+    # once the first had waited odometry_wait_s the newest was dealt with: dropped and counted
+    assert service.counters.without_odometry == 1 and service.counters.stale_dropped == 2
+
+
 def test_a_damaged_checkpoint_is_refused(tmp_path: Path) -> None:
     path = tmp_path / "slam.ckpt.npz"
     persist.write(
