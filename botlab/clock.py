@@ -175,12 +175,22 @@ class Clock(Protocol):
         """The time now, s (monotonic: never goes back)."""
         ...
 
+    @property
+    def started(self) -> bool:
+        """Whether `now_s` is a reading yet (a sim's clock before its first stamp is not: a
+        message stamp taken then must not be paired with it)."""
+        ...
+
 
 class WallClock:
     """The machine's monotonic clock."""
 
     def now_s(self) -> float:
         return time.monotonic()
+
+    @property
+    def started(self) -> bool:
+        return True
 
 
 WALL: Clock = WallClock()
@@ -197,12 +207,18 @@ class SimClock:
 
     def __init__(self) -> None:
         self._t_s = 0.0
+        self._started = False
         self.stamps = 0
         self.behind = 0
         self.dropped = 0
 
     def now_s(self) -> float:
         return self._t_s
+
+    @property
+    def started(self) -> bool:
+        """Whether a stamp has come (before it, `now_s` is 0, not the sim's time)."""
+        return self._started
 
     def set(self, t_s: float) -> None:
         """Move the clock to `t_s`, s (sim time)."""
@@ -214,6 +230,7 @@ class SimClock:
             self.behind += 1
             return
         self._t_s = t_s
+        self._started = True
 
     def on_stamp(self, stamp: BotTime) -> None:
         """A `SIM_CLOCK` message (a `Bus.subscribe` handler)."""

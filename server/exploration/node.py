@@ -82,6 +82,8 @@ class ExplorerNode:
     time_source: Clock = WALL
     """The clock the node runs on: wall by default, the sim's under `--sim-time`."""
     requests: int = 0
+    before_clock: int = 0
+    """Stamps not taken because the node's clock had not started (`--sim-time`)."""
     _lock: threading.Lock = field(default_factory=threading.Lock)
     _pose: Pose2D | None = None
     _grid: OccupancyGrid | None = None
@@ -112,12 +114,20 @@ class ExplorerNode:
 
     def on_pose(self, pose: Pose2D) -> None:
         with self._lock:
+            if not self.time_source.started:  # see `on_odometry`
+                self.before_clock += 1
+                return
             t_s = self.clock.observe(pose.t, self.time_source.now_s())
             if t_s is not None:
                 self._pose = replace(pose, t=t_s)
 
     def on_odometry(self, pose: Pose2D) -> None:
         with self._lock:
+            # a sim clock before its first stamp reads 0: a stamp paired with it would look
+            # like 1.7e9 s of silence once the clock starts, and hold the steps until then
+            if not self.time_source.started:
+                self.before_clock += 1
+                return
             self.clock.observe(pose.t, self.time_source.now_s())
 
     def on_map(self, grid: OccupancyGrid) -> None:

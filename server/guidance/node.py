@@ -86,6 +86,15 @@ ODOMETRY_MAX_TURN_RAD_S = 20.0
 than ten times the speed limit)."""
 
 
+def next_slot(last_s: float, period_s: float, now_s: float) -> float:
+    """The time slot a periodic action due at `now_s` takes, s: one period after the last
+    (so the rate holds when the loop wakes on a coarser grid: a 20 Hz tick on 20 ms sim steps
+    would run at 16.7 Hz taking `now_s`), or `now_s` after a stall or before the first (no burst
+    to catch up)."""
+    slot_s = last_s + period_s
+    return slot_s if now_s - slot_s < period_s else now_s
+
+
 def monitor_reach_m(cfg: GuidanceConfig) -> float:
     """Points farther than this from the robot's centre never cap its speed, m: the stopping
     distance from the speed limit, the blocked distance and the grown footprint, plus 0.2 m."""
@@ -109,6 +118,9 @@ class NodeCounters:
     """Odometry that jumped (reset or restarted) and was started afresh."""
     pose_jumps: int = 0
     """SLAM fixes whose correction moved the pose by the tracker's replan threshold or more."""
+    before_clock: int = 0
+    """Stamped messages dropped because the node's clock had not started (`--sim-time` before
+    the first SIM_CLOCK)."""
 
 
 @dataclass
@@ -251,6 +263,9 @@ class GuidanceNode:
     def _observe(self, stamp_s: float) -> float | None:
         """A stamp in local time (None: drop the message); a clock switch (bot restart)
         forgets the odometry, whose poses and times started again."""
+        if not self.time_source.started:  # a sim clock before its first stamp reads 0: paired
+            self.counters.before_clock += 1  # with it, the stamp looks like 1.7e9 s of silence
+            return None
         t_s = self.clock.observe(stamp_s, self.time_source.now_s())
         if t_s is None and math.log10(self.clock.dropped).is_integer():  # 1st, 10th, 100th...
             log.warning("dropped a message stamped %.3f s: off the bot's clock", stamp_s)
@@ -298,9 +313,12 @@ class GuidanceNode:
                 if not force:
                     return None
                 now_s = max(self._last_tick_s, 0.0)
-            if not force and now_s - self._last_tick_s < 1.0 / self.rate_hz - 1e-6:
+            period_s = 1.0 / self.rate_hz
+            due = now_s - self._last_tick_s >= period_s - 1e-6
+            if not (force or due):
                 return None
-            self._last_tick_s = now_s
+            if due:
+                self._last_tick_s = next_slot(self._last_tick_s, period_s, now_s)
             # An idle tracker given no path steps without looking at the obstacles.
             tracking = self.state.mode in ACTIVE_MODES or self._new_path is not None
             pose, odometry_s, carried_m = self._carried()
@@ -339,8 +357,11 @@ class GuidanceNode:
             log.info("guidance %s: %s", event.kind, event.reason)
             if event.kind == "replan" and self.state.goal is not None:
                 self._request_path(self.state.goal, now_s)
-        if out.events or now_s - self._last_status_s >= 1.0 / self.status_hz:
-            self._last_status_s = now_s
+        period_s = 1.0 / self.status_hz
+        due = now_s - self._last_status_s >= period_s - 1e-6
+        if out.events or due:
+            if due:
+                self._last_status_s = next_slot(self._last_status_s, period_s, now_s)
             self.bus.send(GUIDANCE_STATUS, codec.GUIDANCE_STATUS, self.status_message(now_s))
             self.counters.statuses += 1
 
