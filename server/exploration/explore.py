@@ -51,7 +51,13 @@ class ExplorerConfig:
             this long, s.
         planner_timeout_s: A request the planner does not answer within this is sent again, s.
         init_timeout_s: Without a map and a pose this long after START, exploration fails, s.
-        reach_tolerance_m: A REACHED status counts for our goal if its goal is this close, m.
+        reach_tolerance_m: A REACHED status counts for our goal if its goal is this close, m;
+            so does the robot standing this close to it.
+        stopped_timeout_s: A planned goal the robot is not driving to (guidance reports
+            REACHED, IDLE or FAILED, for whatever path, this long) is given up, s: without it a
+            robot that stopped short of its goal, or whose REACHED was for a goal the planner
+            placed elsewhere, stood still until the goal's timeout (30–60 s a goal on a 30 m
+            floor) while its frontier stayed.
         max_home_attempts: Tries to plan home before giving up.
     """
 
@@ -66,6 +72,7 @@ class ExplorerConfig:
     planner_timeout_s: float = 5.0
     init_timeout_s: float = 30.0
     reach_tolerance_m: float = 0.15
+    stopped_timeout_s: float = 5.0
     max_home_attempts: int = 5
 
 
@@ -152,6 +159,8 @@ class ExplorerState:
         frontier_cells: Their frontier cells.
         goal_travel_m: Travel distance to the current frontier goal when it was chosen, m
             (NaN: no frontier goal).
+        stopped_since_s: Since when guidance has not been driving to the planned goal, s
+            (NaN: it is, or no goal).
         message: Human-readable state.
     """
 
@@ -170,6 +179,7 @@ class ExplorerState:
     frontiers_left: int = 0
     frontier_cells: int = 0
     goal_travel_m: float = math.nan
+    stopped_since_s: float = math.nan
     message: str = "idle"
 
     @property
@@ -285,10 +295,33 @@ def _goal_feedback(
     return state, ""
 
 
+_NOT_DRIVING = (GuidanceState.REACHED, GuidanceState.IDLE, GuidanceState.FAILED)
+
+
+def _stopped(
+    state: ExplorerState, inputs: ExplorerInputs, cfg: ExplorerConfig, now_s: float
+) -> tuple[ExplorerState, str]:
+    """A planned goal the robot stands on, or is not driving to: '', 'done' or 'stopped'."""
+    goal, pose, g = state.goal, inputs.pose, inputs.guidance
+    if goal is None or state.awaiting_plan:
+        return replace(state, stopped_since_s=math.nan), ""
+    if pose is not None and _near((pose.x, pose.y), (goal.x, goal.y), cfg.reach_tolerance_m):
+        return state, "done"
+    # no news from guidance: as it was
+    stopped = math.isfinite(state.stopped_since_s) if g is None else g.state in _NOT_DRIVING
+    if not stopped:
+        return replace(state, stopped_since_s=math.nan), ""
+    since_s = state.stopped_since_s if math.isfinite(state.stopped_since_s) else now_s
+    state = replace(state, stopped_since_s=since_s)
+    return state, "not driven to" if now_s - since_s >= cfg.stopped_timeout_s else ""
+
+
 def _explore(
     state: ExplorerState, inputs: ExplorerInputs, cfg: ExplorerConfig, now_s: float
 ) -> tuple[ExplorerState, ExplorerOutput]:
     state, outcome = _goal_feedback(state, inputs, cfg)
+    if not outcome:
+        state, outcome = _stopped(state, inputs, cfg, now_s)
     force = False
     if outcome and state.goal is not None:
         state = _drop_goal(state, outcome)
@@ -316,6 +349,7 @@ def _drop_goal(state: ExplorerState, why: str) -> ExplorerState:
         state,
         goal=None,
         goal_travel_m=math.nan,
+        stopped_since_s=math.nan,
         awaiting_plan=False,
         excluded=excluded,
         message=f"goal {why}",
@@ -365,6 +399,7 @@ def _request_frontier(
         goal_since_s=now_s,
         goal_time_s=0.0,
         awaiting_plan=True,
+        stopped_since_s=math.nan,
         goals_sent=state.goals_sent + 1,
         goal_travel_m=frontier.distance_m,
         message=f"to a frontier of {frontier.size_cells} cells, {frontier.distance_m:.1f} m away",

@@ -163,3 +163,56 @@ def test_a_far_frontier_gets_time_for_its_planned_length() -> None:
             assert later.goal is not None and (later.goal.x, later.goal.y) == (goal.x, goal.y)
             last, _ = step(state, ExplorerInputs(HOME, grid), CFG, 3.0 + 310.0)
             assert (goal.x, goal.y) in last.excluded
+
+
+def planned_goal(grid: OccupancyGrid) -> tuple[ExplorerState, Pose2D]:
+    state, goal = started(grid)
+    planned = PlannerFeedback(PlanCode.PLANNED, (goal.x, goal.y))
+    state, out = step(state, ExplorerInputs(HOME, grid, planner=(planned,)), CFG, 2.0)
+    assert out.request is None and not state.awaiting_plan
+    return state, goal
+
+
+def test_a_goal_the_robot_stands_on_is_done_whatever_guidance_says() -> None:
+    grid = grid_with(slice(50, 79))
+    state, goal = planned_goal(grid)
+    there = Pose2D(goal.x - 0.05, goal.y + 0.05, 0.0)
+    following = GuidanceFeedback(GuidanceState.FOLLOWING, (goal.x, goal.y))
+    state, out = step(state, ExplorerInputs(there, grid, guidance=following), CFG, 3.0)
+    assert (goal.x, goal.y) in state.excluded
+    assert out.request is not None, "on to the next goal (here: home)"
+
+
+def test_a_robot_left_standing_short_of_its_goal_moves_on() -> None:
+    """Guidance REACHED a goal other than ours (a path the planner ended elsewhere) and the
+    robot stands 1 m short of our goal, whose frontier is still there: the explorer gives the
+    goal up after `stopped_timeout_s`, not after the goal's own timeout."""
+    grid = grid_with(slice(50, 79))
+    state, goal = planned_goal(grid)
+    short = Pose2D(goal.x - 1.0, goal.y, 0.0)
+    elsewhere = GuidanceFeedback(GuidanceState.REACHED, (short.x, short.y))
+    t_s, moved_on_s = 3.0, math.nan
+    while t_s < 3.0 + 2 * CFG.stopped_timeout_s:
+        # a status each step, the map each second
+        fresh = t_s == int(t_s)
+        inputs = ExplorerInputs(short, grid, grid_is_new=fresh, guidance=elsewhere)
+        state, out = step(state, inputs, CFG, t_s)
+        if out.request is not None:
+            moved_on_s = t_s
+            break
+        t_s += 0.5
+    assert moved_on_s == 3.0 + CFG.stopped_timeout_s
+    assert (goal.x, goal.y) in state.excluded
+    assert CFG.stopped_timeout_s < CFG.goal_timeout_s / 4
+
+
+def test_a_robot_driving_to_its_goal_keeps_it() -> None:
+    grid = grid_with(slice(50, 79))
+    state, goal = planned_goal(grid)
+    far = Pose2D(goal.x - 1.5, goal.y, 0.0)
+    following = GuidanceFeedback(GuidanceState.FOLLOWING, (goal.x, goal.y))
+    for k in range(40):
+        inputs = ExplorerInputs(far, grid, grid_is_new=k % 2 == 0, guidance=following)
+        state, out = step(state, inputs, CFG, 3.0 + 0.5 * k)
+        assert out.request is None
+    assert not state.excluded
