@@ -69,8 +69,10 @@ def test_a_float32_overflow_waypoint_never_reaches_the_ticker(client: TestClient
     refused = raw_post(client, "/api/missions", '{"waypoints": [{"x": 1e39, "y": 0.0}]}')
     check_422(client, refused)
     assert client.get("/api/missions").json() == []
-    with client.websocket_connect("/ws") as ws:  # the tickers still send
-        kinds = {ws.receive_json()["type"] for _ in range(15)}
+    with client.websocket_connect("/ws") as ws:  # the tickers still send: a status comes
+        kinds = [ws.receive_json()["type"]]
+        while "status" not in kinds and len(kinds) < 15:
+            kinds.append(ws.receive_json()["type"])
         assert "status" in kinds
 
 

@@ -9,6 +9,7 @@ import threading
 import time
 import urllib.error
 import urllib.request
+from collections.abc import Callable
 from typing import Any
 
 import msgspec
@@ -141,17 +142,21 @@ def test_yaw_wxyz_rotates_about_z() -> None:
 
 
 async def _click(
-    url: str, ray_origin: tuple[float, float, float], seconds: float, **connect: Any
+    url: str,
+    ray_origin: tuple[float, float, float],
+    seconds: float,
+    done: Callable[[list[str]], bool] = lambda _seen: False,
+    **connect: Any,
 ) -> list[str]:
-    """Connect as a viser client, collect scene messages, send one floor click."""
+    """Connect as a viser client, collect scene messages, send one floor click once the map is
+    drawn; return as soon as `done(seen)` holds after the click, or after `seconds`."""
     seen: list[str] = []
     async with viser_client(url, **connect) as ws:
-        await asyncio.sleep(0.3)
         deadline = time.monotonic() + seconds
         clicked = False
-        while time.monotonic() < deadline:
+        while time.monotonic() < deadline and not (clicked and done(seen)):
             try:
-                raw = await asyncio.wait_for(ws.recv(), timeout=0.2)
+                raw = await asyncio.wait_for(ws.recv(), timeout=0.05)
             except TimeoutError:
                 raw = None
             if isinstance(raw, bytes):
@@ -161,6 +166,13 @@ async def _click(
                 await ws.send(msgspec.msgpack.encode(click))
                 clicked = True
     return seen
+
+
+def _wait(condition: Callable[[], object], timeout_s: float = 5.0) -> None:
+    """Poll `condition` until it holds (the assertions after it say what was expected)."""
+    deadline = time.monotonic() + timeout_s
+    while not condition() and time.monotonic() < deadline:
+        time.sleep(0.02)
 
 
 def _grid_state() -> GroundState:
@@ -189,7 +201,14 @@ def test_viser_view_serves_its_client_publishes_the_map_and_a_floor_click_sets_a
         with urllib.request.urlopen(viz.url, timeout=10) as resp:
             body = resp.read().decode()
         assert resp.status == 200 and "<html" in body.lower()
-        seen = asyncio.run(_click(viz.url, (1.25, 0.75, 4.0), seconds=4.0))
+        seen = asyncio.run(
+            _click(
+                viz.url,
+                (1.25, 0.75, 4.0),
+                seconds=10.0,
+                done=lambda seen: got.is_set() and "FrameMessage:/robot" in seen,
+            )
+        )
         assert got.wait(5.0), f"no goal; scene messages seen: {sorted(set(seen))[:20]}"
         assert goals[0] == (pytest.approx(1.25), pytest.approx(0.75), None)
         assert "FrameMessage:/robot" in seen
@@ -208,13 +227,11 @@ def test_a_refused_goal_does_not_break_the_view() -> None:
     viz = Viz3D(state, refuse, port=0, rate_hz=20.0)
     viz.start()
     try:
-        asyncio.run(_click(viz.url, (50.0, 50.0, 4.0), seconds=2.0))
-        deadline = time.monotonic() + 3
-        while not calls and time.monotonic() < deadline:
-            time.sleep(0.05)
+        asyncio.run(_click(viz.url, (50.0, 50.0, 4.0), seconds=10.0, done=lambda _: bool(calls)))
+        _wait(lambda: calls)
         assert calls == [50.0]
         passes = viz.passes
-        time.sleep(0.3)
+        _wait(lambda: viz.passes > passes)
         assert viz.passes > passes  # the refresh thread lives on
     finally:
         viz.stop()
@@ -282,13 +299,14 @@ def test_nothing_is_drawn_while_no_client_watches_and_a_client_gets_every_layer(
     viz = Viz3D(state, lambda *_: None, port=0, rate_hz=50.0)
     viz.start()
     try:
-        deadline = time.monotonic() + 5
-        while viz.passes < 5 and time.monotonic() < deadline:
-            time.sleep(0.05)
+        _wait(lambda: viz.passes >= 5)
         assert viz.passes >= 5 and viz.refreshes == 0  # the thread runs, draws nothing
-        seen = asyncio.run(_click(viz.url, (50.0, 50.0, 4.0), seconds=1.5))
+        layers = {"ImageMessage:/map", "FrameMessage:/robot"}
+        seen = asyncio.run(
+            _click(viz.url, (50.0, 50.0, 4.0), seconds=10.0, done=lambda seen: layers <= set(seen))
+        )
         assert viz.refreshes > 0
-        assert {"ImageMessage:/map", "FrameMessage:/robot"} <= set(seen)
+        assert layers <= set(seen)
     finally:
         viz.stop()
 
@@ -298,8 +316,9 @@ def test_a_bad_refresh_rate_is_refused_with_a_clear_error() -> None:
         Viz3D(GroundState(), lambda *_: None, rate_hz=0.0)
 
 
-async def _press(url: str, label: str, seconds: float = 4.0) -> bool:
-    """Join as a viser client, find the GUI button `label` and press it; False if not found."""
+async def _press(url: str, label: str, done: Callable[[], object], seconds: float = 10.0) -> bool:
+    """Join as a viser client, find the GUI button `label`, press it and stay until `done()`
+    holds (or `seconds` have passed); False if the button was not found."""
     async with viser_client(url) as ws:
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
@@ -317,7 +336,8 @@ async def _press(url: str, label: str, seconds: float = 4.0) -> bool:
                         "updates": {"value": True},
                     }
                     await ws.send(msgspec.msgpack.encode(press))
-                    await asyncio.sleep(0.5)
+                    while not done() and time.monotonic() < deadline:
+                        await asyncio.sleep(0.02)
                     return True
     return False
 
@@ -333,11 +353,9 @@ def test_the_panel_stop_and_clear_goal_buttons_call_their_actions() -> None:
     )
     viz.start()
     try:
-        assert asyncio.run(_press(viz.url, "STOP"))
-        assert asyncio.run(_press(viz.url, "Clear goal"))
-        deadline = time.monotonic() + 3
-        while len(calls) < 2 and time.monotonic() < deadline:
-            time.sleep(0.05)
+        assert asyncio.run(_press(viz.url, "STOP", lambda: calls))
+        assert asyncio.run(_press(viz.url, "Clear goal", lambda: len(calls) >= 2))
+        _wait(lambda: len(calls) >= 2)
         assert calls == ["stop", "cancel_goal"]
     finally:
         viz.stop()
@@ -356,20 +374,23 @@ def test_the_3d_view_port_is_gated_like_the_dashboard() -> None:
         with pytest.raises(urllib.error.HTTPError) as refused:
             urllib.request.urlopen(rebound, timeout=10)
         assert refused.value.code == 403
+        refused.value.close()  # its open response would hold viser's stop() up for 5 s
         with pytest.raises(websockets.InvalidStatus) as foreign:
             asyncio.run(_click(viz.url, (1.0, 0.5, 4.0), 1.0, origin="http://evil.example"))
         assert foreign.value.response.status_code == 403
-        asyncio.run(_click(viz.url, (1.0, 0.5, 4.0), 2.0))  # no token: watch only
-        assert goals == [] and viz.refused == 1
+
+        # each click is handled (a goal, or a refusal counted) and its client told so
+        def told(_seen: list[str]) -> bool:
+            return any(m.startswith("NotificationShowMessage") for m in _seen)
+
+        asyncio.run(_click(viz.url, (1.0, 0.5, 4.0), 10.0, told))
+        assert goals == [] and viz.refused == 1  # no token: watch only
         cookie = {"Cookie": f"{cookie_name(8000)}={token}"}
-        asyncio.run(_click(viz.url, (1.25, 0.5, 4.0), 2.0, additional_headers=cookie))
-        deadline = time.monotonic() + 3
-        while not goals and time.monotonic() < deadline:
-            time.sleep(0.05)
+        asyncio.run(_click(viz.url, (1.25, 0.5, 4.0), 10.0, told, additional_headers=cookie))
         assert goals == [pytest.approx(1.25)]
         # a stale cookie (an earlier run's token) counts as none (issue 19.8): watch only
         stale = {"Cookie": f"{cookie_name(8000)}=nope"}
-        asyncio.run(_click(viz.url, (1.0, 0.5, 4.0), 1.0, additional_headers=stale))
+        asyncio.run(_click(viz.url, (1.0, 0.5, 4.0), 10.0, told, additional_headers=stale))
         assert goals == [pytest.approx(1.25)] and viz.refused == 2
         with pytest.raises(websockets.InvalidStatus) as wrong:
             asyncio.run(
