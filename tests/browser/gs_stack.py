@@ -170,12 +170,14 @@ def ground_station(
     speed: float = 1.0,
     publish_map: bool = True,
     serve_args: tuple[str, ...] = (),
+    sim_args: tuple[str, ...] = (),
 ) -> Iterator[Stack]:
     """Fake bot + server (+ the map publisher) running; everything stopped on exit.
 
     `nodes`: comma-separated worker nodes for the server to supervise (default: none).
     `speed`: the sim's speed-up. `publish_map`: the world map stands in for SLAM's (turn it off
-    when the slam node runs). `serve_args`: more options of `botlab serve`.
+    when the slam node runs). `serve_args`: more options of `botlab serve`; `sim_args`: of
+    `botlab sim` (`--no-lidar` where nothing uses the LIDAR: less CPU).
     """
     port, viser_port = free_port(), free_port()
     stack = Stack(lcm_url, f"http://127.0.0.1:{port}", f"http://127.0.0.1:{viser_port}")
@@ -193,6 +195,7 @@ def ground_station(
                     str(seed),
                     "--lcm-url",
                     lcm_url,
+                    *sim_args,
                 ),
                 log_dir,
             )

@@ -1,11 +1,12 @@
 """The PID and calibration workbench in real headless Chromium against the fake bot (`square`
-world, 4× real time): a true step run from the Workbench view shows its metrics per wheel (the
-figures the server computed), a second one is overlaid with it, its CSV downloads; UMBmark from
-the Calibration view (one square each way) with its progress, scatter and ε_θ table, the factors
-applied on request, and the scatter after them shrinks (kept on a reload); the tuning
-assistant's proposal, applied only once the dialog is confirmed. UMBmark goes first:
-from the world's start pose its squares cover the patch (1, 1)-(2, 2), clear of the walls even
-before calibration (the odometry is some 30 cm off after a square). Screenshots go to artifacts/.
+world, 4× real time, no LIDAR: nothing here uses it): a true step run from the Workbench view
+shows its metrics per wheel (the figures the server computed), a second one is overlaid with
+it, its CSV downloads; UMBmark from the Calibration view (one square each way) with its
+progress, scatter and ε_θ table, the factors applied on request, and the scatter after them
+shrinks (kept on a reload); the tuning assistant's proposal, applied only once the dialog is
+confirmed. UMBmark goes first: from the world's start pose its squares cover the patch
+(1, 1)-(2, 2), clear of the walls even before calibration (the odometry is some 30 cm off after
+a square). Screenshots go to artifacts/.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from gs_stack import REPO, Stack, dashboard_page, ground_station, wait_for
+from gs_stack import REPO, Stack, ground_station, open_dashboard, shared_browser, wait_for
 
 from bot.world import load_world
 
@@ -26,14 +27,17 @@ SPEED = 4.0
 """The sim's speed-up. At 8x on a loaded 2-core machine (the sim fell to 6x) two passes in four
 measured badly when the step test went first: it had moved the robot 0.6 m towards a wall, and
 one pass logged a wall contact. UMBmark now goes first (and fails on a contact); 4x also leaves
-the workbench's re-sends twice the margin."""
+the workbench's re-sends twice the margin. Faster was not safe: at 16x (6600 messages a second for
+the server to take in), on a machine at load 20, UMBmark drove into a wall."""
 
 
 @pytest.fixture(scope="module")
 def stack(module_lcm_url: str) -> Iterator[Stack]:
     logs = REPO / "artifacts" / "browser-workbench"
     logs.mkdir(parents=True, exist_ok=True)
-    with ground_station(module_lcm_url, logs, viser=False, world="square", speed=SPEED) as s:
+    with ground_station(
+        module_lcm_url, logs, viser=False, world="square", speed=SPEED, sim_args=("--no-lidar",)
+    ) as s:
         # the stand-in SLAM map is in the world's frame: odometry onto the world's start too, so
         # the pose the map checks (UMBmark's room) is where the robot is, as with a real SLAM
         start = load_world("square").start
@@ -42,10 +46,22 @@ def stack(module_lcm_url: str) -> Iterator[Stack]:
         yield s
 
 
+@pytest.fixture(scope="module")
+def browser(stack: Stack) -> Iterator[Any]:
+    with shared_browser() as chromium:
+        yield chromium
+
+
 @pytest.fixture
-def page(stack: Stack) -> Iterator[Any]:
-    with dashboard_page(stack, 1440, 900) as pg:
+def page(stack: Stack, browser: Any) -> Iterator[Any]:
+    """A dashboard page of the test's own (its own browser context) in the module's chromium;
+    it must have had no errors."""
+    pg = open_dashboard(browser, stack, 1440, 900)
+    try:
         yield pg
+        assert pg.errors == [], f"page errors: {pg.errors}"
+    finally:
+        pg.close()
 
 
 def cells(page: Any, table: str) -> dict[str, list[str]]:
