@@ -181,7 +181,15 @@ def bench_building() -> None:
 
 
 def _short_stats(stats: object) -> str:
-    wanted = ("keyframes", "loop_closures", "loop_candidates", "poor_matches")
+    wanted = (
+        "keyframes",
+        "loop_closures",
+        "loop_candidates",
+        "loop_skipped_repeat",
+        "loop_rejected_inconsistent",
+        "loop_withdrawn",
+        "poor_matches",
+    )
     values = vars(stats)
     return ", ".join(f"{k} {values[k]}" for k in wanted if k in values)
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -32,6 +33,9 @@ LOOP_MIN_APART_S = 60.0
 """... and at least this far apart in time make a relation across a loop."""
 BAD_RELATION_M = 0.5
 """A relation whose translation error exceeds this is counted as bad, m."""
+CLOSURE_WRONG_M = 0.3
+"""A loop closure is wrong when the reference poses of its two ends disagree with it by more
+than this, m (issue 17)."""
 MAX_GAP_S = 100.0
 """Poses of a keyframe log can be this far apart in time (interpolated between), s."""
 
@@ -86,6 +90,10 @@ class ReferenceRun:
         closures_rejected: Loop candidates rejected (poor fit, ambiguous or inconsistent).
         failure: Why the run is no SLAM result (`run_failure`), or None.
         repairs: What the reader repaired (`SlamLog.repairs`).
+        closures_checked: Closures in the final graph whose two ends have reference poses.
+        closures_right: Of those, how many agree with the reference (within
+            `CLOSURE_WRONG_M`).
+        skipped_repeat: Loop candidates not searched again (`loop_skipped_repeat`).
     """
 
     name: str
@@ -97,6 +105,9 @@ class ReferenceRun:
     closures_rejected: int
     failure: str | None
     repairs: dict[str, int]
+    closures_checked: int = 0
+    closures_right: int = 0
+    skipped_repeat: int = 0
 
     @property
     def scans_per_s(self) -> float:
@@ -136,6 +147,36 @@ def loop_relations(
             d = reference[j].relative_to(a)
             out.append(Relation(a.t, reference[j].t, d.x, d.y, d.theta))
     return out
+
+
+def closure_agreement(
+    closures: Sequence[tuple[float, float, Pose2D]], reference: Sequence[Pose2D]
+) -> tuple[int, int]:
+    """How many loop closures (old time s, new time s, new pose in old's frame) have reference
+    poses at both ends (at the same times, to 1 microsecond), and how many of those agree
+    with them: the reference's relative translation within `CLOSURE_WRONG_M`."""
+    if not reference:
+        return 0, 0
+    t = np.array([p.t for p in reference])
+    order = np.argsort(t, kind="stable")
+    ts = t[order]
+
+    def at(time_s: float) -> Pose2D | None:
+        k = int(np.searchsorted(ts, time_s))
+        for i in (k - 1, k):
+            if 0 <= i < ts.size and abs(ts[i] - time_s) <= 1e-6:
+                return reference[int(order[i])]
+        return None
+
+    checked = right = 0
+    for old_t, new_t, relative in closures:
+        a, b = at(old_t), at(new_t)
+        if a is None or b is None:
+            continue
+        truth = b.relative_to(a)
+        checked += 1
+        right += int(math.hypot(truth.x - relative.x, truth.y - relative.y) <= CLOSURE_WRONG_M)
+    return checked, right
 
 
 def summarize(errors: np.ndarray) -> RelationSummary:
@@ -185,6 +226,7 @@ def run_reference_log(
         for name in ("loop_rejected_ratio", "loop_rejected_ambiguous", "loop_rejected_inconsistent")
     )
     has_odometry = any(r.odom is not None for r in log.records)
+    checked, right = closure_agreement(run.closures, reference)
     name = path.name.removesuffix(".gz").removesuffix(".log").removesuffix("-corrected")
     return (
         ReferenceRun(
@@ -197,6 +239,9 @@ def run_reference_log(
             closures_rejected=rejected,
             failure=failure,
             repairs=dict(log.repairs),
+            closures_checked=checked,
+            closures_right=right,
+            skipped_repeat=int(getattr(stats, "loop_skipped_repeat", 0)),
         ),
         run,
     )
@@ -210,10 +255,19 @@ def format_run(result: ReferenceRun) -> str:
         return f"{head}; FAILED: {result.failure}; odometry ATE {odometry}"
     s = result.slam
     c, lp = s.consecutive, s.loops
+    if result.closures_checked:
+        precision = (
+            f"precision {result.closures_right / result.closures_checked:.1%} "
+            f"({result.closures_right} of {result.closures_checked} agree with the reference "
+            f"within {CLOSURE_WRONG_M:g} m)"
+        )
+    else:
+        precision = "precision: no closure to check"
     return (
         f"{head}; ATE {s.ate_m:.3f} m (max {s.ate_max_m:.2f}); "
         f"consecutive {c.count}: mean {c.mean_m:.3f} m, >0.5 m {c.share_bad:.1%}; "
         f"loops {lp.count}: mean {lp.mean_m:.3f} m, >0.5 m {lp.share_bad:.1%} "
         f"(max {lp.max_m:.2f} m); closures {result.closures_accepted} accepted / "
-        f"{result.closures_rejected} rejected; odometry ATE {odometry}"
+        f"{result.closures_rejected} rejected, {precision}, "
+        f"{result.skipped_repeat} skipped as repeats; odometry ATE {odometry}"
     )

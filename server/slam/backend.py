@@ -93,6 +93,9 @@ class OfflineRun:
         map_in_log: The map frame's pose in the log's odometry frame: a map-frame pose p is
             `map_in_log.compose(p)` in the log's frame.
         config: The configuration used (with the rmhc map sized to the log).
+        closures: The loop closures the final graph holds (graph method; empty for rmhc):
+            (time of the old keyframe s, time of the new one s, the new one's pose in the old
+            one's frame).
     """
 
     trajectory: list[Pose2D]
@@ -102,6 +105,7 @@ class OfflineRun:
     stats: object
     map_in_log: Pose2D
     config: SlamConfig
+    closures: list[tuple[float, float, Pose2D]] = dataclasses.field(default_factory=list)
 
 
 def sized_for(config: SlamConfig, odometry: list[Pose2D]) -> SlamConfig:
@@ -172,6 +176,10 @@ def run_log(
         if progress is not None:
             progress(k)
     trajectory = slam.trajectory() if isinstance(slam, GraphSlam) else list(online)
+    closures = []
+    if isinstance(slam, GraphSlam):
+        times = [kf.local.t for kf in slam.keyframes]
+        closures = [(times[c.old_node], times[c.new_node], c.relative) for c in slam.closures()]
     return OfflineRun(
         trajectory=trajectory,
         online=online,
@@ -180,6 +188,7 @@ def run_log(
         stats=slam.stats,
         map_in_log=map_in_log,
         config=config,
+        closures=closures,
     )
 
 

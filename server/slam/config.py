@@ -114,6 +114,17 @@ class GraphConfig:
         loop_sigma_m: Std of a loop-closure constraint, m (cell sizes are added).
         loop_sigma_rad: Same on heading, rad.
         robust_k: Huber kernel scale of loop constraints (whitened units).
+        pcm: Keep in the graph only the largest set of closures consistent with each other
+            and the odometry chain (`consistency.ConsistentClosures`, pairwise consistency
+            maximisation); False adds every closure `ClosureGate` passes.
+        pcm_closure_sigma_m: Std of a closure's translation in that test, m ...
+        pcm_closure_sigma_rad: ... and heading, rad.
+        pcm_chain_sigma_m: Std of the odometry chain between two nodes, m ...
+        pcm_chain_sigma_per_m: ... plus this per metre of path between them ...
+        pcm_chain_sigma_rad: ... on heading, rad ...
+        pcm_chain_sigma_rad_per_m: ... plus this per metre of path, rad/m.
+        pcm_chi2: Bound on the squared Mahalanobis distance of two closures' loop (3 degrees
+            of freedom; 11.3 is the 99 % quantile).
         max_thin_hits: Hits used by the grid search at most (thinned on a grid).
     """
 
@@ -174,6 +185,14 @@ class GraphConfig:
     loop_sigma_m: float = 0.01
     loop_sigma_rad: float = 0.005
     robust_k: float = 3.0
+    pcm: bool = True
+    pcm_closure_sigma_m: float = 0.05
+    pcm_closure_sigma_rad: float = 0.02
+    pcm_chain_sigma_m: float = 0.05
+    pcm_chain_sigma_per_m: float = 0.02
+    pcm_chain_sigma_rad: float = 0.02
+    pcm_chain_sigma_rad_per_m: float = 0.003
+    pcm_chi2: float = 11.345
     max_thin_hits: int = 400
 
 

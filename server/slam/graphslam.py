@@ -36,6 +36,7 @@ import numpy.typing as npt
 
 from botlab.types import LidarScan, OccupancyGrid, Pose2D, wrap_angle
 from server.slam.config import GraphConfig, SlamConfig, SlamMode
+from server.slam.consistency import ConsistencyModel, ConsistentClosures
 from server.slam.grid import FREE, OCCUPIED_BELIEF, UNKNOWN
 from server.slam.matcher import Match, Window, angle_step_for, search, thin_hits
 from server.slam.posegraph import PoseGraph, Sigmas
@@ -81,8 +82,12 @@ class GraphStats:
         loop_closures: Loop closures accepted.
         loop_rejected_ratio: Rejected for too few hits on walls or a poor fit.
         loop_rejected_ambiguous: Rejected because another pose fitted nearly as well.
-        loop_rejected_inconsistent: Verified closures rejected by `ClosureGate`: a large
-            correction that a later closure contradicted, or that none confirmed in time.
+        loop_rejected_inconsistent: Verified closures rejected by `ClosureGate` (a large
+            correction that a later closure contradicted, or that none confirmed in time) or
+            by the pairwise consistency test (`ConsistentClosures`: not in the largest set of
+            closures consistent with each other).
+        loop_withdrawn: Closures taken out of the graph again: a larger consistent set of
+            closures disagreed with them.
         optimizations: Graph optimisations after a loop closure.
         renders: Full map renders from the keyframes.
         clock_restarts: Times the scan clock jumped far back.
@@ -108,6 +113,7 @@ class GraphStats:
     loop_rejected_ratio: int = 0
     loop_rejected_ambiguous: int = 0
     loop_rejected_inconsistent: int = 0
+    loop_withdrawn: int = 0
     optimizations: int = 0
     renders: int = 0
     clock_restarts: int = 0
@@ -218,6 +224,21 @@ class GraphSlam:
         self._path_m = 0.0
         self._last_closure_path_m = 0.0
         self._gate = ClosureGate(self.config.graph)
+        g = self.config.graph
+        self._consistency = ConsistentClosures(
+            ConsistencyModel(
+                closure_sigma_m=g.pcm_closure_sigma_m,
+                closure_sigma_rad=g.pcm_closure_sigma_rad,
+                chain_sigma_m=g.pcm_chain_sigma_m,
+                chain_sigma_per_m=g.pcm_chain_sigma_per_m,
+                chain_sigma_rad=g.pcm_chain_sigma_rad,
+                chain_sigma_rad_per_m=g.pcm_chain_sigma_rad_per_m,
+                chi2=g.pcm_chi2,
+            )
+        )
+        self._closures: list[Closure] = []  # every closure offered to the consistency test
+        self._in_graph: set[int] = set()  # ids (into `_closures`) of those the graph holds
+        self._local_xyt = np.zeros((0, 3))  # keyframe local poses, for the consistency test
         self._records: list[_ScanRecord] = []
         self._map_dirty = False
         self._rendered_nodes = 0
@@ -601,6 +622,7 @@ class GraphSlam:
             )
         self.keyframes.append(kf)
         self._path = np.append(self._path, kf.path_m)
+        self._local_xyt = np.vstack([self._local_xyt, [local.x, local.y, local.theta]])
         self.stats.keyframes += 1
         closed = False
         cooled = kf.path_m - self._last_closure_path_m >= g.loop_cooldown_m
@@ -700,15 +722,54 @@ class GraphSlam:
         self.stats.loop_rejected_inconsistent += rejected
         if not accepted:
             return False
-        cell = self.config.cell_size_m
-        sigmas = Sigmas(g.loop_sigma_m + cell, g.loop_sigma_m + cell, g.loop_sigma_rad)
-        for c in accepted:
-            self.graph.add_constraint(c.old_node, c.new_node, c.relative, sigmas, robust=True)
-            self.stats.loop_closures += 1
+        if not self._add_closures(accepted):
+            return False
         self._last_closure_path_m = kf.path_m
         # The graph moved: old answers were given about other estimates.
         self._rejected.clear()
         return True
+
+    def _add_closures(self, closures: list[Closure]) -> bool:
+        """Put closures in the graph, through the pairwise consistency test unless it is off;
+        True if the graph changed."""
+        g = self.config.graph
+        cell = self.config.cell_size_m
+        sigmas = Sigmas(g.loop_sigma_m + cell, g.loop_sigma_m + cell, g.loop_sigma_rad)
+        changed = False
+        for closure in closures:
+            ident = len(self._closures)
+            self._closures.append(closure)
+            if g.pcm:
+                r = closure.relative
+                decision = self._consistency.offer(
+                    closure.old_node,
+                    closure.new_node,
+                    np.array([r.x, r.y, r.theta]),
+                    self._local_xyt,
+                    self._path,
+                )
+                added, removed = decision.added, decision.removed
+                self.stats.loop_rejected_inconsistent += int(decision.rejected)
+            else:
+                added, removed = [ident], []
+            for other in removed:
+                self.graph.remove_constraint(other)
+                self._in_graph.discard(other)
+                self.stats.loop_withdrawn += 1
+            for other in added:
+                c = self._closures[other]
+                self.graph.add_constraint(
+                    c.old_node, c.new_node, c.relative, sigmas, robust=True, key=other
+                )
+                self._in_graph.add(other)
+                self.stats.loop_closures += 1
+            changed = changed or bool(added or removed)
+        self.stats.loop_closures = len(self._in_graph)
+        return changed
+
+    def closures(self) -> list[Closure]:
+        """The loop closures the graph holds, in the order they were found."""
+        return [self._closures[i] for i in sorted(self._in_graph)]
 
     def _chain_key(self, candidate: Keyframe) -> tuple[int, int]:
         half = max(1, self.config.graph.loop_map_keyframes // 2)

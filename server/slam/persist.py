@@ -322,6 +322,7 @@ def restore_graph(slam: GraphSlam, snap: SlamSnapshot) -> None:
             kf.pose = estimates.get(kf.node, kf.pose)
     slam._xy = np.array([[kf.pose.x, kf.pose.y] for kf in slam.keyframes]).reshape(-1, 2)
     slam._path = a["kf_path"].astype(np.float64).copy()
+    slam._local_xyt = np.asarray(a["kf_local"], np.float64)[:, :3].reshape(-1, 3).copy()
     slam._map_dirty = True
     slam._rendered_nodes = 0
     _rebuild_submap(slam)

@@ -62,6 +62,10 @@ class PoseGraph:
         self._estimate: dict[int, Pose2D] = {}
         self.constraints = 0
         self.loop_constraints = 0
+        self._pending_keys: list[object | None] = []  # per pending factor: its key, if any
+        self._factor_of: dict[object, int] = {}  # a keyed factor's index in iSAM2
+        self._remove: list[int] = []
+        self._robust_keys: set[object] = set()
 
     def __len__(self) -> int:
         return len(self._times)
@@ -77,17 +81,28 @@ class PoseGraph:
         if not self._times:
             noise = gtsam.noiseModel.Diagonal.Sigmas(np.array(PRIOR_SIGMA))
             self._pending.add(gtsam.PriorFactorPose2(node, _to_gtsam(initial), noise))
+            self._pending_keys.append(None)
         self._times[node] = initial.t
         self._estimate[node] = initial
 
     def add_constraint(
-        self, first: int, second: int, relative: Pose2D, sigmas: Sigmas, *, robust: bool = False
+        self,
+        first: int,
+        second: int,
+        relative: Pose2D,
+        sigmas: Sigmas,
+        *,
+        robust: bool = False,
+        key: object | None = None,
     ) -> None:
-        """Constrain `second` to sit at `relative` in `first`'s frame.
+        """Constrain `second` to sit at `relative` in `first`'s frame; a constraint with a
+        `key` can be taken out again (`remove_constraint`).
 
         Raises:
-            ValueError: for an unknown node or a non-finite value.
+            ValueError: for an unknown node, a non-finite value or a key in use.
         """
+        if key is not None and (key in self._factor_of or key in self._pending_keys):
+            raise ValueError(f"constraint key {key!r} in use")
         if first not in self._times or second not in self._times:
             raise ValueError(f"constraint between unknown nodes {first}, {second}")
         values = (relative.x, relative.y, relative.theta, sigmas.x_m, sigmas.y_m, sigmas.theta_rad)
@@ -100,16 +115,50 @@ class PoseGraph:
         if robust:
             kernel = gtsam.noiseModel.mEstimator.Huber.Create(self._robust_k)
             noise = gtsam.noiseModel.Robust.Create(kernel, base)
-            self.loop_constraints += 1
         self._pending.add(gtsam.BetweenFactorPose2(first, second, _to_gtsam(relative), noise))
+        self._pending_keys.append(key)
         self.constraints += 1
+        if robust:
+            self.loop_constraints += 1
+            if key is not None:
+                self._robust_keys.add(key)
+
+    def remove_constraint(self, key: object) -> None:
+        """Take the constraint added with `key` out of the graph (at the next optimisation).
+
+        Raises:
+            KeyError: for a key not in the graph.
+        """
+        if key in self._pending_keys:
+            index = self._pending_keys.index(key)
+            kept = gtsam.NonlinearFactorGraph()
+            for i in range(self._pending.size()):
+                if i != index:
+                    kept.add(self._pending.at(i))
+            self._pending = kept
+            self._pending_keys.pop(index)
+        else:
+            self._remove.append(self._factor_of.pop(key))
+        self.constraints -= 1
+        if key in self._robust_keys:
+            self._robust_keys.discard(key)
+            self.loop_constraints -= 1
+
+    def _flush(self) -> None:
+        if not (self._pending.size() or self._pending_values.size() or self._remove):
+            return
+        result = self._isam.update(self._pending, self._pending_values, self._remove)
+        for key, index in zip(self._pending_keys, result.getNewFactorsIndices(), strict=True):
+            if key is not None:
+                self._factor_of[key] = int(index)
+        self._pending = gtsam.NonlinearFactorGraph()
+        self._pending_values = gtsam.Values()
+        self._pending_keys = []
+        self._remove = []
 
     def optimize(self, extra_iterations: int = 0) -> dict[int, Pose2D]:
         """Add what is pending to iSAM2 and return every node's estimate (map frame)."""
-        if self._pending.size() or self._pending_values.size():
-            self._isam.update(self._pending, self._pending_values)
-            self._pending = gtsam.NonlinearFactorGraph()
-            self._pending_values = gtsam.Values()
+        self._flush()
         for _ in range(extra_iterations):
             self._isam.update()
         result = self._isam.calculateEstimate()
@@ -120,10 +169,7 @@ class PoseGraph:
 
     def optimize_latest(self, node: int) -> Pose2D:
         """Add what is pending to iSAM2 and return the estimate of `node` alone (cheaper)."""
-        if self._pending.size() or self._pending_values.size():
-            self._isam.update(self._pending, self._pending_values)
-            self._pending = gtsam.NonlinearFactorGraph()
-            self._pending_values = gtsam.Values()
+        self._flush()
         pose = _from_gtsam(self._isam.calculateEstimatePose2(node), self._times[node])
         self._estimate[node] = pose
         return pose

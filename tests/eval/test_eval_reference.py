@@ -9,6 +9,8 @@ import pytest
 
 from botlab.types import Pose2D
 from server.eval.reference import (
+    CLOSURE_WRONG_M,
+    closure_agreement,
     consecutive_relations,
     loop_relations,
     score_trajectory,
@@ -72,3 +74,18 @@ def test_loop_relations_need_time_apart_and_nearness() -> None:
 
 def _xyz(p: Pose2D) -> tuple[float, float, float]:
     return p.x, p.y, p.theta
+
+
+def test_closure_precision_counts_closures_that_agree_with_the_reference() -> None:
+    reference = square_loops()
+    half = len(reference) // 2
+    old, new = reference[3], reference[half + 3]  # the same place, a lap apart
+    right = new.relative_to(old)
+    off = Pose2D(right.x + CLOSURE_WRONG_M + 0.05, right.y, right.theta)
+    near = Pose2D(right.x + CLOSURE_WRONG_M - 0.05, right.y, right.theta)
+    closures = [(old.t, new.t, right), (old.t, new.t, off), (old.t, new.t, near)]
+    # A closure whose end has no reference pose (a time between them) is not counted.
+    closures.append((old.t + 0.5, new.t, right))
+    assert closure_agreement(closures, reference) == (3, 2)
+    assert closure_agreement([], reference) == (0, 0)
+    assert closure_agreement(closures, []) == (0, 0)
