@@ -201,7 +201,6 @@ def find_frontiers(
     if count == 0:
         return []
     reachable = steps >= 0
-    _, (near_r, near_c) = ndimage.distance_transform_edt(~reachable, return_indices=True)
     radius_cells = cfg.goal_search_radius_m / space.cell_size_m
     out: list[Frontier] = []
     for index, sl in enumerate(ndimage.find_objects(labels), start=1):
@@ -211,7 +210,7 @@ def find_frontiers(
         if rr.size < cfg.min_cells:
             continue
         rr, cc = rr + sl[0].start, cc + sl[1].start
-        goal = _cluster_goal(rr, cc, reachable, near_r, near_c, radius_cells)
+        goal = _cluster_goal(rr, cc, reachable, radius_cells)
         if goal is None:
             continue
         frontier = _make_frontier(space, rr, cc, goal, steps, cfg)
@@ -228,19 +227,27 @@ def _cluster_goal(
     rr: npt.NDArray[np.intp],
     cc: npt.NDArray[np.intp],
     reachable: BoolArray,
-    near_r: npt.NDArray[np.intp],
-    near_c: npt.NDArray[np.intp],
     radius_cells: float,
 ) -> tuple[int, int] | None:
     """The goal cell of a cluster: its reachable cell nearest its centroid, else the reachable
-    cell nearest to the cluster (within the radius)."""
+    cell nearest to the cluster (within the radius).
+
+    The nearest reachable cells come from a distance transform of the cluster's bounding box
+    grown by the radius only (one of the whole map took half of a search on a 2400 × 2400 map).
+    """
     mr, mc = float(rr.mean()), float(cc.mean())
     ok = reachable[rr, cc]
     if ok.any():
         d2 = (rr - mr) ** 2 + (cc - mc) ** 2
         i = int(np.argmin(np.where(ok, d2, np.inf)))
         return int(rr[i]), int(cc[i])
-    gr, gc = near_r[rr, cc], near_c[rr, cc]
+    k = math.ceil(radius_cells) + 1
+    r0, c0 = max(int(rr.min()) - k, 0), max(int(cc.min()) - k, 0)
+    box = reachable[r0 : int(rr.max()) + k + 1, c0 : int(cc.max()) + k + 1]
+    if not box.any():
+        return None
+    _, (near_r, near_c) = ndimage.distance_transform_edt(~box, return_indices=True)
+    gr, gc = near_r[rr - r0, cc - c0] + r0, near_c[rr - r0, cc - c0] + c0
     close = ((gr - rr) ** 2 + (gc - cc) ** 2 <= radius_cells**2 + 1e-9) & reachable[gr, gc]
     if not close.any():
         return None
