@@ -27,7 +27,7 @@ import argparse
 import math
 import statistics
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -126,7 +126,9 @@ class Caster:
         self.cells[hr[ok], hc[ok]] = 127
 
 
-def run(seed: int, size: tuple[float, float], budget_s: float) -> Result:
+def run(
+    seed: int, size: tuple[float, float], budget_s: float, settings: dict[str, str] | None = None
+) -> Result:
     floor = generate_floor(FloorSpec(seed=seed, width_m=size[0], height_m=size[1]))
     res = floor.spec.resolution_m
     result = Result(seed, free_m2=floor.free_area_m2)
@@ -134,7 +136,7 @@ def run(seed: int, size: tuple[float, float], budget_s: float) -> Result:
     clearance_m = ndimage.distance_transform_edt(~floor.occupied) * res
     caster = Caster(floor.occupied, res)
     planner_cfg = PlannerConfig(inflation_radius_m=INFLATION_M)
-    cfg = ExplorerConfig(planner=planner_cfg)
+    cfg = configure(ExplorerConfig(planner=planner_cfg), settings or {})
     session = PlannerSession(cfg=planner_cfg)
     state = ExplorerState()
     x, y = floor.start_xy_m
@@ -252,17 +254,37 @@ def run(seed: int, size: tuple[float, float], budget_s: float) -> Result:
     return result
 
 
+def configure(cfg: ExplorerConfig, settings: dict[str, str]) -> ExplorerConfig:
+    """`cfg` with `{"keep_by_cluster": "true", "frontier.size_cap_m": "2"}` applied."""
+    frontier_kw: dict[str, object] = {}
+    explorer_kw: dict[str, object] = {}
+    for key, text in settings.items():
+        owner, name = (cfg.frontier, key[9:]) if key.startswith("frontier.") else (cfg, key)
+        kind = type(getattr(owner, name))
+        value = text.lower() in ("1", "true", "yes") if kind is bool else kind(text)
+        (frontier_kw if owner is cfg.frontier else explorer_kw)[name] = value
+    return replace(cfg, frontier=replace(cfg.frontier, **frontier_kw), **explorer_kw)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seeds", type=int, nargs="+", default=[100])
     parser.add_argument("--size", default="30x30", help="floor size, m (default 30x30)")
     parser.add_argument("--budget-s", type=float, default=3600.0, help="sim s per floor")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="an ExplorerConfig field (frontier.NAME: a FrontierConfig one)",
+    )
     parser.add_argument("--notes", type=int, default=0, help="print the explorer's last N notes")
     args = parser.parse_args()
     size = parse_size(args.size)
     results = []
     for seed in args.seeds:
-        r = run(seed, size, args.budget_s)
+        settings = dict(item.split("=", 1) for item in args.set)
+        r = run(seed, size, args.budget_s, settings)
         results.append(r)
         print(r.line(), flush=True)
         if args.notes:

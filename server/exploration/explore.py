@@ -19,6 +19,10 @@ from botlab.types import OccupancyGrid, Pose2D
 from server.exploration.frontier import Frontier, FrontierConfig, find_frontiers
 from server.planning.config import PlannerConfig
 
+SAME_GOAL_M = 0.02
+"""A planner status whose goal is this close to ours is about ours, m (the planner's path ends
+at the goal asked for unless it reports GOAL_ADJUSTED)."""
+
 
 class Phase(enum.IntEnum):
     """Exploration states: the MBot's (`botlab.codes.ExplorationState`) and IDLE."""
@@ -40,7 +44,12 @@ class ExplorerConfig:
         frontier: Frontier detection settings.
         planner: Planner settings (thresholds and inflation must match the planner node's).
         reselect_interval_s: Frontiers are recomputed at most this often, s.
-        keep_radius_m: The current goal is kept while a frontier goal lies this close to it, m.
+        keep_radius_m: The current goal is kept while a frontier goal lies this close to it, m
+            (with `keep_by_cluster`, a frontier cell).
+        keep_by_cluster: Keep the goal while its frontier's cells are near it, not only while
+            the cluster's chosen goal cell is: a long frontier's goal cell (nearest its
+            centroid) moves as the cluster grows and shrinks, and the goal was re-chosen (a new
+            path, a turn to join it) nearly every map.
         switch_margin_m: ... unless another frontier is cheaper by more than this, m.
         goal_timeout_s: A frontier goal not done within this time is given up, s (at least:
             see `goal_time_per_m_s`).
@@ -65,6 +74,7 @@ class ExplorerConfig:
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     reselect_interval_s: float = 1.0
     keep_radius_m: float = 0.4
+    keep_by_cluster: bool = True
     switch_margin_m: float = 1.0
     goal_timeout_s: float = 60.0
     goal_time_per_m_s: float = 10.0
@@ -263,10 +273,16 @@ def _goal_feedback(
     goal = state.goal
     if goal is None:
         return state, ""
-    match_m = cfg.planner.goal_search_radius_m + cfg.reach_tolerance_m
+    # A status names the goal planned to: ours exactly, unless the planner moved it out of a
+    # wall (GOAL_ADJUSTED, up to its search radius). With the radius for every status, a late
+    # answer about the previous frontier goal (a replan for it, 0.4–0.65 m off: consecutive
+    # goals on one frontier are that close) was taken for ours, the goal moved there, and the
+    # REACHED of our own goal was not recognised.
+    adjusted_m = cfg.planner.goal_search_radius_m + cfg.reach_tolerance_m
     for fb in inputs.planner:
         if not state.awaiting_plan:
             break
+        match_m = adjusted_m if fb.result == PlanCode.GOAL_ADJUSTED else SAME_GOAL_M
         if not _near(fb.goal_xy_m, (goal.x, goal.y), match_m):
             continue  # about another goal (an earlier request, or a replan for it)
         if fb.result in (PlanCode.PLANNED, PlanCode.GOAL_ADJUSTED):
@@ -365,8 +381,15 @@ def _select(
     *,
     force: bool,
 ) -> tuple[ExplorerState, ExplorerOutput]:
+    current = state.goal
+    near = (current.x, current.y) if current is not None and cfg.keep_by_cluster else None
     frontiers = find_frontiers(
-        grid, (pose.x, pose.y), cfg.planner, cfg.frontier, exclude_xy_m=state.excluded
+        grid,
+        (pose.x, pose.y),
+        cfg.planner,
+        cfg.frontier,
+        exclude_xy_m=state.excluded,
+        near_xy_m=near,
     )
     state = replace(
         state,
@@ -377,10 +400,12 @@ def _select(
     if not frontiers:
         return _finish_exploring(state, pose, now_s)
     best = frontiers[0]
-    current = state.goal
     if current is not None and not force:
         kept = [
-            f for f in frontiers if _near(f.goal_xy_m, (current.x, current.y), cfg.keep_radius_m)
+            f
+            for f in frontiers
+            if _near(f.goal_xy_m, (current.x, current.y), cfg.keep_radius_m)
+            or f.near_m <= cfg.keep_radius_m
         ]
         if kept and kept[0].cost <= best.cost + cfg.switch_margin_m:
             return state, ExplorerOutput()

@@ -47,6 +47,9 @@ class FrontierConfig:
         min_unknown_cells: Unknown regions (8-connected) smaller than this are holes between
             LIDAR rays in seen space, not unexplored space: they make no frontier.
         size_weight: Each metre of frontier length is worth this many metres less travel.
+        size_cap_m: ... up to this length, m. Uncapped, a frontier at the LIDAR's range in a
+            hall (75 m of cells on a building floor's 2.5 cm map) outweighed 20 m of travel, and
+            the goal jumped between the largest clusters as they grew and shrank.
         goal_search_radius_m: When no cell of a cluster is reachable (it lies in the wall
             margin), the nearest reachable cell within this distance of it is the goal, m.
         start_search_radius_m: A robot cell inside the C-space margin starts the search from
@@ -61,6 +64,7 @@ class FrontierConfig:
     min_cells: int = 6
     min_unknown_cells: int = 40
     size_weight: float = 0.3
+    size_cap_m: float = 2.0
     goal_search_radius_m: float = 0.3
     start_search_radius_m: float = 0.3
     exclude_radius_m: float = 0.25
@@ -77,6 +81,8 @@ class Frontier:
         goal_xy_m: A reachable point on or next to the cluster, m.
         distance_m: Travel distance from the robot to the goal (8-connected steps), m.
         cost: Ranking cost (lower first), m.
+        near_m: Distance from the cluster's nearest cell to `find_frontiers`'s `near_xy_m`, m
+            (inf without one): whether this is still the frontier of a goal chosen before.
     """
 
     size_cells: int
@@ -84,6 +90,7 @@ class Frontier:
     goal_xy_m: tuple[float, float]
     distance_m: float
     cost: float
+    near_m: float = math.inf
 
 
 def frontier_mask(
@@ -175,6 +182,7 @@ def find_frontiers(
     *,
     space: CSpace | None = None,
     exclude_xy_m: Sequence[tuple[float, float]] = (),
+    near_xy_m: tuple[float, float] | None = None,
 ) -> list[Frontier]:
     """Reachable frontiers, best first.
 
@@ -185,6 +193,8 @@ def find_frontiers(
         cfg: Frontier settings.
         space: The C-space of `grid` if already computed.
         exclude_xy_m: Points (failed goals) whose neighbourhood is skipped, m.
+        near_xy_m: A point (the goal being driven to) whose distance to each cluster is given
+            in `Frontier.near_m`, m.
 
     Returns:
         The frontiers with a reachable goal, sorted by cost; empty when the map is complete
@@ -213,7 +223,7 @@ def find_frontiers(
         goal = _cluster_goal(rr, cc, reachable, radius_cells)
         if goal is None:
             continue
-        frontier = _make_frontier(space, rr, cc, goal, steps, cfg)
+        frontier = _make_frontier(space, rr, cc, goal, steps, cfg, near_xy_m)
         if _excluded(frontier.goal_xy_m, exclude_xy_m, cfg.exclude_radius_m):
             continue
         gx, gy = frontier.goal_xy_m
@@ -263,17 +273,22 @@ def _make_frontier(
     goal: tuple[int, int],
     steps: npt.NDArray[np.int32],
     cfg: FrontierConfig,
+    near_xy_m: tuple[float, float] | None,
 ) -> Frontier:
     xy = cells_to_world(space, np.stack([rr, cc], axis=1).astype(np.int64))
     centroid = (float(xy[:, 0].mean()), float(xy[:, 1].mean()))
     distance_m = float(steps[goal]) * space.cell_size_m
-    size_m = rr.size * space.cell_size_m
+    size_m = min(rr.size * space.cell_size_m, cfg.size_cap_m)
+    near_m = math.inf
+    if near_xy_m is not None:
+        near_m = float(np.min(np.hypot(xy[:, 0] - near_xy_m[0], xy[:, 1] - near_xy_m[1])))
     return Frontier(
         size_cells=int(rr.size),
         centroid_xy_m=centroid,
         goal_xy_m=grid_to_world(space, *goal),
         distance_m=distance_m,
         cost=distance_m - cfg.size_weight * size_m,
+        near_m=near_m,
     )
 
 

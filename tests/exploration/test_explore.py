@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -216,3 +217,44 @@ def test_a_robot_driving_to_its_goal_keeps_it() -> None:
         state, out = step(state, inputs, CFG, 3.0 + 0.5 * k)
         assert out.request is None
     assert not state.excluded
+
+
+def test_a_late_answer_about_the_previous_goal_is_not_taken_for_the_new_one() -> None:
+    grid = grid_with(slice(50, 79))
+    state, goal = started(grid)
+    previous = (goal.x, goal.y + 0.5)  # the last frontier goal, a replan of it answered late
+    late = PlannerFeedback(PlanCode.PLANNED, previous, 3.0)
+    state, _ = step(state, ExplorerInputs(HOME, grid, planner=(late,)), CFG, 2.0)
+    assert state.awaiting_plan and state.goal is not None
+    assert (state.goal.x, state.goal.y) == (goal.x, goal.y)
+    ours = PlannerFeedback(PlanCode.PLANNED, (goal.x, goal.y), 2.0)
+    state, _ = step(state, ExplorerInputs(HOME, grid, planner=(ours,)), CFG, 2.5)
+    assert not state.awaiting_plan
+    # guidance reaching our goal is recognised (not the previous one's place)
+    reached = GuidanceFeedback(GuidanceState.REACHED, (goal.x, goal.y))
+    state, out = step(state, ExplorerInputs(HOME, grid, guidance=reached), CFG, 3.0)
+    assert (goal.x, goal.y) in state.excluded and out.request is not None
+
+
+def test_a_goal_the_planner_moved_out_of_a_wall_is_followed_there() -> None:
+    grid = grid_with(slice(50, 79))
+    state, goal = started(grid)
+    moved = (goal.x - 0.3, goal.y)
+    adjusted = PlannerFeedback(PlanCode.GOAL_ADJUSTED, moved, 2.0)
+    state, _ = step(state, ExplorerInputs(HOME, grid, planner=(adjusted,)), CFG, 2.0)
+    assert not state.awaiting_plan and state.goal is not None
+    assert (state.goal.x, state.goal.y) == moved
+
+
+def test_a_goal_is_kept_while_its_frontier_is_there_though_the_frontier_changes_shape() -> None:
+    """The map shows part of the unknown side: the frontier's middle (where its goal cell is
+    chosen) moves by a metre, but the frontier still runs past the goal: no new goal (each one
+    was a new path and a turn to join it)."""
+    grid = grid_with(slice(50, 79))
+    state, goal = planned_goal(grid)
+    grown = grid_with(slice(50, 79))
+    grown.cells[25:-1, 50:79] = FREE  # the upper part of the unknown side is seen now
+    far = Pose2D(goal.x - 1.5, goal.y, 0.0)
+    for cfg, kept in ((CFG, True), (replace(CFG, keep_by_cluster=False), False)):
+        _, out = step(state, ExplorerInputs(far, grown, grid_is_new=True), cfg, 4.0)
+        assert (out.request is None) is kept
