@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import socket
 import sys
+from types import FrameType
 from typing import Any
 
 import pydantic
+import uvicorn
 
 from server.core.config import NodeSpec, Settings
 
@@ -103,8 +106,6 @@ def serve(settings: Settings) -> int:
     With `settings.foxglove_enabled`, the app's lifespan also serves the bus to Foxglove,
     read-only, on 127.0.0.1 (`botlab.recording.foxglove_live`).
     """
-    import uvicorn
-
     from server.app import create_app
 
     sockets = bind_ports(settings)
@@ -126,13 +127,36 @@ def serve(settings: Settings) -> int:
         ws_max_size=max(1 << 20, 4 * settings.ws_max_message_bytes),
     )
     quiet_polling(logging.getLogger("uvicorn.access"))
+    server = _SignalledServer(config)
     try:
-        uvicorn.Server(config).run(sockets=[sockets])
-    except KeyboardInterrupt:  # Ctrl-C: uvicorn has shut down cleanly, then raises it again
-        sys.stderr.write("stopped (Ctrl-C)\n")
+        server.run(sockets=[sockets])
+    except KeyboardInterrupt:  # uvicorn shut down cleanly, then raised the Ctrl-C again
+        pass
     finally:
         sockets.close()
+    if server.stop_signal is not None:
+        name = (
+            "Ctrl-C"
+            if server.stop_signal == signal.SIGINT
+            else signal.Signals(server.stop_signal).name
+        )
+        sys.stderr.write(f"stopped ({name})\n")
     return 0
+
+
+class _SignalledServer(uvicorn.Server):
+    """uvicorn's server, remembering the signal that stopped it: the KeyboardInterrupt uvicorn
+    raises again after a Ctrl-C does not always come out (asyncio's runner may take it as a
+    cancel of a task that has already finished), so the message does not depend on it."""
+
+    def __init__(self, config: uvicorn.Config) -> None:
+        super().__init__(config)
+        self.stop_signal: int | None = None
+
+    def handle_exit(self, sig: int, frame: FrameType | None) -> None:
+        if self.stop_signal is None:
+            self.stop_signal = sig
+        super().handle_exit(sig, frame)
 
 
 class QuietPolling(logging.Filter):
