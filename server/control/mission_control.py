@@ -95,7 +95,7 @@ class MissionControl:
             if interrupted:
                 log.warning("missions interrupted by the last server stop: %s", interrupted)
             self.history = store.earlier(HISTORY_KEPT)
-            runner.continue_ids(store.last_seq())
+            runner.continue_ids(store.last_number("m"), store.last_number("g"))
 
     # -- operator requests -------------------------------------------------------------------
 

@@ -35,10 +35,12 @@ KEEP_MISSIONS = 1000
 """Finished missions the database keeps by default (`Settings.missions_kept`)."""
 
 
-def mission_seq(mission_id: str) -> int:
-    """The number in an id like "m12" (0 for any other id)."""
-    digits = mission_id.lstrip("m")
-    return int(digits) if digits.isdigit() else 0
+def id_number(mission_id: str, prefix: str) -> int | None:
+    """The number in an id like "m12" of `prefix` "m" (None for any other id)."""
+    digits = mission_id.removeprefix(prefix)
+    if digits == mission_id or not digits.isdigit():
+        return None
+    return int(digits)
 
 
 class MissionStore:
@@ -68,19 +70,15 @@ class MissionStore:
 
     def save(self, body: dict[str, Any], now_s: float) -> None:
         """Insert or replace one mission (`body`: its public JSON, with `id` and `state`)."""
-        row = (
-            body["id"],
-            mission_seq(body["id"]),
-            self.run,
-            body["state"],
-            json.dumps(body, allow_nan=False),
-            now_s,
-        )
+        text = json.dumps(body, allow_nan=False)
         with self._lock:
+            # `seq`: the order rows were first saved in (missions and goals numbered apart)
             self._db.execute(
-                "INSERT OR REPLACE INTO missions (id, seq, run, state, body, updated_s) "
-                "VALUES (?, ?, ?, ?, ?, ?)",
-                row,
+                "INSERT INTO missions (id, seq, run, state, body, updated_s) "
+                "VALUES (?, (SELECT COALESCE(MAX(seq), 0) + 1 FROM missions), ?, ?, ?, ?) "
+                "ON CONFLICT (id) DO UPDATE SET run = excluded.run, state = excluded.state, "
+                "body = excluded.body, updated_s = excluded.updated_s",
+                (body["id"], self.run, body["state"], text, now_s),
             )
             if body["state"] not in UNFINISHED:
                 self._db.execute(
@@ -138,8 +136,12 @@ class MissionStore:
             ).fetchall()
         return [json.loads(text) for (text,) in reversed(rows)]
 
-    def last_seq(self) -> int:
-        """The largest mission number ever stored (new ids continue after it)."""
+    def last_number(self, prefix: str = "m") -> int:
+        """The largest number of the ids of `prefix` ever stored ("m": missions, "g": manual
+        goals; new ids continue after it), 0 when none."""
         with self._lock:
-            (seq,) = self._db.execute("SELECT COALESCE(MAX(seq), 0) FROM missions").fetchone()
-        return int(seq)
+            rows = self._db.execute(
+                "SELECT id FROM missions WHERE substr(id, 1, ?) = ?", (len(prefix), prefix)
+            ).fetchall()
+        numbers = (id_number(mission_id, prefix) for (mission_id,) in rows)
+        return max((n for n in numbers if n is not None), default=0)

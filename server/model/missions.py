@@ -20,7 +20,8 @@ Explore mission: EXPLORATION_CMD START, done when EXPLORATION_STATUS reports com
 frontiers left) come on EXPLORATION_PROGRESS. A mission that ends (reached, failed, cancelled,
 complete) cancels the path, so no stale goal or path stays behind.
 One mission is active at a time; newer ones wait (pending) in order. A new goal replaces every
-pending and active mission (`go_to`).
+pending and active mission (`go_to`). Missions are numbered m1, m2, ... and manual goals g1, g2,
+... apart, so a goal clicked between two missions does not take a mission's number.
 `pause` holds guidance (the pose estimate was set: the old path is in the old frame): the path
 is cancelled, an exploration stopped, statuses are ignored and nothing is re-sent until
 `resume` (the current waypoint is planned again from the new pose, the exploration started
@@ -119,7 +120,8 @@ class Mission:
     """One mission as `GET /api/missions/{id}` and the `status` frame show it.
 
     Attributes:
-        id: "m1", "m2", ...
+        id: "m1", "m2", ... for waypoint and explore missions; "g1", "g2", ... for manual goals
+            (numbered apart: the missions' numbers have no gaps where goals were clicked).
         kind: A manual goal, a waypoint list or an exploration.
         state: Where it is.
         created_s: When it was created, s (server clock).
@@ -210,6 +212,7 @@ class MissionRunner:
     _paused_since_s: float = 0.0
     _ended: deque[Mission] = field(default_factory=lambda: deque(maxlen=100))
     _ids: itertools.count[int] = field(default_factory=lambda: itertools.count(1))
+    _goal_ids: itertools.count[int] = field(default_factory=lambda: itertools.count(1))
     _lock: threading.RLock = field(default_factory=threading.RLock)
 
     # -- requests ----------------------------------------------------------------------------
@@ -233,7 +236,7 @@ class MissionRunner:
             active = self.active()
             if kind != "goal" and active is not None and active.kind == "goal":
                 self._finish(active, "cancelled", now, "replaced by a mission")
-            mission_id = f"m{next(self._ids)}"
+            mission_id = f"g{next(self._goal_ids)}" if kind == "goal" else f"m{next(self._ids)}"
             results = [
                 WaypointResult(i, p.x, p.y, None if math.isnan(p.theta) else p.theta)
                 for i, p in enumerate(waypoints)
@@ -349,10 +352,12 @@ class MissionRunner:
             self._finish(mission, "failed", now, reason)
             return out + self._start_next(now)
 
-    def continue_ids(self, after: int) -> None:
-        """Number new missions from `after` + 1 (ids stay unique across server runs)."""
+    def continue_ids(self, after: int, goals_after: int = 0) -> None:
+        """Number new missions from m`after` + 1 and new goals from g`goals_after` + 1 (ids stay
+        unique across server runs)."""
         with self._lock:
             self._ids = itertools.count(after + 1)
+            self._goal_ids = itertools.count(goals_after + 1)
 
     def get(self, mission_id: str) -> Mission:
         """A snapshot of one mission (KeyError if unknown)."""

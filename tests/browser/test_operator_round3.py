@@ -1,6 +1,7 @@
 """The rest of issue 22's operator round, in real headless Chromium against the fake bot and the
 server: named layouts (save, switch, export and import as a JSON file, a bad file refused with
-its reason); the replay timeline's event markers; map save / load in a Maps panel of its own.
+its reason); the replay timeline's event markers; map save / load in a Maps panel of its own;
+the status bar at 1440 px.
 
 One fake bot and server and one browser for the module.
 """
@@ -32,6 +33,8 @@ pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 
 T0_US = 1_700_000_000_000_000
+CLIPPED = (Path(__file__).parent / "clipped.js").read_text()
+"""JS: what leaves the viewport sideways, and buttons or badges whose text is cut."""
 
 
 @pytest.fixture(scope="module")
@@ -275,3 +278,88 @@ def test_map_save_and_load_sit_in_a_maps_panel_of_their_own(stack: Stack, page: 
     assert page.locator("#map-save").is_hidden()
     page.click("#panel-maps .collapse")
     assert page.locator("#map-save").is_visible()
+
+
+BARS = """() => {
+  // in the top bar and the status bar: visible siblings that overlap; SLAM, plan, guidance cut
+  const overlaps = [], cut = [];
+  const name = (e) => e.id || e.className;
+  for (const bar of document.querySelectorAll(".topbar, .statusbar")) {
+    const shown = [...bar.querySelectorAll("*")].filter((e) => {
+      const r = e.getBoundingClientRect();
+      return r.width > 0 && !e.closest(".hidden") && getComputedStyle(e).visibility !== "hidden";
+    });
+    for (const e of shown) {
+      const r = e.getBoundingClientRect();
+      for (const f of shown) {
+        if (f === e || f.parentElement !== e.parentElement) continue;
+        const q = f.getBoundingClientRect();
+        const x = Math.min(r.right, q.right) - Math.max(r.left, q.left);
+        const y = Math.min(r.bottom, q.bottom) - Math.max(r.top, q.top);
+        if (x > 0.5 && y > 0.5) overlaps.push(`${name(e)} / ${name(f)}`);
+      }
+    }
+  }
+  const readouts = ".readout-extra, .readout-extra *";
+  for (const e of document.querySelectorAll(readouts)) {
+    if (e.getBoundingClientRect().width === 0) cut.push(`${name(e)} not shown`);
+    else if (e.scrollWidth > e.clientWidth + 1) cut.push(`${name(e)}: ${e.textContent}`);
+  }
+  return { overlaps, cut, top: document.querySelector(".topbar").offsetHeight };
+}"""
+
+
+def test_the_status_readouts_are_whole_and_nothing_overlaps_at_1440_px(
+    stack: Stack, page: Any
+) -> None:
+    """Issue 22.2 at 1440 px: SLAM, plan and guidance were squeezed to "i." beside the mission;
+    they sit in the status bar, whole, and the channel rates fold into the room left."""
+    from botlab.bus import Bus
+    from botlab.codes import GuidanceState, PlanCode, SlamMode
+    from botlab.messages import GuidanceStatus, PlannerStatus, SlamStatus
+
+    goal = Pose2D(2.0, 1.5, 0.0)
+    bus = Bus(stack.lcm_url)
+    try:
+        bus.send(ch.SLAM_STATUS, codec.SLAM_STATUS, SlamStatus(SlamMode.LOCALIZATION_ONLY))
+        planned = PlannerStatus(PlanCode.PLANNED, goal, num_waypoints=40, path_length_m=12.34)
+        bus.send(ch.PLANNER_STATUS, codec.PLANNER_STATUS, planned)
+        following = GuidanceStatus(GuidanceState.FOLLOWING, goal, distance_to_goal_m=11.87)
+        bus.send(ch.GUIDANCE_STATUS, codec.GUIDANCE_STATUS, following)
+        warning = Diagnostic(
+            "slam", "match", DiagnosticLevel.WARN, "scan match poor: 0.31 of the best score", 1
+        )
+        bus.send(ch.DIAGNOSTICS, codec.DIAGNOSTIC, warning)
+        page.wait_for_function(
+            "document.getElementById('guidance').textContent === 'following 11.87 m'"
+            " && document.getElementById('plan').textContent === 'planned 12.34 m'"
+            " && document.getElementById('slam-mode').textContent === 'localization_only'"
+            " && !document.getElementById('alert-chip').classList.contains('hidden')"
+            " && document.querySelectorAll('#rates .rate').length > 3"
+        )
+        page.wait_for_function("document.querySelector('#rates .rates-more').textContent !== ''")
+        shown = page.evaluate(BARS)
+        assert shown["overlaps"] == [] and shown["cut"] == [], shown
+        assert shown["top"] <= 50  # one row
+        labels = page.eval_on_selector_all(
+            ".statusbar .readout-extra .lbl", "ls => ls.map((l) => l.textContent)"
+        )
+        assert labels == ["SLAM", "plan", "guidance"]
+        assert page.evaluate(CLIPPED) == []
+        # and the longest mission readout is whole in the top bar at this width
+        longest = "exploring · 23.4 m² free · 6 frontiers · next 1.8 m"
+        mission = page.evaluate(
+            """(text) => { const m = document.getElementById("mission"), was = m.textContent;
+              m.textContent = text; const cut = m.scrollWidth > m.clientWidth + 1;
+              const top = document.querySelector(".topbar").offsetHeight;
+              m.textContent = was; return { cut, top }; }""",
+            longest,
+        )
+        assert mission == {"cut": False, "top": shown["top"]}
+    finally:
+        bus.send(ch.PLANNER_STATUS, codec.PLANNER_STATUS, PlannerStatus(PlanCode.IDLE, goal))
+        bus.send(
+            ch.GUIDANCE_STATUS, codec.GUIDANCE_STATUS, GuidanceStatus(GuidanceState.IDLE, goal)
+        )
+        bus.stop()
+        stack.api("/api/alerts/ack", "POST", {})

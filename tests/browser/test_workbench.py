@@ -173,3 +173,15 @@ def test_the_tuning_proposal_is_applied_only_after_asking(stack: Stack, page: An
         10,
         "the proposed gains in force",
     )
+    # the Runs panel lists the tuning's staircase and is not left blank, nor after a reload
+    # (issue 22.8: it emptied): a page that shows no run shows the newest kept one
+    newest = stack.api("/api/workbench/runs")[-1]
+    assert newest["kind"] == "identify"
+    page.wait_for_selector(f"#runs-list li[data-run='{newest['id']}']")
+    assert page.evaluate("botlab.runs.shown !== null")
+    page.reload()
+    page.click(".view-tab[data-view=workbench]")
+    page.wait_for_function(f"botlab.runs.selected === {newest['id']}")
+    assert page.locator("#runs-list li[data-run]").count() == len(stack.api("/api/workbench/runs"))
+    assert page.inner_text("#run-title").startswith(f"#{newest['id']} staircase")
+    assert page.evaluate("botlab.runs.charts[0].data[2].filter((v) => v !== null).length") > 50

@@ -57,6 +57,23 @@ def test_missions_outlive_the_server_and_the_unfinished_are_interrupted(settings
         assert [m["id"] for m in client.get("/api/missions").json()][-1] == new["id"]
 
 
+def test_missions_and_goals_go_on_numbering_across_server_runs(settings: Settings) -> None:
+    """Each series continues after its own largest number, and the list keeps their order."""
+    with authorized_client(create_app(settings)) as client:
+        post = client.post
+        first = post("/api/missions", json={"waypoints": [{"x": 0.5, "y": 0.0}]}).json()["id"]
+        assert post("/api/goal", json={"x": 1.0, "y": 0.0}).status_code == 202
+        second = post("/api/missions", json={"kind": "explore"}).json()["id"]
+        assert (first, second) == ("m1", "m2")
+    with authorized_client(create_app(settings)) as client:
+        post = client.post
+        assert post("/api/goal", json={"x": 1.0, "y": 0.5}).status_code == 202
+        third = post("/api/missions", json={"waypoints": [{"x": 0.2, "y": 0.0}]}).json()["id"]
+        assert third == "m3"
+        ids = [m["id"] for m in client.get("/api/missions").json()]
+        assert ids == ["m1", "g1", "m2", "g2", "m3"]
+
+
 def killed_run_missions(data_dir: Path) -> None:
     """What kill -9 of a server leaves in its database: a waypoints mission active at its second
     waypoint (the first reached), an exploration waiting behind it (issue 19.4)."""
@@ -139,7 +156,7 @@ def test_a_damaged_row_is_never_succeeded(tmp_path: Path) -> None:
     assert later.interrupt_unfinished(5.0) == ["m7"]
     (row,) = later.earlier(10)
     assert row["state"] == "interrupted" and row["finished_s"] == 5.0
-    assert later.last_seq() == 7
+    assert later.last_number("m") == 7 and later.last_number("g") == 0
     assert later.interrupt_unfinished(6.0) == []  # done once
 
 

@@ -262,3 +262,21 @@ def test_a_goal_ends_the_pause_and_without_a_mission_a_pause_only_cancels_the_pa
     runner.pause("the pose estimate was set", now=2.0)
     runner.cancel_all(now=3.0)
     assert runner.paused == ""
+
+
+def test_goals_are_numbered_apart_so_the_missions_numbers_have_no_gaps() -> None:
+    """Issue 22.8: a goal clicked between two missions took a mission number (the second
+    mission was "m3")."""
+    runner = MissionRunner()
+    first, _ = runner.create("waypoints", [wp(1, 0)], now=0.0)
+    goal, _ = runner.go_to(wp(0.5, 0.5), now=1.0)
+    again, _ = runner.go_to(wp(0.6, 0.5), now=2.0)
+    second, _ = runner.create("explore", [], now=3.0)
+    assert [first.id, second.id] == ["m1", "m2"]
+    assert [goal.id, again.id] == ["g1", "g2"]
+    assert {m.id: m.kind for m in runner.all()} == {
+        "m1": "waypoints",
+        "g1": "goal",
+        "g2": "goal",
+        "m2": "explore",
+    }

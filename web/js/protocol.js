@@ -38,7 +38,7 @@ export const ALERT_LEVELS = Object.freeze(/** @type {const} */ (["info", "warnin
 /**
  * One mission as `GET /api/missions/{id}` and the `status` frame show it.
  * @typedef {Object} Mission
- * @property {string} id "m1", "m2", ...
+ * @property {string} id "m1", "m2", ... for waypoint and explore missions; "g1", "g2", ... for manual goals (numbered apart: the missions' numbers have no gaps where goals were clicked).
  * @property {"goal"|"waypoints"|"explore"} kind A manual goal, a waypoint list or an exploration.
  * @property {"pending"|"active"|"succeeded"|"failed"|"cancelled"|"interrupted"} state Where it is.
  * @property {number|null} created_s When it was created, s (server clock).

@@ -129,11 +129,16 @@ export class RunsPanel {
     if (result && typeof result.run_id === "number") await this.select(result.run_id);
   }
 
-  /** Fetch the list of kept runs. */
+  /**
+   * Fetch the list of kept runs. When no kept run is shown (a page just opened or reloaded, the
+   * shown one dropped as the oldest) the newest is shown: the panel is never left blank while
+   * the server keeps runs (a tuning's staircase, a reload after it).
+   */
   async refresh() {
     try { this.list = await rest.workbenchListRuns(); } catch (err) { toast(`runs: ${errorText(err)}`, true); return; }
     const ul = find(this.root, "#runs-list");
     if (!this.list.length) { ul.replaceChildren(el("li", { class: "dim empty" }, ["no runs yet"])); return; }
+    const kept = this.list.some((r) => r.id === this.selected);
     ul.replaceChildren(...this.list.slice().reverse().map((r) => {
       const item = el("li", { "data-run": String(r.id), class: r.id === this.selected ? "selected" : "" }, [
         el("button", { class: "run-pick", type: "button", title: r.note || `${r.duration_s.toFixed(1)} s recorded` }, [`#${r.id} ${r.label}`]),
@@ -142,6 +147,7 @@ export class RunsPanel {
       item.querySelector("button")?.addEventListener("click", () => this.select(r.id));
       return item;
     }));
+    if (!kept) await this.select(this.list[this.list.length - 1].id);
   }
 
   /** Show run `id` (with its previous one). @param {number} id */
