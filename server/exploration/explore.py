@@ -74,7 +74,7 @@ class ExplorerConfig:
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     reselect_interval_s: float = 1.0
     keep_radius_m: float = 0.4
-    keep_by_cluster: bool = True
+    keep_by_cluster: bool = False
     switch_margin_m: float = 1.0
     goal_timeout_s: float = 60.0
     goal_time_per_m_s: float = 10.0
@@ -278,12 +278,10 @@ def _goal_feedback(
     # answer about the previous frontier goal (a replan for it, 0.4–0.65 m off: consecutive
     # goals on one frontier are that close) was taken for ours, the goal moved there, and the
     # REACHED of our own goal was not recognised.
-    adjusted_m = cfg.planner.goal_search_radius_m + cfg.reach_tolerance_m
     for fb in inputs.planner:
         if not state.awaiting_plan:
             break
-        match_m = adjusted_m if fb.result == PlanCode.GOAL_ADJUSTED else SAME_GOAL_M
-        if not _near(fb.goal_xy_m, (goal.x, goal.y), match_m):
+        if not _names_goal(fb, goal, cfg):
             continue  # about another goal (an earlier request, or a replan for it)
         if fb.result in (PlanCode.PLANNED, PlanCode.GOAL_ADJUSTED):
             allowed_s = cfg.goal_timeout_s
@@ -332,10 +330,39 @@ def _stopped(
     return state, "not driven to" if now_s - since_s >= cfg.stopped_timeout_s else ""
 
 
+def _names_goal(fb: PlannerFeedback, goal: Pose2D, cfg: ExplorerConfig) -> bool:
+    """Whether a planner status is about `goal` (see `_goal_feedback`)."""
+    adjusted_m = cfg.planner.goal_search_radius_m + cfg.reach_tolerance_m
+    match_m = adjusted_m if fb.result == PlanCode.GOAL_ADJUSTED else SAME_GOAL_M
+    return _near(fb.goal_xy_m, (goal.x, goal.y), match_m)
+
+
+def _planner_taken_elsewhere(
+    state: ExplorerState, inputs: ExplorerInputs, cfg: ExplorerConfig
+) -> bool:
+    """Whether the planner's newest plan is to a goal other than our planned one.
+
+    Guidance asks for a replan of the goal it is following (a stray, a pose jump) and may not
+    have our new goal's path yet: the planner then plans to the previous goal again, and the
+    robot drove there and stood (its REACHED not ours) while the explorer waited on its goal.
+    """
+    goal = state.goal
+    if goal is None or state.awaiting_plan:
+        return False
+    planned = [f for f in inputs.planner if f.result in (PlanCode.PLANNED, PlanCode.GOAL_ADJUSTED)]
+    return bool(planned) and not _names_goal(planned[-1], goal, cfg)
+
+
 def _explore(
     state: ExplorerState, inputs: ExplorerInputs, cfg: ExplorerConfig, now_s: float
 ) -> tuple[ExplorerState, ExplorerOutput]:
     state, outcome = _goal_feedback(state, inputs, cfg)
+    if not outcome and _planner_taken_elsewhere(state, inputs, cfg):
+        assert state.goal is not None
+        again = replace(state, awaiting_plan=True)
+        return again, ExplorerOutput(
+            request=state.goal, note="the planner was sent elsewhere: asking for our goal again"
+        )
     if not outcome:
         state, outcome = _stopped(state, inputs, cfg, now_s)
     force = False

@@ -64,7 +64,7 @@ class FrontierConfig:
     min_cells: int = 6
     min_unknown_cells: int = 40
     size_weight: float = 0.3
-    size_cap_m: float = 2.0
+    size_cap_m: float = math.inf
     goal_search_radius_m: float = 0.3
     start_search_radius_m: float = 0.3
     exclude_radius_m: float = 0.25

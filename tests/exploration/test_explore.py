@@ -255,6 +255,23 @@ def test_a_goal_is_kept_while_its_frontier_is_there_though_the_frontier_changes_
     grown = grid_with(slice(50, 79))
     grown.cells[25:-1, 50:79] = FREE  # the upper part of the unknown side is seen now
     far = Pose2D(goal.x - 1.5, goal.y, 0.0)
-    for cfg, kept in ((CFG, True), (replace(CFG, keep_by_cluster=False), False)):
+    for cfg, kept in ((replace(CFG, keep_by_cluster=True), True), (CFG, False)):
         _, out = step(state, ExplorerInputs(far, grown, grid_is_new=True), cfg, 4.0)
         assert (out.request is None) is kept
+
+
+def test_a_plan_to_the_previous_goal_after_ours_asks_for_ours_again() -> None:
+    """Guidance, not yet on our new goal's path, asked for a replan of its old goal: the
+    planner's newest plan goes there. The explorer asks for its goal again; a late answer about
+    the old goal before ours does not."""
+    grid = grid_with(slice(50, 79))
+    state, goal = started(grid)
+    ours = PlannerFeedback(PlanCode.PLANNED, (goal.x, goal.y), 2.0)
+    old = PlannerFeedback(PlanCode.PLANNED, (goal.x - 1.0, goal.y), 1.0)
+    later, out = step(state, ExplorerInputs(HOME, grid, planner=(old, ours)), CFG, 2.0)
+    assert out.request is None and not later.awaiting_plan
+    taken, out = step(state, ExplorerInputs(HOME, grid, planner=(ours, old)), CFG, 2.0)
+    assert out.request is not None and (out.request.x, out.request.y) == (goal.x, goal.y)
+    assert taken.awaiting_plan
+    _, out = step(later, ExplorerInputs(HOME, grid, planner=(old,)), CFG, 3.0)
+    assert out.request is not None and (out.request.x, out.request.y) == (goal.x, goal.y)
