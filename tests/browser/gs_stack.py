@@ -34,7 +34,7 @@ def free_port() -> int:
         return port
 
 
-def http_json(url: str, method: str = "GET", body: Any = None, timeout: float = 5.0) -> Any:
+def http_json(url: str, method: str = "GET", body: Any = None, timeout: float = 15.0) -> Any:
     data = None if body is None else json.dumps(body).encode()
     req = urllib.request.Request(url, data=data, method=method)
     req.add_header("Authorization", f"Bearer {TOKEN}")

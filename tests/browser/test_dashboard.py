@@ -38,8 +38,8 @@ CANVAS_STATS = """(id) => {
 @pytest.fixture(scope="module")
 def stack(module_lcm_url: str) -> Iterator[Stack]:
     """One fake bot and server for the module (starting them is most of a test's time)."""
-    logs = REPO / "artifacts"
-    logs.mkdir(exist_ok=True)
+    logs = REPO / "artifacts" / "browser-dashboard"  # the module's own (a worker beside)
+    logs.mkdir(parents=True, exist_ok=True)
     with ground_station(module_lcm_url, logs, viser=False) as s:
         yield s
 

@@ -38,7 +38,8 @@ def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def stack(module_lcm_url: str, folder: Path) -> Iterator[Stack]:
-    with recording_station(module_lcm_url, REPO / "artifacts", folder) as s:
+    logs = REPO / "artifacts" / "browser-replay"  # the module's own (a second worker's beside)
+    with recording_station(module_lcm_url, logs, folder) as s:
         yield s
 
 

@@ -20,8 +20,8 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def stack(module_lcm_url: str) -> Iterator[Stack]:
     """One fake bot, server and 3D view for the module."""
-    logs = REPO / "artifacts"
-    logs.mkdir(exist_ok=True)
+    logs = REPO / "artifacts" / "browser-viz3d"  # the module's own (a worker beside)
+    logs.mkdir(parents=True, exist_ok=True)
     with ground_station(module_lcm_url, logs, viser=True) as s:
         yield s
 

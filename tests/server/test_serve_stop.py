@@ -17,6 +17,9 @@ from botlab.cli import command
 from server.cli_serve import QuietPolling
 
 TOKEN = "serve-stop-test-token-0123456789"
+HTTP_TIMEOUT_S = 15.0
+"""A request's timeout: an answer may take seconds on a loaded machine (another test worker, a
+CPU hog beside it); what is tested is the answer and the log, not its speed."""
 
 
 def test_ctrl_c_stops_the_server_quietly_and_polling_is_not_logged(
@@ -42,12 +45,12 @@ def test_ctrl_c_stops_the_server_quietly_and_polling_is_not_logged(
 
         wait_for(up, timeout_s=60.0)
         for _ in range(5):  # what a dashboard's polling does
-            urllib.request.urlopen(f"{base}/api/state", timeout=2).read()
+            urllib.request.urlopen(f"{base}/api/state", timeout=HTTP_TIMEOUT_S).read()
         stop = urllib.request.Request(f"{base}/api/stop", data=b"{}", method="POST")
         stop.add_header("Content-Type", "application/json")
-        urllib.request.urlopen(stop, timeout=2).read()
+        urllib.request.urlopen(stop, timeout=HTTP_TIMEOUT_S).read()
         try:
-            urllib.request.urlopen(f"{base}/api/missions/nobody", timeout=2)
+            urllib.request.urlopen(f"{base}/api/missions/nobody", timeout=HTTP_TIMEOUT_S)
         except urllib.error.HTTPError as err:
             assert err.code == 404
         os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C reaches the terminal's process group
