@@ -23,6 +23,12 @@ from botlab.cli import command
 REPO = Path(__file__).resolve().parents[2]
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking"]
+SOON_S = 20.0
+"""How long a test waits for what must follow an action (a message, a dialog, a goal), s: the
+answer is tested, not its speed, and on a loaded machine (a second worker, a CPU hog beside
+it) one can take seconds. A wait returns as soon as its condition holds."""
+SOON_MS = int(SOON_S * 1000)
+"""`SOON_S` in ms, for playwright's timeouts."""
 TOKEN = "browser-test-token-0123456789"
 """The stack's token (`BOTLAB_TOKEN` of the server), sent by `http_json` as a script would."""
 
@@ -239,6 +245,19 @@ def shared_browser() -> Iterator[Any]:
             yield chromium
         finally:
             chromium.close()
+
+
+@contextlib.contextmanager
+def closing_contexts(chromium: Any) -> Iterator[Any]:
+    """The module's chromium (`shared_browser`) for one test: every browser context the test
+    opened (`browser.new_page` opens one per page) is closed after it, so no page of one test
+    keeps running into the next."""
+    try:
+        yield chromium
+    finally:
+        for context in list(chromium.contexts):
+            with contextlib.suppress(Exception):
+                context.close()
 
 
 @contextlib.contextmanager

@@ -16,7 +16,16 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from gs_stack import REPO, Stack, ground_station, launch_browser, open_dashboard, wait_for
+from gs_stack import (
+    REPO,
+    SOON_S,
+    Stack,
+    closing_contexts,
+    ground_station,
+    open_dashboard,
+    shared_browser,
+    wait_for,
+)
 
 from botlab.types import OccupancyGrid
 
@@ -44,19 +53,21 @@ def stack(module_lcm_url: str) -> Iterator[Stack]:
         yield s
 
 
-@pytest.fixture
-def page(stack: Stack) -> Iterator[Any]:
-    from playwright.sync_api import sync_playwright
+@pytest.fixture(scope="module")
+def chromium(stack: Stack) -> Iterator[Any]:
+    with shared_browser() as c:
+        yield c
 
-    with sync_playwright() as pw:
-        browser = launch_browser(pw)
-        try:
-            pg = open_dashboard(browser, stack, 1440, 960)
-            pg.wait_for_function("botlab.store.scanCount > 2", timeout=20000)
-            yield pg
-            assert pg.errors == [], f"page errors: {pg.errors}"
-        finally:
-            browser.close()
+
+@pytest.fixture
+def page(stack: Stack, chromium: Any) -> Iterator[Any]:
+    """A dashboard page of the test's own (its own browser context) in the module's chromium;
+    it must have had no errors."""
+    with closing_contexts(chromium) as browser:
+        pg = open_dashboard(browser, stack, 1440, 960)
+        pg.wait_for_function("botlab.store.scanCount > 2", timeout=20000)
+        yield pg
+        assert pg.errors == [], f"page errors: {pg.errors}"
 
 
 def map_point_to_page(page: Any, x: float, y: float) -> tuple[float, float]:
@@ -153,7 +164,7 @@ def test_click_on_the_map_sets_a_goal_and_drag_sets_its_heading(
     x, y = free_point_near_robot(stack)
     px, py = map_point_to_page(page, x, y)
     page.mouse.click(px, py)
-    goal = wait_for(lambda: stack.api("/api/goal")["goal"], 5.0, "the goal")
+    goal = wait_for(lambda: stack.api("/api/goal")["goal"], SOON_S, "the goal")
     scale = page.evaluate("botlab.mapView.view.scale")  # px per m
     tol_m = 2.0 / scale + 1e-3
     assert goal["x"] == pytest.approx(x, abs=tol_m) and goal["y"] == pytest.approx(y, abs=tol_m)
@@ -170,7 +181,7 @@ def test_click_on_the_map_sets_a_goal_and_drag_sets_its_heading(
         g = stack.api("/api/goal")["goal"]
         return g if g and abs(g["theta"] - math.pi / 2) < 0.05 else None
 
-    goal = wait_for(turned, 5.0, "a goal with heading +90°")
+    goal = wait_for(turned, SOON_S, "a goal with heading +90°")
     assert goal["x"] == pytest.approx(x, abs=tol_m)
     page.screenshot(path=str(artifacts_dir / "dashboard-goal.png"))
 
@@ -207,22 +218,28 @@ def test_a_key_press_publishes_a_velocity_command_and_release_stops(
     try:
         speed = float(page.locator("#speed").input_value())
         page.keyboard.down("w")
-        wait_for(lambda: any(vx > 0 for vx, _ in seen), 5.0, "a forward command on MBOT_VEL_CMD")
-        page.wait_for_timeout(600)
+        wait_for(lambda: any(vx > 0 for vx, _ in seen), SOON_S, "a forward command on MBOT_VEL_CMD")
+
+        def forward() -> list[tuple[float, float]]:
+            with lock:
+                return [c for c in seen if c[0] > 0]
+
+        # held keys repeat at 10 Hz (the bot's watchdog is 0.5 s): while held, more come
+        wait_for(lambda: len(forward()) >= 3, SOON_S, "the held key's repeated commands")
         page.keyboard.up("w")
-        time.sleep(0.5)
+        wait_for(lambda: seen[-1] == (0.0, 0.0), SOON_S, "a stop on release")
+        page.wait_for_timeout(300)  # and no repeat after it
         with lock:
-            forward = [c for c in seen if c[0] > 0]
             last = seen[-1]
-        assert forward[0][0] == pytest.approx(speed, rel=1e-3) and forward[0][1] == 0.0
-        assert len(forward) >= 3  # held keys repeat at 10 Hz (the bot's watchdog is 0.5 s)
+        assert forward()[0][0] == pytest.approx(speed, rel=1e-3) and forward()[0][1] == 0.0
         assert last == (0.0, 0.0)  # key release stops
 
         page.keyboard.down("ArrowLeft")
-        wait_for(lambda: seen[-1][1] > 0, 5.0, "a left turn command")
+        wait_for(lambda: seen[-1][1] > 0, SOON_S, "a left turn command")
         page.keyboard.press("Space")  # STOP
         page.keyboard.up("ArrowLeft")
-        time.sleep(0.3)
+        wait_for(lambda: seen[-1] == (0.0, 0.0), SOON_S, "a stop after STOP")
+        page.wait_for_timeout(300)  # and no turn after it
         assert seen[-1] == (0.0, 0.0)
     finally:
         bus.stop()
@@ -251,11 +268,11 @@ def test_set_pose_mode_drag_publishes_an_odometry_reset(stack: Stack, page: Any)
         def sent_or_asked() -> bool:  # a pose the scan fits much worse is asked about first
             return bool(resets) or bool(page.evaluate("document.getElementById('dialog').open"))
 
-        wait_for(sent_or_asked, 5.0, "MBOT_ODOMETRY_RESET or the question")
+        wait_for(sent_or_asked, SOON_S, "MBOT_ODOMETRY_RESET or the question")
         if not resets:
             assert "does not fit" in page.locator("#dialog-title").inner_text()
             page.click("#dialog-ok")
-        wait_for(lambda: resets, 5.0, "MBOT_ODOMETRY_RESET")
+        wait_for(lambda: resets, SOON_S, "MBOT_ODOMETRY_RESET")
         scale = page.evaluate("botlab.mapView.view.scale")
         rx, ry, rth = resets[0]
         assert rx == pytest.approx(x, abs=2 / scale + 1e-3)
@@ -300,7 +317,7 @@ def test_step_test_button_drives_the_bot_and_the_pid_plots_show_the_step(
     try:
         page.click(".view-tab[data-view=workbench]")
         page.click("text=Forward 1 m")
-        wait_for(lambda: cmds, 5.0, "MOTION_CMD")
+        wait_for(lambda: cmds, SOON_S, "MOTION_CMD")
         assert cmds[0].kind == motion_cmd_t.FORWARD
         assert cmds[0].distance_m == pytest.approx(1.0)
         assert cmds[0].speed == pytest.approx(float(page.locator("#step-speed").input_value()))
@@ -330,7 +347,7 @@ def test_waypoints_mode_sends_a_mission_with_the_clicked_waypoints(
     def sent() -> list[Any]:  # earlier tests' goals are missions of kind "goal"
         return [m for m in stack.api("/api/missions") if m["kind"] == "waypoints"]
 
-    (m,) = wait_for(sent, 5.0, "a waypoints mission")
+    (m,) = wait_for(sent, SOON_S, "a waypoints mission")
     assert len(m["waypoints"]) == 2
     tol_m = 2.0 / page.evaluate("botlab.mapView.view.scale") + 1e-3
     for wp, (x, y) in zip(m["waypoints"], (a, b), strict=True):
@@ -339,7 +356,7 @@ def test_waypoints_mode_sends_a_mission_with_the_clicked_waypoints(
     page.wait_for_function("document.getElementById('mission').textContent.startsWith('waypoints')")
     page.click("#btn-cancel-mission")
     done = wait_for(
-        lambda: stack.api(f"/api/missions/{m['id']}")["state"] == "cancelled", 5.0, "cancelled"
+        lambda: stack.api(f"/api/missions/{m['id']}")["state"] == "cancelled", SOON_S, "cancelled"
     )
     assert done
 
@@ -361,7 +378,7 @@ def test_gain_editing_sends_the_new_gains_to_the_bot(stack: Stack, page: Any) ->
         page.fill('[name="left.kp"]', "1.25")
         page.fill('[name="right.trim"]', "1.7")
         page.click("#gains button[type=submit]")
-        wait_for(lambda: sent, 5.0, "PID_GAINS_SET")
+        wait_for(lambda: sent, SOON_S, "PID_GAINS_SET")
         assert sent[0].kp[0] == pytest.approx(1.25) and sent[0].kp[1] == pytest.approx(right_kp)
         assert sent[0].trim[1] == pytest.approx(1.7)
 
@@ -370,7 +387,7 @@ def test_gain_editing_sends_the_new_gains_to_the_bot(stack: Stack, page: Any) ->
             gains = stack.api("/api/pid")
             return gains["reported"] and gains["left"]["kp"] == pytest.approx(1.25)
 
-        wait_for(reported, 5.0, "the bot to report kp 1.25")
+        wait_for(reported, SOON_S, "the bot to report kp 1.25")
         page.wait_for_timeout(1500)
         assert float(page.locator('[name="left.kp"]').input_value()) == pytest.approx(1.25)
     finally:

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from gs_stack import REPO, Stack, ground_station, launch_browser, open_dashboard, wait_for
+from gs_stack import REPO, SOON_MS, Stack, ground_station, open_dashboard, shared_browser, wait_for
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -40,18 +40,22 @@ def stack(module_lcm_url: str) -> Iterator[Stack]:
         yield s
 
 
-@pytest.fixture
-def page(stack: Stack) -> Iterator[Any]:
-    from playwright.sync_api import sync_playwright
+@pytest.fixture(scope="module")
+def browser(stack: Stack) -> Iterator[Any]:
+    with shared_browser() as chromium:
+        yield chromium
 
-    with sync_playwright() as pw:
-        browser = launch_browser(pw)
-        try:
-            pg = open_dashboard(browser, stack, 1280, 800)
-            yield pg
-            assert pg.errors == [], f"page errors: {pg.errors}"
-        finally:
-            browser.close()
+
+@pytest.fixture
+def page(stack: Stack, browser: Any) -> Iterator[Any]:
+    """A dashboard page of the test's own (its own browser context) in the module's chromium;
+    it must have had no errors."""
+    pg = open_dashboard(browser, stack, 1280, 800)
+    try:
+        yield pg
+        assert pg.errors == [], f"page errors: {pg.errors}"
+    finally:
+        pg.close()
 
 
 def free_area(page: Any) -> tuple[float, int] | None:
@@ -109,10 +113,11 @@ def test_exploration_progress_rises_a_goal_in_unknown_space_asks_and_cancel_leav
         return [m["id"] for m in stack.api("/api/missions") if m["kind"] == "goal"]
 
     goals_before = goals()
+    page.wait_for_function("botlab.frames.map.meta !== null")  # the map in view (a slow page)
     x, y = unknown_point(page)
     page.mouse.click(x, y)
     dialog = page.locator("#dialog")
-    dialog.wait_for(state="visible", timeout=5000)
+    dialog.wait_for(state="visible", timeout=SOON_MS)
     body = page.locator("#dialog-body").inner_text()
     assert "unknown space" in body and "cancels the running exploration" in body
     assert re.search(r"\d+\.\d m from the robot", body), body
@@ -146,7 +151,7 @@ def test_stopping_or_restarting_slam_asks_first(stack: Stack, page: Any) -> None
     pid = stack.api("/api/nodes/slam")["pid"]
     for action, title in (("stop", "Stop SLAM?"), ("restart", "Restart SLAM?")):
         row.locator(f"button[data-action={action}]").click()
-        page.locator("#dialog").wait_for(state="visible", timeout=5000)
+        page.locator("#dialog").wait_for(state="visible", timeout=SOON_MS)
         assert page.locator("#dialog-title").inner_text() == title
         page.click("#dialog-cancel")
         page.locator("#dialog").wait_for(state="hidden")

@@ -17,7 +17,17 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from gs_stack import REPO, Stack, ground_station, launch_browser, open_dashboard, wait_for
+from gs_stack import (
+    REPO,
+    SOON_MS,
+    SOON_S,
+    Stack,
+    closing_contexts,
+    ground_station,
+    open_dashboard,
+    shared_browser,
+    wait_for,
+)
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -37,16 +47,17 @@ def stack(module_lcm_url: str) -> Iterator[Stack]:
         yield s
 
 
-@pytest.fixture
-def browser() -> Iterator[Any]:
-    from playwright.sync_api import sync_playwright
+@pytest.fixture(scope="module")
+def chromium(stack: Stack) -> Iterator[Any]:
+    with shared_browser() as c:
+        yield c
 
-    with sync_playwright() as pw:
-        b = launch_browser(pw)
-        try:
-            yield b
-        finally:
-            b.close()
+
+@pytest.fixture
+def browser(chromium: Any) -> Iterator[Any]:
+    """The module's chromium; what the test opened in it is closed after it."""
+    with closing_contexts(chromium) as b:
+        yield b
 
 
 @pytest.fixture
@@ -96,7 +107,7 @@ def test_a_killed_node_raises_an_alert_that_stays_until_acknowledged(
     page.locator("#logs").wait_for(state="hidden")
     # acknowledged from the status bar: gone from it, marked in the panel and for scripts
     page.click("#alert-chip-ack")
-    chip.wait_for(state="hidden", timeout=5000)
+    chip.wait_for(state="hidden", timeout=SOON_MS)
     acked = {a["key"]: a for a in stack.api("/api/alerts")}["node:explorer"]
     assert acked["acknowledged"] is True and acked["count"] == 1
     assert "unacked" not in (alert.get_attribute("class") or "")
@@ -109,7 +120,7 @@ def test_a_killed_node_raises_an_alert_that_stays_until_acknowledged(
     )
     chip.wait_for(state="visible")
     page.keyboard.press("k")  # the shortcut acknowledges it
-    chip.wait_for(state="hidden", timeout=5000)
+    chip.wait_for(state="hidden", timeout=SOON_MS)
     page.locator("#nodes-body tr[data-node=explorer] .badge.running").wait_for(timeout=20000)
 
 
@@ -144,7 +155,7 @@ def test_set_pose_pauses_guidance_until_resumed(
         mission = stack.api(
             "/api/missions", "POST", {"waypoints": [{"x": pose["x"] + 0.3, "y": pose["y"]}]}
         )
-        wait_for(lambda: requests, 5.0, "the mission's PATH_REQUEST")
+        wait_for(lambda: requests, SOON_S, "the mission's PATH_REQUEST")
         page.click("#mode-pose")
         sx, sy = page.evaluate(f"botlab.mapView.toScreen({pose['x']}, {pose['y']})")
         box = page.locator("#map").bounding_box()
@@ -153,8 +164,8 @@ def test_set_pose_pauses_guidance_until_resumed(
         page.mouse.move(box["x"] + sx + 60, box["y"] + sy, steps=5)
         page.mouse.up()
         # guidance holds: the path cancelled, the mission paused, Resume offered
-        wait_for(lambda: paths and paths[-1].path_length == 0, 5.0, "an empty CONTROLLER_PATH")
-        page.locator("#btn-resume").wait_for(state="visible", timeout=5000)
+        wait_for(lambda: paths and paths[-1].path_length == 0, SOON_S, "an empty CONTROLLER_PATH")
+        page.locator("#btn-resume").wait_for(state="visible", timeout=SOON_MS)
         assert "paused: the pose estimate was set" in page.locator("#mission").inner_text()
         assert page.locator("#map-paused").is_visible()
         assert stack.api(f"/api/missions/{mission['id']}")["paused"] is True
@@ -164,9 +175,9 @@ def test_set_pose_pauses_guidance_until_resumed(
         page.wait_for_timeout(2500)  # no request re-sent while paused (the retry is 2 s)
         assert len(requests) == sent
         page.click("#btn-resume")
-        again = wait_for(lambda: len(requests) > sent and requests[-1], 5.0, "a new request")
+        again = wait_for(lambda: len(requests) > sent and requests[-1], SOON_S, "a new request")
         assert math.isfinite(again.goal.x)
-        page.locator("#btn-resume").wait_for(state="hidden", timeout=5000)
+        page.locator("#btn-resume").wait_for(state="hidden", timeout=SOON_MS)
         assert not stack.api(f"/api/missions/{mission['id']}")["paused"]
         stack.api(f"/api/missions/{mission['id']}", "DELETE")
     finally:
@@ -365,7 +376,7 @@ def test_the_odometry_panel_applies_settings_on_request_and_shows_the_gyro_in_us
         assert sent == []
         page.click("#odo-form button[type=submit]")
         page.click("#dialog-ok")
-        wait_for(lambda: sent, 5.0, "ODOMETRY_CONFIG")
+        wait_for(lambda: sent, SOON_S, "ODOMETRY_CONFIG")
         assert math.degrees(sent[-1].gyro_threshold_rad) == pytest.approx(0.001, rel=1e-3)
         assert sent[-1].c_left == pytest.approx(before["c_left"], abs=1e-4)  # kept as shown
         page.wait_for_function("document.getElementById('odo-threshold').textContent === '0.001°'")

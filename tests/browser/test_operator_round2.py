@@ -17,6 +17,8 @@ import numpy as np
 import pytest
 from gs_stack import (
     REPO,
+    SOON_MS,
+    SOON_S,
     Stack,
     open_dashboard,
     recording_station,
@@ -210,9 +212,9 @@ def test_the_top_bar_stop_stops_the_robot(stack: Stack, page: Any) -> None:
     bus.start()
     try:
         stack.api("/api/velocity", "POST", {"vx": 0.1, "wz": 0.0})
-        wait_for(lambda: any(vx > 0 for vx, _ in seen), 5.0, "the forward command")
+        wait_for(lambda: any(vx > 0 for vx, _ in seen), SOON_S, "the forward command")
         page.click("#btn-stop-top")
-        wait_for(lambda: seen[-1] == (0.0, 0.0), 5.0, "a stop on MBOT_VEL_CMD")
+        wait_for(lambda: seen[-1] == (0.0, 0.0), SOON_S, "a stop on MBOT_VEL_CMD")
     finally:
         bus.stop()
 
@@ -297,11 +299,11 @@ def test_a_set_pose_160_degrees_off_is_asked_about_and_truth_stays(stack: Stack,
     bus.start()
     try:
         # odometry on the robot's true pose in the world frame: the stand-in map's frame
-        wait_for(lambda: truth, 5.0, "TRUE_POSE")
+        wait_for(lambda: truth, SOON_S, "TRUE_POSE")
         x, y, theta = truth[-1].x, truth[-1].y, truth[-1].theta
         stack.api("/api/pose", "POST", {"x": x, "y": y, "theta": theta, "relocate_slam": False})
         fit = f"/api/pose/fit?x={x}&y={y}&theta={theta}"
-        wait_for(lambda: (stack.api(fit)["current_fit"] or 0) > 0.8, 5.0, "the scan on the map")
+        wait_for(lambda: (stack.api(fit)["current_fit"] or 0) > 0.8, SOON_S, "the scan on the map")
         resets.clear()
         page.wait_for_function(
             "botlab.store.traces.truth.length > 0 && botlab.store.poses.truth && botlab.store.scan"
@@ -309,7 +311,7 @@ def test_a_set_pose_160_degrees_off_is_asked_about_and_truth_stays(stack: Stack,
         wrong = theta + math.radians(160)
         drag_pose(page, x, y, wrong)
         dialog = page.locator("#dialog")
-        dialog.wait_for(state="visible", timeout=5000)
+        dialog.wait_for(state="visible", timeout=SOON_MS)
         assert "does not fit" in page.locator("#dialog-title").inner_text()
         assert "%" in page.locator("#dialog-body").inner_text()  # the fits, in figures
         page.click("#dialog-cancel")  # declined: nothing is sent
@@ -318,16 +320,16 @@ def test_a_set_pose_160_degrees_off_is_asked_about_and_truth_stays(stack: Stack,
         assert resets == []
         # the right heading is taken without a question
         drag_pose(page, x, y, theta)
-        wait_for(lambda: resets, 5.0, "MBOT_ODOMETRY_RESET")
+        wait_for(lambda: resets, SOON_S, "MBOT_ODOMETRY_RESET")
         assert not page.locator("#dialog").is_visible()
         assert abs(math.remainder(resets[-1][2] - theta, math.tau)) < 0.1
         # taken anyway: truth is not moved with the wrong estimate (its trace stays, too)
         truth_before = page.evaluate("botlab.store.poses.truth")
         trace_before = page.evaluate("botlab.store.traces.truth.length")
         drag_pose(page, x, y, wrong)
-        dialog.wait_for(state="visible", timeout=5000)
+        dialog.wait_for(state="visible", timeout=SOON_MS)
         page.click("#dialog-ok")
-        wait_for(lambda: len(resets) == 2, 5.0, "the second MBOT_ODOMETRY_RESET")
+        wait_for(lambda: len(resets) == 2, SOON_S, "the second MBOT_ODOMETRY_RESET")
         page.wait_for_timeout(1000)
         truth_after = page.evaluate("botlab.store.poses.truth")
         assert (
@@ -365,7 +367,7 @@ def test_a_new_map_resets_the_pose_and_fits_the_view(stack: Stack, page: Any) ->
         page.locator("#dialog").wait_for(state="visible")
         assert "origin" in page.locator("#dialog-body").inner_text()
         page.click("#dialog-ok")
-        wait_for(lambda: resets and system, 5.0, "MBOT_ODOMETRY_RESET and MBOT_SYSTEM_RESET")
+        wait_for(lambda: resets and system, SOON_S, "MBOT_ODOMETRY_RESET and MBOT_SYSTEM_RESET")
         assert (resets[-1].x, resets[-1].y, resets[-1].theta) == (0.0, 0.0, 0.0)
         assert not system[-1].retain_pose
         page.wait_for_function("botlab.mapView.autoFit")  # fitted, and following the new map
@@ -393,21 +395,21 @@ def test_explore_comes_home_unless_told_not_to_and_says_so(stack: Stack, page: A
                     and m["id"] not in created  # the new one, not the one just cancelled
                     and m
                 ),
-                5.0,
+                SOON_S,
                 "the exploration",
             )
             created.append(mission["id"])
             assert stack.api(f"/api/missions/{mission['id']}")["return_home"] is want
             words = "then back to the start" if want else "stops where it ends"
             page.wait_for_function(
-                f"document.getElementById('mission').title.includes({words!r})", timeout=5000
+                f"document.getElementById('mission').title.includes({words!r})", timeout=SOON_MS
             )
             stack.api(f"/api/missions/{mission['id']}", "DELETE")
-            wait_for(lambda: stack.api("/api/state")["mission"]["state"] != "active", 5.0, "end")
+            wait_for(lambda: stack.api("/api/state")["mission"]["state"] != "active", SOON_S, "end")
             # and the dashboard has seen it end (else Explore asks to queue behind it)
             page.wait_for_function(
                 "!['active', 'pending'].includes(botlab.store.status?.mission?.state)",
-                timeout=5000,
+                timeout=SOON_MS,
             )
         # the choice is kept in this browser
         page.reload()
@@ -438,7 +440,7 @@ def test_umbmark_in_the_maze_is_refused_before_the_robot_moves(stack: Stack, pag
     page.fill("#umb-side", "1.0")
     page.click("#umb-run")
     toast = page.locator(".toast.err", has_text="do not fit here")
-    toast.wait_for(timeout=5000)
+    toast.wait_for(timeout=SOON_MS)
     assert "wall" in toast.inner_text()
     page.click(".view-tab[data-view=drive]")
 

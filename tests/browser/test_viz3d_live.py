@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from gs_stack import REPO, Stack, ground_station, wait_for
+from gs_stack import REPO, SOON_S, Stack, ground_station, wait_for
 from viser_client import viser_floor_click
 
 pytestmark = pytest.mark.slow
@@ -41,7 +41,7 @@ def test_the_3d_view_answers_and_a_floor_click_sets_the_goal(stack: Stack) -> No
     )
     assert "FrameMessage:/robot" in seen and "ImageMessage:/map" in seen
 
-    goal = wait_for(lambda: stack.api("/api/goal")["goal"], 5.0, "the goal from the 3D view")
+    goal = wait_for(lambda: stack.api("/api/goal")["goal"], SOON_S, "the goal from the 3D view")
     assert goal["x"] == pytest.approx(x, abs=1e-3) and goal["y"] == pytest.approx(y, abs=1e-3)
     # no heading given: the server points it from the robot toward the goal
     assert math.isfinite(goal["theta"])
@@ -58,7 +58,7 @@ def test_a_click_off_the_map_in_the_3d_view_sets_no_goal(stack: Stack) -> None:
     asyncio.run(
         viser_floor_click(stack.viser_url, 0.6, 0.225, additional_headers=stack.cookie_header)
     )
-    wait_for(lambda: stack.api("/api/goal")["goal"], 5.0, "the goal after a refused one")
+    wait_for(lambda: stack.api("/api/goal")["goal"], SOON_S, "the goal after a refused one")
 
 
 @pytest.mark.browser
