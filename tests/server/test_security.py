@@ -350,14 +350,15 @@ def test_the_token_never_reaches_the_access_log(tmp_path: Path, lcm_url: str) ->
             base = f"127.0.0.1:{port}"
             wait_for(lambda: _reachable(f"http://{base}/api/state"), 40.0)
             with ws_connect(f"ws://{base}/ws?token={TEST_TOKEN}", open_timeout=10) as ws:
-                ws.recv(timeout=5)
+                ws.recv(timeout=15)
             stop = urllib.request.Request(
                 f"http://{base}/api/stop?token={TEST_TOKEN}",
                 data=b"{}",
                 headers={"content-type": "application/json"},
             )
-            urllib.request.urlopen(stop, timeout=5).read()
-            time.sleep(0.5)
+            urllib.request.urlopen(stop, timeout=15).read()
+            # the access log has the request (on a loaded machine it may take a moment)
+            wait_for(lambda: "POST /api/stop" in log_path.read_text(errors="replace"), 20.0)
         finally:
             os.killpg(proc.pid, signal.SIGTERM)
             proc.wait(20)
