@@ -1,7 +1,7 @@
 """The rest of issue 22's operator round, in real headless Chromium against the fake bot and the
 server: named layouts (save, switch, export and import as a JSON file, a bad file refused with
 its reason); the replay timeline's event markers; map save / load in a Maps panel of its own;
-the status bar at 1440 px.
+the status bar at 1440 px; Resume and Cancel for the missions a killed server left interrupted.
 
 One fake bot and server and one browser for the module.
 """
@@ -17,9 +17,10 @@ import pytest
 from gs_stack import (
     REPO,
     Stack,
+    ground_station,
     open_dashboard,
-    recording_station,
     shared_browser,
+    wait_for,
 )
 
 from botlab import channels as ch
@@ -42,10 +43,36 @@ def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return tmp_path_factory.mktemp("recordings")
 
 
+def killed_run(data_dir: Path) -> None:
+    """What a killed server left in its missions database: a waypoints mission at its second
+    of three waypoints (the first reached) and an exploration waiting behind it."""
+    from botlab.jsonable import to_jsonable
+    from server.control.mission_store import MissionStore
+    from server.core.datadir import DataDir
+    from server.model.missions import Mission, WaypointResult
+
+    store = MissionStore(DataDir(data_dir).missions_db, "killed-run/0000")
+    drive = Mission("m1", "waypoints", "active", 10.0, [], started_s=10.0, current=1)
+    drive.waypoints = [
+        WaypointResult(0, 0.5, 0.0, None, reached=True, started_s=10.0, finished_s=20.0),
+        WaypointResult(1, 1.0, 0.5, None, started_s=20.0),
+        WaypointResult(2, 0.5, 0.5, None),
+    ]
+    explore = Mission("m2", "explore", "pending", 11.0, [], return_home=True)
+    for mission in (drive, explore):
+        store.save(to_jsonable(mission), 30.0)
+    store.close()
+
+
 @pytest.fixture(scope="module")
 def stack(module_lcm_url: str, folder: Path) -> Iterator[Stack]:
+    """The recording station, on a data directory a killed server left two missions in."""
     logs = REPO / "artifacts" / "browser-operator-round3"
-    with recording_station(module_lcm_url, logs, folder) as s:
+    logs.mkdir(parents=True, exist_ok=True)
+    data = folder.parent / "round3-data"
+    killed_run(data)
+    args = ("--recordings-dir", str(folder), "--data-dir", str(data))
+    with ground_station(module_lcm_url, logs, viser=False, serve_args=args) as s:
         yield s
 
 
@@ -363,3 +390,44 @@ def test_the_status_readouts_are_whole_and_nothing_overlaps_at_1440_px(
         )
         bus.stop()
         stack.api("/api/alerts/ack", "POST", {})
+
+
+def test_an_interrupted_mission_is_resumed_or_cancelled_from_the_dashboard(
+    stack: Stack, page: Any
+) -> None:
+    """Issue 22: the server side of resuming an interrupted mission had no button."""
+    rows = page.locator("#interrupted .interrupted-row")
+    rows.first.wait_for()
+    assert rows.count() == 2
+    assert "m1 (waypoints, 1 of 3 reached)" in rows.nth(0).inner_text()
+    assert "m2 (exploration (and home))" in rows.nth(1).inner_text()
+    created: list[str] = []
+    try:
+        page.click("#interrupted [data-resume=m1]")  # asks first: nothing happens on Cancel
+        assert "2 waypoints it had not reached" in page.inner_text("#dialog-body")
+        page.click("#dialog-cancel")
+        assert stack.api("/api/missions/m1")["resumed_as"] is None
+        page.click("#interrupted [data-resume=m1]")
+        page.click("#dialog-ok")
+        page.wait_for_function(
+            "document.querySelectorAll('#interrupted .interrupted-row').length === 1"
+        )
+        taken = stack.api("/api/missions/m1")["resumed_as"]
+        assert taken is not None
+        created.append(taken)
+        new = stack.api(f"/api/missions/{taken}")
+        assert new["resumed_from"] == "m1" and [(w["x"], w["y"]) for w in new["waypoints"]] == [
+            (1.0, 0.5),
+            (0.5, 0.5),
+        ]
+        page.click("#interrupted [data-cancel=m2]")
+        page.click("#dialog-ok")
+        page.locator("#interrupted").wait_for(state="hidden")
+        assert stack.api("/api/missions/m2")["state"] == "cancelled"
+        # another page opened now offers neither
+        page.reload()
+        page.wait_for_function("document.getElementById('conn').dataset.state === 'connected'")
+        wait_for(lambda: page.locator("#interrupted").is_hidden(), 5.0, "no interrupted missions")
+    finally:
+        for mission_id in created:
+            stack.api(f"/api/missions/{mission_id}", "DELETE")

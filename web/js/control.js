@@ -6,6 +6,7 @@
 const CONTROLS = [
   "#mode-goal", "#mode-waypoints", "#mode-pose", "#btn-explore",
   "#panel-teleop .key", "#panel-pid [data-motion]", "#gains button[type=submit]",
+  "#interrupted [data-resume]",
 ];
 
 export const control = {

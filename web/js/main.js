@@ -14,6 +14,7 @@ import { OdometryPanel } from "./panels/calibration.js";
 import { LidarPanel } from "./panels/lidar.js";
 import { LogViewer } from "./panels/logs.js";
 import { Inspector } from "./panels/inspector.js";
+import { InterruptedMissions } from "./panels/interrupted.js";
 import { MapPanel } from "./panels/map.js";
 import { initMaps } from "./panels/maps.js";
 import { NodesPanel } from "./panels/nodes.js";
@@ -58,6 +59,7 @@ const umbmark = new UmbmarkPanel(byId("panel-umbmark"), odometryStatus);
 const gyro = new GyroPanel(byId("panel-gyro"), odometryStatus);
 const presets = new PresetsPanel(byId("panel-presets"));
 initMaps(() => map.startOver());
+const interrupted = new InterruptedMissions();
 new Teleop(byId("panel-teleop"), {
   velocity: (vx, wz) => {
     if ((vx || wz) && !controlAllowed(toast)) return; // a zero velocity is a stop
@@ -78,7 +80,7 @@ link = new Link(
   wsUrl(),
   [
     timeline.handlers(), map.handlers(), lidar.handlers(), pidHandlers(pid), nodes.handlers(), status.handlers(),
-    alerts.handlers(), odometry.handlers(), recordings.handlers(),
+    alerts.handlers(), odometry.handlers(), recordings.handlers(), interrupted.handlers(),
   ],
   {
     connecting: (attempt) => showConnection(attempt ? "reconnecting" : "connecting", attempt ? ` (${attempt})` : ""),
@@ -170,5 +172,5 @@ link.connect();
 
 // for the browser tests and the curious: window.botlab
 Object.assign(window, {
-  botlab: { store, frames: map.frames, mapView: map.view, polar: lidar.polar, pid, link, alerts, layout, logs, inspector, odometry, timeline, recordings, slamRuns, runs, tuning, umbmark, gyro, presets },
+  botlab: { store, frames: map.frames, mapView: map.view, polar: lidar.polar, pid, link, alerts, layout, logs, inspector, odometry, timeline, recordings, slamRuns, interrupted, runs, tuning, umbmark, gyro, presets },
 });
