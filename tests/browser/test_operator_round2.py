@@ -456,6 +456,16 @@ def test_the_inspector_shows_a_channel_as_a_tree_with_units_and_plots_a_field(
     row = page.locator("#insp-tree .insp-row", has=page.locator("[data-path=x]"))
     assert row.locator(".insp-unit").inner_text().strip() == "m"
     assert page.evaluate(STOP_IN_VIEW) is not None  # not modal: STOP stays in reach
+    # a new message changes the values in place: the number a user presses is not replaced
+    # under the pointer before the release (the tree was rebuilt twice a second)
+    page.evaluate(
+        "window.inspT = document.querySelector('#insp-tree [data-path=t]');"
+        "window.inspT0 = window.inspT.textContent"
+    )
+    page.wait_for_function(
+        "document.querySelector('#insp-tree [data-path=t]').textContent !== window.inspT0"
+    )
+    assert page.evaluate("window.inspT.isConnected")
     page.click("#insp-tree [data-path=x]")
     page.wait_for_function(
         "/\\d+ samples/.test(document.getElementById('insp-field').textContent)"

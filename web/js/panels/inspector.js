@@ -11,8 +11,13 @@ import { getChannel, listChannels } from "../rest.js";
 const POLL_MS = 500;
 const MAX_ITEMS = 24; // of a long array shown in the tree (the rest: "… N more")
 
-/** @param {number} v */
-const num = (v) => (Number.isInteger(v) ? String(v) : Math.abs(v) >= 1e5 || (v !== 0 && Math.abs(v) < 1e-3) ? v.toExponential(3) : v.toFixed(4));
+/** A number as the tree shows it (a time stamp in s keeps its milliseconds). @param {number} v */
+const num = (v) => {
+  const a = Math.abs(v);
+  if (Number.isInteger(v)) return String(v);
+  if (a >= 1e12 || (v !== 0 && a < 1e-3)) return v.toExponential(3);
+  return a >= 1e5 ? v.toFixed(3) : v.toFixed(4);
+};
 
 export class Inspector {
   constructor() {
@@ -29,6 +34,10 @@ export class Inspector {
     this.chart = null;
     /** @type {ReturnType<typeof setTimeout> | null} */
     this.timer = null;
+    /** the tree's shape, and its value elements by path (updated in place while it holds) */
+    this.shape = "";
+    /** @type {Map<string, HTMLElement>} */
+    this.values = new Map();
     this.select.addEventListener("change", () => this.show(this.select.value));
     this.dialog.addEventListener("close", () => this.stop());
     this.tree.addEventListener("click", (ev) => {
@@ -61,7 +70,7 @@ export class Inspector {
 
   /** @param {string} channel */
   show(channel) {
-    if (channel !== this.channel) { this.field = null; this.dropChart(); }
+    if (channel !== this.channel) { this.field = null; this.shape = ""; this.dropChart(); }
     this.channel = channel;
     if (channel) this.select.value = channel;
     this.stop();
@@ -88,10 +97,32 @@ export class Inspector {
     try {
       const m = /** @type {any} */ (await getChannel(this.channel, this.field ? { field: this.field } : {}));
       this.meta.textContent = `${m.type} · ${m.rate_hz.toFixed(1)} Hz · ${m.size_bytes} B · ${m.received} received${m.dropped ? ` · ⚠${m.dropped} bad` : ""}`;
-      this.tree.replaceChildren(...this.rows(m.message, m.units, "", 0));
+      this.showTree(m.message, m.units);
       if (this.field) this.showSeries(m.series, unitAt(m.units, this.field));
     } catch (err) { this.meta.textContent = `${this.channel}: ${errorText(err)}`; }
     if (this.dialog.open && this.timer === null) this.timer = setTimeout(() => this.poll(), POLL_MS);
+  }
+
+  /**
+   * The tree of the latest message: rebuilt when its shape (keys, array lengths) changed, else
+   * only its values change, so a number under the pointer is not replaced between the press and
+   * the release of a click (twice a second).
+   * @param {any} message @param {any} units
+   */
+  showTree(message, units) {
+    const shape = JSON.stringify(shapeOf(message));
+    if (shape !== this.shape) {
+      this.shape = shape;
+      this.values.clear();
+      this.tree.replaceChildren(...this.rows(message, units, "", 0));
+      return;
+    }
+    for (const [path, v] of leaves(message, "")) {
+      const el = this.values.get(path);
+      if (!el) continue;
+      el.textContent = typeof v === "number" ? num(v) : JSON.stringify(v);
+      el.classList.toggle("active", path === this.field);
+    }
   }
 
   /** @param {[number, number][]} series @param {string} unit */
@@ -158,11 +189,13 @@ export class Inspector {
       b.dataset.path = path;
       b.title = `plot ${path}`;
       b.textContent = num(v);
+      this.values.set(path, b);
       row.append(b);
     } else {
       const s = document.createElement("span");
       s.className = "insp-val";
       s.textContent = JSON.stringify(v);
+      this.values.set(path, s);
       row.append(s);
     }
     if (unit) {
@@ -178,6 +211,26 @@ export class Inspector {
     if (this.timer) clearTimeout(this.timer);
     this.timer = null;
   }
+}
+
+/**
+ * What the tree's rows depend on but its values do not: keys, array lengths, which leaves are
+ * numbers. @param {any} value @returns {any}
+ */
+function shapeOf(value) {
+  if (value === null || typeof value !== "object") return typeof value === "number" ? 0 : "";
+  if (Array.isArray(value)) return [value.length, ...value.slice(0, MAX_ITEMS).map(shapeOf)];
+  return Object.fromEntries(Object.entries(value).map(([k, v]) => [k, shapeOf(v)]));
+}
+
+/**
+ * The leaves the tree shows, as [path, value] (the paths `rows` gives them).
+ * @param {any} value @param {string} path @returns {[string, any][]}
+ */
+function leaves(value, path) {
+  if (value === null || typeof value !== "object") return [[path, value]];
+  const entries = Array.isArray(value) ? value.slice(0, MAX_ITEMS).map((v, i) => [String(i), v]) : Object.entries(value);
+  return entries.flatMap(([k, v]) => leaves(v, path ? `${path}.${k}` : k));
 }
 
 /** The unit at `path` of a units tree ("" when none). @param {any} units @param {string} path */
