@@ -431,3 +431,40 @@ def test_an_interrupted_mission_is_resumed_or_cancelled_from_the_dashboard(
     finally:
         for mission_id in created:
             stack.api(f"/api/missions/{mission_id}", "DELETE")
+
+
+SCATTER = """async () => {
+  const { axisTicks, drawScatter } = await import("./js/panels/umbmark.js");
+  const box = document.createElementNS("http://www.w3.org/2000/svg", "svg");
+  document.body.append(box);
+  const before = {
+    phase: "before",
+    cw_error_m: [[0.031, -0.012], [0.028, -0.02]],
+    ccw_error_m: [[-0.041, 0.018], [-0.037, 0.022]],
+    errors: { cw_m: [0.0295, -0.016], ccw_m: [-0.039, 0.02] },
+  };
+  drawScatter(box, { before, after: null });
+  const read = (axis) => [...box.querySelectorAll(`text[data-tick-${axis}]`)].map((t) =>
+    [t.textContent, Number(t.getAttribute("x")), Number(t.getAttribute("y"))]);
+  const out = { x: read("x"), y: read("y"), ticks: [4.7, 0.9, 23, 0.25].map((r) => axisTicks(r)) };
+  box.remove();
+  return out;
+}"""
+
+
+def test_the_umbmark_scatter_has_round_ticks_on_both_axes(page: Any) -> None:
+    """Issue 22.8: the scatter had no ticks (only its reach, e.g. "4.7 cm", at the ends)."""
+    shown = page.evaluate(SCATTER)
+    assert shown["ticks"] == [
+        [-4, -2, 0, 2, 4],
+        [-0.5, 0, 0.5],
+        [-20, -10, 0, 10, 20],
+        [-0.2, -0.1, 0, 0.1, 0.2],
+    ]
+    centre, scale = 170.0, (170.0 - 34.0) / (0.041 * 1.15)  # px per m: the farthest point's reach
+    assert [t[0] for t in shown["x"]] == ["-4", "-2", "2", "4"]
+    assert [t[0] for t in shown["y"]] == ["-4", "-2", "2", "4"]
+    for (text, x, _), (_, _, y) in zip(shown["x"], shown["y"], strict=True):
+        v_m = float(text) / 100
+        assert x == pytest.approx(centre + v_m * scale, abs=0.01)  # where the value is
+        assert y - 4 == pytest.approx(centre - v_m * scale, abs=0.01)  # equal axes

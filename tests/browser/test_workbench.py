@@ -156,7 +156,20 @@ def test_a_true_step_run_shows_its_metrics_overlay_and_csv(
     assert page.evaluate("botlab.runs.previous.run.id") == run_id
     overlaid = page.evaluate("botlab.runs.charts[0].data[3].filter(v => v !== null).length")
     assert overlaid > 50  # the previous run's measured speed is drawn beside this one's
-    assert "(prev)" in page.inner_text("#run-metrics table[data-metrics=step] thead")
+    assert f"(#{run_id})" in page.inner_text("#run-metrics table[data-metrics=step] thead")
+    # the overlays are the user's to pick (issue 22.8): none, or any kept run, also a later one
+    second = page.evaluate("botlab.runs.selected")
+    page.uncheck(f"#runs-list input[data-overlay='{run_id}']")
+    page.wait_for_function("botlab.runs.charts[0].data.length === 3")  # x, setpoint, measured
+    assert "(#" not in page.inner_text("#run-metrics table[data-metrics=step] thead")
+    page.click(f"#runs-list li[data-run='{run_id}'] .run-pick")  # the first run: it has none
+    page.wait_for_function(f"botlab.runs.selected === {run_id}")
+    page.check(f"#runs-list input[data-overlay='{second}']")
+    page.wait_for_function("botlab.runs.charts[0].data.length === 4")
+    assert page.inner_text("#run-title").endswith(f"overlaid #{second}")
+    legend = page.inner_text("#run-chart-left [data-legend]")
+    assert f"#{second} measured" in legend
+    assert f"(#{second})" in page.inner_text("#run-metrics table[data-metrics=step] thead")
     csv = page.evaluate("fetch(document.getElementById('run-csv').href).then(r => r.text())")
     header = next(line for line in csv.splitlines() if not line.startswith("#"))
     assert header.startswith("t_s,left_setpoint_m_s,left_measured_m_s")

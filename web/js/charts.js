@@ -124,6 +124,15 @@ export class Chart {
     }));
   }
 
+  /** Replace the series (uPlot's are fixed per plot: the plot is built again). @param {SeriesSpec[]} series */
+  setSeries(series) {
+    this.spec = { ...this.spec, series };
+    this.data = [this.data[0] || [], ...series.map(() => [])];
+    this.plot.destroy();
+    this.plot = this.build();
+    this.legend();
+  }
+
   /** @param {ArrayLike<number|null>[]} data x first, then one array per series */
   setData(data) {
     this.data = data;

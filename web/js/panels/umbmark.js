@@ -6,6 +6,7 @@
 // proposal applied on request (POST /api/calibration).
 
 import { errorText, toast } from "../api.js";
+import { tickFormatter } from "../charts.js";
 import { confirmAction } from "../dialog.js";
 import { el, find } from "../dom.js";
 import { cancelCurrent, describeJob, followJob } from "../jobs.js";
@@ -25,6 +26,21 @@ function svg(tag, attrs) {
   const node = document.createElementNS(SVG, tag);
   for (const [k, v] of Object.entries(attrs)) node.setAttribute(k, String(v));
   return node;
+}
+
+/**
+ * Round tick values from -`reach` to `reach`, zero included: a step of 1, 2 or 5 × 10^k giving
+ * at most `most` ticks a side. @param {number} reach @param {number} [most] @returns {number[]}
+ */
+export function axisTicks(reach, most = 4) {
+  if (!(reach > 0) || !Number.isFinite(reach)) return [0];
+  const raw = reach / most;
+  const p = 10 ** Math.floor(Math.log10(raw));
+  const step = [1, 2, 5, 10].map((m) => m * p).find((x) => x >= raw * (1 - 1e-9)) || 10 * p;
+  const n = Math.floor(reach / step + 1e-9);
+  const out = [];
+  for (let i = -n; i <= n; i++) out.push(Number((i * step).toPrecision(12)));
+  return out;
 }
 
 /**
@@ -58,9 +74,25 @@ export function drawScatter(box, panel) {
     t.textContent = text;
     return t;
   };
-  const tick = reach / 1.15;
-  nodes.push(label(`${fixed(tick * 100, 1)} cm`, px(tick), size / 2 + 14, "middle"), label(`${fixed(-tick * 100, 1)}`, px(-tick), size / 2 + 14, "middle"));
-  nodes.push(label(`ε_y ${fixed(tick * 100, 1)} cm`, size / 2 + 4, py(tick), "start"), label("ε_x →", size - 4, size / 2 - 6, "end"));
+  // ticks in cm on both axes (the same on each: equal axes), with faint grid lines
+  const ticksCm = axisTicks((reach * 100) / 1.15);
+  const texts = tickFormatter(0)(null, ticksCm);
+  ticksCm.forEach((v, i) => {
+    if (v === 0) return;
+    const x = px(v / 100), y = py(v / 100);
+    nodes.push(
+      svg("line", { x1: x, y1: pad / 2, x2: x, y2: size - pad / 2, stroke: grid, "stroke-opacity": 0.45, "stroke-dasharray": "2 3" }),
+      svg("line", { x1: pad / 2, y1: y, x2: size - pad / 2, y2: y, stroke: grid, "stroke-opacity": 0.45, "stroke-dasharray": "2 3" }),
+      svg("line", { x1: x, y1: size / 2 - 3, x2: x, y2: size / 2 + 3, stroke: dim }),
+      svg("line", { x1: size / 2 - 3, y1: y, x2: size / 2 + 3, y2: y, stroke: dim }),
+    );
+    const tx = label(texts[i], x, size / 2 + 14, "middle");
+    tx.dataset.tickX = String(v);
+    const ty = label(texts[i], size / 2 - 6, y + 4, "end");
+    ty.dataset.tickY = String(v);
+    nodes.push(tx, ty);
+  });
+  nodes.push(label("ε_y (cm)", size / 2 + 6, pad / 2 + 4, "start"), label("ε_x (cm) →", size - 4, size / 2 + 28, "end"));
   for (const p of points) {
     const c = colour[/** @type {"cw"|"ccw"} */ (p.dir)];
     const after = p.phase === "after";

@@ -1,7 +1,7 @@
 // Workbench view, recorded runs: a true step (wheel-speed setpoint, no ramp) or a motion test
 // (forward 1 m, turn ±90°) as a job on the server (POST /api/workbench/step | motion), the kept
-// runs, one run per wheel overlaid with the previous one of its kind (before / after a gain
-// change), its metrics table per wheel (rise 10–90 %, overshoot, 2 % settling, steady-state
+// runs, one run per wheel overlaid with the runs ticked in the list (by default the previous one
+// of its kind: before / after a gain change), its metrics table per wheel (rise 10–90 %, overshoot, 2 % settling, steady-state
 // error; forward drift, turn error) and its CSV. And the tuning assistant: identify both wheels,
 // propose gains, the predicted step with the current and the proposed gains beside the measured
 // one, applied only when asked (POST /api/workbench/tuning, .../apply).
@@ -38,18 +38,23 @@ const stepCells = (m) => (m
   : ["—", "—", "—", "—", "—", "—"]);
 const STEP_ROWS = ["rise 10–90 % (ms)", "delay 50 % (ms)", "overshoot (%)", "settling 2 % (ms)", "steady-state error (mm/s)", "final (m/s)"];
 
-/** A chart of one wheel's speed: setpoint, measured, and the previous run's measured, dashed. @param {HTMLElement} box */
+/** Colours of the runs overlaid (dashed), in the order they were picked. */
+const OVERLAY_COLOURS = ["--odom", "--truth", "--path", "--scan"];
+/** Runs overlaid on the one shown at most (one colour each). */
+export const MAX_OVERLAYS = OVERLAY_COLOURS.length;
+
+/** The series of a wheel's chart: setpoint, measured, then each overlaid run's measured, dashed. @param {number[]} overlaid run ids */
+function speedSeries(overlaid) {
+  return [
+    { label: "setpoint", color: "--goal", scale: "v" },
+    { label: "measured", color: "--slam", scale: "v" },
+    ...overlaid.map((id, i) => ({ label: `#${id} measured`, color: OVERLAY_COLOURS[i], scale: "v", dash: [6, 4] })),
+  ];
+}
+
+/** A chart of one wheel's speed. @param {HTMLElement} box */
 function speedChart(box) {
-  return new Chart(box, {
-    xLabel: "t (s)",
-    xDigits: 1,
-    axes: [{ scale: "v", label: "m/s", digits: 2 }],
-    series: [
-      { label: "setpoint", color: "--goal", scale: "v" },
-      { label: "measured", color: "--slam", scale: "v" },
-      { label: "previous run", color: "--odom", scale: "v", dash: [6, 4] },
-    ],
-  });
+  return new Chart(box, { xLabel: "t (s)", xDigits: 1, axes: [{ scale: "v", label: "m/s", digits: 2 }], series: speedSeries([]) });
 }
 
 /**
@@ -78,8 +83,14 @@ export class RunsPanel {
     this.selected = null;
     /** @type {any} the selected run's answer (run, metrics, previous_id) */
     this.shown = null;
-    /** @type {any} the previous run's answer */
+    /** @type {any} the previous run of its kind's answer (the default overlay) */
     this.previous = null;
+    /** @type {number[]} the runs overlaid on the one shown, in the order picked */
+    this.overlaid = [];
+    /** whether the user picked the overlays (else each run shown gets its previous one) */
+    this.picked = false;
+    /** @type {Map<number, any>} runs fetched (a kept run never changes) */
+    this.answers = new Map();
     /** @type {any[]} the kept runs */
     this.list = [];
     this.charts = WHEELS.map((w) => speedChart(find(root, `#run-chart-${w}`)));
@@ -90,7 +101,6 @@ export class RunsPanel {
       button.addEventListener("click", () => this.startMotion(/** @type {MotionCreate["kind"]} */ (button.dataset.runMotion || "forward")));
     });
     find(root, "#run-cancel").addEventListener("click", () => cancelCurrent().catch((err) => toast(`cancel: ${errorText(err)}`, true)));
-    find(root, "#run-overlay", HTMLInputElement).addEventListener("change", () => this.draw());
   }
 
   resize() {
@@ -139,8 +149,14 @@ export class RunsPanel {
     const ul = find(this.root, "#runs-list");
     if (!this.list.length) { ul.replaceChildren(el("li", { class: "dim empty" }, ["no runs yet"])); return; }
     const kept = this.list.some((r) => r.id === this.selected);
+    this.overlaid = this.overlaid.filter((id) => this.list.some((r) => r.id === id));
     ul.replaceChildren(...this.list.slice().reverse().map((r) => {
+      const overlay = /** @type {HTMLInputElement} */ (el("input", { type: "checkbox", class: "run-overlay", "data-overlay": String(r.id), title: `overlay run #${r.id} on the run shown`, "aria-label": `overlay run #${r.id}` }));
+      overlay.checked = this.overlaid.includes(r.id);
+      overlay.disabled = r.id === this.selected;
+      overlay.addEventListener("change", () => this.pick(r.id, overlay.checked));
       const item = el("li", { "data-run": String(r.id), class: r.id === this.selected ? "selected" : "" }, [
+        overlay,
         el("button", { class: "run-pick", type: "button", title: r.note || `${r.duration_s.toFixed(1)} s recorded` }, [`#${r.id} ${r.label}`]),
         el("span", { class: `small ${r.outcome === "done" ? "dim" : "warn"}` }, [r.outcome]),
       ]);
@@ -150,18 +166,31 @@ export class RunsPanel {
     if (!kept) await this.select(this.list[this.list.length - 1].id);
   }
 
-  /** Show run `id` (with its previous one). @param {number} id */
+  /** A run's answer (run, metrics, previous_id), fetched once. @param {number} id */
+  async answer(id) {
+    if (!this.answers.has(id)) this.answers.set(id, await rest.workbenchGetRun(id));
+    return this.answers.get(id);
+  }
+
+  /**
+   * Show run `id`, overlaid with the runs picked, or (none picked yet) with the previous run of
+   * its kind: the before / after of a gain change. @param {number} id
+   */
   async select(id) {
+    let overlaid;
     try {
-      this.shown = await rest.workbenchGetRun(id);
+      this.shown = await this.answer(id);
       const prev = this.shown.previous_id;
-      this.previous = prev === null ? null : await rest.workbenchGetRun(prev);
+      this.previous = prev === null ? null : await this.answer(prev);
+      overlaid = this.picked ? this.overlaid.filter((o) => o !== id) : prev === null ? [] : [prev];
+      for (const o of overlaid) await this.answer(o);
     } catch (err) {
       toast(`run ${id}: ${errorText(err)}`, true);
       return;
     }
     this.selected = id;
-    this.root.querySelectorAll("#runs-list li").forEach((li) => li.classList.toggle("selected", /** @type {HTMLElement} */ (li).dataset.run === String(id)));
+    this.overlaid = overlaid;
+    this.markList();
     const csv = find(this.root, "#run-csv", HTMLAnchorElement);
     csv.href = `/api/workbench/runs/${id}/csv`;
     csv.classList.remove("hidden");
@@ -169,36 +198,73 @@ export class RunsPanel {
     this.showMetrics();
   }
 
+  /** The list's selection and overlay ticks as they are now. */
+  markList() {
+    this.root.querySelectorAll("#runs-list li[data-run]").forEach((node) => {
+      const li = /** @type {HTMLElement} */ (node);
+      const id = Number(li.dataset.run);
+      li.classList.toggle("selected", id === this.selected);
+      const box = li.querySelector("input.run-overlay");
+      if (box instanceof HTMLInputElement) { box.checked = this.overlaid.includes(id); box.disabled = id === this.selected; }
+    });
+  }
+
+  /** Tick or untick run `id` as an overlay of the run shown. @param {number} id @param {boolean} on */
+  async pick(id, on) {
+    if (on && this.overlaid.length >= MAX_OVERLAYS) {
+      toast(`at most ${MAX_OVERLAYS} runs overlaid: untick one first`, true);
+      this.markList();
+      return;
+    }
+    this.picked = true;
+    if (on) {
+      try { await this.answer(id); } catch (err) { toast(`run ${id}: ${errorText(err)}`, true); this.markList(); return; }
+      if (!this.overlaid.includes(id)) this.overlaid = [...this.overlaid, id];
+    } else {
+      this.overlaid = this.overlaid.filter((o) => o !== id);
+    }
+    this.markList();
+    this.draw();
+    if (this.shown) this.showMetrics();
+  }
+
+  /** The overlaid runs' answers, in the order picked. */
+  overlays() {
+    return this.overlaid.map((id) => this.answers.get(id)).filter((a) => a);
+  }
+
   draw() {
     if (!this.shown) return;
     const run = this.shown.run;
-    const overlay = find(this.root, "#run-overlay", HTMLInputElement).checked && this.previous;
-    // on the longer run's times, so that neither is cut
-    const before = overlay ? this.previous.run : null;
-    const longer = before && before.t_s[before.t_s.length - 1] > run.t_s[run.t_s.length - 1];
+    const others = this.overlays().map((a) => a.run);
+    // on the longest run's times, so that none is cut
     /** @type {number[]} */
-    const t = longer ? before.t_s : run.t_s;
+    const t = [run, ...others].reduce((a, r) => (r.t_s[r.t_s.length - 1] > a[a.length - 1] ? r.t_s : a), run.t_s);
     const on = (/** @type {any} */ r, /** @type {number[]} */ ys, hold = false) => (r.t_s === t ? ys : resample(t, r.t_s, ys, hold));
+    const ids = others.map((r) => r.id);
     WHEELS.forEach((w, i) => {
-      const prev = before ? on(before, before[w].measured_m_s) : t.map(() => null);
-      this.charts[i].setData([t, on(run, run[w].setpoint_m_s, true), on(run, run[w].measured_m_s), prev]);
+      const chart = this.charts[i];
+      if (chart.spec.series.length !== 2 + ids.length || chart.spec.series.slice(2).some((x, k) => x.label !== `#${ids[k]} measured`)) chart.setSeries(speedSeries(ids));
+      chart.setData([t, on(run, run[w].setpoint_m_s, true), on(run, run[w].measured_m_s), ...others.map((r) => on(r, r[w].measured_m_s))]);
     });
-    find(this.root, "#run-title").textContent = `#${run.id} ${run.label} · ${run.outcome}${run.note ? ` (${run.note})` : ""}${this.previous ? ` · previous #${this.previous.run.id}` : ""}`;
+    const with_ = ids.length ? ` · overlaid ${ids.map((id) => `#${id}`).join(", ")}` : "";
+    find(this.root, "#run-title").textContent = `#${run.id} ${run.label} · ${run.outcome}${run.note ? ` (${run.note})` : ""}${with_}`;
   }
 
   showMetrics() {
     const box = find(this.root, "#run-metrics");
     const m = this.shown.metrics;
-    const prev = this.previous ? this.previous.metrics : null;
+    // beside each wheel's figures, those of the overlaid runs of the same kind
+    const others = this.overlays().filter((a) => a.run.kind === this.shown.run.kind);
     const byWheel = (/** @type {any} */ metrics, /** @type {string} */ w) => (metrics ? metrics.wheels.find((/** @type {any} */ x) => x.wheel === w) : null);
     const wheels = m.wheels.map((/** @type {any} */ x) => x.wheel);
-    const head = ["", ...wheels.flatMap((/** @type {string} */ w) => (prev ? [w, `${w} (prev)`] : [w]))];
+    const head = ["", ...wheels.flatMap((/** @type {string} */ w) => [w, ...others.map((a) => `${w} (#${a.run.id})`)])];
     /** @type {Node[]} */
     const parts = [];
     const stepOf = (/** @type {any} */ x, /** @type {string} */ key) => (x ? x[key] : null);
     for (const [key, title] of [["step", "step up"], ["step_down", "step down"]]) {
       if (!m.wheels.some((/** @type {any} */ x) => x[key])) continue;
-      const cells = wheels.map((/** @type {string} */ w) => [stepCells(stepOf(byWheel(m, w), key)), ...(prev ? [stepCells(stepOf(byWheel(prev, w), key))] : [])]).flat();
+      const cells = wheels.map((/** @type {string} */ w) => [stepCells(stepOf(byWheel(m, w), key)), ...others.map((a) => stepCells(stepOf(byWheel(a.metrics, w), key)))]).flat();
       const rows = STEP_ROWS.map((label, r) => [label, ...cells.map((c) => c[r])]);
       parts.push(el("h3", {}, [title]), table(head, rows, { "data-metrics": key }));
     }
