@@ -187,12 +187,14 @@ class ConsistentClosures:
             row = d2 <= self.model.chi2
         else:
             row = np.zeros(0, bool)
-        adj = np.zeros((c + 1, c + 1), bool)
-        adj[:c, :c] = self._adj
-        adj[c, :c] = row
-        adj[:c, c] = row
-        adj[c, c] = True
-        self._adj = adj
+        if c + 1 > self._adj.shape[0]:  # room doubled: adding a closure is amortised O(n)
+            grown = np.zeros((2 * (c + 1), 2 * (c + 1)), bool)
+            grown[:c, :c] = self._adj[:c, :c]
+            self._adj = grown
+        self._adj[c, :c] = row
+        self._adj[:c, c] = row
+        self._adj[c, c] = True
+        adj = self._adj[: c + 1, : c + 1]
         self._old = np.append(self._old, old)
         self._new = np.append(self._new, new)
         self._z = np.vstack([self._z, z])
