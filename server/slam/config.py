@@ -12,6 +12,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
+from server.slam.consistency import ConsistencyModel
+
 SlamMode = Literal["mapping_only", "action_only", "localization_only", "full_slam"]
 SlamMethod = Literal["graph", "rmhc"]
 """`graph`: submaps, loop closure and a pose graph (`graphslam.GraphSlam`, the default);
@@ -186,13 +188,13 @@ class GraphConfig:
     loop_sigma_rad: float = 0.005
     robust_k: float = 3.0
     pcm: bool = True
-    pcm_closure_sigma_m: float = 0.05
-    pcm_closure_sigma_rad: float = 0.02
-    pcm_chain_sigma_m: float = 0.05
-    pcm_chain_sigma_per_m: float = 0.02
-    pcm_chain_sigma_rad: float = 0.02
-    pcm_chain_sigma_rad_per_m: float = 0.003
-    pcm_chi2: float = 11.345
+    pcm_closure_sigma_m: float = ConsistencyModel.closure_sigma_m
+    pcm_closure_sigma_rad: float = ConsistencyModel.closure_sigma_rad
+    pcm_chain_sigma_m: float = ConsistencyModel.chain_sigma_m
+    pcm_chain_sigma_per_m: float = ConsistencyModel.chain_sigma_per_m
+    pcm_chain_sigma_rad: float = ConsistencyModel.chain_sigma_rad
+    pcm_chain_sigma_rad_per_m: float = ConsistencyModel.chain_sigma_rad_per_m
+    pcm_chi2: float = ConsistencyModel.chi2
     max_thin_hits: int = 400
 
 

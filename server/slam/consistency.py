@@ -49,10 +49,10 @@ class ConsistencyModel:
 
     closure_sigma_m: float = 0.05
     closure_sigma_rad: float = 0.02
-    chain_sigma_m: float = 0.05
+    chain_sigma_m: float = 0.08
     chain_sigma_per_m: float = 0.02
-    chain_sigma_rad: float = 0.02
-    chain_sigma_rad_per_m: float = 0.003
+    chain_sigma_rad: float = 0.03
+    chain_sigma_rad_per_m: float = 0.001
     chi2: float = CHI2_3DOF_99
 
 
