@@ -19,6 +19,10 @@ from botlab.types import OccupancyGrid, Pose2D
 from server.exploration.frontier import Frontier, FrontierConfig, find_frontiers
 from server.planning.config import PlannerConfig
 
+SAME_GOAL_M = 0.02
+"""A planner status whose goal is this close to ours is about ours, m (the planner's path ends
+at the goal asked for unless it reports GOAL_ADJUSTED)."""
+
 
 class Phase(enum.IntEnum):
     """Exploration states: the MBot's (`botlab.codes.ExplorationState`) and IDLE."""
@@ -40,7 +44,12 @@ class ExplorerConfig:
         frontier: Frontier detection settings.
         planner: Planner settings (thresholds and inflation must match the planner node's).
         reselect_interval_s: Frontiers are recomputed at most this often, s.
-        keep_radius_m: The current goal is kept while a frontier goal lies this close to it, m.
+        keep_radius_m: The current goal is kept while a frontier goal lies this close to it, m
+            (with `keep_by_cluster`, a frontier cell).
+        keep_by_cluster: Keep the goal while its frontier's cells are near it, not only while
+            the cluster's chosen goal cell is: a long frontier's goal cell (nearest its
+            centroid) moves as the cluster grows and shrinks, and the goal was re-chosen (a new
+            path, a turn to join it) nearly every map.
         switch_margin_m: ... unless another frontier is cheaper by more than this, m.
         goal_timeout_s: A frontier goal not done within this time is given up, s (at least:
             see `goal_time_per_m_s`).
@@ -51,7 +60,13 @@ class ExplorerConfig:
             this long, s.
         planner_timeout_s: A request the planner does not answer within this is sent again, s.
         init_timeout_s: Without a map and a pose this long after START, exploration fails, s.
-        reach_tolerance_m: A REACHED status counts for our goal if its goal is this close, m.
+        reach_tolerance_m: A REACHED status counts for our goal if its goal is this close, m;
+            so does the robot standing this close to it.
+        stopped_timeout_s: A planned goal the robot is not driving to (guidance reports
+            REACHED, IDLE or FAILED, for whatever path, this long) is given up, s: without it a
+            robot that stopped short of its goal, or whose REACHED was for a goal the planner
+            placed elsewhere, stood still until the goal's timeout (30–60 s a goal on a 30 m
+            floor) while its frontier stayed.
         max_home_attempts: Tries to plan home before giving up.
     """
 
@@ -59,6 +74,7 @@ class ExplorerConfig:
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     reselect_interval_s: float = 1.0
     keep_radius_m: float = 0.4
+    keep_by_cluster: bool = True
     switch_margin_m: float = 1.0
     goal_timeout_s: float = 60.0
     goal_time_per_m_s: float = 10.0
@@ -66,6 +82,7 @@ class ExplorerConfig:
     planner_timeout_s: float = 5.0
     init_timeout_s: float = 30.0
     reach_tolerance_m: float = 0.15
+    stopped_timeout_s: float = 5.0
     max_home_attempts: int = 5
 
 
@@ -152,6 +169,8 @@ class ExplorerState:
         frontier_cells: Their frontier cells.
         goal_travel_m: Travel distance to the current frontier goal when it was chosen, m
             (NaN: no frontier goal).
+        stopped_since_s: Since when guidance has not been driving to the planned goal, s
+            (NaN: it is, or no goal).
         message: Human-readable state.
     """
 
@@ -170,6 +189,7 @@ class ExplorerState:
     frontiers_left: int = 0
     frontier_cells: int = 0
     goal_travel_m: float = math.nan
+    stopped_since_s: float = math.nan
     message: str = "idle"
 
     @property
@@ -253,10 +273,16 @@ def _goal_feedback(
     goal = state.goal
     if goal is None:
         return state, ""
-    match_m = cfg.planner.goal_search_radius_m + cfg.reach_tolerance_m
+    # A status names the goal planned to: ours exactly, unless the planner moved it out of a
+    # wall (GOAL_ADJUSTED, up to its search radius). With the radius for every status, a late
+    # answer about the previous frontier goal (a replan for it, 0.4–0.65 m off: consecutive
+    # goals on one frontier are that close) was taken for ours, the goal moved there, and the
+    # REACHED of our own goal was not recognised.
+    adjusted_m = cfg.planner.goal_search_radius_m + cfg.reach_tolerance_m
     for fb in inputs.planner:
         if not state.awaiting_plan:
             break
+        match_m = adjusted_m if fb.result == PlanCode.GOAL_ADJUSTED else SAME_GOAL_M
         if not _near(fb.goal_xy_m, (goal.x, goal.y), match_m):
             continue  # about another goal (an earlier request, or a replan for it)
         if fb.result in (PlanCode.PLANNED, PlanCode.GOAL_ADJUSTED):
@@ -285,10 +311,33 @@ def _goal_feedback(
     return state, ""
 
 
+_NOT_DRIVING = (GuidanceState.REACHED, GuidanceState.IDLE, GuidanceState.FAILED)
+
+
+def _stopped(
+    state: ExplorerState, inputs: ExplorerInputs, cfg: ExplorerConfig, now_s: float
+) -> tuple[ExplorerState, str]:
+    """A planned goal the robot stands on, or is not driving to: '', 'done' or 'stopped'."""
+    goal, pose, g = state.goal, inputs.pose, inputs.guidance
+    if goal is None or state.awaiting_plan:
+        return replace(state, stopped_since_s=math.nan), ""
+    if pose is not None and _near((pose.x, pose.y), (goal.x, goal.y), cfg.reach_tolerance_m):
+        return state, "done"
+    # no news from guidance: as it was
+    stopped = math.isfinite(state.stopped_since_s) if g is None else g.state in _NOT_DRIVING
+    if not stopped:
+        return replace(state, stopped_since_s=math.nan), ""
+    since_s = state.stopped_since_s if math.isfinite(state.stopped_since_s) else now_s
+    state = replace(state, stopped_since_s=since_s)
+    return state, "not driven to" if now_s - since_s >= cfg.stopped_timeout_s else ""
+
+
 def _explore(
     state: ExplorerState, inputs: ExplorerInputs, cfg: ExplorerConfig, now_s: float
 ) -> tuple[ExplorerState, ExplorerOutput]:
     state, outcome = _goal_feedback(state, inputs, cfg)
+    if not outcome:
+        state, outcome = _stopped(state, inputs, cfg, now_s)
     force = False
     if outcome and state.goal is not None:
         state = _drop_goal(state, outcome)
@@ -316,6 +365,7 @@ def _drop_goal(state: ExplorerState, why: str) -> ExplorerState:
         state,
         goal=None,
         goal_travel_m=math.nan,
+        stopped_since_s=math.nan,
         awaiting_plan=False,
         excluded=excluded,
         message=f"goal {why}",
@@ -331,8 +381,15 @@ def _select(
     *,
     force: bool,
 ) -> tuple[ExplorerState, ExplorerOutput]:
+    current = state.goal
+    near = (current.x, current.y) if current is not None and cfg.keep_by_cluster else None
     frontiers = find_frontiers(
-        grid, (pose.x, pose.y), cfg.planner, cfg.frontier, exclude_xy_m=state.excluded
+        grid,
+        (pose.x, pose.y),
+        cfg.planner,
+        cfg.frontier,
+        exclude_xy_m=state.excluded,
+        near_xy_m=near,
     )
     state = replace(
         state,
@@ -343,10 +400,12 @@ def _select(
     if not frontiers:
         return _finish_exploring(state, pose, now_s)
     best = frontiers[0]
-    current = state.goal
     if current is not None and not force:
         kept = [
-            f for f in frontiers if _near(f.goal_xy_m, (current.x, current.y), cfg.keep_radius_m)
+            f
+            for f in frontiers
+            if _near(f.goal_xy_m, (current.x, current.y), cfg.keep_radius_m)
+            or f.near_m <= cfg.keep_radius_m
         ]
         if kept and kept[0].cost <= best.cost + cfg.switch_margin_m:
             return state, ExplorerOutput()
@@ -365,6 +424,7 @@ def _request_frontier(
         goal_since_s=now_s,
         goal_time_s=0.0,
         awaiting_plan=True,
+        stopped_since_s=math.nan,
         goals_sent=state.goals_sent + 1,
         goal_travel_m=frontier.distance_m,
         message=f"to a frontier of {frontier.size_cells} cells, {frontier.distance_m:.1f} m away",
