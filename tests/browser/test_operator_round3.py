@@ -1,7 +1,7 @@
 """The rest of issue 22's operator round, in real headless Chromium against the fake bot and the
 server: named layouts (save, switch, export and import as a JSON file, a bad file refused with
 its reason); the replay timeline's event markers; map save / load in a Maps panel of its own;
-the status bar at 1440 px.
+the status bar at 1440 px; Resume and Cancel for the missions a killed server left interrupted.
 
 One fake bot and server and one browser for the module.
 """
@@ -17,9 +17,10 @@ import pytest
 from gs_stack import (
     REPO,
     Stack,
+    ground_station,
     open_dashboard,
-    recording_station,
     shared_browser,
+    wait_for,
 )
 
 from botlab import channels as ch
@@ -42,10 +43,36 @@ def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return tmp_path_factory.mktemp("recordings")
 
 
+def killed_run(data_dir: Path) -> None:
+    """What a killed server left in its missions database: a waypoints mission at its second
+    of three waypoints (the first reached) and an exploration waiting behind it."""
+    from botlab.jsonable import to_jsonable
+    from server.control.mission_store import MissionStore
+    from server.core.datadir import DataDir
+    from server.model.missions import Mission, WaypointResult
+
+    store = MissionStore(DataDir(data_dir).missions_db, "killed-run/0000")
+    drive = Mission("m1", "waypoints", "active", 10.0, [], started_s=10.0, current=1)
+    drive.waypoints = [
+        WaypointResult(0, 0.5, 0.0, None, reached=True, started_s=10.0, finished_s=20.0),
+        WaypointResult(1, 1.0, 0.5, None, started_s=20.0),
+        WaypointResult(2, 0.5, 0.5, None),
+    ]
+    explore = Mission("m2", "explore", "pending", 11.0, [], return_home=True)
+    for mission in (drive, explore):
+        store.save(to_jsonable(mission), 30.0)
+    store.close()
+
+
 @pytest.fixture(scope="module")
 def stack(module_lcm_url: str, folder: Path) -> Iterator[Stack]:
+    """The recording station, on a data directory a killed server left two missions in."""
     logs = REPO / "artifacts" / "browser-operator-round3"
-    with recording_station(module_lcm_url, logs, folder) as s:
+    logs.mkdir(parents=True, exist_ok=True)
+    data = folder.parent / "round3-data"
+    killed_run(data)
+    args = ("--recordings-dir", str(folder), "--data-dir", str(data))
+    with ground_station(module_lcm_url, logs, viser=False, serve_args=args) as s:
         yield s
 
 
@@ -363,3 +390,81 @@ def test_the_status_readouts_are_whole_and_nothing_overlaps_at_1440_px(
         )
         bus.stop()
         stack.api("/api/alerts/ack", "POST", {})
+
+
+def test_an_interrupted_mission_is_resumed_or_cancelled_from_the_dashboard(
+    stack: Stack, page: Any
+) -> None:
+    """Issue 22: the server side of resuming an interrupted mission had no button."""
+    rows = page.locator("#interrupted .interrupted-row")
+    rows.first.wait_for()
+    assert rows.count() == 2
+    assert "m1 (waypoints, 1 of 3 reached)" in rows.nth(0).inner_text()
+    assert "m2 (exploration (and home))" in rows.nth(1).inner_text()
+    created: list[str] = []
+    try:
+        page.click("#interrupted [data-resume=m1]")  # asks first: nothing happens on Cancel
+        assert "2 waypoints it had not reached" in page.inner_text("#dialog-body")
+        page.click("#dialog-cancel")
+        assert stack.api("/api/missions/m1")["resumed_as"] is None
+        page.click("#interrupted [data-resume=m1]")
+        page.click("#dialog-ok")
+        page.wait_for_function(
+            "document.querySelectorAll('#interrupted .interrupted-row').length === 1"
+        )
+        taken = stack.api("/api/missions/m1")["resumed_as"]
+        assert taken is not None
+        created.append(taken)
+        new = stack.api(f"/api/missions/{taken}")
+        assert new["resumed_from"] == "m1" and [(w["x"], w["y"]) for w in new["waypoints"]] == [
+            (1.0, 0.5),
+            (0.5, 0.5),
+        ]
+        page.click("#interrupted [data-cancel=m2]")
+        page.click("#dialog-ok")
+        page.locator("#interrupted").wait_for(state="hidden")
+        assert stack.api("/api/missions/m2")["state"] == "cancelled"
+        # another page opened now offers neither
+        page.reload()
+        page.wait_for_function("document.getElementById('conn').dataset.state === 'connected'")
+        wait_for(lambda: page.locator("#interrupted").is_hidden(), 5.0, "no interrupted missions")
+    finally:
+        for mission_id in created:
+            stack.api(f"/api/missions/{mission_id}", "DELETE")
+
+
+SCATTER = """async () => {
+  const { axisTicks, drawScatter } = await import("./js/panels/umbmark.js");
+  const box = document.createElementNS("http://www.w3.org/2000/svg", "svg");
+  document.body.append(box);
+  const before = {
+    phase: "before",
+    cw_error_m: [[0.031, -0.012], [0.028, -0.02]],
+    ccw_error_m: [[-0.041, 0.018], [-0.037, 0.022]],
+    errors: { cw_m: [0.0295, -0.016], ccw_m: [-0.039, 0.02] },
+  };
+  drawScatter(box, { before, after: null });
+  const read = (axis) => [...box.querySelectorAll(`text[data-tick-${axis}]`)].map((t) =>
+    [t.textContent, Number(t.getAttribute("x")), Number(t.getAttribute("y"))]);
+  const out = { x: read("x"), y: read("y"), ticks: [4.7, 0.9, 23, 0.25].map((r) => axisTicks(r)) };
+  box.remove();
+  return out;
+}"""
+
+
+def test_the_umbmark_scatter_has_round_ticks_on_both_axes(page: Any) -> None:
+    """Issue 22.8: the scatter had no ticks (only its reach, e.g. "4.7 cm", at the ends)."""
+    shown = page.evaluate(SCATTER)
+    assert shown["ticks"] == [
+        [-4, -2, 0, 2, 4],
+        [-0.5, 0, 0.5],
+        [-20, -10, 0, 10, 20],
+        [-0.2, -0.1, 0, 0.1, 0.2],
+    ]
+    centre, scale = 170.0, (170.0 - 34.0) / (0.041 * 1.15)  # px per m: the farthest point's reach
+    assert [t[0] for t in shown["x"]] == ["-4", "-2", "2", "4"]
+    assert [t[0] for t in shown["y"]] == ["-4", "-2", "2", "4"]
+    for (text, x, _), (_, _, y) in zip(shown["x"], shown["y"], strict=True):
+        v_m = float(text) / 100
+        assert x == pytest.approx(centre + v_m * scale, abs=0.01)  # where the value is
+        assert y - 4 == pytest.approx(centre - v_m * scale, abs=0.01)  # equal axes
