@@ -58,7 +58,11 @@ class ExplorerConfig:
             third of guidance's 0.3 m/s cruise).
         home_timeout_s: The way home (which can cross the whole map) is asked for again after
             this long, s.
-        planner_timeout_s: A request the planner does not answer within this is sent again, s.
+        planner_timeout_s: A request the planner does not answer within this is sent again, s
+            (also while frontiers are recomputed on every map: before, a new map each second
+            kept the request from ever being sent again, and the goal from timing out).
+        max_plan_asks: A frontier goal asked for this many times without an answer that names
+            it is given up.
         init_timeout_s: Without a map and a pose this long after START, exploration fails, s.
         reach_tolerance_m: A REACHED status counts for our goal if its goal is this close, m;
             so does the robot standing this close to it.
@@ -80,6 +84,7 @@ class ExplorerConfig:
     goal_time_per_m_s: float = 10.0
     home_timeout_s: float = 240.0
     planner_timeout_s: float = 5.0
+    max_plan_asks: int = 3
     init_timeout_s: float = 30.0
     reach_tolerance_m: float = 0.15
     stopped_timeout_s: float = 5.0
@@ -171,6 +176,8 @@ class ExplorerState:
             (NaN: no frontier goal).
         stopped_since_s: Since when guidance has not been driving to the planned goal, s
             (NaN: it is, or no goal).
+        asked_s: When the goal was last asked for, s.
+        plan_asks: Times it was asked for without an answer naming it.
         message: Human-readable state.
     """
 
@@ -190,6 +197,8 @@ class ExplorerState:
     frontier_cells: int = 0
     goal_travel_m: float = math.nan
     stopped_since_s: float = math.nan
+    asked_s: float = 0.0
+    plan_asks: int = 0
     message: str = "idle"
 
     @property
@@ -359,7 +368,7 @@ def _explore(
     state, outcome = _goal_feedback(state, inputs, cfg)
     if not outcome and _planner_taken_elsewhere(state, inputs, cfg):
         assert state.goal is not None
-        again = replace(state, awaiting_plan=True)
+        again = replace(state, awaiting_plan=True, asked_s=now_s, plan_asks=1)
         return again, ExplorerOutput(
             request=state.goal, note="the planner was sent elsewhere: asking for our goal again"
         )
@@ -374,14 +383,23 @@ def _explore(
     ):
         state = _drop_goal(state, "timed out")
         force = True
+    unanswered = (
+        state.goal is not None
+        and state.awaiting_plan
+        and now_s - state.asked_s > cfg.planner_timeout_s
+    )
+    if unanswered and not force:
+        assert state.goal is not None
+        if state.plan_asks < cfg.max_plan_asks:
+            again = replace(state, asked_s=now_s, plan_asks=state.plan_asks + 1)
+            return again, ExplorerOutput(request=state.goal)
+        state = _drop_goal(state, "not answered by the planner")
+        force = True
     if inputs.grid is None or inputs.pose is None:
         return state, ExplorerOutput()
     due = inputs.grid_is_new and now_s - state.last_select_s >= cfg.reselect_interval_s
     if force or due or state.goal is None:
         return _select(state, inputs.grid, inputs.pose, cfg, now_s, force=force)
-    if state.awaiting_plan and now_s - state.goal_since_s > cfg.planner_timeout_s:
-        assert state.goal is not None
-        return replace(state, goal_since_s=now_s), ExplorerOutput(request=state.goal)
     return state, ExplorerOutput()
 
 
@@ -452,6 +470,8 @@ def _request_frontier(
         goal_time_s=0.0,
         awaiting_plan=True,
         stopped_since_s=math.nan,
+        asked_s=now_s,
+        plan_asks=1,
         goals_sent=state.goals_sent + 1,
         goal_travel_m=frontier.distance_m,
         message=f"to a frontier of {frontier.size_cells} cells, {frontier.distance_m:.1f} m away",

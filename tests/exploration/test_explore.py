@@ -275,3 +275,18 @@ def test_a_plan_to_the_previous_goal_after_ours_asks_for_ours_again() -> None:
     assert taken.awaiting_plan
     _, out = step(later, ExplorerInputs(HOME, grid, planner=(old,)), CFG, 3.0)
     assert out.request is not None and (out.request.x, out.request.y) == (goal.x, goal.y)
+
+
+def test_an_unanswered_goal_is_asked_for_again_then_given_up_though_maps_keep_coming() -> None:
+    grid = grid_with(slice(50, 79))
+    state, goal = started(grid)  # asked at 1 s
+    asked: list[float] = []
+    t_s = 1.5
+    while t_s < 30.0 and (goal.x, goal.y) not in state.excluded:
+        state, out = step(state, ExplorerInputs(HOME, grid, grid_is_new=True), CFG, t_s)
+        if out.request is not None and (out.request.x, out.request.y) == (goal.x, goal.y):
+            asked.append(t_s)
+        t_s += 0.5
+    timeout_s = CFG.planner_timeout_s
+    assert asked == [1.0 + timeout_s + 0.5, 1.0 + 2 * timeout_s + 1.0]
+    assert t_s - 0.5 == 1.0 + 3 * timeout_s + 1.5, "given up after the third ask"
