@@ -1,8 +1,8 @@
 // Workbench view, recorded runs: a true step (wheel-speed setpoint, no ramp) or a motion test
 // (forward 1 m, turn ±90°) as a job on the server (POST /api/workbench/step | motion), the kept
 // runs, one run per wheel overlaid with the runs ticked in the list (by default the previous one
-// of its kind: before / after a gain change), its metrics table per wheel (rise 10–90 %, overshoot, 2 % settling, steady-state
-// error; forward drift, turn error) and its CSV. And the tuning assistant: identify both wheels,
+// of its kind: before / after a gain change), its metrics table per wheel (rise 10–90 %,
+// overshoot, 2 % settling, steady-state error; forward drift, turn error) and its CSV. And the tuning assistant: identify both wheels,
 // propose gains, the predicted step with the current and the proposed gains beside the measured
 // one, applied only when asked (POST /api/workbench/tuning, .../apply).
 
