@@ -16,11 +16,11 @@ from typing import Any
 import pytest
 from gs_stack import (
     REPO,
+    SOON_S,
     Stack,
     ground_station,
     open_dashboard,
     shared_browser,
-    wait_for,
 )
 
 from botlab import channels as ch
@@ -424,10 +424,12 @@ def test_an_interrupted_mission_is_resumed_or_cancelled_from_the_dashboard(
         page.click("#dialog-ok")
         page.locator("#interrupted").wait_for(state="hidden")
         assert stack.api("/api/missions/m2")["state"] == "cancelled"
-        # another page opened now offers neither
+        # the page opened again offers neither
         page.reload()
         page.wait_for_function("document.getElementById('conn').dataset.state === 'connected'")
-        wait_for(lambda: page.locator("#interrupted").is_hidden(), 5.0, "no interrupted missions")
+        page.wait_for_function("botlab.interrupted.drawn !== ''", timeout=SOON_S * 1000)
+        assert page.evaluate("botlab.interrupted.missions.length") == 0  # fetched: none left
+        assert page.locator("#interrupted").is_hidden()
     finally:
         for mission_id in created:
             stack.api(f"/api/missions/{mission_id}", "DELETE")
