@@ -58,6 +58,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "0.5 s), and start from it when it holds a state of this world (botlab demo --resume)",
     )
     parser.add_argument(
+        "--battery-v",
+        type=float,
+        default=None,
+        help="the battery's resting voltage at the start, V (default 12.3; 3S pack: 12.6 full, "
+        "9.0 empty), sent on MBOT_ANALOG_IN",
+    )
+    parser.add_argument(
         "--watchdog",
         type=float,
         default=None,
@@ -85,6 +92,8 @@ def run(args: argparse.Namespace) -> int:
     from botlab.nodes import run_node
 
     sim = SimConfig(lidar_enabled=not args.no_lidar)
+    if args.battery_v is not None:
+        sim = replace(sim, battery=replace(sim.battery, start_v=args.battery_v))
     if args.watchdog is not None:
         sim = replace(sim, onboard=replace(sim.onboard, watchdog_timeout_s=args.watchdog))
     config = SimNodeConfig(

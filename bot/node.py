@@ -9,7 +9,9 @@ Wheel slots and signs on the wire (MBot Classic): slot 0 left, 1 right, 2 unused
 `MBOT_ENCODERS` is raw (driving forward raises the left count and lowers the right one);
 `MBOT_MOTOR_VEL`, `MBOT_MOTOR_VEL_CMD` and `MBOT_MOTOR_PWM` use the MBot convention, forward =
 left positive, right negative, wheel rad/s (nominal 16 mm radius) or duty. `WHEEL_TELEMETRY` is
-BotLab's own: wheel ground speeds in m/s, forward positive on both wheels.
+BotLab's own: wheel ground speeds in m/s, forward positive on both wheels. `MBOT_ANALOG_IN`
+(10 Hz, not every tick as on the MBot) carries the simulated battery in `volts[3]`
+(`bot.sim.battery`; `--battery-v` sets its start voltage).
 
 Commands obeyed: MBOT_VEL_CMD, MBOT_MOTOR_VEL_CMD, MBOT_ODOMETRY_RESET, PID_GAINS_SET, MOTION_CMD,
 ODOMETRY_CONFIG. A message that does not decode, or carries non-finite numbers, is dropped and
@@ -266,6 +268,8 @@ class SimNode:
                 self._publish(ch.MOTION_STATUS, self.bot.motion_status)
                 self._publish(ch.ODOMETRY_STATUS, self.bot.odometry_status)
             self._ticks += 1
+        for reading in out.analog:
+            self._publish(ch.MBOT_ANALOG_IN, reading)
         for scan in out.scans:
             self._publish(ch.LIDAR, scan)
 

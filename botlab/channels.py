@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from botlab.messages import AnalogReading
+
 DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
 
 
@@ -49,6 +51,7 @@ MBOT_VEL = "MBOT_VEL"
 MBOT_MOTOR_VEL_CMD = "MBOT_MOTOR_VEL_CMD"
 MBOT_MOTOR_VEL = "MBOT_MOTOR_VEL"
 MBOT_MOTOR_PWM = "MBOT_MOTOR_PWM"
+MBOT_ANALOG_IN = "MBOT_ANALOG_IN"
 MBOT_TIMESYNC = "MBOT_TIMESYNC"
 LIDAR = "LIDAR"
 TRUE_POSE = "TRUE_POSE"
@@ -85,6 +88,13 @@ CHANNELS: tuple[Channel, ...] = (
     Channel(MBOT_VEL, "twist2D_t", "50 Hz", "bot →"),
     Channel(MBOT_MOTOR_VEL, "mbot_motor_vel_t", "50 Hz", "bot →"),
     Channel(MBOT_MOTOR_PWM, "mbot_motor_pwm_t", "50 Hz", "bot →"),
+    Channel(
+        MBOT_ANALOG_IN,
+        "mbot_analog_t",
+        "10 Hz (fake bot; the MBot: every loop tick)",
+        "bot →",
+        message=AnalogReading,
+    ),
     Channel(MBOT_TIMESYNC, "timestamp_t", "1 Hz", "bot → (fake bot only; never the server)"),
     Channel(LIDAR, "lidar_t", "8 Hz", "bot →"),
     Channel(TRUE_POSE, "pose2D_t", "50 Hz", "sim →"),

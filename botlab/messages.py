@@ -147,6 +147,28 @@ class MotorPwm:
 
 
 @dataclass(frozen=True)
+class AnalogReading:
+    """The MBot's analog inputs (`mbot_analog_t`, MBOT_ANALOG_IN).
+
+    Attributes:
+        t: Time, s.
+        volts: The four channels, V: [0..2] the analog inputs AIN 0-2, [3] the battery.
+    """
+
+    t: float
+    volts: tuple[float, float, float, float]
+
+    @property
+    def battery_v(self) -> float:
+        """The battery voltage (slot 3), V."""
+        return self.volts[BATTERY_SLOT]
+
+
+BATTERY_SLOT = 3
+"""The slot of `mbot_analog_t.volts` that carries the battery voltage."""
+
+
+@dataclass(frozen=True)
 class WheelTelemetry:
     """Per-wheel controller state at one control tick (`wheel_telemetry_t`, WHEEL_TELEMETRY).
 

@@ -11,6 +11,7 @@ from .exploration_status_t import exploration_status_t as exploration_status_t
 from .guidance_status_t import guidance_status_t as guidance_status_t
 from .lidar_t import lidar_t as lidar_t
 from .map_tiles_t import map_tiles_t as map_tiles_t
+from .mbot_analog_t import mbot_analog_t as mbot_analog_t
 from .mbot_encoders_t import mbot_encoders_t as mbot_encoders_t
 from .mbot_imu_t import mbot_imu_t as mbot_imu_t
 from .mbot_motor_pwm_t import mbot_motor_pwm_t as mbot_motor_pwm_t

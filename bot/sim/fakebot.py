@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bot.onboard import OnboardConfig, OnboardController
+from bot.sim.battery import BatteryConfig, BatteryModel
 from bot.sim.encoders import EncoderConfig, EncoderModel
 from bot.sim.imu import ImuConfig, ImuModel
 from bot.sim.lidar import LidarConfig, LidarModel
@@ -24,6 +25,7 @@ from bot.sim.physics import DiffDrivePlant, PlantConfig
 from bot.world import World
 from botlab.codes import MotionKind
 from botlab.messages import (
+    AnalogReading,
     EncoderReading,
     ImuReading,
     MotionCommand,
@@ -48,6 +50,7 @@ class SimConfig:
         imu: Gyro errors.
         lidar: RPLIDAR A1 model.
         onboard: The bot's own control loop (rates, PID, odometry, motion, watchdog).
+        battery: The battery behind MBOT_ANALOG_IN (start voltage, drain, noise, rate).
     """
 
     physics_rate_hz: float = 200.0
@@ -58,6 +61,7 @@ class SimConfig:
     imu: ImuConfig = field(default_factory=ImuConfig)
     lidar: LidarConfig = field(default_factory=LidarConfig)
     onboard: OnboardConfig = field(default_factory=OnboardConfig)
+    battery: BatteryConfig = field(default_factory=BatteryConfig)
 
 
 @dataclass
@@ -75,6 +79,8 @@ class SimOutput:
         truth: True poses at the same instants (TRUE_POSE).
         velocity: Measured body velocities (MBOT_VEL).
         telemetry: Per-wheel loop states (WHEEL_TELEMETRY, MBOT_MOTOR_VEL, MBOT_MOTOR_PWM).
+        analog: Analog readings with the battery voltage (MBOT_ANALOG_IN), at the battery's
+            `analog_rate_hz` (on control ticks).
     """
 
     scans: list[LidarScan] = field(default_factory=list)
@@ -84,6 +90,7 @@ class SimOutput:
     truth: list[Pose2D] = field(default_factory=list)
     velocity: list[Twist2D] = field(default_factory=list)
     telemetry: list[WheelTelemetry] = field(default_factory=list)
+    analog: list[AnalogReading] = field(default_factory=list)
 
     def extend(self, other: SimOutput) -> None:
         """Append another output's records to this one's."""
@@ -94,6 +101,7 @@ class SimOutput:
         self.truth += other.truth
         self.velocity += other.velocity
         self.telemetry += other.telemetry
+        self.analog += other.analog
 
 
 class FakeBot:
@@ -121,7 +129,7 @@ class FakeBot:
         self._dt = 1.0 / cfg.physics_rate_hz
         self._step = 0
         self._target_steps = 0.0
-        imu_seed, lidar_seed = np.random.SeedSequence(seed).spawn(2)
+        imu_seed, lidar_seed, battery_seed = np.random.SeedSequence(seed).spawn(3)
         start_pose = start or world.start
         t0 = cfg.start_time_s
         self.plant = DiffDrivePlant(
@@ -132,6 +140,8 @@ class FakeBot:
         self.lidar = LidarModel(world, cfg.lidar, np.random.default_rng(lidar_seed), t0)
         self.lidar.enabled = cfg.lidar_enabled
         self.onboard = OnboardController(cfg.onboard, t0)
+        self.battery = BatteryModel(cfg.battery, np.random.default_rng(battery_seed))
+        self._analog_every = max(1, round(control_hz / cfg.battery.analog_rate_hz))
         self._duty = (0.0, 0.0)
         self._last_imu: ImuReading | None = None
 
@@ -252,6 +262,7 @@ class FakeBot:
             if self._step > 0
             else ImuReading.planar(t, self.imu.bias_rad_s, (0.0, 0.0, 9.80665), 0.0)
         )
+        self.battery.drain(1.0 / self.config.onboard.control_rate_hz, self._duty)
         result = self.onboard.tick(enc, imu.gyro_z_rad_s)
         self._duty = (result.duty_left, result.duty_right)
         out.encoders.append(enc)
@@ -260,3 +271,5 @@ class FakeBot:
         out.truth.append(self.plant.pose)
         out.velocity.append(result.velocity)
         out.telemetry.append(result.telemetry)
+        if (self._step // self._steps_per_tick) % self._analog_every == 0:
+            out.analog.append(self.battery.read(t))

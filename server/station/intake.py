@@ -6,8 +6,10 @@ on the status board with no list here. Handlers run on the bus's thread and get 
 dataclasses. Poses are checked to be
 finite (TRUE_POSE aligned to the map frame first), grids start the C-space overlay on a worker
 thread, statuses go on the state's status board and, for the planner, guidance, explorer, the
-odometry poses and the sim's collisions, to the mission control too; the monitor hears what may
-raise an alert (diagnostics, collisions, wheel stalls, the planner's answers, pose arrivals).
+odometry poses and the sim's collisions, to the mission control too; MBOT_ANALOG_IN's battery
+voltage becomes the status board's battery readout (`server.model.battery`); the monitor hears
+what may raise an alert (diagnostics, collisions, wheel stalls, the planner's answers, pose
+arrivals, the battery's level).
 SLAM_TRAJECTORY (the optimised keyframe poses after a loop closure) replaces the SLAM trace by
 its correction (`server.model.trace_correction`); one that does not fit it is refused.
 Malformed bytes and failing handlers are dropped and counted by `Bus` (`bus.stats`).
@@ -29,6 +31,7 @@ from botlab.channels import status_channels
 from botlab.codec import channel_codec
 from botlab.maptiles import MapFeed, MosaicUpdate
 from botlab.messages import (
+    AnalogReading,
     ExplorationProgress,
     ExplorationStatus,
     GuidanceStatus,
@@ -40,6 +43,7 @@ from botlab.messages import (
 )
 from botlab.types import OccupancyGrid, Pose2D
 from server.model.alerts import AlertLevel
+from server.model.battery import BatteryConfig, battery_readout
 from server.station.monitor import Monitor
 from server.station.overlay import CSpaceParams, CSpaceWorker
 from server.station.state import GroundState
@@ -82,6 +86,7 @@ class Intake:
         missions: Told of the statuses and poses missions follow.
         monitor: Told of what may raise an alert.
         cspace: The C-space overlay's parameters.
+        battery: The battery's figures (charge estimate, alert thresholds).
     """
 
     def __init__(
@@ -91,8 +96,10 @@ class Intake:
         missions: MissionFollower,
         monitor: Monitor,
         cspace: CSpaceParams,
+        battery: BatteryConfig | None = None,
     ) -> None:
         self.bus, self.state, self.missions, self.monitor = bus, state, missions, monitor
+        self.battery = battery or BatteryConfig()
         self.cspace_params = cspace
         self.cspace_worker = CSpaceWorker(cspace, state.set_cspace, self._cspace_failed)
         # SLAM's growing map from SLAM_MAP_TILES (and the whole SLAM_MAP while tiles come)
@@ -125,6 +132,7 @@ class Intake:
             ch.PID_GAINS: self.state.set_pid,
             ch.MOTION_STATUS: self.state.set_motion,
             ch.DIAGNOSTICS: self.monitor.on_diagnostic,
+            ch.MBOT_ANALOG_IN: self._on_analog,
         }
         m, watch = self.missions, self.monitor
         followers: dict[str, tuple[Callable[[Any], object], ...]] = {
@@ -221,6 +229,20 @@ class Intake:
     def _on_wheels(self, sample: WheelTelemetry) -> None:
         self.state.add_wheels(sample)
         self.monitor.on_wheels(sample)
+
+    def _on_analog(self, reading: AnalogReading) -> None:
+        """MBOT_ANALOG_IN: the battery readout on the status board (a non-finite voltage is
+        dropped and counted), and the monitor told of its level."""
+        volts = reading.battery_v
+        if not math.isfinite(volts):
+            raise ValueError(f"non-finite battery voltage on MBOT_ANALOG_IN: {volts}")
+        with self.state.lock:
+            previous = self.state.status.battery
+            readout = battery_readout(
+                volts, reading.t, None if previous is None else previous.level, self.battery
+            )
+            self.state.update_status(battery=readout)
+        self.monitor.on_battery(readout, self.battery)
 
     def _on_path_request(self, request: PlannerRequest) -> None:
         """A goal sent by anyone (this server, the explorer, another ground station); a

@@ -12,6 +12,7 @@ Fed by the intake (on the bus's thread) and by its own ticker (about once a seco
   goals are routine: information only);
 - guidance stopped for want of a fresh pose;
 - stale poses (no SLAM_POSE / MBOT_ODOMETRY for `stale_pose_s` after they came), from the ticker;
+- a low or critical battery (MBOT_ANALOG_IN, levels with hysteresis: `server.model.battery`);
 - messages dropped per channel (malformed or failed), from the ticker, with the last reason.
 """
 
@@ -34,6 +35,7 @@ from botlab.messages import (
     WheelTelemetry,
 )
 from server.model.alerts import AlertLevel, UnknownAlertError
+from server.model.battery import BatteryConfig, BatteryLevel, BatteryReadout
 from server.station.state import GroundState
 from server.station.ticker import run_every
 from server.wire.dispatch import ClientHandlers
@@ -127,6 +129,7 @@ class Monitor:
         self._stalls = StallDetector(c.stall_duty, c.stall_s)
         self._native_wheels = False
         self._pwm: MotorPwm | None = None
+        self._battery_level: BatteryLevel | None = None
 
     def register_handlers(self, handlers: ClientHandlers) -> None:
         """The websocket's ack_alert message: the operator has seen an alert."""
@@ -215,6 +218,34 @@ class Monitor:
             "jammed wheel)",
             repeat=False,
         )
+
+    def on_battery(self, readout: BatteryReadout, config: BatteryConfig) -> None:
+        """The battery's level: "low" a warning, "critical" an error, back to "ok" clears it
+        (raised or cleared only when the level changes: the levels have hysteresis)."""
+        level, before = readout.level, self._battery_level
+        self._battery_level = level
+        if level == before:
+            return
+        at = f"{readout.volts:.2f} V (about {readout.percent_estimate:.0f} %)"
+        if level == "ok":
+            self.state.clear_alert("bot:battery", f"over: the battery is at {at}")
+        elif level == "low":
+            self.state.raise_alert(
+                "bot:battery",
+                AlertLevel.WARNING,
+                "bot",
+                f"battery low: {at}, below {config.warn_below_v:.1f} V: charge it soon",
+                repeat=False,
+            )
+        else:
+            self.state.raise_alert(
+                "bot:battery",
+                AlertLevel.ERROR,
+                "bot",
+                f"battery critical: {at}, below {config.error_below_v:.1f} V: stop and charge "
+                "it (a Li-ion pack run lower is damaged)",
+                repeat=False,
+            )
 
     def on_planner(self, status: PlannerStatus) -> None:
         """The planner's answer, in plain words (refused: a warning; moved: information)."""

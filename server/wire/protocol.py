@@ -43,9 +43,10 @@ from botlab.maptiles import POSE_LIMIT_M
 from botlab.messages import MotionStatus, Path2D, PidGains, WheelTelemetry
 from botlab.types import LidarScan, Pose2D
 from server.model.alerts import Alert
+from server.model.battery import BatteryReadout
 from server.model.missions import Mission
 
-PROTOCOL_VERSION = 5
+PROTOCOL_VERSION = 6
 """Raised whenever a frame changes shape; `hello` carries it, the dashboard compares it."""
 
 T = TypeVar("T")
@@ -341,12 +342,15 @@ class StatusFrame:
         replay: The server's state is fed from a recording, not the live bus (control is off).
         paused: Why guidance is paused (the pose estimate was set): the robot holds until the
             operator resumes (`resume`) or sends a goal; "" when it is not paused.
+        battery: The battery, from the last MBOT_ANALOG_IN: volts, a charge estimate and a
+            level (a "low" or "critical" one is also an alert); null: no reading yet.
     """
 
     type: Literal["status"] = field(default="status", kw_only=True)
     mission: Mission | None = None
     replay: bool = False
     paused: str = ""
+    battery: BatteryReadout | None = None
 
     def latest(self, channel: str, kind: builtins.type[T]) -> T | None:
         """The last message of the status channel `channel` on the board (None: none yet)."""

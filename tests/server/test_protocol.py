@@ -148,4 +148,4 @@ def test_the_js_module_lists_every_frame_and_code() -> None:
     for cls in SERVER_FRAMES:
         assert f"@typedef {{Object}} {cls.__name__}" in js
     assert 'export const PLAN_CODES = Object.freeze(/** @type {const} */ (["idle", "planned"' in js
-    assert len(PlanCode) == 6 and "export const PROTOCOL_VERSION = 5;" in js
+    assert len(PlanCode) == 6 and "export const PROTOCOL_VERSION = 6;" in js
