@@ -340,7 +340,8 @@ def test_the_status_readouts_are_whole_and_nothing_overlaps_at_1440_px(
     stack: Stack, page: Any
 ) -> None:
     """Issue 22.2 at 1440 px: SLAM, plan and guidance were squeezed to "i." beside the mission;
-    they sit in the status bar, whole, and the channel rates fold into the room left."""
+    they sit in the status bar, whole, with the battery, and the channel rates fold into the
+    room left."""
     from botlab.bus import Bus
     from botlab.codes import GuidanceState, PlanCode, SlamMode
     from botlab.messages import GuidanceStatus, PlannerStatus, SlamStatus
@@ -362,6 +363,7 @@ def test_the_status_readouts_are_whole_and_nothing_overlaps_at_1440_px(
             " && document.getElementById('plan').textContent === 'planned 12.34 m'"
             " && document.getElementById('slam-mode').textContent === 'localization_only'"
             " && !document.getElementById('alert-chip').classList.contains('hidden')"
+            " && document.getElementById('battery-readout').dataset.level === 'ok'"
             " && document.querySelectorAll('#rates .rate').length > 3"
         )
         page.wait_for_function("document.querySelector('#rates .rates-more').textContent !== ''")
@@ -371,7 +373,7 @@ def test_the_status_readouts_are_whole_and_nothing_overlaps_at_1440_px(
         labels = page.eval_on_selector_all(
             ".statusbar .readout-extra .lbl", "ls => ls.map((l) => l.textContent)"
         )
-        assert labels == ["SLAM", "plan", "guidance"]
+        assert labels == ["SLAM", "plan", "guidance", "battery"]  # the sim's 12.3 V: ok
         assert page.evaluate(CLIPPED) == []
         # and the longest mission readout is whole in the top bar at this width
         longest = "exploring · 23.4 m² free · 6 frontiers · next 1.8 m"

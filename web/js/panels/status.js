@@ -1,6 +1,7 @@
 // Top bar and status bar: connection, protocol version, pose readout, mission (with the
 // explorer's real figures, and Resume while guidance is paused), SLAM / planner / guidance state
-// in plain words, replay, channel rates, frames this browser missed; a toast when a mission ends.
+// in plain words, the battery (volts and a charge estimate, coloured by its level), replay, channel
+// rates, frames this browser missed; a toast when a mission ends.
 
 import { toast } from "../api.js";
 import { byId } from "../dom.js";
@@ -12,6 +13,7 @@ import { PROTOCOL_VERSION } from "../protocol.js";
 /** @typedef {import("../protocol.js").Pose2D} Pose2D */
 /** @typedef {import("../protocol.js").Mission} Mission */
 /** @typedef {import("../protocol.js").PlannerStatus} PlannerStatus */
+/** @typedef {import("../protocol.js").BatteryReadout} BatteryReadout */
 
 // Channels shown first in the status bar, in this order; any others follow.
 const MAIN_CHANNELS = ["LIDAR", "MBOT_ODOMETRY", "SLAM_POSE", "SLAM_MAP", "TRUE_POSE", "WHEEL_TELEMETRY", "CONTROLLER_PATH"];
@@ -95,7 +97,25 @@ export function planText(plan) {
 
 // The status board's fields this bar (or another panel) shows in its own way; any other status
 // channel (a new row of botlab/channels.py) gets a readout of its own below, with no edit here.
-const SHOWN_ELSEWHERE = new Set(["type", "mission", "replay", "paused", "slam", "planner", "guidance", "odometry", "sim", "exploration", "exploration_progress"]);
+const SHOWN_ELSEWHERE = new Set(["type", "mission", "replay", "paused", "slam", "planner", "guidance", "odometry", "sim", "exploration", "exploration_progress", "battery"]);
+
+const BATTERY_WORDS = { ok: "ok", low: "low: charge it soon", critical: "critical: stop and charge it" };
+
+/**
+ * The battery in the status bar: "11.62 V · ~73 %", coloured by its level; hidden until a
+ * reading comes (a bus without MBOT_ANALOG_IN).
+ * @param {BatteryReadout|null} battery
+ */
+export function showBattery(battery) {
+  const box = $("battery-readout");
+  box.classList.toggle("hidden", !battery);
+  box.dataset.level = battery ? battery.level : "";
+  if (!battery) return;
+  const pct = Number.isFinite(battery.percent_estimate) ? Math.round(Number(battery.percent_estimate)) : null;
+  $("battery").textContent = `${fmt(battery.volts)} V${pct === null ? "" : ` · ~${pct} %`}`;
+  const words = BATTERY_WORDS[battery.level] ?? battery.level;
+  box.title = `battery ${fmt(battery.volts)} V, ${words}; charge about ${pct ?? "—"} % (an estimate from the voltage, MBOT_ANALOG_IN)`;
+}
 
 /** A status message in a few words: its state, mode or message, else that it came. @param {any} value */
 function statusWords(value) {
@@ -159,6 +179,7 @@ export class StatusPanel {
     const g = status.guidance;
     $("guidance").textContent = g ? `${GUIDANCE_WORDS[g.state] ?? g.state}${g.state !== "idle" && Number.isFinite(g.distance_to_goal_m) ? ` ${g.distance_to_goal_m.toFixed(2)} m` : ""}` : "—";
     $("guidance").title = g ? `${g.message || ""} (cross-track ${g.cross_track_m} m, ${g.recoveries} recoveries)` : "";
+    showBattery(status.battery);
     showOtherStatuses(status);
   }
 
