@@ -127,6 +127,11 @@ class GraphConfig:
         pcm_chain_sigma_rad_per_m: ... plus this per metre of path, rad/m.
         pcm_chi2: Bound on the squared Mahalanobis distance of two closures' loop (3 degrees
             of freedom; 11.3 is the 99 % quantile).
+        stretch_check: After the optimisation that follows new closures, withdraw them if
+            they raised the chi-square of the front end's chain of keyframe constraints by
+            more than `stretch_chi2` (`stretch.py`: closures that agree with each other but
+            bend the chain far beyond its noise); False keeps every closure PCM holds.
+        stretch_chi2: That bound, chi-square units summed over the chain.
         max_thin_hits: Hits used by the grid search at most (thinned on a grid).
     """
 
@@ -195,6 +200,8 @@ class GraphConfig:
     pcm_chain_sigma_rad: float = ConsistencyModel.chain_sigma_rad
     pcm_chain_sigma_rad_per_m: float = ConsistencyModel.chain_sigma_rad_per_m
     pcm_chi2: float = ConsistencyModel.chi2
+    stretch_check: bool = True
+    stretch_chi2: float = 50.0
     max_thin_hits: int = 400
 
 

@@ -216,3 +216,15 @@ class ConsistentClosures:
         added = sorted(chosen - self.accepted)
         self.accepted = chosen
         return Decision(added, removed, False)
+
+    def withdraw(self, decision: Decision, vetoed: list[int]) -> None:
+        """Undo `decision` (the set held goes back to what it was before it) and take the
+        closures `vetoed` out of every consistent set for good (consistent with none other):
+        a check after optimisation found that they bend the odometry chain."""
+        self.accepted -= set(decision.added)
+        self.accepted |= set(decision.removed)
+        for v in vetoed:
+            self._adj[v, : len(self)] = False
+            self._adj[: len(self), v] = False
+            self._adj[v, v] = True
+            self.accepted.discard(v)

@@ -36,11 +36,12 @@ import numpy.typing as npt
 
 from botlab.types import LidarScan, OccupancyGrid, Pose2D, wrap_angle
 from server.slam.config import GraphConfig, SlamConfig, SlamMode
-from server.slam.consistency import ConsistencyModel, ConsistentClosures
+from server.slam.consistency import ConsistencyModel, ConsistentClosures, Decision
 from server.slam.grid import FREE, OCCUPIED_BELIEF, UNKNOWN
 from server.slam.matcher import Match, Window, angle_step_for, search, thin_hits
 from server.slam.posegraph import PoseGraph, Sigmas
 from server.slam.scan import BodyTwist, PreparedScan, odometry_step, prepare_scan
+from server.slam.stretch import stretch_increase
 from server.slam.tiles import TiledMap
 
 CLOCK_RESTART_S = 10.0
@@ -88,6 +89,11 @@ class GraphStats:
             closures consistent with each other).
         loop_withdrawn: Closures taken out of the graph again: a larger consistent set of
             closures disagreed with them.
+        loop_withdrawn_stretch: Closures taken out of the graph right after the optimisation
+            they caused because they stretched the front end's chain beyond `stretch_chi2`
+            (also counted in `loop_rejected_inconsistent`).
+        loop_stretch_max: The largest rise of the chain's chi-square that a kept batch of
+            closures caused.
         optimizations: Graph optimisations after a loop closure.
         renders: Full map renders from the keyframes.
         clock_restarts: Times the scan clock jumped far back.
@@ -114,6 +120,8 @@ class GraphStats:
     loop_rejected_ambiguous: int = 0
     loop_rejected_inconsistent: int = 0
     loop_withdrawn: int = 0
+    loop_withdrawn_stretch: int = 0
+    loop_stretch_max: float = 0.0
     optimizations: int = 0
     renders: int = 0
     clock_restarts: int = 0
@@ -239,6 +247,11 @@ class GraphSlam:
         self._closures: list[Closure] = []  # every closure offered to the consistency test
         self._in_graph: set[int] = set()  # ids (into `_closures`) of those the graph holds
         self._local_xyt = np.zeros((0, 3))  # keyframe local poses, for the consistency test
+        self._chain_sigmas = np.zeros((0, 3))  # sigmas of the chain constraints, for `stretch`
+        # What the last `_add_closures` changed: per closure offered, PCM's decision (None
+        # without PCM) and the ids it added and removed; and the path of the closure before.
+        self._batch: list[tuple[Decision | None, list[int], list[int], int]] = []
+        self._batch_closure_path_m = 0.0
         self._records: list[_ScanRecord] = []
         self._map_dirty = False
         self._rendered_nodes = 0
@@ -617,8 +630,10 @@ class GraphSlam:
         self.graph.add_node(node, pose)
         if self.keyframes:
             last = self.keyframes[-1]
-            self.graph.add_constraint(
-                last.node, node, local.relative_to(last.local), self._odom_sigmas(last, kf)
+            sigmas = self._odom_sigmas(last, kf)
+            self.graph.add_constraint(last.node, node, local.relative_to(last.local), sigmas)
+            self._chain_sigmas = np.vstack(
+                [self._chain_sigmas, [sigmas.x_m, sigmas.y_m, sigmas.theta_rad]]
             )
         self.keyframes.append(kf)
         self._path = np.append(self._path, kf.path_m)
@@ -630,10 +645,50 @@ class GraphSlam:
             closed = self._try_loop(kf)
         if closed:
             self.stats.optimizations += 1
-            self._apply(self.graph.optimize(extra_iterations=CLOSURE_ITERATIONS))
+            estimates = self.graph.optimize(extra_iterations=CLOSURE_ITERATIONS)
+            if g.stretch_check:
+                estimates = self._check_stretch(estimates)
+            self._apply(estimates)
         else:
             kf.pose = self.graph.optimize_latest(node)
             self._xy = np.vstack([self._xy, [kf.pose.x, kf.pose.y]])
+
+    def _check_stretch(self, estimates: dict[int, Pose2D]) -> dict[int, Pose2D]:
+        """Withdraw the closures just added if the optimisation they caused stretched the
+        front end's chain beyond `stretch_chi2` (`stretch.py`); the estimates to apply."""
+        g = self.config.graph
+        before = np.array([[kf.pose.x, kf.pose.y, kf.pose.theta] for kf in self.keyframes])
+        after = np.array([[p.x, p.y, p.theta] for p in (estimates[k.node] for k in self.keyframes)])
+        rise = stretch_increase(before, after, self._local_xyt, self._chain_sigmas)
+        if rise <= g.stretch_chi2:
+            self.stats.loop_stretch_max = max(self.stats.loop_stretch_max, rise)
+            return estimates
+        sigmas = self._loop_sigmas()
+        for decision, added, removed, first in reversed(self._batch):
+            for other in added:
+                self.graph.remove_constraint(other)
+                self._in_graph.discard(other)
+            for other in removed:
+                c = self._closures[other]
+                self.graph.add_constraint(
+                    c.old_node, c.new_node, c.relative, sigmas, robust=True, key=other
+                )
+                self._in_graph.add(other)
+                self.stats.loop_withdrawn -= 1
+            vetoed = [k for k in added if k >= first]
+            if decision is not None:
+                self._consistency.withdraw(decision, vetoed)
+            self.stats.loop_withdrawn_stretch += len(vetoed)
+            self.stats.loop_rejected_inconsistent += len(vetoed)
+        self._batch = []
+        self.stats.loop_closures = len(self._in_graph)
+        self._last_closure_path_m = self._batch_closure_path_m
+        return self.graph.optimize(extra_iterations=CLOSURE_ITERATIONS)
+
+    def _loop_sigmas(self) -> Sigmas:
+        g = self.config.graph
+        cell = self.config.cell_size_m
+        return Sigmas(g.loop_sigma_m + cell, g.loop_sigma_m + cell, g.loop_sigma_rad)
 
     def _odom_sigmas(self, a: Keyframe, b: Keyframe) -> Sigmas:
         g = self.config.graph
@@ -724,6 +779,7 @@ class GraphSlam:
             return False
         if not self._add_closures(accepted):
             return False
+        self._batch_closure_path_m = self._last_closure_path_m
         self._last_closure_path_m = kf.path_m
         # The graph moved: old answers were given about other estimates.
         self._rejected.clear()
@@ -733,12 +789,13 @@ class GraphSlam:
         """Put closures in the graph, through the pairwise consistency test unless it is off;
         True if the graph changed."""
         g = self.config.graph
-        cell = self.config.cell_size_m
-        sigmas = Sigmas(g.loop_sigma_m + cell, g.loop_sigma_m + cell, g.loop_sigma_rad)
+        sigmas = self._loop_sigmas()
         changed = False
+        self._batch = []
         for closure in closures:
             ident = len(self._closures)
             self._closures.append(closure)
+            decision: Decision | None = None
             if g.pcm:
                 r = closure.relative
                 decision = self._consistency.offer(
@@ -752,6 +809,7 @@ class GraphSlam:
                 self.stats.loop_rejected_inconsistent += int(decision.rejected)
             else:
                 added, removed = [ident], []
+            self._batch.append((decision, added, removed, ident))
             for other in removed:
                 self.graph.remove_constraint(other)
                 self._in_graph.discard(other)
