@@ -188,6 +188,7 @@ def _short_stats(stats: object) -> str:
         "loop_skipped_repeat",
         "loop_rejected_inconsistent",
         "loop_withdrawn",
+        "loop_withdrawn_stretch",
         "poor_matches",
     )
     values = vars(stats)
