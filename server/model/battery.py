@@ -28,6 +28,8 @@ class BatteryConfig:
         error_below_v: Below this the level is "critical" (an error alert), V.
         hysteresis_v: A level is left only once the voltage is this far above its threshold
             again, V (so noise and load sag near a threshold do not flap the alert).
+        show_period_s: The status board takes a reading at most this often (bot clock), s,
+            and at once when the level changes (the MBot sends one every loop tick).
     """
 
     empty_v: float = 9.0
@@ -35,6 +37,7 @@ class BatteryConfig:
     warn_below_v: float = 10.5
     error_below_v: float = 9.6
     hysteresis_v: float = 0.2
+    show_period_s: float = 1.0
 
     def __post_init__(self) -> None:
         if not self.empty_v < self.full_v:
@@ -45,6 +48,8 @@ class BatteryConfig:
             )
         if not self.hysteresis_v >= 0:
             raise ValueError(f"hysteresis_v {self.hysteresis_v} must be ≥ 0")
+        if not self.show_period_s >= 0:
+            raise ValueError(f"show_period_s {self.show_period_s} must be ≥ 0")
 
 
 @dataclass(frozen=True)
@@ -103,3 +108,13 @@ def battery_readout(
         level=battery_level(volts, previous, config),
         t=t,
     )
+
+
+def worth_showing(
+    readout: BatteryReadout, shown: BatteryReadout | None, config: BatteryConfig
+) -> bool:
+    """Whether `readout` replaces the one `shown`: the first, a new level, `show_period_s`
+    after the one shown, or a bot clock that went back (a restarted bot)."""
+    if shown is None or readout.level != shown.level:
+        return True
+    return not 0 <= readout.t - shown.t < config.show_period_s

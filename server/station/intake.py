@@ -43,7 +43,7 @@ from botlab.messages import (
 )
 from botlab.types import OccupancyGrid, Pose2D
 from server.model.alerts import AlertLevel
-from server.model.battery import BatteryConfig, battery_readout
+from server.model.battery import BatteryConfig, battery_readout, worth_showing
 from server.station.monitor import Monitor
 from server.station.overlay import CSpaceParams, CSpaceWorker
 from server.station.state import GroundState
@@ -231,8 +231,9 @@ class Intake:
         self.monitor.on_wheels(sample)
 
     def _on_analog(self, reading: AnalogReading) -> None:
-        """MBOT_ANALOG_IN: the battery readout on the status board (a non-finite voltage is
-        dropped and counted), and the monitor told of its level."""
+        """MBOT_ANALOG_IN: the battery readout on the status board (once a `show_period_s`, at
+        once on a new level; a non-finite voltage is dropped and counted), and the monitor told
+        of its level."""
         volts = reading.battery_v
         if not math.isfinite(volts):
             raise ValueError(f"non-finite battery voltage on MBOT_ANALOG_IN: {volts}")
@@ -241,7 +242,8 @@ class Intake:
             readout = battery_readout(
                 volts, reading.t, None if previous is None else previous.level, self.battery
             )
-            self.state.update_status(battery=readout)
+            if worth_showing(readout, previous, self.battery):
+                self.state.update_status(battery=readout)
         self.monitor.on_battery(readout, self.battery)
 
     def _on_path_request(self, request: PlannerRequest) -> None:

@@ -23,6 +23,7 @@ from server.model.battery import (
     battery_level,
     battery_readout,
     percent_estimate,
+    worth_showing,
 )
 from server.station.monitor import Monitor
 from server.station.state import GroundState
@@ -170,3 +171,12 @@ def test_the_server_shows_the_battery_and_drops_bad_readings(
         lambda: [a for a in client.get("/api/state").json()["alerts"] if a["key"] == "bot:battery"]
     )
     assert alerts[0]["level"] == "error" and battery()["level"] == "critical"
+
+
+def test_the_board_takes_a_reading_a_period_apart_or_on_a_new_level() -> None:
+    shown = battery_readout(11.0, 10.0, None, CFG)
+    assert worth_showing(shown, None, CFG)
+    assert not worth_showing(battery_readout(11.01, 10.5, "ok", CFG), shown, CFG)
+    assert worth_showing(battery_readout(11.01, 11.0, "ok", CFG), shown, CFG)  # a period on
+    assert worth_showing(battery_readout(10.4, 10.1, "ok", CFG), shown, CFG)  # low: at once
+    assert worth_showing(battery_readout(11.0, 2.0, "ok", CFG), shown, CFG)  # clock went back
