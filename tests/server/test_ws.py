@@ -87,7 +87,7 @@ def test_late_joiner_gets_hello_then_the_whole_state(client: TestClient, publish
 
     with client.websocket_connect("/ws") as ws:
         first = json.loads(ws.receive_text())
-        assert first["type"] == "hello" and first["version"] == PROTOCOL_VERSION == 5
+        assert first["type"] == "hello" and first["version"] == PROTOCOL_VERSION == 6
         assert "LIDAR" in first["channels"]
         frames = receive_until(ws, lambda f: is_map(f, full=True))
         types = [f["type"] if isinstance(f, dict) else f[0]["layer"] for f in frames]
