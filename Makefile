@@ -78,12 +78,12 @@ node_modules/.installed: package.json package-lock.json
 jscheck: node_modules/.installed
 	npx --no-install tsc -p jsconfig.json
 
-# Serial by default: on two workers (PYTEST_WORKERS=2, each module whole on one) the suite takes
-# about 2/3 of the time, but the yard crossing, sharing the cores with the other worker's tests,
-# ended 10-12 cm from its goal (limit 10) in two runs of four. The crossings now run in lockstep
-# (server/lockstep.py), load-independent; two workers become the default once 5 clean-clone runs
-# of 5 pass beside a CPU hog (README, Development).
-PYTEST_WORKERS ?= 0
+# Two workers (pytest-xdist, each module whole on one; PYTEST_WORKERS=0 runs serially). What a
+# second worker changes is the load: the crossings run in lockstep (server/lockstep.py), and the
+# tests on the real-time path wait for what must happen (a message, a dialog) with timeouts only
+# a failure reaches, a fixed window only for what must not; each module's processes have their
+# own LCM URL, ports and log folder. Checked beside two CPU hogs (README, Development).
+PYTEST_WORKERS ?= 2
 pytest: venv chromium
 	$(BIN)/pytest -n $(PYTEST_WORKERS) --dist loadfile
 
