@@ -12,9 +12,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-BatteryLevel = Literal["ok", "low", "critical"]
+BatteryLevel = Literal["ok", "low", "critical", "absent"]
 """How the battery stands: "ok"; "low" (a warning: below `warn_below_v`); "critical" (an
-error: below `error_below_v`, stop and charge)."""
+error: below `error_below_v`, stop and charge); "absent" (below `absent_below_v`: no pack
+reads there, the board is powered from USB; no alert)."""
 
 
 @dataclass(frozen=True)
@@ -26,6 +27,8 @@ class BatteryConfig:
         full_v: 100 % of the charge estimate, V.
         warn_below_v: Below this the level is "low" (a warning alert), V.
         error_below_v: Below this the level is "critical" (an error alert), V.
+        absent_below_v: A reading below this is no pack at all (an MBot on USB power reads about
+            0 V in the battery slot; a 3S pack cannot run the board that low), V.
         hysteresis_v: A level is left only once the voltage is this far above its threshold
             again, V (so noise and load sag near a threshold do not flap the alert).
         show_period_s: The status board takes a reading at most this often (bot clock), s,
@@ -36,12 +39,18 @@ class BatteryConfig:
     full_v: float = 12.6
     warn_below_v: float = 10.5
     error_below_v: float = 9.6
+    absent_below_v: float = 5.0
     hysteresis_v: float = 0.2
     show_period_s: float = 1.0
 
     def __post_init__(self) -> None:
         if not self.empty_v < self.full_v:
             raise ValueError(f"empty_v {self.empty_v} must be below full_v {self.full_v}")
+        if not 0 <= self.absent_below_v < self.error_below_v:
+            raise ValueError(
+                f"absent_below_v {self.absent_below_v} must be in 0 … error_below_v "
+                f"{self.error_below_v}"
+            )
         if not self.error_below_v < self.warn_below_v:
             raise ValueError(
                 f"error_below_v {self.error_below_v} must be below warn_below_v {self.warn_below_v}"
@@ -61,7 +70,7 @@ class BatteryReadout:
         percent_estimate: Charge estimated from the voltage, a straight line from `empty_v`
             (0 %) to `full_v` (100 %), clamped to 0 … 100: an estimate, not a measurement.
         level: "ok", "low" (below `warn_below_v`) or "critical" (below `error_below_v`), with
-            hysteresis.
+            hysteresis; "absent" below `absent_below_v` (no pack: USB power).
         t: Time stamp of the reading, s (bot clock).
     """
 
@@ -87,6 +96,8 @@ def battery_level(
     "low" until 10.7 V with the defaults).
     """
     c = config
+    if volts < c.absent_below_v:
+        return "absent"
     if volts < c.error_below_v or (
         previous == "critical" and volts < c.error_below_v + c.hysteresis_v
     ):

@@ -220,14 +220,17 @@ class Monitor:
         )
 
     def on_battery(self, readout: BatteryReadout, config: BatteryConfig) -> None:
-        """The battery's level: "low" a warning, "critical" an error, back to "ok" clears it
-        (raised or cleared only when the level changes: the levels have hysteresis)."""
+        """The battery's level: "low" a warning, "critical" an error, back to "ok" (or
+        "absent": no pack, USB power) clears it (raised or cleared only when the level changes:
+        the levels have hysteresis)."""
         level, before = readout.level, self._battery_level
         self._battery_level = level
         if level == before:
             return
         at = f"{readout.volts:.2f} V (about {readout.percent_estimate:.0f} %)"
-        if level == "ok":
+        if level == "absent":  # USB power: nothing to charge, nothing to warn of
+            self.state.clear_alert("bot:battery", f"no battery: {readout.volts:.2f} V (USB power)")
+        elif level == "ok":
             self.state.clear_alert("bot:battery", f"over: the battery is at {at}")
         elif level == "low":
             self.state.raise_alert(

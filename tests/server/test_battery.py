@@ -144,6 +144,18 @@ def test_the_alert_follows_the_level_a_warning_an_error_then_cleared() -> None:
     assert feed(12.1).active is False
 
 
+def test_a_board_on_usb_power_is_no_battery_and_raises_no_alert() -> None:
+    # the MBot on USB reads about 0 V in the battery slot: no pack, not a critical one
+    assert walk([0.02, 0.0, 12.0, 0.01]) == ["absent", "absent", "ok", "absent"]
+    state = GroundState()
+    monitor = Monitor(state, {})
+    for volts in (0.02, 0.0, 0.03):
+        monitor.on_battery(battery_readout(volts, 0.0, None, CFG), CFG)
+    assert not [a for a in state.alerts() if a.key == "bot:battery" and a.active]
+    with pytest.raises(ValueError):
+        BatteryConfig(absent_below_v=9.7)  # above the error threshold
+
+
 # -- the server, end to end ------------------------------------------------------------------
 
 

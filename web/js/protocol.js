@@ -185,7 +185,7 @@ export const EXPLORATION_RESULTS = Object.freeze(/** @type {const} */ (["in_prog
  * @typedef {Object} BatteryReadout
  * @property {number|null} volts The battery voltage of the last MBOT_ANALOG_IN (`volts[3]`), V.
  * @property {number|null} percent_estimate Charge estimated from the voltage, a straight line from `empty_v` (0 %) to `full_v` (100 %), clamped to 0 … 100: an estimate, not a measurement.
- * @property {"ok"|"low"|"critical"} level "ok", "low" (below `warn_below_v`) or "critical" (below `error_below_v`), with hysteresis.
+ * @property {"ok"|"low"|"critical"|"absent"} level "ok", "low" (below `warn_below_v`) or "critical" (below `error_below_v`), with hysteresis; "absent" below `absent_below_v` (no pack: USB power).
  * @property {number|null} t Time stamp of the reading, s (bot clock).
  */
 

@@ -99,7 +99,7 @@ export function planText(plan) {
 // channel (a new row of botlab/channels.py) gets a readout of its own below, with no edit here.
 const SHOWN_ELSEWHERE = new Set(["type", "mission", "replay", "paused", "slam", "planner", "guidance", "odometry", "sim", "exploration", "exploration_progress", "battery"]);
 
-const BATTERY_WORDS = { ok: "ok", low: "low: charge it soon", critical: "critical: stop and charge it" };
+const BATTERY_WORDS = { ok: "ok", low: "low: charge it soon", critical: "critical: stop and charge it", absent: "no battery: the board is on USB power" };
 
 /**
  * The battery in the status bar: "11.62 V · ~73 %", coloured by its level; hidden until a
@@ -111,6 +111,11 @@ export function showBattery(battery) {
   box.classList.toggle("hidden", !battery);
   box.dataset.level = battery ? battery.level : "";
   if (!battery) return;
+  if (battery.level === "absent") {
+    $("battery").textContent = "USB";
+    box.title = `no battery: ${fmt(battery.volts)} V in the battery slot, the board is on USB power (MBOT_ANALOG_IN)`;
+    return;
+  }
   const pct = Number.isFinite(battery.percent_estimate) ? Math.round(Number(battery.percent_estimate)) : null;
   $("battery").textContent = `${fmt(battery.volts)} V${pct === null ? "" : ` · ~${pct} %`}`;
   const words = BATTERY_WORDS[battery.level] ?? battery.level;
