@@ -119,6 +119,14 @@ def bench_radish(logs: list[str] | None = None, baseline: dict[str, str] | None 
             result, run = run_reference_log(path, log=log)
             write_map(run.grid, ARTIFACTS / f"{name}_graph")
             print(f"  {format_run(result)} (load {os.getloadavg()[0]:.1f})", flush=True)
+            stats = vars(run.stats)
+            if "loop_stretch_max" in stats:
+                print(
+                    "    chain stretch: largest rise of a kept batch "
+                    f"{stats['loop_stretch_max']:.1f} (bound graph.stretch_chi2), "
+                    f"closures withdrawn {stats['loop_withdrawn_stretch']}",
+                    flush=True,
+                )
             if name in ("intel", "aces"):
                 start = time.perf_counter()
                 rmhc_run = run_log(log, log.config.with_overrides({"method": "rmhc"}))
