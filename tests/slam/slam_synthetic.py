@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -128,3 +129,35 @@ def static_scan(x: float, y: float, theta: float, t: float, beams: int = 360) ->
     thetas = np.linspace(0.0, 2 * math.pi, beams, endpoint=False)
     ranges = cast(ROOM_SEGMENTS, np.full(beams, x), np.full(beams, y), thetas + theta, 6.0)
     return LidarScan(t, ranges, thetas, np.full(beams, t))
+
+
+def corridor_ring(
+    length_m: float, width_m: float, step_m: float = 0.25, laps: int = 2
+) -> list[Pose2D]:
+    """True keyframe poses every `step_m` around a `length_m` x `width_m` ring, `laps` times."""
+    corners = [(0.0, 0.0), (length_m, 0.0), (length_m, width_m), (0.0, width_m)]
+    poses: list[Pose2D] = []
+    for _ in range(laps):
+        for (ax, ay), (bx, by) in zip(corners, corners[1:] + corners[:1], strict=True):
+            heading = math.atan2(by - ay, bx - ax)
+            n = round(math.hypot(bx - ax, by - ay) / step_m)
+            poses += [
+                Pose2D(ax + (bx - ax) * k / n, ay + (by - ay) * k / n, heading) for k in range(n)
+            ]
+    return poses
+
+
+def drifted(truth: list[Pose2D], scale: float, rad_per_m: float) -> list[Pose2D]:
+    """A front end's chain along `truth`: steps `scale` times too long, heading drifting
+    `rad_per_m` per metre."""
+    out = [truth[0]]
+    for a, b in itertools.pairwise(truth):
+        d = b.relative_to(a)
+        dist = math.hypot(d.x, d.y)
+        out.append(out[-1].compose(Pose2D(d.x * scale, d.y * scale, d.theta + rad_per_m * dist)))
+    return out
+
+
+def xyt(poses: list[Pose2D]) -> np.ndarray:
+    """Poses as an (n, 3) array of x, y, theta."""
+    return np.array([[p.x, p.y, p.theta] for p in poses])

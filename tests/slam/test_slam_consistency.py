@@ -5,10 +5,11 @@ one door further on)."""
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import numpy as np
+from slam_synthetic import corridor_ring, xyt
+from slam_synthetic import drifted as drifted_by
 
 from botlab.types import Pose2D
 from server.slam.config import GraphConfig
@@ -27,32 +28,14 @@ PERIOD_M = 4.0
 """The doors' pitch along the corridor: a scan there fits the map as well one period on."""
 
 
-def ring(step_m: float = 0.25, laps: int = 2) -> list[Pose2D]:
-    """True keyframe poses around a 20 m x 4 m corridor ring, `laps` times."""
-    corners = [(0.0, 0.0), (20.0, 0.0), (20.0, 4.0), (0.0, 4.0)]
-    poses: list[Pose2D] = []
-    for _ in range(laps):
-        for (ax, ay), (bx, by) in zip(corners, corners[1:] + corners[:1], strict=True):
-            heading = math.atan2(by - ay, bx - ax)
-            n = round(math.hypot(bx - ax, by - ay) / step_m)
-            poses += [
-                Pose2D(ax + (bx - ax) * k / n, ay + (by - ay) * k / n, heading) for k in range(n)
-            ]
-    return poses
+def ring() -> list[Pose2D]:
+    """True keyframe poses around a 20 m x 4 m corridor ring, twice."""
+    return corridor_ring(20.0, 4.0)
 
 
 def drifted(truth: list[Pose2D]) -> list[Pose2D]:
     """The front end's chain: 1 % scale error and 0.004 rad/m heading drift."""
-    out = [truth[0]]
-    for a, b in itertools.pairwise(truth):
-        d = b.relative_to(a)
-        dist = math.hypot(d.x, d.y)
-        out.append(out[-1].compose(Pose2D(d.x * 1.01, d.y * 1.01, d.theta + 0.004 * dist)))
-    return out
-
-
-def xyt(poses: list[Pose2D]) -> np.ndarray:
-    return np.array([[p.x, p.y, p.theta] for p in poses])
+    return drifted_by(truth, 1.01, 0.004)
 
 
 def closures_of(truth: list[Pose2D]) -> tuple[list[tuple[int, int, Pose2D]], set[int]]:

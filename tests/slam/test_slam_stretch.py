@@ -7,10 +7,11 @@ end's chain is stretched far beyond its noise, and the check withdraws them."""
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import numpy as np
+from slam_synthetic import corridor_ring, xyt
+from slam_synthetic import drifted as drifted_by
 
 from botlab.types import Pose2D
 from server.slam.config import GraphConfig
@@ -24,32 +25,14 @@ PERIOD_M = 2.0
 """The repeated structure's pitch along the south corridor."""
 
 
-def ring(length_m: float = 60.0, width_m: float = 4.0, laps: int = 2) -> list[Pose2D]:
-    """True keyframe poses around a `length_m` x `width_m` corridor ring, `laps` times."""
-    corners = [(0.0, 0.0), (length_m, 0.0), (length_m, width_m), (0.0, width_m)]
-    poses: list[Pose2D] = []
-    for _ in range(laps):
-        for (ax, ay), (bx, by) in zip(corners, corners[1:] + corners[:1], strict=True):
-            heading = math.atan2(by - ay, bx - ax)
-            n = round(math.hypot(bx - ax, by - ay) / STEP_M)
-            poses += [
-                Pose2D(ax + (bx - ax) * k / n, ay + (by - ay) * k / n, heading) for k in range(n)
-            ]
-    return poses
+def ring() -> list[Pose2D]:
+    """True keyframe poses around a 60 m x 4 m corridor ring, twice."""
+    return corridor_ring(60.0, 4.0, STEP_M)
 
 
 def drifted(truth: list[Pose2D]) -> list[Pose2D]:
     """The front end's chain: 0.5 % scale error and 0.001 rad/m heading drift."""
-    out = [truth[0]]
-    for a, b in itertools.pairwise(truth):
-        d = b.relative_to(a)
-        dist = math.hypot(d.x, d.y)
-        out.append(out[-1].compose(Pose2D(d.x * 1.005, d.y * 1.005, d.theta + 0.001 * dist)))
-    return out
-
-
-def xyt(poses: list[Pose2D]) -> np.ndarray:
-    return np.array([[p.x, p.y, p.theta] for p in poses])
+    return drifted_by(truth, 1.005, 0.001)
 
 
 def closures_of(truth: list[Pose2D], *, wrong: bool = True) -> list[tuple[int, int, Pose2D]]:
