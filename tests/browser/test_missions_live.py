@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from gs_stack import REPO, SOON_MS, Stack, ground_station, open_dashboard, shared_browser, wait_for
+from gs_stack import REPO, SOON_MS, Stack, ground_station, open_dashboard, wait_for
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -38,12 +38,6 @@ def stack(module_lcm_url: str) -> Iterator[Stack]:
         publish_map=False,
     ) as s:
         yield s
-
-
-@pytest.fixture(scope="module")
-def browser(stack: Stack) -> Iterator[Any]:
-    with shared_browser() as chromium:
-        yield chromium
 
 
 @pytest.fixture

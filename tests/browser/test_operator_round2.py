@@ -22,7 +22,6 @@ from gs_stack import (
     Stack,
     open_dashboard,
     recording_station,
-    shared_browser,
     wait_for,
 )
 
@@ -50,20 +49,6 @@ def stack(module_lcm_url: str, folder: Path) -> Iterator[Stack]:
     logs = REPO / "artifacts" / "browser-operator-round2"
     with recording_station(module_lcm_url, logs, folder) as s:
         yield s
-
-
-@pytest.fixture(scope="module")
-def browser(stack: Stack) -> Iterator[Any]:
-    with shared_browser() as chromium:
-        yield chromium
-
-
-@pytest.fixture
-def page(browser: Any, stack: Stack) -> Iterator[Any]:
-    pg = open_dashboard(browser, stack, 1440, 900)
-    yield pg
-    assert pg.errors == [], f"page errors: {pg.errors}"
-    pg.close()
 
 
 def write_clean_log(path: Path, seconds: float, first_map_s: float) -> None:

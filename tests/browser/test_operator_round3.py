@@ -20,7 +20,6 @@ from gs_stack import (
     Stack,
     ground_station,
     open_dashboard,
-    shared_browser,
 )
 
 from botlab import channels as ch
@@ -74,20 +73,6 @@ def stack(module_lcm_url: str, folder: Path) -> Iterator[Stack]:
     args = ("--recordings-dir", str(folder), "--data-dir", str(data))
     with ground_station(module_lcm_url, logs, viser=False, serve_args=args) as s:
         yield s
-
-
-@pytest.fixture(scope="module")
-def browser(stack: Stack) -> Iterator[Any]:
-    with shared_browser() as chromium:
-        yield chromium
-
-
-@pytest.fixture
-def page(browser: Any, stack: Stack) -> Iterator[Any]:
-    pg = open_dashboard(browser, stack, 1440, 900)
-    yield pg
-    assert pg.errors == [], f"page errors: {pg.errors}"
-    pg.close()
 
 
 def alerts_folded(page: Any) -> bool:

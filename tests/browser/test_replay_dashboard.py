@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from gs_stack import REPO, Stack, recording_station, shared_browser
+from gs_stack import REPO, Stack, recording_station
 
 from botlab import codec
 from botlab.bus import Bus
@@ -41,12 +41,6 @@ def stack(module_lcm_url: str, folder: Path) -> Iterator[Stack]:
     logs = REPO / "artifacts" / "browser-replay"  # the module's own (a second worker's beside)
     with recording_station(module_lcm_url, logs, folder) as s:
         yield s
-
-
-@pytest.fixture(scope="module")
-def browser(stack: Stack) -> Iterator[Any]:
-    with shared_browser() as chromium:
-        yield chromium
 
 
 @pytest.fixture(scope="module")

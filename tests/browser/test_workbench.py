@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from gs_stack import REPO, Stack, ground_station, open_dashboard, shared_browser, wait_for
+from gs_stack import REPO, Stack, ground_station, wait_for
 
 from bot.world import load_world
 
@@ -44,24 +44,6 @@ def stack(module_lcm_url: str) -> Iterator[Stack]:
         back = {"x": start.x, "y": start.y, "theta": start.theta, "relocate_slam": False}
         s.api("/api/pose", "POST", back)
         yield s
-
-
-@pytest.fixture(scope="module")
-def browser(stack: Stack) -> Iterator[Any]:
-    with shared_browser() as chromium:
-        yield chromium
-
-
-@pytest.fixture
-def page(stack: Stack, browser: Any) -> Iterator[Any]:
-    """A dashboard page of the test's own (its own browser context) in the module's chromium;
-    it must have had no errors."""
-    pg = open_dashboard(browser, stack, 1440, 900)
-    try:
-        yield pg
-        assert pg.errors == [], f"page errors: {pg.errors}"
-    finally:
-        pg.close()
 
 
 def cells(page: Any, table: str) -> dict[str, list[str]]:
