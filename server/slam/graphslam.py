@@ -244,14 +244,10 @@ class GraphSlam:
                 chi2=g.pcm_chi2,
             )
         )
-        self._closures: list[Closure] = []  # every closure offered to the consistency test
-        self._in_graph: set[int] = set()  # ids (into `_closures`) of those the graph holds
+        self._book = ClosureBook(self.graph, self._consistency if g.pcm else None)
         self._local_xyt = np.zeros((0, 3))  # keyframe local poses, for the consistency test
         self._chain_sigmas = np.zeros((0, 3))  # sigmas of the chain constraints, for `stretch`
-        # What the last `_add_closures` changed: per closure offered, PCM's decision (None
-        # without PCM) and the ids it added and removed; and the path of the closure before.
-        self._batch: list[tuple[Decision | None, list[int], list[int], int]] = []
-        self._batch_closure_path_m = 0.0
+        self._batch_closure_path_m = 0.0  # the path at the closure before the last batch
         self._records: list[_ScanRecord] = []
         self._map_dirty = False
         self._rendered_nodes = 0
@@ -663,25 +659,11 @@ class GraphSlam:
         if rise <= g.stretch_chi2:
             self.stats.loop_stretch_max = max(self.stats.loop_stretch_max, rise)
             return estimates
-        sigmas = self._loop_sigmas()
-        for decision, added, removed, first in reversed(self._batch):
-            for other in added:
-                self.graph.remove_constraint(other)
-                self._in_graph.discard(other)
-            for other in removed:
-                c = self._closures[other]
-                self.graph.add_constraint(
-                    c.old_node, c.new_node, c.relative, sigmas, robust=True, key=other
-                )
-                self._in_graph.add(other)
-                self.stats.loop_withdrawn -= 1
-            vetoed = [k for k in added if k >= first]
-            if decision is not None:
-                self._consistency.withdraw(decision, vetoed)
-            self.stats.loop_withdrawn_stretch += len(vetoed)
-            self.stats.loop_rejected_inconsistent += len(vetoed)
-        self._batch = []
-        self.stats.loop_closures = len(self._in_graph)
+        vetoed, restored = self._book.withdraw_batch(self._loop_sigmas())
+        self.stats.loop_withdrawn -= restored
+        self.stats.loop_withdrawn_stretch += vetoed
+        self.stats.loop_rejected_inconsistent += vetoed
+        self.stats.loop_closures = len(self._book.held)
         self._last_closure_path_m = self._batch_closure_path_m
         return self.graph.optimize(extra_iterations=CLOSURE_ITERATIONS)
 
@@ -788,46 +770,15 @@ class GraphSlam:
     def _add_closures(self, closures: list[Closure]) -> bool:
         """Put closures in the graph, through the pairwise consistency test unless it is off;
         True if the graph changed."""
-        g = self.config.graph
-        sigmas = self._loop_sigmas()
-        changed = False
-        self._batch = []
-        for closure in closures:
-            ident = len(self._closures)
-            self._closures.append(closure)
-            decision: Decision | None = None
-            if g.pcm:
-                r = closure.relative
-                decision = self._consistency.offer(
-                    closure.old_node,
-                    closure.new_node,
-                    np.array([r.x, r.y, r.theta]),
-                    self._local_xyt,
-                    self._path,
-                )
-                added, removed = decision.added, decision.removed
-                self.stats.loop_rejected_inconsistent += int(decision.rejected)
-            else:
-                added, removed = [ident], []
-            self._batch.append((decision, added, removed, ident))
-            for other in removed:
-                self.graph.remove_constraint(other)
-                self._in_graph.discard(other)
-                self.stats.loop_withdrawn += 1
-            for other in added:
-                c = self._closures[other]
-                self.graph.add_constraint(
-                    c.old_node, c.new_node, c.relative, sigmas, robust=True, key=other
-                )
-                self._in_graph.add(other)
-                self.stats.loop_closures += 1
-            changed = changed or bool(added or removed)
-        self.stats.loop_closures = len(self._in_graph)
-        return changed
+        batch = self._book.add(closures, self._local_xyt, self._path, self._loop_sigmas())
+        self.stats.loop_rejected_inconsistent += batch.rejected
+        self.stats.loop_withdrawn += batch.withdrawn
+        self.stats.loop_closures = len(self._book.held)
+        return batch.changed
 
     def closures(self) -> list[Closure]:
         """The loop closures the graph holds, in the order they were found."""
-        return [self._closures[i] for i in sorted(self._in_graph)]
+        return self._book.held_closures()
 
     def _chain_key(self, candidate: Keyframe) -> tuple[int, int]:
         half = max(1, self.config.graph.loop_map_keyframes // 2)
@@ -937,6 +888,105 @@ def loop_search(config: GraphConfig, since_m: float) -> tuple[float, Window]:
         config.loop_window_rad + config.loop_window_rad_per_m * since_m,
     )
     return max(config.loop_radius_m, drift), Window(drift, heading)
+
+
+@dataclass(frozen=True)
+class BatchChange:
+    """What `ClosureBook.add` did to the graph.
+
+    Attributes:
+        changed: Closures went in or out.
+        rejected: Closures offered that the consistency test left out.
+        withdrawn: Closures taken out again (a larger consistent set disagreed).
+    """
+
+    changed: bool
+    rejected: int
+    withdrawn: int
+
+
+@dataclass(frozen=True)
+class _Offer:
+    """One closure of the last batch: the test's decision (None without it), the ids it put in
+    and took out of the graph, and its own id."""
+
+    decision: Decision | None
+    added: list[int]
+    removed: list[int]
+    ident: int
+
+
+class ClosureBook:
+    """The loop closures a pose graph holds: every closure offered (its id is its place in
+    `offered`), put in through the pairwise consistency test when there is one, and the last
+    batch's changes, so that a batch can be withdrawn again (the chain-stretch check)."""
+
+    def __init__(self, graph: PoseGraph, consistency: ConsistentClosures | None) -> None:
+        self.graph = graph
+        self.consistency = consistency
+        self.offered: list[Closure] = []
+        self.held: set[int] = set()  # ids of those the graph holds
+        self._batch: list[_Offer] = []
+
+    def add(
+        self, closures: list[Closure], local_xyt: npt.NDArray[np.float64],
+        path_m: npt.NDArray[np.float64], sigmas: Sigmas,
+    ) -> BatchChange:  # fmt: skip
+        """Offer `closures` (keyframe local poses `local_xyt`, path at each `path_m`)."""
+        self._batch = []
+        changed, rejected, withdrawn = False, 0, 0
+        for closure in closures:
+            ident = len(self.offered)
+            self.offered.append(closure)
+            decision: Decision | None = None
+            if self.consistency is not None:
+                r = closure.relative
+                z = np.array([r.x, r.y, r.theta])
+                decision = self.consistency.offer(
+                    closure.old_node, closure.new_node, z, local_xyt, path_m
+                )
+                added, removed = decision.added, decision.removed
+                rejected += int(decision.rejected)
+            else:
+                added, removed = [ident], []
+            self._batch.append(_Offer(decision, added, removed, ident))
+            self._take_out(removed)
+            self._put_in(added, sigmas)
+            withdrawn += len(removed)
+            changed = changed or bool(added or removed)
+        return BatchChange(changed, rejected, withdrawn)
+
+    def withdraw_batch(self, sigmas: Sigmas) -> tuple[int, int]:
+        """Undo the last batch: what it put in goes out (its own closures vetoed for good),
+        what it took out comes back. Returns (closures vetoed, closures put back)."""
+        vetoed = restored = 0
+        for offer in reversed(self._batch):
+            self._take_out(offer.added)
+            self._put_in(offer.removed, sigmas)
+            restored += len(offer.removed)
+            own = [k for k in offer.added if k >= offer.ident]
+            if offer.decision is not None and self.consistency is not None:
+                self.consistency.withdraw(offer.decision, own)
+            vetoed += len(own)
+        self._batch = []
+        return vetoed, restored
+
+    def held_closures(self) -> list[Closure]:
+        """The closures the graph holds, in the order they were offered."""
+        return [self.offered[i] for i in sorted(self.held)]
+
+    def _put_in(self, ids: list[int], sigmas: Sigmas) -> None:
+        for k in ids:
+            c = self.offered[k]
+            self.graph.add_constraint(
+                c.old_node, c.new_node, c.relative, sigmas, robust=True, key=k
+            )
+            self.held.add(k)
+
+    def _take_out(self, ids: list[int]) -> None:
+        for k in ids:
+            self.graph.remove_constraint(k)
+            self.held.discard(k)
 
 
 class RejectedSearches:

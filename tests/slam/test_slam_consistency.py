@@ -21,7 +21,7 @@ from server.slam.consistency import (
     se2_compose,
     se2_inverse,
 )
-from server.slam.graphslam import Closure, ClosureGate
+from server.slam.graphslam import Closure, ClosureBook, ClosureGate
 from server.slam.posegraph import PoseGraph, Sigmas
 
 PERIOD_M = 4.0
@@ -78,31 +78,13 @@ def solve(truth: list[Pose2D], *, pcm: bool) -> tuple[float, set[int]]:
     pcm_set = ConsistentClosures(ConsistencyModel())
     path = np.arange(len(local), dtype=np.float64) * 0.25
     sigmas = Sigmas(0.035, 0.035, config.loop_sigma_rad)
-    offered: list[Closure] = []
-    held: set[int] = set()
+    book = ClosureBook(graph, pcm_set if pcm else None)  # as the graph SLAM holds them
     for old, new, relative in closures_of(truth)[0]:
         corrected = estimate[old].compose(relative)
         closure = Closure(old, new, relative, corrected.compose(estimate[new].inverse()))
         gate.expire(new)
         passed, _ = gate.offer(closure)
-        for c in passed:
-            ident = len(offered)
-            offered.append(c)
-            if pcm:
-                r = c.relative
-                decision = pcm_set.offer(
-                    c.old_node, c.new_node, np.array([r.x, r.y, r.theta]), xyt(local), path
-                )
-                added, removed = decision.added, decision.removed
-            else:
-                added, removed = [ident], []
-            for k in removed:
-                graph.remove_constraint(k)
-                held.discard(k)
-            for k in added:
-                o = offered[k]
-                graph.add_constraint(o.old_node, o.new_node, o.relative, sigmas, robust=True, key=k)
-                held.add(k)
+        book.add(passed, xyt(local), path, sigmas)
         if passed:
             estimate = graph.optimize(extra_iterations=4)
     lap = len(truth) // 2
@@ -111,8 +93,10 @@ def solve(truth: list[Pose2D], *, pcm: bool) -> tuple[float, set[int]]:
         drawn = estimate[new].relative_to(estimate[new - lap])
         true = truth[new].relative_to(truth[new - lap])
         worst = max(worst, math.hypot(drawn.x - true.x, drawn.y - true.y))
-    wrong_ids = {i for i, c in enumerate(offered) if (c.old_node - c.new_node) % (len(truth) // 2)}
-    return worst, held & wrong_ids
+    wrong_ids = {
+        i for i, c in enumerate(book.offered) if (c.old_node - c.new_node) % (len(truth) // 2)
+    }
+    return worst, book.held & wrong_ids
 
 
 def test_wrong_closures_from_repeated_doors_do_not_bend_the_map() -> None:

@@ -16,7 +16,7 @@ from slam_synthetic import drifted as drifted_by
 from botlab.types import Pose2D
 from server.slam.config import GraphConfig
 from server.slam.consistency import ConsistencyModel, ConsistentClosures
-from server.slam.graphslam import Closure, ClosureGate
+from server.slam.graphslam import Closure, ClosureBook, ClosureGate
 from server.slam.posegraph import PoseGraph, Sigmas
 from server.slam.stretch import chain_chi2, stretch_increase
 
@@ -76,31 +76,13 @@ def solve(
     pcm = ConsistentClosures(ConsistencyModel())
     path = np.arange(len(local), dtype=np.float64) * STEP_M
     loop_sigmas = Sigmas(0.035, 0.035, config.loop_sigma_rad)
-    offered: list[Closure] = []
-    held: set[int] = set()
+    book = ClosureBook(graph, pcm)  # as the graph SLAM holds them
     for old, new, relative in closures_of(truth, wrong=wrong):
         corrected = estimate[old].compose(relative)
         closure = Closure(old, new, relative, corrected.compose(estimate[new].inverse()))
         gate.expire(new)
         passed, _ = gate.offer(closure)
-        batch = []
-        for c in passed:
-            ident = len(offered)
-            offered.append(c)
-            r = c.relative
-            decision = pcm.offer(
-                c.old_node, c.new_node, np.array([r.x, r.y, r.theta]), local_xyt, path
-            )
-            batch.append((decision, ident))
-            for k in decision.removed:
-                graph.remove_constraint(k)
-                held.discard(k)
-            for k in decision.added:
-                o = offered[k]
-                graph.add_constraint(
-                    o.old_node, o.new_node, o.relative, loop_sigmas, robust=True, key=k
-                )
-                held.add(k)
+        book.add(passed, local_xyt, path, loop_sigmas)
         if not passed:
             continue
         before = xyt([estimate[k] for k in range(len(local))])
@@ -108,17 +90,7 @@ def solve(
         after = xyt([estimate[k] for k in range(len(local))])
         rise = stretch_increase(before, after, local_xyt, sigmas_xyt)
         if stretch_check and rise > config.stretch_chi2:
-            for decision, ident in reversed(batch):
-                for k in decision.added:
-                    graph.remove_constraint(k)
-                    held.discard(k)
-                for k in decision.removed:
-                    o = offered[k]
-                    graph.add_constraint(
-                        o.old_node, o.new_node, o.relative, loop_sigmas, robust=True, key=k
-                    )
-                    held.add(k)
-                pcm.withdraw(decision, [k for k in decision.added if k >= ident])
+            book.withdraw_batch(loop_sigmas)
             estimate = graph.optimize(extra_iterations=4)
     lap = len(truth) // 2
     worst = 0.0
@@ -127,8 +99,8 @@ def solve(
             drawn = estimate[new].relative_to(estimate[new - lap])
             true = truth[new].relative_to(truth[new - lap])
             worst = max(worst, math.hypot(drawn.x - true.x, drawn.y - true.y))
-    off = {i for i, c in enumerate(offered) if (c.old_node - c.new_node) % lap}
-    return worst, len(held & off), len(held - off)
+    off = {i for i, c in enumerate(book.offered) if (c.old_node - c.new_node) % lap}
+    return worst, len(book.held & off), len(book.held - off)
 
 
 def test_closures_that_agree_but_stretch_the_chain_are_withdrawn() -> None:
