@@ -127,6 +127,13 @@ def bench_radish(logs: list[str] | None = None, baseline: dict[str, str] | None 
                     f"closures withdrawn {stats['loop_withdrawn_stretch']}",
                     flush=True,
                 )
+            if "keyframes_merged" in stats:
+                print(
+                    f"    keyframes: {stats['keyframes']} in the graph, "
+                    f"{stats['keyframes_merged']} merged into old ones, "
+                    f"{stats['keyframes_pruned']} not added standing (graph.prune_keyframes)",
+                    flush=True,
+                )
             if name in ("intel", "aces"):
                 start = time.perf_counter()
                 rmhc_run = run_log(log, log.config.with_overrides({"method": "rmhc"}))

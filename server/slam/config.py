@@ -132,6 +132,28 @@ class GraphConfig:
             more than `stretch_chi2` (`stretch.py`: closures that agree with each other but
             bend the chain far beyond its noise); False keeps every closure PCM holds.
         stretch_chi2: That bound, chi-square units summed over the chain.
+        prune_keyframes: A scan due to become a keyframe in an area already mapped is not
+            added to the graph (Cartographer's and slam_toolbox's bounded graph on a long
+            stay), when the front end's match was good and an existing keyframe lies within
+            `prune_distance_m` and `prune_angle_rad` of its estimate: if that keyframe is the
+            one the front end follows and the scan moved less than a merge's correction from
+            it (standing on the spot; the interval trigger), nothing is added; otherwise the
+            scan is matched against the map around the nearest old keyframe there (as a loop
+            closure is verified, over a window of the drift since the last closure or merge,
+            searched only while that drift is under `prune_max_drift_m`) and, if accepted
+            with a small correction, *merged*: the motion from the keyframe the front end
+            followed to the scan and the scan's match to the old keyframe become one
+            constraint between the two old nodes, and the front end follows the old keyframe
+            from then on. A robot circling a known room adds no node after its second lap.
+        prune_distance_m: See `prune_keyframes`, m ...
+        prune_angle_rad: ... rad ...
+        prune_max_drift_m: ... m; a scan is merged only where `prune_views` keyframes
+            lie within `prune_distance_m` and `prune_angle_rad` already (the first pass and a
+            second one are kept: a return's loop closures carry what the graph learns from it).
+        prune_views: See `prune_max_drift_m`.
+        prune_max_correction_m: A merge that would move the estimate by more than this is
+            not made (a keyframe is, and loop closure decides), m ...
+        prune_max_correction_rad: ... or turn it by more than this, rad.
         max_thin_hits: Hits used by the grid search at most (thinned on a grid).
     """
 
@@ -202,6 +224,13 @@ class GraphConfig:
     pcm_chi2: float = ConsistencyModel.chi2
     stretch_check: bool = True
     stretch_chi2: float = 50.0
+    prune_keyframes: bool = True
+    prune_distance_m: float = 0.15
+    prune_angle_rad: float = 0.2
+    prune_max_drift_m: float = 0.3
+    prune_views: int = 2
+    prune_max_correction_m: float = 0.05
+    prune_max_correction_rad: float = 0.02
     max_thin_hits: int = 400
 
 

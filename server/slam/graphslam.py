@@ -41,7 +41,7 @@ from server.slam.grid import FREE, OCCUPIED_BELIEF, UNKNOWN
 from server.slam.matcher import Match, Window, angle_step_for, search, thin_hits
 from server.slam.posegraph import PoseGraph, Sigmas
 from server.slam.scan import BodyTwist, PreparedScan, odometry_step, prepare_scan
-from server.slam.stretch import stretch_increase
+from server.slam.stretch import edges_increase
 from server.slam.tiles import TiledMap
 
 CLOCK_RESTART_S = 10.0
@@ -77,6 +77,11 @@ class GraphStats:
         grid_searches: Front-end matches that needed the branch-and-bound search.
         retries: Front-end matches searched again over a wider window.
         keyframes: Keyframes (graph nodes) made.
+        keyframes_pruned: Scans due to become keyframes not added: the keyframe the front
+            end follows lies within `prune_distance_m` / `prune_angle_rad` (standing, or
+            turning back, on the spot).
+        keyframes_merged: Scans due to become keyframes merged into an old keyframe nearby
+            (matched to the map around it; `prune_keyframes`).
         loop_candidates: Loop-closure verifications tried.
         loop_skipped_repeat: Loop candidates not searched again: the same chain of old
             keyframes was rejected from nearly the same hypothesis (`loop_retry_m`).
@@ -113,6 +118,8 @@ class GraphStats:
     grid_searches: int = 0
     retries: int = 0
     keyframes: int = 0
+    keyframes_pruned: int = 0
+    keyframes_merged: int = 0
     loop_candidates: int = 0
     loop_skipped_repeat: int = 0
     loop_closures: int = 0
@@ -246,7 +253,15 @@ class GraphSlam:
         )
         self._book = ClosureBook(self.graph, self._consistency if g.pcm else None)
         self._local_xyt = np.zeros((0, 3))  # keyframe local poses, for the consistency test
-        self._chain_sigmas = np.zeros((0, 3))  # sigmas of the chain constraints, for `stretch`
+        # The front end's constraints between keyframes (nodes, measured, sigmas), for `stretch`.
+        self._edge_nodes: list[tuple[int, int]] = []
+        self._edge_measured: list[tuple[float, float, float]] = []
+        self._edge_sigmas: list[tuple[float, float, float]] = []
+        # The keyframe the front end follows (the last one made, or an old one a scan was
+        # merged into) and its pose in the front end's local frame now.
+        self._anchor: Keyframe | None = None
+        self._anchor_local = Pose2D()
+        self._last_merge_path_m = 0.0
         self._batch_closure_path_m = 0.0  # the path at the closure before the last batch
         self._records: list[_ScanRecord] = []
         self._map_dirty = False
@@ -404,9 +419,9 @@ class GraphSlam:
     def _publish_pose(self, t_s: float) -> Pose2D:
         """The map-frame pose of the local one (kept for the trajectory when asked)."""
         self.pose = self._global_of(self._local)
-        if self.keep_trajectory and self.keyframes:
-            kf = self.keyframes[-1]
-            self._records.append(_ScanRecord(t_s, kf.node, self._local.relative_to(kf.local)))
+        if self.keep_trajectory and self._anchor is not None:
+            relative = self._local.relative_to(self._anchor_local)
+            self._records.append(_ScanRecord(t_s, self._anchor.node, relative))
         return self.pose
 
     def _standing_still(self, predicted: Pose2D, odom: Pose2D | None) -> bool:
@@ -589,25 +604,32 @@ class GraphSlam:
     # --- keyframes and the graph -------------------------------------------------------------
 
     def _global_of(self, local: Pose2D) -> Pose2D:
-        if not self.keyframes:
+        if self._anchor is None:
             return local
-        kf = self.keyframes[-1]
-        pose = kf.pose.compose(local.relative_to(kf.local))
+        pose = self._anchor.pose.compose(local.relative_to(self._anchor_local))
         return Pose2D(pose.x, pose.y, pose.theta, local.t)
+
+    def _add_edge(self, first: int, second: int, measured: Pose2D, sigmas: Sigmas) -> None:
+        self._edge_nodes.append((first, second))
+        self._edge_measured.append((measured.x, measured.y, measured.theta))
+        self._edge_sigmas.append((sigmas.x_m, sigmas.y_m, sigmas.theta_rad))
 
     def _maybe_keyframe(self, prepared: PreparedScan) -> None:
         g = self.config.graph
         local = self._local
-        if self.keyframes:
-            last = self.keyframes[-1]
-            moved = math.hypot(local.x - last.local.x, local.y - last.local.y)
-            turned = abs(math.remainder(local.theta - last.local.theta, math.tau))
-            waited = local.t - last.local.t
+        anchor = self._anchor
+        if anchor is not None:
+            since = self._anchor_local
+            moved = math.hypot(local.x - since.x, local.y - since.y)
+            turned = abs(math.remainder(local.theta - since.theta, math.tau))
+            waited = local.t - since.t
             if (
                 moved < g.keyframe_distance_m
                 and turned < g.keyframe_angle_rad
                 and waited < g.keyframe_interval_s
             ):
+                return
+            if g.prune_keyframes and self.mode == "full_slam" and self._prune(prepared):
                 return
         node = len(self.keyframes)
         pose = self._global_of(local)
@@ -624,14 +646,13 @@ class GraphSlam:
         )
         kf = Keyframe(node, local, pose, self._path_m, rays, hits)
         self.graph.add_node(node, pose)
-        if self.keyframes:
-            last = self.keyframes[-1]
-            sigmas = self._odom_sigmas(last, kf)
-            self.graph.add_constraint(last.node, node, local.relative_to(last.local), sigmas)
-            self._chain_sigmas = np.vstack(
-                [self._chain_sigmas, [sigmas.x_m, sigmas.y_m, sigmas.theta_rad]]
-            )
+        if anchor is not None:
+            measured = local.relative_to(self._anchor_local)
+            sigmas = self._motion_sigmas(measured)
+            self.graph.add_constraint(anchor.node, node, measured, sigmas)
+            self._add_edge(anchor.node, node, measured, sigmas)
         self.keyframes.append(kf)
+        self._anchor, self._anchor_local = kf, local
         self._path = np.append(self._path, kf.path_m)
         self._local_xyt = np.vstack([self._local_xyt, [local.x, local.y, local.theta]])
         self.stats.keyframes += 1
@@ -655,7 +676,15 @@ class GraphSlam:
         g = self.config.graph
         before = np.array([[kf.pose.x, kf.pose.y, kf.pose.theta] for kf in self.keyframes])
         after = np.array([[p.x, p.y, p.theta] for p in (estimates[k.node] for k in self.keyframes)])
-        rise = stretch_increase(before, after, self._local_xyt, self._chain_sigmas)
+        nodes = np.array(self._edge_nodes, dtype=np.int64).reshape(-1, 2)
+        rise = edges_increase(
+            before,
+            after,
+            nodes[:, 0],
+            nodes[:, 1],
+            np.array(self._edge_measured).reshape(-1, 3),
+            np.array(self._edge_sigmas).reshape(-1, 3),
+        )
         if rise <= g.stretch_chi2:
             self.stats.loop_stretch_max = max(self.stats.loop_stretch_max, rise)
             return estimates
@@ -673,8 +702,11 @@ class GraphSlam:
         return Sigmas(g.loop_sigma_m + cell, g.loop_sigma_m + cell, g.loop_sigma_rad)
 
     def _odom_sigmas(self, a: Keyframe, b: Keyframe) -> Sigmas:
+        return self._motion_sigmas(b.local.relative_to(a.local))
+
+    def _motion_sigmas(self, delta: Pose2D) -> Sigmas:
+        """Sigmas of a front-end constraint for the relative motion `delta`."""
         g = self.config.graph
-        delta = b.local.relative_to(a.local)
         distance = math.hypot(delta.x, delta.y)
         xy = g.odom_sigma_m + g.odom_sigma_per_m * distance
         th = g.odom_sigma_rad + g.odom_sigma_rad_per_rad * abs(delta.theta)
@@ -729,20 +761,12 @@ class GraphSlam:
         ):
             self.stats.loop_skipped_repeat += 1
             return False
-        loop_map = self._loop_target(kf, candidate)
+        loop_map = self._loop_target(kf.path_m, candidate)
         # The rendered map may lag the graph by a rigid move: search in its frame.
         rendered = loop_map.poses[candidate.node]
         start = rendered.compose(asked)
         self.stats.loop_candidates += 1
-        # Two fits are told apart only beyond the width of the wall profile the map is drawn
-        # with (the score is smooth over it).
-        hole_m = self.config.hole_width_mm / 1000.0
-        graph = self.config.graph
-        if hole_m > graph.loop_ambiguity_m:
-            graph = dataclasses.replace(graph, loop_ambiguity_m=hole_m)
-        fitted, verdict = verify_loop(
-            loop_map.map, kf.hits, (start.x, start.y, start.theta), window, graph
-        )
+        fitted, verdict = self._verify(loop_map.map, kf.hits, start, window)
         if verdict == "poor":
             self.stats.loop_rejected_ratio += 1
         elif verdict == "ambiguous":
@@ -784,7 +808,92 @@ class GraphSlam:
         half = max(1, self.config.graph.loop_map_keyframes // 2)
         return (candidate.node // half, 0)
 
-    def _loop_target(self, kf: Keyframe, candidate: Keyframe) -> _LoopMap:
+    def _verify(
+        self, target: TiledMap, hits: tuple[np.ndarray, np.ndarray], start: Pose2D, window: Window
+    ) -> tuple[Match | None, LoopVerdict]:
+        """`verify_loop` with the configuration's ambiguity distance at least the width of
+        the wall profile the map is drawn with (the score is smooth over it: two fits are told
+        apart only beyond it)."""
+        hole_m = self.config.hole_width_mm / 1000.0
+        graph = self.config.graph
+        if hole_m > graph.loop_ambiguity_m:
+            graph = dataclasses.replace(graph, loop_ambiguity_m=hole_m)
+        return verify_loop(target, hits, (start.x, start.y, start.theta), window, graph)
+
+    def _prune(self, prepared: PreparedScan) -> bool:
+        """Whether the scan due to become a keyframe stays out of the graph
+        (`GraphConfig.prune_keyframes`): an existing keyframe lies within `prune_distance_m`
+        and `prune_angle_rad` of its estimate and either it is the anchor (nothing to add) or
+        the scan, matched to the map around that old keyframe, is merged into it."""
+        g = self.config.graph
+        anchor = self._anchor
+        if anchor is None or self.stats.last_match_ratio < self.config.poor_match_ratio:
+            return False
+        pose = self._global_of(self._local)
+        distance = np.hypot(self._xy[:, 0] - pose.x, self._xy[:, 1] - pose.y)
+        near = np.flatnonzero(distance <= g.prune_distance_m)
+        if near.size == 0:
+            return False
+        turned = np.array(
+            [abs(math.remainder(self.keyframes[i].pose.theta - pose.theta, math.tau)) for i in near]
+        )
+        near = near[turned <= g.prune_angle_rad]
+        if anchor.node in near:
+            # Standing (or turned back) on the spot: the keyframe the front end follows is
+            # this view already; a scan that moved within a merge's correction adds nothing.
+            moved = self._local.relative_to(self._anchor_local)
+            if (
+                math.hypot(moved.x, moved.y) <= g.prune_max_correction_m
+                and abs(moved.theta) <= g.prune_max_correction_rad
+            ):
+                self.stats.keyframes_pruned += 1
+                return True
+            return False
+        old = near[self._path_m - self._path[near] >= g.loop_min_path_m]
+        if old.size == 0 or near.size < g.prune_views:
+            return False
+        since = self._path_m - max(self._last_closure_path_m, self._last_merge_path_m)
+        _, window = loop_search(g, since)
+        if window.xy_m > g.prune_max_drift_m:
+            return False
+        candidate = self.keyframes[int(old[np.argmin(distance[old])])]
+        loop_map = self._loop_target(self._path_m, candidate)
+        rendered = loop_map.poses[candidate.node]
+        start = rendered.compose(pose.relative_to(candidate.pose))
+        hits = (prepared.end_x[prepared.is_hit], prepared.end_y[prepared.is_hit])
+        fitted, _ = self._verify(loop_map.map, hits, start, window)
+        if fitted is None:
+            return False
+        measured = Pose2D(fitted.x_m, fitted.y_m, fitted.theta_rad)
+        relative = measured.relative_to(rendered)  # the scan in the old keyframe's frame
+        # A merge is for a robot that knows where it is: a larger correction is a loop
+        # closure's to make (checked against the others), from a keyframe made as usual.
+        moved = pose.relative_to(candidate.pose).relative_to(relative)
+        if (
+            math.hypot(moved.x, moved.y) > g.prune_max_correction_m
+            or abs(math.remainder(moved.theta, math.tau)) > g.prune_max_correction_rad
+        ):
+            return False
+        if candidate.node != anchor.node:
+            front = self._local.relative_to(self._anchor_local)  # the scan in the anchor's
+            between = front.compose(relative.inverse())
+            a, b = self._motion_sigmas(front), self._loop_sigmas()
+            sigmas = Sigmas(
+                math.hypot(a.x_m, b.x_m),
+                math.hypot(a.y_m, b.y_m),
+                math.hypot(a.theta_rad, b.theta_rad),
+            )
+            self.graph.add_constraint(anchor.node, candidate.node, between, sigmas, robust=True)
+            self._add_edge(anchor.node, candidate.node, between, sigmas)
+            self._apply(self.graph.optimize())
+        back = self._local.compose(relative.inverse())
+        self._anchor = candidate
+        self._anchor_local = Pose2D(back.x, back.y, back.theta, self._local.t)
+        self._last_merge_path_m = self._path_m
+        self.stats.keyframes_merged += 1
+        return True
+
+    def _loop_target(self, path_m: float, candidate: Keyframe) -> _LoopMap:
         """A map of the chain of old keyframes around `candidate`, at their optimised poses.
 
         A chain (consecutive keyframes, `loop_map_keyframes` of them centred on a multiple of
@@ -803,7 +912,7 @@ class GraphSlam:
         chain = [
             other
             for other in self.keyframes[first : last + 1]
-            if kf.path_m - other.path_m >= g.loop_min_path_m
+            if path_m - other.path_m >= g.loop_min_path_m
             and math.hypot(other.pose.x - candidate.pose.x, other.pose.y - candidate.pose.y)
             <= radius
         ]

@@ -174,9 +174,9 @@ def relocate(slam: Any, pose: Pose2D) -> None:
         slam.relocate(pose)
         return
     if isinstance(slam, GraphSlam):
-        if slam.keyframes:  # the local pose whose global pose is `pose`
-            kf = slam.keyframes[-1]
-            local = kf.local.compose(kf.pose.inverse().compose(pose))
+        if slam._anchor is not None:  # the local pose whose global pose is `pose`
+            kf = slam._anchor
+            local = slam._anchor_local.compose(kf.pose.inverse().compose(pose))
         else:
             local = pose
         slam._local = Pose2D(local.x, local.y, local.theta, slam._local.t)
@@ -314,7 +314,9 @@ def restore_graph(slam: GraphSlam, snap: SlamSnapshot) -> None:
         if slam.keyframes:
             last = slam.keyframes[-1]
             relative = kf.pose.relative_to(last.pose)
-            slam.graph.add_constraint(last.node, node, relative, slam._odom_sigmas(last, kf))
+            sigmas = slam._odom_sigmas(last, kf)
+            slam.graph.add_constraint(last.node, node, relative, sigmas)
+            slam._add_edge(last.node, node, relative, sigmas)
         slam.keyframes.append(kf)
     if slam.keyframes:
         estimates = slam.graph.optimize()
@@ -328,6 +330,8 @@ def restore_graph(slam: GraphSlam, snap: SlamSnapshot) -> None:
     _rebuild_submap(slam)
     local = Pose2D(*a["local"][0])
     slam._local = local
+    if slam.keyframes:
+        slam._anchor, slam._anchor_local = slam.keyframes[-1], slam.keyframes[-1].local
     slam.pose = snap.pose
     slam._started = True
     slam._last_odom = snap.odom
