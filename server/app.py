@@ -69,6 +69,7 @@ from server.control.commands import CommandError, Commands, Limits
 from server.control.gate import ControlGate, ControlRefusedError
 from server.control.mission_control import MissionControl
 from server.control.mission_store import MissionStore
+from server.core.clock import StationClock
 from server.core.config import RUN_DIR, NodeSpec, Settings, get_settings
 from server.core.datadir import CHECKPOINT_NAME, DataDir
 from server.core.errors import ServiceError
@@ -252,15 +253,18 @@ def build_runtime(settings: Settings) -> Runtime:
     store = MissionStore(
         data.missions_db, f"{run_dir.name}/{secrets.token_hex(4)}", settings.missions_kept
     )
-    missions = MissionControl(runner, commands, state, store=store)
-    monitor = Monitor(state, bus.stats)
-    intake = Intake(bus, state, missions, monitor, CSpaceParams.from_settings(settings))
+    clock = StationClock.on(bus, sim_time=settings.sim_time)
+    missions = MissionControl(runner, commands, state, clock.dates, store=store)
+    monitor = Monitor(state, bus.stats, clock=clock.monotonic)
+    cspace = CSpaceParams.from_settings(settings)
+    intake = Intake(bus, state, missions, monitor, cspace, clock=clock.monotonic)
     supervisor = Supervisor(
         node_specs(settings, data, run_dir),
         settings.lcm_url,
         SupervisorPolicy.from_settings(settings),
         on_change=state.set_nodes,
         on_exit=node_exit_alert(state),
+        sim_time=settings.sim_time,
     )
     recorder = RecordingService(
         settings.recordings_folder(),
@@ -316,6 +320,7 @@ def build_runtime(settings: Settings) -> Runtime:
         data=data,
         run_dir=run_dir,
         bench=bench,
+        clock=clock,
     )
 
 

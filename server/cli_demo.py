@@ -46,11 +46,14 @@ def bot_node(args: argparse.Namespace, lcm_url: str) -> NodeSpec:
     """The fake bot as a supervised process on the server's bus; it keeps its true pose,
     odometry and clock in the run folder, and starts from them when they are there (a
     `--resume`d run, or the supervisor restarting it): the robot is where SLAM's checkpoint
-    has it, not back at the world's start."""
+    has it, not back at the world's start. With `--sim-time` it publishes SIM_CLOCK, the clock
+    of the nodes and of the server."""
     world = world_argument(str(args.world))
-    pose_file = ["--pose-file", f"{RUN_DIR}/{SIM_POSE_NAME}"]
+    extra = ["--pose-file", f"{RUN_DIR}/{SIM_POSE_NAME}"]
+    if getattr(args, "sim_time", False):
+        extra.append("--publish-clock")  # the clock of the nodes and the server
     argv = sim_command(
-        world=world, speed=args.speed, seed=args.seed, lcm_url=lcm_url, extra_args=pose_file
+        world=world, speed=args.speed, seed=args.seed, lcm_url=lcm_url, extra_args=extra
     )
     return NodeSpec(name="bot", command=argv)
 

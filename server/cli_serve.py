@@ -62,6 +62,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--resume", action="store_true", help="resume the latest run's SLAM map and pose"
     )
     parser.add_argument(
+        "--sim-time",
+        action="store_true",
+        help="run on the sim's clock (SIM_CLOCK of `botlab sim --publish-clock`), as ROS 2's "
+        "use_sim_time: the nodes get --sim-time, timeouts count sim seconds",
+    )
+    parser.add_argument(
         "--map", default=None, dest="start_map", help="localize on this saved map (by name)"
     )
 
@@ -92,6 +98,8 @@ def settings_from_args(args: argparse.Namespace, **extra: Any) -> Settings:
         overrides["auth"] = False
     if getattr(args, "resume", False):
         overrides["resume"] = True
+    if getattr(args, "sim_time", False):
+        overrides["sim_time"] = True
     if getattr(args, "nodes", None):
         overrides["nodes"] = [NodeSpec(name=n.strip()) for n in args.nodes.split(",") if n.strip()]
     if getattr(args, "no_nodes", False):

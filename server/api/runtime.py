@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -10,6 +10,7 @@ from botlab.bus import Bus
 from server.control.commands import Commands
 from server.control.gate import ControlGate
 from server.control.mission_control import MissionControl
+from server.core.clock import StationClock
 from server.core.config import Settings
 from server.core.datadir import DataDir
 from server.feed.broadcast import Broadcast
@@ -52,6 +53,7 @@ class Runtime:
         run_dir: This run's folder (its SLAM checkpoint).
         foxglove: The live Foxglove endpoint, when it runs.
         bench: The PID and calibration workbench (its procedures as jobs).
+        clock: The station's clock: the wall's, or the sim's under `--sim-time`.
     """
 
     settings: Settings
@@ -75,3 +77,4 @@ class Runtime:
     run_dir: Path | None = None
     foxglove: Any = None
     bench: BenchService | None = None
+    clock: StationClock = field(default_factory=StationClock)

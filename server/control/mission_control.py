@@ -13,17 +13,19 @@ from __future__ import annotations
 
 import logging
 import math
-import time
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
+from botlab.clock import Clock
 from botlab.jsonable import to_jsonable
 from botlab.messages import ExplorationProgress, ExplorationStatus, GuidanceStatus, PlannerStatus
 from botlab.types import OccupancyGrid, Pose2D
 from server.control.commands import CommandError, Commands, GoalOutsideMapError
+from server.control.gate import ControlRefusedError
 from server.control.mission_store import MissionStore
+from server.core.clock import WALL_DATES
 from server.model.alerts import AlertLevel
 from server.model.missions import (
     CancelPath,
@@ -70,7 +72,9 @@ class MissionControl:
         runner: The pure state machine.
         commands: Publishes what it asks for.
         state: Where the latest mission is shown (the status board) and alerts raised.
-        clock: Wall clock, s (mission times; a test steps its own).
+        clock: The station's dates (mission times and timeouts): the wall's, or the sim's under
+            `--sim-time` (`server.core.clock`), before whose first stamp a goal or mission is
+            refused and nothing times out. A test steps its own.
         store: Where missions are persisted (None: in memory only). Missions an earlier run
             left unfinished are marked interrupted now, and new ids continue after its.
     """
@@ -80,10 +84,12 @@ class MissionControl:
         runner: Runner,
         commands: Commands,
         state: GroundState,
-        clock: Callable[[], float] = time.time,
+        clock: Clock = WALL_DATES,
         store: MissionStore | None = None,
     ) -> None:
-        self.runner, self.commands, self.state, self.clock = runner, commands, state, clock
+        self.runner, self.commands, self.state = runner, commands, state
+        self.time_source = clock
+        self.clock: Callable[[], float] = clock.now_s
         self.store = store
         self.history: list[dict[str, Any]] = []
         """Missions of earlier server runs (their public JSON), oldest first."""
@@ -91,7 +97,9 @@ class MissionControl:
         self._known_peak = 0
         self._loss_since_s: float | None = None
         if store is not None:
-            interrupted = store.interrupt_unfinished(self.clock())
+            # a sim's clock has not started yet: the interruption is dated on the wall's
+            noticed_s = self.clock() if clock.started else WALL_DATES.now_s()
+            interrupted = store.interrupt_unfinished(noticed_s)
             if interrupted:
                 log.warning("missions interrupted by the last server stop: %s", interrupted)
             self.history = store.earlier(HISTORY_KEPT)
@@ -102,6 +110,7 @@ class MissionControl:
     def set_goal(self, x: float, y: float, theta: float | None = None) -> Mission:
         """Drive to (x, y) (map frame, m / rad); running missions are cancelled."""
         self.commands.gate.check("goal")
+        self._require_clock("goal")
         self.commands.check_goal(x, y, theta)
         goal = Pose2D(x, y, float("nan") if theta is None else theta)
         mission, commands = self.runner.go_to(goal, self.clock())
@@ -122,6 +131,7 @@ class MissionControl:
     ) -> Mission:
         """A mission; a waypoints mission with `return_home` ends where the robot is now."""
         self.commands.gate.check("mission")
+        self._require_clock("mission")
         if kind == "waypoints" and return_home and waypoints:
             best = self.state.best_pose()
             if best is None:
@@ -172,6 +182,7 @@ class MissionControl:
                 f"mission {mission_id} is {body['state']}{taken}: only an interrupted mission "
                 "can be resumed, once"
             )
+        self._require_clock("mission")
         left = [w for w in body["waypoints"] if not w["reached"]]
         poses = [
             Pose2D(w["x"], w["y"], float("nan") if w["theta"] is None else w["theta"]) for w in left
@@ -202,6 +213,15 @@ class MissionControl:
         self._persist(mission)
         self._carry_out(commands)
         return self.runner.get(mission.id)
+
+    def _require_clock(self, what: str) -> None:
+        """A mission is timed: refused (`ControlRefusedError`, a 409) while the station's
+        clock does not run yet."""
+        if not self.time_source.started:
+            raise ControlRefusedError(
+                f"{what} refused: no sim clock yet (the ground station runs on sim time, "
+                "--sim-time, and no SIM_CLOCK has come: start the sim with --publish-clock)"
+            )
 
     def _earlier(self) -> dict[str, dict[str, Any]]:
         return {body["id"]: body for body in self.history}
@@ -294,7 +314,7 @@ class MissionControl:
             self._known_peak, self._loss_since_s = known if active is not None else 0, None
             return
         self._known_peak = max(self._known_peak, known)
-        if known >= MAP_LOSS_FRACTION * self._known_peak:
+        if known >= MAP_LOSS_FRACTION * self._known_peak or not self.time_source.started:
             self._loss_since_s = None
             return
         now = self.clock()
@@ -318,8 +338,10 @@ class MissionControl:
     # -- time --------------------------------------------------------------------------------
 
     def tick(self) -> None:
-        """Mission timeouts and re-sent requests (about once a second)."""
-        self._carry_out(self.runner.tick(self.clock()))
+        """Mission timeouts and re-sent requests (about once a second; none while the
+        station's clock does not run)."""
+        if self.time_source.started:
+            self._carry_out(self.runner.tick(self.clock()))
 
     async def run_ticker(self) -> None:
         """`tick` every TICK_PERIOD_S forever (cancel the task to stop)."""

@@ -79,13 +79,15 @@ class NodeSpec(BaseModel):
         """The worker nodes this process runs (the name, split at `+`)."""
         return self.name.split(NODE_JOIN)
 
-    def argv(self, lcm_url: str) -> list[str]:
-        """The argv to start this node with."""
+    def argv(self, lcm_url: str, *, sim_time: bool = False) -> list[str]:
+        """The argv to start this node with (`sim_time`: each worker node of the default
+        command with `--sim-time`; a full `command` is taken as it is)."""
         if self.command:
             return [*self.command, *self.args]
         parts: list[str] = []
+        clock = ["--sim-time"] if sim_time else []
         for node in self.node_names:
-            parts += [*([NODE_JOIN] if parts else []), node, "--lcm-url", lcm_url]
+            parts += [*([NODE_JOIN] if parts else []), node, "--lcm-url", lcm_url, *clock]
         return command("node", *parts, *self.args)
 
 
@@ -126,6 +128,11 @@ class Settings(BaseSettings):
     allowed_origins: list[str] = Field(default_factory=list)
     """Origins (`http://host:port`) allowed beside the server's own (e.g. another app that
     embeds the dashboard)."""
+    sim_time: bool = False
+    """Run on the sim's clock (`SIM_CLOCK` of `botlab sim --publish-clock`), as ROS 2 nodes do
+    under `use_sim_time`: the supervised worker nodes get `--sim-time`, and the server's own
+    timeouts (stale poses, mission waypoints, re-sent plan requests) count sim seconds
+    (`server.core.clock`)."""
     resume: bool = False
     """Resume the latest run's SLAM checkpoint instead of starting a fresh map (`--resume`)."""
     start_map: str | None = None

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import logging
 import math
-import time
 from collections.abc import Callable
 from typing import Any, Protocol
 
@@ -28,6 +27,7 @@ import numpy as np
 from botlab import channels as ch
 from botlab.bus import Bus
 from botlab.channels import status_channels
+from botlab.clock import WALL, Clock
 from botlab.codec import channel_codec
 from botlab.maptiles import MapFeed, MosaicUpdate
 from botlab.messages import (
@@ -87,6 +87,8 @@ class Intake:
         monitor: Told of what may raise an alert.
         cspace: The C-space overlay's parameters.
         battery: The battery's figures (charge estimate, alert thresholds).
+        clock: The station's monotonic clock (whether SLAM_MAP_TILES still come): the wall's,
+            or the sim's under `--sim-time`.
     """
 
     def __init__(
@@ -97,8 +99,11 @@ class Intake:
         monitor: Monitor,
         cspace: CSpaceParams,
         battery: BatteryConfig | None = None,
+        *,
+        clock: Clock = WALL,
     ) -> None:
         self.bus, self.state, self.missions, self.monitor = bus, state, missions, monitor
+        self.clock = clock
         self.battery = battery or BatteryConfig()
         self.cspace_params = cspace
         self.cspace_worker = CSpaceWorker(cspace, state.set_cspace, self._cspace_failed)
@@ -195,14 +200,14 @@ class Intake:
     def _on_tiles(self, tiles: MapTiles) -> None:
         """Changed tiles: the map shown is the mosaic (its array grows in chunks, so the
         dashboard gets the changed tiles, not the whole map, on most messages)."""
-        self._show_mosaic(self.map_feed.on_tiles(tiles, time.monotonic()))
+        self._show_mosaic(self.map_feed.on_tiles(tiles, self.clock.now_s()))
 
     def _on_map(self, grid: OccupancyGrid) -> None:
         """A whole map: while tiles come it only fills in tiles not received yet; alone (an
         MBot's SLAM), it is the map as it came."""
-        feed = self.map_feed
-        if feed.tiles_live(time.monotonic()):
-            self._show_mosaic(feed.on_grid(grid, time.monotonic()))
+        feed, now_s = self.map_feed, self.clock.now_s()
+        if feed.tiles_live(now_s):
+            self._show_mosaic(feed.on_grid(grid, now_s))
             return
         feed.remember(grid)
         self._showing_mosaic = False

@@ -11,7 +11,8 @@ Fed by the intake (on the bus's thread) and by its own ticker (about once a seco
 - the planner's refused or adjusted goals, in plain words (an exploration's refused frontier
   goals are routine: information only);
 - guidance stopped for want of a fresh pose;
-- stale poses (no SLAM_POSE / MBOT_ODOMETRY for `stale_pose_s` after they came), from the ticker;
+- stale poses (no SLAM_POSE / MBOT_ODOMETRY for `stale_pose_s` after they came, on the
+  station's clock: sim seconds under `--sim-time`), from the ticker;
 - a low or critical battery (MBOT_ANALOG_IN, levels with hysteresis: `server.model.battery`);
 - messages dropped per channel (malformed or failed), from the ticker, with the last reason.
 """
@@ -19,11 +20,11 @@ Fed by the intake (on the bus's thread) and by its own ticker (about once a seco
 from __future__ import annotations
 
 import math
-import time
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 from botlab.bus import ChannelStats
+from botlab.clock import WALL, Clock
 from botlab.codes import DiagnosticLevel, GuidanceState, PlanCode
 from botlab.messages import (
     Diagnostic,
@@ -108,7 +109,9 @@ class Monitor:
         state: The store whose alert board it writes (and whose status it reads).
         channel_stats: The bus's live per-channel counters (`Bus.stats`).
         config: Thresholds.
-        clock: Monotonic clock, s (arrival times of poses; a test steps its own).
+        clock: The station's monotonic clock (arrival times of poses): the wall's, or the
+            sim's under `--sim-time` (`server.core.clock`); nothing is timed before it
+            started. A test steps its own.
     """
 
     def __init__(
@@ -116,7 +119,7 @@ class Monitor:
         state: GroundState,
         channel_stats: Mapping[str, ChannelStats],
         config: MonitorConfig | None = None,
-        clock: Callable[[], float] = time.monotonic,
+        clock: Clock = WALL,
     ) -> None:
         self.state, self.channel_stats = state, channel_stats
         self.config = config or MonitorConfig()
@@ -296,8 +299,10 @@ class Monitor:
             self.state.clear_alert("guidance:pose", "over: guidance has a fresh pose again")
 
     def on_pose(self, source: str) -> None:
-        """A pose of `source` arrived now."""
-        self._pose_seen[source] = self.clock()
+        """A pose of `source` arrived now (not counted before the clock runs: a sim's clock
+        jumps from zero to the sim's time at its first stamp)."""
+        if self.clock.started:
+            self._pose_seen[source] = self.clock.now_s()
 
     def _exploring(self) -> bool:
         mission = self.state.status.mission
@@ -311,7 +316,9 @@ class Monitor:
         self._check_drops()
 
     def _check_poses(self) -> None:
-        now = self.clock()
+        if not self.clock.started:
+            return
+        now = self.clock.now_s()
         replay = self.state.status.replay
         for source, seen in list(self._pose_seen.items()):
             if source not in STALE_POSE_CHANNELS:

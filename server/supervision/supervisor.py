@@ -171,6 +171,9 @@ class Supervisor:
         on_change: Called with `public()` of all nodes after every state change.
         on_exit: Called with a `NodeExit` when a wanted node's process ends (before its state
             becomes "crashed").
+        sim_time: Start the worker nodes of the default command with `--sim-time` (the
+            supervisor's own timing stays on the wall clock: a crashed sim must restart even
+            though its clock stopped).
     """
 
     def __init__(
@@ -180,6 +183,8 @@ class Supervisor:
         policy: SupervisorPolicy | None = None,
         on_change: Callable[[list[NodeInfo]], object] | None = None,
         on_exit: Callable[[NodeExit], object] | None = None,
+        *,
+        sim_time: bool = False,
     ) -> None:
         self.policy = policy or SupervisorPolicy()
         self.on_change = on_change
@@ -189,7 +194,7 @@ class Supervisor:
         self._lifeline: Lifeline | None = None
         """The pipe every node watches (`botlab.lifeline`): they die with this process."""
         for spec in specs:
-            node = Node(spec.name, spec.argv(lcm_url))
+            node = Node(spec.name, spec.argv(lcm_url, sim_time=sim_time))
             node.log = LogTail(self.policy.log_tail_lines)
             self.nodes[spec.name] = node
             if spec.autostart:

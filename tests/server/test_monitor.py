@@ -26,10 +26,13 @@ from server.station.state import GroundState
 
 
 class Clock:
+    """A stepped clock (`botlab.clock.Clock`)."""
+
     def __init__(self) -> None:
         self.t = 100.0
+        self.started = True
 
-    def __call__(self) -> float:
+    def now_s(self) -> float:
         return self.t
 
 
