@@ -66,6 +66,7 @@ from server.slam.logs import (
     carmen_odom_line,
     read_dat,
     read_log,
+    without_odometry,
 )
 from server.slam.mapio import write_map
 
@@ -90,9 +91,15 @@ RADISH_VALIDATION = ("acapulco", "seattle", "belgioioso", "orebro", "infinite-co
 """Radish logs never tuned on (set aside before any tuning; three with broken clocks)."""
 
 
-def bench_radish(logs: list[str] | None = None, baseline: dict[str, str] | None = None) -> None:
+def bench_radish(
+    logs: list[str] | None = None,
+    baseline: dict[str, str] | None = None,
+    *,
+    drop_odometry: bool = False,
+) -> None:
     """The Radish logs (`logs`: only these); with `baseline`, each also run with those
-    overrides in the same run, printed as `baseline:` lines."""
+    overrides in the same run, printed as `baseline:` lines; with `drop_odometry`, every log
+    without its odometry (scan matching alone: `logs.without_odometry`)."""
     from server.eval.reference import format_run, run_reference_log
 
     print(
@@ -100,6 +107,8 @@ def bench_radish(logs: list[str] | None = None, baseline: dict[str, str] | None 
         "FLASER poses (targets: ATE 0.10 m; broken clocks 0.30 m; ACES 0.20 m; no relation "
         "over 0.5 m; 100 scans/s)"
     )
+    if drop_odometry:
+        print("  (odometry removed from every log: scan matching alone)")
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     for split, names in (("tuning", RADISH_TUNING), ("validation", RADISH_VALIDATION)):
         print(f"  -- {split} logs")
@@ -111,13 +120,16 @@ def bench_radish(logs: list[str] | None = None, baseline: dict[str, str] | None 
                 print(f"  {name}: {path} missing, not measured here")
                 continue
             log = read_log(path)
+            if drop_odometry:
+                log = without_odometry(log)
             if baseline:
                 before, _ = run_reference_log(path, log=log, overrides=baseline)
                 print(
                     f"  baseline {format_run(before)} (load {os.getloadavg()[0]:.1f})", flush=True
                 )
             result, run = run_reference_log(path, log=log)
-            write_map(run.grid, ARTIFACTS / f"{name}_graph")
+            suffix = "_noodom" if drop_odometry else ""
+            write_map(run.grid, ARTIFACTS / f"{name}_graph{suffix}")
             print(f"  {format_run(result)} (load {os.getloadavg()[0]:.1f})", flush=True)
             stats = vars(run.stats)
             if "loop_stretch_max" in stats:
@@ -127,7 +139,7 @@ def bench_radish(logs: list[str] | None = None, baseline: dict[str, str] | None 
                     f"closures withdrawn {stats['loop_withdrawn_stretch']}",
                     flush=True,
                 )
-            if name in ("intel", "aces"):
+            if name in ("intel", "aces") and not drop_odometry:
                 start = time.perf_counter()
                 rmhc_run = run_log(log, log.config.with_overrides({"method": "rmhc"}))
                 seconds = time.perf_counter() - start
@@ -610,6 +622,11 @@ def main() -> int:
         metavar="K=V",
         help="radish: also run each log with this override, in the same run (repeatable)",
     )
+    parser.add_argument(
+        "--drop-odometry",
+        action="store_true",
+        help="radish: remove every log's odometry first (scan matching alone; the baseline too)",
+    )
     args = parser.parse_args()
     logs = None if args.logs is None else [n.strip() for n in args.logs.split(",") if n.strip()]
     unknown = sorted(set(logs or ()) - set(RADISH_TUNING) - set(RADISH_VALIDATION))
@@ -620,7 +637,7 @@ def main() -> int:
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     for name in sections:
         if name == "radish":
-            bench_radish(logs, baseline)
+            bench_radish(logs, baseline, drop_odometry=args.drop_odometry)
         elif name == "building":
             bench_building()
         elif name == "office":

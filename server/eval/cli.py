@@ -70,6 +70,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     ref.add_argument("logs", type=Path, nargs="+", help="CARMEN logs (laser poses = reference)")
     ref.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
+    ref.add_argument(
+        "--drop-odometry",
+        action="store_true",
+        help="remove the logs' odometry first: map by scan matching alone",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -144,7 +149,9 @@ def _run_reference(args: argparse.Namespace) -> int:
     failed = False
     for path in args.logs:
         try:
-            result, _ = run_reference_log(path, overrides=overrides)
+            result, _ = run_reference_log(
+                path, overrides=overrides, drop_odometry=args.drop_odometry
+            )
         except LogFormatError as exc:
             sys.stderr.write(f"botlab eval: {exc}\n")
             return 2

@@ -25,7 +25,7 @@ from botlab.types import Pose2D
 from server.eval.metrics import Relation, ate, relation_errors
 from server.slam.backend import OfflineRun, run_failure, run_log
 from server.slam.config import SlamConfig
-from server.slam.logs import SlamLog, read_log
+from server.slam.logs import SlamLog, read_log, without_odometry
 
 LOOP_MAX_DISTANCE_M = 2.0
 """Two reference poses this close in space ..."""
@@ -203,14 +203,23 @@ def score_trajectory(estimate: Sequence[Pose2D], reference: Sequence[Pose2D]) ->
 
 
 def run_reference_log(
-    path: Path, *, overrides: dict[str, str] | None = None, log: SlamLog | None = None
+    path: Path,
+    *,
+    overrides: dict[str, str] | None = None,
+    log: SlamLog | None = None,
+    drop_odometry: bool = False,
 ) -> tuple[ReferenceRun, OfflineRun]:
     """Run SLAM with the log's defaults (and `overrides`) over a log with a reference, score it.
+
+    With `drop_odometry` the log's odometry is removed first (`logs.without_odometry`): the
+    scans are mapped by scan matching alone, as a log without usable odometry.
 
     Raises:
         ValueError: the log carries no reference (no laser poses beside ODOM lines).
     """
     log = log or read_log(path)
+    if drop_odometry:
+        log = without_odometry(log)
     if not log.laser_poses:
         raise ValueError(f"{path}: no reference poses (laser poses beside ODOM lines)")
     config: SlamConfig = log.config.with_overrides(overrides or {})

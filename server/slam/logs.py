@@ -522,6 +522,13 @@ def _carmen_line_order(
     return records, laser_poses, repairs
 
 
+def without_odometry(log: SlamLog) -> SlamLog:
+    """The same log with its odometry removed (every record's `odom` None; scans, truth and
+    laser poses kept): to try the odometry-free front end on a log that has odometry."""
+    records = [replace(r, odom=None) for r in log.records]
+    return replace(log, records=records)
+
+
 # --- LCM logs (lcm-logger) -------------------------------------------------------------------
 
 

@@ -15,7 +15,10 @@ from server.slam.logs import (
     DAT_MARGIN_BEAMS,
     LogFormatError,
     carmen_fan,
+    carmen_flaser_line,
+    carmen_odom_line,
     read_log,
+    without_odometry,
 )
 
 M_PER_TICK = 2 * math.pi * 0.077 / 2000
@@ -135,3 +138,21 @@ def test_lcm_reader_interpolates_odometry_and_truth_and_skips_garbage(tmp_path: 
     assert first.truth is not None and first.truth.x == pytest.approx(0.45, abs=1e-6)
     assert first.scan.ranges_m[1] == pytest.approx(2.0)
     assert len(read.truth) == 11 and read.dropped == 1
+
+
+def test_without_odometry_keeps_scans_and_reference(tmp_path: Path) -> None:
+    lines = []
+    for k in range(5):
+        odom = Pose2D(0.1 * k, 0.0, 0.0, 1.0 + k)
+        corrected = Pose2D(0.1 * k, 0.01 * k, 0.02 * k, 1.0 + k)
+        lines.append(carmen_odom_line(odom))
+        lines.append(carmen_flaser_line(np.full(181, 2.0), corrected))
+    (tmp_path / "a.log").write_text("\n".join(lines) + "\n")
+    log = read_log(tmp_path / "a.log")
+    assert all(r.odom is not None for r in log.records)
+    bare = without_odometry(log)
+    assert len(bare) == len(log) == 5
+    assert all(r.odom is None for r in bare.records)
+    assert all(a.scan is b.scan for a, b in zip(bare.records, log.records, strict=True))
+    assert bare.laser_poses == log.laser_poses and len(bare.laser_poses) == 5
+    assert all(r.odom is not None for r in log.records)  # the log given is left as it was
