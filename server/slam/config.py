@@ -90,6 +90,11 @@ class GraphConfig:
             before the fit (the ambiguity test stays exact below); above 1: no bound.
         loop_ambiguity_m: See `loop_min_ambiguity`, m (small: a maze of 0.5 m cells offers
             a second fit one cell away); at least the hole width (the score is smooth over it).
+        loop_ambiguity_reach: A closure found is also tested for a pose that fits nearly as
+            well (`loop_min_ambiguity`) over this many times the window, up to
+            `loop_max_window_m` (the true place just outside a window the drift outgrew,
+            an alias inside it); 1: only the window. Not for a window narrower than
+            `loop_ambiguity_m` (no two fits it could tell apart fit in it).
         loop_window_prior: Cost of the loop search, per hit and of a free cell's value, for a
             pose at the window's edge (quadratic): of two equal fits the nearer wins.
         loop_confirm_m: A verified closure that moves the estimate by more than this waits
@@ -192,6 +197,7 @@ class GraphConfig:
     loop_min_hit_ratio: float = 0.55
     loop_max_score: float = 0.5
     loop_min_ambiguity: float = 0.04
+    loop_ambiguity_reach: float = 2.0
     loop_window_prior: float = 0.02
     loop_ambiguity_m: float = 0.15
     loop_max_grid_score: float = 0.7

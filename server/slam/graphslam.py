@@ -1272,7 +1272,56 @@ def verify_loop(
         return None, "ambiguous"
     if fitted.hit_ratio < config.loop_min_hit_ratio or fitted.score > config.loop_max_score:
         return None, "poor"
+    if _aliased_beyond(target, (tx, ty), start, window, coarse, config):
+        return None, "ambiguous"
     return fitted, "accepted"
+
+
+def _aliased_beyond(
+    target: TiledMap,
+    thinned: tuple[np.ndarray, np.ndarray],
+    start: tuple[float, float, float],
+    window: Window,
+    coarse: Match,
+    config: GraphConfig,
+) -> bool:
+    """Whether another pose fits nearly as well as the one found, looked for over
+    `loop_ambiguity_reach` times the window (up to `loop_max_window_m`).
+
+    The window covers the drift the model expects; where the real drift is larger, the true
+    place may lie just outside it while a place like it (the same doors one period along a
+    corridor) lies inside, alone: the search would take it, and the closures after it agree
+    with it (a consistent group of wrong closures). Looking as far again finds the true place
+    beside the alias: ambiguous. Only poses within `loop_min_ambiguity` of the best are looked
+    for (the score bound prunes the rest), with the slight prior towards the estimate set at
+    the wider window's edge. Not for a window narrower than the ambiguity distance: two fits
+    it could tell apart do not fit in it, and the look beyond would ask another question.
+    """
+    if coarse.grid_score is None or not math.isfinite(coarse.grid_score):
+        return False
+    reach_m = min(
+        max(window.xy_m, config.loop_max_window_m), config.loop_ambiguity_reach * window.xy_m
+    )
+    if reach_m <= window.xy_m + target.cell_size_m or window.xy_m < config.loop_ambiguity_m:
+        return False
+    probe = search(
+        target,
+        thinned[0],
+        thinned[1],
+        start,
+        Window(reach_m, window.theta_rad),
+        ambiguity_m=config.loop_ambiguity_m,
+        refine=False,
+        occupied_threshold=OCCUPIED_BELIEF,
+        prior_at_edge=config.loop_window_prior,
+        max_grid_score=coarse.grid_score + config.loop_min_ambiguity,
+    )
+    if probe.grid_score is None or not math.isfinite(probe.grid_score):
+        return False
+    elsewhere = math.hypot(probe.x_m - coarse.x_m, probe.y_m - coarse.y_m) > config.loop_ambiguity_m
+    return elsewhere or (
+        probe.ambiguity is not None and probe.ambiguity < config.loop_min_ambiguity
+    )
 
 
 def _tiled_from_grid(grid: OccupancyGrid) -> TiledMap:

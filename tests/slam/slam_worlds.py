@@ -158,3 +158,15 @@ def drive(
 
 def _xyz(pose: Pose2D) -> tuple[float, float, float]:
     return pose.x, pose.y, pose.theta
+
+
+def aliased_ring(length_m: float = 24.0, width_m: float = 4.0, period_m: float = 4.0) -> np.ndarray:
+    """A corridor ring (1.6 m wide, centre lines y = -0.2 and y = width_m + 0.2) whose south
+    corridor has pillars on both walls repeating every `period_m` (a stretch of it looks like
+    the stretch one period on); the other three corridors are plain (with a short lidar a scan
+    matcher follows the odometry along them). Walls off the cell boundaries."""
+    parts = box(-1.0, -1.0, length_m + 1.0, width_m + 1.0)
+    parts += box(0.6, 0.6, length_m - 0.6, width_m - 0.6)
+    for x in np.arange(2.0, length_m - 1.0, period_m):
+        parts += box(x, -1.0, x + 0.3, -0.75) + box(x + 1.0, 0.35, x + 1.3, 0.6)
+    return segments_array(parts) + 0.011

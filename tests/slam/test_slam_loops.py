@@ -77,8 +77,15 @@ def test_a_planted_wrong_closure_is_rejected() -> None:
     # along it (4 m: a shift by it is ambiguous and rejected before the gate).
     window = Window(3.2, 0.1)
     wrong_pose = Pose2D(6.1, 3.0, 0.0)
-    wrong, verdict = verify_loop(south, hits_of(world, wrong_pose), (6.1, 3.0, 0.0), window, CONFIG)
-    # The scan fits the south corridor as well as its own: verification alone takes it.
+    hits = hits_of(world, wrong_pose)
+    # Looking twice as far as the window (`loop_ambiguity_reach`) finds the door pattern's
+    # period along the south corridor: the place is ambiguous, rejected before the gate.
+    none, verdict = verify_loop(south, hits, (6.1, 3.0, 0.0), window, CONFIG)
+    assert none is None and verdict == "ambiguous"
+    # Without that look beyond the window the scan fits the south corridor as well as its
+    # own: verification alone takes it, and the gate is what stops it.
+    within = dataclasses.replace(CONFIG, loop_ambiguity_reach=1.0)
+    wrong, verdict = verify_loop(south, hits, (6.1, 3.0, 0.0), window, within)
     assert verdict == "accepted" and wrong is not None and abs(wrong.y_m) < 0.05
     planted = Closure(0, 10, Pose2D(), correction(wrong, wrong_pose))
     assert gate.offer(planted) == ([], 0)  # a 3 m correction waits for another closure
