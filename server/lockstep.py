@@ -14,6 +14,9 @@ work in a fixed order (SLAM, planner, guidance, explorer), on its own `SimClock`
 builds them). Their outputs reach the others at once and the sim at the next step. Nothing is
 read from the wall clock, except by `max_speed`'s pacing.
 
+The workbench's procedures run on a lockstep too (`LockstepWaits`): each of their waits for
+the bot is one step, in the waiting thread, and their timeouts count sim time.
+
 The real-time path (separate processes, UDP, the wall clock) stays covered by the tests that
 run `botlab sim` and `botlab node` as processes.
 """
@@ -21,6 +24,7 @@ run `botlab sim` and `botlab node` as processes.
 from __future__ import annotations
 
 import importlib
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
@@ -139,3 +143,26 @@ class Lockstep:
             stepped.node.close()
         self.bus.handle_pending()
         self.bus.close()
+
+
+class LockstepWaits:
+    """The workbench's waits on a lockstep (`server.workbench.node.Waits`): a wait is one step
+    of `lockstep` (the sim's step, then its messages handed to every subscriber, the
+    workbench's handlers among them, in the waiting thread); the time is sim time.
+
+    So a procedure does what it does at the same sim time whatever the machine's load: the sim
+    cannot run ahead of the workbench (`Workbench(lockstep.bus, waits=LockstepWaits(lockstep))`).
+    One thread steps at a time (others wait their turn).
+    """
+
+    def __init__(self, lockstep: Lockstep) -> None:
+        self.lockstep = lockstep
+        self._lock = threading.Lock()
+
+    def now_s(self) -> float:
+        return self.lockstep.t
+
+    def wait(self, cond: threading.Condition, timeout_s: float) -> None:
+        """One step (whatever `timeout_s`: the caller checks again after each)."""
+        with self._lock:
+            self.lockstep.step()

@@ -28,7 +28,7 @@ from server.core.errors import ServiceError
 from server.procedures.jobs import Job, JobBusyError, JobContext, Jobs
 from server.wire.dispatch import ClientHandlers
 from server.wire.protocol import StopMessage
-from server.workbench.node import Workbench, WorkbenchConfig, WorkbenchError
+from server.workbench.node import Waits, Workbench, WorkbenchConfig, WorkbenchError
 from server.workbench.runs import MotionSpec, Run, RunError, StaircaseSpec, StepSpec
 from server.workbench.umbmark import CalibrationPanel, UmbmarkProgress
 
@@ -75,6 +75,8 @@ class BenchService:
         on_failure: Called with a job that failed (the server raises an alert).
         collisions: The sim's wall-contact count (SIM_STATUS), None on a real bot: UMBmark
             fails as soon as it rises (a square that touched a wall measures the wall).
+        waits: How the procedures wait for the bot (`server.workbench.node.Waits`; default:
+            the wall clock, the bus's thread delivering). A test passes a lockstep's.
     """
 
     def __init__(
@@ -84,8 +86,11 @@ class BenchService:
         config: WorkbenchConfig | None = None,
         on_failure: Callable[[Job], object] | None = None,
         collisions: Callable[[], int | None] = lambda: None,
+        *,
+        waits: Waits | None = None,
     ) -> None:
         self.bus, self.gate, self.config = bus, gate, config or WorkbenchConfig()
+        self.waits = waits
         self.collisions = collisions
         self.jobs = Jobs(on_failure=on_failure)
         self._bench: Workbench | None = None
@@ -96,7 +101,7 @@ class BenchService:
     def start(self) -> None:
         """Build the Workbench (its subscriptions) on the running bus."""
         if self._bench is None:
-            self._bench = Workbench(self.bus, self.config)
+            self._bench = Workbench(self.bus, self.config, waits=self.waits)
 
     def close(self) -> None:
         """Cancel a running job (it stops the robot) and wait a little for it."""

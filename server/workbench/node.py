@@ -15,7 +15,10 @@ returns dataclasses of `server.workbench`; one runs at a time.
 - Motion tests send MOTION_CMD with a fresh id (re-sent only while MOTION_STATUS has not shown
   it: a re-send restarts a motion) and end `settle_s` after MOTION_STATUS shows DONE or ABORTED.
 - Wall time is used only to notice a silent bot (`stall_timeout_s` without telemetry) and to
-  give up on a command nobody answers.
+  give up on a command nobody answers. Those waits, and the time they count, go through one
+  `Waits`: the wall's by default (the bus's thread delivers the messages), or a lockstep sim's
+  (`server.lockstep.LockstepWaits`: each wait is one step of the fake bot in this thread, the
+  time is sim time, and a run is the same bit for bit on an idle or a loaded machine).
 
 WHEEL_TELEMETRY comes from the BotLab firmware (`bot/`, the fake bot). A stock MBot has none:
 until one is seen, MBOT_MOTOR_VEL and MBOT_MOTOR_PWM of the same tick stand in (measured speed
@@ -114,6 +117,29 @@ class WorkbenchError(RuntimeError):
     """A procedure could not run (no bot, a run in progress, the bot moved, nobody answered)."""
 
 
+class Waits(Protocol):
+    """How a procedure waits for the bot's messages, and the clock its timeouts count on."""
+
+    def now_s(self) -> float:
+        """The time now, s (monotonic)."""
+        ...
+
+    def wait(self, cond: threading.Condition, timeout_s: float) -> None:
+        """Let the bot's messages come, for `timeout_s` at most (`cond` is held by the caller
+        and may be released meanwhile, as `Condition.wait` does)."""
+        ...
+
+
+class WallWaits:
+    """The default: the bus's own thread delivers the messages; the wall clock times out."""
+
+    def now_s(self) -> float:
+        return time.monotonic()
+
+    def wait(self, cond: threading.Condition, timeout_s: float) -> None:
+        cond.wait(timeout_s)
+
+
 @dataclass(frozen=True)
 class WorkbenchConfig:
     """How the procedures talk to the bot.
@@ -123,6 +149,8 @@ class WorkbenchConfig:
         resend_s: Bot time between re-sends of a wheel-speed setpoint, s (watchdog 0.5 s).
         keepalive_s: Wall time between re-sends too, s: a sim catching up after a stall runs
             its clock faster than telemetry comes in, and the watchdog runs on its clock.
+            (Wall time here and below: the time of the workbench's `Waits`, the wall's by
+            default, a lockstep's sim time.)
         motion_resend_s: Bot time after which a MOTION_CMD not yet in MOTION_STATUS is re-sent, s
             (and `motion_resend_wall_s` of wall time: a re-send restarts the motion).
         motion_resend_wall_s: See `motion_resend_s`, wall s.
@@ -213,6 +241,7 @@ class _MotionJob:
     settle_s: float
     sent_t: float | None = None
     sent_wall: float = 0.0
+    """When it was sent, s of the workbench's `Waits` clock (the wall's by default)."""
     seen: bool = False
     state: MotionState | None = None
     end_t: float | None = None
@@ -226,8 +255,10 @@ class _MotionJob:
         if status.state in (MotionState.DONE, MotionState.ABORTED) and self.end_t is None:
             self.end_t = status.t
 
-    def advance(self, tel: WheelTelemetry, resend_s: float, resend_wall_s: float) -> bool:
-        """True when the command should be (re)sent now.
+    def advance(
+        self, tel: WheelTelemetry, resend_s: float, resend_wall_s: float, now: float
+    ) -> bool:
+        """True when the command should be (re)sent now (`now`: the workbench's clock, s).
 
         A re-send restarts the motion on the bot (aborting the first, if it did arrive), so it
         goes out only for a command unseen for `resend_s` of bot time and `resend_wall_s` of
@@ -237,7 +268,6 @@ class _MotionJob:
             self.finished = True
         if self.seen or self.finished:
             return False
-        now = time.monotonic()
         if self.sent_t is None or (
             tel.t - self.sent_t >= resend_s and now - self.sent_wall >= resend_wall_s
         ):
@@ -262,6 +292,9 @@ class Workbench:
         sender: Publishes the commands (MBOT_MOTOR_VEL_CMD, MOTION_CMD, PID_GAINS_SET,
             ODOMETRY_CONFIG); the bus itself by default. A server whose publishing goes through
             one place passes that here.
+        waits: How procedures wait and time out (`Waits`): by default on the wall clock, with
+            the bus's dispatch thread started here; given, its owner delivers the bus's
+            messages (a lockstep steps the sim and hands them over in the waiting thread).
     """
 
     def __init__(
@@ -271,8 +304,10 @@ class Workbench:
         store: RunStore | None = None,
         *,
         sender: Sender | None = None,
+        waits: Waits | None = None,
     ) -> None:
         self.bus = bus
+        self.waits: Waits = waits or WallWaits()
         self.sender: Sender = sender or bus
         self.config = config or WorkbenchConfig()
         self.store = store or RunStore(self.config.run_capacity)
@@ -314,7 +349,8 @@ class Workbench:
         }
         for channel, handler in handlers.items():
             self._subscribe(channel, handler)
-        bus.start()
+        if waits is None:
+            bus.start()
 
     # -- what the bot reports (bus thread) ------------------------------------------------------
     def _subscribe(self, channel: str, handler: Callable[[Any], None]) -> None:
@@ -394,7 +430,7 @@ class Workbench:
 
     def _on_telemetry(self, tel: WheelTelemetry) -> None:
         with self._cond:
-            self._telemetry, self._telemetry_wall = tel, time.monotonic()
+            self._telemetry, self._telemetry_wall = tel, self.waits.now_s()
             if self._recording is not None:
                 self._recording.telemetry.append(tel)
             if self._schedule is not None:
@@ -403,7 +439,7 @@ class Workbench:
                     self._send_wheels(setpoints, tel.t)
             motion = self._motion
             resend = (self.config.motion_resend_s, self.config.motion_resend_wall_s)
-            if motion is not None and motion.advance(tel, *resend):
+            if motion is not None and motion.advance(tel, *resend, self.waits.now_s()):
                 self.sender.send(ch.MOTION_CMD, codec.MOTION_CMD, motion.command)
             self._cond.notify_all()
 
@@ -454,18 +490,29 @@ class Workbench:
         timeout = self.config.stall_timeout_s if timeout_s is None else timeout_s
         with self._cond:
             before = self._telemetry
-            if not self._cond.wait_for(lambda: self._telemetry is not before, timeout):
+            if not self._wait_until(lambda: self._telemetry is not before, timeout):
                 raise WorkbenchError(f"no WHEEL_TELEMETRY from the bot in {timeout} s")
             assert self._telemetry is not None
             return self._telemetry
 
     def _wait(self, get: Callable[[], T | None], what: str, timeout_s: float) -> T:
         with self._cond:
-            if not self._cond.wait_for(lambda: get() is not None, timeout_s):
+            if not self._wait_until(lambda: get() is not None, timeout_s):
                 raise WorkbenchError(f"no {what} from the bot in {timeout_s} s")
             value = get()
             assert value is not None
             return value
+
+    def _wait_until(self, predicate: Callable[[], object], timeout_s: float) -> bool:
+        """`Condition.wait_for` on the workbench's `Waits` (`self._cond` held): whether
+        `predicate()` came true within `timeout_s`."""
+        deadline = self.waits.now_s() + timeout_s
+        while not predicate():
+            remaining = deadline - self.waits.now_s()
+            if remaining <= 0:
+                return bool(predicate())
+            self.waits.wait(self._cond, remaining)
+        return True
 
     # -- runs ---------------------------------------------------------------------------------
     def step(self, spec: StepSpec, *, cancel: threading.Event | None = None) -> Run:
@@ -554,14 +601,14 @@ class Workbench:
         with self._cond:
             self._recording, self._schedule, self._motion = rec, schedule, motion
         keepalive = self.config.keepalive_s
-        last_keepalive = time.monotonic()
+        last_keepalive = self.waits.now_s()
         try:
             with self._cond:
                 while not done():
                     if cancel is not None and cancel.is_set():
                         break
-                    self._cond.wait(keepalive)
-                    now = time.monotonic()
+                    self.waits.wait(self._cond, keepalive)
+                    now = self.waits.now_s()
                     if now - self._telemetry_wall > self.config.stall_timeout_s:
                         raise WorkbenchError("the bot stopped sending WHEEL_TELEMETRY")
                     current = schedule.current if schedule is not None else None
@@ -710,8 +757,8 @@ class Workbench:
                     return still_from
                 if now - begin > duration_s + settle_s + 5.0:
                     raise WorkbenchError("the robot does not keep still: the bias needs it at rest")
-                self._cond.wait(0.05)
-                if time.monotonic() - self._telemetry_wall > self.config.stall_timeout_s:
+                self.waits.wait(self._cond, 0.05)
+                if self.waits.now_s() - self._telemetry_wall > self.config.stall_timeout_s:
                     raise WorkbenchError("the bot stopped sending WHEEL_TELEMETRY")
 
     def gyro_threshold_procedure(
@@ -858,8 +905,8 @@ class Workbench:
         start = self.wait_for_bot().t
         with self._cond:
             while self._telemetry is not None and self._telemetry.t - start < duration_s:
-                self._cond.wait(0.05)
-                if time.monotonic() - self._telemetry_wall > self.config.stall_timeout_s:
+                self.waits.wait(self._cond, 0.05)
+                if self.waits.now_s() - self._telemetry_wall > self.config.stall_timeout_s:
                     raise WorkbenchError("the bot stopped sending WHEEL_TELEMETRY")
 
     # -- sending settings --------------------------------------------------------------------------
@@ -871,11 +918,11 @@ class Workbench:
         shown: Callable[[], T | None],
         what: str,
     ) -> T:
-        deadline = time.monotonic() + self.config.answer_timeout_s
+        deadline = self.waits.now_s() + self.config.answer_timeout_s
         with self._cond:
-            while time.monotonic() < deadline:
+            while self.waits.now_s() < deadline:
                 self.sender.send(channel, message_codec, value)
-                if self._cond.wait_for(lambda: shown() is not None, 0.5):
+                if self._wait_until(lambda: shown() is not None, 0.5):
                     result = shown()
                     assert result is not None
                     return result

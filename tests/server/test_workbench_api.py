@@ -1,12 +1,16 @@
-"""`/api/workbench` against the fake bot in process (empty world, 4× real time, no LIDAR), and
-against a synthetic run with known metrics."""
+"""`/api/workbench` against the fake bot in process (empty world, 4× real time, no LIDAR: the
+real-time path), against the fake bot in lockstep with the workbench (the true step, whose
+metrics must not depend on the machine's load), and against a synthetic run with known
+metrics."""
 
 from __future__ import annotations
 
 import csv
 import io
 import math
+import threading
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -21,6 +25,7 @@ from server.api.runtime import Runtime
 from server.app import create_app
 from server.control.gate import ControlGate
 from server.core.config import Settings
+from server.lockstep import Lockstep, LockstepWaits
 from server.procedures.bench import BenchService
 from server.procedures.jobs import JobContext, Jobs
 from server.workbench.runs import Run, StepSpec, WheelTrace
@@ -59,6 +64,39 @@ def client(
     )
     with authorized_client(create_app(settings)) as test_client:
         yield test_client
+
+
+class HeldWaits(LockstepWaits):
+    """A lockstep's waits that hold the first step until `go` is set (so the test sees its job
+    running for as long as it needs, whatever the load)."""
+
+    def __init__(self, lockstep: Lockstep) -> None:
+        super().__init__(lockstep)
+        self.go = threading.Event()
+
+    def wait(self, cond: threading.Condition, timeout_s: float) -> None:
+        self.go.wait()
+        super().wait(cond, timeout_s)
+
+
+@pytest.fixture
+def lockstep_client(tmp_path: Path) -> Iterator[tuple[TestClient, HeldWaits]]:
+    """The app, its workbench on the fake bot (empty world, no LIDAR) in lockstep: every wait
+    of a procedure is one step of the bot, so a step's hold ends at the same bot time however
+    late the machine lets the workbench see the telemetry."""
+    stack = Lockstep(SimNodeConfig(world="empty", seed=3, sim=SimConfig(lidar_enabled=False)), ())
+    waits = HeldWaits(stack)
+    settings = Settings(
+        lcm_url="memq://", nodes=[], viser_enabled=False, token=TEST_TOKEN, data_dir=tmp_path
+    )
+    with authorized_client(create_app(settings)) as test_client:
+        runtime = runtime_of(test_client)
+        runtime.bench = BenchService(stack.bus, runtime.gate, waits=waits)
+        runtime.bench.start()
+        yield test_client, waits
+        waits.go.set()
+        runtime.bench.close()
+    stack.close()
 
 
 def runtime_of(client: TestClient) -> Runtime:
@@ -134,11 +172,15 @@ def test_starting_needs_the_token(client: TestClient) -> None:
     assert client.get("/api/workbench/jobs").status_code == 200
 
 
-def test_a_true_step_runs_as_a_job_and_shows_its_metrics(client: TestClient) -> None:
+def test_a_true_step_runs_as_a_job_and_shows_its_metrics(
+    lockstep_client: tuple[TestClient, HeldWaits],
+) -> None:
+    client, waits = lockstep_client
     job = client.post("/api/workbench/step", json={"speed_m_s": 0.25, "hold_s": 1.2}).json()
     assert job["state"] == "running" and job["kind"] == "step"
     busy = client.post("/api/workbench/motion", json={"kind": "turn_left"})
     assert busy.status_code == 409 and "still running" in busy.json()["detail"]
+    waits.go.set()
     done = finished(client, job)
     assert done["state"] == "succeeded", done["error"]
     run_id = done["result"]["run_id"]

@@ -1,4 +1,7 @@
-"""UMBmark panel data: scatter, ε_θ table, factors, progress; and a session on the fake bot."""
+"""UMBmark panel data: scatter, ε_θ table, factors, progress; and a session on the fake bot,
+in lockstep with the workbench (`server.lockstep.LockstepWaits`: the same run, bit for bit,
+on an idle or a loaded machine; the real-time path of the workbench is
+`tests/server/test_workbench_api.py`'s, and the browser's UMBmark)."""
 
 from __future__ import annotations
 
@@ -9,10 +12,10 @@ import numpy as np
 import pytest
 
 from bot.calibration.umbmark import CalibrationError, SquareRun, calibrate
-from bot.node import SimNodeConfig, start_sim_thread
+from bot.node import SimNodeConfig
 from bot.sim.fakebot import SimConfig
-from botlab.bus import Bus
 from botlab.jsonable import json_schema, to_jsonable
+from server.lockstep import Lockstep, LockstepWaits
 from server.workbench.node import Workbench
 from server.workbench.umbmark import (
     LEGS_PER_SQUARE,
@@ -24,9 +27,8 @@ from server.workbench.umbmark import (
     scatter_set,
 )
 
-SPEED = 24.0
-"""The fake bot's speed-up (no LIDAR): the workbench runs on bot time, so only the stall
-watchdog (5 s of wall time without telemetry) sees the wall clock."""
+SQUARE = SimNodeConfig(world="square", sim=SimConfig(lidar_enabled=False))
+"""The fake bot in the square room, without LIDAR."""
 BEFORE = [
     SquareRun("cw", -0.30, -0.28, 0.01, 0.0, 0.02, -0.10),
     SquareRun("cw", -0.32, -0.30, 0.0, 0.01, 0.03, -0.09),
@@ -85,18 +87,18 @@ def test_progress_counts_legs_over_both_directions() -> None:
     assert progress("before", "cw", 1, 2, LEGS_PER_SQUARE).message.endswith("square done")
 
 
+def lockstep_bench() -> tuple[Lockstep, Workbench]:
+    """The fake bot and a workbench whose every wait is a step of it (nothing else runs)."""
+    stack = Lockstep(SQUARE, nodes=())
+    return stack, Workbench(stack.bus, waits=LockstepWaits(stack))
+
+
 @pytest.mark.slow
-def test_umbmark_session_on_the_fake_bot_shrinks_the_scatter(lcm_url: str) -> None:
+def test_umbmark_session_on_the_fake_bot_shrinks_the_scatter() -> None:
     """One CW and one CCW square before and after, the bot driving itself to its marks."""
-    node, thread, stop = start_sim_thread(
-        SimNodeConfig(
-            world="square", speed=SPEED, lcm_url=lcm_url, sim=SimConfig(lidar_enabled=False)
-        )
-    )
-    bus = Bus(lcm_url)
+    stack, bench = lockstep_bench()
     events: list[UmbmarkProgress] = []
     try:
-        bench = Workbench(bus)
         bench.wait_for_bot()
         panel = bench.umbmark(runs=1, on_progress=events.append)
         shown = bench.apply_calibration(panel.result)
@@ -104,10 +106,8 @@ def test_umbmark_session_on_the_fake_bot_shrinks_the_scatter(lcm_url: str) -> No
         panel = bench.umbmark_after(panel, on_progress=events.append)
         status = bench.odometry_status
     finally:
-        stop.set()
-        thread.join(timeout=10)
-        bus.stop()
-    assert node.bot.collisions == 0
+        stack.close()
+    assert stack.sim.bot.collisions == 0
     assert status is not None and status.gyrodometry_enabled  # restored after each phase
     assert panel.after is not None and panel.improvement is not None
     before, after = panel.before.errors, panel.after.errors
@@ -125,16 +125,10 @@ def test_umbmark_session_on_the_fake_bot_shrinks_the_scatter(lcm_url: str) -> No
         assert fractions == sorted(fractions) and fractions[-1] == 1.0
 
 
-def test_a_cancelled_session_stops_and_restores_gyrodometry(lcm_url: str) -> None:
-    node, thread, stop = start_sim_thread(
-        SimNodeConfig(
-            world="square", speed=SPEED, lcm_url=lcm_url, sim=SimConfig(lidar_enabled=False)
-        )
-    )
-    bus = Bus(lcm_url)
+def test_a_cancelled_session_stops_and_restores_gyrodometry() -> None:
+    stack, bench = lockstep_bench()
     cancel = threading.Event()
     try:
-        bench = Workbench(bus)
         bench.wait_for_bot()
 
         def on_progress(event: UmbmarkProgress) -> None:
@@ -146,11 +140,9 @@ def test_a_cancelled_session_stops_and_restores_gyrodometry(lcm_url: str) -> Non
         status = bench.odometry_status
         bench.wait_for_bot()
     finally:
-        stop.set()
-        thread.join(timeout=10)
-        bus.stop()
+        stack.close()
     assert status is not None and status.gyrodometry_enabled
-    assert not node.bot.onboard.motion.active
+    assert not stack.sim.bot.onboard.motion.active
 
 
 def test_the_squares_are_checked_against_the_map_before_driving() -> None:
