@@ -15,15 +15,23 @@ import os
 import statistics
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import replace
 
 import numpy as np
 
 from botlab.types import OccupancyGrid
-from server.planning.astar import NoPathFound, plan
+from server.planning.astar import NoPathFound, PlanResult, plan
 from server.planning.config import PlannerConfig
-from server.planning.cspace import CSpace, compute_cspace, inflate_convolve, wall_mask
+from server.planning.cspace import (
+    CellWindow,
+    CSpace,
+    compute_cspace,
+    inflate_convolve,
+    update_cspace,
+    wall_mask,
+)
+from server.planning.dstar import DStarLite
 from server.planning.frames import grid_to_world
 from server.planning.synthetic import as_grid, cluttered_cells, maze_cells
 
@@ -269,6 +277,142 @@ def _bench_live_case(
     )
 
 
+Step = tuple[tuple[float, float], list[CellWindow]]
+
+
+def growing_floor(
+    seed: int = 0, side_m: float = 100.0, sensor_m: float = 6.0
+) -> tuple[PlannerConfig, OccupancyGrid, Iterator[Step], tuple[float, float]]:
+    """The 2000 x 2000-cell live map growing as the robot drives: a generated 100 m floor
+    (0.05 m cells), SLAM-like log-odds (each cell's value drawn once), known at first only
+    within `sensor_m` of the start. The robot moves 0.5 m at a time along the shortest route to
+    a goal 30-40 m off (two thirds of the way); each step reveals the floor within `sensor_m`
+    of the new pose, in 32 x 32-cell tiles (as SLAM_MAP_TILES brings them).
+
+    Returns the settings (the node's costs), the live map (its cells are updated in place by
+    the steps), the steps (each: the new pose and the windows of the tiles that changed) and
+    the goal."""
+    from bot.floors import FloorSpec, generate_floor
+
+    floor = generate_floor(FloorSpec(seed=seed, width_m=side_m, height_m=side_m))
+    res = floor.spec.resolution_m
+    truth = OccupancyGrid(np.where(floor.occupied, 127, -127).astype(np.int8), 0.0, 0.0, res)
+    cfg = replace(CFG_KEEP_AWAY, inflation_radius_m=0.12)
+    space = compute_cspace(truth, cfg)
+    start = floor.start_xy_m
+    rng = np.random.default_rng(seed)
+    free = np.argwhere(space.clearance_m >= 0.3)
+    while True:
+        r, c = free[int(rng.integers(0, len(free)))]
+        goal = grid_to_world(space, int(r), int(c))
+        if 30.0 <= math.dist(start, goal) <= 40.0:
+            try:
+                route = plan(space, start, goal, cfg)
+            except NoPathFound:
+                continue
+            break
+    noisy = slam_like(truth, unknown_band=False).cells
+    way = route.cells[: 2 * len(route.cells) // 3 : max(1, round(0.5 / res))]
+    h, w = truth.cells.shape
+    known = np.zeros((h, w), dtype=bool)
+    live = replace(truth, cells=np.zeros((h, w), dtype=np.int8))
+    k = int(sensor_m / res)
+
+    def reveal(pr: int, pc: int) -> list[CellWindow]:
+        r0, r1, c0, c1 = max(pr - k, 0), min(pr + k + 1, h), max(pc - k, 0), min(pc + k + 1, w)
+        rr, cc = np.mgrid[r0:r1, c0:c1]
+        new = ((rr - pr) ** 2 + (cc - pc) ** 2 <= k * k) & ~known[r0:r1, c0:c1]
+        known[r0:r1, c0:c1] |= new
+        live.cells[r0:r1, c0:c1][new] = noisy[r0:r1, c0:c1][new]
+        tiles = {(int(a) // 32, int(b) // 32) for a, b in np.argwhere(new) + np.array([r0, c0])}
+        return [(tr * 32, tc * 32, tr * 32 + 32, tc * 32 + 32) for tr, tc in sorted(tiles)]
+
+    reveal(int(way[0, 0]), int(way[0, 1]))
+
+    def steps() -> Iterator[Step]:
+        for r, c in way[1:]:
+            windows = reveal(int(r), int(c))
+            yield grid_to_world(space, int(r), int(c)), windows
+
+    return cfg, live, steps(), goal
+
+
+def bench_growing() -> None:
+    """Replans on the growing 2000 x 2000 live map (`growing_floor`), each after its map
+    update (`update_cspace` on the changed tiles, timed apart), in the same run: the replan as
+    before (the connected components labelled and the goal ball searched first: a map update
+    reset both), `plan` now (searching first, the goal ball carried through the update), and
+    D* Lite (`server.planning.dstar`, fed the changed tiles); the costs must agree."""
+    cfg, live, steps, goal = growing_floor()
+    space = compute_cspace(live, cfg)
+    dstar = DStarLite()
+    rows: dict[str, tuple[list[float], list[float]]] = {}
+    update_ms: list[float] = []
+    changed, dists, worst, expansions = 0, [], 0.0, []
+
+    def timed(what: str, fn: Callable[..., PlanResult], *args: object) -> PlanResult:
+        t0, c0 = time.perf_counter(), time.thread_time()
+        result = fn(*args)
+        wall, cpu = rows.setdefault(what, ([], []))
+        wall.append((time.perf_counter() - t0) * 1e3)
+        cpu.append((time.thread_time() - c0) * 1e3)
+        return result
+
+    def labelled_first(space: CSpace, pose: tuple[float, float]) -> PlanResult:
+        assert space.labels is not None
+        return plan(space, pose, goal, cfg)
+
+    first = True
+    for pose, windows in steps:
+        dists.append(math.dist(pose, goal))
+        t0 = time.perf_counter()
+        space = update_cspace(space, live.cells, windows, cfg)
+        update_ms.append((time.perf_counter() - t0) * 1e3)
+        changed += len(windows)
+        # each sees the map just updated (no components yet); "before" also without the goal
+        # ball kept from the last C-space (as main before this: both computed afresh)
+        before = timed(
+            "before: components, goal ball, then A*",
+            labelled_first,
+            replace(space, _labels=[], _balls={}),
+            pose,
+        )
+        now = timed("plan now: A* first, goal ball kept", plan, space, pose, goal, cfg)
+        incremental = timed(
+            "D* Lite (incremental)", dstar.plan, space, pose, goal, cfg, None if first else windows
+        )
+        first = False
+        expansions.append((before.expansions, now.expansions, incremental.expansions))
+        assert before.cost == now.cost
+        worst = max(worst, abs(incremental.cost - now.cost) / now.cost)
+    print(
+        f"\n[growing live floor] {live.cells.shape[1]}x{live.cells.shape[0]} cells at 0.05 m, "
+        f"{len(update_ms)} replans 0.5 m apart on the way to a goal "
+        f"{min(dists):.0f}-{max(dists):.0f} m off, each after a map update revealing 6 m around "
+        f"the robot ({changed / len(update_ms):.0f} tiles of 32 x 32 a step), the node's costs "
+        f"(keep-away + unknown); D* Lite's first search (a new goal) is counted"
+    )
+    _print_stats("C-space update (update_cspace)", update_ms)
+    for what, (wall, cpu) in rows.items():
+        _print_stats(what, wall, cpu)
+    med = np.median(np.array(expansions), axis=0)
+    print(
+        f"  expansions (median): {med[0]:.0f} / {med[1]:.0f} / {med[2]:.0f}; D* Lite's cost vs "
+        f"A*'s: worst relative difference {worst:.1e} (restarts {dstar.restarts}, fallbacks "
+        f"{dstar.fallbacks})"
+    )
+
+
+def _print_stats(what: str, wall: list[float], cpu: list[float] | None = None) -> None:
+    p50, p95 = statistics.median(wall), float(np.percentile(wall, 95))
+    line = f"  {what + ':':48s} median {p50:5.1f} ms, p95 {p95:5.1f} ms"
+    if cpu is not None:
+        line += (
+            f" (CPU median {statistics.median(cpu):.1f}, p95 {float(np.percentile(cpu, 95)):.1f})"
+        )
+    print(line)
+
+
 def main() -> None:
     load = os.getloadavg()[0]
     print(f"load average {load:.1f} on {os.cpu_count()} CPUs (wall-clock medians suffer above 1)")
@@ -276,14 +420,19 @@ def main() -> None:
     warm = compute_cspace(maze_grid(), CFG)
     plan(warm, grid_to_world(warm, 10, 10), grid_to_world(warm, 11, 11), CFG)
     print(f"numba warm-up (compile or cache load): {(time.perf_counter() - t0) * 1e3:.0f} ms")
+    if "--growing" in sys.argv[1:]:
+        bench_growing()
+        return
     if "--live" in sys.argv[1:]:
         bench_live()
+        bench_growing()
         return
     bench_cspace()
     bench_grid("maze, 15 % of walls opened (loops)", maze_grid())
     bench_grid("perfect maze (worst case: the path visits most of the maze)", maze_grid(0.0))
     bench_grid("cluttered", cluttered_grid())
     bench_live()
+    bench_growing()
     print("\ntargets: A* <= 10 ms, no-path <= 3 ms, C-space <= 20 ms, live replan p95 <= 10 ms")
 
 

@@ -133,8 +133,11 @@ def _search(
     diagonal: float,
     ball_weight: float = 0.0,
     ball_radius: float = 0.0,
+    max_expansions: int = -1,
 ) -> tuple[I64Array, float, int]:
     """A* over flat cell indices; returns (path of flat indices, cost, expansions).
+
+    With `max_expansions` >= 0 the search gives up (no path) after that many expansions.
 
     A diagonal step costs `diagonal` (sqrt(2): true lengths; 1: the seed's uniform costs).
     The heuristic is ``h + ball_weight * min(ball_radius, h)``: with every cell nearer the goal
@@ -197,6 +200,8 @@ def _search(
         expansions += 1
         if u == t:
             found = True
+            break
+        if expansions == max_expansions:
             break
         ur = u // w2
         uc = u - ur * w2
@@ -526,7 +531,9 @@ def nearest_free_cell(
     return int(rr.flat[i]), int(cc.flat[i])
 
 
-def _fix_start(space: CSpace, cell: Cell, cfg: PlannerConfig) -> tuple[Cell, bool]:
+def fix_start(space: CSpace, cell: Cell, cfg: PlannerConfig) -> tuple[Cell, bool]:
+    """The start cell, or the nearest free cell within `cfg.start_search_radius_m` if it is
+    blocked (StartOccupied if none); and whether it moved."""
     if not space.blocked[cell]:
         return cell, False
     fixed = nearest_free_cell(space, cell, cfg.start_search_radius_m / space.cell_size_m)
@@ -553,6 +560,44 @@ def _fix_goal(space: CSpace, cell: Cell, label: int, cfg: PlannerConfig) -> tupl
             f"{cfg.goal_search_radius_m:.2f} m"
         )
     raise NoPathFound(f"goal cell {cell} is not connected to start (separate free regions)")
+
+
+COMPONENTS_AFTER_EXPANSIONS = 200_000
+"""`plan` on a C-space whose connected components are not computed yet (each map update resets
+them; labelling a 2000 x 2000 array takes about 17 ms) searches at once, and computes them only
+if this many expansions did not reach a free goal: then whether the goal is reachable at all,
+and the nearest reachable cell to move it to, come from the components as before."""
+
+
+def _astar(
+    space: CSpace, start: Cell, goal: Cell, cfg: PlannerConfig, max_expansions: int
+) -> tuple[I64Array, float, int]:
+    """`_search` between two free cells with `cfg`'s costs and heuristic."""
+    w = space.width
+    uniform = cfg.step_costs == "uniform"
+    ball_w, ball_r = 0.0, 0.0
+    unknown_w = cfg.unknown_weight if cfg.unknown_as_free else 0.0
+    if unknown_w > 0.0 and cfg.unknown_heuristic and cfg.heuristic == "octile" and not uniform:
+        ball_w = unknown_w * (1.0 - 1e-6)  # below float32 round-off of the penalties
+        key = (goal[0], goal[1], ball_w)
+        ball_r = space.ball_cache.get(key, -1.0)
+        if ball_r < 0.0:
+            ball_r = goal_ball(space.blocked, space.penalty, goal[0], goal[1], ball_w)
+            space.ball_cache[key] = ball_r
+    flat, cost, expansions = _search(
+        space.blocked,
+        space.penalty,
+        start[0] * w + start[1],
+        goal[0] * w + goal[1],
+        HEURISTICS[cfg.heuristic],
+        _TIE_BREAK,
+        space.max_penalty,
+        1.0 if uniform else _SQRT2,
+        ball_w,
+        ball_r,
+        max_expansions,
+    )
+    return flat, float(cost), int(expansions)
 
 
 def plan(
@@ -588,34 +633,61 @@ def plan(
         )
     if not in_bounds(space, *start_cell):
         raise StartOutsideMap(f"start {start_xy_m} m is outside the map")
-    start, start_adjusted = _fix_start(space, start_cell, cfg)
-    goal, goal_adjusted = _fix_goal(space, goal_cell, int(space.labels[start]), cfg)
+    start, start_adjusted = fix_start(space, start_cell, cfg)
     w = space.width
     uniform = cfg.step_costs == "uniform"
-    if cfg.jump_points and space.max_penalty == 0.0 and not uniform:
-        flat, cost, expansions = jps.search(
-            space.blocked, start[0] * w + start[1], goal[0] * w + goal[1], _TIE_BREAK
+    jump = cfg.jump_points and space.max_penalty == 0.0 and not uniform
+    found = None
+    if not jump and not space.labels_ready and not space.blocked[goal_cell]:
+        # a map update reset the components (a full labelling of the array): search first,
+        # and label only if the search does not get there soon (the goal may be unreachable)
+        found = _astar(space, start, goal_cell, cfg, COMPONENTS_AFTER_EXPANSIONS)
+        goal, goal_adjusted = goal_cell, False
+    if found is None or len(found[0]) == 0:
+        tried = 0 if found is None else found[2]
+        goal, goal_adjusted = _fix_goal(space, goal_cell, int(space.labels[start]), cfg)
+        s, t = start[0] * w + start[1], goal[0] * w + goal[1]
+        found = (
+            jps.search(space.blocked, s, t, _TIE_BREAK)
+            if jump
+            else _astar(space, start, goal, cfg, -1)
         )
-    else:
-        ball_w, ball_r = 0.0, 0.0
-        unknown_w = cfg.unknown_weight if cfg.unknown_as_free else 0.0
-        if unknown_w > 0.0 and cfg.unknown_heuristic and cfg.heuristic == "octile" and not uniform:
-            ball_w = unknown_w * (1.0 - 1e-6)  # below float32 round-off of the penalties
-            ball_r = goal_ball(space.blocked, space.penalty, goal[0], goal[1], ball_w)
-        flat, cost, expansions = _search(
-            space.blocked,
-            space.penalty,
-            start[0] * w + start[1],
-            goal[0] * w + goal[1],
-            HEURISTICS[cfg.heuristic],
-            _TIE_BREAK,
-            space.max_penalty,
-            1.0 if uniform else _SQRT2,
-            ball_w,
-            ball_r,
-        )
+        found = (found[0], found[1], found[2] + tried)
+    flat, cost, expansions = found
     if len(flat) == 0:  # cannot happen when labels are right; kept as a guard
         raise NoPathFound(f"no path from {start} to {goal}")
+    return finish_plan(
+        space,
+        cfg,
+        flat,
+        float(cost),
+        int(expansions),
+        start,
+        goal,
+        start_adjusted=start_adjusted,
+        goal_adjusted=goal_adjusted,
+        start_xy_m=start_xy_m,
+        goal_xy_m=goal_xy_m,
+    )
+
+
+def finish_plan(
+    space: CSpace,
+    cfg: PlannerConfig,
+    flat: I64Array,
+    cost: float,
+    expansions: int,
+    start: Cell,
+    goal: Cell,
+    *,
+    start_adjusted: bool,
+    goal_adjusted: bool,
+    start_xy_m: tuple[float, float],
+    goal_xy_m: tuple[float, float],
+) -> PlanResult:
+    """The `PlanResult` of a searched cell path (flat indices row * width + col, start to
+    goal): simplified (`cfg.simplify`), with the exact start and goal points unless moved."""
+    w = space.width
     cells = np.stack([flat // w, flat % w], axis=1)
     if cfg.simplify and len(cells) > 2:
         keep = _simplify(

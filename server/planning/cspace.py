@@ -76,6 +76,15 @@ class CSpace:
     max_penalty: float = 0.0
     reach_m: float = 0.0
     _labels: list[I32Array] = field(default_factory=list, repr=False)
+    _balls: dict[tuple[int, int, float], float] = field(default_factory=dict, repr=False)
+
+    @property
+    def ball_cache(self) -> dict[tuple[int, int, float], float]:
+        """Goal-ball radii found on this C-space (`astar.goal_ball`), by (goal row, goal col,
+        weight), cells. `update_cspace` carries them over, shrunk to the changed cells that
+        come nearer: a radius kept is then at most the true one (the heuristic built on it
+        stays consistent), never recomputed from scratch on a map update."""
+        return self._balls
 
     @property
     def width(self) -> int:
@@ -84,6 +93,11 @@ class CSpace:
     @property
     def height(self) -> int:
         return int(self.blocked.shape[0])
+
+    @property
+    def labels_ready(self) -> bool:
+        """The connected components are computed already (`labels` costs nothing)."""
+        return bool(self._labels)
 
     @property
     def labels(self) -> I32Array:
@@ -328,6 +342,7 @@ def update_cspace(
     if area > FULL_UPDATE_SHARE * h * w:
         return compute_cspace(grid, cfg, occupied_threshold=space.occupied_threshold)
     margin = math.ceil(_reach_m(cfg) / space.cell_size_m) + 1
+    balls = dict(space.ball_cache)
     for r0, c0, r1, c1 in changed:
         # cells within `margin` of the change may change; they depend on walls within `margin`
         ir0, ic0 = max(0, r0 - margin), max(0, c0 - margin)
@@ -347,9 +362,38 @@ def update_cspace(
             (space.blocked, space.penalty, space.clearance_m, space.unknown), parts, strict=True
         ):
             target[ir0:ir1, ic0:ic1] = part[inner]
+        for key, radius in balls.items():
+            gr, gc, weight = key
+            d2 = _nearest_cheap_sq(space.blocked, space.penalty, ir0, ic0, ir1, ic1, gr, gc, weight)
+            if d2 >= 0 and d2 < radius * radius:
+                balls[key] = math.sqrt(d2)
     bound = float(cfg.clearance_weight) if cfg.clearance_distance_m > cfg.inflation_radius_m else 0
     bound += unknown_penalty(cfg)
-    return replace(space, max_penalty=max(space.max_penalty, bound), _labels=[])
+    return replace(space, max_penalty=max(space.max_penalty, bound), _labels=[], _balls=balls)
+
+
+@numba.njit(cache=True)
+def _nearest_cheap_sq(
+    blocked: BoolArray,
+    penalty: F32Array,
+    r0: int,
+    c0: int,
+    r1: int,
+    c1: int,
+    gr: int,
+    gc: int,
+    weight: float,
+) -> int:
+    """Squared distance, cells, from (gr, gc) to the nearest free cell of the window
+    [r0, r1) x [c0, c1) whose penalty is below `weight`; -1 if none."""
+    best = -1
+    for r in range(r0, r1):
+        for c in range(c0, c1):
+            if not blocked[r, c] and penalty[r, c] < weight:
+                d2 = (r - gr) * (r - gr) + (c - gc) * (c - gc)
+                if best < 0 or d2 < best:
+                    best = d2
+    return best
 
 
 def grow_cspace(

@@ -8,6 +8,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
@@ -17,6 +19,7 @@ from server.planning.astar import (
     GoalOccupied,
     GoalOutsideMap,
     NoPathFound,
+    PlanningError,
     StartOccupied,
     StartOutsideMap,
     line_of_sight,
@@ -24,7 +27,7 @@ from server.planning.astar import (
     plan,
 )
 from server.planning.config import PRESETS, SEED, PlannerConfig
-from server.planning.cspace import CSpace, compute_cspace
+from server.planning.cspace import CSpace, compute_cspace, update_cspace
 from server.planning.frames import grid_to_world
 from server.planning.planner import get_planner, plan_on_map
 from server.planning.synthetic import as_grid, cluttered_cells, maze_cells
@@ -198,6 +201,7 @@ def test_unreachable_goal_answered_from_components_without_search(
     grid = corridor_grid()
     grid.cells[18:22, 40] = 127  # close the door
     space = compute_cspace(grid, CFG)
+    assert space.labels.max() >= 2  # components known (as after the first plan on a map)
 
     def no_search(*_args: object) -> None:
         raise AssertionError("searched although the components say no path")
@@ -206,6 +210,31 @@ def test_unreachable_goal_answered_from_components_without_search(
     monkeypatch.setattr(astar.jps, "search", no_search)
     with pytest.raises(NoPathFound, match="not connected"):
         plan(space, grid_to_world(space, 10, 10), grid_to_world(space, 30, 70), CFG)
+
+
+def test_unreachable_goal_on_a_fresh_cspace_same_answers_as_with_components() -> None:
+    """A map update resets the components: `plan` then searches before labelling (with a
+    bounded search); the answers must be those the components give."""
+    grid = corridor_grid()
+    grid.cells[18:22, 40] = 127  # close the door
+    cold = compute_cspace(grid, CFG)
+    start = grid_to_world(cold, 10, 10)
+    with pytest.raises(NoPathFound, match="not connected"):
+        plan(cold, start, grid_to_world(cold, 30, 70), CFG)
+    assert cold.labels_ready  # labelled when the search did not get there
+    # a goal just behind the closed door moves to the nearest reachable cell, as with labels
+    door_goal = grid_to_world(cold, 20, 43)
+    fresh, labelled = compute_cspace(grid, CFG), compute_cspace(grid, CFG)
+    assert labelled.labels.max() >= 2
+    a, b = plan(fresh, start, door_goal, CFG), plan(labelled, start, door_goal, CFG)
+    assert a.goal_adjusted and b.goal_adjusted
+    assert a.goal_cell == b.goal_cell and a.cost == pytest.approx(b.cost, rel=1e-9)
+    # a reachable goal: the same path as with the components, and they are not computed
+    fresh = compute_cspace(grid, CFG)
+    here = grid_to_world(cold, 30, 30)
+    a, b = plan(fresh, start, here, CFG), plan(labelled, start, here, CFG)
+    assert not fresh.labels_ready
+    assert a.cost == pytest.approx(b.cost, rel=1e-9) and not a.goal_adjusted
 
 
 def test_outside_map_is_a_typed_error() -> None:
@@ -363,3 +392,39 @@ def test_goal_deep_in_unknown_space_stays_optimal_with_fewer_expansions(seed: in
     )
     assert plain_cost == pytest.approx(result.cost, rel=1e-6)
     assert result.expansions < plain_expansions
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_goal_ball_kept_through_map_updates_gives_the_fresh_costs(seed: int) -> None:
+    """The goal-ball radius found on a C-space is carried through `update_cspace` (shrunk
+    where changed cells come nearer the goal) instead of searched again: plans on the updated
+    C-space cost what plans on a C-space computed from scratch do, as unknown space around a
+    goal becomes known (cheaper cells come nearer) and walls appear."""
+    rng = np.random.default_rng(seed)
+    cfg = PlannerConfig(inflation_radius_m=0.05, clearance_distance_m=0.15, clearance_weight=1.0)
+    cells = np.full((30, 40), -127, dtype=np.int8)
+    cells[:, 20:] = 0  # the far half unknown, the goal deep in it
+    cells[rng.random(cells.shape) < 0.02] = 127
+    cells[:4, :4] = cells[-4:, -4:] = -127
+    grid = OccupancyGrid(cells, 0.0, 0.0, CELL_M)
+    space = compute_cspace(grid, cfg)
+    start, goal = grid_to_world(space, 2, 2), grid_to_world(space, 27, 38)
+    try:
+        plan(space, start, goal, cfg)
+    except NoPathFound:
+        assume(False)
+    assert space.ball_cache
+    for _ in range(6):
+        r0, c0 = int(rng.integers(0, 30)), int(rng.integers(15, 40))
+        r1, c1 = min(30, r0 + int(rng.integers(2, 9))), min(40, c0 + int(rng.integers(2, 9)))
+        cells[r0:r1, c0:c1] = np.where(rng.random((r1 - r0, c1 - c0)) < 0.1, 127, -127)
+        space = update_cspace(space, cells, [(r0, c0, r1, c1)], cfg)
+        fresh = compute_cspace(grid, cfg)
+        try:
+            expected = plan(fresh, start, goal, cfg).cost
+        except PlanningError as exc:
+            with pytest.raises(type(exc)):
+                plan(space, start, goal, cfg)
+            continue
+        assert plan(space, start, goal, cfg).cost == pytest.approx(expected, rel=1e-6)
