@@ -236,6 +236,10 @@ class RunResult:
     """What happened at each wall contact the sim counted (`contact_notes`)."""
     cpu_s: dict[str, float] = field(default_factory=dict)
     """CPU time each process used in the run, s."""
+    drive_cpu_s: dict[str, float] = field(default_factory=dict)
+    """CPU time each process used from the goal request to the end (driving there), s."""
+    drive_wall_s: float = math.nan
+    """Wall time from the goal request to the end, s."""
     final_pose: Pose2D | None = None
     """The last true pose (lockstep runs: the same to the bit from run to run)."""
 
@@ -254,6 +258,12 @@ class RunResult:
         ]
         if self.cpu_s:
             parts.append("CPU " + " ".join(f"{k} {v:.1f} s" for k, v in self.cpu_s.items()))
+        if self.drive_cpu_s and self.drive_wall_s > 0:
+            share = {k: v / self.drive_wall_s * 100 for k, v in self.drive_cpu_s.items()}
+            parts.append(
+                f"while driving ({self.drive_wall_s:.0f} s wall): "
+                + " ".join(f"{k} {v:.1f} s ({share[k]:.1f} %)" for k, v in self.drive_cpu_s.items())
+            )
         if math.isfinite(self.coverage):
             parts.append(
                 f"coverage {self.coverage * 100:.1f} % seen, {self.coverage_free * 100:.1f} % "
@@ -510,6 +520,7 @@ def drive_to_goal(
         m_w = _map_from_world(obs)
         goal_map = m_w.compose(goal)
         t0 = obs.sim_now_s
+        cpu0, drive0 = stack.cpu_s(), time.monotonic()
         _request(obs, goal_map)
         result.outcome = "timed out"
         last_request = time.monotonic()
@@ -547,6 +558,9 @@ def drive_to_goal(
         save_trace(obs, m_w, log_dir / "trace.npz")
         result.driven_m = _driven(obs.truth)
         result.slam_error_max_m, result.slam_error_end_m = _slam_errors(obs, m_w)
+        result.drive_wall_s = time.monotonic() - drive0
+        cpu1 = stack.cpu_s()
+        result.drive_cpu_s = {k: cpu1[k] - cpu0[k] for k in cpu1 if k in cpu0}
     finally:
         result.cpu_s = stack.cpu_s()
         stack.stop()
