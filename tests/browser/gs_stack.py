@@ -177,14 +177,18 @@ def ground_station(
     publish_map: bool = True,
     serve_args: tuple[str, ...] = (),
     sim_args: tuple[str, ...] = (),
+    sim_time: bool = False,
 ) -> Iterator[Stack]:
     """Fake bot + server (+ the map publisher) running; everything stopped on exit.
 
     `nodes`: comma-separated worker nodes for the server to supervise (default: none).
     `speed`: the sim's speed-up. `publish_map`: the world map stands in for SLAM's (turn it off
     when the slam node runs). `serve_args`: more options of `botlab serve`; `sim_args`: of
-    `botlab sim` (`--no-lidar` where nothing uses the LIDAR: less CPU).
+    `botlab sim` (`--no-lidar` where nothing uses the LIDAR: less CPU). `sim_time`: the server
+    and its nodes on the sim's clock (`botlab serve --sim-time`, `botlab sim --publish-clock`).
     """
+    if sim_time:
+        serve_args, sim_args = (*serve_args, "--sim-time"), (*sim_args, "--publish-clock")
     port, viser_port = free_port(), free_port()
     stack = Stack(lcm_url, f"http://127.0.0.1:{port}", f"http://127.0.0.1:{viser_port}")
     try:

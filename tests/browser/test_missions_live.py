@@ -1,5 +1,7 @@
 """Honest missions in real Chromium against the whole stack: the fake bot at `--speed 4`, the
-server supervising SLAM, the planner, guidance and the explorer (no stand-in map).
+server supervising SLAM, the planner, guidance and the explorer (no stand-in map), all on the
+sim's clock (`botlab serve --sim-time`: the nodes' and the server's timers count sim seconds,
+however the machine's load paces the sim).
 
 An exploration started from the dashboard shows the explorer's real figures (known free area,
 frontiers left, distance to the goal), and they rise; a goal clicked into unknown space during it
@@ -36,7 +38,10 @@ def stack(module_lcm_url: str) -> Iterator[Stack]:
         nodes="slam,planner,guidance,explorer",
         speed=SPEED,
         publish_map=False,
+        sim_time=True,
     ) as s:
+        for name in ("slam", "planner", "guidance", "explorer"):
+            assert "--sim-time" in s.api(f"/api/nodes/{name}")["argv"], name
         yield s
 
 

@@ -1,6 +1,9 @@
 """End to end: the server supervises the fake bot, the SLAM node and the planner and guidance
 nodes in one process (as the default stack runs them), and a waypoint mission posted over REST
-is driven to success through them."""
+is driven to success through them. On sim time (`botlab serve --sim-time`, the fake bot with
+`--publish-clock`): the nodes and the server count the sim's seconds, whatever the machine's
+load does to the sim's pace (the nodes' reaction times still follow the load: only a lockstep
+removes that)."""
 
 from __future__ import annotations
 
@@ -23,10 +26,16 @@ def stack(lcm_url: str) -> Iterator[TestClient]:
         token=TEST_TOKEN,
         viser_enabled=False,
         nodes=[
-            NodeSpec(name="bot", command=sim_command(world="square", seed=2, lcm_url=lcm_url)),
+            NodeSpec(
+                name="bot",
+                command=sim_command(
+                    world="square", seed=2, lcm_url=lcm_url, extra_args=["--publish-clock"]
+                ),
+            ),
             NodeSpec(name="slam"),
             NodeSpec(name="planner+guidance"),
         ],
+        sim_time=True,
     )
     with authorized_client(create_app(settings)) as client:
         yield client
@@ -68,3 +77,8 @@ def test_a_waypoint_mission_succeeds_through_the_real_nodes(stack: TestClient) -
     assert math.hypot(end["x"] - pose["x"], end["y"] - pose["y"]) < 0.15
     nodes = {n["name"]: n["state"] for n in client.get("/api/nodes").json()}
     assert set(nodes.values()) == {"running"}, nodes
+    for name in ("slam", "planner+guidance"):  # each node was started on sim time
+        argv = client.get(f"/api/nodes/{name}").json()["argv"]
+        assert argv.count("--sim-time") == len(name.split("+")), argv
+    sim_t = client.get("/api/state").json()["poses"]["odometry"]["t"]
+    assert mission["finished_s"] <= sim_t  # the mission's times are the sim's
