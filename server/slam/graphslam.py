@@ -357,6 +357,13 @@ class GraphSlam:
             out.append(Pose2D(pose.x, pose.y, pose.theta, record.t))
         return out
 
+    @property
+    def anchor_node(self) -> int | None:
+        """The graph node the front end's pose is kept relative to: the last keyframe made,
+        or an old one a scan was merged into (`GraphConfig.prune_keyframes`); None before the
+        first keyframe."""
+        return None if self._anchor is None else self._anchor.node
+
     def keyframe_poses(self) -> list[Pose2D]:
         """The optimised pose of every keyframe."""
         return [kf.pose for kf in self.keyframes]

@@ -233,6 +233,17 @@ def _check_graph(a: Arrays) -> None:
             raise ValueError(f"{key}: not rows of finite poses")
         if np.any(np.abs(rows[:, :2]) > POSE_LIMIT_M):
             raise ValueError(f"{key}: a pose beyond {POSE_LIMIT_M:g} m")
+    if "anchor" in a:  # absent from checkpoints written before keyframe merging
+        anchor = np.asarray(a["anchor"], dtype=np.float64)
+        if (
+            anchor.ndim != 2
+            or anchor.shape[1] != 5
+            or anchor.shape[0] > 1
+            or not np.all(np.isfinite(anchor[:, :4]))
+            or np.any(np.abs(anchor[:, 1:3]) > POSE_LIMIT_M)
+            or (anchor.shape[0] == 1 and not 0 <= anchor[0, 0] < n)
+        ):
+            raise ValueError("anchor: not one finite keyframe and pose")
     offsets = np.asarray(a["ray_offsets"])
     if (
         len(a["kf_local"]) != n
@@ -284,6 +295,12 @@ def graph_arrays(slam: GraphSlam) -> Arrays:
         "local": _pose_rows([slam._local]),
         "odom": _pose_rows([odom]) if odom is not None else np.zeros((0, 4)),
         "path": np.array([slam._path_m, slam._last_closure_path_m], dtype=np.float64),
+        # The keyframe the front end follows (an old one after a merge) and its local pose.
+        "anchor": (
+            np.zeros((0, 5))
+            if slam._anchor is None
+            else np.array([[slam._anchor.node, *_pose_rows([slam._anchor_local])[0]]])
+        ),
         "known": np.array([int(np.count_nonzero(grid.cells))], dtype=np.int64),
     }
 
@@ -332,6 +349,10 @@ def restore_graph(slam: GraphSlam, snap: SlamSnapshot) -> None:
     slam._local = local
     if slam.keyframes:
         slam._anchor, slam._anchor_local = slam.keyframes[-1], slam.keyframes[-1].local
+        anchor = np.asarray(a.get("anchor", np.zeros((0, 5))), np.float64).reshape(-1, 5)
+        if anchor.shape[0] == 1 and 0 <= int(anchor[0, 0]) < len(slam.keyframes):
+            slam._anchor = slam.keyframes[int(anchor[0, 0])]
+            slam._anchor_local = Pose2D(*(float(v) for v in anchor[0, 1:]))
     slam.pose = snap.pose
     slam._started = True
     slam._last_odom = snap.odom

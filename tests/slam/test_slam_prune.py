@@ -12,6 +12,7 @@ from slam_synthetic import ROOM_SEGMENTS, SyntheticRun
 from slam_worlds import drive, scan_at
 
 from botlab.types import Pose2D
+from server.slam import persist
 from server.slam.config import MAEBOT_NODE
 from server.slam.graphslam import GraphSlam
 
@@ -106,3 +107,21 @@ def test_standing_in_a_known_room_adds_no_keyframes() -> None:
     assert slam.stats.keyframes_pruned >= 10
     final = slam.trajectory()[-1]
     assert math.hypot(final.x - end.x, final.y - end.y) <= 0.03
+
+
+def test_a_checkpoint_taken_while_merged_resumes_on_the_old_keyframe(
+    circling: SyntheticRun,
+) -> None:
+    cut = len(circling.scans) - 20  # on the last lap: the front end follows an old keyframe
+    head = SyntheticRun(circling.scans[:cut], circling.odometry[:cut], circling.truth[:cut])
+    slam, _ = run(True, head)
+    assert slam.stats.keyframes_merged > 0
+    assert slam.anchor_node is not None and slam.anchor_node < len(slam.keyframes) - 1
+    snap = persist.snapshot(slam, mode="full_slam", map_path="", now_s=0.0)
+    persist.check(snap)
+    fresh = GraphSlam(slam.config)
+    persist.restore(fresh, snap)
+    assert fresh.anchor_node == slam.anchor_node
+    for scan, odom in zip(circling.scans[cut:], circling.odometry[cut:], strict=True):
+        going_on, resumed = slam.update(scan, odom), fresh.update(scan, odom)
+        assert math.hypot(going_on.x - resumed.x, going_on.y - resumed.y) < 0.01
