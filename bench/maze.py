@@ -10,7 +10,7 @@ the closest approach to a wall, replans and recoveries.
 
 The oracle is the shortest path in the TRUE map (the planner's A* on the world's occupancy grid,
 the same C-space inflation, no keep-away cost), driven at the speed limit: length / max speed.
-The ratio run time / oracle time is the figure of merit (target ≤ 1.5).
+The ratio run time / oracle time is the figure of merit (target ≤ 1.3, issue 18).
 
 Usage: `python bench/maze.py [--runs 3] [--speed 4] [--world maze] [--explore]`.
 The functions here are also what `tests/autonomy/` runs.
@@ -834,6 +834,12 @@ def main() -> int:
         action="store_true",
         help="guidance stops on a stale SLAM pose (`--carry-max-s 0`: no driving on odometry)",
     )
+    parser.add_argument(
+        "--ab-corner-cut",
+        action="store_true",
+        help="maze crossings: each run also without corner rounding (`--corner-cut-m 0`), "
+        "alternating, for a baseline measured in the same session",
+    )
     args = parser.parse_args()
     if args.no_carry:
         NODE_ARGS["guidance"] = ["--carry-max-s", "0"]
@@ -881,21 +887,41 @@ def main() -> int:
         f"= {oracle_s:.1f} s"
     )
     results = []
+    baseline: list[RunResult] = []
     for i in range(args.runs):
         r = drive_to_goal(args.world, speed=args.speed, seed=i)
         results.append(r)
         print(f"run {i}: {r.line()}  [logs {r.logs}]", flush=True)
+        if args.ab_corner_cut:
+            planner = NODE_ARGS["planner"]
+            NODE_ARGS["planner"] = [*planner, "--corner-cut-m", "0"]
+            try:
+                b = drive_to_goal(args.world, speed=args.speed, seed=i)
+            finally:
+                NODE_ARGS["planner"] = planner
+            baseline.append(b)
+            print(f"run {i} without corner rounding: {b.line()}  [logs {b.logs}]", flush=True)
+    done = [b for b in baseline if b.outcome == "reached"]
+    if done:
+        med = statistics.median(b.sim_time_s for b in done)
+        print(
+            f"without corner rounding (same session): median time {med:.1f} s, ratio "
+            f"{med / oracle_s:.2f}; reached {len(done)}/{len(baseline)}; collisions "
+            f"{sum(max(b.collisions, 0) for b in baseline)}; min clearance "
+            f"{min(b.min_clearance_m for b in baseline) * 100:.1f} cm"
+        )
     reached = [r for r in results if r.outcome == "reached"]
     if reached:
         med = statistics.median(r.sim_time_s for r in reached)
         print(
             f"median time {med:.1f} s vs oracle {oracle_s:.1f} s: ratio {med / oracle_s:.2f} "
-            f"(target ≤ 1.5); {med / (oracle_s + turn_s):.2f} vs the oracle with turns; "
+            f"(target ≤ 1.3); {med / (oracle_s + turn_s):.2f} vs the oracle with turns; "
             f"median distance driven {statistics.median(r.driven_m for r in reached):.2f} m "
             f"({statistics.median(r.driven_m for r in reached) / length_m:.2f}× the shortest); "
             f"reached {len(reached)}/{len(results)}; median error "
             f"{statistics.median(r.error_m for r in reached) * 100:.1f} cm; collisions "
-            f"{sum(max(r.collisions, 0) for r in results)}; median replans "
+            f"{sum(max(r.collisions, 0) for r in results)}; min clearance "
+            f"{min(r.min_clearance_m for r in results) * 100:.1f} cm; median replans "
             f"{statistics.median(r.replans for r in results):.0f}"
         )
     else:

@@ -72,6 +72,9 @@ class PlannerConfig:
         max_plan_cells: Most cells a search beyond the map covers: a larger area is searched
             with cells merged (2 x 2, 3 x 3, ...) to stay within it, which bounds its time and
             memory (about 30 bytes a cell).
+        corner_cut_m: The node's path (`PlannerSession`) has its corners rounded
+            (`server.planning.smooth.round_corners`): cut this far before and after each
+            corner where the cut stays in free space, then half as far, twice more; 0: off, m.
     """
 
     occupied_threshold: int = 8
@@ -94,6 +97,7 @@ class PlannerConfig:
     max_goal_beyond_m: float = 50.0
     beyond_margin_m: float = 1.0
     max_plan_cells: int = 4_000_000
+    corner_cut_m: float = 0.15
 
     def __post_init__(self) -> None:
         if not -128 <= self.occupied_threshold <= 127:
@@ -118,6 +122,8 @@ class PlannerConfig:
             raise ValueError("max_goal_beyond_m and beyond_margin_m must be >= 0 m")
         if self.max_plan_cells < 1024:
             raise ValueError("max_plan_cells must be >= 1024")
+        if not self.corner_cut_m >= 0:
+            raise ValueError(f"corner_cut_m must be >= 0 m, got {self.corner_cut_m}")
 
 
 SEED = PlannerConfig(
@@ -126,6 +132,7 @@ SEED = PlannerConfig(
     clearance_weight=0.0,
     unknown_weight=0.0,
     jump_points=False,
+    corner_cut_m=0.0,
 )
 """The seed's A*: 8-connected, every move costing 1 (Chebyshev), no keep-away cost near walls.
 Its C-space (walls above VALID_THRESHOLD 120 of BreezySLAM's 8-bit map, grown by a disc) is

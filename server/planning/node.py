@@ -166,6 +166,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--occupied-threshold", type=int, help="log-odds > this is a wall")
     parser.add_argument("--clearance-weight", type=float, help="keep-away weight")
     parser.add_argument(
+        "--corner-cut-m", type=float, help="round the path's corners this far (0: off), m"
+    )
+    parser.add_argument(
         "--unknown-blocked", action="store_true", help="treat unknown cells as obstacles"
     )
     parser.add_argument(
@@ -183,6 +186,7 @@ def config_from_args(args: argparse.Namespace) -> PlannerConfig:
         "inflation_radius_m": args.inflation_radius_m,
         "occupied_threshold": args.occupied_threshold,
         "clearance_weight": args.clearance_weight,
+        "corner_cut_m": args.corner_cut_m,
         "unknown_as_free": False if args.unknown_blocked else None,
         "dynamic_thresholding": True if args.dynamic_thresholding else None,
     }

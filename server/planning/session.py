@@ -54,6 +54,7 @@ from server.planning.cspace import CSpace, compute_cspace
 from server.planning.frames import world_in_bounds, world_to_cells
 from server.planning.mapspace import MapSpace
 from server.planning.planner import check_goal_beyond, plan_beyond_map, plan_on_map
+from server.planning.smooth import round_corners
 
 
 @dataclass(frozen=True)
@@ -372,6 +373,7 @@ class PlannerSession:
             return self._fail(PlanCode.NO_PATH, goal, f"robot is off the map: {exc}", now_s)
         except (StartOccupied, GoalOccupied, NoPathFound) as exc:
             return self._fail(PlanCode.NO_PATH, goal, str(exc), now_s)
+        result = self._rounded(result)
         kept = None
         followed = self.result
         if commit and replan and followed is not None:
@@ -406,6 +408,25 @@ class PlannerSession:
             t=self.stamp_s(),
         )
         return PlannerOutput(list(self.path), status)
+
+    def _rounded(self, result: PlanResult) -> PlanResult:
+        """The path with its corners rounded in the map's C-space (`cfg.corner_cut_m`), when
+        it was planned at the map's wall threshold."""
+        space = self.space
+        if space is None or self.cfg.corner_cut_m <= 0.0:
+            return result
+        if result.occupied_threshold != space.occupied_threshold:
+            return result  # planned through relaxed walls (dynamic thresholding): as planned
+        xy = round_corners(
+            space,
+            result.waypoints_xy_m,
+            cut_m=self.cfg.corner_cut_m,
+            outside_free=self.cfg.unknown_as_free,
+        )
+        if xy is result.waypoints_xy_m or len(xy) == len(result.waypoints_xy_m):
+            return result
+        length = float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
+        return replace(result, waypoints_xy_m=xy, length_m=length)
 
 
 def _require_finite(pose: Pose2D, what: str) -> None:
