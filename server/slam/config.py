@@ -52,8 +52,25 @@ class GraphConfig:
             for moving the pose to the window's edge (quadratic in the distance): where the
             scan does not tell (along a plain corridor) the prediction wins.
         motion_model_window_m: Without odometry the prediction is the last scan's motion
-            repeated (constant velocity); the front-end window is this much wider, m ...
-        motion_model_window_rad: ... and this much wider in heading, rad.
+            repeated (constant velocity, `motion.MotionModel`); the front-end window is the
+            largest residual (matched against predicted) of the last
+            `motion_model_residual_scans` matches times `motion_model_gain`, plus this, m ...
+        motion_model_window_rad: ... and plus this in heading, rad ...
+        motion_model_residual_scans: ... (see `motion_model_window_m`) ...
+        motion_model_gain: ... (see `motion_model_window_m`) ...
+        motion_model_max_m: ... at most this (and this, with any heading, before
+            `motion_model_residual_scans` residuals are known), m ...
+        motion_model_max_rad: ... and this in heading (a corridor matched the wrong way round
+            is π off), rad.
+        motion_model_wall_lo: Without odometry the front end's grid search scores a cell at
+            or below this (of free) as a wall ...
+        motion_model_wall_hi: ... at or above this as free, linearly between
+            (`matcher.search`'s `wall_band`: a wall seen once counts as one seen often) ...
+        motion_model_wall_band_above_m: ... when the window is at least this wide (scans
+            far apart, so that much of what a scan sees was seen by one scan before), m.
+        motion_model_grid_range_m: Without odometry the front end's grid search uses the hits
+            this close (with odometry 12 m or the nearer half): along a corridor only the
+            far hits on its end tell how far the robot went, m.
         coarse_above_rad: Without odometry (the motion model's prediction), a front-end
             search over a heading window wider than this is coarse to fine: first a heading
             grid whose step moves a hit `coarse_range_m` away by a cell, over the window ...
@@ -150,8 +167,16 @@ class GraphConfig:
     grid_search_min_m: float = 0.05
     grid_search_min_rad: float = 0.05
     window_prior: float = 0.05
-    motion_model_window_m: float = 0.5
-    motion_model_window_rad: float = 0.5
+    motion_model_window_m: float = 0.1
+    motion_model_window_rad: float = 0.1
+    motion_model_residual_scans: int = 10
+    motion_model_gain: float = 1.5
+    motion_model_max_m: float = 2.0
+    motion_model_max_rad: float = 2.0
+    motion_model_wall_lo: float = 0.5
+    motion_model_wall_hi: float = 0.8
+    motion_model_wall_band_above_m: float = 0.5
+    motion_model_grid_range_m: float = 50.0
     coarse_above_rad: float = 0.4
     coarse_range_m: float = 2.0
     coarse_fine_window_m: float = 0.2

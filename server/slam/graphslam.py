@@ -39,6 +39,7 @@ from server.slam.config import GraphConfig, SlamConfig, SlamMode
 from server.slam.consistency import ConsistencyModel, ConsistentClosures, Decision
 from server.slam.grid import FREE, OCCUPIED_BELIEF, UNKNOWN
 from server.slam.matcher import Match, Window, angle_step_for, search, thin_hits
+from server.slam.motion import MotionModel, MotionModelConfig
 from server.slam.posegraph import PoseGraph, Sigmas
 from server.slam.scan import BodyTwist, PreparedScan, odometry_step, prepare_scan
 from server.slam.stretch import stretch_increase
@@ -227,8 +228,9 @@ class GraphSlam:
         self._last_inserted: Pose2D | None = None
         self._poor_in_a_row = 0
         self._ratio_average = 0.0
-        self._velocity = Pose2D()  # local motion of the last scan, for the motion model
+        self._motion = MotionModel(motion_model_config(self.config.graph))
         self._weak_prediction = False
+        self._front_fit: Pose2D | None = None  # the last front-end match, if good
         self._path_m = 0.0
         self._last_closure_path_m = 0.0
         self._gate = ClosureGate(self.config.graph)
@@ -378,8 +380,7 @@ class GraphSlam:
         if self._weak_prediction:
             # No odometry: constant velocity, the motion of the last scan repeated.
             self.stats.motion_model += 1
-            ahead = self._local.compose(self._velocity)
-            predicted = Pose2D(ahead.x, ahead.y, ahead.theta, scan.t)
+            predicted = self._motion.predict(self._local, scan.t)
         if self._standing_still(predicted, odom_pose):
             self.stats.still += 1
             self._last_t = scan.t
@@ -390,9 +391,10 @@ class GraphSlam:
         self.stats.dropped_beams += prepared.dropped
         self._last_t = scan.t
         moved = math.hypot(predicted.x - self._local.x, predicted.y - self._local.y)
+        self._front_fit = None
         local = self._estimate(predicted, prepared)
         if odom_pose is None:
-            self._velocity = local.relative_to(self._local)
+            self._motion.observe(self._local, predicted, self._front_fit)
         self._path_m += moved
         self._local = Pose2D(local.x, local.y, local.theta, scan.t)
         self._matched = self._local
@@ -472,10 +474,7 @@ class GraphSlam:
             g.window_rad + g.window_rad_per_rad * turned + g.window_rad_per_m * moved,
         )
         if self._weak_prediction:
-            window = Window(
-                window.xy_m + g.motion_model_window_m,
-                min(math.pi, window.theta_rad + g.motion_model_window_rad),
-            )
+            window = self._motion.window()
         fitted = self._match_in(target, predicted, hx, hy, window)
         expected = max(self.config.poor_match_ratio, RETRY_BELOW_AVERAGE * self._ratio_average)
         if fitted.hit_ratio < expected:
@@ -483,6 +482,11 @@ class GraphSlam:
                 RETRY_WIDEN * window.xy_m + g.window_m,
                 min(math.pi, RETRY_WIDEN * window.theta_rad + g.window_rad),
             )
+            if self._weak_prediction:  # the motion model's widest window
+                wide = Window(
+                    max(window.xy_m, g.motion_model_max_m),
+                    max(window.theta_rad, g.motion_model_max_rad),
+                )
             retry = self._match_in(target, predicted, hx, hy, wide)
             self.stats.retries += 1
             if retry.hit_ratio > fitted.hit_ratio:
@@ -491,6 +495,7 @@ class GraphSlam:
         good = fitted.hit_ratio >= self.config.poor_match_ratio
         if good:
             self.stats.good_matches += 1
+            self._front_fit = Pose2D(fitted.x_m, fitted.y_m, fitted.theta_rad, predicted.t)
             self._poor_in_a_row = 0
             self._ratio_average = 0.9 * self._ratio_average + 0.1 * fitted.hit_ratio
         else:
@@ -524,6 +529,10 @@ class GraphSlam:
             refine=False,
             occupied_threshold=OCCUPIED_BELIEF,
             prior_at_edge=g.window_prior,
+            wall_band=(g.motion_model_wall_lo, g.motion_model_wall_hi)
+            if self._weak_prediction and window.xy_m >= g.motion_model_wall_band_above_m
+            else None,
+            grid_range_m=g.motion_model_grid_range_m if self._weak_prediction else 12.0,
         )
         if self._weak_prediction and window.theta_rad > g.coarse_above_rad:
             # Without odometry, coarse to fine: a heading grid for hits `coarse_range_m` away
@@ -1164,6 +1173,18 @@ def verify_loop(
     if fitted.hit_ratio < config.loop_min_hit_ratio or fitted.score > config.loop_max_score:
         return None, "poor"
     return fitted, "accepted"
+
+
+def motion_model_config(config: GraphConfig) -> MotionModelConfig:
+    """The motion model's settings from the graph method's."""
+    return MotionModelConfig(
+        residual_scans=config.motion_model_residual_scans,
+        gain=config.motion_model_gain,
+        margin_m=config.motion_model_window_m,
+        margin_rad=config.motion_model_window_rad,
+        max_m=config.motion_model_max_m,
+        max_rad=config.motion_model_max_rad,
+    )
 
 
 def _tiled_from_grid(grid: OccupancyGrid) -> TiledMap:

@@ -334,6 +334,7 @@ def search(
     fit_prior_per_rad: float = FIT_PRIOR_PER_RAD,
     angle_step_range_m: float = ANGLE_STEP_RANGE_M,
     max_grid_score: float = math.inf,
+    wall_band: tuple[float, float] | None = None,
 ) -> Match:
     """Match hits (robot frame, m) to `target` within `window` around `start` (x, y, theta).
 
@@ -362,6 +363,10 @@ def search(
             hits (of FREE, never-seen cells as free, prior included) is at most this, and
             prunes the rest at the coarsest level it can (`Match.grid_score` is inf when none
             is); inf: no bound.
+        wall_band: (lo, hi), of FREE: the grid search scores a cell at or below lo as a
+            wall, at or above hi as free, linearly between (a wall seen once scores as one
+            seen often: without it a scan slides towards the most-seen walls); None: the
+            map's values as they are.
     """
     cell = target.cell_size_m
     inv = 1.0 / cell
@@ -391,6 +396,10 @@ def search(
         # Never-seen cells score as free in the grid search: else a wrong pose that puts hits
         # off the known map beats the right one whose hits partly fall on free cells.
         values[values == UNKNOWN] = FREE
+        if wall_band is not None:
+            lo, hi = wall_band[0] * FREE, wall_band[1] * FREE
+            band = np.clip((values.astype(np.float64) - lo) * (FREE / (hi - lo)), 0.0, FREE)
+            values = band.astype(np.uint16)
         pyramid = min_pyramid(values, levels)
         bx, by, theta, grid_best, second = bnb_search(
             pyramid,
