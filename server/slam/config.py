@@ -52,8 +52,25 @@ class GraphConfig:
             for moving the pose to the window's edge (quadratic in the distance): where the
             scan does not tell (along a plain corridor) the prediction wins.
         motion_model_window_m: Without odometry the prediction is the last scan's motion
-            repeated (constant velocity); the front-end window is this much wider, m ...
-        motion_model_window_rad: ... and this much wider in heading, rad.
+            repeated (constant velocity, `motion.MotionModel`); the front-end window is the
+            largest residual (matched against predicted) of the last
+            `motion_model_residual_scans` matches times `motion_model_gain`, plus this, m ...
+        motion_model_window_rad: ... and plus this in heading, rad ...
+        motion_model_residual_scans: ... (see `motion_model_window_m`) ...
+        motion_model_gain: ... (see `motion_model_window_m`) ...
+        motion_model_max_m: ... at most this (and this, with any heading, before
+            `motion_model_residual_scans` residuals are known), m ...
+        motion_model_max_rad: ... and this in heading (a corridor matched the wrong way round
+            is π off), rad.
+        motion_model_wall_lo: Without odometry the front end's grid search scores a cell at
+            or below this (of free) as a wall ...
+        motion_model_wall_hi: ... at or above this as free, linearly between
+            (`matcher.search`'s `wall_band`: a wall seen once counts as one seen often) ...
+        motion_model_wall_band_above_m: ... when the window is at least this wide (scans
+            far apart, so that much of what a scan sees was seen by one scan before), m.
+        motion_model_grid_range_m: Without odometry the front end's grid search uses the hits
+            this close (with odometry 12 m or the nearer half): along a corridor only the
+            far hits on its end tell how far the robot went, m.
         coarse_above_rad: Without odometry (the motion model's prediction), a front-end
             search over a heading window wider than this is coarse to fine: first a heading
             grid whose step moves a hit `coarse_range_m` away by a cell, over the window ...
@@ -90,6 +107,11 @@ class GraphConfig:
             before the fit (the ambiguity test stays exact below); above 1: no bound.
         loop_ambiguity_m: See `loop_min_ambiguity`, m (small: a maze of 0.5 m cells offers
             a second fit one cell away); at least the hole width (the score is smooth over it).
+        loop_ambiguity_reach: A closure found is also tested for a pose that fits nearly as
+            well (`loop_min_ambiguity`) over this many times the window, up to
+            `loop_max_window_m` (the true place just outside a window the drift outgrew,
+            an alias inside it); 1: only the window. Not for a window narrower than
+            `loop_ambiguity_m` (no two fits it could tell apart fit in it).
         loop_window_prior: Cost of the loop search, per hit and of a free cell's value, for a
             pose at the window's edge (quadratic): of two equal fits the nearer wins.
         loop_confirm_m: A verified closure that moves the estimate by more than this waits
@@ -172,8 +194,16 @@ class GraphConfig:
     grid_search_min_m: float = 0.05
     grid_search_min_rad: float = 0.05
     window_prior: float = 0.05
-    motion_model_window_m: float = 0.5
-    motion_model_window_rad: float = 0.5
+    motion_model_window_m: float = 0.1
+    motion_model_window_rad: float = 0.1
+    motion_model_residual_scans: int = 10
+    motion_model_gain: float = 1.5
+    motion_model_max_m: float = 2.0
+    motion_model_max_rad: float = 2.0
+    motion_model_wall_lo: float = 0.5
+    motion_model_wall_hi: float = 0.8
+    motion_model_wall_band_above_m: float = 0.5
+    motion_model_grid_range_m: float = 50.0
     coarse_above_rad: float = 0.4
     coarse_range_m: float = 2.0
     coarse_fine_window_m: float = 0.2
@@ -192,6 +222,7 @@ class GraphConfig:
     loop_min_hit_ratio: float = 0.55
     loop_max_score: float = 0.5
     loop_min_ambiguity: float = 0.04
+    loop_ambiguity_reach: float = 2.0
     loop_window_prior: float = 0.02
     loop_ambiguity_m: float = 0.15
     loop_max_grid_score: float = 0.7
