@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 import statistics
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -24,7 +25,7 @@ from bot.world import load_world
 from botlab.messages import MapTiles
 from botlab.types import OccupancyGrid, Pose2D
 from server.planning.config import PlannerConfig
-from server.planning.cspace import compute_cspace
+from server.planning.cspace import CSpace, coarsen_cspace, compute_cspace, pad_cspace
 from server.planning.mapspace import MapSpace
 from server.planning.session import PlannerSession
 
@@ -108,6 +109,27 @@ def main() -> None:
     bounds = session.maps.mosaic.known_bounds_m() if session.maps else None
     assert bounds is not None
     print(f"half known: x {bounds[0]:.1f}..{bounds[2]:.1f} m, y {bounds[1]:.1f}..{bounds[3]:.1f} m")
+    assert session.space is not None
+    space = session.space
+    ours = _median_ms(lambda: coarsen_cspace(space, 2, unknown_blocked=False, unknown_cost=0.3))
+    ref = _median_ms(lambda: numpy_coarsen(space, 2, unknown_cost=0.3))
+    a, b = (
+        coarsen_cspace(space, 2, unknown_blocked=False, unknown_cost=0.3),
+        numpy_coarsen(space, 2, unknown_cost=0.3),
+    )
+    assert all(
+        np.array_equal(x, y)
+        for x, y in (
+            (a.blocked, b[0]),
+            (a.penalty, b[1]),
+            (a.clearance_m, b[2]),
+            (a.unknown, b[3]),
+        )
+    )
+    print(
+        f"2 x 2 merge of the {space.width} x {space.height} C-space (searches beyond 4 M cells): "
+        f"{ours:.1f} ms (numba); numpy reshape and reduce (before), same run: {ref:.1f} ms"
+    )
     for beyond in (10.0, 25.0, 45.0):
         goal = Pose2D(bounds[2] + beyond, start[1], 0.0)
         times, message = [], ""
@@ -117,6 +139,35 @@ def main() -> None:
             times.append((time.perf_counter() - t0) * 1e3)
             message = f"{out.status.result.name}: {out.status.message}"
         print(f"goal {beyond:.0f} m beyond: median {statistics.median(times):.0f} ms ({message})")
+
+
+def _median_ms(fn: Callable[[], object], repeats: int = 5) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - t0) * 1e3)
+    return statistics.median(times)
+
+
+def numpy_coarsen(
+    space: CSpace, factor: int, *, unknown_cost: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The merge as `coarsen_cspace` did it before (numpy: pad, reshape, reduce), unknown free."""
+    h, w = space.blocked.shape
+    ph, pw = -(-h // factor) * factor - h, -(-w // factor) * factor - w
+    padded = pad_cspace(space, (0, 0), (ph, pw), unknown_blocked=False, unknown_cost=unknown_cost)
+    rows, cols = (h + ph) // factor, (w + pw) // factor
+
+    def merged(a: np.ndarray) -> np.ndarray:
+        return a.reshape(rows, factor, cols, factor).swapaxes(1, 2).reshape(rows, cols, -1)
+
+    return (
+        np.asarray(merged(padded.blocked).any(axis=2)),
+        merged(padded.penalty).max(axis=2),
+        merged(padded.clearance_m).min(axis=2),
+        np.asarray(merged(padded.unknown).all(axis=2)),
+    )
 
 
 if __name__ == "__main__":

@@ -25,7 +25,6 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any
 
 import numba
 import numpy as np
@@ -456,6 +455,43 @@ def pad_cspace(
     )
 
 
+@numba.njit(cache=True)
+def _coarsen(
+    blocked: BoolArray,
+    penalty: F32Array,
+    clearance: F32Array,
+    unknown: BoolArray,
+    factor: int,
+    pad_blocked: bool,
+    pad_penalty: float,
+    pad_clearance: float,
+) -> tuple[BoolArray, F32Array, F32Array, BoolArray]:
+    """`coarsen_cspace`'s merge: any / max / min / all over each factor x factor block, the
+    cells past the array's edge counting as unknown cells (`pad_*`)."""
+    h, w = blocked.shape
+    rows, cols = -(-h // factor), -(-w // factor)
+    out_b = np.zeros((rows, cols), dtype=np.bool_)
+    out_p = np.zeros((rows, cols), dtype=np.float32)
+    out_c = np.empty((rows, cols), dtype=np.float32)
+    out_u = np.ones((rows, cols), dtype=np.bool_)
+    for i in range(rows):
+        for j in range(cols):
+            b, p, c, u = False, np.float32(-1.0), np.float32(np.inf), True
+            for r in range(i * factor, i * factor + factor):
+                for q in range(j * factor, j * factor + factor):
+                    if r < h and q < w:
+                        b = b or blocked[r, q]
+                        p = max(p, penalty[r, q])
+                        c = min(c, clearance[r, q])
+                        u = u and unknown[r, q]
+                    else:
+                        b = b or pad_blocked
+                        p = max(p, np.float32(pad_penalty))
+                        c = min(c, np.float32(pad_clearance))
+            out_b[i, j], out_p[i, j], out_c[i, j], out_u[i, j] = b, p, c, u
+    return out_b, out_p, out_c, out_u
+
+
 def coarsen_cspace(
     space: CSpace, factor: int, *, unknown_blocked: bool, unknown_cost: float = 0.0
 ) -> CSpace:
@@ -466,19 +502,22 @@ def coarsen_cspace(
         return space
     h, w = space.blocked.shape
     ph, pw = -(-h // factor) * factor - h, -(-w // factor) * factor - w
-    padded = pad_cspace(
-        space, (0, 0), (ph, pw), unknown_blocked=unknown_blocked, unknown_cost=unknown_cost
+    far = float(np.float32(np.sqrt(2.0) * (h + w + ph + pw) * space.cell_size_m))  # pad_cspace's
+    blocked, penalty, clearance, unknown = _coarsen(
+        space.blocked,
+        space.penalty,
+        space.clearance_m,
+        space.unknown,
+        factor,
+        unknown_blocked,
+        0.0 if unknown_blocked else unknown_cost,
+        far,
     )
-    rows, cols = (h + ph) // factor, (w + pw) // factor
-
-    def merged(a: npt.NDArray[Any]) -> npt.NDArray[Any]:
-        return a.reshape(rows, factor, cols, factor).swapaxes(1, 2).reshape(rows, cols, -1)
-
     return CSpace(
-        blocked=np.asarray(merged(padded.blocked).any(axis=2)),
-        penalty=merged(padded.penalty).max(axis=2),
-        clearance_m=merged(padded.clearance_m).min(axis=2),
-        unknown=np.asarray(merged(padded.unknown).all(axis=2)),
+        blocked=blocked,
+        penalty=penalty,
+        clearance_m=clearance,
+        unknown=unknown,
         origin_x_m=space.origin_x_m,
         origin_y_m=space.origin_y_m,
         cell_size_m=space.cell_size_m * factor,

@@ -9,9 +9,11 @@ from scipy import ndimage
 from botlab.types import OccupancyGrid
 from server.planning.config import PlannerConfig
 from server.planning.cspace import (
+    coarsen_cspace,
     compute_cspace,
     inflate_convolve,
     inflate_distance,
+    pad_cspace,
     squared_distance_cells,
     wall_mask,
 )
@@ -90,3 +92,36 @@ def test_components_separate_rooms() -> None:
 def test_bad_cell_size_is_refused() -> None:
     with pytest.raises(ValueError, match="cell size"):
         compute_cspace(grid_of(np.zeros((3, 3)), 0.0), PlannerConfig())
+
+
+@pytest.mark.parametrize("factor", [2, 3, 5])
+@pytest.mark.parametrize("unknown_blocked", [False, True])
+def test_coarsen_merges_blocks_as_any_max_min_all(factor: int, unknown_blocked: bool) -> None:
+    """Each merged cell: blocked if any of its cells is, the largest penalty, the smallest
+    clearance, unknown only if all are; cells past the edge count as unknown cells."""
+    rng = np.random.default_rng(factor)
+    h, w = 23, 31  # not multiples of the factor
+    grid = OccupancyGrid(
+        rng.choice(np.array([127, -127, -127, 0], dtype=np.int8), size=(h, w)), 0.0, 0.0, 0.05
+    )
+    cfg = PlannerConfig(inflation_radius_m=0.05)
+    space = compute_cspace(grid, cfg)
+    cost = 0.3
+    merged = coarsen_cspace(space, factor, unknown_blocked=unknown_blocked, unknown_cost=cost)
+    rows, cols = -(-h // factor), -(-w // factor)
+    assert merged.blocked.shape == (rows, cols)
+    assert merged.cell_size_m == pytest.approx(0.05 * factor)
+    padded = pad_cspace(
+        space,
+        (0, 0),
+        (rows * factor - h, cols * factor - w),
+        unknown_blocked=unknown_blocked,
+        unknown_cost=cost,
+    )
+    for i in range(rows):
+        for j in range(cols):
+            block = (slice(i * factor, (i + 1) * factor), slice(j * factor, (j + 1) * factor))
+            assert merged.blocked[i, j] == padded.blocked[block].any()
+            assert merged.penalty[i, j] == padded.penalty[block].max()
+            assert merged.clearance_m[i, j] == padded.clearance_m[block].min()
+            assert merged.unknown[i, j] == padded.unknown[block].all()
