@@ -586,7 +586,7 @@ def drive_to_goal_lockstep(
 
     world = load_world(world_name)
     goal = goal or GOALS[world_name]
-    log_dir = log_dir or Path(tempfile.mkdtemp(prefix=f"botlab-lockstep-{world_name}-"))
+    log_dir = log_dir or Path(tempfile.mkdtemp(prefix=f"botlab-lockstep-{Path(world_name).stem}-"))
     wall0 = time.monotonic()
     stack = Lockstep(SimNodeConfig(world=world_name, seed=seed), node_args=NODE_ARGS)
     obs = Observer(stack.bus)
@@ -757,7 +757,13 @@ def far_goal(world: World, seed: int, span_m: tuple[float, float] = FAR_GOAL_M) 
 
 
 def floor_runs(
-    seeds: list[int], *, size: str, speed: float, office: bool, out_dir: Path
+    seeds: list[int],
+    *,
+    size: str,
+    speed: float,
+    office: bool,
+    out_dir: Path,
+    lockstep: bool = False,
 ) -> list[tuple[str, RunResult, float]]:
     """Goals 25–40 m through unknown space on generated floors (and the office world): each run
     with its oracle time, computed in this run from the true map."""
@@ -784,7 +790,10 @@ def floor_runs(
             f"{world.start.y:.2f}), oracle {length_m:.1f} m = {oracle_s:.1f} s",
             flush=True,
         )
-        r = drive_to_goal(name, goal=goal, speed=speed, seed=seed, budget_sim_s=budget_s)
+        if lockstep:
+            r = drive_to_goal_lockstep(name, goal=goal, seed=seed, budget_sim_s=budget_s)
+        else:
+            r = drive_to_goal(name, goal=goal, speed=speed, seed=seed, budget_sim_s=budget_s)
         print(f"  {r.line()}  [logs {r.logs}]; ratio {r.sim_time_s / oracle_s:.2f}", flush=True)
         out.append((label, r, oracle_s))
     return out

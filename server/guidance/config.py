@@ -108,7 +108,11 @@ class GuidanceConfig:
         replan_min_interval_s: Shortest time between two replan requests, s.
         stuck_time_s: No progress for this long while driving means stuck, s.
         stuck_distance_m: Moving at least this far counts as progress, m.
-        stuck_angle_rad: Turning at least this much counts as progress, rad.
+        stuck_progress_share: ... and at least this share of the distance commanded since the
+            last progress (the sum of |vx|·dt): a robot pushing against a wall, its pose
+            jittering by a few cm, is not making progress.
+        stuck_angle_rad: Turning at least this much counts as progress while turning to the
+            goal heading (elsewhere progress is translation), rad.
         backoff_distance_m: A recovery first drives backwards this far, m.
         backoff_timeout_s: ... or for at most this long, s.
         recovery_rotate_timeout_s: Then it turns towards the path for at most this long, s.
@@ -157,6 +161,7 @@ class GuidanceConfig:
     replan_min_interval_s: float = 2.0
     stuck_time_s: float = 4.0
     stuck_distance_m: float = 0.05
+    stuck_progress_share: float = 0.5
     stuck_angle_rad: float = 0.3
     backoff_distance_m: float = 0.1
     backoff_timeout_s: float = 2.0

@@ -130,14 +130,18 @@ class Recovery:
     """An unsticking manoeuvre in progress.
 
     Attributes:
-        phase: backoff (reverse straight) then rotate (turn towards the path).
+        phase: backoff (straight, away from what is nearest) then rotate (turn towards the
+            path).
         start: Pose at the start of the phase.
         start_s: Time the phase began, s.
+        direction: The back-off's direction: -1 reverse (the default, and when the nearest
+            LIDAR return is ahead), +1 forward (when it is behind).
     """
 
     phase: Literal["backoff", "rotate"]
     start: Pose2D
     start_s: float
+    direction: float = -1.0
 
 
 @dataclass(frozen=True)
@@ -153,6 +157,7 @@ class GuidanceState:
         resume_mode: Mode to go back to when a fresh pose arrives (after WAITING_POSE).
         progress_pose: Pose at the last sign of progress (stuck detection).
         progress_s: Time of the last sign of progress, s.
+        commanded_m: Distance commanded (|vx|·dt of the commands sent) since then, m.
         recovery: The recovery in progress, if any.
         replan_requests: Replans asked for the current goal.
         recoveries: Recoveries made for the current goal.
@@ -175,6 +180,7 @@ class GuidanceState:
     resume_mode: Mode = Mode.FOLLOWING
     progress_pose: Pose2D | None = None
     progress_s: float = 0.0
+    commanded_m: float = 0.0
     recovery: Recovery | None = None
     replan_requests: int = 0
     recoveries: int = 0
@@ -252,9 +258,11 @@ def step(
         state, desired = _recover(state, pose, track, cfg, now_s, events)
     else:
         state = _check_stray(state, cfg, now_s, events)
-        state = _check_stuck(state, pose, cfg, now_s, events)
-        if state.mode is Mode.RECOVERING:
-            desired = Twist2D(-cfg.max_reverse_speed_m_s, 0.0, now_s)
+        state = _check_stuck(state, pose, cfg, now_s, dt_s, events)
+        if state.mode is Mode.RECOVERING and state.recovery is not None:
+            away = _backoff_direction(inputs.obstacles)
+            state = replace(state, recovery=replace(state.recovery, direction=away))
+            desired = Twist2D(away * _backoff_speed(away, cfg), 0.0, now_s)
         elif state.mode is Mode.FAILED or _holding(state, now_s):
             desired = Twist2D(t=now_s)
         else:
@@ -325,6 +333,7 @@ def accept_path(
         recovery=state.recovery if keep_recovery else None,
         progress_pose=pose,
         progress_s=now_s,
+        commanded_m=0.0,
         replan_requests=state.replan_requests if same_goal else 0,
         recoveries=state.recoveries if same_goal else 0,
         message="following",
@@ -592,13 +601,22 @@ def _check_stuck(
     pose: Pose2D,
     cfg: GuidanceConfig,
     now_s: float,
+    dt_s: float,
     events: list[TrackerEvent],
 ) -> GuidanceState:
     ref = state.progress_pose
-    if ref is None or _moved(ref, pose, cfg):
-        return replace(state, progress_pose=pose, progress_s=now_s)
+    commanded_m = state.commanded_m + abs(state.last_cmd.vx) * dt_s
+    # Progress is translation (as Nav2's progress checker has it), except while turning to the
+    # goal heading: a robot whose front is against a wall turns (its arcs lose their forward
+    # part, the monitor keeps only the turn of a blocked command), its heading error grows
+    # past the turn-in-place angle, it turns back, pushes again: with turning as progress
+    # this went on for 14 s beside a wall end on a generated floor without a recovery. A
+    # turn in place at a corner takes under 2 s, well within `stuck_time_s`.
+    turning = state.mode is Mode.ALIGNING
+    if ref is None or _moved(ref, pose, cfg, turning, commanded_m):
+        return replace(state, progress_pose=pose, progress_s=now_s, commanded_m=0.0)
     if now_s - state.progress_s < cfg.stuck_time_s:
-        return state
+        return replace(state, commanded_m=commanded_m)
     if state.recoveries >= cfg.max_recoveries:
         events.append(TrackerEvent("failed", f"stuck after {state.recoveries} recoveries"))
         return replace(state, mode=Mode.FAILED, recovery=None, message="failed: stuck")
@@ -612,9 +630,28 @@ def _check_stuck(
     )
 
 
-def _moved(ref: Pose2D, pose: Pose2D, cfg: GuidanceConfig) -> bool:
-    far = math.hypot(pose.x - ref.x, pose.y - ref.y) >= cfg.stuck_distance_m
-    return far or abs(wrap_angle(pose.theta - ref.theta)) >= cfg.stuck_angle_rad
+def _moved(
+    ref: Pose2D, pose: Pose2D, cfg: GuidanceConfig, turning: bool, commanded_m: float
+) -> bool:
+    need_m = max(cfg.stuck_distance_m, cfg.stuck_progress_share * commanded_m)
+    far = math.hypot(pose.x - ref.x, pose.y - ref.y) >= need_m
+    turned = abs(wrap_angle(pose.theta - ref.theta)) >= cfg.stuck_angle_rad
+    return far or (turning and turned)
+
+
+def _backoff_direction(obstacles: npt.NDArray[np.float64] | None) -> float:
+    """-1 (reverse) unless the nearest LIDAR return (body frame) is behind the robot: +1."""
+    if obstacles is None or not len(obstacles):
+        return -1.0
+    nearest = obstacles[int(np.argmin(np.hypot(obstacles[:, 0], obstacles[:, 1])))]
+    return 1.0 if nearest[0] < 0.0 else -1.0
+
+
+def _backoff_speed(direction: float, cfg: GuidanceConfig) -> float:
+    """The back-off's speed, m/s: the reverse limit, or the same forward."""
+    if direction < 0.0:
+        return cfg.max_reverse_speed_m_s
+    return min(cfg.max_reverse_speed_m_s, cfg.max_speed_m_s)
 
 
 def _heading_to(pose: Pose2D, point: tuple[float, float]) -> float:
@@ -638,7 +675,8 @@ def _recover(
     if rec.phase == "backoff":
         backed = math.hypot(pose.x - rec.start.x, pose.y - rec.start.y)
         if backed < cfg.backoff_distance_m and now_s - rec.start_s < cfg.backoff_timeout_s:
-            return replace(state, recovery=rec), Twist2D(-cfg.max_reverse_speed_m_s, 0.0, now_s)
+            speed = rec.direction * _backoff_speed(rec.direction, cfg)
+            return replace(state, recovery=rec), Twist2D(speed, 0.0, now_s)
         rec = Recovery("rotate", pose, now_s)
         state = replace(state, recovery=rec, message="recovering: turning to the path")
     error = _heading_to(pose, track.lookahead)
@@ -651,6 +689,7 @@ def _recover(
         recovery=None,
         progress_pose=pose,
         progress_s=now_s,
+        commanded_m=0.0,
         message="following",
     )
     return state, Twist2D(t=now_s)
