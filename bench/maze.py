@@ -213,6 +213,9 @@ class RunResult:
     world: str
     outcome: str
     error_m: float = math.nan
+    slam_goal_error_m: float = math.nan
+    """Distance from SLAM's last pose estimate (in the world frame) to the goal, m: where the
+    goal checker thinks the robot is; `error_m` is where it is."""
     heading_error_deg: float = math.nan
     sim_time_s: float = math.nan
     first_plan_s: float = math.nan
@@ -246,7 +249,8 @@ class RunResult:
     def line(self) -> str:
         parts = [
             f"{self.world}: {self.outcome}",
-            f"error {self.error_m * 100:.1f} cm, heading {self.heading_error_deg:.1f}°",
+            f"error {self.error_m * 100:.1f} cm (SLAM's estimate {self.slam_goal_error_m * 100:.1f}"
+            f" cm), heading {self.heading_error_deg:.1f}°",
             f"{self.sim_time_s:.1f} s sim from the first plan (+{self.first_plan_s:.1f} s to it;"
             f" {self.wall_time_s:.0f} s wall)",
             f"driven {self.driven_m:.2f} m",
@@ -482,6 +486,14 @@ def _slam_errors(obs: Observer, m_w: Pose2D) -> tuple[float, float]:
     return (max(errors), errors[-1]) if errors else (math.nan, math.nan)
 
 
+def _slam_goal_error(obs: Observer, m_w: Pose2D, goal: Pose2D) -> float:
+    """Distance from the last SLAM pose (taken to the world frame) to the goal, m."""
+    if obs.slam is None:
+        return math.nan
+    p = m_w.inverse().compose(obs.slam)
+    return math.hypot(p.x - goal.x, p.y - goal.y)
+
+
 def _request(obs: Observer, goal_map: Pose2D) -> None:
     msg = planner_request_t()
     msg.utime = s_to_us(obs.sim_now_s)
@@ -548,6 +560,7 @@ def drive_to_goal(
         result.first_plan_s = planned[0] - t0 if planned else math.nan
         result.sim_time_s = end.t - (planned[0] if planned else t0)
         result.error_m = math.hypot(end.x - goal.x, end.y - goal.y)
+        result.slam_goal_error_m = _slam_goal_error(obs, m_w, goal)
         result.heading_error_deg = abs(math.degrees(wrap_angle(end.theta - goal.theta)))
         result.replans = obs.max_replans
         result.recoveries = obs.max_recoveries
@@ -587,6 +600,7 @@ def drive_to_goal_lockstep(
     world = load_world(world_name)
     goal = goal or GOALS[world_name]
     log_dir = log_dir or Path(tempfile.mkdtemp(prefix=f"botlab-lockstep-{Path(world_name).stem}-"))
+    log_dir.mkdir(parents=True, exist_ok=True)
     wall0 = time.monotonic()
     stack = Lockstep(SimNodeConfig(world=world_name, seed=seed), node_args=NODE_ARGS)
     obs = Observer(stack.bus)
@@ -621,6 +635,7 @@ def drive_to_goal_lockstep(
         result.first_plan_s = planned[0] - t0 if planned else math.nan
         result.sim_time_s = end.t - (planned[0] if planned else t0)
         result.error_m = math.hypot(end.x - goal.x, end.y - goal.y)
+        result.slam_goal_error_m = _slam_goal_error(obs, m_w, goal)
         result.heading_error_deg = abs(math.degrees(wrap_angle(end.theta - goal.theta)))
         result.replans = obs.max_replans
         result.recoveries = obs.max_recoveries
@@ -756,6 +771,37 @@ def far_goal(world: World, seed: int, span_m: tuple[float, float] = FAR_GOAL_M) 
     raise RuntimeError(f"no goal {span_m} m from the start of {world.name}")
 
 
+def wedged_floor(
+    seed: int, out_dir: Path, *, size_m: float = 20.0, gap_m: float = 0.015
+) -> tuple[Path, Pose2D]:
+    """A generated floor (`size_m` square) whose start pose is wedged: the robot's edge `gap_m`
+    from a wall (within the LIDAR's minimum range: it does not see it), facing it, at the
+    place nearest to the floor's start (beyond 1 m) where that holds; and a goal 8–15 m away
+    along the true map's shortest path. Returns the world YAML's path and the goal."""
+    import yaml
+    from scipy import ndimage
+
+    from bot.floors import FloorSpec, generate_floor, write_floor
+
+    path = out_dir / f"wedged-{seed}.yaml"
+    floor = generate_floor(FloorSpec(seed=seed, width_m=size_m, height_m=size_m))
+    write_floor(floor, path)
+    world = load_world(path)
+    clear = clearance_map(world)
+    rows, cols = np.nonzero(np.abs(clear - (PlantConfig().footprint_radius_m + gap_m)) < 0.013)
+    xs = world.origin_x_m + (cols + 0.5) * world.resolution_m
+    ys = world.origin_y_m + (rows + 0.5) * world.resolution_m
+    d = np.hypot(xs - floor.start_xy_m[0], ys - floor.start_xy_m[1])
+    k = int(np.argmin(np.where(d > 1.0, d, np.inf)))
+    _, nearest = ndimage.distance_transform_edt(~world.occupied, return_indices=True)
+    wall_r, wall_c = nearest[0][rows[k], cols[k]], nearest[1][rows[k], cols[k]]
+    theta = math.atan2(wall_r - rows[k], wall_c - cols[k])
+    meta = yaml.safe_load(path.read_text())
+    meta["start_pose"] = [float(xs[k]), float(ys[k]), theta]
+    path.write_text(yaml.safe_dump(meta, sort_keys=False))
+    return path, far_goal(load_world(path), seed, (8.0, 15.0))
+
+
 def floor_runs(
     seeds: list[int],
     *,
@@ -829,6 +875,12 @@ def main() -> int:
     parser.add_argument("--size", default="60x60", help="floor size, m (default 60x60)")
     parser.add_argument("--office", action="store_true", help="with --floors: also the office")
     parser.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="with --floors: run in lockstep (server.lockstep: sim and nodes in this process on "
+        "sim time; the same figures whatever the load; --speed unused)",
+    )
+    parser.add_argument(
         "--explore-floor",
         type=int,
         default=None,
@@ -878,7 +930,12 @@ def main() -> int:
         seeds = list(range(args.first_seed, args.first_seed + args.floors))
         out_dir = Path(tempfile.mkdtemp(prefix="botlab-floors-"))
         runs = floor_runs(
-            seeds, size=args.size, speed=args.speed, office=args.office, out_dir=out_dir
+            seeds,
+            size=args.size,
+            speed=args.speed,
+            office=args.office,
+            out_dir=out_dir,
+            lockstep=args.lockstep,
         )
         print(summarize_floors(runs))
         return 0 if all(r.outcome == "reached" for _, r, _ in runs) else 1

@@ -33,7 +33,7 @@ from botlab import codes
 from botlab.types import Pose2D, Twist2D, wrap_angle
 from server.guidance.config import GuidanceConfig
 from server.guidance.localize import pose_freshness
-from server.guidance.monitor import guard
+from server.guidance.monitor import guard, sweep_free_m
 
 
 class Mode(enum.IntEnum):
@@ -130,12 +130,12 @@ class Recovery:
     """An unsticking manoeuvre in progress.
 
     Attributes:
-        phase: backoff (straight, away from what is nearest) then rotate (turn towards the
-            path).
+        phase: backoff (straight back, or forward when backing up is blocked) then rotate
+            (turn towards the path).
         start: Pose at the start of the phase.
         start_s: Time the phase began, s.
-        direction: The back-off's direction: -1 reverse (the default, and when the nearest
-            LIDAR return is ahead), +1 forward (when it is behind).
+        direction: The back-off's direction: -1 reverse (the default), +1 forward (when the
+            LIDAR shows the way back blocked and the way ahead freer).
     """
 
     phase: Literal["backoff", "rotate"]
@@ -260,7 +260,7 @@ def step(
         state = _check_stray(state, cfg, now_s, events)
         state = _check_stuck(state, pose, cfg, now_s, dt_s, events)
         if state.mode is Mode.RECOVERING and state.recovery is not None:
-            away = _backoff_direction(inputs.obstacles)
+            away = _backoff_direction(inputs.obstacles, cfg)
             state = replace(state, recovery=replace(state.recovery, direction=away))
             desired = Twist2D(away * _backoff_speed(away, cfg), 0.0, now_s)
         elif state.mode is Mode.FAILED or _holding(state, now_s):
@@ -639,12 +639,17 @@ def _moved(
     return far or (turning and turned)
 
 
-def _backoff_direction(obstacles: npt.NDArray[np.float64] | None) -> float:
-    """-1 (reverse) unless the nearest LIDAR return (body frame) is behind the robot: +1."""
+def _backoff_direction(obstacles: npt.NDArray[np.float64] | None, cfg: GuidanceConfig) -> float:
+    """-1: back up (Nav2's backup recovery), unless the LIDAR shows less than the back-off
+    distance free behind and more ahead: then +1, forward (the robot is wedged with its back
+    to something). Ahead may hold a wall within the LIDAR's minimum range the robot never saw,
+    so forward is only the way out when backing up is not."""
     if obstacles is None or not len(obstacles):
         return -1.0
-    nearest = obstacles[int(np.argmin(np.hypot(obstacles[:, 0], obstacles[:, 1])))]
-    return 1.0 if nearest[0] < 0.0 else -1.0
+    speed = cfg.max_reverse_speed_m_s
+    back_m = sweep_free_m(obstacles, Twist2D(-speed, 0.0), cfg.monitor)
+    ahead_m = sweep_free_m(obstacles, Twist2D(speed, 0.0), cfg.monitor)
+    return 1.0 if back_m < cfg.backoff_distance_m and ahead_m > back_m else -1.0
 
 
 def _backoff_speed(direction: float, cfg: GuidanceConfig) -> float:

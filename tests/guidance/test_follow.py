@@ -637,3 +637,51 @@ def test_the_same_path_sent_again_changes_nothing() -> None:
     assert done.state.mode is Mode.REACHED
     after, out = step(done.state, GuidanceInputs(done.poses[-1], path), CFG, 60.0)
     assert after.mode is Mode.REACHED and not out.events, "a goal reached is not driven again"
+
+
+def test_a_robot_pushing_against_a_wall_with_a_jittering_pose_is_stuck() -> None:
+    """Wedged: the commands drive forward, the robot does not move, and the SLAM pose jitters
+    by a few cm (more than `stuck_distance_m` now and then): it is stuck all the same, and
+    turning while following (the arcs' turn part goes through) is no progress either."""
+    path = (Pose2D(0.0, 0.0), Pose2D(2.0, 0.0))
+    rng = np.random.default_rng(3)
+    state = GuidanceState()
+    new: tuple[Pose2D, ...] | None = path
+    kinds: list[str] = []
+    heading = 0.0
+    t = 0.0
+    while t < 12.0 and "stuck" not in kinds:
+        jitter = rng.uniform(-0.03, 0.03, 2)
+        pose = Pose2D(float(jitter[0]), float(jitter[1]), heading, t)
+        state, out = step(state, GuidanceInputs(pose, new), CFG, t)
+        new = None
+        kinds += [e.kind for e in out.events]
+        heading = wrap_angle(heading + out.cmd.wz * DT_S)  # it turns, it does not translate
+        t += DT_S
+    assert "stuck" in kinds
+    assert t <= CFG.stuck_time_s + 1.0
+    assert state.mode is Mode.RECOVERING
+
+
+def test_a_wedged_robot_with_the_wall_behind_backs_off_forward() -> None:
+    """The back-off goes forward when the LIDAR shows the way back blocked (a wall 1.5 cm
+    behind the robot's edge) and the way ahead free."""
+    path = (Pose2D(0.0, 0.0), Pose2D(0.0, 2.0))  # the path leaves at 90°: the robot turns
+    behind = np.array([[-0.07, y] for y in np.linspace(-0.1, 0.1, 9)])  # a wall at its back
+    state = GuidanceState()
+    new: tuple[Pose2D, ...] | None = path
+    cmds: list[tuple[Mode, Twist2D]] = []
+    t = 0.0
+    pinned = Pose2D(0.0, 0.0, 0.0)  # nothing moves: stuck
+    while t < 8.0 and state.recoveries == 0:
+        state, out = step(state, GuidanceInputs(replace(pinned, t=t), new, behind), CFG, t)
+        new = None
+        t += DT_S
+    for _ in range(10):
+        state, out = step(state, GuidanceInputs(replace(pinned, t=t), None, behind), CFG, t)
+        cmds.append((state.mode, out.cmd))
+        t += DT_S
+    assert state.recoveries == 1
+    recovering = [c for m, c in cmds if m is Mode.RECOVERING]
+    assert recovering and all(c.vx >= 0.0 for c in recovering)
+    assert any(c.vx > 0.0 for c in recovering)

@@ -1,0 +1,56 @@
+"""Goals on generated floors, in lockstep (`server.lockstep`: the outcome does not depend on
+the machine's load): the goal checker's 0.10 m, and a robot started wedged against a wall.
+
+The runs are `bench/maze.py`'s (`wedged_floor`, `drive_to_goal_lockstep`); their logs go to
+artifacts/floor-goals-*/.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+GOAL_TOLERANCE_M = 0.10
+"""The issue's goal tolerance, m."""
+
+
+def _bench() -> ModuleType:
+    name = "bench_maze"
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, ROOT / "bench" / "maze.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def _report(result: object) -> str:
+    return f"{result.line()}; logs in {result.logs}"  # type: ignore[attr-defined]
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(600)
+def test_a_robot_started_wedged_against_a_wall_recovers_and_reaches_its_goal(
+    tmp_path: Path, artifacts_dir: Path
+) -> None:
+    """Its edge 1.5 cm from a wall end it faces, inside the LIDAR's minimum range (it cannot see
+    it), on a generated 20 × 20 m floor nobody drew, the goal 8–15 m off through unknown space:
+    pushing against the wall is noticed (progress is translation, judged against the distance
+    commanded), the robot backs off, and then reaches the goal, within 0.10 m in SLAM's
+    estimate and in truth."""
+    maze = _bench()
+    world, goal = maze.wedged_floor(3, tmp_path)
+    logs = artifacts_dir / "floor-goals-wedged-3"
+    result = maze.drive_to_goal_lockstep(str(world), goal=goal, seed=3, log_dir=logs)
+    assert result.outcome == "reached", _report(result)
+    assert result.recoveries >= 1, _report(result)
+    assert result.slam_goal_error_m <= GOAL_TOLERANCE_M, _report(result)
+    assert result.error_m <= GOAL_TOLERANCE_M, _report(result)
