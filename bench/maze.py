@@ -840,7 +840,14 @@ def main() -> int:
         help="maze crossings: each run also without corner rounding (`--corner-cut-m 0`), "
         "alternating, for a baseline measured in the same session",
     )
+    parser.add_argument(
+        "--no-corner-cut",
+        action="store_true",
+        help="the planner's paths as planned, corners not rounded (`--corner-cut-m 0`)",
+    )
     args = parser.parse_args()
+    if args.no_corner_cut:
+        NODE_ARGS["planner"] = [*NODE_ARGS["planner"], "--corner-cut-m", "0"]
     if args.no_carry:
         NODE_ARGS["guidance"] = ["--carry-max-s", "0"]
     if args.explore_floor is not None:
