@@ -277,14 +277,29 @@ def goal_ball(
 ) -> float:
     """Euclidean distance, cells, from the goal cell to the nearest cell that is free and
     costs less than `weight` extra (0: the goal cell is one): every cell nearer than this costs
-    at least `weight` extra or is blocked. Searched in square rings outwards (O(r²) cells); off
-    the grid counts as blocked."""
+    at least `weight` extra or is blocked. Searched in square rings outwards (O(r²) cells; past
+    64 rings, from the first ring that can reach the box of all such cells); off the grid
+    counts as blocked."""
     h, w = blocked.shape
     best2 = -1
     k = 0
     while best2 < 0 or k * k < best2:
         if k > h + w:
             break
+        if k == 64 and best2 < 0:
+            # far from any such cell (a goal deep in unknown space): skip the rings that
+            # cannot reach the box holding them all (one pass over the grid)
+            r0, r1, c0, c1 = h, -1, w, -1
+            for r in range(h):
+                for c in range(w):
+                    if not blocked[r, c] and penalty[r, c] < weight:
+                        r0, r1 = min(r0, r), max(r1, r)
+                        c0, c1 = min(c0, c), max(c1, c)
+            if r1 < 0:
+                break
+            dr = max(r0 - goal_r, goal_r - r1, 0)
+            dc = max(c0 - goal_c, goal_c - c1, 0)
+            k = max(k, dr, dc)
         for r in range(goal_r - k, goal_r + k + 1):
             if r < 0 or r >= h:
                 continue

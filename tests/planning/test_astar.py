@@ -428,3 +428,22 @@ def test_goal_ball_kept_through_map_updates_gives_the_fresh_costs(seed: int) -> 
                 plan(space, start, goal, cfg)
             continue
         assert plan(space, start, goal, cfg).cost == pytest.approx(expected, rel=1e-6)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_goal_ball_is_the_distance_to_the_nearest_cheap_free_cell(seed: int) -> None:
+    """Near and far (past the 64 rings after which the search jumps to the box of the cheap
+    cells) from any cheap free cell: the radius is the exact Euclidean distance to the nearest."""
+    rng = np.random.default_rng(seed)
+    n = 220
+    penalty = np.full((n, n), 0.3, dtype=np.float32)
+    blocked = rng.random((n, n)) < 0.05
+    r0, c0 = int(rng.integers(0, 60)), int(rng.integers(0, 60))
+    patch = (slice(r0, r0 + 30), slice(c0, c0 + 30))
+    penalty[patch] = rng.choice(np.array([0.0, 0.1, 0.5], dtype=np.float32), size=(30, 30))
+    weight = 0.3 * (1 - 1e-6)
+    cheap = np.argwhere(~blocked & (penalty < weight))
+    for gr, gc in ((r0 + 10, c0 + 40), (n - 1, n - 1), (int(rng.integers(0, n)), n - 5)):
+        expected = float(np.min(np.hypot(cheap[:, 0] - gr, cheap[:, 1] - gc)))
+        assert astar.goal_ball(blocked, penalty, gr, gc, weight) == pytest.approx(expected)
+    assert astar.goal_ball(blocked, np.full((n, n), 0.3, np.float32), 5, 5, weight) == 2 * n
