@@ -68,6 +68,9 @@ class GraphConfig:
             (`matcher.search`'s `wall_band`: a wall seen once counts as one seen often) ...
         motion_model_wall_band_above_m: ... when the window is at least this wide (scans
             far apart, so that much of what a scan sees was seen by one scan before), m.
+        motion_model_turn_prior: Without odometry, the cost of the front end's grid search, per
+            hit and of a free cell's value, for a heading at the window's edge (quadratic in
+            the turn from the prediction; `window_prior` for translation) ...
         motion_model_grid_range_m: Without odometry the front end's grid search uses the hits
             this close (with odometry 12 m or the nearer half): along a corridor only the
             far hits on its end tell how far the robot went, m.
@@ -203,6 +206,7 @@ class GraphConfig:
     motion_model_wall_lo: float = 0.5
     motion_model_wall_hi: float = 0.8
     motion_model_wall_band_above_m: float = 0.5
+    motion_model_turn_prior: float = 0.05
     motion_model_grid_range_m: float = 50.0
     coarse_above_rad: float = 0.4
     coarse_range_m: float = 2.0

@@ -549,14 +549,20 @@ class GraphSlam:
             else None,
             grid_range_m=g.motion_model_grid_range_m if self._weak_prediction else 12.0,
         )
+        # Without odometry, a prior on the turn too: a building's corridors meet at right
+        # angles, and a scan turned by one looks much like the right one.
+        turn = g.motion_model_turn_prior if self._weak_prediction else 0.0
         if self._weak_prediction and window.theta_rad > g.coarse_above_rad:
             # Without odometry, coarse to fine: a heading grid for hits `coarse_range_m` away
             # over the whole window, then the fine grid over two coarse steps around its best.
-            coarse = window_search(start, window, angle_step_range_m=g.coarse_range_m)
+            coarse = window_search(
+                start, window, angle_step_range_m=g.coarse_range_m, turn_prior_at_edge=turn
+            )
             step = angle_step_for(g.coarse_range_m, cell)
             start = (coarse.x_m, coarse.y_m, coarse.theta_rad)
             window = Window(min(window.xy_m, g.coarse_fine_window_m), 2 * step)
-        found = window_search(start, window)
+            turn = 0.0
+        found = window_search(start, window, turn_prior_at_edge=turn)
         return search(
             target,
             hx,

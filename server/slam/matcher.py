@@ -129,7 +129,7 @@ def _block_score(
 
 @kernel(
     "Tuple((f8, f8, f8, f8, f8))"
-    "(u2[:, :, ::1], f8[::1], f8[::1], f8, f8, f8, i8, i8, f8, i8, f8, f8)"
+    "(u2[:, :, ::1], f8[::1], f8[::1], f8, f8, f8, i8, i8, f8, i8, f8, f8, f8)"
 )
 def bnb_search(
     pyramid: Pyramid,
@@ -144,6 +144,7 @@ def bnb_search(
     exclude_px: int,
     prior: float,
     max_per_hit: float,
+    prior_per_step: float,
 ) -> tuple[float, float, float, float, float]:
     """Best pose of the window (exact on its grid), and the best one away from it.
 
@@ -162,6 +163,8 @@ def bnb_search(
         max_per_hit: Only poses scoring at most this (mean value per hit, prior included)
             are of interest: a block whose bound is above it is pruned at its level, however
             coarse (Cartographer's minimum score of its global search); inf: none.
+        prior_per_step: Cost of a heading k steps from `theta_rad`: this times k squared,
+            in score units (Cartographer's rotation delta cost; 0: none).
 
     Returns:
         (x_px, y_px, theta, mean value per hit of the best pose, same for the best pose
@@ -173,7 +176,9 @@ def bnb_search(
     n = hit_x_px.shape[0]
     base_x = np.empty((n_angles, n), dtype=np.int64)
     base_y = np.empty((n_angles, n), dtype=np.int64)
+    turn_cost = np.empty(n_angles)
     for a in range(n_angles):
+        turn_cost[a] = prior_per_step * (a - angle_steps) * (a - angle_steps)
         t = theta_rad + (a - angle_steps) * angle_step_rad
         c = math.cos(t)
         s = math.sin(t)
@@ -212,6 +217,7 @@ def bnb_search(
                     roots_j.append(j)
                     roots_b.append(
                         _block_score(pyramid[levels], base_x[a], base_y[a], i, j, size, prior)
+                        + turn_cost[a]
                     )
                     j += size
                 i += size
@@ -273,8 +279,9 @@ def bnb_search(
                         continue
                     child_i[count] = ci
                     child_j[count] = cj
-                    child_b[count] = _block_score(
-                        pyramid[level - 1], base_x[a], base_y[a], ci, cj, half, prior
+                    child_b[count] = (
+                        _block_score(pyramid[level - 1], base_x[a], base_y[a], ci, cj, half, prior)
+                        + turn_cost[a]
                     )
                     count += 1
             ranks = np.argsort(-child_b[:count])
@@ -335,6 +342,7 @@ def search(
     angle_step_range_m: float = ANGLE_STEP_RANGE_M,
     max_grid_score: float = math.inf,
     wall_band: tuple[float, float] | None = None,
+    turn_prior_at_edge: float = 0.0,
 ) -> Match:
     """Match hits (robot frame, m) to `target` within `window` around `start` (x, y, theta).
 
@@ -367,6 +375,8 @@ def search(
             wall, at or above hi as free, linearly between (a wall seen once scores as one
             seen often: without it a scan slides towards the most-seen walls); None: the
             map's values as they are.
+        turn_prior_at_edge: Cost per hit, of FREE, of a heading at the window's edge (grows
+            with the square of the turn from `start`); 0: none.
     """
     cell = target.cell_size_m
     inv = 1.0 / cell
@@ -414,6 +424,7 @@ def search(
             math.ceil(ambiguity_m * inv) if ambiguity_m > 0 else 0,
             prior_at_edge * FREE * gx.size / max(window_px, 1) ** 2,
             max_grid_score * FREE,
+            turn_prior_at_edge * FREE * gx.size / max(steps, 1) ** 2,
         )
         x, y = (bx + ix0) * cell, (by + iy0) * cell
     px, py = target.to_index_px(x, y)

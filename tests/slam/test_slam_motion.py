@@ -81,3 +81,25 @@ def test_the_wall_band_scores_a_wall_seen_once_as_one_seen_often() -> None:
     )
     assert plain.y_m == pytest.approx(1.5, abs=0.05)
     assert banded.y_m == pytest.approx(0.5, abs=0.05)
+
+
+def test_the_turn_prior_keeps_a_turn_near_the_prediction() -> None:
+    # A square room whose walls x = const are darker than y = const, and a scan that sees the
+    # y walls with six times more hits: turned by a right angle it fits better (its many hits
+    # on the dark walls), unless turns away from the prediction cost.
+    tiled = TiledMap(0.05)
+    values = np.full((60, 60), FREE, dtype=np.uint16)
+    values[9:12, 10:51] = values[49:52, 10:51] = int(0.4 * FREE)  # y = 0.5, 2.5 m: light
+    values[10:51, 9:12] = values[10:51, 49:52] = 0  # x = 0.5, 2.5 m: dark
+    tiled.write_dense(0, 0, values)
+    along = np.linspace(-0.7, 0.7, 30)
+    side = np.linspace(-0.4, 0.4, 5)
+    hx = np.concatenate([along, along, np.full(5, 1.0), np.full(5, -1.0)]) + 0.025
+    hy = np.concatenate([np.full(30, 1.0), np.full(30, -1.0), side, side]) + 0.025
+    start = (1.5, 1.5, 0.3)  # the truth is (1.5, 1.5, 0)
+    window = Window(0.0, 2.0)
+    kwargs = {"occupied_threshold": FREE // 2, "refine": False, "grid_range_m": 5.0}
+    free_turn = search(tiled, hx, hy, start, window, **kwargs)  # type: ignore[arg-type]
+    kept = search(tiled, hx, hy, start, window, turn_prior_at_edge=1.0, **kwargs)  # type: ignore[arg-type]
+    assert abs(abs(free_turn.theta_rad) - math.pi / 2) < 0.1  # turned a right angle
+    assert abs(kept.theta_rad) < 0.1  # the walls are three cells thick: a little slack
