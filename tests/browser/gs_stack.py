@@ -234,6 +234,126 @@ def ground_station(
             p.stop()
 
 
+FORWARD_PERIOD_S = 0.05
+"""A `lockstep_station` forwards the bot's newest messages this often, wall s."""
+
+
+@contextlib.contextmanager
+def lockstep_station(
+    lcm_url: str, log_dir: Path, *, world: str = "square", seed: int = 7
+) -> Iterator[LockstepStack]:
+    """The server in this process (a real uvicorn on a free port, the world map standing in for
+    SLAM's), its workbench on the fake bot (no LIDAR) in lockstep: every wait of a procedure is
+    one step of the bot (`server.lockstep.LockstepWaits`), so what a procedure measures does not
+    depend on the machine's load. The bot's newest message of each channel is forwarded onto
+    the server's bus every `FORWARD_PERIOD_S` of wall time (all of them would flood the server,
+    which shares this process with a lockstep running as fast as it can); the
+    server's commands to the bot come back in at the next step. The bot only moves while
+    something steps it (a procedure, `advance`)."""
+    import queue
+
+    import uvicorn
+
+    from bot.node import SimNodeConfig
+    from bot.sim.fakebot import SimConfig
+    from botlab.bus import Bus
+    from botlab.channels import CHANNELS
+    from server.app import create_app, workbench_alert
+    from server.core.config import Settings
+    from server.lockstep import Lockstep, LockstepWaits
+    from server.procedures.bench import BenchService
+
+    sim = Lockstep(SimNodeConfig(world=world, seed=seed, sim=SimConfig(lidar_enabled=False)), ())
+    out, back = Bus(lcm_url), Bus(lcm_url)
+    inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
+    newest: dict[str, bytes] = {}
+    lock, stop = threading.Lock(), threading.Event()
+
+    def keep(name: str, data: bytes) -> None:
+        with lock:
+            newest[name] = data
+
+    def forward() -> None:
+        while not stop.wait(FORWARD_PERIOD_S):
+            with lock:
+                batch = list(newest.items())
+                newest.clear()
+            for name, data in batch:
+                out.publish_bytes(name, data)
+
+    for channel in CHANNELS:
+        if channel.direction.startswith("→"):  # the server's commands, into the next step
+            back.subscribe_raw(channel.name, lambda name, data: inbox.put((name, data)))
+        else:
+            sim.bus.subscribe_raw(channel.name, keep)
+    forwarder = threading.Thread(target=forward, name="lockstep-forward", daemon=True)
+
+    class Forwarding(LockstepWaits):
+        def wait(self, cond: threading.Condition, timeout_s: float) -> None:
+            while not inbox.empty():
+                sim.bus.publish_bytes(*inbox.get())
+            super().wait(cond, timeout_s)
+
+    waits = Forwarding(sim)
+    port = free_port()
+    settings = Settings(
+        lcm_url=lcm_url,
+        port=port,
+        nodes=[],
+        viser_enabled=False,
+        token=TOKEN,
+        data_dir=log_dir / f"data-{port}",
+    )
+    app = create_app(settings)
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
+    thread = threading.Thread(target=server.run, name="uvicorn", daemon=True)
+    back.start()
+    forwarder.start()
+    thread.start()
+    stack = LockstepStack(lcm_url, f"http://127.0.0.1:{port}", "", sim=sim, waits=waits)
+    try:
+        wait_for(lambda: server.started, 30.0, "the server")
+        runtime = app.state.runtime
+        runtime.bench = BenchService(
+            sim.bus,
+            runtime.gate,
+            on_failure=workbench_alert(runtime.state),
+            collisions=lambda: sim.sim.bot.collisions,
+            waits=waits,
+        )
+        runtime.bench.start()
+        stack.map_publisher = MapPublisher(lcm_url, world).start()
+        stack.advance(0.5)
+        wait_for(lambda: stack.api("/api/state").get("pose"), 20.0, "a pose on the server")
+        yield stack
+    finally:
+        if stack.map_publisher is not None:
+            stack.map_publisher.stop()
+        server.should_exit = True
+        thread.join(10.0)
+        stop.set()
+        forwarder.join(5.0)
+        back.stop()
+        out.close()
+        sim.close()
+
+
+@dataclass
+class LockstepStack(Stack):
+    """A `lockstep_station`'s stack: the lockstep and its waits beside the server's URL."""
+
+    sim: Any = None
+    waits: Any = None
+
+    def advance(self, sim_s: float) -> None:
+        """Step the bot `sim_s` of sim time (the server's commands taken in on the way)."""
+        end_s = self.sim.t + sim_s
+        cond = threading.Condition()
+        with cond:
+            while self.sim.t < end_s - 1e-9:
+                self.waits.wait(cond, 0.0)
+
+
 def launch_browser(playwright: Any) -> Any:
     return playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
 

@@ -1,5 +1,7 @@
 """The PID and calibration workbench in real headless Chromium against the fake bot (`square`
-world, 4× real time, no LIDAR: nothing here uses it): a true step run from the Workbench view
+world, no LIDAR: nothing here uses it) in lockstep with the workbench (`lockstep_station`: the
+server in this process, each wait of a procedure one step of the bot, so what the procedures
+measure does not depend on the machine's load): a true step run from the Workbench view
 shows its metrics per wheel (the figures the server computed), a second one is overlaid with
 it, its CSV downloads; UMBmark from the Calibration view (one square each way) with its
 progress, scatter and ε_θ table, the factors applied on request, and the scatter after them
@@ -18,31 +20,33 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from gs_stack import REPO, Stack, ground_station, wait_for
+from gs_stack import REPO, LockstepStack, Stack, lockstep_station, wait_for
 
 from bot.world import load_world
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
-SPEED = 4.0
-"""The sim's speed-up. At 8x on a loaded 2-core machine (the sim fell to 6x) two passes in four
-measured badly when the step test went first: it had moved the robot 0.6 m towards a wall, and
-one pass logged a wall contact. UMBmark now goes first (and fails on a contact); 4x also leaves
-the workbench's re-sends twice the margin. Faster was not safe: at 16x (6600 messages a second for
-the server to take in), on a machine at load 20, UMBmark drove into a wall."""
 
 
 @pytest.fixture(scope="module")
-def stack(module_lcm_url: str) -> Iterator[Stack]:
+def stack(module_lcm_url: str) -> Iterator[LockstepStack]:
+    """UMBmark goes first (and fails on a wall contact). Over LCM in real time (the fake bot at
+    4×) its squares could drive into a wall on a machine at load 20 (16×), or measure badly at
+    8× (the sim fell to 6×): in lockstep the bot cannot run ahead of the workbench."""
     logs = REPO / "artifacts" / "browser-workbench"
     logs.mkdir(parents=True, exist_ok=True)
-    with ground_station(
-        module_lcm_url, logs, viser=False, world="square", speed=SPEED, sim_args=("--no-lidar",)
-    ) as s:
+    with lockstep_station(module_lcm_url, logs, world="square") as s:
         # the stand-in SLAM map is in the world's frame: odometry onto the world's start too, so
         # the pose the map checks (UMBmark's room) is where the robot is, as with a real SLAM
         start = load_world("square").start
         back = {"x": start.x, "y": start.y, "theta": start.theta, "relocate_slam": False}
         s.api("/api/pose", "POST", back)
+
+        def reset() -> bool:
+            s.advance(0.1)  # the bot takes the reset in at its next step
+            odometry = s.api("/api/state")["poses"].get("odometry") or {}
+            return abs(odometry.get("x", math.inf) - start.x) < 0.01
+
+        wait_for(reset, 20, "the odometry at the world's start")
         yield s
 
 
@@ -56,6 +60,8 @@ def cells(page: Any, table: str) -> dict[str, list[str]]:
 
 def wait_bot_still(stack: Stack) -> None:
     def still() -> bool:
+        if isinstance(stack, LockstepStack):
+            stack.advance(0.1)  # the bot moves on only when stepped
         wheels = stack.api("/api/state").get("velocity") or {}
         return abs(wheels.get("vx", 0.0)) < 0.01 and abs(wheels.get("wz", 0.0)) < 0.05
 
