@@ -13,12 +13,13 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-from botlab.clock import Clock
+from botlab.clock import Clock, SimClock
 from botlab.jsonable import to_jsonable
 from botlab.messages import ExplorationProgress, ExplorationStatus, GuidanceStatus, PlannerStatus
 from botlab.types import OccupancyGrid, Pose2D
@@ -340,8 +341,11 @@ class MissionControl:
     def tick(self) -> None:
         """Mission timeouts and re-sent requests (about once a second; none while the
         station's clock does not run)."""
-        if self.time_source.started:
-            self._carry_out(self.runner.tick(self.clock()))
+        if not self.time_source.started:
+            return
+        # on sim time, re-sent requests wait for the wall's seconds too (`MissionRunner.tick`)
+        wall_s = time.monotonic() if isinstance(self.time_source, SimClock) else None
+        self._carry_out(self.runner.tick(self.clock(), wall_s=wall_s))
 
     async def run_ticker(self) -> None:
         """`tick` every TICK_PERIOD_S forever (cancel the task to stop)."""

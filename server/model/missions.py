@@ -175,6 +175,8 @@ class _Tracking:
 
     target: Pose2D
     requested_s: float
+    requested_wall_s: float | None = None
+    """Wall time of the last send as `tick` saw it (None: not yet), s."""
     planned: Pose2D | None = None
     awaiting_plan: bool = True
     answered: bool = False
@@ -207,6 +209,7 @@ class MissionRunner:
     _track: _Tracking | None = None
     _seen_exploring: bool = False
     _explore_sent_s: float = 0.0
+    _explore_sent_wall_s: float | None = None
     _collisions: int | None = None
     _paused: str = ""
     _paused_since_s: float = 0.0
@@ -302,7 +305,7 @@ class MissionRunner:
             active.paused = False
             if active.kind == "explore":
                 self._seen_exploring = False
-                self._explore_sent_s = now
+                self._explore_sent_s, self._explore_sent_wall_s = now, None
                 return [StartExploration(active.return_home)]
             assert active.current is not None and self._track is not None
             wp = active.waypoints[active.current]
@@ -486,15 +489,27 @@ class MissionRunner:
                 track.collisions_at_start = total
             mission.waypoints[mission.current].collisions = total - track.collisions_at_start
 
-    def tick(self, now: float) -> list[Command]:
-        """Fail a waypoint that took too long; repeat requests nobody answered."""
+    def tick(self, now: float, *, wall_s: float | None = None) -> list[Command]:
+        """Fail a waypoint that took too long; repeat requests nobody answered.
+
+        Args:
+            now: The missions' time, s (the sim's on sim time).
+            wall_s: The wall's monotonic time, s, when `now` is not it (sim time): a request is
+                repeated only once `plan_retry_s` passed on both, so that a sim catching up in a
+                burst does not spend the `max_sends` tries on a planner that is still starting
+                (a process starts in wall time).
+        """
         with self._lock:
             active = self.active()
             if self._paused:
                 return []
             if active is not None and active.kind == "explore":
-                if not self._seen_exploring and now - self._explore_sent_s >= self.plan_retry_s:
-                    self._explore_sent_s = now
+                if self._explore_sent_wall_s is None:
+                    self._explore_sent_wall_s = wall_s  # the send as this tick sees it
+                waited = now - self._explore_sent_s >= self.plan_retry_s
+                due = _wall_due(self._explore_sent_wall_s, wall_s, self.plan_retry_s)
+                if not self._seen_exploring and waited and due:
+                    self._explore_sent_s, self._explore_sent_wall_s = now, wall_s
                     return [StartExploration(active.return_home)]
                 return []
             mission, track = self._current_waypoint()
@@ -505,9 +520,12 @@ class MissionRunner:
                 return self._fail_waypoint(
                     mission, now, f"waypoint not reached in {self.waypoint_timeout_s:g} s"
                 )
+            if track.requested_wall_s is None:
+                track.requested_wall_s = wall_s  # the send as this tick sees it
             due = now - track.requested_s >= self.plan_retry_s
+            due = due and _wall_due(track.requested_wall_s, wall_s, self.plan_retry_s)
             if not track.answered and due and track.sends < self.max_sends:
-                track.requested_s = now
+                track.requested_s, track.requested_wall_s = now, wall_s
                 track.sends += 1
                 return [RequestPath(track.target)]
             return []
@@ -538,7 +556,7 @@ class MissionRunner:
         mission.started_s = now
         if mission.kind == "explore":
             self._seen_exploring = False
-            self._explore_sent_s = now
+            self._explore_sent_s, self._explore_sent_wall_s = now, None
             return [StartExploration(mission.return_home)]
         return self._begin_waypoint(mission, 0, now)
 
@@ -593,3 +611,11 @@ def _snapshot(mission: Mission) -> Mission:
     copied = copy.deepcopy(mission)
     copied.update_progress()
     return copied
+
+
+def _wall_due(sent_wall_s: float | None, wall_s: float | None, period_s: float) -> bool:
+    """Whether a re-send is due on the wall clock too: always when the missions' time is the
+    wall's (`wall_s` None); else once `period_s` passed since the send as `tick` saw it."""
+    if wall_s is None:
+        return True
+    return sent_wall_s is not None and wall_s - sent_wall_s >= period_s

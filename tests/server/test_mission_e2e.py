@@ -46,6 +46,12 @@ def test_a_waypoint_mission_succeeds_through_the_real_nodes(stack: TestClient) -
     client = stack
     wait_for(lambda: client.get("/api/map").status_code == 200, timeout_s=90.0)
     pose = wait_for(lambda: client.get("/api/state").json()["poses"].get("slam"), 60.0)
+
+    def planner_listens() -> bool:  # subscribed: a request is not sent into the void
+        log = client.get("/api/nodes/planner+guidance").json()["log"]
+        return any("planner node on" in line for line in log)
+
+    wait_for(planner_listens, 90.0)
     ahead = (pose["x"] + 0.4 * math.cos(pose["theta"]), pose["y"] + 0.4 * math.sin(pose["theta"]))
     body = {"waypoints": [{"x": ahead[0], "y": ahead[1]}, {"x": pose["x"], "y": pose["y"]}]}
     created = client.post("/api/missions", json=body)

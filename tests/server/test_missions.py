@@ -127,6 +127,21 @@ def test_an_unanswered_request_is_sent_again_until_the_planner_answers() -> None
     assert runner.tick(now=10.0) == []
 
 
+def test_on_sim_time_a_request_is_repeated_only_once_wall_seconds_passed_too() -> None:
+    """A sim catching up in a burst (20 sim s in 0.2 wall s) must not spend the tries meant
+    for a planner process that is still starting (it starts in wall time)."""
+    runner = MissionRunner(plan_retry_s=2.0, max_sends=3)
+    runner.create("waypoints", [wp(1, 0)], now=0.0)
+    burst = [runner.tick(now=float(t), wall_s=100.0 + 0.01 * t) for t in range(1, 21)]
+    assert all(out == [] for out in burst)
+    (again,) = runner.tick(now=21.0, wall_s=102.5)
+    assert isinstance(again, RequestPath)
+    assert runner.tick(now=30.0, wall_s=103.0) == []  # 2 sim s, but 0.5 wall s since
+    (third,) = runner.tick(now=31.0, wall_s=104.6)
+    assert isinstance(third, RequestPath)
+    assert runner.tick(now=60.0, wall_s=200.0) == []  # max_sends
+
+
 def test_requests_stop_after_max_sends_for_a_silent_planner() -> None:
     runner = MissionRunner(plan_retry_s=1.0, max_sends=3)
     runner.create("waypoints", [wp(1, 0)], now=0.0)
