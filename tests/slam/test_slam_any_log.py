@@ -35,6 +35,7 @@ def write_log(
     stamps: Literal["true", "zero"] = "true",
     odometry: Odometry = "wheels",
     duration_s: float = 20.0,
+    scan_period_s: float = 0.2,
 ) -> list[Pose2D]:
     """The fake bot driving the maze as a CARMEN log, FLASER at 5 Hz; returns the true poses
     at the scans.
@@ -43,7 +44,7 @@ def write_log(
     each scan, and FLASER lines the same odometry; with `"repeat"` FLASER lines carry the
     true pose and the only ODOM lines repeat it right after each scan (as the Radish
     "corrected" logs without odometry).
-    `stamps="zero"` writes every stamp as 0.
+    `stamps="zero"` writes every stamp as 0. A scan every `scan_period_s`.
     """
     world = load_world("maze")
     bot = FakeBot(world, seed=5)
@@ -68,7 +69,7 @@ def write_log(
             if odometry == "repeat":
                 lines.append(carmen_odom_line(true))
             truth.append(dataclasses.replace(bot.true_pose, t=bot.t))
-            next_scan += 0.2
+            next_scan += scan_period_s
     path.write_text("\n".join(lines) + "\n")
     return truth
 
@@ -126,13 +127,40 @@ def test_a_log_without_odometry_is_mapped_by_scan_matching(tmp_path: Path) -> No
     summary = json.loads((out / "summary.json").read_text())
     assert summary["stats"]["motion_model"] == len(log) - 1
     trajectory = read_tum(out / "trajectory.tum")
-    # Against the truth (the restamped FLASER poses), after SE(2) alignment: 0.11 m when
-    # written (0.06 m for the same drive with wheel odometry); a robot left where it started
-    # would be more than 0.5 m off.
+    # Against the truth (the restamped FLASER poses), after SE(2) alignment: 0.117 m with the
+    # window sized from the residuals (0.11 m with the fixed window before; 0.06 m for the
+    # same drive with wheel odometry); a robot left where it started would be more than 0.5 m
+    # off.
     reference = log.laser_poses
     assert len(reference) == len(truth) == len(trajectory)
     result = ate(trajectory, reference, align=True, max_gap_s=100.0)
     assert result.rmse_m < 0.15
+    still = ate([dataclasses.replace(Pose2D(), t=p.t) for p in reference], reference, align=True)
+    assert still.rmse_m > 0.5
+
+
+@pytest.mark.slow
+def test_scans_far_apart_without_odometry_are_mapped_by_scan_matching(tmp_path: Path) -> None:
+    # A scan every 0.5 s: turns of up to 0.55 rad between scans, which a constant-velocity
+    # guess misses by as much; the window grows from the residuals.
+    write_log(
+        tmp_path / "sparse.log",
+        stamps="zero",
+        odometry="repeat",
+        duration_s=40.0,
+        scan_period_s=0.5,
+    )
+    log = read_log(tmp_path / "sparse.log")
+    assert all(r.odom is None for r in log.records) and len(log) > 75
+    reference = log.laser_poses
+    turns = [abs(b.relative_to(a).theta) for a, b in itertools.pairwise(reference)]
+    assert max(turns) > 0.5
+    run = run_log(log, log.config)
+    assert run.stats.motion_model == len(log) - 1  # type: ignore[attr-defined]
+    # Against the truth after SE(2) alignment: 0.149 m when written (0.30 m with the fixed
+    # window 0.5 m / 0.5 rad wider than with odometry, before); left where it started: > 0.5 m.
+    result = ate(run.trajectory, reference, align=True, max_gap_s=100.0)
+    assert result.rmse_m < 0.2
     still = ate([dataclasses.replace(Pose2D(), t=p.t) for p in reference], reference, align=True)
     assert still.rmse_m > 0.5
 
