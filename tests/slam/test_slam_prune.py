@@ -5,6 +5,8 @@ and the map and trajectory stay as good as with every keyframe kept."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -28,15 +30,57 @@ def circling() -> SyntheticRun:
     return drive(ROOM_SEGMENTS, [*LAP * LAPS, LAP[0]], speed_m_s=0.8)
 
 
-def run(config_prune: bool, data: SyntheticRun) -> tuple[GraphSlam, list[int]]:
-    """Graph SLAM over `data`; the node count after every scan."""
+@dataclass
+class PrunedRun:
+    """Graph SLAM with pruning over the circling drive, checkpointed on its last lap."""
+
+    slam: GraphSlam
+    nodes: list[int]
+    cut: int
+    """Scans before the checkpoint (the front end then follows an old keyframe)."""
+    checkpoint: persist.SlamSnapshot
+    merged_at_cut: int
+    anchor_at_cut: int | None
+    keyframes_at_cut: int
+    poses_after_cut: list[Pose2D]
+
+
+@pytest.fixture(scope="module")
+def pruned(circling: SyntheticRun, tmp_path_factory: pytest.TempPathFactory) -> PrunedRun:
+    cut = len(circling.scans) - 20
+    path = tmp_path_factory.mktemp("prune") / "slam.ckpt"
+    state: dict[str, int | None] = {}
+
+    def at_cut(slam: GraphSlam) -> None:
+        # Written to a file and read back, as the live node's checkpoint is.
+        persist.write(persist.snapshot(slam, mode="full_slam", map_path="", now_s=0.0), path)
+        state.update(merged=slam.stats.keyframes_merged, anchor=slam.anchor_node)
+        state.update(keyframes=len(slam.keyframes))
+
+    slam, nodes, poses = run(True, circling, checkpoint_at=(cut, at_cut))
+    merged, keyframes = state["merged"], state["keyframes"]
+    assert merged is not None and keyframes is not None
+    return PrunedRun(
+        slam, nodes, cut, persist.read(path), merged, state["anchor"], keyframes, poses[cut:]
+    )
+
+
+def run(
+    config_prune: bool,
+    data: SyntheticRun,
+    checkpoint_at: tuple[int, Callable[[GraphSlam], None]] | None = None,
+) -> tuple[GraphSlam, list[int], list[Pose2D]]:
+    """Graph SLAM over `data`; the node count and the pose after every scan
+    (`checkpoint_at`: (k, f) calls f(slam) after the first k scans)."""
     config = CONFIG.with_overrides({"graph.prune_keyframes": str(config_prune).lower()})
     slam = GraphSlam(config, initial_pose=data.truth[0])
-    nodes = []
-    for scan, odom in zip(data.scans, data.odometry, strict=True):
-        slam.update(scan, odom)
+    nodes, poses = [], []
+    for k, (scan, odom) in enumerate(zip(data.scans, data.odometry, strict=True)):
+        if checkpoint_at is not None and k == checkpoint_at[0]:
+            checkpoint_at[1](slam)
+        poses.append(slam.update(scan, odom))
         nodes.append(len(slam.keyframes))
-    return slam, nodes
+    return slam, nodes, poses
 
 
 def distance_to_walls(xy: np.ndarray) -> np.ndarray:
@@ -66,9 +110,9 @@ def errors_m(slam: GraphSlam, data: SyntheticRun) -> np.ndarray:
     )
 
 
-def test_circling_a_known_room_adds_no_keyframes(circling: SyntheticRun) -> None:
-    slam, nodes = run(True, circling)
-    kept, kept_nodes = run(False, circling)
+def test_circling_a_known_room_adds_no_keyframes(circling: SyntheticRun, pruned: PrunedRun) -> None:
+    slam, nodes = pruned.slam, pruned.nodes
+    kept, kept_nodes, _ = run(False, circling)
     per_lap = len(circling.scans) // LAPS
     first_lap = nodes[per_lap]
     # Without pruning every lap adds about as many nodes as the first ...
@@ -99,8 +143,8 @@ def test_standing_in_a_known_room_adds_no_keyframes() -> None:
     odometry = data.odometry + [Pose2D(odom_end.x, odom_end.y, odom_end.theta, t) for t in stand_t]
     truth = data.truth + [Pose2D(end.x, end.y, end.theta, t) for t in stand_t]
     standing = SyntheticRun(scans, odometry, truth)
-    slam, nodes = run(True, standing)
-    _, kept_nodes = run(False, standing)
+    slam, nodes, _ = run(True, standing)
+    _, kept_nodes, _ = run(False, standing)
     driven = len(data.scans)
     assert kept_nodes[-1] >= kept_nodes[driven - 1] + 10  # a keyframe every 10 s before
     assert nodes[-1] == nodes[driven - 1]
@@ -110,18 +154,15 @@ def test_standing_in_a_known_room_adds_no_keyframes() -> None:
 
 
 def test_a_checkpoint_taken_while_merged_resumes_on_the_old_keyframe(
-    circling: SyntheticRun,
+    circling: SyntheticRun, pruned: PrunedRun
 ) -> None:
-    cut = len(circling.scans) - 20  # on the last lap: the front end follows an old keyframe
-    head = SyntheticRun(circling.scans[:cut], circling.odometry[:cut], circling.truth[:cut])
-    slam, _ = run(True, head)
-    assert slam.stats.keyframes_merged > 0
-    assert slam.anchor_node is not None and slam.anchor_node < len(slam.keyframes) - 1
-    snap = persist.snapshot(slam, mode="full_slam", map_path="", now_s=0.0)
-    persist.check(snap)
-    fresh = GraphSlam(slam.config)
-    persist.restore(fresh, snap)
-    assert fresh.anchor_node == slam.anchor_node
-    for scan, odom in zip(circling.scans[cut:], circling.odometry[cut:], strict=True):
-        going_on, resumed = slam.update(scan, odom), fresh.update(scan, odom)
+    assert pruned.merged_at_cut > 0
+    assert pruned.anchor_at_cut is not None and pruned.anchor_at_cut < pruned.keyframes_at_cut - 1
+    persist.check(pruned.checkpoint)
+    fresh = GraphSlam(pruned.slam.config)
+    persist.restore(fresh, pruned.checkpoint)
+    assert fresh.anchor_node == pruned.anchor_at_cut
+    tail = zip(circling.scans[pruned.cut :], circling.odometry[pruned.cut :], strict=True)
+    for (scan, odom), going_on in zip(tail, pruned.poses_after_cut, strict=True):
+        resumed = fresh.update(scan, odom)
         assert math.hypot(going_on.x - resumed.x, going_on.y - resumed.y) < 0.01
