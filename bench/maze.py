@@ -846,11 +846,19 @@ def floor_runs(
 
 
 def summarize_floors(runs: list[tuple[str, RunResult, float]]) -> str:
-    """Reached count, median and worst ratio to the oracle, collisions."""
-    ok = [(r, o) for _, r, o in runs if r.outcome == "reached" and r.error_m <= 0.10]
-    ratios = sorted(r.sim_time_s / o for r, o in ok)
+    """Reached count, within 0.10 m of the goal in truth and in SLAM's estimate (where the goal
+    checker sees the robot), median and worst ratio to the oracle, recoveries, collisions."""
+    reached = [(r, o) for _, r, o in runs if r.outcome == "reached"]
+    in_truth = sum(r.error_m <= 0.10 for r, _ in reached)
+    in_slam = sum(r.slam_goal_error_m <= 0.10 for r, _ in reached)
+    ratios = sorted(r.sim_time_s / o for r, o in reached)
     collisions = sum(max(r.collisions, 0) for _, r, _ in runs)
-    line = f"reached within 0.10 m: {len(ok)}/{len(runs)}; collisions {collisions}"
+    recoveries = sum(r.recoveries for _, r, _ in runs)
+    line = (
+        f"reached {len(reached)}/{len(runs)}; within 0.10 m of the goal in truth {in_truth}/"
+        f"{len(runs)}, in SLAM's estimate {in_slam}/{len(runs)}; collisions {collisions}; "
+        f"recoveries {recoveries}"
+    )
     if ratios:
         line += (
             f"; time / oracle median {statistics.median(ratios):.2f} (target <= 2.0), worst "
