@@ -7,6 +7,7 @@ Sections (all by default; `--only NAME` repeats):
   `botlab eval reference`): ATE against the FLASER poses after SE(2) alignment, relation
   errors between consecutive scans and across loops, scans/s, closures accepted / rejected,
   odometry's ATE; the seed's rmhc on Intel and ACES; map pictures in `artifacts/slam/`.
+  `--drop-odometry`: every log without its odometry (scan matching alone).
 - `building`: a 2000-scan CARMEN log of the office written here (361 beams over 180°, 5 Hz:
   400 s of log), SLAM time against the log's duration (the target: ≥ 10× real time).
 - `office`: the office world, two figure eights (≥ 15 min), relation errors on the two
