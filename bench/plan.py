@@ -20,6 +20,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from bot.floors import Floor
 from botlab.types import OccupancyGrid
 from server.planning.astar import NoPathFound, PlanResult, plan
 from server.planning.config import PlannerConfig
@@ -194,21 +195,16 @@ def bench_cspace() -> None:
     )
 
 
-def live_floor_grid(
-    seed: int = 0, side_m: float = 100.0, seen_m: float = 12.0
-) -> tuple[OccupancyGrid, list[tuple[float, float]], tuple[float, float]]:
-    """A 2000 x 2000-cell live map: a generated 100 m floor (0.05 m cells) known only within
-    `seen_m` of the first half of the route from its start to a goal about 40 m away (the
-    rest unknown, as while driving there), SLAM-like log-odds. Returns the grid, the robot's
-    poses along the route's first half (where replans happen) and the goal."""
-    from scipy import ndimage
-
+def floor_route(
+    seed: int, side_m: float, cfg: PlannerConfig
+) -> tuple[Floor, OccupancyGrid, CSpace, tuple[float, float], PlanResult]:
+    """A generated `side_m` floor (its true map and C-space), a goal 30-40 m from its start
+    (drawn with `seed` among cells 0.3 m clear) and the shortest route there."""
     from bot.floors import FloorSpec, generate_floor
 
     floor = generate_floor(FloorSpec(seed=seed, width_m=side_m, height_m=side_m))
     res = floor.spec.resolution_m
     truth = OccupancyGrid(np.where(floor.occupied, 127, -127).astype(np.int8), 0.0, 0.0, res)
-    cfg = replace(CFG, inflation_radius_m=0.12)
     space = compute_cspace(truth, cfg)
     start = floor.start_xy_m
     rng = np.random.default_rng(seed)
@@ -218,10 +214,23 @@ def live_floor_grid(
         goal = grid_to_world(space, int(r), int(c))
         if 30.0 <= math.dist(start, goal) <= 40.0:
             try:
-                route = plan(space, start, goal, cfg)
+                return floor, truth, space, goal, plan(space, start, goal, cfg)
             except NoPathFound:
                 continue
-            break
+
+
+def live_floor_grid(
+    seed: int = 0, side_m: float = 100.0, seen_m: float = 12.0
+) -> tuple[OccupancyGrid, list[tuple[float, float]], tuple[float, float]]:
+    """A 2000 x 2000-cell live map: a generated 100 m floor (0.05 m cells) known only within
+    `seen_m` of the first half of the route from its start to a goal about 40 m away (the
+    rest unknown, as while driving there), SLAM-like log-odds. Returns the grid, the robot's
+    poses along the route's first half (where replans happen) and the goal."""
+    from scipy import ndimage
+
+    cfg = replace(CFG, inflation_radius_m=0.12)
+    floor, truth, space, goal, route = floor_route(seed, side_m, cfg)
+    res = floor.spec.resolution_m
     cells = route.cells[: len(route.cells) // 2]
     seen = np.zeros(floor.occupied.shape, dtype=bool)
     seen[cells[:, 0], cells[:, 1]] = True
@@ -292,25 +301,9 @@ def growing_floor(
     Returns the settings (the node's costs), the live map (its cells are updated in place by
     the steps), the steps (each: the new pose and the windows of the tiles that changed) and
     the goal."""
-    from bot.floors import FloorSpec, generate_floor
-
-    floor = generate_floor(FloorSpec(seed=seed, width_m=side_m, height_m=side_m))
-    res = floor.spec.resolution_m
-    truth = OccupancyGrid(np.where(floor.occupied, 127, -127).astype(np.int8), 0.0, 0.0, res)
     cfg = replace(CFG_KEEP_AWAY, inflation_radius_m=0.12)
-    space = compute_cspace(truth, cfg)
-    start = floor.start_xy_m
-    rng = np.random.default_rng(seed)
-    free = np.argwhere(space.clearance_m >= 0.3)
-    while True:
-        r, c = free[int(rng.integers(0, len(free)))]
-        goal = grid_to_world(space, int(r), int(c))
-        if 30.0 <= math.dist(start, goal) <= 40.0:
-            try:
-                route = plan(space, start, goal, cfg)
-            except NoPathFound:
-                continue
-            break
+    floor, truth, space, goal, route = floor_route(seed, side_m, cfg)
+    res = floor.spec.resolution_m
     noisy = slam_like(truth, unknown_band=False).cells
     way = route.cells[: 2 * len(route.cells) // 3 : max(1, round(0.5 / res))]
     h, w = truth.cells.shape

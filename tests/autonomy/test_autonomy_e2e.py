@@ -12,16 +12,15 @@ The runs are `bench/maze.py`'s; their logs go to artifacts/autonomy-*/.
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import numpy as np
 import pytest
+from maze_bench import maze_bench, report
 
 from botlab.types import Pose2D
 
@@ -30,22 +29,6 @@ SPEED = 2.0
 """Sim speed-up of the exploration run (`make bench`): the nodes keep up on 2 shared cores."""
 REAL_TIME_GOAL = (3.5, 3.5)
 """The real-time crossing's goal in the yard, m (from its start at (1, 1))."""
-
-
-def _bench() -> ModuleType:
-    name = "bench_maze"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, ROOT / "bench" / "maze.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-def _report(result: object) -> str:
-    return f"{result.line()}; logs in {result.logs}"  # type: ignore[attr-defined]
 
 
 LOCKSTEP_RUN = """
@@ -67,7 +50,8 @@ def _lockstep(runs: dict[str, Any], world: str, artifacts_dir: Path) -> Any:
     if world not in runs:
         log_dir = artifacts_dir / f"autonomy-lockstep-{world}"
         log_dir.mkdir(exist_ok=True)
-        runs[world] = _bench().drive_to_goal_lockstep(world, budget_sim_s=300.0, log_dir=log_dir)
+        bench = maze_bench()
+        runs[world] = bench.drive_to_goal_lockstep(world, budget_sim_s=300.0, log_dir=log_dir)
     return runs[world]
 
 
@@ -78,10 +62,10 @@ def test_goal_across_an_unknown_world_is_reached_without_collisions(
     world: str, lockstep_runs: dict[str, Any], artifacts_dir: Path
 ) -> None:
     result = _lockstep(lockstep_runs, world, artifacts_dir)
-    print(_report(result))
-    assert result.outcome == "reached", _report(result)
-    assert result.error_m <= 0.10, _report(result)
-    assert result.collisions == 0, _report(result)
+    print(report(result))
+    assert result.outcome == "reached", report(result)
+    assert result.error_m <= 0.10, report(result)
+    assert result.collisions == 0, report(result)
 
 
 @pytest.mark.slow
@@ -119,28 +103,28 @@ def test_the_maze_crossing_in_lockstep_is_the_same_to_1_um_beside_a_cpu_hog(
 def test_a_crossing_in_real_time_on_separate_processes(lcm_url: str, artifacts_dir: Path) -> None:
     """The real-time path: `botlab sim --speed 1` and the nodes as processes over LCM, on the
     wall clock; a shorter crossing of the yard (3.5 m, among trees)."""
-    bench = _bench()
+    bench = maze_bench()
     log_dir = artifacts_dir / "autonomy-yard-real-time"
     log_dir.mkdir(exist_ok=True)
     goal = Pose2D(REAL_TIME_GOAL[0], REAL_TIME_GOAL[1], 0.0)
     result = bench.drive_to_goal(
         "yard", goal=goal, speed=1.0, budget_sim_s=120.0, log_dir=log_dir, url=lcm_url
     )
-    print(_report(result))
-    assert result.outcome == "reached", _report(result)
-    assert result.error_m <= 0.10, _report(result)
-    assert result.collisions == 0, _report(result)
+    print(report(result))
+    assert result.outcome == "reached", report(result)
+    assert result.error_m <= 0.10, report(result)
+    assert result.collisions == 0, report(result)
 
 
 @pytest.mark.long  # two minutes: `make bench` runs it (`pytest -m long`)
 @pytest.mark.timeout(900)
 def test_exploration_maps_the_maze_and_returns_home(lcm_url: str, artifacts_dir: Path) -> None:
-    bench = _bench()
+    bench = maze_bench()
     log_dir = artifacts_dir / "autonomy-explore-maze"
     log_dir.mkdir(exist_ok=True)
     result = bench.explore("maze", speed=SPEED, budget_sim_s=900.0, log_dir=log_dir, url=lcm_url)
-    print(_report(result))
-    assert result.outcome == "completed", _report(result)
-    assert result.coverage >= 0.95, _report(result)
-    assert result.home_error_m <= 0.15, _report(result)
-    assert result.collisions == 0, _report(result)
+    print(report(result))
+    assert result.outcome == "completed", report(result)
+    assert result.coverage >= 0.95, report(result)
+    assert result.home_error_m <= 0.15, report(result)
+    assert result.collisions == 0, report(result)

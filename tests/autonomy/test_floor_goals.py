@@ -7,33 +7,13 @@ artifacts/floor-goals-*/.
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
-from types import ModuleType
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[2]
+from maze_bench import maze_bench, report
 
 GOAL_TOLERANCE_M = 0.10
 """The issue's goal tolerance, m."""
-
-
-def _bench() -> ModuleType:
-    name = "bench_maze"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, ROOT / "bench" / "maze.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-def _report(result: object) -> str:
-    return f"{result.line()}; logs in {result.logs}"  # type: ignore[attr-defined]
 
 
 @pytest.mark.slow
@@ -46,11 +26,11 @@ def test_a_robot_started_wedged_against_a_wall_recovers_and_reaches_its_goal(
     pushing against the wall is noticed (progress is translation, judged against the distance
     commanded), the robot backs off, and then reaches the goal, within 0.10 m in SLAM's
     estimate and in truth."""
-    maze = _bench()
+    maze = maze_bench()
     world, goal = maze.wedged_floor(3, tmp_path)
     logs = artifacts_dir / "floor-goals-wedged-3"
     result = maze.drive_to_goal_lockstep(str(world), goal=goal, seed=3, log_dir=logs)
-    assert result.outcome == "reached", _report(result)
-    assert result.recoveries >= 1, _report(result)
-    assert result.slam_goal_error_m <= GOAL_TOLERANCE_M, _report(result)
-    assert result.error_m <= GOAL_TOLERANCE_M, _report(result)
+    assert result.outcome == "reached", report(result)
+    assert result.recoveries >= 1, report(result)
+    assert result.slam_goal_error_m <= GOAL_TOLERANCE_M, report(result)
+    assert result.error_m <= GOAL_TOLERANCE_M, report(result)
