@@ -109,7 +109,7 @@ class PlanResult:
 
 
 @numba.njit(cache=True)
-def _heuristic(dr: int, dc: int, kind: int) -> float:
+def cell_heuristic(dr: int, dc: int, kind: int) -> float:
     """Distance estimate in cells for row and column offsets dr, dc >= 0.
 
     Kinds as in `HEURISTICS`: 0 octile, 1 Euclidean, 2 Chebyshev.
@@ -175,7 +175,7 @@ def _search(
     info[s] |= 4
     sr = s // w2
     sc = s - sr * w2
-    h0 = _heuristic(abs(sr - gr), abs(sc - gc), kind)
+    h0 = cell_heuristic(abs(sr - gr), abs(sc - gc), kind)
     h0 += ball_weight * min(ball_radius, h0)
     heap[0] = (np.int64(h0 * hw * scale) << idx_bits) | s
     size = 1
@@ -241,7 +241,7 @@ def _search(
                 continue
             g[v] = gv
             info[v] = (iv & 15) | 4 | (k << 4)
-            hv = _heuristic(abs(vr - gr), abs(vc - gc), kind)
+            hv = cell_heuristic(abs(vr - gr), abs(vc - gc), kind)
             hv += ball_weight * min(ball_radius, hv)
             key = (np.int64((gv + hv * hw) * scale) << idx_bits) | v
             if (key >> idx_bits) <= (top >> idx_bits):

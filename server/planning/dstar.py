@@ -36,7 +36,7 @@ import numpy as np
 import numpy.typing as npt
 
 from server.planning import astar
-from server.planning.astar import HEURISTICS, PlanResult, finish_plan
+from server.planning.astar import HEURISTICS, PlanResult, cell_heuristic, finish_plan
 from server.planning.config import PlannerConfig
 from server.planning.cspace import BoolArray, CellWindow, CSpace, F32Array
 from server.planning.frames import in_bounds, world_to_grid
@@ -61,11 +61,7 @@ def _h(a: int, b: int, w2: int, kind: int) -> float:
     br = b // w2
     dr = abs(ar - br)
     dc = abs((a - ar * w2) - (b - br * w2))
-    if kind == 0:
-        return dr + dc + (1.4142135623730951 - 2.0) * min(dr, dc)
-    if kind == 1:
-        return math.sqrt(dr * dr + dc * dc)
-    return float(max(dr, dc))
+    return cell_heuristic(dr, dc, kind)
 
 
 @numba.njit(cache=True)
