@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
 from dataclasses import replace
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import assume, given, seed, settings
 from hypothesis import strategies as st
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
@@ -394,14 +395,15 @@ def test_goal_deep_in_unknown_space_stays_optimal_with_fewer_expansions(seed: in
     assert result.expansions < plain_expansions
 
 
-@settings(max_examples=40, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1))
-def test_goal_ball_kept_through_map_updates_gives_the_fresh_costs(seed: int) -> None:
+@seed(int(os.environ.get("FUZZ_SEED", "20")))  # fuzz in the suite is seeded
+@settings(max_examples=40, deadline=None, database=None)
+@given(case=st.integers(0, 2**32 - 1))
+def test_goal_ball_kept_through_map_updates_gives_the_fresh_costs(case: int) -> None:
     """The goal-ball radius found on a C-space is carried through `update_cspace` (shrunk
     where changed cells come nearer the goal) instead of searched again: plans on the updated
     C-space cost what plans on a C-space computed from scratch do, as unknown space around a
     goal becomes known (cheaper cells come nearer) and walls appear."""
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(case)
     cfg = PlannerConfig(inflation_radius_m=0.05, clearance_distance_m=0.15, clearance_weight=1.0)
     cells = np.full((30, 40), -127, dtype=np.int8)
     cells[:, 20:] = 0  # the far half unknown, the goal deep in it
